@@ -1,0 +1,186 @@
+//! The orthographic view-sample camera (DESIGN.md §3).
+//!
+//! World coordinates: `world = index * spacing` with index `(x, y, z)`; the volume box spans
+//! `[0, (dims - 1) * spacing]`. The image plane is centred on the bounding-sphere centre `c`,
+//! pushed back by the radius `R` against the view direction; every view of one dataset uses the
+//! pixel size `2R / image_px`, so the bounding sphere fits the image. `t` is the distance from the
+//! image plane along the unit view direction, `0 ≤ t ≤ 2R`.
+//!
+//! Pixel `(ix, iy)` (column, row; row 0 at the top of the image) has its ray origin at
+//! `c - R·d + ((ix + ½) - N/2)·p·right + (N/2 - (iy + ½))·p·up` with `right = d × up`.
+
+use super::{add, cross, dot, normalize, scale, sub, Vec3};
+use crate::{Error, Result};
+
+/// The axis-aligned box of a volume in world coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VolumeBox {
+    /// Grid points along x, y, z.
+    pub dims: [usize; 3],
+    /// World distance between grid points along x, y, z.
+    pub spacing: [f64; 3],
+}
+
+impl VolumeBox {
+    pub fn new(dims: [usize; 3], spacing: [f64; 3]) -> Result<Self> {
+        if dims.iter().any(|&d| d == 0) {
+            return Err(Error::InvalidVolume(format!("dimensions {dims:?} contain a zero")));
+        }
+        if spacing.iter().any(|&s| !(s.is_finite() && s > 0.0)) {
+            return Err(Error::InvalidVolume(format!(
+                "spacing {spacing:?} must be finite and positive"
+            )));
+        }
+        let b = VolumeBox { dims, spacing };
+        if b.radius() <= 0.0 {
+            return Err(Error::InvalidVolume("a volume of one voxel has no extent".into()));
+        }
+        Ok(b)
+    }
+    /// Upper corner of the box; the lower corner is the origin.
+    pub fn extent(&self) -> Vec3 {
+        [
+            (self.dims[0] - 1) as f64 * self.spacing[0],
+            (self.dims[1] - 1) as f64 * self.spacing[1],
+            (self.dims[2] - 1) as f64 * self.spacing[2],
+        ]
+    }
+    pub fn center(&self) -> Vec3 {
+        scale(self.extent(), 0.5)
+    }
+    /// Bounding-sphere radius.
+    pub fn radius(&self) -> f64 {
+        super::norm(self.extent()) * 0.5
+    }
+    /// Smallest grid spacing: the voxel unit used for step lengths.
+    pub fn min_spacing(&self) -> f64 {
+        self.spacing.iter().cloned().fold(f64::INFINITY, f64::min)
+    }
+    /// Clip the ray `o + t·d` to the box; returns `(t_in, t_out)` with `t_in < t_out` or `None`.
+    pub fn clip(&self, o: Vec3, d: Vec3, t_min: f64, t_max: f64) -> Option<(f64, f64)> {
+        let e = self.extent();
+        let (mut t0, mut t1) = (t_min, t_max);
+        for a in 0..3 {
+            if d[a].abs() < 1e-15 {
+                if o[a] < 0.0 || o[a] > e[a] {
+                    return None;
+                }
+            } else {
+                let inv = 1.0 / d[a];
+                let (mut ta, mut tb) = ((0.0 - o[a]) * inv, (e[a] - o[a]) * inv);
+                if ta > tb {
+                    std::mem::swap(&mut ta, &mut tb);
+                }
+                t0 = t0.max(ta);
+                t1 = t1.min(tb);
+            }
+        }
+        if t1 > t0 {
+            Some((t0, t1))
+        } else {
+            None
+        }
+    }
+}
+
+/// An orthographic view-sample camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewCamera {
+    pub vbox: VolumeBox,
+    /// Unit direction into the volume.
+    pub direction: Vec3,
+    /// Unit up vector, orthogonal to `direction`.
+    pub up: Vec3,
+    /// `direction × up`.
+    pub right: Vec3,
+    pub image_px: usize,
+}
+
+impl ViewCamera {
+    /// A camera looking along `direction` with the given `up` hint (made orthogonal).
+    /// With `up = None` the default rule picks +z, or +y when the view is within ~8° of z.
+    pub fn new(vbox: VolumeBox, direction: Vec3, up: Option<Vec3>, image_px: usize) -> Result<Self> {
+        if image_px == 0 || image_px > 16384 {
+            return Err(Error::InvalidCamera(format!("image size {image_px} px must be 1..16384")));
+        }
+        let d = normalize(direction)
+            .ok_or_else(|| Error::InvalidCamera(format!("direction {direction:?} has no length")))?;
+        let hint = up.unwrap_or_else(|| default_up(d));
+        let u0 = sub(hint, scale(d, dot(hint, d)));
+        let u = normalize(u0).ok_or_else(|| {
+            Error::InvalidCamera(format!("up vector {hint:?} is parallel to the direction {d:?}"))
+        })?;
+        let right = cross(d, u);
+        Ok(ViewCamera { vbox, direction: d, up: u, right, image_px })
+    }
+    /// World size of one pixel (the same for every view of a dataset).
+    pub fn pixel_size(&self) -> f64 {
+        2.0 * self.vbox.radius() / self.image_px as f64
+    }
+    /// Far end of every ray: the bounding-sphere diameter.
+    pub fn depth(&self) -> f64 {
+        2.0 * self.vbox.radius()
+    }
+    /// Ray origin (on the image plane) of pixel column `ix`, row `iy`.
+    pub fn ray_origin(&self, ix: usize, iy: usize) -> Vec3 {
+        let n = self.image_px as f64;
+        let p = self.pixel_size();
+        let r = self.vbox.radius();
+        let x = ((ix as f64 + 0.5) - n * 0.5) * p;
+        let y = (n * 0.5 - (iy as f64 + 0.5)) * p;
+        let c = self.vbox.center();
+        add(add(sub(c, scale(self.direction, r)), scale(self.right, x)), scale(self.up, y))
+    }
+    /// `(t_in, t_out)` of a pixel's ray, or `None` when it misses the volume.
+    pub fn ray_interval(&self, ix: usize, iy: usize) -> Option<(f64, f64)> {
+        self.vbox.clip(self.ray_origin(ix, iy), self.direction, 0.0, self.depth())
+    }
+}
+
+/// The default up vector for a direction: +z, or +y near the z axis.
+pub fn default_up(d: Vec3) -> Vec3 {
+    if d[2].abs() > 0.99 {
+        [0.0, 1.0, 0.0]
+    } else {
+        [0.0, 0.0, 1.0]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn centre_ray_hits_centre_and_spans_box() {
+        let b = VolumeBox::new([11, 21, 31], [1.0, 1.0, 1.0]).unwrap();
+        let cam = ViewCamera::new(b, [1.0, 0.0, 0.0], None, 2).unwrap();
+        // The four central pixels straddle the centre; each ray crosses the full x extent.
+        let (t0, t1) = cam.ray_interval(0, 0).unwrap();
+        assert!((t1 - t0 - 10.0).abs() < 1e-9);
+        assert!((t0 - (b.radius() - 5.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn basis_is_orthonormal_and_right_handed() {
+        let b = VolumeBox::new([8, 8, 8], [1.0, 2.0, 0.5]).unwrap();
+        for d in [[0.0, 0.0, 1.0], [0.3, -0.4, 0.8], [1.0, 1.0, 1.0]] {
+            let c = ViewCamera::new(b, d, None, 16).unwrap();
+            assert!(dot(c.direction, c.up).abs() < 1e-12);
+            assert!(dot(c.direction, c.right).abs() < 1e-12);
+            assert!((super::super::norm(c.right) - 1.0).abs() < 1e-12);
+            let z = cross(c.right, c.up);
+            assert!((dot(z, c.direction) + 1.0).abs() < 1e-12 || (dot(z, c.direction) - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        assert!(VolumeBox::new([0, 2, 2], [1.0; 3]).is_err());
+        assert!(VolumeBox::new([1, 1, 1], [1.0; 3]).is_err());
+        assert!(VolumeBox::new([2, 2, 2], [1.0, f64::NAN, 1.0]).is_err());
+        let b = VolumeBox::new([2, 2, 2], [1.0; 3]).unwrap();
+        assert!(ViewCamera::new(b, [0.0; 3], None, 8).is_err());
+        assert!(ViewCamera::new(b, [1.0, 0.0, 0.0], Some([2.0, 0.0, 0.0]), 8).is_err());
+        assert!(ViewCamera::new(b, [1.0, 0.0, 0.0], None, 0).is_err());
+    }
+}

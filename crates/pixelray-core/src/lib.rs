@@ -1,0 +1,23 @@
+//! pixelray-core: the algorithms of the Pixel Ray Image pipeline.
+//!
+//! Pure computation: no Python, no file or network I/O. Everything the store, the CLI,
+//! the bindings and the browser shaders do is defined here once.
+//!
+//! * [`sphere`]: geodesic view spheres (view-sample directions, coarse to fine).
+//! * [`geom`]: vectors and the orthographic view-sample camera ([`geom::ViewCamera`]).
+//! * [`volume`]: a normalised scalar volume with trilinear sampling and a min–max block grid.
+//! * [`pri`]: the one ray-cast loop and the representations it feeds (MM-PRI, LS-PRI, RLS-PRI).
+//! * [`spline`]: linear-spline knots and the simplifiers (bottom-up, greedy, minimum-knot).
+//! * [`tf`]: transfer functions and range-max tables.
+//! * [`render`]: projections from PRIs (MIP, MOP, emission–absorption).
+
+pub mod error;
+pub mod geom;
+pub mod pri;
+pub mod render;
+pub mod sphere;
+pub mod spline;
+pub mod tf;
+pub mod volume;
+
+pub use error::{Error, Result};

@@ -1,0 +1,182 @@
+//! Pixel Ray Images: the one ray-cast loop ([`cast`]) and the representations it feeds.
+//!
+//! * [`MmPri`] (seed ch. 7): per-pixel `(min, max)` over the original knots.
+//! * [`LsPri`] (seed ch. 8): per-pixel simplified linear spline.
+//! * [`RlsPri`] (seed §8.2.4): the LS-PRI without ray parts whose scalars were already met
+//!   front to back.
+//!
+//! Pixels are row-major (`iy * N + ix`, row 0 at the top). Knot lists are stored tile-major:
+//! tiles of `tile_px²` in row-major tile order, pixels row-major inside a tile, so the knots
+//! of one tile are contiguous (a client can fetch part of a view).
+
+pub mod cast;
+mod ls;
+mod mm;
+mod rls;
+
+pub use cast::{cast_pixel, Sampling};
+pub use ls::LsPri;
+pub use mm::MmPri;
+pub use rls::{reduce as rls_reduce, RlsPri};
+
+use crate::geom::ViewCamera;
+use crate::spline::{Knot, Simplifier};
+use crate::volume::Volume;
+use crate::{Error, Result};
+use rayon::prelude::*;
+
+/// Parameters of one view-sample build.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CastParams {
+    pub sampling: Sampling,
+    pub simplifier: Simplifier,
+    /// Vertical-distance threshold in normalised scalar units.
+    pub epsilon: f32,
+    pub tile_px: usize,
+    /// Skip the interior of constant blocks of the min–max grid (exact).
+    pub skip_empty: bool,
+}
+
+impl CastParams {
+    pub fn new(sampling: Sampling, simplifier: Simplifier, epsilon: f64, tile_px: usize) -> Result<Self> {
+        let epsilon = crate::spline::check_epsilon(epsilon)?;
+        sampling.check()?;
+        if tile_px == 0 || tile_px > 4096 {
+            return Err(Error::InvalidParameter(format!("tile size {tile_px} px must be 1..4096")));
+        }
+        Ok(CastParams { sampling, simplifier, epsilon, tile_px, skip_empty: true })
+    }
+}
+
+/// Everything one cast of a view sample produces.
+#[derive(Debug, Clone)]
+pub struct ViewPri {
+    pub image_px: usize,
+    pub tile_px: usize,
+    pub mm: MmPri,
+    pub ls: LsPri,
+    pub rls: RlsPri,
+    /// Knots the cast loop produced before simplification (after exact empty-space skipping).
+    pub raw_knots: u64,
+    /// Rays that hit the volume.
+    pub rays_hit: u64,
+}
+
+/// Pixel indices (row-major) in tile-major knot order.
+pub fn tile_order(image_px: usize, tile_px: usize) -> Vec<u32> {
+    let n = image_px;
+    let nt = n.div_ceil(tile_px);
+    let mut order = Vec::with_capacity(n * n);
+    for ty in 0..nt {
+        for tx in 0..nt {
+            for iy in ty * tile_px..((ty + 1) * tile_px).min(n) {
+                for ix in tx * tile_px..((tx + 1) * tile_px).min(n) {
+                    order.push((iy * n + ix) as u32);
+                }
+            }
+        }
+    }
+    order
+}
+
+/// Start of each pixel's knot list (row-major pixels) for counts stored row-major and knots
+/// stored tile-major.
+pub fn knot_offsets(counts: &[u32], image_px: usize, tile_px: usize) -> Vec<u64> {
+    let mut off = vec![0u64; counts.len()];
+    let mut acc = 0u64;
+    for p in tile_order(image_px, tile_px) {
+        off[p as usize] = acc;
+        acc += counts[p as usize] as u64;
+    }
+    off
+}
+
+struct TileOut {
+    mm: Vec<(u32, [f32; 2])>,
+    ls_counts: Vec<(u32, u32)>,
+    ls_knots: Vec<Knot>,
+    rls_counts: Vec<(u32, u32)>,
+    rls_knots: Vec<Knot>,
+    rls_run_start: Vec<u8>,
+    raw: u64,
+    hit: u64,
+}
+
+/// Cast every ray of a view sample and build its MM-PRI, LS-PRI and RLS-PRI.
+/// Parallel over image tiles; the result does not depend on the thread count.
+pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewPri> {
+    if cam.vbox != vol.vbox {
+        return Err(Error::InvalidCamera("camera was made for a different volume box".into()));
+    }
+    let n = cam.image_px;
+    let tp = p.tile_px;
+    let nt = n.div_ceil(tp);
+    let tiles: Vec<TileOut> = (0..nt * nt)
+        .into_par_iter()
+        .map(|tile| {
+            let (ty, tx) = (tile / nt, tile % nt);
+            let mut raw = Vec::new();
+            let mut simp = Vec::new();
+            let mut out = TileOut {
+                mm: Vec::new(),
+                ls_counts: Vec::new(),
+                ls_knots: Vec::new(),
+                rls_counts: Vec::new(),
+                rls_knots: Vec::new(),
+                rls_run_start: Vec::new(),
+                raw: 0,
+                hit: 0,
+            };
+            for iy in ty * tp..((ty + 1) * tp).min(n) {
+                for ix in tx * tp..((tx + 1) * tp).min(n) {
+                    let pix = (iy * n + ix) as u32;
+                    cast_pixel(vol, cam, p.sampling, p.skip_empty, ix, iy, &mut raw);
+                    out.raw += raw.len() as u64;
+                    out.hit += (!raw.is_empty()) as u64;
+                    out.mm.push((pix, mm::min_max(&raw)));
+                    p.simplifier.apply(&raw, p.epsilon, &mut simp);
+                    out.ls_counts.push((pix, simp.len() as u32));
+                    out.ls_knots.extend_from_slice(&simp);
+                    let before = out.rls_knots.len();
+                    rls::reduce(&simp, &mut out.rls_knots, &mut out.rls_run_start);
+                    out.rls_counts.push((pix, (out.rls_knots.len() - before) as u32));
+                }
+            }
+            out
+        })
+        .collect();
+    let mut mmv = vec![[f32::INFINITY, f32::NEG_INFINITY]; n * n];
+    let mut ls_counts = vec![0u32; n * n];
+    let mut rls_counts = vec![0u32; n * n];
+    let total_ls: usize = tiles.iter().map(|t| t.ls_knots.len()).sum();
+    let total_rls: usize = tiles.iter().map(|t| t.rls_knots.len()).sum();
+    let mut ls_knots = Vec::with_capacity(total_ls);
+    let mut rls_knots = Vec::with_capacity(total_rls);
+    let mut rls_run_start = Vec::with_capacity(total_rls);
+    let (mut raw_knots, mut rays_hit) = (0u64, 0u64);
+    for t in tiles {
+        for (pix, v) in t.mm {
+            mmv[pix as usize] = v;
+        }
+        for (pix, c) in t.ls_counts {
+            ls_counts[pix as usize] = c;
+        }
+        for (pix, c) in t.rls_counts {
+            rls_counts[pix as usize] = c;
+        }
+        ls_knots.extend_from_slice(&t.ls_knots);
+        rls_knots.extend_from_slice(&t.rls_knots);
+        rls_run_start.extend_from_slice(&t.rls_run_start);
+        raw_knots += t.raw;
+        rays_hit += t.hit;
+    }
+    Ok(ViewPri {
+        image_px: n,
+        tile_px: tp,
+        mm: MmPri { image_px: n, values: mmv },
+        ls: LsPri { image_px: n, tile_px: tp, counts: ls_counts, knots: ls_knots },
+        rls: RlsPri { image_px: n, tile_px: tp, counts: rls_counts, knots: rls_knots, run_start: rls_run_start },
+        raw_knots,
+        rays_hit,
+    })
+}

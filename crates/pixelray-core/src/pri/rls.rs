@@ -1,0 +1,101 @@
+//! RLS-PRI (seed §8.2.4): walking a spline front to back, the scalars met so far always form
+//! one interval `[lo, hi]` (the function is continuous). A segment's part inside that interval
+//! cannot change a local-MIP or decreasing-depth-shaded-MIP result, so only the part beyond
+//! `hi` or below `lo` is kept (clipped at the crossing). Kept segments that touch form runs.
+
+use crate::spline::Knot;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RlsPri {
+    pub image_px: usize,
+    pub tile_px: usize,
+    pub counts: Vec<u32>,
+    /// Knots of every run, tile-major like the LS-PRI.
+    pub knots: Vec<Knot>,
+    /// 1 where a knot starts a new run.
+    pub run_start: Vec<u8>,
+}
+
+/// Append the RLS runs of one spline to `knots` / `run_start`.
+pub fn reduce(spline: &[Knot], knots: &mut Vec<Knot>, run_start: &mut Vec<u8>) {
+    let Some(&first) = spline.first() else { return };
+    knots.push(first);
+    run_start.push(1);
+    let (mut lo, mut hi) = (first.s, first.s);
+    let mut last_t = first.t;
+    for w in spline.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let start = if b.s > hi {
+            let start = clip(a, b, hi);
+            hi = b.s;
+            start
+        } else if b.s < lo {
+            let start = clip(a, b, lo);
+            lo = b.s;
+            start
+        } else {
+            continue;
+        };
+        if start.t != last_t {
+            knots.push(start);
+            run_start.push(1);
+        }
+        knots.push(b);
+        run_start.push(0);
+        last_t = b.t;
+    }
+}
+
+/// The point of segment `a→b` where the scalar crosses `level` (or `a` if it starts beyond).
+fn clip(a: Knot, b: Knot, level: f32) -> Knot {
+    let ds = b.s - a.s;
+    if ds == 0.0 || (level - a.s) * ds <= 0.0 {
+        return a;
+    }
+    let w = ((level - a.s) / ds).clamp(0.0, 1.0);
+    Knot { t: a.t + (b.t - a.t) * w, s: level }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn k(t: f32, s: f32) -> Knot {
+        Knot { t, s }
+    }
+
+    #[test]
+    fn keeps_only_new_scalars() {
+        // Up to 0.8, down to 0.2, up to 1.0.
+        let sp = [k(0.0, 0.5), k(1.0, 0.8), k(2.0, 0.2), k(3.0, 1.0)];
+        let (mut kn, mut rs) = (Vec::new(), Vec::new());
+        reduce(&sp, &mut kn, &mut rs);
+        // Run 1: 0.5 → 0.8 (0..1) then 0.8 → 0.5 dropped, 0.5 → 0.2 kept from t = 1.5.
+        // 0.2 → 0.8 dropped, 0.8 → 1.0 kept from t = 2.75.
+        assert_eq!(kn, vec![k(0.0, 0.5), k(1.0, 0.8), k(1.5, 0.5), k(2.0, 0.2), k(2.75, 0.8), k(3.0, 1.0)]);
+        assert_eq!(rs, vec![1, 0, 1, 0, 1, 0]);
+    }
+
+    #[test]
+    fn monotone_spline_is_unchanged() {
+        let sp = [k(0.0, 0.1), k(1.0, 0.4), k(2.5, 0.9)];
+        let (mut kn, mut rs) = (Vec::new(), Vec::new());
+        reduce(&sp, &mut kn, &mut rs);
+        assert_eq!(kn, sp.to_vec());
+        assert_eq!(rs, vec![1, 0, 0]);
+    }
+
+    #[test]
+    fn scalar_range_is_preserved() {
+        let mut rng = crate::spline::testing::Rng(5);
+        for _ in 0..100 {
+            let sp = crate::spline::testing::random_ray(&mut rng, 120);
+            let (mut kn, mut rs) = (Vec::new(), Vec::new());
+            reduce(&sp, &mut kn, &mut rs);
+            let r = |v: &[Knot]| v.iter().fold((f32::MAX, f32::MIN), |(a, b), k| (a.min(k.s), b.max(k.s)));
+            assert_eq!(r(&kn), r(&sp));
+            assert!(kn.len() <= sp.len() * 2);
+            assert!(kn.windows(2).all(|w| w[0].t <= w[1].t));
+        }
+    }
+}

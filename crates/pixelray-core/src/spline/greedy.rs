@@ -1,0 +1,82 @@
+//! The greedy simplifiers the seed compares against (§8.5).
+
+use super::{cone, Knot};
+
+/// Lokovic & Veach: grow a segment from its origin while some line through the origin stays
+/// within `ε` of every knot visited (a shrinking slope cone); when the next knot would empty
+/// the cone, end the segment at the last knot's depth with the cone's middle slope, so the new
+/// knot may sit up to `ε` off the original scalar. That knot is the next origin.
+pub fn lokovic_veach(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
+    out.clear();
+    if knots.len() <= 2 {
+        out.extend_from_slice(knots);
+        return;
+    }
+    let eps = eps as f64;
+    let mut origin = knots[0];
+    out.push(origin);
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    let mut last = 0usize;
+    let mut j = 1;
+    while j < knots.len() {
+        let (a, b) = cone(origin, knots[j], eps);
+        let (nlo, nhi) = (lo.max(a), hi.min(b));
+        if nlo <= nhi {
+            lo = nlo;
+            hi = nhi;
+            last = j;
+            j += 1;
+        } else {
+            // End the segment at knot `last` with the middle slope of the cone.
+            let m = 0.5 * (lo + hi);
+            let k = knots[last];
+            let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
+            origin = Knot { t: k.t, s: s as f32 };
+            out.push(origin);
+            lo = f64::NEG_INFINITY;
+            hi = f64::INFINITY;
+        }
+    }
+    let m = if lo.is_finite() && hi.is_finite() { 0.5 * (lo + hi) } else { 0.0 };
+    let k = knots[knots.len() - 1];
+    if out.last().map(|o| o.t) != Some(k.t) {
+        let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
+        out.push(Knot { t: k.t, s: s as f32 });
+    }
+}
+
+/// Srivastava: like Lokovic–Veach but every knot is an original knot. From an anchor, visit
+/// the following knots in order until one cannot be the segment's end (some knot in between
+/// would be more than `ε` off); the knot before it ends the segment and anchors the next.
+pub fn srivastava(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
+    out.clear();
+    if knots.len() <= 2 {
+        out.extend_from_slice(knots);
+        return;
+    }
+    let eps64 = eps as f64 + 1e-6;
+    let n = knots.len();
+    let mut a = 0usize;
+    out.push(knots[0]);
+    while a < n - 1 {
+        let mut end = a + 1;
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        let mut j = a + 2;
+        while j < n {
+            // Cone of the knots strictly between a and j.
+            let (cl, ch) = cone(knots[a], knots[j - 1], eps64);
+            lo = lo.max(cl);
+            hi = hi.min(ch);
+            let dt = (knots[j].t as f64 - knots[a].t as f64).max(1e-30);
+            let m = (knots[j].s as f64 - knots[a].s as f64) / dt;
+            if m >= lo && m <= hi {
+                end = j;
+                j += 1;
+            } else {
+                break;
+            }
+        }
+        out.push(knots[end]);
+        a = end;
+    }
+}

@@ -1,0 +1,311 @@
+//! Linear splines along a pixel ray (seed §8.1) and their simplification (§8.5).
+//!
+//! A spline is a knot list `(t, s)` with increasing `t`; the scalar is linear between knots.
+//! Every simplifier takes the original knots and a vertical-distance threshold `ε` (normalised
+//! scalar units) and writes a spline with every original knot within `ε` of it.
+
+mod bottom_up;
+mod colinear;
+mod greedy;
+mod min_knots;
+
+pub use bottom_up::{bottom_up, bottom_up_ordered};
+pub use colinear::colinear;
+pub use greedy::{lokovic_veach, srivastava};
+pub use min_knots::min_knots;
+
+use crate::{Error, Result};
+
+/// One knot of a per-pixel linear spline: depth `t` (world units from the image plane) and
+/// normalised scalar `s`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Knot {
+    pub t: f32,
+    pub s: f32,
+}
+
+/// The simplification methods. `BottomUp` is the seed's; the others are for comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Simplifier {
+    /// Seed §8.5: pairwise merges in passes until no pair merges. Endpoints on original knots.
+    BottomUp,
+    /// The same merges, cheapest first: knot count monotone in ε.
+    BottomUpOrdered,
+    /// Lokovic & Veach (deep shadow maps): greedy with free (offset) endpoints.
+    LokovicVeach,
+    /// Srivastava: greedy with endpoints on original knots.
+    Srivastava,
+    /// Exact removal of colinear runs (ε is ignored and taken as 0).
+    Colinear,
+    /// Fewest knots under the same constraint (endpoints on original knots): the lower bound.
+    MinKnots,
+}
+
+impl Simplifier {
+    pub const ALL: [Simplifier; 6] = [
+        Simplifier::BottomUp,
+        Simplifier::BottomUpOrdered,
+        Simplifier::LokovicVeach,
+        Simplifier::Srivastava,
+        Simplifier::Colinear,
+        Simplifier::MinKnots,
+    ];
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL.iter().copied().find(|m| m.name() == name).ok_or_else(|| {
+            Error::InvalidParameter(format!(
+                "unknown simplifier '{name}' (expected one of bottom_up, bottom_up_ordered, lokovic_veach, srivastava, colinear, min_knots)"
+            ))
+        })
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Simplifier::BottomUp => "bottom_up",
+            Simplifier::BottomUpOrdered => "bottom_up_ordered",
+            Simplifier::LokovicVeach => "lokovic_veach",
+            Simplifier::Srivastava => "srivastava",
+            Simplifier::Colinear => "colinear",
+            Simplifier::MinKnots => "min_knots",
+        }
+    }
+    /// Simplify `knots` into `out` (cleared first).
+    pub fn apply(self, knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
+        out.clear();
+        match self {
+            Simplifier::BottomUp => bottom_up(knots, eps, out),
+            Simplifier::BottomUpOrdered => bottom_up_ordered(knots, eps, out),
+            Simplifier::LokovicVeach => lokovic_veach(knots, eps, out),
+            Simplifier::Srivastava => srivastava(knots, eps, out),
+            Simplifier::Colinear => colinear(knots, out),
+            Simplifier::MinKnots => min_knots(knots, eps, out),
+        }
+    }
+}
+
+/// Validate an ε threshold.
+pub fn check_epsilon(eps: f64) -> Result<f32> {
+    if !(eps.is_finite() && (0.0..=1.0).contains(&eps)) {
+        return Err(Error::InvalidParameter(format!("epsilon {eps} must be in [0, 1]")));
+    }
+    Ok(eps as f32)
+}
+
+/// Value of the spline at `t` (clamped to its ends); `None` for an empty spline.
+pub fn eval(knots: &[Knot], t: f32) -> Option<f32> {
+    let first = knots.first()?;
+    let last = knots.last()?;
+    if t <= first.t {
+        return Some(first.s);
+    }
+    if t >= last.t {
+        return Some(last.s);
+    }
+    let i = knots.partition_point(|k| k.t <= t);
+    let (a, b) = (knots[i - 1], knots[i]);
+    let w = (t - a.t) / (b.t - a.t);
+    Some(a.s + (b.s - a.s) * w)
+}
+
+/// Largest vertical distance of any `original` knot from `simplified`.
+pub fn max_vertical_error(original: &[Knot], simplified: &[Knot]) -> f32 {
+    original
+        .iter()
+        .map(|k| (eval(simplified, k.t).unwrap_or(f32::NAN) - k.s).abs())
+        .fold(0.0, f32::max)
+}
+
+/// Slope cone of the lines through `a` that pass within `eps` of `k` (`k.t > a.t`).
+#[inline]
+pub(crate) fn cone(a: Knot, k: Knot, eps: f64) -> (f64, f64) {
+    let dt = (k.t as f64 - a.t as f64).max(1e-30);
+    let ds = k.s as f64 - a.s as f64;
+    ((ds - eps) / dt, (ds + eps) / dt)
+}
+
+/// Whether every knot of `between` lies within `eps` of the line from `a` to `b`.
+#[inline]
+pub(crate) fn within(a: Knot, b: Knot, between: &[Knot], eps: f64) -> bool {
+    let (ta, sa) = (a.t as f64, a.s as f64);
+    let dt = b.t as f64 - ta;
+    let m = if dt > 0.0 { (b.s as f64 - sa) / dt } else { 0.0 };
+    // A small absolute slack keeps f32 knots that are exactly on the line mergeable.
+    let tol = eps + 1e-6;
+    between.iter().all(|k| ((sa + m * (k.t as f64 - ta)) - k.s as f64).abs() <= tol)
+}
+
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::Knot;
+
+    /// Deterministic xorshift generator for property tests.
+    pub struct Rng(pub u64);
+    impl Rng {
+        pub fn next_u64(&mut self) -> u64 {
+            let mut x = self.0;
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            self.0 = x;
+            x
+        }
+        pub fn unit(&mut self) -> f64 {
+            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// A random smooth-ish ray function with noise, flats and jumps.
+    pub fn random_ray(rng: &mut Rng, n: usize) -> Vec<Knot> {
+        let f1 = rng.unit() * 20.0;
+        let f2 = rng.unit() * 3.0;
+        let noise = rng.unit() * 0.05;
+        let flat = rng.unit() < 0.3;
+        (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.5 + 3.0;
+                let mut s = 0.5 + 0.3 * (t * f1 / n as f64).sin() + 0.15 * (t * f2 / 7.0).cos();
+                s += noise * (rng.unit() - 0.5);
+                if flat && (i / 17) % 3 == 0 {
+                    s = 0.1;
+                }
+                Knot { t: t as f32, s: s.clamp(0.0, 1.0) as f32 }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testing::*;
+    use super::*;
+
+    const EPS: [f32; 5] = [0.0, 0.005, 0.01, 0.02, 0.05];
+
+    #[test]
+    fn every_method_keeps_every_knot_within_eps() {
+        let mut rng = Rng(0x9e3779b97f4a7c15);
+        let mut out = Vec::new();
+        for case in 0..300 {
+            let n = 2 + (rng.next_u64() % 400) as usize;
+            let ray = random_ray(&mut rng, n);
+            for m in Simplifier::ALL {
+                for eps in EPS {
+                    m.apply(&ray, eps, &mut out);
+                    let e = if m == Simplifier::Colinear { 0.0 } else { eps };
+                    let err = max_vertical_error(&ray, &out);
+                    assert!(err <= e + 3e-6, "{m:?} eps {eps} case {case}: error {err}");
+                    assert!(out.windows(2).all(|w| w[0].t < w[1].t), "{m:?}: t not increasing");
+                    assert_eq!(out.first().unwrap().t, ray[0].t);
+                    assert_eq!(out.last().unwrap().t, ray[n - 1].t);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn endpoints_are_original_knots() {
+        let mut rng = Rng(7);
+        let mut out = Vec::new();
+        for _ in 0..200 {
+            let n = 2 + (rng.next_u64() % 300) as usize;
+            let ray = random_ray(&mut rng, n);
+            for m in [Simplifier::BottomUp, Simplifier::BottomUpOrdered, Simplifier::Srivastava, Simplifier::Colinear, Simplifier::MinKnots] {
+                for eps in EPS {
+                    m.apply(&ray, eps, &mut out);
+                    for k in &out {
+                        assert!(ray.contains(k), "{m:?}: knot {k:?} is not an original knot");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn knot_count_never_grows_with_eps() {
+        let mut rng = Rng(99);
+        let mut out = Vec::new();
+        for case in 0..300 {
+            let n = 2 + (rng.next_u64() % 400) as usize;
+            let ray = random_ray(&mut rng, n);
+            for m in [Simplifier::BottomUpOrdered, Simplifier::MinKnots, Simplifier::Colinear] {
+                let mut prev = usize::MAX;
+                for eps in [0.0, 0.001, 0.002, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1, 0.2] {
+                    m.apply(&ray, eps, &mut out);
+                    assert!(out.len() <= prev, "{m:?} case {case}: {} knots at eps {eps} > {prev}", out.len());
+                    prev = out.len();
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn min_knots_is_a_lower_bound() {
+        let mut rng = Rng(1234);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for _ in 0..200 {
+            let n = 2 + (rng.next_u64() % 300) as usize;
+            let ray = random_ray(&mut rng, n);
+            for eps in EPS {
+                Simplifier::MinKnots.apply(&ray, eps, &mut a);
+                for m in [Simplifier::BottomUp, Simplifier::BottomUpOrdered, Simplifier::Srivastava, Simplifier::Colinear] {
+                    m.apply(&ray, eps, &mut b);
+                    assert!(a.len() <= b.len(), "{m:?} beat the lower bound at eps {eps}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn colinear_runs_collapse_exactly() {
+        let ray: Vec<Knot> = (0..50).map(|i| Knot { t: i as f32, s: if i < 20 { 0.5 } else { 0.5 + (i - 20) as f32 * 0.01 } }).collect();
+        let mut out = Vec::new();
+        colinear(&ray, &mut out);
+        assert_eq!(out.len(), 3);
+        bottom_up(&ray, 0.0, &mut out);
+        assert_eq!(out.len(), 3);
+        bottom_up_ordered(&ray, 0.0, &mut out);
+        assert_eq!(out.len(), 3);
+    }
+
+    /// The seed's pass-based bottom-up is *not* monotone in ε: merges made at a larger ε
+    /// shift the pairing of later passes. This pins the finding (see `bottom_up_ordered`);
+    /// it also bounds how often it happens on these rays.
+    #[test]
+    fn pass_based_bottom_up_is_not_monotone_in_eps() {
+        let mut rng = Rng(99);
+        let mut out = Vec::new();
+        let (mut violations, mut pairs) = (0usize, 0usize);
+        for _ in 0..300 {
+            let n = 2 + (rng.next_u64() % 400) as usize;
+            let ray = random_ray(&mut rng, n);
+            let mut prev = usize::MAX;
+            for eps in [0.0, 0.001, 0.002, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1, 0.2] {
+                bottom_up(&ray, eps, &mut out);
+                violations += (out.len() > prev) as usize;
+                pairs += 1;
+                prev = out.len();
+            }
+        }
+        assert!(violations > 0, "no counterexample found: the module notes need updating");
+        assert!(violations * 20 < pairs, "{violations} of {pairs} steps grew");
+    }
+
+    #[test]
+    fn short_splines_pass_through() {
+        let mut out = Vec::new();
+        for m in Simplifier::ALL {
+            m.apply(&[], 0.1, &mut out);
+            assert!(out.is_empty());
+            let one = [Knot { t: 1.0, s: 0.3 }];
+            m.apply(&one, 0.1, &mut out);
+            assert_eq!(out, one);
+        }
+    }
+
+    #[test]
+    fn eval_interpolates() {
+        let k = [Knot { t: 0.0, s: 0.0 }, Knot { t: 2.0, s: 1.0 }, Knot { t: 4.0, s: 0.0 }];
+        assert_eq!(eval(&k, 1.0), Some(0.5));
+        assert_eq!(eval(&k, 3.0), Some(0.5));
+        assert_eq!(eval(&k, -1.0), Some(0.0));
+        assert_eq!(eval(&[], 1.0), None);
+    }
+}

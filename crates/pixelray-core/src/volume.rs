@@ -1,0 +1,222 @@
+//! A scalar volume normalised to [0, 1], with trilinear sampling and a min–max block grid.
+//!
+//! Layout: `data[x + nx * (y + ny * z)]` (x fastest), samples at grid points,
+//! `world = index * spacing` (see [`crate::geom::VolumeBox`]).
+
+use crate::geom::VolumeBox;
+use crate::{Error, Result};
+
+/// Edge length, in cells, of a block of the min–max grid.
+pub const BLOCK_CELLS: usize = 8;
+
+#[derive(Debug, Clone)]
+pub struct Volume {
+    pub vbox: VolumeBox,
+    data: Vec<f32>,
+    grid: BlockGrid,
+}
+
+/// Per-block scalar range over the grid points of each block's closed cell box.
+#[derive(Debug, Clone)]
+pub struct BlockGrid {
+    pub blocks: [usize; 3],
+    /// `true` where every grid point of the block holds the same value, so trilinear
+    /// interpolation is that constant everywhere inside the block.
+    pub constant: Vec<bool>,
+    pub min: Vec<f32>,
+    pub max: Vec<f32>,
+}
+
+impl Volume {
+    /// Takes normalised scalars (x fastest). Values must be finite; callers map "empty"
+    /// voxels (NaN/inf in the source) to a finite value before this point.
+    pub fn new(data: Vec<f32>, dims: [usize; 3], spacing: [f64; 3]) -> Result<Self> {
+        let vbox = VolumeBox::new(dims, spacing)?;
+        let n = dims[0]
+            .checked_mul(dims[1])
+            .and_then(|v| v.checked_mul(dims[2]))
+            .ok_or_else(|| Error::InvalidVolume(format!("dimensions {dims:?} overflow")))?;
+        if data.len() != n {
+            return Err(Error::InvalidVolume(format!(
+                "{} values given for dimensions {:?} ({} expected)",
+                data.len(),
+                dims,
+                n
+            )));
+        }
+        if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+            return Err(Error::InvalidVolume(format!("value at flat index {i} is not finite")));
+        }
+        let grid = BlockGrid::build(&data, dims);
+        Ok(Volume { vbox, data, grid })
+    }
+    pub fn dims(&self) -> [usize; 3] {
+        self.vbox.dims
+    }
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+    pub fn grid(&self) -> &BlockGrid {
+        &self.grid
+    }
+    #[inline]
+    pub fn at(&self, x: usize, y: usize, z: usize) -> f32 {
+        let [nx, ny, _] = self.vbox.dims;
+        self.data[x + nx * (y + ny * z)]
+    }
+    /// Trilinear value at voxel coordinates `p` (clamped to the grid).
+    #[inline]
+    pub fn sample(&self, p: [f32; 3]) -> f32 {
+        let [nx, ny, nz] = self.vbox.dims;
+        let mut i = [0usize; 3];
+        let mut f = [0f32; 3];
+        let n = [nx, ny, nz];
+        for a in 0..3 {
+            let hi = (n[a] - 1) as f32;
+            let c = p[a].clamp(0.0, hi);
+            let fl = c.floor();
+            let mut ia = fl as usize;
+            let mut fa = c - fl;
+            if ia >= n[a] - 1 {
+                // On the upper face (or a 1-point axis): use the last cell with weight 1.
+                if n[a] >= 2 {
+                    ia = n[a] - 2;
+                    fa = c - ia as f32;
+                } else {
+                    ia = 0;
+                    fa = 0.0;
+                }
+            }
+            i[a] = ia;
+            f[a] = fa;
+        }
+        let sx = if nx > 1 { 1 } else { 0 };
+        let sy = if ny > 1 { nx } else { 0 };
+        let sz = if nz > 1 { nx * ny } else { 0 };
+        let b = i[0] + nx * (i[1] + ny * i[2]);
+        let d = &self.data;
+        let c00 = d[b] + (d[b + sx] - d[b]) * f[0];
+        let c10 = d[b + sy] + (d[b + sy + sx] - d[b + sy]) * f[0];
+        let c01 = d[b + sz] + (d[b + sz + sx] - d[b + sz]) * f[0];
+        let c11 = d[b + sz + sy] + (d[b + sz + sy + sx] - d[b + sz + sy]) * f[0];
+        let c0 = c00 + (c10 - c00) * f[1];
+        let c1 = c01 + (c11 - c01) * f[1];
+        c0 + (c1 - c0) * f[2]
+    }
+}
+
+impl BlockGrid {
+    fn build(data: &[f32], dims: [usize; 3]) -> Self {
+        let cells = |n: usize| (n.max(2) - 1).div_ceil(BLOCK_CELLS);
+        let blocks = [cells(dims[0]), cells(dims[1]), cells(dims[2])];
+        let nb = blocks[0] * blocks[1] * blocks[2];
+        let mut min = vec![f32::INFINITY; nb];
+        let mut max = vec![f32::NEG_INFINITY; nb];
+        let [nx, ny, nz] = dims;
+        // Each grid point belongs to every block whose closed cell box contains it.
+        let owners = |i: usize, nbl: usize| {
+            let b = i / BLOCK_CELLS;
+            let lo = if i % BLOCK_CELLS == 0 && b > 0 { b - 1 } else { b };
+            (lo.min(nbl - 1), b.min(nbl - 1))
+        };
+        for z in 0..nz {
+            let (bz0, bz1) = owners(z, blocks[2]);
+            for y in 0..ny {
+                let (by0, by1) = owners(y, blocks[1]);
+                let row = &data[nx * (y + ny * z)..nx * (y + ny * z) + nx];
+                for (x, &v) in row.iter().enumerate() {
+                    let (bx0, bx1) = owners(x, blocks[0]);
+                    for bz in bz0..=bz1 {
+                        for by in by0..=by1 {
+                            for bx in bx0..=bx1 {
+                                let k = bx + blocks[0] * (by + blocks[1] * bz);
+                                if v < min[k] {
+                                    min[k] = v;
+                                }
+                                if v > max[k] {
+                                    max[k] = v;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let constant = min.iter().zip(&max).map(|(a, b)| a == b).collect();
+        BlockGrid { blocks, constant, min, max }
+    }
+    /// Block index containing voxel coordinates `p`, clamped to the grid.
+    #[inline]
+    pub fn block_of(&self, p: [f32; 3]) -> [usize; 3] {
+        let mut b = [0usize; 3];
+        for a in 0..3 {
+            let v = (p[a].max(0.0) / BLOCK_CELLS as f32) as usize;
+            b[a] = v.min(self.blocks[a] - 1);
+        }
+        b
+    }
+    #[inline]
+    pub fn flat(&self, b: [usize; 3]) -> usize {
+        b[0] + self.blocks[0] * (b[1] + self.blocks[1] * b[2])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp(n: [usize; 3]) -> Volume {
+        let mut d = Vec::new();
+        for z in 0..n[2] {
+            for y in 0..n[1] {
+                for x in 0..n[0] {
+                    d.push((x + 2 * y + 3 * z) as f32 / 100.0);
+                }
+            }
+        }
+        Volume::new(d, n, [1.0; 3]).unwrap()
+    }
+
+    #[test]
+    fn trilinear_reproduces_linear_fields() {
+        let v = ramp([5, 6, 7]);
+        for p in [[0.0, 0.0, 0.0], [1.5, 2.25, 3.75], [4.0, 5.0, 6.0], [3.999, 0.5, 6.0]] {
+            let e = (p[0] + 2.0 * p[1] + 3.0 * p[2]) / 100.0;
+            assert!((v.sample(p) - e).abs() < 1e-5, "{p:?}");
+        }
+        // Clamped outside.
+        assert!((v.sample([-1.0, 0.0, 0.0]) - 0.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn block_grid_bounds_every_sample() {
+        let v = ramp([19, 9, 17]);
+        let g = v.grid();
+        for z in 0..17 {
+            for y in 0..9 {
+                for x in 0..19 {
+                    let val = v.at(x, y, z);
+                    let k = g.flat(g.block_of([x as f32, y as f32, z as f32]));
+                    assert!(g.min[k] <= val && val <= g.max[k]);
+                }
+            }
+        }
+        assert!(!g.constant.iter().any(|&c| c));
+    }
+
+    #[test]
+    fn constant_blocks_are_found() {
+        let mut d = vec![0.0f32; 20 * 20 * 20];
+        d[19 + 20 * (19 + 20 * 19)] = 1.0;
+        let v = Volume::new(d, [20, 20, 20], [1.0; 3]).unwrap();
+        let g = v.grid();
+        assert!(g.constant[0]);
+        assert!(!g.constant[g.flat([2, 2, 2])]);
+    }
+
+    #[test]
+    fn rejects_bad_input() {
+        assert!(Volume::new(vec![0.0; 7], [2, 2, 2], [1.0; 3]).is_err());
+        assert!(Volume::new(vec![f32::NAN; 8], [2, 2, 2], [1.0; 3]).is_err());
+    }
+}

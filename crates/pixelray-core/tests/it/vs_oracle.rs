@@ -1,0 +1,1 @@
+use pixelray_core as _;

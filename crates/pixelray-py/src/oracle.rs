@@ -1,0 +1,47 @@
+use crate::error::value_error;
+use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
+use pixelray_oracle::{Camera, Mode, Oracle, TfKnot};
+use pyo3::prelude::*;
+
+/// Brute-force ground truth (pixelray-oracle) over the original normalised volume
+/// `(z, y, x)` along the view sample's rays; returns premultiplied RGBA `(N, N, 4)` float64.
+#[pyfunction]
+#[pyo3(signature = (data, spacing, direction, up, *, image_px, mode, tf_points, density_scale, step_vox=0.05, tie="smaller"))]
+#[allow(clippy::too_many_arguments)]
+fn oracle_render<'py>(
+    py: Python<'py>,
+    data: PyReadonlyArray3<'_, f32>,
+    spacing: [f64; 3],
+    direction: [f64; 3],
+    up: [f64; 3],
+    image_px: usize,
+    mode: &str,
+    tf_points: Vec<(f64, f64, f64, f64, f64)>,
+    density_scale: f64,
+    step_vox: f64,
+    tie: &str,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let s = data.shape();
+    let dims = [s[2], s[1], s[0]];
+    let m = match (mode, tie) {
+        ("mip", _) => Mode::Mip,
+        ("mop", "smaller") => Mode::Mop { larger: false },
+        ("mop", "larger") => Mode::Mop { larger: true },
+        ("emission_absorption", _) => Mode::EmissionAbsorption,
+        _ => return Err(value_error(format!("the oracle has no mode '{mode}' with tie rule '{tie}'"))),
+    };
+    if tf_points.is_empty() || !(step_vox > 0.0) || image_px == 0 {
+        return Err(value_error("oracle needs TF points, a positive step and image size"));
+    }
+    let tf: Vec<TfKnot> = tf_points.into_iter().map(|(s, r, g, b, a)| TfKnot { s, rgba: [r, g, b, a] }).collect();
+    let arr = data.as_array().as_standard_layout().into_owned();
+    let slice = arr.as_slice().unwrap();
+    let o = Oracle { data: slice, camera: Camera { dims, spacing, direction, up, image_px }, tf: &tf, density: density_scale, step_vox };
+    let img = py.detach(|| o.render(m));
+    let flat: Vec<f64> = img.into_iter().flatten().collect();
+    Ok(flat.into_pyarray(py).reshape([image_px, image_px, 4])?)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(oracle_render, m)?)
+}

@@ -1,0 +1,45 @@
+use crate::error::{value_error, IntoPy};
+use pixelray_core::tf::{RangeMax, TfPoint, TieRule, TransferFunction};
+use pyo3::prelude::*;
+
+/// A transfer function ready for rendering: knot list `[(s, r, g, b, a), ...]`, density
+/// scale, table size and MOP tie rule (`"smaller"` or `"larger"`).
+#[pyclass(name = "TransferFunction", frozen, module = "pixelray._core")]
+pub struct PyTransferFunction {
+    pub tf: TransferFunction,
+    pub rm: RangeMax,
+    pub tie: TieRule,
+}
+
+pub fn parse_tie(tie: &str) -> PyResult<TieRule> {
+    match tie {
+        "smaller" => Ok(TieRule::Smaller),
+        "larger" => Ok(TieRule::Larger),
+        _ => Err(value_error(format!("unknown tie rule '{tie}' (expected smaller or larger)"))),
+    }
+}
+
+#[pymethods]
+impl PyTransferFunction {
+    #[new]
+    #[pyo3(signature = (points, *, density_scale=1.0, table_size=4096, tie="smaller"))]
+    fn new(points: Vec<(f32, f32, f32, f32, f32)>, density_scale: f64, table_size: usize, tie: &str) -> PyResult<Self> {
+        let pts = points.into_iter().map(|(s, r, g, b, a)| TfPoint { s, rgba: [r, g, b, a] }).collect();
+        let tf = TransferFunction::new(pts, density_scale).py_err()?;
+        let tie = parse_tie(tie)?;
+        let rm = RangeMax::new(tf.table(table_size).py_err()?, tie);
+        Ok(PyTransferFunction { tf, rm, tie })
+    }
+    /// RGBA at each scalar.
+    fn eval(&self, s: Vec<f32>) -> Vec<[f32; 4]> {
+        s.into_iter().map(|v| self.tf.eval(v)).collect()
+    }
+    /// Range-max query: RGBA where the maximum opacity on [s1, s2] is reached.
+    fn range_max(&self, s1: f32, s2: f32) -> [f32; 4] {
+        self.rm.query(s1, s2)
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyTransferFunction>()
+}
