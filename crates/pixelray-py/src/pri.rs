@@ -13,7 +13,7 @@ fn knots_flat(k: &[pixelray_core::spline::Knot]) -> Vec<f32> {
 /// Cast one view sample: MM-PRI `(N, N, 2)` (empty pixels have min > max), LS-PRI and
 /// RLS-PRI counts `(N, N)` with tile-major knots `(K, 2)` of `(t, s)`.
 #[pyfunction]
-#[pyo3(signature = (volume, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="bottom_up", epsilon=0.01, tile_px=32, skip_empty=true))]
+#[pyo3(signature = (volume, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="bottom_up", epsilon=0.01, tile_px=32, skip_empty=true, exact_mm=true))]
 #[allow(clippy::too_many_arguments)]
 fn cast_view<'py>(
     py: Python<'py>,
@@ -27,10 +27,12 @@ fn cast_view<'py>(
     epsilon: f64,
     tile_px: usize,
     skip_empty: bool,
+    exact_mm: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cam = volume.cam(direction, up, image_px)?;
     let mut params = CastParams::new(Sampling::parse(sampling, step_vox).py_err()?, Simplifier::parse(simplifier).py_err()?, epsilon, tile_px).py_err()?;
     params.skip_empty = skip_empty;
+    params.exact_mm = exact_mm;
     let v = py.detach(|| core_cast_view(&volume.inner, &cam, &params)).py_err()?;
     let n = v.image_px;
     let d = PyDict::new(py);
@@ -77,7 +79,17 @@ fn cast_ray<'py>(
     Ok(knots_flat(&out).into_pyarray(py).reshape([n, 2])?)
 }
 
+/// Pixel indices (row-major) in the tile-major order knot arrays are stored in.
+#[pyfunction]
+fn tile_order<'py>(py: Python<'py>, image_px: usize, tile_px: usize) -> PyResult<Bound<'py, numpy::PyArray1<u32>>> {
+    if image_px == 0 || tile_px == 0 {
+        return Err(crate::error::value_error("image and tile sizes must be positive"));
+    }
+    Ok(pixelray_core::pri::tile_order(image_px, tile_px).into_pyarray(py))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(tile_order, m)?)?;
     m.add_function(wrap_pyfunction!(cast_view, m)?)?;
     m.add_function(wrap_pyfunction!(cast_ray, m)?)?;
     Ok(())

@@ -89,11 +89,8 @@ impl Ray {
     }
 }
 
-/// Cast pixel `(ix, iy)` and write its original knots into `out` (cleared first; left empty
-/// when the ray misses the volume).
-pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty: bool, ix: usize, iy: usize, out: &mut Vec<Knot>) {
-    out.clear();
-    let Some((t_in, t_out)) = cam.ray_interval(ix, iy) else { return };
+fn pixel_ray(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> Option<(Ray, f64, f64)> {
+    let (t_in, t_out) = cam.ray_interval(ix, iy)?;
     let o = cam.ray_origin(ix, iy);
     let sp = vol.vbox.spacing;
     let dir = cam.direction;
@@ -101,6 +98,131 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
         o: [o[0] / sp[0], o[1] / sp[1], o[2] / sp[2]],
         d: [dir[0] / sp[0], dir[1] / sp[1], dir[2] / sp[2]],
     };
+    Some((ray, t_in, t_out))
+}
+
+/// Exact `(min, max)` of the trilinear scalar along pixel `(ix, iy)`'s ray, or
+/// `(+inf, -inf)` when it misses. Walks the cells the ray crosses; inside a cell the scalar
+/// is a cubic in `t`, whose extrema are at the cell faces or at the roots of its derivative.
+/// Constant blocks of the min–max grid are answered by their value. This is what the MM-PRI
+/// stores: the maximum of a trilinear field sits at voxel corners and kinks that uniform
+/// steps miss by a first-order error (seed §7.1: "the function extrema ... lie on knot
+/// locations" holds for the linear-cell model, not for trilinear cells).
+pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> [f32; 2] {
+    let mut mm = [f32::INFINITY, f32::NEG_INFINITY];
+    let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else { return mm };
+    let dims = vol.dims();
+    let grid = vol.grid();
+    let upd = |mm: &mut [f32; 2], v: f32| {
+        mm[0] = mm[0].min(v);
+        mm[1] = mm[1].max(v);
+    };
+    let ncell = [dims[0].max(2) - 1, dims[1].max(2) - 1, dims[2].max(2) - 1];
+    let eps_t = 1e-9 * (t_out - t_in).max(1.0);
+    upd(&mut mm, vol.sample(ray.at(t_in)));
+    upd(&mut mm, vol.sample(ray.at(t_out)));
+    let mut t = t_in;
+    while t < t_out - eps_t {
+        // The cell containing the ray just after t.
+        let tm = t + eps_t * 4.0;
+        let mut c = [0usize; 3];
+        let mut t_exit = t_out;
+        for a in 0..3 {
+            let p = ray.o[a] + tm * ray.d[a];
+            let ci = (p.floor().max(0.0) as usize).min(ncell[a] - 1);
+            c[a] = ci;
+            let d = ray.d[a];
+            if d > 1e-15 {
+                t_exit = t_exit.min(((ci + 1) as f64 - ray.o[a]) / d);
+            } else if d < -1e-15 {
+                t_exit = t_exit.min((ci as f64 - ray.o[a]) / d);
+            }
+        }
+        let b = [c[0] / BLOCK_CELLS, c[1] / BLOCK_CELLS, c[2] / BLOCK_CELLS];
+        let fb = grid.flat(b);
+        if grid.constant[fb] {
+            upd(&mut mm, grid.min[fb]);
+            let te = ray.block_exit(b, dims).min(t_out);
+            t = if te > t + eps_t { te } else { t_exit.max(t + eps_t * 8.0) };
+            continue;
+        }
+        let t1 = t_exit.max(t + eps_t * 8.0).min(t_out);
+        cell_extrema(vol, &ray, c, t, t1, &mut mm);
+        upd(&mut mm, vol.sample(ray.at(t1)));
+        t = t1;
+    }
+    mm
+}
+
+/// Interior extrema of the trilinear cubic in cell `c` on `[t0, t1]`.
+fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &mut [f32; 2]) {
+    let g = |x: usize, y: usize, z: usize| vol.at(c[0] + x, c[1] + y, c[2] + z) as f64;
+    let (c000, c100, c010, c001) = (g(0, 0, 0), g(1, 0, 0), g(0, 1, 0), g(0, 0, 1));
+    let (c110, c101, c011, c111) = (g(1, 1, 0), g(1, 0, 1), g(0, 1, 1), g(1, 1, 1));
+    let a1 = c100 - c000;
+    let a2 = c010 - c000;
+    let a3 = c001 - c000;
+    let a4 = c110 - c100 - c010 + c000;
+    let a5 = c101 - c100 - c001 + c000;
+    let a6 = c011 - c010 - c001 + c000;
+    let a7 = c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000;
+    if a4 == 0.0 && a5 == 0.0 && a6 == 0.0 && a7 == 0.0 {
+        return; // linear in the cell: extrema at the faces
+    }
+    // Local coordinates u = pu + du·τ (τ = t - t0).
+    let p = [ray.o[0] + t0 * ray.d[0] - c[0] as f64, ray.o[1] + t0 * ray.d[1] - c[1] as f64, ray.o[2] + t0 * ray.d[2] - c[2] as f64];
+    let d = ray.d;
+    // Polynomial products as [τ^0, τ^1, τ^2, τ^3].
+    let lin = |i: usize| [p[i], d[i], 0.0, 0.0];
+    let mul = |x: [f64; 4], y: [f64; 4]| {
+        let mut r = [0.0; 4];
+        for i in 0..4 {
+            for j in 0..4 - i {
+                r[i + j] += x[i] * y[j];
+            }
+        }
+        r
+    };
+    let (u, v, w) = (lin(0), lin(1), lin(2));
+    let (uv, uw, vw) = (mul(u, v), mul(u, w), mul(v, w));
+    let uvw = mul(uv, w);
+    let mut f = [c000, 0.0, 0.0, 0.0];
+    for k in 0..4 {
+        f[k] += a1 * u[k] + a2 * v[k] + a3 * w[k] + a4 * uv[k] + a5 * uw[k] + a6 * vw[k] + a7 * uvw[k];
+    }
+    // f' = 3 f3 τ² + 2 f2 τ + f1.
+    let (qa, qb, qc) = (3.0 * f[3], 2.0 * f[2], f[1]);
+    let len = t1 - t0;
+    let mut roots = [f64::NAN; 2];
+    if qa.abs() < 1e-14 {
+        if qb.abs() > 1e-14 {
+            roots[0] = -qc / qb;
+        }
+    } else {
+        let disc = qb * qb - 4.0 * qa * qc;
+        if disc >= 0.0 {
+            let sq = disc.sqrt();
+            let q = -0.5 * (qb + qb.signum() * sq);
+            roots[0] = q / qa;
+            if q != 0.0 {
+                roots[1] = qc / q;
+            }
+        }
+    }
+    for r in roots {
+        if r > 0.0 && r < len {
+            let val = f[0] + r * (f[1] + r * (f[2] + r * f[3]));
+            mm[0] = mm[0].min(val as f32);
+            mm[1] = mm[1].max(val as f32);
+        }
+    }
+}
+
+/// Cast pixel `(ix, iy)` and write its original knots into `out` (cleared first; left empty
+/// when the ray misses the volume).
+pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty: bool, ix: usize, iy: usize, out: &mut Vec<Knot>) {
+    out.clear();
+    let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else { return };
     let grid = vol.grid();
     let dims = vol.dims();
     match sampling {

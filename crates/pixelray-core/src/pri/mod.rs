@@ -1,6 +1,7 @@
 //! Pixel Ray Images: the one ray-cast loop ([`cast`]) and the representations it feeds.
 //!
-//! * [`MmPri`] (seed ch. 7): per-pixel `(min, max)` over the original knots.
+//! * [`MmPri`] (seed ch. 7): per-pixel `(min, max)` of the scalar along the ray (exact for
+//!   the trilinear field, see [`exact_min_max`]; at least the knots' range).
 //! * [`LsPri`] (seed ch. 8): per-pixel simplified linear spline.
 //! * [`RlsPri`] (seed §8.2.4): the LS-PRI without ray parts whose scalars were already met
 //!   front to back.
@@ -14,7 +15,7 @@ mod ls;
 mod mm;
 mod rls;
 
-pub use cast::{cast_pixel, Sampling};
+pub use cast::{cast_pixel, exact_min_max, Sampling};
 pub use ls::LsPri;
 pub use mm::MmPri;
 pub use rls::{reduce as rls_reduce, RlsPri};
@@ -35,6 +36,9 @@ pub struct CastParams {
     pub tile_px: usize,
     /// Skip the interior of constant blocks of the min–max grid (exact).
     pub skip_empty: bool,
+    /// MM-PRI from the exact extrema of the trilinear field along the ray (default), not
+    /// only from the knots.
+    pub exact_mm: bool,
 }
 
 impl CastParams {
@@ -44,7 +48,7 @@ impl CastParams {
         if tile_px == 0 || tile_px > 4096 {
             return Err(Error::InvalidParameter(format!("tile size {tile_px} px must be 1..4096")));
         }
-        Ok(CastParams { sampling, simplifier, epsilon, tile_px, skip_empty: true })
+        Ok(CastParams { sampling, simplifier, epsilon, tile_px, skip_empty: true, exact_mm: true })
     }
 }
 
@@ -133,7 +137,12 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                     cast_pixel(vol, cam, p.sampling, p.skip_empty, ix, iy, &mut raw);
                     out.raw += raw.len() as u64;
                     out.hit += (!raw.is_empty()) as u64;
-                    out.mm.push((pix, mm::min_max(&raw)));
+                    let mut v = mm::min_max(&raw);
+                    if p.exact_mm && !raw.is_empty() {
+                        let e = exact_min_max(vol, cam, ix, iy);
+                        v = [v[0].min(e[0]), v[1].max(e[1])];
+                    }
+                    out.mm.push((pix, v));
                     p.simplifier.apply(&raw, p.epsilon, &mut simp);
                     out.ls_counts.push((pix, simp.len() as u32));
                     out.ls_knots.extend_from_slice(&simp);

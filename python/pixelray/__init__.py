@@ -1,0 +1,22 @@
+"""pixelray: explore volume data too large to download.
+
+Public API (numpy in and out)::
+
+    vol = pixelray.open_volume("ct.nrrd")
+    pixelray.build(vol, out="ct.pri", level=2, image_px=512, epsilon=0.005, sampling="uniform")
+    store = pixelray.open_store("ct.pri")
+    view = store.views[0]          # .camera, .mm(), .ls(), .rls()
+    rgba = pixelray.render(store, view, mode="emission_absorption", tf="ct_bone")
+"""
+
+from . import _core
+from .errors import PixelrayError
+from .precompute import build
+from .render import MODES, render, write_png
+from .store import Store, View, open_store
+from .tf import PRESETS, TransferFunction
+from .volume_io import VolumeSource, open_volume
+
+__version__ = _core.__version__
+
+__all__ = ["MODES", "PRESETS", "PixelrayError", "Store", "TransferFunction", "View", "VolumeSource", "build", "open_store", "open_volume", "render", "write_png"]

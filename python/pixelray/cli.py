@@ -1,0 +1,158 @@
+"""The `pixelray` command: build, info, render.
+
+Bad input prints one sentence and exits with status 2; Ctrl-C exits with 130 (a build
+resumes where it stopped when run again).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import warnings
+
+import numpy as np
+
+from .errors import PixelrayError
+
+
+def _triple(kind):
+    def parse(s: str):
+        try:
+            v = tuple(kind(x) for x in s.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{s}' is not three comma-separated numbers")
+        if len(v) != 3:
+            raise argparse.ArgumentTypeError(f"'{s}' is not three comma-separated numbers")
+        return v
+    return parse
+
+
+def _pair(s: str):
+    try:
+        v = tuple(float(x) for x in s.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{s}' is not two comma-separated numbers")
+    if len(v) != 2:
+        raise argparse.ArgumentTypeError(f"'{s}' is not two comma-separated numbers")
+    return v
+
+
+def _volume_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("volume input (raw files, or overrides)")
+    g.add_argument("--dims", type=_triple(int), help="raw: grid size X,Y,Z")
+    g.add_argument("--dtype", help="raw: uint8, int8, uint16, int16, uint32, int32, float32, float64")
+    g.add_argument("--spacing", type=_triple(float), help="grid spacing X,Y,Z (overrides the file's)")
+    g.add_argument("--endianness", choices=("little", "big"), help="raw: byte order (default little)")
+    g.add_argument("--dataset", help="HDF5 dataset or Zarr array name inside the file")
+    g.add_argument("--value-range", type=_pair, help="LOW,HIGH scalar range mapped to [0, 1] (default: measured)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="pixelray", description="Build and render Pixel Ray Image stores.")
+    p.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    b = sub.add_parser("build", help="build the view samples of a volume into a store")
+    b.add_argument("volume", help="raw, .npy, .nrrd, .nii(.gz), .tif(f) or a folder of them, .zarr, .h5")
+    b.add_argument("--out", required=True, help="store folder to write (resumed if it exists)")
+    b.add_argument("--level", type=int, default=2, help="geodesic level 0..6 (default 2: 162 views)")
+    b.add_argument("--image-px", type=int, default=512, help="image size in pixels (default 512)")
+    b.add_argument("--epsilon", type=float, default=0.005, help="LS-PRI error threshold, normalised scalar units (default 0.005)")
+    b.add_argument("--sampling", choices=("uniform", "faces"), default="uniform", help="knots at uniform steps or at cell faces")
+    b.add_argument("--step", type=float, default=0.5, help="uniform step in voxels (default 0.5)")
+    b.add_argument("--simplifier", default="bottom_up", help="bottom_up (default), bottom_up_ordered, srivastava, lokovic_veach, colinear, min_knots")
+    b.add_argument("--tile-px", type=int, default=32, help="tile (chunk) size in pixels (default 32)")
+    b.add_argument("--base", default="icosahedron", help="icosahedron (default), octahedron or tetrahedron")
+    b.add_argument("--scalar-bits", type=int, choices=(8, 16), help="scalar quantisation (default: 8 for 8-bit volumes, else 16)")
+    b.add_argument("--overwrite", action="store_true", help="delete an existing store at --out first")
+    b.add_argument("--scheduler", help="Dask scheduler address (default: local threads)")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _volume_args(b)
+
+    i = sub.add_parser("info", help="describe a store")
+    i.add_argument("store")
+
+    r = sub.add_parser("render", help="render a view sample of a store to PNG on the CPU")
+    r.add_argument("store")
+    r.add_argument("--view", type=int, required=True, help="view id")
+    r.add_argument("--mode", required=True, help="mip, mop or emission_absorption")
+    r.add_argument("--tf", default="grey_ramp", help="transfer-function JSON file or preset (ct_bone, grey_ramp)")
+    r.add_argument("--out", required=True, help="PNG to write")
+    return p
+
+
+def _cmd_build(a) -> int:
+    from .precompute import build
+    from .volume_io import open_volume
+
+    src = open_volume(a.volume, dims=a.dims, dtype=a.dtype, spacing=a.spacing, endianness=a.endianness, dataset=a.dataset, value_range=a.value_range)
+    sched = None
+    if a.scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise PixelrayError("--scheduler needs the 'distributed' package (pip install distributed).")
+        sched = Client(a.scheduler)
+    path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, sampling=a.sampling, step_vox=a.step,
+                 simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
+                 scheduler=sched, progress=not a.no_progress and sys.stderr.isatty())
+    print(f"store written: {path}")
+    return 0
+
+
+def _cmd_info(a) -> int:
+    from .store import open_store
+
+    st = open_store(a.store)
+    b, v, q = st.build_params, st.volume, st.quant
+    print(f"store        {st.path}  ({st.meta['status']})")
+    print(f"volume       {v['source']}  dims {v['dims']}  spacing {v['spacing']}  {v['dtype']}  range {v['value_range']}")
+    print(f"views        {len(st.views)} of {len(st.meta['views'])}  ({b['base']} level {b['level']}, {b['image_px']} px, tile {b['tile_px']} px)")
+    print(f"build        sampling {b['sampling']}  step {b['step_vox']} vox  simplifier {b['simplifier']}  epsilon {b['epsilon']}")
+    print(f"quantisation scalars {q.scalar_bits} bit  depth quantum {q.t_quantum:.5g}")
+    if not st.views:
+        return 0
+    sizes = [sum(vw.stored_bytes().values()) for vw in st.views]
+    mm = [vw.stored_bytes().get("mm", 0) for vw in st.views]
+    print(f"bytes/view   mean {np.mean(sizes):,.0f}  min {min(sizes):,}  max {max(sizes):,}  total {sum(sizes):,}")
+    print(f"MM-PRI       {np.mean(mm) / b['image_px'] ** 2:.3f} bytes/pixel")
+    counts = np.concatenate([vw._group["ls_counts"][...].ravel() for vw in st.views[: min(len(st.views), 12)]])
+    hit = counts[counts > 0]
+    if hit.size:
+        edges = [1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 1 << 30]
+        hist, _ = np.histogram(hit, bins=edges)
+        print(f"knots/pixel  mean {hit.mean():.1f} over rays that hit (first {min(len(st.views), 12)} views)")
+        for lo, hi, n in zip(edges[:-1], edges[1:], hist):
+            if n:
+                label = f"{lo}-{hi - 1}" if hi < (1 << 30) else f"{lo}+"
+                print(f"  {label:>9}  {'#' * max(1, int(40 * n / hist.max()))} {n}")
+    return 0
+
+
+def _cmd_render(a) -> int:
+    from .render import render, write_png
+
+    img = render(a.store, a.view, mode=a.mode, tf=a.tf)
+    out = write_png(a.out, img)
+    print(f"image written: {out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if a.verbose else logging.WARNING, format="%(message)s")
+    warnings.simplefilter("default")
+    warnings.formatwarning = lambda msg, cat, *args, **kw: f"pixelray: warning: {msg}\n"
+    try:
+        return {"build": _cmd_build, "info": _cmd_info, "render": _cmd_render}[a.cmd](a)
+    except PixelrayError as e:
+        print(f"pixelray: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("pixelray: interrupted; run the same command again to resume.", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

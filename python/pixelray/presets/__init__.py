@@ -1,0 +1,1 @@
+"""Transfer-function presets as JSON (shared with the web client)."""

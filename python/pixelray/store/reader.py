@@ -1,0 +1,135 @@
+"""Reading a store with stock zarr-python."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import zarr
+
+from .. import _core
+from ..errors import PixelrayError
+from .format import FORMAT_NAME, FORMAT_VERSION, Quantiser, view_key
+
+
+@dataclass(frozen=True)
+class View:
+    """One view sample: its camera and its PRIs as numpy arrays."""
+
+    store: "Store"
+    id: int
+    level: int
+    direction: tuple[float, float, float]
+    up: tuple[float, float, float]
+
+    @property
+    def _group(self):
+        return self.store._root[f"views/{view_key(self.id)}"]
+
+    @property
+    def camera(self) -> dict:
+        """Direction, up, right, pixel size, depth, centre, radius and image size."""
+        c = self.store.camera_params
+        right = np.cross(self.direction, self.up)
+        return {"direction": self.direction, "up": self.up, "right": tuple(float(v) for v in right), **c}
+
+    def mm(self) -> np.ndarray:
+        """MM-PRI `(N, N, 2)` float32 (min, max); NaN where the ray misses the volume."""
+        return self.store.quant.decode_mm(self._group["mm"][...])
+
+    def _spline(self, prefix: str) -> tuple[np.ndarray, np.ndarray]:
+        g = self._group
+        counts = g[f"{prefix}_counts"][...].astype(np.uint32)
+        order = _core.tile_order(counts.shape[0], self.store.tile_px)
+        in_order = counts.ravel()[order]
+        t = self.store.quant.decode_t(g[f"{prefix}_t"][...], in_order)
+        s = self.store.quant.decode_s(g[f"{prefix}_s"][...])
+        return counts, np.stack([t, s], axis=1) if t.size else np.zeros((0, 2), np.float32)
+
+    def ls(self) -> tuple[np.ndarray, np.ndarray]:
+        """LS-PRI: knot counts `(N, N)` and tile-major knots `(K, 2)` of (t, s)."""
+        return self._spline("ls")
+
+    def rls(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """RLS-PRI: counts, knots and a run-start flag per knot."""
+        c, k = self._spline("rls")
+        return c, k, self._group["rls_run_start"][...].astype(bool)
+
+    def pixel_knots(self, ix: int, iy: int) -> np.ndarray:
+        """The LS-PRI knots of one pixel (column ix, row iy)."""
+        counts, knots = self.ls()
+        order = _core.tile_order(counts.shape[0], self.store.tile_px)
+        starts = np.zeros(counts.size, np.int64)
+        in_order = counts.ravel()[order].astype(np.int64)
+        starts[order] = np.cumsum(in_order) - in_order
+        p = iy * counts.shape[1] + ix
+        return knots[starts[p]:starts[p] + counts.ravel()[p]]
+
+    @property
+    def stats(self) -> dict:
+        return dict(self._group.attrs)
+
+    def stored_bytes(self) -> dict[str, int]:
+        d = self.store.path / "views" / view_key(self.id)
+        return {p.name: sum(f.stat().st_size for f in p.rglob("*") if f.is_file()) for p in d.iterdir() if p.is_dir()}
+
+
+class Store:
+    def __init__(self, path: Path, root):
+        self.path = path
+        self._root = root
+        meta = dict(root.attrs).get("pixelray")
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
+            raise PixelrayError(f"{path}: is a Zarr store but not a pixelray store.")
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise PixelrayError(f"{path}: store format version {meta.get('format_version')} is not supported (this pixelray reads {FORMAT_VERSION}).")
+        self.meta = meta
+        self.quant = Quantiser.from_attrs(meta["quantisation"])
+        b = meta["build"]
+        self.image_px = int(b["image_px"])
+        self.tile_px = int(b["tile_px"])
+        present = {int(p.name) for p in (path / "views").iterdir() if p.is_dir() and p.name.isdigit()}
+        self.views = [View(self, int(v["id"]), int(v["level"]), tuple(v["direction"]), tuple(v["up"])) for v in meta["views"] if int(v["id"]) in present]
+
+    @property
+    def complete(self) -> bool:
+        return self.meta.get("status") == "complete"
+
+    @property
+    def volume(self) -> dict:
+        return self.meta["volume"]
+
+    @property
+    def build_params(self) -> dict:
+        return self.meta["build"]
+
+    @cached_property
+    def camera_params(self) -> dict:
+        v = self.meta["volume"]
+        ext = [(d - 1) * s for d, s in zip(v["dims"], v["spacing"])]
+        radius = 0.5 * float(np.linalg.norm(ext))
+        return {"pixel_size": 2 * radius / self.image_px, "depth": 2 * radius, "center": tuple(0.5 * e for e in ext), "radius": radius, "image_px": self.image_px}
+
+    def view(self, view_id: int) -> View:
+        for v in self.views:
+            if v.id == view_id:
+                return v
+        ids = [v.id for v in self.views]
+        raise PixelrayError(f"{self.path}: has no view {view_id} (views {min(ids)}..{max(ids)})." if ids else f"{self.path}: has no views yet.")
+
+    def __repr__(self) -> str:
+        return f"<Store {self.path} {len(self.views)} views {self.image_px}px {self.meta.get('status')}>"
+
+
+def open_store(path: str | os.PathLike) -> Store:
+    p = Path(path)
+    if not (p / "zarr.json").exists():
+        raise PixelrayError(f"{p}: not a store (no zarr.json).")
+    try:
+        root = zarr.open_group(str(p), mode="r")
+    except Exception as e:  # noqa: BLE001 - any unreadable store is the same user error
+        raise PixelrayError(f"{p}: cannot be opened as a Zarr store ({e}).") from e
+    return Store(p, root)

@@ -1,0 +1,148 @@
+"""Writing a store: root metadata first, then each view atomically, then the final summary.
+
+Each view is written as a complete Zarr group under `.partial/` and renamed into `views/`
+in one step, so a view directory is either absent or complete. A build that stops (crash,
+Ctrl-C, power) leaves only finished views behind; running it again with the same
+parameters skips them.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from pathlib import Path
+
+import numpy as np
+import zarr
+from zarr.codecs import Crc32cCodec, ZstdCodec
+from zarr.storage import LocalStore
+
+from .. import _atomic, _core
+from ..errors import PixelrayError
+from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, ZSTD_LEVEL, Quantiser, view_key
+
+
+def _group_json(attrs: dict) -> dict:
+    return {"zarr_format": 3, "node_type": "group", "attributes": attrs}
+
+
+class StoreWriter:
+    def __init__(self, path: str | os.PathLike, *, meta: dict, overwrite: bool = False):
+        self.path = Path(path)
+        self.meta = meta
+        self.quant = Quantiser.from_attrs(meta["quantisation"])
+        root_json = self.path / "zarr.json"
+        if self.path.exists() and overwrite:
+            if not root_json.exists() and any(self.path.iterdir()):
+                raise PixelrayError(f"{self.path}: exists and is not a pixelray store; refusing to delete it.")
+            shutil.rmtree(self.path)
+        if root_json.exists():
+            try:
+                attrs = zarr.open_group(str(self.path), mode="r").attrs.asdict()
+            except Exception as e:  # noqa: BLE001 - any unreadable store is the same user error
+                raise PixelrayError(f"{self.path}: exists but is not a readable Zarr store ({e}).") from e
+            old = attrs.get("pixelray", {})
+            if old.get("format") != FORMAT_NAME:
+                raise PixelrayError(f"{self.path}: exists and is not a pixelray store; choose another --out or pass --overwrite.")
+            for key in ("volume", "build", "quantisation"):
+                if old.get(key) != meta[key]:
+                    raise PixelrayError(f"{self.path}: was built with different {key} settings; pass --overwrite to rebuild it, or build into another folder.")
+            if old.get("views") != meta["views"]:
+                raise PixelrayError(f"{self.path}: was built with a different view table; pass --overwrite to rebuild it.")
+            self.resumed = True
+        elif self.path.exists() and any(self.path.iterdir()):
+            raise PixelrayError(f"{self.path}: exists, is not empty and is not a pixelray store; choose another --out.")
+        else:
+            self.resumed = False
+            self.path.mkdir(parents=True, exist_ok=True)
+            self._write_root(status="building", summary=None)
+            _atomic.write_json(self.path / "views" / "zarr.json", _group_json({}))
+        shutil.rmtree(self.path / ".partial", ignore_errors=True)
+
+    @classmethod
+    def reopen(cls, path: str | os.PathLike) -> "StoreWriter":
+        """A writer for views of an existing store (used by remote Dask workers)."""
+        attrs = zarr.open_group(str(path), mode="r").attrs.asdict()["pixelray"]
+        w = cls.__new__(cls)
+        w.path = Path(path)
+        w.meta = {k: attrs[k] for k in ("volume", "build", "quantisation", "views")}
+        w.quant = Quantiser.from_attrs(w.meta["quantisation"])
+        w.resumed = True
+        return w
+
+    def _write_root(self, *, status: str, summary: dict | None) -> None:
+        attrs = {"pixelray": {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "status": status, **self.meta}}
+        if summary is not None:
+            attrs["pixelray"]["summary"] = summary
+        _atomic.write_json(self.path / "zarr.json", _group_json(attrs))
+
+    def done_views(self) -> set[int]:
+        d = self.path / "views"
+        return {int(p.name) for p in d.iterdir() if p.is_dir() and p.name.isdigit() and (p / "zarr.json").exists()} if d.exists() else set()
+
+    def write_view(self, view_id: int, pri: dict) -> dict:
+        """Encode and write one view's arrays; returns its stored sizes."""
+        final = self.path / "views" / view_key(view_id)
+        if final.exists():
+            return {}
+        n = int(pri["mm"].shape[0])
+        tile = int(self.meta["build"]["tile_px"])
+        order = np.asarray(_core.tile_order(n, tile))
+        tmp = self.path / ".partial" / f"{view_key(view_id)}-{uuid.uuid4().hex[:8]}"
+        tmp.mkdir(parents=True)
+        try:
+            q = self.quant
+            counts = pri["ls_counts"].astype(np.uint32)
+            rls_counts = pri["rls_counts"].astype(np.uint32)
+            attrs = {"view_id": view_id, "raw_knots": int(pri["raw_knots"]), "rays_hit": int(pri["rays_hit"]),
+                     "ls_knots": int(counts.sum()), "rls_knots": int(rls_counts.sum())}
+            g = zarr.open_group(LocalStore(str(tmp)), mode="w", attributes=attrs)
+            comp = [ZstdCodec(level=ZSTD_LEVEL), Crc32cCodec()]
+            nshard = -(-n // tile) * tile
+            g.create_array("mm", data=q.encode_mm(pri["mm"]), chunks=(tile, tile, 2), shards=(nshard, nshard, 2), compressors=comp, fill_value=0, dimension_names=["y", "x", "min_max"])
+            for prefix, cnt, knots in (("ls", counts, pri["ls_knots"]), ("rls", rls_counts, pri["rls_knots"])):
+                g.create_array(f"{prefix}_counts", data=cnt.astype("<u2") if cnt.max(initial=0) < 65536 else cnt, chunks=(tile, tile), shards=(nshard, nshard), compressors=comp, fill_value=0, dimension_names=["y", "x"])
+                in_order = cnt.ravel()[order]
+                offsets = _tile_offsets(cnt, n, tile)
+                g.create_array(f"{prefix}_tile_offsets", data=offsets, chunks=(offsets.size,), compressors=comp, fill_value=0, dimension_names=["tile"])
+                k = int(knots.shape[0])
+                kshard = max(1, -(-k // KNOT_CHUNK)) * KNOT_CHUNK
+                t_codes = q.encode_t(knots[:, 0], in_order)
+                s_codes = q.encode_s(knots[:, 1])
+                g.create_array(f"{prefix}_t", data=t_codes, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
+                g.create_array(f"{prefix}_s", data=s_codes, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
+            rs = pri["rls_run_start"].astype(np.uint8)
+            kshard = max(1, -(-rs.size // KNOT_CHUNK)) * KNOT_CHUNK
+            g.create_array("rls_run_start", data=rs, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
+            sizes = _dir_sizes(tmp)
+            try:
+                os.rename(tmp, final)
+            except OSError:
+                if not (final / "zarr.json").exists():
+                    raise
+                shutil.rmtree(tmp, ignore_errors=True)
+            return sizes
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+    def finalize(self, summary: dict) -> None:
+        shutil.rmtree(self.path / ".partial", ignore_errors=True)
+        self._write_root(status="complete", summary=summary)
+
+
+def _tile_offsets(counts: np.ndarray, n: int, tile: int) -> np.ndarray:
+    """First knot of each tile (row-major tiles) in the tile-major knot arrays, plus the total."""
+    nt = -(-n // tile)
+    per_tile = np.array([counts[ty * tile:(ty + 1) * tile, tx * tile:(tx + 1) * tile].sum() for ty in range(nt) for tx in range(nt)], dtype=np.uint64)
+    return np.concatenate(([0], np.cumsum(per_tile))).astype(np.uint64)
+
+
+def _dir_sizes(path: Path) -> dict:
+    """Bytes on disk per array of a view group."""
+    out: dict[str, int] = {}
+    for p in path.iterdir():
+        if p.is_dir():
+            out[p.name] = sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+    return out

@@ -1,0 +1,96 @@
+"""Transfer functions: the JSON format, presets, and the core object used to render.
+
+JSON format (docs/tf-format.md)::
+
+    {"points": [[s, r, g, b, a], ...], "density_scale": 0.1, "table_size": 4096, "tie": "smaller"}
+
+`s` is the normalised scalar in [0, 1], points sorted by `s` (equal `s` makes a step); r, g,
+b, a in [0, 1]. `a` is the opacity level: the extinction per unit world length is
+`a × density_scale`. `tie` picks the colour MOP shows when several scalars share the maximum
+opacity (`smaller` or `larger` scalar).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from . import _core
+from .errors import PixelrayError
+
+PRESETS = ("ct_bone", "grey_ramp")
+
+
+@dataclass(frozen=True)
+class TransferFunction:
+    points: tuple[tuple[float, float, float, float, float], ...]
+    density_scale: float = 1.0
+    table_size: int = 4096
+    tie: str = "smaller"
+    name: str = "custom"
+    _core_tf: Any = field(default=None, compare=False, repr=False)
+
+    @staticmethod
+    def from_dict(d: Any, source: str = "transfer function") -> "TransferFunction":
+        if not isinstance(d, dict):
+            raise PixelrayError(f"{source}: must be a JSON object with 'points'.")
+        pts = d.get("points")
+        if not isinstance(pts, list) or not pts:
+            raise PixelrayError(f"{source}: 'points' must be a non-empty list of [s, r, g, b, a].")
+        out = []
+        for i, p in enumerate(pts):
+            if not (isinstance(p, (list, tuple)) and len(p) == 5 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)):
+                raise PixelrayError(f"{source}: point {i} must be five numbers [s, r, g, b, a], got {p!r}.")
+            if not all(math.isfinite(v) for v in p):
+                raise PixelrayError(f"{source}: point {i} holds a NaN or infinite value.")
+            out.append(tuple(float(v) for v in p))
+        density = d.get("density_scale", 1.0)
+        table_size = d.get("table_size", 4096)
+        tie = d.get("tie", "smaller")
+        if not isinstance(density, (int, float)) or isinstance(density, bool):
+            raise PixelrayError(f"{source}: 'density_scale' must be a number.")
+        if not isinstance(table_size, int) or isinstance(table_size, bool):
+            raise PixelrayError(f"{source}: 'table_size' must be an integer.")
+        tf = TransferFunction(tuple(out), float(density), table_size, str(tie), str(d.get("name", "custom")))
+        return tf._compiled()
+
+    @staticmethod
+    def load(spec: "str | Path | dict | TransferFunction") -> "TransferFunction":
+        """A TF from a preset name, a JSON file path, a dict, or a TransferFunction."""
+        if isinstance(spec, TransferFunction):
+            return spec._compiled()
+        if isinstance(spec, dict):
+            return TransferFunction.from_dict(spec)
+        s = str(spec)
+        if s in PRESETS:
+            text = resources.files("pixelray.presets").joinpath(f"{s}.json").read_text()
+            return TransferFunction.from_dict(json.loads(text), f"preset {s}")
+        p = Path(s)
+        if not p.exists():
+            raise PixelrayError(f"{p}: no such transfer-function file (or preset; presets are {', '.join(PRESETS)}).")
+        try:
+            d = json.loads(p.read_text())
+        except json.JSONDecodeError as e:
+            raise PixelrayError(f"{p}: not valid JSON ({e.msg} at line {e.lineno}).") from e
+        return TransferFunction.from_dict(d, str(p))
+
+    def _compiled(self) -> "TransferFunction":
+        if self._core_tf is not None:
+            return self
+        try:
+            core = _core.TransferFunction(list(self.points), density_scale=self.density_scale, table_size=self.table_size, tie=self.tie)
+        except ValueError as e:
+            raise PixelrayError(f"{self.name}: {e}.") from e
+        object.__setattr__(self, "_core_tf", core)
+        return self
+
+    @property
+    def core(self):
+        return self._compiled()._core_tf
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "points": [list(p) for p in self.points], "density_scale": self.density_scale, "table_size": self.table_size, "tie": self.tie}

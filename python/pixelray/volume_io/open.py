@@ -1,0 +1,250 @@
+"""`open_volume`: pick a reader from the path and its options."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import PixelrayError
+from .base import ArrayVolume, check_dtype, check_spacing
+
+_RAW_NAME = re.compile(r"_(\d+)x(\d+)x(\d+)_([a-z]+\d*)\.raw$", re.IGNORECASE)
+_DTYPE_NAMES = {
+    "uint8": "u1", "int8": "i1", "uint16": "u2", "int16": "i2", "uint32": "u4", "int32": "i4",
+    "float32": "f4", "float64": "f8", "u1": "u1", "i1": "i1", "u2": "u2", "i2": "i2", "u4": "u4",
+    "i4": "i4", "f4": "f4", "f8": "f8", "float": "f4", "double": "f8", "uchar": "u1", "short": "i2",
+    "ushort": "u2",
+}
+
+
+def open_volume(
+    path: str | os.PathLike,
+    *,
+    dims: tuple[int, int, int] | None = None,
+    dtype: str | None = None,
+    spacing: tuple[float, float, float] | None = None,
+    endianness: str | None = None,
+    dataset: str | None = None,
+    value_range: tuple[float, float] | None = None,
+) -> ArrayVolume:
+    """Open a volume file lazily.
+
+    `dims` is `(x, y, z)` and `spacing` `(x, y, z)`; `dims`, `dtype` and `endianness`
+    (`little`/`big`) are for raw files, which can also take them from a JSON sidecar
+    (`FILE.json` or `FILE.raw.json`) or a name like `head_256x256x128_uint8.raw`.
+    `dataset` names the array inside an HDF5 file or a Zarr group. `value_range` overrides
+    the measured range used to normalise scalars to [0, 1].
+    """
+    p = Path(path)
+    name = p.name.lower()
+    if not p.exists():
+        raise PixelrayError(f"{p}: no such file or folder.")
+    if value_range is not None:
+        lo, hi = (float(v) for v in value_range)
+        if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+            raise PixelrayError(f"{p}: value range {value_range!r} must be two finite numbers, low < high.")
+        value_range = (lo, hi)
+    try:
+        if name.endswith(".npy"):
+            vol = _open_npy(p, spacing)
+        elif name.endswith((".nrrd", ".nhdr")):
+            vol = _open_nrrd(p, spacing)
+        elif name.endswith((".nii", ".nii.gz")):
+            vol = _open_nifti(p, spacing)
+        elif name.endswith((".tif", ".tiff")) or (p.is_dir() and any(q.suffix.lower() in (".tif", ".tiff") for q in p.iterdir())):
+            vol = _open_tiff(p, spacing)
+        elif name.endswith(".zarr") or (p.is_dir() and ((p / "zarr.json").exists() or (p / ".zarray").exists() or (p / ".zgroup").exists())):
+            vol = _open_zarr(p, spacing, dataset)
+        elif name.endswith((".h5", ".hdf5", ".hdf")):
+            vol = _open_hdf5(p, spacing, dataset)
+        elif p.is_dir():
+            raise PixelrayError(f"{p}: a folder that is neither a Zarr store nor a TIFF stack.")
+        else:
+            vol = _open_raw(p, dims, dtype, spacing, endianness)
+    except PixelrayError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise PixelrayError(f"{p}: cannot be read ({type(e).__name__}: {e}).") from e
+    if value_range is not None:
+        vol._range = value_range
+    opts = {"dims": dims, "dtype": dtype, "spacing": spacing, "endianness": endianness, "dataset": dataset, "value_range": value_range}
+    vol.open_kwargs = {k: v for k, v in opts.items() if v is not None}
+    return vol
+
+
+def _sidecar(p: Path) -> dict[str, Any]:
+    for cand in (p.with_suffix(".json"), p.with_name(p.name + ".json")):
+        if cand.exists() and cand != p:
+            try:
+                meta = json.loads(cand.read_text())
+            except json.JSONDecodeError as e:
+                raise PixelrayError(f"{cand}: sidecar is not valid JSON ({e.msg} at line {e.lineno}).") from e
+            if not isinstance(meta, dict):
+                raise PixelrayError(f"{cand}: sidecar must be a JSON object.")
+            return meta
+    return {}
+
+
+def _open_raw(p: Path, dims, dtype, spacing, endianness) -> ArrayVolume:
+    meta = _sidecar(p)
+    m = _RAW_NAME.search(p.name)
+    if dims is None:
+        dims = meta.get("dims") or (tuple(int(v) for v in m.groups()[:3]) if m else None)
+    if dtype is None:
+        dtype = meta.get("dtype") or (m.group(4).lower() if m else None)
+    if spacing is None:
+        spacing = meta.get("spacing", (1.0, 1.0, 1.0))
+    endianness = endianness or meta.get("endianness", "little")
+    if dims is None or dtype is None:
+        raise PixelrayError(f"{p}: a raw file needs its dimensions and data type (flags, a FILE.json sidecar, or a name like NAME_XxYxZ_uint8.raw).")
+    try:
+        dims = tuple(int(v) for v in dims)
+    except (TypeError, ValueError) as e:
+        raise PixelrayError(f"{p}: dimensions {dims!r} are not three integers.") from e
+    if len(dims) != 3 or min(dims) <= 0:
+        raise PixelrayError(f"{p}: dimensions {dims!r} must be three positive integers (x, y, z).")
+    if endianness not in ("little", "big"):
+        raise PixelrayError(f"{p}: endianness {endianness!r} must be 'little' or 'big'.")
+    code = _DTYPE_NAMES.get(str(dtype).lower())
+    if code is None:
+        raise PixelrayError(f"{p}: unknown data type {dtype!r}.")
+    dt = check_dtype(str(p), np.dtype(code).newbyteorder("<" if endianness == "little" else ">"))
+    expected = dims[0] * dims[1] * dims[2] * dt.itemsize
+    size = p.stat().st_size
+    if size < expected:
+        raise PixelrayError(f"{p}: file is truncated: {size} bytes, but {dims[0]}x{dims[1]}x{dims[2]} {dt.name} needs {expected}.")
+    if size > expected:
+        raise PixelrayError(f"{p}: wrong size: {size} bytes, but {dims[0]}x{dims[1]}x{dims[2]} {dt.name} needs {expected} (check the dimensions and data type).")
+    arr = np.memmap(p, dtype=dt, mode="r", shape=(dims[2], dims[1], dims[0]))
+    return ArrayVolume(str(p), arr, check_spacing(str(p), spacing))
+
+
+def _open_npy(p: Path, spacing) -> ArrayVolume:
+    try:
+        arr = np.load(p, mmap_mode="r", allow_pickle=False)
+    except ValueError as e:
+        raise PixelrayError(f"{p}: not a readable .npy array ({e}).") from e
+    return ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
+
+
+def _open_nrrd(p: Path, spacing) -> ArrayVolume:
+    import nrrd
+
+    data, header = nrrd.read(str(p), index_order="C")
+    if spacing is None:
+        if "spacings" in header:
+            spacing = tuple(float(v) for v in header["spacings"])
+        elif "space directions" in header and header["space directions"] is not None:
+            spacing = tuple(float(np.linalg.norm(v)) for v in np.asarray(header["space directions"], dtype=float))
+        else:
+            spacing = (1.0, 1.0, 1.0)
+    return ArrayVolume(str(p), data, spacing)
+
+
+def _open_nifti(p: Path, spacing) -> ArrayVolume:
+    import nibabel
+
+    img = nibabel.load(str(p))
+    shape = img.shape
+    if len(shape) == 4 and shape[3] == 1:
+        raise PixelrayError(f"{p}: 4D NIfTI with one volume: squeeze it first (shape {shape}).")
+    if spacing is None:
+        spacing = tuple(float(v) for v in img.header.get_zooms()[:3])
+    # NIfTI arrays are (i, j, k) = (x, y, z): read through the proxy and reverse the axes.
+    return ArrayVolume(str(p), img.dataobj, spacing, transpose=True)
+
+
+class _TiffStack:
+    """A folder of 2D TIFF slices as a lazy (z, y, x) array."""
+
+    def __init__(self, files: list[Path]):
+        import tifffile
+
+        self._files = files
+        first = tifffile.imread(files[0])
+        if first.ndim != 2:
+            raise PixelrayError(f"{files[0]}: a TIFF slice must be 2D, found shape {first.shape}.")
+        self.shape = (len(files),) + first.shape
+        self.dtype = first.dtype
+
+    def __getitem__(self, key):
+        import tifffile
+
+        z, y, x = key
+        out = []
+        for f in self._files[z]:
+            a = tifffile.imread(f)
+            if a.shape != self.shape[1:]:
+                raise PixelrayError(f"{f}: slice shape {a.shape} differs from {self.shape[1:]}.")
+            out.append(a[y, x])
+        return np.stack(out)
+
+
+def _open_tiff(p: Path, spacing) -> ArrayVolume:
+    import tifffile
+
+    if p.is_dir():
+        files = sorted(q for q in p.iterdir() if q.suffix.lower() in (".tif", ".tiff"))
+        return ArrayVolume(str(p), _TiffStack(files), spacing or (1.0, 1.0, 1.0))
+    try:
+        arr = tifffile.memmap(str(p), mode="r")
+    except ValueError:
+        arr = tifffile.imread(str(p))
+    return ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
+
+
+def _open_zarr(p: Path, spacing, dataset) -> ArrayVolume:
+    import zarr
+
+    node = zarr.open(str(p), mode="r")
+    if isinstance(node, zarr.Array):
+        arr = node
+    else:
+        attrs = dict(node.attrs)
+        ome = attrs.get("ome", attrs)
+        ms = ome.get("multiscales") if isinstance(ome, dict) else None
+        if dataset is None and ms:
+            ds = ms[0]["datasets"][0]
+            dataset = ds["path"]
+            if spacing is None:
+                for tr in ds.get("coordinateTransformations", []):
+                    if tr.get("type") == "scale":
+                        spacing = tuple(float(v) for v in tr["scale"][-3:][::-1])
+        if dataset is None:
+            names = sorted(k for k, v in node.arrays())
+            if len(names) != 1:
+                raise PixelrayError(f"{p}: the Zarr group holds {len(names)} arrays ({', '.join(names) or 'none'}); name one with --dataset.")
+            dataset = names[0]
+        if dataset not in node:
+            raise PixelrayError(f"{p}: the Zarr group has no array '{dataset}'.")
+        arr = node[dataset]
+        while arr.ndim > 3 and arr.shape[0] == 1:
+            arr = arr[0]
+    return ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
+
+
+def _open_hdf5(p: Path, spacing, dataset) -> ArrayVolume:
+    import h5py
+
+    f = h5py.File(str(p), "r")
+    if dataset is None:
+        found: list[str] = []
+        f.visititems(lambda name, obj: found.append(name) if isinstance(obj, h5py.Dataset) and obj.ndim == 3 else None)
+        if len(found) != 1:
+            raise PixelrayError(f"{p}: the HDF5 file holds {len(found)} 3D datasets ({', '.join(found) or 'none'}); name one with --dataset.")
+        dataset = found[0]
+    if dataset not in f:
+        raise PixelrayError(f"{p}: the HDF5 file has no dataset '{dataset}'.")
+    ds = f[dataset]
+    if spacing is None:
+        for key in ("spacing", "element_size_um"):
+            if key in ds.attrs:
+                v = tuple(float(x) for x in ds.attrs[key])
+                spacing = v if key == "spacing" else v[::-1]
+                break
+    return ArrayVolume(str(p), ds, spacing or (1.0, 1.0, 1.0))
