@@ -167,6 +167,9 @@ def build(
     t0 = time.perf_counter()
     try:
         _compute(todo, writer, len(views), len(done), req.image_px, progress, scheduler)
+    except BaseException:
+        writer.close()
+        raise
     finally:
         _VOLUMES.pop(key, None)
     seconds = time.perf_counter() - t0

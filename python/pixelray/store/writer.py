@@ -8,6 +8,7 @@ parameters skips them.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import uuid
@@ -32,6 +33,8 @@ class StoreWriter:
         self.path = Path(path)
         self.meta = meta
         self.quant = Quantiser.from_attrs(meta["quantisation"])
+        self.closed = False
+        self._lock = None
         root_json = self.path / "zarr.json"
         if self.path.exists() and overwrite:
             if not root_json.exists() and any(self.path.iterdir()):
@@ -58,7 +61,21 @@ class StoreWriter:
             self.path.mkdir(parents=True, exist_ok=True)
             self._write_root(status="building", summary=None)
             _atomic.write_json(self.path / "views" / "zarr.json", _group_json({}))
+        # One build at a time per store: a lock file held until close().
+        self._lock = open(self.path / ".build.lock", "w")
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.close()
+            raise PixelrayError(f"{self.path}: another build is writing this store right now.")
         shutil.rmtree(self.path / ".partial", ignore_errors=True)
+
+    def close(self) -> None:
+        """Stop accepting views (tasks still running discard theirs) and release the lock."""
+        self.closed = True
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
     @classmethod
     def reopen(cls, path: str | os.PathLike) -> "StoreWriter":
@@ -69,6 +86,8 @@ class StoreWriter:
         w.meta = {k: attrs[k] for k in ("volume", "build", "quantisation", "views")}
         w.quant = Quantiser.from_attrs(w.meta["quantisation"])
         w.resumed = True
+        w.closed = False
+        w._lock = None
         return w
 
     def _write_root(self, *, status: str, summary: dict | None) -> None:
@@ -84,7 +103,7 @@ class StoreWriter:
     def write_view(self, view_id: int, pri: dict) -> dict:
         """Encode and write one view's arrays; returns its stored sizes."""
         final = self.path / "views" / view_key(view_id)
-        if final.exists():
+        if final.exists() or self.closed:
             return {}
         n = int(pri["mm"].shape[0])
         tile = int(self.meta["build"]["tile_px"])
@@ -116,6 +135,12 @@ class StoreWriter:
             kshard = max(1, -(-rs.size // KNOT_CHUNK)) * KNOT_CHUNK
             g.create_array("rls_run_start", data=rs, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
             sizes = _dir_sizes(tmp)
+            missing = set(VIEW_ARRAYS) - set(sizes)
+            if missing or self.closed:
+                shutil.rmtree(tmp, ignore_errors=True)
+                if missing:
+                    raise RuntimeError(f"view {view_id} lost arrays {sorted(missing)} while being written")
+                return {}
             try:
                 os.rename(tmp, final)
             except OSError:
@@ -130,6 +155,11 @@ class StoreWriter:
     def finalize(self, summary: dict) -> None:
         shutil.rmtree(self.path / ".partial", ignore_errors=True)
         self._write_root(status="complete", summary=summary)
+        self.close()
+        (self.path / ".build.lock").unlink(missing_ok=True)
+
+
+VIEW_ARRAYS = ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_counts", "rls_tile_offsets", "rls_t", "rls_s", "rls_run_start")
 
 
 def _tile_offsets(counts: np.ndarray, n: int, tile: int) -> np.ndarray:

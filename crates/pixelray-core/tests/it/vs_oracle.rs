@@ -1,1 +1,142 @@
-use pixelray_core as _;
+//! Core renders against the brute-force oracle on synthetic volumes.
+
+use pixelray_core::geom::{ViewCamera, VolumeBox};
+use pixelray_core::pri::{cast_pixel, cast_view, CastParams, Sampling};
+use pixelray_core::render::{emission_absorption, mip, mop};
+use pixelray_core::spline::Simplifier;
+use pixelray_core::tf::{RangeMax, TfPoint, TieRule, TransferFunction};
+use pixelray_core::volume::Volume;
+use pixelray_oracle::{Camera, Mode, Oracle, TfKnot};
+
+fn blobs(n: [usize; 3]) -> Vec<f32> {
+    let centres = [[0.3, 0.4, 0.5, 0.15], [0.7, 0.6, 0.4, 0.1], [0.5, 0.5, 0.8, 0.08]];
+    let mut d = Vec::with_capacity(n[0] * n[1] * n[2]);
+    for z in 0..n[2] {
+        for y in 0..n[1] {
+            for x in 0..n[0] {
+                let p = [x as f64 / (n[0] - 1) as f64, y as f64 / (n[1] - 1) as f64, z as f64 / (n[2] - 1) as f64];
+                let mut v = 0.0;
+                for c in centres {
+                    let r2 = (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2);
+                    v += (-r2 / (c[3] * c[3])).exp();
+                }
+                // Exact zeros outside so the min–max grid has constant blocks to skip.
+                d.push(if v < 0.02 { 0.0 } else { v.min(1.0) as f32 });
+            }
+        }
+    }
+    d
+}
+
+fn tf() -> Vec<TfPoint> {
+    vec![
+        TfPoint { s: 0.0, rgba: [0.0, 0.0, 0.0, 0.0] },
+        TfPoint { s: 0.3, rgba: [0.9, 0.3, 0.1, 0.1] },
+        TfPoint { s: 0.6, rgba: [0.2, 0.9, 0.3, 0.4] },
+        TfPoint { s: 1.0, rgba: [1.0, 1.0, 1.0, 0.9] },
+    ]
+}
+
+fn psnr(a: &[[f32; 4]], b: &[[f64; 4]]) -> f64 {
+    let mut se = 0.0;
+    for (p, q) in a.iter().zip(b) {
+        for c in 0..3 {
+            se += (p[c] as f64 - q[c]).powi(2);
+        }
+    }
+    10.0 * (1.0 / (se / (3.0 * a.len() as f64))).log10()
+}
+
+fn setup(dir: [f64; 3], spacing: [f64; 3]) -> (Volume, ViewCamera, Vec<f32>) {
+    let dims = [24, 20, 28];
+    let data = blobs(dims);
+    let vol = Volume::new(data.clone(), dims, spacing).unwrap();
+    let cam = ViewCamera::new(VolumeBox::new(dims, spacing).unwrap(), dir, None, 48).unwrap();
+    (vol, cam, data)
+}
+
+#[test]
+fn renders_match_the_oracle() {
+    let pts = tf();
+    let knots: Vec<TfKnot> = pts.iter().map(|p| TfKnot { s: p.s as f64, rgba: p.rgba.map(|v| v as f64) }).collect();
+    for (dir, spacing) in [([0.3, -0.5, 0.8], [1.0, 1.0, 1.0]), ([-1.0, 0.2, 0.1], [1.0, 1.5, 0.8])] {
+        let (vol, cam, data) = setup(dir, spacing);
+        let density = 0.6;
+        let t = TransferFunction::new(pts.clone(), density).unwrap();
+        let rm = RangeMax::new(t.table(4096).unwrap(), TieRule::Smaller);
+        let o = Oracle {
+            data: &data,
+            camera: Camera { dims: vol.dims(), spacing, direction: cam.direction, up: cam.up, image_px: cam.image_px },
+            tf: &knots,
+            density: density as f64,
+            step_vox: 0.02,
+        };
+        for sampling in [Sampling::Uniform { step_vox: 0.5 }, Sampling::Faces] {
+            let p = CastParams::new(sampling, Simplifier::BottomUp, 0.002, 16).unwrap();
+            let v = cast_view(&vol, &cam, &p).unwrap();
+            let ea = psnr(&emission_absorption(&v.ls, &rm), &o.render(Mode::EmissionAbsorption));
+            assert!(ea > 40.0, "{sampling:?} {dir:?}: emission_absorption PSNR {ea:.1} dB");
+            let m = mip(&v.mm, &rm);
+            let mo = o.render(Mode::Mip);
+            let worst = m.iter().zip(&mo).map(|(a, b)| (a[0] as f64 - b[0]).abs()).fold(0.0, f64::max);
+            assert!(worst < 2.0 / 255.0, "{sampling:?} {dir:?}: MIP max error {:.2}/255", worst * 255.0);
+            let mp = psnr(&mop(&v.mm, &rm), &o.render(Mode::Mop { larger: false }));
+            assert!(mp > 35.0, "{sampling:?} {dir:?}: MOP PSNR {mp:.1}");
+        }
+    }
+}
+
+#[test]
+fn empty_space_skipping_changes_nothing_it_renders() {
+    let (vol, cam, _) = setup([0.2, 0.9, -0.3], [1.0; 3]);
+    assert!(vol.grid().constant.iter().any(|&c| c), "the test volume must have constant blocks");
+    let rm = RangeMax::new(TransferFunction::new(tf(), 0.6).unwrap().table(1024).unwrap(), TieRule::Smaller);
+    for sampling in [Sampling::Uniform { step_vox: 0.5 }, Sampling::Faces] {
+        let mut p = CastParams::new(sampling, Simplifier::Colinear, 0.0, 16).unwrap();
+        let a = cast_view(&vol, &cam, &p).unwrap();
+        p.skip_empty = false;
+        let b = cast_view(&vol, &cam, &p).unwrap();
+        assert!(a.raw_knots < b.raw_knots, "{sampling:?}: skipping saved no knots");
+        assert_eq!(a.mm, b.mm);
+        let (ia, ib) = (emission_absorption(&a.ls, &rm), emission_absorption(&b.ls, &rm));
+        for (x, y) in ia.iter().zip(&ib) {
+            for c in 0..4 {
+                assert!((x[c] - y[c]).abs() < 1e-5, "{sampling:?}: {x:?} vs {y:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn mm_pri_bounds_the_knots_and_matches_them_without_exact_extrema() {
+    let (vol, cam, _) = setup([0.5, 0.5, 0.7], [1.0; 3]);
+    let mut p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::BottomUp, 0.01, 16).unwrap();
+    let exact = cast_view(&vol, &cam, &p).unwrap();
+    p.exact_mm = false;
+    let knot_mm = cast_view(&vol, &cam, &p).unwrap();
+    let mut raw = Vec::new();
+    for iy in 0..cam.image_px {
+        for ix in 0..cam.image_px {
+            cast_pixel(&vol, &cam, p.sampling, true, ix, iy, &mut raw);
+            let i = iy * cam.image_px + ix;
+            let lo = raw.iter().map(|k| k.s).fold(f32::INFINITY, f32::min);
+            let hi = raw.iter().map(|k| k.s).fold(f32::NEG_INFINITY, f32::max);
+            assert_eq!(knot_mm.mm.values[i], [lo, hi]);
+            let e = exact.mm.values[i];
+            if !raw.is_empty() {
+                assert!(e[0] <= lo && e[1] >= hi);
+            }
+        }
+    }
+}
+
+#[test]
+fn cast_is_deterministic_and_tile_size_independent() {
+    let (vol, cam, _) = setup([0.1, 0.2, 0.97], [1.0; 3]);
+    let a = cast_view(&vol, &cam, &CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::BottomUp, 0.01, 16).unwrap()).unwrap();
+    let b = cast_view(&vol, &cam, &CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::BottomUp, 0.01, 7).unwrap()).unwrap();
+    assert_eq!(a.mm, b.mm);
+    assert_eq!(a.ls.counts, b.ls.counts);
+    let (pa, pb) = (a.ls.per_pixel(), b.ls.per_pixel());
+    assert_eq!(pa, pb);
+}

@@ -1,0 +1,66 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pixelray.cli import main
+
+
+def run(*args):
+    return main([str(a) for a in args])
+
+
+def test_build_info_render(blob_npy, tmp_path, capsys):
+    out = tmp_path / "s.pri"
+    assert run("build", blob_npy, "--out", out, "--level", 0, "--image-px", 32, "--epsilon", 0.01, "--no-progress") == 0
+    assert run("info", out) == 0
+    text = capsys.readouterr().out
+    assert "12 of 12" in text and "knots/pixel" in text and "bytes/view" in text
+    for mode in ("mip", "mop", "emission_absorption"):
+        png = tmp_path / f"{mode}.png"
+        assert run("render", out, "--view", 2, "--mode", mode, "--tf", "ct_bone", "--out", png) == 0
+        from PIL import Image
+
+        im = np.asarray(Image.open(png))
+        assert im.shape == (32, 32, 3) and im.max() > 0
+
+
+@pytest.mark.parametrize("args,match", [
+    (["build", "{missing}", "--out", "{tmp}/x"], "no such file"),
+    (["build", "{bad}", "--out", "{tmp}/x"], "truncated"),
+    (["build", "{npy}", "--out", "{tmp}/x", "--level", "11"], "level"),
+    (["info", "{tmp}"], "not a store"),
+    (["render", "{store}", "--view", "99", "--mode", "mip", "--out", "{tmp}/a.png"], "has no view 99"),
+    (["render", "{store}", "--view", "0", "--mode", "xray", "--out", "{tmp}/a.png"], "unknown mode"),
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_unsorted}", "--out", "{tmp}/a.png"], "not sorted"),
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_nan}", "--out", "{tmp}/a.png"], "not valid JSON|NaN"),
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_range}", "--out", "{tmp}/a.png"], "outside"),
+])
+def test_bad_input_is_one_sentence_and_exit_2(blob_npy, tmp_path, capsys, args, match):
+    store = tmp_path / "s.pri"
+    run("build", blob_npy, "--out", store, "--level", 0, "--image-px", 16, "--tile-px", 16, "--no-progress")
+    bad = tmp_path / "bad_8x8x8_uint8.raw"
+    bad.write_bytes(b"\0" * 100)
+    tfs = {"tf_unsorted": {"points": [[0.5, 0, 0, 0, 0], [0.1, 1, 1, 1, 1]]},
+           "tf_range": {"points": [[0.5, 0, 0, 0, 2.0]]}}
+    fmt = {"missing": tmp_path / "nope.raw", "bad": bad, "npy": blob_npy, "tmp": tmp_path, "store": store}
+    for k, v in tfs.items():
+        (tmp_path / f"{k}.json").write_text(json.dumps(v))
+        fmt[k] = tmp_path / f"{k}.json"
+    (tmp_path / "tf_nan.json").write_text('{"points": [[0.5, NaN, 0, 0, 0]]}')
+    fmt["tf_nan"] = tmp_path / "tf_nan.json"
+    capsys.readouterr()
+    code = run(*[a.format(**fmt) for a in args])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("pixelray: error: ") and err.count("\n") == 1 and "Traceback" not in err
+    import re
+
+    assert re.search(match, err), err
+
+
+def test_console_script_runs(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pixelray.cli", "info", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 2 and "not a store" in r.stderr

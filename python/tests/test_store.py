@@ -1,0 +1,143 @@
+import hashlib
+import json
+
+import numpy as np
+import pytest
+import zarr
+
+import pixelray
+from pixelray import _core
+import importlib
+
+build_mod = importlib.import_module("pixelray.precompute.build")
+
+
+def tree_digest(root):
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*")):
+        if p.is_file():
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def small_build(src, out, **kw):
+    args = dict(out=out, level=1, image_px=32, epsilon=0.01, tile_px=16, progress=False)
+    args.update(kw)
+    return pixelray.build(src, **args)
+
+
+def test_store_is_stock_zarr_with_checksums(blob_npy, tmp_path):
+    p = small_build(blob_npy, tmp_path / "s.pri")
+    g = zarr.open_group(str(p), mode="r")
+    meta = g.attrs["pixelray"]
+    assert meta["format_version"] == 1 and meta["status"] == "complete"
+    assert len(meta["views"]) == 42
+    assert [v["id"] for v in meta["views"]] == list(range(42))
+    assert [v["level"] for v in meta["views"]][:12] == [0] * 12
+    mm = g["views/000000/mm"]
+    assert mm.shape == (32, 32, 2) and mm.dtype == np.uint16  # float source: 16-bit scalars
+    a = json.loads((p / "views" / "000000" / "mm" / "zarr.json").read_text())
+    codecs = json.dumps(a["codecs"])
+    assert "sharding_indexed" in codecs and "crc32c" in codecs and "zstd" in codecs
+    assert "float16" not in (p / "views" / "000000" / "ls_t" / "zarr.json").read_text()
+
+
+def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
+    st = pixelray.open_store(small_build(blob_npy, tmp_path / "s.pri"))
+    vol = pixelray.open_volume(blob_npy)
+    from pixelray.volume_io import load_normalised
+
+    core_vol = _core.Volume(load_normalised(vol), vol.spacing)
+    v = st.views[7]
+    ref = _core.cast_view(core_vol, list(v.direction), list(v.up), image_px=32, epsilon=0.01, tile_px=16)
+    mm = v.mm()
+    empty = ~(ref["mm"][..., 0] <= ref["mm"][..., 1])
+    assert np.isnan(mm[empty]).all() and not np.isnan(mm[~empty]).any()
+    q = 1 / 65535
+    assert np.abs(mm[~empty] - ref["mm"][~empty]).max() <= q
+    counts, knots = v.ls()
+    np.testing.assert_array_equal(counts, ref["ls_counts"])
+    assert np.abs(knots[:, 1] - ref["ls_knots"][:, 1]).max() <= q
+    tq = st.quant.t_quantum
+    assert np.abs(knots[:, 0] - ref["ls_knots"][:, 0]).max() <= 0.5 * tq + 1e-4
+    c, k, rs = v.rls()
+    assert rs.shape[0] == k.shape[0] == c.sum()
+    px = v.pixel_knots(16, 16)
+    assert px.shape[0] == counts[16, 16] and np.all(np.diff(px[:, 0]) > 0)
+
+
+def test_builds_are_deterministic(blob_npy, tmp_path):
+    a = small_build(blob_npy, tmp_path / "a.pri")
+    b = small_build(blob_npy, tmp_path / "b.pri")
+    for r in (a, b):  # the timing summary is the only run-dependent field
+        meta = json.loads((r / "zarr.json").read_text())
+        meta["attributes"]["pixelray"]["summary"].pop("last_build_seconds")
+        (r / "zarr.json").write_text(json.dumps(meta))
+    assert tree_digest(a) == tree_digest(b)
+
+
+def test_interrupted_build_resumes(blob_npy, tmp_path, monkeypatch):
+    out = tmp_path / "r.pri"
+    real = build_mod._run_view
+    calls = []
+
+    def flaky(req, writer=None):
+        if len(calls) >= 5:
+            raise KeyboardInterrupt
+        calls.append(req.view_id)
+        return real(req, writer)
+
+    monkeypatch.setattr(build_mod, "_run_view", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        small_build(blob_npy, out)
+    st = pixelray.open_store(out)
+    assert not st.complete and 0 < len(st.views) < 42
+    for v in st.views:  # every view that is there is whole
+        assert v.mm().shape == (32, 32, 2) and v.ls()[1].shape[1] == 2
+    done = {v.id for v in st.views}
+    monkeypatch.setattr(build_mod, "_run_view", real)
+    seen = []
+    monkeypatch.setattr(build_mod, "_run_view", lambda req, writer=None: (seen.append(req.view_id), real(req, writer))[1])
+    small_build(blob_npy, out)
+    assert not (set(seen) & done), "finished views were built again"
+    st = pixelray.open_store(out)
+    assert st.complete and len(st.views) == 42
+    assert not (out / ".partial").exists()
+    ref = small_build(blob_npy, tmp_path / "ref.pri")
+    assert tree_digest(out / "views") == tree_digest(ref / "views")
+
+
+def test_incompatible_existing_store_is_refused(blob_npy, tmp_path):
+    out = small_build(blob_npy, tmp_path / "s.pri")
+    with pytest.raises(pixelray.PixelrayError, match="different build settings"):
+        small_build(blob_npy, out, epsilon=0.02)
+    small_build(blob_npy, out, epsilon=0.02, overwrite=True)
+    assert pixelray.open_store(out).build_params["epsilon"] == 0.02
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "x.txt").write_text("keep me")
+    with pytest.raises(pixelray.PixelrayError, match="not a pixelray store"):
+        small_build(blob_npy, tmp_path / "junk")
+    with pytest.raises(pixelray.PixelrayError, match="refusing to delete"):
+        small_build(blob_npy, tmp_path / "junk", overwrite=True)
+    assert (tmp_path / "junk" / "x.txt").exists()
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(level=9), "level"), (dict(epsilon=-1), "epsilon"), (dict(sampling="cubic"), "sampling"),
+    (dict(image_px=3), "image size"), (dict(simplifier="zip"), "simplifier"), (dict(step_vox=0), "step"),
+])
+def test_bad_build_parameters(blob_npy, tmp_path, kw, match):
+    with pytest.raises(pixelray.PixelrayError, match=match):
+        small_build(blob_npy, tmp_path / "x.pri", **kw)
+    assert not (tmp_path / "x.pri").exists()
+
+
+def test_corrupt_chunk_is_detected(blob_npy, tmp_path):
+    out = small_build(blob_npy, tmp_path / "s.pri")
+    shard = next((out / "views" / "000003" / "mm").rglob("c/*/*/*"))
+    b = bytearray(shard.read_bytes())
+    b[len(b) // 3] ^= 0xFF
+    shard.write_bytes(bytes(b))
+    with pytest.raises(Exception):
+        pixelray.open_store(out).view(3).mm()

@@ -1,0 +1,134 @@
+import json
+
+import numpy as np
+import pytest
+
+import pixelray
+from pixelray.volume_io import Box, load_normalised
+
+DTYPES = ["u1", "i1", "u2", "i2", "u4", "i4", "f4", "f8"]
+
+
+def sample(dtype="u2"):
+    a = (np.arange(4 * 5 * 6).reshape(4, 5, 6) * 3 % 97).astype(dtype)
+    return a  # (z, y, x)
+
+
+def check(vol, a, spacing=(1.0, 1.0, 1.0)):
+    assert vol.shape == a.shape
+    assert vol.spacing == pytest.approx(spacing)
+    assert vol.value_range == (float(a.min()), float(a.max()))
+    np.testing.assert_array_equal(vol.read(Box(1, 3, 0, 5, 2, 6)), a[1:3, :, 2:6])
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_raw_with_flags_every_dtype(tmp_path, dtype):
+    a = sample(dtype)
+    p = tmp_path / "v.raw"
+    a.astype(np.dtype(dtype).newbyteorder("<")).tofile(p)
+    check(pixelray.open_volume(p, dims=(6, 5, 4), dtype=np.dtype(dtype).name, spacing=(1, 2, 3)), a, (1, 2, 3))
+
+
+def test_raw_big_endian_sidecar_and_name(tmp_path):
+    a = sample("i2")
+    p = tmp_path / "v.raw"
+    a.astype(">i2").tofile(p)
+    (tmp_path / "v.json").write_text(json.dumps({"dims": [6, 5, 4], "dtype": "int16", "endianness": "big", "spacing": [0.5, 0.5, 2]}))
+    check(pixelray.open_volume(p), a, (0.5, 0.5, 2))
+    q = tmp_path / "thing_6x5x4_uint16.raw"
+    sample("u2").astype("<u2").tofile(q)
+    check(pixelray.open_volume(q), sample("u2"))
+
+
+def test_npy_nrrd_nifti_tiff_zarr_hdf5(tmp_path):
+    import h5py
+    import nibabel
+    import nrrd
+    import tifffile
+    import zarr
+
+    a = sample("u2")
+    np.save(tmp_path / "v.npy", a)
+    check(pixelray.open_volume(tmp_path / "v.npy"), a)
+    nrrd.write(str(tmp_path / "v.nrrd"), a, {"spacings": [2.0, 1.0, 0.5]}, index_order="C")
+    check(pixelray.open_volume(tmp_path / "v.nrrd"), a, (2.0, 1.0, 0.5))
+    nibabel.save(nibabel.Nifti1Image(a.transpose(2, 1, 0), np.diag([0.7, 0.8, 0.9, 1.0])), str(tmp_path / "v.nii.gz"))
+    check(pixelray.open_volume(tmp_path / "v.nii.gz"), a, (0.7, 0.8, 0.9))
+    tifffile.imwrite(tmp_path / "v.tif", a, photometric="minisblack")
+    check(pixelray.open_volume(tmp_path / "v.tif"), a)
+    (tmp_path / "stack").mkdir()
+    for i, sl in enumerate(a):
+        tifffile.imwrite(tmp_path / "stack" / f"s{i:03d}.tif", sl)
+    check(pixelray.open_volume(tmp_path / "stack"), a)
+    zarr.create_array(str(tmp_path / "v.zarr"), data=a, chunks=(2, 5, 6))
+    check(pixelray.open_volume(tmp_path / "v.zarr"), a)
+    g = zarr.open_group(str(tmp_path / "ome.zarr"), mode="w")
+    g.create_array("0", data=a[None], chunks=(1, 2, 5, 6))
+    g.attrs["ome"] = {"multiscales": [{"datasets": [{"path": "0", "coordinateTransformations": [{"type": "scale", "scale": [1, 3.0, 2.0, 1.0]}]}]}]}
+    check(pixelray.open_volume(tmp_path / "ome.zarr"), a, (1.0, 2.0, 3.0))
+    with h5py.File(tmp_path / "v.h5", "w") as f:
+        d = f.create_dataset("scan/data", data=a)
+        d.attrs["spacing"] = [1.5, 1.5, 1.0]
+    check(pixelray.open_volume(tmp_path / "v.h5"), a, (1.5, 1.5, 1.0))
+
+
+def test_nan_voxels_become_empty_with_one_warning(tmp_path):
+    a = sample("f4")
+    a[0, 0, 0] = np.nan
+    a[1, 1, 1] = np.inf
+    np.save(tmp_path / "n.npy", a)
+    vol = pixelray.open_volume(tmp_path / "n.npy")
+    with pytest.warns(UserWarning, match="2 NaN/inf voxels") as rec:
+        lo, hi = vol.value_range
+        _ = vol.value_range
+    assert len(rec) == 1
+    finite = a[np.isfinite(a)]
+    assert (lo, hi) == (finite.min(), finite.max())
+    n = load_normalised(vol)
+    assert n[0, 0, 0] == 0.0 and n[1, 1, 1] == 0.0 and np.isfinite(n).all()
+
+
+@pytest.mark.parametrize("case,match", [
+    ("wrong_size", "wrong size"),
+    ("truncated", "truncated"),
+    ("dtype", "unknown data type"),
+    ("empty", "empty"),
+    ("nodims", "needs its dimensions"),
+    ("complex", "not supported"),
+    ("2d", "expected a 3D array"),
+])
+def test_bad_input_names_the_file(tmp_path, case, match):
+    p = tmp_path / "bad.raw"
+    kw = {}
+    if case == "wrong_size":
+        p.write_bytes(b"\0" * 121)
+        kw = dict(dims=(6, 5, 4), dtype="uint8")
+    elif case == "truncated":
+        p.write_bytes(b"\0" * 100)
+        kw = dict(dims=(6, 5, 4), dtype="uint8")
+    elif case == "dtype":
+        p.write_bytes(b"\0" * 120)
+        kw = dict(dims=(6, 5, 4), dtype="uint12")
+    elif case == "empty":
+        p = tmp_path / "e.npy"
+        np.save(p, np.zeros((0, 3, 3), np.uint8))
+    elif case == "nodims":
+        p.write_bytes(b"\0" * 120)
+    elif case == "complex":
+        p = tmp_path / "c.npy"
+        np.save(p, np.zeros((2, 3, 3), np.complex64))
+    elif case == "2d":
+        p = tmp_path / "f.npy"
+        np.save(p, np.zeros((3, 3), np.uint8))
+    with pytest.raises(pixelray.PixelrayError, match=match) as e:
+        vol = pixelray.open_volume(p, **kw)
+        vol.value_range
+    assert p.name in str(e.value)
+
+
+def test_real_ct_opens_lazily():
+    from conftest import real_volume
+
+    vol = real_volume("ct_head")
+    assert vol.shape == (93, 64, 64) and vol.dtype == np.dtype("<i2")
+    assert vol.value_range == (0.0, 3926.0)
