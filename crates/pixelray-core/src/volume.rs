@@ -68,37 +68,49 @@ impl Volume {
     #[inline]
     pub fn sample(&self, p: [f32; 3]) -> f32 {
         let [nx, ny, nz] = self.vbox.dims;
+        if nx < 2 || ny < 2 || nz < 2 {
+            return self.sample_flat(p);
+        }
+        // p is clamped to be ≥ 0, so truncation is floor (no libm call).
+        let x = p[0].clamp(0.0, (nx - 1) as f32);
+        let y = p[1].clamp(0.0, (ny - 1) as f32);
+        let z = p[2].clamp(0.0, (nz - 1) as f32);
+        let ix = (x as usize).min(nx - 2);
+        let iy = (y as usize).min(ny - 2);
+        let iz = (z as usize).min(nz - 2);
+        let (fx, fy, fz) = (x - ix as f32, y - iy as f32, z - iz as f32);
+        let sy = nx;
+        let sz = nx * ny;
+        let b = ix + nx * iy + sz * iz;
+        let d = &self.data[b..b + sz + sy + 2];
+        let c00 = d[0] + (d[1] - d[0]) * fx;
+        let c10 = d[sy] + (d[sy + 1] - d[sy]) * fx;
+        let c01 = d[sz] + (d[sz + 1] - d[sz]) * fx;
+        let c11 = d[sz + sy] + (d[sz + sy + 1] - d[sz + sy]) * fx;
+        let c0 = c00 + (c10 - c00) * fy;
+        let c1 = c01 + (c11 - c01) * fy;
+        c0 + (c1 - c0) * fz
+    }
+
+    /// The general path for volumes with a one-point axis.
+    fn sample_flat(&self, p: [f32; 3]) -> f32 {
+        let n = self.vbox.dims;
         let mut i = [0usize; 3];
         let mut f = [0f32; 3];
-        let n = [nx, ny, nz];
         for a in 0..3 {
-            let hi = (n[a] - 1) as f32;
-            let c = p[a].clamp(0.0, hi);
-            let fl = c.floor();
-            let mut ia = fl as usize;
-            let mut fa = c - fl;
-            if ia >= n[a] - 1 {
-                // On the upper face (or a 1-point axis): use the last cell with weight 1.
-                if n[a] >= 2 {
-                    ia = n[a] - 2;
-                    fa = c - ia as f32;
-                } else {
-                    ia = 0;
-                    fa = 0.0;
-                }
+            let c = p[a].clamp(0.0, (n[a] - 1) as f32);
+            if n[a] >= 2 {
+                i[a] = (c as usize).min(n[a] - 2);
+                f[a] = c - i[a] as f32;
             }
-            i[a] = ia;
-            f[a] = fa;
         }
-        let sx = if nx > 1 { 1 } else { 0 };
-        let sy = if ny > 1 { nx } else { 0 };
-        let sz = if nz > 1 { nx * ny } else { 0 };
-        let b = i[0] + nx * (i[1] + ny * i[2]);
+        let s = [if n[0] > 1 { 1 } else { 0 }, if n[1] > 1 { n[0] } else { 0 }, if n[2] > 1 { n[0] * n[1] } else { 0 }];
+        let b = i[0] + n[0] * (i[1] + n[1] * i[2]);
         let d = &self.data;
-        let c00 = d[b] + (d[b + sx] - d[b]) * f[0];
-        let c10 = d[b + sy] + (d[b + sy + sx] - d[b + sy]) * f[0];
-        let c01 = d[b + sz] + (d[b + sz + sx] - d[b + sz]) * f[0];
-        let c11 = d[b + sz + sy] + (d[b + sz + sy + sx] - d[b + sz + sy]) * f[0];
+        let c00 = d[b] + (d[b + s[0]] - d[b]) * f[0];
+        let c10 = d[b + s[1]] + (d[b + s[1] + s[0]] - d[b + s[1]]) * f[0];
+        let c01 = d[b + s[2]] + (d[b + s[2] + s[0]] - d[b + s[2]]) * f[0];
+        let c11 = d[b + s[2] + s[1]] + (d[b + s[2] + s[1] + s[0]] - d[b + s[2] + s[1]]) * f[0];
         let c0 = c00 + (c10 - c00) * f[1];
         let c1 = c01 + (c11 - c01) * f[1];
         c0 + (c1 - c0) * f[2]
@@ -150,7 +162,7 @@ impl BlockGrid {
     pub fn block_of(&self, p: [f32; 3]) -> [usize; 3] {
         let mut b = [0usize; 3];
         for a in 0..3 {
-            let v = (p[a].max(0.0) / BLOCK_CELLS as f32) as usize;
+            let v = (p[a].max(0.0) * (1.0 / BLOCK_CELLS as f32)) as usize;
             b[a] = v.min(self.blocks[a] - 1);
         }
         b

@@ -115,7 +115,7 @@ def build(
     sampling: str = "uniform",
     step_vox: float = 0.5,
     simplifier: str = "bottom_up",
-    tile_px: int = 32,
+    tile_px: int = 64,
     base: str = "icosahedron",
     scalar_bits: int | None = None,
     overwrite: bool = False,

@@ -7,8 +7,8 @@ import numpy as np
 FORMAT_VERSION = 1
 FORMAT_NAME = "pixelray-pri-store"
 #: Knots per chunk of the 1-D knot arrays.
-KNOT_CHUNK = 16384
-ZSTD_LEVEL = 9
+KNOT_CHUNK = 131072
+ZSTD_LEVEL = 5
 
 
 def view_key(view_id: int) -> str:

@@ -108,8 +108,12 @@ fn pixel_ray(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> Option<(Ra
 /// stores: the maximum of a trilinear field sits at voxel corners and kinks that uniform
 /// steps miss by a first-order error (seed §7.1: "the function extrema ... lie on knot
 /// locations" holds for the linear-cell model, not for trilinear cells).
-pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> [f32; 2] {
-    let mut mm = [f32::INFINITY, f32::NEG_INFINITY];
+///
+/// `known` is a range already reached on the ray (e.g. the knots'): blocks and cells whose
+/// grid values lie inside it cannot widen it (trilinear values stay within the corner values)
+/// and are skipped, which leaves only a few cells to solve.
+pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize, known: [f32; 2]) -> [f32; 2] {
+    let mut mm = known;
     let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else { return mm };
     let dims = vol.dims();
     let grid = vol.grid();
@@ -129,7 +133,7 @@ pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> [f
         let mut t_exit = t_out;
         for a in 0..3 {
             let p = ray.o[a] + tm * ray.d[a];
-            let ci = (p.floor().max(0.0) as usize).min(ncell[a] - 1);
+            let ci = (p.max(0.0) as usize).min(ncell[a] - 1);
             c[a] = ci;
             let d = ray.d[a];
             if d > 1e-15 {
@@ -140,8 +144,10 @@ pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> [f
         }
         let b = [c[0] / BLOCK_CELLS, c[1] / BLOCK_CELLS, c[2] / BLOCK_CELLS];
         let fb = grid.flat(b);
-        if grid.constant[fb] {
-            upd(&mut mm, grid.min[fb]);
+        if grid.constant[fb] || (grid.min[fb] >= mm[0] && grid.max[fb] <= mm[1]) {
+            if grid.constant[fb] {
+                upd(&mut mm, grid.min[fb]);
+            }
             let te = ray.block_exit(b, dims).min(t_out);
             t = if te > t + eps_t { te } else { t_exit.max(t + eps_t * 8.0) };
             continue;
@@ -159,6 +165,12 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
     let g = |x: usize, y: usize, z: usize| vol.at(c[0] + x, c[1] + y, c[2] + z) as f64;
     let (c000, c100, c010, c001) = (g(0, 0, 0), g(1, 0, 0), g(0, 1, 0), g(0, 0, 1));
     let (c110, c101, c011, c111) = (g(1, 1, 0), g(1, 0, 1), g(0, 1, 1), g(1, 1, 1));
+    let corners = [c000, c100, c010, c001, c110, c101, c011, c111];
+    let lo = corners.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = corners.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    if lo >= mm[0] as f64 && hi <= mm[1] as f64 {
+        return; // cannot widen the range
+    }
     let a1 = c100 - c000;
     let a2 = c010 - c000;
     let a3 = c001 - c000;
@@ -229,27 +241,36 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
         Sampling::Uniform { step_vox } => {
             let h = step_vox * vol.vbox.min_spacing();
             let kmax = ((t_out - t_in) / h + 1e-9).floor() as usize;
+            let dp = [(ray.d[0] * h) as f32, (ray.d[1] * h) as f32, (ray.d[2] * h) as f32];
             let mut k = 0usize;
+            // Block by block: one min–max test per block, then plain incremental sampling.
             while k <= kmax {
                 let t = t_in + k as f64 * h;
                 let p = ray.at(t);
-                if skip_empty {
+                let ke = if skip_empty {
                     let b = grid.block_of(p);
+                    let te = ray.block_exit(b, dims);
+                    let ke = (((te - t_in) / h).floor().max(0.0) as usize).clamp(k, kmax);
                     let fb = grid.flat(b);
                     if grid.constant[fb] {
                         let c = grid.min[fb];
                         out.push(Knot { t: t as f32, s: c });
-                        let te = ray.block_exit(b, dims);
-                        let ke = (((te - t_in) / h).floor().max(0.0) as usize).min(kmax);
                         if ke > k {
                             out.push(Knot { t: (t_in + ke as f64 * h) as f32, s: c });
                         }
-                        k = ke.max(k) + 1;
+                        k = ke + 1;
                         continue;
                     }
+                    ke
+                } else {
+                    kmax
+                };
+                let mut pp = p;
+                for kk in k..=ke {
+                    out.push(Knot { t: (t_in + kk as f64 * h) as f32, s: vol.sample(pp) });
+                    pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
                 }
-                out.push(Knot { t: t as f32, s: vol.sample(p) });
-                k += 1;
+                k = ke + 1;
             }
             let tl = t_in + kmax as f64 * h;
             if t_out - tl > 1e-6 * h && (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {

@@ -139,8 +139,7 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                     out.hit += (!raw.is_empty()) as u64;
                     let mut v = mm::min_max(&raw);
                     if p.exact_mm && !raw.is_empty() {
-                        let e = exact_min_max(vol, cam, ix, iy);
-                        v = [v[0].min(e[0]), v[1].max(e[1])];
+                        v = exact_min_max(vol, cam, ix, iy, v);
                     }
                     out.mm.push((pix, v));
                     p.simplifier.apply(&raw, p.epsilon, &mut simp);

@@ -124,12 +124,22 @@ pub(crate) fn cone(a: Knot, k: Knot, eps: f64) -> (f64, f64) {
 /// Whether every knot of `between` lies within `eps` of the line from `a` to `b`.
 #[inline]
 pub(crate) fn within(a: Knot, b: Knot, between: &[Knot], eps: f64) -> bool {
-    let (ta, sa) = (a.t as f64, a.s as f64);
-    let dt = b.t as f64 - ta;
-    let m = if dt > 0.0 { (b.s as f64 - sa) / dt } else { 0.0 };
-    // A small absolute slack keeps f32 knots that are exactly on the line mergeable.
-    let tol = eps + 1e-6;
-    between.iter().all(|k| ((sa + m * (k.t as f64 - ta)) - k.s as f64).abs() <= tol)
+    // f32 keeps this loop vectorisable; depths are taken relative to `a`, so the rounding is
+    // that of one product, far below the slack.
+    let dt = b.t - a.t;
+    let m = if dt > 0.0 { (b.s - a.s) / dt } else { 0.0 };
+    // A small absolute slack keeps knots that are exactly on the line mergeable.
+    let tol = eps as f32 + 1e-6;
+    let mut worst = 0.0f32;
+    for chunk in between.chunks(16) {
+        for k in chunk {
+            worst = worst.max((a.s + m * (k.t - a.t) - k.s).abs());
+        }
+        if worst > tol {
+            return false;
+        }
+    }
+    true
 }
 
 #[cfg(test)]

@@ -1,0 +1,50 @@
+# pixelray entry points. `make help` lists them.
+SHELL := /bin/bash
+VENV  ?= .venv
+PY    := $(VENV)/bin/python
+PIP   := $(VENV)/bin/pip
+STAMP := $(VENV)/.deps-stamp
+BENCH_VENV ?= .venv-bench
+
+.PHONY: help setup extension demo test test-rust test-python goldens bench lint clean
+
+help: ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
+
+$(STAMP): pyproject.toml
+	@command -v cargo >/dev/null || { echo "cargo is missing: run .ci/run or install Rust"; exit 1; }
+	python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q "maturin>=1.9,<2" numpy "zarr>=3.1,<4" dask rich pillow pynrrd nibabel tifffile h5py pytest hypothesis
+	touch $(STAMP)
+
+setup: $(STAMP) ## create the virtual environment with every dependency
+
+extension: setup ## build the Rust extension into the virtual environment
+	$(VENV)/bin/maturin develop --release -q
+
+demo: extension ## build the sample CT's view samples and render PNGs of a few views
+	$(PY) -m pixelray.demo
+
+test-rust: ## Rust unit, property and oracle tests
+	cargo test --release -p pixelray-core -p pixelray-oracle
+
+test-python: extension ## Python tests (readers, store, CLI, renders vs oracle, goldens)
+	$(PY) -m pytest
+
+test: test-rust test-python ## every test
+
+goldens: extension ## regenerate the golden cases in testdata/ from the Rust reference
+	$(PY) testdata/generate.py
+
+bench: extension ## benchmarks (installs VTK into $(BENCH_VENV)); writes bench/results/*.json and bench/RESULTS.md
+	test -x $(BENCH_VENV)/bin/python || python3 -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/pip install -q "vtk>=9.7,<9.8" numpy
+	$(PY) bench/run.py --vtk-python $(BENCH_VENV)/bin/python
+
+lint: ## clippy and rustfmt check
+	cargo clippy --release -p pixelray-core -p pixelray-oracle -- -D warnings
+	cargo fmt --check
+
+clean: ## remove build outputs
+	rm -rf target out $(VENV) $(BENCH_VENV)

@@ -1,0 +1,274 @@
+"""pixelray benchmarks (`make bench`). Writes bench/results/*.json and bench/RESULTS.md.
+
+Figures (bench/README.md maps each to what it measures):
+  build      per-view build time (MM + LS + RLS, one cast) and rays/s at 512² on
+             lidc_chest_ct and embryo, against VTK's CPU ray caster on the same views in
+             the same run (ratio = ours / VTK).
+  rd         rate–distortion of the simplifiers: knots/pixel, stored bytes/view, bytes per
+             knot and emission–absorption PSNR against the oracle, per method and ε;
+             MM-PRI bytes per pixel.
+  fidelity   MIP (MM-PRI) 99th-percentile and max error, emission–absorption PSNR at
+             ε = 0.005 with the CT preset, against the fine-step float64 oracle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "python"))
+
+import pixelray  # noqa: E402
+from pixelray import _core  # noqa: E402
+from pixelray.store.format import Quantiser  # noqa: E402
+from pixelray.store.writer import StoreWriter  # noqa: E402
+from pixelray.tf import TransferFunction  # noqa: E402
+from pixelray.volume_io import load_normalised  # noqa: E402
+
+DATA = ROOT.parent / "shared" / "data"
+RESULTS = ROOT / "bench" / "results"
+DATASETS = {
+    "lidc_chest_ct": ("lidc_chest_ct_256x256x133_uint8.raw", (1.40625, 1.40625, 2.5), "ct_bone"),
+    "embryo": ("embryo_256x256x256_uint8.raw", (1.0, 1.0, 1.0), "ct_bone"),
+}
+METHODS = ("bottom_up", "bottom_up_ordered", "srivastava", "lokovic_veach", "min_knots")
+EPSILONS = (0.0, 0.005, 0.01, 0.02, 0.05)
+
+
+def load(name):
+    f, spacing, tf = DATASETS[name]
+    src = pixelray.open_volume(DATA / f, spacing=spacing)
+    data = load_normalised(src)
+    return src, data, _core.Volume(data, src.spacing), TransferFunction.load(tf)
+
+
+def level0_views(vol, n, count):
+    dirs, _, _ = _core.view_sphere("icosahedron", 0)
+    out = []
+    for v in dirs[:count]:
+        cam = vol.camera([-float(c) for c in v], None, n)
+        out.append(cam)
+    return out
+
+
+def bench_build(args, vtk_python):
+    rows = []
+    for name in DATASETS:
+        src, data, vol, tf = load(name)
+        n = 512
+        step = 0.5
+        for vi, cam in enumerate(level0_views(vol, n, args.views)):
+            times = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64)
+                times.append(time.perf_counter() - t0)
+            # Store encode + write of the same view (not part of the VTK comparison).
+            with tempfile.TemporaryDirectory() as d:
+                w = _writer(d, src, n, step)
+                t0 = time.perf_counter()
+                w.write_view(0, r)
+                write_s = time.perf_counter() - t0
+            row = {"dataset": name, "view": vi, "image_px": n, "step_vox": step, "ours_s": min(times), "ours_all_s": times,
+                   "write_s": write_s, "rays": n * n, "rays_hit": int(r["rays_hit"]), "raw_knots": int(r["raw_knots"]),
+                   "ls_knots": int(r["ls_counts"].sum())}
+            row["ours_rays_per_s"] = n * n / row["ours_s"]
+            for peer_tf_name in (DATASETS[name][2], "grey_ramp") if vtk_python else ():
+                peer_tf = TransferFunction.load(peer_tf_name)
+                req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
+                       "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in peer_tf.points],
+                       "density_scale": peer_tf.density_scale, "image_px": n, "step_world": step * min(src.spacing),
+                       "center": list(cam["center"]), "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]),
+                       "repeats": args.repeats, "mode": "composite"}
+                with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+                    json.dump(req, f)
+                env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
+                out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
+                os.unlink(f.name)
+                v = json.loads(out.stdout.strip().splitlines()[-1])
+                key = "vtk" if peer_tf_name != "grey_ramp" else "vtk_grey"
+                row.update({f"{key}_s": min(v["render_s"]), f"{key}_all_s": v["render_s"], f"{key}_first_s": v["first_render_s"],
+                            "vtk_version": v["vtk_version"], "vtk_threads": v["threads"]})
+                row[f"{key}_ratio"] = row["ours_s"] / row[f"{key}_s"]
+            rows.append(row)
+            print(f"build {name} view {vi}: ours {row['ours_s']:.3f} s ({row['ours_rays_per_s'] / 1e6:.2f} Mrays/s), write {write_s:.3f} s"
+                  + (f", VTK {row['vtk_s']:.3f} s (ct_bone; ratio {row['vtk_ratio']:.2f}), {row['vtk_grey_s']:.3f} s (grey ramp; ratio {row['vtk_grey_ratio']:.2f})" if vtk_python else ""), flush=True)
+    return rows
+
+
+def _writer(d, src, n, step, scalar_bits=8):
+    meta = {"volume": {"dims": [1, 1, 1]}, "build": {"tile_px": 64, "image_px": n},
+            "quantisation": Quantiser(scalar_bits, step * min(src.spacing) / 8, "<u2").to_attrs(), "views": []}
+    return StoreWriter(Path(d) / "s.pri", meta=meta)
+
+
+def psnr(a, b):
+    mse = float(np.mean((a[..., :3] - b[..., :3]) ** 2))
+    return 10 * np.log10(1.0 / max(mse, 1e-20))
+
+
+def bench_rd(args):
+    rows = []
+    mm_rows = []
+    for name in DATASETS:
+        src, data, vol, tf = load(name)
+        n = args.rd_px
+        cams = level0_views(vol, n, args.rd_views)
+        refs = [_core.oracle_render(data, src.spacing, list(c["direction"]), list(c["up"]), image_px=n, mode="emission_absorption",
+                                    tf_points=list(tf.points), density_scale=tf.density_scale, step_vox=0.05) for c in cams]
+        for method in METHODS:
+            for eps in EPSILONS:
+                knots = bytes_ls = bytes_all = hit = 0
+                ps = []
+                t_cast = 0.0
+                for cam, ref in zip(cams, refs):
+                    t0 = time.perf_counter()
+                    r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=eps, simplifier=method, tile_px=64)
+                    t_cast += time.perf_counter() - t0
+                    with tempfile.TemporaryDirectory() as d:
+                        w = _writer(d, src, n, 0.5)
+                        sizes = w.write_view(0, r)
+                        st_view = _decode(Path(d) / "s.pri" / "views" / "000000", w, n)
+                    img = _core.render_view("emission_absorption", tf.core, ls_counts=st_view[0], ls_knots=st_view[1], tile_px=64)
+                    ps.append(psnr(img, ref))
+                    k = int(r["ls_counts"].sum())
+                    knots += k
+                    hit += int(r["rays_hit"])
+                    bytes_ls += sizes["ls_t"] + sizes["ls_s"] + sizes["ls_counts"] + sizes["ls_tile_offsets"]
+                    bytes_all += sum(sizes.values())
+                    if method == METHODS[0] and eps == EPSILONS[0]:
+                        mm_rows.append({"dataset": name, "image_px": n, "mm_bytes": sizes["mm"], "mm_bytes_per_pixel": sizes["mm"] / (n * n)})
+                row = {"dataset": name, "method": method, "epsilon": eps, "image_px": n, "views": len(cams),
+                       "knots_per_pixel": knots / max(1, hit), "ls_bytes_per_view": bytes_ls / len(cams), "stored_bytes_per_view": bytes_all / len(cams),
+                       "ls_bytes_per_knot": bytes_ls / max(1, knots), "ea_psnr_db": float(np.mean(ps)), "ea_psnr_min_db": float(np.min(ps)),
+                       "cast_s_per_view": t_cast / len(cams)}
+                rows.append(row)
+                print(f"rd {name} {method} eps {eps}: {row['knots_per_pixel']:.1f} knots/px, {row['ls_bytes_per_knot']:.2f} B/knot, "
+                      f"{row['stored_bytes_per_view'] / 1e3:.0f} kB/view, PSNR {row['ea_psnr_db']:.1f} dB", flush=True)
+    return rows, mm_rows
+
+
+def _decode(view_dir, writer, n):
+    import zarr
+
+    g = zarr.open_group(str(view_dir), mode="r")
+    counts = g["ls_counts"][...].astype(np.uint32)
+    order = _core.tile_order(n, 64)
+    t = writer.quant.decode_t(g["ls_t"][...], counts.ravel()[order])
+    s = writer.quant.decode_s(g["ls_s"][...])
+    return counts, np.stack([t, s], 1)
+
+
+def bench_fidelity(args):
+    rows = []
+    for name in DATASETS:
+        src, data, vol, tf = load(name)
+        grey = TransferFunction.load("grey_ramp")
+        n = args.fid_px
+        for vi, cam in enumerate(level0_views(vol, n, args.rd_views)):
+            r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
+            q = Quantiser(8, 1.0, "<u4")
+            mm = q.decode_mm(q.encode_mm(r["mm"]))
+            row = {"dataset": name, "view": vi, "image_px": n}
+            for tname, t in (("grey_ramp", grey), ("ct_bone", tf)):
+                ref = _core.oracle_render(data, src.spacing, list(cam["direction"]), list(cam["up"]), image_px=n, mode="mip",
+                                          tf_points=list(t.points), density_scale=t.density_scale, step_vox=0.02)
+                img = _core.render_view("mip", t.core, mm=mm)
+                err = np.abs(img[..., 0] - ref[..., 0])
+                row[f"mip_{tname}_p99_255"] = float(np.percentile(err, 99) * 255)
+                row[f"mip_{tname}_max_255"] = float(err.max() * 255)
+            rows.append(row)
+            print(f"fidelity {name} view {vi}: MIP p99 {row['mip_grey_ramp_p99_255']:.2f}/255 max {row['mip_grey_ramp_max_255']:.2f}/255 (grey ramp); "
+                  f"{row['mip_ct_bone_p99_255']:.2f}/255 max {row['mip_ct_bone_max_255']:.2f}/255 (ct_bone)", flush=True)
+    return rows
+
+
+def machine():
+    cpu = ""
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, cwd=ROOT).stdout.strip())
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "commit": commit + ("+dirty" if dirty else ""),
+            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
+
+
+def write_summary(res):
+    m = res["machine"]
+    L = ["# Benchmark results (latest run)", "",
+         f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}; commit {m['commit']}; {m['date']}.",
+         "Command: `make bench` (raw JSON in bench/results/, not committed).", ""]
+    if res.get("build"):
+        L += ["## Build time per view at 512², one cast for MM + LS + RLS, vs VTK in the same run", "",
+              "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99) "
+              "and with a grey ramp (opacity everywhere above 0). Our build does not depend on the TF.", "",
+              "| dataset | view | ours (s) | Mrays/s | VTK ct_bone (s) | ratio | VTK grey ramp (s) | ratio | store write (s) | knots/ray raw → LS |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in res["build"]:
+            nan = float("nan")
+            L.append(f"| {r['dataset']} | {r['view']} | {r['ours_s']:.3f} | {r['ours_rays_per_s'] / 1e6:.2f} | {r.get('vtk_s', nan):.3f} | "
+                     f"{r.get('vtk_ratio', nan):.2f} | {r.get('vtk_grey_s', nan):.3f} | {r.get('vtk_grey_ratio', nan):.2f} | {r['write_s']:.3f} | {r['raw_knots'] / max(1, r['rays_hit']):.0f} → {r['ls_knots'] / max(1, r['rays_hit']):.1f} |")
+        L.append("")
+    if res.get("rd"):
+        L += [f"## Rate–distortion at {res['rd'][0]['image_px']}² (emission–absorption PSNR vs the oracle, ct_bone)", "",
+              "| dataset | method | ε | knots/pixel | LS bytes/knot | stored kB/view | PSNR (dB) |", "|---|---|---|---|---|---|---|"]
+        for r in res["rd"]:
+            L.append(f"| {r['dataset']} | {r['method']} | {r['epsilon']} | {r['knots_per_pixel']:.1f} | {r['ls_bytes_per_knot']:.2f} | "
+                     f"{r['stored_bytes_per_view'] / 1e3:.0f} | {r['ea_psnr_db']:.2f} |")
+        L.append("")
+        L += ["MM-PRI stored bytes per pixel: " + ", ".join(f"{r['dataset']} {r['mm_bytes_per_pixel']:.3f}" for r in res["mm"]), ""]
+    if res.get("fidelity"):
+        L += ["## MIP fidelity (MM-PRI, 8-bit scalars, default step) vs the oracle (step 0.02 voxel, float64)", "",
+              "| dataset | view | px | grey ramp p99 /255 | grey ramp max /255 | ct_bone p99 /255 | ct_bone max /255 |", "|---|---|---|---|---|---|---|"]
+        for r in res["fidelity"]:
+            L.append(f"| {r['dataset']} | {r['view']} | {r['image_px']} | {r['mip_grey_ramp_p99_255']:.2f} | {r['mip_grey_ramp_max_255']:.2f} | "
+                     f"{r['mip_ct_bone_p99_255']:.2f} | {r['mip_ct_bone_max_255']:.2f} |")
+        L.append("")
+    (ROOT / "bench" / "RESULTS.md").write_text("\n".join(L))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
+    ap.add_argument("--only", choices=("build", "rd", "fidelity"), action="append")
+    ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--rd-px", type=int, default=192)
+    ap.add_argument("--rd-views", type=int, default=2)
+    ap.add_argument("--fid-px", type=int, default=192)
+    args = ap.parse_args()
+    only = set(args.only or ("build", "rd", "fidelity"))
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    res = {"machine": machine()}
+    prev = RESULTS / "latest.json"
+    if prev.exists() and args.only:
+        res.update({k: v for k, v in json.loads(prev.read_text()).items() if k not in ("machine",)})
+    if "build" in only:
+        res["build"] = bench_build(args, args.vtk_python)
+    if "rd" in only:
+        res["rd"], res["mm"] = bench_rd(args)
+    if "fidelity" in only:
+        res["fidelity"] = bench_fidelity(args)
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    (RESULTS / f"bench-{stamp}.json").write_text(json.dumps(res, indent=1))
+    shutil.copy(RESULTS / f"bench-{stamp}.json", prev)
+    write_summary(res)
+    print(f"wrote {RESULTS / f'bench-{stamp}.json'} and bench/RESULTS.md")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+//! Times the phases of one view-sample cast on a raw uint8 volume:
+//! `cargo run --release --example cast_profile -- FILE.raw X Y Z SX SY SZ [IMAGE_PX]`.
+use pixelray_core::geom::{ViewCamera, VolumeBox};
+use pixelray_core::pri::{cast_pixel, cast_view, CastParams, Sampling};
+use pixelray_core::spline::Simplifier;
+use pixelray_core::volume::Volume;
+use rayon::prelude::*;
+use std::time::Instant;
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    if a.len() < 8 {
+        eprintln!("usage: cast_profile FILE.raw X Y Z SX SY SZ [IMAGE_PX]");
+        std::process::exit(2);
+    }
+    let dims = [a[2].parse().unwrap(), a[3].parse().unwrap(), a[4].parse().unwrap()];
+    let sp = [a[5].parse().unwrap(), a[6].parse().unwrap(), a[7].parse().unwrap()];
+    let n: usize = a.get(8).map(|s| s.parse().unwrap()).unwrap_or(512);
+    let bytes = std::fs::read(&a[1]).expect("read volume");
+    let data: Vec<f32> = bytes.iter().map(|&b| b as f32 / 255.0).collect();
+    let vol = Volume::new(data, dims, sp).unwrap();
+    let cam = ViewCamera::new(VolumeBox::new(dims, sp).unwrap(), [0.5257, -0.85, 0.0], None, n).unwrap();
+    let s = Sampling::Uniform { step_vox: 0.5 };
+    for skip in [true, false] {
+        let t = Instant::now();
+        let k: usize = (0..n * n).into_par_iter().map_init(Vec::new, |buf, p| {
+            cast_pixel(&vol, &cam, s, skip, p % n, p / n, buf);
+            buf.len()
+        }).sum();
+        println!("knots only (skip {skip}): {:.3} s, {k} knots", t.elapsed().as_secs_f64());
+    }
+    // Same work in 8x8 micro-tiles: how much does traversal order matter?
+    let order: Vec<usize> = {
+        let mut o = Vec::new();
+        for by in (0..n).step_by(8) { for bx in (0..n).step_by(8) { for y in by..(by + 8).min(n) { for x in bx..(bx + 8).min(n) { o.push(y * n + x); } } } }
+        o
+    };
+    let t = Instant::now();
+    let k: usize = order.par_chunks(64).map(|ch| { let mut buf = Vec::new(); ch.iter().map(|&p| { cast_pixel(&vol, &cam, s, true, p % n, p / n, &mut buf); buf.len() }).sum::<usize>() }).sum();
+    println!("knots only, 8x8 order: {:.3} s, {k} knots", t.elapsed().as_secs_f64());
+    let t = Instant::now();
+    let _: f32 = (0..n * n).into_par_iter().map(|p| pixelray_core::pri::exact_min_max(&vol, &cam, p % n, p / n, [f32::INFINITY, f32::NEG_INFINITY])[1]).sum();
+    println!("exact min-max only: {:.3} s", t.elapsed().as_secs_f64());
+    for m in [Simplifier::Colinear, Simplifier::Srivastava, Simplifier::BottomUp, Simplifier::BottomUpOrdered] {
+        for exact in [false, true] {
+            let mut p = CastParams::new(s, m, 0.005, 64).unwrap();
+            p.exact_mm = exact;
+            let t = Instant::now();
+            let v = cast_view(&vol, &cam, &p).unwrap();
+            println!("cast_view {:?} exact_mm {exact}: {:.3} s ({} LS knots)", m, t.elapsed().as_secs_f64(), v.ls.knots.len());
+        }
+    }
+}

@@ -1,0 +1,40 @@
+"""`make demo`: build the sample CT's view samples and render a few views to PNG."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from . import build, open_store, open_volume, render, write_png
+from .errors import PixelrayError
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def main(argv: list[str] | None = None) -> int:
+    out = ROOT / "out" / "demo"
+    sample = ROOT / "samples" / "headsq_ct.nrrd"
+    try:
+        vol = open_volume(sample)
+        print(f"sample volume: {sample.relative_to(ROOT)}  {vol.shape[::-1]} voxels, spacing {vol.spacing} mm")
+        t0 = time.perf_counter()
+        store = build(vol, out=out / "headsq.pri", level=2, image_px=256, epsilon=0.005, progress=sys.stderr.isatty())
+        st = open_store(store)
+        print(f"store: {store}  ({len(st.views)} view samples, built or resumed in {time.perf_counter() - t0:.1f} s)")
+        pngs = []
+        for vid in (0, 3, 17, 100):
+            for mode, tf in (("mip", "grey_ramp"), ("mop", "ct_bone"), ("emission_absorption", "ct_bone")):
+                p = write_png(out / f"view{vid:03d}_{mode}.png", render(st, vid, mode=mode, tf=tf))
+                pngs.append(p)
+        print("rendered images:")
+        for p in pngs:
+            print(f"  {p}")
+    except PixelrayError as e:
+        print(f"pixelray: error: {e}", file=sys.stderr)
+        return e.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,41 @@
+"""The golden cases in testdata/ reproduce through the bindings within their tolerances."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pixelray import _core
+
+TESTDATA = Path(__file__).resolve().parents[2] / "testdata"
+spec = importlib.util.spec_from_file_location("generate", TESTDATA / "generate.py")
+generate = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(generate)
+
+CASES = sorted(p.name for p in (TESTDATA / "cases").iterdir())
+
+
+def test_goldens_exist():
+    assert set(CASES) == set(generate.CASES)
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_case_reproduces(name):
+    cdir = TESTDATA / "cases" / name
+    case = json.loads((cdir / "case.json").read_text())
+    tol = case["tolerance"]
+    volume = np.load(cdir / "volume.npy")
+    assert volume.ndim == 3 and max(volume.shape) <= 32
+    views = generate.compute(case, volume)
+    assert len(views) == len(case["views"])
+    for k, v in enumerate(views):
+        np.testing.assert_allclose(v["direction"], case["views"][k]["direction"], atol=1e-12)
+        np.testing.assert_allclose(v["mm"], np.load(cdir / f"view{k}_mm.npy"), atol=tol["mm"], equal_nan=True)
+        np.testing.assert_array_equal(v["ls_counts"], np.load(cdir / f"view{k}_ls_counts.npy"))
+        np.testing.assert_allclose(v["ls_knots"], np.load(cdir / f"view{k}_ls_knots.npy"), atol=tol["ls_knots"])
+        for mode in case["modes"]:
+            expect = np.load(TESTDATA / "render" / mode / f"{name}_view{k}.npy")
+            assert expect.max() > 0, f"{name} view {k} {mode}: golden image is black"
+            np.testing.assert_allclose(v[mode], expect, atol=tol[mode], err_msg=f"{name} view {k} {mode}")

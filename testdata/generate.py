@@ -1,0 +1,109 @@
+"""Writes the golden cases (`make goldens`): seeded small volumes, their view samples and the
+Rust reference renders. The browser shaders and the Python bindings are held to these.
+
+Layout:
+  cases/<case>/case.json          parameters, views, TF, tolerances per output
+  cases/<case>/volume.npy         float32 (z, y, x) normalised volume (≤ 32³)
+  cases/<case>/view<k>_mm.npy     MM-PRI (N, N, 2) float32, empty pixels NaN
+  cases/<case>/view<k>_ls_counts.npy, view<k>_ls_knots.npy   LS-PRI (tile-major knots)
+  render/<mode>/<case>_view<k>.npy  expected premultiplied RGBA (N, N, 4) float32
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "python"))
+
+from pixelray import _core  # noqa: E402
+
+MODES = ("mip", "mop", "emission_absorption")
+TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "mip": 1e-5, "mop": 1e-5, "emission_absorption": 1e-4}
+
+
+def blobs(shape, seed):
+    rng = np.random.default_rng(seed)
+    grids = np.meshgrid(*[np.linspace(0, 1, n) for n in shape], indexing="ij")
+    v = np.zeros(shape)
+    for _ in range(5):
+        c = rng.uniform(0.2, 0.8, 3)
+        r = rng.uniform(0.07, 0.2)
+        v += rng.uniform(0.4, 1.0) * np.exp(-sum((g - ci) ** 2 for g, ci in zip(grids, c)) / r**2)
+    v += 0.03 * rng.standard_normal(shape)
+    v[v < 0.05] = 0
+    return np.clip(v, 0, 1).astype(np.float32)
+
+
+def shell(shape, seed):
+    rng = np.random.default_rng(seed)
+    z, y, x = np.meshgrid(*[np.linspace(-1, 1, n) for n in shape], indexing="ij")
+    r = np.sqrt(x**2 + (1.3 * y) ** 2 + z**2)
+    v = np.exp(-((r - 0.6) ** 2) / 0.01) + 0.5 * np.exp(-(r**2) / 0.05)
+    v += 0.02 * rng.standard_normal(shape)
+    return np.clip(v, 0, 1).astype(np.float32)
+
+
+CASES = {
+    "blobs": dict(volume=lambda: blobs((20, 24, 28), 1), spacing=(1.0, 1.0, 1.0), image_px=24, epsilon=0.005, sampling="uniform",
+                  directions=[(0.3, -0.5, 0.8), (-1.0, 0.2, 0.1)],
+                  tf={"points": [[0, 0, 0, 0, 0], [0.3, 0.9, 0.3, 0.1, 0.1], [0.6, 0.2, 0.9, 0.3, 0.45], [1, 1, 1, 1, 0.9]], "density_scale": 0.5,
+                      "table_size": 256, "tie": "smaller"}),
+    "shell": dict(volume=lambda: shell((32, 24, 20), 2), spacing=(1.2, 1.0, 0.8), image_px=24, epsilon=0.01, sampling="faces",
+                  directions=[(0.0, 0.0, 1.0), (0.6, 0.6, -0.5)],
+                  tf={"points": [[0, 0, 0, 0, 0], [0.5, 1, 0.5, 0, 0.5], [0.5, 0.2, 0.4, 1, 0.5], [1, 1, 1, 1, 1.0]], "density_scale": 0.8,
+                      "table_size": 1024, "tie": "larger"}),
+}
+
+
+def compute(case: dict, volume: np.ndarray):
+    """The Rust reference outputs of one case (used by the generator and by the tests)."""
+    vol = _core.Volume(volume, case["spacing"])
+    tfd = case["tf"]
+    tf = _core.TransferFunction([tuple(p) for p in tfd["points"]], density_scale=tfd["density_scale"], table_size=tfd["table_size"], tie=tfd["tie"])
+    views = []
+    for d in case["directions"]:
+        r = _core.cast_view(vol, list(d), None, image_px=case["image_px"], sampling=case["sampling"], epsilon=case["epsilon"], tile_px=8)
+        mm = r["mm"].copy()
+        mm[~(mm[..., 0] <= mm[..., 1])] = np.nan
+        out = {"direction": list(r["direction"]), "up": list(r["up"]), "mm": mm, "ls_counts": r["ls_counts"], "ls_knots": r["ls_knots"]}
+        for mode in MODES:
+            if mode in ("mip", "mop"):
+                out[mode] = _core.render_view(mode, tf, mm=mm)
+            else:
+                out[mode] = _core.render_view(mode, tf, ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], tile_px=8)
+        views.append(out)
+    return views
+
+
+def main() -> int:
+    for d in ("cases", "render"):
+        shutil.rmtree(HERE / d, ignore_errors=True)
+    for name, spec in CASES.items():
+        cdir = HERE / "cases" / name
+        cdir.mkdir(parents=True)
+        volume = spec["volume"]()
+        np.save(cdir / "volume.npy", volume)
+        case = {k: v for k, v in spec.items() if k != "volume"}
+        case.update({"tile_px": 8, "step_vox": 0.5, "tolerance": TOLERANCE, "modes": list(MODES),
+                     "layout": "knots tile-major with tile_px; mm (N, N, 2) NaN = empty; renders premultiplied RGBA"})
+        views = compute(case, volume)
+        case["views"] = [{"direction": v["direction"], "up": v["up"]} for v in views]
+        (cdir / "case.json").write_text(json.dumps(case, indent=1) + "\n")
+        for k, v in enumerate(views):
+            for key in ("mm", "ls_counts", "ls_knots"):
+                np.save(cdir / f"view{k}_{key}.npy", v[key])
+            for mode in MODES:
+                (HERE / "render" / mode).mkdir(parents=True, exist_ok=True)
+                np.save(HERE / "render" / mode / f"{name}_view{k}.npy", v[mode].astype(np.float32))
+        print(f"wrote case {name}: {len(views)} views")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
