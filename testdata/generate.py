@@ -50,11 +50,11 @@ def shell(shape, seed):
 
 
 CASES = {
-    "blobs": dict(volume=lambda: blobs((20, 24, 28), 1), spacing=(1.0, 1.0, 1.0), image_px=24, epsilon=0.005, sampling="uniform",
+    "blobs": dict(volume=lambda: blobs((20, 24, 28), 1), spacing=(1.0, 1.0, 1.0), image_px=24, epsilon=0.005, sampling="uniform", simplifier="lokovic_veach",
                   directions=[(0.3, -0.5, 0.8), (-1.0, 0.2, 0.1)],
                   tf={"points": [[0, 0, 0, 0, 0], [0.3, 0.9, 0.3, 0.1, 0.1], [0.6, 0.2, 0.9, 0.3, 0.45], [1, 1, 1, 1, 0.9]], "density_scale": 0.5,
                       "table_size": 256, "tie": "smaller"}),
-    "shell": dict(volume=lambda: shell((32, 24, 20), 2), spacing=(1.2, 1.0, 0.8), image_px=24, epsilon=0.01, sampling="faces",
+    "shell": dict(volume=lambda: shell((32, 24, 20), 2), spacing=(1.2, 1.0, 0.8), image_px=24, epsilon=0.01, sampling="faces", simplifier="bottom_up",
                   directions=[(0.0, 0.0, 1.0), (0.6, 0.6, -0.5)],
                   tf={"points": [[0, 0, 0, 0, 0], [0.5, 1, 0.5, 0, 0.5], [0.5, 0.2, 0.4, 1, 0.5], [1, 1, 1, 1, 1.0]], "density_scale": 0.8,
                       "table_size": 1024, "tie": "larger"}),
@@ -68,7 +68,7 @@ def compute(case: dict, volume: np.ndarray):
     tf = _core.TransferFunction([tuple(p) for p in tfd["points"]], density_scale=tfd["density_scale"], table_size=tfd["table_size"], tie=tfd["tie"])
     views = []
     for d in case["directions"]:
-        r = _core.cast_view(vol, list(d), None, image_px=case["image_px"], sampling=case["sampling"], epsilon=case["epsilon"], tile_px=8)
+        r = _core.cast_view(vol, list(d), None, image_px=case["image_px"], sampling=case["sampling"], epsilon=case["epsilon"], simplifier=case["simplifier"], tile_px=8)
         mm = r["mm"].copy()
         mm[~(mm[..., 0] <= mm[..., 1])] = np.nan
         out = {"direction": list(r["direction"]), "up": list(r["up"]), "mm": mm, "ls_counts": r["ls_counts"], "ls_knots": r["ls_knots"]}

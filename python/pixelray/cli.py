@@ -61,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--epsilon", type=float, default=0.005, help="LS-PRI error threshold, normalised scalar units (default 0.005)")
     b.add_argument("--sampling", choices=("uniform", "faces"), default="uniform", help="knots at uniform steps or at cell faces")
     b.add_argument("--step", type=float, default=0.5, help="uniform step in voxels (default 0.5)")
-    b.add_argument("--simplifier", default="bottom_up", help="bottom_up (default), bottom_up_ordered, srivastava, lokovic_veach, colinear, min_knots")
+    b.add_argument("--simplifier", default="lokovic_veach", help="lokovic_veach (default: best error per stored byte in make bench), bottom_up (the seed's), bottom_up_ordered, srivastava, colinear, min_knots")
     b.add_argument("--tile-px", type=int, default=64, help="tile (chunk) size in pixels (default 64)")
     b.add_argument("--base", default="icosahedron", help="icosahedron (default), octahedron or tetrahedron")
     b.add_argument("--scalar-bits", type=int, choices=(8, 16), help="scalar quantisation (default: 8 for 8-bit volumes, else 16)")

@@ -58,7 +58,8 @@ def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     assert np.abs(mm[~empty] - ref["mm"][~empty]).max() <= q
     counts, knots = v.ls()
     np.testing.assert_array_equal(counts, ref["ls_counts"])
-    assert np.abs(knots[:, 1] - ref["ls_knots"][:, 1]).max() <= q
+    # Scalars are quantised on [0, 1]; a free-endpoint knot a hair outside is clipped.
+    assert np.abs(knots[:, 1] - np.clip(ref["ls_knots"][:, 1], 0, 1)).max() <= q
     tq = st.quant.t_quantum
     assert np.abs(knots[:, 0] - ref["ls_knots"][:, 0]).max() <= 0.5 * tq + 1e-4
     c, k, rs = v.rls()

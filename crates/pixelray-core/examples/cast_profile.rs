@@ -41,13 +41,14 @@ fn main() {
     let t = Instant::now();
     let _: f32 = (0..n * n).into_par_iter().map(|p| pixelray_core::pri::exact_min_max(&vol, &cam, p % n, p / n, [f32::INFINITY, f32::NEG_INFINITY])[1]).sum();
     println!("exact min-max only: {:.3} s", t.elapsed().as_secs_f64());
-    for m in [Simplifier::Colinear, Simplifier::Srivastava, Simplifier::BottomUp, Simplifier::BottomUpOrdered] {
-        for exact in [false, true] {
+    for m in [Simplifier::Srivastava, Simplifier::BottomUp] {
+        for (exact, rls) in [(false, false), (true, false), (true, true)] {
             let mut p = CastParams::new(s, m, 0.005, 64).unwrap();
             p.exact_mm = exact;
+            p.rls = rls;
             let t = Instant::now();
             let v = cast_view(&vol, &cam, &p).unwrap();
-            println!("cast_view {:?} exact_mm {exact}: {:.3} s ({} LS knots)", m, t.elapsed().as_secs_f64(), v.ls.knots.len());
+            println!("cast_view {:?} exact_mm {exact} rls {rls}: {:.3} s ({} LS knots)", m, t.elapsed().as_secs_f64(), v.ls.knots.len());
         }
     }
 }

@@ -114,7 +114,7 @@ def build(
     epsilon: float = 0.005,
     sampling: str = "uniform",
     step_vox: float = 0.5,
-    simplifier: str = "bottom_up",
+    simplifier: str = "lokovic_veach",
     tile_px: int = 64,
     base: str = "icosahedron",
     scalar_bits: int | None = None,

@@ -39,6 +39,8 @@ pub struct CastParams {
     /// MM-PRI from the exact extrema of the trilinear field along the ray (default), not
     /// only from the knots.
     pub exact_mm: bool,
+    /// Also build the RLS-PRI (it can always be derived from the LS-PRI later).
+    pub rls: bool,
 }
 
 impl CastParams {
@@ -48,7 +50,7 @@ impl CastParams {
         if tile_px == 0 || tile_px > 4096 {
             return Err(Error::InvalidParameter(format!("tile size {tile_px} px must be 1..4096")));
         }
-        Ok(CastParams { sampling, simplifier, epsilon, tile_px, skip_empty: true, exact_mm: true })
+        Ok(CastParams { sampling, simplifier, epsilon, tile_px, skip_empty: true, exact_mm: true, rls: true })
     }
 }
 
@@ -145,9 +147,11 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                     p.simplifier.apply(&raw, p.epsilon, &mut simp);
                     out.ls_counts.push((pix, simp.len() as u32));
                     out.ls_knots.extend_from_slice(&simp);
-                    let before = out.rls_knots.len();
-                    rls::reduce(&simp, &mut out.rls_knots, &mut out.rls_run_start);
-                    out.rls_counts.push((pix, (out.rls_knots.len() - before) as u32));
+                    if p.rls {
+                        let before = out.rls_knots.len();
+                        rls::reduce(&simp, &mut out.rls_knots, &mut out.rls_run_start);
+                        out.rls_counts.push((pix, (out.rls_knots.len() - before) as u32));
+                    }
                 }
             }
             out

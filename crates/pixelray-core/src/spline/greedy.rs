@@ -28,8 +28,8 @@ pub fn lokovic_veach(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
             j += 1;
         } else {
             // End the segment at knot `last` with the middle slope of the cone.
-            let m = 0.5 * (lo + hi);
             let k = knots[last];
+            let m = pick_slope(origin, k.t, lo, hi);
             let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
             origin = Knot { t: k.t, s: s as f32 };
             out.push(origin);
@@ -37,12 +37,21 @@ pub fn lokovic_veach(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
             hi = f64::INFINITY;
         }
     }
-    let m = if lo.is_finite() && hi.is_finite() { 0.5 * (lo + hi) } else { 0.0 };
     let k = knots[knots.len() - 1];
+    let m = if lo.is_finite() && hi.is_finite() { pick_slope(origin, k.t, lo, hi) } else { 0.0 };
     if out.last().map(|o| o.t) != Some(k.t) {
         let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
         out.push(Knot { t: k.t, s: s as f32 });
     }
+}
+
+/// The middle of the slope cone `[lo, hi]`, moved (within the cone) so that the segment's
+/// end value at `t_end` stays inside the scalar range [0, 1] where the cone allows it.
+fn pick_slope(origin: Knot, t_end: f32, lo: f64, hi: f64) -> f64 {
+    let dt = (t_end as f64 - origin.t as f64).max(1e-30);
+    let (r0, r1) = ((0.0 - origin.s as f64) / dt, (1.0 - origin.s as f64) / dt);
+    let m = (0.5 * (lo + hi)).clamp(r0, r1);
+    m.clamp(lo, hi)
 }
 
 /// Srivastava: like Lokovic–Veach but every knot is an original knot. From an anchor, visit
