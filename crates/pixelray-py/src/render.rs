@@ -10,7 +10,7 @@ use pyo3::prelude::*;
 /// `ls_counts` `(N, N)` and tile-major `ls_knots` `(K, 2)`. Returns premultiplied RGBA
 /// `(N, N, 4)` float32.
 #[pyfunction]
-#[pyo3(signature = (mode, tf, *, mm=None, ls_counts=None, ls_knots=None, tile_px=32))]
+#[pyo3(signature = (mode, tf, *, mm=None, ls_counts=None, ls_knots=None, tile_px=64))]
 fn render_view<'py>(
     py: Python<'py>,
     mode: &str,
