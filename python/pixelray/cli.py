@@ -16,26 +16,24 @@ import numpy as np
 from .errors import PixelrayError
 
 
-def _triple(kind):
+def _numbers(kind, count: int, what: str):
+    """An argparse type: `count` comma-separated values of `kind`."""
     def parse(s: str):
         try:
             v = tuple(kind(x) for x in s.split(","))
         except ValueError:
-            raise argparse.ArgumentTypeError(f"'{s}' is not three comma-separated numbers")
-        if len(v) != 3:
-            raise argparse.ArgumentTypeError(f"'{s}' is not three comma-separated numbers")
+            v = ()
+        if len(v) != count:
+            raise argparse.ArgumentTypeError(f"'{s}' is not {what} comma-separated numbers")
         return v
     return parse
 
 
-def _pair(s: str):
-    try:
-        v = tuple(float(x) for x in s.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{s}' is not two comma-separated numbers")
-    if len(v) != 2:
-        raise argparse.ArgumentTypeError(f"'{s}' is not two comma-separated numbers")
-    return v
+def _triple(kind):
+    return _numbers(kind, 3, "three")
+
+
+_pair = _numbers(float, 2, "two")
 
 
 def _volume_args(p: argparse.ArgumentParser) -> None:

@@ -41,7 +41,7 @@ fn main() {
     let t = Instant::now();
     let _: f32 = (0..n * n).into_par_iter().map(|p| pixelray_core::pri::exact_min_max(&vol, &cam, p % n, p / n, [f32::INFINITY, f32::NEG_INFINITY])[1]).sum();
     println!("exact min-max only: {:.3} s", t.elapsed().as_secs_f64());
-    for m in [Simplifier::Srivastava, Simplifier::BottomUp] {
+    for m in [Simplifier::LokovicVeach] {
         for (exact, rls) in [(false, false), (true, false), (true, true)] {
             let mut p = CastParams::new(s, m, 0.005, 64).unwrap();
             p.exact_mm = exact;

@@ -47,3 +47,13 @@ impl Mode {
 }
 
 pub type Rgba = [f32; 4];
+
+/// The MM-mode loop: `f(min, max)` for every pixel that hits the volume, transparent black
+/// elsewhere.
+pub(crate) fn per_mm_pixel(mm: &crate::pri::MmPri, f: impl Fn(f32, f32) -> Rgba + Sync) -> Vec<Rgba> {
+    use rayon::prelude::*;
+    mm.values
+        .par_iter()
+        .map(|&v| if crate::pri::MmPri::is_empty_pixel(v) { [0.0; 4] } else { f(v[0], v[1]) })
+        .collect()
+}
