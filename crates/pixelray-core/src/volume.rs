@@ -65,7 +65,7 @@ impl Volume {
         self.data[x + nx * (y + ny * z)]
     }
     /// Trilinear value at voxel coordinates `p` (clamped to the grid).
-    #[inline]
+    #[inline(always)]
     pub fn sample(&self, p: [f32; 3]) -> f32 {
         let [nx, ny, nz] = self.vbox.dims;
         if nx < 2 || ny < 2 || nz < 2 {

@@ -60,6 +60,8 @@ impl Sampling {
 struct Ray {
     o: Vec3,
     d: Vec3,
+    /// 1 / d per axis (±inf where d = 0).
+    inv: Vec3,
 }
 
 impl Ray {
@@ -76,13 +78,13 @@ impl Ray {
     fn block_exit(&self, b: [usize; 3], dims: [usize; 3]) -> f64 {
         let mut t = f64::INFINITY;
         for a in 0..3 {
-            let lo = (b[a] * BLOCK_CELLS) as f64;
-            let hi = ((b[a] + 1) * BLOCK_CELLS).min(dims[a].max(2) - 1) as f64;
             let d = self.d[a];
             if d > 0.0 {
-                t = t.min((hi - self.o[a]) / d);
+                let hi = ((b[a] + 1) * BLOCK_CELLS).min(dims[a].max(2) - 1) as f64;
+                t = t.min((hi - self.o[a]) * self.inv[a]);
             } else if d < 0.0 {
-                t = t.min((lo - self.o[a]) / d);
+                let lo = (b[a] * BLOCK_CELLS) as f64;
+                t = t.min((lo - self.o[a]) * self.inv[a]);
             }
         }
         t
@@ -94,10 +96,8 @@ fn pixel_ray(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> Option<(Ra
     let o = cam.ray_origin(ix, iy);
     let sp = vol.vbox.spacing;
     let dir = cam.direction;
-    let ray = Ray {
-        o: [o[0] / sp[0], o[1] / sp[1], o[2] / sp[2]],
-        d: [dir[0] / sp[0], dir[1] / sp[1], dir[2] / sp[2]],
-    };
+    let d = [dir[0] / sp[0], dir[1] / sp[1], dir[2] / sp[2]];
+    let ray = Ray { o: [o[0] / sp[0], o[1] / sp[1], o[2] / sp[2]], d, inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]] };
     Some((ray, t_in, t_out))
 }
 
@@ -137,9 +137,9 @@ pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize, known
             c[a] = ci;
             let d = ray.d[a];
             if d > 1e-15 {
-                t_exit = t_exit.min(((ci + 1) as f64 - ray.o[a]) / d);
+                t_exit = t_exit.min(((ci + 1) as f64 - ray.o[a]) * ray.inv[a]);
             } else if d < -1e-15 {
-                t_exit = t_exit.min((ci as f64 - ray.o[a]) / d);
+                t_exit = t_exit.min((ci as f64 - ray.o[a]) * ray.inv[a]);
             }
         }
         let b = [c[0] / BLOCK_CELLS, c[1] / BLOCK_CELLS, c[2] / BLOCK_CELLS];

@@ -116,9 +116,9 @@ pub fn max_vertical_error(original: &[Knot], simplified: &[Knot]) -> f32 {
 /// Slope cone of the lines through `a` that pass within `eps` of `k` (`k.t > a.t`).
 #[inline]
 pub(crate) fn cone(a: Knot, k: Knot, eps: f64) -> (f64, f64) {
-    let dt = (k.t as f64 - a.t as f64).max(1e-30);
+    let inv = 1.0 / (k.t as f64 - a.t as f64).max(1e-30);
     let ds = k.s as f64 - a.s as f64;
-    ((ds - eps) / dt, (ds + eps) / dt)
+    ((ds - eps) * inv, (ds + eps) * inv)
 }
 
 /// Whether every knot of `between` lies within `eps` of the line from `a` to `b`.
