@@ -85,8 +85,10 @@ def bench_build(args, vtk_python):
                    "write_s": write_s, "rays": n * n, "rays_hit": int(r["rays_hit"]), "raw_knots": int(r["raw_knots"]),
                    "ls_knots": int(r["ls_counts"].sum())}
             row["ours_rays_per_s"] = n * n / row["ours_s"]
-            for peer_tf_name in (DATASETS[name][2], "grey_ramp") if vtk_python else ():
-                peer_tf = TransferFunction.load(peer_tf_name)
+            peers = {"vtk": TransferFunction.load(DATASETS[name][2]), "vtk_grey": TransferFunction.load("grey_ramp"),
+                     # Thin enough that no ray reaches VTK's early-termination opacity: the whole ray is integrated.
+                     "vtk_thin": TransferFunction.from_dict({"points": [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]], "density_scale": 0.002}, "thin ramp")}
+            for key, peer_tf in peers.items() if vtk_python else ():
                 req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
                        "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in peer_tf.points],
                        "density_scale": peer_tf.density_scale, "image_px": n, "step_world": step * min(src.spacing),
@@ -98,13 +100,13 @@ def bench_build(args, vtk_python):
                 out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
                 os.unlink(f.name)
                 v = json.loads(out.stdout.strip().splitlines()[-1])
-                key = "vtk" if peer_tf_name != "grey_ramp" else "vtk_grey"
                 row.update({f"{key}_s": min(v["render_s"]), f"{key}_all_s": v["render_s"], f"{key}_first_s": v["first_render_s"],
                             "vtk_version": v["vtk_version"], "vtk_threads": v["threads"]})
                 row[f"{key}_ratio"] = row["ours_s"] / row[f"{key}_s"]
             rows.append(row)
             print(f"build {name} view {vi}: ours {row['ours_s']:.3f} s ({row['ours_rays_per_s'] / 1e6:.2f} Mrays/s), write {write_s:.3f} s"
-                  + (f", VTK {row['vtk_s']:.3f} s (ct_bone; ratio {row['vtk_ratio']:.2f}), {row['vtk_grey_s']:.3f} s (grey ramp; ratio {row['vtk_grey_ratio']:.2f})" if vtk_python else ""), flush=True)
+                  + (f", VTK {row['vtk_s']:.3f} s (ct_bone; ratio {row['vtk_ratio']:.2f}), {row['vtk_grey_s']:.3f} s (grey ramp; ratio {row['vtk_grey_ratio']:.2f}), "
+                     f"{row['vtk_thin_s']:.3f} s (thin ramp; ratio {row['vtk_thin_ratio']:.2f})" if vtk_python else ""), flush=True)
     return rows
 
 
@@ -214,14 +216,16 @@ def write_summary(res):
          "Command: `make bench` (raw JSON in bench/results/, not committed).", ""]
     if res.get("build"):
         L += ["## Build time per view at 512², one cast for MM + LS + RLS, vs VTK in the same run", "",
-              "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99) "
-              "and with a grey ramp (opacity everywhere above 0). Our build does not depend on the TF.", "",
-              "| dataset | view | ours (s) | Mrays/s | VTK ct_bone (s) | ratio | VTK grey ramp (s) | ratio | store write (s) | knots/ray raw → LS |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99), "
+              "with the grey-ramp preset (opacity above 0 wherever the scalar is, density 0.05: most rays still stop early) and with a thin ramp "
+              "(density 0.002: no ray stops early, the whole ray is integrated, as a TF-independent PRI build must). Our build does not depend on the TF.", "",
+              "| dataset | view | ours (s) | Mrays/s | VTK ct_bone (s) | ratio | VTK grey ramp (s) | ratio | VTK thin ramp (s) | ratio | store write (s) | knots/ray raw → LS |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["build"]:
             nan = float("nan")
             L.append(f"| {r['dataset']} | {r['view']} | {r['ours_s']:.3f} | {r['ours_rays_per_s'] / 1e6:.2f} | {r.get('vtk_s', nan):.3f} | "
-                     f"{r.get('vtk_ratio', nan):.2f} | {r.get('vtk_grey_s', nan):.3f} | {r.get('vtk_grey_ratio', nan):.2f} | {r['write_s']:.3f} | {r['raw_knots'] / max(1, r['rays_hit']):.0f} → {r['ls_knots'] / max(1, r['rays_hit']):.1f} |")
+                     f"{r.get('vtk_ratio', nan):.2f} | {r.get('vtk_grey_s', nan):.3f} | {r.get('vtk_grey_ratio', nan):.2f} | "
+                     f"{r.get('vtk_thin_s', nan):.3f} | {r.get('vtk_thin_ratio', nan):.2f} | {r['write_s']:.3f} | {r['raw_knots'] / max(1, r['rays_hit']):.0f} → {r['ls_knots'] / max(1, r['rays_hit']):.1f} |")
         L.append("")
     if res.get("rd"):
         L += [f"## Rate–distortion at {res['rd'][0]['image_px']}² (emission–absorption PSNR vs the oracle, ct_bone)", "",
