@@ -8,7 +8,7 @@ FORMAT_VERSION = 1
 FORMAT_NAME = "pixelray-pri-store"
 #: Knots per chunk of the 1-D knot arrays.
 KNOT_CHUNK = 131072
-ZSTD_LEVEL = 5
+ZSTD_LEVEL = 3
 
 
 def view_key(view_id: int) -> str:
@@ -63,7 +63,7 @@ class Quantiser:
         if codes.size and (codes.min() < 0 or codes.max() > np.iinfo(self.t_dtype).max):
             raise ValueError("depth codes do not fit the depth dtype")
         d = np.diff(codes, prepend=0)
-        starts = np.cumsum(counts_in_order) - counts_in_order
+        starts = np.cumsum(counts_in_order, dtype=np.int64) - counts_in_order
         starts = starts[counts_in_order > 0]
         d[starts] = codes[starts]
         return d.astype(self.t_dtype)
