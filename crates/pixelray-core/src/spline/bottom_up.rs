@@ -90,16 +90,19 @@ pub fn bottom_up_ordered(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
     let mut alive = vec![true; n];
     let mut stamp = vec![0u32; n];
     // (cost bits, knot, stamp): f64 costs are ≥ 0, so their bit patterns order like the values.
-    let mut heap = BinaryHeap::new();
-    for j in 1..n - 1 {
-        heap.push(Reverse((merge_cost(knots, j - 1, j + 1).to_bits(), j, 0u32)));
-    }
-    while let Some(Reverse((bits, j, st))) = heap.pop() {
+    // Only merges within `tol` enter the heap: a knot's cost changes only when a neighbour
+    // goes, and it is recomputed (and pushed if it fits) then, so the pops are still the
+    // cheapest merges in order.
+    let mut heap: BinaryHeap<Reverse<(u64, usize, u32)>> = (1..n - 1)
+        .filter_map(|j| {
+            let c = merge_cost(knots, j - 1, j + 1);
+            (c <= tol).then_some(Reverse((c.to_bits(), j, 0u32)))
+        })
+        .collect::<Vec<_>>()
+        .into();
+    while let Some(Reverse((_, j, st))) = heap.pop() {
         if !alive[j] || st != stamp[j] {
             continue;
-        }
-        if f64::from_bits(bits) > tol {
-            break;
         }
         alive[j] = false;
         let (a, c) = (prev[j], next[j]);
@@ -108,7 +111,10 @@ pub fn bottom_up_ordered(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
         for k in [a, c] {
             if k != 0 && k != n - 1 {
                 stamp[k] += 1;
-                heap.push(Reverse((merge_cost(knots, prev[k], next[k]).to_bits(), k, stamp[k])));
+                let cost = merge_cost(knots, prev[k], next[k]);
+                if cost <= tol {
+                    heap.push(Reverse((cost.to_bits(), k, stamp[k])));
+                }
             }
         }
     }
