@@ -142,3 +142,13 @@ def test_corrupt_chunk_is_detected(blob_npy, tmp_path):
     shard.write_bytes(bytes(b))
     with pytest.raises(Exception):
         pixelray.open_store(out).view(3).mm()
+
+
+def test_build_on_a_distributed_cluster(blob_npy, tmp_path):
+    """Worker processes reopen the volume and the store by path; the store equals a local build."""
+    import distributed
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        remote = small_build(blob_npy, tmp_path / "remote.pri", scheduler=client)
+    local = small_build(blob_npy, tmp_path / "local.pri")
+    assert pixelray.open_store(remote).complete
+    assert tree_digest(remote / "views") == tree_digest(local / "views")

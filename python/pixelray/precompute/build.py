@@ -206,10 +206,18 @@ def _compute(todo, writer, n_views, n_done, image_px, progress, scheduler):
             dt = max(1e-9, time.perf_counter() - t0)
             bar.update(task, advance=1, rate=f"{rays[0] / dt / 1e6:.2f} Mrays/s")
 
-        local = scheduler is None
-        tasks = [dask.delayed(_run_view, pure=False)(r, writer if local else None) for r in todo]
-        with _ProgressCallback(on_done):
-            if local:
+        if scheduler is None:
+            tasks = [dask.delayed(_run_view, pure=False)(r, writer) for r in todo]
+            with _ProgressCallback(on_done):
                 dask.compute(*tasks, scheduler="threads", num_workers=2)
-            else:
+        elif hasattr(scheduler, "submit"):
+            # A distributed.Client: workers reopen the volume and the store by path.
+            from distributed import as_completed
+
+            futures = [scheduler.submit(_run_view, r, None, pure=False) for r in todo]
+            for fut in as_completed(futures):
+                on_done(fut.result())
+        else:
+            tasks = [dask.delayed(_run_view, pure=False)(r, None) for r in todo]
+            with _ProgressCallback(on_done):
                 dask.compute(*tasks, scheduler=scheduler)
