@@ -56,7 +56,7 @@ class TransferFunction:
         if not isinstance(table_size, int) or isinstance(table_size, bool):
             raise PixelrayError(f"{source}: 'table_size' must be an integer.")
         tf = TransferFunction(tuple(out), float(density), table_size, str(tie), str(d.get("name", "custom")))
-        return tf._compiled()
+        return tf._compiled(source)
 
     @staticmethod
     def load(spec: "str | Path | dict | TransferFunction") -> "TransferFunction":
@@ -78,13 +78,13 @@ class TransferFunction:
             raise PixelrayError(f"{p}: not valid JSON ({e.msg} at line {e.lineno}).") from e
         return TransferFunction.from_dict(d, str(p))
 
-    def _compiled(self) -> "TransferFunction":
+    def _compiled(self, source: str | None = None) -> "TransferFunction":
         if self._core_tf is not None:
             return self
         try:
             core = _core.TransferFunction(list(self.points), density_scale=self.density_scale, table_size=self.table_size, tie=self.tie)
         except ValueError as e:
-            raise PixelrayError(f"{self.name}: {e}.") from e
+            raise PixelrayError(f"{source or self.name}: {e}.") from e
         object.__setattr__(self, "_core_tf", core)
         return self
 

@@ -59,6 +59,9 @@ def test_bad_input_is_one_sentence_and_exit_2(blob_npy, tmp_path, capsys, args, 
     import re
 
     assert re.search(match, err), err
+    if "tf_" in " ".join(args):
+        assert ".json" in err, "a TF error must name its file"
+
 
 
 def test_console_script_runs(tmp_path):
