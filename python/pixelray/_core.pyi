@@ -1,17 +1,21 @@
 """Type stub of the compiled module pixelray._core (crates/pixelray-py)."""
 
-from typing import Any
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify",
+           "TransferFunction", "render_view", "oracle_render"]
 
 __version__: str
 
 def view_sphere(base: str, level: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8], list[tuple[float, float, float]]]: ...
 def nearest_views(base: str, level: int, direction: list[float] | tuple[float, float, float], k: int) -> list[tuple[int, float]]: ...
 
+@final
 class Volume:
-    def __init__(self, data: npt.NDArray[np.float32], spacing: tuple[float, float, float] | list[float]) -> None: ...
+    def __new__(cls, data: npt.NDArray[np.float32], spacing: tuple[float, float, float] | list[float]) -> "Volume": ...
     @property
     def dims(self) -> tuple[int, int, int]: ...
     @property
@@ -28,9 +32,10 @@ def cast_ray(volume: Volume, direction: list[float], up: list[float] | None, *, 
              step_vox: float = 0.5, skip_empty: bool = True) -> npt.NDArray[np.float32]: ...
 def simplify(knots: npt.NDArray[np.float32], *, method: str, epsilon: float) -> npt.NDArray[np.float32]: ...
 
+@final
 class TransferFunction:
-    def __init__(self, points: list[tuple[float, float, float, float, float]], *, density_scale: float = 1.0, table_size: int = 4096,
-                 tie: str = "smaller") -> None: ...
+    def __new__(cls, points: list[tuple[float, float, float, float, float]], *, density_scale: float = 1.0, table_size: int = 4096,
+                tie: str = "smaller") -> "TransferFunction": ...
     def eval(self, s: list[float]) -> list[tuple[float, float, float, float]]: ...
     def range_max(self, s1: float, s2: float) -> tuple[float, float, float, float]: ...
 

@@ -31,3 +31,14 @@ def test_transfer_function_validation():
         pixelray.TransferFunction.load({"points": []})
     tf = pixelray.TransferFunction.load("ct_bone")
     assert tf.core.range_max(0.0, 1.0)[3] == pytest.approx(0.9)
+
+
+def test_type_stub_matches_the_compiled_module():
+    """python/pixelray/_core.pyi describes pixelray._core exactly (mypy stubtest)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    r = subprocess.run([sys.executable, "-m", "mypy.stubtest", "pixelray._core"], capture_output=True, text=True,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert r.returncode == 0, r.stdout + r.stderr
