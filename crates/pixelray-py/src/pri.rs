@@ -6,8 +6,17 @@ use pixelray_core::spline::Simplifier;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-fn knots_flat(k: &[pixelray_core::spline::Knot]) -> Vec<f32> {
-    k.iter().flat_map(|k| [k.t, k.s]).collect()
+use pixelray_core::spline::Knot;
+
+const _: () = assert!(std::mem::size_of::<Knot>() == 8 && std::mem::align_of::<Knot>() == 4);
+
+/// `(t, s)` pairs as a flat f32 buffer, without copying (views hold millions of knots).
+fn knots_flat(v: Vec<Knot>) -> Vec<f32> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    let (ptr, len, cap) = (v.as_mut_ptr(), v.len(), v.capacity());
+    // SAFETY: `Knot` is `#[repr(C)] { t: f32, s: f32 }` (asserted above): its buffer has the
+    // size and alignment of an f32 buffer twice as long, so ownership passes unchanged.
+    unsafe { Vec::from_raw_parts(ptr as *mut f32, len * 2, cap * 2) }
 }
 
 /// Cast one view sample: MM-PRI `(N, N, 2)` (empty pixels have min > max), LS-PRI and
@@ -40,10 +49,10 @@ fn cast_view<'py>(
     d.set_item("mm", mm.into_pyarray(py).reshape([n, n, 2])?)?;
     d.set_item("ls_counts", v.ls.counts.into_pyarray(py).reshape([n, n])?)?;
     let kl = v.ls.knots.len();
-    d.set_item("ls_knots", knots_flat(&v.ls.knots).into_pyarray(py).reshape([kl, 2])?)?;
+    d.set_item("ls_knots", knots_flat(v.ls.knots).into_pyarray(py).reshape([kl, 2])?)?;
     d.set_item("rls_counts", v.rls.counts.into_pyarray(py).reshape([n, n])?)?;
     let kr = v.rls.knots.len();
-    d.set_item("rls_knots", knots_flat(&v.rls.knots).into_pyarray(py).reshape([kr, 2])?)?;
+    d.set_item("rls_knots", knots_flat(v.rls.knots).into_pyarray(py).reshape([kr, 2])?)?;
     d.set_item("rls_run_start", v.rls.run_start.into_pyarray(py))?;
     d.set_item("raw_knots", v.raw_knots)?;
     d.set_item("rays_hit", v.rays_hit)?;
@@ -76,7 +85,7 @@ fn cast_ray<'py>(
     let mut out = Vec::new();
     cast_pixel(&volume.inner, &cam, s, skip_empty, ix, iy, &mut out);
     let n = out.len();
-    Ok(knots_flat(&out).into_pyarray(py).reshape([n, 2])?)
+    Ok(knots_flat(out).into_pyarray(py).reshape([n, 2])?)
 }
 
 /// Pixel indices (row-major) in the tile-major order knot arrays are stored in.

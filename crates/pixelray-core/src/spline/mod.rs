@@ -19,6 +19,7 @@ use crate::{Error, Result};
 /// One knot of a per-pixel linear spline: depth `t` (world units from the image plane) and
 /// normalised scalar `s`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
 pub struct Knot {
     pub t: f32,
     pub s: f32,
