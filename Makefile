@@ -43,7 +43,7 @@ bench: extension ## benchmarks (installs VTK into $(BENCH_VENV)); writes bench/r
 	$(PY) bench/run.py --vtk-python $(BENCH_VENV)/bin/python
 
 lint: ## clippy and rustfmt check
-	cargo clippy --release -p pixelray-core -p pixelray-oracle -- -D warnings
+	cargo clippy --release -p pixelray-core -p pixelray-oracle -p pixelray-py -- -D warnings
 	cargo fmt --check
 
 clean: ## remove build outputs

@@ -23,23 +23,48 @@ fn main() {
     let s = Sampling::Uniform { step_vox: 0.5 };
     for skip in [true, false] {
         let t = Instant::now();
-        let k: usize = (0..n * n).into_par_iter().map_init(Vec::new, |buf, p| {
-            cast_pixel(&vol, &cam, s, skip, p % n, p / n, buf);
-            buf.len()
-        }).sum();
+        let k: usize = (0..n * n)
+            .into_par_iter()
+            .map_init(Vec::new, |buf, p| {
+                cast_pixel(&vol, &cam, s, skip, p % n, p / n, buf);
+                buf.len()
+            })
+            .sum();
         println!("knots only (skip {skip}): {:.3} s, {k} knots", t.elapsed().as_secs_f64());
     }
     // Same work in 8x8 micro-tiles: how much does traversal order matter?
     let order: Vec<usize> = {
         let mut o = Vec::new();
-        for by in (0..n).step_by(8) { for bx in (0..n).step_by(8) { for y in by..(by + 8).min(n) { for x in bx..(bx + 8).min(n) { o.push(y * n + x); } } } }
+        for by in (0..n).step_by(8) {
+            for bx in (0..n).step_by(8) {
+                for y in by..(by + 8).min(n) {
+                    for x in bx..(bx + 8).min(n) {
+                        o.push(y * n + x);
+                    }
+                }
+            }
+        }
         o
     };
     let t = Instant::now();
-    let k: usize = order.par_chunks(64).map(|ch| { let mut buf = Vec::new(); ch.iter().map(|&p| { cast_pixel(&vol, &cam, s, true, p % n, p / n, &mut buf); buf.len() }).sum::<usize>() }).sum();
+    let k: usize = order
+        .par_chunks(64)
+        .map(|ch| {
+            let mut buf = Vec::new();
+            ch.iter()
+                .map(|&p| {
+                    cast_pixel(&vol, &cam, s, true, p % n, p / n, &mut buf);
+                    buf.len()
+                })
+                .sum::<usize>()
+        })
+        .sum();
     println!("knots only, 8x8 order: {:.3} s, {k} knots", t.elapsed().as_secs_f64());
     let t = Instant::now();
-    let _: f32 = (0..n * n).into_par_iter().map(|p| pixelray_core::pri::exact_min_max(&vol, &cam, p % n, p / n, [f32::INFINITY, f32::NEG_INFINITY])[1]).sum();
+    let _: f32 = (0..n * n)
+        .into_par_iter()
+        .map(|p| pixelray_core::pri::exact_min_max(&vol, &cam, p % n, p / n, [f32::INFINITY, f32::NEG_INFINITY])[1])
+        .sum();
     println!("exact min-max only: {:.3} s", t.elapsed().as_secs_f64());
     for m in [Simplifier::LokovicVeach] {
         for (exact, rls) in [(false, false), (true, false), (true, true)] {
@@ -48,7 +73,12 @@ fn main() {
             p.rls = rls;
             let t = Instant::now();
             let v = cast_view(&vol, &cam, &p).unwrap();
-            println!("cast_view {:?} exact_mm {exact} rls {rls}: {:.3} s ({} LS knots)", m, t.elapsed().as_secs_f64(), v.ls.knots.len());
+            println!(
+                "cast_view {:?} exact_mm {exact} rls {rls}: {:.3} s ({} LS knots)",
+                m,
+                t.elapsed().as_secs_f64(),
+                v.ls.knots.len()
+            );
         }
     }
 }

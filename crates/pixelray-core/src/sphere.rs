@@ -153,7 +153,12 @@ impl ViewSphere {
             faces.push(next);
             level_counts.push(vertices.len());
         }
-        Ok(ViewSphere { base, vertices, level_counts, faces })
+        Ok(ViewSphere {
+            base,
+            vertices,
+            level_counts,
+            faces,
+        })
     }
     pub fn level(&self) -> u32 {
         (self.level_counts.len() - 1) as u32
@@ -164,11 +169,11 @@ impl ViewSphere {
     }
     /// The ids of the `k` vertices of `level` nearest to `dir` by angle (ties by id).
     pub fn nearest(&self, dir: Vec3, k: usize, level: u32) -> Result<Vec<(usize, f64)>> {
-        let d = normalize(dir)
-            .ok_or_else(|| Error::InvalidParameter("direction has no length".into()))?;
-        let n = *self.level_counts.get(level as usize).ok_or_else(|| {
-            Error::InvalidParameter(format!("level {level} is finer than this sphere"))
-        })?;
+        let d = normalize(dir).ok_or_else(|| Error::InvalidParameter("direction has no length".into()))?;
+        let n = *self
+            .level_counts
+            .get(level as usize)
+            .ok_or_else(|| Error::InvalidParameter(format!("level {level} is finer than this sphere")))?;
         let mut all: Vec<(usize, f64)> = (0..n).map(|i| (i, angle(self.vertices[i], d))).collect();
         all.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         all.truncate(k);
@@ -176,9 +181,10 @@ impl ViewSphere {
     }
     /// Angular spacing of a level: (min, mean, max) edge angle in radians.
     pub fn spacing(&self, level: u32) -> Result<(f64, f64, f64)> {
-        let f = self.faces.get(level as usize).ok_or_else(|| {
-            Error::InvalidParameter(format!("level {level} is finer than this sphere"))
-        })?;
+        let f = self
+            .faces
+            .get(level as usize)
+            .ok_or_else(|| Error::InvalidParameter(format!("level {level} is finer than this sphere")))?;
         let (mut lo, mut sum, mut hi, mut n) = (f64::INFINITY, 0.0, 0.0f64, 0usize);
         for &[a, b, c] in f {
             for (i, j) in [(a, b), (b, c), (c, a)] {

@@ -104,7 +104,11 @@ impl Volume {
                 f[a] = c - i[a] as f32;
             }
         }
-        let s = [if n[0] > 1 { 1 } else { 0 }, if n[1] > 1 { n[0] } else { 0 }, if n[2] > 1 { n[0] * n[1] } else { 0 }];
+        let s = [
+            if n[0] > 1 { 1 } else { 0 },
+            if n[1] > 1 { n[0] } else { 0 },
+            if n[2] > 1 { n[0] * n[1] } else { 0 },
+        ];
         let b = i[0] + n[0] * (i[1] + n[1] * i[2]);
         let d = &self.data;
         let c00 = d[b] + (d[b + s[0]] - d[b]) * f[0];
@@ -128,7 +132,7 @@ impl BlockGrid {
         // Each grid point belongs to every block whose closed cell box contains it.
         let owners = |i: usize, nbl: usize| {
             let b = i / BLOCK_CELLS;
-            let lo = if i % BLOCK_CELLS == 0 && b > 0 { b - 1 } else { b };
+            let lo = if i.is_multiple_of(BLOCK_CELLS) && b > 0 { b - 1 } else { b };
             (lo.min(nbl - 1), b.min(nbl - 1))
         };
         for z in 0..nz {
@@ -155,7 +159,12 @@ impl BlockGrid {
             }
         }
         let constant = min.iter().zip(&max).map(|(a, b)| a == b).collect();
-        BlockGrid { blocks, constant, min, max }
+        BlockGrid {
+            blocks,
+            constant,
+            min,
+            max,
+        }
     }
     /// Block index containing voxel coordinates `p`, clamped to the grid.
     #[inline]

@@ -28,7 +28,9 @@ pub struct TfKnot {
 pub enum Mode {
     Mip,
     /// Colour at the maximum opacity; `true` = the larger scalar wins ties.
-    Mop { larger: bool },
+    Mop {
+        larger: bool,
+    },
     EmissionAbsorption,
 }
 
@@ -50,8 +52,8 @@ fn tf_eval(tf: &[TfKnot], s: f64) -> [f64; 4] {
             let (a, b) = (tf[i - 1], tf[i]);
             let w = (s - a.s) / (b.s - a.s);
             let mut o = [0.0; 4];
-            for c in 0..4 {
-                o[c] = a.rgba[c] + (b.rgba[c] - a.rgba[c]) * w;
+            for (c, oc) in o.iter_mut().enumerate() {
+                *oc = a.rgba[c] + (b.rgba[c] - a.rgba[c]) * w;
             }
             return o;
         }
@@ -114,10 +116,12 @@ impl<'a> Oracle<'a> {
         // Clip to the box by testing each step: naive on purpose.
         let h = self.step_vox * sp[0].min(sp[1]).min(sp[2]);
         let steps = (2.0 * radius / h).ceil() as usize;
-        let inside = |t: f64| (0..3).all(|a| {
-            let w = o[a] + t * d[a];
-            w >= -1e-9 * ext[a].max(1.0) && w <= ext[a] * (1.0 + 1e-12) + 1e-9
-        });
+        let inside = |t: f64| {
+            (0..3).all(|a| {
+                let w = o[a] + t * d[a];
+                w >= -1e-9 * ext[a].max(1.0) && w <= ext[a] * (1.0 + 1e-12) + 1e-9
+            })
+        };
         let (mut best, mut best_s, mut any) = ([0.0f64; 4], 0.0f64, false);
         let (mut cr, mut cg, mut cb, mut tr) = (0.0, 0.0, 0.0, 1.0);
         for k in 0..steps {
@@ -132,9 +136,7 @@ impl<'a> Oracle<'a> {
             match mode {
                 Mode::Mip | Mode::Mop { .. } => {
                     let larger = matches!(mode, Mode::Mop { larger: true });
-                    let better = !any
-                        || c[3] > best[3]
-                        || (c[3] == best[3] && ((larger && s > best_s) || (!larger && s < best_s)));
+                    let better = !any || c[3] > best[3] || (c[3] == best[3] && ((larger && s > best_s) || (!larger && s < best_s)));
                     if better {
                         best = c;
                         best_s = s;
@@ -175,10 +177,25 @@ mod tests {
         // A slab of constant scalar seen straight on: 1 - T = 1 - exp(-kappa * L).
         let dims = [9, 9, 9];
         let data = vec![0.5f32; 9 * 9 * 9];
-        let tf = [TfKnot { s: 0.0, rgba: [1.0, 1.0, 1.0, 0.2] }, TfKnot { s: 1.0, rgba: [1.0, 1.0, 1.0, 0.2] }];
+        let tf = [
+            TfKnot {
+                s: 0.0,
+                rgba: [1.0, 1.0, 1.0, 0.2],
+            },
+            TfKnot {
+                s: 1.0,
+                rgba: [1.0, 1.0, 1.0, 0.2],
+            },
+        ];
         let o = Oracle {
             data: &data,
-            camera: Camera { dims, spacing: [1.0; 3], direction: [0.0, 0.0, 1.0], up: [0.0, 1.0, 0.0], image_px: 4 },
+            camera: Camera {
+                dims,
+                spacing: [1.0; 3],
+                direction: [0.0, 0.0, 1.0],
+                up: [0.0, 1.0, 0.0],
+                image_px: 4,
+            },
             tf: &tf,
             density: 1.0,
             step_vox: 0.01,

@@ -30,16 +30,31 @@ fn oracle_render<'py>(
         ("emission_absorption", _) => Mode::EmissionAbsorption,
         _ => return Err(value_error(format!("the oracle has no mode '{mode}' with tie rule '{tie}'"))),
     };
-    if tf_points.is_empty() || !(step_vox > 0.0) || image_px == 0 {
+    if tf_points.is_empty() || step_vox.is_nan() || step_vox <= 0.0 || image_px == 0 {
         return Err(value_error("oracle needs TF points, a positive step and image size"));
     }
-    let tf: Vec<TfKnot> = tf_points.into_iter().map(|(s, r, g, b, a)| TfKnot { s, rgba: [r, g, b, a] }).collect();
+    let tf: Vec<TfKnot> = tf_points
+        .into_iter()
+        .map(|(s, r, g, b, a)| TfKnot { s, rgba: [r, g, b, a] })
+        .collect();
     let arr = data.as_array().as_standard_layout().into_owned();
     let slice = arr.as_slice().unwrap();
-    let o = Oracle { data: slice, camera: Camera { dims, spacing, direction, up, image_px }, tf: &tf, density: density_scale, step_vox };
+    let o = Oracle {
+        data: slice,
+        camera: Camera {
+            dims,
+            spacing,
+            direction,
+            up,
+            image_px,
+        },
+        tf: &tf,
+        density: density_scale,
+        step_vox,
+    };
     let img = py.detach(|| o.render(m));
     let flat: Vec<f64> = img.into_iter().flatten().collect();
-    Ok(flat.into_pyarray(py).reshape([image_px, image_px, 4])?)
+    flat.into_pyarray(py).reshape([image_px, image_px, 4])
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -39,7 +39,13 @@ fn cast_view<'py>(
     exact_mm: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cam = volume.cam(direction, up, image_px)?;
-    let mut params = CastParams::new(Sampling::parse(sampling, step_vox).py_err()?, Simplifier::parse(simplifier).py_err()?, epsilon, tile_px).py_err()?;
+    let mut params = CastParams::new(
+        Sampling::parse(sampling, step_vox).py_err()?,
+        Simplifier::parse(simplifier).py_err()?,
+        epsilon,
+        tile_px,
+    )
+    .py_err()?;
     params.skip_empty = skip_empty;
     params.exact_mm = exact_mm;
     let v = py.detach(|| core_cast_view(&volume.inner, &cam, &params)).py_err()?;
@@ -79,13 +85,15 @@ fn cast_ray<'py>(
 ) -> PyResult<Bound<'py, numpy::PyArray2<f32>>> {
     let cam = volume.cam(direction, up, image_px)?;
     if ix >= image_px || iy >= image_px {
-        return Err(crate::error::value_error(format!("pixel ({ix}, {iy}) is outside a {image_px}² image")));
+        return Err(crate::error::value_error(format!(
+            "pixel ({ix}, {iy}) is outside a {image_px}² image"
+        )));
     }
     let s = Sampling::parse(sampling, step_vox).py_err()?;
     let mut out = Vec::new();
     cast_pixel(&volume.inner, &cam, s, skip_empty, ix, iy, &mut out);
     let n = out.len();
-    Ok(knots_flat(out).into_pyarray(py).reshape([n, 2])?)
+    knots_flat(out).into_pyarray(py).reshape([n, 2])
 }
 
 /// Pixel indices (row-major) in the tile-major order knot arrays are stored in.

@@ -27,7 +27,14 @@ fn render_view<'py>(
         if s[0] != s[1] || s[2] != 2 {
             return Err(value_error("mm must have shape (N, N, 2)"));
         }
-        let values: Vec<[f32; 2]> = mm.as_array().as_standard_layout().as_slice().unwrap().chunks(2).map(|c| [c[0], c[1]]).collect();
+        let values: Vec<[f32; 2]> = mm
+            .as_array()
+            .as_standard_layout()
+            .as_slice()
+            .unwrap()
+            .chunks(2)
+            .map(|c| [c[0], c[1]])
+            .collect();
         let m = MmPri { image_px: s[0], values };
         let rm = &tf.rm;
         let img = py.detach(|| match mode {
@@ -48,7 +55,7 @@ fn render_view<'py>(
         (py.detach(|| render::emission_absorption(&ls, rm)), s[0])
     };
     let flat: Vec<f32> = img.into_iter().flatten().collect();
-    Ok(flat.into_pyarray(py).reshape([n, n, 4])?)
+    flat.into_pyarray(py).reshape([n, n, 4])
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

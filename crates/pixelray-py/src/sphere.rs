@@ -29,7 +29,11 @@ fn view_sphere<'py>(
 #[pyo3(signature = (base, level, direction, k))]
 fn nearest_views(base: &str, level: u32, direction: [f64; 3], k: usize) -> PyResult<Vec<(usize, f64)>> {
     let s = ViewSphere::new(BaseSolid::parse(base).py_err()?, level).py_err()?;
-    Ok(s.nearest(direction, k, level).py_err()?.into_iter().map(|(i, a)| (i, a.to_degrees())).collect())
+    Ok(s.nearest(direction, k, level)
+        .py_err()?
+        .into_iter()
+        .map(|(i, a)| (i, a.to_degrees()))
+        .collect())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

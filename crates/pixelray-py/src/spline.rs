@@ -15,7 +15,7 @@ pub fn knots_from(a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<Knot>> {
 #[pyo3(signature = (knots, *, method, epsilon))]
 fn simplify<'py>(py: Python<'py>, knots: PyReadonlyArray2<'_, f32>, method: &str, epsilon: f64) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let k = knots_from(&knots)?;
-    if k.windows(2).any(|w| !(w[0].t < w[1].t)) {
+    if k.windows(2).any(|w| w[0].t.is_nan() || w[1].t.is_nan() || w[0].t >= w[1].t) {
         return Err(value_error("knot depths t must be strictly increasing"));
     }
     let m = Simplifier::parse(method).py_err()?;
@@ -24,7 +24,7 @@ fn simplify<'py>(py: Python<'py>, knots: PyReadonlyArray2<'_, f32>, method: &str
     m.apply(&k, eps, &mut out);
     let n = out.len();
     let flat: Vec<f32> = out.iter().flat_map(|k| [k.t, k.s]).collect();
-    Ok(flat.into_pyarray(py).reshape([n, 2])?)
+    flat.into_pyarray(py).reshape([n, 2])
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -42,7 +42,13 @@ impl PyVolume {
     /// The resolved camera of a view: a dict of direction, up, right, pixel_size, depth,
     /// center, radius.
     #[pyo3(signature = (direction, up, image_px))]
-    fn camera<'py>(&self, py: Python<'py>, direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    fn camera<'py>(
+        &self,
+        py: Python<'py>,
+        direction: [f64; 3],
+        up: Option<[f64; 3]>,
+        image_px: usize,
+    ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
         let c = ViewCamera::new(self.inner.vbox, direction, up, image_px).py_err()?;
         let d = pyo3::types::PyDict::new(py);
         d.set_item("direction", c.direction)?;

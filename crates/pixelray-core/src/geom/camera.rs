@@ -23,13 +23,11 @@ pub struct VolumeBox {
 
 impl VolumeBox {
     pub fn new(dims: [usize; 3], spacing: [f64; 3]) -> Result<Self> {
-        if dims.iter().any(|&d| d == 0) {
+        if dims.contains(&0) {
             return Err(Error::InvalidVolume(format!("dimensions {dims:?} contain a zero")));
         }
         if spacing.iter().any(|&s| !(s.is_finite() && s > 0.0)) {
-            return Err(Error::InvalidVolume(format!(
-                "spacing {spacing:?} must be finite and positive"
-            )));
+            return Err(Error::InvalidVolume(format!("spacing {spacing:?} must be finite and positive")));
         }
         let b = VolumeBox { dims, spacing };
         if b.radius() <= 0.0 {
@@ -103,15 +101,18 @@ impl ViewCamera {
         if image_px == 0 || image_px > 16384 {
             return Err(Error::InvalidCamera(format!("image size {image_px} px must be 1..16384")));
         }
-        let d = normalize(direction)
-            .ok_or_else(|| Error::InvalidCamera(format!("direction {direction:?} has no length")))?;
+        let d = normalize(direction).ok_or_else(|| Error::InvalidCamera(format!("direction {direction:?} has no length")))?;
         let hint = up.unwrap_or_else(|| default_up(d));
         let u0 = sub(hint, scale(d, dot(hint, d)));
-        let u = normalize(u0).ok_or_else(|| {
-            Error::InvalidCamera(format!("up vector {hint:?} is parallel to the direction {d:?}"))
-        })?;
+        let u = normalize(u0).ok_or_else(|| Error::InvalidCamera(format!("up vector {hint:?} is parallel to the direction {d:?}")))?;
         let right = cross(d, u);
-        Ok(ViewCamera { vbox, direction: d, up: u, right, image_px })
+        Ok(ViewCamera {
+            vbox,
+            direction: d,
+            up: u,
+            right,
+            image_px,
+        })
     }
     /// World size of one pixel (the same for every view of a dataset).
     pub fn pixel_size(&self) -> f64 {

@@ -12,7 +12,7 @@
 //! every representation built from the knots is unchanged (a simplified spline within ε of
 //! the kept knots is within ε of the dropped ones, since the error is linear in between).
 
-use crate::geom::{ViewCamera, Vec3};
+use crate::geom::{Vec3, ViewCamera};
 use crate::spline::Knot;
 use crate::volume::{Volume, BLOCK_CELLS};
 use crate::{Error, Result};
@@ -41,10 +41,8 @@ impl Sampling {
     }
     pub fn check(&self) -> Result<()> {
         if let Sampling::Uniform { step_vox } = *self {
-            if !(step_vox.is_finite() && step_vox >= 0.01 && step_vox <= 16.0) {
-                return Err(Error::InvalidParameter(format!(
-                    "step {step_vox} voxel must be in [0.01, 16]"
-                )));
+            if !(step_vox.is_finite() && (0.01..=16.0).contains(&step_vox)) {
+                return Err(Error::InvalidParameter(format!("step {step_vox} voxel must be in [0.01, 16]")));
             }
         }
         Ok(())
@@ -97,7 +95,11 @@ fn pixel_ray(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> Option<(Ra
     let sp = vol.vbox.spacing;
     let dir = cam.direction;
     let d = [dir[0] / sp[0], dir[1] / sp[1], dir[2] / sp[2]];
-    let ray = Ray { o: [o[0] / sp[0], o[1] / sp[1], o[2] / sp[2]], d, inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]] };
+    let ray = Ray {
+        o: [o[0] / sp[0], o[1] / sp[1], o[2] / sp[2]],
+        d,
+        inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]],
+    };
     Some((ray, t_in, t_out))
 }
 
@@ -114,7 +116,9 @@ fn pixel_ray(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize) -> Option<(Ra
 /// and are skipped, which leaves only a few cells to solve.
 pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize, known: [f32; 2]) -> [f32; 2] {
     let mut mm = known;
-    let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else { return mm };
+    let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else {
+        return mm;
+    };
     let dims = vol.dims();
     let grid = vol.grid();
     let upd = |mm: &mut [f32; 2], v: f32| {
@@ -182,7 +186,11 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
         return; // linear in the cell: extrema at the faces
     }
     // Local coordinates u = pu + du·τ (τ = t - t0).
-    let p = [ray.o[0] + t0 * ray.d[0] - c[0] as f64, ray.o[1] + t0 * ray.d[1] - c[1] as f64, ray.o[2] + t0 * ray.d[2] - c[2] as f64];
+    let p = [
+        ray.o[0] + t0 * ray.d[0] - c[0] as f64,
+        ray.o[1] + t0 * ray.d[1] - c[1] as f64,
+        ray.o[2] + t0 * ray.d[2] - c[2] as f64,
+    ];
     let d = ray.d;
     // Polynomial products as [τ^0, τ^1, τ^2, τ^3].
     let lin = |i: usize| [p[i], d[i], 0.0, 0.0];
@@ -234,7 +242,9 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
 /// when the ray misses the volume).
 pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty: bool, ix: usize, iy: usize, out: &mut Vec<Knot>) {
     out.clear();
-    let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else { return };
+    let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else {
+        return;
+    };
     let grid = vol.grid();
     let dims = vol.dims();
     match sampling {
@@ -256,7 +266,10 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
                         let c = grid.min[fb];
                         out.push(Knot { t: t as f32, s: c });
                         if ke > k {
-                            out.push(Knot { t: (t_in + ke as f64 * h) as f32, s: c });
+                            out.push(Knot {
+                                t: (t_in + ke as f64 * h) as f32,
+                                s: c,
+                            });
                         }
                         k = ke + 1;
                         continue;
@@ -267,14 +280,20 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
                 };
                 let mut pp = p;
                 for kk in k..=ke {
-                    out.push(Knot { t: (t_in + kk as f64 * h) as f32, s: vol.sample(pp) });
+                    out.push(Knot {
+                        t: (t_in + kk as f64 * h) as f32,
+                        s: vol.sample(pp),
+                    });
                     pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
                 }
                 k = ke + 1;
             }
             let tl = t_in + kmax as f64 * h;
             if t_out - tl > 1e-6 * h && (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {
-                out.push(Knot { t: t_out as f32, s: vol.sample(ray.at(t_out)) });
+                out.push(Knot {
+                    t: t_out as f32,
+                    s: vol.sample(ray.at(t_out)),
+                });
             }
         }
         Sampling::Faces => {
@@ -292,7 +311,10 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
             }
             let eps_t = 1e-9 * (t_out - t_in).max(1.0);
             let mut t = t_in;
-            out.push(Knot { t: t as f32, s: vol.sample(ray.at(t)) });
+            out.push(Knot {
+                t: t as f32,
+                s: vol.sample(ray.at(t)),
+            });
             loop {
                 let tn = next[0].min(next[1]).min(next[2]);
                 if tn >= t_out - eps_t {
@@ -314,7 +336,10 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
                         }
                         if last > t + eps_t {
                             t = last;
-                            out.push(Knot { t: t as f32, s: grid.min[fb] });
+                            out.push(Knot {
+                                t: t as f32,
+                                s: grid.min[fb],
+                            });
                             continue;
                         }
                     }
@@ -326,11 +351,17 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
                 }
                 if tn > t + eps_t && (tn as f32) > out.last().map_or(f32::MIN, |k| k.t) {
                     t = tn;
-                    out.push(Knot { t: t as f32, s: vol.sample(ray.at(t)) });
+                    out.push(Knot {
+                        t: t as f32,
+                        s: vol.sample(ray.at(t)),
+                    });
                 }
             }
             if (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {
-                out.push(Knot { t: t_out as f32, s: vol.sample(ray.at(t_out)) });
+                out.push(Knot {
+                    t: t_out as f32,
+                    s: vol.sample(ray.at(t_out)),
+                });
             }
         }
     }

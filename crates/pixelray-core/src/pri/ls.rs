@@ -17,10 +17,7 @@ impl LsPri {
     /// Checked construction from stored arrays.
     pub fn new(image_px: usize, tile_px: usize, counts: Vec<u32>, knots: Vec<Knot>) -> Result<Self> {
         if counts.len() != image_px * image_px {
-            return Err(Error::InvalidPri(format!(
-                "{} knot counts for a {image_px}² image",
-                counts.len()
-            )));
+            return Err(Error::InvalidPri(format!("{} knot counts for a {image_px}² image", counts.len())));
         }
         let total: u64 = counts.iter().map(|&c| c as u64).sum();
         if total != knots.len() as u64 {
@@ -32,7 +29,12 @@ impl LsPri {
         if tile_px == 0 {
             return Err(Error::InvalidPri("tile size is zero".into()));
         }
-        Ok(LsPri { image_px, tile_px, counts, knots })
+        Ok(LsPri {
+            image_px,
+            tile_px,
+            counts,
+            knots,
+        })
     }
     /// Each pixel's knot slice, row-major.
     pub fn per_pixel(&self) -> Vec<&[Knot]> {

@@ -12,12 +12,16 @@ pub struct MmPri {
 }
 
 impl MmPri {
+    /// Also true for NaN pairs (how the Python API marks empty pixels).
     #[inline]
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     pub fn is_empty_pixel(v: [f32; 2]) -> bool {
         !(v[0] <= v[1])
     }
 }
 
 pub(crate) fn min_max(knots: &[Knot]) -> [f32; 2] {
-    knots.iter().fold([f32::INFINITY, f32::NEG_INFINITY], |[lo, hi], k| [lo.min(k.s), hi.max(k.s)])
+    knots
+        .iter()
+        .fold([f32::INFINITY, f32::NEG_INFINITY], |[lo, hi], k| [lo.min(k.s), hi.max(k.s)])
 }

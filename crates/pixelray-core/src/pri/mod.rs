@@ -50,7 +50,15 @@ impl CastParams {
         if tile_px == 0 || tile_px > 4096 {
             return Err(Error::InvalidParameter(format!("tile size {tile_px} px must be 1..4096")));
         }
-        Ok(CastParams { sampling, simplifier, epsilon, tile_px, skip_empty: true, exact_mm: true, rls: true })
+        Ok(CastParams {
+            sampling,
+            simplifier,
+            epsilon,
+            tile_px,
+            skip_empty: true,
+            exact_mm: true,
+            rls: true,
+        })
     }
 }
 
@@ -186,8 +194,19 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
         image_px: n,
         tile_px: tp,
         mm: MmPri { image_px: n, values: mmv },
-        ls: LsPri { image_px: n, tile_px: tp, counts: ls_counts, knots: ls_knots },
-        rls: RlsPri { image_px: n, tile_px: tp, counts: rls_counts, knots: rls_knots, run_start: rls_run_start },
+        ls: LsPri {
+            image_px: n,
+            tile_px: tp,
+            counts: ls_counts,
+            knots: ls_knots,
+        },
+        rls: RlsPri {
+            image_px: n,
+            tile_px: tp,
+            counts: rls_counts,
+            knots: rls_knots,
+            run_start: rls_run_start,
+        },
         raw_knots,
         rays_hit,
     })

@@ -53,7 +53,10 @@ fn clip(a: Knot, b: Knot, level: f32) -> Knot {
         return a;
     }
     let w = ((level - a.s) / ds).clamp(0.0, 1.0);
-    Knot { t: a.t + (b.t - a.t) * w, s: level }
+    Knot {
+        t: a.t + (b.t - a.t) * w,
+        s: level,
+    }
 }
 
 #[cfg(test)]
@@ -72,7 +75,10 @@ mod tests {
         reduce(&sp, &mut kn, &mut rs);
         // Run 1: 0.5 → 0.8 (0..1) then 0.8 → 0.5 dropped, 0.5 → 0.2 kept from t = 1.5.
         // 0.2 → 0.8 dropped, 0.8 → 1.0 kept from t = 2.75.
-        assert_eq!(kn, vec![k(0.0, 0.5), k(1.0, 0.8), k(1.5, 0.5), k(2.0, 0.2), k(2.75, 0.8), k(3.0, 1.0)]);
+        assert_eq!(
+            kn,
+            vec![k(0.0, 0.5), k(1.0, 0.8), k(1.5, 0.5), k(2.0, 0.2), k(2.75, 0.8), k(3.0, 1.0)]
+        );
         assert_eq!(rs, vec![1, 0, 1, 0, 1, 0]);
     }
 

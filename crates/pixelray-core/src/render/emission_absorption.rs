@@ -36,7 +36,10 @@ pub fn composite_spline(knots: &[Knot], rm: &RangeMax) -> Rgba {
         if kmax <= 0.0 {
             continue;
         }
-        let n = (ds.abs() * cells).ceil().max((kmax * l / MAX_OPTICAL_DEPTH).ceil()).clamp(1.0, MAX_SUBSTEPS);
+        let n = (ds.abs() * cells)
+            .ceil()
+            .max((kmax * l / MAX_OPTICAL_DEPTH).ceil())
+            .clamp(1.0, MAX_SUBSTEPS);
         let dl = l / n;
         let ni = n as usize;
         for j in 0..ni {

@@ -54,6 +54,12 @@ pub(crate) fn per_mm_pixel(mm: &crate::pri::MmPri, f: impl Fn(f32, f32) -> Rgba 
     use rayon::prelude::*;
     mm.values
         .par_iter()
-        .map(|&v| if crate::pri::MmPri::is_empty_pixel(v) { [0.0; 4] } else { f(v[0], v[1]) })
+        .map(|&v| {
+            if crate::pri::MmPri::is_empty_pixel(v) {
+                [0.0; 4]
+            } else {
+                f(v[0], v[1])
+            }
+        })
         .collect()
 }

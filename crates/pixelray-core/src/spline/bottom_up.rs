@@ -71,7 +71,10 @@ fn merge_cost(knots: &[Knot], a: usize, c: usize) -> f64 {
     let (ta, sa) = (ka.t as f64, ka.s as f64);
     let dt = kc.t as f64 - ta;
     let m = if dt > 0.0 { (kc.s as f64 - sa) / dt } else { 0.0 };
-    knots[a + 1..c].iter().map(|k| ((sa + m * (k.t as f64 - ta)) - k.s as f64).abs()).fold(0.0, f64::max)
+    knots[a + 1..c]
+        .iter()
+        .map(|k| ((sa + m * (k.t as f64 - ta)) - k.s as f64).abs())
+        .fold(0.0, f64::max)
 }
 
 /// Cheapest-first bottom-up merging (see the module notes); monotone in `ε`.

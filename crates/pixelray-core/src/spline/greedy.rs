@@ -38,7 +38,11 @@ pub fn lokovic_veach(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
         }
     }
     let k = knots[knots.len() - 1];
-    let m = if lo.is_finite() && hi.is_finite() { pick_slope(origin, k.t, lo, hi) } else { 0.0 };
+    let m = if lo.is_finite() && hi.is_finite() {
+        pick_slope(origin, k.t, lo, hi)
+    } else {
+        0.0
+    };
     if out.last().map(|o| o.t) != Some(k.t) {
         let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
         out.push(Knot { t: k.t, s: s as f32 });

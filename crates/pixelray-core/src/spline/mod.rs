@@ -177,7 +177,10 @@ pub(crate) mod testing {
                 if flat && (i / 17) % 3 == 0 {
                     s = 0.1;
                 }
-                Knot { t: t as f32, s: s.clamp(0.0, 1.0) as f32 }
+                Knot {
+                    t: t as f32,
+                    s: s.clamp(0.0, 1.0) as f32,
+                }
             })
             .collect()
     }
@@ -218,7 +221,13 @@ mod tests {
         for _ in 0..200 {
             let n = 2 + (rng.next_u64() % 300) as usize;
             let ray = random_ray(&mut rng, n);
-            for m in [Simplifier::BottomUp, Simplifier::BottomUpOrdered, Simplifier::Srivastava, Simplifier::Colinear, Simplifier::MinKnots] {
+            for m in [
+                Simplifier::BottomUp,
+                Simplifier::BottomUpOrdered,
+                Simplifier::Srivastava,
+                Simplifier::Colinear,
+                Simplifier::MinKnots,
+            ] {
                 for eps in EPS {
                     m.apply(&ray, eps, &mut out);
                     for k in &out {
@@ -256,7 +265,12 @@ mod tests {
             let ray = random_ray(&mut rng, n);
             for eps in EPS {
                 Simplifier::MinKnots.apply(&ray, eps, &mut a);
-                for m in [Simplifier::BottomUp, Simplifier::BottomUpOrdered, Simplifier::Srivastava, Simplifier::Colinear] {
+                for m in [
+                    Simplifier::BottomUp,
+                    Simplifier::BottomUpOrdered,
+                    Simplifier::Srivastava,
+                    Simplifier::Colinear,
+                ] {
                     m.apply(&ray, eps, &mut b);
                     assert!(a.len() <= b.len(), "{m:?} beat the lower bound at eps {eps}");
                 }
@@ -266,7 +280,12 @@ mod tests {
 
     #[test]
     fn colinear_runs_collapse_exactly() {
-        let ray: Vec<Knot> = (0..50).map(|i| Knot { t: i as f32, s: if i < 20 { 0.5 } else { 0.5 + (i - 20) as f32 * 0.01 } }).collect();
+        let ray: Vec<Knot> = (0..50)
+            .map(|i| Knot {
+                t: i as f32,
+                s: if i < 20 { 0.5 } else { 0.5 + (i - 20) as f32 * 0.01 },
+            })
+            .collect();
         let mut out = Vec::new();
         colinear(&ray, &mut out);
         assert_eq!(out.len(), 3);

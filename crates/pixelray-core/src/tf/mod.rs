@@ -54,7 +54,10 @@ impl TransferFunction {
                 "density scale {density_scale} must be finite and ≥ 0"
             )));
         }
-        Ok(TransferFunction { points, density_scale: density_scale as f32 })
+        Ok(TransferFunction {
+            points,
+            density_scale: density_scale as f32,
+        })
     }
     pub fn points(&self) -> &[TfPoint] {
         &self.points
@@ -72,8 +75,8 @@ impl TransferFunction {
         let (a, b) = (p[i - 1], p[i]);
         let w = (s - a.s) / (b.s - a.s);
         let mut o = [0.0; 4];
-        for c in 0..4 {
-            o[c] = a.rgba[c] + (b.rgba[c] - a.rgba[c]) * w;
+        for (c, oc) in o.iter_mut().enumerate() {
+            *oc = a.rgba[c] + (b.rgba[c] - a.rgba[c]) * w;
         }
         o
     }
@@ -83,7 +86,10 @@ impl TransferFunction {
             return Err(Error::InvalidTransferFunction(format!("table size {n} must be 2..65536")));
         }
         let rgba = (0..n).map(|i| self.eval(i as f32 / (n - 1) as f32)).collect();
-        Ok(TfTable { rgba, density_scale: self.density_scale })
+        Ok(TfTable {
+            rgba,
+            density_scale: self.density_scale,
+        })
     }
 }
 
@@ -122,7 +128,10 @@ mod tests {
     use super::*;
 
     fn p(s: f32, a: f32) -> TfPoint {
-        TfPoint { s, rgba: [1.0, 0.5, 0.0, a] }
+        TfPoint {
+            s,
+            rgba: [1.0, 0.5, 0.0, a],
+        }
     }
 
     #[test]

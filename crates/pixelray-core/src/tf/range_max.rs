@@ -129,7 +129,12 @@ mod tests {
             let pts: Vec<TfPoint> = (0..8)
                 .map(|i| TfPoint {
                     s: i as f32 / 7.0,
-                    rgba: [rng.unit() as f32, rng.unit() as f32, rng.unit() as f32, ((rng.unit() * 4.0).floor() / 4.0) as f32],
+                    rgba: [
+                        rng.unit() as f32,
+                        rng.unit() as f32,
+                        rng.unit() as f32,
+                        ((rng.unit() * 4.0).floor() / 4.0) as f32,
+                    ],
                 })
                 .collect();
             let table = TransferFunction::new(pts, 1.0).unwrap().table(n).unwrap();

@@ -14,7 +14,11 @@ fn blobs(n: [usize; 3]) -> Vec<f32> {
     for z in 0..n[2] {
         for y in 0..n[1] {
             for x in 0..n[0] {
-                let p = [x as f64 / (n[0] - 1) as f64, y as f64 / (n[1] - 1) as f64, z as f64 / (n[2] - 1) as f64];
+                let p = [
+                    x as f64 / (n[0] - 1) as f64,
+                    y as f64 / (n[1] - 1) as f64,
+                    z as f64 / (n[2] - 1) as f64,
+                ];
                 let mut v = 0.0;
                 for c in centres {
                     let r2 = (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2);
@@ -30,10 +34,22 @@ fn blobs(n: [usize; 3]) -> Vec<f32> {
 
 fn tf() -> Vec<TfPoint> {
     vec![
-        TfPoint { s: 0.0, rgba: [0.0, 0.0, 0.0, 0.0] },
-        TfPoint { s: 0.3, rgba: [0.9, 0.3, 0.1, 0.1] },
-        TfPoint { s: 0.6, rgba: [0.2, 0.9, 0.3, 0.4] },
-        TfPoint { s: 1.0, rgba: [1.0, 1.0, 1.0, 0.9] },
+        TfPoint {
+            s: 0.0,
+            rgba: [0.0, 0.0, 0.0, 0.0],
+        },
+        TfPoint {
+            s: 0.3,
+            rgba: [0.9, 0.3, 0.1, 0.1],
+        },
+        TfPoint {
+            s: 0.6,
+            rgba: [0.2, 0.9, 0.3, 0.4],
+        },
+        TfPoint {
+            s: 1.0,
+            rgba: [1.0, 1.0, 1.0, 0.9],
+        },
     ]
 }
 
@@ -58,7 +74,13 @@ fn setup(dir: [f64; 3], spacing: [f64; 3]) -> (Volume, ViewCamera, Vec<f32>) {
 #[test]
 fn renders_match_the_oracle() {
     let pts = tf();
-    let knots: Vec<TfKnot> = pts.iter().map(|p| TfKnot { s: p.s as f64, rgba: p.rgba.map(|v| v as f64) }).collect();
+    let knots: Vec<TfKnot> = pts
+        .iter()
+        .map(|p| TfKnot {
+            s: p.s as f64,
+            rgba: p.rgba.map(|v| v as f64),
+        })
+        .collect();
     for (dir, spacing) in [([0.3, -0.5, 0.8], [1.0, 1.0, 1.0]), ([-1.0, 0.2, 0.1], [1.0, 1.5, 0.8])] {
         let (vol, cam, data) = setup(dir, spacing);
         let density = 0.6;
@@ -66,7 +88,13 @@ fn renders_match_the_oracle() {
         let rm = RangeMax::new(t.table(4096).unwrap(), TieRule::Smaller);
         let o = Oracle {
             data: &data,
-            camera: Camera { dims: vol.dims(), spacing, direction: cam.direction, up: cam.up, image_px: cam.image_px },
+            camera: Camera {
+                dims: vol.dims(),
+                spacing,
+                direction: cam.direction,
+                up: cam.up,
+                image_px: cam.image_px,
+            },
             tf: &knots,
             density: density as f64,
             step_vox: 0.02,
@@ -133,8 +161,18 @@ fn mm_pri_bounds_the_knots_and_matches_them_without_exact_extrema() {
 #[test]
 fn cast_is_deterministic_and_tile_size_independent() {
     let (vol, cam, _) = setup([0.1, 0.2, 0.97], [1.0; 3]);
-    let a = cast_view(&vol, &cam, &CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::BottomUp, 0.01, 16).unwrap()).unwrap();
-    let b = cast_view(&vol, &cam, &CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::BottomUp, 0.01, 7).unwrap()).unwrap();
+    let a = cast_view(
+        &vol,
+        &cam,
+        &CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::BottomUp, 0.01, 16).unwrap(),
+    )
+    .unwrap();
+    let b = cast_view(
+        &vol,
+        &cam,
+        &CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::BottomUp, 0.01, 7).unwrap(),
+    )
+    .unwrap();
     assert_eq!(a.mm, b.mm);
     assert_eq!(a.ls.counts, b.ls.counts);
     let (pa, pb) = (a.ls.per_pixel(), b.ls.per_pixel());
