@@ -132,3 +132,23 @@ def test_real_ct_opens_lazily():
     vol = real_volume("ct_head")
     assert vol.shape == (93, 64, 64) and vol.dtype == np.dtype("<i2")
     assert vol.value_range == (0.0, 3926.0)
+
+
+def test_dataset_choice_in_hdf5_and_zarr(tmp_path):
+    import h5py
+    import zarr
+
+    a = sample("u2")
+    with h5py.File(tmp_path / "two.h5", "w") as f:
+        f["x"] = a
+        f["y"] = a + 1
+    g = zarr.open_group(str(tmp_path / "two.zarr"), mode="w")
+    g.create_array("p", data=a)
+    g.create_array("q", data=a + 1)
+    for path in (tmp_path / "two.h5", tmp_path / "two.zarr"):
+        with pytest.raises(pixelray.PixelrayError, match="holds 2 .*name one with --dataset"):
+            pixelray.open_volume(path)
+        with pytest.raises(pixelray.PixelrayError, match="has no 'nope'"):
+            pixelray.open_volume(path, dataset="nope")
+    np.testing.assert_array_equal(pixelray.open_volume(tmp_path / "two.h5", dataset="y").read(Box(0, 4, 0, 5, 0, 6)), a + 1)
+    np.testing.assert_array_equal(pixelray.open_volume(tmp_path / "two.zarr", dataset="q").read(Box(0, 4, 0, 5, 0, 6)), a + 1)

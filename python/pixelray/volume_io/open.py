@@ -198,6 +198,17 @@ def _open_tiff(p: Path, spacing) -> ArrayVolume:
     return ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
 
 
+def _pick(p: Path, container: str, kind: str, names: list[str], dataset: str | None, present: bool) -> str:
+    """The array to read: the one named, or the only candidate."""
+    if dataset is not None:
+        if not present:
+            raise PixelrayError(f"{p}: {container} has no '{dataset}'.")
+        return dataset
+    if len(names) != 1:
+        raise PixelrayError(f"{p}: {container} holds {len(names)} {kind} ({', '.join(names) or 'none'}); name one with --dataset.")
+    return names[0]
+
+
 def _open_zarr(p: Path, spacing, dataset) -> ArrayVolume:
     import zarr
 
@@ -215,13 +226,7 @@ def _open_zarr(p: Path, spacing, dataset) -> ArrayVolume:
                 for tr in ds.get("coordinateTransformations", []):
                     if tr.get("type") == "scale":
                         spacing = tuple(float(v) for v in tr["scale"][-3:][::-1])
-        if dataset is None:
-            names = sorted(k for k, v in node.arrays())
-            if len(names) != 1:
-                raise PixelrayError(f"{p}: the Zarr group holds {len(names)} arrays ({', '.join(names) or 'none'}); name one with --dataset.")
-            dataset = names[0]
-        if dataset not in node:
-            raise PixelrayError(f"{p}: the Zarr group has no array '{dataset}'.")
+        dataset = _pick(p, "the Zarr group", "arrays", sorted(k for k, v in node.arrays()), dataset, dataset is not None and dataset in node)
         arr = node[dataset]
         while arr.ndim > 3 and arr.shape[0] == 1:
             arr = arr[0]
@@ -232,14 +237,9 @@ def _open_hdf5(p: Path, spacing, dataset) -> ArrayVolume:
     import h5py
 
     f = h5py.File(str(p), "r")
-    if dataset is None:
-        found: list[str] = []
-        f.visititems(lambda name, obj: found.append(name) if isinstance(obj, h5py.Dataset) and obj.ndim == 3 else None)
-        if len(found) != 1:
-            raise PixelrayError(f"{p}: the HDF5 file holds {len(found)} 3D datasets ({', '.join(found) or 'none'}); name one with --dataset.")
-        dataset = found[0]
-    if dataset not in f:
-        raise PixelrayError(f"{p}: the HDF5 file has no dataset '{dataset}'.")
+    found: list[str] = []
+    f.visititems(lambda name, obj: found.append(name) if isinstance(obj, h5py.Dataset) and obj.ndim == 3 else None)
+    dataset = _pick(p, "the HDF5 file", "3D datasets", found, dataset, dataset is not None and dataset in f)
     ds = f[dataset]
     if spacing is None:
         for key in ("spacing", "element_size_um"):
