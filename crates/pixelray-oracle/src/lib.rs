@@ -24,14 +24,58 @@ pub struct TfKnot {
     pub rgba: [f64; 4],
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A depth weight over normalised depth `u = t / diameter`, evaluated exactly in f64.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Depth {
+    Ramp { near: f64, far: f64 },
+    Exponential { density: f64 },
+    /// Linear spline through `(u, d)` points, constant beyond its ends.
+    Spline(Vec<(f64, f64)>),
+}
+
+impl Depth {
+    fn eval(&self, u: f64) -> f64 {
+        match self {
+            Depth::Ramp { near, far } => near + (far - near) * u,
+            Depth::Exponential { density } => (-density * u).exp(),
+            Depth::Spline(p) => {
+                if u <= p[0].0 {
+                    return p[0].1;
+                }
+                for w in p.windows(2) {
+                    if u < w[1].0 {
+                        return w[0].1 + (w[1].1 - w[0].1) * (u - w[0].0) / (w[1].0 - w[0].0);
+                    }
+                }
+                p[p.len() - 1].1
+            }
+        }
+    }
+}
+
+/// Projections, defined on the dense samples of the original volume (see the core's
+/// `render` module for the definitions).
+#[derive(Debug, Clone, PartialEq)]
 pub enum Mode {
     Mip,
     /// Colour at the maximum opacity; `true` = the larger scalar wins ties.
     Mop {
         larger: bool,
     },
+    Minip,
+    /// `d` at the sample of maximum intensity (the largest `d` among equal maxima) × it.
+    DsmipSimple(Depth),
+    /// The maximum of `d · intensity` over the samples.
+    Dsmip(Depth),
+    /// First local maximum at or above the threshold, front to back (the search ends where
+    /// the intensity stops rising); the global maximum when none reaches it.
+    Lmip {
+        threshold: f64,
+    },
+    Emission,
+    Absorption,
     EmissionAbsorption,
+    Average,
 }
 
 pub struct Oracle<'a> {
@@ -90,11 +134,11 @@ impl<'a> Oracle<'a> {
     /// Render the whole image: row-major RGBA, premultiplied.
     pub fn render(&self, mode: Mode) -> Vec<[f64; 4]> {
         let n = self.camera.image_px;
-        (0..n * n).into_par_iter().map(|p| self.pixel(p % n, p / n, mode)).collect()
+        (0..n * n).into_par_iter().map(|p| self.pixel(p % n, p / n, &mode)).collect()
     }
 
     /// One pixel (column `ix`, row `iy` from the top).
-    pub fn pixel(&self, ix: usize, iy: usize, mode: Mode) -> [f64; 4] {
+    pub fn pixel(&self, ix: usize, iy: usize, mode: &Mode) -> [f64; 4] {
         let cam = &self.camera;
         let sp = cam.spacing;
         let ext = [
@@ -124,6 +168,10 @@ impl<'a> Oracle<'a> {
         };
         let (mut best, mut best_s, mut any) = ([0.0f64; 4], 0.0f64, false);
         let (mut cr, mut cg, mut cb, mut tr) = (0.0, 0.0, 0.0, 1.0);
+        let (mut lo_a, mut hi_a, mut hi_w, mut best_p) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64, 0.0f64);
+        let (mut tau, mut count) = (0.0f64, 0usize);
+        let (mut above, mut peak, mut found) = (false, 0.0f64, false);
+        let diameter = 2.0 * radius;
         for k in 0..steps {
             // Midpoint of each step for integration; the same points for maxima.
             let t = (k as f64 + 0.5) * h;
@@ -133,32 +181,75 @@ impl<'a> Oracle<'a> {
             let w = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
             let s = self.value([w[0] / sp[0], w[1] / sp[1], w[2] / sp[2]]);
             let c = tf_eval(self.tf, s);
+            let a = c[3];
+            count += 1;
             match mode {
                 Mode::Mip | Mode::Mop { .. } => {
                     let larger = matches!(mode, Mode::Mop { larger: true });
-                    let better = !any || c[3] > best[3] || (c[3] == best[3] && ((larger && s > best_s) || (!larger && s < best_s)));
+                    let better = !any || a > best[3] || (a == best[3] && ((larger && s > best_s) || (!larger && s < best_s)));
                     if better {
                         best = c;
                         best_s = s;
-                        any = true;
                     }
                 }
+                Mode::Minip => lo_a = lo_a.min(a),
+                Mode::DsmipSimple(dep) => {
+                    let wgt = dep.eval(t / diameter);
+                    if a > hi_a {
+                        hi_a = a;
+                        hi_w = wgt;
+                    } else if a == hi_a {
+                        hi_w = hi_w.max(wgt);
+                    }
+                }
+                Mode::Dsmip(dep) => best_p = best_p.max(a * dep.eval(t / diameter)),
+                Mode::Lmip { threshold } => {
+                    hi_a = hi_a.max(a);
+                    if !found {
+                        if above {
+                            if a > peak {
+                                peak = a;
+                            } else {
+                                found = true;
+                            }
+                        } else if a >= *threshold {
+                            above = true;
+                            peak = a;
+                        }
+                    }
+                }
+                Mode::Emission => {
+                    let g = a * self.density * h;
+                    cr += g * c[0];
+                    cg += g * c[1];
+                    cb += g * c[2];
+                }
+                Mode::Absorption => tau += a * self.density * h,
+                Mode::Average => tau += a,
                 Mode::EmissionAbsorption => {
-                    let alpha = 1.0 - (-c[3] * self.density * h).exp();
+                    let alpha = 1.0 - (-a * self.density * h).exp();
                     cr += tr * alpha * c[0];
                     cg += tr * alpha * c[1];
                     cb += tr * alpha * c[2];
                     tr *= 1.0 - alpha;
-                    any = true;
                 }
             }
+            any = true;
         }
         if !any {
             return [0.0; 4];
         }
+        let grey = |v: f64| [v, v, v, 1.0];
         match mode {
-            Mode::Mip => [best[3], best[3], best[3], 1.0],
+            Mode::Mip => grey(best[3]),
             Mode::Mop { .. } => [best[0] * best[3], best[1] * best[3], best[2] * best[3], best[3]],
+            Mode::Minip => grey(lo_a),
+            Mode::DsmipSimple(_) => grey(hi_a * hi_w),
+            Mode::Dsmip(_) => grey(best_p),
+            Mode::Lmip { .. } => grey(if above { peak } else { hi_a }),
+            Mode::Emission => [cr, cg, cb, cr.max(cg).max(cb).clamp(0.0, 1.0)],
+            Mode::Absorption => [0.0, 0.0, 0.0, 1.0 - (-tau).exp()],
+            Mode::Average => grey(tau / count as f64),
             Mode::EmissionAbsorption => [cr, cg, cb, 1.0 - tr],
         }
     }
@@ -200,7 +291,7 @@ mod tests {
             density: 1.0,
             step_vox: 0.01,
         };
-        let p = o.pixel(1, 1, Mode::EmissionAbsorption);
+        let p = o.pixel(1, 1, &Mode::EmissionAbsorption);
         let expect = 1.0 - (-0.2f64 * 8.0).exp();
         assert!((p[3] - expect).abs() < 2e-3, "{} vs {expect}", p[3]);
         assert!((p[0] - expect).abs() < 2e-3);

@@ -1,5 +1,5 @@
 use crate::error::{value_error, IntoPy};
-use pixelray_core::tf::{RangeMax, TfPoint, TieRule, TransferFunction};
+use pixelray_core::tf::{RangeMaxTable, TfPoint, TieRule, TransferFunction};
 use pyo3::prelude::*;
 
 /// A transfer function ready for rendering: knot list `[(s, r, g, b, a), ...]`, density
@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 #[pyclass(name = "TransferFunction", frozen, module = "pixelray._core")]
 pub struct PyTransferFunction {
     pub tf: TransferFunction,
-    pub rm: RangeMax,
+    pub rm: RangeMaxTable,
     pub tie: TieRule,
 }
 
@@ -30,7 +30,7 @@ impl PyTransferFunction {
             .collect();
         let tf = TransferFunction::new(pts, density_scale).py_err()?;
         let tie = parse_tie(tie)?;
-        let rm = RangeMax::new(tf.table(table_size).py_err()?, tie);
+        let rm = RangeMaxTable::sparse(tf.table(table_size).py_err()?, tie);
         Ok(PyTransferFunction { tf, rm, tie })
     }
     /// RGBA at each scalar.

@@ -1,65 +1,143 @@
-//! Emission–absorption (seed §8.3.1.3, eq. 5) along the LS-PRI spline, front to back.
+//! Emission–absorption (seed §8.3.1.3) along the spline, front to back, with three ways to
+//! integrate a segment:
+//! * [`Pre`]: the 2D pre-integrated table at a reference length, scaled to the segment's
+//!   length (what the browser does);
+//! * [`Exact`]: self-attenuating substeps ([`integrate_segment`], the accuracy reference);
+//! * [`Riemann`]: midpoint samples at a fixed step, for comparison.
 //!
-//! Each linear segment is integrated with self-attenuation by substeps: enough that no
-//! substep crosses more than one TF table cell and none has an optical depth above 0.05
-//! (bounded with the range-max table), evaluated at substep midpoints. Constant segments are
-//! exact in one step. This is the accuracy path; pre-integrated tables come with the
-//! projections issue.
+//! The walk stops once the transmittance is below 1e-5.
 
-use super::Rgba;
-use crate::pri::LsPri;
+use super::{Accumulator, Rgba};
 use crate::spline::Knot;
-use crate::tf::RangeMax;
-use rayon::prelude::*;
+use crate::tf::preint::{integrate_segment, PreIntegrated2d};
+use crate::tf::{RangeMaxTable, TfTable};
 
-const MAX_OPTICAL_DEPTH: f64 = 0.05;
-const MAX_SUBSTEPS: f64 = 65536.0;
 const OPAQUE_T: f64 = 1e-5;
 
-/// Composite one spline; returns premultiplied RGBA.
-pub fn composite_spline(knots: &[Knot], rm: &RangeMax) -> Rgba {
-    if knots.is_empty() {
-        return [0.0; 4];
+#[derive(Default)]
+struct Composite {
+    c: [f64; 3],
+    tr: f64,
+}
+
+impl Composite {
+    fn new() -> Self {
+        Composite { c: [0.0; 3], tr: 1.0 }
     }
-    let table = rm.table();
-    let density = table.density_scale as f64;
-    let cells = (table.len() - 1) as f64;
-    let (mut r, mut g, mut b, mut tr) = (0.0f64, 0.0f64, 0.0f64, 1.0f64);
-    for w in knots.windows(2) {
-        let (k0, k1) = (w[0], w[1]);
-        let l = (k1.t - k0.t) as f64;
+    /// Add a segment's premultiplied colour and transmittance behind what is there.
+    #[inline]
+    fn add(&mut self, c: [f64; 3], tr: f64) -> bool {
+        for k in 0..3 {
+            self.c[k] += self.tr * c[k];
+        }
+        self.tr *= tr;
+        self.tr >= OPAQUE_T
+    }
+    fn rgba(&self) -> Rgba {
+        [self.c[0] as f32, self.c[1] as f32, self.c[2] as f32, (1.0 - self.tr) as f32]
+    }
+}
+
+pub(crate) struct Exact<'a> {
+    rm: &'a RangeMaxTable,
+    acc: Composite,
+}
+
+impl<'a> Exact<'a> {
+    pub fn new(rm: &'a RangeMaxTable) -> Self {
+        Exact { rm, acc: Composite::new() }
+    }
+}
+
+impl Accumulator for Exact<'_> {
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let l = (b.t - a.t) as f64;
+        let table = self.rm.table();
+        let kmax = table.density_scale as f64 * self.rm.max_alpha(a.s, b.s) as f64;
+        if l <= 0.0 || kmax <= 0.0 {
+            return true;
+        }
+        let (c, tr) = integrate_segment(table, a.s, b.s, l, kmax);
+        self.acc.add(c, tr)
+    }
+    fn finish(&mut self) -> Rgba {
+        self.acc.rgba()
+    }
+}
+
+pub(crate) struct Pre<'a> {
+    pre: &'a PreIntegrated2d,
+    acc: Composite,
+}
+
+impl<'a> Pre<'a> {
+    pub fn new(pre: &'a PreIntegrated2d) -> Self {
+        Pre { pre, acc: Composite::new() }
+    }
+}
+
+impl Accumulator for Pre<'_> {
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let l = (b.t - a.t) as f64;
         if l <= 0.0 {
-            continue;
+            return true;
         }
-        let ds = (k1.s - k0.s) as f64;
-        let kmax = density * rm.max_alpha(k0.s, k1.s) as f64;
-        if kmax <= 0.0 {
-            continue;
+        let v = self.pre.segment(a.s, b.s, l);
+        self.acc.add([v[0], v[1], v[2]], 1.0 - v[3])
+    }
+    fn finish(&mut self) -> Rgba {
+        self.acc.rgba()
+    }
+}
+
+pub(crate) struct Riemann<'a> {
+    table: &'a TfTable,
+    h: f64,
+    acc: Composite,
+}
+
+impl<'a> Riemann<'a> {
+    pub fn new(table: &'a TfTable, h: f64) -> Self {
+        Riemann {
+            table,
+            h,
+            acc: Composite::new(),
         }
-        let n = (ds.abs() * cells)
-            .ceil()
-            .max((kmax * l / MAX_OPTICAL_DEPTH).ceil())
-            .clamp(1.0, MAX_SUBSTEPS);
+    }
+}
+
+impl Accumulator for Riemann<'_> {
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let l = (b.t - a.t) as f64;
+        if l <= 0.0 {
+            return true;
+        }
+        let n = (l / self.h).round().max(1.0);
         let dl = l / n;
-        let ni = n as usize;
-        for j in 0..ni {
-            let s = k0.s as f64 + ds * ((j as f64 + 0.5) / n);
-            let c = table.sample(s as f32);
-            let alpha = 1.0 - (-(c[3] as f64) * density * dl).exp();
-            let wgt = tr * alpha;
-            r += wgt * c[0] as f64;
-            g += wgt * c[1] as f64;
-            b += wgt * c[2] as f64;
-            tr *= 1.0 - alpha;
+        let d = self.table.density_scale as f64;
+        for j in 0..n as usize {
+            let s = a.s as f64 + (b.s - a.s) as f64 * ((j as f64 + 0.5) / n);
+            let v = self.table.sample(s as f32);
+            let alpha = 1.0 - (-(v[3] as f64) * d * dl).exp();
+            let c = [v[0] as f64 * alpha, v[1] as f64 * alpha, v[2] as f64 * alpha];
+            if !self.acc.add(c, 1.0 - alpha) {
+                return false;
+            }
         }
-        if tr < OPAQUE_T {
+        true
+    }
+    fn finish(&mut self) -> Rgba {
+        self.acc.rgba()
+    }
+}
+
+/// Composite one spline with exact segments; premultiplied RGBA (tests, goldens).
+pub fn composite_spline(knots: &[Knot], rm: &RangeMaxTable) -> Rgba {
+    let mut e = Exact::new(rm);
+    for w in knots.windows(2) {
+        if !e.segment(w[0], w[1]) {
             break;
         }
     }
-    [r as f32, g as f32, b as f32, (1.0 - tr) as f32]
-}
-
-pub fn emission_absorption(ls: &LsPri, rm: &RangeMax) -> Vec<Rgba> {
-    let per_pixel = ls.per_pixel();
-    per_pixel.par_iter().map(|k| composite_spline(k, rm)).collect()
+    e.finish()
 }

@@ -1,12 +1,10 @@
 //! MIP from the MM-PRI (seed eq. 9): `max_{s ∈ [f_min, f_max]} T(s)` by one range-max query.
 
-use super::{per_mm_pixel, Rgba};
-use crate::pri::MmPri;
-use crate::tf::RangeMax;
+use super::Rgba;
+use crate::tf::RangeMaxTable;
 
-pub fn mip(mm: &MmPri, rm: &RangeMax) -> Vec<Rgba> {
-    per_mm_pixel(mm, |lo, hi| {
-        let a = rm.max_alpha(lo, hi);
-        [a, a, a, 1.0]
-    })
+#[inline]
+pub(crate) fn mip(rm: &RangeMaxTable, lo: f32, hi: f32) -> Rgba {
+    let a = rm.max_alpha(lo, hi);
+    [a, a, a, 1.0]
 }

@@ -1,37 +1,95 @@
-//! Projections from PRIs on the CPU: the reference the browser shaders are held to.
+//! Projections from PRIs on the CPU: the reference the browser shaders are held to
+//! (seed ch. 7–8). One file per mode; every mode is an [`Accumulator`] fed by the one
+//! per-pixel loop in this file ([`Renderer::render`]).
 //!
 //! Output images are row-major RGBA `f32`, premultiplied by alpha; pixels whose ray misses
-//! the volume are `(0, 0, 0, 0)`.
+//! the volume are `(0, 0, 0, 0)`. "Intensity" is the TF's opacity level `a` (as MIP shows it,
+//! grey); colour modes use the TF's RGB.
 //!
-//! * `mip`: max opacity level of the TF over the pixel's `[min, max]` (MM-PRI), as grey.
-//! * `mop`: the TF colour where that maximum is reached (tie rule), times the maximum.
-//! * `emission_absorption`: front-to-back emission–absorption along the LS-PRI spline.
+//! | mode | reads | result |
+//! |---|---|---|
+//! | `mip` | MM | max `a` over `[f_min, f_max]` (eq. 9) |
+//! | `mop` | MM | TF colour where that max is reached, tie rule, × the max |
+//! | `minip` | MM | min `a` over `[f_min, f_max]` |
+//! | `dsmip_simple` | LS (RLS if `d` decreases) | `d(t*) · I`, `I` the spline's max intensity, `t*` its location with the largest weight (eq. 11) |
+//! | `dsmip` | LS (RLS if `d` decreases) | `max_t d(t)·T(f(t))` (eq. 12) |
+//! | `lmip` | MM + LS (RLS) | first local max of `a` at or above a threshold, front to back; the global max otherwise |
+//! | `emission` | LS | `Σ ∫ rgb·a·density` (eq. 14) |
+//! | `absorption` | LS | black absorber, opacity `1 − exp(−Σ ∫ a·density)` (eq. 15) |
+//! | `emission_absorption` | LS | front-to-back emission–absorption; pre-integrated 2D table, exact segments, or a Riemann sum |
+//! | `average` | LS | `∫ a dt / (t_out − t_in)` |
 
+mod absorption;
+mod average;
+pub mod depth;
+mod dsmip;
+mod dsmip_simple;
+mod emission;
 mod emission_absorption;
+mod lmip;
+mod minip;
 mod mip;
 mod mop;
 
-pub use emission_absorption::{composite_spline, emission_absorption};
-pub use mip::mip;
-pub use mop::mop;
+pub use depth::{DepthFunction, DepthSpline};
+pub use emission_absorption::composite_spline;
 
+use crate::pri::{knot_offsets, LsPri, MmPri, RlsPri};
+use crate::spline::Knot;
+use crate::tf::preint::{IntegralTable, PreIntegrated2d};
+use crate::tf::{RangeMaxTable, SplineRangeMax, TieRule, TransferFunction};
 use crate::{Error, Result};
+use rayon::prelude::*;
+
+pub type Rgba = [f32; 4];
 
 /// Projection modes, with the same strings in Rust, Python, JSON and TypeScript.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Mode {
     Mip,
     Mop,
+    Minip,
+    DsmipSimple,
+    Dsmip,
+    Lmip,
+    Emission,
+    Absorption,
     EmissionAbsorption,
+    Average,
+}
+
+/// What a mode reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    Mm,
+    Ls,
 }
 
 impl Mode {
-    pub const ALL: [Mode; 3] = [Mode::Mip, Mode::Mop, Mode::EmissionAbsorption];
+    pub const ALL: [Mode; 10] = [
+        Mode::Mip,
+        Mode::Mop,
+        Mode::Minip,
+        Mode::DsmipSimple,
+        Mode::Dsmip,
+        Mode::Lmip,
+        Mode::Emission,
+        Mode::Absorption,
+        Mode::EmissionAbsorption,
+        Mode::Average,
+    ];
     pub fn name(self) -> &'static str {
         match self {
             Mode::Mip => "mip",
             Mode::Mop => "mop",
+            Mode::Minip => "minip",
+            Mode::DsmipSimple => "dsmip_simple",
+            Mode::Dsmip => "dsmip",
+            Mode::Lmip => "lmip",
+            Mode::Emission => "emission",
+            Mode::Absorption => "absorption",
             Mode::EmissionAbsorption => "emission_absorption",
+            Mode::Average => "average",
         }
     }
     pub fn parse(s: &str) -> Result<Self> {
@@ -40,26 +98,359 @@ impl Mode {
             Error::InvalidParameter(format!("unknown mode '{s}' (expected one of {})", names.join(", ")))
         })
     }
-    /// Whether the mode reads the MM-PRI (otherwise the LS-PRI).
+    pub fn source(self) -> Source {
+        match self {
+            Mode::Mip | Mode::Mop | Mode::Minip => Source::Mm,
+            _ => Source::Ls,
+        }
+    }
+    /// Whether the mode reads the MM-PRI only.
     pub fn uses_mm(self) -> bool {
-        matches!(self, Mode::Mip | Mode::Mop)
+        self.source() == Source::Mm
     }
 }
 
-pub type Rgba = [f32; 4];
+/// How `emission_absorption` integrates a segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Integrator {
+    /// 2D pre-integrated table at a reference length, scaled to each segment's length.
+    PreIntegrated,
+    /// Self-attenuating substeps per segment (the accuracy reference).
+    Exact,
+    /// Midpoint samples at a fixed step, composited.
+    Riemann,
+}
 
-/// The MM-mode loop: `f(min, max)` for every pixel that hits the volume, transparent black
-/// elsewhere.
-pub(crate) fn per_mm_pixel(mm: &crate::pri::MmPri, f: impl Fn(f32, f32) -> Rgba + Sync) -> Vec<Rgba> {
-    use rayon::prelude::*;
+impl Integrator {
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "preintegrated" => Ok(Integrator::PreIntegrated),
+            "exact" => Ok(Integrator::Exact),
+            "riemann" => Ok(Integrator::Riemann),
+            _ => Err(Error::InvalidParameter(format!("unknown integrator '{s}' (expected preintegrated, exact or riemann)"))),
+        }
+    }
+}
+
+/// Which TF form `dsmip` searches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TfForm {
+    /// The uniform table (`T_const`): subsegments sampled at the table entries (getmax).
+    Table,
+    /// The knot list (`T_lin`): the analytic maximum of the quadratic product per piece.
+    Knots,
+}
+
+impl TfForm {
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "table" => Ok(TfForm::Table),
+            "knots" => Ok(TfForm::Knots),
+            _ => Err(Error::InvalidParameter(format!("unknown TF form '{s}' (expected table or knots)"))),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    pub mode: Mode,
+    pub tie: TieRule,
+    /// TF table entries (256 … 65,536).
+    pub table_px: usize,
+    pub depth: DepthFunction,
+    /// `lmip` threshold on the intensity.
+    pub lmip_threshold: f32,
+    pub integrator: Integrator,
+    pub dsmip_tf: TfForm,
+    /// Side of the pre-integrated 2D table.
+    pub preint_px: usize,
+    /// Its reference length in world units; `None`: the view's median segment length.
+    pub preint_length: Option<f64>,
+    /// Riemann step in normalised depth.
+    pub riemann_step: f64,
+    /// Use the RLS-PRI where it gives the same image (and it is given).
+    pub use_rls: bool,
+}
+
+impl Settings {
+    pub fn new(mode: Mode) -> Self {
+        Settings {
+            mode,
+            tie: TieRule::Smaller,
+            table_px: 4096,
+            depth: DepthFunction::default(),
+            lmip_threshold: 0.5,
+            integrator: Integrator::PreIntegrated,
+            dsmip_tf: TfForm::Knots,
+            preint_px: 256,
+            preint_length: None,
+            riemann_step: 1.0 / 1024.0,
+            use_rls: true,
+        }
+    }
+    pub fn check(&self) -> Result<()> {
+        self.depth.check()?;
+        let bad = |m: String| Err(Error::InvalidParameter(m));
+        if !(256..=65536).contains(&self.table_px) {
+            return bad(format!("TF table size {} must be 256..65536", self.table_px));
+        }
+        if !(self.lmip_threshold.is_finite() && (0.0..=1.0).contains(&self.lmip_threshold)) {
+            return bad(format!("lmip threshold {} must be in [0, 1]", self.lmip_threshold));
+        }
+        if !(2..=4096).contains(&self.preint_px) {
+            return bad(format!("pre-integration table side {} must be 2..4096", self.preint_px));
+        }
+        if let Some(l) = self.preint_length {
+            if !(l.is_finite() && l > 0.0) {
+                return bad(format!("pre-integration length {l} must be > 0"));
+            }
+        }
+        if !(self.riemann_step.is_finite() && self.riemann_step > 0.0 && self.riemann_step <= 1.0) {
+            return bad(format!("Riemann step {} must be in (0, 1]", self.riemann_step));
+        }
+        Ok(())
+    }
+}
+
+/// One view sample's PRIs as a renderer reads them.
+#[derive(Debug, Clone, Copy)]
+pub struct PriView<'a> {
+    pub mm: &'a MmPri,
+    pub ls: Option<&'a LsPri>,
+    pub rls: Option<&'a RlsPri>,
+    /// Bounding-sphere diameter (world units): depth `u = t / diameter`.
+    pub diameter: f64,
+}
+
+/// Per-pixel hooks of the shared loop (vispy's before_loop / in_loop / after_loop).
+pub(crate) trait Accumulator {
+    /// Before the first segment, with the pixel's `(min, max)` from the MM-PRI.
+    /// Before the first segment, with the pixel's `(min, max)` from the MM-PRI and all its
+    /// knots (the RLS-PRI's, when it is read: they keep the spline's scalar range).
+    fn begin(&mut self, _mm: [f32; 2], _knots: &[Knot]) {}
+    /// One segment, front to back; `false` stops the traversal.
+    fn segment(&mut self, a: Knot, b: Knot) -> bool;
+    /// A gap between two RLS runs (ray parts whose scalars were all met before).
+    fn gap(&mut self) -> bool {
+        true
+    }
+    fn finish(&mut self) -> Rgba;
+}
+
+/// Everything a TF edit rebuilds: tables for every mode.
+pub struct Renderer {
+    pub settings: Settings,
+    tf: TransferFunction,
+    rm: RangeMaxTable,
+    rmin: Option<RangeMaxTable>,
+    spline: Option<SplineRangeMax>,
+    glow: Option<IntegralTable<3>>,
+    extinction: Option<IntegralTable<1>>,
+    depth: DepthSpline,
+}
+
+impl Renderer {
+    /// Build the tables `settings.mode` needs from `tf`.
+    pub fn new(tf: &TransferFunction, settings: Settings) -> Result<Self> {
+        settings.check()?;
+        let table = tf.table(settings.table_px)?;
+        let m = settings.mode;
+        let rmin = (m == Mode::Minip).then(|| RangeMaxTable::new_min(table.clone(), settings.tie));
+        let spline = (m == Mode::Dsmip && settings.dsmip_tf == TfForm::Knots).then(|| SplineRangeMax::new(tf.clone(), settings.tie));
+        let glow = (m == Mode::Emission).then(|| IntegralTable::new(&table, |c, d| [c[0] as f64 * c[3] as f64 * d, c[1] as f64 * c[3] as f64 * d, c[2] as f64 * c[3] as f64 * d]));
+        let extinction = match m {
+            Mode::Absorption => Some(IntegralTable::new(&table, |c, d| [c[3] as f64 * d])),
+            Mode::Average => Some(IntegralTable::new(&table, |c, _| [c[3] as f64])),
+            _ => None,
+        };
+        Ok(Renderer {
+            depth: DepthSpline::new(&settings.depth),
+            rm: RangeMaxTable::sparse(table, settings.tie),
+            tf: tf.clone(),
+            rmin,
+            spline,
+            glow,
+            extinction,
+            settings,
+        })
+    }
+    pub fn range_max(&self) -> &RangeMaxTable {
+        &self.rm
+    }
+    /// Whether this mode and depth function read the RLS-PRI (when one is given).
+    pub fn reads_rls(&self) -> bool {
+        self.settings.use_rls
+            && match self.settings.mode {
+                Mode::Lmip => true,
+                Mode::Dsmip | Mode::DsmipSimple => self.depth.decreasing,
+                _ => false,
+            }
+    }
+    pub fn render(&self, v: &PriView) -> Result<Vec<Rgba>> {
+        let n = v.mm.image_px;
+        if v.mm.values.len() != n * n {
+            return Err(Error::InvalidPri("MM-PRI size does not match its image size".into()));
+        }
+        let s = &self.settings;
+        let rm = &self.rm;
+        match s.mode {
+            Mode::Mip => return Ok(per_mm_pixel(v.mm, |lo, hi| mip::mip(rm, lo, hi))),
+            Mode::Mop => return Ok(per_mm_pixel(v.mm, |lo, hi| mop::mop(rm, lo, hi))),
+            Mode::Minip => {
+                let rmin = self.rmin.as_ref().expect("built for minip");
+                return Ok(per_mm_pixel(v.mm, |lo, hi| minip::minip(rmin, lo, hi)));
+            }
+            _ => {}
+        }
+        let ls = v.ls.ok_or_else(|| Error::InvalidParameter(format!("mode {} needs the LS-PRI", s.mode.name())))?;
+        if ls.image_px != n {
+            return Err(Error::InvalidPri("LS-PRI and MM-PRI image sizes differ".into()));
+        }
+        let rls = if self.reads_rls() { v.rls } else { None };
+        if let Some(r) = rls {
+            if r.image_px != n || r.run_start.len() != r.knots.len() {
+                return Err(Error::InvalidPri("RLS-PRI does not match the view".into()));
+            }
+        }
+        let diameter = v.diameter;
+        let depth = &self.depth;
+        Ok(match s.mode {
+            Mode::DsmipSimple => run(v.mm, ls, rls, || dsmip_simple::DsmipSimple::new(rm, depth, diameter)),
+            Mode::Dsmip => match &self.spline {
+                Some(sp) => run(v.mm, ls, rls, || dsmip::Dsmip::knots(sp, depth, diameter)),
+                None => run(v.mm, ls, rls, || dsmip::Dsmip::table(rm, depth, diameter)),
+            },
+            Mode::Lmip => run(v.mm, ls, rls, || lmip::Lmip::new(rm, s.lmip_threshold)),
+            Mode::Emission => {
+                let g = self.glow.as_ref().expect("built for emission");
+                run(v.mm, ls, None, || emission::Emission::new(g))
+            }
+            Mode::Absorption => {
+                let e = self.extinction.as_ref().expect("built for absorption");
+                run(v.mm, ls, None, || absorption::Absorption::new(e))
+            }
+            Mode::Average => {
+                let e = self.extinction.as_ref().expect("built for average");
+                run(v.mm, ls, None, || average::Average::new(e))
+            }
+            Mode::EmissionAbsorption => match s.integrator {
+                Integrator::Exact => run(v.mm, ls, None, || emission_absorption::Exact::new(rm)),
+                Integrator::Riemann => {
+                    let h = s.riemann_step * diameter;
+                    run(v.mm, ls, None, || emission_absorption::Riemann::new(rm.table(), h))
+                }
+                Integrator::PreIntegrated => {
+                    let l = s.preint_length.unwrap_or_else(|| median_segment_length(ls, diameter));
+                    let pre = PreIntegrated2d::new(rm, s.preint_px, l);
+                    run(v.mm, ls, None, || emission_absorption::Pre::new(&pre))
+                }
+            },
+            Mode::Mip | Mode::Mop | Mode::Minip => unreachable!("handled above"),
+        })
+    }
+    pub fn transfer_function(&self) -> &TransferFunction {
+        &self.tf
+    }
+}
+
+/// The median length of a view's non-zero segments (the pre-integration reference length).
+pub fn median_segment_length(ls: &LsPri, diameter: f64) -> f64 {
+    let off = knot_offsets(&ls.counts, ls.image_px, ls.tile_px);
+    let mut l: Vec<f32> = Vec::new();
+    // Every 7th pixel is plenty for a median.
+    for (p, (&o, &c)) in off.iter().zip(&ls.counts).enumerate().step_by(7) {
+        let _ = p;
+        let k = &ls.knots[o as usize..(o + c as u64) as usize];
+        l.extend(k.windows(2).map(|w| w[1].t - w[0].t).filter(|&d| d > 0.0));
+    }
+    if l.is_empty() {
+        return diameter / 512.0;
+    }
+    let mid = l.len() / 2;
+    let (_, m, _) = l.select_nth_unstable_by(mid, f32::total_cmp);
+    *m as f64
+}
+
+/// The MM-mode loop: `f(min, max)` for every pixel that hits the volume.
+fn per_mm_pixel(mm: &MmPri, f: impl Fn(f32, f32) -> Rgba + Sync) -> Vec<Rgba> {
     mm.values
         .par_iter()
-        .map(|&v| {
-            if crate::pri::MmPri::is_empty_pixel(v) {
-                [0.0; 4]
-            } else {
-                f(v[0], v[1])
+        .map(|&v| if MmPri::is_empty_pixel(v) { [0.0; 4] } else { f(v[0], v[1]) })
+        .collect()
+}
+
+/// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
+fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, make: impl Fn() -> A + Sync) -> Vec<Rgba> {
+    let n = mm.image_px;
+    let (counts, knots, starts) = match rls {
+        Some(r) => (&r.counts, &r.knots, Some(&r.run_start)),
+        None => (&ls.counts, &ls.knots, None),
+    };
+    let off = knot_offsets(counts, n, ls.tile_px);
+    (0..n * n)
+        .into_par_iter()
+        .map(|p| {
+            let v = mm.values[p];
+            let (o, c) = (off[p] as usize, counts[p] as usize);
+            if MmPri::is_empty_pixel(v) && c == 0 {
+                return [0.0; 4];
             }
+            let k = &knots[o..o + c];
+            let mut acc = make();
+            acc.begin(v, k);
+            for i in 1..c {
+                if let Some(st) = starts {
+                    if st[o + i] != 0 {
+                        if !acc.gap() {
+                            break;
+                        }
+                        continue;
+                    }
+                }
+                if !acc.segment(k[i - 1], k[i]) {
+                    break;
+                }
+            }
+            acc.finish()
         })
         .collect()
+}
+
+/// The table entries strictly inside the scalar range of `a→b`, as points `(t, s, rgba)` in
+/// traversal order, with the two ends: where the piecewise-linear table can have a kink.
+pub(crate) fn table_points(table: &crate::tf::TfTable, a: Knot, b: Knot, mut f: impl FnMut(f32, f32, [f32; 4]) -> bool) {
+    if !f(a.t, a.s, table.sample(a.s)) {
+        return;
+    }
+    let n1 = (table.len() - 1) as f32;
+    let (x0, x1) = (a.s.clamp(0.0, 1.0) * n1, b.s.clamp(0.0, 1.0) * n1);
+    let ds = b.s - a.s;
+    if x1 > x0 {
+        let (lo, hi) = (x0.floor() as usize + 1, (x1.ceil() as usize).saturating_sub(1));
+        for e in lo..=hi.min(table.len() - 1) {
+            if lo > hi {
+                break;
+            }
+            let s = e as f32 / n1;
+            let t = a.t + (b.t - a.t) * ((s - a.s) / ds);
+            if !f(t, s, table.rgba[e]) {
+                return;
+            }
+        }
+    } else if x1 < x0 {
+        let (hi, lo) = ((x0.ceil() as usize).saturating_sub(1), x1.floor() as usize + 1);
+        let mut e = hi.min(table.len() - 1);
+        while e >= lo && lo <= hi {
+            let s = e as f32 / n1;
+            let t = a.t + (b.t - a.t) * ((s - a.s) / ds);
+            if !f(t, s, table.rgba[e]) {
+                return;
+            }
+            if e == 0 {
+                break;
+            }
+            e -= 1;
+        }
+    }
+    f(b.t, b.s, table.sample(b.s));
 }

@@ -5,8 +5,9 @@
 //! `a` is an opacity level in `[0, 1]`: the extinction coefficient per unit world length is
 //! `a × density_scale` (sampling-rate independent, DESIGN.md §3). MIP shows `a` as grey.
 
+pub mod preint;
 mod range_max;
-pub use range_max::{RangeMax, TieRule};
+pub use range_max::{RangeMaxTable, SplineRangeMax, TableKind, TieRule, MAX_INDEX_ENTRIES};
 
 use crate::{Error, Result};
 

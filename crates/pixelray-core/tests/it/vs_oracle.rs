@@ -2,11 +2,11 @@
 
 use pixelray_core::geom::{ViewCamera, VolumeBox};
 use pixelray_core::pri::{cast_pixel, cast_view, CastParams, Sampling};
-use pixelray_core::render::{emission_absorption, mip, mop};
+use pixelray_core::render::{DepthFunction, Integrator, Mode as RMode, PriView, Renderer, Settings};
 use pixelray_core::spline::Simplifier;
-use pixelray_core::tf::{RangeMax, TfPoint, TieRule, TransferFunction};
+use pixelray_core::tf::{TfPoint, TransferFunction};
 use pixelray_core::volume::Volume;
-use pixelray_oracle::{Camera, Mode, Oracle, TfKnot};
+use pixelray_oracle::{Camera, Depth, Mode, Oracle, TfKnot};
 
 fn blobs(n: [usize; 3]) -> Vec<f32> {
     let centres = [[0.3, 0.4, 0.5, 0.15], [0.7, 0.6, 0.4, 0.1], [0.5, 0.5, 0.8, 0.08]];
@@ -63,6 +63,20 @@ fn psnr(a: &[[f32; 4]], b: &[[f64; 4]]) -> f64 {
     10.0 * (1.0 / (se / (3.0 * a.len() as f64))).log10()
 }
 
+fn render(mode: RMode, tf: &TransferFunction, v: &pixelray_core::pri::ViewPri, cam: &ViewCamera, edit: impl Fn(&mut Settings)) -> Vec<[f32; 4]> {
+    let mut s = Settings::new(mode);
+    s.table_px = 4096;
+    edit(&mut s);
+    let r = Renderer::new(tf, s).unwrap();
+    r.render(&PriView {
+        mm: &v.mm,
+        ls: Some(&v.ls),
+        rls: Some(&v.rls),
+        diameter: cam.depth(),
+    })
+    .unwrap()
+}
+
 fn setup(dir: [f64; 3], spacing: [f64; 3]) -> (Volume, ViewCamera, Vec<f32>) {
     let dims = [24, 20, 28];
     let data = blobs(dims);
@@ -85,7 +99,6 @@ fn renders_match_the_oracle() {
         let (vol, cam, data) = setup(dir, spacing);
         let density = 0.6;
         let t = TransferFunction::new(pts.clone(), density).unwrap();
-        let rm = RangeMax::new(t.table(4096).unwrap(), TieRule::Smaller);
         let o = Oracle {
             data: &data,
             camera: Camera {
@@ -102,14 +115,76 @@ fn renders_match_the_oracle() {
         for sampling in [Sampling::Uniform { step_vox: 0.5 }, Sampling::Faces] {
             let p = CastParams::new(sampling, Simplifier::BottomUp, 0.002, 16).unwrap();
             let v = cast_view(&vol, &cam, &p).unwrap();
-            let ea = psnr(&emission_absorption(&v.ls, &rm), &o.render(Mode::EmissionAbsorption));
+            let exact = |s: &mut Settings| s.integrator = Integrator::Exact;
+            let ea = psnr(&render(RMode::EmissionAbsorption, &t, &v, &cam, exact), &o.render(Mode::EmissionAbsorption));
             assert!(ea > 40.0, "{sampling:?} {dir:?}: emission_absorption PSNR {ea:.1} dB");
-            let m = mip(&v.mm, &rm);
+            let m = render(RMode::Mip, &t, &v, &cam, |_| {});
             let mo = o.render(Mode::Mip);
             let worst = m.iter().zip(&mo).map(|(a, b)| (a[0] as f64 - b[0]).abs()).fold(0.0, f64::max);
             assert!(worst < 2.0 / 255.0, "{sampling:?} {dir:?}: MIP max error {:.2}/255", worst * 255.0);
-            let mp = psnr(&mop(&v.mm, &rm), &o.render(Mode::Mop { larger: false }));
+            let mp = psnr(&render(RMode::Mop, &t, &v, &cam, |_| {}), &o.render(Mode::Mop { larger: false }));
             assert!(mp > 35.0, "{sampling:?} {dir:?}: MOP PSNR {mp:.1}");
+            // Every other mode, loosely here (the real-data registry test holds the tolerances).
+            let ramp = DepthFunction::Ramp { near: 1.0, far: 0.2 };
+            let cases: Vec<(RMode, Mode, f64)> = vec![
+                (RMode::Minip, Mode::Minip, 35.0),
+                (RMode::DsmipSimple, Mode::DsmipSimple(Depth::Ramp { near: 1.0, far: 0.2 }), 30.0),
+                (RMode::Dsmip, Mode::Dsmip(Depth::Ramp { near: 1.0, far: 0.2 }), 35.0),
+                (RMode::Lmip, Mode::Lmip { threshold: 0.3 }, 30.0),
+                (RMode::Emission, Mode::Emission, 35.0),
+                (RMode::Absorption, Mode::Absorption, 35.0),
+                (RMode::Average, Mode::Average, 35.0),
+                (RMode::EmissionAbsorption, Mode::EmissionAbsorption, 35.0),
+            ];
+            for (rm, om, min_db) in cases {
+                let img = render(rm, &t, &v, &cam, |s| {
+                    s.depth = ramp.clone();
+                    s.lmip_threshold = 0.3;
+                });
+                let truth = o.render(om);
+                let db = psnr_rgba(&img, &truth);
+                assert!(db > min_db, "{sampling:?} {dir:?}: {} PSNR {db:.1} dB", rm.name());
+            }
+        }
+    }
+}
+
+fn psnr_rgba(a: &[[f32; 4]], b: &[[f64; 4]]) -> f64 {
+    let mut se = 0.0;
+    for (p, q) in a.iter().zip(b) {
+        for c in 0..4 {
+            se += (p[c] as f64 - q[c]).powi(2);
+        }
+    }
+    10.0 * (1.0 / (se / (4.0 * a.len() as f64)).max(1e-20)).log10()
+}
+
+#[test]
+fn rls_gives_the_same_image_where_it_is_used() {
+    let (vol, cam, _) = setup([0.4, -0.3, 0.85], [1.0, 1.2, 0.9]);
+    let t = TransferFunction::new(tf(), 0.6).unwrap();
+    let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.005, 16).unwrap();
+    let v = cast_view(&vol, &cam, &p).unwrap();
+    assert!(v.rls.knots.len() < v.ls.knots.len());
+    let dec = [
+        DepthFunction::Ramp { near: 1.0, far: 0.1 },
+        DepthFunction::Exponential { density: 2.0 },
+        DepthFunction::Spline(vec![(0.0, 1.0), (0.4, 0.9), (0.6, 0.3), (1.0, 0.3)]),
+    ];
+    for mode in [RMode::Lmip, RMode::Dsmip, RMode::DsmipSimple] {
+        for d in &dec {
+            for thr in [0.1f32, 0.3, 0.35] {
+                let with = render(mode, &t, &v, &cam, |s| {
+                    s.depth = d.clone();
+                    s.lmip_threshold = thr;
+                });
+                let without = render(mode, &t, &v, &cam, |s| {
+                    s.depth = d.clone();
+                    s.lmip_threshold = thr;
+                    s.use_rls = false;
+                });
+                assert_eq!(with, without, "{} {d:?} {thr}", mode.name());
+            }
         }
     }
 }
@@ -118,7 +193,6 @@ fn renders_match_the_oracle() {
 fn empty_space_skipping_changes_nothing_it_renders() {
     let (vol, cam, _) = setup([0.2, 0.9, -0.3], [1.0; 3]);
     assert!(vol.grid().constant.iter().any(|&c| c), "the test volume must have constant blocks");
-    let rm = RangeMax::new(TransferFunction::new(tf(), 0.6).unwrap().table(1024).unwrap(), TieRule::Smaller);
     for sampling in [Sampling::Uniform { step_vox: 0.5 }, Sampling::Faces] {
         let mut p = CastParams::new(sampling, Simplifier::Colinear, 0.0, 16).unwrap();
         let a = cast_view(&vol, &cam, &p).unwrap();
@@ -126,7 +200,9 @@ fn empty_space_skipping_changes_nothing_it_renders() {
         let b = cast_view(&vol, &cam, &p).unwrap();
         assert!(a.raw_knots < b.raw_knots, "{sampling:?}: skipping saved no knots");
         assert_eq!(a.mm, b.mm);
-        let (ia, ib) = (emission_absorption(&a.ls, &rm), emission_absorption(&b.ls, &rm));
+        let t = TransferFunction::new(tf(), 0.6).unwrap();
+        let exact = |s: &mut Settings| s.integrator = Integrator::Exact;
+        let (ia, ib) = (render(RMode::EmissionAbsorption, &t, &a, &cam, exact), render(RMode::EmissionAbsorption, &t, &b, &cam, exact));
         for (x, y) in ia.iter().zip(&ib) {
             for c in 0..4 {
                 assert!((x[c] - y[c]).abs() < 1e-5, "{sampling:?}: {x:?} vs {y:?}");

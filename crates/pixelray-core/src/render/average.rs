@@ -1,0 +1,42 @@
+//! Average intensity along the ray: `∫ a dt / (t_out − t_in)`, from the running integral of
+//! the opacity level (exact for linear segments), as grey.
+
+use super::{Accumulator, Rgba};
+use crate::spline::Knot;
+use crate::tf::preint::IntegralTable;
+
+pub(crate) struct Average<'a> {
+    a: &'a IntegralTable<1>,
+    sum: f64,
+    len: f64,
+    first: f64,
+}
+
+impl<'a> Average<'a> {
+    pub fn new(a: &'a IntegralTable<1>) -> Self {
+        Average {
+            a,
+            sum: 0.0,
+            len: 0.0,
+            first: 0.0,
+        }
+    }
+}
+
+impl Accumulator for Average<'_> {
+    fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
+        if let Some(k) = knots.first() {
+            self.first = self.a.value(k.s as f64)[0];
+        }
+    }
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let l = (b.t - a.t) as f64;
+        self.sum += self.a.segment(a.s, b.s, l)[0];
+        self.len += l;
+        true
+    }
+    fn finish(&mut self) -> Rgba {
+        let v = if self.len > 0.0 { self.sum / self.len } else { self.first } as f32;
+        [v, v, v, 1.0]
+    }
+}

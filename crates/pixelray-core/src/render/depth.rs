@@ -1,0 +1,129 @@
+//! Depth functions `d(u)` for depth-shaded MIP (seed §8.2.1–8.2.2), over normalised depth
+//! `u = t / D` with `D` the bounding-sphere diameter (0 at the image plane, 1 at the far end).
+
+use crate::{Error, Result};
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum DepthFunction {
+    /// `d(u) = near + (far − near)·u`.
+    Ramp { near: f32, far: f32 },
+    /// `d(u) = exp(−density·u)`; used as a 64-piece linear spline by `dsmip`.
+    Exponential { density: f32 },
+    /// A linear spline through `(u, d)` points (constant beyond its ends).
+    Spline(Vec<(f32, f32)>),
+}
+
+/// Pieces of the linear spline that stands for an exponential.
+pub const EXP_PIECES: usize = 64;
+
+impl Default for DepthFunction {
+    fn default() -> Self {
+        DepthFunction::Ramp { near: 1.0, far: 0.2 }
+    }
+}
+
+impl DepthFunction {
+    pub fn check(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidParameter(format!("depth function: {m}")));
+        match self {
+            DepthFunction::Ramp { near, far } => {
+                if !(near.is_finite() && far.is_finite() && *near >= 0.0 && *far >= 0.0) {
+                    return bad(format!("ramp ends {near}, {far} must be finite and ≥ 0"));
+                }
+            }
+            DepthFunction::Exponential { density } => {
+                if !(density.is_finite() && *density >= 0.0) {
+                    return bad(format!("exponential density {density} must be finite and ≥ 0"));
+                }
+            }
+            DepthFunction::Spline(p) => {
+                if p.is_empty() {
+                    return bad("a spline needs at least one point".into());
+                }
+                for (i, &(u, d)) in p.iter().enumerate() {
+                    if !(u.is_finite() && d.is_finite() && (0.0..=1.0).contains(&u) && d >= 0.0) {
+                        return bad(format!("point {i} ({u}, {d}) needs u in [0, 1] and a finite d ≥ 0"));
+                    }
+                    if i > 0 && u < p[i - 1].0 {
+                        return bad(format!("points are not sorted by depth (point {i})"));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+    /// The exact value (the oracle's definition).
+    pub fn eval(&self, u: f32) -> f32 {
+        match self {
+            DepthFunction::Ramp { near, far } => near + (far - near) * u,
+            DepthFunction::Exponential { density } => (-density * u).exp(),
+            DepthFunction::Spline(p) => eval_points(p, u),
+        }
+    }
+    /// The linear spline the renderers use.
+    pub fn points(&self) -> Vec<(f32, f32)> {
+        match self {
+            DepthFunction::Ramp { near, far } => vec![(0.0, *near), (1.0, *far)],
+            DepthFunction::Exponential { .. } => {
+                (0..=EXP_PIECES).map(|i| i as f32 / EXP_PIECES as f32).map(|u| (u, self.eval(u))).collect()
+            }
+            DepthFunction::Spline(p) => p.clone(),
+        }
+    }
+    /// Non-increasing in depth: the front-most maximum wins, so traversal can stop early and
+    /// the RLS-PRI gives the same image.
+    pub fn is_decreasing(&self) -> bool {
+        self.points().windows(2).all(|w| w[1].1 <= w[0].1)
+    }
+}
+
+/// A depth function as its linear spline, with the queries the renderers need.
+#[derive(Debug, Clone)]
+pub struct DepthSpline {
+    pub points: Vec<(f32, f32)>,
+    pub decreasing: bool,
+}
+
+pub(crate) fn eval_points(p: &[(f32, f32)], u: f32) -> f32 {
+    let i = p.partition_point(|q| q.0 <= u);
+    if i == 0 {
+        return p[0].1;
+    }
+    if i == p.len() {
+        return p[p.len() - 1].1;
+    }
+    let (a, b) = (p[i - 1], p[i]);
+    if b.0 <= a.0 {
+        return b.1;
+    }
+    a.1 + (b.1 - a.1) * (u - a.0) / (b.0 - a.0)
+}
+
+impl DepthSpline {
+    pub fn new(d: &DepthFunction) -> Self {
+        DepthSpline {
+            points: d.points(),
+            decreasing: d.is_decreasing(),
+        }
+    }
+    #[inline]
+    pub fn eval(&self, u: f32) -> f32 {
+        eval_points(&self.points, u)
+    }
+    /// Maximum on `[u0, u1]`: at an end or at a knot inside.
+    pub fn max_on(&self, u0: f32, u1: f32) -> f32 {
+        let (u0, u1) = (u0.min(u1), u0.max(u1));
+        let mut m = self.eval(u0).max(self.eval(u1));
+        for &(u, d) in &self.points {
+            if u > u0 && u < u1 {
+                m = m.max(d);
+            }
+        }
+        m
+    }
+    /// The knots strictly inside `(u0, u1)`, in order.
+    pub fn knots_inside(&self, u0: f32, u1: f32) -> impl Iterator<Item = f32> + '_ {
+        let a = self.points.partition_point(|q| q.0 <= u0);
+        self.points[a..].iter().map(|q| q.0).take_while(move |&u| u < u1)
+    }
+}

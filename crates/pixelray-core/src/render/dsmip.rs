@@ -1,0 +1,168 @@
+//! Depth-shaded MIP (seed §8.2.2, eq. 12): `max_t d(t) · T(f(t))` with `d` a linear spline.
+//!
+//! Each segment is cut at the depth function's knots. On the pieces:
+//! * `T_const` ([`Dsmip::table`], §8.2.2.1): the product is evaluated where the piece crosses
+//!   table entries and at its ends (*getmax*), from the end with the larger weight, skipping
+//!   products whose intensity is not above the largest seen so far;
+//! * `T_lin` ([`Dsmip::knots`], §8.2.2.2): the piece is also cut where it crosses TF knots,
+//!   so `T` and `d` are both linear and the product is a parabola whose maximum is at an end
+//!   or at its vertex (Fig. 15–16). This is exact.
+//!
+//! A segment whose range-max times the largest weight on it cannot beat the best is skipped;
+//! with a decreasing `d` the walk stops once `T_max` of the whole spline times the weight at
+//! the current depth cannot beat it.
+
+use super::{table_points, Accumulator, DepthSpline, Rgba};
+use crate::spline::Knot;
+use crate::tf::{RangeMaxTable, SplineRangeMax};
+
+enum Tf<'a> {
+    Table(&'a RangeMaxTable),
+    Knots(&'a SplineRangeMax),
+}
+
+pub(crate) struct Dsmip<'a> {
+    tf: Tf<'a>,
+    d: &'a DepthSpline,
+    inv_diam: f32,
+    global: f32,
+    best: f32,
+}
+
+impl<'a> Dsmip<'a> {
+    pub fn table(rm: &'a RangeMaxTable, d: &'a DepthSpline, diameter: f64) -> Self {
+        Self::with(Tf::Table(rm), d, diameter)
+    }
+    pub fn knots(sp: &'a SplineRangeMax, d: &'a DepthSpline, diameter: f64) -> Self {
+        Self::with(Tf::Knots(sp), d, diameter)
+    }
+    fn with(tf: Tf<'a>, d: &'a DepthSpline, diameter: f64) -> Self {
+        Dsmip {
+            tf,
+            d,
+            inv_diam: (1.0 / diameter) as f32,
+            global: 0.0,
+            best: 0.0,
+        }
+    }
+    fn tmax(&self, s1: f32, s2: f32) -> f32 {
+        match self.tf {
+            Tf::Table(rm) => rm.max_alpha(s1, s2),
+            Tf::Knots(sp) => sp.query(s1, s2)[3],
+        }
+    }
+    /// Largest product on the piece `a→b` (no depth knot strictly inside).
+    fn piece(&self, a: Knot, b: Knot) -> f32 {
+        let k = self.inv_diam;
+        match self.tf {
+            Tf::Table(rm) => {
+                let (da, db) = (self.d.eval(a.t * k), self.d.eval(b.t * k));
+                // getmax: from the end with the larger weight.
+                let mut pts: Vec<(f32, f32)> = Vec::new();
+                table_points(rm.table(), a, b, |t, _s, c| {
+                    pts.push((t, c[3]));
+                    true
+                });
+                if db > da {
+                    pts.reverse();
+                }
+                let (mut max_i, mut max_p) = (f32::NEG_INFINITY, 0.0f32);
+                for (t, i) in pts {
+                    if i > max_i {
+                        max_i = i;
+                        max_p = max_p.max(i * self.d.eval(t * k));
+                    }
+                }
+                max_p
+            }
+            Tf::Knots(sp) => {
+                let p = sp.transfer_function().points();
+                let (s0, s1) = (a.s.min(b.s), a.s.max(b.s));
+                let mut cuts: Vec<f32> = vec![a.t, b.t];
+                if b.s != a.s {
+                    let i0 = p.partition_point(|q| q.s <= s0);
+                    for q in &p[i0..] {
+                        if q.s >= s1 {
+                            break;
+                        }
+                        cuts.push(a.t + (b.t - a.t) * ((q.s - a.s) / (b.s - a.s)));
+                    }
+                }
+                cuts.sort_by(f32::total_cmp);
+                let mut best = 0.0f32;
+                let seg_s = |t: f32| if b.t > a.t { a.s + (b.s - a.s) * ((t - a.t) / (b.t - a.t)) } else { a.s };
+                for w in cuts.windows(2) {
+                    let (t0, t1) = (w[0], w[1]);
+                    // T is linear on the open piece: the TF segment holding its middle.
+                    let (sa, sb) = (seg_s(t0), seg_s(t1));
+                    let sm = 0.5 * (sa + sb);
+                    let j = p.partition_point(|q| q.s <= sm);
+                    let lin = |s: f32| -> f32 {
+                        if j == 0 {
+                            p[0].rgba[3]
+                        } else if j == p.len() {
+                            p[p.len() - 1].rgba[3]
+                        } else {
+                            let (l, r) = (p[j - 1], p[j]);
+                            if r.s > l.s {
+                                l.rgba[3] + (r.rgba[3] - l.rgba[3]) * ((s - l.s) / (r.s - l.s))
+                            } else {
+                                r.rgba[3]
+                            }
+                        }
+                    };
+                    let (i1, i2) = (lin(sa), lin(sb));
+                    let (d1, d2) = (self.d.eval(t0 * k), self.d.eval(t1 * k));
+                    best = best.max(i1 * d1).max(i2 * d2);
+                    // D(x) = ax² + bx + c on x ∈ [0, 1].
+                    let qa = (i2 - i1) * (d2 - d1);
+                    let qb = (i2 - i1) * d1 + (d2 - d1) * i1;
+                    if qa < 0.0 {
+                        let v = -qb / (2.0 * qa);
+                        if v > 0.0 && v < 1.0 {
+                            best = best.max(qa * v * v + qb * v + i1 * d1);
+                        }
+                    }
+                }
+                best
+            }
+        }
+    }
+}
+
+impl Accumulator for Dsmip<'_> {
+    fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
+        let (lo, hi) = knots.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
+        if lo <= hi {
+            self.global = self.tmax(lo, hi);
+        }
+        if knots.len() == 1 {
+            self.best = self.tmax(knots[0].s, knots[0].s) * self.d.eval(knots[0].t * self.inv_diam);
+        }
+    }
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let k = self.inv_diam;
+        if self.d.decreasing && self.global * self.d.eval(a.t * k) <= self.best {
+            return false;
+        }
+        if self.tmax(a.s, b.s) * self.d.max_on(a.t * k, b.t * k) <= self.best {
+            return true;
+        }
+        // Cut at depth knots.
+        let mut prev = a;
+        let cuts: Vec<f32> = self.d.knots_inside(a.t * k, b.t * k).collect();
+        for u in cuts {
+            let t = u / k;
+            let w = if b.t > a.t { (t - a.t) / (b.t - a.t) } else { 0.0 };
+            let m = Knot { t, s: a.s + (b.s - a.s) * w };
+            self.best = self.best.max(self.piece(prev, m));
+            prev = m;
+        }
+        self.best = self.best.max(self.piece(prev, b));
+        true
+    }
+    fn finish(&mut self) -> Rgba {
+        let v = self.best;
+        [v, v, v, 1.0]
+    }
+}

@@ -1,0 +1,80 @@
+//! Simple depth-shaded MIP (seed §8.2.1, eq. 11): `d(t*) · I`, with `I` the largest intensity
+//! on the spline and `t*` the place where it is reached that has the largest weight.
+//!
+//! Two passes: the first takes `I = T_max(min, max)` over the spline's own scalar range (the
+//! seed reads the MM-PRI here; with an ε-simplified spline the MM-PRI's exact extrema need not
+//! lie on the spline, so the spline's range is the consistent one). The second walks the
+//! segments; a segment whose range-max is below `I` is skipped, otherwise every place on it
+//! where the table reaches `I` (entries, ends, and plateaus between them) is weighted. With a
+//! decreasing `d` the first such segment decides and the walk stops.
+
+use super::{table_points, Accumulator, DepthSpline, Rgba};
+use crate::spline::Knot;
+use crate::tf::RangeMaxTable;
+
+pub(crate) struct DsmipSimple<'a> {
+    rm: &'a RangeMaxTable,
+    d: &'a DepthSpline,
+    inv_diam: f32,
+    global: f32,
+    best_w: f32,
+    found: bool,
+}
+
+impl<'a> DsmipSimple<'a> {
+    pub fn new(rm: &'a RangeMaxTable, d: &'a DepthSpline, diameter: f64) -> Self {
+        DsmipSimple {
+            rm,
+            d,
+            inv_diam: (1.0 / diameter) as f32,
+            global: 0.0,
+            best_w: 0.0,
+            found: false,
+        }
+    }
+}
+
+impl Accumulator for DsmipSimple<'_> {
+    fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
+        let (lo, hi) = knots.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
+        if lo <= hi {
+            self.global = self.rm.max_alpha(lo, hi);
+        }
+        if knots.len() == 1 {
+            self.best_w = self.d.eval(knots[0].t * self.inv_diam);
+            self.found = true;
+        }
+    }
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        if self.global <= 0.0 || self.rm.max_alpha(a.s, b.s) < self.global {
+            return true;
+        }
+        let (g, d, k) = (self.global, self.d, self.inv_diam);
+        let mut prev_hit: Option<f32> = None;
+        let mut w = f32::NEG_INFINITY;
+        table_points(self.rm.table(), a, b, |t, _s, c| {
+            if c[3] >= g {
+                w = w.max(d.eval(t * k));
+                if let Some(tp) = prev_hit {
+                    w = w.max(d.max_on(tp * k, t * k));
+                }
+                prev_hit = Some(t);
+            } else {
+                prev_hit = None;
+            }
+            true
+        });
+        if w > f32::NEG_INFINITY {
+            self.best_w = if self.found { self.best_w.max(w) } else { w };
+            self.found = true;
+            if d.decreasing {
+                return false;
+            }
+        }
+        true
+    }
+    fn finish(&mut self) -> Rgba {
+        let v = if self.found { self.global * self.best_w } else { 0.0 };
+        [v, v, v, 1.0]
+    }
+}

@@ -1,0 +1,209 @@
+//! Pre-integrated transfer functions (seed §8.3.1, eq. 13).
+//!
+//! * [`IntegralTable`]: the running integral `F(s) = ∫₀ˢ σ(v) dv` of one or more channels of
+//!   a TF table. The table is linear between entries, so `F` is exact (piecewise quadratic)
+//!   and the integral over a linear segment `(s_f, s_b, l)` is
+//!   `l · (F(s_b) − F(s_f)) / (s_b − s_f)` (eq. 13), or `l · σ(s)` for a constant one.
+//! * [`PreIntegrated2d`]: emission + absorption with self-attenuation for every
+//!   `(s_f, s_b)` on an `m × m` grid at a reference length `L`, computed by
+//!   [`integrate_segment`]. A segment of length `l` reads the grid bilinearly and scales:
+//!   `α = 1 − (1 − α_L)^(l / L)` and colour `C_L · α / α_L` (`C_L · l / L` where `α_L = 0`),
+//!   which is exact for constant segments and approximate otherwise.
+//! * [`integrate_segment`]: the accuracy reference, one linear segment integrated with
+//!   self-attenuation by midpoint substeps (no substep crosses more than one table cell or
+//!   has an optical depth above 0.05).
+
+use super::{RangeMaxTable, TfTable};
+use rayon::prelude::*;
+
+/// Running integrals of `C` channels of a TF table, per entry.
+#[derive(Debug, Clone)]
+pub struct IntegralTable<const C: usize> {
+    /// Channel values per entry.
+    val: Vec<[f64; C]>,
+    /// `F` at each entry.
+    cum: Vec<[f64; C]>,
+    h: f64,
+}
+
+impl<const C: usize> IntegralTable<C> {
+    /// `f` maps an entry's RGBA and the density scale to the channels to integrate.
+    pub fn new(table: &TfTable, f: impl Fn([f32; 4], f64) -> [f64; C]) -> Self {
+        let n = table.len();
+        let h = 1.0 / (n - 1) as f64;
+        let d = table.density_scale as f64;
+        let val: Vec<[f64; C]> = table.rgba.iter().map(|&c| f(c, d)).collect();
+        let mut cum = vec![[0.0; C]; n];
+        for i in 1..n {
+            for c in 0..C {
+                cum[i][c] = cum[i - 1][c] + 0.5 * h * (val[i - 1][c] + val[i][c]);
+            }
+        }
+        IntegralTable { val, cum, h }
+    }
+    /// The channels at `s` (linear between entries).
+    pub fn value(&self, s: f64) -> [f64; C] {
+        let (i, w) = self.cell(s);
+        let mut o = [0.0; C];
+        for (c, oc) in o.iter_mut().enumerate() {
+            *oc = self.val[i][c] + (self.val[i + 1][c] - self.val[i][c]) * w;
+        }
+        o
+    }
+    fn cell(&self, s: f64) -> (usize, f64) {
+        let n = self.val.len();
+        let x = s.clamp(0.0, 1.0) / self.h;
+        let i = (x as usize).min(n - 2);
+        (i, x - i as f64)
+    }
+    /// `F(s)`, exact for the piecewise-linear channels.
+    pub fn running(&self, s: f64) -> [f64; C] {
+        let (i, w) = self.cell(s);
+        let mut o = [0.0; C];
+        for (c, oc) in o.iter_mut().enumerate() {
+            let (a, b) = (self.val[i][c], self.val[i + 1][c]);
+            *oc = self.cum[i][c] + self.h * (a * w + 0.5 * (b - a) * w * w);
+        }
+        o
+    }
+    /// `∫₀ˡ σ(g(u)) du` for the linear segment from `s_f` to `s_b` of length `l` (eq. 13).
+    pub fn segment(&self, s_f: f32, s_b: f32, l: f64) -> [f64; C] {
+        let (a, b) = (s_f as f64, s_b as f64);
+        if (b - a).abs() < 1e-7 {
+            let v = self.value(0.5 * (a + b));
+            return v.map(|x| x * l);
+        }
+        let (fa, fb) = (self.running(a), self.running(b));
+        let mut o = [0.0; C];
+        for c in 0..C {
+            o[c] = l * (fb[c] - fa[c]) / (b - a);
+        }
+        o
+    }
+}
+
+const MAX_OPTICAL_DEPTH: f64 = 0.05;
+const MAX_SUBSTEPS: f64 = 65536.0;
+
+/// Emission–absorption over one linear segment with self-attenuation: premultiplied colour
+/// and the segment's transmittance. `kmax` bounds the extinction on the segment's scalar
+/// range (from a range-max table).
+pub fn integrate_segment(table: &TfTable, s0: f32, s1: f32, l: f64, kmax: f64) -> ([f64; 3], f64) {
+    if l <= 0.0 || kmax <= 0.0 {
+        return ([0.0; 3], 1.0);
+    }
+    let density = table.density_scale as f64;
+    let cells = (table.len() - 1) as f64;
+    let ds = (s1 - s0) as f64;
+    let n = (ds.abs() * cells).ceil().max((kmax * l / MAX_OPTICAL_DEPTH).ceil()).clamp(1.0, MAX_SUBSTEPS);
+    let dl = l / n;
+    let (mut c, mut tr) = ([0.0f64; 3], 1.0f64);
+    for j in 0..n as usize {
+        let s = s0 as f64 + ds * ((j as f64 + 0.5) / n);
+        let v = table.sample(s as f32);
+        let alpha = 1.0 - (-(v[3] as f64) * density * dl).exp();
+        let w = tr * alpha;
+        for k in 0..3 {
+            c[k] += w * v[k] as f64;
+        }
+        tr *= 1.0 - alpha;
+    }
+    (c, tr)
+}
+
+/// The 2D pre-integrated emission–absorption table.
+#[derive(Debug, Clone)]
+pub struct PreIntegrated2d {
+    pub m: usize,
+    pub l_ref: f64,
+    /// Row-major over `(s_f, s_b)`: premultiplied RGB and opacity for length `l_ref`.
+    pub rgba: Vec<[f32; 4]>,
+}
+
+impl PreIntegrated2d {
+    pub fn new(rm: &RangeMaxTable, m: usize, l_ref: f64) -> Self {
+        let table = rm.table();
+        let density = table.density_scale as f64;
+        let g = |i: usize| i as f32 / (m - 1) as f32;
+        let rgba = (0..m * m)
+            .into_par_iter()
+            .map(|e| {
+                let (sf, sb) = (g(e / m), g(e % m));
+                let kmax = density * rm.max_alpha(sf, sb) as f64;
+                let (c, tr) = integrate_segment(table, sf, sb, l_ref, kmax);
+                [c[0] as f32, c[1] as f32, c[2] as f32, (1.0 - tr) as f32]
+            })
+            .collect();
+        PreIntegrated2d { m, l_ref, rgba }
+    }
+    pub fn bytes(&self) -> usize {
+        self.rgba.len() * 16
+    }
+    /// Bilinear read at `(s_f, s_b)`, scaled to length `l`: premultiplied RGB and opacity.
+    pub fn segment(&self, s_f: f32, s_b: f32, l: f64) -> [f64; 4] {
+        let m1 = (self.m - 1) as f32;
+        let (x, y) = (s_f.clamp(0.0, 1.0) * m1, s_b.clamp(0.0, 1.0) * m1);
+        let (i, j) = ((x as usize).min(self.m - 2), (y as usize).min(self.m - 2));
+        let (wx, wy) = (x - i as f32, y - j as f32);
+        let at = |a: usize, b: usize| self.rgba[a * self.m + b];
+        let mut v = [0.0f64; 4];
+        for (c, vc) in v.iter_mut().enumerate() {
+            let top = at(i, j)[c] * (1.0 - wy) + at(i, j + 1)[c] * wy;
+            let bot = at(i + 1, j)[c] * (1.0 - wy) + at(i + 1, j + 1)[c] * wy;
+            *vc = (top * (1.0 - wx) + bot * wx) as f64;
+        }
+        let r = l / self.l_ref;
+        let a_ref = v[3].clamp(0.0, 1.0);
+        if a_ref < 1e-9 {
+            return [v[0] * r, v[1] * r, v[2] * r, 0.0];
+        }
+        let a = 1.0 - (1.0 - a_ref).max(0.0).powf(r);
+        let k = a / a_ref;
+        [v[0] * k, v[1] * k, v[2] * k, a]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tf::{TfPoint, TieRule, TransferFunction};
+
+    fn tf() -> TfTable {
+        let p = |s: f32, a: f32| TfPoint { s, rgba: [s, 1.0 - s, 0.5, a] };
+        TransferFunction::new(vec![p(0.0, 0.0), p(0.3, 0.8), p(0.6, 0.1), p(1.0, 1.0)], 2.0).unwrap().table(97).unwrap()
+    }
+
+    #[test]
+    fn segment_integral_matches_fine_quadrature() {
+        let t = tf();
+        let it = IntegralTable::new(&t, |c, d| [c[3] as f64 * d]);
+        for &(a, b, l) in &[(0.0f32, 1.0f32, 2.0f64), (0.7, 0.2, 0.5), (0.33, 0.33, 1.5), (0.1, 0.12, 3.0)] {
+            let k = 20000;
+            let q: f64 = (0..k)
+                .map(|i| {
+                    let s = a as f64 + (b - a) as f64 * (i as f64 + 0.5) / k as f64;
+                    t.sample(s as f32)[3] as f64 * 2.0 * l / k as f64
+                })
+                .sum();
+            let v = it.segment(a, b, l)[0];
+            assert!((v - q).abs() < 1e-5 * (1.0 + q), "{a} {b} {l}: {v} vs {q}");
+        }
+    }
+
+    #[test]
+    fn preintegrated_table_is_exact_at_the_reference_length_and_for_constant_segments() {
+        let t = tf();
+        let rm = RangeMaxTable::sparse(t.clone(), TieRule::Smaller);
+        let p = PreIntegrated2d::new(&rm, 97, 0.8);
+        for &(a, b) in &[(0.0f32, 1.0f32), (0.25, 0.5), (0.5, 0.5)] {
+            let kmax = 2.0 * rm.max_alpha(a, b) as f64;
+            let (c, tr) = integrate_segment(&t, a, b, 0.8, kmax);
+            let v = p.segment(a, b, 0.8);
+            assert!((v[3] - (1.0 - tr)).abs() < 1e-5 && (v[0] - c[0]).abs() < 1e-5, "{a} {b}: {v:?}");
+        }
+        // A constant segment of any length.
+        let (c, tr) = integrate_segment(&t, 0.5, 0.5, 3.1, 2.0 * t.sample(0.5)[3] as f64);
+        let v = p.segment(0.5, 0.5, 3.1);
+        assert!((v[3] - (1.0 - tr)).abs() < 1e-4 && (v[0] - c[0]).abs() < 1e-4, "{v:?} vs {c:?} {tr}");
+    }
+}
