@@ -20,8 +20,8 @@ impl<'a> Emission<'a> {
 impl Accumulator for Emission<'_> {
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let v = self.glow.segment(a.s, b.s, (b.t - a.t) as f64);
-        for c in 0..3 {
-            self.sum[c] += v[c];
+        for (acc, x) in self.sum.iter_mut().zip(v) {
+            *acc += x;
         }
         true
     }

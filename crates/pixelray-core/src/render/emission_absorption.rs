@@ -27,8 +27,8 @@ impl Composite {
     /// Add a segment's premultiplied colour and transmittance behind what is there.
     #[inline]
     fn add(&mut self, c: [f64; 3], tr: f64) -> bool {
-        for k in 0..3 {
-            self.c[k] += self.tr * c[k];
+        for (acc, x) in self.c.iter_mut().zip(c) {
+            *acc += self.tr * x;
         }
         self.tr *= tr;
         self.tr >= OPAQUE_T

@@ -16,7 +16,8 @@ fn is_local_max(key: &[f32], i: usize) -> bool {
         return false; // only ever an interval end, which is a candidate anyway
     }
     let (a, b, c) = (key[i - 1], key[i], key[i + 1]);
-    (a < b && c < b) || (a < b && b == c) || (a == b && b > c)
+    // A peak, or the left (rising into it) or right (falling out of it) end of a plateau.
+    (a < b && c <= b) || (a == b && b > c)
 }
 
 impl SampleIndex {

@@ -21,7 +21,7 @@ fn is_local_max(p: &[TfPoint], i: usize) -> bool {
     let b = a(i);
     let prev = if i == 0 { b } else { a(i - 1) };
     let next = if i + 1 == p.len() { b } else { a(i + 1) };
-    (prev < b && next < b) || (prev < b && b == next) || (prev == b && b > next) || p.len() == 1
+    (prev < b && next <= b) || (prev == b && b > next) || p.len() == 1
 }
 
 impl SplineRangeMax {
