@@ -109,7 +109,7 @@ fn renders_match_the_oracle() {
                 image_px: cam.image_px,
             },
             tf: &knots,
-            density: density as f64,
+            density,
             step_vox: 0.02,
         };
         for sampling in [Sampling::Uniform { step_vox: 0.5 }, Sampling::Faces] {
