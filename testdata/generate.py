@@ -6,6 +6,7 @@ Layout:
   cases/<case>/volume.npy         float32 (z, y, x) normalised volume (≤ 32³)
   cases/<case>/view<k>_mm.npy     MM-PRI (N, N, 2) float32, empty pixels NaN
   cases/<case>/view<k>_ls_counts.npy, view<k>_ls_knots.npy   LS-PRI (tile-major knots)
+  cases/<case>/view<k>_rls_counts.npy, _rls_knots.npy, _rls_run_start.npy   RLS-PRI
   render/<mode>/<case>_view<k>.npy  expected premultiplied RGBA (N, N, 4) float32
 """
 
@@ -23,8 +24,13 @@ sys.path.insert(0, str(HERE.parent / "python"))
 
 from pixelray import _core  # noqa: E402
 
-MODES = ("mip", "mop", "emission_absorption")
-TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "mip": 1e-5, "mop": 1e-5, "emission_absorption": 1e-4}
+MODES = tuple(_core.render_modes())
+TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "rls_knots": 1e-5, **{m: 1e-5 for m in MODES}, "emission_absorption": 1e-4, "emission": 1e-4,
+             "absorption": 1e-4, "average": 1e-4}
+# Render settings of every case (the shaders take the same): depth in normalised depth
+# u = t / diameter, the pre-integration reference length in world units.
+RENDER = {"depth_kind": "ramp", "depth_params": [1.0, 0.2], "lmip_threshold": 0.3, "integrator": "preintegrated", "preint_px": 256,
+          "preint_length": 1.0, "dsmip_tf": "knots"}
 
 
 def blobs(shape, seed):
@@ -71,12 +77,12 @@ def compute(case: dict, volume: np.ndarray):
         r = _core.cast_view(vol, list(d), None, image_px=case["image_px"], sampling=case["sampling"], epsilon=case["epsilon"], simplifier=case["simplifier"], tile_px=8)
         mm = r["mm"].copy()
         mm[~(mm[..., 0] <= mm[..., 1])] = np.nan
-        out = {"direction": list(r["direction"]), "up": list(r["up"]), "mm": mm, "ls_counts": r["ls_counts"], "ls_knots": r["ls_knots"]}
+        out = {"direction": list(r["direction"]), "up": list(r["up"]), "mm": mm}
+        for key in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start"):
+            out[key] = r[key]
+        spline = {k: r[k] for k in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")}
         for mode in MODES:
-            if mode in ("mip", "mop"):
-                out[mode] = _core.render_view(mode, tf, mm=mm)
-            else:
-                out[mode] = _core.render_view(mode, tf, ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], tile_px=8)
+            out[mode] = _core.render_view(mode, tf, mm=mm, tile_px=8, diameter=case["diameter"], **spline, **case["render"])
         views.append(out)
     return views
 
@@ -90,13 +96,15 @@ def main() -> int:
         volume = spec["volume"]()
         np.save(cdir / "volume.npy", volume)
         case = {k: v for k, v in spec.items() if k != "volume"}
-        case.update({"tile_px": 8, "step_vox": 0.5, "tolerance": TOLERANCE, "modes": list(MODES),
+        ext = [(n - 1) * sp for n, sp in zip(volume.shape[::-1], spec["spacing"])]
+        case.update({"tile_px": 8, "step_vox": 0.5, "tolerance": TOLERANCE, "modes": list(MODES), "render": RENDER,
+                     "diameter": float(np.sqrt(sum(e * e for e in ext))),
                      "layout": "knots tile-major with tile_px; mm (N, N, 2) NaN = empty; renders premultiplied RGBA"})
         views = compute(case, volume)
         case["views"] = [{"direction": v["direction"], "up": v["up"]} for v in views]
         (cdir / "case.json").write_text(json.dumps(case, indent=1) + "\n")
         for k, v in enumerate(views):
-            for key in ("mm", "ls_counts", "ls_knots"):
+            for key in ("mm", "ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start"):
                 np.save(cdir / f"view{k}_{key}.npy", v[key])
             for mode in MODES:
                 (HERE / "render" / mode).mkdir(parents=True, exist_ok=True)

@@ -15,6 +15,8 @@ import warnings
 import numpy as np
 
 from .errors import PixelrayError
+from .render import INTEGRATORS, MODES
+from .tf import PRESETS as TF_PRESETS
 
 
 def _numbers(kind, count: int, what: str):
@@ -75,8 +77,13 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="render a view sample of a store to PNG on the CPU")
     r.add_argument("store")
     r.add_argument("--view", type=int, required=True, help="view id")
-    r.add_argument("--mode", required=True, help="mip, mop or emission_absorption")
-    r.add_argument("--tf", default="grey_ramp", help="transfer-function JSON file or preset (ct_bone, grey_ramp)")
+    r.add_argument("--mode", required=True, help=", ".join(MODES))
+    r.add_argument("--tf", default="grey_ramp", help=f"transfer-function JSON file or preset ({', '.join(TF_PRESETS)})")
+    r.add_argument("--depth", default="ramp", help="depth function for dsmip modes: JSON file or preset (ramp, exponential)")
+    r.add_argument("--lmip-threshold", type=float, default=0.5, help="lmip: intensity threshold in [0, 1] (default 0.5)")
+    r.add_argument("--integrator", choices=INTEGRATORS, default="preintegrated", help="emission_absorption: how a segment is integrated")
+    r.add_argument("--dsmip-tf", choices=("knots", "table"), default="knots", help="dsmip: search the TF knot list (exact) or its table")
+    r.add_argument("--no-rls", action="store_true", help="read the LS-PRI even where the RLS-PRI gives the same image")
     r.add_argument("--out", required=True, help="PNG to write")
     return p
 
@@ -130,10 +137,11 @@ def _cmd_info(a) -> int:
 
 
 def _cmd_render(a) -> int:
-    from .render import render, write_png
+    from .render import background, render, write_png
 
-    img = render(a.store, a.view, mode=a.mode, tf=a.tf)
-    out = write_png(a.out, img)
+    img = render(a.store, a.view, mode=a.mode, tf=a.tf, depth=a.depth, lmip_threshold=a.lmip_threshold, integrator=a.integrator,
+                 dsmip_tf=a.dsmip_tf, use_rls=not a.no_rls)
+    out = write_png(a.out, img, bg=background(a.mode))
     print(f"image written: {out}")
     return 0
 

@@ -11,36 +11,63 @@ import numpy as np
 from . import _atomic, _core
 from .errors import PixelrayError
 from .store import Store, View, open_store
+from .depth import DepthFunction
 from .tf import TransferFunction
 
-MM_MODES = ("mip", "mop")
-LS_MODES = ("emission_absorption",)
+MM_MODES = ("mip", "mop", "minip")
+LS_MODES = ("dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average")
 MODES = MM_MODES + LS_MODES
+# Modes that read the RLS-PRI when it gives the same image (lmip; dsmip* with decreasing d).
+RLS_MODES = ("dsmip_simple", "dsmip", "lmip")
+INTEGRATORS = ("preintegrated", "exact", "riemann")
 
 
-def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf="grey_ramp") -> np.ndarray:
+def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf="grey_ramp", depth=None, lmip_threshold: float = 0.5,
+           integrator: str = "preintegrated", dsmip_tf: str = "knots", use_rls: bool = True, preint_px: int = 256,
+           preint_length: float | None = None) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of `view` in `mode` with transfer function `tf`
-    (a preset name, a JSON path, a dict or a `TransferFunction`)."""
+    (a preset name, a JSON path, a dict or a `TransferFunction`). `depth` (dsmip modes) is a
+    depth-function preset, JSON path or dict; `integrator` picks how emission_absorption
+    integrates a segment; `dsmip_tf` is `knots` (T_lin, exact) or `table` (T_const)."""
     if mode not in MODES:
         raise PixelrayError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)}).")
+    if integrator not in INTEGRATORS:
+        raise PixelrayError(f"unknown integrator '{integrator}' (expected one of {', '.join(INTEGRATORS)}).")
+    if dsmip_tf not in ("knots", "table"):
+        raise PixelrayError(f"unknown dsmip TF form '{dsmip_tf}' (expected knots or table).")
     st = store if isinstance(store, Store) else open_store(store)
     v = view if isinstance(view, View) else st.view(int(view))
     t = TransferFunction.load(tf)
-    if mode in MM_MODES:
-        return _core.render_view(mode, t.core, mm=v.mm())
-    counts, knots = v.ls()
-    return _core.render_view(mode, t.core, ls_counts=counts, ls_knots=knots, tile_px=st.tile_px)
+    d = DepthFunction.load(depth)
+    kw: dict = {"mm": v.mm(), "tile_px": st.tile_px, "diameter": float(st.camera_params["depth"]), "depth_kind": d.kind,
+                "depth_params": list(d.params), "lmip_threshold": float(lmip_threshold), "integrator": integrator, "dsmip_tf": dsmip_tf,
+                "use_rls": use_rls, "preint_px": preint_px, "preint_length": preint_length}
+    if mode in LS_MODES:
+        kw["ls_counts"], kw["ls_knots"] = v.ls()
+    if mode in RLS_MODES and use_rls:
+        rc, rk, rs = v.rls()
+        kw["rls_counts"], kw["rls_knots"], kw["rls_run_start"] = rc, rk, rs.astype(np.uint8)
+    try:
+        return _core.render_view(mode, t.core, **kw)
+    except ValueError as e:
+        raise PixelrayError(f"render: {e}.") from e
 
 
-def to_rgb8(rgba: np.ndarray) -> np.ndarray:
-    """Premultiplied RGBA over black as 8-bit RGB."""
-    return (np.clip(rgba[..., :3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+def background(mode: str) -> float:
+    """The background a mode's image is shown over: white for absorption (I0 = 1), else black."""
+    return 1.0 if mode == "absorption" else 0.0
 
 
-def write_png(path: str | os.PathLike, rgba: np.ndarray) -> Path:
+def to_rgb8(rgba: np.ndarray, bg: float = 0.0) -> np.ndarray:
+    """Premultiplied RGBA over a grey background `bg` (0 black, 1 white) as 8-bit RGB."""
+    rgb = rgba[..., :3] + bg * (1.0 - rgba[..., 3:4])
+    return (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+def write_png(path: str | os.PathLike, rgba: np.ndarray, bg: float = 0.0) -> Path:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(to_rgb8(rgba), "RGB").save(buf, format="PNG")
+    Image.fromarray(to_rgb8(rgba, bg), "RGB").save(buf, format="PNG")
     _atomic.write_bytes(path, buf.getvalue())
     return Path(path)

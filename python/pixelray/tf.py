@@ -3,6 +3,10 @@
 JSON format (docs/tf-format.md)::
 
     {"points": [[s, r, g, b, a], ...], "density_scale": 0.1, "table_size": 4096, "tie": "smaller"}
+    {"table": [[r, g, b, a], ...], "density_scale": 0.1, "tie": "smaller"}
+
+The first is a knot list (T_lin); the second a uniform table (T_const) of 256 … 65,536
+entries at s = i / (n - 1), read with linear interpolation (the same as knots there).
 
 `s` is the normalised scalar in [0, 1], points sorted by `s` (equal `s` makes a step); r, g,
 b, a in [0, 1]. `a` is the opacity level: the extinction per unit world length is
@@ -22,7 +26,7 @@ from typing import Any
 from . import _core
 from .errors import PixelrayError
 
-PRESETS = ("ct_bone", "grey_ramp")
+PRESETS = ("ct_bone", "ct_vessels", "soft_tissue", "mri", "grey_ramp", "hot")
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,17 @@ class TransferFunction:
     def from_dict(d: Any, source: str = "transfer function") -> "TransferFunction":
         if not isinstance(d, dict):
             raise PixelrayError(f"{source}: must be a JSON object with 'points'.")
+        if "table" in d:
+            tab = d["table"]
+            if "points" in d:
+                raise PixelrayError(f"{source}: give either 'points' or 'table', not both.")
+            if not isinstance(tab, list) or not 256 <= len(tab) <= 65536:
+                raise PixelrayError(f"{source}: 'table' must be a list of 256 to 65,536 [r, g, b, a] entries.")
+            for i, e in enumerate(tab):
+                if not (isinstance(e, (list, tuple)) and len(e) == 4):
+                    raise PixelrayError(f"{source}: table entry {i} must be four numbers [r, g, b, a], got {e!r}.")
+            n = len(tab)
+            d = {**d, "points": [[i / (n - 1), *e] for i, e in enumerate(tab)], "table_size": d.get("table_size", n)}
         pts = d.get("points")
         if not isinstance(pts, list) or not pts:
             raise PixelrayError(f"{source}: 'points' must be a non-empty list of [s, r, g, b, a].")

@@ -21,6 +21,12 @@ def test_goldens_exist():
     assert set(CASES) == set(generate.CASES)
 
 
+def test_goldens_cover_every_mode():
+    for name in CASES:
+        case = json.loads((TESTDATA / "cases" / name / "case.json").read_text())
+        assert case["modes"] == _core.render_modes()
+
+
 @pytest.mark.parametrize("name", CASES)
 def test_case_reproduces(name):
     cdir = TESTDATA / "cases" / name
@@ -35,6 +41,9 @@ def test_case_reproduces(name):
         np.testing.assert_allclose(v["mm"], np.load(cdir / f"view{k}_mm.npy"), atol=tol["mm"], equal_nan=True)
         np.testing.assert_array_equal(v["ls_counts"], np.load(cdir / f"view{k}_ls_counts.npy"))
         np.testing.assert_allclose(v["ls_knots"], np.load(cdir / f"view{k}_ls_knots.npy"), atol=tol["ls_knots"])
+        np.testing.assert_array_equal(v["rls_counts"], np.load(cdir / f"view{k}_rls_counts.npy"))
+        np.testing.assert_allclose(v["rls_knots"], np.load(cdir / f"view{k}_rls_knots.npy"), atol=tol["rls_knots"])
+        np.testing.assert_array_equal(v["rls_run_start"], np.load(cdir / f"view{k}_rls_run_start.npy"))
         for mode in case["modes"]:
             expect = np.load(TESTDATA / "render" / mode / f"{name}_view{k}.npy")
             assert expect.max() > 0, f"{name} view {k} {mode}: golden image is black"

@@ -1,12 +1,13 @@
 use crate::error::value_error;
 use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
-use pixelray_oracle::{Camera, Mode, Oracle, TfKnot};
+use pixelray_oracle::{Camera, Depth, Mode, Oracle, TfKnot};
 use pyo3::prelude::*;
 
 /// Brute-force ground truth (pixelray-oracle) over the original normalised volume
 /// `(z, y, x)` along the view sample's rays; returns premultiplied RGBA `(N, N, 4)` float64.
 #[pyfunction]
-#[pyo3(signature = (data, spacing, direction, up, *, image_px, mode, tf_points, density_scale, step_vox=0.05, tie="smaller"))]
+#[pyo3(signature = (data, spacing, direction, up, *, image_px, mode, tf_points, density_scale, step_vox=0.05, tie="smaller",
+    depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5))]
 #[allow(clippy::too_many_arguments)]
 fn oracle_render<'py>(
     py: Python<'py>,
@@ -20,13 +21,32 @@ fn oracle_render<'py>(
     density_scale: f64,
     step_vox: f64,
     tie: &str,
+    depth_kind: &str,
+    depth_params: Vec<f64>,
+    lmip_threshold: f64,
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let s = data.shape();
     let dims = [s[2], s[1], s[0]];
+    let p = &depth_params;
+    let depth = || -> PyResult<Depth> {
+        Ok(match (depth_kind, p.len()) {
+            ("ramp", 2) => Depth::Ramp { near: p[0], far: p[1] },
+            ("exponential", 1) => Depth::Exponential { density: p[0] },
+            ("spline", n) if n >= 2 && n % 2 == 0 => Depth::Spline(p.chunks(2).map(|c| (c[0], c[1])).collect()),
+            _ => return Err(value_error(format!("the oracle has no depth function '{depth_kind}' with {} numbers", p.len()))),
+        })
+    };
     let m = match (mode, tie) {
         ("mip", _) => Mode::Mip,
         ("mop", "smaller") => Mode::Mop { larger: false },
         ("mop", "larger") => Mode::Mop { larger: true },
+        ("minip", _) => Mode::Minip,
+        ("dsmip_simple", _) => Mode::DsmipSimple(depth()?),
+        ("dsmip", _) => Mode::Dsmip(depth()?),
+        ("lmip", _) => Mode::Lmip { threshold: lmip_threshold },
+        ("emission", _) => Mode::Emission,
+        ("absorption", _) => Mode::Absorption,
+        ("average", _) => Mode::Average,
         ("emission_absorption", _) => Mode::EmissionAbsorption,
         _ => return Err(value_error(format!("the oracle has no mode '{mode}' with tie rule '{tie}'"))),
     };

@@ -1,63 +1,132 @@
 use crate::error::{value_error, IntoPy};
 use crate::spline::knots_from;
 use crate::tf::PyTransferFunction;
-use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
-use pixelray_core::pri::{LsPri, MmPri};
-use pixelray_core::render::{self, Mode};
+use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use pixelray_core::pri::{LsPri, MmPri, RlsPri};
+use pixelray_core::render::{DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm};
 use pyo3::prelude::*;
 
-/// Render a view sample on the CPU reference. MM modes take `mm` `(N, N, 2)`; LS modes take
-/// `ls_counts` `(N, N)` and tile-major `ls_knots` `(K, 2)`. Returns premultiplied RGBA
-/// `(N, N, 4)` float32.
+/// A depth function from its kind and numbers: `ramp` (near, far), `exponential` (density)
+/// or `spline` (u0, d0, u1, d1, ...).
+pub fn depth_from(kind: &str, p: &[f32]) -> PyResult<DepthFunction> {
+    let d = match (kind, p.len()) {
+        ("ramp", 2) => DepthFunction::Ramp { near: p[0], far: p[1] },
+        ("exponential", 1) => DepthFunction::Exponential { density: p[0] },
+        ("spline", n) if n >= 2 && n % 2 == 0 => DepthFunction::Spline(p.chunks(2).map(|c| (c[0], c[1])).collect()),
+        _ => {
+            return Err(value_error(format!(
+                "depth function '{kind}' with {} numbers (expected ramp: near, far; exponential: density; spline: u, d pairs)",
+                p.len()
+            )))
+        }
+    };
+    d.check().py_err()?;
+    Ok(d)
+}
+
+/// Render a view sample on the CPU reference. `mm` `(N, N, 2)` always; spline modes also take
+/// `ls_counts` `(N, N)` and tile-major `ls_knots` `(K, 2)`, and may take the RLS-PRI.
+/// Returns premultiplied RGBA `(N, N, 4)` float32.
 #[pyfunction]
-#[pyo3(signature = (mode, tf, *, mm=None, ls_counts=None, ls_knots=None, tile_px=64))]
+#[pyo3(signature = (mode, tf, *, mm, ls_counts=None, ls_knots=None, rls_counts=None, rls_knots=None, rls_run_start=None,
+    tile_px=64, diameter=1.0, depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5,
+    integrator="preintegrated", dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true))]
+#[allow(clippy::too_many_arguments)]
 fn render_view<'py>(
     py: Python<'py>,
     mode: &str,
     tf: &PyTransferFunction,
-    mm: Option<PyReadonlyArray3<'_, f32>>,
+    mm: PyReadonlyArray3<'_, f32>,
     ls_counts: Option<PyReadonlyArray2<'_, u32>>,
     ls_knots: Option<PyReadonlyArray2<'_, f32>>,
+    rls_counts: Option<PyReadonlyArray2<'_, u32>>,
+    rls_knots: Option<PyReadonlyArray2<'_, f32>>,
+    rls_run_start: Option<PyReadonlyArray1<'_, u8>>,
     tile_px: usize,
+    diameter: f64,
+    depth_kind: &str,
+    depth_params: Vec<f32>,
+    lmip_threshold: f32,
+    integrator: &str,
+    dsmip_tf: &str,
+    preint_px: usize,
+    preint_length: Option<f64>,
+    riemann_step: f64,
+    use_rls: bool,
 ) -> PyResult<Bound<'py, PyArray3<f32>>> {
-    let mode = Mode::parse(mode).py_err()?;
-    let (img, n) = if mode.uses_mm() {
-        let mm = mm.ok_or_else(|| value_error(format!("mode {} needs the MM-PRI", mode.name())))?;
-        let s = mm.shape();
-        if s[0] != s[1] || s[2] != 2 {
-            return Err(value_error("mm must have shape (N, N, 2)"));
-        }
-        let values: Vec<[f32; 2]> = mm
-            .as_array()
-            .as_standard_layout()
-            .as_slice()
-            .unwrap()
-            .chunks(2)
-            .map(|c| [c[0], c[1]])
-            .collect();
-        let m = MmPri { image_px: s[0], values };
-        let rm = &tf.rm;
-        let img = py.detach(|| match mode {
-            Mode::Mip => render::mip(&m, rm),
-            _ => render::mop(&m, rm),
-        });
-        (img, s[0])
-    } else {
-        let c = ls_counts.ok_or_else(|| value_error(format!("mode {} needs the LS-PRI counts", mode.name())))?;
-        let k = ls_knots.ok_or_else(|| value_error(format!("mode {} needs the LS-PRI knots", mode.name())))?;
+    let mut s = Settings::new(Mode::parse(mode).py_err()?);
+    s.tie = tf.tie;
+    s.table_px = tf.table_size;
+    s.depth = depth_from(depth_kind, &depth_params)?;
+    s.lmip_threshold = lmip_threshold;
+    s.integrator = Integrator::parse(integrator).py_err()?;
+    s.dsmip_tf = TfForm::parse(dsmip_tf).py_err()?;
+    s.preint_px = preint_px;
+    s.preint_length = preint_length;
+    s.riemann_step = riemann_step;
+    s.use_rls = use_rls;
+    if !(diameter.is_finite() && diameter > 0.0) {
+        return Err(value_error(format!("diameter {diameter} must be > 0")));
+    }
+    let sh = mm.shape();
+    if sh[0] != sh[1] || sh[2] != 2 {
+        return Err(value_error("mm must have shape (N, N, 2)"));
+    }
+    let n = sh[0];
+    let values: Vec<[f32; 2]> = mm.as_array().as_standard_layout().as_slice().unwrap().chunks(2).map(|c| [c[0], c[1]]).collect();
+    let m = MmPri { image_px: n, values };
+    let counts = |c: PyReadonlyArray2<'_, u32>| -> PyResult<Vec<u32>> {
         let s = c.shape();
-        if s[0] != s[1] {
-            return Err(value_error("ls_counts must be square (N, N)"));
+        if s[0] != n || s[1] != n {
+            return Err(value_error(format!("knot counts must have shape ({n}, {n})")));
         }
-        let counts: Vec<u32> = c.as_array().iter().copied().collect();
-        let ls = LsPri::new(s[0], tile_px, counts, knots_from(&k)?).py_err()?;
-        let rm = &tf.rm;
-        (py.detach(|| render::emission_absorption(&ls, rm)), s[0])
+        Ok(c.as_array().iter().copied().collect())
     };
+    let ls = match (ls_counts, ls_knots) {
+        (Some(c), Some(k)) => Some(LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?),
+        (None, None) => None,
+        _ => return Err(value_error("give both ls_counts and ls_knots")),
+    };
+    let rls = match (rls_counts, rls_knots, rls_run_start) {
+        (Some(c), Some(k), Some(r)) => {
+            let l = LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?;
+            let run_start: Vec<u8> = r.as_array().iter().copied().collect();
+            if run_start.len() != l.knots.len() {
+                return Err(value_error("rls_run_start must have one flag per RLS knot"));
+            }
+            Some(RlsPri {
+                image_px: n,
+                tile_px,
+                counts: l.counts,
+                knots: l.knots,
+                run_start,
+            })
+        }
+        (None, None, None) => None,
+        _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
+    };
+    let img = py
+        .detach(|| {
+            let r = Renderer::new(&tf.tf, s)?;
+            r.render(&PriView {
+                mm: &m,
+                ls: ls.as_ref(),
+                rls: rls.as_ref(),
+                diameter,
+            })
+        })
+        .py_err()?;
     let flat: Vec<f32> = img.into_iter().flatten().collect();
     flat.into_pyarray(py).reshape([n, n, 4])
 }
 
+/// The mode names, in registry order.
+#[pyfunction]
+fn render_modes() -> Vec<&'static str> {
+    Mode::ALL.iter().map(|m| m.name()).collect()
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(render_view, m)?)
+    m.add_function(wrap_pyfunction!(render_view, m)?)?;
+    m.add_function(wrap_pyfunction!(render_modes, m)?)
 }

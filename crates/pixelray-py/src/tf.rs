@@ -1,5 +1,5 @@
-use crate::error::{value_error, IntoPy};
-use pixelray_core::tf::{RangeMaxTable, TfPoint, TieRule, TransferFunction};
+use crate::error::IntoPy;
+use pixelray_core::tf::{RangeMaxTable, TableKind, TfPoint, TieRule, TransferFunction};
 use pyo3::prelude::*;
 
 /// A transfer function ready for rendering: knot list `[(s, r, g, b, a), ...]`, density
@@ -9,14 +9,7 @@ pub struct PyTransferFunction {
     pub tf: TransferFunction,
     pub rm: RangeMaxTable,
     pub tie: TieRule,
-}
-
-pub fn parse_tie(tie: &str) -> PyResult<TieRule> {
-    match tie {
-        "smaller" => Ok(TieRule::Smaller),
-        "larger" => Ok(TieRule::Larger),
-        _ => Err(value_error(format!("unknown tie rule '{tie}' (expected smaller or larger)"))),
-    }
+    pub table_size: usize,
 }
 
 #[pymethods]
@@ -24,14 +17,14 @@ impl PyTransferFunction {
     #[new]
     #[pyo3(signature = (points, *, density_scale=1.0, table_size=4096, tie="smaller"))]
     fn new(points: Vec<(f32, f32, f32, f32, f32)>, density_scale: f64, table_size: usize, tie: &str) -> PyResult<Self> {
-        let pts = points
-            .into_iter()
-            .map(|(s, r, g, b, a)| TfPoint { s, rgba: [r, g, b, a] })
-            .collect();
+        let pts = points.into_iter().map(|(s, r, g, b, a)| TfPoint { s, rgba: [r, g, b, a] }).collect();
         let tf = TransferFunction::new(pts, density_scale).py_err()?;
-        let tie = parse_tie(tie)?;
+        let tie = TieRule::parse(tie).py_err()?;
+        if !(256..=65536).contains(&table_size) {
+            return Err(crate::error::value_error(format!("table size {table_size} must be 256..65536")));
+        }
         let rm = RangeMaxTable::sparse(tf.table(table_size).py_err()?, tie);
-        Ok(PyTransferFunction { tf, rm, tie })
+        Ok(PyTransferFunction { tf, rm, tie, table_size })
     }
     /// RGBA at each scalar.
     fn eval(&self, s: Vec<f32>) -> Vec<[f32; 4]> {
@@ -40,6 +33,11 @@ impl PyTransferFunction {
     /// Range-max query: RGBA where the maximum opacity on [s1, s2] is reached.
     fn range_max(&self, s1: f32, s2: f32) -> [f32; 4] {
         self.rm.query(s1, s2)
+    }
+    /// The same query through a table of another kind (sample, interval, tree, sparse, grid2d).
+    fn range_max_with(&self, kind: &str, s1: Vec<f32>, s2: Vec<f32>) -> PyResult<Vec<[f32; 4]>> {
+        let t = RangeMaxTable::new(self.rm.table().clone(), self.tie, TableKind::parse(kind).py_err()?).py_err()?;
+        Ok(s1.into_iter().zip(s2).map(|(a, b)| t.query(a, b)).collect())
     }
 }
 

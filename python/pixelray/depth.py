@@ -1,0 +1,97 @@
+"""Depth functions for depth-shaded MIP: the JSON format (docs/tf-format.md) and presets.
+
+Depth is normalised: `u = t / D`, with `t` the distance from the image plane and `D` the
+bounding-sphere diameter, so `u` runs from 0 (front) to 1 (back)::
+
+    {"kind": "ramp", "near": 1.0, "far": 0.2}
+    {"kind": "exponential", "density": 3.0}          # d(u) = exp(-density * u)
+    {"kind": "spline", "points": [[0, 1], [0.5, 0.8], [1, 0.1]]}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import PixelrayError
+
+PRESETS: dict[str, dict] = {
+    "ramp": {"kind": "ramp", "near": 1.0, "far": 0.2},
+    "exponential": {"kind": "exponential", "density": 2.0},
+}
+
+
+@dataclass(frozen=True)
+class DepthFunction:
+    kind: str
+    params: tuple[float, ...]
+
+    @staticmethod
+    def from_dict(d: Any, source: str = "depth function") -> "DepthFunction":
+        if not isinstance(d, dict) or "kind" not in d:
+            raise PixelrayError(f"{source}: must be a JSON object with a 'kind' (ramp, exponential or spline).")
+        kind = d["kind"]
+
+        def num(key: str) -> float:
+            v = d.get(key)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0:
+                raise PixelrayError(f"{source}: '{key}' must be a finite number ≥ 0.")
+            return float(v)
+
+        if kind == "ramp":
+            return DepthFunction("ramp", (num("near"), num("far")))
+        if kind == "exponential":
+            return DepthFunction("exponential", (num("density"),))
+        if kind == "spline":
+            pts = d.get("points")
+            if not isinstance(pts, list) or not pts:
+                raise PixelrayError(f"{source}: 'points' must be a non-empty list of [u, d].")
+            flat: list[float] = []
+            for i, p in enumerate(pts):
+                if not (isinstance(p, (list, tuple)) and len(p) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)):
+                    raise PixelrayError(f"{source}: point {i} must be two numbers [u, d], got {p!r}.")
+                u, w = float(p[0]), float(p[1])
+                if not (math.isfinite(u) and math.isfinite(w) and 0 <= u <= 1 and w >= 0):
+                    raise PixelrayError(f"{source}: point {i} needs u in [0, 1] and a finite d ≥ 0.")
+                if flat and u < flat[-2]:
+                    raise PixelrayError(f"{source}: points are not sorted by depth (point {i}).")
+                flat += [u, w]
+            return DepthFunction("spline", tuple(flat))
+        raise PixelrayError(f"{source}: unknown kind {kind!r} (expected ramp, exponential or spline).")
+
+    @staticmethod
+    def load(spec: "str | Path | dict | DepthFunction | None") -> "DepthFunction":
+        """From a preset name (ramp, exponential), a JSON path, a dict, or a DepthFunction."""
+        if spec is None:
+            spec = "ramp"
+        if isinstance(spec, DepthFunction):
+            return spec
+        if isinstance(spec, dict):
+            return DepthFunction.from_dict(spec)
+        s = str(spec)
+        if s in PRESETS:
+            return DepthFunction.from_dict(PRESETS[s], f"preset {s}")
+        p = Path(s)
+        if not p.exists():
+            raise PixelrayError(f"{p}: no such depth-function file (or preset; presets are {', '.join(PRESETS)}).")
+        try:
+            d = json.loads(p.read_text())
+        except json.JSONDecodeError as e:
+            raise PixelrayError(f"{p}: not valid JSON ({e.msg} at line {e.lineno}).") from e
+        return DepthFunction.from_dict(d, str(p))
+
+    def eval(self, u):
+        """The exact value at normalised depth `u` (numpy-friendly)."""
+        import numpy as np
+
+        u = np.asarray(u, dtype=np.float64)
+        if self.kind == "ramp":
+            near, far = self.params
+            return near + (far - near) * u
+        if self.kind == "exponential":
+            return np.exp(-self.params[0] * u)
+        pts = np.asarray(self.params).reshape(-1, 2)
+        return np.interp(u, pts[:, 0], pts[:, 1])
