@@ -9,6 +9,13 @@ Figures (bench/README.md maps each to what it measures):
              MM-PRI bytes per pixel.
   fidelity   MIP (MM-PRI) 99th-percentile and max error, emission–absorption PSNR at
              ε = 0.005 with the CT preset, against the fine-step float64 oracle.
+  tables     range-max table costs (the seed's Table 1, measured): build, bytes, query ns,
+             incremental update for 1 %, 10 %, 100 % edits, n = 256, 4,096, 65,536.
+  tfedit     TF edit → new image per mode at 512² and 1024² from a built view (new TF
+             tables + render on the CPU reference) against VTK re-rendering the same view
+             after the same TF edit (MIP vs MIP, composite vs the other modes).
+  modes      fidelity of every mode against the oracle (max, p99, PSNR) at ε = 0.005 and
+             the default step, with both emission–absorption paths.
 """
 
 from __future__ import annotations
@@ -143,7 +150,8 @@ def bench_rd(args):
                         w = _writer(d, src, n, 0.5)
                         sizes = w.write_view(0, r)
                         st_view = _decode(Path(d) / "s.pri" / "views" / "000000", w, n)
-                    img = _core.render_view("emission_absorption", tf.core, ls_counts=st_view[0], ls_knots=st_view[1], tile_px=64)
+                    img = _core.render_view("emission_absorption", tf.core, mm=r["mm"], ls_counts=st_view[0], ls_knots=st_view[1], tile_px=64,
+                                            integrator="exact", diameter=2 * cam["radius"])
                     ps.append(psnr(img, ref))
                     k = int(r["ls_counts"].sum())
                     knots += k
@@ -197,6 +205,102 @@ def bench_fidelity(args):
     return rows
 
 
+def bench_tables(args):
+    out = subprocess.run(["cargo", "run", "--release", "-q", "--example", "table_costs", "-p", "pixelray-core"], cwd=ROOT,
+                         capture_output=True, text=True, check=True)
+    rows = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
+    for r in rows:
+        if r.get("refused"):
+            print(f"tables {r['kind']} n={r['n']}: refused ({r['entries']:,} entries)", flush=True)
+        else:
+            print(f"tables {r['kind']} n={r['n']}: build {r['build_s'] * 1e3:.3f} ms, {r['bytes']:,} B, query {r['query_ns']:.1f} ns, "
+                  f"update 1%/10%/100% {r['update_1pct_s'] * 1e6:.1f}/{r['update_10pct_s'] * 1e6:.1f}/{r['update_100pct_s'] * 1e6:.1f} µs", flush=True)
+    return rows
+
+
+def _modes():
+    return list(_core.render_modes())
+
+
+def _edited(tf: TransferFunction, k: int) -> TransferFunction:
+    """The k-th edit of a TF: its opacities scaled (a new table every time)."""
+    f = 0.8 + 0.05 * (k % 5)
+    pts = [[p[0], p[1], p[2], p[3], min(1.0, p[4] * f)] for p in tf.points]
+    return TransferFunction.from_dict({"points": pts, "density_scale": tf.density_scale, "table_size": tf.table_size, "tie": tf.tie}, "edit")
+
+
+def bench_tfedit(args, vtk_python):
+    rows = []
+    name = "lidc_chest_ct"
+    src, data, vol, tf = load(name)
+    for n in (512, 1024):
+        cam = level0_views(vol, n, 1)[0]
+        r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
+        kw_all = {k: r[k] for k in ("mm", "ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")}
+        peer = {}
+        if vtk_python:
+            for vmode in ("mip", "composite"):
+                edits = [[list(p) for p in _edited(tf, k).points] for k in range(args.repeats + 1)]
+                req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
+                       "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in tf.points],
+                       "density_scale": tf.density_scale, "image_px": n, "step_world": 0.5 * min(src.spacing), "center": list(cam["center"]),
+                       "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]), "repeats": 1, "mode": vmode,
+                       "edit_tfs": edits}
+                with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+                    json.dump(req, f)
+                env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
+                out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
+                os.unlink(f.name)
+                peer[vmode] = min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
+        for mode in _modes():
+            kw = {"mm": kw_all["mm"], "tile_px": 64, "diameter": 2 * cam["radius"]}
+            if mode not in ("mip", "mop", "minip"):
+                kw.update({k: kw_all[k] for k in ("ls_counts", "ls_knots")})
+            if mode in ("lmip", "dsmip", "dsmip_simple"):
+                kw.update({k: kw_all[k] for k in ("rls_counts", "rls_knots", "rls_run_start")})
+            times = []
+            for k in range(args.repeats):
+                t0 = time.perf_counter()
+                e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
+                _core.render_view(mode, e.core, **kw)
+                times.append(time.perf_counter() - t0)
+            row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": min(times), "ours_all_s": times}
+            vmode = "mip" if mode in ("mip", "mop", "minip") else "composite"
+            if vmode in peer:
+                row.update({"vtk_mode": vmode, "vtk_s": peer[vmode], "speedup": peer[vmode] / row["ours_s"]})
+            rows.append(row)
+            print(f"tfedit {n}² {mode}: ours {row['ours_s'] * 1e3:.1f} ms" + (f", VTK {vmode} {row['vtk_s'] * 1e3:.0f} ms, {row['speedup']:.1f}× faster" if vmode in peer else ""), flush=True)
+    return rows
+
+
+def _errors(img, truth):
+    hit = (img[..., 3] > 0) | (truth[..., 3] > 0)
+    e = np.abs(img[hit].astype(np.float64) - truth[hit])
+    mse = float(np.mean((img.astype(np.float64) - truth) ** 2))
+    return float(np.percentile(e, 99) * 255), float(e.max() * 255), float(10 * np.log10(1 / max(mse, 1e-20)))
+
+
+def bench_modes(args):
+    rows = []
+    for name in DATASETS:
+        src, data, vol, tf = load(name)
+        n = args.modes_px
+        cam = level0_views(vol, n, 1)[0]
+        r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
+        kw_all = {k: r[k] for k in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")}
+        runs = [(m, {}) for m in _modes()] + [("emission_absorption", {"integrator": "exact"}), ("emission_absorption", {"integrator": "riemann"}),
+                                              ("dsmip", {"dsmip_tf": "table"})]
+        for mode, extra in runs:
+            img = _core.render_view(mode, tf.core, mm=r["mm"], tile_px=64, diameter=2 * cam["radius"], lmip_threshold=0.3, **kw_all, **extra)
+            ref = _core.oracle_render(data, src.spacing, list(cam["direction"]), list(cam["up"]), image_px=n, mode=mode, tf_points=list(tf.points),
+                                      density_scale=tf.density_scale, step_vox=0.1, tie=tf.tie, lmip_threshold=0.3)
+            p99, mx, ps = _errors(img, ref)
+            label = mode + "".join(f" ({v})" for v in extra.values())
+            rows.append({"dataset": name, "image_px": n, "mode": label, "p99_255": p99, "max_255": mx, "psnr_db": ps})
+            print(f"modes {name} {label}: p99 {p99:.2f}/255, max {mx:.1f}/255, PSNR {ps:.1f} dB", flush=True)
+    return rows
+
+
 def machine():
     cpu = ""
     try:
@@ -242,20 +346,48 @@ def write_summary(res):
             L.append(f"| {r['dataset']} | {r['view']} | {r['image_px']} | {r['mip_grey_ramp_p99_255']:.2f} | {r['mip_grey_ramp_max_255']:.2f} | "
                      f"{r['mip_ct_bone_p99_255']:.2f} | {r['mip_ct_bone_max_255']:.2f} |")
         L.append("")
+    if res.get("tables"):
+        L += ["## Range-max table costs (seed Table 1, measured; `cargo run --release --example table_costs`)", "",
+              "Query: 200,000 random intervals, mean ns per query (end-point interpolation included). Update: a centred sub-range edit of 1 %, 10 %, 100 % of the entries, in place. "
+              "`spline` is the T_lin search over a TF of n knots.", "",
+              "| table | n | entries | bytes | build (ms) | query (ns) | update 1 % (µs) | update 10 % (µs) | update 100 % (µs) |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in res["tables"]:
+            if r.get("refused"):
+                L.append(f"| {r['kind']} | {r['n']} | {r['entries']:,} | refused (over the 2^28-entry limit) | | | | | |")
+            else:
+                L.append(f"| {r['kind']} | {r['n']} | {r['entries']:,} | {r['bytes']:,} | {r['build_s'] * 1e3:.3f} | {r['query_ns']:.1f} | "
+                         f"{r['update_1pct_s'] * 1e6:.1f} | {r['update_10pct_s'] * 1e6:.1f} | {r['update_100pct_s'] * 1e6:.1f} |")
+        L.append("")
+    if res.get("tfedit"):
+        L += ["## TF edit → new image (CPU reference, lidc_chest_ct, one view) vs VTK re-rendering after the same edit", "",
+              "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory, through the Python binding. "
+              "VTK: `vtkFixedPointVolumeRayCastMapper` re-render after setting the edited TF (MIP blend for mip/mop/minip, composite for the others).", "",
+              "| px | mode | ours (ms) | VTK (ms) | speed-up |", "|---|---|---|---|---|"]
+        for r in res["tfedit"]:
+            L.append(f"| {r['image_px']} | {r['mode']} | {r['ours_s'] * 1e3:.1f} | {r.get('vtk_s', float('nan')) * 1e3:.0f} | {r.get('speedup', float('nan')):.1f}× |")
+        L.append("")
+    if res.get("modes"):
+        L += ["## Fidelity of every mode vs the oracle (ε = 0.005, default 0.5-voxel step, ct_bone; oracle step 0.1 voxel, float64)", "",
+              "Errors over the pixels either image covers, all four channels; lmip threshold 0.3, depth ramp 1 → 0.2.", "",
+              "| dataset | px | mode | p99 (/255) | max (/255) | PSNR (dB) |", "|---|---|---|---|---|---|"]
+        for r in res["modes"]:
+            L.append(f"| {r['dataset']} | {r['image_px']} | {r['mode']} | {r['p99_255']:.2f} | {r['max_255']:.1f} | {r['psnr_db']:.1f} |")
+        L.append("")
     (ROOT / "bench" / "RESULTS.md").write_text("\n".join(L))
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("build", "rd", "fidelity"), action="append")
+    ap.add_argument("--only", choices=("build", "rd", "fidelity", "tables", "tfedit", "modes"), action="append")
+    ap.add_argument("--modes-px", type=int, default=128)
     ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--rd-px", type=int, default=192)
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     args = ap.parse_args()
-    only = set(args.only or ("build", "rd", "fidelity"))
+    only = set(args.only or ("build", "rd", "fidelity", "tables", "tfedit", "modes"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -267,6 +399,12 @@ def main():
         res["rd"], res["mm"] = bench_rd(args)
     if "fidelity" in only:
         res["fidelity"] = bench_fidelity(args)
+    if "tables" in only:
+        res["tables"] = bench_tables(args)
+    if "tfedit" in only:
+        res["tfedit"] = bench_tfedit(args, args.vtk_python)
+    if "modes" in only:
+        res["modes"] = bench_modes(args)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     (RESULTS / f"bench-{stamp}.json").write_text(json.dumps(res, indent=1))
     shutil.copy(RESULTS / f"bench-{stamp}.json", prev)

@@ -86,7 +86,19 @@ def main() -> int:
         t0 = time.perf_counter()
         win.Render()
         times.append(time.perf_counter() - t0)
-    print(json.dumps({"first_render_s": first, "render_s": times, "vtk_version": vtk.vtkVersion.GetVTKVersion(),
+    # TF edits: set each new TF and time the re-render it causes.
+    edit_times = []
+    for pts in req.get("edit_tfs", []):
+        otf.RemoveAllPoints()
+        ctf.RemoveAllPoints()
+        for s, r, g, b, al in pts:
+            v = lo + s * (hi - lo)
+            otf.AddPoint(v, 1.0 - math.exp(-al * req["density_scale"]))
+            ctf.AddRGBPoint(v, r, g, b)
+        t0 = time.perf_counter()
+        win.Render()
+        edit_times.append(time.perf_counter() - t0)
+    print(json.dumps({"first_render_s": first, "render_s": times, "edit_render_s": edit_times, "vtk_version": vtk.vtkVersion.GetVTKVersion(),
                       "threads": mapper.GetNumberOfThreads()}))
     return 0
 

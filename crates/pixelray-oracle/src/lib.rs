@@ -27,8 +27,13 @@ pub struct TfKnot {
 /// A depth weight over normalised depth `u = t / diameter`, evaluated exactly in f64.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Depth {
-    Ramp { near: f64, far: f64 },
-    Exponential { density: f64 },
+    Ramp {
+        near: f64,
+        far: f64,
+    },
+    Exponential {
+        density: f64,
+    },
     /// Linear spline through `(u, d)` points, constant beyond its ends.
     Spline(Vec<(f64, f64)>),
 }

@@ -33,7 +33,12 @@ fn oracle_render<'py>(
             ("ramp", 2) => Depth::Ramp { near: p[0], far: p[1] },
             ("exponential", 1) => Depth::Exponential { density: p[0] },
             ("spline", n) if n >= 2 && n % 2 == 0 => Depth::Spline(p.chunks(2).map(|c| (c[0], c[1])).collect()),
-            _ => return Err(value_error(format!("the oracle has no depth function '{depth_kind}' with {} numbers", p.len()))),
+            _ => {
+                return Err(value_error(format!(
+                    "the oracle has no depth function '{depth_kind}' with {} numbers",
+                    p.len()
+                )))
+            }
         })
     };
     let m = match (mode, tie) {

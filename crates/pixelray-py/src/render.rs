@@ -73,7 +73,14 @@ fn render_view<'py>(
         return Err(value_error("mm must have shape (N, N, 2)"));
     }
     let n = sh[0];
-    let values: Vec<[f32; 2]> = mm.as_array().as_standard_layout().as_slice().unwrap().chunks(2).map(|c| [c[0], c[1]]).collect();
+    let values: Vec<[f32; 2]> = mm
+        .as_array()
+        .as_standard_layout()
+        .as_slice()
+        .unwrap()
+        .chunks(2)
+        .map(|c| [c[0], c[1]])
+        .collect();
     let m = MmPri { image_px: n, values };
     let counts = |c: PyReadonlyArray2<'_, u32>| -> PyResult<Vec<u32>> {
         let s = c.shape();

@@ -17,7 +17,10 @@ impl PyTransferFunction {
     #[new]
     #[pyo3(signature = (points, *, density_scale=1.0, table_size=4096, tie="smaller"))]
     fn new(points: Vec<(f32, f32, f32, f32, f32)>, density_scale: f64, table_size: usize, tie: &str) -> PyResult<Self> {
-        let pts = points.into_iter().map(|(s, r, g, b, a)| TfPoint { s, rgba: [r, g, b, a] }).collect();
+        let pts = points
+            .into_iter()
+            .map(|(s, r, g, b, a)| TfPoint { s, rgba: [r, g, b, a] })
+            .collect();
         let tf = TransferFunction::new(pts, density_scale).py_err()?;
         let tie = TieRule::parse(tie).py_err()?;
         if !(256..=65536).contains(&table_size) {

@@ -64,9 +64,10 @@ impl DepthFunction {
     pub fn points(&self) -> Vec<(f32, f32)> {
         match self {
             DepthFunction::Ramp { near, far } => vec![(0.0, *near), (1.0, *far)],
-            DepthFunction::Exponential { .. } => {
-                (0..=EXP_PIECES).map(|i| i as f32 / EXP_PIECES as f32).map(|u| (u, self.eval(u))).collect()
-            }
+            DepthFunction::Exponential { .. } => (0..=EXP_PIECES)
+                .map(|i| i as f32 / EXP_PIECES as f32)
+                .map(|u| (u, self.eval(u)))
+                .collect(),
             DepthFunction::Spline(p) => p.clone(),
         }
     }

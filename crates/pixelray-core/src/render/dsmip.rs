@@ -90,7 +90,13 @@ impl<'a> Dsmip<'a> {
                 }
                 cuts.sort_by(f32::total_cmp);
                 let mut best = 0.0f32;
-                let seg_s = |t: f32| if b.t > a.t { a.s + (b.s - a.s) * ((t - a.t) / (b.t - a.t)) } else { a.s };
+                let seg_s = |t: f32| {
+                    if b.t > a.t {
+                        a.s + (b.s - a.s) * ((t - a.t) / (b.t - a.t))
+                    } else {
+                        a.s
+                    }
+                };
                 for w in cuts.windows(2) {
                     let (t0, t1) = (w[0], w[1]);
                     // T is linear on the open piece: the TF segment holding its middle.
@@ -132,7 +138,9 @@ impl<'a> Dsmip<'a> {
 
 impl Accumulator for Dsmip<'_> {
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
-        let (lo, hi) = knots.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
+        let (lo, hi) = knots
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
         if lo <= hi {
             self.global = self.tmax(lo, hi);
         }
@@ -154,7 +162,10 @@ impl Accumulator for Dsmip<'_> {
         for u in cuts {
             let t = u / k;
             let w = if b.t > a.t { (t - a.t) / (b.t - a.t) } else { 0.0 };
-            let m = Knot { t, s: a.s + (b.s - a.s) * w };
+            let m = Knot {
+                t,
+                s: a.s + (b.s - a.s) * w,
+            };
             self.best = self.best.max(self.piece(prev, m));
             prev = m;
         }

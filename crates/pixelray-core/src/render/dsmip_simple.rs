@@ -36,7 +36,9 @@ impl<'a> DsmipSimple<'a> {
 
 impl Accumulator for DsmipSimple<'_> {
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
-        let (lo, hi) = knots.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
+        let (lo, hi) = knots
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
         if lo <= hi {
             self.global = self.rm.max_alpha(lo, hi);
         }

@@ -72,7 +72,10 @@ pub(crate) struct Pre<'a> {
 
 impl<'a> Pre<'a> {
     pub fn new(pre: &'a PreIntegrated2d) -> Self {
-        Pre { pre, acc: Composite::new() }
+        Pre {
+            pre,
+            acc: Composite::new(),
+        }
     }
 }
 

@@ -127,7 +127,9 @@ impl Integrator {
             "preintegrated" => Ok(Integrator::PreIntegrated),
             "exact" => Ok(Integrator::Exact),
             "riemann" => Ok(Integrator::Riemann),
-            _ => Err(Error::InvalidParameter(format!("unknown integrator '{s}' (expected preintegrated, exact or riemann)"))),
+            _ => Err(Error::InvalidParameter(format!(
+                "unknown integrator '{s}' (expected preintegrated, exact or riemann)"
+            ))),
         }
     }
 }
@@ -257,7 +259,15 @@ impl Renderer {
         let m = settings.mode;
         let rmin = (m == Mode::Minip).then(|| RangeMaxTable::new_min(table.clone(), settings.tie));
         let spline = (m == Mode::Dsmip && settings.dsmip_tf == TfForm::Knots).then(|| SplineRangeMax::new(tf.clone(), settings.tie));
-        let glow = (m == Mode::Emission).then(|| IntegralTable::new(&table, |c, d| [c[0] as f64 * c[3] as f64 * d, c[1] as f64 * c[3] as f64 * d, c[2] as f64 * c[3] as f64 * d]));
+        let glow = (m == Mode::Emission).then(|| {
+            IntegralTable::new(&table, |c, d| {
+                [
+                    c[0] as f64 * c[3] as f64 * d,
+                    c[1] as f64 * c[3] as f64 * d,
+                    c[2] as f64 * c[3] as f64 * d,
+                ]
+            })
+        });
         let extinction = match m {
             Mode::Absorption => Some(IntegralTable::new(&table, |c, d| [c[3] as f64 * d])),
             Mode::Average => Some(IntegralTable::new(&table, |c, _| [c[3] as f64])),
@@ -302,7 +312,8 @@ impl Renderer {
             }
             _ => {}
         }
-        let ls = v.ls.ok_or_else(|| Error::InvalidParameter(format!("mode {} needs the LS-PRI", s.mode.name())))?;
+        let ls =
+            v.ls.ok_or_else(|| Error::InvalidParameter(format!("mode {} needs the LS-PRI", s.mode.name())))?;
         if ls.image_px != n {
             return Err(Error::InvalidPri("LS-PRI and MM-PRI image sizes differ".into()));
         }

@@ -8,7 +8,8 @@
 //!   `(s_f, s_b)` on an `m × m` grid at a reference length `L`, computed by
 //!   [`integrate_segment`]. A segment of length `l` reads the grid bilinearly and scales:
 //!   `α = 1 − (1 − α_L)^(l / L)` and colour `C_L · α / α_L` (`C_L · l / L` where `α_L = 0`),
-//!   which is exact for constant segments and approximate otherwise.
+//!   which is exact for constant segments and approximate otherwise. Entries integrate with
+//!   one substep per grid cell of scalar change (and optical depth ≤ 0.05 per substep).
 //! * [`integrate_segment`]: the accuracy reference, one linear segment integrated with
 //!   self-attenuation by midpoint substeps (no substep crosses more than one table cell or
 //!   has an optical depth above 0.05).
@@ -89,13 +90,21 @@ const MAX_SUBSTEPS: f64 = 65536.0;
 /// and the segment's transmittance. `kmax` bounds the extinction on the segment's scalar
 /// range (from a range-max table).
 pub fn integrate_segment(table: &TfTable, s0: f32, s1: f32, l: f64, kmax: f64) -> ([f64; 3], f64) {
+    integrate_segment_cells(table, s0, s1, l, kmax, (table.len() - 1) as f64)
+}
+
+/// [`integrate_segment`] with at least one substep per `1 / cells` of scalar change (the
+/// 2D table uses its own resolution: it is read bilinearly at that spacing anyway).
+pub fn integrate_segment_cells(table: &TfTable, s0: f32, s1: f32, l: f64, kmax: f64, cells: f64) -> ([f64; 3], f64) {
     if l <= 0.0 || kmax <= 0.0 {
         return ([0.0; 3], 1.0);
     }
     let density = table.density_scale as f64;
-    let cells = (table.len() - 1) as f64;
     let ds = (s1 - s0) as f64;
-    let n = (ds.abs() * cells).ceil().max((kmax * l / MAX_OPTICAL_DEPTH).ceil()).clamp(1.0, MAX_SUBSTEPS);
+    let n = (ds.abs() * cells)
+        .ceil()
+        .max((kmax * l / MAX_OPTICAL_DEPTH).ceil())
+        .clamp(1.0, MAX_SUBSTEPS);
     let dl = l / n;
     let (mut c, mut tr) = ([0.0f64; 3], 1.0f64);
     for j in 0..n as usize {
@@ -130,7 +139,7 @@ impl PreIntegrated2d {
             .map(|e| {
                 let (sf, sb) = (g(e / m), g(e % m));
                 let kmax = density * rm.max_alpha(sf, sb) as f64;
-                let (c, tr) = integrate_segment(table, sf, sb, l_ref, kmax);
+                let (c, tr) = integrate_segment_cells(table, sf, sb, l_ref, kmax, (m - 1) as f64);
                 [c[0] as f32, c[1] as f32, c[2] as f32, (1.0 - tr) as f32]
             })
             .collect();
@@ -169,8 +178,14 @@ mod tests {
     use crate::tf::{TfPoint, TieRule, TransferFunction};
 
     fn tf() -> TfTable {
-        let p = |s: f32, a: f32| TfPoint { s, rgba: [s, 1.0 - s, 0.5, a] };
-        TransferFunction::new(vec![p(0.0, 0.0), p(0.3, 0.8), p(0.6, 0.1), p(1.0, 1.0)], 2.0).unwrap().table(97).unwrap()
+        let p = |s: f32, a: f32| TfPoint {
+            s,
+            rgba: [s, 1.0 - s, 0.5, a],
+        };
+        TransferFunction::new(vec![p(0.0, 0.0), p(0.3, 0.8), p(0.6, 0.1), p(1.0, 1.0)], 2.0)
+            .unwrap()
+            .table(97)
+            .unwrap()
     }
 
     #[test]
@@ -197,13 +212,22 @@ mod tests {
         let p = PreIntegrated2d::new(&rm, 97, 0.8);
         for &(a, b) in &[(0.0f32, 1.0f32), (0.25, 0.5), (0.5, 0.5)] {
             let kmax = 2.0 * rm.max_alpha(a, b) as f64;
-            let (c, tr) = integrate_segment(&t, a, b, 0.8, kmax);
+            let (c, tr) = integrate_segment_cells(&t, a, b, 0.8, kmax, 96.0);
             let v = p.segment(a, b, 0.8);
             assert!((v[3] - (1.0 - tr)).abs() < 1e-5 && (v[0] - c[0]).abs() < 1e-5, "{a} {b}: {v:?}");
+            // And close to the finest integration.
+            let (c, tr) = integrate_segment(&t, a, b, 0.8, kmax);
+            assert!(
+                (v[3] - (1.0 - tr)).abs() < 2e-3 && (v[0] - c[0]).abs() < 2e-3,
+                "{a} {b}: {v:?} vs {c:?}"
+            );
         }
         // A constant segment of any length.
         let (c, tr) = integrate_segment(&t, 0.5, 0.5, 3.1, 2.0 * t.sample(0.5)[3] as f64);
         let v = p.segment(0.5, 0.5, 3.1);
-        assert!((v[3] - (1.0 - tr)).abs() < 1e-4 && (v[0] - c[0]).abs() < 1e-4, "{v:?} vs {c:?} {tr}");
+        assert!(
+            (v[3] - (1.0 - tr)).abs() < 1e-4 && (v[0] - c[0]).abs() < 1e-4,
+            "{v:?} vs {c:?} {tr}"
+        );
     }
 }

@@ -63,7 +63,13 @@ fn psnr(a: &[[f32; 4]], b: &[[f64; 4]]) -> f64 {
     10.0 * (1.0 / (se / (3.0 * a.len() as f64))).log10()
 }
 
-fn render(mode: RMode, tf: &TransferFunction, v: &pixelray_core::pri::ViewPri, cam: &ViewCamera, edit: impl Fn(&mut Settings)) -> Vec<[f32; 4]> {
+fn render(
+    mode: RMode,
+    tf: &TransferFunction,
+    v: &pixelray_core::pri::ViewPri,
+    cam: &ViewCamera,
+    edit: impl Fn(&mut Settings),
+) -> Vec<[f32; 4]> {
     let mut s = Settings::new(mode);
     s.table_px = 4096;
     edit(&mut s);
@@ -116,7 +122,10 @@ fn renders_match_the_oracle() {
             let p = CastParams::new(sampling, Simplifier::BottomUp, 0.002, 16).unwrap();
             let v = cast_view(&vol, &cam, &p).unwrap();
             let exact = |s: &mut Settings| s.integrator = Integrator::Exact;
-            let ea = psnr(&render(RMode::EmissionAbsorption, &t, &v, &cam, exact), &o.render(Mode::EmissionAbsorption));
+            let ea = psnr(
+                &render(RMode::EmissionAbsorption, &t, &v, &cam, exact),
+                &o.render(Mode::EmissionAbsorption),
+            );
             assert!(ea > 40.0, "{sampling:?} {dir:?}: emission_absorption PSNR {ea:.1} dB");
             let m = render(RMode::Mip, &t, &v, &cam, |_| {});
             let mo = o.render(Mode::Mip);
@@ -202,7 +211,10 @@ fn empty_space_skipping_changes_nothing_it_renders() {
         assert_eq!(a.mm, b.mm);
         let t = TransferFunction::new(tf(), 0.6).unwrap();
         let exact = |s: &mut Settings| s.integrator = Integrator::Exact;
-        let (ia, ib) = (render(RMode::EmissionAbsorption, &t, &a, &cam, exact), render(RMode::EmissionAbsorption, &t, &b, &cam, exact));
+        let (ia, ib) = (
+            render(RMode::EmissionAbsorption, &t, &a, &cam, exact),
+            render(RMode::EmissionAbsorption, &t, &b, &cam, exact),
+        );
         for (x, y) in ia.iter().zip(&ib) {
             for c in 0..4 {
                 assert!((x[c] - y[c]).abs() < 1e-5, "{sampling:?}: {x:?} vs {y:?}");

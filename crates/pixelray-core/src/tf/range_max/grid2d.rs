@@ -13,7 +13,11 @@ pub struct Grid2dIndex {
 impl Grid2dIndex {
     pub fn new(key: &[f32], tie: TieRule) -> Self {
         let n = key.len();
-        let mut g = Grid2dIndex { tie, n, arg: vec![0; n * n] };
+        let mut g = Grid2dIndex {
+            tie,
+            n,
+            arg: vec![0; n * n],
+        };
         for i in 0..n {
             g.row_from(key, i, i, None);
         }

@@ -44,7 +44,9 @@ impl TieRule {
         match s {
             "smaller" => Ok(TieRule::Smaller),
             "larger" => Ok(TieRule::Larger),
-            _ => Err(Error::InvalidParameter(format!("unknown tie rule '{s}' (expected smaller or larger)"))),
+            _ => Err(Error::InvalidParameter(format!(
+                "unknown tie rule '{s}' (expected smaller or larger)"
+            ))),
         }
     }
     pub fn name(self) -> &'static str {
@@ -66,7 +68,13 @@ pub enum TableKind {
 }
 
 impl TableKind {
-    pub const ALL: [TableKind; 5] = [TableKind::Sample, TableKind::Interval, TableKind::Tree, TableKind::Sparse, TableKind::Grid2d];
+    pub const ALL: [TableKind; 5] = [
+        TableKind::Sample,
+        TableKind::Interval,
+        TableKind::Tree,
+        TableKind::Sparse,
+        TableKind::Grid2d,
+    ];
     pub fn name(self) -> &'static str {
         match self {
             TableKind::Sample => "sample",
@@ -78,7 +86,9 @@ impl TableKind {
     }
     pub fn parse(s: &str) -> Result<Self> {
         Self::ALL.iter().copied().find(|k| k.name() == s).ok_or_else(|| {
-            Error::InvalidParameter(format!("unknown range-max table '{s}' (expected sample, interval, tree, sparse or grid2d)"))
+            Error::InvalidParameter(format!(
+                "unknown range-max table '{s}' (expected sample, interval, tree, sparse or grid2d)"
+            ))
         })
     }
     /// Entries (not bytes) the index of an `n`-entry table holds, as the seed's Table 1 counts.
@@ -267,7 +277,12 @@ mod tests {
         let pts: Vec<TfPoint> = (0..k)
             .map(|i| TfPoint {
                 s: i as f32 / (k - 1) as f32,
-                rgba: [rng.unit() as f32, rng.unit() as f32, rng.unit() as f32, ((rng.unit() * 4.0).floor() / 4.0) as f32],
+                rgba: [
+                    rng.unit() as f32,
+                    rng.unit() as f32,
+                    rng.unit() as f32,
+                    ((rng.unit() * 4.0).floor() / 4.0) as f32,
+                ],
             })
             .collect();
         TransferFunction::new(pts, 1.0).unwrap().table(n).unwrap()
@@ -316,7 +331,11 @@ mod tests {
                         assert_eq!(q, e, "case {case} {kind:?} {tie:?} [{s1}, {s2}]");
                         let i = (rng.next_u64() as usize) % n;
                         let j = i + (rng.next_u64() as usize) % (n - i);
-                        assert_eq!(rm.argmax_entries(i, j), brute_entries(&rm.key, tie, i, j), "case {case} {kind:?} {tie:?} [{i}, {j}]");
+                        assert_eq!(
+                            rm.argmax_entries(i, j),
+                            brute_entries(&rm.key, tie, i, j),
+                            "case {case} {kind:?} {tie:?} [{i}, {j}]"
+                        );
                     }
                 }
             }
@@ -358,7 +377,11 @@ mod tests {
                     let full = RangeMaxTable::new(new.clone(), tie, kind).unwrap();
                     for i in 0..n {
                         for j in (i..n).step_by(1 + n / 40) {
-                            assert_eq!(inc.argmax_entries(i, j), full.argmax_entries(i, j), "case {case} {kind:?} {tie:?} edit [{lo},{hi}] query [{i},{j}]");
+                            assert_eq!(
+                                inc.argmax_entries(i, j),
+                                full.argmax_entries(i, j),
+                                "case {case} {kind:?} {tie:?} edit [{lo},{hi}] query [{i},{j}]"
+                            );
                         }
                     }
                 }
@@ -368,7 +391,10 @@ mod tests {
 
     #[test]
     fn oversized_tables_are_refused_with_a_sentence() {
-        let t = TransferFunction::new(vec![TfPoint { s: 0.0, rgba: [1.0; 4] }], 1.0).unwrap().table(65536).unwrap();
+        let t = TransferFunction::new(vec![TfPoint { s: 0.0, rgba: [1.0; 4] }], 1.0)
+            .unwrap()
+            .table(65536)
+            .unwrap();
         let e = RangeMaxTable::new(t, TieRule::Smaller, TableKind::Interval).unwrap_err();
         assert!(e.to_string().contains("interval table over 65536 entries"), "{e}");
     }

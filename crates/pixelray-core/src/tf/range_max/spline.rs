@@ -100,7 +100,12 @@ mod tests {
             .into_iter()
             .map(|s| TfPoint {
                 s,
-                rgba: [rng.unit() as f32, rng.unit() as f32, rng.unit() as f32, ((rng.unit() * 4.0).floor() / 4.0) as f32],
+                rgba: [
+                    rng.unit() as f32,
+                    rng.unit() as f32,
+                    rng.unit() as f32,
+                    ((rng.unit() * 4.0).floor() / 4.0) as f32,
+                ],
             })
             .collect();
         TransferFunction::new(pts, 1.0).unwrap()
@@ -154,7 +159,16 @@ mod tests {
             let k = (rng.next_u64() % 5) as usize + 1;
             let fresh = random_tf(&mut rng, k);
             let mut pts: Vec<TfPoint> = old.points().iter().copied().filter(|k| k.s < lo || k.s > hi).collect();
-            pts.extend(fresh.points().iter().map(|k| TfPoint { s: lo + (hi - lo) * k.s, ..*k }).filter(|k| k.s >= lo && k.s <= hi));
+            pts.extend(
+                fresh
+                    .points()
+                    .iter()
+                    .map(|k| TfPoint {
+                        s: lo + (hi - lo) * k.s,
+                        ..*k
+                    })
+                    .filter(|k| k.s >= lo && k.s <= hi),
+            );
             pts.sort_by(|x, y| x.s.total_cmp(&y.s));
             if pts.is_empty() {
                 continue;
