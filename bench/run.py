@@ -150,8 +150,8 @@ def bench_rd(args):
                         w = _writer(d, src, n, 0.5)
                         sizes = w.write_view(0, r)
                         st_view = _decode(Path(d) / "s.pri" / "views" / "000000", w, n)
-                    img = _core.render_view("emission_absorption", tf.core, mm=r["mm"], ls_counts=st_view[0], ls_knots=st_view[1], tile_px=64,
-                                            integrator="exact", diameter=2 * cam["radius"])
+                    img = _core.ViewSample(r["mm"], ls_counts=st_view[0], ls_knots=st_view[1], tile_px=64, diameter=2 * cam["radius"]).render(
+                        "emission_absorption", tf.core, integrator="exact")
                     ps.append(psnr(img, ref))
                     k = int(r["ls_counts"].sum())
                     knots += k
@@ -195,7 +195,7 @@ def bench_fidelity(args):
             for tname, t in (("grey_ramp", grey), ("ct_bone", tf)):
                 ref = _core.oracle_render(data, src.spacing, list(cam["direction"]), list(cam["up"]), image_px=n, mode="mip",
                                           tf_points=list(t.points), density_scale=t.density_scale, step_vox=0.02)
-                img = _core.render_view("mip", t.core, mm=mm)
+                img = _core.ViewSample(mm).render("mip", t.core)
                 err = np.abs(img[..., 0] - ref[..., 0])
                 row[f"mip_{tname}_p99_255"] = float(np.percentile(err, 99) * 255)
                 row[f"mip_{tname}_max_255"] = float(err.max() * 255)
@@ -236,7 +236,13 @@ def bench_tfedit(args, vtk_python):
     for n in (512, 1024):
         cam = level0_views(vol, n, 1)[0]
         r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
-        kw_all = {k: r[k] for k in ("mm", "ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")}
+        # The view as an 8-bit store holds it, decoded into the core once (a TF edit does not
+        # touch the PRI).
+        q = Quantiser(8, 0.5 * min(src.spacing) / 8, "<u4")
+        mm = q.decode_mm(q.encode_mm(r["mm"]))
+        quant = lambda k: np.stack([k[:, 0], q.decode_s(q.encode_s(k[:, 1]))], 1) if k.size else k  # noqa: E731
+        sample = _core.ViewSample(mm, ls_counts=r["ls_counts"], ls_knots=quant(r["ls_knots"]), rls_counts=r["rls_counts"],
+                                  rls_knots=quant(r["rls_knots"]), rls_run_start=r["rls_run_start"], tile_px=64, diameter=2 * cam["radius"], levels=256)
         peer = {}
         if vtk_python:
             for vmode in ("mip", "composite"):
@@ -253,16 +259,11 @@ def bench_tfedit(args, vtk_python):
                 os.unlink(f.name)
                 peer[vmode] = min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
         for mode in _modes():
-            kw = {"mm": kw_all["mm"], "tile_px": 64, "diameter": 2 * cam["radius"]}
-            if mode not in ("mip", "mop", "minip"):
-                kw.update({k: kw_all[k] for k in ("ls_counts", "ls_knots")})
-            if mode in ("lmip", "dsmip", "dsmip_simple"):
-                kw.update({k: kw_all[k] for k in ("rls_counts", "rls_knots", "rls_run_start")})
             times = []
             for k in range(args.repeats):
                 t0 = time.perf_counter()
                 e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
-                _core.render_view(mode, e.core, **kw)
+                sample.render(mode, e.core)
                 times.append(time.perf_counter() - t0)
             row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": min(times), "ours_all_s": times}
             vmode = "mip" if mode in ("mip", "mop", "minip") else "composite"
@@ -287,11 +288,12 @@ def bench_modes(args):
         n = args.modes_px
         cam = level0_views(vol, n, 1)[0]
         r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
-        kw_all = {k: r[k] for k in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")}
+        sample = _core.ViewSample(r["mm"], tile_px=64, diameter=2 * cam["radius"],
+                                  **{k: r[k] for k in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")})
         runs = [(m, {}) for m in _modes()] + [("emission_absorption", {"integrator": "exact"}), ("emission_absorption", {"integrator": "riemann"}),
                                               ("dsmip", {"dsmip_tf": "table"})]
         for mode, extra in runs:
-            img = _core.render_view(mode, tf.core, mm=r["mm"], tile_px=64, diameter=2 * cam["radius"], lmip_threshold=0.3, **kw_all, **extra)
+            img = sample.render(mode, tf.core, lmip_threshold=0.3, **extra)
             ref = _core.oracle_render(data, src.spacing, list(cam["direction"]), list(cam["up"]), image_px=n, mode=mode, tf_points=list(tf.points),
                                       density_scale=tf.density_scale, step_vox=0.1, tie=tf.tie, lmip_threshold=0.3)
             p99, mx, ps = _errors(img, ref)
@@ -318,6 +320,9 @@ def write_summary(res):
     L = ["# Benchmark results (latest run)", "",
          f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}; commit {m['commit']}; {m['date']}.",
          "Command: `make bench` (raw JSON in bench/results/, not committed).", ""]
+    if res.get("provenance"):
+        L += ["Sections and the run that measured them (`--only` reruns one section and keeps the others): "
+              + "; ".join(f"{k}: {v}" for k, v in sorted(res["provenance"].items())) + ".", ""]
     if res.get("build"):
         L += ["## Build time per view at 512², one cast for MM + LS + RLS, vs VTK in the same run", "",
               "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99), "
@@ -405,6 +410,9 @@ def main():
         res["tfedit"] = bench_tfedit(args, args.vtk_python)
     if "modes" in only:
         res["modes"] = bench_modes(args)
+    prov = res.setdefault("provenance", {})
+    for k in only:
+        prov[k] = f"{res['machine']['commit']}, {res['machine']['date']}"
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     (RESULTS / f"bench-{stamp}.json").write_text(json.dumps(res, indent=1))
     shutil.copy(RESULTS / f"bench-{stamp}.json", prev)

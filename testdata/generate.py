@@ -81,8 +81,9 @@ def compute(case: dict, volume: np.ndarray):
         for key in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start"):
             out[key] = r[key]
         spline = {k: r[k] for k in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")}
+        sample = _core.ViewSample(mm, tile_px=8, diameter=case["diameter"], **spline)
         for mode in MODES:
-            out[mode] = _core.render_view(mode, tf, mm=mm, tile_px=8, diameter=case["diameter"], **spline, **case["render"])
+            out[mode] = sample.render(mode, tf, **case["render"])
         views.append(out)
     return views
 

@@ -6,7 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify",
-           "TransferFunction", "render_view", "render_modes", "oracle_render"]
+           "TransferFunction", "ViewSample", "render_modes", "oracle_render"]
 
 __version__: str
 
@@ -40,12 +40,16 @@ class TransferFunction:
     def range_max(self, s1: float, s2: float) -> tuple[float, float, float, float]: ...
     def range_max_with(self, kind: str, s1: list[float], s2: list[float]) -> list[tuple[float, float, float, float]]: ...
 
-def render_view(mode: str, tf: TransferFunction, *, mm: npt.NDArray[np.float32], ls_counts: npt.NDArray[np.uint32] | None = None,
+@final
+class ViewSample:
+    def __new__(cls, mm: npt.NDArray[np.float32], *, ls_counts: npt.NDArray[np.uint32] | None = None,
                 ls_knots: npt.NDArray[np.float32] | None = None, rls_counts: npt.NDArray[np.uint32] | None = None,
                 rls_knots: npt.NDArray[np.float32] | None = None, rls_run_start: npt.NDArray[np.uint8] | None = None, tile_px: int = 64,
-                diameter: float = 1.0, depth_kind: str = "ramp", depth_params: list[float] = ..., lmip_threshold: float = 0.5,
-                integrator: str = "preintegrated", dsmip_tf: str = "knots", preint_px: int = 256, preint_length: float | None = None,
-                riemann_step: float = ..., use_rls: bool = True) -> npt.NDArray[np.float32]: ...
+                diameter: float = 1.0, levels: int | None = None) -> "ViewSample": ...
+    def render(self, mode: str, tf: TransferFunction, *, depth_kind: str = "ramp", depth_params: list[float] = ..., lmip_threshold: float = 0.5,
+               integrator: str = "preintegrated", dsmip_tf: str = "knots", preint_px: int = 256, preint_length: float | None = None,
+               riemann_step: float = ..., use_rls: bool = True) -> npt.NDArray[np.float32]: ...
+
 def render_modes() -> list[str]: ...
 def oracle_render(data: npt.NDArray[np.float32], spacing: tuple[float, float, float] | list[float], direction: list[float], up: list[float], *,
                   image_px: int, mode: str, tf_points: list[tuple[float, float, float, float, float]], density_scale: float,

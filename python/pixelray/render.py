@@ -39,16 +39,10 @@ def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf=
     v = view if isinstance(view, View) else st.view(int(view))
     t = TransferFunction.load(tf)
     d = DepthFunction.load(depth)
-    kw: dict = {"mm": v.mm(), "tile_px": st.tile_px, "diameter": float(st.camera_params["depth"]), "depth_kind": d.kind,
-                "depth_params": list(d.params), "lmip_threshold": float(lmip_threshold), "integrator": integrator, "dsmip_tf": dsmip_tf,
-                "use_rls": use_rls, "preint_px": preint_px, "preint_length": preint_length}
-    if mode in LS_MODES:
-        kw["ls_counts"], kw["ls_knots"] = v.ls()
-    if mode in RLS_MODES and use_rls:
-        rc, rk, rs = v.rls()
-        kw["rls_counts"], kw["rls_knots"], kw["rls_run_start"] = rc, rk, rs.astype(np.uint8)
+    sample = v.sample(splines=mode in LS_MODES)
     try:
-        return _core.render_view(mode, t.core, **kw)
+        return sample.render(mode, t.core, depth_kind=d.kind, depth_params=list(d.params), lmip_threshold=float(lmip_threshold),
+                             integrator=integrator, dsmip_tf=dsmip_tf, use_rls=use_rls, preint_px=preint_px, preint_length=preint_length)
     except ValueError as e:
         raise PixelrayError(f"render: {e}.") from e
 

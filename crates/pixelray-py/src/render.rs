@@ -2,7 +2,7 @@ use crate::error::{value_error, IntoPy};
 use crate::spline::knots_from;
 use crate::tf::PyTransferFunction;
 use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
-use pixelray_core::pri::{LsPri, MmPri, RlsPri};
+use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use pixelray_core::render::{DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm};
 use pyo3::prelude::*;
 
@@ -24,107 +24,141 @@ pub fn depth_from(kind: &str, p: &[f32]) -> PyResult<DepthFunction> {
     Ok(d)
 }
 
-/// Render a view sample on the CPU reference. `mm` `(N, N, 2)` always; spline modes also take
-/// `ls_counts` `(N, N)` and tile-major `ls_knots` `(K, 2)`, and may take the RLS-PRI.
-/// Returns premultiplied RGBA `(N, N, 4)` float32.
-#[pyfunction]
-#[pyo3(signature = (mode, tf, *, mm, ls_counts=None, ls_knots=None, rls_counts=None, rls_knots=None, rls_run_start=None,
-    tile_px=64, diameter=1.0, depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5,
-    integrator="preintegrated", dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true))]
-#[allow(clippy::too_many_arguments)]
-fn render_view<'py>(
-    py: Python<'py>,
-    mode: &str,
-    tf: &PyTransferFunction,
-    mm: PyReadonlyArray3<'_, f32>,
-    ls_counts: Option<PyReadonlyArray2<'_, u32>>,
-    ls_knots: Option<PyReadonlyArray2<'_, f32>>,
-    rls_counts: Option<PyReadonlyArray2<'_, u32>>,
-    rls_knots: Option<PyReadonlyArray2<'_, f32>>,
-    rls_run_start: Option<PyReadonlyArray1<'_, u8>>,
-    tile_px: usize,
+/// One view sample's PRIs held in Rust, so that a TF edit only rebuilds tables and renders.
+/// `mm` `(N, N, 2)`; optionally `ls_counts` `(N, N)` with tile-major `ls_knots` `(K, 2)` and the
+/// RLS-PRI; `levels`: every scalar is a multiple of 1 / (levels − 1) (8-bit stores: 256).
+#[pyclass(name = "ViewSample", frozen, module = "pixelray._core")]
+pub struct PyViewSample {
+    mm: MmPri,
+    ls: Option<(LsPri, Vec<u64>)>,
+    rls: Option<(RlsPri, Vec<u64>)>,
     diameter: f64,
-    depth_kind: &str,
-    depth_params: Vec<f32>,
-    lmip_threshold: f32,
-    integrator: &str,
-    dsmip_tf: &str,
-    preint_px: usize,
-    preint_length: Option<f64>,
-    riemann_step: f64,
-    use_rls: bool,
-) -> PyResult<Bound<'py, PyArray3<f32>>> {
-    let mut s = Settings::new(Mode::parse(mode).py_err()?);
-    s.tie = tf.tie;
-    s.table_px = tf.table_size;
-    s.depth = depth_from(depth_kind, &depth_params)?;
-    s.lmip_threshold = lmip_threshold;
-    s.integrator = Integrator::parse(integrator).py_err()?;
-    s.dsmip_tf = TfForm::parse(dsmip_tf).py_err()?;
-    s.preint_px = preint_px;
-    s.preint_length = preint_length;
-    s.riemann_step = riemann_step;
-    s.use_rls = use_rls;
-    if !(diameter.is_finite() && diameter > 0.0) {
-        return Err(value_error(format!("diameter {diameter} must be > 0")));
-    }
-    let sh = mm.shape();
-    if sh[0] != sh[1] || sh[2] != 2 {
-        return Err(value_error("mm must have shape (N, N, 2)"));
-    }
-    let n = sh[0];
-    let values: Vec<[f32; 2]> = mm
-        .as_array()
-        .as_standard_layout()
-        .as_slice()
-        .unwrap()
-        .chunks(2)
-        .map(|c| [c[0], c[1]])
-        .collect();
-    let m = MmPri { image_px: n, values };
-    let counts = |c: PyReadonlyArray2<'_, u32>| -> PyResult<Vec<u32>> {
-        let s = c.shape();
-        if s[0] != n || s[1] != n {
-            return Err(value_error(format!("knot counts must have shape ({n}, {n})")));
+    levels: Option<usize>,
+}
+
+#[pymethods]
+impl PyViewSample {
+    #[new]
+    #[pyo3(signature = (mm, *, ls_counts=None, ls_knots=None, rls_counts=None, rls_knots=None, rls_run_start=None, tile_px=64, diameter=1.0, levels=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        mm: PyReadonlyArray3<'_, f32>,
+        ls_counts: Option<PyReadonlyArray2<'_, u32>>,
+        ls_knots: Option<PyReadonlyArray2<'_, f32>>,
+        rls_counts: Option<PyReadonlyArray2<'_, u32>>,
+        rls_knots: Option<PyReadonlyArray2<'_, f32>>,
+        rls_run_start: Option<PyReadonlyArray1<'_, u8>>,
+        tile_px: usize,
+        diameter: f64,
+        levels: Option<usize>,
+    ) -> PyResult<Self> {
+        if !(diameter.is_finite() && diameter > 0.0) {
+            return Err(value_error(format!("diameter {diameter} must be > 0")));
         }
-        Ok(c.as_array().iter().copied().collect())
-    };
-    let ls = match (ls_counts, ls_knots) {
-        (Some(c), Some(k)) => Some(LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?),
-        (None, None) => None,
-        _ => return Err(value_error("give both ls_counts and ls_knots")),
-    };
-    let rls = match (rls_counts, rls_knots, rls_run_start) {
-        (Some(c), Some(k), Some(r)) => {
-            let l = LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?;
-            let run_start: Vec<u8> = r.as_array().iter().copied().collect();
-            if run_start.len() != l.knots.len() {
-                return Err(value_error("rls_run_start must have one flag per RLS knot"));
+        let sh = mm.shape();
+        if sh[0] != sh[1] || sh[2] != 2 {
+            return Err(value_error("mm must have shape (N, N, 2)"));
+        }
+        let n = sh[0];
+        let values: Vec<[f32; 2]> = mm
+            .as_array()
+            .as_standard_layout()
+            .as_slice()
+            .unwrap()
+            .chunks(2)
+            .map(|c| [c[0], c[1]])
+            .collect();
+        let counts = |c: PyReadonlyArray2<'_, u32>| -> PyResult<Vec<u32>> {
+            let s = c.shape();
+            if s[0] != n || s[1] != n {
+                return Err(value_error(format!("knot counts must have shape ({n}, {n})")));
             }
-            Some(RlsPri {
-                image_px: n,
-                tile_px,
-                counts: l.counts,
-                knots: l.knots,
-                run_start,
-            })
-        }
-        (None, None, None) => None,
-        _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
-    };
-    let img = py
-        .detach(|| {
-            let r = Renderer::new(&tf.tf, s)?;
-            r.render(&PriView {
-                mm: &m,
-                ls: ls.as_ref(),
-                rls: rls.as_ref(),
-                diameter,
-            })
+            Ok(c.as_array().iter().copied().collect())
+        };
+        let ls = match (ls_counts, ls_knots) {
+            (Some(c), Some(k)) => {
+                let l = LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?;
+                let off = knot_offsets(&l.counts, n, tile_px);
+                Some((l, off))
+            }
+            (None, None) => None,
+            _ => return Err(value_error("give both ls_counts and ls_knots")),
+        };
+        let rls = match (rls_counts, rls_knots, rls_run_start) {
+            (Some(c), Some(k), Some(r)) => {
+                let l = LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?;
+                let run_start: Vec<u8> = r.as_array().iter().copied().collect();
+                if run_start.len() != l.knots.len() {
+                    return Err(value_error("rls_run_start must have one flag per RLS knot"));
+                }
+                let off = knot_offsets(&l.counts, n, tile_px);
+                let r = RlsPri {
+                    image_px: n,
+                    tile_px,
+                    counts: l.counts,
+                    knots: l.knots,
+                    run_start,
+                };
+                Some((r, off))
+            }
+            (None, None, None) => None,
+            _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
+        };
+        Ok(PyViewSample {
+            mm: MmPri { image_px: n, values },
+            ls,
+            rls,
+            diameter,
+            levels,
         })
-        .py_err()?;
-    let flat: Vec<f32> = img.into_iter().flatten().collect();
-    flat.into_pyarray(py).reshape([n, n, 4])
+    }
+
+    /// Render in `mode` with `tf`; premultiplied RGBA `(N, N, 4)` float32.
+    #[pyo3(signature = (mode, tf, *, depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5, integrator="preintegrated",
+        dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true))]
+    #[allow(clippy::too_many_arguments)]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        mode: &str,
+        tf: &PyTransferFunction,
+        depth_kind: &str,
+        depth_params: Vec<f32>,
+        lmip_threshold: f32,
+        integrator: &str,
+        dsmip_tf: &str,
+        preint_px: usize,
+        preint_length: Option<f64>,
+        riemann_step: f64,
+        use_rls: bool,
+    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        let mut s = Settings::new(Mode::parse(mode).py_err()?);
+        s.tie = tf.tie;
+        s.table_px = tf.table_size;
+        s.depth = depth_from(depth_kind, &depth_params)?;
+        s.lmip_threshold = lmip_threshold;
+        s.integrator = Integrator::parse(integrator).py_err()?;
+        s.dsmip_tf = TfForm::parse(dsmip_tf).py_err()?;
+        s.preint_px = preint_px;
+        s.preint_length = preint_length;
+        s.riemann_step = riemann_step;
+        s.use_rls = use_rls;
+        s.levels = self.levels;
+        let mut view = PriView::new(
+            &self.mm,
+            self.ls.as_ref().map(|x| &x.0),
+            self.rls.as_ref().map(|x| &x.0),
+            self.diameter,
+        );
+        view.ls_offsets = self.ls.as_ref().map(|x| &x.1[..]);
+        view.rls_offsets = self.rls.as_ref().map(|x| &x.1[..]);
+        let img = py
+            .detach(|| Renderer::with_table(&tf.tf, tf.table.clone(), s)?.render(&view))
+            .py_err()?;
+        let n = self.mm.image_px;
+        let flat: Vec<f32> = img.into_flattened();
+        flat.into_pyarray(py).reshape([n, n, 4])
+    }
 }
 
 /// The mode names, in registry order.
@@ -134,6 +168,6 @@ fn render_modes() -> Vec<&'static str> {
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(render_view, m)?)?;
+    m.add_class::<PyViewSample>()?;
     m.add_function(wrap_pyfunction!(render_modes, m)?)
 }

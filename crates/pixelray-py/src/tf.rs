@@ -1,5 +1,5 @@
 use crate::error::IntoPy;
-use pixelray_core::tf::{RangeMaxTable, TableKind, TfPoint, TieRule, TransferFunction};
+use pixelray_core::tf::{RangeMaxTable, TableKind, TfPoint, TfTable, TieRule, TransferFunction};
 use pyo3::prelude::*;
 
 /// A transfer function ready for rendering: knot list `[(s, r, g, b, a), ...]`, density
@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 #[pyclass(name = "TransferFunction", frozen, module = "pixelray._core")]
 pub struct PyTransferFunction {
     pub tf: TransferFunction,
-    pub rm: RangeMaxTable,
+    pub table: TfTable,
     pub tie: TieRule,
     pub table_size: usize,
 }
@@ -26,8 +26,13 @@ impl PyTransferFunction {
         if !(256..=65536).contains(&table_size) {
             return Err(crate::error::value_error(format!("table size {table_size} must be 256..65536")));
         }
-        let rm = RangeMaxTable::sparse(tf.table(table_size).py_err()?, tie);
-        Ok(PyTransferFunction { tf, rm, tie, table_size })
+        let table = tf.table(table_size).py_err()?;
+        Ok(PyTransferFunction {
+            tf,
+            table,
+            tie,
+            table_size,
+        })
     }
     /// RGBA at each scalar.
     fn eval(&self, s: Vec<f32>) -> Vec<[f32; 4]> {
@@ -35,11 +40,11 @@ impl PyTransferFunction {
     }
     /// Range-max query: RGBA where the maximum opacity on [s1, s2] is reached.
     fn range_max(&self, s1: f32, s2: f32) -> [f32; 4] {
-        self.rm.query(s1, s2)
+        RangeMaxTable::sparse(self.table.clone(), self.tie).query(s1, s2)
     }
     /// The same query through a table of another kind (sample, interval, tree, sparse, grid2d).
     fn range_max_with(&self, kind: &str, s1: Vec<f32>, s2: Vec<f32>) -> PyResult<Vec<[f32; 4]>> {
-        let t = RangeMaxTable::new(self.rm.table().clone(), self.tie, TableKind::parse(kind).py_err()?).py_err()?;
+        let t = RangeMaxTable::new(self.table.clone(), self.tie, TableKind::parse(kind).py_err()?).py_err()?;
         Ok(s1.into_iter().zip(s2).map(|(a, b)| t.query(a, b)).collect())
     }
 }

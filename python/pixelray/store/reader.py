@@ -58,6 +58,23 @@ class View:
         c, k = self._spline("rls")
         return c, k, self._group["rls_run_start"][...].astype(bool)
 
+    def sample(self, *, splines: bool = True) -> "_core.ViewSample":
+        """The view's PRIs decoded into the core once (kept on the view), ready to render in
+        any mode: a TF edit then only rebuilds tables."""
+        key = "_sample_full" if splines else "_sample_mm"
+        cached = self.__dict__.get(key) or (self.__dict__.get("_sample_full") if not splines else None)
+        if cached is not None:
+            return cached
+        kw: dict = {"tile_px": self.store.tile_px, "diameter": float(self.store.camera_params["depth"]),
+                    "levels": 1 << self.store.quant.scalar_bits}
+        if splines:
+            kw["ls_counts"], kw["ls_knots"] = self.ls()
+            rc, rk, rs = self.rls()
+            kw.update(rls_counts=rc, rls_knots=rk, rls_run_start=rs.astype(np.uint8))
+        vs = _core.ViewSample(self.mm(), **kw)
+        object.__setattr__(self, key, vs)
+        return vs
+
     def pixel_knots(self, ix: int, iy: int) -> np.ndarray:
         """The LS-PRI knots of one pixel (column ix, row iy)."""
         counts, knots = self.ls()

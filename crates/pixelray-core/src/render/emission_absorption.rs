@@ -67,13 +67,16 @@ impl Accumulator for Exact<'_> {
 
 pub(crate) struct Pre<'a> {
     pre: &'a PreIntegrated2d,
+    at_levels: bool,
     acc: Composite,
 }
 
 impl<'a> Pre<'a> {
-    pub fn new(pre: &'a PreIntegrated2d) -> Self {
+    /// `at_levels`: the spline's scalars sit exactly on the table's grid levels.
+    pub fn new(pre: &'a PreIntegrated2d, at_levels: bool) -> Self {
         Pre {
             pre,
+            at_levels,
             acc: Composite::new(),
         }
     }
@@ -85,7 +88,11 @@ impl Accumulator for Pre<'_> {
         if l <= 0.0 {
             return true;
         }
-        let v = self.pre.segment(a.s, b.s, l);
+        let v = if self.at_levels {
+            self.pre.segment_at_levels(a.s, b.s, l)
+        } else {
+            self.pre.segment(a.s, b.s, l)
+        };
         self.acc.add([v[0], v[1], v[2]], 1.0 - v[3])
     }
     fn finish(&mut self) -> Rgba {

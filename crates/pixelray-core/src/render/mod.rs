@@ -172,7 +172,14 @@ pub struct Settings {
     pub riemann_step: f64,
     /// Use the RLS-PRI where it gives the same image (and it is given).
     pub use_rls: bool,
+    /// Every scalar in the PRIs is a multiple of `1 / (levels − 1)` (8-bit stores: 256).
+    /// With at most [`MAX_LEVELS`] levels, MM modes answer from an exact `levels²` result
+    /// table and emission–absorption reads its pre-integrated table at exactly those levels.
+    pub levels: Option<usize>,
 }
+
+/// Most scalar levels for the level-table fast paths.
+pub const MAX_LEVELS: usize = 256;
 
 impl Settings {
     pub fn new(mode: Mode) -> Self {
@@ -188,6 +195,7 @@ impl Settings {
             preint_length: None,
             riemann_step: 1.0 / 1024.0,
             use_rls: true,
+            levels: None,
         }
     }
     pub fn check(&self) -> Result<()> {
@@ -207,6 +215,11 @@ impl Settings {
                 return bad(format!("pre-integration length {l} must be > 0"));
             }
         }
+        if let Some(l) = self.levels {
+            if l < 2 {
+                return bad(format!("scalar levels {l} must be ≥ 2"));
+            }
+        }
         if !(self.riemann_step.is_finite() && self.riemann_step > 0.0 && self.riemann_step <= 1.0) {
             return bad(format!("Riemann step {} must be in (0, 1]", self.riemann_step));
         }
@@ -222,6 +235,22 @@ pub struct PriView<'a> {
     pub rls: Option<&'a RlsPri>,
     /// Bounding-sphere diameter (world units): depth `u = t / diameter`.
     pub diameter: f64,
+    /// Precomputed knot offsets ([`knot_offsets`]) of the LS- and RLS-PRI, if kept.
+    pub ls_offsets: Option<&'a [u64]>,
+    pub rls_offsets: Option<&'a [u64]>,
+}
+
+impl<'a> PriView<'a> {
+    pub fn new(mm: &'a MmPri, ls: Option<&'a LsPri>, rls: Option<&'a RlsPri>, diameter: f64) -> Self {
+        PriView {
+            mm,
+            ls,
+            rls,
+            diameter,
+            ls_offsets: None,
+            rls_offsets: None,
+        }
+    }
 }
 
 /// Per-pixel hooks of the shared loop (vispy's before_loop / in_loop / after_loop).
@@ -249,13 +278,55 @@ pub struct Renderer {
     glow: Option<IntegralTable<3>>,
     extinction: Option<IntegralTable<1>>,
     depth: DepthSpline,
+    /// MM modes with few scalar levels: the premultiplied result for every level pair.
+    level_table: Option<(usize, LevelTable)>,
+}
+
+/// The result of an MM mode for every pair of scalar levels `i ≤ j`, row-major `L × L`:
+/// row `i` is a running range-max from level `i`, extended level by level with the
+/// range-max of `[s_{j−1}, s_j]`, so ties resolve as in the direct query.
+enum LevelTable {
+    /// Intensity only (MIP, MinIP): one float per pair keeps the table in cache.
+    Grey(Vec<f32>),
+    Colour(Vec<Rgba>),
+}
+
+fn level_table<T: Copy + Default>(rm: &RangeMaxTable, l: usize, f: impl Fn([f32; 4]) -> T) -> Vec<T> {
+    let s = |i: usize| i as f32 / (l - 1) as f32;
+    let gaps: Vec<[f32; 4]> = (1..l).map(|j| rm.query(s(j - 1), s(j))).collect();
+    let tie = rm.tie();
+    let key = |c: &[f32; 4]| if rm.is_min() { -c[3] } else { c[3] };
+    let mut out = vec![T::default(); l * l];
+    for i in 0..l {
+        let mut best = rm.table().sample(s(i));
+        out[i * l + i] = f(best);
+        for j in i + 1..l {
+            let g = gaps[j - 1];
+            if crate::tf::wins(key(&g), key(&best), tie) {
+                best = g;
+            }
+            out[i * l + j] = f(best);
+        }
+    }
+    out
 }
 
 impl Renderer {
     /// Build the tables `settings.mode` needs from `tf`.
     pub fn new(tf: &TransferFunction, settings: Settings) -> Result<Self> {
-        settings.check()?;
         let table = tf.table(settings.table_px)?;
+        Self::with_table(tf, table, settings)
+    }
+    /// The same, with `tf`'s table of `settings.table_px` entries already made.
+    pub fn with_table(tf: &TransferFunction, table: crate::tf::TfTable, settings: Settings) -> Result<Self> {
+        settings.check()?;
+        if table.len() != settings.table_px {
+            return Err(Error::InvalidParameter(format!(
+                "a table of {} entries for table size {}",
+                table.len(),
+                settings.table_px
+            )));
+        }
         let m = settings.mode;
         let rmin = (m == Mode::Minip).then(|| RangeMaxTable::new_min(table.clone(), settings.tie));
         let spline = (m == Mode::Dsmip && settings.dsmip_tf == TfForm::Knots).then(|| SplineRangeMax::new(tf.clone(), settings.tie));
@@ -273,9 +344,23 @@ impl Renderer {
             Mode::Average => Some(IntegralTable::new(&table, |c, _| [c[3] as f64])),
             _ => None,
         };
+        let rm = RangeMaxTable::sparse(table, settings.tie);
+        let level_table = match (settings.levels, m) {
+            (Some(l), Mode::Mip) if l <= MAX_LEVELS => Some((l, LevelTable::Grey(level_table(&rm, l, |c| c[3])))),
+            (Some(l), Mode::Mop) if l <= MAX_LEVELS => Some((
+                l,
+                LevelTable::Colour(level_table(&rm, l, |c| [c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3]])),
+            )),
+            (Some(l), Mode::Minip) if l <= MAX_LEVELS => {
+                let rmin = rmin.as_ref().expect("built for minip");
+                Some((l, LevelTable::Grey(level_table(rmin, l, |c| c[3]))))
+            }
+            _ => None,
+        };
         Ok(Renderer {
             depth: DepthSpline::new(&settings.depth),
-            rm: RangeMaxTable::sparse(table, settings.tie),
+            level_table,
+            rm,
             tf: tf.clone(),
             rmin,
             spline,
@@ -303,6 +388,17 @@ impl Renderer {
         }
         let s = &self.settings;
         let rm = &self.rm;
+        if let Some((l, table)) = &self.level_table {
+            let l1 = (*l - 1) as f32;
+            let idx = |v: f32| ((v * l1 + 0.5) as usize).min(*l - 1);
+            return Ok(match table {
+                LevelTable::Grey(t) => per_mm_pixel(v.mm, |lo, hi| {
+                    let a = t[idx(lo) * *l + idx(hi)];
+                    [a, a, a, 1.0]
+                }),
+                LevelTable::Colour(t) => per_mm_pixel(v.mm, |lo, hi| t[idx(lo) * *l + idx(hi)]),
+            });
+        }
         match s.mode {
             Mode::Mip => return Ok(per_mm_pixel(v.mm, |lo, hi| mip::mip(rm, lo, hi))),
             Mode::Mop => return Ok(per_mm_pixel(v.mm, |lo, hi| mop::mop(rm, lo, hi))),
@@ -325,35 +421,38 @@ impl Renderer {
         }
         let diameter = v.diameter;
         let depth = &self.depth;
+        let off = if rls.is_some() { v.rls_offsets } else { v.ls_offsets };
+        let lo = v.ls_offsets;
         Ok(match s.mode {
-            Mode::DsmipSimple => run(v.mm, ls, rls, || dsmip_simple::DsmipSimple::new(rm, depth, diameter)),
+            Mode::DsmipSimple => run(v.mm, ls, rls, off, || dsmip_simple::DsmipSimple::new(rm, depth, diameter)),
             Mode::Dsmip => match &self.spline {
-                Some(sp) => run(v.mm, ls, rls, || dsmip::Dsmip::knots(sp, depth, diameter)),
-                None => run(v.mm, ls, rls, || dsmip::Dsmip::table(rm, depth, diameter)),
+                Some(sp) => run(v.mm, ls, rls, off, || dsmip::Dsmip::knots(sp, depth, diameter)),
+                None => run(v.mm, ls, rls, off, || dsmip::Dsmip::table(rm, depth, diameter)),
             },
-            Mode::Lmip => run(v.mm, ls, rls, || lmip::Lmip::new(rm, s.lmip_threshold)),
+            Mode::Lmip => run(v.mm, ls, rls, off, || lmip::Lmip::new(rm, s.lmip_threshold)),
             Mode::Emission => {
                 let g = self.glow.as_ref().expect("built for emission");
-                run(v.mm, ls, None, || emission::Emission::new(g))
+                run(v.mm, ls, None, lo, || emission::Emission::new(g))
             }
             Mode::Absorption => {
                 let e = self.extinction.as_ref().expect("built for absorption");
-                run(v.mm, ls, None, || absorption::Absorption::new(e))
+                run(v.mm, ls, None, lo, || absorption::Absorption::new(e))
             }
             Mode::Average => {
                 let e = self.extinction.as_ref().expect("built for average");
-                run(v.mm, ls, None, || average::Average::new(e))
+                run(v.mm, ls, None, lo, || average::Average::new(e))
             }
             Mode::EmissionAbsorption => match s.integrator {
-                Integrator::Exact => run(v.mm, ls, None, || emission_absorption::Exact::new(rm)),
+                Integrator::Exact => run(v.mm, ls, None, lo, || emission_absorption::Exact::new(rm)),
                 Integrator::Riemann => {
                     let h = s.riemann_step * diameter;
-                    run(v.mm, ls, None, || emission_absorption::Riemann::new(rm.table(), h))
+                    run(v.mm, ls, None, lo, || emission_absorption::Riemann::new(rm.table(), h))
                 }
                 Integrator::PreIntegrated => {
                     let l = s.preint_length.unwrap_or_else(|| median_segment_length(ls, diameter));
-                    let pre = PreIntegrated2d::new(rm, s.preint_px, l);
-                    run(v.mm, ls, None, || emission_absorption::Pre::new(&pre))
+                    let exact_levels = s.levels.filter(|&l| l <= MAX_LEVELS);
+                    let pre = PreIntegrated2d::new(rm, exact_levels.unwrap_or(s.preint_px), l);
+                    run(v.mm, ls, None, lo, || emission_absorption::Pre::new(&pre, exact_levels.is_some()))
                 }
             },
             Mode::Mip | Mode::Mop | Mode::Minip => unreachable!("handled above"),
@@ -391,13 +490,20 @@ fn per_mm_pixel(mm: &MmPri, f: impl Fn(f32, f32) -> Rgba + Sync) -> Vec<Rgba> {
 }
 
 /// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
-fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, make: impl Fn() -> A + Sync) -> Vec<Rgba> {
+fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option<&[u64]>, make: impl Fn() -> A + Sync) -> Vec<Rgba> {
     let n = mm.image_px;
     let (counts, knots, starts) = match rls {
         Some(r) => (&r.counts, &r.knots, Some(&r.run_start)),
         None => (&ls.counts, &ls.knots, None),
     };
-    let off = knot_offsets(counts, n, ls.tile_px);
+    let computed;
+    let off = match off {
+        Some(o) if o.len() == counts.len() => o,
+        _ => {
+            computed = knot_offsets(counts, n, ls.tile_px);
+            &computed[..]
+        }
+    };
     (0..n * n)
         .into_par_iter()
         .map(|p| {

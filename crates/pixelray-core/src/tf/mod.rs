@@ -7,7 +7,7 @@
 
 pub mod preint;
 mod range_max;
-pub use range_max::{RangeMaxTable, SplineRangeMax, TableKind, TieRule, MAX_INDEX_ENTRIES};
+pub use range_max::{wins, RangeMaxTable, SplineRangeMax, TableKind, TieRule, MAX_INDEX_ENTRIES};
 
 use crate::{Error, Result};
 

@@ -8,7 +8,8 @@
 //!   `(s_f, s_b)` on an `m × m` grid at a reference length `L`, computed by
 //!   [`integrate_segment`]. A segment of length `l` reads the grid bilinearly and scales:
 //!   `α = 1 − (1 − α_L)^(l / L)` and colour `C_L · α / α_L` (`C_L · l / L` where `α_L = 0`),
-//!   which is exact for constant segments and approximate otherwise. Entries integrate with
+//!   which is exact for constant segments and approximate otherwise. The grid stores the
+//!   optical depth `τ_L` (so `α_L = 1 − exp(−τ_L)`), which interpolates better than `α`. Entries integrate with
 //!   one substep per grid cell of scalar change (and optical depth ≤ 0.05 per substep).
 //! * [`integrate_segment`]: the accuracy reference, one linear segment integrated with
 //!   self-attenuation by midpoint substeps (no substep crosses more than one table cell or
@@ -125,8 +126,11 @@ pub fn integrate_segment_cells(table: &TfTable, s0: f32, s1: f32, l: f64, kmax: 
 pub struct PreIntegrated2d {
     pub m: usize,
     pub l_ref: f64,
-    /// Row-major over `(s_f, s_b)`: premultiplied RGB and opacity for length `l_ref`.
-    pub rgba: Vec<[f32; 4]>,
+    /// Row-major over `(s_f, s_b)` at `s = i / (m − 1)`: premultiplied RGB and the optical
+    /// depth `τ` of a segment of length `l_ref`.
+    pub entries: Vec<[f32; 4]>,
+    /// `1 / α_ref` per entry (0 where the segment is transparent).
+    inv_alpha: Vec<f32>,
 }
 
 impl PreIntegrated2d {
@@ -134,19 +138,46 @@ impl PreIntegrated2d {
         let table = rm.table();
         let density = table.density_scale as f64;
         let g = |i: usize| i as f32 / (m - 1) as f32;
-        let rgba = (0..m * m)
+        let entries: Vec<[f32; 4]> = (0..m * m)
             .into_par_iter()
             .map(|e| {
                 let (sf, sb) = (g(e / m), g(e % m));
                 let kmax = density * rm.max_alpha(sf, sb) as f64;
                 let (c, tr) = integrate_segment_cells(table, sf, sb, l_ref, kmax, (m - 1) as f64);
-                [c[0] as f32, c[1] as f32, c[2] as f32, (1.0 - tr) as f32]
+                [c[0] as f32, c[1] as f32, c[2] as f32, (-tr.max(1e-30).ln()) as f32]
             })
             .collect();
-        PreIntegrated2d { m, l_ref, rgba }
+        let inv_alpha = entries.iter().map(|e| inv_alpha(e[3] as f64) as f32).collect();
+        PreIntegrated2d {
+            m,
+            l_ref,
+            entries,
+            inv_alpha,
+        }
     }
     pub fn bytes(&self) -> usize {
-        self.rgba.len() * 16
+        self.entries.len() * 20
+    }
+    #[inline]
+    fn scale(c: [f64; 3], tau: f64, inv_a: f64, r: f64) -> [f64; 4] {
+        // α = 1 − exp(−τ·l/L); colour scaled by α / α_ref (by l / L where α_ref = 0).
+        let a = -(-tau * r).exp_m1();
+        let k = if inv_a > 0.0 { a * inv_a } else { r };
+        [c[0] * k, c[1] * k, c[2] * k, a]
+    }
+    /// At exactly the grid levels `i = s_f·(m − 1)`, `j = s_b·(m − 1)` (rounded), scaled to `l`.
+    #[inline]
+    pub fn segment_at_levels(&self, s_f: f32, s_b: f32, l: f64) -> [f64; 4] {
+        let m1 = (self.m - 1) as f32;
+        let i = ((s_f.clamp(0.0, 1.0) * m1 + 0.5) as usize).min(self.m - 1);
+        let j = ((s_b.clamp(0.0, 1.0) * m1 + 0.5) as usize).min(self.m - 1);
+        let e = self.entries[i * self.m + j];
+        Self::scale(
+            [e[0] as f64, e[1] as f64, e[2] as f64],
+            e[3] as f64,
+            self.inv_alpha[i * self.m + j] as f64,
+            l / self.l_ref,
+        )
     }
     /// Bilinear read at `(s_f, s_b)`, scaled to length `l`: premultiplied RGB and opacity.
     pub fn segment(&self, s_f: f32, s_b: f32, l: f64) -> [f64; 4] {
@@ -154,21 +185,23 @@ impl PreIntegrated2d {
         let (x, y) = (s_f.clamp(0.0, 1.0) * m1, s_b.clamp(0.0, 1.0) * m1);
         let (i, j) = ((x as usize).min(self.m - 2), (y as usize).min(self.m - 2));
         let (wx, wy) = (x - i as f32, y - j as f32);
-        let at = |a: usize, b: usize| self.rgba[a * self.m + b];
+        let at = |a: usize, b: usize| self.entries[a * self.m + b];
         let mut v = [0.0f64; 4];
         for (c, vc) in v.iter_mut().enumerate() {
             let top = at(i, j)[c] * (1.0 - wy) + at(i, j + 1)[c] * wy;
             let bot = at(i + 1, j)[c] * (1.0 - wy) + at(i + 1, j + 1)[c] * wy;
             *vc = (top * (1.0 - wx) + bot * wx) as f64;
         }
-        let r = l / self.l_ref;
-        let a_ref = v[3].clamp(0.0, 1.0);
-        if a_ref < 1e-9 {
-            return [v[0] * r, v[1] * r, v[2] * r, 0.0];
-        }
-        let a = 1.0 - (1.0 - a_ref).max(0.0).powf(r);
-        let k = a / a_ref;
-        [v[0] * k, v[1] * k, v[2] * k, a]
+        Self::scale([v[0], v[1], v[2]], v[3], inv_alpha(v[3]), l / self.l_ref)
+    }
+}
+
+fn inv_alpha(tau: f64) -> f64 {
+    let a = -(-tau).exp_m1();
+    if a > 1e-9 {
+        1.0 / a
+    } else {
+        0.0
     }
 }
 

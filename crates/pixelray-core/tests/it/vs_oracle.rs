@@ -74,13 +74,7 @@ fn render(
     s.table_px = 4096;
     edit(&mut s);
     let r = Renderer::new(tf, s).unwrap();
-    r.render(&PriView {
-        mm: &v.mm,
-        ls: Some(&v.ls),
-        rls: Some(&v.rls),
-        diameter: cam.depth(),
-    })
-    .unwrap()
+    r.render(&PriView::new(&v.mm, Some(&v.ls), Some(&v.rls), cam.depth())).unwrap()
 }
 
 fn setup(dir: [f64; 3], spacing: [f64; 3]) -> (Volume, ViewCamera, Vec<f32>) {
@@ -265,4 +259,41 @@ fn cast_is_deterministic_and_tile_size_independent() {
     assert_eq!(a.ls.counts, b.ls.counts);
     let (pa, pb) = (a.ls.per_pixel(), b.ls.per_pixel());
     assert_eq!(pa, pb);
+}
+
+#[test]
+fn level_tables_equal_the_direct_queries_on_quantised_scalars() {
+    let (vol, cam, _) = setup([0.3, 0.7, -0.6], [1.0; 3]);
+    let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.005, 16).unwrap();
+    let mut v = cast_view(&vol, &cam, &p).unwrap();
+    // Quantise every scalar to 8 bits, as an 8-bit store does.
+    let q = |s: f32| (s.clamp(0.0, 1.0) * 255.0).round() * (1.0f32 / 255.0);
+    for m in v.mm.values.iter_mut() {
+        if m[0] <= m[1] {
+            *m = [q(m[0]), q(m[1])];
+        }
+    }
+    for k in v.ls.knots.iter_mut() {
+        k.s = q(k.s);
+    }
+    let t = TransferFunction::new(tf(), 0.6).unwrap();
+    for mode in [RMode::Mip, RMode::Mop, RMode::Minip, RMode::EmissionAbsorption] {
+        for tie in [pixelray_core::tf::TieRule::Smaller, pixelray_core::tf::TieRule::Larger] {
+            let fast = render(mode, &t, &v, &cam, |s| {
+                s.levels = Some(256);
+                s.tie = tie;
+                s.preint_length = Some(1.0);
+            });
+            let direct = render(mode, &t, &v, &cam, |s| {
+                s.tie = tie;
+                s.preint_px = 256;
+                s.preint_length = Some(1.0);
+            });
+            for (a, b) in fast.iter().zip(&direct) {
+                for c in 0..4 {
+                    assert!((a[c] - b[c]).abs() < 2e-5, "{} {tie:?}: {a:?} vs {b:?}", mode.name());
+                }
+            }
+        }
+    }
 }

@@ -109,7 +109,7 @@ pub const MAX_INDEX_ENTRIES: u64 = 1 << 28;
 
 /// Whether the candidate `j` met later (larger scalar) replaces the current best `i`.
 #[inline]
-pub(crate) fn wins(cand: f32, best: f32, tie: TieRule) -> bool {
+pub fn wins(cand: f32, best: f32, tie: TieRule) -> bool {
     match tie {
         TieRule::Smaller => cand > best,
         TieRule::Larger => cand >= best,
@@ -207,6 +207,10 @@ impl RangeMaxTable {
     }
     pub fn tie(&self) -> TieRule {
         self.tie
+    }
+    /// Whether this is a range-min table.
+    pub fn is_min(&self) -> bool {
+        self.negate
     }
     /// Bytes of the index plus the sample array (RGBA f32 per entry).
     pub fn bytes(&self) -> usize {
