@@ -74,6 +74,11 @@ def _parser() -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="describe a store")
     i.add_argument("store")
 
+    sv = sub.add_parser("serve", help="serve a store or a directory of stores and the web client")
+    sv.add_argument("root", metavar="DIR_OR_STORE")
+    sv.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback 127.0.0.1)")
+    sv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+
     r = sub.add_parser("render", help="render a view sample of a store to PNG on the CPU")
     r.add_argument("store")
     r.add_argument("--view", type=int, required=True, help="view id")
@@ -136,6 +141,13 @@ def _cmd_info(a) -> int:
     return 0
 
 
+def _cmd_serve(a) -> int:
+    from .server import find_stores, serve
+
+    find_stores(a.root)  # a bad path is a sentence, before uvicorn starts
+    return serve(a.root, host=a.host, port=a.port)
+
+
 def _cmd_render(a) -> int:
     from .render import background, render, write_png
 
@@ -155,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("default")
     warnings.formatwarning = lambda msg, cat, *args, **kw: f"pixelray: warning: {msg}\n"
     try:
-        return {"build": _cmd_build, "info": _cmd_info, "render": _cmd_render}[a.cmd](a)
+        return {"build": _cmd_build, "info": _cmd_info, "render": _cmd_render, "serve": _cmd_serve}[a.cmd](a)
     except PixelrayError as e:
         print(f"pixelray: error: {e}", file=sys.stderr)
         return e.exit_code

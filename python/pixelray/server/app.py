@@ -1,0 +1,165 @@
+"""The server (Starlette + uvicorn).
+
+Routes:
+  GET /api/datasets            every store: name, views, image size, volume summary
+  GET /api/datasets/{name}     the store's manifest (its root `pixelray` attributes)
+  GET /api/presets             the TF presets (JSON as in docs/tf-format.md)
+  GET /stores/{name}/{path}    store files as static bytes: HTTP Range, ETag, long-lived cache
+                               headers once the store is complete (stores are immutable then);
+                               never compressed on the fly (chunks are zstd already)
+  GET /  and  /assets/...      the built web client (web/dist)
+
+Every file path is resolved and must stay inside its store; hidden entries (the build lock,
+partial views) and anything else are 404, whatever the encoding.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+from importlib import resources
+from pathlib import Path
+
+from starlette.applications import Starlette
+from starlette.exceptions import HTTPException
+from starlette.requests import Request
+from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Response
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from ..errors import PixelrayError
+
+IMMUTABLE = "public, max-age=31536000, immutable"
+WEB_DIST = Path(os.environ.get("PIXELRAY_WEB_DIST", Path(__file__).resolve().parents[3] / "web" / "dist"))
+
+
+def _store_meta(path: Path) -> dict | None:
+    try:
+        root = json.loads((path / "zarr.json").read_text())
+    except (OSError, ValueError):
+        return None
+    meta = root.get("attributes", {}).get("pixelray")
+    return meta if isinstance(meta, dict) and meta.get("format") else None
+
+
+def find_stores(root: str | os.PathLike) -> dict[str, Path]:
+    """Name → path of the stores at `root`: `root` itself, or its immediate sub-directories."""
+    root = Path(root)
+    if not root.is_dir():
+        raise PixelrayError(f"{root}: no such directory (give a store or a directory of stores).")
+    if _store_meta(root) is not None:
+        return {root.name: root.resolve()}
+    found = {p.name: p.resolve() for p in sorted(root.iterdir()) if p.is_dir() and not p.name.startswith(".") and _store_meta(p) is not None}
+    if not found:
+        raise PixelrayError(f"{root}: neither a pixelray store nor a directory holding any.")
+    return found
+
+
+def _summary(name: str, path: Path) -> dict:
+    m = _store_meta(path) or {}
+    views_dir = path / "views"
+    done = sum(1 for p in views_dir.iterdir() if p.is_dir() and not p.name.startswith(".")) if views_dir.is_dir() else 0
+    vol = m.get("volume", {})
+    build = m.get("build", {})
+    return {"name": name, "url": f"/stores/{name}/", "status": m.get("status"), "views": done, "views_planned": len(m.get("views", [])),
+            "image_px": build.get("image_px"), "level": build.get("level"), "epsilon": build.get("epsilon"),
+            "volume": {k: vol.get(k) for k in ("source", "dims", "spacing", "dtype", "value_range")}}
+
+
+def _safe_file(base: Path, rel: str) -> Path:
+    """`base / rel` if it is a regular, non-hidden file inside `base`, else 404."""
+    if not rel or "\x00" in rel or "\\" in rel:
+        raise HTTPException(404)
+    parts = rel.split("/")
+    if any(p in ("", ".", "..") or p.startswith(".") for p in parts):
+        raise HTTPException(404)
+    try:
+        p = (base / rel).resolve(strict=True)
+    except (OSError, RuntimeError):
+        raise HTTPException(404)
+    if base not in p.parents or not p.is_file():
+        raise HTTPException(404)
+    return p
+
+
+def _presets() -> dict:
+    out = {}
+    for f in sorted(resources.files("pixelray.presets").iterdir(), key=lambda f: f.name):
+        if f.name.endswith(".json"):
+            out[f.name[:-5]] = json.loads(f.read_text())
+    return out
+
+
+def create_app(root: str | os.PathLike, *, web_dist: Path | None = None) -> Starlette:
+    stores = find_stores(root)
+    dist = web_dist or WEB_DIST
+
+    async def datasets(request: Request) -> Response:
+        return JSONResponse([_summary(n, p) for n, p in stores.items()])
+
+    async def manifest(request: Request) -> Response:
+        name = request.path_params["name"]
+        if name not in stores:
+            raise HTTPException(404, f"no dataset named {name!r}")
+        return JSONResponse(_store_meta(stores[name]))
+
+    async def presets(request: Request) -> Response:
+        return JSONResponse(_presets())
+
+    async def store_file(request: Request) -> Response:
+        name = request.path_params["name"]
+        if name not in stores:
+            raise HTTPException(404)
+        base = stores[name]
+        p = _safe_file(base, request.path_params["path"])
+        complete = (_store_meta(base) or {}).get("status") == "complete"
+        headers = {"Cache-Control": IMMUTABLE if complete else "no-cache"}
+        resp = FileResponse(p, headers=headers, stat_result=os.stat(p),
+                            media_type="application/json" if p.name == "zarr.json" else "application/octet-stream")
+        tags = [t.strip() for t in request.headers.get("if-none-match", "").split(",")]
+        if resp.headers["etag"] in tags:
+            return Response(status_code=304, headers={"ETag": resp.headers["etag"], **headers})
+        return resp
+
+    async def index(request: Request) -> Response:
+        page = dist / "index.html"
+        if not page.is_file():
+            return HTMLResponse("<h1>pixelray</h1><p>The web client is not built: run <code>make web</code>.</p>"
+                                f"<p>Datasets: {', '.join(stores)}</p>", status_code=503)
+        return FileResponse(page, headers={"Cache-Control": "no-cache"})
+
+    routes = [
+        Route("/", index),
+        Route("/api/datasets", datasets),
+        Route("/api/datasets/{name}", manifest),
+        Route("/api/presets", presets),
+        Route("/stores/{name}/{path:path}", store_file),
+    ]
+    if (dist / "assets").is_dir():
+        routes.append(Mount("/assets", StaticFiles(directory=dist / "assets")))
+    for extra in ("harness.html",):
+        if (dist / extra).is_file():
+            routes.append(Route(f"/{extra}", lambda request, f=dist / extra: FileResponse(f, headers={"Cache-Control": "no-cache"})))
+    return Starlette(routes=routes)
+
+
+def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000) -> int:
+    import uvicorn
+
+    app = create_app(root)
+    config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=False)
+    server = uvicorn.Server(config)
+    shown = f"[{host}]" if ":" in host else host
+    print(f"serving {', '.join(find_stores(root))} at http://{shown}:{port}/  (Ctrl-C stops)", flush=True)
+    try:
+        server.run()
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    sys.exit(serve(sys.argv[1]))

@@ -1,0 +1,99 @@
+"""`pixelray serve`: the API, store bytes with Range/ETag/cache headers, and path safety."""
+
+import json
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import pytest
+from starlette.testclient import TestClient
+
+import pixelray
+from pixelray.server import create_app
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory, request):
+    from conftest import blobs
+    import numpy as np
+
+    d = tmp_path_factory.mktemp("stores")
+    np.save(d / "blobs.npy", blobs())
+    for name in ("a", "b"):
+        pixelray.build(str(d / "blobs.npy"), out=d / name, level=0, image_px=16, tile_px=8, progress=False)
+    (d / "not_a_store").mkdir()
+    (d / "secret.txt").write_text("top secret")
+    return d
+
+
+def test_api_lists_every_store_and_its_manifest(stores):
+    c = TestClient(create_app(stores))
+    ds = c.get("/api/datasets").json()
+    assert [d["name"] for d in ds] == ["a", "b"]
+    assert ds[0]["views"] == 12 and ds[0]["status"] == "complete" and ds[0]["image_px"] == 16
+    m = c.get("/api/datasets/a").json()
+    assert m["build"]["image_px"] == 16 and len(m["views"]) == 12
+    assert c.get("/api/datasets/nope").status_code == 404
+    assert "ct_bone" in c.get("/api/presets").json()
+
+
+def test_store_files_are_served_with_range_etag_and_immutable_cache(stores):
+    c = TestClient(create_app(stores))
+    whole = c.get("/stores/a/zarr.json")
+    assert whole.status_code == 200 and json.loads(whole.content)["node_type"] == "group"
+    assert "immutable" in whole.headers["cache-control"]
+    assert whole.headers.get("content-encoding") is None
+    etag = whole.headers["etag"]
+    part = c.get("/stores/a/zarr.json", headers={"Range": "bytes=2-9"})
+    assert part.status_code == 206 and part.content == whole.content[2:10]
+    assert part.headers["content-range"] == f"bytes 2-9/{len(whole.content)}"
+    assert c.get("/stores/a/zarr.json", headers={"If-None-Match": etag}).status_code == 304
+    # A sharded chunk file reads back exactly.
+    shard = next((stores / "a" / "views").glob("*/mm/c/0/0/0"))
+    rel = shard.relative_to(stores / "a").as_posix()
+    assert c.get(f"/stores/a/{rel}").content == shard.read_bytes()
+
+
+@pytest.mark.parametrize("path", ["/stores/a/../secret.txt", "/stores/a/%2e%2e/secret.txt", "/stores/a/..%2fsecret.txt",
+                                  "/stores/a/%2e%2e%2fsecret.txt", "/stores/a//etc/passwd", "/stores/a/.build.lock",
+                                  "/stores/a/views", "/stores/zz/zarr.json", "/stores/a/%00", "/stores/a/..%5csecret.txt"])
+def test_paths_outside_a_store_are_404(stores, path):
+    c = TestClient(create_app(stores))
+    r = c.get(path)
+    assert r.status_code == 404, path
+    assert b"top secret" not in r.content
+
+
+def test_a_single_store_is_served_too(stores):
+    c = TestClient(create_app(stores / "b"))
+    assert [d["name"] for d in c.get("/api/datasets").json()] == ["b"]
+
+
+def test_serve_cli_binds_loopback_prints_the_url_and_stops_on_ctrl_c(stores):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    p = subprocess.Popen([sys.executable, "-m", "pixelray.cli", "serve", str(stores), "--port", str(port)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stdout.readline()
+        assert f"http://127.0.0.1:{port}/" in line
+        for _ in range(100):
+            try:
+                body = urllib.request.urlopen(f"http://127.0.0.1:{port}/api/datasets", timeout=2).read()
+                break
+            except OSError:
+                time.sleep(0.05)
+        assert json.loads(body)[0]["name"] == "a"
+    finally:
+        p.send_signal(2)
+        out, err = p.communicate(timeout=20)
+    assert p.returncode == 0, err
+    assert "Traceback" not in err
+
+
+def test_serve_cli_refuses_a_path_that_holds_no_store(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pixelray.cli", "serve", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 2 and "neither a pixelray store" in r.stderr
