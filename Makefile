@@ -6,7 +6,7 @@ PIP   := $(VENV)/bin/pip
 STAMP := $(VENV)/.deps-stamp
 BENCH_VENV ?= .venv-bench
 
-.PHONY: help setup extension demo test test-rust test-python goldens bench lint clean
+.PHONY: help setup extension web demo test test-rust test-python test-web goldens bench lint clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	@command -v cargo >/dev/null || { echo "cargo is missing: run .ci/run or install Rust"; exit 1; }
 	python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q "maturin>=1.9,<2" numpy "zarr>=3.1,<4" dask distributed rich pillow pynrrd nibabel tifffile h5py pytest mypy
+	$(PIP) install -q "maturin>=1.9,<2" numpy "zarr>=3.1,<4" dask distributed rich pillow pynrrd nibabel tifffile h5py "starlette>=1.0" "uvicorn>=0.30" pytest mypy httpx2
 	touch $(STAMP)
 
 setup: $(STAMP) ## create the virtual environment with every dependency
@@ -23,16 +23,28 @@ setup: $(STAMP) ## create the virtual environment with every dependency
 extension: setup ## build the Rust extension into the virtual environment
 	$(VENV)/bin/maturin develop --release -q
 
-demo: extension ## build the sample CT's view samples and render PNGs of a few views
+WEB_STAMP := web/node_modules/.install-stamp
+$(WEB_STAMP): web/package.json web/package-lock.json
+	@command -v npm >/dev/null || { echo "npm is missing: run .ci/run or install Node.js"; exit 1; }
+	cd web && npm ci --no-audit --no-fund --loglevel=error
+	touch $(WEB_STAMP)
+
+web: $(WEB_STAMP) ## build the web client into web/dist
+	cd web && npx tsc --noEmit && npx vite build --logLevel warn
+
+demo: extension web ## build the sample CT's view samples, render PNGs of a few views, serve the browser client
 	$(PY) -m pixelray.demo
 
 test-rust: ## Rust unit, property and oracle tests
 	cargo test --release -p pixelray-core -p pixelray-oracle
 
-test-python: extension ## Python tests (readers, store, CLI, renders vs oracle, goldens)
+test-python: extension web ## Python tests (readers, store, CLI, server, every mode vs oracle, goldens, the client in Chromium)
 	$(PY) -m pytest
 
-test: test-rust test-python ## every test
+test-web: web ## web unit tests (vitest)
+	cd web && npx vitest run
+
+test: test-rust test-web test-python ## every test
 
 goldens: extension ## regenerate the golden cases in testdata/ from the Rust reference
 	$(PY) testdata/generate.py
@@ -47,4 +59,4 @@ lint: ## clippy and rustfmt check
 	cargo fmt --check
 
 clean: ## remove build outputs
-	rm -rf target out $(VENV) $(BENCH_VENV)
+	rm -rf target out $(VENV) $(BENCH_VENV) web/node_modules web/dist

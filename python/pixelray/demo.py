@@ -30,6 +30,14 @@ def main(argv: list[str] | None = None) -> int:
         print("rendered images:")
         for p in pngs:
             print(f"  {p}")
+        if "--no-serve" not in (argv if argv is not None else sys.argv[1:]):
+            import os
+
+            from .server import serve
+            from .server.app import free_port
+
+            print("open the URL below in a browser to explore the sample (Ctrl-C stops the server):")
+            return serve(out, host="127.0.0.1", port=free_port("127.0.0.1", int(os.environ.get("PIXELRAY_PORT", "8000"))))
     except PixelrayError as e:
         print(f"pixelray: error: {e}", file=sys.stderr)
         return e.exit_code

@@ -145,10 +145,31 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None) -> Star
     return Starlette(routes=routes)
 
 
+def free_port(host: str, start: int) -> int:
+    """`start`, or the next port on `host` that nothing listens on."""
+    import socket
+
+    for port in range(start, start + 50):
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+            try:
+                s.bind((host, port))
+                return port
+            except OSError:
+                continue
+    raise PixelrayError(f"no free port on {host} from {start} to {start + 49}.")
+
+
 def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000) -> int:
+    import socket
+
     import uvicorn
 
     app = create_app(root)
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        try:
+            s.bind((host, port))
+        except OSError as e:
+            raise PixelrayError(f"cannot listen on {host}:{port} ({e.strerror}); pass another --port.")
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=False)
     server = uvicorn.Server(config)
     shown = f"[{host}]" if ":" in host else host

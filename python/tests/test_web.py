@@ -1,0 +1,112 @@
+"""The web client in headless Chromium: shaders against the Rust goldens, and end to end
+against `pixelray serve` and the Rust reference render of the same view (web/test/browser_test.mjs)."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pixelray
+from pixelray.render import to_rgb8
+from pixelray.state_url import parse_hash
+
+ROOT = Path(__file__).resolve().parents[2]
+WEB = ROOT / "web"
+
+
+@pytest.fixture(scope="module")
+def browser_run(tmp_path_factory):
+    from conftest import blobs
+
+    assert (WEB / "dist" / "index.html").is_file(), "the web client is not built (make web)"
+    d = tmp_path_factory.mktemp("web")
+    np.save(d / "blobs.npy", blobs((40, 44, 48)))
+    stores = d / "stores"
+    stores.mkdir()
+    pixelray.build(str(d / "blobs.npy"), out=stores / "blobs", level=1, image_px=96, tile_px=32, progress=False)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = subprocess.Popen([sys.executable, "-m", "pixelray.cli", "serve", str(stores), "--port", str(port)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=dict(os.environ, PIXELRAY_WEB_DIST=str(WEB / "dist")))
+    try:
+        server.stdout.readline()
+        for _ in range(200):
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/api/datasets", timeout=2)
+                break
+            except OSError:
+                time.sleep(0.05)
+        out = d / "out"
+        out.mkdir()
+        r = subprocess.run(["node", "test/browser_test.mjs", "--url", f"http://127.0.0.1:{port}/", "--testdata", str(ROOT / "testdata"),
+                            "--out", str(out)], cwd=WEB, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-3000:]
+        res = json.loads(r.stdout.strip().splitlines()[-1])
+    finally:
+        server.send_signal(2)
+        server.communicate(timeout=20)
+    return res, out, pixelray.open_store(stores / "blobs")
+
+
+def test_every_mm_shader_matches_the_rust_goldens(browser_run):
+    res, _, _ = browser_run
+    assert len(res["shaders"]) >= 12
+    bad = [s for s in res["shaders"] if not s["ok"]]
+    assert not bad, bad
+
+
+def _canvas(out, name, n):
+    px = np.frombuffer((out / name).read_bytes(), np.uint8).reshape(n, n, 4)
+    return px[::-1, :, :3]  # readPixels rows are bottom-up
+
+
+def _reference(store, view, hash_):
+    st = parse_hash(hash_)
+    tf = {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]} if st.get("points") else \
+        {**pixelray.tf.TransferFunction.load(st["tf"]).to_dict(), "table_size": 1024}
+    return to_rgb8(pixelray.render(store, view, mode=st["mode"], tf=tf))
+
+
+def test_first_image_equals_the_rust_render_of_the_same_view(browser_run):
+    res, out, store = browser_run
+    e = res["e2e"]
+    n = e["image_px"]
+    got = _canvas(out, "first.bin", n)
+    ref = _reference(store, e["first_view"], e["hash"])
+    assert got.max() > 0
+    diff = np.abs(got.astype(int) - ref.astype(int))
+    assert diff.max() <= 1, f"max difference {diff.max()}/255"
+
+
+def test_a_tf_edit_changes_the_image_without_a_request(browser_run):
+    res, out, store = browser_run
+    e = res["e2e"]
+    n = e["image_px"]
+    first, edited = _canvas(out, "first.bin", n), _canvas(out, "edited.bin", n)
+    assert e["requests_during_tf_edit"] == 0
+    assert np.abs(first.astype(int) - edited.astype(int)).max() > 20
+    ref = _reference(store, e["first_view"], e["edited_hash"])
+    assert np.abs(edited.astype(int) - ref.astype(int)).max() <= 1
+
+
+def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(browser_run):
+    res, out, store = browser_run
+    e = res["e2e"]
+    n = e["image_px"]
+    assert e["rotated_view"] != e["first_view"]
+    assert e["requests_during_rotation"] > 0
+    rotated = _canvas(out, "rotated.bin", n)
+    ref = _reference(store, e["rotated_view"], e["rotated_hash"])
+    assert np.abs(rotated.astype(int) - ref.astype(int)).max() <= 1
+    assert e["reloaded_view"] == e["rotated_view"]
+    assert np.array_equal(_canvas(out, "reloaded.bin", n), rotated)
+    assert e["page_errors"] == []
+    assert (out / "screenshot.png").stat().st_size > 1000

@@ -1,0 +1,87 @@
+// The server's JSON API and the store, read with zarrita (docs/store-format.md).
+import * as zarr from "zarrita";
+
+export interface ViewEntry {
+  id: number;
+  level: number;
+  direction: [number, number, number];
+  up: [number, number, number];
+}
+
+export interface Manifest {
+  format: string;
+  format_version: number;
+  status: string;
+  volume: { source: string; dims: number[]; spacing: number[]; dtype: string; value_range: number[]; histogram?: number[] };
+  build: { image_px: number; tile_px: number; level: number; epsilon: number; sampling: string };
+  quantisation: { scalar_bits: number; scalar_scale: number; scalar_offset: number };
+  views: ViewEntry[];
+}
+
+export interface Dataset {
+  name: string;
+  url: string;
+  status: string;
+  views: number;
+  image_px: number;
+}
+
+export class ApiError extends Error {}
+
+async function getJson<T>(url: string): Promise<T> {
+  let r: Response;
+  try {
+    r = await fetch(url);
+  } catch {
+    throw new ApiError(`The server does not answer (${url}). Is pixelray serve running?`);
+  }
+  if (!r.ok) throw new ApiError(`${url}: the server answered ${r.status} ${r.statusText}.`);
+  return (await r.json()) as T;
+}
+
+export const datasets = () => getJson<Dataset[]>("/api/datasets");
+export const manifest = (name: string) => getJson<Manifest>(`/api/datasets/${encodeURIComponent(name)}`);
+export const presets = () => getJson<Record<string, unknown>>("/api/presets");
+
+export function viewKey(id: number): string {
+  return String(id).padStart(6, "0");
+}
+
+/** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that
+ * misses becomes (1, 0) so min > max. */
+export async function readMm(storeUrl: string, m: Manifest, id: number): Promise<{ mm: Float32Array; n: number; bytes: number }> {
+  let bytes = 0;
+  const base = new zarr.FetchStore(new URL(storeUrl, self.location.href).href);
+  const counting: zarr.Readable = {
+    async get(key, opts) {
+      const v = await base.get(key, opts);
+      bytes += v?.byteLength ?? 0;
+      return v;
+    },
+    async getRange(key, range, opts) {
+      const v = await base.getRange!(key, range, opts);
+      bytes += v?.byteLength ?? 0;
+      return v;
+    },
+  };
+  const root = zarr.root(counting);
+  const arr = await zarr.open.v3(root.resolve(`views/${viewKey(id)}/mm`), { kind: "array" });
+  const chunk = await zarr.get(arr);
+  const codes = chunk.data as Uint8Array | Uint16Array;
+  const n = arr.shape[0];
+  const scale = m.quantisation.scalar_scale;
+  const off = m.quantisation.scalar_offset;
+  const mm = new Float32Array(n * n * 2);
+  for (let p = 0; p < n * n; p++) {
+    const lo = codes[2 * p];
+    const hi = codes[2 * p + 1];
+    if (lo > hi) {
+      mm[2 * p] = 1;
+      mm[2 * p + 1] = 0;
+    } else {
+      mm[2 * p] = Math.fround(Math.fround(lo) * Math.fround(scale)) + off;
+      mm[2 * p + 1] = Math.fround(Math.fround(hi) * Math.fround(scale)) + off;
+    }
+  }
+  return { mm, n, bytes };
+}

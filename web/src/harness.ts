@@ -1,0 +1,39 @@
+// Shader test harness: renders a golden case's MM-PRI through the real renderers into a float
+// target and reads it back (test/browser_test.mjs compares with the Rust reference).
+import { createContext } from "./gl/context";
+import { MmRenderer, type MmMode } from "./renderers/mm";
+import type { TfPoint, TransferFunction } from "./tf/model";
+
+interface GoldenJob {
+  mm: number[];
+  n: number;
+  tf: { points: TfPoint[]; density_scale: number; table_size: number; tie: "smaller" | "larger" };
+  mode: MmMode;
+}
+
+function render(job: GoldenJob): number[] {
+  const canvas = document.getElementById("c") as HTMLCanvasElement;
+  const gl = createContext(canvas);
+  const r = new MmRenderer(gl);
+  r.setMm(new Float32Array(job.mm), job.n);
+  const tf: TransferFunction = { name: "golden", ...job.tf };
+  r.setTf(tf);
+  const fb = gl.createFramebuffer();
+  const tex = gl.createTexture();
+  gl.bindTexture(gl.TEXTURE_2D, tex);
+  gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA32F, job.n, job.n);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
+  gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, tex, 0);
+  if (gl.checkFramebufferStatus(gl.FRAMEBUFFER) !== gl.FRAMEBUFFER_COMPLETE) throw new Error("float render target unavailable");
+  r.draw(job.mode, tf.tie, { width: job.n, height: job.n });
+  const px = new Float32Array(job.n * job.n * 4);
+  gl.readPixels(0, 0, job.n, job.n, gl.RGBA, gl.FLOAT, px);
+  // Rows come bottom-up; the reference is row 0 at the top.
+  const out: number[] = new Array(px.length);
+  const row = job.n * 4;
+  for (let y = 0; y < job.n; y++) for (let i = 0; i < row; i++) out[y * row + i] = px[(job.n - 1 - y) * row + i];
+  return out;
+}
+
+(window as unknown as { renderGolden: typeof render }).renderGolden = render;
+document.title = "harness ready";

@@ -1,0 +1,294 @@
+// The volume browser: dataset picker, MM modes on the GPU, TF editor, trackball, view-sphere
+// map, stats, URL state. A TF edit re-renders from the MM-PRI already on the GPU (no request).
+import { datasets, manifest, presets as fetchPresets, type Dataset, type Manifest } from "./api/store";
+import { ViewCache } from "./cache/cache";
+import { createContext } from "./gl/context";
+import { MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
+import { decodeState, encodeState, type UrlState } from "./state/url";
+import { parseTf, type TfPoint, type TransferFunction } from "./tf/model";
+import { defaultUp, drag, nearest, type V3 } from "./ui/sphere";
+import { TfEditor } from "./ui/tf_editor";
+import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
+
+const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
+const view = $<HTMLCanvasElement>("view");
+
+function showError(e: unknown) {
+  const el = $("error");
+  el.textContent = e instanceof Error ? e.message : String(e);
+  el.style.display = "block";
+  document.body.dataset.error = el.textContent ?? "";
+}
+
+interface Stats {
+  bytes: number;
+  requests: number;
+  frameMs: number;
+}
+
+async function start() {
+  const state: UrlState = decodeState(location.hash);
+  const gl = createContext(view);
+  const renderer = new MmRenderer(gl);
+  const stats: Stats = { bytes: 0, requests: 0, frameMs: 0 };
+  const all: Dataset[] = await datasets();
+  if (all.length === 0) throw new Error("The server holds no datasets.");
+  const ds = all.find((d) => d.name === state.dataset) ?? all[0];
+  state.dataset = ds.name;
+  const [m, presetJson]: [Manifest, Record<string, unknown>] = await Promise.all([manifest(ds.name), fetchPresets()]);
+  const presets = new Map(Object.entries(presetJson).map(([k, v]) => [k, parseTf(v, `preset ${k}`)]));
+
+  // Controls.
+  const dsSel = $<HTMLSelectElement>("dataset");
+  for (const d of all) dsSel.add(new Option(`${d.name} (${d.views} views, ${d.image_px} px)`, d.name, false, d.name === ds.name));
+  dsSel.onchange = () => {
+    state.dataset = dsSel.value;
+    location.hash = encodeState(state);
+    location.reload();
+  };
+  const modeSel = $<HTMLSelectElement>("mode");
+  for (const md of MM_MODES) modeSel.add(new Option(md, md, false, md === state.mode));
+  if (!MM_MODES.includes(state.mode as MmMode)) state.mode = "mip";
+  modeSel.value = state.mode;
+  const presetSel = $<HTMLSelectElement>("preset");
+  for (const k of presets.keys()) presetSel.add(new Option(k, k));
+  presetSel.add(new Option("custom", "custom"));
+  const tieSel = $<HTMLSelectElement>("tie");
+  tieSel.value = state.tie;
+  const density = $<HTMLInputElement>("density");
+
+  const base = presets.get(state.tf) ?? presets.get("ct_bone") ?? [...presets.values()][0];
+  let tf: TransferFunction = { ...base, points: (state.points as TfPoint[] | undefined) ?? base.points, tie: state.tie, density_scale: state.density ?? base.density_scale };
+  presetSel.value = state.points ? "custom" : presets.has(state.tf) ? state.tf : base.name;
+  density.value = String(tf.density_scale);
+  const editor = new TfEditor($<HTMLCanvasElement>("tf"), tf.points, m.volume.histogram);
+
+  // Views, cache, worker.
+  const views = m.views.map((v) => ({ id: v.id, direction: v.direction as V3, level: v.level, up: v.up as V3 }));
+  // Only finished views can be fetched (a store still building has the first ones, coarse to fine).
+  const avail = views.slice(0, ds.views);
+  if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
+  const cache = new ViewCache<{ mm: Float32Array; n: number }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, new Map(views.map((v) => [v.id, v])));
+  const worker = new Worker(new URL("./worker/fetch.worker.ts", import.meta.url), { type: "module" });
+  let seq = 0;
+  let shown = -1;
+  let wanted = -1;
+  let dir: V3 = state.dir;
+  view.width = view.height = m.build.image_px;
+  view.style.width = view.style.height = "min(92vh, calc(100vw - 580px))";
+
+  const draw = () => {
+    if (shown < 0) return;
+    const t0 = performance.now();
+    renderer.draw(state.mode as MmMode, tf.tie, view);
+    gl.finish();
+    stats.frameMs = performance.now() - t0;
+    updateStats();
+  };
+  const updateStats = () => {
+    const v = views[shown];
+    const near = nearest(dir, avail);
+    $("angle").textContent = v ? `shown: view ${v.id} (level ${v.level}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
+    $("stats").textContent =
+      `frame ${stats.frameMs.toFixed(1)} ms · fetched ${(stats.bytes / 1024).toFixed(0)} kB in ${stats.requests} views · ` +
+      `cache ${(cache.usedBytes() / 1048576).toFixed(1)} MB · GPU ${(renderer.gpuBytes() / 1048576).toFixed(1)} MB`;
+    drawSphere();
+  };
+  const show = (id: number) => {
+    const e = cache.get(id);
+    if (!e) return;
+    renderer.setMm(e.mm, e.n);
+    shown = id;
+    cache.shown(id);
+    $("loading").textContent = "";
+    draw();
+    document.body.dataset.view = String(id);
+  };
+  const pump = () => {
+    for (const id of cache.next(dir)) {
+      const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id });
+      stats.requests++;
+      worker.postMessage(req);
+    }
+  };
+  worker.onmessage = (e: MessageEvent<FetchReply>) => {
+    const r = e.data;
+    if (!r.ok) {
+      cache.failed(r.viewId, r.error);
+      showError(r.error);
+      return;
+    }
+    stats.bytes += r.bytes;
+    cache.done(r.viewId, { mm: r.mm, n: r.n }, r.mm.byteLength);
+    cache.evict(dir);
+    if (r.viewId === wanted) show(r.viewId);
+    pump();
+    updateStats();
+  };
+  const goTo = (d: V3) => {
+    dir = d;
+    state.dir = d;
+    history.replaceState(null, "", encodeState(state));
+    const near = nearest(d, avail);
+    wanted = near.id;
+    if (cache.get(near.id)) show(near.id);
+    else {
+      $("loading").textContent = `loading view ${near.id}…`;
+      cache.visible = near.id;
+      cache.want(near.id);
+      pump();
+    }
+    updateStats();
+  };
+
+  // TF edits: new tables only, no request.
+  const tfChanged = () => {
+    renderer.setTf(tf);
+    history.replaceState(null, "", encodeState(state));
+    draw();
+  };
+  editor.onChange = (pts) => {
+    tf = { ...tf, points: pts };
+    state.points = pts;
+    state.tf = "custom";
+    presetSel.value = "custom";
+    tfChanged();
+  };
+  presetSel.onchange = () => {
+    const p = presets.get(presetSel.value);
+    if (!p) return;
+    tf = { ...p, tie: tf.tie };
+    state.tf = p.name;
+    state.points = undefined;
+    state.density = undefined;
+    density.value = String(tf.density_scale);
+    editor.points = tf.points;
+    editor.draw();
+    tfChanged();
+  };
+  density.onchange = () => {
+    const v = Number(density.value);
+    if (Number.isFinite(v) && v >= 0) {
+      tf = { ...tf, density_scale: v };
+      state.density = v;
+      tfChanged();
+    }
+  };
+  tieSel.onchange = () => {
+    tf = { ...tf, tie: tieSel.value as "smaller" | "larger" };
+    state.tie = tf.tie;
+    tfChanged();
+  };
+  modeSel.onchange = () => {
+    state.mode = modeSel.value;
+    history.replaceState(null, "", encodeState(state));
+    draw();
+  };
+
+  // Trackball: drag rotates; on release the nearest sample is shown. Wheel zooms, shift-drag pans.
+  let zoom = 1;
+  let pan = [0, 0];
+  const applyXform = () => (view.style.transform = `translate(${pan[0]}px, ${pan[1]}px) scale(${zoom})`);
+  let last: [number, number] | null = null;
+  let panning = false;
+  view.addEventListener("pointerdown", (e) => {
+    last = [e.clientX, e.clientY];
+    panning = e.shiftKey;
+    view.setPointerCapture(e.pointerId);
+  });
+  view.addEventListener("pointermove", (e) => {
+    if (!last) return;
+    const [dx, dy] = [e.clientX - last[0], e.clientY - last[1]];
+    last = [e.clientX, e.clientY];
+    if (panning) {
+      pan = [pan[0] + dx, pan[1] + dy];
+      applyXform();
+      return;
+    }
+    dir = drag(dir, defaultUp(dir), dx * 0.01, dy * 0.01);
+    updateStats();
+  });
+  view.addEventListener("pointerup", () => {
+    if (last && !panning) goTo(dir);
+    last = null;
+  });
+  view.addEventListener("wheel", (e) => {
+    e.preventDefault();
+    zoom = Math.min(16, Math.max(0.25, zoom * Math.exp(-e.deltaY * 0.001)));
+    applyXform();
+  });
+  const shot = () => {
+    view.toBlob((b) => {
+      if (!b) return;
+      const a = document.createElement("a");
+      a.href = URL.createObjectURL(b);
+      a.download = `pixelray-${ds.name}-view${shown}-${state.mode}.png`;
+      a.click();
+    });
+  };
+  $("shot").onclick = shot;
+  const help = $("help");
+  $("helpbtn").onclick = () => (help.style.display = help.style.display === "block" ? "none" : "block");
+  window.addEventListener("keydown", (e) => {
+    if ((e.target as HTMLElement).tagName === "INPUT") return;
+    const step = (5 * Math.PI) / 180;
+    const up = defaultUp(dir);
+    if (e.key === "?") help.style.display = help.style.display === "block" ? "none" : "block";
+    else if (e.key === "m") {
+      const i = (MM_MODES.indexOf(state.mode as MmMode) + 1) % MM_MODES.length;
+      modeSel.value = MM_MODES[i];
+      modeSel.onchange!(new Event("change"));
+    } else if (e.key === "r") {
+      zoom = 1;
+      pan = [0, 0];
+      applyXform();
+    } else if (e.key === "s") shot();
+    else if (e.key === "ArrowLeft") goTo(drag(dir, up, -step, 0));
+    else if (e.key === "ArrowRight") goTo(drag(dir, up, step, 0));
+    else if (e.key === "ArrowUp") goTo(drag(dir, up, 0, -step));
+    else if (e.key === "ArrowDown") goTo(drag(dir, up, 0, step));
+  });
+
+  // The view-sphere map (equirectangular).
+  const sphere = $<HTMLCanvasElement>("sphere");
+  const drawSphere = () => {
+    const c = sphere.getContext("2d")!;
+    const { width: w, height: h } = sphere;
+    c.fillStyle = "#000";
+    c.fillRect(0, 0, w, h);
+    const at = (d: V3): [number, number] => [((Math.atan2(d[1], d[0]) / Math.PI + 1) / 2) * w, (Math.acos(Math.max(-1, Math.min(1, d[2]))) / Math.PI) * h];
+    for (const v of views) {
+      const e = cache.entries.get(v.id);
+      c.fillStyle = v.id === shown ? "#fff" : e?.state === "fetching" || e?.state === "queued" ? "#fa0" : e?.data ? "#4c4" : "#555";
+      const [x, y] = at(v.direction);
+      c.fillRect(x - 2, y - 2, 4, 4);
+    }
+    const [x, y] = at(dir);
+    c.strokeStyle = "#f44";
+    c.beginPath();
+    c.moveTo(x - 5, y);
+    c.lineTo(x + 5, y);
+    c.moveTo(x, y - 5);
+    c.lineTo(x, y + 5);
+    c.stroke();
+  };
+
+  // Test hooks (the browser tests read the canvas and the fetch counters).
+  (window as unknown as Record<string, unknown>).__pixelray = {
+    stats,
+    state,
+    shownView: () => shown,
+    setTfPoints: (pts: TfPoint[]) => editor.onChange(pts),
+    rotate: (dx: number, dy: number) => goTo(drag(dir, defaultUp(dir), dx, dy)),
+    readPixels: () => {
+      const n = view.width;
+      const px = new Uint8Array(n * n * 4);
+      gl.readPixels(0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      return Array.from(px);
+    },
+  };
+  renderer.setTf(tf);
+  goTo(dir);
+}
+
+start().catch(showError);

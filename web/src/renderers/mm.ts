@@ -1,0 +1,106 @@
+// MM-PRI modes on the GPU (mip, mop, minip): the mirror of crates/pixelray-core/src/render/{mip,mop,minip}.rs.
+// A TF edit rebuilds the TF table texture and the arg-max grid (incrementally for a sub-range edit);
+// the MM-PRI texture stays, so the new image needs no network request.
+import vert from "../shaders/fullscreen.vert?raw";
+import rangeMax from "../shaders/range_max.glsl?raw";
+import main from "../shaders/mm_main.glsl?raw";
+import mipSrc from "../shaders/mip.frag?raw";
+import mopSrc from "../shaders/mop.frag?raw";
+import minipSrc from "../shaders/minip.frag?raw";
+import { program, Tex, uploadR16UI, uploadRG32F, uploadRGBA32F, updateR16UIRows } from "../gl/context";
+import { ArgMaxGrid, keysOf } from "../tf/range_max";
+import { tfTable, TransferFunction } from "../tf/model";
+
+export const MM_MODES = ["mip", "mop", "minip"] as const;
+export type MmMode = (typeof MM_MODES)[number];
+const SNIPPETS: Record<MmMode, string> = { mip: mipSrc, mop: mopSrc, minip: minipSrc };
+/** The client samples a TF at most at this many entries (the grid is n × n). */
+export const MAX_CLIENT_TABLE = 1024;
+
+export function clientTableSize(tf: TransferFunction): number {
+  return Math.min(tf.table_size, MAX_CLIENT_TABLE);
+}
+
+export class MmRenderer {
+  private programs = new Map<MmMode, WebGLProgram>();
+  private tfTex?: Tex;
+  private gridTex = new Map<boolean, Tex>();
+  private grids = new Map<boolean, ArgMaxGrid>();
+  private table?: Float32Array;
+  private tie?: string;
+  mm?: Tex;
+  constructor(private gl: WebGL2RenderingContext) {
+    for (const m of MM_MODES) {
+      const frag = `#version 300 es\n${rangeMax}\n${SNIPPETS[m]}\n${main}`;
+      this.programs.set(m, program(gl, vert, frag));
+    }
+  }
+  setMm(data: Float32Array, n: number): void {
+    this.mm = uploadRG32F(this.gl, data, n, n, this.mm);
+  }
+  /** New TF: rebuild its table; the grids are updated on the entries that changed. */
+  setTf(tf: TransferFunction): { rebuilt: number; changed: [number, number] | null } {
+    const n = clientTableSize(tf);
+    const table = tfTable(tf, n);
+    const old = this.table;
+    let changed: [number, number] | null = [0, n - 1];
+    if (old && old.length === table.length && this.tie === tf.tie) {
+      let lo = -1;
+      let hi = -1;
+      for (let i = 0; i < n; i++) {
+        if (old[i * 4 + 3] !== table[i * 4 + 3]) {
+          if (lo < 0) lo = i;
+          hi = i;
+        }
+      }
+      changed = lo < 0 ? null : [lo, hi];
+      for (const [neg, grid] of this.grids) {
+        if (changed) {
+          grid.update(keysOf(table, neg), changed[0], changed[1]);
+          updateR16UIRows(this.gl, this.gridTex.get(neg)!, grid.arg, 0, changed[1] + 1);
+        }
+      }
+    } else {
+      this.grids.clear();
+    }
+    this.table = table;
+    this.tie = tf.tie;
+    this.tfTex = uploadRGBA32F(this.gl, table, n, 1, this.tfTex);
+    return { rebuilt: changed ? changed[1] - changed[0] + 1 : 0, changed };
+  }
+  private grid(negate: boolean, tie: "smaller" | "larger"): Tex {
+    let g = this.grids.get(negate);
+    if (!g) {
+      g = new ArgMaxGrid(keysOf(this.table!, negate), tie);
+      this.grids.set(negate, g);
+      this.gridTex.set(negate, uploadR16UI(this.gl, g.arg, g.n, g.n, this.gridTex.get(negate)));
+    }
+    return this.gridTex.get(negate)!;
+  }
+  gpuBytes(): number {
+    let b = (this.mm?.bytes ?? 0) + (this.tfTex?.bytes ?? 0);
+    for (const t of this.gridTex.values()) b += t.bytes;
+    return b;
+  }
+  draw(mode: MmMode, tie: "smaller" | "larger", target: { width: number; height: number }): void {
+    const gl = this.gl;
+    if (!this.mm || !this.tfTex || !this.table) return;
+    const negate = mode === "minip";
+    const grid = this.grid(negate, tie);
+    const p = this.programs.get(mode)!;
+    gl.useProgram(p);
+    gl.viewport(0, 0, target.width, target.height);
+    const bind = (unit: number, name: string, t: Tex) => {
+      gl.activeTexture(gl.TEXTURE0 + unit);
+      gl.bindTexture(gl.TEXTURE_2D, t.tex);
+      gl.uniform1i(gl.getUniformLocation(p, name), unit);
+    };
+    bind(0, "u_mm", this.mm);
+    bind(1, "u_tf", this.tfTex);
+    bind(2, "u_grid", grid);
+    gl.uniform1i(gl.getUniformLocation(p, "u_n"), this.table.length / 4);
+    gl.uniform1i(gl.getUniformLocation(p, "u_larger"), tie === "larger" ? 1 : 0);
+    gl.uniform1i(gl.getUniformLocation(p, "u_negate"), negate ? 1 : 0);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+  }
+}

@@ -1,0 +1,50 @@
+// All view state in the URL hash, so a link reproduces the view.
+export interface UrlState {
+  dataset?: string;
+  mode: string;
+  dir: [number, number, number];
+  tf: string; // preset name, or "custom"
+  points?: number[][]; // custom TF points (s, r, g, b, a)
+  density?: number;
+  tie: "smaller" | "larger";
+}
+
+export const DEFAULT_STATE: UrlState = { mode: "mip", dir: [0, -1, 0], tf: "ct_bone", tie: "smaller" };
+
+const r4 = (v: number) => Math.round(v * 1e4) / 1e4;
+
+export function encodeState(s: UrlState): string {
+  const p = new URLSearchParams();
+  if (s.dataset) p.set("dataset", s.dataset);
+  p.set("mode", s.mode);
+  p.set("dir", s.dir.map(r4).join(","));
+  p.set("tf", s.tf);
+  if (s.points) p.set("points", s.points.map((q) => q.map(r4).join(",")).join(";"));
+  if (s.density !== undefined) p.set("density", String(r4(s.density)));
+  p.set("tie", s.tie);
+  return "#" + p.toString();
+}
+
+export function decodeState(hash: string): UrlState {
+  const p = new URLSearchParams(hash.replace(/^#/, ""));
+  const s: UrlState = { ...DEFAULT_STATE, dir: [...DEFAULT_STATE.dir] };
+  const ds = p.get("dataset");
+  if (ds) s.dataset = ds;
+  s.mode = p.get("mode") ?? s.mode;
+  const dir = (p.get("dir") ?? "").split(",").map(Number);
+  if (dir.length === 3 && dir.every(Number.isFinite)) {
+    const n = Math.hypot(dir[0], dir[1], dir[2]);
+    if (n > 0) s.dir = [dir[0] / n, dir[1] / n, dir[2] / n];
+  }
+  s.tf = p.get("tf") ?? s.tf;
+  const pts = p.get("points");
+  if (pts) {
+    const q = pts.split(";").map((t) => t.split(",").map(Number));
+    if (q.every((x) => x.length === 5 && x.every(Number.isFinite))) s.points = q;
+  }
+  const d = Number(p.get("density"));
+  if (p.has("density") && Number.isFinite(d)) s.density = d;
+  const tie = p.get("tie");
+  if (tie === "larger" || tie === "smaller") s.tie = tie;
+  return s;
+}

@@ -1,0 +1,116 @@
+// Browser tests in headless Chromium (Debian's /usr/bin/chromium, driven by playwright-core;
+// no browser is ever downloaded). Run by python/tests/test_web.py, which starts `pixelray serve`
+// and checks the saved images against the Rust reference:
+//   node test/browser_test.mjs --url http://127.0.0.1:PORT/ --testdata ../testdata --out DIR
+// 1. shaders: every MM mode of every golden case rendered on the GPU into a float target must
+//    match testdata/render/<mode>/ within the tolerance in case.json;
+// 2. end to end: first image; a TF edit changes it with no network request; a rotation fetches
+//    and shows another view sample; a reload from the page's URL gives the same image.
+import { readFileSync, writeFileSync, readdirSync, mkdtempSync } from "node:fs";
+import { join } from "node:path";
+import { tmpdir } from "node:os";
+import { chromium } from "playwright-core";
+
+const arg = (k, d) => {
+  const i = process.argv.indexOf(`--${k}`);
+  return i > 0 ? process.argv[i + 1] : d;
+};
+const url = arg("url");
+const testdata = arg("testdata");
+const out = arg("out");
+const results = { shaders: [], e2e: {} };
+
+function readNpy(path) {
+  const b = readFileSync(path);
+  const hlen = b.readUInt16LE(8);
+  const header = b.subarray(10, 10 + hlen).toString("latin1");
+  const descr = /'descr':\s*'([^']+)'/.exec(header)[1];
+  const shape = /'shape':\s*\(([^)]*)\)/.exec(header)[1].split(",").filter((s) => s.trim()).map(Number);
+  const data = b.subarray(10 + hlen);
+  const ab = data.buffer.slice(data.byteOffset, data.byteOffset + data.byteLength);
+  const arr = descr === "<f4" ? new Float32Array(ab) : descr === "<u4" ? new Uint32Array(ab) : descr === "|u1" ? new Uint8Array(ab) : null;
+  if (!arr) throw new Error(`${path}: dtype ${descr} not handled`);
+  return { shape, data: arr };
+}
+
+const browser = await chromium.launchPersistentContext(mkdtempSync(join(tmpdir(), "pixelray-chromium-")), {
+  executablePath: "/usr/bin/chromium",
+  headless: true,
+  args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+});
+try {
+  // 1. Shader goldens.
+  const page = await browser.newPage();
+  await page.goto(new URL("harness.html", url).href);
+  await page.waitForFunction(() => document.title === "harness ready");
+  for (const name of readdirSync(join(testdata, "cases")).sort()) {
+    const cdir = join(testdata, "cases", name);
+    const c = JSON.parse(readFileSync(join(cdir, "case.json"), "utf8"));
+    for (let k = 0; k < c.views.length; k++) {
+      const mm = readNpy(join(cdir, `view${k}_mm.npy`));
+      const n = mm.shape[0];
+      // Empty pixels are NaN in the golden; the renderer's convention is min > max.
+      const flat = Array.from(mm.data, (v, i) => (Number.isNaN(v) ? (i % 2 === 0 ? 1 : 0) : v));
+      for (const mode of ["mip", "mop", "minip"]) {
+        const expect = readNpy(join(testdata, "render", mode, `${name}_view${k}.npy`)).data;
+        const got = await page.evaluate((job) => window.renderGolden(job), { mm: flat, n, tf: c.tf, mode });
+        let worst = 0;
+        for (let i = 0; i < expect.length; i++) worst = Math.max(worst, Math.abs(got[i] - expect[i]));
+        results.shaders.push({ case: name, view: k, mode, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
+      }
+    }
+  }
+  await page.close();
+
+  // 2. End to end.
+  const e2e = await browser.newPage();
+  const requests = [];
+  e2e.on("request", (r) => requests.push(r.url()));
+  const errors = [];
+  e2e.on("pageerror", (e) => errors.push(String(e)));
+  const t0 = Date.now();
+  await e2e.goto(new URL("#mode=mop&tf=ct_bone&dir=0.3,-0.9,0.3", url).href);
+  await e2e.waitForFunction(() => document.body.dataset.view !== undefined || document.body.dataset.error !== undefined, null, { timeout: 60000 });
+  const err = await e2e.evaluate(() => document.body.dataset.error);
+  if (err) throw new Error(`the page shows an error: ${err}`);
+  results.e2e.first_image_ms = Date.now() - t0;
+  const first = await e2e.evaluate(() => ({ view: window.__pixelray.shownView(), px: window.__pixelray.readPixels(), state: window.__pixelray.state }));
+  writeFileSync(join(out, "first.bin"), Buffer.from(first.px));
+  results.e2e.first_view = first.view;
+  results.e2e.hash = await e2e.evaluate(() => location.hash);
+  results.e2e.image_px = Math.round(Math.sqrt(first.px.length / 4));
+  await e2e.screenshot({ path: join(out, "screenshot.png") });
+
+  // A TF edit: new image, no request.
+  const before = requests.length;
+  await e2e.evaluate(() => window.__pixelray.setTfPoints([[0, 0, 0, 0, 0], [0.2, 1, 0.2, 0.1, 0.9], [1, 0.1, 0.3, 1, 0.3]]));
+  await e2e.waitForTimeout(0);
+  const edited = await e2e.evaluate(() => window.__pixelray.readPixels());
+  writeFileSync(join(out, "edited.bin"), Buffer.from(edited));
+  results.e2e.requests_during_tf_edit = requests.length - before;
+  results.e2e.edited_hash = await e2e.evaluate(() => location.hash);
+
+  // A rotation: another view sample is fetched and shown.
+  const shownBefore = first.view;
+  const reqBefore = requests.length;
+  await e2e.evaluate(() => window.__pixelray.rotate(1.2, 0.4));
+  await e2e.waitForFunction((v) => window.__pixelray.shownView() !== v, shownBefore, { timeout: 60000 });
+  results.e2e.rotated_view = await e2e.evaluate(() => window.__pixelray.shownView());
+  results.e2e.requests_during_rotation = requests.length - reqBefore;
+  results.e2e.rotated_hash = await e2e.evaluate(() => location.hash);
+  const rotated = await e2e.evaluate(() => window.__pixelray.readPixels());
+  writeFileSync(join(out, "rotated.bin"), Buffer.from(rotated));
+
+  // Reload from the URL: the same image.
+  await e2e.reload();
+  await e2e.waitForFunction(() => document.body.dataset.view !== undefined, null, { timeout: 60000 });
+  const again = await e2e.evaluate(() => ({ view: window.__pixelray.shownView(), px: window.__pixelray.readPixels() }));
+  writeFileSync(join(out, "reloaded.bin"), Buffer.from(again.px));
+  results.e2e.reloaded_view = again.view;
+  results.e2e.page_errors = errors;
+  await e2e.close();
+} finally {
+  await browser.close();
+}
+console.log(JSON.stringify(results));
