@@ -25,7 +25,8 @@ sys.path.insert(0, str(HERE.parent / "python"))
 from pixelray import _core  # noqa: E402
 
 MODES = tuple(_core.render_modes())
-TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "rls_knots": 1e-5, **{m: 1e-5 for m in MODES}, "emission_absorption": 1e-4, "emission": 1e-4,
+# emission_absorption: the GPU composites in float32 where the reference uses float64.
+TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "rls_knots": 1e-5, **{m: 1e-5 for m in MODES}, "emission_absorption": 5e-4, "emission": 1e-4,
              "absorption": 1e-4, "average": 1e-4}
 # Render settings of every case (the shaders take the same): depth in normalised depth
 # u = t / diameter, the pre-integration reference length in world units.

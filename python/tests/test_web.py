@@ -110,3 +110,17 @@ def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(brow
     assert np.array_equal(_canvas(out, "reloaded.bin", n), rotated)
     assert e["page_errors"] == []
     assert (out / "screenshot.png").stat().st_size > 1000
+
+
+def test_emission_absorption_on_the_gpu_equals_the_rust_render(browser_run):
+    res, out, store = browser_run
+    e = res["e2e"]
+    n = e["image_px"]
+    assert e["requests_for_splines"] > 0
+    st = parse_hash(e["ea_hash"])
+    tf = {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]}
+    ref = to_rgb8(pixelray.render(store, e["ea_view"], mode="emission_absorption", tf=tf))
+    got = _canvas(out, "ea.bin", n)
+    assert got.max() > 0
+    diff = np.abs(got.astype(int) - ref.astype(int))
+    assert diff.max() <= 2, f"max difference {diff.max()}/255"

@@ -2,22 +2,36 @@
 // target and reads it back (test/browser_test.mjs compares with the Rust reference).
 import { createContext } from "./gl/context";
 import { MmRenderer, type MmMode } from "./renderers/mm";
-import type { TfPoint, TransferFunction } from "./tf/model";
+import { tfTable, type TfPoint, type TransferFunction } from "./tf/model";
+import { EaRenderer } from "./renderers/emission_absorption";
+import { splinesFrom } from "./api/splines";
+import { clientTableSize } from "./renderers/mm";
 
 interface GoldenJob {
   mm: number[];
   n: number;
   tf: { points: TfPoint[]; density_scale: number; table_size: number; tie: "smaller" | "larger" };
-  mode: MmMode;
+  mode: MmMode | "emission_absorption";
+  ls?: { counts: number[]; knots: number[]; tile_px: number; diameter: number; preint_px: number; preint_length: number };
 }
 
 function render(job: GoldenJob): number[] {
   const canvas = document.getElementById("c") as HTMLCanvasElement;
   const gl = createContext(canvas);
-  const r = new MmRenderer(gl);
-  r.setMm(new Float32Array(job.mm), job.n);
   const tf: TransferFunction = { name: "golden", ...job.tf };
-  r.setTf(tf);
+  let drawIt: () => void;
+  if (job.mode === "emission_absorption") {
+    const ls = job.ls!;
+    const ea = new EaRenderer(gl);
+    ea.setSplines(splinesFrom(job.n, ls.tile_px, ls.counts, new Float32Array(ls.knots)), ls.diameter, { lref: ls.preint_length });
+    ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, ls.preint_px);
+    drawIt = () => ea.draw({ width: job.n, height: job.n });
+  } else {
+    const r = new MmRenderer(gl);
+    r.setMm(new Float32Array(job.mm), job.n);
+    r.setTf(tf);
+    drawIt = () => r.draw(job.mode as MmMode, tf.tie, { width: job.n, height: job.n });
+  }
   const fb = gl.createFramebuffer();
   const tex = gl.createTexture();
   gl.bindTexture(gl.TEXTURE_2D, tex);
@@ -25,7 +39,7 @@ function render(job: GoldenJob): number[] {
   gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
   gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, tex, 0);
   if (gl.checkFramebufferStatus(gl.FRAMEBUFFER) !== gl.FRAMEBUFFER_COMPLETE) throw new Error("float render target unavailable");
-  r.draw(job.mode, tf.tie, { width: job.n, height: job.n });
+  drawIt();
   const px = new Float32Array(job.n * job.n * 4);
   gl.readPixels(0, 0, job.n, job.n, gl.RGBA, gl.FLOAT, px);
   // Rows come bottom-up; the reference is row 0 at the top.

@@ -3,9 +3,15 @@
 import { datasets, manifest, presets as fetchPresets, type Dataset, type Manifest } from "./api/store";
 import { ViewCache } from "./cache/cache";
 import { createContext } from "./gl/context";
-import { MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
+import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
+import { EaRenderer } from "./renderers/emission_absorption";
+import type { Splines } from "./api/splines";
 import { decodeState, encodeState, type UrlState } from "./state/url";
-import { parseTf, type TfPoint, type TransferFunction } from "./tf/model";
+import { parseTf, tfTable, type TfPoint, type TransferFunction } from "./tf/model";
+
+const SPLINE_MODES = ["emission_absorption"] as const;
+const MODES: string[] = [...MM_MODES, ...SPLINE_MODES];
+const isSpline = (m: string) => (SPLINE_MODES as readonly string[]).includes(m);
 import { defaultUp, drag, nearest, type V3 } from "./ui/sphere";
 import { TfEditor } from "./ui/tf_editor";
 import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
@@ -30,6 +36,8 @@ async function start() {
   const state: UrlState = decodeState(location.hash);
   const gl = createContext(view);
   const renderer = new MmRenderer(gl);
+  const ea = new EaRenderer(gl);
+  let eaTfDirty = true;
   const stats: Stats = { bytes: 0, requests: 0, frameMs: 0 };
   const all: Dataset[] = await datasets();
   if (all.length === 0) throw new Error("The server holds no datasets.");
@@ -47,8 +55,8 @@ async function start() {
     location.reload();
   };
   const modeSel = $<HTMLSelectElement>("mode");
-  for (const md of MM_MODES) modeSel.add(new Option(md, md, false, md === state.mode));
-  if (!MM_MODES.includes(state.mode as MmMode)) state.mode = "mip";
+  for (const md of MODES) modeSel.add(new Option(md, md, false, md === state.mode));
+  if (!MODES.includes(state.mode)) state.mode = "mip";
   modeSel.value = state.mode;
   const presetSel = $<HTMLSelectElement>("preset");
   for (const k of presets.keys()) presetSel.add(new Option(k, k));
@@ -68,7 +76,8 @@ async function start() {
   // Only finished views can be fetched (a store still building has the first ones, coarse to fine).
   const avail = views.slice(0, ds.views);
   if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
-  const cache = new ViewCache<{ mm: Float32Array; n: number }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, new Map(views.map((v) => [v.id, v])));
+  const levels = 1 << m.quantisation.scalar_bits;
+  const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, new Map(views.map((v) => [v.id, v])));
   const worker = new Worker(new URL("./worker/fetch.worker.ts", import.meta.url), { type: "module" });
   let seq = 0;
   let shown = -1;
@@ -80,7 +89,19 @@ async function start() {
   const draw = () => {
     if (shown < 0) return;
     const t0 = performance.now();
-    renderer.draw(state.mode as MmMode, tf.tie, view);
+    if (isSpline(state.mode)) {
+      if (!cache.get(shown)?.splines) {
+        // The splines of this view are not here yet: fetch them (the MM image stays meanwhile).
+        refetch(shown);
+        renderer.draw("mip", tf.tie, view);
+      } else {
+        if (eaTfDirty) {
+          ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale);
+          eaTfDirty = false;
+        }
+        ea.draw(view);
+      }
+    } else renderer.draw(state.mode as MmMode, tf.tie, view);
     gl.finish();
     stats.frameMs = performance.now() - t0;
     updateStats();
@@ -91,22 +112,34 @@ async function start() {
     $("angle").textContent = v ? `shown: view ${v.id} (level ${v.level}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
     $("stats").textContent =
       `frame ${stats.frameMs.toFixed(1)} ms · fetched ${(stats.bytes / 1024).toFixed(0)} kB in ${stats.requests} views · ` +
-      `cache ${(cache.usedBytes() / 1048576).toFixed(1)} MB · GPU ${(renderer.gpuBytes() / 1048576).toFixed(1)} MB`;
+      `cache ${(cache.usedBytes() / 1048576).toFixed(1)} MB · GPU ${((renderer.gpuBytes() + ea.gpuBytes()) / 1048576).toFixed(1)} MB`;
     drawSphere();
   };
   const show = (id: number) => {
     const e = cache.get(id);
     if (!e) return;
     renderer.setMm(e.mm, e.n);
+    if (e.splines) {
+      ea.setSplines(e.splines, 1, { levels });
+      eaTfDirty = true;
+    }
     shown = id;
     cache.shown(id);
     $("loading").textContent = "";
     draw();
     document.body.dataset.view = String(id);
   };
+  const refetching = new Set<number>();
+  const refetch = (id: number) => {
+    if (refetching.has(id)) return;
+    refetching.add(id);
+    $("loading").textContent = `loading the splines of view ${id}…`;
+    stats.requests++;
+    worker.postMessage(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: true }) satisfies FetchRequest);
+  };
   const pump = () => {
     for (const id of cache.next(dir)) {
-      const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id });
+      const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) });
       stats.requests++;
       worker.postMessage(req);
     }
@@ -119,7 +152,8 @@ async function start() {
       return;
     }
     stats.bytes += r.bytes;
-    cache.done(r.viewId, { mm: r.mm, n: r.n }, r.mm.byteLength);
+    refetching.delete(r.viewId);
+    cache.done(r.viewId, { mm: r.mm, n: r.n, splines: r.splines }, r.mm.byteLength + (r.splines ? r.splines.knots.byteLength + r.splines.index.byteLength : 0));
     cache.evict(dir);
     if (r.viewId === wanted) show(r.viewId);
     pump();
@@ -144,6 +178,7 @@ async function start() {
   // TF edits: new tables only, no request.
   const tfChanged = () => {
     renderer.setTf(tf);
+    eaTfDirty = true;
     history.replaceState(null, "", encodeState(state));
     draw();
   };
@@ -235,8 +270,8 @@ async function start() {
     const up = defaultUp(dir);
     if (e.key === "?") help.style.display = help.style.display === "block" ? "none" : "block";
     else if (e.key === "m") {
-      const i = (MM_MODES.indexOf(state.mode as MmMode) + 1) % MM_MODES.length;
-      modeSel.value = MM_MODES[i];
+      const i = (MODES.indexOf(state.mode) + 1) % MODES.length;
+      modeSel.value = MODES[i];
       modeSel.onchange!(new Event("change"));
     } else if (e.key === "r") {
       zoom = 1;
@@ -278,6 +313,11 @@ async function start() {
     stats,
     state,
     shownView: () => shown,
+    setMode: (md: string) => {
+      modeSel.value = md;
+      modeSel.onchange!(new Event("change"));
+    },
+    splinesShown: () => isSpline(state.mode) && !!cache.get(shown)?.splines && !eaTfDirty,
     setTfPoints: (pts: TfPoint[]) => editor.onChange(pts),
     rotate: (dx: number, dy: number) => goTo(drag(dir, defaultUp(dir), dx, dy)),
     readPixels: () => {

@@ -59,6 +59,17 @@ try {
         for (let i = 0; i < expect.length; i++) worst = Math.max(worst, Math.abs(got[i] - expect[i]));
         results.shaders.push({ case: name, view: k, mode, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
       }
+      {
+        const mode = "emission_absorption";
+        const counts = Array.from(readNpy(join(cdir, `view${k}_ls_counts.npy`)).data);
+        const knots = Array.from(readNpy(join(cdir, `view${k}_ls_knots.npy`)).data);
+        const ls = { counts, knots, tile_px: c.tile_px, diameter: c.diameter, preint_px: c.render.preint_px, preint_length: c.render.preint_length };
+        const expect = readNpy(join(testdata, "render", mode, `${name}_view${k}.npy`)).data;
+        const got = await page.evaluate((job) => window.renderGolden(job), { mm: flat, n, tf: c.tf, mode, ls });
+        let worst = 0;
+        for (let i = 0; i < expect.length; i++) worst = Math.max(worst, Math.abs(got[i] - expect[i]));
+        results.shaders.push({ case: name, view: k, mode, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
+      }
     }
   }
   await page.close();
@@ -101,6 +112,16 @@ try {
   results.e2e.rotated_hash = await e2e.evaluate(() => location.hash);
   const rotated = await e2e.evaluate(() => window.__pixelray.readPixels());
   writeFileSync(join(out, "rotated.bin"), Buffer.from(rotated));
+
+  // Emission–absorption: the view's splines are fetched and rendered on the GPU.
+  const reqEa = requests.length;
+  await e2e.evaluate(() => window.__pixelray.setMode("emission_absorption"));
+  await e2e.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 60000 });
+  writeFileSync(join(out, "ea.bin"), Buffer.from(await e2e.evaluate(() => window.__pixelray.readPixels())));
+  results.e2e.ea_view = await e2e.evaluate(() => window.__pixelray.shownView());
+  results.e2e.ea_hash = await e2e.evaluate(() => location.hash);
+  results.e2e.requests_for_splines = requests.length - reqEa;
+  await e2e.evaluate(() => window.__pixelray.setMode("mop"));
 
   // Reload from the URL: the same image.
   await e2e.reload();

@@ -47,6 +47,47 @@ export function viewKey(id: number): string {
   return String(id).padStart(6, "0");
 }
 
+export interface Quant {
+  t_quantum: number;
+}
+
+/** Arrays of one view group, counting the bytes fetched. */
+function viewReader(storeUrl: string) {
+  const counter = { bytes: 0 };
+  const base = new zarr.FetchStore(new URL(storeUrl, self.location.href).href);
+  const counting: zarr.Readable = {
+    async get(key, opts) {
+      const v = await base.get(key, opts);
+      counter.bytes += v?.byteLength ?? 0;
+      return v;
+    },
+    async getRange(key, range, opts) {
+      const v = await base.getRange!(key, range, opts);
+      counter.bytes += v?.byteLength ?? 0;
+      return v;
+    },
+  };
+  const root = zarr.root(counting);
+  const read = async (path: string) => {
+    const arr = await zarr.open.v3(root.resolve(path), { kind: "array" });
+    return { arr, chunk: await zarr.get(arr) };
+  };
+  return { counter, read };
+}
+
+/** A view's LS-PRI decoded into the knot + index layout. */
+export async function readSplines(storeUrl: string, m: Manifest, id: number): Promise<{ splines: import("./splines").Splines; bytes: number }> {
+  const { decodeSplines } = await import("./splines");
+  const { counter, read } = viewReader(storeUrl);
+  const key = viewKey(id);
+  const [c, t, s] = await Promise.all([read(`views/${key}/ls_counts`), read(`views/${key}/ls_t`), read(`views/${key}/ls_s`)]);
+  const n = c.arr.shape[0];
+  const q = m.quantisation as unknown as { t_quantum: number; scalar_scale: number };
+  const splines = decodeSplines(n, m.build.tile_px, c.chunk.data as ArrayLike<number>, t.chunk.data as ArrayLike<number>,
+                                s.chunk.data as ArrayLike<number>, q.t_quantum, q.scalar_scale);
+  return { splines, bytes: counter.bytes };
+}
+
 /** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that
  * misses becomes (1, 0) so min > max. */
 export async function readMm(storeUrl: string, m: Manifest, id: number): Promise<{ mm: Float32Array; n: number; bytes: number }> {

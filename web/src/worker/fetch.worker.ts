@@ -1,23 +1,35 @@
 // Fetch and decode view samples off the main thread. Requests are frozen objects that can be
 // logged and replayed: {seq, storeUrl, manifest, viewId}; replies carry the decoded MM-PRI.
-import { readMm, type Manifest } from "../api/store";
+import { readMm, readSplines, type Manifest } from "../api/store";
+import type { Splines } from "../api/splines";
 
 export interface FetchRequest {
   readonly seq: number;
   readonly storeUrl: string;
   readonly manifest: Manifest;
   readonly viewId: number;
+  /** Also fetch the LS-PRI (spline modes). */
+  readonly splines: boolean;
 }
 export type FetchReply =
-  | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number }
+  | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines }
   | { seq: number; viewId: number; ok: false; error: string };
 
 self.onmessage = async (e: MessageEvent<FetchRequest>) => {
   const r = Object.freeze(e.data);
   try {
     const { mm, n, bytes } = await readMm(r.storeUrl, r.manifest, r.viewId);
-    const reply: FetchReply = { seq: r.seq, viewId: r.viewId, ok: true, mm, n, bytes };
-    (self as unknown as Worker).postMessage(reply, [mm.buffer]);
+    const transfer: ArrayBuffer[] = [mm.buffer as ArrayBuffer];
+    let splines: Splines | undefined;
+    let total = bytes;
+    if (r.splines) {
+      const s = await readSplines(r.storeUrl, r.manifest, r.viewId);
+      splines = s.splines;
+      total += s.bytes;
+      transfer.push(splines.knots.buffer as ArrayBuffer, splines.index.buffer as ArrayBuffer);
+    }
+    const reply: FetchReply = { seq: r.seq, viewId: r.viewId, ok: true, mm, n, bytes: total, splines };
+    (self as unknown as Worker).postMessage(reply, transfer);
   } catch (err) {
     const msg = err instanceof Error ? err.message : String(err);
     (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: false, error: `view ${r.viewId}: ${msg}` } satisfies FetchReply);

@@ -1,0 +1,75 @@
+// LS-PRI layout helpers (docs/store-format.md): tile-major knot order, per-pixel offsets, depth decoding,
+// and the seed's compact 2D knot texture + index texture (§8.4.2).
+
+/** Row-major pixel indices in tile-major order (mirror of pri::tile_order). */
+export function tileOrder(n: number, tile: number): Uint32Array {
+  const nt = Math.ceil(n / tile);
+  const out = new Uint32Array(n * n);
+  let k = 0;
+  for (let ty = 0; ty < nt; ty++)
+    for (let tx = 0; tx < nt; tx++)
+      for (let iy = ty * tile; iy < Math.min((ty + 1) * tile, n); iy++)
+        for (let ix = tx * tile; ix < Math.min((tx + 1) * tile, n); ix++) out[k++] = iy * n + ix;
+  return out;
+}
+
+export interface Splines {
+  n: number;
+  /** (t, s) per knot, tile-major. */
+  knots: Float32Array;
+  /** Per pixel, row-major: first knot, count. */
+  index: Uint32Array;
+}
+
+/** Decode stored codes: t are per-pixel differences (the first absolute) × quantum, s codes × scale. */
+export function decodeSplines(n: number, tile: number, counts: ArrayLike<number>, tCodes: ArrayLike<number>, sCodes: ArrayLike<number>,
+                              tQuantum: number, sScale: number): Splines {
+  const order = tileOrder(n, tile);
+  const index = new Uint32Array(n * n * 2);
+  const knots = new Float32Array(tCodes.length * 2);
+  let k = 0;
+  for (const p of order) {
+    const c = counts[p];
+    index[2 * p] = k;
+    index[2 * p + 1] = c;
+    let code = 0;
+    for (let j = 0; j < c; j++, k++) {
+      code = j === 0 ? tCodes[k] : code + tCodes[k];
+      knots[2 * k] = Math.fround(code * tQuantum);
+      knots[2 * k + 1] = Math.fround(Math.fround(sCodes[k]) * Math.fround(sScale));
+    }
+  }
+  return { n, knots, index };
+}
+
+/** Splines from already-decoded counts (N×N) and tile-major knots (K×2), as the goldens hold them. */
+export function splinesFrom(n: number, tile: number, counts: ArrayLike<number>, knots: Float32Array): Splines {
+  const order = tileOrder(n, tile);
+  const index = new Uint32Array(n * n * 2);
+  let k = 0;
+  for (const p of order) {
+    index[2 * p] = k;
+    index[2 * p + 1] = counts[p];
+    k += counts[p];
+  }
+  return { n, knots, index };
+}
+
+/** The median non-zero segment length over every 7th pixel (mirror of render::median_segment_length). */
+export function medianSegmentLength(s: Splines, diameter: number): number {
+  const l: number[] = [];
+  for (let p = 0; p < s.n * s.n; p += 7) {
+    const o = s.index[2 * p];
+    const c = s.index[2 * p + 1];
+    for (let j = 1; j < c; j++) {
+      const d = Math.fround(s.knots[2 * (o + j)] - s.knots[2 * (o + j - 1)]);
+      if (d > 0) l.push(d);
+    }
+  }
+  if (l.length === 0) return diameter / 512;
+  l.sort((a, b) => a - b);
+  return l[Math.floor(l.length / 2)];
+}
+
+/** Width of the knot texture: knots fill rows of this many texels. */
+export const KNOT_TEX_WIDTH = 4096;
