@@ -112,15 +112,24 @@ def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(brow
     assert (out / "screenshot.png").stat().st_size > 1000
 
 
-def test_emission_absorption_on_the_gpu_equals_the_rust_render(browser_run):
+def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
     res, out, store = browser_run
     e = res["e2e"]
     n = e["image_px"]
-    assert e["requests_for_splines"] > 0
-    st = parse_hash(e["ea_hash"])
-    tf = {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]}
-    ref = to_rgb8(pixelray.render(store, e["ea_view"], mode="emission_absorption", tf=tf))
-    got = _canvas(out, "ea.bin", n)
-    assert got.max() > 0
-    diff = np.abs(got.astype(int) - ref.astype(int))
-    assert diff.max() <= 2, f"max difference {diff.max()}/255"
+    # The first spline mode fetches the view's splines; switching to the others needs nothing more.
+    assert e["spline_modes"][0]["requests"] > 0
+    assert [m["requests"] for m in e["spline_modes"][1:]] == [0, 0, 0]
+    for m in e["spline_modes"]:
+        st = parse_hash(m["hash"])
+        assert st["mode"] == m["mode"]
+        tf = {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]}
+        mode = m["mode"]
+        ref = to_rgb8(pixelray.render(store, m["view"], mode=mode, tf=tf), 1.0 if mode == "absorption" else 0.0)
+        got = _canvas(out, f"{mode}.bin", n)
+        if mode == "absorption":
+            # The canvas holds the premultiplied absorber; show it over white as the reference does.
+            rgba = np.frombuffer((out / f"{mode}.bin").read_bytes(), np.uint8).reshape(n, n, 4)[::-1]
+            got = (255 - rgba[..., 3:4].astype(int)).repeat(3, axis=2)
+        assert got.max() > 0, mode
+        diff = np.abs(got.astype(int) - ref.astype(int))
+        assert diff.max() <= 2, f"{mode}: max difference {diff.max()}/255"

@@ -3,7 +3,7 @@
 import { createContext } from "./gl/context";
 import { MmRenderer, type MmMode } from "./renderers/mm";
 import { tfTable, type TfPoint, type TransferFunction } from "./tf/model";
-import { EaRenderer } from "./renderers/emission_absorption";
+import { SplineRenderer, SPLINE_MODES, type SplineMode } from "./renderers/splines";
 import { splinesFrom } from "./api/splines";
 import { clientTableSize } from "./renderers/mm";
 
@@ -11,7 +11,7 @@ interface GoldenJob {
   mm: number[];
   n: number;
   tf: { points: TfPoint[]; density_scale: number; table_size: number; tie: "smaller" | "larger" };
-  mode: MmMode | "emission_absorption";
+  mode: MmMode | SplineMode;
   ls?: { counts: number[]; knots: number[]; tile_px: number; diameter: number; preint_px: number; preint_length: number };
 }
 
@@ -20,12 +20,12 @@ function render(job: GoldenJob): number[] {
   const gl = createContext(canvas);
   const tf: TransferFunction = { name: "golden", ...job.tf };
   let drawIt: () => void;
-  if (job.mode === "emission_absorption") {
+  if ((SPLINE_MODES as readonly string[]).includes(job.mode)) {
     const ls = job.ls!;
-    const ea = new EaRenderer(gl);
-    ea.setSplines(splinesFrom(job.n, ls.tile_px, ls.counts, new Float32Array(ls.knots)), ls.diameter, { lref: ls.preint_length });
-    ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, ls.preint_px);
-    drawIt = () => ea.draw({ width: job.n, height: job.n });
+    const sr = new SplineRenderer(gl);
+    sr.setView(splinesFrom(job.n, ls.tile_px, ls.counts, new Float32Array(ls.knots)), new Float32Array(job.mm), ls.diameter, { lref: ls.preint_length });
+    sr.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, ls.preint_px);
+    drawIt = () => sr.draw(job.mode as SplineMode, { width: job.n, height: job.n });
   } else {
     const r = new MmRenderer(gl);
     r.setMm(new Float32Array(job.mm), job.n);

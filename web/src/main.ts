@@ -4,12 +4,11 @@ import { datasets, manifest, presets as fetchPresets, type Dataset, type Manifes
 import { ViewCache } from "./cache/cache";
 import { createContext } from "./gl/context";
 import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
-import { EaRenderer } from "./renderers/emission_absorption";
+import { SplineRenderer, SPLINE_MODES, type SplineMode } from "./renderers/splines";
 import type { Splines } from "./api/splines";
 import { decodeState, encodeState, type UrlState } from "./state/url";
 import { parseTf, tfTable, type TfPoint, type TransferFunction } from "./tf/model";
 
-const SPLINE_MODES = ["emission_absorption"] as const;
 const MODES: string[] = [...MM_MODES, ...SPLINE_MODES];
 const isSpline = (m: string) => (SPLINE_MODES as readonly string[]).includes(m);
 import { defaultUp, drag, nearest, type V3 } from "./ui/sphere";
@@ -36,8 +35,9 @@ async function start() {
   const state: UrlState = decodeState(location.hash);
   const gl = createContext(view);
   const renderer = new MmRenderer(gl);
-  const ea = new EaRenderer(gl);
+  const ea = new SplineRenderer(gl);
   let eaTfDirty = true;
+  let splinesOf = -1;
   const stats: Stats = { bytes: 0, requests: 0, frameMs: 0 };
   const all: Dataset[] = await datasets();
   if (all.length === 0) throw new Error("The server holds no datasets.");
@@ -95,11 +95,16 @@ async function start() {
         refetch(shown);
         renderer.draw("mip", tf.tie, view);
       } else {
+        if (splinesOf !== shown) {
+          const e = cache.get(shown)!;
+          ea.setView(e.splines!, e.mm, 1, { levels });
+          splinesOf = shown;
+        }
         if (eaTfDirty) {
           ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale);
           eaTfDirty = false;
         }
-        ea.draw(view);
+        ea.draw(state.mode as SplineMode, view);
       }
     } else renderer.draw(state.mode as MmMode, tf.tie, view);
     gl.finish();
@@ -119,10 +124,6 @@ async function start() {
     const e = cache.get(id);
     if (!e) return;
     renderer.setMm(e.mm, e.n);
-    if (e.splines) {
-      ea.setSplines(e.splines, 1, { levels });
-      eaTfDirty = true;
-    }
     shown = id;
     cache.shown(id);
     $("loading").textContent = "";
@@ -317,7 +318,7 @@ async function start() {
       modeSel.value = md;
       modeSel.onchange!(new Event("change"));
     },
-    splinesShown: () => isSpline(state.mode) && !!cache.get(shown)?.splines && !eaTfDirty,
+    splinesShown: () => isSpline(state.mode) && splinesOf === shown && !eaTfDirty,
     setTfPoints: (pts: TfPoint[]) => editor.onChange(pts),
     rotate: (dx: number, dy: number) => goTo(drag(dir, defaultUp(dir), dx, dy)),
     readPixels: () => {

@@ -59,8 +59,7 @@ try {
         for (let i = 0; i < expect.length; i++) worst = Math.max(worst, Math.abs(got[i] - expect[i]));
         results.shaders.push({ case: name, view: k, mode, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
       }
-      {
-        const mode = "emission_absorption";
+      for (const mode of ["emission", "absorption", "emission_absorption", "average"]) {
         const counts = Array.from(readNpy(join(cdir, `view${k}_ls_counts.npy`)).data);
         const knots = Array.from(readNpy(join(cdir, `view${k}_ls_knots.npy`)).data);
         const ls = { counts, knots, tile_px: c.tile_px, diameter: c.diameter, preint_px: c.render.preint_px, preint_length: c.render.preint_length };
@@ -113,13 +112,17 @@ try {
   const rotated = await e2e.evaluate(() => window.__pixelray.readPixels());
   writeFileSync(join(out, "rotated.bin"), Buffer.from(rotated));
 
-  // Emission–absorption: the view's splines are fetched and rendered on the GPU.
+  // Spline modes: the view's splines are fetched once and rendered on the GPU.
   const reqEa = requests.length;
-  await e2e.evaluate(() => window.__pixelray.setMode("emission_absorption"));
-  await e2e.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 60000 });
-  writeFileSync(join(out, "ea.bin"), Buffer.from(await e2e.evaluate(() => window.__pixelray.readPixels())));
-  results.e2e.ea_view = await e2e.evaluate(() => window.__pixelray.shownView());
-  results.e2e.ea_hash = await e2e.evaluate(() => location.hash);
+  results.e2e.spline_modes = [];
+  for (const mode of ["emission_absorption", "emission", "absorption", "average"]) {
+    const r0 = requests.length;
+    await e2e.evaluate((m) => window.__pixelray.setMode(m), mode);
+    await e2e.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 60000 });
+    writeFileSync(join(out, `${mode}.bin`), Buffer.from(await e2e.evaluate(() => window.__pixelray.readPixels())));
+    results.e2e.spline_modes.push({ mode, view: await e2e.evaluate(() => window.__pixelray.shownView()), hash: await e2e.evaluate(() => location.hash),
+                                    requests: requests.length - r0 });
+  }
   results.e2e.requests_for_splines = requests.length - reqEa;
   await e2e.evaluate(() => window.__pixelray.setMode("mop"));
 

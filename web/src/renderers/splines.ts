@@ -1,0 +1,140 @@
+// Spline modes on the GPU: the loop of shaders/spline_main.glsl with one file per mode, mirroring
+// crates/pixelray-core/src/render/{emission_absorption,emission,absorption,average}.rs. The splines stay
+// on the GPU across TF edits; an edit rebuilds the mode's tables only.
+import vert from "../shaders/fullscreen.vert?raw";
+import main from "../shaders/spline_main.glsl?raw";
+import tables from "../shaders/tables.glsl?raw";
+import rangeMax from "../shaders/range_max.glsl?raw";
+import eaSrc from "../shaders/emission_absorption.frag?raw";
+import emSrc from "../shaders/emission.frag?raw";
+import abSrc from "../shaders/absorption.frag?raw";
+import avSrc from "../shaders/average.frag?raw";
+import { program, type Tex } from "../gl/context";
+import { KNOT_TEX_WIDTH, medianSegmentLength, type Splines } from "../api/splines";
+import { preintegrate } from "../tf/preint";
+import { ArgMaxGrid, keysOf } from "../tf/range_max";
+import { EXTINCTION, GLOW, integralTables, OPACITY, type Channels } from "../tf/integrals";
+
+export const SPLINE_MODES = ["emission", "absorption", "emission_absorption", "average"] as const;
+export type SplineMode = (typeof SPLINE_MODES)[number];
+const SNIPPETS: Record<SplineMode, string> = { emission_absorption: eaSrc, emission: emSrc, absorption: abSrc, average: avSrc };
+const CHANNELS: Partial<Record<SplineMode, Channels>> = { emission: GLOW, absorption: EXTINCTION, average: OPACITY };
+
+export class SplineRenderer {
+  private progs = new Map<SplineMode, WebGLProgram>();
+  private knots?: Tex;
+  private index?: Tex;
+  private mm?: Tex;
+  private tabs = new Map<string, Tex>();
+  private tfKey = new Map<SplineMode, unknown>();
+  lref = 1;
+  m = 256;
+  atLevels = false;
+  constructor(private gl: WebGL2RenderingContext) {
+    const header = `#version 300 es\nprecision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n`;
+    for (const mode of SPLINE_MODES) this.progs.set(mode, program(gl, vert, `${header}${SNIPPETS[mode]}\n${main}`));
+  }
+  private tex(name: string): WebGLTexture {
+    const old = this.tabs.get(name);
+    if (old) return old.tex;
+    const gl = this.gl;
+    const t = gl.createTexture()!;
+    gl.bindTexture(gl.TEXTURE_2D, t);
+    for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.NEAREST], [gl.TEXTURE_MAG_FILTER, gl.NEAREST], [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]])
+      gl.texParameteri(gl.TEXTURE_2D, k, v);
+    return t;
+  }
+  private upload(name: string, internal: number, format: number, type: number, w: number, h: number, data: ArrayBufferView, bpt: number): Tex {
+    const gl = this.gl;
+    const tex = this.tex(name);
+    gl.bindTexture(gl.TEXTURE_2D, tex);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
+    gl.texImage2D(gl.TEXTURE_2D, 0, internal, w, h, 0, format, type, data);
+    const t = { tex, width: w, height: h, bytes: w * h * bpt };
+    this.tabs.set(name, t);
+    return t;
+  }
+  /** A view's splines and MM-PRI; `levels` when its scalars are multiples of 1 / (levels − 1). */
+  setView(s: Splines, mm: Float32Array, diameter: number, opts: { lref?: number; levels?: number } = {}): void {
+    const gl = this.gl;
+    const k = s.knots.length / 2;
+    const rows = Math.max(1, Math.ceil(k / KNOT_TEX_WIDTH));
+    const padded = new Float32Array(rows * KNOT_TEX_WIDTH * 2);
+    padded.set(s.knots);
+    this.knots = this.upload("knots", gl.RG32F, gl.RG, gl.FLOAT, KNOT_TEX_WIDTH, rows, padded, 8);
+    this.index = this.upload("index", gl.RG32UI, gl.RG_INTEGER, gl.UNSIGNED_INT, s.n, s.n, s.index, 8);
+    this.mm = this.upload("mm", gl.RG32F, gl.RG, gl.FLOAT, s.n, s.n, mm, 8);
+    const lref = opts.lref ?? medianSegmentLength(s, diameter);
+    const at = opts.levels !== undefined && opts.levels <= 256;
+    if (lref !== this.lref || at !== this.atLevels) this.tfKey.delete("emission_absorption");
+    this.lref = lref;
+    this.atLevels = at;
+    if (at) this.m = opts.levels!;
+  }
+  /** A TF edit: the mode's tables are rebuilt on the next draw. */
+  setTf(table: Float32Array, tie: "smaller" | "larger", density: number, m?: number): void {
+    this.table = { table, tie, density };
+    if (m !== undefined && !this.atLevels) this.m = m;
+    this.tfKey.clear();
+  }
+  private table?: { table: Float32Array; tie: "smaller" | "larger"; density: number };
+  private prepare(mode: SplineMode): void {
+    if (this.tfKey.has(mode) || !this.table) return;
+    const gl = this.gl;
+    const { table, tie, density } = this.table;
+    const n = table.length / 4;
+    this.upload("tf", gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, table, 16);
+    if (mode === "emission_absorption") {
+      const grid = new ArgMaxGrid(keysOf(table, false), tie);
+      this.upload("pre", gl.RGBA32F, gl.RGBA, gl.FLOAT, this.m, this.m, preintegrate(table, grid, density, this.m, this.lref), 16);
+    } else {
+      const { val, cum } = integralTables(table, density, CHANNELS[mode]!);
+      this.upload(`val_${mode}`, gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, val, 16);
+      this.upload(`cum_${mode}`, gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, cum, 16);
+    }
+    this.tfKey.set(mode, true);
+  }
+  /** Bytes of the view's textures (knot + index + MM), the per-view GPU cost of this layout. */
+  viewBytes(): number {
+    return (this.knots?.bytes ?? 0) + (this.index?.bytes ?? 0) + (this.mm?.bytes ?? 0);
+  }
+  gpuBytes(): number {
+    let b = 0;
+    for (const t of this.tabs.values()) b += t.bytes;
+    return b;
+  }
+  ready(): boolean {
+    return !!this.knots && !!this.table;
+  }
+  draw(mode: SplineMode, target: { width: number; height: number }): void {
+    const gl = this.gl;
+    if (!this.knots || !this.index || !this.mm || !this.table) return;
+    this.prepare(mode);
+    const p = this.progs.get(mode)!;
+    gl.useProgram(p);
+    gl.viewport(0, 0, target.width, target.height);
+    let unit = 0;
+    const bind = (name: string, key: string) => {
+      const t = this.tabs.get(key);
+      const loc = gl.getUniformLocation(p, name);
+      if (!t || loc === null) return;
+      gl.activeTexture(gl.TEXTURE0 + unit);
+      gl.bindTexture(gl.TEXTURE_2D, t.tex);
+      gl.uniform1i(loc, unit++);
+    };
+    bind("u_knots", "knots");
+    bind("u_index", "index");
+    bind("u_mm", "mm");
+    bind("u_tf", "tf");
+    bind("u_pre", "pre");
+    bind("u_val", `val_${mode}`);
+    bind("u_cum", `cum_${mode}`);
+    const n = this.table.table.length / 4;
+    gl.uniform1i(gl.getUniformLocation(p, "u_n"), n);
+    gl.uniform1i(gl.getUniformLocation(p, "u_vn"), n);
+    gl.uniform1i(gl.getUniformLocation(p, "u_m"), this.m);
+    gl.uniform1f(gl.getUniformLocation(p, "u_lref"), this.lref);
+    gl.uniform1i(gl.getUniformLocation(p, "u_at_levels"), this.atLevels ? 1 : 0);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+  }
+}
