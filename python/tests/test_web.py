@@ -118,7 +118,7 @@ def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
     n = e["image_px"]
     # The first spline mode fetches the view's splines; switching to the others needs nothing more.
     assert e["spline_modes"][0]["requests"] > 0
-    assert [m["requests"] for m in e["spline_modes"][1:]] == [0, 0, 0]
+    assert all(m["requests"] == 0 for m in e["spline_modes"][1:]), e["spline_modes"]
     for m in e["spline_modes"]:
         st = parse_hash(m["hash"])
         assert st["mode"] == m["mode"]

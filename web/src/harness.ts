@@ -5,6 +5,7 @@ import { MmRenderer, type MmMode } from "./renderers/mm";
 import { tfTable, type TfPoint, type TransferFunction } from "./tf/model";
 import { SplineRenderer, SPLINE_MODES, type SplineMode } from "./renderers/splines";
 import { splinesFrom } from "./api/splines";
+import { depthFrom } from "./tf/depth";
 import { clientTableSize } from "./renderers/mm";
 
 interface GoldenJob {
@@ -12,7 +13,8 @@ interface GoldenJob {
   n: number;
   tf: { points: TfPoint[]; density_scale: number; table_size: number; tie: "smaller" | "larger" };
   mode: MmMode | SplineMode;
-  ls?: { counts: number[]; knots: number[]; tile_px: number; diameter: number; preint_px: number; preint_length: number };
+  ls?: { counts: number[]; knots: number[]; tile_px: number; diameter: number; preint_px: number; preint_length: number;
+         depth_kind: string; depth_params: number[]; lmip_threshold: number };
 }
 
 function render(job: GoldenJob): number[] {
@@ -24,7 +26,9 @@ function render(job: GoldenJob): number[] {
     const ls = job.ls!;
     const sr = new SplineRenderer(gl);
     sr.setView(splinesFrom(job.n, ls.tile_px, ls.counts, new Float32Array(ls.knots)), new Float32Array(job.mm), ls.diameter, { lref: ls.preint_length });
-    sr.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, ls.preint_px);
+    sr.depth = depthFrom(ls.depth_kind, ls.depth_params);
+    sr.lmipThreshold = ls.lmip_threshold;
+    sr.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, ls.preint_px, tf.points);
     drawIt = () => sr.draw(job.mode as SplineMode, { width: job.n, height: job.n });
   } else {
     const r = new MmRenderer(gl);

@@ -77,6 +77,7 @@ async function start() {
   const avail = views.slice(0, ds.views);
   if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
   const levels = 1 << m.quantisation.scalar_bits;
+  const diameter = Math.hypot(...m.volume.dims.map((d, i) => (d - 1) * m.volume.spacing[i]));
   const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, new Map(views.map((v) => [v.id, v])));
   const worker = new Worker(new URL("./worker/fetch.worker.ts", import.meta.url), { type: "module" });
   let seq = 0;
@@ -97,11 +98,11 @@ async function start() {
       } else {
         if (splinesOf !== shown) {
           const e = cache.get(shown)!;
-          ea.setView(e.splines!, e.mm, 1, { levels });
+          ea.setView(e.splines!, e.mm, diameter, { levels });
           splinesOf = shown;
         }
         if (eaTfDirty) {
-          ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale);
+          ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, undefined, tf.points);
           eaTfDirty = false;
         }
         ea.draw(state.mode as SplineMode, view);

@@ -59,10 +59,11 @@ try {
         for (let i = 0; i < expect.length; i++) worst = Math.max(worst, Math.abs(got[i] - expect[i]));
         results.shaders.push({ case: name, view: k, mode, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
       }
-      for (const mode of ["emission", "absorption", "emission_absorption", "average"]) {
+      for (const mode of ["dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average"]) {
         const counts = Array.from(readNpy(join(cdir, `view${k}_ls_counts.npy`)).data);
         const knots = Array.from(readNpy(join(cdir, `view${k}_ls_knots.npy`)).data);
-        const ls = { counts, knots, tile_px: c.tile_px, diameter: c.diameter, preint_px: c.render.preint_px, preint_length: c.render.preint_length };
+        const ls = { counts, knots, tile_px: c.tile_px, diameter: c.diameter, preint_px: c.render.preint_px, preint_length: c.render.preint_length,
+                     depth_kind: c.render.depth_kind, depth_params: c.render.depth_params, lmip_threshold: c.render.lmip_threshold };
         const expect = readNpy(join(testdata, "render", mode, `${name}_view${k}.npy`)).data;
         const got = await page.evaluate((job) => window.renderGolden(job), { mm: flat, n, tf: c.tf, mode, ls });
         let worst = 0;
@@ -115,7 +116,7 @@ try {
   // Spline modes: the view's splines are fetched once and rendered on the GPU.
   const reqEa = requests.length;
   results.e2e.spline_modes = [];
-  for (const mode of ["emission_absorption", "emission", "absorption", "average"]) {
+  for (const mode of ["emission_absorption", "emission", "absorption", "average", "lmip", "dsmip", "dsmip_simple"]) {
     const r0 = requests.length;
     await e2e.evaluate((m) => window.__pixelray.setMode(m), mode);
     await e2e.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 60000 });

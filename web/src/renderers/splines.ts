@@ -9,15 +9,24 @@ import eaSrc from "../shaders/emission_absorption.frag?raw";
 import emSrc from "../shaders/emission.frag?raw";
 import abSrc from "../shaders/absorption.frag?raw";
 import avSrc from "../shaders/average.frag?raw";
+import walk from "../shaders/walk.glsl?raw";
+import depth from "../shaders/depth.glsl?raw";
+import lmipSrc from "../shaders/lmip.frag?raw";
+import dsSimpleSrc from "../shaders/dsmip_simple.frag?raw";
+import dsSrc from "../shaders/dsmip.frag?raw";
+import type { TfPoint } from "../tf/model";
+import { depthPoints, isDecreasing, type DepthFunction, DEPTH_PRESETS } from "../tf/depth";
 import { program, type Tex } from "../gl/context";
 import { KNOT_TEX_WIDTH, medianSegmentLength, type Splines } from "../api/splines";
 import { preintegrate } from "../tf/preint";
 import { ArgMaxGrid, keysOf } from "../tf/range_max";
 import { EXTINCTION, GLOW, integralTables, OPACITY, type Channels } from "../tf/integrals";
 
-export const SPLINE_MODES = ["emission", "absorption", "emission_absorption", "average"] as const;
+export const SPLINE_MODES = ["dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average"] as const;
 export type SplineMode = (typeof SPLINE_MODES)[number];
-const SNIPPETS: Record<SplineMode, string> = { emission_absorption: eaSrc, emission: emSrc, absorption: abSrc, average: avSrc };
+const SNIPPETS: Record<SplineMode, string> = {
+  emission_absorption: eaSrc, emission: emSrc, absorption: abSrc, average: avSrc, lmip: lmipSrc, dsmip_simple: dsSimpleSrc, dsmip: dsSrc,
+};
 const CHANNELS: Partial<Record<SplineMode, Channels>> = { emission: GLOW, absorption: EXTINCTION, average: OPACITY };
 
 export class SplineRenderer {
@@ -31,7 +40,7 @@ export class SplineRenderer {
   m = 256;
   atLevels = false;
   constructor(private gl: WebGL2RenderingContext) {
-    const header = `#version 300 es\nprecision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n`;
+    const header = `#version 300 es\nprecision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n`;
     for (const mode of SPLINE_MODES) this.progs.set(mode, program(gl, vert, `${header}${SNIPPETS[mode]}\n${main}`));
   }
   private tex(name: string): WebGLTexture {
@@ -64,6 +73,7 @@ export class SplineRenderer {
     this.knots = this.upload("knots", gl.RG32F, gl.RG, gl.FLOAT, KNOT_TEX_WIDTH, rows, padded, 8);
     this.index = this.upload("index", gl.RG32UI, gl.RG_INTEGER, gl.UNSIGNED_INT, s.n, s.n, s.index, 8);
     this.mm = this.upload("mm", gl.RG32F, gl.RG, gl.FLOAT, s.n, s.n, mm, 8);
+    this.diameter = diameter;
     const lref = opts.lref ?? medianSegmentLength(s, diameter);
     const at = opts.levels !== undefined && opts.levels <= 256;
     if (lref !== this.lref || at !== this.atLevels) this.tfKey.delete("emission_absorption");
@@ -71,9 +81,14 @@ export class SplineRenderer {
     this.atLevels = at;
     if (at) this.m = opts.levels!;
   }
+  diameter = 1;
+  depth: DepthFunction = DEPTH_PRESETS.ramp;
+  lmipThreshold = 0.5;
+  private points: TfPoint[] = [];
   /** A TF edit: the mode's tables are rebuilt on the next draw. */
-  setTf(table: Float32Array, tie: "smaller" | "larger", density: number, m?: number): void {
+  setTf(table: Float32Array, tie: "smaller" | "larger", density: number, m?: number, points?: TfPoint[]): void {
     this.table = { table, tie, density };
+    if (points) this.points = points;
     if (m !== undefined && !this.atLevels) this.m = m;
     this.tfKey.clear();
   }
@@ -84,10 +99,22 @@ export class SplineRenderer {
     const { table, tie, density } = this.table;
     const n = table.length / 4;
     this.upload("tf", gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, table, 16);
+    if (mode === "lmip" || mode === "dsmip_simple") {
+      const grid = new ArgMaxGrid(keysOf(table, false), tie);
+      this.upload("grid", gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, n, n, grid.arg, 2);
+    }
+    if (mode === "dsmip") {
+      const k = new Float32Array(this.points.length * 8);
+      this.points.forEach((p, i) => {
+        k[i * 8] = p[0];
+        k.set([p[1], p[2], p[3], p[4]], i * 8 + 4);
+      });
+      this.upload("tfk", gl.RGBA32F, gl.RGBA, gl.FLOAT, Math.max(1, this.points.length * 2), 1, k, 16);
+    }
     if (mode === "emission_absorption") {
       const grid = new ArgMaxGrid(keysOf(table, false), tie);
       this.upload("pre", gl.RGBA32F, gl.RGBA, gl.FLOAT, this.m, this.m, preintegrate(table, grid, density, this.m, this.lref), 16);
-    } else {
+    } else if (CHANNELS[mode]) {
       const { val, cum } = integralTables(table, density, CHANNELS[mode]!);
       this.upload(`val_${mode}`, gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, val, 16);
       this.upload(`cum_${mode}`, gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, cum, 16);
@@ -109,7 +136,11 @@ export class SplineRenderer {
   draw(mode: SplineMode, target: { width: number; height: number }): void {
     const gl = this.gl;
     if (!this.knots || !this.index || !this.mm || !this.table) return;
+    // Uploads first: they bind to the active texture unit.
+    gl.activeTexture(gl.TEXTURE0);
     this.prepare(mode);
+    const dp = depthPoints(this.depth);
+    this.upload("depth", gl.RG32F, gl.RG, gl.FLOAT, dp.length, 1, new Float32Array(dp.flat()), 8);
     const p = this.progs.get(mode)!;
     gl.useProgram(p);
     gl.viewport(0, 0, target.width, target.height);
@@ -129,6 +160,16 @@ export class SplineRenderer {
     bind("u_pre", "pre");
     bind("u_val", `val_${mode}`);
     bind("u_cum", `cum_${mode}`);
+    bind("u_grid", "grid");
+    bind("u_tfk", "tfk");
+    bind("u_depth", "depth");
+    gl.uniform1i(gl.getUniformLocation(p, "u_dn"), dp.length);
+    gl.uniform1i(gl.getUniformLocation(p, "u_ddec"), isDecreasing(dp) ? 1 : 0);
+    gl.uniform1f(gl.getUniformLocation(p, "u_inv_diam"), Math.fround(1 / this.diameter));
+    gl.uniform1f(gl.getUniformLocation(p, "u_thr"), this.lmipThreshold);
+    gl.uniform1i(gl.getUniformLocation(p, "u_tfn"), this.points.length);
+    gl.uniform1i(gl.getUniformLocation(p, "u_larger"), this.table.tie === "larger" ? 1 : 0);
+    gl.uniform1i(gl.getUniformLocation(p, "u_negate"), 0);
     const n = this.table.table.length / 4;
     gl.uniform1i(gl.getUniformLocation(p, "u_n"), n);
     gl.uniform1i(gl.getUniformLocation(p, "u_vn"), n);
