@@ -56,9 +56,12 @@ def browser_run(tmp_path_factory):
     return res, out, pixelray.open_store(stores / "blobs")
 
 
-def test_every_mm_shader_matches_the_rust_goldens(browser_run):
+def test_every_shader_matches_the_rust_goldens_in_both_texture_layouts(browser_run):
     res, _, _ = browser_run
-    assert len(res["shaders"]) >= 12
+    modes = set(pixelray._core.render_modes())
+    assert {s["mode"] for s in res["shaders"]} == modes, "a mode without a GPU golden test"
+    spline = [s for s in res["shaders"] if s["mode"] not in ("mip", "mop", "minip")]
+    assert {s["layout"] for s in spline} == {"compact", "tiled"}
     bad = [s for s in res["shaders"] if not s["ok"]]
     assert not bad, bad
 

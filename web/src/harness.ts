@@ -14,7 +14,7 @@ interface GoldenJob {
   tf: { points: TfPoint[]; density_scale: number; table_size: number; tie: "smaller" | "larger" };
   mode: MmMode | SplineMode;
   ls?: { counts: number[]; knots: number[]; tile_px: number; diameter: number; preint_px: number; preint_length: number;
-         depth_kind: string; depth_params: number[]; lmip_threshold: number };
+         depth_kind: string; depth_params: number[]; lmip_threshold: number; layout?: "compact" | "tiled" };
 }
 
 function render(job: GoldenJob): number[] {
@@ -24,7 +24,7 @@ function render(job: GoldenJob): number[] {
   let drawIt: () => void;
   if ((SPLINE_MODES as readonly string[]).includes(job.mode)) {
     const ls = job.ls!;
-    const sr = new SplineRenderer(gl);
+    const sr = new SplineRenderer(gl, ls.layout ?? "compact");
     sr.setView(splinesFrom(job.n, ls.tile_px, ls.counts, new Float32Array(ls.knots)), new Float32Array(job.mm), ls.diameter, { lref: ls.preint_length });
     sr.depth = depthFrom(ls.depth_kind, ls.depth_params);
     sr.lmipThreshold = ls.lmip_threshold;

@@ -59,16 +59,17 @@ try {
         for (let i = 0; i < expect.length; i++) worst = Math.max(worst, Math.abs(got[i] - expect[i]));
         results.shaders.push({ case: name, view: k, mode, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
       }
-      for (const mode of ["dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average"]) {
+      for (const [mode, layout] of ["dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average"]
+                                     .flatMap((md) => [[md, "compact"], [md, "tiled"]])) {
         const counts = Array.from(readNpy(join(cdir, `view${k}_ls_counts.npy`)).data);
         const knots = Array.from(readNpy(join(cdir, `view${k}_ls_knots.npy`)).data);
         const ls = { counts, knots, tile_px: c.tile_px, diameter: c.diameter, preint_px: c.render.preint_px, preint_length: c.render.preint_length,
-                     depth_kind: c.render.depth_kind, depth_params: c.render.depth_params, lmip_threshold: c.render.lmip_threshold };
+                     depth_kind: c.render.depth_kind, depth_params: c.render.depth_params, lmip_threshold: c.render.lmip_threshold, layout };
         const expect = readNpy(join(testdata, "render", mode, `${name}_view${k}.npy`)).data;
         const got = await page.evaluate((job) => window.renderGolden(job), { mm: flat, n, tf: c.tf, mode, ls });
         let worst = 0;
         for (let i = 0; i < expect.length; i++) worst = Math.max(worst, Math.abs(got[i] - expect[i]));
-        results.shaders.push({ case: name, view: k, mode, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
+        results.shaders.push({ case: name, view: k, mode, layout, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
       }
     }
   }

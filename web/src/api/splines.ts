@@ -73,3 +73,58 @@ export function medianSegmentLength(s: Splines, diameter: number): number {
 
 /** Width of the knot texture: knots fill rows of this many texels. */
 export const KNOT_TEX_WIDTH = 4096;
+
+/** The seed's tiled 2D texture stack (§8.4.1), empty tiles removed: layer k holds every pixel's k-th
+ * knot at its pixel; the image is cut into `tile × tile` tiles and, per tile, only the layers that
+ * hold a knot there are kept, consecutively (a tile run). Runs are packed into an atlas of
+ * `tilesPerRow` tiles per row, in image order of their tiles. The index holds, per pixel, the atlas
+ * tile of its first knot and its knot count: knot j sits at the same place in tile (first + j). */
+export interface TiledStack {
+  tile: number;
+  tilesPerRow: number;
+  atlas: Float32Array; // RG32F, (tilesPerRow · tile) × (rows · tile)
+  width: number;
+  height: number;
+  index: Uint32Array; // per pixel, row-major: first atlas tile, count
+  tiles: number;
+}
+
+export function tiledStack(s: Splines, tile: number, tilesPerRow = 64): TiledStack {
+  const n = s.n;
+  const nt = Math.ceil(n / tile);
+  // Tiles per run: the most knots of any pixel in the image tile.
+  const depth = new Uint32Array(nt * nt);
+  for (let y = 0; y < n; y++)
+    for (let x = 0; x < n; x++) {
+      const t = Math.floor(y / tile) * nt + Math.floor(x / tile);
+      depth[t] = Math.max(depth[t], s.index[2 * (y * n + x) + 1]);
+    }
+  const first = new Uint32Array(nt * nt);
+  let total = 0;
+  for (let t = 0; t < nt * nt; t++) {
+    first[t] = total;
+    total += depth[t];
+  }
+  const rows = Math.max(1, Math.ceil(total / tilesPerRow));
+  const width = tilesPerRow * tile;
+  const height = rows * tile;
+  const atlas = new Float32Array(width * height * 2);
+  const index = new Uint32Array(n * n * 2);
+  for (let y = 0; y < n; y++)
+    for (let x = 0; x < n; x++) {
+      const p = y * n + x;
+      const t = Math.floor(y / tile) * nt + Math.floor(x / tile);
+      const o = s.index[2 * p];
+      const c = s.index[2 * p + 1];
+      index[2 * p] = first[t];
+      index[2 * p + 1] = c;
+      for (let j = 0; j < c; j++) {
+        const a = first[t] + j;
+        const ax = (a % tilesPerRow) * tile + (x % tile);
+        const ay = Math.floor(a / tilesPerRow) * tile + (y % tile);
+        atlas[2 * (ay * width + ax)] = s.knots[2 * (o + j)];
+        atlas[2 * (ay * width + ax) + 1] = s.knots[2 * (o + j) + 1];
+      }
+    }
+  return { tile, tilesPerRow, atlas, width, height, index, tiles: total };
+}

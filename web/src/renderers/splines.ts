@@ -17,7 +17,10 @@ import dsSrc from "../shaders/dsmip.frag?raw";
 import type { TfPoint } from "../tf/model";
 import { depthPoints, isDecreasing, type DepthFunction, DEPTH_PRESETS } from "../tf/depth";
 import { program, type Tex } from "../gl/context";
-import { KNOT_TEX_WIDTH, medianSegmentLength, type Splines } from "../api/splines";
+import { KNOT_TEX_WIDTH, medianSegmentLength, tiledStack, type Splines } from "../api/splines";
+
+/** The two texture layouts of seed §8.4. */
+export type Layout = "compact" | "tiled";
 import { preintegrate } from "../tf/preint";
 import { ArgMaxGrid, keysOf } from "../tf/range_max";
 import { EXTINCTION, GLOW, integralTables, OPACITY, type Channels } from "../tf/integrals";
@@ -30,7 +33,8 @@ const SNIPPETS: Record<SplineMode, string> = {
 const CHANNELS: Partial<Record<SplineMode, Channels>> = { emission: GLOW, absorption: EXTINCTION, average: OPACITY };
 
 export class SplineRenderer {
-  private progs = new Map<SplineMode, WebGLProgram>();
+  private progs = new Map<string, WebGLProgram>();
+  private tiling = { tile: 16, tilesPerRow: 64 };
   private knots?: Tex;
   private index?: Tex;
   private mm?: Tex;
@@ -39,8 +43,12 @@ export class SplineRenderer {
   lref = 1;
   m = 256;
   atLevels = false;
-  constructor(private gl: WebGL2RenderingContext) {
-    const header = `#version 300 es\nprecision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n`;
+  constructor(
+    private gl: WebGL2RenderingContext,
+    readonly layout: Layout = "compact",
+  ) {
+    const defs = layout === "tiled" ? "#define TILED\n" : "";
+    const header = `#version 300 es\n${defs}precision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n`;
     for (const mode of SPLINE_MODES) this.progs.set(mode, program(gl, vert, `${header}${SNIPPETS[mode]}\n${main}`));
   }
   private tex(name: string): WebGLTexture {
@@ -66,12 +74,18 @@ export class SplineRenderer {
   /** A view's splines and MM-PRI; `levels` when its scalars are multiples of 1 / (levels − 1). */
   setView(s: Splines, mm: Float32Array, diameter: number, opts: { lref?: number; levels?: number } = {}): void {
     const gl = this.gl;
-    const k = s.knots.length / 2;
-    const rows = Math.max(1, Math.ceil(k / KNOT_TEX_WIDTH));
-    const padded = new Float32Array(rows * KNOT_TEX_WIDTH * 2);
-    padded.set(s.knots);
-    this.knots = this.upload("knots", gl.RG32F, gl.RG, gl.FLOAT, KNOT_TEX_WIDTH, rows, padded, 8);
-    this.index = this.upload("index", gl.RG32UI, gl.RG_INTEGER, gl.UNSIGNED_INT, s.n, s.n, s.index, 8);
+    if (this.layout === "tiled") {
+      const st = tiledStack(s, this.tiling.tile, this.tiling.tilesPerRow);
+      this.knots = this.upload("knots", gl.RG32F, gl.RG, gl.FLOAT, st.width, st.height, st.atlas, 8);
+      this.index = this.upload("index", gl.RG32UI, gl.RG_INTEGER, gl.UNSIGNED_INT, s.n, s.n, st.index, 8);
+    } else {
+      const k = s.knots.length / 2;
+      const rows = Math.max(1, Math.ceil(k / KNOT_TEX_WIDTH));
+      const padded = new Float32Array(rows * KNOT_TEX_WIDTH * 2);
+      padded.set(s.knots);
+      this.knots = this.upload("knots", gl.RG32F, gl.RG, gl.FLOAT, KNOT_TEX_WIDTH, rows, padded, 8);
+      this.index = this.upload("index", gl.RG32UI, gl.RG_INTEGER, gl.UNSIGNED_INT, s.n, s.n, s.index, 8);
+    }
     this.mm = this.upload("mm", gl.RG32F, gl.RG, gl.FLOAT, s.n, s.n, mm, 8);
     this.diameter = diameter;
     const lref = opts.lref ?? medianSegmentLength(s, diameter);
@@ -170,6 +184,8 @@ export class SplineRenderer {
     gl.uniform1i(gl.getUniformLocation(p, "u_tfn"), this.points.length);
     gl.uniform1i(gl.getUniformLocation(p, "u_larger"), this.table.tie === "larger" ? 1 : 0);
     gl.uniform1i(gl.getUniformLocation(p, "u_negate"), 0);
+    gl.uniform1i(gl.getUniformLocation(p, "u_tile"), this.tiling.tile);
+    gl.uniform1i(gl.getUniformLocation(p, "u_tiles_per_row"), this.tiling.tilesPerRow);
     const n = this.table.table.length / 4;
     gl.uniform1i(gl.getUniformLocation(p, "u_n"), n);
     gl.uniform1i(gl.getUniformLocation(p, "u_vn"), n);
