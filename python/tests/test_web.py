@@ -105,7 +105,8 @@ def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(brow
     e = res["e2e"]
     n = e["image_px"]
     assert e["rotated_view"] != e["first_view"]
-    assert e["requests_during_rotation"] > 0
+    assert e["rotated_view"] in e["fetched_views"]  # fetched on the rotation, or prefetched as a neighbour before
+    assert len(e["fetched_views"]) > 2  # the neighbours of the first view were prefetched
     rotated = _canvas(out, "rotated.bin", n)
     ref = _reference(store, e["rotated_view"], e["rotated_hash"])
     assert np.abs(rotated.astype(int) - ref.astype(int)).max() <= 1

@@ -11,8 +11,12 @@ import { parseTf, tfTable, type TfPoint, type TransferFunction } from "./tf/mode
 
 const MODES: string[] = [...MM_MODES, ...SPLINE_MODES];
 const isSpline = (m: string) => (SPLINE_MODES as readonly string[]).includes(m);
-import { defaultUp, drag, nearest, type V3 } from "./ui/sphere";
+import { defaultUp, dot, drag, nearest, type V3 } from "./ui/sphere";
+
+/** Neighbouring view samples prefetched around the one shown. */
+const PREFETCH = 6;
 import { TfEditor } from "./ui/tf_editor";
+import { DEPTH_PRESETS } from "./tf/depth";
 import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
@@ -35,7 +39,7 @@ async function start() {
   const state: UrlState = decodeState(location.hash);
   const gl = createContext(view);
   const renderer = new MmRenderer(gl);
-  const ea = new SplineRenderer(gl);
+  const ea = new SplineRenderer(gl, state.layout);
   let eaTfDirty = true;
   let splinesOf = -1;
   const stats: Stats = { bytes: 0, requests: 0, frameMs: 0 };
@@ -64,6 +68,12 @@ async function start() {
   const tieSel = $<HTMLSelectElement>("tie");
   tieSel.value = state.tie;
   const density = $<HTMLInputElement>("density");
+  const depthSel = $<HTMLSelectElement>("depth");
+  depthSel.value = state.depth;
+  const thr = $<HTMLInputElement>("thr");
+  thr.value = String(state.thr);
+  const layoutSel = $<HTMLSelectElement>("layout");
+  layoutSel.value = state.layout;
 
   const base = presets.get(state.tf) ?? presets.get("ct_bone") ?? [...presets.values()][0];
   let tf: TransferFunction = { ...base, points: (state.points as TfPoint[] | undefined) ?? base.points, tie: state.tie, density_scale: state.density ?? base.density_scale };
@@ -101,6 +111,8 @@ async function start() {
           ea.setView(e.splines!, e.mm, diameter, { levels });
           splinesOf = shown;
         }
+        ea.depth = DEPTH_PRESETS[state.depth] ?? DEPTH_PRESETS.ramp;
+        ea.lmipThreshold = state.thr;
         if (eaTfDirty) {
           ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, undefined, tf.points);
           eaTfDirty = false;
@@ -130,8 +142,13 @@ async function start() {
     $("loading").textContent = "";
     draw();
     document.body.dataset.view = String(id);
+    // Prefetch tier: the nearest other samples, coarse levels first (cache README).
+    const near = avail.filter((v) => v.id !== id).sort((a, b) => dot(b.direction, dir) - dot(a.direction, dir)).slice(0, PREFETCH);
+    for (const v of near) cache.want(v.id);
+    pump();
   };
   const refetching = new Set<number>();
+  const fetched = new Set<number>();
   const refetch = (id: number) => {
     if (refetching.has(id)) return;
     refetching.add(id);
@@ -155,6 +172,7 @@ async function start() {
     }
     stats.bytes += r.bytes;
     refetching.delete(r.viewId);
+    fetched.add(r.viewId);
     cache.done(r.viewId, { mm: r.mm, n: r.n, splines: r.splines }, r.mm.byteLength + (r.splines ? r.splines.knots.byteLength + r.splines.index.byteLength : 0));
     cache.evict(dir);
     if (r.viewId === wanted) show(r.viewId);
@@ -215,6 +233,25 @@ async function start() {
     tf = { ...tf, tie: tieSel.value as "smaller" | "larger" };
     state.tie = tf.tie;
     tfChanged();
+  };
+  depthSel.onchange = () => {
+    state.depth = depthSel.value;
+    history.replaceState(null, "", encodeState(state));
+    draw();
+  };
+  thr.onchange = () => {
+    const v = Number(thr.value);
+    if (Number.isFinite(v) && v >= 0 && v <= 1) {
+      state.thr = v;
+      history.replaceState(null, "", encodeState(state));
+      draw();
+    }
+  };
+  layoutSel.onchange = () => {
+    // A layout is a set of programs and textures: start again with it.
+    state.layout = layoutSel.value as "compact" | "tiled";
+    location.hash = encodeState(state);
+    location.reload();
   };
   modeSel.onchange = () => {
     state.mode = modeSel.value;
@@ -315,6 +352,8 @@ async function start() {
     stats,
     state,
     shownView: () => shown,
+    idle: () => refetching.size === 0 && ![...cache.entries.values()].some((e) => e.state === "queued" || e.state === "fetching"),
+    fetchedViews: () => [...fetched],
     setMode: (md: string) => {
       modeSel.value = md;
       modeSel.onchange!(new Event("change"));

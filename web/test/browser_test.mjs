@@ -94,6 +94,8 @@ try {
   results.e2e.image_px = Math.round(Math.sqrt(first.px.length / 4));
   await e2e.screenshot({ path: join(out, "screenshot.png") });
 
+  const idle = () => e2e.waitForFunction(() => window.__pixelray.idle(), null, { timeout: 60000 });
+  await idle(); // prefetches of the neighbours are done
   // A TF edit: new image, no request.
   const before = requests.length;
   await e2e.evaluate(() => window.__pixelray.setTfPoints([[0, 0, 0, 0, 0], [0.2, 1, 0.2, 0.1, 0.9], [1, 0.1, 0.3, 1, 0.3]]));
@@ -110,6 +112,8 @@ try {
   await e2e.waitForFunction((v) => window.__pixelray.shownView() !== v, shownBefore, { timeout: 60000 });
   results.e2e.rotated_view = await e2e.evaluate(() => window.__pixelray.shownView());
   results.e2e.requests_during_rotation = requests.length - reqBefore;
+  results.e2e.fetched_views = await e2e.evaluate(() => window.__pixelray.fetchedViews());
+  await idle();
   results.e2e.rotated_hash = await e2e.evaluate(() => location.hash);
   const rotated = await e2e.evaluate(() => window.__pixelray.readPixels());
   writeFileSync(join(out, "rotated.bin"), Buffer.from(rotated));
@@ -121,6 +125,7 @@ try {
     const r0 = requests.length;
     await e2e.evaluate((m) => window.__pixelray.setMode(m), mode);
     await e2e.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 60000 });
+    await idle();
     writeFileSync(join(out, `${mode}.bin`), Buffer.from(await e2e.evaluate(() => window.__pixelray.readPixels())));
     results.e2e.spline_modes.push({ mode, view: await e2e.evaluate(() => window.__pixelray.shownView()), hash: await e2e.evaluate(() => location.hash),
                                     requests: requests.length - r0 });

@@ -7,9 +7,12 @@ export interface UrlState {
   points?: number[][]; // custom TF points (s, r, g, b, a)
   density?: number;
   tie: "smaller" | "larger";
+  depth: string; // depth-function preset (dsmip modes)
+  thr: number; // lmip threshold
+  layout: "compact" | "tiled";
 }
 
-export const DEFAULT_STATE: UrlState = { mode: "mip", dir: [0, -1, 0], tf: "ct_bone", tie: "smaller" };
+export const DEFAULT_STATE: UrlState = { mode: "mip", dir: [0, -1, 0], tf: "ct_bone", tie: "smaller", depth: "ramp", thr: 0.5, layout: "compact" };
 
 const r4 = (v: number) => Math.round(v * 1e4) / 1e4;
 
@@ -22,6 +25,9 @@ export function encodeState(s: UrlState): string {
   if (s.points) p.set("points", s.points.map((q) => q.map(r4).join(",")).join(";"));
   if (s.density !== undefined) p.set("density", String(r4(s.density)));
   p.set("tie", s.tie);
+  p.set("depth", s.depth);
+  p.set("thr", String(r4(s.thr)));
+  p.set("layout", s.layout);
   return "#" + p.toString();
 }
 
@@ -46,5 +52,11 @@ export function decodeState(hash: string): UrlState {
   if (p.has("density") && Number.isFinite(d)) s.density = d;
   const tie = p.get("tie");
   if (tie === "larger" || tie === "smaller") s.tie = tie;
+  const depth = p.get("depth");
+  if (depth === "ramp" || depth === "exponential") s.depth = depth;
+  const thr = Number(p.get("thr"));
+  if (p.has("thr") && Number.isFinite(thr) && thr >= 0 && thr <= 1) s.thr = thr;
+  const layout = p.get("layout");
+  if (layout === "compact" || layout === "tiled") s.layout = layout;
   return s;
 }
