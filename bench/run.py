@@ -16,6 +16,10 @@ Figures (bench/README.md maps each to what it measures):
              after the same TF edit (MIP vs MIP, composite vs the other modes).
   modes      fidelity of every mode against the oracle (max, p99, PSNR) at ε = 0.005 and
              the default step, with both emission–absorption paths.
+  web        the browser client in headless Chromium (SwiftShader): time to first image and
+             bytes fetched for a 512² lidc_chest_ct store on loopback and through a simulated
+             50 Mbit/s, 40 ms link (throttled in the server); frame time of every mode next to
+             the CPU reference for the same image; GPU bytes per view for each texture layout.
 """
 
 from __future__ import annotations
@@ -303,6 +307,77 @@ def bench_modes(args):
     return rows
 
 
+def bench_web(args):
+    import socket
+    import urllib.request
+
+    from pixelray.state_url import parse_hash
+
+    name = "lidc_chest_ct"
+    f, spacing, tfname = DATASETS[name]
+    work = Path(tempfile.mkdtemp(prefix="pixelray-web-bench-"))
+    stores = work / "stores"
+    stores.mkdir()
+    src = pixelray.open_volume(DATA / f, spacing=spacing)
+    pixelray.build(src, out=stores / name, level=0, image_px=512, epsilon=0.005, progress=False)
+    procs = []
+
+    def start(extra):
+        with socket.socket() as s_:
+            s_.bind(("127.0.0.1", 0))
+            port = s_.getsockname()[1]
+        p = subprocess.Popen([sys.executable, "-m", "pixelray.cli", "serve", str(stores), "--port", str(port), *extra],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(p)
+        p.stdout.readline()
+        for _ in range(200):
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/api/datasets", timeout=2)
+                break
+            except OSError:
+                time.sleep(0.05)
+        return f"http://127.0.0.1:{port}/"
+
+    try:
+        fast, slow = start([]), start(["--throttle", "50,40"])
+        out = work / "web.json"
+        subprocess.run(["node", str(ROOT / "bench" / "web_bench.mjs"), "--url", fast, "--throttled-url", slow, "--out", str(out)],
+                       check=True, capture_output=True, text=True, timeout=1200)
+        res = json.loads(out.read_text())
+    finally:
+        for p in procs:
+            p.send_signal(2)
+            p.communicate(timeout=20)
+    # The CPU reference on the same view and TF (the client samples the TF at 1,024 entries).
+    st = pixelray.open_store(stores / name)
+    v = st.view(res["view"])
+    sample = v.sample()
+    tf = TransferFunction.from_dict({**TransferFunction.load(tfname).to_dict(), "table_size": 1024}, "bench")
+    cpu = {}
+    for mode, gpu_ms in res["frames"].items():
+        sample.render(mode, tf.core, lmip_threshold=0.5)
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            sample.render(mode, tf.core, lmip_threshold=0.5)
+            times.append(time.perf_counter() - t0)
+        cpu[mode] = min(times) * 1e3
+        print(f"web frame {mode}: SwiftShader {gpu_ms:.1f} ms, CPU reference {cpu[mode]:.1f} ms (ratio {gpu_ms / cpu[mode]:.2f})", flush=True)
+    res["cpu_ms"] = cpu
+    # Static bytes of the client a first visit loads (page, app and worker scripts, the zstd decoder).
+    dist = ROOT / "web" / "dist"
+    static = (dist / "index.html").stat().st_size + sum(p.stat().st_size for p in (dist / "assets").glob("*.js")
+                                                        if p.name.startswith(("index-", "mm-", "fetch.worker-", "zstd-", "chunk-")))
+    res["static_bytes"] = static
+    for key in ("loopback", "throttled"):
+        best = min(r["first_image_ms"] for r in res[key])
+        print(f"web first image {key}: {best:.0f} ms (runs {[round(r['first_image_ms']) for r in res[key]]}), "
+              f"{res[key][0]['data_bytes_at_first_image'] / 1e3:.0f} kB store data + {static / 1e3:.0f} kB client", flush=True)
+    print(f"web GPU bytes per view: {res['view_bytes']}", flush=True)
+    shutil.rmtree(work, ignore_errors=True)
+    return res
+
+
 def machine():
     cpu = ""
     try:
@@ -378,13 +453,34 @@ def write_summary(res):
         for r in res["modes"]:
             L.append(f"| {r['dataset']} | {r['image_px']} | {r['mode']} | {r['p99_255']:.2f} | {r['max_255']:.1f} | {r['psnr_db']:.1f} |")
         L.append("")
+    if res.get("web"):
+        w = res["web"]
+        L += ["## The browser client (headless Chromium 156, SwiftShader; lidc_chest_ct, 512², level 0)", "",
+              "Time from navigation start to the first image on the canvas (best of 3 fresh page loads, HTTP cache off) and the bytes it needs: "
+              "the store data the client fetched (its own count: manifests, shard indexes, chunks) and the client itself (page, app and worker scripts, "
+              "the zstd decoder); through `pixelray serve --throttle 50,40` (one 50 Mbit/s pipe shared by all connections, 40 ms before each response).", "",
+              "| link | first image (ms) | runs (ms) | store data | client |", "|---|---|---|---|---|"]
+        for key, label in (("loopback", "loopback"), ("throttled", "50 Mbit/s, 40 ms")):
+            runs = w[key]
+            times = ", ".join(f"{r['first_image_ms']:.0f}" for r in runs)
+            L.append(f"| {label} | {min(r['first_image_ms'] for r in runs):.0f} | {times} | "
+                     f"{runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
+        L += ["", f"Frame time per mode at {w['image_px']}² (best of 3, tables built, until one pixel reads back), next to the CPU reference rendering the same view "
+              "(`ViewSample.render`, 2 cores, TF tables included):", "",
+              "| mode | SwiftShader (ms) | CPU reference (ms) | ratio |", "|---|---|---|---|"]
+        for mode, ms in w["frames"].items():
+            c = w["cpu_ms"][mode]
+            L.append(f"| {mode} | {ms:.1f} | {c:.1f} | {ms / c:.2f} |")
+        vb = w["view_bytes"]
+        L += ["", f"GPU bytes per cached view ({vb.get('knots', 0):,} LS knots): MM-PRI texture {vb['mm']:,}; compact 2D knot texture + index "
+              f"{vb.get('compact', 0):,}; tiled 2D texture stack (16² tiles, empty tiles removed) + index {vb.get('tiled', 0):,}.", ""]
     (ROOT / "bench" / "RESULTS.md").write_text("\n".join(L))
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("build", "rd", "fidelity", "tables", "tfedit", "modes"), action="append")
+    ap.add_argument("--only", choices=("build", "rd", "fidelity", "tables", "tfedit", "modes", "web"), action="append")
     ap.add_argument("--modes-px", type=int, default=128)
     ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
     ap.add_argument("--repeats", type=int, default=3)
@@ -392,7 +488,7 @@ def main():
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     args = ap.parse_args()
-    only = set(args.only or ("build", "rd", "fidelity", "tables", "tfedit", "modes"))
+    only = set(args.only or ("build", "rd", "fidelity", "tables", "tfedit", "modes", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -410,6 +506,8 @@ def main():
         res["tfedit"] = bench_tfedit(args, args.vtk_python)
     if "modes" in only:
         res["modes"] = bench_modes(args)
+    if "web" in only:
+        res["web"] = bench_web(args)
     prov = res.setdefault("provenance", {})
     for k in only:
         prov[k] = f"{res['machine']['commit']}, {res['machine']['date']}"

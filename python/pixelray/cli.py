@@ -78,6 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     sv.add_argument("root", metavar="DIR_OR_STORE")
     sv.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback 127.0.0.1)")
     sv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    sv.add_argument("--throttle", metavar="MBIT,LATENCY_MS", help="simulate a slow link for benchmarks, e.g. 50,40")
 
     r = sub.add_parser("render", help="render a view sample of a store to PNG on the CPU")
     r.add_argument("store")
@@ -145,7 +146,16 @@ def _cmd_serve(a) -> int:
     from .server import find_stores, serve
 
     find_stores(a.root)  # a bad path is a sentence, before uvicorn starts
-    return serve(a.root, host=a.host, port=a.port)
+    throttle = None
+    if a.throttle:
+        try:
+            mbit, lat = (float(v) for v in a.throttle.split(","))
+        except ValueError:
+            raise PixelrayError(f"--throttle {a.throttle!r}: expected MBIT,LATENCY_MS such as 50,40.")
+        if not (mbit > 0 and lat >= 0):
+            raise PixelrayError("--throttle needs a bandwidth > 0 and a latency ≥ 0.")
+        throttle = (mbit, lat)
+    return serve(a.root, host=a.host, port=a.port, throttle=throttle)
 
 
 def _cmd_render(a) -> int:

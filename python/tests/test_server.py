@@ -97,3 +97,15 @@ def test_serve_cli_binds_loopback_prints_the_url_and_stops_on_ctrl_c(stores):
 def test_serve_cli_refuses_a_path_that_holds_no_store(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pixelray.cli", "serve", str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 2 and "neither a pixelray store" in r.stderr
+
+
+def test_the_throttle_paces_bodies_at_the_given_bandwidth_and_latency(stores):
+    app = create_app(stores, throttle=(8.0, 50.0))  # 1 MB/s, 50 ms
+    c = TestClient(app)
+    shard = next((stores / "a" / "views").glob("*/ls_counts/c/0/0"))
+    rel = shard.relative_to(stores / "a").as_posix()
+    t0 = time.perf_counter()
+    r = c.get(f"/stores/a/{rel}")
+    dt = time.perf_counter() - t0
+    assert r.content == shard.read_bytes()
+    assert dt >= 0.05 + len(r.content) / 1e6 * 0.9

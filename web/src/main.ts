@@ -5,7 +5,7 @@ import { ViewCache } from "./cache/cache";
 import { createContext } from "./gl/context";
 import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
 import { SplineRenderer, SPLINE_MODES, type SplineMode } from "./renderers/splines";
-import type { Splines } from "./api/splines";
+import { tiledStack, type Splines } from "./api/splines";
 import { decodeState, encodeState, type UrlState } from "./state/url";
 import { parseTf, tfTable, type TfPoint, type TransferFunction } from "./tf/model";
 
@@ -33,6 +33,8 @@ interface Stats {
   bytes: number;
   requests: number;
   frameMs: number;
+  /** Milestones of the first image, ms since navigation start. */
+  marks: Record<string, number>;
 }
 
 async function start() {
@@ -42,12 +44,17 @@ async function start() {
   const ea = new SplineRenderer(gl, state.layout);
   let eaTfDirty = true;
   let splinesOf = -1;
-  const stats: Stats = { bytes: 0, requests: 0, frameMs: 0 };
+  const stats: Stats = { bytes: 0, requests: 0, frameMs: 0, marks: { script: performance.now() } };
+  // Start the worker (and its decoder) while the API answers.
+  const worker = new Worker(new URL("./worker/fetch.worker.ts", import.meta.url), { type: "module" });
+  const presetsP = fetchPresets();
   const all: Dataset[] = await datasets();
   if (all.length === 0) throw new Error("The server holds no datasets.");
   const ds = all.find((d) => d.name === state.dataset) ?? all[0];
   state.dataset = ds.name;
-  const [m, presetJson]: [Manifest, Record<string, unknown>] = await Promise.all([manifest(ds.name), fetchPresets()]);
+  stats.marks.datasets = performance.now();
+  const [m, presetJson]: [Manifest, Record<string, unknown>] = await Promise.all([manifest(ds.name), presetsP]);
+  stats.marks.manifest = performance.now();
   const presets = new Map(Object.entries(presetJson).map(([k, v]) => [k, parseTf(v, `preset ${k}`)]));
 
   // Controls.
@@ -89,7 +96,6 @@ async function start() {
   const levels = 1 << m.quantisation.scalar_bits;
   const diameter = Math.hypot(...m.volume.dims.map((d, i) => (d - 1) * m.volume.spacing[i]));
   const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, new Map(views.map((v) => [v.id, v])));
-  const worker = new Worker(new URL("./worker/fetch.worker.ts", import.meta.url), { type: "module" });
   let seq = 0;
   let shown = -1;
   let wanted = -1;
@@ -97,6 +103,7 @@ async function start() {
   view.width = view.height = m.build.image_px;
   view.style.width = view.style.height = "min(92vh, calc(100vw - 580px))";
 
+  const onePixel = new Uint8Array(4);
   const draw = () => {
     if (shown < 0) return;
     const t0 = performance.now();
@@ -120,7 +127,8 @@ async function start() {
         ea.draw(state.mode as SplineMode, view);
       }
     } else renderer.draw(state.mode as MmMode, tf.tie, view);
-    gl.finish();
+    // Reading one pixel back waits for the frame (gl.finish alone need not, in Chromium).
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, onePixel);
     stats.frameMs = performance.now() - t0;
     updateStats();
   };
@@ -142,6 +150,7 @@ async function start() {
     $("loading").textContent = "";
     draw();
     document.body.dataset.view = String(id);
+    if (firstImageMs < 0) firstImageMs = performance.now();
     // Prefetch tier: the nearest other samples, coarse levels first (cache README).
     const near = avail.filter((v) => v.id !== id).sort((a, b) => dot(b.direction, dir) - dot(a.direction, dir)).slice(0, PREFETCH);
     for (const v of near) cache.want(v.id);
@@ -149,6 +158,7 @@ async function start() {
   };
   const refetching = new Set<number>();
   const fetched = new Set<number>();
+  let firstImageMs = -1;
   const refetch = (id: number) => {
     if (refetching.has(id)) return;
     refetching.add(id);
@@ -158,6 +168,7 @@ async function start() {
   };
   const pump = () => {
     for (const id of cache.next(dir)) {
+      stats.marks.first_request ??= performance.now();
       const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) });
       stats.requests++;
       worker.postMessage(req);
@@ -171,6 +182,7 @@ async function start() {
       return;
     }
     stats.bytes += r.bytes;
+    stats.marks.first_reply ??= performance.now();
     refetching.delete(r.viewId);
     fetched.add(r.viewId);
     cache.done(r.viewId, { mm: r.mm, n: r.n, splines: r.splines }, r.mm.byteLength + (r.splines ? r.splines.knots.byteLength + r.splines.index.byteLength : 0));
@@ -354,6 +366,31 @@ async function start() {
     shownView: () => shown,
     idle: () => refetching.size === 0 && ![...cache.entries.values()].some((e) => e.state === "queued" || e.state === "fetching"),
     fetchedViews: () => [...fetched],
+    firstImageMs: () => firstImageMs,
+    /** Best of `reps` frames of the current mode (tables already built), ms. */
+    timeFrame: (reps: number) => {
+      let best = Infinity;
+      for (let i = 0; i < reps; i++) {
+        draw();
+        best = Math.min(best, stats.frameMs);
+      }
+      return best;
+    },
+    /** GPU bytes of the shown view in each layout: MM-PRI texture, compact knots + index, tiled stack + index. */
+    viewBytes: () => {
+      const e = cache.get(shown);
+      if (!e) return null;
+      const n = e.n;
+      const out: Record<string, number> = { mm: n * n * 8 };
+      if (e.splines) {
+        const k = e.splines.knots.length / 2;
+        out.compact = Math.ceil(k / 4096) * 4096 * 8 + n * n * 8;
+        const st = tiledStack(e.splines, 16, 64);
+        out.tiled = st.width * st.height * 8 + n * n * 8;
+        out.knots = k;
+      }
+      return out;
+    },
     setMode: (md: string) => {
       modeSel.value = md;
       modeSel.onchange!(new Event("change"));

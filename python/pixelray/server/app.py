@@ -92,7 +92,41 @@ def _presets() -> dict:
     return out
 
 
-def create_app(root: str | os.PathLike, *, web_dist: Path | None = None) -> Starlette:
+class Throttle:
+    """ASGI middleware simulating a slow link for benchmarks: every response waits `latency_s`,
+    and all bodies share one `mbit_s` pipe (paced chunk by chunk across connections)."""
+
+    def __init__(self, app, *, mbit_s: float, latency_ms: float):
+        import asyncio
+
+        self.app = app
+        self.rate = mbit_s * 1e6 / 8
+        self.latency = latency_ms / 1000
+        self.free_at = 0.0
+        self.lock = asyncio.Lock()
+
+    async def __call__(self, scope, receive, send):
+        import asyncio
+        import time
+
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+
+        async def paced(msg):
+            if msg["type"] == "http.response.start":
+                await asyncio.sleep(self.latency)
+            elif msg["type"] == "http.response.body" and msg.get("body"):
+                async with self.lock:
+                    now = time.monotonic()
+                    self.free_at = max(self.free_at, now) + len(msg["body"]) / self.rate
+                    wait = self.free_at - now
+                await asyncio.sleep(wait)
+            await send(msg)
+
+        await self.app(scope, receive, paced)
+
+
+def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttle: tuple[float, float] | None = None):
     stores = find_stores(root)
     dist = web_dist or WEB_DIST
 
@@ -142,7 +176,8 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None) -> Star
     for extra in ("harness.html",):
         if (dist / extra).is_file():
             routes.append(Route(f"/{extra}", lambda request, f=dist / extra: FileResponse(f, headers={"Cache-Control": "no-cache"})))
-    return Starlette(routes=routes)
+    app = Starlette(routes=routes)
+    return Throttle(app, mbit_s=throttle[0], latency_ms=throttle[1]) if throttle else app
 
 
 def free_port(host: str, start: int) -> int:
@@ -159,12 +194,12 @@ def free_port(host: str, start: int) -> int:
     raise PixelrayError(f"no free port on {host} from {start} to {start + 49}.")
 
 
-def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000) -> int:
+def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000, throttle: tuple[float, float] | None = None) -> int:
     import socket
 
     import uvicorn
 
-    app = create_app(root)
+    app = create_app(root, throttle=throttle)
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
         try:
             s.bind((host, port))

@@ -51,23 +51,36 @@ export interface Quant {
   t_quantum: number;
 }
 
-/** Arrays of one view group, counting the bytes fetched. */
+/** Arrays of one view group, counting the bytes fetched. A shard file is fetched whole, once,
+ * and its index and chunks are served from memory: a view's shard holds everything the client
+ * renders, and one request per shard beats one per inner chunk on a high-latency link. */
 function viewReader(storeUrl: string) {
   const counter = { bytes: 0 };
   const base = new zarr.FetchStore(new URL(storeUrl, self.location.href).href);
-  const counting: zarr.Readable = {
-    async get(key, opts) {
-      const v = await base.get(key, opts);
-      counter.bytes += v?.byteLength ?? 0;
-      return v;
+  const whole = new Map<string, Promise<Uint8Array | undefined>>();
+  const file = (key: zarr.AbsolutePath) => {
+    let p = whole.get(key);
+    if (!p) {
+      p = base.get(key).then((v) => {
+        counter.bytes += v?.byteLength ?? 0;
+        return v;
+      });
+      whole.set(key, p);
+    }
+    return p;
+  };
+  const store: zarr.Readable = {
+    async get(key) {
+      return file(key);
     },
-    async getRange(key, range, opts) {
-      const v = await base.getRange!(key, range, opts);
-      counter.bytes += v?.byteLength ?? 0;
-      return v;
+    async getRange(key, range) {
+      const v = await file(key);
+      if (!v) return undefined;
+      if ("suffixLength" in range) return v.subarray(Math.max(0, v.byteLength - range.suffixLength));
+      return v.subarray(range.offset, range.offset + range.length);
     },
   };
-  const root = zarr.root(counting);
+  const root = zarr.root(store);
   const read = async (path: string) => {
     const arr = await zarr.open.v3(root.resolve(path), { kind: "array" });
     return { arr, chunk: await zarr.get(arr) };
@@ -91,23 +104,9 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number): Pr
 /** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that
  * misses becomes (1, 0) so min > max. */
 export async function readMm(storeUrl: string, m: Manifest, id: number): Promise<{ mm: Float32Array; n: number; bytes: number }> {
-  let bytes = 0;
-  const base = new zarr.FetchStore(new URL(storeUrl, self.location.href).href);
-  const counting: zarr.Readable = {
-    async get(key, opts) {
-      const v = await base.get(key, opts);
-      bytes += v?.byteLength ?? 0;
-      return v;
-    },
-    async getRange(key, range, opts) {
-      const v = await base.getRange!(key, range, opts);
-      bytes += v?.byteLength ?? 0;
-      return v;
-    },
-  };
-  const root = zarr.root(counting);
-  const arr = await zarr.open.v3(root.resolve(`views/${viewKey(id)}/mm`), { kind: "array" });
-  const chunk = await zarr.get(arr);
+  const { counter, read } = viewReader(storeUrl);
+  const { arr, chunk } = await read(`views/${viewKey(id)}/mm`);
+  const bytes = counter.bytes;
   const codes = chunk.data as Uint8Array | Uint16Array;
   const n = arr.shape[0];
   const scale = m.quantisation.scalar_scale;

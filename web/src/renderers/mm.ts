@@ -29,11 +29,15 @@ export class MmRenderer {
   private table?: Float32Array;
   private tie?: string;
   mm?: Tex;
-  constructor(private gl: WebGL2RenderingContext) {
-    for (const m of MM_MODES) {
-      const frag = `#version 300 es\n${rangeMax}\n${SNIPPETS[m]}\n${main}`;
-      this.programs.set(m, program(gl, vert, frag));
+  constructor(private gl: WebGL2RenderingContext) {}
+  /** Programs compile on first use (compiling every mode up front delays the first image). */
+  private prog(m: MmMode): WebGLProgram {
+    let p = this.programs.get(m);
+    if (!p) {
+      p = program(this.gl, vert, `#version 300 es\n${rangeMax}\n${SNIPPETS[m]}\n${main}`);
+      this.programs.set(m, p);
     }
+    return p;
   }
   setMm(data: Float32Array, n: number): void {
     this.mm = uploadRG32F(this.gl, data, n, n, this.mm);
@@ -87,7 +91,7 @@ export class MmRenderer {
     if (!this.mm || !this.tfTex || !this.table) return;
     const negate = mode === "minip";
     const grid = this.grid(negate, tie);
-    const p = this.programs.get(mode)!;
+    const p = this.prog(mode);
     gl.useProgram(p);
     gl.viewport(0, 0, target.width, target.height);
     const bind = (unit: number, name: string, t: Tex) => {

@@ -47,9 +47,18 @@ export class SplineRenderer {
     private gl: WebGL2RenderingContext,
     readonly layout: Layout = "compact",
   ) {
-    const defs = layout === "tiled" ? "#define TILED\n" : "";
-    const header = `#version 300 es\n${defs}precision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n`;
-    for (const mode of SPLINE_MODES) this.progs.set(mode, program(gl, vert, `${header}${SNIPPETS[mode]}\n${main}`));
+    void gl;
+  }
+  /** Programs compile on first use. */
+  private prog(mode: SplineMode): WebGLProgram {
+    let p = this.progs.get(mode);
+    if (!p) {
+      const defs = this.layout === "tiled" ? "#define TILED\n" : "";
+      const header = `#version 300 es\n${defs}precision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n`;
+      p = program(this.gl, vert, `${header}${SNIPPETS[mode]}\n${main}`);
+      this.progs.set(mode, p);
+    }
+    return p;
   }
   private tex(name: string): WebGLTexture {
     const old = this.tabs.get(name);
@@ -155,7 +164,7 @@ export class SplineRenderer {
     this.prepare(mode);
     const dp = depthPoints(this.depth);
     this.upload("depth", gl.RG32F, gl.RG, gl.FLOAT, dp.length, 1, new Float32Array(dp.flat()), 8);
-    const p = this.progs.get(mode)!;
+    const p = this.prog(mode);
     gl.useProgram(p);
     gl.viewport(0, 0, target.width, target.height);
     let unit = 0;

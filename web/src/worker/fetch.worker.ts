@@ -15,8 +15,12 @@ export type FetchReply =
   | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines }
   | { seq: number; viewId: number; ok: false; error: string };
 
+// Load the zstd decoder now, in parallel with the page's API calls, not at the first chunk.
+const decoderReady = import("numcodecs/zstd").catch(() => undefined);
+
 self.onmessage = async (e: MessageEvent<FetchRequest>) => {
   const r = Object.freeze(e.data);
+  await decoderReady;
   try {
     const { mm, n, bytes } = await readMm(r.storeUrl, r.manifest, r.viewId);
     const transfer: ArrayBuffer[] = [mm.buffer as ArrayBuffer];

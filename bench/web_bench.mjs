@@ -1,0 +1,60 @@
+// Browser figures for `make bench` (bench/run.py --only web starts the servers and calls this):
+//   node bench/web_bench.mjs --url URL --throttled-url URL --out FILE.json
+// time to first image and bytes fetched (loopback, and through the server's simulated link), the frame
+// time of every mode in SwiftShader, and GPU bytes per view for each texture layout.
+import { writeFileSync, mkdtempSync } from "node:fs";
+import { join } from "node:path";
+import { tmpdir } from "node:os";
+import { createRequire } from "node:module";
+
+const require = createRequire(new URL("../web/package.json", import.meta.url));
+const { chromium } = require("playwright-core");
+const arg = (k) => process.argv[process.argv.indexOf(`--${k}`) + 1];
+const MODES = ["mip", "mop", "minip", "dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average"];
+
+const ctx = await chromium.launchPersistentContext(mkdtempSync(join(tmpdir(), "pixelray-bench-")), {
+  executablePath: "/usr/bin/chromium",
+  headless: true,
+  args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+});
+const out = {};
+try {
+  for (const [key, url] of [["loopback", arg("url")], ["throttled", arg("throttled-url")]]) {
+    const runs = [];
+    for (let i = 0; i < 3; i++) {
+      const page = await ctx.newPage();
+      // A fresh cache each run: no HTTP cache, nothing prefetched.
+      const cdp = await page.context().newCDPSession(page);
+      await cdp.send("Network.setCacheDisabled", { cacheDisabled: true });
+      await page.goto(new URL("#mode=mip&tf=ct_bone&dir=0.3,-0.9,0.3", url).href);
+      await page.waitForFunction(() => window.__pixelray && window.__pixelray.firstImageMs() >= 0, null, { timeout: 120000 });
+      const ms = await page.evaluate(() => window.__pixelray.firstImageMs());
+      const dataBytes = await page.evaluate(() => window.__pixelray.stats.bytes);
+      const assets = await page.evaluate(() => performance.getEntriesByType("resource").map((e) => e.name));
+      const marks = await page.evaluate(() => window.__pixelray.stats.marks);
+      runs.push({ first_image_ms: ms, data_bytes_at_first_image: dataBytes, resources: assets, marks });
+      await page.close();
+    }
+    out[key] = runs;
+  }
+  // Frame time per mode (loopback).
+  const page = await ctx.newPage();
+  await page.goto(new URL("#mode=mip&tf=ct_bone&dir=0.3,-0.9,0.3", arg("url")).href);
+  await page.waitForFunction(() => window.__pixelray && window.__pixelray.shownView() >= 0, null, { timeout: 120000 });
+  out.image_px = await page.evaluate(() => document.getElementById("view").width);
+  out.view = await page.evaluate(() => window.__pixelray.shownView());
+  out.frames = {};
+  for (const mode of MODES) {
+    await page.evaluate((m) => window.__pixelray.setMode(m), mode);
+    if (!["mip", "mop", "minip"].includes(mode)) await page.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 120000 });
+    out.frames[mode] = await page.evaluate(() => window.__pixelray.timeFrame(3));
+  }
+  out.view_bytes = await page.evaluate(() => window.__pixelray.viewBytes());
+  out.hash = await page.evaluate(() => location.hash);
+  await page.close();
+} finally {
+  await ctx.close();
+}
+writeFileSync(arg("out"), JSON.stringify(out));
+console.log(JSON.stringify(out));
