@@ -16,7 +16,14 @@ import { defaultUp, dot, drag, nearest, type V3 } from "./ui/sphere";
 /** Neighbouring view samples prefetched around the one shown. */
 const PREFETCH = 6;
 import { TfEditor } from "./ui/tf_editor";
-import { DEPTH_PRESETS } from "./tf/depth";
+import { DEPTH_PRESETS, type DepthFunction } from "./tf/depth";
+
+/** The depth function of the URL state: a preset, or its kind with edited parameters. */
+function depthOf(s: UrlState): DepthFunction {
+  const p = s.dparams;
+  if (s.depth === "exponential") return p ? { kind: "exponential", density: p[0] } : DEPTH_PRESETS.exponential;
+  return p ? { kind: "ramp", near: p[0], far: p[1] } : DEPTH_PRESETS.ramp;
+}
 import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
@@ -79,6 +86,27 @@ async function start() {
   depthSel.value = state.depth;
   const thr = $<HTMLInputElement>("thr");
   thr.value = String(state.thr);
+  const dp0 = $<HTMLInputElement>("dp0");
+  const dp1 = $<HTMLInputElement>("dp1");
+  const showDepth = () => {
+    const d = depthOf(state);
+    dp0.value = String(d.kind === "ramp" ? d.near : d.kind === "exponential" ? d.density : 0);
+    dp1.value = d.kind === "ramp" ? String(d.far) : "";
+    dp1.style.display = d.kind === "ramp" ? "" : "none";
+  };
+  showDepth();
+  const depthEdited = () => {
+    const a = Number(dp0.value);
+    const b = Number(dp1.value);
+    const ok = (v: number) => Number.isFinite(v) && v >= 0;
+    if (state.depth === "ramp" && ok(a) && ok(b)) state.dparams = [a, b];
+    else if (state.depth === "exponential" && ok(a)) state.dparams = [a];
+    else return;
+    history.replaceState(null, "", encodeState(state));
+    draw();
+  };
+  dp0.onchange = depthEdited;
+  dp1.onchange = depthEdited;
   const layoutSel = $<HTMLSelectElement>("layout");
   layoutSel.value = state.layout;
 
@@ -118,7 +146,7 @@ async function start() {
           ea.setView(e.splines!, e.mm, diameter, { levels });
           splinesOf = shown;
         }
-        ea.depth = DEPTH_PRESETS[state.depth] ?? DEPTH_PRESETS.ramp;
+        ea.depth = depthOf(state);
         ea.lmipThreshold = state.thr;
         if (eaTfDirty) {
           ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, undefined, tf.points);
@@ -248,6 +276,8 @@ async function start() {
   };
   depthSel.onchange = () => {
     state.depth = depthSel.value;
+    state.dparams = undefined;
+    showDepth();
     history.replaceState(null, "", encodeState(state));
     draw();
   };

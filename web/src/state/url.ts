@@ -7,7 +7,8 @@ export interface UrlState {
   points?: number[][]; // custom TF points (s, r, g, b, a)
   density?: number;
   tie: "smaller" | "larger";
-  depth: string; // depth-function preset (dsmip modes)
+  depth: string; // depth-function kind (dsmip modes): ramp or exponential
+  dparams?: number[]; // its parameters (ramp: near, far; exponential: density)
   thr: number; // lmip threshold
   layout: "compact" | "tiled";
 }
@@ -26,6 +27,7 @@ export function encodeState(s: UrlState): string {
   if (s.density !== undefined) p.set("density", String(r4(s.density)));
   p.set("tie", s.tie);
   p.set("depth", s.depth);
+  if (s.dparams) p.set("dparams", s.dparams.map(r4).join(","));
   p.set("thr", String(r4(s.thr)));
   p.set("layout", s.layout);
   return "#" + p.toString();
@@ -54,6 +56,8 @@ export function decodeState(hash: string): UrlState {
   if (tie === "larger" || tie === "smaller") s.tie = tie;
   const depth = p.get("depth");
   if (depth === "ramp" || depth === "exponential") s.depth = depth;
+  const dp = (p.get("dparams") ?? "").split(",").map(Number);
+  if (p.has("dparams") && dp.every((v) => Number.isFinite(v) && v >= 0) && dp.length === (s.depth === "ramp" ? 2 : 1)) s.dparams = dp;
   const thr = Number(p.get("thr"));
   if (p.has("thr") && Number.isFinite(thr) && thr >= 0 && thr <= 1) s.thr = thr;
   const layout = p.get("layout");

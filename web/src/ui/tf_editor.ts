@@ -14,7 +14,27 @@ export class TfEditor {
     canvas.addEventListener("pointerup", () => (this.drag = -1));
     canvas.addEventListener("dblclick", (e) => this.add(e));
     canvas.addEventListener("contextmenu", (e) => this.remove(e));
+    // Colour stops: a click on the colour strip picks the colour of the nearest point.
+    this.picker.type = "color";
+    this.picker.style.display = "none";
+    canvas.after(this.picker);
+    this.picker.addEventListener("input", () => this.recolour());
     this.draw();
+  }
+  private picker = document.createElement("input");
+  private picking = -1;
+  private onStrip(e: MouseEvent): boolean {
+    const r = this.canvas.getBoundingClientRect();
+    return e.clientY - r.top > r.height - 10;
+  }
+  private recolour() {
+    const i = this.picking;
+    if (i < 0) return;
+    const v = this.picker.value;
+    const c = [1, 3, 5].map((k) => parseInt(v.slice(k, k + 2), 16) / 255);
+    this.points = this.points.map((p, k) => (k === i ? ([p[0], c[0], c[1], c[2], p[4]] as TfPoint) : p));
+    this.draw();
+    this.onChange(this.points);
   }
   private xy(e: MouseEvent): [number, number] {
     const r = this.canvas.getBoundingClientRect();
@@ -34,6 +54,19 @@ export class TfEditor {
     return best;
   }
   private down(e: PointerEvent) {
+    if (this.onStrip(e)) {
+      const [x] = this.xy(e);
+      let best = 0;
+      this.points.forEach((p, i) => {
+        if (Math.abs(p[0] - x) < Math.abs(this.points[best][0] - x)) best = i;
+      });
+      this.picking = best;
+      const hex = (v: number) => Math.round(v * 255).toString(16).padStart(2, "0");
+      const p = this.points[best];
+      this.picker.value = `#${hex(p[1])}${hex(p[2])}${hex(p[3])}`;
+      this.picker.click();
+      return;
+    }
     this.drag = this.hit(e);
     if (this.drag >= 0) this.canvas.setPointerCapture(e.pointerId);
   }
@@ -84,7 +117,7 @@ export class TfEditor {
       const i = this.points.findIndex((p) => p[0] > s);
       const p = this.points[Math.max(0, i < 0 ? this.points.length - 1 : i - 1)];
       c.fillStyle = `rgb(${p[1] * 255},${p[2] * 255},${p[3] * 255})`;
-      c.fillRect(x, h - 6, 1, 6);
+      c.fillRect(x, h - 10, 1, 10);
     }
     c.strokeStyle = "#fc6";
     c.beginPath();
