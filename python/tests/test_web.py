@@ -31,6 +31,14 @@ def browser_run(tmp_path_factory):
     stores = d / "stores"
     stores.mkdir()
     pixelray.build(str(d / "blobs.npy"), out=stores / "blobs", level=1, image_px=96, tile_px=32, progress=False)
+    # A copy with one flipped byte in every view's MM-PRI shard: the page must say so.
+    import shutil
+
+    shutil.copytree(stores / "blobs", stores / "corrupt")
+    for f in (stores / "corrupt" / "views").glob("*/mm/c/0/0/0"):
+        b = bytearray(f.read_bytes())
+        b[len(b) // 3] ^= 0xFF
+        f.write_bytes(bytes(b))
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -137,3 +145,9 @@ def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
         assert got.max() > 0, mode
         diff = np.abs(got.astype(int) - ref.astype(int))
         assert diff.max() <= 2, f"{mode}: max difference {diff.max()}/255"
+
+
+def test_a_corrupt_chunk_is_a_readable_message_on_the_page(browser_run):
+    res, _, _ = browser_run
+    msg = res["e2e"]["corrupt_error"]
+    assert msg and ("checksum" in msg or "corrupt" in msg), msg

@@ -141,6 +141,14 @@ try {
   results.e2e.reloaded_view = again.view;
   results.e2e.page_errors = errors;
   await e2e.close();
+
+  // A corrupt store: the page shows a readable message, not a blank canvas.
+  const bad = await browser.newPage();
+  await bad.goto(new URL("#dataset=corrupt&mode=mip", url).href);
+  await bad.waitForFunction(() => document.body.dataset.error !== undefined || document.body.dataset.view !== undefined, null, { timeout: 60000 });
+  results.e2e.corrupt_error = await bad.evaluate(() => document.body.dataset.error ?? null);
+  results.e2e.corrupt_error_visible = await bad.evaluate(() => getComputedStyle(document.getElementById("error")).display !== "none");
+  await bad.close();
 } finally {
   await browser.close();
 }

@@ -1,5 +1,8 @@
 // The server's JSON API and the store, read with zarrita (docs/store-format.md).
 import * as zarr from "zarrita";
+import { useCheckedCrc32c } from "./crc32c";
+
+useCheckedCrc32c();
 
 export interface ViewEntry {
   id: number;

@@ -35,7 +35,10 @@ self.onmessage = async (e: MessageEvent<FetchRequest>) => {
     const reply: FetchReply = { seq: r.seq, viewId: r.viewId, ok: true, mm, n, bytes: total, splines };
     (self as unknown as Worker).postMessage(reply, transfer);
   } catch (err) {
-    const msg = err instanceof Error ? err.message : String(err);
+    // zarrita wraps codec errors; the cause says what is wrong (e.g. a failed checksum).
+    const parts: string[] = [];
+    for (let e: unknown = err; e; e = e instanceof Error ? e.cause : undefined) parts.push(e instanceof Error ? e.message : String(e));
+    const msg = parts.join(": ");
     (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: false, error: `view ${r.viewId}: ${msg}` } satisfies FetchReply);
   }
 };
