@@ -204,6 +204,10 @@ async function start() {
   };
   worker.onmessage = (e: MessageEvent<FetchReply>) => {
     const r = e.data;
+    if ("progress" in r) {
+      if (r.viewId === wanted && $("loading").textContent) $("loading").textContent = `loading view ${r.viewId}… ${(r.progress / 1024).toFixed(0)} kB`;
+      return;
+    }
     if (!r.ok) {
       cache.failed(r.viewId, r.error);
       showError(r.error);

@@ -57,7 +57,8 @@ export interface Quant {
 /** Arrays of one view group, counting the bytes fetched. A shard file is fetched whole, once,
  * and its index and chunks are served from memory: a view's shard holds everything the client
  * renders, and one request per shard beats one per inner chunk on a high-latency link. */
-function viewReader(storeUrl: string) {
+/** `onProgress` gets the bytes fetched so far after each file (the page's loading indicator). */
+function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () => {}) {
   const counter = { bytes: 0 };
   const base = new zarr.FetchStore(new URL(storeUrl, self.location.href).href);
   const whole = new Map<string, Promise<Uint8Array | undefined>>();
@@ -66,6 +67,7 @@ function viewReader(storeUrl: string) {
     if (!p) {
       p = base.get(key).then((v) => {
         counter.bytes += v?.byteLength ?? 0;
+        onProgress(counter.bytes);
         return v;
       });
       whole.set(key, p);
@@ -92,9 +94,9 @@ function viewReader(storeUrl: string) {
 }
 
 /** A view's LS-PRI decoded into the knot + index layout. */
-export async function readSplines(storeUrl: string, m: Manifest, id: number): Promise<{ splines: import("./splines").Splines; bytes: number }> {
+export async function readSplines(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ splines: import("./splines").Splines; bytes: number }> {
   const { decodeSplines } = await import("./splines");
-  const { counter, read } = viewReader(storeUrl);
+  const { counter, read } = viewReader(storeUrl, onProgress);
   const key = viewKey(id);
   const [c, t, s] = await Promise.all([read(`views/${key}/ls_counts`), read(`views/${key}/ls_t`), read(`views/${key}/ls_s`)]);
   const n = c.arr.shape[0];
@@ -106,8 +108,8 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number): Pr
 
 /** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that
  * misses becomes (1, 0) so min > max. */
-export async function readMm(storeUrl: string, m: Manifest, id: number): Promise<{ mm: Float32Array; n: number; bytes: number }> {
-  const { counter, read } = viewReader(storeUrl);
+export async function readMm(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ mm: Float32Array; n: number; bytes: number }> {
+  const { counter, read } = viewReader(storeUrl, onProgress);
   const { arr, chunk } = await read(`views/${viewKey(id)}/mm`);
   const bytes = counter.bytes;
   const codes = chunk.data as Uint8Array | Uint16Array;

@@ -116,6 +116,7 @@ export class SplineRenderer {
     this.tfKey.clear();
   }
   private table?: { table: Float32Array; tie: "smaller" | "larger"; density: number };
+  private grid?: ArgMaxGrid;
   private prepare(mode: SplineMode): void {
     if (this.tfKey.has(mode) || !this.table) return;
     const gl = this.gl;
@@ -123,8 +124,28 @@ export class SplineRenderer {
     const n = table.length / 4;
     this.upload("tf", gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, table, 16);
     if (mode === "lmip" || mode === "dsmip_simple") {
-      const grid = new ArgMaxGrid(keysOf(table, false), tie);
-      this.upload("grid", gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, n, n, grid.arg, 2);
+      // The arg-max grid is updated in place on the entries an edit changed (seed §7.2.3).
+      const key = keysOf(table, false);
+      const g = this.grid;
+      if (g && g.n === n && g.tie === tie) {
+        let lo = -1;
+        let hi = -1;
+        for (let i = 0; i < n; i++)
+          if (key[i] !== g.key[i]) {
+            if (lo < 0) lo = i;
+            hi = i;
+          }
+        if (lo >= 0) {
+          g.update(key, lo, hi);
+          const t = this.tabs.get("grid")!;
+          gl.bindTexture(gl.TEXTURE_2D, t.tex);
+          gl.pixelStorei(gl.UNPACK_ALIGNMENT, 2);
+          gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, hi + 1, gl.RED_INTEGER, gl.UNSIGNED_SHORT, g.arg.subarray(0, (hi + 1) * n));
+        }
+      } else {
+        this.grid = new ArgMaxGrid(key, tie);
+        this.upload("grid", gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, n, n, this.grid.arg, 2);
+      }
     }
     if (mode === "dsmip") {
       const k = new Float32Array(this.points.length * 8);

@@ -12,6 +12,7 @@ export interface FetchRequest {
   readonly splines: boolean;
 }
 export type FetchReply =
+  | { seq: number; viewId: number; progress: number }
   | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines }
   | { seq: number; viewId: number; ok: false; error: string };
 
@@ -21,13 +22,16 @@ const decoderReady = import("numcodecs/zstd").catch(() => undefined);
 self.onmessage = async (e: MessageEvent<FetchRequest>) => {
   const r = Object.freeze(e.data);
   await decoderReady;
+  let base = 0;
+  const progress = (b: number) => (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, progress: base + b } satisfies FetchReply);
   try {
-    const { mm, n, bytes } = await readMm(r.storeUrl, r.manifest, r.viewId);
+    const { mm, n, bytes } = await readMm(r.storeUrl, r.manifest, r.viewId, progress);
     const transfer: ArrayBuffer[] = [mm.buffer as ArrayBuffer];
     let splines: Splines | undefined;
     let total = bytes;
     if (r.splines) {
-      const s = await readSplines(r.storeUrl, r.manifest, r.viewId);
+      base = bytes;
+      const s = await readSplines(r.storeUrl, r.manifest, r.viewId, progress);
       splines = s.splines;
       total += s.bytes;
       transfer.push(splines.knots.buffer as ArrayBuffer, splines.index.buffer as ArrayBuffer);
