@@ -308,11 +308,6 @@ def bench_modes(args):
 
 
 def bench_web(args):
-    import socket
-    import urllib.request
-
-    from pixelray.state_url import parse_hash
-
     name = "lidc_chest_ct"
     f, spacing, tfname = DATASETS[name]
     work = Path(tempfile.mkdtemp(prefix="pixelray-web-bench-"))
@@ -320,34 +315,13 @@ def bench_web(args):
     stores.mkdir()
     src = pixelray.open_volume(DATA / f, spacing=spacing)
     pixelray.build(src, out=stores / name, level=0, image_px=512, epsilon=0.005, progress=False)
-    procs = []
+    from pixelray.server import Served
 
-    def start(extra):
-        with socket.socket() as s_:
-            s_.bind(("127.0.0.1", 0))
-            port = s_.getsockname()[1]
-        p = subprocess.Popen([sys.executable, "-m", "pixelray.cli", "serve", str(stores), "--port", str(port), *extra],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        procs.append(p)
-        p.stdout.readline()
-        for _ in range(200):
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{port}/api/datasets", timeout=2)
-                break
-            except OSError:
-                time.sleep(0.05)
-        return f"http://127.0.0.1:{port}/"
-
-    try:
-        fast, slow = start([]), start(["--throttle", "50,40"])
-        out = work / "web.json"
+    out = work / "web.json"
+    with Served(stores) as fast, Served(stores, "--throttle", "50,40") as slow:
         subprocess.run(["node", str(ROOT / "bench" / "web_bench.mjs"), "--url", fast, "--throttled-url", slow, "--out", str(out)],
                        check=True, capture_output=True, text=True, timeout=1200)
-        res = json.loads(out.read_text())
-    finally:
-        for p in procs:
-            p.send_signal(2)
-            p.communicate(timeout=20)
+    res = json.loads(out.read_text())
     # The CPU reference on the same view and TF (the client samples the TF at 1,024 entries).
     st = pixelray.open_store(stores / name)
     v = st.view(res["view"])

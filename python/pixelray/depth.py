@@ -10,12 +10,12 @@ bounding-sphere diameter, so `u` runs from 0 (front) to 1 (back)::
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ._json_spec import read_spec
 from .errors import PixelrayError
 
 PRESETS: dict[str, dict] = {
@@ -71,17 +71,8 @@ class DepthFunction:
             return spec
         if isinstance(spec, dict):
             return DepthFunction.from_dict(spec)
-        s = str(spec)
-        if s in PRESETS:
-            return DepthFunction.from_dict(PRESETS[s], f"preset {s}")
-        p = Path(s)
-        if not p.exists():
-            raise PixelrayError(f"{p}: no such depth-function file (or preset; presets are {', '.join(PRESETS)}).")
-        try:
-            d = json.loads(p.read_text())
-        except json.JSONDecodeError as e:
-            raise PixelrayError(f"{p}: not valid JSON ({e.msg} at line {e.lineno}).") from e
-        return DepthFunction.from_dict(d, str(p))
+        d, source = read_spec(str(spec), {k: (lambda v=v: v) for k, v in PRESETS.items()}, "depth-function")
+        return DepthFunction.from_dict(d, source)
 
     def eval(self, u):
         """The exact value at normalised depth `u` (numpy-friendly)."""

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _atomic, _core
+from . import _atomic
 from .errors import PixelrayError
 from .store import Store, View, open_store
 from .depth import DepthFunction

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from . import _core
+from ._json_spec import read_spec
 from .errors import PixelrayError
 
 PRESETS = ("ct_bone", "ct_vessels", "soft_tissue", "mri", "grey_ramp", "hot")
@@ -80,18 +81,9 @@ class TransferFunction:
             return spec._compiled()
         if isinstance(spec, dict):
             return TransferFunction.from_dict(spec)
-        s = str(spec)
-        if s in PRESETS:
-            text = resources.files("pixelray.presets").joinpath(f"{s}.json").read_text()
-            return TransferFunction.from_dict(json.loads(text), f"preset {s}")
-        p = Path(s)
-        if not p.exists():
-            raise PixelrayError(f"{p}: no such transfer-function file (or preset; presets are {', '.join(PRESETS)}).")
-        try:
-            d = json.loads(p.read_text())
-        except json.JSONDecodeError as e:
-            raise PixelrayError(f"{p}: not valid JSON ({e.msg} at line {e.lineno}).") from e
-        return TransferFunction.from_dict(d, str(p))
+        presets = {k: (lambda k=k: json.loads(resources.files("pixelray.presets").joinpath(f"{k}.json").read_text())) for k in PRESETS}
+        d, source = read_spec(str(spec), presets, "transfer-function")
+        return TransferFunction.from_dict(d, source)
 
     def _compiled(self, source: str | None = None) -> "TransferFunction":
         if self._core_tf is not None:

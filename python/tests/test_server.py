@@ -1,7 +1,6 @@
 """`pixelray serve`: the API, store bytes with Range/ETag/cache headers, and path safety."""
 
 import json
-import socket
 import subprocess
 import sys
 import time
@@ -11,7 +10,7 @@ import pytest
 from starlette.testclient import TestClient
 
 import pixelray
-from pixelray.server import create_app
+from pixelray.server import Served, create_app
 
 
 @pytest.fixture(scope="module")
@@ -72,26 +71,12 @@ def test_a_single_store_is_served_too(stores):
 
 
 def test_serve_cli_binds_loopback_prints_the_url_and_stops_on_ctrl_c(stores):
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    p = subprocess.Popen([sys.executable, "-m", "pixelray.cli", "serve", str(stores), "--port", str(port)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    try:
-        line = p.stdout.readline()
-        assert f"http://127.0.0.1:{port}/" in line
-        for _ in range(100):
-            try:
-                body = urllib.request.urlopen(f"http://127.0.0.1:{port}/api/datasets", timeout=2).read()
-                break
-            except OSError:
-                time.sleep(0.05)
-        assert json.loads(body)[0]["name"] == "a"
-    finally:
-        p.send_signal(2)
-        out, err = p.communicate(timeout=20)
-    assert p.returncode == 0, err
-    assert "Traceback" not in err
+    srv = Served(stores)
+    with srv as url:
+        assert url in srv.first_line and url.startswith("http://127.0.0.1:")
+        assert json.loads(urllib.request.urlopen(url + "api/datasets", timeout=5).read())[0]["name"] == "a"
+    assert srv.proc.returncode == 0, srv.err
+    assert "Traceback" not in srv.err
 
 
 def test_serve_cli_refuses_a_path_that_holds_no_store(tmp_path):

@@ -3,11 +3,7 @@ against `pixelray serve` and the Rust reference render of the same view (web/tes
 
 import json
 import os
-import socket
 import subprocess
-import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +11,7 @@ import pytest
 
 import pixelray
 from pixelray.render import to_rgb8
+from pixelray.server import Served
 from pixelray.state_url import parse_hash
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,28 +36,13 @@ def browser_run(tmp_path_factory):
         b = bytearray(f.read_bytes())
         b[len(b) // 3] ^= 0xFF
         f.write_bytes(bytes(b))
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = subprocess.Popen([sys.executable, "-m", "pixelray.cli", "serve", str(stores), "--port", str(port)], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True, env=dict(os.environ, PIXELRAY_WEB_DIST=str(WEB / "dist")))
-    try:
-        server.stdout.readline()
-        for _ in range(200):
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{port}/api/datasets", timeout=2)
-                break
-            except OSError:
-                time.sleep(0.05)
-        out = d / "out"
-        out.mkdir()
-        r = subprocess.run(["node", "test/browser_test.mjs", "--url", f"http://127.0.0.1:{port}/", "--testdata", str(ROOT / "testdata"),
-                            "--out", str(out)], cwd=WEB, capture_output=True, text=True, timeout=600)
-        assert r.returncode == 0, r.stderr[-3000:]
-        res = json.loads(r.stdout.strip().splitlines()[-1])
-    finally:
-        server.send_signal(2)
-        server.communicate(timeout=20)
+    out = d / "out"
+    out.mkdir()
+    with Served(stores, env=dict(os.environ, PIXELRAY_WEB_DIST=str(WEB / "dist"))) as url:
+        r = subprocess.run(["node", "test/browser_test.mjs", "--url", url, "--testdata", str(ROOT / "testdata"), "--out", str(out)],
+                           cwd=WEB, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(r.stdout.strip().splitlines()[-1])
     return res, out, pixelray.open_store(stores / "blobs")
 
 

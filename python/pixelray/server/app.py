@@ -194,6 +194,39 @@ def free_port(host: str, start: int) -> int:
     raise PixelrayError(f"no free port on {host} from {start} to {start + 49}.")
 
 
+class Served:
+    """`pixelray serve ROOT` in a child process on a free loopback port (tests, benchmarks):
+    `with Served(root) as url: ...`; Ctrl-C (SIGINT) stops it on exit."""
+
+    def __init__(self, root: str | os.PathLike, *extra: str, env: dict | None = None):
+        self.args = [sys.executable, "-m", "pixelray.cli", "serve", str(root), *extra]
+        self.env = env
+
+    def __enter__(self) -> str:
+        import subprocess
+        import time
+        import urllib.request
+
+        port = free_port("127.0.0.1", 20000 + os.getpid() % 20000)
+        self.proc = subprocess.Popen([*self.args, "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env=self.env)
+        self.first_line = self.proc.stdout.readline()
+        url = f"http://127.0.0.1:{port}/"
+        for _ in range(400):
+            try:
+                urllib.request.urlopen(url + "api/datasets", timeout=2)
+                return url
+            except OSError:
+                if self.proc.poll() is not None:
+                    raise PixelrayError(f"pixelray serve stopped: {self.proc.stderr.read().strip()}")
+                time.sleep(0.05)
+        raise PixelrayError(f"pixelray serve did not answer at {url}")
+
+    def __exit__(self, *exc) -> None:
+        self.proc.send_signal(signal.SIGINT)
+        self.out, self.err = self.proc.communicate(timeout=20)
+
+
 def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000, throttle: tuple[float, float] | None = None) -> int:
     import socket
 
