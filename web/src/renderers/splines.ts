@@ -46,9 +46,7 @@ export class SplineRenderer {
   constructor(
     private gl: WebGL2RenderingContext,
     readonly layout: Layout = "compact",
-  ) {
-    void gl;
-  }
+  ) {}
   /** Programs compile on first use. */
   private prog(mode: SplineMode): WebGLProgram {
     let p = this.progs.get(mode);
