@@ -299,7 +299,7 @@ def bench_modes(args):
         for mode, extra in runs:
             img = sample.render(mode, tf.core, lmip_threshold=0.3, **extra)
             ref = _core.oracle_render(data, src.spacing, list(cam["direction"]), list(cam["up"]), image_px=n, mode=mode, tf_points=list(tf.points),
-                                      density_scale=tf.density_scale, step_vox=0.1, tie=tf.tie, lmip_threshold=0.3)
+                                      density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie, lmip_threshold=0.3)
             p99, mx, ps = _errors(img, ref)
             label = mode + "".join(f" ({v})" for v in extra.values())
             rows.append({"dataset": name, "image_px": n, "mode": label, "p99_255": p99, "max_255": mx, "psnr_db": ps})
@@ -421,7 +421,7 @@ def write_summary(res):
             L.append(f"| {r['image_px']} | {r['mode']} | {r['ours_s'] * 1e3:.1f} | {r.get('vtk_s', float('nan')) * 1e3:.0f} | {r.get('speedup', float('nan')):.1f}× |")
         L.append("")
     if res.get("modes"):
-        L += ["## Fidelity of every mode vs the oracle (ε = 0.005, default 0.5-voxel step, ct_bone; oracle step 0.1 voxel, float64)", "",
+        L += ["## Fidelity of every mode vs the oracle (ε = 0.005, default 0.5-voxel step, ct_bone; oracle step 0.02 voxel, float64)", "",
               "Errors over the pixels either image covers, all four channels; lmip threshold 0.3, depth ramp 1 → 0.2.", "",
               "| dataset | px | mode | p99 (/255) | max (/255) | PSNR (dB) |", "|---|---|---|---|---|---|"]
         for r in res["modes"]:

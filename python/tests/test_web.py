@@ -104,6 +104,10 @@ def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(brow
     assert np.array_equal(_canvas(out, "reloaded.bin", n), rotated)
     assert e["page_errors"] == []
     assert (out / "screenshot.png").stat().st_size > 1000
+    # Kept where a person can look at it (out/ is ignored by git).
+    keep = ROOT / "out" / "web-e2e-screenshot.png"
+    keep.parent.mkdir(exist_ok=True)
+    keep.write_bytes((out / "screenshot.png").read_bytes())
 
 
 def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
