@@ -37,7 +37,7 @@ pub use emission_absorption::composite_spline;
 use crate::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use crate::spline::Knot;
 use crate::tf::preint::{IntegralTable, PreIntegrated2d};
-use crate::tf::{RangeMaxTable, SplineRangeMax, TieRule, TransferFunction};
+use crate::tf::{RangeMaxTable, SplineRangeMax, TableKind, TieRule, TransferFunction};
 use crate::{Error, Result};
 use rayon::prelude::*;
 
@@ -328,7 +328,14 @@ impl Renderer {
             )));
         }
         let m = settings.mode;
-        let rmin = (m == Mode::Minip).then(|| RangeMaxTable::new_min(table.clone(), settings.tie));
+        // MM modes with a level table ask only `levels` short queries: the seed's sample table
+        // (built in O(n)) answers them faster than building an O(1)-query table would.
+        let few_queries = matches!(m, Mode::Mip | Mode::Mop | Mode::Minip) && settings.levels.is_some_and(|l| l <= MAX_LEVELS);
+        let kind = if few_queries { TableKind::Sample } else { TableKind::Sparse };
+        let rmin = match m {
+            Mode::Minip => Some(RangeMaxTable::new_min_of_kind(table.clone(), settings.tie, kind)?),
+            _ => None,
+        };
         let spline = (m == Mode::Dsmip && settings.dsmip_tf == TfForm::Knots).then(|| SplineRangeMax::new(tf.clone(), settings.tie));
         let glow = (m == Mode::Emission).then(|| {
             IntegralTable::new(&table, |c, d| {
@@ -344,7 +351,7 @@ impl Renderer {
             Mode::Average => Some(IntegralTable::new(&table, |c, _| [c[3] as f64])),
             _ => None,
         };
-        let rm = RangeMaxTable::sparse(table, settings.tie);
+        let rm = RangeMaxTable::new(table, settings.tie, kind)?;
         let level_table = match (settings.levels, m) {
             (Some(l), Mode::Mip) if l <= MAX_LEVELS => Some((l, LevelTable::Grey(level_table(&rm, l, |c| c[3])))),
             (Some(l), Mode::Mop) if l <= MAX_LEVELS => Some((

@@ -187,6 +187,10 @@ impl RangeMaxTable {
     pub fn new_min(table: TfTable, tie: TieRule) -> Self {
         Self::build(table, tie, TableKind::Sparse, true).expect("a sparse table always fits")
     }
+    /// The range-min with an index of `kind`.
+    pub fn new_min_of_kind(table: TfTable, tie: TieRule, kind: TableKind) -> Result<Self> {
+        Self::build(table, tie, kind, true)
+    }
     fn build(table: TfTable, tie: TieRule, kind: TableKind, negate: bool) -> Result<Self> {
         let key: Vec<f32> = table.rgba.iter().map(|c| if negate { -c[3] } else { c[3] }).collect();
         let index = make_index(kind, &key, tie)?;
