@@ -32,7 +32,7 @@ export interface Tex {
   bytes: number;
 }
 
-function texture(gl: WebGL2RenderingContext): WebGLTexture {
+export function texture(gl: WebGL2RenderingContext): WebGLTexture {
   const t = gl.createTexture()!;
   gl.bindTexture(gl.TEXTURE_2D, t);
   gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
@@ -42,27 +42,29 @@ function texture(gl: WebGL2RenderingContext): WebGLTexture {
   return t;
 }
 
-export function uploadRG32F(gl: WebGL2RenderingContext, data: Float32Array, w: number, h: number, old?: Tex): Tex {
+/** The texel formats the renderers use: internal format, format, type, bytes per texel. */
+export type Format = "rg32f" | "rgba32f" | "r16ui" | "rg32ui";
+function formatOf(gl: WebGL2RenderingContext, f: Format): [number, number, number, number] {
+  switch (f) {
+    case "rg32f":
+      return [gl.RG32F, gl.RG, gl.FLOAT, 8];
+    case "rgba32f":
+      return [gl.RGBA32F, gl.RGBA, gl.FLOAT, 16];
+    case "r16ui":
+      return [gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, 2];
+    case "rg32ui":
+      return [gl.RG32UI, gl.RG_INTEGER, gl.UNSIGNED_INT, 8];
+  }
+}
+
+/** Upload `data` as a `w × h` texture of `format`, reusing `old`'s texture object if given. */
+export function upload(gl: WebGL2RenderingContext, format: Format, w: number, h: number, data: ArrayBufferView, old?: Tex): Tex {
+  const [internal, fmt, type, bpt] = formatOf(gl, format);
   const tex = old?.tex ?? texture(gl);
   gl.bindTexture(gl.TEXTURE_2D, tex);
   gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-  gl.texImage2D(gl.TEXTURE_2D, 0, gl.RG32F, w, h, 0, gl.RG, gl.FLOAT, data);
-  return { tex, width: w, height: h, bytes: w * h * 8 };
-}
-
-export function uploadRGBA32F(gl: WebGL2RenderingContext, data: Float32Array, w: number, h: number, old?: Tex): Tex {
-  const tex = old?.tex ?? texture(gl);
-  gl.bindTexture(gl.TEXTURE_2D, tex);
-  gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA32F, w, h, 0, gl.RGBA, gl.FLOAT, data);
-  return { tex, width: w, height: h, bytes: w * h * 16 };
-}
-
-export function uploadR16UI(gl: WebGL2RenderingContext, data: Uint16Array, w: number, h: number, old?: Tex): Tex {
-  const tex = old?.tex ?? texture(gl);
-  gl.bindTexture(gl.TEXTURE_2D, tex);
-  gl.pixelStorei(gl.UNPACK_ALIGNMENT, 2);
-  gl.texImage2D(gl.TEXTURE_2D, 0, gl.R16UI, w, h, 0, gl.RED_INTEGER, gl.UNSIGNED_SHORT, data);
-  return { tex, width: w, height: h, bytes: w * h * 2 };
+  gl.texImage2D(gl.TEXTURE_2D, 0, internal, w, h, 0, fmt, type, data);
+  return { tex, width: w, height: h, bytes: w * h * bpt };
 }
 
 /** Rows [y0, y0 + rows) of a 16-bit texture (an incremental grid update). */

@@ -7,7 +7,7 @@ import main from "../shaders/mm_main.glsl?raw";
 import mipSrc from "../shaders/mip.frag?raw";
 import mopSrc from "../shaders/mop.frag?raw";
 import minipSrc from "../shaders/minip.frag?raw";
-import { program, Tex, uploadR16UI, uploadRG32F, uploadRGBA32F, updateR16UIRows } from "../gl/context";
+import { program, Tex, upload, updateR16UIRows } from "../gl/context";
 import { ArgMaxGrid, keysOf } from "../tf/range_max";
 import { tfTable, TransferFunction } from "../tf/model";
 
@@ -40,7 +40,7 @@ export class MmRenderer {
     return p;
   }
   setMm(data: Float32Array, n: number): void {
-    this.mm = uploadRG32F(this.gl, data, n, n, this.mm);
+    this.mm = upload(this.gl, "rg32f", n, n, data, this.mm);
   }
   /** New TF: rebuild its table; the grids are updated on the entries that changed. */
   setTf(tf: TransferFunction): { rebuilt: number; changed: [number, number] | null } {
@@ -69,7 +69,7 @@ export class MmRenderer {
     }
     this.table = table;
     this.tie = tf.tie;
-    this.tfTex = uploadRGBA32F(this.gl, table, n, 1, this.tfTex);
+    this.tfTex = upload(this.gl, "rgba32f", n, 1, table, this.tfTex);
     return { rebuilt: changed ? changed[1] - changed[0] + 1 : 0, changed };
   }
   private grid(negate: boolean, tie: "smaller" | "larger"): Tex {
@@ -77,7 +77,7 @@ export class MmRenderer {
     if (!g) {
       g = new ArgMaxGrid(keysOf(this.table!, negate), tie);
       this.grids.set(negate, g);
-      this.gridTex.set(negate, uploadR16UI(this.gl, g.arg, g.n, g.n, this.gridTex.get(negate)));
+      this.gridTex.set(negate, upload(this.gl, "r16ui", g.n, g.n, g.arg, this.gridTex.get(negate)));
     }
     return this.gridTex.get(negate)!;
   }

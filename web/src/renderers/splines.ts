@@ -16,7 +16,7 @@ import dsSimpleSrc from "../shaders/dsmip_simple.frag?raw";
 import dsSrc from "../shaders/dsmip.frag?raw";
 import type { TfPoint } from "../tf/model";
 import { depthPoints, isDecreasing, type DepthFunction, DEPTH_PRESETS } from "../tf/depth";
-import { program, type Tex } from "../gl/context";
+import { program, upload, type Format, type Tex } from "../gl/context";
 import { KNOT_TEX_WIDTH, medianSegmentLength, tiledStack, type Splines } from "../api/splines";
 
 /** The two texture layouts of seed §8.4. */
@@ -58,42 +58,26 @@ export class SplineRenderer {
     }
     return p;
   }
-  private tex(name: string): WebGLTexture {
-    const old = this.tabs.get(name);
-    if (old) return old.tex;
-    const gl = this.gl;
-    const t = gl.createTexture()!;
-    gl.bindTexture(gl.TEXTURE_2D, t);
-    for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.NEAREST], [gl.TEXTURE_MAG_FILTER, gl.NEAREST], [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]])
-      gl.texParameteri(gl.TEXTURE_2D, k, v);
-    return t;
-  }
-  private upload(name: string, internal: number, format: number, type: number, w: number, h: number, data: ArrayBufferView, bpt: number): Tex {
-    const gl = this.gl;
-    const tex = this.tex(name);
-    gl.bindTexture(gl.TEXTURE_2D, tex);
-    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    gl.texImage2D(gl.TEXTURE_2D, 0, internal, w, h, 0, format, type, data);
-    const t = { tex, width: w, height: h, bytes: w * h * bpt };
+  private upload(name: string, format: Format, w: number, h: number, data: ArrayBufferView): Tex {
+    const t = upload(this.gl, format, w, h, data, this.tabs.get(name));
     this.tabs.set(name, t);
     return t;
   }
   /** A view's splines and MM-PRI; `levels` when its scalars are multiples of 1 / (levels − 1). */
   setView(s: Splines, mm: Float32Array, diameter: number, opts: { lref?: number; levels?: number } = {}): void {
-    const gl = this.gl;
     if (this.layout === "tiled") {
       const st = tiledStack(s, this.tiling.tile, this.tiling.tilesPerRow);
-      this.knots = this.upload("knots", gl.RG32F, gl.RG, gl.FLOAT, st.width, st.height, st.atlas, 8);
-      this.index = this.upload("index", gl.RG32UI, gl.RG_INTEGER, gl.UNSIGNED_INT, s.n, s.n, st.index, 8);
+      this.knots = this.upload("knots", "rg32f", st.width, st.height, st.atlas);
+      this.index = this.upload("index", "rg32ui", s.n, s.n, st.index);
     } else {
       const k = s.knots.length / 2;
       const rows = Math.max(1, Math.ceil(k / KNOT_TEX_WIDTH));
       const padded = new Float32Array(rows * KNOT_TEX_WIDTH * 2);
       padded.set(s.knots);
-      this.knots = this.upload("knots", gl.RG32F, gl.RG, gl.FLOAT, KNOT_TEX_WIDTH, rows, padded, 8);
-      this.index = this.upload("index", gl.RG32UI, gl.RG_INTEGER, gl.UNSIGNED_INT, s.n, s.n, s.index, 8);
+      this.knots = this.upload("knots", "rg32f", KNOT_TEX_WIDTH, rows, padded);
+      this.index = this.upload("index", "rg32ui", s.n, s.n, s.index);
     }
-    this.mm = this.upload("mm", gl.RG32F, gl.RG, gl.FLOAT, s.n, s.n, mm, 8);
+    this.mm = this.upload("mm", "rg32f", s.n, s.n, mm);
     this.diameter = diameter;
     const lref = opts.lref ?? medianSegmentLength(s, diameter);
     const at = opts.levels !== undefined && opts.levels <= 256;
@@ -120,7 +104,7 @@ export class SplineRenderer {
     const gl = this.gl;
     const { table, tie, density } = this.table;
     const n = table.length / 4;
-    this.upload("tf", gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, table, 16);
+    this.upload("tf", "rgba32f", n, 1, table);
     if (mode === "lmip" || mode === "dsmip_simple") {
       // The arg-max grid is updated in place on the entries an edit changed (seed §7.2.3).
       const key = keysOf(table, false);
@@ -142,7 +126,7 @@ export class SplineRenderer {
         }
       } else {
         this.grid = new ArgMaxGrid(key, tie);
-        this.upload("grid", gl.R16UI, gl.RED_INTEGER, gl.UNSIGNED_SHORT, n, n, this.grid.arg, 2);
+        this.upload("grid", "r16ui", n, n, this.grid.arg);
       }
     }
     if (mode === "dsmip") {
@@ -151,15 +135,15 @@ export class SplineRenderer {
         k[i * 8] = p[0];
         k.set([p[1], p[2], p[3], p[4]], i * 8 + 4);
       });
-      this.upload("tfk", gl.RGBA32F, gl.RGBA, gl.FLOAT, Math.max(1, this.points.length * 2), 1, k, 16);
+      this.upload("tfk", "rgba32f", Math.max(1, this.points.length * 2), 1, k);
     }
     if (mode === "emission_absorption") {
       const grid = new ArgMaxGrid(keysOf(table, false), tie);
-      this.upload("pre", gl.RGBA32F, gl.RGBA, gl.FLOAT, this.m, this.m, preintegrate(table, grid, density, this.m, this.lref), 16);
+      this.upload("pre", "rgba32f", this.m, this.m, preintegrate(table, grid, density, this.m, this.lref));
     } else if (CHANNELS[mode]) {
       const { val, cum } = integralTables(table, density, CHANNELS[mode]!);
-      this.upload(`val_${mode}`, gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, val, 16);
-      this.upload(`cum_${mode}`, gl.RGBA32F, gl.RGBA, gl.FLOAT, n, 1, cum, 16);
+      this.upload(`val_${mode}`, "rgba32f", n, 1, val);
+      this.upload(`cum_${mode}`, "rgba32f", n, 1, cum);
     }
     this.tfKey.set(mode, true);
   }
@@ -182,7 +166,7 @@ export class SplineRenderer {
     gl.activeTexture(gl.TEXTURE0);
     this.prepare(mode);
     const dp = depthPoints(this.depth);
-    this.upload("depth", gl.RG32F, gl.RG, gl.FLOAT, dp.length, 1, new Float32Array(dp.flat()), 8);
+    this.upload("depth", "rg32f", dp.length, 1, new Float32Array(dp.flat()));
     const p = this.prog(mode);
     gl.useProgram(p);
     gl.viewport(0, 0, target.width, target.height);

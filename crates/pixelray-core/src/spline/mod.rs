@@ -161,6 +161,11 @@ pub(crate) mod testing {
         pub fn unit(&mut self) -> f64 {
             (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
         }
+        /// A random scalar interval `s1 ≤ s2` in [0, 1].
+        pub fn interval(&mut self) -> (f32, f32) {
+            let (a, b) = (self.unit() as f32, self.unit() as f32);
+            (a.min(b), a.max(b))
+        }
     }
 
     /// A random smooth-ish ray function with noise, flats and jumps.

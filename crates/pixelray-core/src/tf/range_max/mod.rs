@@ -332,8 +332,7 @@ mod tests {
                 for kind in TableKind::ALL {
                     let rm = RangeMaxTable::new(table.clone(), tie, kind).unwrap();
                     for _ in 0..40 {
-                        let (a, b) = (rng.unit() as f32, rng.unit() as f32);
-                        let (s1, s2) = (a.min(b), a.max(b));
+                        let (s1, s2) = rng.interval();
                         let q = rm.query(s1, s2);
                         let e = brute(&table, s1, s2, tie, false);
                         assert_eq!(q, e, "case {case} {kind:?} {tie:?} [{s1}, {s2}]");
@@ -359,8 +358,7 @@ mod tests {
             for tie in [TieRule::Smaller, TieRule::Larger] {
                 let rm = RangeMaxTable::new_min(table.clone(), tie);
                 for _ in 0..40 {
-                    let (a, b) = (rng.unit() as f32, rng.unit() as f32);
-                    let (s1, s2) = (a.min(b), a.max(b));
+                    let (s1, s2) = rng.interval();
                     assert_eq!(rm.query(s1, s2), brute(&table, s1, s2, tie, true));
                 }
             }

@@ -134,8 +134,7 @@ mod tests {
             for tie in [TieRule::Smaller, TieRule::Larger] {
                 let rm = SplineRangeMax::new(tf.clone(), tie);
                 for _ in 0..30 {
-                    let (a, b) = (rng.unit() as f32, rng.unit() as f32);
-                    let (s1, s2) = (a.min(b), a.max(b));
+                    let (s1, s2) = rng.interval();
                     let q = rm.query(s1, s2);
                     assert_eq!(q, brute(&tf, s1, s2, tie));
                     for i in 0..=64 {
