@@ -52,6 +52,7 @@ goldens: extension ## regenerate the golden cases in testdata/ from the Rust ref
 bench: extension ## benchmarks (installs VTK into $(BENCH_VENV)); writes bench/results/*.json and bench/RESULTS.md
 	test -x $(BENCH_VENV)/bin/python || python3 -m venv $(BENCH_VENV)
 	$(BENCH_VENV)/bin/pip install -q "vtk>=9.7,<9.8" numpy
+	$(VENV)/bin/pip install -q "matplotlib>=3.8"
 	$(PY) bench/run.py --vtk-python $(BENCH_VENV)/bin/python
 
 lint: ## clippy and rustfmt check

@@ -16,6 +16,10 @@ Figures (bench/README.md maps each to what it measures):
              after the same TF edit (MIP vs MIP, composite vs the other modes).
   modes      fidelity of every mode against the oracle (max, p99, PSNR) at ε = 0.005 and
              the default step, with both emission–absorption paths.
+  offsample  views between the samples: LSI warp (emission_absorption PSNR) and MM-slab warp
+             (MIP p99) against the angle to the nearest sample for k ∈ {4, 8, 16, 32} slabs and
+             1–3 blended samples; ortho3 at random views and its stored bytes against the raw
+             and zstd-compressed volume; LSI recompute time (bench/offsample.py).
   web        the browser client in headless Chromium (SwiftShader): time to first image and
              bytes fetched for a 512² lidc_chest_ct store on loopback and through a simulated
              50 Mbit/s, 40 ms link (throttled in the server); frame time of every mode next to
@@ -315,6 +319,32 @@ def bench_modes(args):
     return rows
 
 
+OFFSAMPLE_DATA = {
+    "lidc_chest_ct": DATASETS["lidc_chest_ct"],
+    "viscous_fingers": ("viscous_fingers_density_t60_64x64x64_float32.raw", (1.0, 1.0, 1.0), "hot"),
+}
+
+
+def bench_offsample(args):
+    import offsample
+
+    out = {"angle": [], "ortho3": [], "ortho3_sizes": [], "image_px": args.off_px, "oracle_step": args.off_oracle_step}
+    for name, (f, spacing, tfname) in OFFSAMPLE_DATA.items():
+        src = pixelray.open_volume(DATA / f, spacing=spacing)
+        data = load_normalised(src)
+        vol = _core.Volume(data, src.spacing)
+        tf = TransferFunction.load(tfname)
+        rows, out["spacing_deg"] = offsample.error_vs_angle(name, src, data, vol, tf, args.off_px, args.off_oracle_step)
+        out["angle"] += rows
+        raw = int(np.prod(src.shape)) * src.dtype.itemsize
+        o_rows, sizes = offsample.ortho3_rows(name, src, data, vol, tf, args.off_px, args.off_oracle_step, raw)
+        out["ortho3"] += o_rows
+        out["ortho3_sizes"].append(sizes)
+        if name == "lidc_chest_ct":
+            out["lsi_timing"] = offsample.lsi_timing(vol, tf, args.off_px, args.repeats)
+    return out
+
+
 def bench_web(args):
     name = "lidc_chest_ct"
     f, spacing, tfname = DATASETS[name]
@@ -437,6 +467,10 @@ def write_summary(res):
         for r in res["modes"]:
             L.append(f"| {r['dataset']} | {r['image_px']} | {r['mode']} | {r['p99_255']:.2f} | {r['max_255']:.1f} | {r['psnr_db']:.1f} |")
         L.append("")
+    if res.get("offsample"):
+        import offsample
+
+        L += offsample.summary(res)
     if res.get("web"):
         w = res["web"]
         L += ["## The browser client (headless Chromium 156, SwiftShader; lidc_chest_ct, 512², level 0)", "",
@@ -464,7 +498,9 @@ def write_summary(res):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("build", "rd", "fidelity", "tables", "tfedit", "modes", "web"), action="append")
+    ap.add_argument("--only", choices=("build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"), action="append")
+    ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
+    ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--modes-px", type=int, default=128)
     ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
     ap.add_argument("--repeats", type=int, default=3)
@@ -472,7 +508,7 @@ def main():
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     args = ap.parse_args()
-    only = set(args.only or ("build", "rd", "fidelity", "tables", "tfedit", "modes", "web"))
+    only = set(args.only or ("build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -490,6 +526,8 @@ def main():
         res["tfedit"] = bench_tfedit(args, args.vtk_python)
     if "modes" in only:
         res["modes"] = bench_modes(args)
+    if "offsample" in only:
+        res["offsample"] = bench_offsample(args)
     if "web" in only:
         res["web"] = bench_web(args)
     prov = res.setdefault("provenance", {})
@@ -499,6 +537,10 @@ def main():
     (RESULTS / f"bench-{stamp}.json").write_text(json.dumps(res, indent=1))
     shutil.copy(RESULTS / f"bench-{stamp}.json", prev)
     write_summary(res)
+    if res.get("offsample"):
+        import offsample
+
+        offsample.plot(res, RESULTS / f"offsample-{stamp}.png")
     print(f"wrote {RESULTS / f'bench-{stamp}.json'} and bench/RESULTS.md")
 
 

@@ -7,11 +7,14 @@ Public API (numpy in and out)::
     store = pixelray.open_store("ct.pri")
     view = store.views[0]          # .camera, .mm(), .ls(), .rls()
     rgba = pixelray.render(store, view, mode="emission_absorption", tf="ct_bone")
+    # any view: warped slabs of the nearest samples, or the three orthogonal LS-PRIs
+    rgba = pixelray.render_view(store, direction=(0.2, -1, 0.3), method="lsi", mode="emission_absorption", tf="ct_bone")
 """
 
 from . import _core
 from .errors import PixelrayError
 from .precompute import build
+from .offsample import METHODS, render_view
 from .render import MODES, render, write_png
 from .store import Store, View, open_store
 from .tf import PRESETS, TransferFunction
@@ -19,4 +22,4 @@ from .volume_io import VolumeSource, open_volume
 
 __version__ = _core.__version__
 
-__all__ = ["MODES", "PRESETS", "PixelrayError", "Store", "TransferFunction", "View", "VolumeSource", "build", "open_store", "open_volume", "render", "write_png"]
+__all__ = ["METHODS", "MODES", "PRESETS", "PixelrayError", "Store", "TransferFunction", "View", "VolumeSource", "build", "open_store", "open_volume", "render", "render_view", "write_png"]

@@ -15,6 +15,7 @@ import warnings
 import numpy as np
 
 from .errors import PixelrayError
+from .offsample import DEFAULT_BLEND, DEFAULT_SLABS, METHODS
 from .render import INTEGRATORS, MODES
 from .tf import PRESETS as TF_PRESETS
 
@@ -68,6 +69,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--scalar-bits", type=int, choices=(8, 16), help="scalar quantisation (default: 8 for 8-bit volumes, else 16)")
     b.add_argument("--overwrite", action="store_true", help="delete an existing store at --out first")
     b.add_argument("--scheduler", help="Dask scheduler address (default: local threads)")
+    b.add_argument("--ortho3", action="store_true", help="also build the three orthogonal LS-PRIs (render any view with ortho3_axis / ortho3_view)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     _volume_args(b)
 
@@ -80,9 +82,17 @@ def _parser() -> argparse.ArgumentParser:
     sv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     sv.add_argument("--throttle", metavar="MBIT,LATENCY_MS", help="simulate a slow link for benchmarks, e.g. 50,40")
 
-    r = sub.add_parser("render", help="render a view sample of a store to PNG on the CPU")
+    r = sub.add_parser("render", help="render a view sample, or any view, of a store to PNG on the CPU")
     r.add_argument("store")
-    r.add_argument("--view", type=int, required=True, help="view id")
+    which = r.add_mutually_exclusive_group(required=True)
+    which.add_argument("--view", type=int, help="view id (a view sample)")
+    which.add_argument("--direction", type=_triple(float), help="any view: direction X,Y,Z into the volume (needs --method)")
+    r.add_argument("--up", type=_triple(float), help="with --direction: up vector X,Y,Z (default: +z, or +y near the z axis)")
+    r.add_argument("--method", choices=METHODS, help="with --direction: lsi (emission_absorption), mm_slabs (mip, mop, minip), ortho3_axis or ortho3_view (any mode; store built with --ortho3)")
+    r.add_argument("--slabs", type=int, default=DEFAULT_SLABS, help=f"lsi, mm_slabs: depth slabs per sample (default {DEFAULT_SLABS})")
+    r.add_argument("--blend", type=int, default=DEFAULT_BLEND, help=f"lsi, mm_slabs: nearest samples blended, 1..3 (default {DEFAULT_BLEND})")
+    r.add_argument("--slice-step", type=float, default=0.5, help="ortho3 methods: slice spacing in voxels (default 0.5)")
+    r.add_argument("--image-px", type=int, help="with --direction: image size (default: the store's)")
     r.add_argument("--mode", required=True, help=", ".join(MODES))
     r.add_argument("--tf", default="grey_ramp", help=f"transfer-function JSON file or preset ({', '.join(TF_PRESETS)})")
     r.add_argument("--depth", default="ramp", help="depth function for dsmip modes: JSON file or preset (ramp, exponential)")
@@ -108,7 +118,7 @@ def _cmd_build(a) -> int:
         sched = Client(a.scheduler)
     path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, sampling=a.sampling, step_vox=a.step,
                  simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
-                 scheduler=sched, progress=not a.no_progress and sys.stderr.isatty())
+                 scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3)
     print(f"store written: {path}")
     return 0
 
@@ -161,8 +171,18 @@ def _cmd_serve(a) -> int:
 def _cmd_render(a) -> int:
     from .render import background, render, write_png
 
-    img = render(a.store, a.view, mode=a.mode, tf=a.tf, depth=a.depth, lmip_threshold=a.lmip_threshold, integrator=a.integrator,
-                 dsmip_tf=a.dsmip_tf, use_rls=not a.no_rls)
+    if a.direction is not None:
+        if a.method is None:
+            raise PixelrayError("--direction needs --method (lsi, mm_slabs, ortho3_axis or ortho3_view).")
+        from .offsample import render_view
+
+        img = render_view(a.store, direction=a.direction, up=a.up, method=a.method, mode=a.mode, tf=a.tf, image_px=a.image_px, slabs=a.slabs,
+                          blend=a.blend, step_vox=a.slice_step, depth=a.depth, lmip_threshold=a.lmip_threshold, integrator=a.integrator)
+    else:
+        if a.method or a.up or a.image_px:
+            raise PixelrayError("--method, --up and --image-px go with --direction, not --view.")
+        img = render(a.store, a.view, mode=a.mode, tf=a.tf, depth=a.depth, lmip_threshold=a.lmip_threshold, integrator=a.integrator,
+                     dsmip_tf=a.dsmip_tf, use_rls=not a.no_rls)
     out = write_png(a.out, img, bg=background(a.mode))
     print(f"image written: {out}")
     return 0

@@ -10,9 +10,13 @@
 //! * [`spline`]: linear-spline knots and the simplifiers (bottom-up, greedy, minimum-knot).
 //! * [`tf`]: transfer functions and range-max tables.
 //! * [`render`]: projections from PRIs (MIP, MOP, emission–absorption).
+//! * [`lsi`]: layered slab images and MM slabs, warped to views between the samples.
+//! * [`ortho3`]: three orthogonal LS-PRIs as a compressed volume, rendered from any view.
 
 pub mod error;
 pub mod geom;
+pub mod lsi;
+pub mod ortho3;
 pub mod pri;
 pub mod render;
 pub mod sphere;

@@ -4,6 +4,7 @@
 use pyo3::prelude::*;
 
 mod error;
+mod offsample;
 mod oracle;
 mod pri;
 mod render;
@@ -22,5 +23,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     tf::register(m)?;
     render::register(m)?;
     oracle::register(m)?;
+    offsample::register(m)?;
     Ok(())
 }

@@ -24,16 +24,69 @@ pub fn depth_from(kind: &str, p: &[f32]) -> PyResult<DepthFunction> {
     Ok(d)
 }
 
+/// Render settings from the binding's arguments (the rest keep their core defaults).
+#[allow(clippy::too_many_arguments)]
+pub fn settings(
+    mode: &str,
+    tf: &PyTransferFunction,
+    depth_kind: &str,
+    depth_params: &[f32],
+    lmip_threshold: f32,
+    integrator: &str,
+    dsmip_tf: &str,
+) -> PyResult<Settings> {
+    let mut s = Settings::new(Mode::parse(mode).py_err()?);
+    s.tie = tf.tie;
+    s.table_px = tf.table_size;
+    s.depth = depth_from(depth_kind, depth_params)?;
+    s.lmip_threshold = lmip_threshold;
+    s.integrator = Integrator::parse(integrator).py_err()?;
+    s.dsmip_tf = TfForm::parse(dsmip_tf).py_err()?;
+    Ok(s)
+}
+
+/// Render settings from keyword options: `depth_kind`, `depth_params`, `lmip_threshold`,
+/// `integrator`, `dsmip_tf`, `preint_px`, `preint_length`, `levels` (unknown keys are errors).
+pub fn settings_from_options(mode: &str, tf: &PyTransferFunction, opts: Option<&Bound<'_, pyo3::types::PyDict>>) -> PyResult<Settings> {
+    let mut depth_kind = "ramp".to_string();
+    let mut depth_params = vec![1.0f32, 0.2];
+    let mut lmip_threshold = 0.5f32;
+    let mut integrator = "preintegrated".to_string();
+    let mut dsmip_tf = "knots".to_string();
+    let (mut preint_px, mut preint_length, mut levels) = (256usize, None, None);
+    if let Some(o) = opts {
+        for (k, v) in o.iter() {
+            let key: String = k.extract()?;
+            match key.as_str() {
+                "depth_kind" => depth_kind = v.extract()?,
+                "depth_params" => depth_params = v.extract()?,
+                "lmip_threshold" => lmip_threshold = v.extract()?,
+                "integrator" => integrator = v.extract()?,
+                "dsmip_tf" => dsmip_tf = v.extract()?,
+                "preint_px" => preint_px = v.extract()?,
+                "preint_length" => preint_length = v.extract()?,
+                "levels" => levels = v.extract()?,
+                _ => return Err(value_error(format!("unknown render option '{key}'"))),
+            }
+        }
+    }
+    let mut s = settings(mode, tf, &depth_kind, &depth_params, lmip_threshold, &integrator, &dsmip_tf)?;
+    s.preint_px = preint_px;
+    s.preint_length = preint_length;
+    s.levels = levels;
+    Ok(s)
+}
+
 /// One view sample's PRIs held in Rust, so that a TF edit only rebuilds tables and renders.
 /// `mm` `(N, N, 2)`; optionally `ls_counts` `(N, N)` with tile-major `ls_knots` `(K, 2)` and the
 /// RLS-PRI; `levels`: every scalar is a multiple of 1 / (levels − 1) (8-bit stores: 256).
 #[pyclass(name = "ViewSample", frozen, module = "pixelray._core")]
 pub struct PyViewSample {
-    mm: MmPri,
-    ls: Option<(LsPri, Vec<u64>)>,
-    rls: Option<(RlsPri, Vec<u64>)>,
-    diameter: f64,
-    levels: Option<usize>,
+    pub mm: MmPri,
+    pub ls: Option<(LsPri, Vec<u64>)>,
+    pub rls: Option<(RlsPri, Vec<u64>)>,
+    pub diameter: f64,
+    pub levels: Option<usize>,
 }
 
 #[pymethods]
@@ -132,13 +185,7 @@ impl PyViewSample {
         riemann_step: f64,
         use_rls: bool,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
-        let mut s = Settings::new(Mode::parse(mode).py_err()?);
-        s.tie = tf.tie;
-        s.table_px = tf.table_size;
-        s.depth = depth_from(depth_kind, &depth_params)?;
-        s.lmip_threshold = lmip_threshold;
-        s.integrator = Integrator::parse(integrator).py_err()?;
-        s.dsmip_tf = TfForm::parse(dsmip_tf).py_err()?;
+        let mut s = settings(mode, tf, depth_kind, &depth_params, lmip_threshold, integrator, dsmip_tf)?;
         s.preint_px = preint_px;
         s.preint_length = preint_length;
         s.riemann_step = riemann_step;

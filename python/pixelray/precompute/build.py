@@ -41,6 +41,7 @@ class BuildRequest:
     simplifier: str
     tile_px: int
     base: str
+    ortho3: bool = False
 
     def validate(self) -> None:
         if not (0 <= self.level <= 6):
@@ -121,13 +122,15 @@ def build(
     overwrite: bool = False,
     scheduler: Any = None,
     progress: bool = True,
+    ortho3: bool = False,
 ) -> Path:
-    """Build (or resume) the store `out` for every view sample of geodesic `level`.
+    """Build (or resume) the store `out` for every view sample of geodesic `level`; with
+    `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9).
 
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.
     """
-    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base))
+    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base), bool(ortho3))
     req.validate()
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
     if scalar_bits is None:
@@ -172,11 +175,31 @@ def build(
         raise
     finally:
         _VOLUMES.pop(key, None)
+    extra = {}
+    if req.ortho3:
+        try:
+            if not writer.has_ortho3():
+                _build_ortho3(vol, writer, req, progress)
+        except BaseException:
+            writer.close()
+            raise
+        extra["ortho3_bytes"] = int(sum(f.stat().st_size for f in (writer.path / "ortho3").rglob("*") if f.is_file()))
     seconds = time.perf_counter() - t0
     total = sum(f.stat().st_size for f in (writer.path / "views").rglob("*") if f.is_file())
     writer.finalize({"views": len(views), "stored_bytes": int(total), "bytes_per_view": int(total / max(1, len(views))),
-                     "last_build_seconds": round(seconds, 3)})
+                     "last_build_seconds": round(seconds, 3), **extra})
     return writer.path
+
+
+def _build_ortho3(vol, writer: StoreWriter, req: BuildRequest, progress: bool) -> None:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("[bold]orthogonal LS-PRIs"), BarColumn(), TimeElapsedColumn(), disable=not progress, transient=False) as bar:
+        task = bar.add_task("ortho3", total=2)
+        o3 = _core.Ortho3.build(vol, simplifier=req.simplifier, epsilon=req.epsilon)
+        bar.update(task, advance=1)
+        writer.write_ortho3(o3.axes(), simplifier=req.simplifier, epsilon=req.epsilon)
+        bar.update(task, advance=1)
 
 
 class _ProgressCallback(Callback):

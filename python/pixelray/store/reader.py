@@ -130,6 +130,31 @@ class Store:
         radius = 0.5 * float(np.linalg.norm(ext))
         return {"pixel_size": 2 * radius / self.image_px, "depth": 2 * radius, "center": tuple(0.5 * e for e in ext), "radius": radius, "image_px": self.image_px}
 
+    @property
+    def has_ortho3(self) -> bool:
+        return (self.path / "ortho3" / "zarr.json").exists()
+
+    def ortho3_arrays(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The three orthogonal LS-PRIs: `[(counts (rows, cols) uint32, knots (K, 2) float32)]`
+        for the x, y and z axes, `t` in world units along the axis."""
+        if not self.has_ortho3:
+            raise PixelrayError(f"{self.path}: has no orthogonal LS-PRIs; build it with --ortho3.")
+        out = []
+        for name in "xyz":
+            g = self._root[f"ortho3/{name}"]
+            counts = g["counts"][...].astype(np.uint32)
+            q = Quantiser(self.quant.scalar_bits, float(g.attrs["t_unit"]), g["t"].dtype.str)
+            t = q.decode_t(g["t"][...], counts.ravel())
+            s = self.quant.decode_s(g["s"][...])
+            out.append((counts, np.stack([t, s], axis=1) if t.size else np.zeros((0, 2), np.float32)))
+        return out
+
+    @cached_property
+    def ortho3(self) -> "_core.Ortho3":
+        """The three orthogonal LS-PRIs in the core, ready to render any view."""
+        v = self.meta["volume"]
+        return _core.Ortho3(v["dims"], v["spacing"], self.ortho3_arrays())
+
     def view(self, view_id: int) -> View:
         for v in self.views:
             if v.id == view_id:

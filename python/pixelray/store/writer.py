@@ -49,7 +49,11 @@ class StoreWriter:
             if old.get("format") != FORMAT_NAME:
                 raise PixelrayError(f"{self.path}: exists and is not a pixelray store; choose another --out or pass --overwrite.")
             for key in ("volume", "build", "quantisation"):
-                if old.get(key) != meta[key]:
+                # Adding the orthogonal LS-PRIs to a finished store is a resume, not a rebuild.
+                was, now = old.get(key), meta[key]
+                if key == "build" and isinstance(was, dict):
+                    was, now = {k: v for k, v in was.items() if k != "ortho3"}, {k: v for k, v in now.items() if k != "ortho3"}
+                if was != now:
                     raise PixelrayError(f"{self.path}: was built with different {key} settings; pass --overwrite to rebuild it, or build into another folder.")
             if old.get("views") != meta["views"]:
                 raise PixelrayError(f"{self.path}: was built with a different view table; pass --overwrite to rebuild it.")
@@ -147,6 +151,46 @@ class StoreWriter:
                 if not (final / "zarr.json").exists():
                     raise
                 shutil.rmtree(tmp, ignore_errors=True)
+            return sizes
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+    def has_ortho3(self) -> bool:
+        return (self.path / "ortho3" / "zarr.json").exists()
+
+    def write_ortho3(self, axes: list, *, simplifier: str, epsilon: float) -> dict:
+        """Write the three orthogonal LS-PRIs (`[(counts (rows, cols), knots (K, 2))]` for x, y,
+        z) as the group `ortho3/`, atomically. Their knots lie on voxels, so a depth is stored
+        exactly as its voxel index along the axis (delta-coded per pixel)."""
+        final = self.path / "ortho3"
+        if final.exists():
+            return {}
+        spacing = self.meta["volume"]["spacing"]
+        tmp = self.path / ".partial" / f"ortho3-{uuid.uuid4().hex[:8]}"
+        tmp.mkdir(parents=True)
+        try:
+            comp = [ZstdCodec(level=ZSTD_LEVEL), Crc32cCodec()]
+            root = zarr.open_group(LocalStore(str(tmp)), mode="w", attributes={"simplifier": simplifier, "epsilon": float(epsilon), "axes": ["x", "y", "z"]})
+            for a, (counts, knots) in enumerate(axes):
+                name = "xyz"[a]
+                counts = np.asarray(counts, np.uint32)
+                flat = counts.ravel()
+                idx = np.rint(knots[:, 0].astype(np.float64) / spacing[a])
+                if idx.size and np.abs(idx * spacing[a] - knots[:, 0]).max() > 1e-3 * spacing[a]:
+                    raise RuntimeError(f"ortho3 axis {name}: a knot is not on a voxel")
+                t_dtype = "<u2" if self.meta["volume"]["dims"][a] < 65536 else "<u4"
+                d = Quantiser(self.quant.scalar_bits, spacing[a], t_dtype).encode_t(knots[:, 0], flat)
+                g = root.create_group(name, attributes={"axis": a, "t_unit": float(spacing[a]), "t_coding": "voxel_index_delta_per_pixel", "knots": int(knots.shape[0])})
+                rows, cols = counts.shape
+                rchunk = max(1, min(rows, (1 << 16) // max(1, cols)))
+                g.create_array("counts", data=counts.astype("<u2") if counts.max(initial=0) < 65536 else counts, chunks=(rchunk, cols), compressors=comp, fill_value=0, dimension_names=["row", "col"])
+                k = int(knots.shape[0])
+                kshard = max(1, -(-k // KNOT_CHUNK)) * KNOT_CHUNK
+                g.create_array("t", data=d, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
+                g.create_array("s", data=self.quant.encode_s(knots[:, 1]), chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
+            sizes = {n: sum(f.stat().st_size for f in (tmp / n).rglob("*") if f.is_file()) for n in "xyz"}
+            os.rename(tmp, final)
             return sizes
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)

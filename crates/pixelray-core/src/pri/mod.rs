@@ -12,7 +12,7 @@
 
 pub mod cast;
 mod ls;
-mod mm;
+pub(crate) mod mm;
 mod rls;
 
 pub use cast::{cast_pixel, exact_min_max, Sampling};

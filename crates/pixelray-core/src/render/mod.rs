@@ -268,6 +268,64 @@ pub(crate) trait Accumulator {
     fn finish(&mut self) -> Rgba;
 }
 
+/// Code generic over an accumulator type (Rust closures cannot be generic).
+/// `rls_ok`: the accumulator gives the same result on the RLS-PRI.
+pub(crate) trait AccumulatorUser {
+    type Out;
+    fn run<A: Accumulator, F: Fn() -> A + Sync>(self, rls_ok: bool, make: F) -> Self::Out;
+}
+
+/// The per-pixel loop over a stored view's PRIs.
+struct StoredLoop<'a> {
+    mm: &'a MmPri,
+    ls: &'a LsPri,
+    rls: Option<&'a RlsPri>,
+    rls_off: Option<&'a [u64]>,
+    ls_off: Option<&'a [u64]>,
+}
+
+impl AccumulatorUser for StoredLoop<'_> {
+    type Out = Vec<Rgba>;
+    fn run<A: Accumulator, F: Fn() -> A + Sync>(self, rls_ok: bool, make: F) -> Vec<Rgba> {
+        match self.rls.filter(|_| rls_ok) {
+            Some(r) => run(self.mm, self.ls, Some(r), self.rls_off, make),
+            None => run(self.mm, self.ls, None, self.ls_off, make),
+        }
+    }
+}
+
+/// The per-pixel loop over knots made on the fly.
+struct GeneratedLoop<G> {
+    n: usize,
+    knots: G,
+}
+
+impl<G: Fn(usize, &mut Vec<Knot>) + Sync> AccumulatorUser for GeneratedLoop<G> {
+    type Out = Vec<Rgba>;
+    fn run<A: Accumulator, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> Vec<Rgba> {
+        let gen = &self.knots;
+        (0..self.n * self.n)
+            .into_par_iter()
+            .map_init(Vec::new, |buf, p| {
+                buf.clear();
+                gen(p, buf);
+                if buf.is_empty() {
+                    return [0.0; 4];
+                }
+                let mm = crate::pri::mm::min_max(buf);
+                let mut acc = make();
+                acc.begin(mm, buf);
+                for w in buf.windows(2) {
+                    if !acc.segment(w[0], w[1]) {
+                        break;
+                    }
+                }
+                acc.finish()
+            })
+            .collect()
+    }
+}
+
 /// Everything a TF edit rebuilds: tables for every mode.
 pub struct Renderer {
     pub settings: Settings,
@@ -394,26 +452,8 @@ impl Renderer {
             return Err(Error::InvalidPri("MM-PRI size does not match its image size".into()));
         }
         let s = &self.settings;
-        let rm = &self.rm;
-        if let Some((l, table)) = &self.level_table {
-            let l1 = (*l - 1) as f32;
-            let idx = |v: f32| ((v * l1 + 0.5) as usize).min(*l - 1);
-            return Ok(match table {
-                LevelTable::Grey(t) => per_mm_pixel(v.mm, |lo, hi| {
-                    let a = t[idx(lo) * *l + idx(hi)];
-                    [a, a, a, 1.0]
-                }),
-                LevelTable::Colour(t) => per_mm_pixel(v.mm, |lo, hi| t[idx(lo) * *l + idx(hi)]),
-            });
-        }
-        match s.mode {
-            Mode::Mip => return Ok(per_mm_pixel(v.mm, |lo, hi| mip::mip(rm, lo, hi))),
-            Mode::Mop => return Ok(per_mm_pixel(v.mm, |lo, hi| mop::mop(rm, lo, hi))),
-            Mode::Minip => {
-                let rmin = self.rmin.as_ref().expect("built for minip");
-                return Ok(per_mm_pixel(v.mm, |lo, hi| minip::minip(rmin, lo, hi)));
-            }
-            _ => {}
+        if s.mode.uses_mm() {
+            return Ok(per_mm_pixel(v.mm, |lo, hi| self.classify_pair(lo, hi)));
         }
         let ls =
             v.ls.ok_or_else(|| Error::InvalidParameter(format!("mode {} needs the LS-PRI", s.mode.name())))?;
@@ -426,44 +466,115 @@ impl Renderer {
                 return Err(Error::InvalidPri("RLS-PRI does not match the view".into()));
             }
         }
-        let diameter = v.diameter;
-        let depth = &self.depth;
         let off = if rls.is_some() { v.rls_offsets } else { v.ls_offsets };
-        let lo = v.ls_offsets;
-        Ok(match s.mode {
-            Mode::DsmipSimple => run(v.mm, ls, rls, off, || dsmip_simple::DsmipSimple::new(rm, depth, diameter)),
+        let stored = StoredLoop {
+            mm: v.mm,
+            ls,
+            rls,
+            rls_off: off,
+            ls_off: v.ls_offsets,
+        };
+        Ok(self.dispatch(v.diameter, || median_segment_length(ls, v.diameter), stored))
+    }
+    /// Hand the mode's accumulator to `user`: the one place that maps a spline mode to its
+    /// accumulator. `median` gives the pre-integration reference length when none is set.
+    pub(crate) fn dispatch<U: AccumulatorUser>(&self, diameter: f64, median: impl FnOnce() -> f64, user: U) -> U::Out {
+        let s = &self.settings;
+        let rm = &self.rm;
+        let depth = &self.depth;
+        match s.mode {
+            Mode::DsmipSimple => user.run(true, || dsmip_simple::DsmipSimple::new(rm, depth, diameter)),
             Mode::Dsmip => match &self.spline {
-                Some(sp) => run(v.mm, ls, rls, off, || dsmip::Dsmip::knots(sp, depth, diameter)),
-                None => run(v.mm, ls, rls, off, || dsmip::Dsmip::table(rm, depth, diameter)),
+                Some(sp) => user.run(true, || dsmip::Dsmip::knots(sp, depth, diameter)),
+                None => user.run(true, || dsmip::Dsmip::table(rm, depth, diameter)),
             },
-            Mode::Lmip => run(v.mm, ls, rls, off, || lmip::Lmip::new(rm, s.lmip_threshold)),
+            Mode::Lmip => user.run(true, || lmip::Lmip::new(rm, s.lmip_threshold)),
             Mode::Emission => {
                 let g = self.glow.as_ref().expect("built for emission");
-                run(v.mm, ls, None, lo, || emission::Emission::new(g))
+                user.run(false, || emission::Emission::new(g))
             }
             Mode::Absorption => {
                 let e = self.extinction.as_ref().expect("built for absorption");
-                run(v.mm, ls, None, lo, || absorption::Absorption::new(e))
+                user.run(false, || absorption::Absorption::new(e))
             }
             Mode::Average => {
                 let e = self.extinction.as_ref().expect("built for average");
-                run(v.mm, ls, None, lo, || average::Average::new(e))
+                user.run(false, || average::Average::new(e))
             }
             Mode::EmissionAbsorption => match s.integrator {
-                Integrator::Exact => run(v.mm, ls, None, lo, || emission_absorption::Exact::new(rm)),
+                Integrator::Exact => user.run(false, || emission_absorption::Exact::new(rm)),
                 Integrator::Riemann => {
                     let h = s.riemann_step * diameter;
-                    run(v.mm, ls, None, lo, || emission_absorption::Riemann::new(rm.table(), h))
+                    user.run(false, || emission_absorption::Riemann::new(rm.table(), h))
                 }
                 Integrator::PreIntegrated => {
-                    let l = s.preint_length.unwrap_or_else(|| median_segment_length(ls, diameter));
+                    let l = s.preint_length.unwrap_or_else(median);
                     let exact_levels = s.levels.filter(|&l| l <= MAX_LEVELS);
                     let pre = PreIntegrated2d::new(rm, exact_levels.unwrap_or(s.preint_px), l);
-                    run(v.mm, ls, None, lo, || emission_absorption::Pre::new(&pre, exact_levels.is_some()))
+                    user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some()))
                 }
             },
-            Mode::Mip | Mode::Mop | Mode::Minip => unreachable!("handled above"),
-        })
+            Mode::Mip | Mode::Mop | Mode::Minip => unreachable!("MM modes have no accumulator"),
+        }
+    }
+    /// Render an `n × n` image whose knots are made on the fly: `knots(p, out)` fills pixel
+    /// `p`'s (row-major) spline front to back, leaving it empty for a ray that misses. MM modes
+    /// read its scalar range; nothing reads an RLS-PRI. (The three orthogonal LS-PRIs render
+    /// any view this way without holding a view's knots in memory.)
+    pub fn render_generated(&self, n: usize, diameter: f64, preint_length: f64, knots: impl Fn(usize, &mut Vec<Knot>) + Sync) -> Vec<Rgba> {
+        if self.settings.mode.uses_mm() {
+            return (0..n * n)
+                .into_par_iter()
+                .map_init(Vec::new, |buf, p| {
+                    buf.clear();
+                    knots(p, buf);
+                    let mm = crate::pri::mm::min_max(buf);
+                    self.classify_mm(mm[0], mm[1]).unwrap_or([0.0; 4])
+                })
+                .collect();
+        }
+        self.dispatch(diameter, || preint_length, GeneratedLoop { n, knots })
+    }
+    /// The premultiplied result of an MM mode (`mip`, `mop`, `minip`) for one `(min, max)`
+    /// pair, as [`Renderer::render`] gives it for a pixel; `None` for an empty pair or a mode
+    /// that reads splines. Off-sample MM slabs classify their texels with it.
+    pub fn classify_mm(&self, lo: f32, hi: f32) -> Option<Rgba> {
+        if MmPri::is_empty_pixel([lo, hi]) || !self.settings.mode.uses_mm() {
+            return None;
+        }
+        Some(self.classify_pair(lo, hi))
+    }
+    /// [`Renderer::classify_mm`] for a non-empty pair in an MM mode.
+    #[inline]
+    fn classify_pair(&self, lo: f32, hi: f32) -> Rgba {
+        if let Some((l, table)) = &self.level_table {
+            let l1 = (*l - 1) as f32;
+            let idx = |v: f32| ((v * l1 + 0.5) as usize).min(*l - 1);
+            return match table {
+                LevelTable::Grey(t) => {
+                    let a = t[idx(lo) * *l + idx(hi)];
+                    [a, a, a, 1.0]
+                }
+                LevelTable::Colour(t) => t[idx(lo) * *l + idx(hi)],
+            };
+        }
+        match self.settings.mode {
+            Mode::Mip => mip::mip(&self.rm, lo, hi),
+            Mode::Mop => mop::mop(&self.rm, lo, hi),
+            _ => minip::minip(self.rmin.as_ref().expect("built for minip"), lo, hi),
+        }
+    }
+    /// Hand the emission–absorption accumulator of this renderer's integrator (for splines like
+    /// those of `ls`) to `user`: the layered slab images integrate with exactly the projection's
+    /// segment integrator.
+    pub(crate) fn with_ea_accumulator<U: AccumulatorUser>(&self, ls: &LsPri, diameter: f64, user: U) -> Result<U::Out> {
+        if self.settings.mode != Mode::EmissionAbsorption {
+            return Err(Error::InvalidParameter(format!(
+                "slab images integrate emission_absorption, not {}",
+                self.settings.mode.name()
+            )));
+        }
+        Ok(self.dispatch(diameter, || median_segment_length(ls, diameter), user))
     }
     pub fn transfer_function(&self) -> &TransferFunction {
         &self.tf

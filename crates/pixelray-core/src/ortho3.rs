@@ -1,0 +1,394 @@
+//! Three orthogonal LS-PRIs as a compressed volume (seed ch. 9).
+//!
+//! Each [`AxisPri`] casts one ray along a volume axis through every grid point of the other two
+//! axes: its pixels are the voxel columns, and its image plane is the box face (the seed's
+//! "intersection of the bounds of the image planes" is the volume box itself). Along a grid line
+//! the trilinear field is linear between voxels, so the voxel values are the exact knots
+//! (the seed's cell-face sampling); the simplifier then removes what is within `ε`. Depth `t`
+//! is the world coordinate along the axis.
+//!
+//! Any view is rendered from the LS-PRI whose axis is closest in angle to the view direction:
+//! the scalar at a point is the spline value at its depth (binary search, linear
+//! interpolation) interpolated bilinearly between the four nearest pixels, which at `ε = 0` is
+//! exactly the trilinear field. Scalars are reconstructed on data slices and composited with
+//! the projections of [`crate::render`]:
+//! * [`Slicing::Axis`]: slices perpendicular to the chosen axis, every `step` voxels;
+//! * [`Slicing::View`]: slices perpendicular to the view direction, every `step` voxels of the
+//!   smallest spacing (the depth along the chosen axis varies across such a slice).
+
+use crate::geom::{ViewCamera, VolumeBox};
+use crate::render::{Renderer, Rgba};
+use crate::spline::{Knot, Simplifier};
+use crate::volume::Volume;
+use crate::{Error, Result};
+use rayon::prelude::*;
+
+/// The two axes spanning the image of the LS-PRI along `axis`: `(columns, rows)`.
+pub fn plane_axes(axis: usize) -> (usize, usize) {
+    match axis {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    }
+}
+
+/// An LS-PRI whose rays run along a volume axis through the grid points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AxisPri {
+    pub axis: usize,
+    pub cols: usize,
+    pub rows: usize,
+    /// Knots per pixel, row-major (`row * cols + col`).
+    pub counts: Vec<u32>,
+    /// All knots, row-major pixel order; `t` is the world coordinate along `axis`.
+    pub knots: Vec<Knot>,
+    offsets: Vec<u64>,
+}
+
+impl AxisPri {
+    /// Checked construction from stored arrays.
+    pub fn new(axis: usize, cols: usize, rows: usize, counts: Vec<u32>, knots: Vec<Knot>) -> Result<Self> {
+        if axis > 2 {
+            return Err(Error::InvalidPri(format!("axis {axis} must be 0, 1 or 2")));
+        }
+        if counts.len() != cols * rows {
+            return Err(Error::InvalidPri(format!(
+                "{} knot counts for a {cols} × {rows} axis image",
+                counts.len()
+            )));
+        }
+        let mut offsets = Vec::with_capacity(counts.len() + 1);
+        let mut acc = 0u64;
+        offsets.push(0);
+        for &c in &counts {
+            acc += c as u64;
+            offsets.push(acc);
+        }
+        if acc != knots.len() as u64 {
+            return Err(Error::InvalidPri(format!(
+                "axis knot counts add up to {acc} but {} knots are given",
+                knots.len()
+            )));
+        }
+        Ok(AxisPri {
+            axis,
+            cols,
+            rows,
+            counts,
+            knots,
+            offsets,
+        })
+    }
+    #[inline]
+    pub fn spline(&self, col: usize, row: usize) -> &[Knot] {
+        let p = row * self.cols + col;
+        &self.knots[self.offsets[p] as usize..self.offsets[p + 1] as usize]
+    }
+}
+
+/// Cast the LS-PRI along `axis` and simplify every spline with `simplifier` at `epsilon`.
+pub fn build_axis(vol: &Volume, axis: usize, simplifier: Simplifier, epsilon: f64) -> Result<AxisPri> {
+    if axis > 2 {
+        return Err(Error::InvalidParameter(format!("axis {axis} must be 0, 1 or 2")));
+    }
+    let eps = crate::spline::check_epsilon(epsilon)?;
+    let dims = vol.dims();
+    let (ua, va) = plane_axes(axis);
+    let (cols, rows, len) = (dims[ua], dims[va], dims[axis]);
+    let h = vol.vbox.spacing[axis];
+    let data = vol.data();
+    let stride = |a: usize| match a {
+        0 => 1,
+        1 => dims[0],
+        _ => dims[0] * dims[1],
+    };
+    let (su, sv, sa) = (stride(ua), stride(va), stride(axis));
+    let per_row: Vec<(Vec<u32>, Vec<Knot>)> = (0..rows)
+        .into_par_iter()
+        .map(|r| {
+            let mut raw = Vec::with_capacity(len);
+            let mut out = Vec::new();
+            let mut counts = Vec::with_capacity(cols);
+            let mut knots = Vec::new();
+            for c in 0..cols {
+                raw.clear();
+                let base = c * su + r * sv;
+                raw.extend((0..len).map(|i| Knot {
+                    t: (i as f64 * h) as f32,
+                    s: data[base + i * sa],
+                }));
+                out.clear();
+                simplifier.apply(&raw, eps, &mut out);
+                counts.push(out.len() as u32);
+                knots.extend_from_slice(&out);
+            }
+            (counts, knots)
+        })
+        .collect();
+    let mut counts = Vec::with_capacity(cols * rows);
+    let mut knots = Vec::new();
+    for (c, k) in per_row {
+        counts.extend(c);
+        knots.extend(k);
+    }
+    AxisPri::new(axis, cols, rows, counts, knots)
+}
+
+/// How data slices are oriented.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Slicing {
+    Axis,
+    View,
+}
+
+impl Slicing {
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "axis" => Ok(Slicing::Axis),
+            "view" => Ok(Slicing::View),
+            _ => Err(Error::InvalidParameter(format!("unknown slicing '{s}' (expected axis or view)"))),
+        }
+    }
+}
+
+/// The three orthogonal LS-PRIs of one volume.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ortho3 {
+    pub vbox: VolumeBox,
+    pub axes: [AxisPri; 3],
+}
+
+impl Ortho3 {
+    pub fn new(vbox: VolumeBox, axes: [AxisPri; 3]) -> Result<Self> {
+        for (a, p) in axes.iter().enumerate() {
+            let (ua, va) = plane_axes(a);
+            if p.axis != a || p.cols != vbox.dims[ua] || p.rows != vbox.dims[va] {
+                return Err(Error::InvalidPri(format!(
+                    "the LS-PRI along axis {a} is {} × {} pixels; the volume needs {} × {}",
+                    p.cols, p.rows, vbox.dims[ua], vbox.dims[va]
+                )));
+            }
+        }
+        Ok(Ortho3 { vbox, axes })
+    }
+    /// Build all three from a volume.
+    pub fn build(vol: &Volume, simplifier: Simplifier, epsilon: f64) -> Result<Self> {
+        let axes = [
+            build_axis(vol, 0, simplifier, epsilon)?,
+            build_axis(vol, 1, simplifier, epsilon)?,
+            build_axis(vol, 2, simplifier, epsilon)?,
+        ];
+        Ortho3::new(vol.vbox, axes)
+    }
+    /// The axis closest in angle to `direction` (ties to the lower axis).
+    pub fn axis_for(direction: [f64; 3]) -> usize {
+        let m = direction.map(f64::abs);
+        if m[0] >= m[1] && m[0] >= m[2] {
+            0
+        } else if m[1] >= m[2] {
+            1
+        } else {
+            2
+        }
+    }
+    /// The reconstructed scalar at world point `p` from the LS-PRI along `axis`.
+    pub fn value(&self, axis: usize, p: [f64; 3]) -> f32 {
+        let a = &self.axes[axis];
+        let (ua, va) = plane_axes(axis);
+        let sp = self.vbox.spacing;
+        let coord = |ax: usize, n: usize| -> (usize, usize, f32) {
+            let q = (p[ax] / sp[ax]).clamp(0.0, (n - 1) as f64);
+            let i0 = (q.floor() as usize).min(n.saturating_sub(2));
+            let i1 = (i0 + 1).min(n - 1);
+            (i0, i1, (q - i0 as f64) as f32)
+        };
+        let (c0, c1, fu) = coord(ua, a.cols);
+        let (r0, r1, fv) = coord(va, a.rows);
+        let t = p[axis] as f32;
+        let at = |c: usize, r: usize| crate::spline::eval(a.spline(c, r), t).unwrap_or(0.0);
+        let top = at(c0, r0) * (1.0 - fu) + at(c1, r0) * fu;
+        let bottom = at(c0, r1) * (1.0 - fu) + at(c1, r1) * fu;
+        top * (1.0 - fv) + bottom * fv
+    }
+    /// Pixel `p`'s reconstructed knots in camera `cam` (front to back), for `slicing` every
+    /// `step_vox` voxels, read from the LS-PRI along `axis`.
+    pub fn ray_knots(&self, cam: &ViewCamera, axis: usize, slicing: Slicing, step_vox: f64, p: usize, out: &mut Vec<Knot>) {
+        let n = cam.image_px;
+        let (ix, iy) = (p % n, p / n);
+        let Some((t_in, t_out)) = cam.ray_interval(ix, iy) else {
+            return;
+        };
+        let o = cam.ray_origin(ix, iy);
+        let d = cam.direction;
+        let mut push = |t: f64| {
+            let x = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
+            out.push(Knot {
+                t: t as f32,
+                s: self.value(axis, x),
+            });
+        };
+        match slicing {
+            Slicing::View => {
+                let h = step_vox * self.vbox.min_spacing();
+                let (m0, m1) = ((t_in / h).ceil() as i64, (t_out / h).floor() as i64);
+                for m in m0..=m1 {
+                    push(m as f64 * h);
+                }
+            }
+            Slicing::Axis => {
+                let a = Ortho3::axis_for(d);
+                let h = step_vox * self.vbox.spacing[a];
+                let (x_in, x_out) = (o[a] + t_in * d[a], o[a] + t_out * d[a]);
+                let (lo, hi) = (x_in.min(x_out), x_in.max(x_out));
+                let (m0, m1) = ((lo / h - 1e-9).ceil() as i64, (hi / h + 1e-9).floor() as i64);
+                let ms: Box<dyn Iterator<Item = i64>> = if d[a] >= 0.0 {
+                    Box::new(m0..=m1)
+                } else {
+                    Box::new((m0..=m1).rev())
+                };
+                for m in ms {
+                    let t = ((m as f64 * h - o[a]) / d[a]).clamp(t_in, t_out);
+                    push(t);
+                }
+            }
+        }
+    }
+    /// Render camera `cam` in `renderer`'s mode: premultiplied RGBA, row-major.
+    pub fn render(&self, renderer: &Renderer, cam: &ViewCamera, slicing: Slicing, step_vox: f64) -> Result<Vec<Rgba>> {
+        if cam.vbox != self.vbox {
+            return Err(Error::InvalidCamera("camera was made for a different volume box".into()));
+        }
+        if !(step_vox.is_finite() && (0.01..=16.0).contains(&step_vox)) {
+            return Err(Error::InvalidParameter(format!(
+                "slice step {step_vox} voxel must be in [0.01, 16]"
+            )));
+        }
+        let axis = Ortho3::axis_for(cam.direction);
+        // The slice spacing along the ray: the pre-integration reference length.
+        let a = axis;
+        let seg = match slicing {
+            Slicing::View => step_vox * self.vbox.min_spacing(),
+            Slicing::Axis => step_vox * self.vbox.spacing[a] / cam.direction[a].abs().max(1e-6),
+        };
+        let preint = renderer.settings.preint_length.unwrap_or(seg);
+        Ok(renderer.render_generated(cam.image_px, cam.depth(), preint, |p, out| {
+            self.ray_knots(cam, axis, slicing, step_vox, p, out)
+        }))
+    }
+    /// Stored size of the knots and counts if kept as `f32` pairs and `u32` counts (the store
+    /// quantises them; see the store format).
+    pub fn knot_count(&self) -> u64 {
+        self.axes.iter().map(|a| a.knots.len() as u64).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::{Mode, Settings};
+    use crate::tf::{TfPoint, TransferFunction};
+
+    fn vol() -> Volume {
+        let dims = [9usize, 7, 11];
+        let mut d = Vec::new();
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    d.push(((x * 7 + y * 3 + z * 5) % 11) as f32 / 10.0);
+                }
+            }
+        }
+        Volume::new(d, dims, [1.0, 1.5, 0.8]).unwrap()
+    }
+
+    #[test]
+    fn at_epsilon_zero_every_axis_reconstructs_the_trilinear_field() {
+        let v = vol();
+        let o = Ortho3::build(&v, Simplifier::LokovicVeach, 0.0).unwrap();
+        let mut rng = crate::spline::testing::Rng(7);
+        let e = v.vbox.extent();
+        for _ in 0..500 {
+            let p = [rng.unit() * e[0], rng.unit() * e[1], rng.unit() * e[2]];
+            let q = [(p[0] / 1.0) as f32, (p[1] / 1.5) as f32, (p[2] / 0.8) as f32];
+            let want = v.sample(q);
+            for a in 0..3 {
+                let got = o.value(a, p);
+                assert!((got - want).abs() < 1e-4, "axis {a} at {p:?}: {got} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn simplified_axes_stay_within_epsilon_and_use_fewer_knots() {
+        let v = vol();
+        let exact = Ortho3::build(&v, Simplifier::LokovicVeach, 0.0).unwrap();
+        let o = Ortho3::build(&v, Simplifier::LokovicVeach, 0.1).unwrap();
+        assert!(o.knot_count() < exact.knot_count());
+        let e = v.vbox.extent();
+        let mut rng = crate::spline::testing::Rng(3);
+        for _ in 0..300 {
+            let p = [rng.unit() * e[0], rng.unit() * e[1], rng.unit() * e[2]];
+            for a in 0..3 {
+                assert!((o.value(a, p) - exact.value(a, p)).abs() <= 0.1 + 1e-4);
+            }
+        }
+    }
+
+    #[test]
+    fn slices_lie_inside_the_ray_in_depth_order() {
+        let v = vol();
+        let o = Ortho3::build(&v, Simplifier::LokovicVeach, 0.0).unwrap();
+        for dir in [[0.3, -0.9, 0.2], [-1.0, 0.1, 0.05], [0.2, 0.3, -0.9]] {
+            let cam = ViewCamera::new(v.vbox, dir, None, 16).unwrap();
+            for slicing in [Slicing::Axis, Slicing::View] {
+                let mut hit = 0;
+                for p in 0..256 {
+                    let mut k = Vec::new();
+                    o.ray_knots(&cam, Ortho3::axis_for(cam.direction), slicing, 0.5, p, &mut k);
+                    if let Some((t0, t1)) = cam.ray_interval(p % 16, p / 16) {
+                        for w in k.windows(2) {
+                            assert!(w[1].t >= w[0].t);
+                        }
+                        for kn in &k {
+                            assert!(kn.t as f64 >= t0 - 1e-3 && kn.t as f64 <= t1 + 1e-3);
+                        }
+                        hit += !k.is_empty() as usize;
+                    } else {
+                        assert!(k.is_empty());
+                    }
+                }
+                assert!(hit > 50);
+            }
+        }
+    }
+
+    #[test]
+    fn renders_every_mode_and_checks_its_camera() {
+        let v = vol();
+        let o = Ortho3::build(&v, Simplifier::LokovicVeach, 0.01).unwrap();
+        let tf = TransferFunction::new(
+            vec![
+                TfPoint { s: 0.0, rgba: [0.0; 4] },
+                TfPoint {
+                    s: 1.0,
+                    rgba: [1.0, 0.5, 0.2, 1.0],
+                },
+            ],
+            1.0,
+        )
+        .unwrap();
+        let cam = ViewCamera::new(v.vbox, [0.4, 0.5, -0.7], None, 12).unwrap();
+        for m in Mode::ALL {
+            let r = Renderer::new(&tf, Settings::new(m)).unwrap();
+            for s in [Slicing::Axis, Slicing::View] {
+                let img = o.render(&r, &cam, s, 0.5).unwrap();
+                assert_eq!(img.len(), 144);
+                assert!(img.iter().any(|p| p[3] > 0.0), "{m:?} {s:?} is blank");
+            }
+        }
+        let other = ViewCamera::new(VolumeBox::new([3, 3, 3], [1.0; 3]).unwrap(), [0.0, 0.0, 1.0], None, 8).unwrap();
+        let r = Renderer::new(&tf, Settings::new(Mode::Mip)).unwrap();
+        assert!(o.render(&r, &other, Slicing::Axis, 0.5).is_err());
+        assert!(o.render(&r, &cam, Slicing::Axis, 0.0).is_err());
+    }
+}

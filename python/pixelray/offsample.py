@@ -1,0 +1,94 @@
+"""Rendering any view, not only the view samples (seed ch. 5, §7.3.2, ch. 9), on the CPU reference.
+
+Methods:
+
+* `lsi`: the nearest samples' layered slab images (emission_absorption), warped to the view;
+* `mm_slabs`: the nearest samples' layered MM slabs (mip, mop, minip), warped to the view;
+* `ortho3_axis` / `ortho3_view`: the store's three orthogonal LS-PRIs (built with `--ortho3`),
+  sliced along the closest volume axis or perpendicular to the view, in any mode.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from . import _core
+from .depth import DepthFunction
+from .errors import PixelrayError
+from .render import MM_MODES, MODES
+from .store import Store, View, open_store
+from .tf import TransferFunction
+
+METHODS = ("lsi", "mm_slabs", "ortho3_axis", "ortho3_view")
+#: Slabs per sample: the smallest count whose warp error at half the level-3 spacing met the
+#: goals in `make bench` (bench/RESULTS.md, "Views between the samples").
+DEFAULT_SLABS = 16
+#: Samples blended by a warp (1: the nearest only; see the same bench section).
+DEFAULT_BLEND = 1
+
+
+def _unit(v, what: str) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if a.size != 3 or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
+        raise PixelrayError(f"{what} {tuple(v)} must be three finite numbers, not all zero.")
+    return a / np.linalg.norm(a)
+
+
+def nearest_views(store: Store, direction, k: int = 1) -> list[tuple[View, float]]:
+    """The `k` view samples closest in angle to `direction`, with their angles in degrees."""
+    d = _unit(direction, "direction")
+    if not store.views:
+        raise PixelrayError(f"{store.path}: has no views yet.")
+    dirs = np.array([v.direction for v in store.views], dtype=np.float64)
+    ang = np.degrees(np.arccos(np.clip(dirs @ d, -1.0, 1.0)))
+    order = np.argsort(ang, kind="stable")[:k]
+    return [(store.views[i], float(ang[i])) for i in order]
+
+
+def blend_weights(angles_deg: list[float]) -> list[float]:
+    """Inverse-angle weights (a sample the view sits on takes all the weight)."""
+    a = np.asarray(angles_deg, dtype=np.float64)
+    if np.any(a < 1e-6):
+        return [1.0 if x < 1e-6 else 0.0 for x in a]
+    w = 1.0 / a
+    return list(w / w.sum())
+
+
+def render_view(store: Store | str | os.PathLike, *, direction, up=None, method: str, mode: str, tf="grey_ramp",
+                image_px: int | None = None, slabs: int = DEFAULT_SLABS, blend: int = DEFAULT_BLEND, step_vox: float = 0.5,
+                depth=None, lmip_threshold: float = 0.5, integrator: str = "preintegrated") -> np.ndarray:
+    """Premultiplied RGBA `(N, N, 4)` float32 of the orthographic camera looking along
+    `direction` (into the volume; `up` optional) by `method` (see the module docstring)."""
+    if method not in METHODS:
+        raise PixelrayError(f"unknown method '{method}' (expected one of {', '.join(METHODS)}).")
+    if mode not in MODES:
+        raise PixelrayError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)}).")
+    st = store if isinstance(store, Store) else open_store(store)
+    d = _unit(direction, "direction")
+    u = None if up is None else list(_unit(up, "up vector"))
+    n = int(image_px or st.image_px)
+    if not (8 <= n <= 8192):
+        raise PixelrayError(f"image size {n} px must be 8..8192.")
+    t = TransferFunction.load(tf)
+    dep = DepthFunction.load(depth)
+    opts = {"depth_kind": dep.kind, "depth_params": list(dep.params), "lmip_threshold": float(lmip_threshold), "integrator": integrator}
+    vol = st.volume
+    try:
+        if method.startswith("ortho3"):
+            return st.ortho3.render(direction=list(d), up=u, image_px=n, slicing=method.split("_")[1], mode=mode, tf=t.core,
+                                    step_vox=float(step_vox), **opts)
+        if method == "lsi" and mode != "emission_absorption":
+            raise PixelrayError(f"layered slab images render emission_absorption, not {mode}; use ortho3_axis or ortho3_view.")
+        if method == "mm_slabs" and mode not in MM_MODES:
+            raise PixelrayError(f"MM slabs render {', '.join(MM_MODES)}, not {mode}; use lsi or an ortho3 method.")
+        if not (1 <= blend <= 3):
+            raise PixelrayError(f"blend {blend} must be 1, 2 or 3 samples.")
+        near = nearest_views(st, d, blend)
+        weights = blend_weights([a for _, a in near])
+        sources = [(v.sample(), list(v.direction), list(v.up), w) for (v, _), w in zip(near, weights) if w > 0]
+        return _core.warp_render(sources, dims=vol["dims"], spacing=vol["spacing"], direction=list(d), up=u, image_px=n, method=method,
+                                 mode=mode, tf=t.core, slabs=int(slabs), **opts)
+    except ValueError as e:
+        raise PixelrayError(f"render: {e}.") from e
