@@ -12,7 +12,7 @@ import zlib
 import numpy as np
 
 from pixelray import _core
-from pixelray.offsample import blend_weights
+from pixelray.offsample import blend_weights, shown
 
 SLABS = (4, 8, 16, 32)
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -24,10 +24,13 @@ def _rotate(d, axis, deg):
     return d * np.cos(a) + np.cross(axis, d) * np.sin(a) + axis * np.dot(axis, d) * (1 - np.cos(a))
 
 
-def _errors(img, truth):
+def _errors(img, truth, mode):
+    """p99 (/255) over covered pixels and PSNR of the displayed image (RGB over the mode's
+    background; a MIP's alpha is only coverage)."""
+    a, b = shown(img, mode), shown(truth, mode)
     hit = (img[..., 3] > 0) | (truth[..., 3] > 0)
-    e = np.abs(img[hit].astype(np.float64) - truth[hit])
-    mse = float(np.mean((img.astype(np.float64) - truth) ** 2))
+    e = np.abs(a[hit] - b[hit])
+    mse = float(np.mean((a - b) ** 2))
     return float(np.percentile(e, 99) * 255), float(10 * np.log10(1 / max(mse, 1e-20)))
 
 
@@ -88,14 +91,14 @@ def error_vs_angle(name, src, data, vol, tf, n, oracle_step, base_view=37):
                 for k in SLABS:
                     for method, mode in (("lsi", "emission_absorption"), ("mm_slabs", "mip")):
                         img = _core.warp_render(srcs, **box, direction=list(d), up=up, image_px=n, method=method, mode=mode, tf=tf.core, slabs=k)
-                        p99, ps = _errors(img, truth[mode])
+                        p99, ps = _errors(img, truth[mode], mode)
                         rows.append({"dataset": name, "method": method, "mode": mode, "slabs": k, "blend": blend, "fraction": frac,
                                      "angle_deg": deg, "rotation": ai, "p99_255": p99, "psnr_db": ps, "nearest_deg": near[0][1]})
             # What a sample cast exactly at this view would give (the on-sample floor).
             r = _core.cast_view(vol, list(d), up, image_px=n, epsilon=0.005, tile_px=64, rls=False)
             vs = _core.ViewSample(r["mm"], tile_px=64, diameter=2 * cam["radius"], ls_counts=r["ls_counts"], ls_knots=r["ls_knots"])
             for mode in ("emission_absorption", "mip"):
-                p99, ps = _errors(vs.render(mode, tf.core), truth[mode])
+                p99, ps = _errors(vs.render(mode, tf.core), truth[mode], mode)
                 rows.append({"dataset": name, "method": "on_sample", "mode": mode, "slabs": 0, "blend": 0, "fraction": frac, "angle_deg": deg,
                              "rotation": ai, "p99_255": p99, "psnr_db": ps, "nearest_deg": 0.0})
             print(f"offsample {name}: {deg:.2f}° rotation {ai} done", flush=True)
@@ -136,7 +139,7 @@ def ortho3_rows(name, src, data, vol, tf, n, oracle_step, raw_bytes):
                 t0 = time.perf_counter()
                 img = o3.render(direction=list(d), up=up, image_px=n, slicing=slicing, mode=mode, tf=tf.core)
                 dt = time.perf_counter() - t0
-                p99, ps = _errors(img, truth)
+                p99, ps = _errors(img, truth, mode)
                 rows.append({"dataset": name, "view": i, "direction": [round(float(c), 3) for c in d], "mode": mode, "slicing": slicing,
                              "p99_255": p99, "psnr_db": ps, "render_s": dt})
                 print(f"ortho3 {name} view {i} {mode} {slicing}: p99 {p99:.2f}/255, PSNR {ps:.1f} dB, {dt:.2f} s", flush=True)
@@ -166,8 +169,8 @@ def summary(res) -> list[str]:
     L = ["## Views between the samples (error against the angle to the nearest sample)", "",
          f"lidc_chest_ct ({o['image_px']}², ct_bone) and the viscous-fingers simulation (hot), ε = 0.005. A level-3 sample (view 37; level-3 spacing "
          f"{o['spacing_deg']:.2f}°) is rotated about two axes perpendicular to it by a fraction of the spacing; the oracle (step {o['oracle_step']} voxel, float64) "
-         "renders the same camera. `lsi`: warped layered slab images, emission_absorption, PSNR over RGBA; `mm_slabs`: warped MM slabs, MIP, "
-         "99th-percentile error (/255) over covered pixels. Mean of the two rotations; `blend` is the number of nearest samples blended by inverse angle. "
+         "renders the same camera. Errors are those of the displayed image (RGB over the mode's background; a MIP's alpha is only coverage). "
+         "`lsi`: warped layered slab images, emission_absorption, PSNR; `mm_slabs`: warped MM slabs, MIP, 99th-percentile error (/255) over covered pixels. Mean of the two rotations; `blend` is the number of nearest samples blended by inverse angle. "
          "`on_sample` is a sample cast exactly at the target camera (what fetching it would give).", ""]
     rows = o["angle"]
     for ds in sorted({r["dataset"] for r in rows}):

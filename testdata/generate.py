@@ -8,6 +8,10 @@ Layout:
   cases/<case>/view<k>_ls_counts.npy, view<k>_ls_knots.npy   LS-PRI (tile-major knots)
   cases/<case>/view<k>_rls_counts.npy, _rls_knots.npy, _rls_run_start.npy   RLS-PRI
   render/<mode>/<case>_view<k>.npy  expected premultiplied RGBA (N, N, 4) float32
+  cases/<case>/ortho3_<x|y|z>_counts.npy, _knots.npy   the three orthogonal LS-PRIs
+  render/offsample/<case>_*.npy     off-sample outputs (case.json "offsample"): view 0's layered
+                                    slab images and MM slabs, their warps to the target camera, and
+                                    ortho3 renders of the target in every mode and both slicings
 """
 
 from __future__ import annotations
@@ -30,6 +34,9 @@ TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "rls_knots": 1e-5, **{m: 1e-5 for m i
              "absorption": 1e-4, "average": 1e-4}
 # Render settings of every case (the shaders take the same): depth in normalised depth
 # u = t / diameter, the pre-integration reference length in world units.
+# Off-sample outputs: view 0 warped to a camera turned by TARGET_DEG; ortho3 of that camera.
+OFFSAMPLE = {"source_view": 0, "target_deg": 6.0, "slabs": 4, "ortho3_step": 0.5}
+OFF_TOLERANCE = {"lsi_slabs": 1e-3, "lsi_warp": 1e-3, "mm_slabs": 1e-5, "mm_slabs_warp": 1e-4, "ortho3": 2e-3}
 RENDER = {"depth_kind": "ramp", "depth_params": [1.0, 0.2], "lmip_threshold": 0.3, "integrator": "preintegrated", "preint_px": 256,
           "preint_length": 1.0, "dsmip_tf": "knots"}
 
@@ -89,6 +96,43 @@ def compute(case: dict, volume: np.ndarray):
     return views
 
 
+def _target(direction):
+    d = np.asarray(direction, float)
+    axis = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
+    axis /= np.linalg.norm(axis)
+    a = np.radians(OFFSAMPLE["target_deg"])
+    t = d * np.cos(a) + np.cross(axis, d) * np.sin(a) + axis * np.dot(axis, d) * (1 - np.cos(a))
+    return list(t / np.linalg.norm(t))
+
+
+def compute_offsample(case: dict, volume: np.ndarray, views: list) -> dict:
+    """Off-sample reference outputs of one case (view 0 as the warp source)."""
+    vol = _core.Volume(volume, case["spacing"])
+    tfd = case["tf"]
+    tf = _core.TransferFunction([tuple(p) for p in tfd["points"]], density_scale=tfd["density_scale"], table_size=tfd["table_size"], tie=tfd["tie"])
+    v = views[OFFSAMPLE["source_view"]]
+    sample = _core.ViewSample(v["mm"], tile_px=8, diameter=case["diameter"], ls_counts=v["ls_counts"], ls_knots=v["ls_knots"])
+    box = {"dims": list(vol.dims), "spacing": list(case["spacing"])}
+    k = OFFSAMPLE["slabs"]
+    target = _core.Volume(volume, case["spacing"]).camera(_target(v["direction"]), None, case["image_px"])
+    td, tu = list(target["direction"]), list(target["up"])
+    r = case["render"]
+    out = {"target": {"direction": td, "up": tu}}
+    out["lsi_slabs"], out["edges"] = _core.lsi_images(sample, **box, direction=v["direction"], up=v["up"], tf=tf, slabs=k, **r)
+    out["mm_slabs"], _ = _core.mm_slab_values(sample, **box, direction=v["direction"], up=v["up"], slabs=k)
+    src = [(sample, v["direction"], v["up"], 1.0)]
+    out["lsi_warp"] = _core.warp_render(src, **box, direction=td, up=tu, image_px=case["image_px"], method="lsi", mode="emission_absorption", tf=tf, slabs=k, **r)
+    for mode in ("mip", "mop", "minip"):
+        out[f"mm_slabs_warp_{mode}"] = _core.warp_render(src, **box, direction=td, up=tu, image_px=case["image_px"], method="mm_slabs", mode=mode, tf=tf, slabs=k, **r)
+    o3 = _core.Ortho3.build(vol, simplifier=case["simplifier"], epsilon=case["epsilon"])
+    out["ortho3_axes"] = o3.axes()
+    for slicing in ("axis", "view"):
+        for mode in MODES:
+            out[f"ortho3_{slicing}_{mode}"] = o3.render(direction=td, up=tu, image_px=case["image_px"], slicing=slicing, mode=mode, tf=tf,
+                                                        step_vox=OFFSAMPLE["ortho3_step"], **r)
+    return out
+
+
 def main() -> int:
     for d in ("cases", "render"):
         shutil.rmtree(HERE / d, ignore_errors=True)
@@ -104,6 +148,18 @@ def main() -> int:
                      "layout": "knots tile-major with tile_px; mm (N, N, 2) NaN = empty; renders premultiplied RGBA"})
         views = compute(case, volume)
         case["views"] = [{"direction": v["direction"], "up": v["up"]} for v in views]
+        off = compute_offsample(case, volume, views)
+        case["offsample"] = {**OFFSAMPLE, "target": off["target"], "edges": [float(e) for e in off["edges"]], "tolerance": OFF_TOLERANCE}
+        (HERE / "render" / "offsample").mkdir(parents=True, exist_ok=True)
+        for key, val in off.items():
+            if key in ("target", "edges"):
+                continue
+            if key == "ortho3_axes":
+                for a, (counts, knots) in enumerate(val):
+                    np.save(cdir / f"ortho3_{'xyz'[a]}_counts.npy", counts)
+                    np.save(cdir / f"ortho3_{'xyz'[a]}_knots.npy", knots)
+                continue
+            np.save(HERE / "render" / "offsample" / f"{name}_{key}.npy", np.asarray(val, np.float32))
         (cdir / "case.json").write_text(json.dumps(case, indent=1) + "\n")
         for k, v in enumerate(views):
             for key in ("mm", "ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start"):

@@ -29,6 +29,14 @@ DEFAULT_SLABS = 16
 DEFAULT_BLEND = 1
 
 
+def shown(rgba: np.ndarray, mode: str) -> np.ndarray:
+    """The displayed image, float RGB: premultiplied RGBA over the mode's background (what the
+    off-sample errors are measured on; a MIP's alpha is only coverage)."""
+    from .render import background
+
+    return rgba[..., :3].astype(np.float64) + background(mode) * (1.0 - rgba[..., 3:4].astype(np.float64))
+
+
 def _unit(v, what: str) -> np.ndarray:
     a = np.asarray(v, dtype=np.float64).reshape(-1)
     if a.size != 3 or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:

@@ -56,6 +56,18 @@ def test_every_shader_matches_the_rust_goldens_in_both_texture_layouts(browser_r
     assert not bad, bad
 
 
+def test_off_sample_shaders_match_the_rust_goldens(browser_run):
+    res, _, _ = browser_run
+    got = {(s["kind"], s["mode"], s["slicing"]) for s in res["offsample"]}
+    modes = pixelray._core.render_modes()
+    want = {("lsi_slabs", "emission_absorption", None), ("mm_slabs", "mip", None), ("lsi_warp", "emission_absorption", None)}
+    want |= {("mm_slabs_warp", m, None) for m in ("mip", "mop", "minip")}
+    want |= {("ortho3", m, sl) for m in modes for sl in ("axis", "view")}
+    assert want <= got, f"off-sample shaders without a golden test: {sorted(want - got)}"
+    bad = [s for s in res["offsample"] if not s["ok"]]
+    assert not bad, bad
+
+
 def _canvas(out, name, n):
     px = np.frombuffer((out / name).read_bytes(), np.uint8).reshape(n, n, 4)
     return px[::-1, :, :3]  # readPixels rows are bottom-up

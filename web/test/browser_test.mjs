@@ -18,6 +18,8 @@ const arg = (k, d) => {
 const url = arg("url");
 const testdata = arg("testdata");
 const out = arg("out");
+// `--only shaders` stops after the golden tests (quick shader work).
+const only = arg("only", "all");
 const results = { shaders: [], e2e: {} };
 
 function readNpy(path) {
@@ -73,7 +75,45 @@ try {
       }
     }
   }
+  // 1b. Off-sample goldens (case.json "offsample"): slabs of view 0, their warps, ortho3 renders.
+  results.offsample = [];
+  for (const name of readdirSync(join(testdata, "cases")).sort()) {
+    const cdir = join(testdata, "cases", name);
+    const c = JSON.parse(readFileSync(join(cdir, "case.json"), "utf8"));
+    const o = c.offsample;
+    const k = o.source_view;
+    const mm = readNpy(join(cdir, `view${k}_mm.npy`));
+    const n = mm.shape[0];
+    const source = { mm: Array.from(mm.data, (v, i) => (Number.isNaN(v) ? (i % 2 === 0 ? 1 : 0) : v)), counts: Array.from(readNpy(join(cdir, `view${k}_ls_counts.npy`)).data),
+                     knots: Array.from(readNpy(join(cdir, `view${k}_ls_knots.npy`)).data), tile_px: c.tile_px, diameter: c.diameter,
+                     direction: c.views[k].direction, up: c.views[k].up };
+    const box = { dims: [...readNpy(join(cdir, "volume.npy")).shape].reverse(), spacing: c.spacing };
+    const axes = ["x", "y", "z"].map((a) => ({ counts: Array.from(readNpy(join(cdir, `ortho3_${a}_counts.npy`)).data), knots: Array.from(readNpy(join(cdir, `ortho3_${a}_knots.npy`)).data) }));
+    const base = { n, tf: c.tf, box, source, target: o.target, slabs: o.slabs, render: c.render, step: o.ortho3_step };
+    const jobs = [["lsi_slabs", "emission_absorption", "lsi_slabs"], ["mm_slabs", "mip", "mm_slabs"], ["lsi_warp", "emission_absorption", "lsi_warp"],
+                  ...["mip", "mop", "minip"].map((m) => ["mm_slabs_warp", m, `mm_slabs_warp_${m}`]),
+                  ...["axis", "view"].flatMap((sl) => c.modes.map((m) => ["ortho3", m, `ortho3_${sl}_${m}`, sl]))];
+    for (const [kind, mode, file, slicing] of jobs) {
+      const expect = readNpy(join(testdata, "render", "offsample", `${name}_${file}.npy`)).data;
+      const got = await page.evaluate((job) => window.renderOffsample(job), { ...base, kind, mode, slicing, axes: kind === "ortho3" ? axes : undefined });
+      let worst = 0;
+      let bad = 0;
+      let at = -1;
+      for (let i = 0; i < expect.length; i++) {
+        // Empty MM slabs: ±inf in the reference, ±1e30 on the GPU.
+        const e = Number.isFinite(expect[i]) ? expect[i] : Math.sign(expect[i]) * 1e30;
+        const d = Math.abs(got[i] - e) / (Math.abs(e) >= 1e29 ? 1e30 : 1);
+        if (d > worst) at = i;
+        worst = Math.max(worst, d);
+        if (got.length !== expect.length || !(d <= 1)) bad++;
+      }
+      const tol = o.tolerance[kind];
+      if (!(worst <= tol)) writeFileSync(join(out, `offsample_${name}_${file}.json`), JSON.stringify(got));
+      results.offsample.push({ case: name, kind, mode, slicing: slicing ?? null, max_abs_error: worst, worst_at: at, got: got[at], expected: expect[at], tolerance: tol, ok: worst <= tol && bad === 0 && got.length === expect.length });
+    }
+  }
   await page.close();
+  if (only === "shaders") throw Object.assign(new Error("done"), { done: true });
 
   // 2. End to end.
   const e2e = await browser.newPage();
@@ -149,6 +189,8 @@ try {
   results.e2e.corrupt_error = await bad.evaluate(() => document.body.dataset.error ?? null);
   results.e2e.corrupt_error_visible = await bad.evaluate(() => getComputedStyle(document.getElementById("error")).display !== "none");
   await bad.close();
+} catch (e) {
+  if (!e.done) throw e;
 } finally {
   await browser.close();
 }

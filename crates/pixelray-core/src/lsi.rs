@@ -434,7 +434,7 @@ pub struct MmWarpSource<'a> {
 /// Off-sample `mip`, `mop` or `minip` from layered MM slabs: each slab's texels are classified
 /// with `renderer`'s range-max table, filtered bilinearly, and combined over slabs with MAX of
 /// the intensity (`mip`), of the opacity (`mop`, keeping that fragment's colour) or MIN of the
-/// intensity (`minip`, over non-empty texels).
+/// intensity (`minip`, renormalised over non-empty texels, for fragments at least half covered).
 pub fn warp_mm_slabs(renderer: &Renderer, sources: &[MmWarpSource], dst: &ViewCamera) -> Result<Vec<Rgba>> {
     let mode = renderer.settings.mode;
     if !mode.uses_mm() {
@@ -485,7 +485,9 @@ fn warp_one_mm(renderer: &Renderer, mode: Mode, sl: &MmSlabs, src: &ViewCamera, 
                         wfull += w;
                     }
                 }
-                if wfull <= 0.0 {
+                // A minimum renormalises over non-empty texels: only a fragment mostly inside the
+                // data counts (so that a texel of tiny weight cannot decide it).
+                if wfull <= 0.0 || (mode == Mode::Minip && wfull < 0.5) {
                     continue;
                 }
                 best = Some(match (mode, best) {

@@ -15,6 +15,9 @@
 //! * [`Slicing::Axis`]: slices perpendicular to the chosen axis, every `step` voxels;
 //! * [`Slicing::View`]: slices perpendicular to the view direction, every `step` voxels of the
 //!   smallest spacing (the depth along the chosen axis varies across such a slice).
+//!
+//! Each ray also samples its entry and exit points on the box, so every ray that meets the box
+//! covers its pixel.
 
 use crate::geom::{ViewCamera, VolumeBox};
 use crate::render::{Renderer, Rgba};
@@ -22,6 +25,9 @@ use crate::spline::{Knot, Simplifier};
 use crate::volume::Volume;
 use crate::{Error, Result};
 use rayon::prelude::*;
+
+/// Slices closer than this (world units) to a ray's ends are left to the end sample.
+const SAME_T: f64 = 1e-6;
 
 /// The two axes spanning the image of the LS-PRI along `axis`: `(columns, rows)`.
 pub fn plane_axes(axis: usize) -> (usize, usize) {
@@ -227,12 +233,18 @@ impl Ortho3 {
                 s: self.value(axis, x),
             });
         };
+        // The ray's ends on the box are samples too: a ray that grazes the box between two
+        // slices still covers its pixel.
+        push(t_in);
         match slicing {
             Slicing::View => {
                 let h = step_vox * self.vbox.min_spacing();
                 let (m0, m1) = ((t_in / h).ceil() as i64, (t_out / h).floor() as i64);
                 for m in m0..=m1 {
-                    push(m as f64 * h);
+                    let t = m as f64 * h;
+                    if t > t_in + SAME_T && t < t_out - SAME_T {
+                        push(t);
+                    }
                 }
             }
             Slicing::Axis => {
@@ -247,11 +259,14 @@ impl Ortho3 {
                     Box::new((m0..=m1).rev())
                 };
                 for m in ms {
-                    let t = ((m as f64 * h - o[a]) / d[a]).clamp(t_in, t_out);
-                    push(t);
+                    let t = (m as f64 * h - o[a]) / d[a];
+                    if t > t_in + SAME_T && t < t_out - SAME_T {
+                        push(t);
+                    }
                 }
             }
         }
+        push(t_out);
     }
     /// Render camera `cam` in `renderer`'s mode: premultiplied RGBA, row-major.
     pub fn render(&self, renderer: &Renderer, cam: &ViewCamera, slicing: Slicing, step_vox: f64) -> Result<Vec<Rgba>> {

@@ -86,6 +86,25 @@ export class MmRenderer {
     for (const t of this.gridTex.values()) b += t.bytes;
     return b;
   }
+  /** Bind the range-max tables of `mode` to another program `p` from texture unit `first`
+   * (the off-sample MM slabs classify with them). */
+  bindTables(p: WebGLProgram, mode: MmMode, tie: "smaller" | "larger", first: number): void {
+    const gl = this.gl;
+    if (!this.tfTex || !this.table) return;
+    const negate = mode === "minip";
+    // A first grid upload binds on the active unit: make that one of ours.
+    gl.activeTexture(gl.TEXTURE0 + first);
+    const grid = this.grid(negate, tie);
+    gl.activeTexture(gl.TEXTURE0 + first);
+    gl.bindTexture(gl.TEXTURE_2D, this.tfTex.tex);
+    gl.uniform1i(gl.getUniformLocation(p, "u_tf"), first);
+    gl.activeTexture(gl.TEXTURE0 + first + 1);
+    gl.bindTexture(gl.TEXTURE_2D, grid.tex);
+    gl.uniform1i(gl.getUniformLocation(p, "u_grid"), first + 1);
+    gl.uniform1i(gl.getUniformLocation(p, "u_n"), this.table.length / 4);
+    gl.uniform1i(gl.getUniformLocation(p, "u_larger"), tie === "larger" ? 1 : 0);
+    gl.uniform1i(gl.getUniformLocation(p, "u_negate"), negate ? 1 : 0);
+  }
   draw(mode: MmMode, tie: "smaller" | "larger", target: { width: number; height: number }): void {
     const gl = this.gl;
     if (!this.mm || !this.tfTex || !this.table) return;

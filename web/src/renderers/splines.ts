@@ -48,13 +48,14 @@ export class SplineRenderer {
     readonly layout: Layout = "compact",
   ) {}
   /** Programs compile on first use. */
-  private prog(mode: SplineMode): WebGLProgram {
-    let p = this.progs.get(mode);
+  private prog(mode: SplineMode, slab = false): WebGLProgram {
+    const key = slab ? `${mode}:slab` : mode;
+    let p = this.progs.get(key);
     if (!p) {
-      const defs = this.layout === "tiled" ? "#define TILED\n" : "";
+      const defs = (this.layout === "tiled" ? "#define TILED\n" : "") + (slab ? "#define SLAB\n" : "");
       const header = `#version 300 es\n${defs}precision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n`;
       p = program(this.gl, vert, `${header}${SNIPPETS[mode]}\n${main}`);
-      this.progs.set(mode, p);
+      this.progs.set(key, p);
     }
     return p;
   }
@@ -85,6 +86,11 @@ export class SplineRenderer {
     this.lref = lref;
     this.atLevels = at;
     if (at) this.m = opts.levels!;
+  }
+  /** The pre-integration reference length (world units), without a view (ortho3 renders). */
+  setLref(lref: number): void {
+    if (lref !== this.lref) this.tfKey.delete("emission_absorption");
+    this.lref = lref;
   }
   diameter = 1;
   depth: DepthFunction = DEPTH_PRESETS.ramp;
@@ -159,36 +165,42 @@ export class SplineRenderer {
   ready(): boolean {
     return !!this.knots && !!this.table;
   }
-  draw(mode: SplineMode, target: { width: number; height: number }): void {
-    const gl = this.gl;
+  /** Draw `mode` into the bound framebuffer; with `slab`, only the ray parts inside that depth
+   * range `[t0, t1)` (one layered slab image, renderers/lsi.ts). */
+  draw(mode: SplineMode, target: { width: number; height: number }, slab?: [number, number]): void {
     if (!this.knots || !this.index || !this.mm || !this.table) return;
+    const p = this.prog(mode, slab !== undefined);
+    this.run(mode, p, target, (unit) => {
+      unit = this.bindViewTextures(p, unit);
+      if (slab) this.gl.uniform2f(this.gl.getUniformLocation(p, "u_slab"), slab[0], slab[1]);
+      return unit;
+    }, !slab);
+  }
+  /** Draw `mode` with another per-pixel loop `main` (same hooks and tables), e.g. the orthogonal
+   * LS-PRIs' (renderers/ortho3.ts); `setup` binds its own textures from the unit it is given. */
+  drawWith(mode: SplineMode, key: string, defines: string, main: string, target: { width: number; height: number }, setup: (p: WebGLProgram, unit: number) => number): void {
+    if (!this.table) return;
+    const id = `${mode}:${key}`;
+    let p = this.progs.get(id);
+    if (!p) {
+      p = program(this.gl, vert, `#version 300 es\n${defines}precision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n${SNIPPETS[mode]}\n${main}`);
+      this.progs.set(id, p);
+    }
+    const q = p;
+    this.run(mode, q, target, (unit) => setup(q, unit), false);
+  }
+  private run(mode: SplineMode, p: WebGLProgram, target: { width: number; height: number }, setup: (unit: number) => number, atLevels: boolean): void {
+    const gl = this.gl;
+    if (!this.table) return;
     // Uploads first: they bind to the active texture unit.
     gl.activeTexture(gl.TEXTURE0);
     this.prepare(mode);
     const dp = depthPoints(this.depth);
     this.upload("depth", "rg32f", dp.length, 1, new Float32Array(dp.flat()));
-    const p = this.prog(mode);
     gl.useProgram(p);
     gl.viewport(0, 0, target.width, target.height);
-    let unit = 0;
-    const bind = (name: string, key: string) => {
-      const t = this.tabs.get(key);
-      const loc = gl.getUniformLocation(p, name);
-      if (!t || loc === null) return;
-      gl.activeTexture(gl.TEXTURE0 + unit);
-      gl.bindTexture(gl.TEXTURE_2D, t.tex);
-      gl.uniform1i(loc, unit++);
-    };
-    bind("u_knots", "knots");
-    bind("u_index", "index");
-    bind("u_mm", "mm");
-    bind("u_tf", "tf");
-    bind("u_pre", "pre");
-    bind("u_val", `val_${mode}`);
-    bind("u_cum", `cum_${mode}`);
-    bind("u_grid", "grid");
-    bind("u_tfk", "tfk");
-    bind("u_depth", "depth");
+    const unit = setup(0);
+    this.bindTables(p, mode, unit);
     gl.uniform1i(gl.getUniformLocation(p, "u_dn"), dp.length);
     gl.uniform1i(gl.getUniformLocation(p, "u_ddec"), isDecreasing(dp) ? 1 : 0);
     gl.uniform1f(gl.getUniformLocation(p, "u_inv_diam"), Math.fround(1 / this.diameter));
@@ -203,7 +215,41 @@ export class SplineRenderer {
     gl.uniform1i(gl.getUniformLocation(p, "u_vn"), n);
     gl.uniform1i(gl.getUniformLocation(p, "u_m"), this.m);
     gl.uniform1f(gl.getUniformLocation(p, "u_lref"), this.lref);
-    gl.uniform1i(gl.getUniformLocation(p, "u_at_levels"), this.atLevels ? 1 : 0);
+    // Slab ends and reconstructed samples are interpolated scalars, off the 8-bit levels: there the
+    // pre-integration table is read bilinearly.
+    gl.uniform1i(gl.getUniformLocation(p, "u_at_levels"), this.atLevels && atLevels ? 1 : 0);
     gl.drawArrays(gl.TRIANGLES, 0, 3);
+  }
+  /** Bind the view's knot, index and MM-PRI textures to `p` from unit 0; returns the next unit. */
+  bindViewTextures(p: WebGLProgram, first = 0): number {
+    this.gl.useProgram(p);
+    let unit = first;
+    for (const [name, key] of [["u_knots", "knots"], ["u_index", "index"], ["u_mm", "mm"]] as const) unit = this.bindTex(p, name, key, unit);
+    return unit;
+  }
+  private bindTex(p: WebGLProgram, name: string, key: string, unit: number): number {
+    const gl = this.gl;
+    const t = key === "knots" ? this.knots : key === "index" ? this.index : key === "mm" ? this.mm : this.tabs.get(key);
+    const loc = gl.getUniformLocation(p, name);
+    if (!t || loc === null) return unit;
+    gl.activeTexture(gl.TEXTURE0 + unit);
+    gl.bindTexture(gl.TEXTURE_2D, t.tex);
+    gl.uniform1i(loc, unit);
+    return unit + 1;
+  }
+  /** Bind the TF tables `mode` reads (after its view textures). */
+  private bindTables(p: WebGLProgram, mode: SplineMode, first: number): number {
+    let unit = first;
+    const pairs: [string, string][] = [["u_tf", "tf"], ["u_pre", "pre"], ["u_val", `val_${mode}`], ["u_cum", `cum_${mode}`], ["u_grid", "grid"],
+      ["u_tfk", "tfk"], ["u_depth", "depth"]];
+    for (const [name, key] of pairs) unit = this.bindTex(p, name, key, unit);
+    return unit;
+  }
+  /** The layout's `#define`s, for programs that read this renderer's knot textures. */
+  get defines(): string {
+    return this.layout === "tiled" ? "#define TILED\n" : "";
+  }
+  get tileUniforms(): { tile: number; tilesPerRow: number } {
+    return this.tiling;
   }
 }

@@ -3,12 +3,16 @@
 // the tiled 2D texture stack (§8.4.1). Each mode file defines
 // the hooks `void begin(vec2 mm, vec2 first, uint count)` (or, with NEEDS_RANGE, `begin_range` that
 // also gets the spline's scalar range from a first pass), `bool segment(vec2 a, vec2 b)` (false
-// stops) and `vec4 finish()`, holding its state in globals.
+// stops) and `vec4 finish()`, holding its state in globals. With SLAB only the ray part inside one
+// depth slab is fed (a layered slab image, renderers/lsi.ts).
 uniform highp sampler2D u_knots;   // RG32F, (t, s), KNOT_TEX_WIDTH wide
 uniform highp usampler2D u_index;  // RG32UI, N × N: first knot, count
 uniform highp sampler2D u_mm;      // RG32F: (min, max) per pixel
 in vec2 v_uv;
 out vec4 o_color;
+#ifdef SLAB
+uniform vec2 u_slab;               // the slab's [t0, t1)
+#endif
 
 #ifdef TILED
 // The tiled 2D texture stack (seed §8.4.1): knot j of pixel p is at p's place in atlas tile (first + j).
@@ -48,7 +52,20 @@ void main() {
 #endif
   for (uint j = 1u; j < ix.y; j++) {
     vec2 k = knot_of(ix, j);
+#ifdef SLAB
+    // One layered slab image (lsi.rs `for_each_piece`): the segment's part inside [t0, t1).
+    if (k.x > prev.x) {
+      float a = max(prev.x, u_slab.x);
+      float b = min(k.x, u_slab.y);
+      if (b > a) {
+        float inv = 1.0 / (k.x - prev.x);
+        if (!segment(vec2(a, prev.y + (k.y - prev.y) * ((a - prev.x) * inv)), vec2(b, prev.y + (k.y - prev.y) * ((b - prev.x) * inv)))) break;
+      }
+      if (k.x >= u_slab.y) break;
+    }
+#else
     if (!segment(prev, k)) break;
+#endif
     prev = k;
   }
   o_color = finish();

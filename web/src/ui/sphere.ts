@@ -10,7 +10,7 @@ export const norm = (a: V3): V3 => {
 
 /** +z, or +y when the direction is near ±z (as the core's default_up). */
 export function defaultUp(d: V3): V3 {
-  const z: V3 = Math.abs(d[2]) > 0.9 ? [0, 1, 0] : [0, 0, 1];
+  const z: V3 = Math.abs(d[2]) > 0.99 ? [0, 1, 0] : [0, 0, 1];
   return norm(cross(cross(d, z), d));
 }
 

@@ -1,0 +1,194 @@
+"""Views that are not view samples, against the brute-force oracle: every method of
+`pixelray.render_view` (LSI warp, MM-slab warp, ortho3 axis- and view-aligned slices) on a real
+CT and a simulation. Tolerances live in testdata/method_tolerances.json."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pixelray
+from pixelray import _core
+from pixelray.cli import main
+from pixelray.offsample import METHODS, nearest_views, render_view, shown
+from pixelray.tf import TransferFunction
+from pixelray.volume_io import load_normalised
+
+from conftest import real_volume
+
+TOL = json.loads((Path(__file__).resolve().parents[2] / "testdata" / "method_tolerances.json").read_text())
+DATASETS = {"ct": "ct_bone", "sim": "hot"}
+N = 64
+# A level-2 sample rotated by this much: between the samples (level-2 spacing is about 17°).
+OFF_DEG = 2.0
+
+
+def _rotate(d, axis, deg):
+    d, axis = np.asarray(d, float), np.asarray(axis, float) / np.linalg.norm(axis)
+    a = np.radians(deg)
+    return d * np.cos(a) + np.cross(axis, d) * np.sin(a) + axis * np.dot(axis, d) * (1 - np.cos(a))
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    out = {}
+    for kind in DATASETS:
+        src = real_volume(kind)
+        d = tmp_path_factory.mktemp(kind)
+        st = pixelray.open_store(pixelray.build(src, out=d / "s.pri", level=2, image_px=N, epsilon=0.005, step_vox=0.25, ortho3=True, progress=False))
+        out[kind] = (src, st)
+    return out
+
+
+def _targets(st):
+    """Two directions between the samples, with their up vectors."""
+    out = []
+    for vid, axis in ((20, (0.0, 0.0, 1.0)), (57, (1.0, 0.3, 0.0))):
+        d0 = np.asarray(st.view(vid).direction)
+        d = _rotate(d0, np.cross(d0, axis), OFF_DEG)
+        out.append(d / np.linalg.norm(d))
+    return out
+
+
+def _oracle(src, d, mode, tf):
+    vol = _core.Volume(load_normalised(src), src.spacing)
+    cam = vol.camera(list(d), None, N)
+    return _core.oracle_render(load_normalised(src), src.spacing, list(d), list(cam["up"]), image_px=N, mode=mode, tf_points=list(tf.points),
+                               density_scale=tf.density_scale, step_vox=0.05, tie=tf.tie)
+
+
+def _errors(img, truth, mode):
+    """On the displayed image (RGB over the mode's background): p99 over pixels either image
+    covers, and PSNR."""
+    a, b = shown(img, mode), shown(truth, mode)
+    hit = (img[..., 3] > 0) | (truth[..., 3] > 0)
+    e = np.abs(a[hit] - b[hit])
+    mse = np.mean((a - b) ** 2)
+    return float(np.percentile(e, 99)), float(10 * np.log10(1 / max(mse, 1e-20)))
+
+
+def test_every_method_has_tolerances():
+    assert set(TOL["methods"]) == set(METHODS), "a method without tolerances cannot land"
+
+
+CASES = [(m, mode) for m, spec in TOL["methods"].items() for mode in spec]
+
+
+@pytest.mark.parametrize("method,mode", CASES)
+@pytest.mark.parametrize("kind", list(DATASETS))
+def test_method_matches_the_oracle_between_samples(stores, kind, method, mode):
+    src, st = stores[kind]
+    tf = TransferFunction.load(DATASETS[kind])
+    tol = TOL["methods"][method][mode]
+    for d in _targets(st):
+        assert nearest_views(st, d)[0][1] > 0.5 * OFF_DEG, "the target must not be a view sample"
+        img = render_view(st, direction=d, method=method, mode=mode, tf=tf)
+        assert img[..., 3].max() > 0
+        p99, psnr = _errors(img, _oracle(src, d, mode, tf), mode)
+        msg = f"{kind} {method} {mode} at {nearest_views(st, d)[0][1]:.1f}° from a sample: p99 {p99 * 255:.2f}/255, PSNR {psnr:.1f} dB"
+        print(msg)
+        assert p99 <= tol["p99_255"] / 255, msg
+        assert psnr >= tol["psnr_db"], msg
+        if method in ("lsi", "mm_slabs"):
+            # Warping must beat showing the nearest sample as it is.
+            near = nearest_views(st, d)[0][0]
+            _, flat = _errors(pixelray.render(st, near, mode=mode, tf=tf), _oracle(src, d, mode, tf), mode)
+            assert psnr > flat + 1.0, f"{msg}; unwarped nearest sample {flat:.1f} dB"
+
+
+@pytest.mark.parametrize("method,mode", [("lsi", "emission_absorption"), ("mm_slabs", "mip"), ("mm_slabs", "mop"), ("mm_slabs", "minip")])
+def test_a_warp_at_a_sample_is_the_on_sample_image(stores, method, mode):
+    _, st = stores["ct"]
+    v = st.view(9)
+    tf = TransferFunction.load("ct_bone")
+    on = pixelray.render(st, v, mode=mode, tf=tf, use_rls=False)
+    for slabs in (1, 8):
+        img = render_view(st, direction=v.direction, up=v.up, method=method, mode=mode, tf=tf, slabs=slabs, blend=3)
+        # lsi: the pre-integration table's length scaling differs between whole and clipped segments.
+        assert np.abs(img - on).max() <= (3e-3 if method == "lsi" else 1.5 / 255), (method, mode, slabs)
+
+
+def test_more_slabs_warp_better(stores):
+    src, st = stores["ct"]
+    tf = TransferFunction.load("ct_bone")
+    d0 = np.asarray(st.view(20).direction)
+    d = _rotate(d0, np.cross(d0, (0, 0, 1.0)), 6.0)
+    truth = _oracle(src, d, "emission_absorption", tf)
+    few = _errors(render_view(st, direction=d, method="lsi", mode="emission_absorption", tf=tf, slabs=1, blend=1), truth, "emission_absorption")[1]
+    many = _errors(render_view(st, direction=d, method="lsi", mode="emission_absorption", tf=tf, slabs=16, blend=1), truth, "emission_absorption")[1]
+    assert many > few + 1.0, (few, many)
+
+
+def test_ortho3_store_round_trip(stores):
+    src, st = stores["sim"]
+    vol = _core.Volume(load_normalised(src), src.spacing)
+    built = _core.Ortho3.build(vol, epsilon=0.005).axes()
+    stored = st.ortho3_arrays()
+    for (c0, k0), (c1, k1) in zip(built, stored):
+        assert np.array_equal(c0, c1)
+        assert np.array_equal(k0[:, 0], k1[:, 0]), "depths are stored exactly (voxel indices)"
+        # The store clamps to [0, 1] what the simplifier's lines may overshoot by up to ε.
+        assert np.abs(np.clip(k0[:, 1], 0, 1) - k1[:, 1]).max() <= 0.5 / 65535 + 1e-7
+    assert st.meta["summary"]["ortho3_bytes"] > 0
+
+
+def test_ortho3_at_epsilon_zero_is_a_ray_caster_on_the_volume():
+    src = real_volume("sim")
+    data = load_normalised(src)
+    vol = _core.Volume(data, src.spacing)
+    o3 = _core.Ortho3.build(vol, epsilon=0.0)
+    tf = TransferFunction.load("hot")
+    d = np.array([0.3, -0.5, 0.8])
+    d /= np.linalg.norm(d)
+    cam = vol.camera(list(d), None, 40)
+    img = o3.render(direction=list(d), up=list(cam["up"]), image_px=40, slicing="view", mode="mip", tf=tf.core, step_vox=0.05)
+    truth = _core.oracle_render(data, src.spacing, list(d), list(cam["up"]), image_px=40, mode="mip", tf_points=list(tf.points),
+                                density_scale=tf.density_scale, step_vox=0.05, tie=tf.tie)
+    both = (img[..., 3] > 0) & (truth[..., 3] > 0)
+    assert np.abs(img - truth)[both].max() < 3e-3
+    # Rays grazing the box: the oracle covers a pixel only where one of its steps lands inside.
+    assert ((img[..., 3] > 0) != (truth[..., 3] > 0)).mean() < 0.01
+
+
+def test_adding_ortho3_to_a_finished_store_resumes_it(tmp_path):
+    src = real_volume("sim")
+    out = tmp_path / "s.pri"
+    pixelray.build(src, out=out, level=0, image_px=16, progress=False)
+    assert not pixelray.open_store(out).has_ortho3
+    pixelray.build(src, out=out, level=0, image_px=16, ortho3=True, progress=False)
+    st = pixelray.open_store(out)
+    assert st.has_ortho3 and st.complete and st.build_params["ortho3"] is True
+
+
+def test_cli_renders_any_view(stores, tmp_path, capsys):
+    _, st = stores["ct"]
+    for method, mode in (("lsi", "emission_absorption"), ("mm_slabs", "mop"), ("ortho3_axis", "dsmip"), ("ortho3_view", "lmip")):
+        png = tmp_path / f"{method}.png"
+        assert main(["render", str(st.path), "--direction", "0.2,-1,0.3", "--method", method, "--mode", mode, "--tf", "ct_bone", "--out", str(png), "--image-px", "32"]) == 0
+        from PIL import Image
+
+        assert Image.open(png).size == (32, 32)
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--direction", "0,0,1", "--mode", "mip"], "needs --method"),
+    (["--direction", "0,0,1", "--method", "lsi", "--mode", "mip"], "emission_absorption"),
+    (["--direction", "0,0,1", "--method", "mm_slabs", "--mode", "emission", "--tf", "hot"], "mip"),
+    (["--direction", "0,0,0", "--method", "lsi", "--mode", "emission_absorption"], "not all zero"),
+    (["--view", "0", "--method", "lsi", "--mode", "mip"], "go with --direction"),
+    (["--direction", "0,0,1", "--method", "lsi", "--mode", "emission_absorption", "--slabs", "0"], "slab count"),
+    (["--direction", "0,0,1", "--method", "lsi", "--mode", "emission_absorption", "--blend", "5"], "blend"),
+])
+def test_cli_errors_are_sentences(stores, tmp_path, capsys, args, words):
+    _, st = stores["ct"]
+    assert main(["render", str(st.path), *args, "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err, err
+
+
+def test_ortho3_methods_need_an_ortho3_store(tmp_path, capsys):
+    src = real_volume("sim")
+    out = pixelray.build(src, out=tmp_path / "s.pri", level=0, image_px=16, progress=False)
+    assert main(["render", str(out), "--direction", "0,0,1", "--method", "ortho3_axis", "--mode", "mip", "--out", str(tmp_path / "x.png")]) == 2
+    assert "--ortho3" in capsys.readouterr().err
