@@ -66,9 +66,10 @@ def blend_weights(angles_deg: list[float]) -> list[float]:
 
 def render_view(store: Store | str | os.PathLike, *, direction, up=None, method: str, mode: str, tf="grey_ramp",
                 image_px: int | None = None, slabs: int = DEFAULT_SLABS, blend: int = DEFAULT_BLEND, step_vox: float = 0.5,
-                depth=None, lmip_threshold: float = 0.5, integrator: str = "preintegrated") -> np.ndarray:
+                depth=None, lmip_threshold: float = 0.5, integrator: str = "preintegrated", samples: list[int] | None = None) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of the orthographic camera looking along
-    `direction` (into the volume; `up` optional) by `method` (see the module docstring)."""
+    `direction` (into the volume; `up` optional) by `method` (see the module docstring).
+    `samples`: the view ids a warp reads (default: the `blend` nearest)."""
     if method not in METHODS:
         raise PixelrayError(f"unknown method '{method}' (expected one of {', '.join(METHODS)}).")
     if mode not in MODES:
@@ -93,7 +94,10 @@ def render_view(store: Store | str | os.PathLike, *, direction, up=None, method:
             raise PixelrayError(f"MM slabs render {', '.join(MM_MODES)}, not {mode}; use lsi or an ortho3 method.")
         if not (1 <= blend <= 3):
             raise PixelrayError(f"blend {blend} must be 1, 2 or 3 samples.")
-        near = nearest_views(st, d, blend)
+        if samples is not None:
+            near = [(st.view(int(i)), float(np.degrees(np.arccos(np.clip(np.dot(st.view(int(i)).direction, d), -1, 1))))) for i in samples]
+        else:
+            near = nearest_views(st, d, blend)
         weights = blend_weights([a for _, a in near])
         sources = [(v.sample(), list(v.direction), list(v.up), w) for (v, _), w in zip(near, weights) if w > 0]
         return _core.warp_render(sources, dims=vol["dims"], spacing=vol["spacing"], direction=list(d), up=u, image_px=n, method=method,

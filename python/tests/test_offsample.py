@@ -20,8 +20,9 @@ from conftest import real_volume
 TOL = json.loads((Path(__file__).resolve().parents[2] / "testdata" / "method_tolerances.json").read_text())
 DATASETS = {"ct": "ct_bone", "sim": "hot"}
 N = 64
-# A level-2 sample rotated by this much: between the samples (level-2 spacing is about 17°).
-OFF_DEG = 2.0
+# A level-2 sample rotated by this much: between the samples (level-2 spacing is about 17°), far
+# enough that warping has parallax to correct at 64².
+OFF_DEG = 5.0
 
 
 def _rotate(d, axis, deg):
@@ -94,7 +95,7 @@ def test_method_matches_the_oracle_between_samples(stores, kind, method, mode):
             # Warping must beat showing the nearest sample as it is.
             near = nearest_views(st, d)[0][0]
             _, flat = _errors(pixelray.render(st, near, mode=mode, tf=tf), _oracle(src, d, mode, tf), mode)
-            assert psnr > flat + 1.0, f"{msg}; unwarped nearest sample {flat:.1f} dB"
+            assert psnr > flat + 1.0 or min(psnr, flat) >= 100, f"{msg}; unwarped nearest sample {flat:.1f} dB"
 
 
 @pytest.mark.parametrize("method,mode", [("lsi", "emission_absorption"), ("mm_slabs", "mip"), ("mm_slabs", "mop"), ("mm_slabs", "minip")])

@@ -27,7 +27,7 @@ def browser_run(tmp_path_factory):
     np.save(d / "blobs.npy", blobs((40, 44, 48)))
     stores = d / "stores"
     stores.mkdir()
-    pixelray.build(str(d / "blobs.npy"), out=stores / "blobs", level=1, image_px=96, tile_px=32, progress=False)
+    pixelray.build(str(d / "blobs.npy"), out=stores / "blobs", level=1, image_px=96, tile_px=32, ortho3=True, progress=False)
     # A copy with one flipped byte in every view's MM-PRI shard: the page must say so.
     import shutil
 
@@ -73,11 +73,26 @@ def _canvas(out, name, n):
     return px[::-1, :, :3]  # readPixels rows are bottom-up
 
 
+def _tf_of(st):
+    return {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]} if st.get("points") else \
+        {**pixelray.tf.TransferFunction.load(st["tf"]).to_dict(), "table_size": 1024}
+
+
 def _reference(store, view, hash_):
     st = parse_hash(hash_)
-    tf = {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]} if st.get("points") else \
-        {**pixelray.tf.TransferFunction.load(st["tf"]).to_dict(), "table_size": 1024}
-    return to_rgb8(pixelray.render(store, view, mode=st["mode"], tf=tf))
+    return to_rgb8(pixelray.render(store, view, mode=st["mode"], tf=_tf_of(st)))
+
+
+def _reference_between(store, camera, method, hash_, sample=None):
+    """The CPU reference of a camera between samples, by the method the page used (WARP in
+    web/src/renderers/lsi.ts: 16 slabs, the nearest sample)."""
+    from pixelray.offsample import render_view
+
+    st = parse_hash(hash_)
+    mode = st["mode"]
+    img = render_view(store, direction=camera["direction"], up=camera["up"], method=method, mode=mode, tf=_tf_of(st), slabs=16, blend=1,
+                      samples=None if sample is None else [sample], lmip_threshold=st.get("thr", 0.5))
+    return to_rgb8(img, 1.0 if mode == "absorption" else 0.0)
 
 
 def test_first_image_equals_the_rust_render_of_the_same_view(browser_run):
@@ -109,11 +124,18 @@ def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(brow
     assert e["rotated_view"] != e["first_view"]
     assert e["rotated_view"] in e["fetched_views"]  # fetched on the rotation, or prefetched as a neighbour before
     assert len(e["fetched_views"]) > 2  # the neighbours of the first view were prefetched
+    # Far from every sample: the view itself, drawn from the orthogonal LS-PRIs.
+    assert e["rotated_method"] == "ortho3_view"
     rotated = _canvas(out, "rotated.bin", n)
-    ref = _reference(store, e["rotated_view"], e["rotated_hash"])
-    assert np.abs(rotated.astype(int) - ref.astype(int)).max() <= 1
+    ref = _reference_between(store, e["rotated_camera"], "ortho3_view", e["rotated_hash"])
+    diff = np.abs(rotated.astype(int) - ref.astype(int))
+    assert rotated.max() > 0 and diff.max() <= 2, f"max difference {diff.max()}/255"
+    # Back on the sample, then reloaded from the URL: the sample's own image, twice.
+    assert e["sampled_method"] == "sample"
+    sampled = _canvas(out, "sampled.bin", n)
+    assert np.abs(sampled.astype(int) - _reference(store, e["rotated_view"], e["rotated_hash"]).astype(int)).max() <= 1
     assert e["reloaded_view"] == e["rotated_view"]
-    assert np.array_equal(_canvas(out, "reloaded.bin", n), rotated)
+    assert np.array_equal(_canvas(out, "reloaded.bin", n), sampled)
     assert e["page_errors"] == []
     assert (out / "screenshot.png").stat().st_size > 1000
     # Kept where a person can look at it (out/ is ignored by git).
@@ -143,6 +165,30 @@ def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
         assert got.max() > 0, mode
         diff = np.abs(got.astype(int) - ref.astype(int))
         assert diff.max() <= 2, f"{mode}: max difference {diff.max()}/255"
+
+
+def test_dragging_between_samples_draws_every_frame_of_the_current_camera(browser_run):
+    res, out, store = browser_run
+    e = res["e2e"]
+    n = e["image_px"]
+    drag = e["drag"]
+    methods = {(f["mode"], f["method"]) for f in drag}
+    # Near the sample the slabs are warped; past the warp threshold the orthogonal LS-PRIs draw.
+    assert {("emission_absorption", "lsi"), ("emission_absorption", "ortho3_view"), ("mop", "mm_slabs"), ("mop", "ortho3_view"),
+            ("dsmip", "ortho3_view")} <= methods, methods
+    for mode in ("emission_absorption", "mop", "dsmip"):
+        fr = [f["frames"] for f in drag if f["mode"] == mode]
+        assert fr == list(range(fr[0], fr[0] + len(fr))), f"{mode}: a move without its frame: {fr}"
+    worst = {}
+    for f in drag:
+        got = _canvas(out, f"drag_{f['mode']}_{f['step']}.bin", n)
+        sample = f["view"] if f["method"] in ("lsi", "mm_slabs") else None
+        ref = _reference_between(store, {"direction": f["direction"], "up": f["up"]}, f["method"], f["hash"], sample)
+        assert got.max() > 0
+        d = np.abs(got.astype(int) - ref.astype(int))
+        worst[(f["mode"], f["method"])] = max(worst.get((f["mode"], f["method"]), 0), int(d.max()))
+        assert d.max() <= 4, f"{f['mode']} step {f['step']} ({f['method']}): max difference {d.max()}/255"
+    print("drag frames, worst difference /255:", worst)
 
 
 def test_a_corrupt_chunk_is_a_readable_message_on_the_page(browser_run):

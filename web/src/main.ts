@@ -7,6 +7,8 @@ import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/
 import { SplineRenderer, SPLINE_MODES, type SplineMode } from "./renderers/splines";
 import { tiledStack, type Splines } from "./api/splines";
 import { decodeState, encodeState, type UrlState } from "./state/url";
+import { camera, LsiRenderer, ON_SAMPLE_DEG, WARP, type Camera, type SlabSet } from "./renderers/lsi";
+import { Ortho3Renderer } from "./renderers/ortho3";
 import { parseTf, tfTable, type TfPoint, type TransferFunction } from "./tf/model";
 
 const MODES: string[] = [...MM_MODES, ...SPLINE_MODES];
@@ -132,9 +134,53 @@ async function start() {
   view.style.width = view.style.height = "min(92vh, calc(100vw - 580px))";
 
   const onePixel = new Uint8Array(4);
-  const draw = () => {
-    if (shown < 0) return;
-    const t0 = performance.now();
+  // Views between the samples (renderers/lsi.ts, renderers/ortho3.ts).
+  const box = { dims: m.volume.dims, spacing: m.volume.spacing };
+  const lsi = new LsiRenderer(gl, box);
+  const slabSr = new SplineRenderer(gl, "compact");
+  const o3Sr = new SplineRenderer(gl, "compact");
+  let o3: Ortho3Renderer | null = null;
+  let tfGen = 0;
+  const lsiSets = new Map<number, { gen: number; set: SlabSet }>();
+  const mmSets = new Map<number, SlabSet>();
+  /** How the last frame was made: sample, lsi, mm_slabs, ortho3_view or nearest (no better source yet). */
+  let method = "sample";
+  let frames = 0;
+  const sampleCam = (id: number): Camera => camera(views[id].direction, views[id].up);
+  const angleTo = (id: number) => (Math.acos(Math.min(1, Math.max(-1, dot(dir, views[id].direction)))) * 180) / Math.PI;
+  const prepSlabs = (id: number) => {
+    const e = cache.get(id)!;
+    slabSr.setView(e.splines!, e.mm, diameter, { levels });
+    slabSr.depth = depthOf(state);
+    slabSr.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, undefined, tf.points);
+    return e;
+  };
+  /** The sample's layered slab images for the current TF (recomputed after a TF edit). */
+  const lsiOf = (id: number): SlabSet => {
+    const have = lsiSets.get(id);
+    if (have && have.gen === tfGen) return have.set;
+    const e = prepSlabs(id);
+    const set = lsi.computeLsi(slabSr, sampleCam(id), e.n, WARP.slabs, have?.set);
+    lsiSets.set(id, { gen: tfGen, set });
+    return set;
+  };
+  const mmSlabsOf = (id: number): SlabSet => {
+    let set = mmSets.get(id);
+    if (!set) {
+      const e = prepSlabs(id);
+      set = lsi.computeMmSlabs(slabSr, sampleCam(id), e.n, WARP.slabs);
+      mmSets.set(id, set);
+    }
+    return set;
+  };
+  /** offsample.py `blend_weights`: inverse angle; a sample the view sits on takes all. */
+  const weights = (angles: number[]) => {
+    if (angles.some((a) => a < 1e-6)) return angles.map((a) => (a < 1e-6 ? 1 : 0));
+    const w = angles.map((a) => 1 / a);
+    const sum = w.reduce((x, y) => x + y, 0);
+    return w.map((x) => x / sum);
+  };
+  const drawSample = () => {
     if (isSpline(state.mode)) {
       if (!cache.get(shown)?.splines) {
         // The splines of this view are not here yet: fetch them (the MM image stays meanwhile).
@@ -155,18 +201,75 @@ async function start() {
         ea.draw(state.mode as SplineMode, view);
       }
     } else renderer.draw(state.mode as MmMode, tf.tie, view);
+  };
+  /** The current camera from the best source at hand; returns the method used. */
+  const drawCamera = (): string => {
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    if (shown >= 0 && angleTo(shown) < ON_SAMPLE_DEG) {
+      drawSample();
+      return "sample";
+    }
+    const cam = camera(dir, defaultUp(dir));
+    const target = { width: view.width, height: view.height, fb: null };
+    const cached = avail.filter((v) => cache.get(v.id)).map((v) => ({ id: v.id, angle: angleTo(v.id) })).sort((a, b) => a.angle - b.angle);
+    if (cached.length && cached[0].angle <= WARP.maxDeg && (state.mode === "emission_absorption" || !isSpline(state.mode))) {
+      const near = cached.slice(0, WARP.blend);
+      if (!cache.get(near[0].id)!.splines) refetch(near[0].id);
+      const ready = near.filter((c) => cache.get(c.id)!.splines);
+      if (ready.length) {
+        const w = weights(ready.map((c) => c.angle));
+        if (state.mode === "emission_absorption") {
+          lsi.warpLsi(ready.map((c, i) => ({ slabs: lsiOf(c.id), weight: w[i] })), cam, target);
+          return "lsi";
+        }
+        const mode = state.mode as MmMode;
+        lsi.warpMm(mode, ready.map((c, i) => ({ slabs: mmSlabsOf(c.id), weight: w[i] })), cam, target, (p, unit) => renderer.bindTables(p, mode, tf.tie, unit));
+        return "mm_slabs";
+      }
+    }
+    if (o3) {
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      if (isSpline(state.mode)) {
+        o3Sr.diameter = diameter;
+        o3Sr.depth = depthOf(state);
+        o3Sr.lmipThreshold = state.thr;
+        o3Sr.setLref(o3.segment(cam, "view", 0.5));
+        o3Sr.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, undefined, tf.points);
+        o3.drawSpline(o3Sr, state.mode as SplineMode, cam, "view", 0.5, view);
+      } else o3.drawMm(renderer, state.mode as MmMode, tf.tie, cam, "view", 0.5, view);
+      return "ortho3_view";
+    }
+    drawSample();
+    return "nearest";
+  };
+  const draw = () => {
+    if (shown < 0 && !o3) return;
+    const t0 = performance.now();
+    method = drawCamera();
+    frames++;
     // Reading one pixel back waits for the frame (gl.finish alone need not, in Chromium).
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, onePixel);
     stats.frameMs = performance.now() - t0;
+    document.body.dataset.method = method;
     updateStats();
+    if (method === "lsi") setTimeout(precompute, 0);
   };
+  /** After a TF edit, the other cached samples' slab images, nearest first, one per idle turn. */
+  const precompute = () => {
+    if (state.mode !== "emission_absorption") return;
+    const next = avail.filter((v) => cache.get(v.id)?.splines && lsiSets.get(v.id)?.gen !== tfGen).sort((a, b) => angleTo(a.id) - angleTo(b.id))[0];
+    if (!next || angleTo(next.id) > 4 * WARP.maxDeg) return;
+    lsiOf(next.id);
+    setTimeout(precompute, 0);
+  };
+  const slabBytes = () => [...lsiSets.values()].reduce((a, s) => a + s.set.bytes, 0) + [...mmSets.values()].reduce((a, s) => a + s.bytes, 0);
   const updateStats = () => {
     const v = views[shown];
     const near = nearest(dir, avail);
-    $("angle").textContent = v ? `shown: view ${v.id} (level ${v.level}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
+    $("angle").textContent = v ? `${method === "sample" || method === "nearest" ? "shown" : `${method} from`}: view ${v.id} (level ${v.level}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
     $("stats").textContent =
       `frame ${stats.frameMs.toFixed(1)} ms · fetched ${(stats.bytes / 1024).toFixed(0)} kB in ${stats.requests} views · ` +
-      `cache ${(cache.usedBytes() / 1048576).toFixed(1)} MB · GPU ${((renderer.gpuBytes() + ea.gpuBytes()) / 1048576).toFixed(1)} MB`;
+      `cache ${(cache.usedBytes() / 1048576).toFixed(1)} MB · GPU ${((renderer.gpuBytes() + ea.gpuBytes() + slabBytes() + (o3?.gpuBytes() ?? 0)) / 1048576).toFixed(1)} MB · ${method}`;
     drawSphere();
   };
   const show = (id: number) => {
@@ -178,7 +281,14 @@ async function start() {
     $("loading").textContent = "";
     draw();
     document.body.dataset.view = String(id);
-    if (firstImageMs < 0) firstImageMs = performance.now();
+    if (firstImageMs < 0) {
+      firstImageMs = performance.now();
+      // The orthogonal LS-PRIs, for views no cached sample is near enough to warp to.
+      if (m.build.ortho3) {
+        stats.requests++;
+        worker.postMessage(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: -1, splines: false, ortho3: true }) satisfies FetchRequest);
+      }
+    }
     // Prefetch tier: the nearest other samples, coarse levels first (cache README).
     const near = avail.filter((v) => v.id !== id).sort((a, b) => dot(b.direction, dir) - dot(a.direction, dir)).slice(0, PREFETCH);
     for (const v of near) cache.want(v.id);
@@ -213,6 +323,12 @@ async function start() {
       showError(r.error);
       return;
     }
+    if ("ortho3" in r) {
+      stats.bytes += r.bytes;
+      o3 = new Ortho3Renderer(gl, box, r.ortho3);
+      draw();
+      return;
+    }
     stats.bytes += r.bytes;
     stats.marks.first_reply ??= performance.now();
     refetching.delete(r.viewId);
@@ -243,6 +359,7 @@ async function start() {
   const tfChanged = () => {
     renderer.setTf(tf);
     eaTfDirty = true;
+    tfGen++;
     history.replaceState(null, "", encodeState(state));
     draw();
   };
@@ -305,7 +422,8 @@ async function start() {
     draw();
   };
 
-  // Trackball: drag rotates; on release the nearest sample is shown. Wheel zooms, shift-drag pans.
+  // Trackball: drag rotates (every frame shows the current camera); on release the nearest sample is
+  // fetched. `n` jumps to the nearest sample. Wheel zooms, shift-drag pans.
   let zoom = 1;
   let pan = [0, 0];
   const applyXform = () => (view.style.transform = `translate(${pan[0]}px, ${pan[1]}px) scale(${zoom})`);
@@ -326,9 +444,18 @@ async function start() {
       return;
     }
     dir = drag(dir, defaultUp(dir), dx * 0.01, dy * 0.01);
-    updateStats();
+    // Every move draws the current camera: warped slabs or the orthogonal LS-PRIs between samples.
+    if (!pending) {
+      pending = true;
+      requestAnimationFrame(() => {
+        pending = false;
+        draw();
+      });
+    }
   });
+  let pending = false;
   view.addEventListener("pointerup", () => {
+    // The view stays where the user left it; the nearest sample is fetched meanwhile.
     if (last && !panning) goTo(dir);
     last = null;
   });
@@ -363,6 +490,7 @@ async function start() {
       pan = [0, 0];
       applyXform();
     } else if (e.key === "s") shot();
+    else if (e.key === "n") goTo(views[nearest(dir, avail).id].direction);
     else if (e.key === "ArrowLeft") goTo(drag(dir, up, -step, 0));
     else if (e.key === "ArrowRight") goTo(drag(dir, up, step, 0));
     else if (e.key === "ArrowUp") goTo(drag(dir, up, 0, -step));
@@ -432,6 +560,20 @@ async function start() {
     splinesShown: () => isSpline(state.mode) && splinesOf === shown && !eaTfDirty,
     setTfPoints: (pts: TfPoint[]) => editor.onChange(pts),
     rotate: (dx: number, dy: number) => goTo(drag(dir, defaultUp(dir), dx, dy)),
+    /** One trackball step (as a pointer move): the frame is drawn at once. */
+    dragBy: (dx: number, dy: number) => {
+      dir = drag(dir, defaultUp(dir), dx, dy);
+      state.dir = dir;
+      history.replaceState(null, "", encodeState(state));
+      draw();
+      return { method, frames, direction: dir, up: defaultUp(dir) };
+    },
+    goToView: (id: number) => goTo(views[id].direction),
+    method: () => method,
+    frames: () => frames,
+    camera: () => ({ direction: dir, up: defaultUp(dir) }),
+    ortho3Ready: () => o3 !== null,
+    viewDirection: (id: number) => views[id].direction,
     readPixels: () => {
       const n = view.width;
       const px = new Uint8Array(n * n * 4);

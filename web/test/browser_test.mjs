@@ -5,7 +5,8 @@
 // 1. shaders: every MM mode of every golden case rendered on the GPU into a float target must
 //    match testdata/render/<mode>/ within the tolerance in case.json;
 // 2. end to end: first image; a TF edit changes it with no network request; a rotation fetches
-//    and shows another view sample; a reload from the page's URL gives the same image.
+//    another view sample and shows the view between samples; spline modes; a drag away from a
+//    sample, frame by frame; a reload from the page's URL gives the same image.
 import { readFileSync, writeFileSync, readdirSync, mkdtempSync } from "node:fs";
 import { join } from "node:path";
 import { tmpdir } from "node:os";
@@ -121,8 +122,11 @@ try {
   e2e.on("request", (r) => requests.push(r.url()));
   const errors = [];
   e2e.on("pageerror", (e) => errors.push(String(e)));
+  // Start exactly on a view sample (between samples the page shows warped or ortho3 images).
+  const man = await (await fetch(new URL("api/datasets/blobs", url).href)).json();
+  const startDir = man.views[1].direction.join(",");
   const t0 = Date.now();
-  await e2e.goto(new URL("#mode=mop&tf=ct_bone&dir=0.3,-0.9,0.3", url).href);
+  await e2e.goto(new URL(`#mode=mop&tf=ct_bone&dir=${startDir}`, url).href);
   await e2e.waitForFunction(() => document.body.dataset.view !== undefined || document.body.dataset.error !== undefined, null, { timeout: 60000 });
   const err = await e2e.evaluate(() => document.body.dataset.error);
   if (err) throw new Error(`the page shows an error: ${err}`);
@@ -145,7 +149,9 @@ try {
   results.e2e.requests_during_tf_edit = requests.length - before;
   results.e2e.edited_hash = await e2e.evaluate(() => location.hash);
 
-  // A rotation: another view sample is fetched and shown.
+  // A rotation far from the samples: the nearest sample is fetched, and the view (between samples)
+  // is drawn from the store's orthogonal LS-PRIs.
+  await e2e.waitForFunction(() => window.__pixelray.ortho3Ready(), null, { timeout: 60000 });
   const shownBefore = first.view;
   const reqBefore = requests.length;
   await e2e.evaluate(() => window.__pixelray.rotate(1.2, 0.4));
@@ -155,8 +161,15 @@ try {
   results.e2e.fetched_views = await e2e.evaluate(() => window.__pixelray.fetchedViews());
   await idle();
   results.e2e.rotated_hash = await e2e.evaluate(() => location.hash);
+  results.e2e.rotated_method = await e2e.evaluate(() => window.__pixelray.method());
+  results.e2e.rotated_camera = await e2e.evaluate(() => window.__pixelray.camera());
   const rotated = await e2e.evaluate(() => window.__pixelray.readPixels());
   writeFileSync(join(out, "rotated.bin"), Buffer.from(rotated));
+  // Back onto that sample.
+  await e2e.evaluate((id) => window.__pixelray.goToView(id), results.e2e.rotated_view);
+  await idle();
+  results.e2e.sampled_method = await e2e.evaluate(() => window.__pixelray.method());
+  writeFileSync(join(out, "sampled.bin"), Buffer.from(await e2e.evaluate(() => window.__pixelray.readPixels())));
 
   // Spline modes: the view's splines are fetched once and rendered on the GPU.
   const reqEa = requests.length;
@@ -171,7 +184,23 @@ try {
                                     requests: requests.length - r0 });
   }
   results.e2e.requests_for_splines = requests.length - reqEa;
+
+  // Dragging away from a sample: every move draws a frame of the current camera (warped slabs
+  // near the sample, the orthogonal LS-PRIs beyond the warp threshold), saved with its camera.
+  results.e2e.drag = [];
+  for (const [mode, steps] of [["emission_absorption", 9], ["mop", 9], ["dsmip", 3]]) {
+    await e2e.evaluate((id) => window.__pixelray.goToView(id), results.e2e.rotated_view);
+    await e2e.evaluate((m) => window.__pixelray.setMode(m), mode);
+    await idle();
+    for (let i = 0; i < steps; i++) {
+      const f = await e2e.evaluate(() => window.__pixelray.dragBy(0.012, 0.004));
+      writeFileSync(join(out, `drag_${mode}_${i}.bin`), Buffer.from(await e2e.evaluate(() => window.__pixelray.readPixels())));
+      results.e2e.drag.push({ mode, step: i, ...f, hash: await e2e.evaluate(() => location.hash), view: await e2e.evaluate(() => window.__pixelray.shownView()) });
+    }
+  }
+  await e2e.evaluate((id) => window.__pixelray.goToView(id), results.e2e.rotated_view);
   await e2e.evaluate(() => window.__pixelray.setMode("mop"));
+  await idle();
 
   // Reload from the URL: the same image.
   await e2e.reload();

@@ -16,7 +16,7 @@ export interface Manifest {
   format_version: number;
   status: string;
   volume: { source: string; dims: number[]; spacing: number[]; dtype: string; value_range: number[]; histogram?: number[] };
-  build: { image_px: number; tile_px: number; level: number; epsilon: number; sampling: string };
+  build: { image_px: number; tile_px: number; level: number; epsilon: number; sampling: string; ortho3?: boolean };
   quantisation: { scalar_bits: number; scalar_scale: number; scalar_offset: number };
   views: ViewEntry[];
 }
@@ -129,4 +129,20 @@ export async function readMm(storeUrl: string, m: Manifest, id: number, onProgre
     }
   }
   return { mm, n, bytes };
+}
+
+/** The three orthogonal LS-PRIs of a store built with --ortho3 (docs/store-format.md, group ortho3/). */
+export async function readOrtho3(storeUrl: string, m: Manifest, onProgress?: (bytes: number) => void): Promise<{ axes: import("../renderers/ortho3").AxisPri[]; bytes: number }> {
+  const { decodeAxis, planeAxes } = await import("../renderers/ortho3");
+  const { counter, read } = viewReader(storeUrl, onProgress);
+  const scale = m.quantisation.scalar_scale;
+  const axes = await Promise.all(["x", "y", "z"].map(async (name, a) => {
+    const [c, t, s] = await Promise.all([read(`ortho3/${name}/counts`), read(`ortho3/${name}/t`), read(`ortho3/${name}/s`)]);
+    const [ua, va] = planeAxes(a);
+    const rows = m.volume.dims[va];
+    const cols = m.volume.dims[ua];
+    if (c.arr.shape[0] !== rows || c.arr.shape[1] !== cols) throw new Error(`ortho3/${name}: counts are ${c.arr.shape.join(" × ")}, expected ${rows} × ${cols}`);
+    return decodeAxis(a, rows, cols, c.chunk.data as ArrayLike<number>, t.chunk.data as ArrayLike<number>, s.chunk.data as ArrayLike<number>, m.volume.spacing[a], scale);
+  }));
+  return { axes, bytes: counter.bytes };
 }

@@ -20,6 +20,14 @@ import type { SplineRenderer } from "./splines";
 import type { MmMode } from "./mm";
 import { cross, dot, norm, type V3 } from "../ui/sphere";
 
+/** How the client renders views between the samples, in one place: slabs per sample, samples
+ * blended, and the largest angle to the nearest cached sample at which it warps; beyond it (or
+ * while no sample near enough has its splines) the three orthogonal LS-PRIs render the view, if the
+ * store has them. Measured in `make bench` (bench/RESULTS.md, "Views between the samples"). */
+export const WARP = { slabs: 16, blend: 1, maxDeg: 4.5 };
+/** Closer than this to a sample, the sample itself is shown (degrees). */
+export const ON_SAMPLE_DEG = 0.01;
+
 /** Most slabs (lsi.rs MAX_SLABS). */
 export const MAX_SLABS = 64;
 /** Smallest cosine between sample and target directions a warp accepts (lsi.rs MIN_WARP_COS). */

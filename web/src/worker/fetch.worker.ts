@@ -1,7 +1,8 @@
 // Fetch and decode view samples off the main thread. Requests are frozen objects that can be
 // logged and replayed: {seq, storeUrl, manifest, viewId}; replies carry the decoded MM-PRI.
-import { readMm, readSplines, type Manifest } from "../api/store";
+import { readMm, readOrtho3, readSplines, type Manifest } from "../api/store";
 import type { Splines } from "../api/splines";
+import type { AxisPri } from "../renderers/ortho3";
 
 export interface FetchRequest {
   readonly seq: number;
@@ -10,11 +11,14 @@ export interface FetchRequest {
   readonly viewId: number;
   /** Also fetch the LS-PRI (spline modes). */
   readonly splines: boolean;
+  /** Fetch the store's three orthogonal LS-PRIs instead of a view (viewId −1). */
+  readonly ortho3?: boolean;
 }
 export type FetchReply =
   | { seq: number; viewId: number; progress: number }
   | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines }
-  | { seq: number; viewId: number; ok: false; error: string };
+  | { seq: number; viewId: number; ok: false; error: string }
+  | { seq: number; viewId: -1; ok: true; ortho3: AxisPri[]; bytes: number };
 
 // Load the zstd decoder now, in parallel with the page's API calls, not at the first chunk.
 const decoderReady = import("numcodecs/zstd").catch(() => undefined);
@@ -25,6 +29,12 @@ self.onmessage = async (e: MessageEvent<FetchRequest>) => {
   let base = 0;
   const progress = (b: number) => (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, progress: base + b } satisfies FetchReply);
   try {
+    if (r.ortho3) {
+      const { axes, bytes } = await readOrtho3(r.storeUrl, r.manifest, progress);
+      const reply: FetchReply = { seq: r.seq, viewId: -1, ok: true, ortho3: axes, bytes };
+      (self as unknown as Worker).postMessage(reply, axes.flatMap((a) => [a.knots.buffer as ArrayBuffer, a.index.buffer as ArrayBuffer]));
+      return;
+    }
     const { mm, n, bytes } = await readMm(r.storeUrl, r.manifest, r.viewId, progress);
     const transfer: ArrayBuffer[] = [mm.buffer as ArrayBuffer];
     let splines: Splines | undefined;
