@@ -6,7 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify",
-           "TransferFunction", "ViewSample", "render_modes", "oracle_render"]
+           "TransferFunction", "ViewSample", "render_modes", "oracle_render", "Ortho3", "warp_render", "lsi_images", "mm_slab_values"]
 
 __version__: str
 
@@ -55,3 +55,26 @@ def oracle_render(data: npt.NDArray[np.float32], spacing: tuple[float, float, fl
                   image_px: int, mode: str, tf_points: list[tuple[float, float, float, float, float]], density_scale: float,
                   step_vox: float = 0.05, tie: str = "smaller", depth_kind: str = "ramp", depth_params: list[float] = ...,
                   lmip_threshold: float = 0.5) -> npt.NDArray[np.float64]: ...
+
+# Views between the samples (offsample.rs): `opts` are render options (depth_kind, depth_params,
+# lmip_threshold, integrator, dsmip_tf, preint_px, preint_length, levels).
+def warp_render(sources: list[tuple[ViewSample, list[float], list[float], float]], *, dims: list[int], spacing: list[float],
+                direction: list[float], up: list[float] | None, image_px: int, method: str, mode: str, tf: TransferFunction, slabs: int,
+                **opts: Any) -> npt.NDArray[np.float32]: ...
+def lsi_images(sample: ViewSample, *, dims: list[int], spacing: list[float], direction: list[float], up: list[float], tf: TransferFunction,
+               slabs: int, **opts: Any) -> tuple[npt.NDArray[np.float32], list[float]]: ...
+def mm_slab_values(sample: ViewSample, *, dims: list[int], spacing: list[float], direction: list[float], up: list[float],
+                   slabs: int) -> tuple[npt.NDArray[np.float32], list[float]]: ...
+
+@final
+class Ortho3:
+    def __new__(cls, dims: list[int], spacing: list[float], axes: list[tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]]) -> "Ortho3": ...
+    @staticmethod
+    def build(volume: Volume, *, simplifier: str = "lokovic_veach", epsilon: float = 0.005) -> "Ortho3": ...
+    def axes(self) -> list[tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]]: ...
+    @property
+    def knot_count(self) -> int: ...
+    @staticmethod
+    def axis_for(direction: list[float]) -> int: ...
+    def render(self, *, direction: list[float], up: list[float] | None, image_px: int, slicing: str, mode: str, tf: TransferFunction,
+               step_vox: float = 0.5, **opts: Any) -> npt.NDArray[np.float32]: ...

@@ -72,7 +72,8 @@ fn for_each_piece(knots: &[Knot], edges: &[f32], mut piece: impl FnMut(usize, Kn
     };
     for w in knots.windows(2) {
         let (a, b) = (w[0], w[1]);
-        if !(b.t > a.t) {
+        // Zero-length (or unordered) segments carry nothing.
+        if b.t.partial_cmp(&a.t) != Some(std::cmp::Ordering::Greater) {
             continue;
         }
         let (ja, jb) = (slab_of(edges, a.t), slab_of(edges, b.t));
