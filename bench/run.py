@@ -386,6 +386,7 @@ def bench_web(args):
         print(f"web first image {key}: {best:.0f} ms (runs {[round(r['first_image_ms']) for r in res[key]]}), "
               f"{res[key][0]['data_bytes_at_first_image'] / 1e3:.0f} kB store data + {static / 1e3:.0f} kB client", flush=True)
     print(f"web GPU bytes per view: {res['view_bytes']}", flush=True)
+    print(f"web between samples: {res.get('between')}", flush=True)
     shutil.rmtree(work, ignore_errors=True)
     return res
 
@@ -489,6 +490,13 @@ def write_summary(res):
         for mode, ms in w["frames"].items():
             c = w["cpu_ms"][mode]
             L.append(f"| {mode} | {ms:.1f} | {c:.1f} | {ms / c:.2f} |")
+        b = w.get("between")
+        if b:
+            L += ["", f"Views between the samples in the client (SwiftShader, {w['image_px']}², 16 slabs): recomputing the shown sample's layered slab images "
+                  f"after a TF edit {b['lsi_recompute_ms']:.0f} ms; frames on the sample against frames 1.8° off it (the method the page used):", "",
+                  "| mode | on the sample (ms) | between samples (ms) | method |", "|---|---|---|---|"]
+            for mode in ("emission_absorption", "mop"):
+                L.append(f"| {mode} | {b[mode]['on_sample_ms']:.1f} | {b[mode]['between_ms']:.1f} | {b[mode]['method']} |")
         vb = w["view_bytes"]
         L += ["", f"GPU bytes per cached view ({vb.get('knots', 0):,} LS knots): MM-PRI texture {vb['mm']:,}; compact 2D knot texture + index "
               f"{vb.get('compact', 0):,}; tiled 2D texture stack (16² tiles, empty tiles removed) + index {vb.get('tiled', 0):,}.", ""]

@@ -44,6 +44,8 @@ try {
   await page.waitForFunction(() => window.__pixelray && window.__pixelray.shownView() >= 0, null, { timeout: 120000 });
   out.image_px = await page.evaluate(() => document.getElementById("view").width);
   out.view = await page.evaluate(() => window.__pixelray.shownView());
+  // On the sample itself (the URL's direction is between samples).
+  await page.evaluate((id) => window.__pixelray.goToView(id), out.view);
   out.frames = {};
   for (const mode of MODES) {
     await page.evaluate((m) => window.__pixelray.setMode(m), mode);
@@ -52,6 +54,22 @@ try {
   }
   out.view_bytes = await page.evaluate(() => window.__pixelray.viewBytes());
   out.hash = await page.evaluate(() => location.hash);
+  // Views between the samples: recomputing one sample's slab images, and frames of a camera 1.8°
+  // off the sample (warped) against frames on it.
+  out.between = {};
+  for (const mode of ["emission_absorption", "mop"]) {
+    await page.evaluate((id) => window.__pixelray.goToView(id), out.view);
+    await page.evaluate((m) => window.__pixelray.setMode(m), mode);
+    if (mode === "emission_absorption") {
+      await page.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 120000 });
+      out.between.lsi_recompute_ms = await page.evaluate(() => window.__pixelray.timeLsi(3));
+    }
+    const onSample = await page.evaluate(() => window.__pixelray.timeFrame(3));
+    await page.evaluate(() => window.__pixelray.dragBy(0.03, 0.01));
+    await page.evaluate(() => window.__pixelray.timeFrame(1)); // builds the slabs
+    const method = await page.evaluate(() => window.__pixelray.method());
+    out.between[mode] = { on_sample_ms: onSample, method, between_ms: await page.evaluate(() => window.__pixelray.timeFrame(3)) };
+  }
   await page.close();
 } finally {
   await ctx.close();

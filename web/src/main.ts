@@ -569,6 +569,18 @@ async function start() {
       return { method, frames, direction: dir, up: defaultUp(dir) };
     },
     goToView: (id: number) => goTo(views[id].direction),
+    /** Best of `reps` recomputations of the shown sample's slab images (as after a TF edit), ms. */
+    timeLsi: (reps: number) => {
+      let best = Infinity;
+      for (let i = 0; i < reps; i++) {
+        lsiSets.delete(shown);
+        const t0 = performance.now();
+        lsiOf(shown);
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, onePixel);
+        best = Math.min(best, performance.now() - t0);
+      }
+      return best;
+    },
     method: () => method,
     frames: () => frames,
     camera: () => ({ direction: dir, up: defaultUp(dir) }),

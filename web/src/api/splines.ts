@@ -24,22 +24,30 @@ export interface Splines {
 /** Decode stored codes: t are per-pixel differences (the first absolute) × quantum, s codes × scale. */
 export function decodeSplines(n: number, tile: number, counts: ArrayLike<number>, tCodes: ArrayLike<number>, sCodes: ArrayLike<number>,
                               tQuantum: number, sScale: number): Splines {
-  const order = tileOrder(n, tile);
-  const index = new Uint32Array(n * n * 2);
+  return { n, ...decodeKnots(tileOrder(n, tile), counts, tCodes, sCodes, tQuantum, sScale) };
+}
+
+/** The knot decoding of every stored spline: pixels in storage `order`, each pixel's depth codes
+ * delta-coded (the first absolute) × `tUnit`, scalar codes × `sScale`; the index is per pixel
+ * (first knot, count) in pixel order. */
+export function decodeKnots(order: ArrayLike<number>, counts: ArrayLike<number>, tCodes: ArrayLike<number>, sCodes: ArrayLike<number>,
+                            tUnit: number, sScale: number): { knots: Float32Array; index: Uint32Array } {
+  const index = new Uint32Array(order.length * 2);
   const knots = new Float32Array(tCodes.length * 2);
   let k = 0;
-  for (const p of order) {
+  for (let i = 0; i < order.length; i++) {
+    const p = order[i];
     const c = counts[p];
     index[2 * p] = k;
     index[2 * p + 1] = c;
     let code = 0;
     for (let j = 0; j < c; j++, k++) {
       code = j === 0 ? tCodes[k] : code + tCodes[k];
-      knots[2 * k] = Math.fround(code * tQuantum);
+      knots[2 * k] = Math.fround(code * tUnit);
       knots[2 * k + 1] = Math.fround(Math.fround(sCodes[k]) * Math.fround(sScale));
     }
   }
-  return { n, knots, index };
+  return { knots, index };
 }
 
 /** Splines from already-decoded counts (N×N) and tile-major knots (K×2), as the goldens hold them. */

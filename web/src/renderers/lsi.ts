@@ -201,8 +201,8 @@ export class LsiRenderer {
     }
     gl.disable(gl.BLEND);
   }
-  /** Warp and blend samples' slab images into the bound framebuffer (cleared here). */
-  warpLsi(sources: { slabs: SlabSet; weight: number }[], dst: Camera, target: { width: number; height: number; fb?: WebGLFramebuffer | null }): void {
+  /** The sources a warp to `dst` accepts and their weight sum; binds and clears the target. */
+  private begin(sources: { slabs: SlabSet; weight: number }[], dst: Camera, target: { width: number; height: number; fb?: WebGLFramebuffer | null }) {
     const gl = this.gl;
     const use = sources.filter((s) => s.weight > 0 && dot(s.slabs.camera.direction, dst.direction) >= MIN_WARP_COS);
     const wsum = use.reduce((a, s) => a + s.weight, 0);
@@ -211,6 +211,12 @@ export class LsiRenderer {
     gl.viewport(0, 0, target.width, target.height);
     gl.clearColor(0, 0, 0, 0);
     gl.clear(gl.COLOR_BUFFER_BIT);
+    return { use, wsum, out };
+  }
+  /** Warp and blend samples' slab images into the bound framebuffer (cleared here). */
+  warpLsi(sources: { slabs: SlabSet; weight: number }[], dst: Camera, target: { width: number; height: number; fb?: WebGLFramebuffer | null }): void {
+    const gl = this.gl;
+    const { use, wsum, out } = this.begin(sources, dst, target);
     if (use.length === 1) {
       this.warpOne(use[0].slabs, dst, target.width, target.height);
       return;
@@ -250,13 +256,7 @@ export class LsiRenderer {
     const gl = this.gl;
     const snippet = { mip: mipSrc, mop: mopSrc, minip: minipSrc }[mode];
     const p = this.prog(`mmwarp_${mode}`, fullVert, () => `#version 300 es\n${rangeMax}\n${snippet}\n${mmWarp}`);
-    const use = sources.filter((s) => s.weight > 0 && dot(s.slabs.camera.direction, dst.direction) >= MIN_WARP_COS);
-    const wsum = use.reduce((a, s) => a + s.weight, 0);
-    const out = target.fb ?? null;
-    gl.bindFramebuffer(gl.FRAMEBUFFER, out);
-    gl.viewport(0, 0, target.width, target.height);
-    gl.clearColor(0, 0, 0, 0);
-    gl.clear(gl.COLOR_BUFFER_BIT);
+    const { use, wsum } = this.begin(sources, dst, target);
     for (const s of use) {
       gl.useProgram(p);
       setCamera(gl, p, this.box, s.slabs.camera, dst);

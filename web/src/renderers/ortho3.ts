@@ -9,7 +9,7 @@ import mipSrc from "../shaders/mip.frag?raw";
 import mopSrc from "../shaders/mop.frag?raw";
 import minipSrc from "../shaders/minip.frag?raw";
 import { program, upload, type Tex } from "../gl/context";
-import { KNOT_TEX_WIDTH } from "../api/splines";
+import { decodeKnots, KNOT_TEX_WIDTH } from "../api/splines";
 import type { SplineMode, SplineRenderer } from "./splines";
 import type { MmMode, MmRenderer } from "./mm";
 import { centre, extent, radius, type Camera, type VolumeBox } from "./lsi";
@@ -40,21 +40,8 @@ export function axisFor(d: V3): number {
 /** Stored counts (rows × cols), per-pixel delta-coded voxel indices and scalar codes → AxisPri. */
 export function decodeAxis(axis: number, rows: number, cols: number, counts: ArrayLike<number>, tCodes: ArrayLike<number>, sCodes: ArrayLike<number>,
                            tUnit: number, sScale: number): AxisPri {
-  const index = new Uint32Array(rows * cols * 2);
-  const knots = new Float32Array(tCodes.length * 2);
-  let k = 0;
-  for (let p = 0; p < rows * cols; p++) {
-    const c = counts[p];
-    index[2 * p] = k;
-    index[2 * p + 1] = c;
-    let code = 0;
-    for (let j = 0; j < c; j++, k++) {
-      code = j === 0 ? tCodes[k] : code + tCodes[k];
-      knots[2 * k] = Math.fround(code * tUnit);
-      knots[2 * k + 1] = Math.fround(Math.fround(sCodes[k]) * Math.fround(sScale));
-    }
-  }
-  return { axis, cols, rows, index, knots };
+  const order = Uint32Array.from({ length: rows * cols }, (_, i) => i);
+  return { axis, cols, rows, ...decodeKnots(order, counts, tCodes, sCodes, tUnit, sScale) };
 }
 
 export type Slicing = "axis" | "view";
