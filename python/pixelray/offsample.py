@@ -22,10 +22,10 @@ from .store import Store, View, open_store
 from .tf import TransferFunction
 
 METHODS = ("lsi", "mm_slabs", "ortho3_axis", "ortho3_view")
-#: Slabs per sample: the smallest count whose warp error at half the level-3 spacing met the
-#: goals in `make bench` (bench/RESULTS.md, "Views between the samples").
-DEFAULT_SLABS = 16
-#: Samples blended by a warp (1: the nearest only; see the same bench section).
+#: Slabs per sample and samples blended, as the web client (WARP in web/src/renderers/lsi.ts):
+#: 32 slabs from the nearest sample gave the best warp error at half the level-3 spacing for the
+#: texture memory in `make bench` (bench/RESULTS.md, "Views between the samples").
+DEFAULT_SLABS = 32
 DEFAULT_BLEND = 1
 
 

@@ -169,7 +169,8 @@ def test_cli_renders_any_view(stores, tmp_path, capsys):
         assert main(["render", str(st.path), "--direction", "0.2,-1,0.3", "--method", method, "--mode", mode, "--tf", "ct_bone", "--out", str(png), "--image-px", "32"]) == 0
         from PIL import Image
 
-        assert Image.open(png).size == (32, 32)
+        with Image.open(png) as im:
+            assert im.size == (32, 32)
 
 
 @pytest.mark.parametrize("args,words", [

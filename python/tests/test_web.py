@@ -85,12 +85,12 @@ def _reference(store, view, hash_):
 
 def _reference_between(store, camera, method, hash_, sample=None):
     """The CPU reference of a camera between samples, by the method the page used (WARP in
-    web/src/renderers/lsi.ts: 16 slabs, the nearest sample)."""
+    web/src/renderers/lsi.ts: 32 slabs, the nearest sample)."""
     from pixelray.offsample import render_view
 
     st = parse_hash(hash_)
     mode = st["mode"]
-    img = render_view(store, direction=camera["direction"], up=camera["up"], method=method, mode=mode, tf=_tf_of(st), slabs=16, blend=1,
+    img = render_view(store, direction=camera["direction"], up=camera["up"], method=method, mode=mode, tf=_tf_of(st), slabs=32, blend=1,
                       samples=None if sample is None else [sample], lmip_threshold=st.get("thr", 0.5))
     return to_rgb8(img, 1.0 if mode == "absorption" else 0.0)
 

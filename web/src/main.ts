@@ -162,7 +162,16 @@ async function start() {
     const e = prepSlabs(id);
     const set = lsi.computeLsi(slabSr, sampleCam(id), e.n, WARP.slabs, have?.set);
     lsiSets.set(id, { gen: tfGen, set });
+    keepNearest(lsiSets, (x) => x.set);
     return set;
+  };
+  /** Slab textures of at most WARP.keepSamples samples: the farthest from the camera go. */
+  const keepNearest = <T>(sets: Map<number, T>, tex: (x: T) => SlabSet) => {
+    while (sets.size > WARP.keepSamples) {
+      const far = [...sets.keys()].sort((a, b) => angleTo(b) - angleTo(a))[0];
+      gl.deleteTexture(tex(sets.get(far)!).tex);
+      sets.delete(far);
+    }
   };
   const mmSlabsOf = (id: number): SlabSet => {
     let set = mmSets.get(id);
@@ -170,6 +179,7 @@ async function start() {
       const e = prepSlabs(id);
       set = lsi.computeMmSlabs(slabSr, sampleCam(id), e.n, WARP.slabs);
       mmSets.set(id, set);
+      keepNearest(mmSets, (x) => x);
     }
     return set;
   };
@@ -258,7 +268,7 @@ async function start() {
   const precompute = () => {
     if (state.mode !== "emission_absorption") return;
     const next = avail.filter((v) => cache.get(v.id)?.splines && lsiSets.get(v.id)?.gen !== tfGen).sort((a, b) => angleTo(a.id) - angleTo(b.id))[0];
-    if (!next || angleTo(next.id) > 4 * WARP.maxDeg) return;
+    if (!next || angleTo(next.id) > 4 * WARP.maxDeg || lsiSets.size >= WARP.keepSamples) return;
     lsiOf(next.id);
     setTimeout(precompute, 0);
   };

@@ -21,10 +21,13 @@ import type { MmMode } from "./mm";
 import { cross, dot, norm, type V3 } from "../ui/sphere";
 
 /** How the client renders views between the samples, in one place: slabs per sample, samples
- * blended, and the largest angle to the nearest cached sample at which it warps; beyond it (or
- * while no sample near enough has its splines) the three orthogonal LS-PRIs render the view, if the
- * store has them. Measured in `make bench` (bench/RESULTS.md, "Views between the samples"). */
-export const WARP = { slabs: 16, blend: 1, maxDeg: 4.5 };
+ * blended, the largest angle to the nearest cached sample at which it warps (beyond it, or while
+ * no sample near enough has its splines, the three orthogonal LS-PRIs render the view if the store
+ * has them), and how many samples keep slab textures. From `make bench` (bench/RESULTS.md, "Views
+ * between the samples", lidc_chest_ct at 512²): 32 slabs from the nearest sample keep
+ * emission_absorption at ≥ 39.6 dB up to half the level-3 spacing (4.3°), better than 16 slabs
+ * blended from two samples (36.5 dB) at the same texture memory; 4.5° is the largest angle measured. */
+export const WARP = { slabs: 32, blend: 1, maxDeg: 4.5, keepSamples: 3 };
 /** Closer than this to a sample, the sample itself is shown (degrees). */
 export const ON_SAMPLE_DEG = 0.01;
 
