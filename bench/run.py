@@ -274,12 +274,14 @@ def bench_tfedit(args, vtk_python):
                 out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
                 os.unlink(f.name)
                 peer[vmode] = min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
+        # The image a viewer re-renders into (VTK too renders into its existing window).
+        image = np.zeros((n, n, 4), np.float32)
         for mode in _modes():
             times = []
             for k in range(args.repeats):
                 t0 = time.perf_counter()
                 e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
-                sample.render(mode, e.core)
+                sample.render(mode, e.core, out=image)
                 times.append(time.perf_counter() - t0)
             row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": min(times), "ours_all_s": times}
             vmode = "mip" if mode in ("mip", "mop", "minip") else "composite"
@@ -455,7 +457,7 @@ def write_summary(res):
         L.append("")
     if res.get("tfedit"):
         L += ["## TF edit → new image (CPU reference, lidc_chest_ct, one view) vs VTK re-rendering after the same edit", "",
-              "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory, through the Python binding. "
+              "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory into the image already held, through the Python binding. "
               "VTK: `vtkFixedPointVolumeRayCastMapper` re-render after setting the edited TF (MIP blend for mip/mop/minip, composite for the others).", "",
               "| px | mode | ours (ms) | VTK (ms) | speed-up |", "|---|---|---|---|---|"]
         for r in res["tfedit"]:

@@ -42,3 +42,23 @@ def test_type_stub_matches_the_compiled_module():
     r = subprocess.run([sys.executable, "-m", "mypy.stubtest", "pixelray._core"], capture_output=True, text=True,
                        cwd=Path(__file__).resolve().parents[1])
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_render_into_an_existing_image_equals_a_fresh_render():
+    import numpy as np
+    from pixelray import _core
+    from conftest import blobs
+
+    vol = _core.Volume(blobs((16, 18, 20)) / 200.0, (1.0, 1.0, 1.0))
+    r = _core.cast_view(vol, [0.3, -0.5, 0.8], None, image_px=24, tile_px=8)
+    s = _core.ViewSample(r["mm"], ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], tile_px=8, diameter=40.0)
+    tf = _core.TransferFunction([(0, 0, 0, 0, 0), (0.5, 1, 0.5, 0.2, 0.6), (1, 1, 1, 1, 1)], density_scale=0.5)
+    out = np.full((24, 24, 4), 7.0, np.float32)
+    for mode in ("mip", "mop", "emission_absorption"):
+        got = s.render(mode, tf, out=out)
+        assert got is out
+        assert np.array_equal(out, s.render(mode, tf)), mode
+    with pytest.raises(ValueError, match="shape"):
+        s.render("mip", tf, out=np.zeros((24, 24, 3), np.float32))
+    with pytest.raises(ValueError, match="contiguous"):
+        s.render("mip", tf, out=np.zeros((24, 48, 4), np.float32)[:, ::2])

@@ -166,9 +166,9 @@ impl PyViewSample {
         })
     }
 
-    /// Render in `mode` with `tf`; premultiplied RGBA `(N, N, 4)` float32.
+    /// Render in `mode` with `tf`; premultiplied RGBA `(N, N, 4)` float32 (into `out` when given).
     #[pyo3(signature = (mode, tf, *, depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5, integrator="preintegrated",
-        dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true))]
+        dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self,
@@ -184,6 +184,7 @@ impl PyViewSample {
         preint_length: Option<f64>,
         riemann_step: f64,
         use_rls: bool,
+        out: Option<Bound<'py, PyArray3<f32>>>,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
         let mut s = settings(mode, tf, depth_kind, &depth_params, lmip_threshold, integrator, dsmip_tf)?;
         s.preint_px = preint_px;
@@ -199,10 +200,23 @@ impl PyViewSample {
         );
         view.ls_offsets = self.ls.as_ref().map(|x| &x.1[..]);
         view.rls_offsets = self.rls.as_ref().map(|x| &x.1[..]);
+        let n = self.mm.image_px;
+        if let Some(o) = out {
+            // Render into the caller's image (an interactive viewer keeps one).
+            if o.shape() != [n, n, 4] {
+                return Err(value_error(format!("out must have shape ({n}, {n}, 4)")));
+            }
+            {
+                let mut rw = o.try_readwrite().map_err(|_| value_error("out must be writable and not borrowed"))?;
+                let flat = rw.as_slice_mut().map_err(|_| value_error("out must be C-contiguous"))?;
+                let px: &mut [[f32; 4]] = flat.as_chunks_mut::<4>().0;
+                py.detach(|| Renderer::with_table(&tf.tf, tf.table.clone(), s)?.render_into(&view, px)).py_err()?;
+            }
+            return Ok(o);
+        }
         let img = py
             .detach(|| Renderer::with_table(&tf.tf, tf.table.clone(), s)?.render(&view))
             .py_err()?;
-        let n = self.mm.image_px;
         let flat: Vec<f32> = img.into_flattened();
         flat.into_pyarray(py).reshape([n, n, 4])
     }

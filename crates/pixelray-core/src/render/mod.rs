@@ -446,6 +446,22 @@ impl Renderer {
                 _ => false,
             }
     }
+    /// [`Renderer::render`] into `out` (row-major, `N²`): an interactive client re-renders into
+    /// the image it already holds (MM modes write it in place; spline modes copy).
+    pub fn render_into(&self, v: &PriView, out: &mut [Rgba]) -> Result<()> {
+        let n = v.mm.image_px;
+        if out.len() != n * n || v.mm.values.len() != n * n {
+            return Err(Error::InvalidParameter(format!("an output of {} pixels for a {n}² view", out.len())));
+        }
+        if self.settings.mode.uses_mm() {
+            out.par_iter_mut().zip(v.mm.values.par_iter()).for_each(|(o, &m)| {
+                *o = if MmPri::is_empty_pixel(m) { [0.0; 4] } else { self.classify_pair(m[0], m[1]) };
+            });
+            return Ok(());
+        }
+        out.copy_from_slice(&self.render(v)?);
+        Ok(())
+    }
     pub fn render(&self, v: &PriView) -> Result<Vec<Rgba>> {
         let n = v.mm.image_px;
         if v.mm.values.len() != n * n {
