@@ -494,7 +494,7 @@ def write_summary(res):
             L.append(f"| {mode} | {ms:.1f} | {c:.1f} | {ms / c:.2f} |")
         b = w.get("between")
         if b:
-            L += ["", f"Views between the samples in the client (SwiftShader, {w['image_px']}², 16 slabs): recomputing the shown sample's layered slab images "
+            L += ["", f"Views between the samples in the client (SwiftShader, {w['image_px']}², the client's WARP: 32 slabs, nearest sample): recomputing the shown sample's layered slab images "
                   f"after a TF edit {b['lsi_recompute_ms']:.0f} ms; frames on the sample against frames 1.8° off it (the method the page used):", "",
                   "| mode | on the sample (ms) | between samples (ms) | method |", "|---|---|---|---|"]
             for mode in ("emission_absorption", "mop"):
