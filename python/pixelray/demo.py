@@ -1,4 +1,5 @@
-"""`make demo`: build the sample CT's view samples and render a few views to PNG."""
+"""`make demo`: build the sample CT's view samples (and its three orthogonal LS-PRIs), render a
+few views and a few cameras between the samples to PNG, then serve the browser client."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from . import build, open_store, open_volume, render, write_png
+from . import build, open_store, open_volume, render, render_view, write_png
 from .errors import PixelrayError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -19,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
         vol = open_volume(sample)
         print(f"sample volume: {sample.relative_to(ROOT)}  {vol.shape[::-1]} voxels, spacing {vol.spacing} mm")
         t0 = time.perf_counter()
-        store = build(vol, out=out / "headsq.pri", level=2, image_px=256, epsilon=0.005, progress=sys.stderr.isatty())
+        store = build(vol, out=out / "headsq.pri", level=2, image_px=256, epsilon=0.005, ortho3=True, progress=sys.stderr.isatty())
         st = open_store(store)
         print(f"store: {store}  ({len(st.views)} view samples, built or resumed in {time.perf_counter() - t0:.1f} s)")
         pngs = []
@@ -27,6 +28,10 @@ def main(argv: list[str] | None = None) -> int:
             for mode, tf in (("mip", "grey_ramp"), ("mop", "ct_bone"), ("emission_absorption", "ct_bone")):
                 p = write_png(out / f"view{vid:03d}_{mode}.png", render(st, vid, mode=mode, tf=tf))
                 pngs.append(p)
+        # A camera between the samples, by each method.
+        between = (0.35, -0.9, 0.25)
+        for method, mode, tf in (("lsi", "emission_absorption", "ct_bone"), ("mm_slabs", "mop", "ct_bone"), ("ortho3_view", "dsmip", "ct_bone")):
+            pngs.append(write_png(out / f"between_{method}_{mode}.png", render_view(st, direction=between, method=method, mode=mode, tf=tf)))
         print("rendered images:")
         for p in pngs:
             print(f"  {p}")
