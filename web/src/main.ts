@@ -276,7 +276,9 @@ async function start() {
   const updateStats = () => {
     const v = views[shown];
     const near = nearest(dir, avail);
-    $("angle").textContent = v ? `${method === "sample" || method === "nearest" ? "shown" : `${method} from`}: view ${v.id} (level ${v.level}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
+    const at = v ? `view ${v.id} (level ${v.level}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
+    $("angle").textContent = !v ? "" : method === "sample" ? `shown: ${at}` : method === "nearest" ? `shown as it is: ${at}` :
+      method === "ortho3_view" ? `your camera, from the orthogonal LS-PRIs; nearest sample ${at}` : `your camera, ${method} warped from ${at}`;
     $("stats").textContent =
       `frame ${stats.frameMs.toFixed(1)} ms · fetched ${(stats.bytes / 1024).toFixed(0)} kB in ${stats.requests} views · ` +
       `cache ${(cache.usedBytes() / 1048576).toFixed(1)} MB · GPU ${((renderer.gpuBytes() + ea.gpuBytes() + slabBytes() + (o3?.gpuBytes() ?? 0)) / 1048576).toFixed(1)} MB · ${method}`;
