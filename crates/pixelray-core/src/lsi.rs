@@ -356,18 +356,24 @@ pub struct WarpSource<'a> {
 /// row-major, `dst.image_px²`.
 pub fn warp_lsi(sources: &[WarpSource], dst: &ViewCamera) -> Result<Vec<Rgba>> {
     let wsum = check_sources(sources.iter().map(|s| (s.camera, s.lsi.image_px, s.weight)), dst)?;
-    let n = dst.image_px;
+    Ok(weighted_sum(
+        dst.image_px,
+        sources.iter().map(|s| (s.weight / wsum, warp_one_lsi(s.lsi, s.camera, dst))),
+    ))
+}
+
+/// `Σ wᵢ · imageᵢ` of the warped sources.
+fn weighted_sum(n: usize, images: impl Iterator<Item = (f64, Vec<Rgba>)>) -> Vec<Rgba> {
     let mut out = vec![[0.0f32; 4]; n * n];
-    for s in sources {
-        let img = warp_one_lsi(s.lsi, s.camera, dst);
-        let w = (s.weight / wsum) as f32;
+    for (w, img) in images {
+        let w = w as f32;
         for (o, v) in out.iter_mut().zip(img) {
             for c in 0..4 {
                 o[c] += w * v[c];
             }
         }
     }
-    Ok(out)
+    out
 }
 
 fn check_sources<'a>(sources: impl Iterator<Item = (&'a ViewCamera, usize, f64)>, dst: &ViewCamera) -> Result<f64> {
@@ -445,18 +451,12 @@ pub fn warp_mm_slabs(renderer: &Renderer, sources: &[MmWarpSource], dst: &ViewCa
         )));
     }
     let wsum = check_sources(sources.iter().map(|s| (s.camera, s.slabs.image_px, s.weight)), dst)?;
-    let n = dst.image_px;
-    let mut out = vec![[0.0f32; 4]; n * n];
-    for s in sources {
-        let img = warp_one_mm(renderer, mode, s.slabs, s.camera, dst);
-        let w = (s.weight / wsum) as f32;
-        for (o, v) in out.iter_mut().zip(img) {
-            for c in 0..4 {
-                o[c] += w * v[c];
-            }
-        }
-    }
-    Ok(out)
+    Ok(weighted_sum(
+        dst.image_px,
+        sources
+            .iter()
+            .map(|s| (s.weight / wsum, warp_one_mm(renderer, mode, s.slabs, s.camera, dst))),
+    ))
 }
 
 fn warp_one_mm(renderer: &Renderer, mode: Mode, sl: &MmSlabs, src: &ViewCamera, dst: &ViewCamera) -> Vec<Rgba> {

@@ -207,10 +207,13 @@ impl PyViewSample {
                 return Err(value_error(format!("out must have shape ({n}, {n}, 4)")));
             }
             {
-                let mut rw = o.try_readwrite().map_err(|_| value_error("out must be writable and not borrowed"))?;
+                let mut rw = o
+                    .try_readwrite()
+                    .map_err(|_| value_error("out must be writable and not borrowed"))?;
                 let flat = rw.as_slice_mut().map_err(|_| value_error("out must be C-contiguous"))?;
                 let px: &mut [[f32; 4]] = flat.as_chunks_mut::<4>().0;
-                py.detach(|| Renderer::with_table(&tf.tf, tf.table.clone(), s)?.render_into(&view, px)).py_err()?;
+                py.detach(|| Renderer::with_table(&tf.tf, tf.table.clone(), s)?.render_into(&view, px))
+                    .py_err()?;
             }
             return Ok(o);
         }

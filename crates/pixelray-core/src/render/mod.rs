@@ -451,11 +451,19 @@ impl Renderer {
     pub fn render_into(&self, v: &PriView, out: &mut [Rgba]) -> Result<()> {
         let n = v.mm.image_px;
         if out.len() != n * n || v.mm.values.len() != n * n {
-            return Err(Error::InvalidParameter(format!("an output of {} pixels for a {n}² view", out.len())));
+            return Err(Error::InvalidParameter(format!(
+                "an output of {} pixels for a {n}² view",
+                out.len()
+            )));
         }
         if self.settings.mode.uses_mm() {
+            // The MM-mode loop: one classification per pixel that hits the volume.
             out.par_iter_mut().zip(v.mm.values.par_iter()).for_each(|(o, &m)| {
-                *o = if MmPri::is_empty_pixel(m) { [0.0; 4] } else { self.classify_pair(m[0], m[1]) };
+                *o = if MmPri::is_empty_pixel(m) {
+                    [0.0; 4]
+                } else {
+                    self.classify_pair(m[0], m[1])
+                };
             });
             return Ok(());
         }
@@ -469,7 +477,9 @@ impl Renderer {
         }
         let s = &self.settings;
         if s.mode.uses_mm() {
-            return Ok(per_mm_pixel(v.mm, |lo, hi| self.classify_pair(lo, hi)));
+            let mut out = vec![[0.0; 4]; n * n];
+            self.render_into(v, &mut out)?;
+            return Ok(out);
         }
         let ls =
             v.ls.ok_or_else(|| Error::InvalidParameter(format!("mode {} needs the LS-PRI", s.mode.name())))?;
@@ -613,14 +623,6 @@ pub fn median_segment_length(ls: &LsPri, diameter: f64) -> f64 {
     let mid = l.len() / 2;
     let (_, m, _) = l.select_nth_unstable_by(mid, f32::total_cmp);
     *m as f64
-}
-
-/// The MM-mode loop: `f(min, max)` for every pixel that hits the volume.
-fn per_mm_pixel(mm: &MmPri, f: impl Fn(f32, f32) -> Rgba + Sync) -> Vec<Rgba> {
-    mm.values
-        .par_iter()
-        .map(|&v| if MmPri::is_empty_pixel(v) { [0.0; 4] } else { f(v[0], v[1]) })
-        .collect()
 }
 
 /// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
