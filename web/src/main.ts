@@ -268,7 +268,8 @@ async function start() {
   const precompute = () => {
     if (state.mode !== "emission_absorption") return;
     const next = avail.filter((v) => cache.get(v.id)?.splines && lsiSets.get(v.id)?.gen !== tfGen).sort((a, b) => angleTo(a.id) - angleTo(b.id))[0];
-    if (!next || angleTo(next.id) > 4 * WARP.maxDeg || lsiSets.size >= WARP.keepSamples) return;
+    const fresh = [...lsiSets.values()].filter((x) => x.gen === tfGen).length;
+    if (!next || angleTo(next.id) > 4 * WARP.maxDeg || fresh >= WARP.keepSamples) return;
     lsiOf(next.id);
     setTimeout(precompute, 0);
   };
