@@ -21,6 +21,16 @@ fn main() {
     let vol = Volume::new(data, dims, sp).unwrap();
     let cam = ViewCamera::new(VolumeBox::new(dims, sp).unwrap(), [0.5257, -0.85, 0.0], None, n).unwrap();
     let s = Sampling::Uniform { step_vox: 0.5 };
+    if std::env::var_os("CAST_ONLY").is_some() {
+        // Only the full cast, a few times (for a profiler).
+        let p = CastParams::new(s, Simplifier::LokovicVeach, 0.005, 64).unwrap();
+        for _ in 0..5 {
+            let t = Instant::now();
+            let v = cast_view(&vol, &cam, &p).unwrap();
+            println!("cast_view: {:.3} s ({} LS knots)", t.elapsed().as_secs_f64(), v.ls.knots.len());
+        }
+        return;
+    }
     for skip in [true, false] {
         let t = Instant::now();
         let k: usize = (0..n * n)
@@ -71,14 +81,16 @@ fn main() {
             let mut p = CastParams::new(s, m, 0.005, 64).unwrap();
             p.exact_mm = exact;
             p.rls = rls;
-            let t = Instant::now();
-            let v = cast_view(&vol, &cam, &p).unwrap();
-            println!(
-                "cast_view {:?} exact_mm {exact} rls {rls}: {:.3} s ({} LS knots)",
-                m,
-                t.elapsed().as_secs_f64(),
-                v.ls.knots.len()
-            );
+            // Best of 3: this machine's timings are noisy.
+            let mut best = f64::INFINITY;
+            let mut knots = 0;
+            for _ in 0..3 {
+                let t = Instant::now();
+                let v = cast_view(&vol, &cam, &p).unwrap();
+                best = best.min(t.elapsed().as_secs_f64());
+                knots = v.ls.knots.len();
+            }
+            println!("cast_view {m:?} exact_mm {exact} rls {rls}: {best:.3} s (best of 3; {knots} LS knots)");
         }
     }
 }

@@ -7,7 +7,7 @@ use crate::geom::VolumeBox;
 use crate::{Error, Result};
 
 /// Edge length, in cells, of a block of the min–max grid.
-pub const BLOCK_CELLS: usize = 8;
+pub const BLOCK_CELLS: usize = 4;
 
 #[derive(Debug, Clone)]
 pub struct Volume {
@@ -232,7 +232,7 @@ mod tests {
         let v = Volume::new(d, [20, 20, 20], [1.0; 3]).unwrap();
         let g = v.grid();
         assert!(g.constant[0]);
-        assert!(!g.constant[g.flat([2, 2, 2])]);
+        assert!(!g.constant[g.flat(g.block_of([19.0, 19.0, 19.0]))]);
     }
 
     #[test]

@@ -131,21 +131,7 @@ pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize, known
     upd(&mut mm, vol.sample(ray.at(t_out)));
     let mut t = t_in;
     while t < t_out - eps_t {
-        // The cell containing the ray just after t.
-        let tm = t + eps_t * 4.0;
-        let mut c = [0usize; 3];
-        let mut t_exit = t_out;
-        for a in 0..3 {
-            let p = ray.o[a] + tm * ray.d[a];
-            let ci = (p.max(0.0) as usize).min(ncell[a] - 1);
-            c[a] = ci;
-            let d = ray.d[a];
-            if d > 1e-15 {
-                t_exit = t_exit.min(((ci + 1) as f64 - ray.o[a]) * ray.inv[a]);
-            } else if d < -1e-15 {
-                t_exit = t_exit.min((ci as f64 - ray.o[a]) * ray.inv[a]);
-            }
-        }
+        let (c, t_exit) = cell_after(&ray, t, eps_t, ncell, t_out);
         let b = [c[0] / BLOCK_CELLS, c[1] / BLOCK_CELLS, c[2] / BLOCK_CELLS];
         let fb = grid.flat(b);
         if grid.constant[fb] || (grid.min[fb] >= mm[0] && grid.max[fb] <= mm[1]) {
@@ -157,15 +143,17 @@ pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize, known
             continue;
         }
         let t1 = t_exit.max(t + eps_t * 8.0).min(t_out);
-        cell_extrema(vol, &ray, c, t, t1, &mut mm);
-        upd(&mut mm, vol.sample(ray.at(t1)));
+        if cell_extrema(vol, &ray, c, t, t1, &mut mm) {
+            upd(&mut mm, vol.sample(ray.at(t1)));
+        }
         t = t1;
     }
     mm
 }
 
-/// Interior extrema of the trilinear cubic in cell `c` on `[t0, t1]`.
-fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &mut [f32; 2]) {
+/// Interior extrema of the trilinear cubic in cell `c` on `[t0, t1]`. False when the cell's
+/// corners lie within `mm`, so nothing in the cell can widen it.
+fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &mut [f32; 2]) -> bool {
     let g = |x: usize, y: usize, z: usize| vol.at(c[0] + x, c[1] + y, c[2] + z) as f64;
     let (c000, c100, c010, c001) = (g(0, 0, 0), g(1, 0, 0), g(0, 1, 0), g(0, 0, 1));
     let (c110, c101, c011, c111) = (g(1, 1, 0), g(1, 0, 1), g(0, 1, 1), g(1, 1, 1));
@@ -173,7 +161,7 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
     let lo = corners.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = corners.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     if lo >= mm[0] as f64 && hi <= mm[1] as f64 {
-        return; // cannot widen the range
+        return false; // cannot widen the range
     }
     let a1 = c100 - c000;
     let a2 = c010 - c000;
@@ -183,7 +171,7 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
     let a6 = c011 - c010 - c001 + c000;
     let a7 = c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000;
     if a4 == 0.0 && a5 == 0.0 && a6 == 0.0 && a7 == 0.0 {
-        return; // linear in the cell: extrema at the faces
+        return true; // linear in the cell: extrema at the faces
     }
     // Local coordinates u = pu + du·τ (τ = t - t0).
     let p = [
@@ -236,6 +224,263 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
             mm[1] = mm[1].max(val as f32);
         }
     }
+    true
+}
+
+/// A stretch `[t0, t1]` of a ray inside one non-constant block of the min–max grid.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BlockSpan {
+    t0: f64,
+    t1: f64,
+    block: u32,
+}
+
+/// Reusable buffers of one thread's casts.
+#[derive(Debug, Default)]
+pub(crate) struct CastScratch {
+    spans: Vec<BlockSpan>,
+}
+
+/// The cell containing the ray just after `t` and the t where the ray leaves it.
+#[inline]
+fn cell_after(ray: &Ray, t: f64, eps_t: f64, ncell: [usize; 3], t_end: f64) -> ([usize; 3], f64) {
+    let tm = t + eps_t * 4.0;
+    let mut c = [0usize; 3];
+    let mut t_exit = t_end;
+    for a in 0..3 {
+        let p = ray.o[a] + tm * ray.d[a];
+        let ci = (p.max(0.0) as usize).min(ncell[a] - 1);
+        c[a] = ci;
+        let d = ray.d[a];
+        if d > 1e-15 {
+            t_exit = t_exit.min(((ci + 1) as f64 - ray.o[a]) * ray.inv[a]);
+        } else if d < -1e-15 {
+            t_exit = t_exit.min((ci as f64 - ray.o[a]) * ray.inv[a]);
+        }
+    }
+    (c, t_exit)
+}
+
+/// Widen `mm` by the trilinear scalar's extrema on `[t0, t1]`, cell by cell.
+fn walk_cells(vol: &Volume, ray: &Ray, t0: f64, t1: f64, eps_t: f64, mm: &mut [f32; 2]) {
+    let dims = vol.dims();
+    let ncell = [dims[0].max(2) - 1, dims[1].max(2) - 1, dims[2].max(2) - 1];
+    let mut t = t0;
+    while t < t1 - eps_t {
+        let (c, t_exit) = cell_after(ray, t, eps_t, ncell, t1);
+        let te = t_exit.max(t + eps_t * 8.0).min(t1);
+        // Values in the cell (at its faces too) stay within its corners' range.
+        if cell_extrema(vol, ray, c, t, te, mm) {
+            let v = vol.sample(ray.at(te));
+            mm[0] = mm[0].min(v);
+            mm[1] = mm[1].max(v);
+        }
+        t = te;
+    }
+}
+
+/// Uniform knots `t_in + k·h` (and `t_out`), block by block along the ray (a 3D DDA over the
+/// min–max grid). With `skip`, a run of constant blocks of one value keeps only its first
+/// and last knot. With `mm`, the ray's stretches in non-constant blocks go to `mm.0` and the
+/// values of the constant blocks it crosses widen `mm.1` (for the exact extrema).
+#[allow(clippy::too_many_arguments)]
+fn uniform_blocks(
+    vol: &Volume,
+    ray: &Ray,
+    t_in: f64,
+    t_out: f64,
+    h: f64,
+    skip: bool,
+    out: &mut Vec<Knot>,
+    mut mm: Option<(&mut Vec<BlockSpan>, &mut [f32; 2])>,
+) {
+    let grid = vol.grid();
+    let dims = vol.dims();
+    let ncell = [dims[0].max(2) - 1, dims[1].max(2) - 1, dims[2].max(2) - 1];
+    let nb = grid.blocks;
+    let kmax = ((t_out - t_in) / h + 1e-9).floor() as usize;
+    let inv_h = 1.0 / h;
+    let eps_t = 1e-9 * (t_out - t_in).max(1.0);
+    let dp = [(ray.d[0] * h) as f32, (ray.d[1] * h) as f32, (ray.d[2] * h) as f32];
+    let bc = BLOCK_CELLS as f64;
+    // The block just after t_in, and per axis the step and the t of the next block face.
+    let tm = (t_in + 4.0 * eps_t).min(0.5 * (t_in + t_out));
+    let mut b = [0usize; 3];
+    let mut next = [f64::INFINITY; 3];
+    let mut up = [false; 3];
+    let face = |a: usize, bi: usize, up: bool| -> f64 {
+        let plane = if up { ((bi + 1) * BLOCK_CELLS).min(ncell[a]) } else { bi * BLOCK_CELLS };
+        (plane as f64 - ray.o[a]) * ray.inv[a]
+    };
+    for a in 0..3 {
+        let p = ray.o[a] + tm * ray.d[a];
+        b[a] = ((p.max(0.0) / bc) as usize).min(nb[a] - 1);
+        if ray.d[a] > 1e-15 {
+            up[a] = true;
+            next[a] = face(a, b[a], true);
+        } else if ray.d[a] < -1e-15 {
+            next[a] = face(a, b[a], false);
+        }
+    }
+    let mut t0 = t_in;
+    let mut k = 0usize;
+    // The value of the constant run the last knots end, and how many knots it has (1 or 2).
+    let mut run: Option<(f32, u8)> = None;
+    loop {
+        let ax = if next[0] <= next[1] && next[0] <= next[2] {
+            0
+        } else if next[1] <= next[2] {
+            1
+        } else {
+            2
+        };
+        let last = next[ax] >= t_out - eps_t;
+        let t1 = next[ax].min(t_out).max(t0);
+        let k_end = if last {
+            kmax + 1
+        } else {
+            (((t1 - t_in) * inv_h).ceil().max(0.0) as usize).clamp(k, kmax + 1)
+        };
+        let fb = grid.flat(b);
+        if skip && grid.constant[fb] {
+            let c = grid.min[fb];
+            if let Some((_, range)) = mm.as_mut() {
+                if t1 > t0 {
+                    range[0] = range[0].min(c);
+                    range[1] = range[1].max(c);
+                }
+            }
+            if k_end > k {
+                let tl = (t_in + (k_end - 1) as f64 * h) as f32;
+                match run {
+                    Some((v, 2)) if v == c => out.last_mut().expect("a run has knots").t = tl,
+                    Some((v, 1)) if v == c => {
+                        out.push(Knot { t: tl, s: c });
+                        run = Some((c, 2));
+                    }
+                    _ => {
+                        out.push(Knot {
+                            t: (t_in + k as f64 * h) as f32,
+                            s: c,
+                        });
+                        if k_end - 1 > k {
+                            out.push(Knot { t: tl, s: c });
+                            run = Some((c, 2));
+                        } else {
+                            run = Some((c, 1));
+                        }
+                    }
+                }
+            }
+        } else {
+            if let Some((spans, _)) = mm.as_mut() {
+                spans.push(BlockSpan { t0, t1, block: fb as u32 });
+            }
+            if k_end > k {
+                run = None;
+                let mut pp = ray.at(t_in + k as f64 * h);
+                for kk in k..k_end {
+                    out.push(Knot {
+                        t: (t_in + kk as f64 * h) as f32,
+                        s: vol.sample(pp),
+                    });
+                    pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
+                }
+            }
+        }
+        k = k_end;
+        if last {
+            break;
+        }
+        // Step into the next block along `ax`; leaving the grid ends the walk.
+        if up[ax] {
+            if b[ax] + 1 >= nb[ax] {
+                break;
+            }
+            b[ax] += 1;
+        } else {
+            if b[ax] == 0 {
+                break;
+            }
+            b[ax] -= 1;
+        }
+        next[ax] = face(ax, b[ax], up[ax]);
+        t0 = t1;
+    }
+    // Knots the walk did not reach (rounding at the far side of the box).
+    if k <= kmax {
+        if let Some((spans, _)) = mm.as_mut() {
+            spans.push(BlockSpan {
+                t0,
+                t1: t_out,
+                block: u32::MAX,
+            });
+        }
+        let mut pp = ray.at(t_in + k as f64 * h);
+        for kk in k..=kmax {
+            out.push(Knot {
+                t: (t_in + kk as f64 * h) as f32,
+                s: vol.sample(pp),
+            });
+            pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
+        }
+    }
+    let tl = t_in + kmax as f64 * h;
+    if t_out - tl > 1e-6 * h && (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {
+        out.push(Knot {
+            t: t_out as f32,
+            s: vol.sample(ray.at(t_out)),
+        });
+    }
+}
+
+/// [`cast_pixel`] and the pixel's MM-PRI value in one walk: the knots' range, widened (with
+/// `exact`) to the exact extrema of the trilinear field. Only the ray's stretches in blocks
+/// whose range reaches outside the knots' are solved cell by cell; a trilinear value never
+/// leaves the range of its cell's (so its block's) grid values.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn cast_pixel_mm(
+    vol: &Volume,
+    cam: &ViewCamera,
+    sampling: Sampling,
+    skip_empty: bool,
+    exact: bool,
+    ix: usize,
+    iy: usize,
+    out: &mut Vec<Knot>,
+    scratch: &mut CastScratch,
+) -> [f32; 2] {
+    let Sampling::Uniform { step_vox } = sampling else {
+        cast_pixel(vol, cam, sampling, skip_empty, ix, iy, out);
+        let v = super::mm::min_max(out);
+        return if exact && !out.is_empty() { exact_min_max(vol, cam, ix, iy, v) } else { v };
+    };
+    out.clear();
+    let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else {
+        return [f32::INFINITY, f32::NEG_INFINITY];
+    };
+    let h = step_vox * vol.vbox.min_spacing();
+    if !exact {
+        uniform_blocks(vol, &ray, t_in, t_out, h, skip_empty, out, None);
+        return super::mm::min_max(out);
+    }
+    scratch.spans.clear();
+    let mut consts = [f32::INFINITY, f32::NEG_INFINITY];
+    uniform_blocks(vol, &ray, t_in, t_out, h, skip_empty, out, Some((&mut scratch.spans, &mut consts)));
+    let k = super::mm::min_max(out);
+    let mut mm = [k[0].min(consts[0]), k[1].max(consts[1])];
+    let grid = vol.grid();
+    let eps_t = 1e-9 * (t_out - t_in).max(1.0);
+    for sp in &scratch.spans {
+        let inside = sp.block != u32::MAX && {
+            let fb = sp.block as usize;
+            grid.min[fb] >= mm[0] && grid.max[fb] <= mm[1]
+        };
+        if !inside {
+            walk_cells(vol, &ray, sp.t0, sp.t1, eps_t, &mut mm);
+        }
+    }
+    mm
 }
 
 /// Cast pixel `(ix, iy)` and write its original knots into `out` (cleared first; left empty
@@ -250,51 +495,7 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
     match sampling {
         Sampling::Uniform { step_vox } => {
             let h = step_vox * vol.vbox.min_spacing();
-            let kmax = ((t_out - t_in) / h + 1e-9).floor() as usize;
-            let dp = [(ray.d[0] * h) as f32, (ray.d[1] * h) as f32, (ray.d[2] * h) as f32];
-            let mut k = 0usize;
-            // Block by block: one min–max test per block, then plain incremental sampling.
-            while k <= kmax {
-                let t = t_in + k as f64 * h;
-                let p = ray.at(t);
-                let ke = if skip_empty {
-                    let b = grid.block_of(p);
-                    let te = ray.block_exit(b, dims);
-                    let ke = (((te - t_in) / h).floor().max(0.0) as usize).clamp(k, kmax);
-                    let fb = grid.flat(b);
-                    if grid.constant[fb] {
-                        let c = grid.min[fb];
-                        out.push(Knot { t: t as f32, s: c });
-                        if ke > k {
-                            out.push(Knot {
-                                t: (t_in + ke as f64 * h) as f32,
-                                s: c,
-                            });
-                        }
-                        k = ke + 1;
-                        continue;
-                    }
-                    ke
-                } else {
-                    kmax
-                };
-                let mut pp = p;
-                for kk in k..=ke {
-                    out.push(Knot {
-                        t: (t_in + kk as f64 * h) as f32,
-                        s: vol.sample(pp),
-                    });
-                    pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
-                }
-                k = ke + 1;
-            }
-            let tl = t_in + kmax as f64 * h;
-            if t_out - tl > 1e-6 * h && (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {
-                out.push(Knot {
-                    t: t_out as f32,
-                    s: vol.sample(ray.at(t_out)),
-                });
-            }
+            uniform_blocks(vol, &ray, t_in, t_out, h, skip_empty, out, None);
         }
         Sampling::Faces => {
             // Next plane crossing per axis and the t between crossings.
@@ -363,6 +564,85 @@ pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty
                     s: vol.sample(ray.at(t_out)),
                 });
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::VolumeBox;
+
+    /// A volume with constant slabs of two values around a varying core.
+    fn volume(sp: [f64; 3]) -> Volume {
+        let dims = [30, 26, 34];
+        let mut d = Vec::with_capacity(30 * 26 * 34);
+        for z in 0..34 {
+            for y in 0..26 {
+                for x in 0..30 {
+                    let core = (10..20).contains(&x) && (8..18).contains(&y) && (12..22).contains(&z);
+                    let v = if core {
+                        (0.5 + 0.45 * ((x as f32 * 0.9).sin() * (y as f32 * 0.7 + z as f32 * 0.4).cos())).clamp(0.0, 1.0)
+                    } else if z < 12 {
+                        0.0
+                    } else {
+                        0.25
+                    };
+                    d.push(v);
+                }
+            }
+        }
+        Volume::new(d, dims, sp).unwrap()
+    }
+
+    #[test]
+    fn block_walk_knots_and_exact_range_match_the_plain_loops() {
+        for (dir, sp) in [([0.3, -0.5, 0.8], [1.0, 1.0, 1.0]), ([-1.0, 0.2, 0.1], [1.0, 1.5, 0.8]), ([0.0, 0.0, 1.0], [1.0; 3])] {
+            let vol = volume(sp);
+            assert!(vol.grid().constant.iter().filter(|&&c| c).count() > 10);
+            let cam = ViewCamera::new(VolumeBox::new(vol.dims(), sp).unwrap(), dir, None, 40).unwrap();
+            let s = Sampling::Uniform { step_vox: 0.5 };
+            let h = 0.5 * vol.vbox.min_spacing();
+            let (mut all, mut skipped, mut scratch) = (Vec::new(), Vec::new(), CastScratch::default());
+            let mut dropped = 0;
+            for iy in 0..40 {
+                for ix in 0..40 {
+                    let e = cast_pixel_mm(&vol, &cam, s, false, true, ix, iy, &mut all, &mut scratch);
+                    let Some((ray, t_in, t_out)) = pixel_ray(&vol, &cam, ix, iy) else {
+                        assert!(all.is_empty());
+                        continue;
+                    };
+                    // Without skipping, every step's knot, at its depth, with its trilinear value.
+                    let kmax = ((t_out - t_in) / h + 1e-9).floor() as usize;
+                    for k in 0..=kmax {
+                        let t = t_in + k as f64 * h;
+                        assert_eq!(all[k].t, t as f32);
+                        assert!((all[k].s - vol.sample(ray.at(t))).abs() < 1e-5);
+                    }
+                    assert!(all.len() == kmax + 1 || all.len() == kmax + 2);
+                    // The exact range equals the independent cell walk over the whole ray.
+                    let x = exact_min_max(&vol, &cam, ix, iy, [f32::INFINITY, f32::NEG_INFINITY]);
+                    assert!((e[0] - x[0]).abs() < 1e-6 && (e[1] - x[1]).abs() < 1e-6, "{e:?} vs {x:?}");
+                    // Skipping keeps a subset of the knots, and every dropped one lies on the
+                    // segment between the kept knots around it.
+                    let es = cast_pixel_mm(&vol, &cam, s, true, true, ix, iy, &mut skipped, &mut scratch);
+                    assert_eq!(es, e);
+                    dropped += all.len() - skipped.len();
+                    let mut j = 0;
+                    for k in &all {
+                        while skipped[j].t < k.t {
+                            j += 1;
+                        }
+                        if skipped[j].t == k.t {
+                            assert_eq!(skipped[j].s, k.s);
+                        } else {
+                            let (a, b) = (skipped[j - 1], skipped[j]);
+                            assert!(a.s == b.s && (k.s - a.s).abs() < 1e-6, "{k:?} not between {a:?} and {b:?}");
+                        }
+                    }
+                }
+            }
+            assert!(dropped > 1000, "skipping dropped only {dropped} knots");
         }
     }
 }

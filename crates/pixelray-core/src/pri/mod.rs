@@ -131,6 +131,7 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
             let (ty, tx) = (tile / nt, tile % nt);
             let mut raw = Vec::new();
             let mut simp = Vec::new();
+            let mut scratch = cast::CastScratch::default();
             let mut out = TileOut {
                 mm: Vec::new(),
                 ls_counts: Vec::new(),
@@ -144,13 +145,9 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
             for iy in ty * tp..((ty + 1) * tp).min(n) {
                 for ix in tx * tp..((tx + 1) * tp).min(n) {
                     let pix = (iy * n + ix) as u32;
-                    cast_pixel(vol, cam, p.sampling, p.skip_empty, ix, iy, &mut raw);
+                    let v = cast::cast_pixel_mm(vol, cam, p.sampling, p.skip_empty, p.exact_mm, ix, iy, &mut raw, &mut scratch);
                     out.raw += raw.len() as u64;
                     out.hit += (!raw.is_empty()) as u64;
-                    let mut v = mm::min_max(&raw);
-                    if p.exact_mm && !raw.is_empty() {
-                        v = exact_min_max(vol, cam, ix, iy, v);
-                    }
                     out.mm.push((pix, v));
                     p.simplifier.apply(&raw, p.epsilon, &mut simp);
                     out.ls_counts.push((pix, simp.len() as u32));

@@ -186,7 +186,11 @@ fn rls_gives_the_same_image_where_it_is_used() {
                     s.lmip_threshold = thr;
                     s.use_rls = false;
                 });
-                assert_eq!(with, without, "{} {d:?} {thr}", mode.name());
+                // The same image to float rounding: a segment the RLS-PRI clips at a level is
+                // interpolated (and subdivided) from its clipped end.
+                let off = |a: &[f32; 4], b: &[f32; 4]| (0..4).any(|c| (a[c] - b[c]).abs() > 1e-6);
+                let diff: Vec<_> = with.iter().zip(&without).enumerate().filter(|(_, (a, b))| off(a, b)).take(3).collect();
+                assert!(diff.is_empty(), "{} {d:?} {thr}: {diff:?}", mode.name());
             }
         }
     }
