@@ -614,10 +614,10 @@ mod tests {
                     };
                     // Without skipping, every step's knot, at its depth, with its trilinear value.
                     let kmax = ((t_out - t_in) / h + 1e-9).floor() as usize;
-                    for k in 0..=kmax {
+                    for (k, kn) in all.iter().take(kmax + 1).enumerate() {
                         let t = t_in + k as f64 * h;
-                        assert_eq!(all[k].t, t as f32);
-                        assert!((all[k].s - vol.sample(ray.at(t))).abs() < 1e-5);
+                        assert_eq!(kn.t, t as f32);
+                        assert!((kn.s - vol.sample(ray.at(t))).abs() < 1e-5);
                     }
                     assert!(all.len() == kmax + 1 || all.len() == kmax + 2);
                     // The exact range equals the independent cell walk over the whole ray.
