@@ -23,7 +23,12 @@ fn main() {
     let s = Sampling::Uniform { step_vox: 0.5 };
     if std::env::var_os("CAST_ONLY").is_some() {
         // Only the full cast, a few times (for a profiler).
-        let p = CastParams::new(s, Simplifier::LokovicVeach, 0.005, 64).unwrap();
+        let mut p = CastParams::new(s, Simplifier::LokovicVeach, 0.005, 64).unwrap();
+        if std::env::var_os("CAST_BARE").is_some() {
+            p.exact_mm = false;
+            p.rls = false;
+            p.simplifier = Simplifier::Colinear;
+        }
         for _ in 0..5 {
             let t = Instant::now();
             let v = cast_view(&vol, &cam, &p).unwrap();
@@ -70,13 +75,33 @@ fn main() {
         })
         .sum();
     println!("knots only, 8x8 order: {:.3} s, {k} knots", t.elapsed().as_secs_f64());
+    // The same in cast_view's 64-pixel tiles.
+    for _ in 0..2 {
+        let t = Instant::now();
+        let nt = n.div_ceil(64);
+        let k: usize = (0..nt * nt)
+            .into_par_iter()
+            .map_init(Vec::new, |buf, tile| {
+                let (ty, tx) = (tile / nt, tile % nt);
+                let mut k = 0;
+                for iy in ty * 64..((ty + 1) * 64).min(n) {
+                    for ix in tx * 64..((tx + 1) * 64).min(n) {
+                        cast_pixel(&vol, &cam, s, true, ix, iy, buf);
+                        k += buf.len();
+                    }
+                }
+                k
+            })
+            .sum();
+        println!("knots only, 64-px tiles: {:.3} s, {k} knots", t.elapsed().as_secs_f64());
+    }
     let t = Instant::now();
     let _: f32 = (0..n * n)
         .into_par_iter()
         .map(|p| pixelray_core::pri::exact_min_max(&vol, &cam, p % n, p / n, [f32::INFINITY, f32::NEG_INFINITY])[1])
         .sum();
     println!("exact min-max only: {:.3} s", t.elapsed().as_secs_f64());
-    for m in [Simplifier::LokovicVeach] {
+    for m in [Simplifier::LokovicVeach, Simplifier::Colinear] {
         for (exact, rls) in [(false, false), (true, false), (true, true)] {
             let mut p = CastParams::new(s, m, 0.005, 64).unwrap();
             p.exact_mm = exact;

@@ -25,6 +25,10 @@ pub struct BlockGrid {
     pub constant: Vec<bool>,
     pub min: Vec<f32>,
     pub max: Vec<f32>,
+    /// For a constant block, the largest `r` (up to 255) such that every block within `r`
+    /// blocks of it along each axis (a cube of `2r + 1` blocks, clipped to the grid) is
+    /// constant with the same value: a ray can leap over that whole cube. 0 elsewhere.
+    pub leap: Vec<u8>,
 }
 
 impl Volume {
@@ -121,6 +125,75 @@ impl Volume {
     }
 }
 
+/// Chessboard distance from each block to the nearest "edge" block: one that is not
+/// constant, or has a neighbour (of its 26) that is not constant with the same value. Every
+/// block nearer than that is constant with the block's value, and so are its neighbours, so
+/// the whole cube of that radius is. Two raster passes (forward, backward) over the 26
+/// neighbours give the chessboard distance exactly.
+fn leap_radii(constant: &[bool], value: &[f32], blocks: [usize; 3]) -> Vec<u8> {
+    let [bx, by, bz] = blocks;
+    let flat = |x: usize, y: usize, z: usize| x + bx * (y + by * z);
+    let mut d = vec![0u8; constant.len()];
+    for z in 0..bz {
+        for y in 0..by {
+            for x in 0..bx {
+                let k = flat(x, y, z);
+                if !constant[k] {
+                    continue;
+                }
+                let mut edge = false;
+                'n: for dz in z.saturating_sub(1)..=(z + 1).min(bz - 1) {
+                    for dy in y.saturating_sub(1)..=(y + 1).min(by - 1) {
+                        for dx in x.saturating_sub(1)..=(x + 1).min(bx - 1) {
+                            let j = flat(dx, dy, dz);
+                            if !constant[j] || value[j] != value[k] {
+                                edge = true;
+                                break 'n;
+                            }
+                        }
+                    }
+                }
+                d[k] = if edge { 0 } else { u8::MAX };
+            }
+        }
+    }
+    // Forward then backward: each pass takes 1 + the smallest of the neighbours already seen.
+    for backward in [false, true] {
+        for zi in 0..bz {
+            let z = if backward { bz - 1 - zi } else { zi };
+            for yi in 0..by {
+                let y = if backward { by - 1 - yi } else { yi };
+                for xi in 0..bx {
+                    let x = if backward { bx - 1 - xi } else { xi };
+                    let k = flat(x, y, z);
+                    if d[k] == 0 {
+                        continue;
+                    }
+                    let mut m = d[k];
+                    for dz in -1i64..=1 {
+                        for dy in -1i64..=1 {
+                            for dx in -1i64..=1 {
+                                // Neighbours earlier in this pass's raster order.
+                                let earlier = (dz, dy, dx) < (0, 0, 0);
+                                if earlier == backward || (dz, dy, dx) == (0, 0, 0) {
+                                    continue;
+                                }
+                                let (nx, ny, nz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                                if nx < 0 || ny < 0 || nz < 0 || nx >= bx as i64 || ny >= by as i64 || nz >= bz as i64 {
+                                    continue;
+                                }
+                                m = m.min(d[flat(nx as usize, ny as usize, nz as usize)].saturating_add(1));
+                            }
+                        }
+                    }
+                    d[k] = m;
+                }
+            }
+        }
+    }
+    d
+}
+
 impl BlockGrid {
     fn build(data: &[f32], dims: [usize; 3]) -> Self {
         let cells = |n: usize| (n.max(2) - 1).div_ceil(BLOCK_CELLS);
@@ -158,12 +231,14 @@ impl BlockGrid {
                 }
             }
         }
-        let constant = min.iter().zip(&max).map(|(a, b)| a == b).collect();
+        let constant: Vec<bool> = min.iter().zip(&max).map(|(a, b)| a == b).collect();
+        let leap = leap_radii(&constant, &min, blocks);
         BlockGrid {
             blocks,
             constant,
             min,
             max,
+            leap,
         }
     }
     /// Block index containing voxel coordinates `p`, clamped to the grid.

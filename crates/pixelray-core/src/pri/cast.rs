@@ -303,30 +303,36 @@ fn uniform_blocks(
     let eps_t = 1e-9 * (t_out - t_in).max(1.0);
     let dp = [(ray.d[0] * h) as f32, (ray.d[1] * h) as f32, (ray.d[2] * h) as f32];
     let bc = BLOCK_CELLS as f64;
-    // The block just after t_in, and per axis the step and the t of the next block face.
-    let tm = (t_in + 4.0 * eps_t).min(0.5 * (t_in + t_out));
-    let mut b = [0usize; 3];
-    let mut next = [f64::INFINITY; 3];
-    let mut up = [false; 3];
-    let face = |a: usize, bi: usize, up: bool| -> f64 {
-        let plane = if up { ((bi + 1) * BLOCK_CELLS).min(ncell[a]) } else { bi * BLOCK_CELLS };
+    let up = [ray.d[0] > 1e-15, ray.d[1] > 1e-15, ray.d[2] > 1e-15];
+    let moving = [ray.d[0].abs() > 1e-15, ray.d[1].abs() > 1e-15, ray.d[2].abs() > 1e-15];
+    // Where the ray leaves blocks lo..=hi along axis a.
+    let face = |a: usize, lo: usize, hi: usize| -> f64 {
+        if !moving[a] {
+            return f64::INFINITY;
+        }
+        let plane = if up[a] { ((hi + 1) * BLOCK_CELLS).min(ncell[a]) } else { lo * BLOCK_CELLS };
         (plane as f64 - ray.o[a]) * ray.inv[a]
     };
-    for a in 0..3 {
-        let p = ray.o[a] + tm * ray.d[a];
-        b[a] = ((p.max(0.0) / bc) as usize).min(nb[a] - 1);
-        if ray.d[a] > 1e-15 {
-            up[a] = true;
-            next[a] = face(a, b[a], true);
-        } else if ray.d[a] < -1e-15 {
-            next[a] = face(a, b[a], false);
+    // The block just after t, and per axis the t of its next face.
+    let locate = |t: f64| -> ([usize; 3], [f64; 3]) {
+        let tm = t + 4.0 * eps_t;
+        let mut b = [0usize; 3];
+        let mut next = [f64::INFINITY; 3];
+        for a in 0..3 {
+            let p = ray.o[a] + tm * ray.d[a];
+            b[a] = ((p.max(0.0) / bc) as usize).min(nb[a] - 1);
+            next[a] = face(a, b[a], b[a]);
         }
-    }
+        (b, next)
+    };
+    let (mut b, mut next) = locate(t_in.min(0.5 * (t_in + t_out) - 4.0 * eps_t));
     let mut t0 = t_in;
     let mut k = 0usize;
     // The value of the constant run the last knots end, and how many knots it has (1 or 2).
     let mut run: Option<(f32, u8)> = None;
     loop {
+        let fb = grid.flat(b);
+        let leap = if skip { grid.leap[fb] as usize } else { 0 };
         let ax = if next[0] <= next[1] && next[0] <= next[2] {
             0
         } else if next[1] <= next[2] {
@@ -334,14 +340,25 @@ fn uniform_blocks(
         } else {
             2
         };
-        let last = next[ax] >= t_out - eps_t;
-        let t1 = next[ax].min(t_out).max(t0);
+        // Inside a cube of constant blocks of one value, leap to where the ray leaves it.
+        let t_next = if leap > 0 {
+            let mut te = f64::INFINITY;
+            for a in 0..3 {
+                let lo = b[a].saturating_sub(leap);
+                let hi = (b[a] + leap).min(nb[a] - 1);
+                te = te.min(face(a, lo, hi));
+            }
+            te
+        } else {
+            next[ax]
+        };
+        let last = t_next >= t_out - eps_t;
+        let t1 = t_next.min(t_out).max(t0);
         let k_end = if last {
             kmax + 1
         } else {
             (((t1 - t_in) * inv_h).ceil().max(0.0) as usize).clamp(k, kmax + 1)
         };
-        let fb = grid.flat(b);
         if skip && grid.constant[fb] {
             let c = grid.min[fb];
             if let Some((_, range)) = mm.as_mut() {
@@ -392,6 +409,11 @@ fn uniform_blocks(
         if last {
             break;
         }
+        if leap > 0 {
+            (b, next) = locate(t1);
+            t0 = t1;
+            continue;
+        }
         // Step into the next block along `ax`; leaving the grid ends the walk.
         if up[ax] {
             if b[ax] + 1 >= nb[ax] {
@@ -404,7 +426,7 @@ fn uniform_blocks(
             }
             b[ax] -= 1;
         }
-        next[ax] = face(ax, b[ax], up[ax]);
+        next[ax] = face(ax, b[ax], b[ax]);
         t0 = t1;
     }
     // Knots the walk did not reach (rounding at the far side of the box).

@@ -105,6 +105,7 @@ pub fn knot_offsets(counts: &[u32], image_px: usize, tile_px: usize) -> Vec<u64>
     off
 }
 
+#[derive(Default, Clone)]
 struct TileOut {
     mm: Vec<(u32, [f32; 2])>,
     ls_counts: Vec<(u32, u32)>,
@@ -116,6 +117,42 @@ struct TileOut {
     hit: u64,
 }
 
+impl TileOut {
+    fn clear(&mut self) {
+        self.mm.clear();
+        self.ls_counts.clear();
+        self.ls_knots.clear();
+        self.rls_counts.clear();
+        self.rls_knots.clear();
+        self.rls_run_start.clear();
+        self.raw = 0;
+        self.hit = 0;
+    }
+}
+
+/// The parts one after another, copied in parallel (the copy and the first touch of the
+/// new pages are a good part of a cast otherwise).
+fn concat_par<T: Copy + Send + Sync>(parts: Vec<&[T]>) -> Vec<T> {
+    use std::mem::MaybeUninit;
+    let total: usize = parts.iter().map(|p| p.len()).sum();
+    let mut out: Vec<T> = Vec::with_capacity(total);
+    let mut rest: &mut [MaybeUninit<T>] = &mut out.spare_capacity_mut()[..total];
+    let mut dst = Vec::with_capacity(parts.len());
+    for p in &parts {
+        let (head, tail) = rest.split_at_mut(p.len());
+        dst.push(head);
+        rest = tail;
+    }
+    dst.into_par_iter().zip(parts.into_par_iter()).for_each(|(d, s)| {
+        for (o, &v) in d.iter_mut().zip(s) {
+            o.write(v);
+        }
+    });
+    // SAFETY: the chunks cover the first `total` elements exactly and each was written above.
+    unsafe { out.set_len(total) };
+    out
+}
+
 /// Cast every ray of a view sample and build its MM-PRI, LS-PRI and RLS-PRI.
 /// Parallel over image tiles; the result does not depend on the thread count.
 pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewPri> {
@@ -125,65 +162,53 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
     let n = cam.image_px;
     let tp = p.tile_px;
     let nt = n.div_ceil(tp);
+    // Each thread reuses its buffers from tile to tile and hands over exact-size copies, so
+    // the knot lists do not grow (and fault in fresh pages) tile after tile.
     let tiles: Vec<TileOut> = (0..nt * nt)
         .into_par_iter()
-        .map(|tile| {
-            let (ty, tx) = (tile / nt, tile % nt);
-            let mut raw = Vec::new();
-            let mut simp = Vec::new();
-            let mut scratch = cast::CastScratch::default();
-            let mut out = TileOut {
-                mm: Vec::new(),
-                ls_counts: Vec::new(),
-                ls_knots: Vec::new(),
-                rls_counts: Vec::new(),
-                rls_knots: Vec::new(),
-                rls_run_start: Vec::new(),
-                raw: 0,
-                hit: 0,
-            };
-            for iy in ty * tp..((ty + 1) * tp).min(n) {
-                for ix in tx * tp..((tx + 1) * tp).min(n) {
-                    let pix = (iy * n + ix) as u32;
-                    let v = cast::cast_pixel_mm(vol, cam, p.sampling, p.skip_empty, p.exact_mm, ix, iy, &mut raw, &mut scratch);
-                    out.raw += raw.len() as u64;
-                    out.hit += (!raw.is_empty()) as u64;
-                    out.mm.push((pix, v));
-                    p.simplifier.apply(&raw, p.epsilon, &mut simp);
-                    out.ls_counts.push((pix, simp.len() as u32));
-                    out.ls_knots.extend_from_slice(&simp);
-                    if p.rls {
-                        let before = out.rls_knots.len();
-                        rls::reduce(&simp, &mut out.rls_knots, &mut out.rls_run_start);
-                        out.rls_counts.push((pix, (out.rls_knots.len() - before) as u32));
+        .map_init(
+            || (Vec::new(), Vec::new(), cast::CastScratch::default(), TileOut::default()),
+            |(raw, simp, scratch, out), tile| {
+                let (ty, tx) = (tile / nt, tile % nt);
+                out.clear();
+                for iy in ty * tp..((ty + 1) * tp).min(n) {
+                    for ix in tx * tp..((tx + 1) * tp).min(n) {
+                        let pix = (iy * n + ix) as u32;
+                        let v = cast::cast_pixel_mm(vol, cam, p.sampling, p.skip_empty, p.exact_mm, ix, iy, raw, scratch);
+                        out.raw += raw.len() as u64;
+                        out.hit += (!raw.is_empty()) as u64;
+                        out.mm.push((pix, v));
+                        p.simplifier.apply(raw, p.epsilon, simp);
+                        out.ls_counts.push((pix, simp.len() as u32));
+                        out.ls_knots.extend_from_slice(simp);
+                        if p.rls {
+                            let before = out.rls_knots.len();
+                            rls::reduce(simp, &mut out.rls_knots, &mut out.rls_run_start);
+                            out.rls_counts.push((pix, (out.rls_knots.len() - before) as u32));
+                        }
                     }
                 }
-            }
-            out
-        })
+                out.clone()
+            },
+        )
         .collect();
     let mut mmv = vec![[f32::INFINITY, f32::NEG_INFINITY]; n * n];
     let mut ls_counts = vec![0u32; n * n];
     let mut rls_counts = vec![0u32; n * n];
-    let total_ls: usize = tiles.iter().map(|t| t.ls_knots.len()).sum();
-    let total_rls: usize = tiles.iter().map(|t| t.rls_knots.len()).sum();
-    let mut ls_knots = Vec::with_capacity(total_ls);
-    let mut rls_knots = Vec::with_capacity(total_rls);
-    let mut rls_run_start = Vec::with_capacity(total_rls);
+    let ls_knots = concat_par(tiles.iter().map(|t| &t.ls_knots[..]).collect());
+    let rls_knots = concat_par(tiles.iter().map(|t| &t.rls_knots[..]).collect());
+    let rls_run_start = concat_par(tiles.iter().map(|t| &t.rls_run_start[..]).collect());
     let (mut raw_knots, mut rays_hit) = (0u64, 0u64);
-    for t in tiles {
-        for (pix, v) in t.mm {
+    for t in &tiles {
+        for &(pix, v) in &t.mm {
             mmv[pix as usize] = v;
         }
-        for (pix, c) in t.ls_counts {
+        for &(pix, c) in &t.ls_counts {
             ls_counts[pix as usize] = c;
         }
-        for (pix, c) in t.rls_counts {
+        for &(pix, c) in &t.rls_counts {
             rls_counts[pix as usize] = c;
         }
-        ls_knots.extend_from_slice(&t.ls_knots);
-        rls_knots.extend_from_slice(&t.rls_knots);
-        rls_run_start.extend_from_slice(&t.rls_run_start);
         raw_knots += t.raw;
         rays_hit += t.hit;
     }
