@@ -311,6 +311,55 @@ mod tests {
     }
 
     #[test]
+    fn leap_cubes_are_constant_with_one_value_and_as_large_as_possible() {
+        // Two constant half-spaces of different values, and a varying ball.
+        let n = [61, 45, 53];
+        let mut d = Vec::new();
+        for z in 0..n[2] {
+            for y in 0..n[1] {
+                for x in 0..n[0] {
+                    let r2 = (x as f32 - 40.0).powi(2) + (y as f32 - 20.0).powi(2) + (z as f32 - 30.0).powi(2);
+                    d.push(if r2 < 64.0 { r2 / 64.0 } else if z < 26 { 0.0 } else { 0.5 });
+                }
+            }
+        }
+        let v = Volume::new(d, n, [1.0; 3]).unwrap();
+        let g = v.grid();
+        let [bx, by, bz] = g.blocks;
+        let cube_ok = |b: [usize; 3], r: usize| {
+            let f = g.flat(b);
+            (b[2].saturating_sub(r)..=(b[2] + r).min(bz - 1)).all(|z| {
+                (b[1].saturating_sub(r)..=(b[1] + r).min(by - 1)).all(|y| {
+                    (b[0].saturating_sub(r)..=(b[0] + r).min(bx - 1)).all(|x| {
+                        let k = g.flat([x, y, z]);
+                        g.constant[k] && g.min[k] == g.min[f]
+                    })
+                })
+            })
+        };
+        let mut most = 0;
+        for z in 0..bz {
+            for y in 0..by {
+                for x in 0..bx {
+                    let b = [x, y, z];
+                    let r = g.leap[g.flat(b)] as usize;
+                    if !g.constant[g.flat(b)] {
+                        assert_eq!(r, 0);
+                        continue;
+                    }
+                    assert!(cube_ok(b, r), "block {b:?}: radius {r} is too large");
+                    // One more would reach a different block, unless the cube already covers
+                    // the grid (the clipped cube stops growing there).
+                    let covers = (0..3).all(|a| b[a] <= r && b[a] + r >= g.blocks[a] - 1);
+                    assert!(covers || !cube_ok(b, r + 1), "block {b:?}: radius {r} is too small");
+                    most = most.max(r);
+                }
+            }
+        }
+        assert!(most >= 2, "the test volume must allow leaps");
+    }
+
+    #[test]
     fn rejects_bad_input() {
         assert!(Volume::new(vec![0.0; 7], [2, 2, 2], [1.0; 3]).is_err());
         assert!(Volume::new(vec![f32::NAN; 8], [2, 2, 2], [1.0; 3]).is_err());
