@@ -279,6 +279,49 @@ fn walk_cells(vol: &Volume, ray: &Ray, t0: f64, t1: f64, eps_t: f64, mm: &mut [f
     }
 }
 
+/// A ray's geometry against the block grid.
+struct Walk<'a> {
+    ray: &'a Ray,
+    ncell: [usize; 3],
+    nb: [usize; 3],
+    up: [bool; 3],
+    moving: [bool; 3],
+}
+
+impl<'a> Walk<'a> {
+    fn new(ray: &'a Ray, ncell: [usize; 3], nb: [usize; 3]) -> Self {
+        let d = ray.d;
+        Walk {
+            ray,
+            ncell,
+            nb,
+            up: [d[0] > 1e-15, d[1] > 1e-15, d[2] > 1e-15],
+            moving: [d[0].abs() > 1e-15, d[1].abs() > 1e-15, d[2].abs() > 1e-15],
+        }
+    }
+    /// Where the ray leaves blocks `lo..=hi` along axis `a`.
+    #[inline(always)]
+    fn face(&self, a: usize, lo: usize, hi: usize) -> f64 {
+        if !self.moving[a] {
+            return f64::INFINITY;
+        }
+        let plane = if self.up[a] { ((hi + 1) * BLOCK_CELLS).min(self.ncell[a]) } else { lo * BLOCK_CELLS };
+        (plane as f64 - self.ray.o[a]) * self.ray.inv[a]
+    }
+    /// The block at `t`, and per axis the t where the ray leaves it.
+    #[inline(always)]
+    fn locate(&self, t: f64) -> ([usize; 3], [f64; 3]) {
+        let mut b = [0usize; 3];
+        let mut next = [f64::INFINITY; 3];
+        for a in 0..3 {
+            let p = self.ray.o[a] + t * self.ray.d[a];
+            b[a] = ((p.max(0.0) * (1.0 / BLOCK_CELLS as f64)) as usize).min(self.nb[a] - 1);
+            next[a] = self.face(a, b[a], b[a]);
+        }
+        (b, next)
+    }
+}
+
 /// Uniform knots `t_in + k·h` (and `t_out`), block by block along the ray (a 3D DDA over the
 /// min–max grid). With `skip`, a run of constant blocks of one value keeps only its first
 /// and last knot. With `mm`, the ray's stretches in non-constant blocks go to `mm.0` and the
@@ -302,29 +345,9 @@ fn uniform_blocks(
     let inv_h = 1.0 / h;
     let eps_t = 1e-9 * (t_out - t_in).max(1.0);
     let dp = [(ray.d[0] * h) as f32, (ray.d[1] * h) as f32, (ray.d[2] * h) as f32];
-    let bc = BLOCK_CELLS as f64;
-    let up = [ray.d[0] > 1e-15, ray.d[1] > 1e-15, ray.d[2] > 1e-15];
-    let moving = [ray.d[0].abs() > 1e-15, ray.d[1].abs() > 1e-15, ray.d[2].abs() > 1e-15];
-    // Where the ray leaves blocks lo..=hi along axis a.
-    let face = |a: usize, lo: usize, hi: usize| -> f64 {
-        if !moving[a] {
-            return f64::INFINITY;
-        }
-        let plane = if up[a] { ((hi + 1) * BLOCK_CELLS).min(ncell[a]) } else { lo * BLOCK_CELLS };
-        (plane as f64 - ray.o[a]) * ray.inv[a]
-    };
-    // The block just after t, and per axis the t of its next face.
-    let locate = |t: f64| -> ([usize; 3], [f64; 3]) {
-        let tm = t + 4.0 * eps_t;
-        let mut b = [0usize; 3];
-        let mut next = [f64::INFINITY; 3];
-        for a in 0..3 {
-            let p = ray.o[a] + tm * ray.d[a];
-            b[a] = ((p.max(0.0) / bc) as usize).min(nb[a] - 1);
-            next[a] = face(a, b[a], b[a]);
-        }
-        (b, next)
-    };
+    let w = Walk::new(ray, ncell, nb);
+    let face = |a: usize, lo: usize, hi: usize| w.face(a, lo, hi);
+    let locate = |t: f64| w.locate(t + 4.0 * eps_t);
     let (mut b, mut next) = locate(t_in.min(0.5 * (t_in + t_out) - 4.0 * eps_t));
     let mut t0 = t_in;
     let mut k = 0usize;
@@ -415,7 +438,7 @@ fn uniform_blocks(
             continue;
         }
         // Step into the next block along `ax`; leaving the grid ends the walk.
-        if up[ax] {
+        if w.up[ax] {
             if b[ax] + 1 >= nb[ax] {
                 break;
             }

@@ -163,28 +163,58 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
     let tp = p.tile_px;
     let nt = n.div_ceil(tp);
     // Each thread reuses its buffers from tile to tile and hands over exact-size copies, so
-    // the knot lists do not grow (and fault in fresh pages) tile after tile.
+    // the knot lists do not grow (and fault in fresh pages) tile after tile. Rays are cast
+    // in 8×8 groups (neighbouring rays meet the same voxels while they are in cache), and
+    // their knots then put in the tile's row-major order.
+    const GROUP: usize = 8;
     let tiles: Vec<TileOut> = (0..nt * nt)
         .into_par_iter()
         .map_init(
-            || (Vec::new(), Vec::new(), cast::CastScratch::default(), TileOut::default()),
-            |(raw, simp, scratch, out), tile| {
+            || (Vec::new(), Vec::new(), cast::CastScratch::default(), TileOut::default(), TileOut::default(), Vec::new()),
+            |(raw, simp, scratch, cast_order, out, spans), tile| {
                 let (ty, tx) = (tile / nt, tile % nt);
+                let (y0, y1, x0, x1) = (ty * tp, ((ty + 1) * tp).min(n), tx * tp, ((tx + 1) * tp).min(n));
+                let w = x1 - x0;
+                cast_order.clear();
+                spans.clear();
+                spans.resize((y1 - y0) * w, [0u32; 4]);
+                for gy in (y0..y1).step_by(GROUP) {
+                    for gx in (x0..x1).step_by(GROUP) {
+                        for iy in gy..(gy + GROUP).min(y1) {
+                            for ix in gx..(gx + GROUP).min(x1) {
+                                let v = cast::cast_pixel_mm(vol, cam, p.sampling, p.skip_empty, p.exact_mm, ix, iy, raw, scratch);
+                                let o = &mut *cast_order;
+                                o.raw += raw.len() as u64;
+                                o.hit += (!raw.is_empty()) as u64;
+                                o.mm.push(((iy * n + ix) as u32, v));
+                                p.simplifier.apply(raw, p.epsilon, simp);
+                                let span = &mut spans[(iy - y0) * w + (ix - x0)];
+                                span[0] = o.ls_knots.len() as u32;
+                                span[1] = simp.len() as u32;
+                                o.ls_knots.extend_from_slice(simp);
+                                if p.rls {
+                                    span[2] = o.rls_knots.len() as u32;
+                                    rls::reduce(simp, &mut o.rls_knots, &mut o.rls_run_start);
+                                    span[3] = o.rls_knots.len() as u32 - span[2];
+                                }
+                            }
+                        }
+                    }
+                }
                 out.clear();
-                for iy in ty * tp..((ty + 1) * tp).min(n) {
-                    for ix in tx * tp..((tx + 1) * tp).min(n) {
+                out.raw = cast_order.raw;
+                out.hit = cast_order.hit;
+                out.mm.extend_from_slice(&cast_order.mm);
+                for iy in y0..y1 {
+                    for ix in x0..x1 {
                         let pix = (iy * n + ix) as u32;
-                        let v = cast::cast_pixel_mm(vol, cam, p.sampling, p.skip_empty, p.exact_mm, ix, iy, raw, scratch);
-                        out.raw += raw.len() as u64;
-                        out.hit += (!raw.is_empty()) as u64;
-                        out.mm.push((pix, v));
-                        p.simplifier.apply(raw, p.epsilon, simp);
-                        out.ls_counts.push((pix, simp.len() as u32));
-                        out.ls_knots.extend_from_slice(simp);
+                        let [a, la, r, lr] = spans[(iy - y0) * w + (ix - x0)].map(|v| v as usize);
+                        out.ls_counts.push((pix, la as u32));
+                        out.ls_knots.extend_from_slice(&cast_order.ls_knots[a..a + la]);
                         if p.rls {
-                            let before = out.rls_knots.len();
-                            rls::reduce(simp, &mut out.rls_knots, &mut out.rls_run_start);
-                            out.rls_counts.push((pix, (out.rls_knots.len() - before) as u32));
+                            out.rls_counts.push((pix, lr as u32));
+                            out.rls_knots.extend_from_slice(&cast_order.rls_knots[r..r + lr]);
+                            out.rls_run_start.extend_from_slice(&cast_order.rls_run_start[r..r + lr]);
                         }
                     }
                 }
