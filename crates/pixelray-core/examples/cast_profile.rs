@@ -21,6 +21,34 @@ fn main() {
     let vol = Volume::new(data, dims, sp).unwrap();
     let cam = ViewCamera::new(VolumeBox::new(dims, sp).unwrap(), [0.5257, -0.85, 0.0], None, n).unwrap();
     let s = Sampling::Uniform { step_vox: 0.5 };
+    if std::env::var_os("SIMPLIFY_ONLY").is_some() {
+        // The simplifiers alone, one thread, on this view's rays.
+        let rays: Vec<Vec<pixelray_core::spline::Knot>> = (0..n * n)
+            .step_by(3)
+            .map(|p| {
+                let mut b = Vec::new();
+                cast_pixel(&vol, &cam, s, true, p % n, p / n, &mut b);
+                b
+            })
+            .collect();
+        let total: usize = rays.iter().map(|r| r.len()).sum();
+        for m in [Simplifier::LokovicVeach, Simplifier::Colinear, Simplifier::BottomUp] {
+            let mut out = Vec::new();
+            let mut best = f64::INFINITY;
+            let mut kept = 0;
+            for _ in 0..3 {
+                let t = Instant::now();
+                kept = 0;
+                for r in &rays {
+                    m.apply(r, 0.005, &mut out);
+                    kept += out.len();
+                }
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            println!("{m:?}: {:.2} ns per raw knot ({total} → {kept})", best * 1e9 / total as f64);
+        }
+        return;
+    }
     if std::env::var_os("CAST_ONLY").is_some() {
         // Only the full cast, a few times (for a profiler).
         let mut p = CastParams::new(s, Simplifier::LokovicVeach, 0.005, 64).unwrap();
