@@ -70,6 +70,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--overwrite", action="store_true", help="delete an existing store at --out first")
     b.add_argument("--scheduler", help="Dask scheduler address (default: local threads)")
     b.add_argument("--ortho3", action="store_true", help="also build the three orthogonal LS-PRIs (render any view with ortho3_axis / ortho3_view)")
+    b.add_argument("--no-peaks", action="store_true", help="no knots at the true peaks between samples (faster; dsmip and lmip then miss peaks by up to a step)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     _volume_args(b)
 
@@ -118,7 +119,7 @@ def _cmd_build(a) -> int:
         sched = Client(a.scheduler)
     path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, sampling=a.sampling, step_vox=a.step,
                  simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
-                 scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3)
+                 scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3, peaks=not a.no_peaks)
     print(f"store written: {path}")
     return 0
 
@@ -131,7 +132,7 @@ def _cmd_info(a) -> int:
     print(f"store        {st.path}  ({st.meta['status']})")
     print(f"volume       {v['source']}  dims {v['dims']}  spacing {v['spacing']}  {v['dtype']}  range {v['value_range']}")
     print(f"views        {len(st.views)} of {len(st.meta['views'])}  ({b['base']} level {b['level']}, {b['image_px']} px, tile {b['tile_px']} px)")
-    print(f"build        sampling {b['sampling']}  step {b['step_vox']} vox  simplifier {b['simplifier']}  epsilon {b['epsilon']}")
+    print(f"build        sampling {b['sampling']}  step {b['step_vox']} vox  simplifier {b['simplifier']}  epsilon {b['epsilon']}  peaks {'on' if b.get('peaks') else 'off'}")
     print(f"quantisation scalars {q.scalar_bits} bit  depth quantum {q.t_quantum:.5g}")
     if not st.views:
         return 0

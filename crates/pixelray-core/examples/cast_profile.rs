@@ -27,7 +27,7 @@ fn main() {
             .step_by(3)
             .map(|p| {
                 let mut b = Vec::new();
-                cast_pixel(&vol, &cam, s, true, p % n, p / n, &mut b);
+                cast_pixel(&vol, &cam, s, true, Some(0.005), p % n, p / n, &mut b);
                 b
             })
             .collect();
@@ -69,7 +69,7 @@ fn main() {
         let k: usize = (0..n * n)
             .into_par_iter()
             .map_init(Vec::new, |buf, p| {
-                cast_pixel(&vol, &cam, s, skip, p % n, p / n, buf);
+                cast_pixel(&vol, &cam, s, skip, None, p % n, p / n, buf);
                 buf.len()
             })
             .sum();
@@ -96,7 +96,7 @@ fn main() {
             let mut buf = Vec::new();
             ch.iter()
                 .map(|&p| {
-                    cast_pixel(&vol, &cam, s, true, p % n, p / n, &mut buf);
+                    cast_pixel(&vol, &cam, s, true, Some(0.005), p % n, p / n, &mut buf);
                     buf.len()
                 })
                 .sum::<usize>()
@@ -114,7 +114,7 @@ fn main() {
                 let mut k = 0;
                 for iy in ty * 64..((ty + 1) * 64).min(n) {
                     for ix in tx * 64..((tx + 1) * 64).min(n) {
-                        cast_pixel(&vol, &cam, s, true, ix, iy, buf);
+                        cast_pixel(&vol, &cam, s, true, None, ix, iy, buf);
                         k += buf.len();
                     }
                 }

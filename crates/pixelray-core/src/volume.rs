@@ -319,7 +319,13 @@ mod tests {
             for y in 0..n[1] {
                 for x in 0..n[0] {
                     let r2 = (x as f32 - 40.0).powi(2) + (y as f32 - 20.0).powi(2) + (z as f32 - 30.0).powi(2);
-                    d.push(if r2 < 64.0 { r2 / 64.0 } else if z < 26 { 0.0 } else { 0.5 });
+                    d.push(if r2 < 64.0 {
+                        r2 / 64.0
+                    } else if z < 26 {
+                        0.0
+                    } else {
+                        0.5
+                    });
                 }
             }
         }

@@ -22,7 +22,7 @@ fn knots_flat(v: Vec<Knot>) -> Vec<f32> {
 /// Cast one view sample: MM-PRI `(N, N, 2)` (empty pixels have min > max), LS-PRI and
 /// RLS-PRI counts `(N, N)` with tile-major knots `(K, 2)` of `(t, s)` (empty with `rls=False`).
 #[pyfunction]
-#[pyo3(signature = (volume, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="lokovic_veach", epsilon=0.005, tile_px=64, skip_empty=true, exact_mm=true, rls=true))]
+#[pyo3(signature = (volume, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="lokovic_veach", epsilon=0.005, tile_px=64, skip_empty=true, exact_mm=true, rls=true, peaks=true))]
 #[allow(clippy::too_many_arguments)]
 fn cast_view<'py>(
     py: Python<'py>,
@@ -38,6 +38,7 @@ fn cast_view<'py>(
     skip_empty: bool,
     exact_mm: bool,
     rls: bool,
+    peaks: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cam = volume.cam(direction, up, image_px)?;
     let mut params = CastParams::new(
@@ -50,6 +51,7 @@ fn cast_view<'py>(
     params.skip_empty = skip_empty;
     params.exact_mm = exact_mm;
     params.rls = rls;
+    params.peaks = peaks;
     let v = py.detach(|| core_cast_view(&volume.inner, &cam, &params)).py_err()?;
     let n = v.image_px;
     let d = PyDict::new(py);
@@ -71,7 +73,7 @@ fn cast_view<'py>(
 
 /// The original (unsimplified) knots of one pixel's ray, `(K, 2)` of `(t, s)`.
 #[pyfunction]
-#[pyo3(signature = (volume, direction, up, *, image_px, ix, iy, sampling="uniform", step_vox=0.5, skip_empty=true))]
+#[pyo3(signature = (volume, direction, up, *, image_px, ix, iy, sampling="uniform", step_vox=0.5, skip_empty=true, peak_tol=None))]
 #[allow(clippy::too_many_arguments)]
 fn cast_ray<'py>(
     py: Python<'py>,
@@ -84,6 +86,7 @@ fn cast_ray<'py>(
     sampling: &str,
     step_vox: f64,
     skip_empty: bool,
+    peak_tol: Option<f32>,
 ) -> PyResult<Bound<'py, numpy::PyArray2<f32>>> {
     let cam = volume.cam(direction, up, image_px)?;
     if ix >= image_px || iy >= image_px {
@@ -93,7 +96,7 @@ fn cast_ray<'py>(
     }
     let s = Sampling::parse(sampling, step_vox).py_err()?;
     let mut out = Vec::new();
-    cast_pixel(&volume.inner, &cam, s, skip_empty, ix, iy, &mut out);
+    cast_pixel(&volume.inner, &cam, s, skip_empty, peak_tol, ix, iy, &mut out);
     let n = out.len();
     knots_flat(out).into_pyarray(py).reshape([n, 2])
 }

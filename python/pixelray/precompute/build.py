@@ -42,6 +42,7 @@ class BuildRequest:
     tile_px: int
     base: str
     ortho3: bool = False
+    peaks: bool = True
 
     def validate(self) -> None:
         if not (0 <= self.level <= 6):
@@ -95,7 +96,7 @@ def _run_view(req: ViewRequest, writer: StoreWriter | None = None) -> tuple[int,
     vol = _core_volume(req)
     b = req.build
     pri = _core.cast_view(vol, list(req.direction), list(req.up), image_px=b.image_px, sampling=b.sampling, step_vox=b.step_vox,
-                          simplifier=b.simplifier, epsilon=b.epsilon, tile_px=b.tile_px)
+                          simplifier=b.simplifier, epsilon=b.epsilon, tile_px=b.tile_px, peaks=b.peaks)
     w = writer or StoreWriter.reopen(req.store)
     sizes = w.write_view(req.view_id, pri)
     return req.view_id, b.image_px * b.image_px, int(sum(sizes.values()))
@@ -123,14 +124,17 @@ def build(
     scheduler: Any = None,
     progress: bool = True,
     ortho3: bool = False,
+    peaks: bool = True,
 ) -> Path:
     """Build (or resume) the store `out` for every view sample of geodesic `level`; with
-    `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9).
+    `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9). With
+    `peaks` (default), each ray also gets a knot at the true peak of the trilinear field next
+    to each local maximum of its samples that rises more than `epsilon` above it.
 
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.
     """
-    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base), bool(ortho3))
+    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base), bool(ortho3), bool(peaks))
     req.validate()
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
     if scalar_bits is None:

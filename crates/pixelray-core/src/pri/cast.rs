@@ -151,18 +151,27 @@ pub fn exact_min_max(vol: &Volume, cam: &ViewCamera, ix: usize, iy: usize, known
     mm
 }
 
-/// Interior extrema of the trilinear cubic in cell `c` on `[t0, t1]`. False when the cell's
-/// corners lie within `mm`, so nothing in the cell can widen it.
-fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &mut [f32; 2]) -> bool {
+/// The grid values at the corners of cell `c`, `c000, c100, c010, c001, c110, c101, c011, c111`.
+#[inline]
+fn cell_corners(vol: &Volume, c: [usize; 3]) -> [f64; 8] {
     let g = |x: usize, y: usize, z: usize| vol.at(c[0] + x, c[1] + y, c[2] + z) as f64;
-    let (c000, c100, c010, c001) = (g(0, 0, 0), g(1, 0, 0), g(0, 1, 0), g(0, 0, 1));
-    let (c110, c101, c011, c111) = (g(1, 1, 0), g(1, 0, 1), g(0, 1, 1), g(1, 1, 1));
-    let corners = [c000, c100, c010, c001, c110, c101, c011, c111];
-    let lo = corners.iter().cloned().fold(f64::INFINITY, f64::min);
-    let hi = corners.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    if lo >= mm[0] as f64 && hi <= mm[1] as f64 {
-        return false; // cannot widen the range
-    }
+    [
+        g(0, 0, 0),
+        g(1, 0, 0),
+        g(0, 1, 0),
+        g(0, 0, 1),
+        g(1, 1, 0),
+        g(1, 0, 1),
+        g(0, 1, 1),
+        g(1, 1, 1),
+    ]
+}
+
+/// The interior critical points `(t, value)` of the trilinear scalar along the ray in cell
+/// `c` on `(t0, t1)`: inside a cell it is a cubic in `t`. NaN where there is none.
+fn cell_critical_points(ray: &Ray, c: [usize; 3], corners: &[f64; 8], t0: f64, t1: f64) -> [(f64, f64); 2] {
+    let none = [(f64::NAN, f64::NAN); 2];
+    let [c000, c100, c010, c001, c110, c101, c011, c111] = *corners;
     let a1 = c100 - c000;
     let a2 = c010 - c000;
     let a3 = c001 - c000;
@@ -171,7 +180,7 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
     let a6 = c011 - c010 - c001 + c000;
     let a7 = c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000;
     if a4 == 0.0 && a5 == 0.0 && a6 == 0.0 && a7 == 0.0 {
-        return true; // linear in the cell: extrema at the faces
+        return none; // linear in the cell: extrema at the faces
     }
     // Local coordinates u = pu + du·τ (τ = t - t0).
     let p = [
@@ -217,14 +226,157 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
             }
         }
     }
-    for r in roots {
+    let mut out = none;
+    for (o, r) in out.iter_mut().zip(roots) {
         if r > 0.0 && r < len {
-            let val = f[0] + r * (f[1] + r * (f[2] + r * f[3]));
-            mm[0] = mm[0].min(val as f32);
-            mm[1] = mm[1].max(val as f32);
+            *o = (t0 + r, f[0] + r * (f[1] + r * (f[2] + r * f[3])));
+        }
+    }
+    out
+}
+
+/// Widen `mm` by the interior extrema of the trilinear cubic in cell `c` on `[t0, t1]`.
+/// False when the cell's corners lie within `mm`, so nothing in the cell can widen it.
+fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &mut [f32; 2]) -> bool {
+    let corners = cell_corners(vol, c);
+    let lo = corners.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = corners.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    if lo >= mm[0] as f64 && hi <= mm[1] as f64 {
+        return false; // cannot widen the range
+    }
+    for (t, v) in cell_critical_points(ray, c, &corners, t0, t1) {
+        if t.is_finite() {
+            mm[0] = mm[0].min(v as f32);
+            mm[1] = mm[1].max(v as f32);
         }
     }
     true
+}
+
+/// The highest point of the trilinear scalar on `(ta, tb)` if it is above `floor`: at an
+/// interior critical point of a cell's cubic or at a cell face (the scalar has a kink there).
+/// Cells whose corners all lie at or below `floor` are passed over.
+fn peak_between(vol: &Volume, ray: &Ray, ta: f64, tb: f64, eps_t: f64, floor: f64) -> Option<(f64, f64)> {
+    let dims = vol.dims();
+    let ncell = [dims[0].max(2) - 1, dims[1].max(2) - 1, dims[2].max(2) - 1];
+    let mut best: Option<(f64, f64)> = None;
+    let mut take = |t: f64, v: f64| {
+        if v > best.map_or(floor, |b| b.1) {
+            best = Some((t, v));
+        }
+    };
+    let mut t = ta;
+    while t < tb - eps_t {
+        let (c, t_exit) = cell_after(ray, t, eps_t, ncell, tb);
+        let te = t_exit.max(t + eps_t * 8.0).min(tb);
+        let corners = cell_corners(vol, c);
+        if corners.iter().any(|&v| v > floor) {
+            for (tc, v) in cell_critical_points(ray, c, &corners, t, te) {
+                if tc.is_finite() {
+                    take(tc, v);
+                }
+            }
+            if te < tb - eps_t {
+                take(te, vol.sample(ray.at(te)) as f64);
+            }
+        }
+        t = te;
+    }
+    best
+}
+
+/// Whether the scalar may rise more than `tol` above the sampled maximum `k` between knots
+/// `a` and `b`, going by the secants beside it: on each side of `k` the peak of a "tent"
+/// whose flanks continue the secants just outside (the shape of a trilinear kink, and above
+/// a concave bump). A cheap screen before the cells are solved.
+fn may_rise(kn: &[Knot], k: usize, a: usize, b: usize, tol: f32) -> (bool, bool) {
+    let slope = |i: usize, j: usize| (kn[j].s - kn[i].s) / (kn[j].t - kn[i].t).max(1e-30);
+    // The tent on [i, i+1]: rising with `up` from i, falling with `down` (> 0) into i+1.
+    let tent = |i: usize, up: f32, down: Option<f32>| -> f32 {
+        let h = kn[i + 1].t - kn[i].t;
+        let (si, sj) = (kn[i].s, kn[i + 1].s);
+        let top = match down {
+            Some(d) if d > 0.0 && up > 0.0 => {
+                let x = ((sj - si + d * h) / (up + d)).clamp(0.0, h);
+                si + up * x
+            }
+            _ if up > 0.0 => si + up * h,
+            Some(d) if d > 0.0 => sj + d * h,
+            _ => si.max(sj),
+        };
+        top - kn[k].s
+    };
+    // (before k, after k)
+    let mut rise = (false, false);
+    if b > k {
+        let up = if k > 0 { slope(k - 1, k) } else { 0.0 };
+        let down = (k + 2 < kn.len()).then(|| -slope(k + 1, k + 2));
+        rise.1 = tent(k, up, down) > tol;
+    }
+    if a < k {
+        let up = if a > 0 { Some(slope(a - 1, a)) } else { None };
+        let down = (k + 1 < kn.len()).then(|| -slope(k, k + 1));
+        rise.0 = tent(a, up.unwrap_or(0.0), down) > tol;
+    }
+    rise
+}
+
+/// Add a knot at the ray's true peak next to each local maximum of the sampled knots, where
+/// it rises more than `tol` above the sample: steps of h miss a peak by up to the field's
+/// curvature × h²/8, and the MIP-like projections (dsmip, lmip) take their value there.
+fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Knot>, tmp: &mut Vec<Knot>) {
+    let n = out.len();
+    if n < 2 {
+        return;
+    }
+    tmp.clear();
+    for k in 0..n {
+        let s = out[k].s;
+        let rises = k == 0 || out[k - 1].s < s;
+        let falls = k + 1 == n || out[k + 1].s <= s;
+        if !(rises && falls) {
+            continue;
+        }
+        // A plateau (a constant run) starts here: look only before it.
+        let b = if k + 1 < n && out[k + 1].s < s { k + 1 } else { k };
+        let a = k.saturating_sub(1);
+        if a == b {
+            continue;
+        }
+        // Search only the side(s) where the peak may rise above the sample.
+        let (a, b) = match may_rise(out, k, a, b, tol) {
+            (false, false) => continue,
+            (true, false) => (a, k),
+            (false, true) => (k, b),
+            (true, true) => (a, b),
+        };
+        let (ta, tb) = (out[a].t as f64, out[b].t as f64);
+        if let Some((t, v)) = peak_between(vol, ray, ta, tb, eps_t, (s + tol) as f64) {
+            let t = t as f32;
+            if t > out[a].t && t < out[b].t && t != out[k].t {
+                tmp.push(Knot { t, s: v as f32 });
+            }
+        }
+    }
+    if tmp.is_empty() {
+        return;
+    }
+    // Merge the peaks into the knots in place, from the back (both are sorted by t).
+    let (n, m) = (out.len(), tmp.len());
+    out.resize(n + m, Knot::default());
+    let (mut i, mut j) = (n, m);
+    for w in (0..n + m).rev() {
+        if j > 0 && (i == 0 || tmp[j - 1].t > out[i - 1].t) {
+            j -= 1;
+            out[w] = tmp[j];
+        } else {
+            i -= 1;
+            out[w] = out[i];
+        }
+        if j == 0 {
+            break; // the rest is already in place
+        }
+    }
 }
 
 /// A stretch `[t0, t1]` of a ray inside one non-constant block of the min–max grid.
@@ -239,6 +391,7 @@ pub(crate) struct BlockSpan {
 #[derive(Debug, Default)]
 pub(crate) struct CastScratch {
     spans: Vec<BlockSpan>,
+    peaks: Vec<Knot>,
 }
 
 /// The cell containing the ray just after `t` and the t where the ray leaves it.
@@ -305,7 +458,11 @@ impl<'a> Walk<'a> {
         if !self.moving[a] {
             return f64::INFINITY;
         }
-        let plane = if self.up[a] { ((hi + 1) * BLOCK_CELLS).min(self.ncell[a]) } else { lo * BLOCK_CELLS };
+        let plane = if self.up[a] {
+            ((hi + 1) * BLOCK_CELLS).min(self.ncell[a])
+        } else {
+            lo * BLOCK_CELLS
+        };
         (plane as f64 - self.ray.o[a]) * self.ray.inv[a]
     }
     /// The block at `t`, and per axis the t where the ray leaves it.
@@ -489,6 +646,7 @@ pub(crate) fn cast_pixel_mm(
     cam: &ViewCamera,
     sampling: Sampling,
     skip_empty: bool,
+    peak_tol: Option<f32>,
     exact: bool,
     ix: usize,
     iy: usize,
@@ -496,26 +654,36 @@ pub(crate) fn cast_pixel_mm(
     scratch: &mut CastScratch,
 ) -> [f32; 2] {
     let Sampling::Uniform { step_vox } = sampling else {
-        cast_pixel(vol, cam, sampling, skip_empty, ix, iy, out);
+        cast_pixel(vol, cam, sampling, skip_empty, peak_tol, ix, iy, out);
         let v = super::mm::min_max(out);
-        return if exact && !out.is_empty() { exact_min_max(vol, cam, ix, iy, v) } else { v };
+        return if exact && !out.is_empty() {
+            exact_min_max(vol, cam, ix, iy, v)
+        } else {
+            v
+        };
     };
     out.clear();
     let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else {
         return [f32::INFINITY, f32::NEG_INFINITY];
     };
     let h = step_vox * vol.vbox.min_spacing();
+    let eps_t = 1e-9 * (t_out - t_in).max(1.0);
     if !exact {
         uniform_blocks(vol, &ray, t_in, t_out, h, skip_empty, out, None);
+        if let Some(tol) = peak_tol {
+            refine_peaks(vol, &ray, eps_t, tol, out, &mut scratch.peaks);
+        }
         return super::mm::min_max(out);
     }
     scratch.spans.clear();
     let mut consts = [f32::INFINITY, f32::NEG_INFINITY];
     uniform_blocks(vol, &ray, t_in, t_out, h, skip_empty, out, Some((&mut scratch.spans, &mut consts)));
+    if let Some(tol) = peak_tol {
+        refine_peaks(vol, &ray, eps_t, tol, out, &mut scratch.peaks);
+    }
     let k = super::mm::min_max(out);
     let mut mm = [k[0].min(consts[0]), k[1].max(consts[1])];
     let grid = vol.grid();
-    let eps_t = 1e-9 * (t_out - t_in).max(1.0);
     for sp in &scratch.spans {
         let inside = sp.block != u32::MAX && {
             let fb = sp.block as usize;
@@ -530,17 +698,36 @@ pub(crate) fn cast_pixel_mm(
 
 /// Cast pixel `(ix, iy)` and write its original knots into `out` (cleared first; left empty
 /// when the ray misses the volume).
-pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, sampling: Sampling, skip_empty: bool, ix: usize, iy: usize, out: &mut Vec<Knot>) {
+#[allow(clippy::too_many_arguments)]
+pub fn cast_pixel(
+    vol: &Volume,
+    cam: &ViewCamera,
+    sampling: Sampling,
+    skip_empty: bool,
+    peak_tol: Option<f32>,
+    ix: usize,
+    iy: usize,
+    out: &mut Vec<Knot>,
+) {
     out.clear();
     let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else {
         return;
     };
+    knots_of(vol, &ray, t_in, t_out, sampling, skip_empty, out);
+    if let Some(tol) = peak_tol {
+        let eps_t = 1e-9 * (t_out - t_in).max(1.0);
+        refine_peaks(vol, &ray, eps_t, tol, out, &mut Vec::new());
+    }
+}
+
+/// The knots of one ray by `sampling` (before any peak refinement).
+fn knots_of(vol: &Volume, ray: &Ray, t_in: f64, t_out: f64, sampling: Sampling, skip_empty: bool, out: &mut Vec<Knot>) {
     let grid = vol.grid();
     let dims = vol.dims();
     match sampling {
         Sampling::Uniform { step_vox } => {
             let h = step_vox * vol.vbox.min_spacing();
-            uniform_blocks(vol, &ray, t_in, t_out, h, skip_empty, out, None);
+            uniform_blocks(vol, ray, t_in, t_out, h, skip_empty, out, None);
         }
         Sampling::Faces => {
             // Next plane crossing per axis and the t between crossings.
@@ -642,7 +829,11 @@ mod tests {
 
     #[test]
     fn block_walk_knots_and_exact_range_match_the_plain_loops() {
-        for (dir, sp) in [([0.3, -0.5, 0.8], [1.0, 1.0, 1.0]), ([-1.0, 0.2, 0.1], [1.0, 1.5, 0.8]), ([0.0, 0.0, 1.0], [1.0; 3])] {
+        for (dir, sp) in [
+            ([0.3, -0.5, 0.8], [1.0, 1.0, 1.0]),
+            ([-1.0, 0.2, 0.1], [1.0, 1.5, 0.8]),
+            ([0.0, 0.0, 1.0], [1.0; 3]),
+        ] {
             let vol = volume(sp);
             assert!(vol.grid().constant.iter().filter(|&&c| c).count() > 10);
             let cam = ViewCamera::new(VolumeBox::new(vol.dims(), sp).unwrap(), dir, None, 40).unwrap();
@@ -652,7 +843,7 @@ mod tests {
             let mut dropped = 0;
             for iy in 0..40 {
                 for ix in 0..40 {
-                    let e = cast_pixel_mm(&vol, &cam, s, false, true, ix, iy, &mut all, &mut scratch);
+                    let e = cast_pixel_mm(&vol, &cam, s, false, None, true, ix, iy, &mut all, &mut scratch);
                     let Some((ray, t_in, t_out)) = pixel_ray(&vol, &cam, ix, iy) else {
                         assert!(all.is_empty());
                         continue;
@@ -670,7 +861,7 @@ mod tests {
                     assert!((e[0] - x[0]).abs() < 1e-6 && (e[1] - x[1]).abs() < 1e-6, "{e:?} vs {x:?}");
                     // Skipping keeps a subset of the knots, and every dropped one lies on the
                     // segment between the kept knots around it.
-                    let es = cast_pixel_mm(&vol, &cam, s, true, true, ix, iy, &mut skipped, &mut scratch);
+                    let es = cast_pixel_mm(&vol, &cam, s, true, None, true, ix, iy, &mut skipped, &mut scratch);
                     assert_eq!(es, e);
                     dropped += all.len() - skipped.len();
                     let mut j = 0;
@@ -689,5 +880,64 @@ mod tests {
             }
             assert!(dropped > 1000, "skipping dropped only {dropped} knots");
         }
+    }
+
+    #[test]
+    fn peak_knots_lie_on_the_field_and_reach_the_peaks_the_steps_miss() {
+        // Narrow bumps between grid points: coarse steps cut their tops off.
+        let dims = [24, 22, 26];
+        let mut d = Vec::new();
+        for z in 0..26 {
+            for y in 0..22 {
+                for x in 0..24 {
+                    let b = |cx: f32, cy: f32, cz: f32| {
+                        (-((x as f32 - cx).powi(2) + (y as f32 - cy).powi(2) + (z as f32 - cz).powi(2)) / 4.0).exp()
+                    };
+                    d.push((0.8 * b(8.3, 9.6, 11.2) + 0.6 * b(15.7, 12.4, 14.9)).min(1.0));
+                }
+            }
+        }
+        let vol = Volume::new(d, dims, [1.0; 3]).unwrap();
+        let cam = ViewCamera::new(VolumeBox::new(dims, [1.0; 3]).unwrap(), [0.37, -0.61, 0.7], None, 48).unwrap();
+        let s = Sampling::Uniform { step_vox: 1.0 };
+        let tol = 0.005f32;
+        let (mut plain, mut peaks) = (Vec::new(), Vec::new());
+        let (mut missed_plain, mut missed_peaks, mut rays) = (0, 0, 0);
+        for iy in 0..48 {
+            for ix in 0..48 {
+                cast_pixel(&vol, &cam, s, true, None, ix, iy, &mut plain);
+                cast_pixel(&vol, &cam, s, true, Some(tol), ix, iy, &mut peaks);
+                let Some((ray, _, _)) = pixel_ray(&vol, &cam, ix, iy) else {
+                    continue;
+                };
+                assert!(peaks.windows(2).all(|w| w[0].t < w[1].t), "knots out of order");
+                // Every sample is kept, and every added knot is a point of the field.
+                let mut j = 0;
+                for k in &peaks {
+                    if j < plain.len() && plain[j] == *k {
+                        j += 1;
+                    } else {
+                        assert!((k.s - vol.sample(ray.at(k.t as f64))).abs() < 1e-4, "{k:?} is off the field");
+                    }
+                }
+                assert_eq!(j, plain.len(), "a sample was lost");
+                let top = exact_min_max(&vol, &cam, ix, iy, [f32::INFINITY, f32::NEG_INFINITY])[1];
+                if top < 0.1 {
+                    continue;
+                }
+                rays += 1;
+                let max = |k: &[Knot]| k.iter().map(|k| k.s).fold(f32::MIN, f32::max);
+                missed_plain += (top - max(&plain) > tol) as usize;
+                missed_peaks += (top - max(&peaks) > tol) as usize;
+            }
+        }
+        assert!(
+            rays > 50 && missed_plain > rays / 4,
+            "the test must have peaks the steps miss ({missed_plain} of {rays})"
+        );
+        assert!(
+            missed_peaks * 20 < missed_plain,
+            "peaks still missed on {missed_peaks} of {rays} rays (steps alone: {missed_plain})"
+        );
     }
 }

@@ -41,6 +41,9 @@ pub struct CastParams {
     pub exact_mm: bool,
     /// Also build the RLS-PRI (it can always be derived from the LS-PRI later).
     pub rls: bool,
+    /// Add a knot at the true peak of the trilinear field next to each local maximum of the
+    /// sampled knots that rises more than ε above it (see [`cast::cast_pixel`]).
+    pub peaks: bool,
 }
 
 impl CastParams {
@@ -58,7 +61,15 @@ impl CastParams {
             skip_empty: true,
             exact_mm: true,
             rls: true,
+            peaks: true,
         })
+    }
+}
+
+impl CastParams {
+    /// The rise above a sampled maximum that earns the true peak a knot: ε, when enabled.
+    pub fn peak_tol(&self) -> Option<f32> {
+        self.peaks.then_some(self.epsilon)
     }
 }
 
@@ -170,11 +181,21 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
     let tiles: Vec<TileOut> = (0..nt * nt)
         .into_par_iter()
         .map_init(
-            || (Vec::new(), Vec::new(), cast::CastScratch::default(), TileOut::default(), TileOut::default(), Vec::new()),
+            || {
+                (
+                    Vec::new(),
+                    Vec::new(),
+                    cast::CastScratch::default(),
+                    TileOut::default(),
+                    TileOut::default(),
+                    Vec::new(),
+                )
+            },
             |(raw, simp, scratch, cast_order, out, spans), tile| {
                 let (ty, tx) = (tile / nt, tile % nt);
                 let (y0, y1, x0, x1) = (ty * tp, ((ty + 1) * tp).min(n), tx * tp, ((tx + 1) * tp).min(n));
                 let w = x1 - x0;
+                let peak_tol = p.peak_tol();
                 cast_order.clear();
                 spans.clear();
                 spans.resize((y1 - y0) * w, [0u32; 4]);
@@ -182,7 +203,7 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                     for gx in (x0..x1).step_by(GROUP) {
                         for iy in gy..(gy + GROUP).min(y1) {
                             for ix in gx..(gx + GROUP).min(x1) {
-                                let v = cast::cast_pixel_mm(vol, cam, p.sampling, p.skip_empty, p.exact_mm, ix, iy, raw, scratch);
+                                let v = cast::cast_pixel_mm(vol, cam, p.sampling, p.skip_empty, peak_tol, p.exact_mm, ix, iy, raw, scratch);
                                 let o = &mut *cast_order;
                                 o.raw += raw.len() as u64;
                                 o.hit += (!raw.is_empty()) as u64;

@@ -189,7 +189,13 @@ fn rls_gives_the_same_image_where_it_is_used() {
                 // The same image to float rounding: a segment the RLS-PRI clips at a level is
                 // interpolated (and subdivided) from its clipped end.
                 let off = |a: &[f32; 4], b: &[f32; 4]| (0..4).any(|c| (a[c] - b[c]).abs() > 1e-6);
-                let diff: Vec<_> = with.iter().zip(&without).enumerate().filter(|(_, (a, b))| off(a, b)).take(3).collect();
+                let diff: Vec<_> = with
+                    .iter()
+                    .zip(&without)
+                    .enumerate()
+                    .filter(|(_, (a, b))| off(a, b))
+                    .take(3)
+                    .collect();
                 assert!(diff.is_empty(), "{} {d:?} {thr}: {diff:?}", mode.name());
             }
         }
@@ -231,7 +237,7 @@ fn mm_pri_bounds_the_knots_and_matches_them_without_exact_extrema() {
     let mut raw = Vec::new();
     for iy in 0..cam.image_px {
         for ix in 0..cam.image_px {
-            cast_pixel(&vol, &cam, p.sampling, true, ix, iy, &mut raw);
+            cast_pixel(&vol, &cam, p.sampling, true, p.peak_tol(), ix, iy, &mut raw);
             let i = iy * cam.image_px + ix;
             let lo = raw.iter().map(|k| k.s).fold(f32::INFINITY, f32::min);
             let hi = raw.iter().map(|k| k.s).fold(f32::NEG_INFINITY, f32::max);
