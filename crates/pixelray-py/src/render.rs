@@ -3,7 +3,7 @@ use crate::spline::knots_from;
 use crate::tf::PyTransferFunction;
 use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
-use pixelray_core::render::{DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm};
+use pixelray_core::render::{median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm};
 use pyo3::prelude::*;
 
 /// A depth function from its kind and numbers: `ramp` (near, far), `exponential` (density)
@@ -87,6 +87,8 @@ pub struct PyViewSample {
     pub rls: Option<(RlsPri, Vec<u64>)>,
     pub diameter: f64,
     pub levels: Option<usize>,
+    /// The median segment length (the pre-integration reference), once per view.
+    pub segment_length: Option<f64>,
 }
 
 #[pymethods]
@@ -157,12 +159,14 @@ impl PyViewSample {
             (None, None, None) => None,
             _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
         };
+        let segment_length = ls.as_ref().map(|(l, _)| median_segment_length(l, diameter));
         Ok(PyViewSample {
             mm: MmPri { image_px: n, values },
             ls,
             rls,
             diameter,
             levels,
+            segment_length,
         })
     }
 
@@ -200,6 +204,7 @@ impl PyViewSample {
         );
         view.ls_offsets = self.ls.as_ref().map(|x| &x.1[..]);
         view.rls_offsets = self.rls.as_ref().map(|x| &x.1[..]);
+        view.segment_length = self.segment_length;
         let n = self.mm.image_px;
         if let Some(o) = out {
             // Render into the caller's image (an interactive viewer keeps one).

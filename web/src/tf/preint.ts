@@ -1,7 +1,7 @@
 // The 2D pre-integrated emission–absorption table (mirror of crates/pixelray-core/src/tf/preint.rs):
 // for s_f, s_b on an m × m grid, premultiplied colour and optical depth of a segment of length l_ref,
-// integrated with self-attenuation by midpoint substeps (one per grid cell of scalar change, optical
-// depth ≤ 0.05 per substep).
+// integrated with self-attenuation by midpoint substeps (at least one per grid cell of scalar change,
+// optical depth ≤ 0.05 per substep at the TF's largest extinction).
 import { ArgMaxGrid, queryRangeMax } from "./range_max";
 
 const MAX_OPTICAL_DEPTH = 0.05;
@@ -16,37 +16,67 @@ function sample(table: Float32Array, s: number, out: Float64Array): void {
   for (let c = 0; c < 4; c++) out[c] = f(table[i * 4 + c] + f(f(table[(i + 1) * 4 + c] - table[i * 4 + c]) * w));
 }
 
-/** RGBA32F m × m: (r, g, b) premultiplied and τ; row s_f, column s_b. */
+/** Premultiplied colour (r, g, b) and transmittance t of a run of substeps. */
+type Piece = [number, number, number, number];
+/** `f` in front of `b`. */
+function over(f: Piece, b: Piece): Piece {
+  return [f[0] + f[3] * b[0], f[1] + f[3] * b[1], f[2] + f[3] * b[2], f[3] * b[3]];
+}
+
+function write(out: Float32Array, e: number, p: Piece, clear: boolean): void {
+  // A segment whose scalar range the TF leaves clear is exactly clear.
+  if (clear) return;
+  out[e * 4] = p[0];
+  out[e * 4 + 1] = p[1];
+  out[e * 4 + 2] = p[2];
+  out[e * 4 + 3] = -Math.log(Math.max(p[3], 1e-30));
+}
+
+/**
+ * RGBA32F m × m: (r, g, b) premultiplied and τ; row s_f, column s_b. As in the Rust table, every
+ * entry takes r midpoint substeps per grid cell of scalar change (enough for the TF's largest
+ * extinction), so the entries (i, i ± k) share the substeps of diagonal k and each is the
+ * composite of a window of them, read from per-block suffix and prefix composites.
+ */
 export function preintegrate(table: Float32Array, grid: ArgMaxGrid, density: number, m: number, lRef: number): Float32Array {
   const out = new Float32Array(m * m * 4);
+  const kappa = density * queryRangeMax(table, grid, 0, 1, false)[3];
+  if (!(lRef > 0 && kappa > 0)) return out;
   const v = new Float64Array(4);
-  const g = (i: number) => Math.fround(Math.fround(i) / Math.fround(m - 1));
-  for (let i = 0; i < m; i++) {
-    for (let j = 0; j < m; j++) {
-      const sf = g(i);
-      const sb = g(j);
-      const kmax = density * queryRangeMax(table, grid, sf, sb, false)[3];
-      let r = 0, gg = 0, b = 0, tr = 1;
-      if (lRef > 0 && kmax > 0) {
-        const ds = sb - sf;
-        const n = Math.min(Math.max(Math.max(Math.ceil(Math.abs(ds) * (m - 1)), Math.ceil((kmax * lRef) / MAX_OPTICAL_DEPTH)), 1), MAX_SUBSTEPS);
-        const dl = lRef / n;
-        for (let k = 0; k < n; k++) {
-          const s = sf + ds * ((k + 0.5) / n);
-          sample(table, Math.fround(s), v);
-          const alpha = 1 - Math.exp(-v[3] * density * dl);
-          const wgt = tr * alpha;
-          r += wgt * v[0];
-          gg += wgt * v[1];
-          b += wgt * v[2];
-          tr *= 1 - alpha;
-        }
-      }
-      const e = (i * m + j) * 4;
-      out[e] = r;
-      out[e + 1] = gg;
-      out[e + 2] = b;
-      out[e + 3] = -Math.log(Math.max(tr, 1e-30));
+  const m1 = m - 1;
+  const g = (i: number) => Math.fround(Math.fround(i) / Math.fround(m1));
+  const clear = (i: number, j: number) => !(queryRangeMax(table, grid, g(i), g(j), false)[3] > 0);
+  const piece = (s: number, dl: number): Piece => {
+    sample(table, s, v);
+    const a = -Math.expm1(-v[3] * density * dl);
+    return [v[0] * a, v[1] * a, v[2] * a, 1 - a];
+  };
+  for (let i = 0; i < m; i++) write(out, i * m + i, piece(g(i), lRef), clear(i, i));
+  for (let k = 1; k < m; k++) {
+    const r = Math.min(Math.max(Math.ceil((kappa * lRef) / (MAX_OPTICAL_DEPTH * k)), 1), Math.max(Math.floor(MAX_SUBSTEPS / k), 1));
+    const gLen = m1 * r;
+    const dl = lRef / (k * r);
+    const x: Piece[] = new Array(gLen);
+    for (let g = 0; g < gLen; g++) x[g] = piece(Math.fround((g + 0.5) / gLen), dl);
+    const w = k * r;
+    const suf: Piece[] = new Array(gLen), rsuf: Piece[] = new Array(gLen);
+    const pre: Piece[] = new Array(gLen), rpre: Piece[] = new Array(gLen);
+    for (let g = gLen - 1; g >= 0; g--) {
+      const end = (g + 1) % w === 0 || g + 1 === gLen;
+      suf[g] = end ? x[g] : over(x[g], suf[g + 1]);
+      rsuf[g] = end ? x[g] : over(rsuf[g + 1], x[g]);
+    }
+    for (let g = 0; g < gLen; g++) {
+      const start = g % w === 0;
+      pre[g] = start ? x[g] : over(pre[g - 1], x[g]);
+      rpre[g] = start ? x[g] : over(x[g], rpre[g - 1]);
+    }
+    for (let i = 0; i + k < m; i++) {
+      const a = i * r, b = a + w - 1;
+      const aligned = a % w === 0;
+      const c = clear(i, i + k);
+      write(out, i * m + i + k, aligned ? suf[a] : over(suf[a], pre[b]), c);
+      write(out, (i + k) * m + i, aligned ? rsuf[a] : over(rpre[b], rsuf[a]), c);
     }
   }
   return out;

@@ -5,21 +5,34 @@
 use super::{Accumulator, Rgba};
 use crate::spline::Knot;
 use crate::tf::preint::IntegralTable;
+use crate::tf::RangeMaxTable;
 
 pub(crate) struct Absorption<'a> {
     ext: &'a IntegralTable<1>,
+    rm: &'a RangeMaxTable,
     tau: f64,
+    at: Option<(f32, [f64; 1])>,
 }
 
 impl<'a> Absorption<'a> {
-    pub fn new(ext: &'a IntegralTable<1>) -> Self {
-        Absorption { ext, tau: 0.0 }
+    pub fn new(ext: &'a IntegralTable<1>, rm: &'a RangeMaxTable) -> Self {
+        Absorption {
+            ext,
+            rm,
+            tau: 0.0,
+            at: None,
+        }
     }
 }
 
 impl Accumulator for Absorption<'_> {
+    /// No extinction on the pixel's range: τ = 0 exactly.
+    fn blank(&self, mm: [f32; 2]) -> bool {
+        self.rm.max_alpha(mm[0], mm[1]) <= 0.0
+    }
+    #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        self.tau += self.ext.segment(a.s, b.s, (b.t - a.t) as f64)[0];
+        self.tau += self.ext.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at)[0];
         true
     }
     fn finish(&mut self) -> Rgba {

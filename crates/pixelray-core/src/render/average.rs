@@ -10,6 +10,7 @@ pub(crate) struct Average<'a> {
     sum: f64,
     len: f64,
     first: f64,
+    at: Option<(f32, [f64; 1])>,
 }
 
 impl<'a> Average<'a> {
@@ -19,6 +20,7 @@ impl<'a> Average<'a> {
             sum: 0.0,
             len: 0.0,
             first: 0.0,
+            at: None,
         }
     }
 }
@@ -29,9 +31,10 @@ impl Accumulator for Average<'_> {
             self.first = self.a.value(k.s as f64)[0];
         }
     }
+    #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let l = (b.t - a.t) as f64;
-        self.sum += self.a.segment(a.s, b.s, l)[0];
+        self.sum += self.a.segment_along(a.s, b.s, l, &mut self.at)[0];
         self.len += l;
         true
     }

@@ -5,21 +5,34 @@
 use super::{Accumulator, Rgba};
 use crate::spline::Knot;
 use crate::tf::preint::IntegralTable;
+use crate::tf::RangeMaxTable;
 
 pub(crate) struct Emission<'a> {
     glow: &'a IntegralTable<3>,
+    rm: &'a RangeMaxTable,
     sum: [f64; 3],
+    at: Option<(f32, [f64; 3])>,
 }
 
 impl<'a> Emission<'a> {
-    pub fn new(glow: &'a IntegralTable<3>) -> Self {
-        Emission { glow, sum: [0.0; 3] }
+    pub fn new(glow: &'a IntegralTable<3>, rm: &'a RangeMaxTable) -> Self {
+        Emission {
+            glow,
+            rm,
+            sum: [0.0; 3],
+            at: None,
+        }
     }
 }
 
 impl Accumulator for Emission<'_> {
+    /// No opacity on the pixel's range: no glow, exactly.
+    fn blank(&self, mm: [f32; 2]) -> bool {
+        self.rm.max_alpha(mm[0], mm[1]) <= 0.0
+    }
+    #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        let v = self.glow.segment(a.s, b.s, (b.t - a.t) as f64);
+        let v = self.glow.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at);
         for (acc, x) in self.sum.iter_mut().zip(v) {
             *acc += x;
         }

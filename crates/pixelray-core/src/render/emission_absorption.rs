@@ -50,6 +50,10 @@ impl<'a> Exact<'a> {
 }
 
 impl Accumulator for Exact<'_> {
+    fn blank(&self, mm: [f32; 2]) -> bool {
+        self.rm.max_alpha(mm[0], mm[1]) <= 0.0
+    }
+    #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let l = (b.t - a.t) as f64;
         let table = self.rm.table();
@@ -68,21 +72,29 @@ impl Accumulator for Exact<'_> {
 pub(crate) struct Pre<'a> {
     pre: &'a PreIntegrated2d,
     at_levels: bool,
+    rm: &'a RangeMaxTable,
     acc: Composite,
 }
 
 impl<'a> Pre<'a> {
     /// `at_levels`: the spline's scalars sit exactly on the table's grid levels.
-    pub fn new(pre: &'a PreIntegrated2d, at_levels: bool) -> Self {
+    pub fn new(pre: &'a PreIntegrated2d, at_levels: bool, rm: &'a RangeMaxTable) -> Self {
         Pre {
             pre,
             at_levels,
+            rm,
             acc: Composite::new(),
         }
     }
 }
 
 impl Accumulator for Pre<'_> {
+    /// Read at the levels, every entry inside a transparent range is exactly clear (a
+    /// bilinear read could still blend in a neighbouring level, so not there).
+    fn blank(&self, mm: [f32; 2]) -> bool {
+        self.at_levels && self.rm.max_alpha(mm[0], mm[1]) <= 0.0
+    }
+    #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let l = (b.t - a.t) as f64;
         if l <= 0.0 {
@@ -117,6 +129,7 @@ impl<'a> Riemann<'a> {
 }
 
 impl Accumulator for Riemann<'_> {
+    #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let l = (b.t - a.t) as f64;
         if l <= 0.0 {

@@ -238,6 +238,8 @@ pub struct PriView<'a> {
     /// Precomputed knot offsets ([`knot_offsets`]) of the LS- and RLS-PRI, if kept.
     pub ls_offsets: Option<&'a [u64]>,
     pub rls_offsets: Option<&'a [u64]>,
+    /// The view's [`median_segment_length`], if kept (it does not change with the TF).
+    pub segment_length: Option<f64>,
 }
 
 impl<'a> PriView<'a> {
@@ -249,6 +251,7 @@ impl<'a> PriView<'a> {
             diameter,
             ls_offsets: None,
             rls_offsets: None,
+            segment_length: None,
         }
     }
 }
@@ -259,6 +262,12 @@ pub(crate) trait Accumulator {
     /// Before the first segment, with the pixel's `(min, max)` from the MM-PRI and all its
     /// knots (the RLS-PRI's, when it is read: they keep the spline's scalar range).
     fn begin(&mut self, _mm: [f32; 2], _knots: &[Knot]) {}
+    /// The pixel is fully transparent whatever its knots (the TF is transparent on its
+    /// `(min, max)`): its knots are not read. Only where that gives the same result (to float
+    /// rounding: a test holds every accumulator that says so to it).
+    fn blank(&self, _mm: [f32; 2]) -> bool {
+        false
+    }
     /// One segment, front to back; `false` stops the traversal.
     fn segment(&mut self, a: Knot, b: Knot) -> bool;
     /// A gap between two RLS runs (ray parts whose scalars were all met before).
@@ -282,14 +291,16 @@ struct StoredLoop<'a> {
     rls: Option<&'a RlsPri>,
     rls_off: Option<&'a [u64]>,
     ls_off: Option<&'a [u64]>,
+    /// The image written (row-major).
+    out: &'a mut [Rgba],
 }
 
 impl AccumulatorUser for StoredLoop<'_> {
-    type Out = Vec<Rgba>;
-    fn run<A: Accumulator, F: Fn() -> A + Sync>(self, rls_ok: bool, make: F) -> Vec<Rgba> {
+    type Out = ();
+    fn run<A: Accumulator, F: Fn() -> A + Sync>(self, rls_ok: bool, make: F) {
         match self.rls.filter(|_| rls_ok) {
-            Some(r) => run(self.mm, self.ls, Some(r), self.rls_off, make),
-            None => run(self.mm, self.ls, None, self.ls_off, make),
+            Some(r) => run(self.mm, self.ls, Some(r), self.rls_off, make, self.out),
+            None => run(self.mm, self.ls, None, self.ls_off, make, self.out),
         }
     }
 }
@@ -314,6 +325,9 @@ impl<G: Fn(usize, &mut Vec<Knot>) + Sync> AccumulatorUser for GeneratedLoop<G> {
                 }
                 let mm = crate::pri::mm::min_max(buf);
                 let mut acc = make();
+                if acc.blank(mm) {
+                    return [0.0; 4];
+                }
                 acc.begin(mm, buf);
                 for w in buf.windows(2) {
                     if !acc.segment(w[0], w[1]) {
@@ -450,13 +464,17 @@ impl Renderer {
     /// the image it already holds (MM modes write it in place; spline modes copy).
     pub fn render_into(&self, v: &PriView, out: &mut [Rgba]) -> Result<()> {
         let n = v.mm.image_px;
-        if out.len() != n * n || v.mm.values.len() != n * n {
+        if v.mm.values.len() != n * n {
+            return Err(Error::InvalidPri("MM-PRI size does not match its image size".into()));
+        }
+        if out.len() != n * n {
             return Err(Error::InvalidParameter(format!(
                 "an output of {} pixels for a {n}² view",
                 out.len()
             )));
         }
-        if self.settings.mode.uses_mm() {
+        let s = &self.settings;
+        if s.mode.uses_mm() {
             // The MM-mode loop: one classification per pixel that hits the volume.
             out.par_iter_mut().zip(v.mm.values.par_iter()).for_each(|(o, &m)| {
                 *o = if MmPri::is_empty_pixel(m) {
@@ -466,20 +484,6 @@ impl Renderer {
                 };
             });
             return Ok(());
-        }
-        out.copy_from_slice(&self.render(v)?);
-        Ok(())
-    }
-    pub fn render(&self, v: &PriView) -> Result<Vec<Rgba>> {
-        let n = v.mm.image_px;
-        if v.mm.values.len() != n * n {
-            return Err(Error::InvalidPri("MM-PRI size does not match its image size".into()));
-        }
-        let s = &self.settings;
-        if s.mode.uses_mm() {
-            let mut out = vec![[0.0; 4]; n * n];
-            self.render_into(v, &mut out)?;
-            return Ok(out);
         }
         let ls =
             v.ls.ok_or_else(|| Error::InvalidParameter(format!("mode {} needs the LS-PRI", s.mode.name())))?;
@@ -499,8 +503,19 @@ impl Renderer {
             rls,
             rls_off: off,
             ls_off: v.ls_offsets,
+            out,
         };
-        Ok(self.dispatch(v.diameter, || median_segment_length(ls, v.diameter), stored))
+        self.dispatch(
+            v.diameter,
+            || v.segment_length.unwrap_or_else(|| median_segment_length(ls, v.diameter)),
+            stored,
+        );
+        Ok(())
+    }
+    pub fn render(&self, v: &PriView) -> Result<Vec<Rgba>> {
+        let mut out = vec![[0.0; 4]; v.mm.values.len()];
+        self.render_into(v, &mut out)?;
+        Ok(out)
     }
     /// Hand the mode's accumulator to `user`: the one place that maps a spline mode to its
     /// accumulator. `median` gives the pre-integration reference length when none is set.
@@ -517,11 +532,11 @@ impl Renderer {
             Mode::Lmip => user.run(true, || lmip::Lmip::new(rm, s.lmip_threshold)),
             Mode::Emission => {
                 let g = self.glow.as_ref().expect("built for emission");
-                user.run(false, || emission::Emission::new(g))
+                user.run(false, || emission::Emission::new(g, rm))
             }
             Mode::Absorption => {
                 let e = self.extinction.as_ref().expect("built for absorption");
-                user.run(false, || absorption::Absorption::new(e))
+                user.run(false, || absorption::Absorption::new(e, rm))
             }
             Mode::Average => {
                 let e = self.extinction.as_ref().expect("built for average");
@@ -537,7 +552,7 @@ impl Renderer {
                     let l = s.preint_length.unwrap_or_else(median);
                     let exact_levels = s.levels.filter(|&l| l <= MAX_LEVELS);
                     let pre = PreIntegrated2d::new(rm, exact_levels.unwrap_or(s.preint_px), l);
-                    user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some()))
+                    user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some(), rm))
                 }
             },
             Mode::Mip | Mode::Mop | Mode::Minip => unreachable!("MM modes have no accumulator"),
@@ -626,7 +641,7 @@ pub fn median_segment_length(ls: &LsPri, diameter: f64) -> f64 {
 }
 
 /// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
-fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option<&[u64]>, make: impl Fn() -> A + Sync) -> Vec<Rgba> {
+fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option<&[u64]>, make: impl Fn() -> A + Sync, out: &mut [Rgba]) {
     let n = mm.image_px;
     let (counts, knots, starts) = match rls {
         Some(r) => (&r.counts, &r.knots, Some(&r.run_start)),
@@ -640,33 +655,41 @@ fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option
             &computed[..]
         }
     };
-    (0..n * n)
-        .into_par_iter()
-        .map(|p| {
+    out.par_iter_mut().enumerate().for_each(|(p, px)| {
+        *px = {
             let v = mm.values[p];
             let (o, c) = (off[p] as usize, counts[p] as usize);
             if MmPri::is_empty_pixel(v) && c == 0 {
-                return [0.0; 4];
+                [0.0; 4]
+            } else {
+                pixel(v, &knots[o..o + c], starts.map(|st| &st[o..o + c]), &make)
             }
-            let k = &knots[o..o + c];
-            let mut acc = make();
-            acc.begin(v, k);
-            for i in 1..c {
-                if let Some(st) = starts {
-                    if st[o + i] != 0 {
-                        if !acc.gap() {
-                            break;
-                        }
-                        continue;
-                    }
-                }
-                if !acc.segment(k[i - 1], k[i]) {
+        }
+    });
+}
+
+/// One pixel of the loop: its segments front to back, RLS runs with gaps.
+#[inline]
+fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, make: &impl Fn() -> A) -> Rgba {
+    let mut acc = make();
+    if acc.blank(v) {
+        return [0.0; 4];
+    }
+    acc.begin(v, k);
+    for i in 1..k.len() {
+        if let Some(st) = starts {
+            if st[i] != 0 {
+                if !acc.gap() {
                     break;
                 }
+                continue;
             }
-            acc.finish()
-        })
-        .collect()
+        }
+        if !acc.segment(k[i - 1], k[i]) {
+            break;
+        }
+    }
+    acc.finish()
 }
 
 /// The table entries strictly inside the scalar range of `a→b`, as points `(t, s, rgba)` in
@@ -706,4 +729,106 @@ pub(crate) fn table_points(table: &crate::tf::TfTable, a: Knot, b: Knot, mut f: 
         }
     }
     f(b.t, b.s, table.sample(b.s));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{ViewCamera, VolumeBox};
+    use crate::pri::{cast_view, CastParams, Sampling};
+    use crate::spline::Simplifier;
+    use crate::tf::TfPoint;
+    use crate::volume::Volume;
+
+    /// Runs every pixel through the whole traversal and checks that wherever the
+    /// accumulator calls the pixel blank, the traversal gives exactly clear.
+    struct BlankCheck<'a> {
+        mm: &'a MmPri,
+        ls: &'a LsPri,
+        what: String,
+    }
+
+    impl AccumulatorUser for BlankCheck<'_> {
+        type Out = usize;
+        fn run<A: Accumulator, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> usize {
+            let mut blanks = 0;
+            for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
+                let v = self.mm.values[p];
+                if k.is_empty() || !make().blank(v) {
+                    continue;
+                }
+                blanks += 1;
+                let mut acc = make();
+                acc.begin(v, k);
+                for w in k.windows(2) {
+                    if !acc.segment(w[0], w[1]) {
+                        break;
+                    }
+                }
+                // Clear to float rounding: a range that ends on the TF's last clear scalar can
+                // read a trace (1e-14) of the next table entry.
+                let c = acc.finish();
+                assert!(
+                    c.iter().all(|x| x.abs() < 1e-9),
+                    "{}: pixel {p} ({v:?}) is called blank but is {c:?}",
+                    self.what
+                );
+            }
+            blanks
+        }
+    }
+
+    #[test]
+    fn blank_pixels_are_exactly_clear() {
+        // Scalars on 256 levels (as an 8-bit store holds them), a TF clear below 0.4.
+        let n = 22;
+        let mut d = Vec::new();
+        for z in 0..n {
+            for y in 0..n {
+                for x in 0..n {
+                    let r = ((x as f32 - 10.5).powi(2) + (y as f32 - 11.0).powi(2) + (z as f32 - 9.5).powi(2)).sqrt();
+                    d.push(((1.0 - r / 9.0).clamp(0.0, 1.0) * 255.0).round() / 255.0);
+                }
+            }
+        }
+        let vol = Volume::new(d, [n, n, n], [1.0; 3]).unwrap();
+        let cam = ViewCamera::new(VolumeBox::new([n, n, n], [1.0; 3]).unwrap(), [0.3, 0.5, 0.81], None, 32).unwrap();
+        let mut p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::Colinear, 0.0, 8).unwrap();
+        p.peaks = false; // knots exactly on the levels
+        let mut v = cast_view(&vol, &cam, &p).unwrap();
+        let q = |s: f32| (s * 255.0).round() / 255.0;
+        for k in &mut v.ls.knots {
+            k.s = q(k.s);
+        }
+        for m in &mut v.mm.values {
+            *m = [q(m[0]), q(m[1])];
+        }
+        let pt = |s: f32, rgba: [f32; 4]| TfPoint { s, rgba };
+        let tf = TransferFunction::new(
+            vec![pt(0.0, [0.0; 4]), pt(0.4, [1.0, 0.2, 0.1, 0.0]), pt(1.0, [1.0, 1.0, 0.8, 0.9])],
+            1.5,
+        )
+        .unwrap();
+        for (mode, integrator) in [
+            (Mode::EmissionAbsorption, Integrator::PreIntegrated),
+            (Mode::EmissionAbsorption, Integrator::Exact),
+            (Mode::Emission, Integrator::PreIntegrated),
+            (Mode::Absorption, Integrator::PreIntegrated),
+        ] {
+            let mut s = Settings::new(mode);
+            s.integrator = integrator;
+            s.levels = Some(256);
+            let r = Renderer::new(&tf, s).unwrap();
+            let blanks = r.dispatch(
+                cam.depth(),
+                || 1.0,
+                BlankCheck {
+                    mm: &v.mm,
+                    ls: &v.ls,
+                    what: format!("{mode:?} {integrator:?}"),
+                },
+            );
+            assert!(blanks > 50, "{mode:?} {integrator:?}: only {blanks} blank pixels");
+        }
+    }
 }

@@ -44,6 +44,7 @@ impl<const C: usize> IntegralTable<C> {
         IntegralTable { val, cum, h }
     }
     /// The channels at `s` (linear between entries).
+    #[inline]
     pub fn value(&self, s: f64) -> [f64; C] {
         let (i, w) = self.cell(s);
         let mut o = [0.0; C];
@@ -52,13 +53,15 @@ impl<const C: usize> IntegralTable<C> {
         }
         o
     }
+    #[inline]
     fn cell(&self, s: f64) -> (usize, f64) {
         let n = self.val.len();
-        let x = s.clamp(0.0, 1.0) / self.h;
+        let x = s.clamp(0.0, 1.0) * (n - 1) as f64;
         let i = (x as usize).min(n - 2);
         (i, x - i as f64)
     }
     /// `F(s)`, exact for the piecewise-linear channels.
+    #[inline]
     pub fn running(&self, s: f64) -> [f64; C] {
         let (i, w) = self.cell(s);
         let mut o = [0.0; C];
@@ -68,7 +71,29 @@ impl<const C: usize> IntegralTable<C> {
         }
         o
     }
+    /// [`Self::segment`] for segments that follow one another along a spline: `F` at the
+    /// last segment's back end (kept in `cache`) is this one's front end.
+    #[inline]
+    pub fn segment_along(&self, s_f: f32, s_b: f32, l: f64, cache: &mut Option<(f32, [f64; C])>) -> [f64; C] {
+        let (a, b) = (s_f as f64, s_b as f64);
+        if (b - a).abs() < 1e-7 {
+            let v = self.value(0.5 * (a + b));
+            return v.map(|x| x * l);
+        }
+        let fa = match *cache {
+            Some((s, f)) if s == s_f => f,
+            _ => self.running(a),
+        };
+        let fb = self.running(b);
+        *cache = Some((s_b, fb));
+        let mut o = [0.0; C];
+        for c in 0..C {
+            o[c] = l * (fb[c] - fa[c]) / (b - a);
+        }
+        o
+    }
     /// `∫₀ˡ σ(g(u)) du` for the linear segment from `s_f` to `s_b` of length `l` (eq. 13).
+    #[inline]
     pub fn segment(&self, s_f: f32, s_b: f32, l: f64) -> [f64; C] {
         let (a, b) = (s_f as f64, s_b as f64);
         if (b - a).abs() < 1e-7 {
@@ -134,19 +159,29 @@ pub struct PreIntegrated2d {
 }
 
 impl PreIntegrated2d {
+    /// Every entry integrates its segment by midpoint substeps, `r` per grid cell of scalar
+    /// change (`r` ≥ 1, enough that no substep's optical depth passes 0.05 at the TF's
+    /// largest extinction). All entries `s_f = i`, `s_b = i ± k` then share the substeps of
+    /// diagonal `k`, so each diagonal is one run of substeps, and an entry is the composite of
+    /// a window of it: from a block decomposition of the run (suffix and prefix composites
+    /// per block of the window's length; "over" is associative), one composite per entry.
+    /// That is O(m² r) work where integrating every entry on its own is O(m³ r).
     pub fn new(rm: &RangeMaxTable, m: usize, l_ref: f64) -> Self {
         let table = rm.table();
         let density = table.density_scale as f64;
+        let kappa = density * rm.max_alpha(0.0, 1.0) as f64;
+        let diagonals: Vec<Vec<(usize, [f32; 4])>> = (0..m).into_par_iter().map(|k| diagonal(table, kappa, m, k, l_ref)).collect();
+        let mut entries = vec![[0.0f32, 0.0, 0.0, 0.0]; m * m];
         let g = |i: usize| i as f32 / (m - 1) as f32;
-        let entries: Vec<[f32; 4]> = (0..m * m)
-            .into_par_iter()
-            .map(|e| {
-                let (sf, sb) = (g(e / m), g(e % m));
-                let kmax = density * rm.max_alpha(sf, sb) as f64;
-                let (c, tr) = integrate_segment_cells(table, sf, sb, l_ref, kmax, (m - 1) as f64);
-                [c[0] as f32, c[1] as f32, c[2] as f32, (-tr.max(1e-30).ln()) as f32]
-            })
-            .collect();
+        for d in diagonals {
+            for (e, v) in d {
+                // A segment whose scalar range the TF leaves clear is exactly clear (the
+                // substeps' interpolated table can leak a trace across the range's ends).
+                if rm.max_alpha(g(e / m), g(e % m)) > 0.0 {
+                    entries[e] = v;
+                }
+            }
+        }
         let inv_alpha = entries.iter().map(|e| inv_alpha(e[3] as f64) as f32).collect();
         PreIntegrated2d {
             m,
@@ -161,6 +196,9 @@ impl PreIntegrated2d {
     #[inline]
     fn scale(c: [f64; 3], tau: f64, inv_a: f64, r: f64) -> [f64; 4] {
         // α = 1 − exp(−τ·l/L); colour scaled by α / α_ref (by l / L where α_ref = 0).
+        if tau == 0.0 {
+            return [c[0] * r, c[1] * r, c[2] * r, 0.0];
+        }
         let a = -(-tau * r).exp_m1();
         let k = if inv_a > 0.0 { a * inv_a } else { r };
         [c[0] * k, c[1] * k, c[2] * k, a]
@@ -194,6 +232,99 @@ impl PreIntegrated2d {
         }
         Self::scale([v[0], v[1], v[2]], v[3], inv_alpha(v[3]), l / self.l_ref)
     }
+}
+
+/// Premultiplied colour and transmittance of a stretch of substeps.
+#[derive(Clone, Copy)]
+struct Piece {
+    c: [f64; 3],
+    t: f64,
+}
+
+impl Piece {
+    const CLEAR: Piece = Piece { c: [0.0; 3], t: 1.0 };
+    /// `self` in front of `back`.
+    #[inline]
+    fn over(self, back: Piece) -> Piece {
+        Piece {
+            c: [
+                self.c[0] + self.t * back.c[0],
+                self.c[1] + self.t * back.c[1],
+                self.c[2] + self.t * back.c[2],
+            ],
+            t: self.t * back.t,
+        }
+    }
+    fn entry(self) -> [f32; 4] {
+        [
+            self.c[0] as f32,
+            self.c[1] as f32,
+            self.c[2] as f32,
+            (-self.t.max(1e-30).ln()) as f32,
+        ]
+    }
+}
+
+/// The entries `(i, i + k)` and `(i + k, i)` of the 2D table (see [`PreIntegrated2d::new`]).
+fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usize, [f32; 4])> {
+    let density = table.density_scale as f64;
+    let m1 = m - 1;
+    if l <= 0.0 || kappa <= 0.0 {
+        return Vec::new(); // every entry transparent: the zeros already there
+    }
+    if k == 0 {
+        // A constant segment: the substeps' composite in closed form.
+        return (0..m)
+            .map(|i| {
+                let v = table.sample(i as f32 / m1 as f32);
+                let a = -(-(v[3] as f64) * density * l).exp_m1();
+                let p = Piece {
+                    c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
+                    t: 1.0 - a,
+                };
+                (i * m + i, p.entry())
+            })
+            .collect();
+    }
+    let r = ((kappa * l / (MAX_OPTICAL_DEPTH * k as f64)).ceil().max(1.0) as usize).min((MAX_SUBSTEPS as usize / k).max(1));
+    let g_len = m1 * r;
+    let dl = l / (k * r) as f64;
+    let x: Vec<Piece> = (0..g_len)
+        .map(|g| {
+            let v = table.sample(((g as f64 + 0.5) / g_len as f64) as f32);
+            let a = -(-(v[3] as f64) * density * dl).exp_m1();
+            Piece {
+                c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
+                t: 1.0 - a,
+            }
+        })
+        .collect();
+    // Blocks of the window's length w: a window is a block's suffix and the next's prefix.
+    let w = k * r;
+    let (mut suf, mut pre) = (vec![Piece::CLEAR; g_len], vec![Piece::CLEAR; g_len]);
+    let (mut rsuf, mut rpre) = (vec![Piece::CLEAR; g_len], vec![Piece::CLEAR; g_len]);
+    for g in (0..g_len).rev() {
+        let end = (g + 1) % w == 0 || g + 1 == g_len;
+        suf[g] = if end { x[g] } else { x[g].over(suf[g + 1]) };
+        rsuf[g] = if end { x[g] } else { rsuf[g + 1].over(x[g]) };
+    }
+    for g in 0..g_len {
+        let start = g % w == 0;
+        pre[g] = if start { x[g] } else { pre[g - 1].over(x[g]) };
+        rpre[g] = if start { x[g] } else { x[g].over(rpre[g - 1]) };
+    }
+    let mut out = Vec::with_capacity(2 * (m - k));
+    for i in 0..m - k {
+        let (a, b) = (i * r, i * r + w - 1);
+        let (fwd, back) = if a % w == 0 {
+            (suf[a], rsuf[a])
+        } else {
+            (suf[a].over(pre[b]), rpre[b].over(rsuf[a]))
+        };
+        out.push((i * m + i + k, fwd.entry()));
+        out.push(((i + k) * m + i, back.entry()));
+    }
+    out
 }
 
 fn inv_alpha(tau: f64) -> f64 {
@@ -243,11 +374,18 @@ mod tests {
         let t = tf();
         let rm = RangeMaxTable::sparse(t.clone(), TieRule::Smaller);
         let p = PreIntegrated2d::new(&rm, 97, 0.8);
-        for &(a, b) in &[(0.0f32, 1.0f32), (0.25, 0.5), (0.5, 0.5)] {
+        // The substeps of a diagonal: r per grid cell, enough for the TF's largest extinction.
+        let kg = 2.0 * rm.max_alpha(0.0, 1.0) as f64;
+        for &(a, b) in &[(0.0f32, 1.0f32), (0.25, 0.5), (0.5, 0.25), (0.5, 0.5), (0.75, 0.0)] {
             let kmax = 2.0 * rm.max_alpha(a, b) as f64;
-            let (c, tr) = integrate_segment_cells(&t, a, b, 0.8, kmax, 96.0);
+            let k = ((b - a).abs() * 96.0).round() as f64;
+            let r = if k > 0.0 { (kg * 0.8 / (0.05 * k)).ceil().max(1.0) } else { 1.0 };
+            let (c, tr) = integrate_segment_cells(&t, a, b, 0.8, if k > 0.0 { kg } else { kmax }, 96.0 * r);
             let v = p.segment(a, b, 0.8);
-            assert!((v[3] - (1.0 - tr)).abs() < 1e-5 && (v[0] - c[0]).abs() < 1e-5, "{a} {b}: {v:?}");
+            assert!(
+                (v[3] - (1.0 - tr)).abs() < 1e-5 && (v[0] - c[0]).abs() < 1e-5,
+                "{a} {b}: {v:?} vs {c:?} {tr}"
+            );
             // And close to the finest integration.
             let (c, tr) = integrate_segment(&t, a, b, 0.8, kmax);
             assert!(
