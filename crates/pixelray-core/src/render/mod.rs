@@ -423,6 +423,12 @@ impl Renderer {
             Mode::Average => Some(IntegralTable::new(&table, |c, _| [c[3] as f64])),
             _ => None,
         };
+        // Splines on few levels (8-bit stores): one table read per segment.
+        let exact_levels = settings.levels.filter(|&l| l <= MAX_LEVELS);
+        let (glow, extinction) = match exact_levels {
+            Some(l) => (glow.map(|t| t.at_levels(l)), extinction.map(|t| t.at_levels(l))),
+            None => (glow, extinction),
+        };
         let rm = RangeMaxTable::new(table, settings.tie, kind)?;
         let level_table = match (settings.levels, m) {
             (Some(l), Mode::Mip) if l <= MAX_LEVELS => Some((l, LevelTable::Grey(level_table(&rm, l, |c| c[3])))),

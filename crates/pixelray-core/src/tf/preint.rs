@@ -26,6 +26,9 @@ pub struct IntegralTable<const C: usize> {
     /// `F` at each entry.
     cum: Vec<[f64; C]>,
     h: f64,
+    /// For splines whose scalars all sit on `L` levels: the mean of each channel over every
+    /// level pair's range, `L × L` (see [`Self::at_levels`]).
+    levels: Option<(usize, Vec<[f64; C]>)>,
 }
 
 impl<const C: usize> IntegralTable<C> {
@@ -41,7 +44,30 @@ impl<const C: usize> IntegralTable<C> {
                 cum[i][c] = cum[i - 1][c] + 0.5 * h * (val[i - 1][c] + val[i][c]);
             }
         }
-        IntegralTable { val, cum, h }
+        IntegralTable { val, cum, h, levels: None }
+    }
+    /// Answer [`Self::segment_along`] from an `L × L` table of the channels' mean between
+    /// every pair of the levels `i / (L − 1)`: one read per segment (no division) where
+    /// every scalar is a level (8-bit stores).
+    pub fn at_levels(mut self, l: usize) -> Self {
+        let s = |i: usize| i as f64 / (l - 1) as f64;
+        let f: Vec<[f64; C]> = (0..l).map(|i| self.running(s(i))).collect();
+        let mut means = vec![[0.0; C]; l * l];
+        for i in 0..l {
+            for j in 0..l {
+                means[i * l + j] = if i == j {
+                    self.value(s(i))
+                } else {
+                    let mut o = [0.0; C];
+                    for c in 0..C {
+                        o[c] = (f[j][c] - f[i][c]) / (s(j) - s(i));
+                    }
+                    o
+                };
+            }
+        }
+        self.levels = Some((l, means));
+        self
     }
     /// The channels at `s` (linear between entries).
     #[inline]
@@ -75,6 +101,12 @@ impl<const C: usize> IntegralTable<C> {
     /// last segment's back end (kept in `cache`) is this one's front end.
     #[inline]
     pub fn segment_along(&self, s_f: f32, s_b: f32, l: f64, cache: &mut Option<(f32, [f64; C])>) -> [f64; C] {
+        if let Some((n, means)) = &self.levels {
+            let q = (n - 1) as f32;
+            let i = ((s_f.clamp(0.0, 1.0) * q + 0.5) as usize).min(n - 1);
+            let j = ((s_b.clamp(0.0, 1.0) * q + 0.5) as usize).min(n - 1);
+            return means[i * n + j].map(|x| x * l);
+        }
         let (a, b) = (s_f as f64, s_b as f64);
         if (b - a).abs() < 1e-7 {
             let v = self.value(0.5 * (a + b));
@@ -366,6 +398,22 @@ mod tests {
                 .sum();
             let v = it.segment(a, b, l)[0];
             assert!((v - q).abs() < 1e-5 * (1.0 + q), "{a} {b} {l}: {v} vs {q}");
+        }
+    }
+
+    #[test]
+    fn level_means_give_the_running_integrals_segments() {
+        let t = tf();
+        let plain = IntegralTable::new(&t, |c, d| [c[0] as f64 * c[3] as f64 * d, c[3] as f64]);
+        let lv = plain.clone().at_levels(256);
+        let q = |i: u32| i as f32 / 255.0;
+        for (i, j) in [(0, 255), (17, 18), (200, 3), (90, 90), (128, 129), (255, 0)] {
+            let (mut c1, mut c2) = (None, None);
+            let a = plain.segment_along(q(i), q(j), 1.7, &mut c1);
+            let b = lv.segment_along(q(i), q(j), 1.7, &mut c2);
+            for c in 0..2 {
+                assert!((a[c] - b[c]).abs() <= 1e-6 * (1.0 + a[c].abs()), "{i} {j}: {a:?} vs {b:?}");
+            }
         }
     }
 
