@@ -278,7 +278,10 @@ def bench_tfedit(args, vtk_python):
         image = np.zeros((n, n, 4), np.float32)
         for mode in _modes():
             times = []
-            for k in range(args.repeats):
+            # An MM-mode edit takes about a millisecond, where the threads' wake-up alone varies
+            # by half of that: more repeats for a stable minimum.
+            reps = args.repeats * (5 if mode in ("mip", "mop", "minip") else 1)
+            for k in range(reps):
                 t0 = time.perf_counter()
                 e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
                 sample.render(mode, e.core, out=image)
