@@ -363,23 +363,24 @@ enum LevelTable {
     Colour(Vec<Rgba>),
 }
 
-fn level_table<T: Copy + Default>(rm: &RangeMaxTable, l: usize, f: impl Fn([f32; 4]) -> T) -> Vec<T> {
+fn level_table<T: Copy + Default + Send>(rm: &RangeMaxTable, l: usize, f: impl Fn([f32; 4]) -> T + Sync) -> Vec<T> {
     let s = |i: usize| i as f32 / (l - 1) as f32;
     let gaps: Vec<[f32; 4]> = (1..l).map(|j| rm.query(s(j - 1), s(j))).collect();
     let tie = rm.tie();
     let key = |c: &[f32; 4]| if rm.is_min() { -c[3] } else { c[3] };
     let mut out = vec![T::default(); l * l];
-    for i in 0..l {
+    // Rows in parallel: a TF edit waits for this table.
+    out.par_chunks_mut(l).enumerate().for_each(|(i, row)| {
         let mut best = rm.table().sample(s(i));
-        out[i * l + i] = f(best);
+        row[i] = f(best);
         for j in i + 1..l {
             let g = gaps[j - 1];
             if crate::tf::wins(key(&g), key(&best), tie) {
                 best = g;
             }
-            out[i * l + j] = f(best);
+            row[j] = f(best);
         }
-    }
+    });
     out
 }
 
