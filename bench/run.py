@@ -96,6 +96,12 @@ def bench_build(args, vtk_python):
                 t0 = time.perf_counter()
                 _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False)
                 mmls.append(time.perf_counter() - t0)
+            # The same without the knots at the true peaks (`build --no-peaks`).
+            bare = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False, peaks=False)
+                bare.append(time.perf_counter() - t0)
             # Store encode + write of the same view (not part of the VTK comparison).
             with tempfile.TemporaryDirectory() as d:
                 w = _writer(d, src, n, step)
@@ -107,6 +113,7 @@ def bench_build(args, vtk_python):
                    "ls_knots": int(r["ls_counts"].sum())}
             row["ours_rays_per_s"] = n * n / row["ours_s"]
             row["mmls_s"] = min(mmls)
+            row["mmls_nopeaks_s"] = min(bare)
             peers = {"vtk": TransferFunction.load(DATASETS[name][2]), "vtk_grey": TransferFunction.load("grey_ramp"),
                      # Thin enough that no ray reaches VTK's early-termination opacity: the whole ray is integrated.
                      "vtk_thin": TransferFunction.from_dict({"points": [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]], "density_scale": 0.002}, "thin ramp")}
@@ -126,6 +133,7 @@ def bench_build(args, vtk_python):
                             "vtk_version": v["vtk_version"], "vtk_threads": v["threads"]})
                 row[f"{key}_ratio"] = row["ours_s"] / row[f"{key}_s"]
                 row[f"{key}_mmls_ratio"] = row["mmls_s"] / row[f"{key}_s"]
+                row[f"{key}_nopeaks_ratio"] = row["mmls_nopeaks_s"] / row[f"{key}_s"]
             rows.append(row)
             print(f"build {name} view {vi}: ours {row['ours_s']:.3f} s ({row['ours_rays_per_s'] / 1e6:.2f} Mrays/s), write {write_s:.3f} s"
                   + (f", VTK {row['vtk_s']:.3f} s (ct_bone; ratio {row['vtk_ratio']:.2f}), {row['vtk_grey_s']:.3f} s (grey ramp; ratio {row['vtk_grey_ratio']:.2f}), "
@@ -421,14 +429,17 @@ def write_summary(res):
               "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99), "
               "with the grey-ramp preset (opacity above 0 wherever the scalar is, density 0.05: most rays still stop early) and with a thin ramp "
               "(density 0.002: no ray stops early, the whole ray is integrated, as a TF-independent PRI build must). Our build does not depend on the TF.", "",
-              "`ours` casts MM + LS + RLS; `MM + LS` leaves the RLS-PRI out, as the issue defines the figure (ratio against VTK ct_bone / thin ramp).", "",
-              "| dataset | view | ours (s) | MM + LS (s) | Mrays/s | VTK ct_bone (s) | ratio | MM + LS ratio | VTK grey ramp (s) | ratio | VTK thin ramp (s) | ratio | MM + LS ratio | store write (s) | knots/ray raw → LS |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "`ours` casts MM + LS + RLS; `MM + LS` leaves the RLS-PRI out, as the issue defines the figure (ratio against VTK ct_bone / thin ramp). "
+              "Both include the knots at the true peaks (on by default); `no peaks` is `MM + LS` without them (`build --no-peaks`).", "",
+              "| dataset | view | ours (s) | MM + LS (s) | no peaks (s) | Mrays/s | VTK ct_bone (s) | ratio | MM + LS ratio | no peaks ratio | VTK grey ramp (s) | ratio | VTK thin ramp (s) | ratio | MM + LS ratio | no peaks ratio | store write (s) | knots/ray raw → LS |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["build"]:
             nan = float("nan")
-            L.append(f"| {r['dataset']} | {r['view']} | {r['ours_s']:.3f} | {r.get('mmls_s', nan):.3f} | {r['ours_rays_per_s'] / 1e6:.2f} | {r.get('vtk_s', nan):.3f} | "
-                     f"{r.get('vtk_ratio', nan):.2f} | {r.get('vtk_mmls_ratio', nan):.2f} | {r.get('vtk_grey_s', nan):.3f} | {r.get('vtk_grey_ratio', nan):.2f} | "
-                     f"{r.get('vtk_thin_s', nan):.3f} | {r.get('vtk_thin_ratio', nan):.2f} | {r.get('vtk_thin_mmls_ratio', nan):.2f} | {r['write_s']:.3f} | "
+            L.append(f"| {r['dataset']} | {r['view']} | {r['ours_s']:.3f} | {r.get('mmls_s', nan):.3f} | {r.get('mmls_nopeaks_s', nan):.3f} | "
+                     f"{r['ours_rays_per_s'] / 1e6:.2f} | {r.get('vtk_s', nan):.3f} | "
+                     f"{r.get('vtk_ratio', nan):.2f} | {r.get('vtk_mmls_ratio', nan):.2f} | {r.get('vtk_nopeaks_ratio', nan):.2f} | {r.get('vtk_grey_s', nan):.3f} | "
+                     f"{r.get('vtk_grey_ratio', nan):.2f} | {r.get('vtk_thin_s', nan):.3f} | {r.get('vtk_thin_ratio', nan):.2f} | {r.get('vtk_thin_mmls_ratio', nan):.2f} | "
+                     f"{r.get('vtk_thin_nopeaks_ratio', nan):.2f} | {r['write_s']:.3f} | "
                      f"{r['raw_knots'] / max(1, r['rays_hit']):.0f} → {r['ls_knots'] / max(1, r['rays_hit']):.1f} |")
         L.append("")
     if res.get("rd"):
