@@ -262,11 +262,11 @@ pub(crate) trait Accumulator {
     /// Before the first segment, with the pixel's `(min, max)` from the MM-PRI and all its
     /// knots (the RLS-PRI's, when it is read: they keep the spline's scalar range).
     fn begin(&mut self, _mm: [f32; 2], _knots: &[Knot]) {}
-    /// The pixel is fully transparent whatever its knots (the TF is transparent on its
-    /// `(min, max)`): its knots are not read. Only where that gives the same result (to float
-    /// rounding: a test holds every accumulator that says so to it).
-    fn blank(&self, _mm: [f32; 2]) -> bool {
-        false
+    /// The pixel's result when the pixel's `(min, max)` alone decides it (the TF is clear, or
+    /// below the lmip threshold, on that range): its knots are not read. Only where that
+    /// gives the same result (to float rounding: a test holds every accumulator to it).
+    fn blank(&self, _mm: [f32; 2]) -> Option<Rgba> {
+        None
     }
     /// One segment, front to back; `false` stops the traversal.
     fn segment(&mut self, a: Knot, b: Knot) -> bool;
@@ -325,8 +325,8 @@ impl<G: Fn(usize, &mut Vec<Knot>) + Sync> AccumulatorUser for GeneratedLoop<G> {
                 }
                 let mm = crate::pri::mm::min_max(buf);
                 let mut acc = make();
-                if acc.blank(mm) {
-                    return [0.0; 4];
+                if let Some(c) = acc.blank(mm) {
+                    return c;
                 }
                 acc.begin(mm, buf);
                 for w in buf.windows(2) {
@@ -679,8 +679,8 @@ fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option
 #[inline]
 fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, make: &impl Fn() -> A) -> Rgba {
     let mut acc = make();
-    if acc.blank(v) {
-        return [0.0; 4];
+    if let Some(c) = acc.blank(v) {
+        return c;
     }
     acc.begin(v, k);
     for i in 1..k.len() {
@@ -761,9 +761,9 @@ mod tests {
             let mut blanks = 0;
             for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
                 let v = self.mm.values[p];
-                if k.is_empty() || !make().blank(v) {
+                let Some(want) = make().blank(v).filter(|_| !k.is_empty()) else {
                     continue;
-                }
+                };
                 blanks += 1;
                 let mut acc = make();
                 acc.begin(v, k);
@@ -772,12 +772,12 @@ mod tests {
                         break;
                     }
                 }
-                // Clear to float rounding: a range that ends on the TF's last clear scalar can
-                // read a trace (1e-14) of the next table entry.
+                // The same to float rounding: a range that ends on the TF's last clear scalar
+                // can read a trace (1e-14) of the next table entry.
                 let c = acc.finish();
                 assert!(
-                    c.iter().all(|x| x.abs() < 1e-9),
-                    "{}: pixel {p} ({v:?}) is called blank but is {c:?}",
+                    (0..4).all(|i| (c[i] - want[i]).abs() < 1e-9),
+                    "{}: pixel {p} ({v:?}) is called {want:?} but is {c:?}",
                     self.what
                 );
             }
@@ -786,7 +786,7 @@ mod tests {
     }
 
     #[test]
-    fn blank_pixels_are_exactly_clear() {
+    fn pixels_their_range_decides_give_the_full_traversals_result() {
         // Scalars on 256 levels (as an 8-bit store holds them), a TF clear below 0.4.
         let n = 22;
         let mut d = Vec::new();
@@ -821,6 +821,9 @@ mod tests {
             (Mode::EmissionAbsorption, Integrator::Exact),
             (Mode::Emission, Integrator::PreIntegrated),
             (Mode::Absorption, Integrator::PreIntegrated),
+            (Mode::Dsmip, Integrator::PreIntegrated),
+            (Mode::DsmipSimple, Integrator::PreIntegrated),
+            (Mode::Lmip, Integrator::PreIntegrated),
         ] {
             let mut s = Settings::new(mode);
             s.integrator = integrator;
