@@ -57,13 +57,13 @@ impl<'a> Lmip<'a> {
 }
 
 impl Accumulator for Lmip<'_> {
-    /// Nothing on the pixel's range reaches the threshold: the global maximum.
-    fn blank(&self, mm: [f32; 2]) -> Option<Rgba> {
-        if crate::pri::MmPri::is_empty_pixel(mm) {
+    /// Nothing on the knots' range reaches the threshold: the global maximum (of the MM-PRI).
+    fn blank(&self, mm: [f32; 2], range: [f32; 2]) -> Option<Rgba> {
+        if crate::pri::MmPri::is_empty_pixel(mm) || self.rm.max_alpha(range[0], range[1]) >= self.thr {
             return None;
         }
         let g = self.rm.max_alpha(mm[0], mm[1]);
-        (g < self.thr).then_some([g, g, g, 1.0])
+        Some([g, g, g, 1.0])
     }
     fn begin(&mut self, mm: [f32; 2], knots: &[Knot]) {
         self.mm = mm;

@@ -262,10 +262,12 @@ pub(crate) trait Accumulator {
     /// Before the first segment, with the pixel's `(min, max)` from the MM-PRI and all its
     /// knots (the RLS-PRI's, when it is read: they keep the spline's scalar range).
     fn begin(&mut self, _mm: [f32; 2], _knots: &[Knot]) {}
-    /// The pixel's result when the pixel's `(min, max)` alone decides it (the TF is clear, or
-    /// below the lmip threshold, on that range): its knots are not read. Only where that
-    /// gives the same result (to float rounding: a test holds every accumulator to it).
-    fn blank(&self, _mm: [f32; 2]) -> Option<Rgba> {
+    /// The pixel's result when the scalar range of its knots alone decides it (the TF is
+    /// clear, or below the lmip threshold, on that range): the segments are not walked. `mm`
+    /// is the MM-PRI's pair, `range` the knots' own (a simplifier with free knots can place
+    /// one up to ε outside the MM range). Only where that gives the same result (to float
+    /// rounding: a test holds every accumulator to it).
+    fn blank(&self, _mm: [f32; 2], _range: [f32; 2]) -> Option<Rgba> {
         None
     }
     /// One segment, front to back; `false` stops the traversal.
@@ -325,7 +327,7 @@ impl<G: Fn(usize, &mut Vec<Knot>) + Sync> AccumulatorUser for GeneratedLoop<G> {
                 }
                 let mm = crate::pri::mm::min_max(buf);
                 let mut acc = make();
-                if let Some(c) = acc.blank(mm) {
+                if let Some(c) = acc.blank(mm, mm) {
                     return c;
                 }
                 acc.begin(mm, buf);
@@ -679,7 +681,7 @@ fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option
 #[inline]
 fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, make: &impl Fn() -> A) -> Rgba {
     let mut acc = make();
-    if let Some(c) = acc.blank(v) {
+    if let Some(c) = acc.blank(v, crate::pri::mm::min_max(k)) {
         return c;
     }
     acc.begin(v, k);
@@ -761,7 +763,7 @@ mod tests {
             let mut blanks = 0;
             for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
                 let v = self.mm.values[p];
-                let Some(want) = make().blank(v).filter(|_| !k.is_empty()) else {
+                let Some(want) = make().blank(v, crate::pri::mm::min_max(k)).filter(|_| !k.is_empty()) else {
                     continue;
                 };
                 blanks += 1;
@@ -800,8 +802,8 @@ mod tests {
         }
         let vol = Volume::new(d, [n, n, n], [1.0; 3]).unwrap();
         let cam = ViewCamera::new(VolumeBox::new([n, n, n], [1.0; 3]).unwrap(), [0.3, 0.5, 0.81], None, 32).unwrap();
-        let mut p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::Colinear, 0.0, 8).unwrap();
-        p.peaks = false; // knots exactly on the levels
+        // Lokovic–Veach places knots up to ε off the samples, some outside the MM range.
+        let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.02, 8).unwrap();
         let mut v = cast_view(&vol, &cam, &p).unwrap();
         let q = |s: f32| (s * 255.0).round() / 255.0;
         for k in &mut v.ls.knots {
