@@ -27,8 +27,8 @@ impl<'a> Absorption<'a> {
 
 impl Accumulator for Absorption<'_> {
     /// No extinction on the pixel's range: τ = 0 exactly.
-    fn blank(&self, _mm: [f32; 2], range: [f32; 2]) -> Option<Rgba> {
-        (range[0] <= range[1] && self.rm.max_alpha(range[0], range[1]) <= 0.0).then_some([0.0; 4])
+    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+        super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {

@@ -138,8 +138,8 @@ impl<'a> Dsmip<'a> {
 
 impl Accumulator for Dsmip<'_> {
     /// No intensity on the pixel's range: black.
-    fn blank(&self, _mm: [f32; 2], range: [f32; 2]) -> Option<Rgba> {
-        (range[0] <= range[1] && self.tmax(range[0], range[1]) <= 0.0).then_some([0.0, 0.0, 0.0, 1.0])
+    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+        super::below(mm, knots, 0.0, false, |a, b| self.tmax(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
         let (lo, hi) = knots

@@ -36,8 +36,8 @@ impl<'a> DsmipSimple<'a> {
 
 impl Accumulator for DsmipSimple<'_> {
     /// No intensity on the pixel's range: black.
-    fn blank(&self, _mm: [f32; 2], range: [f32; 2]) -> Option<Rgba> {
-        (range[0] <= range[1] && self.rm.max_alpha(range[0], range[1]) <= 0.0).then_some([0.0, 0.0, 0.0, 1.0])
+    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+        super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
         let (lo, hi) = knots

@@ -27,8 +27,8 @@ impl<'a> Emission<'a> {
 
 impl Accumulator for Emission<'_> {
     /// No opacity on the pixel's range: no glow, exactly.
-    fn blank(&self, _mm: [f32; 2], range: [f32; 2]) -> Option<Rgba> {
-        (range[0] <= range[1] && self.rm.max_alpha(range[0], range[1]) <= 0.0).then_some([0.0; 4])
+    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+        super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {

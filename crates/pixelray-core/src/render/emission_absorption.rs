@@ -50,8 +50,8 @@ impl<'a> Exact<'a> {
 }
 
 impl Accumulator for Exact<'_> {
-    fn blank(&self, _mm: [f32; 2], range: [f32; 2]) -> Option<Rgba> {
-        (range[0] <= range[1] && self.rm.max_alpha(range[0], range[1]) <= 0.0).then_some([0.0; 4])
+    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+        super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
@@ -91,8 +91,8 @@ impl<'a> Pre<'a> {
 impl Accumulator for Pre<'_> {
     /// Read at the levels, every entry inside a transparent range is exactly clear (a
     /// bilinear read could still blend in a neighbouring level, so not there).
-    fn blank(&self, _mm: [f32; 2], range: [f32; 2]) -> Option<Rgba> {
-        (self.at_levels && range[0] <= range[1] && self.rm.max_alpha(range[0], range[1]) <= 0.0).then_some([0.0; 4])
+    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+        (self.at_levels && super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b))).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {

@@ -58,8 +58,8 @@ impl<'a> Lmip<'a> {
 
 impl Accumulator for Lmip<'_> {
     /// Nothing on the knots' range reaches the threshold: the global maximum (of the MM-PRI).
-    fn blank(&self, mm: [f32; 2], range: [f32; 2]) -> Option<Rgba> {
-        if crate::pri::MmPri::is_empty_pixel(mm) || self.rm.max_alpha(range[0], range[1]) >= self.thr {
+    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+        if !super::below(mm, knots, self.thr, true, |a, b| self.rm.max_alpha(a, b)) {
             return None;
         }
         let g = self.rm.max_alpha(mm[0], mm[1]);

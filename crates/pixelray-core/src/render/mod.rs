@@ -264,10 +264,10 @@ pub(crate) trait Accumulator {
     fn begin(&mut self, _mm: [f32; 2], _knots: &[Knot]) {}
     /// The pixel's result when the scalar range of its knots alone decides it (the TF is
     /// clear, or below the lmip threshold, on that range): the segments are not walked. `mm`
-    /// is the MM-PRI's pair, `range` the knots' own (a simplifier with free knots can place
-    /// one up to ε outside the MM range). Only where that gives the same result (to float
-    /// rounding: a test holds every accumulator to it).
-    fn blank(&self, _mm: [f32; 2], _range: [f32; 2]) -> Option<Rgba> {
+    /// is the MM-PRI's pair; the knots' own range decides (a simplifier with free knots can
+    /// place one up to ε outside the MM range), see [`below`]. Only where that gives the same
+    /// result (to float rounding: a test holds every accumulator to it).
+    fn blank(&self, _mm: [f32; 2], _knots: &[Knot]) -> Option<Rgba> {
         None
     }
     /// One segment, front to back; `false` stops the traversal.
@@ -327,7 +327,7 @@ impl<G: Fn(usize, &mut Vec<Knot>) + Sync> AccumulatorUser for GeneratedLoop<G> {
                 }
                 let mm = crate::pri::mm::min_max(buf);
                 let mut acc = make();
-                if let Some(c) = acc.blank(mm, mm) {
+                if let Some(c) = acc.blank(mm, buf) {
                     return c;
                 }
                 acc.begin(mm, buf);
@@ -649,6 +649,19 @@ pub fn median_segment_length(ls: &LsPri, diameter: f64) -> f64 {
     *m as f64
 }
 
+/// Whether `f` (a range-max query) stays at or below `limit` on the scalar range of `knots`:
+/// tried first on the MM-PRI's pair (no pass over the knots where that already fails), then
+/// on the knots' own range, which decides.
+#[inline]
+pub(crate) fn below(mm: [f32; 2], knots: &[Knot], limit: f32, strict: bool, f: impl Fn(f32, f32) -> f32) -> bool {
+    let ok = |v: f32| if strict { v < limit } else { v <= limit };
+    if MmPri::is_empty_pixel(mm) || !ok(f(mm[0], mm[1])) {
+        return false;
+    }
+    let r = crate::pri::mm::min_max(knots);
+    r[0] <= r[1] && ok(f(r[0], r[1]))
+}
+
 /// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
 fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option<&[u64]>, make: impl Fn() -> A + Sync, out: &mut [Rgba]) {
     let n = mm.image_px;
@@ -681,7 +694,7 @@ fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option
 #[inline]
 fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, make: &impl Fn() -> A) -> Rgba {
     let mut acc = make();
-    if let Some(c) = acc.blank(v, crate::pri::mm::min_max(k)) {
+    if let Some(c) = acc.blank(v, k) {
         return c;
     }
     acc.begin(v, k);
@@ -763,7 +776,7 @@ mod tests {
             let mut blanks = 0;
             for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
                 let v = self.mm.values[p];
-                let Some(want) = make().blank(v, crate::pri::mm::min_max(k)).filter(|_| !k.is_empty()) else {
+                let Some(want) = make().blank(v, k).filter(|_| !k.is_empty()) else {
                     continue;
                 };
                 blanks += 1;
