@@ -6,11 +6,17 @@
 //! * `Faces`: knots where the ray crosses the grid's cell faces (the planes through grid
 //!   points), plus `t_in` and `t_out`.
 //!
-//! With `skip_empty`, inside a block of the min–max grid whose grid points all hold the same
-//! value only the first and last knot are written: trilinear interpolation is that constant
-//! in the whole block, so the dropped knots lie on the segment between the two kept ones and
-//! every representation built from the knots is unchanged (a simplified spline within ε of
-//! the kept knots is within ε of the dropped ones, since the error is linear in between).
+//! With `skip_empty`, inside a run of blocks of the min–max grid whose grid points all hold
+//! one value only the first and last knot are written: trilinear interpolation is that
+//! constant in the whole run, so the dropped knots lie on the segment between the two kept
+//! ones and every representation built from the knots is unchanged (a simplified spline
+//! within ε of the kept knots is within ε of the dropped ones, since the error is linear in
+//! between). Uniform steps walk the grid block by block (a 3D DDA) and leap over whole cubes
+//! of such blocks ([`crate::volume::BlockGrid::leap`]).
+//!
+//! With a peak tolerance, each local maximum of the knots gets a knot at the field's true
+//! peak beside it where that rises more than the tolerance above the sample
+//! (`refine_peaks`).
 
 use crate::geom::{Vec3, ViewCamera};
 use crate::spline::Knot;
@@ -697,7 +703,8 @@ pub(crate) fn cast_pixel_mm(
 }
 
 /// Cast pixel `(ix, iy)` and write its original knots into `out` (cleared first; left empty
-/// when the ray misses the volume).
+/// when the ray misses the volume). `peak_tol`: add the true peaks beside the samples' local
+/// maxima that rise more than it above them (the build uses ε; `None` for the samples only).
 #[allow(clippy::too_many_arguments)]
 pub fn cast_pixel(
     vol: &Volume,
