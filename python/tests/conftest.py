@@ -24,6 +24,18 @@ def real_volume(kind: str):
     return pixelray.open_volume(p, spacing=spacing)
 
 
+def real_stores(tmp_path_factory, kinds, **build):
+    """`{kind: (source, store)}`: each real volume built into a store with `build`'s options."""
+    import pixelray
+
+    out = {}
+    for kind in kinds:
+        src = real_volume(kind)
+        d = tmp_path_factory.mktemp(kind)
+        out[kind] = (src, pixelray.open_store(pixelray.build(src, out=d / "s.pri", epsilon=0.005, progress=False, **build)))
+    return out
+
+
 def blobs(shape=(20, 24, 28), seed=0) -> np.ndarray:
     """A synthetic (z, y, x) float32 volume of Gaussian blobs with exact zeros around them."""
     rng = np.random.default_rng(seed)

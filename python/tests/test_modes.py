@@ -14,7 +14,7 @@ from pixelray.depth import DepthFunction
 from pixelray.tf import TransferFunction
 from pixelray.volume_io import load_normalised
 
-from conftest import real_volume
+from conftest import real_stores
 
 TOL = json.loads((Path(__file__).resolve().parents[2] / "testdata" / "mode_tolerances.json").read_text())
 MODES = _core.render_modes()
@@ -34,12 +34,7 @@ def test_every_mode_has_tolerances():
 
 @pytest.fixture(scope="module")
 def stores(tmp_path_factory):
-    out = {}
-    for kind in DATASETS:
-        src = real_volume(kind)
-        d = tmp_path_factory.mktemp(kind)
-        out[kind] = (src, pixelray.open_store(pixelray.build(src, out=d / "s.pri", level=0, image_px=N, epsilon=0.005, step_vox=STEP, progress=False)))
-    return out
+    return real_stores(tmp_path_factory, DATASETS, level=0, image_px=N, step_vox=STEP)
 
 
 def oracle(src, view, mode, tf):

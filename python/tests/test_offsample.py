@@ -15,7 +15,7 @@ from pixelray.offsample import METHODS, nearest_views, render_view, shown
 from pixelray.tf import TransferFunction
 from pixelray.volume_io import load_normalised
 
-from conftest import real_volume
+from conftest import real_stores, real_volume
 
 TOL = json.loads((Path(__file__).resolve().parents[2] / "testdata" / "method_tolerances.json").read_text())
 DATASETS = {"ct": "ct_bone", "sim": "hot"}
@@ -33,13 +33,7 @@ def _rotate(d, axis, deg):
 
 @pytest.fixture(scope="module")
 def stores(tmp_path_factory):
-    out = {}
-    for kind in DATASETS:
-        src = real_volume(kind)
-        d = tmp_path_factory.mktemp(kind)
-        st = pixelray.open_store(pixelray.build(src, out=d / "s.pri", level=2, image_px=N, epsilon=0.005, step_vox=0.25, ortho3=True, progress=False))
-        out[kind] = (src, st)
-    return out
+    return real_stores(tmp_path_factory, DATASETS, level=2, image_px=N, step_vox=0.25, ortho3=True)
 
 
 def _targets(st):

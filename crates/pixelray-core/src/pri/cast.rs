@@ -508,6 +508,17 @@ fn uniform_blocks(
     let inv_h = 1.0 / h;
     let eps_t = 1e-9 * (t_out - t_in).max(1.0);
     let dp = [(ray.d[0] * h) as f32, (ray.d[1] * h) as f32, (ray.d[2] * h) as f32];
+    // The sampled knots of steps `k0..k1` (positions stepped incrementally).
+    let steps = |k0: usize, k1: usize, out: &mut Vec<Knot>| {
+        let mut pp = ray.at(t_in + k0 as f64 * h);
+        for kk in k0..k1 {
+            out.push(Knot {
+                t: (t_in + kk as f64 * h) as f32,
+                s: vol.sample(pp),
+            });
+            pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
+        }
+    };
     let w = Walk::new(ray, ncell, nb);
     let face = |a: usize, lo: usize, hi: usize| w.face(a, lo, hi);
     let locate = |t: f64| w.locate(t + 4.0 * eps_t);
@@ -581,14 +592,7 @@ fn uniform_blocks(
             }
             if k_end > k {
                 run = None;
-                let mut pp = ray.at(t_in + k as f64 * h);
-                for kk in k..k_end {
-                    out.push(Knot {
-                        t: (t_in + kk as f64 * h) as f32,
-                        s: vol.sample(pp),
-                    });
-                    pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
-                }
+                steps(k, k_end, out);
             }
         }
         k = k_end;
@@ -624,14 +628,7 @@ fn uniform_blocks(
                 block: u32::MAX,
             });
         }
-        let mut pp = ray.at(t_in + k as f64 * h);
-        for kk in k..=kmax {
-            out.push(Knot {
-                t: (t_in + kk as f64 * h) as f32,
-                s: vol.sample(pp),
-            });
-            pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
-        }
+        steps(k, kmax + 1, out);
     }
     let tl = t_in + kmax as f64 * h;
     if t_out - tl > 1e-6 * h && (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {
