@@ -37,7 +37,7 @@ TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "rls_knots": 1e-5, **{m: 1e-5 for m i
 # Off-sample outputs: view 0 warped to a camera turned by TARGET_DEG; ortho3 of that camera.
 OFFSAMPLE = {"source_view": 0, "target_deg": 6.0, "slabs": 4, "ortho3_step": 0.5}
 OFF_TOLERANCE = {"lsi_slabs": 1e-3, "lsi_warp": 1e-3, "mm_slabs": 1e-5, "mm_slabs_warp": 1e-4, "ortho3": 2e-3}
-RENDER = {"depth_kind": "ramp", "depth_params": [1.0, 0.2], "lmip_threshold": 0.3, "integrator": "preintegrated", "preint_px": 256,
+RENDER = {"depth_kind": "ramp", "depth_params": [1.0, 0.2], "lmip_threshold": 0.3, "lmip_prominence": 0.02, "integrator": "preintegrated", "preint_px": 256,
           "preint_length": 1.0, "dsmip_tf": "knots"}
 
 

@@ -70,7 +70,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--overwrite", action="store_true", help="delete an existing store at --out first")
     b.add_argument("--scheduler", help="Dask scheduler address (default: local threads)")
     b.add_argument("--ortho3", action="store_true", help="also build the three orthogonal LS-PRIs (render any view with ortho3_axis / ortho3_view)")
-    b.add_argument("--no-peaks", action="store_true", help="no knots at the true peaks between samples (faster; dsmip and lmip then miss peaks by up to a step)")
+    b.add_argument("--no-peaks", action="store_true", help="no knots at the true peaks between samples and no exactly kept extrema (faster, smaller; dsmip and lmip then miss peaks by up to a step)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     _volume_args(b)
 
@@ -98,6 +98,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--tf", default="grey_ramp", help=f"transfer-function JSON file or preset ({', '.join(TF_PRESETS)})")
     r.add_argument("--depth", default="ramp", help="depth function for dsmip modes: JSON file or preset (ramp, exponential)")
     r.add_argument("--lmip-threshold", type=float, default=0.5, help="lmip: intensity threshold in [0, 1] (default 0.5)")
+    r.add_argument("--lmip-prominence", type=float, default=0.02,
+                   help="lmip: fall below the running peak that ends the search, in [0, 1] (default 0.02; 0: the first step that does not rise)")
     r.add_argument("--integrator", choices=INTEGRATORS, default="preintegrated", help="emission_absorption: how a segment is integrated")
     r.add_argument("--dsmip-tf", choices=("knots", "table"), default="knots", help="dsmip: search the TF knot list (exact) or its table")
     r.add_argument("--no-rls", action="store_true", help="read the LS-PRI even where the RLS-PRI gives the same image")
@@ -178,12 +180,13 @@ def _cmd_render(a) -> int:
         from .offsample import render_view
 
         img = render_view(a.store, direction=a.direction, up=a.up, method=a.method, mode=a.mode, tf=a.tf, image_px=a.image_px, slabs=a.slabs,
-                          blend=a.blend, step_vox=a.slice_step, depth=a.depth, lmip_threshold=a.lmip_threshold, integrator=a.integrator)
+                          blend=a.blend, step_vox=a.slice_step, depth=a.depth, lmip_threshold=a.lmip_threshold,
+                          lmip_prominence=a.lmip_prominence, integrator=a.integrator)
     else:
         if a.method or a.up or a.image_px:
             raise PixelrayError("--method, --up and --image-px go with --direction, not --view.")
-        img = render(a.store, a.view, mode=a.mode, tf=a.tf, depth=a.depth, lmip_threshold=a.lmip_threshold, integrator=a.integrator,
-                     dsmip_tf=a.dsmip_tf, use_rls=not a.no_rls)
+        img = render(a.store, a.view, mode=a.mode, tf=a.tf, depth=a.depth, lmip_threshold=a.lmip_threshold, lmip_prominence=a.lmip_prominence,
+                     integrator=a.integrator, dsmip_tf=a.dsmip_tf, use_rls=not a.no_rls)
     out = write_png(a.out, img, bg=background(a.mode))
     print(f"image written: {out}")
     return 0

@@ -66,7 +66,7 @@ def blend_weights(angles_deg: list[float]) -> list[float]:
 
 def render_view(store: Store | str | os.PathLike, *, direction, up=None, method: str, mode: str, tf="grey_ramp",
                 image_px: int | None = None, slabs: int = DEFAULT_SLABS, blend: int = DEFAULT_BLEND, step_vox: float = 0.5,
-                depth=None, lmip_threshold: float = 0.5, integrator: str = "preintegrated", samples: list[int] | None = None) -> np.ndarray:
+                depth=None, lmip_threshold: float = 0.5, lmip_prominence: float = 0.02, integrator: str = "preintegrated", samples: list[int] | None = None) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of the orthographic camera looking along
     `direction` (into the volume; `up` optional) by `method` (see the module docstring).
     `samples`: the view ids a warp reads (default: the `blend` nearest)."""
@@ -82,7 +82,8 @@ def render_view(store: Store | str | os.PathLike, *, direction, up=None, method:
         raise PixelrayError(f"image size {n} px must be 8..8192.")
     t = TransferFunction.load(tf)
     dep = DepthFunction.load(depth)
-    opts = {"depth_kind": dep.kind, "depth_params": list(dep.params), "lmip_threshold": float(lmip_threshold), "integrator": integrator}
+    opts = {"depth_kind": dep.kind, "depth_params": list(dep.params), "lmip_threshold": float(lmip_threshold),
+            "lmip_prominence": float(lmip_prominence), "integrator": integrator}
     vol = st.volume
     try:
         if method.startswith("ortho3"):

@@ -17,18 +17,21 @@ from .tf import TransferFunction
 MM_MODES = ("mip", "mop", "minip")
 LS_MODES = ("dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average")
 MODES = MM_MODES + LS_MODES
-# Modes that read the RLS-PRI when it gives the same image (lmip; dsmip* with decreasing d).
+# Modes that read the RLS-PRI when it gives the same image (lmip at prominence 0; dsmip* with
+# decreasing d).
 RLS_MODES = ("dsmip_simple", "dsmip", "lmip")
 INTEGRATORS = ("preintegrated", "exact", "riemann")
 
 
 def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf="grey_ramp", depth=None, lmip_threshold: float = 0.5,
-           integrator: str = "preintegrated", dsmip_tf: str = "knots", use_rls: bool = True, preint_px: int = 256,
+           lmip_prominence: float = 0.02, integrator: str = "preintegrated", dsmip_tf: str = "knots", use_rls: bool = True, preint_px: int = 256,
            preint_length: float | None = None) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of `view` in `mode` with transfer function `tf`
     (a preset name, a JSON path, a dict or a `TransferFunction`). `depth` (dsmip modes) is a
     depth-function preset, JSON path or dict; `integrator` picks how emission_absorption
-    integrates a segment; `dsmip_tf` is `knots` (T_lin, exact) or `table` (T_const)."""
+    integrates a segment; `dsmip_tf` is `knots` (T_lin, exact) or `table` (T_const). lmip ends
+    its search where the intensity falls `lmip_prominence` below its running peak (0: where it
+    stops rising)."""
     if mode not in MODES:
         raise PixelrayError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)}).")
     if integrator not in INTEGRATORS:
@@ -42,7 +45,7 @@ def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf=
     sample = v.sample(splines=mode in LS_MODES)
     try:
         return sample.render(mode, t.core, depth_kind=d.kind, depth_params=list(d.params), lmip_threshold=float(lmip_threshold),
-                             integrator=integrator, dsmip_tf=dsmip_tf, use_rls=use_rls, preint_px=preint_px, preint_length=preint_length)
+                             lmip_prominence=float(lmip_prominence), integrator=integrator, dsmip_tf=dsmip_tf, use_rls=use_rls, preint_px=preint_px, preint_length=preint_length)
     except ValueError as e:
         raise PixelrayError(f"render: {e}.") from e
 

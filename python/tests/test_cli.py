@@ -37,6 +37,7 @@ def test_build_info_render(blob_npy, tmp_path, capsys):
     (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_unsorted}", "--out", "{tmp}/a.png"], "not sorted"),
     (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_nan}", "--out", "{tmp}/a.png"], "not valid JSON|NaN"),
     (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_range}", "--out", "{tmp}/a.png"], "outside"),
+    (["render", "{store}", "--view", "0", "--mode", "lmip", "--lmip-prominence", "1.5", "--out", "{tmp}/a.png"], "prominence 1.5 must be in"),
 ])
 def test_bad_input_is_one_sentence_and_exit_2(blob_npy, tmp_path, capsys, args, match):
     store = tmp_path / "s.pri"

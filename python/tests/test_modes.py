@@ -71,8 +71,9 @@ def test_mode_matches_the_oracle(stores, kind, mode):
 @pytest.mark.parametrize("mode", ["lmip", "dsmip", "dsmip_simple"])
 def test_rls_gives_the_same_image_from_the_store(stores, mode):
     src, st = stores["ct"]
+    # lmip reads the RLS-PRI at prominence 0 only (with a prominence it reads the LS-PRI).
     for depth in ("ramp", "exponential"):
         for vid in VIEWS:
-            a = pixelray.render(st, vid, mode=mode, tf="ct_bone", depth=depth, lmip_threshold=THRESHOLD)
-            b = pixelray.render(st, vid, mode=mode, tf="ct_bone", depth=depth, lmip_threshold=THRESHOLD, use_rls=False)
+            a = pixelray.render(st, vid, mode=mode, tf="ct_bone", depth=depth, lmip_threshold=THRESHOLD, lmip_prominence=0.0)
+            b = pixelray.render(st, vid, mode=mode, tf="ct_bone", depth=depth, lmip_threshold=THRESHOLD, lmip_prominence=0.0, use_rls=False)
             np.testing.assert_allclose(a, b, atol=TOL["rls_vs_ls_atol"], err_msg=f"{mode} {depth} view {vid}")

@@ -17,7 +17,7 @@ interface GoldenJob {
   tf: { points: TfPoint[]; density_scale: number; table_size: number; tie: "smaller" | "larger" };
   mode: MmMode | SplineMode;
   ls?: { counts: number[]; knots: number[]; tile_px: number; diameter: number; preint_px: number; preint_length: number;
-         depth_kind: string; depth_params: number[]; lmip_threshold: number; layout?: "compact" | "tiled" };
+         depth_kind: string; depth_params: number[]; lmip_threshold: number; lmip_prominence?: number; layout?: "compact" | "tiled" };
 }
 
 function render(job: GoldenJob): number[] {
@@ -31,6 +31,7 @@ function render(job: GoldenJob): number[] {
     sr.setView(splinesFrom(job.n, ls.tile_px, ls.counts, new Float32Array(ls.knots)), new Float32Array(job.mm), ls.diameter, { lref: ls.preint_length });
     sr.depth = depthFrom(ls.depth_kind, ls.depth_params);
     sr.lmipThreshold = ls.lmip_threshold;
+    if (ls.lmip_prominence !== undefined) sr.lmipProminence = ls.lmip_prominence;
     sr.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, ls.preint_px, tf.points);
     drawIt = () => sr.draw(job.mode as SplineMode, { width: job.n, height: job.n });
   } else {
@@ -65,7 +66,7 @@ interface OffsampleJob {
   source: { mm: number[]; counts: number[]; knots: number[]; tile_px: number; diameter: number; direction: V3; up: V3 };
   target: { direction: V3; up: V3 };
   slabs: number;
-  render: { preint_px: number; preint_length: number; depth_kind: string; depth_params: number[]; lmip_threshold: number };
+  render: { preint_px: number; preint_length: number; depth_kind: string; depth_params: number[]; lmip_threshold: number; lmip_prominence?: number };
   slicing?: Slicing;
   step?: number;
   axes?: { counts: number[]; knots: number[] }[];
@@ -84,6 +85,7 @@ function renderOffsample(job: OffsampleJob): number[] {
   sr.setView(splinesFrom(n, src.tile_px, src.counts, new Float32Array(src.knots)), new Float32Array(src.mm), src.diameter, { lref: job.render.preint_length });
   sr.depth = depthFrom(job.render.depth_kind, job.render.depth_params);
   sr.lmipThreshold = job.render.lmip_threshold;
+  if (job.render.lmip_prominence !== undefined) sr.lmipProminence = job.render.lmip_prominence;
   sr.setTf(table, tf.tie, tf.density_scale, job.render.preint_px, tf.points);
   const mm = new MmRenderer(gl);
   mm.setMm(new Float32Array(src.mm), n);
@@ -122,6 +124,7 @@ function renderOffsample(job: OffsampleJob): number[] {
       o3sr.diameter = src.diameter;
       o3sr.depth = sr.depth;
       o3sr.lmipThreshold = sr.lmipThreshold;
+      o3sr.lmipProminence = sr.lmipProminence;
       o3sr.setTf(table, tf.tie, tf.density_scale, job.render.preint_px, tf.points);
       gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
       o3.drawSpline(o3sr, job.mode as SplineMode, dst, job.slicing!, job.step!, target);

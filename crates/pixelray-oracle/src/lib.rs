@@ -72,10 +72,12 @@ pub enum Mode {
     DsmipSimple(Depth),
     /// The maximum of `d · intensity` over the samples.
     Dsmip(Depth),
-    /// First local maximum at or above the threshold, front to back (the search ends where
-    /// the intensity stops rising); the global maximum when none reaches it.
+    /// First local maximum at or above the threshold, front to back: the running peak where
+    /// the intensity first falls `prominence` below it (with 0, where it stops rising); the
+    /// global maximum when none reaches the threshold.
     Lmip {
         threshold: f64,
+        prominence: f64,
     },
     Emission,
     Absorption,
@@ -208,13 +210,13 @@ impl<'a> Oracle<'a> {
                     }
                 }
                 Mode::Dsmip(dep) => best_p = best_p.max(a * dep.eval(t / diameter)),
-                Mode::Lmip { threshold } => {
+                Mode::Lmip { threshold, prominence } => {
                     hi_a = hi_a.max(a);
                     if !found {
                         if above {
                             if a > peak {
                                 peak = a;
-                            } else {
+                            } else if peak - a >= *prominence {
                                 found = true;
                             }
                         } else if a >= *threshold {

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 /// `(z, y, x)` along the view sample's rays; returns premultiplied RGBA `(N, N, 4)` float64.
 #[pyfunction]
 #[pyo3(signature = (data, spacing, direction, up, *, image_px, mode, tf_points, density_scale, step_vox=0.05, tie="smaller",
-    depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5))]
+    depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5, lmip_prominence=0.02))]
 #[allow(clippy::too_many_arguments)]
 fn oracle_render<'py>(
     py: Python<'py>,
@@ -24,6 +24,7 @@ fn oracle_render<'py>(
     depth_kind: &str,
     depth_params: Vec<f64>,
     lmip_threshold: f64,
+    lmip_prominence: f64,
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let s = data.shape();
     let dims = [s[2], s[1], s[0]];
@@ -48,7 +49,10 @@ fn oracle_render<'py>(
         ("minip", _) => Mode::Minip,
         ("dsmip_simple", _) => Mode::DsmipSimple(depth()?),
         ("dsmip", _) => Mode::Dsmip(depth()?),
-        ("lmip", _) => Mode::Lmip { threshold: lmip_threshold },
+        ("lmip", _) => Mode::Lmip {
+            threshold: lmip_threshold,
+            prominence: lmip_prominence,
+        },
         ("emission", _) => Mode::Emission,
         ("absorption", _) => Mode::Absorption,
         ("average", _) => Mode::Average,

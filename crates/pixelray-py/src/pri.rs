@@ -22,7 +22,7 @@ fn knots_flat(v: Vec<Knot>) -> Vec<f32> {
 /// Cast one view sample: MM-PRI `(N, N, 2)` (empty pixels have min > max), LS-PRI and
 /// RLS-PRI counts `(N, N)` with tile-major knots `(K, 2)` of `(t, s)` (empty with `rls=False`).
 #[pyfunction]
-#[pyo3(signature = (volume, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="lokovic_veach", epsilon=0.005, tile_px=64, skip_empty=true, exact_mm=true, rls=true, peaks=true))]
+#[pyo3(signature = (volume, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="lokovic_veach", epsilon=0.005, tile_px=64, skip_empty=true, exact_mm=true, rls=true, peaks=true, pin_extrema=true))]
 #[allow(clippy::too_many_arguments)]
 fn cast_view<'py>(
     py: Python<'py>,
@@ -39,6 +39,7 @@ fn cast_view<'py>(
     exact_mm: bool,
     rls: bool,
     peaks: bool,
+    pin_extrema: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cam = volume.cam(direction, up, image_px)?;
     let mut params = CastParams::new(
@@ -52,6 +53,7 @@ fn cast_view<'py>(
     params.exact_mm = exact_mm;
     params.rls = rls;
     params.peaks = peaks;
+    params.pin_extrema = pin_extrema;
     let v = py.detach(|| core_cast_view(&volume.inner, &cam, &params)).py_err()?;
     let n = v.image_px;
     let d = PyDict::new(py);

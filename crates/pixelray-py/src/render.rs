@@ -3,7 +3,9 @@ use crate::spline::knots_from;
 use crate::tf::PyTransferFunction;
 use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
-use pixelray_core::render::{median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm};
+use pixelray_core::render::{
+    median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm, DEFAULT_LMIP_PROMINENCE,
+};
 use pyo3::prelude::*;
 
 /// A depth function from its kind and numbers: `ramp` (near, far), `exponential` (density)
@@ -32,6 +34,7 @@ pub fn settings(
     depth_kind: &str,
     depth_params: &[f32],
     lmip_threshold: f32,
+    lmip_prominence: f32,
     integrator: &str,
     dsmip_tf: &str,
 ) -> PyResult<Settings> {
@@ -40,17 +43,19 @@ pub fn settings(
     s.table_px = tf.table_size;
     s.depth = depth_from(depth_kind, depth_params)?;
     s.lmip_threshold = lmip_threshold;
+    s.lmip_prominence = lmip_prominence;
     s.integrator = Integrator::parse(integrator).py_err()?;
     s.dsmip_tf = TfForm::parse(dsmip_tf).py_err()?;
     Ok(s)
 }
 
 /// Render settings from keyword options: `depth_kind`, `depth_params`, `lmip_threshold`,
-/// `integrator`, `dsmip_tf`, `preint_px`, `preint_length`, `levels` (unknown keys are errors).
+/// `lmip_prominence`, `integrator`, `dsmip_tf`, `preint_px`, `preint_length`, `levels` (unknown keys are errors).
 pub fn settings_from_options(mode: &str, tf: &PyTransferFunction, opts: Option<&Bound<'_, pyo3::types::PyDict>>) -> PyResult<Settings> {
     let mut depth_kind = "ramp".to_string();
     let mut depth_params = vec![1.0f32, 0.2];
     let mut lmip_threshold = 0.5f32;
+    let mut lmip_prominence = DEFAULT_LMIP_PROMINENCE;
     let mut integrator = "preintegrated".to_string();
     let mut dsmip_tf = "knots".to_string();
     let (mut preint_px, mut preint_length, mut levels) = (256usize, None, None);
@@ -61,6 +66,7 @@ pub fn settings_from_options(mode: &str, tf: &PyTransferFunction, opts: Option<&
                 "depth_kind" => depth_kind = v.extract()?,
                 "depth_params" => depth_params = v.extract()?,
                 "lmip_threshold" => lmip_threshold = v.extract()?,
+                "lmip_prominence" => lmip_prominence = v.extract()?,
                 "integrator" => integrator = v.extract()?,
                 "dsmip_tf" => dsmip_tf = v.extract()?,
                 "preint_px" => preint_px = v.extract()?,
@@ -70,7 +76,16 @@ pub fn settings_from_options(mode: &str, tf: &PyTransferFunction, opts: Option<&
             }
         }
     }
-    let mut s = settings(mode, tf, &depth_kind, &depth_params, lmip_threshold, &integrator, &dsmip_tf)?;
+    let mut s = settings(
+        mode,
+        tf,
+        &depth_kind,
+        &depth_params,
+        lmip_threshold,
+        lmip_prominence,
+        &integrator,
+        &dsmip_tf,
+    )?;
     s.preint_px = preint_px;
     s.preint_length = preint_length;
     s.levels = levels;
@@ -171,8 +186,8 @@ impl PyViewSample {
     }
 
     /// Render in `mode` with `tf`; premultiplied RGBA `(N, N, 4)` float32 (into `out` when given).
-    #[pyo3(signature = (mode, tf, *, depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5, integrator="preintegrated",
-        dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true, out=None))]
+    #[pyo3(signature = (mode, tf, *, depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5,
+        lmip_prominence=DEFAULT_LMIP_PROMINENCE, integrator="preintegrated", dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self,
@@ -182,6 +197,7 @@ impl PyViewSample {
         depth_kind: &str,
         depth_params: Vec<f32>,
         lmip_threshold: f32,
+        lmip_prominence: f32,
         integrator: &str,
         dsmip_tf: &str,
         preint_px: usize,
@@ -190,7 +206,16 @@ impl PyViewSample {
         use_rls: bool,
         out: Option<Bound<'py, PyArray3<f32>>>,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
-        let mut s = settings(mode, tf, depth_kind, &depth_params, lmip_threshold, integrator, dsmip_tf)?;
+        let mut s = settings(
+            mode,
+            tf,
+            depth_kind,
+            &depth_params,
+            lmip_threshold,
+            lmip_prominence,
+            integrator,
+            dsmip_tf,
+        )?;
         s.preint_px = preint_px;
         s.preint_length = preint_length;
         s.riemann_step = riemann_step;

@@ -96,7 +96,7 @@ def _run_view(req: ViewRequest, writer: StoreWriter | None = None) -> tuple[int,
     vol = _core_volume(req)
     b = req.build
     pri = _core.cast_view(vol, list(req.direction), list(req.up), image_px=b.image_px, sampling=b.sampling, step_vox=b.step_vox,
-                          simplifier=b.simplifier, epsilon=b.epsilon, tile_px=b.tile_px, peaks=b.peaks)
+                          simplifier=b.simplifier, epsilon=b.epsilon, tile_px=b.tile_px, peaks=b.peaks, pin_extrema=b.peaks)
     w = writer or StoreWriter.reopen(req.store)
     sizes = w.write_view(req.view_id, pri)
     return req.view_id, b.image_px * b.image_px, int(sum(sizes.values()))
@@ -129,7 +129,9 @@ def build(
     """Build (or resume) the store `out` for every view sample of geodesic `level`; with
     `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9). With
     `peaks` (default), each ray also gets a knot at the true peak of the trilinear field next
-    to each local maximum of its samples that rises more than `epsilon` above it.
+    to each local maximum of its samples that rises more than `epsilon / 2` above it, and the
+    simplifier keeps the ray's significant extrema (swings of at least `2 * epsilon`) at their
+    exact values.
 
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.

@@ -95,6 +95,8 @@ export class SplineRenderer {
   diameter = 1;
   depth: DepthFunction = DEPTH_PRESETS.ramp;
   lmipThreshold = 0.5;
+  /** lmip: the fall below the running peak that ends the search (render/lmip.rs). */
+  lmipProminence = 0.02;
   private points: TfPoint[] = [];
   /** A TF edit: the mode's tables are rebuilt on the next draw. */
   setTf(table: Float32Array, tie: "smaller" | "larger", density: number, m?: number, points?: TfPoint[]): void {
@@ -205,6 +207,7 @@ export class SplineRenderer {
     gl.uniform1i(gl.getUniformLocation(p, "u_ddec"), isDecreasing(dp) ? 1 : 0);
     gl.uniform1f(gl.getUniformLocation(p, "u_inv_diam"), Math.fround(1 / this.diameter));
     gl.uniform1f(gl.getUniformLocation(p, "u_thr"), this.lmipThreshold);
+    gl.uniform1f(gl.getUniformLocation(p, "u_prom"), this.lmipProminence);
     gl.uniform1i(gl.getUniformLocation(p, "u_tfn"), this.points.length);
     gl.uniform1i(gl.getUniformLocation(p, "u_larger"), this.table.tie === "larger" ? 1 : 0);
     gl.uniform1i(gl.getUniformLocation(p, "u_negate"), 0);

@@ -1,6 +1,8 @@
 // Local MIP (render/lmip.rs): the first local maximum at or above the threshold, front to back; the
-// global maximum from the MM-PRI otherwise. A plateau ends the search.
+// global maximum from the MM-PRI otherwise. The search ends where the intensity falls u_prom below
+// its running peak (u_prom = 0: where it stops rising, a plateau too).
 uniform float u_thr;
+uniform float u_prom;
 bool g_above;
 bool g_done;
 float g_peak;
@@ -8,6 +10,7 @@ vec2 g_mm;
 bool feed(float v) {
   if (g_above) {
     if (v > g_peak) { g_peak = v; return true; }
+    if (g_peak - v < u_prom) return true;
     g_done = true;
     return false;
   }

@@ -21,7 +21,7 @@ pub use mm::MmPri;
 pub use rls::{reduce as rls_reduce, RlsPri};
 
 use crate::geom::ViewCamera;
-use crate::spline::{Knot, Simplifier};
+use crate::spline::{self, Knot, Simplifier};
 use crate::volume::Volume;
 use crate::{Error, Result};
 use rayon::prelude::*;
@@ -42,8 +42,12 @@ pub struct CastParams {
     /// Also build the RLS-PRI (it can always be derived from the LS-PRI later).
     pub rls: bool,
     /// Add a knot at the true peak of the trilinear field next to each local maximum of the
-    /// sampled knots that rises more than ε above it (see [`cast::cast_pixel`]).
+    /// sampled knots that rises more than ε/2 above it (see [`cast::cast_pixel`]).
     pub peaks: bool,
+    /// The simplifier keeps the ray's significant extrema (turning points of swing ≥ 2ε) at
+    /// their exact values: the MIP-like modes decide on peak and dip values (lmip's threshold
+    /// and prominence), which a free ε-fit would move by up to ε.
+    pub pin_extrema: bool,
 }
 
 impl CastParams {
@@ -62,14 +66,22 @@ impl CastParams {
             exact_mm: true,
             rls: true,
             peaks: true,
+            pin_extrema: true,
         })
     }
 }
 
 impl CastParams {
-    /// The rise above a sampled maximum that earns the true peak a knot: ε, when enabled.
+    /// The rise above a sampled maximum that earns the true peak a knot, when enabled: ε/2,
+    /// so that a kept (pinned) peak is within half of ε of the true one (ε/4 cuts lmip's p99
+    /// error a little further but costs a fifth more cast time). Few knots are added.
     pub fn peak_tol(&self) -> Option<f32> {
-        self.peaks.then_some(self.epsilon)
+        self.peaks.then_some(0.5 * self.epsilon)
+    }
+    /// The smallest swing of a pinned extremum, when enabled: 2ε (a wiggle of less may lie
+    /// inside one ε band and is no feature of the spline).
+    pub fn pin_swing(&self) -> Option<f32> {
+        (self.pin_extrema && self.epsilon > 0.0).then_some(2.0 * self.epsilon)
     }
 }
 
@@ -189,9 +201,11 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                     TileOut::default(),
                     TileOut::default(),
                     Vec::new(),
+                    Vec::new(),
+                    Vec::new(),
                 )
             },
-            |(raw, simp, scratch, cast_order, out, spans), tile| {
+            |(raw, simp, scratch, cast_order, out, spans, pins, piece), tile| {
                 let (ty, tx) = (tile / nt, tile % nt);
                 let (y0, y1, x0, x1) = (ty * tp, ((ty + 1) * tp).min(n), tx * tp, ((tx + 1) * tp).min(n));
                 let w = x1 - x0;
@@ -208,7 +222,12 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                                 o.raw += raw.len() as u64;
                                 o.hit += (!raw.is_empty()) as u64;
                                 o.mm.push(((iy * n + ix) as u32, v));
-                                p.simplifier.apply(raw, p.epsilon, simp);
+                                if let Some(swing) = p.pin_swing() {
+                                    spline::turning_points(raw, swing, pins);
+                                    p.simplifier.apply_pinned(raw, p.epsilon, pins, simp, piece);
+                                } else {
+                                    p.simplifier.apply(raw, p.epsilon, simp);
+                                }
                                 let span = &mut spans[(iy - y0) * w + (ix - x0)];
                                 span[0] = o.ls_knots.len() as u32;
                                 span[1] = simp.len() as u32;

@@ -2,12 +2,20 @@
 //! above a threshold; the global maximum (from the MM-PRI) when the intensity never reaches
 //! the threshold.
 //!
-//! Once the intensity reaches the threshold, the walk follows it while it strictly rises and
-//! reports the value where it first stops rising (a plateau ends the search too). Along a
-//! segment the table is linear between entries, so the points to look at are the entries
-//! the segment crosses and its end. With this rule the RLS-PRI gives the same image: every
-//! scalar met before has an intensity at most the current peak, so a dropped ray part would
-//! have stopped the search at once, which is what a gap between runs does.
+//! Once the intensity reaches the threshold, the walk follows it and keeps its running peak;
+//! the search ends where the intensity has fallen by the *prominence* δ below that peak (or
+//! the ray ends), and the peak is the result. With δ = 0 this is the seed's literal rule:
+//! the first step that does not rise ends it (a plateau too). A δ > 0 makes the mode
+//! well-posed on real data: along a trilinear ray every cell may add a wiggle of a fraction
+//! of a grey level, which the literal rule takes for "the" local maximum (the oracle at a
+//! 0.02-voxel step finds one on a few per cent of CT rays), while no ε-spline can hold such
+//! wiggles. Along a segment the table is linear between entries, so the points to look at
+//! are the entries the segment crosses and its end.
+//!
+//! With δ = 0 the RLS-PRI gives the same image: every scalar met before has an intensity at
+//! most the current peak, so a dropped ray part would have stopped the search at once, which
+//! is what a gap between runs does. With δ > 0 a dropped part may dip by less than δ and let
+//! the search go on, so the renderer reads the LS-PRI then.
 
 use super::{table_points, Accumulator, Rgba};
 use crate::spline::Knot;
@@ -16,6 +24,7 @@ use crate::tf::RangeMaxTable;
 pub(crate) struct Lmip<'a> {
     rm: &'a RangeMaxTable,
     thr: f32,
+    prominence: f32,
     above: bool,
     peak: f32,
     done: bool,
@@ -24,10 +33,11 @@ pub(crate) struct Lmip<'a> {
 }
 
 impl<'a> Lmip<'a> {
-    pub fn new(rm: &'a RangeMaxTable, thr: f32) -> Self {
+    pub fn new(rm: &'a RangeMaxTable, thr: f32, prominence: f32) -> Self {
         Lmip {
             rm,
             thr,
+            prominence,
             above: false,
             peak: 0.0,
             done: false,
@@ -42,9 +52,11 @@ impl<'a> Lmip<'a> {
             if v > self.peak {
                 self.peak = v;
                 true
-            } else {
+            } else if self.peak - v >= self.prominence {
                 self.done = true;
                 false
+            } else {
+                true
             }
         } else {
             if v >= self.thr {
@@ -106,5 +118,46 @@ impl Accumulator for Lmip<'_> {
             self.peak
         };
         [v, v, v, 1.0]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tf::{TfPoint, TieRule, TransferFunction};
+
+    /// lmip of one spline under a grey ramp (intensity = scalar): the knots as one run.
+    fn lmip(knots: &[(f32, f32)], thr: f32, prominence: f32) -> f32 {
+        let p = |s: f32| TfPoint { s, rgba: [s, s, s, s] };
+        let table = TransferFunction::new(vec![p(0.0), p(1.0)], 1.0).unwrap().table(1024).unwrap();
+        let rm = RangeMaxTable::sparse(table, TieRule::Smaller);
+        let k: Vec<Knot> = knots.iter().map(|&(t, s)| Knot { t, s }).collect();
+        let lo = k.iter().map(|k| k.s).fold(1.0, f32::min);
+        let hi = k.iter().map(|k| k.s).fold(0.0, f32::max);
+        let mut acc = Lmip::new(&rm, thr, prominence);
+        acc.begin([lo, hi], &k);
+        for w in k.windows(2) {
+            if !acc.segment(w[0], w[1]) {
+                break;
+            }
+        }
+        acc.finish()[0]
+    }
+
+    #[test]
+    fn the_prominence_decides_which_local_maximum_ends_the_search() {
+        // Up to 0.5, a dip of 0.01, on to 0.8, down by 0.7, up to 0.95.
+        let ray = [(0.0, 0.1), (1.0, 0.5), (1.5, 0.49), (2.0, 0.8), (3.0, 0.1), (4.0, 0.95)];
+        let near = |a: f32, b: f32| (a - b).abs() < 2e-3;
+        // The literal rule stops at the first step that does not rise.
+        assert!(near(lmip(&ray, 0.3, 0.0), 0.5));
+        // A dip smaller than the prominence does not end it; the fall of 0.7 does.
+        assert!(near(lmip(&ray, 0.3, 0.02), 0.8));
+        assert!(near(lmip(&ray, 0.3, 0.7), 0.8));
+        // A prominence no fall reaches: the running peak at the ray's end.
+        assert!(near(lmip(&ray, 0.3, 0.75), 0.95));
+        // A threshold above the first peaks: the later one; none reached: the global maximum.
+        assert!(near(lmip(&ray, 0.85, 0.02), 0.95));
+        assert!(near(lmip(&ray, 0.97, 0.02), 0.95));
     }
 }

@@ -13,7 +13,7 @@
 //! | `minip` | MM | min `a` over `[f_min, f_max]` |
 //! | `dsmip_simple` | LS (RLS if `d` decreases) | `d(t*) · I`, `I` the spline's max intensity, `t*` its location with the largest weight (eq. 11) |
 //! | `dsmip` | LS (RLS if `d` decreases) | `max_t d(t)·T(f(t))` (eq. 12) |
-//! | `lmip` | MM + LS (RLS) | first local max of `a` at or above a threshold, front to back; the global max otherwise |
+//! | `lmip` | MM + LS (RLS at prominence 0) | first local max of `a` at or above a threshold, front to back (ended by a fall of the prominence below the running peak); the global max otherwise |
 //! | `emission` | LS | `Σ ∫ rgb·a·density` (eq. 14) |
 //! | `absorption` | LS | black absorber, opacity `1 − exp(−Σ ∫ a·density)` (eq. 15) |
 //! | `emission_absorption` | LS | front-to-back emission–absorption; pre-integrated 2D table, exact segments, or a Riemann sum |
@@ -162,6 +162,9 @@ pub struct Settings {
     pub depth: DepthFunction,
     /// `lmip` threshold on the intensity.
     pub lmip_threshold: f32,
+    /// `lmip`: how far the intensity must fall below its running peak to end the search
+    /// (0: the first step that does not rise ends it, the seed's literal rule).
+    pub lmip_prominence: f32,
     pub integrator: Integrator,
     pub dsmip_tf: TfForm,
     /// Side of the pre-integrated 2D table.
@@ -178,6 +181,10 @@ pub struct Settings {
     pub levels: Option<usize>,
 }
 
+/// Default `lmip` prominence: 0.02 of the intensity range (5/255), above the intensity error
+/// of an ε = 0.005 spline under a steep TF and below any feature a user would call a peak.
+pub const DEFAULT_LMIP_PROMINENCE: f32 = 0.02;
+
 /// Most scalar levels for the level-table fast paths.
 pub const MAX_LEVELS: usize = 256;
 
@@ -189,6 +196,7 @@ impl Settings {
             table_px: 4096,
             depth: DepthFunction::default(),
             lmip_threshold: 0.5,
+            lmip_prominence: DEFAULT_LMIP_PROMINENCE,
             integrator: Integrator::PreIntegrated,
             dsmip_tf: TfForm::Knots,
             preint_px: 256,
@@ -206,6 +214,9 @@ impl Settings {
         }
         if !(self.lmip_threshold.is_finite() && (0.0..=1.0).contains(&self.lmip_threshold)) {
             return bad(format!("lmip threshold {} must be in [0, 1]", self.lmip_threshold));
+        }
+        if !(self.lmip_prominence.is_finite() && (0.0..=1.0).contains(&self.lmip_prominence)) {
+            return bad(format!("lmip prominence {} must be in [0, 1]", self.lmip_prominence));
         }
         if !(2..=4096).contains(&self.preint_px) {
             return bad(format!("pre-integration table side {} must be 2..4096", self.preint_px));
@@ -464,7 +475,8 @@ impl Renderer {
     pub fn reads_rls(&self) -> bool {
         self.settings.use_rls
             && match self.settings.mode {
-                Mode::Lmip => true,
+                // With a prominence the search may go on through a dip the RLS-PRI dropped.
+                Mode::Lmip => self.settings.lmip_prominence == 0.0,
                 Mode::Dsmip | Mode::DsmipSimple => self.depth.decreasing,
                 _ => false,
             }
@@ -538,7 +550,7 @@ impl Renderer {
                 Some(sp) => user.run(true, || dsmip::Dsmip::knots(sp, depth, diameter)),
                 None => user.run(true, || dsmip::Dsmip::table(rm, depth, diameter)),
             },
-            Mode::Lmip => user.run(true, || lmip::Lmip::new(rm, s.lmip_threshold)),
+            Mode::Lmip => user.run(true, || lmip::Lmip::new(rm, s.lmip_threshold, s.lmip_prominence)),
             Mode::Emission => {
                 let g = self.glow.as_ref().expect("built for emission");
                 user.run(false, || emission::Emission::new(g, rm))

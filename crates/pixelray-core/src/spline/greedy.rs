@@ -7,6 +7,14 @@ use super::{cone, Knot};
 /// the cone, end the segment at the last knot's depth with the cone's middle slope, so the new
 /// knot may sit up to `ε` off the original scalar. That knot is the next origin.
 pub fn lokovic_veach(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
+    lokovic_veach_pinned(knots, eps, &[], out)
+}
+
+/// [`lokovic_veach`] where the knots at the indices `pins` (increasing) keep their exact
+/// values: a segment ends at a pinned knot on the line through it whenever that line stays
+/// within `ε` of the knots it spans, and otherwise one knot before it, so that the next
+/// segment (a single step) reaches it exactly.
+pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Vec<Knot>) {
     out.clear();
     if knots.len() <= 2 {
         out.extend_from_slice(knots);
@@ -18,7 +26,31 @@ pub fn lokovic_veach(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut last = 0usize;
     let mut j = 1;
+    let mut pins = pins.iter().map(|&p| p as usize).skip_while(|&p| p == 0).peekable();
     while j < knots.len() {
+        if pins.peek() == Some(&j) && j + 1 < knots.len() {
+            let k = knots[j];
+            let m = (k.s as f64 - origin.s as f64) / (k.t as f64 - origin.t as f64).max(1e-30);
+            if lo <= m && m <= hi {
+                origin = k;
+                out.push(origin);
+                lo = f64::NEG_INFINITY;
+                hi = f64::INFINITY;
+                last = j;
+                j += 1;
+                pins.next();
+                continue;
+            }
+            // Fall through: the cone ends the segment at `last` below; the pin is met next.
+            let kl = knots[last];
+            let m = pick_slope(origin, kl.t, lo, hi);
+            let s = origin.s as f64 + m * (kl.t as f64 - origin.t as f64);
+            origin = Knot { t: kl.t, s: s as f32 };
+            out.push(origin);
+            lo = f64::NEG_INFINITY;
+            hi = f64::INFINITY;
+            continue;
+        }
         let (a, b) = cone(origin, knots[j], eps);
         let (nlo, nhi) = (lo.max(a), hi.min(b));
         if nlo <= nhi {

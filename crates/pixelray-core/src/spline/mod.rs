@@ -11,7 +11,7 @@ mod min_knots;
 
 pub use bottom_up::{bottom_up, bottom_up_ordered};
 pub use colinear::colinear;
-pub use greedy::{lokovic_veach, srivastava};
+pub use greedy::{lokovic_veach, lokovic_veach_pinned, srivastava};
 pub use min_knots::min_knots;
 
 use crate::{Error, Result};
@@ -68,6 +68,30 @@ impl Simplifier {
             Simplifier::MinKnots => "min_knots",
         }
     }
+    /// [`Simplifier::apply`] keeping the knots at the indices `pins` (increasing, from
+    /// [`turning_points`]) at their exact values. Lokovic–Veach does so in its own walk; the
+    /// others keep their end knots exactly, so they simplify the pieces between pins
+    /// (`piece` is scratch).
+    pub fn apply_pinned(self, knots: &[Knot], eps: f32, pins: &[u32], out: &mut Vec<Knot>, piece: &mut Vec<Knot>) {
+        if pins.is_empty() {
+            return self.apply(knots, eps, out);
+        }
+        if self == Simplifier::LokovicVeach {
+            return lokovic_veach_pinned(knots, eps, pins, out);
+        }
+        out.clear();
+        let mut a = 0usize;
+        let ends = pins.iter().map(|&p| p as usize).chain(std::iter::once(knots.len() - 1));
+        for b in ends {
+            if b <= a {
+                continue;
+            }
+            self.apply(&knots[a..=b], eps, piece);
+            let skip = usize::from(!out.is_empty()); // the shared knot is already there
+            out.extend_from_slice(&piece[skip..]);
+            a = b;
+        }
+    }
     /// Simplify `knots` into `out` (cleared first).
     pub fn apply(self, knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
         out.clear();
@@ -78,6 +102,62 @@ impl Simplifier {
             Simplifier::Srivastava => srivastava(knots, eps, out),
             Simplifier::Colinear => colinear(knots, out),
             Simplifier::MinKnots => min_knots(knots, eps, out),
+        }
+    }
+}
+
+/// The turning points of the spline's zigzag with swings of at least `swing`: alternately
+/// the highest knot of a rise and the lowest of a fall, each differing from the next by
+/// `swing` or more (the first of equal knots; never the two ends). These are its
+/// significant local extrema, the ones a simplification must not move.
+pub fn turning_points(knots: &[Knot], swing: f32, out: &mut Vec<u32>) {
+    out.clear();
+    let n = knots.len();
+    if n < 3 {
+        return;
+    }
+    // Until the first swing: the lowest and highest knots so far.
+    let (mut lo, mut hi) = (0usize, 0usize);
+    let mut i = 1;
+    let mut rising;
+    loop {
+        if i == n {
+            return;
+        }
+        let s = knots[i].s;
+        if s < knots[lo].s {
+            lo = i;
+        }
+        if s > knots[hi].s {
+            hi = i;
+        }
+        i += 1;
+        if knots[hi].s - knots[lo].s >= swing {
+            rising = hi > lo;
+            break;
+        }
+    }
+    let first = if rising { lo } else { hi };
+    if first != 0 {
+        out.push(first as u32);
+    }
+    let mut cand = if rising { hi } else { lo };
+    for (j, k) in knots.iter().enumerate().skip(i) {
+        let c = knots[cand].s;
+        if rising {
+            if k.s > c {
+                cand = j;
+            } else if c - k.s >= swing {
+                out.push(cand as u32);
+                rising = false;
+                cand = j;
+            }
+        } else if k.s < c {
+            cand = j;
+        } else if k.s - c >= swing {
+            out.push(cand as u32);
+            rising = true;
+            cand = j;
         }
     }
 }
@@ -214,6 +294,77 @@ mod tests {
                     assert!(out.windows(2).all(|w| w[0].t < w[1].t), "{m:?}: t not increasing");
                     assert_eq!(out.first().unwrap().t, ray[0].t);
                     assert_eq!(out.last().unwrap().t, ray[n - 1].t);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn turning_points_are_the_alternating_extrema_of_the_swing() {
+        let mut rng = Rng(0x7e57);
+        let mut pins = Vec::new();
+        for case in 0..300 {
+            let n = 2 + (rng.next_u64() % 300) as usize;
+            let ray = random_ray(&mut rng, n);
+            for swing in [0.005f32, 0.01, 0.04, 0.2] {
+                turning_points(&ray, swing, &mut pins);
+                let p: Vec<usize> = pins.iter().map(|&i| i as usize).collect();
+                assert!(p.windows(2).all(|w| w[0] < w[1]), "case {case}: not increasing");
+                assert!(p.iter().all(|&i| i > 0 && i + 1 < n), "case {case}: an end is pinned");
+                // Stretches between turning points (and the ends) are monotone up to `swing`:
+                // no reversal of `swing` or more inside, so no extremum is missing.
+                let mut ends = vec![0];
+                ends.extend(&p);
+                ends.push(n - 1);
+                for w in ends.windows(2) {
+                    let (a, b) = (w[0], w[1]);
+                    let rising = ray[b].s >= ray[a].s;
+                    for i in a..=b {
+                        for j in i..=b {
+                            let back = if rising { ray[i].s - ray[j].s } else { ray[j].s - ray[i].s };
+                            assert!(back < swing, "case {case} swing {swing}: reversal {back} in [{a}, {b}]");
+                        }
+                    }
+                }
+                // Each turning point is the extreme of its two stretches, and they alternate
+                // with swings of at least `swing`.
+                for (k, &i) in p.iter().enumerate() {
+                    let (a, b) = (ends[k], ends[k + 2]);
+                    let is_max = ray[i].s > ray[a].s;
+                    for j in a..=b {
+                        assert!(
+                            if is_max { ray[j].s <= ray[i].s } else { ray[j].s >= ray[i].s },
+                            "case {case}: {i} is not extreme"
+                        );
+                    }
+                    if k > 0 {
+                        assert!((ray[i].s - ray[p[k - 1]].s).abs() >= swing, "case {case}: swing too small");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn pinned_simplification_keeps_the_pins_exact_and_every_knot_within_eps() {
+        let mut rng = Rng(0xb1a5);
+        let (mut out, mut piece, mut pins) = (Vec::new(), Vec::new(), Vec::new());
+        for case in 0..200 {
+            let n = 2 + (rng.next_u64() % 400) as usize;
+            let ray = random_ray(&mut rng, n);
+            for m in Simplifier::ALL {
+                for eps in EPS {
+                    turning_points(&ray, 2.0 * eps.max(0.001), &mut pins);
+                    m.apply_pinned(&ray, eps, &pins, &mut out, &mut piece);
+                    let e = if m == Simplifier::Colinear { 0.0 } else { eps };
+                    let err = max_vertical_error(&ray, &out);
+                    assert!(err <= e + 3e-6, "{m:?} eps {eps} case {case}: error {err}");
+                    assert!(out.windows(2).all(|w| w[0].t < w[1].t), "{m:?}: t not increasing");
+                    assert_eq!(out.first().unwrap().t, ray[0].t);
+                    assert_eq!(out.last().unwrap().t, ray[n - 1].t);
+                    for &i in &pins {
+                        assert!(out.contains(&ray[i as usize]), "{m:?} eps {eps} case {case}: pin {i} moved");
+                    }
                 }
             }
         }

@@ -133,7 +133,14 @@ fn renders_match_the_oracle() {
                 (RMode::Minip, Mode::Minip, 35.0),
                 (RMode::DsmipSimple, Mode::DsmipSimple(Depth::Ramp { near: 1.0, far: 0.2 }), 30.0),
                 (RMode::Dsmip, Mode::Dsmip(Depth::Ramp { near: 1.0, far: 0.2 }), 35.0),
-                (RMode::Lmip, Mode::Lmip { threshold: 0.3 }, 30.0),
+                (
+                    RMode::Lmip,
+                    Mode::Lmip {
+                        threshold: 0.3,
+                        prominence: 0.02,
+                    },
+                    30.0,
+                ),
                 (RMode::Emission, Mode::Emission, 35.0),
                 (RMode::Absorption, Mode::Absorption, 35.0),
                 (RMode::Average, Mode::Average, 35.0),
@@ -143,6 +150,7 @@ fn renders_match_the_oracle() {
                 let img = render(rm, &t, &v, &cam, |s| {
                     s.depth = ramp.clone();
                     s.lmip_threshold = 0.3;
+                    s.lmip_prominence = 0.02;
                 });
                 let truth = o.render(om);
                 let db = psnr_rgba(&img, &truth);
@@ -177,13 +185,16 @@ fn rls_gives_the_same_image_where_it_is_used() {
     for mode in [RMode::Lmip, RMode::Dsmip, RMode::DsmipSimple] {
         for d in &dec {
             for thr in [0.1f32, 0.3, 0.35] {
+                // lmip reads the RLS-PRI at prominence 0 only.
                 let with = render(mode, &t, &v, &cam, |s| {
                     s.depth = d.clone();
                     s.lmip_threshold = thr;
+                    s.lmip_prominence = 0.0;
                 });
                 let without = render(mode, &t, &v, &cam, |s| {
                     s.depth = d.clone();
                     s.lmip_threshold = thr;
+                    s.lmip_prominence = 0.0;
                     s.use_rls = false;
                 });
                 // The same image to float rounding: a segment the RLS-PRI clips at a level is
