@@ -59,6 +59,9 @@ DATASETS = {
     "embryo": ("embryo_256x256x256_uint8.raw", (1.0, 1.0, 1.0), "ct_bone"),
 }
 METHODS = ("bottom_up", "bottom_up_ordered", "srivastava", "lokovic_veach", "min_knots")
+# Rate–distortion rows: every method as built by default (significant extrema pinned, see
+# docs/cli.md), and the default method without pins, to show what they cost.
+RD_RUNS = [(m, m, True) for m in METHODS] + [("lokovic_veach (no pins)", "lokovic_veach", False)]
 EPSILONS = (0.0, 0.005, 0.01, 0.02, 0.05)
 
 
@@ -161,14 +164,15 @@ def bench_rd(args):
         cams = level0_views(vol, n, args.rd_views)
         refs = [_core.oracle_render(data, src.spacing, list(c["direction"]), list(c["up"]), image_px=n, mode="emission_absorption",
                                     tf_points=list(tf.points), density_scale=tf.density_scale, step_vox=0.05) for c in cams]
-        for method in METHODS:
+        for label, method, pins in RD_RUNS:
             for eps in EPSILONS:
                 knots = bytes_ls = bytes_all = hit = 0
                 ps = []
                 t_cast = 0.0
                 for cam, ref in zip(cams, refs):
                     t0 = time.perf_counter()
-                    r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=eps, simplifier=method, tile_px=64)
+                    r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=eps, simplifier=method, tile_px=64,
+                                        pin_extrema=pins)
                     t_cast += time.perf_counter() - t0
                     with tempfile.TemporaryDirectory() as d:
                         w = _writer(d, src, n, 0.5)
@@ -184,12 +188,12 @@ def bench_rd(args):
                     bytes_all += sum(sizes.values())
                     if method == METHODS[0] and eps == EPSILONS[0]:
                         mm_rows.append({"dataset": name, "image_px": n, "mm_bytes": sizes["mm"], "mm_bytes_per_pixel": sizes["mm"] / (n * n)})
-                row = {"dataset": name, "method": method, "epsilon": eps, "image_px": n, "views": len(cams),
+                row = {"dataset": name, "method": label, "epsilon": eps, "image_px": n, "views": len(cams),
                        "knots_per_pixel": knots / max(1, hit), "ls_bytes_per_view": bytes_ls / len(cams), "stored_bytes_per_view": bytes_all / len(cams),
                        "ls_bytes_per_knot": bytes_ls / max(1, knots), "ea_psnr_db": float(np.mean(ps)), "ea_psnr_min_db": float(np.min(ps)),
                        "cast_s_per_view": t_cast / len(cams)}
                 rows.append(row)
-                print(f"rd {name} {method} eps {eps}: {row['knots_per_pixel']:.1f} knots/px, {row['ls_bytes_per_knot']:.2f} B/knot, "
+                print(f"rd {name} {label} eps {eps}: {row['knots_per_pixel']:.1f} knots/px, {row['ls_bytes_per_knot']:.2f} B/knot, "
                       f"{row['stored_bytes_per_view'] / 1e3:.0f} kB/view, PSNR {row['ea_psnr_db']:.1f} dB", flush=True)
     return rows, mm_rows
 
@@ -320,11 +324,12 @@ def bench_modes(args):
         sample = _core.ViewSample(r["mm"], tile_px=64, diameter=2 * cam["radius"],
                                   **{k: r[k] for k in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")})
         runs = [(m, {}) for m in _modes()] + [("emission_absorption", {"integrator": "exact"}), ("emission_absorption", {"integrator": "riemann"}),
-                                              ("dsmip", {"dsmip_tf": "table"})]
+                                              ("dsmip", {"dsmip_tf": "table"}), ("lmip", {"lmip_prominence": 0.0})]
         for mode, extra in runs:
             img = sample.render(mode, tf.core, lmip_threshold=0.3, **extra)
+            prom = {k: v for k, v in extra.items() if k == "lmip_prominence"}  # the oracle follows the same rule
             ref = _core.oracle_render(data, src.spacing, list(cam["direction"]), list(cam["up"]), image_px=n, mode=mode, tf_points=list(tf.points),
-                                      density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie, lmip_threshold=0.3)
+                                      density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie, lmip_threshold=0.3, **prom)
             p99, mx, ps = _errors(img, ref)
             label = mode + "".join(f" ({v})" for v in extra.values())
             rows.append({"dataset": name, "image_px": n, "mode": label, "p99_255": p99, "max_255": mx, "psnr_db": ps})
@@ -444,6 +449,8 @@ def write_summary(res):
         L.append("")
     if res.get("rd"):
         L += [f"## Rate–distortion at {res['rd'][0]['image_px']}² (emission–absorption PSNR vs the oracle, ct_bone)", "",
+              "Every method keeps each ray's significant extrema (swings ≥ 2ε) at their exact values, as the default build does; "
+              "`lokovic_veach (no pins)` lets them move by up to ε.", "",
               "| dataset | method | ε | knots/pixel | LS bytes/knot | stored kB/view | PSNR (dB) |", "|---|---|---|---|---|---|---|"]
         for r in res["rd"]:
             L.append(f"| {r['dataset']} | {r['method']} | {r['epsilon']} | {r['knots_per_pixel']:.1f} | {r['ls_bytes_per_knot']:.2f} | "
@@ -479,7 +486,7 @@ def write_summary(res):
         L.append("")
     if res.get("modes"):
         L += ["## Fidelity of every mode vs the oracle (ε = 0.005, default 0.5-voxel step, ct_bone; oracle step 0.02 voxel, float64)", "",
-              "Errors over the pixels either image covers, all four channels; lmip threshold 0.3, depth ramp 1 → 0.2.", "",
+              "Errors over the pixels either image covers, all four channels; lmip threshold 0.3 and prominence 0.02 (`lmip (0.0)`: prominence 0, the seed's literal rule, in both), depth ramp 1 → 0.2.", "",
               "| dataset | px | mode | p99 (/255) | max (/255) | PSNR (dB) |", "|---|---|---|---|---|---|"]
         for r in res["modes"]:
             L.append(f"| {r['dataset']} | {r['image_px']} | {r['mode']} | {r['p99_255']:.2f} | {r['max_255']:.1f} | {r['psnr_db']:.1f} |")
