@@ -286,24 +286,31 @@ def bench_tfedit(args, vtk_python):
                 out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
                 os.unlink(f.name)
                 peer[vmode] = min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
-        # The image a viewer re-renders into (VTK too renders into its existing window).
-        image = np.zeros((n, n, 4), np.float32)
+        # The image a viewer re-renders into (VTK too renders into its existing window): 8-bit
+        # RGBA as it is displayed (VTK's window is 8-bit too), and float32 for comparison.
+        images = {"u8": np.zeros((n, n, 4), np.uint8), "f32": np.zeros((n, n, 4), np.float32)}
         for mode in _modes():
-            times = []
-            # An MM-mode edit takes about a millisecond, where the threads' wake-up alone varies
-            # by half of that: more repeats for a stable minimum.
-            reps = args.repeats * (5 if mode in ("mip", "mop", "minip") else 1)
-            for k in range(reps):
-                t0 = time.perf_counter()
-                e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
-                sample.render(mode, e.core, out=image)
-                times.append(time.perf_counter() - t0)
-            row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": min(times), "ours_all_s": times}
+            best = {}
+            for kind, image in images.items():
+                times = []
+                # An MM-mode edit takes under a millisecond, where the threads' wake-up alone
+                # varies by half of that: more repeats for a stable minimum.
+                reps = args.repeats * (5 if mode in ("mip", "mop", "minip") else 1)
+                for k in range(reps):
+                    t0 = time.perf_counter()
+                    e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
+                    sample.render(mode, e.core, out=image)
+                    times.append(time.perf_counter() - t0)
+                best[kind] = (min(times), times)
+            row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": best["u8"][0], "ours_all_s": best["u8"][1],
+                   "ours_f32_s": best["f32"][0]}
             vmode = "mip" if mode in ("mip", "mop", "minip") else "composite"
             if vmode in peer:
-                row.update({"vtk_mode": vmode, "vtk_s": peer[vmode], "speedup": peer[vmode] / row["ours_s"]})
+                row.update({"vtk_mode": vmode, "vtk_s": peer[vmode], "speedup": peer[vmode] / row["ours_s"],
+                            "speedup_f32": peer[vmode] / row["ours_f32_s"]})
             rows.append(row)
-            print(f"tfedit {n}² {mode}: ours {row['ours_s'] * 1e3:.1f} ms" + (f", VTK {vmode} {row['vtk_s'] * 1e3:.0f} ms, {row['speedup']:.1f}× faster" if vmode in peer else ""), flush=True)
+            print(f"tfedit {n}² {mode}: ours {row['ours_s'] * 1e3:.2f} ms (float32 {row['ours_f32_s'] * 1e3:.2f} ms)"
+                  + (f", VTK {vmode} {row['vtk_s'] * 1e3:.0f} ms, {row['speedup']:.1f}× faster" if vmode in peer else ""), flush=True)
     return rows
 
 
@@ -478,11 +485,14 @@ def write_summary(res):
         L.append("")
     if res.get("tfedit"):
         L += ["## TF edit → new image (CPU reference, lidc_chest_ct, one view) vs VTK re-rendering after the same edit", "",
-              "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory into the image already held, through the Python binding. "
-              "VTK: `vtkFixedPointVolumeRayCastMapper` re-render after setting the edited TF (MIP blend for mip/mop/minip, composite for the others).", "",
-              "| px | mode | ours (ms) | VTK (ms) | speed-up |", "|---|---|---|---|---|"]
+              "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory into the image already held, through the Python binding: "
+              "8-bit premultiplied RGBA as a viewer displays it (the speed-up), and float32 RGBA. MM modes read one level-pair table entry per pixel (the pairs are computed once per view). "
+              "VTK: `vtkFixedPointVolumeRayCastMapper` re-render into its 8-bit window after setting the edited TF (MIP blend for mip/mop/minip, composite for the others).", "",
+              "| px | mode | ours 8-bit (ms) | ours float32 (ms) | VTK (ms) | speed-up | speed-up float32 |", "|---|---|---|---|---|---|---|"]
+        nan = float("nan")
         for r in res["tfedit"]:
-            L.append(f"| {r['image_px']} | {r['mode']} | {r['ours_s'] * 1e3:.1f} | {r.get('vtk_s', float('nan')) * 1e3:.0f} | {r.get('speedup', float('nan')):.1f}× |")
+            L.append(f"| {r['image_px']} | {r['mode']} | {r['ours_s'] * 1e3:.2f} | {r.get('ours_f32_s', nan) * 1e3:.2f} | {r.get('vtk_s', nan) * 1e3:.0f} | "
+                     f"{r.get('speedup', nan):.1f}× | {r.get('speedup_f32', nan):.1f}× |")
         L.append("")
     if res.get("modes"):
         L += ["## Fidelity of every mode vs the oracle (ε = 0.005, default 0.5-voxel step, ct_bone; oracle step 0.02 voxel, float64)", "",

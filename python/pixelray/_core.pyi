@@ -49,7 +49,8 @@ class ViewSample:
     def render(self, mode: str, tf: TransferFunction, *, depth_kind: str = "ramp", depth_params: list[float] = ..., lmip_threshold: float = 0.5,
                lmip_prominence: float = ...,
                integrator: str = "preintegrated", dsmip_tf: str = "knots", preint_px: int = 256, preint_length: float | None = None,
-               riemann_step: float = ..., use_rls: bool = True, out: npt.NDArray[np.float32] | None = None) -> npt.NDArray[np.float32]: ...
+               riemann_step: float = ..., use_rls: bool = True,
+               out: npt.NDArray[np.float32] | npt.NDArray[np.uint8] | None = None) -> npt.NDArray[np.float32] | npt.NDArray[np.uint8]: ...
 
 def render_modes() -> list[str]: ...
 def oracle_render(data: npt.NDArray[np.float32], spacing: tuple[float, float, float] | list[float], direction: list[float], up: list[float], *,

@@ -62,3 +62,35 @@ def test_render_into_an_existing_image_equals_a_fresh_render():
         s.render("mip", tf, out=np.zeros((24, 24, 3), np.float32))
     with pytest.raises(ValueError, match="contiguous"):
         s.render("mip", tf, out=np.zeros((24, 48, 4), np.float32)[:, ::2])
+
+
+def test_an_8_bit_image_is_the_float_render_rounded():
+    """render(out=uint8) equals round(clip(float render) * 255), through the level-pair fast
+    path of the MM modes (scalars on 256 levels) and the float path of the spline modes."""
+    import numpy as np
+    from pixelray import _core
+    from conftest import blobs
+
+    vol = _core.Volume(blobs((16, 18, 20)) / 200.0, (1.0, 1.0, 1.0))
+    r = _core.cast_view(vol, [0.3, -0.5, 0.8], None, image_px=24, tile_px=8)
+    q = lambda a: np.round(a * 255.0) / 255.0  # noqa: E731  (scalars on 8-bit levels)
+    mm = q(r["mm"]).astype(np.float32)
+    mm[r["mm"][..., 0] > r["mm"][..., 1]] = r["mm"][r["mm"][..., 0] > r["mm"][..., 1]]  # empty pixels stay empty
+    knots = np.stack([r["ls_knots"][:, 0], q(r["ls_knots"][:, 1])], 1).astype(np.float32)
+    tf = _core.TransferFunction([(0, 0, 0, 0, 0), (0.5, 1, 0.5, 0.2, 0.6), (1, 1, 1, 1, 1)], density_scale=0.5)
+    for levels in (None, 256):
+        s = _core.ViewSample(mm, ls_counts=r["ls_counts"], ls_knots=knots, tile_px=8, diameter=40.0, levels=levels)
+        out = np.full((24, 24, 4), 3, np.uint8)
+        for mode in _core.render_modes():
+            f = s.render(mode, tf)
+            assert (f[..., 3] > 0).any(), mode
+            got = s.render(mode, tf, out=out)
+            assert got is out and got.dtype == np.uint8
+            want = (np.clip(f, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+            assert np.array_equal(out, want), f"{mode} levels {levels}"
+    # The level-pair path gives the direct queries' image.
+    direct = _core.ViewSample(mm, tile_px=8, diameter=40.0)
+    for mode in ("mip", "mop", "minip"):
+        np.testing.assert_allclose(s.render(mode, tf), direct.render(mode, tf), atol=1e-6, err_msg=mode)
+    with pytest.raises(ValueError, match="float32 or uint8"):
+        s.render("mip", tf, out=np.zeros((24, 24, 4), np.float64))

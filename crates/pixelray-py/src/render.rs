@@ -4,7 +4,8 @@ use crate::tf::PyTransferFunction;
 use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use pixelray_core::render::{
-    median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm, DEFAULT_LMIP_PROMINENCE,
+    level_pairs, median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm, DEFAULT_LMIP_PROMINENCE,
+    MAX_LEVELS,
 };
 use pyo3::prelude::*;
 
@@ -104,6 +105,8 @@ pub struct PyViewSample {
     pub levels: Option<usize>,
     /// The median segment length (the pre-integration reference), once per view.
     pub segment_length: Option<f64>,
+    /// The MM-PRI's level pairs, once per view (with `levels` ≤ 256).
+    pub level_pairs: Option<Vec<u32>>,
 }
 
 #[pymethods]
@@ -175,8 +178,14 @@ impl PyViewSample {
             _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
         };
         let segment_length = ls.as_ref().map(|(l, _)| median_segment_length(l, diameter));
+        let mm = MmPri { image_px: n, values };
+        let level_pairs = match levels {
+            Some(l) if l <= MAX_LEVELS => Some(level_pairs(&mm, l).py_err()?),
+            _ => None,
+        };
         Ok(PyViewSample {
-            mm: MmPri { image_px: n, values },
+            mm,
+            level_pairs,
             ls,
             rls,
             diameter,
@@ -185,7 +194,8 @@ impl PyViewSample {
         })
     }
 
-    /// Render in `mode` with `tf`; premultiplied RGBA `(N, N, 4)` float32 (into `out` when given).
+    /// Render in `mode` with `tf`; premultiplied RGBA `(N, N, 4)` float32, or into `out` when
+    /// given: float32, or uint8 (each channel `round(clamp(v, 0, 1) · 255)`).
     #[pyo3(signature = (mode, tf, *, depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5,
         lmip_prominence=DEFAULT_LMIP_PROMINENCE, integrator="preintegrated", dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true, out=None))]
     #[allow(clippy::too_many_arguments)]
@@ -204,8 +214,8 @@ impl PyViewSample {
         preint_length: Option<f64>,
         riemann_step: f64,
         use_rls: bool,
-        out: Option<Bound<'py, PyArray3<f32>>>,
-    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        out: Option<Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let mut s = settings(
             mode,
             tf,
@@ -230,20 +240,35 @@ impl PyViewSample {
         view.ls_offsets = self.ls.as_ref().map(|x| &x.1[..]);
         view.rls_offsets = self.rls.as_ref().map(|x| &x.1[..]);
         view.segment_length = self.segment_length;
+        view.level_pairs = self.level_pairs.as_deref().zip(self.levels).map(|(p, l)| (l, p));
         let n = self.mm.image_px;
         if let Some(o) = out {
-            // Render into the caller's image (an interactive viewer keeps one).
-            if o.shape() != [n, n, 4] {
-                return Err(value_error(format!("out must have shape ({n}, {n}, 4)")));
-            }
-            {
-                let mut rw = o
+            // Render into the caller's image (an interactive viewer keeps one): float32, or
+            // uint8 as a viewer displays it.
+            let shape_ok = |sh: &[usize]| sh == [n, n, 4];
+            let r = || Renderer::with_table(&tf.tf, tf.table.clone(), s);
+            if let Ok(a) = o.cast::<PyArray3<f32>>() {
+                if !shape_ok(a.shape()) {
+                    return Err(value_error(format!("out must have shape ({n}, {n}, 4)")));
+                }
+                let mut rw = a
                     .try_readwrite()
                     .map_err(|_| value_error("out must be writable and not borrowed"))?;
                 let flat = rw.as_slice_mut().map_err(|_| value_error("out must be C-contiguous"))?;
                 let px: &mut [[f32; 4]] = flat.as_chunks_mut::<4>().0;
-                py.detach(|| Renderer::with_table(&tf.tf, tf.table.clone(), s)?.render_into(&view, px))
-                    .py_err()?;
+                py.detach(|| r()?.render_into(&view, px)).py_err()?;
+            } else if let Ok(a) = o.cast::<PyArray3<u8>>() {
+                if !shape_ok(a.shape()) {
+                    return Err(value_error(format!("out must have shape ({n}, {n}, 4)")));
+                }
+                let mut rw = a
+                    .try_readwrite()
+                    .map_err(|_| value_error("out must be writable and not borrowed"))?;
+                let flat = rw.as_slice_mut().map_err(|_| value_error("out must be C-contiguous"))?;
+                let px: &mut [[u8; 4]] = flat.as_chunks_mut::<4>().0;
+                py.detach(|| r()?.render_into_rgba8(&view, px)).py_err()?;
+            } else {
+                return Err(value_error("out must be a float32 or uint8 array of shape (N, N, 4)"));
             }
             return Ok(o);
         }
@@ -251,7 +276,7 @@ impl PyViewSample {
             .detach(|| Renderer::with_table(&tf.tf, tf.table.clone(), s)?.render(&view))
             .py_err()?;
         let flat: Vec<f32> = img.into_flattened();
-        flat.into_pyarray(py).reshape([n, n, 4])
+        Ok(flat.into_pyarray(py).reshape([n, n, 4])?.into_any())
     }
 }
 

@@ -251,6 +251,51 @@ pub struct PriView<'a> {
     pub rls_offsets: Option<&'a [u64]>,
     /// The view's [`median_segment_length`], if kept (it does not change with the TF).
     pub segment_length: Option<f64>,
+    /// The MM-PRI's [`level_pairs`] and their number of levels, if kept: MM modes with a
+    /// level table at that many levels then read it once per pixel with no arithmetic.
+    pub level_pairs: Option<(usize, &'a [u32])>,
+}
+
+/// The scalar level of `v` among `l` levels, as the level tables index it.
+#[inline]
+fn level_index(v: f32, l: usize) -> usize {
+    ((v * (l - 1) as f32 + 0.5) as usize).min(l - 1)
+}
+
+/// One channel of a premultiplied float image in 8 bits: `round(clamp(v, 0, 1) · 255)`.
+#[inline]
+pub fn to_u8(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
+}
+
+#[inline]
+fn rgba8(c: Rgba) -> [u8; 4] {
+    c.map(to_u8)
+}
+
+/// A pixel that misses the volume in [`level_pairs`].
+pub const NO_PAIR: u32 = u32::MAX;
+
+/// Per pixel of `mm`, the index `i·L + j` of its (min, max) pair of scalar levels among
+/// `levels` (≤ [`MAX_LEVELS`]), or [`NO_PAIR`]. It does not depend on the TF, so a viewer
+/// computes it once per view sample.
+pub fn level_pairs(mm: &MmPri, levels: usize) -> Result<Vec<u32>> {
+    if !(2..=MAX_LEVELS).contains(&levels) {
+        return Err(Error::InvalidParameter(format!(
+            "level pairs need 2..{MAX_LEVELS} levels, not {levels}"
+        )));
+    }
+    Ok(mm
+        .values
+        .par_iter()
+        .map(|&m| {
+            if MmPri::is_empty_pixel(m) {
+                NO_PAIR
+            } else {
+                (level_index(m[0], levels) * levels + level_index(m[1], levels)) as u32
+            }
+        })
+        .collect())
 }
 
 impl<'a> PriView<'a> {
@@ -263,6 +308,7 @@ impl<'a> PriView<'a> {
             ls_offsets: None,
             rls_offsets: None,
             segment_length: None,
+            level_pairs: None,
         }
     }
 }
@@ -496,6 +542,32 @@ impl Renderer {
         }
         let s = &self.settings;
         if s.mode.uses_mm() {
+            if let (Some((l, table)), Some((pl, pairs))) = (&self.level_table, v.level_pairs.filter(|p| Some(p.0) == s.levels)) {
+                if pairs.len() != n * n || pl != *l {
+                    return Err(Error::InvalidPri("level pairs do not match the MM-PRI".into()));
+                }
+                // One table read per pixel, in chunks large enough to amortise the threads.
+                const CHUNK: usize = 16384;
+                let chunks = out.par_chunks_mut(CHUNK).zip(pairs.par_chunks(CHUNK));
+                match table {
+                    LevelTable::Grey(t) => chunks.for_each(|(o, p)| {
+                        for (o, &p) in o.iter_mut().zip(p) {
+                            *o = if p == NO_PAIR {
+                                [0.0; 4]
+                            } else {
+                                let a = t[p as usize];
+                                [a, a, a, 1.0]
+                            };
+                        }
+                    }),
+                    LevelTable::Colour(t) => chunks.for_each(|(o, p)| {
+                        for (o, &p) in o.iter_mut().zip(p) {
+                            *o = if p == NO_PAIR { [0.0; 4] } else { t[p as usize] };
+                        }
+                    }),
+                }
+                return Ok(());
+            }
             // The MM-mode loop: one classification per pixel that hits the volume.
             out.par_iter_mut().zip(v.mm.values.par_iter()).for_each(|(o, &m)| {
                 *o = if MmPri::is_empty_pixel(m) {
@@ -537,6 +609,40 @@ impl Renderer {
         let mut out = vec![[0.0; 4]; v.mm.values.len()];
         self.render_into(v, &mut out)?;
         Ok(out)
+    }
+    /// [`Renderer::render_into`] an 8-bit image, as a viewer displays it: premultiplied RGBA,
+    /// each channel [`to_u8`]. MM modes with a level table and the view's level pairs read an
+    /// 8-bit copy of the table per pixel; the rest render in floats and convert.
+    pub fn render_into_rgba8(&self, v: &PriView, out: &mut [[u8; 4]]) -> Result<()> {
+        let n = v.mm.image_px;
+        if out.len() != n * n {
+            return Err(Error::InvalidParameter(format!(
+                "an output of {} pixels for a {n}² view",
+                out.len()
+            )));
+        }
+        let s = &self.settings;
+        let pairs = v.level_pairs.filter(|p| Some(p.0) == s.levels);
+        if let (true, Some((l, table)), Some((_, pairs))) = (s.mode.uses_mm(), &self.level_table, pairs) {
+            if pairs.len() != n * n {
+                return Err(Error::InvalidPri("level pairs do not match the MM-PRI".into()));
+            }
+            const CHUNK: usize = 16384;
+            let t8: Vec<[u8; 4]> = match table {
+                LevelTable::Grey(t) => t.par_iter().map(|&a| rgba8([a, a, a, 1.0])).collect(),
+                LevelTable::Colour(t) => t.par_iter().map(|&c| rgba8(c)).collect(),
+            };
+            debug_assert_eq!(t8.len(), l * l);
+            out.par_chunks_mut(CHUNK).zip(pairs.par_chunks(CHUNK)).for_each(|(o, p)| {
+                for (o, &p) in o.iter_mut().zip(p) {
+                    *o = if p == NO_PAIR { [0; 4] } else { t8[p as usize] };
+                }
+            });
+            return Ok(());
+        }
+        let img = self.render(v)?;
+        out.par_iter_mut().zip(img.par_iter()).for_each(|(o, &c)| *o = rgba8(c));
+        Ok(())
     }
     /// Hand the mode's accumulator to `user`: the one place that maps a spline mode to its
     /// accumulator. `median` gives the pre-integration reference length when none is set.
@@ -610,8 +716,7 @@ impl Renderer {
     #[inline]
     fn classify_pair(&self, lo: f32, hi: f32) -> Rgba {
         if let Some((l, table)) = &self.level_table {
-            let l1 = (*l - 1) as f32;
-            let idx = |v: f32| ((v * l1 + 0.5) as usize).min(*l - 1);
+            let idx = |v: f32| level_index(v, *l);
             return match table {
                 LevelTable::Grey(t) => {
                     let a = t[idx(lo) * *l + idx(hi)];
