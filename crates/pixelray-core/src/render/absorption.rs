@@ -35,6 +35,10 @@ impl Accumulator for Absorption<'_> {
         self.tau += self.ext.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at)[0];
         true
     }
+    fn run(&mut self, k: &[Knot]) -> bool {
+        self.tau += self.ext.sum_along(k, &mut self.at)[0];
+        true
+    }
     fn finish(&mut self) -> Rgba {
         [0.0, 0.0, 0.0, (1.0 - (-self.tau).exp()) as f32]
     }

@@ -38,6 +38,12 @@ impl Accumulator for Average<'_> {
         self.len += l;
         true
     }
+    fn run(&mut self, k: &[Knot]) -> bool {
+        self.sum += self.a.sum_along(k, &mut self.at)[0];
+        // The segments' lengths, summed in the order `segment` sums them.
+        self.len += k.windows(2).fold(0.0, |acc, w| acc + (w[1].t - w[0].t) as f64);
+        true
+    }
     fn finish(&mut self) -> Rgba {
         let v = if self.len > 0.0 { self.sum / self.len } else { self.first } as f32;
         [v, v, v, 1.0]

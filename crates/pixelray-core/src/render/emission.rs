@@ -38,6 +38,13 @@ impl Accumulator for Emission<'_> {
         }
         true
     }
+    fn run(&mut self, k: &[Knot]) -> bool {
+        let v = self.glow.sum_along(k, &mut self.at);
+        for (acc, x) in self.sum.iter_mut().zip(v) {
+            *acc += x;
+        }
+        true
+    }
     fn finish(&mut self) -> Rgba {
         let [r, g, b] = self.sum.map(|x| x as f32);
         [r, g, b, r.max(g).max(b).clamp(0.0, 1.0)]

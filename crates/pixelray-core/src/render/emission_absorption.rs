@@ -107,6 +107,41 @@ impl Accumulator for Pre<'_> {
         };
         self.acc.add([v[0], v[1], v[2]], 1.0 - v[3])
     }
+    /// On the levels, the table entries of up to 16 segments are fetched before any is
+    /// composited: the reads (the table does not stay in cache beside the knots) overlap.
+    fn run(&mut self, k: &[Knot]) -> bool {
+        let Some(t) = self.pre.level_table().filter(|_| self.at_levels) else {
+            return k.windows(2).all(|w| self.segment(w[0], w[1]));
+        };
+        const BATCH: usize = 16;
+        let mut e = [[0.0f32; 4]; BATCH];
+        let mut r = [0.0f64; BATCH];
+        let Some(first) = k.first() else {
+            return true;
+        };
+        let mut li = t.level(first.s);
+        let segments = k.len() - 1;
+        for s0 in (0..segments).step_by(BATCH) {
+            let nb = (segments - s0).min(BATCH);
+            for q in 0..nb {
+                let (a, b) = (k[s0 + q], k[s0 + q + 1]);
+                let lj = t.level(b.s);
+                e[q] = t.entry(li, lj);
+                r[q] = (b.t - a.t) as f64 * t.inv_l_ref;
+                li = lj;
+            }
+            for q in 0..nb {
+                if r[q] <= 0.0 {
+                    continue;
+                }
+                let v = t.scale(e[q], r[q]);
+                if !self.acc.add([v[0], v[1], v[2]], 1.0 - v[3]) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
     fn finish(&mut self) -> Rgba {
         self.acc.rgba()
     }

@@ -329,6 +329,12 @@ pub(crate) trait Accumulator {
     }
     /// One segment, front to back; `false` stops the traversal.
     fn segment(&mut self, a: Knot, b: Knot) -> bool;
+    /// Every segment of one run of knots, front to back; `false` stops the traversal. An
+    /// accumulator may batch its table reads here (the same result as segment by segment).
+    #[inline]
+    fn run(&mut self, knots: &[Knot]) -> bool {
+        knots.windows(2).all(|w| self.segment(w[0], w[1]))
+    }
     /// A gap between two RLS runs (ray parts whose scalars were all met before).
     fn gap(&mut self) -> bool {
         true
@@ -679,6 +685,7 @@ impl Renderer {
                     let l = s.preint_length.unwrap_or_else(median);
                     let exact_levels = s.levels.filter(|&l| l <= MAX_LEVELS);
                     let pre = PreIntegrated2d::new(rm, exact_levels.unwrap_or(s.preint_px), l);
+                    let pre = if exact_levels.is_some() { pre.with_levels() } else { pre };
                     user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some(), rm))
                 }
             },
@@ -815,17 +822,22 @@ fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, make: &
         return c;
     }
     acc.begin(v, k);
-    for i in 1..k.len() {
-        if let Some(st) = starts {
-            if st[i] != 0 {
-                if !acc.gap() {
+    match starts {
+        None => {
+            acc.run(k);
+        }
+        Some(st) => {
+            for i in 1..k.len() {
+                if st[i] != 0 {
+                    if !acc.gap() {
+                        break;
+                    }
+                    continue;
+                }
+                if !acc.segment(k[i - 1], k[i]) {
                     break;
                 }
-                continue;
             }
-        }
-        if !acc.segment(k[i - 1], k[i]) {
-            break;
         }
     }
     acc.finish()
@@ -914,6 +926,91 @@ mod tests {
                 );
             }
             blanks
+        }
+    }
+
+    /// Every pixel walked by the accumulator's batched [`Accumulator::run`] and segment by
+    /// segment: the same colour, bit for bit.
+    struct RunCheck<'a> {
+        mm: &'a MmPri,
+        ls: &'a LsPri,
+        what: String,
+    }
+
+    impl AccumulatorUser for RunCheck<'_> {
+        type Out = usize;
+        fn run<A: Accumulator, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> usize {
+            let mut walked = 0;
+            for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
+                if k.len() < 2 {
+                    continue;
+                }
+                let v = self.mm.values[p];
+                let (mut a, mut b) = (make(), make());
+                a.begin(v, k);
+                b.begin(v, k);
+                a.run(k);
+                for w in k.windows(2) {
+                    if !b.segment(w[0], w[1]) {
+                        break;
+                    }
+                }
+                let (ca, cb) = (a.finish(), b.finish());
+                assert_eq!(ca, cb, "{}: pixel {p}", self.what);
+                walked += 1;
+            }
+            walked
+        }
+    }
+
+    #[test]
+    fn batched_runs_equal_segment_by_segment_walks() {
+        let n = 20;
+        let mut d = Vec::new();
+        for z in 0..n {
+            for y in 0..n {
+                for x in 0..n {
+                    let v = 0.5 + 0.4 * ((x as f32 * 0.7).sin() * (y as f32 * 0.45).cos() + 0.3 * (z as f32 * 0.9).sin());
+                    d.push(((v.clamp(0.0, 1.0)) * 255.0).round() / 255.0);
+                }
+            }
+        }
+        let vol = Volume::new(d, [n, n, n], [1.0; 3]).unwrap();
+        let cam = ViewCamera::new(VolumeBox::new([n, n, n], [1.0; 3]).unwrap(), [0.3, 0.5, 0.81], None, 24).unwrap();
+        let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.01, 8).unwrap();
+        let mut v = cast_view(&vol, &cam, &p).unwrap();
+        let q = |s: f32| (s * 255.0).round() / 255.0;
+        for k in &mut v.ls.knots {
+            k.s = q(k.s);
+        }
+        let pt = |s: f32, rgba: [f32; 4]| TfPoint { s, rgba };
+        let tf = TransferFunction::new(
+            vec![
+                pt(0.0, [0.0; 4]),
+                pt(0.4, [1.0, 0.2, 0.1, 0.0]),
+                pt(0.7, [0.2, 0.9, 0.3, 0.8]),
+                pt(1.0, [1.0, 1.0, 0.8, 0.3]),
+            ],
+            1.5,
+        )
+        .unwrap();
+        for levels in [Some(256), None] {
+            for mode in [Mode::EmissionAbsorption, Mode::Emission, Mode::Absorption, Mode::Average] {
+                let mut s = Settings::new(mode);
+                s.levels = levels;
+                let r = Renderer::new(&tf, s).unwrap();
+                let what = format!("{mode:?} levels {levels:?}");
+                let walked = r.dispatch(
+                    cam.depth(),
+                    || 1.0,
+                    RunCheck {
+                        mm: &v.mm,
+                        ls: &v.ls,
+                        what,
+                    },
+                );
+                assert!(walked > 100, "{mode:?}: {walked} pixels");
+            }
         }
     }
 

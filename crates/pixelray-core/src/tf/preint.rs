@@ -16,7 +16,55 @@
 //!   has an optical depth above 0.05).
 
 use super::{RangeMaxTable, TfTable};
+use crate::spline::Knot;
 use rayon::prelude::*;
+
+/// The level (of `m`) a scalar on the levels `i / (m − 1)` sits on.
+#[inline]
+pub(crate) fn level_of(s: f32, m: usize) -> usize {
+    ((s.clamp(0.0, 1.0) * (m - 1) as f32 + 0.5) as usize).min(m - 1)
+}
+
+/// Positions of the level pairs `(i, j)` of a table laid out diagonal by diagonal (`j − i`),
+/// each diagonal in order of `min(i, j)`: the pairs of neighbouring segments of a smooth ray
+/// (a small `j − i` that changes slowly) then share cache lines, where a row-major table puts
+/// them a row apart. A symmetric table keeps one of `(i, j)`, `(j, i)`.
+#[derive(Debug, Clone)]
+pub(crate) struct DiagonalIndex {
+    m: usize,
+    symmetric: bool,
+    /// Where each diagonal starts: `j − i + m − 1` (symmetric: `|j − i|`).
+    start: Vec<u32>,
+}
+
+impl DiagonalIndex {
+    pub fn new(m: usize, symmetric: bool) -> Self {
+        let diagonals: Vec<usize> = if symmetric {
+            (0..m).map(|d| m - d).collect()
+        } else {
+            (0..2 * m - 1)
+                .map(|k| m - (k as i64 - (m as i64 - 1)).unsigned_abs() as usize)
+                .collect()
+        };
+        let mut start = Vec::with_capacity(diagonals.len() + 1);
+        let mut acc = 0u32;
+        for len in diagonals {
+            start.push(acc);
+            acc += len as u32;
+        }
+        start.push(acc);
+        DiagonalIndex { m, symmetric, start }
+    }
+    pub fn len(&self) -> usize {
+        *self.start.last().unwrap() as usize
+    }
+    #[inline]
+    pub fn at(&self, i: usize, j: usize) -> usize {
+        let lo = i.min(j);
+        let k = if self.symmetric { i.max(j) - lo } else { j + self.m - 1 - i };
+        self.start[k] as usize + lo
+    }
+}
 
 /// Running integrals of `C` channels of a TF table, per entry.
 #[derive(Debug, Clone)]
@@ -27,8 +75,8 @@ pub struct IntegralTable<const C: usize> {
     cum: Vec<[f64; C]>,
     h: f64,
     /// For splines whose scalars all sit on `L` levels: the mean of each channel over every
-    /// level pair's range, `L × L` (see [`Self::at_levels`]).
-    levels: Option<(usize, Vec<[f64; C]>)>,
+    /// level pair's range (symmetric, by diagonals; see [`Self::at_levels`]).
+    levels: Option<(usize, DiagonalIndex, Vec<[f32; C]>)>,
 }
 
 impl<const C: usize> IntegralTable<C> {
@@ -52,10 +100,11 @@ impl<const C: usize> IntegralTable<C> {
     pub fn at_levels(mut self, l: usize) -> Self {
         let s = |i: usize| i as f64 / (l - 1) as f64;
         let f: Vec<[f64; C]> = (0..l).map(|i| self.running(s(i))).collect();
-        let mut means = vec![[0.0; C]; l * l];
+        let index = DiagonalIndex::new(l, true);
+        let mut means = vec![[0.0f32; C]; index.len()];
         for i in 0..l {
-            for j in 0..l {
-                means[i * l + j] = if i == j {
+            for j in i..l {
+                let m = if i == j {
                     self.value(s(i))
                 } else {
                     let mut o = [0.0; C];
@@ -64,9 +113,10 @@ impl<const C: usize> IntegralTable<C> {
                     }
                     o
                 };
+                means[index.at(i, j)] = m.map(|x| x as f32);
             }
         }
-        self.levels = Some((l, means));
+        self.levels = Some((l, index, means));
         self
     }
     /// The channels at `s` (linear between entries).
@@ -101,11 +151,9 @@ impl<const C: usize> IntegralTable<C> {
     /// last segment's back end (kept in `cache`) is this one's front end.
     #[inline]
     pub fn segment_along(&self, s_f: f32, s_b: f32, l: f64, cache: &mut Option<(f32, [f64; C])>) -> [f64; C] {
-        if let Some((n, means)) = &self.levels {
-            let q = (n - 1) as f32;
-            let i = ((s_f.clamp(0.0, 1.0) * q + 0.5) as usize).min(n - 1);
-            let j = ((s_b.clamp(0.0, 1.0) * q + 0.5) as usize).min(n - 1);
-            return means[i * n + j].map(|x| x * l);
+        if let Some((n, index, means)) = &self.levels {
+            let (i, j) = (level_of(s_f, *n), level_of(s_b, *n));
+            return means[index.at(i, j)].map(|x| x as f64 * l);
         }
         let (a, b) = (s_f as f64, s_b as f64);
         if (b - a).abs() < 1e-7 {
@@ -123,6 +171,34 @@ impl<const C: usize> IntegralTable<C> {
             o[c] = l * (fb[c] - fa[c]) / (b - a);
         }
         o
+    }
+    /// The sum of [`Self::segment_along`] over the segments of `k` in order (the same sum,
+    /// in one tight loop: the level reads of successive segments overlap).
+    pub fn sum_along(&self, k: &[Knot], cache: &mut Option<(f32, [f64; C])>) -> [f64; C] {
+        let mut sum = [0.0; C];
+        let Some(first) = k.first() else {
+            return sum;
+        };
+        if let Some((n, index, means)) = &self.levels {
+            let mut li = level_of(first.s, *n);
+            for w in k.windows(2) {
+                let lj = level_of(w[1].s, *n);
+                let m = means[index.at(li, lj)];
+                let l = (w[1].t - w[0].t) as f64;
+                for c in 0..C {
+                    sum[c] += m[c] as f64 * l;
+                }
+                li = lj;
+            }
+            return sum;
+        }
+        for w in k.windows(2) {
+            let v = self.segment_along(w[0].s, w[1].s, (w[1].t - w[0].t) as f64, cache);
+            for c in 0..C {
+                sum[c] += v[c];
+            }
+        }
+        sum
     }
     /// `∫₀ˡ σ(g(u)) du` for the linear segment from `s_f` to `s_b` of length `l` (eq. 13).
     #[inline]
@@ -188,6 +264,10 @@ pub struct PreIntegrated2d {
     pub entries: Vec<[f32; 4]>,
     /// `1 / α_ref` per entry (0 where the segment is transparent).
     inv_alpha: Vec<f32>,
+    /// For splines on exactly the `m` levels ([`Self::with_levels`]): per level pair, by
+    /// diagonals, the colour per unit opacity `C_L / α_L` (`C_L` where `α_L = 0`) and `τ_L`,
+    /// so a segment reads 16 bytes and takes one exponential.
+    levels: Option<(DiagonalIndex, Vec<[f32; 4]>)>,
 }
 
 impl PreIntegrated2d {
@@ -220,7 +300,32 @@ impl PreIntegrated2d {
             l_ref,
             entries,
             inv_alpha,
+            levels: None,
         }
+    }
+    /// Add the level-pair table that [`Self::segment_at_levels`] reads.
+    pub fn with_levels(mut self) -> Self {
+        let m = self.m;
+        let index = DiagonalIndex::new(m, false);
+        let mut lv = vec![[0.0f32; 4]; index.len()];
+        for i in 0..m {
+            for j in 0..m {
+                let e = self.entries[i * m + j];
+                let inv = self.inv_alpha[i * m + j];
+                // `scale` takes k = l / L where α_L is (near) 0; C_L / α_L · α is that to
+                // within α_L, except at τ = 0 exactly, where the colour is kept as it is.
+                let k = if e[3] == 0.0 {
+                    1.0
+                } else if inv > 0.0 {
+                    inv as f64
+                } else {
+                    1.0 / -(-(e[3] as f64)).exp_m1()
+                };
+                lv[index.at(i, j)] = [(e[0] as f64 * k) as f32, (e[1] as f64 * k) as f32, (e[2] as f64 * k) as f32, e[3]];
+            }
+        }
+        self.levels = Some((index, lv));
+        self
     }
     pub fn bytes(&self) -> usize {
         self.entries.len() * 20
@@ -238,9 +343,10 @@ impl PreIntegrated2d {
     /// At exactly the grid levels `i = s_f·(m − 1)`, `j = s_b·(m − 1)` (rounded), scaled to `l`.
     #[inline]
     pub fn segment_at_levels(&self, s_f: f32, s_b: f32, l: f64) -> [f64; 4] {
-        let m1 = (self.m - 1) as f32;
-        let i = ((s_f.clamp(0.0, 1.0) * m1 + 0.5) as usize).min(self.m - 1);
-        let j = ((s_b.clamp(0.0, 1.0) * m1 + 0.5) as usize).min(self.m - 1);
+        let (i, j) = (level_of(s_f, self.m), level_of(s_b, self.m));
+        if let Some(t) = self.level_table() {
+            return t.scale(t.entry(i, j), l * t.inv_l_ref);
+        }
         let e = self.entries[i * self.m + j];
         Self::scale(
             [e[0] as f64, e[1] as f64, e[2] as f64],
@@ -248,6 +354,16 @@ impl PreIntegrated2d {
             self.inv_alpha[i * self.m + j] as f64,
             l / self.l_ref,
         )
+    }
+    /// The level-pair table, once [`Self::with_levels`] made it.
+    #[inline]
+    pub fn level_table(&self) -> Option<LevelEntries<'_>> {
+        self.levels.as_ref().map(|(index, lv)| LevelEntries {
+            index,
+            lv,
+            m: self.m,
+            inv_l_ref: 1.0 / self.l_ref,
+        })
     }
     /// Bilinear read at `(s_f, s_b)`, scaled to length `l`: premultiplied RGB and opacity.
     pub fn segment(&self, s_f: f32, s_b: f32, l: f64) -> [f64; 4] {
@@ -263,6 +379,41 @@ impl PreIntegrated2d {
             *vc = (top * (1.0 - wx) + bot * wx) as f64;
         }
         Self::scale([v[0], v[1], v[2]], v[3], inv_alpha(v[3]), l / self.l_ref)
+    }
+}
+
+/// [`PreIntegrated2d`]'s level-pair table, read entry by entry (a caller may fetch the
+/// entries of several segments before it scales them, so that their reads overlap).
+#[derive(Clone, Copy)]
+pub struct LevelEntries<'a> {
+    index: &'a DiagonalIndex,
+    lv: &'a [[f32; 4]],
+    pub m: usize,
+    /// `1 / L`: a segment of length `l` scales by `r = l / L`.
+    pub inv_l_ref: f64,
+}
+
+impl LevelEntries<'_> {
+    /// The entry of the level pair `(i, j)`.
+    #[inline]
+    pub fn entry(&self, i: usize, j: usize) -> [f32; 4] {
+        self.lv[self.index.at(i, j)]
+    }
+    /// The level of a scalar on the levels.
+    #[inline]
+    pub fn level(&self, s: f32) -> usize {
+        level_of(s, self.m)
+    }
+    /// An entry scaled to `r = l / L`: premultiplied RGB and opacity, as
+    /// [`PreIntegrated2d::segment`] scales (`α = 1 − exp(−τ_L·r)`, colour `C_L / α_L · α`).
+    #[inline]
+    pub fn scale(&self, e: [f32; 4], r: f64) -> [f64; 4] {
+        let c = [e[0] as f64, e[1] as f64, e[2] as f64];
+        if e[3] == 0.0 {
+            return [c[0] * r, c[1] * r, c[2] * r, 0.0];
+        }
+        let a = -(-(e[3] as f64) * r).exp_m1();
+        [c[0] * a, c[1] * a, c[2] * a, a]
     }
 }
 
@@ -382,6 +533,36 @@ mod tests {
             .unwrap()
             .table(97)
             .unwrap()
+    }
+
+    #[test]
+    fn diagonal_index_places_every_level_pair_once() {
+        for m in [2usize, 3, 17, 256] {
+            let full = DiagonalIndex::new(m, false);
+            assert_eq!(full.len(), m * m);
+            let mut seen = vec![false; m * m];
+            for i in 0..m {
+                for j in 0..m {
+                    let k = full.at(i, j);
+                    assert!(!seen[k], "m {m}: ({i}, {j}) shares {k}");
+                    seen[k] = true;
+                }
+            }
+            let sym = DiagonalIndex::new(m, true);
+            assert_eq!(sym.len(), m * (m + 1) / 2);
+            let mut seen = vec![false; sym.len()];
+            for i in 0..m {
+                for j in i..m {
+                    assert_eq!(sym.at(i, j), sym.at(j, i));
+                    assert!(!seen[sym.at(i, j)]);
+                    seen[sym.at(i, j)] = true;
+                }
+            }
+            // Neighbouring pairs on one diagonal are neighbours in memory.
+            if m > 2 {
+                assert_eq!(full.at(1, 2), full.at(0, 1) + 1);
+            }
+        }
     }
 
     #[test]
