@@ -10,19 +10,23 @@
 //! of a grey level, which the literal rule takes for "the" local maximum (the oracle at a
 //! 0.02-voxel step finds one on a few per cent of CT rays), while no ε-spline can hold such
 //! wiggles. Along a segment the table is linear between entries, so the points to look at
-//! are the entries the segment crosses and its end.
+//! are the entries the segment crosses and its end; of those only the ones where the
+//! opacity turns matter (between them it is monotone: a rise only moves the peak to its
+//! end, a fall is deepest at its end), so the walk visits those alone.
 //!
 //! With δ = 0 the RLS-PRI gives the same image: every scalar met before has an intensity at
 //! most the current peak, so a dropped ray part would have stopped the search at once, which
 //! is what a gap between runs does. With δ > 0 a dropped part may dip by less than δ and let
 //! the search go on, so the renderer reads the LS-PRI then.
 
-use super::{table_points, Accumulator, Rgba};
+use super::{table_points_among, Accumulator, Rgba};
 use crate::spline::Knot;
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Lmip<'a> {
     rm: &'a RangeMaxTable,
+    /// The table entries where the opacity turns.
+    turns: &'a [u32],
     thr: f32,
     prominence: f32,
     above: bool,
@@ -33,9 +37,10 @@ pub(crate) struct Lmip<'a> {
 }
 
 impl<'a> Lmip<'a> {
-    pub fn new(rm: &'a RangeMaxTable, thr: f32, prominence: f32) -> Self {
+    pub fn new(rm: &'a RangeMaxTable, turns: &'a [u32], thr: f32, prominence: f32) -> Self {
         Lmip {
             rm,
+            turns,
             thr,
             prominence,
             above: false,
@@ -91,7 +96,7 @@ impl Accumulator for Lmip<'_> {
         }
         let table = self.rm.table();
         let mut go = true;
-        table_points(table, a, b, |_t, _s, c| {
+        table_points_among(table, Some(self.turns), a, b, |_t, _s, c| {
             if first {
                 first = false; // the previous segment's end, already fed
                 return true;
@@ -123,25 +128,33 @@ impl Accumulator for Lmip<'_> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::alpha_turns;
     use super::*;
+    use crate::spline::testing::{random_ray, Rng};
     use crate::tf::{TfPoint, TieRule, TransferFunction};
 
-    /// lmip of one spline under a grey ramp (intensity = scalar): the knots as one run.
-    fn lmip(knots: &[(f32, f32)], thr: f32, prominence: f32) -> f32 {
-        let p = |s: f32| TfPoint { s, rgba: [s, s, s, s] };
-        let table = TransferFunction::new(vec![p(0.0), p(1.0)], 1.0).unwrap().table(1024).unwrap();
-        let rm = RangeMaxTable::sparse(table, TieRule::Smaller);
-        let k: Vec<Knot> = knots.iter().map(|&(t, s)| Knot { t, s }).collect();
+    /// lmip of one spline (one run) under `rm`, visiting the entries of `among`.
+    fn walk(rm: &RangeMaxTable, among: &[u32], k: &[Knot], thr: f32, prominence: f32) -> f32 {
         let lo = k.iter().map(|k| k.s).fold(1.0, f32::min);
         let hi = k.iter().map(|k| k.s).fold(0.0, f32::max);
-        let mut acc = Lmip::new(&rm, thr, prominence);
-        acc.begin([lo, hi], &k);
+        let mut acc = Lmip::new(rm, among, thr, prominence);
+        acc.begin([lo, hi], k);
         for w in k.windows(2) {
             if !acc.segment(w[0], w[1]) {
                 break;
             }
         }
         acc.finish()[0]
+    }
+
+    /// Under a grey ramp (intensity = scalar).
+    fn lmip(knots: &[(f32, f32)], thr: f32, prominence: f32) -> f32 {
+        let p = |s: f32| TfPoint { s, rgba: [s, s, s, s] };
+        let table = TransferFunction::new(vec![p(0.0), p(1.0)], 1.0).unwrap().table(1024).unwrap();
+        let rm = RangeMaxTable::sparse(table, TieRule::Smaller);
+        let turns = alpha_turns(rm.table());
+        let k: Vec<Knot> = knots.iter().map(|&(t, s)| Knot { t, s }).collect();
+        walk(&rm, &turns, &k, thr, prominence)
     }
 
     #[test]
@@ -159,5 +172,34 @@ mod tests {
         // A threshold above the first peaks: the later one; none reached: the global maximum.
         assert!(near(lmip(&ray, 0.85, 0.02), 0.95));
         assert!(near(lmip(&ray, 0.97, 0.02), 0.95));
+    }
+
+    #[test]
+    fn visiting_only_the_opacity_turns_gives_the_walk_over_every_entry() {
+        let mut rng = Rng(0x1a1b);
+        for case in 0..300 {
+            // Quantised opacities: plateaus, ties and turns are common.
+            let pts: Vec<TfPoint> = (0..2 + (rng.next_u64() % 8) as usize)
+                .map(|_| TfPoint {
+                    s: rng.unit() as f32,
+                    rgba: [0.5, 0.5, 0.5, ((rng.unit() * 5.0).floor() / 4.0).min(1.0) as f32],
+                })
+                .collect();
+            let mut pts = pts;
+            pts.sort_by(|a, b| a.s.total_cmp(&b.s));
+            pts.dedup_by(|a, b| a.s == b.s);
+            let Ok(tf) = TransferFunction::new(pts, 1.0) else { continue };
+            let rm = RangeMaxTable::sparse(tf.table(256).unwrap(), TieRule::Smaller);
+            let turns = alpha_turns(rm.table());
+            let every: Vec<u32> = (1..255).collect();
+            let len = 2 + (rng.next_u64() % 200) as usize;
+            let ray = random_ray(&mut rng, len);
+            for thr in [0.0f32, 0.2, 0.5] {
+                for prom in [0.0f32, 0.02, 0.3] {
+                    let (a, b) = (walk(&rm, &turns, &ray, thr, prom), walk(&rm, &every, &ray, thr, prom));
+                    assert_eq!(a, b, "case {case} thr {thr} prominence {prom}");
+                }
+            }
+        }
     }
 }
