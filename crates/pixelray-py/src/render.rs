@@ -1,7 +1,9 @@
 use crate::error::{value_error, IntoPy};
 use crate::spline::knots_from;
 use crate::tf::PyTransferFunction;
-use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyReadwriteArray3, PyUntypedArrayMethods,
+};
 use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use pixelray_core::render::{
     level_pairs, median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm, DEFAULT_LMIP_PROMINENCE,
@@ -245,27 +247,12 @@ impl PyViewSample {
         if let Some(o) = out {
             // Render into the caller's image (an interactive viewer keeps one): float32, or
             // uint8 as a viewer displays it.
-            let shape_ok = |sh: &[usize]| sh == [n, n, 4];
             let r = || Renderer::with_table(&tf.tf, tf.table.clone(), s);
-            if let Ok(a) = o.cast::<PyArray3<f32>>() {
-                if !shape_ok(a.shape()) {
-                    return Err(value_error(format!("out must have shape ({n}, {n}, 4)")));
-                }
-                let mut rw = a
-                    .try_readwrite()
-                    .map_err(|_| value_error("out must be writable and not borrowed"))?;
-                let flat = rw.as_slice_mut().map_err(|_| value_error("out must be C-contiguous"))?;
-                let px: &mut [[f32; 4]] = flat.as_chunks_mut::<4>().0;
+            if let Some(mut rw) = image_of::<f32>(&o, n)? {
+                let px = pixels(&mut rw)?;
                 py.detach(|| r()?.render_into(&view, px)).py_err()?;
-            } else if let Ok(a) = o.cast::<PyArray3<u8>>() {
-                if !shape_ok(a.shape()) {
-                    return Err(value_error(format!("out must have shape ({n}, {n}, 4)")));
-                }
-                let mut rw = a
-                    .try_readwrite()
-                    .map_err(|_| value_error("out must be writable and not borrowed"))?;
-                let flat = rw.as_slice_mut().map_err(|_| value_error("out must be C-contiguous"))?;
-                let px: &mut [[u8; 4]] = flat.as_chunks_mut::<4>().0;
+            } else if let Some(mut rw) = image_of::<u8>(&o, n)? {
+                let px = pixels(&mut rw)?;
                 py.detach(|| r()?.render_into_rgba8(&view, px)).py_err()?;
             } else {
                 return Err(value_error("out must be a float32 or uint8 array of shape (N, N, 4)"));
@@ -278,6 +265,26 @@ impl PyViewSample {
         let flat: Vec<f32> = img.into_flattened();
         Ok(flat.into_pyarray(py).reshape([n, n, 4])?.into_any())
     }
+}
+
+/// `o` as a writable `(n, n, 4)` array of `T`, if it is an array of `T`.
+fn image_of<'py, T: numpy::Element>(o: &Bound<'py, PyAny>, n: usize) -> PyResult<Option<PyReadwriteArray3<'py, T>>> {
+    let Ok(a) = o.cast::<PyArray3<T>>() else {
+        return Ok(None);
+    };
+    if a.shape() != [n, n, 4] {
+        return Err(value_error(format!("out must have shape ({n}, {n}, 4)")));
+    }
+    let rw = a
+        .try_readwrite()
+        .map_err(|_| value_error("out must be writable and not borrowed"))?;
+    Ok(Some(rw))
+}
+
+/// The pixels of an image from [`image_of`] (it must be C-contiguous).
+fn pixels<'a, T: numpy::Element>(rw: &'a mut PyReadwriteArray3<'_, T>) -> PyResult<&'a mut [[T; 4]]> {
+    let flat = rw.as_slice_mut().map_err(|_| value_error("out must be C-contiguous"))?;
+    Ok(flat.as_chunks_mut::<4>().0)
 }
 
 /// The mode names, in registry order.

@@ -273,11 +273,24 @@ fn rgba8(c: Rgba) -> [u8; 4] {
     c.map(to_u8)
 }
 
+/// Level pairs `i ≤ j` of `l` levels: the upper triangle.
+#[inline]
+fn pair_count(l: usize) -> usize {
+    l * (l + 1) / 2
+}
+
+/// Where the level pair `i ≤ j` of `l` levels sits: row by row through the upper triangle.
+#[inline]
+fn pair_index(i: usize, j: usize, l: usize) -> usize {
+    i * l - i * i.saturating_sub(1) / 2 + (j - i)
+}
+
 /// A pixel that misses the volume in [`level_pairs`].
 pub const NO_PAIR: u32 = u32::MAX;
 
-/// Per pixel of `mm`, the index `i·L + j` of its (min, max) pair of scalar levels among
-/// `levels` (≤ [`MAX_LEVELS`]), or [`NO_PAIR`]. It does not depend on the TF, so a viewer
+/// Per pixel of `mm`, the index of its (min, max) pair of scalar levels among `levels`
+/// (≤ [`MAX_LEVELS`]) in the MM modes' level tables (the upper triangle, row by row), or
+/// [`NO_PAIR`]. It does not depend on the TF, so a viewer
 /// computes it once per view sample.
 pub fn level_pairs(mm: &MmPri, levels: usize) -> Result<Vec<u32>> {
     if !(2..=MAX_LEVELS).contains(&levels) {
@@ -292,7 +305,8 @@ pub fn level_pairs(mm: &MmPri, levels: usize) -> Result<Vec<u32>> {
             if MmPri::is_empty_pixel(m) {
                 NO_PAIR
             } else {
-                (level_index(m[0], levels) * levels + level_index(m[1], levels)) as u32
+                let (i, j) = (level_index(m[0], levels), level_index(m[1], levels));
+                pair_index(i.min(j), i.max(j), levels) as u32
             }
         })
         .collect())
@@ -421,9 +435,9 @@ pub struct Renderer {
     turns: Vec<u32>,
 }
 
-/// The result of an MM mode for every pair of scalar levels `i ≤ j`, row-major `L × L`:
-/// row `i` is a running range-max from level `i`, extended level by level with the
-/// range-max of `[s_{j−1}, s_j]`, so ties resolve as in the direct query.
+/// The result of an MM mode for every pair of scalar levels `i ≤ j` (the upper triangle, row
+/// by row, [`pair_index`]): row `i` is a running range-max from level `i`, extended level by
+/// level with the range-max of `[s_{j−1}, s_j]`, so ties resolve as in the direct query.
 enum LevelTable {
     /// Intensity only (MIP, MinIP): one float per pair keeps the table in cache.
     Grey(Vec<f32>),
@@ -435,17 +449,24 @@ fn level_table<T: Copy + Default + Send>(rm: &RangeMaxTable, l: usize, f: impl F
     let gaps: Vec<[f32; 4]> = (1..l).map(|j| rm.query(s(j - 1), s(j))).collect();
     let tie = rm.tie();
     let key = |c: &[f32; 4]| if rm.is_min() { -c[3] } else { c[3] };
-    let mut out = vec![T::default(); l * l];
-    // Rows in parallel: a TF edit waits for this table.
-    out.par_chunks_mut(l).enumerate().for_each(|(i, row)| {
+    let mut out = vec![T::default(); pair_count(l)];
+    // The rows of the upper triangle (j ≥ i), in parallel: a TF edit waits for this table.
+    let mut rows = Vec::with_capacity(l);
+    let mut rest = &mut out[..];
+    for i in 0..l {
+        let (row, tail) = rest.split_at_mut(l - i);
+        rows.push(row);
+        rest = tail;
+    }
+    rows.into_par_iter().enumerate().for_each(|(i, row)| {
         let mut best = rm.table().sample(s(i));
-        row[i] = f(best);
+        row[0] = f(best);
         for j in i + 1..l {
             let g = gaps[j - 1];
             if crate::tf::wins(key(&g), key(&best), tie) {
                 best = g;
             }
-            row[j] = f(best);
+            row[j - i] = f(best);
         }
     });
     out
@@ -642,7 +663,7 @@ impl Renderer {
                 LevelTable::Grey(t) => t.par_iter().map(|&a| rgba8([a, a, a, 1.0])).collect(),
                 LevelTable::Colour(t) => t.par_iter().map(|&c| rgba8(c)).collect(),
             };
-            debug_assert_eq!(t8.len(), l * l);
+            debug_assert_eq!(t8.len(), pair_count(*l));
             out.par_chunks_mut(CHUNK).zip(pairs.par_chunks(CHUNK)).for_each(|(o, p)| {
                 for (o, &p) in o.iter_mut().zip(p) {
                     *o = if p == NO_PAIR { [0; 4] } else { t8[p as usize] };
@@ -730,10 +751,10 @@ impl Renderer {
             let idx = |v: f32| level_index(v, *l);
             return match table {
                 LevelTable::Grey(t) => {
-                    let a = t[idx(lo) * *l + idx(hi)];
+                    let a = t[pair_index(idx(lo), idx(hi), *l)];
                     [a, a, a, 1.0]
                 }
-                LevelTable::Colour(t) => t[idx(lo) * *l + idx(hi)],
+                LevelTable::Colour(t) => t[pair_index(idx(lo), idx(hi), *l)],
             };
         }
         match self.settings.mode {
@@ -996,6 +1017,20 @@ mod tests {
                 walked += 1;
             }
             walked
+        }
+    }
+
+    #[test]
+    fn pair_index_walks_the_upper_triangle_row_by_row() {
+        for l in [2usize, 3, 256] {
+            let mut k = 0;
+            for i in 0..l {
+                for j in i..l {
+                    assert_eq!(pair_index(i, j, l), k, "l {l}: ({i}, {j})");
+                    k += 1;
+                }
+            }
+            assert_eq!(k, pair_count(l));
         }
     }
 

@@ -29,6 +29,7 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
     let mut pins = pins.iter().map(|&p| p as usize).skip_while(|&p| p == 0).peekable();
     while j < knots.len() {
         if pins.peek() == Some(&j) && j + 1 < knots.len() {
+            // A pin ends the segment on itself if the line to it stays within the cone.
             let k = knots[j];
             let m = (k.s as f64 - origin.s as f64) / (k.t as f64 - origin.t as f64).max(1e-30);
             if lo <= m && m <= hi {
@@ -41,33 +42,26 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
                 pins.next();
                 continue;
             }
-            // Fall through: the cone ends the segment at `last` below; the pin is met next.
-            let kl = knots[last];
-            let m = pick_slope(origin, kl.t, lo, hi);
-            let s = origin.s as f64 + m * (kl.t as f64 - origin.t as f64);
-            origin = Knot { t: kl.t, s: s as f32 };
-            out.push(origin);
-            lo = f64::NEG_INFINITY;
-            hi = f64::INFINITY;
-            continue;
-        }
-        let (a, b) = cone(origin, knots[j], eps);
-        let (nlo, nhi) = (lo.max(a), hi.min(b));
-        if nlo <= nhi {
-            lo = nlo;
-            hi = nhi;
-            last = j;
-            j += 1;
         } else {
-            // End the segment at knot `last` with the middle slope of the cone.
-            let k = knots[last];
-            let m = pick_slope(origin, k.t, lo, hi);
-            let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
-            origin = Knot { t: k.t, s: s as f32 };
-            out.push(origin);
-            lo = f64::NEG_INFINITY;
-            hi = f64::INFINITY;
+            let (a, b) = cone(origin, knots[j], eps);
+            let (nlo, nhi) = (lo.max(a), hi.min(b));
+            if nlo <= nhi {
+                lo = nlo;
+                hi = nhi;
+                last = j;
+                j += 1;
+                continue;
+            }
         }
+        // End the segment at knot `last` with the middle slope of the cone (a pin that did
+        // not fit is then one step away, which always fits).
+        let k = knots[last];
+        let m = pick_slope(origin, k.t, lo, hi);
+        let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
+        origin = Knot { t: k.t, s: s as f32 };
+        out.push(origin);
+        lo = f64::NEG_INFINITY;
+        hi = f64::INFINITY;
     }
     let k = knots[knots.len() - 1];
     let m = if lo.is_finite() && hi.is_finite() {
