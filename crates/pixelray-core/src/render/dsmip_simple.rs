@@ -6,14 +6,19 @@
 //! lie on the spline, so the spline's range is the consistent one). The second walks the
 //! segments; a segment whose range-max is below `I` is skipped, otherwise every place on it
 //! where the table reaches `I` (entries, ends, and plateaus between them) is weighted. With a
-//! decreasing `d` the first such segment decides and the walk stops.
+//! decreasing `d` the first such segment decides and the walk stops. Only the entries where
+//! the opacity turns are visited: an entry that reaches `I` (the largest value) is one, or
+//! lies inside a plateau at `I` whose ends are, and between two visited entries at `I` the
+//! opacity is monotone, so constant: the plateau is weighted whole.
 
-use super::{table_points, Accumulator, DepthSpline, Rgba};
+use super::{table_points_among, Accumulator, DepthSpline, Rgba};
 use crate::spline::Knot;
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct DsmipSimple<'a> {
     rm: &'a RangeMaxTable,
+    /// The table entries where the opacity turns.
+    turns: &'a [u32],
     d: &'a DepthSpline,
     inv_diam: f32,
     global: f32,
@@ -22,9 +27,10 @@ pub(crate) struct DsmipSimple<'a> {
 }
 
 impl<'a> DsmipSimple<'a> {
-    pub fn new(rm: &'a RangeMaxTable, d: &'a DepthSpline, diameter: f64) -> Self {
+    pub fn new(rm: &'a RangeMaxTable, turns: &'a [u32], d: &'a DepthSpline, diameter: f64) -> Self {
         DsmipSimple {
             rm,
+            turns,
             d,
             inv_diam: (1.0 / diameter) as f32,
             global: 0.0,
@@ -58,7 +64,7 @@ impl Accumulator for DsmipSimple<'_> {
         let (g, d, k) = (self.global, self.d, self.inv_diam);
         let mut prev_hit: Option<f32> = None;
         let mut w = f32::NEG_INFINITY;
-        table_points(self.rm.table(), a, b, |t, _s, c| {
+        table_points_among(self.rm.table(), Some(self.turns), a, b, |t, _s, c| {
             if c[3] >= g {
                 w = w.max(d.eval(t * k));
                 if let Some(tp) = prev_hit {
@@ -82,5 +88,54 @@ impl Accumulator for DsmipSimple<'_> {
     fn finish(&mut self) -> Rgba {
         let v = if self.found { self.global * self.best_w } else { 0.0 };
         [v, v, v, 1.0]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{alpha_turns, DepthFunction};
+    use super::*;
+    use crate::spline::testing::{random_ray, Rng};
+    use crate::tf::{TfPoint, TieRule, TransferFunction};
+
+    fn walk(rm: &RangeMaxTable, among: &[u32], d: &DepthSpline, k: &[Knot]) -> f32 {
+        let mut acc = DsmipSimple::new(rm, among, d, 250.0);
+        acc.begin([0.0, 1.0], k);
+        for w in k.windows(2) {
+            if !acc.segment(w[0], w[1]) {
+                break;
+            }
+        }
+        acc.finish()[0]
+    }
+
+    #[test]
+    fn visiting_only_the_opacity_turns_gives_the_walk_over_every_entry() {
+        let mut rng = Rng(0xd5d5);
+        let depths = [
+            DepthFunction::Ramp { near: 1.0, far: 0.2 },
+            DepthFunction::Spline(vec![(0.0, 0.3), (0.3, 1.0), (0.5, 0.2), (1.0, 0.9)]),
+        ];
+        for case in 0..300 {
+            let mut pts: Vec<TfPoint> = (0..2 + (rng.next_u64() % 8) as usize)
+                .map(|_| TfPoint {
+                    s: rng.unit() as f32,
+                    rgba: [0.5, 0.5, 0.5, ((rng.unit() * 5.0).floor() / 4.0).min(1.0) as f32],
+                })
+                .collect();
+            pts.sort_by(|a, b| a.s.total_cmp(&b.s));
+            pts.dedup_by(|a, b| a.s == b.s);
+            let Ok(tf) = TransferFunction::new(pts, 1.0) else { continue };
+            let rm = RangeMaxTable::sparse(tf.table(256).unwrap(), TieRule::Smaller);
+            let turns = alpha_turns(rm.table());
+            let every: Vec<u32> = (1..255).collect();
+            let len = 2 + (rng.next_u64() % 200) as usize;
+            let ray = random_ray(&mut rng, len);
+            for dep in &depths {
+                let d = DepthSpline::new(dep);
+                let (a, b) = (walk(&rm, &turns, &d, &ray), walk(&rm, &every, &d, &ray));
+                assert!((a - b).abs() <= 1e-6, "case {case} {dep:?}: {a} vs {b}");
+            }
+        }
     }
 }

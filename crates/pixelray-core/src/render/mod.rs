@@ -431,7 +431,7 @@ pub struct Renderer {
     depth: DepthSpline,
     /// MM modes with few scalar levels: the premultiplied result for every level pair.
     level_table: Option<(usize, LevelTable)>,
-    /// lmip: the entries where the opacity turns ([`alpha_turns`]).
+    /// lmip, dsmip_simple: the entries where the opacity turns ([`alpha_turns`]).
     turns: Vec<u32>,
 }
 
@@ -531,7 +531,11 @@ impl Renderer {
             }
             _ => None,
         };
-        let turns = if m == Mode::Lmip { alpha_turns(rm.table()) } else { Vec::new() };
+        let turns = if matches!(m, Mode::Lmip | Mode::DsmipSimple) {
+            alpha_turns(rm.table())
+        } else {
+            Vec::new()
+        };
         Ok(Renderer {
             depth: DepthSpline::new(&settings.depth),
             level_table,
@@ -682,7 +686,7 @@ impl Renderer {
         let rm = &self.rm;
         let depth = &self.depth;
         match s.mode {
-            Mode::DsmipSimple => user.run(true, || dsmip_simple::DsmipSimple::new(rm, depth, diameter)),
+            Mode::DsmipSimple => user.run(true, || dsmip_simple::DsmipSimple::new(rm, &self.turns, depth, diameter)),
             Mode::Dsmip => match &self.spline {
                 Some(sp) => user.run(true, || dsmip::Dsmip::knots(sp, depth, diameter)),
                 None => user.run(true, || dsmip::Dsmip::table(rm, depth, diameter)),
