@@ -364,17 +364,39 @@ pub(crate) trait AccumulatorUser {
 }
 
 /// The per-pixel loop over a stored view's PRIs.
-struct StoredLoop<'a> {
+struct StoredLoop<'a, P> {
     mm: &'a MmPri,
     ls: &'a LsPri,
     rls: Option<&'a RlsPri>,
     rls_off: Option<&'a [u64]>,
     ls_off: Option<&'a [u64]>,
     /// The image written (row-major).
-    out: &'a mut [Rgba],
+    out: &'a mut [P],
 }
 
-impl AccumulatorUser for StoredLoop<'_> {
+/// A pixel of an output image: premultiplied RGBA in floats or in 8 bits ([`to_u8`]).
+pub(crate) trait OutPixel: Send + Copy {
+    const CLEAR: Self;
+    fn from_rgba(c: Rgba) -> Self;
+}
+
+impl OutPixel for Rgba {
+    const CLEAR: Self = [0.0; 4];
+    #[inline]
+    fn from_rgba(c: Rgba) -> Self {
+        c
+    }
+}
+
+impl OutPixel for [u8; 4] {
+    const CLEAR: Self = [0; 4];
+    #[inline]
+    fn from_rgba(c: Rgba) -> Self {
+        rgba8(c)
+    }
+}
+
+impl<P: OutPixel> AccumulatorUser for StoredLoop<'_, P> {
     type Out = ();
     fn run<A: Accumulator, F: Fn() -> A + Sync>(self, rls_ok: bool, make: F) {
         match self.rls.filter(|_| rls_ok) {
@@ -613,6 +635,14 @@ impl Renderer {
             });
             return Ok(());
         }
+        self.render_splines(v, out)
+    }
+    /// The spline modes' loop into `out`, floats or 8 bits.
+    fn render_splines<P: OutPixel>(&self, v: &PriView, out: &mut [P]) -> Result<()> {
+        let (s, n) = (&self.settings, v.mm.image_px);
+        if v.mm.values.len() != n * n || out.len() != n * n {
+            return Err(Error::InvalidPri("MM-PRI or output size does not match its image size".into()));
+        }
         let ls =
             v.ls.ok_or_else(|| Error::InvalidParameter(format!("mode {} needs the LS-PRI", s.mode.name())))?;
         if ls.image_px != n {
@@ -647,7 +677,8 @@ impl Renderer {
     }
     /// [`Renderer::render_into`] an 8-bit image, as a viewer displays it: premultiplied RGBA,
     /// each channel [`to_u8`]. MM modes with a level table and the view's level pairs read an
-    /// 8-bit copy of the table per pixel; the rest render in floats and convert.
+    /// 8-bit copy of the table per pixel; other MM paths render in floats and convert; the
+    /// spline modes convert each pixel as they write it.
     pub fn render_into_rgba8(&self, v: &PriView, out: &mut [[u8; 4]]) -> Result<()> {
         let n = v.mm.image_px;
         if out.len() != n * n {
@@ -675,9 +706,12 @@ impl Renderer {
             });
             return Ok(());
         }
-        let img = self.render(v)?;
-        out.par_iter_mut().zip(img.par_iter()).for_each(|(o, &c)| *o = rgba8(c));
-        Ok(())
+        if s.mode.uses_mm() {
+            let img = self.render(v)?;
+            out.par_iter_mut().zip(img.par_iter()).for_each(|(o, &c)| *o = rgba8(c));
+            return Ok(());
+        }
+        self.render_splines(v, out)
     }
     /// Hand the mode's accumulator to `user`: the one place that maps a spline mode to its
     /// accumulator. `median` gives the pre-integration reference length when none is set.
@@ -816,7 +850,14 @@ pub(crate) fn below(mm: [f32; 2], knots: &[Knot], limit: f32, strict: bool, f: i
 }
 
 /// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
-fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option<&[u64]>, make: impl Fn() -> A + Sync, out: &mut [Rgba]) {
+fn run<A: Accumulator, P: OutPixel>(
+    mm: &MmPri,
+    ls: &LsPri,
+    rls: Option<&RlsPri>,
+    off: Option<&[u64]>,
+    make: impl Fn() -> A + Sync,
+    out: &mut [P],
+) {
     let n = mm.image_px;
     let (counts, knots, starts) = match rls {
         Some(r) => (&r.counts, &r.knots, Some(&r.run_start)),
@@ -835,9 +876,9 @@ fn run<A: Accumulator>(mm: &MmPri, ls: &LsPri, rls: Option<&RlsPri>, off: Option
             let v = mm.values[p];
             let (o, c) = (off[p] as usize, counts[p] as usize);
             if MmPri::is_empty_pixel(v) && c == 0 {
-                [0.0; 4]
+                P::CLEAR
             } else {
-                pixel(v, &knots[o..o + c], starts.map(|st| &st[o..o + c]), &make)
+                P::from_rgba(pixel(v, &knots[o..o + c], starts.map(|st| &st[o..o + c]), &make))
             }
         }
     });
