@@ -375,7 +375,7 @@ struct StoredLoop<'a, P> {
 }
 
 /// A pixel of an output image: premultiplied RGBA in floats or in 8 bits ([`to_u8`]).
-pub(crate) trait OutPixel: Send + Copy {
+pub(crate) trait OutPixel: Send + Sync + Copy {
     const CLEAR: Self;
     fn from_rgba(c: Rgba) -> Self;
 }
@@ -457,41 +457,68 @@ pub struct Renderer {
     turns: Vec<u32>,
 }
 
-/// The result of an MM mode for every pair of scalar levels `i ≤ j` (the upper triangle, row
-/// by row, [`pair_index`]): row `i` is a running range-max from level `i`, extended level by
-/// level with the range-max of `[s_{j−1}, s_j]`, so ties resolve as in the direct query.
-enum LevelTable {
-    /// Intensity only (MIP, MinIP): one float per pair keeps the table in cache.
-    Grey(Vec<f32>),
-    Colour(Vec<Rgba>),
+/// The result of an MM mode for every pair of scalar levels `i ≤ j`: row `i` is a running
+/// range-max from level `i`, extended level by level with the range-max of `[s_{j−1}, s_j]`,
+/// so ties resolve as in the direct query. Every result is then one of `2L − 1` candidates
+/// (the `L` level samples and the `L − 1` gaps), so the table keeps the candidates' colours
+/// and, per pair (the upper triangle, row by row, [`pair_index`]), which one wins: two bytes
+/// a pair, which a TF edit writes and a render reads from cache.
+struct LevelTable {
+    /// Premultiplied results: level `i`'s sample at `i`, the gap `[s_{j−1}, s_j]` at `L − 1 + j`.
+    cand: Vec<Rgba>,
+    win: Vec<u16>,
 }
 
-fn level_table<T: Copy + Default + Send>(rm: &RangeMaxTable, l: usize, f: impl Fn([f32; 4]) -> T + Sync) -> Vec<T> {
+fn level_table(rm: &RangeMaxTable, l: usize, f: impl Fn([f32; 4]) -> Rgba) -> LevelTable {
     let s = |i: usize| i as f32 / (l - 1) as f32;
+    let start: Vec<[f32; 4]> = (0..l).map(|i| rm.table().sample(s(i))).collect();
     let gaps: Vec<[f32; 4]> = (1..l).map(|j| rm.query(s(j - 1), s(j))).collect();
     let tie = rm.tie();
     let key = |c: &[f32; 4]| if rm.is_min() { -c[3] } else { c[3] };
-    let mut out = vec![T::default(); pair_count(l)];
+    let mut win = vec![0u16; pair_count(l)];
     // The rows of the upper triangle (j ≥ i), in parallel: a TF edit waits for this table.
     let mut rows = Vec::with_capacity(l);
-    let mut rest = &mut out[..];
+    let mut rest = &mut win[..];
     for i in 0..l {
         let (row, tail) = rest.split_at_mut(l - i);
         rows.push(row);
         rest = tail;
     }
     rows.into_par_iter().enumerate().for_each(|(i, row)| {
-        let mut best = rm.table().sample(s(i));
-        row[0] = f(best);
+        let (mut best, mut at) = (start[i], i as u16);
+        row[0] = at;
         for j in i + 1..l {
             let g = gaps[j - 1];
             if crate::tf::wins(key(&g), key(&best), tie) {
-                best = g;
+                (best, at) = (g, (l - 1 + j) as u16);
             }
-            row[j - i] = f(best);
+            row[j - i] = at;
         }
     });
-    out
+    let cand = start.iter().chain(&gaps).map(|&c| f(c)).collect();
+    LevelTable { cand, win }
+}
+
+impl LevelTable {
+    #[inline]
+    fn at(&self, i: usize, j: usize, l: usize) -> Rgba {
+        self.cand[self.win[pair_index(i, j, l)] as usize]
+    }
+    /// Every pixel from its level pair ([`level_pairs`]): one read of two bytes and one of a
+    /// small candidate table, in chunks large enough to amortise the threads.
+    fn render<P: OutPixel>(&self, pairs: &[u32], out: &mut [P]) {
+        let cand: Vec<P> = self.cand.iter().map(|&c| P::from_rgba(c)).collect();
+        const CHUNK: usize = 16384;
+        out.par_chunks_mut(CHUNK).zip(pairs.par_chunks(CHUNK)).for_each(|(o, p)| {
+            for (o, &p) in o.iter_mut().zip(p) {
+                *o = if p == NO_PAIR {
+                    P::CLEAR
+                } else {
+                    cand[self.win[p as usize] as usize]
+                };
+            }
+        });
+    }
 }
 
 impl Renderer {
@@ -541,15 +568,13 @@ impl Renderer {
             None => (glow, extinction),
         };
         let rm = RangeMaxTable::new(table, settings.tie, kind)?;
+        let grey = |c: [f32; 4]| [c[3], c[3], c[3], 1.0];
         let level_table = match (settings.levels, m) {
-            (Some(l), Mode::Mip) if l <= MAX_LEVELS => Some((l, LevelTable::Grey(level_table(&rm, l, |c| c[3])))),
-            (Some(l), Mode::Mop) if l <= MAX_LEVELS => Some((
-                l,
-                LevelTable::Colour(level_table(&rm, l, |c| [c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3]])),
-            )),
+            (Some(l), Mode::Mip) if l <= MAX_LEVELS => Some((l, level_table(&rm, l, grey))),
+            (Some(l), Mode::Mop) if l <= MAX_LEVELS => Some((l, level_table(&rm, l, |c| [c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3]]))),
             (Some(l), Mode::Minip) if l <= MAX_LEVELS => {
                 let rmin = rmin.as_ref().expect("built for minip");
-                Some((l, LevelTable::Grey(level_table(rmin, l, |c| c[3]))))
+                Some((l, level_table(rmin, l, grey)))
             }
             _ => None,
         };
@@ -603,26 +628,7 @@ impl Renderer {
                 if pairs.len() != n * n || pl != *l {
                     return Err(Error::InvalidPri("level pairs do not match the MM-PRI".into()));
                 }
-                // One table read per pixel, in chunks large enough to amortise the threads.
-                const CHUNK: usize = 16384;
-                let chunks = out.par_chunks_mut(CHUNK).zip(pairs.par_chunks(CHUNK));
-                match table {
-                    LevelTable::Grey(t) => chunks.for_each(|(o, p)| {
-                        for (o, &p) in o.iter_mut().zip(p) {
-                            *o = if p == NO_PAIR {
-                                [0.0; 4]
-                            } else {
-                                let a = t[p as usize];
-                                [a, a, a, 1.0]
-                            };
-                        }
-                    }),
-                    LevelTable::Colour(t) => chunks.for_each(|(o, p)| {
-                        for (o, &p) in o.iter_mut().zip(p) {
-                            *o = if p == NO_PAIR { [0.0; 4] } else { t[p as usize] };
-                        }
-                    }),
-                }
+                table.render(pairs, out);
                 return Ok(());
             }
             // The MM-mode loop: one classification per pixel that hits the volume.
@@ -693,17 +699,8 @@ impl Renderer {
             if pairs.len() != n * n {
                 return Err(Error::InvalidPri("level pairs do not match the MM-PRI".into()));
             }
-            const CHUNK: usize = 16384;
-            let t8: Vec<[u8; 4]> = match table {
-                LevelTable::Grey(t) => t.par_iter().map(|&a| rgba8([a, a, a, 1.0])).collect(),
-                LevelTable::Colour(t) => t.par_iter().map(|&c| rgba8(c)).collect(),
-            };
-            debug_assert_eq!(t8.len(), pair_count(*l));
-            out.par_chunks_mut(CHUNK).zip(pairs.par_chunks(CHUNK)).for_each(|(o, p)| {
-                for (o, &p) in o.iter_mut().zip(p) {
-                    *o = if p == NO_PAIR { [0; 4] } else { t8[p as usize] };
-                }
-            });
+            debug_assert_eq!(table.win.len(), pair_count(*l));
+            table.render(pairs, out);
             return Ok(());
         }
         if s.mode.uses_mm() {
@@ -786,14 +783,7 @@ impl Renderer {
     #[inline]
     fn classify_pair(&self, lo: f32, hi: f32) -> Rgba {
         if let Some((l, table)) = &self.level_table {
-            let idx = |v: f32| level_index(v, *l);
-            return match table {
-                LevelTable::Grey(t) => {
-                    let a = t[pair_index(idx(lo), idx(hi), *l)];
-                    [a, a, a, 1.0]
-                }
-                LevelTable::Colour(t) => t[pair_index(idx(lo), idx(hi), *l)],
-            };
+            return table.at(level_index(lo, *l), level_index(hi, *l), *l);
         }
         match self.settings.mode {
             Mode::Mip => mip::mip(&self.rm, lo, hi),
