@@ -176,7 +176,7 @@ pub struct Settings {
     /// Use the RLS-PRI where it gives the same image (and it is given).
     pub use_rls: bool,
     /// Every scalar in the PRIs is a multiple of `1 / (levels − 1)` (8-bit stores: 256).
-    /// With at most [`MAX_LEVELS`] levels, MM modes answer from an exact `levels²` result
+    /// With at most [`MAX_LEVELS`] levels, MM modes answer from an exact level-pair result
     /// table and emission–absorption reads its pre-integrated table at exactly those levels.
     pub levels: Option<usize>,
 }
