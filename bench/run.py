@@ -99,11 +99,12 @@ def bench_build(args, vtk_python):
                 t0 = time.perf_counter()
                 _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False)
                 mmls.append(time.perf_counter() - t0)
-            # The same without the knots at the true peaks (`build --no-peaks`).
+            # The same without the knots at the true peaks and the pinned extrema (`build --no-peaks`).
             bare = []
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
-                _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False, peaks=False)
+                _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False, peaks=False,
+                                pin_extrema=False)
                 bare.append(time.perf_counter() - t0)
             # Store encode + write of the same view (not part of the VTK comparison).
             with tempfile.TemporaryDirectory() as d:
@@ -442,7 +443,7 @@ def write_summary(res):
               "with the grey-ramp preset (opacity above 0 wherever the scalar is, density 0.05: most rays still stop early) and with a thin ramp "
               "(density 0.002: no ray stops early, the whole ray is integrated, as a TF-independent PRI build must). Our build does not depend on the TF.", "",
               "`ours` casts MM + LS + RLS; `MM + LS` leaves the RLS-PRI out, as the issue defines the figure (ratio against VTK ct_bone / thin ramp). "
-              "Both include the knots at the true peaks (on by default); `no peaks` is `MM + LS` without them (`build --no-peaks`).", "",
+              "Both include the knots at the true peaks and keep the significant extrema exact (both on by default); `no peaks` is `MM + LS` without either (`build --no-peaks`).", "",
               "| dataset | view | ours (s) | MM + LS (s) | no peaks (s) | Mrays/s | VTK ct_bone (s) | ratio | MM + LS ratio | no peaks ratio | VTK grey ramp (s) | ratio | VTK thin ramp (s) | ratio | MM + LS ratio | no peaks ratio | store write (s) | knots/ray raw → LS |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["build"]:
