@@ -96,7 +96,8 @@ mod tests {
     use super::super::{alpha_turns, DepthFunction};
     use super::*;
     use crate::spline::testing::{random_ray, Rng};
-    use crate::tf::{TfPoint, TieRule, TransferFunction};
+    use crate::tf::testing::random_table;
+    use crate::tf::TieRule;
 
     fn walk(rm: &RangeMaxTable, among: &[u32], d: &DepthSpline, k: &[Knot]) -> f32 {
         let mut acc = DsmipSimple::new(rm, among, d, 250.0);
@@ -117,16 +118,7 @@ mod tests {
             DepthFunction::Spline(vec![(0.0, 0.3), (0.3, 1.0), (0.5, 0.2), (1.0, 0.9)]),
         ];
         for case in 0..300 {
-            let mut pts: Vec<TfPoint> = (0..2 + (rng.next_u64() % 8) as usize)
-                .map(|_| TfPoint {
-                    s: rng.unit() as f32,
-                    rgba: [0.5, 0.5, 0.5, ((rng.unit() * 5.0).floor() / 4.0).min(1.0) as f32],
-                })
-                .collect();
-            pts.sort_by(|a, b| a.s.total_cmp(&b.s));
-            pts.dedup_by(|a, b| a.s == b.s);
-            let Ok(tf) = TransferFunction::new(pts, 1.0) else { continue };
-            let rm = RangeMaxTable::sparse(tf.table(256).unwrap(), TieRule::Smaller);
+            let rm = RangeMaxTable::sparse(random_table(&mut rng, 256), TieRule::Smaller);
             let turns = alpha_turns(rm.table());
             let every: Vec<u32> = (1..255).collect();
             let len = 2 + (rng.next_u64() % 200) as usize;

@@ -10,9 +10,11 @@
 //! of a grey level, which the literal rule takes for "the" local maximum (the oracle at a
 //! 0.02-voxel step finds one on a few per cent of CT rays), while no ε-spline can hold such
 //! wiggles. Along a segment the table is linear between entries, so the points to look at
-//! are the entries the segment crosses and its end; of those only the ones where the
-//! opacity turns matter (between them it is monotone: a rise only moves the peak to its
-//! end, a fall is deepest at its end), so the walk visits those alone.
+//! are the entries the segment crosses and its end. With a prominence, of those only the
+//! ones where the opacity turns matter (between them it is monotone: a rise only moves the
+//! peak to its end, a fall is deepest at its end), so the walk visits those alone; at
+//! prominence 0 a step that rounds to no rise (a segment's end between two entries a float
+//! step apart) ends the search, so that walk visits every entry.
 //!
 //! With δ = 0 the RLS-PRI gives the same image: every scalar met before has an intensity at
 //! most the current peak, so a dropped ray part would have stopped the search at once, which
@@ -96,7 +98,10 @@ impl Accumulator for Lmip<'_> {
         }
         let table = self.rm.table();
         let mut go = true;
-        table_points_among(table, Some(self.turns), a, b, |_t, _s, c| {
+        // At prominence 0 a step that rounds to no rise ends the search, which a walk over
+        // the turns alone would not see: that literal rule visits every entry.
+        let among = (self.prominence > 0.0).then_some(self.turns);
+        table_points_among(table, among, a, b, |_t, _s, c| {
             if first {
                 first = false; // the previous segment's end, already fed
                 return true;
@@ -131,6 +136,7 @@ mod tests {
     use super::super::alpha_turns;
     use super::*;
     use crate::spline::testing::{random_ray, Rng};
+    use crate::tf::testing::random_table;
     use crate::tf::{TfPoint, TieRule, TransferFunction};
 
     /// lmip of one spline (one run) under `rm`, visiting the entries of `among`.
@@ -178,18 +184,7 @@ mod tests {
     fn visiting_only_the_opacity_turns_gives_the_walk_over_every_entry() {
         let mut rng = Rng(0x1a1b);
         for case in 0..300 {
-            // Quantised opacities: plateaus, ties and turns are common.
-            let pts: Vec<TfPoint> = (0..2 + (rng.next_u64() % 8) as usize)
-                .map(|_| TfPoint {
-                    s: rng.unit() as f32,
-                    rgba: [0.5, 0.5, 0.5, ((rng.unit() * 5.0).floor() / 4.0).min(1.0) as f32],
-                })
-                .collect();
-            let mut pts = pts;
-            pts.sort_by(|a, b| a.s.total_cmp(&b.s));
-            pts.dedup_by(|a, b| a.s == b.s);
-            let Ok(tf) = TransferFunction::new(pts, 1.0) else { continue };
-            let rm = RangeMaxTable::sparse(tf.table(256).unwrap(), TieRule::Smaller);
+            let rm = RangeMaxTable::sparse(random_table(&mut rng, 256), TieRule::Smaller);
             let turns = alpha_turns(rm.table());
             let every: Vec<u32> = (1..255).collect();
             let len = 2 + (rng.next_u64() % 200) as usize;

@@ -124,6 +124,31 @@ impl TfTable {
     }
 }
 
+/// Random TF tables for property tests.
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::{TfPoint, TfTable, TransferFunction};
+    use crate::spline::testing::Rng;
+
+    /// `n` entries from 2–11 evenly spaced knots of random colour; quantised opacities make
+    /// ties, plateaus and turns common.
+    pub(crate) fn random_table(rng: &mut Rng, n: usize) -> TfTable {
+        let k = 2 + (rng.next_u64() % 10) as usize;
+        let pts: Vec<TfPoint> = (0..k)
+            .map(|i| TfPoint {
+                s: i as f32 / (k - 1) as f32,
+                rgba: [
+                    rng.unit() as f32,
+                    rng.unit() as f32,
+                    rng.unit() as f32,
+                    ((rng.unit() * 4.0).floor() / 4.0) as f32,
+                ],
+            })
+            .collect();
+        TransferFunction::new(pts, 1.0).unwrap().table(n).unwrap()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -275,26 +275,10 @@ impl RangeMaxTable {
 
 #[cfg(test)]
 mod tests {
+    use super::super::testing::random_table;
     use super::super::{TfPoint, TransferFunction};
     use super::*;
     use crate::spline::testing::Rng;
-
-    pub(crate) fn random_table(rng: &mut Rng, n: usize) -> TfTable {
-        let k = 2 + (rng.next_u64() % 10) as usize;
-        // Quantised opacities make ties and plateaus common.
-        let pts: Vec<TfPoint> = (0..k)
-            .map(|i| TfPoint {
-                s: i as f32 / (k - 1) as f32,
-                rgba: [
-                    rng.unit() as f32,
-                    rng.unit() as f32,
-                    rng.unit() as f32,
-                    ((rng.unit() * 4.0).floor() / 4.0) as f32,
-                ],
-            })
-            .collect();
-        TransferFunction::new(pts, 1.0).unwrap().table(n).unwrap()
-    }
 
     /// Brute force over the piecewise-linear table: candidates s1, every entry strictly
     /// inside, s2, in scalar order.
