@@ -279,21 +279,32 @@ mod tests {
     const EPS: [f32; 5] = [0.0, 0.005, 0.01, 0.02, 0.05];
 
     #[test]
-    fn every_method_keeps_every_knot_within_eps() {
+    fn every_method_keeps_every_knot_within_eps_with_and_without_pins() {
         let mut rng = Rng(0x9e3779b97f4a7c15);
-        let mut out = Vec::new();
+        let (mut out, mut piece, mut pins) = (Vec::new(), Vec::new(), Vec::new());
         for case in 0..300 {
             let n = 2 + (rng.next_u64() % 400) as usize;
             let ray = random_ray(&mut rng, n);
             for m in Simplifier::ALL {
                 for eps in EPS {
-                    m.apply(&ray, eps, &mut out);
-                    let e = if m == Simplifier::Colinear { 0.0 } else { eps };
-                    let err = max_vertical_error(&ray, &out);
-                    assert!(err <= e + 3e-6, "{m:?} eps {eps} case {case}: error {err}");
-                    assert!(out.windows(2).all(|w| w[0].t < w[1].t), "{m:?}: t not increasing");
-                    assert_eq!(out.first().unwrap().t, ray[0].t);
-                    assert_eq!(out.last().unwrap().t, ray[n - 1].t);
+                    for pinned in [false, true] {
+                        if pinned {
+                            turning_points(&ray, 2.0 * eps.max(0.001), &mut pins);
+                            m.apply_pinned(&ray, eps, &pins, &mut out, &mut piece);
+                        } else {
+                            pins.clear();
+                            m.apply(&ray, eps, &mut out);
+                        }
+                        let e = if m == Simplifier::Colinear { 0.0 } else { eps };
+                        let err = max_vertical_error(&ray, &out);
+                        assert!(err <= e + 3e-6, "{m:?} eps {eps} pinned {pinned} case {case}: error {err}");
+                        assert!(out.windows(2).all(|w| w[0].t < w[1].t), "{m:?}: t not increasing");
+                        assert_eq!(out.first().unwrap().t, ray[0].t);
+                        assert_eq!(out.last().unwrap().t, ray[n - 1].t);
+                        for &i in &pins {
+                            assert!(out.contains(&ray[i as usize]), "{m:?} eps {eps} case {case}: pin {i} moved");
+                        }
+                    }
                 }
             }
         }
@@ -339,31 +350,6 @@ mod tests {
                     }
                     if k > 0 {
                         assert!((ray[i].s - ray[p[k - 1]].s).abs() >= swing, "case {case}: swing too small");
-                    }
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn pinned_simplification_keeps_the_pins_exact_and_every_knot_within_eps() {
-        let mut rng = Rng(0xb1a5);
-        let (mut out, mut piece, mut pins) = (Vec::new(), Vec::new(), Vec::new());
-        for case in 0..200 {
-            let n = 2 + (rng.next_u64() % 400) as usize;
-            let ray = random_ray(&mut rng, n);
-            for m in Simplifier::ALL {
-                for eps in EPS {
-                    turning_points(&ray, 2.0 * eps.max(0.001), &mut pins);
-                    m.apply_pinned(&ray, eps, &pins, &mut out, &mut piece);
-                    let e = if m == Simplifier::Colinear { 0.0 } else { eps };
-                    let err = max_vertical_error(&ray, &out);
-                    assert!(err <= e + 3e-6, "{m:?} eps {eps} case {case}: error {err}");
-                    assert!(out.windows(2).all(|w| w[0].t < w[1].t), "{m:?}: t not increasing");
-                    assert_eq!(out.first().unwrap().t, ray[0].t);
-                    assert_eq!(out.last().unwrap().t, ray[n - 1].t);
-                    for &i in &pins {
-                        assert!(out.contains(&ray[i as usize]), "{m:?} eps {eps} case {case}: pin {i} moved");
                     }
                 }
             }
