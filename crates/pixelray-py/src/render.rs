@@ -6,8 +6,8 @@ use numpy::{
 };
 use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use pixelray_core::render::{
-    level_pairs, median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm, DEFAULT_LMIP_PROMINENCE,
-    MAX_LEVELS,
+    knot_levels, level_pairs, median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm,
+    DEFAULT_LMIP_PROMINENCE, MAX_LEVELS,
 };
 use pyo3::prelude::*;
 
@@ -109,6 +109,9 @@ pub struct PyViewSample {
     pub segment_length: Option<f64>,
     /// The MM-PRI's level pairs, once per view (with `levels` ≤ 256).
     pub level_pairs: Option<Vec<u32>>,
+    /// The LS- and RLS-PRI knots' levels, once per view (with `levels` ≤ 256).
+    pub ls_levels: Option<Vec<u8>>,
+    pub rls_levels: Option<Vec<u8>>,
 }
 
 #[pymethods]
@@ -181,13 +184,19 @@ impl PyViewSample {
         };
         let segment_length = ls.as_ref().map(|(l, _)| median_segment_length(l, diameter));
         let mm = MmPri { image_px: n, values };
-        let level_pairs = match levels {
-            Some(l) if l <= MAX_LEVELS => Some(level_pairs(&mm, l).py_err()?),
-            _ => None,
-        };
+        let few = levels.filter(|&l| l <= MAX_LEVELS);
+        let level_pairs = few.map(|l| level_pairs(&mm, l)).transpose().py_err()?;
+        let ls_levels = few.zip(ls.as_ref()).map(|(l, x)| knot_levels(&x.0.knots, l)).transpose().py_err()?;
+        let rls_levels = few
+            .zip(rls.as_ref())
+            .map(|(l, x)| knot_levels(&x.0.knots, l))
+            .transpose()
+            .py_err()?;
         Ok(PyViewSample {
             mm,
             level_pairs,
+            ls_levels,
+            rls_levels,
             ls,
             rls,
             diameter,
@@ -243,6 +252,8 @@ impl PyViewSample {
         view.rls_offsets = self.rls.as_ref().map(|x| &x.1[..]);
         view.segment_length = self.segment_length;
         view.level_pairs = self.level_pairs.as_deref().zip(self.levels).map(|(p, l)| (l, p));
+        view.ls_levels = self.ls_levels.as_deref().zip(self.levels).map(|(k, l)| (l, k));
+        view.rls_levels = self.rls_levels.as_deref().zip(self.levels).map(|(k, l)| (l, k));
         let n = self.mm.image_px;
         if let Some(o) = out {
             // Render into the caller's image (an interactive viewer keeps one): float32, or

@@ -2,23 +2,23 @@
 //! the spline (eq. 13); the pixel is a black absorber of opacity `1 − exp(−τ)`, so over a
 //! white background (`I₀ = 1`) it shows `I₀ · exp(−τ)`.
 
+use super::Opacity;
 use super::{Accumulator, Rgba};
 use crate::spline::Knot;
 use crate::tf::preint::IntegralTable;
-use crate::tf::RangeMaxTable;
 
 pub(crate) struct Absorption<'a> {
     ext: &'a IntegralTable<1>,
-    rm: &'a RangeMaxTable,
+    opacity: Opacity<'a>,
     tau: f64,
     at: Option<(f32, [f64; 1])>,
 }
 
 impl<'a> Absorption<'a> {
-    pub fn new(ext: &'a IntegralTable<1>, rm: &'a RangeMaxTable) -> Self {
+    pub fn new(ext: &'a IntegralTable<1>, opacity: Opacity<'a>) -> Self {
         Absorption {
             ext,
-            rm,
+            opacity,
             tau: 0.0,
             at: None,
         }
@@ -28,7 +28,7 @@ impl<'a> Absorption<'a> {
 impl Accumulator for Absorption<'_> {
     /// No extinction on the pixel's range: τ = 0 exactly.
     fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
-        super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
+        super::below(mm, knots, 0.0, false, |a, b| self.opacity.max_alpha(a, b)).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
@@ -37,6 +37,10 @@ impl Accumulator for Absorption<'_> {
     }
     fn run(&mut self, k: &[Knot]) -> bool {
         self.tau += self.ext.sum_along(k, &mut self.at)[0];
+        true
+    }
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        self.tau += self.ext.sum_levels(k, levels)[0];
         true
     }
     fn finish(&mut self) -> Rgba {

@@ -27,23 +27,25 @@ impl<'a> Average<'a> {
 
 impl Accumulator for Average<'_> {
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
-        if let Some(k) = knots.first() {
+        if let (Some(k), Some(last)) = (knots.first(), knots.last()) {
             self.first = self.a.value(k.s as f64)[0];
+            self.len = (last.t - k.t) as f64;
         }
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        let l = (b.t - a.t) as f64;
-        self.sum += self.a.segment_along(a.s, b.s, l, &mut self.at)[0];
-        self.len += l;
+        self.sum += self.a.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at)[0];
         true
     }
     fn run(&mut self, k: &[Knot]) -> bool {
         self.sum += self.a.sum_along(k, &mut self.at)[0];
-        // The segments' lengths, summed in the order `segment` sums them.
-        self.len += k.windows(2).fold(0.0, |acc, w| acc + (w[1].t - w[0].t) as f64);
         true
     }
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        self.sum += self.a.sum_levels(k, levels)[0];
+        true
+    }
+    /// The ray's length: from its first knot to its last (`begin`).
     fn finish(&mut self) -> Rgba {
         let v = if self.len > 0.0 { self.sum / self.len } else { self.first } as f32;
         [v, v, v, 1.0]

@@ -12,7 +12,7 @@
 //! with a decreasing `d` the walk stops once `T_max` of the whole spline times the weight at
 //! the current depth cannot beat it.
 
-use super::{table_points, Accumulator, DepthSpline, Rgba};
+use super::{table_points, Accumulator, DepthSpline, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::{RangeMaxTable, SplineRangeMax};
 
@@ -23,6 +23,8 @@ enum Tf<'a> {
 
 pub(crate) struct Dsmip<'a> {
     tf: Tf<'a>,
+    /// On the levels: the same range max as `tf`'s, without a query.
+    levels: Option<Opacity<'a>>,
     d: &'a DepthSpline,
     inv_diam: f32,
     global: f32,
@@ -30,22 +32,27 @@ pub(crate) struct Dsmip<'a> {
 }
 
 impl<'a> Dsmip<'a> {
-    pub fn table(rm: &'a RangeMaxTable, d: &'a DepthSpline, diameter: f64) -> Self {
-        Self::with(Tf::Table(rm), d, diameter)
+    pub fn table(rm: &'a RangeMaxTable, levels: Option<Opacity<'a>>, d: &'a DepthSpline, diameter: f64) -> Self {
+        Self::with(Tf::Table(rm), levels, d, diameter)
     }
-    pub fn knots(sp: &'a SplineRangeMax, d: &'a DepthSpline, diameter: f64) -> Self {
-        Self::with(Tf::Knots(sp), d, diameter)
+    pub fn knots(sp: &'a SplineRangeMax, levels: Option<Opacity<'a>>, d: &'a DepthSpline, diameter: f64) -> Self {
+        Self::with(Tf::Knots(sp), levels, d, diameter)
     }
-    fn with(tf: Tf<'a>, d: &'a DepthSpline, diameter: f64) -> Self {
+    fn with(tf: Tf<'a>, levels: Option<Opacity<'a>>, d: &'a DepthSpline, diameter: f64) -> Self {
         Dsmip {
             tf,
+            levels,
             d,
             inv_diam: (1.0 / diameter) as f32,
             global: 0.0,
             best: 0.0,
         }
     }
+    #[inline]
     fn tmax(&self, s1: f32, s2: f32) -> f32 {
+        if let Some(o) = self.levels {
+            return o.max_alpha(s1, s2);
+        }
         match self.tf {
             Tf::Table(rm) => rm.max_alpha(s1, s2),
             Tf::Knots(sp) => sp.query(s1, s2)[3],

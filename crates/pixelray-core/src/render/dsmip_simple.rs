@@ -11,12 +11,14 @@
 //! lies inside a plateau at `I` whose ends are, and between two visited entries at `I` the
 //! opacity is monotone, so constant: the plateau is weighted whole.
 
-use super::{table_points_among, Accumulator, DepthSpline, Rgba};
+use super::{table_points_among, Accumulator, DepthSpline, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct DsmipSimple<'a> {
     rm: &'a RangeMaxTable,
+    /// The range max of the opacity (on the levels, without a query).
+    op: Opacity<'a>,
     /// The table entries where the opacity turns.
     turns: &'a [u32],
     d: &'a DepthSpline,
@@ -27,9 +29,10 @@ pub(crate) struct DsmipSimple<'a> {
 }
 
 impl<'a> DsmipSimple<'a> {
-    pub fn new(rm: &'a RangeMaxTable, turns: &'a [u32], d: &'a DepthSpline, diameter: f64) -> Self {
+    pub fn new(rm: &'a RangeMaxTable, op: Opacity<'a>, turns: &'a [u32], d: &'a DepthSpline, diameter: f64) -> Self {
         DsmipSimple {
             rm,
+            op,
             turns,
             d,
             inv_diam: (1.0 / diameter) as f32,
@@ -43,14 +46,14 @@ impl<'a> DsmipSimple<'a> {
 impl Accumulator for DsmipSimple<'_> {
     /// No intensity on the pixel's range: black.
     fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
-        super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
+        super::below(mm, knots, 0.0, false, |a, b| self.op.max_alpha(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
         let (lo, hi) = knots
             .iter()
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
         if lo <= hi {
-            self.global = self.rm.max_alpha(lo, hi);
+            self.global = self.op.max_alpha(lo, hi);
         }
         if knots.len() == 1 {
             self.best_w = self.d.eval(knots[0].t * self.inv_diam);
@@ -58,7 +61,7 @@ impl Accumulator for DsmipSimple<'_> {
         }
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        if self.global <= 0.0 || self.rm.max_alpha(a.s, b.s) < self.global {
+        if self.global <= 0.0 || self.op.max_alpha(a.s, b.s) < self.global {
             return true;
         }
         let (g, d, k) = (self.global, self.d, self.inv_diam);
@@ -100,7 +103,7 @@ mod tests {
     use crate::tf::TieRule;
 
     fn walk(rm: &RangeMaxTable, among: &[u32], d: &DepthSpline, k: &[Knot]) -> f32 {
-        let mut acc = DsmipSimple::new(rm, among, d, 250.0);
+        let mut acc = DsmipSimple::new(rm, Opacity::Query(rm), among, d, 250.0);
         acc.begin([0.0, 1.0], k);
         for w in k.windows(2) {
             if !acc.segment(w[0], w[1]) {

@@ -2,23 +2,23 @@
 //! spline with the pre-integrated running integrals (exact for linear segments, eq. 13). The
 //! alpha is the largest channel, clamped to 1, so the image composites over black.
 
+use super::Opacity;
 use super::{Accumulator, Rgba};
 use crate::spline::Knot;
 use crate::tf::preint::IntegralTable;
-use crate::tf::RangeMaxTable;
 
 pub(crate) struct Emission<'a> {
     glow: &'a IntegralTable<3>,
-    rm: &'a RangeMaxTable,
+    opacity: Opacity<'a>,
     sum: [f64; 3],
     at: Option<(f32, [f64; 3])>,
 }
 
 impl<'a> Emission<'a> {
-    pub fn new(glow: &'a IntegralTable<3>, rm: &'a RangeMaxTable) -> Self {
+    pub fn new(glow: &'a IntegralTable<3>, opacity: Opacity<'a>) -> Self {
         Emission {
             glow,
-            rm,
+            opacity,
             sum: [0.0; 3],
             at: None,
         }
@@ -28,7 +28,7 @@ impl<'a> Emission<'a> {
 impl Accumulator for Emission<'_> {
     /// No opacity on the pixel's range: no glow, exactly.
     fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
-        super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
+        super::below(mm, knots, 0.0, false, |a, b| self.opacity.max_alpha(a, b)).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
@@ -40,6 +40,13 @@ impl Accumulator for Emission<'_> {
     }
     fn run(&mut self, k: &[Knot]) -> bool {
         let v = self.glow.sum_along(k, &mut self.at);
+        for (acc, x) in self.sum.iter_mut().zip(v) {
+            *acc += x;
+        }
+        true
+    }
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        let v = self.glow.sum_levels(k, levels);
         for (acc, x) in self.sum.iter_mut().zip(v) {
             *acc += x;
         }

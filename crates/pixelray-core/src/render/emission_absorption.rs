@@ -9,7 +9,8 @@
 
 use super::{Accumulator, Rgba};
 use crate::spline::Knot;
-use crate::tf::preint::{integrate_segment, PreIntegrated2d};
+use crate::tf::levels::level_of;
+use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, TfTable};
 
 const OPAQUE_T: f64 = 1e-5;
@@ -31,6 +32,16 @@ impl Composite {
             *acc += self.tr * x;
         }
         self.tr *= tr;
+        self.tr >= OPAQUE_T
+    }
+    /// Add a segment with a level table entry (colour per unit opacity) and transmittance.
+    #[inline]
+    fn add_entry(&mut self, e: [f32; 4], tr: f32) -> bool {
+        let w = self.tr * (1.0 - tr as f64);
+        for (acc, x) in self.c.iter_mut().zip(e) {
+            *acc += w * x as f64;
+        }
+        self.tr *= tr as f64;
         self.tr >= OPAQUE_T
     }
     fn rgba(&self) -> Rgba {
@@ -72,17 +83,15 @@ impl Accumulator for Exact<'_> {
 pub(crate) struct Pre<'a> {
     pre: &'a PreIntegrated2d,
     at_levels: bool,
-    rm: &'a RangeMaxTable,
     acc: Composite,
 }
 
 impl<'a> Pre<'a> {
     /// `at_levels`: the spline's scalars sit exactly on the table's grid levels.
-    pub fn new(pre: &'a PreIntegrated2d, at_levels: bool, rm: &'a RangeMaxTable) -> Self {
+    pub fn new(pre: &'a PreIntegrated2d, at_levels: bool) -> Self {
         Pre {
             pre,
             at_levels,
-            rm,
             acc: Composite::new(),
         }
     }
@@ -92,58 +101,90 @@ impl Accumulator for Pre<'_> {
     /// Read at the levels, every entry inside a transparent range is exactly clear (a
     /// bilinear read could still blend in a neighbouring level, so not there).
     fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
-        (self.at_levels && super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b))).then_some([0.0; 4])
+        let (c, m) = (self.pre.clear_ranges(), self.pre.m);
+        let f = |a: f32, b: f32| if c.clear(level_of(a, m), level_of(b, m)) { 0.0 } else { 1.0 };
+        (self.at_levels && super::below(mm, knots, 0.0, false, f)).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        let l = (b.t - a.t) as f64;
+        let l = b.t - a.t;
         if l <= 0.0 {
             return true;
         }
+        if let Some(t) = self.pre.level_table().filter(|_| self.at_levels) {
+            let (i, j) = (t.level(a.s), t.level(b.s));
+            if t.clear(i, j) {
+                return true;
+            }
+            let e = t.entry(i, j);
+            return self.acc.add_entry(e, t.transmittance(e, l));
+        }
         let v = if self.at_levels {
-            self.pre.segment_at_levels(a.s, b.s, l)
+            self.pre.segment_at_levels(a.s, b.s, l as f64)
         } else {
-            self.pre.segment(a.s, b.s, l)
+            self.pre.segment(a.s, b.s, l as f64)
         };
         self.acc.add([v[0], v[1], v[2]], 1.0 - v[3])
     }
-    /// On the levels, the table entries of up to 16 segments are fetched before any is
-    /// composited: the reads (the table does not stay in cache beside the knots) overlap.
+    /// On the levels, see [`Pre::walk`].
     fn run(&mut self, k: &[Knot]) -> bool {
         let Some(t) = self.pre.level_table().filter(|_| self.at_levels) else {
             return k.windows(2).all(|w| self.segment(w[0], w[1]));
         };
-        const BATCH: usize = 16;
-        let mut e = [[0.0f32; 4]; BATCH];
-        let mut r = [0.0f64; BATCH];
-        let Some(first) = k.first() else {
-            return true;
+        self.walk(&t, k.iter().map(|k| (k.t, t.level(k.s))))
+    }
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        let Some(t) = self.pre.level_table().filter(|_| self.at_levels) else {
+            return self.run(k);
         };
-        let mut li = t.level(first.s);
-        let segments = k.len() - 1;
-        for s0 in (0..segments).step_by(BATCH) {
-            let nb = (segments - s0).min(BATCH);
-            for q in 0..nb {
-                let (a, b) = (k[s0 + q], k[s0 + q + 1]);
-                let lj = t.level(b.s);
-                e[q] = t.entry(li, lj);
-                r[q] = (b.t - a.t) as f64 * t.inv_l_ref;
-                li = lj;
-            }
-            for q in 0..nb {
-                if r[q] <= 0.0 {
-                    continue;
-                }
-                let v = t.scale(e[q], r[q]);
-                if !self.acc.add([v[0], v[1], v[2]], 1.0 - v[3]) {
-                    return false;
-                }
-            }
-        }
-        true
+        self.walk(&t, k.iter().zip(levels).map(|(k, &l)| (k.t, l)))
     }
     fn finish(&mut self) -> Rgba {
         self.acc.rgba()
+    }
+}
+
+impl Pre<'_> {
+    /// The knots `(t, level)` of one run, front to back: the segments the TF leaves clear
+    /// are passed over on two reads each; the table entries of up to 32 others are fetched
+    /// and their transmittances computed (four to a vector instruction) before any is
+    /// composited, so that the reads overlap. The same arithmetic as [`Self::segment`], so
+    /// the same result.
+    #[inline]
+    fn walk(&mut self, t: &LevelEntries, mut k: impl Iterator<Item = (f32, u8)>) -> bool {
+        const BATCH: usize = 32;
+        let mut e = [[0.0f32; 4]; BATCH];
+        let mut x = [0.0f32; BATCH];
+        let Some((mut ta, mut li)) = k.next() else {
+            return true;
+        };
+        let mut q = 0;
+        for (tb, lj) in k {
+            let l = tb - ta;
+            if l > 0.0 && !t.clear(li, lj) {
+                e[q] = t.entry(li, lj);
+                x[q] = l;
+                q += 1;
+                if q == BATCH {
+                    if !self.flush(t, &e, &mut x) {
+                        return false;
+                    }
+                    q = 0;
+                }
+            }
+            li = lj;
+            ta = tb;
+        }
+        q == 0 || self.flush(t, &e[..q], &mut x[..q])
+    }
+    /// Composite a batch of entries and segment lengths (`x`, overwritten with the
+    /// transmittances); `false` once the composite is opaque.
+    #[inline]
+    fn flush(&mut self, t: &LevelEntries, e: &[[f32; 4]], x: &mut [f32]) -> bool {
+        for (xq, eq) in x.iter_mut().zip(e) {
+            *xq = t.transmittance(*eq, *xq);
+        }
+        e.iter().zip(x.iter()).all(|(eq, &tr)| self.acc.add_entry(*eq, tr))
     }
 }
 

@@ -21,12 +21,14 @@
 //! is what a gap between runs does. With δ > 0 a dropped part may dip by less than δ and let
 //! the search go on, so the renderer reads the LS-PRI then.
 
-use super::{table_points_among, Accumulator, Rgba};
+use super::{table_points_among, Accumulator, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Lmip<'a> {
     rm: &'a RangeMaxTable,
+    /// The range max of the opacity (on the levels, without a query).
+    op: Opacity<'a>,
     /// The table entries where the opacity turns.
     turns: &'a [u32],
     thr: f32,
@@ -39,9 +41,10 @@ pub(crate) struct Lmip<'a> {
 }
 
 impl<'a> Lmip<'a> {
-    pub fn new(rm: &'a RangeMaxTable, turns: &'a [u32], thr: f32, prominence: f32) -> Self {
+    pub fn new(rm: &'a RangeMaxTable, op: Opacity<'a>, turns: &'a [u32], thr: f32, prominence: f32) -> Self {
         Lmip {
             rm,
+            op,
             turns,
             thr,
             prominence,
@@ -78,10 +81,10 @@ impl<'a> Lmip<'a> {
 impl Accumulator for Lmip<'_> {
     /// Nothing on the knots' range reaches the threshold: the global maximum (of the MM-PRI).
     fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
-        if !super::below(mm, knots, self.thr, true, |a, b| self.rm.max_alpha(a, b)) {
+        if !super::below(mm, knots, self.thr, true, |a, b| self.op.max_alpha(a, b)) {
             return None;
         }
-        let g = self.rm.max_alpha(mm[0], mm[1]);
+        let g = self.op.max_alpha(mm[0], mm[1]);
         Some([g, g, g, 1.0])
     }
     fn begin(&mut self, mm: [f32; 2], knots: &[Knot]) {
@@ -93,7 +96,7 @@ impl Accumulator for Lmip<'_> {
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let mut first = !std::mem::take(&mut self.feed_first);
-        if !self.above && self.rm.max_alpha(a.s, b.s) < self.thr {
+        if !self.above && self.op.max_alpha(a.s, b.s) < self.thr {
             return true;
         }
         let table = self.rm.table();
@@ -123,7 +126,7 @@ impl Accumulator for Lmip<'_> {
         let v = if self.above || self.done {
             self.peak
         } else if self.mm[0] <= self.mm[1] {
-            self.rm.max_alpha(self.mm[0], self.mm[1])
+            self.op.max_alpha(self.mm[0], self.mm[1])
         } else {
             self.peak
         };
@@ -143,7 +146,7 @@ mod tests {
     fn walk(rm: &RangeMaxTable, among: &[u32], k: &[Knot], thr: f32, prominence: f32) -> f32 {
         let lo = k.iter().map(|k| k.s).fold(1.0, f32::min);
         let hi = k.iter().map(|k| k.s).fold(0.0, f32::max);
-        let mut acc = Lmip::new(rm, among, thr, prominence);
+        let mut acc = Lmip::new(rm, Opacity::Query(rm), among, thr, prominence);
         acc.begin([lo, hi], k);
         for w in k.windows(2) {
             if !acc.segment(w[0], w[1]) {

@@ -36,6 +36,7 @@ pub use emission_absorption::composite_spline;
 
 use crate::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use crate::spline::Knot;
+use crate::tf::levels::LevelMax;
 use crate::tf::preint::{IntegralTable, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, SplineRangeMax, TableKind, TieRule, TransferFunction};
 use crate::{Error, Result};
@@ -186,7 +187,7 @@ pub struct Settings {
 pub const DEFAULT_LMIP_PROMINENCE: f32 = 0.02;
 
 /// Most scalar levels for the level-table fast paths.
-pub const MAX_LEVELS: usize = 256;
+pub use crate::tf::levels::{knot_levels, MAX_LEVELS};
 
 impl Settings {
     pub fn new(mode: Mode) -> Self {
@@ -254,6 +255,10 @@ pub struct PriView<'a> {
     /// The MM-PRI's [`level_pairs`] and their number of levels, if kept: MM modes with a
     /// level table at that many levels then read it once per pixel with no arithmetic.
     pub level_pairs: Option<(usize, &'a [u32])>,
+    /// The LS- and RLS-PRI knots' [`knot_levels`] and their number of levels, if kept:
+    /// spline modes with tables at that many levels then read a byte per knot, not its scalar.
+    pub ls_levels: Option<(usize, &'a [u8])>,
+    pub rls_levels: Option<(usize, &'a [u8])>,
 }
 
 /// The scalar level of `v` among `l` levels, as the level tables index it.
@@ -323,6 +328,8 @@ impl<'a> PriView<'a> {
             rls_offsets: None,
             segment_length: None,
             level_pairs: None,
+            ls_levels: None,
+            rls_levels: None,
         }
     }
 }
@@ -349,6 +356,12 @@ pub(crate) trait Accumulator {
     fn run(&mut self, knots: &[Knot]) -> bool {
         knots.windows(2).all(|w| self.segment(w[0], w[1]))
     }
+    /// [`Self::run`] with each knot's scalar level (on the levels the renderer's tables were
+    /// made for) given as a byte: the same result.
+    #[inline]
+    fn run_levels(&mut self, knots: &[Knot], _levels: &[u8]) -> bool {
+        self.run(knots)
+    }
     /// A gap between two RLS runs (ray parts whose scalars were all met before).
     fn gap(&mut self) -> bool {
         true
@@ -370,6 +383,9 @@ struct StoredLoop<'a, P> {
     rls: Option<&'a RlsPri>,
     rls_off: Option<&'a [u64]>,
     ls_off: Option<&'a [u64]>,
+    /// The knots' levels, per knot of the LS- and RLS-PRI.
+    ls_levels: Option<&'a [u8]>,
+    rls_levels: Option<&'a [u8]>,
     /// The image written (row-major).
     out: &'a mut [P],
 }
@@ -400,8 +416,8 @@ impl<P: OutPixel> AccumulatorUser for StoredLoop<'_, P> {
     type Out = ();
     fn run<A: Accumulator, F: Fn() -> A + Sync>(self, rls_ok: bool, make: F) {
         match self.rls.filter(|_| rls_ok) {
-            Some(r) => run(self.mm, self.ls, Some(r), self.rls_off, make, self.out),
-            None => run(self.mm, self.ls, None, self.ls_off, make, self.out),
+            Some(r) => run(self.mm, self.ls, Some(r), self.rls_off, self.rls_levels, make, self.out),
+            None => run(self.mm, self.ls, None, self.ls_off, self.ls_levels, make, self.out),
         }
     }
 }
@@ -455,6 +471,9 @@ pub struct Renderer {
     level_table: Option<(usize, LevelTable)>,
     /// lmip, dsmip_simple: the entries where the opacity turns ([`alpha_turns`]).
     turns: Vec<u32>,
+    /// Spline modes on few levels: the largest opacity between any two of them (of the TF's
+    /// knots for dsmip on them, else of its table).
+    level_max: Option<LevelMax>,
 }
 
 /// The result of an MM mode for every pair of scalar levels `i ≤ j`: row `i` is a running
@@ -583,7 +602,12 @@ impl Renderer {
         } else {
             Vec::new()
         };
+        let level_max = exact_levels.filter(|_| !m.uses_mm()).map(|l| match &spline {
+            Some(sp) => LevelMax::new(l, |a, b| sp.query(a, b)[3]),
+            None => LevelMax::new(l, |a, b| rm.max_alpha(a, b)),
+        });
         Ok(Renderer {
+            level_max,
             depth: DepthSpline::new(&settings.depth),
             level_table,
             turns,
@@ -644,7 +668,7 @@ impl Renderer {
         self.render_splines(v, out)
     }
     /// The spline modes' loop into `out`, floats or 8 bits.
-    fn render_splines<P: OutPixel>(&self, v: &PriView, out: &mut [P]) -> Result<()> {
+    fn render_splines<'a, P: OutPixel>(&self, v: &PriView<'a>, out: &mut [P]) -> Result<()> {
         let (s, n) = (&self.settings, v.mm.image_px);
         if v.mm.values.len() != n * n || out.len() != n * n {
             return Err(Error::InvalidPri("MM-PRI or output size does not match its image size".into()));
@@ -661,12 +685,16 @@ impl Renderer {
             }
         }
         let off = if rls.is_some() { v.rls_offsets } else { v.ls_offsets };
+        // Knot levels on the levels of this renderer's tables, one per knot.
+        let at = |lv: Option<(usize, &'a [u8])>, n: usize| lv.filter(|&(l, b)| Some(l) == s.levels && b.len() == n).map(|x| x.1);
         let stored = StoredLoop {
             mm: v.mm,
             ls,
             rls,
             rls_off: off,
             ls_off: v.ls_offsets,
+            ls_levels: at(v.ls_levels, ls.knots.len()),
+            rls_levels: rls.and_then(|r| at(v.rls_levels, r.knots.len())),
             out,
         };
         self.dispatch(
@@ -717,19 +745,30 @@ impl Renderer {
         let rm = &self.rm;
         let depth = &self.depth;
         match s.mode {
-            Mode::DsmipSimple => user.run(true, || dsmip_simple::DsmipSimple::new(rm, &self.turns, depth, diameter)),
-            Mode::Dsmip => match &self.spline {
-                Some(sp) => user.run(true, || dsmip::Dsmip::knots(sp, depth, diameter)),
-                None => user.run(true, || dsmip::Dsmip::table(rm, depth, diameter)),
-            },
-            Mode::Lmip => user.run(true, || lmip::Lmip::new(rm, &self.turns, s.lmip_threshold, s.lmip_prominence)),
+            Mode::DsmipSimple => {
+                let o = self.opacity();
+                user.run(true, || dsmip_simple::DsmipSimple::new(rm, o, &self.turns, depth, diameter))
+            }
+            Mode::Dsmip => {
+                let o = self.level_max.as_ref().map(Opacity::Levels);
+                match &self.spline {
+                    Some(sp) => user.run(true, || dsmip::Dsmip::knots(sp, o, depth, diameter)),
+                    None => user.run(true, || dsmip::Dsmip::table(rm, o, depth, diameter)),
+                }
+            }
+            Mode::Lmip => {
+                let o = self.opacity();
+                user.run(true, || lmip::Lmip::new(rm, o, &self.turns, s.lmip_threshold, s.lmip_prominence))
+            }
             Mode::Emission => {
                 let g = self.glow.as_ref().expect("built for emission");
-                user.run(false, || emission::Emission::new(g, rm))
+                let o = self.opacity();
+                user.run(false, || emission::Emission::new(g, o))
             }
             Mode::Absorption => {
                 let e = self.extinction.as_ref().expect("built for absorption");
-                user.run(false, || absorption::Absorption::new(e, rm))
+                let o = self.opacity();
+                user.run(false, || absorption::Absorption::new(e, o))
             }
             Mode::Average => {
                 let e = self.extinction.as_ref().expect("built for average");
@@ -746,7 +785,7 @@ impl Renderer {
                     let exact_levels = s.levels.filter(|&l| l <= MAX_LEVELS);
                     let pre = PreIntegrated2d::new(rm, exact_levels.unwrap_or(s.preint_px), l);
                     let pre = if exact_levels.is_some() { pre.with_levels() } else { pre };
-                    user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some(), rm))
+                    user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some()))
                 }
             },
             Mode::Mip | Mode::Mop | Mode::Minip => unreachable!("MM modes have no accumulator"),
@@ -803,6 +842,13 @@ impl Renderer {
         }
         Ok(self.dispatch(diameter, || median_segment_length(ls, diameter), user))
     }
+    /// How the `blank` checks ask for the opacity on a scalar range.
+    fn opacity(&self) -> Opacity<'_> {
+        match &self.level_max {
+            Some(l) => Opacity::Levels(l),
+            None => Opacity::Query(&self.rm),
+        }
+    }
     pub fn transfer_function(&self) -> &TransferFunction {
         &self.tf
     }
@@ -839,12 +885,31 @@ pub(crate) fn below(mm: [f32; 2], knots: &[Knot], limit: f32, strict: bool, f: i
     r[0] <= r[1] && ok(f(r[0], r[1]))
 }
 
+/// The largest opacity on a scalar range, as the spline modes ask for it: a range-max query,
+/// or, on the levels of the renderer's tables, two reads of a [`LevelMax`] (the same value).
+#[derive(Clone, Copy)]
+pub(crate) enum Opacity<'a> {
+    Query(&'a RangeMaxTable),
+    Levels(&'a LevelMax),
+}
+
+impl Opacity<'_> {
+    #[inline]
+    pub fn max_alpha(&self, a: f32, b: f32) -> f32 {
+        match *self {
+            Opacity::Query(rm) => rm.max_alpha(a, b),
+            Opacity::Levels(l) => l.max_on(a, b),
+        }
+    }
+}
+
 /// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
 fn run<A: Accumulator, P: OutPixel>(
     mm: &MmPri,
     ls: &LsPri,
     rls: Option<&RlsPri>,
     off: Option<&[u64]>,
+    levels: Option<&[u8]>,
     make: impl Fn() -> A + Sync,
     out: &mut [P],
 ) {
@@ -868,7 +933,13 @@ fn run<A: Accumulator, P: OutPixel>(
             if MmPri::is_empty_pixel(v) && c == 0 {
                 P::CLEAR
             } else {
-                P::from_rgba(pixel(v, &knots[o..o + c], starts.map(|st| &st[o..o + c]), &make))
+                P::from_rgba(pixel(
+                    v,
+                    &knots[o..o + c],
+                    starts.map(|st| &st[o..o + c]),
+                    levels.map(|l| &l[o..o + c]),
+                    &make,
+                ))
             }
         }
     });
@@ -876,17 +947,20 @@ fn run<A: Accumulator, P: OutPixel>(
 
 /// One pixel of the loop: its segments front to back, RLS runs with gaps.
 #[inline]
-fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, make: &impl Fn() -> A) -> Rgba {
+fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, levels: Option<&[u8]>, make: &impl Fn() -> A) -> Rgba {
     let mut acc = make();
     if let Some(c) = acc.blank(v, k) {
         return c;
     }
     acc.begin(v, k);
-    match starts {
-        None => {
+    match (starts, levels) {
+        (None, Some(lv)) => {
+            acc.run_levels(k, lv);
+        }
+        (None, None) => {
             acc.run(k);
         }
-        Some(st) => {
+        (Some(st), _) => {
             for i in 1..k.len() {
                 if st[i] != 0 {
                     if !acc.gap() {

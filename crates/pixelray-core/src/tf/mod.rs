@@ -5,6 +5,7 @@
 //! `a` is an opacity level in `[0, 1]`: the extinction coefficient per unit world length is
 //! `a × density_scale` (sampling-rate independent, DESIGN.md §3). MIP shows `a` as grey.
 
+pub mod levels;
 pub mod preint;
 mod range_max;
 pub use range_max::{wins, RangeMaxTable, SplineRangeMax, TableKind, TieRule, MAX_INDEX_ENTRIES};

@@ -15,56 +15,10 @@
 //!   self-attenuation by midpoint substeps (no substep crosses more than one table cell or
 //!   has an optical depth above 0.05).
 
+use super::levels::{clear_bytes, exp_neg, level_of, pair, ClearRanges, MAX_LEVELS, PAIRS};
 use super::{RangeMaxTable, TfTable};
 use crate::spline::Knot;
 use rayon::prelude::*;
-
-/// The level (of `m`) a scalar on the levels `i / (m − 1)` sits on.
-#[inline]
-pub(crate) fn level_of(s: f32, m: usize) -> usize {
-    ((s.clamp(0.0, 1.0) * (m - 1) as f32 + 0.5) as usize).min(m - 1)
-}
-
-/// Positions of the level pairs `(i, j)` of a table laid out diagonal by diagonal (`j − i`),
-/// each diagonal in order of `min(i, j)`: the pairs of neighbouring segments of a smooth ray
-/// (a small `j − i` that changes slowly) then share cache lines, where a row-major table puts
-/// them a row apart. A symmetric table keeps one of `(i, j)`, `(j, i)`.
-#[derive(Debug, Clone)]
-pub(crate) struct DiagonalIndex {
-    m: usize,
-    symmetric: bool,
-    /// Where each diagonal starts: `j − i + m − 1` (symmetric: `|j − i|`).
-    start: Vec<u32>,
-}
-
-impl DiagonalIndex {
-    pub fn new(m: usize, symmetric: bool) -> Self {
-        let diagonals: Vec<usize> = if symmetric {
-            (0..m).map(|d| m - d).collect()
-        } else {
-            (0..2 * m - 1)
-                .map(|k| m - (k as i64 - (m as i64 - 1)).unsigned_abs() as usize)
-                .collect()
-        };
-        let mut start = Vec::with_capacity(diagonals.len() + 1);
-        let mut acc = 0u32;
-        for len in diagonals {
-            start.push(acc);
-            acc += len as u32;
-        }
-        start.push(acc);
-        DiagonalIndex { m, symmetric, start }
-    }
-    pub fn len(&self) -> usize {
-        *self.start.last().unwrap() as usize
-    }
-    #[inline]
-    pub fn at(&self, i: usize, j: usize) -> usize {
-        let lo = i.min(j);
-        let k = if self.symmetric { i.max(j) - lo } else { j + self.m - 1 - i };
-        self.start[k] as usize + lo
-    }
-}
 
 /// Running integrals of `C` channels of a TF table, per entry.
 #[derive(Debug, Clone)]
@@ -74,9 +28,8 @@ pub struct IntegralTable<const C: usize> {
     /// `F` at each entry.
     cum: Vec<[f64; C]>,
     h: f64,
-    /// For splines whose scalars all sit on `L` levels: the mean of each channel over every
-    /// level pair's range (symmetric, by diagonals; see [`Self::at_levels`]).
-    levels: Option<(usize, DiagonalIndex, Vec<[f32; C]>)>,
+    /// For splines whose scalars all sit on `L` levels ([`Self::at_levels`]).
+    levels: Option<LevelSums<C>>,
 }
 
 impl<const C: usize> IntegralTable<C> {
@@ -94,29 +47,24 @@ impl<const C: usize> IntegralTable<C> {
         }
         IntegralTable { val, cum, h, levels: None }
     }
-    /// Answer [`Self::segment_along`] from an `L × L` table of the channels' mean between
-    /// every pair of the levels `i / (L − 1)`: one read per segment (no division) where
-    /// every scalar is a level (8-bit stores).
+    /// Answer [`Self::segment_along`] where every scalar is one of the `L` levels
+    /// `i / (L − 1)` (8-bit stores) from tables of `L` entries that stay in the L1 cache: `F`
+    /// and the channels at each level, and `1 / (s_j − s_i)` per level difference.
     pub fn at_levels(mut self, l: usize) -> Self {
+        assert!((2..=MAX_LEVELS).contains(&l), "{l} levels");
         let s = |i: usize| i as f64 / (l - 1) as f64;
-        let f: Vec<[f64; C]> = (0..l).map(|i| self.running(s(i))).collect();
-        let index = DiagonalIndex::new(l, true);
-        let mut means = vec![[0.0f32; C]; index.len()];
+        let mut f = Box::new([[0.0; C]; MAX_LEVELS]);
+        let mut v = Box::new([[0.0; C]; MAX_LEVELS]);
         for i in 0..l {
-            for j in i..l {
-                let m = if i == j {
-                    self.value(s(i))
-                } else {
-                    let mut o = [0.0; C];
-                    for c in 0..C {
-                        o[c] = (f[j][c] - f[i][c]) / (s(j) - s(i));
-                    }
-                    o
-                };
-                means[index.at(i, j)] = m.map(|x| x as f32);
-            }
+            f[i] = self.running(s(i));
+            v[i] = self.value(s(i));
         }
-        self.levels = Some((l, index, means));
+        let mut inv = Box::new([0.0; 2 * MAX_LEVELS]);
+        for d in 1..l {
+            inv[MAX_LEVELS + d] = (l - 1) as f64 / d as f64;
+            inv[MAX_LEVELS - d] = -((l - 1) as f64) / d as f64;
+        }
+        self.levels = Some(LevelSums { l, f, v, inv });
         self
     }
     /// The channels at `s` (linear between entries).
@@ -151,9 +99,9 @@ impl<const C: usize> IntegralTable<C> {
     /// last segment's back end (kept in `cache`) is this one's front end.
     #[inline]
     pub fn segment_along(&self, s_f: f32, s_b: f32, l: f64, cache: &mut Option<(f32, [f64; C])>) -> [f64; C] {
-        if let Some((n, index, means)) = &self.levels {
-            let (i, j) = (level_of(s_f, *n), level_of(s_b, *n));
-            return means[index.at(i, j)].map(|x| x as f64 * l);
+        if let Some(lv) = &self.levels {
+            let (i, j) = (level_of(s_f, lv.l) as u8, level_of(s_b, lv.l) as u8);
+            return lv.segment(i, j, l);
         }
         let (a, b) = (s_f as f64, s_b as f64);
         if (b - a).abs() < 1e-7 {
@@ -179,14 +127,13 @@ impl<const C: usize> IntegralTable<C> {
         let Some(first) = k.first() else {
             return sum;
         };
-        if let Some((n, index, means)) = &self.levels {
-            let mut li = level_of(first.s, *n);
+        if let Some(lv) = &self.levels {
+            let mut li = level_of(first.s, lv.l) as u8;
             for w in k.windows(2) {
-                let lj = level_of(w[1].s, *n);
-                let m = means[index.at(li, lj)];
-                let l = (w[1].t - w[0].t) as f64;
+                let lj = level_of(w[1].s, lv.l) as u8;
+                let v = lv.segment(li, lj, (w[1].t - w[0].t) as f64);
                 for c in 0..C {
-                    sum[c] += m[c] as f64 * l;
+                    sum[c] += v[c];
                 }
                 li = lj;
             }
@@ -194,6 +141,19 @@ impl<const C: usize> IntegralTable<C> {
         }
         for w in k.windows(2) {
             let v = self.segment_along(w[0].s, w[1].s, (w[1].t - w[0].t) as f64, cache);
+            for c in 0..C {
+                sum[c] += v[c];
+            }
+        }
+        sum
+    }
+    /// [`Self::sum_along`] with the knots' levels given (`lv`, one byte per knot; the table
+    /// made by [`Self::at_levels`]): the same sum with no arithmetic on the scalars.
+    pub fn sum_levels(&self, k: &[Knot], lv: &[u8]) -> [f64; C] {
+        let t = self.levels.as_ref().expect("a table at levels");
+        let mut sum = [0.0; C];
+        for (w, l) in k.windows(2).zip(lv.windows(2)) {
+            let v = t.segment(l[0], l[1], (w[1].t - w[0].t) as f64);
             for c in 0..C {
                 sum[c] += v[c];
             }
@@ -212,6 +172,33 @@ impl<const C: usize> IntegralTable<C> {
         let mut o = [0.0; C];
         for c in 0..C {
             o[c] = l * (fb[c] - fa[c]) / (b - a);
+        }
+        o
+    }
+}
+
+/// [`IntegralTable`]'s tables at `l` levels: the integral over a segment between levels
+/// `i ≠ j` of length `len` is `len · (F_j − F_i) / (s_j − s_i)`, and `len · σ_i` at `i = j`.
+#[derive(Debug, Clone)]
+struct LevelSums<const C: usize> {
+    l: usize,
+    f: Box<[[f64; C]; MAX_LEVELS]>,
+    v: Box<[[f64; C]; MAX_LEVELS]>,
+    /// `1 / (s_j − s_i)` at `MAX_LEVELS + j − i` (0 at `i = j`).
+    inv: Box<[f64; 2 * MAX_LEVELS]>,
+}
+
+impl<const C: usize> LevelSums<C> {
+    #[inline(always)]
+    fn segment(&self, i: u8, j: u8, len: f64) -> [f64; C] {
+        let (fi, fj, vi) = (self.f[i as usize], self.f[j as usize], self.v[i as usize]);
+        // Without a branch (which flat and sloped segments would mispredict): at `i = j`
+        // the first term is 0 (`inv` is), else the second.
+        let w = len * self.inv[MAX_LEVELS + j as usize - i as usize];
+        let flat = len * (i == j) as u8 as f64;
+        let mut o = [0.0; C];
+        for c in 0..C {
+            o[c] = w * (fj[c] - fi[c]) + flat * vi[c];
         }
         o
     }
@@ -264,10 +251,12 @@ pub struct PreIntegrated2d {
     pub entries: Vec<[f32; 4]>,
     /// `1 / α_ref` per entry (0 where the segment is transparent).
     inv_alpha: Vec<f32>,
-    /// For splines on exactly the `m` levels ([`Self::with_levels`]): per level pair, by
-    /// diagonals, the colour per unit opacity `C_L / α_L` (`C_L` where `α_L = 0`) and `τ_L`,
-    /// so a segment reads 16 bytes and takes one exponential.
-    levels: Option<(DiagonalIndex, Vec<[f32; 4]>)>,
+    /// For splines on exactly the `m` levels ([`Self::with_levels`]): per level pair (at
+    /// [`pair`]), the colour per unit opacity `C_L / α_L` and `τ_L`, so a segment reads 16
+    /// bytes and takes one exponential.
+    levels: Option<Box<[[f32; 4]; PAIRS]>>,
+    /// The scalar ranges between the levels that the TF leaves clear.
+    clear: ClearRanges,
 }
 
 impl PreIntegrated2d {
@@ -282,49 +271,46 @@ impl PreIntegrated2d {
         let table = rm.table();
         let density = table.density_scale as f64;
         let kappa = density * rm.max_alpha(0.0, 1.0) as f64;
-        let diagonals: Vec<Vec<(usize, [f32; 4])>> = (0..m).into_par_iter().map(|k| diagonal(table, kappa, m, k, l_ref)).collect();
+        let clear = ClearRanges::new(rm, m);
+        let diagonals: Vec<Vec<(usize, Piece)>> = (0..m).into_par_iter().map(|k| diagonal(table, kappa, m, k, l_ref)).collect();
         let mut entries = vec![[0.0f32, 0.0, 0.0, 0.0]; m * m];
-        let g = |i: usize| i as f32 / (m - 1) as f32;
+        let mut inv_alpha = vec![0.0f32; m * m];
         for d in diagonals {
-            for (e, v) in d {
+            for (e, p) in d {
                 // A segment whose scalar range the TF leaves clear is exactly clear (the
                 // substeps' interpolated table can leak a trace across the range's ends).
-                if rm.max_alpha(g(e / m), g(e % m)) > 0.0 {
-                    entries[e] = v;
+                if !clear.clear(e / m, e % m) {
+                    entries[e] = p.entry();
+                    let a = 1.0 - p.t;
+                    inv_alpha[e] = if a > 1e-9 { (1.0 / a) as f32 } else { 0.0 };
                 }
             }
         }
-        let inv_alpha = entries.iter().map(|e| inv_alpha(e[3] as f64) as f32).collect();
         PreIntegrated2d {
             m,
             l_ref,
             entries,
             inv_alpha,
             levels: None,
+            clear,
         }
     }
-    /// Add the level-pair table that [`Self::segment_at_levels`] reads.
+    /// Add the level-pair table that [`Self::level_table`] reads (`m` ≤ [`MAX_LEVELS`]).
     pub fn with_levels(mut self) -> Self {
         let m = self.m;
-        let index = DiagonalIndex::new(m, false);
-        let mut lv = vec![[0.0f32; 4]; index.len()];
+        assert!(m <= MAX_LEVELS, "{m} levels");
+        let mut lv: Box<[[f32; 4]; PAIRS]> = vec![[0.0f32; 4]; PAIRS].into_boxed_slice().try_into().expect("PAIRS entries");
         for i in 0..m {
             for j in 0..m {
                 let e = self.entries[i * m + j];
                 let inv = self.inv_alpha[i * m + j];
-                // `scale` takes k = l / L where α_L is (near) 0; C_L / α_L · α is that to
-                // within α_L, except at τ = 0 exactly, where the colour is kept as it is.
-                let k = if e[3] == 0.0 {
-                    1.0
-                } else if inv > 0.0 {
-                    inv as f64
-                } else {
-                    1.0 / -(-(e[3] as f64)).exp_m1()
-                };
-                lv[index.at(i, j)] = [(e[0] as f64 * k) as f32, (e[1] as f64 * k) as f32, (e[2] as f64 * k) as f32, e[3]];
+                // The colour per unit opacity `C_L / α_L`; where `α_L` is (near) 0 the
+                // colour is (near) 0 too and is kept as it is.
+                let k = if inv > 0.0 { inv } else { 1.0 };
+                lv[pair(i as u8, j as u8)] = [e[0] * k, e[1] * k, e[2] * k, e[3]];
             }
         }
-        self.levels = Some((index, lv));
+        self.levels = Some(lv);
         self
     }
     pub fn bytes(&self) -> usize {
@@ -344,9 +330,6 @@ impl PreIntegrated2d {
     #[inline]
     pub fn segment_at_levels(&self, s_f: f32, s_b: f32, l: f64) -> [f64; 4] {
         let (i, j) = (level_of(s_f, self.m), level_of(s_b, self.m));
-        if let Some(t) = self.level_table() {
-            return t.scale(t.entry(i, j), l * t.inv_l_ref);
-        }
         let e = self.entries[i * self.m + j];
         Self::scale(
             [e[0] as f64, e[1] as f64, e[2] as f64],
@@ -355,14 +338,18 @@ impl PreIntegrated2d {
             l / self.l_ref,
         )
     }
+    /// The scalar ranges between the table's levels that the TF leaves clear.
+    pub fn clear_ranges(&self) -> &ClearRanges {
+        &self.clear
+    }
     /// The level-pair table, once [`Self::with_levels`] made it.
     #[inline]
     pub fn level_table(&self) -> Option<LevelEntries<'_>> {
-        self.levels.as_ref().map(|(index, lv)| LevelEntries {
-            index,
+        self.levels.as_ref().map(|lv| LevelEntries {
             lv,
+            clear: self.clear.bytes(),
             m: self.m,
-            inv_l_ref: 1.0 / self.l_ref,
+            inv_l_ref: (1.0 / self.l_ref) as f32,
         })
     }
     /// Bilinear read at `(s_f, s_b)`, scaled to length `l`: premultiplied RGB and opacity.
@@ -386,34 +373,36 @@ impl PreIntegrated2d {
 /// entries of several segments before it scales them, so that their reads overlap).
 #[derive(Clone, Copy)]
 pub struct LevelEntries<'a> {
-    index: &'a DiagonalIndex,
-    lv: &'a [[f32; 4]],
+    lv: &'a [[f32; 4]; PAIRS],
+    clear: &'a [i32; MAX_LEVELS],
     pub m: usize,
-    /// `1 / L`: a segment of length `l` scales by `r = l / L`.
-    pub inv_l_ref: f64,
+    /// `1 / L`: a segment of length `l` has the optical depth `τ_L · l / L`.
+    pub inv_l_ref: f32,
 }
 
 impl LevelEntries<'_> {
-    /// The entry of the level pair `(i, j)`.
-    #[inline]
-    pub fn entry(&self, i: usize, j: usize) -> [f32; 4] {
-        self.lv[self.index.at(i, j)]
+    /// The entry of the level pair `(i, j)`: the colour per unit opacity `C_L / α_L` and `τ_L`.
+    #[inline(always)]
+    pub fn entry(&self, i: u8, j: u8) -> [f32; 4] {
+        self.lv[pair(i, j)]
+    }
+    /// Whether the TF leaves the level pair's scalar range clear: its entry is zero, and a
+    /// segment there changes nothing (two reads of a table that stays in the L1 cache, made
+    /// before the entry's, which does not).
+    #[inline(always)]
+    pub fn clear(&self, i: u8, j: u8) -> bool {
+        clear_bytes(self.clear, i, j)
     }
     /// The level of a scalar on the levels.
-    #[inline]
-    pub fn level(&self, s: f32) -> usize {
-        level_of(s, self.m)
+    #[inline(always)]
+    pub fn level(&self, s: f32) -> u8 {
+        level_of(s, self.m) as u8
     }
-    /// An entry scaled to `r = l / L`: premultiplied RGB and opacity, as
-    /// [`PreIntegrated2d::segment`] scales (`α = 1 − exp(−τ_L·r)`, colour `C_L / α_L · α`).
-    #[inline]
-    pub fn scale(&self, e: [f32; 4], r: f64) -> [f64; 4] {
-        let c = [e[0] as f64, e[1] as f64, e[2] as f64];
-        if e[3] == 0.0 {
-            return [c[0] * r, c[1] * r, c[2] * r, 0.0];
-        }
-        let a = -(-(e[3] as f64) * r).exp_m1();
-        [c[0] * a, c[1] * a, c[2] * a, a]
+    /// The transmittance `exp(−τ_L · l / L)` of a segment of length `l` with entry `e`; its
+    /// opacity is one minus that, its colour `C_L / α_L` times the opacity.
+    #[inline(always)]
+    pub fn transmittance(&self, e: [f32; 4], l: f32) -> f32 {
+        exp_neg(e[3] * (l * self.inv_l_ref))
     }
 }
 
@@ -449,7 +438,7 @@ impl Piece {
 }
 
 /// The entries `(i, i + k)` and `(i + k, i)` of the 2D table (see [`PreIntegrated2d::new`]).
-fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usize, [f32; 4])> {
+fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usize, Piece)> {
     let density = table.density_scale as f64;
     let m1 = m - 1;
     if l <= 0.0 || kappa <= 0.0 {
@@ -465,7 +454,7 @@ fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usi
                     c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
                     t: 1.0 - a,
                 };
-                (i * m + i, p.entry())
+                (i * m + i, p)
             })
             .collect();
     }
@@ -504,8 +493,8 @@ fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usi
         } else {
             (suf[a].over(pre[b]), rpre[b].over(rsuf[a]))
         };
-        out.push((i * m + i + k, fwd.entry()));
-        out.push(((i + k) * m + i, back.entry()));
+        out.push((i * m + i + k, fwd));
+        out.push(((i + k) * m + i, back));
     }
     out
 }
@@ -533,36 +522,6 @@ mod tests {
             .unwrap()
             .table(97)
             .unwrap()
-    }
-
-    #[test]
-    fn diagonal_index_places_every_level_pair_once() {
-        for m in [2usize, 3, 17, 256] {
-            let full = DiagonalIndex::new(m, false);
-            assert_eq!(full.len(), m * m);
-            let mut seen = vec![false; m * m];
-            for i in 0..m {
-                for j in 0..m {
-                    let k = full.at(i, j);
-                    assert!(!seen[k], "m {m}: ({i}, {j}) shares {k}");
-                    seen[k] = true;
-                }
-            }
-            let sym = DiagonalIndex::new(m, true);
-            assert_eq!(sym.len(), m * (m + 1) / 2);
-            let mut seen = vec![false; sym.len()];
-            for i in 0..m {
-                for j in i..m {
-                    assert_eq!(sym.at(i, j), sym.at(j, i));
-                    assert!(!seen[sym.at(i, j)]);
-                    seen[sym.at(i, j)] = true;
-                }
-            }
-            // Neighbouring pairs on one diagonal are neighbours in memory.
-            if m > 2 {
-                assert_eq!(full.at(1, 2), full.at(0, 1) + 1);
-            }
-        }
     }
 
     #[test]

@@ -1,0 +1,258 @@
+//! Scalars on a few levels (an 8-bit store's `i / (L − 1)`, `L ≤ 256`): each knot's level as
+//! one byte, and the tables that a TF edit fills per level pair so that a segment reads one
+//! entry with no arithmetic on its scalars.
+//!
+//! Level-pair tables have [`PAIRS`] entries at [`pair`]`(i, j) = ((j − i) mod 256)·256 + i`:
+//! by (wrapped) diagonals, so that the pairs of neighbouring segments of a smooth ray, whose
+//! `j − i` is small and changes slowly, share cache lines (a row-major table puts them a row
+//! apart), and the index of two bytes is always in bounds.
+
+use super::RangeMaxTable;
+use crate::spline::Knot;
+use crate::{Error, Result};
+use rayon::prelude::*;
+
+/// The most levels a level-pair table holds.
+pub const MAX_LEVELS: usize = 256;
+
+/// The entries of a level-pair table.
+pub const PAIRS: usize = MAX_LEVELS * MAX_LEVELS;
+
+/// Where the level pair `(i, j)` (front, back) sits in a level-pair table.
+#[inline(always)]
+pub fn pair(i: u8, j: u8) -> usize {
+    ((j.wrapping_sub(i) as usize) << 8) | i as usize
+}
+
+/// The level (of `m`) a scalar on the levels `i / (m − 1)` sits on.
+#[inline]
+pub fn level_of(s: f32, m: usize) -> usize {
+    ((s.clamp(0.0, 1.0) * (m - 1) as f32 + 0.5) as i32 as usize).min(m - 1)
+}
+
+/// Each knot's scalar level among `levels` (2 ..= [`MAX_LEVELS`]): one byte per knot, in the
+/// knots' order. It does not depend on the TF, so a viewer computes it once per view sample.
+pub fn knot_levels(knots: &[Knot], levels: usize) -> Result<Vec<u8>> {
+    if !(2..=MAX_LEVELS).contains(&levels) {
+        return Err(Error::InvalidParameter(format!(
+            "knot levels need 2..{MAX_LEVELS} levels, not {levels}"
+        )));
+    }
+    let mut out = vec![0u8; knots.len()];
+    out.par_chunks_mut(1 << 16).zip(knots.par_chunks(1 << 16)).for_each(|(o, k)| {
+        for (o, k) in o.iter_mut().zip(k) {
+            *o = level_of(k.s, levels) as u8;
+        }
+    });
+    Ok(out)
+}
+
+/// Which scalar ranges between `m` levels `i / (m − 1)` a TF leaves clear (zero opacity on the
+/// whole range): per level, the last level the clear range from it reaches. From `m` point
+/// and `m − 1` cell range-max queries; a pair's test is two reads.
+#[derive(Debug, Clone)]
+pub struct ClearRanges {
+    /// `reach[i]`: the largest `j ≥ i` with `[i, j]` clear, or `i − 1` where level `i` is
+    /// not; at least [`MAX_LEVELS`] entries (those past `m` are never clear).
+    reach: Vec<i32>,
+}
+
+impl ClearRanges {
+    pub fn new(rm: &RangeMaxTable, m: usize) -> Self {
+        let g = |i: usize| i as f32 / (m - 1).max(1) as f32;
+        let mut reach: Vec<i32> = (0..m.max(MAX_LEVELS)).map(|i| i as i32 - 1).collect();
+        for i in (0..m).rev() {
+            if rm.max_alpha(g(i), g(i)) > 0.0 {
+                continue;
+            }
+            reach[i] = if i + 1 < m && rm.max_alpha(g(i), g(i + 1)) <= 0.0 {
+                reach[i + 1]
+            } else {
+                i as i32
+            };
+        }
+        ClearRanges { reach }
+    }
+    /// Whether the range between levels `i` and `j` (either order) is clear.
+    #[inline]
+    pub fn clear(&self, i: usize, j: usize) -> bool {
+        self.reach[i.min(j)] >= i.max(j) as i32
+    }
+    /// The reaches of the first [`MAX_LEVELS`] levels, for loops over byte levels.
+    #[inline]
+    pub fn bytes(&self) -> &[i32; MAX_LEVELS] {
+        self.reach[..MAX_LEVELS].try_into().expect("at least MAX_LEVELS reaches")
+    }
+}
+
+/// [`ClearRanges::clear`] on byte levels.
+#[inline(always)]
+pub fn clear_bytes(reach: &[i32; MAX_LEVELS], i: u8, j: u8) -> bool {
+    reach[i.min(j) as usize] >= i.max(j) as i32
+}
+
+/// The largest opacity of a TF on the scalar range between any two of `m` levels
+/// `i / (m − 1)`, from `m` point and `m − 1` cell queries of a range-max function: a sparse
+/// table over the cells (the range is the union of its cells), so a level pair's query is two
+/// reads of a 9 kB table and gives exactly the range-max function's answer.
+#[derive(Debug, Clone)]
+pub struct LevelMax {
+    m: usize,
+    point: Box<[f32; MAX_LEVELS]>,
+    /// `cells[k][c]`: the largest over the cells `c .. c + 2^k`.
+    cells: Box<[[f32; MAX_LEVELS]; 8]>,
+}
+
+impl LevelMax {
+    /// `f(a, b)`: the range max on `[a, b]`; `m` ≤ [`MAX_LEVELS`].
+    pub fn new(m: usize, f: impl Fn(f32, f32) -> f32) -> Self {
+        assert!((2..=MAX_LEVELS).contains(&m), "{m} levels");
+        let g = |i: usize| i as f32 / (m - 1) as f32;
+        let mut point = Box::new([0.0; MAX_LEVELS]);
+        let mut cells = Box::new([[0.0; MAX_LEVELS]; 8]);
+        for i in 0..m {
+            point[i] = f(g(i), g(i));
+        }
+        for c in 0..m - 1 {
+            cells[0][c] = f(g(c), g(c + 1));
+        }
+        for k in 1..8 {
+            for c in 0..m - 1 {
+                let far = (c + (1 << (k - 1))).min(MAX_LEVELS - 1);
+                cells[k][c] = cells[k - 1][c].max(cells[k - 1][far]);
+            }
+        }
+        LevelMax { m, point, cells }
+    }
+    /// The largest opacity between levels `i` and `j` (either order).
+    #[inline]
+    pub fn max(&self, i: u8, j: u8) -> f32 {
+        let (lo, hi) = (i.min(j) as usize, i.max(j) as usize);
+        if lo == hi {
+            return self.point[lo];
+        }
+        let n = hi - lo; // cells lo .. hi − 1
+        let k = (usize::BITS - 1 - n.leading_zeros()) as usize;
+        self.cells[k & 7][lo].max(self.cells[k & 7][hi - (1 << k)])
+    }
+    /// [`Self::max`] between two scalars on the levels.
+    #[inline]
+    pub fn max_on(&self, a: f32, b: f32) -> f32 {
+        self.max(level_of(a, self.m) as u8, level_of(b, self.m) as u8)
+    }
+}
+
+/// `exp(−x)` for `x ≥ 0` in single precision (relative error below 3e-7 + 1e-7·x, the second
+/// term the rounding of `x · log2 e`), without branches, so
+/// that a loop over an array of them runs four to a vector instruction: `2^(−x·log2 e)` as a
+/// power of two times a degree-6 polynomial for `2^f`, `|f| ≤ 1/2`. Past `x = 87` it is
+/// `exp(−87)`, which no image can tell from 0.
+#[inline(always)]
+pub fn exp_neg(x: f32) -> f32 {
+    const C: [f32; 6] = [
+        std::f32::consts::LN_2,
+        0.240_226_5,
+        0.055_504_11,
+        0.009_618_129,
+        0.001_333_355_8,
+        0.000_154_035_3,
+    ];
+    let y = -(x.clamp(0.0, 87.0)) * std::f32::consts::LOG2_E;
+    let n = (y + 0.5).floor();
+    let f = y - n;
+    let p = 1.0 + f * (C[0] + f * (C[1] + f * (C[2] + f * (C[3] + f * (C[4] + f * C[5])))));
+    p * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spline::testing::Rng;
+    use crate::tf::testing::random_table;
+    use crate::tf::{TableKind, TieRule};
+
+    #[test]
+    fn pair_places_every_level_pair_once() {
+        let mut seen = vec![false; PAIRS];
+        for i in 0..=255u8 {
+            for j in 0..=255u8 {
+                assert!(!std::mem::replace(&mut seen[pair(i, j)], true), "({i}, {j})");
+            }
+        }
+        // Neighbouring pairs on one diagonal are neighbours in the table.
+        assert_eq!(pair(10, 13) + 1, pair(11, 14));
+        assert_eq!(pair(14, 11) + 1, pair(15, 12));
+    }
+
+    #[test]
+    fn exp_neg_is_within_float_rounding_of_exp() {
+        // Relative: 3e-7, plus the rounding of `x · log2 e` in single precision (up to 1e-7 · x).
+        for k in 0..200_000 {
+            let x = k as f32 * 87.0 / 200_000.0;
+            let want = (-(x as f64)).exp();
+            let err = (exp_neg(x) as f64 - want).abs() / want;
+            assert!(err < 3e-7 + 1e-7 * x as f64, "exp(-{x}): relative error {err}");
+        }
+        assert_eq!(exp_neg(0.0), 1.0);
+        assert!(exp_neg(1e4) <= (-87.0f64).exp() as f32 * 1.0001);
+    }
+
+    #[test]
+    fn clear_ranges_equal_range_max_queries() {
+        let mut rng = Rng(7);
+        for case in 0..40 {
+            let table = random_table(&mut rng, 256);
+            let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
+            for m in [2usize, 17, 256] {
+                let cr = ClearRanges::new(&rm, m);
+                let g = |i: usize| i as f32 / (m - 1) as f32;
+                for i in 0..m {
+                    for j in 0..m {
+                        let want = rm.max_alpha(g(i.min(j)), g(i.max(j))) <= 0.0;
+                        assert_eq!(cr.clear(i, j), want, "case {case} m {m} ({i}, {j})");
+                        if m == 256 {
+                            assert_eq!(clear_bytes(cr.bytes(), i as u8, j as u8), want);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn level_max_equals_the_range_max_query() {
+        let mut rng = Rng(11);
+        for case in 0..30 {
+            let table = random_table(&mut rng, if case % 2 == 0 { 256 } else { 1000 });
+            let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
+            for m in [2usize, 17, 256] {
+                let lm = LevelMax::new(m, |a, b| rm.max_alpha(a, b));
+                let g = |i: usize| i as f32 / (m - 1) as f32;
+                for i in 0..m {
+                    for j in 0..m {
+                        let want = rm.max_alpha(g(i.min(j)), g(i.max(j)));
+                        assert_eq!(lm.max(i as u8, j as u8), want, "case {case} m {m} ({i}, {j})");
+                        assert_eq!(lm.max_on(g(i), g(j)), want);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn knot_levels_round_to_the_nearest_level() {
+        let k: Vec<Knot> = (0..1000)
+            .map(|i| Knot {
+                t: i as f32,
+                s: i as f32 / 999.0,
+            })
+            .collect();
+        for m in [2usize, 16, 256] {
+            let lv = knot_levels(&k, m).unwrap();
+            for (kk, &l) in k.iter().zip(&lv) {
+                assert_eq!(l as usize, ((kk.s as f64 * (m - 1) as f64).round()) as usize);
+            }
+        }
+        assert!(knot_levels(&k, 257).is_err());
+    }
+}
