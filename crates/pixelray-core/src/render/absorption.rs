@@ -40,7 +40,10 @@ impl Accumulator for Absorption<'_> {
         true
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        self.tau += self.ext.sum_levels(k, levels)[0];
+        let Some(v) = self.ext.sum_levels(k, levels) else {
+            return self.run(k);
+        };
+        self.tau += v[0];
         true
     }
     fn finish(&mut self) -> Rgba {

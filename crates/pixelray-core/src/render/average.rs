@@ -42,10 +42,13 @@ impl Accumulator for Average<'_> {
         true
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        self.sum += self.a.sum_levels(k, levels)[0];
+        let Some(v) = self.a.sum_levels(k, levels) else {
+            return self.run(k);
+        };
+        self.sum += v[0];
         true
     }
-    /// The ray's length: from its first knot to its last (`begin`).
+    /// The mean over the ray's length, from its first knot to its last (set in `begin`).
     fn finish(&mut self) -> Rgba {
         let v = if self.len > 0.0 { self.sum / self.len } else { self.first } as f32;
         [v, v, v, 1.0]

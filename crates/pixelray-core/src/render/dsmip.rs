@@ -85,17 +85,21 @@ impl<'a> Dsmip<'a> {
             Tf::Knots(sp) => {
                 let p = sp.transfer_function().points();
                 let (s0, s1) = (a.s.min(b.s), a.s.max(b.s));
-                let mut cuts: Vec<f32> = vec![a.t, b.t];
-                if b.s != a.s {
-                    let i0 = p.partition_point(|q| q.s <= s0);
-                    for q in &p[i0..] {
-                        if q.s >= s1 {
-                            break;
-                        }
-                        cuts.push(a.t + (b.t - a.t) * ((q.s - a.s) / (b.s - a.s)));
-                    }
-                }
-                cuts.sort_by(f32::total_cmp);
+                // The cuts where the segment crosses a TF knot, from `a` towards `b` (the TF's
+                // knots in the order of the scalar from `a.s` to `b.s`, so `t` rises): each
+                // piece between two of them at once, with no list.
+                let inside = if b.s != a.s {
+                    let (i0, i1) = (p.partition_point(|q| q.s <= s0), p.partition_point(|q| q.s < s1));
+                    i0..i1.max(i0)
+                } else {
+                    0..0
+                };
+                let cut = |q: &crate::tf::TfPoint| a.t + (b.t - a.t) * ((q.s - a.s) / (b.s - a.s));
+                let rising = b.s > a.s;
+                let mut order = inside.clone().map(|i| if rising { i } else { inside.end - 1 - (i - inside.start) });
+                let mut cuts = std::iter::once(a.t)
+                    .chain(std::iter::from_fn(|| order.next().map(|i| cut(&p[i]))))
+                    .chain(std::iter::once(b.t));
                 let mut best = 0.0f32;
                 let seg_s = |t: f32| {
                     if b.t > a.t {
@@ -104,8 +108,8 @@ impl<'a> Dsmip<'a> {
                         a.s
                     }
                 };
-                for w in cuts.windows(2) {
-                    let (t0, t1) = (w[0], w[1]);
+                let mut t0 = cuts.next().expect("the segment's front");
+                for t1 in cuts {
                     // T is linear on the open piece: the TF segment holding its middle.
                     let (sa, sb) = (seg_s(t0), seg_s(t1));
                     let sm = 0.5 * (sa + sb);
@@ -136,6 +140,7 @@ impl<'a> Dsmip<'a> {
                             best = best.max(qa * v * v + qb * v + i1 * d1);
                         }
                     }
+                    t0 = t1;
                 }
                 best
             }
@@ -149,9 +154,7 @@ impl Accumulator for Dsmip<'_> {
         super::below(mm, knots, 0.0, false, |a, b| self.tmax(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
-        let (lo, hi) = knots
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
+        let [lo, hi] = crate::pri::mm::min_max(knots);
         if lo <= hi {
             self.global = self.tmax(lo, hi);
         }

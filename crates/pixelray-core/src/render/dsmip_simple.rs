@@ -49,9 +49,7 @@ impl Accumulator for DsmipSimple<'_> {
         super::below(mm, knots, 0.0, false, |a, b| self.op.max_alpha(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
-        let (lo, hi) = knots
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), k| (l.min(k.s), h.max(k.s)));
+        let [lo, hi] = crate::pri::mm::min_max(knots);
         if lo <= hi {
             self.global = self.op.max_alpha(lo, hi);
         }

@@ -46,7 +46,9 @@ impl Accumulator for Emission<'_> {
         true
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let v = self.glow.sum_levels(k, levels);
+        let Some(v) = self.glow.sum_levels(k, levels) else {
+            return self.run(k);
+        };
         for (acc, x) in self.sum.iter_mut().zip(v) {
             *acc += x;
         }

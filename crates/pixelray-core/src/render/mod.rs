@@ -1095,8 +1095,9 @@ mod tests {
         }
     }
 
-    /// Every pixel walked by the accumulator's batched [`Accumulator::run`] and segment by
-    /// segment: the same colour, bit for bit.
+    /// Every pixel walked by the accumulator's batched [`Accumulator::run`], by
+    /// [`Accumulator::run_levels`] on the knots' byte levels, and segment by segment: the same
+    /// colour, bit for bit.
     struct RunCheck<'a> {
         mm: &'a MmPri,
         ls: &'a LsPri,
@@ -1112,17 +1113,21 @@ mod tests {
                     continue;
                 }
                 let v = self.mm.values[p];
-                let (mut a, mut b) = (make(), make());
+                let (mut a, mut b, mut c) = (make(), make(), make());
                 a.begin(v, k);
                 b.begin(v, k);
+                c.begin(v, k);
                 a.run(k);
                 for w in k.windows(2) {
                     if !b.segment(w[0], w[1]) {
                         break;
                     }
                 }
-                let (ca, cb) = (a.finish(), b.finish());
+                let lv: Vec<u8> = k.iter().map(|k| crate::tf::levels::level_of(k.s, 256) as u8).collect();
+                c.run_levels(k, &lv);
+                let (ca, cb, cc) = (a.finish(), b.finish(), c.finish());
                 assert_eq!(ca, cb, "{}: pixel {p}", self.what);
+                assert_eq!(cc, cb, "{}: pixel {p}, on byte levels", self.what);
                 walked += 1;
             }
             walked
@@ -1175,9 +1180,18 @@ mod tests {
         )
         .unwrap();
         for levels in [Some(256), None] {
-            for mode in [Mode::EmissionAbsorption, Mode::Emission, Mode::Absorption, Mode::Average] {
+            for mode in [
+                Mode::EmissionAbsorption,
+                Mode::Emission,
+                Mode::Absorption,
+                Mode::Average,
+                Mode::Lmip,
+                Mode::Dsmip,
+                Mode::DsmipSimple,
+            ] {
                 let mut s = Settings::new(mode);
                 s.levels = levels;
+                s.lmip_threshold = 0.3;
                 let r = Renderer::new(&tf, s).unwrap();
                 let what = format!("{mode:?} levels {levels:?}");
                 let walked = r.dispatch(

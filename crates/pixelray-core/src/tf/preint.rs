@@ -147,10 +147,10 @@ impl<const C: usize> IntegralTable<C> {
         }
         sum
     }
-    /// [`Self::sum_along`] with the knots' levels given (`lv`, one byte per knot; the table
-    /// made by [`Self::at_levels`]): the same sum with no arithmetic on the scalars.
-    pub fn sum_levels(&self, k: &[Knot], lv: &[u8]) -> [f64; C] {
-        let t = self.levels.as_ref().expect("a table at levels");
+    /// [`Self::sum_along`] with the knots' levels given (`lv`, one byte per knot): the same
+    /// sum with no arithmetic on the scalars; `None` without the tables of [`Self::at_levels`].
+    pub fn sum_levels(&self, k: &[Knot], lv: &[u8]) -> Option<[f64; C]> {
+        let t = self.levels.as_ref()?;
         let mut sum = [0.0; C];
         for (w, l) in k.windows(2).zip(lv.windows(2)) {
             let v = t.segment(l[0], l[1], (w[1].t - w[0].t) as f64);
@@ -158,7 +158,7 @@ impl<const C: usize> IntegralTable<C> {
                 sum[c] += v[c];
             }
         }
-        sum
+        Some(sum)
     }
     /// `∫₀ˡ σ(g(u)) du` for the linear segment from `s_f` to `s_b` of length `l` (eq. 13).
     #[inline]
@@ -272,17 +272,28 @@ impl PreIntegrated2d {
         let density = table.density_scale as f64;
         let kappa = density * rm.max_alpha(0.0, 1.0) as f64;
         let clear = ClearRanges::new(rm, m);
-        let diagonals: Vec<Vec<(usize, Piece)>> = (0..m).into_par_iter().map(|k| diagonal(table, kappa, m, k, l_ref)).collect();
+        // Per diagonal, in parallel: its entries (an optical depth is a logarithm) and `1 / α`.
+        let diagonals: Vec<Vec<(usize, [f32; 4], f32)>> = (0..m)
+            .into_par_iter()
+            .map(|k| {
+                let d = diagonal(table, kappa, m, k, l_ref);
+                d.into_iter()
+                    .map(|(e, p)| {
+                        let a = 1.0 - p.t;
+                        (e, p.entry(), if a > 1e-9 { (1.0 / a) as f32 } else { 0.0 })
+                    })
+                    .collect()
+            })
+            .collect();
         let mut entries = vec![[0.0f32, 0.0, 0.0, 0.0]; m * m];
         let mut inv_alpha = vec![0.0f32; m * m];
         for d in diagonals {
-            for (e, p) in d {
+            for (e, v, inv) in d {
                 // A segment whose scalar range the TF leaves clear is exactly clear (the
                 // substeps' interpolated table can leak a trace across the range's ends).
                 if !clear.clear(e / m, e % m) {
-                    entries[e] = p.entry();
-                    let a = 1.0 - p.t;
-                    inv_alpha[e] = if a > 1e-9 { (1.0 / a) as f32 } else { 0.0 };
+                    entries[e] = v;
+                    inv_alpha[e] = inv;
                 }
             }
         }
