@@ -12,7 +12,7 @@
 //! with a decreasing `d` the walk stops once `T_max` of the whole spline times the weight at
 //! the current depth cannot beat it.
 
-use super::{table_points, Accumulator, DepthSpline, Opacity, Rgba};
+use super::{table_points, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::{RangeMaxTable, SplineRangeMax};
 
@@ -150,7 +150,7 @@ impl<'a> Dsmip<'a> {
 
 impl Accumulator for Dsmip<'_> {
     /// No intensity on the pixel's range: black.
-    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, |a, b| self.tmax(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
@@ -170,6 +170,39 @@ impl Accumulator for Dsmip<'_> {
         if self.tmax(a.s, b.s) * self.d.max_on(a.t * k, b.t * k) <= self.best {
             return true;
         }
+        self.pieces(a, b);
+        true
+    }
+    /// [`Self::segment`] with the range max read at the levels.
+    fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
+        let Some(Opacity::Levels(lm)) = self.levels else {
+            return self.segment(a, b);
+        };
+        let k = self.inv_diam;
+        if self.d.decreasing && self.global * self.d.eval(a.t * k) <= self.best {
+            return false;
+        }
+        if lm.max(la, lb) * self.d.max_on(a.t * k, b.t * k) <= self.best {
+            return true;
+        }
+        self.pieces(a, b);
+        true
+    }
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        k.windows(2)
+            .zip(levels.windows(2))
+            .all(|(w, l)| self.segment_levels(w[0], w[1], l[0], l[1]))
+    }
+    fn finish(&mut self) -> Rgba {
+        let v = self.best;
+        [v, v, v, 1.0]
+    }
+}
+
+impl Dsmip<'_> {
+    /// The largest product on `a→b`, cut at the depth function's knots.
+    fn pieces(&mut self, a: Knot, b: Knot) {
+        let k = self.inv_diam;
         // Cut at depth knots.
         let mut prev = a;
         let cuts: Vec<f32> = self.d.knots_inside(a.t * k, b.t * k).collect();
@@ -184,10 +217,5 @@ impl Accumulator for Dsmip<'_> {
             prev = m;
         }
         self.best = self.best.max(self.piece(prev, b));
-        true
-    }
-    fn finish(&mut self) -> Rgba {
-        let v = self.best;
-        [v, v, v, 1.0]
     }
 }

@@ -11,7 +11,7 @@
 //! lies inside a plateau at `I` whose ends are, and between two visited entries at `I` the
 //! opacity is monotone, so constant: the plateau is weighted whole.
 
-use super::{table_points_among, Accumulator, DepthSpline, Opacity, Rgba};
+use super::{table_points_among, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::RangeMaxTable;
 
@@ -45,7 +45,7 @@ impl<'a> DsmipSimple<'a> {
 
 impl Accumulator for DsmipSimple<'_> {
     /// No intensity on the pixel's range: black.
-    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, |a, b| self.op.max_alpha(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
@@ -85,6 +85,19 @@ impl Accumulator for DsmipSimple<'_> {
             }
         }
         true
+    }
+    fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
+        if let Opacity::Levels(lm) = self.op {
+            if self.global <= 0.0 || lm.max(la, lb) < self.global {
+                return true;
+            }
+        }
+        self.segment(a, b)
+    }
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        k.windows(2)
+            .zip(levels.windows(2))
+            .all(|(w, l)| self.segment_levels(w[0], w[1], l[0], l[1]))
     }
     fn finish(&mut self) -> Rgba {
         let v = if self.found { self.global * self.best_w } else { 0.0 };

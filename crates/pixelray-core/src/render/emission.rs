@@ -3,7 +3,7 @@
 //! alpha is the largest channel, clamped to 1, so the image composites over black.
 
 use super::Opacity;
-use super::{Accumulator, Rgba};
+use super::{Accumulator, KnotRange, Rgba};
 use crate::spline::Knot;
 use crate::tf::preint::IntegralTable;
 
@@ -27,7 +27,7 @@ impl<'a> Emission<'a> {
 
 impl Accumulator for Emission<'_> {
     /// No opacity on the pixel's range: no glow, exactly.
-    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, |a, b| self.opacity.max_alpha(a, b)).then_some([0.0; 4])
     }
     #[inline]

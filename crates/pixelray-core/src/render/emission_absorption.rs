@@ -7,7 +7,7 @@
 //!
 //! The walk stops once the transmittance is below 1e-5.
 
-use super::{Accumulator, Rgba};
+use super::{Accumulator, KnotRange, Rgba};
 use crate::spline::Knot;
 use crate::tf::levels::level_of;
 use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
@@ -61,7 +61,7 @@ impl<'a> Exact<'a> {
 }
 
 impl Accumulator for Exact<'_> {
-    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
     }
     #[inline]
@@ -100,7 +100,7 @@ impl<'a> Pre<'a> {
 impl Accumulator for Pre<'_> {
     /// Read at the levels, every entry inside a transparent range is exactly clear (a
     /// bilinear read could still blend in a neighbouring level, so not there).
-    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         let (c, m) = (self.pre.clear_ranges(), self.pre.m);
         let f = |a: f32, b: f32| if c.clear(level_of(a, m), level_of(b, m)) { 0.0 } else { 1.0 };
         (self.at_levels && super::below(mm, knots, 0.0, false, f)).then_some([0.0; 4])

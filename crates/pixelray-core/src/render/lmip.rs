@@ -21,7 +21,7 @@
 //! is what a gap between runs does. With δ > 0 a dropped part may dip by less than δ and let
 //! the search go on, so the renderer reads the LS-PRI then.
 
-use super::{table_points_among, Accumulator, Opacity, Rgba};
+use super::{table_points_among, Accumulator, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::RangeMaxTable;
 
@@ -80,7 +80,7 @@ impl<'a> Lmip<'a> {
 
 impl Accumulator for Lmip<'_> {
     /// Nothing on the knots' range reaches the threshold: the global maximum (of the MM-PRI).
-    fn blank(&self, mm: [f32; 2], knots: &[Knot]) -> Option<Rgba> {
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         if !super::below(mm, knots, self.thr, true, |a, b| self.op.max_alpha(a, b)) {
             return None;
         }
@@ -113,6 +113,31 @@ impl Accumulator for Lmip<'_> {
             go
         });
         go
+    }
+    /// Below the threshold, a segment is passed over on its levels' range max (the value
+    /// [`Self::segment`] tests, without converting the scalars).
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        let Opacity::Levels(lm) = self.op else {
+            return self.run(k);
+        };
+        for (w, l) in k.windows(2).zip(levels.windows(2)) {
+            if !self.above && !self.feed_first && lm.max(l[0], l[1]) < self.thr {
+                continue;
+            }
+            if !self.segment(w[0], w[1]) {
+                return false;
+            }
+        }
+        true
+    }
+    fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
+        if let Opacity::Levels(lm) = self.op {
+            if !self.above && lm.max(la, lb) < self.thr {
+                self.feed_first = false;
+                return true;
+            }
+        }
+        self.segment(a, b)
     }
     fn gap(&mut self) -> bool {
         if self.above {

@@ -345,7 +345,7 @@ pub(crate) trait Accumulator {
     /// is the MM-PRI's pair; the knots' own range decides (a simplifier with free knots can
     /// place one up to ε outside the MM range), see [`below`]. Only where that gives the same
     /// result (to float rounding: a test holds every accumulator to it).
-    fn blank(&self, _mm: [f32; 2], _knots: &[Knot]) -> Option<Rgba> {
+    fn blank(&self, _mm: [f32; 2], _knots: KnotRange) -> Option<Rgba> {
         None
     }
     /// One segment, front to back; `false` stops the traversal.
@@ -361,6 +361,12 @@ pub(crate) trait Accumulator {
     #[inline]
     fn run_levels(&mut self, knots: &[Knot], _levels: &[u8]) -> bool {
         self.run(knots)
+    }
+    /// [`Self::segment`] with the ends' scalar levels given as bytes (RLS runs on the levels
+    /// of the renderer's tables): the same result.
+    #[inline]
+    fn segment_levels(&mut self, a: Knot, b: Knot, _la: u8, _lb: u8) -> bool {
+        self.segment(a, b)
     }
     /// A gap between two RLS runs (ray parts whose scalars were all met before).
     fn gap(&mut self) -> bool {
@@ -383,9 +389,9 @@ struct StoredLoop<'a, P> {
     rls: Option<&'a RlsPri>,
     rls_off: Option<&'a [u64]>,
     ls_off: Option<&'a [u64]>,
-    /// The knots' levels, per knot of the LS- and RLS-PRI.
-    ls_levels: Option<&'a [u8]>,
-    rls_levels: Option<&'a [u8]>,
+    /// The knots' levels (and their number), per knot of the LS- and RLS-PRI.
+    ls_levels: Option<(&'a [u8], usize)>,
+    rls_levels: Option<(&'a [u8], usize)>,
     /// The image written (row-major).
     out: &'a mut [P],
 }
@@ -442,7 +448,7 @@ impl<G: Fn(usize, &mut Vec<Knot>) + Sync> AccumulatorUser for GeneratedLoop<G> {
                 }
                 let mm = crate::pri::mm::min_max(buf);
                 let mut acc = make();
-                if let Some(c) = acc.blank(mm, buf) {
+                if let Some(c) = acc.blank(mm, KnotRange::Knots(buf)) {
                     return c;
                 }
                 acc.begin(mm, buf);
@@ -686,7 +692,7 @@ impl Renderer {
         }
         let off = if rls.is_some() { v.rls_offsets } else { v.ls_offsets };
         // Knot levels on the levels of this renderer's tables, one per knot.
-        let at = |lv: Option<(usize, &'a [u8])>, n: usize| lv.filter(|&(l, b)| Some(l) == s.levels && b.len() == n).map(|x| x.1);
+        let at = |lv: Option<(usize, &'a [u8])>, n: usize| lv.filter(|&(l, b)| Some(l) == s.levels && b.len() == n).map(|(l, b)| (b, l));
         let stored = StoredLoop {
             mm: v.mm,
             ls,
@@ -876,13 +882,40 @@ pub fn median_segment_length(ls: &LsPri, diameter: f64) -> f64 {
 /// tried first on the MM-PRI's pair (no pass over the knots where that already fails), then
 /// on the knots' own range, which decides.
 #[inline]
-pub(crate) fn below(mm: [f32; 2], knots: &[Knot], limit: f32, strict: bool, f: impl Fn(f32, f32) -> f32) -> bool {
+pub(crate) fn below(mm: [f32; 2], knots: KnotRange, limit: f32, strict: bool, f: impl Fn(f32, f32) -> f32) -> bool {
     let ok = |v: f32| if strict { v < limit } else { v <= limit };
     if MmPri::is_empty_pixel(mm) || !ok(f(mm[0], mm[1])) {
         return false;
     }
-    let r = crate::pri::mm::min_max(knots);
+    let r = knots.get();
     r[0] <= r[1] && ok(f(r[0], r[1]))
+}
+
+/// A pixel's knots, for the scalar range of them that [`Accumulator::blank`] asks for: their
+/// scalars, or their byte levels among `m` (16 to a vector instruction).
+#[derive(Clone, Copy)]
+pub(crate) enum KnotRange<'a> {
+    Knots(&'a [Knot]),
+    Levels(&'a [u8], usize),
+}
+
+impl KnotRange<'_> {
+    /// The smallest and largest scalar (`(+inf, −inf)` for no knots); on levels, the levels'
+    /// scalars `l / (m − 1)`, which the level tables read back as the same levels.
+    #[inline]
+    pub fn get(self) -> [f32; 2] {
+        match self {
+            KnotRange::Knots(k) => crate::pri::mm::min_max(k),
+            KnotRange::Levels(l, m) => {
+                if l.is_empty() {
+                    return [f32::INFINITY, f32::NEG_INFINITY];
+                }
+                let (lo, hi) = l.iter().fold((u8::MAX, 0u8), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+                let g = (m - 1) as f32;
+                [lo as f32 / g, hi as f32 / g]
+            }
+        }
+    }
 }
 
 /// The largest opacity on a scalar range, as the spline modes ask for it: a range-max query,
@@ -909,7 +942,7 @@ fn run<A: Accumulator, P: OutPixel>(
     ls: &LsPri,
     rls: Option<&RlsPri>,
     off: Option<&[u64]>,
-    levels: Option<&[u8]>,
+    levels: Option<(&[u8], usize)>,
     make: impl Fn() -> A + Sync,
     out: &mut [P],
 ) {
@@ -937,7 +970,7 @@ fn run<A: Accumulator, P: OutPixel>(
                     v,
                     &knots[o..o + c],
                     starts.map(|st| &st[o..o + c]),
-                    levels.map(|l| &l[o..o + c]),
+                    levels.map(|(l, m)| (&l[o..o + c], m)),
                     &make,
                 ))
             }
@@ -947,20 +980,24 @@ fn run<A: Accumulator, P: OutPixel>(
 
 /// One pixel of the loop: its segments front to back, RLS runs with gaps.
 #[inline]
-fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, levels: Option<&[u8]>, make: &impl Fn() -> A) -> Rgba {
+fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, levels: Option<(&[u8], usize)>, make: &impl Fn() -> A) -> Rgba {
     let mut acc = make();
-    if let Some(c) = acc.blank(v, k) {
+    let range = match levels {
+        Some((l, m)) => KnotRange::Levels(l, m),
+        None => KnotRange::Knots(k),
+    };
+    if let Some(c) = acc.blank(v, range) {
         return c;
     }
     acc.begin(v, k);
     match (starts, levels) {
-        (None, Some(lv)) => {
+        (None, Some((lv, _))) => {
             acc.run_levels(k, lv);
         }
         (None, None) => {
             acc.run(k);
         }
-        (Some(st), _) => {
+        (Some(st), lv) => {
             for i in 1..k.len() {
                 if st[i] != 0 {
                     if !acc.gap() {
@@ -968,7 +1005,11 @@ fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, levels:
                     }
                     continue;
                 }
-                if !acc.segment(k[i - 1], k[i]) {
+                let go = match lv {
+                    Some((l, _)) => acc.segment_levels(k[i - 1], k[i], l[i - 1], l[i]),
+                    None => acc.segment(k[i - 1], k[i]),
+                };
+                if !go {
                     break;
                 }
             }
@@ -1071,7 +1112,7 @@ mod tests {
             let mut blanks = 0;
             for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
                 let v = self.mm.values[p];
-                let Some(want) = make().blank(v, k).filter(|_| !k.is_empty()) else {
+                let Some(want) = make().blank(v, KnotRange::Knots(k)).filter(|_| !k.is_empty()) else {
                     continue;
                 };
                 blanks += 1;
@@ -1096,8 +1137,8 @@ mod tests {
     }
 
     /// Every pixel walked by the accumulator's batched [`Accumulator::run`], by
-    /// [`Accumulator::run_levels`] on the knots' byte levels, and segment by segment: the same
-    /// colour, bit for bit.
+    /// [`Accumulator::run_levels`] on the knots' byte levels, and segment by segment on the
+    /// scalars and on the levels: the same colour, bit for bit.
     struct RunCheck<'a> {
         mm: &'a MmPri,
         ls: &'a LsPri,
@@ -1125,9 +1166,17 @@ mod tests {
                 }
                 let lv: Vec<u8> = k.iter().map(|k| crate::tf::levels::level_of(k.s, 256) as u8).collect();
                 c.run_levels(k, &lv);
-                let (ca, cb, cc) = (a.finish(), b.finish(), c.finish());
+                let mut d = make();
+                d.begin(v, k);
+                for (w, l) in k.windows(2).zip(lv.windows(2)) {
+                    if !d.segment_levels(w[0], w[1], l[0], l[1]) {
+                        break;
+                    }
+                }
+                let (ca, cb, cc, cd) = (a.finish(), b.finish(), c.finish(), d.finish());
                 assert_eq!(ca, cb, "{}: pixel {p}", self.what);
                 assert_eq!(cc, cb, "{}: pixel {p}, on byte levels", self.what);
+                assert_eq!(cd, cb, "{}: pixel {p}, segment by segment on byte levels", self.what);
                 walked += 1;
             }
             walked
