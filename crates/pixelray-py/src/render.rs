@@ -6,7 +6,7 @@ use numpy::{
 };
 use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use pixelray_core::render::{
-    knot_levels, level_pairs, median_segment_length, DepthFunction, Integrator, Mode, PriView, Renderer, Settings, TfForm,
+    level_pairs, median_segment_length, DepthFunction, Integrator, KnotLevels, Mode, PriView, Renderer, Settings, TfForm,
     DEFAULT_LMIP_PROMINENCE, MAX_LEVELS,
 };
 use pyo3::prelude::*;
@@ -111,9 +111,10 @@ pub struct PyViewSample {
     pub segment_length: Option<f64>,
     /// The MM-PRI's level pairs, once per view (with `levels` ≤ 256).
     pub level_pairs: Option<Vec<u32>>,
-    /// The LS- and RLS-PRI knots' levels, once per view (with `levels` ≤ 256).
-    pub ls_levels: Option<Vec<u8>>,
-    pub rls_levels: Option<Vec<u8>>,
+    /// The LS- and RLS-PRI knots' levels and each pixel's level range, once per view (with
+    /// `levels` ≤ 256).
+    pub ls_levels: Option<KnotLevels>,
+    pub rls_levels: Option<KnotLevels>,
 }
 
 #[pymethods]
@@ -188,10 +189,14 @@ impl PyViewSample {
         let mm = MmPri { image_px: n, values };
         let few = levels.filter(|&l| l <= MAX_LEVELS);
         let level_pairs = few.map(|l| level_pairs(&mm, l)).transpose().py_err()?;
-        let ls_levels = few.zip(ls.as_ref()).map(|(l, x)| knot_levels(&x.0.knots, l)).transpose().py_err()?;
+        let ls_levels = few
+            .zip(ls.as_ref())
+            .map(|(l, x)| KnotLevels::new(&x.0.knots, &x.0.counts, &x.1, l))
+            .transpose()
+            .py_err()?;
         let rls_levels = few
             .zip(rls.as_ref())
-            .map(|(l, x)| knot_levels(&x.0.knots, l))
+            .map(|(l, x)| KnotLevels::new(&x.0.knots, &x.0.counts, &x.1, l))
             .transpose()
             .py_err()?;
         Ok(PyViewSample {
@@ -254,8 +259,8 @@ impl PyViewSample {
         view.rls_offsets = self.rls.as_ref().map(|x| &x.1[..]);
         view.segment_length = self.segment_length;
         view.level_pairs = self.level_pairs.as_deref().zip(self.levels).map(|(p, l)| (l, p));
-        view.ls_levels = self.ls_levels.as_deref().zip(self.levels).map(|(k, l)| (l, k));
-        view.rls_levels = self.rls_levels.as_deref().zip(self.levels).map(|(k, l)| (l, k));
+        view.ls_levels = self.ls_levels.as_ref().map(KnotLevels::view);
+        view.rls_levels = self.rls_levels.as_ref().map(KnotLevels::view);
         let n = self.mm.image_px;
         if let Some(o) = out {
             // Render into the caller's image (an interactive viewer keeps one): float32, or

@@ -151,7 +151,11 @@ impl<'a> Dsmip<'a> {
 impl Accumulator for Dsmip<'_> {
     /// No intensity on the pixel's range: black.
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
-        super::below(mm, knots, 0.0, false, |a, b| self.tmax(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
+        match self.levels {
+            Some(o) => super::below(mm, knots, 0.0, false, &o),
+            None => super::below(mm, knots, 0.0, false, &|a, b| self.tmax(a, b)),
+        }
+        .then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
         let [lo, hi] = crate::pri::mm::min_max(knots);

@@ -46,7 +46,7 @@ impl<'a> DsmipSimple<'a> {
 impl Accumulator for DsmipSimple<'_> {
     /// No intensity on the pixel's range: black.
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
-        super::below(mm, knots, 0.0, false, |a, b| self.op.max_alpha(a, b)).then_some([0.0, 0.0, 0.0, 1.0])
+        super::below(mm, knots, 0.0, false, &self.op).then_some([0.0, 0.0, 0.0, 1.0])
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
         let [lo, hi] = crate::pri::mm::min_max(knots);

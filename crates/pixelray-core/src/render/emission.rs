@@ -28,7 +28,7 @@ impl<'a> Emission<'a> {
 impl Accumulator for Emission<'_> {
     /// No opacity on the pixel's range: no glow, exactly.
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
-        super::below(mm, knots, 0.0, false, |a, b| self.opacity.max_alpha(a, b)).then_some([0.0; 4])
+        super::below(mm, knots, 0.0, false, &self.opacity).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {

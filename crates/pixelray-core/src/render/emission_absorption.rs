@@ -7,9 +7,9 @@
 //!
 //! The walk stops once the transmittance is below 1e-5.
 
-use super::{Accumulator, KnotRange, Rgba};
+use super::{Accumulator, KnotRange, RangeFn, Rgba};
 use crate::spline::Knot;
-use crate::tf::levels::level_of;
+use crate::tf::levels::{level_of, ClearRanges};
 use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, TfTable};
 
@@ -62,7 +62,7 @@ impl<'a> Exact<'a> {
 
 impl Accumulator for Exact<'_> {
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
-        super::below(mm, knots, 0.0, false, |a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
+        super::below(mm, knots, 0.0, false, &|a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
@@ -97,13 +97,31 @@ impl<'a> Pre<'a> {
     }
 }
 
+/// The TF's clear ranges on `m` levels as a range max: 0 on a clear range, 1 elsewhere.
+struct ClearOn<'a>(&'a ClearRanges, usize);
+
+impl RangeFn for ClearOn<'_> {
+    #[inline]
+    fn scalars(&self, a: f32, b: f32) -> f32 {
+        let m = self.1;
+        if self.0.clear(level_of(a, m), level_of(b, m)) {
+            0.0
+        } else {
+            1.0
+        }
+    }
+    #[inline]
+    fn levels(&self, lo: u8, hi: u8, m: usize) -> Option<f32> {
+        (m == self.1).then(|| if self.0.clear(lo as usize, hi as usize) { 0.0 } else { 1.0 })
+    }
+}
+
 impl Accumulator for Pre<'_> {
     /// Read at the levels, every entry inside a transparent range is exactly clear (a
     /// bilinear read could still blend in a neighbouring level, so not there).
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
-        let (c, m) = (self.pre.clear_ranges(), self.pre.m);
-        let f = |a: f32, b: f32| if c.clear(level_of(a, m), level_of(b, m)) { 0.0 } else { 1.0 };
-        (self.at_levels && super::below(mm, knots, 0.0, false, f)).then_some([0.0; 4])
+        let f = ClearOn(self.pre.clear_ranges(), self.pre.m);
+        (self.at_levels && super::below(mm, knots, 0.0, false, &f)).then_some([0.0; 4])
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {

@@ -81,7 +81,7 @@ impl<'a> Lmip<'a> {
 impl Accumulator for Lmip<'_> {
     /// Nothing on the knots' range reaches the threshold: the global maximum (of the MM-PRI).
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
-        if !super::below(mm, knots, self.thr, true, |a, b| self.op.max_alpha(a, b)) {
+        if !super::below(mm, knots, self.thr, true, &self.op) {
             return None;
         }
         let g = self.op.max_alpha(mm[0], mm[1]);

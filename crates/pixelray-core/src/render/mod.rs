@@ -187,7 +187,7 @@ pub struct Settings {
 pub const DEFAULT_LMIP_PROMINENCE: f32 = 0.02;
 
 /// Most scalar levels for the level-table fast paths.
-pub use crate::tf::levels::{knot_levels, MAX_LEVELS};
+pub use crate::tf::levels::{knot_levels, KnotLevels, LevelView, MAX_LEVELS};
 
 impl Settings {
     pub fn new(mode: Mode) -> Self {
@@ -255,10 +255,10 @@ pub struct PriView<'a> {
     /// The MM-PRI's [`level_pairs`] and their number of levels, if kept: MM modes with a
     /// level table at that many levels then read it once per pixel with no arithmetic.
     pub level_pairs: Option<(usize, &'a [u32])>,
-    /// The LS- and RLS-PRI knots' [`knot_levels`] and their number of levels, if kept:
-    /// spline modes with tables at that many levels then read a byte per knot, not its scalar.
-    pub ls_levels: Option<(usize, &'a [u8])>,
-    pub rls_levels: Option<(usize, &'a [u8])>,
+    /// The LS- and RLS-PRI knots' [`KnotLevels`], if kept: spline modes with tables at that
+    /// many levels then read a byte per knot, not its scalar, and a pixel's level range at once.
+    pub ls_levels: Option<LevelView<'a>>,
+    pub rls_levels: Option<LevelView<'a>>,
 }
 
 /// The scalar level of `v` among `l` levels, as the level tables index it.
@@ -389,9 +389,9 @@ struct StoredLoop<'a, P> {
     rls: Option<&'a RlsPri>,
     rls_off: Option<&'a [u64]>,
     ls_off: Option<&'a [u64]>,
-    /// The knots' levels (and their number), per knot of the LS- and RLS-PRI.
-    ls_levels: Option<(&'a [u8], usize)>,
-    rls_levels: Option<(&'a [u8], usize)>,
+    /// The knots' levels, per knot and per pixel, of the LS- and RLS-PRI.
+    ls_levels: Option<LevelView<'a>>,
+    rls_levels: Option<LevelView<'a>>,
     /// The image written (row-major).
     out: &'a mut [P],
 }
@@ -691,8 +691,9 @@ impl Renderer {
             }
         }
         let off = if rls.is_some() { v.rls_offsets } else { v.ls_offsets };
-        // Knot levels on the levels of this renderer's tables, one per knot.
-        let at = |lv: Option<(usize, &'a [u8])>, n: usize| lv.filter(|&(l, b)| Some(l) == s.levels && b.len() == n).map(|(l, b)| (b, l));
+        // Knot levels on the levels of this renderer's tables, one per knot and one pair per pixel.
+        let at =
+            |lv: Option<LevelView<'a>>, k: usize| lv.filter(|l| Some(l.m) == s.levels && l.knots.len() == k && l.pixels.len() == n * n);
         let stored = StoredLoop {
             mm: v.mm,
             ls,
@@ -878,25 +879,65 @@ pub fn median_segment_length(ls: &LsPri, diameter: f64) -> f64 {
     *m as f64
 }
 
-/// Whether `f` (a range-max query) stays at or below `limit` on the scalar range of `knots`:
-/// tried first on the MM-PRI's pair (no pass over the knots where that already fails), then
-/// on the knots' own range, which decides.
+/// A range-max function as the blank tests ask it: on scalars, and, where it can, directly on
+/// two levels among `m` (no conversion from scalars).
+pub(crate) trait RangeFn {
+    fn scalars(&self, a: f32, b: f32) -> f32;
+    #[inline]
+    fn levels(&self, _lo: u8, _hi: u8, _m: usize) -> Option<f32> {
+        None
+    }
+}
+
+impl<F: Fn(f32, f32) -> f32> RangeFn for F {
+    #[inline]
+    fn scalars(&self, a: f32, b: f32) -> f32 {
+        self(a, b)
+    }
+}
+
+impl RangeFn for Opacity<'_> {
+    #[inline]
+    fn scalars(&self, a: f32, b: f32) -> f32 {
+        self.max_alpha(a, b)
+    }
+    #[inline]
+    fn levels(&self, lo: u8, hi: u8, m: usize) -> Option<f32> {
+        match self {
+            Opacity::Levels(l) if l.levels() == m => Some(l.max(lo, hi)),
+            _ => None,
+        }
+    }
+}
+
+/// Whether `f` (a range-max query) stays at or below `limit` (below it, `strict`) on the
+/// scalar range of `knots`, which decides. On scalars it is tried first on the MM-PRI's pair
+/// (no pass over the knots where that already fails); on the view's per-pixel level ranges,
+/// which `f` reads directly, the knots' range is one query.
 #[inline]
-pub(crate) fn below(mm: [f32; 2], knots: KnotRange, limit: f32, strict: bool, f: impl Fn(f32, f32) -> f32) -> bool {
+pub(crate) fn below(mm: [f32; 2], knots: KnotRange, limit: f32, strict: bool, f: &impl RangeFn) -> bool {
     let ok = |v: f32| if strict { v < limit } else { v <= limit };
-    if MmPri::is_empty_pixel(mm) || !ok(f(mm[0], mm[1])) {
+    if MmPri::is_empty_pixel(mm) {
+        return false;
+    }
+    if let KnotRange::Levels([lo, hi], m) = knots {
+        if let Some(v) = f.levels(lo, hi, m) {
+            return lo <= hi && ok(v);
+        }
+    }
+    if !ok(f.scalars(mm[0], mm[1])) {
         return false;
     }
     let r = knots.get();
-    r[0] <= r[1] && ok(f(r[0], r[1]))
+    r[0] <= r[1] && ok(f.scalars(r[0], r[1]))
 }
 
 /// A pixel's knots, for the scalar range of them that [`Accumulator::blank`] asks for: their
-/// scalars, or their byte levels among `m` (16 to a vector instruction).
+/// scalars, or their smallest and largest byte level among `m` (made once per view).
 #[derive(Clone, Copy)]
 pub(crate) enum KnotRange<'a> {
     Knots(&'a [Knot]),
-    Levels(&'a [u8], usize),
+    Levels([u8; 2], usize),
 }
 
 impl KnotRange<'_> {
@@ -906,11 +947,10 @@ impl KnotRange<'_> {
     pub fn get(self) -> [f32; 2] {
         match self {
             KnotRange::Knots(k) => crate::pri::mm::min_max(k),
-            KnotRange::Levels(l, m) => {
-                if l.is_empty() {
+            KnotRange::Levels([lo, hi], m) => {
+                if lo > hi {
                     return [f32::INFINITY, f32::NEG_INFINITY];
                 }
-                let (lo, hi) = l.iter().fold((u8::MAX, 0u8), |(lo, hi), &v| (lo.min(v), hi.max(v)));
                 let g = (m - 1) as f32;
                 [lo as f32 / g, hi as f32 / g]
             }
@@ -942,7 +982,7 @@ fn run<A: Accumulator, P: OutPixel>(
     ls: &LsPri,
     rls: Option<&RlsPri>,
     off: Option<&[u64]>,
-    levels: Option<(&[u8], usize)>,
+    levels: Option<LevelView>,
     make: impl Fn() -> A + Sync,
     out: &mut [P],
 ) {
@@ -970,7 +1010,7 @@ fn run<A: Accumulator, P: OutPixel>(
                     v,
                     &knots[o..o + c],
                     starts.map(|st| &st[o..o + c]),
-                    levels.map(|(l, m)| (&l[o..o + c], m)),
+                    levels.map(|l| (&l.knots[o..o + c], l.pixels[p], l.m)),
                     &make,
                 ))
             }
@@ -980,10 +1020,16 @@ fn run<A: Accumulator, P: OutPixel>(
 
 /// One pixel of the loop: its segments front to back, RLS runs with gaps.
 #[inline]
-fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, levels: Option<(&[u8], usize)>, make: &impl Fn() -> A) -> Rgba {
+fn pixel<A: Accumulator>(
+    v: [f32; 2],
+    k: &[Knot],
+    starts: Option<&[u8]>,
+    levels: Option<(&[u8], [u8; 2], usize)>,
+    make: &impl Fn() -> A,
+) -> Rgba {
     let mut acc = make();
     let range = match levels {
-        Some((l, m)) => KnotRange::Levels(l, m),
+        Some((_, r, m)) => KnotRange::Levels(r, m),
         None => KnotRange::Knots(k),
     };
     if let Some(c) = acc.blank(v, range) {
@@ -991,7 +1037,7 @@ fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, levels:
     }
     acc.begin(v, k);
     match (starts, levels) {
-        (None, Some((lv, _))) => {
+        (None, Some((lv, _, _))) => {
             acc.run_levels(k, lv);
         }
         (None, None) => {
@@ -1006,7 +1052,7 @@ fn pixel<A: Accumulator>(v: [f32; 2], k: &[Knot], starts: Option<&[u8]>, levels:
                     continue;
                 }
                 let go = match lv {
-                    Some((l, _)) => acc.segment_levels(k[i - 1], k[i], l[i - 1], l[i]),
+                    Some((l, _, _)) => acc.segment_levels(k[i - 1], k[i], l[i - 1], l[i]),
                     None => acc.segment(k[i - 1], k[i]),
                 };
                 if !go {
@@ -1112,9 +1158,18 @@ mod tests {
             let mut blanks = 0;
             for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
                 let v = self.mm.values[p];
-                let Some(want) = make().blank(v, KnotRange::Knots(k)).filter(|_| !k.is_empty()) else {
+                // On scalars, and on the pixel's level range as a view keeps it.
+                let lv = k.iter().fold([u8::MAX, 0], |[lo, hi], k| {
+                    let l = crate::tf::levels::level_of(k.s, 256) as u8;
+                    [lo.min(l), hi.max(l)]
+                });
+                let on_levels = make().blank(v, KnotRange::Levels(lv, 256));
+                let Some(want) = make().blank(v, KnotRange::Knots(k)).or(on_levels).filter(|_| !k.is_empty()) else {
                     continue;
                 };
+                if let Some(c) = on_levels {
+                    assert_eq!(c, want, "{}: pixel {p}, blank on its level range", self.what);
+                }
                 blanks += 1;
                 let mut acc = make();
                 acc.begin(v, k);

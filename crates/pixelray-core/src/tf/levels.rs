@@ -47,6 +47,59 @@ pub fn knot_levels(knots: &[Knot], levels: usize) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// A view's knots on few levels, made once per view sample (it does not depend on the TF):
+/// each knot's level as a byte ([`knot_levels`]) and each pixel's smallest and largest level,
+/// so a render asks for a pixel's scalar range in O(1).
+#[derive(Debug, Clone)]
+pub struct KnotLevels {
+    pub m: usize,
+    pub knots: Vec<u8>,
+    /// Per pixel (row-major), `[lo, hi]`; `[255, 0]` for a pixel with no knots.
+    pub pixels: Vec<[u8; 2]>,
+}
+
+/// A borrowed [`KnotLevels`], as a [`crate::render::PriView`] holds it.
+#[derive(Debug, Clone, Copy)]
+pub struct LevelView<'a> {
+    pub m: usize,
+    pub knots: &'a [u8],
+    pub pixels: &'a [[u8; 2]],
+}
+
+impl KnotLevels {
+    /// The levels among `m` of `knots`, laid out as `counts` (knots per pixel, row-major) and
+    /// `offsets` (each pixel's first knot, [`crate::pri::knot_offsets`]) say.
+    pub fn new(knots: &[Knot], counts: &[u32], offsets: &[u64], m: usize) -> Result<Self> {
+        if counts.len() != offsets.len() {
+            return Err(Error::InvalidParameter(format!(
+                "{} knot counts for {} offsets",
+                counts.len(),
+                offsets.len()
+            )));
+        }
+        if counts.iter().zip(offsets).any(|(&c, &o)| o + c as u64 > knots.len() as u64) {
+            return Err(Error::InvalidParameter("a pixel's knots run past the knots given".into()));
+        }
+        let lv = knot_levels(knots, m)?;
+        let pixels = counts
+            .par_iter()
+            .zip(offsets.par_iter())
+            .map(|(&c, &o)| {
+                let l = &lv[o as usize..o as usize + c as usize];
+                l.iter().fold([u8::MAX, 0], |[lo, hi], &v| [lo.min(v), hi.max(v)])
+            })
+            .collect();
+        Ok(KnotLevels { m, knots: lv, pixels })
+    }
+    pub fn view(&self) -> LevelView<'_> {
+        LevelView {
+            m: self.m,
+            knots: &self.knots,
+            pixels: &self.pixels,
+        }
+    }
+}
+
 /// Which scalar ranges between `m` levels `i / (m − 1)` a TF leaves clear (zero opacity on the
 /// whole range): per level, the last level the clear range from it reaches. From `m` point
 /// and `m − 1` cell range-max queries; a pair's test is two reads.
@@ -123,6 +176,11 @@ impl LevelMax {
             }
         }
         LevelMax { m, point, cells }
+    }
+    /// The number of levels.
+    #[inline]
+    pub fn levels(&self) -> usize {
+        self.m
     }
     /// The largest opacity between levels `i` and `j` (either order).
     #[inline]
