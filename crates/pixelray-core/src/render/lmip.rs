@@ -23,6 +23,7 @@
 
 use super::{table_points_among, Accumulator, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
+use crate::tf::levels::LevelsReaching;
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Lmip<'a> {
@@ -31,6 +32,8 @@ pub(crate) struct Lmip<'a> {
     op: Opacity<'a>,
     /// The table entries where the opacity turns.
     turns: &'a [u32],
+    /// On the levels: which level pairs reach the threshold (the same test as `op`'s).
+    reach: Option<&'a LevelsReaching>,
     thr: f32,
     prominence: f32,
     above: bool,
@@ -41,11 +44,19 @@ pub(crate) struct Lmip<'a> {
 }
 
 impl<'a> Lmip<'a> {
-    pub fn new(rm: &'a RangeMaxTable, op: Opacity<'a>, turns: &'a [u32], thr: f32, prominence: f32) -> Self {
+    pub fn new(
+        rm: &'a RangeMaxTable,
+        op: Opacity<'a>,
+        reach: Option<&'a LevelsReaching>,
+        turns: &'a [u32],
+        thr: f32,
+        prominence: f32,
+    ) -> Self {
         Lmip {
             rm,
             op,
             turns,
+            reach,
             thr,
             prominence,
             above: false,
@@ -117,22 +128,36 @@ impl Accumulator for Lmip<'_> {
     /// Below the threshold, a segment is passed over on its levels' range max (the value
     /// [`Self::segment`] tests, without converting the scalars).
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let Opacity::Levels(lm) = self.op else {
+        let Some(r) = self.reach else {
             return self.run(k);
         };
-        for (w, l) in k.windows(2).zip(levels.windows(2)) {
-            if !self.above && !self.feed_first && lm.max(l[0], l[1]) < self.thr {
-                continue;
+        let n = k.len().min(levels.len());
+        let mut i = 1;
+        while i < n {
+            if !self.above {
+                // The segments below the threshold, on their levels alone (what `segment`
+                // would do with each: its start is not fed, nothing else changes).
+                let from = i;
+                while i < n && !r.reaches(levels[i - 1], levels[i]) {
+                    i += 1;
+                }
+                if i > from {
+                    self.feed_first = false;
+                }
+                if i == n {
+                    break;
+                }
             }
-            if !self.segment(w[0], w[1]) {
+            if !self.segment(k[i - 1], k[i]) {
                 return false;
             }
+            i += 1;
         }
         true
     }
     fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
-        if let Opacity::Levels(lm) = self.op {
-            if !self.above && lm.max(la, lb) < self.thr {
+        if let Some(r) = self.reach {
+            if !self.above && !r.reaches(la, lb) {
                 self.feed_first = false;
                 return true;
             }
@@ -171,7 +196,7 @@ mod tests {
     fn walk(rm: &RangeMaxTable, among: &[u32], k: &[Knot], thr: f32, prominence: f32) -> f32 {
         let lo = k.iter().map(|k| k.s).fold(1.0, f32::min);
         let hi = k.iter().map(|k| k.s).fold(0.0, f32::max);
-        let mut acc = Lmip::new(rm, Opacity::Query(rm), among, thr, prominence);
+        let mut acc = Lmip::new(rm, Opacity::Query(rm), None, among, thr, prominence);
         acc.begin([lo, hi], k);
         for w in k.windows(2) {
             if !acc.segment(w[0], w[1]) {

@@ -36,7 +36,7 @@ pub use emission_absorption::composite_spline;
 
 use crate::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use crate::spline::Knot;
-use crate::tf::levels::LevelMax;
+use crate::tf::levels::{LevelMax, LevelsReaching};
 use crate::tf::preint::{IntegralTable, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, SplineRangeMax, TableKind, TieRule, TransferFunction};
 use crate::{Error, Result};
@@ -480,6 +480,8 @@ pub struct Renderer {
     /// Spline modes on few levels: the largest opacity between any two of them (of the TF's
     /// knots for dsmip on them, else of its table).
     level_max: Option<LevelMax>,
+    /// lmip on few levels: which level pairs reach its threshold.
+    level_reach: Option<LevelsReaching>,
 }
 
 /// The result of an MM mode for every pair of scalar levels `i ≤ j`: row `i` is a running
@@ -612,7 +614,12 @@ impl Renderer {
             Some(sp) => LevelMax::new(l, |a, b| sp.query(a, b)[3]),
             None => LevelMax::new(l, |a, b| rm.max_alpha(a, b)),
         });
+        let level_reach = level_max
+            .as_ref()
+            .filter(|_| m == Mode::Lmip)
+            .map(|l| LevelsReaching::new(l, settings.lmip_threshold));
         Ok(Renderer {
+            level_reach,
             level_max,
             depth: DepthSpline::new(&settings.depth),
             level_table,
@@ -765,7 +772,8 @@ impl Renderer {
             }
             Mode::Lmip => {
                 let o = self.opacity();
-                user.run(true, || lmip::Lmip::new(rm, o, &self.turns, s.lmip_threshold, s.lmip_prominence))
+                let r = self.level_reach.as_ref();
+                user.run(true, || lmip::Lmip::new(rm, o, r, &self.turns, s.lmip_threshold, s.lmip_prominence))
             }
             Mode::Emission => {
                 let g = self.glow.as_ref().expect("built for emission");

@@ -200,6 +200,44 @@ impl LevelMax {
     }
 }
 
+/// Which level pairs a [`LevelMax`] puts at or above a limit (lmip's threshold): per level, the
+/// first cell from it whose largest opacity reaches the limit, so a pair's test is one read
+/// and one comparison, with exactly the answer of `max(i, j) ≥ limit`.
+#[derive(Debug, Clone)]
+pub struct LevelsReaching {
+    /// `first[l]`: the first cell `c ≥ l` (cells `c .. c + 1`) reaching the limit, or
+    /// `MAX_LEVELS` for none.
+    first: Box<[u16; MAX_LEVELS]>,
+    /// Whether level `l` itself reaches it.
+    point: Box<[bool; MAX_LEVELS]>,
+}
+
+impl LevelsReaching {
+    pub fn new(lm: &LevelMax, limit: f32) -> Self {
+        let mut first = Box::new([MAX_LEVELS as u16; MAX_LEVELS]);
+        let mut point = Box::new([false; MAX_LEVELS]);
+        let mut next = MAX_LEVELS as u16;
+        for l in (0..lm.m).rev() {
+            if l + 1 < lm.m && lm.cells[0][l] >= limit {
+                next = l as u16;
+            }
+            first[l] = next;
+            point[l] = lm.point[l] >= limit;
+        }
+        LevelsReaching { first, point }
+    }
+    /// Whether the largest opacity between levels `i` and `j` (either order) reaches the limit.
+    #[inline(always)]
+    pub fn reaches(&self, i: u8, j: u8) -> bool {
+        let (lo, hi) = (i.min(j), i.max(j));
+        if lo == hi {
+            self.point[lo as usize]
+        } else {
+            self.first[lo as usize] < hi as u16
+        }
+    }
+}
+
 /// `exp(−x)` for `x ≥ 0` in single precision (relative error below 3e-7 + 1e-7·x, the second
 /// term the rounding of `x · log2 e`), without branches, so
 /// that a loop over an array of them runs four to a vector instruction: `2^(−x·log2 e)` as a
@@ -291,6 +329,14 @@ mod tests {
                         let want = rm.max_alpha(g(i.min(j)), g(i.max(j)));
                         assert_eq!(lm.max(i as u8, j as u8), want, "case {case} m {m} ({i}, {j})");
                         assert_eq!(lm.max_on(g(i), g(j)), want);
+                    }
+                }
+                for limit in [0.0f32, 0.3, 0.5, lm.max(0, (m - 1) as u8), 2.0] {
+                    let r = LevelsReaching::new(&lm, limit);
+                    for i in 0..m as u8 {
+                        for j in 0..m as u8 {
+                            assert_eq!(r.reaches(i, j), lm.max(i, j) >= limit, "case {case} m {m} limit {limit} ({i}, {j})");
+                        }
                     }
                 }
             }
