@@ -275,7 +275,7 @@ def bench_tfedit(args, vtk_python):
         peer = {}
         if vtk_python:
             for vmode in ("mip", "composite"):
-                edits = [[list(p) for p in _edited(tf, k).points] for k in range(args.repeats + 1)]
+                edits = [[list(p) for p in _edited(tf, k).points] for k in range(args.tfedit_repeats + 1)]
                 req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
                        "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in tf.points],
                        "density_scale": tf.density_scale, "image_px": n, "step_world": 0.5 * min(src.spacing), "center": list(cam["center"]),
@@ -296,7 +296,7 @@ def bench_tfedit(args, vtk_python):
                 times = []
                 # An MM-mode edit takes under a millisecond, where the threads' wake-up alone
                 # varies by half of that: more repeats for a stable minimum.
-                reps = args.repeats * (5 if mode in ("mip", "mop", "minip") else 1)
+                reps = args.tfedit_repeats * (5 if mode in ("mip", "mop", "minip") else 1)
                 for k in range(reps):
                     t0 = time.perf_counter()
                     e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
@@ -546,6 +546,8 @@ def main():
     ap.add_argument("--modes-px", type=int, default=128)
     ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--tfedit-repeats", type=int, default=10,
+                    help="tfedit: TF edits timed per mode, ours and VTK's alike (the minimum of each is reported)")
     ap.add_argument("--rd-px", type=int, default=192)
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)

@@ -109,6 +109,16 @@ impl DepthSpline {
     }
     #[inline]
     pub fn eval(&self, u: f32) -> f32 {
+        // A ramp (two points) without the search: the same arithmetic as `eval_points`.
+        if let [a, b] = self.points[..] {
+            return if u < a.0 || u.is_nan() {
+                a.1
+            } else if u >= b.0 || b.0 <= a.0 {
+                b.1
+            } else {
+                a.1 + (b.1 - a.1) * (u - a.0) / (b.0 - a.0)
+            };
+        }
         eval_points(&self.points, u)
     }
     /// Maximum on `[u0, u1]`: at an end or at a knot inside.
@@ -126,5 +136,27 @@ impl DepthSpline {
     pub fn knots_inside(&self, u0: f32, u1: f32) -> impl Iterator<Item = f32> + '_ {
         let a = self.points.partition_point(|q| q.0 <= u0);
         self.points[a..].iter().map(|q| q.0).take_while(move |&u| u < u1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ramp_evaluates_as_the_general_spline_does() {
+        for (near, far) in [(1.0f32, 0.2f32), (0.3, 0.9), (0.5, 0.5), (1.0, 0.0)] {
+            let d = DepthSpline::new(&DepthFunction::Ramp { near, far });
+            for i in -20..=1020 {
+                let u = i as f32 / 1000.0;
+                assert_eq!(d.eval(u).to_bits(), eval_points(&d.points, u).to_bits(), "ramp {near}→{far} at {u}");
+            }
+            assert_eq!(d.eval(f32::NAN), eval_points(&d.points, f32::NAN));
+        }
+        // A step: two points at the same depth.
+        let d = DepthSpline::new(&DepthFunction::Spline(vec![(0.4, 1.0), (0.4, 0.2)]));
+        for u in [0.0f32, 0.39, 0.4, 0.41, 1.0] {
+            assert_eq!(d.eval(u), eval_points(&d.points, u), "step at {u}");
+        }
     }
 }

@@ -167,30 +167,15 @@ impl Accumulator for Dsmip<'_> {
         }
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        let k = self.inv_diam;
-        if self.d.decreasing && self.global * self.d.eval(a.t * k) <= self.best {
-            return false;
-        }
-        if self.tmax(a.s, b.s) * self.d.max_on(a.t * k, b.t * k) <= self.best {
-            return true;
-        }
-        self.pieces(a, b);
-        true
+        let i = self.tmax(a.s, b.s);
+        self.bounded(a, b, i)
     }
     /// [`Self::segment`] with the range max read at the levels.
     fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
         let Some(Opacity::Levels(lm)) = self.levels else {
             return self.segment(a, b);
         };
-        let k = self.inv_diam;
-        if self.d.decreasing && self.global * self.d.eval(a.t * k) <= self.best {
-            return false;
-        }
-        if lm.max(la, lb) * self.d.max_on(a.t * k, b.t * k) <= self.best {
-            return true;
-        }
-        self.pieces(a, b);
-        true
+        self.bounded(a, b, lm.max(la, lb))
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
         k.windows(2)
@@ -204,13 +189,33 @@ impl Accumulator for Dsmip<'_> {
 }
 
 impl Dsmip<'_> {
+    /// The segment `a→b` whose range max of the opacity is `i`: passed over where no product
+    /// on it can beat the best (`false` where none can on the rest of a ray with a decreasing
+    /// `d`), else cut into pieces. A segment with no intensity is passed over first, without
+    /// a weight: the stop test then comes at the next segment with some, whose weight is no
+    /// larger (a decreasing `d` evaluates non-increasing), so it gives the same result.
+    #[inline]
+    fn bounded(&mut self, a: Knot, b: Knot, i: f32) -> bool {
+        if i == 0.0 {
+            return true;
+        }
+        let k = self.inv_diam;
+        if self.d.decreasing && self.global * self.d.eval(a.t * k) <= self.best {
+            return false;
+        }
+        if i * self.d.max_on(a.t * k, b.t * k) <= self.best {
+            return true;
+        }
+        self.pieces(a, b);
+        true
+    }
     /// The largest product on `a→b`, cut at the depth function's knots.
     fn pieces(&mut self, a: Knot, b: Knot) {
         let k = self.inv_diam;
         // Cut at depth knots.
         let mut prev = a;
-        let cuts: Vec<f32> = self.d.knots_inside(a.t * k, b.t * k).collect();
-        for u in cuts {
+        let d = self.d;
+        for u in d.knots_inside(a.t * k, b.t * k) {
             let t = u / k;
             let w = if b.t > a.t { (t - a.t) / (b.t - a.t) } else { 0.0 };
             let m = Knot {
