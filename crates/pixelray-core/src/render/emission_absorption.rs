@@ -179,7 +179,7 @@ impl Pre<'_> {
         let mut q = 0;
         for (tb, lj) in k {
             let l = tb - ta;
-            if l > 0.0 && !t.clear(li, lj) {
+            if !t.clear(li, lj) && l > 0.0 {
                 e[q] = t.entry(li, lj);
                 x[q] = l;
                 q += 1;
