@@ -487,7 +487,7 @@ def write_summary(res):
     if res.get("tfedit"):
         L += ["## TF edit → new image (CPU reference, lidc_chest_ct, one view) vs VTK re-rendering after the same edit", "",
               "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory into the image already held, through the Python binding: "
-              "8-bit premultiplied RGBA as a viewer displays it (the speed-up), and float32 RGBA. MM modes read one level-pair table entry per pixel; spline modes read each knot's level as a byte (both indexes are made once per view, and do not depend on the TF). "
+              "8-bit premultiplied RGBA as a viewer displays it (the speed-up), and float32 RGBA. MM modes read one level-pair table entry per pixel; spline modes read each knot's level as a byte and each pixel's level range (these indexes are made once per view, and do not depend on the TF). Each time is the best of `--tfedit-repeats` edits (10 by default, 50 for the MM modes), VTK's too. "
               "VTK: `vtkFixedPointVolumeRayCastMapper` re-render into its 8-bit window after setting the edited TF (MIP blend for mip/mop/minip, composite for the others).", "",
               "| px | mode | ours 8-bit (ms) | ours float32 (ms) | VTK (ms) | speed-up | speed-up float32 |", "|---|---|---|---|---|---|---|"]
         nan = float("nan")
