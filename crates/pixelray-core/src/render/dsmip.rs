@@ -109,6 +109,8 @@ impl<'a> Dsmip<'a> {
                     }
                 };
                 let mut t0 = cuts.next().expect("the segment's front");
+                // The weight at each cut, once (a piece's front is the last one's back).
+                let mut d1 = self.d.eval(t0 * k);
                 for t1 in cuts {
                     // T is linear on the open piece: the TF segment holding its middle.
                     let (sa, sb) = (seg_s(t0), seg_s(t1));
@@ -129,7 +131,7 @@ impl<'a> Dsmip<'a> {
                         }
                     };
                     let (i1, i2) = (lin(sa), lin(sb));
-                    let (d1, d2) = (self.d.eval(t0 * k), self.d.eval(t1 * k));
+                    let d2 = self.d.eval(t1 * k);
                     best = best.max(i1 * d1).max(i2 * d2);
                     // D(x) = ax² + bx + c on x ∈ [0, 1].
                     let qa = (i2 - i1) * (d2 - d1);
@@ -141,6 +143,7 @@ impl<'a> Dsmip<'a> {
                         }
                     }
                     t0 = t1;
+                    d1 = d2;
                 }
                 best
             }
@@ -164,6 +167,15 @@ impl Accumulator for Dsmip<'_> {
         }
         if knots.len() == 1 {
             self.best = self.tmax(knots[0].s, knots[0].s) * self.d.eval(knots[0].t * self.inv_diam);
+        }
+    }
+    /// The spline's range max from its level range (what [`Self::begin`] finds on the knots).
+    fn begin_levels(&mut self, mm: [f32; 2], knots: &[Knot], range: [u8; 2], m: usize) {
+        match self.levels {
+            Some(Opacity::Levels(lm)) if lm.levels() == m && range[0] <= range[1] && knots.len() > 1 => {
+                self.global = lm.max(range[0], range[1]);
+            }
+            _ => self.begin(mm, knots),
         }
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {

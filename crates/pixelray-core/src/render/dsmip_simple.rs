@@ -58,6 +58,15 @@ impl Accumulator for DsmipSimple<'_> {
             self.found = true;
         }
     }
+    /// The spline's range max from its level range (what [`Self::begin`] finds on the knots).
+    fn begin_levels(&mut self, mm: [f32; 2], knots: &[Knot], range: [u8; 2], m: usize) {
+        match self.op {
+            Opacity::Levels(lm) if lm.levels() == m && range[0] <= range[1] && knots.len() > 1 => {
+                self.global = lm.max(range[0], range[1]);
+            }
+            _ => self.begin(mm, knots),
+        }
+    }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         if self.global <= 0.0 || self.op.max_alpha(a.s, b.s) < self.global {
             return true;

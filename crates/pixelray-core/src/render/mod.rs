@@ -340,6 +340,13 @@ pub(crate) trait Accumulator {
     /// Before the first segment, with the pixel's `(min, max)` from the MM-PRI and all its
     /// knots (the RLS-PRI's, when it is read: they keep the spline's scalar range).
     fn begin(&mut self, _mm: [f32; 2], _knots: &[Knot]) {}
+    /// [`Self::begin`] with the knots' smallest and largest level among `m` (as a view keeps
+    /// them, [`KnotLevels`]): the same state, without a pass over the knots where it needs
+    /// their range.
+    #[inline]
+    fn begin_levels(&mut self, mm: [f32; 2], knots: &[Knot], _range: [u8; 2], _m: usize) {
+        self.begin(mm, knots)
+    }
     /// The pixel's result when the scalar range of its knots alone decides it (the TF is
     /// clear, or below the lmip threshold, on that range): the segments are not walked. `mm`
     /// is the MM-PRI's pair; the knots' own range decides (a simplifier with free knots can
@@ -1043,7 +1050,10 @@ fn pixel<A: Accumulator>(
     if let Some(c) = acc.blank(v, range) {
         return c;
     }
-    acc.begin(v, k);
+    match levels {
+        Some((_, r, m)) => acc.begin_levels(v, k, r, m),
+        None => acc.begin(v, k),
+    }
     match (starts, levels) {
         (None, Some((lv, _, _))) => {
             acc.run_levels(k, lv);
@@ -1220,17 +1230,18 @@ mod tests {
                 let (mut a, mut b, mut c) = (make(), make(), make());
                 a.begin(v, k);
                 b.begin(v, k);
-                c.begin(v, k);
+                let lv: Vec<u8> = k.iter().map(|k| crate::tf::levels::level_of(k.s, 256) as u8).collect();
+                let range = lv.iter().fold([u8::MAX, 0], |[lo, hi], &l| [lo.min(l), hi.max(l)]);
+                c.begin_levels(v, k, range, 256);
                 a.run(k);
                 for w in k.windows(2) {
                     if !b.segment(w[0], w[1]) {
                         break;
                     }
                 }
-                let lv: Vec<u8> = k.iter().map(|k| crate::tf::levels::level_of(k.s, 256) as u8).collect();
                 c.run_levels(k, &lv);
                 let mut d = make();
-                d.begin(v, k);
+                d.begin_levels(v, k, range, 256);
                 for (w, l) in k.windows(2).zip(lv.windows(2)) {
                     if !d.segment_levels(w[0], w[1], l[0], l[1]) {
                         break;
