@@ -57,7 +57,8 @@ fn main() {
             p.rls = false;
             p.simplifier = Simplifier::Colinear;
         }
-        for _ in 0..5 {
+        let reps: usize = std::env::var("CAST_REPS").ok().and_then(|v| v.parse().ok()).unwrap_or(5);
+        for _ in 0..reps {
             let t = Instant::now();
             let v = cast_view(&vol, &cam, &p).unwrap();
             println!("cast_view: {:.3} s ({} LS knots)", t.elapsed().as_secs_f64(), v.ls.knots.len());

@@ -79,9 +79,11 @@ impl Volume {
         let x = p[0].clamp(0.0, (nx - 1) as f32);
         let y = p[1].clamp(0.0, (ny - 1) as f32);
         let z = p[2].clamp(0.0, (nz - 1) as f32);
-        let ix = (x as usize).min(nx - 2);
-        let iy = (y as usize).min(ny - 2);
-        let iz = (z as usize).min(nz - 2);
+        // (Through i32: a float's conversion to a 64-bit unsigned costs several instructions
+        // more, and a grid axis is far shorter than 2^31.)
+        let ix = (x as i32 as usize).min(nx - 2);
+        let iy = (y as i32 as usize).min(ny - 2);
+        let iz = (z as i32 as usize).min(nz - 2);
         let (fx, fy, fz) = (x - ix as f32, y - iy as f32, z - iz as f32);
         let sy = nx;
         let sz = nx * ny;
