@@ -98,8 +98,9 @@ pub fn settings_from_options(mode: &str, tf: &PyTransferFunction, opts: Option<&
 /// One view sample's PRIs held in Rust, so that a TF edit only rebuilds tables and renders.
 /// `mm` `(N, N, 2)`; optionally `ls_counts` `(N, N)` with tile-major `ls_knots` `(K, 2)` and the
 /// RLS-PRI; `levels`: every scalar is a multiple of 1 / (levels − 1) (8-bit stores: 256). With
-/// `levels` ≤ 256 the sample also keeps, made once, each pixel's (min, max) level pair and each
-/// knot's level as a byte, which the renders on those levels read (they do not depend on the TF).
+/// `levels` ≤ 256 the sample also keeps, made once, each pixel's (min, max) level pair, each
+/// knot's level as a byte and each pixel's smallest and largest knot level, which the renders on
+/// those levels read (they do not depend on the TF).
 #[pyclass(name = "ViewSample", frozen, module = "pixelray._core")]
 pub struct PyViewSample {
     pub mm: MmPri,
