@@ -137,15 +137,16 @@ impl Accumulator for Lmip<'_> {
             if !self.above {
                 // The segments below the threshold, on their levels alone (what `segment`
                 // would do with each: its start is not fed, nothing else changes).
-                let from = i;
-                while i < n && !r.reaches(levels[i - 1], levels[i]) {
-                    i += 1;
-                }
-                if i > from {
-                    self.feed_first = false;
-                }
-                if i == n {
-                    break;
+                match levels[i - 1..n].windows(2).position(|w| r.reaches(w[0], w[1])) {
+                    Some(0) => {}
+                    Some(skip) => {
+                        self.feed_first = false;
+                        i += skip;
+                    }
+                    None => {
+                        self.feed_first = false;
+                        break;
+                    }
                 }
             }
             if !self.segment(k[i - 1], k[i]) {

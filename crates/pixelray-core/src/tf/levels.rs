@@ -230,11 +230,7 @@ impl LevelsReaching {
     #[inline(always)]
     pub fn reaches(&self, i: u8, j: u8) -> bool {
         let (lo, hi) = (i.min(j), i.max(j));
-        if lo == hi {
-            self.point[lo as usize]
-        } else {
-            self.first[lo as usize] < hi as u16
-        }
+        (self.first[lo as usize] < hi as u16) | ((lo == hi) & self.point[lo as usize])
     }
 }
 
