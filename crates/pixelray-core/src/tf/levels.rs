@@ -253,7 +253,11 @@ pub fn exp_neg(x: f32) -> f32 {
     let n = (y + 0.5).floor();
     let f = y - n;
     let p = 1.0 + f * (C[0] + f * (C[1] + f * (C[2] + f * (C[3] + f * (C[4] + f * C[5])))));
-    p * f32::from_bits(((n as i32 + 127) as u32) << 23)
+    // `2^n` from its exponent bits: `n + 127` is an integer in [2, 127], so `n + 127 + 2^23`
+    // holds it exactly in its mantissa bits (no float-to-int conversion, which would not
+    // vectorise).
+    let biased = (n + (127.0 + 8_388_608.0)).to_bits() & 0x7f_ffff;
+    p * f32::from_bits(biased << 23)
 }
 
 #[cfg(test)]
