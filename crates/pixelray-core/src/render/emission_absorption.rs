@@ -9,7 +9,7 @@
 
 use super::{Accumulator, KnotRange, RangeFn, Rgba};
 use crate::spline::Knot;
-use crate::tf::levels::{level_of, ClearRanges};
+use crate::tf::levels::{level_of, pair, ClearRanges};
 use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, TfTable};
 
@@ -149,60 +149,119 @@ impl Accumulator for Pre<'_> {
         let Some(t) = self.pre.level_table().filter(|_| self.at_levels) else {
             return k.windows(2).all(|w| self.segment(w[0], w[1]));
         };
-        self.walk(&t, k.iter().map(|k| (k.t, t.level(k.s))))
+        self.walk(&t, k, |i| t.level(k[i].s))
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let Some(t) = self.pre.level_table().filter(|_| self.at_levels) else {
+        let Some(t) = self.pre.level_table().filter(|_| self.at_levels && levels.len() == k.len()) else {
             return self.run(k);
         };
-        self.walk(&t, k.iter().zip(levels).map(|(k, &l)| (k.t, l)))
+        self.walk_bytes(&t, k, levels)
     }
     fn finish(&mut self) -> Rgba {
         self.acc.rgba()
     }
 }
 
+/// Up to [`Batch::N`] segments' level pairs and lengths: their table entries are read
+/// together when the batch is composited, so that the reads overlap.
+struct Batch {
+    pair: [u16; Batch::N],
+    x: [f32; Batch::N],
+    q: usize,
+}
+
+impl Batch {
+    const N: usize = 32;
+    fn new() -> Self {
+        Batch {
+            pair: [0; Batch::N],
+            x: [0.0; Batch::N],
+            q: 0,
+        }
+    }
+}
+
 impl Pre<'_> {
-    /// The knots `(t, level)` of one run, front to back: the segments the TF leaves clear
-    /// are passed over on two reads each; the table entries of up to 32 others are fetched
-    /// and their transmittances computed (four to a vector instruction) before any is
-    /// composited, so that the reads overlap. The same arithmetic as [`Self::segment`], so
-    /// the same result.
+    /// The knots of one run (with `level(i)`, knot `i`'s level), front to back: the segments
+    /// the TF leaves clear are passed over on their levels alone (two reads each, the knots'
+    /// depths not read); the table entries of the others are batched ([`Batch`]) and their
+    /// transmittances computed four to a vector instruction. The same arithmetic as
+    /// [`Self::segment`], so the same result.
     #[inline]
-    fn walk(&mut self, t: &LevelEntries, mut k: impl Iterator<Item = (f32, u8)>) -> bool {
-        const BATCH: usize = 32;
-        let mut e = [[0.0f32; 4]; BATCH];
-        let mut x = [0.0f32; BATCH];
-        let Some((mut ta, mut li)) = k.next() else {
+    fn walk(&mut self, t: &LevelEntries, k: &[Knot], level: impl Fn(usize) -> u8) -> bool {
+        let mut b = Batch::new();
+        let Some(mut li) = (!k.is_empty()).then(|| level(0)) else {
             return true;
         };
-        let mut q = 0;
-        for (tb, lj) in k {
-            let l = tb - ta;
-            if !t.clear(li, lj) && l > 0.0 {
-                e[q] = t.entry(li, lj);
-                x[q] = l;
-                q += 1;
-                if q == BATCH {
-                    if !self.flush(t, &e, &mut x) {
-                        return false;
-                    }
-                    q = 0;
-                }
+        for i in 1..k.len() {
+            let lj = level(i);
+            if !t.clear(li, lj) && !self.push(t, &mut b, k, i, li, lj) {
+                return false;
             }
             li = lj;
-            ta = tb;
         }
-        q == 0 || self.flush(t, &e[..q], &mut x[..q])
+        self.flush(t, &mut b)
     }
-    /// Composite a batch of entries and segment lengths (`x`, overwritten with the
-    /// transmittances); `false` once the composite is opaque.
+    /// [`Self::walk`] on the knots' byte levels `lv` (one per knot): where the TF's clear
+    /// ranges are a few intervals, 16 segments' clear tests at a time, as byte-wise vector
+    /// operations ([`crate::tf::levels::ClearIntervals::not_clear16`], tested equal to the pair test).
     #[inline]
-    fn flush(&mut self, t: &LevelEntries, e: &[[f32; 4]], x: &mut [f32]) -> bool {
-        for (xq, eq) in x.iter_mut().zip(e) {
-            *xq = t.transmittance(*eq, *xq);
+    fn walk_bytes(&mut self, t: &LevelEntries, k: &[Knot], lv: &[u8]) -> bool {
+        let Some(iv) = t.intervals.filter(|_| k.len() == lv.len()) else {
+            return self.walk(t, k, |i| lv[i]);
+        };
+        let mut b = Batch::new();
+        let n = k.len();
+        let mut i = 1; // the segment from knot i − 1 to knot i
+        while i + 16 <= n {
+            let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
+            let nc = iv.not_clear16(w);
+            // The segments not clear, as bits, visited lowest first.
+            let mut m = nc.iter().enumerate().fold(0u32, |m, (j, &c)| m | ((c as u32) << j));
+            while m != 0 {
+                let s = i + m.trailing_zeros() as usize;
+                m &= m - 1;
+                if !self.push(t, &mut b, k, s, lv[s - 1], lv[s]) {
+                    return false;
+                }
+            }
+            i += 16;
         }
-        e.iter().zip(x.iter()).all(|(eq, &tr)| self.acc.add_entry(*eq, tr))
+        while i < n {
+            if !t.clear(lv[i - 1], lv[i]) && !self.push(t, &mut b, k, i, lv[i - 1], lv[i]) {
+                return false;
+            }
+            i += 1;
+        }
+        self.flush(t, &mut b)
+    }
+    /// Batch the segment from knot `i − 1` (level `li`) to knot `i` (level `lj`), not clear;
+    /// `false` once the composite is opaque.
+    #[inline(always)]
+    fn push(&mut self, t: &LevelEntries, b: &mut Batch, k: &[Knot], i: usize, li: u8, lj: u8) -> bool {
+        let l = k[i].t - k[i - 1].t;
+        if l > 0.0 {
+            let q = b.q & (Batch::N - 1);
+            b.pair[q] = pair(li, lj) as u16;
+            b.x[q] = l;
+            b.q = q + 1;
+            if b.q == Batch::N {
+                return self.flush(t, b);
+            }
+        }
+        true
+    }
+    /// Composite the batch (its lengths overwritten with the transmittances) and empty it;
+    /// `false` once the composite is opaque. (Not inlined into the walks, whose loops would
+    /// otherwise reload this one's constants at every segment.)
+    #[inline(never)]
+    fn flush(&mut self, t: &LevelEntries, b: &mut Batch) -> bool {
+        let q = std::mem::take(&mut b.q);
+        let (p, x) = (&b.pair[..q], &mut b.x[..q]);
+        for (xq, &pq) in x.iter_mut().zip(p) {
+            *xq = t.transmittance(t.entry_at(pq), *xq);
+        }
+        p.iter().zip(x.iter()).all(|(&pq, &tr)| self.acc.add_entry(t.entry_at(pq), tr))
     }
 }
 

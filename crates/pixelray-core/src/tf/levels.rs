@@ -131,10 +131,62 @@ impl ClearRanges {
     pub fn clear(&self, i: usize, j: usize) -> bool {
         self.reach[i.min(j)] >= i.max(j) as i32
     }
+    /// The clear ranges on the first [`MAX_LEVELS`] levels as at most [`CLEAR_INTERVALS`]
+    /// intervals `[a, b]` of levels (a pair is clear exactly when both lie in one), when they
+    /// are that few (a TF is clear on a few scalar ranges). Unused slots are `[255, 0]`, which
+    /// no pair lies in.
+    pub fn intervals(&self) -> Option<ClearIntervals> {
+        let mut iv = ClearIntervals {
+            lo: [u8::MAX; CLEAR_INTERVALS],
+            hi: [0; CLEAR_INTERVALS],
+        };
+        let mut n = 0;
+        for a in 0..MAX_LEVELS {
+            let b = self.reach[a];
+            if b >= a as i32 && (a == 0 || self.reach[a - 1] < a as i32) {
+                if n == CLEAR_INTERVALS {
+                    return None;
+                }
+                iv.lo[n] = a as u8;
+                iv.hi[n] = b.min(MAX_LEVELS as i32 - 1) as u8;
+                n += 1;
+            }
+        }
+        Some(iv)
+    }
     /// The reaches of the first [`MAX_LEVELS`] levels, for loops over byte levels.
     #[inline]
     pub fn bytes(&self) -> &[i32; MAX_LEVELS] {
         self.reach[..MAX_LEVELS].try_into().expect("at least MAX_LEVELS reaches")
+    }
+}
+
+/// Most intervals [`ClearRanges::intervals`] gives.
+pub const CLEAR_INTERVALS: usize = 4;
+
+/// A TF's clear ranges on byte levels as a few intervals ([`ClearRanges::intervals`]), so that
+/// the clear test of 16 segments is a few byte-wise vector operations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClearIntervals {
+    pub lo: [u8; CLEAR_INTERVALS],
+    pub hi: [u8; CLEAR_INTERVALS],
+}
+
+impl ClearIntervals {
+    /// For the 16 segments between the 17 levels `w`: 1 where the segment is not clear.
+    #[inline(always)]
+    pub fn not_clear16(&self, w: &[u8; 17]) -> [u8; 16] {
+        let mut out = [0u8; 16];
+        for j in 0..16 {
+            let (a, b) = (w[j], w[j + 1]);
+            let (lo, hi) = (a.min(b), a.max(b));
+            let mut clear = 0u8;
+            for k in 0..CLEAR_INTERVALS {
+                clear |= ((lo >= self.lo[k]) & (hi <= self.hi[k])) as u8;
+            }
+            out[j] = clear ^ 1;
+        }
+        out
     }
 }
 
@@ -313,6 +365,49 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn clear_intervals_give_the_clear_test_of_every_pair() {
+        let mut rng = Rng(0xc1ea);
+        let mut seen = 0;
+        for case in 0..200 {
+            // Random TFs, many with clear stretches (opacities cut to zero below a level).
+            let mut table = random_table(&mut rng, 256);
+            let cut = (rng.next_u64() % 100) as f32 / 100.0;
+            for c in table.rgba.iter_mut() {
+                if c[3] < cut {
+                    c[3] = 0.0;
+                }
+            }
+            let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
+            let cr = ClearRanges::new(&rm, 256);
+            let Some(iv) = cr.intervals() else { continue };
+            seen += 1;
+            let mut w = [0u8; 17];
+            for _ in 0..400 {
+                for v in w.iter_mut() {
+                    *v = (rng.next_u64() % 256) as u8;
+                }
+                let nc = iv.not_clear16(&w);
+                for j in 0..16 {
+                    let want = !clear_bytes(cr.bytes(), w[j], w[j + 1]);
+                    assert_eq!(nc[j] == 1, want, "case {case} ({}, {})", w[j], w[j + 1]);
+                }
+            }
+            for i in 0..=255u8 {
+                for j in 0..=255u8 {
+                    let mut w = [i; 17];
+                    w[1] = j;
+                    assert_eq!(
+                        iv.not_clear16(&w)[0] == 0,
+                        cr.clear(i as usize, j as usize),
+                        "case {case} ({i}, {j})"
+                    );
+                }
+            }
+        }
+        assert!(seen > 50, "only {seen} TFs with few clear intervals");
     }
 
     #[test]

@@ -15,7 +15,7 @@
 //!   self-attenuation by midpoint substeps (no substep crosses more than one table cell or
 //!   has an optical depth above 0.05).
 
-use super::levels::{clear_bytes, exp_neg, level_of, pair, ClearRanges, MAX_LEVELS, PAIRS};
+use super::levels::{clear_bytes, exp_neg, level_of, pair, ClearIntervals, ClearRanges, MAX_LEVELS, PAIRS};
 use super::{RangeMaxTable, TfTable};
 use crate::spline::Knot;
 use rayon::prelude::*;
@@ -257,6 +257,8 @@ pub struct PreIntegrated2d {
     levels: Option<Box<[[f32; 4]; PAIRS]>>,
     /// The scalar ranges between the levels that the TF leaves clear.
     clear: ClearRanges,
+    /// The same as a few intervals, where they are that few.
+    clear_iv: Option<ClearIntervals>,
 }
 
 impl PreIntegrated2d {
@@ -303,6 +305,7 @@ impl PreIntegrated2d {
             entries,
             inv_alpha,
             levels: None,
+            clear_iv: clear.intervals(),
             clear,
         }
     }
@@ -359,6 +362,7 @@ impl PreIntegrated2d {
         self.levels.as_ref().map(|lv| LevelEntries {
             lv,
             clear: self.clear.bytes(),
+            intervals: self.clear_iv,
             m: self.m,
             inv_l_ref: (1.0 / self.l_ref) as f32,
         })
@@ -386,6 +390,8 @@ impl PreIntegrated2d {
 pub struct LevelEntries<'a> {
     lv: &'a [[f32; 4]; PAIRS],
     clear: &'a [i32; MAX_LEVELS],
+    /// The clear ranges as a few intervals of levels, where they are that few.
+    pub intervals: Option<ClearIntervals>,
     pub m: usize,
     /// `1 / L`: a segment of length `l` has the optical depth `τ_L · l / L`.
     pub inv_l_ref: f32,
@@ -396,6 +402,11 @@ impl LevelEntries<'_> {
     #[inline(always)]
     pub fn entry(&self, i: u8, j: u8) -> [f32; 4] {
         self.lv[pair(i, j)]
+    }
+    /// The entry at a [`pair`] index (below [`PAIRS`]).
+    #[inline(always)]
+    pub fn entry_at(&self, p: u16) -> [f32; 4] {
+        self.lv[p as usize]
     }
     /// Whether the TF leaves the level pair's scalar range clear: its entry is zero, and a
     /// segment there changes nothing (two reads of a table that stays in the L1 cache, made
