@@ -424,7 +424,10 @@ def machine():
     except (OSError, StopIteration):
         pass
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, cwd=ROOT).stdout.strip())
+    # The bench's own summary (rewritten by every run) does not make the measured code dirty.
+    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":!bench/RESULTS.md"],
+                            capture_output=True, text=True, cwd=ROOT).stdout
+    dirty = bool(status.strip())
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "commit": commit + ("+dirty" if dirty else ""),
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
 
