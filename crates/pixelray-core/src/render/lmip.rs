@@ -98,11 +98,17 @@ impl Accumulator for Lmip<'_> {
         let g = self.op.max_alpha(mm[0], mm[1]);
         Some([g, g, g, 1.0])
     }
+    /// The first knot's intensity is fed by the first segment that is not passed over (a
+    /// passed-over segment's intensities are all below the threshold: feeding them changes
+    /// nothing), so the knots are first read there, not here.
     fn begin(&mut self, mm: [f32; 2], knots: &[Knot]) {
         self.mm = mm;
-        if let Some(k) = knots.first() {
-            let v = self.rm.table().sample(k.s)[3];
-            self.feed(v);
+        match knots {
+            [k] => {
+                let v = self.rm.table().sample(k.s)[3];
+                self.feed(v);
+            }
+            _ => self.feed_first = true,
         }
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
