@@ -1292,7 +1292,10 @@ mod tests {
             k.s = q(k.s);
         }
         // Splines long enough for the walks that take 16 segments at a time.
-        assert!(v.ls.counts.iter().filter(|&&c| c >= 17).count() >= 20, "too few splines of 17 knots or more");
+        assert!(
+            v.ls.counts.iter().filter(|&&c| c >= 17).count() >= 20,
+            "too few splines of 17 knots or more"
+        );
         let pt = |s: f32, rgba: [f32; 4]| TfPoint { s, rgba };
         let tf = TransferFunction::new(
             vec![
