@@ -6,7 +6,7 @@ use numpy::{
 };
 use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use pixelray_core::render::{
-    level_pairs, median_segment_length, DepthFunction, Integrator, KnotLevels, Mode, PriView, Renderer, Settings, TfForm,
+    level_pairs, median_segment_length, snap_to_levels, DepthFunction, Integrator, KnotLevels, Mode, PriView, Renderer, Settings, TfForm,
     DEFAULT_LMIP_PROMINENCE, MAX_LEVELS,
 };
 use pyo3::prelude::*;
@@ -98,9 +98,10 @@ pub fn settings_from_options(mode: &str, tf: &PyTransferFunction, opts: Option<&
 /// One view sample's PRIs held in Rust, so that a TF edit only rebuilds tables and renders.
 /// `mm` `(N, N, 2)`; optionally `ls_counts` `(N, N)` with tile-major `ls_knots` `(K, 2)` and the
 /// RLS-PRI; `levels`: every scalar is a multiple of 1 / (levels − 1) (8-bit stores: 256). With
-/// `levels` ≤ 256 the sample also keeps, made once, each pixel's (min, max) level pair, each
-/// knot's level as a byte and each pixel's smallest and largest knot level, which the renders on
-/// those levels read (they do not depend on the TF).
+/// `levels` ≤ 256 the knots' scalars are put exactly on their levels (a decoded store's can sit
+/// a float step off), and the sample also keeps, made once, each pixel's (min, max) level pair,
+/// each knot's level as a byte and each pixel's smallest and largest knot level, which the
+/// renders on those levels read (they do not depend on the TF).
 #[pyclass(name = "ViewSample", frozen, module = "pixelray._core")]
 pub struct PyViewSample {
     pub mm: MmPri,
@@ -189,6 +190,17 @@ impl PyViewSample {
         let segment_length = ls.as_ref().map(|(l, _)| median_segment_length(l, diameter));
         let mm = MmPri { image_px: n, values };
         let few = levels.filter(|&l| l <= MAX_LEVELS);
+        // On few levels the knots' scalars are put exactly on their levels (a decoded store's
+        // scalars can sit a float step off), so that renders may read them from the bytes.
+        let (mut ls, mut rls) = (ls, rls);
+        if let Some(l) = few {
+            for knots in [ls.as_mut().map(|x| &mut x.0.knots), rls.as_mut().map(|x| &mut x.0.knots)]
+                .into_iter()
+                .flatten()
+            {
+                snap_to_levels(knots, l).py_err()?;
+            }
+        }
         let level_pairs = few.map(|l| level_pairs(&mm, l)).transpose().py_err()?;
         let ls_levels = few
             .zip(ls.as_ref())

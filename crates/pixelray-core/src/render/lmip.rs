@@ -23,7 +23,7 @@
 
 use super::{table_points_among, Accumulator, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
-use crate::tf::levels::LevelsReaching;
+use crate::tf::levels::{level_scalar, LevelsReaching};
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Lmip<'a> {
@@ -89,6 +89,64 @@ impl<'a> Lmip<'a> {
     }
 }
 
+impl Lmip<'_> {
+    /// The segments of one run on its knots' byte levels, `s(i)` knot `i`'s scalar: those
+    /// below the threshold are passed over on their levels alone (what [`Self::scalars`]
+    /// would do with each: its start is not fed, nothing else changes).
+    #[inline]
+    fn walk_levels(&mut self, levels: &[u8], s: impl Fn(usize) -> f32) -> bool {
+        let Some(r) = self.reach else {
+            return (1..levels.len()).all(|i| self.scalars(s(i - 1), s(i)));
+        };
+        let n = levels.len();
+        let mut i = 1;
+        while i < n {
+            if !self.above {
+                match levels[i - 1..n].windows(2).position(|w| r.reaches(w[0], w[1])) {
+                    Some(0) => {}
+                    Some(skip) => {
+                        self.feed_first = false;
+                        i += skip;
+                    }
+                    None => {
+                        self.feed_first = false;
+                        break;
+                    }
+                }
+            }
+            if !self.scalars(s(i - 1), s(i)) {
+                return false;
+            }
+            i += 1;
+        }
+        true
+    }
+    /// A segment from scalar `sa` to `sb`, front to back: lmip reads only the intensity along
+    /// it, which depends on the scalars alone (the depths do not enter).
+    #[inline]
+    fn scalars(&mut self, sa: f32, sb: f32) -> bool {
+        let mut first = !std::mem::take(&mut self.feed_first);
+        if !self.above && self.op.max_alpha(sa, sb) < self.thr {
+            return true;
+        }
+        let (a, b) = (Knot { t: 0.0, s: sa }, Knot { t: 1.0, s: sb });
+        let table = self.rm.table();
+        let mut go = true;
+        // At prominence 0 a step that rounds to no rise ends the search, which a walk over
+        // the turns alone would not see: that literal rule visits every entry.
+        let among = (self.prominence > 0.0).then_some(self.turns);
+        table_points_among(table, among, a, b, |_t, _s, c| {
+            if first {
+                first = false; // the previous segment's end, already fed
+                return true;
+            }
+            go = self.feed(c[3]);
+            go
+        });
+        go
+    }
+}
+
 impl Accumulator for Lmip<'_> {
     /// Nothing on the knots' range reaches the threshold: the global maximum (of the MM-PRI).
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
@@ -112,55 +170,20 @@ impl Accumulator for Lmip<'_> {
         }
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        let mut first = !std::mem::take(&mut self.feed_first);
-        if !self.above && self.op.max_alpha(a.s, b.s) < self.thr {
-            return true;
-        }
-        let table = self.rm.table();
-        let mut go = true;
-        // At prominence 0 a step that rounds to no rise ends the search, which a walk over
-        // the turns alone would not see: that literal rule visits every entry.
-        let among = (self.prominence > 0.0).then_some(self.turns);
-        table_points_among(table, among, a, b, |_t, _s, c| {
-            if first {
-                first = false; // the previous segment's end, already fed
-                return true;
-            }
-            go = self.feed(c[3]);
-            go
-        });
-        go
+        self.scalars(a.s, b.s)
     }
     /// Below the threshold, a segment is passed over on its levels' range max (the value
     /// [`Self::segment`] tests, without converting the scalars).
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let Some(r) = self.reach else {
-            return self.run(k);
-        };
-        let n = k.len().min(levels.len());
-        let mut i = 1;
-        while i < n {
-            if !self.above {
-                // The segments below the threshold, on their levels alone (what `segment`
-                // would do with each: its start is not fed, nothing else changes).
-                match levels[i - 1..n].windows(2).position(|w| r.reaches(w[0], w[1])) {
-                    Some(0) => {}
-                    Some(skip) => {
-                        self.feed_first = false;
-                        i += skip;
-                    }
-                    None => {
-                        self.feed_first = false;
-                        break;
-                    }
-                }
-            }
-            if !self.segment(k[i - 1], k[i]) {
-                return false;
-            }
-            i += 1;
+        self.walk_levels(levels, |i| k[i].s)
+    }
+    /// The scalars from the levels: the knots are not read at all.
+    fn run_exact_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        let m = self.op.levels().unwrap_or(0);
+        if m < 2 || levels.len() != k.len() {
+            return self.run_levels(k, levels);
         }
-        true
+        self.walk_levels(levels, |i| level_scalar(levels[i], m))
     }
     fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
         if let Some(r) = self.reach {

@@ -187,7 +187,7 @@ pub struct Settings {
 pub const DEFAULT_LMIP_PROMINENCE: f32 = 0.02;
 
 /// Most scalar levels for the level-table fast paths.
-pub use crate::tf::levels::{knot_levels, KnotLevels, LevelView, MAX_LEVELS};
+pub use crate::tf::levels::{knot_levels, snap_to_levels, KnotLevels, LevelView, MAX_LEVELS};
 
 impl Settings {
     pub fn new(mode: Mode) -> Self {
@@ -368,6 +368,13 @@ pub(crate) trait Accumulator {
     #[inline]
     fn run_levels(&mut self, knots: &[Knot], _levels: &[u8]) -> bool {
         self.run(knots)
+    }
+    /// [`Self::run_levels`] where every knot's scalar is exactly its level's
+    /// ([`crate::tf::levels::level_scalar`]): an accumulator that needs only the scalars may
+    /// read them from the bytes, not the knots. The same result.
+    #[inline]
+    fn run_exact_levels(&mut self, knots: &[Knot], levels: &[u8]) -> bool {
+        self.run_levels(knots, levels)
     }
     /// [`Self::segment`] with the ends' scalar levels given as bytes (RLS runs on the levels
     /// of the renderer's tables): the same result.
@@ -982,6 +989,14 @@ pub(crate) enum Opacity<'a> {
 }
 
 impl Opacity<'_> {
+    /// The number of levels it reads on, if it reads on levels.
+    #[inline]
+    pub fn levels(&self) -> Option<usize> {
+        match self {
+            Opacity::Levels(l) => Some(l.levels()),
+            Opacity::Query(_) => None,
+        }
+    }
     #[inline]
     pub fn max_alpha(&self, a: f32, b: f32) -> f32 {
         match *self {
@@ -1025,7 +1040,7 @@ fn run<A: Accumulator, P: OutPixel>(
                     v,
                     &knots[o..o + c],
                     starts.map(|st| &st[o..o + c]),
-                    levels.map(|l| (&l.knots[o..o + c], l.pixels[p], l.m)),
+                    levels.map(|l| (&l.knots[o..o + c], l.pixels[p], l.m, l.exact)),
                     &make,
                 ))
             }
@@ -1039,24 +1054,28 @@ fn pixel<A: Accumulator>(
     v: [f32; 2],
     k: &[Knot],
     starts: Option<&[u8]>,
-    levels: Option<(&[u8], [u8; 2], usize)>,
+    levels: Option<(&[u8], [u8; 2], usize, bool)>,
     make: &impl Fn() -> A,
 ) -> Rgba {
     let mut acc = make();
     let range = match levels {
-        Some((_, r, m)) => KnotRange::Levels(r, m),
+        Some((_, r, m, _)) => KnotRange::Levels(r, m),
         None => KnotRange::Knots(k),
     };
     if let Some(c) = acc.blank(v, range) {
         return c;
     }
     match levels {
-        Some((_, r, m)) => acc.begin_levels(v, k, r, m),
+        Some((_, r, m, _)) => acc.begin_levels(v, k, r, m),
         None => acc.begin(v, k),
     }
     match (starts, levels) {
-        (None, Some((lv, _, _))) => {
-            acc.run_levels(k, lv);
+        (None, Some((lv, _, _, exact))) => {
+            if exact {
+                acc.run_exact_levels(k, lv);
+            } else {
+                acc.run_levels(k, lv);
+            }
         }
         (None, None) => {
             acc.run(k);
@@ -1070,7 +1089,7 @@ fn pixel<A: Accumulator>(
                     continue;
                 }
                 let go = match lv {
-                    Some((l, _, _)) => acc.segment_levels(k[i - 1], k[i], l[i - 1], l[i]),
+                    Some((l, _, _, _)) => acc.segment_levels(k[i - 1], k[i], l[i - 1], l[i]),
                     None => acc.segment(k[i - 1], k[i]),
                 };
                 if !go {
@@ -1240,6 +1259,10 @@ mod tests {
                     }
                 }
                 c.run_levels(k, &lv);
+                // The knots here sit exactly on their levels (`q` above).
+                let mut e = make();
+                e.begin_levels(v, k, range, 256);
+                e.run_exact_levels(k, &lv);
                 let mut d = make();
                 d.begin_levels(v, k, range, 256);
                 for (w, l) in k.windows(2).zip(lv.windows(2)) {
@@ -1251,6 +1274,7 @@ mod tests {
                 assert_eq!(ca, cb, "{}: pixel {p}", self.what);
                 assert_eq!(cc, cb, "{}: pixel {p}, on byte levels", self.what);
                 assert_eq!(cd, cb, "{}: pixel {p}, segment by segment on byte levels", self.what);
+                assert_eq!(e.finish(), cb, "{}: pixel {p}, scalars from the byte levels", self.what);
                 walked += 1;
             }
             walked

@@ -47,6 +47,27 @@ pub fn knot_levels(knots: &[Knot], levels: usize) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// The scalar of level `l` among `m`, `l / (m − 1)`, as the renderers compute it.
+#[inline(always)]
+pub fn level_scalar(l: u8, m: usize) -> f32 {
+    l as f32 / (m - 1) as f32
+}
+
+/// Put every knot's scalar exactly on its nearest of `m` levels ([`level_scalar`]): a store's
+/// decoding (`code × (1 / (m − 1))`) can sit a float step off it. On snapped knots the
+/// renderers may read a knot's scalar from its level alone ([`KnotLevels::exact`]).
+pub fn snap_to_levels(knots: &mut [Knot], m: usize) -> Result<()> {
+    if !(2..=MAX_LEVELS).contains(&m) {
+        return Err(Error::InvalidParameter(format!("knot levels need 2..{MAX_LEVELS} levels, not {m}")));
+    }
+    knots.par_chunks_mut(1 << 16).for_each(|k| {
+        for k in k {
+            k.s = level_scalar(level_of(k.s, m) as u8, m);
+        }
+    });
+    Ok(())
+}
+
 /// A view's knots on few levels, made once per view sample (it does not depend on the TF):
 /// each knot's level as a byte ([`knot_levels`]) and each pixel's smallest and largest level,
 /// so a render asks for a pixel's scalar range in O(1).
@@ -56,6 +77,9 @@ pub struct KnotLevels {
     pub knots: Vec<u8>,
     /// Per pixel (row-major), `[lo, hi]`; `[255, 0]` for a pixel with no knots.
     pub pixels: Vec<[u8; 2]>,
+    /// Whether every knot's scalar is exactly its level's ([`level_scalar`], after
+    /// [`snap_to_levels`]): a renderer may then take the scalar from the byte.
+    pub exact: bool,
 }
 
 /// A borrowed [`KnotLevels`], as a [`crate::render::PriView`] holds it.
@@ -64,6 +88,7 @@ pub struct LevelView<'a> {
     pub m: usize,
     pub knots: &'a [u8],
     pub pixels: &'a [[u8; 2]],
+    pub exact: bool,
 }
 
 impl KnotLevels {
@@ -89,13 +114,20 @@ impl KnotLevels {
                 l.iter().fold([u8::MAX, 0], |[lo, hi], &v| [lo.min(v), hi.max(v)])
             })
             .collect();
-        Ok(KnotLevels { m, knots: lv, pixels })
+        let exact = knots.par_iter().zip(lv.par_iter()).all(|(k, &l)| k.s == level_scalar(l, m));
+        Ok(KnotLevels {
+            m,
+            knots: lv,
+            pixels,
+            exact,
+        })
     }
     pub fn view(&self) -> LevelView<'_> {
         LevelView {
             m: self.m,
             knots: &self.knots,
             pixels: &self.pixels,
+            exact: self.exact,
         }
     }
 }
@@ -365,6 +397,29 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn snapped_knots_sit_exactly_on_their_levels() {
+        // A store's decoding, `code × (1 / 255)`, is a float step off `code / 255` for many codes.
+        let mut k: Vec<Knot> = (0..=255u32)
+            .map(|c| Knot {
+                t: c as f32,
+                s: c as f32 * (1.0f32 / 255.0),
+            })
+            .collect();
+        let counts = vec![256u32];
+        let before = KnotLevels::new(&k, &counts, &[0], 256).unwrap();
+        assert!(!before.exact, "every decoded code already on its level");
+        snap_to_levels(&mut k, 256).unwrap();
+        let after = KnotLevels::new(&k, &counts, &[0], 256).unwrap();
+        assert!(after.exact);
+        assert_eq!(after.knots, before.knots);
+        assert_eq!(after.pixels, vec![[0, 255]]);
+        for (c, k) in k.iter().enumerate() {
+            assert_eq!(k.s, c as f32 / 255.0);
+        }
+        assert!(snap_to_levels(&mut k, 1).is_err());
     }
 
     #[test]
