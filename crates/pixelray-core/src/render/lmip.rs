@@ -175,6 +175,9 @@ impl Accumulator for Lmip<'_> {
     /// Below the threshold, a segment is passed over on its levels' range max (the value
     /// [`Self::segment`] tests, without converting the scalars).
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        if levels.len() != k.len() {
+            return self.run(k);
+        }
         self.walk_levels(levels, |i| k[i].s)
     }
     /// The scalars from the levels: the knots are not read at all.
