@@ -83,6 +83,9 @@ impl DepthFunction {
 pub struct DepthSpline {
     pub points: Vec<(f32, f32)>,
     pub decreasing: bool,
+    /// A two-point spline: its points, and whether its depth span is exactly 1 (a ramp from
+    /// 0 to 1, where the division by the span changes nothing).
+    ramp: Option<([(f32, f32); 2], bool)>,
 }
 
 pub(crate) fn eval_points(p: &[(f32, f32)], u: f32) -> f32 {
@@ -102,26 +105,33 @@ pub(crate) fn eval_points(p: &[(f32, f32)], u: f32) -> f32 {
 
 impl DepthSpline {
     pub fn new(d: &DepthFunction) -> Self {
+        let points = d.points();
+        let ramp = match points[..] {
+            [a, b] => Some(([a, b], b.0 - a.0 == 1.0)),
+            _ => None,
+        };
         DepthSpline {
-            points: d.points(),
             decreasing: d.is_decreasing(),
+            points,
+            ramp,
         }
     }
     #[inline]
     pub fn eval(&self, u: f32) -> f32 {
         // A ramp (two points) without the search: the same arithmetic as `eval_points`.
-        if let [a, b] = self.points[..] {
+        if let Some(([a, b], unit)) = self.ramp {
             return if u < a.0 || u.is_nan() {
                 a.1
             } else if u >= b.0 || b.0 <= a.0 {
                 b.1
+            } else if unit {
+                a.1 + (b.1 - a.1) * (u - a.0)
             } else {
                 a.1 + (b.1 - a.1) * (u - a.0) / (b.0 - a.0)
             };
         }
         eval_points(&self.points, u)
     }
-    /// Maximum on `[u0, u1]`: at an end or at a knot inside.
     pub fn max_on(&self, u0: f32, u1: f32) -> f32 {
         let (u0, u1) = (u0.min(u1), u0.max(u1));
         let mut m = self.eval(u0).max(self.eval(u1));
@@ -145,8 +155,13 @@ mod tests {
 
     #[test]
     fn a_ramp_evaluates_as_the_general_spline_does() {
-        for (near, far) in [(1.0f32, 0.2f32), (0.3, 0.9), (0.5, 0.5), (1.0, 0.0)] {
-            let d = DepthSpline::new(&DepthFunction::Ramp { near, far });
+        let ramps = [(1.0f32, 0.2f32), (0.3, 0.9), (0.5, 0.5), (1.0, 0.0)].map(|(near, far)| DepthFunction::Ramp { near, far });
+        // Two points whose depth span is not 1 (the ramps' is).
+        let spans = [(0.2f32, 0.9f32, 0.7f32, 0.1f32), (0.0, 0.3, 0.45, 0.8)]
+            .map(|(u0, d0, u1, d1)| DepthFunction::Spline(vec![(u0, d0), (u1, d1)]));
+        for f in ramps.iter().chain(&spans) {
+            let d = DepthSpline::new(f);
+            let (near, far) = (d.points[0].1, d.points[1].1);
             for i in -20..=1020 {
                 let u = i as f32 / 1000.0;
                 assert_eq!(d.eval(u).to_bits(), eval_points(&d.points, u).to_bits(), "ramp {near}→{far} at {u}");

@@ -14,7 +14,7 @@
 
 use super::{table_points, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
-use crate::tf::{RangeMaxTable, SplineRangeMax};
+use crate::tf::{RangeMaxTable, SplineRangeMax, TfPoint};
 
 enum Tf<'a> {
     Table(&'a RangeMaxTable),
@@ -25,6 +25,8 @@ pub(crate) struct Dsmip<'a> {
     tf: Tf<'a>,
     /// On the levels: the same range max as `tf`'s, without a query.
     levels: Option<Opacity<'a>>,
+    /// `T_lin` on exact levels: the ends' opacities and the TF knots between, per level.
+    lin_levels: Option<&'a LinLevels>,
     d: &'a DepthSpline,
     inv_diam: f32,
     global: f32,
@@ -33,15 +35,23 @@ pub(crate) struct Dsmip<'a> {
 
 impl<'a> Dsmip<'a> {
     pub fn table(rm: &'a RangeMaxTable, levels: Option<Opacity<'a>>, d: &'a DepthSpline, diameter: f64) -> Self {
-        Self::with(Tf::Table(rm), levels, d, diameter)
+        Self::with(Tf::Table(rm), levels, None, d, diameter)
     }
-    pub fn knots(sp: &'a SplineRangeMax, levels: Option<Opacity<'a>>, d: &'a DepthSpline, diameter: f64) -> Self {
-        Self::with(Tf::Knots(sp), levels, d, diameter)
+    pub fn knots(
+        sp: &'a SplineRangeMax,
+        levels: Option<Opacity<'a>>,
+        lin_levels: Option<&'a LinLevels>,
+        d: &'a DepthSpline,
+        diameter: f64,
+    ) -> Self {
+        let lin_levels = lin_levels.filter(|l| matches!(levels, Some(Opacity::Levels(lm)) if lm.levels() == l.m));
+        Self::with(Tf::Knots(sp), levels, lin_levels, d, diameter)
     }
-    fn with(tf: Tf<'a>, levels: Option<Opacity<'a>>, d: &'a DepthSpline, diameter: f64) -> Self {
+    fn with(tf: Tf<'a>, levels: Option<Opacity<'a>>, lin_levels: Option<&'a LinLevels>, d: &'a DepthSpline, diameter: f64) -> Self {
         Dsmip {
             tf,
             levels,
+            lin_levels,
             d,
             inv_diam: (1.0 / diameter) as f32,
             global: 0.0,
@@ -58,12 +68,14 @@ impl<'a> Dsmip<'a> {
             Tf::Knots(sp) => sp.query(s1, s2)[3],
         }
     }
-    /// Largest product on the piece `a→b` (no depth knot strictly inside).
-    fn piece(&self, a: Knot, b: Knot) -> f32 {
-        let k = self.inv_diam;
+    /// Largest product on the piece `a→b` (no depth knot strictly inside), whose weights at
+    /// its ends are `da` and `db` (the depth function is linear between them) and whose
+    /// opacity is at most `i`; `lev`: the ends' levels, where the scalars are exactly on them.
+    #[inline(always)]
+    fn piece(&self, a: Knot, b: Knot, da: f32, db: f32, i: f32, lev: Option<(u8, u8)>) -> f32 {
         match self.tf {
             Tf::Table(rm) => {
-                let (da, db) = (self.d.eval(a.t * k), self.d.eval(b.t * k));
+                let k = self.inv_diam;
                 // getmax: from the end with the larger weight.
                 let mut pts: Vec<(f32, f32)> = Vec::new();
                 table_points(rm.table(), a, b, |t, _s, c| {
@@ -84,71 +96,152 @@ impl<'a> Dsmip<'a> {
             }
             Tf::Knots(sp) => {
                 let p = sp.transfer_function().points();
-                let (s0, s1) = (a.s.min(b.s), a.s.max(b.s));
-                // The cuts where the segment crosses a TF knot, from `a` towards `b` (the TF's
-                // knots in the order of the scalar from `a.s` to `b.s`, so `t` rises): each
-                // piece between two of them at once, with no list.
-                let inside = if b.s != a.s {
-                    let (i0, i1) = (p.partition_point(|q| q.s <= s0), p.partition_point(|q| q.s < s1));
-                    i0..i1.max(i0)
-                } else {
-                    0..0
+                let ends = match (lev, self.lin_levels) {
+                    (Some((la, lb)), Some(ll)) => ll.ends(la, lb),
+                    _ => lin_ends(p, a.s, b.s),
                 };
-                let cut = |q: &crate::tf::TfPoint| a.t + (b.t - a.t) * ((q.s - a.s) / (b.s - a.s));
-                let rising = b.s > a.s;
-                let mut order = inside.clone().map(|i| if rising { i } else { inside.end - 1 - (i - inside.start) });
-                let mut cuts = std::iter::once(a.t)
-                    .chain(std::iter::from_fn(|| order.next().map(|i| cut(&p[i]))))
-                    .chain(std::iter::once(b.t));
-                let mut best = 0.0f32;
-                let seg_s = |t: f32| {
-                    if b.t > a.t {
-                        a.s + (b.s - a.s) * ((t - a.t) / (b.t - a.t))
-                    } else {
-                        a.s
-                    }
-                };
-                let mut t0 = cuts.next().expect("the segment's front");
-                // The weight at each cut, once (a piece's front is the last one's back).
-                let mut d1 = self.d.eval(t0 * k);
-                for t1 in cuts {
-                    // T is linear on the open piece: the TF segment holding its middle.
-                    let (sa, sb) = (seg_s(t0), seg_s(t1));
-                    let sm = 0.5 * (sa + sb);
-                    let j = p.partition_point(|q| q.s <= sm);
-                    let lin = |s: f32| -> f32 {
-                        if j == 0 {
-                            p[0].rgba[3]
-                        } else if j == p.len() {
-                            p[p.len() - 1].rgba[3]
-                        } else {
-                            let (l, r) = (p[j - 1], p[j]);
-                            if r.s > l.s {
-                                l.rgba[3] + (r.rgba[3] - l.rgba[3]) * ((s - l.s) / (r.s - l.s))
-                            } else {
-                                r.rgba[3]
-                            }
-                        }
-                    };
-                    let (i1, i2) = (lin(sa), lin(sb));
-                    let d2 = self.d.eval(t1 * k);
-                    best = best.max(i1 * d1).max(i2 * d2);
-                    // D(x) = ax² + bx + c on x ∈ [0, 1].
-                    let qa = (i2 - i1) * (d2 - d1);
-                    let qb = (i2 - i1) * d1 + (d2 - d1) * i1;
-                    if qa < 0.0 {
-                        let v = -qb / (2.0 * qa);
-                        if v > 0.0 && v < 1.0 {
-                            best = best.max(qa * v * v + qb * v + i1 * d1);
-                        }
-                    }
-                    t0 = t1;
-                    d1 = d2;
-                }
-                best
+                piece_lin(p, a, b, ends, da, db, i)
             }
         }
     }
+}
+
+/// Where a segment from scalar `a` to `b` sits on a `T_lin` TF: the TF knots strictly
+/// between the two are `p[i0 .. i1]`, and `ta`, `tb` are the opacities at the ends, each the
+/// limit from inside the segment (a TF step at an end counts on the segment's side).
+#[derive(Clone, Copy)]
+pub(crate) struct LinEnds {
+    i0: usize,
+    i1: usize,
+    ta: f32,
+    tb: f32,
+}
+
+/// The opacity of the TF `p` (its knots, sorted) at `s` on the TF segment that ends at knot
+/// `j` (`j` = 0 or `p.len()`: beyond the first or the last knot).
+#[inline]
+fn lin_on(p: &[TfPoint], j: usize, s: f32) -> f32 {
+    if j == 0 {
+        p[0].rgba[3]
+    } else if j == p.len() {
+        p[p.len() - 1].rgba[3]
+    } else {
+        let (l, r) = (p[j - 1], p[j]);
+        if r.s > l.s {
+            l.rgba[3] + (r.rgba[3] - l.rgba[3]) * ((s - l.s) / (r.s - l.s))
+        } else {
+            r.rgba[3]
+        }
+    }
+}
+
+/// [`LinEnds`] by search.
+#[inline]
+fn lin_ends(p: &[TfPoint], a: f32, b: f32) -> LinEnds {
+    let (s0, s1) = (a.min(b), a.max(b));
+    let i0 = p.partition_point(|q| q.s <= s0);
+    let i1 = p.partition_point(|q| q.s < s1).max(i0);
+    let (ja, jb) = if b > a { (i0, i1) } else { (i1, i0) };
+    LinEnds {
+        i0,
+        i1,
+        ta: lin_on(p, ja, a),
+        tb: lin_on(p, jb, b),
+    }
+}
+
+/// [`LinEnds`] of every level of a `T_lin` TF on `m` levels, made once per TF: for a segment
+/// whose scalars are exactly on levels, the same as [`lin_ends`], without a search.
+pub(crate) struct LinLevels {
+    m: usize,
+    /// Per level `l`: the knots at or below it, the knots below it, and the opacity there
+    /// as the limit from above and from below.
+    up: Vec<(u32, f32)>,
+    down: Vec<(u32, f32)>,
+}
+
+impl LinLevels {
+    pub fn new(p: &[TfPoint], m: usize) -> Self {
+        let level = |l: usize| crate::tf::levels::level_scalar(l as u8, m);
+        let up = (0..m)
+            .map(|l| {
+                let j = p.partition_point(|q| q.s <= level(l));
+                (j as u32, lin_on(p, j, level(l)))
+            })
+            .collect();
+        let down = (0..m)
+            .map(|l| {
+                let j = p.partition_point(|q| q.s < level(l));
+                (j as u32, lin_on(p, j, level(l)))
+            })
+            .collect();
+        LinLevels { m, up, down }
+    }
+    #[inline]
+    fn ends(&self, la: u8, lb: u8) -> LinEnds {
+        let (a, b) = (la as usize, lb as usize);
+        if lb > la {
+            let (i0, ta) = self.up[a];
+            let (i1, tb) = self.down[b];
+            LinEnds {
+                i0: i0 as usize,
+                i1: (i1 as usize).max(i0 as usize),
+                ta,
+                tb,
+            }
+        } else {
+            let (i0, tb) = self.up[b];
+            let (i1, ta) = self.down[a];
+            let (i0, i1) = (i0 as usize, (i1 as usize).max(i0 as usize));
+            // Equal levels: both ends on the segment above (as `lin_ends` takes them).
+            let ta = if la == lb { tb } else { ta };
+            LinEnds { i0, i1, ta, tb }
+        }
+    }
+}
+
+/// `T_lin` (Fig. 15–16): the largest `d · T` on the segment `a→b` (at `e` on the TF) whose
+/// weight is linear from `da` to `db`, with `i` the largest `T` on it. The segment is cut
+/// where it crosses TF knots; on each part `T` and `d` are linear and the product is a
+/// parabola, largest at an end or at its vertex. Where the ends reach `i` times the larger
+/// weight, nothing inside can beat them and no cut is made.
+#[inline(always)]
+fn piece_lin(p: &[TfPoint], a: Knot, b: Knot, e: LinEnds, da: f32, db: f32, i: f32) -> f32 {
+    let LinEnds { i0, i1, ta, tb } = e;
+    let mut best = (ta * da).max(tb * db);
+    if b.s == a.s || best >= i * da.max(db) {
+        return best;
+    }
+    let inv = 1.0 / (b.s - a.s);
+    let dd = db - da;
+    // Each part from (T, d) = (t0, d0) to (t1, d1): D(x) = qa·x² + qb·x + t0·d0 on x ∈ [0, 1].
+    let (mut t0, mut d0) = (ta, da);
+    let mut part = |t1: f32, d1: f32, best: &mut f32| {
+        *best = best.max(t1 * d1);
+        let qa = (t1 - t0) * (d1 - d0);
+        if qa < 0.0 {
+            let qb = (t1 - t0) * d0 + (d1 - d0) * t0;
+            let v = -qb / (2.0 * qa);
+            if v > 0.0 && v < 1.0 {
+                *best = best.max(qa * v * v + qb * v + t0 * d0);
+            }
+        }
+        (t0, d0) = (t1, d1);
+    };
+    let at = |q: &TfPoint| (q.rgba[3], da + dd * ((q.s - a.s) * inv));
+    if b.s > a.s {
+        for q in &p[i0..i1] {
+            let (t, d) = at(q);
+            part(t, d, &mut best);
+        }
+    } else {
+        for q in p[i0..i1].iter().rev() {
+            let (t, d) = at(q);
+            part(t, d, &mut best);
+        }
+    }
+    part(tb, db, &mut best);
+    best
 }
 
 impl Accumulator for Dsmip<'_> {
@@ -180,19 +273,23 @@ impl Accumulator for Dsmip<'_> {
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let i = self.tmax(a.s, b.s);
-        self.bounded(a, b, i)
+        self.bounded(a, b, i, None)
     }
     /// [`Self::segment`] with the range max read at the levels.
     fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
         let Some(Opacity::Levels(lm)) = self.levels else {
             return self.segment(a, b);
         };
-        self.bounded(a, b, lm.max(la, lb))
+        self.bounded(a, b, lm.max(la, lb), None)
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        k.windows(2)
-            .zip(levels.windows(2))
-            .all(|(w, l)| self.segment_levels(w[0], w[1], l[0], l[1]))
+        self.walk_levels(k, None, levels, false)
+    }
+    fn run_exact_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        self.walk_levels(k, None, levels, true)
+    }
+    fn runs_levels(&mut self, k: &[Knot], starts: &[u8], levels: &[u8], exact: bool) -> bool {
+        self.walk_levels(k, Some(starts), levels, exact)
     }
     fn finish(&mut self) -> Rgba {
         let v = self.best;
@@ -201,42 +298,138 @@ impl Accumulator for Dsmip<'_> {
 }
 
 impl Dsmip<'_> {
-    /// The segment `a→b` whose range max of the opacity is `i`: passed over where no product
-    /// on it can beat the best (`false` where none can on the rest of a ray with a decreasing
-    /// `d`), else cut into pieces. A segment with no intensity is passed over first, without
-    /// a weight: the stop test then comes at the next segment with some, whose weight is no
-    /// larger (a decreasing `d` evaluates non-increasing), so it gives the same result.
+    /// The segments of `k` (RLS runs where `starts` is given: a gap before knot `i` where
+    /// `starts[i] != 0`) on their byte levels, as [`Self::segment_levels`] walks them. With a
+    /// decreasing `d` no weight on the spline is above the one at its first knot, so a
+    /// segment whose range max times that weight cannot beat the best is passed over on its
+    /// levels alone, without a weight. It is not tested for the stop then, which changes
+    /// nothing: the stop only ends a walk that cannot raise the result. `exact`: the scalars
+    /// are exactly on their levels, so a segment's place on a `T_lin` TF is read per level
+    /// ([`LinLevels`], the same as the search).
     #[inline]
-    fn bounded(&mut self, a: Knot, b: Knot, i: f32) -> bool {
+    fn walk_levels(&mut self, k: &[Knot], starts: Option<&[u8]>, lv: &[u8], exact: bool) -> bool {
+        let lm = match self.levels {
+            Some(Opacity::Levels(lm)) if self.d.decreasing && lv.len() == k.len() && !k.is_empty() => lm,
+            _ => {
+                return (1..k.len()).all(|i| match starts {
+                    Some(st) if st[i] != 0 => self.gap(),
+                    _ => self.segment_levels(k[i - 1], k[i], lv[i - 1], lv[i]),
+                })
+            }
+        };
+        let front = self.d.eval(k[0].t * self.inv_diam);
+        for i in 1..k.len() {
+            if starts.is_some_and(|st| st[i] != 0) {
+                continue;
+            }
+            let (la, lb) = (lv[i - 1], lv[i]);
+            let m = lm.max(la, lb);
+            if m * front <= self.best {
+                continue;
+            }
+            if !self.bounded(k[i - 1], k[i], m, exact.then_some((la, lb))) {
+                return false;
+            }
+        }
+        true
+    }
+    /// The segment `a→b` whose range max of the opacity is `i` (`lev`: its ends' levels,
+    /// where the scalars are exactly on them): passed over where no product on it can beat
+    /// the best (`false` where none can on the rest of a ray with a decreasing `d`), else cut
+    /// into pieces. A segment with no intensity is passed over first, without a weight: the
+    /// stop test then comes at the next segment with some, whose weight is no larger (a
+    /// decreasing `d` evaluates non-increasing), so it gives the same result.
+    #[inline(always)]
+    fn bounded(&mut self, a: Knot, b: Knot, i: f32, lev: Option<(u8, u8)>) -> bool {
         if i == 0.0 {
             return true;
         }
         let k = self.inv_diam;
-        if self.d.decreasing && self.global * self.d.eval(a.t * k) <= self.best {
-            return false;
-        }
-        if i * self.d.max_on(a.t * k, b.t * k) <= self.best {
+        let da = self.d.eval(a.t * k);
+        if self.d.decreasing {
+            if self.global * da <= self.best {
+                return false;
+            }
+            // The largest weight on the segment is at its front (`a.t ≤ b.t`).
+            if i * da <= self.best {
+                return true;
+            }
+        } else if i * self.d.max_on(a.t * k, b.t * k) <= self.best {
             return true;
         }
-        self.pieces(a, b);
+        self.pieces(a, b, da, i, lev);
         true
     }
-    /// The largest product on `a→b`, cut at the depth function's knots.
-    fn pieces(&mut self, a: Knot, b: Knot) {
+    /// The largest product on `a→b` (weight `da` at `a`, opacity at most `i`), cut at the
+    /// depth function's knots (which cut no level: `lev` holds for the first and last piece
+    /// only, so it is dropped where there are cuts).
+    #[inline(always)]
+    fn pieces(&mut self, a: Knot, b: Knot, da: f32, i: f32, lev: Option<(u8, u8)>) {
         let k = self.inv_diam;
-        // Cut at depth knots.
-        let mut prev = a;
+        let (mut prev, mut dp) = (a, da);
         let d = self.d;
+        let mut lev = lev;
         for u in d.knots_inside(a.t * k, b.t * k) {
+            lev = None;
             let t = u / k;
             let w = if b.t > a.t { (t - a.t) / (b.t - a.t) } else { 0.0 };
             let m = Knot {
                 t,
                 s: a.s + (b.s - a.s) * w,
             };
-            self.best = self.best.max(self.piece(prev, m));
-            prev = m;
+            let dm = d.eval(u);
+            self.best = self.best.max(self.piece(prev, m, dp, dm, i, None));
+            (prev, dp) = (m, dm);
         }
-        self.best = self.best.max(self.piece(prev, b));
+        let db = d.eval(b.t * k);
+        self.best = self.best.max(self.piece(prev, b, dp, db, i, lev));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spline::testing::Rng;
+    use crate::tf::levels::level_scalar;
+
+    fn same(a: LinEnds, b: LinEnds) -> bool {
+        (a.i0, a.i1, a.ta.to_bits(), a.tb.to_bits()) == (b.i0, b.i1, b.ta.to_bits(), b.tb.to_bits())
+    }
+
+    #[test]
+    fn level_ends_equal_the_search_for_every_pair() {
+        let mut rng = Rng(0x5eed_d5a1);
+        for case in 0..40 {
+            let m = [2usize, 17, 256][case % 3];
+            // Knots anywhere, some exactly on levels, some doubled (steps), sorted.
+            let mut p: Vec<TfPoint> = (0..1 + case % 9)
+                .map(|_| {
+                    let u = rng.unit() as f32;
+                    let s = if rng.unit() < 0.4 { level_scalar((u * (m - 1) as f32) as u8, m) } else { u };
+                    TfPoint {
+                        s,
+                        rgba: [0.0, 0.0, 0.0, rng.unit() as f32],
+                    }
+                })
+                .collect();
+            if case % 4 == 1 {
+                let q = p[0];
+                p.push(TfPoint {
+                    rgba: [0.0, 0.0, 0.0, 1.0 - q.rgba[3]],
+                    ..q
+                });
+            }
+            p.sort_by(|a, b| a.s.total_cmp(&b.s));
+            let ll = LinLevels::new(&p, m);
+            for la in 0..m {
+                for lb in 0..m {
+                    let (a, b) = (level_scalar(la as u8, m), level_scalar(lb as u8, m));
+                    assert!(
+                        same(ll.ends(la as u8, lb as u8), lin_ends(&p, a, b)),
+                        "case {case}: levels {la} → {lb} of {m}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -386,6 +386,24 @@ pub(crate) trait Accumulator {
     fn gap(&mut self) -> bool {
         true
     }
+    /// The RLS runs of one pixel on the levels, front to back: knot `i` with `starts[i] != 0`
+    /// begins a run (a [`Self::gap`] before it), else ends the segment from knot `i − 1`
+    /// ([`Self::segment_levels`]); `false` stops the traversal. `exact`: every knot's scalar
+    /// is exactly its level's (as for [`Self::run_exact_levels`]). The same result.
+    #[inline]
+    fn runs_levels(&mut self, knots: &[Knot], starts: &[u8], levels: &[u8], _exact: bool) -> bool {
+        for i in 1..knots.len() {
+            let go = if starts[i] != 0 {
+                self.gap()
+            } else {
+                self.segment_levels(knots[i - 1], knots[i], levels[i - 1], levels[i])
+            };
+            if !go {
+                return false;
+            }
+        }
+        true
+    }
     fn finish(&mut self) -> Rgba;
 }
 
@@ -496,6 +514,8 @@ pub struct Renderer {
     level_max: Option<LevelMax>,
     /// lmip on few levels: which level pairs reach its threshold.
     level_reach: Option<LevelsReaching>,
+    /// dsmip with `T_lin` on few levels: where each level sits among the TF's knots.
+    lin_levels: Option<dsmip::LinLevels>,
 }
 
 /// The result of an MM mode for every pair of scalar levels `i ≤ j`: row `i` is a running
@@ -632,8 +652,13 @@ impl Renderer {
             .as_ref()
             .filter(|_| m == Mode::Lmip)
             .map(|l| LevelsReaching::new(l, settings.lmip_threshold));
+        let lin_levels = spline
+            .as_ref()
+            .zip(exact_levels)
+            .map(|(sp, l)| dsmip::LinLevels::new(sp.transfer_function().points(), l));
         Ok(Renderer {
             level_reach,
+            lin_levels,
             level_max,
             depth: DepthSpline::new(&settings.depth),
             level_table,
@@ -780,7 +805,7 @@ impl Renderer {
             Mode::Dsmip => {
                 let o = self.level_max.as_ref().map(Opacity::Levels);
                 match &self.spline {
-                    Some(sp) => user.run(true, || dsmip::Dsmip::knots(sp, o, depth, diameter)),
+                    Some(sp) => user.run(true, || dsmip::Dsmip::knots(sp, o, self.lin_levels.as_ref(), depth, diameter)),
                     None => user.run(true, || dsmip::Dsmip::table(rm, o, depth, diameter)),
                 }
             }
@@ -1080,7 +1105,10 @@ fn pixel<A: Accumulator>(
         (None, None) => {
             acc.run(k);
         }
-        (Some(st), lv) => {
+        (Some(st), Some((lv, _, _, exact))) => {
+            acc.runs_levels(k, st, lv, exact);
+        }
+        (Some(st), None) => {
             for i in 1..k.len() {
                 if st[i] != 0 {
                     if !acc.gap() {
@@ -1088,11 +1116,7 @@ fn pixel<A: Accumulator>(
                     }
                     continue;
                 }
-                let go = match lv {
-                    Some((l, _, _, _)) => acc.segment_levels(k[i - 1], k[i], l[i - 1], l[i]),
-                    None => acc.segment(k[i - 1], k[i]),
-                };
-                if !go {
+                if !acc.segment(k[i - 1], k[i]) {
                     break;
                 }
             }
@@ -1230,7 +1254,8 @@ mod tests {
 
     /// Every pixel walked by the accumulator's batched [`Accumulator::run`], by
     /// [`Accumulator::run_levels`] on the knots' byte levels, and segment by segment on the
-    /// scalars and on the levels: the same colour, bit for bit.
+    /// scalars and on the levels: the same colour, bit for bit; and in runs with gaps
+    /// ([`Accumulator::runs_levels`]) as segment by segment with the gaps.
     struct RunCheck<'a> {
         mm: &'a MmPri,
         ls: &'a LsPri,
@@ -1270,6 +1295,24 @@ mod tests {
                         break;
                     }
                 }
+                // RLS-style runs (gaps at made-up knots): the accumulator's walk of the runs
+                // against the one segment by segment.
+                let st: Vec<u8> = (0..k.len()).map(|i| (i % 7 == 5) as u8).collect();
+                let (mut f, mut g) = (make(), make());
+                f.begin_levels(v, k, range, 256);
+                g.begin_levels(v, k, range, 256);
+                f.runs_levels(k, &st, &lv, true);
+                for i in 1..k.len() {
+                    let go = if st[i] != 0 {
+                        g.gap()
+                    } else {
+                        g.segment_levels(k[i - 1], k[i], lv[i - 1], lv[i])
+                    };
+                    if !go {
+                        break;
+                    }
+                }
+                assert_eq!(f.finish(), g.finish(), "{}: pixel {p}, RLS-style runs on byte levels", self.what);
                 let (ca, cb, cc, cd) = (a.finish(), b.finish(), c.finish(), d.finish());
                 assert_eq!(ca, cb, "{}: pixel {p}", self.what);
                 assert_eq!(cc, cb, "{}: pixel {p}, on byte levels", self.what);
