@@ -405,7 +405,11 @@ mod tests {
             let mut p: Vec<TfPoint> = (0..1 + case % 9)
                 .map(|_| {
                     let u = rng.unit() as f32;
-                    let s = if rng.unit() < 0.4 { level_scalar((u * (m - 1) as f32) as u8, m) } else { u };
+                    let s = if rng.unit() < 0.4 {
+                        level_scalar((u * (m - 1) as f32) as u8, m)
+                    } else {
+                        u
+                    };
                     TfPoint {
                         s,
                         rgba: [0.0, 0.0, 0.0, rng.unit() as f32],
