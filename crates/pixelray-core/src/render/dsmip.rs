@@ -14,6 +14,7 @@
 
 use super::{table_points, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
+use crate::tf::levels::LevelMax;
 use crate::tf::{RangeMaxTable, SplineRangeMax, TfPoint};
 
 enum Tf<'a> {
@@ -158,24 +159,28 @@ pub(crate) struct LinLevels {
     /// as the limit from above and from below.
     up: Vec<(u32, f32)>,
     down: Vec<(u32, f32)>,
+    /// The smaller of the two limits: an opacity a spline through the level reaches or
+    /// approaches from one side or the other.
+    low: Vec<f32>,
 }
 
 impl LinLevels {
     pub fn new(p: &[TfPoint], m: usize) -> Self {
         let level = |l: usize| crate::tf::levels::level_scalar(l as u8, m);
-        let up = (0..m)
+        let up: Vec<(u32, f32)> = (0..m)
             .map(|l| {
                 let j = p.partition_point(|q| q.s <= level(l));
                 (j as u32, lin_on(p, j, level(l)))
             })
             .collect();
-        let down = (0..m)
+        let down: Vec<(u32, f32)> = (0..m)
             .map(|l| {
                 let j = p.partition_point(|q| q.s < level(l));
                 (j as u32, lin_on(p, j, level(l)))
             })
             .collect();
-        LinLevels { m, up, down }
+        let low = up.iter().zip(&down).map(|(u, d)| u.1.min(d.1)).collect();
+        LinLevels { m, up, down, low }
     }
     #[inline]
     fn ends(&self, la: u8, lb: u8) -> LinEnds {
@@ -258,15 +263,14 @@ impl Accumulator for Dsmip<'_> {
         if lo <= hi {
             self.global = self.tmax(lo, hi);
         }
-        if knots.len() == 1 {
-            self.best = self.tmax(knots[0].s, knots[0].s) * self.d.eval(knots[0].t * self.inv_diam);
-        }
+        self.seed_first(knots);
     }
     /// The spline's range max from its level range (what [`Self::begin`] finds on the knots).
     fn begin_levels(&mut self, mm: [f32; 2], knots: &[Knot], range: [u8; 2], m: usize) {
         match self.levels {
             Some(Opacity::Levels(lm)) if lm.levels() == m && range[0] <= range[1] && knots.len() > 1 => {
                 self.global = lm.max(range[0], range[1]);
+                self.seed_first(knots);
             }
             _ => self.begin(mm, knots),
         }
@@ -317,21 +321,94 @@ impl Dsmip<'_> {
                 })
             }
         };
-        let front = self.d.eval(k[0].t * self.inv_diam);
-        for i in 1..k.len() {
-            if starts.is_some_and(|st| st[i] != 0) {
-                continue;
+        let kk = self.inv_diam;
+        let Some(st) = starts else {
+            let front = self.d.eval(k[0].t * kk);
+            for i in 1..k.len() {
+                let (la, lb) = (lv[i - 1], lv[i]);
+                let m = lm.max(la, lb);
+                if m * front <= self.best {
+                    continue;
+                }
+                if !self.bounded(k[i - 1], k[i], m, exact.then_some((la, lb))) {
+                    return false;
+                }
             }
-            let (la, lb) = (lv[i - 1], lv[i]);
-            let m = lm.max(la, lb);
-            if m * front <= self.best {
-                continue;
+            return true;
+        };
+        self.seed(k, lv, exact);
+        // Run by run, front to back; a run's knots are `r0 .. r1` (the next run starts at r1).
+        let n = k.len();
+        let mut r0 = 0;
+        while r0 + 1 < n {
+            let mut r1 = r0 + 1;
+            while r1 < n && st[r1] == 0 {
+                r1 += 1;
             }
-            if !self.bounded(k[i - 1], k[i], m, exact.then_some((la, lb))) {
-                return false;
+            let last = r1 - 1;
+            if last > r0 {
+                let d0 = self.d.eval(k[r0].t * kk);
+                if self.global * d0 <= self.best {
+                    return false;
+                }
+                // An RLS run is monotone: walked from its end with the larger scalar, where
+                // the largest products usually are, so that the rest is mostly passed over.
+                if lv[last] > lv[r0] {
+                    for i in (r0 + 1..=last).rev() {
+                        self.run_segment(lm, k, lv, i, d0, exact);
+                    }
+                } else {
+                    for i in r0 + 1..=last {
+                        self.run_segment(lm, k, lv, i, d0, exact);
+                    }
+                }
             }
+            r0 = r1;
         }
         true
+    }
+    /// The segment from knot `i − 1` to `i` in an RLS run whose largest weight is `d0`: cut
+    /// into pieces unless its bound cannot beat the best.
+    #[inline(always)]
+    fn run_segment(&mut self, lm: &LevelMax, k: &[Knot], lv: &[u8], i: usize, d0: f32, exact: bool) {
+        let (la, lb) = (lv[i - 1], lv[i]);
+        let m = lm.max(la, lb);
+        if m * d0 <= self.best {
+            return;
+        }
+        let (a, b) = (k[i - 1], k[i]);
+        let da = self.d.eval(a.t * self.inv_diam);
+        if m * da > self.best {
+            self.pieces(a, b, da, m, exact.then_some((la, lb)));
+        }
+    }
+    /// Start the best at the product at the first knot: the ray reaches it, and on the
+    /// RLS-PRI it can stand alone (the segment behind it repeats its scalar and is dropped),
+    /// where no segment would weigh it.
+    #[inline]
+    fn seed_first(&mut self, knots: &[Knot]) {
+        if let Some(q) = knots.first() {
+            self.best = self.best.max(self.tmax(q.s, q.s) * self.d.eval(q.t * self.inv_diam));
+        }
+    }
+    /// Start the best at the largest product at the knots, where the scalars are exactly
+    /// on levels and the TF is `T_lin` ([`LinLevels::low`]): each is one the spline reaches
+    /// (or approaches), so the result is the same, and most segments are then passed over on
+    /// their bound alone.
+    #[inline]
+    fn seed(&mut self, k: &[Knot], lv: &[u8], exact: bool) {
+        let Some(ll) = self.lin_levels.filter(|_| exact) else {
+            return;
+        };
+        let kk = self.inv_diam;
+        let mut best = self.best;
+        for (q, &l) in k.iter().zip(lv) {
+            let t = ll.low[l as usize];
+            if t > best {
+                best = best.max(t * self.d.eval(q.t * kk));
+            }
+        }
+        self.best = best;
     }
     /// The segment `a→b` whose range max of the opacity is `i` (`lev`: its ends' levels,
     /// where the scalars are exactly on them): passed over where no product on it can beat
@@ -435,5 +512,45 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_knot_alone_on_the_rls_pri_is_weighed() {
+        use crate::render::DepthFunction;
+        use crate::tf::{TieRule, TransferFunction};
+        let pt = |s: f32, a: f32| TfPoint {
+            s,
+            rgba: [1.0, 1.0, 1.0, a],
+        };
+        let tf = TransferFunction::new(vec![pt(0.0, 0.0), pt(0.3, 0.1), pt(1.0, 0.9)], 1.0).unwrap();
+        let sp = SplineRangeMax::new(tf.clone(), TieRule::Smaller);
+        let lm = LevelMax::new(256, |a, b| sp.query(a, b)[3]);
+        let ll = LinLevels::new(tf.points(), 256);
+        let d = DepthSpline::new(&DepthFunction::default());
+        let kn = |t: f32, l: u8| Knot {
+            t,
+            s: level_scalar(l, 256),
+        };
+        // A ray that enters at the top level and stays there a while: on the LS-PRI a flat
+        // segment, on the RLS-PRI (which drops it) its first knot alone, then a falling run.
+        let ls = [kn(10.0, 255), kn(30.0, 255), kn(31.0, 200), kn(33.0, 90)];
+        let (rls, starts) = (ls, [1u8, 1, 0, 0]);
+        let lv = [255u8, 255, 200, 90];
+        let walk = |starts: Option<&[u8]>| {
+            let mut a = Dsmip::knots(&sp, Some(Opacity::Levels(&lm)), Some(&ll), &d, 100.0);
+            a.begin_levels([0.0, 1.0], &ls, [90, 255], 256);
+            match starts {
+                Some(st) => a.runs_levels(&rls, st, &lv, true),
+                None => a.run_exact_levels(&ls, &lv),
+            };
+            a.finish()[0]
+        };
+        let want = 0.9 * d.eval(0.1);
+        assert!((walk(None) - want).abs() < 1e-6, "LS-PRI {} vs {want}", walk(None));
+        assert!(
+            (walk(Some(&starts)) - want).abs() < 1e-6,
+            "RLS-PRI {} vs {want}",
+            walk(Some(&starts))
+        );
     }
 }

@@ -1295,9 +1295,10 @@ mod tests {
                         break;
                     }
                 }
-                // RLS-style runs (gaps at made-up knots): the accumulator's walk of the runs
-                // against the one segment by segment.
-                let st: Vec<u8> = (0..k.len()).map(|i| (i % 7 == 5) as u8).collect();
+                // RLS-style runs (gaps at made-up knots, none alone: dsmip weighs a knot
+                // alone, the segment walk cannot): the accumulator's walk of the runs against
+                // the one segment by segment.
+                let st: Vec<u8> = (0..k.len()).map(|i| (i % 7 == 5 && i + 1 < k.len()) as u8).collect();
                 let (mut f, mut g) = (make(), make());
                 f.begin_levels(v, k, range, 256);
                 g.begin_levels(v, k, range, 256);
