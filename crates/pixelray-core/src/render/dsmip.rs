@@ -322,6 +322,7 @@ impl Dsmip<'_> {
             }
         };
         let kk = self.inv_diam;
+        self.seed(k, lv, exact);
         let Some(st) = starts else {
             let front = self.d.eval(k[0].t * kk);
             for i in 1..k.len() {
@@ -336,7 +337,6 @@ impl Dsmip<'_> {
             }
             return true;
         };
-        self.seed(k, lv, exact);
         // Run by run, front to back; a run's knots are `r0 .. r1` (the next run starts at r1).
         let n = k.len();
         let mut r0 = 0;
@@ -402,9 +402,11 @@ impl Dsmip<'_> {
         };
         let kk = self.inv_diam;
         let mut best = self.best;
+        // No weight behind the first knot is larger (a decreasing `d`).
+        let front = k.first().map_or(0.0, |q| self.d.eval(q.t * kk));
         for (q, &l) in k.iter().zip(lv) {
             let t = ll.low[l as usize];
-            if t > best {
+            if t * front > best {
                 best = best.max(t * self.d.eval(q.t * kk));
             }
         }
