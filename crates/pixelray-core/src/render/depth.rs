@@ -120,6 +120,10 @@ impl DepthSpline {
     pub fn eval(&self, u: f32) -> f32 {
         // A ramp (two points) without the search: the same arithmetic as `eval_points`.
         if let Some(([a, b], unit)) = self.ramp {
+            // Inside a unit span (neither end nor NaN): the branch below, taken first.
+            if unit && u >= a.0 && u < b.0 {
+                return a.1 + (b.1 - a.1) * (u - a.0);
+            }
             return if u < a.0 || u.is_nan() {
                 a.1
             } else if u >= b.0 || b.0 <= a.0 {
@@ -143,6 +147,15 @@ impl DepthSpline {
         m
     }
     /// The knots strictly inside `(u0, u1)`, in order.
+    /// Whether no knot lies strictly inside `(u0, u1)` (`d` is linear there): what
+    /// [`Self::knots_inside`] finds empty, without a search for a two-point spline.
+    #[inline]
+    pub fn linear_on(&self, u0: f32, u1: f32) -> bool {
+        match self.ramp {
+            Some(([a, b], _)) => !(u0 < a.0 && a.0 < u1) && !(u0 < b.0 && b.0 < u1),
+            None => self.knots_inside(u0, u1).next().is_none(),
+        }
+    }
     pub fn knots_inside(&self, u0: f32, u1: f32) -> impl Iterator<Item = f32> + '_ {
         let a = self.points.partition_point(|q| q.0 <= u0);
         self.points[a..].iter().map(|q| q.0).take_while(move |&u| u < u1)
@@ -172,6 +185,29 @@ mod tests {
         let d = DepthSpline::new(&DepthFunction::Spline(vec![(0.4, 1.0), (0.4, 0.2)]));
         for u in [0.0f32, 0.39, 0.4, 0.41, 1.0] {
             assert_eq!(d.eval(u), eval_points(&d.points, u), "step at {u}");
+        }
+    }
+
+    #[test]
+    fn linear_on_is_no_knot_inside() {
+        let fs = [
+            DepthFunction::Ramp { near: 1.0, far: 0.2 },
+            DepthFunction::Spline(vec![(0.2, 0.9), (0.7, 0.1)]),
+            DepthFunction::Spline(vec![(0.4, 1.0), (0.4, 0.2)]),
+            DepthFunction::Spline(vec![(0.1, 1.0), (0.5, 0.6), (0.9, 0.0)]),
+        ];
+        for f in &fs {
+            let d = DepthSpline::new(f);
+            for i in -2..=12 {
+                for j in i..=12 {
+                    let (u0, u1) = (i as f32 / 10.0, j as f32 / 10.0);
+                    assert_eq!(
+                        d.linear_on(u0, u1),
+                        d.knots_inside(u0, u1).next().is_none(),
+                        "{f:?} on ({u0}, {u1})"
+                    );
+                }
+            }
         }
     }
 }

@@ -270,7 +270,7 @@ impl Accumulator for Dsmip<'_> {
         match self.levels {
             Some(Opacity::Levels(lm)) if lm.levels() == m && range[0] <= range[1] && knots.len() > 1 => {
                 self.global = lm.max(range[0], range[1]);
-                self.seed_first(knots);
+                // The first knot's product is weighed by the walk (`walk_levels`).
             }
             _ => self.begin(mm, knots),
         }
@@ -315,14 +315,19 @@ impl Dsmip<'_> {
         let lm = match self.levels {
             Some(Opacity::Levels(lm)) if self.d.decreasing && lv.len() == k.len() && !k.is_empty() => lm,
             _ => {
+                self.seed_first(k);
                 return (1..k.len()).all(|i| match starts {
                     Some(st) if st[i] != 0 => self.gap(),
                     _ => self.segment_levels(k[i - 1], k[i], lv[i - 1], lv[i]),
-                })
+                });
             }
         };
         let kk = self.inv_diam;
-        self.seed(k, lv, exact);
+        if exact && self.lin_levels.is_some() {
+            self.seed(k, lv);
+        } else {
+            self.seed_first(k);
+        }
         let Some(st) = starts else {
             let front = self.d.eval(k[0].t * kk);
             for i in 1..k.len() {
@@ -396,8 +401,8 @@ impl Dsmip<'_> {
     /// (or approaches), so the result is the same, and most segments are then passed over on
     /// their bound alone.
     #[inline]
-    fn seed(&mut self, k: &[Knot], lv: &[u8], exact: bool) {
-        let Some(ll) = self.lin_levels.filter(|_| exact) else {
+    fn seed(&mut self, k: &[Knot], lv: &[u8]) {
+        let Some(ll) = self.lin_levels else {
             return;
         };
         let kk = self.inv_diam;
@@ -445,8 +450,13 @@ impl Dsmip<'_> {
     #[inline(always)]
     fn pieces(&mut self, a: Knot, b: Knot, da: f32, i: f32, lev: Option<(u8, u8)>) {
         let k = self.inv_diam;
-        let (mut prev, mut dp) = (a, da);
         let d = self.d;
+        if d.linear_on(a.t * k, b.t * k) {
+            let db = d.eval(b.t * k);
+            self.best = self.best.max(self.piece(a, b, da, db, i, lev));
+            return;
+        }
+        let (mut prev, mut dp) = (a, da);
         let mut lev = lev;
         for u in d.knots_inside(a.t * k, b.t * k) {
             lev = None;
