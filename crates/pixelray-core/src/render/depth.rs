@@ -152,7 +152,10 @@ impl DepthSpline {
     #[inline]
     pub fn linear_on(&self, u0: f32, u1: f32) -> bool {
         match self.ramp {
-            Some(([a, b], _)) => !(u0 < a.0 && a.0 < u1) && !(u0 < b.0 && b.0 < u1),
+            Some(([a, b], _)) => {
+                let inside = |u: f32| u0 < u && u < u1;
+                !(inside(a.0) || inside(b.0))
+            }
             None => self.knots_inside(u0, u1).next().is_none(),
         }
     }
