@@ -342,33 +342,20 @@ impl Dsmip<'_> {
             }
             return true;
         };
-        // Run by run, front to back; a run's knots are `r0 .. r1` (the next run starts at r1).
-        let n = k.len();
-        let mut r0 = 0;
-        while r0 + 1 < n {
-            let mut r1 = r0 + 1;
-            while r1 < n && st[r1] == 0 {
-                r1 += 1;
-            }
-            let last = r1 - 1;
-            if last > r0 {
-                let d0 = self.d.eval(k[r0].t * kk);
+        // Front to back, run by run: each run's weights are at most the one at its start.
+        let mut d0 = self.d.eval(k[0].t * kk);
+        if self.global * d0 <= self.best {
+            return false;
+        }
+        for i in 1..k.len() {
+            if st[i] != 0 {
+                d0 = self.d.eval(k[i].t * kk);
                 if self.global * d0 <= self.best {
                     return false;
                 }
-                // An RLS run is monotone: walked from its end with the larger scalar, where
-                // the largest products usually are, so that the rest is mostly passed over.
-                if lv[last] > lv[r0] {
-                    for i in (r0 + 1..=last).rev() {
-                        self.run_segment(lm, k, lv, i, d0, exact);
-                    }
-                } else {
-                    for i in r0 + 1..=last {
-                        self.run_segment(lm, k, lv, i, d0, exact);
-                    }
-                }
+                continue;
             }
-            r0 = r1;
+            self.run_segment(lm, k, lv, i, d0, exact);
         }
         true
     }
