@@ -57,17 +57,22 @@ impl Accumulator for DsmipSimple<'_> {
             self.best_w = self.d.eval(knots[0].t * self.inv_diam);
             self.found = true;
         }
+        self.first_knot(knots);
     }
     /// The spline's range max from its level range (what [`Self::begin`] finds on the knots).
     fn begin_levels(&mut self, mm: [f32; 2], knots: &[Knot], range: [u8; 2], m: usize) {
         match self.op {
             Opacity::Levels(lm) if lm.levels() == m && range[0] <= range[1] && knots.len() > 1 => {
                 self.global = lm.max(range[0], range[1]);
+                self.first_knot(knots);
             }
             _ => self.begin(mm, knots),
         }
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        if self.found && self.d.decreasing {
+            return false;
+        }
         if self.global <= 0.0 || self.op.max_alpha(a.s, b.s) < self.global {
             return true;
         }
@@ -96,6 +101,9 @@ impl Accumulator for DsmipSimple<'_> {
         true
     }
     fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
+        if self.found && self.d.decreasing {
+            return false;
+        }
         if let Opacity::Levels(lm) = self.op {
             if self.global <= 0.0 || lm.max(la, lb) < self.global {
                 return true;
@@ -111,6 +119,21 @@ impl Accumulator for DsmipSimple<'_> {
     fn finish(&mut self) -> Rgba {
         let v = if self.found { self.global * self.best_w } else { 0.0 };
         [v, v, v, 1.0]
+    }
+}
+
+impl DsmipSimple<'_> {
+    /// Where the first knot reaches the spline's largest intensity, it is a place of the
+    /// result (with a decreasing `d`, the place): on the RLS-PRI it can stand alone (the
+    /// segment behind it repeats its scalar and is dropped), where no segment would weigh it.
+    fn first_knot(&mut self, knots: &[Knot]) {
+        if let Some(q) = knots.first() {
+            if self.global > 0.0 && self.rm.table().sample(q.s)[3] >= self.global {
+                let w = self.d.eval(q.t * self.inv_diam);
+                self.best_w = if self.found { self.best_w.max(w) } else { w };
+                self.found = true;
+            }
+        }
     }
 }
 
@@ -152,5 +175,35 @@ mod tests {
                 assert!((a - b).abs() <= 1e-6, "case {case} {dep:?}: {a} vs {b}");
             }
         }
+    }
+
+    #[test]
+    fn a_first_knot_alone_on_the_rls_pri_is_weighed() {
+        use crate::tf::{TfPoint, TransferFunction};
+        let pt = |s: f32, a: f32| TfPoint {
+            s,
+            rgba: [1.0, 1.0, 1.0, a],
+        };
+        let tf = TransferFunction::new(vec![pt(0.0, 0.0), pt(1.0, 0.9)], 1.0).unwrap();
+        let rm = RangeMaxTable::sparse(tf.table(256).unwrap(), TieRule::Smaller);
+        let turns = alpha_turns(rm.table());
+        let d = DepthSpline::new(&DepthFunction::default());
+        let kn = |t: f32, s: f32| Knot { t, s };
+        // Entering at the top scalar on a flat stretch: the LS-PRI's first segment is flat,
+        // the RLS-PRI keeps the first knot alone and drops the stretch.
+        let ls = [kn(10.0, 1.0), kn(30.0, 1.0), kn(31.0, 0.8), kn(33.0, 0.4)];
+        let rls_tail = &ls[1..];
+        let mut acc = DsmipSimple::new(&rm, Opacity::Query(&rm), &turns, &d, 250.0);
+        acc.begin([0.4, 1.0], &ls);
+        // The runs after the gap: the segments from the second knot on.
+        for w in rls_tail.windows(2) {
+            if !acc.segment(w[0], w[1]) {
+                break;
+            }
+        }
+        let want = 0.9 * d.eval(10.0 / 250.0);
+        let (rls, ls_walk) = (acc.finish()[0], walk(&rm, &turns, &d, &ls));
+        assert!((ls_walk - want).abs() < 1e-6, "LS-PRI {ls_walk} vs {want}");
+        assert!((rls - want).abs() < 1e-6, "RLS-PRI {rls} vs {want}");
     }
 }
