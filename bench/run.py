@@ -432,7 +432,33 @@ def machine():
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
 
 
-def write_summary(res):
+# The summary's sections, in order, by the result they show and their title's start.
+SECTIONS = [("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
+            ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("modes", "## Fidelity of every mode"),
+            ("offsample", "## Views between the samples"), ("web", "## The browser client")]
+
+
+def md_sections(text):
+    """The summary's sections (title line to the next title) by result key, and what runs measured them."""
+    parts = text.split("\n## ")
+    out = {}
+    for part in parts[1:]:
+        body = "## " + part.rstrip("\n") + "\n"
+        key = next((k for k, title in SECTIONS if body.startswith(title)), None)
+        if key:
+            out[key] = body
+    prov = {}
+    for line in parts[0].splitlines():
+        if line.startswith("Sections and the run that measured them"):
+            for item in line.split(": ", 1)[1].rstrip(".").split("; "):
+                k, _, v = item.partition(": ")
+                prov[k] = v
+    return out, prov
+
+
+def write_summary(res, kept=None):
+    """Write bench/RESULTS.md from `res`, with the sections in `kept` (markdown, by key) where
+    `res` has no result for them."""
     m = res["machine"]
     L = ["# Benchmark results (latest run)", "",
          f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}; commit {m['commit']}; {m['date']}.",
@@ -537,7 +563,12 @@ def write_summary(res):
         vb = w["view_bytes"]
         L += ["", f"GPU bytes per cached view ({vb.get('knots', 0):,} LS knots): MM-PRI texture {vb['mm']:,}; compact 2D knot texture + index "
               f"{vb.get('compact', 0):,}; tiled 2D texture stack (16² tiles, empty tiles removed) + index {vb.get('tiled', 0):,}.", ""]
-    (ROOT / "bench" / "RESULTS.md").write_text("\n".join(L))
+    text = "\n".join(L)
+    if kept:
+        head = text.split("\n## ", 1)[0].rstrip("\n") + "\n"
+        fresh, _ = md_sections(text)
+        text = "\n".join([head] + [fresh.get(k) or kept[k] for k, _ in SECTIONS if k in fresh or k in kept])
+    (ROOT / "bench" / "RESULTS.md").write_text(text)
 
 
 def main():
@@ -559,8 +590,15 @@ def main():
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
+    kept = {}
     if prev.exists() and args.only:
         res.update({k: v for k, v in json.loads(prev.read_text()).items() if k not in ("machine",)})
+    if args.only and (ROOT / "bench" / "RESULTS.md").exists():
+        # Sections with no raw result here (a fresh clone: the JSON is not committed) stay as
+        # the summary has them, with the runs that measured them.
+        secs, prov = md_sections((ROOT / "bench" / "RESULTS.md").read_text())
+        kept = {k: v for k, v in secs.items() if k not in only and not res.get(k)}
+        res.setdefault("provenance", {}).update({k: prov[k] for k in kept if k in prov})
     if "build" in only:
         res["build"] = bench_build(args, args.vtk_python)
     if "rd" in only:
@@ -583,7 +621,7 @@ def main():
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     (RESULTS / f"bench-{stamp}.json").write_text(json.dumps(res, indent=1))
     shutil.copy(RESULTS / f"bench-{stamp}.json", prev)
-    write_summary(res)
+    write_summary(res, kept)
     if res.get("offsample"):
         import offsample
 
