@@ -261,12 +261,7 @@ impl Pre<'_> {
         for (xq, &pq) in x.iter_mut().zip(p) {
             *xq = t.transmittance(t.entry_at(pq), *xq);
         }
-        // The composite in registers through the batch, not in `self` (whose stores the next
-        // segment would wait on).
-        let mut acc = std::mem::take(&mut self.acc);
-        let go = p.iter().zip(x.iter()).all(|(&pq, &tr)| acc.add_entry(t.entry_at(pq), tr));
-        self.acc = acc;
-        go
+        p.iter().zip(x.iter()).all(|(&pq, &tr)| self.acc.add_entry(t.entry_at(pq), tr))
     }
 }
 
