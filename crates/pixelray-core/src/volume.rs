@@ -6,6 +6,10 @@
 use crate::geom::VolumeBox;
 use crate::{Error, Result};
 
+/// The most grid points along one axis (2^30: far beyond any volume held in memory, and
+/// small enough that coordinates convert to `i32` exactly).
+pub const MAX_AXIS: usize = 1 << 30;
+
 /// Edge length, in cells, of a block of the min–max grid.
 pub const BLOCK_CELLS: usize = 4;
 
@@ -14,6 +18,9 @@ pub struct Volume {
     pub vbox: VolumeBox,
     data: Vec<f32>,
     grid: BlockGrid,
+    /// The vectorised sampling paths may be taken: the CPU has AVX2 (detected once, here)
+    /// and every flat index fits an i32 (gathers take i32 offsets).
+    simd: bool,
 }
 
 /// Per-block scalar range over the grid points of each block's closed cell box.
@@ -36,6 +43,11 @@ impl Volume {
     /// voxels (NaN/inf in the source) to a finite value before this point.
     pub fn new(data: Vec<f32>, dims: [usize; 3], spacing: [f64; 3]) -> Result<Self> {
         let vbox = VolumeBox::new(dims, spacing)?;
+        if let Some(&a) = dims.iter().find(|&&a| a > MAX_AXIS) {
+            return Err(Error::InvalidVolume(format!(
+                "an axis of {a} points is longer than the {MAX_AXIS} supported"
+            )));
+        }
         let n = dims[0]
             .checked_mul(dims[1])
             .and_then(|v| v.checked_mul(dims[2]))
@@ -52,7 +64,11 @@ impl Volume {
             return Err(Error::InvalidVolume(format!("value at flat index {i} is not finite")));
         }
         let grid = BlockGrid::build(&data, dims);
-        Ok(Volume { vbox, data, grid })
+        #[cfg(target_arch = "x86_64")]
+        let simd = data.len() <= i32::MAX as usize && std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let simd = false;
+        Ok(Volume { vbox, data, grid, simd })
     }
     pub fn dims(&self) -> [usize; 3] {
         self.vbox.dims
@@ -63,6 +79,10 @@ impl Volume {
     pub fn grid(&self) -> &BlockGrid {
         &self.grid
     }
+    /// Cells per axis (one along an axis of one point).
+    pub fn ncell(&self) -> [usize; 3] {
+        self.vbox.dims.map(|n| n.max(2) - 1)
+    }
     #[inline]
     pub fn at(&self, x: usize, y: usize, z: usize) -> f32 {
         let [nx, ny, _] = self.vbox.dims;
@@ -71,59 +91,120 @@ impl Volume {
     /// Trilinear value at voxel coordinates `p` (clamped to the grid).
     #[inline(always)]
     pub fn sample(&self, p: [f32; 3]) -> f32 {
+        self.sampler().at(p)
+    }
+    /// The trilinear sampler: the grid's constants in locals, for loops that sample many
+    /// points or read many cells.
+    #[inline(always)]
+    pub fn sampler(&self) -> Sampler<'_> {
         let [nx, ny, nz] = self.vbox.dims;
-        if nx < 2 || ny < 2 || nz < 2 {
-            return self.sample_flat(p);
+        // An axis of one point has one cell of zero width: its far corners are its near ones.
+        let axis = |n: usize, stride: usize| {
+            if n > 1 {
+                ((n - 1) as f32, (n - 2) as i32, stride)
+            } else {
+                (0.0, 0, 0)
+            }
+        };
+        let (x, y, z) = (axis(nx, 1), axis(ny, nx), axis(nz, nx * ny));
+        Sampler {
+            data: &self.data,
+            hi: [x.0, y.0, z.0],
+            cell: [x.1, y.1, z.1],
+            stride: [x.2, y.2, z.2],
+            avx2: self.simd,
         }
-        // p is clamped to be ≥ 0, so truncation is floor (no libm call).
-        let x = p[0].clamp(0.0, (nx - 1) as f32);
-        let y = p[1].clamp(0.0, (ny - 1) as f32);
-        let z = p[2].clamp(0.0, (nz - 1) as f32);
-        // (Through i32: a float's conversion to a 64-bit unsigned costs several instructions
-        // more, and a grid axis is far shorter than 2^31.)
-        let ix = (x as i32 as usize).min(nx - 2);
-        let iy = (y as i32 as usize).min(ny - 2);
-        let iz = (z as i32 as usize).min(nz - 2);
-        let (fx, fy, fz) = (x - ix as f32, y - iy as f32, z - iz as f32);
-        let sy = nx;
-        let sz = nx * ny;
-        let b = ix + nx * iy + sz * iz;
-        let d = &self.data[b..b + sz + sy + 2];
-        let c00 = d[0] + (d[1] - d[0]) * fx;
-        let c10 = d[sy] + (d[sy + 1] - d[sy]) * fx;
-        let c01 = d[sz] + (d[sz + 1] - d[sz]) * fx;
-        let c11 = d[sz + sy] + (d[sz + sy + 1] - d[sz + sy]) * fx;
+    }
+}
+
+/// Trilinear sampling of a [`Volume`] (see [`Volume::sampler`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Sampler<'a> {
+    data: &'a [f32],
+    /// Largest coordinate per axis.
+    hi: [f32; 3],
+    /// Index of the last cell per axis.
+    cell: [i32; 3],
+    /// Index step per axis (0 along an axis of one point).
+    stride: [usize; 3],
+    /// See [`Volume`]'s `simd`.
+    avx2: bool,
+}
+
+impl Sampler<'_> {
+    /// Whether the AVX2 paths may be taken (see [`Volume`]'s `simd`).
+    #[inline(always)]
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    pub(crate) fn avx2(&self) -> bool {
+        self.avx2
+    }
+    /// The same sampler without the vectorised paths (tests compare the two).
+    #[cfg(test)]
+    pub(crate) fn scalar(mut self) -> Self {
+        self.avx2 = false;
+        self
+    }
+    /// The data, largest coordinates, last cells and strides (for vectorised loops).
+    #[inline(always)]
+    pub(crate) fn parts(&self) -> (&[f32], [f32; 3], [i32; 3], [usize; 3]) {
+        (self.data, self.hi, self.cell, self.stride)
+    }
+    /// The flat index of cell `c`'s first corner, checked to have its far corner in the grid.
+    #[inline(always)]
+    fn base(&self, c: [usize; 3]) -> usize {
+        let [sx, sy, sz] = self.stride;
+        let b = c[0] * sx + c[1] * sy + c[2] * sz;
+        assert!(b + sx + sy + sz < self.data.len(), "cell {c:?} lies outside the grid");
+        b
+    }
+    /// The grid value at offset `o` from a cell's first corner `b`.
+    ///
+    /// # Safety
+    /// `b` is from [`Self::base`] and `o` at most the sum of the strides (base checked that
+    /// `b` plus that sum is in the data).
+    #[inline(always)]
+    unsafe fn get(&self, b: usize, o: usize) -> f32 {
+        debug_assert!(o <= self.stride.iter().sum::<usize>());
+        *self.data.get_unchecked(b + o)
+    }
+    /// Trilinear value at voxel coordinates `p` (clamped to the grid; NaN reads as 0).
+    #[inline(always)]
+    pub fn at(&self, p: [f32; 3]) -> f32 {
+        // Cell index and fraction along axis `a`.
+        let axis = |a: usize| -> (usize, f32) {
+            // Written as comparisons (a NaN fails the first), so that `c` lies in [0, hi].
+            let c = if p[a] > 0.0 { p[a] } else { 0.0 };
+            let c = if c < self.hi[a] { c } else { self.hi[a] };
+            // SAFETY: `c` is finite and in [0, hi], hi ≤ 2^30 ([`MAX_AXIS`]), so its
+            // truncation fits an i32; it is floor as c ≥ 0. (The saturating conversion's
+            // checks, and usize's unsigned conversions, were a good part of a sample.)
+            let k = unsafe { c.to_int_unchecked::<i32>() }.min(self.cell[a]);
+            (k as usize, c - k as f32)
+        };
+        let (ix, fx) = axis(0);
+        let (iy, fy) = axis(1);
+        let (iz, fz) = axis(2);
+        let b = self.base([ix, iy, iz]);
+        let [sx, sy, sz] = self.stride;
+        // SAFETY: b is a base and every offset below a sum of distinct strides.
+        let g = |o: usize| unsafe { self.get(b, o) };
+        let c00 = g(0) + (g(sx) - g(0)) * fx;
+        let c10 = g(sy) + (g(sy + sx) - g(sy)) * fx;
+        let c01 = g(sz) + (g(sz + sx) - g(sz)) * fx;
+        let c11 = g(sz + sy) + (g(sz + sy + sx) - g(sz + sy)) * fx;
         let c0 = c00 + (c10 - c00) * fy;
         let c1 = c01 + (c11 - c01) * fy;
         c0 + (c1 - c0) * fz
     }
-
-    /// The general path for volumes with a one-point axis.
-    fn sample_flat(&self, p: [f32; 3]) -> f32 {
-        let n = self.vbox.dims;
-        let mut i = [0usize; 3];
-        let mut f = [0f32; 3];
-        for a in 0..3 {
-            let c = p[a].clamp(0.0, (n[a] - 1) as f32);
-            if n[a] >= 2 {
-                i[a] = (c as usize).min(n[a] - 2);
-                f[a] = c - i[a] as f32;
-            }
-        }
-        let s = [
-            if n[0] > 1 { 1 } else { 0 },
-            if n[1] > 1 { n[0] } else { 0 },
-            if n[2] > 1 { n[0] * n[1] } else { 0 },
-        ];
-        let b = i[0] + n[0] * (i[1] + n[1] * i[2]);
-        let d = &self.data;
-        let c00 = d[b] + (d[b + s[0]] - d[b]) * f[0];
-        let c10 = d[b + s[1]] + (d[b + s[1] + s[0]] - d[b + s[1]]) * f[0];
-        let c01 = d[b + s[2]] + (d[b + s[2] + s[0]] - d[b + s[2]]) * f[0];
-        let c11 = d[b + s[2] + s[1]] + (d[b + s[2] + s[1] + s[0]] - d[b + s[2] + s[1]]) * f[0];
-        let c0 = c00 + (c10 - c00) * f[1];
-        let c1 = c01 + (c11 - c01) * f[1];
-        c0 + (c1 - c0) * f[2]
+    /// The grid values at the corners of cell `c` (each index at most the last cell's),
+    /// `c000, c100, c010, c001, c110, c101, c011, c111`.
+    #[inline(always)]
+    pub fn corners(&self, c: [usize; 3]) -> [f32; 8] {
+        let b = self.base(c);
+        let [sx, sy, sz] = self.stride;
+        // SAFETY: b is a base and every offset below a sum of distinct strides.
+        let g = |o: usize| unsafe { self.get(b, o) };
+        [g(0), g(sx), g(sy), g(sz), g(sx + sy), g(sx + sz), g(sy + sz), g(sx + sy + sz)]
     }
 }
 

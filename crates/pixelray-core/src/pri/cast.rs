@@ -17,10 +17,14 @@
 //! With a peak tolerance, each local maximum of the knots gets a knot at the field's true
 //! peak beside it where that rises more than the tolerance above the sample
 //! (`refine_peaks`).
+//!
+//! The steps of consecutive non-constant blocks are sampled in one run, eight at a time
+//! with AVX2 gathers where the CPU has them (bit for bit the scalar loop's values, tested);
+//! the exact extrema and the peak search walk the cells a ray crosses with a 3D DDA.
 
 use crate::geom::{Vec3, ViewCamera};
 use crate::spline::Knot;
-use crate::volume::{Volume, BLOCK_CELLS};
+use crate::volume::{Sampler, Volume, BLOCK_CELLS};
 use crate::{Error, Result};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -188,31 +192,24 @@ fn cell_critical_points(ray: &Ray, c: [usize; 3], corners: &[f64; 8], t0: f64, t
     if a4 == 0.0 && a5 == 0.0 && a6 == 0.0 && a7 == 0.0 {
         return none; // linear in the cell: extrema at the faces
     }
-    // Local coordinates u = pu + du·τ (τ = t - t0).
-    let p = [
+    // Local coordinates u = pu + du·τ (τ = t - t0); f(τ) = f0 + f1 τ + f2 τ² + f3 τ³, whose
+    // f1 is the gradient at p along d and f2, f3 the mixed terms.
+    let [pu, pv, pw] = [
         ray.o[0] + t0 * ray.d[0] - c[0] as f64,
         ray.o[1] + t0 * ray.d[1] - c[1] as f64,
         ray.o[2] + t0 * ray.d[2] - c[2] as f64,
     ];
-    let d = ray.d;
-    // Polynomial products as [τ^0, τ^1, τ^2, τ^3].
-    let lin = |i: usize| [p[i], d[i], 0.0, 0.0];
-    let mul = |x: [f64; 4], y: [f64; 4]| {
-        let mut r = [0.0; 4];
-        for i in 0..4 {
-            for j in 0..4 - i {
-                r[i + j] += x[i] * y[j];
-            }
-        }
-        r
-    };
-    let (u, v, w) = (lin(0), lin(1), lin(2));
-    let (uv, uw, vw) = (mul(u, v), mul(u, w), mul(v, w));
-    let uvw = mul(uv, w);
-    let mut f = [c000, 0.0, 0.0, 0.0];
-    for k in 0..4 {
-        f[k] += a1 * u[k] + a2 * v[k] + a3 * w[k] + a4 * uv[k] + a5 * uw[k] + a6 * vw[k] + a7 * uvw[k];
-    }
+    let [du, dv, dw] = ray.d;
+    let (b4, b5, b6) = (a4 + a7 * pw, a5 + a7 * pv, a6 + a7 * pu);
+    let fu = a1 + a4 * pv + b5 * pw;
+    let fv = a2 + b4 * pu + a6 * pw;
+    let fw = a3 + a5 * pu + b6 * pv;
+    let f = [
+        c000 + pu * (a1 + pv * b4 + a5 * pw) + pv * (a2 + a6 * pw) + a3 * pw,
+        fu * du + fv * dv + fw * dw,
+        du * dv * b4 + du * dw * b5 + dv * dw * b6,
+        a7 * du * dv * dw,
+    ];
     // f' = 3 f3 τ² + 2 f2 τ + f1.
     let (qa, qb, qc) = (3.0 * f[3], 2.0 * f[2], f[1]);
     let len = t1 - t0;
@@ -263,31 +260,27 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
 /// interior critical point of a cell's cubic or at a cell face (the scalar has a kink there).
 /// Cells whose corners all lie at or below `floor` are passed over.
 fn peak_between(vol: &Volume, ray: &Ray, ta: f64, tb: f64, eps_t: f64, floor: f64) -> Option<(f64, f64)> {
-    let dims = vol.dims();
-    let ncell = [dims[0].max(2) - 1, dims[1].max(2) - 1, dims[2].max(2) - 1];
+    let sm = vol.sampler();
     let mut best: Option<(f64, f64)> = None;
     let mut take = |t: f64, v: f64| {
         if v > best.map_or(floor, |b| b.1) {
             best = Some((t, v));
         }
     };
-    let mut t = ta;
-    while t < tb - eps_t {
-        let (c, t_exit) = cell_after(ray, t, eps_t, ncell, tb);
-        let te = t_exit.max(t + eps_t * 8.0).min(tb);
-        let corners = cell_corners(vol, c);
-        if corners.iter().any(|&v| v > floor) {
-            for (tc, v) in cell_critical_points(ray, c, &corners, t, te) {
+    for_cells(ray, ta, tb, eps_t, vol.ncell(), |c, t, te| {
+        let k = sm.corners(c);
+        if min_max8(&k).1 as f64 > floor {
+            for (tc, v) in cell_critical_points(ray, c, &k.map(f64::from), t, te) {
                 if tc.is_finite() {
                     take(tc, v);
                 }
             }
             if te < tb - eps_t {
-                take(te, vol.sample(ray.at(te)) as f64);
+                take(te, sm.at(ray.at(te)) as f64);
             }
         }
-        t = te;
-    }
+        true
+    });
     best
 }
 
@@ -330,19 +323,30 @@ fn may_rise(kn: &[Knot], k: usize, a: usize, b: usize, tol: f32) -> (bool, bool)
 /// Add a knot at the ray's true peak next to each local maximum of the sampled knots, where
 /// it rises more than `tol` above the sample: steps of h miss a peak by up to the field's
 /// curvature × h²/8, and the MIP-like projections (dsmip, lmip) take their value there.
-fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Knot>, tmp: &mut Vec<Knot>) {
+fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Knot>, scratch: &mut PeakScratch) {
     let n = out.len();
     if n < 2 {
         return;
     }
-    tmp.clear();
-    for k in 0..n {
+    // The local maxima: rising into k (or k first) and not rising after it (or k last).
+    // Written without branches on the values (a maximum is a rare, unpredictable case).
+    let cand = &mut scratch.cand;
+    cand.clear();
+    cand.resize(n, 0);
+    let mut m = 0;
+    cand[0] = 0;
+    m += (out[1].s <= out[0].s) as usize;
+    for (i, w) in out.windows(3).enumerate() {
+        cand[m] = (i + 1) as u32;
+        m += (w[0].s < w[1].s && w[2].s <= w[1].s) as usize;
+    }
+    cand[m] = (n - 1) as u32;
+    m += (out[n - 2].s < out[n - 1].s) as usize;
+    let peaks = &mut scratch.peaks;
+    peaks.clear();
+    for &k in &cand[..m] {
+        let k = k as usize;
         let s = out[k].s;
-        let rises = k == 0 || out[k - 1].s < s;
-        let falls = k + 1 == n || out[k + 1].s <= s;
-        if !(rises && falls) {
-            continue;
-        }
         // A plateau (a constant run) starts here: look only before it.
         let b = if k + 1 < n && out[k + 1].s < s { k + 1 } else { k };
         let a = k.saturating_sub(1);
@@ -360,29 +364,31 @@ fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Kno
         if let Some((t, v)) = peak_between(vol, ray, ta, tb, eps_t, (s + tol) as f64) {
             let t = t as f32;
             if t > out[a].t && t < out[b].t && t != out[k].t {
-                tmp.push(Knot { t, s: v as f32 });
+                // Where it goes among the knots: before k or after it.
+                let at = if t < out[k].t { k } else { k + 1 };
+                peaks.push((at as u32, Knot { t, s: v as f32 }));
             }
         }
     }
-    if tmp.is_empty() {
-        return;
+    // Merge the peaks into the knots in place, from the back: two maxima are never
+    // neighbours, so the places increase strictly, and the knots from the j-th peak's
+    // place on move j + 1 places.
+    let len = out.len();
+    out.resize(len + peaks.len(), Knot::default());
+    let mut end = len;
+    for (j, &(at, kn)) in peaks.iter().enumerate().rev() {
+        let at = at as usize;
+        out.copy_within(at..end, at + j + 1);
+        out[at + j] = kn;
+        end = at;
     }
-    // Merge the peaks into the knots in place, from the back (both are sorted by t).
-    let (n, m) = (out.len(), tmp.len());
-    out.resize(n + m, Knot::default());
-    let (mut i, mut j) = (n, m);
-    for w in (0..n + m).rev() {
-        if j > 0 && (i == 0 || tmp[j - 1].t > out[i - 1].t) {
-            j -= 1;
-            out[w] = tmp[j];
-        } else {
-            i -= 1;
-            out[w] = out[i];
-        }
-        if j == 0 {
-            break; // the rest is already in place
-        }
-    }
+}
+
+/// Reusable buffers of [`refine_peaks`].
+#[derive(Debug, Default)]
+pub(crate) struct PeakScratch {
+    cand: Vec<u32>,
+    peaks: Vec<(u32, Knot)>,
 }
 
 /// A stretch `[t0, t1]` of a ray inside one non-constant block of the min–max grid.
@@ -397,7 +403,7 @@ pub(crate) struct BlockSpan {
 #[derive(Debug, Default)]
 pub(crate) struct CastScratch {
     spans: Vec<BlockSpan>,
-    peaks: Vec<Knot>,
+    peaks: PeakScratch,
 }
 
 /// The cell containing the ray just after `t` and the t where the ray leaves it.
@@ -420,22 +426,103 @@ fn cell_after(ray: &Ray, t: f64, eps_t: f64, ncell: [usize; 3], t_end: f64) -> (
     (c, t_exit)
 }
 
-/// Widen `mm` by the trilinear scalar's extrema on `[t0, t1]`, cell by cell.
-fn walk_cells(vol: &Volume, ray: &Ray, t0: f64, t1: f64, eps_t: f64, mm: &mut [f32; 2]) {
-    let dims = vol.dims();
-    let ncell = [dims[0].max(2) - 1, dims[1].max(2) - 1, dims[2].max(2) - 1];
+/// The cells the ray crosses on `[t0, t1]`, front to back, each with the stretch `(ta, tb)`
+/// of the ray inside it (a 3D DDA over the grid's cells; stretches shorter than a few
+/// `eps_t`, where the ray passes an edge or corner, are left out: their values are the
+/// neighbours' face values). `f` returns false to stop.
+#[inline(always)]
+fn for_cells(ray: &Ray, t0: f64, t1: f64, eps_t: f64, ncell: [usize; 3], mut f: impl FnMut([usize; 3], f64, f64) -> bool) {
+    if t0 >= t1 - eps_t {
+        return;
+    }
+    let (mut c, _) = cell_after(ray, t0, eps_t, ncell, t1);
+    // Per axis, where the ray leaves the cell (the plane's t, not stepped: no drift).
+    let exit = |a: usize, ca: usize| -> f64 {
+        let d = ray.d[a];
+        if d > 1e-15 {
+            ((ca + 1) as f64 - ray.o[a]) * ray.inv[a]
+        } else if d < -1e-15 {
+            (ca as f64 - ray.o[a]) * ray.inv[a]
+        } else {
+            f64::INFINITY
+        }
+    };
+    let mut next = [exit(0, c[0]), exit(1, c[1]), exit(2, c[2])];
     let mut t = t0;
-    while t < t1 - eps_t {
-        let (c, t_exit) = cell_after(ray, t, eps_t, ncell, t1);
-        let te = t_exit.max(t + eps_t * 8.0).min(t1);
-        // Values in the cell (at its faces too) stay within its corners' range.
-        if cell_extrema(vol, ray, c, t, te, mm) {
-            let v = vol.sample(ray.at(te));
+    loop {
+        let ax = if next[0] <= next[1] && next[0] <= next[2] {
+            0
+        } else if next[1] <= next[2] {
+            1
+        } else {
+            2
+        };
+        let last = next[ax] >= t1 - eps_t;
+        let te = if last { t1 } else { next[ax] };
+        if te > t + 8.0 * eps_t && !f(c, t, te) {
+            return;
+        }
+        if last {
+            return;
+        }
+        t = t.max(te);
+        // Step into the next cell along `ax`; leaving the grid ends the walk.
+        if !step_index(&mut c[ax], ray.d[ax] > 0.0, ncell[ax]) {
+            return;
+        }
+        next[ax] = exit(ax, c[ax]);
+    }
+}
+
+/// Move index `i` one up (or down) in `0..n`; false where that leaves the range.
+#[inline(always)]
+fn step_index(i: &mut usize, up: bool, n: usize) -> bool {
+    if up {
+        if *i + 1 >= n {
+            return false;
+        }
+        *i += 1;
+    } else {
+        if *i == 0 {
+            return false;
+        }
+        *i -= 1;
+    }
+    true
+}
+
+/// Widen `mm` by the trilinear scalar's extrema on `[t0, t1]`, cell by cell. Values in a cell
+/// (its faces too) stay within its corners' range, so only the cells whose corners reach
+/// outside `mm` are solved.
+fn walk_cells(vol: &Volume, ray: &Ray, t0: f64, t1: f64, eps_t: f64, mm: &mut [f32; 2]) {
+    let sm = vol.sampler();
+    for_cells(ray, t0, t1, eps_t, vol.ncell(), |c, ta, tb| {
+        let k = sm.corners(c);
+        let (lo, hi) = min_max8(&k);
+        if lo < mm[0] || hi > mm[1] {
+            for (t, v) in cell_critical_points(ray, c, &k.map(f64::from), ta, tb) {
+                if t.is_finite() {
+                    mm[0] = mm[0].min(v as f32);
+                    mm[1] = mm[1].max(v as f32);
+                }
+            }
+            let v = sm.at(ray.at(tb));
             mm[0] = mm[0].min(v);
             mm[1] = mm[1].max(v);
         }
-        t = te;
+        true
+    });
+}
+
+/// The smallest and largest of eight values (comparisons only: no NaN handling needed).
+#[inline(always)]
+fn min_max8(k: &[f32; 8]) -> (f32, f32) {
+    let (mut lo, mut hi) = (k[0], k[0]);
+    for &v in &k[1..] {
+        lo = if v < lo { v } else { lo };
+        hi = if v > hi { v } else { hi };
     }
+    (lo, hi)
 }
 
 /// A ray's geometry against the block grid.
@@ -485,6 +572,105 @@ impl<'a> Walk<'a> {
     }
 }
 
+/// The knots of steps `k0..k1`: at `t = t_in + k·h`, the trilinear value at `ray.at(t)`.
+#[inline]
+fn sample_steps(sm: &Sampler, ray: &Ray, t_in: f64, h: f64, k0: usize, k1: usize, out: &mut Vec<Knot>) {
+    #[cfg(target_arch = "x86_64")]
+    if sm.avx2() {
+        // SAFETY: the CPU has AVX2 (detected at run time, see `Volume`).
+        unsafe { simd::sample_steps_avx2(sm, ray, t_in, h, k0, k1, out) };
+        return;
+    }
+    // A range's map has an exact length: `extend` writes without a capacity check per knot.
+    // (Through i64, a single conversion: the same value as from usize.)
+    out.extend((k0..k1).map(|k| {
+        let t = t_in + k as i64 as f64 * h;
+        Knot {
+            t: t as f32,
+            s: sm.at(ray.at(t)),
+        }
+    }));
+}
+
+/// Eight steps at a time with AVX2 gathers, bit for bit the scalar loop's values: the same
+/// operations in the same order (no fused multiply-adds), lane by lane.
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::{Knot, Ray, Sampler};
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn sample_steps_avx2(sm: &Sampler, ray: &Ray, t_in: f64, h: f64, k0: usize, k1: usize, out: &mut Vec<Knot>) {
+        let n = k1.saturating_sub(k0);
+        // Room for whole groups of eight: the last group's extra lanes are written past the
+        // end and not kept.
+        out.reserve(n + 8);
+        let mut len = out.len();
+        let dst = out.as_mut_ptr() as *mut f32;
+        let (data, hi, cell, stride) = sm.parts();
+        let base = data.as_ptr();
+        let vh = _mm256_set1_pd(h);
+        let vt = _mm256_set1_pd(t_in);
+        let lanes = [_mm256_set_pd(3.0, 2.0, 1.0, 0.0), _mm256_set_pd(7.0, 6.0, 5.0, 4.0)];
+        let o = ray.o.map(|v| _mm256_set1_pd(v));
+        let d = ray.d.map(|v| _mm256_set1_pd(v));
+        let vhi = hi.map(|v| _mm256_set1_ps(v));
+        let vcell = cell.map(|v| _mm256_set1_epi32(v));
+        let vstride = stride.map(|v| _mm256_set1_epi32(v as i32));
+        let [sx, sy, sz] = stride;
+        let zero = _mm256_setzero_ps();
+        let mut k = k0;
+        while k < k1 {
+            let kf = _mm256_set1_pd(k as f64);
+            // t = t_in + k·h per lane, in f64 as the scalar loop, and the position at t.
+            let t = lanes.map(|l| _mm256_add_pd(vt, _mm256_mul_pd(_mm256_add_pd(kf, l), vh)));
+            let pos = |a: usize| {
+                let lo = _mm256_cvtpd_ps(_mm256_add_pd(o[a], _mm256_mul_pd(t[0], d[a])));
+                let hi = _mm256_cvtpd_ps(_mm256_add_pd(o[a], _mm256_mul_pd(t[1], d[a])));
+                _mm256_set_m128(hi, lo)
+            };
+            // Per axis the clamped coordinate, its cell and the fraction (maxps/minps pick
+            // exactly as the scalar comparisons do, NaN included).
+            let axis = |a: usize| {
+                let c = _mm256_min_ps(_mm256_max_ps(pos(a), zero), vhi[a]);
+                let i = _mm256_min_epi32(_mm256_cvttps_epi32(c), vcell[a]);
+                (i, _mm256_sub_ps(c, _mm256_cvtepi32_ps(i)))
+            };
+            let (ix, fx) = axis(0);
+            let (iy, fy) = axis(1);
+            let (iz, fz) = axis(2);
+            let b = _mm256_add_epi32(
+                _mm256_add_epi32(_mm256_mullo_epi32(ix, vstride[0]), _mm256_mullo_epi32(iy, vstride[1])),
+                _mm256_mullo_epi32(iz, vstride[2]),
+            );
+            // SAFETY: every lane's cell index is at most the last cell's, so its corners
+            // (b plus at most the sum of the strides) are in the data, whose length the
+            // volume checked to fit an i32 (`Volume`'s `simd`).
+            let g = |off: usize| _mm256_i32gather_ps::<4>(base.add(off), b);
+            let lerp = |a: __m256, b: __m256, f: __m256| _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), f));
+            let c00 = lerp(g(0), g(sx), fx);
+            let c10 = lerp(g(sy), g(sy + sx), fx);
+            let c01 = lerp(g(sz), g(sz + sx), fx);
+            let c11 = lerp(g(sz + sy), g(sz + sy + sx), fx);
+            let c0 = lerp(c00, c10, fy);
+            let c1 = lerp(c01, c11, fy);
+            let s = lerp(c0, c1, fz);
+            let tf = _mm256_set_m128(_mm256_cvtpd_ps(t[1]), _mm256_cvtpd_ps(t[0]));
+            // Interleave into (t, s) pairs: the layout of `Knot`.
+            let lo = _mm256_unpacklo_ps(tf, s);
+            let hi = _mm256_unpackhi_ps(tf, s);
+            // SAFETY: `reserve` left room for eight more knots at `len`.
+            _mm256_storeu_ps(dst.add(2 * len), _mm256_permute2f128_ps::<0x20>(lo, hi));
+            _mm256_storeu_ps(dst.add(2 * len + 8), _mm256_permute2f128_ps::<0x31>(lo, hi));
+            let m = (k1 - k).min(8);
+            len += m;
+            k += m;
+        }
+        // SAFETY: the knots up to `len` were written above (and the old ones before).
+        out.set_len(len);
+    }
+}
+
 /// Uniform knots `t_in + k·h` (and `t_out`), block by block along the ray (a 3D DDA over the
 /// min–max grid). With `skip`, a run of constant blocks of one value keeps only its first
 /// and last knot. With `mm`, the ray's stretches in non-constant blocks go to `mm.0` and the
@@ -507,16 +693,22 @@ fn uniform_blocks(
     let kmax = ((t_out - t_in) / h + 1e-9).floor() as usize;
     let inv_h = 1.0 / h;
     let eps_t = 1e-9 * (t_out - t_in).max(1.0);
-    let dp = [(ray.d[0] * h) as f32, (ray.d[1] * h) as f32, (ray.d[2] * h) as f32];
-    // The sampled knots of steps `k0..k1` (positions stepped incrementally).
-    let steps = |k0: usize, k1: usize, out: &mut Vec<Knot>| {
-        let mut pp = ray.at(t_in + k0 as f64 * h);
-        for kk in k0..k1 {
-            out.push(Knot {
-                t: (t_in + kk as f64 * h) as f32,
-                s: vol.sample(pp),
-            });
-            pp = [pp[0] + dp[0], pp[1] + dp[1], pp[2] + dp[2]];
+    let sm = vol.sampler();
+    // Steps of consecutive non-constant blocks are sampled in one run, `pend` (empty when
+    // its ends are equal), written before any other knot.
+    let mut pend = (0usize, 0usize);
+    let flush = |pend: &mut (usize, usize), out: &mut Vec<Knot>| {
+        if pend.1 > pend.0 {
+            sample_steps(&sm, ray, t_in, h, pend.0, pend.1, out);
+        }
+        *pend = (0, 0);
+    };
+    let steps = |pend: &mut (usize, usize), k0: usize, k1: usize| {
+        if pend.1 == pend.0 {
+            *pend = (k0, k1);
+        } else {
+            debug_assert_eq!(pend.1, k0);
+            pend.1 = k1;
         }
     };
     let w = Walk::new(ray, ncell, nb);
@@ -557,6 +749,7 @@ fn uniform_blocks(
             (((t1 - t_in) * inv_h).ceil().max(0.0) as usize).clamp(k, kmax + 1)
         };
         if skip && grid.constant[fb] {
+            flush(&mut pend, out);
             let c = grid.min[fb];
             if let Some((_, range)) = mm.as_mut() {
                 if t1 > t0 {
@@ -592,7 +785,7 @@ fn uniform_blocks(
             }
             if k_end > k {
                 run = None;
-                steps(k, k_end, out);
+                steps(&mut pend, k, k_end);
             }
         }
         k = k_end;
@@ -605,16 +798,8 @@ fn uniform_blocks(
             continue;
         }
         // Step into the next block along `ax`; leaving the grid ends the walk.
-        if w.up[ax] {
-            if b[ax] + 1 >= nb[ax] {
-                break;
-            }
-            b[ax] += 1;
-        } else {
-            if b[ax] == 0 {
-                break;
-            }
-            b[ax] -= 1;
+        if !step_index(&mut b[ax], w.up[ax], nb[ax]) {
+            break;
         }
         next[ax] = face(ax, b[ax], b[ax]);
         t0 = t1;
@@ -628,8 +813,9 @@ fn uniform_blocks(
                 block: u32::MAX,
             });
         }
-        steps(k, kmax + 1, out);
+        steps(&mut pend, k, kmax + 1);
     }
+    flush(&mut pend, out);
     let tl = t_in + kmax as f64 * h;
     if t_out - tl > 1e-6 * h && (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {
         out.push(Knot {
@@ -720,7 +906,7 @@ pub fn cast_pixel(
     knots_of(vol, &ray, t_in, t_out, sampling, skip_empty, out);
     if let Some(tol) = peak_tol {
         let eps_t = 1e-9 * (t_out - t_in).max(1.0);
-        refine_peaks(vol, &ray, eps_t, tol, out, &mut Vec::new());
+        refine_peaks(vol, &ray, eps_t, tol, out, &mut PeakScratch::default());
     }
 }
 
@@ -829,6 +1015,140 @@ mod tests {
             }
         }
         Volume::new(d, dims, sp).unwrap()
+    }
+
+    #[test]
+    fn stepped_samples_are_the_trilinear_values_at_the_steps() {
+        // The vectorised path (where the CPU has one) and the scalar loop give the same bits,
+        // for runs of every length and rays leaving the grid (clamped), on a flat volume too.
+        let flat = Volume::new((0..30 * 26).map(|i| (i % 7) as f32 / 7.0).collect(), [30, 26, 1], [1.0; 3]).unwrap();
+        for vol in [volume([1.0, 1.5, 0.8]), flat] {
+            let mut rng = crate::spline::testing::Rng(17);
+            for _ in 0..200 {
+                let d = [rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5];
+                let o = [40.0 * rng.unit() - 5.0, 36.0 * rng.unit() - 5.0, 40.0 * rng.unit() - 5.0];
+                let ray = Ray {
+                    o,
+                    d,
+                    inv: d.map(|v| 1.0 / v),
+                };
+                let (t_in, h) = (rng.unit(), 0.1 + rng.unit());
+                let k0 = (rng.unit() * 20.0) as usize;
+                let k1 = k0 + (rng.unit() * 40.0) as usize;
+                let (mut fast, mut plain) = (vec![Knot { t: -1.0, s: -1.0 }], vec![Knot { t: -1.0, s: -1.0 }]);
+                sample_steps(&vol.sampler(), &ray, t_in, h, k0, k1, &mut fast);
+                sample_steps(&vol.sampler().scalar(), &ray, t_in, h, k0, k1, &mut plain);
+                assert_eq!(fast.len(), k1 - k0 + 1);
+                for (i, (a, b)) in fast.iter().zip(&plain).enumerate().skip(1) {
+                    let t = t_in + (k0 + i - 1) as f64 * h;
+                    assert_eq!(a.t.to_bits(), b.t.to_bits());
+                    assert_eq!(a.s.to_bits(), b.s.to_bits(), "step {i}: {a:?} vs {b:?}");
+                    assert_eq!((a.t, a.s), (t as f32, vol.sample(ray.at(t))));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cell_critical_points_are_where_the_trilinear_cubic_turns() {
+        // Random cells and rays through them: each point found is on the field with zero
+        // slope, and no dense sample of the stretch lies outside the ends' and points' range.
+        let mut rng = crate::spline::testing::Rng(11);
+        let mut found = 0;
+        for _ in 0..2000 {
+            let corners: [f64; 8] = std::array::from_fn(|_| rng.unit());
+            let c = [3usize, 1, 2];
+            let d = [rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5];
+            let o = [c[0] as f64 + rng.unit(), c[1] as f64 + rng.unit(), c[2] as f64 + rng.unit()];
+            let ray = Ray {
+                o,
+                d,
+                inv: d.map(|v| 1.0 / v),
+            };
+            let at = |t: f64| {
+                let [u, v, w] = [0, 1, 2].map(|a| o[a] + t * d[a] - c[a] as f64);
+                let [c000, c100, c010, c001, c110, c101, c011, c111] = corners;
+                let x00 = c000 + (c100 - c000) * u;
+                let x10 = c010 + (c110 - c010) * u;
+                let x01 = c001 + (c101 - c001) * u;
+                let x11 = c011 + (c111 - c011) * u;
+                let y0 = x00 + (x10 - x00) * v;
+                let y1 = x01 + (x11 - x01) * v;
+                y0 + (y1 - y0) * w
+            };
+            // The stretch inside the unit cell around o.
+            let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+            for a in 0..3 {
+                let (ta, tb) = ((c[a] as f64 - o[a]) / d[a], ((c[a] + 1) as f64 - o[a]) / d[a]);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+            let pts = cell_critical_points(&ray, c, &corners, t0, t1);
+            let (mut lo, mut hi) = (at(t0).min(at(t1)), at(t0).max(at(t1)));
+            for (t, v) in pts {
+                if t.is_finite() {
+                    found += 1;
+                    assert!(t > t0 && t < t1);
+                    assert!((v - at(t)).abs() < 1e-9, "value {v} vs {}", at(t));
+                    let h = 1e-5 * (t1 - t0);
+                    let slope = (at(t + h) - at(t - h)) / (2.0 * h);
+                    let scale = (at(t1) - at(t0)).abs() / (t1 - t0) + 1.0;
+                    assert!(slope.abs() < 1e-4 * scale, "slope {slope} at a critical point");
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+            for i in 0..=200 {
+                let v = at(t0 + (t1 - t0) * i as f64 / 200.0);
+                assert!(v >= lo - 1e-12 && v <= hi + 1e-12, "{v} outside [{lo}, {hi}]");
+            }
+        }
+        assert!(found > 200, "only {found} critical points in the test");
+    }
+
+    #[test]
+    fn the_cell_walk_visits_the_cells_along_the_ray_in_order() {
+        // Against locating the cell at each stretch's middle, on rays in every direction
+        // (axis-parallel and through edges and corners too).
+        let vol = volume([1.0, 1.5, 0.8]);
+        let ncell = vol.ncell();
+        let mut rng = crate::spline::testing::Rng(3);
+        let dirs = (0..300).map(|i| match i {
+            0 => [1.0, 0.0, 0.0],
+            1 => [0.0, -1.0, 0.0],
+            2 => [1.0, 1.0, 1.0],
+            _ => [rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5],
+        });
+        for d in dirs.collect::<Vec<_>>() {
+            let o = [0.5 + 28.0 * rng.unit(), 0.5 + 24.0 * rng.unit(), 0.5 + 32.0 * rng.unit()];
+            let o = if d == [1.0, 1.0, 1.0] { [0.0, 0.0, 0.0] } else { o };
+            let ray = Ray {
+                o,
+                d,
+                inv: d.map(|v| 1.0 / v),
+            };
+            let (t0, t1) = (0.0, 6.0 + 10.0 * rng.unit());
+            let eps_t = 1e-9 * t1;
+            let mut prev = t0;
+            let mut n = 0;
+            for_cells(&ray, t0, t1, eps_t, ncell, |c, ta, tb| {
+                assert!(ta >= prev - 1e-12 && tb > ta && tb <= t1);
+                // No stretch of the ray longer than the skipped slivers is left out.
+                assert!(ta - prev < 1e-7, "a gap from {prev} to {ta}");
+                let (m, _) = cell_after(&ray, 0.5 * (ta + tb), 0.0, ncell, t1);
+                assert_eq!(c, m, "cell at t {}", 0.5 * (ta + tb));
+                prev = tb;
+                n += 1;
+                true
+            });
+            let inside = (0..3).all(|a| {
+                let e = ray.o[a] + t1 * ray.d[a];
+                e > 0.0 && e < ncell[a] as f64
+            });
+            if inside {
+                assert!(t1 - prev < 1e-7 && n > 0, "the walk ended at {prev}, not {t1}");
+            }
+        }
     }
 
     #[test]

@@ -16,61 +16,84 @@ pub fn lokovic_veach(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
 /// segment (a single step) reaches it exactly.
 pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Vec<Knot>) {
     out.clear();
-    if knots.len() <= 2 {
+    let n = knots.len();
+    if n <= 2 {
         out.extend_from_slice(knots);
         return;
     }
     let eps = eps as f64;
     let mut origin = knots[0];
+    let (mut ot, mut os) = (origin.t as f64, origin.s as f64);
     out.push(origin);
+    // The slope cone [lo, hi] of the lines through the origin within ε of the knots so far.
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
     let mut last = 0usize;
     let mut j = 1;
-    let mut pins = pins.iter().map(|&p| p as usize).skip_while(|&p| p == 0).peekable();
-    while j < knots.len() {
-        if pins.peek() == Some(&j) && j + 1 < knots.len() {
+    let mut pins = pins.iter().map(|&p| p as usize).skip_while(|&p| p == 0);
+    let mut pin = pins.next().unwrap_or(usize::MAX);
+    while j < n {
+        let k = knots[j];
+        let dt = (k.t as f64 - ot).max(1e-30);
+        let ds = k.s as f64 - os;
+        if j == pin && j + 1 < n {
             // A pin ends the segment on itself if the line to it stays within the cone.
-            let k = knots[j];
-            let m = (k.s as f64 - origin.s as f64) / (k.t as f64 - origin.t as f64).max(1e-30);
+            let m = ds / dt;
             if lo <= m && m <= hi {
                 origin = k;
+                (ot, os) = (k.t as f64, k.s as f64);
                 out.push(origin);
                 lo = f64::NEG_INFINITY;
                 hi = f64::INFINITY;
                 last = j;
                 j += 1;
-                pins.next();
+                pin = pins.next().unwrap_or(usize::MAX);
                 continue;
             }
         } else {
-            let (a, b) = cone(origin, knots[j], eps);
-            let (nlo, nhi) = (lo.max(a), hi.min(b));
-            if nlo <= nhi {
-                lo = nlo;
-                hi = nhi;
-                last = j;
-                j += 1;
-                continue;
+            // The knot's own cone is [(ds − ε)/dt, (ds + ε)/dt]: it meets [lo, hi] when
+            // lo·dt ≤ ds + ε and hi·dt ≥ ds − ε, a test without division; a bound that
+            // tightens is then divided out (and the cone checked, against rounding).
+            let (a, b) = (ds - eps, ds + eps);
+            if lo * dt <= b && hi * dt >= a {
+                let (mut nlo, mut nhi) = (lo, hi);
+                let (tight_lo, tight_hi) = (a > lo * dt, b < hi * dt);
+                if tight_lo || tight_hi {
+                    let inv = 1.0 / dt;
+                    if tight_lo && a * inv > lo {
+                        nlo = a * inv;
+                    }
+                    if tight_hi && b * inv < hi {
+                        nhi = b * inv;
+                    }
+                }
+                if nlo <= nhi {
+                    lo = nlo;
+                    hi = nhi;
+                    last = j;
+                    j += 1;
+                    continue;
+                }
             }
         }
         // End the segment at knot `last` with the middle slope of the cone (a pin that did
         // not fit is then one step away, which always fits).
         let k = knots[last];
         let m = pick_slope(origin, k.t, lo, hi);
-        let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
+        let s = os + m * (k.t as f64 - ot);
         origin = Knot { t: k.t, s: s as f32 };
+        (ot, os) = (origin.t as f64, origin.s as f64);
         out.push(origin);
         lo = f64::NEG_INFINITY;
         hi = f64::INFINITY;
     }
-    let k = knots[knots.len() - 1];
+    let k = knots[n - 1];
     let m = if lo.is_finite() && hi.is_finite() {
         pick_slope(origin, k.t, lo, hi)
     } else {
         0.0
     };
     if out.last().map(|o| o.t) != Some(k.t) {
-        let s = origin.s as f64 + m * (k.t as f64 - origin.t as f64);
+        let s = os + m * (k.t as f64 - ot);
         out.push(Knot { t: k.t, s: s as f32 });
     }
 }
