@@ -461,11 +461,12 @@ def write_summary(res, kept=None):
     `res` has no result for them."""
     m = res["machine"]
     L = ["# Benchmark results (latest run)", "",
-         f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}; commit {m['commit']}; {m['date']}.",
+         f"Latest run: {m['cpu']}, {m['cores']} cores; Python {m['python']}; commit {m['commit']}; {m['date']}.",
          "Command: `make bench` (raw JSON in bench/results/, not committed).", ""]
     if res.get("provenance"):
         L += ["Sections and the run that measured them (`--only` reruns one section and keeps the others): "
-              + "; ".join(f"{k}: {v}" for k, v in sorted(res["provenance"].items())) + ".", ""]
+              + "; ".join(f"{k}: {v}" for k, v in sorted(res["provenance"].items())) + ". "
+              "Machines differ between sections: compare timings within a section, where VTK ran in the same run.", ""]
     if res.get("build"):
         L += ["## Build time per view at 512², one cast for MM + LS + RLS, vs VTK in the same run", "",
               "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99), "
@@ -617,7 +618,7 @@ def main():
         res["web"] = bench_web(args)
     prov = res.setdefault("provenance", {})
     for k in only:
-        prov[k] = f"{res['machine']['commit']}, {res['machine']['date']}"
+        prov[k] = f"{res['machine']['commit']}, {res['machine']['date']}, {res['machine']['cpu']}"
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     (RESULTS / f"bench-{stamp}.json").write_text(json.dumps(res, indent=1))
     shutil.copy(RESULTS / f"bench-{stamp}.json", prev)
