@@ -27,57 +27,55 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
     out.push(origin);
     // The slope cone [lo, hi] of the lines through the origin within ε of the knots so far.
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-    let mut last = 0usize;
     let mut j = 1;
     let mut pins = pins.iter().map(|&p| p as usize).skip_while(|&p| p == 0);
     let mut pin = pins.next().unwrap_or(usize::MAX);
+    // Every segment ends at knot j − 1 (the last one that fit).
     while j < n {
-        let k = knots[j];
-        let dt = (k.t as f64 - ot).max(1e-30);
-        let ds = k.s as f64 - os;
         if j == pin && j + 1 < n {
             // A pin ends the segment on itself if the line to it stays within the cone.
-            let m = ds / dt;
+            let k = knots[j];
+            let m = (k.s as f64 - os) / (k.t as f64 - ot).max(1e-30);
             if lo <= m && m <= hi {
                 origin = k;
                 (ot, os) = (k.t as f64, k.s as f64);
                 out.push(origin);
                 lo = f64::NEG_INFINITY;
                 hi = f64::INFINITY;
-                last = j;
                 j += 1;
                 pin = pins.next().unwrap_or(usize::MAX);
                 continue;
             }
         } else {
-            // The knot's own cone is [(ds − ε)/dt, (ds + ε)/dt]: it meets [lo, hi] when
-            // lo·dt ≤ ds + ε and hi·dt ≥ ds − ε, a test without division; a bound that
-            // tightens is then divided out (and the cone checked, against rounding).
-            let (a, b) = (ds - eps, ds + eps);
-            if lo * dt <= b && hi * dt >= a {
-                let (mut nlo, mut nhi) = (lo, hi);
-                let (tight_lo, tight_hi) = (a > lo * dt, b < hi * dt);
-                if tight_lo || tight_hi {
-                    let inv = 1.0 / dt;
-                    if tight_lo && a * inv > lo {
-                        nlo = a * inv;
-                    }
-                    if tight_hi && b * inv < hi {
-                        nhi = b * inv;
-                    }
-                }
+            // The knots up to the next pin (a pin at the end is a plain knot), in one loop.
+            let stop = if pin < n - 1 { pin } else { n };
+            let mut all_fit = true;
+            for k in &knots[j..stop] {
+                let dt = (k.t as f64 - ot).max(1e-30);
+                let ds = k.s as f64 - os;
+                // The knot's own cone [(ds − ε)/dt, (ds + ε)/dt] narrows [lo, hi]; written as
+                // comparisons (maxsd/minsd, no NaN handling), so that the only branch is
+                // whether the cone stays open (taken until the segment ends).
+                let inv = 1.0 / dt;
+                let (a, b) = ((ds - eps) * inv, (ds + eps) * inv);
+                let nlo = if a > lo { a } else { lo };
+                let nhi = if b < hi { b } else { hi };
                 if nlo <= nhi {
                     lo = nlo;
                     hi = nhi;
-                    last = j;
                     j += 1;
                     continue;
                 }
+                all_fit = false;
+                break;
+            }
+            if all_fit {
+                continue;
             }
         }
-        // End the segment at knot `last` with the middle slope of the cone (a pin that did
+        // End the segment at knot j − 1 with the middle slope of the cone (a pin that did
         // not fit is then one step away, which always fits).
-        let k = knots[last];
+        let k = knots[j - 1];
         let m = pick_slope(origin, k.t, lo, hi);
         let s = os + m * (k.t as f64 - ot);
         origin = Knot { t: k.t, s: s as f32 };
