@@ -450,13 +450,7 @@ fn for_cells(ray: &Ray, t0: f64, t1: f64, eps_t: f64, ncell: [usize; 3], mut f: 
     let mut next = [exit(0, c[0]), exit(1, c[1]), exit(2, c[2])];
     let mut t = t0;
     loop {
-        let ax = if next[0] <= next[1] && next[0] <= next[2] {
-            0
-        } else if next[1] <= next[2] {
-            1
-        } else {
-            2
-        };
+        let ax = first_min3(&next);
         let last = next[ax] >= t1 - eps_t;
         let te = if last { t1 } else { next[ax] };
         if te > t + 8.0 * eps_t && !f(c, t, te) {
@@ -471,6 +465,19 @@ fn for_cells(ray: &Ray, t0: f64, t1: f64, eps_t: f64, ncell: [usize; 3], mut f: 
             return;
         }
         next[ax] = exit(ax, c[ax]);
+    }
+}
+
+/// The index of the smallest of three (the first of equal ones), by conditional moves: which
+/// axis a diagonal ray crosses next follows no pattern a branch predictor could learn.
+#[inline(always)]
+fn first_min3(v: &[f64; 3]) -> usize {
+    let a = (v[1] < v[0]) as usize;
+    let m = if v[1] < v[0] { v[1] } else { v[0] };
+    if v[2] < m {
+        2
+    } else {
+        a
     }
 }
 
@@ -722,13 +729,7 @@ fn uniform_blocks(
     loop {
         let fb = grid.flat(b);
         let leap = if skip { grid.leap[fb] as usize } else { 0 };
-        let ax = if next[0] <= next[1] && next[0] <= next[2] {
-            0
-        } else if next[1] <= next[2] {
-            1
-        } else {
-            2
-        };
+        let ax = first_min3(&next);
         // Inside a cube of constant blocks of one value, leap to where the ray leaves it.
         let t_next = if leap > 0 {
             let mut te = f64::INFINITY;
@@ -1046,6 +1047,22 @@ mod tests {
                     assert_eq!((a.t, a.s), (t as f32, vol.sample(ray.at(t))));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn first_min3_is_the_first_smallest() {
+        for v in [
+            [1.0, 2.0, 3.0],
+            [2.0, 1.0, 3.0],
+            [3.0, 2.0, 1.0],
+            [1.0, 1.0, 1.0],
+            [2.0, 1.0, 1.0],
+            [1.0, 2.0, 1.0],
+            [f64::INFINITY, 5.0, f64::INFINITY],
+        ] {
+            let m = v.iter().cloned().fold(f64::INFINITY, f64::min);
+            assert_eq!(first_min3(&v), v.iter().position(|&x| x == m).unwrap(), "{v:?}");
         }
     }
 

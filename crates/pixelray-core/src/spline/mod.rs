@@ -112,6 +112,8 @@ impl Simplifier {
 /// significant local extrema, the ones a simplification must not move.
 pub fn turning_points(knots: &[Knot], swing: f32, out: &mut Vec<u32>) {
     out.clear();
+    // A swing of 0 would make every knot a turning point; the smallest is one above 0.
+    let swing = swing.max(f32::MIN_POSITIVE);
     let n = knots.len();
     if n < 3 {
         return;
@@ -119,7 +121,7 @@ pub fn turning_points(knots: &[Knot], swing: f32, out: &mut Vec<u32>) {
     // Until the first swing: the lowest and highest knots so far.
     let (mut lo, mut hi) = (0usize, 0usize);
     let mut i = 1;
-    let mut rising;
+    let rising;
     loop {
         if i == n {
             return;
@@ -142,22 +144,21 @@ pub fn turning_points(knots: &[Knot], swing: f32, out: &mut Vec<u32>) {
         out.push(first as u32);
     }
     let mut cand = if rising { hi } else { lo };
+    // Falls are rises of the negated values (exact in floats): one loop for both, where a
+    // new candidate is a conditional move, not an unpredictable branch.
+    let mut sign: f32 = if rising { 1.0 } else { -1.0 };
+    let mut best = sign * knots[cand].s;
     for (j, k) in knots.iter().enumerate().skip(i) {
-        let c = knots[cand].s;
-        if rising {
-            if k.s > c {
-                cand = j;
-            } else if c - k.s >= swing {
-                out.push(cand as u32);
-                rising = false;
-                cand = j;
-            }
-        } else if k.s < c {
-            cand = j;
-        } else if k.s - c >= swing {
+        let v = sign * k.s;
+        let up = v > best;
+        cand = if up { j } else { cand };
+        best = if up { v } else { best };
+        // (best − v is 0 where v is the new candidate, so swing > 0 excludes that case.)
+        if best - v >= swing {
             out.push(cand as u32);
-            rising = true;
+            sign = -sign;
             cand = j;
+            best = -v;
         }
     }
 }
