@@ -344,6 +344,15 @@ impl BlockGrid {
 mod tests {
     use super::*;
 
+    #[test]
+    fn an_axis_beyond_the_supported_length_is_refused_before_any_data_is_read() {
+        let e = Volume::new(Vec::new(), [MAX_AXIS + 1, 1, 1], [1.0; 3]).unwrap_err();
+        assert!(e.to_string().contains("longer than"), "{e}");
+        // The longest axis allowed gets past that check (to the data length's).
+        let e = Volume::new(Vec::new(), [MAX_AXIS, 1, 1], [1.0; 3]).unwrap_err();
+        assert!(e.to_string().contains("expected"), "{e}");
+    }
+
     fn ramp(n: [usize; 3]) -> Volume {
         let mut d = Vec::new();
         for z in 0..n[2] {
