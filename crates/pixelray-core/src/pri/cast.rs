@@ -844,7 +844,7 @@ pub(crate) fn cast_pixel_mm(
     scratch: &mut CastScratch,
 ) -> [f32; 2] {
     let Sampling::Uniform { step_vox } = sampling else {
-        cast_pixel(vol, cam, sampling, skip_empty, peak_tol, ix, iy, out);
+        cast_pixel_in(vol, cam, sampling, skip_empty, peak_tol, ix, iy, out, &mut scratch.peaks);
         let v = super::mm::min_max(out);
         return if exact && !out.is_empty() {
             exact_min_max(vol, cam, ix, iy, v)
@@ -900,6 +900,22 @@ pub fn cast_pixel(
     iy: usize,
     out: &mut Vec<Knot>,
 ) {
+    cast_pixel_in(vol, cam, sampling, skip_empty, peak_tol, ix, iy, out, &mut PeakScratch::default());
+}
+
+/// [`cast_pixel`] with reusable buffers (a cast loop's, so that no pixel allocates).
+#[allow(clippy::too_many_arguments)]
+fn cast_pixel_in(
+    vol: &Volume,
+    cam: &ViewCamera,
+    sampling: Sampling,
+    skip_empty: bool,
+    peak_tol: Option<f32>,
+    ix: usize,
+    iy: usize,
+    out: &mut Vec<Knot>,
+    peaks: &mut PeakScratch,
+) {
     out.clear();
     let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else {
         return;
@@ -907,7 +923,7 @@ pub fn cast_pixel(
     knots_of(vol, &ray, t_in, t_out, sampling, skip_empty, out);
     if let Some(tol) = peak_tol {
         let eps_t = 1e-9 * (t_out - t_in).max(1.0);
-        refine_peaks(vol, &ray, eps_t, tol, out, &mut PeakScratch::default());
+        refine_peaks(vol, &ray, eps_t, tol, out, peaks);
     }
 }
 
