@@ -837,9 +837,12 @@ impl Renderer {
                 Integrator::PreIntegrated => {
                     let l = s.preint_length.unwrap_or_else(median);
                     let exact_levels = s.levels.filter(|&l| l <= MAX_LEVELS);
-                    let pre = PreIntegrated2d::new(rm, exact_levels.unwrap_or(s.preint_px), l);
-                    let pre = if exact_levels.is_some() { pre.with_levels() } else { pre };
-                    user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some()))
+                    let pre = match exact_levels {
+                        Some(m) => PreIntegrated2d::on_levels(rm, m, l),
+                        None => PreIntegrated2d::new(rm, s.preint_px, l),
+                    };
+                    let simd = emission_absorption::avx2();
+                    user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some(), simd))
                 }
             },
             Mode::Mip | Mode::Mop | Mode::Minip => unreachable!("MM modes have no accumulator"),

@@ -220,6 +220,32 @@ impl ClearIntervals {
         }
         out
     }
+    /// [`Self::not_clear16`] as bits (segment `j` at bit `j`): with SSE2 (every x86-64 CPU has
+    /// it) sixteen segments in a few byte-wise vector instructions.
+    #[inline(always)]
+    pub fn not_clear_mask16(&self, w: &[u8; 17]) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of x86-64; the loads read `w[0..16]` and `w[1..17]`.
+        unsafe {
+            use std::arch::x86_64::*;
+            let a = _mm_loadu_si128(w.as_ptr() as *const __m128i);
+            let b = _mm_loadu_si128(w.as_ptr().add(1) as *const __m128i);
+            let (lo, hi) = (_mm_min_epu8(a, b), _mm_max_epu8(a, b));
+            let mut clear = _mm_setzero_si128();
+            for k in 0..CLEAR_INTERVALS {
+                // lo ≥ self.lo[k] and hi ≤ self.hi[k], unsigned.
+                let above = _mm_cmpeq_epi8(_mm_max_epu8(lo, _mm_set1_epi8(self.lo[k] as i8)), lo);
+                let below = _mm_cmpeq_epi8(_mm_min_epu8(hi, _mm_set1_epi8(self.hi[k] as i8)), hi);
+                clear = _mm_or_si128(clear, _mm_and_si128(above, below));
+            }
+            !(_mm_movemask_epi8(clear) as u32) & 0xffff
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.not_clear16(w)
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (j, &c)| m | ((c as u32) << j))
+    }
 }
 
 /// [`ClearRanges::clear`] on byte levels.
@@ -318,6 +344,16 @@ impl LevelsReaching {
     }
 }
 
+/// [`exp_neg`]'s polynomial for `2^f − 1` (over `f`), lowest degree first.
+pub const EXP_NEG_POLY: [f32; 6] = [
+    std::f32::consts::LN_2,
+    0.240_226_5,
+    0.055_504_11,
+    0.009_618_129,
+    0.001_333_355_8,
+    0.000_154_035_3,
+];
+
 /// `exp(−x)` for `x ≥ 0` in single precision (relative error below 3e-7 + 1e-7·x, the second
 /// term the rounding of `x · log2 e`), without branches, so
 /// that a loop over an array of them runs four to a vector instruction: `2^(−x·log2 e)` as a
@@ -325,14 +361,7 @@ impl LevelsReaching {
 /// `exp(−87)`, which no image can tell from 0.
 #[inline(always)]
 pub fn exp_neg(x: f32) -> f32 {
-    const C: [f32; 6] = [
-        std::f32::consts::LN_2,
-        0.240_226_5,
-        0.055_504_11,
-        0.009_618_129,
-        0.001_333_355_8,
-        0.000_154_035_3,
-    ];
+    const C: [f32; 6] = EXP_NEG_POLY;
     let y = -(x.clamp(0.0, 87.0)) * std::f32::consts::LOG2_E;
     let n = (y + 0.5).floor();
     let f = y - n;
@@ -445,10 +474,13 @@ mod tests {
                     *v = (rng.next_u64() % 256) as u8;
                 }
                 let nc = iv.not_clear16(&w);
+                let bits = iv.not_clear_mask16(&w);
                 for j in 0..16 {
                     let want = !clear_bytes(cr.bytes(), w[j], w[j + 1]);
                     assert_eq!(nc[j] == 1, want, "case {case} ({}, {})", w[j], w[j + 1]);
+                    assert_eq!(bits >> j & 1 == 1, want, "case {case} ({}, {}): mask", w[j], w[j + 1]);
                 }
+                assert_eq!(bits >> 16, 0);
             }
             for i in 0..=255u8 {
                 for j in 0..=255u8 {
@@ -458,6 +490,11 @@ mod tests {
                         iv.not_clear16(&w)[0] == 0,
                         cr.clear(i as usize, j as usize),
                         "case {case} ({i}, {j})"
+                    );
+                    assert_eq!(
+                        iv.not_clear_mask16(&w) & 1 == 0,
+                        cr.clear(i as usize, j as usize),
+                        "case {case} ({i}, {j}): mask"
                     );
                 }
             }

@@ -309,6 +309,55 @@ impl PreIntegrated2d {
             clear,
         }
     }
+    /// Only the level-pair table of [`Self::with_levels`] (and the clear ranges), made
+    /// without the row-major table: what a render on `m` ≤ [`MAX_LEVELS`] levels reads, the
+    /// same entries bit for bit. Each diagonal's two rows of the level-pair table are filled
+    /// in parallel. [`Self::segment`] and [`Self::segment_at_levels`] need the row-major table
+    /// ([`Self::new`]).
+    pub fn on_levels(rm: &RangeMaxTable, m: usize, l_ref: f64) -> Self {
+        assert!((2..=MAX_LEVELS).contains(&m), "{m} levels");
+        let table = rm.table();
+        let kappa = table.density_scale as f64 * rm.max_alpha(0.0, 1.0) as f64;
+        let clear = ClearRanges::new(rm, m);
+        // Per diagonal k: the level entries of (i, i + k) and of (i + k, i), i < m − k.
+        let diagonals: Vec<[Vec<[f32; 4]>; 2]> = (0..m)
+            .into_par_iter()
+            .map(|k| {
+                let mut rows = [vec![[0.0f32; 4]; m - k], vec![[0.0f32; 4]; m - k]];
+                for (e, p) in diagonal(table, kappa, m, k, l_ref) {
+                    let (i, j) = (e / m, e % m);
+                    if clear.clear(i, j) {
+                        continue;
+                    }
+                    let a = 1.0 - p.t;
+                    let inv = if a > 1e-9 { (1.0 / a) as f32 } else { 0.0 };
+                    rows[(i > j) as usize][i.min(j)] = level_entry(p.entry(), inv);
+                }
+                rows
+            })
+            .collect();
+        let mut lv: Box<[[f32; 4]; PAIRS]> = vec![[0.0f32; 4]; PAIRS].into_boxed_slice().try_into().expect("PAIRS entries");
+        // Row r of the level-pair table holds (i, i + r) at i and (i + k, i) at i + k for
+        // k = 256 − r (`pair`).
+        lv.par_chunks_mut(MAX_LEVELS).enumerate().for_each(|(r, row)| {
+            if r < m {
+                row[..m - r].copy_from_slice(&diagonals[r][0]);
+            }
+            let k = (MAX_LEVELS - r) % MAX_LEVELS;
+            if k != 0 && k < m {
+                row[k..m].copy_from_slice(&diagonals[k][1]);
+            }
+        });
+        PreIntegrated2d {
+            m,
+            l_ref,
+            entries: Vec::new(),
+            inv_alpha: Vec::new(),
+            levels: Some(lv),
+            clear_iv: clear.intervals(),
+            clear,
+        }
+    }
     /// Add the level-pair table that [`Self::level_table`] reads (`m` ≤ [`MAX_LEVELS`]).
     pub fn with_levels(mut self) -> Self {
         let m = self.m;
@@ -316,12 +365,7 @@ impl PreIntegrated2d {
         let mut lv: Box<[[f32; 4]; PAIRS]> = vec![[0.0f32; 4]; PAIRS].into_boxed_slice().try_into().expect("PAIRS entries");
         for i in 0..m {
             for j in 0..m {
-                let e = self.entries[i * m + j];
-                let inv = self.inv_alpha[i * m + j];
-                // The colour per unit opacity `C_L / α_L`; where `α_L` is (near) 0 the
-                // colour is (near) 0 too and is kept as it is.
-                let k = if inv > 0.0 { inv } else { 1.0 };
-                lv[pair(i as u8, j as u8)] = [e[0] * k, e[1] * k, e[2] * k, e[3]];
+                lv[pair(i as u8, j as u8)] = level_entry(self.entries[i * m + j], self.inv_alpha[i * m + j]);
             }
         }
         self.levels = Some(lv);
@@ -343,6 +387,10 @@ impl PreIntegrated2d {
     /// At exactly the grid levels `i = s_f·(m − 1)`, `j = s_b·(m − 1)` (rounded), scaled to `l`.
     #[inline]
     pub fn segment_at_levels(&self, s_f: f32, s_b: f32, l: f64) -> [f64; 4] {
+        assert!(
+            !self.entries.is_empty(),
+            "segment_at_levels needs the row-major table (PreIntegrated2d::new)"
+        );
         let (i, j) = (level_of(s_f, self.m), level_of(s_b, self.m));
         let e = self.entries[i * self.m + j];
         Self::scale(
@@ -369,6 +417,10 @@ impl PreIntegrated2d {
     }
     /// Bilinear read at `(s_f, s_b)`, scaled to length `l`: premultiplied RGB and opacity.
     pub fn segment(&self, s_f: f32, s_b: f32, l: f64) -> [f64; 4] {
+        assert!(
+            !self.entries.is_empty(),
+            "a bilinear read needs the row-major table (PreIntegrated2d::new)"
+        );
         let m1 = (self.m - 1) as f32;
         let (x, y) = (s_f.clamp(0.0, 1.0) * m1, s_b.clamp(0.0, 1.0) * m1);
         let (i, j) = ((x as usize).min(self.m - 2), (y as usize).min(self.m - 2));
@@ -403,10 +455,10 @@ impl LevelEntries<'_> {
     pub fn entry(&self, i: u8, j: u8) -> [f32; 4] {
         self.lv[pair(i, j)]
     }
-    /// The entry at a [`pair`] index (below [`PAIRS`]).
+    /// Every entry, at its [`pair`] index.
     #[inline(always)]
-    pub fn entry_at(&self, p: u16) -> [f32; 4] {
-        self.lv[p as usize]
+    pub fn entries(&self) -> &[[f32; 4]; PAIRS] {
+        self.lv
     }
     /// Whether the TF leaves the level pair's scalar range clear: its entry is zero, and a
     /// segment there changes nothing (two reads of a table that stays in the L1 cache, made
@@ -428,15 +480,21 @@ impl LevelEntries<'_> {
     }
 }
 
-/// Premultiplied colour and transmittance of a stretch of substeps.
+/// Premultiplied colour, transmittance and optical depth of a stretch of substeps (the
+/// depth summed, so an entry needs no logarithm of the transmittance).
 #[derive(Clone, Copy)]
 struct Piece {
     c: [f64; 3],
     t: f64,
+    tau: f64,
 }
 
 impl Piece {
-    const CLEAR: Piece = Piece { c: [0.0; 3], t: 1.0 };
+    const CLEAR: Piece = Piece {
+        c: [0.0; 3],
+        t: 1.0,
+        tau: 0.0,
+    };
     /// `self` in front of `back`.
     #[inline]
     fn over(self, back: Piece) -> Piece {
@@ -447,15 +505,11 @@ impl Piece {
                 self.c[2] + self.t * back.c[2],
             ],
             t: self.t * back.t,
+            tau: self.tau + back.tau,
         }
     }
     fn entry(self) -> [f32; 4] {
-        [
-            self.c[0] as f32,
-            self.c[1] as f32,
-            self.c[2] as f32,
-            (-self.t.max(1e-30).ln()) as f32,
-        ]
+        [self.c[0] as f32, self.c[1] as f32, self.c[2] as f32, self.tau as f32]
     }
 }
 
@@ -471,10 +525,12 @@ fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usi
         return (0..m)
             .map(|i| {
                 let v = table.sample(i as f32 / m1 as f32);
-                let a = -(-(v[3] as f64) * density * l).exp_m1();
+                let tau = v[3] as f64 * density * l;
+                let a = -(-tau).exp_m1();
                 let p = Piece {
                     c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
                     t: 1.0 - a,
+                    tau,
                 };
                 (i * m + i, p)
             })
@@ -486,10 +542,12 @@ fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usi
     let x: Vec<Piece> = (0..g_len)
         .map(|g| {
             let v = table.sample(((g as f64 + 0.5) / g_len as f64) as f32);
-            let a = -(-(v[3] as f64) * density * dl).exp_m1();
+            let tau = v[3] as f64 * density * dl;
+            let a = -(-tau).exp_m1();
             Piece {
                 c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
                 t: 1.0 - a,
+                tau,
             }
         })
         .collect();
@@ -497,20 +555,34 @@ fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usi
     let w = k * r;
     let (mut suf, mut pre) = (vec![Piece::CLEAR; g_len], vec![Piece::CLEAR; g_len]);
     let (mut rsuf, mut rpre) = (vec![Piece::CLEAR; g_len], vec![Piece::CLEAR; g_len]);
-    for g in (0..g_len).rev() {
-        let end = (g + 1) % w == 0 || g + 1 == g_len;
-        suf[g] = if end { x[g] } else { x[g].over(suf[g + 1]) };
-        rsuf[g] = if end { x[g] } else { rsuf[g + 1].over(x[g]) };
-    }
-    for g in 0..g_len {
-        let start = g % w == 0;
-        pre[g] = if start { x[g] } else { pre[g - 1].over(x[g]) };
-        rpre[g] = if start { x[g] } else { x[g].over(rpre[g - 1]) };
+    // (Block boundaries by counters: an integer division per substep would cost more than
+    // the substep's arithmetic.)
+    for start in (0..g_len).step_by(w) {
+        let end = (start + w).min(g_len);
+        suf[end - 1] = x[end - 1];
+        rsuf[end - 1] = x[end - 1];
+        for g in (start..end - 1).rev() {
+            suf[g] = x[g].over(suf[g + 1]);
+            rsuf[g] = rsuf[g + 1].over(x[g]);
+        }
+        pre[start] = x[start];
+        rpre[start] = x[start];
+        for g in start + 1..end {
+            pre[g] = pre[g - 1].over(x[g]);
+            rpre[g] = x[g].over(rpre[g - 1]);
+        }
     }
     let mut out = Vec::with_capacity(2 * (m - k));
+    // `a = i·r` is a block start every `k` entries (the block length `w` is `k·r`).
+    let mut phase = 0;
     for i in 0..m - k {
         let (a, b) = (i * r, i * r + w - 1);
-        let (fwd, back) = if a % w == 0 {
+        let at_start = phase == 0;
+        phase += 1;
+        if phase == k {
+            phase = 0;
+        }
+        let (fwd, back) = if at_start {
             (suf[a], rsuf[a])
         } else {
             (suf[a].over(pre[b]), rpre[b].over(rsuf[a]))
@@ -519,6 +591,14 @@ fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usi
         out.push(((i + k) * m + i, back));
     }
     out
+}
+
+/// A level-pair entry from a row-major one and its `1 / α_ref`: the colour per unit opacity
+/// `C_L / α_L` (where `α_L` is (near) 0 the colour is (near) 0 too and is kept as it is) and `τ_L`.
+#[inline]
+fn level_entry(e: [f32; 4], inv: f32) -> [f32; 4] {
+    let k = if inv > 0.0 { inv } else { 1.0 };
+    [e[0] * k, e[1] * k, e[2] * k, e[3]]
 }
 
 fn inv_alpha(tau: f64) -> f64 {
@@ -610,5 +690,27 @@ mod tests {
             (v[3] - (1.0 - tr)).abs() < 1e-4 && (v[0] - c[0]).abs() < 1e-4,
             "{v:?} vs {c:?} {tr}"
         );
+    }
+
+    #[test]
+    fn the_level_table_alone_is_the_full_tables_level_table() {
+        // A TF clear below 0.3 (clear ranges zero some entries) and one with no clear range.
+        let p = |s: f32, a: f32| TfPoint {
+            s,
+            rgba: [s, 1.0 - s, 0.5, a],
+        };
+        let clear_low = TransferFunction::new(vec![p(0.0, 0.0), p(0.3, 0.0), p(0.6, 0.9), p(1.0, 0.2)], 2.0).unwrap();
+        for t in [tf(), clear_low.table(1024).unwrap()] {
+            let rm = RangeMaxTable::sparse(t, TieRule::Smaller);
+            for m in [2usize, 17, 200, 256] {
+                let full = PreIntegrated2d::new(&rm, m, 0.7).with_levels();
+                let alone = PreIntegrated2d::on_levels(&rm, m, 0.7);
+                let (a, b) = (full.level_table().unwrap(), alone.level_table().unwrap());
+                for (k, (x, y)) in a.entries().iter().zip(b.entries()).enumerate() {
+                    assert_eq!(x.map(f32::to_bits), y.map(f32::to_bits), "m {m}: pair index {k}");
+                }
+                assert_eq!(full.clear_ranges().bytes(), alone.clear_ranges().bytes(), "m {m}");
+            }
+        }
     }
 }
