@@ -450,7 +450,8 @@ def md_sections(text):
     prov = {}
     for line in parts[0].splitlines():
         if line.startswith("Sections and the run that measured them"):
-            for item in line.split(": ", 1)[1].rstrip(".").split("; "):
+            listed = line.split(": ", 1)[1].split(". Machines differ", 1)[0]
+            for item in listed.rstrip(".").split("; "):
                 k, _, v = item.partition(": ")
                 prov[k] = v
     return out, prov

@@ -59,12 +59,20 @@ fn main() {
     let mut v = cast_view(&vol, &cam, &p).unwrap();
     let levels = 256;
     snap_to_levels(&mut v.ls.knots, levels).unwrap();
+    snap_to_levels(&mut v.rls.knots, levels).unwrap();
     let off = knot_offsets(&v.ls.counts, n, 64);
+    let rls_off = knot_offsets(&v.rls.counts, n, 64);
+    let rls_kl = KnotLevels::new(&v.rls.knots, &v.rls.counts, &rls_off, levels).unwrap();
     let diameter = 2.0 * vbox.radius();
     let pairs = level_pairs(&v.mm, levels).unwrap();
     let kl = KnotLevels::new(&v.ls.knots, &v.ls.counts, &off, levels).unwrap();
-    let mut view = PriView::new(&v.mm, Some(&v.ls), None, diameter);
+    // The RLS-PRI too, as a store's view holds it (modes that give the same image on it read it).
+    // (`NO_RLS=1`: the LS-PRI only.)
+    let rls = std::env::var_os("NO_RLS").is_none().then_some(&v.rls);
+    let mut view = PriView::new(&v.mm, Some(&v.ls), rls, diameter);
     view.ls_offsets = Some(&off);
+    view.rls_offsets = rls.map(|_| &rls_off[..]);
+    view.rls_levels = rls.map(|_| rls_kl.view());
     view.segment_length = Some(median_segment_length(&v.ls, diameter));
     view.level_pairs = Some((levels, &pairs));
     view.ls_levels = Some(kl.view());

@@ -14,7 +14,7 @@
 
 use super::{table_points, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
-use crate::tf::levels::LevelMax;
+use crate::tf::levels::{level_range17, set16, LevelMax};
 use crate::tf::{RangeMaxTable, SplineRangeMax, TfPoint};
 
 enum Tf<'a> {
@@ -328,17 +328,31 @@ impl Dsmip<'_> {
         } else {
             self.seed_first(k);
         }
+        let n = k.len();
         let Some(st) = starts else {
             let front = self.d.eval(k[0].t * kk);
-            for i in 1..k.len() {
-                let (la, lb) = (lv[i - 1], lv[i]);
-                let m = lm.max(la, lb);
-                if m * front <= self.best {
-                    continue;
+            let mut i = 1;
+            while i < n {
+                // Sixteen segments whose scalar range's bound cannot beat the best are
+                // passed over at once: each one's bound is at most the range's.
+                if i + 16 <= n {
+                    let (lo, hi) = level_range17(lv[i - 1..i + 16].try_into().expect("17 levels"));
+                    if lm.max(lo, hi) * front <= self.best {
+                        i += 16;
+                        continue;
+                    }
                 }
-                if !self.bounded(k[i - 1], k[i], m, exact.then_some((la, lb))) {
-                    return false;
+                for i in i..(i + 16).min(n) {
+                    let (la, lb) = (lv[i - 1], lv[i]);
+                    let m = lm.max(la, lb);
+                    if m * front <= self.best {
+                        continue;
+                    }
+                    if !self.bounded(k[i - 1], k[i], m, exact.then_some((la, lb))) {
+                        return false;
+                    }
                 }
+                i += 16;
             }
             return true;
         };
@@ -347,15 +361,37 @@ impl Dsmip<'_> {
         if self.global * d0 <= self.best {
             return false;
         }
-        for i in 1..k.len() {
-            if st[i] != 0 {
-                d0 = self.d.eval(k[i].t * kk);
-                if self.global * d0 <= self.best {
-                    return false;
+        let mut i = 1;
+        while i < n {
+            // As above, sixteen segments at once: a run that starts among them starts behind
+            // the current one, so its weights are at most `d0` too. Only the last start's
+            // weight is needed after them (and the stop it may allow, which an earlier start
+            // would allow only if this one does).
+            if i + 16 <= n {
+                let (lo, hi) = level_range17(lv[i - 1..i + 16].try_into().expect("17 levels"));
+                if lm.max(lo, hi) * d0 <= self.best {
+                    let starts = set16(st[i..i + 16].try_into().expect("16 flags"));
+                    if starts != 0 {
+                        d0 = self.d.eval(k[i + 31 - starts.leading_zeros() as usize].t * kk);
+                        if self.global * d0 <= self.best {
+                            return false;
+                        }
+                    }
+                    i += 16;
+                    continue;
                 }
-                continue;
             }
-            self.run_segment(lm, k, lv, i, d0, exact);
+            for i in i..(i + 16).min(n) {
+                if st[i] != 0 {
+                    d0 = self.d.eval(k[i].t * kk);
+                    if self.global * d0 <= self.best {
+                        return false;
+                    }
+                    continue;
+                }
+                self.run_segment(lm, k, lv, i, d0, exact);
+            }
+            i += 16;
         }
         true
     }

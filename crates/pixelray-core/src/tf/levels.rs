@@ -248,6 +248,45 @@ impl ClearIntervals {
     }
 }
 
+/// The smallest and largest of 17 byte levels (the ends of 16 segments): with SSE2 (every
+/// x86-64 CPU has it) a few vector instructions.
+#[inline(always)]
+pub fn level_range17(w: &[u8; 17]) -> (u8, u8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is part of x86-64; the loads read `w[0..16]` and `w[1..17]`.
+    unsafe {
+        use std::arch::x86_64::*;
+        let a = _mm_loadu_si128(w.as_ptr() as *const __m128i);
+        let b = _mm_loadu_si128(w.as_ptr().add(1) as *const __m128i);
+        let (mut lo, mut hi) = (_mm_min_epu8(a, b), _mm_max_epu8(a, b));
+        lo = _mm_min_epu8(lo, _mm_srli_si128::<8>(lo));
+        hi = _mm_max_epu8(hi, _mm_srli_si128::<8>(hi));
+        lo = _mm_min_epu8(lo, _mm_srli_si128::<4>(lo));
+        hi = _mm_max_epu8(hi, _mm_srli_si128::<4>(hi));
+        lo = _mm_min_epu8(lo, _mm_srli_si128::<2>(lo));
+        hi = _mm_max_epu8(hi, _mm_srli_si128::<2>(hi));
+        lo = _mm_min_epu8(lo, _mm_srli_si128::<1>(lo));
+        hi = _mm_max_epu8(hi, _mm_srli_si128::<1>(hi));
+        (_mm_cvtsi128_si32(lo) as u8, _mm_cvtsi128_si32(hi) as u8)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    w.iter().fold((u8::MAX, 0), |(lo, hi), &l| (lo.min(l), hi.max(l)))
+}
+
+/// The bytes of 16 that are not zero, as bits (byte `j` at bit `j`; RLS run starts).
+#[inline(always)]
+pub fn set16(w: &[u8; 16]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is part of x86-64; the load reads `w`.
+    unsafe {
+        use std::arch::x86_64::*;
+        let zero = _mm_cmpeq_epi8(_mm_loadu_si128(w.as_ptr() as *const __m128i), _mm_setzero_si128());
+        !(_mm_movemask_epi8(zero) as u32) & 0xffff
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    w.iter().enumerate().fold(0u32, |m, (j, &b)| m | (((b != 0) as u32) << j))
+}
+
 /// [`ClearRanges::clear`] on byte levels.
 #[inline(always)]
 pub fn clear_bytes(reach: &[i32; MAX_LEVELS], i: u8, j: u8) -> bool {
@@ -500,6 +539,30 @@ mod tests {
             }
         }
         assert!(seen > 50, "only {seen} TFs with few clear intervals");
+    }
+
+    #[test]
+    fn level_range17_is_the_smallest_and_largest_level() {
+        let mut rng = Rng(5);
+        for case in 0..20_000 {
+            let mut w = [0u8; 17];
+            let spread = 1 + rng.next_u64() % 256;
+            let base = rng.next_u64() % 256;
+            for v in w.iter_mut() {
+                *v = ((base + rng.next_u64() % spread) % 256) as u8;
+            }
+            let want = (*w.iter().min().unwrap(), *w.iter().max().unwrap());
+            assert_eq!(level_range17(&w), want, "case {case}: {w:?}");
+        }
+        for case in 0..2000u64 {
+            let w: [u8; 16] = std::array::from_fn(|j| ((case >> (j % 11)) & 1) as u8 * (j as u8 + 1));
+            let want = (0..16).fold(0u32, |m, j| m | (((w[j] != 0) as u32) << j));
+            assert_eq!(set16(&w), want, "case {case}: {w:?}");
+        }
+        let mut w = [7u8; 17];
+        w[16] = 200; // the last byte (only in the second load) counts
+        w[0] = 1; // and the first (only in the first)
+        assert_eq!(level_range17(&w), (1, 200));
     }
 
     #[test]
