@@ -96,9 +96,12 @@ fn main() {
         let built = t.elapsed().as_secs_f64();
         r.render_into_rgba8(&view, &mut out).unwrap();
         let total = t.elapsed().as_secs_f64();
-        // The pre-integration table alone (emission–absorption makes it in the render).
+        // The pre-integration table alone (emission–absorption makes it in the render), with
+        // `TABLE_TIME=1`.
         let t = Instant::now();
-        std::hint::black_box(PreIntegrated2d::on_levels(r.range_max(), levels, view.segment_length.unwrap()));
+        if std::env::var_os("TABLE_TIME").is_some() {
+            std::hint::black_box(PreIntegrated2d::on_levels(r.range_max(), levels, view.segment_length.unwrap()));
+        }
         times.push((total, built, t.elapsed().as_secs_f64()));
     }
     times.sort_by(|a, b| a.0.total_cmp(&b.0));
