@@ -83,8 +83,9 @@ pub(crate) struct Pre<'a> {
     pre: &'a PreIntegrated2d,
     at_levels: bool,
     acc: Composite,
-    /// The segments not yet composited (on the level-pair table).
-    group: Group,
+    /// The segments not yet composited (on the level-pair table), made at the first push (a
+    /// pixel its range decides never zeroes the buffers).
+    group: Option<Group>,
     /// Composite groups with AVX2 (the same result as without).
     avx2: bool,
 }
@@ -97,7 +98,7 @@ impl<'a> Pre<'a> {
             pre,
             at_levels,
             acc: Composite::new(),
-            group: Group::new(),
+            group: None,
             avx2,
         }
     }
@@ -267,7 +268,7 @@ impl Pre<'_> {
     #[inline(always)]
     fn push(&mut self, t: &LevelEntries, p: u32, l: f32) -> bool {
         if l > 0.0 {
-            let g = &mut self.group;
+            let g = self.group.get_or_insert_with(Group::new);
             g.pair[g.q] = p;
             g.len[g.q] = l;
             g.q += 1;
@@ -283,7 +284,7 @@ impl Pre<'_> {
     #[inline(never)]
     fn flush(&mut self, t: &LevelEntries) -> bool {
         let go = self.composite(t, BATCH);
-        let g = &mut self.group;
+        let g = self.group.as_mut().expect("a full batch was pushed");
         g.q -= BATCH * GROUP;
         g.pair.copy_within(BATCH * GROUP.., 0);
         g.len.copy_within(BATCH * GROUP.., 0);
@@ -296,7 +297,9 @@ impl Pre<'_> {
     /// one that makes the composite opaque (then `false`); the batch's other segments are
     /// of length zero.
     fn composite(&mut self, t: &LevelEntries, groups: usize) -> bool {
-        let g = &self.group;
+        let Some(g) = &self.group else {
+            return true;
+        };
         let pair: &[u32; BATCH * GROUP] = g.pair[..BATCH * GROUP].try_into().expect("a batch");
         let len: &[f32; BATCH * GROUP] = g.len[..BATCH * GROUP].try_into().expect("a batch");
         #[cfg(target_arch = "x86_64")]
@@ -313,10 +316,9 @@ impl Pre<'_> {
     /// Composite what waits (less than a batch), padded with segments of length zero, which
     /// add nothing.
     fn flush_partial(&mut self, t: &LevelEntries) {
-        let g = &mut self.group;
-        if g.q == 0 {
+        let Some(g) = self.group.as_mut().filter(|g| g.q > 0) else {
             return;
-        }
+        };
         let groups = g.q.div_ceil(GROUP);
         for i in g.q..BATCH * GROUP {
             g.pair[i] = 0;
@@ -433,7 +435,7 @@ impl Pre<'_> {
                 continue;
             }
             let idx = _mm256_cvtepu8_epi32(_mm_loadl_epi64(PACK[keep as usize].as_ptr() as *const __m128i));
-            let g = &mut self.group;
+            let g = self.group.get_or_insert_with(Group::new);
             debug_assert!(g.q < BATCH * GROUP);
             _mm256_storeu_si256(g.pair.as_mut_ptr().add(g.q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
             _mm256_storeu_ps(g.len.as_mut_ptr().add(g.q), _mm256_permutevar8x32_ps(l, idx));
