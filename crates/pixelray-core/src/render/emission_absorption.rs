@@ -346,7 +346,7 @@ impl Pre<'_> {
     }
     /// [`Self::walk`] on the knots' byte levels `lv` (one per knot): where the TF's clear
     /// ranges are a few intervals, 16 segments' clear tests at a time, as byte-wise vector
-    /// operations ([`crate::tf::levels::ClearIntervals::not_clear_mask16`], tested equal to the
+    /// operations ([`crate::tf::levels::ClearMask16::not_clear`], tested equal to the
     /// pair test), and with AVX2 the segments not clear of eight at a time pushed together.
     #[inline]
     fn walk_bytes(&mut self, t: &LevelEntries, k: &[Knot], lv: &[u8]) -> bool {
@@ -354,11 +354,12 @@ impl Pre<'_> {
             return self.walk(t, k, |i| lv[i]);
         };
         let n = k.len();
+        let iv = iv.mask16();
         let mut i = 1; // the segment from knot i − 1 to knot i
         while i + 16 <= n {
             let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
             // The segments not clear, as bits.
-            let m = iv.not_clear_mask16(w);
+            let m = iv.not_clear(w);
             if m != 0 && !self.push16(t, k, lv, i, m) {
                 return false;
             }
@@ -371,7 +372,7 @@ impl Pre<'_> {
             let (mut kb, mut wb) = ([k[n - 1]; 17], [lv[n - 1]; 17]);
             kb[..=r].copy_from_slice(&k[i - 1..]);
             wb[..=r].copy_from_slice(&lv[i - 1..]);
-            let m = iv.not_clear_mask16(&wb) & ((1 << r) - 1);
+            let m = iv.not_clear(&wb) & ((1 << r) - 1);
             if m != 0 && !self.push16(t, &kb, &wb, 1, m) {
                 return false;
             }

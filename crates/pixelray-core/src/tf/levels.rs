@@ -220,10 +220,50 @@ impl ClearIntervals {
         }
         out
     }
-    /// [`Self::not_clear16`] as bits (segment `j` at bit `j`): with SSE2 (every x86-64 CPU has
-    /// it) sixteen segments in a few byte-wise vector instructions.
+    /// [`Self::not_clear16`] as bits (segment `j` at bit `j`), see [`ClearMask16`].
     #[inline(always)]
     pub fn not_clear_mask16(&self, w: &[u8; 17]) -> u32 {
+        self.mask16().not_clear(w)
+    }
+    /// The intervals prepared for [`ClearMask16::not_clear`] (once per walk, not per test).
+    #[inline(always)]
+    pub fn mask16(&self) -> ClearMask16 {
+        // Unused slots (`[255, 0]`) hold no pair: only the used ones are tested.
+        let n = (0..CLEAR_INTERVALS).take_while(|&k| self.lo[k] <= self.hi[k]).count();
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of x86-64.
+        unsafe {
+            use std::arch::x86_64::*;
+            ClearMask16 {
+                n,
+                lo: self.lo.map(|v| _mm_set1_epi8(v as i8)),
+                hi: self.hi.map(|v| _mm_set1_epi8(v as i8)),
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        ClearMask16 { n, iv: *self }
+    }
+}
+
+/// [`ClearIntervals`] ready for the clear test of 16 segments: with SSE2 (every x86-64 CPU
+/// has it) a few byte-wise vector instructions per used interval, the intervals' bytes
+/// broadcast once.
+#[derive(Clone, Copy)]
+pub struct ClearMask16 {
+    n: usize,
+    #[cfg(target_arch = "x86_64")]
+    lo: [std::arch::x86_64::__m128i; CLEAR_INTERVALS],
+    #[cfg(target_arch = "x86_64")]
+    hi: [std::arch::x86_64::__m128i; CLEAR_INTERVALS],
+    #[cfg(not(target_arch = "x86_64"))]
+    iv: ClearIntervals,
+}
+
+impl ClearMask16 {
+    /// For the 16 segments between the 17 levels `w`: bit `j` set where segment `j` is not
+    /// clear ([`ClearIntervals::not_clear16`]).
+    #[inline(always)]
+    pub fn not_clear(&self, w: &[u8; 17]) -> u32 {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: SSE2 is part of x86-64; the loads read `w[0..16]` and `w[1..17]`.
         unsafe {
@@ -232,19 +272,23 @@ impl ClearIntervals {
             let b = _mm_loadu_si128(w.as_ptr().add(1) as *const __m128i);
             let (lo, hi) = (_mm_min_epu8(a, b), _mm_max_epu8(a, b));
             let mut clear = _mm_setzero_si128();
-            for k in 0..CLEAR_INTERVALS {
-                // lo ≥ self.lo[k] and hi ≤ self.hi[k], unsigned.
-                let above = _mm_cmpeq_epi8(_mm_max_epu8(lo, _mm_set1_epi8(self.lo[k] as i8)), lo);
-                let below = _mm_cmpeq_epi8(_mm_min_epu8(hi, _mm_set1_epi8(self.hi[k] as i8)), hi);
+            for k in 0..self.n.min(CLEAR_INTERVALS) {
+                // lo ≥ the interval's low end and hi ≤ its high end, unsigned.
+                let above = _mm_cmpeq_epi8(_mm_max_epu8(lo, self.lo[k]), lo);
+                let below = _mm_cmpeq_epi8(_mm_min_epu8(hi, self.hi[k]), hi);
                 clear = _mm_or_si128(clear, _mm_and_si128(above, below));
             }
             !(_mm_movemask_epi8(clear) as u32) & 0xffff
         }
         #[cfg(not(target_arch = "x86_64"))]
-        self.not_clear16(w)
-            .iter()
-            .enumerate()
-            .fold(0u32, |m, (j, &c)| m | ((c as u32) << j))
+        {
+            let _ = self.n;
+            self.iv
+                .not_clear16(w)
+                .iter()
+                .enumerate()
+                .fold(0u32, |m, (j, &c)| m | ((c as u32) << j))
+        }
     }
 }
 
