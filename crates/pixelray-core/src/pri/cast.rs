@@ -19,7 +19,7 @@
 //! (`refine_peaks`).
 //!
 //! The steps of consecutive non-constant blocks are sampled in one run, eight at a time
-//! with AVX2 gathers where the CPU has them (bit for bit the scalar loop's values, tested);
+//! with AVX2 where the CPU has it (bit for bit the scalar loop's values, tested);
 //! the exact extrema and the peak search walk the cells a ray crosses with a 3D DDA.
 
 use crate::geom::{Vec3, ViewCamera};
@@ -583,8 +583,9 @@ impl<'a> Walk<'a> {
 #[inline]
 fn sample_steps(sm: &Sampler, ray: &Ray, t_in: f64, h: f64, k0: usize, k1: usize, out: &mut Vec<Knot>) {
     #[cfg(target_arch = "x86_64")]
-    if sm.avx2() {
-        // SAFETY: the CPU has AVX2 (detected at run time, see `Volume`).
+    if sm.avx2() && sm.parts().3[0] == 1 {
+        // SAFETY: the CPU has AVX2 (detected at run time, see `Volume`), and x neighbours
+        // are adjacent in the data.
         unsafe { simd::sample_steps_avx2(sm, ray, t_in, h, k0, k1, out) };
         return;
     }
@@ -599,8 +600,11 @@ fn sample_steps(sm: &Sampler, ray: &Ray, t_in: f64, h: f64, k0: usize, k1: usize
     }));
 }
 
-/// Eight steps at a time with AVX2 gathers, bit for bit the scalar loop's values: the same
-/// operations in the same order (no fused multiply-adds), lane by lane.
+/// Eight steps at a time with AVX2, bit for bit the scalar loop's values: the same
+/// operations in the same order (no fused multiply-adds), lane by lane. The corners are read
+/// as x-neighbour pairs, one 64-bit load each, not by gathers: a gather costs about twice
+/// its eight loads on CPUs with the Gather Data Sampling mitigation (this one measured
+/// 51–55 cycles per 8-lane `vgatherdps`), and the pairs halve the loads.
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use super::{Knot, Ray, Sampler};
@@ -624,7 +628,7 @@ mod simd {
         let vhi = hi.map(|v| _mm256_set1_ps(v));
         let vcell = cell.map(|v| _mm256_set1_epi32(v));
         let vstride = stride.map(|v| _mm256_set1_epi32(v as i32));
-        let [sx, sy, sz] = stride;
+        let [_, sy, sz] = stride;
         let zero = _mm256_setzero_ps();
         let mut k = k0;
         while k < k1 {
@@ -650,15 +654,28 @@ mod simd {
                 _mm256_add_epi32(_mm256_mullo_epi32(ix, vstride[0]), _mm256_mullo_epi32(iy, vstride[1])),
                 _mm256_mullo_epi32(iz, vstride[2]),
             );
+            let mut idx = [0i32; 8];
+            _mm256_storeu_si256(idx.as_mut_ptr().cast(), b);
+            // Per lane the pair (v[b + o], v[b + o + 1]) in one load; lanes 0, 1, 4, 5 go
+            // into one vector and 2, 3, 6, 7 into another, so that one shuffle each gives
+            // the near and the far values in lane order.
             // SAFETY: every lane's cell index is at most the last cell's, so its corners
-            // (b plus at most the sum of the strides) are in the data, whose length the
-            // volume checked to fit an i32 (`Volume`'s `simd`).
-            let g = |off: usize| _mm256_i32gather_ps::<4>(base.add(off), b);
+            // (b plus at most the sum of the strides, the x stride being 1) are in the data.
+            let row = |o: usize| -> (__m256, __m256) {
+                let p = |i: usize| _mm_castsi128_ps(_mm_loadl_epi64(base.add(idx[i] as usize + o).cast()));
+                let u = _mm256_set_m128(_mm_movelh_ps(p(4), p(5)), _mm_movelh_ps(p(0), p(1)));
+                let v = _mm256_set_m128(_mm_movelh_ps(p(6), p(7)), _mm_movelh_ps(p(2), p(3)));
+                (_mm256_shuffle_ps::<0b10_00_10_00>(u, v), _mm256_shuffle_ps::<0b11_01_11_01>(u, v))
+            };
             let lerp = |a: __m256, b: __m256, f: __m256| _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), f));
-            let c00 = lerp(g(0), g(sx), fx);
-            let c10 = lerp(g(sy), g(sy + sx), fx);
-            let c01 = lerp(g(sz), g(sz + sx), fx);
-            let c11 = lerp(g(sz + sy), g(sz + sy + sx), fx);
+            let lerp_row = |o: usize| {
+                let (near, far) = row(o);
+                lerp(near, far, fx)
+            };
+            let c00 = lerp_row(0);
+            let c10 = lerp_row(sy);
+            let c01 = lerp_row(sz);
+            let c11 = lerp_row(sz + sy);
             let c0 = lerp(c00, c10, fy);
             let c1 = lerp(c01, c11, fy);
             let s = lerp(c0, c1, fz);
