@@ -61,7 +61,19 @@ fn main() {
         for _ in 0..reps {
             let t = Instant::now();
             let v = cast_view(&vol, &cam, &p).unwrap();
-            println!("cast_view: {:.3} s ({} LS knots)", t.elapsed().as_secs_f64(), v.ls.knots.len());
+            // A digest of everything the cast wrote, to compare two builds of the code.
+            let mut hash = 0xcbf2_9ce4_8422_2325u64;
+            let mut eat = |x: u32| hash = (hash ^ x as u64).wrapping_mul(0x100_0000_01b3);
+            v.mm.values.iter().flatten().for_each(|x| eat(x.to_bits()));
+            v.ls.counts.iter().for_each(|&c| eat(c));
+            v.ls.knots.iter().for_each(|k| (eat(k.t.to_bits()), eat(k.s.to_bits())).1);
+            v.rls.knots.iter().for_each(|k| (eat(k.t.to_bits()), eat(k.s.to_bits())).1);
+            eat(v.raw_knots as u32);
+            println!(
+                "cast_view: {:.3} s ({} LS knots, digest {hash:016x})",
+                t.elapsed().as_secs_f64(),
+                v.ls.knots.len()
+            );
         }
         return;
     }

@@ -718,34 +718,82 @@ fn uniform_blocks(
     let inv_h = 1.0 / h;
     let eps_t = 1e-9 * (t_out - t_in).max(1.0);
     let sm = vol.sampler();
-    // Steps of consecutive non-constant blocks are sampled in one run, `pend` (empty when
-    // its ends are equal), written before any other knot.
-    let mut pend = (0usize, 0usize);
-    let flush = |pend: &mut (usize, usize), out: &mut Vec<Knot>| {
-        if pend.1 > pend.0 {
-            sample_steps(&sm, ray, t_in, h, pend.0, pend.1, out);
-        }
-        *pend = (0, 0);
-    };
-    let steps = |pend: &mut (usize, usize), k0: usize, k1: usize| {
-        if pend.1 == pend.0 {
-            *pend = (k0, k1);
-        } else {
-            debug_assert_eq!(pend.1, k0);
-            pend.1 = k1;
-        }
-    };
     let w = Walk::new(ray, ncell, nb);
     let face = |a: usize, lo: usize, hi: usize| w.face(a, lo, hi);
     let locate = |t: f64| w.locate(t + 4.0 * eps_t);
+    // The first step at or after `t` (from step `k` on).
+    let step_at = |t: f64, k: usize| (((t - t_in) * inv_h).ceil().max(0.0) as usize).clamp(k, kmax + 1);
     let (mut b, mut next) = locate(t_in.min(0.5 * (t_in + t_out) - 4.0 * eps_t));
     let mut t0 = t_in;
     let mut k = 0usize;
     // The value of the constant run the last knots end, and how many knots it has (1 or 2).
     let mut run: Option<(f32, u8)> = None;
+    // The blocks are taken in stretches of one kind: non-constant (`None`) or constant with
+    // one value. A stretch's steps are found, and its knots written, when it ends (at `ts`
+    // its start and `t_end` its end, steps `k..k_end`): non-constant ones are sampled, and
+    // constant ones keep their first and last step (joined to the run before them where it
+    // has the same value).
+    let close = |kind: Option<f32>,
+                 ts: f64,
+                 t_end: f64,
+                 k: usize,
+                 k_end: usize,
+                 run: &mut Option<(f32, u8)>,
+                 mm: &mut Option<(&mut Vec<BlockSpan>, &mut [f32; 2])>,
+                 out: &mut Vec<Knot>| {
+        let Some(c) = kind else {
+            if k_end > k {
+                *run = None;
+                sample_steps(&sm, ray, t_in, h, k, k_end, out);
+            }
+            return;
+        };
+        if let Some((_, range)) = mm.as_mut() {
+            if t_end > ts {
+                range[0] = range[0].min(c);
+                range[1] = range[1].max(c);
+            }
+        }
+        if k_end > k {
+            let tl = (t_in + (k_end - 1) as f64 * h) as f32;
+            match *run {
+                Some((v, 2)) if v == c => out.last_mut().expect("a run has knots").t = tl,
+                Some((v, 1)) if v == c => {
+                    out.push(Knot { t: tl, s: c });
+                    *run = Some((c, 2));
+                }
+                _ => {
+                    out.push(Knot {
+                        t: (t_in + k as f64 * h) as f32,
+                        s: c,
+                    });
+                    if k_end - 1 > k {
+                        out.push(Knot { t: tl, s: c });
+                        *run = Some((c, 2));
+                    } else {
+                        *run = Some((c, 1));
+                    }
+                }
+            }
+        }
+    };
+    // The stretch in progress: its kind and start (none before the first block).
+    let mut cur: Option<(Option<f32>, f64)> = None;
     loop {
         let fb = grid.flat(b);
-        let leap = if skip { grid.leap[fb] as usize } else { 0 };
+        let constant = skip && grid.constant[fb];
+        let kind = if constant { Some(grid.min[fb]) } else { None };
+        match cur {
+            Some((ck, ts)) if ck != kind => {
+                let k_end = step_at(t0, k);
+                close(ck, ts, t0, k, k_end, &mut run, &mut mm, out);
+                k = k_end;
+                cur = Some((kind, t0));
+            }
+            None => cur = Some((kind, t0)),
+            _ => {}
+        }
+        let leap = if constant { grid.leap[fb] as usize } else { 0 };
         let ax = first_min3(&next);
         // Inside a cube of constant blocks of one value, leap to where the ray leaves it.
         let t_next = if leap > 0 {
@@ -761,53 +809,16 @@ fn uniform_blocks(
         };
         let last = t_next >= t_out - eps_t;
         let t1 = t_next.min(t_out).max(t0);
-        let k_end = if last {
-            kmax + 1
-        } else {
-            (((t1 - t_in) * inv_h).ceil().max(0.0) as usize).clamp(k, kmax + 1)
-        };
-        if skip && grid.constant[fb] {
-            flush(&mut pend, out);
-            let c = grid.min[fb];
-            if let Some((_, range)) = mm.as_mut() {
-                if t1 > t0 {
-                    range[0] = range[0].min(c);
-                    range[1] = range[1].max(c);
-                }
-            }
-            if k_end > k {
-                let tl = (t_in + (k_end - 1) as f64 * h) as f32;
-                match run {
-                    Some((v, 2)) if v == c => out.last_mut().expect("a run has knots").t = tl,
-                    Some((v, 1)) if v == c => {
-                        out.push(Knot { t: tl, s: c });
-                        run = Some((c, 2));
-                    }
-                    _ => {
-                        out.push(Knot {
-                            t: (t_in + k as f64 * h) as f32,
-                            s: c,
-                        });
-                        if k_end - 1 > k {
-                            out.push(Knot { t: tl, s: c });
-                            run = Some((c, 2));
-                        } else {
-                            run = Some((c, 1));
-                        }
-                    }
-                }
-            }
-        } else {
+        if !constant {
             if let Some((spans, _)) = mm.as_mut() {
                 spans.push(BlockSpan { t0, t1, block: fb as u32 });
             }
-            if k_end > k {
-                run = None;
-                steps(&mut pend, k, k_end);
-            }
         }
-        k = k_end;
         if last {
+            let (ck, ts) = cur.expect("a stretch is open");
+            close(ck, ts, t1, k, kmax + 1, &mut run, &mut mm, out);
+            k = kmax + 1;
+            cur = None;
             break;
         }
         if leap > 0 {
@@ -817,11 +828,16 @@ fn uniform_blocks(
         }
         // Step into the next block along `ax`; leaving the grid ends the walk.
         if !step_index(&mut b[ax], w.up[ax], nb[ax]) {
+            let (ck, ts) = cur.take().expect("a stretch is open");
+            let k_end = step_at(t1, k);
+            close(ck, ts, t1, k, k_end, &mut run, &mut mm, out);
+            k = k_end;
             break;
         }
         next[ax] = face(ax, b[ax], b[ax]);
         t0 = t1;
     }
+    debug_assert!(cur.is_none());
     // Knots the walk did not reach (rounding at the far side of the box).
     if k <= kmax {
         if let Some((spans, _)) = mm.as_mut() {
@@ -831,9 +847,8 @@ fn uniform_blocks(
                 block: u32::MAX,
             });
         }
-        steps(&mut pend, k, kmax + 1);
+        sample_steps(&sm, ray, t_in, h, k, kmax + 1, out);
     }
-    flush(&mut pend, out);
     let tl = t_in + kmax as f64 * h;
     if t_out - tl > 1e-6 * h && (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {
         out.push(Knot {
