@@ -15,6 +15,7 @@
 
 pub mod error;
 pub mod geom;
+mod lanes;
 pub mod lsi;
 pub mod ortho3;
 pub mod pri;

@@ -64,10 +64,7 @@ impl Volume {
             return Err(Error::InvalidVolume(format!("value at flat index {i} is not finite")));
         }
         let grid = BlockGrid::build(&data, dims);
-        #[cfg(target_arch = "x86_64")]
-        let simd = data.len() <= i32::MAX as usize && std::arch::is_x86_feature_detected!("avx2");
-        #[cfg(not(target_arch = "x86_64"))]
-        let simd = false;
+        let simd = data.len() <= i32::MAX as usize && crate::lanes::avx2();
         Ok(Volume { vbox, data, grid, simd })
     }
     pub fn dims(&self) -> [usize; 3] {

@@ -104,18 +104,6 @@ impl<'a> Pre<'a> {
     }
 }
 
-/// Whether the CPU has AVX2 (asked once per render, not per pixel).
-pub(crate) fn avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// The TF's clear ranges on `m` levels as a range max: 0 on a clear range, 1 elsewhere.
 struct ClearOn<'a>(&'a ClearRanges, usize);
 
@@ -435,7 +423,7 @@ impl Pre<'_> {
             if keep == 0 {
                 continue;
             }
-            let idx = _mm256_cvtepu8_epi32(_mm_loadl_epi64(PACK[keep as usize].as_ptr() as *const __m128i));
+            let idx = _mm256_cvtepu8_epi32(_mm_loadl_epi64(crate::lanes::PACK[keep as usize].as_ptr() as *const __m128i));
             let g = self.group.get_or_insert_with(Group::new);
             debug_assert!(g.q < BATCH * GROUP);
             _mm256_storeu_si256(g.pair.as_mut_ptr().add(g.q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
@@ -448,26 +436,6 @@ impl Pre<'_> {
         true
     }
 }
-
-/// For each 8-bit mask, the lanes whose bits are set, lowest first (then zeros): the
-/// permutation that packs them to the front.
-#[cfg(target_arch = "x86_64")]
-static PACK: [[u8; 8]; 256] = {
-    let mut t = [[0u8; 8]; 256];
-    let mut m = 0;
-    while m < 256 {
-        let (mut b, mut q) = (0, 0);
-        while b < 8 {
-            if m & (1 << b) != 0 {
-                t[m][q] = b as u8;
-                q += 1;
-            }
-            b += 1;
-        }
-        m += 1;
-    }
-    t
-};
 
 /// [`composite_group`] with AVX2: the same operations in the same order, lane by lane.
 #[cfg(target_arch = "x86_64")]
@@ -637,6 +605,7 @@ pub fn composite_spline(knots: &[Knot], rm: &RangeMaxTable) -> Rgba {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lanes::avx2;
     use crate::spline::testing::{random_ray, Rng};
     use crate::tf::testing::random_table;
     use crate::tf::TieRule;

@@ -841,7 +841,7 @@ impl Renderer {
                         Some(m) => PreIntegrated2d::on_levels(rm, m, l),
                         None => PreIntegrated2d::new(rm, s.preint_px, l),
                     };
-                    let simd = emission_absorption::avx2();
+                    let simd = crate::lanes::avx2();
                     user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some(), simd))
                 }
             },
