@@ -100,9 +100,16 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
 /// end value at `t_end` stays inside the scalar range [0, 1] where the cone allows it.
 fn pick_slope(origin: Knot, t_end: f32, lo: f64, hi: f64) -> f64 {
     let dt = (t_end as f64 - origin.t as f64).max(1e-30);
+    let mid = 0.5 * (lo + hi);
+    // Where the middle slope ends well inside [0, 1] (by far more than the bounds below are
+    // rounded), neither clamp moves it: the common case, without two divisions on the
+    // chain from one segment to the next.
+    let end = origin.s as f64 + mid * dt;
+    if end > 1e-9 && end < 1.0 - 1e-9 {
+        return mid;
+    }
     let (r0, r1) = ((0.0 - origin.s as f64) / dt, (1.0 - origin.s as f64) / dt);
-    let m = (0.5 * (lo + hi)).clamp(r0, r1);
-    m.clamp(lo, hi)
+    mid.clamp(r0, r1).clamp(lo, hi)
 }
 
 /// Srivastava: like Lokovic–Veach but every knot is an original knot. From an anchor, visit
