@@ -374,9 +374,7 @@ fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Kno
 
 /// The local maxima of the knots' values, written to `cand` (resized to the knots' length),
 /// their number returned: rising into `k` (or `k` first) and not rising after it (or `k`
-/// last). Written without branches on the values (a maximum is a rare, unpredictable case):
-/// every index is stored and the count advanced by whether it is a maximum; with AVX2 eight
-/// at a time, as a mask and the left-packed indices it selects.
+/// last; the interior ones by [`crate::spline::interior_extrema`]).
 fn local_maxima(kn: &[Knot], cand: &mut Vec<u32>, avx2: bool) -> usize {
     let n = kn.len();
     cand.clear();
@@ -384,19 +382,7 @@ fn local_maxima(kn: &[Knot], cand: &mut Vec<u32>, avx2: bool) -> usize {
     if n < 2 {
         return n;
     }
-    let mut m = (kn[1].s <= kn[0].s) as usize;
-    let mut i = 1;
-    #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: the CPU has AVX2 (the caller's flag is the volume's detection).
-        (i, m) = unsafe { simd::interior_maxima(kn, cand, m) };
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = avx2;
-    for i in i..n - 1 {
-        cand[m] = i as u32;
-        m += (kn[i - 1].s < kn[i].s && kn[i + 1].s <= kn[i].s) as usize;
-    }
+    let m = crate::spline::interior_extrema::<false>(kn, cand, (kn[1].s <= kn[0].s) as usize, avx2);
     cand[m] = (n - 1) as u32;
     m + (kn[n - 2].s < kn[n - 1].s) as usize
 }
@@ -626,37 +612,6 @@ fn sample_steps(sm: &Sampler, ray: &Ray, t_in: f64, h: f64, k0: usize, k1: usize
 mod simd {
     use super::{Knot, Ray, Sampler};
     use std::arch::x86_64::*;
-
-    /// [`super::local_maxima`]'s interior indices `1..` eight at a time, while eight more
-    /// and one after them are in the knots; `m` maxima were found before. Returns the next
-    /// index and the count.
-    #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn interior_maxima(kn: &[Knot], cand: &mut [u32], mut m: usize) -> (usize, usize) {
-        let n = kn.len();
-        let p = kn.as_ptr() as *const f32;
-        let odd = _mm256_setr_epi32(1, 3, 5, 7, 1, 3, 5, 7);
-        // The values of knots j..j + 8 (a knot is (t, s)).
-        let values = |j: usize| {
-            let lo = _mm256_permutevar8x32_ps(_mm256_loadu_ps(p.add(2 * j)), odd);
-            let hi = _mm256_permutevar8x32_ps(_mm256_loadu_ps(p.add(2 * j + 8)), odd);
-            _mm256_blend_ps::<0xf0>(lo, hi)
-        };
-        let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        let mut i = 1;
-        while i + 8 < n {
-            let (a, b, c) = (values(i - 1), values(i), values(i + 1));
-            let is_max = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(a, b), _mm256_cmp_ps::<_CMP_LE_OQ>(c, b));
-            let mask = _mm256_movemask_ps(is_max) as usize;
-            let pack = _mm256_cvtepu8_epi32(_mm_loadl_epi64(crate::lanes::PACK[mask].as_ptr().cast()));
-            let idx = _mm256_permutevar8x32_epi32(_mm256_add_epi32(_mm256_set1_epi32(i as i32), lanes), pack);
-            // m ≤ i (at most one maximum per index before i), so m + 8 ≤ i + 8 < n = cand.len().
-            debug_assert!(m + 8 <= cand.len());
-            _mm256_storeu_si256(cand.as_mut_ptr().add(m).cast(), idx);
-            m += mask.count_ones() as usize;
-            i += 8;
-        }
-        (i, m)
-    }
 
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn sample_steps_avx2(sm: &Sampler, ray: &Ray, t_in: f64, h: f64, k0: usize, k1: usize, out: &mut Vec<Knot>) {

@@ -110,6 +110,12 @@ impl Simplifier {
 /// the highest knot of a rise and the lowest of a fall, each differing from the next by
 /// `swing` or more (the first of equal knots; never the two ends). These are its
 /// significant local extrema, the ones a simplification must not move.
+///
+/// The walk visits only the knots where the values turn ([`interior_extrema`]) and the two
+/// ends: between two of those the values only rise or only fall, and the walk's state
+/// changes only at a new highest (lowest) value or at a swing back, which such a stretch
+/// reaches first at its far end. So it finds the same points as a walk over every knot
+/// (tested), over about a fifth of the knots on CT rays.
 pub fn turning_points(knots: &[Knot], swing: f32, out: &mut Vec<u32>) {
     out.clear();
     // A swing of 0 would make every knot a turning point; the smallest is one above 0.
@@ -118,48 +124,133 @@ pub fn turning_points(knots: &[Knot], swing: f32, out: &mut Vec<u32>) {
     if n < 3 {
         return;
     }
+    // The knots to visit, in `out`; the turning points are written over them in place (the
+    // walk writes the w-th point after reading more than w of them).
+    out.resize(n, 0);
+    out[0] = 0;
+    let m = interior_extrema::<true>(knots, out, 1, crate::lanes::avx2());
+    out[m] = (n - 1) as u32;
+    let m = m + 1;
+    let s = |i: u32| knots[i as usize].s;
     // Until the first swing: the lowest and highest knots so far.
-    let (mut lo, mut hi) = (0usize, 0usize);
-    let mut i = 1;
+    let (mut lo, mut hi) = (0u32, 0u32);
+    let mut r = 1;
     let rising;
     loop {
-        if i == n {
+        if r == m {
+            out.clear();
             return;
         }
-        let s = knots[i].s;
-        if s < knots[lo].s {
+        let i = out[r];
+        if s(i) < s(lo) {
             lo = i;
         }
-        if s > knots[hi].s {
+        if s(i) > s(hi) {
             hi = i;
         }
-        i += 1;
-        if knots[hi].s - knots[lo].s >= swing {
+        r += 1;
+        if s(hi) - s(lo) >= swing {
             rising = hi > lo;
             break;
         }
     }
+    let mut w = 0;
     let first = if rising { lo } else { hi };
     if first != 0 {
-        out.push(first as u32);
+        out[w] = first;
+        w += 1;
     }
     let mut cand = if rising { hi } else { lo };
     // Falls are rises of the negated values (exact in floats): one loop for both, where a
     // new candidate is a conditional move, not an unpredictable branch.
     let mut sign: f32 = if rising { 1.0 } else { -1.0 };
-    let mut best = sign * knots[cand].s;
-    for (j, k) in knots.iter().enumerate().skip(i) {
-        let v = sign * k.s;
+    let mut best = sign * s(cand);
+    while r < m {
+        let j = out[r];
+        r += 1;
+        let v = sign * s(j);
         let up = v > best;
         cand = if up { j } else { cand };
         best = if up { v } else { best };
         // (best − v is 0 where v is the new candidate, so swing > 0 excludes that case.)
         if best - v >= swing {
-            out.push(cand as u32);
+            out[w] = cand;
+            w += 1;
             sign = -sign;
             cand = j;
             best = -v;
         }
+    }
+    out.truncate(w);
+}
+
+/// Write at `cand[m..]` the interior knots `1..n − 1` where the values turn, in order, and
+/// return the new count: local maxima (rising into k, not rising after it) and, with
+/// `MINIMA`, local minima (falling into k, not falling after it): the first knot of a
+/// plateau. Written without branches on the values (a turn is an unpredictable case): each
+/// index is stored and the count advanced by whether it is one; with AVX2 eight at a time,
+/// as a mask and the left-packed indices it selects. `cand` holds at least `n` entries and
+/// `m` at most one more than the knots before the first interior one.
+pub(crate) fn interior_extrema<const MINIMA: bool>(kn: &[Knot], cand: &mut [u32], mut m: usize, avx2: bool) -> usize {
+    let n = kn.len();
+    if n < 3 {
+        return m;
+    }
+    assert!(cand.len() >= n && m <= 1, "room for every knot's index");
+    let mut i = 1;
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the caller's flag says the CPU has AVX2; the room was checked above.
+        (i, m) = unsafe { simd::interior_extrema::<MINIMA>(kn, cand, m) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = avx2;
+    for i in i..n - 1 {
+        let (a, b, c) = (kn[i - 1].s, kn[i].s, kn[i + 1].s);
+        cand[m] = i as u32;
+        m += ((a < b && c <= b) || (MINIMA && a > b && c >= b)) as usize;
+    }
+    m
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::Knot;
+    use std::arch::x86_64::*;
+
+    /// [`super::interior_extrema`] eight knots at a time, while eight more and one after
+    /// them are in the knots. Returns the next index and the count.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn interior_extrema<const MINIMA: bool>(kn: &[Knot], cand: &mut [u32], mut m: usize) -> (usize, usize) {
+        let n = kn.len();
+        let p = kn.as_ptr() as *const f32;
+        let odd = _mm256_setr_epi32(1, 3, 5, 7, 1, 3, 5, 7);
+        // The values of knots j..j + 8 (a knot is (t, s)).
+        let values = |j: usize| {
+            let lo = _mm256_permutevar8x32_ps(_mm256_loadu_ps(p.add(2 * j)), odd);
+            let hi = _mm256_permutevar8x32_ps(_mm256_loadu_ps(p.add(2 * j + 8)), odd);
+            _mm256_blend_ps::<0xf0>(lo, hi)
+        };
+        let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let mut i = 1;
+        while i + 8 < n {
+            let (a, b, c) = (values(i - 1), values(i), values(i + 1));
+            let mut turn = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(a, b), _mm256_cmp_ps::<_CMP_LE_OQ>(c, b));
+            if MINIMA {
+                let low = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(a, b), _mm256_cmp_ps::<_CMP_GE_OQ>(c, b));
+                turn = _mm256_or_ps(turn, low);
+            }
+            let mask = _mm256_movemask_ps(turn) as usize;
+            let pack = _mm256_cvtepu8_epi32(_mm_loadl_epi64(crate::lanes::PACK[mask].as_ptr().cast()));
+            let idx = _mm256_permutevar8x32_epi32(_mm256_add_epi32(_mm256_set1_epi32(i as i32), lanes), pack);
+            // m ≤ i (at most one entry per index before i, and one before the first), so
+            // m + 8 ≤ i + 8 < n ≤ cand.len().
+            debug_assert!(m + 8 <= cand.len());
+            _mm256_storeu_si256(cand.as_mut_ptr().add(m).cast(), idx);
+            m += mask.count_ones() as usize;
+            i += 8;
+        }
+        (i, m)
     }
 }
 
@@ -307,6 +398,116 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    /// The turning points by a walk over every knot (the definition, for the test below).
+    fn turning_points_every_knot(knots: &[Knot], swing: f32) -> Vec<u32> {
+        let swing = swing.max(f32::MIN_POSITIVE);
+        let n = knots.len();
+        let mut out = Vec::new();
+        if n < 3 {
+            return out;
+        }
+        let (mut lo, mut hi) = (0usize, 0usize);
+        let mut i = 1;
+        let rising = loop {
+            if i == n {
+                return out;
+            }
+            let s = knots[i].s;
+            if s < knots[lo].s {
+                lo = i;
+            }
+            if s > knots[hi].s {
+                hi = i;
+            }
+            i += 1;
+            if knots[hi].s - knots[lo].s >= swing {
+                break hi > lo;
+            }
+        };
+        let first = if rising { lo } else { hi };
+        if first != 0 {
+            out.push(first as u32);
+        }
+        let mut cand = if rising { hi } else { lo };
+        let mut sign: f32 = if rising { 1.0 } else { -1.0 };
+        let mut best = sign * knots[cand].s;
+        for (j, k) in knots.iter().enumerate().skip(i) {
+            let v = sign * k.s;
+            if v > best {
+                cand = j;
+                best = v;
+            }
+            if best - v >= swing {
+                out.push(cand as u32);
+                sign = -sign;
+                cand = j;
+                best = -v;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn turns_are_the_same_by_lanes_and_one_by_one() {
+        let mut rng = Rng(0x7e59);
+        for n in 0..70 {
+            for _ in 0..30 {
+                let ray: Vec<Knot> = (0..n)
+                    .map(|i| Knot {
+                        t: i as f32,
+                        s: (rng.unit() * 3.0).floor() as f32,
+                    })
+                    .collect();
+                let found = |minima: bool, avx2: bool| {
+                    let mut cand = vec![0u32; n];
+                    let m = if minima {
+                        interior_extrema::<true>(&ray, &mut cand, 0, avx2)
+                    } else {
+                        interior_extrema::<false>(&ray, &mut cand, 0, avx2)
+                    };
+                    cand.truncate(m);
+                    cand
+                };
+                for minima in [false, true] {
+                    let truth: Vec<u32> = (1..n.saturating_sub(1))
+                        .filter(|&k| {
+                            let (a, b, c) = (ray[k - 1].s, ray[k].s, ray[k + 1].s);
+                            (a < b && c <= b) || (minima && a > b && c >= b)
+                        })
+                        .map(|k| k as u32)
+                        .collect();
+                    assert_eq!(found(minima, false), truth, "n {n}");
+                    assert_eq!(found(minima, crate::lanes::avx2()), truth, "n {n}, vector");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn turning_points_over_the_turns_are_those_over_every_knot() {
+        // Values on a few levels (plateaus, equal neighbours) and smooth random rays.
+        let mut rng = Rng(0x7e58);
+        let mut pins = Vec::new();
+        for case in 0..3000 {
+            let n = (rng.next_u64() % 80) as usize;
+            let ray: Vec<Knot> = if case % 2 == 0 {
+                let levels = 2 + (rng.next_u64() % 6) as usize;
+                (0..n)
+                    .map(|i| Knot {
+                        t: i as f32,
+                        s: (rng.unit() * levels as f64).floor() as f32 / levels as f32,
+                    })
+                    .collect()
+            } else {
+                random_ray(&mut rng, n.max(2))
+            };
+            for swing in [0.0f32, 0.1, 0.3, 0.6] {
+                turning_points(&ray, swing, &mut pins);
+                assert_eq!(pins, turning_points_every_knot(&ray, swing), "case {case} swing {swing}");
             }
         }
     }
