@@ -185,8 +185,9 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
     let n = cam.image_px;
     let tp = p.tile_px;
     let nt = n.div_ceil(tp);
-    // Each thread reuses its buffers from tile to tile and hands over exact-size copies, so
-    // the knot lists do not grow (and fault in fresh pages) tile after tile. Rays are cast
+    // Each thread reuses its buffers from tile to tile and hands over the tile's lists,
+    // reordered into vectors of their exact size, so the knot lists do not grow (and fault
+    // in fresh pages) tile after tile. Rays are cast
     // in 8×8 groups (neighbouring rays meet the same voxels while they are in cache), and
     // their knots then put in the tile's row-major order.
     const GROUP: usize = 8;
@@ -199,13 +200,12 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                     Vec::new(),
                     cast::CastScratch::default(),
                     TileOut::default(),
-                    TileOut::default(),
                     Vec::new(),
                     Vec::new(),
                     Vec::new(),
                 )
             },
-            |(raw, simp, scratch, cast_order, out, spans, pins, piece), tile| {
+            |(raw, simp, scratch, cast_order, spans, pins, piece), tile| {
                 let (ty, tx) = (tile / nt, tile % nt);
                 let (y0, y1, x0, x1) = (ty * tp, ((ty + 1) * tp).min(n), tx * tp, ((tx + 1) * tp).min(n));
                 let w = x1 - x0;
@@ -241,10 +241,18 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                         }
                     }
                 }
-                out.clear();
-                out.raw = cast_order.raw;
-                out.hit = cast_order.hit;
-                out.mm.extend_from_slice(&cast_order.mm);
+                // The tile's lists in row-major order, each made at its exact size.
+                let pixels = (y1 - y0) * w;
+                let mut out = TileOut {
+                    mm: cast_order.mm.clone(),
+                    ls_counts: Vec::with_capacity(pixels),
+                    ls_knots: Vec::with_capacity(cast_order.ls_knots.len()),
+                    rls_counts: Vec::with_capacity(if p.rls { pixels } else { 0 }),
+                    rls_knots: Vec::with_capacity(cast_order.rls_knots.len()),
+                    rls_run_start: Vec::with_capacity(cast_order.rls_run_start.len()),
+                    raw: cast_order.raw,
+                    hit: cast_order.hit,
+                };
                 for iy in y0..y1 {
                     for ix in x0..x1 {
                         let pix = (iy * n + ix) as u32;
@@ -258,7 +266,7 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                         }
                     }
                 }
-                out.clone()
+                out
             },
         )
         .collect();
