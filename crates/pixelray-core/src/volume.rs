@@ -203,6 +203,42 @@ impl Sampler<'_> {
         let g = |o: usize| unsafe { self.get(b, o) };
         [g(0), g(sx), g(sy), g(sz), g(sx + sy), g(sx + sz), g(sy + sz), g(sx + sy + sz)]
     }
+    /// [`Self::corners`] and their smallest and largest value. Where x neighbours are
+    /// adjacent, the corners are read as four x-neighbour pairs and their range taken four
+    /// lanes at a time (SSE, every x86-64 has it).
+    #[inline(always)]
+    pub fn corners_range(&self, c: [usize; 3]) -> ([f32; 8], f32, f32) {
+        #[cfg(target_arch = "x86_64")]
+        if self.stride[0] == 1 {
+            use std::arch::x86_64::*;
+            let b = self.base(c);
+            let [_, sy, sz] = self.stride;
+            // SAFETY: b is a base: b + 1 + sy + sz is in the data (x stride 1), and every pair
+            // below starts at most at b + sy + sz.
+            unsafe {
+                let p = self.data.as_ptr().add(b);
+                let pair = |o: usize| _mm_castsi128_ps(_mm_loadl_epi64(p.add(o).cast()));
+                // (c000 c100 c010 c110) and (c001 c101 c011 c111).
+                let near = _mm_movelh_ps(pair(0), pair(sy));
+                let far = _mm_movelh_ps(pair(sz), pair(sy + sz));
+                let (lo4, hi4) = (_mm_min_ps(near, far), _mm_max_ps(near, far));
+                let (lo2, hi2) = (_mm_min_ps(lo4, _mm_movehl_ps(lo4, lo4)), _mm_max_ps(hi4, _mm_movehl_ps(hi4, hi4)));
+                let lo = _mm_cvtss_f32(_mm_min_ss(lo2, _mm_shuffle_ps::<1>(lo2, lo2)));
+                let hi = _mm_cvtss_f32(_mm_max_ss(hi2, _mm_shuffle_ps::<1>(hi2, hi2)));
+                let (mut a, mut f) = ([0f32; 4], [0f32; 4]);
+                _mm_storeu_ps(a.as_mut_ptr(), near);
+                _mm_storeu_ps(f.as_mut_ptr(), far);
+                return ([a[0], a[1], a[2], f[0], a[3], f[1], f[2], f[3]], lo, hi);
+            }
+        }
+        let k = self.corners(c);
+        let (mut lo, mut hi) = (k[0], k[0]);
+        for &v in &k[1..] {
+            lo = if v < lo { v } else { lo };
+            hi = if v > hi { v } else { hi };
+        }
+        (k, lo, hi)
+    }
 }
 
 /// Chessboard distance from each block to the nearest "edge" block: one that is not
@@ -371,6 +407,30 @@ mod tests {
         }
         // Clamped outside.
         assert!((v.sample([-1.0, 0.0, 0.0]) - 0.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn corner_ranges_are_the_corners_and_their_extremes() {
+        // x neighbours adjacent (the paired loads) and an axis of one point (the plain ones).
+        let vary = |n: [usize; 3]| {
+            let data = (0..n[0] * n[1] * n[2]).map(|i| ((i * 7919) % 101) as f32 / 100.0).collect();
+            Volume::new(data, n, [1.0; 3]).unwrap()
+        };
+        for v in [vary([9, 7, 6]), vary([1, 8, 5])] {
+            let sm = v.sampler();
+            let nc = v.ncell();
+            for z in 0..nc[2] {
+                for y in 0..nc[1] {
+                    for x in 0..nc[0] {
+                        let k = sm.corners([x, y, z]);
+                        let (r, lo, hi) = sm.corners_range([x, y, z]);
+                        assert_eq!(r, k);
+                        assert_eq!(lo, k.iter().cloned().fold(f32::INFINITY, f32::min));
+                        assert_eq!(hi, k.iter().cloned().fold(f32::NEG_INFINITY, f32::max));
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -268,8 +268,8 @@ fn peak_between(vol: &Volume, ray: &Ray, ta: f64, tb: f64, eps_t: f64, floor: f6
         }
     };
     for_cells(ray, ta, tb, eps_t, vol.ncell(), |c, t, te| {
-        let k = sm.corners(c);
-        if min_max8(&k).1 as f64 > floor {
+        let (k, _, hi) = sm.corners_range(c);
+        if hi as f64 > floor {
             for (tc, v) in cell_critical_points(ray, c, &k.map(f64::from), t, te) {
                 if tc.is_finite() {
                     take(tc, v);
@@ -507,8 +507,7 @@ fn step_index(i: &mut usize, up: bool, n: usize) -> bool {
 fn walk_cells(vol: &Volume, ray: &Ray, t0: f64, t1: f64, eps_t: f64, mm: &mut [f32; 2]) {
     let sm = vol.sampler();
     for_cells(ray, t0, t1, eps_t, vol.ncell(), |c, ta, tb| {
-        let k = sm.corners(c);
-        let (lo, hi) = min_max8(&k);
+        let (k, lo, hi) = sm.corners_range(c);
         if lo < mm[0] || hi > mm[1] {
             for (t, v) in cell_critical_points(ray, c, &k.map(f64::from), ta, tb) {
                 if t.is_finite() {
@@ -522,17 +521,6 @@ fn walk_cells(vol: &Volume, ray: &Ray, t0: f64, t1: f64, eps_t: f64, mm: &mut [f
         }
         true
     });
-}
-
-/// The smallest and largest of eight values (comparisons only: no NaN handling needed).
-#[inline(always)]
-fn min_max8(k: &[f32; 8]) -> (f32, f32) {
-    let (mut lo, mut hi) = (k[0], k[0]);
-    for &v in &k[1..] {
-        lo = if v < lo { v } else { lo };
-        hi = if v > hi { v } else { hi };
-    }
-    (lo, hi)
 }
 
 /// A ray's geometry against the block grid.
