@@ -178,8 +178,10 @@ fn cell_corners(vol: &Volume, c: [usize; 3]) -> [f64; 8] {
 }
 
 /// The interior critical points `(t, value)` of the trilinear scalar along the ray in cell
-/// `c` on `(t0, t1)`: inside a cell it is a cubic in `t`. NaN where there is none.
-fn cell_critical_points(ray: &Ray, c: [usize; 3], corners: &[f64; 8], t0: f64, t1: f64) -> [(f64, f64); 2] {
+/// `c` on `(t0, t1)` (NaN where there is none), and the scalar as a cubic in `τ = t − t0`
+/// there (`f0 + f1 τ + f2 τ² + f3 τ³`: its value at the cell's far face too, without
+/// sampling the grid again).
+fn cell_critical_points(ray: &Ray, c: [usize; 3], corners: &[f64; 8], t0: f64, t1: f64) -> ([(f64, f64); 2], [f64; 4]) {
     let none = [(f64::NAN, f64::NAN); 2];
     let [c000, c100, c010, c001, c110, c101, c011, c111] = *corners;
     let a1 = c100 - c000;
@@ -189,9 +191,6 @@ fn cell_critical_points(ray: &Ray, c: [usize; 3], corners: &[f64; 8], t0: f64, t
     let a5 = c101 - c100 - c001 + c000;
     let a6 = c011 - c010 - c001 + c000;
     let a7 = c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000;
-    if a4 == 0.0 && a5 == 0.0 && a6 == 0.0 && a7 == 0.0 {
-        return none; // linear in the cell: extrema at the faces
-    }
     // Local coordinates u = pu + du·τ (τ = t - t0); f(τ) = f0 + f1 τ + f2 τ² + f3 τ³, whose
     // f1 is the gradient at p along d and f2, f3 the mixed terms.
     let [pu, pv, pw] = [
@@ -210,6 +209,9 @@ fn cell_critical_points(ray: &Ray, c: [usize; 3], corners: &[f64; 8], t0: f64, t
         du * dv * b4 + du * dw * b5 + dv * dw * b6,
         a7 * du * dv * dw,
     ];
+    if a4 == 0.0 && a5 == 0.0 && a6 == 0.0 && a7 == 0.0 {
+        return (none, f); // linear in the cell: extrema at the faces
+    }
     // f' = 3 f3 τ² + 2 f2 τ + f1.
     let (qa, qb, qc) = (3.0 * f[3], 2.0 * f[2], f[1]);
     let len = t1 - t0;
@@ -232,10 +234,16 @@ fn cell_critical_points(ray: &Ray, c: [usize; 3], corners: &[f64; 8], t0: f64, t
     let mut out = none;
     for (o, r) in out.iter_mut().zip(roots) {
         if r > 0.0 && r < len {
-            *o = (t0 + r, f[0] + r * (f[1] + r * (f[2] + r * f[3])));
+            *o = (t0 + r, cubic(&f, r));
         }
     }
-    out
+    (out, f)
+}
+
+/// The cubic `f0 + f1 τ + f2 τ² + f3 τ³` at `τ`.
+#[inline(always)]
+fn cubic(f: &[f64; 4], r: f64) -> f64 {
+    f[0] + r * (f[1] + r * (f[2] + r * f[3]))
 }
 
 /// Widen `mm` by the interior extrema of the trilinear cubic in cell `c` on `[t0, t1]`.
@@ -247,7 +255,7 @@ fn cell_extrema(vol: &Volume, ray: &Ray, c: [usize; 3], t0: f64, t1: f64, mm: &m
     if lo >= mm[0] as f64 && hi <= mm[1] as f64 {
         return false; // cannot widen the range
     }
-    for (t, v) in cell_critical_points(ray, c, &corners, t0, t1) {
+    for (t, v) in cell_critical_points(ray, c, &corners, t0, t1).0 {
         if t.is_finite() {
             mm[0] = mm[0].min(v as f32);
             mm[1] = mm[1].max(v as f32);
@@ -270,13 +278,14 @@ fn peak_between(vol: &Volume, ray: &Ray, ta: f64, tb: f64, eps_t: f64, floor: f6
     for_cells(ray, ta, tb, eps_t, vol.ncell(), |c, t, te| {
         let (k, _, hi) = sm.corners_range(c);
         if hi as f64 > floor {
-            for (tc, v) in cell_critical_points(ray, c, &k.map(f64::from), t, te) {
+            let (points, f) = cell_critical_points(ray, c, &k.map(f64::from), t, te);
+            for (tc, v) in points {
                 if tc.is_finite() {
                     take(tc, v);
                 }
             }
             if te < tb - eps_t {
-                take(te, sm.at(ray.at(te)) as f64);
+                take(te, cubic(&f, te - t));
             }
         }
         true
@@ -509,13 +518,14 @@ fn walk_cells(vol: &Volume, ray: &Ray, t0: f64, t1: f64, eps_t: f64, mm: &mut [f
     for_cells(ray, t0, t1, eps_t, vol.ncell(), |c, ta, tb| {
         let (k, lo, hi) = sm.corners_range(c);
         if lo < mm[0] || hi > mm[1] {
-            for (t, v) in cell_critical_points(ray, c, &k.map(f64::from), ta, tb) {
+            let (points, f) = cell_critical_points(ray, c, &k.map(f64::from), ta, tb);
+            for (t, v) in points {
                 if t.is_finite() {
                     mm[0] = mm[0].min(v as f32);
                     mm[1] = mm[1].max(v as f32);
                 }
             }
-            let v = sm.at(ray.at(tb));
+            let v = cubic(&f, tb - ta) as f32;
             mm[0] = mm[0].min(v);
             mm[1] = mm[1].max(v);
         }
@@ -1170,7 +1180,12 @@ mod tests {
                 t0 = t0.max(ta.min(tb));
                 t1 = t1.min(ta.max(tb));
             }
-            let pts = cell_critical_points(&ray, c, &corners, t0, t1);
+            let (pts, f) = cell_critical_points(&ray, c, &corners, t0, t1);
+            // The cubic is the trilinear scalar along the stretch, both faces included.
+            for i in 0..=8 {
+                let t = t0 + (t1 - t0) * i as f64 / 8.0;
+                assert!((cubic(&f, t - t0) - at(t)).abs() < 1e-9, "cubic {} vs {}", cubic(&f, t - t0), at(t));
+            }
             let (mut lo, mut hi) = (at(t0).min(at(t1)), at(t0).max(at(t1)));
             for (t, v) in pts {
                 if t.is_finite() {
