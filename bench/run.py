@@ -112,7 +112,7 @@ def bench_build(args, vtk_python):
                 t0 = time.perf_counter()
                 w.write_view(0, r)
                 write_s = time.perf_counter() - t0
-            row = {"dataset": name, "view": vi, "image_px": n, "step_vox": step, "ours_s": min(times), "ours_all_s": times,
+            row = {"dataset": name, "view": vi, "image_px": n, "step_vox": step, "repeats": args.repeats, "ours_s": min(times), "ours_all_s": times,
                    "write_s": write_s, "rays": n * n, "rays_hit": int(r["rays_hit"]), "raw_knots": int(r["raw_knots"]),
                    "ls_knots": int(r["ls_counts"].sum())}
             row["ours_rays_per_s"] = n * n / row["ours_s"]
@@ -474,7 +474,8 @@ def write_summary(res, kept=None):
               "with the grey-ramp preset (opacity above 0 wherever the scalar is, density 0.05: most rays still stop early) and with a thin ramp "
               "(density 0.002: no ray stops early, the whole ray is integrated, as a TF-independent PRI build must). Our build does not depend on the TF.", "",
               "`ours` casts MM + LS + RLS; `MM + LS` leaves the RLS-PRI out, as the issue defines the figure (ratio against VTK ct_bone / thin ramp). "
-              "Both include the knots at the true peaks and keep the significant extrema exact (both on by default); `no peaks` is `MM + LS` without either (`build --no-peaks`).", "",
+              "Both include the knots at the true peaks and keep the significant extrema exact (both on by default); `no peaks` is `MM + LS` without either (`build --no-peaks`). "
+              + (f"Each time is the best of {res['build'][0]['repeats']} (`--repeats`), VTK's too." if "repeats" in res["build"][0] else ""), "",
               "| dataset | view | ours (s) | MM + LS (s) | no peaks (s) | Mrays/s | VTK ct_bone (s) | ratio | MM + LS ratio | no peaks ratio | VTK grey ramp (s) | ratio | VTK thin ramp (s) | ratio | MM + LS ratio | no peaks ratio | store write (s) | knots/ray raw → LS |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["build"]:
