@@ -1105,12 +1105,7 @@ mod tests {
         let mut rng = crate::spline::testing::Rng(5);
         for n in 0..60 {
             for _ in 0..20 {
-                let kn: Vec<Knot> = (0..n)
-                    .map(|i| Knot {
-                        t: i as f32,
-                        s: (rng.unit() * 4.0).floor() as f32,
-                    })
-                    .collect();
+                let kn = crate::spline::testing::level_ray(&mut rng, n, 4);
                 let truth: Vec<u32> = (0..n)
                     .filter(|&k| {
                         let rising = k == 0 || kn[k - 1].s < kn[k].s;

@@ -340,6 +340,17 @@ pub(crate) mod testing {
         }
     }
 
+    /// `n` knots at t = 0, 1, … whose values are random among `levels` steps (k / levels):
+    /// plateaus and equal neighbours are common.
+    pub fn level_ray(rng: &mut Rng, n: usize, levels: usize) -> Vec<Knot> {
+        (0..n)
+            .map(|i| Knot {
+                t: i as f32,
+                s: (rng.unit() * levels as f64).floor() as f32 / levels as f32,
+            })
+            .collect()
+    }
+
     /// A random smooth-ish ray function with noise, flats and jumps.
     pub fn random_ray(rng: &mut Rng, n: usize) -> Vec<Knot> {
         let f1 = rng.unit() * 20.0;
@@ -456,12 +467,7 @@ mod tests {
         let mut rng = Rng(0x7e59);
         for n in 0..70 {
             for _ in 0..30 {
-                let ray: Vec<Knot> = (0..n)
-                    .map(|i| Knot {
-                        t: i as f32,
-                        s: (rng.unit() * 3.0).floor() as f32,
-                    })
-                    .collect();
+                let ray = level_ray(&mut rng, n, 3);
                 let found = |minima: bool, avx2: bool| {
                     let mut cand = vec![0u32; n];
                     let m = if minima {
@@ -496,12 +502,7 @@ mod tests {
             let n = (rng.next_u64() % 80) as usize;
             let ray: Vec<Knot> = if case % 2 == 0 {
                 let levels = 2 + (rng.next_u64() % 6) as usize;
-                (0..n)
-                    .map(|i| Knot {
-                        t: i as f32,
-                        s: (rng.unit() * levels as f64).floor() as f32 / levels as f32,
-                    })
-                    .collect()
+                level_ray(&mut rng, n, levels)
             } else {
                 random_ray(&mut rng, n.max(2))
             };
