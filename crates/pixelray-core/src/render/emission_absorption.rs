@@ -7,9 +7,9 @@
 //!
 //! The walk stops once the transmittance is below 1e-5.
 
-use super::{Accumulator, KnotRange, RangeFn, Rgba};
+use super::{Accumulator, KnotRange, LevelPixel, RangeFn, Rgba, Scratch8};
 use crate::spline::Knot;
-use crate::tf::levels::{exp_neg, level_of, pair, ClearRanges, PAIRS};
+use crate::tf::levels::{exp_neg, level_of, pair, ClearMask16, ClearRanges, PAIRS};
 use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, TfTable};
 
@@ -32,15 +32,6 @@ impl Composite {
             *acc += self.tr * x;
         }
         self.tr *= tr;
-        self.tr >= OPAQUE_T
-    }
-    /// Add a group of segments ([`composite_group`]) behind what is there.
-    #[inline]
-    fn add_group(&mut self, c: [f32; 4], tr: f32) -> bool {
-        for (acc, x) in self.c.iter_mut().zip(c) {
-            *acc += self.tr * x as f64;
-        }
-        self.tr *= tr as f64;
         self.tr >= OPAQUE_T
     }
     fn rgba(&self) -> Rgba {
@@ -82,26 +73,49 @@ impl Accumulator for Exact<'_> {
 pub(crate) struct Pre<'a> {
     pre: &'a PreIntegrated2d,
     at_levels: bool,
+    /// Off the level-pair table: in double precision.
     acc: Composite,
-    /// The segments not yet composited (on the level-pair table), made at the first push (a
-    /// pixel its range decides never zeroes the buffers).
-    group: Option<Group>,
-    /// Composite groups with AVX2 (the same result as without).
+    /// On the level-pair table: the transmittance in front and the premultiplied colour, in
+    /// single precision, segment by segment ([`composite_step`]).
+    t: f32,
+    c: [f32; 3],
+    /// Render pixels eight at a time with AVX2 ([`Accumulator::render8`], the same result).
     avx2: bool,
 }
 
 impl<'a> Pre<'a> {
     /// `at_levels`: the spline's scalars sit exactly on the table's grid levels. `avx2`: the
-    /// CPU has AVX2 ([`avx2`]; the result does not depend on it).
+    /// CPU has AVX2 ([`crate::lanes::avx2`]; the result does not depend on it).
     pub fn new(pre: &'a PreIntegrated2d, at_levels: bool, avx2: bool) -> Self {
         Pre {
             pre,
             at_levels,
             acc: Composite::new(),
-            group: None,
+            t: 1.0,
+            c: [0.0; 3],
             avx2,
         }
     }
+    /// The level-pair table, where the render reads it.
+    #[inline]
+    fn levels(&self) -> Option<LevelEntries<'a>> {
+        self.pre.level_table().filter(|_| self.at_levels)
+    }
+}
+
+/// One segment on the level-pair table (entry `e`, length `l`, `inv_l` = 1 / the table's
+/// reference length) composited behind the transmittance `t` and premultiplied colour `c`,
+/// in single precision. This is the reference of the emission–absorption projection on the
+/// levels: the eight lanes of [`simd::render8`] do these operations in this order, and the
+/// browser's shader does the same.
+#[inline(always)]
+fn composite_step(t: &mut f32, c: &mut [f32; 3], e: [f32; 4], l: f32, inv_l: f32) {
+    let tr = exp_neg(e[3] * (l * inv_l));
+    let w = *t * (1.0 - tr);
+    for (acc, x) in c.iter_mut().zip(e) {
+        *acc += w * x;
+    }
+    *t *= tr;
 }
 
 /// The TF's clear ranges on `m` levels as a range max: 0 on a clear range, 1 elsewhere.
@@ -133,9 +147,9 @@ impl Accumulator for Pre<'_> {
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let l = b.t - a.t;
-        if let Some(t) = self.pre.level_table().filter(|_| self.at_levels) {
+        if let Some(t) = self.levels() {
             let (i, j) = (t.level(a.s), t.level(b.s));
-            return t.clear(i, j) || self.push(&t, pair(i, j) as u32, l);
+            return t.clear(i, j) || self.push(&t, pair(i, j), l);
         }
         if l <= 0.0 {
             return true;
@@ -149,175 +163,55 @@ impl Accumulator for Pre<'_> {
     }
     /// On the levels, see [`Pre::walk`].
     fn run(&mut self, k: &[Knot]) -> bool {
-        let Some(t) = self.pre.level_table().filter(|_| self.at_levels) else {
+        let Some(t) = self.levels() else {
             return k.windows(2).all(|w| self.segment(w[0], w[1]));
         };
         self.walk(&t, k, |i| t.level(k[i].s))
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let Some(t) = self.pre.level_table().filter(|_| self.at_levels && levels.len() == k.len()) else {
+        let Some(t) = self.levels().filter(|_| levels.len() == k.len()) else {
             return self.run(k);
         };
         self.walk_bytes(&t, k, levels)
     }
     fn finish(&mut self) -> Rgba {
-        if let Some(t) = self.pre.level_table().filter(|_| self.at_levels) {
-            self.flush_partial(&t);
+        if self.levels().is_some() {
+            return [self.c[0], self.c[1], self.c[2], 1.0 - self.t];
         }
         self.acc.rgba()
     }
-}
-
-/// The segments of one spline on the level-pair table that wait to be composited: their
-/// level pairs and lengths, in traversal order. Every [`GROUP`] of them is composited at
-/// once ([`composite_group`]), whichever walk pushed them, so every walk gives the same
-/// result bit for bit; [`BATCH`] groups are composited together (their sums do not depend
-/// on one another, so their arithmetic overlaps) and then added in order.
-struct Group {
-    pair: [u32; BATCH * GROUP + GROUP],
-    len: [f32; BATCH * GROUP + GROUP],
-    q: usize,
-}
-
-/// Segments composited together: one AVX2 vector of them.
-const GROUP: usize = 8;
-/// Groups composited at a time.
-const BATCH: usize = 4;
-
-impl Group {
-    fn new() -> Self {
-        Group {
-            pair: [0; BATCH * GROUP + GROUP],
-            len: [0.0; BATCH * GROUP + GROUP],
-            q: 0,
+    fn pixels8(&self) -> bool {
+        cfg!(target_arch = "x86_64") && self.avx2 && self.levels().is_some()
+    }
+    fn render8(&self, px: &[LevelPixel<'_>], scratch: &mut Scratch8, out: &mut [Rgba; 8]) {
+        let t = self.levels().expect("pixels8: on the level-pair table");
+        assert!(self.avx2 && px.len() <= 8 && px.iter().all(|p| p.knots.len() == p.levels.len()));
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2 (`Pre::new`'s `avx2`); every pixel has one level per knot.
+        unsafe {
+            simd::render8(&t, px, scratch, out)
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (t, scratch, out);
+            unreachable!("pixels8 is false here")
         }
     }
-}
-
-/// One group of segments (level pairs `pair`, lengths `len`) on the level-pair table `lv`,
-/// composited front to back: its premultiplied colour (per channel; the fourth lane is not
-/// used) in front of a transmittance of one, and its transmittance. In single precision
-/// with the transmittances' running products as a vector scan (steps 1, 2, 4) and the
-/// colours summed over the even and the odd segments apart: the order [`simd::composite`]
-/// computes in, so that the two agree bit for bit.
-#[inline]
-fn composite_group(lv: &[[f32; 4]; PAIRS], inv_l: f32, pair: &[u32; GROUP], len: &[f32; GROUP]) -> ([f32; 4], f32) {
-    let e: [[f32; 4]; GROUP] = std::array::from_fn(|i| lv[pair[i] as usize & (PAIRS - 1)]);
-    let tr: [f32; GROUP] = std::array::from_fn(|i| exp_neg(e[i][3] * (len[i] * inv_l)));
-    let mut s = tr;
-    for d in [1, 2, 4] {
-        let prev = s;
-        for i in d..GROUP {
-            s[i] = prev[i] * prev[i - d];
-        }
-    }
-    // Each segment's weight: the transmittance in front of it (within the group) times its
-    // opacity.
-    let w: [f32; GROUP] = std::array::from_fn(|i| {
-        let front = if i == 0 { 1.0 } else { s[i - 1] };
-        front * (1.0 - tr[i])
-    });
-    let (mut even, mut odd) = ([0.0f32; 4], [0.0f32; 4]);
-    for i in (0..GROUP).step_by(2) {
-        for c in 0..4 {
-            even[c] += w[i] * e[i][c];
-            odd[c] += w[i + 1] * e[i + 1][c];
-        }
-    }
-    (std::array::from_fn(|c| even[c] + odd[c]), s[GROUP - 1])
-}
-
-/// [`composite_group`] on each of the first `groups` groups of a batch (the others left clear).
-fn batch(
-    lv: &[[f32; 4]; PAIRS],
-    inv_l: f32,
-    pair: &[u32; BATCH * GROUP],
-    len: &[f32; BATCH * GROUP],
-    groups: usize,
-) -> [([f32; 4], f32); BATCH] {
-    std::array::from_fn(|b| {
-        if b < groups {
-            let r = b * GROUP..(b + 1) * GROUP;
-            composite_group(
-                lv,
-                inv_l,
-                pair[r.clone()].try_into().expect("a group"),
-                len[r].try_into().expect("a group"),
-            )
-        } else {
-            ([0.0; 4], 1.0)
-        }
-    })
 }
 
 impl Pre<'_> {
-    /// Push a segment that is not clear (pair index `p`, length `l`; none of zero length);
-    /// `false` once the composite is opaque.
+    /// Composite a segment that is not clear (pair index `p`, length `l`; one of length zero
+    /// changes nothing); `false` once the composite is opaque.
     #[inline(always)]
-    fn push(&mut self, t: &LevelEntries, p: u32, l: f32) -> bool {
+    fn push(&mut self, t: &LevelEntries, p: usize, l: f32) -> bool {
         if l > 0.0 {
-            let g = self.group.get_or_insert_with(Group::new);
-            g.pair[g.q] = p;
-            g.len[g.q] = l;
-            g.q += 1;
-            if g.q == BATCH * GROUP {
-                return self.flush(t);
-            }
+            composite_step(&mut self.t, &mut self.c, t.entries()[p & (PAIRS - 1)], l, t.inv_l_ref);
         }
-        true
-    }
-    /// Composite the first [`BATCH`] groups of waiting segments and move the rest forward;
-    /// `false` (and nothing left waiting) once the composite is opaque. (Not inlined into the
-    /// walks, whose loops would otherwise reload this one's constants at every segment.)
-    #[inline(never)]
-    fn flush(&mut self, t: &LevelEntries) -> bool {
-        let go = self.composite(t, BATCH);
-        let g = self.group.as_mut().expect("a full batch was pushed");
-        g.q -= BATCH * GROUP;
-        g.pair.copy_within(BATCH * GROUP.., 0);
-        g.len.copy_within(BATCH * GROUP.., 0);
-        if !go {
-            g.q = 0;
-        }
-        go
-    }
-    /// Composite the first `groups` (≤ [`BATCH`]) groups and add them in order, up to the
-    /// one that makes the composite opaque (then `false`); the batch's other segments are
-    /// of length zero.
-    fn composite(&mut self, t: &LevelEntries, groups: usize) -> bool {
-        let Some(g) = &self.group else {
-            return true;
-        };
-        let pair: &[u32; BATCH * GROUP] = g.pair[..BATCH * GROUP].try_into().expect("a batch");
-        let len: &[f32; BATCH * GROUP] = g.len[..BATCH * GROUP].try_into().expect("a batch");
-        #[cfg(target_arch = "x86_64")]
-        let sums = if self.avx2 {
-            // SAFETY: the CPU has AVX2 (`Pre::new`'s `avx2`).
-            unsafe { simd::composite_batch(t.entries(), t.inv_l_ref, pair, len, groups) }
-        } else {
-            batch(t.entries(), t.inv_l_ref, pair, len, groups)
-        };
-        #[cfg(not(target_arch = "x86_64"))]
-        let sums = batch(t.entries(), t.inv_l_ref, pair, len, groups);
-        sums[..groups].iter().all(|&(c, tr)| self.acc.add_group(c, tr))
-    }
-    /// Composite what waits (less than a batch), padded with segments of length zero, which
-    /// add nothing.
-    fn flush_partial(&mut self, t: &LevelEntries) {
-        let Some(g) = self.group.as_mut().filter(|g| g.q > 0) else {
-            return;
-        };
-        let groups = g.q.div_ceil(GROUP);
-        for i in g.q..BATCH * GROUP {
-            g.pair[i] = 0;
-            g.len[i] = 0.0;
-        }
-        g.q = 0;
-        self.composite(t, groups);
+        self.t >= OPAQUE_T as f32
     }
     /// The knots of one run (with `level(i)`, knot `i`'s level), front to back: the segments
     /// the TF leaves clear are passed over on their levels alone (two reads each, the knots'
-    /// depths not read); the others are pushed to the group.
+    /// depths not read); the others are composited.
     #[inline]
     fn walk(&mut self, t: &LevelEntries, k: &[Knot], level: impl Fn(usize) -> u8) -> bool {
         let Some(mut li) = (!k.is_empty()).then(|| level(0)) else {
@@ -325,7 +219,7 @@ impl Pre<'_> {
         };
         for i in 1..k.len() {
             let lj = level(i);
-            if !t.clear(li, lj) && !self.push(t, pair(li, lj) as u32, k[i].t - k[i - 1].t) {
+            if !t.clear(li, lj) && !self.push(t, pair(li, lj), k[i].t - k[i - 1].t) {
                 return false;
             }
             li = lj;
@@ -335,83 +229,161 @@ impl Pre<'_> {
     /// [`Self::walk`] on the knots' byte levels `lv` (one per knot): where the TF's clear
     /// ranges are a few intervals, 16 segments' clear tests at a time, as byte-wise vector
     /// operations ([`crate::tf::levels::ClearMask16::not_clear`], tested equal to the
-    /// pair test), and with AVX2 the segments not clear of eight at a time pushed together.
+    /// pair test).
     #[inline]
     fn walk_bytes(&mut self, t: &LevelEntries, k: &[Knot], lv: &[u8]) -> bool {
         let Some(iv) = t.intervals.filter(|_| k.len() == lv.len()) else {
             return self.walk(t, k, |i| lv[i]);
         };
-        let n = k.len();
         let iv = iv.mask16();
         let mut i = 1; // the segment from knot i − 1 to knot i
-        while i + 16 <= n {
-            let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
-            // The segments not clear, as bits.
-            let m = iv.not_clear(w);
-            if m != 0 && !self.push16(t, k, lv, i, m) {
-                return false;
+        while i < k.len() {
+            let (m, _) = window16(&iv, k, lv, i);
+            let mut m = m;
+            while m != 0 {
+                let s = i + m.trailing_zeros() as usize;
+                m &= m - 1;
+                if !self.push(t, pair(lv[s - 1], lv[s]), k[s].t - k[s - 1].t) {
+                    return false;
+                }
             }
             i += 16;
         }
-        if i < n {
-            // The last (fewer than 16) segments the same way, from copies padded with the
-            // last knot (their bits masked off).
-            let r = n - i;
-            let (mut kb, mut wb) = ([k[n - 1]; 17], [lv[n - 1]; 17]);
-            kb[..=r].copy_from_slice(&k[i - 1..]);
-            wb[..=r].copy_from_slice(&lv[i - 1..]);
-            let m = iv.not_clear(&wb) & ((1 << r) - 1);
-            if m != 0 && !self.push16(t, &kb, &wb, 1, m) {
-                return false;
-            }
-        }
         true
     }
-    /// Push the segments ending at knots `i .. i + 16` whose bits are set in `m` (not clear);
-    /// `false` once the composite is opaque.
-    #[inline(always)]
-    fn push16(&mut self, t: &LevelEntries, k: &[Knot], lv: &[u8], i: usize, m: u32) -> bool {
-        assert!(i >= 1 && i + 16 <= k.len() && k.len() == lv.len());
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: the CPU has AVX2; knots and levels `i − 1 .. i + 16` exist (above).
-            return unsafe { self.push16_avx2(t, k, lv, i, m) };
-        }
-        let mut m = m;
-        while m != 0 {
-            let s = i + m.trailing_zeros() as usize;
-            m &= m - 1;
-            if !self.push(t, pair(lv[s - 1], lv[s]) as u32, k[s].t - k[s - 1].t) {
-                return false;
-            }
-        }
-        true
+}
+
+/// The clear test of the 16 segments ending at knots `i .. i + 16` (those past the last knot
+/// masked off): bit `j` set where segment `i + j` is not clear; and whether all 16 exist.
+#[inline(always)]
+fn window16(iv: &ClearMask16, k: &[Knot], lv: &[u8], i: usize) -> (u32, bool) {
+    let n = k.len();
+    if i + 16 <= n {
+        let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
+        return (iv.not_clear(w), true);
     }
-    /// Push the segments ending at knots `i .. i + 16` whose bits are set in `m` (not clear),
-    /// eight at a time: their pairs and lengths as vectors, those with a length above zero
-    /// packed to the front and stored after the waiting ones (what [`Self::push`] does one
-    /// by one).
-    #[cfg(target_arch = "x86_64")]
+    // The last (fewer than 16) segments, from a copy padded with the last level.
+    let r = n - i;
+    let mut wb = [lv[n - 1]; 17];
+    wb[..=r].copy_from_slice(&lv[i - 1..]);
+    (iv.not_clear(&wb) & ((1 << r) - 1), false)
+}
+
+/// Segments gathered per pixel before they are composited: at least this many (or all that
+/// are left), in one round of [`simd::render8`].
+const ROUND: usize = 64;
+/// Room per pixel in a [`Scratch8`]: a round's segments, the last window's and the eight a
+/// vector store writes.
+const LANE: usize = ROUND + 32;
+
+/// Eight pixels at a time, one per AVX2 lane.
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::{window16, LevelEntries, LevelPixel, Scratch8, LANE, OPAQUE_T, PAIRS, ROUND};
+    use crate::render::Rgba;
+    use crate::spline::Knot;
+    use crate::tf::levels::{pair, ClearMask16};
+    use std::arch::x86_64::*;
+
+    /// [`crate::tf::levels::exp_neg`] on eight lanes: the same operations (inputs are not NaN).
+    #[inline]
     #[target_feature(enable = "avx2")]
-    unsafe fn push16_avx2(&mut self, t: &LevelEntries, k: &[Knot], lv: &[u8], i: usize, m: u32) -> bool {
-        use std::arch::x86_64::*;
-        for h in [0, GROUP] {
-            let bits = (m >> h) & 0xff;
-            if bits == 0 {
-                continue;
+    unsafe fn exp_neg8(x: __m256) -> __m256 {
+        const C: [f32; 6] = crate::tf::levels::EXP_NEG_POLY;
+        let c = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(87.0));
+        let y = _mm256_mul_ps(_mm256_xor_ps(c, _mm256_set1_ps(-0.0)), _mm256_set1_ps(std::f32::consts::LOG2_E));
+        let n = _mm256_floor_ps(_mm256_add_ps(y, _mm256_set1_ps(0.5)));
+        let f = _mm256_sub_ps(y, n);
+        let mut p = _mm256_mul_ps(f, _mm256_set1_ps(C[5]));
+        for k in (0..5).rev() {
+            p = _mm256_mul_ps(f, _mm256_add_ps(_mm256_set1_ps(C[k]), p));
+        }
+        let biased = _mm256_and_si256(
+            _mm256_castps_si256(_mm256_add_ps(n, _mm256_set1_ps(127.0 + 8_388_608.0))),
+            _mm256_set1_epi32(0x7f_ffff),
+        );
+        _mm256_mul_ps(
+            _mm256_add_ps(_mm256_set1_ps(1.0), p),
+            _mm256_castsi256_ps(_mm256_slli_epi32::<23>(biased)),
+        )
+    }
+
+    /// Gather the segments of one pixel that are not clear and not of length zero, from the
+    /// segment ending at knot `*i`, into `pair` and `len` (in order) until at least [`ROUND`]
+    /// are there or the knots end; `*i` moves past them. Their number.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn gather(
+        t: &LevelEntries,
+        iv: Option<&ClearMask16>,
+        k: &[Knot],
+        lv: &[u8],
+        i: &mut usize,
+        pair_out: &mut [u32; LANE],
+        len_out: &mut [f32; LANE],
+    ) -> usize {
+        let n = k.len();
+        let mut q = 0;
+        let Some(iv) = iv else {
+            // Clear ranges that are not a few intervals: segment by segment.
+            while q < ROUND && *i < n {
+                let (a, b) = (lv[*i - 1], lv[*i]);
+                let l = k[*i].t - k[*i - 1].t;
+                if !t.clear(a, b) && l > 0.0 {
+                    pair_out[q] = pair(a, b) as u32;
+                    len_out[q] = l;
+                    q += 1;
+                }
+                *i += 1;
             }
+            return q;
+        };
+        while q < ROUND && *i < n {
+            let (m, whole) = window16(iv, k, lv, *i);
+            if m != 0 {
+                if whole {
+                    q = pack16(k, lv, *i, m, q, pair_out, len_out);
+                } else {
+                    // The last window from copies padded with the last knot (its bits are off).
+                    let r = n - *i;
+                    let (mut kb, mut wb) = ([k[n - 1]; 17], [lv[n - 1]; 17]);
+                    kb[..=r].copy_from_slice(&k[*i - 1..]);
+                    wb[..=r].copy_from_slice(&lv[*i - 1..]);
+                    q = pack16(&kb, &wb, 1, m, q, pair_out, len_out);
+                }
+            }
+            *i += 16;
+        }
+        q
+    }
+
+    /// Store the segments ending at knots `i .. i + 16` whose bits are set in `m` and whose
+    /// length is above zero at `q ..` of `pair_out` and `len_out`, eight at a time (left-packed
+    /// vectors); the new count.
+    #[inline(always)]
+    unsafe fn pack16(
+        k: &[Knot],
+        lv: &[u8],
+        i: usize,
+        m: u32,
+        mut q: usize,
+        pair_out: &mut [u32; LANE],
+        len_out: &mut [f32; LANE],
+    ) -> usize {
+        assert!(i >= 1 && i + 16 <= k.len() && k.len() == lv.len() && q + 16 <= LANE);
+        let kp = k.as_ptr() as *const f32;
+        let lp = lv.as_ptr();
+        // SAFETY (all reads): knots and levels i − 1 .. i + 16 exist (the assert).
+        let depths = |at: usize| {
+            let a = _mm256_loadu_ps(kp.add(2 * at));
+            let b = _mm256_loadu_ps(kp.add(2 * at + 8));
+            // (t0 t1 t4 t5 | t2 t3 t6 t7) → t0 .. t7
+            let t = _mm256_shuffle_ps::<0b10_00_10_00>(a, b);
+            _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(t)))
+        };
+        for h in [0, 8] {
             let j = i + h;
-            // SAFETY (all reads): knots and levels j − 1 .. j + 8 are inside the slices.
-            let kp = k.as_ptr() as *const f32;
-            let depths = |at: usize| {
-                let a = _mm256_loadu_ps(kp.add(2 * at));
-                let b = _mm256_loadu_ps(kp.add(2 * at + 8));
-                // (t0 t1 t4 t5 | t2 t3 t6 t7) → t0 .. t7
-                let t = _mm256_shuffle_ps::<0b10_00_10_00>(a, b);
-                _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(t)))
-            };
             let l = _mm256_sub_ps(depths(j), depths(j - 1));
-            let lp = lv.as_ptr();
             let li = _mm256_cvtepu8_epi32(_mm_loadl_epi64(lp.add(j - 1) as *const __m128i));
             let lj = _mm256_cvtepu8_epi32(_mm_loadl_epi64(lp.add(j) as *const __m128i));
             // `pair(li, lj)`: (lj − li) mod 256 above li.
@@ -419,133 +391,111 @@ impl Pre<'_> {
                 _mm256_slli_epi32::<8>(_mm256_and_si256(_mm256_sub_epi32(lj, li), _mm256_set1_epi32(0xff))),
                 li,
             );
-            let keep = bits & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(l, _mm256_setzero_ps())) as u32;
-            if keep == 0 {
-                continue;
-            }
+            let keep = (m >> h) & 0xff & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(l, _mm256_setzero_ps())) as u32;
             let idx = _mm256_cvtepu8_epi32(_mm_loadl_epi64(crate::lanes::PACK[keep as usize].as_ptr() as *const __m128i));
-            let g = self.group.get_or_insert_with(Group::new);
-            debug_assert!(g.q < BATCH * GROUP);
-            _mm256_storeu_si256(g.pair.as_mut_ptr().add(g.q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
-            _mm256_storeu_ps(g.len.as_mut_ptr().add(g.q), _mm256_permutevar8x32_ps(l, idx));
-            g.q += keep.count_ones() as usize;
-            if g.q >= BATCH * GROUP && !self.flush(t) {
-                return false;
+            // SAFETY: q + 8 ≤ LANE (the assert).
+            _mm256_storeu_si256(pair_out.as_mut_ptr().add(q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
+            _mm256_storeu_ps(len_out.as_mut_ptr().add(q), _mm256_permutevar8x32_ps(l, idx));
+            q += keep.count_ones() as usize;
+        }
+        q
+    }
+
+    /// Up to eight pixels (none blank, one level per knot), one per lane: each gathers up to
+    /// a round of its segments that are not clear ([`gather`]), then the lanes composite
+    /// theirs step by step together ([`super::composite_step`] on each lane: the same result
+    /// as the pixel alone, bit for bit); rounds repeat while a pixel has segments left and is
+    /// not opaque.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn render8(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut Scratch8, out: &mut [Rgba; 8]) {
+        if scratch.pair.len() != 8 * LANE {
+            scratch.pair = vec![0; 8 * LANE];
+            scratch.len = vec![0.0; 8 * LANE];
+        }
+        let iv = t.intervals.map(|iv| iv.mask16());
+        let table = t.entries().as_ptr() as *const f32;
+        let inv_l = _mm256_set1_ps(t.inv_l_ref);
+        let one = _mm256_set1_ps(1.0);
+        let opaque = _mm256_set1_ps(OPAQUE_T as f32);
+        let (mut tr_front, mut cr, mut cg, mut cb) = (one, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+        // Each pixel's next segment (ending at knot `next[j]`), and whether it goes on.
+        let mut next = [1usize; 8];
+        let mut live = [false; 8];
+        for (j, p) in px.iter().enumerate() {
+            live[j] = p.knots.len() >= 2;
+        }
+        loop {
+            let mut count = [0i32; 8];
+            for (j, p) in px.iter().enumerate() {
+                if live[j] {
+                    let lane = j * LANE..(j + 1) * LANE;
+                    let pair_out: &mut [u32; LANE] = (&mut scratch.pair[lane.clone()]).try_into().expect("a lane");
+                    let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
+                    count[j] = gather(t, iv.as_ref(), p.knots, p.levels, &mut next[j], pair_out, len_out) as i32;
+                }
+            }
+            let steps = *count.iter().max().expect("eight lanes") as usize;
+            if steps == 0 {
+                break;
+            }
+            let counts = _mm256_loadu_si256(count.as_ptr() as *const __m256i);
+            let pairs = scratch.pair.as_ptr();
+            let lens = scratch.len.as_ptr();
+            for s in 0..steps {
+                // The lanes whose pixel has a segment here and is not yet opaque.
+                let has = _mm256_castsi256_ps(_mm256_cmpgt_epi32(counts, _mm256_set1_epi32(s as i32)));
+                let on = _mm256_and_ps(has, _mm256_cmp_ps::<_CMP_GE_OQ>(tr_front, opaque));
+                if _mm256_movemask_ps(on) == 0 {
+                    break;
+                }
+                // SAFETY (the reads): s < LANE; pair indices are masked below PAIRS.
+                let e: [__m128; 8] =
+                    std::array::from_fn(|j| _mm_loadu_ps(table.add(4 * (*pairs.add(j * LANE + s) as usize & (PAIRS - 1)))));
+                let len = _mm256_setr_ps(
+                    *lens.add(s),
+                    *lens.add(LANE + s),
+                    *lens.add(2 * LANE + s),
+                    *lens.add(3 * LANE + s),
+                    *lens.add(4 * LANE + s),
+                    *lens.add(5 * LANE + s),
+                    *lens.add(6 * LANE + s),
+                    *lens.add(7 * LANE + s),
+                );
+                // The entries as four vectors of one channel each (lane j: entry j).
+                let two = |a: usize| _mm256_set_m128(e[a + 4], e[a]);
+                let (a0, a1, a2, a3) = (two(0), two(1), two(2), two(3));
+                let (t0, t1) = (_mm256_unpacklo_ps(a0, a1), _mm256_unpackhi_ps(a0, a1));
+                let (t2, t3) = (_mm256_unpacklo_ps(a2, a3), _mm256_unpackhi_ps(a2, a3));
+                let r = _mm256_shuffle_ps::<0b01_00_01_00>(t0, t2);
+                let g = _mm256_shuffle_ps::<0b11_10_11_10>(t0, t2);
+                let b = _mm256_shuffle_ps::<0b01_00_01_00>(t1, t3);
+                let tau = _mm256_shuffle_ps::<0b11_10_11_10>(t1, t3);
+                // A lane without a segment here gets an optical depth of zero, a lane that is
+                // opaque a transmittance of one; and both a weight of zero: they change
+                // nothing. (The opacity test is not made before the exponential, which would
+                // then wait for the previous step.)
+                let x = _mm256_and_ps(_mm256_mul_ps(tau, _mm256_mul_ps(len, inv_l)), has);
+                let tr = _mm256_blendv_ps(one, exp_neg8(x), on);
+                let w = _mm256_and_ps(_mm256_mul_ps(tr_front, _mm256_sub_ps(one, tr)), on);
+                cr = _mm256_add_ps(cr, _mm256_mul_ps(w, r));
+                cg = _mm256_add_ps(cg, _mm256_mul_ps(w, g));
+                cb = _mm256_add_ps(cb, _mm256_mul_ps(w, b));
+                tr_front = _mm256_mul_ps(tr_front, tr);
+            }
+            let mut front = [0.0f32; 8];
+            _mm256_storeu_ps(front.as_mut_ptr(), tr_front);
+            for (j, p) in px.iter().enumerate() {
+                live[j] = live[j] && next[j] < p.knots.len() && front[j] >= OPAQUE_T as f32;
             }
         }
-        true
-    }
-}
-
-/// [`composite_group`] with AVX2: the same operations in the same order, lane by lane.
-#[cfg(target_arch = "x86_64")]
-mod simd {
-    use super::{BATCH, GROUP, PAIRS};
-    use std::arch::x86_64::*;
-
-    /// [`crate::tf::levels::exp_neg`] on four vectors of eight lanes, each operation on all
-    /// four before the next (so that the four chains of dependent operations overlap); the
-    /// same operations as on one lane (inputs are not NaN).
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    unsafe fn exp_neg_n<const N: usize>(x: [__m256; N]) -> [__m256; N] {
-        const C: [f32; 6] = crate::tf::levels::EXP_NEG_POLY;
-        let c = x.map(|x| _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(87.0)));
-        let y = c.map(|c| _mm256_mul_ps(_mm256_xor_ps(c, _mm256_set1_ps(-0.0)), _mm256_set1_ps(std::f32::consts::LOG2_E)));
-        let n = y.map(|y| _mm256_floor_ps(_mm256_add_ps(y, _mm256_set1_ps(0.5))));
-        let f: [__m256; N] = std::array::from_fn(|b| _mm256_sub_ps(y[b], n[b]));
-        let mut p = f.map(|f| _mm256_mul_ps(f, _mm256_set1_ps(C[5])));
-        for k in (0..5).rev() {
-            p = std::array::from_fn(|b| _mm256_mul_ps(f[b], _mm256_add_ps(_mm256_set1_ps(C[k]), p[b])));
+        let mut c = [[0.0f32; 8]; 4];
+        _mm256_storeu_ps(c[0].as_mut_ptr(), cr);
+        _mm256_storeu_ps(c[1].as_mut_ptr(), cg);
+        _mm256_storeu_ps(c[2].as_mut_ptr(), cb);
+        _mm256_storeu_ps(c[3].as_mut_ptr(), tr_front);
+        for (j, o) in out.iter_mut().enumerate().take(px.len()) {
+            *o = [c[0][j], c[1][j], c[2][j], 1.0 - c[3][j]];
         }
-        std::array::from_fn(|b| {
-            let biased = _mm256_and_si256(
-                _mm256_castps_si256(_mm256_add_ps(n[b], _mm256_set1_ps(127.0 + 8_388_608.0))),
-                _mm256_set1_epi32(0x7f_ffff),
-            );
-            _mm256_mul_ps(
-                _mm256_add_ps(_mm256_set1_ps(1.0), p[b]),
-                _mm256_castsi256_ps(_mm256_slli_epi32::<23>(biased)),
-            )
-        })
-    }
-
-    /// `x` moved up by `D` lanes, ones below (the scan's step).
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    unsafe fn shift_up<const D: i32, const BLEND: i32>(x: __m256) -> __m256 {
-        let idx = _mm256_setr_epi32(-D, 1 - D, 2 - D, 3 - D, 4 - D, 5 - D, 6 - D, 7 - D);
-        let idx = _mm256_and_si256(idx, _mm256_set1_epi32(7));
-        _mm256_blend_ps::<BLEND>(_mm256_permutevar8x32_ps(x, idx), _mm256_set1_ps(1.0))
-    }
-
-    /// [`super::batch`]: its first `groups` groups.
-    #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn composite_batch(
-        lv: &[[f32; 4]; PAIRS],
-        inv_l: f32,
-        pair: &[u32; BATCH * GROUP],
-        len: &[f32; BATCH * GROUP],
-        groups: usize,
-    ) -> [([f32; 4], f32); BATCH] {
-        let mut out = [([0.0; 4], 1.0); BATCH];
-        match groups {
-            0 => {}
-            1 => out[..1].copy_from_slice(&composite_n::<1>(lv, inv_l, pair, len)),
-            2 => out[..2].copy_from_slice(&composite_n::<2>(lv, inv_l, pair, len)),
-            3 => out[..3].copy_from_slice(&composite_n::<3>(lv, inv_l, pair, len)),
-            _ => out = composite_n::<BATCH>(lv, inv_l, pair, len),
-        }
-        out
-    }
-
-    /// The first `N` groups of a batch: [`super::composite_group`]'s operations on eight
-    /// lanes, each step on the `N` groups before the next, so that their arithmetic overlaps.
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    unsafe fn composite_n<const N: usize>(
-        lv: &[[f32; 4]; PAIRS],
-        inv_l: f32,
-        pair: &[u32; BATCH * GROUP],
-        len: &[f32; BATCH * GROUP],
-    ) -> [([f32; 4], f32); N] {
-        let base = lv.as_ptr() as *const f32;
-        // SAFETY (the reads): every index is masked below PAIRS, so its entry is in the table.
-        let e: [[__m128; GROUP]; N] =
-            std::array::from_fn(|b| std::array::from_fn(|i| _mm_loadu_ps(base.add(4 * (pair[b * GROUP + i] as usize & (PAIRS - 1))))));
-        // The entries' fourth floats (τ_L) as one vector per group: a transpose of their upper halves.
-        let tau_l: [__m256; N] = std::array::from_fn(|b| {
-            let two = |a: usize| _mm256_set_m128(e[b][a + 4], e[b][a]);
-            _mm256_shuffle_ps::<0b11_10_11_10>(_mm256_unpackhi_ps(two(0), two(1)), _mm256_unpackhi_ps(two(2), two(3)))
-        });
-        let inv_l = _mm256_set1_ps(inv_l);
-        let x: [__m256; N] =
-            std::array::from_fn(|b| _mm256_mul_ps(tau_l[b], _mm256_mul_ps(_mm256_loadu_ps(len.as_ptr().add(b * GROUP)), inv_l)));
-        let tr = exp_neg_n(x);
-        let mut s = tr;
-        s = s.map(|s| _mm256_mul_ps(s, shift_up::<1, 0b0000_0001>(s)));
-        s = s.map(|s| _mm256_mul_ps(s, shift_up::<2, 0b0000_0011>(s)));
-        s = s.map(|s| _mm256_mul_ps(s, shift_up::<4, 0b0000_1111>(s)));
-        let mut w = [[0.0f32; GROUP]; N];
-        for b in 0..N {
-            let wb = _mm256_mul_ps(shift_up::<1, 0b0000_0001>(s[b]), _mm256_sub_ps(_mm256_set1_ps(1.0), tr[b]));
-            _mm256_storeu_ps(w[b].as_mut_ptr(), wb);
-        }
-        let (mut even, mut odd) = ([_mm_setzero_ps(); N], [_mm_setzero_ps(); N]);
-        for i in (0..GROUP).step_by(2) {
-            for b in 0..N {
-                even[b] = _mm_add_ps(even[b], _mm_mul_ps(_mm_set1_ps(w[b][i]), e[b][i]));
-                odd[b] = _mm_add_ps(odd[b], _mm_mul_ps(_mm_set1_ps(w[b][i + 1]), e[b][i + 1]));
-            }
-        }
-        std::array::from_fn(|b| {
-            let mut c = [0.0f32; 4];
-            _mm_storeu_ps(c.as_mut_ptr(), _mm_add_ps(even[b], odd[b]));
-            (
-                c,
-                _mm256_cvtss_f32(_mm256_permutevar8x32_ps(s[b], _mm256_set1_epi32(GROUP as i32 - 1))),
-            )
-        })
     }
 }
 
@@ -610,55 +560,107 @@ mod tests {
     use crate::tf::testing::random_table;
     use crate::tf::TieRule;
 
-    #[test]
-    fn the_vector_group_composite_is_the_scalar_one_bit_for_bit() {
-        if !avx2() {
-            return; // nothing to compare with: the scalar composite is the only one here
+    /// A ray of `n` knots on 256 levels, some knots at one depth (segments of length zero).
+    fn level_ray(rng: &mut Rng, n: usize) -> (Vec<Knot>, Vec<u8>) {
+        let mut k = random_ray(rng, n);
+        for (i, x) in k.iter_mut().enumerate() {
+            x.s = (x.s * 255.0).round() / 255.0;
+            if i % 13 == 4 {
+                x.t = (x.t * 2.0).floor() / 2.0;
+            }
         }
-        let mut rng = Rng(0x5eed_1234);
-        let mut lv: Box<[[f32; 4]; PAIRS]> = vec![[0.0f32; 4]; PAIRS].into_boxed_slice().try_into().unwrap();
-        for e in lv.iter_mut() {
-            let u = rng.unit();
-            // Clear entries, thin ones and nearly opaque ones.
-            let tau = if u < 0.2 { 0.0 } else { (rng.unit() * rng.unit() * 30.0) as f32 };
-            *e = [rng.unit() as f32, rng.unit() as f32, rng.unit() as f32, tau];
-        }
-        for g in 0..5_000 {
-            let pair: [u32; BATCH * GROUP] = std::array::from_fn(|_| (rng.next_u64() % PAIRS as u64) as u32);
-            let len: [f32; BATCH * GROUP] = std::array::from_fn(|i| if (g + i) % 11 == 0 { 0.0 } else { (rng.unit() * 3.0) as f32 });
-            let inv_l = (0.2 + rng.unit() * 4.0) as f32;
-            let bits = |b: [([f32; 4], f32); BATCH]| b.map(|(c, tr)| (c.map(f32::to_bits), tr.to_bits()));
-            let want = bits(batch(&lv, inv_l, &pair, &len, BATCH));
-            // SAFETY: the CPU has AVX2 (checked above).
-            let got = bits(unsafe { simd::composite_batch(&lv, inv_l, &pair, &len, BATCH) });
-            let n = 1 + g % BATCH;
-            let part = bits(unsafe { simd::composite_batch(&lv, inv_l, &pair, &len, n) });
-            assert_eq!(bits(batch(&lv, inv_l, &pair, &len, n)), part, "batch {g}, {n} groups");
-            assert_eq!(want, got, "batch {g}: {pair:?} {len:?}");
-        }
+        k.windows(2).for_each(|w| assert!(w[0].t <= w[1].t));
+        let lv = k.iter().map(|x| level_of(x.s, 256) as u8).collect();
+        (k, lv)
+    }
+
+    /// A TF clear on every other of 24 stretches.
+    fn comb_table(rng: &mut Rng) -> crate::tf::TfTable {
+        let pts = (0..48)
+            .map(|i| crate::tf::TfPoint {
+                s: i as f32 / 47.0,
+                rgba: [
+                    rng.unit() as f32,
+                    rng.unit() as f32,
+                    rng.unit() as f32,
+                    if (i / 2) % 2 == 0 { 0.0 } else { rng.unit() as f32 },
+                ],
+            })
+            .collect();
+        crate::tf::TransferFunction::new(pts, 1.0).unwrap().table(256).unwrap()
     }
 
     #[test]
-    fn walks_with_and_without_avx2_and_segment_by_segment_agree_bit_for_bit() {
+    fn eight_pixels_together_are_each_pixel_alone_bit_for_bit() {
+        if !avx2() {
+            return; // nothing to compare with: pixels one by one are the only way here
+        }
+        let mut rng = Rng(0x8_1a2e5);
+        let (mut intervals, mut opaque, mut long) = (0, 0, 0);
+        let mut scratch = Scratch8::default();
+        for case in 0..60 {
+            // Every third TF a comb of clear and opaque stretches: more clear ranges than a
+            // few intervals.
+            let table = if case % 3 == 0 {
+                comb_table(&mut rng)
+            } else {
+                random_table(&mut rng, 256)
+            };
+            let rm = RangeMaxTable::sparse(table, TieRule::Smaller);
+            // Thin and dense media: some rays turn opaque, some never do.
+            let pre = PreIntegrated2d::on_levels(&rm, 256, 0.05 + rng.unit() * 40.0);
+            intervals += pre.level_table().unwrap().intervals.is_some() as usize;
+            for batch in 0..6 {
+                let lanes = 1 + (rng.next_u64() % 8) as usize;
+                // Short rays, rays of a few rounds, and pixels of no segment.
+                let rays: Vec<(Vec<Knot>, Vec<u8>)> = (0..lanes)
+                    .map(|_| {
+                        let n = match rng.next_u64() % 6 {
+                            0 => (rng.next_u64() % 3) as usize,
+                            1 => 150 + (rng.next_u64() % 300) as usize,
+                            _ => 2 + (rng.next_u64() % 60) as usize,
+                        };
+                        level_ray(&mut rng, n)
+                    })
+                    .collect();
+                let px: Vec<LevelPixel> = rays.iter().map(|(k, lv)| LevelPixel { knots: k, levels: lv }).collect();
+                let p = Pre::new(&pre, true, true);
+                assert!(p.pixels8());
+                let mut got = [[f32::NAN; 4]; 8];
+                p.render8(&px, &mut scratch, &mut got);
+                for (j, (k, lv)) in rays.iter().enumerate() {
+                    let mut alone = Pre::new(&pre, true, false);
+                    alone.run_levels(k, lv);
+                    let want = alone.finish();
+                    opaque += (want[3] > 1.0 - 1e-5) as usize;
+                    long += (k.len() > 2 * ROUND) as usize;
+                    assert_eq!(
+                        got[j].map(f32::to_bits),
+                        want.map(f32::to_bits),
+                        "case {case}, batch {batch}, lane {j} of {lanes}"
+                    );
+                }
+            }
+        }
+        assert!(
+            (5..60).contains(&intervals),
+            "{intervals} TFs of clear intervals: both gathers must run"
+        );
+        assert!(opaque >= 20 && long >= 20, "{opaque} opaque rays, {long} long ones");
+    }
+
+    #[test]
+    fn walks_and_segment_by_segment_agree_bit_for_bit() {
         let mut rng = Rng(0xabc_def1);
-        let mut walked_avx2 = 0;
+        let mut walked_intervals = 0;
         for case in 0..40 {
             let rm = RangeMaxTable::sparse(random_table(&mut rng, 256), TieRule::Smaller);
             let pre = PreIntegrated2d::on_levels(&rm, 256, 0.3 + rng.unit());
             let t = pre.level_table().unwrap();
-            walked_avx2 += (t.intervals.is_some() && avx2()) as usize;
+            walked_intervals += t.intervals.is_some() as usize;
             for r in 0..10 {
                 let n = 20 + (rng.next_u64() % 200) as usize;
-                let mut k = random_ray(&mut rng, n);
-                // On the levels, some knots at one depth (segments of length zero).
-                for (i, x) in k.iter_mut().enumerate() {
-                    x.s = (x.s * 255.0).round() / 255.0;
-                    if i % 13 == 4 {
-                        x.t = (x.t * 2.0).floor() / 2.0;
-                    }
-                }
-                k.windows(2).for_each(|w| assert!(w[0].t <= w[1].t));
-                let lv: Vec<u8> = k.iter().map(|x| level_of(x.s, 256) as u8).collect();
+                let (k, lv) = level_ray(&mut rng, n);
                 let mut by_segment = Pre::new(&pre, true, false);
                 for w in k.windows(2) {
                     if !by_segment.segment(w[0], w[1]) {
@@ -666,16 +668,30 @@ mod tests {
                     }
                 }
                 let want = by_segment.finish().map(f32::to_bits);
-                for simd in [false, avx2()] {
-                    let mut p = Pre::new(&pre, true, simd);
-                    p.run_levels(&k, &lv);
-                    assert_eq!(p.finish().map(f32::to_bits), want, "case {case}, ray {r}, avx2 {simd}");
-                    let mut p = Pre::new(&pre, true, simd);
-                    p.run(&k);
-                    assert_eq!(p.finish().map(f32::to_bits), want, "case {case}, ray {r}, avx2 {simd}, run");
+                let mut p = Pre::new(&pre, true, false);
+                p.run_levels(&k, &lv);
+                assert_eq!(p.finish().map(f32::to_bits), want, "case {case}, ray {r}");
+                let mut p = Pre::new(&pre, true, false);
+                p.run(&k);
+                assert_eq!(p.finish().map(f32::to_bits), want, "case {case}, ray {r}, run");
+                // The composite is the single-precision recurrence, segment by segment.
+                let (mut tr, mut c) = (1.0f32, [0.0f32; 3]);
+                for (w, l) in k.windows(2).zip(lv.windows(2)) {
+                    let d = w[1].t - w[0].t;
+                    if !t.clear(l[0], l[1]) && d > 0.0 {
+                        composite_step(&mut tr, &mut c, t.entry(l[0], l[1]), d, t.inv_l_ref);
+                        if tr < OPAQUE_T as f32 {
+                            break;
+                        }
+                    }
                 }
+                assert_eq!(
+                    [c[0], c[1], c[2], 1.0 - tr].map(f32::to_bits),
+                    want,
+                    "case {case}, ray {r}: recurrence"
+                );
             }
         }
-        assert!(!avx2() || walked_avx2 >= 5, "too few TFs whose clear ranges take the vector walk");
+        assert!(walked_intervals >= 5, "too few TFs whose clear ranges take the vector walk");
     }
 }

@@ -334,6 +334,22 @@ impl<'a> PriView<'a> {
     }
 }
 
+/// One pixel as [`Accumulator::render8`] reads it: its knots and their byte levels (one per
+/// knot).
+#[derive(Clone, Copy)]
+pub(crate) struct LevelPixel<'a> {
+    pub knots: &'a [Knot],
+    pub levels: &'a [u8],
+}
+
+/// A thread's buffers for [`Accumulator::render8`], kept from one call to the next: per
+/// pixel, a batch of its segments' level pairs and lengths.
+#[derive(Default)]
+pub(crate) struct Scratch8 {
+    pub pair: Vec<u32>,
+    pub len: Vec<f32>,
+}
+
 /// Per-pixel hooks of the shared loop (vispy's before_loop / in_loop / after_loop).
 pub(crate) trait Accumulator {
     /// Before the first segment, with the pixel's `(min, max)` from the MM-PRI.
@@ -381,6 +397,17 @@ pub(crate) trait Accumulator {
     #[inline]
     fn segment_levels(&mut self, a: Knot, b: Knot, _la: u8, _lb: u8) -> bool {
         self.segment(a, b)
+    }
+    /// Whether [`Self::render8`] renders this accumulator's pixels up to eight at a time.
+    fn pixels8(&self) -> bool {
+        false
+    }
+    /// Up to eight pixels together (none of them blank, as [`Self::blank`] decides), each
+    /// with the result of [`Self::run_levels`] and [`Self::finish`] on a new accumulator
+    /// for that pixel alone, bit for bit; `out[j]` for `px[j]`. Only where
+    /// [`Self::pixels8`].
+    fn render8(&self, _px: &[LevelPixel<'_>], _scratch: &mut Scratch8, _out: &mut [Rgba; 8]) {
+        unreachable!("render8 without pixels8")
     }
     /// A gap between two RLS runs (ray parts whose scalars were all met before).
     fn gap(&mut self) -> bool {
@@ -1057,6 +1084,11 @@ fn run<A: Accumulator, P: OutPixel>(
             &computed[..]
         }
     };
+    if let (None, Some(lv)) = (starts, levels) {
+        if make().pixels8() {
+            return run8(mm, counts, knots, off, lv, make, out);
+        }
+    }
     out.par_iter_mut().enumerate().for_each(|(p, px)| {
         *px = {
             let v = mm.values[p];
@@ -1074,6 +1106,50 @@ fn run<A: Accumulator, P: OutPixel>(
             }
         }
     });
+}
+
+/// [`run`] on an LS-PRI's knot levels, eight pixels of a row at a time
+/// ([`Accumulator::render8`]); the empty and blank pixels as one by one.
+fn run8<A: Accumulator, P: OutPixel>(
+    mm: &MmPri,
+    counts: &[u32],
+    knots: &[Knot],
+    off: &[u64],
+    lv: LevelView,
+    make: impl Fn() -> A + Sync,
+    out: &mut [P],
+) {
+    out.par_chunks_mut(8).enumerate().for_each_init(
+        || (make(), Scratch8::default()),
+        |(acc, scratch), (c, chunk)| {
+            let empty = LevelPixel { knots: &[], levels: &[] };
+            let (mut px, mut slot, mut lanes) = ([empty; 8], [0usize; 8], 0);
+            for (j, o) in chunk.iter_mut().enumerate() {
+                let p = c * 8 + j;
+                let v = mm.values[p];
+                let (a, n) = (off[p] as usize, counts[p] as usize);
+                if MmPri::is_empty_pixel(v) && n == 0 {
+                    *o = P::CLEAR;
+                } else if let Some(b) = acc.blank(v, KnotRange::Levels(lv.pixels[p], lv.m)) {
+                    *o = P::from_rgba(b);
+                } else {
+                    px[lanes] = LevelPixel {
+                        knots: &knots[a..a + n],
+                        levels: &lv.knots[a..a + n],
+                    };
+                    slot[lanes] = j;
+                    lanes += 1;
+                }
+            }
+            if lanes > 0 {
+                let mut rgba = [[0.0; 4]; 8];
+                acc.render8(&px[..lanes], scratch, &mut rgba);
+                for (&j, &c) in slot[..lanes].iter().zip(&rgba) {
+                    chunk[j] = P::from_rgba(c);
+                }
+            }
+        },
+    );
 }
 
 /// One pixel of the loop: its segments front to back, RLS runs with gaps.
@@ -1403,6 +1479,69 @@ mod tests {
                     },
                 );
                 assert!(walked > 100, "{mode:?}: {walked} pixels");
+            }
+        }
+    }
+
+    #[test]
+    fn a_view_renders_alike_with_and_without_its_knot_levels() {
+        // With the knots' byte levels, emission–absorption renders eight pixels at a time
+        // (with AVX2); without them, pixel by pixel: the same image, bit for bit.
+        let n = 20;
+        let mut d = Vec::new();
+        for z in 0..n {
+            for y in 0..n {
+                for x in 0..n {
+                    let v = 0.5 + 0.45 * ((x as f32 * 0.5).sin() * (y as f32 * 0.35).cos() + 0.3 * (z as f32 * 0.7).sin());
+                    d.push((v.clamp(0.0, 1.0) * 255.0).round() / 255.0);
+                }
+            }
+        }
+        let vol = Volume::new(d, [n, n, n], [1.0; 3]).unwrap();
+        let cam = ViewCamera::new(VolumeBox::new([n, n, n], [1.0; 3]).unwrap(), [0.3, 0.5, 0.81], None, 36).unwrap();
+        let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.005, 8).unwrap();
+        let mut v = cast_view(&vol, &cam, &p).unwrap();
+        snap_to_levels(&mut v.ls.knots, 256).unwrap();
+        let off = knot_offsets(&v.ls.counts, v.ls.image_px, v.ls.tile_px);
+        let kl = KnotLevels::new(&v.ls.knots, &v.ls.counts, &off, 256).unwrap();
+        let pt = |s: f32, rgba: [f32; 4]| TfPoint { s, rgba };
+        // A clear range and a dense one (some rays turn opaque), and a thin TF.
+        let tfs = [
+            TransferFunction::new(
+                vec![
+                    pt(0.0, [0.0; 4]),
+                    pt(0.45, [1.0, 0.3, 0.1, 0.0]),
+                    pt(0.8, [0.2, 0.9, 0.3, 1.0]),
+                    pt(1.0, [1.0; 4]),
+                ],
+                8.0,
+            ),
+            TransferFunction::new(vec![pt(0.0, [0.1, 0.2, 0.3, 0.05]), pt(1.0, [0.9, 0.8, 0.7, 0.2])], 0.5),
+        ];
+        for tf in tfs {
+            let tf = tf.unwrap();
+            for mode in Mode::ALL.iter().copied().filter(|m| !m.uses_mm()) {
+                let mut s = Settings::new(mode);
+                s.levels = Some(256);
+                let r = Renderer::new(&tf, s).unwrap();
+                let mut with = PriView::new(&v.mm, Some(&v.ls), None, cam.depth());
+                with.ls_offsets = Some(&off);
+                with.ls_levels = Some(kl.view());
+                let mut without = with;
+                without.ls_levels = None;
+                let (a, b) = (r.render(&with).unwrap(), r.render(&without).unwrap());
+                let bits = |img: &[Rgba]| img.iter().map(|c| c.map(f32::to_bits)).collect::<Vec<_>>();
+                assert!(a.iter().filter(|c| c[3] > 0.0).count() > 200, "{mode:?}: too few pixels lit");
+                assert_eq!(bits(&a), bits(&b), "{mode:?}");
+                let (mut a8, mut b8) = (vec![[0u8; 4]; a.len()], vec![[0u8; 4]; a.len()]);
+                r.render_into_rgba8(&with, &mut a8).unwrap();
+                r.render_into_rgba8(&without, &mut b8).unwrap();
+                assert_eq!(a8, b8, "{mode:?}: 8-bit");
+                assert_eq!(
+                    a8,
+                    a.iter().map(|&c| rgba8(c)).collect::<Vec<_>>(),
+                    "{mode:?}: 8-bit is the float image rounded"
+                );
             }
         }
     }
