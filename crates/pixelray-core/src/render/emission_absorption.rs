@@ -185,7 +185,7 @@ impl Accumulator for Pre<'_> {
     }
     fn render8(&self, px: &[LevelPixel<'_>], scratch: &mut Scratch8, out: &mut [Rgba; 8]) {
         let t = self.levels().expect("pixels8: on the level-pair table");
-        assert!(self.avx2 && px.len() <= 8 && px.iter().all(|p| p.knots.len() == p.levels.len()));
+        assert!(self.avx2 && px.len() <= 8 && px.iter().all(|p| p.lengths.len() == p.levels.len() && p.n <= p.levels.len()));
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU has AVX2 (`Pre::new`'s `avx2`); every pixel has one level per knot.
         unsafe {
@@ -238,8 +238,7 @@ impl Pre<'_> {
         let iv = iv.mask16();
         let mut i = 1; // the segment from knot i − 1 to knot i
         while i < k.len() {
-            let (m, _) = window16(&iv, k, lv, i);
-            let mut m = m;
+            let mut m = window16(&iv, lv, i, k.len());
             while m != 0 {
                 let s = i + m.trailing_zeros() as usize;
                 m &= m - 1;
@@ -253,20 +252,21 @@ impl Pre<'_> {
     }
 }
 
-/// The clear test of the 16 segments ending at knots `i .. i + 16` (those past the last knot
-/// masked off): bit `j` set where segment `i + j` is not clear; and whether all 16 exist.
+/// The clear test of the 16 segments ending at knots `i .. i + 16` among a pixel's `n` knots
+/// (those past its last knot masked off): bit `j` set where segment `i + j` is not clear. `lv`
+/// holds the pixel's levels and may go on past them (other pixels', read and masked off).
 #[inline(always)]
-fn window16(iv: &ClearMask16, k: &[Knot], lv: &[u8], i: usize) -> (u32, bool) {
-    let n = k.len();
-    if i + 16 <= n {
+fn window16(iv: &ClearMask16, lv: &[u8], i: usize, n: usize) -> u32 {
+    let past = if n - i >= 16 { 0xffff } else { (1 << (n - i)) - 1 };
+    if i + 16 <= lv.len() {
         let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
-        return (iv.not_clear(w), true);
+        return iv.not_clear(w) & past;
     }
-    // The last (fewer than 16) segments, from a copy padded with the last level.
+    // At the end of the levels, from a copy padded with the pixel's last level.
     let r = n - i;
     let mut wb = [lv[n - 1]; 17];
-    wb[..=r].copy_from_slice(&lv[i - 1..]);
-    (iv.not_clear(&wb) & ((1 << r) - 1), false)
+    wb[..=r].copy_from_slice(&lv[i - 1..n]);
+    iv.not_clear(&wb) & past
 }
 
 /// Segments gathered per pixel before they are composited: at least this many (or all that
@@ -281,7 +281,6 @@ const LANE: usize = ROUND + 32;
 mod simd {
     use super::{window16, LevelEntries, LevelPixel, Scratch8, LANE, OPAQUE_T, PAIRS, ROUND};
     use crate::render::Rgba;
-    use crate::spline::Knot;
     use crate::tf::levels::{pair, ClearMask16};
     use std::arch::x86_64::*;
 
@@ -308,29 +307,32 @@ mod simd {
         )
     }
 
-    /// Gather the segments of one pixel that are not clear and not of length zero, from the
-    /// segment ending at knot `*i`, into `pair` and `len` (in order) until at least [`ROUND`]
-    /// are there or the knots end; `*i` moves past them. Their number.
+    /// Gather the segments of one pixel of `n` knots (the first of `lv`, their levels, and of
+    /// `len`, the lengths of the segments ending at them; both may go on with other pixels':
+    /// read and masked off) that are not clear and not of length zero, from the segment
+    /// ending at knot `*i`, into `entry_out` (their entries' byte offsets in the level-pair
+    /// table) and `len_out` (in order) until at least [`ROUND`] are there or the knots end;
+    /// `*i` moves past them. Their number.
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     #[target_feature(enable = "avx2")]
     unsafe fn gather(
         t: &LevelEntries,
         iv: Option<&ClearMask16>,
-        k: &[Knot],
         lv: &[u8],
+        len: &[f32],
+        n: usize,
         i: &mut usize,
-        pair_out: &mut [u32; LANE],
+        entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
     ) -> usize {
-        let n = k.len();
         let mut q = 0;
         let Some(iv) = iv else {
             // Clear ranges that are not a few intervals: segment by segment.
             while q < ROUND && *i < n {
-                let (a, b) = (lv[*i - 1], lv[*i]);
-                let l = k[*i].t - k[*i - 1].t;
+                let (a, b, l) = (lv[*i - 1], lv[*i], len[*i]);
                 if !t.clear(a, b) && l > 0.0 {
-                    pair_out[q] = pair(a, b) as u32;
+                    entry_out[q] = (pair(a, b) as u32) << 4;
                     len_out[q] = l;
                     q += 1;
                 }
@@ -339,17 +341,18 @@ mod simd {
             return q;
         };
         while q < ROUND && *i < n {
-            let (m, whole) = window16(iv, k, lv, *i);
+            let m = window16(iv, lv, *i, n);
             if m != 0 {
-                if whole {
-                    q = pack16(k, lv, *i, m, q, pair_out, len_out);
+                if *i + 16 <= lv.len() {
+                    q = pack16(lv, len, *i, m, q, entry_out, len_out);
                 } else {
-                    // The last window from copies padded with the last knot (its bits are off).
+                    // At the end of the knots, from copies padded past the pixel's last knot
+                    // (their bits are off).
                     let r = n - *i;
-                    let (mut kb, mut wb) = ([k[n - 1]; 17], [lv[n - 1]; 17]);
-                    kb[..=r].copy_from_slice(&k[*i - 1..]);
-                    wb[..=r].copy_from_slice(&lv[*i - 1..]);
-                    q = pack16(&kb, &wb, 1, m, q, pair_out, len_out);
+                    let (mut wb, mut lb) = ([lv[n - 1]; 17], [0.0f32; 17]);
+                    wb[..=r].copy_from_slice(&lv[*i - 1..n]);
+                    lb[..=r].copy_from_slice(&len[*i - 1..n]);
+                    q = pack16(&wb, &lb, 1, m, q, entry_out, len_out);
                 }
             }
             *i += 16;
@@ -357,44 +360,38 @@ mod simd {
         q
     }
 
-    /// Store the segments ending at knots `i .. i + 16` whose bits are set in `m` and whose
-    /// length is above zero at `q ..` of `pair_out` and `len_out`, eight at a time (left-packed
-    /// vectors); the new count.
+    /// Store the segments ending at knots `i .. i + 16` (levels `lv`, lengths `len`) whose
+    /// bits are set in `m` and whose length is above zero at `q ..` of `entry_out` (their
+    /// entries' byte offsets) and `len_out`, eight at a time (left-packed vectors); the new
+    /// count.
     #[inline(always)]
     unsafe fn pack16(
-        k: &[Knot],
         lv: &[u8],
+        len: &[f32],
         i: usize,
         m: u32,
         mut q: usize,
-        pair_out: &mut [u32; LANE],
+        entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
     ) -> usize {
-        assert!(i >= 1 && i + 16 <= k.len() && k.len() == lv.len() && q + 16 <= LANE);
-        let kp = k.as_ptr() as *const f32;
+        assert!(i >= 1 && i + 16 <= lv.len() && lv.len() == len.len() && q + 16 <= LANE);
         let lp = lv.as_ptr();
-        // SAFETY (all reads): knots and levels i − 1 .. i + 16 exist (the assert).
-        let depths = |at: usize| {
-            let a = _mm256_loadu_ps(kp.add(2 * at));
-            let b = _mm256_loadu_ps(kp.add(2 * at + 8));
-            // (t0 t1 t4 t5 | t2 t3 t6 t7) → t0 .. t7
-            let t = _mm256_shuffle_ps::<0b10_00_10_00>(a, b);
-            _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(t)))
-        };
         for h in [0, 8] {
             let j = i + h;
-            let l = _mm256_sub_ps(depths(j), depths(j - 1));
+            // SAFETY (all reads): levels i − 1 .. i + 16 and lengths i .. i + 16 exist (the
+            // assert).
+            let l = _mm256_loadu_ps(len.as_ptr().add(j));
             let li = _mm256_cvtepu8_epi32(_mm_loadl_epi64(lp.add(j - 1) as *const __m128i));
             let lj = _mm256_cvtepu8_epi32(_mm_loadl_epi64(lp.add(j) as *const __m128i));
-            // `pair(li, lj)`: (lj − li) mod 256 above li.
+            // `pair(li, lj)` (`(lj − li) mod 256` above `li`) times an entry's 16 bytes.
             let p = _mm256_or_si256(
-                _mm256_slli_epi32::<8>(_mm256_and_si256(_mm256_sub_epi32(lj, li), _mm256_set1_epi32(0xff))),
-                li,
+                _mm256_slli_epi32::<12>(_mm256_and_si256(_mm256_sub_epi32(lj, li), _mm256_set1_epi32(0xff))),
+                _mm256_slli_epi32::<4>(li),
             );
             let keep = (m >> h) & 0xff & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(l, _mm256_setzero_ps())) as u32;
             let idx = _mm256_cvtepu8_epi32(_mm_loadl_epi64(crate::lanes::PACK[keep as usize].as_ptr() as *const __m128i));
             // SAFETY: q + 8 ≤ LANE (the assert).
-            _mm256_storeu_si256(pair_out.as_mut_ptr().add(q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
+            _mm256_storeu_si256(entry_out.as_mut_ptr().add(q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
             _mm256_storeu_ps(len_out.as_mut_ptr().add(q), _mm256_permutevar8x32_ps(l, idx));
             q += keep.count_ones() as usize;
         }
@@ -408,12 +405,12 @@ mod simd {
     /// not opaque.
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn render8(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut Scratch8, out: &mut [Rgba; 8]) {
-        if scratch.pair.len() != 8 * LANE {
-            scratch.pair = vec![0; 8 * LANE];
+        if scratch.entry.len() != 8 * LANE {
+            scratch.entry = vec![0; 8 * LANE];
             scratch.len = vec![0.0; 8 * LANE];
         }
         let iv = t.intervals.map(|iv| iv.mask16());
-        let table = t.entries().as_ptr() as *const f32;
+        let table = t.entries().as_ptr() as *const u8;
         let inv_l = _mm256_set1_ps(t.inv_l_ref);
         let one = _mm256_set1_ps(1.0);
         let opaque = _mm256_set1_ps(OPAQUE_T as f32);
@@ -422,16 +419,16 @@ mod simd {
         let mut next = [1usize; 8];
         let mut live = [false; 8];
         for (j, p) in px.iter().enumerate() {
-            live[j] = p.knots.len() >= 2;
+            live[j] = p.n >= 2;
         }
         loop {
             let mut count = [0i32; 8];
             for (j, p) in px.iter().enumerate() {
                 if live[j] {
                     let lane = j * LANE..(j + 1) * LANE;
-                    let pair_out: &mut [u32; LANE] = (&mut scratch.pair[lane.clone()]).try_into().expect("a lane");
+                    let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
                     let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
-                    count[j] = gather(t, iv.as_ref(), p.knots, p.levels, &mut next[j], pair_out, len_out) as i32;
+                    count[j] = gather(t, iv.as_ref(), p.levels, p.lengths, p.n, &mut next[j], entry_out, len_out) as i32;
                 }
             }
             let steps = *count.iter().max().expect("eight lanes") as usize;
@@ -439,7 +436,7 @@ mod simd {
                 break;
             }
             let counts = _mm256_loadu_si256(count.as_ptr() as *const __m256i);
-            let pairs = scratch.pair.as_ptr();
+            let entries = scratch.entry.as_ptr();
             let lens = scratch.len.as_ptr();
             for s in 0..steps {
                 // The lanes whose pixel has a segment here and is not yet opaque.
@@ -448,9 +445,11 @@ mod simd {
                 if _mm256_movemask_ps(on) == 0 {
                     break;
                 }
-                // SAFETY (the reads): s < LANE; pair indices are masked below PAIRS.
+                // SAFETY (the reads): s < LANE; the offsets are masked to an entry's in the table.
                 let e: [__m128; 8] =
-                    std::array::from_fn(|j| _mm_loadu_ps(table.add(4 * (*pairs.add(j * LANE + s) as usize & (PAIRS - 1)))));
+                    std::array::from_fn(
+                        |j| _mm_loadu_ps(table.add(*entries.add(j * LANE + s) as usize & ((PAIRS - 1) << 4)) as *const f32),
+                    );
                 let len = _mm256_setr_ps(
                     *lens.add(s),
                     *lens.add(LANE + s),
@@ -485,7 +484,7 @@ mod simd {
             let mut front = [0.0f32; 8];
             _mm256_storeu_ps(front.as_mut_ptr(), tr_front);
             for (j, p) in px.iter().enumerate() {
-                live[j] = live[j] && next[j] < p.knots.len() && front[j] >= OPAQUE_T as f32;
+                live[j] = live[j] && next[j] < p.n && front[j] >= OPAQUE_T as f32;
             }
         }
         let mut c = [[0.0f32; 8]; 4];
@@ -623,7 +622,28 @@ mod tests {
                         level_ray(&mut rng, n)
                     })
                     .collect();
-                let px: Vec<LevelPixel> = rays.iter().map(|(k, lv)| LevelPixel { knots: k, levels: lv }).collect();
+                // The rays one after the other, as a view holds its pixels' knots (with their
+                // levels and lengths as a view keeps them): each reads on into the next rays'
+                // (up to 17 knots), as the render's pixels do.
+                let all: Vec<Knot> = rays.iter().flat_map(|(k, _)| k.iter().copied()).collect();
+                let counts: Vec<u32> = rays.iter().map(|(k, _)| k.len() as u32).collect();
+                let offsets: Vec<u64> = counts
+                    .iter()
+                    .scan(0u64, |o, &c| Some(std::mem::replace(o, *o + c as u64)))
+                    .collect();
+                let kl = crate::tf::levels::KnotLevels::new(&all, &counts, &offsets, 256).unwrap();
+                let px: Vec<LevelPixel> = counts
+                    .iter()
+                    .zip(&offsets)
+                    .map(|(&c, &o)| {
+                        let (a, end) = (o as usize, all.len().min((o + c as u64) as usize + 17));
+                        LevelPixel {
+                            levels: &kl.knots[a..end],
+                            lengths: &kl.lengths[a..end],
+                            n: c as usize,
+                        }
+                    })
+                    .collect();
                 let p = Pre::new(&pre, true, true);
                 assert!(p.pixels8());
                 let mut got = [[f32::NAN; 4]; 8];

@@ -334,19 +334,22 @@ impl<'a> PriView<'a> {
     }
 }
 
-/// One pixel as [`Accumulator::render8`] reads it: its knots and their byte levels (one per
-/// knot).
+/// One pixel as [`Accumulator::render8`] reads it: its `n` knots' byte levels and the lengths
+/// of the segments ending at them ([`KnotLevels::lengths`]), the first `n` of `levels` and
+/// `lengths`, which may go on with other pixels' (a walk may read past its pixel's knots
+/// there, and ignore what it reads).
 #[derive(Clone, Copy)]
 pub(crate) struct LevelPixel<'a> {
-    pub knots: &'a [Knot],
     pub levels: &'a [u8],
+    pub lengths: &'a [f32],
+    pub n: usize,
 }
 
 /// A thread's buffers for [`Accumulator::render8`], kept from one call to the next: per
-/// pixel, a batch of its segments' level pairs and lengths.
+/// pixel, a batch of its segments' table entries (byte offsets) and lengths.
 #[derive(Default)]
 pub(crate) struct Scratch8 {
-    pub pair: Vec<u32>,
+    pub entry: Vec<u32>,
     pub len: Vec<f32>,
 }
 
@@ -765,8 +768,9 @@ impl Renderer {
         }
         let off = if rls.is_some() { v.rls_offsets } else { v.ls_offsets };
         // Knot levels on the levels of this renderer's tables, one per knot and one pair per pixel.
-        let at =
-            |lv: Option<LevelView<'a>>, k: usize| lv.filter(|l| Some(l.m) == s.levels && l.knots.len() == k && l.pixels.len() == n * n);
+        let at = |lv: Option<LevelView<'a>>, k: usize| {
+            lv.filter(|l| Some(l.m) == s.levels && l.knots.len() == k && l.lengths.len() == k && l.pixels.len() == n * n)
+        };
         let stored = StoredLoop {
             mm: v.mm,
             ls,
@@ -1086,7 +1090,7 @@ fn run<A: Accumulator, P: OutPixel>(
     };
     if let (None, Some(lv)) = (starts, levels) {
         if make().pixels8() {
-            return run8(mm, counts, knots, off, lv, make, out);
+            return run8(mm, counts, off, lv, make, out);
         }
     }
     out.par_iter_mut().enumerate().for_each(|(p, px)| {
@@ -1110,19 +1114,15 @@ fn run<A: Accumulator, P: OutPixel>(
 
 /// [`run`] on an LS-PRI's knot levels, eight pixels of a row at a time
 /// ([`Accumulator::render8`]); the empty and blank pixels as one by one.
-fn run8<A: Accumulator, P: OutPixel>(
-    mm: &MmPri,
-    counts: &[u32],
-    knots: &[Knot],
-    off: &[u64],
-    lv: LevelView,
-    make: impl Fn() -> A + Sync,
-    out: &mut [P],
-) {
+fn run8<A: Accumulator, P: OutPixel>(mm: &MmPri, counts: &[u32], off: &[u64], lv: LevelView, make: impl Fn() -> A + Sync, out: &mut [P]) {
     out.par_chunks_mut(8).enumerate().for_each_init(
         || (make(), Scratch8::default()),
         |(acc, scratch), (c, chunk)| {
-            let empty = LevelPixel { knots: &[], levels: &[] };
+            let empty = LevelPixel {
+                levels: &[],
+                lengths: &[],
+                n: 0,
+            };
             let (mut px, mut slot, mut lanes) = ([empty; 8], [0usize; 8], 0);
             for (j, o) in chunk.iter_mut().enumerate() {
                 let p = c * 8 + j;
@@ -1133,9 +1133,13 @@ fn run8<A: Accumulator, P: OutPixel>(
                 } else if let Some(b) = acc.blank(v, KnotRange::Levels(lv.pixels[p], lv.m)) {
                     *o = P::from_rgba(b);
                 } else {
+                    // The pixel's knots and up to 17 after them (other pixels'): the walk may
+                    // read a window of 16 segments past its last knot.
+                    let end = lv.knots.len().min(a + n + 17);
                     px[lanes] = LevelPixel {
-                        knots: &knots[a..a + n],
-                        levels: &lv.knots[a..a + n],
+                        levels: &lv.knots[a..end],
+                        lengths: &lv.lengths[a..end],
+                        n,
                     };
                     slot[lanes] = j;
                     lanes += 1;

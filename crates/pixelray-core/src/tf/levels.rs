@@ -80,6 +80,11 @@ pub struct KnotLevels {
     /// Whether every knot's scalar is exactly its level's ([`level_scalar`], after
     /// [`snap_to_levels`]): a renderer may then take the scalar from the byte.
     pub exact: bool,
+    /// Per knot `x ≥ 1`, `t[x] − t[x − 1]`: the length of the segment ending at it (at a
+    /// pixel's first knot a difference to the previous pixel's last, which no segment has);
+    /// 0 at knot 0. A render that needs only the segments' lengths and levels reads these
+    /// and the bytes, not the knots.
+    pub lengths: Vec<f32>,
 }
 
 /// A borrowed [`KnotLevels`], as a [`crate::render::PriView`] holds it.
@@ -89,6 +94,7 @@ pub struct LevelView<'a> {
     pub knots: &'a [u8],
     pub pixels: &'a [[u8; 2]],
     pub exact: bool,
+    pub lengths: &'a [f32],
 }
 
 impl KnotLevels {
@@ -115,11 +121,16 @@ impl KnotLevels {
             })
             .collect();
         let exact = knots.par_iter().zip(lv.par_iter()).all(|(k, &l)| k.s == level_scalar(l, m));
+        let lengths = (0..knots.len())
+            .into_par_iter()
+            .map(|x| if x == 0 { 0.0 } else { knots[x].t - knots[x - 1].t })
+            .collect();
         Ok(KnotLevels {
             m,
             knots: lv,
             pixels,
             exact,
+            lengths,
         })
     }
     pub fn view(&self) -> LevelView<'_> {
@@ -128,6 +139,7 @@ impl KnotLevels {
             knots: &self.knots,
             pixels: &self.pixels,
             exact: self.exact,
+            lengths: &self.lengths,
         }
     }
 }
