@@ -543,7 +543,7 @@ fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usi
         .map(|g| {
             let v = table.sample(((g as f64 + 0.5) / g_len as f64) as f32);
             let tau = v[3] as f64 * density * dl;
-            let a = -(-tau).exp_m1();
+            let a = one_minus_exp_neg(tau);
             Piece {
                 c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
                 t: 1.0 - a,
@@ -601,6 +601,19 @@ fn level_entry(e: [f32; 4], inv: f32) -> [f32; 4] {
     [e[0] * k, e[1] * k, e[2] * k, e[3]]
 }
 
+/// `1 − e^(−τ)` for a substep's optical depth `τ ≥ 0`: up to [`MAX_OPTICAL_DEPTH`] (every
+/// substep but where the substep count is capped) its Taylor series to `τ⁷` (relative error
+/// below 1e-13 there, and no call into the maths library), beyond it `−expm1(−τ)`.
+#[inline]
+fn one_minus_exp_neg(tau: f64) -> f64 {
+    if tau <= MAX_OPTICAL_DEPTH {
+        let c = |k: f64| tau * (1.0 / k); // (the reciprocals are constants: no divisions)
+        tau * (1.0 - c(2.0) * (1.0 - c(3.0) * (1.0 - c(4.0) * (1.0 - c(5.0) * (1.0 - c(6.0) * (1.0 - c(7.0)))))))
+    } else {
+        -(-tau).exp_m1()
+    }
+}
+
 fn inv_alpha(tau: f64) -> f64 {
     let a = -(-tau).exp_m1();
     if a > 1e-9 {
@@ -614,6 +627,16 @@ fn inv_alpha(tau: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::tf::{TfPoint, TieRule, TransferFunction};
+
+    #[test]
+    fn one_minus_exp_neg_is_expm1_to_float_rounding() {
+        for i in 0..=20_000 {
+            let tau = i as f64 * 1e-5; // 0 .. 0.2, across the switch at 0.05
+            let want = -(-tau).exp_m1();
+            let got = one_minus_exp_neg(tau);
+            assert!((got - want).abs() <= 1e-13 * want, "τ = {tau}: {got} vs {want}");
+        }
+    }
 
     fn tf() -> TfTable {
         let p = |s: f32, a: f32| TfPoint {
