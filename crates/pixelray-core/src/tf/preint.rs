@@ -274,11 +274,12 @@ impl PreIntegrated2d {
         let density = table.density_scale as f64;
         let kappa = density * rm.max_alpha(0.0, 1.0) as f64;
         let clear = ClearRanges::new(rm, m);
+        let samples = SubstepSamples::new(table, kappa, m, l_ref);
         // Per diagonal, in parallel: its entries (an optical depth is a logarithm) and `1 / α`.
         let diagonals: Vec<Vec<(usize, [f32; 4], f32)>> = (0..m)
             .into_par_iter()
             .map(|k| {
-                let d = diagonal(table, kappa, m, k, l_ref);
+                let d = diagonal(table, &samples, kappa, m, k, l_ref);
                 d.into_iter()
                     .map(|(e, p)| {
                         let a = 1.0 - p.t;
@@ -319,12 +320,13 @@ impl PreIntegrated2d {
         let table = rm.table();
         let kappa = table.density_scale as f64 * rm.max_alpha(0.0, 1.0) as f64;
         let clear = ClearRanges::new(rm, m);
+        let samples = SubstepSamples::new(table, kappa, m, l_ref);
         // Per diagonal k: the level entries of (i, i + k) and of (i + k, i), i < m − k.
         let diagonals: Vec<[Vec<[f32; 4]>; 2]> = (0..m)
             .into_par_iter()
             .map(|k| {
                 let mut rows = [vec![[0.0f32; 4]; m - k], vec![[0.0f32; 4]; m - k]];
-                for (e, p) in diagonal(table, kappa, m, k, l_ref) {
+                for (e, p) in diagonal(table, &samples, kappa, m, k, l_ref) {
                     let (i, j) = (e / m, e % m);
                     if clear.clear(i, j) {
                         continue;
@@ -513,8 +515,49 @@ impl Piece {
     }
 }
 
+/// The substeps per table cell of diagonal `k ≥ 1` (see [`PreIntegrated2d::new`]): enough that
+/// none has an optical depth above [`MAX_OPTICAL_DEPTH`] at the TF's largest extinction
+/// `kappa`, for a segment of length `l`.
+fn substeps(kappa: f64, l: f64, k: usize) -> usize {
+    ((kappa * l / (MAX_OPTICAL_DEPTH * k as f64)).ceil().max(1.0) as usize).min((MAX_SUBSTEPS as usize / k).max(1))
+}
+
+/// The TF table's samples at the midpoints of the substeps of every diagonal (`r` per cell of
+/// `m` levels, for each `r` the diagonals `1 .. m` have): diagonals of one `r` share them.
+struct SubstepSamples(Vec<(usize, Vec<[f32; 4]>)>);
+
+impl SubstepSamples {
+    fn new(table: &TfTable, kappa: f64, m: usize, l: f64) -> Self {
+        let mut rs: Vec<usize> = if l > 0.0 && kappa > 0.0 {
+            (1..m).map(|k| substeps(kappa, l, k)).collect()
+        } else {
+            Vec::new()
+        };
+        rs.sort_unstable();
+        rs.dedup();
+        SubstepSamples(
+            rs.into_par_iter()
+                .map(|r| {
+                    let g_len = (m - 1) * r;
+                    (
+                        r,
+                        (0..g_len).map(|g| table.sample(((g as f64 + 0.5) / g_len as f64) as f32)).collect(),
+                    )
+                })
+                .collect(),
+        )
+    }
+    fn get(&self, r: usize) -> &[[f32; 4]] {
+        let i = self
+            .0
+            .binary_search_by_key(&r, |e| e.0)
+            .expect("samples for every diagonal's substeps");
+        &self.0[i].1
+    }
+}
+
 /// The entries `(i, i + k)` and `(i + k, i)` of the 2D table (see [`PreIntegrated2d::new`]).
-fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usize, Piece)> {
+fn diagonal(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usize, Piece)> {
     let density = table.density_scale as f64;
     let m1 = m - 1;
     if l <= 0.0 || kappa <= 0.0 {
@@ -536,12 +579,14 @@ fn diagonal(table: &TfTable, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usi
             })
             .collect();
     }
-    let r = ((kappa * l / (MAX_OPTICAL_DEPTH * k as f64)).ceil().max(1.0) as usize).min((MAX_SUBSTEPS as usize / k).max(1));
+    let r = substeps(kappa, l, k);
     let g_len = m1 * r;
     let dl = l / (k * r) as f64;
-    let x: Vec<Piece> = (0..g_len)
-        .map(|g| {
-            let v = table.sample(((g as f64 + 0.5) / g_len as f64) as f32);
+    let v = samples.get(r);
+    assert_eq!(v.len(), g_len);
+    let x: Vec<Piece> = v
+        .iter()
+        .map(|v| {
             let tau = v[3] as f64 * density * dl;
             let a = one_minus_exp_neg(tau);
             Piece {
