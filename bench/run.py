@@ -272,39 +272,46 @@ def bench_tfedit(args, vtk_python):
         quant = lambda k: np.stack([k[:, 0], q.decode_s(q.encode_s(k[:, 1]))], 1) if k.size else k  # noqa: E731
         sample = _core.ViewSample(mm, ls_counts=r["ls_counts"], ls_knots=quant(r["ls_knots"]), rls_counts=r["rls_counts"],
                                   rls_knots=quant(r["rls_knots"]), rls_run_start=r["rls_run_start"], tile_px=64, diameter=2 * cam["radius"], levels=256)
+        # Rounds of VTK's edits then ours, each side's best over all rounds: this machine's
+        # speed drifts by half over minutes, and both sides then sample the same drift.
         peer = {}
-        if vtk_python:
-            for vmode in ("mip", "composite"):
-                edits = [[list(p) for p in _edited(tf, k).points] for k in range(args.tfedit_repeats + 1)]
-                req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
-                       "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in tf.points],
-                       "density_scale": tf.density_scale, "image_px": n, "step_world": 0.5 * min(src.spacing), "center": list(cam["center"]),
-                       "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]), "repeats": 1, "mode": vmode,
-                       "edit_tfs": edits}
-                with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
-                    json.dump(req, f)
-                env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
-                out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
-                os.unlink(f.name)
-                peer[vmode] = min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
-        # The image a viewer re-renders into (VTK too renders into its existing window): 8-bit
-        # RGBA as it is displayed (VTK's window is 8-bit too), and float32 for comparison.
-        images = {"u8": np.zeros((n, n, 4), np.uint8), "f32": np.zeros((n, n, 4), np.float32)}
+        best = {}
+        for _ in range(args.tfedit_rounds):
+            if vtk_python:
+                for vmode in ("mip", "composite"):
+                    edits = [[list(p) for p in _edited(tf, k).points] for k in range(args.tfedit_repeats + 1)]
+                    req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
+                           "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in tf.points],
+                           "density_scale": tf.density_scale, "image_px": n, "step_world": 0.5 * min(src.spacing), "center": list(cam["center"]),
+                           "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]), "repeats": 1, "mode": vmode,
+                           "edit_tfs": edits}
+                    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+                        json.dump(req, f)
+                    env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
+                    out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
+                    os.unlink(f.name)
+                    t = min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
+                    peer[vmode] = min(peer.get(vmode, t), t)
+            # The image a viewer re-renders into (VTK too renders into its existing window):
+            # 8-bit RGBA as it is displayed (VTK's window is 8-bit too), and float32 for
+            # comparison.
+            images = {"u8": np.zeros((n, n, 4), np.uint8), "f32": np.zeros((n, n, 4), np.float32)}
+            for mode in _modes():
+                for kind, image in images.items():
+                    times = []
+                    # An MM-mode edit takes under a millisecond, where the threads' wake-up
+                    # alone varies by half of that: more repeats for a stable minimum.
+                    reps = args.tfedit_repeats * (5 if mode in ("mip", "mop", "minip") else 1)
+                    for k in range(reps):
+                        t0 = time.perf_counter()
+                        e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
+                        sample.render(mode, e.core, out=image)
+                        times.append(time.perf_counter() - t0)
+                    best.setdefault((mode, kind), []).extend(times)
         for mode in _modes():
-            best = {}
-            for kind, image in images.items():
-                times = []
-                # An MM-mode edit takes under a millisecond, where the threads' wake-up alone
-                # varies by half of that: more repeats for a stable minimum.
-                reps = args.tfedit_repeats * (5 if mode in ("mip", "mop", "minip") else 1)
-                for k in range(reps):
-                    t0 = time.perf_counter()
-                    e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
-                    sample.render(mode, e.core, out=image)
-                    times.append(time.perf_counter() - t0)
-                best[kind] = (min(times), times)
-            row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": best["u8"][0], "ours_all_s": best["u8"][1],
-                   "ours_f32_s": best["f32"][0]}
+            u8, f32 = best[(mode, "u8")], best[(mode, "f32")]
+            row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": min(u8), "ours_all_s": u8, "ours_f32_s": min(f32),
+                   "rounds": args.tfedit_rounds}
             vmode = "mip" if mode in ("mip", "mop", "minip") else "composite"
             if vmode in peer:
                 row.update({"vtk_mode": vmode, "vtk_s": peer[vmode], "speedup": peer[vmode] / row["ours_s"],
@@ -519,7 +526,7 @@ def write_summary(res, kept=None):
     if res.get("tfedit"):
         L += ["## TF edit → new image (CPU reference, lidc_chest_ct, one view) vs VTK re-rendering after the same edit", "",
               "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory into the image already held, through the Python binding: "
-              "8-bit premultiplied RGBA as a viewer displays it (the speed-up), and float32 RGBA. MM modes read one level-pair table entry per pixel; spline modes read each knot's level as a byte and each pixel's level range (these indexes are made once per view, and do not depend on the TF). Each time is the best of `--tfedit-repeats` edits (10 by default, 50 for the MM modes), VTK's too. "
+              "8-bit premultiplied RGBA as a viewer displays it (the speed-up), and float32 RGBA. MM modes read one level-pair table entry per pixel; spline modes read each knot's level as a byte and each pixel's level range (these indexes are made once per view, and do not depend on the TF). Each time is the best of `--tfedit-repeats` edits (10 by default, 50 for the MM modes) in each of `--tfedit-rounds` rounds (3 by default), VTK's too: a round runs VTK's edits, then ours, so that both sides sample the machine's speed as it drifts. "
               "VTK: `vtkFixedPointVolumeRayCastMapper` re-render into its 8-bit window after setting the edited TF (MIP blend for mip/mop/minip, composite for the others).", "",
               "| px | mode | ours 8-bit (ms) | ours float32 (ms) | VTK (ms) | speed-up | speed-up float32 |", "|---|---|---|---|---|---|---|"]
         nan = float("nan")
@@ -584,7 +591,9 @@ def main():
     ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--tfedit-repeats", type=int, default=10,
-                    help="tfedit: TF edits timed per mode, ours and VTK's alike (the minimum of each is reported)")
+                    help="tfedit: TF edits timed per mode and round, ours and VTK's alike (the minimum of each is reported)")
+    ap.add_argument("--tfedit-rounds", type=int, default=3,
+                    help="tfedit: rounds of VTK's edits then ours (each side's minimum over all rounds)")
     ap.add_argument("--rd-px", type=int, default=192)
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
