@@ -13,6 +13,7 @@
 
 use super::{table_points_among, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
+use crate::tf::levels::level_range17;
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct DsmipSimple<'a> {
@@ -115,6 +116,41 @@ impl Accumulator for DsmipSimple<'_> {
         k.windows(2)
             .zip(levels.windows(2))
             .all(|(w, l)| self.segment_levels(w[0], w[1], l[0], l[1]))
+    }
+    /// On the RLS runs: [`Self::segment_levels`] on each segment (a gap changes nothing), in
+    /// a loop over the bytes that reads a segment's knots only where its range max reaches
+    /// the spline's largest intensity.
+    fn runs_levels(&mut self, knots: &[Knot], starts: &[u8], levels: &[u8], _exact: bool) -> bool {
+        let Opacity::Levels(lm) = self.op else {
+            return (1..knots.len()).all(|i| starts[i] != 0 || self.segment_levels(knots[i - 1], knots[i], levels[i - 1], levels[i]));
+        };
+        if self.found && self.d.decreasing {
+            return false;
+        }
+        let g = self.global;
+        if g <= 0.0 {
+            return true;
+        }
+        let n = knots.len().min(starts.len()).min(levels.len());
+        let mut i = 1;
+        while i < n {
+            // Sixteen segments whose levels' range max is below it are passed over at once:
+            // each one's range max is at most that.
+            if i + 16 <= n {
+                let (lo, hi) = level_range17(levels[i - 1..i + 16].try_into().expect("17 levels"));
+                if lm.max(lo, hi) < g {
+                    i += 16;
+                    continue;
+                }
+            }
+            for i in i..(i + 16).min(n) {
+                if starts[i] == 0 && lm.max(levels[i - 1], levels[i]) >= g && !self.segment(knots[i - 1], knots[i]) {
+                    return false;
+                }
+            }
+            i += 16;
+        }
+        true
     }
     fn finish(&mut self) -> Rgba {
         let v = if self.found { self.global * self.best_w } else { 0.0 };
