@@ -106,8 +106,8 @@ impl<'a> Pre<'a> {
 /// One segment on the level-pair table (entry `e`, length `l`, `inv_l` = 1 / the table's
 /// reference length) composited behind the transmittance `t` and premultiplied colour `c`,
 /// in single precision. This is the reference of the emission–absorption projection on the
-/// levels: the eight lanes of [`simd::render8`] do these operations in this order, and the
-/// browser's shader does the same.
+/// levels: the eight lanes of [`simd::render8`] do these operations in this order (the
+/// browser's shader composites by the same recurrence, on its own table).
 #[inline(always)]
 fn composite_step(t: &mut f32, c: &mut [f32; 3], e: [f32; 4], l: f32, inv_l: f32) {
     let tr = exp_neg(e[3] * (l * inv_l));
