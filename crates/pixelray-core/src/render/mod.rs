@@ -1422,22 +1422,29 @@ mod tests {
         }
     }
 
-    #[test]
-    fn batched_runs_equal_segment_by_segment_walks() {
+    /// A view of a 20³ volume of waves (`f`'s frequencies along x, y and z) on 8-bit levels,
+    /// cast at `px`² with `epsilon`, and its camera.
+    fn wave_view(f: [f32; 3], amp: f32, px: usize, epsilon: f64) -> (ViewCamera, crate::pri::ViewPri) {
         let n = 20;
         let mut d = Vec::new();
         for z in 0..n {
             for y in 0..n {
                 for x in 0..n {
-                    let v = 0.5 + 0.4 * ((x as f32 * 0.7).sin() * (y as f32 * 0.45).cos() + 0.3 * (z as f32 * 0.9).sin());
-                    d.push(((v.clamp(0.0, 1.0)) * 255.0).round() / 255.0);
+                    let v = 0.5 + amp * ((x as f32 * f[0]).sin() * (y as f32 * f[1]).cos() + 0.3 * (z as f32 * f[2]).sin());
+                    d.push((v.clamp(0.0, 1.0) * 255.0).round() / 255.0);
                 }
             }
         }
         let vol = Volume::new(d, [n, n, n], [1.0; 3]).unwrap();
-        let cam = ViewCamera::new(VolumeBox::new([n, n, n], [1.0; 3]).unwrap(), [0.3, 0.5, 0.81], None, 24).unwrap();
-        let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.01, 8).unwrap();
-        let mut v = cast_view(&vol, &cam, &p).unwrap();
+        let cam = ViewCamera::new(VolumeBox::new([n, n, n], [1.0; 3]).unwrap(), [0.3, 0.5, 0.81], None, px).unwrap();
+        let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, epsilon, 8).unwrap();
+        let v = cast_view(&vol, &cam, &p).unwrap();
+        (cam, v)
+    }
+
+    #[test]
+    fn batched_runs_equal_segment_by_segment_walks() {
+        let (cam, mut v) = wave_view([0.7, 0.45, 0.9], 0.4, 24, 0.01);
         let q = |s: f32| (s * 255.0).round() / 255.0;
         for k in &mut v.ls.knots {
             k.s = q(k.s);
@@ -1491,20 +1498,7 @@ mod tests {
     fn a_view_renders_alike_with_and_without_its_knot_levels() {
         // With the knots' byte levels, emission–absorption renders eight pixels at a time
         // (with AVX2); without them, pixel by pixel: the same image, bit for bit.
-        let n = 20;
-        let mut d = Vec::new();
-        for z in 0..n {
-            for y in 0..n {
-                for x in 0..n {
-                    let v = 0.5 + 0.45 * ((x as f32 * 0.5).sin() * (y as f32 * 0.35).cos() + 0.3 * (z as f32 * 0.7).sin());
-                    d.push((v.clamp(0.0, 1.0) * 255.0).round() / 255.0);
-                }
-            }
-        }
-        let vol = Volume::new(d, [n, n, n], [1.0; 3]).unwrap();
-        let cam = ViewCamera::new(VolumeBox::new([n, n, n], [1.0; 3]).unwrap(), [0.3, 0.5, 0.81], None, 36).unwrap();
-        let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.005, 8).unwrap();
-        let mut v = cast_view(&vol, &cam, &p).unwrap();
+        let (cam, mut v) = wave_view([0.5, 0.35, 0.7], 0.45, 36, 0.005);
         snap_to_levels(&mut v.ls.knots, 256).unwrap();
         let off = knot_offsets(&v.ls.counts, v.ls.image_px, v.ls.tile_px);
         let kl = KnotLevels::new(&v.ls.knots, &v.ls.counts, &off, 256).unwrap();
