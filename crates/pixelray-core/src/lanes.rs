@@ -1,4 +1,4 @@
-//! What the AVX2 loops share: the CPU test and the left-pack table.
+//! What the vector loops share: the CPU tests and the left-pack table.
 
 /// Whether the CPU has AVX2 (asked once per render or volume, not per pixel).
 pub(crate) fn avx2() -> bool {
@@ -9,6 +9,41 @@ pub(crate) fn avx2() -> bool {
     #[cfg(not(target_arch = "x86_64"))]
     {
         false
+    }
+}
+
+/// The widest vector instructions a loop may use here (asked once per render).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum Simd {
+    /// Neither of the two below.
+    Scalar,
+    /// AVX2: eight 32-bit lanes.
+    Avx2,
+    /// AVX-512 (the foundation, with AVX2): sixteen 32-bit lanes.
+    Avx512,
+}
+
+impl Simd {
+    /// What this CPU has.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") && avx2() {
+            return Simd::Avx512;
+        }
+        if avx2() {
+            Simd::Avx2
+        } else {
+            Simd::Scalar
+        }
+    }
+    /// The levels this CPU can run, narrowest first (tests compare each with the scalar one).
+    #[cfg(test)]
+    pub fn available() -> Vec<Self> {
+        let top = Self::detect();
+        [Simd::Scalar, Simd::Avx2, Simd::Avx512]
+            .into_iter()
+            .filter(|&s| s as u8 <= top as u8)
+            .collect()
     }
 }
 

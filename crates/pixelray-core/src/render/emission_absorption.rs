@@ -7,7 +7,8 @@
 //!
 //! The walk stops once the transmittance is below 1e-5.
 
-use super::{Accumulator, KnotRange, LevelPixel, RangeFn, Rgba, Scratch8};
+use super::{Accumulator, KnotRange, LaneScratch, LevelPixel, RangeFn, Rgba};
+use crate::lanes::Simd;
 use crate::spline::Knot;
 use crate::tf::levels::{exp_neg, level_of, pair, ClearMask16, ClearRanges, PAIRS};
 use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
@@ -79,21 +80,22 @@ pub(crate) struct Pre<'a> {
     /// single precision, segment by segment ([`composite_step`]).
     t: f32,
     c: [f32; 3],
-    /// Render pixels eight at a time with AVX2 ([`Accumulator::render8`], the same result).
-    avx2: bool,
+    /// Render pixels eight (AVX2) or sixteen (AVX-512) at a time
+    /// ([`Accumulator::render_lanes`], the same result).
+    simd: Simd,
 }
 
 impl<'a> Pre<'a> {
-    /// `at_levels`: the spline's scalars sit exactly on the table's grid levels. `avx2`: the
-    /// CPU has AVX2 ([`crate::lanes::avx2`]; the result does not depend on it).
-    pub fn new(pre: &'a PreIntegrated2d, at_levels: bool, avx2: bool) -> Self {
+    /// `at_levels`: the spline's scalars sit exactly on the table's grid levels. `simd`: what
+    /// the CPU has ([`Simd::detect`]; the result does not depend on it).
+    pub fn new(pre: &'a PreIntegrated2d, at_levels: bool, simd: Simd) -> Self {
         Pre {
             pre,
             at_levels,
             acc: Composite::new(),
             t: 1.0,
             c: [0.0; 3],
-            avx2,
+            simd,
         }
     }
     /// The level-pair table, where the render reads it.
@@ -106,7 +108,8 @@ impl<'a> Pre<'a> {
 /// One segment on the level-pair table (entry `e`, length `l`, `inv_l` = 1 / the table's
 /// reference length) composited behind the transmittance `t` and premultiplied colour `c`,
 /// in single precision. This is the reference of the emission–absorption projection on the
-/// levels: the eight lanes of [`simd::render8`] do these operations in this order (the
+/// levels: the lanes of [`simd::render8`] and [`simd512::render16`] do these operations in
+/// this order (the
 /// browser's shader composites by the same recurrence, on its own table).
 #[inline(always)]
 fn composite_step(t: &mut f32, c: &mut [f32; 3], e: [f32; 4], l: f32, inv_l: f32) {
@@ -180,21 +183,32 @@ impl Accumulator for Pre<'_> {
         }
         self.acc.rgba()
     }
-    fn pixels8(&self) -> bool {
-        cfg!(target_arch = "x86_64") && self.avx2 && self.levels().is_some()
+    fn lanes(&self) -> usize {
+        match self.simd {
+            _ if !cfg!(target_arch = "x86_64") || self.levels().is_none() => 0,
+            Simd::Scalar => 0,
+            Simd::Avx2 => 8,
+            Simd::Avx512 => 16,
+        }
     }
-    fn render8(&self, px: &[LevelPixel<'_>], scratch: &mut Scratch8, out: &mut [Rgba; 8]) {
-        let t = self.levels().expect("pixels8: on the level-pair table");
-        assert!(self.avx2 && px.len() <= 8 && px.iter().all(|p| p.lengths.len() == p.levels.len() && p.n <= p.levels.len()));
+    fn render_lanes(&self, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
+        let t = self.levels().expect("render_lanes: on the level-pair table");
+        let w = self.lanes();
+        assert!(px.len() <= w && out.len() >= px.len() && px.iter().all(|p| p.lengths.len() == p.levels.len() && p.n <= p.levels.len()));
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX2 (`Pre::new`'s `avx2`); every pixel has one level per knot.
+        // SAFETY: the CPU has what `Pre::new`'s `simd` says (AVX-512 with AVX2, or AVX2);
+        // every pixel has one level per knot.
         unsafe {
-            simd::render8(&t, px, scratch, out)
+            if w == 16 {
+                simd512::render16(&t, px, scratch, out)
+            } else {
+                simd::render8(&t, px, scratch, out)
+            }
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
             let _ = (t, scratch, out);
-            unreachable!("pixels8 is false here")
+            unreachable!("no lanes here")
         }
     }
 }
@@ -270,16 +284,67 @@ fn window16(iv: &ClearMask16, lv: &[u8], i: usize, n: usize) -> u32 {
 }
 
 /// Segments gathered per pixel before they are composited: at least this many (or all that
-/// are left), in one round of [`simd::render8`].
+/// are left), in one round of [`simd::render8`] or [`simd512::render16`].
 const ROUND: usize = 64;
-/// Room per pixel in a [`Scratch8`]: a round's segments, the last window's and the eight a
-/// vector store writes.
+/// Room per pixel in a [`LaneScratch`]: a round's segments, the last window's and the
+/// sixteen a vector store writes.
 const LANE: usize = ROUND + 32;
+
+/// The body of each vector module's `gather` (one text for both, expanded where its `pack`
+/// and intrinsics are compiled for that module's instructions): the segments of one pixel of
+/// `n` knots (the first of `lv`, their levels, and of `len`, the lengths of the segments
+/// ending at them; both may go on with other pixels': read and masked off) that are not
+/// clear and not of length zero, from the segment ending at knot `*i`, into `entry_out`
+/// (their entries' byte offsets in the level-pair table) and `len_out` (their lengths times
+/// `inv_l`, in order) until at least [`ROUND`] are there or the knots end; `*i` moves past
+/// them. Its value is their number. `pack(lv, len, i, m, q, entry_out, len_out)` stores the
+/// segments ending at knots `i .. i + 16` whose bits are set in `m`.
+macro_rules! gather_round {
+    ($t:expr, $iv:expr, $lv:expr, $len:expr, $n:expr, $i:expr, $entry_out:expr, $len_out:expr, $inv_l:expr, $pack:ident) => {{
+        let (t, lv, len, n, i, inv_l): (&LevelEntries, &[u8], &[f32], usize, &mut usize, f32) = ($t, $lv, $len, $n, $i, $inv_l);
+        let (entry_out, len_out): (&mut [u32; LANE], &mut [f32; LANE]) = ($entry_out, $len_out);
+        let mut q = 0;
+        match $iv {
+            None => {
+                // Clear ranges that are not a few intervals: segment by segment.
+                while q < ROUND && *i < n {
+                    let (a, b, l) = (lv[*i - 1], lv[*i], len[*i]);
+                    if !t.clear(a, b) && l > 0.0 {
+                        entry_out[q] = (pair(a, b) as u32) << 4;
+                        len_out[q] = l * inv_l;
+                        q += 1;
+                    }
+                    *i += 1;
+                }
+            }
+            Some(iv) => {
+                while q < ROUND && *i < n {
+                    let m = window16(iv, lv, *i, n);
+                    if m != 0 {
+                        if *i + 16 <= lv.len() {
+                            q = $pack(lv, len, *i, m, q, entry_out, len_out, inv_l);
+                        } else {
+                            // At the end of the knots, from copies padded past the pixel's
+                            // last knot (their bits are off).
+                            let r = n - *i;
+                            let (mut wb, mut lb) = ([lv[n - 1]; 17], [0.0f32; 17]);
+                            wb[..=r].copy_from_slice(&lv[*i - 1..n]);
+                            lb[..=r].copy_from_slice(&len[*i - 1..n]);
+                            q = $pack(&wb, &lb, 1, m, q, entry_out, len_out, inv_l);
+                        }
+                    }
+                    *i += 16;
+                }
+            }
+        }
+        q
+    }};
+}
 
 /// Eight pixels at a time, one per AVX2 lane.
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{window16, LevelEntries, LevelPixel, Scratch8, LANE, OPAQUE_T, PAIRS, ROUND};
+    use super::{window16, LaneScratch, LevelEntries, LevelPixel, LANE, OPAQUE_T, PAIRS, ROUND};
     use crate::render::Rgba;
     use crate::tf::levels::{pair, ClearMask16};
     use std::arch::x86_64::*;
@@ -307,16 +372,11 @@ mod simd {
         )
     }
 
-    /// Gather the segments of one pixel of `n` knots (the first of `lv`, their levels, and of
-    /// `len`, the lengths of the segments ending at them; both may go on with other pixels':
-    /// read and masked off) that are not clear and not of length zero, from the segment
-    /// ending at knot `*i`, into `entry_out` (their entries' byte offsets in the level-pair
-    /// table) and `len_out` (in order) until at least [`ROUND`] are there or the knots end;
-    /// `*i` moves past them. Their number.
+    /// One round of a pixel's segments (see [`gather_round`]).
     #[allow(clippy::too_many_arguments)]
     #[inline]
     #[target_feature(enable = "avx2")]
-    unsafe fn gather(
+    pub(super) unsafe fn gather(
         t: &LevelEntries,
         iv: Option<&ClearMask16>,
         lv: &[u8],
@@ -325,45 +385,16 @@ mod simd {
         i: &mut usize,
         entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
+        inv_l: f32,
     ) -> usize {
-        let mut q = 0;
-        let Some(iv) = iv else {
-            // Clear ranges that are not a few intervals: segment by segment.
-            while q < ROUND && *i < n {
-                let (a, b, l) = (lv[*i - 1], lv[*i], len[*i]);
-                if !t.clear(a, b) && l > 0.0 {
-                    entry_out[q] = (pair(a, b) as u32) << 4;
-                    len_out[q] = l;
-                    q += 1;
-                }
-                *i += 1;
-            }
-            return q;
-        };
-        while q < ROUND && *i < n {
-            let m = window16(iv, lv, *i, n);
-            if m != 0 {
-                if *i + 16 <= lv.len() {
-                    q = pack16(lv, len, *i, m, q, entry_out, len_out);
-                } else {
-                    // At the end of the knots, from copies padded past the pixel's last knot
-                    // (their bits are off).
-                    let r = n - *i;
-                    let (mut wb, mut lb) = ([lv[n - 1]; 17], [0.0f32; 17]);
-                    wb[..=r].copy_from_slice(&lv[*i - 1..n]);
-                    lb[..=r].copy_from_slice(&len[*i - 1..n]);
-                    q = pack16(&wb, &lb, 1, m, q, entry_out, len_out);
-                }
-            }
-            *i += 16;
-        }
-        q
+        gather_round!(t, iv, lv, len, n, i, entry_out, len_out, inv_l, pack16)
     }
 
     /// Store the segments ending at knots `i .. i + 16` (levels `lv`, lengths `len`) whose
     /// bits are set in `m` and whose length is above zero at `q ..` of `entry_out` (their
-    /// entries' byte offsets) and `len_out`, eight at a time (left-packed vectors); the new
-    /// count.
+    /// entries' byte offsets) and `len_out` (their lengths times `inv_l`), eight at a time
+    /// (left-packed vectors); the new count.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     unsafe fn pack16(
         lv: &[u8],
@@ -373,6 +404,7 @@ mod simd {
         mut q: usize,
         entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
+        inv_l: f32,
     ) -> usize {
         assert!(i >= 1 && i + 16 <= lv.len() && lv.len() == len.len() && q + 16 <= LANE);
         let lp = lv.as_ptr();
@@ -390,6 +422,7 @@ mod simd {
             );
             let keep = (m >> h) & 0xff & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(l, _mm256_setzero_ps())) as u32;
             let idx = _mm256_cvtepu8_epi32(_mm_loadl_epi64(crate::lanes::PACK[keep as usize].as_ptr() as *const __m128i));
+            let l = _mm256_mul_ps(l, _mm256_set1_ps(inv_l));
             // SAFETY: q + 8 ≤ LANE (the assert).
             _mm256_storeu_si256(entry_out.as_mut_ptr().add(q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
             _mm256_storeu_ps(len_out.as_mut_ptr().add(q), _mm256_permutevar8x32_ps(l, idx));
@@ -404,14 +437,14 @@ mod simd {
     /// as the pixel alone, bit for bit); rounds repeat while a pixel has segments left and is
     /// not opaque.
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn render8(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut Scratch8, out: &mut [Rgba; 8]) {
+    pub(super) unsafe fn render8(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
+        assert!(px.len() <= 8 && out.len() >= px.len());
         if scratch.entry.len() != 8 * LANE {
             scratch.entry = vec![0; 8 * LANE];
             scratch.len = vec![0.0; 8 * LANE];
         }
         let iv = t.intervals.map(|iv| iv.mask16());
         let table = t.entries().as_ptr() as *const u8;
-        let inv_l = _mm256_set1_ps(t.inv_l_ref);
         let one = _mm256_set1_ps(1.0);
         let opaque = _mm256_set1_ps(OPAQUE_T as f32);
         let (mut tr_front, mut cr, mut cg, mut cb) = (one, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
@@ -428,7 +461,17 @@ mod simd {
                     let lane = j * LANE..(j + 1) * LANE;
                     let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
                     let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
-                    count[j] = gather(t, iv.as_ref(), p.levels, p.lengths, p.n, &mut next[j], entry_out, len_out) as i32;
+                    count[j] = gather(
+                        t,
+                        iv.as_ref(),
+                        p.levels,
+                        p.lengths,
+                        p.n,
+                        &mut next[j],
+                        entry_out,
+                        len_out,
+                        t.inv_l_ref,
+                    ) as i32;
                 }
             }
             let steps = *count.iter().max().expect("eight lanes") as usize;
@@ -473,7 +516,7 @@ mod simd {
                 // opaque a transmittance of one; and both a weight of zero: they change
                 // nothing. (The opacity test is not made before the exponential, which would
                 // then wait for the previous step.)
-                let x = _mm256_and_ps(_mm256_mul_ps(tau, _mm256_mul_ps(len, inv_l)), has);
+                let x = _mm256_and_ps(_mm256_mul_ps(tau, len), has);
                 let tr = _mm256_blendv_ps(one, exp_neg8(x), on);
                 let w = _mm256_and_ps(_mm256_mul_ps(tr_front, _mm256_sub_ps(one, tr)), on);
                 cr = _mm256_add_ps(cr, _mm256_mul_ps(w, r));
@@ -492,6 +535,193 @@ mod simd {
         _mm256_storeu_ps(c[1].as_mut_ptr(), cg);
         _mm256_storeu_ps(c[2].as_mut_ptr(), cb);
         _mm256_storeu_ps(c[3].as_mut_ptr(), tr_front);
+        for (j, o) in out.iter_mut().enumerate().take(px.len()) {
+            *o = [c[0][j], c[1][j], c[2][j], 1.0 - c[3][j]];
+        }
+    }
+}
+
+/// Sixteen pixels at a time, one per AVX-512 lane: [`simd::render8`]'s walk, sixteen wide.
+#[cfg(target_arch = "x86_64")]
+mod simd512 {
+    use super::{window16, LaneScratch, LevelEntries, LevelPixel, LANE, OPAQUE_T, PAIRS, ROUND};
+    use crate::render::Rgba;
+    use crate::tf::levels::{pair, ClearMask16};
+    use std::arch::x86_64::*;
+
+    /// [`crate::tf::levels::exp_neg`] on sixteen lanes: the same operations (inputs are not
+    /// NaN).
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2")]
+    unsafe fn exp_neg16(x: __m512) -> __m512 {
+        const C: [f32; 6] = crate::tf::levels::EXP_NEG_POLY;
+        let c = _mm512_min_ps(_mm512_max_ps(x, _mm512_setzero_ps()), _mm512_set1_ps(87.0));
+        let y = _mm512_mul_ps(
+            _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(c), _mm512_set1_epi32(i32::MIN))),
+            _mm512_set1_ps(std::f32::consts::LOG2_E),
+        );
+        let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(_mm512_add_ps(y, _mm512_set1_ps(0.5)));
+        let f = _mm512_sub_ps(y, n);
+        let mut p = _mm512_mul_ps(f, _mm512_set1_ps(C[5]));
+        for k in (0..5).rev() {
+            p = _mm512_mul_ps(f, _mm512_add_ps(_mm512_set1_ps(C[k]), p));
+        }
+        let biased = _mm512_and_si512(
+            _mm512_castps_si512(_mm512_add_ps(n, _mm512_set1_ps(127.0 + 8_388_608.0))),
+            _mm512_set1_epi32(0x7f_ffff),
+        );
+        _mm512_mul_ps(
+            _mm512_add_ps(_mm512_set1_ps(1.0), p),
+            _mm512_castsi512_ps(_mm512_slli_epi32::<23>(biased)),
+        )
+    }
+
+    /// One round of a pixel's segments (see [`gather_round`]).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2")]
+    unsafe fn gather(
+        t: &LevelEntries,
+        iv: Option<&ClearMask16>,
+        lv: &[u8],
+        len: &[f32],
+        n: usize,
+        i: &mut usize,
+        entry_out: &mut [u32; LANE],
+        len_out: &mut [f32; LANE],
+        inv_l: f32,
+    ) -> usize {
+        gather_round!(t, iv, lv, len, n, i, entry_out, len_out, inv_l, pack16)
+    }
+
+    /// [`super::simd`]'s `pack16` at once: the sixteen segments' entries and scaled lengths
+    /// compressed to the front of a vector each.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn pack16(
+        lv: &[u8],
+        len: &[f32],
+        i: usize,
+        m: u32,
+        q: usize,
+        entry_out: &mut [u32; LANE],
+        len_out: &mut [f32; LANE],
+        inv_l: f32,
+    ) -> usize {
+        assert!(i >= 1 && i + 16 <= lv.len() && lv.len() == len.len() && q + 16 <= LANE);
+        let lp = lv.as_ptr();
+        // SAFETY (all reads): levels i − 1 .. i + 16 and lengths i .. i + 16 exist (the assert).
+        let l = _mm512_loadu_ps(len.as_ptr().add(i));
+        let li = _mm512_cvtepu8_epi32(_mm_loadu_si128(lp.add(i - 1) as *const __m128i));
+        let lj = _mm512_cvtepu8_epi32(_mm_loadu_si128(lp.add(i) as *const __m128i));
+        let p = _mm512_or_si512(
+            _mm512_slli_epi32::<12>(_mm512_and_si512(_mm512_sub_epi32(lj, li), _mm512_set1_epi32(0xff))),
+            _mm512_slli_epi32::<4>(li),
+        );
+        let keep = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(m as __mmask16, l, _mm512_setzero_ps());
+        let l = _mm512_mul_ps(l, _mm512_set1_ps(inv_l));
+        // SAFETY: q + 16 ≤ LANE (the assert).
+        _mm512_storeu_si512(entry_out.as_mut_ptr().add(q) as *mut __m512i, _mm512_maskz_compress_epi32(keep, p));
+        _mm512_storeu_ps(len_out.as_mut_ptr().add(q), _mm512_maskz_compress_ps(keep, l));
+        q + keep.count_ones() as usize
+    }
+
+    /// [`super::simd::render8`] on up to sixteen pixels, one per lane: the same walk and, on
+    /// each lane, the same operations (bit for bit the pixel alone).
+    #[target_feature(enable = "avx512f,avx2")]
+    pub(super) unsafe fn render16(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
+        assert!(px.len() <= 16 && out.len() >= px.len());
+        if scratch.entry.len() != 16 * LANE {
+            scratch.entry = vec![0; 16 * LANE];
+            scratch.len = vec![0.0; 16 * LANE];
+        }
+        let iv = t.intervals.map(|iv| iv.mask16());
+        let table = t.entries().as_ptr() as *const u8;
+        let one = _mm512_set1_ps(1.0);
+        let opaque = _mm512_set1_ps(OPAQUE_T as f32);
+        let (mut tr_front, mut cr, mut cg, mut cb) = (one, _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
+        // Lane j's lengths start at j · LANE.
+        let lane_base = _mm512_mullo_epi32(
+            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+            _mm512_set1_epi32(LANE as i32),
+        );
+        let mut next = [1usize; 16];
+        let mut live = [false; 16];
+        for (j, p) in px.iter().enumerate() {
+            live[j] = p.n >= 2;
+        }
+        loop {
+            let mut count = [0i32; 16];
+            for (j, p) in px.iter().enumerate() {
+                if live[j] {
+                    let lane = j * LANE..(j + 1) * LANE;
+                    let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
+                    let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
+                    count[j] = gather(
+                        t,
+                        iv.as_ref(),
+                        p.levels,
+                        p.lengths,
+                        p.n,
+                        &mut next[j],
+                        entry_out,
+                        len_out,
+                        t.inv_l_ref,
+                    ) as i32;
+                }
+            }
+            let steps = *count.iter().max().expect("sixteen lanes") as usize;
+            if steps == 0 {
+                break;
+            }
+            let counts = _mm512_loadu_si512(count.as_ptr() as *const __m512i);
+            let entries = scratch.entry.as_ptr();
+            let lens = scratch.len.as_ptr();
+            for s in 0..steps {
+                let has = _mm512_cmpgt_epi32_mask(counts, _mm512_set1_epi32(s as i32));
+                let on = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(has, tr_front, opaque);
+                if on == 0 {
+                    break;
+                }
+                // SAFETY (the reads): s < LANE, so every lane's index is inside the scratch;
+                // the offsets are masked to an entry's in the table.
+                let e = |j: usize| table.add(*entries.add(j * LANE + s) as usize & ((PAIRS - 1) << 4)) as *const f32;
+                let len = _mm512_i32gather_ps::<4>(_mm512_add_epi32(lane_base, _mm512_set1_epi32(s as i32)), lens);
+                // The entries as four vectors of one channel each (lane j: entry j): 128-bit
+                // lane k of `a[c]` holds entry 4k + c.
+                let four = |c: usize| {
+                    let v = _mm512_castps128_ps512(_mm_loadu_ps(e(c)));
+                    let v = _mm512_insertf32x4::<1>(v, _mm_loadu_ps(e(4 + c)));
+                    let v = _mm512_insertf32x4::<2>(v, _mm_loadu_ps(e(8 + c)));
+                    _mm512_insertf32x4::<3>(v, _mm_loadu_ps(e(12 + c)))
+                };
+                let (a0, a1, a2, a3) = (four(0), four(1), four(2), four(3));
+                let (t0, t1) = (_mm512_unpacklo_ps(a0, a1), _mm512_unpackhi_ps(a0, a1));
+                let (t2, t3) = (_mm512_unpacklo_ps(a2, a3), _mm512_unpackhi_ps(a2, a3));
+                let r = _mm512_shuffle_ps::<0b01_00_01_00>(t0, t2);
+                let g = _mm512_shuffle_ps::<0b11_10_11_10>(t0, t2);
+                let b = _mm512_shuffle_ps::<0b01_00_01_00>(t1, t3);
+                let tau = _mm512_shuffle_ps::<0b11_10_11_10>(t1, t3);
+                // As in `render8`: lanes without a segment or opaque change nothing.
+                let x = _mm512_maskz_mul_ps(has, tau, len);
+                let tr = _mm512_mask_blend_ps(on, one, exp_neg16(x));
+                let w = _mm512_maskz_mul_ps(on, tr_front, _mm512_sub_ps(one, tr));
+                cr = _mm512_add_ps(cr, _mm512_mul_ps(w, r));
+                cg = _mm512_add_ps(cg, _mm512_mul_ps(w, g));
+                cb = _mm512_add_ps(cb, _mm512_mul_ps(w, b));
+                tr_front = _mm512_mul_ps(tr_front, tr);
+            }
+            let mut front = [0.0f32; 16];
+            _mm512_storeu_ps(front.as_mut_ptr(), tr_front);
+            for (j, p) in px.iter().enumerate() {
+                live[j] = live[j] && next[j] < p.n && front[j] >= OPAQUE_T as f32;
+            }
+        }
+        let mut c = [[0.0f32; 16]; 4];
+        _mm512_storeu_ps(c[0].as_mut_ptr(), cr);
+        _mm512_storeu_ps(c[1].as_mut_ptr(), cg);
+        _mm512_storeu_ps(c[2].as_mut_ptr(), cb);
+        _mm512_storeu_ps(c[3].as_mut_ptr(), tr_front);
         for (j, o) in out.iter_mut().enumerate().take(px.len()) {
             *o = [c[0][j], c[1][j], c[2][j], 1.0 - c[3][j]];
         }
@@ -554,7 +784,6 @@ pub fn composite_spline(knots: &[Knot], rm: &RangeMaxTable) -> Rgba {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lanes::avx2;
     use crate::spline::testing::{random_ray, Rng};
     use crate::tf::testing::random_table;
     use crate::tf::TieRule;
@@ -590,13 +819,19 @@ mod tests {
     }
 
     #[test]
-    fn eight_pixels_together_are_each_pixel_alone_bit_for_bit() {
-        if !avx2() {
-            return; // nothing to compare with: pixels one by one are the only way here
+    fn pixels_in_lanes_are_each_pixel_alone_bit_for_bit() {
+        // Eight lanes with AVX2, sixteen with AVX-512: each width this CPU has (none where
+        // it has neither: pixels one by one are the only way there).
+        for simd in Simd::available().into_iter().filter(|&s| s != Simd::Scalar) {
+            lanes_match_one_by_one(simd);
         }
+    }
+
+    fn lanes_match_one_by_one(simd: Simd) {
         let mut rng = Rng(0x8_1a2e5);
         let (mut intervals, mut opaque, mut long) = (0, 0, 0);
-        let mut scratch = Scratch8::default();
+        let mut scratch = LaneScratch::default();
+        let width = if simd == Simd::Avx512 { 16 } else { 8 };
         for case in 0..60 {
             // Every third TF a comb of clear and opaque stretches: more clear ranges than a
             // few intervals.
@@ -610,7 +845,7 @@ mod tests {
             let pre = PreIntegrated2d::on_levels(&rm, 256, 0.05 + rng.unit() * 40.0);
             intervals += pre.level_table().unwrap().intervals.is_some() as usize;
             for batch in 0..6 {
-                let lanes = 1 + (rng.next_u64() % 8) as usize;
+                let lanes = 1 + (rng.next_u64() % width as u64) as usize;
                 // Short rays, rays of a few rounds, and pixels of no segment.
                 let rays: Vec<(Vec<Knot>, Vec<u8>)> = (0..lanes)
                     .map(|_| {
@@ -644,12 +879,12 @@ mod tests {
                         }
                     })
                     .collect();
-                let p = Pre::new(&pre, true, true);
-                assert!(p.pixels8());
-                let mut got = [[f32::NAN; 4]; 8];
-                p.render8(&px, &mut scratch, &mut got);
+                let p = Pre::new(&pre, true, simd);
+                assert_eq!(p.lanes(), width);
+                let mut got = vec![[f32::NAN; 4]; lanes];
+                p.render_lanes(&px, &mut scratch, &mut got);
                 for (j, (k, lv)) in rays.iter().enumerate() {
-                    let mut alone = Pre::new(&pre, true, false);
+                    let mut alone = Pre::new(&pre, true, Simd::Scalar);
                     alone.run_levels(k, lv);
                     let want = alone.finish();
                     opaque += (want[3] > 1.0 - 1e-5) as usize;
@@ -657,7 +892,7 @@ mod tests {
                     assert_eq!(
                         got[j].map(f32::to_bits),
                         want.map(f32::to_bits),
-                        "case {case}, batch {batch}, lane {j} of {lanes}"
+                        "{simd:?}: case {case}, batch {batch}, lane {j} of {lanes}"
                     );
                 }
             }
@@ -681,17 +916,17 @@ mod tests {
             for r in 0..10 {
                 let n = 20 + (rng.next_u64() % 200) as usize;
                 let (k, lv) = level_ray(&mut rng, n);
-                let mut by_segment = Pre::new(&pre, true, false);
+                let mut by_segment = Pre::new(&pre, true, Simd::Scalar);
                 for w in k.windows(2) {
                     if !by_segment.segment(w[0], w[1]) {
                         break;
                     }
                 }
                 let want = by_segment.finish().map(f32::to_bits);
-                let mut p = Pre::new(&pre, true, false);
+                let mut p = Pre::new(&pre, true, Simd::Scalar);
                 p.run_levels(&k, &lv);
                 assert_eq!(p.finish().map(f32::to_bits), want, "case {case}, ray {r}");
-                let mut p = Pre::new(&pre, true, false);
+                let mut p = Pre::new(&pre, true, Simd::Scalar);
                 p.run(&k);
                 assert_eq!(p.finish().map(f32::to_bits), want, "case {case}, ray {r}, run");
                 // The composite is the single-precision recurrence, segment by segment.

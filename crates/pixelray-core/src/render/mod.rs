@@ -273,8 +273,21 @@ pub fn to_u8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
 }
 
+/// [`to_u8`] on the four channels (on x86-64, as one SSE2 vector: the same operations, and
+/// a NaN gives 0 alike).
 #[inline]
 fn rgba8(c: Rgba) -> [u8; 4] {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is part of x86-64.
+    unsafe {
+        use std::arch::x86_64::*;
+        // `max` gives its second operand where the first is NaN: 0, as `clamp` then `as u8`.
+        let v = _mm_min_ps(_mm_max_ps(_mm_loadu_ps(c.as_ptr()), _mm_setzero_ps()), _mm_set1_ps(1.0));
+        let i = _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(v, _mm_set1_ps(255.0)), _mm_set1_ps(0.5)));
+        let b = _mm_packus_epi16(_mm_packs_epi32(i, i), _mm_setzero_si128());
+        (_mm_cvtsi128_si32(b) as u32).to_le_bytes()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
     c.map(to_u8)
 }
 
@@ -334,10 +347,10 @@ impl<'a> PriView<'a> {
     }
 }
 
-/// One pixel as [`Accumulator::render8`] reads it: its `n` knots' byte levels and the lengths
-/// of the segments ending at them ([`KnotLevels::lengths`]), the first `n` of `levels` and
-/// `lengths`, which may go on with other pixels' (a walk may read past its pixel's knots
-/// there, and ignore what it reads).
+/// One pixel as [`Accumulator::render_lanes`] reads it: its `n` knots' byte levels and the
+/// lengths of the segments ending at them ([`KnotLevels::lengths`]), the first `n` of
+/// `levels` and `lengths`, which may go on with other pixels' (a walk may read past its
+/// pixel's knots there, and ignore what it reads).
 #[derive(Clone, Copy)]
 pub(crate) struct LevelPixel<'a> {
     pub levels: &'a [u8],
@@ -345,10 +358,14 @@ pub(crate) struct LevelPixel<'a> {
     pub n: usize,
 }
 
-/// A thread's buffers for [`Accumulator::render8`], kept from one call to the next: per
-/// pixel, a batch of its segments' table entries (byte offsets) and lengths.
+/// The most pixels [`Accumulator::render_lanes`] renders together.
+pub(crate) const MAX_LANES: usize = 16;
+
+/// A thread's buffers for [`Accumulator::render_lanes`], kept from one call to the next:
+/// per pixel, a batch of its segments' table entries (byte offsets) and scaled lengths. Only
+/// the accumulator that renders with them writes them.
 #[derive(Default)]
-pub(crate) struct Scratch8 {
+pub(crate) struct LaneScratch {
     pub entry: Vec<u32>,
     pub len: Vec<f32>,
 }
@@ -401,16 +418,16 @@ pub(crate) trait Accumulator {
     fn segment_levels(&mut self, a: Knot, b: Knot, _la: u8, _lb: u8) -> bool {
         self.segment(a, b)
     }
-    /// Whether [`Self::render8`] renders this accumulator's pixels up to eight at a time.
-    fn pixels8(&self) -> bool {
-        false
+    /// How many pixels [`Self::render_lanes`] renders together (at most [`MAX_LANES`]); 0
+    /// where it does not.
+    fn lanes(&self) -> usize {
+        0
     }
-    /// Up to eight pixels together (none of them blank, as [`Self::blank`] decides), each
-    /// with the result of [`Self::run_levels`] and [`Self::finish`] on a new accumulator
-    /// for that pixel alone, bit for bit; `out[j]` for `px[j]`. Only where
-    /// [`Self::pixels8`].
-    fn render8(&self, _px: &[LevelPixel<'_>], _scratch: &mut Scratch8, _out: &mut [Rgba; 8]) {
-        unreachable!("render8 without pixels8")
+    /// Up to [`Self::lanes`] pixels together (none of them blank, as [`Self::blank`]
+    /// decides), each with the result of [`Self::run_levels`] and [`Self::finish`] on a new
+    /// accumulator for that pixel alone, bit for bit; `out[j]` for `px[j]`.
+    fn render_lanes(&self, _px: &[LevelPixel<'_>], _scratch: &mut LaneScratch, _out: &mut [Rgba]) {
+        unreachable!("render_lanes without lanes")
     }
     /// A gap between two RLS runs (ray parts whose scalars were all met before).
     fn gap(&mut self) -> bool {
@@ -872,7 +889,7 @@ impl Renderer {
                         Some(m) => PreIntegrated2d::on_levels(rm, m, l),
                         None => PreIntegrated2d::new(rm, s.preint_px, l),
                     };
-                    let simd = crate::lanes::avx2();
+                    let simd = crate::lanes::Simd::detect();
                     user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some(), simd))
                 }
             },
@@ -1089,8 +1106,9 @@ fn run<A: Accumulator, P: OutPixel>(
         }
     };
     if let (None, Some(lv)) = (starts, levels) {
-        if make().pixels8() {
-            return run8(mm, counts, off, lv, make, out);
+        let lanes = make().lanes();
+        if lanes > 0 {
+            return run_lanes(lanes, mm, counts, off, lv, make, out);
         }
     }
     out.par_iter_mut().enumerate().for_each(|(p, px)| {
@@ -1112,20 +1130,29 @@ fn run<A: Accumulator, P: OutPixel>(
     });
 }
 
-/// [`run`] on an LS-PRI's knot levels, eight pixels of a row at a time
-/// ([`Accumulator::render8`]); the empty and blank pixels as one by one.
-fn run8<A: Accumulator, P: OutPixel>(mm: &MmPri, counts: &[u32], off: &[u64], lv: LevelView, make: impl Fn() -> A + Sync, out: &mut [P]) {
-    out.par_chunks_mut(8).enumerate().for_each_init(
-        || (make(), Scratch8::default()),
+/// [`run`] on an LS-PRI's knot levels, `w` pixels of a row at a time
+/// ([`Accumulator::render_lanes`]); the empty and blank pixels as one by one.
+fn run_lanes<A: Accumulator, P: OutPixel>(
+    w: usize,
+    mm: &MmPri,
+    counts: &[u32],
+    off: &[u64],
+    lv: LevelView,
+    make: impl Fn() -> A + Sync,
+    out: &mut [P],
+) {
+    assert!((1..=MAX_LANES).contains(&w), "{w} lanes");
+    out.par_chunks_mut(w).enumerate().for_each_init(
+        || (make(), LaneScratch::default()),
         |(acc, scratch), (c, chunk)| {
             let empty = LevelPixel {
                 levels: &[],
                 lengths: &[],
                 n: 0,
             };
-            let (mut px, mut slot, mut lanes) = ([empty; 8], [0usize; 8], 0);
+            let (mut px, mut slot, mut lanes) = ([empty; MAX_LANES], [0usize; MAX_LANES], 0);
             for (j, o) in chunk.iter_mut().enumerate() {
-                let p = c * 8 + j;
+                let p = c * w + j;
                 let v = mm.values[p];
                 let (a, n) = (off[p] as usize, counts[p] as usize);
                 if MmPri::is_empty_pixel(v) && n == 0 {
@@ -1146,8 +1173,8 @@ fn run8<A: Accumulator, P: OutPixel>(mm: &MmPri, counts: &[u32], off: &[u64], lv
                 }
             }
             if lanes > 0 {
-                let mut rgba = [[0.0; 4]; 8];
-                acc.render8(&px[..lanes], scratch, &mut rgba);
+                let mut rgba = [[0.0; 4]; MAX_LANES];
+                acc.render_lanes(&px[..lanes], scratch, &mut rgba[..lanes]);
                 for (&j, &c) in slot[..lanes].iter().zip(&rgba) {
                     chunk[j] = P::from_rgba(c);
                 }
@@ -1287,6 +1314,32 @@ mod tests {
     use crate::spline::Simplifier;
     use crate::tf::TfPoint;
     use crate::volume::Volume;
+
+    #[test]
+    fn four_channels_at_once_are_each_channel_in_8_bits() {
+        // Every rounding edge of the 8-bit grid, the ends and past them, and NaN.
+        let mut v: Vec<f32> = (0..=255 * 4).map(|i| i as f32 / (255.0 * 4.0)).collect();
+        for k in 0..=255 {
+            let edge = (k as f32 + 0.5) / 255.0;
+            v.extend([edge, f32::from_bits(edge.to_bits() - 1), f32::from_bits(edge.to_bits() + 1)]);
+        }
+        v.extend([
+            -0.0,
+            -1e-30,
+            -3.0,
+            1.0 + 1e-7,
+            7.5,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            1e-45,
+        ]);
+        for w in v.chunks(4).chain(v.windows(4).step_by(3)) {
+            let c: Rgba = [w[0], w[1], w[2 % w.len()], w[3 % w.len()]];
+            assert_eq!(rgba8(c), c.map(to_u8), "{c:?}");
+        }
+        assert_eq!(rgba8([f32::NAN, 2.0, -1.0, 0.5]), [0, 255, 0, 128]);
+    }
 
     /// Runs every pixel through the whole traversal and checks that wherever the
     /// accumulator calls the pixel blank, the traversal gives exactly clear.
