@@ -150,6 +150,10 @@ impl DepthSpline {
     /// Whether no knot lies strictly inside `(u0, u1)` (`d` is linear there): what
     /// [`Self::knots_inside`] finds empty, without a search for a two-point spline.
     #[inline]
+    /// The two points of a ramp whose depth span is exactly 1, if it is one.
+    pub fn unit_ramp(&self) -> Option<[(f32, f32); 2]> {
+        self.ramp.filter(|r| r.1).map(|r| r.0)
+    }
     pub fn linear_on(&self, u0: f32, u1: f32) -> bool {
         match self.ramp {
             Some(([a, b], _)) => {

@@ -162,6 +162,8 @@ pub(crate) struct LinLevels {
     /// The smaller of the two limits: an opacity a spline through the level reaches or
     /// approaches from one side or the other.
     low: Vec<f32>,
+    /// [`Dsmip::seed`] may weigh eight knots at a time with AVX2 (the same result).
+    avx2: bool,
 }
 
 impl LinLevels {
@@ -180,7 +182,13 @@ impl LinLevels {
             })
             .collect();
         let low = up.iter().zip(&down).map(|(u, d)| u.1.min(d.1)).collect();
-        LinLevels { m, up, down, low }
+        LinLevels {
+            m,
+            up,
+            down,
+            low,
+            avx2: crate::lanes::avx2(),
+        }
     }
     #[inline]
     fn ends(&self, la: u8, lb: u8) -> LinEnds {
@@ -432,7 +440,14 @@ impl Dsmip<'_> {
         let mut best = self.best;
         // No weight behind the first knot is larger (a decreasing `d`).
         let front = k.first().map_or(0.0, |q| self.d.eval(q.t * kk));
-        for (q, &l) in k.iter().zip(lv) {
+        let mut rest = 0;
+        #[cfg(target_arch = "x86_64")]
+        if let (true, Some(r)) = (ll.avx2 && k.len() >= 8 && lv.len() == k.len(), self.d.unit_ramp()) {
+            rest = k.len() - k.len() % 8;
+            // SAFETY: the CPU has AVX2 (`LinLevels::avx2`); one level per knot.
+            best = unsafe { simd::seed_ramp(&k[..rest], &lv[..rest], &ll.low, r, kk, best) };
+        }
+        for (q, &l) in k[rest..].iter().zip(&lv[rest..]) {
             let t = ll.low[l as usize];
             if t * front > best {
                 best = best.max(t * self.d.eval(q.t * kk));
@@ -498,6 +513,50 @@ impl Dsmip<'_> {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use crate::spline::Knot;
+    use std::arch::x86_64::*;
+
+    /// The largest of `best` and every knot's `low[level] · d(t · kk)`, eight knots at a
+    /// time, for a depth function that is the unit ramp `r` ([`DepthSpline::eval`]'s
+    /// operations on each lane). [`super::Dsmip::seed`] passes over a knot whose product
+    /// cannot beat the best so far (a decreasing `d`): the largest is the same.
+    ///
+    /// [`DepthSpline::eval`]: crate::render::DepthSpline::eval
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn seed_ramp(k: &[Knot], lv: &[u8], low: &[f32], r: [(f32, f32); 2], kk: f32, best: f32) -> f32 {
+        assert!(k.len() == lv.len() && k.len() % 8 == 0 && !low.is_empty() && low.len() <= 256);
+        let [(a0, a1), (b0, b1)] = r;
+        let (va0, va1, vb0, vb1) = (_mm256_set1_ps(a0), _mm256_set1_ps(a1), _mm256_set1_ps(b0), _mm256_set1_ps(b1));
+        let slope = _mm256_set1_ps(b1 - a1);
+        let top = _mm256_set1_epi32(low.len() as i32 - 1);
+        let mut m = _mm256_set1_ps(best);
+        for (q, l) in k.chunks_exact(8).zip(lv.chunks_exact(8)) {
+            // SAFETY: eight knots of two floats each, eight levels.
+            let v0 = _mm256_loadu_ps(q.as_ptr() as *const f32);
+            let v1 = _mm256_loadu_ps((q.as_ptr() as *const f32).add(8));
+            // The depths, in knot order.
+            let t = _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(_mm256_shuffle_ps::<
+                0b10_00_10_00,
+            >(v0, v1))));
+            let u = _mm256_mul_ps(t, _mm256_set1_ps(kk));
+            let inside = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, va0), _mm256_cmp_ps::<_CMP_LT_OQ>(u, vb0));
+            let ramp = _mm256_add_ps(va1, _mm256_mul_ps(slope, _mm256_sub_ps(u, va0)));
+            // Outside: the far end's weight at or past it, else (before it, or NaN) the near's.
+            let ends = _mm256_blendv_ps(va1, vb1, _mm256_cmp_ps::<_CMP_GE_OQ>(u, vb0));
+            let d = _mm256_blendv_ps(ends, ramp, inside);
+            // The levels (below `low.len()`; clamped, which changes none) and their opacities.
+            let idx = _mm256_min_epu32(_mm256_cvtepu8_epi32(_mm_loadl_epi64(l.as_ptr() as *const __m128i)), top);
+            let o = _mm256_i32gather_ps::<4>(low.as_ptr(), idx);
+            m = _mm256_max_ps(m, _mm256_mul_ps(o, d));
+        }
+        let mut lanes = [0.0f32; 8];
+        _mm256_storeu_ps(lanes.as_mut_ptr(), m);
+        lanes.iter().fold(best, |a, &b| a.max(b))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -547,6 +606,70 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn seeds_eight_knots_at_a_time_as_one_by_one() {
+        use crate::render::DepthFunction;
+        if !crate::lanes::avx2() {
+            return; // one knot at a time is the only way here
+        }
+        let mut rng = Rng(0x5eed_0008);
+        let (mut vector, mut raised) = (0, 0);
+        for case in 0..200 {
+            let p: Vec<TfPoint> = {
+                let mut p: Vec<TfPoint> = (0..2 + case % 6)
+                    .map(|_| TfPoint {
+                        s: rng.unit() as f32,
+                        rgba: [0.0, 0.0, 0.0, rng.unit() as f32],
+                    })
+                    .collect();
+                p.sort_by(|a, b| a.s.total_cmp(&b.s));
+                p
+            };
+            let m = [256usize, 200, 17][case % 3];
+            let on = LinLevels::new(&p, m);
+            let off = LinLevels {
+                avx2: false,
+                ..LinLevels::new(&p, m)
+            };
+            // Falling ramps, and one that falls past zero weight.
+            let near = 0.2 + rng.unit() as f32;
+            let d = DepthSpline::new(&DepthFunction::Ramp {
+                near,
+                far: near * rng.unit() as f32 - (case % 7 == 0) as u8 as f32,
+            });
+            assert!(d.decreasing && d.unit_ramp().is_some());
+            // Depths from before the ramp's start to past its end (the diameter is 100).
+            let n = (rng.next_u64() % 40) as usize;
+            let mut t = -5.0f32;
+            let k: Vec<Knot> = (0..n)
+                .map(|_| {
+                    t += (rng.unit() * 8.0) as f32;
+                    Knot { t, s: 0.0 }
+                })
+                .collect();
+            let lv: Vec<u8> = (0..n).map(|_| (rng.next_u64() % m as u64) as u8).collect();
+            let start = rng.unit() as f32 * 0.3;
+            let sp = SplineRangeMax::new(
+                crate::tf::TransferFunction::new(p.clone(), 1.0).unwrap(),
+                crate::tf::TieRule::Smaller,
+            );
+            let best = |ll: &LinLevels| {
+                let mut a = Dsmip::knots(&sp, None, None, &d, 100.0);
+                a.lin_levels = Some(ll);
+                a.best = start;
+                a.seed(&k, &lv);
+                a.best
+            };
+            vector += (n >= 8) as usize;
+            raised += (best(&on) > start) as usize;
+            assert_eq!(best(&on).to_bits(), best(&off).to_bits(), "case {case}: {n} knots");
+        }
+        assert!(
+            vector > 100 && raised > 100,
+            "{vector} rays of eight knots or more, {raised} seeds above the start"
+        );
     }
 
     #[test]
