@@ -526,7 +526,7 @@ mod simd {
     /// [`DepthSpline::eval`]: crate::render::DepthSpline::eval
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn seed_ramp(k: &[Knot], lv: &[u8], low: &[f32], r: [(f32, f32); 2], kk: f32, best: f32) -> f32 {
-        assert!(k.len() == lv.len() && k.len() % 8 == 0 && !low.is_empty() && low.len() <= 256);
+        assert!(k.len() == lv.len() && k.len().is_multiple_of(8) && !low.is_empty() && low.len() <= 256);
         let [(a0, a1), (b0, b1)] = r;
         let (va0, va1, vb0, vb1) = (_mm256_set1_ps(a0), _mm256_set1_ps(a1), _mm256_set1_ps(b0), _mm256_set1_ps(b1));
         let slope = _mm256_set1_ps(b1 - a1);
