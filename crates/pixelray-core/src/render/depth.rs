@@ -116,7 +116,7 @@ impl DepthSpline {
             ramp,
         }
     }
-    #[inline]
+    #[inline(always)]
     pub fn eval(&self, u: f32) -> f32 {
         // A ramp (two points) without the search: the same arithmetic as `eval_points`.
         if let Some(([a, b], unit)) = self.ramp {

@@ -691,9 +691,17 @@ impl Renderer {
         } else {
             Vec::new()
         };
-        let level_max = exact_levels.filter(|_| !m.uses_mm()).map(|l| match &spline {
-            Some(sp) => LevelMax::new(l, |a, b| sp.query(a, b)[3]),
-            None => LevelMax::new(l, |a, b| rm.max_alpha(a, b)),
+        let level_max = exact_levels.filter(|_| !m.uses_mm()).map(|l| {
+            let lm = match &spline {
+                Some(sp) => LevelMax::new(l, |a, b| sp.query(a, b)[3]),
+                None => LevelMax::new(l, |a, b| rm.max_alpha(a, b)),
+            };
+            // The modes that ask it per segment get every pair's answer at once.
+            if matches!(m, Mode::Dsmip | Mode::DsmipSimple | Mode::Lmip) {
+                lm.with_pairs()
+            } else {
+                lm
+            }
         });
         let level_reach = level_max
             .as_ref()

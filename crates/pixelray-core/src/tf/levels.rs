@@ -359,6 +359,9 @@ pub struct LevelMax {
     point: Box<[f32; MAX_LEVELS]>,
     /// `cells[k][c]`: the largest over the cells `c .. c + 2^k`.
     cells: Box<[[f32; MAX_LEVELS]; 8]>,
+    /// Every pair's answer, `pairs[i · 256 + j]`, where [`Self::with_pairs`] made it (from
+    /// the cells): one read. Empty otherwise.
+    pairs: Box<[f32]>,
 }
 
 impl LevelMax {
@@ -380,7 +383,24 @@ impl LevelMax {
                 cells[k][c] = cells[k - 1][c].max(cells[k - 1][far]);
             }
         }
-        LevelMax { m, point, cells }
+        LevelMax {
+            m,
+            point,
+            cells,
+            pairs: Box::new([]),
+        }
+    }
+    /// Every pair's answer in a table of 256 kB, for renders that ask per segment: a query is
+    /// then one read (the same answer).
+    pub fn with_pairs(mut self) -> Self {
+        let mut pairs = vec![0.0f32; MAX_LEVELS * MAX_LEVELS];
+        pairs.par_chunks_mut(MAX_LEVELS).enumerate().take(self.m).for_each(|(i, row)| {
+            for (j, v) in row.iter_mut().enumerate().take(self.m) {
+                *v = self.query(i as u8, j as u8);
+            }
+        });
+        self.pairs = pairs.into_boxed_slice();
+        self
     }
     /// The number of levels.
     #[inline]
@@ -390,6 +410,14 @@ impl LevelMax {
     /// The largest opacity between levels `i` and `j` (either order).
     #[inline]
     pub fn max(&self, i: u8, j: u8) -> f32 {
+        match self.pairs.get((i as usize) << 8 | j as usize) {
+            Some(&v) => v,
+            None => self.query(i, j),
+        }
+    }
+    /// [`Self::max`] from the sparse table.
+    #[inline]
+    fn query(&self, i: u8, j: u8) -> f32 {
         let (lo, hi) = (i.min(j) as usize, i.max(j) as usize);
         if lo == hi {
             return self.point[lo];
@@ -629,11 +657,13 @@ mod tests {
             let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
             for m in [2usize, 17, 256] {
                 let lm = LevelMax::new(m, |a, b| rm.max_alpha(a, b));
+                let with_pairs = lm.clone().with_pairs();
                 let g = |i: usize| i as f32 / (m - 1) as f32;
                 for i in 0..m {
                     for j in 0..m {
                         let want = rm.max_alpha(g(i.min(j)), g(i.max(j)));
                         assert_eq!(lm.max(i as u8, j as u8), want, "case {case} m {m} ({i}, {j})");
+                        assert_eq!(with_pairs.max(i as u8, j as u8), want, "case {case} m {m} ({i}, {j}), pairs");
                         assert_eq!(lm.max_on(g(i), g(j)), want);
                     }
                 }
