@@ -369,29 +369,52 @@ impl Dsmip<'_> {
         if self.global * d0 <= self.best {
             return false;
         }
+        // `d0` is the weight at knot `at`; a run that starts at `pending` (behind `at`) has
+        // not been weighed yet: its weight is needed only where one of its segments may beat
+        // the best, and until then `d0`, which is no smaller, bounds its weights.
+        let (mut at, mut pending) = (0, None::<usize>);
         let mut i = 1;
         while i < n {
             // As above, sixteen segments at once: a run that starts among them starts behind
-            // the current one, so its weights are at most `d0` too. Only the last start's
-            // weight is needed after them (and the stop it may allow, which an earlier start
-            // would allow only if this one does).
+            // the current one, so its weights are at most `d0` too.
             if i + 16 <= n {
-                let (lo, hi) = level_range17(lv[i - 1..i + 16].try_into().expect("17 levels"));
-                if lm.max(lo, hi) * d0 <= self.best {
-                    let starts = set16(st[i..i + 16].try_into().expect("16 flags"));
-                    if starts != 0 {
-                        d0 = self.d.eval(k[i + 31 - starts.leading_zeros() as usize].t * kk);
-                        if self.global * d0 <= self.best {
-                            return false;
+                let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
+                let (lo, hi) = level_range17(w);
+                let starts = set16(st[i..i + 16].try_into().expect("16 flags"));
+                let skip = lm.max(lo, hi) * d0 <= self.best;
+                // Where that fails, each segment on its own range (a start is no segment).
+                let beat = if skip { Some(0) } else { lm.beats16(w, d0, self.best).map(|b| b & !starts) };
+                if let Some(mut beat) = beat {
+                    while beat != 0 {
+                        let j = beat.trailing_zeros() as usize;
+                        beat &= beat - 1;
+                        // The run of segment `j`: the last start before it.
+                        let before = starts & ((1 << j) - 1);
+                        let start = if before != 0 { Some(i + 31 - before.leading_zeros() as usize) } else { pending };
+                        if let Some(s) = start.filter(|&s| s != at) {
+                            (d0, at, pending) = (self.d.eval(k[s].t * kk), s, None);
+                            if self.global * d0 <= self.best {
+                                return false;
+                            }
                         }
+                        self.run_segment(lm, k, lv, i + j, d0, exact);
+                    }
+                    if starts != 0 {
+                        pending = Some(i + 31 - starts.leading_zeros() as usize).filter(|&s| s != at);
                     }
                     i += 16;
                     continue;
                 }
             }
+            if let Some(s) = pending.take() {
+                (d0, at) = (self.d.eval(k[s].t * kk), s);
+                if self.global * d0 <= self.best {
+                    return false;
+                }
+            }
             for i in i..(i + 16).min(n) {
                 if st[i] != 0 {
-                    d0 = self.d.eval(k[i].t * kk);
+                    (d0, at) = (self.d.eval(k[i].t * kk), i);
                     if self.global * d0 <= self.best {
                         return false;
                     }

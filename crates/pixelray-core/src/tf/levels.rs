@@ -362,6 +362,8 @@ pub struct LevelMax {
     /// Every pair's answer, `pairs[i · 256 + j]`, where [`Self::with_pairs`] made it (from
     /// the cells): one read. Empty otherwise.
     pairs: Box<[f32]>,
+    /// [`Self::beats16`] reads the pairs eight at a time (AVX2, with the pairs).
+    vector: bool,
 }
 
 impl LevelMax {
@@ -388,6 +390,7 @@ impl LevelMax {
             point,
             cells,
             pairs: Box::new([]),
+            vector: false,
         }
     }
     /// Every pair's answer in a table of 256 kB, for renders that ask per segment: a query is
@@ -400,7 +403,38 @@ impl LevelMax {
             }
         });
         self.pairs = pairs.into_boxed_slice();
+        self.vector = crate::lanes::avx2();
         self
+    }
+    /// Of the 16 segments between the 17 levels `w`, those whose [`Self::max`] times `d`
+    /// is above `best` (bit `j` for segment `j`), where that is a few vector instructions
+    /// here (AVX2 and the pairs of [`Self::with_pairs`]); `None` elsewhere.
+    #[inline]
+    pub fn beats16(&self, w: &[u8; 17], d: f32, best: f32) -> Option<u32> {
+        #[cfg(target_arch = "x86_64")]
+        if self.vector {
+            // SAFETY: the CPU has AVX2 and the pairs are there (`vector`).
+            return Some(unsafe { self.beats16_avx2(w, d, best) });
+        }
+        let _ = (w, d, best);
+        None
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn beats16_avx2(&self, w: &[u8; 17], d: f32, best: f32) -> u32 {
+        use std::arch::x86_64::*;
+        assert_eq!(self.pairs.len(), MAX_LEVELS * MAX_LEVELS);
+        let (vd, vb) = (_mm256_set1_ps(d), _mm256_set1_ps(best));
+        let mut out = 0;
+        for h in [0, 8] {
+            // SAFETY: bytes h .. h + 9 of the 17; a pair's index is below 256 · 256.
+            let a = _mm256_cvtepu8_epi32(_mm_loadl_epi64(w.as_ptr().add(h) as *const __m128i));
+            let b = _mm256_cvtepu8_epi32(_mm_loadl_epi64(w.as_ptr().add(h + 1) as *const __m128i));
+            let m = _mm256_i32gather_ps::<4>(self.pairs.as_ptr(), _mm256_or_si256(_mm256_slli_epi32::<8>(a), b));
+            let above = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_mul_ps(m, vd), vb);
+            out |= (_mm256_movemask_ps(above) as u32) << h;
+        }
+        out
     }
     /// The number of levels.
     #[inline]
@@ -658,6 +692,17 @@ mod tests {
             for m in [2usize, 17, 256] {
                 let lm = LevelMax::new(m, |a, b| rm.max_alpha(a, b));
                 let with_pairs = lm.clone().with_pairs();
+                // Sixteen segments' tests at once, as one by one.
+                for _ in 0..100 {
+                    let w: [u8; 17] = std::array::from_fn(|_| (rng.next_u64() % m as u64) as u8);
+                    let (d, best) = (rng.unit() as f32 * 1.2 - 0.1, rng.unit() as f32 * 0.5);
+                    let want = (0..16).fold(0u32, |b, j| b | ((lm.max(w[j], w[j + 1]) * d > best) as u32) << j);
+                    match with_pairs.beats16(&w, d, best) {
+                        Some(got) => assert_eq!(got, want, "case {case} m {m} {w:?}"),
+                        None => assert!(!crate::lanes::avx2()),
+                    }
+                    assert_eq!(lm.beats16(&w, d, best), None);
+                }
                 let g = |i: usize| i as f32 / (m - 1) as f32;
                 for i in 0..m {
                     for j in 0..m {
