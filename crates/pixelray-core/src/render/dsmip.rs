@@ -383,14 +383,22 @@ impl Dsmip<'_> {
                 let starts = set16(st[i..i + 16].try_into().expect("16 flags"));
                 let skip = lm.max(lo, hi) * d0 <= self.best;
                 // Where that fails, each segment on its own range (a start is no segment).
-                let beat = if skip { Some(0) } else { lm.beats16(w, d0, self.best).map(|b| b & !starts) };
+                let beat = if skip {
+                    Some(0)
+                } else {
+                    lm.beats16(w, d0, self.best).map(|b| b & !starts)
+                };
                 if let Some(mut beat) = beat {
                     while beat != 0 {
                         let j = beat.trailing_zeros() as usize;
                         beat &= beat - 1;
                         // The run of segment `j`: the last start before it.
                         let before = starts & ((1 << j) - 1);
-                        let start = if before != 0 { Some(i + 31 - before.leading_zeros() as usize) } else { pending };
+                        let start = if before != 0 {
+                            Some(i + 31 - before.leading_zeros() as usize)
+                        } else {
+                            pending
+                        };
                         if let Some(s) = start.filter(|&s| s != at) {
                             (d0, at, pending) = (self.d.eval(k[s].t * kk), s, None);
                             if self.global * d0 <= self.best {

@@ -372,6 +372,31 @@ mod simd {
         )
     }
 
+    /// The 8 × 8 floats `r` (row j: lane j's eight values) by column: vector `i` holds
+    /// element `i` of every row.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(super) fn transpose8(r: [__m256; 8]) -> [__m256; 8] {
+        let (t0, t1) = (_mm256_unpacklo_ps(r[0], r[1]), _mm256_unpackhi_ps(r[0], r[1]));
+        let (t2, t3) = (_mm256_unpacklo_ps(r[2], r[3]), _mm256_unpackhi_ps(r[2], r[3]));
+        let (t4, t5) = (_mm256_unpacklo_ps(r[4], r[5]), _mm256_unpackhi_ps(r[4], r[5]));
+        let (t6, t7) = (_mm256_unpacklo_ps(r[6], r[7]), _mm256_unpackhi_ps(r[6], r[7]));
+        let (u0, u1) = (_mm256_shuffle_ps::<0x44>(t0, t2), _mm256_shuffle_ps::<0xee>(t0, t2));
+        let (u2, u3) = (_mm256_shuffle_ps::<0x44>(t1, t3), _mm256_shuffle_ps::<0xee>(t1, t3));
+        let (u4, u5) = (_mm256_shuffle_ps::<0x44>(t4, t6), _mm256_shuffle_ps::<0xee>(t4, t6));
+        let (u6, u7) = (_mm256_shuffle_ps::<0x44>(t5, t7), _mm256_shuffle_ps::<0xee>(t5, t7));
+        [
+            _mm256_permute2f128_ps::<0x20>(u0, u4),
+            _mm256_permute2f128_ps::<0x20>(u1, u5),
+            _mm256_permute2f128_ps::<0x20>(u2, u6),
+            _mm256_permute2f128_ps::<0x20>(u3, u7),
+            _mm256_permute2f128_ps::<0x31>(u0, u4),
+            _mm256_permute2f128_ps::<0x31>(u1, u5),
+            _mm256_permute2f128_ps::<0x31>(u2, u6),
+            _mm256_permute2f128_ps::<0x31>(u3, u7),
+        ]
+    }
+
     /// One round of a pixel's segments (see [`gather_round`]).
     #[allow(clippy::too_many_arguments)]
     #[inline]
@@ -481,7 +506,14 @@ mod simd {
             let counts = _mm256_loadu_si256(count.as_ptr() as *const __m256i);
             let entries = scratch.entry.as_ptr();
             let lens = scratch.len.as_ptr();
+            // The lengths of eight steps at a time, one vector per step (lane j: pixel j's).
+            let mut by_step = [_mm256_setzero_ps(); 8];
             for s in 0..steps {
+                if s % 8 == 0 {
+                    // SAFETY: s + 8 ≤ LANE (a round is under ROUND + 16 segments).
+                    let row = |j: usize| _mm256_loadu_ps(lens.add(j * LANE + s));
+                    by_step = transpose8([row(0), row(1), row(2), row(3), row(4), row(5), row(6), row(7)]);
+                }
                 // The lanes whose pixel has a segment here and is not yet opaque.
                 let has = _mm256_castsi256_ps(_mm256_cmpgt_epi32(counts, _mm256_set1_epi32(s as i32)));
                 let on = _mm256_and_ps(has, _mm256_cmp_ps::<_CMP_GE_OQ>(tr_front, opaque));
@@ -493,16 +525,7 @@ mod simd {
                     std::array::from_fn(
                         |j| _mm_loadu_ps(table.add(*entries.add(j * LANE + s) as usize & ((PAIRS - 1) << 4)) as *const f32),
                     );
-                let len = _mm256_setr_ps(
-                    *lens.add(s),
-                    *lens.add(LANE + s),
-                    *lens.add(2 * LANE + s),
-                    *lens.add(3 * LANE + s),
-                    *lens.add(4 * LANE + s),
-                    *lens.add(5 * LANE + s),
-                    *lens.add(6 * LANE + s),
-                    *lens.add(7 * LANE + s),
-                );
+                let len = by_step[s % 8];
                 // The entries as four vectors of one channel each (lane j: entry j).
                 let two = |a: usize| _mm256_set_m128(e[a + 4], e[a]);
                 let (a0, a1, a2, a3) = (two(0), two(1), two(2), two(3));
@@ -576,6 +599,50 @@ mod simd512 {
         )
     }
 
+    /// The 16 × 16 floats `r` (row j: lane j's sixteen values) by column: vector `i` holds
+    /// element `i` of every row.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2")]
+    fn transpose16(r: [__m512; 16]) -> [__m512; 16] {
+        // Within each 128-bit lane: pairs of rows, then groups of four (u[4g + c], lane L:
+        // rows 4g .. 4g + 4 at column 4L + c).
+        let t: [__m512; 16] = std::array::from_fn(|i| {
+            let (a, b) = (r[i & !1], r[i | 1]);
+            if i % 2 == 0 {
+                _mm512_unpacklo_ps(a, b)
+            } else {
+                _mm512_unpackhi_ps(a, b)
+            }
+        });
+        let u: [__m512; 16] = std::array::from_fn(|i| {
+            let (g, c) = (i / 4 * 4, i % 4);
+            let (a, b) = (t[g + c / 2], t[g + 2 + c / 2]);
+            if c % 2 == 0 {
+                _mm512_shuffle_ps::<0x44>(a, b)
+            } else {
+                _mm512_shuffle_ps::<0xee>(a, b)
+            }
+        });
+        // Then across the 128-bit lanes: column 4L + c is lane L of u[c], u[4 + c], u[8 + c]
+        // and u[12 + c].
+        let mut o = [_mm512_setzero_ps(); 16];
+        for c in 0..4 {
+            let (v0, v1) = (
+                _mm512_shuffle_f32x4::<0x88>(u[c], u[4 + c]),
+                _mm512_shuffle_f32x4::<0xdd>(u[c], u[4 + c]),
+            );
+            let (w0, w1) = (
+                _mm512_shuffle_f32x4::<0x88>(u[8 + c], u[12 + c]),
+                _mm512_shuffle_f32x4::<0xdd>(u[8 + c], u[12 + c]),
+            );
+            o[c] = _mm512_shuffle_f32x4::<0x88>(v0, w0);
+            o[8 + c] = _mm512_shuffle_f32x4::<0xdd>(v0, w0);
+            o[4 + c] = _mm512_shuffle_f32x4::<0x88>(v1, w1);
+            o[12 + c] = _mm512_shuffle_f32x4::<0xdd>(v1, w1);
+        }
+        o
+    }
+
     /// One round of a pixel's segments (see [`gather_round`]).
     #[allow(clippy::too_many_arguments)]
     #[inline]
@@ -640,11 +707,6 @@ mod simd512 {
         let one = _mm512_set1_ps(1.0);
         let opaque = _mm512_set1_ps(OPAQUE_T as f32);
         let (mut tr_front, mut cr, mut cg, mut cb) = (one, _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
-        // Lane j's lengths start at j · LANE.
-        let lane_base = _mm512_mullo_epi32(
-            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-            _mm512_set1_epi32(LANE as i32),
-        );
         let mut next = [1usize; 16];
         let mut live = [false; 16];
         for (j, p) in px.iter().enumerate() {
@@ -677,7 +739,13 @@ mod simd512 {
             let counts = _mm512_loadu_si512(count.as_ptr() as *const __m512i);
             let entries = scratch.entry.as_ptr();
             let lens = scratch.len.as_ptr();
+            // The lengths of sixteen steps at a time, one vector per step (lane j: pixel j's).
+            let mut by_step = [_mm512_setzero_ps(); 16];
             for s in 0..steps {
+                if s % 16 == 0 {
+                    // SAFETY: s + 16 ≤ LANE (a round is under ROUND + 16 segments).
+                    by_step = transpose16(std::array::from_fn(|j| _mm512_loadu_ps(lens.add(j * LANE + s))));
+                }
                 let has = _mm512_cmpgt_epi32_mask(counts, _mm512_set1_epi32(s as i32));
                 let on = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(has, tr_front, opaque);
                 if on == 0 {
@@ -686,7 +754,7 @@ mod simd512 {
                 // SAFETY (the reads): s < LANE, so every lane's index is inside the scratch;
                 // the offsets are masked to an entry's in the table.
                 let e = |j: usize| table.add(*entries.add(j * LANE + s) as usize & ((PAIRS - 1) << 4)) as *const f32;
-                let len = _mm512_i32gather_ps::<4>(_mm512_add_epi32(lane_base, _mm512_set1_epi32(s as i32)), lens);
+                let len = by_step[s % 16];
                 // The entries as four vectors of one channel each (lane j: entry j): 128-bit
                 // lane k of `a[c]` holds entry 4k + c.
                 let four = |c: usize| {
