@@ -279,13 +279,20 @@ impl PreIntegrated2d {
         let diagonals: Vec<Vec<(usize, [f32; 4], f32)>> = (0..m)
             .into_par_iter()
             .map(|k| {
-                let d = diagonal(table, &samples, kappa, m, k, l_ref);
-                d.into_iter()
-                    .map(|(e, p)| {
-                        let a = 1.0 - p.t;
-                        (e, p.entry(), if a > 1e-9 { (1.0 / a) as f32 } else { 0.0 })
-                    })
-                    .collect()
+                let mut d = Vec::with_capacity(2 * (m - k));
+                let inv = |p: Piece| {
+                    let a = 1.0 - p.t;
+                    if a > 1e-9 {
+                        (1.0 / a) as f32
+                    } else {
+                        0.0
+                    }
+                };
+                diagonal(table, &samples, kappa, m, k, l_ref, |i, f, b| {
+                    d.push((i * m + i + k, f.entry(), inv(f)));
+                    d.push(((i + k) * m + i, b.entry(), inv(b)));
+                });
+                d
             })
             .collect();
         let mut entries = vec![[0.0f32, 0.0, 0.0, 0.0]; m * m];
@@ -321,33 +328,58 @@ impl PreIntegrated2d {
         let kappa = table.density_scale as f64 * rm.max_alpha(0.0, 1.0) as f64;
         let clear = ClearRanges::new(rm, m);
         let samples = SubstepSamples::new(table, kappa, m, l_ref);
-        // Per diagonal k: the level entries of (i, i + k) and of (i + k, i), i < m − k.
-        let diagonals: Vec<[Vec<[f32; 4]>; 2]> = (0..m)
-            .into_par_iter()
-            .map(|k| {
-                let mut rows = [vec![[0.0f32; 4]; m - k], vec![[0.0f32; 4]; m - k]];
-                for (e, p) in diagonal(table, &samples, kappa, m, k, l_ref) {
-                    let (i, j) = (e / m, e % m);
-                    if clear.clear(i, j) {
-                        continue;
-                    }
-                    let a = 1.0 - p.t;
-                    let inv = if a > 1e-9 { (1.0 / a) as f32 } else { 0.0 };
-                    rows[(i > j) as usize][i.min(j)] = level_entry(p.entry(), inv);
-                }
-                rows
-            })
-            .collect();
-        let mut lv: Box<[[f32; 4]; PAIRS]> = vec![[0.0f32; 4]; PAIRS].into_boxed_slice().try_into().expect("PAIRS entries");
         // Row r of the level-pair table holds (i, i + r) at i and (i + k, i) at i + k for
-        // k = 256 − r (`pair`).
-        lv.par_chunks_mut(MAX_LEVELS).enumerate().for_each(|(r, row)| {
-            if r < m {
-                row[..m - r].copy_from_slice(&diagonals[r][0]);
+        // k = 256 − r (`pair`): diagonals k and 256 − k fill rows k and 256 − k, so each
+        // pair of them is one task, writing its two rows in place.
+        let mut lv: Box<[[f32; 4]; PAIRS]> = vec![[0.0f32; 4]; PAIRS].into_boxed_slice().try_into().expect("PAIRS entries");
+        let put = |row: &mut [[f32; 4]], col: usize, i: usize, j: usize, p: Piece| {
+            if !clear.clear(i, j) {
+                let a = 1.0 - p.t;
+                let inv = if a > 1e-9 { (1.0 / a) as f32 } else { 0.0 };
+                row[col] = level_entry(p.entry(), inv);
             }
-            let k = (MAX_LEVELS - r) % MAX_LEVELS;
-            if k != 0 && k < m {
-                row[k..m].copy_from_slice(&diagonals[k][1]);
+        };
+        let (row0, rest) = lv.split_at_mut(MAX_LEVELS);
+        // Rows 1 ..= 128 with their partners 255 ..= 128 (row 128 is its own).
+        let (low, high) = rest.split_at_mut(127 * MAX_LEVELS);
+        // (diagonal k, row k, row 256 − k where it is another)
+        type Rows<'r> = (usize, &'r mut [[f32; 4]], Option<&'r mut [[f32; 4]]>);
+        let mut tasks: Vec<Rows> = vec![(0, row0, None)];
+        let mut high_rows: Vec<&mut [[f32; 4]]> = high.chunks_mut(MAX_LEVELS).collect();
+        let mid = high_rows.remove(0); // row 128
+        for (j, row) in low.chunks_mut(MAX_LEVELS).enumerate() {
+            // Row j + 1 and row 255 − j.
+            let partner = high_rows.pop().expect("a partner row");
+            tasks.push((j + 1, row, Some(partner)));
+        }
+        tasks.push((128, mid, None));
+        tasks.into_par_iter().for_each(|(k, row_k, row_nk)| {
+            // Diagonal k: (i, i + k) in row k at i; (i + k, i) in row 256 − k at i + k.
+            // Diagonal 256 − k the other way round. (Row 0 is diagonal 0; row 128 holds
+            // both directions of diagonal 128.)
+            let nk = (MAX_LEVELS - k) % MAX_LEVELS;
+            match row_nk {
+                Some(row_nk) => {
+                    if k < m {
+                        diagonal(table, &samples, kappa, m, k, l_ref, |i, f, b| {
+                            put(row_k, i, i, i + k, f);
+                            put(row_nk, i + k, i + k, i, b);
+                        });
+                    }
+                    if nk < m {
+                        diagonal(table, &samples, kappa, m, nk, l_ref, |i, f, b| {
+                            put(row_nk, i, i, i + nk, f);
+                            put(row_k, i + nk, i + nk, i, b);
+                        });
+                    }
+                }
+                None if k < m => diagonal(table, &samples, kappa, m, k, l_ref, |i, f, b| {
+                    put(row_k, i, i, i + k, f);
+                    if k != 0 {
+                        put(row_k, i + k, i + k, i, b);
+                    }
+                }),
+                None => {}
             }
         });
         PreIntegrated2d {
@@ -556,28 +588,29 @@ impl SubstepSamples {
     }
 }
 
-/// The entries `(i, i + k)` and `(i + k, i)` of the 2D table (see [`PreIntegrated2d::new`]).
-fn diagonal(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: usize, l: f64) -> Vec<(usize, Piece)> {
+/// The entries `(i, i + k)` and `(i + k, i)` of the 2D table (see [`PreIntegrated2d::new`]):
+/// `emit(i, front_to_back, back_to_front)` for each `i < m − k`, in order; none where every
+/// entry is transparent (`l` or `kappa` zero).
+fn diagonal(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: usize, l: f64, mut emit: impl FnMut(usize, Piece, Piece)) {
     let density = table.density_scale as f64;
     let m1 = m - 1;
     if l <= 0.0 || kappa <= 0.0 {
-        return Vec::new(); // every entry transparent: the zeros already there
+        return; // every entry transparent: the zeros already there
     }
     if k == 0 {
         // A constant segment: the substeps' composite in closed form.
-        return (0..m)
-            .map(|i| {
-                let v = table.sample(i as f32 / m1 as f32);
-                let tau = v[3] as f64 * density * l;
-                let a = -(-tau).exp_m1();
-                let p = Piece {
-                    c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
-                    t: 1.0 - a,
-                    tau,
-                };
-                (i * m + i, p)
-            })
-            .collect();
+        for i in 0..m {
+            let v = table.sample(i as f32 / m1 as f32);
+            let tau = v[3] as f64 * density * l;
+            let a = -(-tau).exp_m1();
+            let p = Piece {
+                c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
+                t: 1.0 - a,
+                tau,
+            };
+            emit(i, p, p);
+        }
+        return;
     }
     let r = substeps(kappa, l, k);
     let g_len = m1 * r;
@@ -596,46 +629,39 @@ fn diagonal(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: 
             }
         })
         .collect();
-    // Blocks of the window's length w: a window is a block's suffix and the next's prefix.
+    // Blocks of the window's length w: entry i's window starts at a = i·r, so block A holds
+    // the starts of entries A·k .. A·k + k (at offsets j·r), and a window is the suffix of
+    // its block from a and the prefix of the next block up to a + w − 1. Per block: its
+    // suffix composites (both ways), then the next block's prefix composites as they grow.
     let w = k * r;
-    let (mut suf, mut pre) = (vec![Piece::CLEAR; g_len], vec![Piece::CLEAR; g_len]);
-    let (mut rsuf, mut rpre) = (vec![Piece::CLEAR; g_len], vec![Piece::CLEAR; g_len]);
-    // (Block boundaries by counters: an integer division per substep would cost more than
-    // the substep's arithmetic.)
-    for start in (0..g_len).step_by(w) {
+    let (mut suf, mut rsuf) = (vec![Piece::CLEAR; w], vec![Piece::CLEAR; w]);
+    for (block, start) in (0..g_len).step_by(w).enumerate() {
+        let first = block * k;
+        if first >= m - k {
+            break;
+        }
         let end = (start + w).min(g_len);
-        suf[end - 1] = x[end - 1];
-        rsuf[end - 1] = x[end - 1];
-        for g in (start..end - 1).rev() {
-            suf[g] = x[g].over(suf[g + 1]);
-            rsuf[g] = rsuf[g + 1].over(x[g]);
+        let n = end - start;
+        suf[n - 1] = x[end - 1];
+        rsuf[n - 1] = x[end - 1];
+        for o in (0..n - 1).rev() {
+            suf[o] = x[start + o].over(suf[o + 1]);
+            rsuf[o] = rsuf[o + 1].over(x[start + o]);
         }
-        pre[start] = x[start];
-        rpre[start] = x[start];
-        for g in start + 1..end {
-            pre[g] = pre[g - 1].over(x[g]);
-            rpre[g] = x[g].over(rpre[g - 1]);
+        emit(first, suf[0], rsuf[0]);
+        // The next block's prefix x[end .. end + grown] (front to back and back to front).
+        let (mut pre, mut rpre) = (Piece::CLEAR, Piece::CLEAR);
+        let mut grown = 0;
+        for j in 1..k.min(m - k - first) {
+            let o = j * r;
+            while grown < o {
+                let g = x[end + grown];
+                (pre, rpre) = if grown == 0 { (g, g) } else { (pre.over(g), g.over(rpre)) };
+                grown += 1;
+            }
+            emit(first + j, suf[o].over(pre), rpre.over(rsuf[o]));
         }
     }
-    let mut out = Vec::with_capacity(2 * (m - k));
-    // `a = i·r` is a block start every `k` entries (the block length `w` is `k·r`).
-    let mut phase = 0;
-    for i in 0..m - k {
-        let (a, b) = (i * r, i * r + w - 1);
-        let at_start = phase == 0;
-        phase += 1;
-        if phase == k {
-            phase = 0;
-        }
-        let (fwd, back) = if at_start {
-            (suf[a], rsuf[a])
-        } else {
-            (suf[a].over(pre[b]), rpre[b].over(rsuf[a]))
-        };
-        out.push((i * m + i + k, fwd));
-        out.push(((i + k) * m + i, back));
-    }
-    out
 }
 
 /// A level-pair entry from a row-major one and its `1 / α_ref`: the colour per unit opacity
