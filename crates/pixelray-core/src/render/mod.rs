@@ -1150,41 +1150,48 @@ fn run_lanes<A: Accumulator, P: OutPixel>(
     out: &mut [P],
 ) {
     assert!((1..=MAX_LANES).contains(&w), "{w} lanes");
-    out.par_chunks_mut(w).enumerate().for_each_init(
-        || (make(), LaneScratch::default()),
-        |(acc, scratch), (c, chunk)| {
-            let empty = LevelPixel {
-                levels: &[],
-                lengths: &[],
-                n: 0,
-            };
-            let (mut px, mut slot, mut lanes) = ([empty; MAX_LANES], [0usize; MAX_LANES], 0);
-            for (j, o) in chunk.iter_mut().enumerate() {
-                let p = c * w + j;
-                let v = mm.values[p];
-                let (a, n) = (off[p] as usize, counts[p] as usize);
-                if MmPri::is_empty_pixel(v) && n == 0 {
-                    *o = P::CLEAR;
-                } else if let Some(b) = acc.blank(v, KnotRange::Levels(lv.pixels[p], lv.m)) {
-                    *o = P::from_rgba(b);
-                } else {
-                    // The pixel's knots and up to 17 after them (other pixels'): the walk may
-                    // read a window of 16 segments past its last knot.
-                    let end = lv.knots.len().min(a + n + 17);
-                    px[lanes] = LevelPixel {
-                        levels: &lv.knots[a..end],
-                        lengths: &lv.lengths[a..end],
-                        n,
-                    };
-                    slot[lanes] = j;
-                    lanes += 1;
+    // Runs of `w` pixels, 64 runs to a parallel task.
+    let task = 64 * w;
+    out.par_chunks_mut(task).enumerate().for_each_init(
+        || {
+            (
+                make(),
+                LaneScratch::default(),
+                Vec::with_capacity(MAX_LANES),
+                Vec::with_capacity(MAX_LANES),
+            )
+        },
+        |(acc, scratch, px, slot), (t, pixels)| {
+            for (r, chunk) in pixels.chunks_mut(w).enumerate() {
+                let first = t * task + r * w;
+                px.clear();
+                slot.clear();
+                for (j, o) in chunk.iter_mut().enumerate() {
+                    let p = first + j;
+                    let v = mm.values[p];
+                    let (a, n) = (off[p] as usize, counts[p] as usize);
+                    if MmPri::is_empty_pixel(v) && n == 0 {
+                        *o = P::CLEAR;
+                    } else if let Some(b) = acc.blank(v, KnotRange::Levels(lv.pixels[p], lv.m)) {
+                        *o = P::from_rgba(b);
+                    } else {
+                        // The pixel's knots and up to 17 after them (other pixels'): the walk
+                        // may read a window of 16 segments past its last knot.
+                        let end = lv.knots.len().min(a + n + 17);
+                        px.push(LevelPixel {
+                            levels: &lv.knots[a..end],
+                            lengths: &lv.lengths[a..end],
+                            n,
+                        });
+                        slot.push(j);
+                    }
                 }
-            }
-            if lanes > 0 {
-                let mut rgba = [[0.0; 4]; MAX_LANES];
-                acc.render_lanes(&px[..lanes], scratch, &mut rgba[..lanes]);
-                for (&j, &c) in slot[..lanes].iter().zip(&rgba) {
-                    chunk[j] = P::from_rgba(c);
+                if !px.is_empty() {
+                    let mut rgba = [[0.0; 4]; MAX_LANES];
+                    acc.render_lanes(px, scratch, &mut rgba[..px.len()]);
+                    for (&j, &c) in slot.iter().zip(&rgba) {
+                        chunk[j] = P::from_rgba(c);
+                    }
                 }
             }
         },
