@@ -396,10 +396,22 @@ impl LevelMax {
     /// Every pair's answer in a table of 256 kB, for renders that ask per segment: a query is
     /// then one read (the same answer).
     pub fn with_pairs(mut self) -> Self {
+        // Row i: the point at i, then running maxima of the cells outwards from it, both
+        // ways (the largest over the cells between two levels, as the query's two reads
+        // give it: a maximum is exact).
         let mut pairs = vec![0.0f32; MAX_LEVELS * MAX_LEVELS];
-        pairs.par_chunks_mut(MAX_LEVELS).enumerate().take(self.m).for_each(|(i, row)| {
-            for (j, v) in row.iter_mut().enumerate().take(self.m) {
-                *v = self.query(i as u8, j as u8);
+        let (m, cells, point) = (self.m, &self.cells[0], &self.point);
+        pairs.par_chunks_mut(MAX_LEVELS).enumerate().take(m).for_each(|(i, row)| {
+            row[i] = point[i];
+            let mut run = f32::NEG_INFINITY;
+            for j in i + 1..m {
+                run = run.max(cells[j - 1]);
+                row[j] = run;
+            }
+            run = f32::NEG_INFINITY;
+            for j in (0..i).rev() {
+                run = run.max(cells[j]);
+                row[j] = run;
             }
         });
         self.pairs = pairs.into_boxed_slice();
