@@ -341,6 +341,35 @@ macro_rules! gather_round {
     }};
 }
 
+/// One round of every live lane's pixel (`gather`, the vector module's, into lane j's part of
+/// the scratch): each lane's number of segments (0 where it is not live). One text for both
+/// vector modules, expanded in each.
+macro_rules! round_counts {
+    ($t:expr, $iv:expr, $px:expr, $live:ident, $next:ident, $scratch:expr, $gather:ident) => {{
+        let (t, px, scratch): (&LevelEntries, &[LevelPixel<'_>], &mut LaneScratch) = ($t, $px, $scratch);
+        let mut count = [0i32; _];
+        for (j, p) in px.iter().enumerate() {
+            if $live[j] {
+                let lane = j * LANE..(j + 1) * LANE;
+                let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
+                let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
+                count[j] = $gather(
+                    t,
+                    $iv.as_ref(),
+                    p.levels,
+                    p.lengths,
+                    p.n,
+                    &mut $next[j],
+                    entry_out,
+                    len_out,
+                    t.inv_l_ref,
+                ) as i32;
+            }
+        }
+        count
+    }};
+}
+
 /// Eight pixels at a time, one per AVX2 lane.
 #[cfg(target_arch = "x86_64")]
 mod simd {
@@ -464,10 +493,7 @@ mod simd {
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn render8(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
         assert!(px.len() <= 8 && out.len() >= px.len());
-        if scratch.entry.len() != 8 * LANE {
-            scratch.entry = vec![0; 8 * LANE];
-            scratch.len = vec![0.0; 8 * LANE];
-        }
+        scratch.fit(8 * LANE);
         let iv = t.intervals.map(|iv| iv.mask16());
         let table = t.entries().as_ptr() as *const u8;
         let one = _mm256_set1_ps(1.0);
@@ -480,25 +506,7 @@ mod simd {
             live[j] = p.n >= 2;
         }
         loop {
-            let mut count = [0i32; 8];
-            for (j, p) in px.iter().enumerate() {
-                if live[j] {
-                    let lane = j * LANE..(j + 1) * LANE;
-                    let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
-                    let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
-                    count[j] = gather(
-                        t,
-                        iv.as_ref(),
-                        p.levels,
-                        p.lengths,
-                        p.n,
-                        &mut next[j],
-                        entry_out,
-                        len_out,
-                        t.inv_l_ref,
-                    ) as i32;
-                }
-            }
+            let count: [i32; 8] = round_counts!(t, iv, px, live, next, scratch, gather);
             let steps = *count.iter().max().expect("eight lanes") as usize;
             if steps == 0 {
                 break;
@@ -698,10 +706,7 @@ mod simd512 {
     #[target_feature(enable = "avx512f,avx2")]
     pub(super) unsafe fn render16(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
         assert!(px.len() <= 16 && out.len() >= px.len());
-        if scratch.entry.len() != 16 * LANE {
-            scratch.entry = vec![0; 16 * LANE];
-            scratch.len = vec![0.0; 16 * LANE];
-        }
+        scratch.fit(16 * LANE);
         let iv = t.intervals.map(|iv| iv.mask16());
         let table = t.entries().as_ptr() as *const u8;
         let one = _mm512_set1_ps(1.0);
@@ -713,25 +718,7 @@ mod simd512 {
             live[j] = p.n >= 2;
         }
         loop {
-            let mut count = [0i32; 16];
-            for (j, p) in px.iter().enumerate() {
-                if live[j] {
-                    let lane = j * LANE..(j + 1) * LANE;
-                    let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
-                    let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
-                    count[j] = gather(
-                        t,
-                        iv.as_ref(),
-                        p.levels,
-                        p.lengths,
-                        p.n,
-                        &mut next[j],
-                        entry_out,
-                        len_out,
-                        t.inv_l_ref,
-                    ) as i32;
-                }
-            }
+            let count: [i32; 16] = round_counts!(t, iv, px, live, next, scratch, gather);
             let steps = *count.iter().max().expect("sixteen lanes") as usize;
             if steps == 0 {
                 break;

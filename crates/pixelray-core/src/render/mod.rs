@@ -370,6 +370,17 @@ pub(crate) struct LaneScratch {
     pub len: Vec<f32>,
 }
 
+impl LaneScratch {
+    /// Room for `n` segments' entries and lengths.
+    #[inline]
+    pub fn fit(&mut self, n: usize) {
+        if self.entry.len() != n {
+            self.entry = vec![0; n];
+            self.len = vec![0.0; n];
+        }
+    }
+}
+
 /// Per-pixel hooks of the shared loop (vispy's before_loop / in_loop / after_loop).
 pub(crate) trait Accumulator {
     /// Before the first segment, with the pixel's `(min, max)` from the MM-PRI.
