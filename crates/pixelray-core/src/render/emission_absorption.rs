@@ -183,6 +183,11 @@ impl Accumulator for Pre<'_> {
         }
         self.acc.rgba()
     }
+    /// On the levels, with clear ranges of a few intervals: a pixel of under two knots
+    /// composites nothing (clear), and [`Self::blank`] is the test of its level range.
+    fn clear_levels(&self) -> Option<ClearMask16> {
+        self.levels().and_then(|t| t.intervals).map(|iv| iv.mask16())
+    }
     fn lanes(&self) -> usize {
         match self.simd {
             _ if !cfg!(target_arch = "x86_64") || self.levels().is_none() => 0,
@@ -194,7 +199,7 @@ impl Accumulator for Pre<'_> {
     fn render_lanes(&self, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
         let t = self.levels().expect("render_lanes: on the level-pair table");
         let w = self.lanes();
-        assert!(px.len() <= w && out.len() >= px.len() && px.iter().all(|p| p.lengths.len() == p.levels.len() && p.n <= p.levels.len()));
+        assert!(w > 0 && out.len() >= px.len() && px.iter().all(|p| p.lengths.len() == p.levels.len() && p.n <= p.levels.len()));
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU has what `Pre::new`'s `simd` says (AVX-512 with AVX2, or AVX2);
         // every pixel has one level per knot.
@@ -285,7 +290,7 @@ fn window16(iv: &ClearMask16, lv: &[u8], i: usize, n: usize) -> u32 {
 
 /// Segments gathered per pixel before they are composited: at least this many (or all that
 /// are left), in one round of [`simd::render8`] or [`simd512::render16`].
-const ROUND: usize = 64;
+const ROUND: usize = 128;
 /// Room per pixel in a [`LaneScratch`]: a round's segments, the last window's and the
 /// sixteen a vector store writes.
 const LANE: usize = ROUND + 32;
@@ -296,14 +301,14 @@ const LANE: usize = ROUND + 32;
 /// ending at them; both may go on with other pixels': read and masked off) that are not
 /// clear and not of length zero, from the segment ending at knot `*i`, into `entry_out`
 /// (their entries' byte offsets in the level-pair table) and `len_out` (their lengths times
-/// `inv_l`, in order) until at least [`ROUND`] are there or the knots end; `*i` moves past
-/// them. Its value is their number. `pack(lv, len, i, m, q, entry_out, len_out)` stores the
-/// segments ending at knots `i .. i + 16` whose bits are set in `m`.
+/// `inv_l`, in order) from `q0` on, until at least [`ROUND`] are there or the knots end; `*i`
+/// moves past them. Its value is the new count. `pack(lv, len, i, m, q, entry_out, len_out)`
+/// stores the segments ending at knots `i .. i + 16` whose bits are set in `m`.
 macro_rules! gather_round {
-    ($t:expr, $iv:expr, $lv:expr, $len:expr, $n:expr, $i:expr, $entry_out:expr, $len_out:expr, $inv_l:expr, $pack:ident) => {{
+    ($t:expr, $iv:expr, $lv:expr, $len:expr, $n:expr, $i:expr, $q0:expr, $entry_out:expr, $len_out:expr, $inv_l:expr, $pack:ident) => {{
         let (t, lv, len, n, i, inv_l): (&LevelEntries, &[u8], &[f32], usize, &mut usize, f32) = ($t, $lv, $len, $n, $i, $inv_l);
         let (entry_out, len_out): (&mut [u32; LANE], &mut [f32; LANE]) = ($entry_out, $len_out);
-        let mut q = 0;
+        let mut q: usize = $q0;
         match $iv {
             None => {
                 // Clear ranges that are not a few intervals: segment by segment.
@@ -319,19 +324,18 @@ macro_rules! gather_round {
             }
             Some(iv) => {
                 while q < ROUND && *i < n {
+                    // Packed whether or not any is set (no branch to mispredict).
                     let m = window16(iv, lv, *i, n);
-                    if m != 0 {
-                        if *i + 16 <= lv.len() {
-                            q = $pack(lv, len, *i, m, q, entry_out, len_out, inv_l);
-                        } else {
-                            // At the end of the knots, from copies padded past the pixel's
-                            // last knot (their bits are off).
-                            let r = n - *i;
-                            let (mut wb, mut lb) = ([lv[n - 1]; 17], [0.0f32; 17]);
-                            wb[..=r].copy_from_slice(&lv[*i - 1..n]);
-                            lb[..=r].copy_from_slice(&len[*i - 1..n]);
-                            q = $pack(&wb, &lb, 1, m, q, entry_out, len_out, inv_l);
-                        }
+                    if *i + 16 <= lv.len() {
+                        q = $pack(lv, len, *i, m, q, entry_out, len_out, inv_l);
+                    } else {
+                        // At the end of the knots, from copies padded past the pixel's last
+                        // knot (their bits are off).
+                        let r = n - *i;
+                        let (mut wb, mut lb) = ([lv[n - 1]; 17], [0.0f32; 17]);
+                        wb[..=r].copy_from_slice(&lv[*i - 1..n]);
+                        lb[..=r].copy_from_slice(&len[*i - 1..n]);
+                        q = $pack(&wb, &lb, 1, m, q, entry_out, len_out, inv_l);
                     }
                     *i += 16;
                 }
@@ -341,39 +345,106 @@ macro_rules! gather_round {
     }};
 }
 
-/// One round of every live lane's pixel (`gather`, the vector module's, into lane j's part of
-/// the scratch): each lane's number of segments (0 where it is not live). One text for both
-/// vector modules, expanded in each.
-macro_rules! round_counts {
-    ($t:expr, $iv:expr, $px:expr, $live:ident, $next:ident, $scratch:expr, $gather:ident) => {{
-        let (t, px, scratch): (&LevelEntries, &[LevelPixel<'_>], &mut LaneScratch) = ($t, $px, $scratch);
-        let mut count = [0i32; _];
-        for (j, p) in px.iter().enumerate() {
-            if $live[j] {
-                let lane = j * LANE..(j + 1) * LANE;
-                let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
-                let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
-                count[j] = $gather(
+/// A lane with no pixel.
+const IDLE: usize = usize::MAX;
+
+/// One batch of the lanes' walk (one text for both vector modules, expanded in each, where
+/// `gather` is theirs): each of the `$w` lanes gathers at least [`ROUND`] segments into its
+/// part of the scratch, going on with its pixel (`cur[j]`, from knot `next[j]`) and then
+/// taking the next pixels of `px` (from `*k`), until it has them or the pixels end. A pixel
+/// whose knots end in the batch gets an event where its segments end in the lane (bit `j`
+/// of `ev_at[q]`, its index at `ev_px[j * EVENTS + q]`): there, its lane's composite is its
+/// result, and the lane starts anew. A new pixel without a segment gets its result, clear,
+/// at once. Each lane's number of segments.
+macro_rules! fill_batch {
+    ($t:expr, $iv:expr, $px:expr, $out:expr, $w:literal, $cur:ident, $next:ident, $k:ident, $scratch:expr, $gather:ident) => {{
+        let (t, px, out, scratch): (&LevelEntries, &[LevelPixel<'_>], &mut [Rgba], &mut LaneScratch) = ($t, $px, $out, $scratch);
+        let mut count = [0i32; $w];
+        for j in 0..$w {
+            let lane = j * LANE..(j + 1) * LANE;
+            let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
+            let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
+            let mut q = 0;
+            loop {
+                let fresh = $cur[j] == IDLE;
+                if fresh {
+                    if $k == px.len() {
+                        break;
+                    }
+                    $k += 1;
+                    if px[$k - 1].n < 2 {
+                        out[$k - 1] = [0.0; 4];
+                        continue;
+                    }
+                    $cur[j] = $k - 1;
+                    $next[j] = 1;
+                }
+                let p = &px[$cur[j]];
+                let q0 = q;
+                q = $gather(
                     t,
                     $iv.as_ref(),
                     p.levels,
                     p.lengths,
                     p.n,
                     &mut $next[j],
+                    q,
                     entry_out,
                     len_out,
                     t.inv_l_ref,
-                ) as i32;
+                );
+                if $next[j] >= p.n {
+                    if fresh && q == q0 {
+                        out[$cur[j]] = [0.0; 4];
+                    } else {
+                        scratch.ev_at[q] |= 1 << j;
+                        scratch.ev_px[j * EVENTS + q] = $cur[j] as u32;
+                    }
+                    $cur[j] = IDLE;
+                }
+                if q >= ROUND {
+                    break;
+                }
             }
+            count[j] = q as i32;
         }
         count
     }};
 }
 
+/// Events per lane and batch: one per segment position and one past the last.
+const EVENTS: usize = LANE + 1;
+
+/// The pixels whose events are at step `s` (lanes `m`) get their lanes' composites `c`
+/// (premultiplied colour, then transmittance; lane `j` at `[_][j]`).
+#[inline(always)]
+fn emit<const W: usize>(c: &[[f32; W]; 4], mut m: u32, s: usize, ev_px: &[u32], out: &mut [Rgba]) {
+    while m != 0 {
+        let j = m.trailing_zeros() as usize;
+        m &= m - 1;
+        out[ev_px[j * EVENTS + s] as usize] = [c[0][j], c[1][j], c[2][j], 1.0 - c[3][j]];
+    }
+}
+
+/// After a batch: the lanes whose pixel goes on but is opaque (transmittance `front`), which
+/// end it now (its result is its composite); their bits.
+#[inline(always)]
+fn opaque_lanes<const W: usize>(cur: &mut [usize; W], front: &[f32; W], ev_px: &mut [u32]) -> u32 {
+    let mut m = 0;
+    for j in 0..W {
+        if cur[j] != IDLE && front[j] < OPAQUE_T as f32 {
+            m |= 1 << j;
+            ev_px[j * EVENTS] = cur[j] as u32;
+            cur[j] = IDLE;
+        }
+    }
+    m
+}
+
 /// Eight pixels at a time, one per AVX2 lane.
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{window16, LaneScratch, LevelEntries, LevelPixel, LANE, OPAQUE_T, PAIRS, ROUND};
+    use super::{emit, opaque_lanes, window16, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, PAIRS, ROUND};
     use crate::render::Rgba;
     use crate::tf::levels::{pair, ClearMask16};
     use std::arch::x86_64::*;
@@ -426,7 +497,7 @@ mod simd {
         ]
     }
 
-    /// One round of a pixel's segments (see [`gather_round`]).
+    /// A batch's segments of a pixel (see [`gather_round`]).
     #[allow(clippy::too_many_arguments)]
     #[inline]
     #[target_feature(enable = "avx2")]
@@ -437,11 +508,12 @@ mod simd {
         len: &[f32],
         n: usize,
         i: &mut usize,
+        q0: usize,
         entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
         inv_l: f32,
     ) -> usize {
-        gather_round!(t, iv, lv, len, n, i, entry_out, len_out, inv_l, pack16)
+        gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, inv_l, pack16)
     }
 
     /// Store the segments ending at knots `i .. i + 16` (levels `lv`, lengths `len`) whose
@@ -485,49 +557,60 @@ mod simd {
         q
     }
 
-    /// Up to eight pixels (none blank, one level per knot), one per lane: each gathers up to
-    /// a round of its segments that are not clear ([`gather`]), then the lanes composite
-    /// theirs step by step together ([`super::composite_step`] on each lane: the same result
-    /// as the pixel alone, bit for bit); rounds repeat while a pixel has segments left and is
-    /// not opaque.
+    /// The pixels `px` (none blank, one level per knot), eight at a time, one per lane: in
+    /// each batch every lane gathers a round of its segments that are not clear
+    /// ([`fill_batch`]: its pixel's, then the next pixels'), then the lanes composite theirs
+    /// step by step together ([`super::composite_step`] on each lane: the same result as the
+    /// pixel alone, bit for bit). A lane whose pixel ends hands its result to `out` and starts
+    /// the next pixel where the last one's segments end; batches repeat while pixels are left.
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn render8(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
-        assert!(px.len() <= 8 && out.len() >= px.len());
-        scratch.fit(8 * LANE);
+        assert!(out.len() >= px.len());
+        scratch.fit(8 * LANE, 8 * EVENTS);
         let iv = t.intervals.map(|iv| iv.mask16());
         let table = t.entries().as_ptr() as *const u8;
         let one = _mm256_set1_ps(1.0);
         let opaque = _mm256_set1_ps(OPAQUE_T as f32);
+        let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
         let (mut tr_front, mut cr, mut cg, mut cb) = (one, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
-        // Each pixel's next segment (ending at knot `next[j]`), and whether it goes on.
-        let mut next = [1usize; 8];
-        let mut live = [false; 8];
-        for (j, p) in px.iter().enumerate() {
-            live[j] = p.n >= 2;
-        }
-        loop {
-            let count: [i32; 8] = round_counts!(t, iv, px, live, next, scratch, gather);
-            let steps = *count.iter().max().expect("eight lanes") as usize;
-            if steps == 0 {
-                break;
+        let (mut cur, mut next, mut k) = ([IDLE; 8], [1usize; 8], 0);
+        // The lanes' composites as arrays, and those of `m` started anew.
+        let state = |tr_front, cr, cg, cb| {
+            let mut c = [[0.0f32; 8]; 4];
+            for (o, v) in c.iter_mut().zip([cr, cg, cb, tr_front]) {
+                _mm256_storeu_ps(o.as_mut_ptr(), v);
             }
+            c
+        };
+        let lanes = |m: u32| _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(m as i32), bits), bits));
+        loop {
+            let count: [i32; 8] = fill_batch!(t, iv, px, out, 8, cur, next, k, scratch, gather);
+            let steps = *count.iter().max().expect("eight lanes") as usize;
             let counts = _mm256_loadu_si256(count.as_ptr() as *const __m256i);
             let entries = scratch.entry.as_ptr();
             let lens = scratch.len.as_ptr();
-            // The lengths of eight steps at a time, one vector per step (lane j: pixel j's).
+            // The lengths of eight steps at a time, one vector per step (lane j: its segment's).
             let mut by_step = [_mm256_setzero_ps(); 8];
-            for s in 0..steps {
+            for s in 0..=steps {
+                let m = scratch.ev_at[s];
+                if m != 0 {
+                    scratch.ev_at[s] = 0;
+                    emit(&state(tr_front, cr, cg, cb), m, s, &scratch.ev_px, out);
+                    let v = lanes(m);
+                    tr_front = _mm256_blendv_ps(tr_front, one, v);
+                    (cr, cg, cb) = (_mm256_andnot_ps(v, cr), _mm256_andnot_ps(v, cg), _mm256_andnot_ps(v, cb));
+                }
+                if s == steps {
+                    break;
+                }
                 if s % 8 == 0 {
-                    // SAFETY: s + 8 ≤ LANE (a round is under ROUND + 16 segments).
+                    // SAFETY: s + 8 ≤ LANE (a batch is under ROUND + 16 segments).
                     let row = |j: usize| _mm256_loadu_ps(lens.add(j * LANE + s));
                     by_step = transpose8([row(0), row(1), row(2), row(3), row(4), row(5), row(6), row(7)]);
                 }
-                // The lanes whose pixel has a segment here and is not yet opaque.
+                // The lanes with a segment here, and those of them not yet opaque.
                 let has = _mm256_castsi256_ps(_mm256_cmpgt_epi32(counts, _mm256_set1_epi32(s as i32)));
                 let on = _mm256_and_ps(has, _mm256_cmp_ps::<_CMP_GE_OQ>(tr_front, opaque));
-                if _mm256_movemask_ps(on) == 0 {
-                    break;
-                }
                 // SAFETY (the reads): s < LANE; the offsets are masked to an entry's in the table.
                 let e: [__m128; 8] =
                     std::array::from_fn(
@@ -555,19 +638,17 @@ mod simd {
                 cb = _mm256_add_ps(cb, _mm256_mul_ps(w, b));
                 tr_front = _mm256_mul_ps(tr_front, tr);
             }
-            let mut front = [0.0f32; 8];
-            _mm256_storeu_ps(front.as_mut_ptr(), tr_front);
-            for (j, p) in px.iter().enumerate() {
-                live[j] = live[j] && next[j] < p.n && front[j] >= OPAQUE_T as f32;
+            let c = state(tr_front, cr, cg, cb);
+            let m = opaque_lanes(&mut cur, &c[3], &mut scratch.ev_px);
+            if m != 0 {
+                emit(&c, m, 0, &scratch.ev_px, out);
+                let v = lanes(m);
+                tr_front = _mm256_blendv_ps(tr_front, one, v);
+                (cr, cg, cb) = (_mm256_andnot_ps(v, cr), _mm256_andnot_ps(v, cg), _mm256_andnot_ps(v, cb));
             }
-        }
-        let mut c = [[0.0f32; 8]; 4];
-        _mm256_storeu_ps(c[0].as_mut_ptr(), cr);
-        _mm256_storeu_ps(c[1].as_mut_ptr(), cg);
-        _mm256_storeu_ps(c[2].as_mut_ptr(), cb);
-        _mm256_storeu_ps(c[3].as_mut_ptr(), tr_front);
-        for (j, o) in out.iter_mut().enumerate().take(px.len()) {
-            *o = [c[0][j], c[1][j], c[2][j], 1.0 - c[3][j]];
+            if k == px.len() && cur.iter().all(|&c| c == IDLE) {
+                break;
+            }
         }
     }
 }
@@ -575,7 +656,7 @@ mod simd {
 /// Sixteen pixels at a time, one per AVX-512 lane: [`simd::render8`]'s walk, sixteen wide.
 #[cfg(target_arch = "x86_64")]
 mod simd512 {
-    use super::{window16, LaneScratch, LevelEntries, LevelPixel, LANE, OPAQUE_T, PAIRS, ROUND};
+    use super::{emit, opaque_lanes, window16, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, PAIRS, ROUND};
     use crate::render::Rgba;
     use crate::tf::levels::{pair, ClearMask16};
     use std::arch::x86_64::*;
@@ -651,7 +732,7 @@ mod simd512 {
         o
     }
 
-    /// One round of a pixel's segments (see [`gather_round`]).
+    /// A batch's segments of a pixel (see [`gather_round`]).
     #[allow(clippy::too_many_arguments)]
     #[inline]
     #[target_feature(enable = "avx512f,avx2")]
@@ -662,11 +743,12 @@ mod simd512 {
         len: &[f32],
         n: usize,
         i: &mut usize,
+        q0: usize,
         entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
         inv_l: f32,
     ) -> usize {
-        gather_round!(t, iv, lv, len, n, i, entry_out, len_out, inv_l, pack16)
+        gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, inv_l, pack16)
     }
 
     /// [`super::simd`]'s `pack16` at once: the sixteen segments' entries and scaled lengths
@@ -701,43 +783,55 @@ mod simd512 {
         q + keep.count_ones() as usize
     }
 
-    /// [`super::simd::render8`] on up to sixteen pixels, one per lane: the same walk and, on
-    /// each lane, the same operations (bit for bit the pixel alone).
+    /// [`super::simd::render8`] sixteen at a time: the same walk and, on each lane, the same
+    /// operations (bit for bit the pixel alone).
     #[target_feature(enable = "avx512f,avx2")]
     pub(super) unsafe fn render16(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
-        assert!(px.len() <= 16 && out.len() >= px.len());
-        scratch.fit(16 * LANE);
+        assert!(out.len() >= px.len());
+        scratch.fit(16 * LANE, 16 * EVENTS);
         let iv = t.intervals.map(|iv| iv.mask16());
         let table = t.entries().as_ptr() as *const u8;
         let one = _mm512_set1_ps(1.0);
         let opaque = _mm512_set1_ps(OPAQUE_T as f32);
         let (mut tr_front, mut cr, mut cg, mut cb) = (one, _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
-        let mut next = [1usize; 16];
-        let mut live = [false; 16];
-        for (j, p) in px.iter().enumerate() {
-            live[j] = p.n >= 2;
-        }
-        loop {
-            let count: [i32; 16] = round_counts!(t, iv, px, live, next, scratch, gather);
-            let steps = *count.iter().max().expect("sixteen lanes") as usize;
-            if steps == 0 {
-                break;
+        let (mut cur, mut next, mut k) = ([IDLE; 16], [1usize; 16], 0);
+        let state = |tr_front, cr, cg, cb| {
+            let mut c = [[0.0f32; 16]; 4];
+            for (o, v) in c.iter_mut().zip([cr, cg, cb, tr_front]) {
+                _mm512_storeu_ps(o.as_mut_ptr(), v);
             }
+            c
+        };
+        loop {
+            let count: [i32; 16] = fill_batch!(t, iv, px, out, 16, cur, next, k, scratch, gather);
+            let steps = *count.iter().max().expect("sixteen lanes") as usize;
             let counts = _mm512_loadu_si512(count.as_ptr() as *const __m512i);
             let entries = scratch.entry.as_ptr();
             let lens = scratch.len.as_ptr();
-            // The lengths of sixteen steps at a time, one vector per step (lane j: pixel j's).
+            // The lengths of sixteen steps at a time, one vector per step (lane j: its segment's).
             let mut by_step = [_mm512_setzero_ps(); 16];
-            for s in 0..steps {
+            for s in 0..=steps {
+                let m = scratch.ev_at[s];
+                if m != 0 {
+                    scratch.ev_at[s] = 0;
+                    emit(&state(tr_front, cr, cg, cb), m, s, &scratch.ev_px, out);
+                    let m = m as __mmask16;
+                    tr_front = _mm512_mask_mov_ps(tr_front, m, one);
+                    (cr, cg, cb) = (
+                        _mm512_maskz_mov_ps(!m, cr),
+                        _mm512_maskz_mov_ps(!m, cg),
+                        _mm512_maskz_mov_ps(!m, cb),
+                    );
+                }
+                if s == steps {
+                    break;
+                }
                 if s % 16 == 0 {
-                    // SAFETY: s + 16 ≤ LANE (a round is under ROUND + 16 segments).
+                    // SAFETY: s + 16 ≤ LANE (a batch is under ROUND + 16 segments).
                     by_step = transpose16(std::array::from_fn(|j| _mm512_loadu_ps(lens.add(j * LANE + s))));
                 }
                 let has = _mm512_cmpgt_epi32_mask(counts, _mm512_set1_epi32(s as i32));
                 let on = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(has, tr_front, opaque);
-                if on == 0 {
-                    break;
-                }
                 // SAFETY (the reads): s < LANE, so every lane's index is inside the scratch;
                 // the offsets are masked to an entry's in the table.
                 let e = |j: usize| table.add(*entries.add(j * LANE + s) as usize & ((PAIRS - 1) << 4)) as *const f32;
@@ -766,19 +860,21 @@ mod simd512 {
                 cb = _mm512_add_ps(cb, _mm512_mul_ps(w, b));
                 tr_front = _mm512_mul_ps(tr_front, tr);
             }
-            let mut front = [0.0f32; 16];
-            _mm512_storeu_ps(front.as_mut_ptr(), tr_front);
-            for (j, p) in px.iter().enumerate() {
-                live[j] = live[j] && next[j] < p.n && front[j] >= OPAQUE_T as f32;
+            let c = state(tr_front, cr, cg, cb);
+            let m = opaque_lanes(&mut cur, &c[3], &mut scratch.ev_px);
+            if m != 0 {
+                emit(&c, m, 0, &scratch.ev_px, out);
+                let m = m as __mmask16;
+                tr_front = _mm512_mask_mov_ps(tr_front, m, one);
+                (cr, cg, cb) = (
+                    _mm512_maskz_mov_ps(!m, cr),
+                    _mm512_maskz_mov_ps(!m, cg),
+                    _mm512_maskz_mov_ps(!m, cb),
+                );
             }
-        }
-        let mut c = [[0.0f32; 16]; 4];
-        _mm512_storeu_ps(c[0].as_mut_ptr(), cr);
-        _mm512_storeu_ps(c[1].as_mut_ptr(), cg);
-        _mm512_storeu_ps(c[2].as_mut_ptr(), cb);
-        _mm512_storeu_ps(c[3].as_mut_ptr(), tr_front);
-        for (j, o) in out.iter_mut().enumerate().take(px.len()) {
-            *o = [c[0][j], c[1][j], c[2][j], 1.0 - c[3][j]];
+            if k == px.len() && cur.iter().all(|&c| c == IDLE) {
+                break;
+            }
         }
     }
 }
@@ -900,7 +996,9 @@ mod tests {
             let pre = PreIntegrated2d::on_levels(&rm, 256, 0.05 + rng.unit() * 40.0);
             intervals += pre.level_table().unwrap().intervals.is_some() as usize;
             for batch in 0..6 {
-                let lanes = 1 + (rng.next_u64() % width as u64) as usize;
+                // Fewer pixels than lanes, and several per lane (a lane takes the next pixel
+                // where its last one ends).
+                let lanes = 1 + (rng.next_u64() % (5 * width) as u64) as usize;
                 // Short rays, rays of a few rounds, and pixels of no segment.
                 let rays: Vec<(Vec<Knot>, Vec<u8>)> = (0..lanes)
                     .map(|_| {

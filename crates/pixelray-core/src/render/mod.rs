@@ -36,7 +36,7 @@ pub use emission_absorption::composite_spline;
 
 use crate::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use crate::spline::Knot;
-use crate::tf::levels::{LevelMax, LevelsReaching};
+use crate::tf::levels::{ClearMask16, LevelMax, LevelsReaching};
 use crate::tf::preint::{IntegralTable, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, SplineRangeMax, TableKind, TieRule, TransferFunction};
 use crate::{Error, Result};
@@ -362,21 +362,27 @@ pub(crate) struct LevelPixel<'a> {
 pub(crate) const MAX_LANES: usize = 16;
 
 /// A thread's buffers for [`Accumulator::render_lanes`], kept from one call to the next:
-/// per pixel, a batch of its segments' table entries (byte offsets) and scaled lengths. Only
-/// the accumulator that renders with them writes them.
+/// per lane, a batch of its segments' table entries (byte offsets) and scaled lengths, and
+/// where its pixels end in the batch (per position, a bit per lane, and the pixels). Only the
+/// accumulator that renders with them writes them.
 #[derive(Default)]
 pub(crate) struct LaneScratch {
     pub entry: Vec<u32>,
     pub len: Vec<f32>,
+    pub ev_at: Vec<u32>,
+    pub ev_px: Vec<u32>,
 }
 
 impl LaneScratch {
-    /// Room for `n` segments' entries and lengths.
+    /// Room for `n` segments' entries and lengths and `events` events (all cleared when
+    /// the room changes).
     #[inline]
-    pub fn fit(&mut self, n: usize) {
-        if self.entry.len() != n {
+    pub fn fit(&mut self, n: usize, events: usize) {
+        if self.entry.len() != n || self.ev_px.len() != events {
             self.entry = vec![0; n];
             self.len = vec![0.0; n];
+            self.ev_at = vec![0; events];
+            self.ev_px = vec![0; events];
         }
     }
 }
@@ -429,13 +435,20 @@ pub(crate) trait Accumulator {
     fn segment_levels(&mut self, a: Knot, b: Knot, _la: u8, _lb: u8) -> bool {
         self.segment(a, b)
     }
+    /// The clear ranges, where they decide on the levels alone which pixels
+    /// [`Self::render_lanes`] must render: a pixel of under two knots is clear, and so is one
+    /// that is not empty whose knots' levels lie in one of the ranges (it is [`Self::blank`],
+    /// clear); the others are rendered. `None` where [`Self::blank`] decides pixel by pixel.
+    fn clear_levels(&self) -> Option<ClearMask16> {
+        None
+    }
     /// How many pixels [`Self::render_lanes`] renders together (at most [`MAX_LANES`]); 0
     /// where it does not.
     fn lanes(&self) -> usize {
         0
     }
-    /// Up to [`Self::lanes`] pixels together (none of them blank, as [`Self::blank`]
-    /// decides), each with the result of [`Self::run_levels`] and [`Self::finish`] on a new
+    /// The pixels `px` (none of them blank, as [`Self::blank`] decides), [`Self::lanes`] at
+    /// a time, each with the result of [`Self::run_levels`] and [`Self::finish`] on a new
     /// accumulator for that pixel alone, bit for bit; `out[j]` for `px[j]`.
     fn render_lanes(&self, _px: &[LevelPixel<'_>], _scratch: &mut LaneScratch, _out: &mut [Rgba]) {
         unreachable!("render_lanes without lanes")
@@ -1149,8 +1162,9 @@ fn run<A: Accumulator, P: OutPixel>(
     });
 }
 
-/// [`run`] on an LS-PRI's knot levels, `w` pixels of a row at a time
-/// ([`Accumulator::render_lanes`]); the empty and blank pixels as one by one.
+/// [`run`] on an LS-PRI's knot levels, `w` pixels at a time ([`Accumulator::render_lanes`]
+/// on the pixels of a parallel task that are neither empty nor blank); the empty and blank
+/// pixels one by one.
 fn run_lanes<A: Accumulator, P: OutPixel>(
     w: usize,
     mm: &MmPri,
@@ -1161,52 +1175,97 @@ fn run_lanes<A: Accumulator, P: OutPixel>(
     out: &mut [P],
 ) {
     assert!((1..=MAX_LANES).contains(&w), "{w} lanes");
-    // Runs of `w` pixels, 64 runs to a parallel task.
     let task = 64 * w;
     out.par_chunks_mut(task).enumerate().for_each_init(
         || {
             (
                 make(),
                 LaneScratch::default(),
-                Vec::with_capacity(MAX_LANES),
-                Vec::with_capacity(MAX_LANES),
+                Vec::with_capacity(task),
+                Vec::with_capacity(task),
+                Vec::with_capacity(task),
             )
         },
-        |(acc, scratch, px, slot), (t, pixels)| {
-            for (r, chunk) in pixels.chunks_mut(w).enumerate() {
-                let first = t * task + r * w;
-                px.clear();
-                slot.clear();
-                for (j, o) in chunk.iter_mut().enumerate() {
-                    let p = first + j;
-                    let v = mm.values[p];
-                    let (a, n) = (off[p] as usize, counts[p] as usize);
-                    if MmPri::is_empty_pixel(v) && n == 0 {
-                        *o = P::CLEAR;
-                    } else if let Some(b) = acc.blank(v, KnotRange::Levels(lv.pixels[p], lv.m)) {
-                        *o = P::from_rgba(b);
-                    } else {
-                        // The pixel's knots and up to 17 after them (other pixels'): the walk
-                        // may read a window of 16 segments past its last knot.
-                        let end = lv.knots.len().min(a + n + 17);
-                        px.push(LevelPixel {
-                            levels: &lv.knots[a..end],
-                            lengths: &lv.lengths[a..end],
-                            n,
-                        });
-                        slot.push(j);
+        |(acc, scratch, px, slot, rgba), (t, pixels)| {
+            px.clear();
+            slot.clear();
+            let push = |px: &mut Vec<_>, p: usize| {
+                // The pixel's knots and up to 17 after them (other pixels'): the walk may
+                // read a window of 16 segments past its last knot.
+                let (a, n) = (off[p] as usize, counts[p] as usize);
+                let end = lv.knots.len().min(a + n + 17);
+                px.push(LevelPixel {
+                    levels: &lv.knots[a..end],
+                    lengths: &lv.lengths[a..end],
+                    n,
+                });
+            };
+            // Sixteen pixels at a time where the levels decide which to render: all clear,
+            // then those rendered.
+            let mut done = 0;
+            if let Some(clear) = acc.clear_levels() {
+                for (c, o) in pixels.chunks_exact_mut(16).enumerate() {
+                    let p = t * task + 16 * c;
+                    let n: &[u32; 16] = counts[p..p + 16].try_into().expect("16 counts");
+                    let r: &[[u8; 2]; 16] = lv.pixels[p..p + 16].try_into().expect("16 ranges");
+                    let (two, open) = (at_least_two16(n), clear.not_clear_ranges(r));
+                    let mut go = two & open;
+                    // On a clear range, only an empty pixel is not blank.
+                    let mut maybe = two & !open;
+                    while maybe != 0 {
+                        let b = maybe.trailing_zeros();
+                        maybe &= maybe - 1;
+                        go |= (MmPri::is_empty_pixel(mm.values[p + b as usize]) as u32) << b;
                     }
+                    o.fill(P::CLEAR);
+                    while go != 0 {
+                        let b = go.trailing_zeros() as usize;
+                        go &= go - 1;
+                        push(px, p + b);
+                        slot.push(16 * c + b);
+                    }
+                    done += 16;
                 }
-                if !px.is_empty() {
-                    let mut rgba = [[0.0; 4]; MAX_LANES];
-                    acc.render_lanes(px, scratch, &mut rgba[..px.len()]);
-                    for (&j, &c) in slot.iter().zip(&rgba) {
-                        chunk[j] = P::from_rgba(c);
-                    }
+            }
+            for (j, o) in pixels.iter_mut().enumerate().skip(done) {
+                let p = t * task + j;
+                let v = mm.values[p];
+                if MmPri::is_empty_pixel(v) && counts[p] == 0 {
+                    *o = P::CLEAR;
+                } else if let Some(b) = acc.blank(v, KnotRange::Levels(lv.pixels[p], lv.m)) {
+                    *o = P::from_rgba(b);
+                } else {
+                    push(px, p);
+                    slot.push(j);
+                }
+            }
+            if !px.is_empty() {
+                rgba.clear();
+                rgba.resize(px.len(), [0.0; 4]);
+                acc.render_lanes(px, scratch, rgba);
+                for (&j, &c) in slot.iter().zip(rgba.iter()) {
+                    pixels[j] = P::from_rgba(c);
                 }
             }
         },
     );
+}
+
+/// Of 16 knot counts, those of two knots or more (bit `j` for `c[j]`).
+#[inline(always)]
+fn at_least_two16(c: &[u32; 16]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is part of x86-64; the loads read the 64 bytes of `c`.
+    unsafe {
+        use std::arch::x86_64::*;
+        let one = _mm_set1_epi32(1);
+        // Counts are far below 2³¹: compared as signed.
+        let q: [__m128i; 4] = std::array::from_fn(|i| _mm_cmpgt_epi32(_mm_loadu_si128(c.as_ptr().add(4 * i) as *const __m128i), one));
+        let b = _mm_packs_epi16(_mm_packs_epi32(q[0], q[1]), _mm_packs_epi32(q[2], q[3]));
+        _mm_movemask_epi8(b) as u32
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    c.iter().enumerate().fold(0, |m, (j, &n)| m | (((n >= 2) as u32) << j))
 }
 
 /// One pixel of the loop: its segments front to back, RLS runs with gaps.
@@ -1575,8 +1634,9 @@ mod tests {
 
     #[test]
     fn a_view_renders_alike_with_and_without_its_knot_levels() {
-        // With the knots' byte levels, emission–absorption renders eight pixels at a time
-        // (with AVX2); without them, pixel by pixel: the same image, bit for bit.
+        // With the knots' byte levels, emission–absorption renders eight (AVX2) or sixteen
+        // (AVX-512) pixels at a time, sixteen classified at once by their level ranges;
+        // without them, pixel by pixel: the same image, bit for bit.
         let (cam, mut v) = wave_view([0.5, 0.35, 0.7], 0.45, 36, 0.005);
         snap_to_levels(&mut v.ls.knots, 256).unwrap();
         let off = knot_offsets(&v.ls.counts, v.ls.image_px, v.ls.tile_px);

@@ -304,6 +304,39 @@ impl ClearMask16 {
     }
 }
 
+impl ClearMask16 {
+    /// For 16 level ranges `[lo, hi]` (lo ≤ hi): bit `j` set where range `j` is not clear.
+    #[inline(always)]
+    pub fn not_clear_ranges(&self, r: &[[u8; 2]; 16]) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of x86-64; the loads read the 32 bytes of `r`.
+        unsafe {
+            use std::arch::x86_64::*;
+            let a = _mm_loadu_si128(r.as_ptr() as *const __m128i);
+            let b = _mm_loadu_si128(r.as_ptr().add(8) as *const __m128i);
+            // The low bytes of the 16-bit pairs, then the high ones.
+            let low = _mm_set1_epi16(0xff);
+            let lo = _mm_packus_epi16(_mm_and_si128(a, low), _mm_and_si128(b, low));
+            let hi = _mm_packus_epi16(_mm_srli_epi16::<8>(a), _mm_srli_epi16::<8>(b));
+            let mut clear = _mm_setzero_si128();
+            for k in 0..self.n.min(CLEAR_INTERVALS) {
+                let above = _mm_cmpeq_epi8(_mm_max_epu8(lo, self.lo[k]), lo);
+                let below = _mm_cmpeq_epi8(_mm_min_epu8(hi, self.hi[k]), hi);
+                clear = _mm_or_si128(clear, _mm_and_si128(above, below));
+            }
+            !(_mm_movemask_epi8(clear) as u32) & 0xffff
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = self.n;
+            r.iter().enumerate().fold(0u32, |m, (j, &[lo, hi])| {
+                let clear = (0..CLEAR_INTERVALS).any(|k| lo >= self.iv.lo[k] && hi <= self.iv.hi[k]);
+                m | ((!clear as u32) << j)
+            })
+        }
+    }
+}
+
 /// The smallest and largest of 17 byte levels (the ends of 16 segments): with SSE2 (every
 /// x86-64 CPU has it) a few vector instructions.
 #[inline(always)]
@@ -644,12 +677,17 @@ mod tests {
                 }
                 let nc = iv.not_clear16(&w);
                 let bits = iv.not_clear_mask16(&w);
+                // The same pairs as ranges, sixteen at a time.
+                let ranges: [[u8; 2]; 16] = std::array::from_fn(|j| [w[j].min(w[j + 1]), w[j].max(w[j + 1])]);
+                let by_range = iv.mask16().not_clear_ranges(&ranges);
                 for j in 0..16 {
                     let want = !clear_bytes(cr.bytes(), w[j], w[j + 1]);
                     assert_eq!(nc[j] == 1, want, "case {case} ({}, {})", w[j], w[j + 1]);
                     assert_eq!(bits >> j & 1 == 1, want, "case {case} ({}, {}): mask", w[j], w[j + 1]);
+                    assert_eq!(by_range >> j & 1 == 1, want, "case {case} {:?}: ranges", ranges[j]);
                 }
                 assert_eq!(bits >> 16, 0);
+                assert_eq!(by_range >> 16, 0);
             }
             for i in 0..=255u8 {
                 for j in 0..=255u8 {
