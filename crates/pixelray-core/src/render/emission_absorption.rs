@@ -444,7 +444,7 @@ fn opaque_lanes<const W: usize>(cur: &mut [usize; W], front: &[f32; W], ev_px: &
 /// Eight pixels at a time, one per AVX2 lane.
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{emit, opaque_lanes, window16, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, PAIRS, ROUND};
+    use super::{emit, opaque_lanes, window16, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, ROUND};
     use crate::render::Rgba;
     use crate::tf::levels::{pair, ClearMask16};
     use std::arch::x86_64::*;
@@ -611,11 +611,9 @@ mod simd {
                 // The lanes with a segment here, and those of them not yet opaque.
                 let has = _mm256_castsi256_ps(_mm256_cmpgt_epi32(counts, _mm256_set1_epi32(s as i32)));
                 let on = _mm256_and_ps(has, _mm256_cmp_ps::<_CMP_GE_OQ>(tr_front, opaque));
-                // SAFETY (the reads): s < LANE; the offsets are masked to an entry's in the table.
-                let e: [__m128; 8] =
-                    std::array::from_fn(
-                        |j| _mm_loadu_ps(table.add(*entries.add(j * LANE + s) as usize & ((PAIRS - 1) << 4)) as *const f32),
-                    );
+                // SAFETY (the reads): s < LANE; every offset in the scratch is an entry's in the
+                // table (`LaneScratch::entry`).
+                let e: [__m128; 8] = std::array::from_fn(|j| _mm_loadu_ps(table.add(*entries.add(j * LANE + s) as usize) as *const f32));
                 let len = by_step[s % 8];
                 // The entries as four vectors of one channel each (lane j: entry j).
                 let two = |a: usize| _mm256_set_m128(e[a + 4], e[a]);
@@ -656,7 +654,7 @@ mod simd {
 /// Sixteen pixels at a time, one per AVX-512 lane: [`simd::render8`]'s walk, sixteen wide.
 #[cfg(target_arch = "x86_64")]
 mod simd512 {
-    use super::{emit, opaque_lanes, window16, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, PAIRS, ROUND};
+    use super::{emit, opaque_lanes, window16, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, ROUND};
     use crate::render::Rgba;
     use crate::tf::levels::{pair, ClearMask16};
     use std::arch::x86_64::*;
@@ -833,8 +831,8 @@ mod simd512 {
                 let has = _mm512_cmpgt_epi32_mask(counts, _mm512_set1_epi32(s as i32));
                 let on = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(has, tr_front, opaque);
                 // SAFETY (the reads): s < LANE, so every lane's index is inside the scratch;
-                // the offsets are masked to an entry's in the table.
-                let e = |j: usize| table.add(*entries.add(j * LANE + s) as usize & ((PAIRS - 1) << 4)) as *const f32;
+                // every offset in it is an entry's in the table (`LaneScratch::entry`).
+                let e = |j: usize| table.add(*entries.add(j * LANE + s) as usize) as *const f32;
                 let len = by_step[s % 16];
                 // The entries as four vectors of one channel each (lane j: entry j): 128-bit
                 // lane k of `a[c]` holds entry 4k + c.

@@ -367,6 +367,8 @@ pub(crate) const MAX_LANES: usize = 16;
 /// accumulator that renders with them writes them.
 #[derive(Default)]
 pub(crate) struct LaneScratch {
+    /// Byte offsets of entries in the level-pair table, every one below `PAIRS · 16` (zero,
+    /// or a level pair's times 16: the lanes read the table at them without a check).
     pub entry: Vec<u32>,
     pub len: Vec<f32>,
     pub ev_at: Vec<u32>,

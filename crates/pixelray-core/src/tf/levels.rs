@@ -282,15 +282,7 @@ impl ClearMask16 {
             use std::arch::x86_64::*;
             let a = _mm_loadu_si128(w.as_ptr() as *const __m128i);
             let b = _mm_loadu_si128(w.as_ptr().add(1) as *const __m128i);
-            let (lo, hi) = (_mm_min_epu8(a, b), _mm_max_epu8(a, b));
-            let mut clear = _mm_setzero_si128();
-            for k in 0..self.n.min(CLEAR_INTERVALS) {
-                // lo ≥ the interval's low end and hi ≤ its high end, unsigned.
-                let above = _mm_cmpeq_epi8(_mm_max_epu8(lo, self.lo[k]), lo);
-                let below = _mm_cmpeq_epi8(_mm_min_epu8(hi, self.hi[k]), hi);
-                clear = _mm_or_si128(clear, _mm_and_si128(above, below));
-            }
-            !(_mm_movemask_epi8(clear) as u32) & 0xffff
+            self.not_clear_lo_hi(_mm_min_epu8(a, b), _mm_max_epu8(a, b))
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
@@ -305,6 +297,28 @@ impl ClearMask16 {
 }
 
 impl ClearMask16 {
+    /// For the 16 level ranges of bytes `lo[j] ..= hi[j]`: bit `j` set where range `j` is
+    /// not clear (one interval, the common case, without a loop).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn not_clear_lo_hi(&self, lo: std::arch::x86_64::__m128i, hi: std::arch::x86_64::__m128i) -> u32 {
+        // SAFETY: SSE2 is part of x86-64.
+        unsafe {
+            use std::arch::x86_64::*;
+            // lo ≥ the interval's low end and hi ≤ its high end, unsigned.
+            let inside = |k: usize| {
+                let above = _mm_cmpeq_epi8(_mm_max_epu8(lo, self.lo[k]), lo);
+                let below = _mm_cmpeq_epi8(_mm_min_epu8(hi, self.hi[k]), hi);
+                _mm_and_si128(above, below)
+            };
+            let clear = match self.n {
+                0 => _mm_setzero_si128(),
+                1 => inside(0),
+                n => (1..n.min(CLEAR_INTERVALS)).fold(inside(0), |c, k| _mm_or_si128(c, inside(k))),
+            };
+            !(_mm_movemask_epi8(clear) as u32) & 0xffff
+        }
+    }
     /// For 16 level ranges `[lo, hi]` (lo ≤ hi): bit `j` set where range `j` is not clear.
     #[inline(always)]
     pub fn not_clear_ranges(&self, r: &[[u8; 2]; 16]) -> u32 {
@@ -318,13 +332,7 @@ impl ClearMask16 {
             let low = _mm_set1_epi16(0xff);
             let lo = _mm_packus_epi16(_mm_and_si128(a, low), _mm_and_si128(b, low));
             let hi = _mm_packus_epi16(_mm_srli_epi16::<8>(a), _mm_srli_epi16::<8>(b));
-            let mut clear = _mm_setzero_si128();
-            for k in 0..self.n.min(CLEAR_INTERVALS) {
-                let above = _mm_cmpeq_epi8(_mm_max_epu8(lo, self.lo[k]), lo);
-                let below = _mm_cmpeq_epi8(_mm_min_epu8(hi, self.hi[k]), hi);
-                clear = _mm_or_si128(clear, _mm_and_si128(above, below));
-            }
-            !(_mm_movemask_epi8(clear) as u32) & 0xffff
+            self.not_clear_lo_hi(lo, hi)
         }
         #[cfg(not(target_arch = "x86_64"))]
         {

@@ -281,7 +281,7 @@ impl PreIntegrated2d {
             .map(|k| {
                 let mut d = Vec::with_capacity(2 * (m - k));
                 let inv = |p: Piece| {
-                    let a = 1.0 - p.t;
+                    let a = 1.0 - p.t();
                     if a > 1e-9 {
                         (1.0 / a) as f32
                     } else {
@@ -334,7 +334,7 @@ impl PreIntegrated2d {
         let mut lv: Box<[[f32; 4]; PAIRS]> = vec![[0.0f32; 4]; PAIRS].into_boxed_slice().try_into().expect("PAIRS entries");
         let put = |row: &mut [[f32; 4]], col: usize, i: usize, j: usize, p: Piece| {
             if !clear.clear(i, j) {
-                let a = 1.0 - p.t;
+                let a = 1.0 - p.t();
                 let inv = if a > 1e-9 { (1.0 / a) as f32 } else { 0.0 };
                 row[col] = level_entry(p.entry(), inv);
             }
@@ -514,36 +514,45 @@ impl LevelEntries<'_> {
     }
 }
 
-/// Premultiplied colour, transmittance and optical depth of a stretch of substeps (the
-/// depth summed, so an entry needs no logarithm of the transmittance).
+/// Premultiplied colour and transmittance (`v`: red, green, blue, transmittance) and optical
+/// depth of a stretch of substeps (the depth summed, so an entry needs no logarithm of the
+/// transmittance).
 #[derive(Clone, Copy)]
 struct Piece {
-    c: [f64; 3],
-    t: f64,
+    v: [f64; 4],
     tau: f64,
 }
 
 impl Piece {
     const CLEAR: Piece = Piece {
-        c: [0.0; 3],
-        t: 1.0,
+        v: [0.0, 0.0, 0.0, 1.0],
         tau: 0.0,
     };
-    /// `self` in front of `back`.
+    /// A piece of colour `rgb` and opacity `a` (optical depth `tau`).
     #[inline]
-    fn over(self, back: Piece) -> Piece {
+    fn new(rgb: [f64; 3], a: f64, tau: f64) -> Piece {
         Piece {
-            c: [
-                self.c[0] + self.t * back.c[0],
-                self.c[1] + self.t * back.c[1],
-                self.c[2] + self.t * back.c[2],
-            ],
-            t: self.t * back.t,
+            v: [rgb[0] * a, rgb[1] * a, rgb[2] * a, 1.0 - a],
+            tau,
+        }
+    }
+    /// `self` in front of `back`: colour `c + t · c_back`, transmittance `t · t_back` (one
+    /// operation on the four lanes: the transmittance's lane adds zero).
+    #[inline(always)]
+    fn over(self, back: Piece) -> Piece {
+        let front = [self.v[0], self.v[1], self.v[2], 0.0];
+        let t = self.v[3];
+        Piece {
+            v: std::array::from_fn(|i| front[i] + t * back.v[i]),
             tau: self.tau + back.tau,
         }
     }
+    #[inline]
+    fn t(self) -> f64 {
+        self.v[3]
+    }
     fn entry(self) -> [f32; 4] {
-        [self.c[0] as f32, self.c[1] as f32, self.c[2] as f32, self.tau as f32]
+        [self.v[0] as f32, self.v[1] as f32, self.v[2] as f32, self.tau as f32]
     }
 }
 
@@ -591,7 +600,32 @@ impl SubstepSamples {
 /// The entries `(i, i + k)` and `(i + k, i)` of the 2D table (see [`PreIntegrated2d::new`]):
 /// `emit(i, front_to_back, back_to_front)` for each `i < m − k`, in order; none where every
 /// entry is transparent (`l` or `kappa` zero).
-fn diagonal(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: usize, l: f64, mut emit: impl FnMut(usize, Piece, Piece)) {
+fn diagonal(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: usize, l: f64, emit: impl FnMut(usize, Piece, Piece)) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::lanes::avx2() {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { diagonal_avx2(table, samples, kappa, m, k, l, emit) };
+    }
+    diagonal_any(table, samples, kappa, m, k, l, emit)
+}
+
+/// [`diagonal`] compiled for AVX2 (a piece's four lanes in one vector): the same operations.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn diagonal_avx2(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: usize, l: f64, emit: impl FnMut(usize, Piece, Piece)) {
+    diagonal_any(table, samples, kappa, m, k, l, emit)
+}
+
+#[inline(always)]
+fn diagonal_any(
+    table: &TfTable,
+    samples: &SubstepSamples,
+    kappa: f64,
+    m: usize,
+    k: usize,
+    l: f64,
+    mut emit: impl FnMut(usize, Piece, Piece),
+) {
     let density = table.density_scale as f64;
     let m1 = m - 1;
     if l <= 0.0 || kappa <= 0.0 {
@@ -603,11 +637,7 @@ fn diagonal(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: 
             let v = table.sample(i as f32 / m1 as f32);
             let tau = v[3] as f64 * density * l;
             let a = -(-tau).exp_m1();
-            let p = Piece {
-                c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
-                t: 1.0 - a,
-                tau,
-            };
+            let p = Piece::new([v[0] as f64, v[1] as f64, v[2] as f64], a, tau);
             emit(i, p, p);
         }
         return;
@@ -622,11 +652,7 @@ fn diagonal(table: &TfTable, samples: &SubstepSamples, kappa: f64, m: usize, k: 
         .map(|v| {
             let tau = v[3] as f64 * density * dl;
             let a = one_minus_exp_neg(tau);
-            Piece {
-                c: [v[0] as f64 * a, v[1] as f64 * a, v[2] as f64 * a],
-                t: 1.0 - a,
-                tau,
-            }
+            Piece::new([v[0] as f64, v[1] as f64, v[2] as f64], a, tau)
         })
         .collect();
     // Blocks of the window's length w: entry i's window starts at a = i·r, so block A holds
