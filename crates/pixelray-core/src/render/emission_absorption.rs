@@ -10,7 +10,7 @@
 use super::{Accumulator, KnotRange, LaneScratch, LevelPixel, RangeFn, Rgba};
 use crate::lanes::Simd;
 use crate::spline::Knot;
-use crate::tf::levels::{exp_neg, level_of, pair, ClearMask16, ClearRanges, PAIRS};
+use crate::tf::levels::{exp_neg, length_bits, length_code, level_of, pair, ClearMask16, ClearRanges, PAIRS};
 use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, TfTable};
 
@@ -105,20 +105,27 @@ impl<'a> Pre<'a> {
     }
 }
 
-/// One segment on the level-pair table (entry `e`, length `l`, `inv_l` = 1 / the table's
+/// One segment on the level-pair table (entry `e`, length `x` in units of the table's
 /// reference length) composited behind the transmittance `t` and premultiplied colour `c`,
 /// in single precision. This is the reference of the emission–absorption projection on the
 /// levels: the lanes of [`simd::render8`] and [`simd512::render16`] do these operations in
-/// this order (the
-/// browser's shader composites by the same recurrence, on its own table).
+/// this order (the browser's shader composites by the same recurrence, on its own table).
+/// A segment's `x` is its [`length_code`]'s ([`depth_of`]).
 #[inline(always)]
-fn composite_step(t: &mut f32, c: &mut [f32; 3], e: [f32; 4], l: f32, inv_l: f32) {
-    let tr = exp_neg(e[3] * (l * inv_l));
+fn composite_step(t: &mut f32, c: &mut [f32; 3], e: [f32; 4], x: f32) {
+    let tr = exp_neg(e[3] * x);
     let w = *t * (1.0 - tr);
     for (acc, x) in c.iter_mut().zip(e) {
         *acc += w * x;
     }
     *t *= tr;
+}
+
+/// The length of a segment of [`length_code`] `code` in units of the table's reference
+/// length: its [`length_bits`] times `LENGTH_CODE_SCALE / L` (the lanes make the same product).
+#[inline(always)]
+fn depth_of(t: &LevelEntries, code: u16) -> f32 {
+    length_bits(code) * t.code_to_depth
 }
 
 /// The TF's clear ranges on `m` levels as a range max: 0 on a clear range, 1 elsewhere.
@@ -219,12 +226,14 @@ impl Accumulator for Pre<'_> {
 }
 
 impl Pre<'_> {
-    /// Composite a segment that is not clear (pair index `p`, length `l`; one of length zero
-    /// changes nothing); `false` once the composite is opaque.
+    /// Composite a segment that is not clear (pair index `p`, length `l`, as its
+    /// [`length_code`] gives it; one of code zero changes nothing); `false` once the
+    /// composite is opaque.
     #[inline(always)]
     fn push(&mut self, t: &LevelEntries, p: usize, l: f32) -> bool {
-        if l > 0.0 {
-            composite_step(&mut self.t, &mut self.c, t.entries()[p & (PAIRS - 1)], l, t.inv_l_ref);
+        let code = length_code(l);
+        if code != 0 {
+            composite_step(&mut self.t, &mut self.c, t.entries()[p & (PAIRS - 1)], depth_of(t, code));
         }
         self.t >= OPAQUE_T as f32
     }
@@ -297,26 +306,27 @@ const LANE: usize = ROUND + 32;
 
 /// The body of each vector module's `gather` (one text for both, expanded where its `pack`
 /// and intrinsics are compiled for that module's instructions): the segments of one pixel of
-/// `n` knots (the first of `lv`, their levels, and of `len`, the lengths of the segments
-/// ending at them; both may go on with other pixels': read and masked off) that are not
-/// clear and not of length zero, from the segment ending at knot `*i`, into `entry_out`
-/// (their entries' byte offsets in the level-pair table) and `len_out` (their lengths times
-/// `inv_l`, in order) from `q0` on, until at least [`ROUND`] are there or the knots end; `*i`
-/// moves past them. Its value is the new count. `pack(lv, len, i, m, q, entry_out, len_out)`
-/// stores the segments ending at knots `i .. i + 16` whose bits are set in `m`.
+/// `n` knots (the first of `lv`, their levels, and of `len`, the [`length_code`]s of the
+/// segments ending at them; both may go on with other pixels': read and masked off) that are
+/// not clear and not of length code zero, from the segment ending at knot `*i`, into
+/// `entry_out` (their entries' byte offsets in the level-pair table) and `len_out` (their
+/// lengths over the table's reference length, [`depth_of`]: code bits times `k`, in order)
+/// from `q0` on, until at least [`ROUND`] are there or the knots end; `*i` moves past them.
+/// Its value is the new count. `pack(lv, len, i, m, q, entry_out, len_out, k)` stores the
+/// segments ending at knots `i .. i + 16` whose bits are set in `m`.
 macro_rules! gather_round {
-    ($t:expr, $iv:expr, $lv:expr, $len:expr, $n:expr, $i:expr, $q0:expr, $entry_out:expr, $len_out:expr, $inv_l:expr, $pack:ident) => {{
-        let (t, lv, len, n, i, inv_l): (&LevelEntries, &[u8], &[f32], usize, &mut usize, f32) = ($t, $lv, $len, $n, $i, $inv_l);
+    ($t:expr, $iv:expr, $lv:expr, $len:expr, $n:expr, $i:expr, $q0:expr, $entry_out:expr, $len_out:expr, $k:expr, $pack:ident) => {{
+        let (t, lv, len, n, i, k): (&LevelEntries, &[u8], &[u16], usize, &mut usize, f32) = ($t, $lv, $len, $n, $i, $k);
         let (entry_out, len_out): (&mut [u32; LANE], &mut [f32; LANE]) = ($entry_out, $len_out);
         let mut q: usize = $q0;
         match $iv {
             None => {
                 // Clear ranges that are not a few intervals: segment by segment.
                 while q < ROUND && *i < n {
-                    let (a, b, l) = (lv[*i - 1], lv[*i], len[*i]);
-                    if !t.clear(a, b) && l > 0.0 {
+                    let (a, b, code) = (lv[*i - 1], lv[*i], len[*i]);
+                    if !t.clear(a, b) && code != 0 {
                         entry_out[q] = (pair(a, b) as u32) << 4;
-                        len_out[q] = l * inv_l;
+                        len_out[q] = crate::tf::levels::length_bits(code) * k;
                         q += 1;
                     }
                     *i += 1;
@@ -327,15 +337,15 @@ macro_rules! gather_round {
                     // Packed whether or not any is set (no branch to mispredict).
                     let m = window16(iv, lv, *i, n);
                     if *i + 16 <= lv.len() {
-                        q = $pack(lv, len, *i, m, q, entry_out, len_out, inv_l);
+                        q = $pack(lv, len, *i, m, q, entry_out, len_out, k);
                     } else {
                         // At the end of the knots, from copies padded past the pixel's last
                         // knot (their bits are off).
                         let r = n - *i;
-                        let (mut wb, mut lb) = ([lv[n - 1]; 17], [0.0f32; 17]);
+                        let (mut wb, mut lb) = ([lv[n - 1]; 17], [0u16; 17]);
                         wb[..=r].copy_from_slice(&lv[*i - 1..n]);
                         lb[..=r].copy_from_slice(&len[*i - 1..n]);
-                        q = $pack(&wb, &lb, 1, m, q, entry_out, len_out, inv_l);
+                        q = $pack(&wb, &lb, 1, m, q, entry_out, len_out, k);
                     }
                     *i += 16;
                 }
@@ -391,7 +401,7 @@ macro_rules! fill_batch {
                     q,
                     entry_out,
                     len_out,
-                    t.inv_l_ref,
+                    t.code_to_depth,
                 );
                 if $next[j] >= p.n {
                     if fresh && q == q0 {
@@ -505,32 +515,32 @@ mod simd {
         t: &LevelEntries,
         iv: Option<&ClearMask16>,
         lv: &[u8],
-        len: &[f32],
+        len: &[u16],
         n: usize,
         i: &mut usize,
         q0: usize,
         entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
-        inv_l: f32,
+        k: f32,
     ) -> usize {
-        gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, inv_l, pack16)
+        gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, k, pack16)
     }
 
-    /// Store the segments ending at knots `i .. i + 16` (levels `lv`, lengths `len`) whose
-    /// bits are set in `m` and whose length is above zero at `q ..` of `entry_out` (their
-    /// entries' byte offsets) and `len_out` (their lengths times `inv_l`), eight at a time
-    /// (left-packed vectors); the new count.
+    /// Store the segments ending at knots `i .. i + 16` (levels `lv`, length codes `len`)
+    /// whose bits are set in `m` and whose length code is not zero at `q ..` of `entry_out`
+    /// (their entries' byte offsets) and `len_out` (their codes' bits times `k`), eight at a
+    /// time (left-packed vectors); the new count.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     unsafe fn pack16(
         lv: &[u8],
-        len: &[f32],
+        len: &[u16],
         i: usize,
         m: u32,
         mut q: usize,
         entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
-        inv_l: f32,
+        k: f32,
     ) -> usize {
         assert!(i >= 1 && i + 16 <= lv.len() && lv.len() == len.len() && q + 16 <= LANE);
         let lp = lv.as_ptr();
@@ -538,7 +548,7 @@ mod simd {
             let j = i + h;
             // SAFETY (all reads): levels i − 1 .. i + 16 and lengths i .. i + 16 exist (the
             // assert).
-            let l = _mm256_loadu_ps(len.as_ptr().add(j));
+            let code = _mm256_cvtepu16_epi32(_mm_loadu_si128(len.as_ptr().add(j) as *const __m128i));
             let li = _mm256_cvtepu8_epi32(_mm_loadl_epi64(lp.add(j - 1) as *const __m128i));
             let lj = _mm256_cvtepu8_epi32(_mm_loadl_epi64(lp.add(j) as *const __m128i));
             // `pair(li, lj)` (`(lj − li) mod 256` above `li`) times an entry's 16 bytes.
@@ -546,9 +556,11 @@ mod simd {
                 _mm256_slli_epi32::<12>(_mm256_and_si256(_mm256_sub_epi32(lj, li), _mm256_set1_epi32(0xff))),
                 _mm256_slli_epi32::<4>(li),
             );
-            let keep = (m >> h) & 0xff & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(l, _mm256_setzero_ps())) as u32;
+            let zero = _mm256_cmpeq_epi32(code, _mm256_setzero_si256());
+            let keep = (m >> h) & 0xff & !(_mm256_movemask_ps(_mm256_castsi256_ps(zero)) as u32);
             let idx = _mm256_cvtepu8_epi32(_mm_loadl_epi64(crate::lanes::PACK[keep as usize].as_ptr() as *const __m128i));
-            let l = _mm256_mul_ps(l, _mm256_set1_ps(inv_l));
+            // `length_bits(code) · k` (`depth_of`).
+            let l = _mm256_mul_ps(_mm256_castsi256_ps(_mm256_slli_epi32::<13>(code)), _mm256_set1_ps(k));
             // SAFETY: q + 8 ≤ LANE (the assert).
             _mm256_storeu_si256(entry_out.as_mut_ptr().add(q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
             _mm256_storeu_ps(len_out.as_mut_ptr().add(q), _mm256_permutevar8x32_ps(l, idx));
@@ -738,15 +750,15 @@ mod simd512 {
         t: &LevelEntries,
         iv: Option<&ClearMask16>,
         lv: &[u8],
-        len: &[f32],
+        len: &[u16],
         n: usize,
         i: &mut usize,
         q0: usize,
         entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
-        inv_l: f32,
+        k: f32,
     ) -> usize {
-        gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, inv_l, pack16)
+        gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, k, pack16)
     }
 
     /// [`super::simd`]'s `pack16` at once: the sixteen segments' entries and scaled lengths
@@ -755,26 +767,27 @@ mod simd512 {
     #[inline(always)]
     unsafe fn pack16(
         lv: &[u8],
-        len: &[f32],
+        len: &[u16],
         i: usize,
         m: u32,
         q: usize,
         entry_out: &mut [u32; LANE],
         len_out: &mut [f32; LANE],
-        inv_l: f32,
+        k: f32,
     ) -> usize {
         assert!(i >= 1 && i + 16 <= lv.len() && lv.len() == len.len() && q + 16 <= LANE);
         let lp = lv.as_ptr();
         // SAFETY (all reads): levels i − 1 .. i + 16 and lengths i .. i + 16 exist (the assert).
-        let l = _mm512_loadu_ps(len.as_ptr().add(i));
+        let code = _mm512_cvtepu16_epi32(_mm256_loadu_si256(len.as_ptr().add(i) as *const __m256i));
         let li = _mm512_cvtepu8_epi32(_mm_loadu_si128(lp.add(i - 1) as *const __m128i));
         let lj = _mm512_cvtepu8_epi32(_mm_loadu_si128(lp.add(i) as *const __m128i));
         let p = _mm512_or_si512(
             _mm512_slli_epi32::<12>(_mm512_and_si512(_mm512_sub_epi32(lj, li), _mm512_set1_epi32(0xff))),
             _mm512_slli_epi32::<4>(li),
         );
-        let keep = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(m as __mmask16, l, _mm512_setzero_ps());
-        let l = _mm512_mul_ps(l, _mm512_set1_ps(inv_l));
+        let keep = _mm512_mask_cmpneq_epi32_mask(m as __mmask16, code, _mm512_setzero_si512());
+        // `length_bits(code) · k` (`depth_of`).
+        let l = _mm512_mul_ps(_mm512_castsi512_ps(_mm512_slli_epi32::<13>(code)), _mm512_set1_ps(k));
         // SAFETY: q + 16 ≤ LANE (the assert).
         _mm512_storeu_si512(entry_out.as_mut_ptr().add(q) as *mut __m512i, _mm512_maskz_compress_epi32(keep, p));
         _mm512_storeu_ps(len_out.as_mut_ptr().add(q), _mm512_maskz_compress_ps(keep, l));
@@ -1083,9 +1096,9 @@ mod tests {
                 // The composite is the single-precision recurrence, segment by segment.
                 let (mut tr, mut c) = (1.0f32, [0.0f32; 3]);
                 for (w, l) in k.windows(2).zip(lv.windows(2)) {
-                    let d = w[1].t - w[0].t;
-                    if !t.clear(l[0], l[1]) && d > 0.0 {
-                        composite_step(&mut tr, &mut c, t.entry(l[0], l[1]), d, t.inv_l_ref);
+                    let code = length_code(w[1].t - w[0].t);
+                    if !t.clear(l[0], l[1]) && code != 0 {
+                        composite_step(&mut tr, &mut c, t.entry(l[0], l[1]), depth_of(&t, code));
                         if tr < OPAQUE_T as f32 {
                             break;
                         }

@@ -354,7 +354,7 @@ impl<'a> PriView<'a> {
 #[derive(Clone, Copy)]
 pub(crate) struct LevelPixel<'a> {
     pub levels: &'a [u8],
-    pub lengths: &'a [f32],
+    pub lengths: &'a [u16],
     pub n: usize,
 }
 

@@ -80,11 +80,51 @@ pub struct KnotLevels {
     /// Whether every knot's scalar is exactly its level's ([`level_scalar`], after
     /// [`snap_to_levels`]): a renderer may then take the scalar from the byte.
     pub exact: bool,
-    /// Per knot `x ≥ 1`, `t[x] − t[x − 1]`: the length of the segment ending at it (at a
-    /// pixel's first knot a difference to the previous pixel's last, which no segment has);
-    /// 0 at knot 0. A render that needs only the segments' lengths and levels reads these
-    /// and the bytes, not the knots.
-    pub lengths: Vec<f32>,
+    /// Per knot `x ≥ 1`, the [`length_code`] of `t[x] − t[x − 1]`: the length of the segment
+    /// ending at it (at a pixel's first knot a difference to the previous pixel's last, which
+    /// no segment has); 0 at knot 0. A render that needs only the segments' lengths and
+    /// levels reads these and the bytes, not the knots (two bytes a knot, not four: a view's
+    /// lengths are the largest array a TF edit reads).
+    pub lengths: Vec<u16>,
+}
+
+/// A segment length in 16 bits: 6 exponent bits and the 10 leading fraction bits of the
+/// float (11 significant bits, the length rounded half up: relative error at most 2⁻¹¹),
+/// for lengths from 2⁻³¹ to under 2³² world units (longer ones get the largest code);
+/// 0 for lengths below that (or not above zero). The emission–absorption projection on the
+/// level-pair table composites the length the code gives ([`length_of_code`]), however its
+/// knots are read.
+#[inline]
+pub fn length_code(l: f32) -> u16 {
+    if !(l > 0.0) {
+        return 0;
+    }
+    // Rounded at the 10th fraction bit (a carry moves into the exponent), then the biased
+    // exponent less 95: 1 ..= 63 for 2⁻³¹ ..= 2³¹ (code `f << 10` is 2^(f − 32)).
+    let r = l.to_bits().saturating_add(1 << 12);
+    let field = (r >> 23) as i32 - 95;
+    match field {
+        f if f < 1 => 0,
+        f if f > 63 => u16::MAX,
+        f => ((f as u16) << 10) | ((r >> 13) & 0x3ff) as u16,
+    }
+}
+
+/// The float of a [`length_code`] times 2⁻⁹⁵: `code << 13` as the bits of an `f32` (exactly
+/// zero for code 0). Times [`LENGTH_CODE_SCALE`] it is the length; a render multiplies it
+/// once, by that times its own factor (exact: a power of two).
+#[inline(always)]
+pub fn length_bits(code: u16) -> f32 {
+    f32::from_bits((code as u32) << 13)
+}
+
+/// 2⁹⁵: [`length_bits`] times this is the length a [`length_code`] stands for.
+pub const LENGTH_CODE_SCALE: f32 = 39_614_081_257_132_168_796_771_975_168.0;
+
+/// The length a [`length_code`] stands for.
+#[inline]
+pub fn length_of_code(code: u16) -> f32 {
+    length_bits(code) * LENGTH_CODE_SCALE
 }
 
 /// A borrowed [`KnotLevels`], as a [`crate::render::PriView`] holds it.
@@ -94,7 +134,7 @@ pub struct LevelView<'a> {
     pub knots: &'a [u8],
     pub pixels: &'a [[u8; 2]],
     pub exact: bool,
-    pub lengths: &'a [f32],
+    pub lengths: &'a [u16],
 }
 
 impl KnotLevels {
@@ -123,7 +163,7 @@ impl KnotLevels {
         let exact = knots.par_iter().zip(lv.par_iter()).all(|(k, &l)| k.s == level_scalar(l, m));
         let lengths = (0..knots.len())
             .into_par_iter()
-            .map(|x| if x == 0 { 0.0 } else { knots[x].t - knots[x - 1].t })
+            .map(|x| if x == 0 { 0 } else { length_code(knots[x].t - knots[x - 1].t) })
             .collect();
         Ok(KnotLevels {
             m,
@@ -659,6 +699,36 @@ mod tests {
             assert_eq!(k.s, c as f32 / 255.0);
         }
         assert!(snap_to_levels(&mut k, 1).is_err());
+    }
+
+    #[test]
+    fn length_codes_keep_eleven_significant_bits() {
+        let mut rng = Rng(0x1e_9c0d);
+        let mut last = (0.0f32, 0u16);
+        let mut lengths: Vec<f32> = (0..20_000).map(|_| (2.0f32).powf(rng.unit() as f32 * 62.9 - 31.0)).collect();
+        // Every power of two in range, and the values halfway between two codes' lengths.
+        lengths.extend((-31..=31).map(|e| (2.0f32).powi(e)));
+        lengths.extend((0..1024).map(|f| (1.0 + (f as f32 + 0.5) / 1024.0) * 0.75));
+        lengths.sort_by(f32::total_cmp);
+        for l in lengths {
+            let code = length_code(l);
+            let back = length_of_code(code);
+            assert!(
+                code != 0 && (back - l).abs() <= l * (0.5f32).powi(11),
+                "{l}: code {code} gives {back}"
+            );
+            assert_eq!(back, length_bits(code) * LENGTH_CODE_SCALE, "{l}");
+            // Longer lengths never get smaller codes.
+            assert!(l < last.0 || code >= last.1, "{l} after {}", last.0);
+            last = (l, code);
+        }
+        for l in [0.0, -1.0, f32::NAN, 1e-12, f32::MIN_POSITIVE, (0.5f32).powi(32)] {
+            assert_eq!(length_code(l), 0, "{l}");
+        }
+        assert_eq!(length_of_code(0), 0.0);
+        for l in [1e12, f32::MAX, f32::INFINITY] {
+            assert_eq!(length_code(l), u16::MAX, "{l}");
+        }
     }
 
     #[test]

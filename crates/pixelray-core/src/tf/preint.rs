@@ -447,6 +447,7 @@ impl PreIntegrated2d {
             intervals: self.clear_iv,
             m: self.m,
             inv_l_ref: (1.0 / self.l_ref) as f32,
+            code_to_depth: crate::tf::levels::LENGTH_CODE_SCALE * (1.0 / self.l_ref) as f32,
         })
     }
     /// Bilinear read at `(s_f, s_b)`, scaled to length `l`: premultiplied RGB and opacity.
@@ -481,6 +482,9 @@ pub struct LevelEntries<'a> {
     pub m: usize,
     /// `1 / L`: a segment of length `l` has the optical depth `τ_L · l / L`.
     pub inv_l_ref: f32,
+    /// [`crate::tf::levels::LENGTH_CODE_SCALE`] / L: a [`crate::tf::levels::length_code`]'s
+    /// [`crate::tf::levels::length_bits`] times this is its length over `L`.
+    pub code_to_depth: f32,
 }
 
 impl LevelEntries<'_> {

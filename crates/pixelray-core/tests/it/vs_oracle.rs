@@ -310,9 +310,13 @@ fn level_tables_equal_the_direct_queries_on_quantised_scalars() {
                 s.preint_px = 256;
                 s.preint_length = Some(1.0);
             });
+            // On the levels, emission–absorption takes each segment's length to 11
+            // significant bits (`length_code`: relative 2⁻¹¹), which moves a composite's
+            // transmittance T by at most T·ln(1/T)·2⁻¹¹ < 1.8e-4.
+            let tol = if mode == RMode::EmissionAbsorption { 2e-5 + 1.8e-4 } else { 2e-5 };
             for (a, b) in fast.iter().zip(&direct) {
                 for c in 0..4 {
-                    assert!((a[c] - b[c]).abs() < 2e-5, "{} {tie:?}: {a:?} vs {b:?}", mode.name());
+                    assert!((a[c] - b[c]).abs() < tol, "{} {tie:?}: {a:?} vs {b:?}", mode.name());
                 }
             }
         }
