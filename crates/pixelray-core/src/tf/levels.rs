@@ -96,7 +96,7 @@ pub struct KnotLevels {
 /// knots are read.
 #[inline]
 pub fn length_code(l: f32) -> u16 {
-    if !(l > 0.0) {
+    if l.is_nan() || l <= 0.0 {
         return 0;
     }
     // Rounded at the 10th fraction bit (a carry moves into the exponent), then the biased
