@@ -5,6 +5,7 @@
 use super::Opacity;
 use super::{Accumulator, KnotRange, Rgba};
 use crate::spline::Knot;
+use crate::tf::levels::ClearMask16;
 use crate::tf::preint::IntegralTable;
 
 pub(crate) struct Absorption<'a> {
@@ -29,6 +30,9 @@ impl Accumulator for Absorption<'_> {
     /// No extinction on the pixel's range: τ = 0 exactly.
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, &self.opacity).then_some([0.0; 4])
+    }
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.opacity.clear_cells(m)?, [0.0; 4]))
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {

@@ -14,7 +14,7 @@
 
 use super::{table_points, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
-use crate::tf::levels::{level_range17, set16, LevelMax};
+use crate::tf::levels::{level_range17, set16, ClearMask16, LevelMax};
 use crate::tf::{RangeMaxTable, SplineRangeMax, TfPoint};
 
 enum Tf<'a> {
@@ -259,6 +259,9 @@ fn piece_lin(p: &[TfPoint], a: Knot, b: Knot, e: LinEnds, da: f32, db: f32, i: f
 
 impl Accumulator for Dsmip<'_> {
     /// No intensity on the pixel's range: black.
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.levels.as_ref()?.clear_cells(m)?, [0.0, 0.0, 0.0, 1.0]))
+    }
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         match self.levels {
             Some(o) => super::below(mm, knots, 0.0, false, &o),

@@ -13,7 +13,7 @@
 
 use super::{table_points_among, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
-use crate::tf::levels::level_range17;
+use crate::tf::levels::{level_range17, ClearMask16};
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct DsmipSimple<'a> {
@@ -48,6 +48,9 @@ impl Accumulator for DsmipSimple<'_> {
     /// No intensity on the pixel's range: black.
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, &self.op).then_some([0.0, 0.0, 0.0, 1.0])
+    }
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.op.clear_cells(m)?, [0.0, 0.0, 0.0, 1.0]))
     }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
         let [lo, hi] = crate::pri::mm::min_max(knots);

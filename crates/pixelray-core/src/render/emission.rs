@@ -5,6 +5,7 @@
 use super::Opacity;
 use super::{Accumulator, KnotRange, Rgba};
 use crate::spline::Knot;
+use crate::tf::levels::ClearMask16;
 use crate::tf::preint::IntegralTable;
 
 pub(crate) struct Emission<'a> {
@@ -29,6 +30,9 @@ impl Accumulator for Emission<'_> {
     /// No opacity on the pixel's range: no glow, exactly.
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, &self.opacity).then_some([0.0; 4])
+    }
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.opacity.clear_cells(m)?, [0.0; 4]))
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {

@@ -444,6 +444,14 @@ pub(crate) trait Accumulator {
     fn clear_levels(&self) -> Option<ClearMask16> {
         None
     }
+    /// Where [`Self::blank`] on `m` levels is the test "the pixel is not empty and its
+    /// knots' level range is one the TF leaves clear": clear ranges (as
+    /// [`LevelMax::clear_cells`] gives them: a pixel whose range lies in one is blank, one
+    /// whose range does not is asked [`Self::blank`]) and the blank result, so that the loop
+    /// makes sixteen pixels' tests at once. `None` where it is another test.
+    fn blank_levels(&self, _m: usize) -> Option<(ClearMask16, Rgba)> {
+        None
+    }
     /// How many pixels [`Self::render_lanes`] renders together (at most [`MAX_LANES`]); 0
     /// where it does not.
     fn lanes(&self) -> usize {
@@ -1114,6 +1122,14 @@ impl Opacity<'_> {
             Opacity::Levels(l) => l.max_on(a, b),
         }
     }
+    /// On `m` levels, the ranges of two levels or more where the opacity is zero, ready for
+    /// sixteen tests at once, where they are a few intervals ([`Accumulator::blank_levels`]).
+    pub fn clear_cells(&self, m: usize) -> Option<ClearMask16> {
+        match self {
+            Opacity::Levels(l) if l.levels() == m => l.clear_cells().map(|iv| iv.mask16()),
+            _ => None,
+        }
+    }
 }
 
 /// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
@@ -1145,23 +1161,54 @@ fn run<A: Accumulator, P: OutPixel>(
             return run_lanes(lanes, mm, counts, off, lv, make, out);
         }
     }
-    out.par_iter_mut().enumerate().for_each(|(p, px)| {
-        *px = {
-            let v = mm.values[p];
-            let (o, c) = (off[p] as usize, counts[p] as usize);
-            if MmPri::is_empty_pixel(v) && c == 0 {
-                P::CLEAR
-            } else {
-                P::from_rgba(pixel(
-                    v,
-                    &knots[o..o + c],
-                    starts.map(|st| &st[o..o + c]),
-                    levels.map(|l| (&l.knots[o..o + c], l.pixels[p], l.m, l.exact)),
-                    &make,
-                ))
-            }
+    let one = |p: usize| {
+        let v = mm.values[p];
+        let (o, c) = (off[p] as usize, counts[p] as usize);
+        if MmPri::is_empty_pixel(v) && c == 0 {
+            P::CLEAR
+        } else {
+            P::from_rgba(pixel(
+                v,
+                &knots[o..o + c],
+                starts.map(|st| &st[o..o + c]),
+                levels.map(|l| (&l.knots[o..o + c], l.pixels[p], l.m, l.exact)),
+                &make,
+            ))
         }
-    });
+    };
+    if let Some((lv, (clear, blank))) = levels.and_then(|l| Some((l, make().blank_levels(l.m)?))) {
+        // Sixteen pixels' tests at once: the empty ones clear and the blank ones blank on
+        // their counts, MM pairs and level ranges; the others one by one.
+        let blank = P::from_rgba(blank);
+        out.par_chunks_mut(1024).enumerate().for_each(|(t, chunk)| {
+            for (c, o16) in chunk.chunks_mut(16).enumerate() {
+                let p = t * 1024 + 16 * c;
+                if o16.len() < 16 {
+                    for (j, o) in o16.iter_mut().enumerate() {
+                        *o = one(p + j);
+                    }
+                    continue;
+                }
+                let n: &[u32; 16] = counts[p..p + 16].try_into().expect("16 counts");
+                let r: &[[u8; 2]; 16] = lv.pixels[p..p + 16].try_into().expect("16 ranges");
+                let v: &[[f32; 2]; 16] = mm.values[p..p + 16].try_into().expect("16 pairs");
+                let (none, empty) = (no_knots16(n), empty16(v));
+                let clear_px = none & empty;
+                let blank_px = !none & !empty & !clear.not_clear_ranges(r) & 0xffff;
+                for (j, o) in o16.iter_mut().enumerate() {
+                    *o = if clear_px >> j & 1 == 1 {
+                        P::CLEAR
+                    } else if blank_px >> j & 1 == 1 {
+                        blank
+                    } else {
+                        one(p + j)
+                    };
+                }
+            }
+        });
+        return;
+    }
+    out.par_iter_mut().enumerate().for_each(|(p, px)| *px = one(p));
 }
 
 /// [`run`] on an LS-PRI's knot levels, `w` pixels at a time ([`Accumulator::render_lanes`]
@@ -1251,6 +1298,43 @@ fn run_lanes<A: Accumulator, P: OutPixel>(
             }
         },
     );
+}
+
+/// Of 16 knot counts, those of none (bit `j` for `c[j]`).
+#[inline(always)]
+fn no_knots16(c: &[u32; 16]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is part of x86-64; the loads read the 64 bytes of `c`.
+    unsafe {
+        use std::arch::x86_64::*;
+        let zero = _mm_setzero_si128();
+        let q: [__m128i; 4] = std::array::from_fn(|i| _mm_cmpeq_epi32(_mm_loadu_si128(c.as_ptr().add(4 * i) as *const __m128i), zero));
+        let b = _mm_packs_epi16(_mm_packs_epi32(q[0], q[1]), _mm_packs_epi32(q[2], q[3]));
+        _mm_movemask_epi8(b) as u32
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    c.iter().enumerate().fold(0, |m, (j, &n)| m | (((n == 0) as u32) << j))
+}
+
+/// Of 16 MM pairs, the empty ones ([`MmPri::is_empty_pixel`]: not `lo ≤ hi`).
+#[inline(always)]
+fn empty16(v: &[[f32; 2]; 16]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is part of x86-64; the loads read the 128 bytes of `v`.
+    unsafe {
+        use std::arch::x86_64::*;
+        let f = v.as_ptr() as *const f32;
+        (0..4).fold(0, |m, g| {
+            let (a, b) = (_mm_loadu_ps(f.add(8 * g)), _mm_loadu_ps(f.add(8 * g + 4)));
+            // Four lows and four highs; an ordered `lo ≤ hi` is false for NaN.
+            let le = _mm_cmple_ps(_mm_shuffle_ps::<0x88>(a, b), _mm_shuffle_ps::<0xdd>(a, b));
+            m | ((!_mm_movemask_ps(le) as u32 & 0xf) << (4 * g))
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    v.iter()
+        .enumerate()
+        .fold(0, |m, (j, &p)| m | ((MmPri::is_empty_pixel(p) as u32) << j))
 }
 
 /// Of 16 knot counts, those of two knots or more (bit `j` for `c[j]`).
@@ -1398,9 +1482,24 @@ mod tests {
     use super::*;
     use crate::geom::{ViewCamera, VolumeBox};
     use crate::pri::{cast_view, CastParams, Sampling};
+    use crate::spline::testing::Rng;
     use crate::spline::Simplifier;
     use crate::tf::TfPoint;
     use crate::volume::Volume;
+
+    #[test]
+    fn sixteen_pixels_counts_and_pairs_are_sorted_out_as_one_by_one() {
+        let mut rng = Rng(0x16_5017);
+        let pick = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 0.0, -0.0, 0.25, 0.5, 1.0];
+        for case in 0..4000 {
+            let c: [u32; 16] = std::array::from_fn(|_| (rng.next_u64() % 3) as u32 * (rng.next_u64() % 40) as u32);
+            let v: [[f32; 2]; 16] = std::array::from_fn(|_| [pick[(rng.next_u64() % 8) as usize], pick[(rng.next_u64() % 8) as usize]]);
+            let bits = |f: &dyn Fn(usize) -> bool| (0..16).fold(0u32, |m, j| m | ((f(j) as u32) << j));
+            assert_eq!(no_knots16(&c), bits(&|j| c[j] == 0), "case {case}: {c:?}");
+            assert_eq!(at_least_two16(&c), bits(&|j| c[j] >= 2), "case {case}: {c:?}");
+            assert_eq!(empty16(&v), bits(&|j| MmPri::is_empty_pixel(v[j])), "case {case}: {v:?}");
+        }
+    }
 
     #[test]
     fn four_channels_at_once_are_each_channel_in_8_bits() {

@@ -542,6 +542,39 @@ impl LevelMax {
             None => self.query(i, j),
         }
     }
+    /// The level ranges on which [`Self::max`] is at most zero, as intervals `[a, b]` (a pair
+    /// `lo < hi` has that answer exactly when both lie in one): the maximal runs of cells the
+    /// TF leaves clear, when there are at most [`CLEAR_INTERVALS`] of them and every level in
+    /// them is clear too (a range max is never above zero at a point of a clear cell; where a
+    /// function was, `None`). A single level outside them may still be clear.
+    pub fn clear_cells(&self) -> Option<ClearIntervals> {
+        let mut iv = ClearIntervals {
+            lo: [u8::MAX; CLEAR_INTERVALS],
+            hi: [0; CLEAR_INTERVALS],
+        };
+        let (mut n, mut c) = (0, 0);
+        while c + 1 < self.m {
+            if self.cells[0][c] > 0.0 || self.cells[0][c].is_nan() {
+                c += 1;
+                continue;
+            }
+            let a = c;
+            while c + 1 < self.m && self.cells[0][c] <= 0.0 {
+                c += 1;
+            }
+            if n == CLEAR_INTERVALS {
+                return None;
+            }
+            // Cells a .. c − 1 are clear: levels a ..= c.
+            if self.point[a..=c].iter().any(|&p| p > 0.0 || p.is_nan()) {
+                return None;
+            }
+            iv.lo[n] = a as u8;
+            iv.hi[n] = c as u8;
+            n += 1;
+        }
+        Some(iv)
+    }
     /// [`Self::max`] from the sparse table.
     #[inline]
     fn query(&self, i: u8, j: u8) -> f32 {
@@ -809,6 +842,44 @@ mod tests {
         w[16] = 200; // the last byte (only in the second load) counts
         w[0] = 1; // and the first (only in the first)
         assert_eq!(level_range17(&w), (1, 200));
+    }
+
+    #[test]
+    fn clear_cells_are_the_ranges_whose_largest_opacity_is_zero() {
+        let mut rng = Rng(0xce11);
+        let mut seen = 0;
+        for case in 0..120 {
+            // Random TFs, most with clear stretches (opacities cut to zero below a level).
+            let mut table = random_table(&mut rng, 256);
+            let cut = (rng.next_u64() % 100) as f32 / 100.0;
+            for c in table.rgba.iter_mut() {
+                if c[3] < cut {
+                    c[3] = 0.0;
+                }
+            }
+            let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
+            for m in [2usize, 40, 256] {
+                let lm = LevelMax::new(m, |a, b| rm.max_alpha(a, b));
+                let Some(iv) = lm.clear_cells() else { continue };
+                seen += (iv.lo[0] <= iv.hi[0]) as usize;
+                let mask = iv.mask16();
+                let inside = |lo: u8, hi: u8| (0..CLEAR_INTERVALS).any(|k| lo >= iv.lo[k] && hi <= iv.hi[k]);
+                for lo in 0..m as u8 {
+                    for hi in lo..m as u8 {
+                        let clear = lm.max(lo, hi) <= 0.0;
+                        // In an interval: clear. A clear range of two levels or more: in one.
+                        if inside(lo, hi) {
+                            assert!(clear, "case {case} m {m} [{lo}, {hi}] in {iv:?}");
+                        } else if lo < hi {
+                            assert!(!clear, "case {case} m {m} [{lo}, {hi}] clear, not in {iv:?}");
+                        }
+                        let r = [[lo, hi]; 16];
+                        assert_eq!(mask.not_clear_ranges(&r) == 0, inside(lo, hi), "case {case} m {m} [{lo}, {hi}]");
+                    }
+                }
+            }
+        }
+        assert!(seen > 100, "{seen} TFs with clear cells");
     }
 
     #[test]
