@@ -106,6 +106,13 @@ def bench_build(args, vtk_python):
                 _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False, peaks=False,
                                 pin_extrema=False)
                 bare.append(time.perf_counter() - t0)
+            # MM + LS with the MM-PRI from the knots' min and max, as the issue defines it (the
+            # default also finds the trilinear field's extrema between the knots).
+            knot_mm = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False, exact_mm=False)
+                knot_mm.append(time.perf_counter() - t0)
             # Store encode + write of the same view (not part of the VTK comparison).
             with tempfile.TemporaryDirectory() as d:
                 w = _writer(d, src, n, step)
@@ -118,6 +125,7 @@ def bench_build(args, vtk_python):
             row["ours_rays_per_s"] = n * n / row["ours_s"]
             row["mmls_s"] = min(mmls)
             row["mmls_nopeaks_s"] = min(bare)
+            row["mmls_knotmm_s"] = min(knot_mm)
             peers = {"vtk": TransferFunction.load(DATASETS[name][2]), "vtk_grey": TransferFunction.load("grey_ramp"),
                      # Thin enough that no ray reaches VTK's early-termination opacity: the whole ray is integrated.
                      "vtk_thin": TransferFunction.from_dict({"points": [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]], "density_scale": 0.002}, "thin ramp")}
@@ -138,6 +146,7 @@ def bench_build(args, vtk_python):
                 row[f"{key}_ratio"] = row["ours_s"] / row[f"{key}_s"]
                 row[f"{key}_mmls_ratio"] = row["mmls_s"] / row[f"{key}_s"]
                 row[f"{key}_nopeaks_ratio"] = row["mmls_nopeaks_s"] / row[f"{key}_s"]
+                row[f"{key}_knotmm_ratio"] = row["mmls_knotmm_s"] / row[f"{key}_s"]
             rows.append(row)
             print(f"build {name} view {vi}: ours {row['ours_s']:.3f} s ({row['ours_rays_per_s'] / 1e6:.2f} Mrays/s), write {write_s:.3f} s"
                   + (f", VTK {row['vtk_s']:.3f} s (ct_bone; ratio {row['vtk_ratio']:.2f}), {row['vtk_grey_s']:.3f} s (grey ramp; ratio {row['vtk_grey_ratio']:.2f}), "
@@ -482,16 +491,19 @@ def write_summary(res, kept=None):
               "(density 0.002: no ray stops early, the whole ray is integrated, as a TF-independent PRI build must). Our build does not depend on the TF.", "",
               "`ours` casts MM + LS + RLS; `MM + LS` leaves the RLS-PRI out, as the issue defines the figure (ratio against VTK ct_bone / thin ramp). "
               "Both include the knots at the true peaks and keep the significant extrema exact (both on by default); `no peaks` is `MM + LS` without either (`build --no-peaks`). "
+              "Their MM-PRI holds the exact extrema of the trilinear field along each ray (the default); `knot MM` is `MM + LS` with the MM-PRI from the knots' min and max, "
+              "as the issue defines it (`cast_view(exact_mm=False)`). "
               + (f"Each time is the best of {res['build'][0]['repeats']} (`--repeats`), VTK's too." if "repeats" in res["build"][0] else ""), "",
-              "| dataset | view | ours (s) | MM + LS (s) | no peaks (s) | Mrays/s | VTK ct_bone (s) | ratio | MM + LS ratio | no peaks ratio | VTK grey ramp (s) | ratio | VTK thin ramp (s) | ratio | MM + LS ratio | no peaks ratio | store write (s) | knots/ray raw → LS |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| dataset | view | ours (s) | MM + LS (s) | no peaks (s) | Mrays/s | VTK ct_bone (s) | ratio | MM + LS ratio | no peaks ratio | VTK grey ramp (s) | ratio | VTK thin ramp (s) | ratio | MM + LS ratio | no peaks ratio | knot MM (s) | knot MM ratio ct_bone | knot MM ratio thin | store write (s) | knots/ray raw → LS |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["build"]:
             nan = float("nan")
             L.append(f"| {r['dataset']} | {r['view']} | {r['ours_s']:.3f} | {r.get('mmls_s', nan):.3f} | {r.get('mmls_nopeaks_s', nan):.3f} | "
                      f"{r['ours_rays_per_s'] / 1e6:.2f} | {r.get('vtk_s', nan):.3f} | "
                      f"{r.get('vtk_ratio', nan):.2f} | {r.get('vtk_mmls_ratio', nan):.2f} | {r.get('vtk_nopeaks_ratio', nan):.2f} | {r.get('vtk_grey_s', nan):.3f} | "
                      f"{r.get('vtk_grey_ratio', nan):.2f} | {r.get('vtk_thin_s', nan):.3f} | {r.get('vtk_thin_ratio', nan):.2f} | {r.get('vtk_thin_mmls_ratio', nan):.2f} | "
-                     f"{r.get('vtk_thin_nopeaks_ratio', nan):.2f} | {r['write_s']:.3f} | "
+                     f"{r.get('vtk_thin_nopeaks_ratio', nan):.2f} | {r.get('mmls_knotmm_s', nan):.3f} | {r.get('vtk_knotmm_ratio', nan):.2f} | "
+                     f"{r.get('vtk_thin_knotmm_ratio', nan):.2f} | {r['write_s']:.3f} | "
                      f"{r['raw_knots'] / max(1, r['rays_hit']):.0f} → {r['ls_knots'] / max(1, r['rays_hit']):.1f} |")
         L.append("")
     if res.get("rd"):
