@@ -734,6 +734,18 @@ mod tests {
         assert!(snap_to_levels(&mut k, 1).is_err());
     }
 
+    /// A random TF, most often with clear stretches (opacities cut to zero below a level).
+    fn clear_stretches(rng: &mut Rng) -> RangeMaxTable {
+        let mut table = random_table(rng, 256);
+        let cut = (rng.next_u64() % 100) as f32 / 100.0;
+        for c in table.rgba.iter_mut() {
+            if c[3] < cut {
+                c[3] = 0.0;
+            }
+        }
+        RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap()
+    }
+
     #[test]
     fn length_codes_keep_eleven_significant_bits() {
         let mut rng = Rng(0x1e_9c0d);
@@ -769,15 +781,7 @@ mod tests {
         let mut rng = Rng(0xc1ea);
         let mut seen = 0;
         for case in 0..200 {
-            // Random TFs, many with clear stretches (opacities cut to zero below a level).
-            let mut table = random_table(&mut rng, 256);
-            let cut = (rng.next_u64() % 100) as f32 / 100.0;
-            for c in table.rgba.iter_mut() {
-                if c[3] < cut {
-                    c[3] = 0.0;
-                }
-            }
-            let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
+            let rm = clear_stretches(&mut rng);
             let cr = ClearRanges::new(&rm, 256);
             let Some(iv) = cr.intervals() else { continue };
             seen += 1;
@@ -849,15 +853,7 @@ mod tests {
         let mut rng = Rng(0xce11);
         let mut seen = 0;
         for case in 0..120 {
-            // Random TFs, most with clear stretches (opacities cut to zero below a level).
-            let mut table = random_table(&mut rng, 256);
-            let cut = (rng.next_u64() % 100) as f32 / 100.0;
-            for c in table.rgba.iter_mut() {
-                if c[3] < cut {
-                    c[3] = 0.0;
-                }
-            }
-            let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
+            let rm = clear_stretches(&mut rng);
             for m in [2usize, 40, 256] {
                 let lm = LevelMax::new(m, |a, b| rm.max_alpha(a, b));
                 let Some(iv) = lm.clear_cells() else { continue };
