@@ -297,10 +297,10 @@ fn window16(iv: &ClearMask16, lv: &[u8], i: usize, n: usize) -> u32 {
     iv.not_clear(&wb) & past
 }
 
-/// Segments gathered per pixel before they are composited: at least this many (or all that
-/// are left), in one round of [`simd::render8`] or [`simd512::render16`].
+/// Segments gathered per lane before they are composited: at least this many (or all that
+/// are left), in one batch of [`simd::render8`] or [`simd512::render16`].
 const ROUND: usize = 128;
-/// Room per pixel in a [`LaneScratch`]: a round's segments, the last window's and the
+/// Room per lane in a [`LaneScratch`]: a batch's segments, the last window's and the
 /// sixteen a vector store writes.
 const LANE: usize = ROUND + 32;
 
@@ -570,7 +570,7 @@ mod simd {
     }
 
     /// The pixels `px` (none blank, one level per knot), eight at a time, one per lane: in
-    /// each batch every lane gathers a round of its segments that are not clear
+    /// each batch every lane gathers at least [`ROUND`] of its segments that are not clear
     /// ([`fill_batch`]: its pixel's, then the next pixels'), then the lanes composite theirs
     /// step by step together ([`super::composite_step`] on each lane: the same result as the
     /// pixel alone, bit for bit). A lane whose pixel ends hands its result to `out` and starts
@@ -1010,7 +1010,7 @@ mod tests {
                 // Fewer pixels than lanes, and several per lane (a lane takes the next pixel
                 // where its last one ends).
                 let lanes = 1 + (rng.next_u64() % (5 * width) as u64) as usize;
-                // Short rays, rays of a few rounds, and pixels of no segment.
+                // Short rays, rays of a few batches, and pixels of no segment.
                 let rays: Vec<(Vec<Knot>, Vec<u8>)> = (0..lanes)
                     .map(|_| {
                         let n = match rng.next_u64() % 6 {
