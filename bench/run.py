@@ -226,17 +226,22 @@ def bench_fidelity(args):
         grey = TransferFunction.load("grey_ramp")
         n = args.fid_px
         for vi, cam in enumerate(level0_views(vol, n, args.rd_views)):
-            r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
             q = Quantiser(8, 1.0, "<u4")
-            mm = q.decode_mm(q.encode_mm(r["mm"]))
+            # The default MM-PRI (the field's exact extrema along each ray), and the knots'
+            # min and max (`exact_mm=False`, the issue's definition; a faster build).
+            mms = {"": None, "knot_": None}
+            for key in mms:
+                r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64, exact_mm=key == "")
+                mms[key] = q.decode_mm(q.encode_mm(r["mm"]))
             row = {"dataset": name, "view": vi, "image_px": n}
             for tname, t in (("grey_ramp", grey), ("ct_bone", tf)):
                 ref = _core.oracle_render(data, src.spacing, list(cam["direction"]), list(cam["up"]), image_px=n, mode="mip",
                                           tf_points=list(t.points), density_scale=t.density_scale, step_vox=0.02)
-                img = _core.ViewSample(mm).render("mip", t.core)
-                err = np.abs(img[..., 0] - ref[..., 0])
-                row[f"mip_{tname}_p99_255"] = float(np.percentile(err, 99) * 255)
-                row[f"mip_{tname}_max_255"] = float(err.max() * 255)
+                for key, mm in mms.items():
+                    img = _core.ViewSample(mm).render("mip", t.core)
+                    err = np.abs(img[..., 0] - ref[..., 0])
+                    row[f"{key}mip_{tname}_p99_255"] = float(np.percentile(err, 99) * 255)
+                    row[f"{key}mip_{tname}_max_255"] = float(err.max() * 255)
             rows.append(row)
             print(f"fidelity {name} view {vi}: MIP p99 {row['mip_grey_ramp_p99_255']:.2f}/255 max {row['mip_grey_ramp_max_255']:.2f}/255 (grey ramp); "
                   f"{row['mip_ct_bone_p99_255']:.2f}/255 max {row['mip_ct_bone_max_255']:.2f}/255 (ct_bone)", flush=True)
@@ -518,10 +523,15 @@ def write_summary(res, kept=None):
         L += ["MM-PRI stored bytes per pixel: " + ", ".join(f"{r['dataset']} {r['mm_bytes_per_pixel']:.3f}" for r in res["mm"]), ""]
     if res.get("fidelity"):
         L += ["## MIP fidelity (MM-PRI, 8-bit scalars, default step) vs the oracle (step 0.02 voxel, float64)", "",
-              "| dataset | view | px | grey ramp p99 /255 | grey ramp max /255 | ct_bone p99 /255 | ct_bone max /255 |", "|---|---|---|---|---|---|---|"]
+              "The default MM-PRI holds the trilinear field's exact extrema along each ray; `knot MM` holds the knots' min and max (`cast_view(exact_mm=False)`), "
+              "with the knots at the true peaks (on by default).", "",
+              "| dataset | view | px | grey ramp p99 /255 | grey ramp max /255 | ct_bone p99 /255 | ct_bone max /255 | knot MM grey ramp p99 /255 | knot MM grey ramp max /255 "
+              "| knot MM ct_bone p99 /255 | knot MM ct_bone max /255 |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        nan = float("nan")
         for r in res["fidelity"]:
             L.append(f"| {r['dataset']} | {r['view']} | {r['image_px']} | {r['mip_grey_ramp_p99_255']:.2f} | {r['mip_grey_ramp_max_255']:.2f} | "
-                     f"{r['mip_ct_bone_p99_255']:.2f} | {r['mip_ct_bone_max_255']:.2f} |")
+                     f"{r['mip_ct_bone_p99_255']:.2f} | {r['mip_ct_bone_max_255']:.2f} | {r.get('knot_mip_grey_ramp_p99_255', nan):.2f} | "
+                     f"{r.get('knot_mip_grey_ramp_max_255', nan):.2f} | {r.get('knot_mip_ct_bone_p99_255', nan):.2f} | {r.get('knot_mip_ct_bone_max_255', nan):.2f} |")
         L.append("")
     if res.get("tables"):
         L += ["## Range-max table costs (seed Table 1, measured; `cargo run --release --example table_costs`)", "",
