@@ -294,9 +294,13 @@ fn level_tables_equal_the_direct_queries_on_quantised_scalars() {
             *m = [q(m[0]), q(m[1])];
         }
     }
+    // Depths on a grid of 1/16 (as a store quantises them): every length is then a multiple
+    // of 1/16 below 2¹¹/16, which a `length_code` keeps exactly.
     for k in v.ls.knots.iter_mut() {
         k.s = q(k.s);
+        k.t = (k.t * 16.0).round() / 16.0;
     }
+    assert!(v.ls.knots.iter().all(|k| k.t < 128.0), "depths within 2¹¹/16");
     let t = TransferFunction::new(tf(), 0.6).unwrap();
     for mode in [RMode::Mip, RMode::Mop, RMode::Minip, RMode::EmissionAbsorption] {
         for tie in [pixelray_core::tf::TieRule::Smaller, pixelray_core::tf::TieRule::Larger] {
@@ -310,13 +314,9 @@ fn level_tables_equal_the_direct_queries_on_quantised_scalars() {
                 s.preint_px = 256;
                 s.preint_length = Some(1.0);
             });
-            // On the levels, emission–absorption takes each segment's length to 11
-            // significant bits (`length_code`: relative 2⁻¹¹), which moves a composite's
-            // transmittance T by at most T·ln(1/T)·2⁻¹¹ < 1.8e-4.
-            let tol = if mode == RMode::EmissionAbsorption { 2e-5 + 1.8e-4 } else { 2e-5 };
             for (a, b) in fast.iter().zip(&direct) {
                 for c in 0..4 {
-                    assert!((a[c] - b[c]).abs() < tol, "{} {tie:?}: {a:?} vs {b:?}", mode.name());
+                    assert!((a[c] - b[c]).abs() < 2e-5, "{} {tie:?}: {a:?} vs {b:?}", mode.name());
                 }
             }
         }
