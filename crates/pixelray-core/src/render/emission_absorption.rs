@@ -355,6 +355,31 @@ macro_rules! gather_round {
     }};
 }
 
+/// Each vector module's `gather`, a batch's segments of a pixel ([`gather_round`] with the
+/// module's `pack16`), compiled for the module's instructions.
+macro_rules! gather_fn {
+    ($features:literal) => {
+        /// A batch's segments of a pixel (see [`gather_round`]).
+        #[allow(clippy::too_many_arguments)]
+        #[inline]
+        #[target_feature(enable = $features)]
+        unsafe fn gather(
+            t: &LevelEntries,
+            iv: Option<&ClearMask16>,
+            lv: &[u8],
+            len: &[u16],
+            n: usize,
+            i: &mut usize,
+            q0: usize,
+            entry_out: &mut [u32; LANE],
+            len_out: &mut [f32; LANE],
+            k: f32,
+        ) -> usize {
+            gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, k, pack16)
+        }
+    };
+}
+
 /// A lane with no pixel.
 const IDLE: usize = usize::MAX;
 
@@ -507,24 +532,7 @@ mod simd {
         ]
     }
 
-    /// A batch's segments of a pixel (see [`gather_round`]).
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn gather(
-        t: &LevelEntries,
-        iv: Option<&ClearMask16>,
-        lv: &[u8],
-        len: &[u16],
-        n: usize,
-        i: &mut usize,
-        q0: usize,
-        entry_out: &mut [u32; LANE],
-        len_out: &mut [f32; LANE],
-        k: f32,
-    ) -> usize {
-        gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, k, pack16)
-    }
+    gather_fn!("avx2");
 
     /// Store the segments ending at knots `i .. i + 16` (levels `lv`, length codes `len`)
     /// whose bits are set in `m` and whose length code is not zero at `q ..` of `entry_out`
@@ -742,24 +750,7 @@ mod simd512 {
         o
     }
 
-    /// A batch's segments of a pixel (see [`gather_round`]).
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2")]
-    unsafe fn gather(
-        t: &LevelEntries,
-        iv: Option<&ClearMask16>,
-        lv: &[u8],
-        len: &[u16],
-        n: usize,
-        i: &mut usize,
-        q0: usize,
-        entry_out: &mut [u32; LANE],
-        len_out: &mut [f32; LANE],
-        k: f32,
-    ) -> usize {
-        gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, k, pack16)
-    }
+    gather_fn!("avx512f,avx2");
 
     /// [`super::simd`]'s `pack16` at once: the sixteen segments' entries and scaled lengths
     /// compressed to the front of a vector each.
