@@ -32,9 +32,10 @@ pub struct BlockGrid {
     pub constant: Vec<bool>,
     pub min: Vec<f32>,
     pub max: Vec<f32>,
-    /// For a constant block, the largest `r` (up to 255) such that every block within `r`
-    /// blocks of it along each axis (a cube of `2r + 1` blocks, clipped to the grid) is
-    /// constant with the same value: a ray can leap over that whole cube. 0 elsewhere.
+    /// The largest `r` (up to 255) such that every block within `r` blocks of this one along
+    /// each axis (a cube of `2r + 1` blocks, clipped to the grid) is of its kind: for a
+    /// constant block, constant with the same value; for any other, not constant. A ray
+    /// can leap over that whole cube: it meets one constant value there, or samples it all.
     pub leap: Vec<u8>,
 }
 
@@ -241,11 +242,12 @@ impl Sampler<'_> {
     }
 }
 
-/// Chessboard distance from each block to the nearest "edge" block: one that is not
-/// constant, or has a neighbour (of its 26) that is not constant with the same value. Every
-/// block nearer than that is constant with the block's value, and so are its neighbours, so
-/// the whole cube of that radius is. Two raster passes (forward, backward) over the 26
-/// neighbours give the chessboard distance exactly.
+/// Chessboard distance from each block to the nearest "edge" block of its kind: one with a
+/// neighbour (of its 26) of another kind (constant with another value, or not constant
+/// where it is, or the other way round). Every block nearer than that is of the block's
+/// kind, and so are its neighbours, so the whole cube of that radius is. Two raster passes
+/// (forward, backward) over the 26 neighbours give the chessboard distance exactly: an edge
+/// block of one kind is never passed through to reach a block of the other.
 fn leap_radii(constant: &[bool], value: &[f32], blocks: [usize; 3]) -> Vec<u8> {
     let [bx, by, bz] = blocks;
     let flat = |x: usize, y: usize, z: usize| x + bx * (y + by * z);
@@ -254,15 +256,12 @@ fn leap_radii(constant: &[bool], value: &[f32], blocks: [usize; 3]) -> Vec<u8> {
         for y in 0..by {
             for x in 0..bx {
                 let k = flat(x, y, z);
-                if !constant[k] {
-                    continue;
-                }
                 let mut edge = false;
                 'n: for dz in z.saturating_sub(1)..=(z + 1).min(bz - 1) {
                     for dy in y.saturating_sub(1)..=(y + 1).min(by - 1) {
                         for dx in x.saturating_sub(1)..=(x + 1).min(bx - 1) {
                             let j = flat(dx, dy, dz);
-                            if !constant[j] || value[j] != value[k] {
+                            if constant[j] != constant[k] || (constant[k] && value[j] != value[k]) {
                                 edge = true;
                                 break 'n;
                             }
@@ -460,7 +459,7 @@ mod tests {
     }
 
     #[test]
-    fn leap_cubes_are_constant_with_one_value_and_as_large_as_possible() {
+    fn leap_cubes_hold_one_kind_of_block_and_are_as_large_as_possible() {
         // Two constant half-spaces of different values, and a varying ball.
         let n = [61, 45, 53];
         let mut d = Vec::new();
@@ -487,31 +486,32 @@ mod tests {
                 (b[1].saturating_sub(r)..=(b[1] + r).min(by - 1)).all(|y| {
                     (b[0].saturating_sub(r)..=(b[0] + r).min(bx - 1)).all(|x| {
                         let k = g.flat([x, y, z]);
-                        g.constant[k] && g.min[k] == g.min[f]
+                        g.constant[k] == g.constant[f] && (!g.constant[f] || g.min[k] == g.min[f])
                     })
                 })
             })
         };
-        let mut most = 0;
+        let (mut most, mut most_varying) = (0, 0);
         for z in 0..bz {
             for y in 0..by {
                 for x in 0..bx {
                     let b = [x, y, z];
                     let r = g.leap[g.flat(b)] as usize;
-                    if !g.constant[g.flat(b)] {
-                        assert_eq!(r, 0);
-                        continue;
-                    }
                     assert!(cube_ok(b, r), "block {b:?}: radius {r} is too large");
                     // One more would reach a different block, unless the cube already covers
                     // the grid (the clipped cube stops growing there).
                     let covers = (0..3).all(|a| b[a] <= r && b[a] + r >= g.blocks[a] - 1);
                     assert!(covers || !cube_ok(b, r + 1), "block {b:?}: radius {r} is too small");
-                    most = most.max(r);
+                    if g.constant[g.flat(b)] {
+                        most = most.max(r);
+                    } else {
+                        most_varying = most_varying.max(r);
+                    }
                 }
             }
         }
         assert!(most >= 2, "the test volume must allow leaps");
+        assert!(most_varying >= 1, "the test volume must allow leaps over blocks that vary");
     }
 
     #[test]

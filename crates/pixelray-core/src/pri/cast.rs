@@ -12,7 +12,8 @@
 //! ones and every representation built from the knots is unchanged (a simplified spline
 //! within ε of the kept knots is within ε of the dropped ones, since the error is linear in
 //! between). Uniform steps walk the grid block by block (a 3D DDA) and leap over whole cubes
-//! of such blocks ([`crate::volume::BlockGrid::leap`]).
+//! of such blocks ([`crate::volume::BlockGrid::leap`]), and over cubes of varying blocks,
+//! whose steps are all sampled, unless the exact extrema want the ray's span in each block.
 //!
 //! With a peak tolerance, each local maximum of the knots gets a knot at the field's true
 //! peak beside it where that rises more than the tolerance above the sample
@@ -794,9 +795,15 @@ fn uniform_blocks(
             None => cur = Some((kind, t0)),
             _ => {}
         }
-        let leap = if constant { grid.leap[fb] as usize } else { 0 };
+        // Inside a cube of blocks of one kind, leap to where the ray leaves it: constant
+        // with one value (while skipping them), or not constant (the whole stretch is
+        // sampled; not while the exact extrema want each block's span).
+        let leap = if grid.constant[fb] == constant && (constant || mm.is_none()) {
+            grid.leap[fb] as usize
+        } else {
+            0
+        };
         let ax = first_min3(&next);
-        // Inside a cube of constant blocks of one value, leap to where the ray leaves it.
         let t_next = if leap > 0 {
             let mut te = f64::INFINITY;
             for a in 0..3 {
@@ -1260,7 +1267,12 @@ mod tests {
             let cam = ViewCamera::new(VolumeBox::new(vol.dims(), sp).unwrap(), dir, None, 40).unwrap();
             let s = Sampling::Uniform { step_vox: 0.5 };
             let h = 0.5 * vol.vbox.min_spacing();
-            let (mut all, mut skipped, mut scratch) = (Vec::new(), Vec::new(), CastScratch::default());
+            let g = vol.grid();
+            assert!(
+                (0..g.leap.len()).any(|b| !g.constant[b] && g.leap[b] > 0),
+                "no cube of varying blocks to leap over"
+            );
+            let (mut all, mut skipped, mut leapt, mut scratch) = (Vec::new(), Vec::new(), Vec::new(), CastScratch::default());
             let mut dropped = 0;
             for iy in 0..40 {
                 for ix in 0..40 {
@@ -1284,6 +1296,12 @@ mod tests {
                     // segment between the kept knots around it.
                     let es = cast_pixel_mm(&vol, &cam, s, true, None, true, ix, iy, &mut skipped, &mut scratch);
                     assert_eq!(es, e);
+                    // Without the exact range, the walk leaps over cubes of varying blocks as
+                    // well: the same knots, skipping or not.
+                    for (skip, want) in [(true, &skipped), (false, &all)] {
+                        cast_pixel_mm(&vol, &cam, s, skip, None, false, ix, iy, &mut leapt, &mut scratch);
+                        assert_eq!(&leapt, want, "skip {skip}");
+                    }
                     dropped += all.len() - skipped.len();
                     let mut j = 0;
                     for k in &all {
