@@ -57,6 +57,10 @@ fn main() {
             p.rls = false;
             p.simplifier = Simplifier::Colinear;
         }
+        // CAST_EXACT=0: the MM-PRI from the knots; CAST_RLS=0: no RLS-PRI.
+        let flag = |k: &str| std::env::var(k).map(|v| v != "0").unwrap_or(true);
+        p.exact_mm &= flag("CAST_EXACT");
+        p.rls &= flag("CAST_RLS");
         let reps: usize = std::env::var("CAST_REPS").ok().and_then(|v| v.parse().ok()).unwrap_or(5);
         for _ in 0..reps {
             let t = Instant::now();

@@ -294,40 +294,62 @@ fn peak_between(vol: &Volume, ray: &Ray, ta: f64, tb: f64, eps_t: f64, floor: f6
     best
 }
 
-/// Whether the scalar may rise more than `tol` above the sampled maximum `k` between knots
-/// `a` and `b`, going by the secants beside it: on each side of `k` the peak of a "tent"
-/// whose flanks continue the secants just outside (the shape of a trilinear kink, and above
-/// a concave bump). A cheap screen before the cells are solved.
-fn may_rise(kn: &[Knot], k: usize, a: usize, b: usize, tol: f32) -> (bool, bool) {
-    let slope = |i: usize, j: usize| (kn[j].s - kn[i].s) / (kn[j].t - kn[i].t).max(1e-30);
-    // The tent on [i, i+1]: rising with `up` from i, falling with `down` (> 0) into i+1.
-    let tent = |i: usize, up: f32, down: Option<f32>| -> f32 {
-        let h = kn[i + 1].t - kn[i].t;
-        let (si, sj) = (kn[i].s, kn[i + 1].s);
-        let top = match down {
-            Some(d) if d > 0.0 && up > 0.0 => {
-                let x = ((sj - si + d * h) / (up + d)).clamp(0.0, h);
-                si + up * x
-            }
-            _ if up > 0.0 => si + up * h,
-            Some(d) if d > 0.0 => sj + d * h,
-            _ => si.max(sj),
+/// Per interval `[i, i + 1]` of the knots, the top of a "tent" on it whose flanks continue
+/// the secants just outside: rising from knot `i` with the slope into it, falling into
+/// `i + 1` with the slope out of it (the shape of a trilinear kink, and above a concave
+/// bump). Where a local maximum `k` of the knots sits beside an interval whose tent rises
+/// more than the tolerance above it, the field may peak there unseen: a cheap screen before
+/// the cells are solved. `slope` and `top` are resized (`top[i]` for `i < n - 1`). One
+/// pass over all intervals without branches, so that it runs in vector lanes.
+fn tent_tops(kn: &[Knot], slope: &mut Vec<f32>, top: &mut Vec<f32>, avx2: bool) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the caller found AVX2 on this CPU.
+        unsafe { tent_tops_avx2(kn, slope, top) };
+        return;
+    }
+    let _ = avx2;
+    tent_tops_in(kn, slope, top);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn tent_tops_avx2(kn: &[Knot], slope: &mut Vec<f32>, top: &mut Vec<f32>) {
+    tent_tops_in(kn, slope, top);
+}
+
+#[inline(always)]
+fn tent_tops_in(kn: &[Knot], slope: &mut Vec<f32>, top: &mut Vec<f32>) {
+    let n = kn.len();
+    slope.clear();
+    top.clear();
+    if n < 2 {
+        return;
+    }
+    // slope[j + 1]: the secant of interval j; 0 before the first and after the last (no
+    // flank there).
+    slope.resize(n + 1, 0.0);
+    for (sl, w) in slope[1..n].iter_mut().zip(kn.windows(2)) {
+        *sl = (w[1].s - w[0].s) / (w[1].t - w[0].t).max(1e-30);
+    }
+    top.resize(n - 1, 0.0);
+    for (i, (tp, w)) in top.iter_mut().zip(kn.windows(2)).enumerate() {
+        let (up, down) = (slope[i], -slope[i + 2]);
+        let h = w[1].t - w[0].t;
+        let (si, sj) = (w[0].s, w[1].s);
+        // Where the flanks meet (used only where both slope the tent's way).
+        let x = ((sj - si + down * h) / (up + down)).max(0.0).min(h);
+        let meet = si + up * x;
+        *tp = if down > 0.0 && up > 0.0 {
+            meet
+        } else if up > 0.0 {
+            si + up * h
+        } else if down > 0.0 {
+            sj + down * h
+        } else {
+            si.max(sj)
         };
-        top - kn[k].s
-    };
-    // (before k, after k)
-    let mut rise = (false, false);
-    if b > k {
-        let up = if k > 0 { slope(k - 1, k) } else { 0.0 };
-        let down = (k + 2 < kn.len()).then(|| -slope(k + 1, k + 2));
-        rise.1 = tent(k, up, down) > tol;
     }
-    if a < k {
-        let up = if a > 0 { Some(slope(a - 1, a)) } else { None };
-        let down = (k + 1 < kn.len()).then(|| -slope(k, k + 1));
-        rise.0 = tent(a, up.unwrap_or(0.0), down) > tol;
-    }
-    rise
 }
 
 /// Add a knot at the ray's true peak next to each local maximum of the sampled knots, where
@@ -339,7 +361,10 @@ fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Kno
         return;
     }
     let cand = &mut scratch.cand;
-    let m = local_maxima(out, cand, vol.sampler().avx2());
+    let avx2 = vol.sampler().avx2();
+    let m = local_maxima(out, cand, avx2);
+    let tops = &mut scratch.top;
+    tent_tops(out, &mut scratch.slope, tops, avx2);
     let peaks = &mut scratch.peaks;
     peaks.clear();
     for &k in &cand[..m] {
@@ -352,7 +377,8 @@ fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Kno
             continue;
         }
         // Search only the side(s) where the peak may rise above the sample.
-        let (a, b) = match may_rise(out, k, a, b, tol) {
+        let rise = (a < k && tops[a] - s > tol, b > k && tops[k] - s > tol);
+        let (a, b) = match rise {
             (false, false) => continue,
             (true, false) => (a, k),
             (false, true) => (k, b),
@@ -401,6 +427,8 @@ fn local_maxima(kn: &[Knot], cand: &mut Vec<u32>, avx2: bool) -> usize {
 #[derive(Debug, Default)]
 pub(crate) struct PeakScratch {
     cand: Vec<u32>,
+    slope: Vec<f32>,
+    top: Vec<f32>,
     peaks: Vec<(u32, Knot)>,
 }
 
@@ -1145,6 +1173,41 @@ mod tests {
         ] {
             let m = v.iter().cloned().fold(f64::INFINITY, f64::min);
             assert_eq!(first_min3(&v), v.iter().position(|&x| x == m).unwrap(), "{v:?}");
+        }
+    }
+
+    #[test]
+    fn tent_tops_by_lanes_are_the_plain_loops_and_the_tents_of_each_interval() {
+        let mut rng = crate::spline::testing::Rng(7);
+        for _ in 0..300 {
+            let n = (rng.unit() * 40.0) as usize;
+            let kn = crate::spline::testing::random_ray(&mut rng, n);
+            let (mut s1, mut t1, mut s2, mut t2) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            tent_tops(&kn, &mut s1, &mut t1, crate::lanes::avx2());
+            tent_tops(&kn, &mut s2, &mut t2, false);
+            assert_eq!(
+                t1.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                t2.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            assert_eq!(t1.len(), n.saturating_sub(1));
+            // Each top, case by case: the secant flanks outside the interval continued into it.
+            let slope = |i: usize| (kn[i + 1].s - kn[i].s) / (kn[i + 1].t - kn[i].t);
+            for (i, &top) in t1.iter().enumerate() {
+                let up = if i > 0 { slope(i - 1) } else { 0.0 };
+                let down = if i + 2 < n { -slope(i + 1) } else { 0.0 };
+                let (h, si, sj) = (kn[i + 1].t - kn[i].t, kn[i].s, kn[i + 1].s);
+                let want = match (up > 0.0, down > 0.0) {
+                    // The two flanks' lines meet inside the interval, or at its clamped end.
+                    (true, true) => {
+                        let x = ((sj - si + down * h) / (up + down)).clamp(0.0, h);
+                        si + up * x
+                    }
+                    (true, false) => si + up * h,
+                    (false, true) => sj + down * h,
+                    (false, false) => si.max(sj),
+                };
+                assert!((top - want).abs() <= 1e-6 * want.abs().max(1.0), "interval {i}: {top} vs {want}");
+            }
         }
     }
 
