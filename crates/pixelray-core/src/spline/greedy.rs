@@ -22,7 +22,6 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
         return;
     }
     let eps = eps as f64;
-    let avx2 = crate::lanes::avx2();
     let mut origin = knots[0];
     let (mut ot, mut os) = (origin.t as f64, origin.s as f64);
     out.push(origin);
@@ -48,10 +47,29 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
                 continue;
             }
         } else {
-            // The knots up to the next pin (a pin at the end is a plain knot), in one run.
+            // The knots up to the next pin (a pin at the end is a plain knot), in one loop.
             let stop = if pin < n - 1 { pin } else { n };
-            j += cone_fit(&knots[j..stop], ot, os, eps, &mut lo, &mut hi, avx2);
-            if j == stop {
+            let mut all_fit = true;
+            for k in &knots[j..stop] {
+                let dt = (k.t as f64 - ot).max(1e-30);
+                let ds = k.s as f64 - os;
+                // The knot's own cone [(ds − ε)/dt, (ds + ε)/dt] narrows [lo, hi]; written as
+                // comparisons (maxsd/minsd, no NaN handling), so that the only branch is
+                // whether the cone stays open (taken until the segment ends).
+                let inv = 1.0 / dt;
+                let (a, b) = ((ds - eps) * inv, (ds + eps) * inv);
+                let nlo = if a > lo { a } else { lo };
+                let nhi = if b < hi { b } else { hi };
+                if nlo <= nhi {
+                    lo = nlo;
+                    hi = nhi;
+                    j += 1;
+                    continue;
+                }
+                all_fit = false;
+                break;
+            }
+            if all_fit {
                 continue;
             }
         }
@@ -75,93 +93,6 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
     if out.last().map(|o| o.t) != Some(k.t) {
         let s = os + m * (k.t as f64 - ot);
         out.push(Knot { t: k.t, s: s as f32 });
-    }
-}
-
-/// How many of `kn` (from the first) a segment from the origin `(ot, os)` takes: each knot's
-/// own cone `[(ds − ε)/dt, (ds + ε)/dt]` narrows `[lo, hi]` (updated to the cone of those
-/// taken) until it would empty it. Four knots at a time with AVX2, bit for bit the loop's
-/// cones: the narrowed cones of four knots are prefix maxima and minima, which narrow
-/// monotonically, so the knots that fit are the lanes before the first that does not.
-#[inline]
-fn cone_fit(kn: &[Knot], ot: f64, os: f64, eps: f64, lo: &mut f64, hi: &mut f64, avx2: bool) -> usize {
-    let mut i = 0;
-    #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: the CPU has AVX2 (the caller detected it).
-        i = unsafe { simd::cone_fit_avx2(kn, ot, os, eps, lo, hi) };
-        if i < kn.len() & !3 {
-            return i;
-        }
-    }
-    let _ = avx2;
-    for k in &kn[i..] {
-        let dt = (k.t as f64 - ot).max(1e-30);
-        let ds = k.s as f64 - os;
-        // Written as comparisons (maxsd/minsd, no NaN handling), so that the only branch is
-        // whether the cone stays open (taken until the segment ends).
-        let inv = 1.0 / dt;
-        let (a, b) = ((ds - eps) * inv, (ds + eps) * inv);
-        let nlo = if a > *lo { a } else { *lo };
-        let nhi = if b < *hi { b } else { *hi };
-        if nlo > nhi {
-            break;
-        }
-        *lo = nlo;
-        *hi = nhi;
-        i += 1;
-    }
-    i
-}
-
-#[cfg(target_arch = "x86_64")]
-mod simd {
-    use super::Knot;
-    use std::arch::x86_64::*;
-
-    /// [`super::cone_fit`] over whole groups of four knots; returns at the first knot that
-    /// does not fit, or after the last whole group.
-    #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn cone_fit_avx2(kn: &[Knot], ot: f64, os: f64, eps: f64, lo: &mut f64, hi: &mut f64) -> usize {
-        let (vot, vos, veps) = (_mm256_set1_pd(ot), _mm256_set1_pd(os), _mm256_set1_pd(eps));
-        let (tiny, one) = (_mm256_set1_pd(1e-30), _mm256_set1_pd(1.0));
-        let (ninf, pinf) = (_mm256_set1_pd(f64::NEG_INFINITY), _mm256_set1_pd(f64::INFINITY));
-        // (t, s) pairs to t in the low half and s in the high half.
-        let split = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
-        let mut i = 0;
-        while i + 4 <= kn.len() {
-            // SAFETY: knots i..i + 4 are in the slice; `Knot` is two f32 (t, s).
-            let v = _mm256_loadu_ps(kn.as_ptr().add(i).cast());
-            let ts = _mm256_permutevar8x32_ps(v, split);
-            let t = _mm256_cvtps_pd(_mm256_castps256_ps128(ts));
-            let s = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(ts));
-            let dt = _mm256_max_pd(_mm256_sub_pd(t, vot), tiny);
-            let ds = _mm256_sub_pd(s, vos);
-            let inv = _mm256_div_pd(one, dt);
-            let mut a = _mm256_mul_pd(_mm256_sub_pd(ds, veps), inv);
-            let mut b = _mm256_mul_pd(_mm256_add_pd(ds, veps), inv);
-            // Prefix maxima of a and minima of b along the lanes: shifted by one, then two.
-            a = _mm256_max_pd(a, _mm256_blend_pd::<0b0001>(_mm256_permute4x64_pd::<0b10_01_00_00>(a), ninf));
-            b = _mm256_min_pd(b, _mm256_blend_pd::<0b0001>(_mm256_permute4x64_pd::<0b10_01_00_00>(b), pinf));
-            a = _mm256_max_pd(a, _mm256_blend_pd::<0b0011>(_mm256_permute4x64_pd::<0b01_00_00_00>(a), ninf));
-            b = _mm256_min_pd(b, _mm256_blend_pd::<0b0011>(_mm256_permute4x64_pd::<0b01_00_00_00>(b), pinf));
-            let nlo = _mm256_max_pd(a, _mm256_set1_pd(*lo));
-            let nhi = _mm256_min_pd(b, _mm256_set1_pd(*hi));
-            let open = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(nlo, nhi)) as u32;
-            let fit = (!open).trailing_zeros() as usize;
-            if fit > 0 {
-                let (mut l, mut h) = ([0f64; 4], [0f64; 4]);
-                _mm256_storeu_pd(l.as_mut_ptr(), nlo);
-                _mm256_storeu_pd(h.as_mut_ptr(), nhi);
-                *lo = l[fit.min(4) - 1];
-                *hi = h[fit.min(4) - 1];
-            }
-            i += fit.min(4);
-            if fit < 4 {
-                return i;
-            }
-        }
-        i
     }
 }
 
@@ -214,40 +145,5 @@ pub fn srivastava(knots: &[Knot], eps: f32, out: &mut Vec<Knot>) {
         }
         out.push(knots[end]);
         a = end;
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::spline::testing::{random_ray, Rng};
-
-    #[test]
-    fn cone_runs_by_lanes_are_the_knot_by_knot_ones() {
-        // From every origin of random rays, with cones open and narrowed: the same number of
-        // knots taken and the same cone, to the bit.
-        let mut rng = Rng(41);
-        let mut ends = [0usize; 5];
-        for _ in 0..300 {
-            let n = 2 + (rng.unit() * 60.0) as usize;
-            let kn = random_ray(&mut rng, n);
-            let eps = [0.001, 0.005, 0.02, 0.2][(rng.unit() * 4.0) as usize];
-            for o in 0..n - 1 {
-                let (ot, os) = (kn[o].t as f64 - 0.25 * rng.unit(), kn[o].s as f64);
-                let cone = if rng.unit() < 0.5 {
-                    (f64::NEG_INFINITY, f64::INFINITY)
-                } else {
-                    let m = rng.unit() - 0.5;
-                    (m - 0.02 * rng.unit(), m + 0.02 * rng.unit())
-                };
-                let ((mut l1, mut h1), (mut l2, mut h2)) = (cone, cone);
-                let a = cone_fit(&kn[o + 1..], ot, os, eps, &mut l1, &mut h1, true);
-                let b = cone_fit(&kn[o + 1..], ot, os, eps, &mut l2, &mut h2, false);
-                assert_eq!((a, l1.to_bits(), h1.to_bits()), (b, l2.to_bits(), h2.to_bits()));
-                ends[a.min(4)] += 1;
-            }
-        }
-        // Runs that end in every lane of a group, and after it.
-        assert!(ends.iter().all(|&c| c > 20), "{ends:?}");
     }
 }
