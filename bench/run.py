@@ -83,74 +83,76 @@ def level0_views(vol, n, count):
 
 def bench_build(args, vtk_python):
     rows = []
+    # Our casts: the default, MM + LS (no RLS-PRI, as the issue defines the figure), that
+    # without the knots at the true peaks and the pinned extrema (`build --no-peaks`), and
+    # MM + LS with the MM-PRI from the trilinear field's exact extrema along each ray
+    # (`build --exact-mm`; the default takes the knots' min and max, as the issue defines it).
+    variants = {"ours": {}, "mmls": {"rls": False}, "mmls_nopeaks": {"rls": False, "peaks": False, "pin_extrema": False},
+                "mmls_exact": {"rls": False, "exact_mm": True}}
+    peers_tf = {"vtk": None, "vtk_grey": TransferFunction.load("grey_ramp"),
+                # Thin enough that no ray reaches VTK's early-termination opacity: the whole ray is integrated.
+                "vtk_thin": TransferFunction.from_dict({"points": [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]], "density_scale": 0.002}, "thin ramp")}
     for name in DATASETS:
         src, data, vol, tf = load(name)
         n = 512
         step = 0.5
         for vi, cam in enumerate(level0_views(vol, n, args.views)):
-            times = []
+            cast = lambda **kw: _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005,  # noqa: E731
+                                                tile_px=64, **kw)
+            times = {k: [] for k in variants}
+            peer = {k: [] for k in peers_tf} if vtk_python else {}
+            info = {}
+            # Rounds of all our casts then all of VTK's renders, each side's best over all
+            # rounds: this machine's speed drifts by up to half within minutes, and both sides
+            # then sample the same drift.
             for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64)
-                times.append(time.perf_counter() - t0)
-            # MM + LS only, as the issue's figure is defined (the RLS-PRI can be derived later).
-            mmls = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False)
-                mmls.append(time.perf_counter() - t0)
-            # The same without the knots at the true peaks and the pinned extrema (`build --no-peaks`).
-            bare = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False, peaks=False,
-                                pin_extrema=False)
-                bare.append(time.perf_counter() - t0)
-            # MM + LS with the MM-PRI from the knots' min and max, as the issue defines it (the
-            # default also finds the trilinear field's extrema between the knots).
-            knot_mm = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, step_vox=step, epsilon=0.005, tile_px=64, rls=False, exact_mm=False)
-                knot_mm.append(time.perf_counter() - t0)
+                for key, kw in variants.items():
+                    t0 = time.perf_counter()
+                    r = cast(**kw)
+                    times[key].append(time.perf_counter() - t0)
+                    if key == "ours":
+                        ref = r
+                for key in peer:
+                    peer_tf = peers_tf[key] or tf
+                    req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
+                           "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in peer_tf.points],
+                           "density_scale": peer_tf.density_scale, "image_px": n, "step_world": step * min(src.spacing),
+                           "center": list(cam["center"]), "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]),
+                           "repeats": 2, "mode": "composite"}
+                    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+                        json.dump(req, f)
+                    env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
+                    out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
+                    os.unlink(f.name)
+                    v = json.loads(out.stdout.strip().splitlines()[-1])
+                    peer[key] += v["render_s"]
+                    info = {"vtk_version": v["vtk_version"], "vtk_threads": v["threads"]}
+            r = ref
             # Store encode + write of the same view (not part of the VTK comparison).
             with tempfile.TemporaryDirectory() as d:
                 w = _writer(d, src, n, step)
                 t0 = time.perf_counter()
                 w.write_view(0, r)
                 write_s = time.perf_counter() - t0
-            row = {"dataset": name, "view": vi, "image_px": n, "step_vox": step, "repeats": args.repeats, "ours_s": min(times), "ours_all_s": times,
-                   "write_s": write_s, "rays": n * n, "rays_hit": int(r["rays_hit"]), "raw_knots": int(r["raw_knots"]),
-                   "ls_knots": int(r["ls_counts"].sum())}
+            row = {"dataset": name, "view": vi, "image_px": n, "step_vox": step, "repeats": args.repeats, "ours_s": min(times["ours"]),
+                   "ours_all_s": times["ours"], "write_s": write_s, "rays": n * n, "rays_hit": int(r["rays_hit"]), "raw_knots": int(r["raw_knots"]),
+                   "ls_knots": int(r["ls_counts"].sum()), **info}
             row["ours_rays_per_s"] = n * n / row["ours_s"]
-            row["mmls_s"] = min(mmls)
-            row["mmls_nopeaks_s"] = min(bare)
-            row["mmls_knotmm_s"] = min(knot_mm)
-            peers = {"vtk": TransferFunction.load(DATASETS[name][2]), "vtk_grey": TransferFunction.load("grey_ramp"),
-                     # Thin enough that no ray reaches VTK's early-termination opacity: the whole ray is integrated.
-                     "vtk_thin": TransferFunction.from_dict({"points": [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]], "density_scale": 0.002}, "thin ramp")}
-            for key, peer_tf in peers.items() if vtk_python else ():
-                req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
-                       "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in peer_tf.points],
-                       "density_scale": peer_tf.density_scale, "image_px": n, "step_world": step * min(src.spacing),
-                       "center": list(cam["center"]), "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]),
-                       "repeats": args.repeats, "mode": "composite"}
-                with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
-                    json.dump(req, f)
-                env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
-                out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
-                os.unlink(f.name)
-                v = json.loads(out.stdout.strip().splitlines()[-1])
-                row.update({f"{key}_s": min(v["render_s"]), f"{key}_all_s": v["render_s"], f"{key}_first_s": v["first_render_s"],
-                            "vtk_version": v["vtk_version"], "vtk_threads": v["threads"]})
+            for key in ("mmls", "mmls_nopeaks", "mmls_exact"):
+                row[f"{key}_s"] = min(times[key])
+                row[f"{key}_all_s"] = times[key]
+            for key, ts in peer.items():
+                row.update({f"{key}_s": min(ts), f"{key}_all_s": ts})
                 row[f"{key}_ratio"] = row["ours_s"] / row[f"{key}_s"]
                 row[f"{key}_mmls_ratio"] = row["mmls_s"] / row[f"{key}_s"]
                 row[f"{key}_nopeaks_ratio"] = row["mmls_nopeaks_s"] / row[f"{key}_s"]
-                row[f"{key}_knotmm_ratio"] = row["mmls_knotmm_s"] / row[f"{key}_s"]
+                row[f"{key}_exact_ratio"] = row["mmls_exact_s"] / row[f"{key}_s"]
             rows.append(row)
-            print(f"build {name} view {vi}: ours {row['ours_s']:.3f} s ({row['ours_rays_per_s'] / 1e6:.2f} Mrays/s), write {write_s:.3f} s"
-                  + (f", VTK {row['vtk_s']:.3f} s (ct_bone; ratio {row['vtk_ratio']:.2f}), {row['vtk_grey_s']:.3f} s (grey ramp; ratio {row['vtk_grey_ratio']:.2f}), "
-                     f"{row['vtk_thin_s']:.3f} s (thin ramp; ratio {row['vtk_thin_ratio']:.2f})" if vtk_python else ""), flush=True)
+            print(f"build {name} view {vi}: ours {row['ours_s']:.3f} s ({row['ours_rays_per_s'] / 1e6:.2f} Mrays/s), MM + LS {row['mmls_s']:.3f} s, "
+                  f"exact MM {row['mmls_exact_s']:.3f} s, write {write_s:.3f} s"
+                  + (f", VTK {row['vtk_s']:.3f} s (ct_bone; MM + LS ratio {row['vtk_mmls_ratio']:.2f}), {row['vtk_grey_s']:.3f} s (grey ramp), "
+                     f"{row['vtk_thin_s']:.3f} s (thin ramp; MM + LS ratio {row['vtk_thin_mmls_ratio']:.2f}, exact MM {row['vtk_thin_exact_ratio']:.2f})"
+                     if vtk_python else ""), flush=True)
     return rows
 
 
@@ -227,11 +229,11 @@ def bench_fidelity(args):
         n = args.fid_px
         for vi, cam in enumerate(level0_views(vol, n, args.rd_views)):
             q = Quantiser(8, 1.0, "<u4")
-            # The default MM-PRI (the field's exact extrema along each ray), and the knots'
-            # min and max (`exact_mm=False`, the issue's definition; a faster build).
-            mms = {"": None, "knot_": None}
+            # The default MM-PRI (the knots' min and max, the issue's definition), and the
+            # field's exact extrema along each ray (`build --exact-mm`).
+            mms = {"": None, "exact_": None}
             for key in mms:
-                r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64, exact_mm=key == "")
+                r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64, exact_mm=key == "exact_")
                 mms[key] = q.decode_mm(q.encode_mm(r["mm"]))
             row = {"dataset": name, "view": vi, "image_px": n}
             for tname, t in (("grey_ramp", grey), ("ct_bone", tf)):
@@ -490,25 +492,27 @@ def write_summary(res, kept=None):
               + "; ".join(f"{k}: {v}" for k, v in sorted(res["provenance"].items())) + ". "
               "Machines differ between sections: compare timings within a section, where VTK ran in the same run.", ""]
     if res.get("build"):
-        L += ["## Build time per view at 512², one cast for MM + LS + RLS, vs VTK in the same run", "",
+        L += ["## Build time per view at 512², one cast for MM + LS (+ RLS), vs VTK in the same run", "",
               "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99), "
               "with the grey-ramp preset (opacity above 0 wherever the scalar is, density 0.05: most rays still stop early) and with a thin ramp "
-              "(density 0.002: no ray stops early, the whole ray is integrated, as a TF-independent PRI build must). Our build does not depend on the TF.", "",
-              "`ours` casts MM + LS + RLS; `MM + LS` leaves the RLS-PRI out, as the issue defines the figure (ratio against VTK ct_bone / thin ramp). "
-              "Both include the knots at the true peaks and keep the significant extrema exact (both on by default); `no peaks` is `MM + LS` without either (`build --no-peaks`). "
-              "Their MM-PRI holds the exact extrema of the trilinear field along each ray (the default); `knot MM` is `MM + LS` with the MM-PRI from the knots' min and max, "
-              "as the issue defines it (`cast_view(exact_mm=False)`). "
-              + (f"Each time is the best of {res['build'][0]['repeats']} (`--repeats`), VTK's too." if "repeats" in res["build"][0] else ""), "",
-              "| dataset | view | ours (s) | MM + LS (s) | no peaks (s) | Mrays/s | VTK ct_bone (s) | ratio | MM + LS ratio | no peaks ratio | VTK grey ramp (s) | ratio | VTK thin ramp (s) | ratio | MM + LS ratio | no peaks ratio | knot MM (s) | knot MM ratio ct_bone | knot MM ratio thin | store write (s) | knots/ray raw → LS |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "(opacity 0 at scalar 0, density 0.002: no ray stops early, each ray is integrated wherever its scalar is above 0, as a TF-independent PRI build "
+              "must see all of it). Our build does not depend on the TF.", "",
+              "`ours` casts MM + LS + RLS, the default build; `MM + LS` leaves the RLS-PRI out, as the issue defines the figure. Both include the knots at the "
+              "true peaks and keep the significant extrema exact (both on by default), and take the MM-PRI from the knots' min and max, as the issue defines it; "
+              "`no peaks` is `MM + LS` without the peaks and pins (`build --no-peaks`); `exact MM` is `MM + LS` with the MM-PRI from the exact extrema of the "
+              "trilinear field along each ray (`build --exact-mm`). Ratios are ours / VTK. "
+              + (f"Each time is the best over {res['build'][0]['repeats']} rounds (`--repeats`), VTK's too (two renders a round): a round runs each of our casts, "
+                 "then each of VTK's renders, so that both sides sample the machine's speed as it drifts." if "repeats" in res["build"][0] else ""), "",
+              "| dataset | view | ours (s) | MM + LS (s) | no peaks (s) | exact MM (s) | Mrays/s | VTK ct_bone (s) | VTK grey ramp (s) | VTK thin ramp (s) "
+              "| MM + LS / thin | MM + LS / ct_bone | exact MM / thin | exact MM / ct_bone | no peaks / thin | ours / thin | store write (s) | knots/ray raw → LS |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["build"]:
             nan = float("nan")
             L.append(f"| {r['dataset']} | {r['view']} | {r['ours_s']:.3f} | {r.get('mmls_s', nan):.3f} | {r.get('mmls_nopeaks_s', nan):.3f} | "
-                     f"{r['ours_rays_per_s'] / 1e6:.2f} | {r.get('vtk_s', nan):.3f} | "
-                     f"{r.get('vtk_ratio', nan):.2f} | {r.get('vtk_mmls_ratio', nan):.2f} | {r.get('vtk_nopeaks_ratio', nan):.2f} | {r.get('vtk_grey_s', nan):.3f} | "
-                     f"{r.get('vtk_grey_ratio', nan):.2f} | {r.get('vtk_thin_s', nan):.3f} | {r.get('vtk_thin_ratio', nan):.2f} | {r.get('vtk_thin_mmls_ratio', nan):.2f} | "
-                     f"{r.get('vtk_thin_nopeaks_ratio', nan):.2f} | {r.get('mmls_knotmm_s', nan):.3f} | {r.get('vtk_knotmm_ratio', nan):.2f} | "
-                     f"{r.get('vtk_thin_knotmm_ratio', nan):.2f} | {r['write_s']:.3f} | "
+                     f"{r.get('mmls_exact_s', nan):.3f} | {r['ours_rays_per_s'] / 1e6:.2f} | {r.get('vtk_s', nan):.3f} | {r.get('vtk_grey_s', nan):.3f} | "
+                     f"{r.get('vtk_thin_s', nan):.3f} | **{r.get('vtk_thin_mmls_ratio', nan):.2f}** | {r.get('vtk_mmls_ratio', nan):.2f} | "
+                     f"{r.get('vtk_thin_exact_ratio', nan):.2f} | {r.get('vtk_exact_ratio', nan):.2f} | {r.get('vtk_thin_nopeaks_ratio', nan):.2f} | "
+                     f"{r.get('vtk_thin_ratio', nan):.2f} | {r['write_s']:.3f} | "
                      f"{r['raw_knots'] / max(1, r['rays_hit']):.0f} → {r['ls_knots'] / max(1, r['rays_hit']):.1f} |")
         L.append("")
     if res.get("rd"):
@@ -523,15 +527,15 @@ def write_summary(res, kept=None):
         L += ["MM-PRI stored bytes per pixel: " + ", ".join(f"{r['dataset']} {r['mm_bytes_per_pixel']:.3f}" for r in res["mm"]), ""]
     if res.get("fidelity"):
         L += ["## MIP fidelity (MM-PRI, 8-bit scalars, default step) vs the oracle (step 0.02 voxel, float64)", "",
-              "The default MM-PRI holds the trilinear field's exact extrema along each ray; `knot MM` holds the knots' min and max (`cast_view(exact_mm=False)`), "
-              "with the knots at the true peaks (on by default).", "",
-              "| dataset | view | px | grey ramp p99 /255 | grey ramp max /255 | ct_bone p99 /255 | ct_bone max /255 | knot MM grey ramp p99 /255 | knot MM grey ramp max /255 "
-              "| knot MM ct_bone p99 /255 | knot MM ct_bone max /255 |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "The default MM-PRI holds each ray's knots' min and max, with the knots at the true peaks (on by default); `exact MM` holds the trilinear field's "
+              "exact extrema along each ray (`build --exact-mm`).", "",
+              "| dataset | view | px | grey ramp p99 /255 | grey ramp max /255 | ct_bone p99 /255 | ct_bone max /255 | exact MM grey ramp p99 /255 | exact MM grey ramp max /255 "
+              "| exact MM ct_bone p99 /255 | exact MM ct_bone max /255 |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         nan = float("nan")
         for r in res["fidelity"]:
             L.append(f"| {r['dataset']} | {r['view']} | {r['image_px']} | {r['mip_grey_ramp_p99_255']:.2f} | {r['mip_grey_ramp_max_255']:.2f} | "
-                     f"{r['mip_ct_bone_p99_255']:.2f} | {r['mip_ct_bone_max_255']:.2f} | {r.get('knot_mip_grey_ramp_p99_255', nan):.2f} | "
-                     f"{r.get('knot_mip_grey_ramp_max_255', nan):.2f} | {r.get('knot_mip_ct_bone_p99_255', nan):.2f} | {r.get('knot_mip_ct_bone_max_255', nan):.2f} |")
+                     f"{r['mip_ct_bone_p99_255']:.2f} | {r['mip_ct_bone_max_255']:.2f} | {r.get('exact_mip_grey_ramp_p99_255', nan):.2f} | "
+                     f"{r.get('exact_mip_grey_ramp_max_255', nan):.2f} | {r.get('exact_mip_ct_bone_p99_255', nan):.2f} | {r.get('exact_mip_ct_bone_max_255', nan):.2f} |")
         L.append("")
     if res.get("tables"):
         L += ["## Range-max table costs (seed Table 1, measured; `cargo run --release --example table_costs`)", "",

@@ -71,6 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--scheduler", help="Dask scheduler address (default: local threads)")
     b.add_argument("--ortho3", action="store_true", help="also build the three orthogonal LS-PRIs (render any view with ortho3_axis / ortho3_view)")
     b.add_argument("--no-peaks", action="store_true", help="no knots at the true peaks between samples and no exactly kept extrema (faster, smaller; dsmip and lmip then miss peaks by up to a step)")
+    b.add_argument("--exact-mm", action="store_true", help="MM-PRI from the exact extrema of the trilinear field along each ray, not its knots' min and max (MIP's largest error a few grey levels, not tens; about a third more cast time)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     _volume_args(b)
 
@@ -121,7 +122,7 @@ def _cmd_build(a) -> int:
         sched = Client(a.scheduler)
     path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, sampling=a.sampling, step_vox=a.step,
                  simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
-                 scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3, peaks=not a.no_peaks)
+                 scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3, peaks=not a.no_peaks, exact_mm=a.exact_mm)
     print(f"store written: {path}")
     return 0
 
@@ -134,7 +135,8 @@ def _cmd_info(a) -> int:
     print(f"store        {st.path}  ({st.meta['status']})")
     print(f"volume       {v['source']}  dims {v['dims']}  spacing {v['spacing']}  {v['dtype']}  range {v['value_range']}")
     print(f"views        {len(st.views)} of {len(st.meta['views'])}  ({b['base']} level {b['level']}, {b['image_px']} px, tile {b['tile_px']} px)")
-    print(f"build        sampling {b['sampling']}  step {b['step_vox']} vox  simplifier {b['simplifier']}  epsilon {b['epsilon']}  peaks {'on' if b.get('peaks') else 'off'}")
+    print(f"build        sampling {b['sampling']}  step {b['step_vox']} vox  simplifier {b['simplifier']}  epsilon {b['epsilon']}  peaks {'on' if b.get('peaks') else 'off'}"
+          f"  mm {'exact' if b.get('exact_mm', True) else 'knots'}")
     print(f"quantisation scalars {q.scalar_bits} bit  depth quantum {q.t_quantum:.5g}")
     if not st.views:
         return 0

@@ -22,7 +22,7 @@ fn knots_flat(v: Vec<Knot>) -> Vec<f32> {
 /// Cast one view sample: MM-PRI `(N, N, 2)` (empty pixels have min > max), LS-PRI and
 /// RLS-PRI counts `(N, N)` with tile-major knots `(K, 2)` of `(t, s)` (empty with `rls=False`).
 #[pyfunction]
-#[pyo3(signature = (volume, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="lokovic_veach", epsilon=0.005, tile_px=64, skip_empty=true, exact_mm=true, rls=true, peaks=true, pin_extrema=true))]
+#[pyo3(signature = (volume, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="lokovic_veach", epsilon=0.005, tile_px=64, skip_empty=true, exact_mm=false, rls=true, peaks=true, pin_extrema=true))]
 #[allow(clippy::too_many_arguments)]
 fn cast_view<'py>(
     py: Python<'py>,

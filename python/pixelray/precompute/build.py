@@ -43,6 +43,7 @@ class BuildRequest:
     base: str
     ortho3: bool = False
     peaks: bool = True
+    exact_mm: bool = False
 
     def validate(self) -> None:
         if not (0 <= self.level <= 6):
@@ -96,7 +97,7 @@ def _run_view(req: ViewRequest, writer: StoreWriter | None = None) -> tuple[int,
     vol = _core_volume(req)
     b = req.build
     pri = _core.cast_view(vol, list(req.direction), list(req.up), image_px=b.image_px, sampling=b.sampling, step_vox=b.step_vox,
-                          simplifier=b.simplifier, epsilon=b.epsilon, tile_px=b.tile_px, peaks=b.peaks, pin_extrema=b.peaks)
+                          simplifier=b.simplifier, epsilon=b.epsilon, tile_px=b.tile_px, peaks=b.peaks, pin_extrema=b.peaks, exact_mm=b.exact_mm)
     w = writer or StoreWriter.reopen(req.store)
     sizes = w.write_view(req.view_id, pri)
     return req.view_id, b.image_px * b.image_px, int(sum(sizes.values()))
@@ -125,18 +126,20 @@ def build(
     progress: bool = True,
     ortho3: bool = False,
     peaks: bool = True,
+    exact_mm: bool = False,
 ) -> Path:
     """Build (or resume) the store `out` for every view sample of geodesic `level`; with
     `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9). With
     `peaks` (default), each ray also gets a knot at the true peak of the trilinear field next
     to each local maximum of its samples that rises more than `epsilon / 2` above it, and the
     simplifier keeps the ray's significant extrema (swings of at least `2 * epsilon`) at their
-    exact values.
+    exact values. The MM-PRI holds each ray's knots' min and max; with `exact_mm`, the exact
+    extrema of the trilinear field along the ray instead (about a third more cast time).
 
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.
     """
-    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base), bool(ortho3), bool(peaks))
+    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base), bool(ortho3), bool(peaks), bool(exact_mm))
     req.validate()
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
     if scalar_bits is None:

@@ -354,7 +354,8 @@ fn tent_tops_in(kn: &[Knot], slope: &mut Vec<f32>, top: &mut Vec<f32>) {
 
 /// Add a knot at the ray's true peak next to each local maximum of the sampled knots, where
 /// it rises more than `tol` above the sample: steps of h miss a peak by up to the field's
-/// curvature × h²/8, and the MIP-like projections (dsmip, lmip) take their value there.
+/// curvature × h²/8, and the MIP-like projections (dsmip, lmip) take their value there. A
+/// screen decides which maxima are solved (`tent_tops`), except the highest, solved always.
 fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Knot>, scratch: &mut PeakScratch) {
     let n = out.len();
     if n < 2 {
@@ -367,6 +368,10 @@ fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Kno
     tent_tops(out, &mut scratch.slope, tops, avx2);
     let peaks = &mut scratch.peaks;
     peaks.clear();
+    // The highest sampled maximum is searched on both sides whatever the screen says: the
+    // ray's largest value (its MIP, which the MM-PRI holds) is most often beside it, and the
+    // screen misses a peak that steepens into a kink.
+    let top_max = cand[..m].iter().map(|&k| out[k as usize].s).fold(f32::NEG_INFINITY, f32::max);
     for &k in &cand[..m] {
         let k = k as usize;
         let s = out[k].s;
@@ -377,7 +382,8 @@ fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Kno
             continue;
         }
         // Search only the side(s) where the peak may rise above the sample.
-        let rise = (a < k && tops[a] - s > tol, b > k && tops[k] - s > tol);
+        let top = s == top_max;
+        let rise = (a < k && (top || tops[a] - s > tol), b > k && (top || tops[k] - s > tol));
         let (a, b) = match rise {
             (false, false) => continue,
             (true, false) => (a, k),
@@ -1440,6 +1446,55 @@ mod tests {
         assert!(
             missed_peaks * 20 < missed_plain,
             "peaks still missed on {missed_peaks} of {rays} rays (steps alone: {missed_plain})"
+        );
+    }
+
+    #[test]
+    fn the_peak_beside_the_highest_sample_is_always_found() {
+        // Single bright voxels over a noisy background: their trilinear peaks are kinks, which
+        // coarse steps cut and the secant screen can pass over. Where the ray's maximum lies
+        // beside its highest sample, the knots reach it.
+        let dims = [20, 18, 22];
+        let mut rng = crate::spline::testing::Rng(99);
+        let d: Vec<f32> = (0..dims[0] * dims[1] * dims[2])
+            .map(|_| {
+                if rng.unit() < 0.01 {
+                    0.7 + 0.3 * rng.unit() as f32
+                } else {
+                    0.3 * rng.unit() as f32
+                }
+            })
+            .collect();
+        let vol = Volume::new(d, dims, [1.0; 3]).unwrap();
+        let cam = ViewCamera::new(VolumeBox::new(dims, [1.0; 3]).unwrap(), [0.41, -0.58, 0.7], None, 40).unwrap();
+        let s = Sampling::Uniform { step_vox: 1.0 };
+        let tol = 0.005f32;
+        let (mut plain, mut peaks) = (Vec::new(), Vec::new());
+        let (mut beside, mut cut) = (0, 0);
+        for iy in 0..40 {
+            for ix in 0..40 {
+                cast_pixel(&vol, &cam, s, true, None, ix, iy, &mut plain);
+                cast_pixel(&vol, &cam, s, true, Some(tol), ix, iy, &mut peaks);
+                let Some((ray, t_in, t_out)) = pixel_ray(&vol, &cam, ix, iy) else {
+                    continue;
+                };
+                let eps_t = 1e-9 * (t_out - t_in).max(1.0);
+                let Some((tm, vm)) = peak_between(&vol, &ray, t_in, t_out, eps_t, f64::NEG_INFINITY) else {
+                    continue;
+                };
+                let k = (0..plain.len()).fold(0, |b, i| if plain[i].s > plain[b].s { i } else { b });
+                let (ta, tb) = (plain[k.saturating_sub(1)].t as f64, plain[(k + 1).min(plain.len() - 1)].t as f64);
+                if tm > ta && tm < tb {
+                    beside += 1;
+                    cut += (vm as f32 - plain[k].s > 0.05) as usize;
+                    let got = peaks.iter().map(|k| k.s).fold(f32::MIN, f32::max);
+                    assert!(got >= vm as f32 - tol - 1e-6, "pixel ({ix}, {iy}): knots reach {got}, the ray {vm}");
+                }
+            }
+        }
+        assert!(
+            beside > 400 && cut > 50,
+            "the test must have cut peaks beside the top samples ({cut} of {beside})"
         );
     }
 }

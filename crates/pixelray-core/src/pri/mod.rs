@@ -36,8 +36,10 @@ pub struct CastParams {
     pub tile_px: usize,
     /// Skip the interior of constant blocks of the min–max grid (exact).
     pub skip_empty: bool,
-    /// MM-PRI from the exact extrema of the trilinear field along the ray (default), not
-    /// only from the knots.
+    /// MM-PRI from the exact extrema of the trilinear field along the ray, not the knots'
+    /// min and max (the default, with the knots at the true peaks among them): MIP's largest
+    /// error falls from tens of grey levels to a few, for about a third more cast time
+    /// (`bench/RESULTS.md`).
     pub exact_mm: bool,
     /// Also build the RLS-PRI (it can always be derived from the LS-PRI later).
     pub rls: bool,
@@ -63,7 +65,7 @@ impl CastParams {
             epsilon,
             tile_px,
             skip_empty: true,
-            exact_mm: true,
+            exact_mm: false,
             rls: true,
             peaks: true,
             pin_extrema: true,
