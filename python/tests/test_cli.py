@@ -17,7 +17,11 @@ def test_build_info_render(blob_npy, tmp_path, capsys):
     assert run("build", blob_npy, "--out", out, "--level", 0, "--image-px", 32, "--epsilon", 0.01, "--no-progress") == 0
     assert run("info", out) == 0
     text = capsys.readouterr().out
-    assert "12 of 12" in text and "knots/pixel" in text and "bytes/view" in text
+    assert "12 of 12" in text and "knots/pixel" in text and "bytes/view" in text and "mm knots" in text
+    exact = tmp_path / "e.pri"
+    assert run("build", blob_npy, "--out", exact, "--level", 0, "--image-px", 32, "--epsilon", 0.01, "--no-progress", "--exact-mm") == 0
+    assert run("info", exact) == 0
+    assert "mm exact" in capsys.readouterr().out
     for mode in ("mip", "mop", "emission_absorption"):
         png = tmp_path / f"{mode}.png"
         assert run("render", out, "--view", 2, "--mode", mode, "--tf", "ct_bone", "--out", png) == 0

@@ -68,6 +68,23 @@ def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     assert px.shape[0] == counts[16, 16] and np.all(np.diff(px[:, 0]) > 0)
 
 
+def test_exact_mm_builds_hold_the_field_extrema_and_say_so(blob_npy, tmp_path):
+    # The default MM-PRI is the knots' min and max; --exact-mm the trilinear field's extrema,
+    # which enclose the knots' (every knot is a point of the field) and reach past them.
+    knots = pixelray.open_store(small_build(blob_npy, tmp_path / "k.pri"))
+    exact = pixelray.open_store(small_build(blob_npy, tmp_path / "e.pri", exact_mm=True))
+    assert knots.build_params["exact_mm"] is False and exact.build_params["exact_mm"] is True
+    wider = 0
+    for vid in (0, 7, 30):
+        k, e = knots.view(vid).mm(), exact.view(vid).mm()
+        hit = ~np.isnan(k[..., 0])
+        np.testing.assert_array_equal(hit, ~np.isnan(e[..., 0]))
+        q = 1 / 65535
+        assert (e[hit][:, 0] <= k[hit][:, 0] + q).all() and (e[hit][:, 1] >= k[hit][:, 1] - q).all()
+        wider += int(((e[hit][:, 1] > k[hit][:, 1] + q) | (e[hit][:, 0] < k[hit][:, 0] - q)).sum())
+    assert wider > 0, "the exact extrema never reach past the knots'"
+
+
 def test_builds_are_deterministic(blob_npy, tmp_path):
     a = small_build(blob_npy, tmp_path / "a.pri")
     b = small_build(blob_npy, tmp_path / "b.pri")
