@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--scheduler", help="Dask scheduler address (default: local threads)")
     b.add_argument("--ortho3", action="store_true", help="also build the three orthogonal LS-PRIs (render any view with ortho3_axis / ortho3_view)")
     b.add_argument("--no-peaks", action="store_true", help="no knots at the true peaks between samples and no exactly kept extrema (faster, smaller; dsmip and lmip then miss peaks by up to a step)")
-    b.add_argument("--exact-mm", action="store_true", help="MM-PRI from the exact extrema of the trilinear field along each ray, not its knots' min and max (MIP's largest error a few grey levels, not tens; about a third more cast time)")
+    b.add_argument("--exact-mm", action="store_true", help="MM-PRI from the exact extrema of the trilinear field along each ray, not its knots' min and max (MIP's largest error a few grey levels, not tens; a fifth to a third more cast time)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     _volume_args(b)
 

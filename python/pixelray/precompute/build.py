@@ -134,7 +134,7 @@ def build(
     to each local maximum of its samples that rises more than `epsilon / 2` above it, and the
     simplifier keeps the ray's significant extrema (swings of at least `2 * epsilon`) at their
     exact values. The MM-PRI holds each ray's knots' min and max; with `exact_mm`, the exact
-    extrema of the trilinear field along the ray instead (about a third more cast time).
+    extrema of the trilinear field along the ray instead (a fifth to a third more cast time).
 
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.

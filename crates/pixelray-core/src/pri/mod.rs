@@ -38,7 +38,7 @@ pub struct CastParams {
     pub skip_empty: bool,
     /// MM-PRI from the exact extrema of the trilinear field along the ray, not the knots'
     /// min and max (the default, with the knots at the true peaks among them): MIP's largest
-    /// error falls from tens of grey levels to a few, for about a third more cast time
+    /// error falls from tens of grey levels to a few, for a fifth to a third more cast time
     /// (`bench/RESULTS.md`).
     pub exact_mm: bool,
     /// Also build the RLS-PRI (it can always be derived from the LS-PRI later).
