@@ -603,6 +603,16 @@ mod simd {
             c
         };
         let lanes = |m: u32| _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(m as i32), bits), bits));
+        // The composites of lanes `m` started anew (a lane's pixel ended and handed it over).
+        let restart = |m: u32, tr_front, cr, cg, cb| {
+            let v = lanes(m);
+            (
+                _mm256_blendv_ps(tr_front, one, v),
+                _mm256_andnot_ps(v, cr),
+                _mm256_andnot_ps(v, cg),
+                _mm256_andnot_ps(v, cb),
+            )
+        };
         loop {
             let count: [i32; 8] = fill_batch!(t, iv, px, out, 8, cur, next, k, scratch, gather);
             let steps = *count.iter().max().expect("eight lanes") as usize;
@@ -616,9 +626,7 @@ mod simd {
                 if m != 0 {
                     scratch.ev_at[s] = 0;
                     emit(&state(tr_front, cr, cg, cb), m, s, &scratch.ev_px, out);
-                    let v = lanes(m);
-                    tr_front = _mm256_blendv_ps(tr_front, one, v);
-                    (cr, cg, cb) = (_mm256_andnot_ps(v, cr), _mm256_andnot_ps(v, cg), _mm256_andnot_ps(v, cb));
+                    (tr_front, cr, cg, cb) = restart(m, tr_front, cr, cg, cb);
                 }
                 if s == steps {
                     break;
@@ -660,9 +668,7 @@ mod simd {
             let m = opaque_lanes(&mut cur, &c[3], &mut scratch.ev_px);
             if m != 0 {
                 emit(&c, m, 0, &scratch.ev_px, out);
-                let v = lanes(m);
-                tr_front = _mm256_blendv_ps(tr_front, one, v);
-                (cr, cg, cb) = (_mm256_andnot_ps(v, cr), _mm256_andnot_ps(v, cg), _mm256_andnot_ps(v, cb));
+                (tr_front, cr, cg, cb) = restart(m, tr_front, cr, cg, cb);
             }
             if k == px.len() && cur.iter().all(|&c| c == IDLE) {
                 break;
@@ -804,6 +810,16 @@ mod simd512 {
             }
             c
         };
+        // The composites of lanes `m` started anew (a lane's pixel ended and handed it over).
+        let restart = |m: u32, tr_front, cr, cg, cb| {
+            let m = m as __mmask16;
+            (
+                _mm512_mask_mov_ps(tr_front, m, one),
+                _mm512_maskz_mov_ps(!m, cr),
+                _mm512_maskz_mov_ps(!m, cg),
+                _mm512_maskz_mov_ps(!m, cb),
+            )
+        };
         loop {
             let count: [i32; 16] = fill_batch!(t, iv, px, out, 16, cur, next, k, scratch, gather);
             let steps = *count.iter().max().expect("sixteen lanes") as usize;
@@ -817,13 +833,7 @@ mod simd512 {
                 if m != 0 {
                     scratch.ev_at[s] = 0;
                     emit(&state(tr_front, cr, cg, cb), m, s, &scratch.ev_px, out);
-                    let m = m as __mmask16;
-                    tr_front = _mm512_mask_mov_ps(tr_front, m, one);
-                    (cr, cg, cb) = (
-                        _mm512_maskz_mov_ps(!m, cr),
-                        _mm512_maskz_mov_ps(!m, cg),
-                        _mm512_maskz_mov_ps(!m, cb),
-                    );
+                    (tr_front, cr, cg, cb) = restart(m, tr_front, cr, cg, cb);
                 }
                 if s == steps {
                     break;
@@ -866,13 +876,7 @@ mod simd512 {
             let m = opaque_lanes(&mut cur, &c[3], &mut scratch.ev_px);
             if m != 0 {
                 emit(&c, m, 0, &scratch.ev_px, out);
-                let m = m as __mmask16;
-                tr_front = _mm512_mask_mov_ps(tr_front, m, one);
-                (cr, cg, cb) = (
-                    _mm512_maskz_mov_ps(!m, cr),
-                    _mm512_maskz_mov_ps(!m, cg),
-                    _mm512_maskz_mov_ps(!m, cb),
-                );
+                (tr_front, cr, cg, cb) = restart(m, tr_front, cr, cg, cb);
             }
             if k == px.len() && cur.iter().all(|&c| c == IDLE) {
                 break;
