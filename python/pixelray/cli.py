@@ -7,7 +7,9 @@ resumes where it stopped when run again).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import os
 import signal
 import sys
 import warnings
@@ -68,7 +70,11 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--base", default="icosahedron", help="icosahedron (default), octahedron or tetrahedron")
     b.add_argument("--scalar-bits", type=int, choices=(8, 16), help="scalar quantisation (default: 8 for 8-bit volumes, else 16)")
     b.add_argument("--overwrite", action="store_true", help="delete an existing store at --out first")
-    b.add_argument("--scheduler", help="Dask scheduler address (default: local threads)")
+    b.add_argument("--scheduler", metavar="ADDR", help="a running Dask distributed scheduler, e.g. tcp://host:8786 (its workers read the volume by path)")
+    b.add_argument("--workers", type=int, help="start a local Dask cluster of N worker processes (default: threads in this process)")
+    b.add_argument("--threads-per-worker", type=int, help="threads per worker (default: every core, shared among the workers)")
+    b.add_argument("--memory-limit", help="memory per worker, e.g. 2GiB (with --workers; without, what one pass of views may hold)")
+    b.add_argument("--brick", type=int, default=128, help="brick edge in cells: the volume is read and cast brick by brick (default 128)")
     b.add_argument("--ortho3", action="store_true", help="also build the three orthogonal LS-PRIs (render any view with ortho3_axis / ortho3_view)")
     b.add_argument("--no-peaks", action="store_true", help="no knots at the true peaks between samples and no exactly kept extrema (faster, smaller; dsmip and lmip then miss peaks by up to a step)")
     b.add_argument("--exact-mm", action="store_true", help="MM-PRI from the exact extrema of the trilinear field along each ray, not its knots' min and max (MIP's largest error a few grey levels, not tens; a fifth to a third more cast time)")
@@ -108,21 +114,66 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@contextlib.contextmanager
+def _build_scheduler(a):
+    """The build's Dask scheduler from --scheduler / --workers / --threads-per-worker /
+    --memory-limit: (client or None, local threads, memory budget of a pass)."""
+    budget = None
+    if a.memory_limit is not None:
+        from dask.utils import parse_bytes
+
+        try:
+            budget = int(parse_bytes(a.memory_limit))
+        except (ValueError, TypeError):
+            raise PixelrayError(f"--memory-limit {a.memory_limit!r} is not a size such as 1.5GiB or 800MB.")
+        if budget < (64 << 20):
+            raise PixelrayError(f"--memory-limit {a.memory_limit} is below 64 MiB.")
+    for name in ("workers", "threads_per_worker"):
+        v = getattr(a, name)
+        if v is not None and not (1 <= v <= 1024):
+            raise PixelrayError(f"--{name.replace('_', '-')} {v} must be 1..1024.")
+    if a.scheduler and a.workers:
+        raise PixelrayError("--scheduler and --workers are exclusive: use a running cluster or start a local one.")
+    if not (a.scheduler or a.workers):
+        yield None, a.threads_per_worker, budget
+        return
+    if not a.verbose:
+        # Quiet by default, in this process and in the workers it starts.
+        os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
+        os.environ.setdefault("DASK_DISTRIBUTED__LOGGING__DISTRIBUTED", "error")
+    try:
+        import distributed
+    except ImportError:
+        raise PixelrayError("--scheduler and --workers need the 'distributed' package (pip install distributed).")
+    if not a.verbose:
+        for name in ("distributed", "bokeh", "tornado"):
+            logging.getLogger(name).setLevel(logging.ERROR)
+    if a.scheduler:
+        try:
+            client = distributed.Client(a.scheduler, timeout="10s")
+        except (OSError, TimeoutError) as e:
+            raise PixelrayError(f"--scheduler {a.scheduler}: no Dask scheduler answers there ({e}).")
+        with client:
+            print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
+            yield client, None, None
+        return
+    threads = a.threads_per_worker or max(1, (os.cpu_count() or 1) // a.workers)
+    with distributed.LocalCluster(n_workers=a.workers, threads_per_worker=threads, processes=True, memory_limit=budget or "auto",
+                                  dashboard_address=":0", silence_logs=logging.ERROR) as cluster, distributed.Client(cluster) as client:
+        print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
+        yield client, None, None
+
+
 def _cmd_build(a) -> int:
     from .precompute import build
     from .volume_io import open_volume
 
     src = open_volume(a.volume, dims=a.dims, dtype=a.dtype, spacing=a.spacing, endianness=a.endianness, dataset=a.dataset, value_range=a.value_range)
-    sched = None
-    if a.scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise PixelrayError("--scheduler needs the 'distributed' package (pip install distributed).")
-        sched = Client(a.scheduler)
-    path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, sampling=a.sampling, step_vox=a.step,
-                 simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
-                 scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3, peaks=not a.no_peaks, exact_mm=a.exact_mm)
+    with _build_scheduler(a) as (sched, threads, budget):
+        path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, sampling=a.sampling, step_vox=a.step,
+                     simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
+                     scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3, peaks=not a.no_peaks, exact_mm=a.exact_mm,
+                     brick=a.brick, threads=threads, memory_budget_bytes=budget)
     print(f"store written: {path}")
     return 0
 

@@ -97,16 +97,16 @@ def test_builds_are_deterministic(blob_npy, tmp_path):
 
 def test_interrupted_build_resumes(blob_npy, tmp_path, monkeypatch):
     out = tmp_path / "r.pri"
-    real = build_mod._run_view
+    real = build_mod._write_view
     calls = []
 
-    def flaky(req, writer=None):
+    def flaky(req, tiles, writer=None):
         if len(calls) >= 5:
             raise KeyboardInterrupt
         calls.append(req.view_id)
-        return real(req, writer)
+        return real(req, tiles, writer)
 
-    monkeypatch.setattr(build_mod, "_run_view", flaky)
+    monkeypatch.setattr(build_mod, "_write_view", flaky)
     with pytest.raises(KeyboardInterrupt):
         small_build(blob_npy, out)
     st = pixelray.open_store(out)
@@ -114,9 +114,9 @@ def test_interrupted_build_resumes(blob_npy, tmp_path, monkeypatch):
     for v in st.views:  # every view that is there is whole
         assert v.mm().shape == (32, 32, 2) and v.ls()[1].shape[1] == 2
     done = {v.id for v in st.views}
-    monkeypatch.setattr(build_mod, "_run_view", real)
+    monkeypatch.setattr(build_mod, "_write_view", real)
     seen = []
-    monkeypatch.setattr(build_mod, "_run_view", lambda req, writer=None: (seen.append(req.view_id), real(req, writer))[1])
+    monkeypatch.setattr(build_mod, "_write_view", lambda req, tiles, writer=None: (seen.append(req.view_id), real(req, tiles, writer))[1])
     small_build(blob_npy, out)
     assert not (set(seen) & done), "finished views were built again"
     st = pixelray.open_store(out)

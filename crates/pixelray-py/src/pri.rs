@@ -1,7 +1,8 @@
 use crate::error::IntoPy;
 use crate::volume::PyVolume;
-use numpy::{IntoPyArray, PyArrayMethods};
-use pixelray_core::pri::{cast_pixel, cast_view as core_cast_view, CastParams, Sampling};
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pixelray_core::geom::{ViewCamera, VolumeBox};
+use pixelray_core::pri::{cast_pixel, cast_view as core_cast_view, CastParams, PartRef, Sampling};
 use pixelray_core::spline::Simplifier;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -42,18 +43,14 @@ fn cast_view<'py>(
     pin_extrema: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cam = volume.cam(direction, up, image_px)?;
-    let mut params = CastParams::new(
-        Sampling::parse(sampling, step_vox).py_err()?,
-        Simplifier::parse(simplifier).py_err()?,
+    let params = cast_params(
+        sampling,
+        step_vox,
+        simplifier,
         epsilon,
         tile_px,
-    )
-    .py_err()?;
-    params.skip_empty = skip_empty;
-    params.exact_mm = exact_mm;
-    params.rls = rls;
-    params.peaks = peaks;
-    params.pin_extrema = pin_extrema;
+        [skip_empty, exact_mm, rls, peaks, pin_extrema],
+    )?;
     let v = py.detach(|| core_cast_view(&volume.inner, &cam, &params)).py_err()?;
     let n = v.image_px;
     let d = PyDict::new(py);
@@ -71,6 +68,187 @@ fn cast_view<'py>(
     d.set_item("up", cam.up)?;
     d.set_item("direction", cam.direction)?;
     Ok(d)
+}
+
+/// The core's cast parameters from the bindings' keywords (`flags`: skip_empty, exact_mm, rls,
+/// peaks, pin_extrema).
+fn cast_params(sampling: &str, step_vox: f64, simplifier: &str, epsilon: f64, tile_px: usize, flags: [bool; 5]) -> PyResult<CastParams> {
+    let mut p = CastParams::new(
+        Sampling::parse(sampling, step_vox).py_err()?,
+        Simplifier::parse(simplifier).py_err()?,
+        epsilon,
+        tile_px,
+    )
+    .py_err()?;
+    [p.skip_empty, p.exact_mm, p.rls, p.peaks, p.pin_extrema] = flags;
+    Ok(p)
+}
+
+/// The camera of a view of the whole volume (`dims` x, y, z points) a brick belongs to.
+fn volume_cam(dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize) -> PyResult<ViewCamera> {
+    ViewCamera::new(VolumeBox::new(dims, spacing).py_err()?, direction, up, image_px).py_err()
+}
+
+/// `(K, 2)` f32 `(t, s)` rows as knots, without copying.
+fn as_knots<'a>(a: &'a PyReadonlyArray2<'_, f32>) -> PyResult<&'a [Knot]> {
+    let flat = a
+        .as_slice()
+        .map_err(|_| crate::error::value_error("knots must be a C-contiguous (K, 2) float32 array"))?;
+    if a.shape()[1] != 2 {
+        return Err(crate::error::value_error("knots must have two columns (t, s)"));
+    }
+    // SAFETY: `Knot` is `#[repr(C)] { t: f32, s: f32 }` (asserted above), so 2K f32 are K knots.
+    Ok(unsafe { std::slice::from_raw_parts(flat.as_ptr() as *const Knot, flat.len() / 2) })
+}
+
+/// `(K, 2)` f32 `(min, max)` rows, without copying.
+fn as_pairs<'a>(a: &'a PyReadonlyArray2<'_, f32>) -> PyResult<&'a [[f32; 2]]> {
+    let flat = a
+        .as_slice()
+        .map_err(|_| crate::error::value_error("ranges must be a C-contiguous (P, 2) float32 array"))?;
+    if a.shape()[1] != 2 {
+        return Err(crate::error::value_error("ranges must have two columns (min, max)"));
+    }
+    // SAFETY: `[f32; 2]` has the layout of two f32.
+    Ok(unsafe { std::slice::from_raw_parts(flat.as_ptr() as *const [f32; 2], flat.len() / 2) })
+}
+
+/// Cast the parts of one view's rays inside a brick (`volume`, normalised, whose first grid
+/// point is `origin` (x, y, z) in a volume of `dims` points): row-major `pixels`, `counts`,
+/// tile-major `knots (K, 2)`, `mm (P, 2)` and `raw_knots`. `presimplify`: each part simplified
+/// in the brick with its ends kept.
+#[pyfunction]
+#[pyo3(signature = (volume, origin, dims, direction, up, *, image_px, sampling="uniform", step_vox=0.5, simplifier="lokovic_veach", epsilon=0.005, tile_px=64, skip_empty=true, exact_mm=false, peaks=true, pin_extrema=true, presimplify=true))]
+#[allow(clippy::too_many_arguments)]
+fn cast_brick<'py>(
+    py: Python<'py>,
+    volume: &PyVolume,
+    origin: [usize; 3],
+    dims: [usize; 3],
+    direction: [f64; 3],
+    up: Option<[f64; 3]>,
+    image_px: usize,
+    sampling: &str,
+    step_vox: f64,
+    simplifier: &str,
+    epsilon: f64,
+    tile_px: usize,
+    skip_empty: bool,
+    exact_mm: bool,
+    peaks: bool,
+    pin_extrema: bool,
+    presimplify: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let cam = volume_cam(dims, volume.inner.vbox.spacing, direction, up, image_px)?;
+    let params = cast_params(
+        sampling,
+        step_vox,
+        simplifier,
+        epsilon,
+        tile_px,
+        [skip_empty, exact_mm, false, peaks, pin_extrema],
+    )?;
+    let v = py
+        .detach(|| pixelray_core::pri::cast_brick(&volume.inner, origin, &cam, &params, presimplify))
+        .py_err()?;
+    let d = PyDict::new(py);
+    let np = v.pixels.len();
+    d.set_item("pixels", v.pixels.into_pyarray(py))?;
+    d.set_item("counts", v.counts.into_pyarray(py))?;
+    let k = v.knots.len();
+    d.set_item("knots", knots_flat(v.knots).into_pyarray(py).reshape([k, 2])?)?;
+    let mm: Vec<f32> = v.mm.iter().flat_map(|p| *p).collect();
+    d.set_item("mm", mm.into_pyarray(py).reshape([np, 2])?)?;
+    d.set_item("raw_knots", v.raw_knots)?;
+    Ok(d)
+}
+
+/// One brick's part of a tile as Python hands it over: pixels, counts, knots, ranges.
+type PartArrays<'py> = (
+    PyReadonlyArray1<'py, u32>,
+    PyReadonlyArray1<'py, u32>,
+    PyReadonlyArray2<'py, f32>,
+    PyReadonlyArray2<'py, f32>,
+);
+
+/// Merge tile `tile` of a view from its bricks' parts, a list of `(pixels, counts, knots, mm)`
+/// (each a brick's pixels of this tile): `mm (h, w, 2)`, `ls_counts`/`rls_counts (h, w)`,
+/// `ls_knots`/`rls_knots (K, 2)` in the tile's row-major pixel order, `rls_run_start`,
+/// `rays_hit`. `presimplified`: the parts are joined as they are.
+#[pyfunction]
+#[pyo3(signature = (parts, *, image_px, tile, tile_px=64, simplifier="lokovic_veach", epsilon=0.005, pin_extrema=true, rls=true, presimplified=true))]
+#[allow(clippy::too_many_arguments)]
+fn merge_tile<'py>(
+    py: Python<'py>,
+    parts: Vec<PartArrays<'py>>,
+    image_px: usize,
+    tile: usize,
+    tile_px: usize,
+    simplifier: &str,
+    epsilon: f64,
+    pin_extrema: bool,
+    rls: bool,
+    presimplified: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let params = cast_params("uniform", 0.5, simplifier, epsilon, tile_px, [true, false, rls, false, pin_extrema])?;
+    let mut refs = Vec::with_capacity(parts.len());
+    for (px, c, k, m) in &parts {
+        refs.push(PartRef {
+            pixels: px.as_slice()?,
+            counts: c.as_slice()?,
+            knots: as_knots(k)?,
+            mm: as_pairs(m)?,
+        });
+    }
+    let t = py
+        .detach(|| pixelray_core::pri::merge_tile(&refs, image_px, tile, &params, presimplified))
+        .py_err()?;
+    let nt = image_px.div_ceil(tile_px);
+    let (ty, tx) = (tile / nt, tile % nt);
+    let (h, w) = (
+        ((ty + 1) * tile_px).min(image_px) - ty * tile_px,
+        ((tx + 1) * tile_px).min(image_px) - tx * tile_px,
+    );
+    let d = PyDict::new(py);
+    let mm: Vec<f32> = t.mm.iter().flat_map(|p| *p).collect();
+    d.set_item("mm", mm.into_pyarray(py).reshape([h, w, 2])?)?;
+    d.set_item("ls_counts", t.ls_counts.into_pyarray(py).reshape([h, w])?)?;
+    let kl = t.ls_knots.len();
+    d.set_item("ls_knots", knots_flat(t.ls_knots).into_pyarray(py).reshape([kl, 2])?)?;
+    d.set_item("rls_counts", t.rls_counts.into_pyarray(py).reshape([h, w])?)?;
+    let kr = t.rls_knots.len();
+    d.set_item("rls_knots", knots_flat(t.rls_knots).into_pyarray(py).reshape([kr, 2])?)?;
+    d.set_item("rls_run_start", t.rls_run_start.into_pyarray(py))?;
+    d.set_item("rays_hit", t.rays_hit)?;
+    Ok(d)
+}
+
+/// The tiles (row-major tile indices) of a view whose rays may cross the box of grid points
+/// `lo..=hi` (x, y, z) of a volume of `dims` points.
+#[pyfunction]
+#[pyo3(signature = (dims, spacing, direction, up, lo, hi, *, image_px, tile_px))]
+#[allow(clippy::too_many_arguments)]
+fn brick_tiles(
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    direction: [f64; 3],
+    up: Option<[f64; 3]>,
+    lo: [usize; 3],
+    hi: [usize; 3],
+    image_px: usize,
+    tile_px: usize,
+) -> PyResult<Vec<usize>> {
+    if tile_px == 0 {
+        return Err(crate::error::value_error("tile size must be positive"));
+    }
+    let cam = volume_cam(dims, spacing, direction, up, image_px)?;
+    let nt = image_px.div_ceil(tile_px);
+    let Some([x0, x1, y0, y1]) = pixelray_core::pri::pixel_rect(&cam, lo, hi) else {
+        return Ok(Vec::new());
+    };
+    Ok((y0 / tile_px..y1.div_ceil(tile_px))
+        .flat_map(|ty| (x0 / tile_px..x1.div_ceil(tile_px)).map(move |tx| ty * nt + tx))
+        .collect())
 }
 
 /// The original (unsimplified) knots of one pixel's ray, `(K, 2)` of `(t, s)`.
@@ -116,5 +294,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tile_order, m)?)?;
     m.add_function(wrap_pyfunction!(cast_view, m)?)?;
     m.add_function(wrap_pyfunction!(cast_ray, m)?)?;
+    m.add_function(wrap_pyfunction!(cast_brick, m)?)?;
+    m.add_function(wrap_pyfunction!(merge_tile, m)?)?;
+    m.add_function(wrap_pyfunction!(brick_tiles, m)?)?;
     Ok(())
 }

@@ -49,7 +49,29 @@ impl PyVolume {
         up: Option<[f64; 3]>,
         image_px: usize,
     ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-        let c = ViewCamera::new(self.inner.vbox, direction, up, image_px).py_err()?;
+        camera_dict(py, ViewCamera::new(self.inner.vbox, direction, up, image_px).py_err()?)
+    }
+}
+
+/// The resolved camera of a view of a volume of `dims` (x, y, z) points and `spacing`, with
+/// no volume data (a brick-major build knows its views before it reads a voxel).
+#[pyfunction]
+#[pyo3(signature = (dims, spacing, direction, up, image_px))]
+fn camera<'py>(
+    py: Python<'py>,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    direction: [f64; 3],
+    up: Option<[f64; 3]>,
+    image_px: usize,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let vbox = pixelray_core::geom::VolumeBox::new(dims, spacing).py_err()?;
+    camera_dict(py, ViewCamera::new(vbox, direction, up, image_px).py_err()?)
+}
+
+fn camera_dict(py: Python<'_>, c: ViewCamera) -> PyResult<Bound<'_, pyo3::types::PyDict>> {
+    let image_px = c.image_px;
+    {
         let d = pyo3::types::PyDict::new(py);
         d.set_item("direction", c.direction)?;
         d.set_item("up", c.up)?;
@@ -73,5 +95,6 @@ impl PyVolume {
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(camera, m)?)?;
     m.add_class::<PyVolume>()
 }

@@ -1,5 +1,5 @@
-"""Building view samples into a store, as a Dask graph (local threads by default)."""
+"""Building view samples into a store, brick by brick, as a Dask graph (local threads by default)."""
 
-from .build import BuildRequest, ViewRequest, build
+from .build import BrickRequest, BuildRequest, ViewWrite, build
 
-__all__ = ["BuildRequest", "ViewRequest", "build"]
+__all__ = ["BrickRequest", "BuildRequest", "ViewWrite", "build"]

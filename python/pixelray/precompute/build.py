@@ -1,13 +1,22 @@
-"""`build`: cast every view sample of a geodesic level and write the store.
+"""`build`: cast every view sample of a geodesic level, brick by brick, and write the store.
 
-Work is sent to Dask as frozen, picklable `ViewRequest`s, one task per view; each task casts
-its view in the Rust core (parallel over tiles, GIL released) and writes it atomically. The
-default scheduler is local threads; `scheduler=` takes any Dask scheduler, e.g. a
-`distributed.Client` (workers reopen the volume from its path, so they need the same files).
+The build is brick-major and out of core (docs/scale.md). The volume is cut into bricks of
+`brick` cells (each with its far faces, a one-voxel ghost layer); a Dask task reads one brick
+from the source in its own dtype, normalises it, and casts the part of every view's rays
+inside it (`_core.cast_brick`). The parts are shuffled by (view, tile): one task per tile
+joins its rays' parts in depth order (`_core.merge_tile`), and one task per view assembles
+its tiles and writes the view atomically. Views go in passes sized to the memory the
+workers have, so that the parts of one pass fit; each pass reads the volume once.
+
+Work is sent as frozen, picklable requests (`BrickRequest`, `ViewWrite`). The default
+scheduler is local threads on every core; `scheduler=` takes a `distributed.Client` (its
+workers reopen the volume from its path or URL, so they need to reach the same files), or
+any Dask scheduler name.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -15,7 +24,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import dask
 import numpy as np
 from dask.callbacks import Callback
 
@@ -23,10 +31,14 @@ from .. import _core
 from ..errors import PixelrayError
 from ..store.format import Quantiser
 from ..store.writer import StoreWriter
-from ..volume_io import VolumeSource, load_normalised, open_volume
+from ..volume_io import Box, VolumeSource, load_normalised, open_volume
 
 SAMPLINGS = ("uniform", "faces")
 SIMPLIFIERS = ("bottom_up", "bottom_up_ordered", "lokovic_veach", "srivastava", "colinear", "min_knots")
+#: Default brick edge in cells.
+DEFAULT_BRICK = 128
+#: Bins of the stored histogram of normalised scalars.
+HISTOGRAM_BINS = 256
 
 
 @dataclass(frozen=True)
@@ -44,6 +56,9 @@ class BuildRequest:
     ortho3: bool = False
     peaks: bool = True
     exact_mm: bool = False
+    brick: int = DEFAULT_BRICK
+    #: Parts simplified in their bricks (ends kept), then joined; else joined, then simplified.
+    presimplify: bool = True
 
     def validate(self) -> None:
         if not (0 <= self.level <= 6):
@@ -62,50 +77,198 @@ class BuildRequest:
             raise PixelrayError(f"tile size {self.tile_px} px must be 8, 16, 32, 64 or 128.")
         if self.base not in ("icosahedron", "octahedron", "tetrahedron"):
             raise PixelrayError(f"base solid '{self.base}' must be icosahedron, octahedron or tetrahedron.")
+        if not (8 <= self.brick <= 4096):
+            raise PixelrayError(f"brick size {self.brick} cells must be 8..4096.")
+
+    def cast_kwargs(self) -> dict:
+        return {"image_px": self.image_px, "sampling": self.sampling, "step_vox": self.step_vox, "simplifier": self.simplifier,
+                "epsilon": self.epsilon, "tile_px": self.tile_px, "peaks": self.peaks, "pin_extrema": self.peaks, "exact_mm": self.exact_mm}
+
+
+def brick_boxes(shape: tuple[int, int, int], brick: int) -> list[Box]:
+    """The bricks of a `(z, y, x)` grid: `brick` cells per axis, each box holding its far face's
+    points too (the next brick's first), in z, y, x order."""
+    def cuts(n: int) -> list[tuple[int, int]]:
+        if n == 1:
+            return [(0, 1)]
+        return [(i * brick, min((i + 1) * brick, n - 1) + 1) for i in range(-(-(n - 1) // brick))]
+
+    return [Box(z0, z1, y0, y1, x0, x1) for z0, z1 in cuts(shape[0]) for y0, y1 in cuts(shape[1]) for x0, x1 in cuts(shape[2])]
+
+
+def _owned(box: Box, shape: tuple[int, int, int]) -> tuple[slice, slice, slice]:
+    """The points of a brick's array that no later brick holds (each grid point counted once)."""
+    def own(lo: int, hi: int, n: int) -> slice:
+        return slice(0, hi - lo if hi >= n else hi - lo - 1)
+
+    return (own(box.z0, box.z1, shape[0]), own(box.y0, box.y1, shape[1]), own(box.x0, box.x1, shape[2]))
 
 
 @dataclass(frozen=True)
-class ViewRequest:
-    """One Dask task: cast view `view_id` and write it into `store`."""
-
-    store: str
-    volume_key: str
-    volume_open: tuple  # (path, kwargs items) to reopen the volume on a remote worker
+class ViewSpec:
     view_id: int
     direction: tuple[float, float, float]
     up: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class BrickRequest:
+    """One Dask task: read brick `box` once and cast the parts of every view of the pass in it."""
+
+    source_key: str
+    volume_open: tuple  # (path, kwargs items) to reopen the volume on a remote worker
+    box: Box
+    shape: tuple[int, int, int]
+    spacing: tuple[float, float, float]
+    value_range: tuple[float, float]
+    views: tuple[ViewSpec, ...]
     build: BuildRequest
+    histogram: bool
 
 
-# Normalised volumes held by this process, by key (a remote worker fills it on first use).
-_VOLUMES: dict[str, Any] = {}
-_VOLUMES_LOCK = threading.Lock()
+@dataclass(frozen=True)
+class ViewWrite:
+    """One Dask task: assemble view `view_id` from its merged tiles and write it."""
+
+    store: str
+    view_id: int
+    tiles: tuple[int, ...]
+    image_px: int
+    tile_px: int
 
 
-def _core_volume(req: ViewRequest):
-    with _VOLUMES_LOCK:
-        vol = _VOLUMES.get(req.volume_key)
-        if vol is None:
+# Sources opened by this process, by key (a remote worker fills it on first use).
+_SOURCES: dict[str, Any] = {}
+_SOURCES_LOCK = threading.Lock()
+
+
+def _source(req: BrickRequest) -> VolumeSource:
+    with _SOURCES_LOCK:
+        src = _SOURCES.get(req.source_key)
+        if src is None:
             path, kwargs = req.volume_open
             src = open_volume(path, **dict(kwargs))
-            vol = _core.Volume(load_normalised(src), src.spacing)
-            _VOLUMES[req.volume_key] = vol
-        return vol
+            _SOURCES[req.source_key] = src
+        return src
 
 
-def _run_view(req: ViewRequest, writer: StoreWriter | None = None) -> tuple[int, int, int]:
-    vol = _core_volume(req)
-    b = req.build
-    pri = _core.cast_view(vol, list(req.direction), list(req.up), image_px=b.image_px, sampling=b.sampling, step_vox=b.step_vox,
-                          simplifier=b.simplifier, epsilon=b.epsilon, tile_px=b.tile_px, peaks=b.peaks, pin_extrema=b.peaks, exact_mm=b.exact_mm)
+def normalise(a: np.ndarray, value_range: tuple[float, float]) -> np.ndarray:
+    """Scalars of any supported dtype as float32 in [0, 1] by `value_range`; NaN/inf become 0."""
+    lo, hi = value_range
+    scale = 1.0 / (hi - lo) if hi > lo else 0.0
+    v = (a.astype(np.float64, copy=False) - lo) * scale
+    if a.dtype.kind == "f":
+        v[~np.isfinite(v)] = 0.0
+    np.clip(v, 0.0, 1.0, out=v)
+    return v.astype(np.float32)
+
+
+def _cast_brick(req: BrickRequest) -> dict:
+    """The parts of every view's rays in one brick, by (view id, tile), and its histogram."""
+    b = req.box
+    raw = _source(req).read(b)
+    data = normalise(raw, req.value_range)
+    out: dict[Any, Any] = {"bytes_read": int(raw.nbytes)}
+    del raw
+    if req.histogram:
+        h, _ = np.histogram(data[_owned(b, req.shape)], bins=HISTOGRAM_BINS, range=(0.0, 1.0))
+        out["histogram"] = h.astype(np.int64)
+    vol = _core.Volume(np.ascontiguousarray(data), req.spacing)
+    del data
+    dims = [req.shape[2], req.shape[1], req.shape[0]]
+    origin = [b.x0, b.y0, b.z0]
+    n, tp = req.build.image_px, req.build.tile_px
+    nt = -(-n // tp)
+    parts: dict[tuple[int, int], tuple] = {}
+    for v in req.views:
+        c = _core.cast_brick(vol, origin, dims, list(v.direction), list(v.up), presimplify=req.build.presimplify, **req.build.cast_kwargs())
+        pix = c["pixels"]
+        if pix.size == 0:
+            continue
+        tiles = (pix // n // tp) * nt + (pix % n) // tp
+        starts = np.flatnonzero(np.r_[True, tiles[1:] != tiles[:-1]])
+        ends = np.r_[starts[1:], pix.size]
+        koff = np.concatenate(([0], np.cumsum(c["counts"], dtype=np.int64)))
+        raw_total = int(c["raw_knots"])
+        for a, e in zip(starts, ends):
+            # The brick's raw knot count for the view rides on its first tile's part.
+            parts[(v.view_id, int(tiles[a]))] = (pix[a:e], c["counts"][a:e], c["knots"][koff[a]:koff[e]], c["mm"][a:e], raw_total)
+            raw_total = 0
+    out["parts"] = parts
+    return out
+
+
+_EMPTY_PART = (np.zeros(0, np.uint32), np.zeros(0, np.uint32), np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float32), 0)
+
+
+def _take_part(brick_out: dict, key: tuple[int, int]) -> tuple:
+    return brick_out["parts"].get(key, _EMPTY_PART)
+
+
+def _take_stats(brick_out: dict) -> dict:
+    return {k: brick_out[k] for k in ("bytes_read", "histogram") if k in brick_out}
+
+
+def _merge_tile(parts: list, tile: int, build: BuildRequest) -> dict:
+    """One tile of a view from its bricks' parts: its rays joined, simplified, reduced."""
+    # Parts that crossed a network arrive as unaligned views of the message: aligned copies then.
+    live = [tuple(np.require(a, dt, "CA") for a, dt in zip(p[:4], (np.uint32, np.uint32, np.float32, np.float32))) for p in parts if p[0].size]
+    t = _core.merge_tile(live, image_px=build.image_px, tile=tile, tile_px=build.tile_px, simplifier=build.simplifier, epsilon=build.epsilon,
+                         pin_extrema=build.peaks, presimplified=build.presimplify)
+    t["raw_knots"] = sum(int(p[4]) for p in parts)
+    t["part_bytes"] = sum(int(p[0].nbytes + p[1].nbytes + p[2].nbytes + p[3].nbytes) for p in parts)
+    return t
+
+
+def _empty_tile(h: int, w: int) -> dict:
+    z = np.zeros((h, w), np.uint32)
+    mm = np.empty((h, w, 2), np.float32)
+    mm[..., 0], mm[..., 1] = np.inf, -np.inf
+    k = np.zeros((0, 2), np.float32)
+    return {"mm": mm, "ls_counts": z, "ls_knots": k, "rls_counts": z, "rls_knots": k, "rls_run_start": np.zeros(0, np.uint8),
+            "rays_hit": 0, "raw_knots": 0, "part_bytes": 0}
+
+
+def assemble_view(tiles: dict[int, dict], image_px: int, tile_px: int) -> dict:
+    """A view's arrays (as `_core.cast_view` returns them) from its merged tiles (row-major
+    tile index → `merge_tile` result; tiles no brick reaches are empty)."""
+    n, tp = image_px, tile_px
+    nt = -(-n // tp)
+    mm = np.empty((n, n, 2), np.float32)
+    ls_counts = np.zeros((n, n), np.uint32)
+    rls_counts = np.zeros((n, n), np.uint32)
+    ls, rls, rs = [], [], []
+    raw = hit = part_bytes = 0
+    for tile in range(nt * nt):
+        ty, tx = divmod(tile, nt)
+        ys, xs = slice(ty * tp, min(n, (ty + 1) * tp)), slice(tx * tp, min(n, (tx + 1) * tp))
+        t = tiles.get(tile) or _empty_tile(ys.stop - ys.start, xs.stop - xs.start)
+        mm[ys, xs] = t["mm"]
+        ls_counts[ys, xs] = t["ls_counts"]
+        rls_counts[ys, xs] = t["rls_counts"]
+        ls.append(t["ls_knots"])
+        rls.append(t["rls_knots"])
+        rs.append(t["rls_run_start"])
+        raw += int(t["raw_knots"])
+        hit += int(t["rays_hit"])
+        part_bytes += int(t["part_bytes"])
+    return {"mm": mm, "ls_counts": ls_counts, "ls_knots": np.concatenate(ls), "rls_counts": rls_counts, "rls_knots": np.concatenate(rls),
+            "rls_run_start": np.concatenate(rs), "raw_knots": raw, "rays_hit": hit, "part_bytes": part_bytes}
+
+
+def _write_view(req: ViewWrite, tiles: list, writer: StoreWriter | None = None) -> tuple:
+    pri = assemble_view(dict(zip(req.tiles, tiles)), req.image_px, req.tile_px)
     w = writer or StoreWriter.reopen(req.store)
     sizes = w.write_view(req.view_id, pri)
-    return req.view_id, b.image_px * b.image_px, int(sum(sizes.values()))
+    return ("view", req.view_id, req.image_px * req.image_px, int(sum(sizes.values())), pri["part_bytes"])
 
 
-def _histogram(data: np.ndarray) -> list[int]:
-    h, _ = np.histogram(data, bins=256, range=(0.0, 1.0))
-    return [int(v) for v in h]
+def _sum_stats(stats: list) -> dict:
+    out = {"bytes_read": sum(s["bytes_read"] for s in stats)}
+    hs = [s["histogram"] for s in stats if "histogram" in s]
+    if hs:
+        out["histogram"] = np.sum(hs, axis=0)
+    return out
 
 
 def build(
@@ -127,45 +290,57 @@ def build(
     ortho3: bool = False,
     peaks: bool = True,
     exact_mm: bool = False,
+    brick: int = DEFAULT_BRICK,
+    presimplify: bool = True,
+    threads: int | None = None,
+    memory_budget_bytes: int | None = None,
 ) -> Path:
     """Build (or resume) the store `out` for every view sample of geodesic `level`; with
-    `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9). With
-    `peaks` (default), each ray also gets a knot at the true peak of the trilinear field next
-    to each local maximum of its samples that rises more than `epsilon / 2` above it, and the
-    simplifier keeps the ray's significant extrema (swings of at least `2 * epsilon`) at their
-    exact values. The MM-PRI holds each ray's knots' min and max; with `exact_mm`, the exact
-    extrema of the trilinear field along the ray instead (a fifth to a third more cast time).
+    `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9, built in
+    memory). With `peaks` (default), each ray also gets a knot at the true peak of the
+    trilinear field next to each local maximum of its samples that rises more than
+    `epsilon / 2` above it, and the simplifier keeps the ray's significant extrema (swings of
+    at least `2 * epsilon`) at their exact values. The MM-PRI holds each ray's knots' min and
+    max; with `exact_mm`, the exact extrema of the trilinear field along the ray instead.
+
+    The volume is read in bricks of `brick` cells (docs/scale.md); `presimplify` simplifies
+    each ray's part in its brick (ends kept exactly), else the joined ray is simplified.
+    `threads` (local threads; default every core) and `memory_budget_bytes` (the parts one
+    pass may hold; default a quarter of this machine's memory, or half the workers' limits
+    of a `distributed.Client`) size the work.
 
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.
     """
-    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base), bool(ortho3), bool(peaks), bool(exact_mm))
+    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base),
+                       bool(ortho3), bool(peaks), bool(exact_mm), int(brick), bool(presimplify))
     req.validate()
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
     if scalar_bits is None:
         scalar_bits = 8 if src.dtype.itemsize == 1 and src.dtype.kind in "ui" else 16
     if scalar_bits not in (8, 16):
         raise PixelrayError(f"scalar bits {scalar_bits} must be 8 or 16.")
+    if threads is not None and not (1 <= int(threads) <= 1024):
+        raise PixelrayError(f"threads {threads} must be 1..1024.")
+    shape = tuple(int(v) for v in src.shape)
+    dims = [shape[2], shape[1], shape[0]]
+    spacing = tuple(float(s) for s in src.spacing)
     lo, hi = src.value_range
-    data = load_normalised(src, (lo, hi))
     try:
-        vol = _core.Volume(data, src.spacing)
+        cams = [(i, lv, _core.camera(dims, list(spacing), [-float(c) for c in v], None, req.image_px))
+                for i, (v, lv) in enumerate(zip(*_core.view_sphere(req.base, req.level)[:2]))]
     except ValueError as e:
         raise PixelrayError(f"{src.path}: {e}.") from e
-    dims = [int(src.shape[2]), int(src.shape[1]), int(src.shape[0])]
-    dirs, levels, spacing_deg = _core.view_sphere(req.base, req.level)
-    views = []
-    for i, (v, lv) in enumerate(zip(dirs, levels)):
-        d = [-float(c) for c in v]
-        cam = vol.camera(d, None, req.image_px)
-        views.append({"id": i, "level": int(lv), "direction": [round(c, 12) for c in cam["direction"]], "up": [round(c, 12) for c in cam["up"]]})
-    h = req.step_vox * min(src.spacing) if req.sampling == "uniform" else min(src.spacing)
+    spacing_deg = _core.view_sphere(req.base, req.level)[2]
+    views = [{"id": i, "level": int(lv), "direction": [round(c, 12) for c in cam["direction"]], "up": [round(c, 12) for c in cam["up"]]}
+             for i, lv, cam in cams]
+    h = req.step_vox * min(spacing) if req.sampling == "uniform" else min(spacing)
     t_quantum = h / 8 if req.sampling == "uniform" else h / 64
-    depth = 2 * vol.camera([0.0, 0.0, 1.0], None, req.image_px)["radius"]
+    depth = 2 * cams[0][2]["radius"]
     t_dtype = "<u2" if depth / t_quantum < 65000 else "<u4"
     meta = {
-        "volume": {"source": Path(src.path).name, "dims": dims, "spacing": [float(s) for s in src.spacing], "dtype": src.dtype.name,
-                   "value_range": [float(lo), float(hi)], "histogram": _histogram(data)},
+        "volume": {"source": Path(src.path).name, "dims": dims, "spacing": list(spacing), "dtype": src.dtype.name,
+                   "value_range": [float(lo), float(hi)], "histogram": None},
         "build": {**asdict(req), "angular_spacing_deg": [list(s) for s in spacing_deg]},
         "quantisation": Quantiser(scalar_bits, t_quantum, t_dtype).to_attrs(),
         "views": views,
@@ -173,42 +348,93 @@ def build(
     writer = StoreWriter(out, meta=meta, overwrite=overwrite)
     done = writer.done_views()
     key = f"{os.path.abspath(src.path)}:{id(src)}"
-    _VOLUMES[key] = vol
+    _SOURCES[key] = src
     open_args = (src.path, tuple(sorted(getattr(src, "open_kwargs", {}).items())))
-    todo = [ViewRequest(str(writer.path), key, open_args, v["id"], tuple(v["direction"]), tuple(v["up"]), req) for v in views if v["id"] not in done]
+    todo = [ViewSpec(v["id"], tuple(v["direction"]), tuple(v["up"])) for v in views if v["id"] not in done]
     t0 = time.perf_counter()
+    stats: dict = {"bytes_read": 0, "passes": 0}
     try:
-        _compute(todo, writer, len(views), len(done), req.image_px, progress, scheduler)
+        run = _Runner(scheduler, threads, memory_budget_bytes)
+        hist = writer.histogram()
+        _compute(todo, writer, req, src, key, open_args, (float(lo), float(hi)), len(views), len(done), run, progress, stats, need_hist=hist is None)
+        hist = stats.get("histogram", hist)
     except BaseException:
         writer.close()
         raise
     finally:
-        _VOLUMES.pop(key, None)
+        _SOURCES.pop(key, None)
     extra = {}
     if req.ortho3:
         try:
             if not writer.has_ortho3():
-                _build_ortho3(vol, writer, req, progress)
+                _build_ortho3(src, (lo, hi), writer, req, progress)
         except BaseException:
             writer.close()
             raise
         extra["ortho3_bytes"] = int(sum(f.stat().st_size for f in (writer.path / "ortho3").rglob("*") if f.is_file()))
     seconds = time.perf_counter() - t0
     total = sum(f.stat().st_size for f in (writer.path / "views").rglob("*") if f.is_file())
+    if hist is not None:
+        writer.set_histogram([int(v) for v in hist])
     writer.finalize({"views": len(views), "stored_bytes": int(total), "bytes_per_view": int(total / max(1, len(views))),
-                     "last_build_seconds": round(seconds, 3), **extra})
+                     "last_build_seconds": round(seconds, 3), "last_build_bytes_read": int(stats["bytes_read"]),
+                     "last_build_passes": int(stats["passes"]), **extra})
     return writer.path
 
 
-def _build_ortho3(vol, writer: StoreWriter, req: BuildRequest, progress: bool) -> None:
+def _build_ortho3(src: VolumeSource, value_range, writer: StoreWriter, req: BuildRequest, progress: bool) -> None:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(TextColumn("[bold]orthogonal LS-PRIs"), BarColumn(), TimeElapsedColumn(), disable=not progress, transient=False) as bar:
         task = bar.add_task("ortho3", total=2)
+        vol = _core.Volume(load_normalised(src, value_range), src.spacing)
         o3 = _core.Ortho3.build(vol, simplifier=req.simplifier, epsilon=req.epsilon)
+        del vol
         bar.update(task, advance=1)
         writer.write_ortho3(o3.axes(), simplifier=req.simplifier, epsilon=req.epsilon)
         bar.update(task, advance=1)
+
+
+class _Runner:
+    """Where the graph runs: local threads (`threads`, default every core) or a
+    `distributed.Client`, and the memory one pass's parts may take."""
+
+    def __init__(self, scheduler: Any, threads: int | None, budget: int | None):
+        self.client = scheduler if hasattr(scheduler, "submit") else None
+        self.scheduler = None if self.client is not None else scheduler
+        self.threads = int(threads) if threads else (os.cpu_count() or 1)
+        if budget is None:
+            if self.client is not None:
+                info = self.client.scheduler_info()
+                limits = [w.get("memory_limit") or 0 for w in info.get("workers", {}).values()]
+                budget = int(sum(limits) * 0.5) if limits and all(limits) else None
+            if budget is None:
+                try:
+                    budget = int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") * 0.25)
+                except (ValueError, OSError, AttributeError):
+                    budget = 2 << 30
+        self.budget = max(64 << 20, int(budget))
+
+    def run(self, dsk: dict, keys: list, on_done) -> list:
+        if self.client is not None:
+            from distributed import as_completed
+
+            futures = self.client.get(dsk, keys, sync=False)
+            results = []
+            for fut in as_completed(futures):
+                r = fut.result()
+                on_done(r)
+                results.append(r)
+            return results
+        import dask
+        import dask.threaded
+
+        cb = _ProgressCallback(on_done)
+        with cb:
+            if self.scheduler is None:
+                return list(dask.threaded.get(dsk, keys, num_workers=self.threads))
+            with dask.config.set(scheduler=self.scheduler):
+                return list(dask.get(dsk, keys)) if self.scheduler == "sync" else list(dask.base.get_scheduler(scheduler=self.scheduler)(dsk, keys))
 
 
 class _ProgressCallback(Callback):
@@ -217,39 +443,91 @@ class _ProgressCallback(Callback):
         self._on_done = on_done
 
     def _posttask(self, key, result, dsk, state, worker_id):
-        if isinstance(result, tuple) and len(result) == 3:
+        if isinstance(key, tuple) and key[0] == "view":
             self._on_done(result)
 
 
-def _compute(todo, writer, n_views, n_done, image_px, progress, scheduler):
+def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWriter, req: BuildRequest, shape, spacing, local: bool) -> tuple[dict, list]:
+    """The pass's task graph: brick casts, their parts by (view, tile), tile merges, view writes."""
+    dims = [shape[2], shape[1], shape[0]]
+    dsk: dict = {}
+    by_tile: dict[tuple[int, int], list] = {}
+    for bi, br in enumerate(bricks):
+        bk = ("brick", bi)
+        dsk[bk] = (_cast_brick, br)
+        b = br.box
+        lo, hi = [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]
+        for v in views:
+            for tile in _core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), lo, hi, image_px=req.image_px, tile_px=req.tile_px):
+                pk = ("part", bi, v.view_id, tile)
+                dsk[pk] = (_take_part, bk, (v.view_id, tile))
+                by_tile.setdefault((v.view_id, tile), []).append(pk)
+    keys = []
+    tiles_of: dict[int, list[int]] = {}
+    for vid, t in by_tile:
+        tiles_of.setdefault(vid, []).append(t)
+    for v in views:
+        tiles = sorted(tiles_of.get(v.view_id, []))
+        tkeys = []
+        for t in tiles:
+            tk = ("tile", v.view_id, t)
+            dsk[tk] = (_merge_tile, by_tile[(v.view_id, t)], t, req)
+            tkeys.append(tk)
+        vk = ("view", v.view_id)
+        write = ViewWrite(str(writer.path), v.view_id, tuple(tiles), req.image_px, req.tile_px)
+        dsk[vk] = (_write_view, write, tkeys, writer) if local else (_write_view, write, tkeys)
+        keys.append(vk)
+    # What the bricks read (and, in the first pass, their histograms), summed.
+    dsk[("stats",)] = (_sum_stats, [("stats", bi) for bi in range(len(bricks))])
+    for bi in range(len(bricks)):
+        dsk[("stats", bi)] = (_take_stats, ("brick", bi))
+    keys.append(("stats",))
+    return dsk, keys
+
+
+def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_done, run: _Runner, progress, stats, need_hist: bool):
     if not todo:
         return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+    shape = tuple(int(v) for v in src.shape)
+    spacing = tuple(float(s) for s in src.spacing)
+    boxes = brick_boxes(shape, req.brick)
     columns = [TextColumn("[bold]building views"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
     t0 = time.perf_counter()
     rays = [0]
+    # The parts of a view until measured: rays of half the image, 48 knots each, 8 bytes a knot
+    # and as much again for the merge.
+    per_view = [max(1 << 20, req.image_px * req.image_px * 48 * 8)]
+    seen = [0]
     with Progress(*columns, disable=not progress, transient=False) as bar:
         task = bar.add_task("build", total=n_views, completed=n_done, rate="")
 
         def on_done(result):
-            rays[0] += result[1]
-            dt = max(1e-9, time.perf_counter() - t0)
-            bar.update(task, advance=1, rate=f"{rays[0] / dt / 1e6:.2f} Mrays/s")
+            if isinstance(result, tuple) and isinstance(result[0], str) and result[0] == "view":
+                rays[0] += result[2]
+                seen[0] = max(seen[0], 2 * int(result[4]))
+                dt = max(1e-9, time.perf_counter() - t0)
+                bar.update(task, advance=1, rate=f"{rays[0] / dt / 1e6:.2f} Mrays/s")
 
-        if scheduler is None:
-            tasks = [dask.delayed(_run_view, pure=False)(r, writer) for r in todo]
-            with _ProgressCallback(on_done):
-                dask.compute(*tasks, scheduler="threads", num_workers=2)
-        elif hasattr(scheduler, "submit"):
-            # A distributed.Client: workers reopen the volume and the store by path.
-            from distributed import as_completed
-
-            futures = [scheduler.submit(_run_view, r, None, pure=False) for r in todo]
-            for fut in as_completed(futures):
-                on_done(fut.result())
-        else:
-            tasks = [dask.delayed(_run_view, pure=False)(r, None) for r in todo]
-            with _ProgressCallback(on_done):
-                dask.compute(*tasks, scheduler=scheduler)
+        i = 0
+        while i < len(todo):
+            count = max(1, min(len(todo) - i, run.budget // max(1, per_view[0])))
+            views = todo[i:i + count]
+            first = stats["passes"] == 0
+            bricks = [BrickRequest(key, open_args, b, shape, spacing, value_range, tuple(views), req, need_hist and first) for b in boxes]
+            dsk, keys = _graph(bricks, views, writer, req, shape, spacing, local=run.client is None)
+            results = run.run(dsk, keys, on_done)
+            for r in results:
+                if isinstance(r, dict) and "bytes_read" in r:
+                    stats["bytes_read"] += r["bytes_read"]
+                    if "histogram" in r:
+                        stats["histogram"] = r["histogram"]
+            stats["passes"] += 1
+            i += count
+            if seen[0]:
+                # Later passes are sized by the largest view's parts measured so far.
+                per_view[0] = seen[0]
+            if writer.closed:
+                break

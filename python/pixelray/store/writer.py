@@ -53,6 +53,10 @@ class StoreWriter:
                 was, now = old.get(key), meta[key]
                 if key == "build" and isinstance(was, dict):
                     was, now = {k: v for k, v in was.items() if k != "ortho3"}, {k: v for k, v in now.items() if k != "ortho3"}
+                if key == "volume" and isinstance(was, dict):
+                    # The histogram is measured while building (by the bricks' first pass).
+                    self._old_histogram = was.get("histogram")
+                    was, now = {k: v for k, v in was.items() if k != "histogram"}, {k: v for k, v in now.items() if k != "histogram"}
                 if was != now:
                     raise PixelrayError(f"{self.path}: was built with different {key} settings; pass --overwrite to rebuild it, or build into another folder.")
             if old.get("views") != meta["views"]:
@@ -73,6 +77,14 @@ class StoreWriter:
             self._lock.close()
             raise PixelrayError(f"{self.path}: another build is writing this store right now.")
         shutil.rmtree(self.path / ".partial", ignore_errors=True)
+
+    def histogram(self) -> list | None:
+        """The histogram of the store being resumed, if an earlier build measured it."""
+        return getattr(self, "_old_histogram", None)
+
+    def set_histogram(self, hist: list) -> None:
+        """Record the volume's histogram (written into the root by `finalize`)."""
+        self.meta["volume"]["histogram"] = list(hist)
 
     def close(self) -> None:
         """Stop accepting views (tasks still running discard theirs) and release the lock."""

@@ -731,17 +731,72 @@ mod simd {
     }
 }
 
+/// Where a ray's uniform steps lie and which of them one walk samples: `t = t0 + k·h` for
+/// `k` in `k0..k_end`, over the stretch `[ta, tb]` of the ray. A cast of the whole volume walks
+/// the whole ray ([`Steps::whole`]); a brick's cast walks the ray's part inside the brick,
+/// on the same steps, so that the parts of one ray join without a seam ([`Steps::part`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Steps {
+    pub t0: f64,
+    pub h: f64,
+    pub k0: usize,
+    pub k_end: usize,
+    pub ta: f64,
+    pub tb: f64,
+    /// The ray goes on before `ta` (after `tb`) in another brick.
+    pub open_start: bool,
+    pub open_end: bool,
+    /// The ray's t tolerance (from its whole length, so that every part uses the same).
+    pub eps_t: f64,
+}
+
+impl Steps {
+    /// Every step of a ray on `[t_in, t_out]`.
+    pub fn whole(t_in: f64, t_out: f64, h: f64) -> Self {
+        let kmax = ((t_out - t_in) / h + 1e-9).floor() as usize;
+        Steps {
+            t0: t_in,
+            h,
+            k0: 0,
+            k_end: kmax + 1,
+            ta: t_in,
+            tb: t_out,
+            open_start: false,
+            open_end: false,
+            eps_t: 1e-9 * (t_out - t_in).max(1.0),
+        }
+    }
+    /// The steps of the ray on `[t_in, t_out]` that lie in `[ta, tb)` (in `[ta, t_out]` where
+    /// `tb` is the ray's end). Two bricks that share a face compute its t alike, so each step
+    /// falls in exactly one brick.
+    pub fn part(t_in: f64, t_out: f64, h: f64, ta: f64, tb: f64) -> Self {
+        let w = Steps::whole(t_in, t_out, h);
+        let at = |t: f64| (((t - t_in) / h).ceil().max(0.0) as usize).min(w.k_end);
+        let open_end = tb < t_out;
+        Steps {
+            k0: if ta > t_in { at(ta) } else { 0 },
+            k_end: if open_end { at(tb) } else { w.k_end },
+            ta,
+            tb,
+            open_start: ta > t_in,
+            open_end,
+            ..w
+        }
+    }
+    #[inline]
+    pub fn t(&self, k: usize) -> f64 {
+        self.t0 + k as i64 as f64 * self.h
+    }
+}
+
 /// Uniform knots `t_in + k·h` (and `t_out`), block by block along the ray (a 3D DDA over the
 /// min–max grid). With `skip`, a run of constant blocks of one value keeps only its first
 /// and last knot. With `mm`, the ray's stretches in non-constant blocks go to `mm.0` and the
 /// values of the constant blocks it crosses widen `mm.1` (for the exact extrema).
-#[allow(clippy::too_many_arguments)]
 fn uniform_blocks(
     vol: &Volume,
     ray: &Ray,
-    t_in: f64,
-    t_out: f64,
-    h: f64,
+    st: Steps,
     skip: bool,
     out: &mut Vec<Knot>,
     mut mm: Option<(&mut Vec<BlockSpan>, &mut [f32; 2])>,
@@ -750,18 +805,27 @@ fn uniform_blocks(
     let dims = vol.dims();
     let ncell = [dims[0].max(2) - 1, dims[1].max(2) - 1, dims[2].max(2) - 1];
     let nb = grid.blocks;
-    let kmax = ((t_out - t_in) / h + 1e-9).floor() as usize;
+    // The step grid's origin (`t_in`) and the stretch walked (`t_a..t_b`): the same for the
+    // whole ray, a part of it for a brick.
+    let (t_in, h, k_end, eps_t) = (st.t0, st.h, st.k_end, st.eps_t);
+    let (t_a, t_b) = (st.ta, st.tb);
     let inv_h = 1.0 / h;
-    let eps_t = 1e-9 * (t_out - t_in).max(1.0);
+    // The knot where the ray enters the brick, unless a step is (all but) there.
+    if st.open_start && (st.k0 >= k_end || st.t(st.k0) - t_a > 1e-6 * h) {
+        out.push(Knot {
+            t: t_a as f32,
+            s: vol.sample(ray.at(t_a)),
+        });
+    }
     let sm = vol.sampler();
     let w = Walk::new(ray, ncell, nb);
     let face = |a: usize, lo: usize, hi: usize| w.face(a, lo, hi);
     let locate = |t: f64| w.locate(t + 4.0 * eps_t);
     // The first step at or after `t` (from step `k` on).
-    let step_at = |t: f64, k: usize| (((t - t_in) * inv_h).ceil().max(0.0) as usize).clamp(k, kmax + 1);
-    let (mut b, mut next) = locate(t_in.min(0.5 * (t_in + t_out) - 4.0 * eps_t));
-    let mut t0 = t_in;
-    let mut k = 0usize;
+    let step_at = |t: f64, k: usize| (((t - t_in) * inv_h).ceil().max(0.0) as usize).clamp(k, k_end);
+    let (mut b, mut next) = locate(t_a.min(0.5 * (t_a + t_b) - 4.0 * eps_t));
+    let mut t0 = t_a;
+    let mut k = st.k0;
     // The value of the constant run the last knots end, and how many knots it has (1 or 2).
     let mut run: Option<(f32, u8)> = None;
     // The blocks are taken in stretches of one kind: non-constant (`None`) or constant with
@@ -849,8 +913,8 @@ fn uniform_blocks(
         } else {
             next[ax]
         };
-        let last = t_next >= t_out - eps_t;
-        let t1 = t_next.min(t_out).max(t0);
+        let last = t_next >= t_b - eps_t;
+        let t1 = t_next.min(t_b).max(t0);
         if !constant {
             if let Some((spans, _)) = mm.as_mut() {
                 spans.push(BlockSpan { t0, t1, block: fb as u32 });
@@ -858,8 +922,8 @@ fn uniform_blocks(
         }
         if last {
             let (ck, ts) = cur.expect("a stretch is open");
-            close(ck, ts, t1, k, kmax + 1, &mut run, &mut mm, out);
-            k = kmax + 1;
+            close(ck, ts, t1, k, k_end, &mut run, &mut mm, out);
+            k = k_end;
             cur = None;
             break;
         }
@@ -881,21 +945,24 @@ fn uniform_blocks(
     }
     debug_assert!(cur.is_none());
     // Knots the walk did not reach (rounding at the far side of the box).
-    if k <= kmax {
+    if k < k_end {
         if let Some((spans, _)) = mm.as_mut() {
             spans.push(BlockSpan {
                 t0,
-                t1: t_out,
+                t1: t_b,
                 block: u32::MAX,
             });
         }
-        sample_steps(&sm, ray, t_in, h, k, kmax + 1, out);
+        sample_steps(&sm, ray, t_in, h, k, k_end, out);
     }
-    let tl = t_in + kmax as f64 * h;
-    if t_out - tl > 1e-6 * h && (t_out as f32) > out.last().map_or(f32::MIN, |k| k.t) {
+    // The last knot at the end of the stretch, unless the last step is (all but) there; where
+    // the ray goes on into another brick, also unless that brick's first step is.
+    let after_last = k_end <= st.k0 || t_b - st.t(k_end - 1) > 1e-6 * h;
+    let before_next = !st.open_end || st.t(k_end) - t_b > 1e-6 * h;
+    if after_last && before_next && (t_b as f32) > out.last().map_or(f32::MIN, |k| k.t) {
         out.push(Knot {
-            t: t_out as f32,
-            s: vol.sample(ray.at(t_out)),
+            t: t_b as f32,
+            s: vol.sample(ray.at(t_b)),
         });
     }
 }
@@ -933,7 +1000,7 @@ pub(crate) fn cast_pixel_mm(
     let h = step_vox * vol.vbox.min_spacing();
     let eps_t = 1e-9 * (t_out - t_in).max(1.0);
     if !exact {
-        uniform_blocks(vol, &ray, t_in, t_out, h, skip_empty, out, None);
+        uniform_blocks(vol, &ray, Steps::whole(t_in, t_out, h), skip_empty, out, None);
         if let Some(tol) = peak_tol {
             refine_peaks(vol, &ray, eps_t, tol, out, &mut scratch.peaks);
         }
@@ -941,7 +1008,14 @@ pub(crate) fn cast_pixel_mm(
     }
     scratch.spans.clear();
     let mut consts = [f32::INFINITY, f32::NEG_INFINITY];
-    uniform_blocks(vol, &ray, t_in, t_out, h, skip_empty, out, Some((&mut scratch.spans, &mut consts)));
+    uniform_blocks(
+        vol,
+        &ray,
+        Steps::whole(t_in, t_out, h),
+        skip_empty,
+        out,
+        Some((&mut scratch.spans, &mut consts)),
+    );
     if let Some(tol) = peak_tol {
         refine_peaks(vol, &ray, eps_t, tol, out, &mut scratch.peaks);
     }
@@ -955,6 +1029,96 @@ pub(crate) fn cast_pixel_mm(
         };
         if !inside {
             walk_cells(vol, &ray, sp.t0, sp.t1, eps_t, &mut mm);
+        }
+    }
+    mm
+}
+
+/// A pixel's ray in voxel coordinates of the whole volume, its interval `[t_in, t_out]` against
+/// the volume's box, and the same ray in the coordinates of a brick whose first grid point is
+/// `origin` (for [`cast_part`]).
+pub(crate) struct PixelRay {
+    pub o: Vec3,
+    pub d: Vec3,
+    pub t_in: f64,
+    pub t_out: f64,
+}
+
+impl PixelRay {
+    pub fn new(cam: &ViewCamera, ix: usize, iy: usize) -> Option<Self> {
+        let (t_in, t_out) = cam.ray_interval(ix, iy)?;
+        let o = cam.ray_origin(ix, iy);
+        let sp = cam.vbox.spacing;
+        let dir = cam.direction;
+        Some(PixelRay {
+            o: [o[0] / sp[0], o[1] / sp[1], o[2] / sp[2]],
+            d: [dir[0] / sp[0], dir[1] / sp[1], dir[2] / sp[2]],
+            t_in,
+            t_out,
+        })
+    }
+    fn local(&self, origin: [usize; 3]) -> Ray {
+        let d = self.d;
+        Ray {
+            o: [
+                self.o[0] - origin[0] as f64,
+                self.o[1] - origin[1] as f64,
+                self.o[2] - origin[2] as f64,
+            ],
+            d,
+            inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]],
+        }
+    }
+}
+
+/// The knots of one ray's part `st` inside a brick (`vol`, whose first grid point is `origin`
+/// in the whole volume) into `out` (cleared first), and their MM-PRI range: the same walk as
+/// [`cast_pixel_mm`] over the part, with the knots where the ray enters and leaves the brick
+/// (unless a step is there), so that every interval between knots lies in one brick (the
+/// peak search and the exact extrema need the cells on both sides of it).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn cast_part(
+    vol: &Volume,
+    origin: [usize; 3],
+    pr: &PixelRay,
+    st: Steps,
+    sampling: Sampling,
+    skip_empty: bool,
+    peak_tol: Option<f32>,
+    exact: bool,
+    out: &mut Vec<Knot>,
+    scratch: &mut CastScratch,
+) -> [f32; 2] {
+    out.clear();
+    let ray = pr.local(origin);
+    let eps_t = st.eps_t;
+    let mut consts = [f32::INFINITY, f32::NEG_INFINITY];
+    if let Sampling::Uniform { .. } = sampling {
+        scratch.spans.clear();
+        let mm = exact.then_some((&mut scratch.spans, &mut consts));
+        uniform_blocks(vol, &ray, st, skip_empty, out, mm);
+    } else {
+        knots_of(vol, &ray, st.ta, st.tb, sampling, skip_empty, out);
+    }
+    if let Some(tol) = peak_tol {
+        refine_peaks(vol, &ray, eps_t, tol, out, &mut scratch.peaks);
+    }
+    let k = super::mm::min_max(out);
+    let mut mm = [k[0].min(consts[0]), k[1].max(consts[1])];
+    if exact && !out.is_empty() {
+        if let Sampling::Uniform { .. } = sampling {
+            let grid = vol.grid();
+            for sp in &scratch.spans {
+                let inside = sp.block != u32::MAX && {
+                    let fb = sp.block as usize;
+                    grid.min[fb] >= mm[0] && grid.max[fb] <= mm[1]
+                };
+                if !inside {
+                    walk_cells(vol, &ray, sp.t0, sp.t1, eps_t, &mut mm);
+                }
+            }
+        } else {
+            walk_cells(vol, &ray, st.ta, st.tb, eps_t, &mut mm);
         }
     }
     mm
@@ -1008,7 +1172,7 @@ fn knots_of(vol: &Volume, ray: &Ray, t_in: f64, t_out: f64, sampling: Sampling, 
     match sampling {
         Sampling::Uniform { step_vox } => {
             let h = step_vox * vol.vbox.min_spacing();
-            uniform_blocks(vol, ray, t_in, t_out, h, skip_empty, out, None);
+            uniform_blocks(vol, ray, Steps::whole(t_in, t_out, h), skip_empty, out, None);
         }
         Sampling::Faces => {
             // Next plane crossing per axis and the t between crossings.

@@ -10,11 +10,13 @@
 //! tiles of `tile_px²` in row-major tile order, pixels row-major inside a tile, so the knots
 //! of one tile are contiguous (a client can fetch part of a view).
 
+pub mod brick;
 pub mod cast;
 mod ls;
 pub(crate) mod mm;
 mod rls;
 
+pub use brick::{cast_brick, merge_tile, pixel_rect, PartRef, PartialRays, TilePri};
 pub use cast::{cast_pixel, exact_min_max, Sampling};
 pub use ls::LsPri;
 pub use mm::MmPri;

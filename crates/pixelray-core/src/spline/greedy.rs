@@ -32,7 +32,7 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
     let mut pin = pins.next().unwrap_or(usize::MAX);
     // Every segment ends at knot j − 1 (the last one that fit).
     while j < n {
-        if j == pin && j + 1 < n {
+        if j == pin {
             // A pin ends the segment on itself if the line to it stays within the cone.
             let k = knots[j];
             let m = (k.s as f64 - os) / (k.t as f64 - ot).max(1e-30);
@@ -47,8 +47,9 @@ pub fn lokovic_veach_pinned(knots: &[Knot], eps: f32, pins: &[u32], out: &mut Ve
                 continue;
             }
         } else {
-            // The knots up to the next pin (a pin at the end is a plain knot), in one loop.
-            let stop = if pin < n - 1 { pin } else { n };
+            // The knots up to the next pin, in one loop (a pin at the end keeps the last knot's
+            // exact value too, as a brick's part needs to join the next).
+            let stop = pin.min(n);
             let mut all_fit = true;
             for k in &knots[j..stop] {
                 let dt = (k.t as f64 - ot).max(1e-30);
