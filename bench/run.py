@@ -440,6 +440,79 @@ def bench_web(args):
     return res
 
 
+def _scaled_zarr(path, n, dtype="<u2"):
+    """Embryo (real data) resampled trilinearly to n³ and written as a chunked Zarr array of
+    `dtype` (the bench's stand-in for a large 16-bit volume), in slabs of 64 z-planes."""
+    import zarr
+
+    _, data, _, _ = load("embryo")
+    data = data.astype(np.float32)
+    a = zarr.create_array(str(path), shape=(n, n, n), chunks=(64, 64, 64), dtype=dtype, fill_value=0, overwrite=True)
+
+    def axis(m):
+        x = np.linspace(0, m - 1, n)
+        i0 = np.minimum(np.floor(x).astype(int), m - 2)
+        return i0, (x - i0).astype(np.float32)
+
+    (z0i, zw), (y0i, yw), (x0i, xw) = axis(data.shape[0]), axis(data.shape[1]), axis(data.shape[2])
+    top = float(np.iinfo(np.dtype(dtype)).max)
+    for z0 in range(0, n, 64):
+        zi, w = z0i[z0:z0 + 64], zw[z0:z0 + 64, None, None]
+        slab = data[zi] * (1 - w) + data[zi + 1] * w
+        slab = slab[:, y0i] * (1 - yw[None, :, None]) + slab[:, y0i + 1] * yw[None, :, None]
+        slab = slab[:, :, x0i] * (1 - xw) + slab[:, :, x0i + 1] * xw
+        a[z0:z0 + 64] = np.clip(slab * top, 0, top).astype(dtype)
+    return path
+
+
+def _timed_build(volume, out, extra, env=None):
+    """`pixelray build` end to end as a user runs it: wall time, peak RSS, the store's summary."""
+    cmd = ["/usr/bin/time", "-f", "%e %M", str(ROOT / ".venv" / "bin" / "pixelray"), "build", str(volume), "--out", str(out), "--overwrite",
+           "--value-range", "0,65535", "--no-progress", *extra]
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"build failed: {r.stderr[-2000:]}")
+    _, rss_kb = r.stderr.strip().splitlines()[-1].split()
+    summary = json.loads((Path(out) / "zarr.json").read_text())["attributes"]["pixelray"]["summary"]
+    return wall, int(rss_kb) * 1024, summary
+
+
+def bench_scale(args):
+    """Brick-major builds of one volume resampled to n³ (16-bit Zarr), level 0, 512²: whole
+    command wall time per view, throughput in samples along rays per second, bytes read, peak
+    RSS; and one worker process against two at 256³."""
+    rows = []
+    with tempfile.TemporaryDirectory(dir=str(ROOT)) as d:
+        d = Path(d)
+        for n in args.scale_sizes:
+            vol = _scaled_zarr(d / f"v{n}.zarr", n)
+            vol_bytes = n ** 3 * 2
+            out = d / f"s{n}.pri"
+            wall, rss, summ = _timed_build(vol, out, ["--level", "0", "--image-px", "512", "--brick", "128"])
+            views = summ["views"]
+            st = pixelray.open_store(out)
+            raw = sum(int(v._group.attrs["raw_knots"]) for v in st.views)
+            row = {"n": n, "views": views, "wall_s": wall, "per_view_s": wall / views, "build_s": summ["last_build_seconds"], "peak_rss": rss,
+                   "bytes_read": summ["last_build_bytes_read"], "volume_bytes": vol_bytes, "passes": summ["last_build_passes"],
+                   "bytes_per_view": summ["bytes_per_view"], "samples_per_s": raw / summ["last_build_seconds"]}
+            rows.append(row)
+            print(f"scale {n}³: {wall:.1f} s for {views} views ({row['per_view_s']:.2f} s/view), {row['samples_per_s'] / 1e6:.1f} M samples/s, "
+                  f"read {row['bytes_read'] / vol_bytes:.3f}× the volume, peak RSS {rss / 2**20:.0f} MiB, {row['bytes_per_view'] / 1e6:.2f} MB/view", flush=True)
+        n = 256
+        vol = d / f"v{n}.zarr"
+        if not vol.exists():
+            _scaled_zarr(vol, n)
+        workers = {}
+        for w in (1, 2):
+            wall, rss, summ = _timed_build(vol, d / f"w{w}.pri", ["--level", "0", "--image-px", "512", "--brick", "128", "--workers", str(w),
+                                                                  "--threads-per-worker", "1", "--memory-limit", "1.5GiB"])
+            workers[w] = {"wall_s": wall, "build_s": summ["last_build_seconds"], "peak_rss_client": rss}
+            print(f"scale workers {w}: {wall:.1f} s ({summ['last_build_seconds']:.1f} s building)", flush=True)
+    return {"sizes": rows, "workers": workers}
+
+
 def machine():
     cpu = ""
     try:
@@ -456,7 +529,7 @@ def machine():
 
 
 # The summary's sections, in order, by the result they show and their title's start.
-SECTIONS = [("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
+SECTIONS = [("scale", "## Scale"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
             ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("modes", "## Fidelity of every mode"),
             ("offsample", "## Views between the samples"), ("web", "## The browser client")]
 
@@ -491,6 +564,18 @@ def write_summary(res, kept=None):
         L += ["Sections and the run that measured them (`--only` reruns one section and keeps the others): "
               + "; ".join(f"{k}: {v}" for k, v in sorted(res["provenance"].items())) + ". "
               "Machines differ between sections: compare timings within a section, where VTK ran in the same run.", ""]
+    if res.get("scale"):
+        sc = res["scale"]
+        L += ["## Scale: brick-major builds end to end (`pixelray build`, level 0, 512², brick 128, local threads)", "",
+              "Embryo resampled to n³ and written as 16-bit Zarr (64³ chunks); each figure is the whole command's wall time, from start to the "
+              "finished store. Samples/s counts the knots the cast produced along the rays (before simplification), per second of build.", "",
+              "| volume | views | wall (s) | s/view | M samples/s | bytes read / volume | passes | peak RSS (MiB) | store MB/view |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in sc["sizes"]:
+            L.append(f"| {r['n']}³ u16 | {r['views']} | {r['wall_s']:.1f} | {r['per_view_s']:.2f} | {r['samples_per_s'] / 1e6:.1f} | "
+                     f"{r['bytes_read'] / r['volume_bytes']:.3f} | {r['passes']} | {r['peak_rss'] / 2**20:.0f} | {r['bytes_per_view'] / 1e6:.2f} |")
+        w = sc["workers"]
+        L += ["", f"Workers at 256³ (`--workers N --threads-per-worker 1 --memory-limit 1.5GiB`): one {w['1']['wall_s'] if '1' in w else w[1]['wall_s']:.1f} s, "
+              f"two {w['2']['wall_s'] if '2' in w else w[2]['wall_s']:.1f} s wall.", ""]
     if res.get("build"):
         L += ["## Build time per view at 512², one cast for MM + LS (+ RLS), vs VTK in the same run", "",
               "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99), "
@@ -610,10 +695,11 @@ def write_summary(res, kept=None):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"), action="append")
+    ap.add_argument("--only", choices=("scale", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--modes-px", type=int, default=128)
+    ap.add_argument("--scale-sizes", type=int, nargs="+", default=[128, 256, 512], help="scale: volume edges to build (1024 takes a few minutes)")
     ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--tfedit-repeats", type=int, default=10,
@@ -624,7 +710,7 @@ def main():
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     args = ap.parse_args()
-    only = set(args.only or ("build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -637,6 +723,8 @@ def main():
         secs, prov = md_sections((ROOT / "bench" / "RESULTS.md").read_text())
         kept = {k: v for k, v in secs.items() if k not in only and not res.get(k)}
         res.setdefault("provenance", {}).update({k: prov[k] for k in kept if k in prov})
+    if "scale" in only:
+        res["scale"] = bench_scale(args)
     if "build" in only:
         res["build"] = bench_build(args, args.vtk_python)
     if "rd" in only:

@@ -5,7 +5,7 @@ from typing import Any, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify",
+__all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "brick_tiles",
            "TransferFunction", "ViewSample", "render_modes", "oracle_render", "Ortho3", "warp_render", "lsi_images", "mm_slab_values"]
 
 __version__: str
@@ -31,6 +31,16 @@ def cast_view(volume: Volume, direction: list[float], up: list[float] | None, *,
 def cast_ray(volume: Volume, direction: list[float], up: list[float] | None, *, image_px: int, ix: int, iy: int, sampling: str = "uniform",
              step_vox: float = 0.5, skip_empty: bool = True, peak_tol: float | None = None) -> npt.NDArray[np.float32]: ...
 def simplify(knots: npt.NDArray[np.float32], *, method: str, epsilon: float) -> npt.NDArray[np.float32]: ...
+def camera(dims: list[int], spacing: list[float], direction: list[float], up: list[float] | None, image_px: int) -> dict[str, Any]: ...
+def cast_brick(volume: Volume, origin: list[int], dims: list[int], direction: list[float], up: list[float] | None, *, image_px: int,
+               sampling: str = "uniform", step_vox: float = 0.5, simplifier: str = "lokovic_veach", epsilon: float = 0.005, tile_px: int = 64,
+               skip_empty: bool = True, exact_mm: bool = False, peaks: bool = True, pin_extrema: bool = True,
+               presimplify: bool = True) -> dict[str, Any]: ...
+def merge_tile(parts: list[tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint32], npt.NDArray[np.float32], npt.NDArray[np.float32]]], *,
+               image_px: int, tile: int, tile_px: int = 64, simplifier: str = "lokovic_veach", epsilon: float = 0.005, pin_extrema: bool = True,
+               rls: bool = True, presimplified: bool = True) -> dict[str, Any]: ...
+def brick_tiles(dims: list[int], spacing: list[float], direction: list[float], up: list[float] | None, lo: list[int], hi: list[int], *,
+                image_px: int, tile_px: int) -> list[int]: ...
 
 @final
 class TransferFunction:

@@ -413,7 +413,7 @@ class _Runner:
                     budget = int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") * 0.25)
                 except (ValueError, OSError, AttributeError):
                     budget = 2 << 30
-        self.budget = max(64 << 20, int(budget))
+        self.budget = max(1 << 20, int(budget))
 
     def run(self, dsk: dict, keys: list, on_done) -> list:
         if self.client is not None:

@@ -1,0 +1,231 @@
+"""The brick-major, out-of-core build (docs/scale.md): bricks against the whole-volume cast,
+the ε bound per ray, bytes read, memory held, and a cluster that loses a worker."""
+
+import hashlib
+import importlib
+import json
+import os
+import signal
+import threading
+import time
+import weakref
+
+import numpy as np
+import pytest
+
+import pixelray
+from pixelray import _core
+from pixelray.volume_io import Box
+from pixelray.volume_io.base import ArrayVolume
+
+from conftest import real_volume
+
+build_mod = importlib.import_module("pixelray.precompute.build")
+
+
+def psnr(a, b):
+    mse = float(np.mean((a - b) ** 2))
+    return np.inf if mse == 0 else 10 * np.log10(1.0 / mse)
+
+
+@pytest.fixture(scope="module")
+def one_brick(tmp_path_factory):
+    """Each real volume (16-bit, float) built as one brick (the whole-volume cast), and with
+    the exact extrema of the trilinear field as its MM-PRI (the ground truth of MIP)."""
+    out = {}
+    for kind in ("ct_head", "sim"):
+        src = real_volume(kind)
+        d = tmp_path_factory.mktemp(f"whole-{kind}")
+        args = dict(level=0, image_px=64, tile_px=16, brick=4096, progress=False)
+        whole = pixelray.open_store(pixelray.build(src, out=d / "s.pri", **args))
+        exact = pixelray.open_store(pixelray.build(src, out=d / "exact.pri", exact_mm=True, **args))
+        out[kind] = (src, whole, exact)
+    return out
+
+
+@pytest.mark.parametrize("kind", ["ct_head", "sim"])
+@pytest.mark.parametrize("brick", [16, 40])
+@pytest.mark.parametrize("presimplify", [True, False])
+def test_brick_builds_render_as_the_whole_volume_cast(one_brick, tmp_path, kind, brick, presimplify):
+    """MIP: the bricks' maxima are never more than 1/255 below the whole cast's, nor above the
+    field's true maximum (a brick's knots where rays cross its faces are exact samples, so they
+    may find peaks the whole cast's steps pass over). Emission–absorption ≥ 55 dB."""
+    src, whole, exact = one_brick[kind]
+    st = pixelray.open_store(pixelray.build(src, out=tmp_path / "b.pri", level=0, image_px=64, tile_px=16, brick=brick, presimplify=presimplify, progress=False))
+    assert len(build_mod.brick_boxes(src.shape, brick)) > 1
+    worst_below, worst_above, worst_ea = 0.0, 0.0, np.inf
+    for a, b, e in zip(whole.views, st.views, exact.views):
+        ma, mb, me = a.mm()[..., 1], b.mm()[..., 1], e.mm()[..., 1]
+        assert np.array_equal(np.isnan(ma), np.isnan(mb))
+        hit = ~np.isnan(ma)
+        worst_below = max(worst_below, float((ma - mb)[hit].max()))
+        worst_above = max(worst_above, float((mb - me)[hit].max()))
+        ra = pixelray.render(whole, a, mode="emission_absorption", tf="ct_bone")
+        rb = pixelray.render(st, b, mode="emission_absorption", tf="ct_bone")
+        worst_ea = min(worst_ea, psnr(ra, rb))
+    assert worst_below <= 1 / 255, f"MIP {worst_below * 255:.2f}/255 below the whole volume's"
+    assert worst_above <= 1 / 255, f"MIP {worst_above * 255:.2f}/255 above the field's maximum"
+    assert worst_ea >= 55, f"emission-absorption {worst_ea:.1f} dB"
+    # The histogram the bricks measured is the whole volume's.
+    assert st.volume["histogram"] == whole.volume["histogram"]
+    assert sum(st.volume["histogram"]) == int(np.prod(src.shape))
+
+
+@pytest.mark.parametrize("kind", ["ct_head", "sim"])
+def test_every_original_sample_is_within_epsilon_of_the_merged_ray(kind):
+    """Through the build's own tasks (before quantisation): each ray's samples on its step
+    grid, evaluated directly, lie within ε of the spline merged from its bricks."""
+    src = real_volume(kind)
+    eps, px = 0.01, 48
+    req = build_mod.BuildRequest(0, px, eps, "uniform", 0.5, "lokovic_veach", 16, "icosahedron", brick=24)
+    lo, hi = src.value_range
+    dims = [src.shape[2], src.shape[1], src.shape[0]]
+    vol = _core.Volume(pixelray.volume_io.load_normalised(src), src.spacing)
+    build_mod._SOURCES["test"] = src
+    for d in ([0.3, -0.5, 0.8], [1.0, 0.0, 0.0]):
+        cam = _core.camera(dims, list(src.spacing), d, None, px)
+        v = build_mod.ViewSpec(0, tuple(cam["direction"]), tuple(cam["up"]))
+        outs = [build_mod._cast_brick(build_mod.BrickRequest("test", (src.path, ()), b, src.shape, src.spacing, (lo, hi), (v,), req, False))
+                for b in build_mod.brick_boxes(src.shape, req.brick)]
+        tiles = {}
+        for t in range(9):
+            parts = [o["parts"][(0, t)] for o in outs if (0, t) in o["parts"]]
+            if parts:
+                tiles[t] = build_mod._merge_tile(parts, t, req)
+        pri = build_mod.assemble_view(tiles, px, 16)
+        offs = np.asarray(_core.tile_order(px, 16))
+        counts_in_order = pri["ls_counts"].ravel()[offs]
+        starts = np.concatenate(([0], np.cumsum(counts_in_order))).astype(np.int64)
+        where = {int(p): i for i, p in enumerate(offs)}
+        checked = 0
+        for iy in range(0, px, 3):
+            for ix in range(0, px, 3):
+                orig = _core.cast_ray(vol, list(v.direction), list(v.up), image_px=px, ix=ix, iy=iy)
+                i = where[iy * px + ix]
+                knots = pri["ls_knots"][int(starts[i]):int(starts[i + 1])]
+                assert (orig.shape[0] == 0) == (knots.shape[0] == 0)
+                if orig.shape[0] == 0:
+                    continue
+                assert np.all(np.diff(knots[:, 0]) > 0)
+                err = np.abs(np.interp(orig[:, 0], knots[:, 0], knots[:, 1]) - orig[:, 1]).max()
+                assert err <= eps + 2e-5, f"pixel ({ix}, {iy}) of {d}: {err}"
+                checked += 1
+        assert checked > 50
+
+
+class CountingVolume(ArrayVolume):
+    """A source that counts the bytes it hands out and how many read arrays are alive."""
+
+    def __init__(self, array, value_range):
+        super().__init__("counting.npy", array, (1.0, 1.0, 1.0), value_range=value_range)
+        self.bytes_read = 0
+        self.live = 0
+        self.most_live = 0
+        self._lock = threading.Lock()
+
+    def _gone(self):
+        with self._lock:
+            self.live -= 1
+
+    def read(self, box: Box) -> np.ndarray:
+        a = np.array(super().read(box))
+        with self._lock:
+            self.bytes_read += a.nbytes
+            self.live += 1
+            self.most_live = max(self.most_live, self.live)
+        weakref.finalize(a, self._gone)
+        return a
+
+
+@pytest.mark.parametrize("dtype", ["u1", "<u2", "<f4"])
+def test_a_level_2_build_reads_the_volume_once_and_holds_few_bricks(tmp_path, dtype):
+    src0 = real_volume("sim")
+    data = src0.read(Box(0, 64, 0, 64, 0, 64))
+    lo, hi = float(data.min()), float(data.max())
+    if dtype != "<f4":
+        data = np.round((data - lo) / (hi - lo) * np.iinfo(np.dtype(dtype)).max).astype(dtype)
+        lo, hi = 0.0, float(np.iinfo(np.dtype(dtype)).max)
+    src = CountingVolume(data, (lo, hi))
+    st = pixelray.open_store(pixelray.build(src, out=tmp_path / "s.pri", level=2, image_px=32, tile_px=16, brick=32, threads=2, progress=False))
+    assert st.complete and len(st.views) == 162
+    assert src.bytes_read <= 1.05 * data.nbytes, f"read {src.bytes_read / data.nbytes:.3f}× the volume"
+    assert st.meta["summary"]["last_build_bytes_read"] == src.bytes_read
+    # One raw brick per thread at most is alive at a time (each is dropped once normalised).
+    assert src.most_live <= 2
+
+
+def test_passes_follow_the_memory_budget(tmp_path):
+    """A budget too small for every view's parts at once splits the views into passes, each
+    reading the volume once; the store is the same as a one-pass build's."""
+    src = real_volume("sim")
+    one = pixelray.build(src, out=tmp_path / "one.pri", level=1, image_px=32, tile_px=16, brick=32, progress=False)
+    many = pixelray.build(src, out=tmp_path / "many.pri", level=1, image_px=32, tile_px=16, brick=32, progress=False, memory_budget_bytes=8 << 20)
+    s1, s2 = pixelray.open_store(one), pixelray.open_store(many)
+    assert s1.meta["summary"]["last_build_passes"] == 1
+    assert s2.meta["summary"]["last_build_passes"] > 1
+    assert s2.meta["summary"]["last_build_bytes_read"] == s2.meta["summary"]["last_build_passes"] * s1.meta["summary"]["last_build_bytes_read"]
+    assert digest(one / "views") == digest(many / "views")
+
+
+def digest(root):
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*")):
+        if p.is_file():
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def test_a_cluster_build_survives_a_killed_worker(tmp_path):
+    """SIGKILL one of two worker processes mid-build: the build completes, and its views are
+    byte-identical to an uninterrupted build's."""
+    import distributed
+
+    src = real_volume("sim")
+    args = dict(level=2, image_px=40, tile_px=16, brick=32, progress=False)
+    ref = pixelray.build(src, out=tmp_path / "ref.pri", **args)
+    out = tmp_path / "killed.pri"
+    killed = {}
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        pids = client.run(os.getpid)
+
+        def killer():
+            deadline = time.monotonic() + 120
+            views = out / "views"
+            while time.monotonic() < deadline:
+                if views.exists() and sum(1 for p in views.iterdir() if p.is_dir()) >= 1:
+                    pid = sorted(pids.values())[0]
+                    killed["views_done"] = sum(1 for p in views.iterdir() if p.is_dir())
+                    os.kill(pid, signal.SIGKILL)
+                    killed["pid"] = pid
+                    return
+                time.sleep(0.01)
+
+        t = threading.Thread(target=killer)
+        t.start()
+        pixelray.build(src, out=out, scheduler=client, **args)
+        t.join()
+    assert "pid" in killed, "the build finished before a worker could be killed"
+    assert killed["views_done"] < 162
+    st = pixelray.open_store(out)
+    assert st.complete and len(st.views) == 162
+    assert digest(out / "views") == digest(ref / "views")
+    a = json.loads((out / "zarr.json").read_text())["attributes"]["pixelray"]
+    b = json.loads((ref / "zarr.json").read_text())["attributes"]["pixelray"]
+    assert a["volume"] == b["volume"] and a["views"] == b["views"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--memory-limit", "lots"], "is not a size"),
+    (["--memory-limit", "1MB"], "below 64 MiB"),
+    (["--workers", "0"], "--workers 0 must be"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "exclusive"),
+    (["--brick", "2"], "brick size 2"),
+])
+def test_bad_cluster_options_are_one_sentence(tmp_path, capsys, args, message):
+    from pixelray.cli import main
+
+    src = real_volume("sim")
+    rc = main(["build", src.path, "--spacing", "1,1,1", "--out", str(tmp_path / "s.pri"), "--level", "0", "--image-px", "16", "--no-progress", *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and "Traceback" not in err
