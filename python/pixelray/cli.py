@@ -158,8 +158,9 @@ def _build_scheduler(a):
             yield client, None, None
         return
     threads = a.threads_per_worker or max(1, (os.cpu_count() or 1) // a.workers)
+    # The core's own thread pool in each worker gets the worker's threads, not every core.
     with distributed.LocalCluster(n_workers=a.workers, threads_per_worker=threads, processes=True, memory_limit=budget or "auto",
-                                  dashboard_address=":0", silence_logs=logging.ERROR) as cluster, distributed.Client(cluster) as client:
+                                  dashboard_address=":0", silence_logs=logging.ERROR, env={"RAYON_NUM_THREADS": str(threads)}) as cluster, distributed.Client(cluster) as client:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
         yield client, None, None
 
