@@ -37,6 +37,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -513,6 +514,117 @@ def bench_scale(args):
     return {"sizes": rows, "workers": workers}
 
 
+def _peak_rss_tree(proc, peaks):
+    """Poll `proc` and its descendants every 0.2 s; `peaks[pid] = (name, largest RSS)`."""
+    import psutil
+
+    try:
+        root = psutil.Process(proc.pid)
+    except psutil.Error:
+        return
+    while proc.poll() is None:
+        try:
+            for p in [root, *root.children(recursive=True)]:
+                try:
+                    rss = p.memory_info().rss
+                    name = " ".join(p.cmdline()[1:4])[:60]
+                except psutil.Error:
+                    continue
+                if rss > peaks.get(p.pid, ("", 0))[1]:
+                    peaks[p.pid] = (name, rss)
+        except psutil.Error:
+            pass
+        time.sleep(0.2)
+
+
+def _zstd_bytes(path):
+    """The Zarr volume at `path` compressed losslessly with zstd level 3, chunk by chunk (64³)."""
+    import zarr
+    from numcodecs import Zstd
+
+    a = zarr.open_array(str(path), mode="r")
+    codec = Zstd(level=3)
+    total = 0
+    for z0 in range(0, a.shape[0], 64):
+        slab = np.ascontiguousarray(a[z0:z0 + 64])
+        for y0 in range(0, a.shape[1], 64):
+            for x0 in range(0, a.shape[2], 64):
+                total += len(codec.encode(np.ascontiguousarray(slab[:, y0:y0 + 64, x0:x0 + 64])))
+    return total
+
+
+def bench_ondemand(args):
+    """On-demand view samples (`pixelray serve --volume`): embryo resampled to n³ (16-bit Zarr),
+    a level-0 store at 512², then requests at directions between its samples over HTTP; the
+    time from the POST to the sample written, and to its bytes fetched (mm + LS-PRI) over
+    loopback. The first request runs while the server still reads its bricks; the others are
+    warm. With 1024 in the sizes, also the level-1 build of that volume on 2 local workers at
+    --memory-limit 1.5GiB: wall time, peak RSS per process, bytes read, bytes per view vs the
+    volume's zstd size."""
+    import urllib.request
+
+    from pixelray.server import Served
+
+    def get(url, data=None):
+        req = urllib.request.Request(url, data=data, method="POST" if data is not None else "GET", headers={"Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=600) as r:
+            return r.read()
+
+    rows, big = [], None
+    with tempfile.TemporaryDirectory(dir=str(ROOT)) as d:
+        d = Path(d)
+        for n in args.ondemand_sizes:
+            vol = _scaled_zarr(d / f"v{n}.zarr", n)
+            out = d / f"s{n}.pri"
+            wall, rss, summ = _timed_build(vol, out, ["--level", "0", "--image-px", "512", "--brick", "128"])
+            st = pixelray.open_store(out)
+            # Level-1 directions: each between level-0 samples.
+            dirs, lvls, _ = pixelray._core.view_sphere("icosahedron", 1)
+            between = [[-float(c) for c in v] for v, lv in zip(dirs, lvls) if lv == 1][:4]
+            times = []
+            with Served(out, "--volume") as url:
+                for k, dvec in enumerate(between):
+                    t0 = time.perf_counter()
+                    job = json.loads(get(url + f"api/datasets/{out.name}/views", json.dumps({"direction": dvec, "client": f"bench{k}"}).encode()))
+                    while job["status"] in ("queued", "running"):
+                        time.sleep(0.01)
+                        job = json.loads(get(url + f"api/datasets/{out.name}/views/{job['job']}"))
+                    t_written = time.perf_counter() - t0
+                    assert job["status"] == "done", job
+                    vid = job["view"]["id"] - 1_000_000
+                    files = [f for a in ("mm", "ls_counts", "ls_t", "ls_s") for f in (out / "ondemand" / f"{vid:06d}" / a).rglob("*") if f.is_file()]
+                    got = sum(len(get(url + f"stores/{out.name}/" + f.relative_to(out).as_posix())) for f in files)
+                    t_fetched = time.perf_counter() - t0
+                    times.append({"written_s": t_written, "fetched_s": t_fetched, "bytes": got, "compute_s": job.get("compute_seconds")})
+                    print(f"ondemand {n}³ request {k}: written {t_written:.2f} s, fetched {t_fetched:.2f} s ({got / 1e6:.2f} MB)", flush=True)
+            rows.append({"n": n, "build_wall_s": wall, "build_views": summ["views"], "build_per_view_s": wall / summ["views"], "build_peak_rss": rss,
+                         "requests": times})
+            if n >= 1024:
+                zbytes = _zstd_bytes(vol)
+                cmd = [str(ROOT / ".venv" / "bin" / "pixelray"), "build", str(vol), "--out", str(d / "w2.pri"), "--overwrite", "--value-range", "0,65535",
+                       "--no-progress", "--level", "1", "--image-px", "512", "--brick", "128", "--workers", "2", "--threads-per-worker", "1",
+                       "--memory-limit", "1.5GiB"]
+                peaks: dict = {}
+                t0 = time.perf_counter()
+                proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                poll = threading.Thread(target=_peak_rss_tree, args=(proc, peaks))
+                poll.start()
+                so, se = proc.communicate()
+                poll.join()
+                bwall = time.perf_counter() - t0
+                if proc.returncode != 0:
+                    raise RuntimeError(f"2-worker build failed: {se[-2000:]}")
+                bs = pixelray.open_store(d / "w2.pri").meta["summary"]
+                workers = sorted((r for name, r in peaks.values() if "distributed" in name or "spawn" in name or "multiprocessing" in name), reverse=True)
+                big = {"n": n, "wall_s": bwall, "views": bs["views"], "per_view_s": bwall / bs["views"], "bytes_read": bs["last_build_bytes_read"],
+                       "volume_bytes": n ** 3 * 2, "bytes_per_view": bs["bytes_per_view"], "zstd_bytes": zbytes,
+                       "peak_rss": {str(pid): {"cmd": name, "rss": r} for pid, (name, r) in peaks.items()}, "worker_peaks": workers[:2]}
+                print(f"1024³ level 1, 2 workers: {bwall:.0f} s ({big['per_view_s']:.2f} s/view), read {big['bytes_read'] / big['volume_bytes']:.3f}×, "
+                      f"worker peaks {[f'{w / 2**20:.0f} MiB' for w in workers[:2]]}, {bs['bytes_per_view'] / 1e6:.2f} MB/view vs zstd volume "
+                      f"{zbytes / 1e6:.1f} MB", flush=True)
+    return {"sizes": rows, "cluster": big}
+
+
 def machine():
     cpu = ""
     try:
@@ -529,7 +641,7 @@ def machine():
 
 
 # The summary's sections, in order, by the result they show and their title's start.
-SECTIONS = [("scale", "## Scale"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
+SECTIONS = [("scale", "## Scale"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
             ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("modes", "## Fidelity of every mode"),
             ("offsample", "## Views between the samples"), ("web", "## The browser client")]
 
@@ -576,6 +688,23 @@ def write_summary(res, kept=None):
         w = sc["workers"]
         L += ["", f"Workers at 256³ (`--workers N --threads-per-worker 1 --memory-limit 1.5GiB`): one {w['1']['wall_s'] if '1' in w else w[1]['wall_s']:.1f} s, "
               f"two {w['2']['wall_s'] if '2' in w else w[2]['wall_s']:.1f} s wall.", ""]
+    if res.get("ondemand"):
+        od = res["ondemand"]
+        L += ["## On demand: view samples computed where the user stops (`pixelray serve STORE --volume`)", "",
+              "Embryo resampled to n³ (16-bit Zarr), a level-0 store at 512² (its build time end to end, 2 threads), then four POSTs at level-1 directions "
+              "(between the samples) over loopback, one after another: the time from the POST to the sample written (polled every 10 ms), and to its "
+              "MM-PRI and LS-PRI bytes fetched. Request 1 runs while the server still reads its bricks into memory.", "",
+              "| volume | level-0 build (s/view) | request | written (s) | fetched (s) | MB |", "|---|---|---|---|---|---|"]
+        for r in od["sizes"]:
+            for k, q in enumerate(r["requests"]):
+                L.append(f"| {r['n']}³ u16 | {r['build_per_view_s']:.2f} | {k + 1} | {q['written_s']:.2f} | {q['fetched_s']:.2f} | {q['bytes'] / 1e6:.2f} |")
+        if od.get("cluster"):
+            c = od["cluster"]
+            peaks = ", ".join(f"{w / 2**20:.0f} MiB" for w in c["worker_peaks"])
+            L += ["", f"{c['n']}³ u16, level 1 ({c['views']} views, 512²) on `--workers 2 --threads-per-worker 1 --memory-limit 1.5GiB`: "
+                  f"{c['wall_s']:.0f} s wall ({c['per_view_s']:.2f} s/view), bytes read {c['bytes_read'] / c['volume_bytes']:.3f}× the volume, "
+                  f"peak RSS per worker {peaks}, {c['bytes_per_view'] / 1e6:.2f} MB per view against {c['zstd_bytes'] / 1e6:.1f} MB for the whole volume in zstd-3."]
+        L.append("")
     if res.get("build"):
         L += ["## Build time per view at 512², one cast for MM + LS (+ RLS), vs VTK in the same run", "",
               "VTK renders the same view with the CT preset (its space leaping skips what that TF makes transparent, and rays stop at opacity 0.99), "
@@ -695,11 +824,12 @@ def write_summary(res, kept=None):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"), action="append")
+    ap.add_argument("--only", choices=("scale", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--modes-px", type=int, default=128)
     ap.add_argument("--scale-sizes", type=int, nargs="+", default=[128, 256, 512], help="scale: volume edges to build (1024 takes a few minutes)")
+    ap.add_argument("--ondemand-sizes", type=int, nargs="+", default=[256, 1024], help="ondemand: volume edges (1024 adds the 2-worker level-1 build)")
     ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--tfedit-repeats", type=int, default=10,
@@ -710,7 +840,7 @@ def main():
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     args = ap.parse_args()
-    only = set(args.only or ("scale", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -725,6 +855,8 @@ def main():
         res.setdefault("provenance", {}).update({k: prov[k] for k in kept if k in prov})
     if "scale" in only:
         res["scale"] = bench_scale(args)
+    if "ondemand" in only:
+        res["ondemand"] = bench_ondemand(args)
     if "build" in only:
         res["build"] = bench_build(args, args.vtk_python)
     if "rd" in only:

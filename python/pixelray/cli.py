@@ -50,6 +50,7 @@ def _volume_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--endianness", choices=("little", "big"), help="raw: byte order (default little)")
     g.add_argument("--dataset", help="HDF5 dataset or Zarr array name inside the file")
     g.add_argument("--value-range", type=_pair, help="LOW,HIGH scalar range mapped to [0, 1] (default: measured)")
+    g.add_argument("--source-level", type=int, help="OME-Zarr pyramid level to cast (default: the coarsest whose voxels are no larger than a pixel)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -89,6 +90,10 @@ def _parser() -> argparse.ArgumentParser:
     sv.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback 127.0.0.1)")
     sv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     sv.add_argument("--throttle", metavar="MBIT,LATENCY_MS", help="simulate a slow link for benchmarks, e.g. 50,40")
+    sv.add_argument("--volume", action="append", nargs="?", const="", metavar="[NAME=]SOURCE",
+                    help="compute view samples on demand from this source volume (for the store NAME, or the only one; "
+                         "bare: every store, from the source it records); repeatable")
+    sv.add_argument("--compute-workers", type=int, help="threads casting on-demand view samples (default every core)")
 
     r = sub.add_parser("render", help="render a view sample, or any view, of a store to PNG on the CPU")
     r.add_argument("store")
@@ -169,7 +174,8 @@ def _cmd_build(a) -> int:
     from .precompute import build
     from .volume_io import open_volume
 
-    src = open_volume(a.volume, dims=a.dims, dtype=a.dtype, spacing=a.spacing, endianness=a.endianness, dataset=a.dataset, value_range=a.value_range)
+    src = open_volume(a.volume, dims=a.dims, dtype=a.dtype, spacing=a.spacing, endianness=a.endianness, dataset=a.dataset, value_range=a.value_range,
+                      source_level=a.source_level)
     with _build_scheduler(a) as (sched, threads, budget):
         path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, sampling=a.sampling, step_vox=a.step,
                      simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
@@ -186,7 +192,9 @@ def _cmd_info(a) -> int:
     b, v, q = st.build_params, st.volume, st.quant
     print(f"store        {st.path}  ({st.meta['status']})")
     print(f"volume       {v['source']}  dims {v['dims']}  spacing {v['spacing']}  {v['dtype']}  range {v['value_range']}")
-    print(f"views        {len(st.views)} of {len(st.meta['views'])}  ({b['base']} level {b['level']}, {b['image_px']} px, tile {b['tile_px']} px)")
+    ondemand = sum(1 for vw in st.views if vw.level < 0)
+    print(f"views        {len(st.views) - ondemand} of {len(st.meta['views'])}  ({b['base']} level {b['level']}, {b['image_px']} px, tile {b['tile_px']} px)"
+          + (f"  + {ondemand} on demand" if ondemand else ""))
     print(f"build        sampling {b['sampling']}  step {b['step_vox']} vox  simplifier {b['simplifier']}  epsilon {b['epsilon']}  peaks {'on' if b.get('peaks') else 'off'}"
           f"  mm {'exact' if b.get('exact_mm', True) else 'knots'}")
     print(f"quantisation scalars {q.scalar_bits} bit  depth quantum {q.t_quantum:.5g}")
@@ -222,7 +230,30 @@ def _cmd_serve(a) -> int:
         if not (mbit > 0 and lat >= 0):
             raise PixelrayError("--throttle needs a bandwidth > 0 and a latency ≥ 0.")
         throttle = (mbit, lat)
-    return serve(a.root, host=a.host, port=a.port, throttle=throttle)
+    volumes = _serve_volumes(a.volume, find_stores(a.root))
+    if a.compute_workers is not None:
+        if not volumes:
+            raise PixelrayError("--compute-workers goes with --volume (on-demand view samples).")
+        if not (1 <= a.compute_workers <= 1024):
+            raise PixelrayError(f"--compute-workers {a.compute_workers} must be 1..1024.")
+    return serve(a.root, host=a.host, port=a.port, throttle=throttle, volumes=volumes, compute_workers=a.compute_workers)
+
+
+def _serve_volumes(given: list[str] | None, stores: dict) -> dict[str, str | None]:
+    """`--volume` options as store name → source path (None: the one the store records)."""
+    out: dict[str, str | None] = {}
+    for g in given or []:
+        if g == "":
+            out.update({n: None for n in stores})
+            continue
+        name, eq, path = g.partition("=")
+        if eq and name in stores:
+            out[name] = path
+        elif len(stores) == 1:
+            out[next(iter(stores))] = g
+        else:
+            raise PixelrayError(f"--volume {g}: say which store it is for, as NAME=SOURCE (stores: {', '.join(stores)}).")
+    return out
 
 
 def _cmd_render(a) -> int:

@@ -54,3 +54,15 @@ def blob_npy(tmp_path):
     p = tmp_path / "blobs.npy"
     np.save(p, blobs())
     return p
+
+
+def tree_digest(root):
+    """One hash of every file's relative path and bytes under `root` (byte-identical stores)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*")):
+        if p.is_file():
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()

@@ -1,7 +1,6 @@
 """The brick-major, out-of-core build (docs/scale.md): bricks against the whole-volume cast,
 the ε bound per ray, bytes read, memory held, and a cluster that loses a worker."""
 
-import hashlib
 import importlib
 import json
 import os
@@ -18,7 +17,7 @@ from pixelray import _core
 from pixelray.volume_io import Box
 from pixelray.volume_io.base import ArrayVolume
 
-from conftest import real_volume
+from conftest import real_volume, tree_digest
 
 build_mod = importlib.import_module("pixelray.precompute.build")
 
@@ -164,16 +163,7 @@ def test_passes_follow_the_memory_budget(tmp_path):
     assert s1.meta["summary"]["last_build_passes"] == 1
     assert s2.meta["summary"]["last_build_passes"] > 1
     assert s2.meta["summary"]["last_build_bytes_read"] == s2.meta["summary"]["last_build_passes"] * s1.meta["summary"]["last_build_bytes_read"]
-    assert digest(one / "views") == digest(many / "views")
-
-
-def digest(root):
-    h = hashlib.sha256()
-    for p in sorted(root.rglob("*")):
-        if p.is_file():
-            h.update(str(p.relative_to(root)).encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()
+    assert tree_digest(one / "views") == tree_digest(many / "views")
 
 
 def test_a_cluster_build_survives_a_killed_worker(tmp_path):
@@ -209,7 +199,7 @@ def test_a_cluster_build_survives_a_killed_worker(tmp_path):
     assert killed["views_done"] < 162
     st = pixelray.open_store(out)
     assert st.complete and len(st.views) == 162
-    assert digest(out / "views") == digest(ref / "views")
+    assert tree_digest(out / "views") == tree_digest(ref / "views")
     a = json.loads((out / "zarr.json").read_text())["attributes"]["pixelray"]
     b = json.loads((ref / "zarr.json").read_text())["attributes"]["pixelray"]
     assert a["volume"] == b["volume"] and a["views"] == b["views"]
@@ -229,3 +219,47 @@ def test_bad_cluster_options_are_one_sentence(tmp_path, capsys, args, message):
     rc = main(["build", src.path, "--spacing", "1,1,1", "--out", str(tmp_path / "s.pri"), "--level", "0", "--image-px", "16", "--no-progress", *args])
     err = capsys.readouterr().err
     assert rc == 2 and message in err and "Traceback" not in err
+
+
+def _pyramid(path, levels=3):
+    """An OME-Zarr pyramid of blobs: level k has half the points of level k-1 per axis (every
+    second one), `scale` transforms in (z, y, x)."""
+    import zarr
+
+    from conftest import blobs
+
+    a = (blobs((65, 65, 65)) * 300).astype("<u2")
+    g = zarr.open_group(str(path), mode="w")
+    datasets = []
+    for k in range(levels):
+        lv = a[:: 1 << k, :: 1 << k, :: 1 << k]
+        g.create_array(str(k), data=np.ascontiguousarray(lv), chunks=(16, 16, 16))
+        datasets.append({"path": str(k), "coordinateTransformations": [{"type": "scale", "scale": [float(1 << k)] * 3}]})
+    g.attrs["ome"] = {"version": "0.5", "multiscales": [{"axes": [{"name": n, "type": "space"} for n in "zyx"], "datasets": datasets}]}
+    return path, a
+
+
+@pytest.mark.parametrize("image_px, level", [(16, 2), (32, 1), (128, 0)])
+def test_an_ome_zarr_pyramid_casts_the_level_that_matches_the_pixels(tmp_path, image_px, level):
+    p, a = _pyramid(tmp_path / "p.ome.zarr")
+    st = pixelray.open_store(pixelray.build(p, out=tmp_path / "s", level=0, image_px=image_px, tile_px=8, progress=False))
+    v = st.volume
+    assert v["source_level"] == level and v["source_levels"] == 3
+    n = 64 // (1 << level) + 1
+    assert v["dims"] == [n, n, n] and v["spacing"] == [float(1 << level)] * 3
+    # Only that level is read: not the finest one.
+    assert st.meta["summary"]["last_build_bytes_read"] <= 1.05 * n**3 * 2
+
+
+def test_source_level_overrides_the_choice_and_bad_levels_are_refused(tmp_path, capsys):
+    from pixelray.cli import main
+
+    p, _ = _pyramid(tmp_path / "p.ome.zarr")
+    assert main(["build", str(p), "--out", str(tmp_path / "s"), "--level", "0", "--image-px", "16", "--tile-px", "8", "--source-level", "0",
+                 "--no-progress"]) == 0
+    assert pixelray.open_store(tmp_path / "s").volume["source_level"] == 0
+    assert main(["build", str(p), "--out", str(tmp_path / "t"), "--level", "0", "--source-level", "3", "--no-progress"]) == 2
+    assert "levels 0..2" in capsys.readouterr().err
+    np.save(tmp_path / "v.npy", np.ones((8, 8, 8), np.float32))
+    assert main(["build", str(tmp_path / "v.npy"), "--out", str(tmp_path / "u"), "--level", "0", "--source-level", "1", "--no-progress"]) == 2
+    assert "multiscale" in capsys.readouterr().err

@@ -1,4 +1,3 @@
-import hashlib
 import json
 
 import numpy as np
@@ -7,18 +6,10 @@ import zarr
 
 import pixelray
 from pixelray import _core
+from conftest import tree_digest
 import importlib
 
 build_mod = importlib.import_module("pixelray.precompute.build")
-
-
-def tree_digest(root):
-    h = hashlib.sha256()
-    for p in sorted(root.rglob("*")):
-        if p.is_file():
-            h.update(str(p.relative_to(root)).encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()
 
 
 def small_build(src, out, **kw):

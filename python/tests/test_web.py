@@ -198,3 +198,48 @@ def test_a_corrupt_chunk_is_a_readable_message_on_the_page(browser_run):
     res, _, _ = browser_run
     msg = res["e2e"]["corrupt_error"]
     assert msg and ("checksum" in msg or "corrupt" in msg), msg
+
+
+@pytest.fixture(scope="module")
+def ondemand_run(tmp_path_factory):
+    """A level-0 store served with --volume (its recorded source), driven by the on-demand
+    scenario of browser_test.mjs."""
+    from conftest import blobs
+
+    assert (WEB / "dist" / "index.html").is_file(), "the web client is not built (make web)"
+    d = tmp_path_factory.mktemp("web_ondemand")
+    np.save(d / "blobs.npy", blobs((40, 44, 48)))
+    stores = d / "stores"
+    stores.mkdir()
+    pixelray.build(str(d / "blobs.npy"), out=stores / "blobs", level=0, image_px=96, tile_px=32, progress=False)
+    out = d / "out"
+    out.mkdir()
+    with Served(stores, "--volume", "--compute-workers", "2", env=dict(os.environ, PIXELRAY_WEB_DIST=str(WEB / "dist"))) as url:
+        r = subprocess.run(["node", "test/browser_test.mjs", "--url", url, "--testdata", str(ROOT / "testdata"), "--out", str(out), "--only", "ondemand"],
+                           cwd=WEB, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    return res["ondemand"], out, pixelray.open_store(stores / "blobs")
+
+
+def test_the_page_asks_for_a_sample_where_it_stops_says_so_and_shows_it(ondemand_run):
+    r, out, store = ondemand_run
+    assert r["error"] is None and not r["page_errors"], r
+    assert r["posts"] == 1, "one request where the user stopped"
+    assert any(s.startswith("computing a view sample here") for s in r["state"]["said"]), r["state"]["said"]
+    vid = r["shown"]
+    assert vid in {v.id for v in store.views if v.level == -1} and r["method"] == "sample"
+    n = 96
+    got = _canvas(out, "ondemand.bin", n)
+    ref = _reference(store, vid, r["hash"])
+    assert got.max() > 0
+    assert np.abs(got.astype(int) - ref.astype(int)).max() <= 1
+    # Where the user stopped is where the sample looks from.
+    cam = store.view(vid).direction
+    assert np.dot(cam, parse_hash(r["hash"])["dir"]) > 0.9999  # the URL keeps 4 decimals
+    print(f"on-demand: request to sample shown {r['request_to_shown_ms']} ms (96 px, blobs 48×44×40, headless Chromium)")
+
+
+def test_another_client_reuses_the_on_demand_sample_without_asking(ondemand_run):
+    r, _, _ = ondemand_run
+    assert r["other_shown"] == r["shown"] and r["other_posts"] == 0

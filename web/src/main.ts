@@ -1,6 +1,6 @@
 // The volume browser: dataset picker, MM modes on the GPU, TF editor, trackball, view-sphere
 // map, stats, URL state. A TF edit re-renders from the MM-PRI already on the GPU (no request).
-import { datasets, manifest, presets as fetchPresets, type Dataset, type Manifest } from "./api/store";
+import { datasets, manifest, presets as fetchPresets, requestView, viewJob, ONDEMAND_BASE, type Dataset, type Manifest, type ViewEntry, type ViewJob } from "./api/store";
 import { ViewCache } from "./cache/cache";
 import { createContext } from "./gl/context";
 import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
@@ -17,6 +17,9 @@ import { defaultUp, dot, drag, nearest, type V3 } from "./ui/sphere";
 
 /** Neighbouring view samples prefetched around the one shown. */
 const PREFETCH = 6;
+/** On-demand samples: asked for this long after the user stops, when no stored sample is within
+ * the warp threshold (WARP.maxDeg); the job's state is polled this often. */
+const ONDEMAND = { debounceMs: 300, pollMs: 150 };
 import { TfEditor } from "./ui/tf_editor";
 import { DEPTH_PRESETS, type DepthFunction } from "./tf/depth";
 
@@ -119,13 +122,22 @@ async function start() {
   const editor = new TfEditor($<HTMLCanvasElement>("tf"), tf.points, m.volume.histogram);
 
   // Views, cache, worker.
-  const views = m.views.map((v) => ({ id: v.id, direction: v.direction as V3, level: v.level, up: v.up as V3 }));
+  // Views by id: the store's geodesic samples, then its on-demand ones (level −1).
+  type View = { id: number; direction: V3; level: number; up: V3 };
+  const views = new Map<number, View>();
+  const addView = (v: ViewEntry): View => {
+    const e: View = { id: v.id, direction: v.direction as V3, level: v.level, up: v.up as V3 };
+    views.set(v.id, e);
+    return e;
+  };
+  for (const v of m.views) addView(v);
   // Only finished views can be fetched (a store still building has the first ones, coarse to fine).
-  const avail = views.slice(0, ds.views);
+  const avail: View[] = m.views.slice(0, ds.views).map((v) => views.get(v.id)!);
+  for (const v of m.ondemand?.views ?? []) avail.push(addView(v));
   if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
   const levels = 1 << m.quantisation.scalar_bits;
   const diameter = Math.hypot(...m.volume.dims.map((d, i) => (d - 1) * m.volume.spacing[i]));
-  const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, new Map(views.map((v) => [v.id, v])));
+  const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, views);
   let seq = 0;
   let shown = -1;
   let wanted = -1;
@@ -146,8 +158,8 @@ async function start() {
   /** How the last frame was made: sample, lsi, mm_slabs, ortho3_view or nearest (no better source yet). */
   let method = "sample";
   let frames = 0;
-  const sampleCam = (id: number): Camera => camera(views[id].direction, views[id].up);
-  const angleTo = (id: number) => (Math.acos(Math.min(1, Math.max(-1, dot(dir, views[id].direction)))) * 180) / Math.PI;
+  const sampleCam = (id: number): Camera => camera(views.get(id)!.direction, views.get(id)!.up);
+  const angleTo = (id: number) => (Math.acos(Math.min(1, Math.max(-1, dot(dir, views.get(id)!.direction)))) * 180) / Math.PI;
   const prepSlabs = (id: number) => {
     const e = cache.get(id)!;
     slabSr.setView(e.splines!, e.mm, diameter, { levels });
@@ -275,9 +287,9 @@ async function start() {
   };
   const slabBytes = () => [...lsiSets.values()].reduce((a, s) => a + s.set.bytes, 0) + [...mmSets.values()].reduce((a, s) => a + s.bytes, 0);
   const updateStats = () => {
-    const v = views[shown];
+    const v = views.get(shown);
     const near = nearest(dir, avail);
-    const at = v ? `view ${v.id} (level ${v.level}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
+    const at = v ? `view ${v.id} (${v.level < 0 ? "computed on demand" : `level ${v.level}`}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
     $("angle").textContent = !v ? "" : method === "sample" ? `shown: ${at}` : method === "nearest" ? `shown as it is: ${at}` :
       method === "ortho3_view" ? `your camera, from the orthogonal LS-PRIs; nearest sample ${at}` : `your camera, ${method} warped from ${at}`;
     $("stats").textContent =
@@ -366,6 +378,48 @@ async function start() {
       pump();
     }
     updateStats();
+    askOnDemand();
+  };
+
+  // On-demand samples (seed Fig. 8a): where the user stops and no stored sample is near enough
+  // to warp, the server computes one; the page says so, with the queue position, and shows the
+  // new sample when it is written (other clients find it in the manifest).
+  const clientId = globalThis.crypto?.randomUUID?.() ?? `c${Math.random().toString(36).slice(2)}`;
+  let odTimer: ReturnType<typeof setTimeout> | undefined;
+  let odJob: ViewJob | null = null;
+  /** Every message the page showed about on-demand samples (test hook). */
+  const odSaid: string[] = [];
+  const odSay = (msg: string) => {
+    $("loading").textContent = msg;
+    if (odSaid[odSaid.length - 1] !== msg) odSaid.push(msg);
+  };
+  const askOnDemand = () => {
+    if (!m.ondemand?.enabled) return;
+    clearTimeout(odTimer);
+    odTimer = setTimeout(async () => {
+      if (nearest(dir, avail).angleDeg <= WARP.maxDeg) return;
+      const at = dir;
+      try {
+        let job = await requestView(ds.name, at, defaultUp(at), clientId);
+        odJob = job;
+        while (job.status === "queued" || job.status === "running") {
+          odSay(job.status === "queued" ? `computing a view sample here… (${job.position ?? 0} ahead in the queue)` : "computing a view sample here…");
+          await new Promise((r) => setTimeout(r, ONDEMAND.pollMs));
+          if (odJob?.job !== job.job) return; // a newer request took over
+          job = await viewJob(ds.name, job.job);
+          odJob = job;
+        }
+        if (job.status === "done" && job.view) {
+          if (!views.has(job.view.id)) avail.push(addView(job.view));
+          odSay("");
+          // Show it if the user is still nearest to it (else it waits in the list for later).
+          if (nearest(dir, avail).id === job.view.id) goTo(dir);
+          else updateStats();
+        } else if (job.status === "failed") odSay(`the server could not compute a view sample here: ${job.error ?? "unknown error"}`);
+      } catch (err) {
+        odSay(`on-demand view sample: ${err instanceof Error ? err.message : String(err)}`);
+      }
+    }, ONDEMAND.debounceMs);
   };
 
   // TF edits: new tables only, no request.
@@ -503,7 +557,7 @@ async function start() {
       pan = [0, 0];
       applyXform();
     } else if (e.key === "s") shot();
-    else if (e.key === "n") goTo(views[nearest(dir, avail).id].direction);
+    else if (e.key === "n") goTo(views.get(nearest(dir, avail).id)!.direction);
     else if (e.key === "ArrowLeft") goTo(drag(dir, up, -step, 0));
     else if (e.key === "ArrowRight") goTo(drag(dir, up, step, 0));
     else if (e.key === "ArrowUp") goTo(drag(dir, up, 0, -step));
@@ -518,9 +572,9 @@ async function start() {
     c.fillStyle = "#000";
     c.fillRect(0, 0, w, h);
     const at = (d: V3): [number, number] => [((Math.atan2(d[1], d[0]) / Math.PI + 1) / 2) * w, (Math.acos(Math.max(-1, Math.min(1, d[2]))) / Math.PI) * h];
-    for (const v of views) {
+    for (const v of views.values()) {
       const e = cache.entries.get(v.id);
-      c.fillStyle = v.id === shown ? "#fff" : e?.state === "fetching" || e?.state === "queued" ? "#fa0" : e?.data ? "#4c4" : "#555";
+      c.fillStyle = v.id === shown ? "#fff" : e?.state === "fetching" || e?.state === "queued" ? "#fa0" : e?.data ? "#4c4" : v.level < 0 ? "#4cf" : "#555";
       const [x, y] = at(v.direction);
       c.fillRect(x - 2, y - 2, 4, 4);
     }
@@ -581,7 +635,7 @@ async function start() {
       draw();
       return { method, frames, direction: dir, up: defaultUp(dir) };
     },
-    goToView: (id: number) => goTo(views[id].direction),
+    goToView: (id: number) => goTo(views.get(id)!.direction),
     /** Best of `reps` recomputations of the shown sample's slab images (as after a TF edit), ms. */
     timeLsi: (reps: number) => {
       let best = Infinity;
@@ -598,7 +652,10 @@ async function start() {
     frames: () => frames,
     camera: () => ({ direction: dir, up: defaultUp(dir) }),
     ortho3Ready: () => o3 !== null,
-    viewDirection: (id: number) => views[id].direction,
+    viewDirection: (id: number) => views.get(id)!.direction,
+    /** On-demand samples: the last request's state, the ones known, and what the page says. */
+    ondemand: () => ({ enabled: !!m.ondemand?.enabled, job: odJob, views: avail.filter((v) => v.id >= ONDEMAND_BASE).map((v) => v.id),
+                       said: odSaid }),
     readPixels: () => {
       const n = view.width;
       const px = new Uint8Array(n * n * 4);

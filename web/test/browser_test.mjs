@@ -19,7 +19,9 @@ const arg = (k, d) => {
 const url = arg("url");
 const testdata = arg("testdata");
 const out = arg("out");
-// `--only shaders` stops after the golden tests (quick shader work).
+// `--only shaders` stops after the golden tests (quick shader work); `--only ondemand` runs only
+// the on-demand scenario (a server started with --volume): stop between samples, see
+// "computing…", then the new sample; a second client finds it in the manifest.
 const only = arg("only", "all");
 const results = { shaders: [], e2e: {} };
 
@@ -43,6 +45,10 @@ const browser = await chromium.launchPersistentContext(mkdtempSync(join(tmpdir()
          "--disable-background-networking", "--disable-component-update", "--disable-sync"],
 });
 try {
+  if (only === "ondemand") {
+    await onDemand();
+    throw Object.assign(new Error("done"), { done: true });
+  }
   // 1. Shader goldens.
   const page = await browser.newPage();
   await page.goto(new URL("harness.html", url).href);
@@ -224,3 +230,41 @@ try {
   await browser.close();
 }
 console.log(JSON.stringify(results));
+
+async function onDemand() {
+  const r = (results.ondemand = {});
+  const page = await browser.newPage();
+  const posts = [];
+  const errors = [];
+  page.on("request", (q) => q.method() === "POST" && posts.push(q.url()));
+  page.on("pageerror", (e) => errors.push(String(e)));
+  // Start on a stored sample (no request), then stop far from every sample.
+  const man = await (await fetch(new URL("api/datasets/blobs", url))).json();
+  await page.goto(new URL(`#mode=mip&tf=ct_bone&dir=${man.views[0].direction.join(",")}`, url).href);
+  await page.waitForFunction(() => document.body.dataset.view !== undefined || document.body.dataset.error !== undefined, null, { timeout: 60000 });
+  r.first_view = await page.evaluate(() => window.__pixelray.shownView());
+  const t0 = Date.now();
+  await page.evaluate(() => window.__pixelray.rotate(0.55, 0.3));
+  await page.waitForFunction(() => window.__pixelray.shownView() >= 1000000 || document.body.dataset.error !== undefined, null, { timeout: 120000 });
+  r.request_to_shown_ms = Date.now() - t0;
+  r.error = await page.evaluate(() => document.body.dataset.error ?? null);
+  r.shown = await page.evaluate(() => window.__pixelray.shownView());
+  r.method = await page.evaluate(() => window.__pixelray.method());
+  r.state = await page.evaluate(() => window.__pixelray.ondemand());
+  r.hash = await page.evaluate(() => location.hash);
+  r.posts = posts.length;
+  writeFileSync(join(out, "ondemand.bin"), Buffer.from(await page.evaluate(() => window.__pixelray.readPixels())));
+  await page.screenshot({ path: join(out, "ondemand.png") });
+  r.page_errors = errors;
+  await page.close();
+  // Another client at the same place: the sample is in the manifest, nothing is computed.
+  const other = await browser.newPage();
+  const posts2 = [];
+  other.on("request", (q) => q.method() === "POST" && posts2.push(q.url()));
+  await other.goto(new URL(r.hash, url).href);
+  await other.waitForFunction(() => document.body.dataset.view !== undefined || document.body.dataset.error !== undefined, null, { timeout: 60000 });
+  await other.waitForTimeout(600);
+  r.other_shown = await other.evaluate(() => window.__pixelray.shownView());
+  r.other_posts = posts2.length;
+  await other.close();
+}

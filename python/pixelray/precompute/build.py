@@ -32,6 +32,7 @@ from ..errors import PixelrayError
 from ..store.format import Quantiser
 from ..store.writer import StoreWriter
 from ..volume_io import Box, VolumeSource, load_normalised, open_volume
+from ..volume_io.open import pick_source_level
 
 SAMPLINGS = ("uniform", "faces")
 SIMPLIFIERS = ("bottom_up", "bottom_up_ordered", "lokovic_veach", "srivastava", "colinear", "min_knots")
@@ -163,18 +164,23 @@ def normalise(a: np.ndarray, value_range: tuple[float, float]) -> np.ndarray:
     return v.astype(np.float32)
 
 
-def _cast_brick(req: BrickRequest) -> dict:
-    """The parts of every view's rays in one brick, by (view id, tile), and its histogram."""
+def _brick_volume(req: BrickRequest) -> tuple[Any, dict]:
+    """Brick `req.box` read from the source once, normalised, as a core volume; and what was
+    read (with its histogram when asked)."""
     b = req.box
     raw = _source(req).read(b)
     data = normalise(raw, req.value_range)
-    out: dict[Any, Any] = {"bytes_read": int(raw.nbytes)}
+    stats: dict[str, Any] = {"bytes_read": int(raw.nbytes)}
     del raw
     if req.histogram:
         h, _ = np.histogram(data[_owned(b, req.shape)], bins=HISTOGRAM_BINS, range=(0.0, 1.0))
-        out["histogram"] = h.astype(np.int64)
-    vol = _core.Volume(np.ascontiguousarray(data), req.spacing)
-    del data
+        stats["histogram"] = h.astype(np.int64)
+    return _core.Volume(np.ascontiguousarray(data), req.spacing), stats
+
+
+def _cast_parts(vol: Any, req: BrickRequest) -> dict[tuple[int, int], tuple]:
+    """The parts of every view's rays in one brick (its core volume `vol`), by (view id, tile)."""
+    b = req.box
     dims = [req.shape[2], req.shape[1], req.shape[0]]
     origin = [b.x0, b.y0, b.z0]
     n, tp = req.build.image_px, req.build.tile_px
@@ -194,7 +200,13 @@ def _cast_brick(req: BrickRequest) -> dict:
             # The brick's raw knot count for the view rides on its first tile's part.
             parts[(v.view_id, int(tiles[a]))] = (pix[a:e], c["counts"][a:e], c["knots"][koff[a]:koff[e]], c["mm"][a:e], raw_total)
             raw_total = 0
-    out["parts"] = parts
+    return parts
+
+
+def _cast_brick(req: BrickRequest) -> dict:
+    """The parts of every view's rays in one brick, by (view id, tile), and its histogram."""
+    vol, out = _brick_volume(req)
+    out["parts"] = _cast_parts(vol, req)
     return out
 
 
@@ -316,6 +328,12 @@ def build(
                        bool(ortho3), bool(peaks), bool(exact_mm), int(brick), bool(presimplify))
     req.validate()
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
+    levels = getattr(src, "levels", None)
+    if levels and "source_level" not in getattr(src, "open_kwargs", {}):
+        # An OME-Zarr pyramid: cast the level that matches the image's pixels, not the finest.
+        pick = pick_source_level(levels, req.image_px)
+        if pick != src.level:
+            src = open_volume(src.path, **{**src.open_kwargs, "source_level": pick})
     if scalar_bits is None:
         scalar_bits = 8 if src.dtype.itemsize == 1 and src.dtype.kind in "ui" else 16
     if scalar_bits not in (8, 16):
@@ -340,7 +358,11 @@ def build(
     t_dtype = "<u2" if depth / t_quantum < 65000 else "<u4"
     meta = {
         "volume": {"source": Path(src.path).name, "dims": dims, "spacing": list(spacing), "dtype": src.dtype.name,
-                   "value_range": [float(lo), float(hi)], "histogram": None},
+                   "value_range": [float(lo), float(hi)], "histogram": None,
+                   # Where `pixelray serve --volume` finds the source again, and how to open it.
+                   "source_path": os.path.abspath(src.path),
+                   "source_open": {k: list(v) if isinstance(v, tuple) else v for k, v in getattr(src, "open_kwargs", {}).items()},
+                   **({"source_level": int(src.level), "source_levels": len(levels)} if levels else {})},
         "build": {**asdict(req), "angular_spacing_deg": [list(s) for s in spacing_deg]},
         "quantisation": Quantiser(scalar_bits, t_quantum, t_dtype).to_attrs(),
         "views": views,
@@ -447,14 +469,16 @@ class _ProgressCallback(Callback):
             self._on_done(result)
 
 
-def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWriter, req: BuildRequest, shape, spacing, local: bool) -> tuple[dict, list]:
-    """The pass's task graph: brick casts, their parts by (view, tile), tile merges, view writes."""
+def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWriter, req: BuildRequest, shape, spacing, local: bool,
+           cast=_cast_brick) -> tuple[dict, list]:
+    """The pass's task graph: brick casts (`cast(BrickRequest)`), their parts by (view, tile),
+    tile merges, view writes."""
     dims = [shape[2], shape[1], shape[0]]
     dsk: dict = {}
     by_tile: dict[tuple[int, int], list] = {}
     for bi, br in enumerate(bricks):
         bk = ("brick", bi)
-        dsk[bk] = (_cast_brick, br)
+        dsk[bk] = (cast, br)
         b = br.box
         lo, hi = [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]
         for v in views:

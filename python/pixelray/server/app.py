@@ -4,6 +4,11 @@ Routes:
   GET /api/datasets            every store: name, views, image size, volume summary
   GET /api/datasets/{name}     the store's manifest (its root `pixelray` attributes)
   GET /api/presets             the TF presets (JSON as in docs/tf-format.md)
+  POST /api/datasets/{name}/views      with `serve --volume`: a view sample at a direction,
+                               computed on demand ({"direction": [x, y, z], "up"?, "image_px"?,
+                               "client"?}); answers its job: queued (with its queue position),
+                               running, done (with the view's listing entry) or dropped
+  GET /api/datasets/{name}/views/{job} that job's state
   GET /stores/{name}/{path}    store files as static bytes: HTTP Range, ETag, long-lived cache
                                headers once the store is complete (stores are immutable then);
                                never compressed on the fly (chunks are zstd already)
@@ -30,6 +35,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from ..errors import PixelrayError
+from .ondemand import Busy, OnDemand, RequestError
 
 IMMUTABLE = "public, max-age=31536000, immutable"
 WEB_DIST = Path(os.environ.get("PIXELRAY_WEB_DIST", Path(__file__).resolve().parents[3] / "web" / "dist"))
@@ -55,6 +61,14 @@ def find_stores(root: str | os.PathLike) -> dict[str, Path]:
     if not found:
         raise PixelrayError(f"{root}: neither a pixelray store nor a directory holding any.")
     return found
+
+
+#: Largest request body the API reads (a direction needs a few dozen bytes).
+MAX_BODY = 4096
+
+
+def _error(status: int, msg: str) -> JSONResponse:
+    return JSONResponse({"error": msg}, status_code=status)
 
 
 def _summary(name: str, path: Path) -> dict:
@@ -126,18 +140,66 @@ class Throttle:
         await self.app(scope, receive, paced)
 
 
-def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttle: tuple[float, float] | None = None):
+def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttle: tuple[float, float] | None = None,
+               ondemand: dict[str, OnDemand] | None = None):
+    """The server's ASGI app for the stores at `root`; `ondemand` maps a store's name to the
+    `OnDemand` that computes its view samples on request (none: off for every store)."""
     stores = find_stores(root)
     dist = web_dist or WEB_DIST
+    ondemand = ondemand or {}
 
     async def datasets(request: Request) -> Response:
-        return JSONResponse([_summary(n, p) for n, p in stores.items()])
+        return JSONResponse([{**_summary(n, p), "ondemand": n in ondemand} for n, p in stores.items()])
 
     async def manifest(request: Request) -> Response:
+        from ..store.writer import read_ondemand
+
         name = request.path_params["name"]
         if name not in stores:
             raise HTTPException(404, f"no dataset named {name!r}")
-        return JSONResponse(_store_meta(stores[name]))
+        meta = dict(_store_meta(stores[name]) or {})
+        meta["ondemand"] = {"enabled": name in ondemand, "views": read_ondemand(stores[name])}
+        return JSONResponse(meta, headers={"Cache-Control": "no-cache"})
+
+    async def request_view(request: Request) -> Response:
+        name = request.path_params["name"]
+        if name not in stores:
+            return _error(404, f"no dataset named {name!r}")
+        od = ondemand.get(name)
+        if od is None:
+            return _error(404, f"dataset {name!r} has no on-demand view samples (start the server with --volume).")
+        body = b""
+        async for chunk in request.stream():
+            body += chunk
+            if len(body) > MAX_BODY:
+                return _error(413, f"the request body is larger than {MAX_BODY} bytes.")
+        try:
+            req = json.loads(body)
+        except (ValueError, RecursionError):
+            return _error(400, 'the request body must be JSON such as {"direction": [0, 0, -1]}.')
+        if not isinstance(req, dict) or "direction" not in req:
+            return _error(400, 'the request body must be a JSON object with a "direction" [x, y, z].')
+        unknown = set(req) - {"direction", "up", "image_px", "client"}
+        if unknown:
+            return _error(400, f"unknown fields {sorted(unknown)}; expected direction, up, image_px, client.")
+        client = req.get("client") or request.headers.get("x-pixelray-client") or (request.client.host if request.client else "anonymous")
+        try:
+            job = od.submit(req["direction"], req.get("up"), req.get("image_px"), client=str(client))
+        except RequestError as e:
+            return _error(400, str(e))
+        except Busy as e:
+            return _error(503, str(e))
+        return JSONResponse(job, status_code=200 if job["status"] == "done" else 202, headers={"Cache-Control": "no-store"})
+
+    async def view_job(request: Request) -> Response:
+        name = request.path_params["name"]
+        od = ondemand.get(name)
+        if od is None:
+            return _error(404, f"dataset {name!r} has no on-demand view samples.")
+        job = od.status(request.path_params["job"])
+        if job is None:
+            return _error(404, f"no job {request.path_params['job']} (jobs are kept for a while after they end).")
+        return JSONResponse(job, headers={"Cache-Control": "no-store"})
 
     async def presets(request: Request) -> Response:
         return JSONResponse(_presets())
@@ -149,7 +211,9 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         base = stores[name]
         p = _safe_file(base, request.path_params["path"])
         complete = (_store_meta(base) or {}).get("status") == "complete"
-        headers = {"Cache-Control": IMMUTABLE if complete else "no-cache"}
+        # The on-demand listing grows while the server runs; the views in it never change.
+        listing = request.path_params["path"] == "ondemand/zarr.json"
+        headers = {"Cache-Control": IMMUTABLE if complete and not listing else "no-cache"}
         resp = FileResponse(p, headers=headers, stat_result=os.stat(p),
                             media_type="application/json" if p.name == "zarr.json" else "application/octet-stream")
         tags = [t.strip() for t in request.headers.get("if-none-match", "").split(",")]
@@ -168,6 +232,8 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         Route("/", index),
         Route("/api/datasets", datasets),
         Route("/api/datasets/{name}", manifest),
+        Route("/api/datasets/{name}/views", request_view, methods=["POST"]),
+        Route("/api/datasets/{name}/views/{job:int}", view_job),
         Route("/api/presets", presets),
         Route("/stores/{name}/{path:path}", store_file),
     ]
@@ -227,12 +293,27 @@ class Served:
         self.out, self.err = self.proc.communicate(timeout=20)
 
 
-def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000, throttle: tuple[float, float] | None = None) -> int:
+def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000, throttle: tuple[float, float] | None = None,
+          volumes: dict[str, str | None] | None = None, compute_workers: int | None = None) -> int:
+    """Serve the stores at `root`. `volumes` maps store names to their source volumes (None:
+    the path the store records) for on-demand view samples, cast on `compute_workers` threads."""
     import socket
+    import threading
 
     import uvicorn
 
-    app = create_app(root, throttle=throttle)
+    stores = find_stores(root)
+    ondemand: dict[str, OnDemand] = {}
+    try:
+        for name, src in (volumes or {}).items():
+            ondemand[name] = OnDemand(stores[name], src, threads=compute_workers)
+    except BaseException:
+        for od in ondemand.values():
+            od.close()
+        raise
+    for od in ondemand.values():
+        threading.Thread(target=od.warm, name="pixelray-warm", daemon=True).start()
+    app = create_app(root, throttle=throttle, ondemand=ondemand)
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
         try:
             s.bind((host, port))
@@ -241,11 +322,15 @@ def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000,
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=False)
     server = uvicorn.Server(config)
     shown = f"[{host}]" if ":" in host else host
-    print(f"serving {', '.join(find_stores(root))} at http://{shown}:{port}/  (Ctrl-C stops)", flush=True)
+    extra = f"; view samples on demand for {', '.join(ondemand)}" if ondemand else ""
+    print(f"serving {', '.join(stores)} at http://{shown}:{port}/  (Ctrl-C stops){extra}", flush=True)
     try:
         server.run()
     except KeyboardInterrupt:
         pass
+    finally:
+        for od in ondemand.values():
+            od.close()
     return 0
 
 

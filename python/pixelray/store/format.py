@@ -11,8 +11,19 @@ KNOT_CHUNK = 131072
 ZSTD_LEVEL = 3
 
 
+#: On-demand view ids start here; view `ONDEMAND_BASE + k` is the group `ondemand/{k:06d}`.
+ONDEMAND_BASE = 1_000_000
+
+
 def view_key(view_id: int) -> str:
     return f"{view_id:06d}"
+
+
+def view_path(view_id: int) -> str:
+    """The group of a view in its store: `views/NNNNNN`, or `ondemand/NNNNNN` for an on-demand one."""
+    if view_id >= ONDEMAND_BASE:
+        return f"ondemand/{view_key(view_id - ONDEMAND_BASE)}"
+    return f"views/{view_key(view_id)}"
 
 
 class Quantiser:

@@ -12,7 +12,7 @@ import zarr
 
 from .. import _core
 from ..errors import PixelrayError
-from .format import FORMAT_NAME, FORMAT_VERSION, Quantiser, view_key
+from .format import FORMAT_NAME, FORMAT_VERSION, Quantiser, view_path
 
 
 @dataclass(frozen=True)
@@ -21,13 +21,13 @@ class View:
 
     store: "Store"
     id: int
-    level: int
+    level: int  # -1: an on-demand view (`pixelray serve --volume`)
     direction: tuple[float, float, float]
     up: tuple[float, float, float]
 
     @property
     def _group(self):
-        return self.store._root[f"views/{view_key(self.id)}"]
+        return self.store._root[view_path(self.id)]
 
     @property
     def camera(self) -> dict:
@@ -90,7 +90,7 @@ class View:
         return dict(self._group.attrs)
 
     def stored_bytes(self) -> dict[str, int]:
-        d = self.store.path / "views" / view_key(self.id)
+        d = self.store.path / view_path(self.id)
         return {p.name: sum(f.stat().st_size for f in p.rglob("*") if f.is_file()) for p in d.iterdir() if p.is_dir()}
 
 
@@ -110,6 +110,11 @@ class Store:
         self.tile_px = int(b["tile_px"])
         present = {int(p.name) for p in (path / "views").iterdir() if p.is_dir() and p.name.isdigit()}
         self.views = [View(self, int(v["id"]), int(v["level"]), tuple(v["direction"]), tuple(v["up"])) for v in meta["views"] if int(v["id"]) in present]
+        # On-demand views (listed once written): after the geodesic ones.
+        from .writer import read_ondemand
+
+        self.views += [View(self, int(v["id"]), -1, tuple(v["direction"]), tuple(v["up"])) for v in read_ondemand(path)
+                       if (path / view_path(int(v["id"])) / "zarr.json").exists()]
 
     @property
     def complete(self) -> bool:

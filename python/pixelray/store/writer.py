@@ -21,7 +21,7 @@ from zarr.storage import LocalStore
 
 from .. import _atomic, _core
 from ..errors import PixelrayError
-from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, ZSTD_LEVEL, Quantiser, view_key
+from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, ONDEMAND_BASE, ZSTD_LEVEL, Quantiser, view_key, view_path
 
 
 def _group_json(attrs: dict) -> dict:
@@ -54,9 +54,11 @@ class StoreWriter:
                 if key == "build" and isinstance(was, dict):
                     was, now = {k: v for k, v in was.items() if k != "ortho3"}, {k: v for k, v in now.items() if k != "ortho3"}
                 if key == "volume" and isinstance(was, dict):
-                    # The histogram is measured while building (by the bricks' first pass).
+                    # The histogram is measured while building (by the bricks' first pass); a
+                    # source that moved is still the same volume.
                     self._old_histogram = was.get("histogram")
-                    was, now = {k: v for k, v in was.items() if k != "histogram"}, {k: v for k, v in now.items() if k != "histogram"}
+                    skip = ("histogram", "source_path", "source_open")
+                    was, now = {k: v for k, v in was.items() if k not in skip}, {k: v for k, v in now.items() if k not in skip}
                 if was != now:
                     raise PixelrayError(f"{self.path}: was built with different {key} settings; pass --overwrite to rebuild it, or build into another folder.")
             if old.get("views") != meta["views"]:
@@ -118,13 +120,15 @@ class StoreWriter:
 
     def write_view(self, view_id: int, pri: dict) -> dict:
         """Encode and write one view's arrays; returns its stored sizes."""
-        final = self.path / "views" / view_key(view_id)
+        final = self.path / view_path(view_id)
         if final.exists() or self.closed:
             return {}
         n = int(pri["mm"].shape[0])
         tile = int(self.meta["build"]["tile_px"])
         order = np.asarray(_core.tile_order(n, tile))
-        tmp = self.path / ".partial" / f"{view_key(view_id)}-{uuid.uuid4().hex[:8]}"
+        # On-demand views are staged in their own group: a build starting meanwhile clears `.partial/`.
+        staging = self.path / ("ondemand/.partial" if view_id >= ONDEMAND_BASE else ".partial")
+        tmp = staging / f"{final.name}-{uuid.uuid4().hex[:8]}"
         tmp.mkdir(parents=True)
         try:
             q = self.quant
@@ -167,6 +171,15 @@ class StoreWriter:
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+
+    def ondemand_views(self) -> list[dict]:
+        """The on-demand views listed in `ondemand/zarr.json` (docs/store-format.md)."""
+        return read_ondemand(self.path)
+
+    def add_ondemand(self, direction, up) -> tuple[int, "_OndemandSlot"]:
+        """Reserve the next on-demand view id for `direction`/`up`: `(id, slot)`; write the view
+        with `write_view(id, ...)`, then `slot.commit()` lists it (or `slot.release()`)."""
+        return _OndemandSlot.reserve(self.path, direction, up)
 
     def has_ortho3(self) -> bool:
         return (self.path / "ortho3" / "zarr.json").exists()
@@ -213,6 +226,66 @@ class StoreWriter:
         self._write_root(status="complete", summary=summary)
         self.close()
         (self.path / ".build.lock").unlink(missing_ok=True)
+
+
+def read_ondemand(path: str | os.PathLike) -> list[dict]:
+    """The listing of a store's on-demand views (`[]` when it has none)."""
+    import json
+
+    try:
+        attrs = json.loads((Path(path) / "ondemand" / "zarr.json").read_text())["attributes"]
+    except (OSError, ValueError, KeyError):
+        return []
+    views = attrs.get("views", [])
+    return views if isinstance(views, list) else []
+
+
+class _OndemandSlot:
+    """One on-demand view being computed. Its id is claimed under `ondemand/.lock` (one more
+    than any id listed, written or claimed; the claim is a hidden file, so two servers on one
+    store never share an id), and the listing gains it in one atomic write."""
+
+    def __init__(self, path: Path, entry: dict):
+        self.path = path
+        self.entry = entry
+
+    @staticmethod
+    def _locked(path: Path):
+        d = path / "ondemand"
+        if not (d / "zarr.json").exists():
+            d.mkdir(exist_ok=True)
+            _atomic.write_json(d / "zarr.json", _group_json({"views": []}))
+        f = open(d / ".lock", "a")
+        fcntl.flock(f, fcntl.LOCK_EX)
+        return f
+
+    def _claim(self) -> Path:
+        return self.path / "ondemand" / f".claim-{view_key(self.entry['id'] - ONDEMAND_BASE)}"
+
+    @classmethod
+    def reserve(cls, path: Path, direction, up) -> tuple[int, "_OndemandSlot"]:
+        path = Path(path)
+        with cls._locked(path):
+            ids = [int(v["id"]) for v in read_ondemand(path)]
+            for p in (path / "ondemand").iterdir():
+                name = p.name.removeprefix(".claim-")
+                if name.isdigit():
+                    ids.append(ONDEMAND_BASE + int(name))
+            vid = max([ONDEMAND_BASE - 1, *ids]) + 1
+            slot = cls(path, {"id": vid, "level": -1, "direction": [round(float(c), 12) for c in direction],
+                              "up": [round(float(c), 12) for c in up]})
+            slot._claim().touch()
+        return vid, slot
+
+    def commit(self) -> dict:
+        with self._locked(self.path):
+            views = [v for v in read_ondemand(self.path) if int(v["id"]) != self.entry["id"]] + [self.entry]
+            _atomic.write_json(self.path / "ondemand" / "zarr.json", _group_json({"views": sorted(views, key=lambda v: int(v["id"]))}))
+            self._claim().unlink(missing_ok=True)
+        return self.entry
+
+    def release(self) -> None:
+        self._claim().unlink(missing_ok=True)
 
 
 VIEW_ARRAYS = ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_counts", "rls_tile_offsets", "rls_t", "rls_s", "rls_run_start")

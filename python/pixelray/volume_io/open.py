@@ -31,6 +31,7 @@ def open_volume(
     endianness: str | None = None,
     dataset: str | None = None,
     value_range: tuple[float, float] | None = None,
+    source_level: int | None = None,
 ) -> ArrayVolume:
     """Open a volume file lazily.
 
@@ -38,7 +39,9 @@ def open_volume(
     (`little`/`big`) are for raw files, which can also take them from a JSON sidecar
     (`FILE.json` or `FILE.raw.json`) or a name like `head_256x256x128_uint8.raw`.
     `dataset` names the array inside an HDF5 file or a Zarr group. `value_range` overrides
-    the measured range used to normalise scalars to [0, 1].
+    the measured range used to normalise scalars to [0, 1]. `source_level` picks a level of an
+    OME-Zarr multiscale pyramid (0, the finest, by default; `build` chooses one from the image's
+    pixel size when none is given).
     """
     p = Path(path)
     name = p.name.lower()
@@ -59,7 +62,7 @@ def open_volume(
         elif name.endswith((".tif", ".tiff")) or (p.is_dir() and any(q.suffix.lower() in (".tif", ".tiff") for q in p.iterdir())):
             vol = _open_tiff(p, spacing)
         elif name.endswith(".zarr") or (p.is_dir() and ((p / "zarr.json").exists() or (p / ".zarray").exists() or (p / ".zgroup").exists())):
-            vol = _open_zarr(p, spacing, dataset)
+            vol = _open_zarr(p, spacing, dataset, source_level)
         elif name.endswith((".h5", ".hdf5", ".hdf")):
             vol = _open_hdf5(p, spacing, dataset)
         elif p.is_dir():
@@ -70,9 +73,12 @@ def open_volume(
         raise
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise PixelrayError(f"{p}: cannot be read ({type(e).__name__}: {e}).") from e
+    if source_level is not None and getattr(vol, "levels", None) is None:
+        raise PixelrayError(f"{p}: --source-level is for OME-Zarr multiscale input; this volume has one level.")
     if value_range is not None:
         vol._range = value_range
-    opts = {"dims": dims, "dtype": dtype, "spacing": spacing, "endianness": endianness, "dataset": dataset, "value_range": value_range}
+    opts = {"dims": dims, "dtype": dtype, "spacing": spacing, "endianness": endianness, "dataset": dataset, "value_range": value_range,
+            "source_level": source_level}
     vol.open_kwargs = {k: v for k, v in opts.items() if v is not None}
     return vol
 
@@ -209,10 +215,12 @@ def _pick(p: Path, container: str, kind: str, names: list[str], dataset: str | N
     return names[0]
 
 
-def _open_zarr(p: Path, spacing, dataset) -> ArrayVolume:
+def _open_zarr(p: Path, spacing, dataset, source_level: int | None = None) -> ArrayVolume:
     import zarr
 
     node = zarr.open(str(p), mode="r")
+    levels = None
+    level = None
     if isinstance(node, zarr.Array):
         arr = node
     else:
@@ -220,17 +228,57 @@ def _open_zarr(p: Path, spacing, dataset) -> ArrayVolume:
         ome = attrs.get("ome", attrs)
         ms = ome.get("multiscales") if isinstance(ome, dict) else None
         if dataset is None and ms:
-            ds = ms[0]["datasets"][0]
-            dataset = ds["path"]
-            if spacing is None:
-                for tr in ds.get("coordinateTransformations", []):
-                    if tr.get("type") == "scale":
-                        spacing = tuple(float(v) for v in tr["scale"][-3:][::-1])
+            levels = _ome_levels(p, node, ms[0]["datasets"], spacing)
+            if source_level is not None and not (0 <= source_level < len(levels)):
+                raise PixelrayError(f"{p}: --source-level {source_level} is out of range; the pyramid has levels 0..{len(levels) - 1}.")
+            level = 0 if source_level is None else int(source_level)
+            dataset, spacing = levels[level]["path"], levels[level]["spacing"]
         dataset = _pick(p, "the Zarr group", "arrays", sorted(k for k, v in node.arrays()), dataset, dataset is not None and dataset in node)
         arr = node[dataset]
         while arr.ndim > 3 and arr.shape[0] == 1:
             arr = arr[0]
-    return ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
+    vol = ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
+    vol.levels, vol.level = levels, level
+    return vol
+
+
+def _ome_levels(p: Path, node, datasets: list, spacing) -> list[dict]:
+    """An OME-Zarr pyramid's levels, finest first: `{path, spacing (x, y, z), shape (z, y, x)}`.
+    A level's voxel size is its `scale` transform; without one (or with `spacing` given, which
+    is the finest level's), it scales with the level's shape."""
+    out = []
+    for ds in datasets:
+        a = node[ds["path"]]
+        shape = tuple(int(v) for v in a.shape[-3:])
+        sc = None
+        for tr in ds.get("coordinateTransformations", []):
+            if tr.get("type") == "scale":
+                sc = tuple(float(v) for v in tr["scale"][-3:][::-1])
+        out.append({"path": ds["path"], "spacing": sc, "shape": shape})
+    if not out:
+        raise PixelrayError(f"{p}: the OME-Zarr multiscales list no datasets.")
+    base = tuple(float(v) for v in spacing) if spacing is not None else (out[0]["spacing"] or (1.0, 1.0, 1.0))
+    z0, y0, x0 = out[0]["shape"]
+    for lv in out:
+        if spacing is not None or lv["spacing"] is None:
+            z, y, x = lv["shape"]
+            lv["spacing"] = (base[0] * (x0 - 1) / max(1, x - 1), base[1] * (y0 - 1) / max(1, y - 1), base[2] * (z0 - 1) / max(1, z - 1))
+    return out
+
+
+def pick_source_level(levels: list[dict], image_px: int) -> int:
+    """The pyramid level to cast for an image of `image_px` pixels: the coarsest whose voxels are
+    no larger than a pixel on any axis (pixels span the finest level's bounding sphere); the
+    finest when even its voxels are larger."""
+    z, y, x = levels[0]["shape"]
+    sp = levels[0]["spacing"]
+    extent = np.array([(x - 1) * sp[0], (y - 1) * sp[1], (z - 1) * sp[2]])
+    pixel = float(np.linalg.norm(extent)) / image_px
+    best = 0
+    for i, lv in enumerate(levels):
+        if max(lv["spacing"]) <= pixel * (1 + 1e-6):
+            best = i
+    return best
 
 
 def _open_hdf5(p: Path, spacing, dataset) -> ArrayVolume:

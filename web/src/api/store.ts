@@ -19,6 +19,8 @@ export interface Manifest {
   build: { image_px: number; tile_px: number; level: number; epsilon: number; sampling: string; ortho3?: boolean };
   quantisation: { scalar_bits: number; scalar_scale: number; scalar_offset: number };
   views: ViewEntry[];
+  /** On-demand view samples (`pixelray serve --volume`): whether the server computes them, and those written so far. */
+  ondemand?: { enabled: boolean; views: ViewEntry[] };
 }
 
 export interface Dataset {
@@ -48,6 +50,48 @@ export const presets = () => getJson<Record<string, unknown>>("/api/presets");
 
 export function viewKey(id: number): string {
   return String(id).padStart(6, "0");
+}
+
+/** On-demand view ids start here (store/format.py ONDEMAND_BASE). */
+export const ONDEMAND_BASE = 1_000_000;
+
+/** A view's group in its store: views/NNNNNN, or ondemand/NNNNNN for an on-demand one. */
+export function viewPath(id: number): string {
+  return id >= ONDEMAND_BASE ? `ondemand/${viewKey(id - ONDEMAND_BASE)}` : `views/${viewKey(id)}`;
+}
+
+/** The state of an on-demand view request (server/ondemand.py `Job.public`). */
+export interface ViewJob {
+  job: number;
+  status: "queued" | "running" | "done" | "dropped" | "failed";
+  position?: number;
+  view?: ViewEntry;
+  error?: string;
+}
+
+async function jobReply(r: Response, url: string): Promise<ViewJob> {
+  if (!r.ok) {
+    let msg = `${r.status} ${r.statusText}`;
+    try {
+      msg = ((await r.json()) as { error?: string }).error ?? msg;
+    } catch {
+      // not JSON: the status line says it
+    }
+    throw new ApiError(`${url}: ${msg}`);
+  }
+  return (await r.json()) as ViewJob;
+}
+
+/** Ask the server for a view sample at `direction` (computed on demand). */
+export async function requestView(name: string, direction: number[], up: number[], client: string): Promise<ViewJob> {
+  const url = `/api/datasets/${encodeURIComponent(name)}/views`;
+  const r = await fetch(url, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ direction, up, client }) });
+  return jobReply(r, url);
+}
+
+export async function viewJob(name: string, job: number): Promise<ViewJob> {
+  const url = `/api/datasets/${encodeURIComponent(name)}/views/${job}`;
+  return jobReply(await fetch(url, { cache: "no-store" }), url);
 }
 
 export interface Quant {
@@ -97,8 +141,8 @@ function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () =
 export async function readSplines(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ splines: import("./splines").Splines; bytes: number }> {
   const { decodeSplines } = await import("./splines");
   const { counter, read } = viewReader(storeUrl, onProgress);
-  const key = viewKey(id);
-  const [c, t, s] = await Promise.all([read(`views/${key}/ls_counts`), read(`views/${key}/ls_t`), read(`views/${key}/ls_s`)]);
+  const key = viewPath(id);
+  const [c, t, s] = await Promise.all([read(`${key}/ls_counts`), read(`${key}/ls_t`), read(`${key}/ls_s`)]);
   const n = c.arr.shape[0];
   const q = m.quantisation as unknown as { t_quantum: number; scalar_scale: number };
   const splines = decodeSplines(n, m.build.tile_px, c.chunk.data as ArrayLike<number>, t.chunk.data as ArrayLike<number>,
@@ -110,7 +154,7 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number, onP
  * misses becomes (1, 0) so min > max. */
 export async function readMm(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ mm: Float32Array; n: number; bytes: number }> {
   const { counter, read } = viewReader(storeUrl, onProgress);
-  const { arr, chunk } = await read(`views/${viewKey(id)}/mm`);
+  const { arr, chunk } = await read(`${viewPath(id)}/mm`);
   const bytes = counter.bytes;
   const codes = chunk.data as Uint8Array | Uint16Array;
   const n = arr.shape[0];
