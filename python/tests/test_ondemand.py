@@ -161,6 +161,9 @@ def test_concurrent_clients_over_http(served):
         shard = c.get(f"/stores/ct/ondemand/{vid:06d}/mm/zarr.json")
         assert shard.status_code == 200 and "immutable" in shard.headers["cache-control"]
         assert c.get(f"/stores/ct/ondemand/.claim-{vid:06d}").status_code == 404
+        # Where the source lives on the server is not for its clients.
+        assert c.get("/stores/ct/.source.json").status_code == 404
+        assert str(src.path) not in c.get("/api/datasets/ct").text and str(src.path) not in c.get("/stores/ct/zarr.json").text
     finally:
         od.close()
 

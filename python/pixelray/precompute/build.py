@@ -359,15 +359,15 @@ def build(
     meta = {
         "volume": {"source": Path(src.path).name, "dims": dims, "spacing": list(spacing), "dtype": src.dtype.name,
                    "value_range": [float(lo), float(hi)], "histogram": None,
-                   # Where `pixelray serve --volume` finds the source again, and how to open it.
-                   "source_path": os.path.abspath(src.path),
-                   "source_open": {k: list(v) if isinstance(v, tuple) else v for k, v in getattr(src, "open_kwargs", {}).items()},
                    **({"source_level": int(src.level), "source_levels": len(levels)} if levels else {})},
         "build": {**asdict(req), "angular_spacing_deg": [list(s) for s in spacing_deg]},
         "quantisation": Quantiser(scalar_bits, t_quantum, t_dtype).to_attrs(),
         "views": views,
     }
     writer = StoreWriter(out, meta=meta, overwrite=overwrite)
+    # Where `pixelray serve --volume` finds the source again, and how to open it (a hidden file:
+    # the server's paths are not for its clients).
+    writer.record_source(os.path.abspath(src.path), {k: list(v) if isinstance(v, tuple) else v for k, v in getattr(src, "open_kwargs", {}).items()})
     done = writer.done_views()
     key = f"{os.path.abspath(src.path)}:{id(src)}"
     _SOURCES[key] = src

@@ -32,7 +32,7 @@ from .. import _core
 from ..errors import PixelrayError
 from ..precompute.build import BrickRequest, BuildRequest, ViewSpec, _brick_volume, _cast_parts, _graph, _SOURCES, brick_boxes
 from ..store.format import ONDEMAND_BASE
-from ..store.writer import StoreWriter, read_ondemand
+from ..store.writer import StoreWriter, read_ondemand, read_source
 from ..volume_io import VolumeSource, open_volume
 
 #: Most requests waiting at once (one per client); more get "busy".
@@ -134,12 +134,13 @@ class OnDemand:
         vol, b = meta["volume"], meta["build"]
         fields = {k: b[k] for k in BuildRequest.__dataclass_fields__ if k in b}
         self.req = BuildRequest(**fields)
+        rec = read_source(self.path) or {}
         if source is None:
-            source = vol.get("source_path")
+            source = rec.get("path")
             if not source:
                 raise PixelrayError(f"{self.path}: the store does not record its source volume; give it with --volume PATH.")
         if isinstance(source, (str, Path)):
-            opts = {k: tuple(v) if isinstance(v, list) else v for k, v in (vol.get("source_open") or {}).items()}
+            opts = {k: tuple(v) if isinstance(v, list) else v for k, v in (rec.get("open") or {}).items()}
             opts["value_range"] = tuple(vol["value_range"])
             try:
                 source = open_volume(source, **opts)

@@ -54,11 +54,9 @@ class StoreWriter:
                 if key == "build" and isinstance(was, dict):
                     was, now = {k: v for k, v in was.items() if k != "ortho3"}, {k: v for k, v in now.items() if k != "ortho3"}
                 if key == "volume" and isinstance(was, dict):
-                    # The histogram is measured while building (by the bricks' first pass); a
-                    # source that moved is still the same volume.
+                    # The histogram is measured while building (by the bricks' first pass).
                     self._old_histogram = was.get("histogram")
-                    skip = ("histogram", "source_path", "source_open")
-                    was, now = {k: v for k, v in was.items() if k not in skip}, {k: v for k, v in now.items() if k not in skip}
+                    was, now = {k: v for k, v in was.items() if k != "histogram"}, {k: v for k, v in now.items() if k != "histogram"}
                 if was != now:
                     raise PixelrayError(f"{self.path}: was built with different {key} settings; pass --overwrite to rebuild it, or build into another folder.")
             if old.get("views") != meta["views"]:
@@ -79,6 +77,10 @@ class StoreWriter:
             self._lock.close()
             raise PixelrayError(f"{self.path}: another build is writing this store right now.")
         shutil.rmtree(self.path / ".partial", ignore_errors=True)
+
+    def record_source(self, path: str, open_kwargs: dict) -> None:
+        """Write `.source.json`: the source volume's path and the options that opened it."""
+        _atomic.write_json(self.path / SOURCE_FILE, {"path": path, "open": open_kwargs})
 
     def histogram(self) -> list | None:
         """The histogram of the store being resumed, if an earlier build measured it."""
@@ -226,6 +228,21 @@ class StoreWriter:
         self._write_root(status="complete", summary=summary)
         self.close()
         (self.path / ".build.lock").unlink(missing_ok=True)
+
+
+#: The source volume's path and open options (hidden: never served).
+SOURCE_FILE = ".source.json"
+
+
+def read_source(path: str | os.PathLike) -> dict | None:
+    """`{path, open}` of the volume a store was built from, if it records one."""
+    import json
+
+    try:
+        rec = json.loads((Path(path) / SOURCE_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    return rec if isinstance(rec, dict) and isinstance(rec.get("path"), str) else None
 
 
 def read_ondemand(path: str | os.PathLike) -> list[dict]:
