@@ -1,6 +1,12 @@
 """pixelray benchmarks (`make bench`). Writes bench/results/*.json and bench/RESULTS.md.
 
 Figures (bench/README.md maps each to what it measures):
+  scale      brick-major builds of one volume at 128³..1024³ (16-bit Zarr): wall time per
+             view, samples/s, bytes read, passes, peak RSS; one worker against two.
+  e2e        `pixelray build` end to end per view on embryo, lidc_chest_ct and 1024³, with
+             the build's breakdown by stage, against VTK's composite render of the same views.
+  ondemand   on-demand view samples (`serve --volume`): request to sample written and
+             fetched at 256³ and 1024³; the 1024³ level-1 build on 2 workers at 1.5 GiB each.
   build      per-view build time (MM + LS + RLS, one cast) and rays/s at 512² on
              lidc_chest_ct and embryo, against VTK's CPU ray caster on the same views in
              the same run (ratio = ours / VTK).
@@ -466,10 +472,10 @@ def _scaled_zarr(path, n, dtype="<u2"):
     return path
 
 
-def _timed_build(volume, out, extra, env=None):
+def _timed_build(volume, out, extra, env=None, value_range="0,65535"):
     """`pixelray build` end to end as a user runs it: wall time, peak RSS, the store's summary."""
     cmd = ["/usr/bin/time", "-f", "%e %M", str(ROOT / ".venv" / "bin" / "pixelray"), "build", str(volume), "--out", str(out), "--overwrite",
-           "--value-range", "0,65535", "--no-progress", *extra]
+           *(["--value-range", value_range] if value_range else []), "--no-progress", *extra]
     t0 = time.perf_counter()
     r = subprocess.run(cmd, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
@@ -553,6 +559,80 @@ def _zstd_bytes(path):
     return total
 
 
+#: The stages a build's summary times (task seconds, summed over threads).
+STAGES = ("read", "normalise", "cast", "pack", "merge", "encode", "write")
+
+
+def _vtk_views(vtk_python, raw, dtype, dims, spacing, value_range, cams, repeats=2):
+    """VTK's composite render of each camera with the thin ramp (whole rays), best of `repeats`."""
+    tf = {"points": [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]], "density_scale": 0.002}
+    best, info = [], {}
+    for cam in cams:
+        req = {"volume": str(raw), "dims": dims, "dtype": dtype, "spacing": list(spacing), "value_range": list(value_range), "tf_points": tf["points"],
+               "density_scale": tf["density_scale"], "image_px": 512, "step_world": 0.5 * min(spacing), "center": list(cam["center"]),
+               "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]), "repeats": repeats, "mode": "composite"}
+        with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+            json.dump(req, f)
+        env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
+        out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
+        os.unlink(f.name)
+        v = json.loads(out.stdout.strip().splitlines()[-1])
+        best.append(min(v["render_s"]))
+        info = {"vtk_version": v["vtk_version"], "vtk_threads": v["threads"]}
+    return best, info
+
+
+def bench_e2e(args, vtk_python):
+    """`pixelray build --level 0 --image-px 512` end to end (the command's wall time over the
+    views it wrote) on embryo, lidc_chest_ct and embryo resampled to 1024³ (16-bit Zarr), with
+    the build's own breakdown by stage; against VTK's composite render of the same views (thin
+    ramp, whole rays) in the same run, both on every core of this machine."""
+    rows = []
+    with tempfile.TemporaryDirectory(dir=str(ROOT)) as d:
+        d = Path(d)
+        vols = [(name, DATA / DATASETS[name][0], DATASETS[name][1], None) for name in ("embryo", "lidc_chest_ct")]
+        vols.append(("embryo 1024³ u16", _scaled_zarr(d / "v1024.zarr", 1024), (1.0, 1.0, 1.0), "0,65535"))
+        for name, path, spacing, vr in vols:
+            src = pixelray.open_volume(path, spacing=spacing)
+            extra = ["--level", "0", "--image-px", "512", "--spacing", ",".join(str(v) for v in spacing)]
+            wall, rss, summ = _timed_build(path, d / "s.pri", extra, value_range=vr)
+            views = summ["views"]
+            row = {"volume": name, "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": src.dtype.name, "views": views, "wall_s": wall,
+                   "per_view_s": wall / views, "peak_rss": rss, "stages_per_view_s": {k: summ["last_build_stage_seconds"].get(k, 0.0) / views for k in STAGES},
+                   "cores": os.cpu_count()}
+            if vtk_python:
+                raw = path
+                if path.suffix == ".zarr":
+                    raw = d / "v.raw"
+                    import zarr
+
+                    a = zarr.open_array(str(path), mode="r")
+                    with open(raw, "wb") as f:
+                        for z0 in range(0, a.shape[0], 64):
+                            f.write(np.ascontiguousarray(a[z0:z0 + 64]).tobytes())
+                st = pixelray.open_store(d / "s.pri")
+                vol_dims = st.meta["volume"]["dims"]
+                cams = [_core.camera(vol_dims, list(spacing), [-float(c) for c in v], None, 512) for v in _core.view_sphere("icosahedron", 0)[0][:args.views]]
+                lo, hi = st.meta["volume"]["value_range"]
+                vt, info = _vtk_views(vtk_python, raw, src.dtype.str, vol_dims, spacing, (lo, hi), cams)
+                row.update({"vtk_per_view_s": float(np.mean(vt)), "vtk_all_s": vt, **info})
+                row["ratio"] = row["per_view_s"] / row["vtk_per_view_s"]
+                if raw != path:
+                    os.unlink(raw)
+            shutil.rmtree(d / "s.pri", ignore_errors=True)
+            if int(np.prod(src.shape)) <= 64 << 20:
+                # The same build at 1024²: memory grows with a tile's raw knots and a view's codes.
+                w2, rss2, summ2 = _timed_build(path, d / "s.pri", [*extra[:-4], "--image-px", "1024", *extra[-2:]], value_range=vr)
+                row.update({"wall_1024_s": w2, "per_view_1024_s": w2 / summ2["views"], "peak_rss_1024": rss2,
+                            "bytes_per_view_1024": summ2["bytes_per_view"]})
+                shutil.rmtree(d / "s.pri", ignore_errors=True)
+            rows.append(row)
+            print(f"e2e {name}: {wall:.1f} s for {views} views ({row['per_view_s']:.2f} s/view)"
+                  + (f", VTK {row['vtk_per_view_s']:.2f} s/view, ratio {row['ratio']:.2f}" if vtk_python else "")
+                  + ", stages/view " + ", ".join(f"{k} {v:.2f}" for k, v in row["stages_per_view_s"].items()), flush=True)
+    return rows
+
+
 def bench_ondemand(args):
     """On-demand view samples (`pixelray serve --volume`): embryo resampled to n³ (16-bit Zarr),
     a level-0 store at 512², then requests at directions between its samples over HTTP; the
@@ -617,7 +697,8 @@ def bench_ondemand(args):
                 bs = pixelray.open_store(d / "w2.pri").meta["summary"]
                 workers = sorted((r for name, r in peaks.values() if "distributed" in name or "spawn" in name or "multiprocessing" in name), reverse=True)
                 big = {"n": n, "wall_s": bwall, "views": bs["views"], "per_view_s": bwall / bs["views"], "bytes_read": bs["last_build_bytes_read"],
-                       "volume_bytes": n ** 3 * 2, "bytes_per_view": bs["bytes_per_view"], "zstd_bytes": zbytes,
+                       "volume_bytes": n ** 3 * 2, "bytes_per_view": bs["bytes_per_view"], "zstd_bytes": zbytes, "passes": bs["last_build_passes"],
+                       "stage_seconds": bs.get("last_build_stage_seconds"),
                        "peak_rss": {str(pid): {"cmd": name, "rss": r} for pid, (name, r) in peaks.items()}, "worker_peaks": workers[:2]}
                 print(f"1024³ level 1, 2 workers: {bwall:.0f} s ({big['per_view_s']:.2f} s/view), read {big['bytes_read'] / big['volume_bytes']:.3f}×, "
                       f"worker peaks {[f'{w / 2**20:.0f} MiB' for w in workers[:2]]}, {bs['bytes_per_view'] / 1e6:.2f} MB/view vs zstd volume "
@@ -641,7 +722,7 @@ def machine():
 
 
 # The summary's sections, in order, by the result they show and their title's start.
-SECTIONS = [("scale", "## Scale"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
+SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
             ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("modes", "## Fidelity of every mode"),
             ("offsample", "## Views between the samples"), ("web", "## The browser client")]
 
@@ -688,6 +769,22 @@ def write_summary(res, kept=None):
         w = sc["workers"]
         L += ["", f"Workers at 256³ (`--workers N --threads-per-worker 1 --memory-limit 1.5GiB`): one {w['1']['wall_s'] if '1' in w else w[1]['wall_s']:.1f} s, "
               f"two {w['2']['wall_s'] if '2' in w else w[2]['wall_s']:.1f} s wall.", ""]
+    if res.get("e2e"):
+        L += ["## Build end to end vs VTK (`pixelray build --level 0 --image-px 512`, 12 views, local threads)", "",
+              "The command's wall time, from start to the finished store, over the views it wrote; VTK's composite render of the first "
+              f"views (`--views`) with a thin ramp (opacity 0 at scalar 0, density 0.002: whole rays, as a TF-independent build sees them), best "
+              "of 2 each, averaged; both use every core of this machine. Stages are the build's own task seconds per view, summed over "
+              "threads (`last_build_stage_seconds` in the store's summary): read and normalise a brick, cast (with the in-brick "
+              "simplification), pack the parts, merge a view's tiles (join, RLS-PRI), encode (quantise), write (zarr: zstd, crc32c, files).", "",
+              "| volume | dims | dtype | wall (s) | s/view | VTK s/view | ratio | " + " | ".join(STAGES) + " | peak RSS (MiB) | at 1024²: s/view | peak RSS (MiB) |",
+              "|---|---|---|---|---|---|---|" + "---|" * len(STAGES) + "---|---|---|"]
+        nan = float("nan")
+        for r in res["e2e"]:
+            st = r["stages_per_view_s"]
+            L.append(f"| {r['volume']} | {'×'.join(str(v) for v in r['dims'])} | {r['dtype']} | {r['wall_s']:.1f} | {r['per_view_s']:.2f} | "
+                     f"{r.get('vtk_per_view_s', nan):.2f} | **{r.get('ratio', nan):.2f}** | " + " | ".join(f"{st[k]:.2f}" for k in STAGES)
+                     + f" | {r['peak_rss'] / 2**20:.0f} | {r.get('per_view_1024_s', nan):.2f} | {r.get('peak_rss_1024', nan) / 2**20:.0f} |")
+        L.append("")
     if res.get("ondemand"):
         od = res["ondemand"]
         L += ["## On demand: view samples computed where the user stops (`pixelray serve STORE --volume`)", "",
@@ -703,7 +800,8 @@ def write_summary(res, kept=None):
             peaks = ", ".join(f"{w / 2**20:.0f} MiB" for w in c["worker_peaks"])
             L += ["", f"{c['n']}³ u16, level 1 ({c['views']} views, 512²) on `--workers 2 --threads-per-worker 1 --memory-limit 1.5GiB`: "
                   f"{c['wall_s']:.0f} s wall ({c['per_view_s']:.2f} s/view), bytes read {c['bytes_read'] / c['volume_bytes']:.3f}× the volume, "
-                  f"peak RSS per worker {peaks}, {c['bytes_per_view'] / 1e6:.2f} MB per view against {c['zstd_bytes'] / 1e6:.1f} MB for the whole volume in zstd-3."]
+                  f"{c.get('passes', '?')} pass(es), peak RSS per worker {peaks}, {c['bytes_per_view'] / 1e6:.2f} MB per view against "
+                  f"{c['zstd_bytes'] / 1e6:.1f} MB for the whole volume in zstd-3."]
         L.append("")
     if res.get("build"):
         L += ["## Build time per view at 512², one cast for MM + LS (+ RLS), vs VTK in the same run", "",
@@ -824,7 +922,7 @@ def write_summary(res, kept=None):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"), action="append")
+    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--modes-px", type=int, default=128)
@@ -840,7 +938,7 @@ def main():
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     args = ap.parse_args()
-    only = set(args.only or ("scale", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -855,6 +953,8 @@ def main():
         res.setdefault("provenance", {}).update({k: prov[k] for k in kept if k in prov})
     if "scale" in only:
         res["scale"] = bench_scale(args)
+    if "e2e" in only:
+        res["e2e"] = bench_e2e(args, args.vtk_python)
     if "ondemand" in only:
         res["ondemand"] = bench_ondemand(args)
     if "build" in only:

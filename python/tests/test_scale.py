@@ -158,7 +158,7 @@ def test_passes_follow_the_memory_budget(tmp_path):
     reading the volume once; the store is the same as a one-pass build's."""
     src = real_volume("sim")
     one = pixelray.build(src, out=tmp_path / "one.pri", level=1, image_px=32, tile_px=16, brick=32, progress=False)
-    many = pixelray.build(src, out=tmp_path / "many.pri", level=1, image_px=32, tile_px=16, brick=32, progress=False, memory_budget_bytes=8 << 20)
+    many = pixelray.build(src, out=tmp_path / "many.pri", level=1, image_px=32, tile_px=16, brick=32, progress=False, memory_budget_bytes=256 << 10)
     s1, s2 = pixelray.open_store(one), pixelray.open_store(many)
     assert s1.meta["summary"]["last_build_passes"] == 1
     assert s2.meta["summary"]["last_build_passes"] > 1

@@ -79,8 +79,10 @@ def test_exact_mm_builds_hold_the_field_extrema_and_say_so(blob_npy, tmp_path):
 def test_builds_are_deterministic(blob_npy, tmp_path):
     a = small_build(blob_npy, tmp_path / "a.pri")
     b = small_build(blob_npy, tmp_path / "b.pri")
-    for r in (a, b):  # the timing summary is the only run-dependent field
+    for r in (a, b):  # the timings are the only run-dependent fields
         meta = json.loads((r / "zarr.json").read_text())
+        stages = meta["attributes"]["pixelray"]["summary"].pop("last_build_stage_seconds")
+        assert {"read", "normalise", "cast", "pack", "merge", "encode", "write"} <= set(stages) and all(v >= 0 for v in stages.values())
         meta["attributes"]["pixelray"]["summary"].pop("last_build_seconds")
         (r / "zarr.json").write_text(json.dumps(meta))
     assert tree_digest(a) == tree_digest(b)

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 from dask.callbacks import Callback
+from numcodecs import Blosc  # type: ignore[import-untyped]
 
 from .. import _core
 from ..errors import PixelrayError
@@ -129,13 +130,11 @@ class BrickRequest:
 
 @dataclass(frozen=True)
 class ViewWrite:
-    """One Dask task: assemble view `view_id` from its merged tiles and write it."""
+    """One Dask task: merge view `view_id`'s tiles from its bricks' parts and write it."""
 
     store: str
     view_id: int
-    tiles: tuple[int, ...]
-    image_px: int
-    tile_px: int
+    build: BuildRequest
 
 
 # Sources opened by this process, by key (a remote worker fills it on first use).
@@ -168,9 +167,11 @@ def _brick_volume(req: BrickRequest) -> tuple[Any, dict]:
     """Brick `req.box` read from the source once, normalised, as a core volume; and what was
     read (with its histogram when asked)."""
     b = req.box
+    t0 = time.perf_counter()
     raw = _source(req).read(b)
+    t1 = time.perf_counter()
     data = normalise(raw, req.value_range)
-    stats: dict[str, Any] = {"bytes_read": int(raw.nbytes)}
+    stats: dict[str, Any] = {"bytes_read": int(raw.nbytes), "seconds": {"read": t1 - t0, "normalise": time.perf_counter() - t1}}
     del raw
     if req.histogram:
         h, _ = np.histogram(data[_owned(b, req.shape)], bins=HISTOGRAM_BINS, range=(0.0, 1.0))
@@ -178,16 +179,22 @@ def _brick_volume(req: BrickRequest) -> tuple[Any, dict]:
     return _core.Volume(np.ascontiguousarray(data), req.spacing), stats
 
 
-def _cast_parts(vol: Any, req: BrickRequest) -> dict[tuple[int, int], tuple]:
-    """The parts of every view's rays in one brick (its core volume `vol`), by (view id, tile)."""
+def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | None = None) -> dict[tuple[int, int], Any]:
+    """The parts of every view's rays in one brick (its core volume `vol`), by (view id, tile):
+    packed (`Part.pack`, what a build holds until the merge) or as arrays (`pack=False`).
+    `seconds` gains the time spent casting (with the in-brick simplification) and packing."""
+    t_cast = t_pack = 0.0
     b = req.box
     dims = [req.shape[2], req.shape[1], req.shape[0]]
     origin = [b.x0, b.y0, b.z0]
     n, tp = req.build.image_px, req.build.tile_px
     nt = -(-n // tp)
-    parts: dict[tuple[int, int], tuple] = {}
+    parts: dict[tuple[int, int], Any] = {}
     for v in req.views:
+        t0 = time.perf_counter()
         c = _core.cast_brick(vol, origin, dims, list(v.direction), list(v.up), presimplify=req.build.presimplify, **req.build.cast_kwargs())
+        t1 = time.perf_counter()
+        t_cast += t1 - t0
         pix = c["pixels"]
         if pix.size == 0:
             continue
@@ -198,85 +205,171 @@ def _cast_parts(vol: Any, req: BrickRequest) -> dict[tuple[int, int], tuple]:
         raw_total = int(c["raw_knots"])
         for a, e in zip(starts, ends):
             # The brick's raw knot count for the view rides on its first tile's part.
-            parts[(v.view_id, int(tiles[a]))] = (pix[a:e], c["counts"][a:e], c["knots"][koff[a]:koff[e]], c["mm"][a:e], raw_total)
+            arrays = (pix[a:e], c["counts"][a:e], c["knots"][koff[a]:koff[e]], c["mm"][a:e])
+            parts[(v.view_id, int(tiles[a]))] = Part.pack(*arrays, raw_total) if pack else (*arrays, raw_total)
             raw_total = 0
+        t_pack += time.perf_counter() - t1
+    if seconds is not None:
+        seconds["cast"] = seconds.get("cast", 0.0) + t_cast
+        seconds["pack"] = seconds.get("pack", 0.0) + t_pack
     return parts
 
 
 def _cast_brick(req: BrickRequest) -> dict:
     """The parts of every view's rays in one brick, by (view id, tile), and its histogram."""
     vol, out = _brick_volume(req)
-    out["parts"] = _cast_parts(vol, req)
+    out["parts"] = _cast_parts(vol, req, seconds=out["seconds"])
     return out
 
 
-_EMPTY_PART = (np.zeros(0, np.uint32), np.zeros(0, np.uint32), np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float32), 0)
+@dataclass(frozen=True)
+class Part:
+    """One brick's part of one view tile, packed: its pixel indices, knot counts, knots and
+    ranges (all 4-byte words) in one Blosc-compressed buffer (LZ4 over shuffled bytes, lossless:
+    measured 1.35× smaller on embryo at 256³, 2.6× at 1024³ where a part holds few knots; zstd
+    gains 6–25 % more at three times the time). The parts of a pass are what a build holds in
+    memory between the casts and the merges (docs/scale.md), so their size sets the views a
+    pass can take."""
+
+    rays: int
+    knots: int
+    raw_knots: int
+    blob: bytes
+
+    @staticmethod
+    def pack(pixels: np.ndarray, counts: np.ndarray, knots: np.ndarray, mm: np.ndarray, raw_knots: int) -> "Part":
+        words = np.concatenate([np.asarray(pixels, np.uint32), np.asarray(counts, np.uint32),
+                                np.ascontiguousarray(knots, np.float32).view(np.uint32).ravel(),
+                                np.ascontiguousarray(mm, np.float32).view(np.uint32).ravel()])
+        return Part(int(pixels.size), int(knots.shape[0]), int(raw_knots), bytes(_PART_CODEC.encode(words)))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(pixels, counts, knots (K, 2), mm (R, 2)), aligned and writable."""
+        r, k = self.rays, self.knots
+        words = np.frombuffer(_PART_CODEC.decode(self.blob), np.uint32)
+        if words.size != 4 * r + 2 * k:
+            raise ValueError("a packed part's buffer does not hold its rays and knots")
+        pixels, counts = words[:r].copy(), words[r:2 * r].copy()
+        knots = words[2 * r:2 * r + 2 * k].view(np.float32).reshape(k, 2).copy()
+        mm = words[2 * r + 2 * k:].view(np.float32).reshape(r, 2).copy()
+        return pixels, counts, knots, mm
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.blob)
 
 
-def _take_part(brick_out: dict, key: tuple[int, int]) -> tuple:
-    return brick_out["parts"].get(key, _EMPTY_PART)
+_PART_CODEC = Blosc(cname="lz4", clevel=5, shuffle=Blosc.SHUFFLE)
+
+
+def _take_view(brick_out: dict, view_id: int) -> dict[int, Any]:
+    """A brick's parts of one view, by tile."""
+    return {t: p for (v, t), p in brick_out["parts"].items() if v == view_id}
 
 
 def _take_stats(brick_out: dict) -> dict:
-    return {k: brick_out[k] for k in ("bytes_read", "histogram") if k in brick_out}
+    return {k: brick_out[k] for k in ("bytes_read", "histogram", "seconds") if k in brick_out}
+
+
+def _part_nbytes(p: Any) -> int:
+    return p.nbytes if isinstance(p, Part) else int(sum(a.nbytes for a in p[:4]))
+
+
+def _part_bytes(brick_out: dict) -> dict[int, int]:
+    """A brick's part bytes by view (what the pass sizing measures)."""
+    out: dict[int, int] = {}
+    for (vid, _), p in brick_out["parts"].items():
+        out[vid] = out.get(vid, 0) + _part_nbytes(p)
+    return out
 
 
 def _merge_tile(parts: list, tile: int, build: BuildRequest) -> dict:
-    """One tile of a view from its bricks' parts: its rays joined, simplified, reduced."""
+    """One tile of a view from its bricks' parts (packed or as arrays): its rays joined,
+    simplified, reduced."""
+    held = sum(_part_nbytes(p) for p in parts)
+    raw = sum(int(p.raw_knots if isinstance(p, Part) else p[4]) for p in parts)
     # Parts that crossed a network arrive as unaligned views of the message: aligned copies then.
-    live = [tuple(np.require(a, dt, "CA") for a, dt in zip(p[:4], (np.uint32, np.uint32, np.float32, np.float32))) for p in parts if p[0].size]
+    live = [p.arrays() if isinstance(p, Part) else tuple(np.require(a, dt, "CA") for a, dt in zip(p[:4], (np.uint32, np.uint32, np.float32, np.float32)))
+            for p in parts if (p.rays if isinstance(p, Part) else p[0].size)]
     t = _core.merge_tile(live, image_px=build.image_px, tile=tile, tile_px=build.tile_px, simplifier=build.simplifier, epsilon=build.epsilon,
                          pin_extrema=build.peaks, presimplified=build.presimplify)
-    t["raw_knots"] = sum(int(p[4]) for p in parts)
-    t["part_bytes"] = sum(int(p[0].nbytes + p[1].nbytes + p[2].nbytes + p[3].nbytes) for p in parts)
+    t["raw_knots"] = raw
+    t["part_bytes"] = held
     return t
 
 
-def _empty_tile(h: int, w: int) -> dict:
-    z = np.zeros((h, w), np.uint32)
-    mm = np.empty((h, w, 2), np.float32)
-    mm[..., 0], mm[..., 1] = np.inf, -np.inf
-    k = np.zeros((0, 2), np.float32)
-    return {"mm": mm, "ls_counts": z, "ls_knots": k, "rls_counts": z, "rls_knots": k, "rls_run_start": np.zeros(0, np.uint8),
-            "rays_hit": 0, "raw_knots": 0, "part_bytes": 0}
-
-
 def assemble_view(tiles: dict[int, dict], image_px: int, tile_px: int) -> dict:
-    """A view's arrays (as `_core.cast_view` returns them) from its merged tiles (row-major
-    tile index → `merge_tile` result; tiles no brick reaches are empty)."""
+    """A view's arrays from its tiles (row-major tile index → a `merge_tile` result, or its
+    `StoreWriter.encode`d codes; tiles no brick reaches are empty): per-pixel arrays placed in
+    the image, knot lists concatenated tile by tile (the store's tile-major order)."""
     n, tp = image_px, tile_px
     nt = -(-n // tp)
-    mm = np.empty((n, n, 2), np.float32)
+    like: dict = next(iter(tiles.values()), {})
+    encoded = bool(like.get("encoded"))
+    lists = ("ls_t", "ls_s", "rls_t", "rls_s") if encoded else ("ls_knots", "rls_knots")
+    if encoded:
+        mm = np.zeros((n, n, 2), like["mm"].dtype)
+        mm[..., 0] = np.iinfo(like["mm"].dtype).max  # an empty pixel's code (min > max)
+    else:
+        mm = np.empty((n, n, 2), np.float32)
+        mm[..., 0], mm[..., 1] = np.inf, -np.inf
     ls_counts = np.zeros((n, n), np.uint32)
     rls_counts = np.zeros((n, n), np.uint32)
-    ls, rls, rs = [], [], []
+    out_lists: dict[str, list] = {k: [] for k in (*lists, "rls_run_start")}
     raw = hit = part_bytes = 0
-    for tile in range(nt * nt):
+    for tile in sorted(tiles):
+        t = tiles[tile]
         ty, tx = divmod(tile, nt)
         ys, xs = slice(ty * tp, min(n, (ty + 1) * tp)), slice(tx * tp, min(n, (tx + 1) * tp))
-        t = tiles.get(tile) or _empty_tile(ys.stop - ys.start, xs.stop - xs.start)
         mm[ys, xs] = t["mm"]
         ls_counts[ys, xs] = t["ls_counts"]
         rls_counts[ys, xs] = t["rls_counts"]
-        ls.append(t["ls_knots"])
-        rls.append(t["rls_knots"])
-        rs.append(t["rls_run_start"])
+        for k in out_lists:
+            out_lists[k].append(t[k])
         raw += int(t["raw_knots"])
         hit += int(t["rays_hit"])
         part_bytes += int(t["part_bytes"])
-    return {"mm": mm, "ls_counts": ls_counts, "ls_knots": np.concatenate(ls), "rls_counts": rls_counts, "rls_knots": np.concatenate(rls),
-            "rls_run_start": np.concatenate(rs), "raw_knots": raw, "rays_hit": hit, "part_bytes": part_bytes}
+    # (Without tiles the view is raw and empty.)
+    empty = {"ls_knots": np.zeros((0, 2), np.float32), "rls_knots": np.zeros((0, 2), np.float32), "rls_run_start": np.zeros(0, np.uint8)}
+    out = {k: np.concatenate(v) if v else empty[k] for k, v in out_lists.items()}
+    return {"mm": mm, "ls_counts": ls_counts, "rls_counts": rls_counts, **out, "raw_knots": raw, "rays_hit": hit, "part_bytes": part_bytes,
+            **({"encoded": True} if encoded else {})}
 
 
-def _write_view(req: ViewWrite, tiles: list, writer: StoreWriter | None = None) -> tuple:
-    pri = assemble_view(dict(zip(req.tiles, tiles)), req.image_px, req.tile_px)
+def _write_view(req: ViewWrite, bricks_parts: list, writer: StoreWriter | None = None) -> tuple:
+    """One view from the parts its bricks made (each brick's by tile): each tile merged, then
+    encoded before the next, so that raw knots exist one tile at a time; the view written."""
     w = writer or StoreWriter.reopen(req.store)
+    by_tile: dict[int, list] = {}
+    for d in bricks_parts:
+        for t, p in d.items():
+            by_tile.setdefault(t, []).append(p)
+    tiles = {}
+    t_merge = t_encode = 0.0
+    for t in sorted(by_tile):
+        t0 = time.perf_counter()
+        m = _merge_tile(by_tile.pop(t), t, req.build)
+        t1 = time.perf_counter()
+        tiles[t] = w.encode(m)
+        t_merge, t_encode = t_merge + t1 - t0, t_encode + time.perf_counter() - t1
+    t0 = time.perf_counter()
+    pri = assemble_view(tiles, req.build.image_px, req.build.tile_px)
+    del tiles
     sizes = w.write_view(req.view_id, pri)
-    return ("view", req.view_id, req.image_px * req.image_px, int(sum(sizes.values())), pri["part_bytes"])
+    seconds = {"merge": t_merge, "encode": t_encode, "write": time.perf_counter() - t0}
+    return ("view", req.view_id, req.build.image_px ** 2, int(sum(sizes.values())), pri["part_bytes"], seconds)
+
+
+def _sum_seconds(parts) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for d in parts:
+        for k, v in d.items():
+            out[k] = out.get(k, 0.0) + float(v)
+    return out
 
 
 def _sum_stats(stats: list) -> dict:
-    out = {"bytes_read": sum(s["bytes_read"] for s in stats)}
+    out = {"bytes_read": sum(s["bytes_read"] for s in stats), "seconds": _sum_seconds(s.get("seconds", {}) for s in stats)}
     hs = [s["histogram"] for s in stats if "histogram" in s]
     if hs:
         out["histogram"] = np.sum(hs, axis=0)
@@ -374,7 +467,7 @@ def build(
     open_args = (src.path, tuple(sorted(getattr(src, "open_kwargs", {}).items())))
     todo = [ViewSpec(v["id"], tuple(v["direction"]), tuple(v["up"])) for v in views if v["id"] not in done]
     t0 = time.perf_counter()
-    stats: dict = {"bytes_read": 0, "passes": 0}
+    stats: dict = {"bytes_read": 0, "passes": 0, "seconds": {}}
     try:
         run = _Runner(scheduler, threads, memory_budget_bytes)
         hist = writer.histogram()
@@ -400,7 +493,9 @@ def build(
         writer.set_histogram([int(v) for v in hist])
     writer.finalize({"views": len(views), "stored_bytes": int(total), "bytes_per_view": int(total / max(1, len(views))),
                      "last_build_seconds": round(seconds, 3), "last_build_bytes_read": int(stats["bytes_read"]),
-                     "last_build_passes": int(stats["passes"]), **extra})
+                     "last_build_passes": int(stats["passes"]),
+                     # Task seconds by stage, summed over threads and workers (docs/scale.md).
+                     "last_build_stage_seconds": {k: round(v, 3) for k, v in stats["seconds"].items()}, **extra})
     return writer.path
 
 
@@ -435,7 +530,29 @@ class _Runner:
                     budget = int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") * 0.25)
                 except (ValueError, OSError, AttributeError):
                     budget = 2 << 30
-        self.budget = max(1 << 20, int(budget))
+        self.budget = max(1, int(budget))
+
+    def probe(self, reqs: dict[int, BrickRequest]) -> tuple[dict[int, Any], dict[int, int]]:
+        """Cast the bricks `reqs` (brick index → request) now: what stands for each in a later
+        graph (a future on a cluster, the result here), and their part bytes by view."""
+        dsk: dict = {}
+        for bi, r in reqs.items():
+            dsk[("probe", bi)] = (_cast_brick, r)
+            dsk[("probe-size", bi)] = (_part_bytes, ("probe", bi))
+        size_keys = [("probe-size", bi) for bi in reqs]
+        sizes: dict[int, int] = {}
+        if self.client is not None:
+            futures = self.client.get(dsk, [("probe", bi) for bi in reqs] + size_keys, sync=False)
+            held = dict(zip(reqs, futures[:len(reqs)]))
+            per = self.client.gather(futures[len(reqs):])
+        else:
+            out = self._get(dsk, [("probe", bi) for bi in reqs])
+            held = {bi: (_held, _Held(o)) for bi, o in zip(reqs, out)}
+            per = [_part_bytes(o) for o in out]
+        for d in per:
+            for vid, b in d.items():
+                sizes[vid] = sizes.get(vid, 0) + b
+        return held, sizes
 
     def run(self, dsk: dict, keys: list, on_done) -> list:
         if self.client is not None:
@@ -448,15 +565,29 @@ class _Runner:
                 on_done(r)
                 results.append(r)
             return results
+        with _ProgressCallback(on_done):
+            return self._get(dsk, keys)
+
+    def _get(self, dsk: dict, keys: list) -> list:
+        """`keys` of `dsk` on the local scheduler (threads, or the one named)."""
         import dask
         import dask.threaded
 
-        cb = _ProgressCallback(on_done)
-        with cb:
-            if self.scheduler is None:
-                return list(dask.threaded.get(dsk, keys, num_workers=self.threads))
-            with dask.config.set(scheduler=self.scheduler):
-                return list(dask.get(dsk, keys)) if self.scheduler == "sync" else list(dask.base.get_scheduler(scheduler=self.scheduler)(dsk, keys))
+        if self.scheduler is None:
+            return list(dask.threaded.get(dsk, keys, num_workers=self.threads))
+        with dask.config.set(scheduler=self.scheduler):
+            return list(dask.get(dsk, keys)) if self.scheduler == "sync" else list(dask.base.get_scheduler(scheduler=self.scheduler)(dsk, keys))
+
+
+class _Held:
+    """A value computed before its graph (a probed brick), carried through it untouched."""
+
+    def __init__(self, value: Any):
+        self.value = value
+
+
+def _held(h: _Held) -> Any:
+    return h.value
 
 
 class _ProgressCallback(Callback):
@@ -471,35 +602,26 @@ class _ProgressCallback(Callback):
 
 def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWriter, req: BuildRequest, shape, spacing, local: bool,
            cast=_cast_brick) -> tuple[dict, list]:
-    """The pass's task graph: brick casts (`cast(BrickRequest)`), their parts by (view, tile),
-    tile merges, view writes."""
+    """The pass's task graph: brick casts (`cast(BrickRequest)`), each brick's parts of each
+    view that reaches it, one merge-and-write task per view."""
     dims = [shape[2], shape[1], shape[0]]
     dsk: dict = {}
-    by_tile: dict[tuple[int, int], list] = {}
+    of_view: dict[int, list] = {v.view_id: [] for v in views}
     for bi, br in enumerate(bricks):
         bk = ("brick", bi)
         dsk[bk] = (cast, br)
         b = br.box
         lo, hi = [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]
         for v in views:
-            for tile in _core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), lo, hi, image_px=req.image_px, tile_px=req.tile_px):
-                pk = ("part", bi, v.view_id, tile)
-                dsk[pk] = (_take_part, bk, (v.view_id, tile))
-                by_tile.setdefault((v.view_id, tile), []).append(pk)
+            if _core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), lo, hi, image_px=req.image_px, tile_px=req.tile_px):
+                pk = ("part", bi, v.view_id)
+                dsk[pk] = (_take_view, bk, v.view_id)
+                of_view[v.view_id].append(pk)
     keys = []
-    tiles_of: dict[int, list[int]] = {}
-    for vid, t in by_tile:
-        tiles_of.setdefault(vid, []).append(t)
     for v in views:
-        tiles = sorted(tiles_of.get(v.view_id, []))
-        tkeys = []
-        for t in tiles:
-            tk = ("tile", v.view_id, t)
-            dsk[tk] = (_merge_tile, by_tile[(v.view_id, t)], t, req)
-            tkeys.append(tk)
         vk = ("view", v.view_id)
-        write = ViewWrite(str(writer.path), v.view_id, tuple(tiles), req.image_px, req.tile_px)
-        dsk[vk] = (_write_view, write, tkeys, writer) if local else (_write_view, write, tkeys)
+        write = ViewWrite(str(writer.path), v.view_id, req)
+        dsk[vk] = (_write_view, write, of_view[v.view_id], writer) if local else (_write_view, write, of_view[v.view_id])
         keys.append(vk)
     # What the bricks read (and, in the first pass, their histograms), summed.
     dsk[("stats",)] = (_sum_stats, [("stats", bi) for bi in range(len(bricks))])
@@ -507,6 +629,21 @@ def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWrite
         dsk[("stats", bi)] = (_take_stats, ("brick", bi))
     keys.append(("stats",))
     return dsk, keys
+
+
+#: The share of bricks (at most `PROBE_MAX`) a build casts first for every view to measure the
+#: parts a view makes before it sizes its first pass.
+PROBE_SHARE = 1 / 32
+PROBE_MAX = 64
+#: Headroom on measured part bytes (the views of a pass differ; a tile's merge unpacks its parts).
+PART_HEADROOM = 1.25
+
+
+def probe_bricks(n_bricks: int) -> list[int]:
+    """The bricks a build probes first: a fixed pseudo-random spread (corners and centre alike),
+    so that their parts, scaled by the brick count, estimate a view's."""
+    m = max(1, min(n_bricks, PROBE_MAX, math.ceil(n_bricks * PROBE_SHARE)))
+    return sorted(int(i) for i in np.random.default_rng(0).choice(n_bricks, m, replace=False))
 
 
 def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_done, run: _Runner, progress, stats, need_hist: bool):
@@ -521,37 +658,54 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
     t0 = time.perf_counter()
     rays = [0]
-    # The parts of a view until measured: rays of half the image, 48 knots each, 8 bytes a knot
-    # and as much again for the merge.
-    per_view = [max(1 << 20, req.image_px * req.image_px * 48 * 8)]
     seen = [0]
+
+    def brick_req(b, views, first):
+        return BrickRequest(key, open_args, b, shape, spacing, value_range, tuple(views), req, need_hist and first)
+
+    # Probe: a spread of bricks cast for every view to be built. Their parts measure what a view
+    # makes (scaled by the brick count), which sizes the first pass; their results are the
+    # first pass's casts of those bricks, so the probe reads nothing twice.
+    held: dict[int, Any] = {}
+    per_view = 1 << 20
+    if len(todo) > 1 or len(boxes) > 1:
+        probe = probe_bricks(len(boxes))
+        held, sizes = run.probe({bi: brick_req(boxes[bi], todo, True) for bi in probe})
+        per_view = max(1 << 16, int(PART_HEADROOM * sum(sizes.values()) / len(todo) * len(boxes) / len(probe)))
     with Progress(*columns, disable=not progress, transient=False) as bar:
         task = bar.add_task("build", total=n_views, completed=n_done, rate="")
 
         def on_done(result):
             if isinstance(result, tuple) and isinstance(result[0], str) and result[0] == "view":
                 rays[0] += result[2]
-                seen[0] = max(seen[0], 2 * int(result[4]))
+                seen[0] = max(seen[0], int(PART_HEADROOM * int(result[4])))
+                stats["seconds"] = _sum_seconds([stats["seconds"], result[5]])
                 dt = max(1e-9, time.perf_counter() - t0)
                 bar.update(task, advance=1, rate=f"{rays[0] / dt / 1e6:.2f} Mrays/s")
 
         i = 0
         while i < len(todo):
-            count = max(1, min(len(todo) - i, run.budget // max(1, per_view[0])))
+            count = max(1, min(len(todo) - i, run.budget // max(1, per_view)))
             views = todo[i:i + count]
             first = stats["passes"] == 0
-            bricks = [BrickRequest(key, open_args, b, shape, spacing, value_range, tuple(views), req, need_hist and first) for b in boxes]
+            bricks = [brick_req(b, views, first) for b in boxes]
             dsk, keys = _graph(bricks, views, writer, req, shape, spacing, local=run.client is None)
+            if first:
+                # The probed bricks, already cast (for these views and more).
+                for bi, h in held.items():
+                    dsk[("brick", bi)] = h
             results = run.run(dsk, keys, on_done)
+            held = {}
             for r in results:
                 if isinstance(r, dict) and "bytes_read" in r:
                     stats["bytes_read"] += r["bytes_read"]
+                    stats["seconds"] = _sum_seconds([stats["seconds"], r["seconds"]])
                     if "histogram" in r:
                         stats["histogram"] = r["histogram"]
             stats["passes"] += 1
             i += count
             if seen[0]:
                 # Later passes are sized by the largest view's parts measured so far.
-                per_view[0] = seen[0]
+                per_view = seen[0]
             if writer.closed:
                 break

@@ -338,7 +338,8 @@ class OnDemand:
         return slot.commit()
 
     def _cast(self, req: BrickRequest) -> dict:
-        return {"bytes_read": 0, "parts": _cast_parts(self.cache.get(req), req)}
+        # Parts stay in this process for one view: unpacked, as the merge takes them.
+        return {"bytes_read": 0, "parts": _cast_parts(self.cache.get(req), req, pack=False)}
 
     def warm(self) -> None:
         """Read the bricks into the cache (in the background at start), within its budget."""

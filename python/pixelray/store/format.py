@@ -8,7 +8,9 @@ FORMAT_VERSION = 1
 FORMAT_NAME = "pixelray-pri-store"
 #: Knots per chunk of the 1-D knot arrays.
 KNOT_CHUNK = 131072
-ZSTD_LEVEL = 3
+#: zstd level of every chunk. Level 1 against 3 on a 512² view of a 16-bit volume (22.8 MB of
+#: codes): 1.2 % more bytes, half the encoding time (0.11 s against 0.22 s on one core).
+ZSTD_LEVEL = 1
 
 
 #: On-demand view ids start here; view `ONDEMAND_BASE + k` is the group `ondemand/{k:06d}`.

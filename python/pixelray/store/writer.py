@@ -120,42 +120,59 @@ class StoreWriter:
         d = self.path / "views"
         return {int(p.name) for p in d.iterdir() if p.is_dir() and p.name.isdigit() and (p / "zarr.json").exists()} if d.exists() else set()
 
+    def encode(self, pri: dict, order: np.ndarray | None = None) -> dict:
+        """A view's (or one tile's) arrays as `_core.cast_view` / `merge_tile` return them, in the
+        store's codes: scalar codes for the MM-PRI and the knots, depth codes as differences along
+        each pixel's knot list. `order`: the pixels (row-major indices) in the order of their
+        knots, tile-major for a view; `None`, row-major (one tile). Codes of a view's tiles,
+        concatenated tile by tile, are the codes of the view."""
+        q = self.quant
+        out = {"encoded": True, "mm": q.encode_mm(pri["mm"])}
+        for prefix in ("ls", "rls"):
+            counts = np.asarray(pri[f"{prefix}_counts"], np.uint32)
+            knots = pri[f"{prefix}_knots"]
+            in_order = counts.ravel() if order is None else counts.ravel()[order]
+            out[f"{prefix}_counts"] = counts
+            out[f"{prefix}_t"] = q.encode_t(knots[:, 0], in_order)
+            out[f"{prefix}_s"] = q.encode_s(knots[:, 1])
+        out["rls_run_start"] = np.asarray(pri["rls_run_start"], np.uint8)
+        for k in ("raw_knots", "rays_hit", "part_bytes"):
+            out[k] = int(pri.get(k, 0))
+        return out
+
     def write_view(self, view_id: int, pri: dict) -> dict:
-        """Encode and write one view's arrays; returns its stored sizes."""
+        """Encode (unless `pri` is `encode`d already) and write one view's arrays; returns its
+        stored sizes."""
         final = self.path / view_path(view_id)
         if final.exists() or self.closed:
             return {}
         n = int(pri["mm"].shape[0])
         tile = int(self.meta["build"]["tile_px"])
-        order = np.asarray(_core.tile_order(n, tile))
+        if not pri.get("encoded"):
+            # The knots of a whole view come in tile-major order.
+            pri = self.encode(pri, np.asarray(_core.tile_order(n, tile)))
         # On-demand views are staged in their own group: a build starting meanwhile clears `.partial/`.
         staging = self.path / ("ondemand/.partial" if view_id >= ONDEMAND_BASE else ".partial")
         tmp = staging / f"{final.name}-{uuid.uuid4().hex[:8]}"
         tmp.mkdir(parents=True)
         try:
-            q = self.quant
-            counts = pri["ls_counts"].astype(np.uint32)
-            rls_counts = pri["rls_counts"].astype(np.uint32)
+            counts, rls_counts = pri["ls_counts"], pri["rls_counts"]
             attrs = {"view_id": view_id, "raw_knots": int(pri["raw_knots"]), "rays_hit": int(pri["rays_hit"]),
                      "ls_knots": int(counts.sum()), "rls_knots": int(rls_counts.sum())}
-            g = zarr.open_group(LocalStore(str(tmp)), mode="w", attributes=attrs)
             comp = [ZstdCodec(level=ZSTD_LEVEL), Crc32cCodec()]
             nshard = -(-n // tile) * tile
-            g.create_array("mm", data=q.encode_mm(pri["mm"]), chunks=(tile, tile, 2), shards=(nshard, nshard, 2), compressors=comp, fill_value=0, dimension_names=["y", "x", "min_max"])
-            for prefix, cnt, knots in (("ls", counts, pri["ls_knots"]), ("rls", rls_counts, pri["rls_knots"])):
-                g.create_array(f"{prefix}_counts", data=cnt.astype("<u2") if cnt.max(initial=0) < 65536 else cnt, chunks=(tile, tile), shards=(nshard, nshard), compressors=comp, fill_value=0, dimension_names=["y", "x"])
-                in_order = cnt.ravel()[order]
+            arrays: list[tuple[str, np.ndarray, tuple[int, ...], tuple[int, ...] | None, list[str]]] = [
+                ("mm", pri["mm"], (tile, tile, 2), (nshard, nshard, 2), ["y", "x", "min_max"])]
+            for prefix, cnt in (("ls", counts), ("rls", rls_counts)):
+                arrays.append((f"{prefix}_counts", cnt.astype("<u2") if cnt.max(initial=0) < 65536 else cnt, (tile, tile), (nshard, nshard), ["y", "x"]))
                 offsets = _tile_offsets(cnt, n, tile)
-                g.create_array(f"{prefix}_tile_offsets", data=offsets, chunks=(offsets.size,), compressors=comp, fill_value=0, dimension_names=["tile"])
-                k = int(knots.shape[0])
-                kshard = max(1, -(-k // KNOT_CHUNK)) * KNOT_CHUNK
-                t_codes = q.encode_t(knots[:, 0], in_order)
-                s_codes = q.encode_s(knots[:, 1])
-                g.create_array(f"{prefix}_t", data=t_codes, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
-                g.create_array(f"{prefix}_s", data=s_codes, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
-            rs = pri["rls_run_start"].astype(np.uint8)
-            kshard = max(1, -(-rs.size // KNOT_CHUNK)) * KNOT_CHUNK
-            g.create_array("rls_run_start", data=rs, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
+                arrays.append((f"{prefix}_tile_offsets", offsets, (offsets.size,), None, ["tile"]))
+                for a in ("t", "s"):
+                    arrays.append((f"{prefix}_{a}", pri[f"{prefix}_{a}"], (KNOT_CHUNK,), (_knot_shard(pri[f"{prefix}_{a}"].size),), ["knot"]))
+            arrays.append(("rls_run_start", pri["rls_run_start"], (KNOT_CHUNK,), (_knot_shard(pri["rls_run_start"].size),), ["knot"]))
+            g = zarr.open_group(LocalStore(str(tmp)), mode="w", attributes=attrs)
+            for name, data, chunks, shards, dims in arrays:
+                g.create_array(name, data=data, chunks=chunks, shards=shards, compressors=comp, fill_value=0, dimension_names=dims)
             sizes = _dir_sizes(tmp)
             missing = set(VIEW_ARRAYS) - set(sizes)
             if missing or self.closed:
@@ -306,6 +323,11 @@ class _OndemandSlot:
 
 
 VIEW_ARRAYS = ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_counts", "rls_tile_offsets", "rls_t", "rls_s", "rls_run_start")
+
+
+def _knot_shard(k: int) -> int:
+    """The shard of a knot array of `k` knots: whole chunks, at least one."""
+    return max(1, -(-int(k) // KNOT_CHUNK)) * KNOT_CHUNK
 
 
 def _tile_offsets(counts: np.ndarray, n: int, tile: int) -> np.ndarray:
