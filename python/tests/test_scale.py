@@ -129,6 +129,9 @@ class CountingVolume(ArrayVolume):
     def read(self, box: Box) -> np.ndarray:
         a = np.array(super().read(box))
         with self._lock:
+            if not hasattr(self, "times_read"):
+                self.times_read = np.zeros(self.shape, np.uint8)
+            self.times_read[box.slices()] += 1
             self.bytes_read += a.nbytes
             self.live += 1
             self.most_live = max(self.most_live, self.live)
@@ -145,12 +148,19 @@ def test_a_level_2_build_reads_the_volume_once_and_holds_few_bricks(tmp_path, dt
         data = np.round((data - lo) / (hi - lo) * np.iinfo(np.dtype(dtype)).max).astype(dtype)
         lo, hi = 0.0, float(np.iinfo(np.dtype(dtype)).max)
     src = CountingVolume(data, (lo, hi))
-    st = pixelray.open_store(pixelray.build(src, out=tmp_path / "s.pri", level=2, image_px=32, tile_px=16, brick=32, threads=2, progress=False))
+    brick, threads = 16, 2
+    st = pixelray.open_store(pixelray.build(src, out=tmp_path / "s.pri", level=2, image_px=32, tile_px=16, brick=brick, threads=threads, progress=False))
     assert st.complete and len(st.views) == 162
     assert src.bytes_read <= 1.05 * data.nbytes, f"read {src.bytes_read / data.nbytes:.3f}× the volume"
     assert st.meta["summary"]["last_build_bytes_read"] == src.bytes_read
-    # One raw brick per thread at most is alive at a time (each is dropped once normalised).
-    assert src.most_live <= 2
+    # Every point is read, and only the far faces of the probed bricks (read whole) twice:
+    # the other bricks take their far faces from the next bricks' reads.
+    probed = len(build_mod.probe_bricks(64, threads))
+    assert src.times_read.min() == 1
+    assert int(src.times_read.sum()) - data.size <= probed * 3 * (brick + 1) ** 2
+    # Raw points of a few bricks per thread are alive at a time (reads wait for the casts two
+    # bricks per thread before them), not a slab's (16 of the 64 bricks here).
+    assert src.most_live <= 3 * threads + 1
 
 
 def test_passes_follow_the_memory_budget(tmp_path):
@@ -162,7 +172,10 @@ def test_passes_follow_the_memory_budget(tmp_path):
     s1, s2 = pixelray.open_store(one), pixelray.open_store(many)
     assert s1.meta["summary"]["last_build_passes"] == 1
     assert s2.meta["summary"]["last_build_passes"] > 1
-    assert s2.meta["summary"]["last_build_bytes_read"] == s2.meta["summary"]["last_build_passes"] * s1.meta["summary"]["last_build_bytes_read"]
+    # The first pass reads the probed bricks whole (far faces too); every later pass reads each
+    # point once.
+    vol_bytes = int(np.prod(src.shape)) * src.dtype.itemsize
+    assert s2.meta["summary"]["last_build_bytes_read"] == s1.meta["summary"]["last_build_bytes_read"] + (s2.meta["summary"]["last_build_passes"] - 1) * vol_bytes
     assert tree_digest(one / "views") == tree_digest(many / "views")
 
 

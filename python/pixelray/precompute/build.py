@@ -163,20 +163,98 @@ def normalise(a: np.ndarray, value_range: tuple[float, float]) -> np.ndarray:
     return v.astype(np.float32)
 
 
-def _brick_volume(req: BrickRequest) -> tuple[Any, dict]:
-    """Brick `req.box` read from the source once, normalised, as a core volume; and what was
-    read (with its histogram when asked)."""
-    b = req.box
+def _volume_of(raw: np.ndarray, req: BrickRequest, stats: dict) -> Any:
+    """Brick `req.box`'s points `raw` (in the source's dtype) normalised, as a core volume;
+    `stats` gains the normalisation's time and, when asked, the histogram of the points the
+    brick owns."""
     t0 = time.perf_counter()
-    raw = _source(req).read(b)
-    t1 = time.perf_counter()
     data = normalise(raw, req.value_range)
-    stats: dict[str, Any] = {"bytes_read": int(raw.nbytes), "seconds": {"read": t1 - t0, "normalise": time.perf_counter() - t1}}
-    del raw
+    stats["seconds"]["normalise"] = stats["seconds"].get("normalise", 0.0) + time.perf_counter() - t0
     if req.histogram:
-        h, _ = np.histogram(data[_owned(b, req.shape)], bins=HISTOGRAM_BINS, range=(0.0, 1.0))
+        h, _ = np.histogram(data[_owned(req.box, req.shape)], bins=HISTOGRAM_BINS, range=(0.0, 1.0))
         stats["histogram"] = h.astype(np.int64)
-    return _core.Volume(np.ascontiguousarray(data), req.spacing), stats
+    return _core.Volume(np.ascontiguousarray(data), req.spacing)
+
+
+def _brick_volume(req: BrickRequest) -> tuple[Any, dict]:
+    """Brick `req.box` read from the source at once, its far faces included (a probed brick,
+    the on-demand server's cache), as a core volume; and what was read."""
+    t0 = time.perf_counter()
+    raw = _source(req).read(req.box)
+    stats: dict[str, Any] = {"bytes_read": int(raw.nbytes), "seconds": {"read": time.perf_counter() - t0}}
+    stats["planes"] = _planes(raw[_owned(req.box, req.shape)])
+    return _volume_of(raw, req, stats), stats
+
+
+def core_box(box: Box, shape: tuple[int, int, int]) -> Box:
+    """The points of brick `box` that no other brick holds: the box less its far faces, where
+    the next brick along starts (`_owned` as a box)."""
+    z, y, x = _owned(box, shape)
+    return Box(box.z0, box.z0 + z.stop, box.y0, box.y0 + y.stop, box.x0, box.x0 + x.stop)
+
+
+def _done(_: Any) -> None:
+    return None
+
+
+def _read_core(req: BrickRequest, *_after: Any) -> dict:
+    """One Dask task: brick `req.box`'s own points (`core_box`), read from the source in its
+    dtype. The far faces come from the next bricks' reads (`_planes`), so that a source whose
+    chunks align with the bricks has every chunk read and decoded once. (`_after`: the casts
+    it waits for.)"""
+    t0 = time.perf_counter()
+    raw = _source(req).read(core_box(req.box, req.shape))
+    return {"raw": raw, "bytes_read": int(raw.nbytes), "seconds": {"read": time.perf_counter() - t0}}
+
+
+def _planes(core: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A brick's first plane of points across z, y and x (copies): the far faces of the bricks
+    before it."""
+    return (np.array(core[0]), np.array(core[:, 0]), np.array(core[:, :, 0]))
+
+
+def _planes_of(read: dict) -> tuple:
+    return read["planes"] if "planes" in read else _planes(read["raw"])
+
+
+#: The bricks after a brick whose first points are its far faces, as (dz, dy, dx).
+_AFTER = [(dz, dy, dx) for dz in (0, 1) for dy in (0, 1) for dx in (0, 1) if dz or dy or dx]
+
+
+def _ghosted(core: np.ndarray, after: dict[tuple[int, int, int], tuple]) -> np.ndarray:
+    """Brick points from its own `core` and the planes of the bricks `after` it (by offset):
+    the core with its far faces, edges and corner appended where those bricks exist."""
+    gz, gy, gx = ((1, 0, 0) in after), ((0, 1, 0) in after), ((0, 0, 1) in after)
+    cz, cy, cx = core.shape
+    out = np.empty((cz + gz, cy + gy, cx + gx), core.dtype)
+    out[:cz, :cy, :cx] = core
+    for (dz, dy, dx), (pz, py, px) in after.items():
+        if dz and not dy and not dx:
+            out[cz, :cy, :cx] = pz
+        elif dy and not dz and not dx:
+            out[:cz, cy, :cx] = py
+        elif dx and not dz and not dy:
+            out[:cz, :cy, cx] = px
+        elif dz and dy and not dx:
+            out[cz, cy, :cx] = pz[0, :]
+        elif dz and dx and not dy:
+            out[cz, :cy, cx] = pz[:, 0]
+        elif dy and dx and not dz:
+            out[:cz, cy, cx] = py[:, 0]
+        else:
+            out[cz, cy, cx] = pz[0, 0]
+    return out
+
+
+def _cast_core(req: BrickRequest, read: dict, offsets: tuple, after: list) -> dict:
+    """One Dask task: brick `req`'s own points (`_read_core`) and the first planes of the
+    bricks after it (`offsets`, `after`) joined, normalised and cast for every view of the pass."""
+    stats: dict[str, Any] = {"bytes_read": read["bytes_read"], "seconds": dict(read["seconds"])}
+    raw = _ghosted(read["raw"], dict(zip(offsets, after)))
+    vol = _volume_of(raw, req, stats)
+    del raw
+    stats["parts"] = _cast_parts(vol, req, seconds=stats["seconds"])
+    return stats
 
 
 def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | None = None) -> dict[tuple[int, int], Any]:
@@ -216,7 +294,8 @@ def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | 
 
 
 def _cast_brick(req: BrickRequest) -> dict:
-    """The parts of every view's rays in one brick, by (view id, tile), and its histogram."""
+    """The parts of every view's rays in one brick, by (view id, tile), its histogram and its
+    first planes, from one read of the whole brick (a probed brick)."""
     vol, out = _brick_volume(req)
     out["parts"] = _cast_parts(vol, req, seconds=out["seconds"])
     return out
@@ -269,6 +348,10 @@ def _take_view(brick_out: dict, view_id: int) -> dict[int, Any]:
 
 def _take_stats(brick_out: dict) -> dict:
     return {k: brick_out[k] for k in ("bytes_read", "histogram", "seconds") if k in brick_out}
+
+
+def _take_planes(brick_out: dict) -> tuple:
+    return brick_out["planes"]
 
 
 def _part_nbytes(p: Any) -> int:
@@ -520,6 +603,11 @@ class _Runner:
         self.client = scheduler if hasattr(scheduler, "submit") else None
         self.scheduler = None if self.client is not None else scheduler
         self.threads = int(threads) if threads else (os.cpu_count() or 1)
+        #: Tasks that run at once.
+        self.slots = self.threads
+        if self.client is not None:
+            workers = self.client.scheduler_info().get("workers", {}).values()
+            self.slots = max(1, sum(int(w.get("nthreads") or 1) for w in workers))
         if budget is None:
             if self.client is not None:
                 info = self.client.scheduler_info()
@@ -601,16 +689,34 @@ class _ProgressCallback(Callback):
 
 
 def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWriter, req: BuildRequest, shape, spacing, local: bool,
-           cast=_cast_brick) -> tuple[dict, list]:
-    """The pass's task graph: brick casts (`cast(BrickRequest)`), each brick's parts of each
-    view that reaches it, one merge-and-write task per view."""
+           cast=_cast_brick, window: int = 4) -> tuple[dict, list]:
+    """The pass's task graph: brick reads and casts (or `cast(BrickRequest)` reading whole
+    bricks), each brick's parts of each view that reaches it, one merge-and-write task per
+    view. `bricks` come last first (`brick_boxes` reversed); `window`: reads ahead of casts."""
     dims = [shape[2], shape[1], shape[0]]
     dsk: dict = {}
     of_view: dict[int, list] = {v.view_id: [] for v in views}
+    index = {(br.box.z0, br.box.y0, br.box.x0): bi for bi, br in enumerate(bricks)}
     for bi, br in enumerate(bricks):
         bk = ("brick", bi)
-        dsk[bk] = (cast, br)
         b = br.box
+        if cast is _cast_brick:
+            # Each brick reads its own points; its far faces are the next bricks' first planes.
+            # The bricks come last first (z, y, x descending), so that a brick's next bricks are
+            # read before it, and a read waits for the cast `window` bricks before it: raw points
+            # of a few bricks per task slot are alive, not a slab's.
+            gate = [("cast-done", bi - window)] if bi >= window else []
+            dsk[("read", bi)] = (_read_core, br, *gate)
+            dsk[("planes", bi)] = (_planes_of, ("read", bi))
+            after = {}
+            for dz, dy, dx in _AFTER:
+                j = index.get((b.z1 - 1 if dz else b.z0, b.y1 - 1 if dy else b.y0, b.x1 - 1 if dx else b.x0))
+                if j is not None and j != bi:
+                    after[(dz, dy, dx)] = ("planes", j)
+            dsk[bk] = (_cast_core, br, ("read", bi), tuple(after), list(after.values()))
+            dsk[("cast-done", bi)] = (_done, bk)
+        else:
+            dsk[bk] = (cast, br)
         lo, hi = [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]
         for v in views:
             if _core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), lo, hi, image_px=req.image_px, tile_px=req.tile_px):
@@ -639,10 +745,11 @@ PROBE_MAX = 64
 PART_HEADROOM = 1.25
 
 
-def probe_bricks(n_bricks: int) -> list[int]:
+def probe_bricks(n_bricks: int, slots: int = 1) -> list[int]:
     """The bricks a build probes first: a fixed pseudo-random spread (corners and centre alike),
-    so that their parts, scaled by the brick count, estimate a view's."""
-    m = max(1, min(n_bricks, PROBE_MAX, math.ceil(n_bricks * PROBE_SHARE)))
+    so that their parts, scaled by the brick count, estimate a view's; at least one per task
+    slot (`slots`: the threads of every worker), so that none waits while the probe runs."""
+    m = max(1, min(n_bricks, max(int(slots), min(PROBE_MAX, math.ceil(n_bricks * PROBE_SHARE)))))
     return sorted(int(i) for i in np.random.default_rng(0).choice(n_bricks, m, replace=False))
 
 
@@ -653,7 +760,8 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
 
     shape = tuple(int(v) for v in src.shape)
     spacing = tuple(float(s) for s in src.spacing)
-    boxes = brick_boxes(shape, req.brick)
+    # Last first: see `_graph`.
+    boxes = brick_boxes(shape, req.brick)[::-1]
     columns = [TextColumn("[bold]building views"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
     t0 = time.perf_counter()
@@ -669,7 +777,7 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
     held: dict[int, Any] = {}
     per_view = 1 << 20
     if len(todo) > 1 or len(boxes) > 1:
-        probe = probe_bricks(len(boxes))
+        probe = probe_bricks(len(boxes), run.slots)
         held, sizes = run.probe({bi: brick_req(boxes[bi], todo, True) for bi in probe})
         per_view = max(1 << 16, int(PART_HEADROOM * sum(sizes.values()) / len(todo) * len(boxes) / len(probe)))
     with Progress(*columns, disable=not progress, transient=False) as bar:
@@ -689,11 +797,13 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
             views = todo[i:i + count]
             first = stats["passes"] == 0
             bricks = [brick_req(b, views, first) for b in boxes]
-            dsk, keys = _graph(bricks, views, writer, req, shape, spacing, local=run.client is None)
+            dsk, keys = _graph(bricks, views, writer, req, shape, spacing, local=run.client is None, window=2 * run.slots)
             if first:
-                # The probed bricks, already cast (for these views and more).
+                # The probed bricks, already cast (for these views and more), and their planes.
                 for bi, h in held.items():
                     dsk[("brick", bi)] = h
+                    dsk[("planes", bi)] = (_take_planes, ("brick", bi))
+                    dsk.pop(("read", bi), None)
             results = run.run(dsk, keys, on_done)
             held = {}
             for r in results:
