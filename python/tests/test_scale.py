@@ -86,9 +86,10 @@ def test_every_original_sample_is_within_epsilon_of_the_merged_ray(kind):
         v = build_mod.ViewSpec(0, tuple(cam["direction"]), tuple(cam["up"]))
         outs = [build_mod._cast_brick(build_mod.BrickRequest("test", (src.path, ()), b, src.shape, src.spacing, (lo, hi), (v,), req, False))
                 for b in build_mod.brick_boxes(src.shape, req.brick)]
+        split = [o["parts"][0].by_tile() for o in outs if 0 in o["parts"]]
         tiles = {}
         for t in range(9):
-            parts = [o["parts"][(0, t)] for o in outs if (0, t) in o["parts"]]
+            parts = [sp[t] for sp in split if t in sp]
             if parts:
                 tiles[t] = build_mod._merge_tile(parts, t, req)
         pri = build_mod.assemble_view(tiles, px, 16)

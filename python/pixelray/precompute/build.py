@@ -126,6 +126,9 @@ class BrickRequest:
     views: tuple[ViewSpec, ...]
     build: BuildRequest
     histogram: bool
+    #: The store's quantiser `(scalar_bits, t_quantum, t_dtype)` for the parts' knots (`Part`),
+    #: or None to keep them as floats (a build that simplifies after the merge).
+    quant: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -257,9 +260,9 @@ def _cast_core(req: BrickRequest, read: dict, offsets: tuple, after: list) -> di
     return stats
 
 
-def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | None = None) -> dict[tuple[int, int], Any]:
-    """The parts of every view's rays in one brick (its core volume `vol`), by (view id, tile):
-    packed (`Part.pack`, what a build holds until the merge) or as arrays (`pack=False`).
+def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | None = None) -> dict[Any, Any]:
+    """The parts of every view's rays in one brick (its core volume `vol`): packed, one `Part`
+    by view id (what a build holds until the merge), or as arrays by (view id, tile).
     `seconds` gains the time spent casting (with the in-brick simplification) and packing."""
     t_cast = t_pack = 0.0
     b = req.box
@@ -281,11 +284,21 @@ def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | 
         ends = np.r_[starts[1:], pix.size]
         koff = np.concatenate(([0], np.cumsum(c["counts"], dtype=np.int64)))
         raw_total = int(c["raw_knots"])
-        for a, e in zip(starts, ends):
-            # The brick's raw knot count for the view rides on its first tile's part.
-            arrays = (pix[a:e], c["counts"][a:e], c["knots"][koff[a]:koff[e]], c["mm"][a:e])
-            parts[(v.view_id, int(tiles[a]))] = Part.pack(*arrays, raw_total) if pack else (*arrays, raw_total)
-            raw_total = 0
+        if pack:
+            # One packed part for the brick's rays of the view, all its tiles.
+            knots = (c["knots"],)
+            if req.quant is not None:
+                q = Quantiser(*req.quant)
+                knots = (q.encode_t(c["knots"][:, 0], c["counts"]), q.encode_s(c["knots"][:, 1]))
+            parts[v.view_id] = Part.pack(pix, c["counts"], knots, c["mm"], raw_total, req.quant, tiles[starts], starts)
+        else:
+            if req.quant is not None:
+                q = Quantiser(*req.quant)
+                c["knots"] = np.column_stack((q.decode_t(q.encode_t(c["knots"][:, 0], c["counts"]), c["counts"]), q.decode_s(q.encode_s(c["knots"][:, 1]))))
+            for a, e in zip(starts, ends):
+                # The brick's raw knot count for the view rides on its first tile's part.
+                parts[(v.view_id, int(tiles[a]))] = (pix[a:e], c["counts"][a:e], c["knots"][int(koff[a]):int(koff[e])], c["mm"][a:e], raw_total)
+                raw_total = 0
         t_pack += time.perf_counter() - t1
     if seconds is not None:
         seconds["cast"] = seconds.get("cast", 0.0) + t_cast
@@ -303,47 +316,81 @@ def _cast_brick(req: BrickRequest) -> dict:
 
 @dataclass(frozen=True)
 class Part:
-    """One brick's part of one view tile, packed: its pixel indices, knot counts, knots and
-    ranges (all 4-byte words) in one Blosc-compressed buffer (LZ4 over shuffled bytes, lossless:
-    measured 1.35× smaller on embryo at 256³, 2.6× at 1024³ where a part holds few knots; zstd
-    gains 6–25 % more at three times the time). The parts of a pass are what a build holds in
-    memory between the casts and the merges (docs/scale.md), so their size sets the views a
-    pass can take."""
+    """One brick's part of one view tile, packed: its pixel indices (as differences), knot
+    counts, knots and ranges, each Blosc-compressed (zstd level 1 over shuffled bytes). With the
+    store's quantiser (`quant`, a presimplified build), the knots are packed as the store's codes
+    (depth differences along each ray, scalar codes): the merge joins presimplified parts as
+    they are, so the store gets the same codes as from float knots, in a third of the bytes.
+    The parts of a pass are what a build holds in memory between the casts and the merges
+    (docs/scale.md), so their size sets the views a pass can take."""
 
     rays: int
     knots: int
     raw_knots: int
-    blob: bytes
+    blobs: tuple[bytes, ...]
+    quant: tuple | None
+    #: The image tiles the rays fall in, and each tile's first ray (the rays are tile-major).
+    tiles: tuple[int, ...]
+    tile_starts: tuple[int, ...]
 
     @staticmethod
-    def pack(pixels: np.ndarray, counts: np.ndarray, knots: np.ndarray, mm: np.ndarray, raw_knots: int) -> "Part":
-        words = np.concatenate([np.asarray(pixels, np.uint32), np.asarray(counts, np.uint32),
-                                np.ascontiguousarray(knots, np.float32).view(np.uint32).ravel(),
-                                np.ascontiguousarray(mm, np.float32).view(np.uint32).ravel()])
-        return Part(int(pixels.size), int(knots.shape[0]), int(raw_knots), bytes(_PART_CODEC.encode(words)))
+    def pack(pixels: np.ndarray, counts: np.ndarray, knots: tuple, mm: np.ndarray, raw_knots: int, quant: tuple | None,
+             tiles: np.ndarray, tile_starts: np.ndarray) -> "Part":
+        """`knots`: `(t_codes, s_codes)` in the store's codes under `quant`, else `(knots,)`
+        as float32 (K, 2)."""
+        pixels = np.asarray(pixels, np.uint32)
+        fields = [np.diff(pixels, prepend=np.uint32(0)), np.asarray(counts, np.uint32), *knots, np.ascontiguousarray(mm, np.float32)]
+        return Part(int(pixels.size), int(knots[0].shape[0]), int(raw_knots), tuple(bytes(_PART_CODEC.encode(np.ascontiguousarray(f))) for f in fields),
+                    quant, tuple(int(t) for t in tiles), tuple(int(a) for a in tile_starts))
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(pixels, counts, knots (K, 2), mm (R, 2)), aligned and writable."""
+    def by_tile(self) -> dict[int, tuple]:
+        """The part unpacked, split by tile: `{tile: (pixels, counts, knots (K, 2) float32, mm
+        (R, 2), raw_knots)}` (the brick's raw knot count rides on its first tile's)."""
+        f = self.fields()
+        pixels, counts, mm = f[0], f[1], f[-1].reshape(-1, 2)
+        if self.quant is not None:
+            q = Quantiser(*self.quant)
+            knots = np.empty((self.knots, 2), np.float32)
+            knots[:, 0] = q.decode_t(f[2], counts)
+            knots[:, 1] = q.decode_s(f[3])
+        else:
+            knots = f[2].reshape(-1, 2)
+        koff = np.concatenate(([0], np.cumsum(counts, dtype=np.int64)))
+        ends = (*self.tile_starts[1:], self.rays)
+        out, raw = {}, self.raw_knots
+        for t, a, e in zip(self.tiles, self.tile_starts, ends):
+            out[t] = (pixels[a:e], counts[a:e], knots[int(koff[a]):int(koff[e])], mm[a:e], raw)
+            raw = 0
+        return out
+
+    def fields(self) -> list[np.ndarray]:
+        """The packed arrays: pixels, counts, then `(t_codes, s_codes)` or the float knots, mm."""
         r, k = self.rays, self.knots
-        words = np.frombuffer(_PART_CODEC.decode(self.blob), np.uint32)
-        if words.size != 4 * r + 2 * k:
-            raise ValueError("a packed part's buffer does not hold its rays and knots")
-        pixels, counts = words[:r].copy(), words[r:2 * r].copy()
-        knots = words[2 * r:2 * r + 2 * k].view(np.float32).reshape(k, 2).copy()
-        mm = words[2 * r + 2 * k:].view(np.float32).reshape(r, 2).copy()
-        return pixels, counts, knots, mm
+        q = Quantiser(*self.quant) if self.quant is not None else None
+        specs = [(np.uint32, r), (np.uint32, r)] + ([(q.t_dtype, k), (q.s_dtype, k)] if q else [(np.float32, 2 * k)]) + [(np.float32, 2 * r)]
+        out = []
+        for blob, (dtype, n) in zip(self.blobs, specs):
+            a = np.frombuffer(_PART_CODEC.decode(blob), dtype)
+            if a.size != n:
+                raise ValueError("a packed part's buffers do not hold its rays and knots")
+            out.append(a)
+        out[0] = np.cumsum(out[0], dtype=np.uint32)
+        return out
 
     @property
     def nbytes(self) -> int:
-        return len(self.blob)
+        return sum(len(b) for b in self.blobs)
 
 
-_PART_CODEC = Blosc(cname="lz4", clevel=5, shuffle=Blosc.SHUFFLE)
+_PART_CODEC = Blosc(cname="zstd", clevel=1, shuffle=Blosc.SHUFFLE)
 
 
-def _take_view(brick_out: dict, view_id: int) -> dict[int, Any]:
-    """A brick's parts of one view, by tile."""
-    return {t: p for (v, t), p in brick_out["parts"].items() if v == view_id}
+def _take_view(brick_out: dict, view_id: int) -> Any:
+    """A brick's parts of one view: its `Part`, or its parts by tile."""
+    parts = brick_out["parts"]
+    if view_id in parts:
+        return parts[view_id]
+    return {t: p for k, p in parts.items() if isinstance(k, tuple) and k[0] == view_id for t in (k[1],)}
 
 
 def _take_stats(brick_out: dict) -> dict:
@@ -361,7 +408,8 @@ def _part_nbytes(p: Any) -> int:
 def _part_bytes(brick_out: dict) -> dict[int, int]:
     """A brick's part bytes by view (what the pass sizing measures)."""
     out: dict[int, int] = {}
-    for (vid, _), p in brick_out["parts"].items():
+    for k, p in brick_out["parts"].items():
+        vid = k[0] if isinstance(k, tuple) else k
         out[vid] = out.get(vid, 0) + _part_nbytes(p)
     return out
 
@@ -370,10 +418,9 @@ def _merge_tile(parts: list, tile: int, build: BuildRequest) -> dict:
     """One tile of a view from its bricks' parts (packed or as arrays): its rays joined,
     simplified, reduced."""
     held = sum(_part_nbytes(p) for p in parts)
-    raw = sum(int(p.raw_knots if isinstance(p, Part) else p[4]) for p in parts)
+    raw = sum(int(p[4]) for p in parts)
     # Parts that crossed a network arrive as unaligned views of the message: aligned copies then.
-    live = [p.arrays() if isinstance(p, Part) else tuple(np.require(a, dt, "CA") for a, dt in zip(p[:4], (np.uint32, np.uint32, np.float32, np.float32)))
-            for p in parts if (p.rays if isinstance(p, Part) else p[0].size)]
+    live = [tuple(np.require(a, dt, "CA") for a, dt in zip(p[:4], (np.uint32, np.uint32, np.float32, np.float32))) for p in parts if p[0].size]
     t = _core.merge_tile(live, image_px=build.image_px, tile=tile, tile_px=build.tile_px, simplifier=build.simplifier, epsilon=build.epsilon,
                          pin_extrema=build.peaks, presimplified=build.presimplify)
     t["raw_knots"] = raw
@@ -424,7 +471,11 @@ def _write_view(req: ViewWrite, bricks_parts: list, writer: StoreWriter | None =
     encoded before the next, so that raw knots exist one tile at a time; the view written."""
     w = writer or StoreWriter.reopen(req.store)
     by_tile: dict[int, list] = {}
+    held = 0
     for d in bricks_parts:
+        if isinstance(d, Part):
+            held += d.nbytes
+            d = d.by_tile()
         for t, p in d.items():
             by_tile.setdefault(t, []).append(p)
     tiles = {}
@@ -440,7 +491,8 @@ def _write_view(req: ViewWrite, bricks_parts: list, writer: StoreWriter | None =
     del tiles
     sizes = w.write_view(req.view_id, pri)
     seconds = {"merge": t_merge, "encode": t_encode, "write": time.perf_counter() - t0}
-    return ("view", req.view_id, req.build.image_px ** 2, int(sum(sizes.values())), pri["part_bytes"], seconds)
+    # The bytes its parts held until now: packed where they came packed.
+    return ("view", req.view_id, req.build.image_px ** 2, int(sum(sizes.values())), held or pri["part_bytes"], seconds)
 
 
 def _sum_seconds(parts) -> dict[str, float]:
@@ -554,7 +606,8 @@ def build(
     try:
         run = _Runner(scheduler, threads, memory_budget_bytes)
         hist = writer.histogram()
-        _compute(todo, writer, req, src, key, open_args, (float(lo), float(hi)), len(views), len(done), run, progress, stats, need_hist=hist is None)
+        _compute(todo, writer, req, src, key, open_args, (float(lo), float(hi)), len(views), len(done), run, progress, stats, need_hist=hist is None,
+                 quant=part_quant(req, meta["quantisation"]))
         hist = stats.get("histogram", hist)
     except BaseException:
         writer.close()
@@ -580,6 +633,15 @@ def build(
                      # Task seconds by stage, summed over threads and workers (docs/scale.md).
                      "last_build_stage_seconds": {k: round(v, 3) for k, v in stats["seconds"].items()}, **extra})
     return writer.path
+
+
+def part_quant(req: BuildRequest, quantisation: dict) -> tuple | None:
+    """The quantiser the parts of a build with `req` carry their knots in (`Part`): the store's
+    own, where the merge joins presimplified parts as they are; None where it simplifies them."""
+    if not req.presimplify:
+        return None
+    q = Quantiser.from_attrs(quantisation)
+    return (q.scalar_bits, q.t_quantum, q.t_dtype.str)
 
 
 def _build_ortho3(src: VolumeSource, value_range, writer: StoreWriter, req: BuildRequest, progress: bool) -> None:
@@ -739,10 +801,30 @@ def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWrite
 
 #: The share of bricks (at most `PROBE_MAX`) a build casts first for every view to measure the
 #: parts a view makes before it sizes its first pass.
-PROBE_SHARE = 1 / 32
-PROBE_MAX = 64
+PROBE_SHARE = 1 / 8
+PROBE_MAX = 256
 #: Headroom on measured part bytes (the views of a pass differ; a tile's merge unpacks its parts).
 PART_HEADROOM = 1.25
+
+
+def _estimate_parts(sizes: dict[int, int], probe: list[int], boxes: list[Box], views: list[ViewSpec], shape, spacing, req: BuildRequest) -> float:
+    """The packed parts of `views` in all `boxes`, estimated from the probed bricks' (`sizes`,
+    by view): per view, the probed bytes per image tile a brick reaches, times the tiles every
+    brick reaches (a ratio to the footprint: a brick at a corner meets fewer rays than one at
+    the centre)."""
+    dims = [shape[2], shape[1], shape[0]]
+    probed = set(probe)
+    total = 0.0
+    for v in views:
+        reach = probe_reach = 0
+        for bi, b in enumerate(boxes):
+            n = len(_core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1],
+                                      image_px=req.image_px, tile_px=req.tile_px))
+            reach += n
+            probe_reach += n if bi in probed else 0
+        got = sizes.get(v.view_id, 0)
+        total += got * reach / probe_reach if probe_reach else got * len(boxes) / len(probe)
+    return total
 
 
 def probe_bricks(n_bricks: int, slots: int = 1) -> list[int]:
@@ -753,7 +835,8 @@ def probe_bricks(n_bricks: int, slots: int = 1) -> list[int]:
     return sorted(int(i) for i in np.random.default_rng(0).choice(n_bricks, m, replace=False))
 
 
-def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_done, run: _Runner, progress, stats, need_hist: bool):
+def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_done, run: _Runner, progress, stats, need_hist: bool,
+             quant: tuple | None = None):
     if not todo:
         return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -769,7 +852,7 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
     seen = [0]
 
     def brick_req(b, views, first):
-        return BrickRequest(key, open_args, b, shape, spacing, value_range, tuple(views), req, need_hist and first)
+        return BrickRequest(key, open_args, b, shape, spacing, value_range, tuple(views), req, need_hist and first, quant)
 
     # Probe: a spread of bricks cast for every view to be built. Their parts measure what a view
     # makes (scaled by the brick count), which sizes the first pass; their results are the
@@ -779,7 +862,7 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
     if len(todo) > 1 or len(boxes) > 1:
         probe = probe_bricks(len(boxes), run.slots)
         held, sizes = run.probe({bi: brick_req(boxes[bi], todo, True) for bi in probe})
-        per_view = max(1 << 16, int(PART_HEADROOM * sum(sizes.values()) / len(todo) * len(boxes) / len(probe)))
+        per_view = max(1 << 16, int(PART_HEADROOM * _estimate_parts(sizes, probe, boxes, todo, shape, spacing, req) / len(todo)))
     with Progress(*columns, disable=not progress, transient=False) as bar:
         task = bar.add_task("build", total=n_views, completed=n_done, rate="")
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from .. import _core
 from ..errors import PixelrayError
-from ..precompute.build import BrickRequest, BuildRequest, ViewSpec, _brick_volume, _cast_parts, _graph, _SOURCES, brick_boxes
+from ..precompute.build import BrickRequest, BuildRequest, ViewSpec, _brick_volume, _cast_parts, _graph, _SOURCES, brick_boxes, part_quant
 from ..store.format import ONDEMAND_BASE
 from ..store.writer import StoreWriter, read_ondemand, read_source
 from ..volume_io import VolumeSource, open_volume
@@ -326,7 +326,8 @@ class OnDemand:
             # The camera as listed (rounded as a build rounds its views), so that the view equals
             # a build's of that direction.
             spec = ViewSpec(vid, tuple(slot.entry["direction"]), tuple(slot.entry["up"]))
-            bricks = [BrickRequest(self.key, self.open_args, b, self.shape, self.spacing, self.value_range, (spec,), self.req, False)
+            bricks = [BrickRequest(self.key, self.open_args, b, self.shape, self.spacing, self.value_range, (spec,), self.req, False,
+                                   part_quant(self.req, self.meta["quantisation"]))
                       for b in self.boxes]
             dsk, keys = _graph(bricks, [spec], self.writer, self.req, self.shape, self.spacing, local=True, cast=self._cast)
             dask.threaded.get(dsk, keys, pool=self.pool)
