@@ -1,11 +1,12 @@
 """`build`: cast every view sample of a geodesic level, brick by brick, and write the store.
 
 The build is brick-major and out of core (docs/scale.md). The volume is cut into bricks of
-`brick` cells (each with its far faces, a one-voxel ghost layer); a Dask task reads one brick
-from the source in its own dtype, normalises it, and casts the part of every view's rays
-inside it (`_core.cast_brick`). The parts are shuffled by (view, tile): one task per tile
-joins its rays' parts in depth order (`_core.merge_tile`), and one task per view assembles
-its tiles and writes the view atomically. Views go in passes sized to the memory the
+`brick` cells (each with its far faces, a one-voxel ghost layer); a Dask task reads a brick's
+own points from the source in its own dtype, another joins them with the first planes of the
+next bricks (its far faces), normalises them and casts the part of every view's rays inside
+the brick (`_core.cast_brick`), packed by view (`Part`). One task per view then joins its
+bricks' parts tile by tile in depth order (`_core.merge_tile`), quantises each tile and writes
+the view atomically. Views go in passes sized (by a probe of some bricks) to the memory the
 workers have, so that the parts of one pass fit; each pass reads the volume once.
 
 Work is sent as frozen, picklable requests (`BrickRequest`, `ViewWrite`). The default
