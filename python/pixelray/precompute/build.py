@@ -180,13 +180,15 @@ def _volume_of(raw: np.ndarray, req: BrickRequest, stats: dict) -> Any:
     return _core.Volume(np.ascontiguousarray(data), req.spacing)
 
 
-def _brick_volume(req: BrickRequest) -> tuple[Any, dict]:
+def _brick_volume(req: BrickRequest, planes: bool = False) -> tuple[Any, dict]:
     """Brick `req.box` read from the source at once, its far faces included (a probed brick,
-    the on-demand server's cache), as a core volume; and what was read."""
+    the on-demand server's cache), as a core volume; and what was read (with its own first
+    `planes` in its dtype, the far faces of the bricks before it, when asked)."""
     t0 = time.perf_counter()
     raw = _source(req).read(req.box)
     stats: dict[str, Any] = {"bytes_read": int(raw.nbytes), "seconds": {"read": time.perf_counter() - t0}}
-    stats["planes"] = _planes(raw[_owned(req.box, req.shape)])
+    if planes:
+        stats["planes"] = _planes(raw[_owned(req.box, req.shape)])
     return _volume_of(raw, req, stats), stats
 
 
@@ -218,7 +220,7 @@ def _planes(core: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _planes_of(read: dict) -> tuple:
-    return read["planes"] if "planes" in read else _planes(read["raw"])
+    return _planes(read["raw"])
 
 
 #: The bricks after a brick whose first points are its far faces, as (dz, dy, dx).
@@ -310,7 +312,7 @@ def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | 
 def _cast_brick(req: BrickRequest) -> dict:
     """The parts of every view's rays in one brick, by (view id, tile), its histogram and its
     first planes, from one read of the whole brick (a probed brick)."""
-    vol, out = _brick_volume(req)
+    vol, out = _brick_volume(req, planes=True)
     out["parts"] = _cast_parts(vol, req, seconds=out["seconds"])
     return out
 
@@ -668,13 +670,12 @@ class _Runner:
         self.threads = int(threads) if threads else (os.cpu_count() or 1)
         #: Tasks that run at once.
         self.slots = self.threads
+        workers = list(self.client.scheduler_info().get("workers", {}).values()) if self.client is not None else []
         if self.client is not None:
-            workers = self.client.scheduler_info().get("workers", {}).values()
             self.slots = max(1, sum(int(w.get("nthreads") or 1) for w in workers))
         if budget is None:
             if self.client is not None:
-                info = self.client.scheduler_info()
-                limits = [w.get("memory_limit") or 0 for w in info.get("workers", {}).values()]
+                limits = [w.get("memory_limit") or 0 for w in workers]
                 budget = int(sum(limits) * 0.5) if limits and all(limits) else None
             if budget is None:
                 try:
@@ -752,11 +753,13 @@ class _ProgressCallback(Callback):
 
 
 def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWriter, req: BuildRequest, shape, spacing, local: bool,
-           cast=_cast_brick, window: int = 4) -> tuple[dict, list]:
+           cast=_cast_brick, window: int = 4, reach: dict[tuple[int, int], int] | None = None) -> tuple[dict, list]:
     """The pass's task graph: brick reads and casts (or `cast(BrickRequest)` reading whole
     bricks), each brick's parts of each view that reaches it, one merge-and-write task per
-    view. `bricks` come last first (`brick_boxes` reversed); `window`: reads ahead of casts."""
-    dims = [shape[2], shape[1], shape[0]]
+    view. `bricks` come last first (`brick_boxes` reversed); `window`: reads ahead of casts;
+    `reach`: `tiles_reached` of these bricks, where known."""
+    if reach is None:
+        reach = tiles_reached([br.box for br in bricks], views, shape, spacing, req)
     dsk: dict = {}
     of_view: dict[int, list] = {v.view_id: [] for v in views}
     index = {(br.box.z0, br.box.y0, br.box.x0): bi for bi, br in enumerate(bricks)}
@@ -780,9 +783,8 @@ def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWrite
             dsk[("cast-done", bi)] = (_done, bk)
         else:
             dsk[bk] = (cast, br)
-        lo, hi = [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]
         for v in views:
-            if _core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), lo, hi, image_px=req.image_px, tile_px=req.tile_px):
+            if (bi, v.view_id) in reach:
                 pk = ("part", bi, v.view_id)
                 dsk[pk] = (_take_view, bk, v.view_id)
                 of_view[v.view_id].append(pk)
@@ -808,23 +810,36 @@ PROBE_MAX = 256
 PART_HEADROOM = 1.25
 
 
-def _estimate_parts(sizes: dict[int, int], probe: list[int], boxes: list[Box], views: list[ViewSpec], shape, spacing, req: BuildRequest) -> float:
-    """The packed parts of `views` in all `boxes`, estimated from the probed bricks' (`sizes`,
-    by view): per view, the probed bytes per image tile a brick reaches, times the tiles every
-    brick reaches (a ratio to the footprint: a brick at a corner meets fewer rays than one at
-    the centre)."""
+def tiles_reached(boxes: list[Box], views: list[ViewSpec], shape, spacing, req: BuildRequest) -> dict[tuple[int, int], int]:
+    """How many image tiles of each view each brick's rays reach, by (brick index, view id),
+    only where some do."""
     dims = [shape[2], shape[1], shape[0]]
+    out = {}
+    for bi, b in enumerate(boxes):
+        lo, hi = [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]
+        for v in views:
+            n = len(_core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), lo, hi, image_px=req.image_px, tile_px=req.tile_px))
+            if n:
+                out[(bi, v.view_id)] = n
+    return out
+
+
+def _estimate_parts(sizes: dict[int, int], probe: list[int], n_bricks: int, views: list[ViewSpec], reach: dict[tuple[int, int], int]) -> float:
+    """The packed parts of `views` in all bricks, estimated from the probed bricks' (`sizes`,
+    by view): per view, the probed bytes per image tile a brick reaches, times the tiles every
+    brick reaches (`reach`, a ratio to the footprint: a brick at a corner meets fewer rays than
+    one at the centre)."""
     probed = set(probe)
+    every: dict[int, int] = {}
+    some: dict[int, int] = {}
+    for (bi, vid), n in reach.items():
+        every[vid] = every.get(vid, 0) + n
+        if bi in probed:
+            some[vid] = some.get(vid, 0) + n
     total = 0.0
     for v in views:
-        reach = probe_reach = 0
-        for bi, b in enumerate(boxes):
-            n = len(_core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1],
-                                      image_px=req.image_px, tile_px=req.tile_px))
-            reach += n
-            probe_reach += n if bi in probed else 0
         got = sizes.get(v.view_id, 0)
-        total += got * reach / probe_reach if probe_reach else got * len(boxes) / len(probe)
+        total += got * every.get(v.view_id, 0) / some[v.view_id] if some.get(v.view_id) else got * n_bricks / len(probe)
     return total
 
 
@@ -860,10 +875,12 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
     # first pass's casts of those bricks, so the probe reads nothing twice.
     held: dict[int, Any] = {}
     per_view = 1 << 20
+    # Which tiles of which views each brick reaches: for the estimate and every pass's graph.
+    reach = tiles_reached(boxes, todo, shape, spacing, req)
     if len(todo) > 1 or len(boxes) > 1:
         probe = probe_bricks(len(boxes), run.slots)
         held, sizes = run.probe({bi: brick_req(boxes[bi], todo, True) for bi in probe})
-        per_view = max(1 << 16, int(PART_HEADROOM * _estimate_parts(sizes, probe, boxes, todo, shape, spacing, req) / len(todo)))
+        per_view = max(1 << 16, int(PART_HEADROOM * _estimate_parts(sizes, probe, len(boxes), todo, reach) / len(todo)))
     with Progress(*columns, disable=not progress, transient=False) as bar:
         task = bar.add_task("build", total=n_views, completed=n_done, rate="")
 
@@ -881,7 +898,7 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
             views = todo[i:i + count]
             first = stats["passes"] == 0
             bricks = [brick_req(b, views, first) for b in boxes]
-            dsk, keys = _graph(bricks, views, writer, req, shape, spacing, local=run.client is None, window=2 * run.slots)
+            dsk, keys = _graph(bricks, views, writer, req, shape, spacing, local=run.client is None, window=2 * run.slots, reach=reach)
             if first:
                 # The probed bricks, already cast (for these views and more), and their planes.
                 for bi, h in held.items():
