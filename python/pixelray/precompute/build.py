@@ -273,7 +273,7 @@ def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | 
     origin = [b.x0, b.y0, b.z0]
     n, tp = req.build.image_px, req.build.tile_px
     nt = -(-n // tp)
-    parts: dict[tuple[int, int], Any] = {}
+    parts: dict[Any, Any] = {}
     for v in req.views:
         t0 = time.perf_counter()
         c = _core.cast_brick(vol, origin, dims, list(v.direction), list(v.up), presimplify=req.build.presimplify, **req.build.cast_kwargs())
@@ -289,7 +289,7 @@ def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | 
         raw_total = int(c["raw_knots"])
         if pack:
             # One packed part for the brick's rays of the view, all its tiles.
-            knots = (c["knots"],)
+            knots: tuple = (c["knots"],)
             if req.quant is not None:
                 q = Quantiser(*req.quant)
                 knots = (q.encode_t(c["knots"][:, 0], c["counts"]), q.encode_s(c["knots"][:, 1]))
@@ -610,7 +610,7 @@ def build(
         run = _Runner(scheduler, threads, memory_budget_bytes)
         hist = writer.histogram()
         _compute(todo, writer, req, src, key, open_args, (float(lo), float(hi)), len(views), len(done), run, progress, stats, need_hist=hist is None,
-                 quant=part_quant(req, meta["quantisation"]))
+                 quant=part_quant(req, dict(meta["quantisation"])))
         hist = stats.get("histogram", hist)
     except BaseException:
         writer.close()
