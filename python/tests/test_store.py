@@ -34,6 +34,39 @@ def test_store_is_stock_zarr_with_checksums(blob_npy, tmp_path):
     assert "float16" not in (p / "views" / "000000" / "ls_t" / "zarr.json").read_text()
 
 
+@pytest.mark.parametrize("shape,chunks,shards,dtype", [
+    ((37, 45, 2), (16, 16, 2), (48, 48, 2), "u1"),   # edge chunks, padded shard
+    ((300_001,), (65536,), (327_680,), "<u2"),       # knots: a partial last chunk
+    ((70_000,), (65536,), (131_072,), ">u4"),        # big-endian input is stored little-endian
+    ((65,), (65,), None, "<u8"),                      # unsharded, one chunk
+    ((40, 40), (8, 8), (40, 40), "<u2"),              # empty inner chunks are not stored
+])
+def test_write_array_equals_zarr_python(tmp_path, shape, chunks, shards, dtype):
+    """The view writer's synchronous encoder writes what zarr-python writes: the same metadata,
+    the same chunk files (empty chunks left out), the same values read back by stock zarr."""
+    from pixelray.store.shards import write_array
+    from zarr.codecs import Crc32cCodec, ZstdCodec
+    rng = np.random.default_rng(len(shape))
+    a = (rng.integers(0, 7, shape) * (rng.random(shape) < 0.3)).astype(dtype)
+    if len(shape) == 2:
+        a[:24] = 0  # whole inner chunks of fill value
+    write_array(tmp_path / "ours", a, chunks=chunks, shards=shards, zstd_level=1, dimension_names=[f"d{i}" for i in range(a.ndim)])
+    ref = zarr.create_array(str(tmp_path / "ref"), data=a, chunks=chunks, shards=shards, fill_value=0,
+                            compressors=[ZstdCodec(level=1), Crc32cCodec()], dimension_names=[f"d{i}" for i in range(a.ndim)])
+    ours = zarr.open_array(str(tmp_path / "ours"), mode="r")
+    assert ours.metadata.to_dict() == ref.metadata.to_dict()
+    np.testing.assert_array_equal(ours[...], a)
+    files = lambda d: sorted(str(f.relative_to(d)) for f in d.rglob("*") if f.is_file())  # noqa: E731
+    assert files(tmp_path / "ours") == files(tmp_path / "ref")
+    if shards is not None:
+        # The same inner chunks are stored: the indexes agree on which are empty.
+        for f in files(tmp_path / "ours"):
+            if f.startswith("c"):
+                n = int(np.prod([s // c for s, c in zip(shards, chunks)]))
+                idx = lambda d: np.frombuffer((d / f).read_bytes()[-(16 * n + 4):-4], "<u8").reshape(n, 2)  # noqa: E731
+                assert np.array_equal(idx(tmp_path / "ours")[:, 1] == 2**64 - 1, idx(tmp_path / "ref")[:, 1] == 2**64 - 1)
+
+
 def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     st = pixelray.open_store(small_build(blob_npy, tmp_path / "s.pri"))
     vol = pixelray.open_volume(blob_npy)

@@ -9,6 +9,7 @@ parameters skips them.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import shutil
 import uuid
@@ -21,6 +22,7 @@ from zarr.storage import LocalStore
 
 from .. import _atomic, _core
 from ..errors import PixelrayError
+from .shards import write_array
 from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, ONDEMAND_BASE, ZSTD_LEVEL, Quantiser, view_key, view_path
 
 
@@ -159,7 +161,6 @@ class StoreWriter:
             counts, rls_counts = pri["ls_counts"], pri["rls_counts"]
             attrs = {"view_id": view_id, "raw_knots": int(pri["raw_knots"]), "rays_hit": int(pri["rays_hit"]),
                      "ls_knots": int(counts.sum()), "rls_knots": int(rls_counts.sum())}
-            comp = [ZstdCodec(level=ZSTD_LEVEL), Crc32cCodec()]
             nshard = -(-n // tile) * tile
             arrays: list[tuple[str, np.ndarray, tuple[int, ...], tuple[int, ...] | None, list[str]]] = [
                 ("mm", pri["mm"], (tile, tile, 2), (nshard, nshard, 2), ["y", "x", "min_max"])]
@@ -170,9 +171,10 @@ class StoreWriter:
                 for a in ("t", "s"):
                     arrays.append((f"{prefix}_{a}", pri[f"{prefix}_{a}"], (KNOT_CHUNK,), (_knot_shard(pri[f"{prefix}_{a}"].size),), ["knot"]))
             arrays.append(("rls_run_start", pri["rls_run_start"], (KNOT_CHUNK,), (_knot_shard(pri["rls_run_start"].size),), ["knot"]))
-            g = zarr.open_group(LocalStore(str(tmp)), mode="w", attributes=attrs)
+            # Inside the staging group, which is renamed into place whole: plain writes suffice.
+            (tmp / "zarr.json").write_text(json.dumps(_group_json(attrs), indent=2))
             for name, data, chunks, shards, dims in arrays:
-                g.create_array(name, data=data, chunks=chunks, shards=shards, compressors=comp, fill_value=0, dimension_names=dims)
+                write_array(tmp / name, data, chunks=chunks, shards=shards, zstd_level=ZSTD_LEVEL, dimension_names=dims)
             sizes = _dir_sizes(tmp)
             missing = set(VIEW_ARRAYS) - set(sizes)
             if missing or self.closed:
@@ -253,7 +255,6 @@ SOURCE_FILE = ".source.json"
 
 def read_source(path: str | os.PathLike) -> dict | None:
     """`{path, open}` of the volume a store was built from, if it records one."""
-    import json
 
     try:
         rec = json.loads((Path(path) / SOURCE_FILE).read_text())
@@ -264,7 +265,6 @@ def read_source(path: str | os.PathLike) -> dict | None:
 
 def read_ondemand(path: str | os.PathLike) -> list[dict]:
     """The listing of a store's on-demand views (`[]` when it has none)."""
-    import json
 
     try:
         attrs = json.loads((Path(path) / "ondemand" / "zarr.json").read_text())["attributes"]
