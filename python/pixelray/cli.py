@@ -75,7 +75,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=int, help="start a local Dask cluster of N worker processes (default: threads in this process)")
     b.add_argument("--threads-per-worker", type=int, help="threads per worker (default: every core, shared among the workers)")
     b.add_argument("--memory-limit", help="memory per worker, e.g. 2GiB (with --workers; without, what one pass of views may hold)")
-    b.add_argument("--brick", type=int, default=128, help="brick edge in cells: the volume is read and cast brick by brick (default 128)")
+    b.add_argument("--brick", type=int, default=None, help="brick edge in cells: the volume is read and cast brick by brick (default 128, or 256 for a volume of more than 4096 bricks of 128)")
     b.add_argument("--ortho3", action="store_true", help="also build the three orthogonal LS-PRIs (render any view with ortho3_axis / ortho3_view)")
     b.add_argument("--no-peaks", action="store_true", help="no knots at the true peaks between samples and no exactly kept extrema (faster, smaller; dsmip and lmip then miss peaks by up to a step)")
     b.add_argument("--exact-mm", action="store_true", help="MM-PRI from the exact extrema of the trilinear field along each ray, not its knots' min and max (MIP's largest error a few grey levels, not tens; a fifth to a third more cast time)")

@@ -164,6 +164,54 @@ def test_a_level_2_build_reads_the_volume_once_and_holds_few_bricks(tmp_path, dt
     assert src.most_live <= 3 * threads + 1
 
 
+def test_a_volume_without_a_range_is_measured_once_by_the_build_s_workers(tmp_path):
+    """A source with no value range gets it measured brick by brick on the build's threads
+    (each point read once, NaN/inf left out with one warning), before a build that then reads
+    the volume once more; the store records the measured range."""
+    data = real_volume("sim").read(Box(0, 64, 0, 64, 0, 64)).copy()
+    data[3, 4, 5] = np.nan
+    src = CountingVolume(data, None)
+    with pytest.warns(UserWarning, match="1 NaN/inf voxels"):
+        st = pixelray.open_store(pixelray.build(src, out=tmp_path / "s.pri", level=0, image_px=32, tile_px=16, brick=16, threads=2, progress=False))
+    finite = data[np.isfinite(data)]
+    assert st.meta["volume"]["value_range"] == [float(finite.min()), float(finite.max())]
+    assert src.times_read.min() == 2  # once for the range, once for the build
+    assert src.bytes_read <= 2.05 * data.nbytes
+    assert st.meta["summary"]["last_build_bytes_read"] <= 1.05 * data.nbytes
+    assert "range" in st.meta["summary"]["last_build_stage_seconds"]
+
+
+def test_a_4096_cube_plans_a_graph_of_bounded_size(tmp_path):
+    """The plan of a level-2 build of a 4096³ volume, made as the build makes it (the volume is
+    never read): bricks of 256 by default, every brick reaching every view, and one pass's task
+    graph of about 0.7 M tasks, not the 5.3 M of bricks of 128."""
+    shape = (4096, 4096, 4096)
+    # 16³ bricks of 128 cells is the most a default build cuts; one more layer doubles the edge.
+    assert build_mod.auto_brick((256, 256, 256)) == 128 and build_mod.auto_brick((2049, 2049, 2049)) == 128
+    assert build_mod.auto_brick((2050, 2049, 2049)) == 256
+    assert build_mod.auto_brick((16384, 16384, 16384)) == build_mod.MAX_AUTO_BRICK
+    brick = build_mod.auto_brick(shape)
+    assert brick == 256
+    req = build_mod.BuildRequest(2, 512, 0.005, "uniform", 0.5, "lokovic_veach", 64, "icosahedron", brick=brick)
+    dirs, ups = [], []
+    for d in _core.view_sphere("icosahedron", 2)[0]:
+        cam = _core.camera([4096] * 3, [1.0] * 3, [-float(c) for c in d], None, 512)
+        dirs.append(tuple(cam["direction"]))
+        ups.append(tuple(cam["up"]))
+    views = [build_mod.ViewSpec(i, d, u) for i, (d, u) in enumerate(zip(dirs, ups))]
+    boxes = build_mod.brick_boxes(shape, brick)[::-1]
+    reach = build_mod.tiles_reached(boxes, views, shape, (1.0, 1.0, 1.0), req)
+    assert reach.shape == (4096, 162) and reach.dtype == np.uint32
+    # A brick's projection is at most 256·√3 / (4095·√3) × 512 + 3 = 35 px wide (the rectangle is
+    # widened by a pixel): it reaches one to four tiles of 64 px of every view.
+    assert reach.min() == 1 and reach.max() == 4
+    bricks = [build_mod.BrickRequest("k", ("p", ()), b, shape, (1.0, 1.0, 1.0), (0.0, 1.0), tuple(views), req, False, None) for b in boxes]
+    writer = type("W", (), {"path": tmp_path})()
+    dsk, keys = build_mod._graph(bricks, views, writer, req, shape, (1.0, 1.0, 1.0), local=True, reach=reach)
+    assert len(keys) == 162 + 1
+    assert len(dsk) < 700_000
+
+
 def test_passes_follow_the_memory_budget(tmp_path):
     """A budget too small for every view's parts at once splits the views into passes, each
     reading the volume once; the store is the same as a one-pass build's."""

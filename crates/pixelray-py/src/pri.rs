@@ -223,32 +223,31 @@ fn merge_tile<'py>(
     Ok(d)
 }
 
-/// The tiles (row-major tile indices) of a view whose rays may cross the box of grid points
-/// `lo..=hi` (x, y, z) of a volume of `dims` points.
+/// How many image tiles of each view each box of grid points `lo..=hi` (x, y, z) of a volume
+/// of `dims` points reaches: `(boxes, views)` u32.
 #[pyfunction]
-#[pyo3(signature = (dims, spacing, direction, up, lo, hi, *, image_px, tile_px))]
+#[pyo3(signature = (dims, spacing, directions, ups, boxes, *, image_px, tile_px))]
 #[allow(clippy::too_many_arguments)]
-fn brick_tiles(
+fn tiles_reached<'py>(
+    py: Python<'py>,
     dims: [usize; 3],
     spacing: [f64; 3],
-    direction: [f64; 3],
-    up: Option<[f64; 3]>,
-    lo: [usize; 3],
-    hi: [usize; 3],
+    directions: Vec<[f64; 3]>,
+    ups: Vec<[f64; 3]>,
+    boxes: Vec<([usize; 3], [usize; 3])>,
     image_px: usize,
     tile_px: usize,
-) -> PyResult<Vec<usize>> {
-    if tile_px == 0 {
-        return Err(crate::error::value_error("tile size must be positive"));
+) -> PyResult<Bound<'py, numpy::PyArray2<u32>>> {
+    if directions.len() != ups.len() {
+        return Err(crate::error::value_error("one up vector per direction"));
     }
-    let cam = volume_cam(dims, spacing, direction, up, image_px)?;
-    let nt = image_px.div_ceil(tile_px);
-    let Some([x0, x1, y0, y1]) = pixelray_core::pri::pixel_rect(&cam, lo, hi) else {
-        return Ok(Vec::new());
-    };
-    Ok((y0 / tile_px..y1.div_ceil(tile_px))
-        .flat_map(|ty| (x0 / tile_px..x1.div_ceil(tile_px)).map(move |tx| ty * nt + tx))
-        .collect())
+    let cams = directions
+        .iter()
+        .zip(&ups)
+        .map(|(&d, &u)| volume_cam(dims, spacing, d, Some(u), image_px))
+        .collect::<PyResult<Vec<_>>>()?;
+    let counts = py.detach(|| pixelray_core::pri::tiles_reached(&cams, &boxes, tile_px)).py_err()?;
+    counts.into_pyarray(py).reshape([boxes.len(), cams.len()])
 }
 
 /// The original (unsimplified) knots of one pixel's ray, `(K, 2)` of `(t, s)`.
@@ -296,6 +295,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cast_ray, m)?)?;
     m.add_function(wrap_pyfunction!(cast_brick, m)?)?;
     m.add_function(wrap_pyfunction!(merge_tile, m)?)?;
-    m.add_function(wrap_pyfunction!(brick_tiles, m)?)?;
+    m.add_function(wrap_pyfunction!(tiles_reached, m)?)?;
     Ok(())
 }

@@ -21,7 +21,7 @@ import math
 import os
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,12 +34,18 @@ from ..errors import PixelrayError
 from ..store.format import Quantiser
 from ..store.writer import StoreWriter
 from ..volume_io import Box, VolumeSource, load_normalised, open_volume
+from ..volume_io.base import finite_range
 from ..volume_io.open import pick_source_level
 
 SAMPLINGS = ("uniform", "faces")
 SIMPLIFIERS = ("bottom_up", "bottom_up_ordered", "lokovic_veach", "srivastava", "colinear", "min_knots")
-#: Default brick edge in cells.
+#: Default brick edge in cells, and the most bricks a default build cuts a volume into: past
+#: that the edge doubles (up to `MAX_AUTO_BRICK`). A pass's graph has a task per brick and view
+#: it reaches, so a 4096³ volume in bricks of 128 (32768 bricks) would give 5.3 M tasks for 162
+#: views; in bricks of 256, 0.66 M (`auto_brick`, docs/scale.md).
 DEFAULT_BRICK = 128
+AUTO_BRICKS = 4096
+MAX_AUTO_BRICK = 256
 #: Bins of the stored histogram of normalised scalars.
 HISTOGRAM_BINS = 256
 
@@ -86,6 +92,15 @@ class BuildRequest:
     def cast_kwargs(self) -> dict:
         return {"image_px": self.image_px, "sampling": self.sampling, "step_vox": self.step_vox, "simplifier": self.simplifier,
                 "epsilon": self.epsilon, "tile_px": self.tile_px, "peaks": self.peaks, "pin_extrema": self.peaks, "exact_mm": self.exact_mm}
+
+
+def auto_brick(shape: tuple[int, int, int]) -> int:
+    """The default brick edge for a `(z, y, x)` grid: `DEFAULT_BRICK`, doubled while the volume
+    would have more than `AUTO_BRICKS` bricks, at most `MAX_AUTO_BRICK`."""
+    b = DEFAULT_BRICK
+    while b < MAX_AUTO_BRICK and math.prod(-(-max(1, n - 1) // b) for n in shape) > AUTO_BRICKS:
+        b *= 2
+    return b
 
 
 def brick_boxes(shape: tuple[int, int, int], brick: int) -> list[Box]:
@@ -533,7 +548,7 @@ def build(
     ortho3: bool = False,
     peaks: bool = True,
     exact_mm: bool = False,
-    brick: int = DEFAULT_BRICK,
+    brick: int | None = None,
     presimplify: bool = True,
     threads: int | None = None,
     memory_budget_bytes: int | None = None,
@@ -546,7 +561,8 @@ def build(
     at least `2 * epsilon`) at their exact values. The MM-PRI holds each ray's knots' min and
     max; with `exact_mm`, the exact extrema of the trilinear field along the ray instead.
 
-    The volume is read in bricks of `brick` cells (docs/scale.md); `presimplify` simplifies
+    The volume is read in bricks of `brick` cells (default `auto_brick`: 128, or 256 for a
+    volume of more than 4096 such bricks; docs/scale.md); `presimplify` simplifies
     each ray's part in its brick (ends kept exactly), else the joined ray is simplified.
     `threads` (local threads; default every core) and `memory_budget_bytes` (the parts one
     pass may hold; default a quarter of this machine's memory, or half the workers' limits
@@ -556,7 +572,7 @@ def build(
     existing store.
     """
     req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base),
-                       bool(ortho3), bool(peaks), bool(exact_mm), int(brick), bool(presimplify))
+                       bool(ortho3), bool(peaks), bool(exact_mm), DEFAULT_BRICK if brick is None else int(brick), bool(presimplify))
     req.validate()
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
     levels = getattr(src, "levels", None)
@@ -565,6 +581,8 @@ def build(
         pick = pick_source_level(levels, req.image_px)
         if pick != src.level:
             src = open_volume(src.path, **{**src.open_kwargs, "source_level": pick})
+    if brick is None:
+        req = replace(req, brick=auto_brick(tuple(int(v) for v in src.shape)))
     if scalar_bits is None:
         scalar_bits = 8 if src.dtype.itemsize == 1 and src.dtype.kind in "ui" else 16
     if scalar_bits not in (8, 16):
@@ -574,7 +592,12 @@ def build(
     shape = tuple(int(v) for v in src.shape)
     dims = [shape[2], shape[1], shape[0]]
     spacing = tuple(float(s) for s in src.spacing)
-    lo, hi = src.value_range
+    t0 = time.perf_counter()
+    stats: dict = {"bytes_read": 0, "passes": 0, "seconds": {}}
+    key = f"{os.path.abspath(src.path)}:{id(src)}"
+    open_args = (src.path, tuple(sorted(getattr(src, "open_kwargs", {}).items())))
+    run = _Runner(scheduler, threads, memory_budget_bytes)
+    lo, hi = _value_range(src, key, open_args, req, run, progress, stats)
     try:
         cams = [(i, lv, _core.camera(dims, list(spacing), [-float(c) for c in v], None, req.image_px))
                 for i, (v, lv) in enumerate(zip(*_core.view_sphere(req.base, req.level)[:2]))]
@@ -600,14 +623,9 @@ def build(
     # the server's paths are not for its clients).
     writer.record_source(os.path.abspath(src.path), {k: list(v) if isinstance(v, tuple) else v for k, v in getattr(src, "open_kwargs", {}).items()})
     done = writer.done_views()
-    key = f"{os.path.abspath(src.path)}:{id(src)}"
     _SOURCES[key] = src
-    open_args = (src.path, tuple(sorted(getattr(src, "open_kwargs", {}).items())))
     todo = [ViewSpec(v["id"], tuple(v["direction"]), tuple(v["up"])) for v in views if v["id"] not in done]
-    t0 = time.perf_counter()
-    stats: dict = {"bytes_read": 0, "passes": 0, "seconds": {}}
     try:
-        run = _Runner(scheduler, threads, memory_budget_bytes)
         hist = writer.histogram()
         _compute(todo, writer, req, src, key, open_args, (float(lo), float(hi)), len(views), len(done), run, progress, stats, need_hist=hist is None,
                  quant=part_quant(req, dict(meta["quantisation"])))
@@ -636,6 +654,43 @@ def build(
                      # Task seconds by stage, summed over threads and workers (docs/scale.md).
                      "last_build_stage_seconds": {k: round(v, 3) for k, v in stats["seconds"].items()}, **extra})
     return writer.path
+
+
+def _range_of(key: str, open_args: tuple, box: Box) -> tuple[float, float, int]:
+    """One Dask task: the finite range of the points of `box` (and how many are not finite)."""
+    with _SOURCES_LOCK:
+        src = _SOURCES.get(key)
+        if src is None:
+            path, kwargs = open_args
+            src = _SOURCES[key] = open_volume(path, **dict(kwargs))
+    return finite_range(src.read(box))
+
+
+def _value_range(src: VolumeSource, key: str, open_args: tuple, req: BuildRequest, run: "_Runner", progress: bool, stats: dict) -> tuple[float, float]:
+    """The volume's value range: as given (or measured before), else measured by the build's
+    own workers, brick by brick, each point read once (its seconds are the `range` stage)."""
+    # A source that cannot be told its range measures it itself.
+    known = src.known_range if hasattr(src, "known_range") and hasattr(src, "set_range") else src.value_range
+    if known is not None:
+        return float(known[0]), float(known[1])
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    shape = tuple(int(v) for v in src.shape)
+    boxes = [core_box(b, shape) for b in brick_boxes(shape, req.brick)]
+    dsk = {("range", i): (_range_of, key, open_args, b) for i, b in enumerate(boxes)}
+    t0 = time.perf_counter()
+    columns = [TextColumn("[bold]measuring the value range"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
+    _SOURCES[key] = src
+    try:
+        with Progress(*columns, disable=not progress, transient=True) as bar:
+            task = bar.add_task("range", total=len(boxes))
+            parts = run.map(dsk, list(dsk), lambda _: bar.update(task, advance=1))
+    finally:
+        _SOURCES.pop(key, None)
+    lo, hi, bad = min(p[0] for p in parts), max(p[1] for p in parts), sum(p[2] for p in parts)
+    src.set_range(lo, hi, bad)  # type: ignore[attr-defined]
+    stats["seconds"]["range"] = time.perf_counter() - t0
+    return lo, hi
 
 
 def part_quant(req: BuildRequest, quantisation: dict) -> tuple | None:
@@ -720,6 +775,18 @@ class _Runner:
         with _ProgressCallback(on_done):
             return self._get(dsk, keys)
 
+    def map(self, dsk: dict, keys: list, on_each) -> list:
+        """`keys` of a graph of independent tasks, in order, calling `on_each` as each ends."""
+        if self.client is not None:
+            from distributed import as_completed
+
+            futures = self.client.get(dsk, keys, sync=False)
+            for _ in as_completed(futures):
+                on_each(None)
+            return [f.result() for f in futures]
+        with _EachCallback(on_each):
+            return self._get(dsk, keys)
+
     def _get(self, dsk: dict, keys: list) -> list:
         """`keys` of `dsk` on the local scheduler (threads, or the one named)."""
         import dask
@@ -742,6 +809,15 @@ def _held(h: _Held) -> Any:
     return h.value
 
 
+class _EachCallback(Callback):
+    def __init__(self, on_each):
+        super().__init__()
+        self._on_each = on_each
+
+    def _posttask(self, key, result, dsk, state, worker_id):
+        self._on_each(key)
+
+
 class _ProgressCallback(Callback):
     def __init__(self, on_done):
         super().__init__()
@@ -753,13 +829,14 @@ class _ProgressCallback(Callback):
 
 
 def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWriter, req: BuildRequest, shape, spacing, local: bool,
-           cast=_cast_brick, window: int = 4, reach: dict[tuple[int, int], int] | None = None) -> tuple[dict, list]:
+           cast=_cast_brick, window: int = 4, reach: np.ndarray | None = None) -> tuple[dict, list]:
     """The pass's task graph: brick reads and casts (or `cast(BrickRequest)` reading whole
     bricks), each brick's parts of each view that reaches it, one merge-and-write task per
     view. `bricks` come last first (`brick_boxes` reversed); `window`: reads ahead of casts;
-    `reach`: `tiles_reached` of these bricks, where known."""
+    `reach`: `tiles_reached` of these bricks and views, where known."""
     if reach is None:
         reach = tiles_reached([br.box for br in bricks], views, shape, spacing, req)
+    hit = (reach > 0).tolist()
     dsk: dict = {}
     of_view: dict[int, list] = {v.view_id: [] for v in views}
     index = {(br.box.z0, br.box.y0, br.box.x0): bi for bi, br in enumerate(bricks)}
@@ -783,8 +860,8 @@ def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWrite
             dsk[("cast-done", bi)] = (_done, bk)
         else:
             dsk[bk] = (cast, br)
-        for v in views:
-            if (bi, v.view_id) in reach:
+        for vj, v in enumerate(views):
+            if hit[bi][vj]:
                 pk = ("part", bi, v.view_id)
                 dsk[pk] = (_take_view, bk, v.view_id)
                 of_view[v.view_id].append(pk)
@@ -810,36 +887,28 @@ PROBE_MAX = 256
 PART_HEADROOM = 1.25
 
 
-def tiles_reached(boxes: list[Box], views: list[ViewSpec], shape, spacing, req: BuildRequest) -> dict[tuple[int, int], int]:
-    """How many image tiles of each view each brick's rays reach, by (brick index, view id),
-    only where some do."""
+def tiles_reached(boxes: list[Box], views: list[ViewSpec], shape, spacing, req: BuildRequest) -> np.ndarray:
+    """How many image tiles of each view each brick's rays reach: `(bricks, views)`, views in
+    the order given (0 where the brick's rays miss the view)."""
     dims = [shape[2], shape[1], shape[0]]
-    out = {}
-    for bi, b in enumerate(boxes):
-        lo, hi = [b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]
-        for v in views:
-            n = len(_core.brick_tiles(dims, list(spacing), list(v.direction), list(v.up), lo, hi, image_px=req.image_px, tile_px=req.tile_px))
-            if n:
-                out[(bi, v.view_id)] = n
-    return out
+    if not boxes or not views:
+        return np.zeros((len(boxes), len(views)), np.uint32)
+    corners = [([b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]) for b in boxes]
+    return _core.tiles_reached(dims, list(spacing), [list(v.direction) for v in views], [list(v.up) for v in views], corners,
+                               image_px=req.image_px, tile_px=req.tile_px)
 
 
-def _estimate_parts(sizes: dict[int, int], probe: list[int], n_bricks: int, views: list[ViewSpec], reach: dict[tuple[int, int], int]) -> float:
+def _estimate_parts(sizes: dict[int, int], probe: list[int], n_bricks: int, views: list[ViewSpec], reach: np.ndarray) -> float:
     """The packed parts of `views` in all bricks, estimated from the probed bricks' (`sizes`,
     by view): per view, the probed bytes per image tile a brick reaches, times the tiles every
-    brick reaches (`reach`, a ratio to the footprint: a brick at a corner meets fewer rays than
-    one at the centre)."""
-    probed = set(probe)
-    every: dict[int, int] = {}
-    some: dict[int, int] = {}
-    for (bi, vid), n in reach.items():
-        every[vid] = every.get(vid, 0) + n
-        if bi in probed:
-            some[vid] = some.get(vid, 0) + n
+    brick reaches (`reach`, `tiles_reached` of all bricks and `views`: a brick at a corner
+    meets fewer rays than one at the centre)."""
+    every = reach.sum(axis=0, dtype=np.int64)
+    some = reach[np.asarray(probe, np.int64)].sum(axis=0, dtype=np.int64) if probe else np.zeros(len(views), np.int64)
     total = 0.0
-    for v in views:
+    for j, v in enumerate(views):
         got = sizes.get(v.view_id, 0)
-        total += got * every.get(v.view_id, 0) / some[v.view_id] if some.get(v.view_id) else got * n_bricks / len(probe)
+        total += got * int(every[j]) / int(some[j]) if some[j] else got * n_bricks / max(1, len(probe))
     return total
 
 
@@ -898,7 +967,7 @@ def _compute(todo, writer, req, src, key, open_args, value_range, n_views, n_don
             views = todo[i:i + count]
             first = stats["passes"] == 0
             bricks = [brick_req(b, views, first) for b in boxes]
-            dsk, keys = _graph(bricks, views, writer, req, shape, spacing, local=run.client is None, window=2 * run.slots, reach=reach)
+            dsk, keys = _graph(bricks, views, writer, req, shape, spacing, local=run.client is None, window=2 * run.slots, reach=reach[:, i:i + count])
             if first:
                 # The probed bricks, already cast (for these views and more), and their planes.
                 for bi, h in held.items():

@@ -108,24 +108,29 @@ class ArrayVolume:
 
     @property
     def value_range(self) -> tuple[float, float]:
+        """The scalar range mapped to [0, 1]: as given, or measured (a serial read of the whole
+        volume here; `pixelray.build` measures it on its workers and calls `set_range`)."""
         if self._range is None:
             lo, hi, bad = np.inf, -np.inf, 0
             for box in self.slabs():
-                a = self.read(box)
-                if a.dtype.kind == "f":
-                    finite = np.isfinite(a)
-                    n_bad = int(a.size - np.count_nonzero(finite))
-                    if n_bad:
-                        bad += n_bad
-                        a = a[finite]
-                if a.size:
-                    lo, hi = min(lo, float(a.min())), max(hi, float(a.max()))
-            if not np.isfinite(lo):
-                raise PixelrayError(f"{self.path}: the volume holds no finite values.")
-            if bad:
-                self._warn_nonfinite(bad)
-            self._range = (lo, hi)
+                a, b, n = finite_range(self.read(box))
+                lo, hi, bad = min(lo, a), max(hi, b), bad + n
+            self.set_range(lo, hi, bad)
+        assert self._range is not None
         return self._range
+
+    @property
+    def known_range(self) -> tuple[float, float] | None:
+        """The value range if it is given or already measured, else None."""
+        return self._range
+
+    def set_range(self, lo: float, hi: float, nonfinite: int = 0) -> None:
+        """Record the measured range of the finite values (and how many were not finite)."""
+        if not np.isfinite(lo):
+            raise PixelrayError(f"{self.path}: the volume holds no finite values.")
+        if nonfinite:
+            self._warn_nonfinite(nonfinite)
+        self._range = (float(lo), float(hi))
 
     def _warn_nonfinite(self, n: int) -> None:
         if not self._nonfinite_warned:
@@ -134,6 +139,20 @@ class ArrayVolume:
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {Path(self.path).name} shape(z,y,x)={self.shape} {self.dtype.name} spacing(x,y,z)={self.spacing}>"
+
+
+def finite_range(a: np.ndarray) -> tuple[float, float, int]:
+    """`(min, max)` of the finite values of `a` (`(inf, -inf)` when there are none) and how many
+    values are not finite."""
+    bad = 0
+    if a.dtype.kind == "f":
+        finite = np.isfinite(a)
+        bad = int(a.size - np.count_nonzero(finite))
+        if bad:
+            a = a[finite]
+    if not a.size:
+        return np.inf, -np.inf, bad
+    return float(a.min()), float(a.max()), bad
 
 
 def load_normalised(source: VolumeSource, value_range: tuple[float, float] | None = None) -> np.ndarray:

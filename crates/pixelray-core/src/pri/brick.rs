@@ -87,6 +87,25 @@ pub fn pixel_rect(cam: &ViewCamera, lo: [usize; 3], hi: [usize; 3]) -> Option<[u
     (x1 > x0 && y1 > y0).then_some([x0, x1, y0, y1])
 }
 
+/// How many image tiles of `tile_px²` pixels of each view each box of grid points reaches
+/// (the tiles of its [`pixel_rect`]): row-major `(box, view)`, `boxes` as `(lo, hi)`. A build
+/// of a 4096³ volume asks this of 32768 bricks and 162 views once, to size its passes and
+/// lay out its task graph.
+pub fn tiles_reached(cams: &[ViewCamera], boxes: &[([usize; 3], [usize; 3])], tile_px: usize) -> Result<Vec<u32>> {
+    if tile_px == 0 {
+        return Err(Error::InvalidParameter("tile size must be positive".into()));
+    }
+    Ok(boxes
+        .par_iter()
+        .flat_map_iter(|&(lo, hi)| {
+            cams.iter().map(move |cam| match pixel_rect(cam, lo, hi) {
+                Some([x0, x1, y0, y1]) => ((x1.div_ceil(tile_px) - x0 / tile_px) * (y1.div_ceil(tile_px) - y0 / tile_px)) as u32,
+                None => 0,
+            })
+        })
+        .collect())
+}
+
 /// The stretch `[ta, tb]` of a ray inside the brick of grid points `lo..=hi` of a grid of
 /// `dims` points, or `None`. Faces of the whole volume are left to the ray's own interval
 /// `[t_in, t_out]`; the others are planes shared with the neighbouring brick, at the same t.
@@ -554,6 +573,52 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_tiles_a_brick_reaches_hold_every_pixel_its_rays_cross() {
+        let dims = [21, 17, 26];
+        let sp = [1.0, 1.2, 0.8];
+        let data = field(dims);
+        let vol = Volume::new(data.clone(), dims, sp).unwrap();
+        let (n, tp) = (24, 5);
+        let bs = bricks(&data, dims, sp, 7);
+        let cams: Vec<ViewCamera> = DIRS.iter().map(|&d| ViewCamera::new(vol.vbox, d, None, n).unwrap()).collect();
+        let boxes: Vec<([usize; 3], [usize; 3])> = bs
+            .iter()
+            .map(|(v, o)| {
+                let d = v.dims();
+                (*o, [o[0] + d[0] - 1, o[1] + d[1] - 1, o[2] + d[2] - 1])
+            })
+            .collect();
+        let counts = tiles_reached(&cams, &boxes, tp).unwrap();
+        assert_eq!(counts.len(), boxes.len() * cams.len());
+        let mut p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.0, tp).unwrap();
+        p.skip_empty = false;
+        let nt = n.div_ceil(tp);
+        for (b, ((v, o), &(lo, hi))) in bs.iter().zip(&boxes).enumerate() {
+            for (c, cam) in cams.iter().enumerate() {
+                // The tiles of the projected box, pixel by pixel ...
+                let mut rect_tiles = std::collections::BTreeSet::new();
+                if let Some([x0, x1, y0, y1]) = pixel_rect(cam, lo, hi) {
+                    for iy in y0..y1 {
+                        for ix in x0..x1 {
+                            rect_tiles.insert((iy / tp) * nt + ix / tp);
+                        }
+                    }
+                }
+                assert_eq!(counts[b * cams.len() + c] as usize, rect_tiles.len(), "brick {b}, view {c}");
+                // ... hold every pixel whose ray crosses the brick.
+                for &pix in &cast_brick(v, *o, cam, &p, false).unwrap().pixels {
+                    let (iy, ix) = (pix as usize / n, pix as usize % n);
+                    assert!(
+                        rect_tiles.contains(&((iy / tp) * nt + ix / tp)),
+                        "pixel ({ix}, {iy}) of brick {b}, view {c}"
+                    );
+                }
+            }
+        }
+        assert!(tiles_reached(&cams, &boxes, 0).is_err());
     }
 
     #[test]

@@ -16,7 +16,7 @@ mod ls;
 pub(crate) mod mm;
 mod rls;
 
-pub use brick::{cast_brick, merge_tile, pixel_rect, PartRef, PartialRays, TilePri};
+pub use brick::{cast_brick, merge_tile, pixel_rect, tiles_reached, PartRef, PartialRays, TilePri};
 pub use cast::{cast_pixel, exact_min_max, Sampling};
 pub use ls::LsPri;
 pub use mm::MmPri;
