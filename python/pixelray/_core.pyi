@@ -6,7 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached",
-           "TransferFunction", "ViewSample", "render_modes", "oracle_render", "Ortho3", "warp_render", "lsi_images", "mm_slab_values"]
+           "TransferFunction", "ViewSample", "render_modes", "oracle_render", "Ortho3", "ortho3_axis", "warp_render", "lsi_images", "mm_slab_values"]
 
 __version__: str
 
@@ -77,6 +77,8 @@ def lsi_images(sample: ViewSample, *, dims: list[int], spacing: list[float], dir
                slabs: int, **opts: Any) -> tuple[npt.NDArray[np.float32], list[float]]: ...
 def mm_slab_values(sample: ViewSample, *, dims: list[int], spacing: list[float], direction: list[float], up: list[float],
                    slabs: int) -> tuple[npt.NDArray[np.float32], list[float]]: ...
+
+def ortho3_axis(volume: Volume, axis: int, *, simplifier: str = "lokovic_veach", epsilon: float = 0.005) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]: ...
 
 @final
 class Ortho3:

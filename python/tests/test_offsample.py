@@ -146,6 +146,48 @@ def test_ortho3_at_epsilon_zero_is_a_ray_caster_on_the_volume():
     assert ((img[..., 3] > 0) != (truth[..., 3] > 0)).mean() < 0.01
 
 
+def test_ortho3_is_built_slab_by_slab_and_equals_the_whole_volume_s(tmp_path, monkeypatch):
+    """The orthogonal LS-PRIs of a volume larger than a slab: no read holds more than a slab,
+    the volume is read twice (z-slabs for x and y, y-slabs for z), the knot arrays span
+    several shards, and the stored arrays equal those of the whole volume's Ortho3."""
+    import importlib
+    build_mod = importlib.import_module("pixelray.precompute.build")
+    writer_mod = importlib.import_module("pixelray.store.writer")
+    from pixelray.volume_io.base import ArrayVolume
+
+    src0 = real_volume("sim")
+    data = np.asarray(src0.read(pixelray.volume_io.Box(0, src0.shape[0], 0, src0.shape[1], 0, src0.shape[2])))
+
+    class Counting(ArrayVolume):
+        biggest = 0
+        read_bytes = 0
+
+        def read(self, box):
+            a = super().read(box)
+            Counting.biggest = max(Counting.biggest, a.size)
+            Counting.read_bytes += a.nbytes
+            return a
+
+    lo, hi = float(data.min()), float(data.max())
+    slab = 3 * data.shape[1] * data.shape[2]
+    monkeypatch.setattr(build_mod, "ORTHO3_SLAB_VOXELS", slab)
+    monkeypatch.setattr(writer_mod, "KNOT_CHUNK", 4096)
+    monkeypatch.setattr(writer_mod, "ORTHO3_SHARD_KNOTS", 2 * 4096)
+    assert len(build_mod.ortho3_slabs(data.shape)) > 20
+    out = tmp_path / "s.pri"
+    pixelray.build(Counting("sim.npy", data, src0.spacing, value_range=(lo, hi)), out=out, level=0, image_px=16, ortho3=True, threads=2, brick=16,
+                   progress=False)
+    st = pixelray.open_store(out)
+    assert Counting.biggest <= max(slab, 3 * data.shape[0] * data.shape[2], 17 ** 3)
+    views_read = st.meta["summary"]["last_build_bytes_read"]
+    assert Counting.read_bytes - views_read == 2 * data.nbytes
+    assert len(list((out / "ortho3" / "x" / "t" / "c").iterdir())) >= 3
+    whole = _core.Ortho3.build(_core.Volume(load_normalised(src0, (lo, hi)), src0.spacing), epsilon=st.build_params["epsilon"]).axes()
+    for (c0, k0), (c1, k1) in zip(whole, st.ortho3_arrays()):
+        assert np.array_equal(c0, c1) and np.array_equal(k0[:, 0], k1[:, 0])
+        assert np.abs(np.clip(k0[:, 1], 0, 1) - k1[:, 1]).max() <= 0.5 / 65535 + 1e-7
+
+
 def test_adding_ortho3_to_a_finished_store_resumes_it(tmp_path):
     src = real_volume("sim")
     out = tmp_path / "s.pri"

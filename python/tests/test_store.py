@@ -67,6 +67,31 @@ def test_write_array_equals_zarr_python(tmp_path, shape, chunks, shards, dtype):
                 assert np.array_equal(idx(tmp_path / "ours")[:, 1] == 2**64 - 1, idx(tmp_path / "ref")[:, 1] == 2**64 - 1)
 
 
+@pytest.mark.parametrize("row_shape,chunks,shards", [((), (1000,), (4000,)), ((7,), (3, 7), None), ((), (1000,), None)])
+def test_an_array_appended_row_by_row_reads_as_written_whole(tmp_path, row_shape, chunks, shards):
+    """`AppendArray` stores each block as it fills and reads back as the array written whole."""
+    from pixelray.store.shards import AppendArray
+    from zarr.codecs import Crc32cCodec, ZstdCodec
+    rng = np.random.default_rng(3)
+    dims = [f"d{i}" for i in range(1 + len(row_shape))]
+    a = AppendArray(tmp_path / "ours", "<u2", row_shape=row_shape, chunks=chunks, shards=shards, zstd_level=1, dimension_names=dims)
+    got = []
+    for n in (0, 5, 1, 2999, 4000, 1, 0, 9002, 17):
+        rows = (rng.integers(0, 9, (n, *row_shape)) * (rng.random((n, *row_shape)) < 0.5)).astype("<u2")
+        a.append(rows)
+        got.append(rows)
+    a.close()
+    whole = np.concatenate(got)
+    ours = zarr.open_array(str(tmp_path / "ours"), mode="r")
+    np.testing.assert_array_equal(ours[...], whole)
+    ref = zarr.create_array(str(tmp_path / "ref"), data=whole, chunks=chunks, shards=shards, fill_value=0,
+                            compressors=[ZstdCodec(level=1), Crc32cCodec()], dimension_names=dims)
+    assert ours.metadata.to_dict() == ref.metadata.to_dict()
+    empty = AppendArray(tmp_path / "empty", "u1", row_shape=row_shape, chunks=chunks, shards=shards, zstd_level=1, dimension_names=dims)
+    empty.close()
+    assert zarr.open_array(str(tmp_path / "empty"), mode="r").shape == (0, *row_shape)
+
+
 def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     st = pixelray.open_store(small_build(blob_npy, tmp_path / "s.pri"))
     vol = pixelray.open_volume(blob_npy)

@@ -109,14 +109,19 @@ pub fn build_axis(vol: &Volume, axis: usize, simplifier: Simplifier, epsilon: f6
         _ => dims[0] * dims[1],
     };
     let (su, sv, sa) = (stride(ua), stride(va), stride(axis));
-    let per_row: Vec<(Vec<u32>, Vec<Knot>)> = (0..rows)
+    // Work items of up to `COLS` rays of one row, so that a slab of a few rows (a volume built
+    // slab by slab) still keeps every thread busy.
+    const COLS: usize = 256;
+    let per_row_chunks = cols.div_ceil(COLS).max(1);
+    let per_row: Vec<(Vec<u32>, Vec<Knot>)> = (0..rows * per_row_chunks)
         .into_par_iter()
-        .map(|r| {
+        .map(|item| {
+            let (r, c0) = (item / per_row_chunks, item % per_row_chunks * COLS);
             let mut raw = Vec::with_capacity(len);
             let mut out = Vec::new();
-            let mut counts = Vec::with_capacity(cols);
+            let mut counts = Vec::with_capacity(COLS);
             let mut knots = Vec::new();
-            for c in 0..cols {
+            for c in c0..(c0 + COLS).min(cols) {
                 raw.clear();
                 let base = c * su + r * sv;
                 raw.extend((0..len).map(|i| Knot {

@@ -8,7 +8,7 @@ use crate::volume::PyVolume;
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pixelray_core::geom::{ViewCamera, VolumeBox};
 use pixelray_core::lsi::{compute_lsi, compute_mm_slabs, warp_lsi, warp_mm_slabs, MmWarpSource, WarpSource};
-use pixelray_core::ortho3::{plane_axes, AxisPri, Ortho3, Slicing};
+use pixelray_core::ortho3::{build_axis, plane_axes, AxisPri, Ortho3, Slicing};
 use pixelray_core::pri::{LsPri, MmPri};
 use pixelray_core::render::{Mode, Renderer};
 use pixelray_core::spline::Simplifier;
@@ -245,8 +245,28 @@ impl PyOrtho3 {
     }
 }
 
+/// The LS-PRI along `axis` (0, 1, 2) of `volume` (a whole volume, or a slab of it that holds
+/// its rays whole): `(counts (rows, cols) uint32, knots (K, 2) float32)`, as `Ortho3.axes`.
+#[pyfunction]
+#[pyo3(signature = (volume, axis, *, simplifier="lokovic_veach", epsilon=0.005))]
+fn ortho3_axis<'py>(
+    py: Python<'py>,
+    volume: &PyVolume,
+    axis: usize,
+    simplifier: &str,
+    epsilon: f64,
+) -> PyResult<(Bound<'py, PyArray2<u32>>, Bound<'py, PyArray2<f32>>)> {
+    let s = Simplifier::parse(simplifier).py_err()?;
+    let a = py.detach(|| build_axis(&volume.inner, axis, s, epsilon)).py_err()?;
+    let c = a.counts.into_pyarray(py).reshape([a.rows, a.cols])?;
+    let k = a.knots.len();
+    let flat: Vec<f32> = a.knots.iter().flat_map(|k| [k.t, k.s]).collect();
+    Ok((c, flat.into_pyarray(py).reshape([k, 2])?))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyOrtho3>()?;
+    m.add_function(wrap_pyfunction!(ortho3_axis, m)?)?;
     m.add_function(wrap_pyfunction!(warp_render, m)?)?;
     m.add_function(wrap_pyfunction!(lsi_images, m)?)?;
     m.add_function(wrap_pyfunction!(mm_slab_values, m)?)

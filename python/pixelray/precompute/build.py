@@ -32,8 +32,8 @@ from numcodecs import Blosc  # type: ignore[import-untyped]
 from .. import _core
 from ..errors import PixelrayError
 from ..store.format import Quantiser
-from ..store.writer import StoreWriter
-from ..volume_io import Box, VolumeSource, load_normalised, open_volume
+from ..store.writer import StoreWriter, ortho3_codes
+from ..volume_io import Box, VolumeSource, open_volume
 from ..volume_io.base import finite_range
 from ..volume_io.open import pick_source_level
 
@@ -554,8 +554,8 @@ def build(
     memory_budget_bytes: int | None = None,
 ) -> Path:
     """Build (or resume) the store `out` for every view sample of geodesic `level`; with
-    `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9, built in
-    memory). With `peaks` (default), each ray also gets a knot at the true peak of the
+    `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9, built slab
+    by slab). With `peaks` (default), each ray also gets a knot at the true peak of the
     trilinear field next to each local maximum of its samples that rises more than
     `epsilon / 2` above it, and the simplifier keeps the ray's significant extrema (swings of
     at least `2 * epsilon`) at their exact values. The MM-PRI holds each ray's knots' min and
@@ -639,7 +639,7 @@ def build(
     if req.ortho3:
         try:
             if not writer.has_ortho3():
-                _build_ortho3(src, (lo, hi), writer, req, progress)
+                _build_ortho3(src, key, open_args, (lo, hi), writer, req, run, progress)
         except BaseException:
             writer.close()
             raise
@@ -702,17 +702,70 @@ def part_quant(req: BuildRequest, quantisation: dict) -> tuple | None:
     return (q.scalar_bits, q.t_quantum, q.t_dtype.str)
 
 
-def _build_ortho3(src: VolumeSource, value_range, writer: StoreWriter, req: BuildRequest, progress: bool) -> None:
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+#: Voxels of one slab of the orthogonal LS-PRIs' build (its float32 copy and the core's: 8 bytes
+#: per voxel, 0.5 GB).
+ORTHO3_SLAB_VOXELS = 1 << 26
 
-    with Progress(TextColumn("[bold]orthogonal LS-PRIs"), BarColumn(), TimeElapsedColumn(), disable=not progress, transient=False) as bar:
-        task = bar.add_task("ortho3", total=2)
-        vol = _core.Volume(load_normalised(src, value_range), src.spacing)
-        o3 = _core.Ortho3.build(vol, simplifier=req.simplifier, epsilon=req.epsilon)
-        del vol
-        bar.update(task, advance=1)
-        writer.write_ortho3(o3.axes(), simplifier=req.simplifier, epsilon=req.epsilon)
-        bar.update(task, advance=1)
+
+def ortho3_slabs(shape: tuple[int, int, int]) -> list[tuple[Box, tuple[int, ...]]]:
+    """The slabs the orthogonal LS-PRIs are built from, in the order they are stored, with the
+    axes each gives whole: z-slabs hold whole rays along x and y (rows of z), then y-slabs
+    whole rays along z (rows of y). Each slab has at most `ORTHO3_SLAB_VOXELS` voxels (at
+    least one plane)."""
+    nz, ny, nx = shape
+    zs = max(1, ORTHO3_SLAB_VOXELS // (ny * nx))
+    ys = max(1, ORTHO3_SLAB_VOXELS // (nz * nx))
+    return ([(Box(z, min(nz, z + zs), 0, ny, 0, nx), (0, 1)) for z in range(0, nz, zs)]
+            + [(Box(0, nz, y, min(ny, y + ys), 0, nx), (2,)) for y in range(0, ny, ys)])
+
+
+def _ortho3_slab(key: str, open_args: tuple, box: Box, axes: tuple[int, ...], value_range, spacing, meta: dict, scalar_bits: int,
+                 simplifier: str, epsilon: float) -> dict:
+    """One Dask task: the rays along `axes` of one slab of the volume, as the store's codes
+    `{axis: (counts, t codes, s codes)}`."""
+    with _SOURCES_LOCK:
+        src = _SOURCES.get(key)
+        if src is None:
+            path, kwargs = open_args
+            src = _SOURCES[key] = open_volume(path, **dict(kwargs))
+    vol = _core.Volume(np.ascontiguousarray(normalise(src.read(box), value_range)), list(spacing))
+    out = {}
+    for a in axes:
+        counts, knots = _core.ortho3_axis(vol, a, simplifier=simplifier, epsilon=epsilon)
+        out[a] = (counts, *ortho3_codes(meta, scalar_bits, a, counts, knots))
+    return out
+
+
+def _build_ortho3(src: VolumeSource, key: str, open_args: tuple, value_range, writer: StoreWriter, req: BuildRequest, run: "_Runner",
+                  progress: bool) -> None:
+    """The three orthogonal LS-PRIs (seed ch. 9), slab by slab on the build's workers (reading
+    the volume twice: z-slabs, then y-slabs), written as they arrive, a few slabs per task
+    slot in memory at a time."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    shape = tuple(int(v) for v in src.shape)
+    slabs = ortho3_slabs(shape)
+    o3 = writer.ortho3_writer(simplifier=req.simplifier, epsilon=req.epsilon)
+    meta = {"volume": writer.meta["volume"]}
+    columns = [TextColumn("[bold]orthogonal LS-PRIs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
+    _SOURCES[key] = src
+    try:
+        with Progress(*columns, disable=not progress, transient=False) as bar:
+            task = bar.add_task("ortho3", total=len(slabs))
+            step = max(1, run.slots)
+            for i in range(0, len(slabs), step):
+                batch = slabs[i:i + step]
+                dsk = {("ortho3", i + k): (_ortho3_slab, key, open_args, box, axes, value_range, tuple(src.spacing), meta, writer.quant.scalar_bits,
+                                           req.simplifier, req.epsilon) for k, (box, axes) in enumerate(batch)}
+                for out in run.map(dsk, list(dsk), lambda _: bar.update(task, advance=1)):
+                    for a, (counts, t, s) in sorted(out.items()):
+                        o3.append(a, counts, t, s)
+        o3.commit()
+    except BaseException:
+        o3.abort()
+        raise
+    finally:
+        _SOURCES.pop(key, None)
 
 
 class _Runner:

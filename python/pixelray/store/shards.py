@@ -1,4 +1,4 @@
-"""Writing one Zarr v3 array in one call, without zarr-python's asynchronous codec pipeline.
+"""Writing Zarr v3 arrays synchronously, without zarr-python's asynchronous codec pipeline.
 
 A view is ten small arrays of about 500 inner chunks in all. zarr-python encodes each inner
 chunk as its own asynchronous task, which costs about 0.6 ms a chunk on top of the compression:
@@ -10,6 +10,9 @@ the shard layout of the Zarr v3 sharding specification: the encoded inner chunks
 another, then the index (offset and length of each inner chunk, in C order, as little-endian
 u64; both 2^64 − 1 for a chunk that is all fill value, which is not stored) and its crc32c.
 Stock zarr-python and zarrita read the result (checked in tests/test_store.py).
+
+`write_array` writes an array held whole; `AppendArray` one that grows along its first axis
+and is never whole in memory (the orthogonal LS-PRIs of a volume larger than memory).
 """
 
 from __future__ import annotations
@@ -35,11 +38,25 @@ def _checked(data: bytes) -> bytes:
     return data + int(google_crc32c.value(data)).to_bytes(4, "little")
 
 
-def _blocks(a: np.ndarray, chunks: tuple[int, ...]):
-    """The chunks of `a` (whose shape is a multiple of `chunks`) in C order, as C-contiguous arrays."""
-    grid = [range(0, s, c) for s, c in zip(a.shape, chunks)]
-    for corner in itertools.product(*grid):
-        yield np.ascontiguousarray(a[tuple(slice(o, o + c) for o, c in zip(corner, chunks))])
+def _stored_dtype(dtype: np.dtype) -> np.dtype:
+    return dtype.newbyteorder("<") if dtype.itemsize > 1 else dtype
+
+
+def _metadata(shape: tuple[int, ...], dtype: np.dtype, chunks: tuple[int, ...], shards: tuple[int, ...] | None,
+              zstd_level: int, dimension_names: list[str]) -> bytes:
+    """The array's `zarr.json`, as zarr-python writes it."""
+    byte_codec = BytesCodec(endian="little" if dtype.itemsize > 1 else None)
+    inner: list[Any] = [byte_codec, ZstdCodec(level=zstd_level), Crc32cCodec()]
+    outer = tuple(shards) if shards is not None else tuple(chunks)
+    if any(o % c for o, c in zip(outer, chunks)):
+        raise ValueError(f"shard {outer} is not a multiple of the chunk {chunks}")
+    codecs: list[Any] = [ShardingCodec(chunk_shape=tuple(chunks), codecs=inner)] if shards is not None else inner
+    meta = ArrayV3Metadata(
+        shape=shape, data_type=parse_dtype(dtype, zarr_format=3),
+        chunk_grid={"name": "regular", "configuration": {"chunk_shape": list(outer)}},
+        chunk_key_encoding={"name": "default", "configuration": {"separator": "/"}},
+        fill_value=0, codecs=codecs, attributes={}, dimension_names=dimension_names)
+    return meta.to_buffer_dict(default_buffer_prototype())["zarr.json"].to_bytes()
 
 
 def _padded(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -51,48 +68,93 @@ def _padded(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return out
 
 
+def _write_block(path: Path, key: tuple[int, ...], block: np.ndarray, chunks: tuple[int, ...], sharded: bool, zstd: Any) -> None:
+    """Store one chunk (or shard) of the array at `path`: `block` has the full chunk (shard)
+    shape. Nothing is stored for a block of fill value only."""
+    body = _shard(block, chunks, zstd) if sharded else (_checked(zstd.encode(block)) if block.any() else None)
+    if body is not None:
+        f = path.joinpath("c", *map(str, key))
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_bytes(body)
+
+
 def write_array(path: Path, data: np.ndarray, *, chunks: tuple[int, ...], shards: tuple[int, ...] | None,
                 zstd_level: int, dimension_names: list[str]) -> None:
     """Write `data` as the Zarr v3 array at `path` (a new directory), fill value 0, with chunks
     `bytes → zstd(level) → crc32c`, sharded by `shards` (`None`: unsharded). Chunks equal to the
     fill value are not stored, as zarr-python does by default."""
     data = np.asarray(data)
-    dtype = data.dtype.newbyteorder("<") if data.dtype.itemsize > 1 else data.dtype
+    dtype = _stored_dtype(data.dtype)
     data = data.astype(dtype, copy=False)
-    byte_codec = BytesCodec(endian="little" if dtype.itemsize > 1 else None)
-    inner: list[Any] = [byte_codec, ZstdCodec(level=zstd_level), Crc32cCodec()]
-    outer = tuple(shards) if shards is not None else tuple(chunks)
-    if any(o % c for o, c in zip(outer, chunks)):
-        raise ValueError(f"shard {outer} is not a multiple of the chunk {chunks}")
-    codecs: list[Any] = [ShardingCodec(chunk_shape=tuple(chunks), codecs=inner)] if shards is not None else inner
-    meta = ArrayV3Metadata(
-        shape=data.shape, data_type=parse_dtype(dtype, zarr_format=3),
-        chunk_grid={"name": "regular", "configuration": {"chunk_shape": list(outer)}},
-        chunk_key_encoding={"name": "default", "configuration": {"separator": "/"}},
-        fill_value=0, codecs=codecs, attributes={}, dimension_names=dimension_names)
+    meta = _metadata(data.shape, dtype, tuple(chunks), shards, zstd_level, dimension_names)
     path.mkdir(parents=True)
-    (path / "zarr.json").write_bytes(meta.to_buffer_dict(default_buffer_prototype())["zarr.json"].to_bytes())
+    (path / "zarr.json").write_bytes(meta)
+    outer = tuple(shards) if shards is not None else tuple(chunks)
     zstd = numcodecs.Zstd(level=zstd_level)
     grid = [-(-s // o) for s, o in zip(data.shape, outer)]
     for key in itertools.product(*(range(g) for g in grid)):
         part = data[tuple(slice(k * o, (k + 1) * o) for k, o in zip(key, outer))]
-        part = _padded(part, outer)
-        if shards is None:
-            body = _checked(zstd.encode(part)) if part.any() else None
-        else:
-            body = _shard(part, tuple(chunks), zstd)
-        if body is not None:
-            f = path.joinpath("c", *map(str, key))
-            f.parent.mkdir(parents=True, exist_ok=True)
-            f.write_bytes(body)
+        _write_block(path, key, np.ascontiguousarray(_padded(part, outer)), tuple(chunks), shards is not None, zstd)
 
 
-def _shard(part: np.ndarray, chunks: tuple[int, ...], zstd: numcodecs.Zstd) -> bytes | None:
+class AppendArray:
+    """A Zarr v3 array written as it grows along its first axis (rows), each block of rows
+    (`shards`, or `chunks` unsharded) stored once it is full; the metadata, with the final
+    shape, is written by `close`. Blocks span the other axes whole."""
+
+    def __init__(self, path: Path, dtype: Any, *, row_shape: tuple[int, ...], chunks: tuple[int, ...], shards: tuple[int, ...] | None,
+                 zstd_level: int, dimension_names: list[str]):
+        self.path, self.dtype = Path(path), _stored_dtype(np.dtype(dtype))
+        self.row_shape = tuple(row_shape)
+        self.chunks, self.shards = tuple(chunks), (tuple(shards) if shards is not None else None)
+        outer = self.shards or self.chunks
+        if tuple(outer[1:]) != self.row_shape:
+            raise ValueError(f"blocks {outer} must span the rows {self.row_shape} whole")
+        self.block_rows = int(outer[0])
+        self.level, self.dims = zstd_level, dimension_names
+        self.rows = 0
+        self._pending: list[np.ndarray] = []
+        self._pending_rows = 0
+        self._zstd = numcodecs.Zstd(level=zstd_level)
+        self.path.mkdir(parents=True)
+
+    def append(self, rows: np.ndarray) -> None:
+        rows = np.asarray(rows).astype(self.dtype, copy=False)
+        if rows.shape[1:] != self.row_shape:
+            raise ValueError(f"rows of shape {rows.shape[1:]} where {self.row_shape} is expected")
+        if not rows.shape[0]:
+            return
+        self._pending.append(rows)
+        self._pending_rows += rows.shape[0]
+        while self._pending_rows >= self.block_rows:
+            self._flush(self.block_rows)
+
+    def _flush(self, n: int) -> None:
+        """Store the next block from the first `n` pending rows (padded when fewer)."""
+        block = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
+        head, rest = block[:n], block[n:]
+        self._pending, self._pending_rows = ([rest] if rest.shape[0] else []), int(rest.shape[0])
+        key = (self.rows // self.block_rows,) + (0,) * len(self.row_shape)
+        outer = (self.block_rows, *self.row_shape)
+        _write_block(self.path, key, np.ascontiguousarray(_padded(head, outer)), self.chunks, self.shards is not None, self._zstd)
+        self.rows += int(head.shape[0])
+
+    def close(self) -> None:
+        """Store the last, partial block and the metadata."""
+        if self._pending_rows:
+            self._flush(self._pending_rows)
+        meta = _metadata((self.rows, *self.row_shape), self.dtype, self.chunks, self.shards, self.level, self.dims)
+        (self.path / "zarr.json").write_bytes(meta)
+
+
+def _shard(part: np.ndarray, chunks: tuple[int, ...], zstd: Any) -> bytes | None:
     """One shard's bytes (index at the end), or `None` when every inner chunk is empty."""
+    corners = list(itertools.product(*(range(0, s, c) for s, c in zip(part.shape, chunks))))
+    index = np.full((len(corners), 2), _EMPTY, np.uint64)
     pieces: list[bytes] = []
-    index = np.full((sum(1 for _ in _corners(part.shape, chunks)), 2), _EMPTY, np.uint64)
     at = 0
-    for i, block in enumerate(_blocks(part, chunks)):
+    for i, corner in enumerate(corners):
+        block = np.ascontiguousarray(part[tuple(slice(o, o + c) for o, c in zip(corner, chunks))])
         if not block.any():
             continue
         body = _checked(zstd.encode(block))
@@ -103,7 +165,3 @@ def _shard(part: np.ndarray, chunks: tuple[int, ...], zstd: numcodecs.Zstd) -> b
         return None
     pieces.append(_checked(index.astype("<u8").tobytes()))
     return b"".join(pieces)
-
-
-def _corners(shape: tuple[int, ...], chunks: tuple[int, ...]):
-    return itertools.product(*(range(0, s, c) for s, c in zip(shape, chunks)))

@@ -17,12 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import zarr
-from zarr.codecs import Crc32cCodec, ZstdCodec
-from zarr.storage import LocalStore
 
 from .. import _atomic, _core
 from ..errors import PixelrayError
-from .shards import write_array
+from .shards import AppendArray, write_array
 from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, ONDEMAND_BASE, ZSTD_LEVEL, Quantiser, view_key, view_path
 
 
@@ -205,48 +203,93 @@ class StoreWriter:
     def has_ortho3(self) -> bool:
         return (self.path / "ortho3" / "zarr.json").exists()
 
-    def write_ortho3(self, axes: list, *, simplifier: str, epsilon: float) -> dict:
-        """Write the three orthogonal LS-PRIs (`[(counts (rows, cols), knots (K, 2))]` for x, y,
-        z) as the group `ortho3/`, atomically. Their knots lie on voxels, so a depth is stored
-        exactly as its voxel index along the axis (delta-coded per pixel)."""
-        final = self.path / "ortho3"
-        if final.exists():
-            return {}
-        spacing = self.meta["volume"]["spacing"]
-        tmp = self.path / ".partial" / f"ortho3-{uuid.uuid4().hex[:8]}"
-        tmp.mkdir(parents=True)
-        try:
-            comp = [ZstdCodec(level=ZSTD_LEVEL), Crc32cCodec()]
-            root = zarr.open_group(LocalStore(str(tmp)), mode="w", attributes={"simplifier": simplifier, "epsilon": float(epsilon), "axes": ["x", "y", "z"]})
-            for a, (counts, knots) in enumerate(axes):
-                name = "xyz"[a]
-                counts = np.asarray(counts, np.uint32)
-                flat = counts.ravel()
-                idx = np.rint(knots[:, 0].astype(np.float64) / spacing[a])
-                if idx.size and np.abs(idx * spacing[a] - knots[:, 0]).max() > 1e-3 * spacing[a]:
-                    raise RuntimeError(f"ortho3 axis {name}: a knot is not on a voxel")
-                t_dtype = "<u2" if self.meta["volume"]["dims"][a] < 65536 else "<u4"
-                d = Quantiser(self.quant.scalar_bits, spacing[a], t_dtype).encode_t(knots[:, 0], flat)
-                g = root.create_group(name, attributes={"axis": a, "t_unit": float(spacing[a]), "t_coding": "voxel_index_delta_per_pixel", "knots": int(knots.shape[0])})
-                rows, cols = counts.shape
-                rchunk = max(1, min(rows, (1 << 16) // max(1, cols)))
-                g.create_array("counts", data=counts.astype("<u2") if counts.max(initial=0) < 65536 else counts, chunks=(rchunk, cols), compressors=comp, fill_value=0, dimension_names=["row", "col"])
-                k = int(knots.shape[0])
-                kshard = max(1, -(-k // KNOT_CHUNK)) * KNOT_CHUNK
-                g.create_array("t", data=d, chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
-                g.create_array("s", data=self.quant.encode_s(knots[:, 1]), chunks=(KNOT_CHUNK,), shards=(kshard,), compressors=comp, fill_value=0, dimension_names=["knot"])
-            sizes = {n: sum(f.stat().st_size for f in (tmp / n).rglob("*") if f.is_file()) for n in "xyz"}
-            os.rename(tmp, final)
-            return sizes
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+    def ortho3_writer(self, *, simplifier: str, epsilon: float) -> "Ortho3Writer":
+        """A writer of the three orthogonal LS-PRIs (group `ortho3/`), fed slab by slab."""
+        return Ortho3Writer(self, simplifier=simplifier, epsilon=epsilon)
 
     def finalize(self, summary: dict) -> None:
         shutil.rmtree(self.path / ".partial", ignore_errors=True)
         self._write_root(status="complete", summary=summary)
         self.close()
         (self.path / ".build.lock").unlink(missing_ok=True)
+
+
+def ortho3_codes(meta: dict, scalar_bits: int, axis: int, counts: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`StoreWriter.ortho3_codes` for a store of root attributes `meta` (a worker's task)."""
+    spacing, dims = meta["volume"]["spacing"], meta["volume"]["dims"]
+    h = float(spacing[axis])
+    idx = np.rint(knots[:, 0].astype(np.float64) / h)
+    if idx.size and np.abs(idx * h - knots[:, 0]).max() > 1e-3 * h:
+        raise RuntimeError(f"ortho3 axis {'xyz'[axis]}: a knot is not on a voxel")
+    t_dtype = "<u2" if dims[axis] < 65536 else "<u4"
+    q = Quantiser(scalar_bits, h, t_dtype)
+    return q.encode_t(knots[:, 0], np.asarray(counts, np.uint32).ravel()), q.encode_s(knots[:, 1])
+
+
+class Ortho3Writer:
+    """The group `ortho3/` written as its rays arrive, slab by slab: for each axis `x`, `y`, `z`
+    (attributes `axis`, `t_unit`, `t_coding`, `knots`) the arrays `counts` (rows, cols), `t`
+    and `s` (knots, in shards of `ORTHO3_SHARD_KNOTS`), appended in row order (`append`), never
+    whole in memory; staged in `.partial/` and renamed into place by `commit`."""
+
+    def __init__(self, store: StoreWriter, *, simplifier: str, epsilon: float):
+        self.store = store
+        self.final = store.path / "ortho3"
+        self.tmp = store.path / ".partial" / f"ortho3-{uuid.uuid4().hex[:8]}"
+        self.tmp.mkdir(parents=True)
+        self.attrs = {"simplifier": simplifier, "epsilon": float(epsilon), "axes": ["x", "y", "z"]}
+        dims = store.meta["volume"]["dims"]
+        s_dtype = "u1" if store.quant.scalar_bits == 8 else "<u2"
+        self.arrays = []
+        self.knots = [0, 0, 0]
+        for a in range(3):
+            ua, va = _PLANE_AXES[a]
+            cols = int(dims[ua])
+            t_dtype = "<u2" if dims[a] < 65536 else "<u4"
+            rchunk = max(1, min(int(dims[va]), (1 << 16) // max(1, cols)))
+            g = self.tmp / "xyz"[a]
+            knot = dict(chunks=(KNOT_CHUNK,), shards=(ORTHO3_SHARD_KNOTS,), zstd_level=ZSTD_LEVEL, dimension_names=["knot"], row_shape=())
+            self.arrays.append({
+                # A ray has at most one knot per voxel along its axis.
+                "counts": AppendArray(g / "counts", "<u2" if dims[a] < 65536 else "<u4", row_shape=(cols,), chunks=(rchunk, cols), shards=None,
+                                      zstd_level=ZSTD_LEVEL, dimension_names=["row", "col"]),
+                "t": AppendArray(g / "t", t_dtype, **knot),  # type: ignore[arg-type]
+                "s": AppendArray(g / "s", s_dtype, **knot),  # type: ignore[arg-type]
+            })
+
+    def append(self, axis: int, counts: np.ndarray, t_codes: np.ndarray, s_codes: np.ndarray) -> None:
+        """The next rows of rays along `axis`: their counts `(rows, cols)` and knot codes."""
+        arr = self.arrays[axis]
+        arr["counts"].append(counts)
+        arr["t"].append(t_codes)
+        arr["s"].append(s_codes)
+        self.knots[axis] += int(t_codes.size)
+
+    def commit(self) -> dict:
+        """Close the arrays and put the group in place: bytes on disk per axis."""
+        dims, spacing = self.store.meta["volume"]["dims"], self.store.meta["volume"]["spacing"]
+        for a, arr in enumerate(self.arrays):
+            ua, va = _PLANE_AXES[a]
+            if arr["counts"].rows != dims[va]:
+                raise RuntimeError(f"ortho3 axis {'xyz'[a]}: {arr['counts'].rows} rows written of {dims[va]}")
+            for x in arr.values():
+                x.close()
+            attrs = {"axis": a, "t_unit": float(spacing[a]), "t_coding": "voxel_index_delta_per_pixel", "knots": self.knots[a]}
+            (self.tmp / "xyz"[a] / "zarr.json").write_text(json.dumps(_group_json(attrs), indent=2))
+        (self.tmp / "zarr.json").write_text(json.dumps(_group_json(self.attrs), indent=2))
+        sizes = {n: sum(f.stat().st_size for f in (self.tmp / n).rglob("*") if f.is_file()) for n in "xyz"}
+        os.rename(self.tmp, self.final)
+        return sizes
+
+    def abort(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+#: The two axes spanning the image of the LS-PRI along each axis: `(columns, rows)`
+#: (`ortho3::plane_axes`).
+_PLANE_AXES = ((1, 2), (0, 2), (0, 1))
+#: Knots per shard of the orthogonal LS-PRIs' knot arrays (64 chunks).
+ORTHO3_SHARD_KNOTS = 64 * KNOT_CHUNK
 
 
 #: The source volume's path and open options (hidden: never served).
