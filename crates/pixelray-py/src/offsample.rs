@@ -245,17 +245,14 @@ impl PyOrtho3 {
     }
 }
 
+/// An axis LS-PRI as arrays: counts `(rows, cols)`, knots `(K, 2)`.
+type AxisArrays<'py> = (Bound<'py, PyArray2<u32>>, Bound<'py, PyArray2<f32>>);
+
 /// The LS-PRI along `axis` (0, 1, 2) of `volume` (a whole volume, or a slab of it that holds
 /// its rays whole): `(counts (rows, cols) uint32, knots (K, 2) float32)`, as `Ortho3.axes`.
 #[pyfunction]
 #[pyo3(signature = (volume, axis, *, simplifier="lokovic_veach", epsilon=0.005))]
-fn ortho3_axis<'py>(
-    py: Python<'py>,
-    volume: &PyVolume,
-    axis: usize,
-    simplifier: &str,
-    epsilon: f64,
-) -> PyResult<(Bound<'py, PyArray2<u32>>, Bound<'py, PyArray2<f32>>)> {
+fn ortho3_axis<'py>(py: Python<'py>, volume: &PyVolume, axis: usize, simplifier: &str, epsilon: f64) -> PyResult<AxisArrays<'py>> {
     let s = Simplifier::parse(simplifier).py_err()?;
     let a = py.detach(|| build_axis(&volume.inner, axis, s, epsilon)).py_err()?;
     let c = a.counts.into_pyarray(py).reshape([a.rows, a.cols])?;
