@@ -5,7 +5,7 @@ from typing import Any, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached",
+__all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths", "decode_depths",
            "TransferFunction", "ViewSample", "render_modes", "oracle_render", "Ortho3", "ortho3_axis", "warp_render", "lsi_images", "mm_slab_values"]
 
 __version__: str
@@ -39,6 +39,8 @@ def cast_brick(volume: Volume, origin: list[int], dims: list[int], direction: li
 def merge_tile(parts: list[tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint32], npt.NDArray[np.float32], npt.NDArray[np.float32]]], *,
                image_px: int, tile: int, tile_px: int = 64, simplifier: str = "lokovic_veach", epsilon: float = 0.005, pin_extrema: bool = True,
                rls: bool = True, presimplified: bool = True) -> dict[str, Any]: ...
+def encode_depths(t: npt.NDArray[np.float32], counts: npt.NDArray[np.uint32], *, quantum: float, wide: bool) -> npt.NDArray[np.uint16] | npt.NDArray[np.uint32]: ...
+def decode_depths(d: npt.NDArray[np.uint16] | npt.NDArray[np.uint32], counts: npt.NDArray[np.uint32], *, quantum: float) -> npt.NDArray[np.float32]: ...
 def tiles_reached(dims: list[int], spacing: list[float], directions: list[list[float]], ups: list[list[float]],
                   boxes: list[tuple[list[int], list[int]]], *, image_px: int, tile_px: int) -> npt.NDArray[np.uint32]: ...
 

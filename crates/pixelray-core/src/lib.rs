@@ -12,6 +12,7 @@
 //! * [`render`]: projections from PRIs (MIP, MOP, emission–absorption).
 //! * [`lsi`]: layered slab images and MM slabs, warped to views between the samples.
 //! * [`ortho3`]: three orthogonal LS-PRIs as a compressed volume, rendered from any view.
+//! * [`quant`]: the store's depth codes.
 
 pub mod error;
 pub mod geom;
@@ -19,6 +20,7 @@ mod lanes;
 pub mod lsi;
 pub mod ortho3;
 pub mod pri;
+pub mod quant;
 pub mod render;
 pub mod sphere;
 pub mod spline;

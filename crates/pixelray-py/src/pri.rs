@@ -250,6 +250,50 @@ fn tiles_reached<'py>(
     counts.into_pyarray(py).reshape([boxes.len(), cams.len()])
 }
 
+/// Depth codes of knot depths `t` (pixels' lists of `counts` knots): `uint16`, or `uint32`
+/// with `wide` (docs/store-format.md; `pixelray_core::quant`).
+#[pyfunction]
+#[pyo3(signature = (t, counts, *, quantum, wide))]
+fn encode_depths<'py>(
+    py: Python<'py>,
+    t: PyReadonlyArray1<'py, f32>,
+    counts: PyReadonlyArray1<'py, u32>,
+    quantum: f64,
+    wide: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (t, counts) = (t.as_slice()?, counts.as_slice()?);
+    let max = if wide { u32::MAX as u64 } else { u16::MAX as u64 };
+    let d = py
+        .detach(|| pixelray_core::quant::encode_depths(t, counts, quantum, max))
+        .py_err()?;
+    Ok(if wide {
+        d.into_pyarray(py).into_any()
+    } else {
+        d.into_iter().map(|v| v as u16).collect::<Vec<u16>>().into_pyarray(py).into_any()
+    })
+}
+
+/// Knot depths (float32) of depth codes `d` (`uint16` or `uint32`).
+#[pyfunction]
+#[pyo3(signature = (d, counts, *, quantum))]
+fn decode_depths<'py>(
+    py: Python<'py>,
+    d: &Bound<'py, PyAny>,
+    counts: PyReadonlyArray1<'py, u32>,
+    quantum: f64,
+) -> PyResult<Bound<'py, numpy::PyArray1<f32>>> {
+    let counts = counts.as_slice()?;
+    let codes: Vec<u32> = if let Ok(a) = d.extract::<PyReadonlyArray1<'py, u16>>() {
+        a.as_slice()?.iter().map(|&v| v as u32).collect()
+    } else {
+        d.extract::<PyReadonlyArray1<'py, u32>>()?.as_slice()?.to_vec()
+    };
+    let t = py
+        .detach(|| pixelray_core::quant::decode_depths(&codes, counts, quantum))
+        .py_err()?;
+    Ok(t.into_pyarray(py))
+}
+
 /// The original (unsimplified) knots of one pixel's ray, `(K, 2)` of `(t, s)`.
 #[pyfunction]
 #[pyo3(signature = (volume, direction, up, *, image_px, ix, iy, sampling="uniform", step_vox=0.5, skip_empty=true, peak_tol=None))]
@@ -296,5 +340,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cast_brick, m)?)?;
     m.add_function(wrap_pyfunction!(merge_tile, m)?)?;
     m.add_function(wrap_pyfunction!(tiles_reached, m)?)?;
+    m.add_function(wrap_pyfunction!(encode_depths, m)?)?;
+    m.add_function(wrap_pyfunction!(decode_depths, m)?)?;
     Ok(())
 }

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _core
+
 FORMAT_VERSION = 1
 FORMAT_NAME = "pixelray-pri-store"
 #: Knots per chunk of the 1-D knot arrays.
@@ -70,25 +72,17 @@ class Quantiser:
         mm[empty] = np.nan
         return mm
 
-    # depths
+    # depths (pixelray_core::quant: one implementation, no int64 temporaries)
     def encode_t(self, t: np.ndarray, counts_in_order: np.ndarray) -> np.ndarray:
-        codes = np.rint(t.astype(np.float64) / self.t_quantum).astype(np.int64)
-        if codes.size and (codes.min() < 0 or codes.max() > np.iinfo(self.t_dtype).max):
-            raise ValueError("depth codes do not fit the depth dtype")
-        d = np.diff(codes, prepend=0)
-        starts = np.cumsum(counts_in_order, dtype=np.int64) - counts_in_order
-        starts = starts[counts_in_order > 0]
-        d[starts] = codes[starts]
-        return d.astype(self.t_dtype)
+        try:
+            return _core.encode_depths(np.ascontiguousarray(t, np.float32), np.ascontiguousarray(counts_in_order, np.uint32),
+                                       quantum=self.t_quantum, wide=self.t_dtype.itemsize > 2).astype(self.t_dtype, copy=False)
+        except ValueError as e:
+            raise ValueError(str(e)) from None
 
     def decode_t(self, d: np.ndarray, counts_in_order: np.ndarray) -> np.ndarray:
-        d = d.astype(np.int64)
-        starts = (np.cumsum(counts_in_order) - counts_in_order)[counts_in_order > 0]
-        # Reset the running sum at each pixel's first knot.
-        c = np.cumsum(d)
-        base = np.zeros_like(d)
-        if starts.size:
-            before = np.where(starts > 0, c[starts - 1], 0)
-            base[starts] = before - np.concatenate(([0], before[:-1]))
-        codes = c - np.cumsum(base)
-        return (codes.astype(np.float64) * self.t_quantum).astype(np.float32)
+        d = np.asarray(d)
+        if d.dtype not in (np.uint16, np.uint32):
+            d = d.astype(np.uint32)
+        return _core.decode_depths(np.ascontiguousarray(d, d.dtype.newbyteorder("=")), np.ascontiguousarray(counts_in_order, np.uint32),
+                                   quantum=self.t_quantum)
