@@ -73,16 +73,3 @@ class DepthFunction:
             return DepthFunction.from_dict(spec)
         d, source = read_spec(str(spec), {k: (lambda v=v: v) for k, v in PRESETS.items()}, "depth-function")
         return DepthFunction.from_dict(d, source)
-
-    def eval(self, u):
-        """The exact value at normalised depth `u` (numpy-friendly)."""
-        import numpy as np
-
-        u = np.asarray(u, dtype=np.float64)
-        if self.kind == "ramp":
-            near, far = self.params
-            return near + (far - near) * u
-        if self.kind == "exponential":
-            return np.exp(-self.params[0] * u)
-        pts = np.asarray(self.params).reshape(-1, 2)
-        return np.interp(u, pts[:, 0], pts[:, 1])

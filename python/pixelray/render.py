@@ -17,9 +17,6 @@ from .tf import TransferFunction
 MM_MODES = ("mip", "mop", "minip")
 LS_MODES = ("dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average")
 MODES = MM_MODES + LS_MODES
-# Modes that read the RLS-PRI when it gives the same image (lmip at prominence 0; dsmip* with
-# decreasing d).
-RLS_MODES = ("dsmip_simple", "dsmip", "lmip")
 INTEGRATORS = ("preintegrated", "exact", "riemann")
 
 

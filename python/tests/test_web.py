@@ -12,7 +12,7 @@ import pytest
 import pixelray
 from pixelray.render import to_rgb8
 from pixelray.server import Served
-from pixelray.state_url import parse_hash
+from state_url import parse_hash
 
 ROOT = Path(__file__).resolve().parents[2]
 WEB = ROOT / "web"

@@ -1,4 +1,4 @@
-"""The web client's URL state (web/src/state/url.ts), read from Python (tests, tools)."""
+"""The web client's URL state (web/src/state/url.ts), read from Python by the browser tests."""
 
 from __future__ import annotations
 
