@@ -1,0 +1,148 @@
+//! Knots at the true peaks beside the samples' local maxima: the tent screen (in vector
+//! lanes) decides which maxima are solved cell by cell.
+
+use super::*;
+
+/// Per interval `[i, i + 1]` of the knots, the top of a "tent" on it whose flanks continue
+/// the secants just outside: rising from knot `i` with the slope into it, falling into
+/// `i + 1` with the slope out of it (the shape of a trilinear kink, and above a concave
+/// bump). Where a local maximum `k` of the knots sits beside an interval whose tent rises
+/// more than the tolerance above it, the field may peak there unseen: a cheap screen before
+/// the cells are solved. `slope` and `top` are resized (`top[i]` for `i < n - 1`). One
+/// pass over all intervals without branches, so that it runs in vector lanes.
+pub(super) fn tent_tops(kn: &[Knot], slope: &mut Vec<f32>, top: &mut Vec<f32>, avx2: bool) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the caller found AVX2 on this CPU.
+        unsafe { tent_tops_avx2(kn, slope, top) };
+        return;
+    }
+    let _ = avx2;
+    tent_tops_in(kn, slope, top);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn tent_tops_avx2(kn: &[Knot], slope: &mut Vec<f32>, top: &mut Vec<f32>) {
+    tent_tops_in(kn, slope, top);
+}
+
+#[inline(always)]
+pub(super) fn tent_tops_in(kn: &[Knot], slope: &mut Vec<f32>, top: &mut Vec<f32>) {
+    let n = kn.len();
+    slope.clear();
+    top.clear();
+    if n < 2 {
+        return;
+    }
+    // slope[j + 1]: the secant of interval j; 0 before the first and after the last (no
+    // flank there).
+    slope.resize(n + 1, 0.0);
+    for (sl, w) in slope[1..n].iter_mut().zip(kn.windows(2)) {
+        *sl = (w[1].s - w[0].s) / (w[1].t - w[0].t).max(1e-30);
+    }
+    top.resize(n - 1, 0.0);
+    for (i, (tp, w)) in top.iter_mut().zip(kn.windows(2)).enumerate() {
+        let (up, down) = (slope[i], -slope[i + 2]);
+        let h = w[1].t - w[0].t;
+        let (si, sj) = (w[0].s, w[1].s);
+        // Where the flanks meet (used only where both slope the tent's way).
+        let x = ((sj - si + down * h) / (up + down)).max(0.0).min(h);
+        let meet = si + up * x;
+        *tp = if down > 0.0 && up > 0.0 {
+            meet
+        } else if up > 0.0 {
+            si + up * h
+        } else if down > 0.0 {
+            sj + down * h
+        } else {
+            si.max(sj)
+        };
+    }
+}
+
+/// Add a knot at the ray's true peak next to each local maximum of the sampled knots, where
+/// it rises more than `tol` above the sample: steps of h miss a peak by up to the field's
+/// curvature × h²/8, and the MIP-like projections (dsmip, lmip) take their value there. A
+/// screen decides which maxima are solved (`tent_tops`), except the highest, solved always.
+pub(super) fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &mut Vec<Knot>, scratch: &mut PeakScratch) {
+    let n = out.len();
+    if n < 2 {
+        return;
+    }
+    let cand = &mut scratch.cand;
+    let avx2 = vol.sampler().avx2();
+    let m = local_maxima(out, cand, avx2);
+    let tops = &mut scratch.top;
+    tent_tops(out, &mut scratch.slope, tops, avx2);
+    let peaks = &mut scratch.peaks;
+    peaks.clear();
+    // The highest sampled maximum is searched on both sides whatever the screen says: the
+    // ray's largest value (its MIP, which the MM-PRI holds) is most often beside it, and the
+    // screen misses a peak that steepens into a kink.
+    let top_max = cand[..m].iter().map(|&k| out[k as usize].s).fold(f32::NEG_INFINITY, f32::max);
+    for &k in &cand[..m] {
+        let k = k as usize;
+        let s = out[k].s;
+        // A plateau (a constant run) starts here: look only before it.
+        let b = if k + 1 < n && out[k + 1].s < s { k + 1 } else { k };
+        let a = k.saturating_sub(1);
+        if a == b {
+            continue;
+        }
+        // Search only the side(s) where the peak may rise above the sample.
+        let top = s == top_max;
+        let rise = (a < k && (top || tops[a] - s > tol), b > k && (top || tops[k] - s > tol));
+        let (a, b) = match rise {
+            (false, false) => continue,
+            (true, false) => (a, k),
+            (false, true) => (k, b),
+            (true, true) => (a, b),
+        };
+        let (ta, tb) = (out[a].t as f64, out[b].t as f64);
+        if let Some((t, v)) = peak_between(vol, ray, ta, tb, eps_t, (s + tol) as f64) {
+            let t = t as f32;
+            if t > out[a].t && t < out[b].t && t != out[k].t {
+                // Where it goes among the knots: before k or after it.
+                let at = if t < out[k].t { k } else { k + 1 };
+                peaks.push((at as u32, Knot { t, s: v as f32 }));
+            }
+        }
+    }
+    // Merge the peaks into the knots in place, from the back: two maxima are never
+    // neighbours, so the places increase strictly, and the knots from the j-th peak's
+    // place on move j + 1 places.
+    let len = out.len();
+    out.resize(len + peaks.len(), Knot::default());
+    let mut end = len;
+    for (j, &(at, kn)) in peaks.iter().enumerate().rev() {
+        let at = at as usize;
+        out.copy_within(at..end, at + j + 1);
+        out[at + j] = kn;
+        end = at;
+    }
+}
+
+/// The local maxima of the knots' values, written to `cand` (resized to the knots' length),
+/// their number returned: rising into `k` (or `k` first) and not rising after it (or `k`
+/// last; the interior ones by [`crate::spline::interior_extrema`]).
+pub(super) fn local_maxima(kn: &[Knot], cand: &mut Vec<u32>, avx2: bool) -> usize {
+    let n = kn.len();
+    cand.clear();
+    cand.resize(n, 0);
+    if n < 2 {
+        return n;
+    }
+    let m = crate::spline::interior_extrema::<false>(kn, cand, (kn[1].s <= kn[0].s) as usize, avx2);
+    cand[m] = (n - 1) as u32;
+    m + (kn[n - 2].s < kn[n - 1].s) as usize
+}
+
+/// Reusable buffers of [`refine_peaks`].
+#[derive(Debug, Default)]
+pub(crate) struct PeakScratch {
+    cand: Vec<u32>,
+    slope: Vec<f32>,
+    top: Vec<f32>,
+    peaks: Vec<(u32, Knot)>,
+}
