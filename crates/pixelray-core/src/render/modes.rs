@@ -1,0 +1,199 @@
+//! The projection modes and the settings of a render: every mode's name, what it reads,
+//! and the defaults.
+
+use super::*;
+
+/// Projection modes, with the same strings in Rust, Python, JSON and TypeScript.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Mode {
+    Mip,
+    Mop,
+    Minip,
+    DsmipSimple,
+    Dsmip,
+    Lmip,
+    Emission,
+    Absorption,
+    EmissionAbsorption,
+    Average,
+}
+
+/// What a mode reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    Mm,
+    Ls,
+}
+
+impl Mode {
+    pub const ALL: [Mode; 10] = [
+        Mode::Mip,
+        Mode::Mop,
+        Mode::Minip,
+        Mode::DsmipSimple,
+        Mode::Dsmip,
+        Mode::Lmip,
+        Mode::Emission,
+        Mode::Absorption,
+        Mode::EmissionAbsorption,
+        Mode::Average,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Mip => "mip",
+            Mode::Mop => "mop",
+            Mode::Minip => "minip",
+            Mode::DsmipSimple => "dsmip_simple",
+            Mode::Dsmip => "dsmip",
+            Mode::Lmip => "lmip",
+            Mode::Emission => "emission",
+            Mode::Absorption => "absorption",
+            Mode::EmissionAbsorption => "emission_absorption",
+            Mode::Average => "average",
+        }
+    }
+    pub fn parse(s: &str) -> Result<Self> {
+        Self::ALL.iter().copied().find(|m| m.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|m| m.name()).collect();
+            Error::InvalidParameter(format!("unknown mode '{s}' (expected one of {})", names.join(", ")))
+        })
+    }
+    pub fn source(self) -> Source {
+        match self {
+            Mode::Mip | Mode::Mop | Mode::Minip => Source::Mm,
+            _ => Source::Ls,
+        }
+    }
+    /// Whether the mode reads the MM-PRI only.
+    pub fn uses_mm(self) -> bool {
+        self.source() == Source::Mm
+    }
+}
+
+/// How `emission_absorption` integrates a segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Integrator {
+    /// 2D pre-integrated table at a reference length, scaled to each segment's length.
+    PreIntegrated,
+    /// Self-attenuating substeps per segment (the accuracy reference).
+    Exact,
+    /// Midpoint samples at a fixed step, composited.
+    Riemann,
+}
+
+impl Integrator {
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "preintegrated" => Ok(Integrator::PreIntegrated),
+            "exact" => Ok(Integrator::Exact),
+            "riemann" => Ok(Integrator::Riemann),
+            _ => Err(Error::InvalidParameter(format!(
+                "unknown integrator '{s}' (expected preintegrated, exact or riemann)"
+            ))),
+        }
+    }
+}
+
+/// Which TF form `dsmip` searches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TfForm {
+    /// The uniform table (`T_const`): subsegments sampled at the table entries (getmax).
+    Table,
+    /// The knot list (`T_lin`): the analytic maximum of the quadratic product per piece.
+    Knots,
+}
+
+impl TfForm {
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "table" => Ok(TfForm::Table),
+            "knots" => Ok(TfForm::Knots),
+            _ => Err(Error::InvalidParameter(format!("unknown TF form '{s}' (expected table or knots)"))),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    pub mode: Mode,
+    pub tie: TieRule,
+    /// TF table entries (256 … 65,536).
+    pub table_px: usize,
+    pub depth: DepthFunction,
+    /// `lmip` threshold on the intensity.
+    pub lmip_threshold: f32,
+    /// `lmip`: how far the intensity must fall below its running peak to end the search
+    /// (0: the first step that does not rise ends it, the seed's literal rule).
+    pub lmip_prominence: f32,
+    pub integrator: Integrator,
+    pub dsmip_tf: TfForm,
+    /// Side of the pre-integrated 2D table.
+    pub preint_px: usize,
+    /// Its reference length in world units; `None`: the view's median segment length.
+    pub preint_length: Option<f64>,
+    /// Riemann step in normalised depth.
+    pub riemann_step: f64,
+    /// Use the RLS-PRI where it gives the same image (and it is given).
+    pub use_rls: bool,
+    /// Every scalar in the PRIs is a multiple of `1 / (levels − 1)` (8-bit stores: 256).
+    /// With at most [`MAX_LEVELS`] levels, MM modes answer from an exact level-pair result
+    /// table and emission–absorption reads its pre-integrated table at exactly those levels.
+    pub levels: Option<usize>,
+}
+
+/// Default `lmip` prominence: 0.02 of the intensity range (5/255), above the intensity error
+/// of an ε = 0.005 spline under a steep TF and below any feature a user would call a peak.
+pub const DEFAULT_LMIP_PROMINENCE: f32 = 0.02;
+
+/// Most scalar levels for the level-table fast paths.
+pub use crate::tf::levels::{knot_levels, snap_to_levels, KnotLevels, LevelView, MAX_LEVELS};
+
+impl Settings {
+    pub fn new(mode: Mode) -> Self {
+        Settings {
+            mode,
+            tie: TieRule::Smaller,
+            table_px: 4096,
+            depth: DepthFunction::default(),
+            lmip_threshold: 0.5,
+            lmip_prominence: DEFAULT_LMIP_PROMINENCE,
+            integrator: Integrator::PreIntegrated,
+            dsmip_tf: TfForm::Knots,
+            preint_px: 256,
+            preint_length: None,
+            riemann_step: 1.0 / 1024.0,
+            use_rls: true,
+            levels: None,
+        }
+    }
+    pub fn check(&self) -> Result<()> {
+        self.depth.check()?;
+        let bad = |m: String| Err(Error::InvalidParameter(m));
+        if !(256..=65536).contains(&self.table_px) {
+            return bad(format!("TF table size {} must be 256..65536", self.table_px));
+        }
+        if !(self.lmip_threshold.is_finite() && (0.0..=1.0).contains(&self.lmip_threshold)) {
+            return bad(format!("lmip threshold {} must be in [0, 1]", self.lmip_threshold));
+        }
+        if !(self.lmip_prominence.is_finite() && (0.0..=1.0).contains(&self.lmip_prominence)) {
+            return bad(format!("lmip prominence {} must be in [0, 1]", self.lmip_prominence));
+        }
+        if !(2..=4096).contains(&self.preint_px) {
+            return bad(format!("pre-integration table side {} must be 2..4096", self.preint_px));
+        }
+        if let Some(l) = self.preint_length {
+            if !(l.is_finite() && l > 0.0) {
+                return bad(format!("pre-integration length {l} must be > 0"));
+            }
+        }
+        if let Some(l) = self.levels {
+            if l < 2 {
+                return bad(format!("scalar levels {l} must be ≥ 2"));
+            }
+        }
+        if !(self.riemann_step.is_finite() && self.riemann_step > 0.0 && self.riemann_step <= 1.0) {
+            return bad(format!("Riemann step {} must be in (0, 1]", self.riemann_step));
+        }
+        Ok(())
+    }
+}
