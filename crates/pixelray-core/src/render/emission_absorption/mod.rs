@@ -1,0 +1,541 @@
+//! Emission–absorption (seed §8.3.1.3) along the spline, front to back, with three ways to
+//! integrate a segment:
+//! * [`Pre`]: the 2D pre-integrated table at a reference length, scaled to the segment's
+//!   length (what the browser does);
+//! * [`Exact`]: self-attenuating substeps ([`integrate_segment`], the accuracy reference);
+//! * [`Riemann`]: midpoint samples at a fixed step, for comparison.
+//!
+//! The walk stops once the transmittance is below 1e-5.
+
+use super::{Accumulator, KnotRange, LaneScratch, LevelPixel, RangeFn, Rgba};
+use crate::lanes::Simd;
+use crate::spline::Knot;
+use crate::tf::levels::{exp_neg, length_bits, length_code, level_of, pair, ClearMask16, ClearRanges, PAIRS};
+use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
+use crate::tf::{RangeMaxTable, TfTable};
+
+const OPAQUE_T: f64 = 1e-5;
+
+#[derive(Default)]
+struct Composite {
+    c: [f64; 3],
+    tr: f64,
+}
+
+impl Composite {
+    fn new() -> Self {
+        Composite { c: [0.0; 3], tr: 1.0 }
+    }
+    /// Add a segment's premultiplied colour and transmittance behind what is there.
+    #[inline]
+    fn add(&mut self, c: [f64; 3], tr: f64) -> bool {
+        for (acc, x) in self.c.iter_mut().zip(c) {
+            *acc += self.tr * x;
+        }
+        self.tr *= tr;
+        self.tr >= OPAQUE_T
+    }
+    fn rgba(&self) -> Rgba {
+        [self.c[0] as f32, self.c[1] as f32, self.c[2] as f32, (1.0 - self.tr) as f32]
+    }
+}
+
+pub(crate) struct Exact<'a> {
+    rm: &'a RangeMaxTable,
+    acc: Composite,
+}
+
+impl<'a> Exact<'a> {
+    pub fn new(rm: &'a RangeMaxTable) -> Self {
+        Exact { rm, acc: Composite::new() }
+    }
+}
+
+impl Accumulator for Exact<'_> {
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
+        super::below(mm, knots, 0.0, false, &|a, b| self.rm.max_alpha(a, b)).then_some([0.0; 4])
+    }
+    #[inline]
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let l = (b.t - a.t) as f64;
+        let table = self.rm.table();
+        let kmax = table.density_scale as f64 * self.rm.max_alpha(a.s, b.s) as f64;
+        if l <= 0.0 || kmax <= 0.0 {
+            return true;
+        }
+        let (c, tr) = integrate_segment(table, a.s, b.s, l, kmax);
+        self.acc.add(c, tr)
+    }
+    fn finish(&mut self) -> Rgba {
+        self.acc.rgba()
+    }
+}
+
+pub(crate) struct Pre<'a> {
+    pre: &'a PreIntegrated2d,
+    at_levels: bool,
+    /// Off the level-pair table: in double precision.
+    acc: Composite,
+    /// On the level-pair table: the transmittance in front and the premultiplied colour, in
+    /// single precision, segment by segment ([`composite_step`]).
+    t: f32,
+    c: [f32; 3],
+    /// Render pixels eight (AVX2) or sixteen (AVX-512) at a time
+    /// ([`Accumulator::render_lanes`], the same result).
+    simd: Simd,
+}
+
+impl<'a> Pre<'a> {
+    /// `at_levels`: the spline's scalars sit exactly on the table's grid levels. `simd`: what
+    /// the CPU has ([`Simd::detect`]; the result does not depend on it).
+    pub fn new(pre: &'a PreIntegrated2d, at_levels: bool, simd: Simd) -> Self {
+        Pre {
+            pre,
+            at_levels,
+            acc: Composite::new(),
+            t: 1.0,
+            c: [0.0; 3],
+            simd,
+        }
+    }
+    /// The level-pair table, where the render reads it.
+    #[inline]
+    fn levels(&self) -> Option<LevelEntries<'a>> {
+        self.pre.level_table().filter(|_| self.at_levels)
+    }
+}
+
+/// One segment on the level-pair table (entry `e`, length `x` in units of the table's
+/// reference length) composited behind the transmittance `t` and premultiplied colour `c`,
+/// in single precision. This is the reference of the emission–absorption projection on the
+/// levels: the lanes of [`simd::render8`] and [`simd512::render16`] do these operations in
+/// this order (the browser's shader composites by the same recurrence, on its own table).
+/// A segment's `x` is its [`length_code`]'s ([`depth_of`]).
+#[inline(always)]
+fn composite_step(t: &mut f32, c: &mut [f32; 3], e: [f32; 4], x: f32) {
+    let tr = exp_neg(e[3] * x);
+    let w = *t * (1.0 - tr);
+    for (acc, x) in c.iter_mut().zip(e) {
+        *acc += w * x;
+    }
+    *t *= tr;
+}
+
+/// The length of a segment of [`length_code`] `code` in units of the table's reference
+/// length: its [`length_bits`] times `LENGTH_CODE_SCALE / L` (the lanes make the same product).
+#[inline(always)]
+fn depth_of(t: &LevelEntries, code: u16) -> f32 {
+    length_bits(code) * t.code_to_depth
+}
+
+/// The TF's clear ranges on `m` levels as a range max: 0 on a clear range, 1 elsewhere.
+struct ClearOn<'a>(&'a ClearRanges, usize);
+
+impl RangeFn for ClearOn<'_> {
+    #[inline]
+    fn scalars(&self, a: f32, b: f32) -> f32 {
+        let m = self.1;
+        if self.0.clear(level_of(a, m), level_of(b, m)) {
+            0.0
+        } else {
+            1.0
+        }
+    }
+    #[inline]
+    fn levels(&self, lo: u8, hi: u8, m: usize) -> Option<f32> {
+        (m == self.1).then(|| if self.0.clear(lo as usize, hi as usize) { 0.0 } else { 1.0 })
+    }
+}
+
+impl Accumulator for Pre<'_> {
+    /// Read at the levels, every entry inside a transparent range is exactly clear (a
+    /// bilinear read could still blend in a neighbouring level, so not there).
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
+        let f = ClearOn(self.pre.clear_ranges(), self.pre.m);
+        (self.at_levels && super::below(mm, knots, 0.0, false, &f)).then_some([0.0; 4])
+    }
+    #[inline]
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let l = b.t - a.t;
+        if let Some(t) = self.levels() {
+            let (i, j) = (t.level(a.s), t.level(b.s));
+            return t.clear(i, j) || self.push(&t, pair(i, j), l);
+        }
+        if l <= 0.0 {
+            return true;
+        }
+        let v = if self.at_levels {
+            self.pre.segment_at_levels(a.s, b.s, l as f64)
+        } else {
+            self.pre.segment(a.s, b.s, l as f64)
+        };
+        self.acc.add([v[0], v[1], v[2]], 1.0 - v[3])
+    }
+    /// On the levels, see [`Pre::walk`].
+    fn run(&mut self, k: &[Knot]) -> bool {
+        let Some(t) = self.levels() else {
+            return k.windows(2).all(|w| self.segment(w[0], w[1]));
+        };
+        self.walk(&t, k, |i| t.level(k[i].s))
+    }
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        let Some(t) = self.levels().filter(|_| levels.len() == k.len()) else {
+            return self.run(k);
+        };
+        self.walk_bytes(&t, k, levels)
+    }
+    fn finish(&mut self) -> Rgba {
+        if self.levels().is_some() {
+            return [self.c[0], self.c[1], self.c[2], 1.0 - self.t];
+        }
+        self.acc.rgba()
+    }
+    /// On the levels, with clear ranges of a few intervals: a pixel of under two knots
+    /// composites nothing (clear), and [`Self::blank`] is the test of its level range.
+    fn clear_levels(&self) -> Option<ClearMask16> {
+        self.levels().and_then(|t| t.intervals).map(|iv| iv.mask16())
+    }
+    fn lanes(&self) -> usize {
+        match self.simd {
+            _ if !cfg!(target_arch = "x86_64") || self.levels().is_none() => 0,
+            Simd::Scalar => 0,
+            Simd::Avx2 => 8,
+            Simd::Avx512 => 16,
+        }
+    }
+    fn render_lanes(&self, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
+        let t = self.levels().expect("render_lanes: on the level-pair table");
+        let w = self.lanes();
+        assert!(w > 0 && out.len() >= px.len() && px.iter().all(|p| p.lengths.len() == p.levels.len() && p.n <= p.levels.len()));
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has what `Pre::new`'s `simd` says (AVX-512 with AVX2, or AVX2);
+        // every pixel has one level per knot.
+        unsafe {
+            if w == 16 {
+                simd512::render16(&t, px, scratch, out)
+            } else {
+                simd::render8(&t, px, scratch, out)
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (t, scratch, out);
+            unreachable!("no lanes here")
+        }
+    }
+}
+
+impl Pre<'_> {
+    /// Composite a segment that is not clear (pair index `p`, length `l`, as its
+    /// [`length_code`] gives it; one of code zero changes nothing); `false` once the
+    /// composite is opaque.
+    #[inline(always)]
+    fn push(&mut self, t: &LevelEntries, p: usize, l: f32) -> bool {
+        let code = length_code(l);
+        if code != 0 {
+            composite_step(&mut self.t, &mut self.c, t.entries()[p & (PAIRS - 1)], depth_of(t, code));
+        }
+        self.t >= OPAQUE_T as f32
+    }
+    /// The knots of one run (with `level(i)`, knot `i`'s level), front to back: the segments
+    /// the TF leaves clear are passed over on their levels alone (two reads each, the knots'
+    /// depths not read); the others are composited.
+    #[inline]
+    fn walk(&mut self, t: &LevelEntries, k: &[Knot], level: impl Fn(usize) -> u8) -> bool {
+        let Some(mut li) = (!k.is_empty()).then(|| level(0)) else {
+            return true;
+        };
+        for i in 1..k.len() {
+            let lj = level(i);
+            if !t.clear(li, lj) && !self.push(t, pair(li, lj), k[i].t - k[i - 1].t) {
+                return false;
+            }
+            li = lj;
+        }
+        true
+    }
+    /// [`Self::walk`] on the knots' byte levels `lv` (one per knot): where the TF's clear
+    /// ranges are a few intervals, 16 segments' clear tests at a time, as byte-wise vector
+    /// operations ([`crate::tf::levels::ClearMask16::not_clear`], tested equal to the
+    /// pair test).
+    #[inline]
+    fn walk_bytes(&mut self, t: &LevelEntries, k: &[Knot], lv: &[u8]) -> bool {
+        let Some(iv) = t.intervals.filter(|_| k.len() == lv.len()) else {
+            return self.walk(t, k, |i| lv[i]);
+        };
+        let iv = iv.mask16();
+        let mut i = 1; // the segment from knot i − 1 to knot i
+        while i < k.len() {
+            let mut m = window16(&iv, lv, i, k.len());
+            while m != 0 {
+                let s = i + m.trailing_zeros() as usize;
+                m &= m - 1;
+                if !self.push(t, pair(lv[s - 1], lv[s]), k[s].t - k[s - 1].t) {
+                    return false;
+                }
+            }
+            i += 16;
+        }
+        true
+    }
+}
+
+/// The clear test of the 16 segments ending at knots `i .. i + 16` among a pixel's `n` knots
+/// (those past its last knot masked off): bit `j` set where segment `i + j` is not clear. `lv`
+/// holds the pixel's levels and may go on past them (other pixels', read and masked off).
+#[inline(always)]
+fn window16(iv: &ClearMask16, lv: &[u8], i: usize, n: usize) -> u32 {
+    let past = if n - i >= 16 { 0xffff } else { (1 << (n - i)) - 1 };
+    if i + 16 <= lv.len() {
+        let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
+        return iv.not_clear(w) & past;
+    }
+    // At the end of the levels, from a copy padded with the pixel's last level.
+    let r = n - i;
+    let mut wb = [lv[n - 1]; 17];
+    wb[..=r].copy_from_slice(&lv[i - 1..n]);
+    iv.not_clear(&wb) & past
+}
+
+/// Segments gathered per lane before they are composited: at least this many (or all that
+/// are left), in one batch of [`simd::render8`] or [`simd512::render16`].
+const ROUND: usize = 128;
+/// Room per lane in a [`LaneScratch`]: a batch's segments, the last window's and the
+/// sixteen a vector store writes.
+const LANE: usize = ROUND + 32;
+
+/// The body of each vector module's `gather` (one text for both, expanded where its `pack`
+/// and intrinsics are compiled for that module's instructions): the segments of one pixel of
+/// `n` knots (the first of `lv`, their levels, and of `len`, the [`length_code`]s of the
+/// segments ending at them; both may go on with other pixels': read and masked off) that are
+/// not clear and not of length code zero, from the segment ending at knot `*i`, into
+/// `entry_out` (their entries' byte offsets in the level-pair table) and `len_out` (their
+/// lengths over the table's reference length, [`depth_of`]: code bits times `k`, in order)
+/// from `q0` on, until at least [`ROUND`] are there or the knots end; `*i` moves past them.
+/// Its value is the new count. `pack(lv, len, i, m, q, entry_out, len_out, k)` stores the
+/// segments ending at knots `i .. i + 16` whose bits are set in `m`.
+macro_rules! gather_round {
+    ($t:expr, $iv:expr, $lv:expr, $len:expr, $n:expr, $i:expr, $q0:expr, $entry_out:expr, $len_out:expr, $k:expr, $pack:ident) => {{
+        let (t, lv, len, n, i, k): (&LevelEntries, &[u8], &[u16], usize, &mut usize, f32) = ($t, $lv, $len, $n, $i, $k);
+        let (entry_out, len_out): (&mut [u32; LANE], &mut [f32; LANE]) = ($entry_out, $len_out);
+        let mut q: usize = $q0;
+        match $iv {
+            None => {
+                // Clear ranges that are not a few intervals: segment by segment.
+                while q < ROUND && *i < n {
+                    let (a, b, code) = (lv[*i - 1], lv[*i], len[*i]);
+                    if !t.clear(a, b) && code != 0 {
+                        entry_out[q] = (pair(a, b) as u32) << 4;
+                        len_out[q] = crate::tf::levels::length_bits(code) * k;
+                        q += 1;
+                    }
+                    *i += 1;
+                }
+            }
+            Some(iv) => {
+                while q < ROUND && *i < n {
+                    // Packed whether or not any is set (no branch to mispredict).
+                    let m = window16(iv, lv, *i, n);
+                    if *i + 16 <= lv.len() {
+                        q = $pack(lv, len, *i, m, q, entry_out, len_out, k);
+                    } else {
+                        // At the end of the knots, from copies padded past the pixel's last
+                        // knot (their bits are off).
+                        let r = n - *i;
+                        let (mut wb, mut lb) = ([lv[n - 1]; 17], [0u16; 17]);
+                        wb[..=r].copy_from_slice(&lv[*i - 1..n]);
+                        lb[..=r].copy_from_slice(&len[*i - 1..n]);
+                        q = $pack(&wb, &lb, 1, m, q, entry_out, len_out, k);
+                    }
+                    *i += 16;
+                }
+            }
+        }
+        q
+    }};
+}
+
+/// Each vector module's `gather`, a batch's segments of a pixel ([`gather_round`] with the
+/// module's `pack16`), compiled for the module's instructions.
+macro_rules! gather_fn {
+    ($features:literal) => {
+        /// A batch's segments of a pixel (see [`gather_round`]).
+        #[allow(clippy::too_many_arguments)]
+        #[inline]
+        #[target_feature(enable = $features)]
+        unsafe fn gather(
+            t: &LevelEntries,
+            iv: Option<&ClearMask16>,
+            lv: &[u8],
+            len: &[u16],
+            n: usize,
+            i: &mut usize,
+            q0: usize,
+            entry_out: &mut [u32; LANE],
+            len_out: &mut [f32; LANE],
+            k: f32,
+        ) -> usize {
+            gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, k, pack16)
+        }
+    };
+}
+
+/// A lane with no pixel.
+const IDLE: usize = usize::MAX;
+
+/// One batch of the lanes' walk (one text for both vector modules, expanded in each, where
+/// `gather` is theirs): each of the `$w` lanes gathers at least [`ROUND`] segments into its
+/// part of the scratch, going on with its pixel (`cur[j]`, from knot `next[j]`) and then
+/// taking the next pixels of `px` (from `*k`), until it has them or the pixels end. A pixel
+/// whose knots end in the batch gets an event where its segments end in the lane (bit `j`
+/// of `ev_at[q]`, its index at `ev_px[j * EVENTS + q]`): there, its lane's composite is its
+/// result, and the lane starts anew. A new pixel without a segment gets its result, clear,
+/// at once. Each lane's number of segments.
+macro_rules! fill_batch {
+    ($t:expr, $iv:expr, $px:expr, $out:expr, $w:literal, $cur:ident, $next:ident, $k:ident, $scratch:expr, $gather:ident) => {{
+        let (t, px, out, scratch): (&LevelEntries, &[LevelPixel<'_>], &mut [Rgba], &mut LaneScratch) = ($t, $px, $out, $scratch);
+        let mut count = [0i32; $w];
+        for j in 0..$w {
+            let lane = j * LANE..(j + 1) * LANE;
+            let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
+            let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
+            let mut q = 0;
+            loop {
+                let fresh = $cur[j] == IDLE;
+                if fresh {
+                    if $k == px.len() {
+                        break;
+                    }
+                    $k += 1;
+                    if px[$k - 1].n < 2 {
+                        out[$k - 1] = [0.0; 4];
+                        continue;
+                    }
+                    $cur[j] = $k - 1;
+                    $next[j] = 1;
+                }
+                let p = &px[$cur[j]];
+                let q0 = q;
+                q = $gather(
+                    t,
+                    $iv.as_ref(),
+                    p.levels,
+                    p.lengths,
+                    p.n,
+                    &mut $next[j],
+                    q,
+                    entry_out,
+                    len_out,
+                    t.code_to_depth,
+                );
+                if $next[j] >= p.n {
+                    if fresh && q == q0 {
+                        out[$cur[j]] = [0.0; 4];
+                    } else {
+                        scratch.ev_at[q] |= 1 << j;
+                        scratch.ev_px[j * EVENTS + q] = $cur[j] as u32;
+                    }
+                    $cur[j] = IDLE;
+                }
+                if q >= ROUND {
+                    break;
+                }
+            }
+            count[j] = q as i32;
+        }
+        count
+    }};
+}
+
+/// Events per lane and batch: one per segment position and one past the last.
+const EVENTS: usize = LANE + 1;
+
+/// The pixels whose events are at step `s` (lanes `m`) get their lanes' composites `c`
+/// (premultiplied colour, then transmittance; lane `j` at `[_][j]`).
+#[inline(always)]
+fn emit<const W: usize>(c: &[[f32; W]; 4], mut m: u32, s: usize, ev_px: &[u32], out: &mut [Rgba]) {
+    while m != 0 {
+        let j = m.trailing_zeros() as usize;
+        m &= m - 1;
+        out[ev_px[j * EVENTS + s] as usize] = [c[0][j], c[1][j], c[2][j], 1.0 - c[3][j]];
+    }
+}
+
+/// After a batch: the lanes whose pixel goes on but is opaque (transmittance `front`), which
+/// end it now (its result is its composite); their bits.
+#[inline(always)]
+fn opaque_lanes<const W: usize>(cur: &mut [usize; W], front: &[f32; W], ev_px: &mut [u32]) -> u32 {
+    let mut m = 0;
+    for j in 0..W {
+        if cur[j] != IDLE && front[j] < OPAQUE_T as f32 {
+            m |= 1 << j;
+            ev_px[j * EVENTS] = cur[j] as u32;
+            cur[j] = IDLE;
+        }
+    }
+    m
+}
+
+/// Eight pixels at a time, one per AVX2 lane.
+#[cfg(target_arch = "x86_64")]
+mod simd;
+
+/// Sixteen pixels at a time, one per AVX-512 lane: [`simd::render8`]'s walk, sixteen wide.
+#[cfg(target_arch = "x86_64")]
+mod simd512;
+
+pub(crate) struct Riemann<'a> {
+    table: &'a TfTable,
+    h: f64,
+    acc: Composite,
+}
+
+impl<'a> Riemann<'a> {
+    pub fn new(table: &'a TfTable, h: f64) -> Self {
+        Riemann {
+            table,
+            h,
+            acc: Composite::new(),
+        }
+    }
+}
+
+impl Accumulator for Riemann<'_> {
+    #[inline]
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let l = (b.t - a.t) as f64;
+        if l <= 0.0 {
+            return true;
+        }
+        let n = (l / self.h).round().max(1.0);
+        let dl = l / n;
+        let d = self.table.density_scale as f64;
+        for j in 0..n as usize {
+            let s = a.s as f64 + (b.s - a.s) as f64 * ((j as f64 + 0.5) / n);
+            let v = self.table.sample(s as f32);
+            let alpha = 1.0 - (-(v[3] as f64) * d * dl).exp();
+            let c = [v[0] as f64 * alpha, v[1] as f64 * alpha, v[2] as f64 * alpha];
+            if !self.acc.add(c, 1.0 - alpha) {
+                return false;
+            }
+        }
+        true
+    }
+    fn finish(&mut self) -> Rgba {
+        self.acc.rgba()
+    }
+}
+
+/// Composite one spline with exact segments; premultiplied RGBA (tests, goldens).
+pub fn composite_spline(knots: &[Knot], rm: &RangeMaxTable) -> Rgba {
+    let mut e = Exact::new(rm);
+    for w in knots.windows(2) {
+        if !e.segment(w[0], w[1]) {
+            break;
+        }
+    }
+    e.finish()
+}
+
+#[cfg(test)]
+mod tests;
