@@ -46,7 +46,7 @@ test-web: web ## web unit tests (vitest)
 
 test: test-rust test-web test-python ## every test
 
-goldens: extension ## regenerate the golden cases in testdata/ from the Rust reference
+goldens: extension ## regenerate the golden cases in testdata/ and web/src/registry.json from the Rust reference
 	$(PY) testdata/generate.py
 
 bench: extension ## benchmarks (installs VTK into $(BENCH_VENV)); writes bench/results/*.json and bench/RESULTS.md

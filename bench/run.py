@@ -53,7 +53,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "python"))
 
 import pixelray  # noqa: E402
-from pixelray import _core  # noqa: E402
+from pixelray import _core, registry  # noqa: E402
 from pixelray.store.format import Quantiser  # noqa: E402
 from pixelray.store.writer import StoreWriter  # noqa: E402
 from pixelray.tf import TransferFunction  # noqa: E402
@@ -65,7 +65,8 @@ DATASETS = {
     "lidc_chest_ct": ("lidc_chest_ct_256x256x133_uint8.raw", (1.40625, 1.40625, 2.5), "ct_bone"),
     "embryo": ("embryo_256x256x256_uint8.raw", (1.0, 1.0, 1.0), "ct_bone"),
 }
-METHODS = ("bottom_up", "bottom_up_ordered", "srivastava", "lokovic_veach", "min_knots")
+# Every simplifier but colinear (it keeps the knots a straight line through them, not an ε bound).
+METHODS = tuple(s for s in registry.SIMPLIFIERS if s != "colinear")
 # Rate–distortion rows: every method as built by default (significant extrema pinned, see
 # docs/cli.md), and the default method without pins, to show what they cost.
 RD_RUNS = [(m, m, True) for m in METHODS] + [("lokovic_veach (no pins)", "lokovic_veach", False)]
@@ -271,7 +272,7 @@ def bench_tables(args):
 
 
 def _modes():
-    return list(_core.render_modes())
+    return list(registry.MODES)
 
 
 def _edited(tf: TransferFunction, k: int) -> TransferFunction:
@@ -324,7 +325,7 @@ def bench_tfedit(args, vtk_python):
                     times = []
                     # An MM-mode edit takes under a millisecond, where the threads' wake-up
                     # alone varies by half of that: more repeats for a stable minimum.
-                    reps = args.tfedit_repeats * (5 if mode in ("mip", "mop", "minip") else 1)
+                    reps = args.tfedit_repeats * (5 if mode in registry.MM_MODES else 1)
                     for k in range(reps):
                         t0 = time.perf_counter()
                         e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
@@ -335,7 +336,7 @@ def bench_tfedit(args, vtk_python):
             u8, f32 = best[(mode, "u8")], best[(mode, "f32")]
             row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": min(u8), "ours_all_s": u8, "ours_f32_s": min(f32),
                    "rounds": args.tfedit_rounds}
-            vmode = "mip" if mode in ("mip", "mop", "minip") else "composite"
+            vmode = "mip" if mode in registry.MM_MODES else "composite"
             if vmode in peer:
                 row.update({"vtk_mode": vmode, "vtk_s": peer[vmode], "speedup": peer[vmode] / row["ours_s"],
                             "speedup_f32": peer[vmode] / row["ours_f32_s"]})
@@ -423,11 +424,11 @@ def bench_web(args):
     tf = TransferFunction.from_dict({**TransferFunction.load(tfname).to_dict(), "table_size": 1024}, "bench")
     cpu = {}
     for mode, gpu_ms in res["frames"].items():
-        sample.render(mode, tf.core, lmip_threshold=0.5)
+        sample.render(mode, tf.core)
         times = []
         for _ in range(3):
             t0 = time.perf_counter()
-            sample.render(mode, tf.core, lmip_threshold=0.5)
+            sample.render(mode, tf.core)
             times.append(time.perf_counter() - t0)
         cpu[mode] = min(times) * 1e3
         print(f"web frame {mode}: SwiftShader {gpu_ms:.1f} ms, CPU reference {cpu[mode]:.1f} ms (ratio {gpu_ms / cpu[mode]:.2f})", flush=True)

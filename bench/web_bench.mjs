@@ -2,7 +2,7 @@
 //   node bench/web_bench.mjs --url URL --throttled-url URL --out FILE.json
 // time to first image and bytes fetched (loopback, and through the server's simulated link), the frame
 // time of every mode in SwiftShader, and GPU bytes per view for each texture layout.
-import { writeFileSync, mkdtempSync } from "node:fs";
+import { readFileSync, writeFileSync, mkdtempSync } from "node:fs";
 import { join } from "node:path";
 import { tmpdir } from "node:os";
 import { createRequire } from "node:module";
@@ -10,7 +10,10 @@ import { createRequire } from "node:module";
 const require = createRequire(new URL("../web/package.json", import.meta.url));
 const { chromium } = require("playwright-core");
 const arg = (k) => process.argv[process.argv.indexOf(`--${k}`) + 1];
-const MODES = ["mip", "mop", "minip", "dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average"];
+// The core's modes (web/src/registry.json, from pixelray._core.registry()).
+const REGISTRY = JSON.parse(readFileSync(new URL("../web/src/registry.json", import.meta.url), "utf8"));
+const MODES = REGISTRY.modes.map((m) => m.name);
+const MM_MODES = REGISTRY.modes.filter((m) => m.reads === "mm").map((m) => m.name);
 
 const ctx = await chromium.launchPersistentContext(mkdtempSync(join(tmpdir(), "pixelray-bench-")), {
   executablePath: "/usr/bin/chromium",
@@ -49,7 +52,7 @@ try {
   out.frames = {};
   for (const mode of MODES) {
     await page.evaluate((m) => window.__pixelray.setMode(m), mode);
-    if (!["mip", "mop", "minip"].includes(mode)) await page.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 120000 });
+    if (!MM_MODES.includes(mode)) await page.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 120000 });
     out.frames[mode] = await page.evaluate(() => window.__pixelray.timeFrame(3));
   }
   out.view_bytes = await page.evaluate(() => window.__pixelray.viewBytes());

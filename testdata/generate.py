@@ -26,9 +26,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "python"))
 
-from pixelray import _core  # noqa: E402
+from pixelray import _core, registry  # noqa: E402
 
-MODES = tuple(_core.render_modes())
+MODES = registry.MODES
 # emission_absorption: the GPU composites in float32 where the reference uses float64.
 TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "rls_knots": 1e-5, **{m: 1e-5 for m in MODES}, "emission_absorption": 5e-4, "emission": 1e-4,
              "absorption": 1e-4, "average": 1e-4}
@@ -122,7 +122,7 @@ def compute_offsample(case: dict, volume: np.ndarray, views: list) -> dict:
     out["mm_slabs"], _ = _core.mm_slab_values(sample, **box, direction=v["direction"], up=v["up"], slabs=k)
     src = [(sample, v["direction"], v["up"], 1.0)]
     out["lsi_warp"] = _core.warp_render(src, **box, direction=td, up=tu, image_px=case["image_px"], method="lsi", mode="emission_absorption", tf=tf, slabs=k, **r)
-    for mode in ("mip", "mop", "minip"):
+    for mode in registry.MM_MODES:
         out[f"mm_slabs_warp_{mode}"] = _core.warp_render(src, **box, direction=td, up=tu, image_px=case["image_px"], method="mm_slabs", mode=mode, tf=tf, slabs=k, **r)
     o3 = _core.Ortho3.build(vol, simplifier=case["simplifier"], epsilon=case["epsilon"])
     out["ortho3_axes"] = o3.axes()
@@ -133,7 +133,16 @@ def compute_offsample(case: dict, volume: np.ndarray, views: list) -> dict:
     return out
 
 
+#: The core's registry for the browser client (names and defaults it must not list by hand).
+REGISTRY_JSON = HERE.parent / "web" / "src" / "registry.json"
+
+
+def registry_json() -> str:
+    return json.dumps(registry.REGISTRY, indent=1, sort_keys=True) + "\n"
+
+
 def main() -> int:
+    REGISTRY_JSON.write_text(registry_json())
     for d in ("cases", "render"):
         shutil.rmtree(HERE / d, ignore_errors=True)
     for name, spec in CASES.items():

@@ -5,10 +5,12 @@ from typing import Any, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["__version__", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths", "decode_depths",
-           "TransferFunction", "ViewSample", "render_modes", "oracle_render", "Ortho3", "ortho3_axis", "warp_render", "lsi_images", "mm_slab_values"]
+__all__ = ["__version__", "registry", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths", "decode_depths",
+           "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "warp_render", "lsi_images", "mm_slab_values"]
 
 __version__: str
+
+def registry() -> dict[str, Any]: ...
 
 def view_sphere(base: str, level: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8], list[tuple[float, float, float]]]: ...
 def nearest_views(base: str, level: int, direction: list[float] | tuple[float, float, float], k: int) -> list[tuple[int, float]]: ...
@@ -58,17 +60,16 @@ class ViewSample:
                 ls_knots: npt.NDArray[np.float32] | None = None, rls_counts: npt.NDArray[np.uint32] | None = None,
                 rls_knots: npt.NDArray[np.float32] | None = None, rls_run_start: npt.NDArray[np.uint8] | None = None, tile_px: int = 64,
                 diameter: float = 1.0, levels: int | None = None) -> "ViewSample": ...
-    def render(self, mode: str, tf: TransferFunction, *, depth_kind: str = "ramp", depth_params: list[float] = ..., lmip_threshold: float = 0.5,
-               lmip_prominence: float = ...,
-               integrator: str = "preintegrated", dsmip_tf: str = "knots", preint_px: int = 256, preint_length: float | None = None,
-               riemann_step: float = ..., use_rls: bool = True,
+    def render(self, mode: str, tf: TransferFunction, *, depth_kind: str | None = None, depth_params: list[float] | None = None,
+               lmip_threshold: float | None = None, lmip_prominence: float | None = None, integrator: str | None = None,
+               dsmip_tf: str | None = None, preint_px: int | None = None, preint_length: float | None = None,
+               riemann_step: float | None = None, use_rls: bool | None = None,
                out: npt.NDArray[np.float32] | npt.NDArray[np.uint8] | None = None) -> npt.NDArray[np.float32] | npt.NDArray[np.uint8]: ...
 
-def render_modes() -> list[str]: ...
 def oracle_render(data: npt.NDArray[np.float32], spacing: tuple[float, float, float] | list[float], direction: list[float], up: list[float], *,
                   image_px: int, mode: str, tf_points: list[tuple[float, float, float, float, float]], density_scale: float,
-                  step_vox: float = 0.05, tie: str = "smaller", depth_kind: str = "ramp", depth_params: list[float] = ...,
-                  lmip_threshold: float = 0.5, lmip_prominence: float = 0.02) -> npt.NDArray[np.float64]: ...
+                  step_vox: float = 0.05, tie: str = "smaller", depth_kind: str | None = None, depth_params: list[float] | None = None,
+                  lmip_threshold: float | None = None, lmip_prominence: float | None = None) -> npt.NDArray[np.float64]: ...
 
 # Views between the samples (offsample.rs): `opts` are render options (depth_kind, depth_params,
 # lmip_threshold, lmip_prominence, integrator, dsmip_tf, preint_px, preint_length, levels).

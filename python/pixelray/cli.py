@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import PixelrayError
 from .offsample import DEFAULT_BLEND, DEFAULT_SLABS, METHODS
-from .render import INTEGRATORS, MODES
+from .registry import BUILD, INTEGRATORS, MODES, RENDER, SAMPLINGS, SIMPLIFIERS, TF_FORMS
 from .tf import PRESETS as TF_PRESETS
 
 
@@ -63,11 +63,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True, help="store folder to write (resumed if it exists)")
     b.add_argument("--level", type=int, default=2, help="geodesic level 0..6 (default 2: 162 views)")
     b.add_argument("--image-px", type=int, default=512, help="image size in pixels (default 512)")
-    b.add_argument("--epsilon", type=float, default=0.005, help="LS-PRI error threshold, normalised scalar units (default 0.005)")
-    b.add_argument("--sampling", choices=("uniform", "faces"), default="uniform", help="knots at uniform steps or at cell faces")
-    b.add_argument("--step", type=float, default=0.5, help="uniform step in voxels (default 0.5)")
-    b.add_argument("--simplifier", default="lokovic_veach", help="lokovic_veach (default: best error per stored byte in make bench), bottom_up (the seed's), bottom_up_ordered, srivastava, colinear, min_knots")
-    b.add_argument("--tile-px", type=int, default=64, help="tile (chunk) size in pixels (default 64)")
+    b.add_argument("--epsilon", type=float, default=BUILD["epsilon"], help=f"LS-PRI error threshold, normalised scalar units (default {BUILD['epsilon']})")
+    b.add_argument("--sampling", choices=SAMPLINGS, default=BUILD["sampling"], help="knots at uniform steps or at cell faces")
+    b.add_argument("--step", type=float, default=BUILD["step_vox"], help=f"uniform step in voxels (default {BUILD['step_vox']})")
+    b.add_argument("--simplifier", default=BUILD["simplifier"],
+                   help=f"{', '.join(SIMPLIFIERS)} (default {BUILD['simplifier']}: best error per stored byte in make bench; bottom_up is the seed's)")
+    b.add_argument("--tile-px", type=int, default=BUILD["tile_px"], help=f"tile (chunk) size in pixels (default {BUILD['tile_px']})")
     b.add_argument("--base", default="icosahedron", help="icosahedron (default), octahedron or tetrahedron")
     b.add_argument("--scalar-bits", type=int, choices=(8, 16), help="scalar quantisation (default: 8 for 8-bit volumes, else 16)")
     b.add_argument("--overwrite", action="store_true", help="delete an existing store at --out first")
@@ -109,11 +110,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--mode", required=True, help=", ".join(MODES))
     r.add_argument("--tf", default="grey_ramp", help=f"transfer-function JSON file or preset ({', '.join(TF_PRESETS)})")
     r.add_argument("--depth", default="ramp", help="depth function for dsmip modes: JSON file or preset (ramp, exponential)")
-    r.add_argument("--lmip-threshold", type=float, default=0.5, help="lmip: intensity threshold in [0, 1] (default 0.5)")
-    r.add_argument("--lmip-prominence", type=float, default=0.02,
-                   help="lmip: fall below the running peak that ends the search, in [0, 1] (default 0.02; 0: the first step that does not rise)")
-    r.add_argument("--integrator", choices=INTEGRATORS, default="preintegrated", help="emission_absorption: how a segment is integrated")
-    r.add_argument("--dsmip-tf", choices=("knots", "table"), default="knots", help="dsmip: search the TF knot list (exact) or its table")
+    r.add_argument("--lmip-threshold", type=float, default=RENDER["lmip_threshold"],
+                   help=f"lmip: intensity threshold in [0, 1] (default {RENDER['lmip_threshold']})")
+    r.add_argument("--lmip-prominence", type=float, default=RENDER["lmip_prominence"],
+                   help=f"lmip: fall below the running peak that ends the search, in [0, 1] (default {RENDER['lmip_prominence']}; 0: the first step that does not rise)")
+    r.add_argument("--integrator", choices=INTEGRATORS, default=RENDER["integrator"], help="emission_absorption: how a segment is integrated")
+    r.add_argument("--dsmip-tf", choices=TF_FORMS, default=RENDER["dsmip_tf"], help="dsmip: search the TF knot list (exact) or its table")
     r.add_argument("--no-rls", action="store_true", help="read the LS-PRI even where the RLS-PRI gives the same image")
     r.add_argument("--out", required=True, help="PNG to write")
     return p

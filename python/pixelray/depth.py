@@ -3,7 +3,7 @@
 Depth is normalised: `u = t / D`, with `t` the distance from the image plane and `D` the
 bounding-sphere diameter, so `u` runs from 0 (front) to 1 (back)::
 
-    {"kind": "ramp", "near": 1.0, "far": 0.2}
+    {"kind": "ramp", "near": 1.0, "far": 0.3}
     {"kind": "exponential", "density": 3.0}          # d(u) = exp(-density * u)
     {"kind": "spline", "points": [[0, 1], [0.5, 0.8], [1, 0.1]]}
 """
@@ -17,9 +17,11 @@ from typing import Any
 
 from ._json_spec import read_spec
 from .errors import PixelrayError
+from .registry import RENDER
 
+#: `ramp` is the renderer's default depth function (the registry's), `exponential` a preset.
 PRESETS: dict[str, dict] = {
-    "ramp": {"kind": "ramp", "near": 1.0, "far": 0.2},
+    "ramp": {"kind": "ramp", "near": RENDER["depth_params"][0], "far": RENDER["depth_params"][1]},
     "exponential": {"kind": "exponential", "density": 2.0},
 }
 

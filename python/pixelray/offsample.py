@@ -17,7 +17,7 @@ import numpy as np
 from . import _core
 from .depth import DepthFunction
 from .errors import PixelrayError
-from .render import MM_MODES, MODES
+from .registry import MM_MODES, MODES, RENDER
 from .store import Store, View, open_store
 from .tf import TransferFunction
 
@@ -66,7 +66,8 @@ def blend_weights(angles_deg: list[float]) -> list[float]:
 
 def render_view(store: Store | str | os.PathLike, *, direction, up=None, method: str, mode: str, tf="grey_ramp",
                 image_px: int | None = None, slabs: int = DEFAULT_SLABS, blend: int = DEFAULT_BLEND, step_vox: float = 0.5,
-                depth=None, lmip_threshold: float = 0.5, lmip_prominence: float = 0.02, integrator: str = "preintegrated", samples: list[int] | None = None) -> np.ndarray:
+                depth=None, lmip_threshold: float = RENDER["lmip_threshold"], lmip_prominence: float = RENDER["lmip_prominence"],
+                integrator: str = RENDER["integrator"], samples: list[int] | None = None) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of the orthographic camera looking along
     `direction` (into the volume; `up` optional) by `method` (see the module docstring).
     `samples`: the view ids a warp reads (default: the `blend` nearest)."""

@@ -14,15 +14,15 @@ from .store import Store, View, open_store
 from .depth import DepthFunction
 from .tf import TransferFunction
 
-MM_MODES = ("mip", "mop", "minip")
-LS_MODES = ("dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average")
-MODES = MM_MODES + LS_MODES
-INTEGRATORS = ("preintegrated", "exact", "riemann")
+from .registry import INTEGRATORS, LS_MODES, MM_MODES, MODES, RENDER, TF_FORMS
+
+__all__ = ["INTEGRATORS", "LS_MODES", "MM_MODES", "MODES", "background", "render", "to_rgb8", "write_png"]
 
 
-def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf="grey_ramp", depth=None, lmip_threshold: float = 0.5,
-           lmip_prominence: float = 0.02, integrator: str = "preintegrated", dsmip_tf: str = "knots", use_rls: bool = True, preint_px: int = 256,
-           preint_length: float | None = None) -> np.ndarray:
+def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf="grey_ramp", depth=None,
+           lmip_threshold: float = RENDER["lmip_threshold"], lmip_prominence: float = RENDER["lmip_prominence"],
+           integrator: str = RENDER["integrator"], dsmip_tf: str = RENDER["dsmip_tf"], use_rls: bool = RENDER["use_rls"],
+           preint_px: int = RENDER["preint_px"], preint_length: float | None = None) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of `view` in `mode` with transfer function `tf`
     (a preset name, a JSON path, a dict or a `TransferFunction`). `depth` (dsmip modes) is a
     depth-function preset, JSON path or dict; `integrator` picks how emission_absorption
@@ -33,8 +33,8 @@ def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf=
         raise PixelrayError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)}).")
     if integrator not in INTEGRATORS:
         raise PixelrayError(f"unknown integrator '{integrator}' (expected one of {', '.join(INTEGRATORS)}).")
-    if dsmip_tf not in ("knots", "table"):
-        raise PixelrayError(f"unknown dsmip TF form '{dsmip_tf}' (expected knots or table).")
+    if dsmip_tf not in TF_FORMS:
+        raise PixelrayError(f"unknown dsmip TF form '{dsmip_tf}' (expected {' or '.join(TF_FORMS)}).")
     st = store if isinstance(store, Store) else open_store(store)
     v = view if isinstance(view, View) else st.view(int(view))
     t = TransferFunction.load(tf)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 import pixelray
-from pixelray import _core
+from pixelray import _core, registry
 
 
 def test_view_sphere_levels():
@@ -17,7 +17,7 @@ def test_view_sphere_levels():
 def test_simplify_binding_and_errors():
     t = np.arange(100, dtype=np.float32)
     k = np.stack([t, (np.sin(t / 7) * 0.5 + 0.5).astype(np.float32)], 1)
-    for m in ("bottom_up", "bottom_up_ordered", "lokovic_veach", "srivastava", "colinear", "min_knots"):
+    for m in registry.SIMPLIFIERS:
         out = _core.simplify(k, method=m, epsilon=0.02)
         assert 2 <= len(out) < 100 or (m == "colinear" and len(out) == 100)
     with pytest.raises(ValueError, match="unknown simplifier"):
@@ -81,7 +81,7 @@ def test_an_8_bit_image_is_the_float_render_rounded():
     for levels in (None, 256):
         s = _core.ViewSample(mm, ls_counts=r["ls_counts"], ls_knots=knots, tile_px=8, diameter=40.0, levels=levels)
         out = np.full((24, 24, 4), 3, np.uint8)
-        for mode in _core.render_modes():
+        for mode in registry.MODES:
             f = s.render(mode, tf)
             assert (f[..., 3] > 0).any(), mode
             got = s.render(mode, tf, out=out)
@@ -90,7 +90,7 @@ def test_an_8_bit_image_is_the_float_render_rounded():
             assert np.array_equal(out, want), f"{mode} levels {levels}"
     # The level-pair path gives the direct queries' image.
     direct = _core.ViewSample(mm, tile_px=8, diameter=40.0)
-    for mode in ("mip", "mop", "minip"):
+    for mode in registry.MM_MODES:
         np.testing.assert_allclose(s.render(mode, tf), direct.render(mode, tf), atol=1e-6, err_msg=mode)
     with pytest.raises(ValueError, match="float32 or uint8"):
         s.render("mip", tf, out=np.zeros((24, 24, 4), np.float64))

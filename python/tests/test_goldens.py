@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pixelray import _core
+from pixelray import _core, registry
 
 TESTDATA = Path(__file__).resolve().parents[2] / "testdata"
 spec = importlib.util.spec_from_file_location("generate", TESTDATA / "generate.py")
@@ -24,7 +24,7 @@ def test_goldens_exist():
 def test_goldens_cover_every_mode():
     for name in CASES:
         case = json.loads((TESTDATA / "cases" / name / "case.json").read_text())
-        assert case["modes"] == _core.render_modes()
+        assert case["modes"] == list(registry.MODES)
 
 
 @pytest.mark.parametrize("name", CASES)

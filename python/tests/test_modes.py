@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pixelray
-from pixelray import _core
+from pixelray import _core, registry
 from pixelray.depth import DepthFunction
 from pixelray.tf import TransferFunction
 from pixelray.volume_io import load_normalised
@@ -17,7 +17,7 @@ from pixelray.volume_io import load_normalised
 from conftest import real_stores
 
 TOL = json.loads((Path(__file__).resolve().parents[2] / "testdata" / "mode_tolerances.json").read_text())
-MODES = _core.render_modes()
+MODES = list(registry.MODES)
 DATASETS = {"ct": "ct_bone", "mri": "mri", "sim": "hot"}
 VIEWS = (0, 7)
 N = 48

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pixelray
-from pixelray import _core
+from pixelray import _core, registry
 from pixelray.cli import main
 from pixelray.offsample import METHODS, nearest_views, render_view, shown
 from pixelray.tf import TransferFunction
@@ -92,7 +92,7 @@ def test_method_matches_the_oracle_between_samples(stores, kind, method, mode):
             assert psnr > flat + 1.0 or min(psnr, flat) >= 100, f"{msg}; unwarped nearest sample {flat:.1f} dB"
 
 
-@pytest.mark.parametrize("method,mode", [("lsi", "emission_absorption"), ("mm_slabs", "mip"), ("mm_slabs", "mop"), ("mm_slabs", "minip")])
+@pytest.mark.parametrize("method,mode", [("lsi", "emission_absorption")] + [("mm_slabs", m) for m in registry.MM_MODES])
 def test_a_warp_at_a_sample_is_the_on_sample_image(stores, method, mode):
     _, st = stores["ct"]
     v = st.view(9)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import pixelray
+import pixelray.registry
 from pixelray.render import to_rgb8
 from pixelray.server import Served
 from state_url import parse_hash
@@ -48,9 +49,9 @@ def browser_run(tmp_path_factory):
 
 def test_every_shader_matches_the_rust_goldens_in_both_texture_layouts(browser_run):
     res, _, _ = browser_run
-    modes = set(pixelray._core.render_modes())
+    modes = set(pixelray.registry.MODES)
     assert {s["mode"] for s in res["shaders"]} == modes, "a mode without a GPU golden test"
-    spline = [s for s in res["shaders"] if s["mode"] not in ("mip", "mop", "minip")]
+    spline = [s for s in res["shaders"] if s["mode"] not in pixelray.registry.MM_MODES]
     assert {s["layout"] for s in spline} == {"compact", "tiled"}
     bad = [s for s in res["shaders"] if not s["ok"]]
     assert not bad, bad
@@ -59,9 +60,9 @@ def test_every_shader_matches_the_rust_goldens_in_both_texture_layouts(browser_r
 def test_off_sample_shaders_match_the_rust_goldens(browser_run):
     res, _, _ = browser_run
     got = {(s["kind"], s["mode"], s["slicing"]) for s in res["offsample"]}
-    modes = pixelray._core.render_modes()
+    modes = list(pixelray.registry.MODES)
     want = {("lsi_slabs", "emission_absorption", None), ("mm_slabs", "mip", None), ("lsi_warp", "emission_absorption", None)}
-    want |= {("mm_slabs_warp", m, None) for m in ("mip", "mop", "minip")}
+    want |= {("mm_slabs_warp", m, None) for m in pixelray.registry.MM_MODES}
     want |= {("ortho3", m, sl) for m in modes for sl in ("axis", "view")}
     assert want <= got, f"off-sample shaders without a golden test: {sorted(want - got)}"
     bad = [s for s in res["offsample"] if not s["ok"]]

@@ -18,6 +18,10 @@ const arg = (k, d) => {
 };
 const url = arg("url");
 const testdata = arg("testdata");
+// The core's modes (web/src/registry.json, written by `make goldens` from pixelray._core.registry()).
+const REGISTRY = JSON.parse(readFileSync(new URL("../src/registry.json", import.meta.url), "utf8"));
+const MM_MODES = REGISTRY.modes.filter((m) => m.reads === "mm").map((m) => m.name);
+const LS_MODES = REGISTRY.modes.filter((m) => m.reads === "ls").map((m) => m.name);
 const out = arg("out");
 // `--only shaders` stops after the golden tests (quick shader work); `--only ondemand` runs only
 // the on-demand scenario (a server started with --volume): stop between samples, see
@@ -61,15 +65,14 @@ try {
       const n = mm.shape[0];
       // Empty pixels are NaN in the golden; the renderer's convention is min > max.
       const flat = Array.from(mm.data, (v, i) => (Number.isNaN(v) ? (i % 2 === 0 ? 1 : 0) : v));
-      for (const mode of ["mip", "mop", "minip"]) {
+      for (const mode of MM_MODES) {
         const expect = readNpy(join(testdata, "render", mode, `${name}_view${k}.npy`)).data;
         const got = await page.evaluate((job) => window.renderGolden(job), { mm: flat, n, tf: c.tf, mode });
         let worst = 0;
         for (let i = 0; i < expect.length; i++) worst = Math.max(worst, Math.abs(got[i] - expect[i]));
         results.shaders.push({ case: name, view: k, mode, max_abs_error: worst, tolerance: c.tolerance[mode], ok: worst <= c.tolerance[mode] });
       }
-      for (const [mode, layout] of ["dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average"]
-                                     .flatMap((md) => [[md, "compact"], [md, "tiled"]])) {
+      for (const [mode, layout] of LS_MODES.flatMap((md) => [[md, "compact"], [md, "tiled"]])) {
         const counts = Array.from(readNpy(join(cdir, `view${k}_ls_counts.npy`)).data);
         const knots = Array.from(readNpy(join(cdir, `view${k}_ls_knots.npy`)).data);
         const ls = { counts, knots, tile_px: c.tile_px, diameter: c.diameter, preint_px: c.render.preint_px, preint_length: c.render.preint_length,
@@ -98,7 +101,7 @@ try {
     const axes = ["x", "y", "z"].map((a) => ({ counts: Array.from(readNpy(join(cdir, `ortho3_${a}_counts.npy`)).data), knots: Array.from(readNpy(join(cdir, `ortho3_${a}_knots.npy`)).data) }));
     const base = { n, tf: c.tf, box, source, target: o.target, slabs: o.slabs, render: c.render, step: o.ortho3_step };
     const jobs = [["lsi_slabs", "emission_absorption", "lsi_slabs"], ["mm_slabs", "mip", "mm_slabs"], ["lsi_warp", "emission_absorption", "lsi_warp"],
-                  ...["mip", "mop", "minip"].map((m) => ["mm_slabs_warp", m, `mm_slabs_warp_${m}`]),
+                  ...MM_MODES.map((m) => ["mm_slabs_warp", m, `mm_slabs_warp_${m}`]),
                   ...["axis", "view"].flatMap((sl) => c.modes.map((m) => ["ortho3", m, `ortho3_${sl}_${m}`, sl]))];
     for (const [kind, mode, file, slicing] of jobs) {
       const expect = readNpy(join(testdata, "render", "offsample", `${name}_${file}.npy`)).data;
@@ -180,7 +183,7 @@ try {
   // Spline modes: the view's splines are fetched once and rendered on the GPU.
   const reqEa = requests.length;
   results.e2e.spline_modes = [];
-  for (const mode of ["emission_absorption", "emission", "absorption", "average", "lmip", "dsmip", "dsmip_simple"]) {
+  for (const mode of LS_MODES) {
     const r0 = requests.length;
     await e2e.evaluate((m) => window.__pixelray.setMode(m), mode);
     await e2e.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 60000 });

@@ -13,6 +13,7 @@
 //! * [`lsi`]: layered slab images and MM slabs, warped to views between the samples.
 //! * [`ortho3`]: three orthogonal LS-PRIs as a compressed volume, rendered from any view.
 //! * [`quant`]: the store's depth codes.
+//! * [`registry`]: every name and default the other languages share.
 
 pub mod error;
 pub mod geom;
@@ -21,6 +22,7 @@ pub mod lsi;
 pub mod ortho3;
 pub mod pri;
 pub mod quant;
+pub mod registry;
 pub mod render;
 pub mod sphere;
 pub mod spline;

@@ -7,6 +7,7 @@ mod error;
 mod offsample;
 mod oracle;
 mod pri;
+mod registry;
 mod render;
 mod sphere;
 mod spline;
@@ -24,5 +25,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     render::register(m)?;
     oracle::register(m)?;
     offsample::register(m)?;
+    registry::register(m)?;
     Ok(())
 }

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 /// `(z, y, x)` along the view sample's rays; returns premultiplied RGBA `(N, N, 4)` float64.
 #[pyfunction]
 #[pyo3(signature = (data, spacing, direction, up, *, image_px, mode, tf_points, density_scale, step_vox=0.05, tie="smaller",
-    depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5, lmip_prominence=0.02))]
+    depth_kind=None, depth_params=None, lmip_threshold=None, lmip_prominence=None))]
 #[allow(clippy::too_many_arguments)]
 fn oracle_render<'py>(
     py: Python<'py>,
@@ -21,11 +21,18 @@ fn oracle_render<'py>(
     density_scale: f64,
     step_vox: f64,
     tie: &str,
-    depth_kind: &str,
-    depth_params: Vec<f64>,
-    lmip_threshold: f64,
-    lmip_prominence: f64,
+    depth_kind: Option<String>,
+    depth_params: Option<Vec<f64>>,
+    lmip_threshold: Option<f64>,
+    lmip_prominence: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    // Defaults are the renderer's (the registry's `defaults.render`).
+    let core = pixelray_core::render::Settings::new(pixelray_core::render::Mode::Lmip);
+    let (kind0, params0) = core.depth.kind_params();
+    let depth_kind = depth_kind.as_deref().unwrap_or(kind0);
+    let depth_params = depth_params.unwrap_or_else(|| params0.iter().map(|&v| v as f64).collect());
+    let lmip_threshold = lmip_threshold.unwrap_or(core.lmip_threshold as f64);
+    let lmip_prominence = lmip_prominence.unwrap_or(core.lmip_prominence as f64);
     let s = data.shape();
     let dims = [s[2], s[1], s[0]];
     let p = &depth_params;

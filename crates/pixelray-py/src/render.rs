@@ -7,7 +7,7 @@ use numpy::{
 use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use pixelray_core::render::{
     level_pairs, median_segment_length, snap_to_levels, DepthFunction, Integrator, KnotLevels, Mode, PriView, Renderer, Settings, TfForm,
-    DEFAULT_LMIP_PROMINENCE, MAX_LEVELS,
+    MAX_LEVELS,
 };
 use pyo3::prelude::*;
 
@@ -29,70 +29,79 @@ pub fn depth_from(kind: &str, p: &[f32]) -> PyResult<DepthFunction> {
     Ok(d)
 }
 
-/// Render settings from the binding's arguments (the rest keep their core defaults).
-#[allow(clippy::too_many_arguments)]
-pub fn settings(
-    mode: &str,
-    tf: &PyTransferFunction,
-    depth_kind: &str,
-    depth_params: &[f32],
-    lmip_threshold: f32,
-    lmip_prominence: f32,
-    integrator: &str,
-    dsmip_tf: &str,
-) -> PyResult<Settings> {
-    let mut s = Settings::new(Mode::parse(mode).py_err()?);
-    s.tie = tf.tie;
-    s.table_px = tf.table_size;
-    s.depth = depth_from(depth_kind, depth_params)?;
-    s.lmip_threshold = lmip_threshold;
-    s.lmip_prominence = lmip_prominence;
-    s.integrator = Integrator::parse(integrator).py_err()?;
-    s.dsmip_tf = TfForm::parse(dsmip_tf).py_err()?;
-    Ok(s)
+/// Render options as the bindings take them, each `None` for the core's default
+/// (`Settings::new`, the registry's `defaults.render`).
+#[derive(Default)]
+pub struct Options {
+    pub depth_kind: Option<String>,
+    pub depth_params: Option<Vec<f32>>,
+    pub lmip_threshold: Option<f32>,
+    pub lmip_prominence: Option<f32>,
+    pub integrator: Option<String>,
+    pub dsmip_tf: Option<String>,
+    pub preint_px: Option<usize>,
+    pub preint_length: Option<f64>,
+    pub riemann_step: Option<f64>,
+    pub use_rls: Option<bool>,
+    pub levels: Option<usize>,
+}
+
+impl Options {
+    /// The settings of a render in `mode` with `tf`: the core's defaults, then these options.
+    pub fn settings(self, mode: &str, tf: &PyTransferFunction) -> PyResult<Settings> {
+        let mut s = Settings::new(Mode::parse(mode).py_err()?);
+        s.tie = tf.tie;
+        s.table_px = tf.table_size;
+        if self.depth_kind.is_some() || self.depth_params.is_some() {
+            let (kind, params) = s.depth.kind_params();
+            s.depth = depth_from(self.depth_kind.as_deref().unwrap_or(kind), &self.depth_params.unwrap_or(params))?;
+        }
+        if let Some(v) = self.lmip_threshold {
+            s.lmip_threshold = v;
+        }
+        if let Some(v) = self.lmip_prominence {
+            s.lmip_prominence = v;
+        }
+        if let Some(v) = self.integrator {
+            s.integrator = Integrator::parse(&v).py_err()?;
+        }
+        if let Some(v) = self.dsmip_tf {
+            s.dsmip_tf = TfForm::parse(&v).py_err()?;
+        }
+        s.preint_px = self.preint_px.unwrap_or(s.preint_px);
+        s.preint_length = self.preint_length.or(s.preint_length);
+        s.riemann_step = self.riemann_step.unwrap_or(s.riemann_step);
+        s.use_rls = self.use_rls.unwrap_or(s.use_rls);
+        s.levels = self.levels.or(s.levels);
+        Ok(s)
+    }
 }
 
 /// Render settings from keyword options: `depth_kind`, `depth_params`, `lmip_threshold`,
-/// `lmip_prominence`, `integrator`, `dsmip_tf`, `preint_px`, `preint_length`, `levels` (unknown keys are errors).
+/// `lmip_prominence`, `integrator`, `dsmip_tf`, `preint_px`, `preint_length`, `riemann_step`,
+/// `use_rls`, `levels` (unknown keys are errors).
 pub fn settings_from_options(mode: &str, tf: &PyTransferFunction, opts: Option<&Bound<'_, pyo3::types::PyDict>>) -> PyResult<Settings> {
-    let mut depth_kind = "ramp".to_string();
-    let mut depth_params = vec![1.0f32, 0.2];
-    let mut lmip_threshold = 0.5f32;
-    let mut lmip_prominence = DEFAULT_LMIP_PROMINENCE;
-    let mut integrator = "preintegrated".to_string();
-    let mut dsmip_tf = "knots".to_string();
-    let (mut preint_px, mut preint_length, mut levels) = (256usize, None, None);
-    if let Some(o) = opts {
-        for (k, v) in o.iter() {
+    let mut o = Options::default();
+    if let Some(d) = opts {
+        for (k, v) in d.iter() {
             let key: String = k.extract()?;
             match key.as_str() {
-                "depth_kind" => depth_kind = v.extract()?,
-                "depth_params" => depth_params = v.extract()?,
-                "lmip_threshold" => lmip_threshold = v.extract()?,
-                "lmip_prominence" => lmip_prominence = v.extract()?,
-                "integrator" => integrator = v.extract()?,
-                "dsmip_tf" => dsmip_tf = v.extract()?,
-                "preint_px" => preint_px = v.extract()?,
-                "preint_length" => preint_length = v.extract()?,
-                "levels" => levels = v.extract()?,
+                "depth_kind" => o.depth_kind = v.extract()?,
+                "depth_params" => o.depth_params = v.extract()?,
+                "lmip_threshold" => o.lmip_threshold = v.extract()?,
+                "lmip_prominence" => o.lmip_prominence = v.extract()?,
+                "integrator" => o.integrator = v.extract()?,
+                "dsmip_tf" => o.dsmip_tf = v.extract()?,
+                "preint_px" => o.preint_px = v.extract()?,
+                "preint_length" => o.preint_length = v.extract()?,
+                "riemann_step" => o.riemann_step = v.extract()?,
+                "use_rls" => o.use_rls = v.extract()?,
+                "levels" => o.levels = v.extract()?,
                 _ => return Err(value_error(format!("unknown render option '{key}'"))),
             }
         }
     }
-    let mut s = settings(
-        mode,
-        tf,
-        &depth_kind,
-        &depth_params,
-        lmip_threshold,
-        lmip_prominence,
-        &integrator,
-        &dsmip_tf,
-    )?;
-    s.preint_px = preint_px;
-    s.preint_length = preint_length;
-    s.levels = levels;
-    Ok(s)
+    o.settings(mode, tf)
 }
 
 /// One view sample's PRIs held in Rust, so that a TF edit only rebuilds tables and renders.
@@ -227,41 +236,40 @@ impl PyViewSample {
 
     /// Render in `mode` with `tf`; premultiplied RGBA `(N, N, 4)` float32, or into `out` when
     /// given: float32, or uint8 (each channel `round(clamp(v, 0, 1) · 255)`).
-    #[pyo3(signature = (mode, tf, *, depth_kind="ramp", depth_params=vec![1.0, 0.2], lmip_threshold=0.5,
-        lmip_prominence=DEFAULT_LMIP_PROMINENCE, integrator="preintegrated", dsmip_tf="knots", preint_px=256, preint_length=None, riemann_step=1.0/1024.0, use_rls=true, out=None))]
+    #[pyo3(signature = (mode, tf, *, depth_kind=None, depth_params=None, lmip_threshold=None, lmip_prominence=None, integrator=None,
+        dsmip_tf=None, preint_px=None, preint_length=None, riemann_step=None, use_rls=None, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self,
         py: Python<'py>,
         mode: &str,
         tf: &PyTransferFunction,
-        depth_kind: &str,
-        depth_params: Vec<f32>,
-        lmip_threshold: f32,
-        lmip_prominence: f32,
-        integrator: &str,
-        dsmip_tf: &str,
-        preint_px: usize,
+        depth_kind: Option<String>,
+        depth_params: Option<Vec<f32>>,
+        lmip_threshold: Option<f32>,
+        lmip_prominence: Option<f32>,
+        integrator: Option<String>,
+        dsmip_tf: Option<String>,
+        preint_px: Option<usize>,
         preint_length: Option<f64>,
-        riemann_step: f64,
-        use_rls: bool,
+        riemann_step: Option<f64>,
+        use_rls: Option<bool>,
         out: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let mut s = settings(
-            mode,
-            tf,
+        let o = Options {
             depth_kind,
-            &depth_params,
+            depth_params,
             lmip_threshold,
             lmip_prominence,
             integrator,
             dsmip_tf,
-        )?;
-        s.preint_px = preint_px;
-        s.preint_length = preint_length;
-        s.riemann_step = riemann_step;
-        s.use_rls = use_rls;
-        s.levels = self.levels;
+            preint_px,
+            preint_length,
+            riemann_step,
+            use_rls,
+            levels: self.levels,
+        };
+        let s = o.settings(mode, tf)?;
         let mut view = PriView::new(
             &self.mm,
             self.ls.as_ref().map(|x| &x.0),
@@ -318,13 +326,7 @@ fn pixels<'a, T: numpy::Element>(rw: &'a mut PyReadwriteArray3<'_, T>) -> PyResu
     Ok(flat.as_chunks_mut::<4>().0)
 }
 
-/// The mode names, in registry order.
-#[pyfunction]
-fn render_modes() -> Vec<&'static str> {
-    Mode::ALL.iter().map(|m| m.name()).collect()
-}
-
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyViewSample>()?;
-    m.add_function(wrap_pyfunction!(render_modes, m)?)
+    Ok(())
 }

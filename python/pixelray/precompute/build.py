@@ -31,14 +31,13 @@ from numcodecs import Blosc  # type: ignore[import-untyped]
 
 from .. import _core
 from ..errors import PixelrayError
+from ..registry import BUILD, SAMPLINGS, SIMPLIFIERS
 from ..store.format import Quantiser
 from ..store.writer import StoreWriter, ortho3_codes
 from ..volume_io import Box, VolumeSource, open_volume
 from ..volume_io.base import finite_range
 from ..volume_io.open import pick_source_level
 
-SAMPLINGS = ("uniform", "faces")
-SIMPLIFIERS = ("bottom_up", "bottom_up_ordered", "lokovic_veach", "srivastava", "colinear", "min_knots")
 #: Default brick edge in cells, and the most bricks a default build cuts a volume into: past
 #: that the edge doubles (up to `MAX_AUTO_BRICK`). A pass's graph has a task per brick and view
 #: it reaches, so a 4096³ volume in bricks of 128 (32768 bricks) would give 5.3 M tasks for 162
@@ -535,11 +534,11 @@ def build(
     out: str | os.PathLike,
     level: int = 2,
     image_px: int = 512,
-    epsilon: float = 0.005,
-    sampling: str = "uniform",
-    step_vox: float = 0.5,
-    simplifier: str = "lokovic_veach",
-    tile_px: int = 64,
+    epsilon: float = BUILD["epsilon"],
+    sampling: str = BUILD["sampling"],
+    step_vox: float = BUILD["step_vox"],
+    simplifier: str = BUILD["simplifier"],
+    tile_px: int = BUILD["tile_px"],
     base: str = "icosahedron",
     scalar_bits: int | None = None,
     overwrite: bool = False,

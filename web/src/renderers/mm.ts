@@ -10,10 +10,12 @@ import minipSrc from "../shaders/minip.frag?raw";
 import { program, Tex, upload, updateR16UIRows } from "../gl/context";
 import { ArgMaxGrid, keysOf } from "../tf/range_max";
 import { tfTable, TransferFunction } from "../tf/model";
+import { MM_MODE_NAMES, registryOrder } from "../registry";
 
-export const MM_MODES = ["mip", "mop", "minip"] as const;
-export type MmMode = (typeof MM_MODES)[number];
-const SNIPPETS: Record<MmMode, string> = { mip: mipSrc, mop: mopSrc, minip: minipSrc };
+const SNIPPETS = { mip: mipSrc, mop: mopSrc, minip: minipSrc };
+export type MmMode = keyof typeof SNIPPETS;
+/** The MM modes, in the registry's order (one shader each). */
+export const MM_MODES = registryOrder(Object.keys(SNIPPETS) as MmMode[], MM_MODE_NAMES, "MM modes");
 /** The client samples a TF at most at this many entries (the grid is n × n). */
 export const MAX_CLIENT_TABLE = 1024;
 

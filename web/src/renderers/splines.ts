@@ -18,6 +18,7 @@ import type { TfPoint } from "../tf/model";
 import { depthPoints, isDecreasing, type DepthFunction, DEPTH_PRESETS } from "../tf/depth";
 import { program, upload, type Format, type Tex } from "../gl/context";
 import { KNOT_TEX_WIDTH, medianSegmentLength, tiledStack, type Splines } from "../api/splines";
+import { LS_MODE_NAMES, RENDER_DEFAULTS, registryOrder } from "../registry";
 
 /** The two texture layouts of seed §8.4. */
 export type Layout = "compact" | "tiled";
@@ -25,11 +26,12 @@ import { preintegrate } from "../tf/preint";
 import { ArgMaxGrid, keysOf } from "../tf/range_max";
 import { EXTINCTION, GLOW, integralTables, OPACITY, type Channels } from "../tf/integrals";
 
-export const SPLINE_MODES = ["dsmip_simple", "dsmip", "lmip", "emission", "absorption", "emission_absorption", "average"] as const;
-export type SplineMode = (typeof SPLINE_MODES)[number];
-const SNIPPETS: Record<SplineMode, string> = {
+const SNIPPETS = {
   emission_absorption: eaSrc, emission: emSrc, absorption: abSrc, average: avSrc, lmip: lmipSrc, dsmip_simple: dsSimpleSrc, dsmip: dsSrc,
 };
+export type SplineMode = keyof typeof SNIPPETS;
+/** The spline modes, in the registry's order (one shader each). */
+export const SPLINE_MODES = registryOrder(Object.keys(SNIPPETS) as SplineMode[], LS_MODE_NAMES, "spline modes");
 const CHANNELS: Partial<Record<SplineMode, Channels>> = { emission: GLOW, absorption: EXTINCTION, average: OPACITY };
 
 export class SplineRenderer {
@@ -94,9 +96,9 @@ export class SplineRenderer {
   }
   diameter = 1;
   depth: DepthFunction = DEPTH_PRESETS.ramp;
-  lmipThreshold = 0.5;
+  lmipThreshold = RENDER_DEFAULTS.lmip_threshold;
   /** lmip: the fall below the running peak that ends the search (render/lmip.rs). */
-  lmipProminence = 0.02;
+  lmipProminence = RENDER_DEFAULTS.lmip_prominence;
   private points: TfPoint[] = [];
   /** A TF edit: the mode's tables are rebuilt on the next draw. */
   setTf(table: Float32Array, tie: "smaller" | "larger", density: number, m?: number, points?: TfPoint[]): void {

@@ -1,10 +1,13 @@
 // Depth functions (mirror of crates/pixelray-core/src/render/depth.rs): JSON kinds ramp, exponential,
 // spline over normalised depth; the renderers use them as linear splines (an exponential as 64 pieces).
+import { RENDER_DEFAULTS } from "../registry";
+
 export type DepthFunction = { kind: "ramp"; near: number; far: number } | { kind: "exponential"; density: number } | { kind: "spline"; points: [number, number][] };
 
 export const EXP_PIECES = 64;
 export const DEPTH_PRESETS: Record<string, DepthFunction> = {
-  ramp: { kind: "ramp", near: 1.0, far: 0.2 },
+  // The renderer's default depth function (the registry's).
+  ramp: { kind: "ramp", near: RENDER_DEFAULTS.depth_params[0], far: RENDER_DEFAULTS.depth_params[1] },
   exponential: { kind: "exponential", density: 2.0 },
 };
 

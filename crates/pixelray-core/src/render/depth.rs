@@ -16,13 +16,28 @@ pub enum DepthFunction {
 /// Pieces of the linear spline that stands for an exponential.
 pub const EXP_PIECES: usize = 64;
 
+/// The default depth function: a ramp from 1 at the front to 0.2 at the back.
+pub const DEFAULT_RAMP: (f32, f32) = (1.0, 0.2);
+
 impl Default for DepthFunction {
     fn default() -> Self {
-        DepthFunction::Ramp { near: 1.0, far: 0.2 }
+        DepthFunction::Ramp {
+            near: DEFAULT_RAMP.0,
+            far: DEFAULT_RAMP.1,
+        }
     }
 }
 
 impl DepthFunction {
+    /// Its kind (`ramp`, `exponential`, `spline`) and numbers, as the bindings and the registry
+    /// name them: (near, far), (density) or (u0, d0, u1, d1, ...).
+    pub fn kind_params(&self) -> (&'static str, Vec<f32>) {
+        match self {
+            DepthFunction::Ramp { near, far } => ("ramp", vec![*near, *far]),
+            DepthFunction::Exponential { density } => ("exponential", vec![*density]),
+            DepthFunction::Spline(p) => ("spline", p.iter().flat_map(|&(u, d)| [u, d]).collect()),
+        }
+    }
     pub fn check(&self) -> Result<()> {
         let bad = |m: String| Err(Error::InvalidParameter(format!("depth function: {m}")));
         match self {

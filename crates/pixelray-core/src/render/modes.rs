@@ -82,15 +82,20 @@ pub enum Integrator {
 }
 
 impl Integrator {
-    pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "preintegrated" => Ok(Integrator::PreIntegrated),
-            "exact" => Ok(Integrator::Exact),
-            "riemann" => Ok(Integrator::Riemann),
-            _ => Err(Error::InvalidParameter(format!(
-                "unknown integrator '{s}' (expected preintegrated, exact or riemann)"
-            ))),
+    pub const ALL: [Integrator; 3] = [Integrator::PreIntegrated, Integrator::Exact, Integrator::Riemann];
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::PreIntegrated => "preintegrated",
+            Integrator::Exact => "exact",
+            Integrator::Riemann => "riemann",
         }
+    }
+    pub fn parse(s: &str) -> Result<Self> {
+        Self::ALL
+            .iter()
+            .copied()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| Error::InvalidParameter(format!("unknown integrator '{s}' (expected preintegrated, exact or riemann)")))
     }
 }
 
@@ -104,12 +109,19 @@ pub enum TfForm {
 }
 
 impl TfForm {
-    pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "table" => Ok(TfForm::Table),
-            "knots" => Ok(TfForm::Knots),
-            _ => Err(Error::InvalidParameter(format!("unknown TF form '{s}' (expected table or knots)"))),
+    pub const ALL: [TfForm; 2] = [TfForm::Table, TfForm::Knots];
+    pub fn name(self) -> &'static str {
+        match self {
+            TfForm::Table => "table",
+            TfForm::Knots => "knots",
         }
+    }
+    pub fn parse(s: &str) -> Result<Self> {
+        Self::ALL
+            .iter()
+            .copied()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| Error::InvalidParameter(format!("unknown TF form '{s}' (expected table or knots)")))
     }
 }
 

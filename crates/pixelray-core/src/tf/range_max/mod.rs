@@ -40,6 +40,7 @@ pub enum TieRule {
 }
 
 impl TieRule {
+    pub const ALL: [TieRule; 2] = [TieRule::Smaller, TieRule::Larger];
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "smaller" => Ok(TieRule::Smaller),
