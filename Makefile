@@ -6,7 +6,7 @@ PIP   := $(VENV)/bin/pip
 STAMP := $(VENV)/.deps-stamp
 BENCH_VENV ?= .venv-bench
 
-.PHONY: help setup extension web demo test test-rust test-python test-web goldens bench lint clean
+.PHONY: help setup extension web demo test test-rust test-python test-web goldens goldens-check bench lint clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -48,6 +48,9 @@ test: test-rust test-web test-python ## every test
 
 goldens: extension ## regenerate the golden cases in testdata/ and web/src/registry.json from the Rust reference
 	$(PY) testdata/generate.py
+
+goldens-check: extension ## regenerate the goldens into a temporary folder and compare them with testdata/ (writes nothing)
+	$(PY) testdata/generate.py --check
 
 bench: extension ## benchmarks (installs VTK into $(BENCH_VENV)); writes bench/results/*.json and bench/RESULTS.md
 	test -x $(BENCH_VENV)/bin/python || python3 -m venv $(BENCH_VENV)

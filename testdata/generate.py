@@ -141,12 +141,13 @@ def registry_json() -> str:
     return json.dumps(registry.REGISTRY, indent=1, sort_keys=True) + "\n"
 
 
-def main() -> int:
-    REGISTRY_JSON.write_text(registry_json())
+def write(out: Path, registry_path: Path) -> None:
+    """Every golden into `out` (cases/, render/) and the registry to `registry_path`."""
+    registry_path.write_text(registry_json())
     for d in ("cases", "render"):
-        shutil.rmtree(HERE / d, ignore_errors=True)
+        shutil.rmtree(out / d, ignore_errors=True)
     for name, spec in CASES.items():
-        cdir = HERE / "cases" / name
+        cdir = out / "cases" / name
         cdir.mkdir(parents=True)
         volume = spec["volume"]()
         np.save(cdir / "volume.npy", volume)
@@ -159,7 +160,7 @@ def main() -> int:
         case["views"] = [{"direction": v["direction"], "up": v["up"]} for v in views]
         off = compute_offsample(case, volume, views)
         case["offsample"] = {**OFFSAMPLE, "target": off["target"], "edges": [float(e) for e in off["edges"]], "tolerance": OFF_TOLERANCE}
-        (HERE / "render" / "offsample").mkdir(parents=True, exist_ok=True)
+        (out / "render" / "offsample").mkdir(parents=True, exist_ok=True)
         for key, val in off.items():
             if key in ("target", "edges"):
                 continue
@@ -168,17 +169,77 @@ def main() -> int:
                     np.save(cdir / f"ortho3_{'xyz'[a]}_counts.npy", counts)
                     np.save(cdir / f"ortho3_{'xyz'[a]}_knots.npy", knots)
                 continue
-            np.save(HERE / "render" / "offsample" / f"{name}_{key}.npy", np.asarray(val, np.float32))
+            np.save(out / "render" / "offsample" / f"{name}_{key}.npy", np.asarray(val, np.float32))
         (cdir / "case.json").write_text(json.dumps(case, indent=1) + "\n")
         for k, v in enumerate(views):
             for key in ("mm", "ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start"):
                 np.save(cdir / f"view{k}_{key}.npy", v[key])
             for mode in MODES:
-                (HERE / "render" / mode).mkdir(parents=True, exist_ok=True)
-                np.save(HERE / "render" / mode / f"{name}_view{k}.npy", v[mode].astype(np.float32))
+                (out / "render" / mode).mkdir(parents=True, exist_ok=True)
+                np.save(out / "render" / mode / f"{name}_view{k}.npy", v[mode].astype(np.float32))
         print(f"wrote case {name}: {len(views)} views")
+
+
+def check() -> int:
+    """Regenerate every golden into a temporary folder and compare it with the committed ones
+    (`make goldens-check`): the same files; JSON equal; integer arrays equal; float arrays
+    within the case's tolerance for that output (1e-6 where it names none). Nothing is written
+    here."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        write(tmp, tmp / "registry.json")
+        bad = []
+        if (tmp / "registry.json").read_text() != REGISTRY_JSON.read_text():
+            bad.append(f"{REGISTRY_JSON}: differs from the core's registry")
+        for sub in ("cases", "render"):
+            old = {p.relative_to(HERE) for p in (HERE / sub).rglob("*") if p.is_file()}
+            new = {p.relative_to(tmp) for p in (tmp / sub).rglob("*") if p.is_file()}
+            bad += [f"{p}: not generated any more" for p in sorted(old - new)] + [f"{p}: new, not committed" for p in sorted(new - old)]
+            for rel in sorted(old & new):
+                a, b = HERE / rel, tmp / rel
+                if rel.suffix == ".json":
+                    if json.loads(a.read_text()) != json.loads(b.read_text()):
+                        bad.append(f"{rel}: differs")
+                    continue
+                x, y = np.load(a), np.load(b)
+                tol = _tolerance(rel)
+                same = x.shape == y.shape and x.dtype == y.dtype and (
+                    np.array_equal(x, y) if x.dtype.kind in "iub" else np.allclose(x, y, rtol=0, atol=tol, equal_nan=True))
+                if not same:
+                    bad.append(f"{rel}: differs (tolerance {tol})")
+    for line in bad:
+        print(line, file=sys.stderr)
+    print(f"goldens: {'OK' if not bad else f'{len(bad)} differ'}")
+    return 1 if bad else 0
+
+
+def _tolerance(rel: Path) -> float:
+    """The tolerance a golden file is held to: its output's (TOLERANCE by mode folder or array
+    name, OFF_TOLERANCE by off-sample output), else 1e-6."""
+    parts = rel.parts
+    if parts[0] == "render" and parts[1] == "offsample":
+        key = rel.stem.split("_", 1)[1]
+        best = [k for k in OFF_TOLERANCE if key.startswith(k)]
+        return float(OFF_TOLERANCE[max(best, key=len)]) if best else 1e-6
+    if parts[0] == "render" and parts[1] in TOLERANCE:
+        return float(TOLERANCE[parts[1]])
+    for key in ("rls_knots", "ls_knots", "mm"):
+        if rel.stem.endswith(key):
+            return float(TOLERANCE[key])
+    return 1e-6
+
+
+def main(argv: list[str]) -> int:
+    if argv == ["--check"]:
+        return check()
+    if argv:
+        print("usage: generate.py [--check]", file=sys.stderr)
+        return 2
+    write(HERE, REGISTRY_JSON)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

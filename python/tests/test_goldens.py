@@ -48,3 +48,22 @@ def test_case_reproduces(name):
             expect = np.load(TESTDATA / "render" / mode / f"{name}_view{k}.npy")
             assert expect.max() > 0, f"{name} view {k} {mode}: golden image is black"
             np.testing.assert_allclose(v[mode], expect, atol=tol[mode], err_msg=f"{name} view {k} {mode}")
+
+
+def test_goldens_check_regenerates_and_finds_a_changed_golden(tmp_path, monkeypatch, capsys):
+    """`make goldens-check` regenerates every golden elsewhere and compares: the committed ones
+    pass; a golden render moved beyond its tolerance, or one missing, is reported."""
+    assert generate.check() == 0
+    import shutil
+    copy = tmp_path / "testdata"
+    for sub in ("cases", "render"):
+        shutil.copytree(TESTDATA / sub, copy / sub)
+    f = copy / "render" / "mip" / "blobs_view0.npy"
+    a = np.load(f)
+    a.flat[a.size // 2] += 0.01
+    np.save(f, a)
+    (copy / "cases" / "shell" / "view1_ls_counts.npy").unlink()
+    monkeypatch.setattr(generate, "HERE", copy)
+    assert generate.check() == 1
+    err = capsys.readouterr().err
+    assert "render/mip/blobs_view0.npy: differs" in err and "cases/shell/view1_ls_counts.npy: new, not committed" in err
