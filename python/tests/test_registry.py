@@ -93,3 +93,37 @@ def test_the_product_writes_each_render_default_once():
             found += [f"{rel}:{i}: copies a default: {line.strip()[:100]}" for c in copies if c.search(line)]
     # The one place each is written.
     assert found == [], "\n".join(found)
+
+
+def test_the_readme_s_api_signatures_and_modes_are_the_code_s():
+    """Every `name(...)` signature the README gives for the API is the function's own: the
+    same parameters, keyword-only where they are, with the same defaults; its mode list is the
+    registry's."""
+    import ast
+    import importlib
+    import inspect
+
+    text = (ROOT / "README.md").read_text()
+    funcs = {"build": pixelray.build, "render": importlib.import_module("pixelray.render").render, "render_view": pixelray.render_view}
+    seen = set()
+    for m in re.finditer(r"`(build|render|render_view)\((.*?)\)`", text, re.S):
+        name, params = m.group(1), " ".join(m.group(2).split())
+        if "=" not in params:
+            continue  # a call in prose, not a signature
+        tree = ast.parse(f"def {name}({params}): pass").body[0].args
+        documented = {a.arg: None for a in tree.posonlyargs + tree.args}
+        documented.update({a.arg: None for a in tree.kwonlyargs})
+        defaults = dict(zip([a.arg for a in tree.args][len(tree.args) - len(tree.defaults):], tree.defaults))
+        defaults.update({a.arg: d for a, d in zip(tree.kwonlyargs, tree.kw_defaults) if d is not None})
+        sig = inspect.signature(funcs[name]).parameters
+        assert list(documented) == list(sig), f"README {name}(): {list(documented)} != {list(sig)}"
+        for p in sig.values():
+            if p.default is not inspect.Parameter.empty:
+                assert p.name in defaults and ast.literal_eval(defaults[p.name]) == p.default, f"README {name}(): {p.name}"
+            assert (p.kind == p.KEYWORD_ONLY) == (p.name in {a.arg for a in tree.kwonlyargs}), f"README {name}(): {p.name}"
+        seen.add(name)
+    assert seen == set(funcs)
+    modes = re.search(r"^Modes \(.*?\): (.*?)\n\n", text, re.S | re.M).group(1)
+    mm, ls = modes.split("(from the MM-PRI);")
+    assert re.findall(r"`([a-z_]+)`", mm) == list(registry.MM_MODES)
+    assert re.findall(r"`([a-z_]+)`", ls.split("(from the")[0]) == list(registry.LS_MODES)

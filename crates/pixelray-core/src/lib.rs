@@ -7,9 +7,9 @@
 //! * [`geom`]: vectors and the orthographic view-sample camera ([`geom::ViewCamera`]).
 //! * [`volume`]: a normalised scalar volume with trilinear sampling and a min–max block grid.
 //! * [`pri`]: the one ray-cast loop and the representations it feeds (MM-PRI, LS-PRI, RLS-PRI).
-//! * [`spline`]: linear-spline knots and the simplifiers (bottom-up, greedy, minimum-knot).
+//! * [`spline`]: linear-spline knots and the simplifiers ([`spline::Simplifier::ALL`]).
 //! * [`tf`]: transfer functions and range-max tables.
-//! * [`render`]: projections from PRIs (MIP, MOP, emission–absorption).
+//! * [`render`]: projections from PRIs, one file per mode ([`render::Mode::ALL`]).
 //! * [`lsi`]: layered slab images and MM slabs, warped to views between the samples.
 //! * [`ortho3`]: three orthogonal LS-PRIs as a compressed volume, rendered from any view.
 //! * [`quant`]: the store's depth codes.
