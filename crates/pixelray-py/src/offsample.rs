@@ -20,9 +20,7 @@ fn camera(dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3], up: Option<[
 }
 
 fn ls_of(s: &PyViewSample) -> PyResult<&LsPri> {
-    s.ls.as_ref()
-        .map(|x| &x.0)
-        .ok_or_else(|| value_error("slabs need the view sample's LS-PRI (load it with splines)"))
+    s.inner.ls_pri("slabs").py_err()
 }
 
 /// A warp source as Python gives it: `(sample, direction, up, weight)`.
@@ -51,12 +49,12 @@ fn warp_render<'py>(
     let dst = camera(dims, spacing, direction, up, image_px)?;
     let mut cams = Vec::new();
     for (s, d, u, _) in &sources {
-        cams.push(camera(dims, spacing, *d, Some(*u), s.mm.image_px)?);
+        cams.push(camera(dims, spacing, *d, Some(*u), s.inner.mm.image_px)?);
     }
     let settings = settings_from_options(mode, tf, opts)?;
     let weights: Vec<f64> = sources.iter().map(|s| s.3).collect();
     let lss: Vec<&LsPri> = sources.iter().map(|s| ls_of(&s.0)).collect::<PyResult<_>>()?;
-    let mms: Vec<&MmPri> = sources.iter().map(|s| &s.0.mm).collect();
+    let mms: Vec<&MmPri> = sources.iter().map(|s| &s.0.inner.mm).collect();
     let img = match method {
         "lsi" => {
             if settings.mode != Mode::EmissionAbsorption {
@@ -125,7 +123,7 @@ fn lsi_images<'py>(
     slabs: usize,
     opts: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<(Bound<'py, PyArray4<f32>>, Vec<f32>)> {
-    let n = sample.mm.image_px;
+    let n = sample.inner.mm.image_px;
     let cam = camera(dims, spacing, direction, Some(up), n)?;
     let r = Renderer::with_table(&tf.tf, tf.table.clone(), settings_from_options("emission_absorption", tf, opts)?).py_err()?;
     let ls = ls_of(&sample)?;
@@ -147,10 +145,10 @@ fn mm_slab_values<'py>(
     up: [f64; 3],
     slabs: usize,
 ) -> PyResult<(Bound<'py, PyArray4<f32>>, Vec<f32>)> {
-    let n = sample.mm.image_px;
+    let n = sample.inner.mm.image_px;
     let cam = camera(dims, spacing, direction, Some(up), n)?;
     let ls = ls_of(&sample)?;
-    let mm = &sample.mm;
+    let mm = &sample.inner.mm;
     let m = py.detach(|| compute_mm_slabs(ls, Some(mm), &cam, slabs)).py_err()?;
     let flat = m.values.into_flattened();
     Ok((flat.into_pyarray(py).reshape([slabs, n, n, 2])?, m.edges))

@@ -4,11 +4,8 @@ use crate::tf::PyTransferFunction;
 use numpy::{
     IntoPyArray, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyReadwriteArray3, PyUntypedArrayMethods,
 };
-use pixelray_core::pri::{knot_offsets, LsPri, MmPri, RlsPri};
-use pixelray_core::render::{
-    level_pairs, median_segment_length, snap_to_levels, DepthFunction, Integrator, KnotLevels, Mode, PriView, Renderer, Settings, TfForm,
-    MAX_LEVELS,
-};
+use pixelray_core::pri::{LsPri, MmPri, RlsPri};
+use pixelray_core::render::{DepthFunction, Integrator, Mode, Renderer, Settings, TfForm, ViewSample};
 use pyo3::prelude::*;
 
 /// A depth function from its kind and numbers: `ramp` (near, far), `exponential` (density)
@@ -113,19 +110,7 @@ pub fn settings_from_options(mode: &str, tf: &PyTransferFunction, opts: Option<&
 /// renders on those levels read (they do not depend on the TF).
 #[pyclass(name = "ViewSample", frozen, module = "pixelray._core")]
 pub struct PyViewSample {
-    pub mm: MmPri,
-    pub ls: Option<(LsPri, Vec<u64>)>,
-    pub rls: Option<(RlsPri, Vec<u64>)>,
-    pub diameter: f64,
-    pub levels: Option<usize>,
-    /// The median segment length (the pre-integration reference), once per view.
-    pub segment_length: Option<f64>,
-    /// The MM-PRI's level pairs, once per view (with `levels` ≤ 256).
-    pub level_pairs: Option<Vec<u32>>,
-    /// The LS- and RLS-PRI knots' levels and each pixel's level range, once per view (with
-    /// `levels` ≤ 256).
-    pub ls_levels: Option<KnotLevels>,
-    pub rls_levels: Option<KnotLevels>,
+    pub inner: ViewSample,
 }
 
 #[pymethods]
@@ -144,9 +129,6 @@ impl PyViewSample {
         diameter: f64,
         levels: Option<usize>,
     ) -> PyResult<Self> {
-        if !(diameter.is_finite() && diameter > 0.0) {
-            return Err(value_error(format!("diameter {diameter} must be > 0")));
-        }
         let sh = mm.shape();
         if sh[0] != sh[1] || sh[2] != 2 {
             return Err(value_error("mm must have shape (N, N, 2)"));
@@ -154,9 +136,9 @@ impl PyViewSample {
         let n = sh[0];
         let values: Vec<[f32; 2]> = mm
             .as_array()
-            .as_standard_layout()
-            .as_slice()
-            .unwrap()
+            .iter()
+            .copied()
+            .collect::<Vec<f32>>()
             .chunks(2)
             .map(|c| [c[0], c[1]])
             .collect();
@@ -168,70 +150,26 @@ impl PyViewSample {
             Ok(c.as_array().iter().copied().collect())
         };
         let ls = match (ls_counts, ls_knots) {
-            (Some(c), Some(k)) => {
-                let l = LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?;
-                let off = knot_offsets(&l.counts, n, tile_px);
-                Some((l, off))
-            }
+            (Some(c), Some(k)) => Some(LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?),
             (None, None) => None,
             _ => return Err(value_error("give both ls_counts and ls_knots")),
         };
         let rls = match (rls_counts, rls_knots, rls_run_start) {
             (Some(c), Some(k), Some(r)) => {
                 let l = LsPri::new(n, tile_px, counts(c)?, knots_from(&k)?).py_err()?;
-                let run_start: Vec<u8> = r.as_array().iter().copied().collect();
-                if run_start.len() != l.knots.len() {
-                    return Err(value_error("rls_run_start must have one flag per RLS knot"));
-                }
-                let off = knot_offsets(&l.counts, n, tile_px);
-                let r = RlsPri {
+                Some(RlsPri {
                     image_px: n,
                     tile_px,
                     counts: l.counts,
                     knots: l.knots,
-                    run_start,
-                };
-                Some((r, off))
+                    run_start: r.as_array().iter().copied().collect(),
+                })
             }
             (None, None, None) => None,
             _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
         };
-        let segment_length = ls.as_ref().map(|(l, _)| median_segment_length(l, diameter));
-        let mm = MmPri { image_px: n, values };
-        let few = levels.filter(|&l| l <= MAX_LEVELS);
-        // On few levels the knots' scalars are put exactly on their levels (a decoded store's
-        // scalars can sit a float step off), so that renders may read them from the bytes.
-        let (mut ls, mut rls) = (ls, rls);
-        if let Some(l) = few {
-            for knots in [ls.as_mut().map(|x| &mut x.0.knots), rls.as_mut().map(|x| &mut x.0.knots)]
-                .into_iter()
-                .flatten()
-            {
-                snap_to_levels(knots, l).py_err()?;
-            }
-        }
-        let level_pairs = few.map(|l| level_pairs(&mm, l)).transpose().py_err()?;
-        let ls_levels = few
-            .zip(ls.as_ref())
-            .map(|(l, x)| KnotLevels::new(&x.0.knots, &x.0.counts, &x.1, l))
-            .transpose()
-            .py_err()?;
-        let rls_levels = few
-            .zip(rls.as_ref())
-            .map(|(l, x)| KnotLevels::new(&x.0.knots, &x.0.counts, &x.1, l))
-            .transpose()
-            .py_err()?;
-        Ok(PyViewSample {
-            mm,
-            level_pairs,
-            ls_levels,
-            rls_levels,
-            ls,
-            rls,
-            diameter,
-            levels,
-            segment_length,
-        })
+        let inner = ViewSample::new(MmPri { image_px: n, values }, ls, rls, diameter, levels).py_err()?;
+        Ok(PyViewSample { inner })
     }
 
     /// Render in `mode` with `tf`; premultiplied RGBA `(N, N, 4)` float32, or into `out` when
@@ -267,22 +205,11 @@ impl PyViewSample {
             preint_length,
             riemann_step,
             use_rls,
-            levels: self.levels,
+            levels: self.inner.levels,
         };
         let s = o.settings(mode, tf)?;
-        let mut view = PriView::new(
-            &self.mm,
-            self.ls.as_ref().map(|x| &x.0),
-            self.rls.as_ref().map(|x| &x.0),
-            self.diameter,
-        );
-        view.ls_offsets = self.ls.as_ref().map(|x| &x.1[..]);
-        view.rls_offsets = self.rls.as_ref().map(|x| &x.1[..]);
-        view.segment_length = self.segment_length;
-        view.level_pairs = self.level_pairs.as_deref().zip(self.levels).map(|(p, l)| (l, p));
-        view.ls_levels = self.ls_levels.as_ref().map(KnotLevels::view);
-        view.rls_levels = self.rls_levels.as_ref().map(KnotLevels::view);
-        let n = self.mm.image_px;
+        let view = self.inner.view();
+        let n = self.inner.mm.image_px;
         if let Some(o) = out {
             // Render into the caller's image (an interactive viewer keeps one): float32, or
             // uint8 as a viewer displays it.

@@ -42,6 +42,7 @@ mod modes;
 mod mop;
 mod pixel_loop;
 mod renderer;
+mod sample;
 mod table_points;
 #[cfg(test)]
 mod tests;
@@ -65,5 +66,6 @@ pub(crate) use blank::*;
 pub use modes::*;
 use pixel_loop::*;
 pub use renderer::*;
+pub use sample::ViewSample;
 pub(crate) use table_points::*;
 pub use view::*;
