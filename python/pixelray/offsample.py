@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _core
 from .depth import DepthFunction
-from .errors import PixelrayError
+from .errors import CoreError, PixelrayError
 from .registry import MM_MODES, MODES, RENDER
 from .store import Store, View, open_store
 from .tf import TransferFunction
@@ -104,5 +104,7 @@ def render_view(store: Store | str | os.PathLike, *, direction, up=None, method:
         sources = [(v.sample(), list(v.direction), list(v.up), w) for (v, _), w in zip(near, weights) if w > 0]
         return _core.warp_render(sources, dims=vol["dims"], spacing=vol["spacing"], direction=list(d), up=u, image_px=n, method=method,
                                  mode=mode, tf=t.core, slabs=int(slabs), **opts)
+    except CoreError:
+        raise  # the core's sentence, as it is
     except ValueError as e:
         raise PixelrayError(f"render: {e}.") from e

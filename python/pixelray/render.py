@@ -40,11 +40,10 @@ def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf=
     t = TransferFunction.load(tf)
     d = DepthFunction.load(depth)
     sample = v.sample(splines=mode in LS_MODES)
-    try:
-        return sample.render(mode, t.core, depth_kind=d.kind, depth_params=list(d.params), lmip_threshold=float(lmip_threshold),
-                             lmip_prominence=float(lmip_prominence), integrator=integrator, dsmip_tf=dsmip_tf, use_rls=use_rls, preint_px=preint_px, preint_length=preint_length)
-    except ValueError as e:
-        raise PixelrayError(f"render: {e}.") from e
+    # A bad setting is the core's `InvalidParameterError` (a `PixelrayError`), raised as it is.
+    return sample.render(mode, t.core, depth_kind=d.kind, depth_params=list(d.params), lmip_threshold=float(lmip_threshold),
+                         lmip_prominence=float(lmip_prominence), integrator=integrator, dsmip_tf=dsmip_tf, use_rls=use_rls, preint_px=preint_px,
+                         preint_length=preint_length)
 
 
 def background(mode: str) -> float:

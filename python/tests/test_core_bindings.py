@@ -94,3 +94,27 @@ def test_an_8_bit_image_is_the_float_render_rounded():
         np.testing.assert_allclose(s.render(mode, tf), direct.render(mode, tf), atol=1e-6, err_msg=mode)
     with pytest.raises(ValueError, match="float32 or uint8"):
         s.render("mip", tf, out=np.zeros((24, 24, 4), np.float64))
+
+
+def test_each_kind_of_core_error_is_its_own_class_raised_once(tmp_path, capsys):
+    """A core error arrives as the class of its kind (a `PixelrayError` and a `ValueError`)
+    with the core's sentence; the CLI prints it as it is."""
+    from pixelray import errors
+    from pixelray.cli import main
+    cases = [
+        (lambda: _core.camera([8, 8, 8], [1.0] * 3, [0.0, 0.0, 0.0], None, 32), errors.InvalidCameraError, "invalid camera"),
+        (lambda: _core.TransferFunction([(0.5, 1, 1, 1, 1), (0.2, 1, 1, 1, 1)]), errors.InvalidTransferFunctionError, "invalid transfer function"),
+        (lambda: _core.simplify(np.array([[0, 0], [1, 0.5], [2, 0]], np.float32), method="nope", epsilon=0.01), errors.InvalidParameterError, "unknown simplifier"),
+        (lambda: _core.Volume(np.full((2, 2, 2), np.nan, np.float32), [1.0] * 3), errors.InvalidVolumeError, "invalid volume"),
+    ]
+    for call, cls, text in cases:
+        with pytest.raises(cls, match=text) as e:
+            call()
+        assert isinstance(e.value, pixelray.PixelrayError) and isinstance(e.value, ValueError)
+        assert str(e.value).count("invalid") == 1  # not wrapped again
+    src = np.random.default_rng(0).random((12, 12, 12)).astype(np.float32)
+    np.save(tmp_path / "v.npy", src)
+    store = pixelray.build(str(tmp_path / "v.npy"), out=tmp_path / "s.pri", level=0, image_px=16, tile_px=8, progress=False)
+    code = main(["render", str(store), "--view", "0", "--mode", "lmip", "--lmip-threshold", "2", "--out", str(tmp_path / "a.png")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.strip() == "pixelray: error: invalid parameter: lmip threshold 2 must be in [0, 1]", err

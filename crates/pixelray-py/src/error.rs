@@ -1,11 +1,26 @@
-//! The one mapping from core errors to Python exceptions: every core error is a `ValueError`
-//! carrying the core's sentence (the Python layer turns it into `pixelray.PixelrayError`).
+//! The one mapping from core errors to Python exceptions: each kind of core error raises its
+//! own class of `pixelray.errors` (all `PixelrayError`s and `ValueError`s), carrying the core's
+//! sentence, once. The bindings' own argument checks (array shapes, layouts) are `ValueError`s.
 
 use pyo3::exceptions::PyValueError;
 use pyo3::PyErr;
 
+pyo3::import_exception!(pixelray.errors, InvalidVolumeError);
+pyo3::import_exception!(pixelray.errors, InvalidCameraError);
+pyo3::import_exception!(pixelray.errors, InvalidParameterError);
+pyo3::import_exception!(pixelray.errors, InvalidTransferFunctionError);
+pyo3::import_exception!(pixelray.errors, InvalidPriError);
+
 pub fn to_py(e: pixelray_core::Error) -> PyErr {
-    PyValueError::new_err(e.to_string())
+    use pixelray_core::Error as E;
+    let msg = e.to_string();
+    match e {
+        E::InvalidVolume(_) => InvalidVolumeError::new_err(msg),
+        E::InvalidCamera(_) => InvalidCameraError::new_err(msg),
+        E::InvalidParameter(_) => InvalidParameterError::new_err(msg),
+        E::InvalidTransferFunction(_) => InvalidTransferFunctionError::new_err(msg),
+        E::InvalidPri(_) => InvalidPriError::new_err(msg),
+    }
 }
 
 pub trait IntoPy<T> {

@@ -74,11 +74,8 @@ class Quantiser:
 
     # depths (pixelray_core::quant: one implementation, no int64 temporaries)
     def encode_t(self, t: np.ndarray, counts_in_order: np.ndarray) -> np.ndarray:
-        try:
-            return _core.encode_depths(np.ascontiguousarray(t, np.float32), np.ascontiguousarray(counts_in_order, np.uint32),
-                                       quantum=self.t_quantum, wide=self.t_dtype.itemsize > 2).astype(self.t_dtype, copy=False)
-        except ValueError as e:
-            raise ValueError(str(e)) from None
+        return _core.encode_depths(np.ascontiguousarray(t, np.float32), np.ascontiguousarray(counts_in_order, np.uint32),
+                                   quantum=self.t_quantum, wide=self.t_dtype.itemsize > 2).astype(self.t_dtype, copy=False)
 
     def decode_t(self, d: np.ndarray, counts_in_order: np.ndarray) -> np.ndarray:
         d = np.asarray(d)
