@@ -35,8 +35,9 @@ web: $(WEB_STAMP) ## build the web client into web/dist
 demo: extension web ## build the sample CT's view samples, render PNGs of a few views, serve the browser client
 	$(PY) -m pixelray.demo
 
-test-rust: ## Rust unit, property and oracle tests
+test-rust: ## Rust unit, property and oracle tests; the core's unit tests again on the scalar path (PIXELRAY_SIMD=scalar)
 	cargo test --release -p pixelray-core -p pixelray-oracle
+	PIXELRAY_SIMD=scalar cargo test --release -p pixelray-core --lib
 
 test-python: extension web ## Python tests (readers, store, CLI, server, every mode vs oracle, goldens, the client in Chromium)
 	$(PY) -m pytest

@@ -5,12 +5,13 @@ from typing import Any, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["__version__", "registry", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths", "decode_depths",
+__all__ = ["__version__", "registry", "simd", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths", "decode_depths",
            "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "warp_render", "lsi_images", "mm_slab_values"]
 
 __version__: str
 
 def registry() -> dict[str, Any]: ...
+def simd() -> str: ...
 
 def view_sphere(base: str, level: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8], list[tuple[float, float, float]]]: ...
 def nearest_views(base: str, level: int, direction: list[float] | tuple[float, float, float], k: int) -> list[tuple[int, float]]: ...

@@ -1,3 +1,4 @@
+import os
 import numpy as np
 import pytest
 
@@ -118,3 +119,40 @@ def test_each_kind_of_core_error_is_its_own_class_raised_once(tmp_path, capsys):
     code = main(["render", str(store), "--view", "0", "--mode", "lmip", "--lmip-threshold", "2", "--out", str(tmp_path / "a.png")])
     err = capsys.readouterr().err
     assert code == 2 and err.strip() == "pixelray: error: invalid parameter: lmip threshold 2 must be in [0, 1]", err
+
+
+def test_pixelray_simd_forces_the_scalar_path_and_it_renders_the_same_bits(tmp_path):
+    """`PIXELRAY_SIMD=scalar` caps the core's loops at the scalar reference; a cast and every
+    mode's render of a view then equal the default path's bit for bit. A bad level is an
+    ImportError naming the variable."""
+    import subprocess
+    import sys
+    script = (
+        "import sys, numpy as np, pixelray\n"
+        "from pixelray import _core, registry\n"
+        "from pixelray.tf import TransferFunction\n"
+        "rng = np.random.default_rng(3)\n"
+        "vol = _core.Volume(rng.random((20, 18, 16)).astype(np.float32), [1.0, 1.2, 0.9])\n"
+        "c = _core.cast_view(vol, [0.3, -0.5, 0.8], None, image_px=24, tile_px=8)\n"
+        "s = _core.ViewSample(c['mm'], ls_counts=c['ls_counts'], ls_knots=c['ls_knots'], rls_counts=c['rls_counts'],\n"
+        "                     rls_knots=c['rls_knots'], rls_run_start=c['rls_run_start'], tile_px=8, diameter=40.0, levels=256)\n"
+        "tf = TransferFunction.load('ct_bone')\n"
+        "out = {'simd': _core.simd(), 'ls': c['ls_knots']}\n"
+        "for m in registry.MODES:\n"
+        "    out[m] = s.render(m, tf.core)\n"
+        "np.savez(sys.argv[1], **{k: np.asarray(v) for k, v in out.items()})\n")
+    env = dict(os.environ)
+    runs = {}
+    for level in (None, "scalar"):
+        e = {k: v for k, v in env.items() if k != "PIXELRAY_SIMD"}
+        if level:
+            e["PIXELRAY_SIMD"] = level
+        f = tmp_path / f"{level}.npz"
+        subprocess.run([sys.executable, "-c", script, str(f)], env=e, check=True)
+        runs[level] = np.load(f)
+    assert str(runs["scalar"]["simd"]) == "scalar"
+    for k in runs[None].files:
+        if k != "simd":
+            assert np.array_equal(runs[None][k], runs["scalar"][k]), k
+    bad = subprocess.run([sys.executable, "-c", "import pixelray._core"], env={**env, "PIXELRAY_SIMD": "sse"}, capture_output=True, text=True)
+    assert bad.returncode != 0 and "PIXELRAY_SIMD" in bad.stderr and "scalar, avx2 or avx512" in bad.stderr

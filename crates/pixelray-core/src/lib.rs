@@ -17,7 +17,7 @@
 
 pub mod error;
 pub mod geom;
-mod lanes;
+pub mod lanes;
 pub mod lsi;
 pub mod ortho3;
 pub mod pri;
