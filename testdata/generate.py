@@ -178,6 +178,23 @@ def write(out: Path, registry_path: Path) -> None:
                 (out / "render" / mode).mkdir(parents=True, exist_ok=True)
                 np.save(out / "render" / mode / f"{name}_view{k}.npy", v[mode].astype(np.float32))
         print(f"wrote case {name}: {len(views)} views")
+    (out / "render" / "offsample" / "choice.json").write_text(json.dumps(sample_choice(), indent=1) + "\n")
+
+
+def sample_choice() -> dict:
+    """Which samples a view between them takes, and their blend weights (`lsi::nearest_samples`,
+    `lsi::blend_weights`), for directions on, between and off the level-2 samples: the client's
+    mirror (web/src/ui/sphere.ts) is held to it."""
+    dirs = [[float(c) for c in v] for v in _core.view_sphere("icosahedron", 2)[0]]
+    unit = lambda v: [float(c) for c in np.asarray(v, np.float64) / np.linalg.norm(v)]  # noqa: E731
+    rng = np.random.default_rng(11)
+    queries = [dirs[5], unit(np.add(dirs[0], dirs[1])), unit(np.add(np.add(dirs[3], dirs[7]), dirs[9])), unit([0.3, -0.5, 0.8])]
+    queries += [unit(rng.normal(size=3)) for _ in range(6)]
+    out = []
+    for q in queries:
+        near = _core.nearest_samples(dirs, q, 3)
+        out.append({"direction": q, "k": 3, "near": [[int(i), float(a)] for i, a in near], "weights": _core.blend_weights([a for _, a in near])})
+    return {"level": 2, "dirs": dirs, "queries": out}
 
 
 def check() -> int:

@@ -6,7 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["__version__", "registry", "simd", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths", "decode_depths",
-           "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "warp_render", "lsi_images", "mm_slab_values"]
+           "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "nearest_samples", "blend_weights", "warp_render", "lsi_images", "mm_slab_values"]
 
 __version__: str
 
@@ -82,6 +82,8 @@ def lsi_images(sample: ViewSample, *, dims: list[int], spacing: list[float], dir
 def mm_slab_values(sample: ViewSample, *, dims: list[int], spacing: list[float], direction: list[float], up: list[float],
                    slabs: int) -> tuple[npt.NDArray[np.float32], list[float]]: ...
 
+def nearest_samples(dirs: list[list[float]], direction: list[float], k: int) -> list[tuple[int, float]]: ...
+def blend_weights(angles_deg: list[float]) -> list[float]: ...
 def ortho3_axis(volume: Volume, axis: int, *, simplifier: str = "lokovic_veach", epsilon: float = 0.005) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]: ...
 
 @final

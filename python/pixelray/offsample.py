@@ -45,23 +45,18 @@ def _unit(v, what: str) -> np.ndarray:
 
 
 def nearest_views(store: Store, direction, k: int = 1) -> list[tuple[View, float]]:
-    """The `k` view samples closest in angle to `direction`, with their angles in degrees."""
+    """The `k` view samples closest in angle to `direction`, with their angles in degrees
+    (`lsi::nearest_samples`, the client's choice too)."""
     d = _unit(direction, "direction")
     if not store.views:
         raise PixelrayError(f"{store.path}: has no views yet.")
-    dirs = np.array([v.direction for v in store.views], dtype=np.float64)
-    ang = np.degrees(np.arccos(np.clip(dirs @ d, -1.0, 1.0)))
-    order = np.argsort(ang, kind="stable")[:k]
-    return [(store.views[i], float(ang[i])) for i in order]
+    dirs = [list(map(float, v.direction)) for v in store.views]
+    return [(store.views[i], float(a)) for i, a in _core.nearest_samples(dirs, list(d), int(k))]
 
 
 def blend_weights(angles_deg: list[float]) -> list[float]:
-    """Inverse-angle weights (a sample the view sits on takes all the weight)."""
-    a = np.asarray(angles_deg, dtype=np.float64)
-    if np.any(a < 1e-6):
-        return [1.0 if x < 1e-6 else 0.0 for x in a]
-    w = 1.0 / a
-    return list(w / w.sum())
+    """Inverse-angle weights; samples the view sits on share all the weight (`lsi::blend_weights`)."""
+    return list(_core.blend_weights([float(a) for a in angles_deg]))
 
 
 def render_view(store: Store | str | os.PathLike, *, direction, up=None, method: str, mode: str, tf="grey_ramp",

@@ -67,3 +67,16 @@ def test_goldens_check_regenerates_and_finds_a_changed_golden(tmp_path, monkeypa
     assert generate.check() == 1
     err = capsys.readouterr().err
     assert "render/mip/blobs_view0.npy: differs" in err and "cases/shell/view1_ls_counts.npy: new, not committed" in err
+
+
+def test_the_sample_choice_golden_is_the_core_s_and_render_view_s():
+    """testdata/render/offsample/choice.json (the client's mirror is held to it) reproduces:
+    the core's nearest samples and weights, which `render_view` takes too."""
+    from pixelray import offsample
+    golden = json.loads((TESTDATA / "render" / "offsample" / "choice.json").read_text())
+    assert golden == generate.sample_choice()
+    for q in golden["queries"]:
+        near = _core.nearest_samples(golden["dirs"], q["direction"], q["k"])
+        assert [i for i, _ in near] == [i for i, _ in q["near"]]
+        assert offsample.blend_weights([a for _, a in near]) == q["weights"]
+        assert abs(sum(q["weights"]) - 1) < 1e-12

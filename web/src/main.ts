@@ -13,7 +13,7 @@ import { parseTf, tfTable, type TfPoint, type TransferFunction } from "./tf/mode
 
 const MODES: string[] = [...MM_MODES, ...SPLINE_MODES];
 const isSpline = (m: string) => (SPLINE_MODES as readonly string[]).includes(m);
-import { defaultUp, dot, drag, nearest, type V3 } from "./ui/sphere";
+import { blendWeights, defaultUp, dot, drag, nearest, nearestSamples, type V3 } from "./ui/sphere";
 
 /** Neighbouring view samples prefetched around the one shown. */
 const PREFETCH = 6;
@@ -195,13 +195,6 @@ async function start() {
     }
     return set;
   };
-  /** offsample.py `blend_weights`: inverse angle; a sample the view sits on takes all. */
-  const weights = (angles: number[]) => {
-    if (angles.some((a) => a < 1e-6)) return angles.map((a) => (a < 1e-6 ? 1 : 0));
-    const w = angles.map((a) => 1 / a);
-    const sum = w.reduce((x, y) => x + y, 0);
-    return w.map((x) => x / sum);
-  };
   const drawSample = () => {
     if (isSpline(state.mode)) {
       if (!cache.get(shown)?.splines) {
@@ -233,13 +226,14 @@ async function start() {
     }
     const cam = camera(dir, defaultUp(dir));
     const target = { width: view.width, height: view.height, fb: null };
-    const cached = avail.filter((v) => cache.get(v.id)).map((v) => ({ id: v.id, angle: angleTo(v.id) })).sort((a, b) => a.angle - b.angle);
+    // The cached samples nearest first (lsi::nearest_samples over them).
+    const cached = nearestSamples(dir, avail.filter((v) => cache.get(v.id)), avail.length).map((n) => ({ id: n.view.id, angle: n.angleDeg }));
     if (cached.length && cached[0].angle <= WARP.maxDeg && (state.mode === "emission_absorption" || !isSpline(state.mode))) {
       const near = cached.slice(0, WARP.blend);
       if (!cache.get(near[0].id)!.splines) refetch(near[0].id);
       const ready = near.filter((c) => cache.get(c.id)!.splines);
       if (ready.length) {
-        const w = weights(ready.map((c) => c.angle));
+        const w = blendWeights(ready.map((c) => c.angle));
         if (state.mode === "emission_absorption") {
           lsi.warpLsi(ready.map((c, i) => ({ slabs: lsiOf(c.id), weight: w[i] })), cam, target);
           return "lsi";

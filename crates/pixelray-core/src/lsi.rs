@@ -30,6 +30,32 @@ pub const MAX_SLABS: usize = 64;
 /// quads become edge-on towards 90°).
 pub const MIN_WARP_COS: f64 = 0.2;
 
+/// Which samples a view between them is made from: the `k` sample directions `dirs` (unit
+/// vectors) closest in angle to the unit direction `d`, nearest first (equal angles by index),
+/// with their angles in degrees. The client and `pixelray.render_view` take these.
+pub fn nearest_samples(dirs: &[Vec3], d: Vec3, k: usize) -> Vec<(usize, f64)> {
+    let mut a: Vec<(usize, f64)> = dirs
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| (i, dot(v, d).clamp(-1.0, 1.0).acos().to_degrees()))
+        .collect();
+    a.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+    a.truncate(k);
+    a
+}
+
+/// The weights the warps of samples at `angles_deg` from the view are blended with: inverse
+/// angle, normalised; samples the view sits on (under 1e-6°) share all the weight.
+pub fn blend_weights(angles_deg: &[f64]) -> Vec<f64> {
+    let on = angles_deg.iter().filter(|&&a| a < 1e-6).count();
+    if on > 0 {
+        return angles_deg.iter().map(|&a| if a < 1e-6 { 1.0 / on as f64 } else { 0.0 }).collect();
+    }
+    let w: Vec<f64> = angles_deg.iter().map(|&a| 1.0 / a).collect();
+    let sum: f64 = w.iter().sum();
+    w.iter().map(|&x| x / sum).collect()
+}
+
 /// The `k + 1` slab boundaries in `t`: the depth range of the volume box's corners in this view,
 /// split into `k` equal slabs.
 pub fn slab_edges(cam: &ViewCamera, k: usize) -> Result<Vec<f32>> {
@@ -535,6 +561,31 @@ pub fn mm_from_ls(ls: &LsPri) -> MmPri {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_samples_of_a_view_are_the_nearest_with_inverse_angle_weights() {
+        let n = |v: [f64; 3]| {
+            let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            [v[0] / l, v[1] / l, v[2] / l]
+        };
+        let dirs = [
+            n([1.0, 0.0, 0.0]),
+            n([0.0, 1.0, 0.0]),
+            n([1.0, 1.0, 0.0]),
+            n([1.0, 1.0, 0.0]),
+            n([0.0, 0.0, 1.0]),
+        ];
+        let near = nearest_samples(&dirs, n([1.0, 0.9, 0.0]), 3);
+        // The two equal ones by index, then the x axis.
+        assert_eq!(near.iter().map(|x| x.0).collect::<Vec<_>>(), vec![2, 3, 0]);
+        assert!((near[0].1 - near[1].1).abs() < 1e-12 && near[0].1 < near[2].1);
+        assert!((near[2].1 - 0.9f64.atan().to_degrees()).abs() < 1e-9);
+        let w = blend_weights(&[1.0, 3.0]);
+        assert!((w[0] - 0.75).abs() < 1e-15 && (w[1] - 0.25).abs() < 1e-15);
+        assert_eq!(blend_weights(&[2.0, 0.0, 5e-7]), vec![0.0, 0.5, 0.5]);
+        assert_eq!(blend_weights(&[2.0, 0.0]), vec![0.0, 1.0]);
+        assert_eq!(nearest_samples(&dirs, dirs[4], 9).len(), 5);
+    }
+
     use super::*;
     use crate::geom::VolumeBox;
     use crate::pri::{cast_view, CastParams, Sampling};

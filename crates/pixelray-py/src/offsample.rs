@@ -259,9 +259,24 @@ fn ortho3_axis<'py>(py: Python<'py>, volume: &PyVolume, axis: usize, simplifier:
     Ok((c, flat.into_pyarray(py).reshape([k, 2])?))
 }
 
+/// The `k` of the unit sample directions `dirs` closest in angle to `direction`, nearest first:
+/// `[(index, angle in degrees)]` (`lsi::nearest_samples`).
+#[pyfunction]
+fn nearest_samples(dirs: Vec<[f64; 3]>, direction: [f64; 3], k: usize) -> Vec<(usize, f64)> {
+    pixelray_core::lsi::nearest_samples(&dirs, direction, k)
+}
+
+/// The blend weights of samples at `angles_deg` from the view (`lsi::blend_weights`).
+#[pyfunction]
+fn blend_weights(angles_deg: Vec<f64>) -> Vec<f64> {
+    pixelray_core::lsi::blend_weights(&angles_deg)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyOrtho3>()?;
     m.add_function(wrap_pyfunction!(ortho3_axis, m)?)?;
+    m.add_function(wrap_pyfunction!(nearest_samples, m)?)?;
+    m.add_function(wrap_pyfunction!(blend_weights, m)?)?;
     m.add_function(wrap_pyfunction!(warp_render, m)?)?;
     m.add_function(wrap_pyfunction!(lsi_images, m)?)?;
     m.add_function(wrap_pyfunction!(mm_slab_values, m)?)

@@ -31,15 +31,27 @@ export function drag(dir: V3, up: V3, dx: number, dy: number): V3 {
   return d;
 }
 
+/** lsi::nearest_samples: the `k` views closest in angle to `dir`, nearest first (equal angles in
+ *  the order given), with their angles in degrees (testdata/offsample_choice.json holds both to it). */
+export function nearestSamples<T extends { id: number; direction: V3 }>(dir: V3, views: readonly T[], k: number): { view: T; angleDeg: number }[] {
+  return views
+    .map((view, i) => ({ view, i, angleDeg: (Math.acos(Math.min(1, Math.max(-1, dot(dir, view.direction)))) * 180) / Math.PI }))
+    .sort((a, b) => a.angleDeg - b.angleDeg || a.i - b.i)
+    .slice(0, k)
+    .map(({ view, angleDeg }) => ({ view, angleDeg }));
+}
+
+/** lsi::blend_weights: inverse angle, normalised; samples the view sits on share all the weight. */
+export function blendWeights(anglesDeg: readonly number[]): number[] {
+  const on = anglesDeg.filter((a) => a < 1e-6).length;
+  if (on > 0) return anglesDeg.map((a) => (a < 1e-6 ? 1 / on : 0));
+  const w = anglesDeg.map((a) => 1 / a);
+  const sum = w.reduce((x, y) => x + y, 0);
+  return w.map((x) => x / sum);
+}
+
+/** The view closest in angle to `dir` ([`nearestSamples`] with k = 1). */
 export function nearest(dir: V3, views: { id: number; direction: V3 }[]): { id: number; angleDeg: number } {
-  let best = views[0];
-  let bd = -2;
-  for (const v of views) {
-    const c = dot(dir, v.direction);
-    if (c > bd) {
-      bd = c;
-      best = v;
-    }
-  }
-  return { id: best.id, angleDeg: (Math.acos(Math.min(1, Math.max(-1, bd))) * 180) / Math.PI };
+  const [n] = nearestSamples(dir, views, 1);
+  return { id: n.view.id, angleDeg: n.angleDeg };
 }
