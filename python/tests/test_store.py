@@ -220,3 +220,38 @@ def test_build_on_a_distributed_cluster(blob_npy, tmp_path):
     local = small_build(blob_npy, tmp_path / "local.pri")
     assert pixelray.open_store(remote).complete
     assert tree_digest(remote / "views") == tree_digest(local / "views")
+
+
+from hypothesis import given, settings, strategies as hs  # noqa: E402
+
+
+@settings(max_examples=30, deadline=None, derandomize=True, database=None)
+@given(shape=hs.lists(hs.integers(1, 40), min_size=1, max_size=3), chunk=hs.integers(1, 16), blocks=hs.integers(1, 3),
+       dtype=hs.sampled_from(["u1", "<u2", "<u4", ">u2"]), density=hs.floats(0, 1), sharded=hs.booleans())
+def test_write_array_reads_back_for_any_shape(tmp_path_factory, shape, chunk, blocks, dtype, density, sharded):
+    """Property (Hypothesis, shrinking): whatever the shape, chunking and sparsity, stock zarr
+    reads back what `write_array` wrote, with zarr-python's own metadata."""
+    from pixelray.store.shards import write_array
+    d = tmp_path_factory.mktemp("prop")
+    rng = np.random.default_rng(len(shape) * 1000 + chunk)
+    a = (rng.integers(0, 200, shape) * (rng.random(shape) < density)).astype(dtype)
+    chunks = tuple(min(chunk, s) for s in shape)
+    shards = tuple(c * blocks for c in chunks) if sharded else None
+    write_array(d / "a", a, chunks=chunks, shards=shards, zstd_level=1, dimension_names=[f"d{i}" for i in range(a.ndim)])
+    got = zarr.open_array(str(d / "a"), mode="r")
+    np.testing.assert_array_equal(got[...], a)
+    assert got.dtype == a.dtype.newbyteorder("<") if a.dtype.itemsize > 1 else got.dtype == a.dtype
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
+@given(values=hs.lists(hs.floats(-0.5, 1.5, allow_nan=False), max_size=200), bits=hs.sampled_from([8, 16]))
+def test_scalar_codes_round_trip_within_half_a_code(values, bits):
+    """Property: a scalar's code decodes to within half a code of the clamped scalar, and
+    re-encodes to the same code."""
+    from pixelray.store.format import Quantiser
+    q = Quantiser(bits, 0.1, "<u2")
+    s = np.asarray(values, np.float32)
+    c = q.encode_s(s)
+    back = q.decode_s(c)
+    assert np.all(np.abs(back - np.clip(s, 0, 1)) <= 0.5 / q.s_max + 1e-7)
+    assert np.array_equal(q.encode_s(back), c)

@@ -1,2 +1,3 @@
 //! Integration tests of the core against the oracle (one binary).
+mod properties;
 mod vs_oracle;
