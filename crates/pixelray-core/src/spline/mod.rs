@@ -381,37 +381,7 @@ mod tests {
 
     const EPS: [f32; 5] = [0.0, 0.005, 0.01, 0.02, 0.05];
 
-    #[test]
-    fn every_method_keeps_every_knot_within_eps_with_and_without_pins() {
-        let mut rng = Rng(0x9e3779b97f4a7c15);
-        let (mut out, mut piece, mut pins) = (Vec::new(), Vec::new(), Vec::new());
-        for case in 0..300 {
-            let n = 2 + (rng.next_u64() % 400) as usize;
-            let ray = random_ray(&mut rng, n);
-            for m in Simplifier::ALL {
-                for eps in EPS {
-                    for pinned in [false, true] {
-                        if pinned {
-                            turning_points(&ray, 2.0 * eps.max(0.001), &mut pins);
-                            m.apply_pinned(&ray, eps, &pins, &mut out, &mut piece);
-                        } else {
-                            pins.clear();
-                            m.apply(&ray, eps, &mut out);
-                        }
-                        let e = if m == Simplifier::Colinear { 0.0 } else { eps };
-                        let err = max_vertical_error(&ray, &out);
-                        assert!(err <= e + 3e-6, "{m:?} eps {eps} pinned {pinned} case {case}: error {err}");
-                        assert!(out.windows(2).all(|w| w[0].t < w[1].t), "{m:?}: t not increasing");
-                        assert_eq!(out.first().unwrap().t, ray[0].t);
-                        assert_eq!(out.last().unwrap().t, ray[n - 1].t);
-                        for &i in &pins {
-                            assert!(out.contains(&ray[i as usize]), "{m:?} eps {eps} case {case}: pin {i} moved");
-                        }
-                    }
-                }
-            }
-        }
-    }
+    // Every method's ε bound with and without pins: tests/it/properties.rs (proptest, shrinking).
 
     /// The turning points by a walk over every knot (the definition, for the test below).
     fn turning_points_every_knot(knots: &[Knot], swing: f32) -> Vec<u32> {
