@@ -160,14 +160,18 @@ _SOURCES: dict[str, Any] = {}
 _SOURCES_LOCK = threading.Lock()
 
 
-def _source(req: BrickRequest) -> VolumeSource:
+def _open_source(key: str, open_args: tuple) -> VolumeSource:
+    """The source `key` of this process, opened from `open_args` (path, options) on first use."""
     with _SOURCES_LOCK:
-        src = _SOURCES.get(req.source_key)
+        src = _SOURCES.get(key)
         if src is None:
-            path, kwargs = req.volume_open
-            src = open_volume(path, **dict(kwargs))
-            _SOURCES[req.source_key] = src
+            path, kwargs = open_args
+            src = _SOURCES[key] = open_volume(path, **dict(kwargs))
         return src
+
+
+def _source(req: BrickRequest) -> VolumeSource:
+    return _open_source(req.source_key, req.volume_open)
 
 
 def normalise(a: np.ndarray, value_range: tuple[float, float]) -> np.ndarray:
@@ -657,12 +661,7 @@ def build(
 
 def _range_of(key: str, open_args: tuple, box: Box) -> tuple[float, float, int]:
     """One Dask task: the finite range of the points of `box` (and how many are not finite)."""
-    with _SOURCES_LOCK:
-        src = _SOURCES.get(key)
-        if src is None:
-            path, kwargs = open_args
-            src = _SOURCES[key] = open_volume(path, **dict(kwargs))
-    return finite_range(src.read(box))
+    return finite_range(_open_source(key, open_args).read(box))
 
 
 def _value_range(src: VolumeSource, key: str, open_args: tuple, req: BuildRequest, run: "_Runner", progress: bool, stats: dict) -> tuple[float, float]:
@@ -722,12 +721,7 @@ def _ortho3_slab(key: str, open_args: tuple, box: Box, axes: tuple[int, ...], va
                  simplifier: str, epsilon: float) -> dict:
     """One Dask task: the rays along `axes` of one slab of the volume, as the store's codes
     `{axis: (counts, t codes, s codes)}`."""
-    with _SOURCES_LOCK:
-        src = _SOURCES.get(key)
-        if src is None:
-            path, kwargs = open_args
-            src = _SOURCES[key] = open_volume(path, **dict(kwargs))
-    vol = _core.Volume(np.ascontiguousarray(normalise(src.read(box), value_range)), list(spacing))
+    vol = _core.Volume(np.ascontiguousarray(normalise(_open_source(key, open_args).read(box), value_range)), list(spacing))
     out = {}
     for a in axes:
         counts, knots = _core.ortho3_axis(vol, a, simplifier=simplifier, epsilon=epsilon)
@@ -824,7 +818,7 @@ class _Runner:
                 on_done(r)
                 results.append(r)
             return results
-        with _ProgressCallback(on_done):
+        with _TaskCallback(lambda key, result: on_done(result) if isinstance(key, tuple) and key[0] == "view" else None):
             return self._get(dsk, keys)
 
     def map(self, dsk: dict, keys: list, on_each) -> list:
@@ -836,7 +830,7 @@ class _Runner:
             for _ in as_completed(futures):
                 on_each(None)
             return [f.result() for f in futures]
-        with _EachCallback(on_each):
+        with _TaskCallback(lambda key, _: on_each(key)):
             return self._get(dsk, keys)
 
     def _get(self, dsk: dict, keys: list) -> list:
@@ -861,23 +855,15 @@ def _held(h: _Held) -> Any:
     return h.value
 
 
-class _EachCallback(Callback):
-    def __init__(self, on_each):
+class _TaskCallback(Callback):
+    """Calls `on_task(key, result)` as each task of a local graph ends."""
+
+    def __init__(self, on_task):
         super().__init__()
-        self._on_each = on_each
+        self._on_task = on_task
 
     def _posttask(self, key, result, dsk, state, worker_id):
-        self._on_each(key)
-
-
-class _ProgressCallback(Callback):
-    def __init__(self, on_done):
-        super().__init__()
-        self._on_done = on_done
-
-    def _posttask(self, key, result, dsk, state, worker_id):
-        if isinstance(key, tuple) and key[0] == "view":
-            self._on_done(result)
+        self._on_task(key, result)
 
 
 def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWriter, req: BuildRequest, shape, spacing, local: bool,

@@ -214,6 +214,12 @@ class StoreWriter:
         (self.path / ".build.lock").unlink(missing_ok=True)
 
 
+def ortho3_t_dtype(dims: list, axis: int) -> str:
+    """The dtype of the voxel-index codes (and the counts) of rays along `axis`: a ray has at
+    most one knot per voxel along it."""
+    return "<u2" if dims[axis] < 65536 else "<u4"
+
+
 def ortho3_codes(meta: dict, scalar_bits: int, axis: int, counts: np.ndarray, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """`StoreWriter.ortho3_codes` for a store of root attributes `meta` (a worker's task)."""
     spacing, dims = meta["volume"]["spacing"], meta["volume"]["dims"]
@@ -221,8 +227,7 @@ def ortho3_codes(meta: dict, scalar_bits: int, axis: int, counts: np.ndarray, kn
     idx = np.rint(knots[:, 0].astype(np.float64) / h)
     if idx.size and np.abs(idx * h - knots[:, 0]).max() > 1e-3 * h:
         raise RuntimeError(f"ortho3 axis {'xyz'[axis]}: a knot is not on a voxel")
-    t_dtype = "<u2" if dims[axis] < 65536 else "<u4"
-    q = Quantiser(scalar_bits, h, t_dtype)
+    q = Quantiser(scalar_bits, h, ortho3_t_dtype(dims, axis))
     return q.encode_t(knots[:, 0], np.asarray(counts, np.uint32).ravel()), q.encode_s(knots[:, 1])
 
 
@@ -245,13 +250,12 @@ class Ortho3Writer:
         for a in range(3):
             ua, va = _PLANE_AXES[a]
             cols = int(dims[ua])
-            t_dtype = "<u2" if dims[a] < 65536 else "<u4"
+            t_dtype = ortho3_t_dtype(dims, a)
             rchunk = max(1, min(int(dims[va]), (1 << 16) // max(1, cols)))
             g = self.tmp / "xyz"[a]
             knot = dict(chunks=(KNOT_CHUNK,), shards=(ORTHO3_SHARD_KNOTS,), zstd_level=ZSTD_LEVEL, dimension_names=["knot"], row_shape=())
             self.arrays.append({
-                # A ray has at most one knot per voxel along its axis.
-                "counts": AppendArray(g / "counts", "<u2" if dims[a] < 65536 else "<u4", row_shape=(cols,), chunks=(rchunk, cols), shards=None,
+                "counts": AppendArray(g / "counts", t_dtype, row_shape=(cols,), chunks=(rchunk, cols), shards=None,
                                       zstd_level=ZSTD_LEVEL, dimension_names=["row", "col"]),
                 "t": AppendArray(g / "t", t_dtype, **knot),  # type: ignore[arg-type]
                 "s": AppendArray(g / "s", s_dtype, **knot),  # type: ignore[arg-type]

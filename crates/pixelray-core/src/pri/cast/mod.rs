@@ -262,16 +262,7 @@ pub(crate) fn cast_pixel_mm(
     }
     let k = super::mm::min_max(out);
     let mut mm = [k[0].min(consts[0]), k[1].max(consts[1])];
-    let grid = vol.grid();
-    for sp in &scratch.spans {
-        let inside = sp.block != u32::MAX && {
-            let fb = sp.block as usize;
-            grid.min[fb] >= mm[0] && grid.max[fb] <= mm[1]
-        };
-        if !inside {
-            walk_cells(vol, &ray, sp.t0, sp.t1, eps_t, &mut mm);
-        }
-    }
+    walk_spans(vol, &ray, &scratch.spans, eps_t, &mut mm);
     mm
 }
 
@@ -348,16 +339,7 @@ pub(crate) fn cast_part(
     let mut mm = [k[0].min(consts[0]), k[1].max(consts[1])];
     if exact && !out.is_empty() {
         if let Sampling::Uniform { .. } = sampling {
-            let grid = vol.grid();
-            for sp in &scratch.spans {
-                let inside = sp.block != u32::MAX && {
-                    let fb = sp.block as usize;
-                    grid.min[fb] >= mm[0] && grid.max[fb] <= mm[1]
-                };
-                if !inside {
-                    walk_cells(vol, &ray, sp.t0, sp.t1, eps_t, &mut mm);
-                }
-            }
+            walk_spans(vol, &ray, &scratch.spans, eps_t, &mut mm);
         } else {
             walk_cells(vol, &ray, st.ta, st.tb, eps_t, &mut mm);
         }

@@ -117,3 +117,19 @@ pub(super) fn walk_cells(vol: &Volume, ray: &Ray, t0: f64, t1: f64, eps_t: f64, 
         true
     });
 }
+
+/// Widen `mm` by the trilinear scalar's extrema on the ray's stretches in non-constant blocks
+/// (`spans`, as the block walk lists them): a block whose grid values lie inside `mm` cannot
+/// widen it, so only the others are walked cell by cell.
+pub(super) fn walk_spans(vol: &Volume, ray: &Ray, spans: &[BlockSpan], eps_t: f64, mm: &mut [f32; 2]) {
+    let grid = vol.grid();
+    for sp in spans {
+        let inside = sp.block != u32::MAX && {
+            let fb = sp.block as usize;
+            grid.min[fb] >= mm[0] && grid.max[fb] <= mm[1]
+        };
+        if !inside {
+            walk_cells(vol, ray, sp.t0, sp.t1, eps_t, mm);
+        }
+    }
+}
