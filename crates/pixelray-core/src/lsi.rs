@@ -18,7 +18,7 @@
 
 use crate::geom::{dot, sub, Vec3, ViewCamera};
 use crate::pri::{knot_offsets, LsPri, MmPri};
-use crate::render::{Accumulator, AccumulatorUser, Mode, Renderer, Rgba};
+use crate::render::{AccumulatorUser, FastPaths, Mode, Renderer, Rgba};
 use crate::spline::Knot;
 use crate::{Error, Result};
 use rayon::prelude::*;
@@ -142,7 +142,7 @@ struct LsiPass<'a> {
 
 impl AccumulatorUser for LsiPass<'_> {
     type Out = Vec<Vec<Rgba>>;
-    fn run<A: Accumulator, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> Vec<Vec<Rgba>> {
+    fn run<A: FastPaths, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> Vec<Vec<Rgba>> {
         let k = self.edges.len() - 1;
         let (ls, off, edges) = (self.ls, self.off, self.edges);
         (0..ls.counts.len())
@@ -464,6 +464,84 @@ pub struct MmWarpSource<'a> {
     pub weight: f64,
 }
 
+/// How a view between the samples is made from them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WarpMethod {
+    /// Warped layered slab images (`emission_absorption`).
+    Lsi,
+    /// Warped MM slabs (`mip`, `mop`, `minip`).
+    MmSlabs,
+}
+
+impl WarpMethod {
+    pub const ALL: [WarpMethod; 2] = [WarpMethod::Lsi, WarpMethod::MmSlabs];
+    pub fn name(self) -> &'static str {
+        match self {
+            WarpMethod::Lsi => "lsi",
+            WarpMethod::MmSlabs => "mm_slabs",
+        }
+    }
+    pub fn parse(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| Error::InvalidParameter(format!("unknown warp method '{s}' (expected lsi or mm_slabs)")))
+    }
+}
+
+/// A view sample as a warp takes it: its PRIs, its camera and its blend weight.
+pub struct WarpInput<'a> {
+    pub ls: &'a LsPri,
+    pub mm: &'a MmPri,
+    pub camera: &'a ViewCamera,
+    pub weight: f64,
+}
+
+/// Render `dst` from nearby view samples by `method` with `k` slabs each: every sample's
+/// slabs ([`compute_lsi`] or [`compute_mm_slabs`]), warped and blended by weight.
+pub fn warp_render(renderer: &Renderer, method: WarpMethod, sources: &[WarpInput], dst: &ViewCamera, k: usize) -> Result<Vec<Rgba>> {
+    match method {
+        WarpMethod::Lsi => {
+            let lsis = sources
+                .iter()
+                .map(|s| compute_lsi(renderer, s.ls, s.camera, k))
+                .collect::<Result<Vec<_>>>()?;
+            let src: Vec<WarpSource> = lsis
+                .iter()
+                .zip(sources)
+                .map(|(lsi, s)| WarpSource {
+                    lsi,
+                    camera: s.camera,
+                    weight: s.weight,
+                })
+                .collect();
+            warp_lsi(&src, dst)
+        }
+        WarpMethod::MmSlabs => {
+            if !renderer.settings.mode.uses_mm() {
+                return Err(Error::InvalidParameter(format!(
+                    "MM slabs render mip, mop or minip, not {}",
+                    renderer.settings.mode.name()
+                )));
+            }
+            let slabs = sources
+                .iter()
+                .map(|s| compute_mm_slabs(s.ls, Some(s.mm), s.camera, k))
+                .collect::<Result<Vec<_>>>()?;
+            let src: Vec<MmWarpSource> = slabs
+                .iter()
+                .zip(sources)
+                .map(|(slabs, s)| MmWarpSource {
+                    slabs,
+                    camera: s.camera,
+                    weight: s.weight,
+                })
+                .collect();
+            warp_mm_slabs(renderer, &src, dst)
+        }
+    }
+}
+
 /// Off-sample `mip`, `mop` or `minip` from layered MM slabs: each slab's texels are classified
 /// with `renderer`'s range-max table, filtered bilinearly, and combined over slabs with MAX of
 /// the intensity (`mip`), of the opacity (`mop`, keeping that fragment's colour) or MIN of the
@@ -708,6 +786,51 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn warp_render_composes_the_slabs_and_their_warp() {
+        let vol = blob();
+        let (cam, v) = sample(&vol, [0.3, -0.8, 0.5]);
+        let dst = ViewCamera::new(vol.vbox, [0.35, -0.75, 0.55], None, 24).unwrap();
+        let input = [WarpInput {
+            ls: &v.ls,
+            mm: &v.mm,
+            camera: &cam,
+            weight: 1.0,
+        }];
+        let ea = Renderer::new(&tf(), Settings::new(Mode::EmissionAbsorption)).unwrap();
+        let lsi = compute_lsi(&ea, &v.ls, &cam, 6).unwrap();
+        let want = warp_lsi(
+            &[WarpSource {
+                lsi: &lsi,
+                camera: &cam,
+                weight: 1.0,
+            }],
+            &dst,
+        )
+        .unwrap();
+        assert_eq!(warp_render(&ea, WarpMethod::Lsi, &input, &dst, 6).unwrap(), want);
+        let mip = Renderer::new(&tf(), Settings::new(Mode::Mip)).unwrap();
+        let sl = compute_mm_slabs(&v.ls, Some(&v.mm), &cam, 6).unwrap();
+        let want = warp_mm_slabs(
+            &mip,
+            &[MmWarpSource {
+                slabs: &sl,
+                camera: &cam,
+                weight: 1.0,
+            }],
+            &dst,
+        )
+        .unwrap();
+        assert_eq!(warp_render(&mip, WarpMethod::MmSlabs, &input, &dst, 6).unwrap(), want);
+        // Each method refuses the other's modes, by name.
+        let e = warp_render(&mip, WarpMethod::Lsi, &input, &dst, 6).unwrap_err().to_string();
+        assert!(e.contains("emission_absorption, not mip"), "{e}");
+        let e = warp_render(&ea, WarpMethod::MmSlabs, &input, &dst, 6).unwrap_err().to_string();
+        assert!(e.contains("mip, mop or minip, not emission_absorption"), "{e}");
+        assert_eq!(WarpMethod::parse("mm_slabs").unwrap(), WarpMethod::MmSlabs);
+        assert!(WarpMethod::parse("slabs").unwrap_err().to_string().contains("lsi or mm_slabs"));
     }
 
     #[test]

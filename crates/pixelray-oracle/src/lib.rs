@@ -39,6 +39,16 @@ pub enum Depth {
 }
 
 impl Depth {
+    /// From its kind and numbers: `ramp` (near, far), `exponential` (density) or `spline`
+    /// (u0, d0, u1, d1, ...).
+    pub fn parse(kind: &str, p: &[f64]) -> Result<Depth, String> {
+        Ok(match (kind, p.len()) {
+            ("ramp", 2) => Depth::Ramp { near: p[0], far: p[1] },
+            ("exponential", 1) => Depth::Exponential { density: p[0] },
+            ("spline", n) if n >= 2 && n % 2 == 0 => Depth::Spline(p.chunks(2).map(|c| (c[0], c[1])).collect()),
+            _ => return Err(format!("the oracle has no depth function '{kind}' with {} numbers", p.len())),
+        })
+    }
     fn eval(&self, u: f64) -> f64 {
         match self {
             Depth::Ramp { near, far } => near + (far - near) * u,
@@ -83,6 +93,26 @@ pub enum Mode {
     Absorption,
     EmissionAbsorption,
     Average,
+}
+
+impl Mode {
+    /// The mode by name; `larger`: MOP's ties go to the larger scalar; `depth` for the
+    /// depth-shaded modes, `threshold` and `prominence` for lmip.
+    pub fn parse(name: &str, larger: bool, depth: Depth, threshold: f64, prominence: f64) -> Result<Mode, String> {
+        Ok(match name {
+            "mip" => Mode::Mip,
+            "mop" => Mode::Mop { larger },
+            "minip" => Mode::Minip,
+            "dsmip_simple" => Mode::DsmipSimple(depth),
+            "dsmip" => Mode::Dsmip(depth),
+            "lmip" => Mode::Lmip { threshold, prominence },
+            "emission" => Mode::Emission,
+            "absorption" => Mode::Absorption,
+            "average" => Mode::Average,
+            "emission_absorption" => Mode::EmissionAbsorption,
+            _ => return Err(format!("the oracle has no mode '{name}'")),
+        })
+    }
 }
 
 pub struct Oracle<'a> {

@@ -9,9 +9,7 @@ use pyo3::prelude::*;
 #[pyo3(signature = (base, level))]
 #[allow(clippy::type_complexity)]
 fn view_sphere<'py>(
-    py: Python<'py>,
-    base: &str,
-    level: u32,
+    py: Python<'py>, base: &str, level: u32,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<u8>>, Vec<(f64, f64, f64)>)> {
     let s = ViewSphere::new(BaseSolid::parse(base).py_err()?, level).py_err()?;
     let n = s.vertices.len();
@@ -29,11 +27,7 @@ fn view_sphere<'py>(
 #[pyo3(signature = (base, level, direction, k))]
 fn nearest_views(base: &str, level: u32, direction: [f64; 3], k: usize) -> PyResult<Vec<(usize, f64)>> {
     let s = ViewSphere::new(BaseSolid::parse(base).py_err()?, level).py_err()?;
-    Ok(s.nearest(direction, k, level)
-        .py_err()?
-        .into_iter()
-        .map(|(i, a)| (i, a.to_degrees()))
-        .collect())
+    Ok(s.nearest(direction, k, level).py_err()?.into_iter().map(|(i, a)| (i, a.to_degrees())).collect())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -1,14 +1,8 @@
+use crate::convert::{knot_array, knots_from};
 use crate::error::{value_error, IntoPy};
-use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
-use pixelray_core::spline::{check_epsilon, Knot, Simplifier};
+use numpy::{PyArray2, PyReadonlyArray2};
+use pixelray_core::spline::{check_epsilon, Simplifier};
 use pyo3::prelude::*;
-
-pub fn knots_from(a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<Knot>> {
-    if a.shape()[1] != 2 {
-        return Err(value_error("knots must be an array of shape (K, 2) holding (t, s)"));
-    }
-    Ok(a.as_array().rows().into_iter().map(|r| Knot { t: r[0], s: r[1] }).collect())
-}
 
 /// Simplify one spline `(K, 2)` with a named method and threshold.
 #[pyfunction]
@@ -22,9 +16,7 @@ fn simplify<'py>(py: Python<'py>, knots: PyReadonlyArray2<'_, f32>, method: &str
     let eps = check_epsilon(epsilon).py_err()?;
     let mut out = Vec::new();
     m.apply(&k, eps, &mut out);
-    let n = out.len();
-    let flat: Vec<f32> = out.iter().flat_map(|k| [k.t, k.s]).collect();
-    flat.into_pyarray(py).reshape([n, 2])
+    knot_array(py, out)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -1,6 +1,9 @@
 use crate::error::IntoPy;
-use pixelray_core::tf::{RangeMaxTable, TableKind, TfPoint, TfTable, TieRule, TransferFunction};
+use pixelray_core::registry::Value;
+use pixelray_core::render::{Renderer, Settings};
+use pixelray_core::tf::{RangeMaxTable, TfPoint, TfTable, TieRule, TransferFunction};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 /// A transfer function ready for rendering: knot list `[(s, r, g, b, a), ...]`, density
 /// scale, table size and MOP tie rule (`"smaller"` or `"larger"`).
@@ -17,22 +20,14 @@ impl PyTransferFunction {
     #[new]
     #[pyo3(signature = (points, *, density_scale=1.0, table_size=4096, tie="smaller"))]
     fn new(points: Vec<(f32, f32, f32, f32, f32)>, density_scale: f64, table_size: usize, tie: &str) -> PyResult<Self> {
-        let pts = points
-            .into_iter()
-            .map(|(s, r, g, b, a)| TfPoint { s, rgba: [r, g, b, a] })
-            .collect();
+        let pts = points.into_iter().map(|(s, r, g, b, a)| TfPoint { s, rgba: [r, g, b, a] }).collect();
         let tf = TransferFunction::new(pts, density_scale).py_err()?;
         let tie = TieRule::parse(tie).py_err()?;
         if !(256..=65536).contains(&table_size) {
             return Err(crate::error::value_error(format!("table size {table_size} must be 256..65536")));
         }
         let table = tf.table(table_size).py_err()?;
-        Ok(PyTransferFunction {
-            tf,
-            table,
-            tie,
-            table_size,
-        })
+        Ok(PyTransferFunction { tf, table, tie, table_size })
     }
     /// RGBA at each scalar.
     fn eval(&self, s: Vec<f32>) -> Vec<[f32; 4]> {
@@ -42,13 +37,23 @@ impl PyTransferFunction {
     fn range_max(&self, s1: f32, s2: f32) -> [f32; 4] {
         RangeMaxTable::sparse(self.table.clone(), self.tie).query(s1, s2)
     }
-    /// The same query through a table of another kind (sample, interval, tree, sparse, grid2d).
-    fn range_max_with(&self, kind: &str, s1: Vec<f32>, s2: Vec<f32>) -> PyResult<Vec<[f32; 4]>> {
-        let t = RangeMaxTable::new(self.table.clone(), self.tie, TableKind::parse(kind).py_err()?).py_err()?;
-        Ok(s1.into_iter().zip(s2).map(|(a, b)| t.query(a, b)).collect())
-    }
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTransferFunction>()
+}
+
+impl PyTransferFunction {
+    /// The settings of a render in `mode` with this TF (its tie rule and table size) and
+    /// options by name (`Settings::from_options`).
+    pub fn settings(&self, mode: &str, mut opts: Vec<(String, Value)>) -> PyResult<Settings> {
+        opts.push(("tie".into(), Value::Str(self.tie.name().into())));
+        opts.push(("table_px".into(), Value::Int(self.table_size as i64)));
+        Settings::from_options(mode, &opts).py_err()
+    }
+    /// A renderer in `mode` with this TF and keyword options.
+    pub fn renderer(&self, mode: &str, opts: Option<&Bound<'_, PyDict>>) -> PyResult<Renderer> {
+        let s = self.settings(mode, crate::convert::options(opts)?)?;
+        Renderer::with_table(&self.tf, self.table.clone(), s).py_err()
+    }
 }

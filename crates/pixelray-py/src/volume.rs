@@ -1,8 +1,9 @@
-use crate::error::{value_error, IntoPy};
+use crate::error::IntoPy;
 use numpy::{PyReadonlyArray3, PyUntypedArrayMethods};
-use pixelray_core::geom::ViewCamera;
+use pixelray_core::geom::{ViewCamera, VolumeBox};
 use pixelray_core::volume::Volume;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 /// A normalised volume held by the core: `data` is float32 `(z, y, x)`, values in [0, 1],
 /// `spacing` is `(x, y, z)`.
@@ -33,22 +34,10 @@ impl PyVolume {
     fn spacing(&self) -> [f64; 3] {
         self.inner.vbox.spacing
     }
-    /// Fraction of min–max blocks that are constant (skipped exactly by the cast loop).
-    #[getter]
-    fn constant_block_fraction(&self) -> f64 {
-        let g = self.inner.grid();
-        g.constant.iter().filter(|&&c| c).count() as f64 / g.constant.len() as f64
-    }
     /// The resolved camera of a view: a dict of direction, up, right, pixel_size, depth,
     /// center, radius.
     #[pyo3(signature = (direction, up, image_px))]
-    fn camera<'py>(
-        &self,
-        py: Python<'py>,
-        direction: [f64; 3],
-        up: Option<[f64; 3]>,
-        image_px: usize,
-    ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    fn camera<'py>(&self, py: Python<'py>, direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize) -> PyResult<Bound<'py, PyDict>> {
         camera_dict(py, ViewCamera::new(self.inner.vbox, direction, up, image_px).py_err()?)
     }
 }
@@ -58,40 +47,27 @@ impl PyVolume {
 #[pyfunction]
 #[pyo3(signature = (dims, spacing, direction, up, image_px))]
 fn camera<'py>(
-    py: Python<'py>,
-    dims: [usize; 3],
-    spacing: [f64; 3],
-    direction: [f64; 3],
-    up: Option<[f64; 3]>,
-    image_px: usize,
-) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-    let vbox = pixelray_core::geom::VolumeBox::new(dims, spacing).py_err()?;
-    camera_dict(py, ViewCamera::new(vbox, direction, up, image_px).py_err()?)
+    py: Python<'py>, dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    camera_dict(py, volume_cam(dims, spacing, direction, up, image_px)?)
 }
 
-fn camera_dict(py: Python<'_>, c: ViewCamera) -> PyResult<Bound<'_, pyo3::types::PyDict>> {
-    let image_px = c.image_px;
-    {
-        let d = pyo3::types::PyDict::new(py);
-        d.set_item("direction", c.direction)?;
-        d.set_item("up", c.up)?;
-        d.set_item("right", c.right)?;
-        d.set_item("pixel_size", c.pixel_size())?;
-        d.set_item("depth", c.depth())?;
-        d.set_item("center", c.vbox.center())?;
-        d.set_item("radius", c.vbox.radius())?;
-        d.set_item("image_px", image_px)?;
-        Ok(d)
-    }
+/// The camera of a view of a volume of `dims` (x, y, z) points and `spacing`.
+pub fn volume_cam(dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize) -> PyResult<ViewCamera> {
+    ViewCamera::new(VolumeBox::new(dims, spacing).py_err()?, direction, up, image_px).py_err()
 }
 
-impl PyVolume {
-    pub fn cam(&self, direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize) -> PyResult<ViewCamera> {
-        if image_px == 0 {
-            return Err(value_error("image size must be positive"));
-        }
-        ViewCamera::new(self.inner.vbox, direction, up, image_px).py_err()
-    }
+fn camera_dict(py: Python<'_>, c: ViewCamera) -> PyResult<Bound<'_, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("direction", c.direction)?;
+    d.set_item("up", c.up)?;
+    d.set_item("right", c.right)?;
+    d.set_item("pixel_size", c.pixel_size())?;
+    d.set_item("depth", c.depth())?;
+    d.set_item("center", c.vbox.center())?;
+    d.set_item("radius", c.vbox.radius())?;
+    d.set_item("image_px", c.image_px)?;
+    Ok(d)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

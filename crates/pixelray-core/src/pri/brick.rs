@@ -56,6 +56,8 @@ pub struct PartRef<'a> {
 /// the tile) the MM-PRI value and the LS-PRI and RLS-PRI knot lists, concatenated.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TilePri {
+    /// The tile's rows and columns (edge tiles are cut to the image).
+    pub shape: [usize; 2],
     pub mm: Vec<[f32; 2]>,
     pub ls_counts: Vec<u32>,
     pub ls_knots: Vec<Knot>,
@@ -353,7 +355,10 @@ pub fn merge_tile(parts: &[PartRef<'_>], image_px: usize, tile: usize, p: &CastP
             },
         )
         .collect();
-    let mut out = TilePri::default();
+    let mut out = TilePri {
+        shape: [hgt, w],
+        ..TilePri::default()
+    };
     for r in rows {
         out.mm.extend(r.mm);
         out.ls_counts.extend(r.ls_counts);

@@ -16,6 +16,25 @@ pub struct RlsPri {
     pub run_start: Vec<u8>,
 }
 
+impl RlsPri {
+    /// An RLS-PRI from its knot lists (as an LS-PRI holds them) and its run-start flags.
+    pub fn from_runs(lists: crate::pri::LsPri, run_start: Vec<u8>) -> RlsPri {
+        let crate::pri::LsPri {
+            image_px,
+            tile_px,
+            counts,
+            knots,
+        } = lists;
+        RlsPri {
+            image_px,
+            tile_px,
+            counts,
+            knots,
+            run_start,
+        }
+    }
+}
+
 /// Append the RLS runs of one spline to `knots` / `run_start`.
 pub fn reduce(spline: &[Knot], knots: &mut Vec<Knot>, run_start: &mut Vec<u8>) {
     let Some(&first) = spline.first() else { return };

@@ -3,7 +3,7 @@
 //! white background (`I₀ = 1`) it shows `I₀ · exp(−τ)`.
 
 use super::Opacity;
-use super::{Accumulator, KnotRange, Rgba};
+use super::{Accumulator, FastPaths, KnotRange, Rgba};
 use crate::spline::Knot;
 use crate::tf::levels::ClearMask16;
 use crate::tf::preint::IntegralTable;
@@ -31,9 +31,6 @@ impl Accumulator for Absorption<'_> {
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, &self.opacity).then_some([0.0; 4])
     }
-    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
-        Some((self.opacity.clear_cells(m)?, [0.0; 4]))
-    }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         self.tau += self.ext.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at)[0];
@@ -43,14 +40,20 @@ impl Accumulator for Absorption<'_> {
         self.tau += self.ext.sum_along(k, &mut self.at)[0];
         true
     }
+    fn finish(&mut self) -> Rgba {
+        [0.0, 0.0, 0.0, (1.0 - (-self.tau).exp()) as f32]
+    }
+}
+
+impl FastPaths for Absorption<'_> {
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.opacity.clear_cells(m)?, [0.0; 4]))
+    }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
         let Some(v) = self.ext.sum_levels(k, levels) else {
             return self.run(k);
         };
         self.tau += v[0];
         true
-    }
-    fn finish(&mut self) -> Rgba {
-        [0.0, 0.0, 0.0, (1.0 - (-self.tau).exp()) as f32]
     }
 }

@@ -1,7 +1,7 @@
 //! Average intensity along the ray: `∫ a dt / (t_out − t_in)`, from the running integral of
 //! the opacity level (exact for linear segments), as grey.
 
-use super::{Accumulator, Rgba};
+use super::{Accumulator, FastPaths, Rgba};
 use crate::spline::Knot;
 use crate::tf::preint::IntegralTable;
 
@@ -41,16 +41,19 @@ impl Accumulator for Average<'_> {
         self.sum += self.a.sum_along(k, &mut self.at)[0];
         true
     }
+    /// The mean over the ray's length, from its first knot to its last (set in `begin`).
+    fn finish(&mut self) -> Rgba {
+        let v = if self.len > 0.0 { self.sum / self.len } else { self.first } as f32;
+        [v, v, v, 1.0]
+    }
+}
+
+impl FastPaths for Average<'_> {
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
         let Some(v) = self.a.sum_levels(k, levels) else {
             return self.run(k);
         };
         self.sum += v[0];
         true
-    }
-    /// The mean over the ray's length, from its first knot to its last (set in `begin`).
-    fn finish(&mut self) -> Rgba {
-        let v = if self.len > 0.0 { self.sum / self.len } else { self.first } as f32;
-        [v, v, v, 1.0]
     }
 }

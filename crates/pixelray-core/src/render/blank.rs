@@ -107,7 +107,7 @@ impl Opacity<'_> {
         }
     }
     /// On `m` levels, the ranges of two levels or more where the opacity is zero, ready for
-    /// sixteen tests at once, where they are a few intervals ([`Accumulator::blank_levels`]).
+    /// sixteen tests at once, where they are a few intervals ([`FastPaths::blank_levels`]).
     pub fn clear_cells(&self, m: usize) -> Option<ClearMask16> {
         match self {
             Opacity::Levels(l) if l.levels() == m => l.clear_cells().map(|iv| iv.mask16()),

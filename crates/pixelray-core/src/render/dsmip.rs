@@ -12,7 +12,7 @@
 //! with a decreasing `d` the walk stops once `T_max` of the whole spline times the weight at
 //! the current depth cannot beat it.
 
-use super::{table_points, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
+use super::{table_points, Accumulator, DepthSpline, FastPaths, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::levels::{level_range17, set16, ClearMask16, LevelMax};
 use crate::tf::{RangeMaxTable, SplineRangeMax, TfPoint};
@@ -258,10 +258,6 @@ fn piece_lin(p: &[TfPoint], a: Knot, b: Knot, e: LinEnds, da: f32, db: f32, i: f
 }
 
 impl Accumulator for Dsmip<'_> {
-    /// No intensity on the pixel's range: black.
-    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
-        Some((self.levels.as_ref()?.clear_cells(m)?, [0.0, 0.0, 0.0, 1.0]))
-    }
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         match self.levels {
             Some(o) => super::below(mm, knots, 0.0, false, &o),
@@ -276,6 +272,21 @@ impl Accumulator for Dsmip<'_> {
         }
         self.seed_first(knots);
     }
+    fn segment(&mut self, a: Knot, b: Knot) -> bool {
+        let i = self.tmax(a.s, b.s);
+        self.bounded(a, b, i, None)
+    }
+    fn finish(&mut self) -> Rgba {
+        let v = self.best;
+        [v, v, v, 1.0]
+    }
+}
+
+impl FastPaths for Dsmip<'_> {
+    /// No intensity on the pixel's range: black.
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.levels.as_ref()?.clear_cells(m)?, [0.0, 0.0, 0.0, 1.0]))
+    }
     /// The spline's range max from its level range (what [`Self::begin`] finds on the knots).
     fn begin_levels(&mut self, mm: [f32; 2], knots: &[Knot], range: [u8; 2], m: usize) {
         match self.levels {
@@ -285,10 +296,6 @@ impl Accumulator for Dsmip<'_> {
             }
             _ => self.begin(mm, knots),
         }
-    }
-    fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        let i = self.tmax(a.s, b.s);
-        self.bounded(a, b, i, None)
     }
     /// [`Self::segment`] with the range max read at the levels.
     fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
@@ -305,10 +312,6 @@ impl Accumulator for Dsmip<'_> {
     }
     fn runs_levels(&mut self, k: &[Knot], starts: &[u8], levels: &[u8], exact: bool) -> bool {
         self.walk_levels(k, Some(starts), levels, exact)
-    }
-    fn finish(&mut self) -> Rgba {
-        let v = self.best;
-        [v, v, v, 1.0]
     }
 }
 

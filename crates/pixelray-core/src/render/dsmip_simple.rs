@@ -11,7 +11,7 @@
 //! lies inside a plateau at `I` whose ends are, and between two visited entries at `I` the
 //! opacity is monotone, so constant: the plateau is weighted whole.
 
-use super::{table_points_among, Accumulator, DepthSpline, KnotRange, Opacity, Rgba};
+use super::{table_points_among, Accumulator, DepthSpline, FastPaths, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::levels::{level_range17, ClearMask16};
 use crate::tf::RangeMaxTable;
@@ -49,9 +49,6 @@ impl Accumulator for DsmipSimple<'_> {
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, &self.op).then_some([0.0, 0.0, 0.0, 1.0])
     }
-    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
-        Some((self.op.clear_cells(m)?, [0.0, 0.0, 0.0, 1.0]))
-    }
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
         let [lo, hi] = crate::pri::mm::min_max(knots);
         if lo <= hi {
@@ -62,16 +59,6 @@ impl Accumulator for DsmipSimple<'_> {
             self.found = true;
         }
         self.first_knot(knots);
-    }
-    /// The spline's range max from its level range (what [`Self::begin`] finds on the knots).
-    fn begin_levels(&mut self, mm: [f32; 2], knots: &[Knot], range: [u8; 2], m: usize) {
-        match self.op {
-            Opacity::Levels(lm) if lm.levels() == m && range[0] <= range[1] && knots.len() > 1 => {
-                self.global = lm.max(range[0], range[1]);
-                self.first_knot(knots);
-            }
-            _ => self.begin(mm, knots),
-        }
     }
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         if self.found && self.d.decreasing {
@@ -103,6 +90,26 @@ impl Accumulator for DsmipSimple<'_> {
             }
         }
         true
+    }
+    fn finish(&mut self) -> Rgba {
+        let v = if self.found { self.global * self.best_w } else { 0.0 };
+        [v, v, v, 1.0]
+    }
+}
+
+impl FastPaths for DsmipSimple<'_> {
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.op.clear_cells(m)?, [0.0, 0.0, 0.0, 1.0]))
+    }
+    /// The spline's range max from its level range (what [`Self::begin`] finds on the knots).
+    fn begin_levels(&mut self, mm: [f32; 2], knots: &[Knot], range: [u8; 2], m: usize) {
+        match self.op {
+            Opacity::Levels(lm) if lm.levels() == m && range[0] <= range[1] && knots.len() > 1 => {
+                self.global = lm.max(range[0], range[1]);
+                self.first_knot(knots);
+            }
+            _ => self.begin(mm, knots),
+        }
     }
     fn segment_levels(&mut self, a: Knot, b: Knot, la: u8, lb: u8) -> bool {
         if self.found && self.d.decreasing {
@@ -154,10 +161,6 @@ impl Accumulator for DsmipSimple<'_> {
             i += 16;
         }
         true
-    }
-    fn finish(&mut self) -> Rgba {
-        let v = if self.found { self.global * self.best_w } else { 0.0 };
-        [v, v, v, 1.0]
     }
 }
 

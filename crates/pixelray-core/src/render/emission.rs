@@ -3,7 +3,7 @@
 //! alpha is the largest channel, clamped to 1, so the image composites over black.
 
 use super::Opacity;
-use super::{Accumulator, KnotRange, Rgba};
+use super::{Accumulator, FastPaths, KnotRange, Rgba};
 use crate::spline::Knot;
 use crate::tf::levels::ClearMask16;
 use crate::tf::preint::IntegralTable;
@@ -31,9 +31,6 @@ impl Accumulator for Emission<'_> {
     fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
         super::below(mm, knots, 0.0, false, &self.opacity).then_some([0.0; 4])
     }
-    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
-        Some((self.opacity.clear_cells(m)?, [0.0; 4]))
-    }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         let v = self.glow.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at);
@@ -49,6 +46,16 @@ impl Accumulator for Emission<'_> {
         }
         true
     }
+    fn finish(&mut self) -> Rgba {
+        let [r, g, b] = self.sum.map(|x| x as f32);
+        [r, g, b, r.max(g).max(b).clamp(0.0, 1.0)]
+    }
+}
+
+impl FastPaths for Emission<'_> {
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.opacity.clear_cells(m)?, [0.0; 4]))
+    }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
         let Some(v) = self.glow.sum_levels(k, levels) else {
             return self.run(k);
@@ -57,9 +64,5 @@ impl Accumulator for Emission<'_> {
             *acc += x;
         }
         true
-    }
-    fn finish(&mut self) -> Rgba {
-        let [r, g, b] = self.sum.map(|x| x as f32);
-        [r, g, b, r.max(g).max(b).clamp(0.0, 1.0)]
     }
 }

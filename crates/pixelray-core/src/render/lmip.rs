@@ -21,7 +21,7 @@
 //! is what a gap between runs does. With δ > 0 a dropped part may dip by less than δ and let
 //! the search go on, so the renderer reads the LS-PRI then.
 
-use super::{table_points_among, Accumulator, KnotRange, Opacity, Rgba};
+use super::{table_points_among, Accumulator, FastPaths, KnotRange, Opacity, Rgba};
 use crate::spline::Knot;
 use crate::tf::levels::{level_scalar, LevelsReaching};
 use crate::tf::RangeMaxTable;
@@ -172,6 +172,27 @@ impl Accumulator for Lmip<'_> {
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         self.scalars(a.s, b.s)
     }
+    fn gap(&mut self) -> bool {
+        if self.above {
+            self.done = true;
+            return false;
+        }
+        self.feed_first = true;
+        true
+    }
+    fn finish(&mut self) -> Rgba {
+        let v = if self.above || self.done {
+            self.peak
+        } else if self.mm[0] <= self.mm[1] {
+            self.op.max_alpha(self.mm[0], self.mm[1])
+        } else {
+            self.peak
+        };
+        [v, v, v, 1.0]
+    }
+}
+
+impl FastPaths for Lmip<'_> {
     /// Below the threshold, a segment is passed over on its levels' range max (the value
     /// [`Self::segment`] tests, without converting the scalars).
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
@@ -196,24 +217,6 @@ impl Accumulator for Lmip<'_> {
             }
         }
         self.segment(a, b)
-    }
-    fn gap(&mut self) -> bool {
-        if self.above {
-            self.done = true;
-            return false;
-        }
-        self.feed_first = true;
-        true
-    }
-    fn finish(&mut self) -> Rgba {
-        let v = if self.above || self.done {
-            self.peak
-        } else if self.mm[0] <= self.mm[1] {
-            self.op.max_alpha(self.mm[0], self.mm[1])
-        } else {
-            self.peak
-        };
-        [v, v, v, 1.0]
     }
 }
 

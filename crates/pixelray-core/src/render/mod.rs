@@ -35,6 +35,7 @@ mod dsmip;
 mod dsmip_simple;
 mod emission;
 mod emission_absorption;
+mod fast_paths;
 mod lmip;
 mod minip;
 mod mip;
@@ -63,6 +64,7 @@ pub type Rgba = [f32; 4];
 
 pub(crate) use accumulator::*;
 pub(crate) use blank::*;
+pub(crate) use fast_paths::FastPaths;
 pub use modes::*;
 use pixel_loop::*;
 pub use renderer::*;

@@ -4,7 +4,7 @@
 use super::*;
 
 /// The one per-pixel loop of the spline modes: segments front to back, RLS runs with gaps.
-pub(super) fn run<A: Accumulator, P: OutPixel>(
+pub(super) fn run<A: FastPaths, P: OutPixel>(
     mm: &MmPri,
     ls: &LsPri,
     rls: Option<&RlsPri>,
@@ -82,10 +82,10 @@ pub(super) fn run<A: Accumulator, P: OutPixel>(
     out.par_iter_mut().enumerate().for_each(|(p, px)| *px = one(p));
 }
 
-/// [`run`] on an LS-PRI's knot levels, `w` pixels at a time ([`Accumulator::render_lanes`]
+/// [`run`] on an LS-PRI's knot levels, `w` pixels at a time ([`FastPaths::render_lanes`]
 /// on the pixels of a parallel task that are neither empty nor blank); the empty and blank
 /// pixels one by one.
-pub(super) fn run_lanes<A: Accumulator, P: OutPixel>(
+pub(super) fn run_lanes<A: FastPaths, P: OutPixel>(
     w: usize,
     mm: &MmPri,
     counts: &[u32],
@@ -227,7 +227,7 @@ pub(super) fn at_least_two16(c: &[u32; 16]) -> u32 {
 
 /// One pixel of the loop: its segments front to back, RLS runs with gaps.
 #[inline]
-pub(super) fn pixel<A: Accumulator>(
+pub(super) fn pixel<A: FastPaths>(
     v: [f32; 2],
     k: &[Knot],
     starts: Option<&[u8]>,

@@ -56,7 +56,7 @@ struct BlankCheck<'a> {
 
 impl AccumulatorUser for BlankCheck<'_> {
     type Out = usize;
-    fn run<A: Accumulator, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> usize {
+    fn run<A: FastPaths, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> usize {
         let mut blanks = 0;
         for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
             let v = self.mm.values[p];
@@ -94,9 +94,9 @@ impl AccumulatorUser for BlankCheck<'_> {
 }
 
 /// Every pixel walked by the accumulator's batched [`Accumulator::run`], by
-/// [`Accumulator::run_levels`] on the knots' byte levels, and segment by segment on the
+/// [`FastPaths::run_levels`] on the knots' byte levels, and segment by segment on the
 /// scalars and on the levels: the same colour, bit for bit; and in runs with gaps
-/// ([`Accumulator::runs_levels`]) as segment by segment with the gaps.
+/// ([`FastPaths::runs_levels`]) as segment by segment with the gaps.
 struct RunCheck<'a> {
     mm: &'a MmPri,
     ls: &'a LsPri,
@@ -105,7 +105,7 @@ struct RunCheck<'a> {
 
 impl AccumulatorUser for RunCheck<'_> {
     type Out = usize;
-    fn run<A: Accumulator, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> usize {
+    fn run<A: FastPaths, F: Fn() -> A + Sync>(self, _rls_ok: bool, make: F) -> usize {
         let mut walked = 0;
         for (p, k) in self.ls.per_pixel().into_iter().enumerate() {
             if k.len() < 2 {

@@ -7,7 +7,7 @@
 //!
 //! The walk stops once the transmittance is below 1e-5.
 
-use super::{Accumulator, KnotRange, LaneScratch, LevelPixel, RangeFn, Rgba};
+use super::{Accumulator, FastPaths, KnotRange, LaneScratch, LevelPixel, RangeFn, Rgba};
 use crate::lanes::Simd;
 use crate::spline::Knot;
 use crate::tf::levels::{exp_neg, length_bits, length_code, level_of, pair, ClearMask16, ClearRanges, PAIRS};
@@ -70,6 +70,8 @@ impl Accumulator for Exact<'_> {
         self.acc.rgba()
     }
 }
+
+impl FastPaths for Exact<'_> {}
 
 pub(crate) struct Pre<'a> {
     pre: &'a PreIntegrated2d,
@@ -178,17 +180,20 @@ impl Accumulator for Pre<'_> {
         };
         self.walk(&t, k, |i| t.level(k[i].s))
     }
-    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let Some(t) = self.levels().filter(|_| levels.len() == k.len()) else {
-            return self.run(k);
-        };
-        self.walk_bytes(&t, k, levels)
-    }
     fn finish(&mut self) -> Rgba {
         if self.levels().is_some() {
             return [self.c[0], self.c[1], self.c[2], 1.0 - self.t];
         }
         self.acc.rgba()
+    }
+}
+
+impl FastPaths for Pre<'_> {
+    fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
+        let Some(t) = self.levels().filter(|_| levels.len() == k.len()) else {
+            return self.run(k);
+        };
+        self.walk_bytes(&t, k, levels)
     }
     /// On the levels, with clear ranges of a few intervals: a pixel of under two knots
     /// composites nothing (clear), and [`Self::blank`] is the test of its level range.
@@ -525,6 +530,8 @@ impl Accumulator for Riemann<'_> {
         self.acc.rgba()
     }
 }
+
+impl FastPaths for Riemann<'_> {}
 
 /// Composite one spline with exact segments; premultiplied RGBA (tests, goldens).
 pub fn composite_spline(knots: &[Knot], rm: &RangeMaxTable) -> Rgba {
