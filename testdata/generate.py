@@ -72,7 +72,23 @@ CASES = {
                   directions=[(0.0, 0.0, 1.0), (0.6, 0.6, -0.5)],
                   tf={"points": [[0, 0, 0, 0, 0], [0.5, 1, 0.5, 0, 0.5], [0.5, 0.2, 0.4, 1, 0.5], [1, 1, 1, 1, 1.0]], "density_scale": 0.8,
                       "table_size": 1024, "tie": "larger"}),
+    # An 8-bit volume as an 8-bit store decodes it: every scalar on one of 256 levels, which
+    # the renders' level tables and byte paths read (`ViewSample(levels=256)`).
+    "levels256": dict(volume=lambda: np.round(blobs((22, 20, 26), 3) * 255).astype(np.float32) / np.float32(255), spacing=(0.9, 1.0, 1.1),
+                      image_px=24, epsilon=0.005, sampling="uniform", simplifier="lokovic_veach", levels=256,
+                      directions=[(0.2, 0.9, -0.3), (0.7, -0.3, 0.6)],
+                      tf={"points": [[0, 0, 0, 0, 0], [0.2, 0.8, 0.2, 0.1, 0.0], [0.45, 0.9, 0.7, 0.2, 0.35], [0.7, 0.3, 0.5, 1.0, 0.6],
+                                     [1, 1, 1, 1, 0.95]], "density_scale": 0.6, "table_size": 1024, "tie": "smaller"}),
 }
+
+
+def on_levels(a: np.ndarray, levels: int | None) -> np.ndarray:
+    """Scalars on `levels` levels, as a store of that many levels decodes them (NaN kept): a
+    simplified knot up to ε below 0 or above 1 gets the end level, as in `snap_to_levels`."""
+    if levels is None:
+        return a
+    m = np.float32(levels - 1)
+    return (np.clip(np.round(a.astype(np.float32) * m), 0, m) / m).astype(np.float32)
 
 
 def compute(case: dict, volume: np.ndarray):
@@ -83,13 +99,16 @@ def compute(case: dict, volume: np.ndarray):
     views = []
     for d in case["directions"]:
         r = _core.cast_view(vol, list(d), None, image_px=case["image_px"], sampling=case["sampling"], epsilon=case["epsilon"], simplifier=case["simplifier"], tile_px=8)
+        levels = case.get("levels")
         mm = r["mm"].copy()
         mm[~(mm[..., 0] <= mm[..., 1])] = np.nan
-        out = {"direction": list(r["direction"]), "up": list(r["up"]), "mm": mm}
+        out = {"direction": list(r["direction"]), "up": list(r["up"]), "mm": on_levels(mm, levels)}
         for key in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start"):
             out[key] = r[key]
-        spline = {k: r[k] for k in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")}
-        sample = _core.ViewSample(mm, tile_px=8, diameter=case["diameter"], **spline)
+        for key in ("ls_knots", "rls_knots"):
+            out[key] = np.column_stack([r[key][:, 0], on_levels(r[key][:, 1], levels)])
+        spline = {k: out[k] for k in ("ls_counts", "ls_knots", "rls_counts", "rls_knots", "rls_run_start")}
+        sample = _core.ViewSample(out["mm"], tile_px=8, diameter=case["diameter"], levels=levels, **spline)
         for mode in MODES:
             out[mode] = sample.render(mode, tf, **case["render"])
         views.append(out)
@@ -111,7 +130,7 @@ def compute_offsample(case: dict, volume: np.ndarray, views: list) -> dict:
     tfd = case["tf"]
     tf = _core.TransferFunction([tuple(p) for p in tfd["points"]], density_scale=tfd["density_scale"], table_size=tfd["table_size"], tie=tfd["tie"])
     v = views[OFFSAMPLE["source_view"]]
-    sample = _core.ViewSample(v["mm"], tile_px=8, diameter=case["diameter"], ls_counts=v["ls_counts"], ls_knots=v["ls_knots"])
+    sample = _core.ViewSample(v["mm"], tile_px=8, diameter=case["diameter"], ls_counts=v["ls_counts"], ls_knots=v["ls_knots"], levels=case.get("levels"))
     box = {"dims": list(vol.dims), "spacing": list(case["spacing"])}
     k = OFFSAMPLE["slabs"]
     target = _core.Volume(volume, case["spacing"]).camera(_target(v["direction"]), None, case["image_px"])

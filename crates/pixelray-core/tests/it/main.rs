@@ -1,3 +1,4 @@
-//! Integration tests of the core against the oracle (one binary).
+//! Integration tests of the core against the oracle and the goldens (one binary).
+mod goldens;
 mod properties;
 mod vs_oracle;
