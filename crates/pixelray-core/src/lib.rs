@@ -30,3 +30,10 @@ pub mod tf;
 pub mod volume;
 
 pub use error::{Error, Result};
+
+// The unit tests share the integration tests' proptest strategies, which name the crate.
+#[cfg(test)]
+extern crate self as pixelray_core;
+#[cfg(test)]
+#[path = "../tests/it/strategies.rs"]
+pub(crate) mod testing;

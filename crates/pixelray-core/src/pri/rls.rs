@@ -112,15 +112,16 @@ mod tests {
 
     #[test]
     fn scalar_range_is_preserved() {
-        let mut rng = crate::spline::testing::Rng(5);
-        for _ in 0..100 {
-            let sp = crate::spline::testing::random_ray(&mut rng, 120);
+        use proptest::prelude::*;
+        crate::testing::check(300, crate::testing::ray(), |sp| {
             let (mut kn, mut rs) = (Vec::new(), Vec::new());
             reduce(&sp, &mut kn, &mut rs);
             let r = |v: &[Knot]| v.iter().fold((f32::MAX, f32::MIN), |(a, b), k| (a.min(k.s), b.max(k.s)));
-            assert_eq!(r(&kn), r(&sp));
-            assert!(kn.len() <= sp.len() * 2);
-            assert!(kn.windows(2).all(|w| w[0].t <= w[1].t));
-        }
+            prop_assert_eq!(r(&kn), r(&sp));
+            prop_assert!(kn.len() <= sp.len() * 2);
+            prop_assert!(kn.windows(2).all(|w| w[0].t <= w[1].t));
+            prop_assert_eq!(rs.len(), kn.len());
+            Ok(())
+        });
     }
 }

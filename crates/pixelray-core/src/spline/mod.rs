@@ -378,6 +378,8 @@ pub(crate) mod testing {
 mod tests {
     use super::testing::*;
     use super::*;
+    use crate::testing::{check, level_ray, ray};
+    use proptest::prelude::*;
 
     const EPS: [f32; 5] = [0.0, 0.005, 0.01, 0.02, 0.05];
 
@@ -434,67 +436,57 @@ mod tests {
 
     #[test]
     fn turns_are_the_same_by_lanes_and_one_by_one() {
-        let mut rng = Rng(0x7e59);
-        for n in 0..70 {
-            for _ in 0..30 {
-                let ray = level_ray(&mut rng, n, 3);
-                let found = |minima: bool, avx2: bool| {
-                    let mut cand = vec![0u32; n];
-                    let m = if minima {
-                        interior_extrema::<true>(&ray, &mut cand, 0, avx2)
-                    } else {
-                        interior_extrema::<false>(&ray, &mut cand, 0, avx2)
-                    };
-                    cand.truncate(m);
-                    cand
+        check(2000, level_ray(0..70), |ray| {
+            let n = ray.len();
+            let found = |minima: bool, avx2: bool| {
+                let mut cand = vec![0u32; n];
+                let m = if minima {
+                    interior_extrema::<true>(&ray, &mut cand, 0, avx2)
+                } else {
+                    interior_extrema::<false>(&ray, &mut cand, 0, avx2)
                 };
-                for minima in [false, true] {
-                    let truth: Vec<u32> = (1..n.saturating_sub(1))
-                        .filter(|&k| {
-                            let (a, b, c) = (ray[k - 1].s, ray[k].s, ray[k + 1].s);
-                            (a < b && c <= b) || (minima && a > b && c >= b)
-                        })
-                        .map(|k| k as u32)
-                        .collect();
-                    assert_eq!(found(minima, false), truth, "n {n}");
-                    assert_eq!(found(minima, crate::lanes::avx2()), truth, "n {n}, vector");
-                }
+                cand.truncate(m);
+                cand
+            };
+            for minima in [false, true] {
+                let truth: Vec<u32> = (1..n.saturating_sub(1))
+                    .filter(|&k| {
+                        let (a, b, c) = (ray[k - 1].s, ray[k].s, ray[k + 1].s);
+                        (a < b && c <= b) || (minima && a > b && c >= b)
+                    })
+                    .map(|k| k as u32)
+                    .collect();
+                prop_assert_eq!(&found(minima, false), &truth);
+                prop_assert_eq!(&found(minima, crate::lanes::avx2()), &truth, "vector");
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]
     fn turning_points_over_the_turns_are_those_over_every_knot() {
-        // Values on a few levels (plateaus, equal neighbours) and smooth random rays.
-        let mut rng = Rng(0x7e58);
-        let mut pins = Vec::new();
-        for case in 0..3000 {
-            let n = (rng.next_u64() % 80) as usize;
-            let ray: Vec<Knot> = if case % 2 == 0 {
-                let levels = 2 + (rng.next_u64() % 6) as usize;
-                level_ray(&mut rng, n, levels)
-            } else {
-                random_ray(&mut rng, n.max(2))
-            };
+        // Values on a few levels (plateaus, equal neighbours) and rays with runs and jumps.
+        let rays = prop_oneof![level_ray(0..80), ray()];
+        check(1500, rays, |ray| {
+            let mut pins = Vec::new();
             for swing in [0.0f32, 0.1, 0.3, 0.6] {
                 turning_points(&ray, swing, &mut pins);
-                assert_eq!(pins, turning_points_every_knot(&ray, swing), "case {case} swing {swing}");
+                prop_assert_eq!(&pins, &turning_points_every_knot(&ray, swing), "swing {}", swing);
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]
     fn turning_points_are_the_alternating_extrema_of_the_swing() {
-        let mut rng = Rng(0x7e57);
-        let mut pins = Vec::new();
-        for case in 0..300 {
-            let n = 2 + (rng.next_u64() % 300) as usize;
-            let ray = random_ray(&mut rng, n);
+        check(300, ray(), |ray| {
+            let n = ray.len();
+            let mut pins = Vec::new();
             for swing in [0.005f32, 0.01, 0.04, 0.2] {
                 turning_points(&ray, swing, &mut pins);
                 let p: Vec<usize> = pins.iter().map(|&i| i as usize).collect();
-                assert!(p.windows(2).all(|w| w[0] < w[1]), "case {case}: not increasing");
-                assert!(p.iter().all(|&i| i > 0 && i + 1 < n), "case {case}: an end is pinned");
+                prop_assert!(p.windows(2).all(|w| w[0] < w[1]), "not increasing");
+                prop_assert!(p.iter().all(|&i| i > 0 && i + 1 < n), "an end is pinned");
                 // Stretches between turning points (and the ends) are monotone up to `swing`:
                 // no reversal of `swing` or more inside, so no extremum is missing.
                 let mut ends = vec![0];
@@ -506,7 +498,7 @@ mod tests {
                     for i in a..=b {
                         for j in i..=b {
                             let back = if rising { ray[i].s - ray[j].s } else { ray[j].s - ray[i].s };
-                            assert!(back < swing, "case {case} swing {swing}: reversal {back} in [{a}, {b}]");
+                            prop_assert!(back < swing, "swing {}: reversal {} in [{}, {}]", swing, back, a, b);
                         }
                     }
                 }
@@ -516,81 +508,79 @@ mod tests {
                     let (a, b) = (ends[k], ends[k + 2]);
                     let is_max = ray[i].s > ray[a].s;
                     for j in a..=b {
-                        assert!(
+                        prop_assert!(
                             if is_max { ray[j].s <= ray[i].s } else { ray[j].s >= ray[i].s },
-                            "case {case}: {i} is not extreme"
+                            "{} is not extreme",
+                            i
                         );
                     }
                     if k > 0 {
-                        assert!((ray[i].s - ray[p[k - 1]].s).abs() >= swing, "case {case}: swing too small");
+                        prop_assert!((ray[i].s - ray[p[k - 1]].s).abs() >= swing, "swing too small");
                     }
                 }
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]
     fn endpoints_are_original_knots() {
-        let mut rng = Rng(7);
-        let mut out = Vec::new();
-        for _ in 0..200 {
-            let n = 2 + (rng.next_u64() % 300) as usize;
-            let ray = random_ray(&mut rng, n);
-            for m in [
-                Simplifier::BottomUp,
-                Simplifier::BottomUpOrdered,
-                Simplifier::Srivastava,
-                Simplifier::Colinear,
-                Simplifier::MinKnots,
-            ] {
+        let methods = [
+            Simplifier::BottomUp,
+            Simplifier::BottomUpOrdered,
+            Simplifier::Srivastava,
+            Simplifier::Colinear,
+            Simplifier::MinKnots,
+        ];
+        check(200, ray(), |ray| {
+            let mut out = Vec::new();
+            for m in methods {
                 for eps in EPS {
                     m.apply(&ray, eps, &mut out);
                     for k in &out {
-                        assert!(ray.contains(k), "{m:?}: knot {k:?} is not an original knot");
+                        prop_assert!(ray.contains(k), "{:?}: knot {:?} is not an original knot", m, k);
                     }
                 }
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]
     fn knot_count_never_grows_with_eps() {
-        let mut rng = Rng(99);
-        let mut out = Vec::new();
-        for case in 0..300 {
-            let n = 2 + (rng.next_u64() % 400) as usize;
-            let ray = random_ray(&mut rng, n);
+        check(300, ray(), |ray| {
+            let mut out = Vec::new();
             for m in [Simplifier::BottomUpOrdered, Simplifier::MinKnots, Simplifier::Colinear] {
                 let mut prev = usize::MAX;
                 for eps in [0.0, 0.001, 0.002, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1, 0.2] {
                     m.apply(&ray, eps, &mut out);
-                    assert!(out.len() <= prev, "{m:?} case {case}: {} knots at eps {eps} > {prev}", out.len());
+                    prop_assert!(out.len() <= prev, "{:?}: {} knots at eps {} > {}", m, out.len(), eps, prev);
                     prev = out.len();
                 }
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]
     fn min_knots_is_a_lower_bound() {
-        let mut rng = Rng(1234);
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        for _ in 0..200 {
-            let n = 2 + (rng.next_u64() % 300) as usize;
-            let ray = random_ray(&mut rng, n);
+        let others = [
+            Simplifier::BottomUp,
+            Simplifier::BottomUpOrdered,
+            Simplifier::Srivastava,
+            Simplifier::Colinear,
+        ];
+        check(200, ray(), |ray| {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
             for eps in EPS {
                 Simplifier::MinKnots.apply(&ray, eps, &mut a);
-                for m in [
-                    Simplifier::BottomUp,
-                    Simplifier::BottomUpOrdered,
-                    Simplifier::Srivastava,
-                    Simplifier::Colinear,
-                ] {
+                for m in others {
                     m.apply(&ray, eps, &mut b);
-                    assert!(a.len() <= b.len(), "{m:?} beat the lower bound at eps {eps}");
+                    prop_assert!(a.len() <= b.len(), "{:?} beat the lower bound at eps {}", m, eps);
                 }
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]

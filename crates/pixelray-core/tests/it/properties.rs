@@ -1,52 +1,10 @@
-//! Property tests with shrinking (proptest): a failure is reported as the smallest input that
-//! still fails, not as a seed. Each runs the same cases every time (a fixed seed, nothing
-//! written to disk), so that a test run is reproducible.
+//! Property tests with shrinking (proptest, [`crate::strategies`]) of the core's public API.
 
+use crate::strategies::{check, ray};
 use pixelray_core::lsi::{blend_weights, nearest_samples};
 use pixelray_core::quant::{decode_depths, encode_depths};
-use pixelray_core::spline::{max_vertical_error, turning_points, Knot, Simplifier};
+use pixelray_core::spline::{max_vertical_error, turning_points, Simplifier};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
-
-/// Check `test` on `cases` inputs drawn from `strategy` with a fixed seed; a failure panics with
-/// the shrunk input.
-fn check<S: Strategy>(cases: u32, strategy: S, test: impl Fn(S::Value) -> Result<(), TestCaseError>)
-where
-    S::Value: std::fmt::Debug,
-{
-    let config = Config {
-        cases,
-        failure_persistence: None,
-        ..Config::default()
-    };
-    let mut runner = TestRunner::new_with_rng(config, TestRng::deterministic_rng(RngAlgorithm::ChaCha));
-    if let Err(e) = runner.run(&strategy, test) {
-        panic!("{e}");
-    }
-}
-
-/// A ray's knots: strictly increasing t, scalars in [0, 1], with runs of equal values and
-/// jumps (what casts of real volumes give).
-fn ray() -> impl Strategy<Value = Vec<Knot>> {
-    prop::collection::vec((0.01f32..2.0, 0.0f32..=1.0, 0u8..4), 2..300).prop_map(|steps| {
-        let mut t = 0.0f32;
-        let mut last = 0.0f32;
-        steps
-            .into_iter()
-            .map(|(dt, s, kind)| {
-                t += dt;
-                // 0: a new value; 1: the last one again (a plateau); 2, 3: near the last one.
-                let v = match kind {
-                    0 => s,
-                    1 => last,
-                    _ => (last + (s - 0.5) * 0.02).clamp(0.0, 1.0),
-                };
-                last = v;
-                Knot { t, s: v }
-            })
-            .collect()
-    })
-}
 
 #[test]
 fn every_simplifier_keeps_every_knot_within_eps_and_the_pins_in_place() {

@@ -276,10 +276,10 @@ impl RangeMaxTable {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::random_table;
     use super::super::{TfPoint, TransferFunction};
     use super::*;
-    use crate::spline::testing::Rng;
+    use crate::testing::{check, interval, table, tf};
+    use proptest::prelude::*;
 
     /// Brute force over the piecewise-linear table: candidates s1, every entry strictly
     /// inside, s2, in scalar order.
@@ -309,56 +309,60 @@ mod tests {
 
     #[test]
     fn every_kind_matches_brute_force_with_tie_rules() {
-        let mut rng = Rng(42);
-        for case in 0..120 {
-            let n = 2 + (rng.next_u64() % 300) as usize;
-            let table = random_table(&mut rng, n);
+        let queries = prop::collection::vec((interval(), any::<prop::sample::Index>(), any::<prop::sample::Index>()), 40);
+        check(120, (table(2..302), queries), |(table, queries)| {
+            let n = table.len();
             for tie in [TieRule::Smaller, TieRule::Larger] {
                 for kind in TableKind::ALL {
                     let rm = RangeMaxTable::new(table.clone(), tie, kind).unwrap();
-                    for _ in 0..40 {
-                        let (s1, s2) = rng.interval();
-                        let q = rm.query(s1, s2);
-                        let e = brute(&table, s1, s2, tie, false);
-                        assert_eq!(q, e, "case {case} {kind:?} {tie:?} [{s1}, {s2}]");
-                        let i = (rng.next_u64() as usize) % n;
-                        let j = i + (rng.next_u64() as usize) % (n - i);
-                        assert_eq!(
+                    for ((s1, s2), a, b) in &queries {
+                        prop_assert_eq!(
+                            rm.query(*s1, *s2),
+                            brute(&table, *s1, *s2, tie, false),
+                            "{:?} {:?} [{}, {}]",
+                            kind,
+                            tie,
+                            s1,
+                            s2
+                        );
+                        let (i, j) = (a.index(n).min(b.index(n)), a.index(n).max(b.index(n)));
+                        prop_assert_eq!(
                             rm.argmax_entries(i, j),
                             brute_entries(&rm.key, tie, i, j),
-                            "case {case} {kind:?} {tie:?} [{i}, {j}]"
+                            "{:?} {:?} [{}, {}]",
+                            kind,
+                            tie,
+                            i,
+                            j
                         );
                     }
                 }
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]
     fn range_min_matches_brute_force() {
-        let mut rng = Rng(5);
-        for _ in 0..50 {
-            let n = 2 + (rng.next_u64() % 200) as usize;
-            let table = random_table(&mut rng, n);
+        check(50, (table(2..202), prop::collection::vec(interval(), 40)), |(table, queries)| {
             for tie in [TieRule::Smaller, TieRule::Larger] {
                 let rm = RangeMaxTable::new_min(table.clone(), tie);
-                for _ in 0..40 {
-                    let (s1, s2) = rng.interval();
-                    assert_eq!(rm.query(s1, s2), brute(&table, s1, s2, tie, true));
+                for &(s1, s2) in &queries {
+                    prop_assert_eq!(rm.query(s1, s2), brute(&table, s1, s2, tie, true));
                 }
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]
     fn incremental_update_equals_rebuild() {
-        let mut rng = Rng(9);
-        for case in 0..80 {
-            let n = 2 + (rng.next_u64() % 260) as usize;
-            let old = random_table(&mut rng, n);
-            let other = random_table(&mut rng, n);
-            let lo = (rng.next_u64() as usize) % n;
-            let hi = lo + (rng.next_u64() as usize) % (n - lo);
+        let edit = (table(2..262), any::<prop::sample::Index>(), any::<prop::sample::Index>(), tf());
+        check(80, edit, |(old, a, b, other)| {
+            let n = old.len();
+            let (lo, hi) = (a.index(n).min(b.index(n)), a.index(n).max(b.index(n)));
+            // Another TF's entries over [lo, hi]: a TF edit.
+            let other = other.table(n).unwrap();
             let mut new = old.clone();
             new.rgba[lo..=hi].copy_from_slice(&other.rgba[lo..=hi]);
             for tie in [TieRule::Smaller, TieRule::Larger] {
@@ -368,16 +372,23 @@ mod tests {
                     let full = RangeMaxTable::new(new.clone(), tie, kind).unwrap();
                     for i in 0..n {
                         for j in (i..n).step_by(1 + n / 40) {
-                            assert_eq!(
+                            prop_assert_eq!(
                                 inc.argmax_entries(i, j),
                                 full.argmax_entries(i, j),
-                                "case {case} {kind:?} {tie:?} edit [{lo},{hi}] query [{i},{j}]"
+                                "{:?} {:?} edit [{},{}] query [{},{}]",
+                                kind,
+                                tie,
+                                lo,
+                                hi,
+                                i,
+                                j
                             );
                         }
                     }
                 }
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]
