@@ -183,8 +183,6 @@ impl DsmipSimple<'_> {
 mod tests {
     use super::super::{alpha_turns, DepthFunction};
     use super::*;
-    use crate::spline::testing::{random_ray, Rng};
-    use crate::tf::testing::random_table;
     use crate::tf::TieRule;
 
     fn walk(rm: &RangeMaxTable, among: &[u32], d: &DepthSpline, k: &[Knot]) -> f32 {
@@ -200,23 +198,21 @@ mod tests {
 
     #[test]
     fn visiting_only_the_opacity_turns_gives_the_walk_over_every_entry() {
-        let mut rng = Rng(0xd5d5);
         let depths = [
             DepthFunction::Ramp { near: 1.0, far: 0.2 },
             DepthFunction::Spline(vec![(0.0, 0.3), (0.3, 1.0), (0.5, 0.2), (1.0, 0.9)]),
         ];
-        for case in 0..300 {
-            let rm = RangeMaxTable::sparse(random_table(&mut rng, 256), TieRule::Smaller);
+        crate::testing::check(300, (crate::testing::table(256..257), crate::testing::ray()), |(table, ray)| {
+            let rm = RangeMaxTable::sparse(table, TieRule::Smaller);
             let turns = alpha_turns(rm.table());
             let every: Vec<u32> = (1..255).collect();
-            let len = 2 + (rng.next_u64() % 200) as usize;
-            let ray = random_ray(&mut rng, len);
             for dep in &depths {
                 let d = DepthSpline::new(dep);
                 let (a, b) = (walk(&rm, &turns, &d, &ray), walk(&rm, &every, &d, &ray));
-                assert!((a - b).abs() <= 1e-6, "case {case} {dep:?}: {a} vs {b}");
+                proptest::prop_assert!((a - b).abs() <= 1e-6, "{:?}: {} vs {}", dep, a, b);
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]

@@ -224,8 +224,6 @@ impl FastPaths for Lmip<'_> {
 mod tests {
     use super::super::alpha_turns;
     use super::*;
-    use crate::spline::testing::{random_ray, Rng};
-    use crate::tf::testing::random_table;
     use crate::tf::{TfPoint, TieRule, TransferFunction};
 
     /// lmip of one spline (one run) under `rm`, visiting the entries of `among`.
@@ -271,19 +269,17 @@ mod tests {
 
     #[test]
     fn visiting_only_the_opacity_turns_gives_the_walk_over_every_entry() {
-        let mut rng = Rng(0x1a1b);
-        for case in 0..300 {
-            let rm = RangeMaxTable::sparse(random_table(&mut rng, 256), TieRule::Smaller);
+        crate::testing::check(300, (crate::testing::table(256..257), crate::testing::ray()), |(table, ray)| {
+            let rm = RangeMaxTable::sparse(table, TieRule::Smaller);
             let turns = alpha_turns(rm.table());
             let every: Vec<u32> = (1..255).collect();
-            let len = 2 + (rng.next_u64() % 200) as usize;
-            let ray = random_ray(&mut rng, len);
             for thr in [0.0f32, 0.2, 0.5] {
                 for prom in [0.0f32, 0.02, 0.3] {
                     let (a, b) = (walk(&rm, &turns, &ray, thr, prom), walk(&rm, &every, &ray, thr, prom));
-                    assert_eq!(a, b, "case {case} thr {thr} prominence {prom}");
+                    proptest::prop_assert_eq!(a, b, "thr {} prominence {}", thr, prom);
                 }
             }
-        }
+            Ok(())
+        });
     }
 }

@@ -319,16 +319,22 @@ pub(crate) fn within(a: Knot, b: Knot, between: &[Knot], eps: f64) -> bool {
 pub(crate) mod testing {
     use super::Knot;
 
-    /// Deterministic xorshift generator for property tests.
-    pub struct Rng(pub u64);
+    /// A seeded generator (proptest's ChaCha) for the randomised equivalence tests that draw
+    /// many structured values by hand; property tests draw from `crate::testing`'s strategies.
+    pub struct Rng {
+        inner: proptest::test_runner::TestRng,
+    }
+    #[allow(non_snake_case)]
+    pub fn Rng(seed: u64) -> Rng {
+        let mut bytes = [0u8; 32];
+        bytes[..8].copy_from_slice(&seed.to_le_bytes());
+        Rng {
+            inner: proptest::test_runner::TestRng::from_seed(proptest::test_runner::RngAlgorithm::ChaCha, &bytes),
+        }
+    }
     impl Rng {
         pub fn next_u64(&mut self) -> u64 {
-            let mut x = self.0;
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            self.0 = x;
-            x
+            proptest::prelude::RngCore::next_u64(&mut self.inner)
         }
         pub fn unit(&mut self) -> f64 {
             (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
