@@ -113,8 +113,30 @@ def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     assert np.abs(knots[:, 0] - ref["ls_knots"][:, 0]).max() <= 0.5 * tq + 1e-4
     c, k, rs = v.rls()
     assert rs.shape[0] == k.shape[0] == c.sum()
-    px = v.pixel_knots(16, 16)
-    assert px.shape[0] == counts[16, 16] and np.all(np.diff(px[:, 0]) > 0)
+    # One pixel's knots from its tile alone (ls_tile_offsets) are those of the whole decode.
+    order = _core.tile_order(32, 16)
+    in_order = counts.ravel()[order].astype(np.int64)
+    starts = np.zeros(counts.size, np.int64)
+    starts[order] = np.cumsum(in_order) - in_order
+    for iy, ix in [(16, 16), (0, 0), (31, 31), (5, 20), (20, 5)]:
+        p = iy * 32 + ix
+        np.testing.assert_array_equal(v.pixel_knots(ix, iy), knots[starts[p]:starts[p] + counts[iy, ix]])
+    with pytest.raises(pixelray.PixelrayError, match="outside the 32² view"):
+        v.pixel_knots(32, 0)
+
+
+def test_one_pixel_is_read_from_its_tile_even_at_the_cut_edge(blob_npy, tmp_path):
+    # 40 px in tiles of 16: the last tile column and row are 8 px wide.
+    v = pixelray.open_store(small_build(blob_npy, tmp_path / "e.pri", image_px=40, level=0)).views[3]
+    counts, knots = v.ls()
+    order = _core.tile_order(40, 16)
+    in_order = counts.ravel()[order].astype(np.int64)
+    starts = np.zeros(counts.size, np.int64)
+    starts[order] = np.cumsum(in_order) - in_order
+    for iy in range(40):
+        for ix in range(0, 40, 3):
+            p = iy * 40 + ix
+            np.testing.assert_array_equal(v.pixel_knots(ix, iy), knots[starts[p]:starts[p] + counts[iy, ix]])
 
 
 def test_exact_mm_builds_hold_the_field_extrema_and_say_so(blob_npy, tmp_path):

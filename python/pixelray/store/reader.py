@@ -76,14 +76,21 @@ class View:
         return vs
 
     def pixel_knots(self, ix: int, iy: int) -> np.ndarray:
-        """The LS-PRI knots of one pixel (column ix, row iy)."""
-        counts, knots = self.ls()
-        order = _core.tile_order(counts.shape[0], self.store.tile_px)
-        starts = np.zeros(counts.size, np.int64)
-        in_order = counts.ravel()[order].astype(np.int64)
-        starts[order] = np.cumsum(in_order) - in_order
-        p = iy * counts.shape[1] + ix
-        return knots[starts[p]:starts[p] + counts.ravel()[p]]
+        """The LS-PRI knots `(K, 2)` of one pixel (column ix, row iy), read from its tile alone:
+        the tile's counts and its knot range `[ls_tile_offsets[i], ls_tile_offsets[i + 1])`."""
+        g = self._group
+        n, tp = int(g["ls_counts"].shape[0]), self.store.tile_px
+        if not (0 <= ix < n and 0 <= iy < n):
+            raise PixelrayError(f"pixel ({ix}, {iy}) is outside the {n}² view")
+        x0, y0 = ix // tp * tp, iy // tp * tp
+        tile = (iy // tp) * -(-n // tp) + ix // tp
+        lo, hi = (int(v) for v in g["ls_tile_offsets"][tile:tile + 2])
+        counts = g["ls_counts"][y0:min(y0 + tp, n), x0:min(x0 + tp, n)].astype(np.uint32)
+        t = self.store.quant.decode_t(g["ls_t"][lo:hi], counts.ravel())
+        s = self.store.quant.decode_s(g["ls_s"][lo:hi])
+        p = (iy - y0) * counts.shape[1] + (ix - x0)
+        start = int(counts.ravel()[:p].sum())
+        return np.stack([t, s], axis=1)[start:start + int(counts.ravel()[p])]
 
     @property
     def stats(self) -> dict:
