@@ -110,7 +110,7 @@ impl<'a> Pre<'a> {
 /// One segment on the level-pair table (entry `e`, length `x` in units of the table's
 /// reference length) composited behind the transmittance `t` and premultiplied colour `c`,
 /// in single precision. This is the reference of the emission–absorption projection on the
-/// levels: the lanes of [`simd::render8`] and [`simd512::render16`] do these operations in
+/// levels: the lanes of [`avx2::render8`] and [`avx512::render16`] ([`lanes::render`]) do these operations in
 /// this order (the browser's shader composites by the same recurrence, on its own table).
 /// A segment's `x` is its [`length_code`]'s ([`depth_of`]).
 #[inline(always)]
@@ -217,9 +217,9 @@ impl FastPaths for Pre<'_> {
         // every pixel has one level per knot.
         unsafe {
             if w == 16 {
-                simd512::render16(&t, px, scratch, out)
+                avx512::render16(&t, px, scratch, out)
             } else {
-                simd::render8(&t, px, scratch, out)
+                avx2::render8(&t, px, scratch, out)
             }
         }
         #[cfg(not(target_arch = "x86_64"))]
@@ -303,154 +303,14 @@ fn window16(iv: &ClearMask16, lv: &[u8], i: usize, n: usize) -> u32 {
 }
 
 /// Segments gathered per lane before they are composited: at least this many (or all that
-/// are left), in one batch of [`simd::render8`] or [`simd512::render16`].
+/// are left), in one batch of [`lanes::render`].
 const ROUND: usize = 128;
 /// Room per lane in a [`LaneScratch`]: a batch's segments, the last window's and the
 /// sixteen a vector store writes.
 const LANE: usize = ROUND + 32;
 
-/// The body of each vector module's `gather` (one text for both, expanded where its `pack`
-/// and intrinsics are compiled for that module's instructions): the segments of one pixel of
-/// `n` knots (the first of `lv`, their levels, and of `len`, the [`length_code`]s of the
-/// segments ending at them; both may go on with other pixels': read and masked off) that are
-/// not clear and not of length code zero, from the segment ending at knot `*i`, into
-/// `entry_out` (their entries' byte offsets in the level-pair table) and `len_out` (their
-/// lengths over the table's reference length, [`depth_of`]: code bits times `k`, in order)
-/// from `q0` on, until at least [`ROUND`] are there or the knots end; `*i` moves past them.
-/// Its value is the new count. `pack(lv, len, i, m, q, entry_out, len_out, k)` stores the
-/// segments ending at knots `i .. i + 16` whose bits are set in `m`.
-macro_rules! gather_round {
-    ($t:expr, $iv:expr, $lv:expr, $len:expr, $n:expr, $i:expr, $q0:expr, $entry_out:expr, $len_out:expr, $k:expr, $pack:ident) => {{
-        let (t, lv, len, n, i, k): (&LevelEntries, &[u8], &[u16], usize, &mut usize, f32) = ($t, $lv, $len, $n, $i, $k);
-        let (entry_out, len_out): (&mut [u32; LANE], &mut [f32; LANE]) = ($entry_out, $len_out);
-        let mut q: usize = $q0;
-        match $iv {
-            None => {
-                // Clear ranges that are not a few intervals: segment by segment.
-                while q < ROUND && *i < n {
-                    let (a, b, code) = (lv[*i - 1], lv[*i], len[*i]);
-                    if !t.clear(a, b) && code != 0 {
-                        entry_out[q] = (pair(a, b) as u32) << 4;
-                        len_out[q] = crate::tf::levels::length_bits(code) * k;
-                        q += 1;
-                    }
-                    *i += 1;
-                }
-            }
-            Some(iv) => {
-                while q < ROUND && *i < n {
-                    // Packed whether or not any is set (no branch to mispredict).
-                    let m = window16(iv, lv, *i, n);
-                    if *i + 16 <= lv.len() {
-                        q = $pack(lv, len, *i, m, q, entry_out, len_out, k);
-                    } else {
-                        // At the end of the knots, from copies padded past the pixel's last
-                        // knot (their bits are off).
-                        let r = n - *i;
-                        let (mut wb, mut lb) = ([lv[n - 1]; 17], [0u16; 17]);
-                        wb[..=r].copy_from_slice(&lv[*i - 1..n]);
-                        lb[..=r].copy_from_slice(&len[*i - 1..n]);
-                        q = $pack(&wb, &lb, 1, m, q, entry_out, len_out, k);
-                    }
-                    *i += 16;
-                }
-            }
-        }
-        q
-    }};
-}
-
-/// Each vector module's `gather`, a batch's segments of a pixel ([`gather_round`] with the
-/// module's `pack16`), compiled for the module's instructions.
-macro_rules! gather_fn {
-    ($features:literal) => {
-        /// A batch's segments of a pixel (see [`gather_round`]).
-        #[allow(clippy::too_many_arguments)]
-        #[inline]
-        #[target_feature(enable = $features)]
-        unsafe fn gather(
-            t: &LevelEntries,
-            iv: Option<&ClearMask16>,
-            lv: &[u8],
-            len: &[u16],
-            n: usize,
-            i: &mut usize,
-            q0: usize,
-            entry_out: &mut [u32; LANE],
-            len_out: &mut [f32; LANE],
-            k: f32,
-        ) -> usize {
-            gather_round!(t, iv, lv, len, n, i, q0, entry_out, len_out, k, pack16)
-        }
-    };
-}
-
 /// A lane with no pixel.
 const IDLE: usize = usize::MAX;
-
-/// One batch of the lanes' walk (one text for both vector modules, expanded in each, where
-/// `gather` is theirs): each of the `$w` lanes gathers at least [`ROUND`] segments into its
-/// part of the scratch, going on with its pixel (`cur[j]`, from knot `next[j]`) and then
-/// taking the next pixels of `px` (from `*k`), until it has them or the pixels end. A pixel
-/// whose knots end in the batch gets an event where its segments end in the lane (bit `j`
-/// of `ev_at[q]`, its index at `ev_px[j * EVENTS + q]`): there, its lane's composite is its
-/// result, and the lane starts anew. A new pixel without a segment gets its result, clear,
-/// at once. Each lane's number of segments.
-macro_rules! fill_batch {
-    ($t:expr, $iv:expr, $px:expr, $out:expr, $w:literal, $cur:ident, $next:ident, $k:ident, $scratch:expr, $gather:ident) => {{
-        let (t, px, out, scratch): (&LevelEntries, &[LevelPixel<'_>], &mut [Rgba], &mut LaneScratch) = ($t, $px, $out, $scratch);
-        let mut count = [0i32; $w];
-        for j in 0..$w {
-            let lane = j * LANE..(j + 1) * LANE;
-            let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
-            let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
-            let mut q = 0;
-            loop {
-                let fresh = $cur[j] == IDLE;
-                if fresh {
-                    if $k == px.len() {
-                        break;
-                    }
-                    $k += 1;
-                    if px[$k - 1].n < 2 {
-                        out[$k - 1] = [0.0; 4];
-                        continue;
-                    }
-                    $cur[j] = $k - 1;
-                    $next[j] = 1;
-                }
-                let p = &px[$cur[j]];
-                let q0 = q;
-                q = $gather(
-                    t,
-                    $iv.as_ref(),
-                    p.levels,
-                    p.lengths,
-                    p.n,
-                    &mut $next[j],
-                    q,
-                    entry_out,
-                    len_out,
-                    t.code_to_depth,
-                );
-                if $next[j] >= p.n {
-                    if fresh && q == q0 {
-                        out[$cur[j]] = [0.0; 4];
-                    } else {
-                        scratch.ev_at[q] |= 1 << j;
-                        scratch.ev_px[j * EVENTS + q] = $cur[j] as u32;
-                    }
-                    $cur[j] = IDLE;
-                }
-                if q >= ROUND {
-                    break;
-                }
-            }
-            count[j] = q as i32;
-        }
-        count
-    }};
-}
 
 /// Events per lane and batch: one per segment position and one past the last.
 const EVENTS: usize = LANE + 1;
@@ -481,13 +341,14 @@ fn opaque_lanes<const W: usize>(cur: &mut [usize; W], front: &[f32; W], ev_px: &
     m
 }
 
-/// Eight pixels at a time, one per AVX2 lane.
+/// The lanes' walk, once for every width ([`lanes::Lanes`]), and the widths: eight pixels
+/// at a time on AVX2, sixteen on AVX-512.
 #[cfg(target_arch = "x86_64")]
-mod simd;
-
-/// Sixteen pixels at a time, one per AVX-512 lane: [`simd::render8`]'s walk, sixteen wide.
+mod avx2;
 #[cfg(target_arch = "x86_64")]
-mod simd512;
+mod avx512;
+#[cfg(target_arch = "x86_64")]
+mod lanes;
 
 pub(crate) struct Riemann<'a> {
     table: &'a TfTable,

@@ -1,0 +1,196 @@
+//! Sixteen lanes of AVX-512 for [`super::lanes`]: [`render16`].
+
+use super::lanes::{render, Lanes};
+use super::{LaneScratch, LevelEntries, LevelPixel, LANE};
+use crate::render::Rgba;
+use std::arch::x86_64::*;
+
+pub(super) struct Avx512;
+
+/// [`super::lanes::render`] sixteen pixels at a time, compiled for AVX-512.
+#[target_feature(enable = "avx512f,avx2")]
+pub(super) unsafe fn render16(t: &LevelEntries, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
+    render::<16, Avx512>(t, px, scratch, out)
+}
+
+/// The 16 × 16 floats `r` (row j: lane j's sixteen values) by column: vector `i` holds
+/// element `i` of every row.
+#[inline(always)]
+unsafe fn transpose16(r: [__m512; 16]) -> [__m512; 16] {
+    // Within each 128-bit lane: pairs of rows, then groups of four (u[4g + c], lane L:
+    // rows 4g .. 4g + 4 at column 4L + c).
+    let mut t = [_mm512_setzero_ps(); 16];
+    for (i, t) in t.iter_mut().enumerate() {
+        let (a, b) = (r[i & !1], r[i | 1]);
+        *t = if i % 2 == 0 {
+            _mm512_unpacklo_ps(a, b)
+        } else {
+            _mm512_unpackhi_ps(a, b)
+        };
+    }
+    let mut u = [_mm512_setzero_ps(); 16];
+    for (i, u) in u.iter_mut().enumerate() {
+        let (g, c) = (i / 4 * 4, i % 4);
+        let (a, b) = (t[g + c / 2], t[g + 2 + c / 2]);
+        *u = if c % 2 == 0 {
+            _mm512_shuffle_ps::<0x44>(a, b)
+        } else {
+            _mm512_shuffle_ps::<0xee>(a, b)
+        };
+    }
+    // Then across the 128-bit lanes: column 4L + c is lane L of u[c], u[4 + c], u[8 + c]
+    // and u[12 + c].
+    let mut o = [_mm512_setzero_ps(); 16];
+    for c in 0..4 {
+        let (v0, v1) = (
+            _mm512_shuffle_f32x4::<0x88>(u[c], u[4 + c]),
+            _mm512_shuffle_f32x4::<0xdd>(u[c], u[4 + c]),
+        );
+        let (w0, w1) = (
+            _mm512_shuffle_f32x4::<0x88>(u[8 + c], u[12 + c]),
+            _mm512_shuffle_f32x4::<0xdd>(u[8 + c], u[12 + c]),
+        );
+        o[c] = _mm512_shuffle_f32x4::<0x88>(v0, w0);
+        o[8 + c] = _mm512_shuffle_f32x4::<0xdd>(v0, w0);
+        o[4 + c] = _mm512_shuffle_f32x4::<0x88>(v1, w1);
+        o[12 + c] = _mm512_shuffle_f32x4::<0xdd>(v1, w1);
+    }
+    o
+}
+
+impl Lanes<16> for Avx512 {
+    type F = __m512;
+    type I = __m512i;
+    type M = __mmask16;
+    #[inline(always)]
+    unsafe fn splat(v: f32) -> __m512 {
+        _mm512_set1_ps(v)
+    }
+    #[inline(always)]
+    unsafe fn add(a: __m512, b: __m512) -> __m512 {
+        _mm512_add_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn sub(a: __m512, b: __m512) -> __m512 {
+        _mm512_sub_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn mul(a: __m512, b: __m512) -> __m512 {
+        _mm512_mul_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn store(v: __m512, out: &mut [f32; 16]) {
+        _mm512_storeu_ps(out.as_mut_ptr(), v)
+    }
+    #[inline(always)]
+    unsafe fn load_counts(c: &[i32; 16]) -> __m512i {
+        _mm512_loadu_si512(c.as_ptr() as *const __m512i)
+    }
+    #[inline(always)]
+    unsafe fn above(c: __m512i, s: i32) -> __mmask16 {
+        _mm512_cmpgt_epi32_mask(c, _mm512_set1_epi32(s))
+    }
+    #[inline(always)]
+    unsafe fn and_at_least(m: __mmask16, a: __m512, b: __m512) -> __mmask16 {
+        _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(m, a, b)
+    }
+    #[inline(always)]
+    unsafe fn bits(m: u32) -> __mmask16 {
+        m as __mmask16
+    }
+    #[inline(always)]
+    unsafe fn select(m: __mmask16, a: __m512, b: __m512) -> __m512 {
+        _mm512_mask_blend_ps(m, b, a)
+    }
+    #[inline(always)]
+    unsafe fn mul_where(m: __mmask16, a: __m512, b: __m512) -> __m512 {
+        _mm512_maskz_mul_ps(m, a, b)
+    }
+    #[inline(always)]
+    unsafe fn exp_neg(x: __m512) -> __m512 {
+        const C: [f32; 6] = crate::tf::levels::EXP_NEG_POLY;
+        let c = _mm512_min_ps(_mm512_max_ps(x, _mm512_setzero_ps()), _mm512_set1_ps(87.0));
+        let y = _mm512_mul_ps(
+            _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(c), _mm512_set1_epi32(i32::MIN))),
+            _mm512_set1_ps(std::f32::consts::LOG2_E),
+        );
+        let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(_mm512_add_ps(y, _mm512_set1_ps(0.5)));
+        let f = _mm512_sub_ps(y, n);
+        let mut p = _mm512_mul_ps(f, _mm512_set1_ps(C[5]));
+        for k in (0..5).rev() {
+            p = _mm512_mul_ps(f, _mm512_add_ps(_mm512_set1_ps(C[k]), p));
+        }
+        let biased = _mm512_and_si512(
+            _mm512_castps_si512(_mm512_add_ps(n, _mm512_set1_ps(127.0 + 8_388_608.0))),
+            _mm512_set1_epi32(0x7f_ffff),
+        );
+        _mm512_mul_ps(
+            _mm512_add_ps(_mm512_set1_ps(1.0), p),
+            _mm512_castsi512_ps(_mm512_slli_epi32::<23>(biased)),
+        )
+    }
+    #[inline(always)]
+    unsafe fn lengths(lens: *const f32, s: usize) -> [__m512; 16] {
+        // SAFETY: the caller's (s + 16 ≤ LANE in each lane's part).
+        let mut r = [_mm512_setzero_ps(); 16];
+        for (j, r) in r.iter_mut().enumerate() {
+            *r = _mm512_loadu_ps(lens.add(j * LANE + s));
+        }
+        transpose16(r)
+    }
+    #[inline(always)]
+    unsafe fn entries(table: *const u8, entries: *const u32, s: usize) -> [__m512; 4] {
+        // SAFETY: the caller's (every offset is an entry's in the table).
+        let mut e = [_mm_setzero_ps(); 16];
+        for (j, e) in e.iter_mut().enumerate() {
+            *e = _mm_loadu_ps(table.add(*entries.add(j * LANE + s) as usize) as *const f32);
+        }
+        // 128-bit lane k of `a[c]` holds entry 4k + c.
+        let mut a = [_mm512_setzero_ps(); 4];
+        for (c, a) in a.iter_mut().enumerate() {
+            let v = _mm512_castps128_ps512(e[c]);
+            let v = _mm512_insertf32x4::<1>(v, e[4 + c]);
+            let v = _mm512_insertf32x4::<2>(v, e[8 + c]);
+            *a = _mm512_insertf32x4::<3>(v, e[12 + c]);
+        }
+        let [a0, a1, a2, a3] = a;
+        let (t0, t1) = (_mm512_unpacklo_ps(a0, a1), _mm512_unpackhi_ps(a0, a1));
+        let (t2, t3) = (_mm512_unpacklo_ps(a2, a3), _mm512_unpackhi_ps(a2, a3));
+        [
+            _mm512_shuffle_ps::<0b01_00_01_00>(t0, t2),
+            _mm512_shuffle_ps::<0b11_10_11_10>(t0, t2),
+            _mm512_shuffle_ps::<0b01_00_01_00>(t1, t3),
+            _mm512_shuffle_ps::<0b11_10_11_10>(t1, t3),
+        ]
+    }
+    /// All sixteen at once, compressed to the front of a vector each.
+    #[inline(always)]
+    unsafe fn pack16(
+        lv: &[u8],
+        len: &[u16],
+        i: usize,
+        m: u32,
+        q: usize,
+        entry_out: &mut [u32; LANE],
+        len_out: &mut [f32; LANE],
+        k: f32,
+    ) -> usize {
+        assert!(i >= 1 && i + 16 <= lv.len() && lv.len() == len.len() && q + 16 <= LANE);
+        let lp = lv.as_ptr();
+        // SAFETY (all reads): levels i − 1 .. i + 16 and lengths i .. i + 16 exist (the assert).
+        let code = _mm512_cvtepu16_epi32(_mm256_loadu_si256(len.as_ptr().add(i) as *const __m256i));
+        let li = _mm512_cvtepu8_epi32(_mm_loadu_si128(lp.add(i - 1) as *const __m128i));
+        let lj = _mm512_cvtepu8_epi32(_mm_loadu_si128(lp.add(i) as *const __m128i));
+        let p = _mm512_or_si512(
+            _mm512_slli_epi32::<12>(_mm512_and_si512(_mm512_sub_epi32(lj, li), _mm512_set1_epi32(0xff))),
+            _mm512_slli_epi32::<4>(li),
+        );
+        let keep = _mm512_mask_cmpneq_epi32_mask(m as __mmask16, code, _mm512_setzero_si512());
+        // `length_bits(code) · k` (`depth_of`).
+        let l = _mm512_mul_ps(_mm512_castsi512_ps(_mm512_slli_epi32::<13>(code)), _mm512_set1_ps(k));
+        // SAFETY: q + 16 ≤ LANE (the assert).
+        _mm512_storeu_si512(entry_out.as_mut_ptr().add(q) as *mut __m512i, _mm512_maskz_compress_epi32(keep, p));
+        _mm512_storeu_ps(len_out.as_mut_ptr().add(q), _mm512_maskz_compress_ps(keep, l));
+        q + keep.count_ones() as usize
+    }
+}
