@@ -1,7 +1,7 @@
 //! Times the phases of one view-sample cast on a raw uint8 volume:
 //! `cargo run --release --example cast_profile -- FILE.raw X Y Z SX SY SZ [IMAGE_PX]`.
 use pixelray_core::geom::{ViewCamera, VolumeBox};
-use pixelray_core::pri::{cast_pixel, cast_view, CastParams, Sampling};
+use pixelray_core::pri::{cast_pixel, cast_view, CastParams, RayCast, Sampling};
 use pixelray_core::spline::Simplifier;
 use pixelray_core::volume::Volume;
 use rayon::prelude::*;
@@ -27,7 +27,7 @@ fn main() {
             .step_by(3)
             .map(|p| {
                 let mut b = Vec::new();
-                cast_pixel(&vol, &cam, s, true, Some(0.005), p % n, p / n, &mut b);
+                cast_pixel(&vol, &cam, RayCast::samples(s).with_peaks(Some(0.005)), p % n, p / n, &mut b);
                 b
             })
             .collect();
@@ -86,7 +86,7 @@ fn main() {
         let k: usize = (0..n * n)
             .into_par_iter()
             .map_init(Vec::new, |buf, p| {
-                cast_pixel(&vol, &cam, s, skip, None, p % n, p / n, buf);
+                cast_pixel(&vol, &cam, RayCast::samples(s).with_skip(skip), p % n, p / n, buf);
                 buf.len()
             })
             .sum();
@@ -113,7 +113,7 @@ fn main() {
             let mut buf = Vec::new();
             ch.iter()
                 .map(|&p| {
-                    cast_pixel(&vol, &cam, s, true, Some(0.005), p % n, p / n, &mut buf);
+                    cast_pixel(&vol, &cam, RayCast::samples(s).with_peaks(Some(0.005)), p % n, p / n, &mut buf);
                     buf.len()
                 })
                 .sum::<usize>()
@@ -131,7 +131,7 @@ fn main() {
                 let mut k = 0;
                 for iy in ty * 64..((ty + 1) * 64).min(n) {
                     for ix in tx * 64..((tx + 1) * 64).min(n) {
-                        cast_pixel(&vol, &cam, s, true, None, ix, iy, buf);
+                        cast_pixel(&vol, &cam, RayCast::samples(s), ix, iy, buf);
                         k += buf.len();
                     }
                 }

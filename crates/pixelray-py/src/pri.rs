@@ -147,7 +147,7 @@ fn cast_ray<'py>(
     }
     let p = CastParams::from_options(&options(opts)?).py_err()?;
     let mut out = Vec::new();
-    cast_pixel(&volume.inner, &cam, p.sampling, p.skip_empty, peak_tol, ix, iy, &mut out);
+    cast_pixel(&volume.inner, &cam, p.ray_cast().with_peaks(peak_tol), ix, iy, &mut out);
     knot_array(py, out)
 }
 

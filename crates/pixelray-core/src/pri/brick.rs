@@ -375,7 +375,7 @@ pub fn merge_tile(parts: &[PartRef<'_>], image_px: usize, tile: usize, p: &CastP
 mod tests {
     use super::*;
     use crate::geom::VolumeBox;
-    use crate::pri::{cast_pixel, cast_view, Sampling};
+    use crate::pri::{cast_pixel, cast_view, RayCast, Sampling};
     use crate::spline::{max_vertical_error, Simplifier};
 
     /// A smooth field with empty (constant) margins and a sharp ridge, on an uneven grid.
@@ -517,7 +517,7 @@ mod tests {
                 for iy in 0..24 {
                     for ix in 0..24 {
                         let mut want = Vec::new();
-                        cast_pixel(&vol, &cam, p.sampling, false, None, ix, iy, &mut want);
+                        cast_pixel(&vol, &cam, RayCast::samples(p.sampling).with_skip(false), ix, iy, &mut want);
                         let got = &rays[iy * 24 + ix];
                         assert_eq!(got.is_empty(), want.is_empty(), "pixel ({ix}, {iy}) of {d:?}, bricks of {brick}");
                         // Every step of the whole ray, once, with its value; the extra knots are
@@ -567,7 +567,7 @@ mod tests {
                     for ix in 0..20 {
                         let mut orig = Vec::new();
                         // The ray's samples on its step grid (the peaks are the bricks' own).
-                        cast_pixel(&vol, &cam, p.sampling, false, None, ix, iy, &mut orig);
+                        cast_pixel(&vol, &cam, RayCast::samples(p.sampling).with_skip(false), ix, iy, &mut orig);
                         let got = &rays[iy * 20 + ix];
                         if orig.is_empty() {
                             continue;

@@ -17,7 +17,7 @@ pub(crate) mod mm;
 mod rls;
 
 pub use brick::{cast_brick, merge_tile, pixel_rect, tiles_reached, PartRef, PartialRays, TilePri};
-pub use cast::{cast_pixel, exact_min_max, Sampling};
+pub use cast::{cast_pixel, exact_min_max, RayCast, Sampling};
 pub use ls::LsPri;
 pub use mm::MmPri;
 pub use rls::{reduce as rls_reduce, RlsPri};
@@ -81,6 +81,12 @@ impl CastParams {
     /// error a little further but costs a fifth more cast time). Few knots are added.
     pub fn peak_tol(&self) -> Option<f32> {
         self.peaks.then_some(0.5 * self.epsilon)
+    }
+    /// How each pixel's ray is cast.
+    pub fn ray_cast(&self) -> RayCast {
+        RayCast::samples(self.sampling)
+            .with_skip(self.skip_empty)
+            .with_peaks(self.peak_tol())
     }
     /// The smallest swing of a pinned extremum, when enabled: 2ε (a wiggle of less may lie
     /// inside one ε band and is no feature of the spline).
@@ -213,7 +219,7 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                 let (ty, tx) = (tile / nt, tile % nt);
                 let (y0, y1, x0, x1) = (ty * tp, ((ty + 1) * tp).min(n), tx * tp, ((tx + 1) * tp).min(n));
                 let w = x1 - x0;
-                let peak_tol = p.peak_tol();
+                let rc = p.ray_cast();
                 cast_order.clear();
                 spans.clear();
                 spans.resize((y1 - y0) * w, [0u32; 4]);
@@ -221,7 +227,7 @@ pub fn cast_view(vol: &Volume, cam: &ViewCamera, p: &CastParams) -> Result<ViewP
                     for gx in (x0..x1).step_by(GROUP) {
                         for iy in gy..(gy + GROUP).min(y1) {
                             for ix in gx..(gx + GROUP).min(x1) {
-                                let v = cast::cast_pixel_mm(vol, cam, p.sampling, p.skip_empty, peak_tol, p.exact_mm, ix, iy, raw, scratch);
+                                let v = cast::cast_pixel_mm(vol, cam, rc, p.exact_mm, ix, iy, raw, scratch);
                                 let o = &mut *cast_order;
                                 o.raw += raw.len() as u64;
                                 o.hit += (!raw.is_empty()) as u64;

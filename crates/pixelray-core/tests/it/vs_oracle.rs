@@ -1,7 +1,7 @@
 //! Core renders against the brute-force oracle on synthetic volumes.
 
 use pixelray_core::geom::{ViewCamera, VolumeBox};
-use pixelray_core::pri::{cast_pixel, cast_view, CastParams, Sampling};
+use pixelray_core::pri::{cast_pixel, cast_view, CastParams, RayCast, Sampling};
 use pixelray_core::render::{DepthFunction, Integrator, Mode as RMode, PriView, Renderer, Settings};
 use pixelray_core::spline::Simplifier;
 use pixelray_core::tf::{TfPoint, TransferFunction};
@@ -248,7 +248,7 @@ fn mm_pri_bounds_the_knots_and_matches_them_without_exact_extrema() {
     let mut raw = Vec::new();
     for iy in 0..cam.image_px {
         for ix in 0..cam.image_px {
-            cast_pixel(&vol, &cam, p.sampling, true, p.peak_tol(), ix, iy, &mut raw);
+            cast_pixel(&vol, &cam, RayCast::samples(p.sampling).with_peaks(p.peak_tol()), ix, iy, &mut raw);
             let i = iy * cam.image_px + ix;
             let lo = raw.iter().map(|k| k.s).fold(f32::INFINITY, f32::min);
             let hi = raw.iter().map(|k| k.s).fold(f32::NEG_INFINITY, f32::max);

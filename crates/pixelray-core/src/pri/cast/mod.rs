@@ -49,6 +49,35 @@ use peaks::*;
 use steps::*;
 use walk::*;
 
+/// How one pixel's ray is cast: its sampling, whether constant blocks are leapt over
+/// (exact), and the rise above a sampled maximum that earns the true peak a knot (`None`:
+/// the samples only).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayCast {
+    pub sampling: Sampling,
+    pub skip_empty: bool,
+    pub peak_tol: Option<f32>,
+}
+
+impl RayCast {
+    /// The knots at `sampling`'s points, constant blocks leapt over, no peaks added.
+    pub fn samples(sampling: Sampling) -> Self {
+        RayCast {
+            sampling,
+            skip_empty: true,
+            peak_tol: None,
+        }
+    }
+    /// The same with the true peaks that rise more than `tol` above a sampled maximum.
+    pub fn with_peaks(self, tol: Option<f32>) -> Self {
+        RayCast { peak_tol: tol, ..self }
+    }
+    /// The same, leaping over constant blocks or not.
+    pub fn with_skip(self, skip_empty: bool) -> Self {
+        RayCast { skip_empty, ..self }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sampling {
     /// Uniform steps of `step_vox` voxels (of the smallest spacing).
@@ -216,17 +245,20 @@ impl Steps {
 pub(crate) fn cast_pixel_mm(
     vol: &Volume,
     cam: &ViewCamera,
-    sampling: Sampling,
-    skip_empty: bool,
-    peak_tol: Option<f32>,
+    rc: RayCast,
     exact: bool,
     ix: usize,
     iy: usize,
     out: &mut Vec<Knot>,
     scratch: &mut CastScratch,
 ) -> [f32; 2] {
+    let RayCast {
+        sampling,
+        skip_empty,
+        peak_tol,
+    } = rc;
     let Sampling::Uniform { step_vox } = sampling else {
-        cast_pixel_in(vol, cam, sampling, skip_empty, peak_tol, ix, iy, out, &mut scratch.peaks);
+        cast_pixel_in(vol, cam, rc, ix, iy, out, &mut scratch.peaks);
         let v = super::mm::min_max(out);
         return if exact && !out.is_empty() {
             exact_min_max(vol, cam, ix, iy, v)
@@ -347,36 +379,21 @@ pub(crate) fn cast_part(
     mm
 }
 
-/// Cast pixel `(ix, iy)` and write its original knots into `out` (cleared first; left empty
-/// when the ray misses the volume). `peak_tol`: add the true peaks beside the samples' local
-/// maxima that rise more than it above them (the build uses ε; `None` for the samples only).
-#[allow(clippy::too_many_arguments)]
-pub fn cast_pixel(
-    vol: &Volume,
-    cam: &ViewCamera,
-    sampling: Sampling,
-    skip_empty: bool,
-    peak_tol: Option<f32>,
-    ix: usize,
-    iy: usize,
-    out: &mut Vec<Knot>,
-) {
-    cast_pixel_in(vol, cam, sampling, skip_empty, peak_tol, ix, iy, out, &mut PeakScratch::default());
+/// Cast pixel `(ix, iy)` as `rc` says and write its original knots into `out` (cleared
+/// first; left empty when the ray misses the volume). With `rc.peak_tol`, the true peaks
+/// beside the samples' local maxima that rise more than it above them are added (the build
+/// uses ε/2, [`super::CastParams::peak_tol`]).
+pub fn cast_pixel(vol: &Volume, cam: &ViewCamera, rc: RayCast, ix: usize, iy: usize, out: &mut Vec<Knot>) {
+    cast_pixel_in(vol, cam, rc, ix, iy, out, &mut PeakScratch::default());
 }
 
 /// [`cast_pixel`] with reusable buffers (a cast loop's, so that no pixel allocates).
-#[allow(clippy::too_many_arguments)]
-fn cast_pixel_in(
-    vol: &Volume,
-    cam: &ViewCamera,
-    sampling: Sampling,
-    skip_empty: bool,
-    peak_tol: Option<f32>,
-    ix: usize,
-    iy: usize,
-    out: &mut Vec<Knot>,
-    peaks: &mut PeakScratch,
-) {
+fn cast_pixel_in(vol: &Volume, cam: &ViewCamera, rc: RayCast, ix: usize, iy: usize, out: &mut Vec<Knot>, peaks: &mut PeakScratch) {
+    let RayCast {
+        sampling,
+        skip_empty,
+        peak_tol,
+    } = rc;
     out.clear();
     let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else {
         return;

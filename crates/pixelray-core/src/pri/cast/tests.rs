@@ -260,7 +260,16 @@ fn block_walk_knots_and_exact_range_match_the_plain_loops() {
         let mut dropped = 0;
         for iy in 0..40 {
             for ix in 0..40 {
-                let e = cast_pixel_mm(&vol, &cam, s, false, None, true, ix, iy, &mut all, &mut scratch);
+                let e = cast_pixel_mm(
+                    &vol,
+                    &cam,
+                    RayCast::samples(s).with_skip(false),
+                    true,
+                    ix,
+                    iy,
+                    &mut all,
+                    &mut scratch,
+                );
                 let Some((ray, t_in, t_out)) = pixel_ray(&vol, &cam, ix, iy) else {
                     assert!(all.is_empty());
                     continue;
@@ -278,12 +287,21 @@ fn block_walk_knots_and_exact_range_match_the_plain_loops() {
                 assert!((e[0] - x[0]).abs() < 1e-6 && (e[1] - x[1]).abs() < 1e-6, "{e:?} vs {x:?}");
                 // Skipping keeps a subset of the knots, and every dropped one lies on the
                 // segment between the kept knots around it.
-                let es = cast_pixel_mm(&vol, &cam, s, true, None, true, ix, iy, &mut skipped, &mut scratch);
+                let es = cast_pixel_mm(&vol, &cam, RayCast::samples(s), true, ix, iy, &mut skipped, &mut scratch);
                 assert_eq!(es, e);
                 // Without the exact range, the walk leaps over cubes of varying blocks as
                 // well: the same knots, skipping or not.
                 for (skip, want) in [(true, &skipped), (false, &all)] {
-                    cast_pixel_mm(&vol, &cam, s, skip, None, false, ix, iy, &mut leapt, &mut scratch);
+                    cast_pixel_mm(
+                        &vol,
+                        &cam,
+                        RayCast::samples(s).with_skip(skip),
+                        false,
+                        ix,
+                        iy,
+                        &mut leapt,
+                        &mut scratch,
+                    );
                     assert_eq!(&leapt, want, "skip {skip}");
                 }
                 dropped += all.len() - skipped.len();
@@ -328,8 +346,8 @@ fn peak_knots_lie_on_the_field_and_reach_the_peaks_the_steps_miss() {
     let (mut missed_plain, mut missed_peaks, mut rays) = (0, 0, 0);
     for iy in 0..48 {
         for ix in 0..48 {
-            cast_pixel(&vol, &cam, s, true, None, ix, iy, &mut plain);
-            cast_pixel(&vol, &cam, s, true, Some(tol), ix, iy, &mut peaks);
+            cast_pixel(&vol, &cam, RayCast::samples(s), ix, iy, &mut plain);
+            cast_pixel(&vol, &cam, RayCast::samples(s).with_peaks(Some(tol)), ix, iy, &mut peaks);
             let Some((ray, _, _)) = pixel_ray(&vol, &cam, ix, iy) else {
                 continue;
             };
@@ -388,8 +406,8 @@ fn the_peak_beside_the_highest_sample_is_always_found() {
     let (mut beside, mut cut) = (0, 0);
     for iy in 0..40 {
         for ix in 0..40 {
-            cast_pixel(&vol, &cam, s, true, None, ix, iy, &mut plain);
-            cast_pixel(&vol, &cam, s, true, Some(tol), ix, iy, &mut peaks);
+            cast_pixel(&vol, &cam, RayCast::samples(s), ix, iy, &mut plain);
+            cast_pixel(&vol, &cam, RayCast::samples(s).with_peaks(Some(tol)), ix, iy, &mut peaks);
             let Some((ray, t_in, t_out)) = pixel_ray(&vol, &cam, ix, iy) else {
                 continue;
             };

@@ -1,6 +1,6 @@
 //! Eight lanes of AVX2 for [`super::lanes`]: [`render8`].
 
-use super::lanes::{render, Lanes};
+use super::lanes::{arithmetic, render, Lanes};
 use super::{LaneScratch, LevelEntries, LevelPixel, LANE};
 use crate::render::Rgba;
 use std::arch::x86_64::*;
@@ -42,22 +42,15 @@ impl Lanes<8> for Avx2 {
     type I = __m256i;
     /// All bits set in a lane of the mask.
     type M = __m256;
-    #[inline(always)]
-    unsafe fn splat(v: f32) -> __m256 {
-        _mm256_set1_ps(v)
-    }
-    #[inline(always)]
-    unsafe fn add(a: __m256, b: __m256) -> __m256 {
-        _mm256_add_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn sub(a: __m256, b: __m256) -> __m256 {
-        _mm256_sub_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn mul(a: __m256, b: __m256) -> __m256 {
-        _mm256_mul_ps(a, b)
-    }
+    arithmetic!(
+        __m256,
+        _mm256_set1_ps,
+        _mm256_add_ps,
+        _mm256_sub_ps,
+        _mm256_mul_ps,
+        _mm256_min_ps,
+        _mm256_max_ps
+    );
     #[inline(always)]
     unsafe fn store(v: __m256, out: &mut [f32; 8]) {
         _mm256_storeu_ps(out.as_mut_ptr(), v)
@@ -88,32 +81,27 @@ impl Lanes<8> for Avx2 {
         _mm256_and_ps(_mm256_mul_ps(a, b), m)
     }
     #[inline(always)]
-    unsafe fn exp_neg(x: __m256) -> __m256 {
-        const C: [f32; 6] = crate::tf::levels::EXP_NEG_POLY;
-        let c = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(87.0));
-        let y = _mm256_mul_ps(_mm256_xor_ps(c, _mm256_set1_ps(-0.0)), _mm256_set1_ps(std::f32::consts::LOG2_E));
-        let n = _mm256_floor_ps(_mm256_add_ps(y, _mm256_set1_ps(0.5)));
-        let f = _mm256_sub_ps(y, n);
-        let mut p = _mm256_mul_ps(f, _mm256_set1_ps(C[5]));
-        for k in (0..5).rev() {
-            p = _mm256_mul_ps(f, _mm256_add_ps(_mm256_set1_ps(C[k]), p));
-        }
+    unsafe fn neg(a: __m256) -> __m256 {
+        _mm256_xor_ps(a, _mm256_set1_ps(-0.0))
+    }
+    #[inline(always)]
+    unsafe fn floor(a: __m256) -> __m256 {
+        _mm256_floor_ps(a)
+    }
+    #[inline(always)]
+    unsafe fn pow2(n: __m256) -> __m256 {
         let biased = _mm256_and_si256(
             _mm256_castps_si256(_mm256_add_ps(n, _mm256_set1_ps(127.0 + 8_388_608.0))),
             _mm256_set1_epi32(0x7f_ffff),
         );
-        _mm256_mul_ps(
-            _mm256_add_ps(_mm256_set1_ps(1.0), p),
-            _mm256_castsi256_ps(_mm256_slli_epi32::<23>(biased)),
-        )
+        _mm256_castsi256_ps(_mm256_slli_epi32::<23>(biased))
     }
     #[inline(always)]
-    unsafe fn lengths(lens: *const f32, s: usize) -> [__m256; 8] {
-        // SAFETY: the caller's (s + 8 ≤ LANE in each lane's part).
-        let mut r = [_mm256_setzero_ps(); 8];
-        for (j, r) in r.iter_mut().enumerate() {
-            *r = _mm256_loadu_ps(lens.add(j * LANE + s));
-        }
+    unsafe fn load(p: *const f32) -> __m256 {
+        _mm256_loadu_ps(p)
+    }
+    #[inline(always)]
+    unsafe fn transpose(r: [__m256; 8]) -> [__m256; 8] {
         transpose8(r)
     }
     #[inline(always)]

@@ -1,6 +1,6 @@
 //! Sixteen lanes of AVX-512 for [`super::lanes`]: [`render16`].
 
-use super::lanes::{render, Lanes};
+use super::lanes::{arithmetic, render, Lanes};
 use super::{LaneScratch, LevelEntries, LevelPixel, LANE};
 use crate::render::Rgba;
 use std::arch::x86_64::*;
@@ -62,22 +62,15 @@ impl Lanes<16> for Avx512 {
     type F = __m512;
     type I = __m512i;
     type M = __mmask16;
-    #[inline(always)]
-    unsafe fn splat(v: f32) -> __m512 {
-        _mm512_set1_ps(v)
-    }
-    #[inline(always)]
-    unsafe fn add(a: __m512, b: __m512) -> __m512 {
-        _mm512_add_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn sub(a: __m512, b: __m512) -> __m512 {
-        _mm512_sub_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn mul(a: __m512, b: __m512) -> __m512 {
-        _mm512_mul_ps(a, b)
-    }
+    arithmetic!(
+        __m512,
+        _mm512_set1_ps,
+        _mm512_add_ps,
+        _mm512_sub_ps,
+        _mm512_mul_ps,
+        _mm512_min_ps,
+        _mm512_max_ps
+    );
     #[inline(always)]
     unsafe fn store(v: __m512, out: &mut [f32; 16]) {
         _mm512_storeu_ps(out.as_mut_ptr(), v)
@@ -107,35 +100,27 @@ impl Lanes<16> for Avx512 {
         _mm512_maskz_mul_ps(m, a, b)
     }
     #[inline(always)]
-    unsafe fn exp_neg(x: __m512) -> __m512 {
-        const C: [f32; 6] = crate::tf::levels::EXP_NEG_POLY;
-        let c = _mm512_min_ps(_mm512_max_ps(x, _mm512_setzero_ps()), _mm512_set1_ps(87.0));
-        let y = _mm512_mul_ps(
-            _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(c), _mm512_set1_epi32(i32::MIN))),
-            _mm512_set1_ps(std::f32::consts::LOG2_E),
-        );
-        let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(_mm512_add_ps(y, _mm512_set1_ps(0.5)));
-        let f = _mm512_sub_ps(y, n);
-        let mut p = _mm512_mul_ps(f, _mm512_set1_ps(C[5]));
-        for k in (0..5).rev() {
-            p = _mm512_mul_ps(f, _mm512_add_ps(_mm512_set1_ps(C[k]), p));
-        }
+    unsafe fn neg(a: __m512) -> __m512 {
+        _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(a), _mm512_set1_epi32(i32::MIN)))
+    }
+    #[inline(always)]
+    unsafe fn floor(a: __m512) -> __m512 {
+        _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(a)
+    }
+    #[inline(always)]
+    unsafe fn pow2(n: __m512) -> __m512 {
         let biased = _mm512_and_si512(
             _mm512_castps_si512(_mm512_add_ps(n, _mm512_set1_ps(127.0 + 8_388_608.0))),
             _mm512_set1_epi32(0x7f_ffff),
         );
-        _mm512_mul_ps(
-            _mm512_add_ps(_mm512_set1_ps(1.0), p),
-            _mm512_castsi512_ps(_mm512_slli_epi32::<23>(biased)),
-        )
+        _mm512_castsi512_ps(_mm512_slli_epi32::<23>(biased))
     }
     #[inline(always)]
-    unsafe fn lengths(lens: *const f32, s: usize) -> [__m512; 16] {
-        // SAFETY: the caller's (s + 16 ≤ LANE in each lane's part).
-        let mut r = [_mm512_setzero_ps(); 16];
-        for (j, r) in r.iter_mut().enumerate() {
-            *r = _mm512_loadu_ps(lens.add(j * LANE + s));
-        }
+    unsafe fn load(p: *const f32) -> __m512 {
+        _mm512_loadu_ps(p)
+    }
+    #[inline(always)]
+    unsafe fn transpose(r: [__m512; 16]) -> [__m512; 16] {
         transpose16(r)
     }
     #[inline(always)]

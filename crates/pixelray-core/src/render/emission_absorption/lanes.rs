@@ -23,7 +23,18 @@ pub(super) trait Lanes<const W: usize> {
     unsafe fn add(a: Self::F, b: Self::F) -> Self::F;
     unsafe fn sub(a: Self::F, b: Self::F) -> Self::F;
     unsafe fn mul(a: Self::F, b: Self::F) -> Self::F;
+    unsafe fn min(a: Self::F, b: Self::F) -> Self::F;
+    unsafe fn max(a: Self::F, b: Self::F) -> Self::F;
+    /// `−a` (the sign bit flipped).
+    unsafe fn neg(a: Self::F) -> Self::F;
+    unsafe fn floor(a: Self::F) -> Self::F;
+    /// `2ⁿ` for whole `n` in [−126, 127], from the exponent bits.
+    unsafe fn pow2(n: Self::F) -> Self::F;
+    unsafe fn load(p: *const f32) -> Self::F;
     unsafe fn store(v: Self::F, out: &mut [f32; W]);
+    /// The `W × W` floats `r` (row j: lane j's values) by column: vector `i` holds element
+    /// `i` of every row.
+    unsafe fn transpose(r: [Self::F; W]) -> [Self::F; W];
     unsafe fn load_counts(c: &[i32; W]) -> Self::I;
     /// The lanes whose count is above `s`.
     unsafe fn above(c: Self::I, s: i32) -> Self::M;
@@ -35,11 +46,6 @@ pub(super) trait Lanes<const W: usize> {
     unsafe fn select(m: Self::M, a: Self::F, b: Self::F) -> Self::F;
     /// `a · b` in the lanes of `m`, 0 in the others.
     unsafe fn mul_where(m: Self::M, a: Self::F, b: Self::F) -> Self::F;
-    /// [`crate::tf::levels::exp_neg`] in every lane: the same operations (inputs are not NaN).
-    unsafe fn exp_neg(x: Self::F) -> Self::F;
-    /// The lengths of steps `s .. s + W` of every lane (lane `j`'s at `lens[j · LANE + s ..]`),
-    /// one vector per step.
-    unsafe fn lengths(lens: *const f32, s: usize) -> [Self::F; W];
     /// The level-pair entries (16 bytes each: premultiplied colour and optical depth) of
     /// step `s` of every lane (lane `j`'s byte offset at `entries[j · LANE + s]`), as four
     /// vectors of one channel each: red, green, blue, optical depth.
@@ -60,6 +66,38 @@ pub(super) trait Lanes<const W: usize> {
         k: f32,
     ) -> usize;
 }
+
+/// A width's [`Lanes::splat`], [`Lanes::add`], [`Lanes::sub`], [`Lanes::mul`],
+/// [`Lanes::min`] and [`Lanes::max`]: the intrinsics of its float vector `$v`, one each.
+macro_rules! arithmetic {
+    ($v:ty, $splat:ident, $add:ident, $sub:ident, $mul:ident, $min:ident, $max:ident) => {
+        #[inline(always)]
+        unsafe fn splat(v: f32) -> $v {
+            $splat(v)
+        }
+        #[inline(always)]
+        unsafe fn add(a: $v, b: $v) -> $v {
+            $add(a, b)
+        }
+        #[inline(always)]
+        unsafe fn sub(a: $v, b: $v) -> $v {
+            $sub(a, b)
+        }
+        #[inline(always)]
+        unsafe fn mul(a: $v, b: $v) -> $v {
+            $mul(a, b)
+        }
+        #[inline(always)]
+        unsafe fn min(a: $v, b: $v) -> $v {
+            $min(a, b)
+        }
+        #[inline(always)]
+        unsafe fn max(a: $v, b: $v) -> $v {
+            $max(a, b)
+        }
+    };
+}
+pub(super) use arithmetic;
 
 /// The segments of one pixel of `n` knots (the first of `lv`, their levels, and of `len`, the
 /// length codes of the segments ending at them; both may go on with other pixels': read and
@@ -192,6 +230,33 @@ unsafe fn fill_batch<const W: usize, L: Lanes<W>>(
 // (No closures in the walk: a closure is a function of its own, compiled without the entry
 // point's instructions, and the intrinsics in it would not be inlined.)
 
+/// [`crate::tf::levels::exp_neg`] in every lane: the same operations (inputs are not NaN).
+#[inline(always)]
+unsafe fn exp_neg<const W: usize, L: Lanes<W>>(x: L::F) -> L::F {
+    const C: [f32; 6] = crate::tf::levels::EXP_NEG_POLY;
+    let c = L::min(L::max(x, L::splat(0.0)), L::splat(87.0));
+    let y = L::mul(L::neg(c), L::splat(std::f32::consts::LOG2_E));
+    let n = L::floor(L::add(y, L::splat(0.5)));
+    let f = L::sub(y, n);
+    let mut p = L::mul(f, L::splat(C[5]));
+    for k in (0..5).rev() {
+        p = L::mul(f, L::add(L::splat(C[k]), p));
+    }
+    L::mul(L::add(L::splat(1.0), p), L::pow2(n))
+}
+
+/// The lengths of steps `s .. s + W` of every lane (lane `j`'s at `lens[j · LANE + s ..]`),
+/// one vector per step.
+#[inline(always)]
+unsafe fn lengths<const W: usize, L: Lanes<W>>(lens: *const f32, s: usize) -> [L::F; W] {
+    let mut r = [L::splat(0.0); W];
+    for (j, r) in r.iter_mut().enumerate() {
+        // SAFETY: the caller's (s + W ≤ LANE in each lane's part).
+        *r = L::load(lens.add(j * LANE + s));
+    }
+    L::transpose(r)
+}
+
 /// The lanes' composites (premultiplied colour, then transmittance) as arrays.
 #[inline(always)]
 unsafe fn state<const W: usize, L: Lanes<W>>(v: [L::F; 4]) -> [[f32; W]; 4] {
@@ -255,7 +320,7 @@ pub(super) unsafe fn render<const W: usize, L: Lanes<W>>(
             }
             if s % W == 0 {
                 // SAFETY: s + W ≤ LANE (a batch is under ROUND + 16 segments).
-                by_step = L::lengths(lens, s);
+                by_step = lengths::<W, L>(lens, s);
             }
             // The lanes with a segment here, and those of them not yet opaque.
             let has = L::above(counts, s as i32);
@@ -269,7 +334,7 @@ pub(super) unsafe fn render<const W: usize, L: Lanes<W>>(
             // (The opacity test is not made before the exponential, which would then wait
             // for the previous step.)
             let x = L::mul_where(has, tau, len);
-            let tr = L::select(on, L::exp_neg(x), one);
+            let tr = L::select(on, exp_neg::<W, L>(x), one);
             let w = L::mul_where(on, tr_front, L::sub(one, tr));
             cr = L::add(cr, L::mul(w, r));
             cg = L::add(cg, L::mul(w, g));
