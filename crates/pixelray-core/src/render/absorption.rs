@@ -2,11 +2,11 @@
 //! the spline (eq. 13); the pixel is a black absorber of opacity `1 − exp(−τ)`, so over a
 //! white background (`I₀ = 1`) it shows `I₀ · exp(−τ)`.
 
-use super::Opacity;
-use super::{Accumulator, FastPaths, KnotRange, Rgba};
+use super::{exact_levels, level_max, opacity, Accumulator, AccumulatorUser, FastPaths, KnotRange, Opacity, Renderer, Rgba, Settings};
 use crate::spline::Knot;
-use crate::tf::levels::ClearMask16;
+use crate::tf::levels::{ClearMask16, LevelMax};
 use crate::tf::preint::IntegralTable;
+use crate::tf::RangeMaxTable;
 
 pub(crate) struct Absorption<'a> {
     ext: &'a IntegralTable<1>,
@@ -55,5 +55,30 @@ impl FastPaths for Absorption<'_> {
         };
         self.tau += v[0];
         true
+    }
+}
+
+/// What a TF edit builds for `absorption`: the running integrals of the extinction (on few
+/// levels, at exactly those levels) and every level pair's largest opacity.
+pub(crate) struct Tables {
+    extinction: IntegralTable<1>,
+    level_max: Option<LevelMax>,
+}
+
+impl Tables {
+    pub(super) fn new(rm: &RangeMaxTable, s: &Settings) -> Self {
+        let ext = IntegralTable::new(rm.table(), |c, d| [c[3] as f64 * d]);
+        let extinction = match exact_levels(s) {
+            Some(l) => ext.at_levels(l),
+            None => ext,
+        };
+        Tables {
+            extinction,
+            level_max: level_max(s, false, |a, b| rm.max_alpha(a, b)),
+        }
+    }
+    pub(super) fn run<U: AccumulatorUser>(&self, r: &Renderer, user: U) -> U::Out {
+        let o = opacity(&self.level_max, &r.rm);
+        user.run(false, || Absorption::new(&self.extinction, o))
     }
 }

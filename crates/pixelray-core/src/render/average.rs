@@ -1,9 +1,10 @@
 //! Average intensity along the ray: `∫ a dt / (t_out − t_in)`, from the running integral of
 //! the opacity level (exact for linear segments), as grey.
 
-use super::{Accumulator, FastPaths, Rgba};
+use super::{exact_levels, Accumulator, AccumulatorUser, FastPaths, Rgba, Settings};
 use crate::spline::Knot;
 use crate::tf::preint::IntegralTable;
+use crate::tf::RangeMaxTable;
 
 pub(crate) struct Average<'a> {
     a: &'a IntegralTable<1>,
@@ -55,5 +56,25 @@ impl FastPaths for Average<'_> {
         };
         self.sum += v[0];
         true
+    }
+}
+
+/// What a TF edit builds for `average`: the running integrals of the opacity along the ray
+/// (on few levels, at exactly those levels).
+pub(crate) struct Tables {
+    integral: IntegralTable<1>,
+}
+
+impl Tables {
+    pub(super) fn new(rm: &RangeMaxTable, s: &Settings) -> Self {
+        let a = IntegralTable::new(rm.table(), |c, _| [c[3] as f64]);
+        let integral = match exact_levels(s) {
+            Some(l) => a.at_levels(l),
+            None => a,
+        };
+        Tables { integral }
+    }
+    pub(super) fn run<U: AccumulatorUser>(&self, user: U) -> U::Out {
+        user.run(false, || Average::new(&self.integral))
     }
 }

@@ -12,10 +12,13 @@
 //! with a decreasing `d` the walk stops once `T_max` of the whole spline times the weight at
 //! the current depth cannot beat it.
 
-use super::{table_points, Accumulator, DepthSpline, FastPaths, KnotRange, Opacity, Rgba};
+use super::{
+    exact_levels, level_max, table_points, Accumulator, AccumulatorUser, DepthSpline, FastPaths, KnotRange, Opacity, Renderer, Rgba,
+    Settings, TfForm,
+};
 use crate::spline::Knot;
 use crate::tf::levels::{level_range17, set16, ClearMask16, LevelMax};
-use crate::tf::{RangeMaxTable, SplineRangeMax, TfPoint};
+use crate::tf::{RangeMaxTable, SplineRangeMax, TfPoint, TransferFunction};
 
 enum Tf<'a> {
     Table(&'a RangeMaxTable),
@@ -591,6 +594,41 @@ mod simd {
         let mut lanes = [0.0f32; 8];
         _mm256_storeu_ps(lanes.as_mut_ptr(), m);
         lanes.iter().fold(best, |a, &b| a.max(b))
+    }
+}
+
+/// What a TF edit builds for `dsmip`: with `T_lin` the search over the TF's knots (and on
+/// few levels where each level sits among them); on few levels every level pair's largest
+/// opacity.
+pub(crate) struct Tables {
+    spline: Option<SplineRangeMax>,
+    level_max: Option<LevelMax>,
+    lin_levels: Option<LinLevels>,
+}
+
+impl Tables {
+    pub(super) fn new(tf: &TransferFunction, rm: &RangeMaxTable, s: &Settings) -> Self {
+        let spline = (s.dsmip_tf == TfForm::Knots).then(|| SplineRangeMax::new(tf.clone(), s.tie));
+        let level_max = match &spline {
+            Some(sp) => level_max(s, true, |a, b| sp.query(a, b)[3]),
+            None => level_max(s, true, |a, b| rm.max_alpha(a, b)),
+        };
+        let lin_levels = spline
+            .as_ref()
+            .zip(exact_levels(s))
+            .map(|(sp, l)| LinLevels::new(sp.transfer_function().points(), l));
+        Tables {
+            spline,
+            level_max,
+            lin_levels,
+        }
+    }
+    pub(super) fn run<U: AccumulatorUser>(&self, r: &Renderer, diameter: f64, user: U) -> U::Out {
+        let o = self.level_max.as_ref().map(Opacity::Levels);
+        match &self.spline {
+            Some(sp) => user.run(true, || Dsmip::knots(sp, o, self.lin_levels.as_ref(), &r.depth, diameter)),
+            None => user.run(true, || Dsmip::table(&r.rm, o, &r.depth, diameter)),
+        }
     }
 }
 

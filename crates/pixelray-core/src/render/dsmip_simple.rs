@@ -11,9 +11,12 @@
 //! lies inside a plateau at `I` whose ends are, and between two visited entries at `I` the
 //! opacity is monotone, so constant: the plateau is weighted whole.
 
-use super::{table_points_among, Accumulator, DepthSpline, FastPaths, KnotRange, Opacity, Rgba};
+use super::{
+    alpha_turns, level_max, opacity, table_points_among, Accumulator, AccumulatorUser, DepthSpline, FastPaths, KnotRange, Opacity,
+    Renderer, Rgba, Settings,
+};
 use crate::spline::Knot;
-use crate::tf::levels::{level_range17, ClearMask16};
+use crate::tf::levels::{level_range17, ClearMask16, LevelMax};
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct DsmipSimple<'a> {
@@ -176,6 +179,27 @@ impl DsmipSimple<'_> {
                 self.found = true;
             }
         }
+    }
+}
+
+/// What a TF edit builds for `dsmip_simple`: the entries where the opacity turns, and on few
+/// levels every level pair's largest opacity.
+pub(crate) struct Tables {
+    turns: Vec<u32>,
+    level_max: Option<LevelMax>,
+}
+
+impl Tables {
+    pub(super) fn new(rm: &RangeMaxTable, s: &Settings) -> Self {
+        let level_max = level_max(s, true, |a, b| rm.max_alpha(a, b));
+        Tables {
+            turns: alpha_turns(rm.table()),
+            level_max,
+        }
+    }
+    pub(super) fn run<U: AccumulatorUser>(&self, r: &Renderer, diameter: f64, user: U) -> U::Out {
+        let o = opacity(&self.level_max, &r.rm);
+        user.run(true, || DsmipSimple::new(&r.rm, o, &self.turns, &r.depth, diameter))
     }
 }
 

@@ -2,11 +2,11 @@
 //! spline with the pre-integrated running integrals (exact for linear segments, eq. 13). The
 //! alpha is the largest channel, clamped to 1, so the image composites over black.
 
-use super::Opacity;
-use super::{Accumulator, FastPaths, KnotRange, Rgba};
+use super::{exact_levels, level_max, opacity, Accumulator, AccumulatorUser, FastPaths, KnotRange, Opacity, Renderer, Rgba, Settings};
 use crate::spline::Knot;
-use crate::tf::levels::ClearMask16;
+use crate::tf::levels::{ClearMask16, LevelMax};
 use crate::tf::preint::IntegralTable;
+use crate::tf::RangeMaxTable;
 
 pub(crate) struct Emission<'a> {
     glow: &'a IntegralTable<3>,
@@ -64,5 +64,36 @@ impl FastPaths for Emission<'_> {
             *acc += x;
         }
         true
+    }
+}
+
+/// What a TF edit builds for `emission`: the running integrals of the glow (on few levels,
+/// at exactly those levels) and every level pair's largest opacity.
+pub(crate) struct Tables {
+    glow: IntegralTable<3>,
+    level_max: Option<LevelMax>,
+}
+
+impl Tables {
+    pub(super) fn new(rm: &RangeMaxTable, s: &Settings) -> Self {
+        let glow = IntegralTable::new(rm.table(), |c, d| {
+            [
+                c[0] as f64 * c[3] as f64 * d,
+                c[1] as f64 * c[3] as f64 * d,
+                c[2] as f64 * c[3] as f64 * d,
+            ]
+        });
+        let glow = match exact_levels(s) {
+            Some(l) => glow.at_levels(l),
+            None => glow,
+        };
+        Tables {
+            glow,
+            level_max: level_max(s, false, |a, b| rm.max_alpha(a, b)),
+        }
+    }
+    pub(super) fn run<U: AccumulatorUser>(&self, r: &Renderer, user: U) -> U::Out {
+        let o = opacity(&self.level_max, &r.rm);
+        user.run(false, || Emission::new(&self.glow, o))
     }
 }

@@ -21,9 +21,12 @@
 //! is what a gap between runs does. With δ > 0 a dropped part may dip by less than δ and let
 //! the search go on, so the renderer reads the LS-PRI then.
 
-use super::{table_points_among, Accumulator, FastPaths, KnotRange, Opacity, Rgba};
+use super::{
+    alpha_turns, level_max, opacity, table_points_among, Accumulator, AccumulatorUser, FastPaths, KnotRange, Opacity, Renderer, Rgba,
+    Settings,
+};
 use crate::spline::Knot;
-use crate::tf::levels::{level_scalar, LevelsReaching};
+use crate::tf::levels::{level_scalar, LevelMax, LevelsReaching};
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Lmip<'a> {
@@ -217,6 +220,33 @@ impl FastPaths for Lmip<'_> {
             }
         }
         self.segment(a, b)
+    }
+}
+
+/// What a TF edit builds for `lmip`: the entries where the opacity turns, and on few levels
+/// every level pair's largest opacity and which pairs reach the threshold.
+pub(crate) struct Tables {
+    turns: Vec<u32>,
+    level_max: Option<LevelMax>,
+    level_reach: Option<LevelsReaching>,
+}
+
+impl Tables {
+    pub(super) fn new(rm: &RangeMaxTable, s: &Settings) -> Self {
+        let level_max = level_max(s, true, |a, b| rm.max_alpha(a, b));
+        let level_reach = level_max.as_ref().map(|l| LevelsReaching::new(l, s.lmip_threshold));
+        Tables {
+            turns: alpha_turns(rm.table()),
+            level_max,
+            level_reach,
+        }
+    }
+    pub(super) fn run<U: AccumulatorUser>(&self, r: &Renderer, user: U) -> U::Out {
+        let (o, s) = (opacity(&self.level_max, &r.rm), &r.settings);
+        let reach = self.level_reach.as_ref();
+        user.run(true, || {
+            Lmip::new(&r.rm, o, reach, &self.turns, s.lmip_threshold, s.lmip_prominence)
+        })
     }
 }
 

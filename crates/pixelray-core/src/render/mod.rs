@@ -39,6 +39,7 @@ mod fast_paths;
 mod lmip;
 mod minip;
 mod mip;
+mod mm_tables;
 mod modes;
 mod mop;
 mod pixel_loop;
@@ -54,9 +55,8 @@ pub use emission_absorption::composite_spline;
 
 use crate::pri::{knot_offsets, LsPri, MmPri, RlsPri};
 use crate::spline::Knot;
-use crate::tf::levels::{ClearMask16, LevelMax, LevelsReaching};
-use crate::tf::preint::{IntegralTable, PreIntegrated2d};
-use crate::tf::{RangeMaxTable, SplineRangeMax, TableKind, TieRule, TransferFunction};
+use crate::tf::levels::{ClearMask16, LevelMax};
+use crate::tf::{RangeMaxTable, TableKind, TieRule, TransferFunction};
 use crate::{Error, Result};
 use rayon::prelude::*;
 
@@ -65,6 +65,7 @@ pub type Rgba = [f32; 4];
 pub(crate) use accumulator::*;
 pub(crate) use blank::*;
 pub(crate) use fast_paths::FastPaths;
+use mm_tables::LevelTable;
 pub use modes::*;
 use pixel_loop::*;
 pub use renderer::*;

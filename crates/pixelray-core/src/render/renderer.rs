@@ -3,90 +3,52 @@
 
 use super::*;
 
-/// Everything a TF edit rebuilds: tables for every mode.
+/// Everything a TF edit rebuilds: the range-max table every mode reads, and the tables of
+/// the mode (each mode's file builds its own).
 pub struct Renderer {
     pub settings: Settings,
     pub(super) tf: TransferFunction,
     pub(super) rm: RangeMaxTable,
-    pub(super) rmin: Option<RangeMaxTable>,
-    pub(super) spline: Option<SplineRangeMax>,
-    pub(super) glow: Option<IntegralTable<3>>,
-    pub(super) extinction: Option<IntegralTable<1>>,
     pub(super) depth: DepthSpline,
-    /// MM modes with few scalar levels: the premultiplied result for every level pair.
-    pub(super) level_table: Option<(usize, LevelTable)>,
-    /// lmip, dsmip_simple: the entries where the opacity turns ([`alpha_turns`]).
-    pub(super) turns: Vec<u32>,
-    /// Spline modes on few levels: the largest opacity between any two of them (of the TF's
-    /// knots for dsmip on them, else of its table).
-    pub(super) level_max: Option<LevelMax>,
-    /// lmip on few levels: which level pairs reach its threshold.
-    pub(super) level_reach: Option<LevelsReaching>,
-    /// dsmip with `T_lin` on few levels: where each level sits among the TF's knots.
-    pub(super) lin_levels: Option<dsmip::LinLevels>,
+    pub(super) tables: ModeTables,
 }
 
-/// The result of an MM mode for every pair of scalar levels `i ≤ j`: row `i` is a running
-/// range-max from level `i`, extended level by level with the range-max of `[s_{j−1}, s_j]`,
-/// so ties resolve as in the direct query. Every result is then one of `2L − 1` candidates
-/// (the `L` level samples and the `L − 1` gaps), so the table keeps the candidates' colours
-/// and, per pair (the upper triangle, row by row, [`pair_index`]), which one wins: two bytes
-/// a pair, which a TF edit writes and a render reads from cache.
-pub(super) struct LevelTable {
-    /// Premultiplied results: level `i`'s sample at `i`, the gap `[s_{j−1}, s_j]` at `L − 1 + j`.
-    pub(super) cand: Vec<Rgba>,
-    pub(super) win: Vec<u16>,
+/// The tables of a renderer's mode.
+pub(super) enum ModeTables {
+    Mm(mm_tables::MmTables),
+    DsmipSimple(dsmip_simple::Tables),
+    Dsmip(dsmip::Tables),
+    Lmip(lmip::Tables),
+    Emission(emission::Tables),
+    Absorption(absorption::Tables),
+    Average(average::Tables),
+    EmissionAbsorption,
 }
 
-pub(super) fn level_table(rm: &RangeMaxTable, l: usize, f: impl Fn([f32; 4]) -> Rgba) -> LevelTable {
-    let s = |i: usize| i as f32 / (l - 1) as f32;
-    let start: Vec<[f32; 4]> = (0..l).map(|i| rm.table().sample(s(i))).collect();
-    let gaps: Vec<[f32; 4]> = (1..l).map(|j| rm.query(s(j - 1), s(j))).collect();
-    let tie = rm.tie();
-    let key = |c: &[f32; 4]| if rm.is_min() { -c[3] } else { c[3] };
-    let mut win = vec![0u16; pair_count(l)];
-    // The rows of the upper triangle (j ≥ i), in parallel: a TF edit waits for this table.
-    let mut rows = Vec::with_capacity(l);
-    let mut rest = &mut win[..];
-    for i in 0..l {
-        let (row, tail) = rest.split_at_mut(l - i);
-        rows.push(row);
-        rest = tail;
-    }
-    rows.into_par_iter().enumerate().for_each(|(i, row)| {
-        let (mut best, mut at) = (start[i], i as u16);
-        row[0] = at;
-        for j in i + 1..l {
-            let g = gaps[j - 1];
-            if crate::tf::wins(key(&g), key(&best), tie) {
-                (best, at) = (g, (l - 1 + j) as u16);
-            }
-            row[j - i] = at;
+/// The levels of `s` where they are few enough for the level tables ([`MAX_LEVELS`]).
+pub(super) fn exact_levels(s: &Settings) -> Option<usize> {
+    s.levels.filter(|&l| l <= MAX_LEVELS)
+}
+
+/// Spline modes on few levels (8-bit stores): the largest opacity `f` gives between any two
+/// levels, with every pair's answer made at once for the modes that ask it per segment.
+pub(super) fn level_max(s: &Settings, pairs: bool, f: impl Fn(f32, f32) -> f32) -> Option<LevelMax> {
+    exact_levels(s).map(|l| {
+        let lm = LevelMax::new(l, f);
+        if pairs {
+            lm.with_pairs()
+        } else {
+            lm
         }
-    });
-    let cand = start.iter().chain(&gaps).map(|&c| f(c)).collect();
-    LevelTable { cand, win }
+    })
 }
 
-impl LevelTable {
-    #[inline]
-    pub(super) fn at(&self, i: usize, j: usize, l: usize) -> Rgba {
-        self.cand[self.win[pair_index(i, j, l)] as usize]
-    }
-    /// Every pixel from its level pair ([`level_pairs`]): one read of two bytes and one of a
-    /// small candidate table, in chunks large enough to amortise the threads.
-    pub(super) fn render<P: OutPixel>(&self, pairs: &[u32], out: &mut [P]) {
-        let cand: Vec<P> = self.cand.iter().map(|&c| P::from_rgba(c)).collect();
-        const CHUNK: usize = 16384;
-        out.par_chunks_mut(CHUNK).zip(pairs.par_chunks(CHUNK)).for_each(|(o, p)| {
-            for (o, &p) in o.iter_mut().zip(p) {
-                *o = if p == NO_PAIR {
-                    P::CLEAR
-                } else {
-                    cand[self.win[p as usize] as usize]
-                };
-            }
-        });
+/// How the `blank` checks ask for the opacity on a scalar range: on the levels where a level
+/// table was made, else by a range-max query.
+pub(super) fn opacity<'a>(level_max: &'a Option<LevelMax>, rm: &'a RangeMaxTable) -> Opacity<'a> {
+    match level_max {
+        Some(l) => Opacity::Levels(l),
+        None => Opacity::Query(rm),
     }
 }
 
@@ -106,87 +68,32 @@ impl Renderer {
                 settings.table_px
             )));
         }
-        let m = settings.mode;
-        // MM modes with a level table ask only `levels` short queries: the seed's sample table
-        // (built in O(n)) answers them faster than building an O(1)-query table would.
-        let few_queries = matches!(m, Mode::Mip | Mode::Mop | Mode::Minip) && settings.levels.is_some_and(|l| l <= MAX_LEVELS);
-        let kind = if few_queries { TableKind::Sample } else { TableKind::Sparse };
-        let rmin = match m {
-            Mode::Minip => Some(RangeMaxTable::new_min_of_kind(table.clone(), settings.tie, kind)?),
-            _ => None,
+        let rm = RangeMaxTable::new(table, settings.tie, mm_tables::table_kind(&settings))?;
+        let s = &settings;
+        let tables = match s.mode {
+            Mode::Mip | Mode::Mop | Mode::Minip => ModeTables::Mm(mm_tables::MmTables::new(&rm, s)?),
+            Mode::DsmipSimple => ModeTables::DsmipSimple(dsmip_simple::Tables::new(&rm, s)),
+            Mode::Dsmip => ModeTables::Dsmip(dsmip::Tables::new(tf, &rm, s)),
+            Mode::Lmip => ModeTables::Lmip(lmip::Tables::new(&rm, s)),
+            Mode::Emission => ModeTables::Emission(emission::Tables::new(&rm, s)),
+            Mode::Absorption => ModeTables::Absorption(absorption::Tables::new(&rm, s)),
+            Mode::Average => ModeTables::Average(average::Tables::new(&rm, s)),
+            Mode::EmissionAbsorption => ModeTables::EmissionAbsorption,
         };
-        let spline = (m == Mode::Dsmip && settings.dsmip_tf == TfForm::Knots).then(|| SplineRangeMax::new(tf.clone(), settings.tie));
-        let glow = (m == Mode::Emission).then(|| {
-            IntegralTable::new(&table, |c, d| {
-                [
-                    c[0] as f64 * c[3] as f64 * d,
-                    c[1] as f64 * c[3] as f64 * d,
-                    c[2] as f64 * c[3] as f64 * d,
-                ]
-            })
-        });
-        let extinction = match m {
-            Mode::Absorption => Some(IntegralTable::new(&table, |c, d| [c[3] as f64 * d])),
-            Mode::Average => Some(IntegralTable::new(&table, |c, _| [c[3] as f64])),
-            _ => None,
-        };
-        // Splines on few levels (8-bit stores): one table read per segment.
-        let exact_levels = settings.levels.filter(|&l| l <= MAX_LEVELS);
-        let (glow, extinction) = match exact_levels {
-            Some(l) => (glow.map(|t| t.at_levels(l)), extinction.map(|t| t.at_levels(l))),
-            None => (glow, extinction),
-        };
-        let rm = RangeMaxTable::new(table, settings.tie, kind)?;
-        let grey = |c: [f32; 4]| [c[3], c[3], c[3], 1.0];
-        let level_table = match (settings.levels, m) {
-            (Some(l), Mode::Mip) if l <= MAX_LEVELS => Some((l, level_table(&rm, l, grey))),
-            (Some(l), Mode::Mop) if l <= MAX_LEVELS => Some((l, level_table(&rm, l, |c| [c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3]]))),
-            (Some(l), Mode::Minip) if l <= MAX_LEVELS => {
-                let rmin = rmin.as_ref().expect("built for minip");
-                Some((l, level_table(rmin, l, grey)))
-            }
-            _ => None,
-        };
-        let turns = if matches!(m, Mode::Lmip | Mode::DsmipSimple) {
-            alpha_turns(rm.table())
-        } else {
-            Vec::new()
-        };
-        let level_max = exact_levels.filter(|_| !m.uses_mm()).map(|l| {
-            let lm = match &spline {
-                Some(sp) => LevelMax::new(l, |a, b| sp.query(a, b)[3]),
-                None => LevelMax::new(l, |a, b| rm.max_alpha(a, b)),
-            };
-            // The modes that ask it per segment get every pair's answer at once.
-            if matches!(m, Mode::Dsmip | Mode::DsmipSimple | Mode::Lmip) {
-                lm.with_pairs()
-            } else {
-                lm
-            }
-        });
-        let level_reach = level_max
-            .as_ref()
-            .filter(|_| m == Mode::Lmip)
-            .map(|l| LevelsReaching::new(l, settings.lmip_threshold));
-        let lin_levels = spline
-            .as_ref()
-            .zip(exact_levels)
-            .map(|(sp, l)| dsmip::LinLevels::new(sp.transfer_function().points(), l));
         Ok(Renderer {
-            level_reach,
-            lin_levels,
-            level_max,
             depth: DepthSpline::new(&settings.depth),
-            level_table,
-            turns,
             rm,
             tf: tf.clone(),
-            rmin,
-            spline,
-            glow,
-            extinction,
+            tables,
             settings,
         })
+    }
+    /// The level-pair result table of an MM mode on few levels.
+    fn level_table(&self) -> Option<&(usize, LevelTable)> {
+        match &self.tables {
+            ModeTables::Mm(t) => t.level_table.as_ref(),
+            _ => None,
+        }
     }
     pub fn range_max(&self) -> &RangeMaxTable {
         &self.rm
@@ -216,7 +123,7 @@ impl Renderer {
         }
         let s = &self.settings;
         if s.mode.uses_mm() {
-            if let (Some((l, table)), Some((pl, pairs))) = (&self.level_table, v.level_pairs.filter(|p| Some(p.0) == s.levels)) {
+            if let (Some((l, table)), Some((pl, pairs))) = (self.level_table(), v.level_pairs.filter(|p| Some(p.0) == s.levels)) {
                 if pairs.len() != n * n || pl != *l {
                     return Err(Error::InvalidPri("level pairs do not match the MM-PRI".into()));
                 }
@@ -293,7 +200,7 @@ impl Renderer {
         }
         let s = &self.settings;
         let pairs = v.level_pairs.filter(|p| Some(p.0) == s.levels);
-        if let (true, Some((l, table)), Some((_, pairs))) = (s.mode.uses_mm(), &self.level_table, pairs) {
+        if let (true, Some((l, table)), Some((_, pairs))) = (s.mode.uses_mm(), self.level_table(), pairs) {
             if pairs.len() != n * n {
                 return Err(Error::InvalidPri("level pairs do not match the MM-PRI".into()));
             }
@@ -311,58 +218,15 @@ impl Renderer {
     /// Hand the mode's accumulator to `user`: the one place that maps a spline mode to its
     /// accumulator. `median` gives the pre-integration reference length when none is set.
     pub(crate) fn dispatch<U: AccumulatorUser>(&self, diameter: f64, median: impl FnOnce() -> f64, user: U) -> U::Out {
-        let s = &self.settings;
-        let rm = &self.rm;
-        let depth = &self.depth;
-        match s.mode {
-            Mode::DsmipSimple => {
-                let o = self.opacity();
-                user.run(true, || dsmip_simple::DsmipSimple::new(rm, o, &self.turns, depth, diameter))
-            }
-            Mode::Dsmip => {
-                let o = self.level_max.as_ref().map(Opacity::Levels);
-                match &self.spline {
-                    Some(sp) => user.run(true, || dsmip::Dsmip::knots(sp, o, self.lin_levels.as_ref(), depth, diameter)),
-                    None => user.run(true, || dsmip::Dsmip::table(rm, o, depth, diameter)),
-                }
-            }
-            Mode::Lmip => {
-                let o = self.opacity();
-                let r = self.level_reach.as_ref();
-                user.run(true, || lmip::Lmip::new(rm, o, r, &self.turns, s.lmip_threshold, s.lmip_prominence))
-            }
-            Mode::Emission => {
-                let g = self.glow.as_ref().expect("built for emission");
-                let o = self.opacity();
-                user.run(false, || emission::Emission::new(g, o))
-            }
-            Mode::Absorption => {
-                let e = self.extinction.as_ref().expect("built for absorption");
-                let o = self.opacity();
-                user.run(false, || absorption::Absorption::new(e, o))
-            }
-            Mode::Average => {
-                let e = self.extinction.as_ref().expect("built for average");
-                user.run(false, || average::Average::new(e))
-            }
-            Mode::EmissionAbsorption => match s.integrator {
-                Integrator::Exact => user.run(false, || emission_absorption::Exact::new(rm)),
-                Integrator::Riemann => {
-                    let h = s.riemann_step * diameter;
-                    user.run(false, || emission_absorption::Riemann::new(rm.table(), h))
-                }
-                Integrator::PreIntegrated => {
-                    let l = s.preint_length.unwrap_or_else(median);
-                    let exact_levels = s.levels.filter(|&l| l <= MAX_LEVELS);
-                    let pre = match exact_levels {
-                        Some(m) => PreIntegrated2d::on_levels(rm, m, l),
-                        None => PreIntegrated2d::new(rm, s.preint_px, l),
-                    };
-                    let simd = crate::lanes::Simd::detect();
-                    user.run(false, || emission_absorption::Pre::new(&pre, exact_levels.is_some(), simd))
-                }
-            },
-            Mode::Mip | Mode::Mop | Mode::Minip => unreachable!("MM modes have no accumulator"),
+        match &self.tables {
+            ModeTables::DsmipSimple(t) => t.run(self, diameter, user),
+            ModeTables::Dsmip(t) => t.run(self, diameter, user),
+            ModeTables::Lmip(t) => t.run(self, user),
+            ModeTables::Emission(t) => t.run(self, user),
+            ModeTables::Absorption(t) => t.run(self, user),
+            ModeTables::Average(t) => t.run(user),
+            ModeTables::EmissionAbsorption => emission_absorption::run(self, diameter, median, user),
+            ModeTables::Mm(_) => unreachable!("MM modes have no accumulator"),
         }
     }
     /// Render an `n × n` image whose knots are made on the fly: `knots(p, out)` fills pixel
@@ -395,13 +259,9 @@ impl Renderer {
     /// [`Renderer::classify_mm`] for a non-empty pair in an MM mode.
     #[inline]
     pub(super) fn classify_pair(&self, lo: f32, hi: f32) -> Rgba {
-        if let Some((l, table)) = &self.level_table {
-            return table.at(level_index(lo, *l), level_index(hi, *l), *l);
-        }
-        match self.settings.mode {
-            Mode::Mip => mip::mip(&self.rm, lo, hi),
-            Mode::Mop => mop::mop(&self.rm, lo, hi),
-            _ => minip::minip(self.rmin.as_ref().expect("built for minip"), lo, hi),
+        match &self.tables {
+            ModeTables::Mm(t) => t.classify(&self.rm, self.settings.mode, lo, hi),
+            _ => unreachable!("an MM mode"),
         }
     }
     /// Hand the emission–absorption accumulator of this renderer's integrator (for splines like
@@ -415,13 +275,6 @@ impl Renderer {
             )));
         }
         Ok(self.dispatch(diameter, || median_segment_length(ls, diameter), user))
-    }
-    /// How the `blank` checks ask for the opacity on a scalar range.
-    pub(super) fn opacity(&self) -> Opacity<'_> {
-        match &self.level_max {
-            Some(l) => Opacity::Levels(l),
-            None => Opacity::Query(&self.rm),
-        }
     }
     pub fn transfer_function(&self) -> &TransferFunction {
         &self.tf

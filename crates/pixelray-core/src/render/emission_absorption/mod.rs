@@ -7,7 +7,9 @@
 //!
 //! The walk stops once the transmittance is below 1e-5.
 
-use super::{Accumulator, FastPaths, KnotRange, LaneScratch, LevelPixel, RangeFn, Rgba};
+use super::{
+    exact_levels, Accumulator, AccumulatorUser, FastPaths, Integrator, KnotRange, LaneScratch, LevelPixel, RangeFn, Renderer, Rgba,
+};
 use crate::lanes::Simd;
 use crate::spline::Knot;
 use crate::tf::levels::{exp_neg, length_bits, length_code, level_of, pair, ClearMask16, ClearRanges, PAIRS};
@@ -349,6 +351,29 @@ mod avx2;
 mod avx512;
 #[cfg(target_arch = "x86_64")]
 mod lanes;
+
+/// `emission_absorption` with the renderer's integrator: nothing is built on a TF edit but
+/// the range-max table; the pre-integrated table is made per render (its reference length
+/// is the view's median segment length unless one is set).
+pub(super) fn run<U: AccumulatorUser>(r: &Renderer, diameter: f64, median: impl FnOnce() -> f64, user: U) -> U::Out {
+    let (s, rm) = (&r.settings, &r.rm);
+    match s.integrator {
+        Integrator::Exact => user.run(false, || Exact::new(rm)),
+        Integrator::Riemann => {
+            let h = s.riemann_step * diameter;
+            user.run(false, || Riemann::new(rm.table(), h))
+        }
+        Integrator::PreIntegrated => {
+            let l = s.preint_length.unwrap_or_else(median);
+            let pre = match exact_levels(s) {
+                Some(m) => PreIntegrated2d::on_levels(rm, m, l),
+                None => PreIntegrated2d::new(rm, s.preint_px, l),
+            };
+            let simd = Simd::detect();
+            user.run(false, || Pre::new(&pre, exact_levels(s).is_some(), simd))
+        }
+    }
+}
 
 pub(crate) struct Riemann<'a> {
     table: &'a TfTable,
