@@ -1,5 +1,7 @@
 //! pixelray._core: thin PyO3 bindings over pixelray-core and pixelray-oracle.
 //! One file per core module, each with `register()`; errors map in `error.rs`.
+// The functions mirror Python keyword APIs, which take many arguments.
+#![allow(clippy::too_many_arguments)]
 
 use pyo3::prelude::*;
 

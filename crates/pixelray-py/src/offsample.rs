@@ -27,7 +27,6 @@ type Source<'py> = (PyRef<'py, PyViewSample>, [f64; 3], [f64; 3], f64);
 /// weight)` (`pixelray_core::lsi::warp_render`).
 #[pyfunction]
 #[pyo3(signature = (sources, *, dims, spacing, direction, up, image_px, method, mode, tf, slabs, **opts))]
-#[allow(clippy::too_many_arguments)]
 fn warp_render<'py>(
     py: Python<'py>, sources: Vec<Source<'py>>, dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3], up: Option<[f64; 3]>,
     image_px: usize, method: &str, mode: &str, tf: &PyTransferFunction, slabs: usize, opts: Option<&Bound<'py, PyDict>>,
@@ -48,7 +47,6 @@ fn warp_render<'py>(
 /// One sample's layered slab images `(k, N, N, 4)` (premultiplied RGBA) and slab edges `(k+1,)`.
 #[pyfunction]
 #[pyo3(signature = (sample, *, dims, spacing, direction, up, tf, slabs, **opts))]
-#[allow(clippy::too_many_arguments)]
 fn lsi_images<'py>(
     py: Python<'py>, sample: PyRef<'py, PyViewSample>, dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3], up: [f64; 3],
     tf: &PyTransferFunction, slabs: usize, opts: Option<&Bound<'py, PyDict>>,
@@ -128,7 +126,6 @@ impl PyOrtho3 {
     /// Render camera `(direction, up)` in `mode` with render options by `slicing` (`axis` or
     /// `view`) every `step_vox` voxels: premultiplied RGBA `(N, N, 4)`.
     #[pyo3(signature = (*, direction, up, image_px, slicing, mode, tf, step_vox=0.5, **opts))]
-    #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self, py: Python<'py>, direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize, slicing: &str, mode: &str,
         tf: &PyTransferFunction, step_vox: f64, opts: Option<&Bound<'py, PyDict>>,

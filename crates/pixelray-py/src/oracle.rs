@@ -12,7 +12,6 @@ use pyo3::types::PyDict;
 /// depth function and lmip's); returns premultiplied RGBA `(N, N, 4)` float64.
 #[pyfunction]
 #[pyo3(signature = (data, spacing, direction, up, *, image_px, mode, tf_points, density_scale, step_vox=0.05, tie="smaller", **opts))]
-#[allow(clippy::too_many_arguments)]
 fn oracle_render<'py>(
     py: Python<'py>, data: PyReadonlyArray3<'_, f32>, spacing: [f64; 3], direction: [f64; 3], up: [f64; 3], image_px: usize, mode: &str,
     tf_points: Vec<(f64, f64, f64, f64, f64)>, density_scale: f64, step_vox: f64, tie: &str, opts: Option<&Bound<'py, PyDict>>,

@@ -4,6 +4,7 @@ use crate::volume::{volume_cam, PyVolume};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pixelray_core::geom::ViewCamera;
 use pixelray_core::pri::{cast_pixel, CastParams, PartRef};
+use pixelray_core::spline::Knot;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -19,15 +20,9 @@ fn cast_view<'py>(
     let params = CastParams::from_options(&options(opts)?).py_err()?;
     let v = py.detach(|| pixelray_core::pri::cast_view(&volume.inner, &cam, &params)).py_err()?;
     let n = v.image_px;
-    let d = PyDict::new(py);
-    d.set_item("mm", pair_array(py, &v.mm.values, &[n, n, 2])?)?;
-    d.set_item("ls_counts", v.ls.counts.into_pyarray(py).reshape([n, n])?)?;
-    d.set_item("ls_knots", knot_array(py, v.ls.knots)?)?;
-    d.set_item("rls_counts", v.rls.counts.into_pyarray(py).reshape([n, n])?)?;
-    d.set_item("rls_knots", knot_array(py, v.rls.knots)?)?;
-    d.set_item("rls_run_start", v.rls.run_start.into_pyarray(py))?;
+    let (ls, rls) = ((v.ls.counts, v.ls.knots), (v.rls.counts, v.rls.knots, v.rls.run_start));
+    let d = pri_dict(py, [n, n], &v.mm.values, ls, rls, v.rays_hit)?;
     d.set_item("raw_knots", v.raw_knots)?;
-    d.set_item("rays_hit", v.rays_hit)?;
     d.set_item("up", cam.up)?;
     d.set_item("direction", cam.direction)?;
     Ok(d)
@@ -39,7 +34,6 @@ fn cast_view<'py>(
 /// each part simplified in the brick with its ends kept.
 #[pyfunction]
 #[pyo3(signature = (volume, origin, dims, direction, up, *, image_px, presimplify=true, **opts))]
-#[allow(clippy::too_many_arguments)]
 fn cast_brick<'py>(
     py: Python<'py>, volume: &PyVolume, origin: [usize; 3], dims: [usize; 3], direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize,
     presimplify: bool, opts: Option<&Bound<'py, PyDict>>,
@@ -75,15 +69,21 @@ fn merge_tile<'py>(
         refs.push(PartRef { pixels: px.as_slice()?, counts: c.as_slice()?, knots: as_knots(k)?, mm: as_pairs(m)? });
     }
     let t = py.detach(|| pixelray_core::pri::merge_tile(&refs, image_px, tile, &params, presimplified)).py_err()?;
-    let [h, w] = t.shape;
+    pri_dict(py, t.shape, &t.mm, (t.ls_counts, t.ls_knots), (t.rls_counts, t.rls_knots, t.rls_run_start), t.rays_hit)
+}
+
+/// A view's or a tile's PRIs of `[h, w]` pixels as `cast_view` and `merge_tile` return them.
+fn pri_dict<'py>(
+    py: Python<'py>, [h, w]: [usize; 2], mm: &[[f32; 2]], ls: (Vec<u32>, Vec<Knot>), rls: (Vec<u32>, Vec<Knot>, Vec<u8>), rays_hit: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("mm", pair_array(py, &t.mm, &[h, w, 2])?)?;
-    d.set_item("ls_counts", t.ls_counts.into_pyarray(py).reshape([h, w])?)?;
-    d.set_item("ls_knots", knot_array(py, t.ls_knots)?)?;
-    d.set_item("rls_counts", t.rls_counts.into_pyarray(py).reshape([h, w])?)?;
-    d.set_item("rls_knots", knot_array(py, t.rls_knots)?)?;
-    d.set_item("rls_run_start", t.rls_run_start.into_pyarray(py))?;
-    d.set_item("rays_hit", t.rays_hit)?;
+    d.set_item("mm", pair_array(py, mm, &[h, w, 2])?)?;
+    d.set_item("ls_counts", ls.0.into_pyarray(py).reshape([h, w])?)?;
+    d.set_item("ls_knots", knot_array(py, ls.1)?)?;
+    d.set_item("rls_counts", rls.0.into_pyarray(py).reshape([h, w])?)?;
+    d.set_item("rls_knots", knot_array(py, rls.1)?)?;
+    d.set_item("rls_run_start", rls.2.into_pyarray(py))?;
+    d.set_item("rays_hit", rays_hit)?;
     Ok(d)
 }
 
@@ -91,7 +91,6 @@ fn merge_tile<'py>(
 /// of `dims` points reaches: `(boxes, views)` u32.
 #[pyfunction]
 #[pyo3(signature = (dims, spacing, directions, ups, boxes, *, image_px, tile_px))]
-#[allow(clippy::too_many_arguments)]
 fn tiles_reached<'py>(
     py: Python<'py>, dims: [usize; 3], spacing: [f64; 3], directions: Vec<[f64; 3]>, ups: Vec<[f64; 3]>,
     boxes: Vec<([usize; 3], [usize; 3])>, image_px: usize, tile_px: usize,
@@ -136,7 +135,6 @@ fn decode_depths<'py>(
 /// options (`sampling`, `step_vox`, `skip_empty`).
 #[pyfunction]
 #[pyo3(signature = (volume, direction, up, *, image_px, ix, iy, peak_tol=None, **opts))]
-#[allow(clippy::too_many_arguments)]
 fn cast_ray<'py>(
     py: Python<'py>, volume: &PyVolume, direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize, ix: usize, iy: usize,
     peak_tol: Option<f32>, opts: Option<&Bound<'py, PyDict>>,

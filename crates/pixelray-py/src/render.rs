@@ -22,7 +22,6 @@ pub struct PyViewSample {
 impl PyViewSample {
     #[new]
     #[pyo3(signature = (mm, *, ls_counts=None, ls_knots=None, rls_counts=None, rls_knots=None, rls_run_start=None, tile_px=64, diameter=1.0, levels=None))]
-    #[allow(clippy::too_many_arguments)]
     fn new(
         mm: PyReadonlyArray3<'_, f32>, ls_counts: Option<PyReadonlyArray2<'_, u32>>, ls_knots: Option<PyReadonlyArray2<'_, f32>>,
         rls_counts: Option<PyReadonlyArray2<'_, u32>>, rls_knots: Option<PyReadonlyArray2<'_, f32>>,

@@ -6,7 +6,6 @@ use pyo3::prelude::*;
 /// Directions `(n, 3)`, first-appearance levels `(n,)` and per-level (min, mean, max) edge
 /// angles in degrees of a geodesic sphere.
 #[pyfunction]
-#[pyo3(signature = (base, level))]
 #[allow(clippy::type_complexity)]
 fn view_sphere<'py>(
     py: Python<'py>, base: &str, level: u32,
@@ -24,7 +23,6 @@ fn view_sphere<'py>(
 
 /// The `k` view ids of `level` nearest to `direction` by angle, as (id, degrees).
 #[pyfunction]
-#[pyo3(signature = (base, level, direction, k))]
 fn nearest_views(base: &str, level: u32, direction: [f64; 3], k: usize) -> PyResult<Vec<(usize, f64)>> {
     let s = ViewSphere::new(BaseSolid::parse(base).py_err()?, level).py_err()?;
     Ok(s.nearest(direction, k, level).py_err()?.into_iter().map(|(i, a)| (i, a.to_degrees())).collect())
