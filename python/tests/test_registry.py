@@ -127,3 +127,19 @@ def test_the_readme_s_api_signatures_and_modes_are_the_code_s():
     mm, ls = modes.split("(from the MM-PRI);")
     assert re.findall(r"`([a-z_]+)`", mm) == list(registry.MM_MODES)
     assert re.findall(r"`([a-z_]+)`", ls.split("(from the")[0]) == list(registry.LS_MODES)
+
+
+def test_the_architecture_names_every_core_module_and_no_gone_one():
+    """ARCHITECTURE.md has one row per module of the core (a folder or a top-level file) and
+    names each file of the split folders; a module it names in backticks exists."""
+    text = (ROOT / "ARCHITECTURE.md").read_text()
+    src = ROOT / "crates" / "pixelray-core" / "src"
+    rows = {m.group(1) for m in re.finditer(r"^\| `core/src/([\w/.]+)` \|", text, re.M)}
+    top = {p.name + ("/" if p.is_dir() else "") for p in src.iterdir() if p.name not in ("lib.rs", "error.rs")}
+    assert top <= rows, f"modules without a row: {sorted(top - rows)}"
+    assert rows <= top | {"pri/cast/", "render/emission_absorption/"}, f"rows of no module: {sorted(rows - top)}"
+    for folder in ("render", "pri/cast", "render/emission_absorption", "pri"):
+        row = re.search(rf"^\| `core/src/{folder}/` \|(.*)$", text, re.M).group(1)
+        for f in (src / folder).glob("*.rs"):
+            if f.stem not in ("mod", "tests") and f.stem not in {"absorption", "average", "dsmip", "dsmip_simple", "emission", "lmip", "mip", "mop", "minip"}:
+                assert f"`{f.stem}" in row or f"`{f.name}" in row, f"{folder}/{f.name} is not in its ARCHITECTURE row"
