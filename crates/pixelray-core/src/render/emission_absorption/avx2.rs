@@ -1,6 +1,6 @@
 //! Eight lanes of AVX2 for [`super::lanes`]: [`render8`].
 
-use super::lanes::{arithmetic, render, Lanes};
+use super::lanes::{arithmetic, render, Batch, Lanes};
 use super::{LaneScratch, LevelEntries, LevelPixel, LANE};
 use crate::render::Rgba;
 use std::arch::x86_64::*;
@@ -49,7 +49,8 @@ impl Lanes<8> for Avx2 {
         _mm256_sub_ps,
         _mm256_mul_ps,
         _mm256_min_ps,
-        _mm256_max_ps
+        _mm256_max_ps,
+        _mm256_loadu_ps
     );
     #[inline(always)]
     unsafe fn store(v: __m256, out: &mut [f32; 8]) {
@@ -97,20 +98,11 @@ impl Lanes<8> for Avx2 {
         _mm256_castsi256_ps(_mm256_slli_epi32::<23>(biased))
     }
     #[inline(always)]
-    unsafe fn load(p: *const f32) -> __m256 {
-        _mm256_loadu_ps(p)
-    }
-    #[inline(always)]
     unsafe fn transpose(r: [__m256; 8]) -> [__m256; 8] {
         transpose8(r)
     }
     #[inline(always)]
-    unsafe fn entries(table: *const u8, entries: *const u32, s: usize) -> [__m256; 4] {
-        // SAFETY: the caller's (every offset is an entry's in the table).
-        let mut e = [_mm_setzero_ps(); 8];
-        for (j, e) in e.iter_mut().enumerate() {
-            *e = _mm_loadu_ps(table.add(*entries.add(j * LANE + s) as usize) as *const f32);
-        }
+    unsafe fn channels(e: [__m128; 8]) -> [__m256; 4] {
         let (a0, a1) = (_mm256_set_m128(e[4], e[0]), _mm256_set_m128(e[5], e[1]));
         let (a2, a3) = (_mm256_set_m128(e[6], e[2]), _mm256_set_m128(e[7], e[3]));
         let (t0, t1) = (_mm256_unpacklo_ps(a0, a1), _mm256_unpackhi_ps(a0, a1));
@@ -124,16 +116,7 @@ impl Lanes<8> for Avx2 {
     }
     /// Eight segments at a time, left-packed through [`crate::lanes::PACK`].
     #[inline(always)]
-    unsafe fn pack16(
-        lv: &[u8],
-        len: &[u16],
-        i: usize,
-        m: u32,
-        mut q: usize,
-        entry_out: &mut [u32; LANE],
-        len_out: &mut [f32; LANE],
-        k: f32,
-    ) -> usize {
+    unsafe fn pack16(lv: &[u8], len: &[u16], i: usize, m: u32, mut q: usize, out: &mut Batch<'_>, k: f32) -> usize {
         assert!(i >= 1 && i + 16 <= lv.len() && lv.len() == len.len() && q + 16 <= LANE);
         let lp = lv.as_ptr();
         for h in [0, 8] {
@@ -154,8 +137,8 @@ impl Lanes<8> for Avx2 {
             // `length_bits(code) · k` (`depth_of`).
             let l = _mm256_mul_ps(_mm256_castsi256_ps(_mm256_slli_epi32::<13>(code)), _mm256_set1_ps(k));
             // SAFETY: q + 8 ≤ LANE (the assert).
-            _mm256_storeu_si256(entry_out.as_mut_ptr().add(q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
-            _mm256_storeu_ps(len_out.as_mut_ptr().add(q), _mm256_permutevar8x32_ps(l, idx));
+            _mm256_storeu_si256(out.entry.as_mut_ptr().add(q) as *mut __m256i, _mm256_permutevar8x32_epi32(p, idx));
+            _mm256_storeu_ps(out.len.as_mut_ptr().add(q), _mm256_permutevar8x32_ps(l, idx));
             q += keep.count_ones() as usize;
         }
         q

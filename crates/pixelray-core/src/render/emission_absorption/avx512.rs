@@ -1,6 +1,6 @@
 //! Sixteen lanes of AVX-512 for [`super::lanes`]: [`render16`].
 
-use super::lanes::{arithmetic, render, Lanes};
+use super::lanes::{arithmetic, render, Batch, Lanes};
 use super::{LaneScratch, LevelEntries, LevelPixel, LANE};
 use crate::render::Rgba;
 use std::arch::x86_64::*;
@@ -69,7 +69,8 @@ impl Lanes<16> for Avx512 {
         _mm512_sub_ps,
         _mm512_mul_ps,
         _mm512_min_ps,
-        _mm512_max_ps
+        _mm512_max_ps,
+        _mm512_loadu_ps
     );
     #[inline(always)]
     unsafe fn store(v: __m512, out: &mut [f32; 16]) {
@@ -116,20 +117,11 @@ impl Lanes<16> for Avx512 {
         _mm512_castsi512_ps(_mm512_slli_epi32::<23>(biased))
     }
     #[inline(always)]
-    unsafe fn load(p: *const f32) -> __m512 {
-        _mm512_loadu_ps(p)
-    }
-    #[inline(always)]
     unsafe fn transpose(r: [__m512; 16]) -> [__m512; 16] {
         transpose16(r)
     }
     #[inline(always)]
-    unsafe fn entries(table: *const u8, entries: *const u32, s: usize) -> [__m512; 4] {
-        // SAFETY: the caller's (every offset is an entry's in the table).
-        let mut e = [_mm_setzero_ps(); 16];
-        for (j, e) in e.iter_mut().enumerate() {
-            *e = _mm_loadu_ps(table.add(*entries.add(j * LANE + s) as usize) as *const f32);
-        }
+    unsafe fn channels(e: [__m128; 16]) -> [__m512; 4] {
         // 128-bit lane k of `a[c]` holds entry 4k + c.
         let mut a = [_mm512_setzero_ps(); 4];
         for (c, a) in a.iter_mut().enumerate() {
@@ -150,16 +142,7 @@ impl Lanes<16> for Avx512 {
     }
     /// All sixteen at once, compressed to the front of a vector each.
     #[inline(always)]
-    unsafe fn pack16(
-        lv: &[u8],
-        len: &[u16],
-        i: usize,
-        m: u32,
-        q: usize,
-        entry_out: &mut [u32; LANE],
-        len_out: &mut [f32; LANE],
-        k: f32,
-    ) -> usize {
+    unsafe fn pack16(lv: &[u8], len: &[u16], i: usize, m: u32, q: usize, out: &mut Batch<'_>, k: f32) -> usize {
         assert!(i >= 1 && i + 16 <= lv.len() && lv.len() == len.len() && q + 16 <= LANE);
         let lp = lv.as_ptr();
         // SAFETY (all reads): levels i − 1 .. i + 16 and lengths i .. i + 16 exist (the assert).
@@ -174,8 +157,8 @@ impl Lanes<16> for Avx512 {
         // `length_bits(code) · k` (`depth_of`).
         let l = _mm512_mul_ps(_mm512_castsi512_ps(_mm512_slli_epi32::<13>(code)), _mm512_set1_ps(k));
         // SAFETY: q + 16 ≤ LANE (the assert).
-        _mm512_storeu_si512(entry_out.as_mut_ptr().add(q) as *mut __m512i, _mm512_maskz_compress_epi32(keep, p));
-        _mm512_storeu_ps(len_out.as_mut_ptr().add(q), _mm512_maskz_compress_ps(keep, l));
+        _mm512_storeu_si512(out.entry.as_mut_ptr().add(q) as *mut __m512i, _mm512_maskz_compress_epi32(keep, p));
+        _mm512_storeu_ps(out.len.as_mut_ptr().add(q), _mm512_maskz_compress_ps(keep, l));
         q + keep.count_ones() as usize
     }
 }

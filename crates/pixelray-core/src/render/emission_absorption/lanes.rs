@@ -9,6 +9,7 @@
 use super::{emit, opaque_lanes, window16, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, ROUND};
 use crate::render::Rgba;
 use crate::tf::levels::{pair, ClearMask16};
+use std::arch::x86_64::{__m128, _mm_loadu_ps, _mm_setzero_ps};
 
 /// `W` lanes of one vector width. Every method is a few intrinsics, inlined into the width's
 /// entry point (`#[target_feature]`), which is what makes calling them sound.
@@ -46,31 +47,27 @@ pub(super) trait Lanes<const W: usize> {
     unsafe fn select(m: Self::M, a: Self::F, b: Self::F) -> Self::F;
     /// `a · b` in the lanes of `m`, 0 in the others.
     unsafe fn mul_where(m: Self::M, a: Self::F, b: Self::F) -> Self::F;
-    /// The level-pair entries (16 bytes each: premultiplied colour and optical depth) of
-    /// step `s` of every lane (lane `j`'s byte offset at `entries[j · LANE + s]`), as four
-    /// vectors of one channel each: red, green, blue, optical depth.
-    unsafe fn entries(table: *const u8, entries: *const u32, s: usize) -> [Self::F; 4];
+    /// `W` level-pair entries (premultiplied colour and optical depth; lane `j`'s at `e[j]`)
+    /// as four vectors of one channel each: red, green, blue, optical depth.
+    unsafe fn channels(e: [__m128; W]) -> [Self::F; 4];
     /// Store the segments ending at knots `i .. i + 16` (levels `lv`, length codes `len`)
-    /// whose bits are set in `m` and whose length code is not zero at `q ..` of `entry_out`
-    /// (their entries' byte offsets) and `len_out` (their codes' bits times `k`), packed to
-    /// the front; the new count.
+    /// whose bits are set in `m` and whose length code is not zero at `q ..` of `out`,
+    /// packed to the front; the new count.
     #[allow(clippy::too_many_arguments)]
-    unsafe fn pack16(
-        lv: &[u8],
-        len: &[u16],
-        i: usize,
-        m: u32,
-        q: usize,
-        entry_out: &mut [u32; LANE],
-        len_out: &mut [f32; LANE],
-        k: f32,
-    ) -> usize;
+    unsafe fn pack16(lv: &[u8], len: &[u16], i: usize, m: u32, q: usize, out: &mut Batch<'_>, k: f32) -> usize;
+}
+
+/// One lane's part of a batch: its segments' entries (byte offsets in the level-pair table)
+/// and lengths (over the table's reference length, `depth_of`: code bits times `k`).
+pub(super) struct Batch<'a> {
+    pub(super) entry: &'a mut [u32; LANE],
+    pub(super) len: &'a mut [f32; LANE],
 }
 
 /// A width's [`Lanes::splat`], [`Lanes::add`], [`Lanes::sub`], [`Lanes::mul`],
-/// [`Lanes::min`] and [`Lanes::max`]: the intrinsics of its float vector `$v`, one each.
+/// [`Lanes::min`], [`Lanes::max`] and [`Lanes::load`]: the intrinsics of its float vector `$v`, one each.
 macro_rules! arithmetic {
-    ($v:ty, $splat:ident, $add:ident, $sub:ident, $mul:ident, $min:ident, $max:ident) => {
+    ($v:ty, $splat:ident, $add:ident, $sub:ident, $mul:ident, $min:ident, $max:ident, $load:ident) => {
         #[inline(always)]
         unsafe fn splat(v: f32) -> $v {
             $splat(v)
@@ -95,6 +92,10 @@ macro_rules! arithmetic {
         unsafe fn max(a: $v, b: $v) -> $v {
             $max(a, b)
         }
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> $v {
+            $load(p)
+        }
     };
 }
 pub(super) use arithmetic;
@@ -102,9 +103,7 @@ pub(super) use arithmetic;
 /// The segments of one pixel of `n` knots (the first of `lv`, their levels, and of `len`, the
 /// length codes of the segments ending at them; both may go on with other pixels': read and
 /// masked off) that are not clear and not of length code zero, from the segment ending at
-/// knot `*i`, into `entry_out` (their entries' byte offsets in the level-pair table) and
-/// `len_out` (their lengths over the table's reference length, `depth_of`: code bits times
-/// `k`, in order) from `q0` on, until at least [`ROUND`] are there or the knots end; `*i`
+/// knot `*i`, into `out` (in order) from `q0` on, until at least [`ROUND`] are there or the knots end; `*i`
 /// moves past them. The new count.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
@@ -116,8 +115,7 @@ unsafe fn gather<const W: usize, L: Lanes<W>>(
     n: usize,
     i: &mut usize,
     q0: usize,
-    entry_out: &mut [u32; LANE],
-    len_out: &mut [f32; LANE],
+    out: &mut Batch<'_>,
     k: f32,
 ) -> usize {
     let mut q = q0;
@@ -127,8 +125,8 @@ unsafe fn gather<const W: usize, L: Lanes<W>>(
             while q < ROUND && *i < n {
                 let (a, b, code) = (lv[*i - 1], lv[*i], len[*i]);
                 if !t.clear(a, b) && code != 0 {
-                    entry_out[q] = (pair(a, b) as u32) << 4;
-                    len_out[q] = crate::tf::levels::length_bits(code) * k;
+                    out.entry[q] = (pair(a, b) as u32) << 4;
+                    out.len[q] = crate::tf::levels::length_bits(code) * k;
                     q += 1;
                 }
                 *i += 1;
@@ -139,7 +137,7 @@ unsafe fn gather<const W: usize, L: Lanes<W>>(
                 // Packed whether or not any is set (no branch to mispredict).
                 let m = window16(iv, lv, *i, n);
                 if *i + 16 <= lv.len() {
-                    q = L::pack16(lv, len, *i, m, q, entry_out, len_out, k);
+                    q = L::pack16(lv, len, *i, m, q, out, k);
                 } else {
                     // At the end of the knots, from copies padded past the pixel's last knot
                     // (their bits are off).
@@ -147,7 +145,7 @@ unsafe fn gather<const W: usize, L: Lanes<W>>(
                     let (mut wb, mut lb) = ([lv[n - 1]; 17], [0u16; 17]);
                     wb[..=r].copy_from_slice(&lv[*i - 1..n]);
                     lb[..=r].copy_from_slice(&len[*i - 1..n]);
-                    q = L::pack16(&wb, &lb, 1, m, q, entry_out, len_out, k);
+                    q = L::pack16(&wb, &lb, 1, m, q, out, k);
                 }
                 *i += 16;
             }
@@ -178,8 +176,10 @@ unsafe fn fill_batch<const W: usize, L: Lanes<W>>(
     let mut count = [0i32; W];
     for j in 0..W {
         let lane = j * LANE..(j + 1) * LANE;
-        let entry_out: &mut [u32; LANE] = (&mut scratch.entry[lane.clone()]).try_into().expect("a lane");
-        let len_out: &mut [f32; LANE] = (&mut scratch.len[lane]).try_into().expect("a lane");
+        let mut batch = Batch {
+            entry: (&mut scratch.entry[lane.clone()]).try_into().expect("a lane"),
+            len: (&mut scratch.len[lane]).try_into().expect("a lane"),
+        };
         let mut q = 0;
         loop {
             let fresh = cur[j] == IDLE;
@@ -197,18 +197,7 @@ unsafe fn fill_batch<const W: usize, L: Lanes<W>>(
             }
             let p = &px[cur[j]];
             let q0 = q;
-            q = gather::<W, L>(
-                t,
-                iv,
-                p.levels,
-                p.lengths,
-                p.n,
-                &mut next[j],
-                q,
-                entry_out,
-                len_out,
-                t.code_to_depth,
-            );
+            q = gather::<W, L>(t, iv, p.levels, p.lengths, p.n, &mut next[j], q, &mut batch, t.code_to_depth);
             if next[j] >= p.n {
                 if fresh && q == q0 {
                     out[cur[j]] = [0.0; 4];
@@ -255,6 +244,18 @@ unsafe fn lengths<const W: usize, L: Lanes<W>>(lens: *const f32, s: usize) -> [L
         *r = L::load(lens.add(j * LANE + s));
     }
     L::transpose(r)
+}
+
+/// The level-pair entries (16 bytes each) of step `s` of every lane (lane `j`'s byte offset at
+/// `entries[j · LANE + s]`), by channel ([`Lanes::channels`]).
+#[inline(always)]
+unsafe fn entries_at<const W: usize, L: Lanes<W>>(table: *const u8, entries: *const u32, s: usize) -> [L::F; 4] {
+    let mut e = [_mm_setzero_ps(); W];
+    for (j, e) in e.iter_mut().enumerate() {
+        // SAFETY: the caller's (s < LANE; every offset is an entry's in the table).
+        *e = _mm_loadu_ps(table.add(*entries.add(j * LANE + s) as usize) as *const f32);
+    }
+    L::channels(e)
 }
 
 /// The lanes' composites (premultiplied colour, then transmittance) as arrays.
@@ -327,7 +328,7 @@ pub(super) unsafe fn render<const W: usize, L: Lanes<W>>(
             let on = L::and_at_least(has, tr_front, opaque);
             // SAFETY: s < LANE; every offset in the scratch is an entry's in the table
             // (`LaneScratch::entry`).
-            let [r, g, b, tau] = L::entries(table, entries, s);
+            let [r, g, b, tau] = entries_at::<W, L>(table, entries, s);
             let len = by_step[s % W];
             // A lane without a segment here gets an optical depth of zero, a lane that is
             // opaque a transmittance of one; and both a weight of zero: they change nothing.
