@@ -346,17 +346,6 @@ pub(crate) mod testing {
         }
     }
 
-    /// `n` knots at t = 0, 1, … whose values are random among `levels` steps (k / levels):
-    /// plateaus and equal neighbours are common.
-    pub fn level_ray(rng: &mut Rng, n: usize, levels: usize) -> Vec<Knot> {
-        (0..n)
-            .map(|i| Knot {
-                t: i as f32,
-                s: (rng.unit() * levels as f64).floor() as f32 / levels as f32,
-            })
-            .collect()
-    }
-
     /// A random smooth-ish ray function with noise, flats and jumps.
     pub fn random_ray(rng: &mut Rng, n: usize) -> Vec<Knot> {
         let f1 = rng.unit() * 20.0;

@@ -58,27 +58,25 @@ fn stepped_samples_are_the_trilinear_values_at_the_steps() {
 #[test]
 fn local_maxima_are_the_same_by_lanes_and_one_by_one() {
     // Values on a few levels, so that plateaus and equal neighbours are common.
-    let mut rng = crate::spline::testing::Rng(5);
-    for n in 0..60 {
-        for _ in 0..20 {
-            let kn = crate::spline::testing::level_ray(&mut rng, n, 4);
-            let truth: Vec<u32> = (0..n)
-                .filter(|&k| {
-                    let rising = k == 0 || kn[k - 1].s < kn[k].s;
-                    let not_after = k + 1 == n || kn[k + 1].s <= kn[k].s;
-                    n >= 2 && rising && not_after
-                })
-                .map(|k| k as u32)
-                .collect();
-            for avx2 in [false, true] {
-                let mut cand = Vec::new();
-                let m = local_maxima(&kn, &mut cand, avx2 && crate::lanes::avx2());
-                if n >= 2 {
-                    assert_eq!(&cand[..m], &truth[..], "n {n}, avx2 {avx2}");
-                }
+    crate::testing::check(1200, crate::testing::level_ray(0..60), |kn| {
+        let n = kn.len();
+        let truth: Vec<u32> = (0..n)
+            .filter(|&k| {
+                let rising = k == 0 || kn[k - 1].s < kn[k].s;
+                let not_after = k + 1 == n || kn[k + 1].s <= kn[k].s;
+                n >= 2 && rising && not_after
+            })
+            .map(|k| k as u32)
+            .collect();
+        for avx2 in [false, true] {
+            let mut cand = Vec::new();
+            let m = local_maxima(&kn, &mut cand, avx2 && crate::lanes::avx2());
+            if n >= 2 {
+                proptest::prop_assert_eq!(&cand[..m], &truth[..], "avx2 {}", avx2);
             }
         }
-    }
+        Ok(())
+    });
 }
 
 #[test]
@@ -99,18 +97,21 @@ fn first_min3_is_the_first_smallest() {
 
 #[test]
 fn tent_tops_by_lanes_are_the_plain_loops_and_the_tents_of_each_interval() {
-    let mut rng = crate::spline::testing::Rng(7);
-    for _ in 0..300 {
-        let n = (rng.unit() * 40.0) as usize;
-        let kn = crate::spline::testing::random_ray(&mut rng, n);
+    use proptest::prelude::*;
+    let rays = prop_oneof![
+        crate::testing::ray(),
+        crate::testing::ray().prop_map(|k| k[..k.len().min(1)].to_vec())
+    ];
+    crate::testing::check(300, rays, |kn| {
+        let n = kn.len();
         let (mut s1, mut t1, mut s2, mut t2) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         tent_tops(&kn, &mut s1, &mut t1, crate::lanes::avx2());
         tent_tops(&kn, &mut s2, &mut t2, false);
-        assert_eq!(
+        prop_assert_eq!(
             t1.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             t2.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
         );
-        assert_eq!(t1.len(), n.saturating_sub(1));
+        prop_assert_eq!(t1.len(), n.saturating_sub(1));
         // Each top, case by case: the secant flanks outside the interval continued into it.
         let slope = |i: usize| (kn[i + 1].s - kn[i].s) / (kn[i + 1].t - kn[i].t);
         for (i, &top) in t1.iter().enumerate() {
@@ -127,9 +128,16 @@ fn tent_tops_by_lanes_are_the_plain_loops_and_the_tents_of_each_interval() {
                 (false, true) => sj + down * h,
                 (false, false) => si.max(sj),
             };
-            assert!((top - want).abs() <= 1e-6 * want.abs().max(1.0), "interval {i}: {top} vs {want}");
+            prop_assert!(
+                (top - want).abs() <= 1e-6 * want.abs().max(1.0),
+                "interval {}: {} vs {}",
+                i,
+                top,
+                want
+            );
         }
-    }
+        Ok(())
+    });
 }
 
 #[test]

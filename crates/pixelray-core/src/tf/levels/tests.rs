@@ -1,7 +1,9 @@
 use super::*;
 use crate::spline::testing::Rng;
+use crate::testing::{check, table};
 use crate::tf::testing::random_table;
 use crate::tf::{TableKind, TieRule};
+use proptest::prelude::*;
 
 #[test]
 fn pair_places_every_level_pair_once() {
@@ -31,9 +33,7 @@ fn exp_neg_is_within_float_rounding_of_exp() {
 
 #[test]
 fn clear_ranges_equal_range_max_queries() {
-    let mut rng = Rng(7);
-    for case in 0..40 {
-        let table = random_table(&mut rng, 256);
+    check(40, table(256..257), |table| {
         let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
         for m in [2usize, 17, 256] {
             let cr = ClearRanges::new(&rm, m);
@@ -41,14 +41,15 @@ fn clear_ranges_equal_range_max_queries() {
             for i in 0..m {
                 for j in 0..m {
                     let want = rm.max_alpha(g(i.min(j)), g(i.max(j))) <= 0.0;
-                    assert_eq!(cr.clear(i, j), want, "case {case} m {m} ({i}, {j})");
+                    prop_assert_eq!(cr.clear(i, j), want, "m {} ({}, {})", m, i, j);
                     if m == 256 {
-                        assert_eq!(clear_bytes(cr.bytes(), i as u8, j as u8), want);
+                        prop_assert_eq!(clear_bytes(cr.bytes(), i as u8, j as u8), want);
                     }
                 }
             }
         }
-    }
+        Ok(())
+    });
 }
 
 #[test]
@@ -166,17 +167,14 @@ fn clear_intervals_give_the_clear_test_of_every_pair() {
 
 #[test]
 fn level_range17_is_the_smallest_and_largest_level() {
-    let mut rng = Rng(5);
-    for case in 0..20_000 {
-        let mut w = [0u8; 17];
-        let spread = 1 + rng.next_u64() % 256;
-        let base = rng.next_u64() % 256;
-        for v in w.iter_mut() {
-            *v = ((base + rng.next_u64() % spread) % 256) as u8;
-        }
+    // Windows of bytes within a spread of a base level (wrapping past 255).
+    let window = (0u16..256, 1u16..257)
+        .prop_flat_map(|(base, spread)| prop::array::uniform17(0..spread).prop_map(move |w| w.map(|v| ((base + v) % 256) as u8)));
+    check(20_000, window, |w| {
         let want = (*w.iter().min().unwrap(), *w.iter().max().unwrap());
-        assert_eq!(level_range17(&w), want, "case {case}: {w:?}");
-    }
+        prop_assert_eq!(level_range17(&w), want, "{:?}", w);
+        Ok(())
+    });
     for case in 0..2000u64 {
         let w: [u8; 16] = std::array::from_fn(|j| ((case >> (j % 11)) & 1) as u8 * (j as u8 + 1));
         let want = (0..16).fold(0u32, |m, j| m | (((w[j] != 0) as u32) << j));
@@ -220,43 +218,46 @@ fn clear_cells_are_the_ranges_whose_largest_opacity_is_zero() {
 
 #[test]
 fn level_max_equals_the_range_max_query() {
-    let mut rng = Rng(11);
-    for case in 0..30 {
-        let table = random_table(&mut rng, if case % 2 == 0 { 256 } else { 1000 });
-        let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
-        for m in [2usize, 17, 256] {
-            let lm = LevelMax::new(m, |a, b| rm.max_alpha(a, b));
-            let with_pairs = lm.clone().with_pairs();
-            // Sixteen segments' tests at once, as one by one.
-            for _ in 0..100 {
-                let w: [u8; 17] = std::array::from_fn(|_| (rng.next_u64() % m as u64) as u8);
-                let (d, best) = (rng.unit() as f32 * 1.2 - 0.1, rng.unit() as f32 * 0.5);
-                let want = (0..16).fold(0u32, |b, j| b | ((lm.max(w[j], w[j + 1]) * d > best) as u32) << j);
-                match with_pairs.beats16(&w, d, best) {
-                    Some(got) => assert_eq!(got, want, "case {case} m {m} {w:?}"),
-                    None => assert!(!crate::lanes::avx2()),
+    let windows = prop::collection::vec((prop::array::uniform17(any::<u8>()), -0.1f32..1.1, 0.0f32..0.5), 100);
+    check(
+        30,
+        (prop_oneof![table(256..257), table(1000..1001)], windows),
+        |(table, windows)| {
+            let rm = RangeMaxTable::new(table, TieRule::Smaller, TableKind::Sparse).unwrap();
+            for m in [2usize, 17, 256] {
+                let lm = LevelMax::new(m, |a, b| rm.max_alpha(a, b));
+                let with_pairs = lm.clone().with_pairs();
+                // Sixteen segments' tests at once, as one by one.
+                for (w, d, best) in &windows {
+                    let w = w.map(|v| (v as usize % m) as u8);
+                    let want = (0..16).fold(0u32, |b, j| b | ((lm.max(w[j], w[j + 1]) * d > *best) as u32) << j);
+                    match with_pairs.beats16(&w, *d, *best) {
+                        Some(got) => prop_assert_eq!(got, want, "m {} {:?}", m, w),
+                        None => prop_assert!(!crate::lanes::avx2()),
+                    }
+                    prop_assert_eq!(lm.beats16(&w, *d, *best), None);
                 }
-                assert_eq!(lm.beats16(&w, d, best), None);
-            }
-            let g = |i: usize| i as f32 / (m - 1) as f32;
-            for i in 0..m {
-                for j in 0..m {
-                    let want = rm.max_alpha(g(i.min(j)), g(i.max(j)));
-                    assert_eq!(lm.max(i as u8, j as u8), want, "case {case} m {m} ({i}, {j})");
-                    assert_eq!(with_pairs.max(i as u8, j as u8), want, "case {case} m {m} ({i}, {j}), pairs");
-                    assert_eq!(lm.max_on(g(i), g(j)), want);
+                let g = |i: usize| i as f32 / (m - 1) as f32;
+                for i in 0..m {
+                    for j in 0..m {
+                        let want = rm.max_alpha(g(i.min(j)), g(i.max(j)));
+                        prop_assert_eq!(lm.max(i as u8, j as u8), want, "m {} ({}, {})", m, i, j);
+                        prop_assert_eq!(with_pairs.max(i as u8, j as u8), want, "m {} ({}, {}), pairs", m, i, j);
+                        prop_assert_eq!(lm.max_on(g(i), g(j)), want);
+                    }
                 }
-            }
-            for limit in [0.0f32, 0.3, 0.5, lm.max(0, (m - 1) as u8), 2.0] {
-                let r = LevelsReaching::new(&lm, limit);
-                for i in 0..m as u8 {
-                    for j in 0..m as u8 {
-                        assert_eq!(r.reaches(i, j), lm.max(i, j) >= limit, "case {case} m {m} limit {limit} ({i}, {j})");
+                for limit in [0.0f32, 0.3, 0.5, lm.max(0, (m - 1) as u8), 2.0] {
+                    let r = LevelsReaching::new(&lm, limit);
+                    for i in 0..m as u8 {
+                        for j in 0..m as u8 {
+                            prop_assert_eq!(r.reaches(i, j), lm.max(i, j) >= limit, "m {} limit {} ({}, {})", m, limit, i, j);
+                        }
                     }
                 }
             }
-        }
-    }
+            Ok(())
+        },
+    );
 }
 
 #[test]
