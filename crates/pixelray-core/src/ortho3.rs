@@ -307,6 +307,7 @@ mod tests {
     use super::*;
     use crate::render::{Mode, Settings};
     use crate::tf::{TfPoint, TransferFunction};
+    use proptest::strategy::Strategy;
 
     fn vol() -> Volume {
         let dims = [9usize, 7, 11];
@@ -325,17 +326,20 @@ mod tests {
     fn at_epsilon_zero_every_axis_reconstructs_the_trilinear_field() {
         let v = vol();
         let o = Ortho3::build(&v, Simplifier::LokovicVeach, 0.0).unwrap();
-        let mut rng = crate::spline::testing::Rng(7);
-        let e = v.vbox.extent();
-        for _ in 0..500 {
-            let p = [rng.unit() * e[0], rng.unit() * e[1], rng.unit() * e[2]];
+        crate::testing::check(500, point_in(v.vbox.extent()), |p| {
             let q = [(p[0] / 1.0) as f32, (p[1] / 1.5) as f32, (p[2] / 0.8) as f32];
             let want = v.sample(q);
             for a in 0..3 {
                 let got = o.value(a, p);
-                assert!((got - want).abs() < 1e-4, "axis {a} at {p:?}: {got} vs {want}");
+                proptest::prop_assert!((got - want).abs() < 1e-4, "axis {} at {:?}: {} vs {}", a, p, got, want);
             }
-        }
+            Ok(())
+        });
+    }
+
+    /// A point of the box `[0, e]`.
+    fn point_in(e: [f64; 3]) -> impl proptest::strategy::Strategy<Value = [f64; 3]> {
+        (0.0..=e[0], 0.0..=e[1], 0.0..=e[2]).prop_map(|(x, y, z)| [x, y, z])
     }
 
     #[test]
@@ -344,14 +348,12 @@ mod tests {
         let exact = Ortho3::build(&v, Simplifier::LokovicVeach, 0.0).unwrap();
         let o = Ortho3::build(&v, Simplifier::LokovicVeach, 0.1).unwrap();
         assert!(o.knot_count() < exact.knot_count());
-        let e = v.vbox.extent();
-        let mut rng = crate::spline::testing::Rng(3);
-        for _ in 0..300 {
-            let p = [rng.unit() * e[0], rng.unit() * e[1], rng.unit() * e[2]];
+        crate::testing::check(300, point_in(v.vbox.extent()), |p| {
             for a in 0..3 {
-                assert!((o.value(a, p) - exact.value(a, p)).abs() <= 0.1 + 1e-4);
+                proptest::prop_assert!((o.value(a, p) - exact.value(a, p)).abs() <= 0.1 + 1e-4, "axis {} at {:?}", a, p);
             }
-        }
+            Ok(())
+        });
     }
 
     #[test]

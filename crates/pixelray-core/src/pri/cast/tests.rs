@@ -28,30 +28,31 @@ fn stepped_samples_are_the_trilinear_values_at_the_steps() {
     // The vectorised path (where the CPU has one) and the scalar loop give the same bits,
     // for runs of every length and rays leaving the grid (clamped), on a flat volume too.
     let flat = Volume::new((0..30 * 26).map(|i| (i % 7) as f32 / 7.0).collect(), [30, 26, 1], [1.0; 3]).unwrap();
+    use proptest::prelude::*;
+    let unit = || (-0.5f64..0.5, -0.5f64..0.5, -0.5f64..0.5).prop_map(|(x, y, z)| [x, y, z]);
+    let origin = (-5.0f64..35.0, -5.0f64..31.0, -5.0f64..35.0).prop_map(|(x, y, z)| [x, y, z]);
+    // A ray (origin, direction), its start and step, and the run of steps k0 ..= k1.
+    let rays = (origin, unit(), 0.0f64..1.0, 0.1f64..1.1, 0usize..20, 0usize..40);
     for vol in [volume([1.0, 1.5, 0.8]), flat] {
-        let mut rng = crate::spline::testing::Rng(17);
-        for _ in 0..200 {
-            let d = [rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5];
-            let o = [40.0 * rng.unit() - 5.0, 36.0 * rng.unit() - 5.0, 40.0 * rng.unit() - 5.0];
+        crate::testing::check(200, rays.clone(), |(o, d, t_in, h, k0, run)| {
             let ray = Ray {
                 o,
                 d,
                 inv: d.map(|v| 1.0 / v),
             };
-            let (t_in, h) = (rng.unit(), 0.1 + rng.unit());
-            let k0 = (rng.unit() * 20.0) as usize;
-            let k1 = k0 + (rng.unit() * 40.0) as usize;
+            let k1 = k0 + run;
             let (mut fast, mut plain) = (vec![Knot { t: -1.0, s: -1.0 }], vec![Knot { t: -1.0, s: -1.0 }]);
             sample_steps(&vol.sampler(), &ray, t_in, h, k0, k1, &mut fast);
             sample_steps(&vol.sampler().scalar(), &ray, t_in, h, k0, k1, &mut plain);
-            assert_eq!(fast.len(), k1 - k0 + 1);
+            prop_assert_eq!(fast.len(), k1 - k0 + 1);
             for (i, (a, b)) in fast.iter().zip(&plain).enumerate().skip(1) {
                 let t = t_in + (k0 + i - 1) as f64 * h;
-                assert_eq!(a.t.to_bits(), b.t.to_bits());
-                assert_eq!(a.s.to_bits(), b.s.to_bits(), "step {i}: {a:?} vs {b:?}");
-                assert_eq!((a.t, a.s), (t as f32, vol.sample(ray.at(t))));
+                prop_assert_eq!(a.t.to_bits(), b.t.to_bits());
+                prop_assert_eq!(a.s.to_bits(), b.s.to_bits(), "step {}: {:?} vs {:?}", i, a, b);
+                prop_assert_eq!((a.t, a.s), (t as f32, vol.sample(ray.at(t))));
             }
-        }
+            Ok(())
+        });
     }
 }
 
