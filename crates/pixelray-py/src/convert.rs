@@ -57,10 +57,14 @@ pub fn as_pairs<'a>(a: &'a PyReadonlyArray2<'_, f32>) -> PyResult<&'a [[f32; 2]]
     rows(a, "ranges")
 }
 
-/// Knots `(K, 2)` of `(t, s)` as an owned vector (any layout).
+/// Knots `(K, 2)` of `(t, s)` as an owned vector: one copy of a C-contiguous array (a view's
+/// millions of knots), row by row for any other layout.
 pub fn knots_from(a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<Knot>> {
     if a.shape()[1] != 2 {
         return Err(value_error("knots must be an array of shape (K, 2) holding (t, s)"));
+    }
+    if a.is_c_contiguous() {
+        return Ok(as_knots(a)?.to_vec());
     }
     Ok(a.as_array().rows().into_iter().map(|r| Knot { t: r[0], s: r[1] }).collect())
 }

@@ -23,9 +23,10 @@ impl PyViewSample {
     #[new]
     #[pyo3(signature = (mm, *, ls_counts=None, ls_knots=None, rls_counts=None, rls_knots=None, rls_run_start=None, tile_px=64, diameter=1.0, levels=None))]
     fn new(
-        mm: PyReadonlyArray3<'_, f32>, ls_counts: Option<PyReadonlyArray2<'_, u32>>, ls_knots: Option<PyReadonlyArray2<'_, f32>>,
-        rls_counts: Option<PyReadonlyArray2<'_, u32>>, rls_knots: Option<PyReadonlyArray2<'_, f32>>,
-        rls_run_start: Option<PyReadonlyArray1<'_, u8>>, tile_px: usize, diameter: f64, levels: Option<usize>,
+        py: Python<'_>, mm: PyReadonlyArray3<'_, f32>, ls_counts: Option<PyReadonlyArray2<'_, u32>>,
+        ls_knots: Option<PyReadonlyArray2<'_, f32>>, rls_counts: Option<PyReadonlyArray2<'_, u32>>,
+        rls_knots: Option<PyReadonlyArray2<'_, f32>>, rls_run_start: Option<PyReadonlyArray1<'_, u8>>, tile_px: usize, diameter: f64,
+        levels: Option<usize>,
     ) -> PyResult<Self> {
         let sh = mm.shape();
         if sh[0] != sh[1] || sh[2] != 2 {
@@ -38,7 +39,11 @@ impl PyViewSample {
             if c.shape() != [n, n] {
                 return Err(value_error(format!("knot counts must have shape ({n}, {n})")));
             }
-            LsPri::new(n, tile_px, c.as_array().iter().copied().collect(), knots_from(&k)?).py_err()
+            let counts = match c.as_slice() {
+                Ok(v) => v.to_vec(),
+                Err(_) => c.as_array().iter().copied().collect(),
+            };
+            LsPri::new(n, tile_px, counts, knots_from(&k)?).py_err()
         };
         let ls = match (ls_counts, ls_knots) {
             (Some(c), Some(k)) => Some(pri(c, k)?),
@@ -50,7 +55,7 @@ impl PyViewSample {
             (None, None, None) => None,
             _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
         };
-        Ok(PyViewSample { inner: ViewSample::new(mm, ls, rls, diameter, levels).py_err()? })
+        Ok(PyViewSample { inner: py.detach(|| ViewSample::new(mm, ls, rls, diameter, levels)).py_err()? })
     }
 
     /// Render in `mode` with `tf` and render options (`pixelray._core.registry()`'s
