@@ -63,6 +63,11 @@ def test_render_into_an_existing_image_equals_a_fresh_render():
         s.render("mip", tf, out=np.zeros((24, 24, 3), np.float32))
     with pytest.raises(ValueError, match="contiguous"):
         s.render("mip", tf, out=np.zeros((24, 48, 4), np.float32)[:, ::2])
+    # Options by name, checked in the core; the levels are the sample's, not a render's.
+    with pytest.raises(ValueError, match="unknown render option 'lmip_treshold'"):
+        s.render("lmip", tf, lmip_treshold=0.3)
+    with pytest.raises(ValueError, match="levels belong to the view sample"):
+        s.render("mip", tf, levels=256)
 
 
 def test_an_8_bit_image_is_the_float_render_rounded():

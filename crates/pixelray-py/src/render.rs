@@ -66,7 +66,9 @@ impl PyViewSample {
         &self, py: Python<'py>, mode: &str, tf: &PyTransferFunction, out: Option<Bound<'py, PyAny>>, opts: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let mut o = options(opts)?;
-        o.retain(|(k, _)| k != "levels");
+        if o.iter().any(|(k, _)| k == "levels") {
+            return Err(value_error("levels belong to the view sample (ViewSample(..., levels=...)), not to a render"));
+        }
         o.extend(self.inner.levels.map(|l| ("levels".to_string(), pixelray_core::registry::Value::Int(l as i64))));
         let s = tf.settings(mode, o)?;
         let view = self.inner.view();
