@@ -30,8 +30,11 @@ from pixelray import _core, registry  # noqa: E402
 
 MODES = registry.MODES
 # emission_absorption: the GPU composites in float32 where the reference uses float64.
-TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "rls_knots": 1e-5, **{m: 1e-5 for m in MODES}, "emission_absorption": 5e-4, "emission": 1e-4,
-             "absorption": 1e-4, "average": 1e-4}
+# emission, absorption, average: on 8-bit levels (case levels256) the core integrates the
+# lengths of the segments' length codes (relative error at most 2⁻¹¹, docs/render-modes.md),
+# the shaders the lengths themselves: up to 7e-4 on emission's unclamped sums.
+TOLERANCE = {"mm": 1e-6, "ls_knots": 1e-5, "rls_knots": 1e-5, **{m: 1e-5 for m in MODES}, "emission_absorption": 5e-4, "emission": 1e-3,
+             "absorption": 1e-3, "average": 1e-3}
 # Render settings of every case (the shaders take the same): depth in normalised depth
 # u = t / diameter, the pre-integration reference length in world units.
 # Off-sample outputs: view 0 warped to a camera turned by TARGET_DEG; ortho3 of that camera.

@@ -36,6 +36,7 @@ class _RenderOptions(TypedDict, total=False):
     preint_length: float | None
     riemann_step: float | None
     use_rls: bool | None
+    exact_scalars: bool | None
     levels: int | None
 
 def registry() -> dict[str, Any]: ...

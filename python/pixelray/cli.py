@@ -117,6 +117,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--integrator", choices=INTEGRATORS, default=RENDER["integrator"], help="emission_absorption: how a segment is integrated")
     r.add_argument("--dsmip-tf", choices=TF_FORMS, default=RENDER["dsmip_tf"], help="dsmip: search the TF knot list (exact) or its table")
     r.add_argument("--no-rls", action="store_true", help="read the LS-PRI even where the RLS-PRI gives the same image")
+    r.add_argument("--exact-scalars", action="store_true", help="16-bit stores: render on the stored scalars, not on 256 levels (slower; each scalar otherwise moves by at most 1/510 of the value range)")
     r.add_argument("--out", required=True, help="PNG to write")
     return p
 
@@ -273,7 +274,8 @@ def _cmd_render(a) -> int:
         if a.method or a.up or a.image_px:
             raise PixelrayError("--method, --up and --image-px go with --direction, not --view.")
         img = render(a.store, a.view, mode=a.mode, tf=a.tf, depth=a.depth, lmip_threshold=a.lmip_threshold, lmip_prominence=a.lmip_prominence,
-                     integrator=a.integrator, dsmip_tf=a.dsmip_tf, use_rls=not a.no_rls)
+                     integrator=a.integrator, dsmip_tf=a.dsmip_tf, use_rls=not a.no_rls,
+                     exact_scalars=a.exact_scalars)
     out = write_png(a.out, img, bg=background(a.mode))
     print(f"image written: {out}")
     return 0

@@ -22,13 +22,15 @@ __all__ = ["INTEGRATORS", "LS_MODES", "MM_MODES", "MODES", "background", "render
 def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf="grey_ramp", depth=None,
            lmip_threshold: float = RENDER["lmip_threshold"], lmip_prominence: float = RENDER["lmip_prominence"],
            integrator: str = RENDER["integrator"], dsmip_tf: str = RENDER["dsmip_tf"], use_rls: bool = RENDER["use_rls"],
-           preint_px: int = RENDER["preint_px"], preint_length: float | None = None) -> np.ndarray:
+           preint_px: int = RENDER["preint_px"], preint_length: float | None = None,
+           exact_scalars: bool = RENDER["exact_scalars"]) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of `view` in `mode` with transfer function `tf`
     (a preset name, a JSON path, a dict or a `TransferFunction`). `depth` (dsmip modes) is a
     depth-function preset, JSON path or dict; `integrator` picks how emission_absorption
     integrates a segment; `dsmip_tf` is `knots` (T_lin, exact) or `table` (T_const). lmip ends
     its search where the intensity falls `lmip_prominence` below its running peak (0: where it
-    stops rising)."""
+    stops rising). A 16-bit store renders on 256 scalar levels (each scalar moved by at most
+    1/510 of the value range, docs/render-modes.md) unless `exact_scalars`."""
     if mode not in MODES:
         raise PixelrayError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)}).")
     if integrator not in INTEGRATORS:
@@ -43,7 +45,7 @@ def render(store: Store | str | os.PathLike, view: View | int, *, mode: str, tf=
     # A bad setting is the core's `InvalidParameterError` (a `PixelrayError`), raised as it is.
     return sample.render(mode, t.core, depth_kind=d.kind, depth_params=list(d.params), lmip_threshold=float(lmip_threshold),
                          lmip_prominence=float(lmip_prominence), integrator=integrator, dsmip_tf=dsmip_tf, use_rls=use_rls, preint_px=preint_px,
-                         preint_length=preint_length)
+                         preint_length=preint_length, exact_scalars=exact_scalars)
 
 
 def background(mode: str) -> float:

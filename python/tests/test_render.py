@@ -47,8 +47,10 @@ def test_epsilon_zero_equals_direct_evaluation_over_the_stored_knots(blob_npy, t
     table = np.array(t.core.eval(list(np.linspace(0, 1, 256, dtype=np.float32))), dtype=np.float64)
     v = st.view(3)
     counts, _ = v.ls()
-    ea = pixelray.render(st, v, mode="emission_absorption", tf=t, integrator="exact")
-    mip = pixelray.render(st, v, mode="mip", tf=t)
+    # The stored scalars as they are (a float volume gives a 16-bit store, which renders on
+    # 256 levels by default; test_scalar_levels.py bounds that).
+    ea = pixelray.render(st, v, mode="emission_absorption", tf=t, integrator="exact", exact_scalars=True)
+    mip = pixelray.render(st, v, mode="mip", tf=t, exact_scalars=True)
     mm = v.mm()
 
     def sample(s):

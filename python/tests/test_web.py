@@ -81,7 +81,9 @@ def _tf_of(st):
 
 def _reference(store, view, hash_):
     st = parse_hash(hash_)
-    return to_rgb8(pixelray.render(store, view, mode=st["mode"], tf=_tf_of(st)))
+    # The GPU renders the stored scalars: the reference's exact path (the CPU's default reads a
+    # 16-bit store, as this float volume's is, on 256 levels).
+    return to_rgb8(pixelray.render(store, view, mode=st["mode"], tf=_tf_of(st), exact_scalars=True))
 
 
 def _reference_between(store, camera, method, hash_, sample=None):
@@ -157,7 +159,7 @@ def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
         assert st["mode"] == m["mode"]
         tf = {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]}
         mode = m["mode"]
-        ref = to_rgb8(pixelray.render(store, m["view"], mode=mode, tf=tf), 1.0 if mode == "absorption" else 0.0)
+        ref = to_rgb8(pixelray.render(store, m["view"], mode=mode, tf=tf, exact_scalars=True), 1.0 if mode == "absorption" else 0.0)
         got = _canvas(out, f"{mode}.bin", n)
         if mode == "absorption":
             # The canvas holds the premultiplied absorber; show it over white as the reference does.

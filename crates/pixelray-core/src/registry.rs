@@ -97,7 +97,7 @@ fn unknown(opts: &Options, known: &[&str], what: &str) -> Result<()> {
 }
 
 /// The render options [`Settings::from_options`] takes.
-pub const RENDER_OPTIONS: [&str; 13] = [
+pub const RENDER_OPTIONS: [&str; 14] = [
     "tie",
     "table_px",
     "depth_kind",
@@ -111,6 +111,7 @@ pub const RENDER_OPTIONS: [&str; 13] = [
     "riemann_step",
     "use_rls",
     "levels",
+    "exact_scalars",
 ];
 
 /// The cast options [`CastParams::from_options`] takes.
@@ -180,6 +181,7 @@ impl Settings {
                 "riemann_step" => s.riemann_step = v.float(key)?,
                 "use_rls" => s.use_rls = v.flag(key)?,
                 "levels" => s.levels = Some(v.count(key)?),
+                "exact_scalars" => s.exact_scalars = v.flag(key)?,
                 _ => {}
             }
         }
@@ -259,6 +261,7 @@ pub fn registry() -> Registry {
             ("preint_px", Value::Int(s.preint_px as i64)),
             ("riemann_step", Value::Float(s.riemann_step)),
             ("use_rls", Value::Bool(s.use_rls)),
+            ("exact_scalars", Value::Bool(s.exact_scalars)),
         ],
         build: vec![
             ("epsilon", Value::Float(DEFAULT_EPSILON)),

@@ -2,7 +2,9 @@
 //! the spline (eq. 13); the pixel is a black absorber of opacity `1 − exp(−τ)`, so over a
 //! white background (`I₀ = 1`) it shows `I₀ · exp(−τ)`.
 
-use super::{exact_levels, level_max, opacity, Accumulator, AccumulatorUser, FastPaths, KnotRange, Opacity, Renderer, Rgba, Settings};
+use super::{
+    level_max, opacity, Accumulator, AccumulatorUser, FastPaths, KnotRange, LaneScratch, LevelPixel, Opacity, Renderer, Rgba, Settings,
+};
 use crate::spline::Knot;
 use crate::tf::levels::{ClearMask16, LevelMax};
 use crate::tf::preint::IntegralTable;
@@ -56,6 +58,21 @@ impl FastPaths for Absorption<'_> {
         self.tau += v[0];
         true
     }
+    /// A pixel of under two knots absorbs nothing, nor does one on a clear range.
+    fn clear_levels(&self) -> Option<ClearMask16> {
+        self.opacity.clear_cells(self.opacity.levels()?)
+    }
+    /// One pixel at a time from its levels and length codes, not its knots.
+    fn lanes(&self) -> usize {
+        self.ext.has_levels() as usize
+    }
+    fn render_lanes(&self, px: &[LevelPixel<'_>], _scratch: &mut LaneScratch, out: &mut [Rgba]) {
+        for (p, o) in px.iter().zip(out) {
+            let mut acc = Absorption::new(self.ext, self.opacity);
+            acc.tau = self.ext.sum_codes(p.levels, p.lengths, p.n).expect("lanes on levels")[0];
+            *o = acc.finish();
+        }
+    }
 }
 
 /// What a TF edit builds for `absorption`: the running integrals of the extinction (on few
@@ -68,8 +85,8 @@ pub(crate) struct Tables {
 impl Tables {
     pub(super) fn new(rm: &RangeMaxTable, s: &Settings) -> Self {
         let ext = IntegralTable::new(rm.table(), |c, d| [c[3] as f64 * d]);
-        let extinction = match exact_levels(s) {
-            Some(l) => ext.at_levels(l),
+        let extinction = match s.table_levels() {
+            Some(l) => ext.at_levels_clear(l, rm),
             None => ext,
         };
         Tables {

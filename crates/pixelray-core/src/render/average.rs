@@ -1,17 +1,40 @@
 //! Average intensity along the ray: `∫ a dt / (t_out − t_in)`, from the running integral of
 //! the opacity level (exact for linear segments), as grey.
 
-use super::{exact_levels, Accumulator, AccumulatorUser, FastPaths, Rgba, Settings};
+use super::{Accumulator, AccumulatorUser, FastPaths, LaneScratch, LevelPixel, Rgba, Settings};
 use crate::spline::Knot;
-use crate::tf::preint::IntegralTable;
+use crate::tf::levels::{length_of_code, level_of, level_scalar};
+use crate::tf::preint::{coded, IntegralTable};
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Average<'a> {
     a: &'a IntegralTable<1>,
     sum: f64,
     len: f64,
+    /// On the levels: the segments' coded lengths, summed as they come.
+    lens: LengthSum,
     first: f64,
     at: Option<(f32, [f64; 1])>,
+}
+
+/// A sum of segment lengths in four running sums, the `x`-th length into sum `x mod 4`,
+/// added `(s₀ + s₁) + (s₂ + s₃)` at the end: the same total however the lengths arrive (one
+/// by one or a pixel at once), without a chain of dependent additions per knot.
+#[derive(Default, Clone, Copy)]
+struct LengthSum {
+    s: [f64; 4],
+    n: usize,
+}
+
+impl LengthSum {
+    #[inline(always)]
+    fn push(&mut self, l: f64) {
+        self.s[self.n & 3] += l;
+        self.n += 1;
+    }
+    fn total(&self) -> f64 {
+        (self.s[0] + self.s[1]) + (self.s[2] + self.s[3])
+    }
 }
 
 impl<'a> Average<'a> {
@@ -20,31 +43,55 @@ impl<'a> Average<'a> {
             a,
             sum: 0.0,
             len: 0.0,
+            lens: LengthSum::default(),
             first: 0.0,
             at: None,
+        }
+    }
+    /// The opacity at a ray's only scalar `s` (on the levels, at its level's).
+    fn first_value(&self, s: f32) -> f64 {
+        let s = match self.a.levels() {
+            Some(m) => level_scalar(level_of(s, m) as u8, m),
+            None => s,
+        };
+        self.a.value(s as f64)[0]
+    }
+    /// The segments' lengths, on the levels as their length codes give them (what the
+    /// integrals there are made of).
+    #[inline]
+    fn add_lengths(&mut self, k: &[Knot]) {
+        if self.a.has_levels() {
+            for w in k.windows(2) {
+                self.lens.push(coded((w[1].t - w[0].t) as f64));
+            }
         }
     }
 }
 
 impl Accumulator for Average<'_> {
+    /// Off the levels the ray's length is its first knot to its last; on the levels the sum
+    /// of its segments' coded lengths, added as they are integrated.
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
         if let (Some(k), Some(last)) = (knots.first(), knots.last()) {
-            self.first = self.a.value(k.s as f64)[0];
+            self.first = self.first_value(k.s);
             self.len = (last.t - k.t) as f64;
         }
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
         self.sum += self.a.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at)[0];
+        self.add_lengths(&[a, b]);
         true
     }
     fn run(&mut self, k: &[Knot]) -> bool {
         self.sum += self.a.sum_along(k, &mut self.at)[0];
+        self.add_lengths(k);
         true
     }
-    /// The mean over the ray's length, from its first knot to its last (set in `begin`).
+    /// The mean over the ray's length.
     fn finish(&mut self) -> Rgba {
-        let v = if self.len > 0.0 { self.sum / self.len } else { self.first } as f32;
+        let len = if self.a.has_levels() { self.lens.total() } else { self.len };
+        let v = if len > 0.0 { self.sum / len } else { self.first } as f32;
         [v, v, v, 1.0]
     }
 }
@@ -55,7 +102,25 @@ impl FastPaths for Average<'_> {
             return self.run(k);
         };
         self.sum += v[0];
+        self.add_lengths(k);
         true
+    }
+    /// One pixel at a time from its levels and length codes, not its knots.
+    fn lanes(&self) -> usize {
+        self.a.has_levels() as usize
+    }
+    fn render_lanes(&self, px: &[LevelPixel<'_>], _scratch: &mut LaneScratch, out: &mut [Rgba]) {
+        let m = self.a.levels().expect("lanes on levels");
+        for (p, o) in px.iter().zip(out) {
+            let (lv, codes) = (&p.levels[..p.n], &p.lengths[..p.n]);
+            let mut acc = Average::new(self.a);
+            acc.first = self.a.value(level_scalar(lv[0], m) as f64)[0];
+            acc.sum = self.a.sum_codes(p.levels, p.lengths, p.n).expect("lanes on levels")[0];
+            for &c in &codes[1..] {
+                acc.lens.push(length_of_code(c) as f64);
+            }
+            *o = acc.finish();
+        }
     }
 }
 
@@ -68,8 +133,8 @@ pub(crate) struct Tables {
 impl Tables {
     pub(super) fn new(rm: &RangeMaxTable, s: &Settings) -> Self {
         let a = IntegralTable::new(rm.table(), |c, _| [c[3] as f64]);
-        let integral = match exact_levels(s) {
-            Some(l) => a.at_levels(l),
+        let integral = match s.table_levels() {
+            Some(l) => a.at_levels_clear(l, rm),
             None => a,
         };
         Tables { integral }

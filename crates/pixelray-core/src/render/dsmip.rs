@@ -13,8 +13,7 @@
 //! the current depth cannot beat it.
 
 use super::{
-    exact_levels, level_max, table_points, Accumulator, AccumulatorUser, DepthSpline, FastPaths, KnotRange, Opacity, Renderer, Rgba,
-    Settings, TfForm,
+    level_max, table_points, Accumulator, AccumulatorUser, DepthSpline, FastPaths, KnotRange, Opacity, Renderer, Rgba, Settings, TfForm,
 };
 use crate::spline::Knot;
 use crate::tf::levels::{level_range17, set16, ClearMask16, LevelMax};
@@ -340,6 +339,10 @@ impl Dsmip<'_> {
             }
         };
         let kk = self.inv_diam;
+        // Scalars off the levels (16-bit stores) are read on their levels where the TF is
+        // `T_lin`: the segments' places on it are then read per level, as on exact levels.
+        let snap = !exact && self.lin_levels.is_some();
+        let exact = exact || snap;
         if exact && self.lin_levels.is_some() {
             self.seed(k, lv);
         } else {
@@ -365,7 +368,8 @@ impl Dsmip<'_> {
                     if m * front <= self.best {
                         continue;
                     }
-                    if !self.bounded(k[i - 1], k[i], m, exact.then_some((la, lb))) {
+                    let (a, b) = (self.on_level(k[i - 1], la, snap), self.on_level(k[i], lb, snap));
+                    if !self.bounded(a, b, m, exact.then_some((la, lb))) {
                         return false;
                     }
                 }
@@ -414,7 +418,7 @@ impl Dsmip<'_> {
                                 return false;
                             }
                         }
-                        self.run_segment(lm, k, lv, i + j, d0, exact);
+                        self.run_segment(lm, k, lv, i + j, d0, exact, snap);
                     }
                     if starts != 0 {
                         pending = Some(i + 31 - starts.leading_zeros() as usize).filter(|&s| s != at);
@@ -437,7 +441,7 @@ impl Dsmip<'_> {
                     }
                     continue;
                 }
-                self.run_segment(lm, k, lv, i, d0, exact);
+                self.run_segment(lm, k, lv, i, d0, exact, snap);
             }
             i += 16;
         }
@@ -446,16 +450,28 @@ impl Dsmip<'_> {
     /// The segment from knot `i − 1` to `i` in an RLS run whose largest weight is `d0`: cut
     /// into pieces unless its bound cannot beat the best.
     #[inline(always)]
-    fn run_segment(&mut self, lm: &LevelMax, k: &[Knot], lv: &[u8], i: usize, d0: f32, exact: bool) {
+    #[allow(clippy::too_many_arguments)]
+    fn run_segment(&mut self, lm: &LevelMax, k: &[Knot], lv: &[u8], i: usize, d0: f32, exact: bool, snap: bool) {
         let (la, lb) = (lv[i - 1], lv[i]);
         let m = lm.max(la, lb);
         if m * d0 <= self.best {
             return;
         }
-        let (a, b) = (k[i - 1], k[i]);
+        let (a, b) = (self.on_level(k[i - 1], la, snap), self.on_level(k[i], lb, snap));
         let da = self.d.eval(a.t * self.inv_diam);
         if m * da > self.best {
             self.pieces(a, b, da, m, exact.then_some((la, lb)));
+        }
+    }
+    /// Knot `q` of level `l`, its scalar put on the level where `snap`.
+    #[inline(always)]
+    fn on_level(&self, q: Knot, l: u8, snap: bool) -> Knot {
+        match (snap, self.lin_levels) {
+            (true, Some(ll)) => Knot {
+                t: q.t,
+                s: crate::tf::levels::level_scalar(l, ll.m),
+            },
+            _ => q,
         }
     }
     /// Start the best at the product at the first knot: the ray reaches it, and on the
@@ -615,7 +631,7 @@ impl Tables {
         };
         let lin_levels = spline
             .as_ref()
-            .zip(exact_levels(s))
+            .zip(s.table_levels())
             .map(|(sp, l)| LinLevels::new(sp.transfer_function().points(), l));
         Tables {
             spline,

@@ -109,7 +109,8 @@ impl FastPaths for DsmipSimple<'_> {
         match self.op {
             Opacity::Levels(lm) if lm.levels() == m && range[0] <= range[1] && knots.len() > 1 => {
                 self.global = lm.max(range[0], range[1]);
-                self.first_knot(knots);
+                // The global maximum is the snapped spline's: so is where it is reached.
+                self.first_knot(&[snap(knots[0], m)]);
             }
             _ => self.begin(mm, knots),
         }
@@ -122,6 +123,7 @@ impl FastPaths for DsmipSimple<'_> {
             if self.global <= 0.0 || lm.max(la, lb) < self.global {
                 return true;
             }
+            return self.segment(on_level(a, la, lm.levels()), on_level(b, lb, lm.levels()));
         }
         self.segment(a, b)
     }
@@ -157,7 +159,9 @@ impl FastPaths for DsmipSimple<'_> {
                 }
             }
             for i in i..(i + 16).min(n) {
-                if starts[i] == 0 && lm.max(levels[i - 1], levels[i]) >= g && !self.segment(knots[i - 1], knots[i]) {
+                let (la, lb) = (levels[i - 1], levels[i]);
+                let m = lm.levels();
+                if starts[i] == 0 && lm.max(la, lb) >= g && !self.segment(on_level(knots[i - 1], la, m), on_level(knots[i], lb, m)) {
                     return false;
                 }
             }
@@ -165,6 +169,23 @@ impl FastPaths for DsmipSimple<'_> {
         }
         true
     }
+}
+
+/// Knot `q` with its scalar on its level `l` of `m` (the same knot where it is exactly on
+/// it): on the levels the global maximum is the snapped spline's (16-bit stores), and the
+/// search for where it is reached must read the same scalars.
+#[inline(always)]
+fn on_level(q: Knot, l: u8, m: usize) -> Knot {
+    Knot {
+        t: q.t,
+        s: crate::tf::levels::level_scalar(l, m),
+    }
+}
+
+/// [`on_level`] at the knot's nearest level.
+#[inline]
+fn snap(q: Knot, m: usize) -> Knot {
+    on_level(q, crate::tf::levels::level_of(q.s, m) as u8, m)
 }
 
 impl DsmipSimple<'_> {

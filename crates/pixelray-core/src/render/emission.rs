@@ -2,7 +2,9 @@
 //! spline with the pre-integrated running integrals (exact for linear segments, eq. 13). The
 //! alpha is the largest channel, clamped to 1, so the image composites over black.
 
-use super::{exact_levels, level_max, opacity, Accumulator, AccumulatorUser, FastPaths, KnotRange, Opacity, Renderer, Rgba, Settings};
+use super::{
+    level_max, opacity, Accumulator, AccumulatorUser, FastPaths, KnotRange, LaneScratch, LevelPixel, Opacity, Renderer, Rgba, Settings,
+};
 use crate::spline::Knot;
 use crate::tf::levels::{ClearMask16, LevelMax};
 use crate::tf::preint::IntegralTable;
@@ -65,6 +67,21 @@ impl FastPaths for Emission<'_> {
         }
         true
     }
+    /// A pixel of under two knots glows nothing, nor does one on a clear range.
+    fn clear_levels(&self) -> Option<ClearMask16> {
+        self.opacity.clear_cells(self.opacity.levels()?)
+    }
+    /// One pixel at a time from its levels and length codes, not its knots.
+    fn lanes(&self) -> usize {
+        self.glow.has_levels() as usize
+    }
+    fn render_lanes(&self, px: &[LevelPixel<'_>], _scratch: &mut LaneScratch, out: &mut [Rgba]) {
+        for (p, o) in px.iter().zip(out) {
+            let mut acc = Emission::new(self.glow, self.opacity);
+            acc.sum = self.glow.sum_codes(p.levels, p.lengths, p.n).expect("lanes on levels");
+            *o = acc.finish();
+        }
+    }
 }
 
 /// What a TF edit builds for `emission`: the running integrals of the glow (on few levels,
@@ -83,8 +100,8 @@ impl Tables {
                 c[2] as f64 * c[3] as f64 * d,
             ]
         });
-        let glow = match exact_levels(s) {
-            Some(l) => glow.at_levels(l),
+        let glow = match s.table_levels() {
+            Some(l) => glow.at_levels_clear(l, rm),
             None => glow,
         };
         Tables {

@@ -196,19 +196,17 @@ impl Accumulator for Lmip<'_> {
 }
 
 impl FastPaths for Lmip<'_> {
-    /// Below the threshold, a segment is passed over on its levels' range max (the value
-    /// [`Self::segment`] tests, without converting the scalars).
+    /// The scalars from the levels, as [`Self::run_exact_levels`]: off the levels (16-bit
+    /// stores) the render is that of the spline on its levels, as in every other mode.
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        if levels.len() != k.len() {
-            return self.run(k);
-        }
-        self.walk_levels(levels, |i| k[i].s)
+        self.run_exact_levels(k, levels)
     }
-    /// The scalars from the levels: the knots are not read at all.
+    /// The scalars from the levels: the knots are not read at all. Below the threshold, a
+    /// segment is passed over on its levels' range max (the value [`Self::segment`] tests).
     fn run_exact_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
         let m = self.op.levels().unwrap_or(0);
         if m < 2 || levels.len() != k.len() {
-            return self.run_levels(k, levels);
+            return self.run(k);
         }
         self.walk_levels(levels, |i| level_scalar(levels[i], m))
     }
@@ -219,7 +217,10 @@ impl FastPaths for Lmip<'_> {
                 return true;
             }
         }
-        self.segment(a, b)
+        match self.op.levels() {
+            Some(m) => self.scalars(level_scalar(la, m), level_scalar(lb, m)),
+            None => self.segment(a, b),
+        }
     }
 }
 

@@ -13,7 +13,7 @@ pub(crate) struct MmTables {
 /// `levels` short queries, which the seed's sample table (built in O(n)) answers faster than
 /// building an O(1)-query table would.
 pub(super) fn table_kind(s: &Settings) -> TableKind {
-    if s.mode.uses_mm() && exact_levels(s).is_some() {
+    if s.mode.uses_mm() && s.table_levels().is_some() {
         TableKind::Sample
     } else {
         TableKind::Sparse
@@ -27,7 +27,7 @@ impl MmTables {
             _ => None,
         };
         let grey = |c: [f32; 4]| [c[3], c[3], c[3], 1.0];
-        let level_table = exact_levels(s).map(|l| match (s.mode, &rmin) {
+        let level_table = s.table_levels().map(|l| match (s.mode, &rmin) {
             (Mode::Mop, _) => (l, level_table(rm, l, |c| [c[0] * c[3], c[1] * c[3], c[2] * c[3], c[3]])),
             (Mode::Minip, Some(rmin)) => (l, level_table(rmin, l, grey)),
             _ => (l, level_table(rm, l, grey)),

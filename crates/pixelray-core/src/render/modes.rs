@@ -147,10 +147,12 @@ pub struct Settings {
     pub riemann_step: f64,
     /// Use the RLS-PRI where it gives the same image (and it is given).
     pub use_rls: bool,
-    /// Every scalar in the PRIs is a multiple of `1 / (levels − 1)` (8-bit stores: 256).
-    /// With at most [`MAX_LEVELS`] levels, MM modes answer from an exact level-pair result
-    /// table and emission–absorption reads its pre-integrated table at exactly those levels.
+    /// Every scalar in the PRIs is a multiple of `1 / (levels − 1)` (8-bit stores: 256,
+    /// 16-bit stores: 65,536). The fast paths' tables are made on [`Settings::table_levels`].
     pub levels: Option<usize>,
+    /// Render scalars of more than [`MAX_LEVELS`] levels as they are, not on the tables'
+    /// levels ([`Settings::table_levels`]): exact, and several times slower.
+    pub exact_scalars: bool,
 }
 
 /// Default `lmip` prominence: 0.02 of the intensity range (5/255), above the intensity error
@@ -158,7 +160,7 @@ pub struct Settings {
 pub const DEFAULT_LMIP_PROMINENCE: f32 = 0.02;
 
 /// Most scalar levels for the level-table fast paths.
-pub use crate::tf::levels::{knot_levels, snap_to_levels, KnotLevels, LevelView, MAX_LEVELS};
+pub use crate::tf::levels::{knot_levels, snap_to_levels, table_levels, KnotLevels, LevelView, MAX_LEVELS};
 
 impl Settings {
     pub fn new(mode: Mode) -> Self {
@@ -176,7 +178,20 @@ impl Settings {
             riemann_step: 1.0 / 1024.0,
             use_rls: true,
             levels: None,
+            exact_scalars: false,
         }
+    }
+    /// The scalar levels the fast paths' tables are made on (level-pair tables, each knot's
+    /// level as a byte, [`crate::tf::levels::table_levels`]): the scalars' own where they are
+    /// at most [`MAX_LEVELS`] (8-bit stores: exact), else [`MAX_LEVELS`] (16-bit stores: each
+    /// scalar rounded to the nearest of 256 levels, at most `1 / 510` of the value range, under
+    /// the default ε of the splines; `docs/render-modes.md` bounds the error). `None` with
+    /// [`Settings::exact_scalars`] or for scalars on no levels (floats as cast).
+    pub fn table_levels(&self) -> Option<usize> {
+        if self.exact_scalars && self.levels.is_some_and(|l| l > MAX_LEVELS) {
+            return None;
+        }
+        crate::tf::levels::table_levels(self.levels)
     }
     pub fn check(&self) -> Result<()> {
         self.depth.check()?;

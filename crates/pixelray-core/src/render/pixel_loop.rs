@@ -95,7 +95,8 @@ pub(super) fn run_lanes<A: FastPaths, P: OutPixel>(
     out: &mut [P],
 ) {
     assert!((1..=MAX_LANES).contains(&w), "{w} lanes");
-    let task = 64 * w;
+    // At least 512 pixels a task: a task makes its accumulator and asks its clear ranges once.
+    let task = 64 * w.max(8);
     out.par_chunks_mut(task).enumerate().for_each_init(
         || {
             (

@@ -25,15 +25,10 @@ pub(super) enum ModeTables {
     EmissionAbsorption,
 }
 
-/// The levels of `s` where they are few enough for the level tables ([`MAX_LEVELS`]).
-pub(super) fn exact_levels(s: &Settings) -> Option<usize> {
-    s.levels.filter(|&l| l <= MAX_LEVELS)
-}
-
 /// Spline modes on few levels (8-bit stores): the largest opacity `f` gives between any two
 /// levels, with every pair's answer made at once for the modes that ask it per segment.
 pub(super) fn level_max(s: &Settings, pairs: bool, f: impl Fn(f32, f32) -> f32) -> Option<LevelMax> {
-    exact_levels(s).map(|l| {
+    s.table_levels().map(|l| {
         let lm = LevelMax::new(l, f);
         if pairs {
             lm.with_pairs()
@@ -123,7 +118,7 @@ impl Renderer {
         }
         let s = &self.settings;
         if s.mode.uses_mm() {
-            if let (Some((l, table)), Some((pl, pairs))) = (self.level_table(), v.level_pairs.filter(|p| Some(p.0) == s.levels)) {
+            if let (Some((l, table)), Some((pl, pairs))) = (self.level_table(), v.level_pairs.filter(|p| Some(p.0) == s.table_levels())) {
                 if pairs.len() != n * n || pl != *l {
                     return Err(Error::InvalidPri("level pairs do not match the MM-PRI".into()));
                 }
@@ -162,7 +157,7 @@ impl Renderer {
         let off = if rls.is_some() { v.rls_offsets } else { v.ls_offsets };
         // Knot levels on the levels of this renderer's tables, one per knot and one pair per pixel.
         let at = |lv: Option<LevelView<'a>>, k: usize| {
-            lv.filter(|l| Some(l.m) == s.levels && l.knots.len() == k && l.lengths.len() == k && l.pixels.len() == n * n)
+            lv.filter(|l| Some(l.m) == s.table_levels() && l.knots.len() == k && l.lengths.len() == k && l.pixels.len() == n * n)
         };
         let stored = StoredLoop {
             mm: v.mm,
@@ -199,7 +194,7 @@ impl Renderer {
             )));
         }
         let s = &self.settings;
-        let pairs = v.level_pairs.filter(|p| Some(p.0) == s.levels);
+        let pairs = v.level_pairs.filter(|p| Some(p.0) == s.table_levels());
         if let (true, Some((l, table)), Some((_, pairs))) = (s.mode.uses_mm(), self.level_table(), pairs) {
             if pairs.len() != n * n {
                 return Err(Error::InvalidPri("level pairs do not match the MM-PRI".into()));

@@ -18,8 +18,8 @@ pub struct ViewSample {
     pub levels: Option<usize>,
     /// The [`median_segment_length`] (the pre-integration reference), once per view.
     pub segment_length: Option<f64>,
-    /// With `levels` ≤ [`MAX_LEVELS`]: the MM-PRI's [`level_pairs`] and the LS- and RLS-PRI
-    /// knots' [`KnotLevels`].
+    /// On the [`table_levels`] of `levels`: the MM-PRI's [`level_pairs`] and the LS- and
+    /// RLS-PRI knots' [`KnotLevels`].
     pub level_pairs: Option<Vec<u32>>,
     pub ls_levels: Option<KnotLevels>,
     pub rls_levels: Option<KnotLevels>,
@@ -29,7 +29,9 @@ impl ViewSample {
     /// The sample of `mm` and, where given, its LS- and RLS-PRI (on the same image and tiles),
     /// in a bounding sphere of `diameter`. With `levels` ≤ [`MAX_LEVELS`] the knots' scalars are
     /// put exactly on their levels (a decoded store's can sit a float step off), so that the
-    /// renders on those levels may read them from bytes.
+    /// renders on those levels may read them from bytes; with more levels (16-bit stores)
+    /// they are kept as they are, and their level indexes made on [`MAX_LEVELS`] levels
+    /// ([`table_levels`]).
     pub fn new(mm: MmPri, ls: Option<LsPri>, rls: Option<RlsPri>, diameter: f64, levels: Option<usize>) -> Result<Self> {
         if !(diameter.is_finite() && diameter > 0.0) {
             return Err(Error::InvalidParameter(format!("diameter {diameter} must be > 0")));
@@ -47,9 +49,9 @@ impl ViewSample {
                 return Err(Error::InvalidParameter("the RLS-PRI needs one run-start flag per knot".into()));
             }
         }
-        let few = levels.filter(|&l| l <= MAX_LEVELS);
+        let few = table_levels(levels);
         let (mut ls, mut rls) = (ls, rls);
-        if let Some(l) = few {
+        if let Some(l) = levels.filter(|&l| l <= MAX_LEVELS) {
             for knots in [ls.as_mut().map(|x| &mut x.knots), rls.as_mut().map(|x| &mut x.knots)]
                 .into_iter()
                 .flatten()
@@ -99,7 +101,7 @@ impl ViewSample {
         v.ls_offsets = self.ls.as_ref().map(|x| &x.1[..]);
         v.rls_offsets = self.rls.as_ref().map(|x| &x.1[..]);
         v.segment_length = self.segment_length;
-        v.level_pairs = self.level_pairs.as_deref().zip(self.levels).map(|(p, l)| (l, p));
+        v.level_pairs = self.level_pairs.as_deref().zip(table_levels(self.levels)).map(|(p, l)| (l, p));
         v.ls_levels = self.ls_levels.as_ref().map(KnotLevels::view);
         v.rls_levels = self.rls_levels.as_ref().map(KnotLevels::view);
         v

@@ -183,13 +183,18 @@ fn pair_index_walks_the_upper_triangle_row_by_row() {
 /// A view of a 20³ volume of waves (`f`'s frequencies along x, y and z) on 8-bit levels,
 /// cast at `px`² with `epsilon`, and its camera.
 fn wave_view(f: [f32; 3], amp: f32, px: usize, epsilon: f64) -> (ViewCamera, crate::pri::ViewPri) {
+    wave_view_on(f, amp, px, epsilon, 255.0)
+}
+
+/// [`wave_view`] with its voxels on `steps + 1` levels.
+fn wave_view_on(f: [f32; 3], amp: f32, px: usize, epsilon: f64, steps: f32) -> (ViewCamera, crate::pri::ViewPri) {
     let n = 20;
     let mut d = Vec::new();
     for z in 0..n {
         for y in 0..n {
             for x in 0..n {
                 let v = 0.5 + amp * ((x as f32 * f[0]).sin() * (y as f32 * f[1]).cos() + 0.3 * (z as f32 * f[2]).sin());
-                d.push((v.clamp(0.0, 1.0) * 255.0).round() / 255.0);
+                d.push((v.clamp(0.0, 1.0) * steps).round() / steps);
             }
         }
     }
@@ -357,5 +362,193 @@ fn pixels_their_range_decides_give_the_full_traversals_result() {
             },
         );
         assert!(blanks > 50, "{mode:?} {integrator:?}: only {blanks} blank pixels");
+    }
+}
+
+/// The TFs of the 16-bit tests: a clear range and a dense one, a thin ramp, and a narrow
+/// peak (a few levels wide).
+fn sixteen_bit_tfs() -> Vec<TransferFunction> {
+    let pt = |s: f32, rgba: [f32; 4]| TfPoint { s, rgba };
+    vec![
+        TransferFunction::new(
+            vec![
+                pt(0.0, [0.0; 4]),
+                pt(0.45, [1.0, 0.3, 0.1, 0.0]),
+                pt(0.8, [0.2, 0.9, 0.3, 1.0]),
+                pt(1.0, [1.0; 4]),
+            ],
+            8.0,
+        )
+        .unwrap(),
+        TransferFunction::new(vec![pt(0.0, [0.1, 0.2, 0.3, 0.05]), pt(1.0, [0.9, 0.8, 0.7, 0.2])], 0.5).unwrap(),
+        TransferFunction::new(
+            vec![
+                pt(0.0, [0.0; 4]),
+                pt(0.6, [0.0; 4]),
+                pt(0.61, [1.0, 0.9, 0.2, 0.9]),
+                pt(0.62, [0.0; 4]),
+                pt(1.0, [0.0; 4]),
+            ],
+            4.0,
+        )
+        .unwrap(),
+    ]
+}
+
+/// A 16-bit view (scalars on 65,536 levels) and the same view with every scalar, the knots'
+/// and the MM-PRI's, on its nearest of 256 levels.
+fn sixteen_bit_samples() -> (ViewCamera, ViewSample, ViewSample) {
+    let (cam, v) = wave_view_on([0.55, 0.4, 0.75], 0.45, 32, 0.005, 65535.0);
+    // As a 16-bit store holds them: clamped to the value range, on 65,536 levels.
+    let q16 = |s: f32| (s.clamp(0.0, 1.0) * 65535.0).round() / 65535.0;
+    let q8 = |s: f32| crate::tf::levels::level_scalar(crate::tf::levels::level_of(s, 256) as u8, 256);
+    let on = |q: &dyn Fn(f32) -> f32| {
+        let mut mm = v.mm.clone();
+        for p in &mut mm.values {
+            if !MmPri::is_empty_pixel(*p) {
+                *p = p.map(q);
+            }
+        }
+        let (mut ls, mut rls) = (v.ls.clone(), v.rls.clone());
+        for k in ls.knots.iter_mut().chain(rls.knots.iter_mut()) {
+            k.s = q(k.s);
+        }
+        (mm, ls, rls)
+    };
+    let (mm, ls, rls) = on(&q16);
+    let wide = ViewSample::new(mm, Some(ls), Some(rls), cam.depth(), Some(65536)).unwrap();
+    let (mm, ls, rls) = on(&|s| q8(q16(s)));
+    let snapped = ViewSample::new(mm, Some(ls), Some(rls), cam.depth(), Some(256)).unwrap();
+    (cam, wide, snapped)
+}
+
+#[test]
+fn sixteen_bit_views_render_as_their_scalars_on_256_levels() {
+    // The fast paths of a 16-bit view read each scalar as its nearest of 256 levels: in every
+    // mode the image is that of the view with its scalars put there, bit for bit; with
+    // `exact_scalars` it is the render on the scalars as stored.
+    let (_, wide, snapped) = sixteen_bit_samples();
+    assert!(wide.ls_levels.as_ref().is_some_and(|l| l.m == 256 && !l.exact) && wide.level_pairs.is_some());
+    let bits = |img: &[Rgba]| img.iter().map(|c| c.map(f32::to_bits)).collect::<Vec<_>>();
+    for tf in sixteen_bit_tfs() {
+        for &mode in Mode::ALL.iter() {
+            let mut s = Settings::new(mode);
+            s.levels = Some(65536);
+            s.lmip_threshold = 0.3;
+            let fast = Renderer::new(&tf, s.clone()).unwrap();
+            let a = fast.render(&wide.view()).unwrap();
+            let mut s8 = s.clone();
+            s8.levels = Some(256);
+            let b = Renderer::new(&tf, s8).unwrap().render(&snapped.view()).unwrap();
+            assert!(a.iter().filter(|c| c[3] > 0.0).count() > 100, "{mode:?}: too few pixels lit");
+            assert_eq!(bits(&a), bits(&b), "{mode:?}: the 16-bit view on 256 levels");
+            let mut exact = s.clone();
+            exact.exact_scalars = true;
+            assert_eq!(exact.table_levels(), None);
+            let mut plain = s;
+            plain.levels = None;
+            let (c, d) = (
+                Renderer::new(&tf, exact).unwrap().render(&wide.view()).unwrap(),
+                Renderer::new(&tf, plain).unwrap().render(&wide.view()).unwrap(),
+            );
+            assert_eq!(bits(&c), bits(&d), "{mode:?}: exact scalars are the scalars as stored");
+        }
+    }
+}
+
+/// How far `f` (at the table's entries, linear between them) moves over any `δ` of scalar:
+/// `max |f(s) − f(s')|` over `|s − s'| ≤ δ`, from windows of entries that cover `δ`.
+pub(crate) fn modulus(f: &[f32], delta: f64) -> f32 {
+    let w = (delta * (f.len() - 1) as f64).ceil() as usize + 1;
+    f.windows(w.min(f.len()))
+        .map(|x| x.iter().fold(f32::MIN, |a, &b| a.max(b)) - x.iter().fold(f32::MAX, |a, &b| a.min(b)))
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn the_snap_to_256_levels_moves_mip_minip_dsmip_and_average_by_the_opacitys_modulus() {
+    // A scalar moves by at most δ = 1/510: a result that is a maximum, a minimum or a mean of
+    // the opacity along the ray (times weights ≤ 1) moves by at most the opacity's modulus of
+    // continuity at δ (docs/render-modes.md).
+    let (_, wide, _) = sixteen_bit_samples();
+    for tf in sixteen_bit_tfs() {
+        for mode in [Mode::Mip, Mode::Minip, Mode::Dsmip, Mode::Average] {
+            let mut s = Settings::new(mode);
+            s.levels = Some(65536);
+            let fast = Renderer::new(&tf, s.clone()).unwrap();
+            let alpha: Vec<f32> = fast.range_max().table().rgba.iter().map(|c| c[3]).collect();
+            let bound = modulus(&alpha, 1.0 / 510.0) + 1e-5;
+            s.exact_scalars = true;
+            let (a, b) = (
+                fast.render(&wide.view()).unwrap(),
+                Renderer::new(&tf, s).unwrap().render(&wide.view()).unwrap(),
+            );
+            let worst = a.iter().zip(&b).map(|(x, y)| (x[0] - y[0]).abs()).fold(0.0, f32::max);
+
+            assert!(worst <= bound, "{mode:?}: moved {worst} > {bound}");
+        }
+    }
+}
+
+#[test]
+fn the_snap_to_256_levels_moves_the_integrals_within_their_bounds() {
+    // Integrated exactly on both views (emission and absorption by their running integrals,
+    // emission–absorption by the exact integrator), a ray of length L whose scalars move by
+    // at most δ = 1/510 changes by at most (docs/render-modes.md, with ρ the density scale
+    // and ω(δ) a TF channel's modulus): emission ρ·L·ω(c·a); absorption's opacity
+    // 1 − exp(−ρ·L·ω(a)); emission–absorption's colour ρ·L·ω(c·a) + (exp(E) − 1)·C and its
+    // opacity exp(E) − 1, E = ρ·L·ω(a).
+    let (_, wide, snapped) = sixteen_bit_samples();
+    let ls = &wide.ls.as_ref().unwrap().0;
+    let length: Vec<f32> = ls.per_pixel().iter().map(|k| k.last().map_or(0.0, |l| l.t - k[0].t)).collect();
+    let delta = 1.0 / 510.0;
+    for tf in sixteen_bit_tfs() {
+        for mode in [Mode::Emission, Mode::Absorption, Mode::EmissionAbsorption] {
+            let mut s = Settings::new(mode);
+            s.integrator = Integrator::Exact;
+            s.levels = Some(65536);
+            s.exact_scalars = true;
+            let r = Renderer::new(&tf, s.clone()).unwrap();
+            let t = r.range_max().table();
+            let rho = t.density_scale;
+            let a: Vec<f32> = t.rgba.iter().map(|c| c[3]).collect();
+            let wa = modulus(&a, delta);
+            let wca: Vec<f32> = (0..3)
+                .map(|i| modulus(&t.rgba.iter().map(|c| c[i] * c[3]).collect::<Vec<_>>(), delta))
+                .collect();
+            let (x, y) = (r.render(&wide.view()).unwrap(), {
+                s.levels = Some(256);
+                Renderer::new(&tf, s).unwrap().render(&snapped.view()).unwrap()
+            });
+            let mut lit = 0;
+            for (p, (c, d)) in x.iter().zip(&y).enumerate() {
+                let l = length[p];
+                let e = rho * l * wa;
+                let bound: [f32; 4] = match mode {
+                    Mode::Emission => {
+                        let b = [rho * l * wca[0], rho * l * wca[1], rho * l * wca[2]];
+                        [b[0], b[1], b[2], b[0].max(b[1]).max(b[2])]
+                    }
+                    Mode::Absorption => [0.0, 0.0, 0.0, 1.0 - (-e).exp()],
+                    _ => {
+                        let g = e.exp() - 1.0;
+                        [
+                            rho * l * wca[0] + g * c[0],
+                            rho * l * wca[1] + g * c[1],
+                            rho * l * wca[2] + g * c[2],
+                            g,
+                        ]
+                    }
+                };
+                lit += (c[3] > 0.01) as usize;
+                for i in 0..4 {
+                    assert!(
+                        (c[i] - d[i]).abs() <= bound[i] * 1.001 + 2e-5,
+                        "{mode:?}: pixel {p} channel {i}: {c:?} against {d:?}, bound {bound:?}"
+                    );
+                }
+            }
+            assert!(lit > 100, "{mode:?}: {lit} pixels lit");
+        }
     }
 }

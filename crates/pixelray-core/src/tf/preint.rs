@@ -15,7 +15,10 @@
 //!   self-attenuation by midpoint substeps (no substep crosses more than one table cell or
 //!   has an optical depth above 0.05).
 
-use super::levels::{clear_bytes, exp_neg, level_of, pair, ClearIntervals, ClearRanges, MAX_LEVELS, PAIRS};
+use super::levels::{
+    clear_bytes, exp_neg, length_code, length_of_code, level_of, pair, window16, ClearIntervals, ClearMask16, ClearRanges, MAX_LEVELS,
+    PAIRS,
+};
 use super::{RangeMaxTable, TfTable};
 use crate::spline::Knot;
 use rayon::prelude::*;
@@ -49,8 +52,19 @@ impl<const C: usize> IntegralTable<C> {
     }
     /// Answer [`Self::segment_along`] where every scalar is one of the `L` levels
     /// `i / (L − 1)` (8-bit stores) from tables of `L` entries that stay in the L1 cache: `F`
-    /// and the channels at each level, and `1 / (s_j − s_i)` per level difference.
-    pub fn at_levels(mut self, l: usize) -> Self {
+    /// and the channels at each level, and `1 / (s_j − s_i)` per level difference. With `rm`
+    /// (whose opacity is zero wherever the channels are: they are the opacity times something),
+    /// the segments on the ranges its opacity leaves clear are passed over, in every sum alike
+    /// (their integrals are zero; 16 segments' tests at a time where the clear ranges are a few
+    /// intervals).
+    pub fn at_levels(self, l: usize) -> Self {
+        self.with_levels(l, None)
+    }
+    /// [`Self::at_levels`] with the clear ranges of `rm` passed over.
+    pub fn at_levels_clear(self, l: usize, rm: &RangeMaxTable) -> Self {
+        self.with_levels(l, Some(rm))
+    }
+    fn with_levels(mut self, l: usize, rm: Option<&RangeMaxTable>) -> Self {
         assert!((2..=MAX_LEVELS).contains(&l), "{l} levels");
         let s = |i: usize| i as f64 / (l - 1) as f64;
         let mut f = Box::new([[0.0; C]; MAX_LEVELS]);
@@ -64,8 +78,21 @@ impl<const C: usize> IntegralTable<C> {
             inv[MAX_LEVELS + d] = (l - 1) as f64 / d as f64;
             inv[MAX_LEVELS - d] = -((l - 1) as f64) / d as f64;
         }
-        self.levels = Some(LevelSums { l, f, v, inv });
+        let clear = rm.map(|rm| {
+            let c = ClearRanges::new(rm, l);
+            let iv = c.intervals().map(|iv| iv.mask16());
+            (c, iv)
+        });
+        self.levels = Some(LevelSums { l, f, v, inv, clear });
         self
+    }
+    /// Whether it answers on levels ([`Self::at_levels`]).
+    pub fn has_levels(&self) -> bool {
+        self.levels.is_some()
+    }
+    /// The levels it answers on ([`Self::at_levels`]).
+    pub fn levels(&self) -> Option<usize> {
+        self.levels.as_ref().map(|l| l.l)
     }
     /// The channels at `s` (linear between entries).
     #[inline]
@@ -101,7 +128,7 @@ impl<const C: usize> IntegralTable<C> {
     pub fn segment_along(&self, s_f: f32, s_b: f32, l: f64, cache: &mut Option<(f32, [f64; C])>) -> [f64; C] {
         if let Some(lv) = &self.levels {
             let (i, j) = (level_of(s_f, lv.l) as u8, level_of(s_b, lv.l) as u8);
-            return lv.segment(i, j, l);
+            return if lv.clear(i, j) { [0.0; C] } else { lv.segment(i, j, coded(l)) };
         }
         let (a, b) = (s_f as f64, s_b as f64);
         if (b - a).abs() < 1e-7 {
@@ -131,9 +158,11 @@ impl<const C: usize> IntegralTable<C> {
             let mut li = level_of(first.s, lv.l) as u8;
             for w in k.windows(2) {
                 let lj = level_of(w[1].s, lv.l) as u8;
-                let v = lv.segment(li, lj, (w[1].t - w[0].t) as f64);
-                for c in 0..C {
-                    sum[c] += v[c];
+                if !lv.clear(li, lj) {
+                    let v = lv.segment(li, lj, coded((w[1].t - w[0].t) as f64));
+                    for c in 0..C {
+                        sum[c] += v[c];
+                    }
                 }
                 li = lj;
             }
@@ -153,9 +182,49 @@ impl<const C: usize> IntegralTable<C> {
         let t = self.levels.as_ref()?;
         let mut sum = [0.0; C];
         for (w, l) in k.windows(2).zip(lv.windows(2)) {
-            let v = t.segment(l[0], l[1], (w[1].t - w[0].t) as f64);
+            if !t.clear(l[0], l[1]) {
+                let v = t.segment(l[0], l[1], coded((w[1].t - w[0].t) as f64));
+                for c in 0..C {
+                    sum[c] += v[c];
+                }
+            }
+        }
+        Some(sum)
+    }
+    /// [`Self::sum_levels`] of a pixel's knots from its levels and its segments' length codes
+    /// alone (`lv` and `codes` as [`crate::tf::levels::KnotLevels`] keeps them: `codes[x]`
+    /// the length of the segment ending at knot `x`, `codes[0]` not read): the same sum,
+    /// without reading the knots (three bytes a knot, not eight).
+    /// `lv` and `codes` may go on past the pixel's `n` knots (other pixels', read for the 16
+    /// segments' clear tests and masked off).
+    pub fn sum_codes(&self, lv: &[u8], codes: &[u16], n: usize) -> Option<[f64; C]> {
+        let t = self.levels.as_ref()?;
+        let n = n.min(lv.len()).min(codes.len());
+        let mut sum = [0.0; C];
+        let mut add = |x: usize| {
+            let v = t.segment(lv[x - 1], lv[x], length_of_code(codes[x]) as f64);
             for c in 0..C {
                 sum[c] += v[c];
+            }
+        };
+        match &t.clear {
+            Some((_, Some(iv))) => {
+                let mut i = 1;
+                while i < n {
+                    let mut m = window16(iv, lv, i, n);
+                    while m != 0 {
+                        add(i + m.trailing_zeros() as usize);
+                        m &= m - 1;
+                    }
+                    i += 16;
+                }
+            }
+            _ => {
+                for x in 1..n {
+                    if !t.clear(lv[x - 1], lv[x]) {
+                        add(x);
+                    }
+                }
             }
         }
         Some(sum)
@@ -177,6 +246,14 @@ impl<const C: usize> IntegralTable<C> {
     }
 }
 
+/// A segment's length on the levels: the length its [`length_code`] stands for (relative
+/// error at most 2⁻¹¹), as the knot levels keep it, so that a render may read the codes for
+/// the knots' depths.
+#[inline(always)]
+pub(crate) fn coded(l: f64) -> f64 {
+    length_of_code(length_code(l as f32)) as f64
+}
+
 /// [`IntegralTable`]'s tables at `l` levels: the integral over a segment between levels
 /// `i ≠ j` of length `len` is `len · (F_j − F_i) / (s_j − s_i)`, and `len · σ_i` at `i = j`.
 #[derive(Debug, Clone)]
@@ -186,9 +263,16 @@ struct LevelSums<const C: usize> {
     v: Box<[[f64; C]; MAX_LEVELS]>,
     /// `1 / (s_j − s_i)` at `MAX_LEVELS + j − i` (0 at `i = j`).
     inv: Box<[f64; 2 * MAX_LEVELS]>,
+    /// The level pairs passed over (zero integrals), and the same as few intervals.
+    clear: Option<(ClearRanges, Option<ClearMask16>)>,
 }
 
 impl<const C: usize> LevelSums<C> {
+    /// Whether the segment between levels `i` and `j` is passed over.
+    #[inline(always)]
+    fn clear(&self, i: u8, j: u8) -> bool {
+        self.clear.as_ref().is_some_and(|(c, _)| c.clear(i as usize, j as usize))
+    }
     #[inline(always)]
     fn segment(&self, i: u8, j: u8, len: f64) -> [f64; C] {
         let (fi, fj, vi) = (self.f[i as usize], self.f[j as usize], self.v[i as usize]);
@@ -773,9 +857,12 @@ mod tests {
         let plain = IntegralTable::new(&t, |c, d| [c[0] as f64 * c[3] as f64 * d, c[3] as f64]);
         let lv = plain.clone().at_levels(256);
         let q = |i: u32| i as f32 / 255.0;
+        // On the levels a length is its length code's (relative error at most 2⁻¹¹).
+        let l = coded(1.7);
+        assert!(l != 1.7 && (l - 1.7).abs() <= 1.7 / 2048.0, "{l}");
         for (i, j) in [(0, 255), (17, 18), (200, 3), (90, 90), (128, 129), (255, 0)] {
             let (mut c1, mut c2) = (None, None);
-            let a = plain.segment_along(q(i), q(j), 1.7, &mut c1);
+            let a = plain.segment_along(q(i), q(j), l, &mut c1);
             let b = lv.segment_along(q(i), q(j), 1.7, &mut c2);
             for c in 0..2 {
                 assert!((a[c] - b[c]).abs() <= 1e-6 * (1.0 + a[c].abs()), "{i} {j}: {a:?} vs {b:?}");

@@ -6,8 +6,9 @@
 //! reference ([`super::composite_step`] and [`crate::tf::levels::exp_neg`]) in the same
 //! order, so every width gives the pixel alone's result bit for bit (tested against it).
 
-use super::{emit, opaque_lanes, window16, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, ROUND};
+use super::{emit, opaque_lanes, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, ROUND};
 use crate::render::Rgba;
+use crate::tf::levels::window16;
 use crate::tf::levels::{pair, ClearMask16};
 use std::arch::x86_64::{__m128, _mm_loadu_ps, _mm_setzero_ps};
 

@@ -7,12 +7,10 @@
 //!
 //! The walk stops once the transmittance is below 1e-5.
 
-use super::{
-    exact_levels, Accumulator, AccumulatorUser, FastPaths, Integrator, KnotRange, LaneScratch, LevelPixel, RangeFn, Renderer, Rgba,
-};
+use super::{Accumulator, AccumulatorUser, FastPaths, Integrator, KnotRange, LaneScratch, LevelPixel, RangeFn, Renderer, Rgba};
 use crate::lanes::Simd;
 use crate::spline::Knot;
-use crate::tf::levels::{exp_neg, length_bits, length_code, level_of, pair, ClearMask16, ClearRanges, PAIRS};
+use crate::tf::levels::{exp_neg, length_bits, length_code, level_of, pair, window16, ClearMask16, ClearRanges, PAIRS};
 use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, TfTable};
 
@@ -287,23 +285,6 @@ impl Pre<'_> {
     }
 }
 
-/// The clear test of the 16 segments ending at knots `i .. i + 16` among a pixel's `n` knots
-/// (those past its last knot masked off): bit `j` set where segment `i + j` is not clear. `lv`
-/// holds the pixel's levels and may go on past them (other pixels', read and masked off).
-#[inline(always)]
-fn window16(iv: &ClearMask16, lv: &[u8], i: usize, n: usize) -> u32 {
-    let past = if n - i >= 16 { 0xffff } else { (1 << (n - i)) - 1 };
-    if i + 16 <= lv.len() {
-        let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
-        return iv.not_clear(w) & past;
-    }
-    // At the end of the levels, from a copy padded with the pixel's last level.
-    let r = n - i;
-    let mut wb = [lv[n - 1]; 17];
-    wb[..=r].copy_from_slice(&lv[i - 1..n]);
-    iv.not_clear(&wb) & past
-}
-
 /// Segments gathered per lane before they are composited: at least this many (or all that
 /// are left), in one batch of [`lanes::render`].
 const ROUND: usize = 128;
@@ -365,12 +346,12 @@ pub(super) fn run<U: AccumulatorUser>(r: &Renderer, diameter: f64, median: impl 
         }
         Integrator::PreIntegrated => {
             let l = s.preint_length.unwrap_or_else(median);
-            let pre = match exact_levels(s) {
+            let pre = match s.table_levels() {
                 Some(m) => PreIntegrated2d::on_levels(rm, m, l),
                 None => PreIntegrated2d::new(rm, s.preint_px, l),
             };
             let simd = Simd::detect();
-            user.run(false, || Pre::new(&pre, exact_levels(s).is_some(), simd))
+            user.run(false, || Pre::new(&pre, s.table_levels().is_some(), simd))
         }
     }
 }

@@ -24,6 +24,14 @@ pub fn pair(i: u8, j: u8) -> usize {
     ((j.wrapping_sub(i) as usize) << 8) | i as usize
 }
 
+/// The levels a view's level indexes and a renderer's level tables are made on, for scalars
+/// on `levels` levels (`None`: floats): their own where they are at most [`MAX_LEVELS`] (the
+/// scalars sit exactly on them), else [`MAX_LEVELS`] (each scalar is read as its nearest
+/// level, [`level_of`]).
+pub fn table_levels(levels: Option<usize>) -> Option<usize> {
+    levels.map(|l| l.min(MAX_LEVELS))
+}
+
 /// The level (of `m`) a scalar on the levels `i / (m − 1)` sits on.
 #[inline]
 pub fn level_of(s: f32, m: usize) -> usize {
@@ -184,6 +192,23 @@ impl KnotLevels {
     }
 }
 
+/// The clear test of the 16 segments ending at knots `i .. i + 16` among a pixel's `n` knots
+/// (those past its last knot masked off): bit `j` set where segment `i + j` is not clear. `lv`
+/// holds the pixel's levels and may go on past them (other pixels', read and masked off).
+#[inline(always)]
+pub fn window16(iv: &ClearMask16, lv: &[u8], i: usize, n: usize) -> u32 {
+    let past = if n - i >= 16 { 0xffff } else { (1 << (n - i)) - 1 };
+    if i + 16 <= lv.len() {
+        let w: &[u8; 17] = lv[i - 1..i + 16].try_into().expect("17 levels");
+        return iv.not_clear(w) & past;
+    }
+    // At the end of the levels, from a copy padded with the pixel's last level.
+    let r = n - i;
+    let mut wb = [lv[n - 1]; 17];
+    wb[..=r].copy_from_slice(&lv[i - 1..n]);
+    iv.not_clear(&wb) & past
+}
+
 /// Which scalar ranges between `m` levels `i / (m − 1)` a TF leaves clear (zero opacity on the
 /// whole range): per level, the last level the clear range from it reaches. From `m` point
 /// and `m − 1` cell range-max queries; a pair's test is two reads.
@@ -309,6 +334,12 @@ pub struct ClearMask16 {
     hi: [std::arch::x86_64::__m128i; CLEAR_INTERVALS],
     #[cfg(not(target_arch = "x86_64"))]
     iv: ClearIntervals,
+}
+
+impl std::fmt::Debug for ClearMask16 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "ClearMask16 {{ {} intervals }}", self.n)
+    }
 }
 
 impl ClearMask16 {
