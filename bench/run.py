@@ -19,7 +19,11 @@ Figures (bench/README.md maps each to what it measures):
              incremental update for 1 %, 10 %, 100 % edits, n = 256, 4,096, 65,536.
   tfedit     TF edit → new image per mode at 512² and 1024² from a built view (new TF
              tables + render on the CPU reference) against VTK re-rendering the same view
-             after the same TF edit (MIP vs MIP, composite vs the other modes).
+             after the same TF edit (MIP vs MIP, composite vs the other modes), on 8-bit
+             (lidc_chest_ct, embryo) and 16-bit stores (headsq_ct int16, embryo ×257,
+             viscous_fingers float32).
+  decode     a stored view's decode to a renderable sample at 512² and 1024² (8- and 16-bit
+             stores); off-sample frames with the slabs made and kept, against VTK.
   modes      fidelity of every mode against the oracle (max, p99, PSNR) at ε = 0.005 and
              the default step, with both emission–absorption paths.
   offsample  views between the samples: LSI warp (emission_absorption PSNR) and MM-slab warp
@@ -282,68 +286,186 @@ def _edited(tf: TransferFunction, k: int) -> TransferFunction:
     return TransferFunction.from_dict({"points": pts, "density_scale": tf.density_scale, "table_size": tf.table_size, "tie": tf.tie}, "edit")
 
 
+#: The stores a TF edit is measured on: name, raw file, spacing, TF, scale (embryo ×257: the
+#: same volume on 65,536 levels), the VTK peer's dtype. 8-bit data gives 8-bit stores, the rest
+#: (int16 CT, ×257 embryo, float32 simulation) 16-bit stores.
+TFEDIT = [
+    ("lidc_chest_ct", "lidc_chest_ct_256x256x133_uint8.raw", (1.40625, 1.40625, 2.5), "ct_bone", 1),
+    ("embryo", "embryo_256x256x256_uint8.raw", (1.0, 1.0, 1.0), "ct_bone", 1),
+    ("headsq_ct (int16)", "headsq_ct_64x64x93_int16.raw", (3.2, 3.2, 1.5), "ct_bone", 1),
+    ("embryo ×257 (u16)", "embryo_256x256x256_uint8.raw", (1.0, 1.0, 1.0), "ct_bone", 257),
+    ("viscous_fingers (float32)", "viscous_fingers_density_t60_64x64x64_float32.raw", (1.0, 1.0, 1.0), "hot", 1),
+]
+
+
+def _tfedit_volume(d: Path, entry):
+    """The volume of a TFEDIT entry (its source, normalised data, core volume, TF) and the
+    raw file and dtype the VTK peer reads (embryo ×257 written to `d` as 16-bit)."""
+    name, f, spacing, tfn, scale = entry
+    raw = DATA / f
+    if scale != 1:
+        wide = np.fromfile(raw, "<u1").astype("<u2") * np.uint16(scale)
+        raw = d / "embryo_x257_256x256x256_uint16.raw"
+        wide.tofile(raw)
+    src = pixelray.open_volume(raw, spacing=spacing)
+    data = load_normalised(src)
+    dtype = np.dtype(src.dtype).newbyteorder("<").str.lstrip("<|")
+    return src, data, _core.Volume(data, src.spacing), TransferFunction.load(tfn), raw, dtype
+
+
+def _vtk_edits(vtk_python, raw, dtype, src, tf, cam, n, vmode, repeats):
+    """VTK's best re-render of the view after each of `repeats` TF edits."""
+    edits = [[list(p) for p in _edited(tf, k).points] for k in range(repeats + 1)]
+    req = {"volume": str(raw), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": dtype,
+           "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in tf.points],
+           "density_scale": tf.density_scale, "image_px": n, "step_world": 0.5 * min(src.spacing), "center": list(cam["center"]),
+           "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]), "repeats": 1, "mode": vmode,
+           "edit_tfs": edits}
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+        json.dump(req, f)
+    env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
+    out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
+    os.unlink(f.name)
+    return min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
+
+
 def bench_tfedit(args, vtk_python):
+    """A TF edit → a new image of one view per mode, on 8-bit and 16-bit stores (the view
+    quantised as the store holds it), against VTK re-rendering the view after the same edit."""
     rows = []
-    name = "lidc_chest_ct"
-    src, data, vol, tf = load(name)
-    for n in (512, 1024):
-        cam = level0_views(vol, n, 1)[0]
-        r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
-        # The view as an 8-bit store holds it, decoded into the core once (a TF edit does not
-        # touch the PRI).
-        q = Quantiser(8, 0.5 * min(src.spacing) / 8, "<u4")
-        mm = q.decode_mm(q.encode_mm(r["mm"]))
-        quant = lambda k: np.stack([k[:, 0], q.decode_s(q.encode_s(k[:, 1]))], 1) if k.size else k  # noqa: E731
-        sample = _core.ViewSample(mm, ls_counts=r["ls_counts"], ls_knots=quant(r["ls_knots"]), rls_counts=r["rls_counts"],
-                                  rls_knots=quant(r["rls_knots"]), rls_run_start=r["rls_run_start"], tile_px=64, diameter=2 * cam["radius"], levels=256)
-        # Rounds of VTK's edits then ours, each side's best over all rounds: this machine's
-        # speed drifts by half over minutes, and both sides then sample the same drift.
-        peer = {}
-        best = {}
-        for _ in range(args.tfedit_rounds):
-            if vtk_python:
-                for vmode in ("mip", "composite"):
-                    edits = [[list(p) for p in _edited(tf, k).points] for k in range(args.tfedit_repeats + 1)]
-                    req = {"volume": str(DATA / DATASETS[name][0]), "dims": [src.shape[2], src.shape[1], src.shape[0]], "dtype": "u1",
-                           "spacing": list(src.spacing), "value_range": list(src.value_range), "tf_points": [list(p) for p in tf.points],
-                           "density_scale": tf.density_scale, "image_px": n, "step_world": 0.5 * min(src.spacing), "center": list(cam["center"]),
-                           "radius": cam["radius"], "direction": list(cam["direction"]), "up": list(cam["up"]), "repeats": 1, "mode": vmode,
-                           "edit_tfs": edits}
-                    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
-                        json.dump(req, f)
-                    env = dict(os.environ, VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
-                    out = subprocess.run([vtk_python, str(ROOT / "bench" / "vtk_peer.py"), f.name], capture_output=True, text=True, env=env, check=True)
-                    os.unlink(f.name)
-                    t = min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
-                    peer[vmode] = min(peer.get(vmode, t), t)
-            # The image a viewer re-renders into (VTK too renders into its existing window):
-            # 8-bit RGBA as it is displayed (VTK's window is 8-bit too), and float32 for
-            # comparison.
-            images = {"u8": np.zeros((n, n, 4), np.uint8), "f32": np.zeros((n, n, 4), np.float32)}
-            for mode in _modes():
-                for kind, image in images.items():
-                    times = []
-                    # An MM-mode edit takes under a millisecond, where the threads' wake-up
-                    # alone varies by half of that: more repeats for a stable minimum.
-                    reps = args.tfedit_repeats * (5 if mode in registry.MM_MODES else 1)
-                    for k in range(reps):
-                        t0 = time.perf_counter()
-                        e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
-                        sample.render(mode, e.core, out=image)
-                        times.append(time.perf_counter() - t0)
-                    best.setdefault((mode, kind), []).extend(times)
-        for mode in _modes():
-            u8, f32 = best[(mode, "u8")], best[(mode, "f32")]
-            row = {"dataset": name, "image_px": n, "mode": mode, "ours_s": min(u8), "ours_all_s": u8, "ours_f32_s": min(f32),
-                   "rounds": args.tfedit_rounds}
-            vmode = "mip" if mode in registry.MM_MODES else "composite"
-            if vmode in peer:
-                row.update({"vtk_mode": vmode, "vtk_s": peer[vmode], "speedup": peer[vmode] / row["ours_s"],
-                            "speedup_f32": peer[vmode] / row["ours_f32_s"]})
-            rows.append(row)
-            print(f"tfedit {n}² {mode}: ours {row['ours_s'] * 1e3:.2f} ms (float32 {row['ours_f32_s'] * 1e3:.2f} ms)"
-                  + (f", VTK {vmode} {row['vtk_s'] * 1e3:.0f} ms, {row['speedup']:.1f}× faster" if vmode in peer else ""), flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        for entry in TFEDIT:
+            name = entry[0]
+            src, data, vol, tf, raw, vtk_dtype = _tfedit_volume(Path(tmp), entry)
+            bits = 8 if np.dtype(src.dtype) == np.uint8 and entry[4] == 1 else 16
+            for n in (512, 1024):
+                cam = level0_views(vol, n, 1)[0]
+                r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
+                # The view as a store holds it, decoded into the core once (a TF edit does not
+                # touch the PRI).
+                q = Quantiser(bits, 0.5 * min(src.spacing) / 8, "<u4")
+                mm = q.decode_mm(q.encode_mm(r["mm"]))
+                quant = lambda k: np.stack([k[:, 0], q.decode_s(q.encode_s(k[:, 1]))], 1) if k.size else k  # noqa: E731
+                sample = _core.ViewSample(mm, ls_counts=r["ls_counts"], ls_knots=quant(r["ls_knots"]), rls_counts=r["rls_counts"],
+                                          rls_knots=quant(r["rls_knots"]), rls_run_start=r["rls_run_start"], tile_px=64,
+                                          diameter=2 * cam["radius"], levels=1 << bits)
+                knots = int(len(r["ls_knots"]))
+                del r
+                # Rounds of VTK's edits then ours, each side's best over all rounds: this
+                # machine's speed drifts by half over minutes, and both sides then sample it.
+                peer: dict = {}
+                best: dict = {}
+                for _ in range(args.tfedit_rounds):
+                    if vtk_python:
+                        for vmode in ("mip", "composite"):
+                            t = _vtk_edits(vtk_python, raw, vtk_dtype, src, tf, cam, n, vmode, args.tfedit_repeats)
+                            peer[vmode] = min(peer.get(vmode, t), t)
+                    # The image a viewer re-renders into (VTK too renders into its existing
+                    # window): 8-bit RGBA as it is displayed (VTK's window is 8-bit too), and
+                    # float32 for comparison.
+                    images = {"u8": np.zeros((n, n, 4), np.uint8), "f32": np.zeros((n, n, 4), np.float32)}
+                    for mode in _modes():
+                        for kind, image in images.items():
+                            times = []
+                            # An MM-mode edit takes under a millisecond, where the threads'
+                            # wake-up alone varies by half of that: more repeats.
+                            reps = args.tfedit_repeats * (5 if mode in registry.MM_MODES else 1)
+                            for k in range(reps):
+                                t0 = time.perf_counter()
+                                e = _edited(tf, k + 1)  # compiles the new TF (table + range-max table)
+                                sample.render(mode, e.core, out=image)
+                                times.append(time.perf_counter() - t0)
+                            best.setdefault((mode, kind), []).extend(times)
+                del sample
+                for mode in _modes():
+                    u8, f32 = best[(mode, "u8")], best[(mode, "f32")]
+                    row = {"dataset": name, "scalar_bits": bits, "knots": knots, "image_px": n, "mode": mode, "ours_s": min(u8),
+                           "ours_all_s": u8, "ours_f32_s": min(f32), "rounds": args.tfedit_rounds}
+                    vmode = "mip" if mode in registry.MM_MODES else "composite"
+                    if vmode in peer:
+                        row.update({"vtk_mode": vmode, "vtk_s": peer[vmode], "speedup": peer[vmode] / row["ours_s"],
+                                    "speedup_f32": peer[vmode] / row["ours_f32_s"]})
+                    rows.append(row)
+                    print(f"tfedit {name} {n}² {mode}: ours {row['ours_s'] * 1e3:.2f} ms (float32 {row['ours_f32_s'] * 1e3:.2f} ms)"
+                          + (f", VTK {vmode} {row['vtk_s'] * 1e3:.0f} ms, {row['speedup']:.1f}× faster" if vmode in peer else ""), flush=True)
     return rows
+
+
+def _dir_bytes(d: Path) -> int:
+    return sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+
+
+def bench_decode(args, vtk_python):
+    """A new view's first image: the decode of a stored view (bytes on disk → a renderable
+    `ViewSample`, `View.sample()` on a freshly opened store) at 512² and 1024², on 8-bit and
+    16-bit stores; then off-sample frames of lidc_chest_ct at 512² rotated from a sample,
+    with the sample's slabs made anew and kept (`_core.Slabs`), against VTK rendering the same
+    camera from the volume."""
+
+    out = {"decode": [], "frames": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for entry in (TFEDIT[1], TFEDIT[3]):
+            name = entry[0]
+            src = _tfedit_volume(Path(tmp), entry)[0]
+            for n in (512, 1024):
+                store = Path(tmp) / f"{n}.pri"
+                pixelray.build(src, out=store, level=0, image_px=n, epsilon=0.005, progress=False, overwrite=True)
+                pixelray.open_store(store).view(1).sample()  # warm-up: the heap grows once per process
+                for vid in range(0, 12, 4):
+                    times = []
+                    for _ in range(args.repeats):
+                        st = pixelray.open_store(store)  # nothing kept from the last round
+                        v = st.view(vid)
+                        t0 = time.perf_counter()
+                        v.sample()
+                        times.append(time.perf_counter() - t0)
+                    vb = _dir_bytes(store / "views" / f"{vid:06d}")
+                    knots = int(st.view(vid).ls()[1].shape[0])
+                    out["decode"].append({"dataset": name, "scalar_bits": st.quant.scalar_bits, "image_px": n, "view": vid, "bytes": vb,
+                                          "knots": knots, "decode_s": min(times), "decode_median_s": float(np.median(times))})
+                    print(f"decode {name} {n}² view {vid}: {min(times) * 1e3:.0f} ms for {vb / 1e6:.1f} MB, {knots / 1e6:.2f} M knots", flush=True)
+    # Off-sample frames through `render_view`: a lidc_chest_ct store (level 0, 512²), view 3
+    # turned by 3–6°: the first frame decodes the sample and makes its slabs, the next ones
+    # (other angles, the same TF) warp the kept slabs.
+    from pixelray.offsample import render_view
+
+    name = "lidc_chest_ct"
+    f, spacing, tfname = DATASETS[name]
+    src, _, vol, tf = load(name)
+    n = 512
+    with tempfile.TemporaryDirectory() as tmp:
+        store = pixelray.open_store(pixelray.build(src, out=Path(tmp) / "s.pri", level=0, image_px=n, epsilon=0.005, progress=False))
+        v = store.view(3)
+        d0 = np.asarray(v.direction)
+        axis = np.cross(d0, [0.0, 0.0, 1.0])
+        axis /= np.linalg.norm(axis)
+
+        def turned(deg):
+            a = np.radians(deg)
+            return [float(x) for x in d0 * np.cos(a) + np.cross(axis, d0) * np.sin(a)]
+
+        for method, mode, vmode in (("lsi", "emission_absorption", "composite"), ("mm_slabs", "mip", "mip")):
+            firsts, kept = [], []
+            for _ in range(args.repeats):
+                st = pixelray.open_store(store.path)  # nothing decoded or kept
+                t0 = time.perf_counter()
+                render_view(st, direction=turned(3.0), method=method, mode=mode, tf=tf)
+                firsts.append(time.perf_counter() - t0)
+                for deg in (4.0, 5.0, 6.0):
+                    t0 = time.perf_counter()
+                    render_view(st, direction=turned(deg), method=method, mode=mode, tf=tf)
+                    kept.append(time.perf_counter() - t0)
+            slabs = next(iter(st._kept_slabs.values()))[1]
+            row = {"dataset": name, "image_px": n, "method": method, "mode": mode, "slabs": 32, "first_frame_s": min(firsts),
+                   "kept_slabs_s": min(kept), "kept_median_s": float(np.median(kept)), "slab_bytes": slabs.nbytes}
+            if vtk_python:
+                cam = vol.camera(turned(5.0), None, n)
+                row["vtk_s"] = _vtk_edits(vtk_python, DATA / f, "u1", src, tf, cam, n, vmode, args.repeats)
+                row["vtk_mode"] = vmode
+            out["frames"].append(row)
+            print(f"frame {method} {mode} 512²: first {row['first_frame_s'] * 1e3:.0f} ms, kept slabs {row['kept_slabs_s'] * 1e3:.0f} ms"
+                  + (f", VTK {vmode} {row['vtk_s'] * 1e3:.0f} ms" if "vtk_s" in row else ""), flush=True)
+    return out
 
 
 def _errors(img, truth):
@@ -724,7 +846,7 @@ def machine():
 
 # The summary's sections, in order, by the result they show and their title's start.
 SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
-            ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("modes", "## Fidelity of every mode"),
+            ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
             ("offsample", "## Views between the samples"), ("web", "## The browser client")]
 
 
@@ -863,15 +985,34 @@ def write_summary(res, kept=None):
                          f"{r['update_1pct_s'] * 1e6:.1f} | {r['update_10pct_s'] * 1e6:.1f} | {r['update_100pct_s'] * 1e6:.1f} |")
         L.append("")
     if res.get("tfedit"):
-        L += ["## TF edit → new image (CPU reference, lidc_chest_ct, one view) vs VTK re-rendering after the same edit", "",
+        L += ["## TF edit → new image (CPU reference, one view per store) vs VTK re-rendering after the same edit", "",
+              "Stores: lidc_chest_ct and embryo (8-bit), headsq_ct (int16), embryo ×257 and viscous_fingers (float32), the last three as 16-bit stores hold them; one level-0 view each, ε = 0.005, TF `ct_bone` (`hot` on viscous_fingers). "
               "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory into the image already held, through the Python binding: "
-              "8-bit premultiplied RGBA as a viewer displays it (the speed-up), and float32 RGBA. MM modes read one level-pair table entry per pixel; spline modes read each knot's level as a byte and each pixel's level range (these indexes are made once per view, and do not depend on the TF). Each time is the best of `--tfedit-repeats` edits (10 by default, 50 for the MM modes) in each of `--tfedit-rounds` rounds (3 by default), VTK's too: a round runs VTK's edits, then ours, so that both sides sample the machine's speed as it drifts. "
-              "VTK: `vtkFixedPointVolumeRayCastMapper` re-render into its 8-bit window after setting the edited TF (MIP blend for mip/mop/minip, composite for the others).", "",
-              "| px | mode | ours 8-bit (ms) | ours float32 (ms) | VTK (ms) | speed-up | speed-up float32 |", "|---|---|---|---|---|---|---|"]
+              "8-bit premultiplied RGBA as a viewer displays it (the speed-up), and float32 RGBA. MM modes read one level-pair table entry per pixel; spline modes read each knot's level as a byte and each pixel's level range (these indexes are made once per view and do not depend on the TF; a 16-bit store's on 256 levels, docs/render-modes.md). Each time is the best of `--tfedit-repeats` edits (10 by default, 50 for the MM modes) in each of `--tfedit-rounds` rounds (3 by default), VTK's too: a round runs VTK's edits, then ours, so that both sides sample the machine's speed as it drifts. "
+              "VTK: `vtkFixedPointVolumeRayCastMapper` re-render into its 8-bit window after setting the edited TF (MIP blend for mip/mop/minip, composite for the others), at the product's 0.5-voxel step.", "",
+              "| store | bits | px | knots | mode | ours 8-bit (ms) | ours float32 (ms) | VTK (ms) | speed-up | speed-up float32 |", "|---|---|---|---|---|---|---|---|---|---|"]
         nan = float("nan")
         for r in res["tfedit"]:
-            L.append(f"| {r['image_px']} | {r['mode']} | {r['ours_s'] * 1e3:.2f} | {r.get('ours_f32_s', nan) * 1e3:.2f} | {r.get('vtk_s', nan) * 1e3:.0f} | "
+            L.append(f"| {r.get('dataset', 'lidc_chest_ct')} | {r.get('scalar_bits', 8)} | {r['image_px']} | {r.get('knots', 0) / 1e6:.1f} M | {r['mode']} | {r['ours_s'] * 1e3:.2f} | {r.get('ours_f32_s', nan) * 1e3:.2f} | {r.get('vtk_s', nan) * 1e3:.0f} | "
                      f"{r.get('speedup', nan):.1f}× | {r.get('speedup_f32', nan):.1f}× |")
+        L.append("")
+    if res.get("decode"):
+        dec = res["decode"]
+        L += ["## A new view: decode and off-sample frames", "",
+              "Decode: a stored view's bytes on disk (zstd shards) to a renderable `ViewSample` (`View.sample()` on a freshly opened store: the "
+              "synchronous shard reader, the knots decoded from their codes in the core, the view's level indexes), level-0 views 0, 4 and 8 of stores built "
+              "with the defaults, best of `--repeats`; a warm-up decode first (a process's very first decode also grows its heap). Frames: `pixelray.render_view` "
+              "on a lidc_chest_ct store (level 0, 512²), view 3 turned by 3° (the first frame: decode, slabs, warp) then 4°, 5°, 6° with the same TF (the "
+              "kept slabs warped), 32 slabs, the nearest sample; VTK renders the 5° camera from the volume (composite for lsi, MIP for mm_slabs).", "",
+              "| store | bits | px | view | MB stored | knots | decode (ms) | MB/s |", "|---|---|---|---|---|---|---|---|"]
+        for r in dec["decode"]:
+            L.append(f"| {r['dataset']} | {r['scalar_bits']} | {r['image_px']} | {r['view']} | {r['bytes'] / 1e6:.1f} | {r['knots'] / 1e6:.2f} M | "
+                     f"{r['decode_s'] * 1e3:.0f} | {r['bytes'] / 1e6 / r['decode_s']:.0f} |")
+        L += ["", "| method | mode | px | slabs | first frame (ms) | kept slabs (ms, best / median) | slab memory (MB) | VTK (ms) |", "|---|---|---|---|---|---|---|---|"]
+        nan = float("nan")
+        for r in dec["frames"]:
+            L.append(f"| {r['method']} | {r['mode']} | {r['image_px']} | {r['slabs']} | {r['first_frame_s'] * 1e3:.0f} | "
+                     f"{r['kept_slabs_s'] * 1e3:.0f} / {r['kept_median_s'] * 1e3:.0f} | {r['slab_bytes'] / 1e6:.0f} | {r.get('vtk_s', nan) * 1e3:.0f} |")
         L.append("")
     if res.get("modes"):
         L += ["## Fidelity of every mode vs the oracle (ε = 0.005, default 0.5-voxel step, ct_bone; oracle step 0.02 voxel, float64)", "",
@@ -923,7 +1064,7 @@ def write_summary(res, kept=None):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"), action="append")
+    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "decode", "modes", "offsample", "web"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--modes-px", type=int, default=128)
@@ -939,7 +1080,7 @@ def main():
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     args = ap.parse_args()
-    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "decode", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -968,6 +1109,8 @@ def main():
         res["tables"] = bench_tables(args)
     if "tfedit" in only:
         res["tfedit"] = bench_tfedit(args, args.vtk_python)
+    if "decode" in only:
+        res["decode"] = bench_decode(args, args.vtk_python)
     if "modes" in only:
         res["modes"] = bench_modes(args)
     if "offsample" in only:

@@ -6,7 +6,8 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["__version__", "registry", "simd", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths", "decode_depths",
-           "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "nearest_samples", "blend_weights", "warp_render", "lsi_images", "mm_slab_values"]
+           "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "nearest_samples", "blend_weights", "warp_render", "lsi_images", "mm_slab_values",
+           "Slabs", "warp_slabs", "decode_knots"]
 
 __version__: str
 
@@ -66,6 +67,8 @@ def merge_tile(parts: list[tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint32],
                image_px: int, tile: int, presimplified: bool = True, **opts: Unpack[_CastOptions]) -> dict[str, Any]: ...
 def encode_depths(t: npt.NDArray[np.float32], counts: npt.NDArray[np.uint32], *, quantum: float, wide: bool) -> npt.NDArray[np.uint16] | npt.NDArray[np.uint32]: ...
 def decode_depths(d: npt.NDArray[np.uint16] | npt.NDArray[np.uint32], counts: npt.NDArray[np.uint32], *, quantum: float) -> npt.NDArray[np.float32]: ...
+def decode_knots(d: npt.NDArray[np.uint16] | npt.NDArray[np.uint32], s: npt.NDArray[np.uint8] | npt.NDArray[np.uint16], counts: npt.NDArray[np.uint32],
+                 *, quantum: float, scalar_bits: int) -> npt.NDArray[np.float32]: ...
 def tiles_reached(dims: list[int], spacing: list[float], directions: list[list[float]], ups: list[list[float]],
                   boxes: list[tuple[list[int], list[int]]], *, image_px: int, tile_px: int) -> npt.NDArray[np.uint32]: ...
 
@@ -91,6 +94,15 @@ def oracle_render(data: npt.NDArray[np.float32], spacing: tuple[float, float, fl
                   **opts: Unpack[_RenderOptions]) -> npt.NDArray[np.float64]: ...
 
 # Views between the samples (offsample.rs).
+@final
+class Slabs:
+    def __new__(cls, sample: ViewSample, *, dims: list[int], spacing: list[float], direction: list[float], up: list[float], method: str,
+                mode: str, tf: TransferFunction, slabs: int, **opts: Unpack[_RenderOptions]) -> "Slabs": ...
+    @property
+    def nbytes(self) -> int: ...
+
+def warp_slabs(sources: list[tuple[Slabs, float]], *, dims: list[int], spacing: list[float], direction: list[float], up: list[float] | None,
+               image_px: int, mode: str, tf: TransferFunction, **opts: Unpack[_RenderOptions]) -> npt.NDArray[np.float32]: ...
 def warp_render(sources: list[tuple[ViewSample, list[float], list[float], float]], *, dims: list[int], spacing: list[float],
                 direction: list[float], up: list[float] | None, image_px: int, method: str, mode: str, tf: TransferFunction, slabs: int,
                 **opts: Unpack[_RenderOptions]) -> npt.NDArray[np.float32]: ...

@@ -10,7 +10,9 @@ Methods:
 
 from __future__ import annotations
 
+import json
 import os
+from collections import OrderedDict
 
 import numpy as np
 
@@ -59,13 +61,43 @@ def blend_weights(angles_deg: list[float]) -> list[float]:
     return list(_core.blend_weights([float(a) for a in angles_deg]))
 
 
+#: How many samples' slabs a store keeps (most recently used first out last): enough for a
+#: blend of three and the next sample a rotation reaches.
+KEPT_SLABS = 4
+
+
+def _slabs(view: View, method: str, mode: str, tf: TransferFunction, k: int, opts: dict) -> "_core.Slabs":
+    """The view sample's slabs for `method`, kept on its store until what they depend on
+    changes: slab images (`lsi`) until the TF, the integrator options or the slab count do, MM
+    slabs (`mm_slabs`, no TF enters them) until the slab count does. So a rotation between
+    samples costs only the warp. The store keeps the last `KEPT_SLABS` samples' slabs."""
+    if method == "lsi":
+        key: tuple = (k, json.dumps(tf.to_dict(), sort_keys=True), json.dumps(opts, sort_keys=True))
+    else:
+        key = (k,)
+    kept: OrderedDict = view.store.__dict__.setdefault("_kept_slabs", OrderedDict())
+    hit = kept.get((view.id, method))
+    if hit is not None and hit[0] == key:
+        kept.move_to_end((view.id, method))
+        return hit[1]
+    vol = view.store.volume
+    s = _core.Slabs(view.sample(), dims=vol["dims"], spacing=vol["spacing"], direction=list(view.direction), up=list(view.up),
+                    method=method, mode=mode, tf=tf.core, slabs=k, **opts)
+    kept[(view.id, method)] = (key, s)
+    kept.move_to_end((view.id, method))
+    while len(kept) > KEPT_SLABS:
+        kept.popitem(last=False)
+    return s
+
+
 def render_view(store: Store | str | os.PathLike, *, direction, up=None, method: str, mode: str, tf="grey_ramp",
                 image_px: int | None = None, slabs: int = DEFAULT_SLABS, blend: int = DEFAULT_BLEND, step_vox: float = 0.5,
                 depth=None, lmip_threshold: float = RENDER["lmip_threshold"], lmip_prominence: float = RENDER["lmip_prominence"],
                 integrator: str = RENDER["integrator"], samples: list[int] | None = None) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of the orthographic camera looking along
     `direction` (into the volume; `up` optional) by `method` (see the module docstring).
-    `samples`: the view ids a warp reads (default: the `blend` nearest)."""
+    `samples`: the view ids a warp reads (default: the `blend` nearest). The samples' slabs
+    are kept on the store (`_slabs`): a new direction with the same TF only warps."""
     if method not in METHODS:
         raise PixelrayError(f"unknown method '{method}' (expected one of {', '.join(METHODS)}).")
     if mode not in MODES:
@@ -96,9 +128,9 @@ def render_view(store: Store | str | os.PathLike, *, direction, up=None, method:
         else:
             near = nearest_views(st, d, blend)
         weights = blend_weights([a for _, a in near])
-        sources = [(v.sample(), list(v.direction), list(v.up), w) for (v, _), w in zip(near, weights) if w > 0]
-        return _core.warp_render(sources, dims=vol["dims"], spacing=vol["spacing"], direction=list(d), up=u, image_px=n, method=method,
-                                 mode=mode, tf=t.core, slabs=int(slabs), **opts)
+        sources = [(_slabs(v, method, mode, t, int(slabs), opts), w) for (v, _), w in zip(near, weights) if w > 0]
+        return _core.warp_slabs(sources, dims=vol["dims"], spacing=vol["spacing"], direction=list(d), up=u, image_px=n, mode=mode,
+                                tf=t.core, **opts)
     except CoreError:
         raise  # the core's sentence, as it is
     except ValueError as e:

@@ -104,6 +104,30 @@ def test_a_warp_at_a_sample_is_the_on_sample_image(stores, method, mode):
         assert np.abs(img - on).max() <= (3e-3 if method == "lsi" else 1.5 / 255), (method, mode, slabs)
 
 
+def test_kept_slabs_give_the_image_new_slabs_give(stores):
+    # A rotation with the same TF warps the slabs kept on the store; a new TF makes new ones.
+    # Either way the image is the one a fresh store (nothing kept) renders.
+    from pixelray import offsample
+    _, st = stores["ct"]
+    tf, other = TransferFunction.load("ct_bone"), TransferFunction.load("soft_tissue")
+    d0 = np.asarray(st.view(20).direction)
+    dirs = [_rotate(d0, np.cross(d0, (0, 0, 1.0)), a) for a in (2.0, 5.0)]
+    for method, mode in (("lsi", "emission_absorption"), ("mm_slabs", "mip")):
+        st.__dict__.pop("_kept_slabs", None)
+        kept = []
+        for d, t in ((dirs[0], tf), (dirs[1], tf), (dirs[1], other)):
+            img = render_view(st, direction=d, method=method, mode=mode, tf=t, slabs=8)
+            fresh = render_view(pixelray.open_store(st.path), direction=d, method=method, mode=mode, tf=t, slabs=8)
+            assert np.array_equal(img, fresh), (method, mode)
+            kept.append(next(iter(st._kept_slabs.values()))[1])
+        assert kept[0] is kept[1], f"{method}: the rotation made new slabs"
+        # Slab images hold the TF's colours; MM slabs hold no TF.
+        assert (kept[2] is kept[1]) == (method == "mm_slabs"), method
+    for v in st.views[:offsample.KEPT_SLABS + 2]:
+        render_view(st, direction=v.direction, method="mm_slabs", mode="mip", tf=tf, slabs=2)
+    assert len(st._kept_slabs) == offsample.KEPT_SLABS
+
+
 def test_more_slabs_warp_better(stores):
     src, st = stores["ct"]
     tf = TransferFunction.load("ct_bone")

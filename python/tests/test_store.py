@@ -56,6 +56,12 @@ def test_write_array_equals_zarr_python(tmp_path, shape, chunks, shards, dtype):
     ours = zarr.open_array(str(tmp_path / "ours"), mode="r")
     assert ours.metadata.to_dict() == ref.metadata.to_dict()
     np.testing.assert_array_equal(ours[...], a)
+    # The synchronous reader reads both back, zarr-python's too.
+    from pixelray.store.shards import read_array
+    for d in ("ours", "ref"):
+        got = read_array(tmp_path / d)
+        assert got.dtype == ours.dtype and got.shape == a.shape
+        np.testing.assert_array_equal(got, a)
     files = lambda d: sorted(str(f.relative_to(d)) for f in d.rglob("*") if f.is_file())  # noqa: E731
     assert files(tmp_path / "ours") == files(tmp_path / "ref")
     if shards is not None:
@@ -230,8 +236,28 @@ def test_corrupt_chunk_is_detected(blob_npy, tmp_path):
     b = bytearray(shard.read_bytes())
     b[len(b) // 3] ^= 0xFF
     shard.write_bytes(bytes(b))
-    with pytest.raises(Exception):
+    with pytest.raises(pixelray.PixelrayError, match="checksum mismatch"):
         pixelray.open_store(out).view(3).mm()
+
+
+def test_the_reader_refuses_damaged_shards_and_reads_other_layouts_through_zarr(tmp_path):
+    from pixelray.store.shards import ChunkError, read_array, write_array
+    a = np.arange(300_000, dtype="<u2")
+    write_array(tmp_path / "a", a, chunks=(65536,), shards=(327_680,), zstd_level=1, dimension_names=["knot"])
+    shard = tmp_path / "a" / "c" / "0"
+    body = shard.read_bytes()
+    shard.write_bytes(body[:-30])  # the index cut short
+    with pytest.raises(ChunkError, match="checksum"):
+        read_array(tmp_path / "a")
+    shard.write_bytes(body[:20])  # too short for its index
+    with pytest.raises(ChunkError, match="cannot hold its index"):
+        read_array(tmp_path / "a")
+    shard.unlink()  # a missing shard is fill value, as Zarr defines it
+    assert not read_array(tmp_path / "a").any()
+    # A layout the writer does not make (gzip) is read by zarr-python.
+    from zarr.codecs import GzipCodec
+    zarr.create_array(str(tmp_path / "g"), data=a, chunks=(65536,), compressors=[GzipCodec()])
+    np.testing.assert_array_equal(read_array(tmp_path / "g"), a)
 
 
 def test_build_on_a_distributed_cluster(blob_npy, tmp_path):
@@ -263,6 +289,8 @@ def test_write_array_reads_back_for_any_shape(tmp_path_factory, shape, chunk, bl
     got = zarr.open_array(str(d / "a"), mode="r")
     np.testing.assert_array_equal(got[...], a)
     assert got.dtype == a.dtype.newbyteorder("<") if a.dtype.itemsize > 1 else got.dtype == a.dtype
+    from pixelray.store.shards import read_array
+    np.testing.assert_array_equal(read_array(d / "a"), a)
 
 
 @settings(max_examples=60, deadline=None, derandomize=True, database=None)

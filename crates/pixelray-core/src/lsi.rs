@@ -497,49 +497,123 @@ pub struct WarpInput<'a> {
     pub weight: f64,
 }
 
-/// Render `dst` from nearby view samples by `method` with `k` slabs each: every sample's
-/// slabs ([`compute_lsi`] or [`compute_mm_slabs`]), warped and blended by weight.
-pub fn warp_render(renderer: &Renderer, method: WarpMethod, sources: &[WarpInput], dst: &ViewCamera, k: usize) -> Result<Vec<Rgba>> {
+/// One sample's slabs as a warp reads them: layered slab images (`lsi`, made with a TF) or
+/// MM slabs (`mm_slabs`, which no TF enters). A viewer keeps them until the TF (slab images)
+/// or the sample changes, so that a rotation costs only the warp.
+pub enum Slabs {
+    Lsi(Lsi),
+    Mm(MmSlabs),
+}
+
+impl Slabs {
+    /// The slabs of `method` for one sample, `k` of them: slab images integrated with
+    /// `renderer` (emission_absorption), or MM slabs (its mode must be an MM mode).
+    pub fn new(renderer: &Renderer, method: WarpMethod, s: &WarpInput, k: usize) -> Result<Self> {
+        match method {
+            WarpMethod::Lsi => Ok(Slabs::Lsi(compute_lsi(renderer, s.ls, s.camera, k)?)),
+            WarpMethod::MmSlabs => {
+                mm_mode(renderer)?;
+                Ok(Slabs::Mm(compute_mm_slabs(s.ls, Some(s.mm), s.camera, k)?))
+            }
+        }
+    }
+    pub fn method(&self) -> WarpMethod {
+        match self {
+            Slabs::Lsi(_) => WarpMethod::Lsi,
+            Slabs::Mm(_) => WarpMethod::MmSlabs,
+        }
+    }
+    pub fn slabs(&self) -> usize {
+        match self {
+            Slabs::Lsi(l) => l.slabs(),
+            Slabs::Mm(m) => m.slabs(),
+        }
+    }
+    /// The bytes its slabs hold.
+    pub fn bytes(&self) -> usize {
+        match self {
+            Slabs::Lsi(l) => std::mem::size_of_val(&l.images[..]),
+            Slabs::Mm(m) => std::mem::size_of_val(&m.values[..]),
+        }
+    }
+}
+
+fn mm_mode(renderer: &Renderer) -> Result<()> {
+    if !renderer.settings.mode.uses_mm() {
+        return Err(Error::InvalidParameter(format!(
+            "MM slabs render mip, mop or minip, not {}",
+            renderer.settings.mode.name()
+        )));
+    }
+    Ok(())
+}
+
+/// A sample's kept slabs as a warp source, with its camera and blend weight.
+pub struct SlabSource<'a> {
+    pub slabs: &'a Slabs,
+    pub camera: &'a ViewCamera,
+    pub weight: f64,
+}
+
+/// Warp kept slabs (all of one method) to `dst` and blend them by weight; MM slabs are
+/// classified with `renderer` (slab images already hold their colours).
+pub fn warp_slabs(renderer: &Renderer, sources: &[SlabSource], dst: &ViewCamera) -> Result<Vec<Rgba>> {
+    let method = sources
+        .first()
+        .map(|s| s.slabs.method())
+        .ok_or_else(|| Error::InvalidParameter("a warp needs at least one source with a positive weight".into()))?;
+    if sources.iter().any(|s| s.slabs.method() != method) {
+        return Err(Error::InvalidParameter("a warp blends slabs of one method".into()));
+    }
     match method {
         WarpMethod::Lsi => {
-            let lsis = sources
+            let src: Vec<WarpSource> = sources
                 .iter()
-                .map(|s| compute_lsi(renderer, s.ls, s.camera, k))
-                .collect::<Result<Vec<_>>>()?;
-            let src: Vec<WarpSource> = lsis
-                .iter()
-                .zip(sources)
-                .map(|(lsi, s)| WarpSource {
-                    lsi,
-                    camera: s.camera,
-                    weight: s.weight,
+                .filter_map(|s| match s.slabs {
+                    Slabs::Lsi(lsi) => Some(WarpSource {
+                        lsi,
+                        camera: s.camera,
+                        weight: s.weight,
+                    }),
+                    Slabs::Mm(_) => None,
                 })
                 .collect();
             warp_lsi(&src, dst)
         }
         WarpMethod::MmSlabs => {
-            if !renderer.settings.mode.uses_mm() {
-                return Err(Error::InvalidParameter(format!(
-                    "MM slabs render mip, mop or minip, not {}",
-                    renderer.settings.mode.name()
-                )));
-            }
-            let slabs = sources
+            let src: Vec<MmWarpSource> = sources
                 .iter()
-                .map(|s| compute_mm_slabs(s.ls, Some(s.mm), s.camera, k))
-                .collect::<Result<Vec<_>>>()?;
-            let src: Vec<MmWarpSource> = slabs
-                .iter()
-                .zip(sources)
-                .map(|(slabs, s)| MmWarpSource {
-                    slabs,
-                    camera: s.camera,
-                    weight: s.weight,
+                .filter_map(|s| match s.slabs {
+                    Slabs::Mm(slabs) => Some(MmWarpSource {
+                        slabs,
+                        camera: s.camera,
+                        weight: s.weight,
+                    }),
+                    Slabs::Lsi(_) => None,
                 })
                 .collect();
             warp_mm_slabs(renderer, &src, dst)
         }
     }
+}
+
+/// Render `dst` from nearby view samples by `method` with `k` slabs each: every sample's
+/// [`Slabs`], warped and blended by weight ([`warp_slabs`]).
+pub fn warp_render(renderer: &Renderer, method: WarpMethod, sources: &[WarpInput], dst: &ViewCamera, k: usize) -> Result<Vec<Rgba>> {
+    let slabs = sources
+        .iter()
+        .map(|s| Slabs::new(renderer, method, s, k))
+        .collect::<Result<Vec<_>>>()?;
+    let src: Vec<SlabSource> = slabs
+        .iter()
+        .zip(sources)
+        .map(|(slabs, s)| SlabSource {
+            slabs,
+            camera: s.camera,
+            weight: s.weight,
+        })
+        .collect();
+    warp_slabs(renderer, &src, dst)
 }
 
 /// Off-sample `mip`, `mop` or `minip` from layered MM slabs: each slab's texels are classified
@@ -548,12 +622,7 @@ pub fn warp_render(renderer: &Renderer, method: WarpMethod, sources: &[WarpInput
 /// intensity (`minip`, renormalised over non-empty texels, for fragments at least half covered).
 pub fn warp_mm_slabs(renderer: &Renderer, sources: &[MmWarpSource], dst: &ViewCamera) -> Result<Vec<Rgba>> {
     let mode = renderer.settings.mode;
-    if !mode.uses_mm() {
-        return Err(Error::InvalidParameter(format!(
-            "MM slabs render mip, mop or minip, not {}",
-            mode.name()
-        )));
-    }
+    mm_mode(renderer)?;
     let wsum = check_sources(sources.iter().map(|s| (s.camera, s.slabs.image_px, s.weight)), dst)?;
     Ok(weighted_sum(
         dst.image_px,

@@ -3,7 +3,9 @@
 //! same pixel (a pixel's first knot holds its absolute code). Knot lists come concatenated,
 //! pixel after pixel, with each pixel's count.
 
+use crate::spline::Knot;
 use crate::{Error, Result};
+use rayon::prelude::*;
 
 fn check_counts(n: usize, counts: &[u32]) -> Result<()> {
     let total: u64 = counts.iter().map(|&c| c as u64).sum();
@@ -56,6 +58,68 @@ pub fn decode_depths(d: &[u32], counts: &[u32], quantum: f64) -> Result<Vec<f32>
     Ok(out)
 }
 
+/// Knots per block of pixels that [`decode_knots`] decodes as one parallel task.
+const DECODE_BLOCK: usize = 1 << 16;
+
+/// A view's knots from the store's codes, as [`decode_depths`] and the scalar codes give them:
+/// depth `Σ d × quantum` along each pixel's list, scalar `s × (1 / (2^bits − 1))` (both in
+/// f32 as those give them), pixel after pixel as `counts` say. Blocks of pixels are decoded in
+/// parallel, in one pass over the codes.
+pub fn decode_knots<D, S>(d: &[D], s: &[S], counts: &[u32], quantum: f64, scalar_bits: u32) -> Result<Vec<Knot>>
+where
+    D: Copy + Into<u32> + Sync,
+    S: Copy + Into<f32> + Sync,
+{
+    check_counts(d.len(), counts)?;
+    if s.len() != d.len() {
+        return Err(Error::InvalidParameter(format!(
+            "{} scalar codes for {} depth codes",
+            s.len(),
+            d.len()
+        )));
+    }
+    if !(1..=16).contains(&scalar_bits) {
+        return Err(Error::InvalidParameter(format!("scalar bits {scalar_bits} must be 1..16")));
+    }
+    let scale = (1.0 / ((1u32 << scalar_bits) - 1) as f64) as f32;
+    // Blocks of whole pixels, about DECODE_BLOCK knots each: (first pixel, first knot).
+    let mut starts = vec![(0usize, 0usize)];
+    let (mut k, mut since) = (0usize, 0usize);
+    for (p, &c) in counts.iter().enumerate() {
+        if since >= DECODE_BLOCK {
+            starts.push((p, k));
+            since = 0;
+        }
+        k += c as usize;
+        since += c as usize;
+    }
+    starts.push((counts.len(), k));
+    let mut out = vec![Knot { t: 0.0, s: 0.0 }; d.len()];
+    let mut blocks = Vec::with_capacity(starts.len());
+    let mut rest = &mut out[..];
+    for w in starts.windows(2) {
+        let (head, tail) = rest.split_at_mut(w[1].1 - w[0].1);
+        blocks.push((w[0], w[1].0, head));
+        rest = tail;
+    }
+    blocks.into_par_iter().for_each(|((p0, k0), p1, o)| {
+        let (d, s) = (&d[k0..k0 + o.len()], &s[k0..k0 + o.len()]);
+        let mut at = 0;
+        for &c in &counts[p0..p1] {
+            let mut code = 0i64;
+            for j in at..at + c as usize {
+                code += d[j].into() as i64;
+                o[j] = Knot {
+                    t: (code as f64 * quantum) as f32,
+                    s: s[j].into() * scale,
+                };
+            }
+            at += c as usize;
+        }
+    });
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -73,6 +137,31 @@ mod tests {
             assert!((a - b).abs() <= (q / 2.0) as f32 + 1e-6, "{a} {b}");
         }
         assert_eq!(encode_depths(&back, &counts, q, 65535).unwrap(), d);
+    }
+
+    #[test]
+    fn knots_decode_in_blocks_as_depths_and_scalars_alone() {
+        // Enough pixels for several parallel blocks, of uneven counts (some empty).
+        let counts: Vec<u32> = (0..20_000u32).map(|p| (p * 7919) % 23).collect();
+        let k: usize = counts.iter().map(|&c| c as usize).sum();
+        assert!(k > 3 * DECODE_BLOCK);
+        let d: Vec<u16> = (0..k).map(|i| (i * 31 % 97) as u16).collect();
+        let s8: Vec<u8> = (0..k).map(|i| (i * 13 % 256) as u8).collect();
+        let s16: Vec<u16> = (0..k).map(|i| (i * 4099 % 65536) as u16).collect();
+        let q = 0.0390625;
+        let t = decode_depths(&d.iter().map(|&v| v as u32).collect::<Vec<_>>(), &counts, q).unwrap();
+        for (bits, knots) in [
+            (8, decode_knots(&d, &s8, &counts, q, 8).unwrap()),
+            (16, decode_knots(&d, &s16, &counts, q, 16).unwrap()),
+        ] {
+            let scale = (1.0 / ((1u32 << bits) - 1) as f64) as f32;
+            for (i, kn) in knots.iter().enumerate() {
+                let code = if bits == 8 { s8[i] as f32 } else { s16[i] as f32 };
+                assert_eq!((kn.t, kn.s), (t[i], code * scale), "knot {i} of {bits}-bit codes");
+            }
+        }
+        assert!(decode_knots(&d[1..], &s8[1..], &counts, q, 8).is_err());
+        assert!(decode_knots(&d, &s8[1..], &counts, q, 8).is_err());
     }
 
     #[test]

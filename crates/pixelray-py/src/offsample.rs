@@ -7,10 +7,13 @@ use crate::tf::PyTransferFunction;
 use crate::volume::{volume_cam, PyVolume};
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pixelray_core::geom::{ViewCamera, VolumeBox};
-use pixelray_core::lsi::{compute_lsi, compute_mm_slabs, warp_render as core_warp_render, WarpInput, WarpMethod};
+use pixelray_core::lsi::{
+    compute_lsi, compute_mm_slabs, warp_render as core_warp_render, warp_slabs as core_warp_slabs, SlabSource, Slabs, WarpInput, WarpMethod,
+};
 use pixelray_core::ortho3::{build_axis, AxisPri, Ortho3, Slicing};
 use pixelray_core::pri::CastParams;
 use pixelray_core::pri::LsPri;
+use pixelray_core::render::Renderer;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
@@ -41,6 +44,62 @@ fn warp_render<'py>(
         inputs.push(WarpInput { ls: ls_of(s)?, mm: &s.inner.mm, camera, weight: *weight });
     }
     let img = py.detach(|| core_warp_render(&r, method, &inputs, &dst, slabs)).py_err()?;
+    img.into_flattened().into_pyarray(py).reshape([image_px, image_px, 4])
+}
+
+/// One sample's slabs as a viewer keeps them between frames (`pixelray_core::lsi::Slabs`):
+/// layered slab images (`method="lsi"`, integrated with `tf` and the render options) or MM
+/// slabs (`"mm_slabs"`, which no TF enters), with the sample's camera.
+#[pyclass(name = "Slabs", frozen, module = "pixelray._core")]
+pub struct PySlabs {
+    inner: Slabs,
+    camera: ViewCamera,
+    /// The sample's scalar levels: MM slabs are classified on its level tables.
+    levels: Option<usize>,
+}
+
+#[pymethods]
+impl PySlabs {
+    #[new]
+    #[pyo3(signature = (sample, *, dims, spacing, direction, up, method, mode, tf, slabs, **opts))]
+    fn new<'py>(
+        py: Python<'py>, sample: PyRef<'py, PyViewSample>, dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3], up: [f64; 3],
+        method: &str, mode: &str, tf: &PyTransferFunction, slabs: usize, opts: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<Self> {
+        let camera = volume_cam(dims, spacing, direction, Some(up), sample.inner.mm.image_px)?;
+        let (method, r) = (WarpMethod::parse(method).py_err()?, tf.renderer(mode, opts)?);
+        let input = WarpInput { ls: ls_of(&sample)?, mm: &sample.inner.mm, camera: &camera, weight: 1.0 };
+        let inner = py.detach(|| Slabs::new(&r, method, &input, slabs)).py_err()?;
+        Ok(PySlabs { inner, camera, levels: sample.inner.levels })
+    }
+    /// The bytes its slabs hold.
+    #[getter]
+    fn nbytes(&self) -> usize {
+        self.inner.bytes()
+    }
+}
+
+/// Render camera `(direction, up)` of volume box `(dims, spacing)` from kept `Slabs`, each
+/// with its blend weight (`pixelray_core::lsi::warp_slabs`); MM slabs are classified with
+/// `mode` and `tf`.
+#[pyfunction]
+#[pyo3(signature = (sources, *, dims, spacing, direction, up, image_px, mode, tf, **opts))]
+fn warp_slabs<'py>(
+    py: Python<'py>, sources: Vec<(PyRef<'py, PySlabs>, f64)>, dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3],
+    up: Option<[f64; 3]>, image_px: usize, mode: &str, tf: &PyTransferFunction, opts: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    let dst = volume_cam(dims, spacing, direction, up, image_px)?;
+    let mut o = options(opts)?;
+    if o.iter().any(|(k, _)| k == "levels") {
+        return Err(value_error("levels belong to the view samples the slabs were made of, not to a warp"));
+    }
+    // The samples' levels where they share them: MM slabs' texels classify on level tables.
+    if let Some(l) = sources.first().and_then(|(s, _)| s.levels).filter(|&l| sources.iter().all(|(s, _)| s.levels == Some(l))) {
+        o.push(("levels".to_string(), pixelray_core::registry::Value::Int(l as i64)));
+    }
+    let r = Renderer::with_table(&tf.tf, tf.table.clone(), tf.settings(mode, o)?).py_err()?;
+    let src: Vec<SlabSource> = sources.iter().map(|(s, w)| SlabSource { slabs: &s.inner, camera: &s.camera, weight: *w }).collect();
+    let img = py.detach(|| core_warp_slabs(&r, &src, &dst)).py_err()?;
     img.into_flattened().into_pyarray(py).reshape([image_px, image_px, 4])
 }
 
@@ -162,6 +221,8 @@ fn blend_weights(angles_deg: Vec<f64>) -> Vec<f64> {
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyOrtho3>()?;
+    m.add_class::<PySlabs>()?;
+    m.add_function(wrap_pyfunction!(warp_slabs, m)?)?;
     m.add_function(wrap_pyfunction!(ortho3_axis, m)?)?;
     m.add_function(wrap_pyfunction!(nearest_samples, m)?)?;
     m.add_function(wrap_pyfunction!(blend_weights, m)?)?;

@@ -131,6 +131,41 @@ fn decode_depths<'py>(
     Ok(t.into_pyarray(py))
 }
 
+/// Knots `(K, 2)` float32 of `(t, s)` from a store's codes: depth codes `d` (`uint16` or
+/// `uint32`, as `decode_depths` reads them) and scalar codes `s` (`uint8` or `uint16`, each
+/// `code / (2^scalar_bits − 1)`), in one parallel pass.
+#[pyfunction]
+#[pyo3(signature = (d, s, counts, *, quantum, scalar_bits))]
+fn decode_knots<'py>(
+    py: Python<'py>, d: &Bound<'py, PyAny>, s: &Bound<'py, PyAny>, counts: PyReadonlyArray1<'py, u32>, quantum: f64, scalar_bits: u32,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    use pixelray_core::quant::decode_knots as dk;
+    let counts = counts.as_slice()?;
+    let (d16, d32) = (d.extract::<PyReadonlyArray1<'py, u16>>(), d.extract::<PyReadonlyArray1<'py, u32>>());
+    let (s8, s16) = (s.extract::<PyReadonlyArray1<'py, u8>>(), s.extract::<PyReadonlyArray1<'py, u16>>());
+    let knots = match (&d16, &d32, &s8, &s16) {
+        (Ok(d), _, Ok(s), _) => {
+            let (d, s) = (d.as_slice()?, s.as_slice()?);
+            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+        }
+        (Ok(d), _, _, Ok(s)) => {
+            let (d, s) = (d.as_slice()?, s.as_slice()?);
+            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+        }
+        (_, Ok(d), Ok(s), _) => {
+            let (d, s) = (d.as_slice()?, s.as_slice()?);
+            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+        }
+        (_, Ok(d), _, Ok(s)) => {
+            let (d, s) = (d.as_slice()?, s.as_slice()?);
+            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+        }
+        _ => return Err(value_error("depth codes must be uint16 or uint32 and scalar codes uint8 or uint16, contiguous")),
+    }
+    .py_err()?;
+    knot_array(py, knots)
+}
+
 /// The original (unsimplified) knots of one pixel's ray, `(K, 2)` of `(t, s)`, with cast
 /// options (`sampling`, `step_vox`, `skip_empty`).
 #[pyfunction]
@@ -166,5 +201,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(merge_tile, m)?)?;
     m.add_function(wrap_pyfunction!(tiles_reached, m)?)?;
     m.add_function(wrap_pyfunction!(encode_depths, m)?)?;
-    m.add_function(wrap_pyfunction!(decode_depths, m)?)
+    m.add_function(wrap_pyfunction!(decode_depths, m)?)?;
+    m.add_function(wrap_pyfunction!(decode_knots, m)?)
 }

@@ -13,6 +13,7 @@ import zarr
 from .. import _core
 from ..errors import PixelrayError
 from .format import FORMAT_NAME, FORMAT_VERSION, Quantiser, view_path
+from .shards import read_array, read_arrays
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,15 @@ class View:
     def _group(self):
         return self.store._root[view_path(self.id)]
 
+    def _array(self, name: str) -> np.ndarray:
+        """One of the view's arrays, whole ([`read_array`]: chunks decoded in parallel)."""
+        return read_array(self.store.path / view_path(self.id) / name)
+
+    def _arrays(self, *names: str) -> dict[str, np.ndarray]:
+        """Several of the view's arrays, their chunks decoded together."""
+        d = self.store.path / view_path(self.id)
+        return dict(zip(names, read_arrays([d / n for n in names])))
+
     @property
     def camera(self) -> dict:
         """Direction, up, right, pixel size, depth, centre, radius and image size."""
@@ -38,16 +48,14 @@ class View:
 
     def mm(self) -> np.ndarray:
         """MM-PRI `(N, N, 2)` float32 (min, max); NaN where the ray misses the volume."""
-        return self.store.quant.decode_mm(self._group["mm"][...])
+        return self.store.quant.decode_mm(self._array("mm"))
 
-    def _spline(self, prefix: str) -> tuple[np.ndarray, np.ndarray]:
-        g = self._group
-        counts = g[f"{prefix}_counts"][...].astype(np.uint32)
+    def _spline(self, prefix: str, arrays: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        a = arrays or self._arrays(*(f"{prefix}_{x}" for x in ("counts", "t", "s")))
+        counts = a[f"{prefix}_counts"].astype(np.uint32)
         order = _core.tile_order(counts.shape[0], self.store.tile_px)
         in_order = counts.ravel()[order]
-        t = self.store.quant.decode_t(g[f"{prefix}_t"][...], in_order)
-        s = self.store.quant.decode_s(g[f"{prefix}_s"][...])
-        return counts, np.stack([t, s], axis=1) if t.size else np.zeros((0, 2), np.float32)
+        return counts, self.store.quant.decode_knots(a[f"{prefix}_t"], a[f"{prefix}_s"], in_order)
 
     def ls(self) -> tuple[np.ndarray, np.ndarray]:
         """LS-PRI: knot counts `(N, N)` and tile-major knots `(K, 2)` of (t, s)."""
@@ -56,7 +64,7 @@ class View:
     def rls(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """RLS-PRI: counts, knots and a run-start flag per knot."""
         c, k = self._spline("rls")
-        return c, k, self._group["rls_run_start"][...].astype(bool)
+        return c, k, self._array("rls_run_start").astype(bool, copy=False)
 
     def sample(self, *, splines: bool = True) -> "_core.ViewSample":
         """The view's PRIs decoded into the core once (kept on the view), ready to render in
@@ -68,10 +76,15 @@ class View:
         kw: dict = {"tile_px": self.store.tile_px, "diameter": float(self.store.camera_params["depth"]),
                     "levels": 1 << self.store.quant.scalar_bits}
         if splines:
-            kw["ls_counts"], kw["ls_knots"] = self.ls()
-            rc, rk, rs = self.rls()
-            kw.update(rls_counts=rc, rls_knots=rk, rls_run_start=rs.astype(np.uint8))
-        vs = _core.ViewSample(self.mm(), **kw)
+            # Every array of the view at once: their chunks decode together.
+            a = self._arrays("mm", *(f"{p}_{x}" for p in ("ls", "rls") for x in ("counts", "t", "s")), "rls_run_start")
+            kw["ls_counts"], kw["ls_knots"] = self._spline("ls", a)
+            kw["rls_counts"], kw["rls_knots"] = self._spline("rls", a)
+            kw["rls_run_start"] = a["rls_run_start"].astype(np.uint8, copy=False)
+            mm = self.store.quant.decode_mm(a["mm"])
+        else:
+            mm = self.mm()
+        vs = _core.ViewSample(mm, **kw)
         object.__setattr__(self, key, vs)
         return vs
 

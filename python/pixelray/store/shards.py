@@ -1,4 +1,5 @@
-"""Writing Zarr v3 arrays synchronously, without zarr-python's asynchronous codec pipeline.
+"""Writing and reading Zarr v3 arrays synchronously, without zarr-python's asynchronous codec
+pipeline.
 
 A view is ten small arrays of about 500 inner chunks in all. zarr-python encodes each inner
 chunk as its own asynchronous task, which costs about 0.6 ms a chunk on top of the compression:
@@ -13,21 +14,32 @@ Stock zarr-python and zarrita read the result (checked in tests/test_store.py).
 
 `write_array` writes an array held whole; `AppendArray` one that grows along its first axis
 and is never whole in memory (the orthogonal LS-PRIs of a volume larger than memory).
+
+`read_array` reads a whole array back the same way, inner chunks decompressed on a thread
+pool (zstd and crc32c release the GIL): a view's decode is then bounded by zstd, not by a task
+per chunk (a 512² view's reads took 0.16 s through zarr-python). It reads the layouts
+`write_array` writes and hands any other array to zarr-python.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
+import json
+import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import google_crc32c
 import numcodecs
 import numpy as np
-from zarr.codecs import BytesCodec, Crc32cCodec, ShardingCodec, ZstdCodec
+from zarr.codecs import BytesCodec, Crc32cCodec, ShardingCodec, ShardingCodecIndexLocation, ZstdCodec
 from zarr.core.buffer import default_buffer_prototype
 from zarr.core.dtype import parse_dtype
 from zarr.core.metadata.v3 import ArrayV3Metadata
+
+from ..errors import PixelrayError
 
 #: An empty inner chunk's offset and length in a shard index.
 _EMPTY = np.uint64(2**64 - 1)
@@ -165,3 +177,136 @@ def _shard(part: np.ndarray, chunks: tuple[int, ...], zstd: Any) -> bytes | None
         return None
     pieces.append(_checked(index.astype("<u8").tobytes()))
     return b"".join(pieces)
+
+
+class ChunkError(PixelrayError):
+    """A stored chunk or shard that does not decode: its checksum, size or index is wrong."""
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=max(1, min(8, os.cpu_count() or 1)), thread_name_prefix="pixelray-read")
+    return _POOL
+
+
+def _unchecked(body: bytes | memoryview, what: str) -> memoryview:
+    """`body` less its crc32c, which must match."""
+    m = memoryview(body)
+    if len(m) < 4 or int(google_crc32c.value(m[:-4])) != int.from_bytes(m[-4:], "little"):
+        raise ChunkError(f"{what}: checksum mismatch (the chunk is damaged)")
+    return m[:-4]
+
+
+def _plain_codecs(codecs: tuple) -> bool:
+    return (len(codecs) == 3 and isinstance(codecs[0], BytesCodec) and isinstance(codecs[1], ZstdCodec)
+            and isinstance(codecs[2], Crc32cCodec))
+
+
+def _layout(meta: ArrayV3Metadata) -> tuple[tuple[int, ...], tuple[int, ...] | None] | None:
+    """`(outer, inner)` chunk shapes of an array `write_array` could have written (`inner`
+    `None`: unsharded), else `None`."""
+    grid = getattr(meta.chunk_grid, "chunk_shape", None)
+    enc = meta.chunk_key_encoding
+    if grid is None or getattr(enc, "separator", None) != "/" or type(enc).__name__ != "DefaultChunkKeyEncoding":
+        return None
+    c = meta.codecs
+    if len(c) == 1 and isinstance(c[0], ShardingCodec):
+        sh = c[0]
+        if (_plain_codecs(tuple(sh.codecs)) and sh.index_location == ShardingCodecIndexLocation.end
+                and len(sh.index_codecs) == 2 and isinstance(sh.index_codecs[0], BytesCodec) and isinstance(sh.index_codecs[1], Crc32cCodec)):
+            return tuple(grid), tuple(sh.chunk_shape)
+        return None
+    return (tuple(grid), None) if _plain_codecs(tuple(c)) else None
+
+
+def read_array(path: Path) -> np.ndarray:
+    """The whole Zarr v3 array at `path`. Damaged chunks raise `ChunkError`."""
+    return read_arrays([path])[0]
+
+
+def read_arrays(paths: list[Path]) -> list[np.ndarray]:
+    """The whole Zarr v3 arrays at `paths` (a view's), their chunks decoded together on the
+    thread pool, in a few batches of consecutive chunks per thread (one task per chunk cost
+    more than a small chunk's zstd)."""
+    plans = [_plan(Path(p)) for p in paths]
+    jobs = [j for _, js in plans for j in js]
+    if len(jobs) > 1:
+        per = -(-len(jobs) // (2 * _pool()._max_workers))
+        batches = [jobs[i:i + per] for i in range(0, len(jobs), per)]
+        list(_pool().map(lambda b: [j() for j in b], batches))
+    elif jobs:
+        jobs[0]()
+    return [out for out, _ in plans]
+
+
+def _plan(path: Path) -> tuple[np.ndarray, list]:
+    """The array at `path` as zeros to fill, and a job per stored chunk that decodes it into
+    its place (an array in a layout this module does not write is read by zarr-python, with
+    no jobs)."""
+    meta = ArrayV3Metadata.from_dict(json.loads((path / "zarr.json").read_bytes()))
+    layout = _layout(meta)
+    dtype = np.dtype(meta.dtype.to_native_dtype())
+    if layout is None or meta.fill_value != 0 or not dtype.isnative and dtype.itemsize > 1 and dtype.byteorder != "<":
+        import zarr
+
+        return np.asarray(zarr.open_array(path, mode="r")[...]), []
+    shape = tuple(int(x) for x in meta.shape)
+    outer, inner = layout
+    stored = dtype.newbyteorder("<") if dtype.itemsize > 1 else dtype
+    out = np.zeros(shape, dtype)
+    zstd = numcodecs.Zstd()
+    chunks: list[tuple[tuple[int, ...], tuple[int, ...], Any]] = []  # (corner, block shape, bytes)
+
+    def inner_chunks(corner0: tuple[int, ...], body: bytes, f: Path) -> None:
+        assert inner is not None
+        per = [o // c for o, c in zip(outer, inner)]
+        count = int(np.prod(per))
+        if len(body) < 16 * count + 4:
+            raise ChunkError(f"{f}: a shard of {len(body)} bytes cannot hold its index of {count} chunks")
+        index = np.frombuffer(_unchecked(memoryview(body)[-(16 * count + 4):], f"{f} (index)"), "<u8").reshape(count, 2)
+        for i, at in enumerate(itertools.product(*(range(p) for p in per))):
+            off, n = index[i]
+            if off == _EMPTY and n == _EMPTY:
+                continue
+            if off + n > len(body) - 16 * count - 4:
+                raise ChunkError(f"{f}: chunk {i} lies outside the shard")
+            corner = tuple(c0 + a * c for c0, a, c in zip(corner0, at, inner))
+            if all(x < s for x, s in zip(corner, shape)):
+                chunks.append((corner, inner, memoryview(body)[int(off):int(off + n)]))
+
+    grid = [-(-s // o) for s, o in zip(shape, outer)]
+    for key in itertools.product(*(range(g) for g in grid)):
+        f = path.joinpath("c", *map(str, key))
+        try:
+            body = f.read_bytes()
+        except FileNotFoundError:
+            continue  # all fill value
+        corner = tuple(k * o for k, o in zip(key, outer))
+        if inner is None:
+            chunks.append((corner, outer, body))
+        else:
+            inner_chunks(corner, body, f)
+
+    def decode(corner: tuple[int, ...], block: tuple[int, ...], body: Any) -> None:
+        data = _unchecked(body, f"{path} chunk at {corner}")
+        want = int(np.prod(block)) * stored.itemsize
+        sel = tuple(slice(c, min(c + b, s)) for c, b, s in zip(corner, block, shape))
+        dest = out[sel]
+        if dest.shape == tuple(block) and dest.flags.c_contiguous and dtype == stored:
+            # A whole chunk that is one run of the array (a knot array's): decoded in place.
+            try:
+                zstd.decode(data, out=dest.reshape(-1).view(np.uint8))
+                return
+            except (RuntimeError, ValueError) as e:
+                raise ChunkError(f"{path}: chunk at {corner} does not decode to {want} bytes ({e})") from None
+        raw = zstd.decode(data)
+        if len(raw) != want:
+            raise ChunkError(f"{path}: chunk at {corner} holds {len(raw)} bytes, not {want}")
+        a = np.frombuffer(raw, stored).reshape(block)
+        out[sel] = a[tuple(slice(0, x.stop - x.start) for x in sel)]
+
+    return out, [functools.partial(decode, *c) for c in chunks]

@@ -50,15 +50,6 @@ impl ViewSample {
             }
         }
         let few = table_levels(levels);
-        let (mut ls, mut rls) = (ls, rls);
-        if let Some(l) = levels.filter(|&l| l <= MAX_LEVELS) {
-            for knots in [ls.as_mut().map(|x| &mut x.knots), rls.as_mut().map(|x| &mut x.knots)]
-                .into_iter()
-                .flatten()
-            {
-                snap_to_levels(knots, l)?;
-            }
-        }
         let ls = ls.map(|l| {
             let off = knot_offsets(&l.counts, n, l.tile_px);
             (l, off)
@@ -69,14 +60,27 @@ impl ViewSample {
         });
         let segment_length = ls.as_ref().map(|(l, _)| median_segment_length(l, diameter));
         let level_pairs = few.map(|l| level_pairs(&mm, l)).transpose()?;
-        let ls_levels = few
+        let (mut ls, mut rls) = (ls, rls);
+        let mut ls_levels = few
             .zip(ls.as_ref())
             .map(|(l, x)| KnotLevels::new(&x.0.knots, &x.0.counts, &x.1, l))
             .transpose()?;
-        let rls_levels = few
+        let mut rls_levels = few
             .zip(rls.as_ref())
             .map(|(l, x)| KnotLevels::new(&x.0.knots, &x.0.counts, &x.1, l))
             .transpose()?;
+        // On few levels, the knots put exactly on the levels just found (which that leaves
+        // as they are): the snap costs a pass only where a decode left them a float step off.
+        if levels.is_some_and(|l| l <= MAX_LEVELS) {
+            for (knots, kl) in [
+                (ls.as_mut().map(|x| &mut x.0.knots), ls_levels.as_mut()),
+                (rls.as_mut().map(|x| &mut x.0.knots), rls_levels.as_mut()),
+            ] {
+                if let (Some(k), Some(kl)) = (knots, kl) {
+                    kl.snap(k);
+                }
+            }
+        }
         Ok(ViewSample {
             mm,
             ls,

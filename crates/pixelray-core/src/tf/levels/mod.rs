@@ -135,6 +135,37 @@ pub fn length_of_code(code: u16) -> f32 {
     length_bits(code) * LENGTH_CODE_SCALE
 }
 
+/// Knots per parallel task of [`level_pass`].
+const LEVEL_CHUNK: usize = 1 << 16;
+
+/// In one parallel pass over `knots`: each knot's level among `m` ([`knot_levels`]), the
+/// [`length_code`] of the segment ending at it (0 at knot 0), and whether every scalar sits
+/// exactly on its level.
+fn level_pass(knots: &[Knot], m: usize) -> (Vec<u8>, Vec<u16>, bool) {
+    let n = knots.len();
+    let (mut lv, mut lengths) = (vec![0u8; n], vec![0u16; n]);
+    let exact = knots
+        .par_chunks(LEVEL_CHUNK)
+        .zip(lv.par_chunks_mut(LEVEL_CHUNK))
+        .zip(lengths.par_chunks_mut(LEVEL_CHUNK))
+        .enumerate()
+        .map(|(c, ((k, l), len))| {
+            // The knot before the task's first (none before knot 0: a NaN length codes 0).
+            let mut before = if c == 0 { f32::NAN } else { knots[c * LEVEL_CHUNK - 1].t };
+            let mut exact = true;
+            for ((k, l), len) in k.iter().zip(l).zip(len) {
+                let v = level_of(k.s, m) as u8;
+                exact &= k.s == level_scalar(v, m);
+                *l = v;
+                *len = length_code(k.t - before);
+                before = k.t;
+            }
+            exact
+        })
+        .reduce(|| true, |a, b| a && b);
+    (lv, lengths, exact)
+}
+
 /// A borrowed [`KnotLevels`], as a [`crate::render::PriView`] holds it.
 #[derive(Debug, Clone, Copy)]
 pub struct LevelView<'a> {
@@ -159,7 +190,10 @@ impl KnotLevels {
         if counts.iter().zip(offsets).any(|(&c, &o)| o + c as u64 > knots.len() as u64) {
             return Err(Error::InvalidParameter("a pixel's knots run past the knots given".into()));
         }
-        let lv = knot_levels(knots, m)?;
+        if !(2..=MAX_LEVELS).contains(&m) {
+            return Err(Error::InvalidParameter(format!("knot levels need 2..{MAX_LEVELS} levels, not {m}")));
+        }
+        let (lv, lengths, exact) = level_pass(knots, m);
         let pixels = counts
             .par_iter()
             .zip(offsets.par_iter())
@@ -168,11 +202,6 @@ impl KnotLevels {
                 l.iter().fold([u8::MAX, 0], |[lo, hi], &v| [lo.min(v), hi.max(v)])
             })
             .collect();
-        let exact = knots.par_iter().zip(lv.par_iter()).all(|(k, &l)| k.s == level_scalar(l, m));
-        let lengths = (0..knots.len())
-            .into_par_iter()
-            .map(|x| if x == 0 { 0 } else { length_code(knots[x].t - knots[x - 1].t) })
-            .collect();
         Ok(KnotLevels {
             m,
             knots: lv,
@@ -180,6 +209,25 @@ impl KnotLevels {
             exact,
             lengths,
         })
+    }
+    /// Put `knots` (those these levels were made of) exactly on their levels, as
+    /// [`snap_to_levels`] does, from the levels found: nothing to do where they already are.
+    pub fn snap(&mut self, knots: &mut [Knot]) {
+        assert_eq!(knots.len(), self.knots.len(), "the knots of these levels");
+        if self.exact {
+            return;
+        }
+        let m = self.m;
+        let on: Vec<f32> = (0..m).map(|l| level_scalar(l as u8, m)).collect();
+        knots
+            .par_chunks_mut(LEVEL_CHUNK)
+            .zip(self.knots.par_chunks(LEVEL_CHUNK))
+            .for_each(|(k, l)| {
+                for (k, &l) in k.iter_mut().zip(l) {
+                    k.s = on[l as usize];
+                }
+            });
+        self.exact = true;
     }
     pub fn view(&self) -> LevelView<'_> {
         LevelView {

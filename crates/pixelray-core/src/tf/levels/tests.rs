@@ -75,6 +75,44 @@ fn snapped_knots_sit_exactly_on_their_levels() {
     assert!(snap_to_levels(&mut k, 1).is_err());
 }
 
+#[test]
+fn a_views_knot_levels_are_its_knots_levels_lengths_and_ranges_across_tasks() {
+    // More knots than one parallel task holds, pixels straddling the tasks' seams.
+    let counts: Vec<u32> = (0..16000u32).map(|p| (p * 37) % 29).collect();
+    let n: usize = counts.iter().map(|&c| c as usize).sum();
+    assert!(n > 3 * LEVEL_CHUNK);
+    let k: Vec<Knot> = (0..n)
+        .map(|x| Knot {
+            t: (x as f32).sqrt() * 3.0,
+            s: ((x * 7919) % 1000) as f32 / 999.0,
+        })
+        .collect();
+    let off: Vec<u64> = counts
+        .iter()
+        .scan(0u64, |a, &c| Some(std::mem::replace(a, *a + c as u64)))
+        .collect();
+    let kl = KnotLevels::new(&k, &counts, &off, 256).unwrap();
+    assert_eq!(kl.knots, knot_levels(&k, 256).unwrap());
+    assert!(!kl.exact);
+    for x in 0..n {
+        let want = if x == 0 { 0 } else { length_code(k[x].t - k[x - 1].t) };
+        assert_eq!(kl.lengths[x], want, "knot {x}");
+    }
+    for (p, (&c, &o)) in counts.iter().zip(&off).enumerate() {
+        let l = &kl.knots[o as usize..o as usize + c as usize];
+        let want = l.iter().fold([u8::MAX, 0], |[lo, hi], &v| [lo.min(v), hi.max(v)]);
+        assert_eq!(kl.pixels[p], want, "pixel {p}");
+    }
+    let mut snapped = k.clone();
+    snap_to_levels(&mut snapped, 256).unwrap();
+    assert!(KnotLevels::new(&snapped, &counts, &off, 256).unwrap().exact);
+    // Snapping from the levels found is the same snap, and leaves the levels as they are.
+    let (mut again, mut kl2) = (k.clone(), kl.clone());
+    kl2.snap(&mut again);
+    assert!(kl2.exact && again == snapped && kl2.knots == kl.knots && kl2.lengths == kl.lengths);
+    assert!(KnotLevels::new(&k, &counts, &off, 257).is_err());
+}
+
 /// A random TF, most often with clear stretches (opacities cut to zero below a level).
 fn clear_stretches(rng: &mut Rng) -> RangeMaxTable {
     let mut table = random_table(rng, 256);
