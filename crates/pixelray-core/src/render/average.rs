@@ -1,14 +1,18 @@
 //! Average intensity along the ray: `∫ a dt / (t_out − t_in)`, from the running integral of
 //! the opacity level (exact for linear segments), as grey.
 
-use super::{Accumulator, AccumulatorUser, FastPaths, LaneScratch, LevelPixel, Rgba, Settings};
+use super::{
+    level_max, opacity, Accumulator, AccumulatorUser, FastPaths, KnotRange, LaneScratch, LevelPixel, Opacity, Renderer, Rgba, Settings,
+};
 use crate::spline::Knot;
 use crate::tf::levels::{length_of_code, level_of, level_scalar};
+use crate::tf::levels::{ClearMask16, LevelMax};
 use crate::tf::preint::{coded, IntegralTable};
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Average<'a> {
     a: &'a IntegralTable<1>,
+    opacity: Opacity<'a>,
     sum: f64,
     len: f64,
     /// On the levels: the segments' coded lengths, summed as they come.
@@ -17,30 +21,51 @@ pub(crate) struct Average<'a> {
     at: Option<(f32, [f64; 1])>,
 }
 
-/// A sum of segment lengths in four running sums, the `x`-th length into sum `x mod 4`,
-/// added `(s₀ + s₁) + (s₂ + s₃)` at the end: the same total however the lengths arrive (one
-/// by one or a pixel at once), without a chain of dependent additions per knot.
+/// A sum of segment lengths in eight running sums, the `x`-th length into sum `x mod 8`,
+/// added pairwise at the end: the same total however the lengths arrive (one by one, or a
+/// pixel's at once eight at a time in vector lanes), without a chain of dependent additions
+/// per knot.
 #[derive(Default, Clone, Copy)]
 struct LengthSum {
-    s: [f64; 4],
+    s: [f64; 8],
     n: usize,
 }
 
 impl LengthSum {
     #[inline(always)]
     fn push(&mut self, l: f64) {
-        self.s[self.n & 3] += l;
+        self.s[self.n & 7] += l;
         self.n += 1;
     }
+    /// The lengths of length codes `codes`, pushed in order.
+    #[inline]
+    fn push_codes(&mut self, codes: &[u16]) {
+        let mut rest = codes;
+        if self.n & 7 == 0 {
+            let mut chunks = codes.chunks_exact(8);
+            for c in &mut chunks {
+                for (s, &c) in self.s.iter_mut().zip(c) {
+                    *s += length_of_code(c) as f64;
+                }
+            }
+            self.n += codes.len() - chunks.remainder().len();
+            rest = chunks.remainder();
+        }
+        for &c in rest {
+            self.push(length_of_code(c) as f64);
+        }
+    }
     fn total(&self) -> f64 {
-        (self.s[0] + self.s[1]) + (self.s[2] + self.s[3])
+        let s = &self.s;
+        ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
     }
 }
 
 impl<'a> Average<'a> {
-    pub fn new(a: &'a IntegralTable<1>) -> Self {
+    pub fn new(a: &'a IntegralTable<1>, opacity: Opacity<'a>) -> Self {
         Average {
             a,
+            opacity,
             sum: 0.0,
             len: 0.0,
             lens: LengthSum::default(),
@@ -68,7 +93,14 @@ impl<'a> Average<'a> {
     }
 }
 
+/// A ray whose scalars the TF leaves clear averages zero (grey, opaque).
+const CLEAR_AVERAGE: Rgba = [0.0, 0.0, 0.0, 1.0];
+
 impl Accumulator for Average<'_> {
+    /// No opacity on the pixel's range: a mean of zero, exactly.
+    fn blank(&self, mm: [f32; 2], knots: KnotRange) -> Option<Rgba> {
+        super::below(mm, knots, 0.0, false, &self.opacity).then_some(CLEAR_AVERAGE)
+    }
     /// Off the levels the ray's length is its first knot to its last; on the levels the sum
     /// of its segments' coded lengths, added as they are integrated.
     fn begin(&mut self, _mm: [f32; 2], knots: &[Knot]) {
@@ -97,6 +129,9 @@ impl Accumulator for Average<'_> {
 }
 
 impl FastPaths for Average<'_> {
+    fn blank_levels(&self, m: usize) -> Option<(ClearMask16, Rgba)> {
+        Some((self.opacity.clear_cells(m)?, CLEAR_AVERAGE))
+    }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
         let Some(v) = self.a.sum_levels(k, levels) else {
             return self.run(k);
@@ -113,12 +148,10 @@ impl FastPaths for Average<'_> {
         let m = self.a.levels().expect("lanes on levels");
         for (p, o) in px.iter().zip(out) {
             let (lv, codes) = (&p.levels[..p.n], &p.lengths[..p.n]);
-            let mut acc = Average::new(self.a);
+            let mut acc = Average::new(self.a, self.opacity);
             acc.first = self.a.value(level_scalar(lv[0], m) as f64)[0];
             acc.sum = self.a.sum_codes(p.levels, p.lengths, p.n).expect("lanes on levels")[0];
-            for &c in &codes[1..] {
-                acc.lens.push(length_of_code(c) as f64);
-            }
+            acc.lens.push_codes(&codes[1..]);
             *o = acc.finish();
         }
     }
@@ -128,6 +161,7 @@ impl FastPaths for Average<'_> {
 /// (on few levels, at exactly those levels).
 pub(crate) struct Tables {
     integral: IntegralTable<1>,
+    level_max: Option<LevelMax>,
 }
 
 impl Tables {
@@ -137,9 +171,13 @@ impl Tables {
             Some(l) => a.at_levels_clear(l, rm),
             None => a,
         };
-        Tables { integral }
+        Tables {
+            integral,
+            level_max: level_max(s, false, |a, b| rm.max_alpha(a, b)),
+        }
     }
-    pub(super) fn run<U: AccumulatorUser>(&self, user: U) -> U::Out {
-        user.run(false, || Average::new(&self.integral))
+    pub(super) fn run<U: AccumulatorUser>(&self, r: &Renderer, user: U) -> U::Out {
+        let o = opacity(&self.level_max, &r.rm);
+        user.run(false, || Average::new(&self.integral, o))
     }
 }

@@ -219,7 +219,7 @@ impl Renderer {
             ModeTables::Lmip(t) => t.run(self, user),
             ModeTables::Emission(t) => t.run(self, user),
             ModeTables::Absorption(t) => t.run(self, user),
-            ModeTables::Average(t) => t.run(user),
+            ModeTables::Average(t) => t.run(self, user),
             ModeTables::EmissionAbsorption => emission_absorption::run(self, diameter, median, user),
             ModeTables::Mm(_) => unreachable!("MM modes have no accumulator"),
         }
