@@ -85,6 +85,11 @@ class ViewSample:
                 ls_knots: npt.NDArray[np.float32] | None = None, rls_counts: npt.NDArray[np.uint32] | None = None,
                 rls_knots: npt.NDArray[np.float32] | None = None, rls_run_start: npt.NDArray[np.uint8] | None = None, tile_px: int = 64,
                 diameter: float = 1.0, levels: int | None = None) -> "ViewSample": ...
+    @staticmethod
+    def from_codes(mm: npt.NDArray[np.float32], *, ls: tuple[npt.NDArray[np.uint32], npt.NDArray[Any], npt.NDArray[Any]] | None = None,
+                   rls: tuple[npt.NDArray[np.uint32], npt.NDArray[Any], npt.NDArray[Any]] | None = None,
+                   rls_run_start: npt.NDArray[np.uint8] | None = None, tile_px: int, diameter: float, quantum: float,
+                   scalar_bits: int) -> "ViewSample": ...
     def render(self, mode: str, tf: TransferFunction, *, out: npt.NDArray[np.float32] | npt.NDArray[np.uint8] | None = None,
                **opts: Unpack[_RenderOptions]) -> npt.NDArray[np.float32] | npt.NDArray[np.uint8]: ...
 

@@ -305,3 +305,27 @@ def test_scalar_codes_round_trip_within_half_a_code(values, bits):
     back = q.decode_s(c)
     assert np.all(np.abs(back - np.clip(s, 0, 1)) <= 0.5 / q.s_max + 1e-7)
     assert np.array_equal(q.encode_s(back), c)
+
+
+def test_a_view_decoded_from_its_codes_renders_as_from_its_decoded_knots(blob_npy, tmp_path):
+    """`View.sample()` decodes the knots from their codes in the core (`ViewSample.from_codes`):
+    the same sample as one made of the knots `View.ls()` / `View.rls()` decode, in every mode."""
+    from pixelray import _core
+    from pixelray.registry import MODES
+    from pixelray.tf import TransferFunction
+    st = pixelray.open_store(small_build(blob_npy, tmp_path / "s.pri"))
+    v = st.view(2)
+    lc, lk = v.ls()
+    rc, rk, rs = v.rls()
+    plain = _core.ViewSample(v.mm(), ls_counts=lc, ls_knots=lk, rls_counts=rc, rls_knots=rk, rls_run_start=rs.astype(np.uint8),
+                             tile_px=st.tile_px, diameter=float(st.camera_params["depth"]), levels=1 << st.quant.scalar_bits)
+    tf = TransferFunction.load("hot")
+    for mode in MODES:
+        a, b = v.sample().render(mode, tf.core), plain.render(mode, tf.core)
+        assert (a[..., 3] > 0).any() and np.array_equal(a, b), mode
+    with pytest.raises(ValueError, match="counts must have shape"):
+        _core.ViewSample.from_codes(v.mm(), ls=(lc[:-1], np.zeros(0, np.uint16), np.zeros(0, np.uint8)), tile_px=st.tile_px, diameter=1.0,
+                                    quantum=st.quant.t_quantum, scalar_bits=16)
+    with pytest.raises(ValueError, match="uint16 or uint32"):
+        _core.ViewSample.from_codes(v.mm(), ls=(lc, np.zeros(len(lk), np.float32), np.zeros(len(lk), np.uint16)), tile_px=st.tile_px,
+                                    diameter=1.0, quantum=st.quant.t_quantum, scalar_bits=16)

@@ -85,3 +85,37 @@ pub fn pair_array<'py>(py: Python<'py>, v: &[[f32; 2]], shape: &[usize]) -> PyRe
     let flat: Vec<f32> = v.as_flattened().to_vec();
     Ok(flat.into_pyarray(py).reshape(shape)?.into_any())
 }
+
+/// Knots from a store's codes (`pixelray_core::quant::decode_knots`): depth codes `d`
+/// (`uint16` or `uint32`) and scalar codes `s` (`uint8` or `uint16`), contiguous, in the order
+/// of `counts`; decoded without the GIL.
+pub fn knots_of_codes<'py>(
+    py: Python<'py>, d: &Bound<'py, PyAny>, s: &Bound<'py, PyAny>, counts: &[u32], quantum: f64, scalar_bits: u32,
+) -> PyResult<Vec<Knot>> {
+    use crate::error::IntoPy;
+    use numpy::PyReadonlyArray1;
+    use pixelray_core::quant::decode_knots as dk;
+    let (d16, d32) = (d.extract::<PyReadonlyArray1<'py, u16>>(), d.extract::<PyReadonlyArray1<'py, u32>>());
+    let (s8, s16) = (s.extract::<PyReadonlyArray1<'py, u8>>(), s.extract::<PyReadonlyArray1<'py, u16>>());
+    let bad = || value_error("depth codes must be uint16 or uint32 and scalar codes uint8 or uint16, contiguous");
+    let r = match (&d16, &d32, &s8, &s16) {
+        (Ok(d), _, Ok(s), _) => {
+            let (d, s) = (d.as_slice().map_err(|_| bad())?, s.as_slice().map_err(|_| bad())?);
+            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+        }
+        (Ok(d), _, _, Ok(s)) => {
+            let (d, s) = (d.as_slice().map_err(|_| bad())?, s.as_slice().map_err(|_| bad())?);
+            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+        }
+        (_, Ok(d), Ok(s), _) => {
+            let (d, s) = (d.as_slice().map_err(|_| bad())?, s.as_slice().map_err(|_| bad())?);
+            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+        }
+        (_, Ok(d), _, Ok(s)) => {
+            let (d, s) = (d.as_slice().map_err(|_| bad())?, s.as_slice().map_err(|_| bad())?);
+            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+        }
+        _ => return Err(bad()),
+    };
+    r.py_err()
+}

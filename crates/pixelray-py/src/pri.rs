@@ -1,4 +1,4 @@
-use crate::convert::{as_knots, as_pairs, knot_array, options, pair_array};
+use crate::convert::{as_knots, as_pairs, knot_array, knots_of_codes, options, pair_array};
 use crate::error::{value_error, IntoPy};
 use crate::volume::{volume_cam, PyVolume};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
@@ -139,31 +139,7 @@ fn decode_depths<'py>(
 fn decode_knots<'py>(
     py: Python<'py>, d: &Bound<'py, PyAny>, s: &Bound<'py, PyAny>, counts: PyReadonlyArray1<'py, u32>, quantum: f64, scalar_bits: u32,
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-    use pixelray_core::quant::decode_knots as dk;
-    let counts = counts.as_slice()?;
-    let (d16, d32) = (d.extract::<PyReadonlyArray1<'py, u16>>(), d.extract::<PyReadonlyArray1<'py, u32>>());
-    let (s8, s16) = (s.extract::<PyReadonlyArray1<'py, u8>>(), s.extract::<PyReadonlyArray1<'py, u16>>());
-    let knots = match (&d16, &d32, &s8, &s16) {
-        (Ok(d), _, Ok(s), _) => {
-            let (d, s) = (d.as_slice()?, s.as_slice()?);
-            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
-        }
-        (Ok(d), _, _, Ok(s)) => {
-            let (d, s) = (d.as_slice()?, s.as_slice()?);
-            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
-        }
-        (_, Ok(d), Ok(s), _) => {
-            let (d, s) = (d.as_slice()?, s.as_slice()?);
-            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
-        }
-        (_, Ok(d), _, Ok(s)) => {
-            let (d, s) = (d.as_slice()?, s.as_slice()?);
-            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
-        }
-        _ => return Err(value_error("depth codes must be uint16 or uint32 and scalar codes uint8 or uint16, contiguous")),
-    }
-    .py_err()?;
-    knot_array(py, knots)
+    knot_array(py, knots_of_codes(py, d, s, counts.as_slice()?, quantum, scalar_bits)?)
 }
 
 /// The original (unsimplified) knots of one pixel's ray, `(K, 2)` of `(t, s)`, with cast

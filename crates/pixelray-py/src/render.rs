@@ -9,6 +9,22 @@ use pixelray_core::render::{Renderer, ViewSample};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+/// A spline PRI's codes as a store holds them: counts `(N, N)`, depth codes, scalar codes.
+type Codes<'py> = (PyReadonlyArray2<'py, u32>, Bound<'py, PyAny>, Bound<'py, PyAny>);
+
+/// An MM-PRI `(N, N, 2)`.
+fn mm_of(mm: &PyReadonlyArray3<'_, f32>) -> PyResult<MmPri> {
+    let sh = mm.shape();
+    if sh[0] != sh[1] || sh[2] != 2 {
+        return Err(value_error("mm must have shape (N, N, 2)"));
+    }
+    let values: Vec<[f32; 2]> = match mm.as_slice() {
+        Ok(v) => v.as_chunks::<2>().0.to_vec(),
+        Err(_) => mm.as_array().iter().copied().collect::<Vec<f32>>().as_chunks::<2>().0.to_vec(),
+    };
+    Ok(MmPri { image_px: sh[0], values })
+}
+
 /// One view sample's PRIs held in Rust (`pixelray_core::render::ViewSample`), so that a TF
 /// edit only rebuilds tables and renders. `mm` `(N, N, 2)`; optionally `ls_counts` `(N, N)`
 /// with tile-major `ls_knots` `(K, 2)` and the RLS-PRI; `levels`: every scalar is a multiple
@@ -28,13 +44,8 @@ impl PyViewSample {
         rls_knots: Option<PyReadonlyArray2<'_, f32>>, rls_run_start: Option<PyReadonlyArray1<'_, u8>>, tile_px: usize, diameter: f64,
         levels: Option<usize>,
     ) -> PyResult<Self> {
-        let sh = mm.shape();
-        if sh[0] != sh[1] || sh[2] != 2 {
-            return Err(value_error("mm must have shape (N, N, 2)"));
-        }
-        let n = sh[0];
-        let values: Vec<f32> = mm.as_array().iter().copied().collect();
-        let mm = MmPri { image_px: n, values: values.as_chunks::<2>().0.to_vec() };
+        let mm = mm_of(&mm)?;
+        let n = mm.image_px;
         let pri = |c: PyReadonlyArray2<'_, u32>, k: PyReadonlyArray2<'_, f32>| -> PyResult<LsPri> {
             if c.shape() != [n, n] {
                 return Err(value_error(format!("knot counts must have shape ({n}, {n})")));
@@ -55,6 +66,41 @@ impl PyViewSample {
             (None, None, None) => None,
             _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
         };
+        Ok(PyViewSample { inner: py.detach(|| ViewSample::new(mm, ls, rls, diameter, levels)).py_err()? })
+    }
+
+    /// The same sample from a store's codes, decoded in the core without the knots passing
+    /// through Python: `mm`, then per spline PRI its knot counts `(N, N)` (row-major), depth
+    /// codes and scalar codes (`pixelray_core::quant::decode_knots`, in the tile-major order
+    /// the store holds them), `rls_run_start` with the RLS-PRI.
+    #[staticmethod]
+    #[pyo3(signature = (mm, *, ls=None, rls=None, rls_run_start=None, tile_px, diameter, quantum, scalar_bits))]
+    fn from_codes<'py>(
+        py: Python<'py>, mm: PyReadonlyArray3<'py, f32>, ls: Option<Codes<'py>>, rls: Option<Codes<'py>>,
+        rls_run_start: Option<PyReadonlyArray1<'py, u8>>, tile_px: usize, diameter: f64, quantum: f64, scalar_bits: u32,
+    ) -> PyResult<Self> {
+        let mm = mm_of(&mm)?;
+        let n = mm.image_px;
+        if tile_px == 0 {
+            return Err(value_error("tile size must be positive"));
+        }
+        let order = pixelray_core::pri::tile_order(n, tile_px);
+        let pri = |(c, d, s): Codes<'py>| -> PyResult<LsPri> {
+            if c.shape() != [n, n] {
+                return Err(value_error(format!("knot counts must have shape ({n}, {n})")));
+            }
+            let counts: Vec<u32> = c.as_array().iter().copied().collect();
+            let in_order: Vec<u32> = order.iter().map(|&p| counts[p as usize]).collect();
+            let knots = crate::convert::knots_of_codes(py, &d, &s, &in_order, quantum, scalar_bits)?;
+            LsPri::new(n, tile_px, counts, knots).py_err()
+        };
+        let ls = ls.map(pri).transpose()?;
+        let rls = match (rls, rls_run_start) {
+            (Some(c), Some(r)) => Some(RlsPri::from_runs(pri(c)?, r.as_array().to_vec())),
+            (None, None) => None,
+            _ => return Err(value_error("give both rls and rls_run_start")),
+        };
+        let levels = Some(1usize << scalar_bits);
         Ok(PyViewSample { inner: py.detach(|| ViewSample::new(mm, ls, rls, diameter, levels)).py_err()? })
     }
 

@@ -73,18 +73,22 @@ class View:
         cached = self.__dict__.get(key) or (self.__dict__.get("_sample_full") if not splines else None)
         if cached is not None:
             return cached
-        kw: dict = {"tile_px": self.store.tile_px, "diameter": float(self.store.camera_params["depth"]),
-                    "levels": 1 << self.store.quant.scalar_bits}
+        q = self.store.quant
+        kw: dict = {"tile_px": self.store.tile_px, "diameter": float(self.store.camera_params["depth"])}
         if splines:
-            # Every array of the view at once: their chunks decode together.
+            # Every array of the view at once (their chunks decode together), the knots
+            # decoded from their codes in the core.
             a = self._arrays("mm", *(f"{p}_{x}" for p in ("ls", "rls") for x in ("counts", "t", "s")), "rls_run_start")
-            kw["ls_counts"], kw["ls_knots"] = self._spline("ls", a)
-            kw["rls_counts"], kw["rls_knots"] = self._spline("rls", a)
-            kw["rls_run_start"] = a["rls_run_start"].astype(np.uint8, copy=False)
-            mm = self.store.quant.decode_mm(a["mm"])
+
+            def codes(p: str) -> tuple:
+                t = a[f"{p}_t"]
+                return (a[f"{p}_counts"].astype(np.uint32), t if t.dtype in (np.uint16, np.uint32) else t.astype(np.uint32), a[f"{p}_s"])
+
+            vs = _core.ViewSample.from_codes(q.decode_mm(a["mm"]), ls=codes("ls"), rls=codes("rls"),
+                                             rls_run_start=a["rls_run_start"].astype(np.uint8, copy=False), quantum=q.t_quantum,
+                                             scalar_bits=q.scalar_bits, **kw)
         else:
-            mm = self.mm()
-        vs = _core.ViewSample(mm, **kw)
+            vs = _core.ViewSample(self.mm(), levels=1 << q.scalar_bits, **kw)
         object.__setattr__(self, key, vs)
         return vs
 
