@@ -266,26 +266,13 @@ fn a_view_renders_alike_with_and_without_its_knot_levels() {
     snap_to_levels(&mut v.ls.knots, 256).unwrap();
     let off = knot_offsets(&v.ls.counts, v.ls.image_px, v.ls.tile_px);
     let kl = KnotLevels::new(&v.ls.knots, &v.ls.counts, &off, 256).unwrap();
-    let pt = |s: f32, rgba: [f32; 4]| TfPoint { s, rgba };
     // A clear range and a dense one (some rays turn opaque), and a thin TF.
-    let tfs = [
-        TransferFunction::new(
-            vec![
-                pt(0.0, [0.0; 4]),
-                pt(0.45, [1.0, 0.3, 0.1, 0.0]),
-                pt(0.8, [0.2, 0.9, 0.3, 1.0]),
-                pt(1.0, [1.0; 4]),
-            ],
-            8.0,
-        ),
-        TransferFunction::new(vec![pt(0.0, [0.1, 0.2, 0.3, 0.05]), pt(1.0, [0.9, 0.8, 0.7, 0.2])], 0.5),
-    ];
+    let tfs = &test_tfs()[..2];
     for tf in tfs {
-        let tf = tf.unwrap();
         for mode in Mode::ALL.iter().copied().filter(|m| !m.uses_mm()) {
             let mut s = Settings::new(mode);
             s.levels = Some(256);
-            let r = Renderer::new(&tf, s).unwrap();
+            let r = Renderer::new(tf, s).unwrap();
             let mut with = PriView::new(&v.mm, Some(&v.ls), None, cam.depth());
             with.ls_offsets = Some(&off);
             with.ls_levels = Some(kl.view());
@@ -365,9 +352,9 @@ fn pixels_their_range_decides_give_the_full_traversals_result() {
     }
 }
 
-/// The TFs of the 16-bit tests: a clear range and a dense one, a thin ramp, and a narrow
-/// peak (a few levels wide).
-fn sixteen_bit_tfs() -> Vec<TransferFunction> {
+/// TFs of the render tests: a clear range and a dense one, a thin ramp, and a narrow peak
+/// (a few levels wide).
+fn test_tfs() -> Vec<TransferFunction> {
     let pt = |s: f32, rgba: [f32; 4]| TfPoint { s, rgba };
     vec![
         TransferFunction::new(
@@ -430,7 +417,7 @@ fn sixteen_bit_views_render_as_their_scalars_on_256_levels() {
     let (_, wide, snapped) = sixteen_bit_samples();
     assert!(wide.ls_levels.as_ref().is_some_and(|l| l.m == 256 && !l.exact) && wide.level_pairs.is_some());
     let bits = |img: &[Rgba]| img.iter().map(|c| c.map(f32::to_bits)).collect::<Vec<_>>();
-    for tf in sixteen_bit_tfs() {
+    for tf in test_tfs() {
         for &mode in Mode::ALL.iter() {
             let mut s = Settings::new(mode);
             s.levels = Some(65536);
@@ -471,7 +458,7 @@ fn the_snap_to_256_levels_moves_mip_minip_dsmip_and_average_by_the_opacitys_modu
     // the opacity along the ray (times weights ≤ 1) moves by at most the opacity's modulus of
     // continuity at δ (docs/render-modes.md).
     let (_, wide, _) = sixteen_bit_samples();
-    for tf in sixteen_bit_tfs() {
+    for tf in test_tfs() {
         for mode in [Mode::Mip, Mode::Minip, Mode::Dsmip, Mode::Average] {
             let mut s = Settings::new(mode);
             s.levels = Some(65536);
@@ -502,7 +489,7 @@ fn the_snap_to_256_levels_moves_the_integrals_within_their_bounds() {
     let ls = &wide.ls.as_ref().unwrap().0;
     let length: Vec<f32> = ls.per_pixel().iter().map(|k| k.last().map_or(0.0, |l| l.t - k[0].t)).collect();
     let delta = 1.0 / 510.0;
-    for tf in sixteen_bit_tfs() {
+    for tf in test_tfs() {
         for mode in [Mode::Emission, Mode::Absorption, Mode::EmissionAbsorption] {
             let mut s = Settings::new(mode);
             s.integrator = Integrator::Exact;
