@@ -269,7 +269,7 @@ def _cmd_render(a) -> int:
 
         img = render_view(a.store, direction=a.direction, up=a.up, method=a.method, mode=a.mode, tf=a.tf, image_px=a.image_px, slabs=a.slabs,
                           blend=a.blend, step_vox=a.slice_step, depth=a.depth, lmip_threshold=a.lmip_threshold,
-                          lmip_prominence=a.lmip_prominence, integrator=a.integrator)
+                          lmip_prominence=a.lmip_prominence, integrator=a.integrator, exact_scalars=a.exact_scalars)
     else:
         if a.method or a.up or a.image_px:
             raise PixelrayError("--method, --up and --image-px go with --direction, not --view.")

@@ -93,11 +93,14 @@ def _slabs(view: View, method: str, mode: str, tf: TransferFunction, k: int, opt
 def render_view(store: Store | str | os.PathLike, *, direction, up=None, method: str, mode: str, tf="grey_ramp",
                 image_px: int | None = None, slabs: int = DEFAULT_SLABS, blend: int = DEFAULT_BLEND, step_vox: float = 0.5,
                 depth=None, lmip_threshold: float = RENDER["lmip_threshold"], lmip_prominence: float = RENDER["lmip_prominence"],
-                integrator: str = RENDER["integrator"], samples: list[int] | None = None) -> np.ndarray:
+                integrator: str = RENDER["integrator"], samples: list[int] | None = None,
+                exact_scalars: bool = RENDER["exact_scalars"]) -> np.ndarray:
     """Premultiplied RGBA `(N, N, 4)` float32 of the orthographic camera looking along
     `direction` (into the volume; `up` optional) by `method` (see the module docstring).
     `samples`: the view ids a warp reads (default: the `blend` nearest). The samples' slabs
-    are kept on the store (`_slabs`): a new direction with the same TF only warps."""
+    are kept on the store (`_slabs`): a new direction with the same TF only warps.
+    `exact_scalars`: MM slabs of a 16-bit store classified on its stored scalars, not on 256
+    levels (docs/render-modes.md)."""
     if method not in METHODS:
         raise PixelrayError(f"unknown method '{method}' (expected one of {', '.join(METHODS)}).")
     if mode not in MODES:
@@ -111,7 +114,7 @@ def render_view(store: Store | str | os.PathLike, *, direction, up=None, method:
     t = TransferFunction.load(tf)
     dep = DepthFunction.load(depth)
     opts = {"depth_kind": dep.kind, "depth_params": list(dep.params), "lmip_threshold": float(lmip_threshold),
-            "lmip_prominence": float(lmip_prominence), "integrator": integrator}
+            "lmip_prominence": float(lmip_prominence), "integrator": integrator, "exact_scalars": bool(exact_scalars)}
     vol = st.volume
     try:
         if method.startswith("ortho3"):

@@ -94,7 +94,7 @@ def _reference_between(store, camera, method, hash_, sample=None):
     st = parse_hash(hash_)
     mode = st["mode"]
     img = render_view(store, direction=camera["direction"], up=camera["up"], method=method, mode=mode, tf=_tf_of(st), slabs=32, blend=1,
-                      samples=None if sample is None else [sample], lmip_threshold=st.get("thr", 0.5))
+                      samples=None if sample is None else [sample], lmip_threshold=st.get("thr", 0.5), exact_scalars=True)
     return to_rgb8(img, 1.0 if mode == "absorption" else 0.0)
 
 
