@@ -329,3 +329,20 @@ def test_a_view_decoded_from_its_codes_renders_as_from_its_decoded_knots(blob_np
     with pytest.raises(ValueError, match="uint16 or uint32"):
         _core.ViewSample.from_codes(v.mm(), ls=(lc, np.zeros(len(lk), np.float32), np.zeros(len(lk), np.uint16)), tile_px=st.tile_px,
                                     diameter=1.0, quantum=st.quant.t_quantum, scalar_bits=16)
+
+
+def test_a_forked_child_reads_views_with_its_own_threads(blob_npy, tmp_path):
+    # A worker forked after the parent read a view (its decoding threads do not survive the
+    # fork) reads views as well.
+    import multiprocessing as mp
+    st = pixelray.open_store(small_build(blob_npy, tmp_path / "s.pri"))
+    want = st.view(1).mm()
+    ctx = mp.get_context("fork")
+    with ctx.Pool(1) as pool:
+        # Without its own threads the child would wait for ever: a minute is a failure.
+        got = pool.apply_async(_mm_of, (str(st.path), 1)).get(timeout=60)
+    np.testing.assert_array_equal(got, want)
+
+
+def _mm_of(path, view):
+    return pixelray.open_store(path).view(view).mm()

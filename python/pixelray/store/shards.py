@@ -183,14 +183,17 @@ class ChunkError(PixelrayError):
     """A stored chunk or shard that does not decode: its checksum, size or index is wrong."""
 
 
-_POOL: ThreadPoolExecutor | None = None
+#: Threads that decode chunks (zstd and crc32c release the GIL).
+_WORKERS = max(1, min(8, os.cpu_count() or 1))
+_POOL: tuple[int, ThreadPoolExecutor] | None = None
 
 
 def _pool() -> ThreadPoolExecutor:
+    """The process's decoding threads (made anew in a forked child, whose copy has none)."""
     global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=max(1, min(8, os.cpu_count() or 1)), thread_name_prefix="pixelray-read")
-    return _POOL
+    if _POOL is None or _POOL[0] != os.getpid():
+        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=_WORKERS, thread_name_prefix="pixelray-read"))
+    return _POOL[1]
 
 
 def _unchecked(body: bytes | memoryview, what: str) -> memoryview:
@@ -235,7 +238,7 @@ def read_arrays(paths: list[Path]) -> list[np.ndarray]:
     plans = [_plan(Path(p)) for p in paths]
     jobs = [j for _, js in plans for j in js]
     if len(jobs) > 1:
-        per = -(-len(jobs) // (2 * _pool()._max_workers))
+        per = -(-len(jobs) // (2 * _WORKERS))
         batches = [jobs[i:i + per] for i in range(0, len(jobs), per)]
         list(_pool().map(lambda b: [j() for j in b], batches))
     elif jobs:
