@@ -228,9 +228,7 @@ def _decode(view_dir, writer, n):
     g = zarr.open_group(str(view_dir), mode="r")
     counts = g["ls_counts"][...].astype(np.uint32)
     order = _core.tile_order(n, 64)
-    t = writer.quant.decode_t(g["ls_t"][...], counts.ravel()[order])
-    s = writer.quant.decode_s(g["ls_s"][...])
-    return counts, np.stack([t, s], 1)
+    return counts, writer.quant.decode_knots(g["ls_t"][...], g["ls_s"][...], counts.ravel()[order])
 
 
 def bench_fidelity(args):

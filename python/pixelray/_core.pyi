@@ -5,7 +5,7 @@ from typing import Any, TypedDict, Unpack, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["__version__", "registry", "simd", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths", "decode_depths",
+__all__ = ["__version__", "registry", "simd", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths",
            "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "nearest_samples", "blend_weights", "warp_render", "lsi_images", "mm_slab_values",
            "Slabs", "warp_slabs", "decode_knots"]
 
@@ -66,7 +66,6 @@ def cast_brick(volume: Volume, origin: list[int], dims: list[int], direction: li
 def merge_tile(parts: list[tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint32], npt.NDArray[np.float32], npt.NDArray[np.float32]]], *,
                image_px: int, tile: int, presimplified: bool = True, **opts: Unpack[_CastOptions]) -> dict[str, Any]: ...
 def encode_depths(t: npt.NDArray[np.float32], counts: npt.NDArray[np.uint32], *, quantum: float, wide: bool) -> npt.NDArray[np.uint16] | npt.NDArray[np.uint32]: ...
-def decode_depths(d: npt.NDArray[np.uint16] | npt.NDArray[np.uint32], counts: npt.NDArray[np.uint32], *, quantum: float) -> npt.NDArray[np.float32]: ...
 def decode_knots(d: npt.NDArray[np.uint16] | npt.NDArray[np.uint32], s: npt.NDArray[np.uint8] | npt.NDArray[np.uint16], counts: npt.NDArray[np.uint32],
                  *, quantum: float, scalar_bits: int) -> npt.NDArray[np.float32]: ...
 def tiles_reached(dims: list[int], spacing: list[float], directions: list[list[float]], ups: list[list[float]],

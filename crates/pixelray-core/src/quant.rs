@@ -45,17 +45,24 @@ pub fn encode_depths(t: &[f32], counts: &[u32], quantum: f64, max_code: u64) -> 
 /// The depths of codes `d` (as [`encode_depths`] makes them): `code × quantum`, in f32.
 pub fn decode_depths(d: &[u32], counts: &[u32], quantum: f64) -> Result<Vec<f32>> {
     check_counts(d.len(), counts)?;
-    let mut out = Vec::with_capacity(d.len());
+    let mut out = vec![0.0; d.len()];
+    each_depth(d, counts, quantum, |j, t| out[j] = t);
+    Ok(out)
+}
+
+/// The depth of every code of `d` along the pixels' lists (`counts`, which hold them all):
+/// `put(j, Σ d × quantum)` for code `j`, in f32.
+#[inline(always)]
+fn each_depth<D: Copy + Into<u32>>(d: &[D], counts: &[u32], quantum: f64, mut put: impl FnMut(usize, f32)) {
     let mut at = 0;
     for &c in counts {
         let mut code = 0i64;
-        for &v in &d[at..at + c as usize] {
-            code += v as i64;
-            out.push((code as f64 * quantum) as f32);
+        for (j, &v) in d[at..at + c as usize].iter().enumerate() {
+            code += v.into() as i64;
+            put(at + j, (code as f64 * quantum) as f32);
         }
         at += c as usize;
     }
-    Ok(out)
 }
 
 /// Knots per block of pixels that [`decode_knots`] decodes as one parallel task.
@@ -104,18 +111,7 @@ where
     }
     blocks.into_par_iter().for_each(|((p0, k0), p1, o)| {
         let (d, s) = (&d[k0..k0 + o.len()], &s[k0..k0 + o.len()]);
-        let mut at = 0;
-        for &c in &counts[p0..p1] {
-            let mut code = 0i64;
-            for j in at..at + c as usize {
-                code += d[j].into() as i64;
-                o[j] = Knot {
-                    t: (code as f64 * quantum) as f32,
-                    s: s[j].into() * scale,
-                };
-            }
-            at += c as usize;
-        }
+        each_depth(d, &counts[p0..p1], quantum, |j, t| o[j] = Knot { t, s: s[j].into() * scale });
     });
     Ok(out)
 }

@@ -116,23 +116,8 @@ fn encode_depths<'py>(
     Ok(if wide { d.into_pyarray(py).into_any() } else { d.into_iter().map(|v| v as u16).collect::<Vec<u16>>().into_pyarray(py).into_any() })
 }
 
-/// Knot depths (float32) of depth codes `d` (`uint16` or `uint32`).
-#[pyfunction]
-#[pyo3(signature = (d, counts, *, quantum))]
-fn decode_depths<'py>(
-    py: Python<'py>, d: &Bound<'py, PyAny>, counts: PyReadonlyArray1<'py, u32>, quantum: f64,
-) -> PyResult<Bound<'py, PyArray1<f32>>> {
-    let counts = counts.as_slice()?;
-    let codes: Vec<u32> = match d.extract::<PyReadonlyArray1<'py, u16>>() {
-        Ok(a) => a.as_slice()?.iter().map(|&v| v as u32).collect(),
-        Err(_) => d.extract::<PyReadonlyArray1<'py, u32>>()?.as_slice()?.to_vec(),
-    };
-    let t = py.detach(|| pixelray_core::quant::decode_depths(&codes, counts, quantum)).py_err()?;
-    Ok(t.into_pyarray(py))
-}
-
 /// Knots `(K, 2)` float32 of `(t, s)` from a store's codes: depth codes `d` (`uint16` or
-/// `uint32`, as `decode_depths` reads them) and scalar codes `s` (`uint8` or `uint16`, each
+/// `uint32`) and scalar codes `s` (`uint8` or `uint16`, each
 /// `code / (2^scalar_bits − 1)`), in one parallel pass.
 #[pyfunction]
 #[pyo3(signature = (d, s, counts, *, quantum, scalar_bits))]
@@ -177,6 +162,5 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(merge_tile, m)?)?;
     m.add_function(wrap_pyfunction!(tiles_reached, m)?)?;
     m.add_function(wrap_pyfunction!(encode_depths, m)?)?;
-    m.add_function(wrap_pyfunction!(decode_depths, m)?)?;
     m.add_function(wrap_pyfunction!(decode_knots, m)?)
 }

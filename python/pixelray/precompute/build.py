@@ -315,7 +315,7 @@ def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | 
         else:
             if req.quant is not None:
                 q = Quantiser(*req.quant)
-                c["knots"] = np.column_stack((q.decode_t(q.encode_t(c["knots"][:, 0], c["counts"]), c["counts"]), q.decode_s(q.encode_s(c["knots"][:, 1]))))
+                c["knots"] = q.decode_knots(q.encode_t(c["knots"][:, 0], c["counts"]), q.encode_s(c["knots"][:, 1]), c["counts"])
             for a, e in zip(starts, ends):
                 # The brick's raw knot count for the view rides on its first tile's part.
                 parts[(v.view_id, int(tiles[a]))] = (pix[a:e], c["counts"][a:e], c["knots"][int(koff[a]):int(koff[e])], c["mm"][a:e], raw_total)
@@ -371,9 +371,7 @@ class Part:
         pixels, counts, mm = f[0], f[1], f[-1].reshape(-1, 2)
         if self.quant is not None:
             q = Quantiser(*self.quant)
-            knots = np.empty((self.knots, 2), np.float32)
-            knots[:, 0] = q.decode_t(f[2], counts)
-            knots[:, 1] = q.decode_s(f[3])
+            knots = q.decode_knots(f[2], f[3], counts)
         else:
             knots = f[2].reshape(-1, 2)
         koff = np.concatenate(([0], np.cumsum(counts, dtype=np.int64)))

@@ -79,15 +79,10 @@ class Quantiser:
 
     def decode_knots(self, d: np.ndarray, s: np.ndarray, counts_in_order: np.ndarray) -> np.ndarray:
         """Knots `(K, 2)` of `(t, s)` from depth codes `d` and scalar codes `s` in one parallel
-        pass of the core: `decode_t` and `decode_s`, stacked."""
+        pass of the core (`pixelray_core::quant::decode_knots`): depths `Σ d × t_quantum` along
+        each pixel's list, scalars as `decode_s` gives them."""
+        d = np.asarray(d)
         if d.dtype not in (np.uint16, np.uint32):
             d = d.astype(np.uint32)
         return _core.decode_knots(np.ascontiguousarray(d, d.dtype.newbyteorder("=")), np.ascontiguousarray(s, self.s_dtype.newbyteorder("=")),
                                   np.ascontiguousarray(counts_in_order, np.uint32), quantum=self.t_quantum, scalar_bits=self.scalar_bits)
-
-    def decode_t(self, d: np.ndarray, counts_in_order: np.ndarray) -> np.ndarray:
-        d = np.asarray(d)
-        if d.dtype not in (np.uint16, np.uint32):
-            d = d.astype(np.uint32)
-        return _core.decode_depths(np.ascontiguousarray(d, d.dtype.newbyteorder("=")), np.ascontiguousarray(counts_in_order, np.uint32),
-                                   quantum=self.t_quantum)

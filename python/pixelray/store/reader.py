@@ -103,11 +103,10 @@ class View:
         tile = (iy // tp) * -(-n // tp) + ix // tp
         lo, hi = (int(v) for v in g["ls_tile_offsets"][tile:tile + 2])
         counts = g["ls_counts"][y0:min(y0 + tp, n), x0:min(x0 + tp, n)].astype(np.uint32)
-        t = self.store.quant.decode_t(g["ls_t"][lo:hi], counts.ravel())
-        s = self.store.quant.decode_s(g["ls_s"][lo:hi])
+        knots = self.store.quant.decode_knots(g["ls_t"][lo:hi], g["ls_s"][lo:hi], counts.ravel())
         p = (iy - y0) * counts.shape[1] + (ix - x0)
         start = int(counts.ravel()[:p].sum())
-        return np.stack([t, s], axis=1)[start:start + int(counts.ravel()[p])]
+        return knots[start:start + int(counts.ravel()[p])]
 
     @property
     def stats(self) -> dict:
@@ -173,9 +172,7 @@ class Store:
             g = self._root[f"ortho3/{name}"]
             counts = g["counts"][...].astype(np.uint32)
             q = Quantiser(self.quant.scalar_bits, float(g.attrs["t_unit"]), g["t"].dtype.str)
-            t = q.decode_t(g["t"][...], counts.ravel())
-            s = self.quant.decode_s(g["s"][...])
-            out.append((counts, np.stack([t, s], axis=1) if t.size else np.zeros((0, 2), np.float32)))
+            out.append((counts, q.decode_knots(g["t"][...], g["s"][...], counts.ravel())))
         return out
 
     @cached_property
