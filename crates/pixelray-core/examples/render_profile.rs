@@ -50,6 +50,9 @@ fn main() {
     let n: usize = a.get(9).map(|s| s.parse().unwrap()).unwrap_or(512);
     let mode = Mode::parse(a.get(10).map_or("emission_absorption", |s| s.as_str())).unwrap();
     let reps: usize = a.get(11).map(|s| s.parse().unwrap()).unwrap_or(20);
+    if let Ok(v) = std::env::var("PIXELRAY_SIMD") {
+        pixelray_core::lanes::limit(pixelray_core::lanes::Simd::parse(&v).expect("PIXELRAY_SIMD"));
+    }
     let bytes = std::fs::read(&a[1]).expect("read volume");
     let data: Vec<f32> = bytes.iter().map(|&b| b as f32 / 255.0).collect();
     let vol = Volume::new(data, dims, sp).unwrap();

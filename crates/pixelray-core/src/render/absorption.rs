@@ -7,13 +7,14 @@ use super::{
 };
 use crate::spline::Knot;
 use crate::tf::levels::{ClearMask16, LevelMax};
+use crate::tf::pair_sums::PairSums;
 use crate::tf::preint::IntegralTable;
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Absorption<'a> {
     ext: &'a IntegralTable<1>,
     opacity: Opacity<'a>,
-    tau: f64,
+    tau: PairSums<1>,
     at: Option<(f32, [f64; 1])>,
 }
 
@@ -22,7 +23,7 @@ impl<'a> Absorption<'a> {
         Absorption {
             ext,
             opacity,
-            tau: 0.0,
+            tau: PairSums::default(),
             at: None,
         }
     }
@@ -35,15 +36,15 @@ impl Accumulator for Absorption<'_> {
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        self.tau += self.ext.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at)[0];
+        self.ext.push_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at, &mut self.tau);
         true
     }
     fn run(&mut self, k: &[Knot]) -> bool {
-        self.tau += self.ext.sum_along(k, &mut self.at)[0];
+        self.ext.sum_along(k, &mut self.at, &mut self.tau);
         true
     }
     fn finish(&mut self) -> Rgba {
-        [0.0, 0.0, 0.0, (1.0 - (-self.tau).exp()) as f32]
+        [0.0, 0.0, 0.0, (1.0 - (-self.tau.total()[0]).exp()) as f32]
     }
 }
 
@@ -52,11 +53,7 @@ impl FastPaths for Absorption<'_> {
         Some((self.opacity.clear_cells(m)?, [0.0; 4]))
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let Some(v) = self.ext.sum_levels(k, levels) else {
-            return self.run(k);
-        };
-        self.tau += v[0];
-        true
+        self.ext.sum_levels(k, levels, &mut self.tau) || self.run(k)
     }
     /// A pixel of under two knots absorbs nothing, nor does one on a clear range.
     fn clear_levels(&self) -> Option<ClearMask16> {
@@ -66,10 +63,11 @@ impl FastPaths for Absorption<'_> {
     fn lanes(&self) -> usize {
         self.ext.has_levels() as usize
     }
-    fn render_lanes(&self, px: &[LevelPixel<'_>], _scratch: &mut LaneScratch, out: &mut [Rgba]) {
+    fn render_lanes(&self, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
         for (p, o) in px.iter().zip(out) {
             let mut acc = Absorption::new(self.ext, self.opacity);
-            acc.tau = self.ext.sum_codes(p.levels, p.lengths, p.n).expect("lanes on levels")[0];
+            let on = self.ext.sum_codes(p.levels, p.lengths, p.n, &mut acc.tau, None, &mut scratch.sums);
+            assert!(on, "lanes on levels");
             *o = acc.finish();
         }
     }

@@ -5,60 +5,21 @@ use super::{
     level_max, opacity, Accumulator, AccumulatorUser, FastPaths, KnotRange, LaneScratch, LevelPixel, Opacity, Renderer, Rgba, Settings,
 };
 use crate::spline::Knot;
-use crate::tf::levels::{length_of_code, level_of, level_scalar};
+use crate::tf::levels::{level_of, level_scalar};
 use crate::tf::levels::{ClearMask16, LevelMax};
+use crate::tf::pair_sums::PairSums;
 use crate::tf::preint::{coded, IntegralTable};
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Average<'a> {
     a: &'a IntegralTable<1>,
     opacity: Opacity<'a>,
-    sum: f64,
+    sum: PairSums<1>,
     len: f64,
     /// On the levels: the segments' coded lengths, summed as they come.
-    lens: LengthSum,
+    lens: PairSums<1>,
     first: f64,
     at: Option<(f32, [f64; 1])>,
-}
-
-/// A sum of segment lengths in eight running sums, the `x`-th length into sum `x mod 8`,
-/// added pairwise at the end: the same total however the lengths arrive (one by one, or a
-/// pixel's at once eight at a time in vector lanes), without a chain of dependent additions
-/// per knot.
-#[derive(Default, Clone, Copy)]
-struct LengthSum {
-    s: [f64; 8],
-    n: usize,
-}
-
-impl LengthSum {
-    #[inline(always)]
-    fn push(&mut self, l: f64) {
-        self.s[self.n & 7] += l;
-        self.n += 1;
-    }
-    /// The lengths of length codes `codes`, pushed in order.
-    #[inline]
-    fn push_codes(&mut self, codes: &[u16]) {
-        let mut rest = codes;
-        if self.n & 7 == 0 {
-            let mut chunks = codes.chunks_exact(8);
-            for c in &mut chunks {
-                for (s, &c) in self.s.iter_mut().zip(c) {
-                    *s += length_of_code(c) as f64;
-                }
-            }
-            self.n += codes.len() - chunks.remainder().len();
-            rest = chunks.remainder();
-        }
-        for &c in rest {
-            self.push(length_of_code(c) as f64);
-        }
-    }
-    fn total(&self) -> f64 {
-        let s = &self.s;
-        ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
-    }
 }
 
 impl<'a> Average<'a> {
@@ -66,9 +27,9 @@ impl<'a> Average<'a> {
         Average {
             a,
             opacity,
-            sum: 0.0,
+            sum: PairSums::default(),
             len: 0.0,
-            lens: LengthSum::default(),
+            lens: PairSums::default(),
             first: 0.0,
             at: None,
         }
@@ -87,7 +48,7 @@ impl<'a> Average<'a> {
     fn add_lengths(&mut self, k: &[Knot]) {
         if self.a.has_levels() {
             for w in k.windows(2) {
-                self.lens.push(coded((w[1].t - w[0].t) as f64));
+                self.lens.push([coded((w[1].t - w[0].t) as f64)]);
             }
         }
     }
@@ -111,19 +72,19 @@ impl Accumulator for Average<'_> {
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        self.sum += self.a.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at)[0];
+        self.a.push_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at, &mut self.sum);
         self.add_lengths(&[a, b]);
         true
     }
     fn run(&mut self, k: &[Knot]) -> bool {
-        self.sum += self.a.sum_along(k, &mut self.at)[0];
+        self.a.sum_along(k, &mut self.at, &mut self.sum);
         self.add_lengths(k);
         true
     }
     /// The mean over the ray's length.
     fn finish(&mut self) -> Rgba {
-        let len = if self.a.has_levels() { self.lens.total() } else { self.len };
-        let v = if len > 0.0 { self.sum / len } else { self.first } as f32;
+        let len = if self.a.has_levels() { self.lens.total()[0] } else { self.len };
+        let v = if len > 0.0 { self.sum.total()[0] / len } else { self.first } as f32;
         [v, v, v, 1.0]
     }
 }
@@ -133,10 +94,9 @@ impl FastPaths for Average<'_> {
         Some((self.opacity.clear_cells(m)?, CLEAR_AVERAGE))
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let Some(v) = self.a.sum_levels(k, levels) else {
+        if !self.a.sum_levels(k, levels, &mut self.sum) {
             return self.run(k);
-        };
-        self.sum += v[0];
+        }
         self.add_lengths(k);
         true
     }
@@ -144,14 +104,16 @@ impl FastPaths for Average<'_> {
     fn lanes(&self) -> usize {
         self.a.has_levels() as usize
     }
-    fn render_lanes(&self, px: &[LevelPixel<'_>], _scratch: &mut LaneScratch, out: &mut [Rgba]) {
+    fn render_lanes(&self, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
         let m = self.a.levels().expect("lanes on levels");
         for (p, o) in px.iter().zip(out) {
-            let (lv, codes) = (&p.levels[..p.n], &p.lengths[..p.n]);
+            let lv = &p.levels[..p.n];
             let mut acc = Average::new(self.a, self.opacity);
             acc.first = self.a.value(level_scalar(lv[0], m) as f64)[0];
-            acc.sum = self.a.sum_codes(p.levels, p.lengths, p.n).expect("lanes on levels")[0];
-            acc.lens.push_codes(&codes[1..]);
+            let on = self
+                .a
+                .sum_codes(p.levels, p.lengths, p.n, &mut acc.sum, Some(&mut acc.lens), &mut scratch.sums);
+            assert!(on, "lanes on levels");
             *o = acc.finish();
         }
     }

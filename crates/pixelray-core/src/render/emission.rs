@@ -7,13 +7,14 @@ use super::{
 };
 use crate::spline::Knot;
 use crate::tf::levels::{ClearMask16, LevelMax};
+use crate::tf::pair_sums::PairSums;
 use crate::tf::preint::IntegralTable;
 use crate::tf::RangeMaxTable;
 
 pub(crate) struct Emission<'a> {
     glow: &'a IntegralTable<3>,
     opacity: Opacity<'a>,
-    sum: [f64; 3],
+    sum: PairSums<3>,
     at: Option<(f32, [f64; 3])>,
 }
 
@@ -22,7 +23,7 @@ impl<'a> Emission<'a> {
         Emission {
             glow,
             opacity,
-            sum: [0.0; 3],
+            sum: PairSums::default(),
             at: None,
         }
     }
@@ -35,21 +36,15 @@ impl Accumulator for Emission<'_> {
     }
     #[inline]
     fn segment(&mut self, a: Knot, b: Knot) -> bool {
-        let v = self.glow.segment_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at);
-        for (acc, x) in self.sum.iter_mut().zip(v) {
-            *acc += x;
-        }
+        self.glow.push_along(a.s, b.s, (b.t - a.t) as f64, &mut self.at, &mut self.sum);
         true
     }
     fn run(&mut self, k: &[Knot]) -> bool {
-        let v = self.glow.sum_along(k, &mut self.at);
-        for (acc, x) in self.sum.iter_mut().zip(v) {
-            *acc += x;
-        }
+        self.glow.sum_along(k, &mut self.at, &mut self.sum);
         true
     }
     fn finish(&mut self) -> Rgba {
-        let [r, g, b] = self.sum.map(|x| x as f32);
+        let [r, g, b] = self.sum.total().map(|x| x as f32);
         [r, g, b, r.max(g).max(b).clamp(0.0, 1.0)]
     }
 }
@@ -59,13 +54,7 @@ impl FastPaths for Emission<'_> {
         Some((self.opacity.clear_cells(m)?, [0.0; 4]))
     }
     fn run_levels(&mut self, k: &[Knot], levels: &[u8]) -> bool {
-        let Some(v) = self.glow.sum_levels(k, levels) else {
-            return self.run(k);
-        };
-        for (acc, x) in self.sum.iter_mut().zip(v) {
-            *acc += x;
-        }
-        true
+        self.glow.sum_levels(k, levels, &mut self.sum) || self.run(k)
     }
     /// A pixel of under two knots glows nothing, nor does one on a clear range.
     fn clear_levels(&self) -> Option<ClearMask16> {
@@ -75,10 +64,11 @@ impl FastPaths for Emission<'_> {
     fn lanes(&self) -> usize {
         self.glow.has_levels() as usize
     }
-    fn render_lanes(&self, px: &[LevelPixel<'_>], _scratch: &mut LaneScratch, out: &mut [Rgba]) {
+    fn render_lanes(&self, px: &[LevelPixel<'_>], scratch: &mut LaneScratch, out: &mut [Rgba]) {
         for (p, o) in px.iter().zip(out) {
             let mut acc = Emission::new(self.glow, self.opacity);
-            acc.sum = self.glow.sum_codes(p.levels, p.lengths, p.n).expect("lanes on levels");
+            let on = self.glow.sum_codes(p.levels, p.lengths, p.n, &mut acc.sum, None, &mut scratch.sums);
+            assert!(on, "lanes on levels");
             *o = acc.finish();
         }
     }

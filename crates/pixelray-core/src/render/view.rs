@@ -137,6 +137,8 @@ pub(crate) struct LaneScratch {
     pub len: Vec<f32>,
     pub ev_at: Vec<u32>,
     pub ev_px: Vec<u32>,
+    /// For the running sums' walk ([`crate::tf::pair_sums::sum_codes`]).
+    pub sums: crate::tf::pair_sums::SumScratch,
 }
 
 impl LaneScratch {

@@ -6,6 +6,7 @@
 //! `a × density_scale` (sampling-rate independent, DESIGN.md §3). MIP shows `a` as grey.
 
 pub mod levels;
+pub mod pair_sums;
 pub mod preint;
 mod range_max;
 pub use range_max::{wins, RangeMaxTable, SplineRangeMax, TableKind, TieRule, MAX_INDEX_ENTRIES};

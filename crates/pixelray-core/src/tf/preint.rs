@@ -16,9 +16,9 @@
 //!   has an optical depth above 0.05).
 
 use super::levels::{
-    clear_bytes, exp_neg, length_code, length_of_code, level_of, pair, window16, ClearIntervals, ClearMask16, ClearRanges, MAX_LEVELS,
-    PAIRS,
+    clear_bytes, exp_neg, length_code, length_of_code, level_of, pair, ClearIntervals, ClearMask16, ClearRanges, MAX_LEVELS, PAIRS,
 };
+use super::pair_sums::{self, PairSums, SumScratch};
 use super::{RangeMaxTable, TfTable};
 use crate::spline::Knot;
 use rayon::prelude::*;
@@ -51,8 +51,10 @@ impl<const C: usize> IntegralTable<C> {
         IntegralTable { val, cum, h, levels: None }
     }
     /// Answer [`Self::segment_along`] where every scalar is one of the `L` levels
-    /// `i / (L − 1)` (8-bit stores) from tables of `L` entries that stay in the L1 cache: `F`
-    /// and the channels at each level, and `1 / (s_j − s_i)` per level difference. With `rm`
+    /// `i / (L − 1)` (8-bit stores) from a level-pair table made per TF edit: per pair, the
+    /// integral per unit length (`(F_j − F_i) / (s_j − s_i)`, `σ_i` at `i = j`, in `f32`), so a
+    /// segment is one read and one product ([`pair_sums`]: the sums of a pixel's segments, the
+    /// same however they are walked). With `rm`
     /// (whose opacity is zero wherever the channels are: they are the opacity times something),
     /// the segments on the ranges its opacity leaves clear are passed over, in every sum alike
     /// (their integrals are zero; 16 segments' tests at a time where the clear ranges are a few
@@ -67,23 +69,32 @@ impl<const C: usize> IntegralTable<C> {
     fn with_levels(mut self, l: usize, rm: Option<&RangeMaxTable>) -> Self {
         assert!((2..=MAX_LEVELS).contains(&l), "{l} levels");
         let s = |i: usize| i as f64 / (l - 1) as f64;
-        let mut f = Box::new([[0.0; C]; MAX_LEVELS]);
-        let mut v = Box::new([[0.0; C]; MAX_LEVELS]);
-        for i in 0..l {
-            f[i] = self.running(s(i));
-            v[i] = self.value(s(i));
-        }
-        let mut inv = Box::new([0.0; 2 * MAX_LEVELS]);
-        for d in 1..l {
-            inv[MAX_LEVELS + d] = (l - 1) as f64 / d as f64;
-            inv[MAX_LEVELS - d] = -((l - 1) as f64) / d as f64;
-        }
+        let f: Vec<[f64; C]> = (0..l).map(|i| self.running(s(i))).collect();
+        let v: Vec<[f64; C]> = (0..l).map(|i| self.value(s(i))).collect();
         let clear = rm.map(|rm| {
             let c = ClearRanges::new(rm, l);
             let iv = c.intervals().map(|iv| iv.mask16());
             (c, iv)
         });
-        self.levels = Some(LevelSums { l, f, v, inv, clear });
+        // Per level pair, the integral per unit length: `(F_j − F_i) / (s_j − s_i)`, `σ_i` at
+        // `i = j`, zero where the pair is passed over. Row `d` holds the pairs `(i, i + d)`
+        // (mod 256, [`pair`]): one parallel task a row.
+        let mut g = pair_sums::pair_table::<C>();
+        g[..PAIRS].par_chunks_mut(MAX_LEVELS).enumerate().for_each(|(d, row)| {
+            for (i, e) in row.iter_mut().enumerate().take(l) {
+                let j = (i + d) % MAX_LEVELS;
+                if j >= l || clear.as_ref().is_some_and(|(c, _)| c.clear(i, j)) {
+                    continue;
+                }
+                *e = if i == j {
+                    v[i].map(|x| x as f32)
+                } else {
+                    let inv = (l - 1) as f64 / (j as f64 - i as f64);
+                    std::array::from_fn(|c| ((f[j][c] - f[i][c]) * inv) as f32)
+                };
+            }
+        });
+        self.levels = Some(LevelSums { l, g, clear });
         self
     }
     /// Whether it answers on levels ([`Self::at_levels`]).
@@ -147,87 +158,76 @@ impl<const C: usize> IntegralTable<C> {
         }
         o
     }
-    /// The sum of [`Self::segment_along`] over the segments of `k` in order (the same sum,
-    /// in one tight loop: the level reads of successive segments overlap).
-    pub fn sum_along(&self, k: &[Knot], cache: &mut Option<(f32, [f64; C])>) -> [f64; C] {
-        let mut sum = [0.0; C];
+    /// [`Self::segment_along`] pushed into `sums`, unless it is passed over (on the levels, a
+    /// clear pair): what [`Self::sum_along`] pushes for the segment.
+    #[inline]
+    pub fn push_along(&self, s_f: f32, s_b: f32, l: f64, cache: &mut Option<(f32, [f64; C])>, sums: &mut PairSums<C>) {
+        if let Some(lv) = &self.levels {
+            let (i, j) = (level_of(s_f, lv.l) as u8, level_of(s_b, lv.l) as u8);
+            if !lv.clear(i, j) {
+                sums.push(lv.segment(i, j, coded(l)));
+            }
+            return;
+        }
+        sums.push(self.segment_along(s_f, s_b, l, cache));
+    }
+    /// [`Self::segment_along`] over the segments of `k` in order, pushed into `sums` (the
+    /// same sums, in one tight loop: the level reads of successive segments overlap).
+    pub fn sum_along(&self, k: &[Knot], cache: &mut Option<(f32, [f64; C])>, sums: &mut PairSums<C>) {
         let Some(first) = k.first() else {
-            return sum;
+            return;
         };
         if let Some(lv) = &self.levels {
             let mut li = level_of(first.s, lv.l) as u8;
             for w in k.windows(2) {
                 let lj = level_of(w[1].s, lv.l) as u8;
                 if !lv.clear(li, lj) {
-                    let v = lv.segment(li, lj, coded((w[1].t - w[0].t) as f64));
-                    for c in 0..C {
-                        sum[c] += v[c];
-                    }
+                    sums.push(lv.segment(li, lj, coded((w[1].t - w[0].t) as f64)));
                 }
                 li = lj;
             }
-            return sum;
+            return;
         }
         for w in k.windows(2) {
-            let v = self.segment_along(w[0].s, w[1].s, (w[1].t - w[0].t) as f64, cache);
-            for c in 0..C {
-                sum[c] += v[c];
-            }
+            sums.push(self.segment_along(w[0].s, w[1].s, (w[1].t - w[0].t) as f64, cache));
         }
-        sum
     }
     /// [`Self::sum_along`] with the knots' levels given (`lv`, one byte per knot): the same
-    /// sum with no arithmetic on the scalars; `None` without the tables of [`Self::at_levels`].
-    pub fn sum_levels(&self, k: &[Knot], lv: &[u8]) -> Option<[f64; C]> {
-        let t = self.levels.as_ref()?;
-        let mut sum = [0.0; C];
+    /// sums with no arithmetic on the scalars; false (nothing pushed) without the tables of
+    /// [`Self::at_levels`].
+    pub fn sum_levels(&self, k: &[Knot], lv: &[u8], sums: &mut PairSums<C>) -> bool {
+        let Some(t) = self.levels.as_ref() else {
+            return false;
+        };
         for (w, l) in k.windows(2).zip(lv.windows(2)) {
             if !t.clear(l[0], l[1]) {
-                let v = t.segment(l[0], l[1], coded((w[1].t - w[0].t) as f64));
-                for c in 0..C {
-                    sum[c] += v[c];
-                }
+                sums.push(t.segment(l[0], l[1], coded((w[1].t - w[0].t) as f64)));
             }
         }
-        Some(sum)
+        true
     }
     /// [`Self::sum_levels`] of a pixel's knots from its levels and its segments' length codes
     /// alone (`lv` and `codes` as [`crate::tf::levels::KnotLevels`] keeps them: `codes[x]`
-    /// the length of the segment ending at knot `x`, `codes[0]` not read): the same sum,
-    /// without reading the knots (three bytes a knot, not eight).
+    /// the length of the segment ending at knot `x`, `codes[0]` not read), into `sums` (none
+    /// pushed yet): the same sums, without reading the knots (three bytes a knot, not eight).
     /// `lv` and `codes` may go on past the pixel's `n` knots (other pixels', read for the 16
-    /// segments' clear tests and masked off).
-    pub fn sum_codes(&self, lv: &[u8], codes: &[u16], n: usize) -> Option<[f64; C]> {
-        let t = self.levels.as_ref()?;
-        let n = n.min(lv.len()).min(codes.len());
-        let mut sum = [0.0; C];
-        let mut add = |x: usize| {
-            let v = t.segment(lv[x - 1], lv[x], length_of_code(codes[x]) as f64);
-            for c in 0..C {
-                sum[c] += v[c];
-            }
+    /// segments' clear tests and masked off). With `lens` (none pushed yet) every segment's
+    /// length too ([`PairSums::push_lengths`]). False without the tables of [`Self::at_levels`].
+    pub fn sum_codes(
+        &self,
+        lv: &[u8],
+        codes: &[u16],
+        n: usize,
+        sums: &mut PairSums<C>,
+        lens: Option<&mut PairSums<1>>,
+        scratch: &mut SumScratch,
+    ) -> bool {
+        let Some(t) = self.levels.as_ref() else {
+            return false;
         };
-        match &t.clear {
-            Some((_, Some(iv))) => {
-                let mut i = 1;
-                while i < n {
-                    let mut m = window16(iv, lv, i, n);
-                    while m != 0 {
-                        add(i + m.trailing_zeros() as usize);
-                        m &= m - 1;
-                    }
-                    i += 16;
-                }
-            }
-            _ => {
-                for x in 1..n {
-                    if !t.clear(lv[x - 1], lv[x]) {
-                        add(x);
-                    }
-                }
-            }
-        }
-        Some(sum)
+        let iv = t.clear.as_ref().and_then(|(_, iv)| iv.as_ref());
+        pair_sums::sum_codes(&t.g, iv, |i, j| t.clear(i, j), lv, codes, n, sums, lens, scratch);
+        true
     }
     /// `∫₀ˡ σ(g(u)) du` for the linear segment from `s_f` to `s_b` of length `l` (eq. 13).
     #[inline]
@@ -254,15 +254,14 @@ pub(crate) fn coded(l: f64) -> f64 {
     length_of_code(length_code(l as f32)) as f64
 }
 
-/// [`IntegralTable`]'s tables at `l` levels: the integral over a segment between levels
-/// `i ≠ j` of length `len` is `len · (F_j − F_i) / (s_j − s_i)`, and `len · σ_i` at `i = j`.
+/// [`IntegralTable`]'s table at `l` levels: per level pair, the integral per unit length
+/// over the segment between them (`(F_j − F_i) / (s_j − s_i)` for levels `i ≠ j`, `σ_i` at
+/// `i = j`; zero for a pair passed over), so a segment of length `len` is `len` times one read.
 #[derive(Debug, Clone)]
 struct LevelSums<const C: usize> {
     l: usize,
-    f: Box<[[f64; C]; MAX_LEVELS]>,
-    v: Box<[[f64; C]; MAX_LEVELS]>,
-    /// `1 / (s_j − s_i)` at `MAX_LEVELS + j − i` (0 at `i = j`).
-    inv: Box<[f64; 2 * MAX_LEVELS]>,
+    /// At [`pair`]`(i, j)`.
+    g: Box<[[f32; C]]>,
     /// The level pairs passed over (zero integrals), and the same as few intervals.
     clear: Option<(ClearRanges, Option<ClearMask16>)>,
 }
@@ -275,16 +274,8 @@ impl<const C: usize> LevelSums<C> {
     }
     #[inline(always)]
     fn segment(&self, i: u8, j: u8, len: f64) -> [f64; C] {
-        let (fi, fj, vi) = (self.f[i as usize], self.f[j as usize], self.v[i as usize]);
-        // Without a branch (which flat and sloped segments would mispredict): at `i = j`
-        // the first term is 0 (`inv` is), else the second.
-        let w = len * self.inv[MAX_LEVELS + j as usize - i as usize];
-        let flat = len * (i == j) as u8 as f64;
-        let mut o = [0.0; C];
-        for c in 0..C {
-            o[c] = w * (fj[c] - fi[c]) + flat * vi[c];
-        }
-        o
+        // `len` is a length code's length, an `f32` exactly.
+        pair_sums::segment(&self.g, i, j, len as f32)
     }
 }
 
