@@ -124,6 +124,38 @@ pub(super) fn run_lanes<A: FastPaths, P: OutPixel>(
             // Sixteen pixels at a time where the levels decide which to render: all clear,
             // then those rendered.
             let mut done = 0;
+            if let (None, Some((clear, blank))) = (acc.clear_levels(), acc.blank_levels(lv.m)) {
+                // Sixteen pixels' tests at once as in `run`: the empty ones clear and the
+                // blank ones blank on their counts, MM pairs and level ranges; the others
+                // asked one by one below.
+                let blank = P::from_rgba(blank);
+                for (c, o) in pixels.chunks_exact_mut(16).enumerate() {
+                    let p = t * task + 16 * c;
+                    let n: &[u32; 16] = counts[p..p + 16].try_into().expect("16 counts");
+                    let r: &[[u8; 2]; 16] = lv.pixels[p..p + 16].try_into().expect("16 ranges");
+                    let v: &[[f32; 2]; 16] = mm.values[p..p + 16].try_into().expect("16 pairs");
+                    let (none, empty) = (no_knots16(n), empty16(v));
+                    let clear_px = none & empty;
+                    let blank_px = !none & !empty & !clear.not_clear_ranges(r) & 0xffff;
+                    for (j, o) in o.iter_mut().enumerate() {
+                        if clear_px >> j & 1 == 1 {
+                            *o = P::CLEAR;
+                        } else if blank_px >> j & 1 == 1 {
+                            *o = blank;
+                        } else {
+                            let v = mm.values[p + j];
+                            match acc.blank(v, KnotRange::Levels(lv.pixels[p + j], lv.m)) {
+                                Some(b) => *o = P::from_rgba(b),
+                                None => {
+                                    push(px, p + j);
+                                    slot.push(16 * c + j);
+                                }
+                            }
+                        }
+                    }
+                    done += 16;
+                }
+            }
             if let Some(clear) = acc.clear_levels() {
                 for (c, o) in pixels.chunks_exact_mut(16).enumerate() {
                     let p = t * task + 16 * c;
