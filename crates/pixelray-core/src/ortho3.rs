@@ -8,10 +8,14 @@
 //! is the world coordinate along the axis.
 //!
 //! Any view is rendered from the LS-PRI whose axis is closest in angle to the view direction:
-//! the scalar at a point is the spline value at its depth (binary search, linear
-//! interpolation) interpolated bilinearly between the four nearest pixels, which at `ε = 0` is
-//! exactly the trilinear field. Scalars are reconstructed on data slices and composited with
-//! the projections of [`crate::render`]:
+//! the scalar at a point is the spline value at its depth (linear interpolation between
+//! knots) interpolated bilinearly between the four nearest pixels, which at `ε = 0` is
+//! exactly the trilinear field ([`Ortho3::value`]). A render reads it from the LS-PRI's
+//! splines laid out on the voxel grid ([`AxisPri::grid`], made once per axis and kept):
+//! knots lie on voxel depths and the splines are linear between them, so the grid's
+//! trilinear sample is that value, and a sample costs eight reads instead of four searches.
+//! Scalars are reconstructed on data slices and composited with the projections of
+//! [`crate::render`]:
 //! * [`Slicing::Axis`]: slices perpendicular to the chosen axis, every `step` voxels;
 //! * [`Slicing::View`]: slices perpendicular to the view direction, every `step` voxels of the
 //!   smallest spacing (the depth along the chosen axis varies across such a slice).
@@ -25,6 +29,7 @@ use crate::spline::{Knot, Simplifier};
 use crate::volume::Volume;
 use crate::{Error, Result};
 use rayon::prelude::*;
+use std::sync::OnceLock;
 
 /// Slices closer than this (world units) to a ray's ends are left to the end sample.
 const SAME_T: f64 = 1e-6;
@@ -89,6 +94,40 @@ impl AxisPri {
     pub fn spline(&self, col: usize, row: usize) -> &[Knot] {
         let p = row * self.cols + col;
         &self.knots[self.offsets[p] as usize..self.offsets[p + 1] as usize]
+    }
+    /// The splines on the voxel grid: pixel `(col, row)`'s spline at depth `i · h` for every
+    /// voxel `i < len` along the axis, as a volume whose x axis is this one (spacing `h`) and
+    /// whose y and z are the columns and rows (spacings `plane`, those of [`plane_axes`]).
+    /// Each value is [`crate::spline::eval`]'s at that depth (a pixel without knots reads 0);
+    /// where the knots lie on voxel depths, as built and as stored, the spline is linear
+    /// between grid depths and the volume's trilinear sample is [`Ortho3::value`].
+    pub fn grid(&self, len: usize, h: f64, plane: [f64; 2]) -> Result<Volume> {
+        let mut data = vec![0f32; len * self.cols * self.rows];
+        if len > 0 {
+            data.par_chunks_mut(len).enumerate().for_each(|(p, col)| {
+                let k = &self.knots[self.offsets[p] as usize..self.offsets[p + 1] as usize];
+                let Some(&first) = k.first() else {
+                    return;
+                };
+                // `j`: the last knot at or before the depth (`eval`'s partition point − 1).
+                let mut j = 0;
+                for (i, v) in col.iter_mut().enumerate() {
+                    let t = (i as f64 * h) as f32;
+                    while j + 1 < k.len() && k[j + 1].t <= t {
+                        j += 1;
+                    }
+                    *v = if t <= first.t {
+                        first.s
+                    } else if j + 1 == k.len() {
+                        k[j].s
+                    } else {
+                        let (a, b) = (k[j], k[j + 1]);
+                        a.s + (b.s - a.s) * ((t - a.t) / (b.t - a.t))
+                    };
+                }
+            });
+        }
+        Volume::new(data, [len, self.cols, self.rows], [h, plane[0], plane[1]])
     }
 }
 
@@ -163,10 +202,20 @@ impl Slicing {
 }
 
 /// The three orthogonal LS-PRIs of one volume.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Ortho3 {
     pub vbox: VolumeBox,
     pub axes: [AxisPri; 3],
+    /// Each axis's [`AxisPri::grid`], made when a render first reads that axis (four bytes
+    /// per voxel each).
+    grids: [OnceLock<Volume>; 3],
+}
+
+impl PartialEq for Ortho3 {
+    /// The same box and LS-PRIs (the grids follow from them).
+    fn eq(&self, o: &Self) -> bool {
+        self.vbox == o.vbox && self.axes == o.axes
+    }
 }
 
 impl Ortho3 {
@@ -180,7 +229,11 @@ impl Ortho3 {
                 )));
             }
         }
-        Ok(Ortho3 { vbox, axes })
+        Ok(Ortho3 {
+            vbox,
+            axes,
+            grids: Default::default(),
+        })
     }
     /// Build all three from a volume.
     pub fn build(vol: &Volume, simplifier: Simplifier, epsilon: f64) -> Result<Self> {
@@ -201,6 +254,16 @@ impl Ortho3 {
         } else {
             2
         }
+    }
+    /// The LS-PRI along `axis` on the voxel grid ([`AxisPri::grid`]), made on first use.
+    pub fn grid(&self, axis: usize) -> &Volume {
+        self.grids[axis].get_or_init(|| {
+            let (ua, va) = plane_axes(axis);
+            let sp = self.vbox.spacing;
+            self.axes[axis]
+                .grid(self.vbox.dims[axis], sp[axis], [sp[ua], sp[va]])
+                .expect("the box's dims and spacings make a volume")
+        })
     }
     /// The reconstructed scalar at world point `p` from the LS-PRI along `axis`.
     pub fn value(&self, axis: usize, p: [f64; 3]) -> f32 {
@@ -231,11 +294,15 @@ impl Ortho3 {
         };
         let o = cam.ray_origin(ix, iy);
         let d = cam.direction;
+        // The grid's voxel coordinates: along the axis, then its columns and rows.
+        let (ua, va) = plane_axes(axis);
+        let inv = self.vbox.spacing.map(|h| 1.0 / h);
+        let g = self.grid(axis).sampler();
         let mut push = |t: f64| {
-            let x = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
+            let x = |a: usize| ((o[a] + t * d[a]) * inv[a]) as f32;
             out.push(Knot {
                 t: t as f32,
-                s: self.value(axis, x),
+                s: g.at([x(axis), x(ua), x(va)]),
             });
         };
         // The ray's ends on the box are samples too: a ray that grazes the box between two
@@ -351,6 +418,24 @@ mod tests {
         crate::testing::check(300, point_in(v.vbox.extent()), |p| {
             for a in 0..3 {
                 proptest::prop_assert!((o.value(a, p) - exact.value(a, p)).abs() <= 0.1 + 1e-4, "axis {} at {:?}", a, p);
+            }
+            Ok(())
+        });
+    }
+
+    #[test]
+    fn the_grid_samples_as_the_simplified_splines_give() {
+        // A render reads the grid; `value` searches the splines: the same scalar.
+        let v = vol();
+        let o = Ortho3::build(&v, Simplifier::LokovicVeach, 0.1).unwrap();
+        let sp = v.vbox.spacing;
+        crate::testing::check(500, point_in(v.vbox.extent()), |p| {
+            for a in 0..3 {
+                let (ua, va) = plane_axes(a);
+                let q = |b: usize| (p[b] / sp[b]) as f32;
+                let got = o.grid(a).sample([q(a), q(ua), q(va)]);
+                let want = o.value(a, p);
+                proptest::prop_assert!((got - want).abs() < 1e-5, "axis {} at {:?}: {} vs {}", a, p, got, want);
             }
             Ok(())
         });
