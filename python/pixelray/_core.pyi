@@ -7,7 +7,7 @@ import numpy.typing as npt
 
 __all__ = ["__version__", "registry", "simd", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths",
            "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "nearest_samples", "blend_weights", "warp_render", "lsi_images", "mm_slab_values",
-           "Slabs", "warp_slabs", "decode_knots"]
+           "Slabs", "warp_slabs", "decode_knots", "zstd_decode_into"]
 
 __version__: str
 
@@ -56,6 +56,7 @@ class Volume:
     def camera(self, direction: list[float], up: list[float] | None, image_px: int) -> dict[str, Any]: ...
 
 def tile_order(image_px: int, tile_px: int) -> npt.NDArray[np.uint32]: ...
+def zstd_decode_into(frames: list[Any], dests: list[npt.NDArray[np.uint8]], places: list[tuple[int, int, int]]) -> list[int]: ...
 def cast_view(volume: Volume, direction: list[float], up: list[float] | None, *, image_px: int, **opts: Unpack[_CastOptions]) -> dict[str, Any]: ...
 def cast_ray(volume: Volume, direction: list[float], up: list[float] | None, *, image_px: int, ix: int, iy: int, peak_tol: float | None = None,
              **opts: Unpack[_CastOptions]) -> npt.NDArray[np.float32]: ...

@@ -331,18 +331,38 @@ def test_a_view_decoded_from_its_codes_renders_as_from_its_decoded_knots(blob_np
                                     diameter=1.0, quantum=st.quant.t_quantum, scalar_bits=16)
 
 
-def test_a_forked_child_reads_views_with_its_own_threads(blob_npy, tmp_path):
-    # A worker forked after the parent read a view (its decoding threads do not survive the
-    # fork) reads views as well.
+def test_a_forked_child_reads_and_renders_views_with_its_own_threads(blob_npy, tmp_path):
+    # A worker forked after the parent read and rendered a view (the threads of its reader
+    # and of the core's parallel loops do not survive the fork) reads and renders as well.
     import multiprocessing as mp
     st = pixelray.open_store(small_build(blob_npy, tmp_path / "s.pri"))
-    want = st.view(1).mm()
+    want = _read_and_render(str(st.path), 1)
     ctx = mp.get_context("fork")
     with ctx.Pool(1) as pool:
         # Without its own threads the child would wait for ever: a minute is a failure.
-        got = pool.apply_async(_mm_of, (str(st.path), 1)).get(timeout=60)
-    np.testing.assert_array_equal(got, want)
+        got = pool.apply_async(_read_and_render, (str(st.path), 1)).get(timeout=60)
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g, w)
 
 
-def _mm_of(path, view):
-    return pixelray.open_store(path).view(view).mm()
+def _read_and_render(path, view):
+    from pixelray.tf import TransferFunction
+    v = pixelray.open_store(path).view(view)
+    return v.mm(), v.sample().render("emission_absorption", TransferFunction.load("hot").core)
+
+
+def test_chunks_decode_in_place_and_the_bad_ones_are_named():
+    import numcodecs
+    z = numcodecs.Zstd(level=3)
+    a = np.arange(1000, dtype=np.uint16).view(np.uint8)
+    b = np.arange(500, dtype=np.uint8)[::-1].copy()
+    dest = np.zeros(2000 + 500 + 100 + 20, np.uint8)
+    frames = [z.encode(a), z.encode(b), b"not a zstd frame", z.encode(b[:10])]
+    places = [(0, 0, 2000), (0, 2000, 500), (0, 2500, 100), (0, 2600, 20)]
+    # Not one frame of exactly its place's bytes: the garbage and the one too short.
+    assert _core.zstd_decode_into(frames, [dest], places) == [2, 3]
+    np.testing.assert_array_equal(dest[:2000], a)
+    np.testing.assert_array_equal(dest[2000:2500], b)
+    for bad in ([(0, 0, 2000), (0, 1999, 500)], [(0, 2600, 100)], [(1, 0, 10)]):
+        with pytest.raises(ValueError):
+            _core.zstd_decode_into(frames[:len(bad)], [dest], bad)

@@ -101,19 +101,19 @@ pub fn knots_of_codes<'py>(
     let r = match (&d16, &d32, &s8, &s16) {
         (Ok(d), _, Ok(s), _) => {
             let (d, s) = (d.as_slice().map_err(|_| bad())?, s.as_slice().map_err(|_| bad())?);
-            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+            crate::threads::detach(py, || dk(d, s, counts, quantum, scalar_bits))
         }
         (Ok(d), _, _, Ok(s)) => {
             let (d, s) = (d.as_slice().map_err(|_| bad())?, s.as_slice().map_err(|_| bad())?);
-            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+            crate::threads::detach(py, || dk(d, s, counts, quantum, scalar_bits))
         }
         (_, Ok(d), Ok(s), _) => {
             let (d, s) = (d.as_slice().map_err(|_| bad())?, s.as_slice().map_err(|_| bad())?);
-            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+            crate::threads::detach(py, || dk(d, s, counts, quantum, scalar_bits))
         }
         (_, Ok(d), _, Ok(s)) => {
             let (d, s) = (d.as_slice().map_err(|_| bad())?, s.as_slice().map_err(|_| bad())?);
-            py.detach(|| dk(d, s, counts, quantum, scalar_bits))
+            crate::threads::detach(py, || dk(d, s, counts, quantum, scalar_bits))
         }
         _ => return Err(bad()),
     };

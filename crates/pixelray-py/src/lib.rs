@@ -5,6 +5,7 @@
 
 use pyo3::prelude::*;
 
+mod codec;
 mod convert;
 mod error;
 mod offsample;
@@ -15,6 +16,7 @@ mod render;
 mod sphere;
 mod spline;
 mod tf;
+mod threads;
 mod volume;
 
 /// The vector instructions the core's loops use here (`scalar`, `avx2` or `avx512`): this
@@ -44,5 +46,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     oracle::register(m)?;
     offsample::register(m)?;
     registry::register(m)?;
+    codec::register(m)?;
     Ok(())
 }

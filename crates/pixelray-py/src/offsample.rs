@@ -43,7 +43,7 @@ fn warp_render<'py>(
     for ((s, _, _, weight), camera) in sources.iter().zip(&cams) {
         inputs.push(WarpInput { ls: ls_of(s)?, mm: &s.inner.mm, camera, weight: *weight });
     }
-    let img = py.detach(|| core_warp_render(&r, method, &inputs, &dst, slabs)).py_err()?;
+    let img = crate::threads::detach(py, || core_warp_render(&r, method, &inputs, &dst, slabs)).py_err()?;
     img.into_flattened().into_pyarray(py).reshape([image_px, image_px, 4])
 }
 
@@ -69,7 +69,7 @@ impl PySlabs {
         let camera = volume_cam(dims, spacing, direction, Some(up), sample.inner.mm.image_px)?;
         let (method, r) = (WarpMethod::parse(method).py_err()?, tf.renderer(mode, opts)?);
         let input = WarpInput { ls: ls_of(&sample)?, mm: &sample.inner.mm, camera: &camera, weight: 1.0 };
-        let inner = py.detach(|| Slabs::new(&r, method, &input, slabs)).py_err()?;
+        let inner = crate::threads::detach(py, || Slabs::new(&r, method, &input, slabs)).py_err()?;
         Ok(PySlabs { inner, camera, levels: sample.inner.levels })
     }
     /// The bytes its slabs hold.
@@ -99,7 +99,7 @@ fn warp_slabs<'py>(
     }
     let r = Renderer::with_table(&tf.tf, tf.table.clone(), tf.settings(mode, o)?).py_err()?;
     let src: Vec<SlabSource> = sources.iter().map(|(s, w)| SlabSource { slabs: &s.inner, camera: &s.camera, weight: *w }).collect();
-    let img = py.detach(|| core_warp_slabs(&r, &src, &dst)).py_err()?;
+    let img = crate::threads::detach(py, || core_warp_slabs(&r, &src, &dst)).py_err()?;
     img.into_flattened().into_pyarray(py).reshape([image_px, image_px, 4])
 }
 
@@ -114,7 +114,7 @@ fn lsi_images<'py>(
     let cam = volume_cam(dims, spacing, direction, Some(up), n)?;
     let r = tf.renderer("emission_absorption", opts)?;
     let ls = ls_of(&sample)?;
-    let l = py.detach(|| compute_lsi(&r, ls, &cam, slabs)).py_err()?;
+    let l = crate::threads::detach(py, || compute_lsi(&r, ls, &cam, slabs)).py_err()?;
     Ok((l.images.into_flattened().into_pyarray(py).reshape([slabs, n, n, 4])?, l.edges))
 }
 
@@ -128,7 +128,7 @@ fn mm_slab_values<'py>(
     let n = sample.inner.mm.image_px;
     let cam = volume_cam(dims, spacing, direction, Some(up), n)?;
     let (ls, mm) = (ls_of(&sample)?, &sample.inner.mm);
-    let m = py.detach(|| compute_mm_slabs(ls, Some(mm), &cam, slabs)).py_err()?;
+    let m = crate::threads::detach(py, || compute_mm_slabs(ls, Some(mm), &cam, slabs)).py_err()?;
     Ok((m.values.into_flattened().into_pyarray(py).reshape([slabs, n, n, 2])?, m.edges))
 }
 
@@ -166,7 +166,7 @@ impl PyOrtho3 {
     #[pyo3(signature = (volume, **opts))]
     fn build(py: Python<'_>, volume: &PyVolume, opts: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let p = CastParams::from_options(&options(opts)?).py_err()?;
-        let inner = py.detach(|| Ortho3::build(&volume.inner, p.simplifier, p.epsilon as f64)).py_err()?;
+        let inner = crate::threads::detach(py, || Ortho3::build(&volume.inner, p.simplifier, p.epsilon as f64)).py_err()?;
         Ok(PyOrtho3 { inner })
     }
     /// `[(counts (rows, cols) uint32, knots (K, 2) float32)]` for x, y, z.
@@ -192,7 +192,7 @@ impl PyOrtho3 {
         let cam = ViewCamera::new(self.inner.vbox, direction, up, image_px).py_err()?;
         let sl = Slicing::parse(slicing).py_err()?;
         let r = tf.renderer(mode, opts)?;
-        let img = py.detach(|| self.inner.render(&r, &cam, sl, step_vox)).py_err()?;
+        let img = crate::threads::detach(py, || self.inner.render(&r, &cam, sl, step_vox)).py_err()?;
         img.into_flattened().into_pyarray(py).reshape([image_px, image_px, 4])
     }
 }
@@ -203,7 +203,7 @@ impl PyOrtho3 {
 #[pyo3(signature = (volume, axis, **opts))]
 fn ortho3_axis<'py>(py: Python<'py>, volume: &PyVolume, axis: usize, opts: Option<&Bound<'py, PyDict>>) -> PyResult<AxisArrays<'py>> {
     let p = CastParams::from_options(&options(opts)?).py_err()?;
-    axis_arrays(py, py.detach(|| build_axis(&volume.inner, axis, p.simplifier, p.epsilon as f64)).py_err()?)
+    axis_arrays(py, crate::threads::detach(py, || build_axis(&volume.inner, axis, p.simplifier, p.epsilon as f64)).py_err()?)
 }
 
 /// The `k` of the unit sample directions `dirs` closest in angle to `direction`, nearest first:

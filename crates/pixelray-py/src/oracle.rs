@@ -32,7 +32,7 @@ fn oracle_render<'py>(
     let arr = data.as_array().as_standard_layout().into_owned();
     let camera = Camera { dims: [sh[2], sh[1], sh[0]], spacing, direction, up, image_px };
     let o = Oracle { data: arr.as_slice().expect("standard layout"), camera, tf: &tf, density: density_scale, step_vox };
-    let img = py.detach(|| o.render(m));
+    let img = crate::threads::detach(py, || o.render(m));
     img.into_flattened().into_pyarray(py).reshape([image_px, image_px, 4])
 }
 

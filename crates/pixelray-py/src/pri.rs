@@ -18,7 +18,7 @@ fn cast_view<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let cam = ViewCamera::new(volume.inner.vbox, direction, up, image_px).py_err()?;
     let params = CastParams::from_options(&options(opts)?).py_err()?;
-    let v = py.detach(|| pixelray_core::pri::cast_view(&volume.inner, &cam, &params)).py_err()?;
+    let v = crate::threads::detach(py, || pixelray_core::pri::cast_view(&volume.inner, &cam, &params)).py_err()?;
     let n = v.image_px;
     let (ls, rls) = ((v.ls.counts, v.ls.knots), (v.rls.counts, v.rls.knots, v.rls.run_start));
     let d = pri_dict(py, [n, n], &v.mm.values, ls, rls, v.rays_hit)?;
@@ -41,7 +41,7 @@ fn cast_brick<'py>(
     let cam = volume_cam(dims, volume.inner.vbox.spacing, direction, up, image_px)?;
     let mut params = CastParams::from_options(&options(opts)?).py_err()?;
     params.rls = false;
-    let v = py.detach(|| pixelray_core::pri::cast_brick(&volume.inner, origin, &cam, &params, presimplify)).py_err()?;
+    let v = crate::threads::detach(py, || pixelray_core::pri::cast_brick(&volume.inner, origin, &cam, &params, presimplify)).py_err()?;
     let d = PyDict::new(py);
     d.set_item("mm", pair_array(py, &v.mm, &[v.pixels.len(), 2])?)?;
     d.set_item("pixels", v.pixels.into_pyarray(py))?;
@@ -68,7 +68,7 @@ fn merge_tile<'py>(
     for (px, c, k, m) in &parts {
         refs.push(PartRef { pixels: px.as_slice()?, counts: c.as_slice()?, knots: as_knots(k)?, mm: as_pairs(m)? });
     }
-    let t = py.detach(|| pixelray_core::pri::merge_tile(&refs, image_px, tile, &params, presimplified)).py_err()?;
+    let t = crate::threads::detach(py, || pixelray_core::pri::merge_tile(&refs, image_px, tile, &params, presimplified)).py_err()?;
     pri_dict(py, t.shape, &t.mm, (t.ls_counts, t.ls_knots), (t.rls_counts, t.rls_knots, t.rls_run_start), t.rays_hit)
 }
 
@@ -99,7 +99,7 @@ fn tiles_reached<'py>(
         return Err(value_error("one up vector per direction"));
     }
     let cams = directions.iter().zip(&ups).map(|(&d, &u)| volume_cam(dims, spacing, d, Some(u), image_px)).collect::<PyResult<Vec<_>>>()?;
-    let counts = py.detach(|| pixelray_core::pri::tiles_reached(&cams, &boxes, tile_px)).py_err()?;
+    let counts = crate::threads::detach(py, || pixelray_core::pri::tiles_reached(&cams, &boxes, tile_px)).py_err()?;
     counts.into_pyarray(py).reshape([boxes.len(), cams.len()])
 }
 
@@ -112,7 +112,7 @@ fn encode_depths<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let (t, counts) = (t.as_slice()?, counts.as_slice()?);
     let max = if wide { u32::MAX as u64 } else { u16::MAX as u64 };
-    let d = py.detach(|| pixelray_core::quant::encode_depths(t, counts, quantum, max)).py_err()?;
+    let d = crate::threads::detach(py, || pixelray_core::quant::encode_depths(t, counts, quantum, max)).py_err()?;
     Ok(if wide { d.into_pyarray(py).into_any() } else { d.into_iter().map(|v| v as u16).collect::<Vec<u16>>().into_pyarray(py).into_any() })
 }
 

@@ -66,7 +66,7 @@ impl PyViewSample {
             (None, None, None) => None,
             _ => return Err(value_error("give all of rls_counts, rls_knots and rls_run_start")),
         };
-        Ok(PyViewSample { inner: py.detach(|| ViewSample::new(mm, ls, rls, diameter, levels)).py_err()? })
+        Ok(PyViewSample { inner: crate::threads::detach(py, || ViewSample::new(mm, ls, rls, diameter, levels)).py_err()? })
     }
 
     /// The same sample from a store's codes, decoded in the core without the knots passing
@@ -101,7 +101,7 @@ impl PyViewSample {
             _ => return Err(value_error("give both rls and rls_run_start")),
         };
         let levels = Some(1usize << scalar_bits);
-        Ok(PyViewSample { inner: py.detach(|| ViewSample::new(mm, ls, rls, diameter, levels)).py_err()? })
+        Ok(PyViewSample { inner: crate::threads::detach(py, || ViewSample::new(mm, ls, rls, diameter, levels)).py_err()? })
     }
 
     /// Render in `mode` with `tf` and render options (`pixelray._core.registry()`'s
@@ -121,17 +121,17 @@ impl PyViewSample {
         let n = self.inner.mm.image_px;
         let r = || Renderer::with_table(&tf.tf, tf.table.clone(), s);
         let Some(o) = out else {
-            let img = py.detach(|| r()?.render(&view)).py_err()?;
+            let img = crate::threads::detach(py, || r()?.render(&view)).py_err()?;
             return Ok(img.into_flattened().into_pyarray(py).reshape([n, n, 4])?.into_any());
         };
         // Render into the caller's image (an interactive viewer keeps one): float32, or uint8
         // as a viewer displays it.
         if let Some(mut rw) = image_of::<f32>(&o, n)? {
             let px = pixels(&mut rw)?;
-            py.detach(|| r()?.render_into(&view, px)).py_err()?;
+            crate::threads::detach(py, || r()?.render_into(&view, px)).py_err()?;
         } else if let Some(mut rw) = image_of::<u8>(&o, n)? {
             let px = pixels(&mut rw)?;
-            py.detach(|| r()?.render_into_rgba8(&view, px)).py_err()?;
+            crate::threads::detach(py, || r()?.render_into_rgba8(&view, px)).py_err()?;
         } else {
             return Err(value_error("out must be a float32 or uint8 array of shape (N, N, 4)"));
         }

@@ -22,7 +22,7 @@ impl PyVolume {
             Ok(s) => s.to_vec(),
             Err(_) => data.as_array().iter().copied().collect(),
         };
-        let inner = py.detach(|| Volume::new(v, dims, spacing)).py_err()?;
+        let inner = crate::threads::detach(py, || Volume::new(v, dims, spacing)).py_err()?;
         Ok(PyVolume { inner })
     }
     /// `(x, y, z)` grid points.

@@ -15,19 +15,20 @@ Stock zarr-python and zarrita read the result (checked in tests/test_store.py).
 `write_array` writes an array held whole; `AppendArray` one that grows along its first axis
 and is never whole in memory (the orthogonal LS-PRIs of a volume larger than memory).
 
-`read_array` reads a whole array back the same way, inner chunks decompressed on a thread
-pool (zstd and crc32c release the GIL): a view's decode is then bounded by zstd, not by a task
-per chunk (a 512² view's reads took 0.16 s through zarr-python). It reads the layouts
-`write_array` writes and hands any other array to zarr-python.
+`read_array` reads a whole array back the same way: checksums checked by google-crc32c, then
+every inner chunk of the arrays read together decompressed by libzstd on the core's threads
+without the GIL, in place where a chunk is one run of its array (`_core.zstd_decode_into`;
+numcodecs' zstd holds the GIL, so a thread pool of it decoded one chunk at a time). A view's
+decode is then bounded by zstd, not by a task per chunk (a 512² view's reads took 0.16 s
+through zarr-python). It reads the layouts `write_array` writes and hands any other array to
+zarr-python.
 """
 
 from __future__ import annotations
 
-import functools
 import itertools
 import json
 import os
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -183,19 +184,6 @@ class ChunkError(PixelrayError):
     """A stored chunk or shard that does not decode: its checksum, size or index is wrong."""
 
 
-#: Threads that decode chunks (zstd and crc32c release the GIL).
-_WORKERS = max(1, min(8, os.cpu_count() or 1))
-_POOL: tuple[int, ThreadPoolExecutor] | None = None
-
-
-def _pool() -> ThreadPoolExecutor:
-    """The process's decoding threads (made anew in a forked child, whose copy has none)."""
-    global _POOL
-    if _POOL is None or _POOL[0] != os.getpid():
-        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=_WORKERS, thread_name_prefix="pixelray-read"))
-    return _POOL[1]
-
-
 def _unchecked(body: bytes | memoryview, what: str) -> memoryview:
     """`body` less its crc32c, which must match."""
     m = memoryview(body)
@@ -232,36 +220,59 @@ def read_array(path: Path) -> np.ndarray:
 
 
 def read_arrays(paths: list[Path]) -> list[np.ndarray]:
-    """The whole Zarr v3 arrays at `paths` (a view's), their chunks decoded together on the
-    thread pool, in a few batches of consecutive chunks per thread (one task per chunk cost
-    more than a small chunk's zstd)."""
+    """The whole Zarr v3 arrays at `paths` (a view's), every chunk's checksum checked, then
+    all their chunks decoded together on the core's threads without the GIL
+    (`_core.zstd_decode_into`): a whole chunk that is one run of its array straight into its
+    place, any other (an edge chunk, a tile of a 2-D array) into a buffer copied in after."""
+    from .. import _core
+
     plans = [_plan(Path(p)) for p in paths]
-    jobs = [j for _, js in plans for j in js]
-    if len(jobs) > 1:
-        per = -(-len(jobs) // (2 * _WORKERS))
-        batches = [jobs[i:i + per] for i in range(0, len(jobs), per)]
-        list(_pool().map(lambda b: [j() for j in b], batches))
-    elif jobs:
-        jobs[0]()
-    return [out for out, _ in plans]
+    frames: list[memoryview] = []
+    places: list[tuple[int, int, int]] = []
+    dests: list[np.ndarray] = []
+    what: list[str] = []
+    copies: list[tuple[np.ndarray, tuple[slice, ...], np.ndarray, np.dtype, tuple[int, ...]]] = []
+    for out, path, dtype, stored, chunks in plans:
+        flat = out.reshape(-1).view(np.uint8) if out.size else None
+        whole = len(dests)
+        if flat is not None:
+            dests.append(flat)
+        for corner, block, body in chunks:
+            frames.append(_unchecked(body, f"{path} chunk at {corner}"))
+            want = int(np.prod(block)) * stored.itemsize
+            what.append(f"{path}: chunk at {corner} does not decode to {want} bytes")
+            sel = tuple(slice(c, min(c + b, n)) for c, b, n in zip(corner, block, out.shape))
+            dest = out[sel]
+            if flat is not None and dest.shape == tuple(block) and dest.flags.c_contiguous and dtype == stored:
+                places.append((whole, dest.ctypes.data - out.ctypes.data, want))
+            else:
+                buf = np.empty(want, np.uint8)
+                places.append((len(dests), 0, want))
+                dests.append(buf)
+                copies.append((out, sel, buf, stored, block))
+    bad = _core.zstd_decode_into(frames, dests, places)
+    if bad:
+        raise ChunkError(what[bad[0]])
+    for out, sel, buf, stored, block in copies:
+        out[sel] = buf.view(stored).reshape(block)[tuple(slice(0, x.stop - x.start) for x in sel)]
+    return [p[0] for p in plans]
 
 
-def _plan(path: Path) -> tuple[np.ndarray, list]:
-    """The array at `path` as zeros to fill, and a job per stored chunk that decodes it into
-    its place (an array in a layout this module does not write is read by zarr-python, with
-    no jobs)."""
+def _plan(path: Path) -> tuple[np.ndarray, Path, np.dtype, np.dtype, list[tuple[tuple[int, ...], tuple[int, ...], Any]]]:
+    """The array at `path` as zeros to fill, its dtype and stored dtype, and its stored chunks
+    as `(corner, block shape, bytes)` (an array in a layout this module does not write is read
+    by zarr-python, with no chunks left)."""
     meta = ArrayV3Metadata.from_dict(json.loads((path / "zarr.json").read_bytes()))
     layout = _layout(meta)
     dtype = np.dtype(meta.dtype.to_native_dtype())
     if layout is None or meta.fill_value != 0 or not dtype.isnative and dtype.itemsize > 1 and dtype.byteorder != "<":
         import zarr
 
-        return np.asarray(zarr.open_array(path, mode="r")[...]), []
+        return np.asarray(zarr.open_array(path, mode="r")[...]), path, dtype, dtype, []
     shape = tuple(int(x) for x in meta.shape)
     outer, inner = layout
     stored = dtype.newbyteorder("<") if dtype.itemsize > 1 else dtype
     out = np.zeros(shape, dtype)
-    zstd = numcodecs.Zstd()
     chunks: list[tuple[tuple[int, ...], tuple[int, ...], Any]] = []  # (corner, block shape, bytes)
 
     def inner_chunks(corner0: tuple[int, ...], body: bytes, f: Path) -> None:
@@ -294,22 +305,4 @@ def _plan(path: Path) -> tuple[np.ndarray, list]:
         else:
             inner_chunks(corner, body, f)
 
-    def decode(corner: tuple[int, ...], block: tuple[int, ...], body: Any) -> None:
-        data = _unchecked(body, f"{path} chunk at {corner}")
-        want = int(np.prod(block)) * stored.itemsize
-        sel = tuple(slice(c, min(c + b, s)) for c, b, s in zip(corner, block, shape))
-        dest = out[sel]
-        if dest.shape == tuple(block) and dest.flags.c_contiguous and dtype == stored:
-            # A whole chunk that is one run of the array (a knot array's): decoded in place.
-            try:
-                zstd.decode(data, out=dest.reshape(-1).view(np.uint8))
-                return
-            except (RuntimeError, ValueError) as e:
-                raise ChunkError(f"{path}: chunk at {corner} does not decode to {want} bytes ({e})") from None
-        raw = zstd.decode(data)
-        if len(raw) != want:
-            raise ChunkError(f"{path}: chunk at {corner} holds {len(raw)} bytes, not {want}")
-        a = np.frombuffer(raw, stored).reshape(block)
-        out[sel] = a[tuple(slice(0, x.stop - x.start) for x in sel)]
-
-    return out, [functools.partial(decode, *c) for c in chunks]
+    return out, path, dtype, stored, chunks

@@ -104,17 +104,17 @@ pub struct KnotLevels {
 /// knots are read.
 #[inline]
 pub fn length_code(l: f32) -> u16 {
-    if l.is_nan() || l <= 0.0 {
-        return 0;
-    }
     // Rounded at the 10th fraction bit (a carry moves into the exponent), then the biased
-    // exponent less 95: 1 ..= 63 for 2⁻³¹ ..= 2³¹ (code `f << 10` is 2^(f − 32)).
-    let r = l.to_bits().saturating_add(1 << 12);
+    // exponent less 95: 1 ..= 63 for 2⁻³¹ ..= 2³¹ (code `f << 10` is 2^(f − 32)). Without
+    // branches (selects), so that a loop of them vectorises; `r` does not wrap for `l > 0`.
+    let r = l.to_bits().wrapping_add(1 << 12);
     let field = (r >> 23) as i32 - 95;
-    match field {
-        f if f < 1 => 0,
-        f if f > 63 => u16::MAX,
-        f => ((f as u16) << 10) | ((r >> 13) & 0x3ff) as u16,
+    let code = (((field.clamp(0, 63) as u32) << 10) | ((r >> 13) & 0x3ff)) as u16;
+    let code = if field > 63 { u16::MAX } else { code };
+    if (field < 1) | l.is_nan() | (l <= 0.0) {
+        0
+    } else {
+        code
     }
 }
 
@@ -151,19 +151,40 @@ fn level_pass(knots: &[Knot], m: usize) -> (Vec<u8>, Vec<u16>, bool) {
         .enumerate()
         .map(|(c, ((k, l), len))| {
             // The knot before the task's first (none before knot 0: a NaN length codes 0).
-            let mut before = if c == 0 { f32::NAN } else { knots[c * LEVEL_CHUNK - 1].t };
-            let mut exact = true;
-            for ((k, l), len) in k.iter().zip(l).zip(len) {
-                let v = level_of(k.s, m) as u8;
-                exact &= k.s == level_scalar(v, m);
-                *l = v;
-                *len = length_code(k.t - before);
-                before = k.t;
+            let before = if c == 0 { f32::NAN } else { knots[c * LEVEL_CHUNK - 1].t };
+            #[cfg(target_arch = "x86_64")]
+            if crate::lanes::avx2() {
+                // SAFETY: the CPU has AVX2.
+                return unsafe { level_chunk_avx2(k, before, m, l, len) };
             }
-            exact
+            level_chunk(k, before, m, l, len)
         })
         .reduce(|| true, |a, b| a && b);
     (lv, lengths, exact)
+}
+
+/// [`level_pass`] over one task's knots `k` (`before`: the knot before the first's depth)
+/// into its levels `l` and length codes `len`: whether every scalar is on its level. Knot
+/// by knot with nothing carried from one to the next but that conjunction, so that the loop
+/// vectorises.
+#[inline(always)]
+fn level_chunk(k: &[Knot], before: f32, m: usize, l: &mut [u8], len: &mut [u16]) -> bool {
+    let (l, len) = (&mut l[..k.len()], &mut len[..k.len()]);
+    let mut exact = true;
+    for x in 0..k.len() {
+        let v = level_of(k[x].s, m) as u8;
+        exact &= k[x].s == level_scalar(v, m);
+        l[x] = v;
+        len[x] = length_code(k[x].t - if x == 0 { before } else { k[x - 1].t });
+    }
+    exact
+}
+
+/// [`level_chunk`] compiled for AVX2: the same operations, eight knots a vector.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn level_chunk_avx2(k: &[Knot], before: f32, m: usize, l: &mut [u8], len: &mut [u16]) -> bool {
+    level_chunk(k, before, m, l, len)
 }
 
 /// A borrowed [`KnotLevels`], as a [`crate::render::PriView`] holds it.
