@@ -60,12 +60,7 @@ pub(super) fn run<A: FastPaths, P: OutPixel>(
                     }
                     continue;
                 }
-                let n: &[u32; 16] = counts[p..p + 16].try_into().expect("16 counts");
-                let r: &[[u8; 2]; 16] = lv.pixels[p..p + 16].try_into().expect("16 ranges");
-                let v: &[[f32; 2]; 16] = mm.values[p..p + 16].try_into().expect("16 pairs");
-                let (none, empty) = (no_knots16(n), empty16(v));
-                let clear_px = none & empty;
-                let blank_px = !none & !empty & !clear.not_clear_ranges(r) & 0xffff;
+                let (clear_px, blank_px) = classify16(counts, lv.pixels, &mm.values, &clear, p);
                 for (j, o) in o16.iter_mut().enumerate() {
                     *o = if clear_px >> j & 1 == 1 {
                         P::CLEAR
@@ -131,12 +126,7 @@ pub(super) fn run_lanes<A: FastPaths, P: OutPixel>(
                 let blank = P::from_rgba(blank);
                 for (c, o) in pixels.chunks_exact_mut(16).enumerate() {
                     let p = t * task + 16 * c;
-                    let n: &[u32; 16] = counts[p..p + 16].try_into().expect("16 counts");
-                    let r: &[[u8; 2]; 16] = lv.pixels[p..p + 16].try_into().expect("16 ranges");
-                    let v: &[[f32; 2]; 16] = mm.values[p..p + 16].try_into().expect("16 pairs");
-                    let (none, empty) = (no_knots16(n), empty16(v));
-                    let clear_px = none & empty;
-                    let blank_px = !none & !empty & !clear.not_clear_ranges(r) & 0xffff;
+                    let (clear_px, blank_px) = classify16(counts, lv.pixels, &mm.values, &clear, p);
                     for (j, o) in o.iter_mut().enumerate() {
                         if clear_px >> j & 1 == 1 {
                             *o = P::CLEAR;
@@ -202,6 +192,18 @@ pub(super) fn run_lanes<A: FastPaths, P: OutPixel>(
             }
         },
     );
+}
+
+/// Pixels `p .. p + 16` sorted out at once on their knot counts, MM pairs and level ranges:
+/// the bits of those clear (no knots, an empty pair) and of those blank (knots, and a range
+/// `clear` leaves clear).
+#[inline(always)]
+fn classify16(counts: &[u32], ranges: &[[u8; 2]], pairs: &[[f32; 2]], clear: &ClearMask16, p: usize) -> (u32, u32) {
+    let n: &[u32; 16] = counts[p..p + 16].try_into().expect("16 counts");
+    let r: &[[u8; 2]; 16] = ranges[p..p + 16].try_into().expect("16 ranges");
+    let v: &[[f32; 2]; 16] = pairs[p..p + 16].try_into().expect("16 pairs");
+    let (none, empty) = (no_knots16(n), empty16(v));
+    (none & empty, !none & !empty & !clear.not_clear_ranges(r) & 0xffff)
 }
 
 /// Of 16 knot counts, those of none (bit `j` for `c[j]`).
