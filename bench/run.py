@@ -22,6 +22,10 @@ Figures (bench/README.md maps each to what it measures):
              after the same TF edit (MIP vs MIP, composite vs the other modes), on 8-bit
              (lidc_chest_ct, embryo) and 16-bit stores (headsq_ct int16, embryo ×257,
              viscous_fingers float32).
+  preint     emission_absorption after a TF edit by each representation of the
+             pre-integration (level-pair table on 256 levels, 2D table on the stored scalars
+             at 256² and 1024², Riemann sum, exact integral): time and the error each adds
+             against the exact integral, on the tfedit stores at 512².
   decode     a stored view's decode to a renderable sample at 512² and 1024² (8- and 16-bit
              stores); off-sample frames with the slabs made and kept, against VTK.
   modes      fidelity of every mode against the oracle (max, p99, PSNR) at ε = 0.005 and
@@ -386,6 +390,52 @@ def bench_tfedit(args, vtk_python):
                     rows.append(row)
                     print(f"tfedit {name} {n}² {mode}: ours {row['ours_s'] * 1e3:.2f} ms (float32 {row['ours_f32_s'] * 1e3:.2f} ms)"
                           + (f", VTK {vmode} {row['vtk_s'] * 1e3:.0f} ms, {row['speedup']:.1f}× faster" if vmode in peer else ""), flush=True)
+    return rows
+
+
+#: The representations of emission–absorption measured by `bench_preint`: (name, render options).
+PREINT = [
+    ("level-pair table, 256 levels (default)", {}),
+    ("2D table on the stored scalars, 256²", {"exact_scalars": True, "preint_px": 256}),
+    ("2D table on the stored scalars, 1024²", {"exact_scalars": True, "preint_px": 1024}),
+    ("Riemann sum on the stored scalars", {"exact_scalars": True, "integrator": "riemann"}),
+    ("exact integral on the stored scalars (reference)", {"exact_scalars": True, "integrator": "exact"}),
+]
+
+
+def bench_preint(args):
+    """emission_absorption after a TF edit by each representation of the pre-integration
+    (`PREINT`), on the tfedit stores as they hold their views (8-bit, 16-bit, float): the time
+    of a TF edit and the error each adds against the exact integral of the stored splines."""
+    rows = []
+    n = 512
+    with tempfile.TemporaryDirectory() as tmp:
+        for entry in TFEDIT:
+            name = entry[0]
+            src, data, vol, tf, raw, vtk_dtype = _tfedit_volume(Path(tmp), entry)
+            bits = 8 if np.dtype(src.dtype) == np.uint8 and entry[4] == 1 else 16
+            cam = level0_views(vol, n, 1)[0]
+            r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
+            q = Quantiser(bits, 0.5 * min(src.spacing) / 8, "<u4")
+            quant = lambda k: np.stack([k[:, 0], q.decode_s(q.encode_s(k[:, 1]))], 1) if k.size else k  # noqa: E731
+            sample = _core.ViewSample(q.decode_mm(q.encode_mm(r["mm"])), ls_counts=r["ls_counts"], ls_knots=quant(r["ls_knots"]),
+                                      rls_counts=r["rls_counts"], rls_knots=quant(r["rls_knots"]), rls_run_start=r["rls_run_start"],
+                                      tile_px=64, diameter=2 * cam["radius"], levels=1 << bits)
+            del r
+            images, times = {}, {}
+            for _ in range(args.repeats):
+                for label, opts in PREINT:
+                    t0 = time.perf_counter()
+                    e = _edited(tf, 1)
+                    img = sample.render("emission_absorption", e.core, **opts)
+                    times[label] = min(times.get(label, float("inf")), time.perf_counter() - t0)
+                    images[label] = img
+            ref = images[PREINT[-1][0]]
+            for label, _ in PREINT:
+                d = np.abs(images[label].astype(np.float64) - ref) * 255
+                rows.append({"dataset": name, "scalar_bits": bits, "image_px": n, "representation": label, "edit_s": times[label],
+                             "max_255": float(d.max()), "p99_255": float(np.percentile(d, 99))})
+                print(f"preint {name} {n}² {label}: {times[label] * 1e3:.1f} ms, max {d.max():.2f}/255", flush=True)
     return rows
 
 
@@ -844,7 +894,7 @@ def machine():
 
 # The summary's sections, in order, by the result they show and their title's start.
 SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
-            ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
+            ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("preint", "## Emission–absorption representations"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
             ("offsample", "## Views between the samples"), ("web", "## The browser client")]
 
 
@@ -994,6 +1044,16 @@ def write_summary(res, kept=None):
             L.append(f"| {r.get('dataset', 'lidc_chest_ct')} | {r.get('scalar_bits', 8)} | {r['image_px']} | {r.get('knots', 0) / 1e6:.1f} M | {r['mode']} | {r['ours_s'] * 1e3:.2f} | {r.get('ours_f32_s', nan) * 1e3:.2f} | {r.get('vtk_s', nan) * 1e3:.0f} | "
                      f"{r.get('speedup', nan):.1f}× | {r.get('speedup_f32', nan):.1f}× |")
         L.append("")
+    if res.get("preint"):
+        L += ["## Emission–absorption representations after a TF edit", "",
+              "emission_absorption on one level-0 view per tfedit store at 512² (8-bit, 16-bit and float stores as they hold their views, ε = 0.005, TF `ct_bone`, `hot` on viscous_fingers), "
+              "by each representation of the pre-integration: the level-pair table on 256 levels (the default fast path; scalars on their nearest of 256 levels), "
+              "the 2D pre-integration table read bilinearly on the stored scalars (`exact_scalars=True`, `preint_px` 256 or 1024), the Riemann sum, and the exact integral of the stored splines, "
+              "the reference for the error columns (float32 RGBA, in /255). Time: compile the edited TF, build the tables and render, through the Python binding, best of `--repeats`.", "",
+              "| store | bits | representation | TF edit (ms) | max error (/255) | p99 error (/255) |", "|---|---|---|---|---|---|"]
+        for r in res["preint"]:
+            L.append(f"| {r['dataset']} | {r['scalar_bits']} | {r['representation']} | {r['edit_s'] * 1e3:.1f} | {r['max_255']:.2f} | {r['p99_255']:.2f} |")
+        L.append("")
     if res.get("decode"):
         dec = res["decode"]
         L += ["## A new view: decode and off-sample frames", "",
@@ -1062,7 +1122,7 @@ def write_summary(res, kept=None):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "decode", "modes", "offsample", "web"), action="append")
+    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--modes-px", type=int, default=128)
@@ -1078,7 +1138,7 @@ def main():
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     args = ap.parse_args()
-    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "decode", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -1107,6 +1167,8 @@ def main():
         res["tables"] = bench_tables(args)
     if "tfedit" in only:
         res["tfedit"] = bench_tfedit(args, args.vtk_python)
+    if "preint" in only:
+        res["preint"] = bench_preint(args)
     if "decode" in only:
         res["decode"] = bench_decode(args, args.vtk_python)
     if "modes" in only:
