@@ -223,13 +223,13 @@ unsafe fn fill_batch<const W: usize, L: Lanes<W>>(
 /// [`crate::tf::levels::exp_neg`] in every lane: the same operations (inputs are not NaN).
 #[inline(always)]
 unsafe fn exp_neg<const W: usize, L: Lanes<W>>(x: L::F) -> L::F {
-    const C: [f32; 6] = crate::tf::levels::EXP_NEG_POLY;
+    const C: [f32; 5] = crate::tf::levels::EXP_NEG_POLY;
     let c = L::min(L::max(x, L::splat(0.0)), L::splat(87.0));
     let y = L::mul(L::neg(c), L::splat(std::f32::consts::LOG2_E));
     let n = L::floor(L::add(y, L::splat(0.5)));
     let f = L::sub(y, n);
-    let mut p = L::mul(f, L::splat(C[5]));
-    for k in (0..5).rev() {
+    let mut p = L::mul(f, L::splat(C[4]));
+    for k in (0..4).rev() {
         p = L::mul(f, L::add(L::splat(C[k]), p));
     }
     L::mul(L::add(L::splat(1.0), p), L::pow2(n))

@@ -727,28 +727,25 @@ impl LevelsReaching {
     }
 }
 
-/// [`exp_neg`]'s polynomial for `2^f − 1` (over `f`), lowest degree first.
-pub const EXP_NEG_POLY: [f32; 6] = [
-    std::f32::consts::LN_2,
-    0.240_226_5,
-    0.055_504_11,
-    0.009_618_129,
-    0.001_333_355_8,
-    0.000_154_035_3,
-];
+/// [`exp_neg`]'s polynomial for `2^f − 1` (over `f`), lowest degree first: degree 5, fitted
+/// for the relative error of `2^f` on `|f| ≤ 1/2` (below 1e-7 before rounding; evaluated in
+/// single precision within 2e-7, as close as the degree-6 one it replaced). The first is near
+/// ln 2 but fitted with the others: ln 2 itself would raise the error to 3e-7.
+#[allow(clippy::approx_constant)]
+pub const EXP_NEG_POLY: [f32; 5] = [0.693_147, 0.240_222_42, 0.055_507_34, 0.009_671_46, 0.001_326_46];
 
 /// `exp(−x)` for `x ≥ 0` in single precision (relative error below 3e-7 + 1e-7·x, the second
 /// term the rounding of `x · log2 e`), without branches, so
 /// that a loop over an array of them runs four to a vector instruction: `2^(−x·log2 e)` as a
-/// power of two times a degree-6 polynomial for `2^f`, `|f| ≤ 1/2`. Past `x = 87` it is
+/// power of two times a degree-5 polynomial for `2^f`, `|f| ≤ 1/2`. Past `x = 87` it is
 /// `exp(−87)`, which no image can tell from 0.
 #[inline(always)]
 pub fn exp_neg(x: f32) -> f32 {
-    const C: [f32; 6] = EXP_NEG_POLY;
+    const C: [f32; 5] = EXP_NEG_POLY;
     let y = -(x.clamp(0.0, 87.0)) * std::f32::consts::LOG2_E;
     let n = (y + 0.5).floor();
     let f = y - n;
-    let p = 1.0 + f * (C[0] + f * (C[1] + f * (C[2] + f * (C[3] + f * (C[4] + f * C[5])))));
+    let p = 1.0 + f * (C[0] + f * (C[1] + f * (C[2] + f * (C[3] + f * C[4]))));
     // `2^n` from its exponent bits: `n + 127` is an integer in [2, 127], so `n + 127 + 2^23`
     // holds it exactly in its mantissa bits (no float-to-int conversion, which would not
     // vectorise).
