@@ -29,6 +29,7 @@ fn simd() -> &'static str {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    threads::init();
     // `PIXELRAY_SIMD=scalar|avx2|avx512` forces a narrower path (every path equals the scalar
     // reference; this runs each on a CPU that has a wider one).
     if let Ok(v) = std::env::var("PIXELRAY_SIMD") {
