@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 use rayon::prelude::*;
 
 use crate::error::value_error;
+
 /// Decode zstd frame `frames[i]` into bytes `[offset, offset + length)` of `dests[d]` for
 /// `places[i] = (d, offset, length)` (`dests`: writable, contiguous `uint8` arrays; the
 /// places of one array must not overlap). The indexes of the frames that are not one zstd

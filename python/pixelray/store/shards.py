@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +39,7 @@ from zarr.core.buffer import default_buffer_prototype
 from zarr.core.dtype import parse_dtype
 from zarr.core.metadata.v3 import ArrayV3Metadata
 
+from .. import _core
 from ..errors import PixelrayError
 
 #: An empty inner chunk's offset and length in a shard index.
@@ -224,13 +224,11 @@ def read_arrays(paths: list[Path]) -> list[np.ndarray]:
     all their chunks decoded together on the core's threads without the GIL
     (`_core.zstd_decode_into`): a whole chunk that is one run of its array straight into its
     place, any other (an edge chunk, a tile of a 2-D array) into a buffer copied in after."""
-    from .. import _core
-
     plans = [_plan(Path(p)) for p in paths]
     frames: list[memoryview] = []
     places: list[tuple[int, int, int]] = []
     dests: list[np.ndarray] = []
-    what: list[str] = []
+    what: list[tuple[Path, tuple[int, ...], int]] = []  # per frame, for the error
     copies: list[tuple[np.ndarray, tuple[slice, ...], np.ndarray, np.dtype, tuple[int, ...]]] = []
     for out, path, dtype, stored, chunks in plans:
         flat = out.reshape(-1).view(np.uint8) if out.size else None
@@ -240,7 +238,7 @@ def read_arrays(paths: list[Path]) -> list[np.ndarray]:
         for corner, block, body in chunks:
             frames.append(_unchecked(body, f"{path} chunk at {corner}"))
             want = int(np.prod(block)) * stored.itemsize
-            what.append(f"{path}: chunk at {corner} does not decode to {want} bytes")
+            what.append((path, corner, want))
             sel = tuple(slice(c, min(c + b, n)) for c, b, n in zip(corner, block, out.shape))
             dest = out[sel]
             if flat is not None and dest.shape == tuple(block) and dest.flags.c_contiguous and dtype == stored:
@@ -252,7 +250,8 @@ def read_arrays(paths: list[Path]) -> list[np.ndarray]:
                 copies.append((out, sel, buf, stored, block))
     bad = _core.zstd_decode_into(frames, dests, places)
     if bad:
-        raise ChunkError(what[bad[0]])
+        path, corner, want = what[bad[0]]
+        raise ChunkError(f"{path}: chunk at {corner} does not decode to {want} bytes")
     for out, sel, buf, stored, block in copies:
         out[sel] = buf.view(stored).reshape(block)[tuple(slice(0, x.stop - x.start) for x in sel)]
     return [p[0] for p in plans]
