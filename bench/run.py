@@ -580,11 +580,17 @@ def bench_web(args):
     stores.mkdir()
     src = pixelray.open_volume(DATA / f, spacing=spacing)
     pixelray.build(src, out=stores / name, level=0, image_px=512, epsilon=0.005, progress=False)
+    # A 16-bit copy (×257) for the view decode in the worker: 16-bit codes, about twice the bytes.
+    raw16 = work / f.replace(name, f"{name}_x257").replace("_uint8.raw", "_uint16.raw")
+    (np.fromfile(DATA / f, "<u1").astype("<u2") * np.uint16(257)).tofile(raw16)
+    pixelray.build(pixelray.open_volume(raw16, spacing=spacing), out=stores / f"{name}_u16",
+                   level=0, image_px=512, epsilon=0.005, progress=False)
     from pixelray.server import Served
 
     out = work / "web.json"
     with Served(stores) as fast, Served(stores, "--throttle", "50,40") as slow:
-        subprocess.run(["node", str(ROOT / "bench" / "web_bench.mjs"), "--url", fast, "--throttled-url", slow, "--out", str(out)],
+        subprocess.run(["node", str(ROOT / "bench" / "web_bench.mjs"), "--url", fast, "--throttled-url", slow, "--out", str(out),
+                        "--decode-stores", f"{name},{name}_u16"],
                        check=True, capture_output=True, text=True, timeout=1200)
     res = json.loads(out.read_text())
     # The CPU reference on the same view and TF (the client samples the TF at 1,024 entries).
@@ -606,7 +612,7 @@ def bench_web(args):
     # Static bytes of the client a first visit loads (page, app and worker scripts, the zstd decoder).
     dist = ROOT / "web" / "dist"
     static = (dist / "index.html").stat().st_size + sum(p.stat().st_size for p in (dist / "assets").glob("*.js")
-                                                        if p.name.startswith(("index-", "mm-", "fetch.worker-", "zstd-", "chunk-")))
+                                                        if p.name.startswith(("index-", "fetch.worker-", "zstd.worker-", "zstddec-", "chunk-")))
     res["static_bytes"] = static
     for key in ("loopback", "throttled"):
         best = min(r["first_image_ms"] for r in res[key])
@@ -614,6 +620,9 @@ def bench_web(args):
               f"{res[key][0]['data_bytes_at_first_image'] / 1e3:.0f} kB store data + {static / 1e3:.0f} kB client", flush=True)
     print(f"web GPU bytes per view: {res['view_bytes']}", flush=True)
     print(f"web between samples: {res.get('between')}", flush=True)
+    for d in res.get("decode", []):
+        print(f"web decode {d['store']} view {d['view']}: {d['reply_ms']:.0f} ms to the decoded view ({d['fetch_ms']:.0f} ms to the last byte), "
+              f"{d['bytes'] / 1e6:.1f} MB, {d['knots'] / 1e6:.2f} M knots", flush=True)
     shutil.rmtree(work, ignore_errors=True)
     return res
 
@@ -1108,6 +1117,15 @@ def write_summary(res, kept=None):
                   "| mode | on the sample (ms) | between samples (ms) | method |", "|---|---|---|---|"]
             for mode in ("emission_absorption", "mop"):
                 L.append(f"| {mode} | {b[mode]['on_sample_ms']:.1f} | {b[mode]['between_ms']:.1f} | {b[mode]['method']} |")
+        if w.get("decode"):
+            L += ["", "A new view in the worker (512², level 0, views 0, 4 and 8, loopback, best of 3 after a warm-up): from the request to the decoded "
+                  "view (MM-PRI and LS-PRI knots, as the renderers take them) and to the last file's arrival; the zstd frames decode on the worker's "
+                  "pool (one decoder per core, zstddec's WebAssembly libzstd), the knots in the fetch worker:", "",
+                  "| store | bits | view | MB fetched | knots | to the last byte (ms) | decoded (ms) | after the last byte (ms) |", "|---|---|---|---|---|---|---|---|"]
+            for d in w["decode"]:
+                bits = 16 if d["store"].endswith("_u16") else 8
+                L.append(f"| {d['store']} | {bits} | {d['view']} | {d['bytes'] / 1e6:.1f} | {d['knots'] / 1e6:.2f} M | {d['fetch_ms']:.0f} | "
+                         f"{d['reply_ms']:.0f} | {d['reply_ms'] - d['fetch_ms']:.0f} |")
         vb = w["view_bytes"]
         L += ["", f"GPU bytes per cached view ({vb.get('knots', 0):,} LS knots): MM-PRI texture {vb['mm']:,}; compact 2D knot texture + index "
               f"{vb.get('compact', 0):,}; tiled 2D texture stack (16² tiles, empty tiles removed) + index {vb.get('tiled', 0):,}.", ""]

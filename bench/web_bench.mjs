@@ -1,7 +1,8 @@
 // Browser figures for `make bench` (bench/run.py --only web starts the servers and calls this):
 //   node bench/web_bench.mjs --url URL --throttled-url URL --out FILE.json
 // time to first image and bytes fetched (loopback, and through the server's simulated link), the frame
-// time of every mode in SwiftShader, and GPU bytes per view for each texture layout.
+// time of every mode in SwiftShader, GPU bytes per view for each texture layout, and a new view's decode in
+// the worker for each store of --decode-stores.
 import { readFileSync, writeFileSync, mkdtempSync } from "node:fs";
 import { join } from "node:path";
 import { tmpdir } from "node:os";
@@ -74,6 +75,19 @@ try {
     out.between[mode] = { on_sample_ms: onSample, method, between_ms: await page.evaluate(() => window.__pixelray.timeFrame(3)) };
   }
   await page.close();
+  // A new view's decode in the worker, per store: request → decoded view, best of 3 after a warm-up.
+  out.decode = [];
+  for (const store of (arg("decode-stores") ?? "").split(",").filter(Boolean)) {
+    const p = await ctx.newPage();
+    await p.goto(new URL(`#dataset=${store}&mode=mip&tf=ct_bone`, arg("url")).href);
+    await p.waitForFunction(() => window.__pixelray && window.__pixelray.shownView() >= 0, null, { timeout: 120000 });
+    for (const view of [0, 4, 8]) {
+      const runs = (await p.evaluate((id) => window.__pixelray.timeDecode(id, 4), view)).slice(1);
+      const best = runs.reduce((a, r) => (r.reply_ms < a.reply_ms ? r : a));
+      out.decode.push({ store, view, ...best, runs: runs.map((r) => r.reply_ms) });
+    }
+    await p.close();
+  }
 } finally {
   await ctx.close();
 }

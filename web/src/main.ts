@@ -643,6 +643,28 @@ async function start() {
       return best;
     },
     method: () => method,
+    /** Fetch and decode view `id` (MM + LS-PRI) in a fresh worker, `reps` times: each run's times (ms)
+     * from the request to the reply, in the worker, and to the last file's arrival. */
+    timeDecode: async (id: number, reps: number) => {
+      const w = new Worker(new URL("./worker/fetch.worker.ts", import.meta.url), { type: "module" });
+      const runs: Record<string, number>[] = [];
+      try {
+        for (let i = 0; i < reps; i++) {
+          const t0 = performance.now();
+          const rep = await new Promise<FetchReply>((res) => {
+            w.onmessage = (e: MessageEvent<FetchReply>) => { if (!("progress" in e.data)) res(e.data); };
+            w.postMessage(Object.freeze({ seq: i, storeUrl: ds.url, manifest: m, viewId: id, splines: true }) satisfies FetchRequest);
+          });
+          if ("progress" in rep) continue;
+          if (!rep.ok) throw new Error(rep.error);
+          if ("ortho3" in rep) throw new Error("an ortho3 reply to a view request");
+          runs.push({ reply_ms: performance.now() - t0, worker_ms: rep.ms, fetch_ms: rep.fetchMs, bytes: rep.bytes, knots: (rep.splines?.knots.length ?? 0) / 2 });
+        }
+      } finally {
+        w.terminate();
+      }
+      return runs;
+    },
     frames: () => frames,
     camera: () => ({ direction: dir, up: defaultUp(dir) }),
     ortho3Ready: () => o3 !== null,

@@ -32,22 +32,82 @@ export function decodeSplines(n: number, tile: number, counts: ArrayLike<number>
  * (first knot, count) in pixel order. */
 export function decodeKnots(order: ArrayLike<number>, counts: ArrayLike<number>, tCodes: ArrayLike<number>, sCodes: ArrayLike<number>,
                             tUnit: number, sScale: number): { knots: Float32Array; index: Uint32Array } {
-  const index = new Uint32Array(order.length * 2);
-  const knots = new Float32Array(tCodes.length * 2);
-  let k = 0;
-  for (let i = 0; i < order.length; i++) {
-    const p = order[i];
-    const c = counts[p];
-    index[2 * p] = k;
-    index[2 * p + 1] = c;
-    let code = 0;
-    for (let j = 0; j < c; j++, k++) {
-      code = j === 0 ? tCodes[k] : code + tCodes[k];
-      knots[2 * k] = Math.fround(code * tUnit);
-      knots[2 * k + 1] = Math.fround(Math.fround(sCodes[k]) * Math.fround(sScale));
+  const ks = new KnotStream(order, counts, tCodes.length, tUnit, sScale);
+  ks.depths(0, tCodes);
+  ks.scalars(0, sCodes);
+  return { knots: ks.knots, index: ks.index };
+}
+
+/** `decodeKnots` a chunk of codes at a time, so that a view's knots decode while its later
+ * chunks are still being decompressed: scalar chunks in any order, depth chunks in knot order
+ * (a pixel's depth codes run on across a chunk's end). */
+export class KnotStream {
+  /** (t, s) per knot, in storage order. */
+  readonly knots: Float32Array;
+  /** Per pixel, row-major: first knot, count. */
+  readonly index: Uint32Array;
+  /** First knot of each pixel in storage order, then the total. */
+  private readonly starts: Uint32Array;
+  private readonly scale: number;
+  private next = 0;
+  private pixel = -1;
+  private code = 0;
+
+  constructor(order: ArrayLike<number>, counts: ArrayLike<number>, readonly total: number, private readonly tUnit: number, sScale: number) {
+    const np = order.length;
+    this.index = new Uint32Array(np * 2);
+    this.starts = new Uint32Array(np + 1);
+    let k = 0;
+    for (let i = 0; i < np; i++) {
+      const p = order[i];
+      const c = counts[p];
+      this.starts[i] = k;
+      this.index[2 * p] = k;
+      this.index[2 * p + 1] = c;
+      k += c;
     }
+    this.starts[np] = k;
+    if (k !== total) throw new Error(`the view's knot counts add up to ${k} knots but its knot arrays hold ${total}: the store is corrupt`);
+    this.knots = new Float32Array(total * 2);
+    // A Float32Array store rounds to f32, and the f64 product of two f32 values is exact, so
+    // `code × scale` stored here is the core's f32 product `f32(code) × f32(scale)` bit for bit.
+    this.scale = Math.fround(sScale);
   }
-  return { knots, index };
+
+  /** Scalar codes of knots k0, k0 + 1, …; codes past the last knot (a chunk's padding) are ignored. */
+  scalars(k0: number, codes: ArrayLike<number>): void {
+    const end = Math.min(this.total, k0 + codes.length);
+    const knots = this.knots;
+    const scale = this.scale;
+    for (let k = k0; k < end; k++) knots[2 * k + 1] = codes[k - k0] * scale;
+  }
+
+  /** Depth codes of knots k0, k0 + 1, …, where k0 is the first knot not yet given a depth. */
+  depths(k0: number, codes: ArrayLike<number>): void {
+    if (k0 !== this.next) throw new Error(`depth codes from knot ${k0}, expected ${this.next}`);
+    const end = Math.min(this.total, k0 + codes.length);
+    const { knots, starts, tUnit } = this;
+    let { pixel, code } = this;
+    let pixelEnd = pixel < 0 ? 0 : starts[pixel + 1];
+    let k = k0;
+    while (k < end) {
+      if (k === pixelEnd) {
+        do {
+          pixel++;
+          pixelEnd = starts[pixel + 1];
+        } while (pixelEnd === k);
+        code = 0;
+      }
+      const stop = Math.min(pixelEnd, end);
+      for (; k < stop; k++) {
+        code += codes[k - k0];
+        knots[2 * k] = code * tUnit;
+      }
+    }
+    this.next = end;
+    this.pixel = pixel;
+    this.code = code;
+  }
 }
 
 /** Splines from already-decoded counts (N×N) and tile-major knots (K×2), as the goldens hold them. */

@@ -130,24 +130,34 @@ function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () =
     },
   };
   const root = zarr.root(store);
+  const open = (path: string) => zarr.open.v3(root.resolve(path), { kind: "array" });
   const read = async (path: string) => {
-    const arr = await zarr.open.v3(root.resolve(path), { kind: "array" });
+    const arr = await open(path);
     return { arr, chunk: await zarr.get(arr) };
   };
-  return { counter, read };
+  return { counter, read, open };
 }
 
-/** A view's LS-PRI decoded into the knot + index layout. */
+/** A view's LS-PRI decoded into the knot + index layout. The knot arrays are read an inner
+ * chunk at a time, each chunk's knots decoded as soon as it is decompressed (the frames
+ * decompress on the zstd pool meanwhile). */
 export async function readSplines(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ splines: import("./splines").Splines; bytes: number }> {
-  const { decodeSplines } = await import("./splines");
-  const { counter, read } = viewReader(storeUrl, onProgress);
+  const { KnotStream, tileOrder } = await import("./splines");
+  const { counter, read, open } = viewReader(storeUrl, onProgress);
   const key = viewPath(id);
-  const [c, t, s] = await Promise.all([read(`${key}/ls_counts`), read(`${key}/ls_t`), read(`${key}/ls_s`)]);
+  const [c, t, s] = await Promise.all([read(`${key}/ls_counts`), open(`${key}/ls_t`), open(`${key}/ls_s`)]);
   const n = c.arr.shape[0];
+  const total = t.shape[0];
+  if (s.shape[0] !== total) throw new Error(`${key}: ls_t holds ${total} knots but ls_s ${s.shape[0]}: the store is corrupt`);
   const q = m.quantisation as unknown as { t_quantum: number; scalar_scale: number };
-  const splines = decodeSplines(n, m.build.tile_px, c.chunk.data as ArrayLike<number>, t.chunk.data as ArrayLike<number>,
-                                s.chunk.data as ArrayLike<number>, q.t_quantum, q.scalar_scale);
-  return { splines, bytes: counter.bytes };
+  const ks = new KnotStream(tileOrder(n, m.build.tile_px), c.chunk.data as ArrayLike<number>, total, q.t_quantum, q.scalar_scale);
+  const chunks = (a: zarr.Array<zarr.DataType, zarr.Readable>) => Array.from({ length: Math.ceil(total / a.chunks[0]) }, (_, j) => ({
+    k0: j * a.chunks[0], data: a.getChunk([j]).then((ch) => ch.data as ArrayLike<number>) }));
+  const scalars = chunks(s).map(({ k0, data }) => data.then((d) => ks.scalars(k0, d)));
+  let depths = Promise.resolve();
+  for (const { k0, data } of chunks(t)) depths = Promise.all([data, depths]).then(([d]) => ks.depths(k0, d));
+  await Promise.all([...scalars, depths]);
+  return { splines: { n, knots: ks.knots, index: ks.index }, bytes: counter.bytes };
 }
 
 /** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that

@@ -1,6 +1,7 @@
 // Fetch and decode view samples off the main thread. Requests are frozen objects that can be
 // logged and replayed: {seq, storeUrl, manifest, viewId}; replies carry the decoded MM-PRI.
 import { readMm, readOrtho3, readSplines, type Manifest } from "../api/store";
+import { localDecoder, poolSize, useZstd, ZstdPool } from "./zstd";
 import type { Splines } from "../api/splines";
 import type { AxisPri } from "../renderers/ortho3";
 
@@ -16,18 +17,26 @@ export interface FetchRequest {
 }
 export type FetchReply =
   | { seq: number; viewId: number; progress: number }
-  | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines }
+  /** `ms`: the worker's time from the request to the decoded view; `fetchMs`: to the last file's arrival. */
+  | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines; ms: number; fetchMs: number }
   | { seq: number; viewId: number; ok: false; error: string }
   | { seq: number; viewId: -1; ok: true; ortho3: AxisPri[]; bytes: number };
 
-// Load the zstd decoder now, in parallel with the page's API calls, not at the first chunk.
-const decoderReady = import("numcodecs/zstd").catch(() => undefined);
-
+// A view's zstd frames decode on a pool of workers, one per core (in this thread where a worker
+// cannot start workers); the decoders load now, in parallel with the page's API calls.
+const pool = poolSize() > 0 ? new ZstdPool(poolSize()) : null;
+useZstd(pool);
+const decoderReady = pool ? Promise.resolve() : localDecoder().then(() => undefined, () => undefined);
 self.onmessage = async (e: MessageEvent<FetchRequest>) => {
   const r = Object.freeze(e.data);
   await decoderReady;
+  const t0 = performance.now();
   let base = 0;
-  const progress = (b: number) => (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, progress: base + b } satisfies FetchReply);
+  let lastFile = t0;
+  const progress = (b: number) => {
+    lastFile = performance.now();
+    (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, progress: base + b } satisfies FetchReply);
+  };
   try {
     if (r.ortho3) {
       const { axes, bytes } = await readOrtho3(r.storeUrl, r.manifest, progress);
@@ -46,7 +55,8 @@ self.onmessage = async (e: MessageEvent<FetchRequest>) => {
       total += s.bytes;
       transfer.push(splines.knots.buffer as ArrayBuffer, splines.index.buffer as ArrayBuffer);
     }
-    const reply: FetchReply = { seq: r.seq, viewId: r.viewId, ok: true, mm, n, bytes: total, splines };
+    const reply: FetchReply = { seq: r.seq, viewId: r.viewId, ok: true, mm, n, bytes: total, splines,
+      ms: performance.now() - t0, fetchMs: lastFile - t0 };
     (self as unknown as Worker).postMessage(reply, transfer);
   } catch (err) {
     // zarrita wraps codec errors; the cause says what is wrong (e.g. a failed checksum).

@@ -1,0 +1,56 @@
+import { describe, expect, it } from "vitest";
+import { decodeKnots, KnotStream, tileOrder } from "./splines";
+
+describe("knot decoding (mirror of the core's decode: t delta codes × quantum, s codes × scale in f32)", () => {
+  it("gives every knot's f32 depth and scalar, pixels in storage order", () => {
+    const n = 5;
+    const order = tileOrder(n, 2);
+    const counts = new Uint16Array(n * n).map((_, p) => (p * 7) % 4);
+    const total = counts.reduce((a, c) => a + c, 0);
+    const t = new Uint16Array(total).map((_, k) => (k * 37) % 300 + 1);
+    const s = new Uint16Array(total).map((_, k) => (k * 40503) & 0xffff);
+    s[0] = 0xffff;
+    const quantum = 0.0123456789;
+    const scale = 1 / 65535.7;
+    const { knots, index } = decodeKnots(order, counts, t, s, quantum, scale);
+    let k = 0;
+    for (const p of order) {
+      expect(index[2 * p]).toBe(k);
+      expect(index[2 * p + 1]).toBe(counts[p]);
+      let code = 0;
+      for (let j = 0; j < counts[p]; j++, k++) {
+        code = j === 0 ? t[k] : code + t[k];
+        expect(knots[2 * k]).toBe(Math.fround(code * quantum));
+        expect(knots[2 * k + 1]).toBe(Math.fround(Math.fround(s[k]) * Math.fround(scale)));
+      }
+    }
+    expect(k).toBe(total);
+  });
+
+  it("decodes the same a chunk at a time: scalars in any order, depths across chunk ends and empty pixels", () => {
+    const n = 7;
+    const order = tileOrder(n, 4);
+    const counts = new Uint16Array(n * n).map((_, p) => (p % 5 === 0 ? 0 : (p * 13) % 9));
+    const total = counts.reduce((a, c) => a + c, 0);
+    const t = new Uint16Array(total).map((_, k) => (k * 101) % 700);
+    const s = new Uint8Array(total).map((_, k) => (k * 53) & 0xff);
+    const whole = decodeKnots(order, counts, t, s, 0.37, 1 / 255);
+    for (const chunk of [1, 3, 8, 64, total + 5]) {
+      const ks = new KnotStream(order, counts, total, 0.37, 1 / 255);
+      const starts = Array.from({ length: Math.ceil(total / chunk) }, (_, j) => j * chunk);
+      // The zarr chunk is padded past the last knot.
+      const piece = (a: ArrayLike<number>, k0: number) => Array.from({ length: chunk }, (_, i) => (k0 + i < total ? a[k0 + i] : 999));
+      for (const k0 of [...starts].reverse()) ks.scalars(k0, piece(s, k0));
+      for (const k0 of starts) ks.depths(k0, piece(t, k0));
+      expect(Array.from(ks.knots)).toEqual(Array.from(whole.knots));
+      expect(Array.from(ks.index)).toEqual(Array.from(whole.index));
+    }
+  });
+
+  it("refuses depth chunks out of order and counts that do not add up to the knots", () => {
+    const counts = [2, 0, 3];
+    const ks = new KnotStream([0, 1, 2], counts, 5, 1, 1);
+    expect(() => ks.depths(2, [1, 1, 1])).toThrow(/expected 0/);
+    expect(() => new KnotStream([0, 1, 2], counts, 6, 1, 1)).toThrow(/corrupt/);
+  });
+});
