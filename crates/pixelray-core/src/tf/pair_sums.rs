@@ -61,6 +61,11 @@ impl PairSums<1> {
     }
 }
 
+/// Pixels of at most this many knots take the scalar walk: on them, packing a window costs more
+/// than its few segments (a 1024² float-simulation view of five knots a pixel: emission 17 →
+/// 14 ms).
+const SHORT: usize = 9;
+
 /// Segments packed before they are summed, per batch.
 const BATCH: usize = 256;
 
@@ -99,8 +104,9 @@ pub(crate) fn segment<const C: usize>(g: &[[f32; C]], i: u8, j: u8, len: f32) ->
 /// `sums` in order (none pushed yet); with `lens` (none pushed yet), every segment's length
 /// pushed there too ([`PairSums::push_lengths`]). Both may go on past the pixel's knots (other
 /// pixels': read for the windows' clear tests and masked off). With the clear ranges as
-/// intervals (`iv`) 16 segments are tested at a time (with AVX2 those not clear are packed,
-/// then summed without a branch); else `clear` tests each segment.
+/// intervals (`iv`) 16 segments are tested at a time (with AVX2, on pixels of more than
+/// [`SHORT`] knots, those not clear are packed, then summed without a branch); else `clear`
+/// tests each segment.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sum_codes<const C: usize>(
     g: &[[f32; C]],
@@ -132,7 +138,7 @@ pub(crate) fn sum_codes<const C: usize>(
         return;
     };
     #[cfg(target_arch = "x86_64")]
-    if crate::lanes::avx2() && (C == 1 || C == 3) {
+    if crate::lanes::avx2() && (C == 1 || C == 3) && n > SHORT {
         // SAFETY: the CPU has AVX2 (asked above); `g` has an entry past every pair.
         unsafe { avx2::sum_windows(g, iv, lv, codes, n, sums, lens, scratch) };
         return;
