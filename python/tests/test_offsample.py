@@ -15,7 +15,7 @@ from pixelray.offsample import METHODS, nearest_views, render_view, shown
 from pixelray.tf import TransferFunction
 from pixelray.volume_io import load_normalised
 
-from conftest import real_stores, real_volume
+from conftest import DATA, REAL, real_stores, real_volume
 
 TOL = json.loads((Path(__file__).resolve().parents[2] / "testdata" / "method_tolerances.json").read_text())
 DATASETS = {"ct": "ct_bone", "sim": "hot"}
@@ -254,3 +254,52 @@ def test_ortho3_methods_need_an_ortho3_store(tmp_path, capsys):
     out = pixelray.build(src, out=tmp_path / "s.pri", level=0, image_px=16, progress=False)
     assert main(["render", str(out), "--direction", "0,0,1", "--method", "ortho3_axis", "--mode", "mip", "--out", str(tmp_path / "x.png")]) == 2
     assert "--ortho3" in capsys.readouterr().err
+
+
+def _box_distance(st, d, up, n):
+    """Per pixel of the camera along `d`, how far (in pixels) its ray passes outside the
+    volume's box (0 for a ray that meets it), from the camera's own geometry."""
+    vol = st.volume
+    cam = _core.camera(list(vol["dims"]), list(vol["spacing"]), list(d), up, n)
+    c, r, p = np.asarray(cam["center"]), cam["radius"], cam["pixel_size"]
+    ext = 2 * c
+    ix = (np.arange(n) + 0.5 - n / 2) * p
+    iy = (n / 2 - (np.arange(n) + 0.5)) * p
+    o = (c - r * np.asarray(cam["direction"]))[None, None] + ix[None, :, None] * np.asarray(cam["right"]) + iy[:, None, None] * np.asarray(cam["up"])
+    # The ray's points at fine steps over its whole depth: the smallest distance to the box.
+    ts = np.linspace(0, cam["depth"], 4 * n)
+    best = np.full((n, n), np.inf)
+    for t in ts:
+        q = o + t * np.asarray(cam["direction"])
+        out = np.maximum(np.maximum(-q, q - ext), 0)
+        best = np.minimum(best, np.linalg.norm(out, axis=-1))
+    return best / p
+
+
+@pytest.fixture(scope="module")
+def thin_store(tmp_path_factory):
+    """Six z-planes of the simulation: a thin slab, whose outline a view edge-on to it hugs."""
+    real_volume("sim")  # skips where the shared data is absent
+    data = np.fromfile(DATA / REAL["sim"][0], "<f4").reshape(64, 64, 64)
+    d = tmp_path_factory.mktemp("thin")
+    np.save(d / "thin.npy", np.ascontiguousarray(data[29:35]))
+    src = pixelray.open_volume(d / "thin.npy", spacing=(1.0, 1.0, 1.0))
+    return src, pixelray.open_store(pixelray.build(src, out=d / "s.pri", level=2, image_px=N, epsilon=0.005, progress=False))
+
+
+@pytest.mark.parametrize("method,mode", [("lsi", "emission_absorption")] + [("mm_slabs", m) for m in registry.MM_MODES])
+def test_a_warp_paints_nothing_where_the_rays_miss_the_volume(stores, thin_store, method, mode):
+    """A pixel whose ray misses the volume is background in a warp, as in the oracle: the
+    bilinear lookups of the slab images once painted up to 115/255 half a pixel to two pixels
+    past the outline of a thin slab seen nearly edge-on."""
+    cases = [(stores["ct"][1], "ct_bone", d) for d in _targets(stores["ct"][1])]
+    cases += [(thin_store[1], "hot", np.asarray(d) / np.linalg.norm(d)) for d in ([0.68, 0.74, 0.0], [0.62, 0.75, -0.22], [0.74, 0.68, -0.01])]
+    for st, tfname, d in cases:
+        up = list(_core.camera(list(st.volume["dims"]), list(st.volume["spacing"]), list(d), None, N)["up"])
+        miss = _box_distance(st, d, up, N) > 0.5
+        assert miss.sum() > N, "the target must show the box's outline"
+        for blend in (1, 3):
+            img = render_view(st, direction=d, up=up, method=method, mode=mode, tf=tfname, blend=blend)
+            painted = img[miss]
+            assert painted.max() == 0, (f"{method} {mode} along {np.round(d, 2)}, {blend} samples: {(painted[:, 3] > 0).sum()} pixels outside "
+                                        f"the volume painted, up to {painted.max() * 255:.1f}/255")

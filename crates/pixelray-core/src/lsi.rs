@@ -430,6 +430,11 @@ fn warp_one_lsi(lsi: &Lsi, src: &ViewCamera, dst: &ViewCamera) -> Vec<Rgba> {
         .into_par_iter()
         .map(|p| {
             let (ix, iy) = (p % n, p / n);
+            // A ray that misses the volume sees nothing (else the bilinear lookups of the
+            // slab images paint a pixel or two past its outline).
+            if dst.ray_interval(ix, iy).is_none() {
+                return [0.0; 4];
+            }
             let q = quad_hit(src, dst, ix, iy);
             // Slab quads are parallel and `cos > 0`: the slab order is the target's depth order.
             let mut acc = [0.0f32; 4];
@@ -642,6 +647,9 @@ fn warp_one_mm(renderer: &Renderer, mode: Mode, sl: &MmSlabs, src: &ViewCamera, 
         .into_par_iter()
         .map(|p| {
             let (ix, iy) = (p % n, p / n);
+            if dst.ray_interval(ix, iy).is_none() {
+                return [0.0; 4];
+            }
             let q = quad_hit(src, dst, ix, iy);
             let mut best: Option<Rgba> = None;
             for (j, &tm) in mids.iter().enumerate() {

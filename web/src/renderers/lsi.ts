@@ -8,6 +8,7 @@
 import fullVert from "../shaders/fullscreen.vert?raw";
 import warpVert from "../shaders/lsi_warp.vert?raw";
 import warpFrag from "../shaders/lsi_warp.frag?raw";
+import boxClip from "../shaders/box_clip.glsl?raw";
 import weightedFrag from "../shaders/weighted.frag?raw";
 import mmSlabFrag from "../shaders/mm_slab.frag?raw";
 import mmWarp from "../shaders/mm_slabs_warp.glsl?raw";
@@ -88,6 +89,7 @@ function setCamera(gl: WebGL2RenderingContext, p: WebGLProgram, b: VolumeBox, sr
   gl.uniform3fv(u("u_dd"), dst.direction);
   gl.uniform3fv(u("u_dr"), dst.right);
   gl.uniform3fv(u("u_du"), dst.up);
+  gl.uniform3fv(u("u_ext"), extent(b));
 }
 
 function layers(gl: WebGL2RenderingContext, internal: number, n: number, k: number, linear: boolean): WebGLTexture {
@@ -183,7 +185,7 @@ export class LsiRenderer {
   }
   private warpOne(s: SlabSet, dst: Camera, w: number, h: number): void {
     const gl = this.gl;
-    const p = this.prog("warp", warpVert, () => warpFrag);
+    const p = this.prog("warp", warpVert, () => `#version 300 es\nprecision highp float;\nprecision highp sampler2DArray;\n${boxClip}\n${warpFrag}`);
     gl.useProgram(p);
     gl.viewport(0, 0, w, h);
     setCamera(gl, p, this.box, s.camera, dst);
@@ -258,7 +260,7 @@ export class LsiRenderer {
          tables: (p: WebGLProgram, firstUnit: number) => void): void {
     const gl = this.gl;
     const snippet = { mip: mipSrc, mop: mopSrc, minip: minipSrc }[mode];
-    const p = this.prog(`mmwarp_${mode}`, fullVert, () => `#version 300 es\n${rangeMax}\n${snippet}\n${mmWarp}`);
+    const p = this.prog(`mmwarp_${mode}`, fullVert, () => `#version 300 es\n${rangeMax}\n${snippet}\n${boxClip}\n${mmWarp}`);
     const { use, wsum } = this.begin(sources, dst, target);
     for (const s of use) {
       gl.useProgram(p);

@@ -3,7 +3,8 @@
 // texture (cols × rows), and shaders/ortho3_main.glsl reconstructs each pixel ray's samples from it
 // and feeds them to the mode's own hooks (spline modes) or its range-max projection (MM modes).
 import fullVert from "../shaders/fullscreen.vert?raw";
-import mainSrc from "../shaders/ortho3_main.glsl?raw";
+import ortho3Main from "../shaders/ortho3_main.glsl?raw";
+import boxClip from "../shaders/box_clip.glsl?raw";
 import rangeMax from "../shaders/range_max.glsl?raw";
 import mipSrc from "../shaders/mip.frag?raw";
 import mopSrc from "../shaders/mop.frag?raw";
@@ -14,6 +15,8 @@ import type { SplineMode, SplineRenderer } from "./splines";
 import type { MmMode, MmRenderer } from "./mm";
 import { centre, extent, radius, type Camera, type VolumeBox } from "./lsi";
 import type { V3 } from "../ui/sphere";
+
+const mainSrc = `${boxClip}\n${ortho3Main}`;
 
 /** One axis LS-PRI: rays along `axis` through the grid points of the other two axes. */
 export interface AxisPri {

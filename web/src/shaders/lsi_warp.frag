@@ -1,10 +1,8 @@
-#version 300 es
+// (After box_clip.glsl; lsi.ts puts the version and precision lines first.)
 // A slab image on its quad (lsi_warp.vert), looked up where this pixel's ray meets the quad's plane:
 // computed here from the pixel centre rather than interpolated from the rasterised corners (their
 // sub-pixel snapping would shift the lookup), then filtered bilinearly with transparent texels
 // outside the image (lsi.rs `footprint`); premultiplied RGBA, composited "over" by the blend state.
-precision highp float;
-precision highp sampler2DArray;
 uniform sampler2DArray u_slabs;
 uniform int u_layer;
 uniform vec3 u_c;
@@ -16,6 +14,7 @@ uniform vec3 u_dd;
 uniform vec3 u_dr;
 uniform vec3 u_du;
 uniform float u_tmid;
+uniform vec3 u_ext;                // volume box extent (world)
 uniform vec2 u_target;             // target image size in pixels
 in vec2 v_uv;
 out vec4 o_color;
@@ -29,6 +28,10 @@ void main() {
   float ps = 2.0 * u_r / float(n);
   vec2 xy = (gl_FragCoord.xy / u_target - 0.5) * 2.0 * u_r;
   vec3 o = u_c - u_r * u_dd + xy.x * u_dr + xy.y * u_du;
+  // A ray that misses the volume sees nothing (else the bilinear lookup paints past its outline).
+  float t_in;
+  float t_out;
+  if (!clip_box(o, u_dd, u_ext, 2.0 * u_r, t_in, t_out)) discard;
   float t = (dot(u_c - u_r * u_sd - o, u_sd) + u_tmid) / dot(u_dd, u_sd);
   vec3 h = o + t * u_dd - u_c;
   vec2 f = vec2(dot(h, u_sr) / ps + 0.5 * float(n), 0.5 * float(n) - dot(h, u_su) / ps) - 0.5;

@@ -17,12 +17,20 @@ uniform vec3 u_dd;
 uniform vec3 u_dr;
 uniform vec3 u_du;
 uniform int u_mode;                // 0 mip, 1 mop, 2 minip
+uniform vec3 u_ext;                // volume box extent (world)
 in vec2 v_uv;
 out vec4 o_color;
 void main() {
   int ns = textureSize(u_slabs, 0).x;
   float ps = 2.0 * u_r / float(ns);
   vec3 o = u_c - u_r * u_dd + (v_uv.x - 0.5) * 2.0 * u_r * u_dr + (0.5 - v_uv.y) * 2.0 * u_r * u_du;
+  // A ray that misses the volume sees nothing (else the bilinear lookups paint past its outline).
+  float t_in;
+  float t_out;
+  if (!clip_box(o, u_dd, u_ext, 2.0 * u_r, t_in, t_out)) {
+    o_color = vec4(0.0);
+    return;
+  }
   float cosv = dot(u_dd, u_sd);
   float base = dot(u_c - u_r * u_sd - o, u_sd);
   bool any = false;

@@ -89,19 +89,9 @@ vec2 knot(int i, int count) {
 
 bool setup() {
   g_o = u_c - u_r * u_dd + (v_uv.x - 0.5) * 2.0 * u_r * u_dr + (0.5 - v_uv.y) * 2.0 * u_r * u_du;
-  float t0 = 0.0;
-  float t1 = 2.0 * u_r;
-  for (int a = 0; a < 3; a++) {
-    if (abs(u_dd[a]) < 1e-12) {
-      if (g_o[a] < 0.0 || g_o[a] > u_ext[a]) return false;
-    } else {
-      float ta = (0.0 - g_o[a]) / u_dd[a];
-      float tb = (u_ext[a] - g_o[a]) / u_dd[a];
-      t0 = max(t0, min(ta, tb));
-      t1 = min(t1, max(ta, tb));
-    }
-  }
-  if (!(t1 > t0)) return false;
+  float t0;
+  float t1;
+  if (!clip_box(g_o, u_dd, u_ext, 2.0 * u_r, t0, t1)) return false;
   g_tin = t0;
   g_tout = t1;
 #ifdef SLICE_AXIS
