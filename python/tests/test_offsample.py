@@ -303,3 +303,27 @@ def test_a_warp_paints_nothing_where_the_rays_miss_the_volume(stores, thin_store
             painted = img[miss]
             assert painted.max() == 0, (f"{method} {mode} along {np.round(d, 2)}, {blend} samples: {(painted[:, 3] > 0).sum()} pixels outside "
                                         f"the volume painted, up to {painted.max() * 255:.1f}/255")
+
+
+@pytest.mark.parametrize("mode", ["mip", "mop"])
+@pytest.mark.parametrize("slicing", ["axis", "view"])
+def test_ortho3_projections_of_maxima_meet_45_db_at_the_default_slice_step(slicing, mode):
+    """Slices 0.5 voxel apart miss the field's peaks between them: ortho3 view-aligned MIP on
+    lidc_chest_ct was 38–41 dB against the oracle at three random views (51–54 dB at 0.1-voxel
+    slices). Each extremum of the slices' values is refined, and the default meets 45 dB."""
+    src = real_volume("ct")
+    data = load_normalised(src)
+    vol = _core.Volume(data, src.spacing)
+    o3 = _core.Ortho3.build(vol, simplifier="lokovic_veach", epsilon=0.005)
+    tf = TransferFunction.load("ct_bone")
+    rng = np.random.default_rng(5)
+    n = 128
+    for _ in range(3):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        up = list(vol.camera(list(d), None, n)["up"])
+        truth = _core.oracle_render(data, src.spacing, list(d), up, image_px=n, mode=mode, tf_points=list(tf.points),
+                                    density_scale=tf.density_scale, step_vox=0.1, tie=tf.tie)
+        img = o3.render(direction=list(d), up=up, image_px=n, slicing=slicing, mode=mode, tf=tf.core)
+        p99, psnr = _errors(img, truth, mode)
+        assert psnr >= 45.0, f"{slicing} {mode} along {np.round(d, 2)}: {psnr:.1f} dB, p99 {p99 * 255:.1f}/255"

@@ -24,7 +24,7 @@
 //! covers its pixel.
 
 use crate::geom::{ViewCamera, VolumeBox};
-use crate::render::{Renderer, Rgba};
+use crate::render::{Mode, Renderer, Rgba};
 use crate::spline::{Knot, Simplifier};
 use crate::volume::Volume;
 use crate::{Error, Result};
@@ -285,8 +285,10 @@ impl Ortho3 {
         top * (1.0 - fv) + bottom * fv
     }
     /// Pixel `p`'s reconstructed knots in camera `cam` (front to back), for `slicing` every
-    /// `step_vox` voxels, read from the LS-PRI along `axis`.
-    pub fn ray_knots(&self, cam: &ViewCamera, axis: usize, slicing: Slicing, step_vox: f64, p: usize, out: &mut Vec<Knot>) {
+    /// `step_vox` voxels, read from the LS-PRI along `axis`; with `peaks`, more samples at
+    /// the slices' extrema ([`refine_extrema`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn ray_knots(&self, cam: &ViewCamera, axis: usize, slicing: Slicing, step_vox: f64, peaks: Peaks, p: usize, out: &mut Vec<Knot>) {
         let n = cam.image_px;
         let (ix, iy) = (p % n, p / n);
         let Some((t_in, t_out)) = cam.ray_interval(ix, iy) else {
@@ -298,13 +300,12 @@ impl Ortho3 {
         let (ua, va) = plane_axes(axis);
         let inv = self.vbox.spacing.map(|h| 1.0 / h);
         let g = self.grid(axis).sampler();
-        let mut push = |t: f64| {
+        let at = |t: f64| {
             let x = |a: usize| ((o[a] + t * d[a]) * inv[a]) as f32;
-            out.push(Knot {
-                t: t as f32,
-                s: g.at([x(axis), x(ua), x(va)]),
-            });
+            g.at([x(axis), x(ua), x(va)])
         };
+        let start = out.len();
+        let mut push = |t: f64| out.push(Knot { t: t as f32, s: at(t) });
         // The ray's ends on the box are samples too: a ray that grazes the box between two
         // slices still covers its pixel.
         push(t_in);
@@ -339,6 +340,9 @@ impl Ortho3 {
             }
         }
         push(t_out);
+        if peaks != Peaks::None {
+            refine_extrema(out, start, peaks == Peaks::Records, |t| at(t as f64));
+        }
     }
     /// Render camera `cam` in `renderer`'s mode: premultiplied RGBA, row-major.
     pub fn render(&self, renderer: &Renderer, cam: &ViewCamera, slicing: Slicing, step_vox: f64) -> Result<Vec<Rgba>> {
@@ -358,8 +362,9 @@ impl Ortho3 {
             Slicing::Axis => step_vox * self.vbox.spacing[a] / cam.direction[a].abs().max(1e-6),
         };
         let preint = renderer.settings.preint_length.unwrap_or(seg);
+        let peaks = Peaks::of(renderer.settings.mode);
         Ok(renderer.render_generated(cam.image_px, cam.depth(), preint, |p, out| {
-            self.ray_knots(cam, axis, slicing, step_vox, p, out)
+            self.ray_knots(cam, axis, slicing, step_vox, peaks, p, out)
         }))
     }
     /// Stored size of the knots and counts if kept as `f32` pairs and `u32` counts (the store
@@ -367,6 +372,114 @@ impl Ortho3 {
     pub fn knot_count(&self) -> u64 {
         self.axes.iter().map(|a| a.knots.len() as u64).sum()
     }
+}
+
+/// Which extrema of the slices' values a mode's ray refines ([`refine_extrema`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Peaks {
+    /// None: the integral modes, which the slices' spacing already serves.
+    None,
+    /// Every one: the spline modes of maxima (dsmip, dsmip_simple, lmip), which weigh them
+    /// one by one.
+    All,
+    /// Those that set a record (the most extreme value so far along the ray): the MM modes,
+    /// whose image is set by the ray's scalar range alone.
+    Records,
+}
+
+impl Peaks {
+    pub fn of(mode: Mode) -> Peaks {
+        match mode {
+            Mode::Mip | Mode::Mop | Mode::Minip => Peaks::Records,
+            Mode::DsmipSimple | Mode::Dsmip | Mode::Lmip => Peaks::All,
+            _ => Peaks::None,
+        }
+    }
+}
+
+/// At each interior extremum of the slices' values `out[start..]` (a knot above both
+/// neighbours, or below both), the knots [`peak_knots`] adds, in depth order: the slices'
+/// spacing misses the field's extrema between them (ortho3 MIP at 0.5-voxel slices was
+/// 38–41 dB on lidc_chest_ct against the oracle, 51–54 dB at 0.1 voxel or with these knots).
+/// Each extremum is refined from its own two neighbours among the slices, so a shader walking
+/// the slices in order makes the same knots (`ortho3_main.glsl`).
+/// With `records`, only an extremum at or beyond the range of the knots before it (the slices
+/// and knots added so far) is refined: the MM modes see the range only.
+fn refine_extrema(out: &mut Vec<Knot>, start: usize, records: bool, at: impl Fn(f32) -> f32) {
+    thread_local! {
+        static SLICES: std::cell::RefCell<Vec<Knot>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    if out.len() < start + 3 {
+        return;
+    }
+    SLICES.with(|k| {
+        let k = &mut *k.borrow_mut();
+        k.clear();
+        k.extend_from_slice(&out[start..]);
+        out.truncate(start);
+        out.push(k[0]);
+        let (mut lo, mut hi) = (k[0].s, k[0].s);
+        for w in k.windows(3) {
+            let b = w[1];
+            let (extra, n) = if records && b.s < hi && b.s > lo {
+                ([b; 2], 0)
+            } else {
+                peak_knots(w[0], b, w[2], &at)
+            };
+            for q in extra[..n].iter().chain([&b]) {
+                (lo, hi) = (lo.min(q.s), hi.max(q.s));
+            }
+            let before = extra[..n].iter().filter(|q| q.t < b.t).count();
+            out.extend_from_slice(&extra[..before]);
+            out.push(b);
+            out.extend_from_slice(&extra[before..n]);
+        }
+        out.push(k[k.len() - 1]);
+    });
+}
+
+/// The knots an extremum `b` of the slices' values between its neighbours `a` and `c` adds,
+/// in depth order (none where `b` is no extremum): the field at the vertex of the parabola
+/// through the three, then at the vertex of the parabola through the more extreme of `b` and
+/// that knot and its two neighbours among the four.
+fn peak_knots(a: Knot, b: Knot, c: Knot, at: impl Fn(f32) -> f32) -> ([Knot; 2], usize) {
+    let none = ([b; 2], 0);
+    let max = b.s > a.s && b.s >= c.s;
+    if !(max || (b.s < a.s && b.s <= c.s)) {
+        return none;
+    }
+    let Some(t1) = parabola_vertex(a, b, c) else {
+        return none;
+    };
+    let k1 = Knot { t: t1, s: at(t1) };
+    let beyond = if max { k1.s > b.s } else { k1.s < b.s };
+    let (lo, p, hi) = match (beyond, t1 < b.t) {
+        (true, true) => (a, k1, b),
+        (true, false) => (b, k1, c),
+        (false, true) => (k1, b, c),
+        (false, false) => (a, b, k1),
+    };
+    match parabola_vertex(lo, p, hi) {
+        Some(t2) => {
+            let k2 = Knot { t: t2, s: at(t2) };
+            (if t1 < t2 { [k1, k2] } else { [k2, k1] }, 2)
+        }
+        None => ([k1, b], 1),
+    }
+}
+
+/// The depth of the vertex of the parabola through `a`, `b`, `c` (in depth order), strictly
+/// between `a` and `c` and apart from all three; none where the three are on a line. In
+/// `f32`, as the shader computes it.
+fn parabola_vertex(a: Knot, b: Knot, c: Knot) -> Option<f32> {
+    let (l, r) = (b.t - a.t, b.t - c.t);
+    let den = l * (b.s - c.s) - r * (b.s - a.s);
+    if den == 0.0 || c.t.partial_cmp(&a.t) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    let t = b.t - 0.5 * (l * l * (b.s - c.s) - r * r * (b.s - a.s)) / den;
+    let gap = 1e-3 * (c.t - a.t);
+    (t > a.t + gap && t < c.t - gap && (t - b.t).abs() > gap).then_some(t)
 }
 
 #[cfg(test)]
@@ -451,7 +564,7 @@ mod tests {
                 let mut hit = 0;
                 for p in 0..256 {
                     let mut k = Vec::new();
-                    o.ray_knots(&cam, Ortho3::axis_for(cam.direction), slicing, 0.5, p, &mut k);
+                    o.ray_knots(&cam, Ortho3::axis_for(cam.direction), slicing, 0.5, Peaks::None, p, &mut k);
                     if let Some((t0, t1)) = cam.ray_interval(p % 16, p / 16) {
                         for w in k.windows(2) {
                             assert!(w[1].t >= w[0].t);
@@ -467,6 +580,55 @@ mod tests {
                 assert!(hit > 50);
             }
         }
+    }
+
+    #[test]
+    fn extrema_between_slices_are_refined_toward_the_field_s() {
+        // A smooth peak and a narrower valley (width 0.33: under-sampled) between slices 0.5
+        // apart; a linear stretch (no extremum) gets no knot.
+        let f = |t: f32| (-(t - 1.37) * (t - 1.37) * 4.0).exp() - 0.6 * (-(t - 3.11) * (t - 3.11) * 9.0).exp();
+        let slices: Vec<Knot> = (0..10)
+            .map(|i| Knot {
+                t: 0.5 * i as f32,
+                s: f(0.5 * i as f32),
+            })
+            .collect();
+        let mut out = vec![Knot { t: -1.0, s: 9.0 }];
+        out.extend_from_slice(&slices);
+        refine_extrema(&mut out, 1, false, f);
+        assert_eq!(out[0].s, 9.0, "knots before `start` are kept");
+        let k = &out[1..];
+        assert!(k.windows(2).all(|w| w[0].t < w[1].t), "depth order");
+        assert!(slices.iter().all(|q| k.contains(q)), "every slice is kept");
+        assert!(k.iter().all(|q| (q.s - f(q.t)).abs() < 1e-6), "new knots sample the field");
+        let (top, bottom) = (
+            k.iter().map(|q| q.s).fold(f32::MIN, f32::max),
+            k.iter().map(|q| q.s).fold(f32::MAX, f32::min),
+        );
+        let (slice_top, slice_bottom) = (
+            slices.iter().map(|q| q.s).fold(f32::MIN, f32::max),
+            slices.iter().map(|q| q.s).fold(f32::MAX, f32::min),
+        );
+        let (true_top, true_bottom) = (f(1.37), f(3.11));
+        assert!(
+            true_top - top < 0.02 * (true_top - slice_top),
+            "peak {top} vs {true_top}, slices {slice_top}"
+        );
+        assert!(
+            bottom - true_bottom < 0.15 * (slice_bottom - true_bottom),
+            "valley {bottom} vs {true_bottom}, slices {slice_bottom}"
+        );
+        assert!(k.len() <= slices.len() + 4, "two knots per extremum at most: {}", k.len());
+        // A monotone run has no extremum.
+        let ramp: Vec<Knot> = (0..6)
+            .map(|i| Knot {
+                t: i as f32,
+                s: i as f32 * 0.1,
+            })
+            .collect();
+        let mut r = ramp.clone();
+        refine_extrema(&mut r, 0, false, |t| t * 0.1);
+        assert_eq!(r, ramp);
     }
 
     #[test]

@@ -17,6 +17,9 @@ import { centre, extent, radius, type Camera, type VolumeBox } from "./lsi";
 import type { V3 } from "../ui/sphere";
 
 const mainSrc = `${boxClip}\n${ortho3Main}`;
+/** The spline modes of maxima and minima, whose extrema between slices are refined (ortho3.rs
+ * `Peaks::All`; the MM modes refine their records, `Peaks::Records`). */
+const PEAK_MODES: readonly string[] = ["dsmip_simple", "dsmip", "lmip"];
 
 /** One axis LS-PRI: rays along `axis` through the grid points of the other two axes. */
 export interface AxisPri {
@@ -106,7 +109,7 @@ export class Ortho3Renderer {
   /** A spline mode through `sr`'s hooks and tables (its TF, depth function and pre-integration
    * length set; see `segment`). */
   drawSpline(sr: SplineRenderer, mode: SplineMode, cam: Camera, slicing: Slicing, stepVox: number, target: { width: number; height: number }): void {
-    const defs = slicing === "axis" ? "#define SLICE_AXIS\n" : "";
+    const defs = (slicing === "axis" ? "#define SLICE_AXIS\n" : "") + (PEAK_MODES.includes(mode) ? "#define PEAKS\n" : "");
     sr.drawWith(mode, `ortho3_${slicing}`, defs, mainSrc, target, (p, unit) => this.setup(p, unit, cam, slicing, stepVox));
   }
   /** An MM mode with `mm`'s range-max tables. */
@@ -116,7 +119,7 @@ export class Ortho3Renderer {
     let p = this.progs.get(key);
     if (!p) {
       const snippet = { mip: mipSrc, mop: mopSrc, minip: minipSrc }[mode];
-      const defs = `#define MM_MODE\n${slicing === "axis" ? "#define SLICE_AXIS\n" : ""}`;
+      const defs = `#define MM_MODE\n#define PEAKS\n${slicing === "axis" ? "#define SLICE_AXIS\n" : ""}`;
       p = program(gl, fullVert, `#version 300 es\n${defs}${rangeMax}\n${snippet}\n${mainSrc}`);
       this.progs.set(key, p);
     }

@@ -4,7 +4,9 @@
 // perpendicular to the view every u_h along the ray). Each sample is reconstructed from the LS-PRI
 // along u_axis: the spline value at its depth (binary search, linear interpolation) at the four
 // pixels around it, interpolated bilinearly. The samples are the knots the mode's hooks walk
-// (spline_main.glsl), or whose range the MM modes project (MM_MODE).
+// (spline_main.glsl), or whose range the MM modes project (MM_MODE); with PEAKS (the modes of
+// maxima and minima, ortho3.rs `Peaks`) an extremum of them gets up to two more knots (in the
+// MM modes, an extremum that sets a record of the range so far).
 uniform highp sampler2D u_knots;   // RG32F (t, s) of the axis LS-PRI, 4096 wide
 uniform highp usampler2D u_index;  // RG32UI, cols × rows: first knot, count
 uniform int u_axis;
@@ -114,12 +116,92 @@ bool setup() {
   return true;
 }
 
+#ifdef PEAKS
+// ortho3.rs `parabola_vertex`: the depth of the vertex of the parabola through a, b, c, strictly
+// between a and c and apart from all three; false where there is none.
+bool parabola_vertex(vec2 a, vec2 b, vec2 c, out float t) {
+  float l = b.x - a.x;
+  float r = b.x - c.x;
+  float den = l * (b.y - c.y) - r * (b.y - a.y);
+  t = 0.0;
+  if (den == 0.0 || !(c.x > a.x)) return false;
+  t = b.x - 0.5 * (l * l * (b.y - c.y) - r * r * (b.y - a.y)) / den;
+  float gap = 1e-3 * (c.x - a.x);
+  return t > a.x + gap && t < c.x - gap && abs(t - b.x) > gap;
+}
+vec2 field(float t) { return vec2(t, value_at(g_o + t * u_dd)); }
+// ortho3.rs `refine_extrema` / `peak_knots`: slice b's knots in depth order (b, and where `refine`
+// and b is an extremum of the slices' values, up to two more from its neighbours a and c); their
+// count.
+int group(vec2 a, vec2 b, vec2 c, bool refine, out vec2 g[3]) {
+  g[0] = b;
+  g[1] = b;
+  g[2] = b;
+  if (!refine) return 1;
+  bool mx = b.y > a.y && b.y >= c.y;
+  if (!(mx || (b.y < a.y && b.y <= c.y))) return 1;
+  float t1;
+  if (!parabola_vertex(a, b, c, t1)) return 1;
+  vec2 k1 = field(t1);
+  bool beyond = mx ? k1.y > b.y : k1.y < b.y;
+  vec2 lo = a;
+  vec2 p = b;
+  vec2 hi = k1;
+  if (beyond && t1 < b.x) { lo = a; p = k1; hi = b; }
+  else if (beyond) { lo = b; p = k1; hi = c; }
+  else if (t1 < b.x) { lo = k1; p = b; hi = c; }
+  vec2 e0 = k1;
+  vec2 e1 = k1;
+  int n = 1;
+  float t2;
+  if (parabola_vertex(lo, p, hi, t2)) {
+    vec2 k2 = field(t2);
+    n = 2;
+    if (t2 < t1) e0 = k2; else e1 = k2;
+  }
+  int m = 0;
+  if (e0.x < b.x) g[m++] = e0;
+  if (n == 2 && e1.x < b.x) g[m++] = e1;
+  g[m++] = b;
+  if (e0.x > b.x) g[m++] = e0;
+  if (n == 2 && e1.x > b.x) g[m++] = e1;
+  return m;
+}
+#endif
+
 void main() {
   if (!setup()) { o_color = vec4(0.0); return; }
   int count = g_inner + 2;
   float lo = 1e30;
   float hi = -1e30;
+#ifdef PEAKS
+  {
+    vec2 a = knot(0, count);
+    vec2 b = knot(1, count);
+    lo = a.y;
+    hi = a.y;
+    for (int i = 1; i < count; i++) {
+      vec2 c = i + 1 < count ? knot(i + 1, count) : b;
+      vec2 g[3];
+#ifdef MM_MODE
+      // ortho3.rs `Peaks::Records`: the range is the image, so only a record can change it.
+      bool refine = i + 1 < count && !(b.y < hi && b.y > lo);
+#else
+      bool refine = i + 1 < count;
+#endif
+      int m = group(a, b, c, refine, g);
+      for (int j = 0; j < 3; j++) {
+        if (j >= m) break;
+        lo = min(lo, g[j].y);
+        hi = max(hi, g[j].y);
+      }
+      a = b;
+      b = c;
+    }
+  }
+#else
   for (int i = 0; i < count; i++) { float s = knot(i, count).y; lo = min(lo, s); hi = max(hi, s); }
+#endif
 #ifdef MM_MODE
   o_color = project(range_max(lo, hi));
 #else
@@ -129,11 +211,29 @@ void main() {
 #else
   begin(vec2(lo, hi), prev, uint(count));
 #endif
+#ifdef PEAKS
+  vec2 a = prev;
+  vec2 b = knot(1, count);
+  bool go = true;
+  for (int i = 1; i < count && go; i++) {
+    vec2 c = i + 1 < count ? knot(i + 1, count) : b;
+    vec2 g[3];
+    int m = group(a, b, c, i + 1 < count, g);
+    for (int j = 0; j < 3; j++) {
+      if (j >= m) break;
+      if (!segment(prev, g[j])) { go = false; break; }
+      prev = g[j];
+    }
+    a = b;
+    b = c;
+  }
+#else
   for (int i = 1; i < count; i++) {
     vec2 k = knot(i, count);
     if (!segment(prev, k)) break;
     prev = k;
   }
+#endif
   o_color = finish();
 #endif
 }
