@@ -77,3 +77,36 @@ def test_rls_gives_the_same_image_from_the_store(stores, mode):
             a = pixelray.render(st, vid, mode=mode, tf="ct_bone", depth=depth, lmip_threshold=THRESHOLD, lmip_prominence=0.0)
             b = pixelray.render(st, vid, mode=mode, tf="ct_bone", depth=depth, lmip_threshold=THRESHOLD, lmip_prominence=0.0, use_rls=False)
             np.testing.assert_allclose(a, b, atol=TOL["rls_vs_ls_atol"], err_msg=f"{mode} {depth} view {vid}")
+
+
+def test_minip_reaches_the_valleys_between_the_samples():
+    """Inside the brain of the MRI (a crop whose rays meet no background) the lowest value of
+    a ray lies between samples: MinIP from the knots' minimum alone was off by p99 4.1–5.5/255
+    (max 8.4) against the oracle; the cast now searches beside the sampled minima, as it does
+    beside the maxima for MIP."""
+    from conftest import DATA, REAL
+
+    real = DATA / REAL["mri"][0]
+    if not real.exists():
+        pytest.skip(f"shared data {real} is not present")
+    brain = np.fromfile(real, "<u1").reshape(189, 233, 197)[80:120, 90:150, 70:130]
+    data = np.ascontiguousarray(brain, dtype=np.float32) / 255.0
+    sp = (1.0, 1.0, 1.0)
+    vol = _core.Volume(data, sp)
+    tf = TransferFunction.load("grey_ramp")
+    n = 96
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        cam = vol.camera(list(d), None, n)
+        r = _core.cast_view(vol, list(d), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=32)
+        s = _core.ViewSample(r["mm"], ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], rls_counts=r["rls_counts"], rls_knots=r["rls_knots"],
+                             rls_run_start=r["rls_run_start"], tile_px=32, diameter=2 * cam["radius"])
+        img = s.render("minip", tf.core)[..., :3]
+        truth = _core.oracle_render(data, sp, list(d), list(cam["up"]), image_px=n, mode="minip", tf_points=list(tf.points),
+                                    density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie)[..., :3]
+        hit = truth.max(axis=-1) > 0
+        e = np.abs(img - truth)[hit] * 255
+        assert hit.sum() > n * n // 4
+        assert np.percentile(e, 99) <= 1.0 and e.max() <= 2.5, f"MinIP along {np.round(d, 2)}: p99 {np.percentile(e, 99):.2f}/255, max {e.max():.2f}/255"

@@ -259,12 +259,14 @@ pub(crate) fn cast_pixel_mm(
     } = rc;
     let Sampling::Uniform { step_vox } = sampling else {
         cast_pixel_in(vol, cam, rc, ix, iy, out, &mut scratch.peaks);
-        let v = super::mm::min_max(out);
-        return if exact && !out.is_empty() {
-            exact_min_max(vol, cam, ix, iy, v)
-        } else {
-            v
-        };
+        let mut v = super::mm::min_max(out);
+        if exact && !out.is_empty() {
+            return exact_min_max(vol, cam, ix, iy, v);
+        }
+        if let (Some(_), Some((ray, t_in, t_out))) = (peak_tol, pixel_ray(vol, cam, ix, iy)) {
+            lower_to_valleys(vol, &ray, 1e-9 * (t_out - t_in).max(1.0), out, &mut v, &mut scratch.peaks);
+        }
+        return v;
     };
     out.clear();
     let Some((ray, t_in, t_out)) = pixel_ray(vol, cam, ix, iy) else {
@@ -277,7 +279,11 @@ pub(crate) fn cast_pixel_mm(
         if let Some(tol) = peak_tol {
             refine_peaks(vol, &ray, eps_t, tol, out, &mut scratch.peaks);
         }
-        return super::mm::min_max(out);
+        let mut mm = super::mm::min_max(out);
+        if peak_tol.is_some() {
+            lower_to_valleys(vol, &ray, eps_t, out, &mut mm, &mut scratch.peaks);
+        }
+        return mm;
     }
     scratch.spans.clear();
     let mut consts = [f32::INFINITY, f32::NEG_INFINITY];
@@ -369,6 +375,9 @@ pub(crate) fn cast_part(
     }
     let k = super::mm::min_max(out);
     let mut mm = [k[0].min(consts[0]), k[1].max(consts[1])];
+    if peak_tol.is_some() && !exact {
+        lower_to_valleys(vol, &ray, eps_t, out, &mut mm, &mut scratch.peaks);
+    }
     if exact && !out.is_empty() {
         if let Sampling::Uniform { .. } = sampling {
             walk_spans(vol, &ray, &scratch.spans, eps_t, &mut mm);

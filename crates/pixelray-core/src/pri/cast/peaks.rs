@@ -123,6 +123,49 @@ pub(super) fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &
     }
 }
 
+/// Lower `mm[0]`, the knots' minimum, to the ray's true minimum beside the sampled minima that
+/// may hide it: the MM-PRI's min (MinIP's value) gets the search the max gets from the peaks,
+/// without adding knots. Steps of h miss a valley by up to the field's curvature × h²/8; the
+/// lowest sampled minimum is searched on both sides always, another local minimum on a side
+/// whose tent (the secants just outside, [`tent_tops`] on the negated values) dips below the
+/// current minimum. Only cells whose corners reach below it are solved.
+pub(super) fn lower_to_valleys(vol: &Volume, ray: &Ray, eps_t: f64, kn: &[Knot], mm: &mut [f32; 2], scratch: &mut PeakScratch) {
+    let n = kn.len();
+    if n < 2 || mm[0] > mm[1] || mm[0].is_nan() {
+        return;
+    }
+    let neg = &mut scratch.neg;
+    neg.clear();
+    neg.extend(kn.iter().map(|k| Knot { t: k.t, s: -k.s }));
+    let avx2 = vol.sampler().avx2();
+    let cand = &mut scratch.cand;
+    let m = local_maxima(neg, cand, avx2);
+    let tops = &mut scratch.top;
+    tent_tops(neg, &mut scratch.slope, tops, avx2);
+    let lowest = mm[0];
+    let mut low = [mm[0], f32::INFINITY];
+    for &k in &cand[..m] {
+        let k = k as usize;
+        let s = kn[k].s;
+        let b = if k + 1 < n && kn[k + 1].s > s { k + 1 } else { k };
+        let a = k.saturating_sub(1);
+        if a == b {
+            continue;
+        }
+        let first = s == lowest;
+        // The tent's bottom on a side: −tops on the negated values.
+        let dips = (a < k && (first || -tops[a] < low[0]), b > k && (first || -tops[k] < low[0]));
+        let (a, b) = match dips {
+            (false, false) => continue,
+            (true, false) => (a, k),
+            (false, true) => (k, b),
+            (true, true) => (a, b),
+        };
+        walk_cells(vol, ray, kn[a].t as f64, kn[b].t as f64, eps_t, &mut low);
+    }
+    mm[0] = low[0];
+}
+
 /// The local maxima of the knots' values, written to `cand` (resized to the knots' length),
 /// their number returned: rising into `k` (or `k` first) and not rising after it (or `k`
 /// last; the interior ones by [`crate::spline::interior_extrema`]).
@@ -141,6 +184,8 @@ pub(super) fn local_maxima(kn: &[Knot], cand: &mut Vec<u32>, avx2: bool) -> usiz
 /// Reusable buffers of [`refine_peaks`].
 #[derive(Debug, Default)]
 pub(crate) struct PeakScratch {
+    /// The knots with their values negated ([`lower_to_valleys`]).
+    neg: Vec<Knot>,
     cand: Vec<u32>,
     slope: Vec<f32>,
     top: Vec<f32>,

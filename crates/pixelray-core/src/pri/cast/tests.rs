@@ -439,3 +439,54 @@ fn the_peak_beside_the_highest_sample_is_always_found() {
         "the test must have cut peaks beside the top samples ({cut} of {beside})"
     );
 }
+
+#[test]
+fn the_mm_min_reaches_the_valleys_the_steps_miss() {
+    // Narrow dark dips in a bright field: coarse steps pass over their bottoms, and the
+    // MM-PRI's min (MinIP) gets the valley search the max gets from the peaks.
+    let dims = [24, 22, 26];
+    let mut d = Vec::new();
+    for z in 0..26 {
+        for y in 0..22 {
+            for x in 0..24 {
+                let b = |cx: f32, cy: f32, cz: f32| {
+                    (-((x as f32 - cx).powi(2) + (y as f32 - cy).powi(2) + (z as f32 - cz).powi(2)) / 4.0).exp()
+                };
+                d.push((0.9 - 0.8 * b(8.3, 9.6, 11.2) - 0.6 * b(15.7, 12.4, 14.9)).max(0.0));
+            }
+        }
+    }
+    let vol = Volume::new(d, dims, [1.0; 3]).unwrap();
+    let cam = ViewCamera::new(VolumeBox::new(dims, [1.0; 3]).unwrap(), [0.37, -0.61, 0.7], None, 48).unwrap();
+    let rc = RayCast::samples(Sampling::Uniform { step_vox: 1.0 });
+    let mut scratch = CastScratch::default();
+    let (mut k, mut rays, mut missed_plain, mut missed) = (Vec::new(), 0, 0, 0);
+    for iy in 0..48 {
+        for ix in 0..48 {
+            let plain = cast_pixel_mm(&vol, &cam, rc, false, ix, iy, &mut k, &mut scratch);
+            let mm = cast_pixel_mm(&vol, &cam, rc.with_peaks(Some(0.005)), false, ix, iy, &mut k, &mut scratch);
+            let exact = exact_min_max(&vol, &cam, ix, iy, [f32::INFINITY, f32::NEG_INFINITY]);
+            if exact[0] > exact[1] || exact[0] > 0.8 {
+                continue;
+            }
+            rays += 1;
+            assert!(
+                mm[0] >= exact[0] - 1e-5,
+                "pixel ({ix}, {iy}): min {} below the field's {}",
+                mm[0],
+                exact[0]
+            );
+            assert!(mm[0] <= plain[0], "the search only lowers the min");
+            missed_plain += (plain[0] - exact[0] > 0.005) as usize;
+            missed += (mm[0] - exact[0] > 0.005) as usize;
+        }
+    }
+    assert!(
+        rays > 50 && missed_plain > rays / 4,
+        "the test must have valleys the steps miss ({missed_plain} of {rays})"
+    );
+    assert!(
+        missed * 20 < missed_plain,
+        "valleys still missed on {missed} of {rays} rays (steps alone: {missed_plain})"
+    );
+}
