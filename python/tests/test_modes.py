@@ -110,3 +110,31 @@ def test_minip_reaches_the_valleys_between_the_samples():
         e = np.abs(img - truth)[hit] * 255
         assert hit.sum() > n * n // 4
         assert np.percentile(e, 99) <= 1.0 and e.max() <= 2.5, f"MinIP along {np.round(d, 2)}: p99 {np.percentile(e, 99):.2f}/255, max {e.max():.2f}/255"
+
+
+def test_mip_under_a_steep_tf_reaches_the_peaks_below_the_knot_tolerance():
+    """The peak knots come only where a peak rises more than ε/2 above its sample; under the
+    steep `ct_vessels` TF the rest showed: MIP on headsq_ct was p99 2.1–2.3/255 against the
+    oracle. The MM-PRI's max is now widened to the true peaks beside the sampled maxima."""
+    from conftest import real_volume
+
+    src = real_volume("ct_head")
+    data = load_normalised(src)
+    vol = _core.Volume(data, src.spacing)
+    tf = TransferFunction.load("ct_vessels")
+    n = 128
+    rng = np.random.default_rng(7)
+    for _ in range(2):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        up = list(vol.camera(list(d), None, n)["up"])
+        r = _core.cast_view(vol, list(d), up, image_px=n, epsilon=0.005, tile_px=64)
+        s = _core.ViewSample(r["mm"], ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], rls_counts=r["rls_counts"], rls_knots=r["rls_knots"],
+                             rls_run_start=r["rls_run_start"], tile_px=64, diameter=2 * vol.camera(list(d), None, n)["radius"])
+        img = s.render("mip", tf.core)
+        truth = _core.oracle_render(data, src.spacing, list(d), up, image_px=n, mode="mip", tf_points=list(tf.points),
+                                    density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie)
+        hit = (img[..., 3] > 0) | (truth[..., 3] > 0)
+        e = np.abs(img[..., :3] - truth[..., :3])[hit] * 255
+        assert hit.sum() > n * n // 8
+        assert np.percentile(e, 99) <= 1.5, f"MIP along {np.round(d, 2)}: p99 {np.percentile(e, 99):.2f}/255"

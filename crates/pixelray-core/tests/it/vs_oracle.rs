@@ -238,27 +238,40 @@ fn empty_space_skipping_changes_nothing_it_renders() {
     }
 }
 
+/// Without exact extrema the MM-PRI is the knots' range widened to the true extrema beside the
+/// sampled ones (the peak and valley search): it bounds the knots and lies within the exact
+/// range of the field, which `exact_mm` holds.
 #[test]
-fn mm_pri_bounds_the_knots_and_matches_them_without_exact_extrema() {
+fn mm_pri_bounds_the_knots_and_lies_within_the_exact_extrema() {
     let (vol, cam, _) = setup([0.5, 0.5, 0.7], [1.0; 3]);
     let mut p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::BottomUp, 0.01, 16).unwrap();
     let exact = cast_view(&vol, &cam, &p).unwrap();
     p.exact_mm = false;
     let knot_mm = cast_view(&vol, &cam, &p).unwrap();
     let mut raw = Vec::new();
+    let mut widened = 0;
     for iy in 0..cam.image_px {
         for ix in 0..cam.image_px {
             cast_pixel(&vol, &cam, RayCast::samples(p.sampling).with_peaks(p.peak_tol()), ix, iy, &mut raw);
             let i = iy * cam.image_px + ix;
             let lo = raw.iter().map(|k| k.s).fold(f32::INFINITY, f32::min);
             let hi = raw.iter().map(|k| k.s).fold(f32::NEG_INFINITY, f32::max);
-            assert_eq!(knot_mm.mm.values[i], [lo, hi]);
+            let m = knot_mm.mm.values[i];
             let e = exact.mm.values[i];
-            if !raw.is_empty() {
-                assert!(e[0] <= lo && e[1] >= hi);
+            if raw.is_empty() {
+                assert_eq!(m, [lo, hi], "a ray that misses has an empty range");
+                continue;
             }
+            assert!(m[0] <= lo && m[1] >= hi, "pixel {i}: {m:?} does not bound the knots' [{lo}, {hi}]");
+            assert!(e[0] <= lo && e[1] >= hi);
+            assert!(
+                m[0] >= e[0] - 1e-6 && m[1] <= e[1] + 1e-6,
+                "pixel {i}: {m:?} outside the field's {e:?}"
+            );
+            widened += (m != [lo, hi]) as usize;
         }
     }
+    assert!(widened > 0, "the test must have extrema between the knots");
 }
 
 #[test]

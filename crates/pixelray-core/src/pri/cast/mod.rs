@@ -264,7 +264,7 @@ pub(crate) fn cast_pixel_mm(
             return exact_min_max(vol, cam, ix, iy, v);
         }
         if let (Some(_), Some((ray, t_in, t_out))) = (peak_tol, pixel_ray(vol, cam, ix, iy)) {
-            lower_to_valleys(vol, &ray, 1e-9 * (t_out - t_in).max(1.0), out, &mut v, &mut scratch.peaks);
+            widen_to_extrema(vol, &ray, 1e-9 * (t_out - t_in).max(1.0), out, &mut v, &mut scratch.peaks);
         }
         return v;
     };
@@ -281,7 +281,7 @@ pub(crate) fn cast_pixel_mm(
         }
         let mut mm = super::mm::min_max(out);
         if peak_tol.is_some() {
-            lower_to_valleys(vol, &ray, eps_t, out, &mut mm, &mut scratch.peaks);
+            widen_to_extrema(vol, &ray, eps_t, out, &mut mm, &mut scratch.peaks);
         }
         return mm;
     }
@@ -376,7 +376,7 @@ pub(crate) fn cast_part(
     let k = super::mm::min_max(out);
     let mut mm = [k[0].min(consts[0]), k[1].max(consts[1])];
     if peak_tol.is_some() && !exact {
-        lower_to_valleys(vol, &ray, eps_t, out, &mut mm, &mut scratch.peaks);
+        widen_to_extrema(vol, &ray, eps_t, out, &mut mm, &mut scratch.peaks);
     }
     if exact && !out.is_empty() {
         if let Sampling::Uniform { .. } = sampling {

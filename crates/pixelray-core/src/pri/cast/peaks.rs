@@ -123,47 +123,62 @@ pub(super) fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &
     }
 }
 
-/// Lower `mm[0]`, the knots' minimum, to the ray's true minimum beside the sampled minima that
-/// may hide it: the MM-PRI's min (MinIP's value) gets the search the max gets from the peaks,
-/// without adding knots. Steps of h miss a valley by up to the field's curvature × h²/8; the
-/// lowest sampled minimum is searched on both sides always, another local minimum on a side
-/// whose tent (the secants just outside, [`tent_tops`] on the negated values) dips below the
-/// current minimum. Only cells whose corners reach below it are solved.
-pub(super) fn lower_to_valleys(vol: &Volume, ray: &Ray, eps_t: f64, kn: &[Knot], mm: &mut [f32; 2], scratch: &mut PeakScratch) {
-    let n = kn.len();
-    if n < 2 || mm[0] > mm[1] || mm[0].is_nan() {
+/// Widen `mm`, the knots' range, to the ray's true extrema beside the sampled extrema that
+/// may hide them, without adding knots: steps of h miss a peak or a valley by up to the
+/// field's curvature × h²/8, and the peak knots ([`refine_peaks`]) come only where a peak
+/// rises more than the build's tolerance (ε/2), which a steep TF still shows (MIP under
+/// `ct_vessels` was p99 1.9–2.7/255 on CT). The highest sampled maximum and the lowest sampled
+/// minimum are searched on both sides always, another local extremum on a side whose tent (the
+/// secants just outside, [`tent_tops`]) reaches beyond the current range. Only cells whose
+/// corners reach beyond it are solved ([`walk_cells`]).
+pub(super) fn widen_to_extrema(vol: &Volume, ray: &Ray, eps_t: f64, kn: &[Knot], mm: &mut [f32; 2], scratch: &mut PeakScratch) {
+    if kn.len() < 2 || mm[0] > mm[1] || mm[0].is_nan() {
         return;
     }
-    let neg = &mut scratch.neg;
-    neg.clear();
-    neg.extend(kn.iter().map(|k| Knot { t: k.t, s: -k.s }));
+    // Each side with the other end open, so that a cell is solved only where its corners
+    // reach beyond that side's current extreme.
+    let mut hi = [f32::NEG_INFINITY, mm[1]];
+    beside_extrema(vol, ray, eps_t, kn, false, &mut hi, scratch);
+    let mut lo = [mm[0], f32::INFINITY];
+    beside_extrema(vol, ray, eps_t, kn, true, &mut lo, scratch);
+    *mm = [lo[0], hi[1]];
+}
+
+/// [`widen_to_extrema`] on one side: the maxima (`mm[1]` raised) or, with `minima`, the
+/// minima (`mm[0]` lowered; the screen runs on the negated values).
+fn beside_extrema(vol: &Volume, ray: &Ray, eps_t: f64, kn: &[Knot], minima: bool, mm: &mut [f32; 2], scratch: &mut PeakScratch) {
+    let n = kn.len();
+    let sign = if minima { -1.0 } else { 1.0 };
+    let v = &mut scratch.neg;
+    v.clear();
+    v.extend(kn.iter().map(|k| Knot { t: k.t, s: sign * k.s }));
     let avx2 = vol.sampler().avx2();
     let cand = &mut scratch.cand;
-    let m = local_maxima(neg, cand, avx2);
+    let m = local_maxima(v, cand, avx2);
     let tops = &mut scratch.top;
-    tent_tops(neg, &mut scratch.slope, tops, avx2);
-    let lowest = mm[0];
-    let mut low = [mm[0], f32::INFINITY];
+    tent_tops(v, &mut scratch.slope, tops, avx2);
+    // The current extreme, in the screen's (signed) values.
+    let extreme = |mm: &[f32; 2]| if minima { -mm[0] } else { mm[1] };
+    let first = extreme(mm);
     for &k in &cand[..m] {
         let k = k as usize;
-        let s = kn[k].s;
-        let b = if k + 1 < n && kn[k + 1].s > s { k + 1 } else { k };
+        let s = v[k].s;
+        let b = if k + 1 < n && v[k + 1].s < s { k + 1 } else { k };
         let a = k.saturating_sub(1);
         if a == b {
             continue;
         }
-        let first = s == lowest;
-        // The tent's bottom on a side: −tops on the negated values.
-        let dips = (a < k && (first || -tops[a] < low[0]), b > k && (first || -tops[k] < low[0]));
-        let (a, b) = match dips {
+        let top = s == first;
+        let cur = extreme(mm);
+        let rise = (a < k && (top || tops[a] > cur), b > k && (top || tops[k] > cur));
+        let (a, b) = match rise {
             (false, false) => continue,
             (true, false) => (a, k),
             (false, true) => (k, b),
             (true, true) => (a, b),
         };
-        walk_cells(vol, ray, kn[a].t as f64, kn[b].t as f64, eps_t, &mut low);
+        walk_cells(vol, ray, v[a].t as f64, v[b].t as f64, eps_t, mm);
     }
-    mm[0] = low[0];
 }
 
 /// The local maxima of the knots' values, written to `cand` (resized to the knots' length),
@@ -184,7 +199,7 @@ pub(super) fn local_maxima(kn: &[Knot], cand: &mut Vec<u32>, avx2: bool) -> usiz
 /// Reusable buffers of [`refine_peaks`].
 #[derive(Debug, Default)]
 pub(crate) struct PeakScratch {
-    /// The knots with their values negated ([`lower_to_valleys`]).
+    /// The knots' values, negated for the minima ([`widen_to_extrema`]).
     neg: Vec<Knot>,
     cand: Vec<u32>,
     slope: Vec<f32>,

@@ -490,3 +490,53 @@ fn the_mm_min_reaches_the_valleys_the_steps_miss() {
         "valleys still missed on {missed} of {rays} rays (steps alone: {missed_plain})"
     );
 }
+
+#[test]
+fn the_mm_max_reaches_the_peaks_below_the_knot_tolerance() {
+    // Low bumps: their tops rise above the samples by less than a coarse tolerance, so no peak
+    // knot comes, and the MM-PRI's max is widened to them all the same.
+    let dims = [24, 22, 26];
+    let mut d = Vec::new();
+    for z in 0..26 {
+        for y in 0..22 {
+            for x in 0..24 {
+                let b = |cx: f32, cy: f32, cz: f32| {
+                    (-((x as f32 - cx).powi(2) + (y as f32 - cy).powi(2) + (z as f32 - cz).powi(2)) / 4.0).exp()
+                };
+                d.push(0.2 + 0.1 * b(8.3, 9.6, 11.2) + 0.08 * b(15.7, 12.4, 14.9));
+            }
+        }
+    }
+    let vol = Volume::new(d, dims, [1.0; 3]).unwrap();
+    let cam = ViewCamera::new(VolumeBox::new(dims, [1.0; 3]).unwrap(), [0.37, -0.61, 0.7], None, 48).unwrap();
+    let rc = RayCast::samples(Sampling::Uniform { step_vox: 1.0 }).with_peaks(Some(0.05));
+    let mut scratch = CastScratch::default();
+    let (mut k, mut rays, mut missed_knots, mut missed) = (Vec::new(), 0, 0, 0);
+    for iy in 0..48 {
+        for ix in 0..48 {
+            let mm = cast_pixel_mm(&vol, &cam, rc, false, ix, iy, &mut k, &mut scratch);
+            let exact = exact_min_max(&vol, &cam, ix, iy, [f32::INFINITY, f32::NEG_INFINITY]);
+            if exact[0] > exact[1] || exact[1] < 0.205 {
+                continue;
+            }
+            rays += 1;
+            let knots = k.iter().map(|q| q.s).fold(f32::MIN, f32::max);
+            assert!(
+                mm[1] <= exact[1] + 1e-5 && mm[1] >= knots,
+                "pixel ({ix}, {iy}): max {} (knots {knots}, field {})",
+                mm[1],
+                exact[1]
+            );
+            missed_knots += (exact[1] - knots > 1e-3) as usize;
+            missed += (exact[1] - mm[1] > 1e-3) as usize;
+        }
+    }
+    assert!(
+        rays > 50 && missed_knots > rays / 8,
+        "the test must have peaks the knots miss ({missed_knots} of {rays})"
+    );
+    assert!(
+        missed * 20 < missed_knots,
+        "peaks still missed on {missed} of {rays} rays (knots alone: {missed_knots})"
+    );
+}
