@@ -79,6 +79,14 @@ def test_rls_gives_the_same_image_from_the_store(stores, mode):
             np.testing.assert_allclose(a, b, atol=TOL["rls_vs_ls_atol"], err_msg=f"{mode} {depth} view {vid}")
 
 
+def _cast_sample(vol, d, n, tile=32):
+    """The view along `d` at `n`² cast with the build's defaults, as a renderable sample."""
+    cam = vol.camera(list(d), None, n)
+    r = _core.cast_view(vol, list(d), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=tile)
+    return _core.ViewSample(r["mm"], ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], rls_counts=r["rls_counts"], rls_knots=r["rls_knots"],
+                            rls_run_start=r["rls_run_start"], tile_px=tile, diameter=2 * cam["radius"])
+
+
 def test_minip_reaches_the_valleys_between_the_samples():
     """Inside the brain of the MRI (a crop whose rays meet no background) the lowest value of
     a ray lies between samples: MinIP from the knots' minimum alone was off by p99 4.1–5.5/255
@@ -100,10 +108,7 @@ def test_minip_reaches_the_valleys_between_the_samples():
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
         cam = vol.camera(list(d), None, n)
-        r = _core.cast_view(vol, list(d), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=32)
-        s = _core.ViewSample(r["mm"], ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], rls_counts=r["rls_counts"], rls_knots=r["rls_knots"],
-                             rls_run_start=r["rls_run_start"], tile_px=32, diameter=2 * cam["radius"])
-        img = s.render("minip", tf.core)[..., :3]
+        img = _cast_sample(vol, d, n).render("minip", tf.core)[..., :3]
         truth = _core.oracle_render(data, sp, list(d), list(cam["up"]), image_px=n, mode="minip", tf_points=list(tf.points),
                                     density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie)[..., :3]
         hit = truth.max(axis=-1) > 0
@@ -128,10 +133,7 @@ def test_mip_under_a_steep_tf_reaches_the_peaks_below_the_knot_tolerance():
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
         up = list(vol.camera(list(d), None, n)["up"])
-        r = _core.cast_view(vol, list(d), up, image_px=n, epsilon=0.005, tile_px=64)
-        s = _core.ViewSample(r["mm"], ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], rls_counts=r["rls_counts"], rls_knots=r["rls_knots"],
-                             rls_run_start=r["rls_run_start"], tile_px=64, diameter=2 * vol.camera(list(d), None, n)["radius"])
-        img = s.render("mip", tf.core)
+        img = _cast_sample(vol, d, n).render("mip", tf.core)
         truth = _core.oracle_render(data, src.spacing, list(d), up, image_px=n, mode="mip", tf_points=list(tf.points),
                                     density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie)
         hit = (img[..., 3] > 0) | (truth[..., 3] > 0)

@@ -332,9 +332,9 @@ fn block_walk_knots_and_exact_range_match_the_plain_loops() {
     }
 }
 
-#[test]
-fn peak_knots_lie_on_the_field_and_reach_the_peaks_the_steps_miss() {
-    // Narrow bumps between grid points: coarse steps cut their tops off.
+/// A 24 × 22 × 26 volume of `f(a, b)`, with `a`, `b` two narrow Gaussian bumps between grid
+/// points (coarse steps pass over their tops), and a 48² camera across both.
+fn two_bumps(f: impl Fn(f32, f32) -> f32) -> (Volume, ViewCamera) {
     let dims = [24, 22, 26];
     let mut d = Vec::new();
     for z in 0..26 {
@@ -343,12 +343,19 @@ fn peak_knots_lie_on_the_field_and_reach_the_peaks_the_steps_miss() {
                 let b = |cx: f32, cy: f32, cz: f32| {
                     (-((x as f32 - cx).powi(2) + (y as f32 - cy).powi(2) + (z as f32 - cz).powi(2)) / 4.0).exp()
                 };
-                d.push((0.8 * b(8.3, 9.6, 11.2) + 0.6 * b(15.7, 12.4, 14.9)).min(1.0));
+                d.push(f(b(8.3, 9.6, 11.2), b(15.7, 12.4, 14.9)));
             }
         }
     }
     let vol = Volume::new(d, dims, [1.0; 3]).unwrap();
     let cam = ViewCamera::new(VolumeBox::new(dims, [1.0; 3]).unwrap(), [0.37, -0.61, 0.7], None, 48).unwrap();
+    (vol, cam)
+}
+
+#[test]
+fn peak_knots_lie_on_the_field_and_reach_the_peaks_the_steps_miss() {
+    // Narrow bumps between grid points: coarse steps cut their tops off.
+    let (vol, cam) = two_bumps(|a, b| (0.8 * a + 0.6 * b).min(1.0));
     let s = Sampling::Uniform { step_vox: 1.0 };
     let tol = 0.005f32;
     let (mut plain, mut peaks) = (Vec::new(), Vec::new());
@@ -444,20 +451,7 @@ fn the_peak_beside_the_highest_sample_is_always_found() {
 fn the_mm_min_reaches_the_valleys_the_steps_miss() {
     // Narrow dark dips in a bright field: coarse steps pass over their bottoms, and the
     // MM-PRI's min (MinIP) gets the valley search the max gets from the peaks.
-    let dims = [24, 22, 26];
-    let mut d = Vec::new();
-    for z in 0..26 {
-        for y in 0..22 {
-            for x in 0..24 {
-                let b = |cx: f32, cy: f32, cz: f32| {
-                    (-((x as f32 - cx).powi(2) + (y as f32 - cy).powi(2) + (z as f32 - cz).powi(2)) / 4.0).exp()
-                };
-                d.push((0.9 - 0.8 * b(8.3, 9.6, 11.2) - 0.6 * b(15.7, 12.4, 14.9)).max(0.0));
-            }
-        }
-    }
-    let vol = Volume::new(d, dims, [1.0; 3]).unwrap();
-    let cam = ViewCamera::new(VolumeBox::new(dims, [1.0; 3]).unwrap(), [0.37, -0.61, 0.7], None, 48).unwrap();
+    let (vol, cam) = two_bumps(|a, b| (0.9 - 0.8 * a - 0.6 * b).max(0.0));
     let rc = RayCast::samples(Sampling::Uniform { step_vox: 1.0 });
     let mut scratch = CastScratch::default();
     let (mut k, mut rays, mut missed_plain, mut missed) = (Vec::new(), 0, 0, 0);
@@ -495,20 +489,7 @@ fn the_mm_min_reaches_the_valleys_the_steps_miss() {
 fn the_mm_max_reaches_the_peaks_below_the_knot_tolerance() {
     // Low bumps: their tops rise above the samples by less than a coarse tolerance, so no peak
     // knot comes, and the MM-PRI's max is widened to them all the same.
-    let dims = [24, 22, 26];
-    let mut d = Vec::new();
-    for z in 0..26 {
-        for y in 0..22 {
-            for x in 0..24 {
-                let b = |cx: f32, cy: f32, cz: f32| {
-                    (-((x as f32 - cx).powi(2) + (y as f32 - cy).powi(2) + (z as f32 - cz).powi(2)) / 4.0).exp()
-                };
-                d.push(0.2 + 0.1 * b(8.3, 9.6, 11.2) + 0.08 * b(15.7, 12.4, 14.9));
-            }
-        }
-    }
-    let vol = Volume::new(d, dims, [1.0; 3]).unwrap();
-    let cam = ViewCamera::new(VolumeBox::new(dims, [1.0; 3]).unwrap(), [0.37, -0.61, 0.7], None, 48).unwrap();
+    let (vol, cam) = two_bumps(|a, b| 0.2 + 0.1 * a + 0.08 * b);
     let rc = RayCast::samples(Sampling::Uniform { step_vox: 1.0 }).with_peaks(Some(0.05));
     let mut scratch = CastScratch::default();
     let (mut k, mut rays, mut missed_knots, mut missed) = (Vec::new(), 0, 0, 0);
