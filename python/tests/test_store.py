@@ -22,7 +22,7 @@ def test_store_is_stock_zarr_with_checksums(blob_npy, tmp_path):
     p = small_build(blob_npy, tmp_path / "s.pri")
     g = zarr.open_group(str(p), mode="r")
     meta = g.attrs["pixelray"]
-    assert meta["format_version"] == 1 and meta["status"] == "complete"
+    assert meta["format_version"] == 2 and meta["status"] == "complete"
     assert len(meta["views"]) == 42
     assert [v["id"] for v in meta["views"]] == list(range(42))
     assert [v["level"] for v in meta["views"]][:12] == [0] * 12
@@ -117,8 +117,15 @@ def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     assert np.abs(knots[:, 1] - np.clip(ref["ls_knots"][:, 1], 0, 1)).max() <= q
     tq = st.quant.t_quantum
     assert np.abs(knots[:, 0] - ref["ls_knots"][:, 0]).max() <= 0.5 * tq + 1e-4
+    # Format 2 holds no RLS-PRI: it is derived from the stored LS-PRI, the cast's one of the
+    # decoded knots, and gives the images the LS-PRI gives where renders read it.
+    assert not any(n.startswith("rls") for n in v.stored_bytes())
     c, k, rs = v.rls()
-    assert rs.shape[0] == k.shape[0] == c.sum()
+    assert rs.shape[0] == k.shape[0] == c.sum() and 100 < k.shape[0] < 2 * knots.shape[0]
+    assert abs(int(c.sum()) - int(ref["rls_counts"].sum())) < 0.2 * ref["rls_counts"].sum()
+    sample, tf = v.sample(), pixelray.TransferFunction.load("ct_bone")
+    for mode in ("lmip", "dsmip"):
+        np.testing.assert_array_equal(sample.render(mode, tf.core), sample.render(mode, tf.core, use_rls=False))
     # One pixel's knots from its tile alone (ls_tile_offsets) are those of the whole decode.
     order = _core.tile_order(32, 16)
     in_order = counts.ravel()[order].astype(np.int64)
@@ -366,3 +373,39 @@ def test_chunks_decode_in_place_and_the_bad_ones_are_named():
     for bad in ([(0, 0, 2000), (0, 1999, 500)], [(0, 2600, 100)], [(1, 0, 10)]):
         with pytest.raises(ValueError):
             _core.zstd_decode_into(frames[:len(bad)], [dest], bad)
+
+
+def test_a_format_1_store_is_still_read(blob_npy, tmp_path):
+    """Format 1 stored an RLS-PRI beside the LS-PRI: such a store still opens, `View.rls()`
+    reads its stored copy, and its views render as a format-2 store's do."""
+    from pixelray.store.writer import StoreWriter
+    from pixelray.volume_io import load_normalised
+
+    p = small_build(blob_npy, tmp_path / "s.pri", level=0)
+    root = json.loads((p / "zarr.json").read_text())
+    root["attributes"]["pixelray"]["format_version"] = 1
+    (p / "zarr.json").write_text(json.dumps(root))
+    # A view written as format 1 wrote it (on-demand views of an old store still are).
+    import shutil
+    shutil.rmtree(p / "views" / "000003")
+    w = StoreWriter.reopen(p)
+    assert w.version == 1
+    vol = pixelray.open_volume(blob_npy)
+    core_vol = _core.Volume(load_normalised(vol), vol.spacing)
+    meta = root["attributes"]["pixelray"]["views"][3]
+    ref = _core.cast_view(core_vol, meta["direction"], meta["up"], image_px=32, epsilon=0.01, tile_px=16)
+    w.write_view(3, ref)
+    st = pixelray.open_store(p)
+    v = next(x for x in st.views if x.id == 3)
+    assert st.version == 1 and {"rls_t", "rls_s", "rls_run_start"} <= set(v.stored_bytes())
+    c, k, rs = v.rls()
+    np.testing.assert_array_equal(c, ref["rls_counts"])
+    np.testing.assert_array_equal(rs, ref["rls_run_start"].astype(bool))
+    assert np.abs(k[:, 1] - np.clip(ref["rls_knots"][:, 1], 0, 1)).max() <= 1 / 65535
+    sample, tf = v.sample(), pixelray.TransferFunction.load("ct_bone")
+    for mode in ("emission_absorption", "lmip", "dsmip", "mip"):
+        img = sample.render(mode, tf.core)
+        assert img[..., 3].max() > 0.05, mode
+        np.testing.assert_array_equal(img, sample.render(mode, tf.core, use_rls=False))
+    with pytest.raises(pixelray.PixelrayError, match="format 1"):
+        small_build(blob_npy, p, level=0)

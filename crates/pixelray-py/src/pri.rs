@@ -1,7 +1,7 @@
 use crate::convert::{as_knots, as_pairs, knot_array, knots_of_codes, options, pair_array};
 use crate::error::{value_error, IntoPy};
 use crate::volume::{volume_cam, PyVolume};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pixelray_core::geom::ViewCamera;
 use pixelray_core::pri::{cast_pixel, CastParams, PartRef};
 use pixelray_core::spline::Knot;
@@ -154,7 +154,29 @@ fn tile_order(py: Python<'_>, image_px: usize, tile_px: usize) -> PyResult<Bound
     Ok(pixelray_core::pri::tile_order(image_px, tile_px).into_pyarray(py))
 }
 
+/// The RLS-PRI of an LS-PRI (`counts (N, N)`, tile-major `knots (K, 2)` on tiles of
+/// `tile_px`): `(counts, knots, run_start)` as `cast_view` gives them (a format-2 store holds
+/// no RLS-PRI; `pixelray_core::pri::RlsPri::of_ls`).
+#[pyfunction]
+#[pyo3(signature = (counts, knots, *, tile_px))]
+fn rls_of_ls<'py>(
+    py: Python<'py>, counts: PyReadonlyArray2<'py, u32>, knots: PyReadonlyArray2<'py, f32>, tile_px: usize,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    let n = counts.shape()[0];
+    if counts.shape()[1] != n {
+        return Err(value_error("counts must be square (N, N)"));
+    }
+    let ls = pixelray_core::pri::LsPri::new(n, tile_px, counts.as_slice()?.to_vec(), as_knots(&knots)?.to_vec()).py_err()?;
+    let r = crate::threads::detach(py, || pixelray_core::pri::RlsPri::of_ls(&ls));
+    Ok((
+        r.counts.into_pyarray(py).reshape([n, n])?.into_any(),
+        knot_array(py, r.knots)?.into_any(),
+        r.run_start.into_pyarray(py).into_any(),
+    ))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(rls_of_ls, m)?)?;
     m.add_function(wrap_pyfunction!(tile_order, m)?)?;
     m.add_function(wrap_pyfunction!(cast_view, m)?)?;
     m.add_function(wrap_pyfunction!(cast_ray, m)?)?;

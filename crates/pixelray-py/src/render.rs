@@ -117,21 +117,28 @@ impl PyViewSample {
         }
         o.extend(self.inner.levels.map(|l| ("levels".to_string(), pixelray_core::registry::Value::Int(l as i64))));
         let s = tf.settings(mode, o)?;
-        let view = self.inner.view();
         let n = self.inner.mm.image_px;
-        let r = || Renderer::with_table(&tf.tf, tf.table.clone(), s);
+        let sample = &self.inner;
+        // The renderer's tables and, where it reads one, the RLS-PRI (derived once if the
+        // sample has none), made with the GIL released.
+        let r = |f: &mut dyn FnMut(&Renderer, &pixelray_core::render::PriView) -> pixelray_core::Result<()>| {
+            let r = Renderer::with_table(&tf.tf, tf.table.clone(), s.clone())?;
+            f(&r, &sample.view_for(r.reads_rls()))
+        };
         let Some(o) = out else {
-            let img = crate::threads::detach(py, || r()?.render(&view)).py_err()?;
+            let mut img = None;
+            crate::threads::detach(py, || r(&mut |r, v| r.render(v).map(|i| img = Some(i)))).py_err()?;
+            let img = img.expect("rendered");
             return Ok(img.into_flattened().into_pyarray(py).reshape([n, n, 4])?.into_any());
         };
         // Render into the caller's image (an interactive viewer keeps one): float32, or uint8
         // as a viewer displays it.
         if let Some(mut rw) = image_of::<f32>(&o, n)? {
             let px = pixels(&mut rw)?;
-            crate::threads::detach(py, || r()?.render_into(&view, px)).py_err()?;
+            crate::threads::detach(py, || r(&mut |r, v| r.render_into(v, px))).py_err()?;
         } else if let Some(mut rw) = image_of::<u8>(&o, n)? {
             let px = pixels(&mut rw)?;
-            crate::threads::detach(py, || r()?.render_into_rgba8(&view, px)).py_err()?;
+            crate::threads::detach(py, || r(&mut |r, v| r.render_into_rgba8(v, px))).py_err()?;
         } else {
             return Err(value_error("out must be a float32 or uint8 array of shape (N, N, 4)"));
         }

@@ -6,7 +6,10 @@ import numpy as np
 
 from .. import _core
 
-FORMAT_VERSION = 1
+#: The format this pixelray writes, and those it reads (docs/store-format.md): version 2 holds
+#: no RLS-PRI, which readers derive from the LS-PRI.
+FORMAT_VERSION = 2
+READ_VERSIONS = (1, 2)
 FORMAT_NAME = "pixelray-pri-store"
 #: Knots per chunk of the 1-D knot arrays.
 KNOT_CHUNK = 131072

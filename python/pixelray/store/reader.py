@@ -12,7 +12,7 @@ import zarr
 
 from .. import _core
 from ..errors import PixelrayError
-from .format import FORMAT_NAME, FORMAT_VERSION, Quantiser, view_path
+from .format import FORMAT_NAME, READ_VERSIONS, Quantiser, view_path
 from .shards import read_array, read_arrays
 
 
@@ -62,7 +62,10 @@ class View:
         return self._spline("ls")
 
     def rls(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """RLS-PRI: counts, knots and a run-start flag per knot."""
+        """RLS-PRI: counts, knots and a run-start flag per knot (format 2: derived from the LS-PRI)."""
+        if self.store.version >= 2:
+            c, k, rs = _core.rls_of_ls(*self.ls(), tile_px=self.store.tile_px)
+            return c, k, rs.astype(bool, copy=False)
         c, k = self._spline("rls")
         return c, k, self._array("rls_run_start").astype(bool, copy=False)
 
@@ -78,15 +81,12 @@ class View:
         if splines:
             # Every array of the view at once (their chunks decode together), the knots
             # decoded from their codes in the core.
-            a = self._arrays("mm", *(f"{p}_{x}" for p in ("ls", "rls") for x in ("counts", "t", "s")), "rls_run_start")
-
-            def codes(p: str) -> tuple:
-                t = a[f"{p}_t"]
-                return (a[f"{p}_counts"].astype(np.uint32), t if t.dtype in (np.uint16, np.uint32) else t.astype(np.uint32), a[f"{p}_s"])
-
-            vs = _core.ViewSample.from_codes(q.decode_mm(a["mm"]), ls=codes("ls"), rls=codes("rls"),
-                                             rls_run_start=a["rls_run_start"].astype(np.uint8, copy=False), quantum=q.t_quantum,
-                                             scalar_bits=q.scalar_bits, **kw)
+            # decoded from their codes in the core. The RLS-PRI is derived from the LS-PRI by the
+            # first render that reads it (format 1's stored copy is not read).
+            a = self._arrays("mm", *(f"ls_{x}" for x in ("counts", "t", "s")))
+            t = a["ls_t"]
+            ls = (a["ls_counts"].astype(np.uint32), t if t.dtype in (np.uint16, np.uint32) else t.astype(np.uint32), a["ls_s"])
+            vs = _core.ViewSample.from_codes(q.decode_mm(a["mm"]), ls=ls, quantum=q.t_quantum, scalar_bits=q.scalar_bits, **kw)
         else:
             vs = _core.ViewSample(self.mm(), levels=1 << q.scalar_bits, **kw)
         object.__setattr__(self, key, vs)
@@ -124,8 +124,10 @@ class Store:
         meta = dict(root.attrs).get("pixelray")
         if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
             raise PixelrayError(f"{path}: is a Zarr store but not a pixelray store.")
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise PixelrayError(f"{path}: store format version {meta.get('format_version')} is not supported (this pixelray reads {FORMAT_VERSION}).")
+        if meta.get("format_version") not in READ_VERSIONS:
+            raise PixelrayError(f"{path}: store format version {meta.get('format_version')} is not supported "
+                                f"(this pixelray reads {', '.join(map(str, READ_VERSIONS))}).")
+        self.version = int(meta["format_version"])
         self.meta = meta
         self.quant = Quantiser.from_attrs(meta["quantisation"])
         b = meta["build"]

@@ -21,7 +21,7 @@ import zarr
 from .. import _atomic, _core
 from ..errors import PixelrayError
 from .shards import AppendArray, write_array
-from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, ONDEMAND_BASE, ZSTD_LEVEL, Quantiser, view_key, view_path
+from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, READ_VERSIONS, ONDEMAND_BASE, ZSTD_LEVEL, Quantiser, view_key, view_path
 
 
 def _group_json(attrs: dict) -> dict:
@@ -35,6 +35,7 @@ class StoreWriter:
         self.quant = Quantiser.from_attrs(meta["quantisation"])
         self.closed = False
         self._lock = None
+        self.version = FORMAT_VERSION
         root_json = self.path / "zarr.json"
         if self.path.exists() and overwrite:
             if not root_json.exists() and any(self.path.iterdir()):
@@ -48,6 +49,9 @@ class StoreWriter:
             old = attrs.get("pixelray", {})
             if old.get("format") != FORMAT_NAME:
                 raise PixelrayError(f"{self.path}: exists and is not a pixelray store; choose another --out or pass --overwrite.")
+            if old.get("format_version") != FORMAT_VERSION:
+                raise PixelrayError(f"{self.path}: was built in store format {old.get('format_version')} (this pixelray builds format "
+                                    f"{FORMAT_VERSION}); pass --overwrite to rebuild it, or build into another folder.")
             for key in ("volume", "build", "quantisation"):
                 # Adding the orthogonal LS-PRIs to a finished store is a resume, not a rebuild.
                 was, now = old.get(key), meta[key]
@@ -105,13 +109,17 @@ class StoreWriter:
         w.path = Path(path)
         w.meta = {k: attrs[k] for k in ("volume", "build", "quantisation", "views")}
         w.quant = Quantiser.from_attrs(w.meta["quantisation"])
+        # An on-demand view of an older store is written in that store's format.
+        w.version = int(attrs.get("format_version", FORMAT_VERSION))
+        if w.version not in READ_VERSIONS:
+            raise PixelrayError(f"{path}: store format version {w.version} is not supported.")
         w.resumed = True
         w.closed = False
         w._lock = None
         return w
 
     def _write_root(self, *, status: str, summary: dict | None) -> None:
-        attrs = {"pixelray": {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "status": status, **self.meta}}
+        attrs = {"pixelray": {"format": FORMAT_NAME, "format_version": self.version, "status": status, **self.meta}}
         if summary is not None:
             attrs["pixelray"]["summary"] = summary
         _atomic.write_json(self.path / "zarr.json", _group_json(attrs))
@@ -131,11 +139,14 @@ class StoreWriter:
         for prefix in ("ls", "rls"):
             counts = np.asarray(pri[f"{prefix}_counts"], np.uint32)
             knots = pri[f"{prefix}_knots"]
+            if prefix == "rls" and self.version >= 2:
+                # Format 2 holds no RLS-PRI (readers derive it from the LS-PRI).
+                counts, knots = np.zeros_like(counts), knots[:0]
             in_order = counts.ravel() if order is None else counts.ravel()[order]
             out[f"{prefix}_counts"] = counts
             out[f"{prefix}_t"] = q.encode_t(knots[:, 0], in_order)
             out[f"{prefix}_s"] = q.encode_s(knots[:, 1])
-        out["rls_run_start"] = np.asarray(pri["rls_run_start"], np.uint8)
+        out["rls_run_start"] = np.asarray(pri["rls_run_start"] if self.version < 2 else pri["rls_run_start"][:0], np.uint8)
         for k in ("raw_knots", "rays_hit", "part_bytes"):
             out[k] = int(pri.get(k, 0))
         return out
@@ -157,24 +168,25 @@ class StoreWriter:
         tmp.mkdir(parents=True)
         try:
             counts, rls_counts = pri["ls_counts"], pri["rls_counts"]
-            attrs = {"view_id": view_id, "raw_knots": int(pri["raw_knots"]), "rays_hit": int(pri["rays_hit"]),
-                     "ls_knots": int(counts.sum()), "rls_knots": int(rls_counts.sum())}
+            attrs = {"view_id": view_id, "raw_knots": int(pri["raw_knots"]), "rays_hit": int(pri["rays_hit"]), "ls_knots": int(counts.sum()),
+                     **({"rls_knots": int(rls_counts.sum())} if self.version < 2 else {})}
             nshard = -(-n // tile) * tile
             arrays: list[tuple[str, np.ndarray, tuple[int, ...], tuple[int, ...] | None, list[str]]] = [
                 ("mm", pri["mm"], (tile, tile, 2), (nshard, nshard, 2), ["y", "x", "min_max"])]
-            for prefix, cnt in (("ls", counts), ("rls", rls_counts)):
+            for prefix, cnt in (("ls", counts), ("rls", rls_counts))[: 2 if self.version < 2 else 1]:
                 arrays.append((f"{prefix}_counts", cnt.astype("<u2") if cnt.max(initial=0) < 65536 else cnt, (tile, tile), (nshard, nshard), ["y", "x"]))
                 offsets = _tile_offsets(cnt, n, tile)
                 arrays.append((f"{prefix}_tile_offsets", offsets, (offsets.size,), None, ["tile"]))
                 for a in ("t", "s"):
                     arrays.append((f"{prefix}_{a}", pri[f"{prefix}_{a}"], (KNOT_CHUNK,), (_knot_shard(pri[f"{prefix}_{a}"].size),), ["knot"]))
-            arrays.append(("rls_run_start", pri["rls_run_start"], (KNOT_CHUNK,), (_knot_shard(pri["rls_run_start"].size),), ["knot"]))
+            if self.version < 2:
+                arrays.append(("rls_run_start", pri["rls_run_start"], (KNOT_CHUNK,), (_knot_shard(pri["rls_run_start"].size),), ["knot"]))
             # Inside the staging group, which is renamed into place whole: plain writes suffice.
             (tmp / "zarr.json").write_text(json.dumps(_group_json(attrs), indent=2))
             for name, data, chunks, shards, dims in arrays:
                 write_array(tmp / name, data, chunks=chunks, shards=shards, zstd_level=ZSTD_LEVEL, dimension_names=dims)
             sizes = _dir_sizes(tmp)
-            missing = set(VIEW_ARRAYS) - set(sizes)
+            missing = set(VIEW_ARRAYS[self.version]) - set(sizes)
             if missing or self.closed:
                 shutil.rmtree(tmp, ignore_errors=True)
                 if missing:
@@ -369,7 +381,9 @@ class _OndemandSlot:
         self._claim().unlink(missing_ok=True)
 
 
-VIEW_ARRAYS = ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_counts", "rls_tile_offsets", "rls_t", "rls_s", "rls_run_start")
+#: A view's arrays by store format version.
+VIEW_ARRAYS = {1: ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_counts", "rls_tile_offsets", "rls_t", "rls_s", "rls_run_start"),
+               2: ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s")}
 
 
 def _knot_shard(k: int) -> int:

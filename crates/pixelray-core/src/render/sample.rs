@@ -23,6 +23,9 @@ pub struct ViewSample {
     pub level_pairs: Option<Vec<u32>>,
     pub ls_levels: Option<KnotLevels>,
     pub rls_levels: Option<KnotLevels>,
+    /// Without a given RLS-PRI: the one derived from the LS-PRI ([`RlsPri::of_ls`]) with its
+    /// offsets and levels, made by the first render that reads it ([`ViewSample::view_for`]).
+    derived: std::sync::OnceLock<(RlsPri, Vec<u64>, Option<KnotLevels>)>,
 }
 
 impl ViewSample {
@@ -91,7 +94,31 @@ impl ViewSample {
             level_pairs,
             ls_levels,
             rls_levels,
+            derived: std::sync::OnceLock::new(),
         })
+    }
+
+    /// [`ViewSample::view`] for a render that reads the RLS-PRI where `rls` (a
+    /// [`Renderer::reads_rls`]): without a given RLS-PRI, the one derived from the LS-PRI, made
+    /// once (a store of format version 2 holds no RLS-PRI; docs/store-format.md).
+    pub fn view_for(&self, rls: bool) -> PriView<'_> {
+        let mut v = self.view();
+        if !rls || self.rls.is_some() {
+            return v;
+        }
+        let Some((ls, _)) = &self.ls else { return v };
+        let (r, off, lv) = self.derived.get_or_init(|| {
+            let r = RlsPri::of_ls(ls);
+            let off = knot_offsets(&r.counts, r.image_px, r.tile_px);
+            // The derived knots are the LS knots (on their levels already) and crossings of
+            // those levels, so they sit on levels too: no snap is needed.
+            let lv = table_levels(self.levels).and_then(|l| KnotLevels::new(&r.knots, &r.counts, &off, l).ok());
+            (r, off, lv)
+        });
+        v.rls = Some(r);
+        v.rls_offsets = Some(&off[..]);
+        v.rls_levels = lv.as_ref().map(KnotLevels::view);
+        v
     }
 
     /// The sample as a renderer reads it, with everything it keeps.
@@ -168,6 +195,17 @@ mod tests {
         assert!(plain.view().level_pairs.is_none() && plain.view().ls_levels.is_none());
         assert_eq!(plain.ls.as_ref().unwrap().0.knots, ls.knots);
         assert!(plain.ls_pri("slabs").is_ok() && ViewSample::new(mm.clone(), None, None, 1.0, None).unwrap().ls_pri("slabs").is_err());
+    }
+
+    #[test]
+    fn a_sample_without_its_rls_pri_derives_it_for_the_renders_that_read_it() {
+        let (mm, ls, _) = pris(4);
+        let s = ViewSample::new(mm, Some(ls.clone()), None, 10.0, Some(256)).unwrap();
+        assert!(s.view().rls.is_none() && s.view_for(false).rls.is_none());
+        let v = s.view_for(true);
+        assert_eq!(v.rls.unwrap(), &RlsPri::of_ls(&s.ls.as_ref().unwrap().0));
+        assert_eq!(v.rls_offsets.unwrap(), &knot_offsets(&v.rls.unwrap().counts, 4, 2)[..]);
+        assert!(v.rls_levels.is_some());
     }
 
     #[test]
