@@ -56,7 +56,7 @@ goldens-check: extension ## regenerate the goldens into a temporary folder and c
 bench: extension ## benchmarks (installs VTK into $(BENCH_VENV)); writes bench/results/*.json and bench/RESULTS.md
 	test -x $(BENCH_VENV)/bin/python || python3 -m venv $(BENCH_VENV)
 	$(BENCH_VENV)/bin/pip install -q "vtk>=9.7,<9.8" numpy
-	$(VENV)/bin/pip install -q "matplotlib>=3.8"
+	$(VENV)/bin/pip install -q "matplotlib>=3.8" "hdf5plugin>=5"
 	$(PY) bench/run.py --vtk-python $(BENCH_VENV)/bin/python
 
 lint: ## clippy and rustfmt check

@@ -45,6 +45,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import os
 import platform
 import shutil
@@ -331,6 +332,16 @@ def _vtk_edits(vtk_python, raw, dtype, src, tf, cam, n, vmode, repeats):
     return min(json.loads(out.stdout.strip().splitlines()[-1])["edit_render_s"])
 
 
+def _default_epsilon(data, src, bits):
+    """The ε a default build of `data` chooses (precompute/quality.py, on its central crop)."""
+    from pixelray.precompute import quality
+
+    crop = tuple(slice(lo, hi) for lo, hi in quality.central_crop(data.shape))
+    cast = {"sampling": "uniform", "step_vox": 0.5, "simplifier": registry.BUILD["simplifier"], "tile_px": 64, "peaks": True, "pin_extrema": True}
+    q = Quantiser(bits, 0.5 * min(src.spacing) / 8, "<u4")
+    return quality.calibrate(np.ascontiguousarray(data[crop]), src.spacing, quality_db=registry.DEFAULT_QUALITY_DB, cast=cast, quant=q).epsilon
+
+
 def bench_tfedit(args, vtk_python):
     """A TF edit → a new image of one view per mode, on 8-bit and 16-bit stores (the view
     quantised as the store holds it), against VTK re-rendering the view after the same edit."""
@@ -340,16 +351,18 @@ def bench_tfedit(args, vtk_python):
             name = entry[0]
             src, data, vol, tf, raw, vtk_dtype = _tfedit_volume(Path(tmp), entry)
             bits = 8 if np.dtype(src.dtype) == np.uint8 and entry[4] == 1 else 16
+            # ε as the default build chooses it (its quality target, every preset).
+            eps = _default_epsilon(data, src, bits)
             for n in (512, 1024):
                 cam = level0_views(vol, n, 1)[0]
-                r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=0.005, tile_px=64)
+                r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=n, epsilon=eps, tile_px=64)
                 # The view as a store holds it, decoded into the core once (a TF edit does not
                 # touch the PRI).
                 q = Quantiser(bits, 0.5 * min(src.spacing) / 8, "<u4")
                 mm = q.decode_mm(q.encode_mm(r["mm"]))
                 quant = lambda k: np.stack([k[:, 0], q.decode_s(q.encode_s(k[:, 1]))], 1) if k.size else k  # noqa: E731
-                sample = _core.ViewSample(mm, ls_counts=r["ls_counts"], ls_knots=quant(r["ls_knots"]), rls_counts=r["rls_counts"],
-                                          rls_knots=quant(r["rls_knots"]), rls_run_start=r["rls_run_start"], tile_px=64,
+                # As a format-2 store holds it: the RLS-PRI derived by the renders that read it.
+                sample = _core.ViewSample(mm, ls_counts=r["ls_counts"], ls_knots=quant(r["ls_knots"]), tile_px=64,
                                           diameter=2 * cam["radius"], levels=1 << bits)
                 knots = int(len(r["ls_knots"]))
                 del r
@@ -381,7 +394,7 @@ def bench_tfedit(args, vtk_python):
                 del sample
                 for mode in _modes():
                     u8, f32 = best[(mode, "u8")], best[(mode, "f32")]
-                    row = {"dataset": name, "scalar_bits": bits, "knots": knots, "image_px": n, "mode": mode, "ours_s": min(u8),
+                    row = {"dataset": name, "scalar_bits": bits, "epsilon": eps, "knots": knots, "image_px": n, "mode": mode, "ours_s": min(u8),
                            "ours_all_s": u8, "ours_f32_s": min(f32), "rounds": args.tfedit_rounds}
                     vmode = "mip" if mode in registry.MM_MODES else "composite"
                     if vmode in peer:
@@ -543,6 +556,240 @@ def bench_modes(args):
             label = mode + "".join(f" ({v})" for v in extra.values())
             rows.append({"dataset": name, "image_px": n, "mode": label, "p99_255": p99, "max_255": mx, "psnr_db": ps})
             print(f"modes {name} {label}: p99 {p99:.2f}/255, max {mx:.1f}/255, PSNR {ps:.1f} dB", flush=True)
+    return rows
+
+
+QUALITY_DATA = {
+    "lidc_chest_ct": DATASETS["lidc_chest_ct"][:2],
+    "embryo": DATASETS["embryo"][:2],
+    "viscous_fingers": ("viscous_fingers_density_t60_64x64x64_float32.raw", (1.0, 1.0, 1.0)),
+}
+# (label, build options): the old default ε, the quality target (the default) and the target for one TF.
+QUALITY_RUNS = [("ε 0.005 (old default)", {"epsilon": 0.005}), ("45 dB, every preset (default)", {}),
+                ("45 dB, ct_bone only", {"quality_tfs": ["ct_bone"]})]
+
+
+def _volume_sizes(src, raw):
+    """The volume's raw bytes, zstd-3 bytes and SZ3 bytes (error bound 1e-2 of the value range,
+    through hdf5plugin, in 64³ chunks), what a user would ship to a client-side ray caster."""
+    import h5py
+    import hdf5plugin
+    from numcodecs import Zstd  # type: ignore[import-untyped]
+
+    out = {"raw": int(raw.nbytes), "zstd": len(Zstd(level=3).encode(np.ascontiguousarray(raw)))}
+    with tempfile.TemporaryDirectory() as d:
+        with h5py.File(Path(d) / "v.h5", "w") as f:
+            ds = f.create_dataset("v", data=raw.astype(np.float32), chunks=tuple(min(64, n) for n in raw.shape),
+                                  **hdf5plugin.SZ3(absolute=1e-2 * float(raw.max() - raw.min())))
+            f.flush()
+            out["sz3"] = int(ds.id.get_storage_size())
+    return out
+
+
+def _cached(key, make):
+    """`make()`, kept in bench/results/cache/KEY.pkl for reruns (the oracle's images take minutes)."""
+    import pickle
+
+    f = RESULTS / "cache" / f"{key}.pkl"
+    if f.exists():
+        return pickle.loads(f.read_bytes())
+    v = make()
+    f.parent.mkdir(parents=True, exist_ok=True)
+    f.write_bytes(pickle.dumps(v))
+    return v
+
+
+def _quality_refs(data, src, cams, tfs, args):
+    """The oracle's emission–absorption image of each camera under each TF."""
+    return {k: [_core.oracle_render(data, src.spacing, list(c["direction"]), list(c["up"]), image_px=args.quality_px, mode="emission_absorption",
+                                    tf_points=list(tf.points), density_scale=tf.density_scale, tie=tf.tie, step_vox=args.quality_oracle_step)
+                for c in cams] for k, tf in tfs.items()}
+
+
+def _quality_mip_refs(data, src, cams, tf, args):
+    """The oracle's MIP of each camera under `tf`."""
+    return [_core.oracle_render(data, src.spacing, list(c["direction"]), list(c["up"]), image_px=args.quality_px, mode="mip",
+                                tf_points=list(tf.points), density_scale=tf.density_scale, tie=tf.tie, step_vox=args.quality_mip_step) for c in cams]
+
+
+def bench_quality(args):
+    """Bytes per view at the quality target against the old default ε and the volume's own
+    compressed sizes; the emission–absorption PSNR of each preset against the oracle."""
+    from pixelray.tf import PRESETS
+
+    rows, volumes = [], []
+    n = args.quality_px
+    tfs = {k: TransferFunction.load(k) for k in PRESETS}
+    for name, (f, spacing) in QUALITY_DATA.items():
+        src = pixelray.open_volume(DATA / f, spacing=spacing)
+        data = load_normalised(src)
+        vol = _core.Volume(data, src.spacing)
+        raw = np.fromfile(DATA / f, dtype=src.dtype).reshape(src.shape)
+        volumes.append({"dataset": name, "dims": list(raw.shape[::-1]), "dtype": str(src.dtype), **_volume_sizes(src, raw)})
+        cams = level0_views(vol, n, args.quality_views)
+        t0 = time.perf_counter()
+        key = f"{name}-{n}-{args.quality_views}-{args.quality_oracle_step}"
+        refs = _cached(f"quality-ea-{key}", lambda: _quality_refs(data, src, cams, tfs, args))
+        mip_refs = _cached(f"quality-mip-{key}-{args.quality_mip_step}", lambda: _quality_mip_refs(data, src, cams, tfs["grey_ramp"], args))
+        print(f"quality {name}: oracle {time.perf_counter() - t0:.0f} s", flush=True)
+        for label, opts in QUALITY_RUNS:
+            with tempfile.TemporaryDirectory() as d:
+                t0 = time.perf_counter()
+                path = pixelray.build(src, out=Path(d) / "s.pri", level=0, image_px=n, progress=False, **opts)
+                wall = time.perf_counter() - t0
+                st = pixelray.open_store(path)
+                b = st.build_params
+                sizes: dict[str, float] = {}
+                knots = hit = 0
+                for v in st.views:
+                    for k, nb in v.stored_bytes().items():
+                        part = "mm" if k == "mm" else "rls" if k.startswith("rls") else "ls" if k.startswith("ls") else "other"
+                        sizes[part] = sizes.get(part, 0) + nb / len(st.views)
+                    knots += int(v.stats["ls_knots"])
+                    hit += int(v.stats["rays_hit"])
+                psnr_tf = {k: math.inf for k in tfs}
+                mip = []
+                for i, c in enumerate(cams):
+                    v = st.view(i)
+                    assert np.allclose(v.camera["direction"], c["direction"])
+                    sample = v.sample()
+                    for k, tf in tfs.items():
+                        psnr_tf[k] = min(psnr_tf[k], psnr(sample.render("emission_absorption", tf.core), refs[k][i]))
+                    img = sample.render("mip", tfs["grey_ramp"].core)
+                    mip.append(float(np.percentile(np.abs(img[..., 0].astype(np.float64) - mip_refs[i][..., 0]) * 255, 99)))
+            row = {"dataset": name, "run": label, "image_px": n, "epsilon": b["epsilon"], "calibration": b.get("calibration"), "build_s": wall,
+                   "views": len(cams), "bytes": sizes, "total_bytes": sum(sizes.values()), "knots_per_hit_pixel": knots / max(1, hit),
+                   "ls_bits_per_knot": 8 * sizes.get("ls", 0) * len(st.views) / max(1, knots),
+                   "psnr_db": psnr_tf, "psnr_min_db": min(psnr_tf.values()), "mip_p99_255": max(mip)}
+            rows.append(row)
+            print(f"quality {name} {label}: ε {b['epsilon']:g}, {row['total_bytes'] / 1e3:.0f} kB/view (LS {sizes.get('ls', 0) / 1e3:.0f}, "
+                  f"RLS {sizes.get('rls', 0) / 1e3:.0f}, MM {sizes.get('mm', 0) / 1e3:.0f}), worst EA {row['psnr_min_db']:.1f} dB, "
+                  f"MIP p99 {row['mip_p99_255']:.2f}/255, build {wall:.1f} s", flush=True)
+    return {"rows": rows, "volumes": volumes, "image_px": n, "oracle_step": args.quality_oracle_step, "mip_step": args.quality_mip_step}
+
+
+def _entropy_bits(a):
+    """Order-0 entropy of `a`'s values, bits per value."""
+    _, c = np.unique(a, return_counts=True)
+    p = c / c.sum()
+    return float(-(p * np.log2(p)).sum())
+
+
+def bench_coding(args):
+    """How else a view's knots could be coded, in bits per knot against the store's own
+    (zstd-1 of per-pixel depth deltas and scalar codes), on views of the default (quality
+    target) store: zstd levels, byte shuffle, a trained dictionary, prediction of a knot's
+    scalar from its left neighbour's spline, and the RLS-PRI stored, as a mask, or derived."""
+    import zstandard
+    from numcodecs import Zstd  # type: ignore[import-untyped]
+
+    from pixelray.store.format import KNOT_CHUNK
+    from pixelray.store.shards import read_arrays
+
+    def chunks(a):
+        b = np.ascontiguousarray(a).tobytes()
+        step = KNOT_CHUNK * a.itemsize
+        return [b[i:i + step] for i in range(0, len(b), step)]
+
+    def z(a, level=1):
+        return sum(len(Zstd(level=level).encode(c)) for c in chunks(a))
+
+    def shuffled(a):
+        return np.ascontiguousarray(a.view(np.uint8).reshape(-1, a.itemsize).T).ravel()
+
+    rows = []
+    n = args.quality_px
+    for name, (f, spacing) in QUALITY_DATA.items():
+        src = pixelray.open_volume(DATA / f, spacing=spacing)
+        with tempfile.TemporaryDirectory() as d:
+            st = pixelray.open_store(pixelray.build(src, out=Path(d) / "s.pri", level=0, image_px=n, progress=False))
+            views = []
+            for v in st.views[:4]:
+                a = dict(zip(("counts", "t", "s"), read_arrays([st.path / "views" / f"{v.id:06d}" / k for k in ("ls_counts", "ls_t", "ls_s")])))
+                views.append(a)
+            eps = st.build_params["epsilon"]
+            tile = st.tile_px
+            # The RLS-PRI as format 1 stored it, of the first view (cast again: format 2 does not keep it).
+            vol = _core.Volume(load_normalised(src), src.spacing)
+            v0 = st.views[0]
+            r = _core.cast_view(vol, list(v0.direction), list(v0.up), image_px=n, epsilon=eps, tile_px=tile)
+            q = st.quant
+            order = _core.tile_order(n, tile)
+            rin = r["rls_counts"].ravel()[order].astype(np.uint32)
+            rls_bytes = z(q.encode_t(r["rls_knots"][:, 0], rin)) + z(q.encode_s(r["rls_knots"][:, 1])) + z(r["rls_run_start"].astype(np.uint8))
+            k0 = int(r["ls_counts"].sum())
+            # As a mask over the LS segments: one bit per LS knot (whether the segment ending there is kept), zstd'd.
+            c0, kn0 = v0.ls()
+            counts_in = c0.ravel()[order].astype(np.int64)
+            starts = np.concatenate(([0], np.cumsum(counts_in)))
+            keep = np.zeros(len(kn0), np.uint8)
+            s_ = kn0[:, 1]
+            for i in range(len(counts_in)):
+                a, b = starts[i], starts[i + 1]
+                if b - a < 2:
+                    continue
+                run = s_[a:b]
+                hi_ = np.maximum.accumulate(run)
+                lo_ = np.minimum.accumulate(run)
+                keep[a + 1:b] = (run[1:] > hi_[:-1]) | (run[1:] < lo_[:-1])
+            mask_bytes = z(np.packbits(keep))
+        K = sum(int(a["counts"].sum()) for a in views)
+        t_all = [a["t"] for a in views]
+        s_all = [a["s"] for a in views]
+        base = sum(z(t) + z(s) for t, s in zip(t_all, s_all))
+        row = {"dataset": name, "epsilon": eps, "views": len(views), "knots": K, "image_px": n}
+
+        def bits(nb):
+            return 8 * nb / K
+
+        row["store_zstd1"] = bits(base)
+        row["zstd3"] = bits(sum(z(t, 3) + z(s, 3) for t, s in zip(t_all, s_all)))
+        row["zstd19"] = bits(sum(z(t, 19) + z(s, 19) for t, s in zip(t_all, s_all)))
+        row["shuffle_t_zstd1"] = bits(sum(z(shuffled(t)) + z(s) for t, s in zip(t_all, s_all)))
+        # A dictionary trained on views 1..3's chunks, applied to view 0's (what a store-wide dictionary could give).
+        samples = [c for t, s in zip(t_all[1:], s_all[1:]) for c in chunks(t) + chunks(s)]
+        dic = zstandard.train_dictionary(112640, samples)
+        cz = zstandard.ZstdCompressor(level=1, dict_data=dic)
+        row["dictionary_view0"] = 8 * sum(len(cz.compress(c)) for c in chunks(t_all[0]) + chunks(s_all[0])) / int(views[0]["counts"].sum())
+        row["plain_view0"] = 8 * (z(t_all[0]) + z(s_all[0])) / int(views[0]["counts"].sum())
+        # Order-0 entropy of the scalar codes, and of their residual against the left neighbour's
+        # spline at the same depth (view 0): what predicting from the neighbour could save at most.
+        a = views[0]
+        cnt = a["counts"].astype(np.int64)
+        cin = cnt.ravel()[order]
+        st0 = np.concatenate(([0], np.cumsum(cin)))
+        where = np.empty(n * n, np.int64)
+        where[order] = np.arange(n * n)
+        tcode = np.zeros(len(a["t"]), np.int64)
+        dt = a["t"].astype(np.int64)
+        for i in range(len(cin)):
+            tcode[st0[i]:st0[i + 1]] = np.cumsum(dt[st0[i]:st0[i + 1]])
+        sc = a["s"].astype(np.int64)
+        res = []
+        for i in range(len(cin)):
+            if cin[i] == 0:
+                continue
+            p = int(order[i])
+            if p % n == 0:
+                continue
+            j = where[p - 1]
+            if cin[j] < 2:
+                continue
+            tl, sl = tcode[st0[j]:st0[j + 1]], sc[st0[j]:st0[j + 1]]
+            res.append(sc[st0[i]:st0[i + 1]] - np.rint(np.interp(tcode[st0[i]:st0[i + 1]], tl, sl)).astype(np.int64))
+        res = np.concatenate(res)
+        row["s_entropy"] = _entropy_bits(sc)
+        row["s_left_residual_entropy"] = _entropy_bits(res)
+        row["s_left_residual_zstd1"] = 8 * z(res.astype(np.int16 if q.scalar_bits > 8 else np.int8).view(np.uint16 if q.scalar_bits > 8 else np.uint8)) / len(res)
+        row["s_zstd1"] = 8 * z(a["s"]) / len(a["s"])
+        row["rls_stored_per_ls_knot"] = 8 * rls_bytes / k0
+        row["rls_mask_per_ls_knot"] = 8 * mask_bytes / k0
+        rows.append(row)
+        print(f"coding {name}: ε {eps:g}, store {row['store_zstd1']:.2f} bits/knot, zstd-3 {row['zstd3']:.2f}, zstd-19 {row['zstd19']:.2f}, "
+              f"shuffle t {row['shuffle_t_zstd1']:.2f}, dictionary {row['dictionary_view0']:.2f} (plain {row['plain_view0']:.2f}); "
+              f"s: {row['s_zstd1']:.2f} bits zstd, entropy {row['s_entropy']:.2f}, left-residual entropy {row['s_left_residual_entropy']:.2f} "
+              f"(zstd {row['s_left_residual_zstd1']:.2f}); RLS stored {row['rls_stored_per_ls_knot']:.2f}, as a mask {row['rls_mask_per_ls_knot']:.2f} "
+              "bits per LS knot", flush=True)
     return rows
 
 
@@ -902,7 +1149,7 @@ def machine():
 
 
 # The summary's sections, in order, by the result they show and their title's start.
-SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("fidelity", "## MIP fidelity"),
+SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("quality", "## Bytes per view at the quality target"), ("coding", "## Knot coding"), ("fidelity", "## MIP fidelity"),
             ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("preint", "## Emission–absorption representations"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
             ("offsample", "## Views between the samples"), ("web", "## The browser client")]
 
@@ -1017,6 +1264,50 @@ def write_summary(res, kept=None):
                      f"{r['stored_bytes_per_view'] / 1e3:.0f} | {r['ea_psnr_db']:.2f} |")
         L.append("")
         L += ["MM-PRI stored bytes per pixel: " + ", ".join(f"{r['dataset']} {r['mm_bytes_per_pixel']:.3f}" for r in res["mm"]), ""]
+    if res.get("quality"):
+        q = res["quality"]
+        L += [f"## Bytes per view at the quality target ({q['image_px']}², level 0, `pixelray build` defaults otherwise)", "",
+              "Each store built end to end by `pixelray.build` (12 views; bytes are the mean stored per view, by array group: MM-PRI, LS-PRI, "
+              "RLS-PRI, which format 2 no longer stores). PSNR: emission–absorption of the first "
+              f"{q['rows'][0]['views']} views against the float64 oracle (step {q['oracle_step']} voxel), the worst view under each preset; "
+              f"MIP p99: the MM-PRI's MIP (grey ramp) against the oracle at step {q.get('mip_step', 0.02)}, worst view. "
+              "`45 dB, ct_bone only` calibrates for that TF alone (`--quality-tf ct_bone`): its row's worst-preset PSNR is not its target.", "",
+              "| dataset | run | ε | kB/view | MM | LS | RLS | LS bits/knot | knots/hit pixel | worst EA PSNR (TF) | ct_bone PSNR | MIP p99 /255 | build (s) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in q["rows"]:
+            b = r["bytes"]
+            worst = min(r["psnr_db"], key=r["psnr_db"].get)
+            L.append(f"| {r['dataset']} | {r['run']} | {r['epsilon']:.4g} | {r['total_bytes'] / 1e3:.0f} | {b.get('mm', 0) / 1e3:.0f} | "
+                     f"{b.get('ls', 0) / 1e3:.0f} | {b.get('rls', 0) / 1e3:.0f} | {r['ls_bits_per_knot']:.2f} | {r['knots_per_hit_pixel']:.1f} | "
+                     f"{r['psnr_db'][worst]:.1f} ({worst}) | {r['psnr_db']['ct_bone']:.1f} | {r['mip_p99_255']:.2f} | {r['build_s']:.1f} |")
+        L += ["", "The volumes against one view (the `45 dB, every preset` row): raw, zstd-3, and SZ3 at an absolute error of 1 % of the value "
+              "range (hdf5plugin, 64³ chunks), what a user would ship to a client-side ray caster instead. A view's bytes grow about linearly with "
+              "the rays' length and a volume's with its cube, so one view is smaller than the volume's zstd (SZ3) from an edge about "
+              "n·√(view / volume) on.", "",
+              "| dataset | dims | dtype | raw MB | zstd MB | SZ3 MB | view MB | view / zstd | view / SZ3 | edge where a view < zstd | < SZ3 |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for v in q["volumes"]:
+            r = next(x for x in q["rows"] if x["dataset"] == v["dataset"] and x["run"].startswith("45 dB, every"))
+            n0 = max(v["dims"])
+            view = r["total_bytes"]
+            L.append(f"| {v['dataset']} | {'×'.join(map(str, v['dims']))} | {v['dtype']} | {v['raw'] / 1e6:.2f} | {v['zstd'] / 1e6:.2f} | "
+                     f"{v['sz3'] / 1e6:.2f} | {view / 1e6:.2f} | {view / v['zstd']:.2f} | {view / v['sz3']:.2f} | "
+                     f"{n0 * math.sqrt(max(1.0, view / v['zstd'])):.0f} | {n0 * math.sqrt(max(1.0, view / v['sz3'])):.0f} |")
+        L.append("")
+    if res.get("coding"):
+        c = res["coding"]
+        L += [f"## Knot coding: bits per LS knot of other codings ({c[0]['image_px']}², the default store's first four level-0 views)", "",
+              "`store`: what a view holds today (zstd-1 of per-pixel depth deltas and scalar codes, per 131,072-knot chunk). The dictionary "
+              "(zstd, 110 kB) is trained on views 1–3 and applied to view 0 (`plain`: view 0 without it). Scalar prediction: a knot's "
+              "code minus the left neighbour's spline at its depth (view 0), as order-0 entropy and zstd-1. RLS: bits per LS knot of "
+              "format 1's stored RLS-PRI, of a 1-bit mask over the LS segments, and of format 2, which derives it (0).", "",
+              "| dataset | ε | store | zstd-3 | zstd-19 | shuffled depths | dictionary (plain) | scalars zstd | scalars entropy | left-residual entropy | left-residual zstd | RLS stored | RLS mask |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in c:
+            L.append(f"| {r['dataset']} | {r['epsilon']:.4g} | {r['store_zstd1']:.2f} | {r['zstd3']:.2f} | {r['zstd19']:.2f} | {r['shuffle_t_zstd1']:.2f} | "
+                     f"{r['dictionary_view0']:.2f} ({r['plain_view0']:.2f}) | {r['s_zstd1']:.2f} | {r['s_entropy']:.2f} | {r['s_left_residual_entropy']:.2f} | "
+                     f"{r['s_left_residual_zstd1']:.2f} | {r['rls_stored_per_ls_knot']:.2f} | {r['rls_mask_per_ls_knot']:.2f} |")
+        L.append("")
     if res.get("fidelity"):
         L += ["## MIP fidelity (MM-PRI, 8-bit scalars, default step) vs the oracle (step 0.02 voxel, float64)", "",
               "The default MM-PRI holds each ray's knots' min and max, with the knots at the true peaks (on by default); `exact MM` holds the trilinear field's "
@@ -1043,14 +1334,14 @@ def write_summary(res, kept=None):
         L.append("")
     if res.get("tfedit"):
         L += ["## TF edit → new image (CPU reference, one view per store) vs VTK re-rendering after the same edit", "",
-              "Stores: lidc_chest_ct and embryo (8-bit), headsq_ct (int16), embryo ×257 and viscous_fingers (float32), the last three as 16-bit stores hold them; one level-0 view each, ε = 0.005, TF `ct_bone` (`hot` on viscous_fingers). "
+              "Stores: lidc_chest_ct and embryo (8-bit), headsq_ct (int16), embryo ×257 and viscous_fingers (float32), the last three as 16-bit stores hold them; one level-0 view each, at the ε the default build chooses (its 45 dB quality target; column ε), the RLS-PRI derived as format 2 does, TF `ct_bone` (`hot` on viscous_fingers). "
               "Ours: compile the edited TF (table, range-max table), build the mode's tables and render from the PRI arrays in memory into the image already held, through the Python binding: "
               "8-bit premultiplied RGBA as a viewer displays it (the speed-up), and float32 RGBA. MM modes read one level-pair table entry per pixel; spline modes read each knot's level as a byte and each pixel's level range (these indexes are made once per view and do not depend on the TF; a 16-bit store's on 256 levels, docs/render-modes.md). Each time is the best of `--tfedit-repeats` edits (10 by default, 50 for the MM modes) in each of `--tfedit-rounds` rounds (3 by default), VTK's too: a round runs VTK's edits, then ours, so that both sides sample the machine's speed as it drifts. "
               "VTK: `vtkFixedPointVolumeRayCastMapper` re-render into its 8-bit window after setting the edited TF (MIP blend for mip/mop/minip, composite for the others), at the product's 0.5-voxel step.", "",
-              "| store | bits | px | knots | mode | ours 8-bit (ms) | ours float32 (ms) | VTK (ms) | speed-up | speed-up float32 |", "|---|---|---|---|---|---|---|---|---|---|"]
+              "| store | bits | ε | px | knots | mode | ours 8-bit (ms) | ours float32 (ms) | VTK (ms) | speed-up | speed-up float32 |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         nan = float("nan")
         for r in res["tfedit"]:
-            L.append(f"| {r.get('dataset', 'lidc_chest_ct')} | {r.get('scalar_bits', 8)} | {r['image_px']} | {r.get('knots', 0) / 1e6:.1f} M | {r['mode']} | {r['ours_s'] * 1e3:.2f} | {r.get('ours_f32_s', nan) * 1e3:.2f} | {r.get('vtk_s', nan) * 1e3:.0f} | "
+            L.append(f"| {r.get('dataset', 'lidc_chest_ct')} | {r.get('scalar_bits', 8)} | {r.get('epsilon', 0.005):.4g} | {r['image_px']} | {r.get('knots', 0) / 1e6:.1f} M | {r['mode']} | {r['ours_s'] * 1e3:.2f} | {r.get('ours_f32_s', nan) * 1e3:.2f} | {r.get('vtk_s', nan) * 1e3:.0f} | "
                      f"{r.get('speedup', nan):.1f}× | {r.get('speedup_f32', nan):.1f}× |")
         L.append("")
     if res.get("preint"):
@@ -1140,7 +1431,7 @@ def write_summary(res, kept=None):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web"), action="append")
+    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web", "quality", "coding"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--modes-px", type=int, default=128)
@@ -1155,8 +1446,12 @@ def main():
     ap.add_argument("--rd-px", type=int, default=192)
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
+    ap.add_argument("--quality-px", type=int, default=512)
+    ap.add_argument("--quality-views", type=int, default=4, help="quality: views per store compared with the oracle (all 12 are counted in bytes)")
+    ap.add_argument("--quality-oracle-step", type=float, default=0.1, help="quality: the oracle's step for emission-absorption (0.1 is within 78 dB of 0.02)")
+    ap.add_argument("--quality-mip-step", type=float, default=0.02, help="quality: the oracle's step for MIP (its sampled maxima converge slowly)")
     args = ap.parse_args()
-    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -1179,6 +1474,10 @@ def main():
         res["build"] = bench_build(args, args.vtk_python)
     if "rd" in only:
         res["rd"], res["mm"] = bench_rd(args)
+    if "quality" in only:
+        res["quality"] = bench_quality(args)
+    if "coding" in only:
+        res["coding"] = bench_coding(args)
     if "fidelity" in only:
         res["fidelity"] = bench_fidelity(args)
     if "tables" in only:

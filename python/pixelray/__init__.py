@@ -3,7 +3,7 @@
 Public API (numpy in and out)::
 
     vol = pixelray.open_volume("ct.nrrd")
-    pixelray.build(vol, out="ct.pri", level=2, image_px=512, epsilon=0.005, sampling="uniform")
+    pixelray.build(vol, out="ct.pri", level=2, image_px=512, quality_db=45)
     store = pixelray.open_store("ct.pri")
     view = store.views[0]          # .camera, .mm(), .ls(), .rls()
     rgba = pixelray.render(store, view, mode="emission_absorption", tf="ct_bone")

@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import PixelrayError
 from .offsample import DEFAULT_BLEND, DEFAULT_SLABS, METHODS
-from .registry import BUILD, INTEGRATORS, MODES, RENDER, SAMPLINGS, SIMPLIFIERS, TF_FORMS
+from .registry import BUILD, DEFAULT_QUALITY_DB, INTEGRATORS, MODES, RENDER, SAMPLINGS, SIMPLIFIERS, TF_FORMS
 from .tf import PRESETS as TF_PRESETS
 
 
@@ -63,7 +63,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True, help="store folder to write (resumed if it exists)")
     b.add_argument("--level", type=int, default=2, help="geodesic level 0..6 (default 2: 162 views)")
     b.add_argument("--image-px", type=int, default=512, help="image size in pixels (default 512)")
-    b.add_argument("--epsilon", type=float, default=BUILD["epsilon"], help=f"LS-PRI error threshold, normalised scalar units (default {BUILD['epsilon']})")
+    b.add_argument("--quality", metavar="DB", type=_quality, default=None,
+                   help=f"emission-absorption PSNR target against the fine-step oracle, e.g. 45dB (default {DEFAULT_QUALITY_DB:g}dB): chooses epsilon")
+    b.add_argument("--quality-tf", metavar="TF", action="append", default=None,
+                   help="a TF (preset or TF.json) the quality target must hold for; repeatable (default: every preset)")
+    b.add_argument("--epsilon", type=float, default=None,
+                   help="LS-PRI error threshold in normalised scalar units, for experts: overrides --quality (its old default was 0.005)")
     b.add_argument("--sampling", choices=SAMPLINGS, default=BUILD["sampling"], help="knots at uniform steps or at cell faces")
     b.add_argument("--step", type=float, default=BUILD["step_vox"], help=f"uniform step in voxels (default {BUILD['step_vox']})")
     b.add_argument("--simplifier", default=BUILD["simplifier"],
@@ -173,14 +178,26 @@ def _build_scheduler(a):
         yield client, None, None
 
 
+def _quality(text: str) -> float:
+    from .precompute.quality import parse_quality
+
+    try:
+        return parse_quality(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"{e} (e.g. 45dB)") from None
+
+
 def _cmd_build(a) -> int:
     from .precompute import build
     from .volume_io import open_volume
 
     src = open_volume(a.volume, dims=a.dims, dtype=a.dtype, spacing=a.spacing, endianness=a.endianness, dataset=a.dataset, value_range=a.value_range,
                       source_level=a.source_level)
+    if a.epsilon is not None and (a.quality is not None or a.quality_tf):
+        raise PixelrayError("--epsilon sets the error threshold itself: give it or --quality/--quality-tf, not both.")
     with _build_scheduler(a) as (sched, threads, budget):
-        path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, sampling=a.sampling, step_vox=a.step,
+        path = build(src, out=a.out, level=a.level, image_px=a.image_px, epsilon=a.epsilon, quality_db=a.quality, quality_tfs=a.quality_tf,
+                     sampling=a.sampling, step_vox=a.step,
                      simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
                      scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3, peaks=not a.no_peaks, exact_mm=a.exact_mm,
                      brick=a.brick, threads=threads, memory_budget_bytes=budget)
@@ -200,6 +217,12 @@ def _cmd_info(a) -> int:
           + (f"  + {ondemand} on demand" if ondemand else ""))
     print(f"build        sampling {b['sampling']}  step {b['step_vox']} vox  simplifier {b['simplifier']}  epsilon {b['epsilon']}  peaks {'on' if b.get('peaks') else 'off'}"
           f"  mm {'exact' if b.get('exact_mm', True) else 'knots'}")
+    cal = b.get("calibration")
+    if isinstance(cal, dict):
+        worst = min(cal["psnr_db"].items(), key=lambda kv: kv[1]) if cal.get("psnr_db") else None
+        print(f"quality      target {cal['quality_db']:g} dB -> epsilon {cal['epsilon']:g}"
+              + (f"  (calibration: worst {worst[1]:.1f} dB under {worst[0]}, {cal['views']} views at {cal['image_px']} px"
+                 f"{'' if cal['met'] else '; target not reached at the smallest epsilon'})" if worst else "  (nothing to calibrate)"))
     print(f"quantisation scalars {q.scalar_bits} bit  depth quantum {q.t_quantum:.5g}")
     if not st.views:
         return 0

@@ -20,7 +20,15 @@ def main(argv: list[str] | None = None) -> int:
         vol = open_volume(sample)
         print(f"sample volume: {sample.relative_to(ROOT)}  {vol.shape[::-1]} voxels, spacing {vol.spacing} mm")
         t0 = time.perf_counter()
-        store = build(vol, out=out / "headsq.pri", level=2, image_px=256, epsilon=0.005, ortho3=True, progress=sys.stderr.isatty())
+        args = dict(out=out / "headsq.pri", level=2, image_px=256, ortho3=True, progress=sys.stderr.isatty())
+        try:
+            store = build(vol, **args)
+        except PixelrayError as e:
+            if "was built" not in str(e):
+                raise
+            # The demo's own store, left by another pixelray version or settings: made again.
+            print("the demo store was built by another pixelray version: building it again")
+            store = build(vol, overwrite=True, **args)
         st = open_store(store)
         print(f"store: {store}  ({len(st.views)} view samples, built or resumed in {time.perf_counter() - t0:.1f} s)")
         pngs = []

@@ -26,3 +26,6 @@ TIE_RULES: tuple[str, ...] = tuple(REGISTRY["tie_rules"])
 RENDER: dict[str, Any] = dict(REGISTRY["defaults"]["render"])
 #: A build's defaults by parameter name (`epsilon`, `step_vox`, `simplifier`, ...).
 BUILD: dict[str, Any] = dict(REGISTRY["defaults"]["build"])
+#: A build's default quality target (dB of emission–absorption PSNR; precompute/quality.py):
+#: it chooses ε unless one is given (`BUILD["epsilon"]` is then only the cast's own default).
+DEFAULT_QUALITY_DB = 45.0

@@ -13,6 +13,7 @@ from pixelray import _core, registry
 from pixelray.cli import main
 from pixelray.offsample import METHODS, nearest_views, render_view, shown
 from pixelray.tf import TransferFunction
+from pixelray.precompute import quality
 from pixelray.volume_io import load_normalised
 
 from conftest import DATA, REAL, real_stores, real_volume
@@ -188,7 +189,10 @@ def test_ortho3_is_built_slab_by_slab_and_equals_the_whole_volume_s(tmp_path, mo
 
         def read(self, box):
             a = super().read(box)
-            Counting.biggest = max(Counting.biggest, a.size)
+            # The quality target's calibration reads its central crop (at most 256³) once.
+            crop = quality.central_crop(data.shape)
+            if [(box.z0, box.z1), (box.y0, box.y1), (box.x0, box.x1)] != list(crop):
+                Counting.biggest = max(Counting.biggest, a.size)
             Counting.read_bytes += a.nbytes
             return a
 

@@ -37,8 +37,10 @@ def test_python_reads_the_names_and_defaults_from_the_core():
     for k in ("lmip_threshold", "lmip_prominence", "integrator", "dsmip_tf", "use_rls", "preint_px"):
         assert sig[k].default == r["defaults"]["render"][k], k
     b = inspect.signature(pixelray.build).parameters
-    for k in ("epsilon", "step_vox", "simplifier", "sampling", "tile_px"):
+    for k in ("step_vox", "simplifier", "sampling", "tile_px"):
         assert b[k].default == r["defaults"]["build"][k], k
+    # ε is chosen by the quality target unless given (the cast's own default is for experts).
+    assert b["epsilon"].default is None and b["quality_db"].default is None and registry.DEFAULT_QUALITY_DB == 45.0
     from pixelray.depth import DepthFunction
     d = DepthFunction.load(None)
     assert (d.kind, list(d.params)) == (r["defaults"]["render"]["depth_kind"], r["defaults"]["render"]["depth_params"])

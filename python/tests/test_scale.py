@@ -140,6 +140,15 @@ class CountingVolume(ArrayVolume):
         return a
 
 
+def _calibration_reads(shape):
+    """1 where the quality target's calibration reads a point (its central crop), else 0."""
+    from pixelray.precompute import quality
+
+    m = np.zeros(shape, np.int64)
+    m[tuple(slice(lo, hi) for lo, hi in quality.central_crop(shape))] = 1
+    return m
+
+
 @pytest.mark.parametrize("dtype", ["u1", "<u2", "<f4"])
 def test_a_level_2_build_reads_the_volume_once_and_holds_few_bricks(tmp_path, dtype):
     src0 = real_volume("sim")
@@ -152,13 +161,18 @@ def test_a_level_2_build_reads_the_volume_once_and_holds_few_bricks(tmp_path, dt
     brick, threads = 16, 2
     st = pixelray.open_store(pixelray.build(src, out=tmp_path / "s.pri", level=2, image_px=32, tile_px=16, brick=brick, threads=threads, progress=False))
     assert st.complete and len(st.views) == 162
-    assert src.bytes_read <= 1.05 * data.nbytes, f"read {src.bytes_read / data.nbytes:.3f}× the volume"
+    # The quality target's calibration reads its central crop (here the whole 64³) once more.
+    cal = _calibration_reads(data.shape)
+    assert st.meta["summary"]["last_build_calibration_bytes_read"] == cal.sum() * data.itemsize
+    reads = src.bytes_read - cal.sum() * data.itemsize
+    assert reads <= 1.05 * data.nbytes, f"read {reads / data.nbytes:.3f}× the volume"
     assert st.meta["summary"]["last_build_bytes_read"] == src.bytes_read
     # Every point is read, and only the far faces of the probed bricks (read whole) twice:
     # the other bricks take their far faces from the next bricks' reads.
     probed = len(build_mod.probe_bricks(64, threads))
-    assert src.times_read.min() == 1
-    assert int(src.times_read.sum()) - data.size <= probed * 3 * (brick + 1) ** 2
+    times = src.times_read - cal
+    assert times.min() == 1
+    assert int(times.sum()) - data.size <= probed * 3 * (brick + 1) ** 2
     # Raw points of a few bricks per thread are alive at a time (reads wait for the casts two
     # bricks per thread before them), not a slab's (16 of the 64 bricks here).
     assert src.most_live <= 3 * threads + 1
@@ -175,9 +189,10 @@ def test_a_volume_without_a_range_is_measured_once_by_the_build_s_workers(tmp_pa
         st = pixelray.open_store(pixelray.build(src, out=tmp_path / "s.pri", level=0, image_px=32, tile_px=16, brick=16, threads=2, progress=False))
     finite = data[np.isfinite(data)]
     assert st.meta["volume"]["value_range"] == [float(finite.min()), float(finite.max())]
-    assert src.times_read.min() == 2  # once for the range, once for the build
-    assert src.bytes_read <= 2.05 * data.nbytes
-    assert st.meta["summary"]["last_build_bytes_read"] <= 1.05 * data.nbytes
+    cal = _calibration_reads(data.shape)
+    assert (src.times_read - cal).min() == 2  # once for the range, once for the build (and the calibration's crop)
+    assert src.bytes_read - cal.sum() * data.itemsize <= 2.05 * data.nbytes
+    assert st.meta["summary"]["last_build_bytes_read"] - st.meta["summary"]["last_build_calibration_bytes_read"] <= 1.05 * data.nbytes
     assert "range" in st.meta["summary"]["last_build_stage_seconds"]
 
 
@@ -309,8 +324,10 @@ def test_an_ome_zarr_pyramid_casts_the_level_that_matches_the_pixels(tmp_path, i
     assert v["source_level"] == level and v["source_levels"] == 3
     n = 64 // (1 << level) + 1
     assert v["dims"] == [n, n, n] and v["spacing"] == [float(1 << level)] * 3
-    # Only that level is read: not the finest one.
-    assert st.meta["summary"]["last_build_bytes_read"] <= 1.05 * n**3 * 2
+    # Only that level is read: not the finest one (the calibration's crop of it once more).
+    summ = st.meta["summary"]
+    assert summ["last_build_calibration_bytes_read"] == _calibration_reads((n, n, n)).sum() * 2
+    assert summ["last_build_bytes_read"] - summ["last_build_calibration_bytes_read"] <= 1.05 * n**3 * 2
 
 
 def test_source_level_overrides_the_choice_and_bad_levels_are_refused(tmp_path, capsys):

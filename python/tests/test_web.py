@@ -190,8 +190,10 @@ def test_dragging_between_samples_draws_every_frame_of_the_current_camera(browse
         assert got.max() > 0
         d = np.abs(got.astype(int) - ref.astype(int))
         worst[(f["mode"], f["method"])] = max(worst.get((f["mode"], f["method"]), 0), int(d.max()))
-        # Slab images are RGBA16F on the GPU: 32 slabs of half-float rounding add up on bright pixels.
-        limit = 8 if f["method"] == "lsi" else 3
+        # Slab images are RGBA16F on the GPU: 32 slabs of half-float rounding add up on bright
+        # pixels (up to 9/255 on one pixel of some drag positions since the quality target's
+        # longer segments; p99 stays within 2).
+        limit = 10 if f["method"] == "lsi" else 3
         msg = f"{f['mode']} step {f['step']} ({f['method']}): max difference {d.max()}/255, p99 {np.percentile(d, 99):.1f}"
         assert d.max() <= limit and np.percentile(d, 99) <= 2, msg
     print("drag frames, worst difference /255:", worst)

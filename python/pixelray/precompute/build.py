@@ -17,6 +17,8 @@ any Dask scheduler name.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import os
 import threading
@@ -30,10 +32,13 @@ from dask.callbacks import Callback
 from numcodecs import Blosc  # type: ignore[import-untyped]
 
 from .. import _core
+from . import quality
+from .quality import DEFAULT_QUALITY_DB
 from ..errors import PixelrayError
 from ..registry import BUILD, SAMPLINGS, SIMPLIFIERS
 from ..store.format import Quantiser
 from ..store.writer import StoreWriter, ortho3_codes
+from ..tf import PRESETS, TransferFunction
 from ..volume_io import Box, VolumeSource, open_volume
 from ..volume_io.base import finite_range
 from ..volume_io.open import pick_source_level
@@ -67,6 +72,10 @@ class BuildRequest:
     brick: int = DEFAULT_BRICK
     #: Parts simplified in their bricks (ends kept), then joined; else joined, then simplified.
     presimplify: bool = True
+    #: The emission–absorption PSNR target (dB) that chose `epsilon`, and the TFs it holds for;
+    #: None where `epsilon` was given (precompute/quality.py).
+    quality_db: float | None = None
+    quality_tfs: tuple[str, ...] = ()
 
     def validate(self) -> None:
         if not (0 <= self.level <= 6):
@@ -87,6 +96,8 @@ class BuildRequest:
             raise PixelrayError(f"base solid '{self.base}' must be icosahedron, octahedron or tetrahedron.")
         if not (8 <= self.brick <= 4096):
             raise PixelrayError(f"brick size {self.brick} cells must be 8..4096.")
+        if self.quality_db is not None and not (20.0 <= self.quality_db <= 90.0):
+            raise PixelrayError(f"quality {self.quality_db} dB must be 20..90 dB.")
 
     def cast_kwargs(self) -> dict:
         return {"image_px": self.image_px, "sampling": self.sampling, "step_vox": self.step_vox, "simplifier": self.simplifier,
@@ -434,14 +445,14 @@ def _part_bytes(brick_out: dict) -> dict[int, int]:
 
 
 def _merge_tile(parts: list, tile: int, build: BuildRequest) -> dict:
-    """One tile of a view from its bricks' parts (packed or as arrays): its rays joined,
-    simplified, reduced."""
+    """One tile of a view from its bricks' parts (packed or as arrays): its rays joined and
+    simplified (a store holds no RLS-PRI since format 2)."""
     held = sum(_part_nbytes(p) for p in parts)
     raw = sum(int(p[4]) for p in parts)
     # Parts that crossed a network arrive as unaligned views of the message: aligned copies then.
     live = [tuple(np.require(a, dt, "CA") for a, dt in zip(p[:4], (np.uint32, np.uint32, np.float32, np.float32))) for p in parts if p[0].size]
     t = _core.merge_tile(live, image_px=build.image_px, tile=tile, tile_px=build.tile_px, simplifier=build.simplifier, epsilon=build.epsilon,
-                         pin_extrema=build.peaks, presimplified=build.presimplify)
+                         pin_extrema=build.peaks, presimplified=build.presimplify, rls=False)
     t["raw_knots"] = raw
     t["part_bytes"] = held
     return t
@@ -536,7 +547,9 @@ def build(
     out: str | os.PathLike,
     level: int = 2,
     image_px: int = 512,
-    epsilon: float = BUILD["epsilon"],
+    epsilon: float | None = None,
+    quality_db: float | None = None,
+    quality_tfs: tuple[str, ...] | list[str] | None = None,
     sampling: str = BUILD["sampling"],
     step_vox: float = BUILD["step_vox"],
     simplifier: str = BUILD["simplifier"],
@@ -569,12 +582,24 @@ def build(
     pass may hold; default a quarter of this machine's memory, or half the workers' limits
     of a `distributed.Client`) size the work.
 
+    ε (`epsilon`, normalised scalar units) is chosen for the quality target `quality_db`
+    (default `quality.DEFAULT_QUALITY_DB`): the emission–absorption PSNR against the fine-step
+    oracle under each of `quality_tfs` (presets or TF files; default every preset), calibrated
+    on a few low-resolution views before the build (precompute/quality.py). An `epsilon` given
+    overrides the target (then `quality_db` must be None).
+
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.
     """
-    req = BuildRequest(int(level), int(image_px), float(epsilon), str(sampling), float(step_vox), str(simplifier), int(tile_px), str(base),
-                       bool(ortho3), bool(peaks), bool(exact_mm), DEFAULT_BRICK if brick is None else int(brick), bool(presimplify))
+    if epsilon is not None and quality_db is not None:
+        raise PixelrayError("give a quality target or an epsilon, not both.")
+    quality = None if epsilon is not None else float(DEFAULT_QUALITY_DB if quality_db is None else quality_db)
+    tfs = tuple(str(t) for t in (quality_tfs or PRESETS)) if quality is not None else ()
+    req = BuildRequest(int(level), int(image_px), float(epsilon if epsilon is not None else 0.0), str(sampling), float(step_vox), str(simplifier),
+                       int(tile_px), str(base), bool(ortho3), bool(peaks), bool(exact_mm), DEFAULT_BRICK if brick is None else int(brick),
+                       bool(presimplify), quality, tfs)
     req.validate()
+    tf_objs = _quality_tfs(tfs)
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
     levels = getattr(src, "levels", None)
     if levels and "source_level" not in getattr(src, "open_kwargs", {}):
@@ -599,6 +624,12 @@ def build(
     open_args = (src.path, tuple(sorted(getattr(src, "open_kwargs", {}).items())))
     run = _Runner(scheduler, threads, memory_budget_bytes)
     lo, hi = _value_range(src, key, open_args, req, run, progress, stats)
+    h = req.step_vox * min(spacing) if req.sampling == "uniform" else min(spacing)
+    t_quantum = h / 8 if req.sampling == "uniform" else h / 64
+    calibration = None
+    if quality is not None:
+        calibration = _calibrate(src, out, overwrite, req, tf_objs, (lo, hi), Quantiser(scalar_bits, t_quantum, "<u4"), progress, stats)
+        req = replace(req, epsilon=float(calibration["epsilon"]))
     try:
         cams = [(i, lv, _core.camera(dims, list(spacing), [-float(c) for c in v], None, req.image_px))
                 for i, (v, lv) in enumerate(zip(*_core.view_sphere(req.base, req.level)[:2]))]
@@ -607,15 +638,14 @@ def build(
     spacing_deg = _core.view_sphere(req.base, req.level)[2]
     views = [{"id": i, "level": int(lv), "direction": [round(c, 12) for c in cam["direction"]], "up": [round(c, 12) for c in cam["up"]]}
              for i, lv, cam in cams]
-    h = req.step_vox * min(spacing) if req.sampling == "uniform" else min(spacing)
-    t_quantum = h / 8 if req.sampling == "uniform" else h / 64
     depth = 2 * cams[0][2]["radius"]
     t_dtype = "<u2" if depth / t_quantum < 65000 else "<u4"
     meta = {
         "volume": {"source": Path(src.path).name, "dims": dims, "spacing": list(spacing), "dtype": src.dtype.name,
                    "value_range": [float(lo), float(hi)], "histogram": None,
                    **({"source_level": int(src.level), "source_levels": len(levels)} if levels else {})},
-        "build": {**asdict(req), "angular_spacing_deg": [list(s) for s in spacing_deg]},
+        "build": {**asdict(req), "quality_tfs": list(req.quality_tfs), "calibration": calibration,
+                  "angular_spacing_deg": [list(s) for s in spacing_deg]},
         "quantisation": Quantiser(scalar_bits, t_quantum, t_dtype).to_attrs(),
         "views": views,
     }
@@ -652,9 +682,68 @@ def build(
     writer.finalize({"views": len(views), "stored_bytes": int(total), "bytes_per_view": int(total / max(1, len(views))),
                      "last_build_seconds": round(seconds, 3), "last_build_bytes_read": int(stats["bytes_read"]),
                      "last_build_passes": int(stats["passes"]),
+                     # Of the bytes read, the quality target's calibration crop (read once more).
+                     "last_build_calibration_bytes_read": int(stats.get("calibration_bytes_read", 0)),
                      # Task seconds by stage, summed over threads and workers (docs/scale.md).
                      "last_build_stage_seconds": {k: round(v, 3) for k, v in stats["seconds"].items()}, **extra})
     return writer.path
+
+
+def _quality_tfs(names: tuple[str, ...]) -> dict:
+    """The quality target's TFs by name (presets or files); PixelrayError for one that does not load."""
+    out = {}
+    for n in names:
+        try:
+            out[n] = TransferFunction.load(n)
+        except (OSError, ValueError) as e:
+            raise PixelrayError(f"quality TF {n!r}: {e}") from e
+    return out
+
+
+def _recorded_calibration(out: str | os.PathLike, overwrite: bool, req: BuildRequest) -> dict | None:
+    """The calibration of the store at `out` being resumed, where it was built with `req` (but
+    for ε, which the calibration chose): a resume does not calibrate again."""
+    root = Path(out) / "zarr.json"
+    if overwrite or not root.exists():
+        return None
+    try:
+        old = json.loads(root.read_text())["attributes"]["pixelray"]["build"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    now = {**asdict(req), "quality_tfs": list(req.quality_tfs)}
+    cal = old.get("calibration") if isinstance(old, dict) else None
+    if not isinstance(cal, dict) or any(old.get(k) != v for k, v in now.items() if k not in ("epsilon", "ortho3")):
+        return None
+    return cal if old.get("epsilon") == cal.get("epsilon") else None
+
+
+def _calibrate(src: VolumeSource, out, overwrite: bool, req: BuildRequest, tfs: dict, value_range: tuple[float, float], quant: Quantiser,
+               progress: bool, stats: dict) -> dict:
+    """ε for `req.quality_db` on the central crop of `src` (precompute/quality.py); the
+    calibration's record for the store. Its seconds are the `calibrate` stage."""
+    was = _recorded_calibration(out, overwrite, req)
+    if was is not None:
+        return was
+    from rich.console import Console
+
+    t0 = time.perf_counter()
+    shape = tuple(int(v) for v in src.shape)
+    (z0, z1), (y0, y1), (x0, x1) = quality.central_crop(shape)
+    with Console(stderr=True).status(f"calibrating epsilon for {req.quality_db:g} dB", spinner="dots") if progress else contextlib.nullcontext():
+        raw = src.read(Box(z0, z1, y0, y1, x0, x1))
+        stats["bytes_read"] += int(raw.nbytes)
+        stats["calibration_bytes_read"] = int(raw.nbytes)
+        data = normalise(raw, value_range)
+        if min(data.shape) < 2:
+            # A volume one point thick has no cells to cast: nothing to calibrate.
+            cal = quality.Calibration(float(req.quality_db), quality.LOWEST, False, {}, 0, 0, [int(n) for n in data.shape[::-1]],
+                                      list(req.quality_tfs))
+        else:
+            cast = {k: v for k, v in req.cast_kwargs().items() if k not in ("image_px", "epsilon")}
+            cal = quality.calibrate(data, tuple(float(s) for s in src.spacing), quality_db=float(req.quality_db), cast=cast, quant=quant,
+                                    tfs=tfs)
+    stats["seconds"]["calibrate"] = time.perf_counter() - t0
+    return cal.to_attrs()
 
 
 def _range_of(key: str, open_args: tuple, box: Box) -> tuple[float, float, int]:
