@@ -799,6 +799,22 @@ OFFSAMPLE_DATA = {
 }
 
 
+def bench_warp_px(args):
+    """Views between the samples at other image sizes: offsample's error against the angle to
+    the nearest sample (offsample.error_vs_angle) at each of `--warp-px`."""
+    import offsample
+
+    out = {"rows": [], "oracle_step": args.off_oracle_step}
+    for n in args.warp_px:
+        for name, (f, spacing, tfname) in OFFSAMPLE_DATA.items():
+            src = pixelray.open_volume(DATA / f, spacing=spacing)
+            data = load_normalised(src)
+            vol = _core.Volume(data, src.spacing)
+            rows, out["spacing_deg"] = offsample.error_vs_angle(name, src, data, vol, TransferFunction.load(tfname), n, args.off_oracle_step)
+            out["rows"] += [{**r, "image_px": n} for r in rows]
+    return out
+
+
 def bench_offsample(args):
     import offsample
 
@@ -1151,7 +1167,7 @@ def machine():
 # The summary's sections, in order, by the result they show and their title's start.
 SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("quality", "## Bytes per view at the quality target"), ("coding", "## Knot coding"), ("fidelity", "## MIP fidelity"),
             ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("preint", "## Emission–absorption representations"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
-            ("offsample", "## Views between the samples"), ("web", "## The browser client")]
+            ("offsample", "## Views between the samples"), ("warp_px", "## Warps at other image sizes"), ("web", "## The browser client")]
 
 
 def md_sections(text):
@@ -1383,6 +1399,34 @@ def write_summary(res, kept=None):
         import offsample
 
         L += offsample.summary(res)
+    if res.get("warp_px"):
+        import offsample
+
+        wp = res["warp_px"]
+        rows = list(wp["rows"])
+        o = res.get("offsample")
+        if o and o.get("angle"):
+            rows += [{**r, "image_px": o["image_px"]} for r in o["angle"] if "image_px" not in r]
+        sizes = sorted({r["image_px"] for r in rows})
+        fr = offsample.FRACTIONS
+        L += ["## Warps at other image sizes (error against the angle to the nearest sample)", "",
+              f"As in the section above (level-3 sample 37, rotated by a fraction of the level-3 spacing, {wp['spacing_deg']:.2f}°; oracle step "
+              f"{wp['oracle_step']} voxel), at {', '.join(f'{n}²' for n in sizes)}, for the client's warp (32 slabs, the nearest sample) and a sample "
+              "cast at the camera itself (`on_sample`, the resolution's own floor). Mean of the two rotations. The 512² rows are the section "
+              "above's run.", ""]
+        for ds in sorted({r["dataset"] for r in rows}):
+            for method, mode, key, unit in (("lsi", "emission_absorption", "psnr_db", "PSNR dB"), ("mm_slabs", "mip", "p99_255", "p99 /255")):
+                L += [f"**{ds}, {method} ({mode}), {unit}**", "",
+                      "| px | rows | " + " | ".join(f"{f:g}× ({f * wp['spacing_deg']:.1f}°)" for f in fr) + " |", "|---|---|" + "---|" * len(fr)]
+                for n in sizes:
+                    for label, meth, k, b in ((method, method, 32, 1), ("on_sample", "on_sample", 0, 0)):
+                        vals = []
+                        for f in fr:
+                            sel = [r[key] for r in rows if r["dataset"] == ds and r["image_px"] == n and r["method"] == meth and r["mode"] == mode
+                                   and r["slabs"] == k and r["blend"] == b and r["fraction"] == f]
+                            vals.append(f"{np.mean(sel):.2f}" if sel else "")
+                        L.append(f"| {n} | {label} | " + " | ".join(vals) + " |")
+                L.append("")
     if res.get("web"):
         w = res["web"]
         L += ["## The browser client (headless Chromium 156, SwiftShader; lidc_chest_ct, 512², level 0)", "",
@@ -1431,9 +1475,10 @@ def write_summary(res, kept=None):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web", "quality", "coding"), action="append")
+    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web", "quality", "coding", "warp_px"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
+    ap.add_argument("--warp-px", type=int, nargs="+", default=[256], help="warp_px: image sizes of the error against the angle (offsample has --off-px)")
     ap.add_argument("--modes-px", type=int, default=128)
     ap.add_argument("--scale-sizes", type=int, nargs="+", default=[128, 256, 512], help="scale: volume edges to build (1024 takes a few minutes)")
     ap.add_argument("--ondemand-sizes", type=int, nargs="+", default=[256, 1024], help="ondemand: volume edges (1024 adds the 2-worker level-1 build)")
@@ -1451,7 +1496,7 @@ def main():
     ap.add_argument("--quality-oracle-step", type=float, default=0.1, help="quality: the oracle's step for emission-absorption (0.1 is within 78 dB of 0.02)")
     ap.add_argument("--quality-mip-step", type=float, default=0.02, help="quality: the oracle's step for MIP (its sampled maxima converge slowly)")
     args = ap.parse_args()
-    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "warp_px", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -1492,6 +1537,8 @@ def main():
         res["modes"] = bench_modes(args)
     if "offsample" in only:
         res["offsample"] = bench_offsample(args)
+    if "warp_px" in only:
+        res["warp_px"] = bench_warp_px(args)
     if "web" in only:
         res["web"] = bench_web(args)
     prov = res.setdefault("provenance", {})
