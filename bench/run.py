@@ -842,12 +842,12 @@ def bench_web(args):
     stores = work / "stores"
     stores.mkdir()
     src = pixelray.open_volume(DATA / f, spacing=spacing)
-    pixelray.build(src, out=stores / name, level=0, image_px=512, epsilon=0.005, progress=False)
+    # Stores as a default build makes them (the quality target chooses ε).
+    pixelray.build(src, out=stores / name, level=0, image_px=512, progress=False)
     # A 16-bit copy (×257) for the view decode in the worker: 16-bit codes, about twice the bytes.
     raw16 = work / f.replace(name, f"{name}_x257").replace("_uint8.raw", "_uint16.raw")
     (np.fromfile(DATA / f, "<u1").astype("<u2") * np.uint16(257)).tofile(raw16)
-    pixelray.build(pixelray.open_volume(raw16, spacing=spacing), out=stores / f"{name}_u16",
-                   level=0, image_px=512, epsilon=0.005, progress=False)
+    pixelray.build(pixelray.open_volume(raw16, spacing=spacing), out=stores / f"{name}_u16", level=0, image_px=512, progress=False)
     from pixelray.server import Served
 
     out = work / "web.json"
@@ -877,7 +877,8 @@ def bench_web(args):
     static = (dist / "index.html").stat().st_size + sum(p.stat().st_size for p in (dist / "assets").glob("*.js")
                                                         if p.name.startswith(("index-", "fetch.worker-", "zstd.worker-", "zstddec-", "chunk-")))
     res["static_bytes"] = static
-    for key in ("loopback", "throttled"):
+    res["epsilon"] = st.build_params["epsilon"]
+    for key in ("loopback", "throttled", "loopback_ea", "throttled_ea"):
         best = min(r["first_image_ms"] for r in res[key])
         print(f"web first image {key}: {best:.0f} ms (runs {[round(r['first_image_ms']) for r in res[key]]}), "
               f"{res[key][0]['data_bytes_at_first_image'] / 1e3:.0f} kB store data + {static / 1e3:.0f} kB client", flush=True)
@@ -1433,11 +1434,16 @@ def write_summary(res, kept=None):
               "Time from navigation start to the first image on the canvas (best of 3 fresh page loads, HTTP cache off) and the bytes it needs: "
               "the store data the client fetched (its own count: manifests, shard indexes, chunks) and the client itself (page, app and worker scripts, "
               "the zstd decoder); through `pixelray serve --throttle 50,40` (one 50 Mbit/s pipe shared by all connections, 40 ms before each response).", "",
-              "| link | first image (ms) | runs (ms) | store data | client |", "|---|---|---|---|---|"]
-        for key, label in (("loopback", "loopback"), ("throttled", "50 Mbit/s, 40 ms")):
+              "The store is a default build (ε " + (f"{w['epsilon']:.4g}" if "epsilon" in w else "0.005") + "); `mip` needs the MM-PRI only, `emission_absorption` "
+              "the MM- and LS-PRI of the view.", "",
+              "| link | mode | first image (ms) | runs (ms) | store data | client |", "|---|---|---|---|---|---|"]
+        for key, label, mode in (("loopback", "loopback", "mip"), ("throttled", "50 Mbit/s, 40 ms", "mip"),
+                                 ("loopback_ea", "loopback", "emission_absorption"), ("throttled_ea", "50 Mbit/s, 40 ms", "emission_absorption")):
+            if key not in w:
+                continue
             runs = w[key]
             times = ", ".join(f"{r['first_image_ms']:.0f}" for r in runs)
-            L.append(f"| {label} | {min(r['first_image_ms'] for r in runs):.0f} | {times} | "
+            L.append(f"| {label} | {mode} | {min(r['first_image_ms'] for r in runs):.0f} | {times} | "
                      f"{runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
         L += ["", f"Frame time per mode at {w['image_px']}² (best of 3, tables built, until one pixel reads back), next to the CPU reference rendering the same view "
               "(`ViewSample.render`, 2 cores, TF tables included):", "",

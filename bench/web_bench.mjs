@@ -24,14 +24,16 @@ const ctx = await chromium.launchPersistentContext(mkdtempSync(join(tmpdir(), "p
 });
 const out = {};
 try {
-  for (const [key, url] of [["loopback", arg("url")], ["throttled", arg("throttled-url")]]) {
+  // The first image of MIP (the MM-PRI alone) and of emission_absorption (the MM- and LS-PRI).
+  for (const [key, url, mode] of [["loopback", arg("url"), "mip"], ["throttled", arg("throttled-url"), "mip"],
+                                  ["loopback_ea", arg("url"), "emission_absorption"], ["throttled_ea", arg("throttled-url"), "emission_absorption"]]) {
     const runs = [];
     for (let i = 0; i < 3; i++) {
       const page = await ctx.newPage();
       // A fresh cache each run: no HTTP cache, nothing prefetched.
       const cdp = await page.context().newCDPSession(page);
       await cdp.send("Network.setCacheDisabled", { cacheDisabled: true });
-      await page.goto(new URL("#mode=mip&tf=ct_bone&dir=0.3,-0.9,0.3", url).href);
+      await page.goto(new URL(`#mode=${mode}&tf=ct_bone&dir=0.3,-0.9,0.3`, url).href);
       await page.waitForFunction(() => window.__pixelray && window.__pixelray.firstImageMs() >= 0, null, { timeout: 120000 });
       const ms = await page.evaluate(() => window.__pixelray.firstImageMs());
       const dataBytes = await page.evaluate(() => window.__pixelray.stats.bytes);
