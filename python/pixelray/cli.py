@@ -210,7 +210,7 @@ def _cmd_info(a) -> int:
 
     st = open_store(a.store)
     b, v, q = st.build_params, st.volume, st.quant
-    print(f"store        {st.path}  ({st.meta['status']})")
+    print(f"store        {st.path}  ({st.meta['status']}, format {st.version})")
     print(f"volume       {v['source']}  dims {v['dims']}  spacing {v['spacing']}  {v['dtype']}  range {v['value_range']}")
     ondemand = sum(1 for vw in st.views if vw.level < 0)
     print(f"views        {len(st.views) - ondemand} of {len(st.meta['views'])}  ({b['base']} level {b['level']}, {b['image_px']} px, tile {b['tile_px']} px)"

@@ -79,6 +79,7 @@ def _summary(name: str, path: Path) -> dict:
     build = m.get("build", {})
     return {"name": name, "url": f"/stores/{name}/", "status": m.get("status"), "views": done, "views_planned": len(m.get("views", [])),
             "image_px": build.get("image_px"), "level": build.get("level"), "epsilon": build.get("epsilon"),
+            "quality_db": build.get("quality_db"), "format_version": m.get("format_version"),
             "volume": {k: vol.get(k) for k in ("source", "dims", "spacing", "dtype", "value_range")}}
 
 
