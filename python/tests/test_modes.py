@@ -87,6 +87,15 @@ def _cast_sample(vol, d, n, tile=32):
                             rls_run_start=r["rls_run_start"], tile_px=tile, diameter=2 * cam["radius"])
 
 
+def _random_views(vol, n, *, seed, count):
+    """`count` random unit directions (seeded) and each one's default up vector at `n`²."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        yield d, list(vol.camera(list(d), None, n)["up"])
+
+
 def test_minip_reaches_the_valleys_between_the_samples():
     """Inside the brain of the MRI (a crop whose rays meet no background) the lowest value of
     a ray lies between samples: MinIP from the knots' minimum alone was off by p99 4.1–5.5/255
@@ -103,13 +112,9 @@ def test_minip_reaches_the_valleys_between_the_samples():
     vol = _core.Volume(data, sp)
     tf = TransferFunction.load("grey_ramp")
     n = 96
-    rng = np.random.default_rng(3)
-    for _ in range(3):
-        d = rng.normal(size=3)
-        d /= np.linalg.norm(d)
-        cam = vol.camera(list(d), None, n)
+    for d, up in _random_views(vol, n, seed=3, count=3):
         img = _cast_sample(vol, d, n).render("minip", tf.core)[..., :3]
-        truth = _core.oracle_render(data, sp, list(d), list(cam["up"]), image_px=n, mode="minip", tf_points=list(tf.points),
+        truth = _core.oracle_render(data, sp, list(d), up, image_px=n, mode="minip", tf_points=list(tf.points),
                                     density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie)[..., :3]
         hit = truth.max(axis=-1) > 0
         e = np.abs(img - truth)[hit] * 255
@@ -128,11 +133,7 @@ def test_mip_under_a_steep_tf_reaches_the_peaks_below_the_knot_tolerance():
     vol = _core.Volume(data, src.spacing)
     tf = TransferFunction.load("ct_vessels")
     n = 128
-    rng = np.random.default_rng(7)
-    for _ in range(2):
-        d = rng.normal(size=3)
-        d /= np.linalg.norm(d)
-        up = list(vol.camera(list(d), None, n)["up"])
+    for d, up in _random_views(vol, n, seed=7, count=2):
         img = _cast_sample(vol, d, n).render("mip", tf.core)
         truth = _core.oracle_render(data, src.spacing, list(d), up, image_px=n, mode="mip", tf_points=list(tf.points),
                                     density_scale=tf.density_scale, step_vox=0.02, tie=tf.tie)

@@ -84,20 +84,10 @@ pub(super) fn refine_peaks(vol: &Volume, ray: &Ray, eps_t: f64, tol: f32, out: &
     for &k in &cand[..m] {
         let k = k as usize;
         let s = out[k].s;
-        // A plateau (a constant run) starts here: look only before it.
-        let b = if k + 1 < n && out[k + 1].s < s { k + 1 } else { k };
-        let a = k.saturating_sub(1);
-        if a == b {
-            continue;
-        }
         // Search only the side(s) where the peak may rise above the sample.
         let top = s == top_max;
-        let rise = (a < k && (top || tops[a] - s > tol), b > k && (top || tops[k] - s > tol));
-        let (a, b) = match rise {
-            (false, false) => continue,
-            (true, false) => (a, k),
-            (false, true) => (k, b),
-            (true, true) => (a, b),
+        let Some((a, b)) = stretch(out, k, || top || tops[k - 1] - s > tol, || top || tops[k] - s > tol) else {
+            continue;
         };
         let (ta, tb) = (out[a].t as f64, out[b].t as f64);
         if let Some((t, v)) = peak_between(vol, ray, ta, tb, eps_t, (s + tol) as f64) {
@@ -147,7 +137,6 @@ pub(super) fn widen_to_extrema(vol: &Volume, ray: &Ray, eps_t: f64, kn: &[Knot],
 /// [`widen_to_extrema`] on one side: the maxima (`mm[1]` raised) or, with `minima`, the
 /// minima (`mm[0]` lowered; the screen runs on the negated values).
 fn beside_extrema(vol: &Volume, ray: &Ray, eps_t: f64, kn: &[Knot], minima: bool, mm: &mut [f32; 2], scratch: &mut PeakScratch) {
-    let n = kn.len();
     let sign = if minima { -1.0 } else { 1.0 };
     let v = &mut scratch.neg;
     v.clear();
@@ -162,22 +151,27 @@ fn beside_extrema(vol: &Volume, ray: &Ray, eps_t: f64, kn: &[Knot], minima: bool
     let first = extreme(mm);
     for &k in &cand[..m] {
         let k = k as usize;
-        let s = v[k].s;
-        let b = if k + 1 < n && v[k + 1].s < s { k + 1 } else { k };
-        let a = k.saturating_sub(1);
-        if a == b {
-            continue;
-        }
-        let top = s == first;
+        let top = v[k].s == first;
         let cur = extreme(mm);
-        let rise = (a < k && (top || tops[a] > cur), b > k && (top || tops[k] > cur));
-        let (a, b) = match rise {
-            (false, false) => continue,
-            (true, false) => (a, k),
-            (false, true) => (k, b),
-            (true, true) => (a, b),
+        let Some((a, b)) = stretch(v, k, || top || tops[k - 1] > cur, || top || tops[k] > cur) else {
+            continue;
         };
         walk_cells(vol, ray, v[a].t as f64, v[b].t as f64, eps_t, mm);
+    }
+}
+
+/// The knots to search around the local maximum `k` of `v`: from the one before it where
+/// `left()` (the peak may rise on that side; asked only where `k` has a knot before it), to
+/// the one after it where `right()` (asked only where it has one after it); where a plateau
+/// (a constant run) starts at `k`, only before it. None where neither side is searched.
+fn stretch(v: &[Knot], k: usize, left: impl FnOnce() -> bool, right: impl FnOnce() -> bool) -> Option<(usize, usize)> {
+    let b = if k + 1 < v.len() && v[k + 1].s < v[k].s { k + 1 } else { k };
+    let a = k.saturating_sub(1);
+    match (a < k && left(), b > k && right()) {
+        (false, false) => None,
+        (true, false) => Some((a, k)),
+        (false, true) => Some((k, b)),
+        (true, true) => Some((a, b)),
     }
 }
 
