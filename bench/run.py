@@ -657,12 +657,17 @@ def bench_quality(args):
                         psnr_tf[k] = min(psnr_tf[k], psnr(sample.render("emission_absorption", tf.core), refs[k][i]))
                     img = sample.render("mip", tfs["grey_ramp"].core)
                     mip.append(float(np.percentile(np.abs(img[..., 0].astype(np.float64) - mip_refs[i][..., 0]) * 255, 99)))
+            summ = st.meta["summary"]
             row = {"dataset": name, "run": label, "image_px": n, "epsilon": b["epsilon"], "calibration": b.get("calibration"), "build_s": wall,
-                   "views": len(cams), "bytes": sizes, "total_bytes": sum(sizes.values()), "knots_per_hit_pixel": knots / max(1, hit),
+                   "views": len(cams), "bytes": sizes, "total_bytes": sum(sizes.values()),
+                   # The store's bytes over the views it serves: half a view group where each
+                   # view's antipode is derived (format 3).
+                   "store_bytes_per_view": summ["stored_bytes"] / summ["views"], "stored_views": summ.get("stored_views", summ["views"]), "knots_per_hit_pixel": knots / max(1, hit),
                    "ls_bits_per_knot": 8 * sizes.get("ls", 0) * len(st.views) / max(1, knots),
                    "psnr_db": psnr_tf, "psnr_min_db": min(psnr_tf.values()), "mip_p99_255": max(mip)}
             rows.append(row)
-            print(f"quality {name} {label}: ε {b['epsilon']:g}, {row['total_bytes'] / 1e3:.0f} kB/view (LS {sizes.get('ls', 0) / 1e3:.0f}, "
+            print(f"quality {name} {label}: ε {b['epsilon']:g}, {row['store_bytes_per_view'] / 1e3:.0f} kB/view in the store, "
+                  f"{row['total_bytes'] / 1e3:.0f} kB per view group (LS {sizes.get('ls', 0) / 1e3:.0f}, "
                   f"RLS {sizes.get('rls', 0) / 1e3:.0f}, MM {sizes.get('mm', 0) / 1e3:.0f}), worst EA {row['psnr_min_db']:.1f} dB, "
                   f"MIP p99 {row['mip_p99_255']:.2f}/255, build {wall:.1f} s", flush=True)
     return {"rows": rows, "volumes": volumes, "image_px": n, "oracle_step": args.quality_oracle_step, "mip_step": args.quality_mip_step}
@@ -704,7 +709,7 @@ def bench_coding(args):
         with tempfile.TemporaryDirectory() as d:
             st = pixelray.open_store(pixelray.build(src, out=Path(d) / "s.pri", level=0, image_px=n, progress=False))
             views = []
-            for v in st.views[:4]:
+            for v in [v for v in st.views if v.antipode_of is None][:4]:
                 a = dict(zip(("counts", "t", "s"), read_arrays([st.path / "views" / f"{v.id:06d}" / k for k in ("ls_counts", "ls_t", "ls_s")])))
                 views.append(a)
             eps = st.build_params["epsilon"]
@@ -944,7 +949,7 @@ def bench_scale(args):
             wall, rss, summ = _timed_build(vol, out, ["--level", "0", "--image-px", "512", "--brick", "128"])
             views = summ["views"]
             st = pixelray.open_store(out)
-            raw = sum(int(v._group.attrs["raw_knots"]) for v in st.views)
+            raw = sum(int(v._group.attrs["raw_knots"]) for v in st.views if v.antipode_of is None)
             row = {"n": n, "views": views, "wall_s": wall, "per_view_s": wall / views, "build_s": summ["last_build_seconds"], "peak_rss": rss,
                    "bytes_read": summ["last_build_bytes_read"], "volume_bytes": vol_bytes, "passes": summ["last_build_passes"],
                    "bytes_per_view": summ["bytes_per_view"], "samples_per_s": raw / summ["last_build_seconds"]}
@@ -1284,17 +1289,19 @@ def write_summary(res, kept=None):
     if res.get("quality"):
         q = res["quality"]
         L += [f"## Bytes per view at the quality target ({q['image_px']}², level 0, `pixelray build` defaults otherwise)", "",
-              "Each store built end to end by `pixelray.build` (12 views; bytes are the mean stored per view, by array group: MM-PRI, LS-PRI, "
-              "RLS-PRI, which format 2 no longer stores). PSNR: emission–absorption of the first "
+              "Each store built end to end by `pixelray.build` (12 views). `store kB/view`: the store's bytes over the views it serves "
+              "(format 3 stores one view of each antipodal pair: 6 groups); `kB/group` and its parts: the mean view group, what a client "
+              "downloads for a view it does not hold (MM-PRI, LS-PRI, RLS-PRI, which format 2 no longer stores). PSNR: emission–absorption of the first "
               f"{q['rows'][0]['views']} views against the float64 oracle (step {q['oracle_step']} voxel), the worst view under each preset; "
               f"MIP p99: the MM-PRI's MIP (grey ramp) against the oracle at step {q.get('mip_step', 0.02)}, worst view. "
               "`45 dB, ct_bone only` calibrates for that TF alone (`--quality-tf ct_bone`): its row's worst-preset PSNR is not its target.", "",
-              "| dataset | run | ε | kB/view | MM | LS | RLS | LS bits/knot | knots/hit pixel | worst EA PSNR (TF) | ct_bone PSNR | MIP p99 /255 | build (s) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| dataset | run | ε | store kB/view | kB/group | MM | LS | RLS | LS bits/knot | knots/hit pixel | worst EA PSNR (TF) | ct_bone PSNR | MIP p99 /255 | build (s) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in q["rows"]:
             b = r["bytes"]
             worst = min(r["psnr_db"], key=r["psnr_db"].get)
-            L.append(f"| {r['dataset']} | {r['run']} | {r['epsilon']:.4g} | {r['total_bytes'] / 1e3:.0f} | {b.get('mm', 0) / 1e3:.0f} | "
+            L.append(f"| {r['dataset']} | {r['run']} | {r['epsilon']:.4g} | {r.get('store_bytes_per_view', r['total_bytes']) / 1e3:.0f} | "
+                     f"{r['total_bytes'] / 1e3:.0f} | {b.get('mm', 0) / 1e3:.0f} | "
                      f"{b.get('ls', 0) / 1e3:.0f} | {b.get('rls', 0) / 1e3:.0f} | {r['ls_bits_per_knot']:.2f} | {r['knots_per_hit_pixel']:.1f} | "
                      f"{r['psnr_db'][worst]:.1f} ({worst}) | {r['psnr_db']['ct_bone']:.1f} | {r['mip_p99_255']:.2f} | {r['build_s']:.1f} |")
         L += ["", "The volumes against one view (the `45 dB, every preset` row): raw, zstd-3, and SZ3 at an absolute error of 1 % of the value "

@@ -226,9 +226,11 @@ def _cmd_info(a) -> int:
     print(f"quantisation scalars {q.scalar_bits} bit  depth quantum {q.t_quantum:.5g}")
     if not st.views:
         return 0
-    sizes = [sum(vw.stored_bytes().values()) for vw in st.views]
-    mm = [vw.stored_bytes().get("mm", 0) for vw in st.views]
-    print(f"bytes/view   mean {np.mean(sizes):,.0f}  min {min(sizes):,}  max {max(sizes):,}  total {sum(sizes):,}")
+    own = [vw for vw in st.views if vw.antipode_of is None]
+    sizes = [sum(vw.stored_bytes().values()) for vw in own]
+    mm = [vw.stored_bytes().get("mm", 0) for vw in own]
+    print(f"bytes/view   mean {np.mean(sizes):,.0f}  min {min(sizes):,}  max {max(sizes):,}  total {sum(sizes):,}"
+          + (f"  ({len(st.views) - len(own)} views derived from their antipodes)" if len(own) < len(st.views) else ""))
     print(f"MM-PRI       {np.mean(mm) / b['image_px'] ** 2:.3f} bytes/pixel")
     counts = np.concatenate([vw._group["ls_counts"][...].ravel() for vw in st.views[: min(len(st.views), 12)]])
     hit = counts[counts > 0]

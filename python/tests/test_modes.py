@@ -68,6 +68,32 @@ def test_mode_matches_the_oracle(stores, kind, mode):
         assert psnr >= tol["psnr_db"], msg
 
 
+@pytest.mark.parametrize("kind", list(DATASETS))
+def test_a_derived_antipode_renders_as_the_view_cast_from_its_side(stores, kind, tmp_path):
+    """The store holds one view of each antipodal pair (format 3): view 7 is view 4 seen from
+    behind, mirrored and its splines reversed. Cast on its own (a build storing every view), it
+    gives the same image in every mode up to the two casts' own errors: each meets the mode's
+    tolerance against the oracle, so they differ by at most twice the p99 and 6 dB of PSNR."""
+    src, st = stores[kind]
+    v = st.view(7)
+    assert v.antipode_of == 4
+    full = pixelray.open_store(pixelray.build(src, out=tmp_path / "full.pri", level=0, image_px=N, step_vox=STEP, epsilon=0.005,
+                                              antipodes=False, progress=False))
+    w = full.view(7)
+    assert w.antipode_of is None
+    tf = TransferFunction.load(DATASETS[kind])
+    for mode in MODES:
+        tol = TOL["modes"][mode]
+        a, b = (pixelray.render(x, 7, mode=mode, tf=tf, depth=DEPTH, lmip_threshold=THRESHOLD).astype(np.float64) for x in (st, full))
+        truth = oracle(src, w, mode, tf)
+        pb = errors(b, truth)
+        p99, worst, psnr = errors(a, b)
+        msg = f"{kind} {mode}: derived against cast p99 {p99 * 255:.2f}/255, PSNR {psnr:.1f} dB (cast against the oracle {pb[2]:.1f} dB)"
+        print(msg)
+        assert a[..., 3].max() > 0 and pb[0] <= tol["p99_255"] / 255, msg
+        assert p99 <= 2 * tol["p99_255"] / 255 and psnr >= tol["psnr_db"] - 6, msg
+
+
 @pytest.mark.parametrize("mode", ["lmip", "dsmip", "dsmip_simple"])
 def test_rls_gives_the_same_image_from_the_store(stores, mode):
     src, st = stores["ct"]

@@ -22,7 +22,7 @@ def test_store_is_stock_zarr_with_checksums(blob_npy, tmp_path):
     p = small_build(blob_npy, tmp_path / "s.pri")
     g = zarr.open_group(str(p), mode="r")
     meta = g.attrs["pixelray"]
-    assert meta["format_version"] == 2 and meta["status"] == "complete"
+    assert meta["format_version"] == 3 and meta["status"] == "complete"
     assert len(meta["views"]) == 42
     assert [v["id"] for v in meta["views"]] == list(range(42))
     assert [v["level"] for v in meta["views"]][:12] == [0] * 12
@@ -32,6 +32,40 @@ def test_store_is_stock_zarr_with_checksums(blob_npy, tmp_path):
     codecs = json.dumps(a["codecs"])
     assert "sharding_indexed" in codecs and "crc32c" in codecs and "zstd" in codecs
     assert "float16" not in (p / "views" / "000000" / "ls_t" / "zarr.json").read_text()
+
+
+def test_a_store_holds_one_view_of_each_antipodal_pair(blob_npy, tmp_path):
+    """Format 3: a view whose antipode comes earlier is listed with `antipode_of` and has no
+    group; it reads as that view mirrored left to right, each ray's spline reversed."""
+    p = small_build(blob_npy, tmp_path / "s.pri")
+    st = pixelray.open_store(p)
+    listed = {v["id"]: v for v in st.meta["views"]}
+    derived = [v for v in listed.values() if "antipode_of" in v]
+    assert len(derived) == 21 and len(st.views) == 42 and st.meta["summary"]["stored_views"] == 21
+    for v in derived:
+        j = v["antipode_of"]
+        assert j < v["id"] and "antipode_of" not in listed[j] and listed[j]["level"] == v["level"]
+        np.testing.assert_allclose(v["direction"], -np.asarray(listed[j]["direction"]), atol=1e-12)
+        np.testing.assert_allclose(v["up"], listed[j]["up"], atol=1e-12)
+    groups = {int(x.name) for x in (p / "views").iterdir() if x.is_dir()}
+    assert groups == set(listed) - {v["id"] for v in derived}
+    depth = np.float32(st.camera_params["depth"])
+    for v in derived[:4]:
+        a, b = st.view(v["id"]), st.view(v["antipode_of"])
+        assert a.antipode_of == b.id and a.stored_bytes() == b.stored_bytes()
+        np.testing.assert_array_equal(a.mm(), b.mm()[:, ::-1])
+        assert np.array_equal(a.ls()[0], b.ls()[0][:, ::-1])
+        for ix, iy in ((0, 0), (5, 17), (31, 9), (16, 16)):
+            k, want = a.pixel_knots(ix, iy), b.pixel_knots(31 - ix, iy)[::-1]
+            np.testing.assert_array_equal(k[:, 1], want[:, 1])
+            np.testing.assert_allclose(k[:, 0], depth - want[:, 0], atol=1e-5)
+            assert np.all(np.diff(k[:, 0]) >= 0)
+    # The tetrahedron has no antipodal pairs, and a build may store every view.
+    tet = pixelray.open_store(small_build(blob_npy, tmp_path / "t.pri", base="tetrahedron", level=0))
+    assert all(v.antipode_of is None for v in tet.views) and len(tet.views) == 4
+    full = pixelray.open_store(small_build(blob_npy, tmp_path / "f.pri", antipodes=False))
+    assert all(v.antipode_of is None for v in full.views) and full.meta["summary"]["stored_views"] == 42
+    assert full.meta["summary"]["stored_bytes"] > 1.8 * st.meta["summary"]["stored_bytes"]
 
 
 @pytest.mark.parametrize("shape,chunks,shards,dtype", [
@@ -104,7 +138,8 @@ def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     from pixelray.volume_io import load_normalised
 
     core_vol = _core.Volume(load_normalised(vol), vol.spacing)
-    v = st.views[7]
+    v = st.view(8)  # a view with a group of its own (view 7 is derived from view 4)
+    assert v.antipode_of is None
     ref = _core.cast_view(core_vol, list(v.direction), list(v.up), image_px=32, epsilon=0.01, tile_px=16)
     mm = v.mm()
     empty = ~(ref["mm"][..., 0] <= ref["mm"][..., 1])
@@ -239,12 +274,14 @@ def test_bad_build_parameters(blob_npy, tmp_path, kw, match):
 
 def test_corrupt_chunk_is_detected(blob_npy, tmp_path):
     out = small_build(blob_npy, tmp_path / "s.pri")
-    shard = next((out / "views" / "000003" / "mm").rglob("c/*/*/*"))
+    shard = next((out / "views" / "000000" / "mm").rglob("c/*/*/*"))
     b = bytearray(shard.read_bytes())
     b[len(b) // 3] ^= 0xFF
     shard.write_bytes(bytes(b))
-    with pytest.raises(pixelray.PixelrayError, match="checksum mismatch"):
-        pixelray.open_store(out).view(3).mm()
+    # View 3 is view 0's antipode, read from the same group.
+    for vid in (0, 3):
+        with pytest.raises(pixelray.PixelrayError, match="checksum mismatch"):
+            pixelray.open_store(out).view(vid).mm()
 
 
 def test_the_reader_refuses_damaged_shards_and_reads_other_layouts_through_zarr(tmp_path):
@@ -381,7 +418,7 @@ def test_a_format_1_store_is_still_read(blob_npy, tmp_path):
     from pixelray.store.writer import StoreWriter
     from pixelray.volume_io import load_normalised
 
-    p = small_build(blob_npy, tmp_path / "s.pri", level=0)
+    p = small_build(blob_npy, tmp_path / "s.pri", level=0, antipodes=False)
     root = json.loads((p / "zarr.json").read_text())
     root["attributes"]["pixelray"]["format_version"] = 1
     (p / "zarr.json").write_text(json.dumps(root))

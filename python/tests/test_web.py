@@ -133,7 +133,10 @@ def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(brow
     ref = _reference_between(store, e["rotated_camera"], "ortho3_view", e["rotated_hash"])
     diff = np.abs(rotated.astype(int) - ref.astype(int))
     assert rotated.max() > 0 and diff.max() <= 2, f"max difference {diff.max()}/255"
-    # Back on the sample, then reloaded from the URL: the sample's own image, twice.
+    # Back on the sample, then reloaded from the URL: the sample's own image, twice. That view
+    # is derived from its antipode (store format 3; the spline modes and drags below start there
+    # too): the page mirrors the stored view as the core does.
+    assert store.view(e["rotated_view"]).antipode_of is not None
     assert e["sampled_method"] == "sample"
     sampled = _canvas(out, "sampled.bin", n)
     assert np.abs(sampled.astype(int) - _reference(store, e["rotated_view"], e["rotated_hash"]).astype(int)).max() <= 1

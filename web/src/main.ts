@@ -1,6 +1,6 @@
 // The volume browser: dataset picker, MM modes on the GPU, TF editor, trackball, view-sphere
 // map, stats, URL state. A TF edit re-renders from the MM-PRI already on the GPU (no request).
-import { datasets, manifest, presets as fetchPresets, requestView, viewJob, ONDEMAND_BASE, type Dataset, type Manifest, type ViewEntry, type ViewJob } from "./api/store";
+import { datasets, manifest, presets as fetchPresets, requestView, viewJob, ONDEMAND_BASE, diameterOf, type Dataset, type Manifest, type ViewEntry, type ViewJob } from "./api/store";
 import { ViewCache } from "./cache/cache";
 import { createContext } from "./gl/context";
 import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
@@ -136,7 +136,7 @@ async function start() {
   for (const v of m.ondemand?.views ?? []) avail.push(addView(v));
   if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
   const levels = 1 << m.quantisation.scalar_bits;
-  const diameter = Math.hypot(...m.volume.dims.map((d, i) => (d - 1) * m.volume.spacing[i]));
+  const diameter = diameterOf(m);
   const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, views);
   let seq = 0;
   let shown = -1;

@@ -175,7 +175,25 @@ fn rls_of_ls<'py>(
     ))
 }
 
+/// The LS-PRI of the antipodal view (`pixelray_core::pri::antipode_ls`): counts mirrored left
+/// to right, each pixel's knots reversed at `depth − t` (a format-3 store holds one view of
+/// each antipodal pair).
+#[pyfunction]
+#[pyo3(signature = (counts, knots, *, tile_px, depth))]
+fn antipode_ls<'py>(
+    py: Python<'py>, counts: PyReadonlyArray2<'py, u32>, knots: PyReadonlyArray2<'py, f32>, tile_px: usize, depth: f64,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    let n = counts.shape()[0];
+    if counts.shape()[1] != n {
+        return Err(value_error("counts must be square (N, N)"));
+    }
+    let ls = pixelray_core::pri::LsPri::new(n, tile_px, counts.as_slice()?.to_vec(), as_knots(&knots)?.to_vec()).py_err()?;
+    let a = crate::threads::detach(py, || pixelray_core::pri::antipode_ls(&ls, depth as f32));
+    Ok((a.counts.into_pyarray(py).reshape([n, n])?.into_any(), knot_array(py, a.knots)?.into_any()))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(antipode_ls, m)?)?;
     m.add_function(wrap_pyfunction!(rls_of_ls, m)?)?;
     m.add_function(wrap_pyfunction!(tile_order, m)?)?;
     m.add_function(wrap_pyfunction!(cast_view, m)?)?;

@@ -72,13 +72,19 @@ impl PyViewSample {
     /// The same sample from a store's codes, decoded in the core without the knots passing
     /// through Python: `mm`, then per spline PRI its knot counts `(N, N)` (row-major), depth
     /// codes and scalar codes (`pixelray_core::quant::decode_knots`, in the tile-major order
-    /// the store holds them), `rls_run_start` with the RLS-PRI.
+    /// the store holds them), `rls_run_start` with the RLS-PRI. With `antipode`, the sample of
+    /// the antipodal view (`pixelray_core::pri::antipode_mm` / `antipode_ls`: the image mirrored
+    /// left to right, each spline reversed); its RLS-PRI is derived from its LS-PRI.
     #[staticmethod]
-    #[pyo3(signature = (mm, *, ls=None, rls=None, rls_run_start=None, tile_px, diameter, quantum, scalar_bits))]
+    #[pyo3(signature = (mm, *, ls=None, rls=None, rls_run_start=None, tile_px, diameter, quantum, scalar_bits, antipode=false))]
+    #[allow(clippy::too_many_arguments)]
     fn from_codes<'py>(
         py: Python<'py>, mm: PyReadonlyArray3<'py, f32>, ls: Option<Codes<'py>>, rls: Option<Codes<'py>>,
-        rls_run_start: Option<PyReadonlyArray1<'py, u8>>, tile_px: usize, diameter: f64, quantum: f64, scalar_bits: u32,
+        rls_run_start: Option<PyReadonlyArray1<'py, u8>>, tile_px: usize, diameter: f64, quantum: f64, scalar_bits: u32, antipode: bool,
     ) -> PyResult<Self> {
+        if antipode && rls.is_some() {
+            return Err(value_error("an antipodal sample derives its RLS-PRI from its LS-PRI: give no rls"));
+        }
         let mm = mm_of(&mm)?;
         let n = mm.image_px;
         if tile_px == 0 {
@@ -101,7 +107,16 @@ impl PyViewSample {
             _ => return Err(value_error("give both rls and rls_run_start")),
         };
         let levels = Some(1usize << scalar_bits);
-        Ok(PyViewSample { inner: crate::threads::detach(py, || ViewSample::new(mm, ls, rls, diameter, levels)).py_err()? })
+        let inner = crate::threads::detach(py, || {
+            let (mm, ls) = if antipode {
+                (pixelray_core::pri::antipode_mm(&mm), ls.map(|l| pixelray_core::pri::antipode_ls(&l, diameter as f32)))
+            } else {
+                (mm, ls)
+            };
+            ViewSample::new(mm, ls, rls, diameter, levels)
+        })
+        .py_err()?;
+        Ok(PyViewSample { inner })
     }
 
     /// Render in `mode` with `tf` and render options (`pixelray._core.registry()`'s

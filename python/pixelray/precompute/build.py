@@ -36,7 +36,7 @@ from . import quality
 from .quality import DEFAULT_QUALITY_DB
 from ..errors import PixelrayError
 from ..registry import BUILD, SAMPLINGS, SIMPLIFIERS
-from ..store.format import Quantiser
+from ..store.format import Quantiser, pair_antipodes
 from ..store.writer import StoreWriter, ortho3_codes
 from ..tf import PRESETS, TransferFunction
 from ..volume_io import Box, VolumeSource, open_volume
@@ -76,6 +76,9 @@ class BuildRequest:
     #: None where `epsilon` was given (precompute/quality.py).
     quality_db: float | None = None
     quality_tfs: tuple[str, ...] = ()
+    #: One view of each antipodal pair is cast and stored; the other is derived from it
+    #: (store format 3, `antipode_of`).
+    antipodes: bool = True
 
     def validate(self) -> None:
         if not (0 <= self.level <= 6):
@@ -566,6 +569,7 @@ def build(
     presimplify: bool = True,
     threads: int | None = None,
     memory_budget_bytes: int | None = None,
+    antipodes: bool = True,
 ) -> Path:
     """Build (or resume) the store `out` for every view sample of geodesic `level`; with
     `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9, built slab
@@ -588,6 +592,10 @@ def build(
     on a few low-resolution views before the build (precompute/quality.py). An `epsilon` given
     overrides the target (then `quality_db` must be None).
 
+    With `antipodes` (default) only one view of each antipodal pair is cast and stored: the
+    other sees the same rays reversed, and readers derive it (docs/store-format.md), which
+    halves the build and the store on the icosahedral and octahedral spheres.
+
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.
     """
@@ -597,7 +605,7 @@ def build(
     tfs = tuple(str(t) for t in (quality_tfs or PRESETS)) if quality is not None else ()
     req = BuildRequest(int(level), int(image_px), float(epsilon if epsilon is not None else 0.0), str(sampling), float(step_vox), str(simplifier),
                        int(tile_px), str(base), bool(ortho3), bool(peaks), bool(exact_mm), DEFAULT_BRICK if brick is None else int(brick),
-                       bool(presimplify), quality, tfs)
+                       bool(presimplify), quality, tfs, bool(antipodes))
     req.validate()
     tf_objs = _quality_tfs(tfs)
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
@@ -638,6 +646,8 @@ def build(
     spacing_deg = _core.view_sphere(req.base, req.level)[2]
     views = [{"id": i, "level": int(lv), "direction": [round(c, 12) for c in cam["direction"]], "up": [round(c, 12) for c in cam["up"]]}
              for i, lv, cam in cams]
+    if req.antipodes:
+        pair_antipodes(views)
     depth = 2 * cams[0][2]["radius"]
     t_dtype = "<u2" if depth / t_quantum < 65000 else "<u4"
     meta = {
@@ -655,10 +665,11 @@ def build(
     writer.record_source(os.path.abspath(src.path), {k: list(v) if isinstance(v, tuple) else v for k, v in getattr(src, "open_kwargs", {}).items()})
     done = writer.done_views()
     _SOURCES[key] = src
-    todo = [ViewSpec(v["id"], tuple(v["direction"]), tuple(v["up"])) for v in views if v["id"] not in done]
+    stored = [v for v in views if "antipode_of" not in v]
+    todo = [ViewSpec(v["id"], tuple(v["direction"]), tuple(v["up"])) for v in stored if v["id"] not in done]
     try:
         hist = writer.histogram()
-        _compute(todo, writer, req, src, key, open_args, (float(lo), float(hi)), len(views), len(done), run, progress, stats, need_hist=hist is None,
+        _compute(todo, writer, req, src, key, open_args, (float(lo), float(hi)), len(stored), len(done), run, progress, stats, need_hist=hist is None,
                  quant=part_quant(req, dict(meta["quantisation"])))
         hist = stats.get("histogram", hist)
     except BaseException:
@@ -679,7 +690,10 @@ def build(
     total = sum(f.stat().st_size for f in (writer.path / "views").rglob("*") if f.is_file())
     if hist is not None:
         writer.set_histogram([int(v) for v in hist])
-    writer.finalize({"views": len(views), "stored_bytes": int(total), "bytes_per_view": int(total / max(1, len(views))),
+    # `bytes_per_view`: the store's bytes over every view it serves (a derived antipode costs
+    # none); `bytes_per_stored_view`: what one view group holds, and a client downloads.
+    writer.finalize({"views": len(views), "stored_views": len(stored), "stored_bytes": int(total),
+                     "bytes_per_view": int(total / max(1, len(views))), "bytes_per_stored_view": int(total / max(1, len(stored))),
                      "last_build_seconds": round(seconds, 3), "last_build_bytes_read": int(stats["bytes_read"]),
                      "last_build_passes": int(stats["passes"]),
                      # Of the bytes read, the quality target's calibration crop (read once more).

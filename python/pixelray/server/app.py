@@ -74,7 +74,9 @@ def _error(status: int, msg: str) -> JSONResponse:
 def _summary(name: str, path: Path) -> dict:
     m = _store_meta(path) or {}
     views_dir = path / "views"
-    done = sum(1 for p in views_dir.iterdir() if p.is_dir() and not p.name.startswith(".")) if views_dir.is_dir() else 0
+    groups = {p.name for p in views_dir.iterdir() if p.is_dir() and not p.name.startswith(".")} if views_dir.is_dir() else set()
+    # A derived antipode (format 3) is there when the view it is derived from is.
+    done = sum(1 for v in m.get("views", []) if f"{int(v.get('antipode_of', v['id'])):06d}" in groups)
     vol = m.get("volume", {})
     build = m.get("build", {})
     return {"name": name, "url": f"/stores/{name}/", "status": m.get("status"), "views": done, "views_planned": len(m.get("views", [])),

@@ -190,7 +190,8 @@ class OnDemand:
         best, bc = None, self.reuse_cos
         present = self.writer.done_views()
         for v in self.meta["views"]:
-            if v["id"] in present:
+            # A derived antipode (format 3) is written when the view it is derived from is.
+            if int(v.get("antipode_of", v["id"])) in present:
                 c = float(np.dot(v["direction"], d))
                 if c >= bc:
                     best, bc = {**v}, c

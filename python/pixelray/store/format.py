@@ -7,9 +7,10 @@ import numpy as np
 from .. import _core
 
 #: The format this pixelray writes, and those it reads (docs/store-format.md): version 2 holds
-#: no RLS-PRI, which readers derive from the LS-PRI.
-FORMAT_VERSION = 2
-READ_VERSIONS = (1, 2)
+#: no RLS-PRI, which readers derive from the LS-PRI; version 3 holds one view of each
+#: antipodal pair, from which readers derive the other (`antipode_of`).
+FORMAT_VERSION = 3
+READ_VERSIONS = (1, 2, 3)
 FORMAT_NAME = "pixelray-pri-store"
 #: Knots per chunk of the 1-D knot arrays.
 KNOT_CHUNK = 131072
@@ -31,6 +32,25 @@ def view_path(view_id: int) -> str:
     if view_id >= ONDEMAND_BASE:
         return f"ondemand/{view_key(view_id - ONDEMAND_BASE)}"
     return f"views/{view_key(view_id)}"
+
+
+def pair_antipodes(views: list[dict]) -> int:
+    """Mark each view whose antipode comes earlier in `views` (direction negated, same up: the
+    same rays reversed, the image mirrored; `pixelray_core::pri::antipode_ls`) with
+    `antipode_of`: that view's id, which is stored in its place. Returns the views marked.
+    The icosahedral and octahedral spheres pair every view; the tetrahedron none."""
+    first: dict[tuple, int] = {}
+    marked = 0
+    for v in views:
+        key = tuple(round(float(c), 9) + 0.0 for c in (*v["direction"], *v["up"]))
+        anti = tuple(round(-float(c), 9) + 0.0 for c in v["direction"]) + key[3:]
+        j = first.get(anti)
+        if j is not None:
+            v["antipode_of"] = j
+            marked += 1
+        else:
+            first.setdefault(key, int(v["id"]))
+    return marked
 
 
 class Quantiser:

@@ -18,25 +18,33 @@ from .shards import read_array, read_arrays
 
 @dataclass(frozen=True)
 class View:
-    """One view sample: its camera and its PRIs as numpy arrays."""
+    """One view sample: its camera and its PRIs as numpy arrays. A view with `antipode_of`
+    (format 3) has no group of its own: it is that view seen from the other side, its image
+    mirrored left to right and each ray's spline reversed (`pixelray_core::pri::antipode_ls`)."""
 
     store: "Store"
     id: int
     level: int  # -1: an on-demand view (`pixelray serve --volume`)
     direction: tuple[float, float, float]
     up: tuple[float, float, float]
+    antipode_of: int | None = None
+
+    @property
+    def stored_id(self) -> int:
+        """The id of the view group that holds this view's data."""
+        return self.id if self.antipode_of is None else self.antipode_of
 
     @property
     def _group(self):
-        return self.store._root[view_path(self.id)]
+        return self.store._root[view_path(self.stored_id)]
 
     def _array(self, name: str) -> np.ndarray:
-        """One of the view's arrays, whole ([`read_array`]: chunks decoded in parallel)."""
-        return read_array(self.store.path / view_path(self.id) / name)
+        """One of the view's stored arrays, whole ([`read_array`]: chunks decoded in parallel)."""
+        return read_array(self.store.path / view_path(self.stored_id) / name)
 
     def _arrays(self, *names: str) -> dict[str, np.ndarray]:
-        """Several of the view's arrays, their chunks decoded together."""
-        d = self.store.path / view_path(self.id)
+        """Several of the view's stored arrays, their chunks decoded together."""
+        d = self.store.path / view_path(self.stored_id)
         return dict(zip(names, read_arrays([d / n for n in names])))
 
     @property
@@ -48,7 +56,8 @@ class View:
 
     def mm(self) -> np.ndarray:
         """MM-PRI `(N, N, 2)` float32 (min, max); NaN where the ray misses the volume."""
-        return self.store.quant.decode_mm(self._array("mm"))
+        mm = self.store.quant.decode_mm(self._array("mm"))
+        return mm if self.antipode_of is None else np.ascontiguousarray(mm[:, ::-1])
 
     def _spline(self, prefix: str, arrays: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         a = arrays or self._arrays(*(f"{prefix}_{x}" for x in ("counts", "t", "s")))
@@ -59,10 +68,13 @@ class View:
 
     def ls(self) -> tuple[np.ndarray, np.ndarray]:
         """LS-PRI: knot counts `(N, N)` and tile-major knots `(K, 2)` of (t, s)."""
-        return self._spline("ls")
+        counts, knots = self._spline("ls")
+        if self.antipode_of is None:
+            return counts, knots
+        return _core.antipode_ls(counts, knots, tile_px=self.store.tile_px, depth=float(self.store.camera_params["depth"]))
 
     def rls(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """RLS-PRI: counts, knots and a run-start flag per knot (format 2: derived from the LS-PRI)."""
+        """RLS-PRI: counts, knots and a run-start flag per knot (from format 2 on: derived from the LS-PRI)."""
         if self.store.version >= 2:
             c, k, rs = _core.rls_of_ls(*self.ls(), tile_px=self.store.tile_px)
             return c, k, rs.astype(bool, copy=False)
@@ -86,7 +98,8 @@ class View:
             a = self._arrays("mm", *(f"ls_{x}" for x in ("counts", "t", "s")))
             t = a["ls_t"]
             ls = (a["ls_counts"].astype(np.uint32), t if t.dtype in (np.uint16, np.uint32) else t.astype(np.uint32), a["ls_s"])
-            vs = _core.ViewSample.from_codes(q.decode_mm(a["mm"]), ls=ls, quantum=q.t_quantum, scalar_bits=q.scalar_bits, **kw)
+            vs = _core.ViewSample.from_codes(q.decode_mm(a["mm"]), ls=ls, quantum=q.t_quantum, scalar_bits=q.scalar_bits,
+                                             antipode=self.antipode_of is not None, **kw)
         else:
             vs = _core.ViewSample(self.mm(), levels=1 << q.scalar_bits, **kw)
         object.__setattr__(self, key, vs)
@@ -99,6 +112,11 @@ class View:
         n, tp = int(g["ls_counts"].shape[0]), self.store.tile_px
         if not (0 <= ix < n and 0 <= iy < n):
             raise PixelrayError(f"pixel ({ix}, {iy}) is outside the {n}² view")
+        if self.antipode_of is not None:
+            # The mirror pixel of the stored view, its spline reversed.
+            k = self.store.view(self.antipode_of).pixel_knots(n - 1 - ix, iy)[::-1].copy()
+            k[:, 0] = np.maximum(np.float32(self.store.camera_params["depth"]) - k[:, 0], 0)
+            return k
         x0, y0 = ix // tp * tp, iy // tp * tp
         tile = (iy // tp) * -(-n // tp) + ix // tp
         lo, hi = (int(v) for v in g["ls_tile_offsets"][tile:tile + 2])
@@ -110,10 +128,13 @@ class View:
 
     @property
     def stats(self) -> dict:
-        return dict(self._group.attrs)
+        """The stored view group's attributes (`antipode_of` added for a derived view)."""
+        a = dict(self._group.attrs)
+        return a if self.antipode_of is None else {**a, "view_id": self.id, "antipode_of": self.antipode_of}
 
     def stored_bytes(self) -> dict[str, int]:
-        d = self.store.path / view_path(self.id)
+        """Bytes on disk per array of the group that holds the view (shared with its antipode)."""
+        d = self.store.path / view_path(self.stored_id)
         return {p.name: sum(f.stat().st_size for f in p.rglob("*") if f.is_file()) for p in d.iterdir() if p.is_dir()}
 
 
@@ -134,7 +155,10 @@ class Store:
         self.image_px = int(b["image_px"])
         self.tile_px = int(b["tile_px"])
         present = {int(p.name) for p in (path / "views").iterdir() if p.is_dir() and p.name.isdigit()}
-        self.views = [View(self, int(v["id"]), int(v["level"]), tuple(v["direction"]), tuple(v["up"])) for v in meta["views"] if int(v["id"]) in present]
+        # A derived antipode (format 3) is present when the view it is derived from is.
+        self.views = [View(self, int(v["id"]), int(v["level"]), tuple(v["direction"]), tuple(v["up"]),
+                           None if v.get("antipode_of") is None else int(v["antipode_of"]))
+                      for v in meta["views"] if int(v.get("antipode_of", v["id"])) in present]
         # On-demand views (listed once written): after the geodesic ones.
         from .writer import read_ondemand
 

@@ -384,6 +384,8 @@ class _OndemandSlot:
 #: A view's arrays by store format version.
 VIEW_ARRAYS = {1: ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_counts", "rls_tile_offsets", "rls_t", "rls_s", "rls_run_start"),
                2: ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s")}
+#: Format 3 changes the view table (`antipode_of`), not a view group.
+VIEW_ARRAYS[3] = VIEW_ARRAYS[2]
 
 
 def _knot_shard(k: int) -> int:

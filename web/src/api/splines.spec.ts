@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { decodeKnots, KnotStream, tileOrder } from "./splines";
+import { antipodeMm, antipodeSplines, decodeKnots, KnotStream, splinesFrom, tileOrder } from "./splines";
 
 describe("knot decoding (mirror of the core's decode: t delta codes × quantum, s codes × scale in f32)", () => {
   it("gives every knot's f32 depth and scalar, pixels in storage order", () => {
@@ -52,5 +52,52 @@ describe("knot decoding (mirror of the core's decode: t delta codes × quantum, 
     const ks = new KnotStream([0, 1, 2], counts, 5, 1, 1);
     expect(() => ks.depths(2, [1, 1, 1])).toThrow(/expected 0/);
     expect(() => new KnotStream([0, 1, 2], counts, 6, 1, 1)).toThrow(/corrupt/);
+  });
+});
+
+describe("the antipodal view (mirror of pri::antipode_ls)", () => {
+  const n = 6;
+  const counts = Array.from({ length: n * n }, (_, p) => (p * 5) % 4);
+  const total = counts.reduce((a, c) => a + c, 0);
+  const knots = new Float32Array(total * 2);
+  let k = 0;
+  for (const p of tileOrder(n, 4))
+    for (let j = 0; j < counts[p]; j++, k++) {
+      knots[2 * k] = Math.fround(0.25 + p * 0.01 + j * 1.5);
+      knots[2 * k + 1] = Math.fround(((p + 3 * j) % 7) / 7);
+    }
+  const depth = 9.123;
+
+  it("gives pixel (x, y) the list of (n − 1 − x, y), reversed at depth − t in f32", () => {
+    const a = splinesFrom(n, 4, counts, knots.slice());
+    const b = antipodeSplines(splinesFrom(n, 4, counts, knots.slice()), depth);
+    for (let y = 0; y < n; y++)
+      for (let x = 0; x < n; x++) {
+        const p = y * n + x;
+        const q = y * n + n - 1 - x;
+        const c = a.index[2 * q + 1];
+        expect(b.index[2 * p + 1]).toBe(c);
+        for (let j = 0; j < c; j++) {
+          const src = a.index[2 * q] + (c - 1 - j);
+          const dst = b.index[2 * p] + j;
+          expect(b.knots[2 * dst]).toBe(Math.max(0, Math.fround(Math.fround(depth) - a.knots[2 * src])));
+          expect(b.knots[2 * dst + 1]).toBe(a.knots[2 * src + 1]);
+        }
+        for (let j = 1; j < c; j++) expect(b.knots[2 * (b.index[2 * p] + j)]).toBeGreaterThanOrEqual(b.knots[2 * (b.index[2 * p] + j - 1)]);
+      }
+  });
+
+  it("is its own inverse, and mirrors the MM-PRI's rows", () => {
+    const twice = antipodeSplines(antipodeSplines(splinesFrom(n, 4, counts, knots.slice()), depth), depth);
+    const a = splinesFrom(n, 4, counts, knots);
+    expect(Array.from(twice.index)).toEqual(Array.from(a.index));
+    for (let i = 0; i < total; i++) {
+      expect(Math.abs(twice.knots[2 * i] - a.knots[2 * i])).toBeLessThan(1e-5);
+      expect(twice.knots[2 * i + 1]).toBe(a.knots[2 * i + 1]);
+    }
+    const mm = new Float32Array(n * n * 2).map((_, i) => i);
+    const m = antipodeMm(mm, n);
+    expect(Array.from(m.subarray(0, 2))).toEqual([2 * (n - 1), 2 * (n - 1) + 1]);
+    expect(Array.from(antipodeMm(m, n))).toEqual(Array.from(mm));
   });
 });

@@ -110,6 +110,53 @@ export class KnotStream {
   }
 }
 
+/** The splines of the antipodal view (mirror of pri::antipode_ls): the view along −d with the
+ * same up sees the same rays reversed, its image mirrored left to right. Pixel (x, y) takes the
+ * list of pixel (n − 1 − x, y), its knots reversed at `diameter − t` (in f32, clamped at 0, as
+ * the core computes them); the knots are reversed in place and the index remapped. */
+export function antipodeSplines(s: Splines, diameter: number): Splines {
+  const { n, knots } = s;
+  const d = Math.fround(diameter);
+  const index = new Uint32Array(n * n * 2);
+  for (let y = 0; y < n; y++)
+    for (let x = 0; x < n; x++) {
+      const p = y * n + x;
+      const q = y * n + (n - 1 - x);
+      const o = s.index[2 * q];
+      const c = s.index[2 * q + 1];
+      index[2 * p] = o;
+      index[2 * p + 1] = c;
+    }
+  for (let p = 0; p < n * n; p++) {
+    const o = s.index[2 * p];
+    const c = s.index[2 * p + 1];
+    for (let i = 0, j = c - 1; i <= j; i++, j--) {
+      const ti = Math.max(0, Math.fround(d - knots[2 * (o + j)]));
+      const si = knots[2 * (o + j) + 1];
+      const tj = Math.max(0, Math.fround(d - knots[2 * (o + i)]));
+      const sj = knots[2 * (o + i) + 1];
+      knots[2 * (o + i)] = ti;
+      knots[2 * (o + i) + 1] = si;
+      knots[2 * (o + j)] = tj;
+      knots[2 * (o + j) + 1] = sj;
+    }
+  }
+  return { n, knots, index };
+}
+
+/** The MM-PRI of the antipodal view ((min, max) pairs, row-major): each row reversed. */
+export function antipodeMm(mm: Float32Array, n: number): Float32Array {
+  const out = new Float32Array(mm.length);
+  for (let y = 0; y < n; y++)
+    for (let x = 0; x < n; x++) {
+      const p = 2 * (y * n + x);
+      const q = 2 * (y * n + n - 1 - x);
+      out[p] = mm[q];
+      out[p + 1] = mm[q + 1];
+    }
+  return out;
+}
+
 /** Splines from already-decoded counts (N×N) and tile-major knots (K×2), as the goldens hold them. */
 export function splinesFrom(n: number, tile: number, counts: ArrayLike<number>, knots: Float32Array): Splines {
   const order = tileOrder(n, tile);

@@ -9,6 +9,8 @@ export interface ViewEntry {
   level: number;
   direction: [number, number, number];
   up: [number, number, number];
+  /** Format 3: the view has no group; it is this view seen from the other side (pri::antipode_ls). */
+  antipode_of?: number;
 }
 
 export interface Manifest {
@@ -58,6 +60,18 @@ export const ONDEMAND_BASE = 1_000_000;
 /** A view's group in its store: views/NNNNNN, or ondemand/NNNNNN for an on-demand one. */
 export function viewPath(id: number): string {
   return id >= ONDEMAND_BASE ? `ondemand/${viewKey(id - ONDEMAND_BASE)}` : `views/${viewKey(id)}`;
+}
+
+/** The group that holds a view's data: its own, or for a derived antipode (format 3) the
+ * group of the view it is derived from. */
+export function storedView(m: Manifest, id: number): { id: number; antipode: boolean } {
+  const v = m.views.find((e) => e.id === id);
+  return v?.antipode_of != null ? { id: v.antipode_of, antipode: true } : { id, antipode: false };
+}
+
+/** The bounding-sphere diameter of a store's views (geom/camera.rs `depth`). */
+export function diameterOf(m: Manifest): number {
+  return Math.hypot(...m.volume.dims.map((d, i) => (d - 1) * m.volume.spacing[i]));
 }
 
 /** The state of an on-demand view request (server/ondemand.py `Job.public`). */
@@ -142,9 +156,10 @@ function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () =
  * chunk at a time, each chunk's knots decoded as soon as it is decompressed (the frames
  * decompress on the zstd pool meanwhile). */
 export async function readSplines(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ splines: import("./splines").Splines; bytes: number }> {
-  const { KnotStream, tileOrder } = await import("./splines");
+  const { KnotStream, tileOrder, antipodeSplines } = await import("./splines");
   const { counter, read, open } = viewReader(storeUrl, onProgress);
-  const key = viewPath(id);
+  const stored = storedView(m, id);
+  const key = viewPath(stored.id);
   const [c, t, s] = await Promise.all([read(`${key}/ls_counts`), open(`${key}/ls_t`), open(`${key}/ls_s`)]);
   const n = c.arr.shape[0];
   const total = t.shape[0];
@@ -157,14 +172,16 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number, onP
   let depths = Promise.resolve();
   for (const { k0, data } of chunks(t)) depths = Promise.all([data, depths]).then(([d]) => ks.depths(k0, d));
   await Promise.all([...scalars, depths]);
-  return { splines: { n, knots: ks.knots, index: ks.index }, bytes: counter.bytes };
+  const splines = { n, knots: ks.knots, index: ks.index };
+  return { splines: stored.antipode ? antipodeSplines(splines, diameterOf(m)) : splines, bytes: counter.bytes };
 }
 
 /** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that
  * misses becomes (1, 0) so min > max. */
 export async function readMm(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ mm: Float32Array; n: number; bytes: number }> {
   const { counter, read } = viewReader(storeUrl, onProgress);
-  const { arr, chunk } = await read(`${viewPath(id)}/mm`);
+  const stored = storedView(m, id);
+  const { arr, chunk } = await read(`${viewPath(stored.id)}/mm`);
   const bytes = counter.bytes;
   const codes = chunk.data as Uint8Array | Uint16Array;
   const n = arr.shape[0];
@@ -181,6 +198,10 @@ export async function readMm(storeUrl: string, m: Manifest, id: number, onProgre
       mm[2 * p] = Math.fround(Math.fround(lo) * Math.fround(scale)) + off;
       mm[2 * p + 1] = Math.fround(Math.fround(hi) * Math.fround(scale)) + off;
     }
+  }
+  if (stored.antipode) {
+    const { antipodeMm } = await import("./splines");
+    return { mm: antipodeMm(mm, n), n, bytes };
   }
   return { mm, n, bytes };
 }

@@ -10,12 +10,14 @@
 //! tiles of `tile_px²` in row-major tile order, pixels row-major inside a tile, so the knots
 //! of one tile are contiguous (a client can fetch part of a view).
 
+mod antipode;
 pub mod brick;
 pub mod cast;
 mod ls;
 pub(crate) mod mm;
 mod rls;
 
+pub use antipode::{antipode_ls, antipode_mm};
 pub use brick::{cast_brick, merge_tile, pixel_rect, tiles_reached, PartRef, PartialRays, TilePri};
 pub use cast::{cast_pixel, exact_min_max, RayCast, Sampling};
 pub use ls::LsPri;
