@@ -150,6 +150,17 @@ def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(brow
     keep.write_bytes((out / "screenshot.png").read_bytes())
 
 
+def test_the_antipode_of_a_held_view_is_made_on_the_page_without_a_download(browser_run):
+    res, out, store = browser_run
+    e = res["e2e"]
+    assert store.view(2).antipode_of == 1 and e["first_view"] == 1
+    assert e["antipode_view"] == 2 and e["antipode_method"] == "sample"
+    assert e["antipode_group_requests"] == 0
+    got = _canvas(out, "antipode.bin", e["image_px"])
+    ref = _reference(store, 2, e["antipode_hash"])
+    assert got.max() > 0 and np.abs(got.astype(int) - ref.astype(int)).max() <= 1
+
+
 def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
     res, out, store = browser_run
     e = res["e2e"]

@@ -1,11 +1,11 @@
 // The volume browser: dataset picker, MM modes on the GPU, TF editor, trackball, view-sphere
 // map, stats, URL state. A TF edit re-renders from the MM-PRI already on the GPU (no request).
-import { datasets, manifest, presets as fetchPresets, requestView, viewJob, ONDEMAND_BASE, diameterOf, type Dataset, type Manifest, type ViewEntry, type ViewJob } from "./api/store";
+import { datasets, manifest, presets as fetchPresets, requestView, viewJob, ONDEMAND_BASE, diameterOf, storedView, type Dataset, type Manifest, type ViewEntry, type ViewJob } from "./api/store";
 import { ViewCache } from "./cache/cache";
 import { createContext } from "./gl/context";
 import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
 import { SplineRenderer, SPLINE_MODES, type SplineMode } from "./renderers/splines";
-import { tiledStack, type Splines } from "./api/splines";
+import { antipodeMm, antipodeSplines, tiledStack, type Splines } from "./api/splines";
 import { decodeState, encodeState, type UrlState } from "./state/url";
 import { camera, LsiRenderer, ON_SAMPLE_DEG, WARP, type Camera, type SlabSet } from "./renderers/lsi";
 import { Ortho3Renderer } from "./renderers/ortho3";
@@ -318,17 +318,47 @@ async function start() {
   let firstImageMs = -1;
   const refetch = (id: number) => {
     if (refetching.has(id)) return;
+    if (deriveHeld(id, true)) {
+      draw();
+      return;
+    }
     refetching.add(id);
     $("loading").textContent = `loading the splines of view ${id}…`;
     stats.requests++;
     worker.postMessage(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: true }) satisfies FetchRequest);
   };
+  /** A view obtained (from the worker, or derived here): cached, shown if it is the one wanted. */
+  const deliver = (id: number, data: { mm: Float32Array; n: number; splines?: Splines }) => {
+    refetching.delete(id);
+    fetched.add(id);
+    cache.done(id, data, data.mm.byteLength + (data.splines ? data.splines.knots.byteLength + data.splines.index.byteLength : 0));
+    cache.evict(dir);
+    if (id === wanted) show(id);
+  };
+  /** A derived antipode (store format 3) whose stored view is held: made here, no download. */
+  const deriveHeld = (id: number, splines: boolean): boolean => {
+    const src = storedView(m, id);
+    const held = src.antipode ? cache.get(src.id) : undefined;
+    if (!held || (splines && !held.splines)) return false;
+    deliver(id, { mm: antipodeMm(held.mm, held.n), n: held.n,
+                  splines: held.splines && antipodeSplines({ ...held.splines, knots: held.splines.knots.slice() }, diameter) });
+    return true;
+  };
   const pump = () => {
-    for (const id of cache.next(dir)) {
-      stats.marks.first_request ??= performance.now();
-      const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) });
-      stats.requests++;
-      worker.postMessage(req);
+    // A view derived here frees its slot at once (no reply will come to pump again): go on
+    // until every started view went to the worker.
+    for (let again = true; again; ) {
+      again = false;
+      for (const id of cache.next(dir)) {
+        if (deriveHeld(id, isSpline(state.mode))) {
+          again = true;
+          continue;
+        }
+        stats.marks.first_request ??= performance.now();
+        const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) });
+        stats.requests++;
+        worker.postMessage(req);
+      }
     }
   };
   worker.onmessage = (e: MessageEvent<FetchReply>) => {
@@ -350,11 +380,7 @@ async function start() {
     }
     stats.bytes += r.bytes;
     stats.marks.first_reply ??= performance.now();
-    refetching.delete(r.viewId);
-    fetched.add(r.viewId);
-    cache.done(r.viewId, { mm: r.mm, n: r.n, splines: r.splines }, r.mm.byteLength + (r.splines ? r.splines.knots.byteLength + r.splines.index.byteLength : 0));
-    cache.evict(dir);
-    if (r.viewId === wanted) show(r.viewId);
+    deliver(r.viewId, { mm: r.mm, n: r.n, splines: r.splines });
     pump();
     updateStats();
   };

@@ -211,6 +211,19 @@ try {
   await e2e.evaluate(() => window.__pixelray.setMode("mop"));
   await idle();
 
+  // The antipode of the first view (store format 3: view 2 is derived from view 1, which the
+  // page holds): made on the page, its stored group not fetched again.
+  const reqAnti = requests.length;
+  await e2e.evaluate((id) => window.__pixelray.goToView(id), 2);
+  await idle();
+  results.e2e.antipode_view = await e2e.evaluate(() => window.__pixelray.shownView());
+  results.e2e.antipode_method = await e2e.evaluate(() => window.__pixelray.method());
+  results.e2e.antipode_group_requests = requests.slice(reqAnti).filter((u) => u.includes("/views/000001/")).length;
+  results.e2e.antipode_hash = await e2e.evaluate(() => location.hash);
+  writeFileSync(join(out, "antipode.bin"), Buffer.from(await e2e.evaluate(() => window.__pixelray.readPixels())));
+  await e2e.evaluate((id) => window.__pixelray.goToView(id), results.e2e.rotated_view);
+  await idle();
+
   // Reload from the URL: the same image.
   await e2e.reload();
   await e2e.waitForFunction(() => document.body.dataset.view !== undefined, null, { timeout: 60000 });
