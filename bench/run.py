@@ -452,6 +452,36 @@ def bench_preint(args):
     return rows
 
 
+def bench_preint_fidelity(args):
+    """The pre-integration against the exact integral of the same splines, both against the
+    oracle: every volume in ../shared/data, built with the defaults (the quality target) at
+    level 0 and `--preint-fid-px`, five views, every preset; the worst pixel of each."""
+    from pixelray.tf import PRESETS
+
+    rows = []
+    n = args.preint_fid_px
+    tfs = {k: TransferFunction.load(k) for k in PRESETS}
+    info = json.loads((DATA / "info.json").read_text())
+    for f in sorted(p.name for p in DATA.glob("*.raw")):
+        src = pixelray.open_volume(DATA / f, spacing=tuple(info[f]["spacing"]))
+        data = load_normalised(src)
+        with tempfile.TemporaryDirectory() as d:
+            st = pixelray.open_store(pixelray.build(src, out=Path(d) / "s.pri", level=0, image_px=n, progress=False))
+            for k, tf in tfs.items():
+                worst = {"preintegrated": 0.0, "exact": 0.0}
+                for vid in (0, 1, 4, 5, 8):
+                    v = st.view(vid)
+                    ref = _core.oracle_render(data, src.spacing, list(v.direction), list(v.up), image_px=n, mode="emission_absorption",
+                                              tf_points=list(tf.points), density_scale=tf.density_scale, tie=tf.tie, step_vox=0.05)
+                    for integ in worst:
+                        img = v.sample().render("emission_absorption", tf.core, integrator=integ)
+                        worst[integ] = max(worst[integ], float(np.abs(img.astype(np.float64) - ref).max() * 255))
+                rows.append({"file": f, "image_px": n, "epsilon": st.build_params["epsilon"], "tf": k, "preint_max_255": worst["preintegrated"],
+                             "exact_max_255": worst["exact"], "ratio": worst["preintegrated"] / max(worst["exact"], 1e-9)})
+                print(f"preint_fidelity {f} {k}: {worst['preintegrated']:.2f} / {worst['exact']:.2f} /255 = {rows[-1]['ratio']:.2f}", flush=True)
+    return rows
+
+
 def _dir_bytes(d: Path) -> int:
     return sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
 
@@ -1172,7 +1202,7 @@ def machine():
 
 # The summary's sections, in order, by the result they show and their title's start.
 SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("quality", "## Bytes per view at the quality target"), ("coding", "## Knot coding"), ("fidelity", "## MIP fidelity"),
-            ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("preint", "## Emission–absorption representations"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
+            ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("preint", "## Emission–absorption representations"), ("preint_fidelity", "## Pre-integration against the exact integral"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
             ("offsample", "## Views between the samples"), ("warp_px", "## Warps at other image sizes"), ("web", "## The browser client")]
 
 
@@ -1378,6 +1408,21 @@ def write_summary(res, kept=None):
         for r in res["preint"]:
             L.append(f"| {r['dataset']} | {r['scalar_bits']} | {r['representation']} | {r['edit_s'] * 1e3:.1f} | {r['max_255']:.2f} | {r['p99_255']:.2f} |")
         L.append("")
+    if res.get("preint_fidelity"):
+        pf = res["preint_fidelity"]
+        tfs = list(dict.fromkeys(r["tf"] for r in pf))
+        L += [f"## Pre-integration against the exact integral, every volume ({pf[0]['image_px']}², default build)", "",
+              "emission_absorption's worst pixel against the oracle (step 0.05 voxel, float64) over views 0, 1, 4, 5 and 8 of a level-0 store built "
+              "with the defaults (the quality target chooses ε), by the default pre-integration and by the exact integral of the same stored splines: "
+              "`preintegrated / exact` max error in /255 and their ratio (goal ≤ 1.5). Long segments that are not thin are composited in pieces "
+              "(emission_absorption.rs `pieces`); before that, mni_icbm152_t1 under ct_bone measured 4.72 / 2.39 = 1.97 and under ct_vessels "
+              "12.53 / 9.76 = 1.28 (the same run otherwise).", "",
+              "| volume | ε | " + " | ".join(tfs) + " |", "|---|---|" + "---|" * len(tfs)]
+        for f in dict.fromkeys(r["file"] for r in pf):
+            rs = {r["tf"]: r for r in pf if r["file"] == f}
+            L.append(f"| {f.rsplit('_', 2)[0]} | {next(iter(rs.values()))['epsilon']:.4f} | "
+                     + " | ".join(f"{rs[t]['preint_max_255']:.2f} / {rs[t]['exact_max_255']:.2f} = **{rs[t]['ratio']:.2f}**" for t in tfs) + " |")
+        L += ["", f"Worst ratio: {max(r['ratio'] for r in pf):.2f}.", ""]
     if res.get("decode"):
         dec = res["decode"]
         L += ["## A new view: decode and off-sample frames", "",
@@ -1488,7 +1533,7 @@ def write_summary(res, kept=None):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web", "quality", "coding", "warp_px"), action="append")
+    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web", "quality", "coding", "warp_px"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--warp-px", type=int, nargs="+", default=[256], help="warp_px: image sizes of the error against the angle (offsample has --off-px)")
@@ -1505,11 +1550,12 @@ def main():
     ap.add_argument("--rd-views", type=int, default=2)
     ap.add_argument("--fid-px", type=int, default=192)
     ap.add_argument("--quality-px", type=int, default=512)
+    ap.add_argument("--preint-fid-px", type=int, default=64)
     ap.add_argument("--quality-views", type=int, default=4, help="quality: views per store compared with the oracle (all 12 are counted in bytes)")
     ap.add_argument("--quality-oracle-step", type=float, default=0.1, help="quality: the oracle's step for emission-absorption (0.1 is within 78 dB of 0.02)")
     ap.add_argument("--quality-mip-step", type=float, default=0.02, help="quality: the oracle's step for MIP (its sampled maxima converge slowly)")
     args = ap.parse_args()
-    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "warp_px", "fidelity", "tables", "tfedit", "preint", "decode", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "warp_px", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -1542,6 +1588,8 @@ def main():
         res["tables"] = bench_tables(args)
     if "tfedit" in only:
         res["tfedit"] = bench_tfedit(args, args.vtk_python)
+    if "preint_fidelity" in only:
+        res["preint_fidelity"] = bench_preint_fidelity(args)
     if "preint" in only:
         res["preint"] = bench_preint(args)
     if "decode" in only:

@@ -14,7 +14,7 @@ from pixelray.depth import DepthFunction
 from pixelray.tf import TransferFunction
 from pixelray.volume_io import load_normalised
 
-from conftest import real_stores
+from conftest import real_stores, real_volume
 
 TOL = json.loads((Path(__file__).resolve().parents[2] / "testdata" / "mode_tolerances.json").read_text())
 MODES = list(registry.MODES)
@@ -92,6 +92,27 @@ def test_a_derived_antipode_renders_as_the_view_cast_from_its_side(stores, kind,
         print(msg)
         assert a[..., 3].max() > 0 and pb[0] <= tol["p99_255"] / 255, msg
         assert p99 <= 2 * tol["p99_255"] / 255 and psnr >= tol["psnr_db"] - 6, msg
+
+
+@pytest.mark.parametrize("kind,tf_name", [("mri", "ct_bone"), ("sim", "hot")])
+def test_pre_integration_stays_near_the_exact_integral_on_long_dense_segments(kind, tf_name, tmp_path):
+    """The default store (quality target) leaves long segments where the data is smooth; the
+    level-pair table scaled to one of them that is nearly opaque gave its average colour, and
+    on the MRI under ct_bone the pre-integration's worst pixel was 2.2× the exact integral's
+    error (4.7/255 against 2.2/255, view 8). Composited in pieces it stays within 1.5×."""
+    src = real_volume(kind)
+    st = pixelray.open_store(pixelray.build(src, out=tmp_path / "s.pri", level=0, image_px=64, progress=False))
+    tf = TransferFunction.load(tf_name)
+    data = load_normalised(src)
+    pre = exact = 0.0
+    for vid in (0, 1, 4, 5, 8):
+        v = st.view(vid)
+        truth = _core.oracle_render(data, src.spacing, list(v.direction), list(v.up), image_px=64, mode="emission_absorption",
+                                    tf_points=list(tf.points), density_scale=tf.density_scale, step_vox=0.05, tie=tf.tie)
+        pre = max(pre, float(np.abs(v.sample().render("emission_absorption", tf.core) - truth).max()))
+        exact = max(exact, float(np.abs(v.sample().render("emission_absorption", tf.core, integrator="exact") - truth).max()))
+    print(f"{kind} {tf_name}: preintegrated max {pre * 255:.2f}/255, exact {exact * 255:.2f}/255")
+    assert pre <= 1.5 * exact, f"preintegrated {pre * 255:.2f}/255 against exact {exact * 255:.2f}/255"
 
 
 @pytest.mark.parametrize("mode", ["lmip", "dsmip", "dsmip_simple"])

@@ -54,7 +54,7 @@ def test_every_shader_matches_the_rust_goldens_in_both_texture_layouts(browser_r
     spline = [s for s in res["shaders"] if s["mode"] not in pixelray.registry.MM_MODES]
     assert {s["layout"] for s in spline} == {"compact", "tiled"}
     bad = [s for s in res["shaders"] if not s["ok"]]
-    assert not bad, bad
+    assert not bad, [(s["case"], s["view"], s["mode"], s.get("layout"), s["max_abs_error"], s["tolerance"]) for s in bad]
 
 
 def test_off_sample_shaders_match_the_rust_goldens(browser_run):
@@ -66,7 +66,7 @@ def test_off_sample_shaders_match_the_rust_goldens(browser_run):
     want |= {("ortho3", m, sl) for m in modes for sl in ("axis", "view")}
     assert want <= got, f"off-sample shaders without a golden test: {sorted(want - got)}"
     bad = [s for s in res["offsample"] if not s["ok"]]
-    assert not bad, bad
+    assert not bad, [(s["case"], s["view"], s["mode"], s.get("layout"), s["max_abs_error"], s["tolerance"]) for s in bad]
 
 
 def _canvas(out, name, n):

@@ -5,42 +5,73 @@ uniform int u_m;
 uniform float u_lref;
 uniform bool u_at_levels;          // scalars sit exactly on the grid's levels (8-bit stores)
 
-vec4 pre_at(int i, int j) { return texelFetch(u_pre, ivec2(j, i), 0); }
+// A segment longer than SPLIT_X reference lengths whose optical depth is above SPLIT_TAU is
+// composited in ceil(x / SPLIT_X) pieces, at most SPLIT_MAX (emission_absorption.rs `pieces`).
+const float SPLIT_X = 4.0;
+const float SPLIT_TAU = 0.1;
+const int SPLIT_MAX = 4;
 
-vec4 pre_segment(float sf, float sb, float l) {
+vec4 pre_at(int i, int j) { return texelFetch(u_pre, ivec2(j, i), 0); }
+int level_at(float s) { return min(int(clamp(s, 0.0, 1.0) * float(u_m - 1) + 0.5), u_m - 1); }
+
+// The table's entry for a segment from scalar sf to sb (at its levels, or read bilinearly).
+vec4 pre_entry(float sf, float sb) {
+  if (u_at_levels) return pre_at(level_at(sf), level_at(sb));
   float m1 = float(u_m - 1);
-  vec4 e;
-  if (u_at_levels) {
-    int i = min(int(clamp(sf, 0.0, 1.0) * m1 + 0.5), u_m - 1);
-    int j = min(int(clamp(sb, 0.0, 1.0) * m1 + 0.5), u_m - 1);
-    e = pre_at(i, j);
-  } else {
-    float x = clamp(sf, 0.0, 1.0) * m1;
-    float y = clamp(sb, 0.0, 1.0) * m1;
-    int i = min(int(x), u_m - 2);
-    int j = min(int(y), u_m - 2);
-    float wx = x - float(i);
-    float wy = y - float(j);
-    vec4 top = pre_at(i, j) * (1.0 - wy) + pre_at(i, j + 1) * wy;
-    vec4 bot = pre_at(i + 1, j) * (1.0 - wy) + pre_at(i + 1, j + 1) * wy;
-    e = top * (1.0 - wx) + bot * wx;
-  }
-  float r = l / u_lref;
+  float x = clamp(sf, 0.0, 1.0) * m1;
+  float y = clamp(sb, 0.0, 1.0) * m1;
+  int i = min(int(x), u_m - 2);
+  int j = min(int(y), u_m - 2);
+  float wx = x - float(i);
+  float wy = y - float(j);
+  vec4 top = pre_at(i, j) * (1.0 - wy) + pre_at(i, j + 1) * wy;
+  vec4 bot = pre_at(i + 1, j) * (1.0 - wy) + pre_at(i + 1, j + 1) * wy;
+  return top * (1.0 - wx) + bot * wx;
+}
+
+// An entry scaled to r reference lengths: premultiplied colour and opacity.
+vec4 pre_scale(vec4 e, float r) {
   float a_ref = 1.0 - exp(-e.a);
   float a = 1.0 - exp(-e.a * r);
   float k = a_ref > 1e-9 ? a / a_ref : r;
   return vec4(e.rgb * k, a);
 }
 
+// The level at the end of piece r of k from level i to j (emission_absorption.rs `piece_level`).
+int piece_level(int i, int j, int r, int k) {
+  int num = (j - i) * r;
+  int sgn = num > 0 ? 1 : (num < 0 ? -1 : 0);
+  return i + (2 * num + sgn * k) / (2 * k);
+}
+
 vec3 g_c;
 float g_tr;
 void begin(vec2 mm, vec2 first, uint count) { g_c = vec3(0.0); g_tr = 1.0; }
+void composite(vec4 v) {
+  g_c += g_tr * v.rgb;
+  g_tr *= 1.0 - v.a;
+}
 bool segment(vec2 a, vec2 b) {
   float l = b.x - a.x;
   if (l <= 0.0) return true;
-  vec4 v = pre_segment(a.y, b.y, l);
-  g_c += g_tr * v.rgb;
-  g_tr *= 1.0 - v.a;
+  vec4 e = pre_entry(a.y, b.y);
+  float x = l / u_lref;
+  int k = x > SPLIT_X && e.a * x > SPLIT_TAU ? min(int(ceil(x * (1.0 / SPLIT_X))), SPLIT_MAX) : 1;
+  if (k == 1) {
+    composite(pre_scale(e, x));
+  } else {
+    // In pieces, their inner ends at the table's grid levels (the core's `piece_level`).
+    float xk = x / float(k);
+    int li = level_at(a.y);
+    int lj = level_at(b.y);
+    float sa = a.y;
+    for (int r = 1; r <= SPLIT_MAX; r++) {
+      if (r > k) break;
+      float sb = r == k ? b.y : float(piece_level(li, lj, r, k)) / float(u_m - 1);
+      composite(pre_scale(pre_entry(sa, sb), xk));
+      sa = sb;
+    }
+  }
   return g_tr >= 1e-5;
 }
 vec4 finish() { return vec4(g_c, 1.0 - g_tr); }

@@ -6,7 +6,9 @@
 //! reference ([`super::composite_step`] and [`crate::tf::levels::exp_neg`]) in the same
 //! order, so every width gives the pixel alone's result bit for bit (tested against it).
 
-use super::{emit, opaque_lanes, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, ROUND};
+use super::{
+    emit, levels_of, opaque_lanes, piece_level, pieces, LaneScratch, LevelEntries, LevelPixel, EVENTS, IDLE, LANE, OPAQUE_T, ROUND, SPLIT_X,
+};
 use crate::render::Rgba;
 use crate::tf::levels::window16;
 use crate::tf::levels::{pair, ClearMask16};
@@ -120,6 +122,9 @@ unsafe fn gather<const W: usize, L: Lanes<W>>(
     k: f32,
 ) -> usize {
     let mut q = q0;
+    // Length codes above this may be of a segment over SPLIT_X reference lengths (no code at
+    // or below it is): only windows with such a segment are looked at by `split_long`.
+    let long = ((SPLIT_X / k).to_bits() >> 13) as u16;
     match iv {
         None => {
             // Clear ranges that are not a few intervals: segment by segment.
@@ -128,7 +133,7 @@ unsafe fn gather<const W: usize, L: Lanes<W>>(
                 if !t.clear(a, b) && code != 0 {
                     out.entry[q] = (pair(a, b) as u32) << 4;
                     out.len[q] = crate::tf::levels::length_bits(code) * k;
-                    q += 1;
+                    q = if code > long { split_long(t, out, q, q + 1) } else { q + 1 };
                 }
                 *i += 1;
             }
@@ -137,8 +142,11 @@ unsafe fn gather<const W: usize, L: Lanes<W>>(
             while q < ROUND && *i < n {
                 // Packed whether or not any is set (no branch to mispredict).
                 let m = window16(iv, lv, *i, n);
+                let q0 = q;
+                let lm;
                 if *i + 16 <= lv.len() {
                     q = L::pack16(lv, len, *i, m, q, out, k);
+                    lm = long16(len, *i, long);
                 } else {
                     // At the end of the knots, from copies padded past the pixel's last knot
                     // (their bits are off).
@@ -147,12 +155,67 @@ unsafe fn gather<const W: usize, L: Lanes<W>>(
                     wb[..=r].copy_from_slice(&lv[*i - 1..n]);
                     lb[..=r].copy_from_slice(&len[*i - 1..n]);
                     q = L::pack16(&wb, &lb, 1, m, q, out, k);
+                    lm = long16(&lb, 1, long);
+                }
+                if m & lm != 0 {
+                    q = split_long(t, out, q0, q);
                 }
                 *i += 16;
             }
         }
     }
     q
+}
+
+/// The bits of the segments ending at knots `i .. i + 16` whose length code is above `long`:
+/// two saturating subtractions and a byte mask (SSE2, which every x86-64 has).
+#[inline(always)]
+fn long16(len: &[u16], i: usize, long: u16) -> u32 {
+    use std::arch::x86_64::{
+        __m128i, _mm_cmpeq_epi16, _mm_loadu_si128, _mm_movemask_epi8, _mm_packs_epi16, _mm_set1_epi16, _mm_setzero_si128, _mm_subs_epu16,
+    };
+    let w: &[u16; 16] = len[i..i + 16].try_into().expect("a window");
+    let p = w.as_ptr() as *const __m128i;
+    // SAFETY: SSE2 is part of x86-64; `w` holds the 32 bytes read.
+    unsafe {
+        let (t, z) = (_mm_set1_epi16(long as i16), _mm_setzero_si128());
+        // Lanes at or below `long` subtract to zero: all ones after the compare.
+        let at_most = |v: __m128i| _mm_cmpeq_epi16(_mm_subs_epu16(v, t), z);
+        let m = _mm_movemask_epi8(_mm_packs_epi16(at_most(_mm_loadu_si128(p)), at_most(_mm_loadu_si128(p.add(1)))));
+        !(m as u32) & 0xffff
+    }
+}
+
+/// The segments `q0 .. q` of `out` (at most 16) with each long one that is not thin in its
+/// [`pieces`], as [`super::Pre::push`] composites them (the same entries and lengths, in
+/// order); the new count.
+#[inline(always)]
+fn split_long(t: &LevelEntries, out: &mut Batch<'_>, q0: usize, q: usize) -> usize {
+    let long = |s: usize| out.len[s] > SPLIT_X && pieces(out.len[s], t.entries()[(out.entry[s] >> 4) as usize][3]) > 1;
+    // Rare: most segments are shorter than SPLIT_X reference lengths.
+    let Some(first) = (q0..q).find(|&s| long(s)) else { return q };
+    let (mut e, mut l) = ([0u32; 16], [0f32; 16]);
+    let n = q - first;
+    e[..n].copy_from_slice(&out.entry[first..q]);
+    l[..n].copy_from_slice(&out.len[first..q]);
+    let mut w = first;
+    for (&e, &x) in e[..n].iter().zip(&l[..n]) {
+        let p = (e >> 4) as usize;
+        let k = pieces(x, t.entries()[p][3]);
+        if k == 1 {
+            (out.entry[w], out.len[w]) = (e, x);
+            w += 1;
+            continue;
+        }
+        let ((i, j), xk) = (levels_of(p), x / k as f32);
+        let mut a = i;
+        for r in 1..=k {
+            let b = piece_level(i, j, r, k);
+            (out.entry[w], out.len[w]) = ((pair(a, b) as u32) << 4, xk);
+            (a, w) = (b, w + 1);
+        }
+    }
+    w
 }
 
 /// One batch of the lanes' walk: each of the `W` lanes gathers at least [`ROUND`] segments

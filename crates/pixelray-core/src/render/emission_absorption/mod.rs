@@ -16,6 +16,52 @@ use crate::tf::{RangeMaxTable, TfTable};
 
 const OPAQUE_T: f64 = 1e-5;
 
+/// A segment longer than `SPLIT_X` reference lengths whose optical depth is above `SPLIT_TAU`
+/// is composited as [`pieces`] equal parts, their inner ends at the levels between the two
+/// ends' ([`piece_level`]). The table
+/// holds each level pair integrated at the reference length `L`; scaled to a segment many
+/// times longer and nearly opaque, its colour is the segment's average where the front part
+/// should outweigh the back (on smooth data, where the simplifier leaves long segments, this
+/// made the pre-integration up to twice `Exact`'s error; bench `preint_fidelity`). The
+/// browser's shader splits by the same rule.
+pub(crate) const SPLIT_X: f32 = 4.0;
+pub(crate) const SPLIT_TAU: f32 = 0.1;
+/// At most this many pieces (those of a segment over `SPLIT_X · SPLIT_MAX` reference lengths
+/// are longer): the bound keeps a batch of the lanes' walk within its scratch ([`LANE`]).
+pub(crate) const SPLIT_MAX: u32 = 4;
+
+/// The pieces a segment of length `x` (over the reference length) and optical depth `tau`
+/// per reference length is composited as: 1, or `⌈x / SPLIT_X⌉` (at most [`SPLIT_MAX`]).
+#[inline(always)]
+pub(crate) fn pieces(x: f32, tau: f32) -> u32 {
+    if x > SPLIT_X && tau * x > SPLIT_TAU {
+        ((x * (1.0 / SPLIT_X)).ceil() as u32).min(SPLIT_MAX)
+    } else {
+        1
+    }
+}
+
+/// The level at the end of piece `r` of `k` from level `i` to level `j`: `i` plus
+/// `(j − i)·r/k` rounded half away from zero, in integers (the shader's too).
+#[inline(always)]
+pub(crate) fn piece_level(i: u8, j: u8, r: u32, k: u32) -> u8 {
+    piece_step(i as i32, j as i32, r, k) as u8
+}
+
+/// [`piece_level`] on a grid of any size.
+#[inline(always)]
+fn piece_step(i: i32, j: i32, r: u32, k: u32) -> i32 {
+    let (num, k) = ((j - i) * r as i32, k as i32);
+    i + (2 * num + num.signum() * k) / (2 * k)
+}
+
+/// The two levels of a level pair ([`pair`]'s inverse).
+#[inline(always)]
+pub(super) fn levels_of(p: usize) -> (u8, u8) {
+    let i = (p & 0xff) as u8;
+    (i, i.wrapping_add((p >> 8) as u8))
+}
+
 #[derive(Default)]
 struct Composite {
     c: [f64; 3],
@@ -161,17 +207,47 @@ impl Accumulator for Pre<'_> {
         let l = b.t - a.t;
         if let Some(t) = self.levels() {
             let (i, j) = (t.level(a.s), t.level(b.s));
-            return t.clear(i, j) || self.push(&t, pair(i, j), l);
+            return t.clear(i, j) || self.push(&t, i, j, l);
         }
         if l <= 0.0 {
             return true;
         }
-        let v = if self.at_levels {
-            self.pre.segment_at_levels(a.s, b.s, l as f64)
-        } else {
-            self.pre.segment(a.s, b.s, l as f64)
+        let seg = |sa: f32, sb: f32, l: f64| {
+            if self.at_levels {
+                self.pre.segment_at_levels(sa, sb, l)
+            } else {
+                self.pre.segment(sa, sb, l)
+            }
         };
-        self.acc.add([v[0], v[1], v[2]], 1.0 - v[3])
+        let v = seg(a.s, b.s, l as f64);
+        let x = (l as f64 / self.pre.l_ref) as f32;
+        let k = if x > SPLIT_X {
+            pieces(x, (-(-v[3]).ln_1p() / x as f64) as f32)
+        } else {
+            1
+        };
+        if k == 1 {
+            return self.acc.add([v[0], v[1], v[2]], 1.0 - v[3]);
+        }
+        // In pieces (see `SPLIT_X`), their inner ends at the table's grid levels as on the
+        // level-pair table ([`piece_level`]), so that scalars on the levels give the same
+        // pieces there and here.
+        let (m, lk) = (self.pre.m, l as f64 / k as f64);
+        let (li, lj) = (level_of(a.s, m) as i32, level_of(b.s, m) as i32);
+        let mut sa = a.s;
+        for r in 1..=k {
+            let sb = if r == k {
+                b.s
+            } else {
+                piece_step(li, lj, r, k) as f32 / (m - 1) as f32
+            };
+            let v = seg(sa, sb, lk);
+            if !self.acc.add([v[0], v[1], v[2]], 1.0 - v[3]) {
+                return false;
+            }
+            sa = sb;
+        }
+        true
     }
     /// On the levels, see [`Pre::walk`].
     fn run(&mut self, k: &[Knot]) -> bool {
@@ -231,14 +307,25 @@ impl FastPaths for Pre<'_> {
 }
 
 impl Pre<'_> {
-    /// Composite a segment that is not clear (pair index `p`, length `l`, as its
-    /// [`length_code`] gives it; one of code zero changes nothing); `false` once the
-    /// composite is opaque.
+    /// Composite a segment that is not clear (from level `i` to level `j`, length `l`, as its
+    /// [`length_code`] gives it; one of code zero changes nothing), in [`pieces`] where it is
+    /// long and not thin; `false` once the composite is opaque.
     #[inline(always)]
-    fn push(&mut self, t: &LevelEntries, p: usize, l: f32) -> bool {
+    fn push(&mut self, t: &LevelEntries, i: u8, j: u8, l: f32) -> bool {
         let code = length_code(l);
         if code != 0 {
-            composite_step(&mut self.t, &mut self.c, t.entries()[p & (PAIRS - 1)], depth_of(t, code));
+            let (x, e) = (depth_of(t, code), t.entries()[pair(i, j) & (PAIRS - 1)]);
+            let k = pieces(x, e[3]);
+            if k == 1 {
+                composite_step(&mut self.t, &mut self.c, e, x);
+            } else {
+                let (xk, mut a) = (x / k as f32, i);
+                for r in 1..=k {
+                    let b = piece_level(i, j, r, k);
+                    composite_step(&mut self.t, &mut self.c, t.entries()[pair(a, b) & (PAIRS - 1)], xk);
+                    a = b;
+                }
+            }
         }
         self.t >= OPAQUE_T as f32
     }
@@ -252,7 +339,7 @@ impl Pre<'_> {
         };
         for i in 1..k.len() {
             let lj = level(i);
-            if !t.clear(li, lj) && !self.push(t, pair(li, lj), k[i].t - k[i - 1].t) {
+            if !t.clear(li, lj) && !self.push(t, li, lj, k[i].t - k[i - 1].t) {
                 return false;
             }
             li = lj;
@@ -275,7 +362,7 @@ impl Pre<'_> {
             while m != 0 {
                 let s = i + m.trailing_zeros() as usize;
                 m &= m - 1;
-                if !self.push(t, pair(lv[s - 1], lv[s]), k[s].t - k[s - 1].t) {
+                if !self.push(t, lv[s - 1], lv[s], k[s].t - k[s - 1].t) {
                     return false;
                 }
             }
@@ -288,9 +375,9 @@ impl Pre<'_> {
 /// Segments gathered per lane before they are composited: at least this many (or all that
 /// are left), in one batch of [`lanes::render`].
 const ROUND: usize = 128;
-/// Room per lane in a [`LaneScratch`]: a batch's segments, the last window's and the
-/// sixteen a vector store writes.
-const LANE: usize = ROUND + 32;
+/// Room per lane in a [`LaneScratch`]: a batch's segments, the last window's (each in up to
+/// [`SPLIT_MAX`] pieces) and the sixteen a vector store writes.
+const LANE: usize = ROUND + 16 * (SPLIT_MAX as usize - 1) + 32;
 
 /// A lane with no pixel.
 const IDLE: usize = usize::MAX;

@@ -166,3 +166,42 @@ fn walks_and_segment_by_segment_agree_bit_for_bit() {
     }
     assert!(walked_intervals >= 5, "too few TFs whose clear ranges take the vector walk");
 }
+
+#[test]
+fn long_dense_segments_are_composited_in_pieces_near_the_exact_integral() {
+    // One segment twelve reference lengths long, from red to blue through a dense TF: the
+    // table's entry scaled to that length gives its average colour; in pieces the front
+    // (red) outweighs the back, as in the exact integral.
+    let pts = (0..=8)
+        .map(|i| crate::tf::TfPoint {
+            s: i as f32 / 8.0,
+            rgba: [1.0 - i as f32 / 8.0, 0.2, i as f32 / 8.0, 0.6],
+        })
+        .collect();
+    let table = crate::tf::TransferFunction::new(pts, 0.5).unwrap().table(256).unwrap();
+    let rm = RangeMaxTable::sparse(table, TieRule::Smaller);
+    let pre = PreIntegrated2d::on_levels(&rm, 256, 1.0);
+    let k = [Knot { t: 3.0, s: 25.0 / 255.0 }, Knot { t: 15.0, s: 230.0 / 255.0 }];
+    let t = pre.level_table().unwrap();
+    let (i, j) = (t.level(k[0].s), t.level(k[1].s));
+    let e = t.entries()[pair(i, j)];
+    assert!(pieces(12.0, e[3]) == 3, "{e:?}");
+    let mut p = Pre::new(&pre, true, Simd::Scalar);
+    assert!(p.run(&k));
+    let split = p.finish();
+    let (mut tr, mut c) = (1.0f32, [0.0f32; 3]);
+    composite_step(&mut tr, &mut c, e, depth_of(&t, length_code(12.0)));
+    let mut x = Exact::new(&rm);
+    x.segment(k[0], k[1]);
+    let exact = x.finish();
+    let err = |a: [f32; 3]| (0..3).map(|q| (a[q] - exact[q]).abs()).fold(0.0f32, f32::max);
+    let (whole, pieces3) = (err(c), err([split[0], split[1], split[2]]));
+    assert!(
+        whole > 0.03 && pieces3 < 0.3 * whole,
+        "whole {whole}, in pieces {pieces3}: {split:?} {exact:?}"
+    );
+    // The interpolated levels: the step from the front level rounded half away from zero.
+    assert_eq!((1..=3).map(|r| piece_level(25, 230, r, 3)).collect::<Vec<_>>(), [93, 162, 230]);
+    assert_eq!((1..=4).map(|r| piece_level(200, 10, r, 4)).collect::<Vec<_>>(), [152, 105, 57, 10]);
+    assert_eq!(levels_of(pair(230, 25)), (230, 25));
+}
