@@ -915,7 +915,8 @@ def bench_web(args):
     res["epsilon"] = st.build_params["epsilon"]
     for key in ("loopback", "throttled", "loopback_ea", "throttled_ea"):
         best = min(r["first_image_ms"] for r in res[key])
-        print(f"web first image {key}: {best:.0f} ms (runs {[round(r['first_image_ms']) for r in res[key]]}), "
+        own = min(r["first_mode_image_ms"] for r in res[key])
+        print(f"web first image {key}: {best:.0f} ms (runs {[round(r['first_image_ms']) for r in res[key]]}), the mode's own {own:.0f} ms, "
               f"{res[key][0]['data_bytes_at_first_image'] / 1e3:.0f} kB store data + {static / 1e3:.0f} kB client", flush=True)
     print(f"web GPU bytes per view: {res['view_bytes']}", flush=True)
     print(f"web between samples: {res.get('between')}", flush=True)
@@ -1487,16 +1488,19 @@ def write_summary(res, kept=None):
               "the store data the client fetched (its own count: manifests, shard indexes, chunks) and the client itself (page, app and worker scripts, "
               "the zstd decoder); through `pixelray serve --throttle 50,40` (one 50 Mbit/s pipe shared by all connections, 40 ms before each response).", "",
               "The store is a default build (ε " + (f"{w['epsilon']:.4g}" if "epsilon" in w else "0.005") + "); `mip` needs the MM-PRI only, `emission_absorption` "
-              "the MM- and LS-PRI of the view.", "",
-              "| link | mode | first image (ms) | runs (ms) | store data | client |", "|---|---|---|---|---|---|"]
+              "the MM- and LS-PRI of the view. The worker hands a view's MM-PRI over as soon as it is decoded, so a spline mode first shows the view's MIP; "
+              "`mode's own`: the first image of emission_absorption itself, and the store data the page had when it drew it (the neighbours' prefetches start at the first image).", "",
+              "| link | mode | first image (ms) | runs (ms) | store data | mode's own (ms) | store data by then | client |", "|---|---|---|---|---|---|---|---|"]
         for key, label, mode in (("loopback", "loopback", "mip"), ("throttled", "50 Mbit/s, 40 ms", "mip"),
                                  ("loopback_ea", "loopback", "emission_absorption"), ("throttled_ea", "50 Mbit/s, 40 ms", "emission_absorption")):
             if key not in w:
                 continue
             runs = w[key]
             times = ", ".join(f"{r['first_image_ms']:.0f}" for r in runs)
-            L.append(f"| {label} | {mode} | {min(r['first_image_ms'] for r in runs):.0f} | {times} | "
-                     f"{runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
+            own = min(r.get("first_mode_image_ms", r["first_image_ms"]) for r in runs)
+            by_own = runs[0].get("data_bytes_at_mode_image", runs[0]["data_bytes_at_first_image"])
+            L.append(f"| {label} | {mode} | {min(r['first_image_ms'] for r in runs):.0f} | {times} | {runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | "
+                     f"{own:.0f} | {by_own / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
         L += ["", f"Frame time per mode at {w['image_px']}² (best of 3, tables built, until one pixel reads back), next to the CPU reference rendering the same view "
               "(`ViewSample.render`, 2 cores, TF tables included):", "",
               "| mode | SwiftShader (ms) | CPU reference (ms) | ratio |", "|---|---|---|---|"]

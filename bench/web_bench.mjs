@@ -37,9 +37,14 @@ try {
       await page.waitForFunction(() => window.__pixelray && window.__pixelray.firstImageMs() >= 0, null, { timeout: 120000 });
       const ms = await page.evaluate(() => window.__pixelray.firstImageMs());
       const dataBytes = await page.evaluate(() => window.__pixelray.stats.bytes);
+      // The first image may be a spline mode's MIP from the MM-PRI sent ahead; then the mode's own.
+      await page.waitForFunction(() => window.__pixelray.firstModeImageMs() >= 0, null, { timeout: 120000 });
+      const modeMs = await page.evaluate(() => window.__pixelray.firstModeImageMs());
+      const modeBytes = await page.evaluate(() => window.__pixelray.firstModeImageBytes());
       const assets = await page.evaluate(() => performance.getEntriesByType("resource").map((e) => e.name));
       const marks = await page.evaluate(() => window.__pixelray.stats.marks);
-      runs.push({ first_image_ms: ms, data_bytes_at_first_image: dataBytes, resources: assets, marks });
+      runs.push({ first_image_ms: ms, first_mode_image_ms: modeMs, data_bytes_at_first_image: dataBytes, data_bytes_at_mode_image: modeBytes,
+                  resources: assets, marks });
       await page.close();
     }
     out[key] = runs;

@@ -161,6 +161,12 @@ def test_the_antipode_of_a_held_view_is_made_on_the_page_without_a_download(brow
     assert got.max() > 0 and np.abs(got.astype(int) - ref.astype(int)).max() <= 1
 
 
+def test_a_spline_mode_shows_the_view_s_mm_pri_before_its_splines(browser_run):
+    p = browser_run[0]["e2e"]["progressive"]
+    assert p["view"] in p["early"] and p["shown"]
+    assert 0 <= p["first"] <= p["own"]
+
+
 def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
     res, out, store = browser_run
     e = res["e2e"]

@@ -201,6 +201,7 @@ async function start() {
         // The splines of this view are not here yet: fetch them (the MM image stays meanwhile).
         refetch(shown);
         renderer.draw("mip", tf.tie, view);
+        return;
       } else {
         if (splinesOf !== shown) {
           const e = cache.get(shown)!;
@@ -216,6 +217,8 @@ async function start() {
         ea.draw(state.mode as SplineMode, view);
       }
     } else renderer.draw(state.mode as MmMode, tf.tie, view);
+    // The mode itself was drawn (a spline mode's MIP stand-in above is not).
+    modeDrawn = true;
   };
   /** The current camera from the best source at hand; returns the method used. */
   const drawCamera = (): string => {
@@ -300,6 +303,10 @@ async function start() {
     $("loading").textContent = "";
     draw();
     document.body.dataset.view = String(id);
+    if (modeDrawn && firstModeImageMs < 0) {
+      firstModeImageMs = performance.now();
+      firstModeImageBytes = stats.bytes;
+    }
     if (firstImageMs < 0) {
       firstImageMs = performance.now();
       // The orthogonal LS-PRIs, for views no cached sample is near enough to warp to.
@@ -316,6 +323,11 @@ async function start() {
   const refetching = new Set<number>();
   const fetched = new Set<number>();
   let firstImageMs = -1;
+  let firstModeImageMs = -1;
+  let modeDrawn = false;
+  let firstModeImageBytes = 0;
+  /** Views whose MM-PRI was shown ahead of their splines. */
+  const earlyBytes = new Map<number, number>();
   const refetch = (id: number) => {
     if (refetching.has(id)) return;
     if (deriveHeld(id, true)) {
@@ -372,13 +384,27 @@ async function start() {
       showError(r.error);
       return;
     }
+    if ("stage" in r) {
+      // A view's MM-PRI ahead of its splines (progressive delivery): the MM modes' image, and in
+      // a spline mode a MIP while the splines arrive (they are on their way: not asked again).
+      if (!cache.get(r.viewId)) {
+        stats.bytes += r.bytes;
+        earlyBytes.set(r.viewId, r.bytes);
+        refetching.add(r.viewId);
+        cache.done(r.viewId, { mm: r.mm, n: r.n }, r.mm.byteLength);
+        if (r.viewId === wanted) show(r.viewId);
+      }
+      return;
+    }
     if ("ortho3" in r) {
       stats.bytes += r.bytes;
       o3 = new Ortho3Renderer(gl, box, r.ortho3);
       draw();
       return;
     }
-    stats.bytes += r.bytes;
+    // A view's bytes (those of its MM-PRI counted when it came ahead).
+    stats.bytes += r.bytes - (earlyBytes.get(r.viewId) ?? 0);
+    if (earlyBytes.has(r.viewId)) earlyBytes.set(r.viewId, 0);
     stats.marks.first_reply ??= performance.now();
     deliver(r.viewId, { mm: r.mm, n: r.n, splines: r.splines });
     pump();
@@ -616,6 +642,11 @@ async function start() {
     idle: () => refetching.size === 0 && ![...cache.entries.values()].some((e) => e.state === "queued" || e.state === "fetching"),
     fetchedViews: () => [...fetched],
     firstImageMs: () => firstImageMs,
+    /** When the first image of the page's mode was drawn (in a spline mode, with its splines). */
+    firstModeImageMs: () => firstModeImageMs,
+    earlyViews: () => [...earlyBytes.keys()],
+    /** The store data fetched when the mode's first image was drawn. */
+    firstModeImageBytes: () => firstModeImageBytes,
     /** Best of `reps` frames of the current mode (tables already built), ms. */
     timeFrame: (reps: number) => {
       let best = Infinity;
@@ -678,12 +709,13 @@ async function start() {
         for (let i = 0; i < reps; i++) {
           const t0 = performance.now();
           const rep = await new Promise<FetchReply>((res) => {
-            w.onmessage = (e: MessageEvent<FetchReply>) => { if (!("progress" in e.data)) res(e.data); };
+            // The whole view: not its progress, nor its MM-PRI sent ahead.
+            w.onmessage = (e: MessageEvent<FetchReply>) => { if (!("progress" in e.data) && !("stage" in e.data)) res(e.data); };
             w.postMessage(Object.freeze({ seq: i, storeUrl: ds.url, manifest: m, viewId: id, splines: true }) satisfies FetchRequest);
           });
           if ("progress" in rep) continue;
           if (!rep.ok) throw new Error(rep.error);
-          if ("ortho3" in rep) throw new Error("an ortho3 reply to a view request");
+          if ("ortho3" in rep || "stage" in rep) throw new Error("not a view's whole reply");
           runs.push({ reply_ms: performance.now() - t0, worker_ms: rep.ms, fetch_ms: rep.fetchMs, bytes: rep.bytes, knots: (rep.splines?.knots.length ?? 0) / 2 });
         }
       } finally {

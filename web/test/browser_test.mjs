@@ -233,6 +233,16 @@ try {
   results.e2e.page_errors = errors;
   await e2e.close();
 
+  // Progressive delivery: a page opened in a spline mode draws the view's MM-PRI (a MIP) as
+  // soon as it is decoded, then the mode itself once the splines are in.
+  const prog = await browser.newPage();
+  await prog.goto(new URL(`#mode=emission_absorption&tf=ct_bone&dir=${startDir}`, url).href);
+  await prog.waitForFunction(() => window.__pixelray && window.__pixelray.firstModeImageMs() >= 0, null, { timeout: 60000 });
+  results.e2e.progressive = await prog.evaluate(() => ({ first: window.__pixelray.firstImageMs(), own: window.__pixelray.firstModeImageMs(),
+                                                         early: window.__pixelray.earlyViews(), view: window.__pixelray.shownView(),
+                                                         shown: window.__pixelray.splinesShown() }));
+  await prog.close();
+
   // A corrupt store: the page shows a readable message, not a blank canvas.
   const bad = await browser.newPage();
   await bad.goto(new URL("#dataset=corrupt&mode=mip", url).href);

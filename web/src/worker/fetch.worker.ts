@@ -17,6 +17,8 @@ export interface FetchRequest {
 }
 export type FetchReply =
   | { seq: number; viewId: number; progress: number }
+  /** Progressive delivery: a view's MM-PRI as soon as it is decoded, ahead of its splines (the full reply follows). */
+  | { seq: number; viewId: number; ok: true; stage: "mm"; mm: Float32Array; n: number; bytes: number }
   /** `ms`: the worker's time from the request to the decoded view; `fetchMs`: to the last file's arrival. */
   | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines; ms: number; fetchMs: number }
   | { seq: number; viewId: number; ok: false; error: string }
@@ -49,6 +51,9 @@ self.onmessage = async (e: MessageEvent<FetchRequest>) => {
     let splines: Splines | undefined;
     let total = bytes;
     if (r.splines) {
+      // The MM-PRI first: the page draws it while the splines arrive.
+      const early = mm.slice();
+      (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: true, stage: "mm", mm: early, n, bytes } satisfies FetchReply, [early.buffer as ArrayBuffer]);
       base = bytes;
       const s = await readSplines(r.storeUrl, r.manifest, r.viewId, progress);
       splines = s.splines;
