@@ -44,6 +44,15 @@ int piece_level(int i, int j, int r, int k) {
   return i + (2 * num + sgn * k) / (2 * k);
 }
 
+// On the levels the core composites the length its 16-bit length code stands for
+// (tf/levels `length_code`, `length_bits` × LENGTH_CODE_SCALE): the same length here.
+float coded_length(float l) {
+  uint r = floatBitsToUint(l) + (1u << 12);
+  int field = clamp(int(r >> 23) - 95, 0, 63);
+  uint code = (uint(field) << 10) | ((r >> 13) & 0x3ffu);
+  return uintBitsToFloat(code << 13) * 39614081257132168796771975168.0;
+}
+
 vec3 g_c;
 float g_tr;
 void begin(vec2 mm, vec2 first, uint count) { g_c = vec3(0.0); g_tr = 1.0; }
@@ -55,7 +64,7 @@ bool segment(vec2 a, vec2 b) {
   float l = b.x - a.x;
   if (l <= 0.0) return true;
   vec4 e = pre_entry(a.y, b.y);
-  float x = l / u_lref;
+  float x = (u_at_levels ? coded_length(l) : l) * (1.0 / u_lref);
   int k = x > SPLIT_X && e.a * x > SPLIT_TAU ? min(int(ceil(x * (1.0 / SPLIT_X))), SPLIT_MAX) : 1;
   if (k == 1) {
     composite(pre_scale(e, x));
