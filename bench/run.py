@@ -43,6 +43,7 @@ Figures (bench/README.md maps each to what it measures):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import math
@@ -596,7 +597,20 @@ QUALITY_DATA = {
 }
 # (label, build options): the old default ε, the quality target (the default) and the target for one TF.
 QUALITY_RUNS = [("ε 0.005 (old default)", {"epsilon": 0.005}), ("45 dB, every preset (default)", {}),
-                ("45 dB, ct_bone only", {"quality_tfs": ["ct_bone"]})]
+                ("45 dB, one list (format 3)", {"_format": 3}), ("45 dB, ct_bone only", {"quality_tfs": ["ct_bone"]})]
+
+
+@contextlib.contextmanager
+def _store_format(version):
+    """Builds write store format `version` (None: today's) meanwhile: format 3 holds each LS-PRI as
+    one list, the reference the layers of format 4 are measured against."""
+    import pixelray.store.writer as writer
+    was = writer.FORMAT_VERSION
+    writer.FORMAT_VERSION = version or was
+    try:
+        yield
+    finally:
+        writer.FORMAT_VERSION = was
 
 
 def _volume_sizes(src, raw):
@@ -663,7 +677,9 @@ def bench_quality(args):
         mip_refs = _cached(f"quality-mip-{key}-{args.quality_mip_step}", lambda: _quality_mip_refs(data, src, cams, tfs["grey_ramp"], args))
         print(f"quality {name}: oracle {time.perf_counter() - t0:.0f} s", flush=True)
         for label, opts in QUALITY_RUNS:
-            with tempfile.TemporaryDirectory() as d:
+            opts = dict(opts)
+            fmt = opts.pop("_format", None)
+            with tempfile.TemporaryDirectory() as d, _store_format(fmt):
                 t0 = time.perf_counter()
                 path = pixelray.build(src, out=Path(d) / "s.pri", level=0, image_px=n, progress=False, **opts)
                 wall = time.perf_counter() - t0
@@ -675,9 +691,13 @@ def bench_quality(args):
                     for k, nb in v.stored_bytes().items():
                         part = "mm" if k == "mm" else "rls" if k.startswith("rls") else "ls" if k.startswith("ls") else "other"
                         sizes[part] = sizes.get(part, 0) + nb / len(st.views)
+                        if st.version >= 4 and k.startswith("ls_") and not k.startswith("ls_refine"):
+                            # Format 4: the LS-PRI's base layer (the rest of `ls` is its refinement).
+                            sizes["base"] = sizes.get("base", 0) + nb / len(st.views)
                     knots += int(v.stats["ls_knots"])
                     hit += int(v.stats["rays_hit"])
                 psnr_tf = {k: math.inf for k in tfs}
+                base_psnr = {k: math.inf for k in tfs}
                 mip = []
                 for i, c in enumerate(cams):
                     v = st.view(i)
@@ -685,16 +705,24 @@ def bench_quality(args):
                     sample = v.sample()
                     for k, tf in tfs.items():
                         psnr_tf[k] = min(psnr_tf[k], psnr(sample.render("emission_absorption", tf.core), refs[k][i]))
+                    if st.version >= 4:
+                        # The image a client draws from the MM-PRI and the base layer alone.
+                        bc, bk = v.ls_base()
+                        coarse = _core.ViewSample(v.mm(), ls_counts=bc, ls_knots=bk, tile_px=st.tile_px, diameter=float(st.camera_params["depth"]),
+                                                  levels=1 << st.quant.scalar_bits)
+                        for k, tf in tfs.items():
+                            base_psnr[k] = min(base_psnr[k], psnr(coarse.render("emission_absorption", tf.core), refs[k][i]))
                     img = sample.render("mip", tfs["grey_ramp"].core)
                     mip.append(float(np.percentile(np.abs(img[..., 0].astype(np.float64) - mip_refs[i][..., 0]) * 255, 99)))
             summ = st.meta["summary"]
             row = {"dataset": name, "run": label, "image_px": n, "epsilon": b["epsilon"], "calibration": b.get("calibration"), "build_s": wall,
-                   "views": len(cams), "bytes": sizes, "total_bytes": sum(sizes.values()),
+                   "views": len(cams), "bytes": sizes, "total_bytes": sum(v for k, v in sizes.items() if k != "base"),
                    # The store's bytes over the views it serves: half a view group where each
                    # view's antipode is derived (format 3).
                    "store_bytes_per_view": summ["stored_bytes"] / summ["views"], "stored_views": summ.get("stored_views", summ["views"]), "knots_per_hit_pixel": knots / max(1, hit),
                    "ls_bits_per_knot": 8 * sizes.get("ls", 0) * len(st.views) / max(1, knots),
-                   "psnr_db": psnr_tf, "psnr_min_db": min(psnr_tf.values()), "mip_p99_255": max(mip)}
+                   "psnr_db": psnr_tf, "psnr_min_db": min(psnr_tf.values()), "mip_p99_255": max(mip), "format": st.version,
+                   "base_epsilon": b.get("base_epsilon"), **({"base_psnr_db": base_psnr} if st.version >= 4 else {})}
             rows.append(row)
             print(f"quality {name} {label}: ε {b['epsilon']:g}, {row['store_bytes_per_view'] / 1e3:.0f} kB/view in the store, "
                   f"{row['total_bytes'] / 1e3:.0f} kB per view group (LS {sizes.get('ls', 0) / 1e3:.0f}, "
@@ -883,13 +911,18 @@ def bench_web(args):
     raw16 = work / f.replace(name, f"{name}_x257").replace("_uint8.raw", "_uint16.raw")
     (np.fromfile(DATA / f, "<u1").astype("<u2") * np.uint16(257)).tofile(raw16)
     pixelray.build(pixelray.open_volume(raw16, spacing=spacing), out=stores / f"{name}_u16", level=0, image_px=512, progress=False)
+    # The same default build at 1024² for the wire figures (each mode's first images on the simulated link),
+    # and at 512² as store format 3 wrote it (one list per pixel, no base layer): the reference in the same run.
+    pixelray.build(src, out=stores / f"{name}_1024", level=0, image_px=1024, progress=False)
+    with _store_format(3):
+        pixelray.build(src, out=stores / f"{name}_f3", level=0, image_px=512, progress=False)
     from pixelray.server import Served
 
     out = work / "web.json"
     with Served(stores) as fast, Served(stores, "--throttle", "50,40") as slow:
         subprocess.run(["node", str(ROOT / "bench" / "web_bench.mjs"), "--url", fast, "--throttled-url", slow, "--out", str(out),
-                        "--decode-stores", f"{name},{name}_u16"],
-                       check=True, capture_output=True, text=True, timeout=1200)
+                        "--decode-stores", f"{name},{name}_u16,{name}_f3", "--wire-stores", f"{name},{name}_f3,{name}_1024"],
+                       check=True, capture_output=True, text=True, timeout=2400)
     res = json.loads(out.read_text())
     # The CPU reference on the same view and TF (the client samples the TF at 1,024 entries).
     st = pixelray.open_store(stores / name)
@@ -916,8 +949,13 @@ def bench_web(args):
     for key in ("loopback", "throttled", "loopback_ea", "throttled_ea"):
         best = min(r["first_image_ms"] for r in res[key])
         own = min(r["first_mode_image_ms"] for r in res[key])
+        full = min(r["full_mode_image_ms"] for r in res[key])
         print(f"web first image {key}: {best:.0f} ms (runs {[round(r['first_image_ms']) for r in res[key]]}), the mode's own {own:.0f} ms, "
+              f"from the whole data {full:.0f} ms, "
               f"{res[key][0]['data_bytes_at_first_image'] / 1e3:.0f} kB store data + {static / 1e3:.0f} kB client", flush=True)
+    for w in res.get("wire", []):
+        print(f"web wire {w['store']} {w['mode']}: first image {w['first_ms']:.0f} ms, the mode's {w['mode_ms']:.0f} ms ({w['mode_bytes'] / 1e3:.0f} kB), "
+              f"whole {w['full_ms']:.0f} ms ({w['full_bytes'] / 1e3:.0f} kB)", flush=True)
     print(f"web GPU bytes per view: {res['view_bytes']}", flush=True)
     print(f"web between samples: {res.get('between')}", flush=True)
     for d in res.get("decode", []):
@@ -1325,16 +1363,25 @@ def write_summary(res, kept=None):
               "downloads for a view it does not hold (MM-PRI, LS-PRI, RLS-PRI, which format 2 no longer stores). PSNR: emission–absorption of the first "
               f"{q['rows'][0]['views']} views against the float64 oracle (step {q['oracle_step']} voxel), the worst view under each preset; "
               f"MIP p99: the MM-PRI's MIP (grey ramp) against the oracle at step {q.get('mip_step', 0.02)}, worst view. "
-              "`45 dB, ct_bone only` calibrates for that TF alone (`--quality-tf ct_bone`): its row's worst-preset PSNR is not its target.", "",
-              "| dataset | run | ε | store kB/view | kB/group | MM | LS | RLS | LS bits/knot | knots/hit pixel | worst EA PSNR (TF) | ct_bone PSNR | MIP p99 /255 | build (s) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "`45 dB, ct_bone only` calibrates for that TF alone (`--quality-tf ct_bone`): its row's worst-preset PSNR is not its target. "
+              "Format 4 holds each LS-PRI in two layers (docs/store-format.md, \"Layers\"); `one list (format 3)` is the default build "
+              "written as format 3 did, one list per pixel. `first stage`: the MM-PRI and the base layer, what a client draws the spline modes "
+              "from first (share of the group), and the worst preset's emission–absorption PSNR of that image against the oracle.", "",
+              "| dataset | run | ε | store kB/view | kB/group | MM | LS | RLS | LS bits/knot | knots/hit pixel | worst EA PSNR (TF) | ct_bone PSNR | MIP p99 /255 | first stage kB (share) | its worst EA PSNR (TF) | build (s) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in q["rows"]:
             b = r["bytes"]
             worst = min(r["psnr_db"], key=r["psnr_db"].get)
+            first = first_psnr = "—"
+            if r.get("base_psnr_db"):
+                fs = b.get("mm", 0) + b.get("base", 0)
+                bw = min(r["base_psnr_db"], key=r["base_psnr_db"].get)
+                first = f"{fs / 1e3:.0f} ({fs / r['total_bytes']:.0%})"
+                first_psnr = f"{r['base_psnr_db'][bw]:.1f} ({bw})"
             L.append(f"| {r['dataset']} | {r['run']} | {r['epsilon']:.4g} | {r.get('store_bytes_per_view', r['total_bytes']) / 1e3:.0f} | "
                      f"{r['total_bytes'] / 1e3:.0f} | {b.get('mm', 0) / 1e3:.0f} | "
                      f"{b.get('ls', 0) / 1e3:.0f} | {b.get('rls', 0) / 1e3:.0f} | {r['ls_bits_per_knot']:.2f} | {r['knots_per_hit_pixel']:.1f} | "
-                     f"{r['psnr_db'][worst]:.1f} ({worst}) | {r['psnr_db']['ct_bone']:.1f} | {r['mip_p99_255']:.2f} | {r['build_s']:.1f} |")
+                     f"{r['psnr_db'][worst]:.1f} ({worst}) | {r['psnr_db']['ct_bone']:.1f} | {r['mip_p99_255']:.2f} | {first} | {first_psnr} | {r['build_s']:.1f} |")
         L += ["", "The volumes against one view (the `45 dB, every preset` row): raw, zstd-3, and SZ3 at an absolute error of 1 % of the value "
               "range (hdf5plugin, 64³ chunks), what a user would ship to a client-side ray caster instead. A view's bytes grow about linearly with "
               "the rays' length and a volume's with its cube, so one view is smaller than the volume's zstd (SZ3) from an edge about "
@@ -1488,9 +1535,12 @@ def write_summary(res, kept=None):
               "the store data the client fetched (its own count: manifests, shard indexes, chunks) and the client itself (page, app and worker scripts, "
               "the zstd decoder); through `pixelray serve --throttle 50,40` (one 50 Mbit/s pipe shared by all connections, 40 ms before each response).", "",
               "The store is a default build (ε " + (f"{w['epsilon']:.4g}" if "epsilon" in w else "0.005") + "); `mip` needs the MM-PRI only, `emission_absorption` "
-              "the MM- and LS-PRI of the view. The worker hands a view's MM-PRI over as soon as it is decoded, so a spline mode first shows the view's MIP; "
-              "`mode's own`: the first image of emission_absorption itself, and the store data the page had when it drew it (the neighbours' prefetches start at the first image).", "",
-              "| link | mode | first image (ms) | runs (ms) | store data | mode's own (ms) | store data by then | client |", "|---|---|---|---|---|---|---|---|"]
+              "the MM- and LS-PRI of the view. The worker hands a view's MM-PRI over as soon as it is decoded, so a spline mode first shows the view's MIP, "
+              "then the LS-PRI's base layer (store format 4), then the whole; "
+              "`mode's own`: the first image of emission_absorption itself (from the base layer), `whole`: from the view's whole splines, and the store data the "
+              "page had when it drew each (the neighbours' prefetches start at the first image).", "",
+              "| link | mode | first image (ms) | runs (ms) | store data | mode's own (ms) | store data by then | whole (ms) | store data by then | client |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
         for key, label, mode in (("loopback", "loopback", "mip"), ("throttled", "50 Mbit/s, 40 ms", "mip"),
                                  ("loopback_ea", "loopback", "emission_absorption"), ("throttled_ea", "50 Mbit/s, 40 ms", "emission_absorption")):
             if key not in w:
@@ -1499,8 +1549,20 @@ def write_summary(res, kept=None):
             times = ", ".join(f"{r['first_image_ms']:.0f}" for r in runs)
             own = min(r.get("first_mode_image_ms", r["first_image_ms"]) for r in runs)
             by_own = runs[0].get("data_bytes_at_mode_image", runs[0]["data_bytes_at_first_image"])
+            full = min(r.get("full_mode_image_ms", r.get("first_mode_image_ms", r["first_image_ms"])) for r in runs)
+            by_full = runs[0].get("data_bytes_at_full_mode_image", by_own)
             L.append(f"| {label} | {mode} | {min(r['first_image_ms'] for r in runs):.0f} | {times} | {runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | "
-                     f"{own:.0f} | {by_own / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
+                     f"{own:.0f} | {by_own / 1e3:.0f} kB | {full:.0f} | {by_full / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
+        if w.get("wire"):
+            L += ["", "Each mode through the simulated link (50 Mbit/s, 40 ms), a fresh page load each (best of 2 by the time to the whole image), "
+                  "the default build at 512² and at 1024²: the first image (a spline mode's is the MIP from the MM-PRI), the mode's first image "
+                  "(a spline mode's from the LS-PRI's base layer), and its image from the view's whole data, each with the store data fetched by then.", "",
+                  "`format 3` is the 512² store written as format 3 (one list per pixel, no base layer), the reference in the same run.", "",
+                  "| px | store | mode | first image (ms) | mode's first (ms) | store data by then | whole (ms) | store data by then |", "|---|---|---|---|---|---|---|---|"]
+            for r in w["wire"]:
+                fmt = "format 3" if r["store"].endswith("_f3") else "format 4"
+                L.append(f"| {r['image_px']} | {fmt} | {r['mode']} | {r['first_ms']:.0f} | {r['mode_ms']:.0f} | {r['mode_bytes'] / 1e3:.0f} kB | "
+                         f"{r['full_ms']:.0f} | {r['full_bytes'] / 1e3:.0f} kB |")
         L += ["", f"Frame time per mode at {w['image_px']}² (best of 3, tables built, until one pixel reads back), next to the CPU reference rendering the same view "
               "(`ViewSample.render`, 2 cores, TF tables included):", "",
               "| mode | SwiftShader (ms) | CPU reference (ms) | ratio |", "|---|---|---|---|"]
@@ -1521,6 +1583,8 @@ def write_summary(res, kept=None):
                   "| store | bits | view | MB fetched | knots | to the last byte (ms) | decoded (ms) | after the last byte (ms) |", "|---|---|---|---|---|---|---|---|"]
             for d in w["decode"]:
                 bits = 16 if d["store"].endswith("_u16") else 8
+                if d["store"].endswith("_f3"):
+                    d = {**d, "store": d["store"][:-3] + " (format 3)"}
                 L.append(f"| {d['store']} | {bits} | {d['view']} | {d['bytes'] / 1e6:.1f} | {d['knots'] / 1e6:.2f} M | {d['fetch_ms']:.0f} | "
                          f"{d['reply_ms']:.0f} | {d['reply_ms'] - d['fetch_ms']:.0f} |")
         vb = w["view_bytes"]

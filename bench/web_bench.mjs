@@ -2,7 +2,8 @@
 //   node bench/web_bench.mjs --url URL --throttled-url URL --out FILE.json
 // time to first image and bytes fetched (loopback, and through the server's simulated link), the frame
 // time of every mode in SwiftShader, GPU bytes per view for each texture layout, and a new view's decode in
-// the worker for each store of --decode-stores.
+// the worker for each store of --decode-stores, and each mode's first images on the simulated link for each
+// store of --wire-stores.
 import { readFileSync, writeFileSync, mkdtempSync } from "node:fs";
 import { join } from "node:path";
 import { tmpdir } from "node:os";
@@ -41,9 +42,14 @@ try {
       await page.waitForFunction(() => window.__pixelray.firstModeImageMs() >= 0, null, { timeout: 120000 });
       const modeMs = await page.evaluate(() => window.__pixelray.firstModeImageMs());
       const modeBytes = await page.evaluate(() => window.__pixelray.firstModeImageBytes());
+      // In a spline mode that first image is from the splines' base layer (store format 4); then the whole.
+      await page.waitForFunction(() => window.__pixelray.fullModeImageMs() >= 0, null, { timeout: 120000 });
+      const fullMs = await page.evaluate(() => window.__pixelray.fullModeImageMs());
+      const fullBytes = await page.evaluate(() => window.__pixelray.fullModeImageBytes());
       const assets = await page.evaluate(() => performance.getEntriesByType("resource").map((e) => e.name));
       const marks = await page.evaluate(() => window.__pixelray.stats.marks);
       runs.push({ first_image_ms: ms, first_mode_image_ms: modeMs, data_bytes_at_first_image: dataBytes, data_bytes_at_mode_image: modeBytes,
+                  full_mode_image_ms: fullMs, data_bytes_at_full_mode_image: fullBytes,
                   resources: assets, marks });
       await page.close();
     }
@@ -82,6 +88,27 @@ try {
     out.between[mode] = { on_sample_ms: onSample, method, between_ms: await page.evaluate(() => window.__pixelray.timeFrame(3)) };
   }
   await page.close();
+  // The wire: per store of --wire-stores and per mode, fresh page loads through the simulated link:
+  // the first image, the mode's own first image and its image from the view's whole data.
+  out.wire = [];
+  for (const store of (arg("wire-stores") ?? "").split(",").filter(Boolean)) {
+    for (const mode of MODES) {
+      const runs = [];
+      for (let i = 0; i < 2; i++) {
+        const p = await ctx.newPage();
+        const cdp = await p.context().newCDPSession(p);
+        await cdp.send("Network.setCacheDisabled", { cacheDisabled: true });
+        await p.goto(new URL(`#dataset=${store}&mode=${mode}&tf=ct_bone&dir=0.3,-0.9,0.3`, arg("throttled-url")).href);
+        await p.waitForFunction(() => window.__pixelray && window.__pixelray.fullModeImageMs() >= 0, null, { timeout: 300000 });
+        runs.push(await p.evaluate(() => ({ first_ms: window.__pixelray.firstImageMs(), mode_ms: window.__pixelray.firstModeImageMs(),
+                                            mode_bytes: window.__pixelray.firstModeImageBytes(), full_ms: window.__pixelray.fullModeImageMs(),
+                                            full_bytes: window.__pixelray.fullModeImageBytes(), image_px: document.getElementById("view").width })));
+        await p.close();
+      }
+      const best = runs.reduce((a, r) => (r.full_ms < a.full_ms ? r : a));
+      out.wire.push({ store, mode, ...best, runs });
+    }
+  }
   // A new view's decode in the worker, per store: request → decoded view, best of 3 after a warm-up.
   out.decode = [];
   for (const store of (arg("decode-stores") ?? "").split(",").filter(Boolean)) {

@@ -7,7 +7,7 @@ import numpy.typing as npt
 
 __all__ = ["__version__", "registry", "simd", "view_sphere", "nearest_views", "Volume", "tile_order", "cast_view", "cast_ray", "simplify", "camera", "cast_brick", "merge_tile", "tiles_reached", "encode_depths",
            "TransferFunction", "ViewSample", "oracle_render", "Ortho3", "ortho3_axis", "nearest_samples", "blend_weights", "warp_render", "lsi_images", "mm_slab_values",
-           "Slabs", "warp_slabs", "decode_knots", "zstd_decode_into", "rls_of_ls", "antipode_ls"]
+           "Slabs", "warp_slabs", "decode_knots", "zstd_decode_into", "rls_of_ls", "antipode_ls", "split_layers", "merge_layers"]
 
 __version__: str
 
@@ -69,6 +69,11 @@ def merge_tile(parts: list[tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint32],
 def encode_depths(t: npt.NDArray[np.float32], counts: npt.NDArray[np.uint32], *, quantum: float, wide: bool) -> npt.NDArray[np.uint16] | npt.NDArray[np.uint32]: ...
 def decode_knots(d: npt.NDArray[np.uint16] | npt.NDArray[np.uint32], s: npt.NDArray[np.uint8] | npt.NDArray[np.uint16], counts: npt.NDArray[np.uint32],
                  *, quantum: float, scalar_bits: int) -> npt.NDArray[np.float32]: ...
+def split_layers(knots: npt.NDArray[np.float32], counts: npt.NDArray[np.uint32], t: npt.NDArray[np.uint32], s: npt.NDArray[Any], *,
+                 epsilon: float, pin_swing: float | None = None) -> tuple[tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint32], npt.NDArray[Any]],
+                                                                      tuple[npt.NDArray[np.uint32], npt.NDArray[np.uint32], npt.NDArray[Any]]]: ...
+def merge_layers(base: npt.NDArray[np.float32], base_counts: npt.NDArray[np.uint32], refine: npt.NDArray[np.float32],
+                 refine_counts: npt.NDArray[np.uint32]) -> npt.NDArray[np.float32]: ...
 def antipode_ls(counts: npt.NDArray[np.uint32], knots: npt.NDArray[np.float32], *, tile_px: int, depth: float) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32]]: ...
 def rls_of_ls(counts: npt.NDArray[np.uint32], knots: npt.NDArray[np.float32], *, tile_px: int) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.float32], npt.NDArray[np.uint8]]: ...
 def tiles_reached(dims: list[int], spacing: list[float], directions: list[list[float]], ups: list[list[float]],
@@ -89,6 +94,7 @@ class ViewSample:
                 diameter: float = 1.0, levels: int | None = None) -> "ViewSample": ...
     @staticmethod
     def from_codes(mm: npt.NDArray[np.float32], *, ls: tuple[npt.NDArray[np.uint32], npt.NDArray[Any], npt.NDArray[Any]] | None = None,
+                   ls_refine: tuple[npt.NDArray[np.uint32], npt.NDArray[Any], npt.NDArray[Any]] | None = None,
                    rls: tuple[npt.NDArray[np.uint32], npt.NDArray[Any], npt.NDArray[Any]] | None = None,
                    rls_run_start: npt.NDArray[np.uint8] | None = None, tile_px: int, diameter: float, quantum: float,
                    scalar_bits: int, antipode: bool = False) -> "ViewSample": ...

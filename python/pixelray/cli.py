@@ -69,6 +69,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="a TF (preset or TF.json) the quality target must hold for; repeatable (default: every preset)")
     b.add_argument("--epsilon", type=float, default=None,
                    help="LS-PRI error threshold in normalised scalar units, for experts: overrides --quality (its old default was 0.005)")
+    b.add_argument("--base-epsilon", type=float, default=None,
+                   help="the epsilon of each view's base layer, the coarse splines a client draws first (default max(4 x epsilon, 0.02))")
     b.add_argument("--sampling", choices=SAMPLINGS, default=BUILD["sampling"], help="knots at uniform steps or at cell faces")
     b.add_argument("--step", type=float, default=BUILD["step_vox"], help=f"uniform step in voxels (default {BUILD['step_vox']})")
     b.add_argument("--simplifier", default=BUILD["simplifier"],
@@ -200,7 +202,7 @@ def _cmd_build(a) -> int:
                      sampling=a.sampling, step_vox=a.step,
                      simplifier=a.simplifier, tile_px=a.tile_px, base=a.base, scalar_bits=a.scalar_bits, overwrite=a.overwrite,
                      scheduler=sched, progress=not a.no_progress and sys.stderr.isatty(), ortho3=a.ortho3, peaks=not a.no_peaks, exact_mm=a.exact_mm,
-                     brick=a.brick, threads=threads, memory_budget_bytes=budget)
+                     brick=a.brick, threads=threads, memory_budget_bytes=budget, base_epsilon=a.base_epsilon)
     print(f"store written: {path}")
     return 0
 
@@ -232,7 +234,13 @@ def _cmd_info(a) -> int:
     print(f"bytes/view   mean {np.mean(sizes):,.0f}  min {min(sizes):,}  max {max(sizes):,}  total {sum(sizes):,}"
           + (f"  ({len(st.views) - len(own)} views derived from their antipodes)" if len(own) < len(st.views) else ""))
     print(f"MM-PRI       {np.mean(mm) / b['image_px'] ** 2:.3f} bytes/pixel")
-    counts = np.concatenate([vw._group["ls_counts"][...].ravel() for vw in st.views[: min(len(st.views), 12)]])
+    if st.version >= 4:
+        base = [vw.stored_bytes() for vw in own]
+        share = np.mean([sum(v for k, v in d.items() if k.startswith("ls_") and not k.startswith("ls_refine")) + d.get("mm", 0) for d in base])
+        print(f"base layer   epsilon {b.get('base_epsilon', 0):g}  {share:,.0f} bytes/view with the MM-PRI"
+              f" ({share / max(1.0, float(np.mean(sizes))):.0%} of a view: what a client shows first)")
+    layers = ("ls_counts", "ls_refine_counts") if st.version >= 4 else ("ls_counts",)
+    counts = np.concatenate([sum(vw._group[a][...].astype(np.int64) for a in layers).ravel() for vw in st.views[: min(len(st.views), 12)]])
     hit = counts[counts > 0]
     if hit.size:
         edges = [1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 1 << 30]

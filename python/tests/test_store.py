@@ -22,7 +22,7 @@ def test_store_is_stock_zarr_with_checksums(blob_npy, tmp_path):
     p = small_build(blob_npy, tmp_path / "s.pri")
     g = zarr.open_group(str(p), mode="r")
     meta = g.attrs["pixelray"]
-    assert meta["format_version"] == 3 and meta["status"] == "complete"
+    assert meta["format_version"] == 4 and meta["status"] == "complete"
     assert len(meta["views"]) == 42
     assert [v["id"] for v in meta["views"]] == list(range(42))
     assert [v["level"] for v in meta["views"]][:12] == [0] * 12
@@ -446,3 +446,60 @@ def test_a_format_1_store_is_still_read(blob_npy, tmp_path):
         np.testing.assert_array_equal(img, sample.render(mode, tf.core, use_rls=False))
     with pytest.raises(pixelray.PixelrayError, match="format 1"):
         small_build(blob_npy, p, level=0)
+
+
+def test_a_view_holds_its_splines_in_a_base_and_a_refinement_layer(blob_npy, tmp_path, monkeypatch):
+    """Format 4: `ls_*` is each spline re-simplified at the build's `base_epsilon`, a subset of
+    its knots that a client can draw alone; `ls_refine_*` the other knots. Merged, they are
+    exactly the spline a format-3 store of the same build holds, and it renders the same."""
+    import pixelray.store.writer as writer
+
+    p4 = small_build(blob_npy, tmp_path / "s4.pri", level=0, image_px=48, antipodes=False)
+    monkeypatch.setattr(writer, "FORMAT_VERSION", 3)
+    p3 = small_build(blob_npy, tmp_path / "s3.pri", level=0, image_px=48, antipodes=False)
+    s4, s3 = pixelray.open_store(p4), pixelray.open_store(p3)
+    assert (s4.version, s3.version) == (4, 3)
+    eps, be = s4.build_params["epsilon"], s4.build_params["base_epsilon"]
+    assert be == max(4 * eps, 0.02)
+    tf = pixelray.TransferFunction.load("ct_bone")
+    for vid in (0, 5):
+        v4, v3 = s4.view(vid), s3.view(vid)
+        assert set(v4.stored_bytes()) == {"mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s",
+                                          "ls_refine_counts", "ls_refine_tile_offsets", "ls_refine_t", "ls_refine_s"}
+        c4, k4 = v4.ls()
+        c3, k3 = v3.ls()
+        np.testing.assert_array_equal(c4, c3)
+        np.testing.assert_array_equal(k4, k3)
+        bc, bk = v4.ls_base()
+        assert 0 < bc.sum() < 0.8 * c4.sum() and np.all(bc <= c4) and np.all((bc > 0) == (c4 > 0))
+        assert v4.stats["ls_knots"] == c4.sum() and v4.stats["ls_base_knots"] == bc.sum()
+        for mode in ("emission_absorption", "dsmip", "mip"):
+            np.testing.assert_array_equal(v4.sample().render(mode, tf.core), v3.sample().render(mode, tf.core))
+        for ix, iy in ((24, 24), (10, 30), (40, 8), (0, 0)):
+            full = v4.pixel_knots(ix, iy)
+            np.testing.assert_array_equal(full, v3.pixel_knots(ix, iy))
+            # The base of this pixel: its knots are the spline's, within base_epsilon of it.
+            order = _core.tile_order(48, s4.tile_px)
+            starts = np.concatenate(([0], np.cumsum(bc.ravel()[order]))).astype(np.int64)
+            i = int(np.nonzero(order == iy * 48 + ix)[0][0])
+            base = bk[starts[i]:starts[i + 1]]
+            assert len(base) <= len(full)
+            if len(full):
+                assert {tuple(k) for k in base} <= {tuple(k) for k in full}
+                assert (base[0] == full[0]).all() and (base[-1] == full[-1]).all()
+                err = np.abs(np.interp(full[:, 0], base[:, 0], base[:, 1]) - full[:, 1]).max()
+                assert err <= be + 1e-6, (ix, iy, err)
+    # The base alone is a coarse LS-PRI: its image is near the spline's.
+    bc, bk = s4.view(0).ls_base()
+    coarse = _core.ViewSample(s4.view(0).mm(), ls_counts=bc, ls_knots=bk, tile_px=s4.tile_px, diameter=float(s4.camera_params["depth"]))
+    a, b = coarse.render("emission_absorption", tf.core), s4.view(0).sample().render("emission_absorption", tf.core)
+    assert 0 < np.abs(a - b).max() and 10 * np.log10(1 / np.mean((a - b) ** 2)) > 30
+    # The base layer's ε can be given; a coarser base holds fewer knots.
+    monkeypatch.setattr(writer, "FORMAT_VERSION", 4)
+    coarser = pixelray.open_store(small_build(blob_npy, tmp_path / "c.pri", level=0, image_px=48, antipodes=False, base_epsilon=0.2))
+    assert coarser.build_params["base_epsilon"] == 0.2 and coarser.view(0).stats["ls_base_knots"] < s4.view(0).stats["ls_base_knots"]
+    with pytest.raises(pixelray.PixelrayError, match="base layer epsilon"):
+        small_build(blob_npy, tmp_path / "bad.pri", level=0, base_epsilon=2.0)
+    # A format-3 store still reads, and builds into it are refused as another format.
+    with pytest.raises(pixelray.PixelrayError, match="format 3"):
+        small_build(blob_npy, p3, level=0, image_px=48)

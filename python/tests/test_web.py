@@ -161,10 +161,14 @@ def test_the_antipode_of_a_held_view_is_made_on_the_page_without_a_download(brow
     assert got.max() > 0 and np.abs(got.astype(int) - ref.astype(int)).max() <= 1
 
 
-def test_a_spline_mode_shows_the_view_s_mm_pri_before_its_splines(browser_run):
+def test_a_spline_mode_shows_the_view_s_mm_pri_then_its_base_layer_then_its_splines(browser_run):
+    """Progressive delivery (store format 4): the MIP from the MM-PRI first, then the mode from
+    the splines' base layer with part of the view's bytes, then from the whole splines."""
     p = browser_run[0]["e2e"]["progressive"]
-    assert p["view"] in p["early"] and p["shown"]
-    assert 0 <= p["first"] <= p["own"]
+    assert p["view"] in p["early"] and p["shown"] and not p["coarse_now"]
+    assert 0 <= p["first"] <= p["own"] < p["full"]
+    assert p["coarse_frames"] >= 1
+    assert 0 < p["own_bytes"] < 0.9 * p["full_bytes"], p
 
 
 def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):

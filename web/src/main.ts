@@ -137,7 +137,8 @@ async function start() {
   if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
   const levels = 1 << m.quantisation.scalar_bits;
   const diameter = diameterOf(m);
-  const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, views);
+  /** A cached view; `coarse`: its splines are the base layer alone (store format 4), the whole come later. */
+  const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines; coarse?: boolean }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, views);
   let seq = 0;
   let shown = -1;
   let wanted = -1;
@@ -215,6 +216,7 @@ async function start() {
           eaTfDirty = false;
         }
         ea.draw(state.mode as SplineMode, view);
+        if (cache.get(shown)!.coarse) coarseFrames++;
       }
     } else renderer.draw(state.mode as MmMode, tf.tie, view);
     // The mode itself was drawn (a spline mode's MIP stand-in above is not).
@@ -307,6 +309,10 @@ async function start() {
       firstModeImageMs = performance.now();
       firstModeImageBytes = stats.bytes;
     }
+    if (modeDrawn && !(isSpline(state.mode) && e.coarse) && fullModeImageMs < 0) {
+      fullModeImageMs = performance.now();
+      fullModeImageBytes = stats.bytes;
+    }
     if (firstImageMs < 0) {
       firstImageMs = performance.now();
       // The orthogonal LS-PRIs, for views no cached sample is near enough to warp to.
@@ -326,6 +332,11 @@ async function start() {
   let firstModeImageMs = -1;
   let modeDrawn = false;
   let firstModeImageBytes = 0;
+  /** When the mode's image was first drawn from a view's whole data (in a spline mode, not its base layer alone). */
+  let fullModeImageMs = -1;
+  let fullModeImageBytes = 0;
+  /** Frames of a spline mode drawn from a view's base layer alone. */
+  let coarseFrames = 0;
   /** Views whose MM-PRI was shown ahead of their splines. */
   const earlyBytes = new Map<number, number>();
   const refetch = (id: number) => {
@@ -340,18 +351,29 @@ async function start() {
     worker.postMessage(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: true }) satisfies FetchRequest);
   };
   /** A view obtained (from the worker, or derived here): cached, shown if it is the one wanted. */
-  const deliver = (id: number, data: { mm: Float32Array; n: number; splines?: Splines }) => {
-    refetching.delete(id);
+  const deliver = (id: number, data: { mm: Float32Array; n: number; splines?: Splines; coarse?: boolean }) => {
+    if (!data.coarse) refetching.delete(id);
     fetched.add(id);
+    if (cache.get(id)?.coarse) forgetSplines(id);
     cache.done(id, data, data.mm.byteLength + (data.splines ? data.splines.knots.byteLength + data.splines.index.byteLength : 0));
     cache.evict(dir);
     if (id === wanted) show(id);
+  };
+  /** A view's splines replaced (its base layer by the whole): what was made from the old ones goes. */
+  const forgetSplines = (id: number) => {
+    if (splinesOf === id) splinesOf = -1;
+    const l = lsiSets.get(id);
+    if (l) gl.deleteTexture(l.set.tex);
+    lsiSets.delete(id);
+    const mmSet = mmSets.get(id);
+    if (mmSet) gl.deleteTexture(mmSet.tex);
+    mmSets.delete(id);
   };
   /** A derived antipode (store format 3) whose stored view is held: made here, no download. */
   const deriveHeld = (id: number, splines: boolean): boolean => {
     const src = storedView(m, id);
     const held = src.antipode ? cache.get(src.id) : undefined;
-    if (!held || (splines && !held.splines)) return false;
+    if (!held || (splines && (!held.splines || held.coarse))) return false;
     deliver(id, { mm: antipodeMm(held.mm, held.n), n: held.n,
                   splines: held.splines && antipodeSplines({ ...held.splines, knots: held.splines.knots.slice() }, diameter) });
     return true;
@@ -385,14 +407,19 @@ async function start() {
       return;
     }
     if ("stage" in r) {
-      // A view's MM-PRI ahead of its splines (progressive delivery): the MM modes' image, and in
+      // Progressive delivery. A view's MM-PRI ahead of its splines: the MM modes' image, and in
       // a spline mode a MIP while the splines arrive (they are on their way: not asked again).
-      if (!cache.get(r.viewId)) {
-        stats.bytes += r.bytes;
+      // Then the base layer of its splines: a coarse image of the spline modes.
+      const e = cache.get(r.viewId);
+      if (r.stage === "mm" ? !e : !e?.splines || e.coarse) {
+        stats.bytes += r.bytes - (earlyBytes.get(r.viewId) ?? 0);
         earlyBytes.set(r.viewId, r.bytes);
         refetching.add(r.viewId);
-        cache.done(r.viewId, { mm: r.mm, n: r.n }, r.mm.byteLength);
-        if (r.viewId === wanted) show(r.viewId);
+        if (r.stage === "mm") {
+          cache.done(r.viewId, { mm: r.mm, n: r.n }, r.mm.byteLength);
+          if (r.viewId === wanted) show(r.viewId);
+        } else deliver(r.viewId, { mm: r.mm, n: r.n, splines: r.splines, coarse: true });
+        updateStats();
       }
       return;
     }
@@ -647,6 +674,12 @@ async function start() {
     earlyViews: () => [...earlyBytes.keys()],
     /** The store data fetched when the mode's first image was drawn. */
     firstModeImageBytes: () => firstModeImageBytes,
+    /** The same for the mode's image from a view's whole data (a spline mode's base layer alone does not count). */
+    fullModeImageMs: () => fullModeImageMs,
+    fullModeImageBytes: () => fullModeImageBytes,
+    /** Whether the shown view's splines are its base layer alone. */
+    coarseShown: () => Boolean(cache.get(shown)?.coarse),
+    coarseFrames: () => coarseFrames,
     /** Best of `reps` frames of the current mode (tables already built), ms. */
     timeFrame: (reps: number) => {
       let best = Infinity;
@@ -675,7 +708,7 @@ async function start() {
       modeSel.value = md;
       modeSel.onchange!(new Event("change"));
     },
-    splinesShown: () => isSpline(state.mode) && splinesOf === shown && !eaTfDirty,
+    splinesShown: () => isSpline(state.mode) && splinesOf === shown && !eaTfDirty && !cache.get(shown)?.coarse,
     setTfPoints: (pts: TfPoint[]) => editor.onChange(pts),
     rotate: (dx: number, dy: number) => goTo(drag(dir, defaultUp(dir), dx, dy)),
     /** One trackball step (as a pointer move): the frame is drawn at once. */

@@ -234,11 +234,14 @@ try {
   await e2e.close();
 
   // Progressive delivery: a page opened in a spline mode draws the view's MM-PRI (a MIP) as
-  // soon as it is decoded, then the mode itself once the splines are in.
+  // soon as it is decoded, then the mode from the splines' base layer, then from the whole.
   const prog = await browser.newPage();
   await prog.goto(new URL(`#mode=emission_absorption&tf=ct_bone&dir=${startDir}`, url).href);
-  await prog.waitForFunction(() => window.__pixelray && window.__pixelray.firstModeImageMs() >= 0, null, { timeout: 60000 });
+  await prog.waitForFunction(() => window.__pixelray && window.__pixelray.fullModeImageMs() >= 0 && window.__pixelray.idle(), null, { timeout: 60000 });
   results.e2e.progressive = await prog.evaluate(() => ({ first: window.__pixelray.firstImageMs(), own: window.__pixelray.firstModeImageMs(),
+                                                         full: window.__pixelray.fullModeImageMs(), own_bytes: window.__pixelray.firstModeImageBytes(),
+                                                         full_bytes: window.__pixelray.fullModeImageBytes(), coarse_frames: window.__pixelray.coarseFrames(),
+                                                         coarse_now: window.__pixelray.coarseShown(),
                                                          early: window.__pixelray.earlyViews(), view: window.__pixelray.shownView(),
                                                          shown: window.__pixelray.splinesShown() }));
   await prog.close();

@@ -192,8 +192,50 @@ fn antipode_ls<'py>(
     Ok((a.counts.into_pyarray(py).reshape([n, n])?.into_any(), knot_array(py, a.knots)?.into_any()))
 }
 
+/// The base and refinement layers of spline lists (docs/store-format.md, "Layers";
+/// `pixelray_core::pri::layers`): `knots (K, 2)` in `counts` per pixel (in the order they are
+/// stored), their depth codes `t` (`uint32`, differences along each list) and scalar codes `s`
+/// (`uint8` or `uint16`). The base is each list's bottom-up simplification at `epsilon` with
+/// the turning points of swings of `pin_swing` or more kept. Returns `(base, refine)`, each
+/// `(counts, t, s)` in the same pixel order, `t` as `uint32`, `s` of the dtype given.
+#[pyfunction]
+#[pyo3(signature = (knots, counts, t, s, *, epsilon, pin_swing=None))]
+fn split_layers<'py>(
+    py: Python<'py>, knots: PyReadonlyArray2<'py, f32>, counts: PyReadonlyArray1<'py, u32>, t: PyReadonlyArray1<'py, u32>,
+    s: &Bound<'py, PyAny>, epsilon: f32, pin_swing: Option<f32>,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    use pixelray_core::pri::layers::{base_layer, split_codes, LayerCodes};
+    let (k, c, t) = (as_knots(&knots)?, counts.as_slice()?, t.as_slice()?);
+    let base = crate::threads::detach(py, || base_layer(k, c, t, epsilon, pin_swing)).py_err()?;
+    fn out<'py, S: numpy::Element + Copy>(py: Python<'py>, l: LayerCodes<S>) -> PyResult<Bound<'py, PyAny>> {
+        Ok((l.counts.into_pyarray(py), l.t.into_pyarray(py), l.s.into_pyarray(py)).into_pyobject(py)?.into_any())
+    }
+    if let Ok(s8) = s.extract::<PyReadonlyArray1<'py, u8>>() {
+        let (b, r) = split_codes(t, s8.as_slice()?, c, &base).py_err()?;
+        return Ok((out(py, b)?, out(py, r)?));
+    }
+    let s16 = s.extract::<PyReadonlyArray1<'py, u16>>().map_err(|_| value_error("scalar codes must be uint8 or uint16"))?;
+    let (b, r) = split_codes(t, s16.as_slice()?, c, &base).py_err()?;
+    Ok((out(py, b)?, out(py, r)?))
+}
+
+/// The spline lists from the two layers' knots (`base (Kb, 2)` of `base_counts` per pixel,
+/// `refine (Kr, 2)` of `refine_counts`, pixels in the same order): each pixel's lists merged by
+/// depth, a base knot first at equal depths (`pixelray_core::pri::layers::merge_layers`).
+#[pyfunction]
+fn merge_layers<'py>(
+    py: Python<'py>, base: PyReadonlyArray2<'py, f32>, base_counts: PyReadonlyArray1<'py, u32>, refine: PyReadonlyArray2<'py, f32>,
+    refine_counts: PyReadonlyArray1<'py, u32>,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let (b, bc, r, rc) = (as_knots(&base)?, base_counts.as_slice()?, as_knots(&refine)?, refine_counts.as_slice()?);
+    let k = crate::threads::detach(py, || pixelray_core::pri::layers::merge_layers(b, bc, r, rc)).py_err()?;
+    knot_array(py, k)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(antipode_ls, m)?)?;
+    m.add_function(wrap_pyfunction!(split_layers, m)?)?;
+    m.add_function(wrap_pyfunction!(merge_layers, m)?)?;
     m.add_function(wrap_pyfunction!(rls_of_ls, m)?)?;
     m.add_function(wrap_pyfunction!(tile_order, m)?)?;
     m.add_function(wrap_pyfunction!(cast_view, m)?)?;

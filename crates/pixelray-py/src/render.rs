@@ -76,10 +76,12 @@ impl PyViewSample {
     /// the antipodal view (`pixelray_core::pri::antipode_mm` / `antipode_ls`: the image mirrored
     /// left to right, each spline reversed); its RLS-PRI is derived from its LS-PRI.
     #[staticmethod]
-    #[pyo3(signature = (mm, *, ls=None, rls=None, rls_run_start=None, tile_px, diameter, quantum, scalar_bits, antipode=false))]
+    /// `ls_refine`: the LS-PRI's refinement layer (store format 4, `ls` then its base layer):
+    /// the spline is the two layers merged (`pixelray_core::pri::layers::merge_layers`).
+    #[pyo3(signature = (mm, *, ls=None, ls_refine=None, rls=None, rls_run_start=None, tile_px, diameter, quantum, scalar_bits, antipode=false))]
     #[allow(clippy::too_many_arguments)]
     fn from_codes<'py>(
-        py: Python<'py>, mm: PyReadonlyArray3<'py, f32>, ls: Option<Codes<'py>>, rls: Option<Codes<'py>>,
+        py: Python<'py>, mm: PyReadonlyArray3<'py, f32>, ls: Option<Codes<'py>>, ls_refine: Option<Codes<'py>>, rls: Option<Codes<'py>>,
         rls_run_start: Option<PyReadonlyArray1<'py, u8>>, tile_px: usize, diameter: f64, quantum: f64, scalar_bits: u32, antipode: bool,
     ) -> PyResult<Self> {
         if antipode && rls.is_some() {
@@ -91,16 +93,29 @@ impl PyViewSample {
             return Err(value_error("tile size must be positive"));
         }
         let order = pixelray_core::pri::tile_order(n, tile_px);
-        let pri = |(c, d, s): Codes<'py>| -> PyResult<LsPri> {
+        let lists = |(c, d, s): &Codes<'py>| -> PyResult<(Vec<u32>, Vec<u32>, Vec<pixelray_core::spline::Knot>)> {
             if c.shape() != [n, n] {
                 return Err(value_error(format!("knot counts must have shape ({n}, {n})")));
             }
             let counts: Vec<u32> = c.as_array().iter().copied().collect();
             let in_order: Vec<u32> = order.iter().map(|&p| counts[p as usize]).collect();
-            let knots = crate::convert::knots_of_codes(py, &d, &s, &in_order, quantum, scalar_bits)?;
+            let knots = crate::convert::knots_of_codes(py, d, s, &in_order, quantum, scalar_bits)?;
+            Ok((counts, in_order, knots))
+        };
+        let pri = |c: Codes<'py>| -> PyResult<LsPri> {
+            let (counts, _, knots) = lists(&c)?;
             LsPri::new(n, tile_px, counts, knots).py_err()
         };
-        let ls = ls.map(pri).transpose()?;
+        let ls = match (ls, ls_refine) {
+            (Some(b), Some(r)) => {
+                let ((bc, bo, bk), (rc, ro, rk)) = (lists(&b)?, lists(&r)?);
+                let knots = crate::threads::detach(py, || pixelray_core::pri::layers::merge_layers(&bk, &bo, &rk, &ro)).py_err()?;
+                let counts = bc.iter().zip(&rc).map(|(&a, &b)| a + b).collect();
+                Some(LsPri::new(n, tile_px, counts, knots).py_err()?)
+            }
+            (b, None) => b.map(pri).transpose()?,
+            (None, Some(_)) => return Err(value_error("a refinement layer needs its base layer (ls)")),
+        };
         let rls = match (rls, rls_run_start) {
             (Some(c), Some(r)) => Some(RlsPri::from_runs(pri(c)?, r.as_array().to_vec())),
             (None, None) => None,

@@ -54,6 +54,18 @@ MAX_AUTO_BRICK = 256
 HISTOGRAM_BINS = 256
 
 
+def base_epsilon_for(epsilon: float) -> float:
+    """The default ε of the base layer for a store of `epsilon`: `BASE_EPSILON_FACTOR` times
+    it, at least `BASE_EPSILON_MIN` (bench/RESULTS.md, "Bytes per view": its share of a view's
+    bytes and its image's PSNR)."""
+    return float(min(1.0, max(BASE_EPSILON_FACTOR * float(epsilon), BASE_EPSILON_MIN)))
+
+
+#: The default base layer ε over the store's ε, and its least value (`base_epsilon_for`).
+BASE_EPSILON_FACTOR = 4.0
+BASE_EPSILON_MIN = 0.02
+
+
 @dataclass(frozen=True)
 class BuildRequest:
     """Everything that determines a store's contents (recorded in its root attributes)."""
@@ -79,6 +91,9 @@ class BuildRequest:
     #: One view of each antipodal pair is cast and stored; the other is derived from it
     #: (store format 3, `antipode_of`).
     antipodes: bool = True
+    #: The ε of the LS-PRI's base layer (store format 4, docs/store-format.md "Layers"): None
+    #: until the build resolves it (`base_epsilon_for`); recorded resolved.
+    base_epsilon: float | None = None
 
     def validate(self) -> None:
         if not (0 <= self.level <= 6):
@@ -99,6 +114,8 @@ class BuildRequest:
             raise PixelrayError(f"base solid '{self.base}' must be icosahedron, octahedron or tetrahedron.")
         if not (8 <= self.brick <= 4096):
             raise PixelrayError(f"brick size {self.brick} cells must be 8..4096.")
+        if self.base_epsilon is not None and not (0.0 <= self.base_epsilon <= 1.0):
+            raise PixelrayError(f"base layer epsilon {self.base_epsilon} must be in [0, 1] (normalised scalar units).")
         if self.quality_db is not None and not (20.0 <= self.quality_db <= 90.0):
             raise PixelrayError(f"quality {self.quality_db} dB must be 20..90 dB.")
 
@@ -469,7 +486,8 @@ def assemble_view(tiles: dict[int, dict], image_px: int, tile_px: int) -> dict:
     nt = -(-n // tp)
     like: dict = next(iter(tiles.values()), {})
     encoded = bool(like.get("encoded"))
-    lists = ("ls_t", "ls_s", "rls_t", "rls_s") if encoded else ("ls_knots", "rls_knots")
+    layered = "ls_refine_t" in like
+    lists = ("ls_t", "ls_s", "rls_t", "rls_s", *(("ls_refine_t", "ls_refine_s") if layered else ())) if encoded else ("ls_knots", "rls_knots")
     if encoded:
         mm = np.zeros((n, n, 2), like["mm"].dtype)
         mm[..., 0] = np.iinfo(like["mm"].dtype).max  # an empty pixel's code (min > max)
@@ -478,6 +496,7 @@ def assemble_view(tiles: dict[int, dict], image_px: int, tile_px: int) -> dict:
         mm[..., 0], mm[..., 1] = np.inf, -np.inf
     ls_counts = np.zeros((n, n), np.uint32)
     rls_counts = np.zeros((n, n), np.uint32)
+    refine_counts = np.zeros((n, n), np.uint32)
     out_lists: dict[str, list] = {k: [] for k in (*lists, "rls_run_start")}
     raw = hit = part_bytes = 0
     for tile in sorted(tiles):
@@ -487,6 +506,8 @@ def assemble_view(tiles: dict[int, dict], image_px: int, tile_px: int) -> dict:
         mm[ys, xs] = t["mm"]
         ls_counts[ys, xs] = t["ls_counts"]
         rls_counts[ys, xs] = t["rls_counts"]
+        if layered:
+            refine_counts[ys, xs] = t["ls_refine_counts"]
         for k in out_lists:
             out_lists[k].append(t[k])
         raw += int(t["raw_knots"])
@@ -495,7 +516,8 @@ def assemble_view(tiles: dict[int, dict], image_px: int, tile_px: int) -> dict:
     # (Without tiles the view is raw and empty.)
     empty = {"ls_knots": np.zeros((0, 2), np.float32), "rls_knots": np.zeros((0, 2), np.float32), "rls_run_start": np.zeros(0, np.uint8)}
     out = {k: np.concatenate(v) if v else empty[k] for k, v in out_lists.items()}
-    return {"mm": mm, "ls_counts": ls_counts, "rls_counts": rls_counts, **out, "raw_knots": raw, "rays_hit": hit, "part_bytes": part_bytes,
+    return {"mm": mm, "ls_counts": ls_counts, "rls_counts": rls_counts, **({"ls_refine_counts": refine_counts} if layered else {}),
+            **out, "raw_knots": raw, "rays_hit": hit, "part_bytes": part_bytes,
             **({"encoded": True} if encoded else {})}
 
 
@@ -570,6 +592,7 @@ def build(
     threads: int | None = None,
     memory_budget_bytes: int | None = None,
     antipodes: bool = True,
+    base_epsilon: float | None = None,
 ) -> Path:
     """Build (or resume) the store `out` for every view sample of geodesic `level`; with
     `ortho3`, also the three orthogonal LS-PRIs along the volume axes (seed ch. 9, built slab
@@ -596,6 +619,10 @@ def build(
     other sees the same rays reversed, and readers derive it (docs/store-format.md), which
     halves the build and the store on the icosahedral and octahedral spheres.
 
+    Each view's LS-PRI is stored in two layers (docs/store-format.md, "Layers"): a base layer,
+    each spline re-simplified at `base_epsilon` (default `base_epsilon_for(epsilon)`), that a
+    client draws first, and the refinement, the other knots.
+
     Returns the store path. Raises `PixelrayError` for bad parameters or an incompatible
     existing store.
     """
@@ -605,7 +632,7 @@ def build(
     tfs = tuple(str(t) for t in (quality_tfs or PRESETS)) if quality is not None else ()
     req = BuildRequest(int(level), int(image_px), float(epsilon if epsilon is not None else 0.0), str(sampling), float(step_vox), str(simplifier),
                        int(tile_px), str(base), bool(ortho3), bool(peaks), bool(exact_mm), DEFAULT_BRICK if brick is None else int(brick),
-                       bool(presimplify), quality, tfs, bool(antipodes))
+                       bool(presimplify), quality, tfs, bool(antipodes), None if base_epsilon is None else float(base_epsilon))
     req.validate()
     tf_objs = _quality_tfs(tfs)
     src = open_volume(source) if isinstance(source, (str, os.PathLike)) else source
@@ -638,6 +665,8 @@ def build(
     if quality is not None:
         calibration = _calibrate(src, out, overwrite, req, tf_objs, (lo, hi), Quantiser(scalar_bits, t_quantum, "<u4"), progress, stats)
         req = replace(req, epsilon=float(calibration["epsilon"]))
+    if req.base_epsilon is None:
+        req = replace(req, base_epsilon=base_epsilon_for(req.epsilon))
     try:
         cams = [(i, lv, _core.camera(dims, list(spacing), [-float(c) for c in v], None, req.image_px))
                 for i, (v, lv) in enumerate(zip(*_core.view_sphere(req.base, req.level)[:2]))]
@@ -725,6 +754,8 @@ def _recorded_calibration(out: str | os.PathLike, overwrite: bool, req: BuildReq
     except (OSError, ValueError, KeyError, TypeError):
         return None
     now = {**asdict(req), "quality_tfs": list(req.quality_tfs)}
+    if req.base_epsilon is None:
+        del now["base_epsilon"]  # resolved from ε after the calibration
     cal = old.get("calibration") if isinstance(old, dict) else None
     if not isinstance(cal, dict) or any(old.get(k) != v for k, v in now.items() if k not in ("epsilon", "ortho3")):
         return None

@@ -8,9 +8,10 @@ from .. import _core
 
 #: The format this pixelray writes, and those it reads (docs/store-format.md): version 2 holds
 #: no RLS-PRI, which readers derive from the LS-PRI; version 3 holds one view of each
-#: antipodal pair, from which readers derive the other (`antipode_of`).
-FORMAT_VERSION = 3
-READ_VERSIONS = (1, 2, 3)
+#: antipodal pair, from which readers derive the other (`antipode_of`); version 4 holds each
+#: LS-PRI in two layers, a coarse base (`ls_*`) and its refinement (`ls_refine_*`).
+FORMAT_VERSION = 4
+READ_VERSIONS = (1, 2, 3, 4)
 FORMAT_NAME = "pixelray-pri-store"
 #: Knots per chunk of the 1-D knot arrays.
 KNOT_CHUNK = 131072

@@ -66,9 +66,27 @@ class View:
         in_order = counts.ravel()[order]
         return counts, self.store.quant.decode_knots(a[f"{prefix}_t"], a[f"{prefix}_s"], in_order)
 
+    @property
+    def _layered(self) -> bool:
+        """Format 4: the LS-PRI is held in a base and a refinement layer (`ls_*`, `ls_refine_*`)."""
+        return self.store.version >= 4
+
+    def ls_base(self) -> tuple[np.ndarray, np.ndarray]:
+        """The LS-PRI's base layer (format 4; docs/store-format.md, "Layers"): each spline at
+        the build's `base_epsilon`, a subset of its knots; for older formats, the LS-PRI."""
+        counts, knots = self._spline("ls")
+        if self.antipode_of is None:
+            return counts, knots
+        return _core.antipode_ls(counts, knots, tile_px=self.store.tile_px, depth=float(self.store.camera_params["depth"]))
+
     def ls(self) -> tuple[np.ndarray, np.ndarray]:
         """LS-PRI: knot counts `(N, N)` and tile-major knots `(K, 2)` of (t, s)."""
         counts, knots = self._spline("ls")
+        if self._layered:
+            rc, rk = self._spline("ls_refine")
+            order = _core.tile_order(counts.shape[0], self.store.tile_px)
+            knots = _core.merge_layers(knots, counts.ravel()[order], rk, rc.ravel()[order])
+            counts = counts + rc
         if self.antipode_of is None:
             return counts, knots
         return _core.antipode_ls(counts, knots, tile_px=self.store.tile_px, depth=float(self.store.camera_params["depth"]))
@@ -95,11 +113,14 @@ class View:
             # decoded from their codes in the core.
             # decoded from their codes in the core. The RLS-PRI is derived from the LS-PRI by the
             # first render that reads it (format 1's stored copy is not read).
-            a = self._arrays("mm", *(f"ls_{x}" for x in ("counts", "t", "s")))
-            t = a["ls_t"]
-            ls = (a["ls_counts"].astype(np.uint32), t if t.dtype in (np.uint16, np.uint32) else t.astype(np.uint32), a["ls_s"])
-            vs = _core.ViewSample.from_codes(q.decode_mm(a["mm"]), ls=ls, quantum=q.t_quantum, scalar_bits=q.scalar_bits,
-                                             antipode=self.antipode_of is not None, **kw)
+            prefixes = ("ls", "ls_refine") if self._layered else ("ls",)
+            a = self._arrays("mm", *(f"{p}_{x}" for p in prefixes for x in ("counts", "t", "s")))
+
+            def codes(p: str) -> tuple:
+                t = a[f"{p}_t"]
+                return a[f"{p}_counts"].astype(np.uint32), t if t.dtype in (np.uint16, np.uint32) else t.astype(np.uint32), a[f"{p}_s"]
+            vs = _core.ViewSample.from_codes(q.decode_mm(a["mm"]), ls=codes("ls"), ls_refine=codes("ls_refine") if self._layered else None,
+                                             quantum=q.t_quantum, scalar_bits=q.scalar_bits, antipode=self.antipode_of is not None, **kw)
         else:
             vs = _core.ViewSample(self.mm(), levels=1 << q.scalar_bits, **kw)
         object.__setattr__(self, key, vs)
@@ -119,9 +140,16 @@ class View:
             return k
         x0, y0 = ix // tp * tp, iy // tp * tp
         tile = (iy // tp) * -(-n // tp) + ix // tp
-        lo, hi = (int(v) for v in g["ls_tile_offsets"][tile:tile + 2])
-        counts = g["ls_counts"][y0:min(y0 + tp, n), x0:min(x0 + tp, n)].astype(np.uint32)
-        knots = self.store.quant.decode_knots(g["ls_t"][lo:hi], g["ls_s"][lo:hi], counts.ravel())
+
+        def tile_lists(prefix: str) -> tuple[np.ndarray, np.ndarray]:
+            lo, hi = (int(v) for v in g[f"{prefix}_tile_offsets"][tile:tile + 2])
+            c = g[f"{prefix}_counts"][y0:min(y0 + tp, n), x0:min(x0 + tp, n)].astype(np.uint32)
+            return c, self.store.quant.decode_knots(g[f"{prefix}_t"][lo:hi], g[f"{prefix}_s"][lo:hi], c.ravel())
+        counts, knots = tile_lists("ls")
+        if self._layered:
+            rc, rk = tile_lists("ls_refine")
+            knots = _core.merge_layers(knots, counts.ravel(), rk, rc.ravel())
+            counts = counts + rc
         p = (iy - y0) * counts.shape[1] + (ix - x0)
         start = int(counts.ravel()[:p].sum())
         return knots[start:start + int(counts.ravel()[p])]

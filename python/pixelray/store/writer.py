@@ -146,9 +146,32 @@ class StoreWriter:
             out[f"{prefix}_counts"] = counts
             out[f"{prefix}_t"] = q.encode_t(knots[:, 0], in_order)
             out[f"{prefix}_s"] = q.encode_s(knots[:, 1])
+        if self.version >= 4:
+            out.update(self._layers(out, pri["ls_knots"], order))
         out["rls_run_start"] = np.asarray(pri["rls_run_start"] if self.version < 2 else pri["rls_run_start"][:0], np.uint8)
         for k in ("raw_knots", "rays_hit", "part_bytes"):
             out[k] = int(pri.get(k, 0))
+        return out
+
+    def _layers(self, codes: dict, knots: np.ndarray, order: np.ndarray | None) -> dict:
+        """Format 4: the LS-PRI's codes split into its base layer (`ls_*`: each pixel's spline
+        re-simplified at the build's `base_epsilon`, a subset of its knots) and the refinement
+        layer (`ls_refine_*`: the other knots), each coded as an LS-PRI (docs/store-format.md)."""
+        b = self.meta["build"]
+        eps = float(b["base_epsilon"])
+        counts = codes["ls_counts"]
+        in_order = counts.ravel() if order is None else counts.ravel()[order]
+        base, refine = _core.split_layers(np.ascontiguousarray(knots, np.float32), np.ascontiguousarray(in_order, np.uint32),
+                                          np.ascontiguousarray(codes["ls_t"], np.uint32), codes["ls_s"], epsilon=eps,
+                                          pin_swing=2 * eps if b.get("peaks") else None)
+        out = {}
+        for prefix, (c, t, s) in (("ls", base), ("ls_refine", refine)):
+            row_major = c if order is None else np.empty_like(c)
+            if order is not None:
+                row_major[order] = c
+            out[f"{prefix}_counts"] = row_major.reshape(counts.shape)
+            out[f"{prefix}_t"] = t.astype(self.quant.t_dtype, copy=False)
+            out[f"{prefix}_s"] = s
         return out
 
     def write_view(self, view_id: int, pri: dict) -> dict:
@@ -168,12 +191,18 @@ class StoreWriter:
         tmp.mkdir(parents=True)
         try:
             counts, rls_counts = pri["ls_counts"], pri["rls_counts"]
-            attrs = {"view_id": view_id, "raw_knots": int(pri["raw_knots"]), "rays_hit": int(pri["rays_hit"]), "ls_knots": int(counts.sum()),
+            layered = self.version >= 4
+            refine_counts = pri["ls_refine_counts"] if layered else None
+            # `ls_knots`: the spline's knots (in format 4 both layers', `ls_base_knots` the base's).
+            attrs = {"view_id": view_id, "raw_knots": int(pri["raw_knots"]), "rays_hit": int(pri["rays_hit"]),
+                     "ls_knots": int(counts.sum()) + (int(refine_counts.sum()) if layered else 0),
+                     **({"ls_base_knots": int(counts.sum())} if layered else {}),
                      **({"rls_knots": int(rls_counts.sum())} if self.version < 2 else {})}
             nshard = -(-n // tile) * tile
             arrays: list[tuple[str, np.ndarray, tuple[int, ...], tuple[int, ...] | None, list[str]]] = [
                 ("mm", pri["mm"], (tile, tile, 2), (nshard, nshard, 2), ["y", "x", "min_max"])]
-            for prefix, cnt in (("ls", counts), ("rls", rls_counts))[: 2 if self.version < 2 else 1]:
+            layers = (("ls", counts), ("rls", rls_counts))[: 2 if self.version < 2 else 1] + ((("ls_refine", refine_counts),) if layered else ())
+            for prefix, cnt in layers:
                 arrays.append((f"{prefix}_counts", cnt.astype("<u2") if cnt.max(initial=0) < 65536 else cnt, (tile, tile), (nshard, nshard), ["y", "x"]))
                 offsets = _tile_offsets(cnt, n, tile)
                 arrays.append((f"{prefix}_tile_offsets", offsets, (offsets.size,), None, ["tile"]))
@@ -384,8 +413,10 @@ class _OndemandSlot:
 #: A view's arrays by store format version.
 VIEW_ARRAYS = {1: ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_counts", "rls_tile_offsets", "rls_t", "rls_s", "rls_run_start"),
                2: ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s")}
-#: Format 3 changes the view table (`antipode_of`), not a view group.
+#: Format 3 changes the view table (`antipode_of`), not a view group; format 4 adds the LS-PRI's
+#: refinement layer (its `ls_*` arrays are the base layer).
 VIEW_ARRAYS[3] = VIEW_ARRAYS[2]
+VIEW_ARRAYS[4] = VIEW_ARRAYS[2] + ("ls_refine_counts", "ls_refine_tile_offsets", "ls_refine_t", "ls_refine_s")
 
 
 def _knot_shard(k: int) -> int:

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { antipodeMm, antipodeSplines, decodeKnots, KnotStream, splinesFrom, tileOrder } from "./splines";
+import { antipodeMm, antipodeSplines, decodeKnots, KnotStream, mergeLayers, splinesFrom, tileOrder } from "./splines";
 
 describe("knot decoding (mirror of the core's decode: t delta codes × quantum, s codes × scale in f32)", () => {
   it("gives every knot's f32 depth and scalar, pixels in storage order", () => {
@@ -99,5 +99,42 @@ describe("the antipodal view (mirror of pri::antipode_ls)", () => {
     const m = antipodeMm(mm, n);
     expect(Array.from(m.subarray(0, 2))).toEqual([2 * (n - 1), 2 * (n - 1) + 1]);
     expect(Array.from(antipodeMm(m, n))).toEqual(Array.from(mm));
+  });
+});
+
+describe("a view's two layers (mirror of pri::layers::merge_layers)", () => {
+  it("merge back into the spline, a base knot first where depths are equal", () => {
+    const n = 9;
+    const order = tileOrder(n, 4);
+    const counts = Array.from({ length: n * n }, (_, p) => (p % 6 === 0 ? 0 : (p * 11) % 13));
+    // Depths non-decreasing per pixel, with repeats (equal depth codes), and a base layer that
+    // holds each list's ends, every repeat's later knot, and some others.
+    const lists = counts.map((c, p) => {
+      let t = 0;
+      return Array.from({ length: c }, (_, j) => {
+        t += (p + j) % 3 === 0 ? 0 : 0.25 * ((p * j) % 5 + 1);
+        return [t, ((p * 31 + j * 17) % 100) / 100, 0] as [number, number, number];
+      }).map((k, j, a) => {
+        k[2] = j === 0 || j === a.length - 1 || (j + 1 < a.length && a[j + 1][0] === k[0]) || (p + j) % 4 === 0 ? 1 : 0;
+        return k;
+      });
+    });
+    const layer = (want: number) => {
+      const c = counts.map((_, p) => lists[p].filter((k) => k[2] === want).length);
+      const knots = new Float32Array(2 * c.reduce((a, v) => a + v, 0));
+      let w = 0;
+      for (const p of order) for (const k of lists[p]) if (k[2] === want) { knots[2 * w] = k[0]; knots[2 * w + 1] = k[1]; w++; }
+      return splinesFrom(n, 4, c, knots);
+    };
+    const all = (() => {
+      const knots = new Float32Array(2 * counts.reduce((a, v) => a + v, 0));
+      let w = 0;
+      for (const p of order) for (const k of lists[p]) { knots[2 * w] = k[0]; knots[2 * w + 1] = k[1]; w++; }
+      return splinesFrom(n, 4, counts, knots);
+    })();
+    const merged = mergeLayers(order, layer(1), layer(0));
+    expect(Array.from(merged.index)).toEqual(Array.from(all.index));
+    expect(Array.from(merged.knots)).toEqual(Array.from(all.knots));
+    expect(() => mergeLayers(order, layer(1), { ...layer(0), n: 3 })).toThrow(/corrupt/);
   });
 });

@@ -144,6 +144,41 @@ export function antipodeSplines(s: Splines, diameter: number): Splines {
   return { n, knots, index };
 }
 
+/** A view's splines from its two layers (store format 4; mirror of pri::layers::merge_layers):
+ * per pixel, the base layer's and the refinement layer's knots merged by depth, a base knot
+ * first at equal depths; the knots in the storage `order` of pixels, as both layers hold them. */
+export function mergeLayers(order: ArrayLike<number>, base: Splines, refine: Splines): Splines {
+  const n = base.n;
+  if (refine.n !== n) throw new Error(`the base layer is ${n}² but the refinement layer ${refine.n}²: the store is corrupt`);
+  const knots = new Float32Array(base.knots.length + refine.knots.length);
+  const index = new Uint32Array(n * n * 2);
+  const b = base.knots;
+  const r = refine.knots;
+  let w = 0;
+  for (let q = 0; q < order.length; q++) {
+    const p = order[q];
+    let i = base.index[2 * p];
+    const ie = i + base.index[2 * p + 1];
+    let j = refine.index[2 * p];
+    const je = j + refine.index[2 * p + 1];
+    index[2 * p] = w;
+    index[2 * p + 1] = ie - i + (je - j);
+    while (i < ie || j < je) {
+      if (j === je || (i < ie && b[2 * i] <= r[2 * j])) {
+        knots[2 * w] = b[2 * i];
+        knots[2 * w + 1] = b[2 * i + 1];
+        i++;
+      } else {
+        knots[2 * w] = r[2 * j];
+        knots[2 * w + 1] = r[2 * j + 1];
+        j++;
+      }
+      w++;
+    }
+  }
+  return { n, knots, index };
+}
+
 /** The MM-PRI of the antipodal view ((min, max) pairs, row-major): each row reversed. */
 export function antipodeMm(mm: Float32Array, n: number): Float32Array {
   const out = new Float32Array(mm.length);

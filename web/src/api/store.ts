@@ -149,31 +149,60 @@ function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () =
     const arr = await open(path);
     return { arr, chunk: await zarr.get(arr) };
   };
-  return { counter, read, open };
+  /** Fetch files ahead (store keys such as `/views/000000/ls_t/c/0`); a later read takes them from memory. */
+  const prefetch = (keys: string[]) => {
+    for (const k of keys) void file(k as zarr.AbsolutePath);
+  };
+  return { counter, read, open, prefetch };
 }
 
 /** A view's LS-PRI decoded into the knot + index layout. The knot arrays are read an inner
  * chunk at a time, each chunk's knots decoded as soon as it is decompressed (the frames
- * decompress on the zstd pool meanwhile). */
-export async function readSplines(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ splines: import("./splines").Splines; bytes: number }> {
-  const { KnotStream, tileOrder, antipodeSplines } = await import("./splines");
-  const { counter, read, open } = viewReader(storeUrl, onProgress);
+ * decompress on the zstd pool meanwhile). A format-4 store holds it in two layers
+ * (docs/store-format.md, "Layers"): the base layer (`ls_*`) is read first and handed to
+ * `onBase` (a coarse LS-PRI a page can draw at once), then the refinement (`ls_refine_*`),
+ * and the splines are the two merged. */
+export async function readSplines(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void,
+                                  onBase?: (base: import("./splines").Splines, bytes: number) => void): Promise<{ splines: import("./splines").Splines; bytes: number }> {
+  const { KnotStream, tileOrder, antipodeSplines, mergeLayers } = await import("./splines");
+  const { counter, read, open, prefetch } = viewReader(storeUrl, onProgress);
   const stored = storedView(m, id);
   const key = viewPath(stored.id);
-  const [c, t, s] = await Promise.all([read(`${key}/ls_counts`), open(`${key}/ls_t`), open(`${key}/ls_s`)]);
-  const n = c.arr.shape[0];
-  const total = t.shape[0];
-  if (s.shape[0] !== total) throw new Error(`${key}: ls_t holds ${total} knots but ls_s ${s.shape[0]}: the store is corrupt`);
   const q = m.quantisation as unknown as { t_quantum: number; scalar_scale: number };
-  const ks = new KnotStream(tileOrder(n, m.build.tile_px), c.chunk.data as ArrayLike<number>, total, q.t_quantum, q.scalar_scale);
-  const chunks = (a: zarr.Array<zarr.DataType, zarr.Readable>) => Array.from({ length: Math.ceil(total / a.chunks[0]) }, (_, j) => ({
-    k0: j * a.chunks[0], data: a.getChunk([j]).then((ch) => ch.data as ArrayLike<number>) }));
-  const scalars = chunks(s).map(({ k0, data }) => data.then((d) => ks.scalars(k0, d)));
-  let depths = Promise.resolve();
-  for (const { k0, data } of chunks(t)) depths = Promise.all([data, depths]).then(([d]) => ks.depths(k0, d));
-  await Promise.all([...scalars, depths]);
-  const splines = { n, knots: ks.knots, index: ks.index };
-  return { splines: stored.antipode ? antipodeSplines(splines, diameterOf(m)) : splines, bytes: counter.bytes };
+  let order: Uint32Array | undefined;
+  /** One layer's splines; `fetched` runs once its knot arrays' files are all in (their first chunks decoded). */
+  const layer = async (prefix: string, fetched?: () => void) => {
+    const [c, t, s] = await Promise.all([read(`${key}/${prefix}_counts`), open(`${key}/${prefix}_t`), open(`${key}/${prefix}_s`)]);
+    const n = c.arr.shape[0];
+    const total = t.shape[0];
+    if (s.shape[0] !== total) throw new Error(`${key}: ${prefix}_t holds ${total} knots but ${prefix}_s ${s.shape[0]}: the store is corrupt`);
+    order ??= tileOrder(n, m.build.tile_px);
+    const ks = new KnotStream(order, c.chunk.data as ArrayLike<number>, total, q.t_quantum, q.scalar_scale);
+    const chunks = (a: zarr.Array<zarr.DataType, zarr.Readable>) => Array.from({ length: Math.ceil(total / a.chunks[0]) }, (_, j) => ({
+      k0: j * a.chunks[0], data: a.getChunk([j]).then((ch) => ch.data as ArrayLike<number>) }));
+    const [sc, tc] = [chunks(s), chunks(t)];
+    // A shard file is fetched whole before its first chunk decodes.
+    if (fetched) void Promise.all([sc[0]?.data, tc[0]?.data]).then(fetched, () => {});
+    const scalars = sc.map(({ k0, data }) => data.then((d) => ks.scalars(k0, d)));
+    let depths = Promise.resolve();
+    for (const { k0, data } of tc) depths = Promise.all([data, depths]).then(([d]) => ks.depths(k0, d));
+    await Promise.all([...scalars, depths]);
+    return { n, knots: ks.knots, index: ks.index };
+  };
+  const seen = (s: import("./splines").Splines, copy: boolean) => {
+    if (!stored.antipode) return copy ? { n: s.n, knots: s.knots.slice(), index: s.index.slice() } : s;
+    return antipodeSplines(copy ? { n: s.n, knots: s.knots.slice(), index: s.index } : s, diameterOf(m));
+  };
+  // Format 4: once the base layer's bytes are in, the refinement's files are fetched while the base
+  // decodes (not before: on a slow link they would share its bandwidth). The keys are the ones
+  // pixelray writes (one shard per array); a store laid out otherwise reads them when they are wanted.
+  const layered = m.format_version >= 4;
+  const ahead = () => prefetch(["counts", "t", "s"].flatMap((a) => [`/${key}/ls_refine_${a}/zarr.json`, `/${key}/ls_refine_${a}/c/0${a === "counts" ? "/0" : ""}`]));
+  const base = await layer("ls", layered ? ahead : undefined);
+  if (!layered) return { splines: seen(base, false), bytes: counter.bytes };
+  onBase?.(seen(base, true), counter.bytes);
+  const refine = await layer("ls_refine");
+  return { splines: seen(mergeLayers(order!, base, refine), false), bytes: counter.bytes };
 }
 
 /** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that

@@ -17,8 +17,11 @@ export interface FetchRequest {
 }
 export type FetchReply =
   | { seq: number; viewId: number; progress: number }
-  /** Progressive delivery: a view's MM-PRI as soon as it is decoded, ahead of its splines (the full reply follows). */
+  /** Progressive delivery: a view's MM-PRI as soon as it is decoded, ahead of its splines, then (store
+   * format 4) the base layer of its splines, a coarse LS-PRI; the full reply follows. `bytes`: the
+   * view's bytes fetched so far. */
   | { seq: number; viewId: number; ok: true; stage: "mm"; mm: Float32Array; n: number; bytes: number }
+  | { seq: number; viewId: number; ok: true; stage: "base"; mm: Float32Array; n: number; bytes: number; splines: Splines }
   /** `ms`: the worker's time from the request to the decoded view; `fetchMs`: to the last file's arrival. */
   | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines; ms: number; fetchMs: number }
   | { seq: number; viewId: number; ok: false; error: string }
@@ -55,7 +58,11 @@ self.onmessage = async (e: MessageEvent<FetchRequest>) => {
       const early = mm.slice();
       (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: true, stage: "mm", mm: early, n, bytes } satisfies FetchReply, [early.buffer as ArrayBuffer]);
       base = bytes;
-      const s = await readSplines(r.storeUrl, r.manifest, r.viewId, progress);
+      const s = await readSplines(r.storeUrl, r.manifest, r.viewId, progress, (b, got) => {
+        const m2 = mm.slice();
+        (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: true, stage: "base", mm: m2, n, bytes: bytes + got, splines: b } satisfies FetchReply,
+          [m2.buffer as ArrayBuffer, b.knots.buffer as ArrayBuffer, b.index.buffer as ArrayBuffer]);
+      });
       splines = s.splines;
       total += s.bytes;
       transfer.push(splines.knots.buffer as ArrayBuffer, splines.index.buffer as ArrayBuffer);

@@ -13,6 +13,7 @@
 mod antipode;
 pub mod brick;
 pub mod cast;
+pub mod layers;
 mod ls;
 pub(crate) mod mm;
 mod rls;
