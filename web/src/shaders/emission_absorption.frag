@@ -81,6 +81,6 @@ bool segment(vec2 a, vec2 b) {
       sa = sb;
     }
   }
-  return g_tr >= 1e-5;
+  return g_tr >= 1.0 / 4096.0; // OPAQUE_T of render/emission_absorption/mod.rs
 }
 vec4 finish() { return vec4(g_c, 1.0 - g_tr); }

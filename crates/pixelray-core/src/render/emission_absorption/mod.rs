@@ -14,7 +14,11 @@ use crate::tf::levels::{exp_neg, length_bits, length_code, level_of, pair, windo
 use crate::tf::preint::{integrate_segment, LevelEntries, PreIntegrated2d};
 use crate::tf::{RangeMaxTable, TfTable};
 
-const OPAQUE_T: f64 = 1e-5;
+/// A ray ends once its transmittance falls below this: what lies behind adds at most 2^-12 of
+/// full intensity to any channel (0.06/255), unseen in an 8-bit image, and a CT ray through
+/// bone skips its last few dozen knots (about a sixth of emission–absorption's time on
+/// lidc_chest_ct at 1024², `render_profile`). The shader stops at the same transmittance.
+const OPAQUE_T: f64 = 1.0 / 4096.0;
 
 /// A segment longer than `SPLIT_X` reference lengths whose optical depth is above `SPLIT_TAU`
 /// is composited as [`pieces`] equal parts, their inner ends at the levels between the two

@@ -104,7 +104,7 @@ fn lanes_match_one_by_one(simd: Simd) {
                 let mut alone = Pre::new(&pre, true, Simd::Scalar);
                 alone.run_levels(k, lv);
                 let want = alone.finish();
-                opaque += (want[3] > 1.0 - 1e-5) as usize;
+                opaque += (want[3] > 1.0 - OPAQUE_T as f32) as usize;
                 long += (k.len() > 2 * ROUND) as usize;
                 assert_eq!(
                     got[j].map(f32::to_bits),
