@@ -96,3 +96,63 @@ def test_the_throttle_paces_bodies_at_the_given_bandwidth_and_latency(stores):
     dt = time.perf_counter() - t0
     assert r.content == shard.read_bytes()
     assert dt >= 0.05 + len(r.content) / 1e6 * 0.9
+
+
+def test_the_server_outlives_clients_that_hang_up_and_a_restart_takes_the_same_port(stores):
+    """A client that sends a request and closes its socket before reading (or resets it) must
+    not end `pixelray serve` (SIGPIPE); nor may more idle connections than its descriptor limit
+    allowed when it started (1,024 here); and once stopped, the server starts again at once on
+    the same port although its connections linger (the pre-check bind reuses the address)."""
+    import resource
+    import socket
+    import struct
+    from urllib.parse import urlparse
+
+    srv = Served(stores)
+    with srv as url:
+        host, port = urlparse(url).hostname, urlparse(url).port
+        for i, path in enumerate(("/api/datasets", "/api/presets", "/api/datasets/a", "/") * 75):
+            s = socket.create_connection((host, port))
+            if i % 2:
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))  # a reset
+            s.sendall(f"GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n".encode())
+            s.close()
+            assert srv.proc.poll() is None, f"the server ended ({srv.proc.returncode}) after {i + 1} clients hung up"
+        assert json.loads(urllib.request.urlopen(url + "api/datasets", timeout=10).read())[0]["name"] == "a"
+        # Answers the server closes first (HTTP/1.0): their connections linger on its port.
+        for _ in range(20):
+            with socket.create_connection((host, port)) as s:
+                s.sendall(b"GET /api/presets HTTP/1.0\r\n\r\n")
+                while s.recv(65536):
+                    pass
+    assert srv.proc.returncode == 0 and "Traceback" not in srv.err, srv.err
+    # This process may hold more sockets than the server started with (its soft limit is raised
+    # to the hard one); the server starts with 1,024, or half the hard limit where that is less.
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    cap = 1 << 20 if hard == resource.RLIM_INFINITY else hard
+    resource.setrlimit(resource.RLIMIT_NOFILE, (min(cap, 8192), hard))
+    low = min(1024, min(cap, 8192) // 2)
+
+    def low_limit():
+        resource.setrlimit(resource.RLIMIT_NOFILE, (low, resource.getrlimit(resource.RLIMIT_NOFILE)[1]))
+    r = subprocess.Popen([*srv.args, "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=low_limit)
+    try:
+        line = r.stdout.readline()
+        assert f":{port}/" in line, (line, r.stderr.read() if r.poll() is not None else "")
+        for _ in range(100):
+            try:
+                urllib.request.urlopen(url + "api/datasets", timeout=2)
+                break
+            except OSError:
+                time.sleep(0.05)
+        idle = [socket.create_connection((host, port)) for _ in range(low + 76)]
+        try:
+            assert json.loads(urllib.request.urlopen(url + "api/datasets", timeout=10).read())[0]["name"] == "a"
+        finally:
+            for s in idle:
+                s.close()
+        assert r.poll() is None
+    finally:
+        r.send_signal(2)
+        out, err = r.communicate(timeout=20)
+    assert r.returncode == 0 and "Traceback" not in err, err

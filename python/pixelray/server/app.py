@@ -296,6 +296,27 @@ class Served:
         self.out, self.err = self.proc.communicate(timeout=20)
 
 
+def _survive_clients() -> None:
+    """A server outlives its clients: a write to a client that hung up is an error of that
+    connection (EPIPE), not SIGPIPE ending the process (the CLI restores SIGPIPE's default
+    for its other commands), and idle connections may use every descriptor the system allows."""
+    import threading
+
+    if hasattr(signal, "SIGPIPE") and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGPIPE, signal.SIG_IGN)
+    try:
+        import resource
+    except ImportError:  # not on Windows
+        return
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    want = hard if hard != resource.RLIM_INFINITY else max(soft, 65536)
+    if soft != resource.RLIM_INFINITY and soft < want:
+        try:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (want, hard))
+        except (ValueError, OSError):
+            pass
+
+
 def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000, throttle: tuple[float, float] | None = None,
           volumes: dict[str, str | None] | None = None, compute_workers: int | None = None) -> int:
     """Serve the stores at `root`. `volumes` maps store names to their source volumes (None:
@@ -317,7 +338,10 @@ def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000,
     for od in ondemand.values():
         threading.Thread(target=od.warm, name="pixelray-warm", daemon=True).start()
     app = create_app(root, throttle=throttle, ondemand=ondemand)
+    _survive_clients()
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        # As uvicorn binds: a port whose last connections still linger (TIME_WAIT) is free.
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((host, port))
         except OSError as e:
