@@ -35,6 +35,10 @@ def test_build_info_render(blob_npy, tmp_path, capsys):
     (["build", "{missing}", "--out", "{tmp}/x"], "no such file"),
     (["build", "{bad}", "--out", "{tmp}/x"], "truncated"),
     (["build", "{npy}", "--out", "{tmp}/x", "--level", "11"], "level"),
+    # Spacings whose depths overflow f32 (the core panicked, or spun on 1e300) or that differ by 10^6.
+    (["build", "{npy}", "--out", "{tmp}/x", "--spacing", "1e40,1e40,1e40"], "must lie in"),
+    (["build", "{npy}", "--out", "{tmp}/x", "--spacing", "1e300,1e300,1e300"], "must lie in"),
+    (["build", "{npy}", "--out", "{tmp}/x", "--spacing", "1,1,1e6"], "differs by more than"),
     (["info", "{tmp}"], "not a store"),
     (["render", "{store}", "--view", "99", "--mode", "mip", "--out", "{tmp}/a.png"], "has no view 99"),
     (["render", "{store}", "--view", "0", "--mode", "xray", "--out", "{tmp}/a.png"], "unknown mode"),

@@ -51,6 +51,12 @@ def test_store_files_are_served_with_range_etag_and_immutable_cache(stores):
     assert part.status_code == 206 and part.content == whole.content[2:10]
     assert part.headers["content-range"] == f"bytes 2-9/{len(whole.content)}"
     assert c.get("/stores/a/zarr.json", headers={"If-None-Match": etag}).status_code == 304
+    # A Range header that is no valid byte-range set is ignored: the whole file (RFC 9110 §14.2).
+    for bad in ("bytes=5-2", "bytes=x-3", "bytes=", "lines=1-2", "bytes=-", "bytes=1-2,7-3"):
+        r = c.get("/stores/a/zarr.json", headers={"Range": bad})
+        assert r.status_code == 200 and r.content == whole.content, bad
+    multi = c.get("/stores/a/zarr.json", headers={"Range": "bytes=0-1, 4-5"})
+    assert multi.status_code == 206
     # A sharded chunk file reads back exactly.
     shard = next((stores / "a" / "views").glob("*/mm/c/0/0/0"))
     rel = shard.relative_to(stores / "a").as_posix()
@@ -156,3 +162,18 @@ def test_the_server_outlives_clients_that_hang_up_and_a_restart_takes_the_same_p
         r.send_signal(2)
         out, err = r.communicate(timeout=20)
     assert r.returncode == 0 and "Traceback" not in err, err
+
+
+def test_a_store_whose_metadata_is_gone_is_a_clear_404(tmp_path):
+    """A store's root `zarr.json` removed while the server runs: its manifest is a 404 with a
+    message, not 200 with an empty body."""
+    from conftest import blobs
+    import numpy as np
+
+    np.save(tmp_path / "b.npy", blobs())
+    pixelray.build(str(tmp_path / "b.npy"), out=tmp_path / "st" / "a", level=0, image_px=16, tile_px=8, progress=False)
+    c = TestClient(create_app(tmp_path / "st"))
+    assert c.get("/api/datasets/a").status_code == 200
+    (tmp_path / "st" / "a" / "zarr.json").unlink()
+    r = c.get("/api/datasets/a")
+    assert r.status_code == 404 and "zarr.json" in r.json()["error"]

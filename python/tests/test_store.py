@@ -503,3 +503,21 @@ def test_a_view_holds_its_splines_in_a_base_and_a_refinement_layer(blob_npy, tmp
     # A format-3 store still reads, and builds into it are refused as another format.
     with pytest.raises(pixelray.PixelrayError, match="format 3"):
         small_build(blob_npy, p3, level=0, image_px=48)
+
+
+def test_a_store_s_files_all_have_the_mode_a_plain_write_gives(blob_npy, tmp_path):
+    """The atomically written files (root and views `zarr.json`, rendered PNGs) are readable by
+    others as every other file of the store is, not mkstemp's 0600."""
+    import stat
+    import subprocess
+    import sys
+
+    p = small_build(blob_npy, tmp_path / "s.pri", level=0)
+    modes = {f.relative_to(p).as_posix(): stat.S_IMODE(f.stat().st_mode) for f in p.rglob("*") if f.is_file() and not f.name.startswith(".")}
+    chunk = modes["views/000000/mm/zarr.json"]
+    assert {k: m for k, m in modes.items() if m != chunk} == {}, modes
+    png = tmp_path / "v.png"
+    r = subprocess.run([sys.executable, "-m", "pixelray.cli", "render", str(p), "--view", "0", "--mode", "mip", "--tf", "ct_bone", "--out", str(png)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert stat.S_IMODE(png.stat().st_mode) == chunk

@@ -50,6 +50,21 @@ def _store_meta(path: Path) -> dict | None:
     return meta if isinstance(meta, dict) and meta.get("format") else None
 
 
+def _valid_range(value: str) -> bool:
+    """Whether `value` is a syntactically valid byte-range set (`bytes=a-b, a-, -n`, each
+    first ≤ last): only such a header is answered as a range."""
+    unit, _, specs = value.partition("=")
+    if unit.strip().lower() != "bytes" or not specs.strip():
+        return False
+    for spec in specs.split(","):
+        first, dash, last = spec.strip().partition("-")
+        if not dash or not (first.isdigit() or last.isdigit()) or (first and not first.isdigit()) or (last and not last.isdigit()):
+            return False
+        if first and last and int(first) > int(last):
+            return False
+    return True
+
+
 def find_stores(root: str | os.PathLike) -> dict[str, Path]:
     """Name → path of the stores at `root`: `root` itself, or its immediate sub-directories."""
     root = Path(root)
@@ -160,7 +175,10 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         name = request.path_params["name"]
         if name not in stores:
             raise HTTPException(404, f"no dataset named {name!r}")
-        meta = dict(_store_meta(stores[name]) or {})
+        found = _store_meta(stores[name])
+        if found is None:
+            return _error(404, f"dataset {name!r} has no readable store metadata (its zarr.json is missing or damaged).")
+        meta = dict(found)
         meta["ondemand"] = {"enabled": name in ondemand, "views": read_ondemand(stores[name])}
         return JSONResponse(meta, headers={"Cache-Control": "no-cache"})
 
@@ -217,6 +235,10 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         # The on-demand listing grows while the server runs; the views in it never change.
         listing = request.path_params["path"] == "ondemand/zarr.json"
         headers = {"Cache-Control": IMMUTABLE if complete and not listing else "no-cache"}
+        rng = request.headers.get("range")
+        if rng is not None and not _valid_range(rng):
+            # A Range header that is not a valid byte-range set is ignored (RFC 9110 §14.2): the whole file.
+            request.scope["headers"] = [(k, v) for k, v in request.scope["headers"] if k.lower() != b"range"]
         resp = FileResponse(p, headers=headers, stat_result=os.stat(p),
                             media_type="application/json" if p.name == "zarr.json" else "application/octet-stream")
         tags = [t.strip() for t in request.headers.get("if-none-match", "").split(",")]

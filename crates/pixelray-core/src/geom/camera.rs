@@ -12,6 +12,11 @@
 use super::{add, cross, dot, normalize, scale, sub, Vec3};
 use crate::{Error, Result};
 
+/// The spacings a volume may have (world units per grid step).
+pub const SPACING_RANGE: (f64, f64) = (1e-12, 1e12);
+/// The most one axis's spacing may exceed another's.
+pub const MAX_ANISOTROPY: f64 = 1e4;
+
 /// The axis-aligned box of a volume in world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VolumeBox {
@@ -28,6 +33,20 @@ impl VolumeBox {
         }
         if spacing.iter().any(|&s| !(s.is_finite() && s > 0.0)) {
             return Err(Error::InvalidVolume(format!("spacing {spacing:?} must be finite and positive")));
+        }
+        // Depths are f32 along rays stepped by a fraction of the finest spacing: a spacing out
+        // of this range overflows them, and a ratio past MAX_ANISOTROPY makes billions of steps.
+        if spacing.iter().any(|&s| !(SPACING_RANGE.0..=SPACING_RANGE.1).contains(&s)) {
+            return Err(Error::InvalidVolume(format!(
+                "spacing {spacing:?} must lie in [{:e}, {:e}] world units",
+                SPACING_RANGE.0, SPACING_RANGE.1
+            )));
+        }
+        let (lo, hi) = spacing.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &s| (a.min(s), b.max(s)));
+        if hi / lo > MAX_ANISOTROPY {
+            return Err(Error::InvalidVolume(format!(
+                "spacing {spacing:?} differs by more than {MAX_ANISOTROPY:e} times between axes"
+            )));
         }
         let b = VolumeBox { dims, spacing };
         if b.radius() <= 0.0 {
@@ -179,6 +198,11 @@ mod tests {
         assert!(VolumeBox::new([0, 2, 2], [1.0; 3]).is_err());
         assert!(VolumeBox::new([1, 1, 1], [1.0; 3]).is_err());
         assert!(VolumeBox::new([2, 2, 2], [1.0, f64::NAN, 1.0]).is_err());
+        // Spacings whose depths overflow f32, or whose rays would take billions of steps.
+        assert!(VolumeBox::new([2, 2, 2], [1e40; 3]).is_err());
+        assert!(VolumeBox::new([2, 2, 2], [1e-40; 3]).is_err());
+        assert!(VolumeBox::new([2, 2, 2], [1.0, 1.0, 2e4]).is_err());
+        assert!(VolumeBox::new([2, 2, 2], [1e6, 1e6, 2e6]).is_ok() && VolumeBox::new([2, 2, 2], [0.01, 0.01, 50.0]).is_ok());
         let b = VolumeBox::new([2, 2, 2], [1.0; 3]).unwrap();
         assert!(ViewCamera::new(b, [0.0; 3], None, 8).is_err());
         assert!(ViewCamera::new(b, [1.0, 0.0, 0.0], Some([2.0, 0.0, 0.0]), 8).is_err());
