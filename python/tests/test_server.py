@@ -177,3 +177,38 @@ def test_a_store_whose_metadata_is_gone_is_a_clear_404(tmp_path):
     (tmp_path / "st" / "a" / "zarr.json").unlink()
     r = c.get("/api/datasets/a")
     assert r.status_code == 404 and "zarr.json" in r.json()["error"]
+
+
+def test_a_link_inside_a_store_to_its_hidden_files_is_404(tmp_path):
+    """Symlinks inside a store that lead to its build lock, partial views or source record are
+    refused as the hidden files themselves are; one to a visible file of the store is served."""
+    from conftest import blobs
+    import numpy as np
+
+    np.save(tmp_path / "b.npy", blobs())
+    st = tmp_path / "st" / "a"
+    pixelray.build(str(tmp_path / "b.npy"), out=st, level=0, image_px=16, tile_px=8, progress=False)
+    (st / ".partial").mkdir(exist_ok=True)
+    (st / ".partial" / "x").write_text("half a view")
+    (st / ".build.lock").touch()
+    for name, target in (("lock", ".build.lock"), ("part", ".partial/x"), ("src", ".source.json"), ("ok", "zarr.json")):
+        (st / "views" / name).symlink_to(st / target)
+    c = TestClient(create_app(tmp_path / "st"))
+    for name in ("lock", "part", "src"):
+        assert c.get(f"/stores/a/views/{name}").status_code == 404, name
+    assert c.get("/stores/a/views/ok").content == (st / "zarr.json").read_bytes()
+
+
+def test_a_loopback_server_answers_only_loopback_host_names(stores):
+    """DNS rebinding: bound to loopback, `pixelray serve` refuses a request whose Host is
+    another name (400) and answers localhost and 127.0.0.1."""
+    srv = Served(stores)
+    with srv as url:
+        port = url.rstrip("/").rsplit(":", 1)[1]
+        for host, ok in ((f"localhost:{port}", True), (f"127.0.0.1:{port}", True), (f"evil.example:{port}", False), ("evil.example", False)):
+            req = urllib.request.Request(url + "api/datasets", headers={"Host": host})
+            try:
+                code = urllib.request.urlopen(req, timeout=10).status
+            except urllib.error.HTTPError as e:
+                code = e.code
+            assert (code == 200) == ok and (ok or code == 400), (host, code)

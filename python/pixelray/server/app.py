@@ -109,9 +109,12 @@ def _safe_file(base: Path, rel: str) -> Path:
         raise HTTPException(404)
     try:
         p = (base / rel).resolve(strict=True)
+        root = base.resolve(strict=True)
     except (OSError, RuntimeError):
         raise HTTPException(404)
-    if base not in p.parents or not p.is_file():
+    # Where a link inside the store leads counts: never to a hidden file (the build lock,
+    # partial views, the source record).
+    if root not in p.parents or not p.is_file() or any(q.startswith(".") for q in p.relative_to(root).parts):
         raise HTTPException(404)
     return p
 
@@ -159,9 +162,10 @@ class Throttle:
 
 
 def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttle: tuple[float, float] | None = None,
-               ondemand: dict[str, OnDemand] | None = None):
+               ondemand: dict[str, OnDemand] | None = None, allowed_hosts: list[str] | None = None):
     """The server's ASGI app for the stores at `root`; `ondemand` maps a store's name to the
-    `OnDemand` that computes its view samples on request (none: off for every store)."""
+    `OnDemand` that computes its view samples on request (none: off for every store);
+    `allowed_hosts`: the `Host` names it answers (others get 400; None: any)."""
     stores = find_stores(root)
     dist = web_dist or WEB_DIST
     ondemand = ondemand or {}
@@ -267,7 +271,10 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
     for extra in ("harness.html",):
         if (dist / extra).is_file():
             routes.append(Route(f"/{extra}", lambda request, f=dist / extra: FileResponse(f, headers={"Cache-Control": "no-cache"})))
-    app = Starlette(routes=routes)
+    from starlette.middleware import Middleware
+    from starlette.middleware.trustedhost import TrustedHostMiddleware
+
+    app = Starlette(routes=routes, middleware=[Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)] if allowed_hosts else [])
     return Throttle(app, mbit_s=throttle[0], latency_ms=throttle[1]) if throttle else app
 
 
@@ -359,7 +366,11 @@ def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000,
         raise
     for od in ondemand.values():
         threading.Thread(target=od.warm, name="pixelray-warm", daemon=True).start()
-    app = create_app(root, throttle=throttle, ondemand=ondemand)
+    # Bound to loopback, the server answers only loopback names: a page of another site whose
+    # name a DNS rebinding points at 127.0.0.1 cannot read it.
+    loopback = host in ("127.0.0.1", "localhost", "::1") or host.startswith("127.")
+    app = create_app(root, throttle=throttle, ondemand=ondemand,
+                     allowed_hosts=["localhost", "127.0.0.1", "[::1]", host if ":" not in host else f"[{host}]"] if loopback else None)
     _survive_clients()
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
         # As uvicorn binds: a port whose last connections still linger (TIME_WAIT) is free.
