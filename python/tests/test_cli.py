@@ -39,6 +39,12 @@ def test_build_info_render(blob_npy, tmp_path, capsys):
     (["build", "{npy}", "--out", "{tmp}/x", "--spacing", "1e40,1e40,1e40"], "must lie in"),
     (["build", "{npy}", "--out", "{tmp}/x", "--spacing", "1e300,1e300,1e300"], "must lie in"),
     (["build", "{npy}", "--out", "{tmp}/x", "--spacing", "1,1,1e6"], "differs by more than"),
+    # Volumes a build made empty or wrong stores of without a word.
+    (["build", "{slice}", "--out", "{tmp}/x"], "at least 2 points along every axis"),
+    (["build", "{line}", "--out", "{tmp}/x"], "at least 2 points along every axis"),
+    (["build", "{npy}", "--out", "{tmp}/x", "--value-range=-1e308,1e308"], "value range"),
+    (["build", "{huge}", "--out", "{tmp}/x"], "wider than a float holds"),
+    (["build", "{frac}", "--out", "{tmp}/x"], "not three integers"),
     (["info", "{tmp}"], "not a store"),
     (["render", "{store}", "--view", "99", "--mode", "mip", "--out", "{tmp}/a.png"], "has no view 99"),
     (["render", "{store}", "--view", "0", "--mode", "xray", "--out", "{tmp}/a.png"], "unknown mode"),
@@ -54,7 +60,15 @@ def test_bad_input_is_one_sentence_and_exit_2(blob_npy, tmp_path, capsys, args, 
     bad.write_bytes(b"\0" * 100)
     tfs = {"tf_unsorted": {"points": [[0.5, 0, 0, 0, 0], [0.1, 1, 1, 1, 1]]},
            "tf_range": {"points": [[0.5, 0, 0, 0, 2.0]]}}
-    fmt = {"missing": tmp_path / "nope.raw", "bad": bad, "npy": blob_npy, "tmp": tmp_path, "store": store}
+    np.save(tmp_path / "slice.npy", np.ones((1, 32, 32), np.float32))
+    np.save(tmp_path / "line.npy", np.ones((32, 1, 1), np.float32))
+    huge = np.zeros((8, 8, 8), np.float64)
+    huge[0, 0, 0], huge[1, 1, 1] = -1e308, 1e308
+    np.save(tmp_path / "huge.npy", huge)
+    (tmp_path / "frac.raw").write_bytes(b"\0" * 32 * 32 * 32)
+    (tmp_path / "frac.json").write_text(json.dumps({"dims": [32.7, 32, 32], "dtype": "uint8"}))
+    fmt = {"missing": tmp_path / "nope.raw", "bad": bad, "npy": blob_npy, "tmp": tmp_path, "store": store, "slice": tmp_path / "slice.npy",
+           "line": tmp_path / "line.npy", "huge": tmp_path / "huge.npy", "frac": tmp_path / "frac.raw"}
     for k, v in tfs.items():
         (tmp_path / f"{k}.json").write_text(json.dumps(v))
         fmt[k] = tmp_path / f"{k}.json"
@@ -71,6 +85,29 @@ def test_bad_input_is_one_sentence_and_exit_2(blob_npy, tmp_path, capsys, args, 
     if "tf_" in " ".join(args):
         assert ".json" in err, "a TF error must name its file"
 
+
+
+def test_a_constant_volume_and_one_whose_outliers_set_the_range_are_warned_of(tmp_path):
+    """Builds that complete with images of one value say why: a constant volume, and a float
+    field whose range one 1e30 point sets (every other value lands in the lowest 1/256)."""
+    def build(src, out):
+        r = subprocess.run([sys.executable, "-m", "pixelray.cli", "build", str(src), "--out", str(out), "--level", "0", "--image-px", "16",
+                            "--epsilon", "0.01", "--no-progress"], capture_output=True, text=True)
+        assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+        return r.stderr
+
+    const = tmp_path / "const.npy"
+    np.save(const, np.full((16, 16, 16), 7.0, np.float32))
+    assert "constant (every value is 7)" in build(const, tmp_path / "c.pri")
+    rng = np.random.default_rng(1)
+    field = rng.random((16, 16, 16)).astype(np.float32)
+    spiked = field.copy()
+    spiked[3, 4, 5] = 1e30
+    np.save(tmp_path / "spike.npy", spiked)
+    np.save(tmp_path / "plain.npy", field)
+    err = build(tmp_path / "spike.npy", tmp_path / "s.pri")
+    assert "all but 1 of its 4096 points lie in 1/256" in err and "--value-range" in err, err
+    assert "warning" not in build(tmp_path / "plain.npy", tmp_path / "p.pri")
 
 
 def test_console_script_runs(tmp_path):

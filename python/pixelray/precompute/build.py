@@ -23,6 +23,7 @@ import math
 import os
 import threading
 import time
+import warnings
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -659,6 +660,8 @@ def build(
     open_args = (src.path, tuple(sorted(getattr(src, "open_kwargs", {}).items())))
     run = _Runner(scheduler, threads, memory_budget_bytes)
     lo, hi = _value_range(src, key, open_args, req, run, progress, stats)
+    if not hi > lo:
+        warnings.warn(f"{src.path}: the volume is constant (every value is {lo:g}): every image shows that one value.")
     h = req.step_vox * min(spacing) if req.sampling == "uniform" else min(spacing)
     t_quantum = h / 8 if req.sampling == "uniform" else h / 64
     calibration = None
@@ -719,6 +722,7 @@ def build(
     total = sum(f.stat().st_size for f in (writer.path / "views").rglob("*") if f.is_file())
     if hist is not None:
         writer.set_histogram([int(v) for v in hist])
+        _warn_if_outliers_set_the_range(src.path, np.asarray(hist), (float(lo), float(hi)))
     # `bytes_per_view`: the store's bytes over every view it serves (a derived antipode costs
     # none); `bytes_per_stored_view`: what one view group holds, and a client downloads.
     writer.finalize({"views": len(views), "stored_views": len(stored), "stored_bytes": int(total),
@@ -818,9 +822,23 @@ def _value_range(src: VolumeSource, key: str, open_args: tuple, req: BuildReques
     finally:
         _SOURCES.pop(key, None)
     lo, hi, bad = min(p[0] for p in parts), max(p[1] for p in parts), sum(p[2] for p in parts)
+    if not np.isfinite(float(hi) - float(lo)):
+        raise PixelrayError(f"{src.path}: its values span [{lo:g}, {hi:g}], wider than a float holds; pass --value-range LO,HI.")
     src.set_range(lo, hi, bad)  # type: ignore[attr-defined]
     stats["seconds"]["range"] = time.perf_counter() - t0
     return lo, hi
+
+
+def _warn_if_outliers_set_the_range(path: str, hist: np.ndarray, value_range: tuple[float, float]) -> None:
+    """Warn where all but a few of the volume's points fall in one bin (1/256) of its value
+    range: a few outliers (one 1e30 in a float field) then set the range, and every image
+    shows the rest as one value."""
+    total, top = int(hist.sum()), int(hist.max(initial=0))
+    rest = total - top
+    if total and 0 < rest <= max(16, total // 100_000):
+        warnings.warn(f"{path}: all but {rest} of its {total} points lie in 1/{hist.size} of its value range "
+                      f"[{value_range[0]:g}, {value_range[1]:g}]: a few outliers set the range and the images show little; "
+                      "pass --value-range LO,HI.")
 
 
 def part_quant(req: BuildRequest, quantisation: dict) -> tuple | None:

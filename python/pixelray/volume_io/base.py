@@ -85,6 +85,9 @@ class ArrayVolume:
             raise PixelrayError(f"{self.path}: the array is empty (shape {shape}).")
         if int(np.prod(shape)) < 2:
             raise PixelrayError(f"{self.path}: a volume of one voxel has no extent.")
+        if min(shape) < 2:
+            raise PixelrayError(f"{self.path}: a volume needs at least 2 points along every axis, this one is {shape[2]}x{shape[1]}x{shape[0]} "
+                                f"(x, y, z): a single slice or line has no cells for a ray to cross.")
         self.shape = shape  # type: ignore[assignment]
         self.dtype = check_dtype(self.path, array.dtype)
         self.spacing = check_spacing(self.path, spacing)

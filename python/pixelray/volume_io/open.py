@@ -49,7 +49,7 @@ def open_volume(
         raise PixelrayError(f"{p}: no such file or folder.")
     if value_range is not None:
         lo, hi = (float(v) for v in value_range)
-        if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+        if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo and np.isfinite(hi - lo)):
             raise PixelrayError(f"{p}: value range {value_range!r} must be two finite numbers, low < high.")
         value_range = (lo, hi)
     try:
@@ -108,10 +108,14 @@ def _open_raw(p: Path, dims, dtype, spacing, endianness) -> ArrayVolume:
     endianness = endianness or meta.get("endianness", "little")
     if dims is None or dtype is None:
         raise PixelrayError(f"{p}: a raw file needs its dimensions and data type (flags, a FILE.json sidecar, or a name like NAME_XxYxZ_uint8.raw).")
+    given = dims
     try:
-        dims = tuple(int(v) for v in dims)
-    except (TypeError, ValueError) as e:
-        raise PixelrayError(f"{p}: dimensions {dims!r} are not three integers.") from e
+        # 32.7 is no dimension (int() would make it 32); 32.0 and "32" are.
+        dims = tuple(int(v) if isinstance(v, (int, np.integer, str)) else int(v) if float(v).is_integer() else None for v in given)
+        if None in dims or any(isinstance(v, bool) for v in given):
+            raise ValueError(given)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise PixelrayError(f"{p}: dimensions {given!r} are not three integers.") from e
     if len(dims) != 3 or min(dims) <= 0:
         raise PixelrayError(f"{p}: dimensions {dims!r} must be three positive integers (x, y, z).")
     if endianness not in ("little", "big"):
