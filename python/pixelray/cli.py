@@ -96,7 +96,7 @@ def _parser() -> argparse.ArgumentParser:
     sv = sub.add_parser("serve", help="serve a store or a directory of stores and the web client")
     sv.add_argument("root", metavar="DIR_OR_STORE")
     sv.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback 127.0.0.1)")
-    sv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    sv.add_argument("--port", type=_port, default=8000, help="port (default 8000)")
     sv.add_argument("--throttle", metavar="MBIT,LATENCY_MS", help="simulate a slow link for benchmarks, e.g. 50,40")
     sv.add_argument("--volume", action="append", nargs="?", const="", metavar="[NAME=]SOURCE",
                     help="compute view samples on demand from this source volume (for the store NAME, or the only one; "
@@ -178,6 +178,16 @@ def _build_scheduler(a):
                                   dashboard_address=":0", silence_logs=logging.ERROR, env={"RAYON_NUM_THREADS": str(threads)}) as cluster, distributed.Client(cluster) as client:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
         yield client, None, None
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port {port} must be 1..65535")
+    return port
 
 
 def _quality(text: str) -> float:

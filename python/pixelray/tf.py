@@ -71,6 +71,8 @@ class TransferFunction:
             raise PixelrayError(f"{source}: 'density_scale' must be a number.")
         if not isinstance(table_size, int) or isinstance(table_size, bool):
             raise PixelrayError(f"{source}: 'table_size' must be an integer.")
+        if not 2 <= table_size <= 65536:
+            raise PixelrayError(f"{source}: 'table_size' {table_size} must be 2..65536.")
         tf = TransferFunction(tuple(out), float(density), table_size, str(tie), str(d.get("name", "custom")))
         return tf._compiled(source)
 

@@ -45,6 +45,13 @@ def test_build_info_render(blob_npy, tmp_path, capsys):
     (["build", "{npy}", "--out", "{tmp}/x", "--value-range=-1e308,1e308"], "value range"),
     (["build", "{huge}", "--out", "{tmp}/x"], "wider than a float holds"),
     (["build", "{frac}", "--out", "{tmp}/x"], "not three integers"),
+    (["build", "{npy}", "--out", "{afile}"], "is not a folder"),
+    # TF files that gave tracebacks: not UTF-8, nested past the parser's depth, table sizes out of range.
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_latin}", "--out", "{tmp}/a.png"], "not UTF-8"),
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_deep}", "--out", "{tmp}/a.png"], "nested too deeply"),
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_neg}", "--out", "{tmp}/a.png"], "table_size' -1 must be"),
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_huge}", "--out", "{tmp}/a.png"], "must be 2..65536"),
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tmp}", "--out", "{tmp}/a.png"], "not a regular file"),
     (["info", "{tmp}"], "not a store"),
     (["render", "{store}", "--view", "99", "--mode", "mip", "--out", "{tmp}/a.png"], "has no view 99"),
     (["render", "{store}", "--view", "0", "--mode", "xray", "--out", "{tmp}/a.png"], "unknown mode"),
@@ -67,7 +74,13 @@ def test_bad_input_is_one_sentence_and_exit_2(blob_npy, tmp_path, capsys, args, 
     np.save(tmp_path / "huge.npy", huge)
     (tmp_path / "frac.raw").write_bytes(b"\0" * 32 * 32 * 32)
     (tmp_path / "frac.json").write_text(json.dumps({"dims": [32.7, 32, 32], "dtype": "uint8"}))
-    fmt = {"missing": tmp_path / "nope.raw", "bad": bad, "npy": blob_npy, "tmp": tmp_path, "store": store, "slice": tmp_path / "slice.npy",
+    (tmp_path / "afile").write_text("not a store")
+    (tmp_path / "tf_latin.json").write_bytes(b'\xff\xfe{"points": []}')
+    (tmp_path / "tf_deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    (tmp_path / "tf_neg.json").write_text('{"points": [[0.5, 1, 1, 1, 1]], "table_size": -1}')
+    (tmp_path / "tf_huge.json").write_text('{"points": [[0.5, 1, 1, 1, 1]], "table_size": 18446744073709551616}')
+    fmt = {"missing": tmp_path / "nope.raw", "bad": bad, "afile": tmp_path / "afile",
+           **{k: tmp_path / f"{k}.json" for k in ("tf_latin", "tf_deep", "tf_neg", "tf_huge")}, "npy": blob_npy, "tmp": tmp_path, "store": store, "slice": tmp_path / "slice.npy",
            "line": tmp_path / "line.npy", "huge": tmp_path / "huge.npy", "frac": tmp_path / "frac.raw"}
     for k, v in tfs.items():
         (tmp_path / f"{k}.json").write_text(json.dumps(v))
@@ -108,6 +121,11 @@ def test_a_constant_volume_and_one_whose_outliers_set_the_range_are_warned_of(tm
     err = build(tmp_path / "spike.npy", tmp_path / "s.pri")
     assert "all but 1 of its 4096 points lie in 1/256" in err and "--value-range" in err, err
     assert "warning" not in build(tmp_path / "plain.npy", tmp_path / "p.pri")
+
+
+def test_serve_refuses_a_port_out_of_range(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pixelray.cli", "serve", str(tmp_path), "--port", "70000"], capture_output=True, text=True)
+    assert r.returncode == 2 and "port 70000 must be 1..65535" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_console_script_runs(tmp_path):

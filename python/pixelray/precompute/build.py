@@ -629,6 +629,8 @@ def build(
     """
     if epsilon is not None and quality_db is not None:
         raise PixelrayError("give a quality target or an epsilon, not both.")
+    if Path(out).exists() and not Path(out).is_dir():
+        raise PixelrayError(f"{out}: exists and is not a folder (the store is a folder; choose another --out).")
     quality = None if epsilon is not None else float(DEFAULT_QUALITY_DB if quality_db is None else quality_db)
     tfs = tuple(str(t) for t in (quality_tfs or PRESETS)) if quality is not None else ()
     req = BuildRequest(int(level), int(image_px), float(epsilon if epsilon is not None else 0.0), str(sampling), float(step_vox), str(simplifier),
