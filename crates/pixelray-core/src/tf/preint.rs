@@ -312,9 +312,17 @@ pub fn integrate_segment_cells(table: &TfTable, s0: f32, s1: f32, l: f64, kmax: 
             c[k] += w * v[k] as f64;
         }
         tr *= 1.0 - alpha;
+        if tr < OPAQUE_TR {
+            // What is left could add at most `tr` to a channel: nothing a pixel shows.
+            break;
+        }
     }
     (c, tr)
 }
+
+/// The transmittance below which [`integrate_segment_cells`] stops: past it, a segment of any
+/// density costs as many substeps as it takes to become opaque, not [`MAX_SUBSTEPS`].
+const OPAQUE_TR: f64 = 1e-12;
 
 /// The 2D pre-integrated emission–absorption table.
 #[derive(Debug, Clone)]
@@ -638,9 +646,26 @@ impl Piece {
 /// The substeps per table cell of diagonal `k ≥ 1` (see [`PreIntegrated2d::new`]): enough that
 /// none has an optical depth above [`MAX_OPTICAL_DEPTH`] at the TF's largest extinction
 /// `kappa`, for a segment of length `l`.
+///
+/// Above [`EXACT_CELL_SUBSTEPS`] the count is rounded up to a power of two and capped at
+/// [`MAX_CELL_SUBSTEPS`]: an extreme density would otherwise cache `(m − 1) · r` samples for
+/// each of up to `m` distinct `r` (gigabytes at `density_scale` 1e6). The cap keeps well over
+/// sixty substeps per entry of a 4096-entry TF table in each cell, so a substep's alpha
+/// still follows the table; the rounding leaves a few distinct counts, so the cache stays
+/// below `(m − 1) · (EXACT_CELL_SUBSTEPS · H(m) + 2 · MAX_CELL_SUBSTEPS)` samples (~25 MB).
 fn substeps(kappa: f64, l: f64, k: usize) -> usize {
-    ((kappa * l / (MAX_OPTICAL_DEPTH * k as f64)).ceil().max(1.0) as usize).min((MAX_SUBSTEPS as usize / k).max(1))
+    let r = ((kappa * l / (MAX_OPTICAL_DEPTH * k as f64)).ceil().max(1.0) as usize).min((MAX_SUBSTEPS as usize / k).max(1));
+    if r <= EXACT_CELL_SUBSTEPS {
+        r
+    } else {
+        r.next_power_of_two().min(MAX_CELL_SUBSTEPS)
+    }
 }
+
+/// Substeps per table cell kept exactly as the optical-depth bound asks (see [`substeps`]).
+const EXACT_CELL_SUBSTEPS: usize = 256;
+/// The most substeps per table cell (see [`substeps`]).
+const MAX_CELL_SUBSTEPS: usize = 1024;
 
 /// The TF table's samples at the midpoints of the substeps of every diagonal (`r` per cell of
 /// `m` levels, for each `r` the diagonals `1 .. m` have): diagonals of one `r` share them.
