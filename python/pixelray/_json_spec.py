@@ -15,7 +15,7 @@ def read_spec(spec: str, presets: dict[str, Callable[[], Any]], what: str) -> tu
         return presets[spec](), f"preset {spec}"
     p = Path(spec)
     if not p.exists():
-        raise PixelrayError(f"{p}: no such {what} file (or preset; presets are {', '.join(presets)}).")
+        raise PixelrayError(f"{p}: no such {what} file" + (f" (or preset; presets are {', '.join(presets)})." if presets else "."))
     # A FIFO or a device would block or never end: only a regular file of sane size is read.
     if not p.is_file():
         raise PixelrayError(f"{p}: not a regular file (a {what} is a JSON file).")

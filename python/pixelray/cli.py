@@ -12,11 +12,12 @@ import logging
 import os
 import signal
 import sys
+import traceback
 import warnings
 
 import numpy as np
 
-from .errors import PixelrayError
+from .errors import PixelrayError, one_line
 from .offsample import DEFAULT_BLEND, DEFAULT_SLABS, METHODS
 from .registry import BUILD, DEFAULT_QUALITY_DB, INTEGRATORS, MODES, RENDER, SAMPLINGS, SIMPLIFIERS, TF_FORMS
 from .tf import PRESETS as TF_PRESETS
@@ -56,6 +57,7 @@ def _volume_args(p: argparse.ArgumentParser) -> None:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pixelray", description="Build and render Pixel Ray Image stores.")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    p.add_argument("--debug", action="store_true", help="on an internal error, print its Python traceback")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     b = sub.add_parser("build", help="build the view samples of a volume into a store")
@@ -92,6 +94,11 @@ def _parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser("info", help="describe a store")
     i.add_argument("store")
+
+    vf = sub.add_parser("verify", help="check every view of a store (checksums, shapes, knot counts, the view table); --repair sets damaged views aside")
+    vf.add_argument("store")
+    vf.add_argument("--repair", action="store_true", help="move damaged views into STORE/.damaged/ so that running the build again recomputes them")
+    vf.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     sv = sub.add_parser("serve", help="serve a store or a directory of stores and the web client")
     sv.add_argument("root", metavar="DIR_OR_STORE")
@@ -168,6 +175,10 @@ def _build_scheduler(a):
             client = distributed.Client(a.scheduler, timeout="10s")
         except (OSError, TimeoutError) as e:
             raise PixelrayError(f"--scheduler {a.scheduler}: no Dask scheduler answers there ({e}).")
+        except MemoryError:
+            raise PixelrayError(f"--scheduler {a.scheduler}: what answers there is not a Dask scheduler (it sent a message of absurd size).")
+        except Exception as e:  # noqa: BLE001 - distributed's failures to reach or speak to a scheduler vary in type
+            raise PixelrayError(f"--scheduler {a.scheduler}: cannot connect to a Dask scheduler there ({one_line(e)}).")
         with client:
             print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
             yield client, None, None
@@ -219,6 +230,7 @@ def _cmd_build(a) -> int:
 
 def _cmd_info(a) -> int:
     from .store import open_store
+    from .store.writer import VIEW_ARRAYS
 
     st = open_store(a.store)
     b, v, q = st.build_params, st.volume, st.quant
@@ -239,6 +251,19 @@ def _cmd_info(a) -> int:
     if not st.views:
         return 0
     own = [vw for vw in st.views if vw.antipode_of is None]
+    damaged = []
+    for vw in own:
+        try:
+            vw._checked(VIEW_ARRAYS[st.version])
+        except PixelrayError as e:
+            damaged.append((vw.id, e))
+    if damaged:
+        print(f"DAMAGED      {len(damaged)} views fail the structural check (first: view {damaged[0][0]}: {damaged[0][1]})")
+        print(f"             run `pixelray verify {st.path}` for the whole list")
+        own = [vw for vw in own if vw.id not in {d[0] for d in damaged}]
+        if not own:
+            return 3
+    sound = [vw for vw in st.views if vw.stored_id not in {d[0] for d in damaged}]
     sizes = [sum(vw.stored_bytes().values()) for vw in own]
     mm = [vw.stored_bytes().get("mm", 0) for vw in own]
     print(f"bytes/view   mean {np.mean(sizes):,.0f}  min {min(sizes):,}  max {max(sizes):,}  total {sum(sizes):,}"
@@ -250,16 +275,50 @@ def _cmd_info(a) -> int:
         print(f"base layer   epsilon {b.get('base_epsilon', 0):g}  {share:,.0f} bytes/view with the MM-PRI"
               f" ({share / max(1.0, float(np.mean(sizes))):.0%} of a view: what a client shows first)")
     layers = ("ls_counts", "ls_refine_counts") if st.version >= 4 else ("ls_counts",)
-    counts = np.concatenate([sum(vw._group[a][...].astype(np.int64) for a in layers).ravel() for vw in st.views[: min(len(st.views), 12)]])
+    counts = np.concatenate([sum(vw._group[a][...].astype(np.int64) for a in layers).ravel() for vw in sound[:12]])
     hit = counts[counts > 0]
     if hit.size:
         edges = [1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 1 << 30]
         hist, _ = np.histogram(hit, bins=edges)
-        print(f"knots/pixel  mean {hit.mean():.1f} over rays that hit (first {min(len(st.views), 12)} views)")
+        print(f"knots/pixel  mean {hit.mean():.1f} over rays that hit (first {min(len(sound), 12)} views)")
         for lo, hi, n in zip(edges[:-1], edges[1:], hist):
             if n:
                 label = f"{lo}-{hi - 1}" if hi < (1 << 30) else f"{lo}+"
                 print(f"  {label:>9}  {'#' * max(1, int(40 * n / hist.max()))} {n}")
+    return 3 if damaged else 0
+
+
+def _cmd_verify(a) -> int:
+    from .store.verify import repair, verify_store
+    from .store.writer import read_source
+
+    progress = None
+    with contextlib.ExitStack() as stack:
+        if not a.no_progress and sys.stderr.isatty():
+            from rich.progress import Progress
+
+            bar = stack.enter_context(Progress(transient=True))
+            task = bar.add_task("verifying views", total=None)
+
+            def progress(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+        rep = verify_store(a.store, progress)
+    for line in rep.lines():
+        print(line)
+    damaged = sorted(k for k in rep.damage if isinstance(k, int))
+    print(f"{rep.path}: {rep.checked} views checked, {len(damaged)} damaged"
+          + (f", {len(rep.missing)} {'missing' if rep.complete else 'not built yet'}" if rep.missing else "")
+          + (f", {rep.unlisted} without a manifest (built by an older pixelray: decoded, not listed)" if rep.unlisted else "")
+          + (": no damage found." if rep.ok else "."))
+    if rep.ok:
+        return 0
+    if not a.repair:
+        print(f"Run `pixelray verify {rep.path} --repair`, then the store's build command again, to rebuild what is damaged or missing.")
+        return 3
+    views, others = repair(rep)
+    src = (read_source(rep.path) or {}).get("path", "SOURCE")
+    print(f"set aside in {rep.path}/.damaged/: {len(views)} views" + (f" and {', '.join(others)}" if others else "")
+          + f". Run its build again to recompute them: pixelray build {src} --out {rep.path} (with the options it was built with).")
     return 0
 
 
@@ -333,13 +392,23 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("default")
     warnings.formatwarning = lambda msg, cat, *args, **kw: f"pixelray: warning: {msg}\n"
     try:
-        return {"build": _cmd_build, "info": _cmd_info, "render": _cmd_render, "serve": _cmd_serve}[a.cmd](a)
+        return {"build": _cmd_build, "info": _cmd_info, "render": _cmd_render, "serve": _cmd_serve, "verify": _cmd_verify}[a.cmd](a)
     except PixelrayError as e:
         print(f"pixelray: error: {e}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:
         print("pixelray: interrupted; run the same command again to resume.", file=sys.stderr)
         return 130
+    except MemoryError:
+        print("pixelray: error: out of memory (try a smaller --image-px, fewer --workers or a --memory-limit).", file=sys.stderr)
+        return 2
+    except Exception as e:  # noqa: BLE001 - the one boundary for bugs: a sentence, the traceback only under --debug
+        if a.debug:
+            traceback.print_exc()
+        print(f"pixelray: internal error: {type(e).__name__}: {e}\n"
+              f"This is a bug in pixelray; please report it with the command{'' if a.debug else ' and the output of the same command with --debug'}.",
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -34,3 +34,9 @@ class InvalidTransferFunctionError(CoreError):
 
 class InvalidPriError(CoreError):
     """A PRI's arrays disagree (counts, knots, image or tile sizes)."""
+
+
+def one_line(e: BaseException) -> str:
+    """A library exception's message on one line, without a trailing full stop (its type's
+    name when it has none), to end a sentence of ours."""
+    return " ".join(str(e).split()).rstrip(".") or type(e).__name__

@@ -229,6 +229,14 @@ def test_a_corrupt_chunk_is_a_readable_message_on_the_page(browser_run):
     assert msg and ("checksum" in msg or "corrupt" in msg), msg
 
 
+def test_a_listed_chunk_that_is_missing_is_refused_not_drawn_as_fill_value(browser_run):
+    """The view's manifest lists its MM-PRI chunk; answered 404, the page says the store is
+    damaged (zarrita alone would read the chunk as zeros and draw a black view)."""
+    res, _, _ = browser_run
+    msg = res["e2e"]["missing_error"]
+    assert msg and "mm/c/0/0/0 is missing" in msg and "damaged" in msg, msg
+
+
 @pytest.fixture(scope="module")
 def ondemand_run(tmp_path_factory):
     """A level-0 store served with --volume (its recorded source), driven by the on-demand

@@ -253,6 +253,15 @@ try {
   results.e2e.corrupt_error = await bad.evaluate(() => document.body.dataset.error ?? null);
   results.e2e.corrupt_error_visible = await bad.evaluate(() => getComputedStyle(document.getElementById("error")).display !== "none");
   await bad.close();
+
+  // A chunk its view's manifest lists, answered 404 (a proxy or an object store in front of a
+  // damaged store): the page refuses the view instead of drawing fill value.
+  const gone = await browser.newPage();
+  await gone.route("**/stores/blobs/views/*/mm/c/0/0/0", (route) => route.fulfill({ status: 404, body: "" }));
+  await gone.goto(new URL("#dataset=blobs&mode=mip", url).href);
+  await gone.waitForFunction(() => document.body.dataset.error !== undefined || document.body.dataset.view !== undefined, null, { timeout: 60000 });
+  results.e2e.missing_error = await gone.evaluate(() => document.body.dataset.error ?? null);
+  await gone.close();
 } catch (e) {
   if (!e.done) throw e;
 } finally {

@@ -38,6 +38,7 @@ from .quality import DEFAULT_QUALITY_DB
 from ..errors import PixelrayError
 from ..registry import BUILD, SAMPLINGS, SIMPLIFIERS
 from ..store.format import Quantiser, pair_antipodes
+from ..store.verify import damaged_views, set_aside, set_aside_ortho3
 from ..store.writer import StoreWriter, ortho3_codes
 from ..tf import PRESETS, TransferFunction
 from ..volume_io import Box, VolumeSource, open_volume
@@ -567,6 +568,18 @@ def _sum_stats(stats: list) -> dict:
     return out
 
 
+def view_table(dims, spacing, base: str, level: int, image_px: int, antipodes: bool) -> tuple[list[dict], float]:
+    """The store's view table (`{id, level, direction, up[, antipode_of]}` per view sample of
+    the geodesic sphere up to `level`) and the cameras' depth (the bounding sphere's diameter)."""
+    cams = [(i, lv, _core.camera(list(dims), list(spacing), [-float(c) for c in v], None, image_px))
+            for i, (v, lv) in enumerate(zip(*_core.view_sphere(base, level)[:2]))]
+    views = [{"id": i, "level": int(lv), "direction": [round(c, 12) for c in cam["direction"]], "up": [round(c, 12) for c in cam["up"]]}
+             for i, lv, cam in cams]
+    if antipodes:
+        pair_antipodes(views)
+    return views, 2 * cams[0][2]["radius"]
+
+
 def build(
     source: VolumeSource | str | os.PathLike,
     *,
@@ -673,16 +686,10 @@ def build(
     if req.base_epsilon is None:
         req = replace(req, base_epsilon=base_epsilon_for(req.epsilon))
     try:
-        cams = [(i, lv, _core.camera(dims, list(spacing), [-float(c) for c in v], None, req.image_px))
-                for i, (v, lv) in enumerate(zip(*_core.view_sphere(req.base, req.level)[:2]))]
+        views, depth = view_table(dims, spacing, req.base, req.level, req.image_px, req.antipodes)
     except ValueError as e:
         raise PixelrayError(f"{src.path}: {e}.") from e
     spacing_deg = _core.view_sphere(req.base, req.level)[2]
-    views = [{"id": i, "level": int(lv), "direction": [round(c, 12) for c in cam["direction"]], "up": [round(c, 12) for c in cam["up"]]}
-             for i, lv, cam in cams]
-    if req.antipodes:
-        pair_antipodes(views)
-    depth = 2 * cams[0][2]["radius"]
     t_dtype = "<u2" if depth / t_quantum < 65000 else "<u4"
     meta = {
         "volume": {"source": Path(src.path).name, "dims": dims, "spacing": list(spacing), "dtype": src.dtype.name,
@@ -698,8 +705,16 @@ def build(
     # the server's paths are not for its clients).
     writer.record_source(os.path.abspath(src.path), {k: list(v) if isinstance(v, tuple) else v for k, v in getattr(src, "open_kwargs", {}).items()})
     done = writer.done_views()
-    _SOURCES[key] = src
     stored = [v for v in views if "antipode_of" not in v]
+    if writer.resumed and done:
+        # A resumed store's finished views are checked against their manifests: a damaged
+        # one is set aside and built again, not counted as done.
+        bad = set_aside(writer.path, damaged_views(writer.path, sorted(done & {v["id"] for v in stored})))
+        if bad:
+            warnings.warn(f"{writer.path}: {len(bad)} built views are damaged ({', '.join(map(str, bad[:8]))}"
+                          f"{' ...' if len(bad) > 8 else ''}); they are built again.")
+            done -= set(bad)
+    _SOURCES[key] = src
     todo = [ViewSpec(v["id"], tuple(v["direction"]), tuple(v["up"])) for v in stored if v["id"] not in done]
     try:
         hist = writer.histogram()
@@ -714,6 +729,8 @@ def build(
     extra = {}
     if req.ortho3:
         try:
+            if writer.resumed and writer.has_ortho3() and set_aside_ortho3(writer.path):
+                warnings.warn(f"{writer.path}: the orthogonal LS-PRIs are damaged; they are built again.")
             if not writer.has_ortho3():
                 _build_ortho3(src, key, open_args, (lo, hi), writer, req, run, progress)
         except BaseException:

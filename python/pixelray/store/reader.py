@@ -12,8 +12,9 @@ import zarr
 
 from .. import _core
 from ..errors import PixelrayError
+from .manifest import DamagedStoreError, check_files, read_group
 from .format import FORMAT_NAME, READ_VERSIONS, Quantiser, view_path
-from .shards import read_array, read_arrays
+from .shards import ChunkError, read_arrays
 
 
 @dataclass(frozen=True)
@@ -38,14 +39,32 @@ class View:
     def _group(self):
         return self.store._root[view_path(self.stored_id)]
 
+    @cached_property
+    def _attrs(self) -> dict:
+        """The stored group's attributes, once its `view_id` is checked against its folder."""
+        a = read_group(self.store.path / view_path(self.stored_id))
+        if a.get("view_id") != self.stored_id:
+            raise DamagedStoreError(f"{self.store.path}: {view_path(self.stored_id)} holds the data of view {a.get('view_id')!r}, "
+                                    f"not of view {self.stored_id}; run `pixelray verify {self.store.path}`.")
+        return a
+
+    def _checked(self, names) -> Path:
+        """The stored group's folder, once the files of `names` pass the manifest's cheap check."""
+        d = self.store.path / view_path(self.stored_id)
+        check_files(d, self._attrs.get("files"), list(names), f"{self.store.path}: view {self.stored_id}", self.store.path)
+        return d
+
     def _array(self, name: str) -> np.ndarray:
         """One of the view's stored arrays, whole ([`read_array`]: chunks decoded in parallel)."""
-        return read_array(self.store.path / view_path(self.stored_id) / name)
+        return self._arrays(name)[name]
 
     def _arrays(self, *names: str) -> dict[str, np.ndarray]:
         """Several of the view's stored arrays, their chunks decoded together."""
-        d = self.store.path / view_path(self.stored_id)
-        return dict(zip(names, read_arrays([d / n for n in names])))
+        d = self._checked(names)
+        try:
+            return dict(zip(names, read_arrays([d / n for n in names])))
+        except ChunkError as e:
+            raise DamagedStoreError(f"{self.store.path}: view {self.stored_id} is damaged: {e}; run `pixelray verify {self.store.path}`.") from e
 
     @property
     def camera(self) -> dict:
@@ -129,6 +148,8 @@ class View:
     def pixel_knots(self, ix: int, iy: int) -> np.ndarray:
         """The LS-PRI knots `(K, 2)` of one pixel (column ix, row iy), read from its tile alone:
         the tile's counts and its knot range `[ls_tile_offsets[i], ls_tile_offsets[i + 1])`."""
+        prefixes = ("ls", "ls_refine") if self._layered else ("ls",)
+        self._checked([f"{p}_{x}" for p in prefixes for x in ("counts", "tile_offsets", "t", "s")])
         g = self._group
         n, tp = int(g["ls_counts"].shape[0]), self.store.tile_px
         if not (0 <= ix < n and 0 <= iy < n):
@@ -157,7 +178,7 @@ class View:
     @property
     def stats(self) -> dict:
         """The stored view group's attributes (`antipode_of` added for a derived view)."""
-        a = dict(self._group.attrs)
+        a = {k: v for k, v in self._attrs.items() if k != "files"}
         return a if self.antipode_of is None else {**a, "view_id": self.id, "antipode_of": self.antipode_of}
 
     def stored_bytes(self) -> dict[str, int]:
@@ -221,6 +242,8 @@ class Store:
         for the x, y and z axes, `t` in world units along the axis."""
         if not self.has_ortho3:
             raise PixelrayError(f"{self.path}: has no orthogonal LS-PRIs; build it with --ortho3.")
+        o3 = self.path / "ortho3"
+        check_files(o3, read_group(o3).get("files"), ["x", "y", "z"], f"{self.path}: the orthogonal LS-PRIs", self.path)
         out = []
         for name in "xyz":
             g = self._root[f"ortho3/{name}"]

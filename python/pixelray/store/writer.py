@@ -20,6 +20,7 @@ import zarr
 
 from .. import _atomic, _core
 from ..errors import PixelrayError
+from .manifest import file_manifest
 from .shards import AppendArray, write_array
 from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, READ_VERSIONS, ONDEMAND_BASE, ZSTD_LEVEL, Quantiser, view_key, view_path
 
@@ -37,10 +38,36 @@ class StoreWriter:
         self._lock = None
         self.version = FORMAT_VERSION
         root_json = self.path / "zarr.json"
+        aside, old_lock = None, None
         if self.path.exists() and overwrite:
-            if not root_json.exists() and any(self.path.iterdir()):
+            if not root_json.exists() and _entries(self.path):
                 raise PixelrayError(f"{self.path}: exists and is not a pixelray store; refusing to delete it.")
-            shutil.rmtree(self.path)
+            # The old store's lock first (a build writing it keeps it), then it is moved aside
+            # in one rename and deleted last, once this build holds the new store's lock.
+            old_lock = _take_lock(self.path, f"{self.path}: another build is writing this store right now; --overwrite does not delete it.")
+            aside = self.path.with_name(f".{self.path.name}.overwritten-{uuid.uuid4().hex[:8]}")
+            os.rename(self.path, aside)
+        try:
+            if self.path.exists() and not root_json.exists() and _entries(self.path):
+                raise PixelrayError(f"{self.path}: exists, is not empty and is not a pixelray store; choose another --out.")
+            self.path.mkdir(parents=True, exist_ok=True)
+            # One build at a time per store: the lock is taken before anything is read or
+            # written, and held until close().
+            self._lock = _take_lock(self.path, f"{self.path}: another build is writing this store right now.")
+            try:
+                self._open_or_create(root_json)
+            except BaseException:
+                self.close()
+                raise
+        finally:
+            if aside is not None:
+                shutil.rmtree(aside, ignore_errors=True)
+            if old_lock is not None:
+                old_lock.close()
+        shutil.rmtree(self.path / ".partial", ignore_errors=True)
+
+    def _open_or_create(self, root_json: Path) -> None:
+        """Check the store being resumed against this build, or write a new store's root."""
         if root_json.exists():
             try:
                 attrs = zarr.open_group(str(self.path), mode="r").attrs.asdict()
@@ -54,7 +81,7 @@ class StoreWriter:
                                     f"{FORMAT_VERSION}); pass --overwrite to rebuild it, or build into another folder.")
             for key in ("volume", "build", "quantisation"):
                 # Adding the orthogonal LS-PRIs to a finished store is a resume, not a rebuild.
-                was, now = old.get(key), meta[key]
+                was, now = old.get(key), self.meta[key]
                 if key == "build" and isinstance(was, dict):
                     was, now = {k: v for k, v in was.items() if k != "ortho3"}, {k: v for k, v in now.items() if k != "ortho3"}
                 if key == "volume" and isinstance(was, dict):
@@ -63,24 +90,16 @@ class StoreWriter:
                     was, now = {k: v for k, v in was.items() if k != "histogram"}, {k: v for k, v in now.items() if k != "histogram"}
                 if was != now:
                     raise PixelrayError(f"{self.path}: was built with different {key} settings; pass --overwrite to rebuild it, or build into another folder.")
-            if old.get("views") != meta["views"]:
+            if old.get("views") != self.meta["views"]:
                 raise PixelrayError(f"{self.path}: was built with a different view table; pass --overwrite to rebuild it.")
             self.resumed = True
-        elif self.path.exists() and any(self.path.iterdir()):
-            raise PixelrayError(f"{self.path}: exists, is not empty and is not a pixelray store; choose another --out.")
+            if not (self.path / "views" / "zarr.json").exists():
+                # A build killed between writing the root and the views group left no group.
+                _atomic.write_json(self.path / "views" / "zarr.json", _group_json({}))
         else:
             self.resumed = False
-            self.path.mkdir(parents=True, exist_ok=True)
             self._write_root(status="building", summary=None)
             _atomic.write_json(self.path / "views" / "zarr.json", _group_json({}))
-        # One build at a time per store: a lock file held until close().
-        self._lock = open(self.path / ".build.lock", "w")
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._lock.close()
-            raise PixelrayError(f"{self.path}: another build is writing this store right now.")
-        shutil.rmtree(self.path / ".partial", ignore_errors=True)
 
     def record_source(self, path: str, open_kwargs: dict) -> None:
         """Write `.source.json`: the source volume's path and the options that opened it."""
@@ -211,9 +230,11 @@ class StoreWriter:
             if self.version < 2:
                 arrays.append(("rls_run_start", pri["rls_run_start"], (KNOT_CHUNK,), (_knot_shard(pri["rls_run_start"].size),), ["knot"]))
             # Inside the staging group, which is renamed into place whole: plain writes suffice.
-            (tmp / "zarr.json").write_text(json.dumps(_group_json(attrs), indent=2))
             for name, data, chunks, shards, dims in arrays:
                 write_array(tmp / name, data, chunks=chunks, shards=shards, zstd_level=ZSTD_LEVEL, dimension_names=dims)
+            # The group's metadata last, with the list of every file written (store/manifest.py).
+            attrs["files"] = file_manifest(tmp)
+            (tmp / "zarr.json").write_text(json.dumps(_group_json(attrs), indent=2))
             sizes = _dir_sizes(tmp)
             missing = set(VIEW_ARRAYS[self.version]) - set(sizes)
             if missing or self.closed:
@@ -250,6 +271,8 @@ class StoreWriter:
 
     def finalize(self, summary: dict) -> None:
         shutil.rmtree(self.path / ".partial", ignore_errors=True)
+        # Views `pixelray verify --repair` (or a resumed build) set aside are built again now.
+        shutil.rmtree(self.path / ".damaged", ignore_errors=True)
         self._write_root(status="complete", summary=summary)
         self.close()
         (self.path / ".build.lock").unlink(missing_ok=True)
@@ -321,7 +344,7 @@ class Ortho3Writer:
                 x.close()
             attrs = {"axis": a, "t_unit": float(spacing[a]), "t_coding": "voxel_index_delta_per_pixel", "knots": self.knots[a]}
             (self.tmp / "xyz"[a] / "zarr.json").write_text(json.dumps(_group_json(attrs), indent=2))
-        (self.tmp / "zarr.json").write_text(json.dumps(_group_json(self.attrs), indent=2))
+        (self.tmp / "zarr.json").write_text(json.dumps(_group_json({**self.attrs, "files": file_manifest(self.tmp)}), indent=2))
         sizes = {n: sum(f.stat().st_size for f in (self.tmp / n).rglob("*") if f.is_file()) for n in "xyz"}
         os.rename(self.tmp, self.final)
         return sizes
@@ -417,6 +440,22 @@ VIEW_ARRAYS = {1: ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_co
 #: refinement layer (its `ls_*` arrays are the base layer).
 VIEW_ARRAYS[3] = VIEW_ARRAYS[2]
 VIEW_ARRAYS[4] = VIEW_ARRAYS[2] + ("ls_refine_counts", "ls_refine_tile_offsets", "ls_refine_t", "ls_refine_s")
+
+
+def _entries(path: Path) -> bool:
+    """Whether the folder holds anything besides a build lock."""
+    return any(p.name != ".build.lock" for p in path.iterdir())
+
+
+def _take_lock(path: Path, busy: str):
+    """The open, exclusively locked `path/.build.lock`; `PixelrayError(busy)` if another holds it."""
+    f = open(path / ".build.lock", "a")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        raise PixelrayError(busy)
+    return f
 
 
 def _knot_shard(k: int) -> int:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -9,13 +11,21 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..errors import PixelrayError
+from ..errors import PixelrayError, one_line
 
 #: The scalar types a volume may hold.
 SUPPORTED_DTYPES = tuple(np.dtype(t) for t in ("u1", "i1", "u2", "i2", "u4", "i4", "f4", "f8"))
 
 #: Voxels read per slab when scanning or loading a volume.
 _SLAB_VOXELS = 1 << 24
+
+#: The most voxels a volume may declare (2^42: 16384³, 4 TiB of 8-bit voxels). A larger
+#: declared shape is refused before anything is read or allocated.
+MAX_VOXELS = 1 << 42
+
+#: The largest stored chunk of a Zarr or HDF5 array: reading any brick decodes whole chunks,
+#: on every worker thread at once.
+MAX_CHUNK_BYTES = 1 << 30
 
 
 @dataclass(frozen=True)
@@ -69,6 +79,49 @@ def check_spacing(path: str, spacing: Any) -> tuple[float, float, float]:
     return sp  # type: ignore[return-value]
 
 
+def available_memory() -> int:
+    """Bytes of memory this machine can still give (MemAvailable; physical memory elsewhere)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
+
+
+def _gib(n: float) -> str:
+    return f"{n / (1 << 30):.1f} GiB"
+
+
+def check_in_memory(path: str, shape, itemsize: int) -> None:
+    """Refuse a volume a reader must load whole when its declared size exceeds `MAX_VOXELS`
+    or half the memory available (before the reader allocates it)."""
+    n = math.prod(int(v) for v in shape)
+    if n > MAX_VOXELS:
+        raise PixelrayError(f"{path}: declares {n:,} voxels, more than pixelray reads ({MAX_VOXELS:,}).")
+    need, have = n * itemsize, available_memory()
+    if need > have // 2:
+        raise PixelrayError(f"{path}: this format is read whole, and its {_gib(need)} exceed half the memory available ({_gib(have)}); "
+                            f"convert it to raw, .npy, Zarr or HDF5, which are read brick by brick.")
+
+
+def check_chunks(path: str, chunks, itemsize: int) -> None:
+    """Refuse a Zarr/HDF5 array whose chunks are larger than `MAX_CHUNK_BYTES`."""
+    if chunks is None:
+        return
+    if any(int(v) <= 0 for v in chunks):
+        raise PixelrayError(f"{path}: its metadata declares a chunk shape of {tuple(int(v) for v in chunks)}; every chunk edge must be at least 1.")
+    n = math.prod(int(v) for v in chunks) * itemsize
+    if n > MAX_CHUNK_BYTES:
+        raise PixelrayError(f"{path}: its chunks ({'x'.join(str(int(v)) for v in chunks)}) hold {_gib(n)} each, more than "
+                            f"{_gib(MAX_CHUNK_BYTES)}; every brick read decodes whole chunks, so re-chunk it (e.g. 128³ or 256³).")
+
+
 class ArrayVolume:
     """A `VolumeSource` over any array-like with numpy slicing (memmap, h5py, zarr, ...)."""
 
@@ -76,6 +129,8 @@ class ArrayVolume:
         self.path = str(path)
         self._array = array
         self._transpose = transpose  # array is (x, y, z): read and reverse the axes
+        if not (hasattr(array, "shape") and hasattr(array, "dtype") and hasattr(array, "__getitem__")):
+            raise PixelrayError(f"{self.path}: holds a {type(array).__name__}, not an array.")
         shape = tuple(int(v) for v in array.shape)
         if len(shape) != 3:
             raise PixelrayError(f"{self.path}: expected a 3D array, found {len(shape)} dimensions {shape}.")
@@ -83,7 +138,10 @@ class ArrayVolume:
             shape = shape[::-1]
         if min(shape) == 0:
             raise PixelrayError(f"{self.path}: the array is empty (shape {shape}).")
-        if int(np.prod(shape)) < 2:
+        if math.prod(shape) > MAX_VOXELS:
+            raise PixelrayError(f"{self.path}: declares {shape[2]}x{shape[1]}x{shape[0]} = {math.prod(shape):,} voxels, "
+                                f"more than pixelray reads ({MAX_VOXELS:,}, e.g. 16384³).")
+        if math.prod(shape) < 2:
             raise PixelrayError(f"{self.path}: a volume of one voxel has no extent.")
         if min(shape) < 2:
             raise PixelrayError(f"{self.path}: a volume needs at least 2 points along every axis, this one is {shape[2]}x{shape[1]}x{shape[0]} "
@@ -96,10 +154,21 @@ class ArrayVolume:
 
     def read(self, box: Box) -> np.ndarray:
         z, y, x = box.slices()
-        if self._transpose:
-            a = np.asarray(self._array[x, y, z]).transpose(2, 1, 0)
-        else:
-            a = np.asarray(self._array[z, y, x])
+        try:
+            if self._transpose:
+                a = np.asarray(self._array[x, y, z]).transpose(2, 1, 0)
+            else:
+                a = np.asarray(self._array[z, y, x])
+        except PixelrayError:
+            raise
+        except Exception as e:  # noqa: BLE001 - a reader library's failure on damaged data, whatever its type
+            where = f"x {box.x0}..{box.x1}, y {box.y0}..{box.y1}, z {box.z0}..{box.z1}"
+            detail = one_line(e)
+            raise PixelrayError(f"{self.path}: cannot read the voxels at {where}, the file may be damaged or truncated ({detail}).") from e
+        want = (box.z1 - box.z0, box.y1 - box.y0, box.x1 - box.x0)
+        if a.shape != want:
+            raise PixelrayError(f"{self.path}: the voxels at x {box.x0}..{box.x1}, y {box.y0}..{box.y1}, z {box.z0}..{box.z1} "
+                                f"came back as {a.shape}, not {want}: the file is damaged or truncated.")
         return a
 
     def slabs(self):

@@ -10,8 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import PixelrayError
-from .base import ArrayVolume, check_dtype, check_spacing
+from .._json_spec import read_spec
+from ..errors import PixelrayError, one_line
+from .base import ArrayVolume, check_chunks, check_dtype, check_in_memory, check_spacing
 
 _RAW_NAME = re.compile(r"_(\d+)x(\d+)x(\d+)_([a-z]+\d*)\.raw$", re.IGNORECASE)
 _DTYPE_NAMES = {
@@ -47,6 +48,10 @@ def open_volume(
     name = p.name.lower()
     if not p.exists():
         raise PixelrayError(f"{p}: no such file or folder.")
+    if not p.is_dir() and not p.is_file():
+        raise PixelrayError(f"{p}: not a regular file or folder (a FIFO or a device cannot hold a volume).")
+    if p.is_file() and p.stat().st_size == 0:
+        raise PixelrayError(f"{p}: the file is empty.")
     if value_range is not None:
         lo, hi = (float(v) for v in value_range)
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo and np.isfinite(hi - lo)):
@@ -71,8 +76,10 @@ def open_volume(
             vol = _open_raw(p, dims, dtype, spacing, endianness)
     except PixelrayError:
         raise
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise PixelrayError(f"{p}: cannot be read ({type(e).__name__}: {e}).") from e
+    except MemoryError as e:
+        raise PixelrayError(f"{p}: not enough memory to open it.") from e
+    except Exception as e:  # noqa: BLE001 - a reader library's failure on a bad file, whatever its type
+        raise PixelrayError(f"{p}: cannot be read: {_reason(e)}.") from e
     if source_level is not None and getattr(vol, "levels", None) is None:
         raise PixelrayError(f"{p}: --source-level is for OME-Zarr multiscale input; this volume has one level.")
     if value_range is not None:
@@ -83,13 +90,30 @@ def open_volume(
     return vol
 
 
+#: Bytes per value of the NRRD type names (the others are taken as 1 byte for the memory check,
+#: and pynrrd judges them).
+_NRRD_ITEMSIZE = {t: n for n, names in {
+    2: ("short", "short int", "signed short", "signed short int", "int16", "int16_t", "ushort", "unsigned short",
+        "unsigned short int", "uint16", "uint16_t"),
+    4: ("int", "signed int", "int32", "int32_t", "uint", "unsigned int", "uint32", "uint32_t", "float"),
+    8: ("longlong", "long long", "long long int", "signed long long", "signed long long int", "int64", "int64_t",
+        "ulonglong", "unsigned long long", "unsigned long long int", "uint64", "uint64_t", "double"),
+}.items() for t in names}
+
+
+def _reason(e: BaseException) -> str:
+    """A reader library's exception as the end of a sentence."""
+    if isinstance(e, (EOFError, StopIteration)):
+        return f"it ends early, truncated or not this format ({one_line(e)})"
+    if isinstance(e, ZeroDivisionError):
+        return "its metadata declares a size of zero"
+    return f"{one_line(e)} ({type(e).__name__})"
+
+
 def _sidecar(p: Path) -> dict[str, Any]:
     for cand in (p.with_suffix(".json"), p.with_name(p.name + ".json")):
         if cand.exists() and cand != p:
-            try:
-                meta = json.loads(cand.read_text())
-            except json.JSONDecodeError as e:
-                raise PixelrayError(f"{cand}: sidecar is not valid JSON ({e.msg} at line {e.lineno}).") from e
+            meta, _ = read_spec(str(cand), {}, "sidecar")
             if not isinstance(meta, dict):
                 raise PixelrayError(f"{cand}: sidecar must be a JSON object.")
             return meta
@@ -137,14 +161,24 @@ def _open_raw(p: Path, dims, dtype, spacing, endianness) -> ArrayVolume:
 def _open_npy(p: Path, spacing) -> ArrayVolume:
     try:
         arr = np.load(p, mmap_mode="r", allow_pickle=False)
-    except ValueError as e:
-        raise PixelrayError(f"{p}: not a readable .npy array ({e}).") from e
+    except (ValueError, EOFError, OSError) as e:
+        raise PixelrayError(f"{p}: not a readable .npy array ({one_line(e)}).") from e
+    if isinstance(arr, np.lib.npyio.NpzFile):
+        names = ", ".join(arr.files) or "none"
+        arr.close()
+        raise PixelrayError(f"{p}: a .npz archive (arrays: {names}), not a .npy array; save the volume with numpy.save and build that.")
     return ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
 
 
 def _open_nrrd(p: Path, spacing) -> ArrayVolume:
     import nrrd
 
+    # pynrrd reads the whole array: check the header's size against memory first.
+    header = nrrd.read_header(str(p))
+    for field in ("type", "dimension", "sizes"):
+        if field not in header:
+            raise PixelrayError(f"{p}: the NRRD header lacks its '{field}' field.")
+    check_in_memory(str(p), [int(v) for v in header["sizes"]], _NRRD_ITEMSIZE.get(str(header["type"]).lower(), 1))
     data, header = nrrd.read(str(p), index_order="C")
     if spacing is None:
         if "spacings" in header:
@@ -204,6 +238,10 @@ def _open_tiff(p: Path, spacing) -> ArrayVolume:
     try:
         arr = tifffile.memmap(str(p), mode="r")
     except ValueError:
+        # Compressed or tiled: tifffile decodes the whole image, so check its size first.
+        with tifffile.TiffFile(str(p)) as tf:
+            series = tf.series[0]
+            check_in_memory(str(p), list(series.shape), np.dtype(series.dtype).itemsize)
         arr = tifffile.imread(str(p))
     return ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
 
@@ -239,8 +277,13 @@ def _open_zarr(p: Path, spacing, dataset, source_level: int | None = None) -> Ar
             dataset, spacing = levels[level]["path"], levels[level]["spacing"]
         dataset = _pick(p, "the Zarr group", "arrays", sorted(k for k, v in node.arrays()), dataset, dataset is not None and dataset in node)
         arr = node[dataset]
+        if not isinstance(arr, zarr.Array):
+            inner = ", ".join(sorted(k for k, _ in arr.arrays())) or "none"
+            raise PixelrayError(f"{p}: '{dataset}' is a Zarr group, not an array (its arrays: {inner}); name an array with --dataset.")
         while arr.ndim > 3 and arr.shape[0] == 1:
             arr = arr[0]
+    if isinstance(arr, zarr.Array):
+        check_chunks(str(p), arr.chunks, arr.dtype.itemsize)
     vol = ArrayVolume(str(p), arr, spacing or (1.0, 1.0, 1.0))
     vol.levels, vol.level = levels, level
     return vol
@@ -293,6 +336,11 @@ def _open_hdf5(p: Path, spacing, dataset) -> ArrayVolume:
     f.visititems(lambda name, obj: found.append(name) if isinstance(obj, h5py.Dataset) and obj.ndim == 3 else None)
     dataset = _pick(p, "the HDF5 file", "3D datasets", found, dataset, dataset is not None and dataset in f)
     ds = f[dataset]
+    if not isinstance(ds, h5py.Dataset):
+        inner = ", ".join(n for n in found if n.startswith(dataset.strip("/") + "/")) or "none"
+        raise PixelrayError(f"{p}: '{dataset}' is an HDF5 group, not a dataset (its 3D datasets: {inner}); name a dataset with --dataset.")
+    if ds.chunks is not None:
+        check_chunks(str(p), ds.chunks, ds.dtype.itemsize)
     if spacing is None:
         for key in ("spacing", "element_size_um"):
             if key in ds.attrs:

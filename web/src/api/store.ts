@@ -1,6 +1,6 @@
 // The server's JSON API and the store, read with zarrita (docs/store-format.md).
 import * as zarr from "zarrita";
-import { useCheckedCrc32c } from "./crc32c";
+import { crc32c, useCheckedCrc32c } from "./crc32c";
 
 useCheckedCrc32c();
 
@@ -34,6 +34,9 @@ export interface Dataset {
 }
 
 export class ApiError extends Error {}
+
+/** A store file that fails its group's manifest (a damaged store on the server). */
+export class DamagedStoreError extends Error {}
 
 async function getJson<T>(url: string): Promise<T> {
   let r: Response;
@@ -115,19 +118,51 @@ export interface Quant {
 /** Arrays of one view group, counting the bytes fetched. A shard file is fetched whole, once,
  * and its index and chunks are served from memory: a view's shard holds everything the client
  * renders, and one request per shard beats one per inner chunk on a high-latency link. */
-/** `onProgress` gets the bytes fetched so far after each file (the page's loading indicator). */
-function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () => {}) {
+/** `onProgress` gets the bytes fetched so far after each file (the page's loading indicator).
+ * `group` (a view's group, or `ortho3`): every file under it is checked against the group's
+ * manifest (its `zarr.json` attribute `files`, store/manifest.py): a listed file that is
+ * missing or of another size, an array's metadata that was changed, or a file the build did
+ * not write is an error, never read as fill value. */
+function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () => {}, group?: string) {
   const counter = { bytes: 0 };
   const base = new zarr.FetchStore(new URL(storeUrl, self.location.href).href);
   const whole = new Map<string, Promise<Uint8Array | undefined>>();
+  const fetched = (key: zarr.AbsolutePath) => base.get(key).then((v) => {
+    counter.bytes += v?.byteLength ?? 0;
+    onProgress(counter.bytes);
+    return v;
+  });
+  const listing = group === undefined ? undefined : fetched(`/${group}/zarr.json`).then((v) => {
+    if (!v) throw new DamagedStoreError(`${group}: its metadata is missing: the store is damaged (run pixelray verify)`);
+    const attrs = JSON.parse(new TextDecoder().decode(v)).attributes ?? {};
+    const g = /^(views|ondemand)\/(\d+)$/.exec(group!);
+    if (g) {
+      const id = Number(g[2]) + (g[1] === "ondemand" ? ONDEMAND_BASE : 0);
+      if (attrs.view_id !== id) throw new DamagedStoreError(`${group} holds the data of view ${attrs.view_id}, not of view ${id}: the store is damaged (run pixelray verify)`);
+    }
+    return (attrs.files ?? null) as Record<string, [number, string]> | null;
+  });
+  // A fetch of the view's files that fails the check above rejects; nothing awaits the listing alone.
+  listing?.catch(() => {});
+  const checked = async (key: zarr.AbsolutePath, v: Uint8Array | undefined) => {
+    const files = listing && key.startsWith(`/${group}/`) ? await listing : null;
+    if (!files) return v;
+    const rel = key.slice(group!.length + 2);
+    const want = files[rel];
+    if (!want) {
+      if (v) throw new DamagedStoreError(`${group}/${rel}: a file the build did not write: the store is damaged (run pixelray verify)`);
+      return v; // a chunk of fill value only, which is not stored
+    }
+    if (!v) throw new DamagedStoreError(`${group}/${rel} is missing: the store is damaged (run pixelray verify)`);
+    if (v.byteLength !== want[0]) throw new DamagedStoreError(`${group}/${rel} holds ${v.byteLength} bytes, not the ${want[0]} written: the store is damaged`);
+    if (rel.endsWith("zarr.json") && (crc32c(v) >>> 0).toString(16).padStart(8, "0") !== want[1])
+      throw new DamagedStoreError(`${group}/${rel} was changed: the store is damaged (run pixelray verify)`);
+    return v;
+  };
   const file = (key: zarr.AbsolutePath) => {
     let p = whole.get(key);
     if (!p) {
-      p = base.get(key).then((v) => {
-        counter.bytes += v?.byteLength ?? 0;
-        onProgress(counter.bytes);
-        return v;
-      });
+      p = fetched(key).then((v) => checked(key, v));
       whole.set(key, p);
     }
     return p;
@@ -165,9 +200,9 @@ function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () =
 export async function readSplines(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void,
                                   onBase?: (base: import("./splines").Splines, bytes: number) => void): Promise<{ splines: import("./splines").Splines; bytes: number }> {
   const { KnotStream, tileOrder, antipodeSplines, mergeLayers } = await import("./splines");
-  const { counter, read, open, prefetch } = viewReader(storeUrl, onProgress);
   const stored = storedView(m, id);
   const key = viewPath(stored.id);
+  const { counter, read, open, prefetch } = viewReader(storeUrl, onProgress, key);
   const q = m.quantisation as unknown as { t_quantum: number; scalar_scale: number };
   let order: Uint32Array | undefined;
   /** One layer's splines; `fetched` runs once its knot arrays' files are all in (their first chunks decoded). */
@@ -208,8 +243,8 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number, onP
 /** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that
  * misses becomes (1, 0) so min > max. */
 export async function readMm(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ mm: Float32Array; n: number; bytes: number }> {
-  const { counter, read } = viewReader(storeUrl, onProgress);
   const stored = storedView(m, id);
+  const { counter, read } = viewReader(storeUrl, onProgress, viewPath(stored.id));
   const { arr, chunk } = await read(`${viewPath(stored.id)}/mm`);
   const bytes = counter.bytes;
   const codes = chunk.data as Uint8Array | Uint16Array;
@@ -238,7 +273,7 @@ export async function readMm(storeUrl: string, m: Manifest, id: number, onProgre
 /** The three orthogonal LS-PRIs of a store built with --ortho3 (docs/store-format.md, group ortho3/). */
 export async function readOrtho3(storeUrl: string, m: Manifest, onProgress?: (bytes: number) => void): Promise<{ axes: import("../renderers/ortho3").AxisPri[]; bytes: number }> {
   const { decodeAxis, planeAxes } = await import("../renderers/ortho3");
-  const { counter, read } = viewReader(storeUrl, onProgress);
+  const { counter, read } = viewReader(storeUrl, onProgress, "ortho3");
   const scale = m.quantisation.scalar_scale;
   const axes = await Promise.all(["x", "y", "z"].map(async (name, a) => {
     const [c, t, s] = await Promise.all([read(`ortho3/${name}/counts`), read(`ortho3/${name}/t`), read(`ortho3/${name}/s`)]);
