@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	@command -v cargo >/dev/null || { echo "cargo is missing: run .ci/run or install Rust"; exit 1; }
 	python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q "maturin>=1.9,<2" numpy "zarr>=3.1,<4" "numcodecs>=0.14" dask distributed rich pillow pynrrd nibabel tifffile h5py "starlette>=1.0" "uvicorn>=0.30" pytest mypy httpx2 "hypothesis>=6.100"
+	$(PIP) install -q "maturin>=1.9,<2" numpy "zarr>=3.1,<4" "numcodecs>=0.14" dask distributed rich pillow pynrrd nibabel tifffile h5py "starlette>=1.0" "uvicorn>=0.30" "httptools>=0.6" "uvloop>=0.19" pytest mypy httpx2 "hypothesis>=6.100"
 	touch $(STAMP)
 
 setup: $(STAMP) ## create the virtual environment with every dependency

@@ -38,6 +38,11 @@ Figures (bench/README.md maps each to what it measures):
              bytes fetched for a 512² lidc_chest_ct store on loopback and through a simulated
              50 Mbit/s, 40 ms link (throttled in the server); frame time of every mode next to
              the CPU reference for the same image; GPU bytes per view for each texture layout.
+  serve      200 concurrent clients fetching a store's files from `pixelray serve` for 30 s
+             (bench/serve_load.py): requests/s, p50/p99, errors, the server's RSS; one process
+             and `--workers 2`.
+  fuzz       fuzz totals per family (readers, TF and depth JSON, store files, HTTP): cases,
+             clear errors, valid results, failures.
 """
 
 from __future__ import annotations
@@ -1242,7 +1247,8 @@ def machine():
 # The summary's sections, in order, by the result they show and their title's start.
 SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("quality", "## Bytes per view at the quality target"), ("coding", "## Knot coding"), ("fidelity", "## MIP fidelity"),
             ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("preint", "## Emission–absorption representations"), ("preint_fidelity", "## Pre-integration against the exact integral"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
-            ("offsample", "## Views between the samples"), ("warp_px", "## Warps at other image sizes"), ("web", "## The browser client")]
+            ("offsample", "## Views between the samples"), ("warp_px", "## Warps at other image sizes"), ("web", "## The browser client"),
+            ("serve", "## Serving under load"), ("fuzz", "## Fuzzing")]
 
 
 def md_sections(text):
@@ -1590,6 +1596,27 @@ def write_summary(res, kept=None):
         vb = w["view_bytes"]
         L += ["", f"GPU bytes per cached view ({vb.get('knots', 0):,} LS knots): MM-PRI texture {vb['mm']:,}; compact 2D knot texture + index "
               f"{vb.get('compact', 0):,}; tiled 2D texture stack (16² tiles, empty tiles removed) + index {vb.get('tiled', 0):,}.", ""]
+    if res.get("serve"):
+        sv = res["serve"]
+        L += ["## Serving under load (`pixelray serve`, loopback)", "",
+              f"{sv['runs'][0]['clients']} concurrent clients, each one keep-alive connection fetching the {sv['files']} files "
+              f"({sv['bytes'] / 1e6:.1f} MB) of a lidc_chest_ct store (level 1, 256²) in random order for {sv['runs'][0]['seconds']:.0f} s "
+              "(bench/serve_load.py, asyncio in another process on the same 2 cores); RSS of the server's processes sampled every 0.5 s.", "",
+              "| server processes | requests/s | p50 (ms) | p99 (ms) | max (ms) | errors | RSS start → max → end (MiB) |", "|---|---|---|---|---|---|---|"]
+        for r in sv["runs"]:
+            L.append(f"| {r['workers']} | {r['rps']:.0f} | {r['p50_ms']:.1f} | {r['p99_ms']:.1f} | {r['max_ms']:.0f} | {r['errors']} | "
+                     f"{r['rss_start_mib']:.0f} → {r['rss_max_mib']:.0f} → {r['rss_end_mib']:.0f} |")
+        L.append("")
+    if res.get("fuzz"):
+        L += ["## Fuzzing (bench/run.py `fuzz`: the test suite's families with more cases, seed 20261224)", "",
+              "Readers: byte mutations (flips, cuts, inserts, deletions) of the seeds in testdata/fuzz/valid/, opened and read whole, plus "
+              "testdata/fuzz/bad/; TF and depth JSON: generated documents; store: a mutated file of a view, rendered (a valid result "
+              "is the undamaged image, any other image a failure); HTTP: random paths, methods, Range and Host headers and bodies "
+              "(a failure is an exception or a 5xx).", "",
+              "| family | cases | clear errors | valid results | failures |", "|---|---|---|---|---|"]
+        for k, t in res["fuzz"].items():
+            L.append(f"| {k} | {t['cases']} | {t['errors']} | {t['valid']} | {t['failures']} |")
+        L.append("")
     text = "\n".join(L)
     if kept:
         head = text.split("\n## ", 1)[0].rstrip("\n") + "\n"
@@ -1598,10 +1625,216 @@ def write_summary(res, kept=None):
     (ROOT / "bench" / "RESULTS.md").write_text(text)
 
 
+def _rss_kib(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return 0
+
+
+def bench_serve(args):
+    """200 concurrent clients on loopback fetching a lidc_chest_ct store's files for 30 s
+    (bench/serve_load.py): requests/s, latency, errors and the server's RSS through the run,
+    for each way `pixelray serve` can run (one process; `--workers` processes)."""
+    from pixelray.server.app import Served
+
+    d = Path(tempfile.mkdtemp(prefix="pixelray-serve-"))
+    try:
+        f, spacing, _ = DATASETS["lidc_chest_ct"]
+        store = Path(pixelray.build(pixelray.open_volume(DATA / f, spacing=spacing), out=d / "lidc.pri", level=1, image_px=256, progress=False))
+        files = sorted(f for f in (store / "views").rglob("*") if f.is_file() and not any(p.startswith(".") for p in f.relative_to(store).parts))
+        listing = d / "paths.json"
+        listing.write_text(json.dumps([[f"/stores/lidc.pri/{f.relative_to(store).as_posix()}", f.stat().st_size] for f in files]))
+        out = {"files": len(files), "bytes": sum(f.stat().st_size for f in files), "runs": []}
+        for workers in args.serve_workers:
+            extra = () if workers == 1 else ("--workers", str(workers))
+            sv = Served(d, *extra)
+            with sv as url:
+                port = int(url.rsplit(":", 1)[1].strip("/"))
+                rss = [sum(_rss_kib(p) for p in _served_pids(sv))]
+                done = threading.Event()
+
+                def sample():
+                    while not done.wait(0.5):
+                        rss.append(sum(_rss_kib(p) for p in _served_pids(sv)))
+                t = threading.Thread(target=sample, daemon=True)
+                t.start()
+                r = subprocess.run([sys.executable, str(ROOT / "bench" / "serve_load.py"), "127.0.0.1", str(port), str(args.serve_clients),
+                                    str(args.serve_seconds), str(listing)], capture_output=True, text=True, check=True)
+                done.set()
+                t.join()
+                run = json.loads(r.stdout)
+                run.update(workers=workers, rss_start_mib=rss[0] / 1024, rss_max_mib=max(rss) / 1024, rss_end_mib=rss[-1] / 1024)
+                print(f"  serve workers={workers}: {run['rps']:.0f} req/s p50 {run['p50_ms']:.1f} ms p99 {run['p99_ms']:.1f} ms (steady {run['steady_p99_ms']:.1f}, max {run['max_ms']:.0f}) errors {run['errors']} "
+                      f"RSS {run['rss_start_mib']:.0f}->{run['rss_max_mib']:.0f} MiB", flush=True)
+                out["runs"].append(run)
+        return out
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def bench_fuzz(args):
+    """Fuzz totals per family (the test suite's families, more cases, a fixed seed): cases,
+    clear errors (one sentence), valid results, failures (anything else: another exception, a
+    wrong image, a 5xx that is not a damaged store's)."""
+    sys.path.insert(0, str(ROOT / "testdata" / "fuzz"))
+    from mutate import mutate
+    from starlette.testclient import TestClient
+
+    from pixelray.depth import DepthFunction
+    from pixelray.errors import PixelrayError
+    from pixelray.server import create_app
+    from pixelray.volume_io.base import Box
+
+    rng = np.random.default_rng(20261224)
+    fuzz = ROOT / "testdata" / "fuzz"
+    n = args.fuzz_cases
+    out = {}
+
+    def cuts():
+        return [(int(rng.integers(4)), int(rng.integers(1 << 20)), int(rng.integers(256))) for _ in range(int(rng.integers(1, 5)))]
+
+    def tally(name, cases):
+        t = {"cases": 0, "errors": 0, "valid": 0, "failures": 0, "failed": []}
+        for what, case in cases:
+            t["cases"] += 1
+            try:
+                r = case()
+                t["valid" if r is not False else "failures"] += 1
+                if r is False:
+                    t["failed"].append(what)
+            except PixelrayError as e:
+                if "\n" in str(e):
+                    t["failures"] += 1
+                    t["failed"].append(f"{what}: a message of several lines")
+                else:
+                    t["errors"] += 1
+            except Exception as e:  # noqa: BLE001 - what the fuzzing looks for
+                t["failures"] += 1
+                t["failed"].append(f"{what}: {type(e).__name__}: {e}"[:200])
+        t["failed"] = t["failed"][:10]
+        out[name] = t
+        print(f"  fuzz {name}: {t['cases']} cases, {t['errors']} errors, {t['valid']} valid, {t['failures']} failures", flush=True)
+
+    d = Path(tempfile.mkdtemp(prefix="pixelray-fuzz-"))
+    try:
+        def reader_case(seed):
+            def case():
+                p = d / seed.name
+                p.write_bytes(mutate(seed.read_bytes(), cuts()))
+                v = pixelray.open_volume(p)
+                v.read(Box(0, v.shape[0], 0, v.shape[1], 0, v.shape[2]))
+                v.value_range
+            return case
+        seeds = sorted((fuzz / "valid").iterdir())
+        tally("readers", [(s.name, reader_case(s)) for s in seeds for _ in range(n // len(seeds))]
+              + [(s.name, lambda s=s: pixelray.open_volume(s)) for s in sorted((fuzz / "bad").iterdir()) if s.suffix != ".json"])
+
+        def json_value(depth=0):
+            """A random JSON value (nested at most 3 deep; huge and non-finite numbers included)."""
+            k = int(rng.integers(8 if depth < 3 else 5))
+            if k == 0:
+                return None
+            if k == 1:
+                return bool(rng.integers(2))
+            if k == 2:
+                return int(rng.integers(-2**62, 2**62)) * int(rng.choice([1, 10**30]))
+            if k == 3:
+                return float(rng.normal()) * 10.0 ** int(rng.integers(-5, 300))
+            if k == 4:
+                return "".join(chr(int(c)) for c in rng.integers(32, 0x3000, int(rng.integers(6))))
+            if k == 5:
+                return [json_value(depth + 1) for _ in range(int(rng.integers(6)))]
+            if k == 6:
+                return {str(rng.choice(["points", "table", "density_scale", "table_size", "tie", "kind", "density", "x"])): json_value(depth + 1)
+                        for _ in range(int(rng.integers(5)))}
+            return float("nan")
+
+        def tf_case():
+            lo, hi = (-0.2, 1.2) if rng.random() < 0.5 else (0.0, 1.0)
+            rows = [[float(v) for v in rng.uniform(lo, hi, 5 if rng.random() < 0.8 else int(rng.integers(3, 7)))] for _ in range(int(rng.integers(0, 6)))]
+            if rng.random() < 0.6:
+                rows.sort(key=lambda r: r[0])
+            spec = json_value() if rng.random() < 0.3 else {"points": rows,
+                                                            "density_scale": json_value(2) if rng.random() < 0.5 else float(rng.uniform(-1, 1e7)),
+                                                            "table_size": int(rng.integers(-5, 70000)) if rng.random() < 0.8 else json_value(2)}
+
+            def case():
+                TransferFunction.load(spec if isinstance(spec, dict) else {"points": spec})
+            return case
+
+        def depth_case():
+            num = (lambda: json_value(2)) if rng.random() < 0.3 else (lambda: float(rng.uniform(-0.5, 3)))
+            spec = json_value() if rng.random() < 0.3 else {
+                "kind": str(rng.choice(["ramp", "exponential", "spline", "x"])), "near": num(), "far": num(), "density": num(),
+                "points": sorted([[float(rng.uniform(-0.1, 1.1)), num()] for _ in range(int(rng.integers(0, 5)))], key=lambda p: p[0])}
+
+            def case():
+                DepthFunction.load(spec if isinstance(spec, dict) else {"kind": spec})
+            return case
+        tally("tf_json", [("tf", tf_case()) for _ in range(n)])
+        tally("depth_json", [("depth", depth_case()) for _ in range(n // 2)])
+
+        src = d / "v.npy"
+        np.save(src, (np.arange(12 * 14 * 16).reshape(12, 14, 16) % 97).astype(np.float32))
+        store = Path(pixelray.build(src, out=d / "s.pri", level=0, image_px=24, epsilon=0.01, progress=False))
+        want = pixelray.render(store, 0, mode="emission_absorption", tf="ct_bone")
+        files = sorted(p for p in (store / "views" / "000000").rglob("*") if p.is_file())
+
+        def store_case(i):
+            def case():
+                copy = d / f"c{i}"
+                shutil.copytree(store, copy)
+                try:
+                    f = copy / files[int(rng.integers(len(files)))].relative_to(store)
+                    f.write_bytes(mutate(f.read_bytes(), cuts()))
+                    return bool(np.array_equal(pixelray.render(copy, 0, mode="emission_absorption", tf="ct_bone"), want))
+                finally:
+                    shutil.rmtree(copy, ignore_errors=True)
+            return case
+        tally("store", [("view 0", store_case(i)) for i in range(n // 2)])
+
+        client = TestClient(create_app(d, allowed_hosts=["testserver"]))
+        names = ["views/000000/mm/zarr.json", "zarr.json", "views/000000/ls_t/c/0", ".build.lock", ".source.json", "..", "%2e%2e", "views", ""]
+
+        def http_case():
+            path = "/" + "/".join(str(rng.choice(["stores", "api", "datasets", "s.pri", "presets", "views", "%00", "..", "x" * 300, "\u00e9"]))
+                                  for _ in range(int(rng.integers(1, 4))))
+            if rng.random() < 0.5:
+                path = f"/stores/s.pri/{rng.choice(names)}"
+            headers = {}
+            if rng.random() < 0.5:
+                a, b = (int(v) for v in rng.integers(-5, 5000, 2))
+                headers["Range"] = str(rng.choice([f"bytes={a}-{b}", f"bytes=-{b}", f"bytes={a}-", "bytes=", "items=0-1", f"bytes={a}-{b},{b}-{a}"]))
+            if rng.random() < 0.2:
+                headers["Host"] = str(rng.choice(["evil.example", "testserver", "", "a" * 300]))
+            method = str(rng.choice(["GET", "GET", "HEAD", "POST", "OPTIONS"]))
+
+            def case():
+                r = client.request(method, path, headers=headers, content=bytes(rng.integers(0, 256, int(rng.integers(0, 64)), dtype=np.uint8)))
+                return r.status_code < 500
+            return case
+        tally("http", [("http", http_case()) for _ in range(n)])
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+    return out
+
+
+def _served_pids(served) -> list[int]:
+    """The `pixelray serve` process and its worker processes."""
+    pids = [served.proc.pid]
+    try:
+        children = Path(f"/proc/{served.proc.pid}/task/{served.proc.pid}/children").read_text().split()
+        pids += [int(c) for c in children]
+    except OSError:
+        pass
+    return pids
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web", "quality", "coding", "warp_px"), action="append")
+    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web", "quality", "coding", "warp_px", "serve", "fuzz"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--warp-px", type=int, nargs="+", default=[256], help="warp_px: image sizes of the error against the angle (offsample has --off-px)")
@@ -1609,6 +1842,10 @@ def main():
     ap.add_argument("--scale-sizes", type=int, nargs="+", default=[128, 256, 512], help="scale: volume edges to build (1024 takes a few minutes)")
     ap.add_argument("--ondemand-sizes", type=int, nargs="+", default=[256, 1024], help="ondemand: volume edges (1024 adds the 2-worker level-1 build)")
     ap.add_argument("--views", type=int, default=3, help="views per dataset for the build timing")
+    ap.add_argument("--serve-clients", type=int, default=200, help="serve: concurrent clients")
+    ap.add_argument("--fuzz-cases", type=int, default=400, help="fuzz: cases per family (half for the store and the depth function)")
+    ap.add_argument("--serve-seconds", type=float, default=30, help="serve: seconds of load per run")
+    ap.add_argument("--serve-workers", type=int, nargs="+", default=[1, 2], help="serve: server processes of each run")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--tfedit-repeats", type=int, default=10,
                     help="tfedit: TF edits timed per mode and round, ours and VTK's alike (the minimum of each is reported)")
@@ -1623,7 +1860,7 @@ def main():
     ap.add_argument("--quality-oracle-step", type=float, default=0.1, help="quality: the oracle's step for emission-absorption (0.1 is within 78 dB of 0.02)")
     ap.add_argument("--quality-mip-step", type=float, default=0.02, help="quality: the oracle's step for MIP (its sampled maxima converge slowly)")
     args = ap.parse_args()
-    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "warp_px", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web"))
+    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "warp_px", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web", "serve", "fuzz"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -1670,6 +1907,10 @@ def main():
         res["warp_px"] = bench_warp_px(args)
     if "web" in only:
         res["web"] = bench_web(args)
+    if "serve" in only:
+        res["serve"] = bench_serve(args)
+    if "fuzz" in only:
+        res["fuzz"] = bench_fuzz(args)
     prov = res.setdefault("provenance", {})
     for k in only:
         prov[k] = f"{res['machine']['commit']}, {res['machine']['date']}, {res['machine']['cpu']}"

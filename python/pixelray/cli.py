@@ -109,6 +109,13 @@ def _parser() -> argparse.ArgumentParser:
                     help="compute view samples on demand from this source volume (for the store NAME, or the only one; "
                          "bare: every store, from the source it records); repeatable")
     sv.add_argument("--compute-workers", type=int, help="threads casting on-demand view samples (default every core)")
+    sv.add_argument("--workers", type=int, default=1, help="server processes answering requests (default 1; more serve stores faster, without --volume)")
+    sv.add_argument("--allow-host", action="append", metavar="NAME",
+                    help="a Host name the server answers besides the loopback names and the address it binds to (repeatable; '*': any)")
+    sv.add_argument("--token-file", metavar="TOKENS.json",
+                    help='put datasets behind bearer tokens: a JSON object {"DATASET" or "*": ["TOKEN", ...]}; a page opened as /?token=TOKEN keeps it in a cookie')
+    sv.add_argument("--cors-origin", action="append", metavar="ORIGIN",
+                    help="an origin (e.g. https://viewer.example.org) whose pages may read this server from another site (repeatable)")
 
     r = sub.add_parser("render", help="render a view sample, or any view, of a store to PNG on the CPU")
     r.add_argument("store")
@@ -341,7 +348,13 @@ def _cmd_serve(a) -> int:
             raise PixelrayError("--compute-workers goes with --volume (on-demand view samples).")
         if not (1 <= a.compute_workers <= 1024):
             raise PixelrayError(f"--compute-workers {a.compute_workers} must be 1..1024.")
-    return serve(a.root, host=a.host, port=a.port, throttle=throttle, volumes=volumes, compute_workers=a.compute_workers)
+    if not (1 <= a.workers <= 256):
+        raise PixelrayError(f"--workers {a.workers} must be 1..256.")
+    for origin in a.cors_origin or []:
+        if origin != "*" and not (origin.startswith(("http://", "https://")) and "/" not in origin.split("://", 1)[1]):
+            raise PixelrayError(f"--cors-origin {origin!r}: an origin is a scheme and a host, such as https://viewer.example.org (no path).")
+    return serve(a.root, host=a.host, port=a.port, throttle=throttle, volumes=volumes, compute_workers=a.compute_workers, workers=a.workers,
+                 allow_hosts=a.allow_host, cors_origins=a.cors_origin, token_file=a.token_file)
 
 
 def _serve_volumes(given: list[str] | None, stores: dict) -> dict[str, str | None]:

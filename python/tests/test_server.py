@@ -212,3 +212,136 @@ def test_a_loopback_server_answers_only_loopback_host_names(stores):
             except urllib.error.HTTPError as e:
                 code = e.code
             assert (code == 200) == ok and (ok or code == 400), (host, code)
+
+
+def test_served_view_files_are_checked_against_their_manifest(stores, tmp_path):
+    """A listed view file that is missing or resized is 500 with a sentence, never the 404 a
+    Zarr reader takes for fill value; an unlisted (fill-value) chunk stays 404."""
+    import shutil
+
+    shutil.copytree(stores / "a", tmp_path / "a")
+    g = tmp_path / "a" / "views" / "000000"
+    files = json.loads((g / "zarr.json").read_text())["attributes"]["files"]
+    chunk = next(k for k in files if "/c/" in k and k.startswith("ls_t"))
+    c = TestClient(create_app(tmp_path / "a"))
+    assert c.get(f"/stores/a/views/000000/{chunk}").status_code == 200
+    (g / chunk).write_bytes((g / chunk).read_bytes()[:-1])
+    r = c.get(f"/stores/a/views/000000/{chunk}")
+    assert r.status_code == 500 and "damaged" in r.json()["error"]
+    (g / chunk).unlink()
+    r = c.get(f"/stores/a/views/000000/{chunk}")
+    assert r.status_code == 500 and "missing" in r.json()["error"]
+    assert c.get("/stores/a/views/000000/ls_t/c/99").status_code == 404
+
+
+def test_tokens_guard_each_dataset_and_a_page_keeps_its_token_in_a_cookie(stores, tmp_path):
+    from pixelray.server.app import TOKEN_COOKIE, read_tokens
+
+    f = tmp_path / "tokens.json"
+    f.write_text(json.dumps({"a": ["token-for-a-0123456789"], "*": ["admin-token-0123456789"]}))
+    c = TestClient(create_app(stores, tokens=read_tokens(f)))
+    assert c.get("/api/datasets").status_code == 401
+    assert c.get("/api/datasets/a").status_code == 401 and c.get("/stores/a/zarr.json").status_code == 401
+    a = {"Authorization": "Bearer token-for-a-0123456789"}
+    assert [d["name"] for d in c.get("/api/datasets", headers=a).json()] == ["a"]
+    assert c.get("/stores/a/zarr.json", headers=a).status_code == 200
+    r = c.get("/stores/a/zarr.json", headers=a)
+    assert r.headers["cache-control"].startswith("private")
+    assert c.get("/stores/b/zarr.json", headers=a).status_code == 401
+    assert c.get("/stores/b/zarr.json", headers={"Authorization": "Bearer admin-token-0123456789"}).status_code == 200
+    assert c.get("/stores/a/zarr.json", headers={"Authorization": "Bearer token-for-a-012345678X"}).status_code == 401
+    # A person opens /?token=T once: a cookie, and the address without it.
+    r = c.get("/?token=token-for-a-0123456789&x=1", follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/?x=1"
+    cookie = r.headers["set-cookie"]
+    assert cookie.startswith(f"{TOKEN_COOKIE}=token-for-a-0123456789") and "HttpOnly" in cookie and "SameSite=strict" in cookie
+    c.cookies.set(TOKEN_COOKIE, "token-for-a-0123456789")
+    assert c.get("/stores/a/zarr.json").status_code == 200 and c.get("/stores/b/zarr.json").status_code == 401
+    for bad, says in (({"a": "short"}, "at least 16"), ({"nope": ["x" * 20]}, "not served"), ([], "JSON object")):
+        f.write_text(json.dumps(bad))
+        with pytest.raises(pixelray.PixelrayError, match=says):
+            create_app(stores, tokens=read_tokens(f))
+
+
+def test_cors_and_allowed_hosts_are_lists_the_operator_gives(stores):
+    c = TestClient(create_app(stores, cors_origins=["https://viewer.example.org"], allowed_hosts=["testserver", "viewer.example.org"]))
+    r = c.get("/stores/a/zarr.json", headers={"Origin": "https://viewer.example.org"})
+    assert r.headers["access-control-allow-origin"] == "https://viewer.example.org" and "ETag" in r.headers["access-control-expose-headers"]
+    r = c.get("/stores/a/zarr.json", headers={"Origin": "https://evil.example"})
+    assert "access-control-allow-origin" not in r.headers
+    pre = c.options("/stores/a/zarr.json", headers={"Origin": "https://viewer.example.org", "Access-Control-Request-Method": "GET",
+                                                    "Access-Control-Request-Headers": "range"})
+    assert pre.status_code == 200
+    assert c.get("/api/datasets", headers={"Host": "evil.example"}).status_code == 400
+    from pixelray.server.app import allowed_host_names
+
+    assert allowed_host_names("0.0.0.0", None) == ["localhost", "127.0.0.1", "[::1]"]
+    assert allowed_host_names("10.0.0.5", ["viewer.example.org"]) == ["localhost", "127.0.0.1", "[::1]", "10.0.0.5", "viewer.example.org"]
+
+
+def test_serve_with_several_worker_processes_answers_every_client(stores):
+    srv = Served(stores, "--workers", "2")
+    with srv as url:
+        assert "on 2 processes" in srv.first_line
+        for _ in range(20):
+            assert json.loads(urllib.request.urlopen(url + "api/datasets", timeout=10).read())[0]["name"] == "a"
+        assert urllib.request.urlopen(url + "stores/a/zarr.json", timeout=10).status == 200
+    r = subprocess.run([sys.executable, "-m", "pixelray.cli", "serve", str(stores), "--workers", "2", "--volume"], capture_output=True, text=True)
+    assert r.returncode == 2 and "need one process" in r.stderr
+
+
+def test_serve_killed_under_load_leaves_its_stores_whole_and_starts_again(stores):
+    """SIGKILL of `pixelray serve` while clients fetch store files: the stores are unchanged
+    (a server only reads them) and a new server on the same port answers at once."""
+    import signal
+    import threading
+    from urllib.parse import urlparse
+
+    from conftest import tree_digest
+
+    before = tree_digest(stores / "a")
+    files = [f.relative_to(stores / "a").as_posix() for f in sorted((stores / "a" / "views").rglob("*")) if f.is_file()]
+    srv = Served(stores)
+    got, stop, clients = [], threading.Event(), []
+    url = srv.__enter__()  # not left by `with`: the server is killed, not stopped
+    try:
+        port = urlparse(url).port
+
+        def fetch(k):
+            while not stop.is_set():
+                try:
+                    got.append(len(urllib.request.urlopen(f"{url}stores/a/{files[k % len(files)]}", timeout=5).read()))
+                except OSError:
+                    pass
+                k += 7
+        clients += [threading.Thread(target=fetch, args=(i,)) for i in range(8)]
+        for c in clients:
+            c.start()
+        while len(got) < 200:
+            assert srv.proc.poll() is None
+            time.sleep(0.01)
+        srv.proc.send_signal(signal.SIGKILL)
+        assert srv.proc.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        stop.set()
+        for c in clients:
+            c.join()
+        if srv.proc.poll() is None:
+            srv.proc.kill()
+        srv.proc.communicate(timeout=10)
+    assert tree_digest(stores / "a") == before
+    r = subprocess.Popen([*srv.args, "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert f":{port}/" in r.stdout.readline()
+        for _ in range(200):
+            try:
+                assert urllib.request.urlopen(url + "stores/a/zarr.json", timeout=2).status == 200
+                break
+            except OSError:
+                time.sleep(0.05)
+        else:
+            raise AssertionError("the new server did not answer")
+    finally:
+        r.send_signal(signal.SIGINT)
+        r.communicate(timeout=20)
+    assert r.returncode == 0

@@ -50,6 +50,33 @@ def _store_meta(path: Path) -> dict | None:
     return meta if isinstance(meta, dict) and meta.get("format") else None
 
 
+class _StoreFile(FileResponse):
+    """A file response that reads 1 MiB at a time (a thread hop per read)."""
+
+    chunk_size = 1 << 20
+
+
+#: Files up to this size are read in one call on the event loop (bytes).
+SMALL_FILE = 1 << 20
+
+
+def _cached_meta(path: Path) -> dict | None:
+    """`_store_meta`, parsed again only when the root `zarr.json` changes (every file request
+    asks whether its store is complete)."""
+    try:
+        mtime = (path / "zarr.json").stat().st_mtime_ns
+    except OSError:
+        return None
+    hit = _META.get(path)
+    if hit is None or hit[0] != mtime:
+        hit = (mtime, _store_meta(path))
+        _META[path] = hit
+    return hit[1]
+
+
+_META: dict = {}
+
+
 def _valid_range(value: str) -> bool:
     """Whether `value` is a syntactically valid byte-range set (`bytes=a-b, a-, -n`, each
     first ≤ last): only such a header is answered as a range."""
@@ -76,6 +103,40 @@ def find_stores(root: str | os.PathLike) -> dict[str, Path]:
     if not found:
         raise PixelrayError(f"{root}: neither a pixelray store nor a directory holding any.")
     return found
+
+
+def _group_files(group: Path, mtime_ns: int) -> dict | None:
+    """The `files` manifest of a view group (store/manifest.py), cached by its metadata's mtime."""
+    key = (group, mtime_ns)
+    hit = _MANIFESTS.get(key)
+    if hit is None:
+        try:
+            hit = (json.loads((group / "zarr.json").read_bytes()).get("attributes", {}).get("files"),)
+        except (OSError, ValueError, AttributeError):
+            hit = (None,)
+        if len(_MANIFESTS) > 4096:
+            _MANIFESTS.clear()
+        _MANIFESTS[key] = hit
+    return hit[0]
+
+
+_MANIFESTS: dict = {}
+
+
+def _listed(base: Path, rel: str) -> list | None:
+    """`[bytes, crc32c]` of a view's file as its group's manifest lists it (None: not a view's
+    array file, or not listed: a chunk of fill value only is not stored)."""
+    parts = rel.split("/")
+    if len(parts) < 4 or parts[0] not in ("views", "ondemand") or not parts[1].isdigit() or any(p.startswith(".") for p in parts):
+        return None
+    group = base / parts[0] / parts[1]
+    try:
+        mtime = (group / "zarr.json").stat().st_mtime_ns
+    except OSError:
+        return None
+    files = _group_files(group, mtime)
+    entry = files.get("/".join(parts[2:])) if isinstance(files, dict) else None
+    return entry if isinstance(entry, list) and len(entry) == 2 else None
 
 
 #: Largest request body the API reads (a direction needs a few dozen bytes).
@@ -161,17 +222,64 @@ class Throttle:
         await self.app(scope, receive, paced)
 
 
+#: The cookie a page opened as `/?token=T` keeps its token in (sent with every request it makes).
+TOKEN_COOKIE = "pixelray_token"
+
+
+def read_tokens(path: str | os.PathLike) -> dict[str, list[str]]:
+    """`--token-file`: a JSON object mapping a dataset's name (or `*`, every dataset) to the
+    bearer tokens that may read it."""
+    from .._json_spec import read_spec
+
+    doc, where = read_spec(str(path), {}, "token")
+    if not isinstance(doc, dict) or not doc:
+        raise PixelrayError(f"{where}: a token file is a JSON object such as {{\"ct_chest\": [\"TOKEN\"], \"*\": [\"ADMIN-TOKEN\"]}}.")
+    for name, tokens in doc.items():
+        if not (isinstance(tokens, list) and tokens and all(isinstance(t, str) and len(t) >= 16 and t.isprintable() and " " not in t for t in tokens)):
+            raise PixelrayError(f"{where}: the tokens of {name!r} must be a list of strings of at least 16 printable characters, no spaces.")
+    return doc
+
+
 def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttle: tuple[float, float] | None = None,
-               ondemand: dict[str, OnDemand] | None = None, allowed_hosts: list[str] | None = None):
+               ondemand: dict[str, OnDemand] | None = None, allowed_hosts: list[str] | None = None, cors_origins: list[str] | None = None,
+               tokens: dict[str, list[str]] | None = None):
     """The server's ASGI app for the stores at `root`; `ondemand` maps a store's name to the
     `OnDemand` that computes its view samples on request (none: off for every store);
-    `allowed_hosts`: the `Host` names it answers (others get 400; None: any)."""
+    `allowed_hosts`: the `Host` names it answers (others get 400; None or `*`: any);
+    `cors_origins`: the origins whose pages may read it from another site (none: same-origin only);
+    `tokens`: dataset name (or `*`) → the bearer tokens that may read it (None: open to all)."""
+    import hmac
+
     stores = find_stores(root)
     dist = web_dist or WEB_DIST
     ondemand = ondemand or {}
+    unknown = sorted(set(tokens or {}) - set(stores) - {"*"})
+    if unknown:
+        raise PixelrayError(f"the token file names datasets that are not served: {', '.join(unknown)} (datasets: {', '.join(stores)}).")
+
+    def may_read(request: Request, name: str) -> bool:
+        """Whether the request's token (`Authorization: Bearer T`, or the page's cookie) may read `name`."""
+        if tokens is None:
+            return True
+        auth = request.headers.get("authorization", "")
+        given = auth[7:].strip() if auth[:7].lower() == "bearer " else request.cookies.get(TOKEN_COOKIE, "")
+        if not given:
+            return False
+        ok = False
+        for t in (*tokens.get(name, ()), *tokens.get("*", ())):
+            ok |= hmac.compare_digest(t.encode(), given.encode())
+        return ok
+
+    def refused() -> Response:
+        return JSONResponse({"error": "this dataset needs a token: open the page as /?token=TOKEN, or send Authorization: Bearer TOKEN."},
+                            status_code=401, headers={"WWW-Authenticate": "Bearer", "Cache-Control": "no-store"})
 
     async def datasets(request: Request) -> Response:
-        return JSONResponse([{**_summary(n, p), "ondemand": n in ondemand} for n, p in stores.items()])
+        shown = [n for n in stores if may_read(request, n)]
+        if tokens is not None and not shown:
+            return refused()
+        return JSONResponse([{**_summary(n, stores[n]), "ondemand": n in ondemand} for n in shown],
+                            headers={"Cache-Control": "no-store"} if tokens is not None else None)
 
     async def manifest(request: Request) -> Response:
         from ..store.writer import read_ondemand
@@ -179,6 +287,8 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         name = request.path_params["name"]
         if name not in stores:
             raise HTTPException(404, f"no dataset named {name!r}")
+        if not may_read(request, name):
+            return refused()
         found = _store_meta(stores[name])
         if found is None:
             return _error(404, f"dataset {name!r} has no readable store metadata (its zarr.json is missing or damaged).")
@@ -190,6 +300,8 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         name = request.path_params["name"]
         if name not in stores:
             return _error(404, f"no dataset named {name!r}")
+        if not may_read(request, name):
+            return refused()
         od = ondemand.get(name)
         if od is None:
             return _error(404, f"dataset {name!r} has no on-demand view samples (start the server with --volume).")
@@ -218,6 +330,8 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
 
     async def view_job(request: Request) -> Response:
         name = request.path_params["name"]
+        if name in stores and not may_read(request, name):
+            return refused()
         od = ondemand.get(name)
         if od is None:
             return _error(404, f"dataset {name!r} has no on-demand view samples.")
@@ -233,24 +347,54 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         name = request.path_params["name"]
         if name not in stores:
             raise HTTPException(404)
+        if not may_read(request, name):
+            return refused()
         base = stores[name]
-        p = _safe_file(base, request.path_params["path"])
-        complete = (_store_meta(base) or {}).get("status") == "complete"
+        rel = request.path_params["path"]
+        try:
+            p = _safe_file(base, rel)
+        except HTTPException:
+            if _listed(base, rel) is not None:
+                return _error(500, f"{name}/{rel}: the store lists this file but it is missing: the store is damaged (run pixelray verify).")
+            raise
+        listed = _listed(base, rel)
+        st = os.stat(p)
+        if listed is not None and listed[0] != st.st_size:
+            return _error(500, f"{name}/{rel}: {st.st_size} bytes where the store wrote {listed[0]}: the store is damaged (run pixelray verify).")
+        complete = (_cached_meta(base) or {}).get("status") == "complete"
         # The on-demand listing grows while the server runs; the views in it never change.
         listing = request.path_params["path"] == "ondemand/zarr.json"
-        headers = {"Cache-Control": IMMUTABLE if complete and not listing else "no-cache"}
+        # A store behind tokens is cached by the browser only (not by shared caches).
+        headers = {"Cache-Control": (IMMUTABLE if tokens is None else IMMUTABLE.replace("public", "private")) if complete and not listing else "no-cache"}
         rng = request.headers.get("range")
         if rng is not None and not _valid_range(rng):
             # A Range header that is not a valid byte-range set is ignored (RFC 9110 §14.2): the whole file.
             request.scope["headers"] = [(k, v) for k, v in request.scope["headers"] if k.lower() != b"range"]
-        resp = FileResponse(p, headers=headers, stat_result=os.stat(p),
-                            media_type="application/json" if p.name == "zarr.json" else "application/octet-stream")
+            rng = None
+        media = "application/json" if p.name == "zarr.json" else "application/octet-stream"
+        resp = _StoreFile(p, headers=headers, stat_result=st, media_type=media)
         tags = [t.strip() for t in request.headers.get("if-none-match", "").split(",")]
         if resp.headers["etag"] in tags:
             return Response(status_code=304, headers={"ETag": resp.headers["etag"], **headers})
+        if rng is None and request.method == "GET" and st.st_size <= SMALL_FILE:
+            # Most store files are a few kB: read at once, not 64 kB at a time through a thread
+            # (each hop costs more than the read); the same headers as the file response.
+            body = p.read_bytes()
+            if len(body) == st.st_size:
+                return Response(body, headers=dict(resp.headers), media_type=media)
         return resp
 
     async def index(request: Request) -> Response:
+        given = request.query_params.get("token")
+        if given is not None:
+            # `/?token=T`: the page keeps T in a cookie (sent with each of its requests, the fetch
+            # worker's too) and reloads without it in its address.
+            from urllib.parse import urlencode
+
+            rest = urlencode([(k, v) for k, v in request.query_params.multi_items() if k != "token"])
+            r = Response(status_code=303, headers={"Location": "/" + (f"?{rest}" if rest else ""), "Cache-Control": "no-store"})
+            r.set_cookie(TOKEN_COOKIE, given, httponly=True, samesite="strict", secure=request.url.scheme == "https", path="/")
+            return r
         page = dist / "index.html"
         if not page.is_file():
             return HTMLResponse("<h1>pixelray</h1><p>The web client is not built: run <code>make web</code>.</p>"
@@ -274,7 +418,16 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
     from starlette.middleware import Middleware
     from starlette.middleware.trustedhost import TrustedHostMiddleware
 
-    app = Starlette(routes=routes, middleware=[Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)] if allowed_hosts else [])
+    middleware = []
+    if cors_origins:
+        from starlette.middleware.cors import CORSMiddleware
+
+        middleware.append(Middleware(CORSMiddleware, allow_origins=list(cors_origins), allow_methods=["GET", "HEAD", "POST"],
+                                     allow_headers=["Range", "If-None-Match", "Content-Type", "X-Pixelray-Client"],
+                                     expose_headers=["Content-Length", "Content-Range", "ETag", "Accept-Ranges"], max_age=3600))
+    if allowed_hosts and "*" not in allowed_hosts:
+        middleware.append(Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts))
+    app = Starlette(routes=routes, middleware=middleware)
     return Throttle(app, mbit_s=throttle[0], latency_ms=throttle[1]) if throttle else app
 
 
@@ -346,16 +499,75 @@ def _survive_clients() -> None:
             pass
 
 
+#: Seconds an idle keep-alive connection is kept open (uvicorn closes it after that).
+KEEP_ALIVE_S = 5
+#: Connections a server process handles at once; past that, new requests get 503 at once
+#: instead of queueing without bound (backpressure; a client retries).
+MAX_CONNECTIONS = 4096
+#: How `serve --workers N` hands its settings to the worker processes it starts.
+_ENV = "PIXELRAY_SERVE_APP"
+
+
+def allowed_host_names(host: str, extra: list[str] | None) -> list[str]:
+    """The `Host` names the server answers: the loopback names, the address it binds to (a
+    specific one) and `extra` (`--allow-host`; `*`: any). A page of another site that a DNS
+    rebinding points at the server's address sends its own name, and is refused."""
+    names = ["localhost", "127.0.0.1", "[::1]"]
+    if host not in ("0.0.0.0", "::", ""):
+        names.append(host if ":" not in host else f"[{host}]")
+    return names + [h for h in (extra or []) if h not in names]
+
+
+def app_from_env():
+    """The app of one worker process of `serve --workers N` (uvicorn imports this factory in
+    each process it starts), from the settings `serve` put in the environment."""
+    cfg = json.loads(os.environ[_ENV])
+    _survive_clients()
+    return create_app(cfg["root"], throttle=tuple(cfg["throttle"]) if cfg["throttle"] else None, allowed_hosts=cfg["allowed_hosts"],
+                      cors_origins=cfg["cors_origins"], tokens=read_tokens(cfg["token_file"]) if cfg["token_file"] else None)
+
+
 def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000, throttle: tuple[float, float] | None = None,
-          volumes: dict[str, str | None] | None = None, compute_workers: int | None = None) -> int:
+          volumes: dict[str, str | None] | None = None, compute_workers: int | None = None, workers: int = 1,
+          allow_hosts: list[str] | None = None, cors_origins: list[str] | None = None, token_file: str | None = None) -> int:
     """Serve the stores at `root`. `volumes` maps store names to their source volumes (None:
-    the path the store records) for on-demand view samples, cast on `compute_workers` threads."""
+    the path the store records) for on-demand view samples, cast on `compute_workers` threads;
+    `workers` processes answer requests (stores are static bytes: every process serves them);
+    `allow_hosts` adds `Host` names to the loopback ones; `cors_origins` lets pages of those
+    origins read the server; `token_file` (`read_tokens`) puts the datasets behind bearer tokens."""
     import socket
     import threading
 
     import uvicorn
 
     stores = find_stores(root)
+    if workers > 1 and volumes:
+        raise PixelrayError("--workers > 1 serves stores only; on-demand view samples (--volume) need one process (--workers 1).")
+    hosts = allowed_host_names(host, allow_hosts)
+    tokens = read_tokens(token_file) if token_file else None
+    unknown = sorted(set(tokens or {}) - set(stores) - {"*"})
+    if unknown:
+        raise PixelrayError(f"{token_file}: names datasets that are not served: {', '.join(unknown)} (datasets: {', '.join(stores)}).")
+    _survive_clients()
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        # As uvicorn binds: a port whose last connections still linger (TIME_WAIT) is free.
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as e:
+            raise PixelrayError(f"cannot listen on {host}:{port} ({e.strerror}); pass another --port.")
+    shown = f"[{host}]" if ":" in host else host
+    opts = dict(host=host, port=port, log_level="warning", access_log=False, timeout_keep_alive=KEEP_ALIVE_S, limit_concurrency=MAX_CONNECTIONS)
+    note = "" if "*" in hosts or host not in ("0.0.0.0", "::") else f"; answering Host {', '.join(hosts)} (add others with --allow-host)"
+    if workers > 1:
+        os.environ[_ENV] = json.dumps({"root": str(root), "throttle": list(throttle) if throttle else None, "allowed_hosts": hosts,
+                                       "cors_origins": cors_origins, "token_file": str(Path(token_file).resolve()) if token_file else None})
+        print(f"serving {', '.join(stores)} at http://{shown}:{port}/ on {workers} processes  (Ctrl-C stops){note}", flush=True)
+        try:
+            uvicorn.run("pixelray.server.app:app_from_env", factory=True, workers=workers, **opts)
+        except KeyboardInterrupt:
+            pass
+        return 0
     ondemand: dict[str, OnDemand] = {}
     try:
         for name, src in (volumes or {}).items():
@@ -366,24 +578,10 @@ def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000,
         raise
     for od in ondemand.values():
         threading.Thread(target=od.warm, name="pixelray-warm", daemon=True).start()
-    # Bound to loopback, the server answers only loopback names: a page of another site whose
-    # name a DNS rebinding points at 127.0.0.1 cannot read it.
-    loopback = host in ("127.0.0.1", "localhost", "::1") or host.startswith("127.")
-    app = create_app(root, throttle=throttle, ondemand=ondemand,
-                     allowed_hosts=["localhost", "127.0.0.1", "[::1]", host if ":" not in host else f"[{host}]"] if loopback else None)
-    _survive_clients()
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
-        # As uvicorn binds: a port whose last connections still linger (TIME_WAIT) is free.
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((host, port))
-        except OSError as e:
-            raise PixelrayError(f"cannot listen on {host}:{port} ({e.strerror}); pass another --port.")
-    config = uvicorn.Config(app, host=host, port=port, log_level="warning", access_log=False)
-    server = uvicorn.Server(config)
-    shown = f"[{host}]" if ":" in host else host
+    app = create_app(root, throttle=throttle, ondemand=ondemand, allowed_hosts=hosts, cors_origins=cors_origins, tokens=tokens)
+    server = uvicorn.Server(uvicorn.Config(app, **opts))
     extra = f"; view samples on demand for {', '.join(ondemand)}" if ondemand else ""
-    print(f"serving {', '.join(stores)} at http://{shown}:{port}/  (Ctrl-C stops){extra}", flush=True)
+    print(f"serving {', '.join(stores)} at http://{shown}:{port}/  (Ctrl-C stops){extra}{note}", flush=True)
     try:
         server.run()
     except KeyboardInterrupt:
