@@ -229,6 +229,46 @@ def test_a_corrupt_chunk_is_a_readable_message_on_the_page(browser_run):
     assert msg and ("checksum" in msg or "corrupt" in msg), msg
 
 
+def test_status_messages_keys_screenshot_and_favicon(browser_run):
+    """A dataset the URL names that does not exist is an alert naming it and the ones there
+    are (dismissible); view files that fail to load are an alert that clears itself once the
+    server answers again; an arrow key in a select is the select's; Esc closes the help; the
+    screenshot is opaque; absorption is drawn over white; /favicon.ico is an icon."""
+    e = browser_run[0]["e2e"]
+    u = e["unknown_dataset"]
+    assert u["role"] == "alert" and '"no_such_data"' in u["error"] and "blobs" in u["error"] and "corrupt" in u["error"], u
+    assert e["unknown_dataset_dismissed"]
+    assert e["server_down"] and "Trying again" in e["server_down"], e["server_down"]
+    assert e["server_back"]["error"] is None and e["server_back"]["shown"] >= 0
+    a = e["arrow_in_select"]
+    assert a["after"]["dir"] == a["before"]["dir"] and a["after"]["mode"] != a["before"]["mode"], a
+    assert e["help"] == {"shown": "block", "after_escape": "none"}
+    assert e["screenshot_alpha"] == [255, 255]
+    assert e["absorption_background"] == "rgb(255, 255, 255)"
+    assert e["favicon"] == {"status": 200, "type": "image/svg+xml"}
+
+
+def test_the_readout_gives_the_angle_of_the_view_it_names(browser_run):
+    r = browser_run[0]["e2e"]["readout"]
+    assert f"view {r['shown']} " in r["text"] and f"{r['angle']:.1f}° from your direction" in r["text"], r
+
+
+@pytest.mark.parametrize("i", range(4))
+def test_the_layout_fits_the_window_at_four_sizes(browser_run, i):
+    """At 1920×1080, 1280×800, 800×600 and 400×800 the image is square and takes most of the
+    space the panel leaves (the panel is below it on a narrow window), the TF editor fits, and
+    nothing is wider than the window."""
+    res, out, _ = browser_run
+    lay = res["e2e"]["layout"][i]
+    (w, h), (cw, ch) = lay["size"], lay["canvas"]
+    side = 0 if w <= 700 else min(540, max(280, 0.34 * w))
+    room = min(w - side, h if w > 700 else min(w, 0.8 * h))
+    assert cw == ch and 0.9 * room <= cw <= room, lay
+    assert lay["wide"] == [] and lay["scroll_width"] <= w, lay
+    assert 200 <= lay["tf_width"] <= 512, lay
+    assert (out / f"layout_{w}x{h}.png").stat().st_size > 10_000
+
+
 def test_a_listed_chunk_that_is_missing_is_refused_not_drawn_as_fill_value(browser_run):
     """The view's manifest lists its MM-PRI chunk; answered 404, the page says the store is
     damaged (zarrita alone would read the chunk as zeros and draw a black view)."""

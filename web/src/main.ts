@@ -34,11 +34,33 @@ import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
 const view = $<HTMLCanvasElement>("view");
 
-function showError(e: unknown) {
+/** Show `e` in the error banner (role=alert, dismissible). A `transient` error (the server did
+ * not answer) is cleared by the next view that arrives; others stay until dismissed. */
+function showError(e: unknown, transient = false) {
   const el = $("error");
-  el.textContent = e instanceof Error ? e.message : String(e);
+  $("errortext").textContent = e instanceof Error ? e.message : String(e);
   el.style.display = "block";
-  document.body.dataset.error = el.textContent ?? "";
+  el.dataset.transient = transient ? "1" : "";
+  document.body.dataset.error = $("errortext").textContent ?? "";
+}
+
+function clearError(onlyTransient: boolean) {
+  const el = $("error");
+  if (onlyTransient && el.dataset.transient !== "1") return;
+  el.style.display = "none";
+  delete document.body.dataset.error;
+}
+
+/** Whether a failed fetch may succeed when tried again: the server or the link failed, not the
+ * store's data (a damaged or corrupt store stays so). */
+function isTransient(msg: string): boolean {
+  return !/damaged|checksum|corrupt|does not decode|not written by the build/i.test(msg);
+}
+
+/** The background a mode's image is composited over: white for absorption (a dark absorber
+ * over a white light, I₀ = 1, as the CLI draws it), black otherwise. */
+function backgroundOf(mode: string): string {
+  return mode === "absorption" ? "#fff" : "#000";
 }
 
 interface Stats {
@@ -63,6 +85,8 @@ async function start() {
   const all: Dataset[] = await datasets();
   if (all.length === 0) throw new Error("The server holds no datasets.");
   const ds = all.find((d) => d.name === state.dataset) ?? all[0];
+  if (state.dataset && ds.name !== state.dataset)
+    showError(`This server has no dataset named "${state.dataset}"; it holds ${all.map((d) => d.name).join(", ")}. Showing ${ds.name}.`);
   state.dataset = ds.name;
   stats.marks.datasets = performance.now();
   const [m, presetJson]: [Manifest, Record<string, unknown>] = await Promise.all([manifest(ds.name), presetsP]);
@@ -140,11 +164,20 @@ async function start() {
   /** A cached view; `coarse`: its splines are the base layer alone (store format 4), the whole come later. */
   const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines; coarse?: boolean }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, views);
   let seq = 0;
+  /** Failed fetches of each view so far (the backoff of its next try). */
+  const retries = new Map<number, number>();
   let shown = -1;
   let wanted = -1;
   let dir: V3 = state.dir;
   view.width = view.height = m.build.image_px;
-  view.style.width = view.style.height = "min(92vh, calc(100vw - 580px))";
+  // The image fills the space the panel leaves (square pixels), whatever the window's size.
+  const fit = () => {
+    const r = $("main").getBoundingClientRect();
+    view.style.width = view.style.height = `${Math.max(64, Math.floor(Math.min(r.width, r.height) * 0.96))}px`;
+  };
+  fit();
+  new ResizeObserver(fit).observe($("main"));
+  $("drawer").onclick = () => document.body.classList.toggle("collapsed");
 
   const onePixel = new Uint8Array(4);
   // Views between the samples (renderers/lsi.ts, renderers/ortho3.ts).
@@ -287,8 +320,8 @@ async function start() {
   const slabBytes = () => [...lsiSets.values()].reduce((a, s) => a + s.set.bytes, 0) + [...mmSets.values()].reduce((a, s) => a + s.bytes, 0);
   const updateStats = () => {
     const v = views.get(shown);
-    const near = nearest(dir, avail);
-    const at = v ? `view ${v.id} (${v.level < 0 ? "computed on demand" : `level ${v.level}`}), ${near.angleDeg.toFixed(1)}° from your direction` : "";
+    // The angle of the view shown, not of the nearest sample (it may not be cached yet).
+    const at = v ? `view ${v.id} (${v.level < 0 ? "computed on demand" : `level ${v.level}`}), ${angleTo(v.id).toFixed(1)}° from your direction` : "";
     $("angle").textContent = !v ? "" : method === "sample" ? `shown: ${at}` : method === "nearest" ? `shown as it is: ${at}` :
       method === "ortho3_view" ? `your camera, from the orthogonal LS-PRIs; nearest sample ${at}` : `your camera, ${method} warped from ${at}`;
     $("stats").textContent =
@@ -403,9 +436,22 @@ async function start() {
     }
     if (!r.ok) {
       cache.failed(r.viewId, r.error);
-      showError(r.error);
+      const transient = isTransient(r.error);
+      showError(transient ? `${r.error} Trying again…` : r.error, transient);
+      if (transient) {
+        // Tried again after 1, 2, 4 … 30 s while it is still wanted (the page's view or one near it).
+        const tries = (retries.get(r.viewId) ?? 0) + 1;
+        retries.set(r.viewId, tries);
+        setTimeout(() => {
+          if (cache.entries.get(r.viewId)?.state !== "failed") return;
+          cache.want(r.viewId);
+          pump();
+        }, Math.min(30000, 1000 * 2 ** (tries - 1)));
+      }
       return;
     }
+    retries.delete(r.viewId);
+    clearError(true);
     if ("stage" in r) {
       // Progressive delivery. A view's MM-PRI ahead of its splines: the MM modes' image, and in
       // a spline mode a MIP while the splines arrive (they are on their way: not asked again).
@@ -556,8 +602,11 @@ async function start() {
     location.hash = encodeState(state);
     location.reload();
   };
+  const paintBackground = () => (view.style.background = backgroundOf(state.mode));
+  paintBackground();
   modeSel.onchange = () => {
     state.mode = modeSel.value;
+    paintBackground();
     history.replaceState(null, "", encodeState(state));
     draw();
   };
@@ -604,8 +653,23 @@ async function start() {
     zoom = Math.min(16, Math.max(0.25, zoom * Math.exp(-e.deltaY * 0.001)));
     applyXform();
   });
+  /** The image as the screen shows it: composited over the mode's background (opaque), or
+   * with its alpha when `transparent` is ticked. */
+  const screenshot = (): Promise<Blob | null> => {
+    draw(); // the drawing buffer is read right after a frame
+    const out = document.createElement("canvas");
+    out.width = view.width;
+    out.height = view.height;
+    const c = out.getContext("2d")!;
+    if (!$<HTMLInputElement>("shotalpha").checked) {
+      c.fillStyle = backgroundOf(state.mode);
+      c.fillRect(0, 0, out.width, out.height);
+    }
+    c.drawImage(view, 0, 0);
+    return new Promise((done) => out.toBlob(done, "image/png"));
+  };
   const shot = () => {
-    view.toBlob((b) => {
+    void screenshot().then((b) => {
       if (!b) return;
       const a = document.createElement("a");
       a.href = URL.createObjectURL(b);
@@ -616,8 +680,15 @@ async function start() {
   $("shot").onclick = shot;
   const help = $("help");
   $("helpbtn").onclick = () => (help.style.display = help.style.display === "block" ? "none" : "block");
+  $("errorclose").onclick = () => clearError(false);
   window.addEventListener("keydown", (e) => {
-    if ((e.target as HTMLElement).tagName === "INPUT") return;
+    if (e.key === "Escape") {
+      help.style.display = "none";
+      return;
+    }
+    // Keys in a form control are the control's (arrows move a select's choice, not the camera).
+    const t = e.target as HTMLElement;
+    if (["INPUT", "SELECT", "TEXTAREA", "BUTTON"].includes(t.tagName) || t.isContentEditable) return;
     const step = (5 * Math.PI) / 180;
     const up = defaultUp(dir);
     if (e.key === "?") help.style.display = help.style.display === "block" ? "none" : "block";
@@ -666,6 +737,23 @@ async function start() {
     stats,
     state,
     shownView: () => shown,
+    /** The camera's direction (test hook). */
+    direction: () => [...dir],
+    /** Alpha range of the screenshot's pixels, [min, max] (test hook). */
+    screenshotAlpha: async () => {
+      const b = await screenshot();
+      const img = await createImageBitmap(b!);
+      const c = new OffscreenCanvas(img.width, img.height).getContext("2d")!;
+      c.drawImage(img, 0, 0);
+      const px = c.getImageData(0, 0, img.width, img.height).data;
+      let lo = 255;
+      let hi = 0;
+      for (let i = 3; i < px.length; i += 4) {
+        lo = Math.min(lo, px[i]);
+        hi = Math.max(hi, px[i]);
+      }
+      return [lo, hi];
+    },
     idle: () => refetching.size === 0 && ![...cache.entries.values()].some((e) => e.state === "queued" || e.state === "fetching"),
     fetchedViews: () => [...fetched],
     firstImageMs: () => firstImageMs,

@@ -262,6 +262,70 @@ try {
   await gone.waitForFunction(() => document.body.dataset.error !== undefined || document.body.dataset.view !== undefined, null, { timeout: 60000 });
   results.e2e.missing_error = await gone.evaluate(() => document.body.dataset.error ?? null);
   await gone.close();
+
+  // Status and keys (issue 27): a dataset the URL names that does not exist; the server down,
+  // then back; arrow keys in a select; Esc; an opaque screenshot; the favicon.
+  const ux = await browser.newPage();
+  await ux.goto(new URL("#dataset=no_such_data&mode=mip", url).href);
+  await ux.waitForFunction(() => document.body.dataset.view !== undefined, null, { timeout: 60000 });
+  results.e2e.unknown_dataset = await ux.evaluate(() => ({ error: document.body.dataset.error ?? null,
+                                                           role: document.getElementById("error").getAttribute("role") }));
+  await ux.click("#errorclose");
+  results.e2e.unknown_dataset_dismissed = await ux.evaluate(() => document.body.dataset.error === undefined);
+  const held = await ux.evaluate(() => window.__pixelray.shownView());
+  // The server stops answering view files: a rotation to a view not yet fetched fails, then
+  // works once the server answers again, and the banner goes.
+  await ux.route("**/stores/blobs/views/**", (route) => route.abort("connectionrefused"));
+  await ux.evaluate(() => document.activeElement.blur());
+  for (let i = 0; i < 18 && held === (await ux.evaluate(() => window.__pixelray.shownView())); i++) await ux.keyboard.press("ArrowLeft");
+  await ux.waitForFunction(() => document.body.dataset.error !== undefined, null, { timeout: 60000 });
+  results.e2e.server_down = await ux.evaluate(() => document.body.dataset.error ?? null);
+  await ux.unroute("**/stores/blobs/views/**");
+  await ux.waitForFunction(() => document.body.dataset.error === undefined, null, { timeout: 90000 });
+  results.e2e.server_back = await ux.evaluate(() => ({ error: document.body.dataset.error ?? null, shown: window.__pixelray.shownView() }));
+  // An arrow key in the focused mode select changes the mode, not the camera.
+  const inSelect = await ux.evaluate(() => ({ dir: window.__pixelray.direction(), mode: window.__pixelray.state.mode }));
+  await ux.focus("#mode");
+  await ux.keyboard.press("ArrowDown");
+  results.e2e.arrow_in_select = { before: inSelect, after: await ux.evaluate(() => ({ dir: window.__pixelray.direction(), mode: window.__pixelray.state.mode })) };
+  await ux.evaluate(() => document.activeElement.blur());
+  await ux.keyboard.press("?");
+  const helpShown = await ux.evaluate(() => getComputedStyle(document.getElementById("help")).display);
+  await ux.keyboard.press("Escape");
+  results.e2e.help = { shown: helpShown, after_escape: await ux.evaluate(() => getComputedStyle(document.getElementById("help")).display) };
+  results.e2e.screenshot_alpha = await ux.evaluate(() => window.__pixelray.screenshotAlpha());
+  await ux.selectOption("#mode", "absorption");
+  results.e2e.absorption_background = await ux.evaluate(() => getComputedStyle(document.getElementById("view")).backgroundColor);
+  const icon = await fetch(new URL("favicon.ico", url).href);
+  results.e2e.favicon = { status: icon.status, type: icon.headers.get("content-type") };
+  // The readout names the view shown and its own angle from the camera.
+  const said = await ux.evaluate(() => ({ text: document.getElementById("angle").textContent, dir: window.__pixelray.direction(),
+                                          shown: window.__pixelray.shownView() }));
+  const sv = man.views.find((v) => v.id === said.shown);
+  const dotp = sv.direction.reduce((a, c, i) => a + c * said.dir[i], 0) / Math.hypot(...said.dir);
+  results.e2e.readout = { ...said, angle: (Math.acos(Math.min(1, Math.max(-1, dotp))) * 180) / Math.PI };
+  await ux.close();
+
+  // The layout at four window sizes: the image's size on the screen, and anything wider than
+  // the window (a screenshot of each for docs/web.md).
+  results.e2e.layout = [];
+  for (const [w, h] of [[1920, 1080], [1280, 800], [800, 600], [400, 800]]) {
+    const lp = await browser.newPage();
+    await lp.setViewportSize({ width: w, height: h });
+    await lp.goto(new URL("#mode=emission_absorption&tf=ct_bone", url).href);
+    await lp.waitForFunction(() => document.body.dataset.view !== undefined, null, { timeout: 60000 });
+    const got = await lp.evaluate(() => {
+      const r = document.getElementById("view").getBoundingClientRect();
+      const wide = [...document.querySelectorAll("body *")].filter((el) => {
+        const b = el.getBoundingClientRect();
+        return b.width > 0 && b.right > innerWidth + 1;
+      }).map((el) => el.id || el.tagName);
+      return { canvas: [r.width, r.height], wide, scroll_width: document.documentElement.scrollWidth, tf_width: document.getElementById("tf").getBoundingClientRect().width };
+    });
+    await lp.screenshot({ path: join(out, `layout_${w}x${h}.png`) });
+    results.e2e.layout.push({ size: [w, h], ...got });
+    await lp.close();
+  }
 } catch (e) {
   if (!e.done) throw e;
 } finally {

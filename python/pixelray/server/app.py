@@ -415,6 +415,11 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
     for extra in ("harness.html",):
         if (dist / extra).is_file():
             routes.append(Route(f"/{extra}", lambda request, f=dist / extra: FileResponse(f, headers={"Cache-Control": "no-cache"})))
+    if (dist / "favicon.svg").is_file():
+        # Browsers ask for /favicon.ico whatever the page links: the client's SVG icon answers both.
+        for route in ("/favicon.svg", "/favicon.ico"):
+            routes.append(Route(route, lambda request, f=dist / "favicon.svg": FileResponse(f, media_type="image/svg+xml",
+                                                                                           headers={"Cache-Control": "public, max-age=86400"})))
     from starlette.middleware import Middleware
     from starlette.middleware.trustedhost import TrustedHostMiddleware
 
