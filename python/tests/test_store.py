@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -521,3 +523,30 @@ def test_a_store_s_files_all_have_the_mode_a_plain_write_gives(blob_npy, tmp_pat
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert stat.S_IMODE(png.stat().st_mode) == chunk
+
+
+def test_the_store_lock_has_a_windows_path_and_pixelray_imports_without_fcntl(tmp_path):
+    """Without fcntl (Windows), `import pixelray` works and the lock uses msvcrt.locking: a
+    stand-in msvcrt here, which refuses a second lock on the same file as Windows does."""
+    code = f"""
+import subprocess, sys, types  # the stdlib's own platform checks look for msvcrt: imported first
+sys.modules["fcntl"] = None
+held = set()
+def locking(fd, mode, n):
+    import os
+    key = os.path.realpath(f"/proc/self/fd/{{fd}}")
+    if key in held:
+        raise OSError(13, "locked")
+    held.add(key)
+sys.modules["msvcrt"] = types.SimpleNamespace(LK_NBLCK=2, locking=locking)
+import pixelray, pixelray.store.writer, pixelray.store.verify
+from pathlib import Path
+from pixelray import _lock
+assert _lock.fcntl is None
+a = _lock.lock(Path({str(tmp_path)!r}) / ".build.lock", wait=False)
+b = _lock.lock(Path({str(tmp_path)!r}) / ".build.lock", wait=False)
+print(a is not None, b is None)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "True"]

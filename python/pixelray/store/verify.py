@@ -17,7 +17,6 @@ the store as building, so running its build again recomputes exactly those views
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import os
 import shutil
@@ -34,7 +33,7 @@ from .format import view_key
 from .manifest import problems, read_group
 from .reader import open_store
 from .shards import read_arrays
-from .writer import VIEW_ARRAYS
+from .writer import VIEW_ARRAYS, take_lock
 
 #: Where `repair` moves damaged view folders (inside the store, hidden from the server).
 DAMAGED_DIR = ".damaged"
@@ -176,12 +175,7 @@ def verify_store(path: str | os.PathLike, progress=None) -> Report:
 @contextlib.contextmanager
 def build_lock(path: Path):
     """The store's build lock (`.build.lock`), held for the block; refused while a build holds it."""
-    f = open(path / ".build.lock", "a")
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        f.close()
-        raise PixelrayError(f"{path}: a build is writing this store right now; repair it once the build ends.")
+    f = take_lock(path, f"{path}: a build is writing this store right now; repair it once the build ends.")
     try:
         yield
     finally:

@@ -8,7 +8,6 @@ parameters skips them.
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import shutil
@@ -18,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import zarr
 
-from .. import _atomic, _core
+from .. import _atomic, _core, _lock
 from ..errors import PixelrayError
 from .manifest import file_manifest
 from .shards import AppendArray, write_array
@@ -44,8 +43,12 @@ class StoreWriter:
                 raise PixelrayError(f"{self.path}: exists and is not a pixelray store; refusing to delete it.")
             # The old store's lock first (a build writing it keeps it), then it is moved aside
             # in one rename and deleted last, once this build holds the new store's lock.
-            old_lock = _take_lock(self.path, f"{self.path}: another build is writing this store right now; --overwrite does not delete it.")
+            old_lock = take_lock(self.path, f"{self.path}: another build is writing this store right now; --overwrite does not delete it.")
             aside = self.path.with_name(f".{self.path.name}.overwritten-{uuid.uuid4().hex[:8]}")
+            if _lock.fcntl is None:
+                # Windows renames no folder holding an open file: the lock ends just before the rename.
+                old_lock.close()
+                old_lock = None
             os.rename(self.path, aside)
         try:
             if self.path.exists() and not root_json.exists() and _entries(self.path):
@@ -53,7 +56,7 @@ class StoreWriter:
             self.path.mkdir(parents=True, exist_ok=True)
             # One build at a time per store: the lock is taken before anything is read or
             # written, and held until close().
-            self._lock = _take_lock(self.path, f"{self.path}: another build is writing this store right now.")
+            self._lock = take_lock(self.path, f"{self.path}: another build is writing this store right now.")
             try:
                 self._open_or_create(root_json)
             except BaseException:
@@ -400,9 +403,7 @@ class _OndemandSlot:
         if not (d / "zarr.json").exists():
             d.mkdir(exist_ok=True)
             _atomic.write_json(d / "zarr.json", _group_json({"views": []}))
-        f = open(d / ".lock", "a")
-        fcntl.flock(f, fcntl.LOCK_EX)
-        return f
+        return _lock.lock(d / ".lock", wait=True)
 
     def _claim(self) -> Path:
         return self.path / "ondemand" / f".claim-{view_key(self.entry['id'] - ONDEMAND_BASE)}"
@@ -447,13 +448,10 @@ def _entries(path: Path) -> bool:
     return any(p.name != ".build.lock" for p in path.iterdir())
 
 
-def _take_lock(path: Path, busy: str):
+def take_lock(path: Path, busy: str):
     """The open, exclusively locked `path/.build.lock`; `PixelrayError(busy)` if another holds it."""
-    f = open(path / ".build.lock", "a")
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        f.close()
+    f = _lock.lock(path / ".build.lock", wait=False)
+    if f is None:
         raise PixelrayError(busy)
     return f
 
