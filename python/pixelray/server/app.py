@@ -41,12 +41,33 @@ IMMUTABLE = "public, max-age=31536000, immutable"
 WEB_DIST = Path(os.environ.get("PIXELRAY_WEB_DIST", Path(__file__).resolve().parents[3] / "web" / "dist"))
 
 
-def _store_meta(path: Path) -> dict | None:
+def _json_doc(path: Path):
+    """The JSON document at `path` (None: missing or not JSON), parsed again only when the file
+    changes (a new inode, size or mtime: every write in a store is a rename or a new file).
+    Each file request asks its store's root and its view's group."""
     try:
-        root = json.loads((path / "zarr.json").read_text())
-    except (OSError, ValueError):
+        st = path.stat()
+    except OSError:
         return None
-    meta = root.get("attributes", {}).get("pixelray")
+    key = (st.st_ino, st.st_size, st.st_mtime_ns)
+    hit = _DOCS.get(path)
+    if hit is None or hit[0] != key:
+        try:
+            doc = json.loads(path.read_bytes())
+        except (OSError, ValueError, RecursionError):
+            doc = None
+        if len(_DOCS) > 8192:
+            _DOCS.clear()
+        hit = _DOCS[path] = (key, doc)
+    return hit[1]
+
+
+_DOCS: dict = {}
+
+
+def _store_meta(path: Path) -> dict | None:
+    root = _json_doc(path / "zarr.json")
+    meta = root.get("attributes", {}).get("pixelray") if isinstance(root, dict) and isinstance(root.get("attributes"), dict) else None
     return meta if isinstance(meta, dict) and meta.get("format") else None
 
 
@@ -58,23 +79,6 @@ class _StoreFile(FileResponse):
 
 #: Files up to this size are read in one call on the event loop (bytes).
 SMALL_FILE = 1 << 20
-
-
-def _cached_meta(path: Path) -> dict | None:
-    """`_store_meta`, parsed again only when the root `zarr.json` changes (every file request
-    asks whether its store is complete)."""
-    try:
-        mtime = (path / "zarr.json").stat().st_mtime_ns
-    except OSError:
-        return None
-    hit = _META.get(path)
-    if hit is None or hit[0] != mtime:
-        hit = (mtime, _store_meta(path))
-        _META[path] = hit
-    return hit[1]
-
-
-_META: dict = {}
 
 
 def _valid_range(value: str) -> bool:
@@ -105,36 +109,14 @@ def find_stores(root: str | os.PathLike) -> dict[str, Path]:
     return found
 
 
-def _group_files(group: Path, mtime_ns: int) -> dict | None:
-    """The `files` manifest of a view group (store/manifest.py), cached by its metadata's mtime."""
-    key = (group, mtime_ns)
-    hit = _MANIFESTS.get(key)
-    if hit is None:
-        try:
-            hit = (json.loads((group / "zarr.json").read_bytes()).get("attributes", {}).get("files"),)
-        except (OSError, ValueError, AttributeError):
-            hit = (None,)
-        if len(_MANIFESTS) > 4096:
-            _MANIFESTS.clear()
-        _MANIFESTS[key] = hit
-    return hit[0]
-
-
-_MANIFESTS: dict = {}
-
-
 def _listed(base: Path, rel: str) -> list | None:
     """`[bytes, crc32c]` of a view's file as its group's manifest lists it (None: not a view's
     array file, or not listed: a chunk of fill value only is not stored)."""
     parts = rel.split("/")
     if len(parts) < 4 or parts[0] not in ("views", "ondemand") or not parts[1].isdigit() or any(p.startswith(".") for p in parts):
         return None
-    group = base / parts[0] / parts[1]
-    try:
-        mtime = (group / "zarr.json").stat().st_mtime_ns
-    except OSError:
-        return None
-    files = _group_files(group, mtime)
+    doc = _json_doc(base / parts[0] / parts[1] / "zarr.json")
+    files = doc.get("attributes", {}).get("files") if isinstance(doc, dict) and isinstance(doc.get("attributes"), dict) else None
     entry = files.get("/".join(parts[2:])) if isinstance(files, dict) else None
     return entry if isinstance(entry, list) and len(entry) == 2 else None
 
@@ -240,6 +222,13 @@ def read_tokens(path: str | os.PathLike) -> dict[str, list[str]]:
     return doc
 
 
+def _check_token_names(tokens: dict | None, stores: dict, where: str) -> None:
+    """A token file may name only datasets that are served (and `*`)."""
+    unknown = sorted(set(tokens or {}) - set(stores) - {"*"})
+    if unknown:
+        raise PixelrayError(f"{where} names datasets that are not served: {', '.join(unknown)} (datasets: {', '.join(stores)}).")
+
+
 def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttle: tuple[float, float] | None = None,
                ondemand: dict[str, OnDemand] | None = None, allowed_hosts: list[str] | None = None, cors_origins: list[str] | None = None,
                tokens: dict[str, list[str]] | None = None):
@@ -253,9 +242,7 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
     stores = find_stores(root)
     dist = web_dist or WEB_DIST
     ondemand = ondemand or {}
-    unknown = sorted(set(tokens or {}) - set(stores) - {"*"})
-    if unknown:
-        raise PixelrayError(f"the token file names datasets that are not served: {', '.join(unknown)} (datasets: {', '.join(stores)}).")
+    _check_token_names(tokens, stores, "the token file")
 
     def may_read(request: Request, name: str) -> bool:
         """Whether the request's token (`Authorization: Bearer T`, or the page's cookie) may read `name`."""
@@ -361,7 +348,7 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         st = os.stat(p)
         if listed is not None and listed[0] != st.st_size:
             return _error(500, f"{name}/{rel}: {st.st_size} bytes where the store wrote {listed[0]}: the store is damaged (run pixelray verify).")
-        complete = (_cached_meta(base) or {}).get("status") == "complete"
+        complete = (_store_meta(base) or {}).get("status") == "complete"
         # The on-demand listing grows while the server runs; the views in it never change.
         listing = request.path_params["path"] == "ondemand/zarr.json"
         # A store behind tokens is cached by the browser only (not by shared caches).
@@ -550,9 +537,8 @@ def serve(root: str | os.PathLike, *, host: str = "127.0.0.1", port: int = 8000,
         raise PixelrayError("--workers > 1 serves stores only; on-demand view samples (--volume) need one process (--workers 1).")
     hosts = allowed_host_names(host, allow_hosts)
     tokens = read_tokens(token_file) if token_file else None
-    unknown = sorted(set(tokens or {}) - set(stores) - {"*"})
-    if unknown:
-        raise PixelrayError(f"{token_file}: names datasets that are not served: {', '.join(unknown)} (datasets: {', '.join(stores)}).")
+    # Checked here too: with --workers the apps are made in the worker processes.
+    _check_token_names(tokens, stores, f"{token_file}:")
     _survive_clients()
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
         # As uvicorn binds: a port whose last connections still linger (TIME_WAIT) is free.
