@@ -130,6 +130,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--image-px", type=int, help="with --direction: image size (default: the store's)")
     r.add_argument("--mode", required=True, help=", ".join(MODES))
     r.add_argument("--tf", default="grey_ramp", help=f"transfer-function JSON file or preset ({', '.join(TF_PRESETS)})")
+    r.add_argument("--window", type=_pair, metavar="LO,HI",
+                   help="grey modes (mip, minip, dsmip_simple, dsmip, lmip, average): intensity from a grey ramp over the data values LO..HI instead of the TF's opacity (the browser's window/level)")
     r.add_argument("--depth", default="ramp", help="depth function for dsmip modes: JSON file or preset (ramp, exponential)")
     r.add_argument("--lmip-threshold", type=float, default=RENDER["lmip_threshold"],
                    help=f"lmip: intensity threshold in [0, 1] (default {RENDER['lmip_threshold']})")
@@ -374,9 +376,26 @@ def _serve_volumes(given: list[str] | None, stores: dict) -> dict[str, str | Non
     return out
 
 
+def _window_tf(a):
+    """`--window LO,HI` in data units as the grey ramp TF (grey modes only)."""
+    from .store import open_store
+    from .tf import GREY_MODES, window_tf
+
+    if a.mode not in GREY_MODES:
+        raise PixelrayError(f"--window is for the grey modes ({', '.join(GREY_MODES)}), not {a.mode}; {a.mode} takes its colours from --tf.")
+    vlo, vhi = open_store(a.store).volume["value_range"]
+    span = (vhi - vlo) or 1.0
+    lo, hi = ((v - vlo) / span for v in a.window)
+    if not lo < hi:
+        raise PixelrayError(f"--window {a.window[0]:g},{a.window[1]:g}: the low end must be below the high end.")
+    return window_tf(min(max(lo, 0.0), 1.0 - 1.0 / 4096), min(max(hi, 1.0 / 4096), 1.0))
+
+
 def _cmd_render(a) -> int:
     from .render import background, render, write_png
 
+    if a.window is not None:
+        a.tf = _window_tf(a)
     if a.direction is not None:
         if a.method is None:
             raise PixelrayError("--direction needs --method (lsi, mm_slabs, ortho3_axis or ortho3_view).")

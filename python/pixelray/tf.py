@@ -103,3 +103,17 @@ class TransferFunction:
 
     def to_dict(self) -> dict:
         return {"name": self.name, "points": [list(p) for p in self.points], "density_scale": self.density_scale, "table_size": self.table_size, "tie": self.tie}
+
+
+#: The modes whose image is a grey intensity, which a window can give instead of the TF's opacity.
+GREY_MODES = ("mip", "minip", "dsmip_simple", "dsmip", "lmip", "average")
+
+
+def window_tf(lo: float, hi: float) -> TransferFunction:
+    """The grey ramp of the window [lo, hi] in normalised scalars: intensity 0 below `lo`, 1
+    above `hi`, linear between (the browser's window/level, web/src/ui/window.ts)."""
+    if not (math.isfinite(lo) and math.isfinite(hi)) or not 0.0 <= lo < hi <= 1.0:
+        raise PixelrayError(f"the window [{lo}, {hi}] must lie in the value range with its low end below its high end.")
+    lo, hi = min(lo, 1.0 - 1.0 / 4096), max(hi, min(1.0, lo + 1.0 / 4096))
+    pts = ([[0.0, 0, 0, 0, 0.0]] if lo > 0 else []) + [[lo, 0, 0, 0, 0.0], [hi, 1, 1, 1, 1.0]] + ([[1.0, 1, 1, 1, 1.0]] if hi < 1 else [])
+    return TransferFunction.from_dict({"name": "window", "points": pts, "density_scale": 1.0, "table_size": 4096})

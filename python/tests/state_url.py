@@ -14,4 +14,9 @@ def parse_hash(h: str) -> dict:
         out["points"] = [[float(v) for v in p.split(",")] for p in q["points"].split(";")]
     if "density" in q:
         out["density"] = float(q["density"])
+    if "thr" in q:
+        out["thr"] = float(q["thr"])
+    out["int"] = q.get("int", "window")
+    if "win" in q:
+        out["win"] = [float(v) for v in q["win"].split(",")]
     return out

@@ -31,6 +31,28 @@ def test_build_info_render(blob_npy, tmp_path, capsys):
         assert im.shape == (32, 32, 3) and im.max() > 0
 
 
+def test_render_window_is_the_grey_ramp_of_its_data_values(blob_npy, tmp_path):
+    """`--window LO,HI` (data values) renders the grey modes with the window's grey ramp: the
+    same image as the Python API with `window_tf` of the normalised window, and another than
+    the default TF's (grey_ramp)."""
+    import pixelray
+    from PIL import Image
+    from pixelray.render import to_rgb8
+
+    out = tmp_path / "s.pri"
+    assert run("build", blob_npy, "--out", out, "--level", 0, "--image-px", 32, "--no-progress") == 0
+    st = pixelray.open_store(out)
+    lo, hi = st.volume["value_range"]
+    for mode in pixelray.tf.GREY_MODES:
+        png = tmp_path / f"{mode}.png"
+        assert run("render", out, "--view", 3, "--mode", mode, "--window", f"{lo + 0.1 * (hi - lo)},{lo + 0.4 * (hi - lo)}", "--out", png) == 0
+        got = np.asarray(Image.open(png))
+        want = to_rgb8(pixelray.render(st, 3, mode=mode, tf=pixelray.tf.window_tf(0.1, 0.4)))
+        assert np.abs(got.astype(int) - want.astype(int)).max() <= 1, mode
+        if mode != "minip":  # (the blobs' rays all reach their zero background: MinIP is black either way)
+            assert np.abs(got.astype(int) - to_rgb8(pixelray.render(st, 3, mode=mode)).astype(int)).max() > 20, mode
+
+
 @pytest.mark.parametrize("args,match", [
     (["build", "{missing}", "--out", "{tmp}/x"], "no such file"),
     (["build", "{bad}", "--out", "{tmp}/x"], "truncated"),
@@ -58,6 +80,8 @@ def test_build_info_render(blob_npy, tmp_path, capsys):
     (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_unsorted}", "--out", "{tmp}/a.png"], "not sorted"),
     (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_nan}", "--out", "{tmp}/a.png"], "not valid JSON|NaN"),
     (["render", "{store}", "--view", "0", "--mode", "mip", "--tf", "{tf_range}", "--out", "{tmp}/a.png"], "outside"),
+    (["render", "{store}", "--view", "0", "--mode", "mop", "--window", "0,1", "--out", "{tmp}/a.png"], "for the grey modes"),
+    (["render", "{store}", "--view", "0", "--mode", "mip", "--window", "0.5,0.2", "--out", "{tmp}/a.png"], "low end must be below"),
     (["render", "{store}", "--view", "0", "--mode", "lmip", "--lmip-prominence", "1.5", "--out", "{tmp}/a.png"], "prominence 1.5 must be in"),
 ])
 def test_bad_input_is_one_sentence_and_exit_2(blob_npy, tmp_path, capsys, args, match):

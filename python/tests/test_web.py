@@ -21,7 +21,7 @@ WEB = ROOT / "web"
 
 @pytest.fixture(scope="module")
 def browser_run(tmp_path_factory):
-    from conftest import blobs
+    from conftest import DATA, REAL, blobs, real_volume
 
     assert (WEB / "dist" / "index.html").is_file(), "the web client is not built (make web)"
     d = tmp_path_factory.mktemp("web")
@@ -37,10 +37,21 @@ def browser_run(tmp_path_factory):
         b = bytearray(f.read_bytes())
         b[len(b) // 3] ^= 0xFF
         f.write_bytes(bytes(b))
+    # Two real stores for the modes' default images: a 16-bit CT and a float simulation, and for
+    # MinIP the view whose ray minima vary most (rays that stay inside the object).
+    defaults = []
+    for name, kind in (("headsq", "ct_head"), ("fingers", "sim")):
+        src, _ = REAL[kind]
+        if not (DATA / src).exists():
+            continue
+        st = pixelray.open_store(pixelray.build(real_volume(kind), out=stores / name, level=0, image_px=96, tile_px=32, progress=False))
+        spread = {v: np.std(mm[..., 0][mm[..., 0] <= mm[..., 1]]) for v in range(len(st.views)) for mm in [st.view(v).mm()]}
+        defaults.append([name, max(spread, key=spread.get)])
     out = d / "out"
     out.mkdir()
     with Served(stores, env=dict(os.environ, PIXELRAY_WEB_DIST=str(WEB / "dist"))) as url:
-        r = subprocess.run(["node", "test/browser_test.mjs", "--url", url, "--testdata", str(ROOT / "testdata"), "--out", str(out)],
+        r = subprocess.run(["node", "test/browser_test.mjs", "--url", url, "--testdata", str(ROOT / "testdata"), "--out", str(out),
+                            "--defaults", json.dumps(defaults)],
                            cwd=WEB, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads(r.stdout.strip().splitlines()[-1])
@@ -75,6 +86,10 @@ def _canvas(out, name, n):
 
 
 def _tf_of(st):
+    """The TF the page rendered with: the window's grey ramp in a grey mode (web/src/ui/window.ts),
+    else its points or preset (the client's 1024-entry table)."""
+    if st["mode"] in pixelray.tf.GREY_MODES and st["int"] == "window" and "win" in st:
+        return {**pixelray.tf.window_tf(*st["win"]).to_dict(), "table_size": 1024}
     return {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]} if st.get("points") else \
         {**pixelray.tf.TransferFunction.load(st["tf"]).to_dict(), "table_size": 1024}
 
@@ -83,7 +98,7 @@ def _reference(store, view, hash_):
     st = parse_hash(hash_)
     # The GPU renders the stored scalars: the reference's exact path (the CPU's default reads a
     # 16-bit store, as this float volume's is, on 256 levels).
-    return to_rgb8(pixelray.render(store, view, mode=st["mode"], tf=_tf_of(st), exact_scalars=True))
+    return to_rgb8(pixelray.render(store, view, mode=st["mode"], tf=_tf_of(st), lmip_threshold=st.get("thr", 0.5), exact_scalars=True))
 
 
 def _reference_between(store, camera, method, hash_, sample=None):
@@ -181,9 +196,9 @@ def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
     for m in e["spline_modes"]:
         st = parse_hash(m["hash"])
         assert st["mode"] == m["mode"]
-        tf = {"points": st["points"], "density_scale": 0.2, "table_size": 1024, "tie": st["tie"]}
         mode = m["mode"]
-        ref = to_rgb8(pixelray.render(store, m["view"], mode=mode, tf=tf, exact_scalars=True), 1.0 if mode == "absorption" else 0.0)
+        ref = to_rgb8(pixelray.render(store, m["view"], mode=mode, tf=_tf_of(st), lmip_threshold=st["thr"], exact_scalars=True),
+                      1.0 if mode == "absorption" else 0.0)
         got = _canvas(out, f"{mode}.bin", n)
         if mode == "absorption":
             # The canvas holds the premultiplied absorber; show it over white as the reference does.
@@ -267,6 +282,58 @@ def test_the_layout_fits_the_window_at_four_sizes(browser_run, i):
     assert lay["wide"] == [] and lay["scroll_width"] <= w, lay
     assert 200 <= lay["tf_width"] <= 512, lay
     assert (out / f"layout_{w}x{h}.png").stat().st_size > 10_000
+
+
+def test_the_tf_editor_drags_any_point_shows_the_tf_s_colours_and_undoes(browser_run):
+    """A point of zero opacity drags (before, such points sat under the colour strip and a press
+    opened the colour picker); the strip is the TF's interpolated colour at every column; Ctrl+Z
+    and Ctrl+Shift+Z undo and redo the drag; Tab selects the next point and arrows move it;
+    numeric entry sets the selected point, an out-of-range value is marked invalid and not used,
+    as is a negative density; reset gives the preset back."""
+    t = browser_run[0]["e2e"]["tf_editor"]
+    start, i = t["start"]["points"], t["zero"]
+    assert start[i][4] == 0
+    moved = t["dragged"]["points"][i]
+    assert t["dragged"]["selected"] == i and moved[4] > 0.05 and moved[0] > start[i][0], (start[i], moved)
+    assert [p for k, p in enumerate(t["dragged"]["points"]) if k != i] == [p for k, p in enumerate(start) if k != i]
+    for c in t["strip"]:
+        assert max(abs(a - b) for a, b in zip(c["canvas"], c["tf"])) <= 2, c
+    assert len({tuple(c["tf"]) for c in t["strip"]}) >= 8  # the strip blends, not a few flat bands
+    assert t["undone"]["points"] == start and t["redone"]["points"] == t["dragged"]["points"]
+    sel = t["tabbed"]["selected"]
+    assert sel == t["redone"]["selected"] + 1
+    assert t["keyed"]["points"][sel][4] == pytest.approx(min(1.0, t["tabbed"]["points"][sel][4] + 0.13), abs=1e-6)
+    assert t["badAlpha"]["invalid"] == "true" and t["badAlpha"]["points"] == t["keyed"]["points"]
+    assert t["goodAlpha"]["invalid"] == "false" and t["goodAlpha"]["points"][sel][4] == 0.5
+    assert t["badDensity"] == {"invalid": "true", "density": 0.2}
+    assert t["reset"]["points"] == start
+
+
+#: A default image is "not blank" when, as the screen shows it (0..255 grey over the mode's
+#: background), its spread is at least this and its mean at least MIN_MEAN away from the
+#: background: before the window/level (issue 27), ct_bone gave average a mean of 0.5 and a
+#: spread of 1.6 on the chest CT, and MinIP 0 and 0.
+MIN_STD, MIN_MEAN = 8.0, 4.0
+
+
+@pytest.mark.parametrize("ds", ["headsq", "fingers"])
+def test_every_mode_s_default_image_is_not_blank(browser_run, ds):
+    """The page's defaults (the grey modes on an automatic window, lmip's threshold from the
+    view, absorption over white) show an image in every mode, on a 16-bit CT and a float
+    simulation. MinIP shows only where rays stay inside the object (through air every minimum is
+    the air's): it is held to the bounds at the view whose ray minima vary most, and where the
+    default view's are all the same the page says so."""
+    d = browser_run[0]["e2e"]["defaults"].get(ds)
+    if d is None:
+        pytest.skip(f"shared data for {ds} is not present")
+    for mode in pixelray.registry.MODES:
+        s = d[mode]
+        if mode == "minip":
+            assert ("MinIP" in s["hint"]) == (s["std"] < 1), s
+            s = d["minip_inside"]
+        away = 255 - s["mean"] if mode == "absorption" else s["mean"]
+        assert s["std"] >= MIN_STD and away >= MIN_MEAN, (ds, mode, s)
+    assert "&int=window" in d["mip"]["hash"] and "&win=" in d["mip"]["hash"], d["mip"]["hash"]
 
 
 def test_a_listed_chunk_that_is_missing_is_refused_not_drawn_as_fill_value(browser_run):

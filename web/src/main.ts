@@ -21,6 +21,7 @@ const PREFETCH = 6;
  * the warp threshold (WARP.maxDeg); the job's state is polled this often. */
 const ONDEMAND = { debounceMs: 300, pollMs: 150 };
 import { TfEditor } from "./ui/tf_editor";
+import { autoThreshold, autoWindow, isGrey, MODE_INFO, windowTf } from "./ui/window";
 import { DEPTH_PRESETS, type DepthFunction } from "./tf/depth";
 
 /** The depth function of the URL state: a preset, or its kind with edited parameters. */
@@ -102,7 +103,11 @@ async function start() {
     location.reload();
   };
   const modeSel = $<HTMLSelectElement>("mode");
-  for (const md of MODES) modeSel.add(new Option(md, md, false, md === state.mode));
+  for (const md of MODES) {
+    const o = new Option(MODE_INFO[md]?.label ?? md, md, false, md === state.mode);
+    o.title = MODE_INFO[md]?.about ?? "";
+    modeSel.add(o);
+  }
   if (!MODES.includes(state.mode)) state.mode = "mip";
   modeSel.value = state.mode;
   const presetSel = $<HTMLSelectElement>("preset");
@@ -115,6 +120,26 @@ async function start() {
   depthSel.value = state.depth;
   const thr = $<HTMLInputElement>("thr");
   thr.value = String(state.thr);
+  const intensitySel = $<HTMLSelectElement>("intensity");
+  intensitySel.value = state.intensity;
+  const wlo = $<HTMLInputElement>("wlo");
+  const whi = $<HTMLInputElement>("whi");
+  const [vlo, vhi] = m.volume.value_range as [number, number];
+  const toData = (s: number) => vlo + s * (vhi - vlo);
+  const fromData = (v: number) => (vhi > vlo ? (v - vlo) / (vhi - vlo) : 0);
+  const r4 = (v: number) => Math.round(v * 1e4) / 1e4;
+  const showWindow = () => {
+    if (!state.win) return;
+    if (document.activeElement !== wlo) wlo.value = String(Number(toData(state.win[0]).toPrecision(5)));
+    if (document.activeElement !== whi) whi.value = String(Number(toData(state.win[1]).toPrecision(5)));
+    for (const el of [wlo, whi]) el.removeAttribute("aria-invalid");
+  };
+  /** Marks `el` invalid (or not), with the reason as its title; the value is used only if valid. */
+  const valid = (el: HTMLInputElement, ok: boolean, why: string) => {
+    el.setAttribute("aria-invalid", String(!ok));
+    el.title = ok ? "" : why;
+    return ok;
+  };
   const dp0 = $<HTMLInputElement>("dp0");
   const dp1 = $<HTMLInputElement>("dp1");
   const showDepth = () => {
@@ -143,7 +168,25 @@ async function start() {
   let tf: TransferFunction = { ...base, points: (state.points as TfPoint[] | undefined) ?? base.points, tie: state.tie, density_scale: state.density ?? base.density_scale };
   presetSel.value = state.points ? "custom" : presets.has(state.tf) ? state.tf : base.name;
   density.value = String(tf.density_scale);
-  const editor = new TfEditor($<HTMLCanvasElement>("tf"), tf.points, m.volume.histogram);
+    density.removeAttribute("aria-invalid");
+  const editor = new TfEditor($<HTMLCanvasElement>("tf"), tf.points, m.volume.histogram, [vlo, vhi],
+    { value: $<HTMLInputElement>("pval"), alpha: $<HTMLInputElement>("palpha"), colour: $<HTMLInputElement>("pcolour"), remove: $<HTMLButtonElement>("pdel") });
+  /** Where the grey modes take their intensity from a window: the window's grey ramp, else the TF. */
+  const effTf = (): TransferFunction =>
+    isGrey(state.mode) && state.intensity === "window" && state.win ? windowTf({ lo: state.win[0], hi: state.win[1] }) : tf;
+  let eff: TransferFunction = tf;
+  let appliedTf = "";
+  /** The TF the renderers hold, made current (new tables only when it changed). */
+  const applyTf = () => {
+    const e = effTf();
+    const key = JSON.stringify([e.points, e.density_scale, e.tie, e.table_size]);
+    if (key === appliedTf) return;
+    appliedTf = key;
+    eff = e;
+    renderer.setTf(e);
+    eaTfDirty = true;
+    tfGen++;
+  };
 
   // Views, cache, worker.
   // Views by id: the store's geodesic samples, then its on-demand ones (level −1).
@@ -198,7 +241,7 @@ async function start() {
     const e = cache.get(id)!;
     slabSr.setView(e.splines!, e.mm, diameter, { levels });
     slabSr.depth = depthOf(state);
-    slabSr.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, undefined, tf.points);
+    slabSr.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
     return e;
   };
   /** The sample's layered slab images for the current TF (recomputed after a TF edit). */
@@ -245,7 +288,7 @@ async function start() {
         ea.depth = depthOf(state);
         ea.lmipThreshold = state.thr;
         if (eaTfDirty) {
-          ea.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, undefined, tf.points);
+          ea.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
           eaTfDirty = false;
         }
         ea.draw(state.mode as SplineMode, view);
@@ -288,7 +331,7 @@ async function start() {
         o3Sr.depth = depthOf(state);
         o3Sr.lmipThreshold = state.thr;
         o3Sr.setLref(o3.segment(cam, "view", 0.5));
-        o3Sr.setTf(tfTable(tf, clientTableSize(tf)), tf.tie, tf.density_scale, undefined, tf.points);
+        o3Sr.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
         o3.drawSpline(o3Sr, state.mode as SplineMode, cam, "view", 0.5, view);
       } else o3.drawMm(renderer, state.mode as MmMode, tf.tie, cam, "view", 0.5, view);
       return "ortho3_view";
@@ -296,8 +339,47 @@ async function start() {
     drawSample();
     return "nearest";
   };
+  /** What the auto window and the auto threshold were last taken from (ray maxima, minima or
+   * means; means from the MM-PRI until the splines are here). */
+  let autoFrom = "";
+  let thrFrom = "";
+  let winFlat = false;
+  let winView = -1;
+  /** The window (and lmip's threshold) from the shown view's values, where they are automatic:
+   * once per kind of value, not on every rotation (no flicker); `force`: now. */
+  const autoContrast = (force = false) => {
+    const e = cache.get(shown);
+    if (!e || !isGrey(state.mode)) return;
+    const full = e.splines && !e.coarse ? e.splines : undefined;
+    const kind = state.mode === "minip" ? "min" : state.mode === "average" ? (full ? "mean" : "mean-mm") : "max";
+    // A window from values that were all the same (a MinIP through air) is taken again from each new view.
+    const needWin = force || !state.win || (state.winAuto && (kind !== autoFrom || (winFlat && shown !== winView)));
+    const needThr = state.mode === "lmip" && state.thrAuto && (needWin || thrFrom !== kind);
+    if (!needWin && !needThr) return;
+    if (needWin) {
+      const w = autoWindow(state.mode, e.mm, full);
+      state.win = [r4(w.lo), r4(w.hi)];
+      const what = kind === "min" ? "minimum" : kind === "max" ? "maximum" : "mean";
+      $("wflat").textContent = w.flat
+        ? `Every ray of this view has about the same ${what} (${Number(toData(w.lo).toPrecision(4))})` +
+          (kind === "min" ? ": a MinIP shows structure only where rays stay inside the object (e.g. along the body axis of a CT)." : ".")
+        : "";
+      autoFrom = kind;
+      winFlat = w.flat;
+      winView = shown;
+      showWindow();
+    }
+    if (needThr) {
+      state.thr = autoThreshold(e.mm, { lo: state.win![0], hi: state.win![1] });
+      thr.value = String(state.thr);
+      thrFrom = kind;
+    }
+    history.replaceState(null, "", encodeState(state));
+  };
   const draw = () => {
     if (shown < 0 && !o3) return;
+    autoContrast();
+    applyTf();
     const t0 = performance.now();
     method = drawCamera();
     frames++;
@@ -543,34 +625,64 @@ async function start() {
 
   // TF edits: new tables only, no request.
   const tfChanged = () => {
-    renderer.setTf(tf);
-    eaTfDirty = true;
-    tfGen++;
+    applyTf();
     history.replaceState(null, "", encodeState(state));
+    updateUndo();
     draw();
   };
+  const updateUndo = () => {
+    $<HTMLButtonElement>("undo").disabled = !editor.canUndo;
+    $<HTMLButtonElement>("redo").disabled = !editor.canRedo;
+  };
+  updateUndo();
   editor.onChange = (pts) => {
     tf = { ...tf, points: pts };
+    updateUndo();
     state.points = pts;
     state.tf = "custom";
     presetSel.value = "custom";
     tfChanged();
   };
+  let lastPreset = presets.has(state.tf) ? state.tf : base.name;
   presetSel.onchange = () => {
     const p = presets.get(presetSel.value);
     if (!p) return;
+    editor.set(p.points);
     tf = { ...p, tie: tf.tie };
+    lastPreset = p.name;
+    state.tf = p.name;
+    state.density = undefined;
+    density.value = String(tf.density_scale);
+    density.removeAttribute("aria-invalid");
+    state.points = undefined;
+    presetSel.value = p.name;
+    tfChanged();
+  };
+  $("tfreset").onclick = () => {
+    // Back to the preset's points (undoable); a custom TF goes back to the page's first preset.
+    const p = presets.get(lastPreset) ?? base;
+    editor.set(p.points);
+    tf = { ...tf, points: p.points, density_scale: p.density_scale };
     state.tf = p.name;
     state.points = undefined;
     state.density = undefined;
+    presetSel.value = p.name;
     density.value = String(tf.density_scale);
-    editor.points = tf.points;
-    editor.draw();
+    density.removeAttribute("aria-invalid");
     tfChanged();
   };
+  $("undo").onclick = () => editor.undo();
+  $("redo").onclick = () => editor.redo();
+  window.addEventListener("keydown", (e) => {
+    const t = e.target as HTMLElement;
+    if (!(e.ctrlKey || e.metaKey) || e.key.toLowerCase() !== "z" || ["INPUT", "SELECT", "TEXTAREA"].includes(t.tagName)) return;
+    e.preventDefault();
+    if (e.shiftKey) editor.redo();
+    else editor.undo();
+  });
   density.onchange = () => {
     const v = Number(density.value);
-    if (Number.isFinite(v) && v >= 0) {
+    if (valid(density, density.value.trim() !== "" && Number.isFinite(v) && v >= 0, "a density of 0 or more")) {
       tf = { ...tf, density_scale: v };
       state.density = v;
       tfChanged();
@@ -590,8 +702,9 @@ async function start() {
   };
   thr.onchange = () => {
     const v = Number(thr.value);
-    if (Number.isFinite(v) && v >= 0 && v <= 1) {
+    if (valid(thr, thr.value.trim() !== "" && Number.isFinite(v) && v >= 0 && v <= 1, "an intensity from 0 to 1")) {
       state.thr = v;
+      state.thrAuto = false;
       history.replaceState(null, "", encodeState(state));
       draw();
     }
@@ -602,10 +715,60 @@ async function start() {
     location.hash = encodeState(state);
     location.reload();
   };
+  $("thrauto").onclick = () => {
+    state.thrAuto = true;
+    thrFrom = "";
+    autoContrast();
+    draw();
+  };
+  const windowEdited = () => {
+    const a = fromData(Number(wlo.value));
+    const b = fromData(Number(whi.value));
+    const num = (el: HTMLInputElement) => el.value.trim() !== "" && Number.isFinite(Number(el.value));
+    const okA = valid(wlo, num(wlo) && a >= 0 && a < 1, `a value from ${vlo} to ${vhi}, below the high end`);
+    const okB = valid(whi, num(whi) && b > 0 && b <= 1 && (!okA || b > a), `a value from ${vlo} to ${vhi}, above the low end`);
+    if (!okA || !okB || !(a < b)) return;
+    state.win = [r4(a), r4(b)];
+    state.winAuto = false;
+    $("wflat").textContent = "";
+    history.replaceState(null, "", encodeState(state));
+    draw();
+  };
+  wlo.onchange = windowEdited;
+  whi.onchange = windowEdited;
+  $("wauto").onclick = () => {
+    state.winAuto = true;
+    autoContrast(true);
+    draw();
+  };
+  intensitySel.onchange = () => {
+    state.intensity = intensitySel.value as "window" | "tf";
+    showControls();
+    history.replaceState(null, "", encodeState(state));
+    draw();
+  };
+  /** Only the controls the mode uses (data-show: grey, tf, density, tie, depth, lmip). */
+  const showControls = () => {
+    const md = state.mode;
+    const on: Record<string, boolean> = {
+      grey: isGrey(md),
+      tf: !isGrey(md) || state.intensity === "tf",
+      density: ["emission", "absorption", "emission_absorption"].includes(md),
+      tie: md === "mop",
+      depth: md === "dsmip" || md === "dsmip_simple",
+      lmip: md === "lmip",
+    };
+    document.querySelectorAll<HTMLElement>("[data-show]").forEach((el) => (el.style.display = on[el.dataset.show!] ? "" : "none"));
+    $("wlset").style.display = state.intensity === "window" ? "" : "none";
+    $("wflat").style.display = state.intensity === "window" ? "" : "none";
+    $("modeabout").textContent = MODE_INFO[md]?.about ?? "";
+  };
+  showControls();
   const paintBackground = () => (view.style.background = backgroundOf(state.mode));
   paintBackground();
   modeSel.onchange = () => {
     state.mode = modeSel.value;
+    showControls();
     paintBackground();
     history.replaceState(null, "", encodeState(state));
     draw();
@@ -851,6 +1014,38 @@ async function start() {
     /** On-demand samples: the last request's state, the ones known, and what the page says. */
     ondemand: () => ({ enabled: !!m.ondemand?.enabled, job: odJob, views: avail.filter((v) => v.id >= ONDEMAND_BASE).map((v) => v.id),
                        said: odSaid }),
+    /** The TF editor's points and selected point, and a point's place on the page (CSS px). */
+    tfEditor: () => ({ points: editor.points, selected: editor.selected, density: tf.density_scale }),
+    tfPointClient: (i: number) => editor.clientOf(i),
+    /** The editor's colour strip as drawn, at `k` columns: the canvas's RGB and the TF's there. */
+    tfStrip: (k: number) => {
+      const c = $<HTMLCanvasElement>("tf");
+      const ctx = c.getContext("2d")!;
+      return Array.from({ length: k }, (_, j) => {
+        const { x, y, s } = editor.stripAt(j / (k - 1));
+        const d = ctx.getImageData(x, y, 1, 1).data;
+        return { s, canvas: [d[0], d[1], d[2]], tf: editor.stripColour(s).map((v) => Math.round(v * 255)) };
+      });
+    },
+    /** Mean and standard deviation (0..255) of the image as the screen shows it: each pixel's
+     * grey level over the mode's background. */
+    shownStats: () => {
+      draw();
+      const n = view.width;
+      const px = new Uint8Array(n * n * 4);
+      gl.readPixels(0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      const bg = backgroundOf(state.mode) === "#fff" ? 255 : 0;
+      let sum = 0;
+      let sq = 0;
+      for (let i = 0; i < n * n; i++) {
+        const a = px[4 * i + 3] / 255;
+        const v = (px[4 * i] + px[4 * i + 1] + px[4 * i + 2]) / 3 + bg * (1 - a);
+        sum += v;
+        sq += v * v;
+      }
+      const mean = sum / (n * n);
+      return { mean, std: Math.sqrt(Math.max(0, sq / (n * n) - mean * mean)), hint: $("wflat").textContent, hash: location.hash };
+    },
     readPixels: () => {
       const n = view.width;
       const px = new Uint8Array(n * n * 4);
@@ -858,7 +1053,7 @@ async function start() {
       return Array.from(px);
     },
   };
-  renderer.setTf(tf);
+  applyTf();
   goTo(dir);
 }
 

@@ -326,6 +326,80 @@ try {
     results.e2e.layout.push({ size: [w, h], ...got });
     await lp.close();
   }
+
+  // The TF editor (issue 27): a point of zero opacity drags (it sits above the colour strip);
+  // the strip shows the TF's colours; undo and redo; keyboard editing; numeric entry; invalid
+  // values marked; reset to the preset.
+  {
+    const tp = await browser.newPage();
+    await tp.setViewportSize({ width: 1280, height: 800 });
+    await tp.goto(new URL("#dataset=blobs&mode=emission_absorption&tf=ct_bone", url).href);
+    await tp.waitForFunction(() => document.body.dataset.view !== undefined, null, { timeout: 60000 });
+    const ed = () => tp.evaluate(() => window.__pixelray.tfEditor());
+    const start = await ed();
+    const zero = start.points.findIndex((p) => p[4] === 0 && p[0] > 0 && p[0] < 1);
+    const i = zero >= 0 ? zero : start.points.findIndex((p) => p[4] === 0);
+    const [x, y] = await tp.evaluate((k) => window.__pixelray.tfPointClient(k), i);
+    await tp.mouse.move(x, y);
+    await tp.mouse.down();
+    await tp.mouse.move(x + 6, y - 30, { steps: 5 });
+    await tp.mouse.up();
+    const dragged = await ed();
+    const strip = await tp.evaluate(() => window.__pixelray.tfStrip(24));
+    await tp.focus("#tf");
+    await tp.keyboard.press("Control+z");
+    const undone = await ed();
+    await tp.keyboard.press("Control+Shift+z");
+    const redone = await ed();
+    // Keyboard: Tab to the first point, then up by 0.01 three times and by 0.1 once (Shift).
+    await tp.evaluate(() => { document.getElementById("tf").blur(); });
+    await tp.focus("#tf");
+    await tp.evaluate(() => window.__pixelray.tfEditor()); // (no selection change)
+    await tp.keyboard.press("Tab");
+    const tabbed = await ed();
+    for (let k = 0; k < 3; k++) await tp.keyboard.press("ArrowUp");
+    await tp.keyboard.press("Shift+ArrowUp");
+    const keyed = await ed();
+    // Numeric entry of the selected point: an opacity of 1.5 is marked invalid and not used; 0.5 is.
+    await tp.fill("#palpha", "1.5");
+    await tp.press("#palpha", "Enter");
+    const badAlpha = { invalid: await tp.getAttribute("#palpha", "aria-invalid"), points: (await ed()).points };
+    await tp.fill("#palpha", "0.5");
+    await tp.press("#palpha", "Enter");
+    const goodAlpha = { invalid: await tp.getAttribute("#palpha", "aria-invalid"), points: (await ed()).points };
+    await tp.fill("#density", "-1");
+    await tp.press("#density", "Enter");
+    const badDensity = { invalid: await tp.getAttribute("#density", "aria-invalid"), density: (await ed()).density };
+    await tp.click("#tfreset");
+    const reset = await ed();
+    results.e2e.tf_editor = { start, zero: i, dragged, strip, undone, redone, tabbed, keyed, badAlpha, goodAlpha, badDensity, reset };
+    await tp.screenshot({ path: join(out, "tf_editor.png") });
+    await tp.close();
+  }
+
+  // Every mode's default image on two real stores (a 16-bit CT, a float simulation; the
+  // fixture names them): its mean and spread as the screen shows it, and MinIP where the
+  // default view's rays all cross air (a hint on the page), then at the view the fixture names.
+  results.e2e.defaults = {};
+  for (const [ds, insideView] of JSON.parse(arg("defaults", "[]"))) {
+    const dp = await browser.newPage();
+    await dp.goto(new URL(`#dataset=${ds}&mode=mip`, url).href);
+    await dp.waitForFunction(() => document.body.dataset.view !== undefined || document.body.dataset.error !== undefined, null, { timeout: 60000 });
+    const got = {};
+    for (const mode of [...MM_MODES, ...LS_MODES]) {
+      await dp.evaluate((m) => window.__pixelray.setMode(m), mode);
+      if (LS_MODES.includes(mode)) await dp.waitForFunction(() => window.__pixelray.splinesShown(), null, { timeout: 60000 });
+      await dp.waitForFunction(() => window.__pixelray.idle(), null, { timeout: 60000 });
+      got[mode] = await dp.evaluate(() => window.__pixelray.shownStats());
+      await dp.screenshot({ path: join(out, `default_${ds}_${mode}.png`) });
+    }
+    await dp.evaluate(() => window.__pixelray.setMode("minip"));
+    await dp.evaluate((id) => window.__pixelray.goToView(id), insideView);
+    await dp.waitForFunction((id) => window.__pixelray.shownView() === id && window.__pixelray.idle(), insideView, { timeout: 60000 });
+    got.minip_inside = { view: insideView, ...(await dp.evaluate(() => window.__pixelray.shownStats())) };
+    results.e2e.defaults[ds] = got;
+    await dp.close();
+  }
 } catch (e) {
   if (!e.done) throw e;
 } finally {

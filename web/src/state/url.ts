@@ -9,11 +9,15 @@ export interface UrlState {
   tie: "smaller" | "larger";
   depth: string; // depth-function kind (dsmip modes): ramp or exponential
   dparams?: number[]; // its parameters (ramp: near, far; exponential: density)
-  thr: number; // lmip threshold
+  thr: number; // lmip threshold (an intensity)
+  thrAuto: boolean; // the threshold is taken from the view's histogram (ui/window.ts)
+  intensity: "window" | "tf"; // the grey modes' intensity: a window's grey ramp, or the TF's opacity
+  win?: [number, number]; // the window, normalised scalars
+  winAuto: boolean; // the window is taken from the view's histogram
   layout: "compact" | "tiled";
 }
 
-export const DEFAULT_STATE: UrlState = { mode: "mip", dir: [0, -1, 0], tf: "ct_bone", tie: "smaller", depth: "ramp", thr: 0.5, layout: "compact" };
+export const DEFAULT_STATE: UrlState = { mode: "mip", dir: [0, -1, 0], tf: "ct_bone", tie: "smaller", depth: "ramp", thr: 0.5, thrAuto: true, intensity: "window", winAuto: true, layout: "compact" };
 
 const r4 = (v: number) => Math.round(v * 1e4) / 1e4;
 
@@ -29,6 +33,10 @@ export function encodeState(s: UrlState): string {
   p.set("depth", s.depth);
   if (s.dparams) p.set("dparams", s.dparams.map(r4).join(","));
   p.set("thr", String(r4(s.thr)));
+  if (s.thrAuto) p.set("tauto", "1");
+  p.set("int", s.intensity);
+  if (s.win) p.set("win", s.win.map(r4).join(","));
+  if (s.winAuto) p.set("wauto", "1");
   p.set("layout", s.layout);
   return "#" + p.toString();
 }
@@ -59,7 +67,17 @@ export function decodeState(hash: string): UrlState {
   const dp = (p.get("dparams") ?? "").split(",").map(Number);
   if (p.has("dparams") && dp.every((v) => Number.isFinite(v) && v >= 0) && dp.length === (s.depth === "ramp" ? 2 : 1)) s.dparams = dp;
   const thr = Number(p.get("thr"));
-  if (p.has("thr") && Number.isFinite(thr) && thr >= 0 && thr <= 1) s.thr = thr;
+  if (p.has("thr") && Number.isFinite(thr) && thr >= 0 && thr <= 1) {
+    s.thr = thr;
+    s.thrAuto = p.get("tauto") === "1";
+  }
+  const intensity = p.get("int");
+  if (intensity === "window" || intensity === "tf") s.intensity = intensity;
+  const win = (p.get("win") ?? "").split(",").map(Number);
+  if (p.has("win") && win.length === 2 && win.every(Number.isFinite) && 0 <= win[0] && win[0] < win[1] && win[1] <= 1) {
+    s.win = [win[0], win[1]];
+    s.winAuto = p.get("wauto") === "1";
+  }
   const layout = p.get("layout");
   if (layout === "compact" || layout === "tiled") s.layout = layout;
   return s;
