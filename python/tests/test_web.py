@@ -261,6 +261,9 @@ def test_status_messages_keys_screenshot_and_favicon(browser_run):
     assert e["screenshot_alpha"] == [255, 255]
     assert e["absorption_background"] == "rgb(255, 255, 255)"
     assert e["favicon"] == {"status": 200, "type": "image/svg+xml"}
+    o = e["overlay"]
+    assert o["painted"] > 500 and o["same_box"], o
+    assert "48 × 44 × 40 points" in o["facts"] and "float32" in o["facts"] and "level 1" in o["facts"], o["facts"]
 
 
 def test_the_readout_gives_the_angle_of_the_view_it_names(browser_run):

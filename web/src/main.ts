@@ -22,6 +22,8 @@ const PREFETCH = 6;
 const ONDEMAND = { debounceMs: 300, pollMs: 150 };
 import { TfEditor } from "./ui/tf_editor";
 import { autoThreshold, autoWindow, isGrey, MODE_INFO, windowTf } from "./ui/window";
+import { drawOverlay, formatLength, screenAxes, spacingUnit, type Legend } from "./ui/overlay";
+import { evalTf } from "./tf/model";
 import { DEPTH_PRESETS, type DepthFunction } from "./tf/depth";
 
 /** The depth function of the URL state: a preset, or its kind with edited parameters. */
@@ -214,10 +216,80 @@ async function start() {
   let dir: V3 = state.dir;
   view.width = view.height = m.build.image_px;
   // The image fills the space the panel leaves (square pixels), whatever the window's size.
+  // Zoom and pan of the image on the screen (the wheel, shift-drag).
+  let zoom = 1;
+  let pan = [0, 0];
+  const overlay = $<HTMLCanvasElement>("overlay");
   const fit = () => {
     const r = $("main").getBoundingClientRect();
-    view.style.width = view.style.height = `${Math.max(64, Math.floor(Math.min(r.width, r.height) * 0.96))}px`;
+    const css = Math.max(64, Math.floor(Math.min(r.width, r.height) * 0.96));
+    view.style.width = view.style.height = `${css}px`;
+    const dpr = window.devicePixelRatio || 1;
+    overlay.style.width = overlay.style.height = `${css}px`;
+    overlay.width = overlay.height = Math.round(css * dpr);
+    paintOverlay();
   };
+  // The overlay: orientation axes, scale bar, colour legend (ui/overlay.ts).
+  const unit = spacingUnit(m.volume.source);
+  const legendOf = (): Legend | null => {
+    const k = 48;
+    const fmt = (v: number) => String(Number(v.toPrecision(4)));
+    const md = state.mode;
+    if (isGrey(md) && state.intensity === "window" && state.win) {
+      return { colours: Array.from({ length: k }, (_, i) => [i / (k - 1), i / (k - 1), i / (k - 1)] as [number, number, number]),
+               lo: fmt(toData(state.win[0])), hi: fmt(toData(state.win[1])), title: "window" };
+    }
+    const at = (i: number) => evalTf(tf.points, i / (k - 1));
+    const colours = Array.from({ length: k }, (_, i) => {
+      const v = at(i);
+      if (isGrey(md)) return [v[3], v[3], v[3]] as [number, number, number];
+      if (md === "absorption") return [1 - v[3], 1 - v[3], 1 - v[3]] as [number, number, number];
+      return [v[0], v[1], v[2]] as [number, number, number];
+    });
+    return { colours, lo: fmt(vlo), hi: fmt(vhi), title: isGrey(md) ? "TF opacity" : md === "absorption" ? "absorption (TF opacity)" : "TF colour" };
+  };
+  let overlayOn = true;
+  const paintOverlay = () => {
+    if (!overlayOn) {
+      overlay.getContext("2d")!.clearRect(0, 0, overlay.width, overlay.height);
+      return;
+    }
+    const cam = camera(dir, defaultUp(dir));
+    const cssW = overlay.width / (window.devicePixelRatio || 1);
+    drawOverlay(overlay, window.devicePixelRatio || 1, {
+      axes: screenAxes(cam.direction, cam.right, cam.up),
+      worldPerPx: diameter / (cssW * zoom),
+      unit,
+      legend: legendOf(),
+    }, state.mode === "absorption");
+  };
+  // Dataset facts.
+  {
+    const v = m.volume;
+    const b = m.build as Record<string, unknown>;
+    const sum = (m as unknown as { summary?: Record<string, number> }).summary ?? {};
+    const mb = (x: number) => (x >= 1 << 20 ? `${(x / 1048576).toFixed(1)} MB` : `${(x / 1024).toFixed(0)} kB`);
+    const rows: [string, string][] = [
+      ["source", v.source],
+      ["grid", `${v.dims.join(" × ")} points, spacing ${v.spacing.map((x) => Number(x.toPrecision(4))).join(" × ")}${unit ? " " + unit : ""}`],
+      ["size", `${v.dims.map((d, i) => formatLength((d - 1) * v.spacing[i], unit)).join(" × ")}`],
+      ["type", v.dtype],
+      ["values", `${Number(vlo.toPrecision(6))} to ${Number(vhi.toPrecision(6))}`],
+      ["views", `${ds.views} of ${m.views.length} at level ${String(b.level)}, ${String(b.image_px)} px`],
+      ["ε", `${String(b.epsilon)}${b.quality_db ? ` (for ${String(b.quality_db)} dB)` : ""}`],
+    ];
+    if (sum.bytes_per_view) rows.push(["bytes", `${mb(sum.bytes_per_view)} per view, ${mb(sum.stored_bytes ?? 0)} in all`]);
+    const t = $("factstable");
+    for (const [k, val] of rows) {
+      const tr = document.createElement("tr");
+      for (const x of [k, val]) {
+        const td = document.createElement("td");
+        td.textContent = x;
+        tr.appendChild(td);
+      }
+      t.appendChild(tr);
+    }
+  }
   fit();
   new ResizeObserver(fit).observe($("main"));
   $("drawer").onclick = () => document.body.classList.toggle("collapsed");
@@ -386,6 +458,7 @@ async function start() {
     // Reading one pixel back waits for the frame (gl.finish alone need not, in Chromium).
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, onePixel);
     stats.frameMs = performance.now() - t0;
+    paintOverlay();
     document.body.dataset.method = method;
     updateStats();
     if (method === "lsi") setTimeout(precompute, 0);
@@ -776,9 +849,14 @@ async function start() {
 
   // Trackball: drag rotates (every frame shows the current camera); on release the nearest sample is
   // fetched. `n` jumps to the nearest sample. Wheel zooms, shift-drag pans.
-  let zoom = 1;
-  let pan = [0, 0];
-  const applyXform = () => (view.style.transform = `translate(${pan[0]}px, ${pan[1]}px) scale(${zoom})`);
+  const applyXform = () => {
+    view.style.transform = `translate(${pan[0]}px, ${pan[1]}px) scale(${zoom})`;
+    paintOverlay();
+  };
+  $<HTMLInputElement>("showoverlay").onchange = (e) => {
+    overlayOn = (e.target as HTMLInputElement).checked;
+    paintOverlay();
+  };
   let last: [number, number] | null = null;
   let panning = false;
   view.addEventListener("pointerdown", (e) => {
@@ -829,6 +907,8 @@ async function start() {
       c.fillRect(0, 0, out.width, out.height);
     }
     c.drawImage(view, 0, 0);
+    // What the screen shows over the image: the overlay, scaled to the image's pixels.
+    if (overlayOn) c.drawImage(overlay, 0, 0, out.width, out.height);
     return new Promise((done) => out.toBlob(done, "image/png"));
   };
   const shot = () => {

@@ -294,6 +294,17 @@ try {
   await ux.keyboard.press("Escape");
   results.e2e.help = { shown: helpShown, after_escape: await ux.evaluate(() => getComputedStyle(document.getElementById("help")).display) };
   results.e2e.screenshot_alpha = await ux.evaluate(() => window.__pixelray.screenshotAlpha());
+  // The overlay (axes, scale bar, legend) is painted; the facts name the grid.
+  results.e2e.overlay = await ux.evaluate(() => {
+    const c = document.getElementById("overlay");
+    const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+    let painted = 0;
+    for (let i = 3; i < d.length; i += 4) painted += d[i] > 0 ? 1 : 0;
+    const v = document.getElementById("view").getBoundingClientRect();
+    const o = c.getBoundingClientRect();
+    return { painted, same_box: [o.left, o.top, o.width, o.height].map(Math.round).join() === [v.left, v.top, v.width, v.height].map(Math.round).join(),
+             facts: document.getElementById("factstable").textContent };
+  });
   await ux.selectOption("#mode", "absorption");
   results.e2e.absorption_background = await ux.evaluate(() => getComputedStyle(document.getElementById("view")).backgroundColor);
   const icon = await fetch(new URL("favicon.ico", url).href);

@@ -1,0 +1,35 @@
+import { describe, expect, it } from "vitest";
+import { formatLength, scaleBar, screenAxes, spacingUnit } from "./overlay";
+import { camera } from "../renderers/lsi";
+import { defaultUp, type V3 } from "./sphere";
+
+describe("overlay", () => {
+  it("puts the axes where the camera's image shows them (column along right, row down along −up)", () => {
+    // Looking along −y with +z up: right = d × up = −x, so +x points left, +z up, +y into the screen.
+    const d: V3 = [0, -1, 0];
+    const c = camera(d, defaultUp(d));
+    const [x, y, z] = screenAxes(c.direction, c.right, c.up);
+    expect([x.dx, x.dy, x.away]).toEqual([-1, -0, false]);
+    expect(Math.hypot(y.dx, y.dy)).toBeLessThan(1e-12);
+    expect(y.away).toBe(false); // +y points at the viewer (the camera looks along −y)
+    expect([z.dx, z.dy]).toEqual([0, -1]);
+    // Looking along +x with +z up: right = x × z = −y, so +y points left and +x away from you.
+    const e: V3 = [1, 0, 0];
+    const c2 = camera(e, [0, 0, 1]);
+    const a = screenAxes(c2.direction, c2.right, c2.up);
+    expect(a[0].away).toBe(true);
+    expect(a[1].dx).toBeCloseTo(-1, 12);
+  });
+  it("picks a round scale-bar length that fits", () => {
+    expect(scaleBar(0.5, 100)).toEqual({ length: 50, px: 100 });
+    expect(scaleBar(0.37, 100)).toEqual({ length: 20, px: 20 / 0.37 });
+    const b = scaleBar(123.4, 160);
+    expect(b.length).toBe(10000);
+    expect(b.px).toBeLessThanOrEqual(160);
+    expect(scaleBar(0, 100).px).toBe(0);
+    expect(formatLength(50, "mm")).toBe("50 mm");
+    expect(formatLength(0.002, "")).toBe("2e-3");
+    expect(spacingUnit("head.nii.gz")).toBe("mm");
+    expect(spacingUnit("field.npy")).toBe("");
+  });
+});
