@@ -6,7 +6,7 @@ PIP   := $(VENV)/bin/pip
 STAMP := $(VENV)/.deps-stamp
 BENCH_VENV ?= .venv-bench
 
-.PHONY: help setup extension web demo test test-rust test-python test-web goldens goldens-check bench lint clean
+.PHONY: help setup extension web demo docs-screenshots test test-rust test-python test-web goldens goldens-check bench lint clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -58,6 +58,10 @@ bench: extension ## benchmarks (installs VTK into $(BENCH_VENV)); writes bench/r
 	$(BENCH_VENV)/bin/pip install -q "vtk>=9.7,<9.8" numpy
 	$(VENV)/bin/pip install -q "matplotlib>=3.8" "hdf5plugin>=5"
 	$(PY) bench/run.py --vtk-python $(BENCH_VENV)/bin/python
+
+docs-screenshots: ## copy the user guide's screenshots (written by the browser tests into out/docs-screenshots/) into docs/img/
+	@test -d out/docs-screenshots || { echo "run the browser tests first (make test-python)"; exit 2; }
+	mkdir -p docs/img && cp out/docs-screenshots/*.png docs/img/
 
 lint: ## clippy and rustfmt check
 	cargo clippy --release -p pixelray-core -p pixelray-oracle -p pixelray-py -- -D warnings

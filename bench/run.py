@@ -1248,7 +1248,7 @@ def machine():
 SECTIONS = [("scale", "## Scale"), ("e2e", "## Build end to end"), ("ondemand", "## On demand"), ("build", "## Build time"), ("rd", "## Rate–distortion"), ("quality", "## Bytes per view at the quality target"), ("coding", "## Knot coding"), ("fidelity", "## MIP fidelity"),
             ("tables", "## Range-max table costs"), ("tfedit", "## TF edit"), ("preint", "## Emission–absorption representations"), ("preint_fidelity", "## Pre-integration against the exact integral"), ("decode", "## A new view"), ("modes", "## Fidelity of every mode"),
             ("offsample", "## Views between the samples"), ("warp_px", "## Warps at other image sizes"), ("web", "## The browser client"),
-            ("serve", "## Serving under load"), ("fuzz", "## Fuzzing")]
+            ("serve", "## Serving under load"), ("fuzz", "## Fuzzing"), ("drag", "## Input to frame while dragging")]
 
 
 def md_sections(text):
@@ -1617,6 +1617,21 @@ def write_summary(res, kept=None):
         for k, t in res["fuzz"].items():
             L.append(f"| {k} | {t['cases']} | {t['errors']} | {t['valid']} | {t['failures']} |")
         L.append("")
+    if res.get("drag"):
+        dg = res["drag"]
+        L += ["## Input to frame while dragging (the browser client, SwiftShader)", "",
+              f"bench/drag_bench.mjs on a lidc_chest_ct store (level 0, {dg['image_px']}², default build, with its orthogonal LS-PRIs) at 1280×800: "
+              "real pointer moves over the view, one per animation frame (short drags from a sample stay within the warp's 4.5°; long ones "
+              "go past it to the orthogonal LS-PRIs), and moves of a TF point over the sample itself. Latency: from the oldest move not yet "
+              "drawn to the frame drawn (the page's clock, GPU work waited for). Off the samples the page draws at the scale that keeps a "
+              "frame near 40 ms and refines the resting camera at full resolution in bands; `full frame`: that camera's frame at full "
+              "resolution, once the drag rests.", "",
+              "| mode | frames from | frames | p50 (ms) | p95 (ms) | max (ms) | scales drawn | full frame (ms) |", "|---|---|---|---|---|---|---|---|"]
+        for r in dg["rows"]:
+            full = "" if r["full_ms"] is None else f"{r['full_ms']:.0f}"
+            L.append(f"| {r['mode']} | {r['method']} | {r['frames']} | {r['p50_ms']:.0f} | {r['p95_ms']:.0f} | {r['max_ms']:.0f} | "
+                     f"{', '.join(str(x) for x in r['scales'])} | {full} |")
+        L.append("")
     text = "\n".join(L)
     if kept:
         head = text.split("\n## ", 1)[0].rstrip("\n") + "\n"
@@ -1630,6 +1645,43 @@ def _rss_kib(pid: int) -> int:
         if line.startswith("VmRSS:"):
             return int(line.split()[1])
     return 0
+
+
+def bench_drag(args):
+    """Input-to-frame latency during drags in SwiftShader (bench/drag_bench.mjs) on a lidc_chest_ct
+    store as a default build makes it, with its orthogonal LS-PRIs (level 0, 512²)."""
+    from pixelray.server.app import Served
+
+    d = Path(tempfile.mkdtemp(prefix="pixelray-drag-"))
+    try:
+        f, spacing, _ = DATASETS["lidc_chest_ct"]
+        pixelray.build(pixelray.open_volume(DATA / f, spacing=spacing), out=d / "stores" / "lidc", level=0, image_px=512, ortho3=True, progress=False)
+        out = d / "drag.json"
+        with Served(d / "stores") as url:
+            subprocess.run(["node", str(ROOT / "bench" / "drag_bench.mjs"), "--url", url, "--store", "lidc", "--out", str(out)],
+                           check=True, capture_output=True, text=True, timeout=3000)
+        res = json.loads(out.read_text())
+        rows = {}
+        for dr in res["drags"]:
+            for fr in dr["frames"]:
+                key = (dr["mode"], fr["method"])
+                r = rows.setdefault(key, {"ms": [], "scales": [], "full_ms": []})
+                r["ms"].append(fr["ms"])
+                r["scales"].append(fr["scale"])
+            rows.setdefault((dr["mode"], dr["full"]["method"]), {"ms": [], "scales": [], "full_ms": []})["full_ms"].append(dr["full"]["ms"])
+        table = []
+        for (mode, method), r in rows.items():
+            if not r["ms"]:
+                continue
+            ms = np.array(r["ms"])
+            row = {"mode": mode, "method": method, "frames": len(ms), "p50_ms": float(np.percentile(ms, 50)), "p95_ms": float(np.percentile(ms, 95)),
+                   "max_ms": float(ms.max()), "scales": sorted(set(r["scales"])), "full_ms": min(r["full_ms"]) if r["full_ms"] else None}
+            print(f"  drag {mode} {method}: {row['frames']} frames p50 {row['p50_ms']:.0f} ms p95 {row['p95_ms']:.0f} ms max {row['max_ms']:.0f} ms "
+                  f"scales {row['scales']} (full frame {row['full_ms']} ms)", flush=True)
+            table.append(row)
+        return {"image_px": res["image_px"], "rows": table}
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def bench_serve(args):
@@ -1834,7 +1886,7 @@ def _served_pids(served) -> list[int]:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--vtk-python", help="Python of the bench environment with VTK (omit to skip the peer)")
-    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web", "quality", "coding", "warp_px", "serve", "fuzz"), action="append")
+    ap.add_argument("--only", choices=("scale", "e2e", "ondemand", "build", "rd", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web", "quality", "coding", "warp_px", "serve", "fuzz", "drag"), action="append")
     ap.add_argument("--off-px", type=int, default=512, help="offsample: image size (the store default)")
     ap.add_argument("--off-oracle-step", type=float, default=0.1, help="offsample: oracle step in voxels")
     ap.add_argument("--warp-px", type=int, nargs="+", default=[256], help="warp_px: image sizes of the error against the angle (offsample has --off-px)")
@@ -1860,7 +1912,7 @@ def main():
     ap.add_argument("--quality-oracle-step", type=float, default=0.1, help="quality: the oracle's step for emission-absorption (0.1 is within 78 dB of 0.02)")
     ap.add_argument("--quality-mip-step", type=float, default=0.02, help="quality: the oracle's step for MIP (its sampled maxima converge slowly)")
     args = ap.parse_args()
-    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "warp_px", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web", "serve", "fuzz"))
+    only = set(args.only or ("scale", "e2e", "ondemand", "build", "rd", "quality", "coding", "warp_px", "fidelity", "tables", "tfedit", "preint", "preint_fidelity", "decode", "modes", "offsample", "web", "serve", "fuzz", "drag"))
     RESULTS.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
     prev = RESULTS / "latest.json"
@@ -1911,6 +1963,8 @@ def main():
         res["serve"] = bench_serve(args)
     if "fuzz" in only:
         res["fuzz"] = bench_fuzz(args)
+    if "drag" in only:
+        res["drag"] = bench_drag(args)
     prov = res.setdefault("provenance", {})
     for k in only:
         prov[k] = f"{res['machine']['commit']}, {res['machine']['date']}, {res['machine']['cpu']}"

@@ -59,7 +59,7 @@ try {
   const page = await ctx.newPage();
   await page.goto(new URL("#mode=mip&tf=ct_bone&dir=0.3,-0.9,0.3", arg("url")).href);
   await page.waitForFunction(() => window.__pixelray && window.__pixelray.shownView() >= 0, null, { timeout: 120000 });
-  out.image_px = await page.evaluate(() => document.getElementById("view").width);
+  out.image_px = await page.evaluate(() => window.__pixelray.imagePx());
   out.view = await page.evaluate(() => window.__pixelray.shownView());
   // On the sample itself (the URL's direction is between samples).
   await page.evaluate((id) => window.__pixelray.goToView(id), out.view);
@@ -83,7 +83,8 @@ try {
     }
     const onSample = await page.evaluate(() => window.__pixelray.timeFrame(3));
     await page.evaluate(() => window.__pixelray.dragBy(0.03, 0.01));
-    await page.evaluate(() => window.__pixelray.timeFrame(1)); // builds the slabs
+    // The slab images are made between frames, a band at a time: the frames after that warp them.
+    await page.waitForFunction(() => window.__pixelray.slabsIdle(), null, { timeout: 600000 });
     const method = await page.evaluate(() => window.__pixelray.method());
     out.between[mode] = { on_sample_ms: onSample, method, between_ms: await page.evaluate(() => window.__pixelray.timeFrame(3)) };
   }
@@ -102,7 +103,7 @@ try {
         await p.waitForFunction(() => window.__pixelray && window.__pixelray.fullModeImageMs() >= 0, null, { timeout: 300000 });
         runs.push(await p.evaluate(() => ({ first_ms: window.__pixelray.firstImageMs(), mode_ms: window.__pixelray.firstModeImageMs(),
                                             mode_bytes: window.__pixelray.firstModeImageBytes(), full_ms: window.__pixelray.fullModeImageMs(),
-                                            full_bytes: window.__pixelray.fullModeImageBytes(), image_px: document.getElementById("view").width })));
+                                            full_bytes: window.__pixelray.fullModeImageBytes(), image_px: window.__pixelray.imagePx() })));
         await p.close();
       }
       const best = runs.reduce((a, r) => (r.full_ms < a.full_ms ? r : a));

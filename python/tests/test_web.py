@@ -165,6 +165,31 @@ def test_rotating_fetches_and_shows_another_view_and_a_reload_reproduces_it(brow
     keep.write_bytes((out / "screenshot.png").read_bytes())
 
 
+#: Screenshots the e2e test writes that docs/web.md shows (`make docs-screenshots` copies them
+#: from out/docs-screenshots/ into docs/img/): its name there, and the test's file.
+DOC_SHOTS = {"volume-rendering.png": "default_headsq_emission_absorption.png", "mip-window.png": "default_headsq_mip.png",
+             "tf-editor.png": "tf_editor.png", "zoomed.png": "zoomed.png", "narrow-window.png": "layout_400x800.png"}
+
+
+def test_the_screenshots_for_the_user_guide_are_written(browser_run):
+    """The pictures of docs/web.md come from this test's pages (1280×800, and 400×800), scaled to
+    800 px wide for the repository; docs/web.md shows each of them."""
+    from PIL import Image
+
+    _, out, _ = browser_run
+    keep = ROOT / "out" / "docs-screenshots"
+    keep.mkdir(parents=True, exist_ok=True)
+    guide = (ROOT / "docs" / "web.md").read_text()
+    for name, src in DOC_SHOTS.items():
+        if not (out / src).exists():
+            pytest.skip(f"{src} was not written (shared data missing)")
+        im = Image.open(out / src).convert("RGB")
+        w = min(800, im.width)
+        im.resize((w, round(im.height * w / im.width)), Image.LANCZOS).save(keep / name, optimize=True)
+        assert np.asarray(Image.open(keep / name)).std() > 10, name
+        assert f"img/{name}" in guide, f"docs/web.md does not show {name}"
+
+
 def test_the_antipode_of_a_held_view_is_made_on_the_page_without_a_download(browser_run):
     res, out, store = browser_run
     e = res["e2e"]
@@ -218,9 +243,11 @@ def test_dragging_between_samples_draws_every_frame_of_the_current_camera(browse
     # Near the sample the slabs are warped; past the warp threshold the orthogonal LS-PRIs draw.
     assert {("emission_absorption", "lsi"), ("emission_absorption", "ortho3_view"), ("mop", "mm_slabs"), ("mop", "ortho3_view"),
             ("dsmip", "ortho3_view")} <= methods, methods
+    # Every move drew its frame at once (a slab set finished between moves draws one more).
+    assert all(f["drew"] == 1 for f in drag), [(f["mode"], f["step"], f["drew"]) for f in drag]
     for mode in ("emission_absorption", "mop", "dsmip"):
         fr = [f["frames"] for f in drag if f["mode"] == mode]
-        assert fr == list(range(fr[0], fr[0] + len(fr))), f"{mode}: a move without its frame: {fr}"
+        assert fr == sorted(set(fr)), f"{mode}: frames out of order: {fr}"
     worst = {}
     for f in drag:
         got = _canvas(out, f"drag_{f['mode']}_{f['step']}.bin", n)
@@ -261,6 +288,7 @@ def test_status_messages_keys_screenshot_and_favicon(browser_run):
     assert e["screenshot_alpha"] == [255, 255]
     assert e["absorption_background"] == "rgb(255, 255, 255)"
     assert e["favicon"] == {"status": 200, "type": "image/svg+xml"}
+    assert e["unlabelled"] == [], e["unlabelled"]
     o = e["overlay"]
     assert o["painted"] > 500 and o["same_box"], o
     assert "48 × 44 × 40 points" in o["facts"] and "float32" in o["facts"] and "level 1" in o["facts"], o["facts"]
@@ -285,6 +313,34 @@ def test_the_layout_fits_the_window_at_four_sizes(browser_run, i):
     assert lay["wide"] == [] and lay["scroll_width"] <= w, lay
     assert 200 <= lay["tf_width"] <= 512, lay
     assert (out / f"layout_{w}x{h}.png").stat().st_size > 10_000
+
+
+def test_a_drag_draws_reduced_frames_then_refines_the_resting_camera(browser_run):
+    """Real pointer moves between samples: with the frame-time goal at 0 every off-sample frame
+    is drawn at 1/8 of the resolution (and its input-to-frame latency recorded); when the
+    pointer rests the camera is drawn again at full resolution, in bands, into exactly the image
+    a whole frame gives."""
+    d = browser_run[0]["e2e"]["drag_latency"]
+    off = [f for f in d["frames"] if f["method"] in ("lsi", "mm_slabs", "ortho3_view")]
+    assert len(off) >= 10, d["frames"]
+    assert all(f["scale"] == 0.125 and f["ms"] >= 0 for f in off), off
+    assert d["during"]["dragScale"] == 0.125
+    assert d["method"] in ("lsi", "mm_slabs", "ortho3_view") and d["final"]["scale"] == 1, d
+    assert d["refined_vs_whole"] == 0
+
+
+def test_the_wheel_zooms_about_the_cursor_at_device_resolution_and_the_url_keeps_it(browser_run):
+    """Zoom is not a CSS scale of the image: the canvas is the screen's device pixels, the wheel
+    keeps the image point under the cursor where it is, the zoom and centre are in the URL and a
+    reload restores them; past two screen pixels per ray the page says so."""
+    z = browser_run[0]["e2e"]["zoom"]
+    c = z["canvas"]
+    assert c["backing"] == round(c["w"] * c["dpr"]), c
+    assert z["state"]["zoom"] > 4 and z["before"] == pytest.approx(z["after"], abs=2e-3), z
+    assert "zoom=" in z["hash"] and "at=" in z["hash"]
+    assert z["reloaded"]["zoom"] == pytest.approx(z["state"]["zoom"], abs=1e-3)
+    assert z["reloaded"]["at"] == pytest.approx(z["state"]["at"], abs=1e-4)
+    assert "screen pixels" in z["note"] and "resolution" in z["note"], z["note"]
 
 
 def test_the_tf_editor_drags_any_point_shows_the_tf_s_colours_and_undoes(browser_run):

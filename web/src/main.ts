@@ -7,8 +7,9 @@ import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/
 import { SplineRenderer, SPLINE_MODES, type SplineMode } from "./renderers/splines";
 import { antipodeMm, antipodeSplines, tiledStack, type Splines } from "./api/splines";
 import { decodeState, encodeState, type UrlState } from "./state/url";
-import { camera, LsiRenderer, ON_SAMPLE_DEG, WARP, type Camera, type SlabSet } from "./renderers/lsi";
+import { camera, LsiRenderer, ON_SAMPLE_DEG, WARP, type Camera, type SlabJob, type SlabSet } from "./renderers/lsi";
 import { Ortho3Renderer } from "./renderers/ortho3";
+import { ImageTarget } from "./gl/present";
 import { parseTf, tfTable, type TfPoint, type TransferFunction } from "./tf/model";
 
 const MODES: string[] = [...MM_MODES, ...SPLINE_MODES];
@@ -214,17 +215,24 @@ async function start() {
   let shown = -1;
   let wanted = -1;
   let dir: V3 = state.dir;
-  view.width = view.height = m.build.image_px;
+  const imgPx = m.build.image_px;
   // The image fills the space the panel leaves (square pixels), whatever the window's size.
-  // Zoom and pan of the image on the screen (the wheel, shift-drag).
-  let zoom = 1;
-  let pan = [0, 0];
+  // Zoom and pan of the image on the screen (the wheel about the cursor, shift-drag), in the URL.
+  const ZOOM = { min: 0.5, max: 32 };
+  let zoom = state.zoom;
+  /** The image point (uv, row 0 at the top) at the canvas's centre. */
+  let at: [number, number] = [...state.at];
   const overlay = $<HTMLCanvasElement>("overlay");
   const fit = () => {
     const r = $("main").getBoundingClientRect();
     const css = Math.max(64, Math.floor(Math.min(r.width, r.height) * 0.96));
     view.style.width = view.style.height = `${css}px`;
     const dpr = window.devicePixelRatio || 1;
+    // The canvas at the screen's device resolution; the image is presented on it (zoomed).
+    if (view.width !== Math.round(css * dpr)) {
+      view.width = view.height = Math.round(css * dpr);
+      if (shown >= 0) present();
+    }
     overlay.style.width = overlay.style.height = `${css}px`;
     overlay.width = overlay.height = Math.round(css * dpr);
     paintOverlay();
@@ -298,6 +306,14 @@ async function start() {
   // Views between the samples (renderers/lsi.ts, renderers/ortho3.ts).
   const box = { dims: m.volume.dims, spacing: m.volume.spacing };
   const lsi = new LsiRenderer(gl, box);
+  /** The view's image at the store's resolution (every frame is drawn here, then presented on
+   * the canvas with the zoom), and a smaller one for reduced frames while dragging. */
+  const image = new ImageTarget(gl);
+  image.target(imgPx);
+  const low = new ImageTarget(gl);
+  const imageTarget = () => image.target(imgPx);
+  /** The image on the canvas, at the screen's device resolution, zoomed about `at`. */
+  const present = () => image.present(null, view.width, view.height, at, zoom);
   const slabSr = new SplineRenderer(gl, "compact");
   const o3Sr = new SplineRenderer(gl, "compact");
   let o3: Ortho3Renderer | null = null;
@@ -316,15 +332,85 @@ async function start() {
     slabSr.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
     return e;
   };
-  /** The sample's layered slab images for the current TF (recomputed after a TF edit). */
-  const lsiOf = (id: number): SlabSet => {
+  /** `f` with the scissor test off (a refinement band's, main.ts `refine`): slab images are whole. */
+  const unscissored = <T>(f: () => T): T => {
+    const on = gl.isEnabled(gl.SCISSOR_TEST);
+    gl.disable(gl.SCISSOR_TEST);
+    try {
+      return f();
+    } finally {
+      if (on) gl.enable(gl.SCISSOR_TEST);
+    }
+  };
+  /** The sample's layered slab images for the current TF, made at once (recomputed after a TF edit). */
+  const lsiNow = (id: number): SlabSet => {
     const have = lsiSets.get(id);
     if (have && have.gen === tfGen) return have.set;
     const e = prepSlabs(id);
-    const set = lsi.computeLsi(slabSr, sampleCam(id), e.n, WARP.slabs, have?.set);
+    const set = unscissored(() => lsi.computeLsi(slabSr, sampleCam(id), e.n, WARP.slabs, have?.set));
     lsiSets.set(id, { gen: tfGen, set });
     keepNearest(lsiSets, (x) => x.set);
     return set;
+  };
+  /** Slab sets still to be made, a band at a time between frames and input (`runSlabs`): the
+   * first is under way. A frame that needs one not made yet is drawn another way meanwhile. */
+  const slabJobs: { id: number; kind: "lsi" | "mm"; gen: number; job: SlabJob | null }[] = [];
+  let slabRows = 16;
+  let slabsPrepared = "";
+  /** The sample's layered slab images for the current TF, or null while they are being made. */
+  const lsiOf = (id: number): SlabSet | null => {
+    const have = lsiSets.get(id);
+    if (have && have.gen === tfGen) return have.set;
+    queueSlabs(id, "lsi");
+    return null;
+  };
+  const queueSlabs = (id: number, kind: "lsi" | "mm") => {
+    if (!slabJobs.some((j) => j.id === id && j.kind === kind)) slabJobs.push({ id, kind, gen: tfGen, job: null });
+    if (slabJobs.length === 1) setTimeout(runSlabs, 0);
+  };
+  /** One band of the first slab job (about SLAB_STEP_MS of GPU work, waited for), then the next
+   * task; a finished set is kept and the camera drawn again with it. */
+  const SLAB_STEP_MS = 30;
+  const runSlabs = () => {
+    const j = slabJobs[0];
+    if (!j) return;
+    const e = cache.get(j.id);
+    if (!e?.splines) {
+      slabJobs.shift();
+      slabsPrepared = "";
+      setTimeout(runSlabs, 0);
+      return;
+    }
+    // Slab images of an older TF start again; MM slabs do not depend on it.
+    if (j.kind === "lsi" && j.gen !== tfGen) {
+      j.gen = tfGen;
+      j.job = null;
+    }
+    const key = `${j.id}:${j.kind === "lsi" ? tfGen : "mm"}`;
+    if (slabsPrepared !== key) {
+      prepSlabs(j.id);
+      slabsPrepared = key;
+    }
+    j.job ??= j.kind === "lsi" ? lsi.beginLsi(sampleCam(j.id), e.n, WARP.slabs, lsiSets.get(j.id)?.set) : lsi.beginMmSlabs(sampleCam(j.id), e.n, WARP.slabs);
+    const t0 = performance.now();
+    lsi.step(j.job, slabSr, slabRows);
+    imageTarget();
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, onePixel); // waits for the band
+    const ms = performance.now() - t0;
+    slabRows = Math.max(4, Math.min(4096, Math.round((slabRows * SLAB_STEP_MS) / Math.max(1, ms))));
+    if (j.job.done) {
+      slabJobs.shift();
+      slabsPrepared = "";
+      if (j.kind === "lsi") {
+        lsiSets.set(j.id, { gen: tfGen, set: j.job.set });
+        keepNearest(lsiSets, (x) => x.set);
+      } else {
+        mmSets.set(j.id, j.job.set);
+        keepNearest(mmSets, (x) => x);
+      }
+      if (!last && (method === "ortho3_view" || method === "nearest")) redraw();
+    }
+    if (slabJobs.length) setTimeout(runSlabs, 0);
   };
   /** Slab textures of at most WARP.keepSamples samples: the farthest from the camera go. */
   const keepNearest = <T>(sets: Map<number, T>, tex: (x: T) => SlabSet) => {
@@ -334,22 +420,17 @@ async function start() {
       sets.delete(far);
     }
   };
-  const mmSlabsOf = (id: number): SlabSet => {
-    let set = mmSets.get(id);
-    if (!set) {
-      const e = prepSlabs(id);
-      set = lsi.computeMmSlabs(slabSr, sampleCam(id), e.n, WARP.slabs);
-      mmSets.set(id, set);
-      keepNearest(mmSets, (x) => x);
-    }
-    return set;
+  const mmSlabsOf = (id: number): SlabSet | null => {
+    const set = mmSets.get(id);
+    if (!set) queueSlabs(id, "mm");
+    return set ?? null;
   };
   const drawSample = () => {
     if (isSpline(state.mode)) {
       if (!cache.get(shown)?.splines) {
         // The splines of this view are not here yet: fetch them (the MM image stays meanwhile).
         refetch(shown);
-        renderer.draw("mip", tf.tie, view);
+        renderer.draw("mip", tf.tie, imageTarget());
         return;
       } else {
         if (splinesOf !== shown) {
@@ -363,22 +444,34 @@ async function start() {
           ea.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
           eaTfDirty = false;
         }
-        ea.draw(state.mode as SplineMode, view);
+        ea.draw(state.mode as SplineMode, imageTarget());
         if (cache.get(shown)!.coarse) coarseFrames++;
       }
-    } else renderer.draw(state.mode as MmMode, tf.tie, view);
+    } else renderer.draw(state.mode as MmMode, tf.tie, imageTarget());
     // The mode itself was drawn (a spline mode's MIP stand-in above is not).
     modeDrawn = true;
   };
   /** The current camera from the best source at hand; returns the method used. */
-  const drawCamera = (): string => {
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+  /** The current camera from the best source at hand; returns the method used. Off the samples
+   * at `scale` < 1 of the canvas's resolution (into `low`, then stretched over the canvas). */
+  const drawCamera = (scale: number | "drag" = 1): string => {
+    imageTarget();
+    drawnScale = 1;
     if (shown >= 0 && angleTo(shown) < ON_SAMPLE_DEG) {
       drawSample();
       return "sample";
     }
+    // The target once the method is known: reduced for a drag frame (dragScaleFor), else `scale`.
+    return drawOff((m) => {
+      const s = scale === "drag" ? dragScaleFor(m) : scale;
+      drawnScale = s;
+      return s < 1 ? low.target(Math.max(16, Math.round(imgPx * s))) : imageTarget();
+    });
+  };
+  /** The scale the last frame was drawn at (1 on the samples). */
+  let drawnScale = 1;
+  const drawOff = (targetFor: (method: string) => { width: number; height: number; fb: WebGLFramebuffer | null }): string => {
     const cam = camera(dir, defaultUp(dir));
-    const target = { width: view.width, height: view.height, fb: null };
     // The cached samples nearest first (lsi::nearest_samples over them).
     const cached = nearestSamples(dir, avail.filter((v) => cache.get(v.id)), avail.length).map((n) => ({ id: n.view.id, angle: n.angleDeg }));
     if (cached.length && cached[0].angle <= WARP.maxDeg && (state.mode === "emission_absorption" || !isSpline(state.mode))) {
@@ -387,27 +480,36 @@ async function start() {
       const ready = near.filter((c) => cache.get(c.id)!.splines);
       if (ready.length) {
         const w = blendWeights(ready.map((c) => c.angle));
-        if (state.mode === "emission_absorption") {
-          lsi.warpLsi(ready.map((c, i) => ({ slabs: lsiOf(c.id), weight: w[i] })), cam, target);
-          return "lsi";
+        const ea = state.mode === "emission_absorption";
+        const sets = ready.map((c) => (ea ? lsiOf(c.id) : mmSlabsOf(c.id)));
+        // (Slab sets not made yet: the orthogonal LS-PRIs or the sample as it is, meanwhile.)
+        if (sets.every((x) => x !== null)) {
+          const src = sets.map((slabs, i) => ({ slabs: slabs!, weight: w[i] }));
+          if (ea) {
+            lsi.warpLsi(src, cam, targetFor("lsi"));
+            return "lsi";
+          }
+          const mode = state.mode as MmMode;
+          lsi.warpMm(mode, src, cam, targetFor("mm_slabs"), (p, unit) => renderer.bindTables(p, mode, tf.tie, unit));
+          return "mm_slabs";
         }
-        const mode = state.mode as MmMode;
-        lsi.warpMm(mode, ready.map((c, i) => ({ slabs: mmSlabsOf(c.id), weight: w[i] })), cam, target, (p, unit) => renderer.bindTables(p, mode, tf.tie, unit));
-        return "mm_slabs";
       }
     }
     if (o3) {
-      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      const target = targetFor("ortho3_view");
+      // Slices every 0.5 voxel; in a reduced frame as far apart as its pixels (at most 4 voxels).
+      const step = target.width < imgPx ? Math.min(4, (0.5 * imgPx) / target.width) : 0.5;
       if (isSpline(state.mode)) {
         o3Sr.diameter = diameter;
         o3Sr.depth = depthOf(state);
         o3Sr.lmipThreshold = state.thr;
-        o3Sr.setLref(o3.segment(cam, "view", 0.5));
+        o3Sr.setLref(o3.segment(cam, "view", step));
         o3Sr.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
-        o3.drawSpline(o3Sr, state.mode as SplineMode, cam, "view", 0.5, view);
-      } else o3.drawMm(renderer, state.mode as MmMode, tf.tie, cam, "view", 0.5, view);
+        o3.drawSpline(o3Sr, state.mode as SplineMode, cam, "view", step, target);
+      } else o3.drawMm(renderer, state.mode as MmMode, tf.tie, cam, "view", step, target);
       return "ortho3_view";
     }
+    imageTarget();
     drawSample();
     return "nearest";
   };
@@ -448,16 +550,103 @@ async function start() {
     }
     history.replaceState(null, "", encodeState(state));
   };
-  const draw = () => {
+  /** When the oldest input not yet drawn arrived (a pointer move that drags the view or a TF
+   * point; the event's time, on performance.now()'s clock), and each frame's input-to-frame latency. */
+  let pendingSince: number | undefined;
+  const latency: { method: string; scale: number; ms: number }[] = [];
+  const noteInput = (e: PointerEvent) => {
+    if (e.buttons) pendingSince ??= e.timeStamp;
+  };
+  // (Captured before the editor's own handler, which redraws at once.)
+  $("tf").addEventListener("pointermove", noteInput, { capture: true });
+  /** The resolution scale of the last frame (1: the canvas's; below 1 while dragging). */
+  let lastScale = 1;
+  /** Frames while dragging between samples: a frame's time goal, how long the pointer rests before
+   * the full-resolution refinement, the smallest scale, and a refinement band's time goal. */
+  const DRAG = { budgetMs: 40, restMs: 150, minScale: 1 / 8, bandMs: 40 };
+  /** Each off-sample method's frame time at full resolution, estimated from its frames (time over
+   * the pixels' share); a drag frame's scale is the largest power of ½ whose estimate fits the
+   * goal, and the smallest until a method has been measured. */
+  const fullMs = new Map<string, number>();
+  const dragScaleFor = (m: string): number => {
+    const est = fullMs.get(m);
+    if (est === undefined || DRAG.budgetMs <= 0) return DRAG.minScale;
+    let s = 1;
+    while (s > DRAG.minScale && est * s * s > DRAG.budgetMs) s /= 2;
+    return s;
+  };
+  /** The smallest scale drawn so far in this drag (tests). */
+  let dragScale = 1;
+  let refineGen = 0;
+  let refineRows = 0;
+  /** After a reduced frame: the same camera at full resolution, drawn in bands of rows, one per
+   * task (each about DRAG.bandMs), so that input is answered between them; a new frame stops it. */
+  const refine = () => {
+    if (lastScale >= 1) return;
+    const gen = ++refineGen;
+    const n = imgPx;
+    let y = 0;
+    // The reduced frame stretched into the image first: the rows not refined yet show it.
+    low.present(image.fb, imgPx, imgPx);
+    refineRows ||= Math.max(8, n >> 3);
+    const band = () => {
+      if (gen !== refineGen) return;
+      const rows = Math.min(refineRows, n - y);
+      const t0 = performance.now();
+      imageTarget();
+      gl.enable(gl.SCISSOR_TEST);
+      // Image row y at the top: GL's rows count from the bottom.
+      gl.scissor(0, n - y - rows, n, rows);
+      try {
+        drawCamera(1);
+      } finally {
+        gl.disable(gl.SCISSOR_TEST);
+      }
+      present();
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, onePixel);
+      const ms = performance.now() - t0;
+      refineRows = Math.max(4, Math.min(n, Math.round((rows * DRAG.bandMs) / Math.max(1, ms))));
+      y += rows;
+      if (y < n) setTimeout(band, 0);
+      else {
+        lastScale = 1;
+        refined++;
+        paintOverlay();
+      }
+    };
+    setTimeout(band, 0);
+  };
+  let refined = 0;
+  /** The camera drawn again (not while dragging): off the samples, where full frames proved slow,
+   * reduced now and refined soon. */
+  const redraw = () => {
+    if (dragScale < 1 && !(shown >= 0 && angleTo(shown) < ON_SAMPLE_DEG)) {
+      draw("drag");
+      clearTimeout(restTimer);
+      restTimer = setTimeout(refine, DRAG.restMs);
+    } else draw();
+  };
+  const draw = (scale: number | "drag" = 1) => {
     if (shown < 0 && !o3) return;
     autoContrast();
     applyTf();
+    refineGen++; // a new frame replaces any refinement under way
+    gl.disable(gl.SCISSOR_TEST);
     const t0 = performance.now();
-    method = drawCamera();
+    method = drawCamera(scale);
+    lastScale = drawnScale;
+    // A reduced frame goes onto the canvas at once (stretched); the image is made whole by `refine`.
+    if (lastScale < 1) low.present(null, view.width, view.height, at, zoom);
+    else present();
     frames++;
     // Reading one pixel back waits for the frame (gl.finish alone need not, in Chromium).
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, onePixel);
     stats.frameMs = performance.now() - t0;
+    if (pendingSince !== undefined) {
+      latency.push({ method, scale: lastScale, ms: performance.now() - pendingSince });
+      if (latency.length > 1000) latency.shift();
+      pendingSince = undefined;
+    }
     paintOverlay();
     document.body.dataset.method = method;
     updateStats();
@@ -469,8 +658,8 @@ async function start() {
     const next = avail.filter((v) => cache.get(v.id)?.splines && lsiSets.get(v.id)?.gen !== tfGen).sort((a, b) => angleTo(a.id) - angleTo(b.id))[0];
     const fresh = [...lsiSets.values()].filter((x) => x.gen === tfGen).length;
     if (!next || angleTo(next.id) > 4 * WARP.maxDeg || fresh >= WARP.keepSamples) return;
-    lsiOf(next.id);
-    setTimeout(precompute, 0);
+    if (slabJobs.length === 0) lsiOf(next.id);
+    setTimeout(precompute, 50);
   };
   const slabBytes = () => [...lsiSets.values()].reduce((a, s) => a + s.set.bytes, 0) + [...mmSets.values()].reduce((a, s) => a + s.bytes, 0);
   const updateStats = () => {
@@ -491,7 +680,7 @@ async function start() {
     shown = id;
     cache.shown(id);
     $("loading").textContent = "";
-    draw();
+    redraw();
     document.body.dataset.view = String(id);
     if (modeDrawn && firstModeImageMs < 0) {
       firstModeImageMs = performance.now();
@@ -849,9 +1038,22 @@ async function start() {
 
   // Trackball: drag rotates (every frame shows the current camera); on release the nearest sample is
   // fetched. `n` jumps to the nearest sample. Wheel zooms, shift-drag pans.
-  const applyXform = () => {
-    view.style.transform = `translate(${pan[0]}px, ${pan[1]}px) scale(${zoom})`;
+  /** Zoom `z` and centre `c` (clamped: the image's centre stays on the screen): presented at
+   * once from the image held (no new frame), kept in the URL, the note updated. */
+  const setView2d = (z: number, c: [number, number]) => {
+    zoom = Math.min(ZOOM.max, Math.max(ZOOM.min, z));
+    at = [Math.min(1, Math.max(0, c[0])), Math.min(1, Math.max(0, c[1]))];
+    state.zoom = Math.round(zoom * 1000) / 1000;
+    state.at = [Math.round(at[0] * 1e4) / 1e4, Math.round(at[1] * 1e4) / 1e4];
+    history.replaceState(null, "", encodeState(state));
+    if (shown >= 0 || o3) present();
     paintOverlay();
+    // Screen pixels per ray: past 2, the store's resolution shows.
+    const per = (zoom * view.width) / imgPx;
+    $("zoomnote").textContent = zoom > 1 && per > 2
+      ? `zoom ${zoom.toFixed(1)}×: each ray of the ${imgPx} px view covers ${per.toFixed(1)} screen pixels (the store's resolution)` +
+        (m.ondemand?.enabled ? "." : "; a store built with a larger --image-px shows more detail.")
+      : "";
   };
   $<HTMLInputElement>("showoverlay").onchange = (e) => {
     overlayOn = (e.target as HTMLInputElement).checked;
@@ -869,21 +1071,33 @@ async function start() {
     const [dx, dy] = [e.clientX - last[0], e.clientY - last[1]];
     last = [e.clientX, e.clientY];
     if (panning) {
-      pan = [pan[0] + dx, pan[1] + dy];
-      applyXform();
+      const w = view.getBoundingClientRect().width;
+      setView2d(zoom, [at[0] - dx / (w * zoom), at[1] - dy / (w * zoom)]);
       return;
     }
     dir = drag(dir, defaultUp(dir), dx * 0.01, dy * 0.01);
     // Every move draws the current camera: warped slabs or the orthogonal LS-PRIs between samples.
+    noteInput(e);
     if (!pending) {
       pending = true;
-      requestAnimationFrame(() => {
-        pending = false;
-        draw();
-      });
+      requestAnimationFrame(dragFrame);
     }
   });
   let pending = false;
+  /** A drag frame: off the samples at the scale that keeps a frame within DRAG.budgetMs (halved
+   * after a slow frame, doubled after a quick one), refined to full resolution once the pointer
+   * rests; each frame's input-to-frame latency is kept (test hook `dragLatency`). */
+  const dragFrame = () => {
+    pending = false;
+    draw("drag");
+    if (method !== "sample" && method !== "nearest") {
+      fullMs.set(method, stats.frameMs / (lastScale * lastScale));
+      dragScale = lastScale;
+    }
+    clearTimeout(restTimer);
+    restTimer = setTimeout(refine, DRAG.restMs);
+  };
+  let restTimer: ReturnType<typeof setTimeout> | undefined;
   view.addEventListener("pointerup", () => {
     // The view stays where the user left it; the nearest sample is fetched meanwhile.
     if (last && !panning) goTo(dir);
@@ -891,8 +1105,12 @@ async function start() {
   });
   view.addEventListener("wheel", (e) => {
     e.preventDefault();
-    zoom = Math.min(16, Math.max(0.25, zoom * Math.exp(-e.deltaY * 0.001)));
-    applyXform();
+    // About the cursor: the image point under it stays under it.
+    const r = view.getBoundingClientRect();
+    const s: [number, number] = [(e.clientX - r.left) / r.width, (e.clientY - r.top) / r.height];
+    const p = [at[0] + (s[0] - 0.5) / zoom, at[1] + (s[1] - 0.5) / zoom];
+    const z = Math.min(ZOOM.max, Math.max(ZOOM.min, zoom * Math.exp(-e.deltaY * 0.001)));
+    setView2d(z, [p[0] - (s[0] - 0.5) / z, p[1] - (s[1] - 0.5) / z]);
   });
   /** The image as the screen shows it: composited over the mode's background (opaque), or
    * with its alpha when `transparent` is ticked. */
@@ -940,9 +1158,7 @@ async function start() {
       modeSel.value = MODES[i];
       modeSel.onchange!(new Event("change"));
     } else if (e.key === "r") {
-      zoom = 1;
-      pan = [0, 0];
-      applyXform();
+      setView2d(1, [0.5, 0.5]);
     } else if (e.key === "s") shot();
     else if (e.key === "n") goTo(views.get(nearest(dir, avail).id)!.direction);
     else if (e.key === "ArrowLeft") goTo(drag(dir, up, -step, 0));
@@ -1047,8 +1263,9 @@ async function start() {
       dir = drag(dir, defaultUp(dir), dx, dy);
       state.dir = dir;
       history.replaceState(null, "", encodeState(state));
+      const before = frames;
       draw();
-      return { method, frames, direction: dir, up: defaultUp(dir) };
+      return { method, frames, drew: frames - before, direction: dir, up: defaultUp(dir) };
     },
     goToView: (id: number) => goTo(views.get(id)!.direction),
     /** Best of `reps` recomputations of the shown sample's slab images (as after a TF edit), ms. */
@@ -1057,7 +1274,7 @@ async function start() {
       for (let i = 0; i < reps; i++) {
         lsiSets.delete(shown);
         const t0 = performance.now();
-        lsiOf(shown);
+        lsiNow(shown);
         gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, onePixel);
         best = Math.min(best, performance.now() - t0);
       }
@@ -1094,6 +1311,24 @@ async function start() {
     /** On-demand samples: the last request's state, the ones known, and what the page says. */
     ondemand: () => ({ enabled: !!m.ondemand?.enabled, job: odJob, views: avail.filter((v) => v.id >= ONDEMAND_BASE).map((v) => v.id),
                        said: odSaid }),
+    /** Input-to-frame latencies of the drag frames so far (method, resolution scale, ms); `clear` empties the list. */
+    dragLatency: (clear = false) => {
+      const out = latency.slice();
+      if (clear) latency.length = 0;
+      return out;
+    },
+    /** The drag frames' time goal (ms; 0 forces the smallest scale), for tests. */
+    setDragBudget: (ms: number) => {
+      DRAG.budgetMs = ms;
+      dragScale = ms === 0 ? DRAG.minScale : 1;
+      fullMs.clear();
+    },
+    /** The view's image size: the store's pixels (the canvas has the screen's). */
+    imagePx: () => imgPx,
+    /** Whether no slab set is being made. */
+    slabsIdle: () => slabJobs.length === 0,
+    /** Whether the last frame is at full resolution, and how many refinements finished. */
+    refineState: () => ({ scale: lastScale, refined, dragScale }),
     /** The TF editor's points and selected point, and a point's place on the page (CSS px). */
     tfEditor: () => ({ points: editor.points, selected: editor.selected, density: tf.density_scale }),
     tfPointClient: (i: number) => editor.clientOf(i),
@@ -1111,9 +1346,8 @@ async function start() {
      * grey level over the mode's background. */
     shownStats: () => {
       draw();
-      const n = view.width;
-      const px = new Uint8Array(n * n * 4);
-      gl.readPixels(0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      const n = imgPx;
+      const px = image.read();
       const bg = backgroundOf(state.mode) === "#fff" ? 255 : 0;
       let sum = 0;
       let sq = 0;
@@ -1127,13 +1361,11 @@ async function start() {
       return { mean, std: Math.sqrt(Math.max(0, sq / (n * n) - mean * mean)), hint: $("wflat").textContent, hash: location.hash };
     },
     readPixels: () => {
-      const n = view.width;
-      const px = new Uint8Array(n * n * 4);
-      gl.readPixels(0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, px);
-      return Array.from(px);
+      return Array.from(image.read());
     },
   };
   applyTf();
+  setView2d(zoom, at);
   goTo(dir);
 }
 

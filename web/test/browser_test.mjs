@@ -205,6 +205,8 @@ try {
       const f = await e2e.evaluate(() => window.__pixelray.dragBy(0.012, 0.004));
       writeFileSync(join(out, `drag_${mode}_${i}.bin`), Buffer.from(await e2e.evaluate(() => window.__pixelray.readPixels())));
       results.e2e.drag.push({ mode, step: i, ...f, hash: await e2e.evaluate(() => location.hash), view: await e2e.evaluate(() => window.__pixelray.shownView()) });
+      // Slab sets are made between frames: the next frames warp them once they are there.
+      await e2e.waitForFunction(() => window.__pixelray.slabsIdle(), null, { timeout: 60000 });
     }
   }
   await e2e.evaluate((id) => window.__pixelray.goToView(id), results.e2e.rotated_view);
@@ -294,6 +296,11 @@ try {
   await ux.keyboard.press("Escape");
   results.e2e.help = { shown: helpShown, after_escape: await ux.evaluate(() => getComputedStyle(document.getElementById("help")).display) };
   results.e2e.screenshot_alpha = await ux.evaluate(() => window.__pixelray.screenshotAlpha());
+  // Accessibility: every control and canvas has a name (a label around it, aria-label or text).
+  results.e2e.unlabelled = await ux.evaluate(() => [...document.querySelectorAll("input, select, textarea, canvas, button")].filter((el) => {
+    if (el.getAttribute("aria-hidden") === "true") return false;
+    return !(el.closest("label") || el.getAttribute("aria-label") || (el.tagName === "BUTTON" && el.textContent.trim()) || (el.id && document.querySelector(`label[for="${el.id}"]`)));
+  }).map((el) => el.id || el.tagName));
   // The overlay (axes, scale bar, legend) is painted; the facts name the grid.
   results.e2e.overlay = await ux.evaluate(() => {
     const c = document.getElementById("overlay");
@@ -336,6 +343,73 @@ try {
     await lp.screenshot({ path: join(out, `layout_${w}x${h}.png`) });
     results.e2e.layout.push({ size: [w, h], ...got });
     await lp.close();
+  }
+
+  // Dragging between samples with real pointer events (issue 27): with the frame-time goal at 0
+  // every frame off the samples is drawn at the smallest scale and stretched; once the pointer
+  // rests the same camera is drawn again at full resolution, in bands (the page answers input
+  // between them). Each frame's input-to-frame latency is recorded.
+  {
+    const dg = await browser.newPage();
+    await dg.setViewportSize({ width: 1280, height: 800 });
+    await dg.goto(new URL(`#dataset=blobs&mode=emission_absorption&tf=ct_bone&dir=${startDir}`, url).href);
+    await dg.waitForFunction(() => document.body.dataset.view !== undefined && window.__pixelray.ortho3Ready() && window.__pixelray.splinesShown(), null, { timeout: 60000 });
+    await dg.waitForFunction(() => window.__pixelray.idle(), null, { timeout: 60000 });
+    await dg.evaluate(() => window.__pixelray.setDragBudget(0));
+    const box = await dg.evaluate(() => { const r = document.getElementById("view").getBoundingClientRect(); return [r.left + r.width / 2, r.top + r.height / 2]; });
+    const frame = () => dg.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(() => r(0)))));
+    await dg.mouse.move(box[0], box[1]);
+    await dg.mouse.down();
+    for (let i = 1; i <= 40; i++) {
+      await dg.mouse.move(box[0] + 5 * i, box[1] + 2 * i);
+      await frame();
+    }
+    const during = await dg.evaluate(() => window.__pixelray.refineState());
+    const before = await dg.evaluate(() => window.__pixelray.refineState().refined);
+    await dg.mouse.up();
+    await dg.waitForFunction((b) => window.__pixelray.refineState().refined > b && window.__pixelray.refineState().scale === 1 && window.__pixelray.idle(), before, { timeout: 60000 });
+    await dg.waitForFunction((b) => window.__pixelray.refineState().scale === 1 && window.__pixelray.refineState().refined > b, before, { timeout: 60000 });
+    const refinedPx = await dg.evaluate(() => window.__pixelray.readPixels());
+    const method = await dg.evaluate(() => window.__pixelray.method());
+    await dg.evaluate(() => window.__pixelray.setDragBudget(40));
+    await dg.evaluate(() => window.__pixelray.timeFrame(1)); // the same camera, whole, at once
+    const wholePx = await dg.evaluate(() => window.__pixelray.readPixels());
+    let differ = 0;
+    for (let k = 0; k < wholePx.length; k++) differ = Math.max(differ, Math.abs(wholePx[k] - refinedPx[k]));
+    results.e2e.drag_latency = { frames: await dg.evaluate(() => window.__pixelray.dragLatency()), during, method, refined_vs_whole: differ,
+                                 final: await dg.evaluate(() => window.__pixelray.refineState()) };
+    await dg.close();
+  }
+
+  // Zoom (issue 27): the wheel zooms about the cursor (the image point under it stays there),
+  // the canvas is at the screen's device resolution, zoom and centre are in the URL and a reload
+  // gives them back; past two screen pixels per ray the page says so.
+  {
+    const zp = await browser.newPage();
+    await zp.setViewportSize({ width: 1280, height: 800 });
+    await zp.goto(new URL(`#dataset=blobs&mode=mip&tf=ct_bone&dir=${startDir}`, url).href);
+    await zp.waitForFunction(() => document.body.dataset.view !== undefined, null, { timeout: 60000 });
+    const r = await zp.evaluate(() => { const b = document.getElementById("view").getBoundingClientRect(); return { x: b.left, y: b.top, w: b.width, backing: document.getElementById("view").width, dpr: devicePixelRatio }; });
+    const cursor = [r.x + 0.3 * r.w, r.y + 0.4 * r.w];
+    const under = () => zp.evaluate(([cx, cy]) => {
+      const s = window.__pixelray.state;
+      const b = document.getElementById("view").getBoundingClientRect();
+      return [s.at[0] + ((cx - b.left) / b.width - 0.5) / s.zoom, s.at[1] + ((cy - b.top) / b.height - 0.5) / s.zoom];
+    }, cursor);
+    const before = await under();
+    await zp.mouse.move(cursor[0], cursor[1]);
+    for (let i = 0; i < 6; i++) await zp.mouse.wheel(0, -300);
+    await zp.waitForFunction(() => window.__pixelray.state.zoom > 4, null, { timeout: 10000 });
+    const after = await under();
+    const hash = await zp.evaluate(() => location.hash);
+    const note = await zp.evaluate(() => document.getElementById("zoomnote").textContent);
+    const state = await zp.evaluate(() => ({ zoom: window.__pixelray.state.zoom, at: window.__pixelray.state.at }));
+    await zp.screenshot({ path: join(out, "zoomed.png") });
+    await zp.reload();
+    await zp.waitForFunction(() => document.body.dataset.view !== undefined, null, { timeout: 60000 });
+    const reloaded = await zp.evaluate(() => ({ zoom: window.__pixelray.state.zoom, at: window.__pixelray.state.at }));
+    results.e2e.zoom = { canvas: r, before, after, hash, note, state, reloaded };
+    await zp.close();
   }
 
   // The TF editor (issue 27): a point of zero opacity drags (it sits above the colour strip);

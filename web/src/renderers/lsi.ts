@@ -34,6 +34,15 @@ export const ON_SAMPLE_DEG = 0.01;
 
 /** Most slabs (lsi.rs MAX_SLABS). */
 export const MAX_SLABS = 64;
+/** A slab set made a band at a time (LsiRenderer.step): the layer and row it is at. */
+export interface SlabJob {
+  kind: "lsi" | "mm";
+  set: SlabSet;
+  layer: number;
+  y: number;
+  done: boolean;
+}
+
 /** Smallest cosine between sample and target directions a warp accepts (lsi.rs MIN_WARP_COS). */
 export const MIN_WARP_COS = 0.2;
 
@@ -130,44 +139,74 @@ export class LsiRenderer {
   }
   /** The layered slab images of the view in `sr` (its splines and TF set), `k` slabs. */
   computeLsi(sr: SplineRenderer, cam: Camera, n: number, k: number, old?: SlabSet): SlabSet {
-    const gl = this.gl;
-    const edges = slabEdges(this.box, cam.direction, k);
-    const tex = old && old.n === n && old.edges.length === k + 1 ? old.tex : layers(gl, gl.RGBA16F, n, k, false);
-    if (old && old.tex !== tex) gl.deleteTexture(old.tex);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fb);
-    gl.disable(gl.BLEND);
-    for (let j = 0; j < k; j++) {
-      gl.framebufferTextureLayer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, tex, 0, j);
-      sr.draw("emission_absorption", { width: n, height: n }, [edges[j], edges[j + 1]]);
-    }
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    return { camera: cam, edges, n, tex, bytes: n * n * k * 8 };
+    const job = this.beginLsi(cam, n, k, old);
+    while (!job.done) this.step(job, sr, n);
+    return job.set;
   }
   /** The layered MM slabs of the view in `sr` (its splines and MM-PRI set). */
   computeMmSlabs(sr: SplineRenderer, cam: Camera, n: number, k: number, old?: SlabSet): SlabSet {
+    const job = this.beginMmSlabs(cam, n, k, old);
+    while (!job.done) this.step(job, sr, n);
+    return job.set;
+  }
+  /** A slab set to be made a band at a time (`step`): its texture, nothing drawn yet. */
+  beginLsi(cam: Camera, n: number, k: number, old?: SlabSet): SlabJob {
+    return this.begin_(cam, n, k, old, "lsi", this.gl.RGBA16F);
+  }
+  beginMmSlabs(cam: Camera, n: number, k: number, old?: SlabSet): SlabJob {
+    return this.begin_(cam, n, k, old, "mm", this.gl.RG32F);
+  }
+  private begin_(cam: Camera, n: number, k: number, old: SlabSet | undefined, kind: "lsi" | "mm", format: number): SlabJob {
     const gl = this.gl;
     const edges = slabEdges(this.box, cam.direction, k);
-    const tex = old && old.n === n && old.edges.length === k + 1 ? old.tex : layers(gl, gl.RG32F, n, k, false);
+    const tex = old && old.n === n && old.edges.length === k + 1 ? old.tex : layers(gl, format, n, k, false);
     if (old && old.tex !== tex) gl.deleteTexture(old.tex);
-    const p = this.prog(`mmslab${sr.defines}`, fullVert, () => `#version 300 es\n${sr.defines}precision highp float;\nprecision highp int;\n${mmSlabFrag}`);
-    gl.useProgram(p);
-    sr.bindViewTextures(p);
-    const ed = new Float32Array(65);
-    ed.set(edges);
-    gl.uniform1fv(gl.getUniformLocation(p, "u_edges"), ed);
-    gl.uniform1i(gl.getUniformLocation(p, "u_k"), k);
-    gl.uniform1i(gl.getUniformLocation(p, "u_tile"), sr.tileUniforms.tile);
-    gl.uniform1i(gl.getUniformLocation(p, "u_tiles_per_row"), sr.tileUniforms.tilesPerRow);
+    return { kind, set: { camera: cam, edges, n, tex, bytes: n * n * k * 8 }, layer: 0, y: 0, done: false };
+  }
+  /** The next `rows` image rows (from the top) of the job's current layer, through `sr` (its
+   * view's splines, MM-PRI and TF set), under the scissor; on to the next layer at its end. */
+  step(job: SlabJob, sr: SplineRenderer, rows: number): void {
+    if (job.done) return;
+    const gl = this.gl;
+    const { n, edges, tex } = job.set;
+    const j = job.layer;
+    const r = Math.min(rows, n - job.y);
     gl.bindFramebuffer(gl.FRAMEBUFFER, this.fb);
+    gl.framebufferTextureLayer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, tex, 0, j);
     gl.disable(gl.BLEND);
-    gl.viewport(0, 0, n, n);
-    for (let j = 0; j < k; j++) {
-      gl.framebufferTextureLayer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, tex, 0, j);
+    const whole = r === n;
+    const scissored = gl.isEnabled(gl.SCISSOR_TEST);
+    if (whole) gl.disable(gl.SCISSOR_TEST);
+    else {
+      gl.enable(gl.SCISSOR_TEST);
+      gl.scissor(0, n - job.y - r, n, r);
+    }
+    if (job.kind === "lsi") {
+      sr.draw("emission_absorption", { width: n, height: n }, [edges[j], edges[j + 1]]);
+    } else {
+      const k = edges.length - 1;
+      const p = this.prog(`mmslab${sr.defines}`, fullVert, () => `#version 300 es\n${sr.defines}precision highp float;\nprecision highp int;\n${mmSlabFrag}`);
+      gl.useProgram(p);
+      sr.bindViewTextures(p);
+      const ed = new Float32Array(65);
+      ed.set(edges);
+      gl.uniform1fv(gl.getUniformLocation(p, "u_edges"), ed);
+      gl.uniform1i(gl.getUniformLocation(p, "u_k"), k);
+      gl.uniform1i(gl.getUniformLocation(p, "u_tile"), sr.tileUniforms.tile);
+      gl.uniform1i(gl.getUniformLocation(p, "u_tiles_per_row"), sr.tileUniforms.tilesPerRow);
+      gl.viewport(0, 0, n, n);
       gl.uniform1i(gl.getUniformLocation(p, "u_j"), j);
       gl.drawArrays(gl.TRIANGLES, 0, 3);
     }
+    if (scissored) gl.enable(gl.SCISSOR_TEST);
+    else gl.disable(gl.SCISSOR_TEST);
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    return { camera: cam, edges, n, tex, bytes: n * n * k * 8 };
+    job.y += r;
+    if (job.y >= n) {
+      job.y = 0;
+      job.layer++;
+      job.done = job.layer >= edges.length - 1;
+    }
   }
   /** Read back slab `j` (image row 0 first), for tests. */
   readSlab(s: SlabSet, j: number, channels: 2 | 4): Float32Array {

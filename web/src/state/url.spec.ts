@@ -3,7 +3,7 @@ import { decodeState, encodeState, DEFAULT_STATE } from "./url";
 
 describe("URL state", () => {
   it("round-trips every field", () => {
-    const s = { dataset: "ct", mode: "mop", dir: [0.6, 0, 0.8] as [number, number, number], tf: "custom", points: [[0, 0, 0, 0, 0], [1, 1, 0.5, 0.25, 0.9]], density: 0.3, tie: "larger" as const, depth: "ramp", dparams: [0.9, 0.1], thr: 0.25, thrAuto: false, intensity: "tf" as const, win: [0.125, 0.75] as [number, number], winAuto: false, layout: "tiled" as const };
+    const s = { dataset: "ct", mode: "mop", dir: [0.6, 0, 0.8] as [number, number, number], tf: "custom", points: [[0, 0, 0, 0, 0], [1, 1, 0.5, 0.25, 0.9]], density: 0.3, tie: "larger" as const, depth: "ramp", dparams: [0.9, 0.1], thr: 0.25, thrAuto: false, intensity: "tf" as const, win: [0.125, 0.75] as [number, number], winAuto: false, layout: "tiled" as const, zoom: 2.5, at: [0.25, 0.6] as [number, number] };
     expect(decodeState(encodeState(s))).toEqual(s);
     const auto = { ...s, thrAuto: true, intensity: "window" as const, winAuto: true };
     expect(decodeState(encodeState(auto))).toEqual(auto);

@@ -15,9 +15,11 @@ export interface UrlState {
   win?: [number, number]; // the window, normalised scalars
   winAuto: boolean; // the window is taken from the view's histogram
   layout: "compact" | "tiled";
+  zoom: number; // the image's magnification on the screen
+  at: [number, number]; // the image point (uv, row 0 at the top) at the screen's centre
 }
 
-export const DEFAULT_STATE: UrlState = { mode: "mip", dir: [0, -1, 0], tf: "ct_bone", tie: "smaller", depth: "ramp", thr: 0.5, thrAuto: true, intensity: "window", winAuto: true, layout: "compact" };
+export const DEFAULT_STATE: UrlState = { mode: "mip", dir: [0, -1, 0], tf: "ct_bone", tie: "smaller", depth: "ramp", thr: 0.5, thrAuto: true, intensity: "window", winAuto: true, layout: "compact", zoom: 1, at: [0.5, 0.5] };
 
 const r4 = (v: number) => Math.round(v * 1e4) / 1e4;
 
@@ -38,12 +40,16 @@ export function encodeState(s: UrlState): string {
   if (s.win) p.set("win", s.win.map(r4).join(","));
   if (s.winAuto) p.set("wauto", "1");
   p.set("layout", s.layout);
+  if (s.zoom !== 1 || s.at[0] !== 0.5 || s.at[1] !== 0.5) {
+    p.set("zoom", String(r4(s.zoom)));
+    p.set("at", s.at.map(r4).join(","));
+  }
   return "#" + p.toString();
 }
 
 export function decodeState(hash: string): UrlState {
   const p = new URLSearchParams(hash.replace(/^#/, ""));
-  const s: UrlState = { ...DEFAULT_STATE, dir: [...DEFAULT_STATE.dir] };
+  const s: UrlState = { ...DEFAULT_STATE, dir: [...DEFAULT_STATE.dir], at: [...DEFAULT_STATE.at] };
   const ds = p.get("dataset");
   if (ds) s.dataset = ds;
   s.mode = p.get("mode") ?? s.mode;
@@ -78,6 +84,10 @@ export function decodeState(hash: string): UrlState {
     s.win = [win[0], win[1]];
     s.winAuto = p.get("wauto") === "1";
   }
+  const zoom = Number(p.get("zoom"));
+  if (p.has("zoom") && Number.isFinite(zoom) && zoom >= 0.5 && zoom <= 32) s.zoom = zoom;
+  const at = (p.get("at") ?? "").split(",").map(Number);
+  if (at.length === 2 && at.every((v) => Number.isFinite(v) && v >= 0 && v <= 1)) s.at = [at[0], at[1]];
   const layout = p.get("layout");
   if (layout === "compact" || layout === "tiled") s.layout = layout;
   return s;
