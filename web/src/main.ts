@@ -375,15 +375,21 @@ async function start() {
     const j = slabJobs[0];
     if (!j) return;
     const e = cache.get(j.id);
+    /** A texture no kept set holds. */
+    const loose = (t: WebGLTexture) => ![...lsiSets.values()].some((x) => x.set.tex === t) && ![...mmSets.values()].some((x) => x.tex === t);
     if (!e?.splines) {
+      // The sample left the cache: its part-made slabs go.
+      if (j.job && loose(j.job.set.tex)) gl.deleteTexture(j.job.set.tex);
       slabJobs.shift();
       slabsPrepared = "";
       setTimeout(runSlabs, 0);
       return;
     }
-    // Slab images of an older TF start again; MM slabs do not depend on it.
+    // Slab images of an older TF start again (in the same texture); MM slabs do not depend on it.
+    let again: SlabSet | undefined;
     if (j.kind === "lsi" && j.gen !== tfGen) {
       j.gen = tfGen;
+      again = j.job?.set;
       j.job = null;
     }
     const key = `${j.id}:${j.kind === "lsi" ? tfGen : "mm"}`;
@@ -391,7 +397,7 @@ async function start() {
       prepSlabs(j.id);
       slabsPrepared = key;
     }
-    j.job ??= j.kind === "lsi" ? lsi.beginLsi(sampleCam(j.id), e.n, WARP.slabs, lsiSets.get(j.id)?.set) : lsi.beginMmSlabs(sampleCam(j.id), e.n, WARP.slabs);
+    j.job ??= j.kind === "lsi" ? lsi.beginLsi(sampleCam(j.id), e.n, WARP.slabs, again ?? lsiSets.get(j.id)?.set) : lsi.beginMmSlabs(sampleCam(j.id), e.n, WARP.slabs);
     const t0 = performance.now();
     lsi.step(j.job, slabSr, slabRows);
     imageTarget();
