@@ -37,8 +37,9 @@ $(WEB_STAMP): web/package.json web/package-lock.json
 	cd web && npm ci --no-audit --no-fund --loglevel=error
 	touch $(WEB_STAMP)
 
-web: $(WEB_STAMP) ## build the web client into python/pixelray/web (the package carries it)
-	cd web && npx tsc --noEmit && npx vite build --logLevel warn
+web: $(WEB_STAMP) ## build the web client into python/pixelray/web (the package carries it), and the notebook's viewer beside it
+	cd web && npx tsc --noEmit && npx vite build --logLevel warn && \
+	  npx vite build -c vite.widget.config.ts --mode embed --logLevel warn && npx vite build -c vite.widget.config.ts --mode widget --logLevel warn
 
 wheel: setup web ## a wheel carrying the web client, into dist/ (pip install it anywhere)
 	$(VENV)/bin/maturin build --release -q -o dist

@@ -22,4 +22,13 @@ from .volume_io import VolumeSource, open_volume
 
 __version__ = _core.__version__
 
-__all__ = ["METHODS", "MODES", "PRESETS", "PixelrayError", "Store", "TransferFunction", "View", "VolumeSource", "build", "open_store", "open_volume", "render", "render_view", "write_png"]
+__all__ = ["METHODS", "MODES", "PRESETS", "PixelrayError", "Store", "TransferFunction", "View", "VolumeSource", "build", "open_store", "open_volume", "render", "render_view",
+           "show", "write_png"]
+
+
+def show(store, **traits):
+    """The browser client on `store` as a Jupyter widget (`pixelray.notebook.Viewer`; needs the
+    `notebook` extra)."""
+    from .notebook import show as _show
+
+    return _show(store, **traits)

@@ -81,10 +81,12 @@ def test_every_command_of_the_user_guide_runs(tmp_path):
 
     from PIL import Image
 
-    for png in ("head_ea.png", "head_mip.png", "head_between.png", "head.png"):
+    for png in ("head_ea.png", "head_mip.png", "head_between.png", "head.png", "side.png"):
         a = np.asarray(Image.open(tmp_path / png).convert("L"), dtype=float)
         assert a.shape == (128, 128) and a.std() > 10, (png, a.std())
     assert any(lang == "python" and "(128, 128, 4) [64, 64, 93]" in o for lang, _, o in ran), ran
+    # The notebook's viewer: the trait set is read back, normalised.
+    assert any(lang == "python" and "emission_absorption [1.0, 0.0, 0.0]" in o for lang, _, o in ran), ran
     # The cluster's store holds the same view arrays, byte for byte.
     local, cluster = tmp_path / "stores" / "head" / "views", tmp_path / "stores" / "head_cluster" / "views"
     files = sorted(p.relative_to(local) for p in local.rglob("*") if p.is_file() and p.name != "zarr.json")

@@ -34,6 +34,8 @@ function depthOf(s: UrlState): DepthFunction {
   return p ? { kind: "ramp", near: p[0], far: p[1] } : DEPTH_PRESETS.ramp;
 }
 import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
+import { spawnFetchWorker } from "./worker/spawn";
+import { initialHash, reloadWith, saveHash, wireWorker } from "./host";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
 const view = $<HTMLCanvasElement>("view");
@@ -76,7 +78,7 @@ interface Stats {
 }
 
 async function start() {
-  const state: UrlState = decodeState(location.hash);
+  const state: UrlState = decodeState(initialHash());
   const gl = createContext(view);
   const renderer = new MmRenderer(gl);
   const ea = new SplineRenderer(gl, state.layout);
@@ -84,7 +86,7 @@ async function start() {
   let splinesOf = -1;
   const stats: Stats = { bytes: 0, requests: 0, frameMs: 0, marks: { script: performance.now() } };
   // Start the worker (and its decoder) while the API answers.
-  const worker = new Worker(new URL("./worker/fetch.worker.ts", import.meta.url), { type: "module" });
+  const worker = wireWorker(spawnFetchWorker());
   const presetsP = fetchPresets();
   const all: Dataset[] = await datasets();
   if (all.length === 0) throw new Error("The server holds no datasets.");
@@ -102,8 +104,7 @@ async function start() {
   for (const d of all) dsSel.add(new Option(`${d.name} (${d.views} views, ${d.image_px} px)`, d.name, false, d.name === ds.name));
   dsSel.onchange = () => {
     state.dataset = dsSel.value;
-    location.hash = encodeState(state);
-    location.reload();
+    reloadWith(encodeState(state));
   };
   const modeSel = $<HTMLSelectElement>("mode");
   for (const md of MODES) {
@@ -159,7 +160,7 @@ async function start() {
     if (state.depth === "ramp" && ok(a) && ok(b)) state.dparams = [a, b];
     else if (state.depth === "exponential" && ok(a)) state.dparams = [a];
     else return;
-    history.replaceState(null, "", encodeState(state));
+    saveHash(encodeState(state));
     draw();
   };
   dp0.onchange = depthEdited;
@@ -576,7 +577,7 @@ async function start() {
       thr.value = String(state.thr);
       thrFrom = kind;
     }
-    history.replaceState(null, "", encodeState(state));
+    saveHash(encodeState(state));
   };
   /** When the oldest input not yet drawn arrived (a pointer move that drags the view or a TF
    * point; the event's time, on performance.now()'s clock), and each frame's input-to-frame latency. */
@@ -863,7 +864,7 @@ async function start() {
   const goTo = (d: V3) => {
     dir = d;
     state.dir = d;
-    history.replaceState(null, "", encodeState(state));
+    saveHash(encodeState(state));
     const near = nearest(d, avail);
     wanted = near.id;
     if (cache.get(near.id)) show(near.id);
@@ -923,7 +924,7 @@ async function start() {
     applyTf();
     updateUndo();
     if (!editor.dragging) {
-      history.replaceState(null, "", encodeState(state));
+      saveHash(encodeState(state));
       draw();
       return;
     }
@@ -937,7 +938,7 @@ async function start() {
         clearTimeout(restTimer);
         restTimer = setTimeout(() => {
           // The URL follows the TF once the pointer rests (each update costs ms on every move).
-          history.replaceState(null, "", encodeState(state));
+          saveHash(encodeState(state));
           refine();
         }, DRAG.restMs);
       });
@@ -1011,7 +1012,7 @@ async function start() {
     state.depth = depthSel.value;
     state.dparams = undefined;
     showDepth();
-    history.replaceState(null, "", encodeState(state));
+    saveHash(encodeState(state));
     draw();
   };
   thr.onchange = () => {
@@ -1019,15 +1020,14 @@ async function start() {
     if (valid(thr, thr.value.trim() !== "" && Number.isFinite(v) && v >= 0 && v <= 1, "an intensity from 0 to 1")) {
       state.thr = v;
       state.thrAuto = false;
-      history.replaceState(null, "", encodeState(state));
+      saveHash(encodeState(state));
       draw();
     }
   };
   layoutSel.onchange = () => {
     // A layout is a set of programs and textures: start again with it.
     state.layout = layoutSel.value as "compact" | "tiled";
-    location.hash = encodeState(state);
-    location.reload();
+    reloadWith(encodeState(state));
   };
   $("thrauto").onclick = () => {
     state.thrAuto = true;
@@ -1045,7 +1045,7 @@ async function start() {
     state.win = [r4(a), r4(b)];
     state.winAuto = false;
     $("wflat").textContent = "";
-    history.replaceState(null, "", encodeState(state));
+    saveHash(encodeState(state));
     draw();
   };
   wlo.onchange = windowEdited;
@@ -1058,7 +1058,7 @@ async function start() {
   intensitySel.onchange = () => {
     state.intensity = intensitySel.value as "window" | "tf";
     showControls();
-    history.replaceState(null, "", encodeState(state));
+    saveHash(encodeState(state));
     draw();
   };
   /** Only the controls the mode uses (data-show: grey, tf, density, tie, depth, lmip). */
@@ -1084,7 +1084,7 @@ async function start() {
     state.mode = modeSel.value;
     showControls();
     paintBackground();
-    history.replaceState(null, "", encodeState(state));
+    saveHash(encodeState(state));
     draw();
   };
 
@@ -1097,7 +1097,7 @@ async function start() {
     at = [Math.min(1, Math.max(0, c[0])), Math.min(1, Math.max(0, c[1]))];
     state.zoom = Math.round(zoom * 1000) / 1000;
     state.at = [Math.round(at[0] * 1e4) / 1e4, Math.round(at[1] * 1e4) / 1e4];
-    history.replaceState(null, "", encodeState(state));
+    saveHash(encodeState(state));
     if (shown >= 0 || o3) present();
     paintOverlay();
     // Screen pixels per ray: past 2, the store's resolution shows.
@@ -1319,7 +1319,7 @@ async function start() {
     dragBy: (dx: number, dy: number) => {
       dir = drag(dir, defaultUp(dir), dx, dy);
       state.dir = dir;
-      history.replaceState(null, "", encodeState(state));
+      saveHash(encodeState(state));
       const before = frames;
       draw();
       return { method, frames, drew: frames - before, direction: dir, up: defaultUp(dir) };
@@ -1341,7 +1341,7 @@ async function start() {
     /** Fetch and decode view `id` (MM + LS-PRI) in a fresh worker, `reps` times: each run's times (ms)
      * from the request to the reply, in the worker, and to the last file's arrival. */
     timeDecode: async (id: number, reps: number) => {
-      const w = new Worker(new URL("./worker/fetch.worker.ts", import.meta.url), { type: "module" });
+      const w = wireWorker(spawnFetchWorker());
       const runs: Record<string, number>[] = [];
       try {
         for (let i = 0; i < reps; i++) {

@@ -1,6 +1,7 @@
 // The server's JSON API and the store, read with zarrita (docs/store-format.md).
 import * as zarr from "zarrita";
 import { crc32c, useCheckedCrc32c } from "./crc32c";
+import { baseUrl, transportFetch } from "../host";
 
 useCheckedCrc32c();
 
@@ -45,7 +46,7 @@ export class DamagedStoreError extends Error {}
 async function getJson<T>(url: string): Promise<T> {
   let r: Response;
   try {
-    r = await fetch(url);
+    r = await transportFetch(url);
   } catch {
     throw new ApiError(`The server does not answer (${url}). Is pixelray serve running?`);
   }
@@ -106,13 +107,13 @@ async function jobReply(r: Response, url: string): Promise<ViewJob> {
 /** Ask the server for a view sample at `direction` (computed on demand). */
 export async function requestView(name: string, direction: number[], up: number[], client: string): Promise<ViewJob> {
   const url = `/api/datasets/${encodeURIComponent(name)}/views`;
-  const r = await fetch(url, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ direction, up, client }) });
+  const r = await transportFetch(url, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ direction, up, client }) });
   return jobReply(r, url);
 }
 
 export async function viewJob(name: string, job: number): Promise<ViewJob> {
   const url = `/api/datasets/${encodeURIComponent(name)}/views/${job}`;
-  return jobReply(await fetch(url, { cache: "no-store" }), url);
+  return jobReply(await transportFetch(url, { cache: "no-store" }), url);
 }
 
 export interface Quant {
@@ -129,7 +130,7 @@ export interface Quant {
  * not write is an error, never read as fill value. */
 function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () => {}, group?: string) {
   const counter = { bytes: 0 };
-  const base = new zarr.FetchStore(new URL(storeUrl, self.location.href).href);
+  const base = new zarr.FetchStore(new URL(storeUrl, baseUrl()).href, { fetch: transportFetch });
   const whole = new Map<string, Promise<Uint8Array | undefined>>();
   const fetched = (key: zarr.AbsolutePath) => base.get(key).then((v) => {
     counter.bytes += v?.byteLength ?? 0;

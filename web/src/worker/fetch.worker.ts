@@ -4,6 +4,7 @@ import { readMm, readOrtho3, readSplines, type Manifest } from "../api/store";
 import { localDecoder, poolSize, useZstd, ZstdPool } from "./zstd";
 import type { Splines } from "../api/splines";
 import type { AxisPri } from "../renderers/ortho3";
+import { useBridge } from "../host";
 
 export interface FetchRequest {
   readonly seq: number;
@@ -32,7 +33,9 @@ export type FetchReply =
 const pool = poolSize() > 0 ? new ZstdPool(poolSize()) : null;
 useZstd(pool);
 const decoderReady = pool ? Promise.resolve() : localDecoder().then(() => undefined, () => undefined);
-self.onmessage = async (e: MessageEvent<FetchRequest>) => {
+self.onmessage = async (e: MessageEvent<FetchRequest | { bridge: MessagePort }>) => {
+  // Embedded in a notebook (../host.ts): the port this worker's requests go through, first.
+  if ("bridge" in e.data) return useBridge(e.data.bridge);
   const r = Object.freeze(e.data);
   await decoderReady;
   const t0 = performance.now();

@@ -106,7 +106,8 @@ export class ZstdPool {
 
 /** Workers for a pool in this thread: one per core, at most four (none where workers cannot start). */
 export function poolSize(): number {
-  if (typeof Worker === "undefined") return 0;
+  // The notebook's single-file client (vite.widget.config.ts) has no decoder worker's file to start.
+  if (typeof Worker === "undefined" || import.meta.env.MODE === "embed") return 0;
   const cores = (globalThis.navigator as Navigator | undefined)?.hardwareConcurrency ?? 2;
   return Math.max(1, Math.min(4, cores));
 }
