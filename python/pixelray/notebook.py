@@ -6,8 +6,8 @@ The client runs in an iframe the widget writes (web/src/widget.ts). It has no se
 request it makes (the API and the store's files) arrives here as a custom message, is answered
 by the server's own app (`server.app.create_app`) called in this process, and goes back with the
 response's bytes, so a notebook on a remote kernel works where no port of the kernel's machine
-can be reached. The client's state is mirrored in the traits `mode`, `direction`, `tf`,
-`tf_points` and `density` (and the whole of it in `state`, as the page's URL would hold it):
+can be reached. The client's state is mirrored in the traits `mode`, the camera (`direction`,
+`zoom`, `center`), `tf`, `tf_points` and `density` (and the whole of it in `state`, as the page's URL would hold it):
 read them to see what the user looks at, set them to change it.
 
 Needs the `notebook` extra (`pip install 'pixelray[notebook]'`: anywidget)."""
@@ -146,6 +146,10 @@ class Viewer(anywidget.AnyWidget):
     mode = traitlets.Unicode("mip").tag(sync=True)
     #: The camera's direction into the volume (a unit vector).
     direction = traitlets.List(traitlets.Float(), default_value=[0.0, -1.0, 0.0], minlen=3, maxlen=3).tag(sync=True)
+    #: The image's magnification on the screen (0.5 to 32) and the image point at the screen's
+    #: centre (u, v in 0..1, row 0 at the top): the page's zoom and pan.
+    zoom = traitlets.Float(1.0).tag(sync=True)
+    center = traitlets.List(traitlets.Float(), default_value=[0.5, 0.5], minlen=2, maxlen=2).tag(sync=True)
     #: A preset's name, or "custom" with `tf_points` ([s, r, g, b, a] rows, s in 0..1).
     tf = traitlets.Unicode("ct_bone").tag(sync=True)
     tf_points = traitlets.List(traitlets.List(traitlets.Float(), minlen=5, maxlen=5), default_value=[]).tag(sync=True)
@@ -179,6 +183,20 @@ class Viewer(anywidget.AnyWidget):
             return _unit(proposal["value"])
         except PixelrayError as e:
             raise traitlets.TraitError(str(e)) from None
+
+    @traitlets.validate("zoom")
+    def _valid_zoom(self, proposal):
+        z = proposal["value"]
+        if not (0.5 <= z <= 32):
+            raise traitlets.TraitError(f"zoom {z} must be 0.5 to 32 (the page's range).")
+        return z
+
+    @traitlets.validate("center")
+    def _valid_center(self, proposal):
+        c = [float(x) for x in proposal["value"]]
+        if not all(0.0 <= x <= 1.0 for x in c):
+            raise traitlets.TraitError(f"center {c} must be an image point (u, v) in 0..1.")
+        return c
 
     @traitlets.validate("tf")
     def _valid_tf(self, proposal):

@@ -96,13 +96,15 @@ def test_the_traits_refuse_what_the_client_cannot_show_and_read_the_tf_back(stor
     v.set_tf("grey_ramp")
     assert (v.tf, v.tf_points, v.density) == ("grey_ramp", [], None)
     assert v.transfer_function.points == pixelray.TransferFunction.load("grey_ramp").points
-    for name, value in (("mode", "nope"), ("tf", "nope"), ("direction", [0, 0, 0]), ("direction", [1, 2]), ("direction", [1, float("nan"), 0])):
+    bad = (("mode", "nope"), ("tf", "nope"), ("direction", [0, 0, 0]), ("direction", [1, 2]), ("direction", [1, float("nan"), 0]),
+           ("zoom", 0.1), ("zoom", 33.0), ("zoom", float("nan")), ("center", [0.5, 1.5]), ("center", [0.5]))
+    for name, value in bad:
         with pytest.raises(traitlets.TraitError):
             setattr(v, name, value)
     v.direction = [2, 0, 0]
     assert v.direction == [1.0, 0.0, 0.0]
-    v.mode = "lmip"
-    assert v.mode == "lmip"
+    v.mode, v.zoom, v.center = "lmip", 4.0, [0.25, 0.75]
+    assert (v.mode, v.zoom, v.center) == ("lmip", 4.0, [0.25, 0.75])
 
 
 def _example_copy(tmp_path: Path) -> Path:
@@ -193,6 +195,7 @@ def test_jupyterlab_shows_the_viewer_fed_by_the_kernel_and_its_traits_follow_the
     after = res["afterSet"]
     assert res["setError"] == "" and after["error"] == "" and after["state"]["mode"] == "mip"
     assert np.linalg.norm(np.array(after["state"]["dir"]) - want) < 1e-3 and after["stats"]["std"] > 10
+    assert after["state"]["zoom"] == 2.0 and after["state"]["at"] == [0.4, 0.55]
     from PIL import Image
 
     shot = np.asarray(Image.open(out / "widget.png").convert("L"), dtype=float)

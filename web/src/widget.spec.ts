@@ -6,10 +6,10 @@ import { bridged, transportFetch, useBridge, type BridgeReply, type BridgeReques
 describe("the notebook widget's traits", () => {
   it("are the page's state, and the state the traits", () => {
     const s = { ...DEFAULT_STATE, dataset: "head", mode: "lmip", dir: [0.6, 0.8, 0] as [number, number, number], tf: "custom",
-      points: [[0, 0, 0, 0, 0], [1, 1, 0.5, 0, 1]], density: 2.5 };
+      points: [[0, 0, 0, 0, 0], [1, 1, 0.5, 0, 1]], density: 2.5, zoom: 3, at: [0.25, 0.6] as [number, number] };
     const hash = encodeState(s);
     const t = traitsOfState(hash);
-    expect(t).toMatchObject({ state: hash, mode: "lmip", tf: "custom", density: 2.5 });
+    expect(t).toMatchObject({ state: hash, mode: "lmip", tf: "custom", density: 2.5, zoom: 3, center: [0.25, 0.6] });
     expect(t.tf_points).toEqual(s.points);
     const back = stateOfTraits((k) => (k === "dataset" ? "head" : t[k]));
     expect(encodeState(back)).toBe(hash);
@@ -26,6 +26,8 @@ describe("the notebook widget's traits", () => {
     expect(sameTraits(a, { ...a, mode: "mop" })).toBe(false);
     expect(sameTraits(a, { ...a, dir: [0.6, -0.8, 0] })).toBe(false);
     expect(sameTraits(a, { ...a, density: 3 })).toBe(false);
+    expect(sameTraits(a, { ...a, zoom: 2 })).toBe(false);
+    expect(sameTraits(a, { ...a, at: [0.5, 0.4] })).toBe(false);
   });
 });
 

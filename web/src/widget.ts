@@ -5,7 +5,7 @@
 //   thread that reads, and each request on it is sent to the kernel as a custom message,
 //   which runs the server's app on it and answers with the response's status and bytes.
 // - The page posts its state (the URL hash it would keep) on every change: the traits `state`,
-//   `mode`, `direction`, `tf`, `tf_points` and `density` follow it. A trait the kernel sets
+//   `mode`, `direction`, `zoom`, `center`, `tf`, `tf_points` and `density` follow it. A trait the kernel sets
 //   starts the page again from the state with that trait changed.
 import { decodeState, encodeState, type UrlState } from "./state/url";
 import type { BridgeReply, BridgeRequest } from "./host";
@@ -21,7 +21,7 @@ interface Model {
 }
 
 /** The traits that start the page again when the kernel sets them. */
-const STATE_TRAITS = ["mode", "direction", "tf", "tf_points", "density"] as const;
+const STATE_TRAITS = ["mode", "direction", "zoom", "center", "tf", "tf_points", "density"] as const;
 
 /** The page's state with the traits put in (those the kernel may have set). */
 export function stateOfTraits(get: (name: string) => unknown): UrlState {
@@ -30,6 +30,10 @@ export function stateOfTraits(get: (name: string) => unknown): UrlState {
   s.mode = String(get("mode"));
   const d = get("direction") as number[];
   if (Array.isArray(d) && d.length === 3) s.dir = [d[0], d[1], d[2]];
+  const z = get("zoom");
+  if (typeof z === "number") s.zoom = z;
+  const c = get("center") as number[];
+  if (Array.isArray(c) && c.length === 2) s.at = [c[0], c[1]];
   s.tf = String(get("tf"));
   const pts = get("tf_points") as number[][];
   s.points = s.tf === "custom" && Array.isArray(pts) && pts.length > 0 ? pts : undefined;
@@ -41,13 +45,15 @@ export function stateOfTraits(get: (name: string) => unknown): UrlState {
 /** The traits of a page's state. */
 export function traitsOfState(hash: string): Record<string, unknown> {
   const s = decodeState(hash);
-  return { state: hash, mode: s.mode, direction: s.dir, tf: s.tf, tf_points: s.points ?? [], density: s.density ?? null };
+  return { state: hash, mode: s.mode, direction: s.dir, zoom: s.zoom, center: s.at, tf: s.tf, tf_points: s.points ?? [], density: s.density ?? null };
 }
 
-/** Whether two states show the same thing in the traits' terms (a direction within 1e-3). */
+/** Whether two states show the same thing in the traits' terms (a direction, zoom and centre
+ * within 1e-3: the URL keeps four digits). */
 export function sameTraits(a: UrlState, b: UrlState): boolean {
   const d = Math.hypot(a.dir[0] - b.dir[0], a.dir[1] - b.dir[1], a.dir[2] - b.dir[2]);
-  return a.mode === b.mode && d < 1e-3 && a.tf === b.tf && a.density === b.density
+  const view2d = Math.abs(a.zoom - b.zoom) < 1e-3 && Math.hypot(a.at[0] - b.at[0], a.at[1] - b.at[1]) < 1e-3;
+  return a.mode === b.mode && d < 1e-3 && view2d && a.tf === b.tf && a.density === b.density
     && JSON.stringify(a.points ?? []) === JSON.stringify(b.points ?? []) && a.dataset === b.dataset;
 }
 

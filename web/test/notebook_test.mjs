@@ -6,7 +6,7 @@
 // 1. open the notebook and run every cell: the widget's iframe shows the client, whose data came
 //    through the kernel, in the mode the notebook set after showing it;
 // 2. rotate in the client: the kernel's traits read back the new direction and state;
-// 3. set `viewer.mode` in the kernel: the client follows.
+// 3. set `viewer.mode`, `zoom` and `center` in the kernel: the client follows.
 // The last line of stdout is a JSON object of what was seen, for the Python test to assert.
 import { mkdtempSync } from "node:fs";
 import { join } from "node:path";
@@ -107,8 +107,8 @@ try {
     await page.waitForTimeout(100);
   }
 
-  // 3. A trait set in the kernel: the client starts again in that mode, at the same direction.
-  result.setError = await run("viewer.mode = 'mip'");
+  // 3. Traits set in the kernel: the client starts again in that mode and zoom, at the same direction.
+  result.setError = await run("with viewer.hold_sync():\n    viewer.mode = 'mip'\n    viewer.zoom = 2.0\n    viewer.center = [0.4, 0.55]");
   await settled("mip");
   result.afterSet = await frame.evaluate(() => ({ stats: window.__pixelray.shownStats(), state: window.__pixelray.state,
     error: document.body.dataset.error ?? "" }));
