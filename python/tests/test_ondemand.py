@@ -74,6 +74,73 @@ def test_a_view_between_samples_equals_a_build_of_that_direction(served):
     assert np.nanmax(got.mm()[..., 1]) > 0.3
 
 
+def test_a_closer_sample_of_a_region_is_that_part_of_the_view_cast_at_a_higher_resolution(served, tmp_path):
+    """`window` [full_px, x0, y0]: the store's 64 px of the view at 160 px, from (40, 72): the
+    same MM-PRI and LS-PRI as a build at 160 px holds there, kept out of the store's views."""
+    src, store, fine = served
+    full = pixelray.open_store(pixelray.build(src, out=tmp_path / "full", level=0, **{**BUILD, "image_px": 160, "tile_px": 16}))
+    # A view cast as such (not one derived from its antipode, whose rays are sampled from the other end).
+    ref = [v for v in full.views if v.antipode_of is None][3]
+    od = OnDemand(store, src, threads=2)
+    try:
+        job = od.submit(list(ref.direction), list(ref.up), client="a", window=[160, 40, 72])
+        assert job["window"] == [160, 40, 72]
+        done = od.wait(job["job"])
+        assert done["status"] == "done" and done["view"]["window"] == [160, 40, 72], done
+        # The same region again is that view; another region of the same view is not.
+        again = od.submit(list(ref.direction), list(ref.up), client="b", window=[160, 40, 72])
+        assert again["status"] == "done" and again["view"]["id"] == done["view"]["id"]
+        other = od.submit(list(ref.direction), list(ref.up), client="c", window=[160, 41, 72])
+        assert other["status"] in ("queued", "running")
+        od.wait(other["job"])
+        # A whole-view request at that direction is answered by the store's own sample, not a region.
+        whole = od.submit(list(ref.direction), list(ref.up), client="d")
+        assert "window" not in (whole.get("view") or {})
+    finally:
+        od.close()
+    st = pixelray.open_store(store)
+    vid = done["view"]["id"]
+    assert vid in st.regions and vid not in {v.id for v in st.views} and st.regions[vid][1] == (160, 40, 72)
+    got = st.view(vid)
+    np.testing.assert_array_equal(got.mm(), ref.mm()[72:136, 40:104])
+    (gc, gk), (rc, rk) = got.ls(), ref.ls()
+    np.testing.assert_array_equal(gc, rc[72:136, 40:104])
+    # The knots of each pixel (tile-major in each store): the same lists.
+    from pixelray import _core
+
+    def lists(counts, knots, n):
+        order = _core.tile_order(n, 16)
+        off = np.concatenate(([0], np.cumsum(counts.reshape(-1)[order], dtype=np.int64)))
+        return {int(p): knots[off[i]:off[i + 1]] for i, p in enumerate(order)}
+
+    a, b = lists(gc, gk, 64), lists(rc, rk, 160)
+    for iy in range(0, 64, 7):
+        for ix in range(0, 64, 5):
+            np.testing.assert_array_equal(a[iy * 64 + ix], b[(iy + 72) * 160 + ix + 40])
+    assert np.nanmax(got.mm()[..., 1]) > 0.3
+
+
+@pytest.mark.parametrize("window, message", [
+    ([64, 0, 0], "above this store's 64 px"),
+    ([100000, 0, 0], "at most 16384"),
+    ([160, 97, 0], "0..96"),
+    ([160, 0, -1], "0..96"),
+    ([160.5, 0, 0], "whole numbers"),
+    ([160, 0], "whole numbers"),
+    ("160,0,0", "whole numbers"),
+])
+def test_a_bad_window_gets_400(served, window, message):
+    src, store, fine = served
+    od = OnDemand(store, src, threads=1, start=False)
+    try:
+        c = TestClient(create_app(store.parent, ondemand={"ct": od}))
+        r = _post(c, "ct", {"direction": [0, 0, 1], "window": window})
+        assert r.status_code == 400 and message in r.json()["error"], r.text
+        assert not od.queued
+    finally:
+        od.close()
+
+
 def test_the_queue_drops_stale_requests_serves_clients_in_turn_and_reuses_views(served):
     src, store, fine = served
     dirs = [list(v.direction) for v in _between(fine)]

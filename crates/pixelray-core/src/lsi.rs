@@ -174,6 +174,18 @@ impl AccumulatorUser for LsiPass<'_> {
     }
 }
 
+/// Slabs are warped to other views in the whole view's pixels: a sample of a region (a
+/// windowed camera, [`crate::geom::Window`]) is drawn only where it was cast.
+fn whole(cam: &ViewCamera) -> Result<()> {
+    if cam.is_whole() {
+        Ok(())
+    } else {
+        Err(Error::InvalidCamera(
+            "a sample of a region of a view is not warped to other views".into(),
+        ))
+    }
+}
+
 /// The LSI of a view sample: `renderer` must be in `emission_absorption` mode; its integrator
 /// (pre-integrated by default) integrates each slab's segment parts.
 pub fn compute_lsi(renderer: &Renderer, ls: &LsPri, cam: &ViewCamera, k: usize) -> Result<Lsi> {
@@ -181,6 +193,7 @@ pub fn compute_lsi(renderer: &Renderer, ls: &LsPri, cam: &ViewCamera, k: usize) 
     if n != cam.image_px {
         return Err(Error::InvalidPri("LS-PRI and camera image sizes differ".into()));
     }
+    whole(cam)?;
     let edges = slab_edges(cam, k)?;
     let off = knot_offsets(&ls.counts, n, ls.tile_px);
     let per_pixel = renderer.with_ea_accumulator(
@@ -230,6 +243,7 @@ pub fn compute_mm_slabs(ls: &LsPri, mm: Option<&MmPri>, cam: &ViewCamera, k: usi
     if n != cam.image_px || mm.is_some_and(|m| m.image_px != n || m.values.len() != n * n) {
         return Err(Error::InvalidPri("LS-PRI, MM-PRI and camera image sizes differ".into()));
     }
+    whole(cam)?;
     let edges = slab_edges(cam, k)?;
     let off = knot_offsets(&ls.counts, n, ls.tile_px);
     let empty = [f32::INFINITY, f32::NEG_INFINITY];

@@ -1,6 +1,6 @@
 use crate::convert::{as_knots, as_pairs, knot_array, knots_of_codes, options, pair_array};
 use crate::error::{value_error, IntoPy};
-use crate::volume::{volume_cam, PyVolume};
+use crate::volume::{volume_cam, windowed, PyVolume};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pixelray_core::geom::ViewCamera;
 use pixelray_core::pri::{cast_pixel, CastParams, PartRef};
@@ -11,12 +11,15 @@ use pyo3::types::PyDict;
 /// Cast one view sample with cast options (`registry()`'s `defaults.build`, `skip_empty`,
 /// `exact_mm`, `rls`, `peaks`, `pin_extrema`): MM-PRI `(N, N, 2)` (empty pixels have
 /// min > max), LS-PRI and RLS-PRI counts `(N, N)` with tile-major knots `(K, 2)` of `(t, s)`.
+/// `window` `(full_px, x0, y0)`: the image is pixels `x0 ..`, rows `y0 ..` of the view at
+/// `full_px` pixels.
 #[pyfunction]
-#[pyo3(signature = (volume, direction, up, *, image_px, **opts))]
+#[pyo3(signature = (volume, direction, up, *, image_px, window=None, **opts))]
 fn cast_view<'py>(
-    py: Python<'py>, volume: &PyVolume, direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize, opts: Option<&Bound<'py, PyDict>>,
+    py: Python<'py>, volume: &PyVolume, direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize, window: Option<(usize, usize, usize)>,
+    opts: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let cam = ViewCamera::new(volume.inner.vbox, direction, up, image_px).py_err()?;
+    let cam = windowed(ViewCamera::new(volume.inner.vbox, direction, up, image_px).py_err()?, window)?;
     let params = CastParams::from_options(&options(opts)?).py_err()?;
     let v = crate::threads::detach(py, || pixelray_core::pri::cast_view(&volume.inner, &cam, &params)).py_err()?;
     let n = v.image_px;
@@ -31,14 +34,15 @@ fn cast_view<'py>(
 /// Cast the parts of one view's rays inside a brick (`volume`, normalised, whose first grid
 /// point is `origin` (x, y, z) in a volume of `dims` points), with cast options: row-major
 /// `pixels`, `counts`, tile-major `knots (K, 2)`, `mm (P, 2)` and `raw_knots`. `presimplify`:
-/// each part simplified in the brick with its ends kept.
+/// each part simplified in the brick with its ends kept. `window`: as `cast_view`'s.
 #[pyfunction]
-#[pyo3(signature = (volume, origin, dims, direction, up, *, image_px, presimplify=true, **opts))]
+#[pyo3(signature = (volume, origin, dims, direction, up, *, image_px, presimplify=true, window=None, **opts))]
+#[allow(clippy::too_many_arguments)]
 fn cast_brick<'py>(
     py: Python<'py>, volume: &PyVolume, origin: [usize; 3], dims: [usize; 3], direction: [f64; 3], up: Option<[f64; 3]>, image_px: usize,
-    presimplify: bool, opts: Option<&Bound<'py, PyDict>>,
+    presimplify: bool, window: Option<(usize, usize, usize)>, opts: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let cam = volume_cam(dims, volume.inner.vbox.spacing, direction, up, image_px)?;
+    let cam = windowed(volume_cam(dims, volume.inner.vbox.spacing, direction, up, image_px)?, window)?;
     let mut params = CastParams::from_options(&options(opts)?).py_err()?;
     params.rls = false;
     let v = crate::threads::detach(py, || pixelray_core::pri::cast_brick(&volume.inner, origin, &cam, &params, presimplify)).py_err()?;
@@ -88,17 +92,21 @@ fn pri_dict<'py>(
 }
 
 /// How many image tiles of each view each box of grid points `lo..=hi` (x, y, z) of a volume
-/// of `dims` points reaches: `(boxes, views)` u32.
+/// of `dims` points reaches: `(boxes, views)` u32. `windows`: one per view (`cast_view`'s
+/// `window`, or None for the whole view).
 #[pyfunction]
-#[pyo3(signature = (dims, spacing, directions, ups, boxes, *, image_px, tile_px))]
+#[pyo3(signature = (dims, spacing, directions, ups, boxes, *, image_px, tile_px, windows=None))]
+#[allow(clippy::too_many_arguments)]
 fn tiles_reached<'py>(
     py: Python<'py>, dims: [usize; 3], spacing: [f64; 3], directions: Vec<[f64; 3]>, ups: Vec<[f64; 3]>,
-    boxes: Vec<([usize; 3], [usize; 3])>, image_px: usize, tile_px: usize,
+    boxes: Vec<([usize; 3], [usize; 3])>, image_px: usize, tile_px: usize, windows: Option<Vec<Option<(usize, usize, usize)>>>,
 ) -> PyResult<Bound<'py, PyArray2<u32>>> {
-    if directions.len() != ups.len() {
-        return Err(value_error("one up vector per direction"));
+    if directions.len() != ups.len() || windows.as_ref().is_some_and(|w| w.len() != ups.len()) {
+        return Err(value_error("one up vector (and window) per direction"));
     }
-    let cams = directions.iter().zip(&ups).map(|(&d, &u)| volume_cam(dims, spacing, d, Some(u), image_px)).collect::<PyResult<Vec<_>>>()?;
+    let cams = (0..directions.len())
+        .map(|i| windowed(volume_cam(dims, spacing, directions[i], Some(ups[i]), image_px)?, windows.as_ref().and_then(|w| w[i])))
+        .collect::<PyResult<Vec<_>>>()?;
     let counts = crate::threads::detach(py, || pixelray_core::pri::tiles_reached(&cams, &boxes, tile_px)).py_err()?;
     counts.into_pyarray(py).reshape([boxes.len(), cams.len()])
 }

@@ -57,6 +57,15 @@ pub fn volume_cam(dims: [usize; 3], spacing: [f64; 3], direction: [f64; 3], up: 
     ViewCamera::new(VolumeBox::new(dims, spacing).py_err()?, direction, up, image_px).py_err()
 }
 
+/// `cam`, or its `window` `(full_px, x0, y0)`: pixels `x0 ..`, rows `y0 ..` of the view at
+/// `full_px` pixels (a closer sample of a region, `pixelray_core::geom::Window`).
+pub fn windowed(cam: ViewCamera, window: Option<(usize, usize, usize)>) -> PyResult<ViewCamera> {
+    match window {
+        Some((full, x0, y0)) => cam.windowed(full, x0, y0).py_err(),
+        None => Ok(cam),
+    }
+}
+
 fn camera_dict(py: Python<'_>, c: ViewCamera) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("direction", c.direction)?;

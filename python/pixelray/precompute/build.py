@@ -159,6 +159,9 @@ class ViewSpec:
     view_id: int
     direction: tuple[float, float, float]
     up: tuple[float, float, float]
+    #: A closer sample of a region (on demand): `(full_px, x0, y0)`, the image is pixels `x0 ..`,
+    #: rows `y0 ..` of the view at `full_px` pixels; None for the whole view.
+    window: tuple[int, int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -327,7 +330,8 @@ def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | 
     parts: dict[Any, Any] = {}
     for v in req.views:
         t0 = time.perf_counter()
-        c = _core.cast_brick(vol, origin, dims, list(v.direction), list(v.up), presimplify=req.build.presimplify, **req.build.cast_kwargs())
+        c = _core.cast_brick(vol, origin, dims, list(v.direction), list(v.up), presimplify=req.build.presimplify, window=v.window,
+                             **req.build.cast_kwargs())
         t1 = time.perf_counter()
         t_cast += t1 - t0
         pix = c["pixels"]
@@ -1110,7 +1114,7 @@ def tiles_reached(boxes: list[Box], views: list[ViewSpec], shape, spacing, req: 
         return np.zeros((len(boxes), len(views)), np.uint32)
     corners = [([b.x0, b.y0, b.z0], [b.x1 - 1, b.y1 - 1, b.z1 - 1]) for b in boxes]
     return _core.tiles_reached(dims, list(spacing), [list(v.direction) for v in views], [list(v.up) for v in views], corners,
-                               image_px=req.image_px, tile_px=req.tile_px)
+                               image_px=req.image_px, tile_px=req.tile_px, windows=[v.window for v in views])
 
 
 def _estimate_parts(sizes: dict[int, int], probe: list[int], n_bricks: int, views: list[ViewSpec], reach: np.ndarray) -> float:

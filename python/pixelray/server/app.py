@@ -304,12 +304,12 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
             return _error(400, 'the request body must be JSON such as {"direction": [0, 0, -1]}.')
         if not isinstance(req, dict) or "direction" not in req:
             return _error(400, 'the request body must be a JSON object with a "direction" [x, y, z].')
-        unknown = set(req) - {"direction", "up", "image_px", "client"}
+        unknown = set(req) - {"direction", "up", "image_px", "client", "window"}
         if unknown:
-            return _error(400, f"unknown fields {sorted(unknown)}; expected direction, up, image_px, client.")
+            return _error(400, f"unknown fields {sorted(unknown)}; expected direction, up, image_px, client, window.")
         client = req.get("client") or request.headers.get("x-pixelray-client") or (request.client.host if request.client else "anonymous")
         try:
-            job = od.submit(req["direction"], req.get("up"), req.get("image_px"), client=str(client))
+            job = od.submit(req["direction"], req.get("up"), req.get("image_px"), client=str(client), window=req.get("window"))
         except RequestError as e:
             return _error(400, str(e))
         except Busy as e:

@@ -50,6 +50,8 @@ class Job:
     up: tuple[float, float, float]
     submitted: float
     status: str = "queued"  # queued, running, done, dropped, failed
+    #: A closer sample of a region of the view: `(full_px, x0, y0)` (`ViewSpec.window`).
+    window: tuple[int, int, int] | None = None
     view: dict | None = None
     error: str | None = None
     started: float | None = None
@@ -58,6 +60,8 @@ class Job:
 
     def public(self, position: int | None = None) -> dict:
         out: dict[str, Any] = {"job": self.id, "status": self.status, "direction": list(self.direction)}
+        if self.window is not None:
+            out["window"] = list(self.window)
         if position is not None:
             out["position"] = position
         if self.view is not None:
@@ -180,9 +184,15 @@ class OnDemand:
         """The store's on-demand views (as listed)."""
         return read_ondemand(self.path)
 
-    def _known(self, d: tuple[float, float, float]) -> dict | None:
-        """A written view (geodesic or on demand) within `reuse_deg` of direction `d`."""
+    def _known(self, d: tuple[float, float, float], window: tuple[int, int, int] | None = None) -> dict | None:
+        """A written view (geodesic or on demand) within `reuse_deg` of direction `d` (of the
+        same `window`: a region's sample answers only a request for that region)."""
         best, bc = None, self.reuse_cos
+        if window is not None:
+            for v in self.views():
+                if tuple(v.get("window", ())) == window and float(np.dot(v["direction"], d)) >= bc:
+                    best, bc = v, float(np.dot(v["direction"], d))
+            return best
         present = self.writer.done_views()
         for v in self.meta["views"]:
             # A derived antipode (format 3) is written when the view it is derived from is.
@@ -192,14 +202,32 @@ class OnDemand:
                     best, bc = {**v}, c
         for v in self.views():
             c = float(np.dot(v["direction"], d))
-            if c >= bc:
+            if c >= bc and "window" not in v:
                 best, bc = v, c
         return best
 
+    def _window(self, window: Any) -> tuple[int, int, int] | None:
+        """A request's `window` [full_px, x0, y0], checked: a region of the view at `full_px`
+        (more than the store's `image_px`, at most 16384) that holds `image_px` pixels."""
+        if window is None:
+            return None
+        n = self.image_px
+        if not (isinstance(window, (list, tuple)) and len(window) == 3 and all(isinstance(c, int) and not isinstance(c, bool) for c in window)):
+            raise RequestError(f"window {window!r} must be [full_px, x0, y0]: whole numbers.")
+        full, x0, y0 = window
+        if not (n < full <= 16384):
+            raise RequestError(f"window: full_px {full} must be above this store's {n} px (a closer sample) and at most 16384.")
+        if not (0 <= x0 <= full - n and 0 <= y0 <= full - n):
+            raise RequestError(f"window: ({x0}, {y0}) must be 0..{full - n}, so that its {n} px lie inside the view at {full} px.")
+        return (full, x0, y0)
+
     # -- the queue --------------------------------------------------------------------------
-    def submit(self, direction: Any, up: Any = None, image_px: Any = None, client: str = "anonymous") -> dict:
-        """Queue a view sample at `direction`; returns the job's public state."""
+    def submit(self, direction: Any, up: Any = None, image_px: Any = None, client: str = "anonymous", window: Any = None) -> dict:
+        """Queue a view sample at `direction` (with `window` [full_px, x0, y0]: a closer sample of
+        that region of the view, its pixels of the view at `full_px` pixels); returns the job's
+        public state."""
         d = _unit(direction, "direction")
+        win = self._window(window)
         if image_px is not None:
             if isinstance(image_px, bool) or not isinstance(image_px, int) or image_px != self.image_px:
                 raise RequestError(f"image_px {image_px!r}: this store's view samples are {self.image_px} px, and so are its on-demand ones.")
@@ -216,13 +244,13 @@ class OnDemand:
         with self.lock:
             if self.closed:
                 raise Busy("the server is stopping.")
-            known = self._known(d)
+            known = self._known(d, win)
             if known is not None:
-                job = Job(next(self.ids), client, d, up_t, time.time(), status="done", view=known, finished=time.time())
+                job = Job(next(self.ids), client, d, up_t, time.time(), status="done", view=known, finished=time.time(), window=win)
                 self._remember(job)
                 return job.public()
             for j in [*self.running.values(), *self.queued.values()]:
-                if float(np.dot(j.direction, d)) >= self.reuse_cos:
+                if j.window == win and float(np.dot(j.direction, d)) >= self.reuse_cos:
                     j.waiters.add(client)
                     return j.public(self._position(j))
             old = self.queued.pop(client, None)
@@ -238,7 +266,7 @@ class OnDemand:
                     old.status, old.error, old.finished = "dropped", "a newer request of the same client replaced it", time.time()
             if len(self.queued) >= MAX_QUEUED:
                 raise Busy(f"{len(self.queued)} requests are waiting; try again in a moment.")
-            job = Job(next(self.ids), client, d, up_t, time.time())
+            job = Job(next(self.ids), client, d, up_t, time.time(), window=win)
             job.waiters.add(client)
             self.queued[client] = job
             self._remember(job)
@@ -289,7 +317,7 @@ class OnDemand:
 
     def _run(self, job: Job) -> None:
         try:
-            view = self.compute(job.direction, job.up)
+            view = self.compute(job.direction, job.up, job.window)
             status, err = "done", None
         except Exception as e:  # noqa: BLE001 - reported to the client; the server goes on
             view, status, err = None, "failed", f"{type(e).__name__}: {e}"
@@ -313,15 +341,16 @@ class OnDemand:
                 self.lock.wait(left)
 
     # -- the computation ----------------------------------------------------------------------
-    def compute(self, direction, up) -> dict:
-        """Cast, merge and write one view sample; returns its listing entry."""
+    def compute(self, direction, up, window=None) -> dict:
+        """Cast, merge and write one view sample (of the region `window`, where given); returns
+        its listing entry."""
         import dask.threaded
 
-        vid, slot = self.writer.add_ondemand(direction, up)
+        vid, slot = self.writer.add_ondemand(direction, up, window)
         try:
             # The camera as listed (rounded as a build rounds its views), so that the view equals
             # a build's of that direction.
-            spec = ViewSpec(vid, tuple(slot.entry["direction"]), tuple(slot.entry["up"]))
+            spec = ViewSpec(vid, tuple(slot.entry["direction"]), tuple(slot.entry["up"]), None if window is None else tuple(window))
             bricks = [BrickRequest(self.key, self.open_args, b, self.shape, self.spacing, self.value_range, (spec,), self.req, False,
                                    part_quant(self.req, self.meta["quantisation"]))
                       for b in self.boxes]

@@ -211,8 +211,12 @@ class Store:
         # On-demand views (listed once written): after the geodesic ones.
         from .writer import read_ondemand
 
-        self.views += [View(self, int(v["id"]), -1, tuple(v["direction"]), tuple(v["up"])) for v in read_ondemand(path)
-                       if (path / view_path(int(v["id"])) / "zarr.json").exists()]
+        ondemand = [v for v in read_ondemand(path) if (path / view_path(int(v["id"])) / "zarr.json").exists()]
+        self.views += [View(self, int(v["id"]), -1, tuple(v["direction"]), tuple(v["up"])) for v in ondemand if "window" not in v]
+        #: Closer samples of regions of views (on demand, `window` [full_px, x0, y0]): not views of
+        #: the whole volume, so not among `views` (nor warped to other cameras).
+        self.regions = {int(v["id"]): (View(self, int(v["id"]), -1, tuple(v["direction"]), tuple(v["up"])), tuple(v["window"]))
+                        for v in ondemand if "window" in v}
 
     @property
     def complete(self) -> bool:
@@ -262,6 +266,8 @@ class Store:
         for v in self.views:
             if v.id == view_id:
                 return v
+        if view_id in self.regions:
+            return self.regions[view_id][0]
         ids = [v.id for v in self.views]
         raise PixelrayError(f"{self.path}: has no view {view_id} (views {min(ids)}..{max(ids)})." if ids else f"{self.path}: has no views yet.")
 

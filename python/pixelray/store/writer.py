@@ -260,10 +260,11 @@ class StoreWriter:
         """The on-demand views listed in `ondemand/zarr.json` (docs/store-format.md)."""
         return read_ondemand(self.path)
 
-    def add_ondemand(self, direction, up) -> tuple[int, "_OndemandSlot"]:
-        """Reserve the next on-demand view id for `direction`/`up`: `(id, slot)`; write the view
-        with `write_view(id, ...)`, then `slot.commit()` lists it (or `slot.release()`)."""
-        return _OndemandSlot.reserve(self.path, direction, up)
+    def add_ondemand(self, direction, up, window=None) -> tuple[int, "_OndemandSlot"]:
+        """Reserve the next on-demand view id for `direction`/`up` (and `window`, a closer sample
+        of a region: `(full_px, x0, y0)`): `(id, slot)`; write the view with `write_view(id, ...)`,
+        then `slot.commit()` lists it (or `slot.release()`)."""
+        return _OndemandSlot.reserve(self.path, direction, up, window)
 
     def has_ortho3(self) -> bool:
         return (self.path / "ortho3" / "zarr.json").exists()
@@ -409,7 +410,7 @@ class _OndemandSlot:
         return self.path / "ondemand" / f".claim-{view_key(self.entry['id'] - ONDEMAND_BASE)}"
 
     @classmethod
-    def reserve(cls, path: Path, direction, up) -> tuple[int, "_OndemandSlot"]:
+    def reserve(cls, path: Path, direction, up, window=None) -> tuple[int, "_OndemandSlot"]:
         path = Path(path)
         with cls._locked(path):
             ids = [int(v["id"]) for v in read_ondemand(path)]
@@ -418,8 +419,10 @@ class _OndemandSlot:
                 if name.isdigit():
                     ids.append(ONDEMAND_BASE + int(name))
             vid = max([ONDEMAND_BASE - 1, *ids]) + 1
-            slot = cls(path, {"id": vid, "level": -1, "direction": [round(float(c), 12) for c in direction],
-                              "up": [round(float(c), 12) for c in up]})
+            entry = {"id": vid, "level": -1, "direction": [round(float(c), 12) for c in direction], "up": [round(float(c), 12) for c in up]}
+            if window is not None:
+                entry["window"] = [int(c) for c in window]
+            slot = cls(path, entry)
             slot._claim().touch()
         return vid, slot
 

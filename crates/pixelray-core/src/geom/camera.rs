@@ -100,6 +100,16 @@ impl VolumeBox {
     }
 }
 
+/// The part of a view that a camera's image holds: pixels `x0 .. x0 + n` and rows `y0 .. y0 + n`
+/// of the same view at `full_px` pixels (its `n = image_px`). A closer sample of a region: the
+/// view at a higher resolution, cast only where the user looks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Window {
+    pub full_px: usize,
+    pub x0: usize,
+    pub y0: usize,
+}
+
 /// An orthographic view-sample camera.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewCamera {
@@ -111,6 +121,8 @@ pub struct ViewCamera {
     /// `direction × up`.
     pub right: Vec3,
     pub image_px: usize,
+    /// The part of the view the image holds ([`Window`]); the whole view: `full_px = image_px`, at 0, 0.
+    pub window: Window,
 }
 
 impl ViewCamera {
@@ -131,11 +143,35 @@ impl ViewCamera {
             up: u,
             right,
             image_px,
+            window: Window {
+                full_px: image_px,
+                x0: 0,
+                y0: 0,
+            },
         })
     }
-    /// World size of one pixel (the same for every view of a dataset).
+    /// The camera of pixels `x0 .. x0 + image_px`, rows `y0 .. y0 + image_px` of this view at
+    /// `full_px` pixels ([`Window`]).
+    pub fn windowed(self, full_px: usize, x0: usize, y0: usize) -> Result<Self> {
+        let n = self.image_px;
+        if full_px < n || full_px > 1 << 20 || x0 > full_px - n || y0 > full_px - n {
+            return Err(Error::InvalidCamera(format!(
+                "window at ({x0}, {y0}) of {n} px is not inside the view at {full_px} px (at least {n}, at most {})",
+                1 << 20
+            )));
+        }
+        Ok(ViewCamera {
+            window: Window { full_px, x0, y0 },
+            ..self
+        })
+    }
+    /// Whether the image holds the whole view.
+    pub fn is_whole(&self) -> bool {
+        self.window.full_px == self.image_px
+    }
+    /// World size of one pixel (the same for every whole view of a dataset at one image size).
     pub fn pixel_size(&self) -> f64 {
-        2.0 * self.vbox.radius() / self.image_px as f64
+        2.0 * self.vbox.radius() / self.window.full_px as f64
     }
     /// Far end of every ray: the bounding-sphere diameter.
     pub fn depth(&self) -> f64 {
@@ -143,7 +179,8 @@ impl ViewCamera {
     }
     /// Ray origin (on the image plane) of pixel column `ix`, row `iy`.
     pub fn ray_origin(&self, ix: usize, iy: usize) -> Vec3 {
-        let n = self.image_px as f64;
+        let w = self.window;
+        let (n, ix, iy) = (w.full_px as f64, ix + w.x0, iy + w.y0);
         let p = self.pixel_size();
         let r = self.vbox.radius();
         let x = ((ix as f64 + 0.5) - n * 0.5) * p;
@@ -191,6 +228,21 @@ mod tests {
             let z = cross(c.right, c.up);
             assert!((dot(z, c.direction) + 1.0).abs() < 1e-12 || (dot(z, c.direction) - 1.0).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn a_window_holds_those_pixels_of_the_view_at_its_full_size() {
+        let b = VolumeBox::new([9, 12, 7], [1.0, 0.5, 2.0]).unwrap();
+        let full = ViewCamera::new(b, [0.3, -0.8, 0.4], None, 40).unwrap();
+        let w = ViewCamera::new(b, [0.3, -0.8, 0.4], None, 16).unwrap().windowed(40, 7, 21).unwrap();
+        assert!(full.is_whole() && !w.is_whole() && w.pixel_size() == full.pixel_size());
+        for (ix, iy) in [(0, 0), (15, 0), (3, 15), (15, 15)] {
+            assert_eq!(w.ray_origin(ix, iy), full.ray_origin(ix + 7, iy + 21));
+            assert_eq!(w.ray_interval(ix, iy), full.ray_interval(ix + 7, iy + 21));
+        }
+        let c = ViewCamera::new(b, [0.3, -0.8, 0.4], None, 16).unwrap();
+        assert!(c.windowed(16, 0, 0).unwrap().is_whole());
+        assert!(c.windowed(15, 0, 0).is_err() && c.windowed(40, 25, 0).is_err() && c.windowed(40, 0, 25).is_err());
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Small 3-vector helpers and the orthographic view-sample camera.
 
 mod camera;
-pub use camera::{ViewCamera, VolumeBox};
+pub use camera::{ViewCamera, VolumeBox, Window};
 
 pub type Vec3 = [f64; 3];
 

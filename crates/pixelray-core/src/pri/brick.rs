@@ -72,7 +72,9 @@ pub struct TilePri {
 /// corners projected on the image plane, widened by one pixel.
 pub fn pixel_rect(cam: &ViewCamera, lo: [usize; 3], hi: [usize; 3]) -> Option<[usize; 4]> {
     let sp = cam.vbox.spacing;
-    let n = cam.image_px as f64;
+    // In the whole view's pixels, then moved to the window's.
+    let n = cam.window.full_px as f64;
+    let (ox, oy) = (cam.window.x0 as f64, cam.window.y0 as f64);
     let p = cam.pixel_size();
     let c = cam.vbox.center();
     let (mut u0, mut u1, mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
@@ -80,10 +82,11 @@ pub fn pixel_rect(cam: &ViewCamera, lo: [usize; 3], hi: [usize; 3]) -> Option<[u
         let pick = |a: usize| if corner >> a & 1 == 1 { hi[a] } else { lo[a] } as f64 * sp[a];
         let w = sub([pick(0), pick(1), pick(2)], c);
         // Pixel coordinates of the point (ix + ½ = x / p + N / 2, iy + ½ = N / 2 − y / p).
-        let (u, v) = (dot(w, cam.right) / p + n * 0.5 - 0.5, n * 0.5 - dot(w, cam.up) / p - 0.5);
+        let (u, v) = (dot(w, cam.right) / p + n * 0.5 - 0.5 - ox, n * 0.5 - dot(w, cam.up) / p - 0.5 - oy);
         (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
     }
-    let clamp = |v: f64| v.clamp(0.0, n) as usize;
+    let m = cam.image_px as f64;
+    let clamp = |v: f64| v.clamp(0.0, m) as usize;
     let (x0, x1) = (clamp((u0 - 1.0).floor()), clamp((u1 + 2.0).floor()));
     let (y0, y1) = (clamp((v0 - 1.0).floor()), clamp((v1 + 2.0).floor()));
     (x1 > x0 && y1 > y0).then_some([x0, x1, y0, y1])
@@ -495,6 +498,44 @@ mod tests {
                     // The exact extrema of a faces cast are solved by another walk of the cells.
                     let (m, w) = (mm[pix], whole.mm.values[pix]);
                     assert!(m == w || (m[0] - w[0]).abs().max((m[1] - w[1]).abs()) < 1e-5, "{m:?} vs {w:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_window_of_a_view_is_those_pixels_of_the_view_cast_at_its_full_size() {
+        // Cast whole, and merged from bricks: the same knots and extrema as the whole view at
+        // the window's full size holds there, cast the same way (a closer sample of a region,
+        // server/ondemand.py).
+        let dims = [21, 17, 26];
+        let sp = [1.0, 1.2, 0.8];
+        let data = field(dims);
+        let vol = Volume::new(data.clone(), dims, sp).unwrap();
+        let bs = bricks(&data, dims, sp, 8);
+        let p = CastParams::new(Sampling::Uniform { step_vox: 0.5 }, Simplifier::LokovicVeach, 0.01, 8).unwrap();
+        let (n, big, x0, y0) = (12, 40, 9, 23);
+        for d in DIRS {
+            let full = ViewCamera::new(vol.vbox, d, None, big).unwrap();
+            let win = ViewCamera::new(vol.vbox, d, None, n).unwrap().windowed(big, x0, y0).unwrap();
+            let (a, b) = (cast_view(&vol, &full, &p).unwrap(), cast_view(&vol, &win, &p).unwrap());
+            let (fo, wo) = (
+                crate::pri::knot_offsets(&a.ls.counts, big, 8),
+                crate::pri::knot_offsets(&b.ls.counts, n, 8),
+            );
+            let ((mm, rays), (full_mm, full_rays)) = (merged(&bs, &win, &p, false, false), merged(&bs, &full, &p, false, false));
+            for iy in 0..n {
+                for ix in 0..n {
+                    let (f, w) = ((iy + y0) * big + ix + x0, iy * n + ix);
+                    let want = &a.ls.knots[fo[f] as usize..fo[f] as usize + a.ls.counts[f] as usize];
+                    assert_eq!(
+                        &b.ls.knots[wo[w] as usize..wo[w] as usize + b.ls.counts[w] as usize],
+                        want,
+                        "({ix}, {iy}) of {d:?}"
+                    );
+                    assert_eq!(b.mm.values[w], a.mm.values[f]);
+                    assert_eq!(rays[w], full_rays[f], "bricks: ({ix}, {iy}) of {d:?}");
+                    assert_eq!(mm[w], full_mm[f]);
                 }
             }
         }
