@@ -473,6 +473,27 @@ def test_the_page_asks_for_a_sample_where_it_stops_says_so_and_shows_it(ondemand
     print(f"on-demand: request to sample shown {r['request_to_shown_ms']} ms (96 px, blobs 48×44×40, headless Chromium)")
 
 
+def test_zoomed_past_the_stores_resolution_the_page_draws_a_closer_sample_of_the_region(ondemand_run):
+    """At 3.5× on the on-demand sample, resting: one request for the region in view (the
+    store's 96 px of that view at 280 px, with a margin around what is seen), and its image as the
+    Rust reference renders that region's sample; a turn off the sample drops it."""
+    r, out, store = ondemand_run
+    reg = r["region"]
+    assert r["error"] is None and not r["page_errors"] and reg["shown"], r
+    assert r["region_posts"] == 1
+    full, x0, y0 = reg["window"]
+    assert full == round(96 * 3.5 / 1.2) and (x0, y0) == (round(0.45 * full - 48), round(0.55 * full - 48))
+    assert reg["id"] in store.regions and store.regions[reg["id"]][1] == (full, x0, y0)
+    assert store.regions[reg["id"]][0].direction == store.view(r["shown"]).direction
+    got = _canvas(out, "ondemand_region.bin", 96)
+    ref = _reference(store, reg["id"], r["region_hash"])
+    assert got.max() > 0 and np.abs(got.astype(int) - ref.astype(int)).max() <= 1
+    assert "closer sample of this region (the view at 280 px)" in r["region_note"], r["region_note"]
+    assert r["region_after_turn"] is False
+    print(f"closer sample: zoom to its image drawn {r['zoom_to_region_ms']} ms (96 px of the view at {full} px, blobs 48×44×40, "
+          "headless Chromium; 300 ms of it the rest the page waits for)")
+
+
 def test_another_client_reuses_the_on_demand_sample_without_asking(ondemand_run):
     r, _, _ = ondemand_run
     assert r["other_shown"] == r["shown"] and r["other_posts"] == 0

@@ -204,7 +204,8 @@ async function start() {
   for (const v of m.views) addView(v);
   // Only finished views can be fetched (a store still building has the first ones, coarse to fine).
   const avail: View[] = m.views.slice(0, ds.views).map((v) => views.get(v.id)!);
-  for (const v of m.ondemand?.views ?? []) avail.push(addView(v));
+  // Closer samples of regions (a `window`) are not views of the whole volume: only the zoom reads them.
+  for (const v of m.ondemand?.views ?? []) if (!v.window) avail.push(addView(v));
   if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
   const levels = 1 << m.quantisation.scalar_bits;
   const diameter = diameterOf(m);
@@ -324,8 +325,24 @@ async function start() {
   image.target(imgPx);
   const low = new ImageTarget(gl);
   const imageTarget = () => image.target(imgPx);
-  /** The image on the canvas, at the screen's device resolution, zoomed about `at`. */
-  const present = () => image.present(null, view.width, view.height, at, zoom);
+  /** The image on the canvas, at the screen's device resolution, zoomed about `at`; a closer sample
+   * of the region in view over it, where one is drawn (`detail`, below). */
+  const present = () => {
+    image.present(null, view.width, view.height, at, zoom);
+    if (detailOn && region) {
+      const [full, x0, y0] = region.window;
+      detail.present(null, view.width, view.height, [(at[0] * full - x0) / imgPx, (at[1] * full - y0) / imgPx], (zoom * imgPx) / full, true);
+    }
+  };
+  // Closer samples of a region (docs/server.md, `window`): zoomed past the store's resolution on a
+  // sample, once the user rests, the page asks an on-demand server for the region in view at a
+  // higher resolution (the store's image size, `full_px` for the whole view) and draws it over
+  // the magnified sample; off the sample, or in another view, the sample alone shows again.
+  const detail = new ImageTarget(gl);
+  interface Region { id: number; of: number; window: [number, number, number]; mm?: Float32Array; n?: number; splines?: Splines }
+  /** The region's sample held (or on its way), and whether `detail` holds its image of this frame. */
+  let region: Region | null = null;
+  let detailOn = false;
   const slabSr = new SplineRenderer(gl, "compact");
   const o3Sr = new SplineRenderer(gl, "compact");
   let o3: Ortho3Renderer | null = null;
@@ -665,6 +682,9 @@ async function start() {
     const t0 = performance.now();
     method = drawCamera(scale);
     lastScale = drawnScale;
+    // A whole frame of the sample: the closer sample of the region in view over it, where held.
+    detailOn = false;
+    if (method === "sample" && lastScale === 1) drawDetail();
     // A reduced frame goes onto the canvas at once (stretched); the image is made whole by `refine`.
     if (lastScale < 1) low.present(null, view.width, view.height, at, zoom);
     else present();
@@ -685,6 +705,8 @@ async function start() {
     document.body.dataset.method = method;
     updateStats();
     if (method === "lsi") setTimeout(precompute, 0);
+    if (method === "sample" && lastScale === 1) askRegion();
+    zoomNote();
   };
   /** After a TF edit, the other cached samples' slab images, nearest first, one per idle turn. */
   const precompute = () => {
@@ -808,6 +830,7 @@ async function start() {
   };
   worker.onmessage = (e: MessageEvent<FetchReply>) => {
     const r = e.data;
+    if (region && r.viewId === region.id) return regionReply(r);
     if ("progress" in r) {
       if (r.viewId === wanted && $("loading").textContent) $("loading").textContent = `loading view ${r.viewId}… ${(r.progress / 1024).toFixed(0)} kB`;
       return;
@@ -917,6 +940,92 @@ async function start() {
         odSay(`on-demand view sample: ${err instanceof Error ? err.message : String(err)}`);
       }
     }, ONDEMAND.debounceMs);
+  };
+
+  /** The closer sample the view in sight wants: [full_px, x0, y0] with the region in view (and a
+   * tenth of it on each side) in the store's image size, or null where none would add detail. */
+  const regionWindow = (): [number, number, number] | null => {
+    if (!m.ondemand?.enabled || shown < 0 || method !== "sample") return null;
+    const full = Math.min(16384, Math.round((imgPx * zoom) / 1.2));
+    if (full < 1.5 * imgPx) return null;
+    const corner = (c: number) => Math.min(full - imgPx, Math.max(0, Math.round(c * full - imgPx / 2)));
+    return [full, corner(at[0]), corner(at[1])];
+  };
+  /** Whether `r` shows the region in view of the sample shown at no less than 0.8 of `w`'s detail. */
+  const covers = (r: Region, w: [number, number, number]) => {
+    const [full, x0, y0] = r.window;
+    const inside = (c: number, o: number) => c - 0.5 / zoom >= o / full - 1e-6 && c + 0.5 / zoom <= (o + imgPx) / full + 1e-6;
+    return r.of === shown && full >= 0.8 * w[0] && inside(at[0], x0) && inside(at[1], y0);
+  };
+  let regionTimer: ReturnType<typeof setTimeout> | undefined;
+  let regionJob = -1;
+  const askRegion = () => {
+    clearTimeout(regionTimer);
+    if (!m.ondemand?.enabled) return;
+    regionTimer = setTimeout(async () => {
+      const w = regionWindow();
+      if (!w || (region && covers(region, w))) return;
+      const of = shown;
+      const v = views.get(of)!;
+      try {
+        // Its own client name: a region's request and a view's (askOnDemand) do not replace each other.
+        let job = await requestView(ds.name, v.direction, v.up, `${clientId}/zoom`, w);
+        const mine = (regionJob = job.job);
+        while (job.status === "queued" || job.status === "running") {
+          odSay("computing a closer sample of this region…");
+          await new Promise((r) => setTimeout(r, ONDEMAND.pollMs));
+          if (regionJob !== mine) return; // the user zoomed or panned on: a newer request took over
+          job = await viewJob(ds.name, job.job);
+        }
+        if (job.status === "failed") odSay(`the server could not compute a closer sample: ${job.error ?? "unknown error"}`);
+        else odSay("");
+        if (job.status !== "done" || !job.view?.window || shown !== of) return;
+        region = { id: job.view.id, of, window: job.view.window };
+        fetchRegion();
+      } catch (err) {
+        odSay(`closer sample: ${err instanceof Error ? err.message : String(err)}`);
+      }
+    }, ONDEMAND.debounceMs);
+  };
+  const fetchRegion = () => {
+    if (!region) return;
+    stats.requests++;
+    worker.postMessage(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: region.id, splines: isSpline(state.mode) }) satisfies FetchRequest);
+  };
+  /** The region's sample arrived from the worker (its whole reply; the early stages are not drawn). */
+  const regionReply = (r: FetchReply) => {
+    if ("progress" in r || "stage" in r || "ortho3" in r || !region) return;
+    if (!r.ok) {
+      odSay(`closer sample: ${r.error}`);
+      return;
+    }
+    stats.bytes += r.bytes;
+    region.mm = r.mm;
+    region.n = r.n;
+    if (r.splines) region.splines = r.splines;
+    if (region.of === shown) draw();
+  };
+  /** The region's image in this mode and TF into `detail`, with the renderers of the sample
+   * (the shown view's data goes back on them at once, or with its next spline frame). */
+  const drawDetail = () => {
+    if (!region || region.of !== shown || !region.mm) return;
+    if (isSpline(state.mode) && !region.splines) {
+      region.mm = undefined; // fetched again with its splines
+      fetchRegion();
+      return;
+    }
+    const target = detail.target(imgPx);
+    if (isSpline(state.mode)) {
+      ea.setView(region.splines!, region.mm, diameter, { levels });
+      splinesOf = -1;
+      ea.draw(state.mode as SplineMode, target);
+    } else {
+      const e = cache.get(shown)!;
+      renderer.setMm(region.mm, region.n!);
+      renderer.draw(state.mode as MmMode, tf.tie, target);
+      renderer.setMm(e.mm, e.n);
+    }
+    detailOn = true;
   };
 
   // TF edits: new tables only, no request.
@@ -1100,11 +1209,20 @@ async function start() {
     saveHash(encodeState(state));
     if (shown >= 0 || o3) present();
     paintOverlay();
-    // Screen pixels per ray: past 2, the store's resolution shows.
+    zoomNote();
+    askRegion();
+  };
+  /** What the zoom shows: past 2 screen pixels per ray the store's resolution shows (or a closer
+   * sample of the region in view, where the server computes one). */
+  const zoomNote = () => {
     const per = (zoom * view.width) / imgPx;
-    $("zoomnote").textContent = zoom > 1 && per > 2
+    const full = detailOn && region ? region.window[0] : 0;
+    $("zoomnote").textContent = full
+      ? `zoom ${zoom.toFixed(1)}×: a closer sample of this region (the view at ${full} px)` +
+        ((zoom * view.width) / full > 2 ? `; each of its rays covers ${((zoom * view.width) / full).toFixed(1)} screen pixels` : "")
+      : zoom > 1 && per > 2
       ? `zoom ${zoom.toFixed(1)}×: each ray of the ${imgPx} px view covers ${per.toFixed(1)} screen pixels (the store's resolution)` +
-        (m.ondemand?.enabled ? "." : "; a store built with a larger --image-px shows more detail.")
+        (m.ondemand?.enabled ? (method === "sample" ? "; a closer sample of this region is asked for when you rest." : ".") : "; a store built with a larger --image-px shows more detail.")
       : "";
   };
   $<HTMLInputElement>("showoverlay").onchange = (e) => {
@@ -1366,6 +1484,11 @@ async function start() {
     ortho3Ready: () => o3 !== null,
     viewDirection: (id: number) => views.get(id)!.direction,
     /** On-demand samples: the last request's state, the ones known, and what the page says. */
+    /** The closer sample of a region: its id and window, and whether it is drawn now. */
+    region: () => ({ id: region?.id ?? -1, window: region?.window ?? null, shown: detailOn }),
+    /** The region's image as drawn (RGBA8, rows from the bottom). */
+    regionPixels: () => Array.from(detail.read()),
+    setView2d: (z: number, c: [number, number]) => setView2d(z, c),
     ondemand: () => ({ enabled: !!m.ondemand?.enabled, job: odJob, views: avail.filter((v) => v.id >= ONDEMAND_BASE).map((v) => v.id),
                        said: odSaid }),
     /** Input-to-frame latencies of the drag frames so far (method, resolution scale, ms); `clear` empties the list. */

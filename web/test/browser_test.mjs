@@ -553,6 +553,21 @@ async function onDemand() {
   r.posts = posts.length;
   writeFileSync(join(out, "ondemand.bin"), Buffer.from(await page.evaluate(() => window.__pixelray.readPixels())));
   await page.screenshot({ path: join(out, "ondemand.png") });
+  // Zoomed past the store's resolution on that sample, at rest: a closer sample of the region in
+  // view is asked for and drawn over the magnified sample.
+  const tz = Date.now();
+  await page.evaluate(() => window.__pixelray.setView2d(3.5, [0.45, 0.55]));
+  await page.waitForFunction(() => window.__pixelray.region().shown || document.body.dataset.error !== undefined, null, { timeout: 120000 });
+  r.zoom_to_region_ms = Date.now() - tz;
+  r.region = await page.evaluate(() => window.__pixelray.region());
+  r.region_posts = posts.length - r.posts;
+  r.region_note = await page.evaluate(() => document.getElementById("zoomnote").textContent);
+  r.region_hash = await page.evaluate(() => location.hash);
+  writeFileSync(join(out, "ondemand_region.bin"), Buffer.from(await page.evaluate(() => window.__pixelray.regionPixels())));
+  await page.screenshot({ path: join(out, "ondemand_region.png") });
+  // Off the sample (a small turn), the region's sample is not drawn.
+  await page.evaluate(() => window.__pixelray.rotate(0.01, 0));
+  r.region_after_turn = await page.evaluate(() => window.__pixelray.region().shown);
   r.page_errors = errors;
   await page.close();
   // Another client at the same place: the sample is in the manifest, nothing is computed.

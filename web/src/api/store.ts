@@ -12,6 +12,9 @@ export interface ViewEntry {
   up: [number, number, number];
   /** Format 3: the view has no group; it is this view seen from the other side (pri::antipode_ls). */
   antipode_of?: number;
+  /** A closer sample of a region of the view (on demand): pixels x0 .., rows y0 .. of the view at
+   * full_px pixels (docs/server.md). Not a view of the whole volume. */
+  window?: [number, number, number];
 }
 
 export interface Manifest {
@@ -104,10 +107,12 @@ async function jobReply(r: Response, url: string): Promise<ViewJob> {
   return (await r.json()) as ViewJob;
 }
 
-/** Ask the server for a view sample at `direction` (computed on demand). */
-export async function requestView(name: string, direction: number[], up: number[], client: string): Promise<ViewJob> {
+/** Ask the server for a view sample at `direction` (computed on demand); with `window`
+ * [full_px, x0, y0], a closer sample of that region of the view. */
+export async function requestView(name: string, direction: number[], up: number[], client: string, window?: [number, number, number]): Promise<ViewJob> {
   const url = `/api/datasets/${encodeURIComponent(name)}/views`;
-  const r = await transportFetch(url, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ direction, up, client }) });
+  const body = JSON.stringify(window ? { direction, up, client, window } : { direction, up, client });
+  const r = await transportFetch(url, { method: "POST", headers: { "Content-Type": "application/json" }, body });
   return jobReply(r, url);
 }
 

@@ -13,10 +13,16 @@ in vec2 v_uv;
 uniform sampler2D u_img;
 uniform vec2 u_c;
 uniform float u_zoom;
+uniform bool u_over;
 out vec4 o_color;
 void main() {
   vec2 q = u_c + (v_uv - 0.5) / u_zoom;
-  if (any(lessThan(q, vec2(0.0))) || any(greaterThan(q, vec2(1.0)))) { o_color = vec4(0.0); return; }
+  if (any(lessThan(q, vec2(0.0))) || any(greaterThan(q, vec2(1.0)))) {
+    // Drawn over another image (a closer sample of a region): that image shows there.
+    if (u_over) discard;
+    o_color = vec4(0.0);
+    return;
+  }
   o_color = texture(u_img, vec2(q.x, 1.0 - q.y));
 }`;
 
@@ -51,8 +57,8 @@ export class ImageTarget {
     return { width: px, height: px, fb: this.fb! };
   }
   /** This image drawn into `dst` (`w` × `h`; null: the canvas), the image point `c` (uv, row 0 at
-   * the top) at its centre, magnified `zoom` times. */
-  present(dst: WebGLFramebuffer | null, w: number, h: number, c: [number, number] = [0.5, 0.5], zoom = 1) {
+   * the top) at its centre, magnified `zoom` times; `over`: only where it lies, over what is there. */
+  present(dst: WebGLFramebuffer | null, w: number, h: number, c: [number, number] = [0.5, 0.5], zoom = 1, over = false) {
     const gl = this.gl;
     const p = progs.get(gl)!;
     gl.bindFramebuffer(gl.FRAMEBUFFER, dst);
@@ -65,6 +71,7 @@ export class ImageTarget {
     gl.uniform1i(gl.getUniformLocation(p, "u_img"), 0);
     gl.uniform2f(gl.getUniformLocation(p, "u_c"), c[0], c[1]);
     gl.uniform1f(gl.getUniformLocation(p, "u_zoom"), zoom);
+    gl.uniform1i(gl.getUniformLocation(p, "u_over"), over ? 1 : 0);
     gl.drawArrays(gl.TRIANGLES, 0, 3);
   }
   /** RGBA8 of the image, rows from the bottom (as readPixels gives them). */
