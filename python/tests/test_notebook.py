@@ -195,7 +195,10 @@ def test_jupyterlab_shows_the_viewer_fed_by_the_kernel_and_its_traits_follow_the
     after = res["afterSet"]
     assert res["setError"] == "" and after["error"] == "" and after["state"]["mode"] == "mip"
     assert np.linalg.norm(np.array(after["state"]["dir"]) - want) < 1e-3 and after["stats"]["std"] > 10
-    assert after["state"]["zoom"] == 2.0 and after["state"]["at"] == [0.4, 0.55]
+    assert after["state"]["zoom"] == 2.0 and after["state"]["at"] == [0.4, 0.55] and after["samePage"], after
+    back = res["kernelAfterSet"]
+    assert back["mode"] == "mip" and "zoom=2" in back["state"] and "at=0.4%2C0.55" in back["state"], back
+    assert np.linalg.norm(np.array(back["direction"]) - want) < 1e-3
     from PIL import Image
 
     shot = np.asarray(Image.open(out / "widget.png").convert("L"), dtype=float)

@@ -86,10 +86,33 @@ export function initialHash(): string {
   return embed.hash;
 }
 
+// While a state from the widget is applied, the page's own saves are held and only the last is
+// posted: the kernel sees the state it set, not the steps the page takes to it.
+let holding = false;
+let held: string | null = null;
+
 /** Keep the page's state: in the URL, or in the widget's traits. */
 export function saveHash(hash: string): void {
-  if (embed) window.parent.postMessage({ pixelray: "state", hash }, "*");
-  else history.replaceState(null, "", hash);
+  if (!embed) history.replaceState(null, "", hash);
+  else if (holding) held = hash;
+  else window.parent.postMessage({ pixelray: "state", hash }, "*");
+}
+
+/** Embedded: `apply` gets each state the widget sets (a trait set in the kernel), to show in place. */
+export function onStateFromHost(apply: (hash: string) => void): void {
+  if (!embed) return;
+  window.addEventListener("message", (e: MessageEvent) => {
+    const m = e.data as { pixelray?: string; hash?: unknown } | null;
+    if (e.source !== window.parent || m?.pixelray !== "set" || typeof m.hash !== "string") return;
+    holding = true;
+    held = null;
+    try {
+      apply(m.hash);
+    } finally {
+      holding = false;
+      if (held !== null) saveHash(held);
+    }
+  });
 }
 
 /** Start the page again from `hash` (another dataset). */

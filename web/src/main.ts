@@ -35,7 +35,7 @@ function depthOf(s: UrlState): DepthFunction {
 }
 import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
 import { spawnFetchWorker } from "./worker/spawn";
-import { initialHash, reloadWith, saveHash, wireWorker } from "./host";
+import { initialHash, onStateFromHost, reloadWith, saveHash, wireWorker } from "./host";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
 const view = $<HTMLCanvasElement>("view");
@@ -1544,6 +1544,34 @@ async function start() {
       return Array.from(image.read());
     },
   };
+  // Embedded in a notebook (host.ts): a state the kernel's traits set, shown in place through the
+  // page's own controls (another dataset starts the page again).
+  onStateFromHost((hash) => {
+    const s = decodeState(hash);
+    if (s.dataset && s.dataset !== state.dataset) return reloadWith(hash);
+    if (s.mode !== state.mode && MODES.includes(s.mode)) {
+      modeSel.value = s.mode;
+      modeSel.onchange!(new Event("change"));
+    }
+    if (s.tf === "custom" && s.points && JSON.stringify(s.points) !== JSON.stringify(state.points)) {
+      const pts = s.points as TfPoint[]; // five numbers each (decodeState)
+      editor.set(pts);
+      tf = { ...tf, points: pts };
+      state.points = pts;
+      state.tf = "custom";
+      presetSel.value = "custom";
+      tfChanged();
+    } else if (s.tf !== state.tf && presets.has(s.tf)) {
+      presetSel.value = s.tf;
+      presetSel.onchange!(new Event("change"));
+    }
+    if (s.density !== undefined && s.density !== state.density) {
+      density.value = String(s.density);
+      density.onchange!(new Event("change"));
+    }
+    if (s.zoom !== state.zoom || s.at[0] !== state.at[0] || s.at[1] !== state.at[1]) setView2d(s.zoom, s.at);
+    if (Math.hypot(s.dir[0] - dir[0], s.dir[1] - dir[1], s.dir[2] - dir[2]) > 1e-9) goTo(s.dir);
+  });
   applyTf();
   setView2d(zoom, at);
   goTo(dir);

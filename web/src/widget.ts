@@ -5,8 +5,8 @@
 //   thread that reads, and each request on it is sent to the kernel as a custom message,
 //   which runs the server's app on it and answers with the response's status and bytes.
 // - The page posts its state (the URL hash it would keep) on every change: the traits `state`,
-//   `mode`, `direction`, `zoom`, `center`, `tf`, `tf_points` and `density` follow it. A trait the kernel sets
-//   starts the page again from the state with that trait changed.
+//   `mode`, `direction`, `zoom`, `center`, `tf`, `tf_points` and `density` follow it. A trait the
+//   kernel sets is posted to the page, which shows it in place (host.ts `onStateFromHost`).
 import { decodeState, encodeState, type UrlState } from "./state/url";
 import type { BridgeReply, BridgeRequest } from "./host";
 
@@ -20,7 +20,7 @@ interface Model {
   off(event: string, cb: (...a: never[]) => void): void;
 }
 
-/** The traits that start the page again when the kernel sets them. */
+/** The traits that change what the page shows when the kernel sets them. */
 const STATE_TRAITS = ["mode", "direction", "zoom", "center", "tf", "tf_points", "density"] as const;
 
 /** The page's state with the traits put in (those the kernel may have set). */
@@ -82,17 +82,21 @@ function render({ model, el }: { model: Model; el: HTMLElement }): () => void {
   let next = 0;
   let applying = false;
   let reload: ReturnType<typeof setTimeout> | undefined;
-  // The state the page shows (its last post, or the one it was started from).
+  // The state the page shows (its last post, or the one it was started from), and whether the
+  // page of the last load is up (it has connected), so that a state is set in it in place.
   let shown = "";
+  let up = false;
 
   const load = (hash: string) => {
     shown = hash;
+    up = false;
     frame.srcdoc = pageOf(String(model.get("_client_html")), clientUrl, hash);
   };
   const onPage = (e: MessageEvent) => {
     if (e.source !== frame.contentWindow || typeof e.data !== "object" || e.data === null) return;
     const m = e.data as { pixelray?: string; hash?: string };
     if (m.pixelray === "connect" && e.ports[0]) {
+      up = true;
       const port = e.ports[0];
       port.onmessage = (r: MessageEvent<BridgeRequest>) => {
         const id = `${tag}:${next++}`;
@@ -119,14 +123,20 @@ function render({ model, el }: { model: Model; el: HTMLElement }): () => void {
     const reply: BridgeReply = { id: to.id, status: msg.status ?? 500, statusText: msg.status_text ?? "", headers: msg.headers ?? {}, body };
     to.port.postMessage(reply, [body]);
   };
-  // The kernel set a trait: the page starts again from it (once for traits set together; not
-  // for the kernel's echo of the page's own state, e.g. a direction it normalised).
+  // The kernel set a trait: the page shows it in place (host.ts `onStateFromHost`), or starts
+  // from it if it is still loading; once for traits set together, and not for the kernel's echo
+  // of the page's own state (e.g. a direction it normalised).
   const onTrait = () => {
     if (applying) return;
     clearTimeout(reload);
     reload = setTimeout(() => {
       const want = stateOfTraits((k) => model.get(k));
-      if (!sameTraits(want, decodeState(shown))) load(encodeState(want));
+      if (sameTraits(want, decodeState(shown))) return;
+      const hash = encodeState(want);
+      if (up && frame.contentWindow) {
+        shown = hash;
+        frame.contentWindow.postMessage({ pixelray: "set", hash }, "*");
+      } else load(hash);
     }, 0);
   };
   const onHeight = () => (frame.style.height = `${Number(model.get("height")) || 600}px`);

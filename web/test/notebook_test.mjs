@@ -6,7 +6,7 @@
 // 1. open the notebook and run every cell: the widget's iframe shows the client, whose data came
 //    through the kernel, in the mode the notebook set after showing it;
 // 2. rotate in the client: the kernel's traits read back the new direction and state;
-// 3. set `viewer.mode`, `zoom` and `center` in the kernel: the client follows.
+// 3. set `viewer.mode`, `zoom` and `center` in the kernel: the client follows, in place.
 // The last line of stdout is a JSON object of what was seen, for the Python test to assert.
 import { mkdtempSync } from "node:fs";
 import { join } from "node:path";
@@ -107,11 +107,19 @@ try {
     await page.waitForTimeout(100);
   }
 
-  // 3. Traits set in the kernel: the client starts again in that mode and zoom, at the same direction.
+  // 3. Traits set in the kernel: the client shows that mode and zoom in place (no new page), at the
+  // same direction.
+  await frame.evaluate(() => (window.__samePage = true));
   result.setError = await run("with viewer.hold_sync():\n    viewer.mode = 'mip'\n    viewer.zoom = 2.0\n    viewer.center = [0.4, 0.55]");
   await settled("mip");
   result.afterSet = await frame.evaluate(() => ({ stats: window.__pixelray.shownStats(), state: window.__pixelray.state,
-    error: document.body.dataset.error ?? "" }));
+    error: document.body.dataset.error ?? "", samePage: window.__samePage === true }));
+  // The kernel reads back what it set, once the page posted the state it ended in.
+  for (let i = 0; i < 50; i++) {
+    result.kernelAfterSet = await kernelSays();
+    if (result.kernelAfterSet.mode === "mip" && result.kernelAfterSet.state.includes("zoom=2")) break;
+    await page.waitForTimeout(100);
+  }
   await handle.screenshot({ path: join(out, "widget_mip.png") });
   result.pageErrors = errors;
   result.directRequests = direct;
