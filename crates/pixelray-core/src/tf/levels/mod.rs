@@ -545,6 +545,9 @@ pub struct LevelMax {
     pairs: Box<[f32]>,
     /// [`Self::beats16`] reads the pairs eight at a time (AVX2, with the pairs).
     vector: bool,
+    /// [`Self::clear_cells`], found once: a render's every task asks it (a 1024² view's
+    /// two thousand tasks, two or three times each).
+    clear: std::sync::OnceLock<Option<ClearIntervals>>,
 }
 
 impl LevelMax {
@@ -572,6 +575,7 @@ impl LevelMax {
             cells,
             pairs: Box::new([]),
             vector: false,
+            clear: std::sync::OnceLock::new(),
         }
     }
     /// Every pair's answer in a table of 256 kB, for renders that ask per segment: a query is
@@ -648,6 +652,9 @@ impl LevelMax {
     /// them is clear too (a range max is never above zero at a point of a clear cell; where a
     /// function was, `None`). A single level outside them may still be clear.
     pub fn clear_cells(&self) -> Option<ClearIntervals> {
+        *self.clear.get_or_init(|| self.find_clear_cells())
+    }
+    fn find_clear_cells(&self) -> Option<ClearIntervals> {
         let mut iv = ClearIntervals {
             lo: [u8::MAX; CLEAR_INTERVALS],
             hi: [0; CLEAR_INTERVALS],
