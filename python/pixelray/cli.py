@@ -20,7 +20,7 @@ import numpy as np
 
 from .errors import PixelrayError, one_line
 from .offsample import DEFAULT_BLEND, DEFAULT_SLABS, METHODS, STANDARD_VIEWS
-from .registry import BUILD, DEFAULT_QUALITY_DB, INTEGRATORS, MM_MODES, MODES, RENDER, SAMPLINGS, SIMPLIFIERS, TF_FORMS
+from .registry import BUILD, DEFAULT_QUALITY_DB, INTEGRATORS, MODES, RENDER, SAMPLINGS, SIMPLIFIERS, TF_FORMS
 from .tf import PRESETS as TF_PRESETS
 
 
@@ -417,7 +417,7 @@ def _cmd_render(a) -> int:
         a.tf = _window_tf(a)
     mirror = False
     if isinstance(a.view, str):
-        from .offsample import standard_view
+        from .offsample import default_method, standard_view
         from .store import open_store
 
         if a.up is not None:
@@ -425,8 +425,7 @@ def _cmd_render(a) -> int:
         st = open_store(a.store)
         a.direction, a.up, mirror = standard_view(st, a.view)
         if a.method is None:
-            a.method = ("ortho3_view" if st.has_ortho3 else "lsi" if a.mode == "emission_absorption" else "mm_slabs" if a.mode in MM_MODES
-                        else None)
+            a.method = default_method(st, a.mode)
         if a.method is None:
             raise PixelrayError(f"--view {a.view} renders {a.mode} from the orthogonal LS-PRIs, which this store lacks (build --ortho3).")
     if a.direction is not None:

@@ -15,6 +15,7 @@ Needs the `notebook` extra (`pip install 'pixelray[notebook]'`: anywidget)."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import importlib.resources
 import math
 import os
@@ -25,7 +26,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from .errors import PixelrayError
-from .registry import MM_MODES, MODES
+from .registry import MODES
 from .store import Store, open_store
 from .tf import PRESETS, TransferFunction
 
@@ -115,13 +116,9 @@ class Image:
         return to_rgb8(self.rgba, self.background)
 
     def _repr_png_(self) -> bytes:
-        import io
+        from .render import png_bytes
 
-        from PIL import Image as PILImage
-
-        buf = io.BytesIO()
-        PILImage.fromarray(self.rgb8(), "RGB").save(buf, format="PNG")
-        return buf.getvalue()
+        return png_bytes(self.rgba, self.background)
 
     def save(self, path: str | os.PathLike) -> Path:
         from .render import write_png
@@ -198,6 +195,13 @@ class Viewer(anywidget.AnyWidget):
             raise traitlets.TraitError(f"center {c} must be an image point (u, v) in 0..1.")
         return c
 
+    @traitlets.validate("density")
+    def _valid_density(self, proposal):
+        d = proposal["value"]
+        if d is not None and not (math.isfinite(d) and d >= 0):
+            raise traitlets.TraitError(f"density {d} must be 0 or more (the page's rule), or None for the preset's.")
+        return d
+
     @traitlets.validate("tf")
     def _valid_tf(self, proposal):
         if proposal["value"] != "custom" and proposal["value"] not in PRESETS:
@@ -215,10 +219,8 @@ class Viewer(anywidget.AnyWidget):
                 spec["density_scale"] = self.density
             return TransferFunction.load(spec)
         t = TransferFunction.load(self.tf)
-        if self.density is not None and math.isfinite(self.density):
-            spec = {"points": [list(p) for p in t.points], "density_scale": self.density}
-            return TransferFunction.load(spec)
-        return t
+        # The preset with the page's density (its table size and tie kept; a new core TF).
+        return t if self.density is None else dataclasses.replace(t, density_scale=float(self.density), _core_tf=None)
 
     def set_tf(self, tf) -> None:
         """Show `tf` (a preset name, a JSON path, a dict or a `TransferFunction`)."""
@@ -236,7 +238,7 @@ class Viewer(anywidget.AnyWidget):
         """The viewer's view (or another mode, TF or direction) rendered on the CPU from the store:
         the view sample itself where the direction is one (within 0.5°), else the store's
         rendering between samples that `pixelray render --direction` uses."""
-        from .offsample import nearest_views, render_view
+        from .offsample import default_method, nearest_views, render_view
         from .render import render
 
         mode = self.mode if mode is None else mode
@@ -249,7 +251,7 @@ class Viewer(anywidget.AnyWidget):
         (v, deg), = nearest_views(st, d, 1)
         if deg <= 0.5 and (image_px is None or int(image_px) == st.image_px):
             return Image(render(st, v, mode=mode, tf=t), bg, f"{mode}, view {v.id}")
-        method = "ortho3_view" if st.has_ortho3 else "lsi" if mode == "emission_absorption" else "mm_slabs" if mode in MM_MODES else None
+        method = default_method(st, mode)
         if method is None:
             raise PixelrayError(f"{mode} between view samples needs a store built with --ortho3; the nearest sample is view {v.id}, {deg:.1f}° away.")
         return Image(render_view(st, direction=list(d), method=method, mode=mode, tf=t, image_px=image_px), bg, f"{mode}, {method}")

@@ -60,6 +60,15 @@ def patient_letters(lps, least: float = 0.25) -> str:
     return "".join(("LPS"[i] if v[i] > 0 else "RAI"[i]) for i in order if abs(v[i]) >= least * n)
 
 
+def default_method(store: Store, mode: str) -> str | None:
+    """How a camera between the samples is rendered by default in `mode`: the orthogonal LS-PRIs
+    where the store has them, else warped slabs (lsi for emission_absorption, MM slabs for the MM
+    modes); None where neither can (another spline mode on a store without them)."""
+    if store.has_ortho3:
+        return "ortho3_view"
+    return "lsi" if mode == "emission_absorption" else "mm_slabs" if mode in MM_MODES else None
+
+
 def standard_view(store: Store, name: str) -> tuple[np.ndarray, np.ndarray, bool]:
     """The world direction and up vector of standard view `name` (`STANDARD_VIEWS`) of a store
     whose volume records its orientation, and whether the images must be mirrored: where the

@@ -59,10 +59,15 @@ def to_rgb8(rgba: np.ndarray, bg: float = 0.0) -> np.ndarray:
     return (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
-def write_png(path: str | os.PathLike, rgba: np.ndarray, bg: float = 0.0) -> Path:
+def png_bytes(rgba: np.ndarray, bg: float = 0.0) -> bytes:
+    """Premultiplied RGBA over a grey background `bg` as an 8-bit RGB PNG file's bytes."""
     from PIL import Image
 
     buf = io.BytesIO()
     Image.fromarray(to_rgb8(rgba, bg), "RGB").save(buf, format="PNG")
-    _atomic.write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def write_png(path: str | os.PathLike, rgba: np.ndarray, bg: float = 0.0) -> Path:
+    _atomic.write_bytes(path, png_bytes(rgba, bg))
     return Path(path)

@@ -96,8 +96,17 @@ def test_the_traits_refuse_what_the_client_cannot_show_and_read_the_tf_back(stor
     v.set_tf("grey_ramp")
     assert (v.tf, v.tf_points, v.density) == ("grey_ramp", [], None)
     assert v.transfer_function.points == pixelray.TransferFunction.load("grey_ramp").points
+    # A preset with the page's density: that density, the preset's table and tie, and its render.
+    v.set_tf("ct_bone")
+    v.density = 0.05
+    t, preset = v.transfer_function, pixelray.TransferFunction.load("ct_bone")
+    assert (t.points, t.table_size, t.tie, t.density_scale) == (preset.points, preset.table_size, preset.tie, 0.05)
+    assert np.array_equal(v.image(mode="emission_absorption").rgba,
+                          pixelray.render(store, 0, mode="emission_absorption", tf={"points": [list(p) for p in preset.points], "density_scale": 0.05}))
+    assert not np.array_equal(v.image(mode="emission_absorption").rgba, pixelray.render(store, 0, mode="emission_absorption", tf="ct_bone"))
     bad = (("mode", "nope"), ("tf", "nope"), ("direction", [0, 0, 0]), ("direction", [1, 2]), ("direction", [1, float("nan"), 0]),
-           ("zoom", 0.1), ("zoom", 33.0), ("zoom", float("nan")), ("center", [0.5, 1.5]), ("center", [0.5]))
+           ("zoom", 0.1), ("zoom", 33.0), ("zoom", float("nan")), ("center", [0.5, 1.5]), ("center", [0.5]), ("density", -1.0),
+           ("density", float("inf")))
     for name, value in bad:
         with pytest.raises(traitlets.TraitError):
             setattr(v, name, value)
