@@ -344,6 +344,13 @@ def test_a_drag_draws_reduced_frames_then_refines_the_resting_camera(browser_run
     assert d["during"]["dragScale"] == 0.125
     assert d["method"] in ("lsi", "mm_slabs", "ortho3_view") and d["final"]["scale"] == 1, d
     assert d["refined_vs_whole"] == 0
+    # A rotation builds no TF tables again: ortho3's are built once for the TF (each frame built
+    # them, most of a reduced ortho3 frame's time in SwiftShader), the sample's not at all, and no
+    # view is uploaded again.
+    before, after = d["work"]
+    assert any(f["method"] == "ortho3_view" for f in off), d["frames"]
+    assert after["ortho3"]["builds"] - before["ortho3"]["builds"] <= 1, d["work"]
+    assert after["sample"] == before["sample"] and after["mmUploads"] == before["mmUploads"], d["work"]
 
 
 def test_a_tf_drag_on_a_sample_draws_reduced_frames_then_refines_the_sample(browser_run):
@@ -357,6 +364,9 @@ def test_a_tf_drag_on_a_sample_draws_reduced_frames_then_refines_the_sample(brow
     assert len(on) >= 4 and all(f["scale"] == 0.125 for f in on), d["frames"]
     assert d["during"]["method"] == "sample" and d["during"]["scale"] == 0.125, d["during"]
     assert d["refined_vs_whole"] == 0
+    # The canvases redrawn while dragging are drawn on the CPU (ui/canvas2d.ts): as GPU commands
+    # they held up the next input by tens of ms a frame in SwiftShader.
+    assert d["cpu_canvases"] == {"tf": True, "overlay": True, "sphere": True}, d["cpu_canvases"]
 
 
 def test_the_wheel_zooms_about_the_cursor_at_device_resolution_and_the_url_keeps_it(browser_run):

@@ -36,6 +36,7 @@ function depthOf(s: UrlState): DepthFunction {
 import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
 import { spawnFetchWorker } from "./worker/spawn";
 import { initialHash, onStateFromHost, reloadWith, saveHash, wireWorker } from "./host";
+import { uiContext2d } from "./ui/canvas2d";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
 const view = $<HTMLCanvasElement>("view");
@@ -264,7 +265,7 @@ async function start() {
   const paintOverlay = () => {
     overlayDir = dir.join();
     if (!overlayOn) {
-      overlay.getContext("2d")!.clearRect(0, 0, overlay.width, overlay.height);
+      uiContext2d(overlay).clearRect(0, 0, overlay.width, overlay.height);
       return;
     }
     const cam = camera(dir, defaultUp(dir));
@@ -345,6 +346,8 @@ async function start() {
   let detailOn = false;
   const slabSr = new SplineRenderer(gl, "compact");
   const o3Sr = new SplineRenderer(gl, "compact");
+  /** The TF generation (tfGen) o3Sr's tables are of. */
+  let o3TfGen = -1;
   let o3: Ortho3Renderer | null = null;
   let tfGen = 0;
   const lsiSets = new Map<number, { gen: number; set: SlabSet }>();
@@ -543,14 +546,19 @@ async function start() {
     }
     if (o3) {
       const target = targetFor("ortho3_view");
-      // Slices every 0.5 voxel; in a reduced frame as far apart as its pixels (at most 4 voxels).
-      const step = target.width < imgPx ? Math.min(4, (0.5 * imgPx) / target.width) : 0.5;
+      // Slices every 0.5 voxel; in a reduced frame as far apart as its pixels (at most 8 voxels).
+      const step = target.width < imgPx ? Math.min(8, Math.max(0.5, diameter / target.width / Math.min(...o3.box.spacing))) : 0.5;
       if (isSpline(state.mode)) {
         o3Sr.diameter = diameter;
         o3Sr.depth = depthOf(state);
         o3Sr.lmipThreshold = state.thr;
         o3Sr.setLref(o3.segment(cam, "view", step));
-        o3Sr.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
+        // Its tables again only for a new TF (a rotation keeps them: building them is most of
+        // a reduced frame's time on a software GPU).
+        if (o3TfGen !== tfGen) {
+          o3Sr.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
+          o3TfGen = tfGen;
+        }
         o3.drawSpline(o3Sr, state.mode as SplineMode, cam, "view", step, target);
       } else o3.drawMm(renderer, state.mode as MmMode, tf.tie, cam, "view", step, target);
       return "ortho3_view";
@@ -1340,7 +1348,7 @@ async function start() {
   // The view-sphere map (equirectangular).
   const sphere = $<HTMLCanvasElement>("sphere");
   const drawSphere = () => {
-    const c = sphere.getContext("2d")!;
+    const c = uiContext2d(sphere);
     const { width: w, height: h } = sphere;
     c.fillStyle = "#000";
     c.fillRect(0, 0, w, h);
@@ -1497,6 +1505,8 @@ async function start() {
       if (clear) latency.length = 0;
       return out;
     },
+    /** What the renderers have uploaded and built so far (a frame that repeats a camera and TF redoes none). */
+    rendererWork: () => ({ sample: { ...ea.work }, ortho3: { ...o3Sr.work }, mmUploads: renderer.uploads }),
     /** The drag frames' time goal (ms; 0 forces the smallest scale), for tests. */
     setDragBudget: (ms: number) => {
       DRAG.budgetMs = ms;

@@ -361,11 +361,16 @@ try {
     const frame = () => dg.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(() => r(0)))));
     await dg.mouse.move(box[0], box[1]);
     await dg.mouse.down();
-    for (let i = 1; i <= 40; i++) {
+    // The first move leaves the sample; what the renderers redo is counted over the rest.
+    await dg.mouse.move(box[0] + 5, box[1] + 2);
+    await frame();
+    const workBefore = await dg.evaluate(() => window.__pixelray.rendererWork());
+    for (let i = 2; i <= 40; i++) {
       await dg.mouse.move(box[0] + 5 * i, box[1] + 2 * i);
       await frame();
     }
     const during = await dg.evaluate(() => window.__pixelray.refineState());
+    const workDuring = await dg.evaluate(() => window.__pixelray.rendererWork());
     const before = await dg.evaluate(() => window.__pixelray.refineState().refined);
     await dg.mouse.up();
     await dg.waitForFunction((b) => window.__pixelray.refineState().refined > b && window.__pixelray.refineState().scale === 1 && window.__pixelray.idle(), before, { timeout: 60000 });
@@ -377,7 +382,7 @@ try {
     const wholePx = await dg.evaluate(() => window.__pixelray.readPixels());
     let differ = 0;
     for (let k = 0; k < wholePx.length; k++) differ = Math.max(differ, Math.abs(wholePx[k] - refinedPx[k]));
-    results.e2e.drag_latency = { frames: await dg.evaluate(() => window.__pixelray.dragLatency()), during, method, refined_vs_whole: differ,
+    results.e2e.drag_latency = { frames: await dg.evaluate(() => window.__pixelray.dragLatency()), during, method, refined_vs_whole: differ, work: [workBefore, workDuring],
                                  final: await dg.evaluate(() => window.__pixelray.refineState()) };
     await dg.close();
   }
@@ -413,7 +418,9 @@ try {
     const wholePx = await tq.evaluate(() => window.__pixelray.readPixels());
     let differ = 0;
     for (let q = 0; q < wholePx.length; q++) differ = Math.max(differ, Math.abs(wholePx[q] - refinedPx[q]));
-    results.e2e.tf_drag = { frames: await tq.evaluate(() => window.__pixelray.dragLatency()), during, refined_vs_whole: differ,
+    // The UI canvases redrawn while dragging have CPU backing (ui/canvas2d.ts).
+    const cpuCanvases = await tq.evaluate(() => Object.fromEntries(["tf", "overlay", "sphere"].map((id) => [id, document.getElementById(id).getContext("2d").getContextAttributes().willReadFrequently])));
+    results.e2e.tf_drag = { frames: await tq.evaluate(() => window.__pixelray.dragLatency()), during, refined_vs_whole: differ, cpu_canvases: cpuCanvases,
                             moved: (await tq.evaluate(() => window.__pixelray.tfEditor())).points[k][4] - pts[k][4] };
     await tq.close();
   }

@@ -31,6 +31,8 @@ export class MmRenderer {
   private table?: Float32Array;
   private tie?: string;
   mm?: Tex;
+  /** MM-PRIs uploaded (tests: a frame does not upload one again). */
+  uploads = 0;
   constructor(private gl: WebGL2RenderingContext) {}
   /** Programs compile on first use (compiling every mode up front delays the first image). */
   private prog(m: MmMode): WebGLProgram {
@@ -42,6 +44,7 @@ export class MmRenderer {
     return p;
   }
   setMm(data: Float32Array, n: number): void {
+    this.uploads++;
     this.mm = upload(this.gl, "rg32f", n, n, data, this.mm);
   }
   /** New TF: rebuild its table; the grids are updated on the entries that changed. */

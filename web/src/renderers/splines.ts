@@ -58,6 +58,9 @@ export class SplineRenderer {
     private gl: WebGL2RenderingContext,
     readonly layout: Layout = "compact",
   ) {}
+  /** Views uploaded (setView) and TF tables built (a mode's, per draw that needed them): what a
+   * frame should not redo (tests). */
+  readonly work = { uploads: 0, builds: 0 };
   /** Programs compile on first use. */
   private prog(mode: SplineMode, slab = false): WebGLProgram {
     const key = slab ? `${mode}:slab` : mode;
@@ -77,6 +80,7 @@ export class SplineRenderer {
   }
   /** A view's splines and MM-PRI; `levels` when its scalars are multiples of 1 / (levels − 1). */
   setView(s: Splines, mm: Float32Array, diameter: number, opts: { lref?: number; levels?: number } = {}): void {
+    this.work.uploads++;
     if (this.layout === "tiled") {
       const st = tiledStack(s, this.tiling.tile, this.tiling.tilesPerRow);
       this.knots = this.upload("knots", "rg32f", st.width, st.height, st.atlas);
@@ -123,6 +127,7 @@ export class SplineRenderer {
     if (have === "full" || (have === "draft" && this.draft) || !this.table) return;
     const gl = this.gl;
     const { table, tie, density } = this.table;
+    this.work.builds++;
     const n = table.length / 4;
     this.upload("tf", "rgba32f", n, 1, table);
     if (mode === "lmip" || mode === "dsmip_simple") {
@@ -158,9 +163,8 @@ export class SplineRenderer {
       this.upload("tfk", "rgba32f", Math.max(1, this.points.length * 2), 1, k);
     }
     if (mode === "emission_absorption") {
-      const grid = new ArgMaxGrid(keysOf(table, false), tie);
       this.preM = this.draft ? Math.min(this.m, DRAFT_LEVELS) : this.m;
-      this.upload("pre", "rgba32f", this.preM, this.preM, preintegrate(table, grid, density, this.preM, this.lref));
+      this.upload("pre", "rgba32f", this.preM, this.preM, preintegrate(table, density, this.preM, this.lref));
     } else if (CHANNELS[mode]) {
       const { val, cum } = integralTables(table, density, CHANNELS[mode]!);
       this.upload(`val_${mode}`, "rgba32f", n, 1, val);

@@ -1,6 +1,7 @@
 // What the view's overlay shows over the image: orientation axes, a scale bar in world units
 // and a colour legend. Pure geometry here (tested in overlay.spec.ts); `drawOverlay` paints it.
 import type { V3 } from "./sphere";
+import { uiContext2d } from "./canvas2d";
 
 const dot = (a: V3, b: V3) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 
@@ -85,7 +86,7 @@ export interface OverlayState {
 
 /** Paint the overlay on `c` (its backing store in device pixels, `dpr` per CSS pixel). */
 export function drawOverlay(c: HTMLCanvasElement, dpr: number, s: OverlayState, light: boolean) {
-  const g = c.getContext("2d")!;
+  const g = uiContext2d(c);
   g.setTransform(1, 0, 0, 1, 0, 0);
   g.clearRect(0, 0, c.width, c.height);
   g.setTransform(dpr, 0, 0, dpr, 0, 0);

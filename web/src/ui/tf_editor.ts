@@ -2,6 +2,7 @@
 // colour strip below it (both drawn from the same interpolated TF, `evalTf`), a value axis in
 // data units, the selected point's fields, undo/redo and keyboard editing.
 import { evalTf, type TfPoint } from "../tf/model";
+import { uiContext2d } from "./canvas2d";
 
 /** The fields that edit the selected point. */
 export interface PointFields {
@@ -323,7 +324,7 @@ export class TfEditor {
   }
 
   draw() {
-    const c = this.canvas.getContext("2d")!;
+    const c = uiContext2d(this.canvas);
     const { width: w, height: h } = this.canvas;
     const g = this.plot;
     c.clearRect(0, 0, w, h);
