@@ -500,6 +500,9 @@ def test_zoomed_past_the_stores_resolution_the_page_draws_a_closer_sample_of_the
     assert got.max() > 0 and np.abs(got.astype(int) - ref.astype(int)).max() <= 1
     assert "closer sample of this region (the view at 280 px)" in r["region_note"], r["region_note"]
     assert r["region_after_turn"] is False
+    # Frames at rest over the region upload neither the region's sample nor the view's again.
+    w0, w1 = r["region_work"]
+    assert r["region_still_shown"] and w1 == w0, r["region_work"]
     print(f"closer sample: zoom to its image drawn {r['zoom_to_region_ms']} ms (96 px of the view at {full} px, blobs 48×44×40, "
           "headless Chromium; 300 ms of it the rest the page waits for)")
 

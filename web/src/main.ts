@@ -2,7 +2,7 @@
 // map, stats, URL state. A TF edit re-renders from the MM-PRI already on the GPU (no request).
 import { datasets, manifest, presets as fetchPresets, requestView, viewJob, ONDEMAND_BASE, diameterOf, storedView, type Dataset, type Manifest, type ViewEntry, type ViewJob } from "./api/store";
 import { ViewCache } from "./cache/cache";
-import { createContext } from "./gl/context";
+import { createContext, upload, type Tex } from "./gl/context";
 import { clientTableSize, MM_MODES, MmRenderer, type MmMode } from "./renderers/mm";
 import { SplineRenderer, SPLINE_MODES, type SplineMode } from "./renderers/splines";
 import { antipodeMm, antipodeSplines, tiledStack, type Splines } from "./api/splines";
@@ -340,7 +340,13 @@ async function start() {
   // higher resolution (the store's image size, `full_px` for the whole view) and draws it over
   // the magnified sample; off the sample, or in another view, the sample alone shows again.
   const detail = new ImageTarget(gl);
-  interface Region { id: number; of: number; window: [number, number, number]; mm?: Float32Array; n?: number; splines?: Splines }
+  /** `onGpu`: the splines on the GPU in the region's renderer. */
+  interface Region { id: number; of: number; window: [number, number, number]; mm?: Float32Array; n?: number; splines?: Splines; onGpu?: Splines }
+  /** The region's spline renderer, and the TF generation (tfGen) its tables are of. */
+  const eaDetail = new SplineRenderer(gl, state.layout);
+  let detailTfGen = -1;
+  /** The region's MM-PRI texture (MmRenderer draws it in place of the sample's), and the array it holds. */
+  let regionMm: { of: Float32Array; tex: Tex } | undefined;
   /** The region's sample held (or on its way), and whether `detail` holds its image of this frame. */
   let region: Region | null = null;
   let detailOn = false;
@@ -1024,14 +1030,28 @@ async function start() {
     }
     const target = detail.target(imgPx);
     if (isSpline(state.mode)) {
-      ea.setView(region.splines!, region.mm, diameter, { levels });
-      splinesOf = -1;
-      ea.draw(state.mode as SplineMode, target);
+      // A renderer of its own: the region's splines and its tables stay on the GPU beside the
+      // sample's (uploaded once per reply, built once per TF), not made again on every frame.
+      if (region.onGpu !== region.splines) {
+        eaDetail.setView(region.splines!, region.mm, diameter, { levels });
+        region.onGpu = region.splines;
+      }
+      if (detailTfGen !== tfGen) {
+        eaDetail.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
+        detailTfGen = tfGen;
+      }
+      eaDetail.depth = depthOf(state);
+      eaDetail.lmipThreshold = state.thr;
+      eaDetail.draw(state.mode as SplineMode, target);
     } else {
-      const e = cache.get(shown)!;
-      renderer.setMm(region.mm, region.n!);
-      renderer.draw(state.mode as MmMode, tf.tie, target);
-      renderer.setMm(e.mm, e.n);
+      if (regionMm?.of !== region.mm) regionMm = { of: region.mm, tex: upload(gl, "rg32f", region.n!, region.n!, region.mm, regionMm?.tex) };
+      const sampleMm = renderer.mm;
+      renderer.mm = regionMm.tex;
+      try {
+        renderer.draw(state.mode as MmMode, tf.tie, target);
+      } finally {
+        renderer.mm = sampleMm;
+      }
     }
     detailOn = true;
   };
@@ -1506,7 +1526,7 @@ async function start() {
       return out;
     },
     /** What the renderers have uploaded and built so far (a frame that repeats a camera and TF redoes none). */
-    rendererWork: () => ({ sample: { ...ea.work }, ortho3: { ...o3Sr.work }, mmUploads: renderer.uploads }),
+    rendererWork: () => ({ sample: { ...ea.work }, ortho3: { ...o3Sr.work }, region: { ...eaDetail.work }, mmUploads: renderer.uploads }),
     /** The drag frames' time goal (ms; 0 forces the smallest scale), for tests. */
     setDragBudget: (ms: number) => {
       DRAG.budgetMs = ms;

@@ -571,6 +571,11 @@ async function onDemand() {
   r.region_note = await page.evaluate(() => document.getElementById("zoomnote").textContent);
   r.region_hash = await page.evaluate(() => location.hash);
   writeFileSync(join(out, "ondemand_region.bin"), Buffer.from(await page.evaluate(() => window.__pixelray.regionPixels())));
+  // Frames at rest with the region drawn upload neither its sample nor the view's again.
+  const work0 = await page.evaluate(() => window.__pixelray.rendererWork());
+  await page.evaluate(() => window.__pixelray.timeFrame(3));
+  r.region_work = [work0, await page.evaluate(() => window.__pixelray.rendererWork())];
+  r.region_still_shown = await page.evaluate(() => window.__pixelray.region().shown);
   await page.screenshot({ path: join(out, "ondemand_region.png") });
   // Off the sample (a small turn), the region's sample is not drawn.
   await page.evaluate(() => window.__pixelray.rotate(0.01, 0));
