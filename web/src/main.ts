@@ -409,9 +409,18 @@ async function start() {
   /** One band of the first slab job (about SLAB_STEP_MS of GPU work, waited for), then the next
    * task; a finished set is kept and the camera drawn again with it. */
   const SLAB_STEP_MS = 30;
+  /** When the pointer last moved while dragging the view or a TF point (performance.now()). */
+  let lastDragMove = -Infinity;
   const runSlabs = () => {
     const j = slabJobs[0];
     if (!j) return;
+    // While a drag moves, its frames come first (a band held each next input back by up to its
+    // length): the bands go on once the pointer has rested as long as a refinement waits.
+    const since = performance.now() - lastDragMove;
+    if (since < DRAG.restMs) {
+      setTimeout(runSlabs, DRAG.restMs - since);
+      return;
+    }
     const e = cache.get(j.id);
     /** A texture no kept set holds. */
     const loose = (t: WebGLTexture) => ![...lsiSets.values()].some((x) => x.set.tex === t) && ![...mmSets.values()].some((x) => x.tex === t);
@@ -565,8 +574,8 @@ async function start() {
           o3Sr.setTf(tfTable(eff, clientTableSize(eff)), eff.tie, eff.density_scale, undefined, eff.points);
           o3TfGen = tfGen;
         }
-        o3.drawSpline(o3Sr, state.mode as SplineMode, cam, "view", step, target);
-      } else o3.drawMm(renderer, state.mode as MmMode, tf.tie, cam, "view", step, target);
+        o3.drawSpline(o3Sr, state.mode as SplineMode, cam, "view", step, target, target.width < imgPx);
+      } else o3.drawMm(renderer, state.mode as MmMode, tf.tie, cam, "view", step, target, target.width < imgPx);
       return "ortho3_view";
     }
     imageTarget();
@@ -615,7 +624,9 @@ async function start() {
   let pendingSince: number | undefined;
   const latency: { method: string; scale: number; ms: number }[] = [];
   const noteInput = (e: PointerEvent) => {
-    if (e.buttons) pendingSince ??= e.timeStamp;
+    if (!e.buttons) return;
+    pendingSince ??= e.timeStamp;
+    lastDragMove = performance.now();
   };
   // (Captured before the editor's own handler, which redraws at once.)
   $("tf").addEventListener("pointermove", noteInput, { capture: true });
@@ -672,6 +683,7 @@ async function start() {
         lastScale = 1;
         refined++;
         paintOverlay();
+        if (method === "sample") prepareWarp();
       }
     };
     setTimeout(band, 0);
@@ -719,8 +731,24 @@ async function start() {
     document.body.dataset.method = method;
     updateStats();
     if (method === "lsi") setTimeout(precompute, 0);
-    if (method === "sample" && lastScale === 1) askRegion();
+    if (method === "sample" && lastScale === 1) {
+      askRegion();
+      prepareWarp();
+    }
     zoomNote();
+  };
+  /** At rest on a sample, its slab images for this mode and TF (layered slab images for
+   * emission–absorption, MM slabs for the MM modes) are made ahead, in bands between input, so that
+   * a drag away from it warps them from its first frame instead of slicing the orthogonal LS-PRIs
+   * while they are made. */
+  let warpTimer: ReturnType<typeof setTimeout> | undefined;
+  const prepareWarp = () => {
+    clearTimeout(warpTimer);
+    warpTimer = setTimeout(() => {
+      if (shown < 0 || angleTo(shown) >= ON_SAMPLE_DEG || !cache.get(shown)?.splines) return;
+      if (state.mode === "emission_absorption") lsiOf(shown);
+      else if (!isSpline(state.mode)) mmSlabsOf(shown);
+    }, DRAG.restMs);
   };
   /** After a TF edit, the other cached samples' slab images, nearest first, one per idle turn. */
   const precompute = () => {

@@ -107,19 +107,20 @@ export class Ortho3Renderer {
     return unit + 2;
   }
   /** A spline mode through `sr`'s hooks and tables (its TF, depth function and pre-integration
-   * length set; see `segment`). */
-  drawSpline(sr: SplineRenderer, mode: SplineMode, cam: Camera, slicing: Slicing, stepVox: number, target: { width: number; height: number }): void {
-    const defs = (slicing === "axis" ? "#define SLICE_AXIS\n" : "") + (PEAK_MODES.includes(mode) ? "#define PEAKS\n" : "");
-    sr.drawWith(mode, `ortho3_${slicing}`, defs, mainSrc, target, (p, unit) => this.setup(p, unit, cam, slicing, stepVox));
+   * length set; see `segment`). `preview`: a reduced frame's, from the nearest ray's spline
+   * instead of the four around each sample (not ortho3.rs; refined whole at rest). */
+  drawSpline(sr: SplineRenderer, mode: SplineMode, cam: Camera, slicing: Slicing, stepVox: number, target: { width: number; height: number }, preview = false): void {
+    const defs = (slicing === "axis" ? "#define SLICE_AXIS\n" : "") + (PEAK_MODES.includes(mode) ? "#define PEAKS\n" : "") + (preview ? "#define NEAREST_RAY\n" : "");
+    sr.drawWith(mode, `ortho3_${slicing}${preview ? "_preview" : ""}`, defs, mainSrc, target, (p, unit) => this.setup(p, unit, cam, slicing, stepVox));
   }
-  /** An MM mode with `mm`'s range-max tables. */
-  drawMm(mm: MmRenderer, mode: MmMode, tie: "smaller" | "larger", cam: Camera, slicing: Slicing, stepVox: number, target: { width: number; height: number }): void {
+  /** An MM mode with `mm`'s range-max tables (`preview` as in drawSpline). */
+  drawMm(mm: MmRenderer, mode: MmMode, tie: "smaller" | "larger", cam: Camera, slicing: Slicing, stepVox: number, target: { width: number; height: number }, preview = false): void {
     const gl = this.gl;
-    const key = `${mode}:${slicing}`;
+    const key = `${mode}:${slicing}${preview ? ":preview" : ""}`;
     let p = this.progs.get(key);
     if (!p) {
       const snippet = { mip: mipSrc, mop: mopSrc, minip: minipSrc }[mode];
-      const defs = `#define MM_MODE\n#define PEAKS\n${slicing === "axis" ? "#define SLICE_AXIS\n" : ""}`;
+      const defs = `#define MM_MODE\n#define PEAKS\n${slicing === "axis" ? "#define SLICE_AXIS\n" : ""}${preview ? "#define NEAREST_RAY\n" : ""}`;
       p = program(gl, fullVert, `#version 300 es\n${defs}${rangeMax}\n${snippet}\n${mainSrc}`);
       this.progs.set(key, p);
     }

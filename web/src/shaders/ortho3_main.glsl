@@ -50,6 +50,11 @@ float value_at(vec3 p) {
   ivec2 n = textureSize(u_index, 0);
   float qu = clamp(p[u_ua] / u_sp[u_ua], 0.0, float(n.x - 1));
   float qv = clamp(p[u_va] / u_sp[u_va], 0.0, float(n.y - 1));
+#ifdef NEAREST_RAY
+  // A reduced frame's preview (not ortho3.rs): the nearest ray's spline alone, a quarter of the
+  // lookups; its pixels are several rays apart, and the frame is drawn again whole at rest.
+  return spline_at(int(floor(qu + 0.5)), int(floor(qv + 0.5)), p[u_axis]);
+#endif
   int c0 = min(int(floor(qu)), max(n.x - 2, 0));
   int r0 = min(int(floor(qv)), max(n.y - 2, 0));
   int c1 = min(c0 + 1, n.x - 1);
