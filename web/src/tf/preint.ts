@@ -33,13 +33,11 @@ export class OpacityRanges {
     this.open = new Uint32Array(this.n + 1);
     for (let i = 0; i < this.n; i++) this.open[i + 1] = this.open[i] + (table[i * 4 + 3] > 0 ? 1 : 0);
   }
+  private readonly at = new Float64Array(4);
+  /** The table's opacity sampled at `s` (as the query samples a range's ends). */
   private end(s: number): number {
-    const f = Math.fround;
-    const x = f(Math.min(Math.max(s, 0), 1) * f(this.n - 1));
-    const i = Math.min(Math.floor(x), this.n - 2);
-    const w = f(x - i);
-    const t = this.table;
-    return f(t[i * 4 + 3] + f(f(t[(i + 1) * 4 + 3] - t[i * 4 + 3]) * w));
+    sample(this.table, s, this.at);
+    return this.at[3];
   }
   /** Entries lo ..= hi strictly inside [s1, s2] (as the query takes them). */
   private inner(s1: number, s2: number): [number, number] {
