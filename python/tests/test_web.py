@@ -216,6 +216,11 @@ def test_a_spline_mode_shows_the_view_s_mm_pri_then_its_base_layer_then_its_spli
     assert 0 <= p["first"] <= p["own"] < p["full"]
     assert p["coarse_frames"] >= 1
     assert 0 < p["own_bytes"] < 0.9 * p["full_bytes"], p
+    # The view goes alone: the neighbours' prefetches (and the orthogonal LS-PRIs) are asked for
+    # once its whole splines are in, so as not to share its link.
+    others = [r for r in p["requests"] if r["view"] != p["view"]]
+    assert p["requests"][0]["view"] == p["view"] and len(others) >= 2, p["requests"]
+    assert all(r["at"] >= p["full"] for r in others), (p["full"], p["requests"])
 
 
 def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):

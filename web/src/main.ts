@@ -86,9 +86,23 @@ async function start() {
   let eaTfDirty = true;
   let splinesOf = -1;
   const stats: Stats = { bytes: 0, requests: 0, frameMs: 0, marks: { script: performance.now() } };
-  // Start the worker (and its decoder) while the API answers.
+  // The first frame's program compiles in the GPU process while the page fetches (a spline mode
+  // first shows the view's MIP; its own program starts once that is drawn).
+  renderer.warm(isSpline(state.mode) || !MODES.includes(state.mode) ? "mip" : state.mode as MmMode);
+  gl.flush();
+  // Start the worker (and its decoder) while the API answers; the manifest of the dataset the
+  // address names comes beside the list of datasets.
   const worker = wireWorker(spawnFetchWorker());
+  /** Each request to the worker (view −1: the orthogonal LS-PRIs) and when it was posted (tests). */
+  const requestLog: { view: number; splines: boolean; at: number }[] = [];
+  const post = (req: FetchRequest) => {
+    requestLog.push({ view: req.viewId, splines: req.splines, at: performance.now() });
+    worker.postMessage(req);
+  };
   const presetsP = fetchPresets();
+  const asked = state.dataset;
+  const named = asked ? manifest(asked) : undefined;
+  named?.catch(() => {}); // not a dataset of this server: the list says so below
   const all: Dataset[] = await datasets();
   if (all.length === 0) throw new Error("The server holds no datasets.");
   const ds = all.find((d) => d.name === state.dataset) ?? all[0];
@@ -96,8 +110,36 @@ async function start() {
     showError(`This server has no dataset named "${state.dataset}"; it holds ${all.map((d) => d.name).join(", ")}. Showing ${ds.name}.`);
   state.dataset = ds.name;
   stats.marks.datasets = performance.now();
-  const [m, presetJson]: [Manifest, Record<string, unknown>] = await Promise.all([manifest(ds.name), presetsP]);
+  const [m, presetJson]: [Manifest, Record<string, unknown>] = await Promise.all([named && ds.name === asked ? named : manifest(ds.name), presetsP]);
   stats.marks.manifest = performance.now();
+  // Views, cache, worker.
+  // Views by id: the store's geodesic samples, then its on-demand ones (level −1).
+  type View = { id: number; direction: V3; level: number; up: V3 };
+  const views = new Map<number, View>();
+  const addView = (v: ViewEntry): View => {
+    const e: View = { id: v.id, direction: v.direction as V3, level: v.level, up: v.up as V3 };
+    views.set(v.id, e);
+    return e;
+  };
+  for (const v of m.views) addView(v);
+  // Only finished views can be fetched (a store still building has the first ones, coarse to fine).
+  const avail: View[] = m.views.slice(0, ds.views).map((v) => views.get(v.id)!);
+  // Closer samples of regions (a `window`) are not views of the whole volume: only the zoom reads them.
+  for (const v of m.ondemand?.views ?? []) if (!v.window) avail.push(addView(v));
+  if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
+  const levels = 1 << m.quantisation.scalar_bits;
+  const diameter = diameterOf(m);
+  /** A cached view; `coarse`: its splines are the base layer alone (store format 4), the whole come later. */
+  const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines; coarse?: boolean }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, views);
+  let seq = 0;
+  // The first view is asked for now: the worker fetches it while the page builds its controls.
+  cache.visible = nearest(state.dir, avail).id;
+  cache.want(cache.visible);
+  for (const id of cache.next(state.dir)) {
+    stats.marks.first_request = performance.now();
+    stats.requests++;
+    post(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) }) satisfies FetchRequest);
+  }
   const presets = new Map(Object.entries(presetJson).map(([k, v]) => [k, parseTf(v, `preset ${k}`)]));
 
   // Controls.
@@ -193,26 +235,6 @@ async function start() {
     tfGen++;
   };
 
-  // Views, cache, worker.
-  // Views by id: the store's geodesic samples, then its on-demand ones (level −1).
-  type View = { id: number; direction: V3; level: number; up: V3 };
-  const views = new Map<number, View>();
-  const addView = (v: ViewEntry): View => {
-    const e: View = { id: v.id, direction: v.direction as V3, level: v.level, up: v.up as V3 };
-    views.set(v.id, e);
-    return e;
-  };
-  for (const v of m.views) addView(v);
-  // Only finished views can be fetched (a store still building has the first ones, coarse to fine).
-  const avail: View[] = m.views.slice(0, ds.views).map((v) => views.get(v.id)!);
-  // Closer samples of regions (a `window`) are not views of the whole volume: only the zoom reads them.
-  for (const v of m.ondemand?.views ?? []) if (!v.window) avail.push(addView(v));
-  if (avail.length === 0) throw new Error(`Dataset ${ds.name} has no finished view samples yet.`);
-  const levels = 1 << m.quantisation.scalar_bits;
-  const diameter = diameterOf(m);
-  /** A cached view; `coarse`: its splines are the base layer alone (store format 4), the whole come later. */
-  const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines; coarse?: boolean }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, views);
-  let seq = 0;
   /** Failed fetches of each view so far (the backoff of its next try). */
   const retries = new Map<number, number>();
   let shown = -1;
@@ -790,10 +812,10 @@ async function start() {
     }
     if (firstImageMs < 0) {
       firstImageMs = performance.now();
-      // The orthogonal LS-PRIs, for views no cached sample is near enough to warp to.
-      if (m.build.ortho3) {
-        stats.requests++;
-        worker.postMessage(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: -1, splines: false, ortho3: true }) satisfies FetchRequest);
+      firstImageBytes = stats.bytes;
+      if (isSpline(state.mode)) {
+        ea.warm(state.mode as SplineMode);
+        gl.flush();
       }
     }
     // Prefetch tier: the nearest other samples, coarse levels first (cache README).
@@ -804,6 +826,7 @@ async function start() {
   const refetching = new Set<number>();
   const fetched = new Set<number>();
   let firstImageMs = -1;
+  let firstImageBytes = 0;
   let firstModeImageMs = -1;
   let modeDrawn = false;
   let firstModeImageBytes = 0;
@@ -823,7 +846,7 @@ async function start() {
     refetching.add(id);
     $("loading").textContent = `loading the splines of view ${id}…`;
     stats.requests++;
-    worker.postMessage(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: true }) satisfies FetchRequest);
+    post(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: true }) satisfies FetchRequest);
   };
   /** A view obtained (from the worker, or derived here): cached, shown if it is the one wanted. */
   const deliver = (id: number, data: { mm: Float32Array; n: number; splines?: Splines; coarse?: boolean }) => {
@@ -853,12 +876,16 @@ async function start() {
                   splines: held.splines && antipodeSplines({ ...held.splines, knots: held.splines.knots.slice() }, diameter) });
     return true;
   };
+  let o3Asked = false;
   const pump = () => {
+    // The view wanted goes alone while its data arrives (its splines too, after its MM-PRI, in a
+    // spline mode): the prefetches and the orthogonal LS-PRIs wait, so as not to share its link.
+    const arriving = refetching.has(wanted);
     // A view derived here frees its slot at once (no reply will come to pump again): go on
     // until every started view went to the worker.
     for (let again = true; again; ) {
       again = false;
-      for (const id of cache.next(dir)) {
+      for (const id of cache.next(dir, arriving)) {
         if (deriveHeld(id, isSpline(state.mode))) {
           again = true;
           continue;
@@ -866,8 +893,15 @@ async function start() {
         stats.marks.first_request ??= performance.now();
         const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) });
         stats.requests++;
-        worker.postMessage(req);
+        post(req);
       }
+    }
+    // The orthogonal LS-PRIs, for views no cached sample is near enough to warp to: once the
+    // first view is in.
+    if (m.build.ortho3 && !o3Asked && firstImageMs >= 0 && cache.idleFor(arriving)) {
+      o3Asked = true;
+      stats.requests++;
+      post(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: -1, splines: false, ortho3: true }) satisfies FetchRequest);
     }
   };
   worker.onmessage = (e: MessageEvent<FetchReply>) => {
@@ -879,6 +913,7 @@ async function start() {
     }
     if (!r.ok) {
       cache.failed(r.viewId, r.error);
+      refetching.delete(r.viewId);
       const transient = isTransient(r.error);
       showError(transient ? `${r.error} Trying again…` : r.error, transient);
       if (transient) {
@@ -900,6 +935,7 @@ async function start() {
       // a spline mode a MIP while the splines arrive (they are on their way: not asked again).
       // Then the base layer of its splines: a coarse image of the spline modes.
       const e = cache.get(r.viewId);
+      stats.marks[`first_${r.stage}`] ??= performance.now();
       if (r.stage === "mm" ? !e : !e?.splines || e.coarse) {
         stats.bytes += r.bytes - (earlyBytes.get(r.viewId) ?? 0);
         earlyBytes.set(r.viewId, r.bytes);
@@ -1032,7 +1068,7 @@ async function start() {
   const fetchRegion = () => {
     if (!region) return;
     stats.requests++;
-    worker.postMessage(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: region.id, splines: isSpline(state.mode) }) satisfies FetchRequest);
+    post(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: region.id, splines: isSpline(state.mode) }) satisfies FetchRequest);
   };
   /** The region's sample arrived from the worker (its whole reply; the early stages are not drawn). */
   const regionReply = (r: FetchReply) => {
@@ -1447,6 +1483,9 @@ async function start() {
     idle: () => refetching.size === 0 && ![...cache.entries.values()].some((e) => e.state === "queued" || e.state === "fetching"),
     fetchedViews: () => [...fetched],
     firstImageMs: () => firstImageMs,
+    /** The store data fetched when the first image was drawn. */
+    firstImageBytes: () => firstImageBytes,
+    requestLog: () => requestLog,
     /** When the first image of the page's mode was drawn (in a spline mode, with its splines). */
     firstModeImageMs: () => firstModeImageMs,
     earlyViews: () => [...earlyBytes.keys()],

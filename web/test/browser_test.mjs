@@ -245,7 +245,7 @@ try {
                                                          full_bytes: window.__pixelray.fullModeImageBytes(), coarse_frames: window.__pixelray.coarseFrames(),
                                                          coarse_now: window.__pixelray.coarseShown(),
                                                          early: window.__pixelray.earlyViews(), view: window.__pixelray.shownView(),
-                                                         shown: window.__pixelray.splinesShown() }));
+                                                         shown: window.__pixelray.splinesShown(), requests: window.__pixelray.requestLog() }));
   await prog.close();
 
   // A corrupt store: the page shows a readable message, not a blank canvas.

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { antipodeMm, antipodeSplines, decodeKnots, KnotStream, mergeLayers, splinesFrom, tileOrder } from "./splines";
+import { antipodeMm, antipodeSplines, decodeKnots, KnotStream, medianSegmentLength, mergeLayers, select, splinesFrom, tileOrder } from "./splines";
 
 describe("knot decoding (mirror of the core's decode: t delta codes × quantum, s codes × scale in f32)", () => {
   it("gives every knot's f32 depth and scalar, pixels in storage order", () => {
@@ -136,5 +136,43 @@ describe("a view's two layers (mirror of pri::layers::merge_layers)", () => {
     expect(Array.from(merged.index)).toEqual(Array.from(all.index));
     expect(Array.from(merged.knots)).toEqual(Array.from(all.knots));
     expect(() => mergeLayers(order, layer(1), { ...layer(0), n: 3 })).toThrow(/corrupt/);
+  });
+  it("selects the k-th smallest as a sort does, with runs of equal values", () => {
+    let seed = 7;
+    const rnd = () => ((seed = (seed * 1103515245 + 12345) >>> 0) / 2 ** 32);
+    for (let trial = 0; trial < 300; trial++) {
+      const n = 1 + Math.floor(rnd() * 400);
+      const levels = trial % 3 === 0 ? 3 : trial % 3 === 1 ? 40 : 1e6;
+      const a = Float32Array.from({ length: n }, () => Math.floor(rnd() * levels) / 7);
+      if (trial % 5 === 0) a.sort(); // sorted input
+      const sorted = a.slice().sort();
+      const k = Math.floor(rnd() * n);
+      expect(select(a.slice(), k)).toBe(sorted[k]);
+      expect(select(a.slice(), n >> 1)).toBe(sorted[n >> 1]);
+    }
+  });
+  it("takes the median segment length as the core does: ⌊len/2⌋ of the sorted non-zero lengths of every 7th pixel", () => {
+    // 10 × 10 pixels, pixel p with (p % 5) knots at depths 0, 1·f, 3·f, … (zero-length segments too).
+    const n = 10;
+    const index = new Uint32Array(n * n * 2);
+    const knots: number[] = [];
+    const want: number[] = [];
+    for (let p = 0; p < n * n; p++) {
+      const c = p % 5;
+      index[2 * p] = knots.length / 2;
+      index[2 * p + 1] = c;
+      let t = 0;
+      for (let j = 0; j < c; j++) {
+        const step = j === 2 ? 0 : ((p * 13 + j * 7) % 11) / 4;
+        t += j === 0 ? 0 : step;
+        knots.push(t, 0.5);
+        if (j > 0 && p % 7 === 0 && Math.fround(step) > 0) want.push(Math.fround(step));
+      }
+    }
+    const s = { n, knots: Float32Array.from(knots), index };
+    want.sort((a, b) => a - b);
+    expect(want.length).toBeGreaterThan(5);
+    expect(medianSegmentLength(s, 100)).toBe(want[Math.floor(want.length / 2)]);
+    expect(medianSegmentLength({ n, knots: new Float32Array(0), index: new Uint32Array(n * n * 2) }, 100)).toBe(100 / 512);
   });
 });

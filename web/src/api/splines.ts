@@ -205,20 +205,51 @@ export function splinesFrom(n: number, tile: number, counts: ArrayLike<number>, 
   return { n, knots, index };
 }
 
-/** The median non-zero segment length over every 7th pixel (mirror of render::median_segment_length). */
+/** The median non-zero segment length over every 7th pixel (mirror of render::median_segment_length):
+ * the element at ⌊len/2⌋ of the sorted lengths, found by selection (a view has ~10⁶ of them, and
+ * sorting them took most of a new view's time on the page's thread). */
 export function medianSegmentLength(s: Splines, diameter: number): number {
-  const l: number[] = [];
+  let len = 0;
+  for (let p = 0; p < s.n * s.n; p += 7) len += Math.max(0, s.index[2 * p + 1] - 1);
+  const l = new Float32Array(len);
+  let k = 0;
   for (let p = 0; p < s.n * s.n; p += 7) {
     const o = s.index[2 * p];
     const c = s.index[2 * p + 1];
     for (let j = 1; j < c; j++) {
       const d = Math.fround(s.knots[2 * (o + j)] - s.knots[2 * (o + j - 1)]);
-      if (d > 0) l.push(d);
+      if (d > 0) l[k++] = d;
     }
   }
-  if (l.length === 0) return diameter / 512;
-  l.sort((a, b) => a - b);
-  return l[Math.floor(l.length / 2)];
+  if (k === 0) return diameter / 512;
+  return select(l.subarray(0, k), k >> 1);
+}
+
+/** The k-th smallest of `a` (reordering it): quickselect with a median-of-three pivot and a
+ * three-way partition, so runs of equal values (quantised depths) take one pass. */
+export function select(a: Float32Array, k: number): number {
+  let lo = 0;
+  let hi = a.length - 1;
+  while (lo < hi) {
+    const x = a[lo], y = a[(lo + hi) >> 1], z = a[hi];
+    const pivot = x < y ? (y < z ? y : x < z ? z : x) : x < z ? x : y < z ? z : y;
+    let lt = lo, i = lo, gt = hi;
+    while (i <= gt) {
+      const v = a[i];
+      if (v < pivot) {
+        a[i++] = a[lt];
+        a[lt++] = v;
+      } else if (v > pivot) {
+        a[i] = a[gt];
+        a[gt--] = v;
+      } else i++;
+    }
+    // [lo, lt) < pivot = [lt, gt] < (gt, hi]
+    if (k < lt) hi = lt - 1;
+    else if (k > gt) lo = gt + 1;
+    else return pivot;
+  }
+  return a[k];
 }
 
 /** Width of the knot texture: knots fill rows of this many texels. */

@@ -196,23 +196,40 @@ function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () =
   };
   /** Fetch files ahead (store keys such as `/views/000000/ls_t/c/0`); a later read takes them from memory. */
   const prefetch = (keys: string[]) => {
-    for (const k of keys) void file(k as zarr.AbsolutePath);
+    // A read of the key gets the error, if any.
+    for (const k of keys) file(k as zarr.AbsolutePath).catch(() => {});
   };
   return { counter, read, open, prefetch };
 }
+type ViewReader = ReturnType<typeof viewReader>;
 
-/** A view's LS-PRI decoded into the knot + index layout. The knot arrays are read an inner
+/** The files of one view's group, fetched once each and shared by `readMm` and `readSplines`
+ * (the group's manifest is fetched once). The MM-PRI's files are asked for at once, beside the
+ * group's manifest, and with `splines` the metadata of the LS-PRI's base layer and its counts
+ * too: small files whose round trips would otherwise come one after another. The keys are the
+ * ones pixelray writes (one shard per array); a store laid out otherwise reads its files when
+ * they are wanted. */
+export function viewFiles(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void, splines = false): ViewReader {
+  const key = viewPath(storedView(m, id).id);
+  const r = viewReader(storeUrl, onProgress, key);
+  r.prefetch([`/${key}/mm/zarr.json`, `/${key}/mm/c/0/0/0`]);
+  if (splines) r.prefetch([...["counts", "t", "s"].map((a) => `/${key}/ls_${a}/zarr.json`), `/${key}/ls_counts/c/0/0`]);
+  return r;
+}
+
+/** A view's LS-PRI decoded into the knot + index layout (`bytes`: what `files` fetched in all). The knot arrays are read an inner
  * chunk at a time, each chunk's knots decoded as soon as it is decompressed (the frames
  * decompress on the zstd pool meanwhile). A format-4 store holds it in two layers
  * (docs/store-format.md, "Layers"): the base layer (`ls_*`) is read first and handed to
  * `onBase` (a coarse LS-PRI a page can draw at once), then the refinement (`ls_refine_*`),
  * and the splines are the two merged. */
 export async function readSplines(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void,
-                                  onBase?: (base: import("./splines").Splines, bytes: number) => void): Promise<{ splines: import("./splines").Splines; bytes: number }> {
+                                  onBase?: (base: import("./splines").Splines, bytes: number) => void,
+                                  files: ViewReader = viewFiles(storeUrl, m, id, onProgress, true)): Promise<{ splines: import("./splines").Splines; bytes: number }> {
   const { KnotStream, tileOrder, antipodeSplines, mergeLayers } = await import("./splines");
   const stored = storedView(m, id);
   const key = viewPath(stored.id);
-  const { counter, read, open, prefetch } = viewReader(storeUrl, onProgress, key);
+  const { counter, read, open, prefetch } = files;
   const q = m.quantisation as unknown as { t_quantum: number; scalar_scale: number };
   let order: Uint32Array | undefined;
   /** One layer's splines; `fetched` runs once its knot arrays' files are all in (their first chunks decoded). */
@@ -251,10 +268,11 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number, onP
 }
 
 /** A view's MM-PRI decoded to (min, max) float pairs, row-major, row 0 at the top; a ray that
- * misses becomes (1, 0) so min > max. */
-export async function readMm(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void): Promise<{ mm: Float32Array; n: number; bytes: number }> {
+ * misses becomes (1, 0) so min > max. `bytes`: what `files` fetched by then. */
+export async function readMm(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void,
+                             files: ViewReader = viewFiles(storeUrl, m, id, onProgress)): Promise<{ mm: Float32Array; n: number; bytes: number }> {
   const stored = storedView(m, id);
-  const { counter, read } = viewReader(storeUrl, onProgress, viewPath(stored.id));
+  const { counter, read } = files;
   const { arr, chunk } = await read(`${viewPath(stored.id)}/mm`);
   const bytes = counter.bytes;
   const codes = chunk.data as Uint8Array | Uint16Array;

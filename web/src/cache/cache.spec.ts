@@ -9,14 +9,33 @@ const dirs = new Map<number, { direction: number[]; level: number }>([
 ]);
 
 describe("view cache", () => {
-  it("fetches the visible view first, then coarse levels, then by angle, within the in-flight limit", () => {
+  it("fetches the visible view alone, then coarse levels, then by angle, within the in-flight limit", () => {
     const c = new ViewCache<number>({ cpuBudgetBytes: 1e9, maxInFlight: 2 }, dirs);
     for (const id of [3, 2, 1, 0]) c.want(id);
     c.visible = 2;
-    expect(c.next([1, 0, 0])).toEqual([2, 0]);
-    expect(c.next([1, 0, 0])).toEqual([]); // two in flight
+    expect(c.next([1, 0, 0])).toEqual([2]);
+    expect(c.next([1, 0, 0])).toEqual([]); // the visible view is in flight: nothing else starts
+    expect(c.idleFor()).toBe(false);
     c.done(2, 20, 100);
+    // Its data still arriving (splines after the MM-PRI): still nothing else.
+    expect(c.next([1, 0, 0], true)).toEqual([]);
+    expect(c.idleFor(true)).toBe(false);
+    expect(c.idleFor()).toBe(true);
+    expect(c.next([1, 0, 0])).toEqual([0, 1]);
+    expect(c.next([1, 0, 0])).toEqual([]); // two in flight
+    c.done(0, 0, 100);
+    expect(c.next([1, 0, 0])).toEqual([3]);
+  });
+  it("starts a newly visible view at once, beyond the in-flight limit", () => {
+    const c = new ViewCache<number>({ cpuBudgetBytes: 1e9, maxInFlight: 1 }, dirs);
+    c.visible = 0;
+    c.done(0, 0, 100);
+    for (const id of [1, 3]) c.want(id);
     expect(c.next([1, 0, 0])).toEqual([1]);
+    expect(c.next([1, 0, 0])).toEqual([]);
+    c.visible = 3;
+    expect(c.next([-1, 0, 0])).toEqual([3]);
+    expect(c.entries.get(3)!.state).toBe("fetching");
   });
   it("evicts over budget: prefetched before shown, far before near, never the visible view", () => {
     const c = new ViewCache<number>({ cpuBudgetBytes: 250, maxInFlight: 4 }, dirs);

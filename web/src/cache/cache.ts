@@ -44,14 +44,26 @@ export class ViewCache<T> {
     const e = this.entries.get(id);
     if (!e || e.state === "failed") this.entries.set(id, { id, state: "queued", level: this.dirs.get(id)?.level ?? 0, bytes: 0, lastUsed: this.clock++ });
   }
-  /** Queued views to start, given `dir`, within the in-flight limit. */
-  next(dir: number[]): number[] {
-    const inFlight = [...this.entries.values()].filter((e) => e.state === "fetching").length;
-    const free = Math.max(0, this.opts.maxInFlight - inFlight);
-    const queued = [...this.entries.values()].filter((e) => e.state === "queued").map((e) => e.id);
-    const start = this.rank(dir, queued).slice(0, free);
+  /** Queued views to start, given `dir`. The visible view starts at once, even beyond the
+   * in-flight limit, and goes alone: while it is fetched, or `arriving` (the page still awaits
+   * more of its data, e.g. its splines after its MM-PRI), no other view starts, so that it has
+   * the link to itself. Then the others start, within the limit. */
+  next(dir: number[], arriving = false): number[] {
+    const vis = this.entries.get(this.visible);
+    const start: number[] = [];
+    if (vis?.state === "queued") start.push(vis.id);
+    if (!arriving && vis?.state !== "fetching" && start.length === 0) {
+      const inFlight = [...this.entries.values()].filter((e) => e.state === "fetching").length;
+      const queued = [...this.entries.values()].filter((e) => e.state === "queued").map((e) => e.id);
+      start.push(...this.rank(dir, queued).slice(0, Math.max(0, this.opts.maxInFlight - inFlight)));
+    }
     for (const id of start) this.entries.get(id)!.state = "fetching";
     return start;
+  }
+  /** Whether views other than the visible one may be fetched now (see `next`). */
+  idleFor(arriving = false): boolean {
+    const vis = this.entries.get(this.visible);
+    return !arriving && vis?.state !== "fetching" && vis?.state !== "queued";
   }
   done(id: number, data: T, bytes: number): void {
     const e = this.entries.get(id) ?? { id, state: "decoded" as State, level: this.dirs.get(id)?.level ?? 0, bytes: 0, lastUsed: 0 };

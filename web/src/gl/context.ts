@@ -9,20 +9,43 @@ export function createContext(canvas: HTMLCanvasElement | OffscreenCanvas): WebG
   return gl;
 }
 
-export function program(gl: WebGL2RenderingContext, vert: string, frag: string): WebGLProgram {
+/** The shaders of a program whose compile and link were issued and whose status was not asked yet. */
+const unchecked = new WeakMap<WebGLProgram, [WebGLShader, WebGLShader]>();
+
+/** Issue a program's compile and link without asking their status: asking blocks until the GPU
+ * process has compiled it (in SwiftShader, 100 ms and more), time a page can spend fetching
+ * instead. `checked` asks, once, before the program is used. */
+export function startProgram(gl: WebGL2RenderingContext, vert: string, frag: string): WebGLProgram {
   const make = (type: number, src: string) => {
     const s = gl.createShader(type)!;
     gl.shaderSource(s, src);
     gl.compileShader(s);
-    if (!gl.getShaderParameter(s, gl.COMPILE_STATUS)) throw new GlError(`shader does not compile: ${gl.getShaderInfoLog(s)}`);
     return s;
   };
   const p = gl.createProgram()!;
-  gl.attachShader(p, make(gl.VERTEX_SHADER, vert));
-  gl.attachShader(p, make(gl.FRAGMENT_SHADER, frag));
+  const vs = make(gl.VERTEX_SHADER, vert);
+  const fs = make(gl.FRAGMENT_SHADER, frag);
+  gl.attachShader(p, vs);
+  gl.attachShader(p, fs);
   gl.linkProgram(p);
-  if (!gl.getProgramParameter(p, gl.LINK_STATUS)) throw new GlError(`shader program does not link: ${gl.getProgramInfoLog(p)}`);
+  unchecked.set(p, [vs, fs]);
   return p;
+}
+
+/** `p` once its compile and link are known to have worked (asked on the first call only). */
+export function checked(gl: WebGL2RenderingContext, p: WebGLProgram): WebGLProgram {
+  const shaders = unchecked.get(p);
+  if (!shaders) return p;
+  unchecked.delete(p);
+  if (!gl.getProgramParameter(p, gl.LINK_STATUS)) {
+    for (const s of shaders) if (!gl.getShaderParameter(s, gl.COMPILE_STATUS)) throw new GlError(`shader does not compile: ${gl.getShaderInfoLog(s)}`);
+    throw new GlError(`shader program does not link: ${gl.getProgramInfoLog(p)}`);
+  }
+  return p;
+}
+
+export function program(gl: WebGL2RenderingContext, vert: string, frag: string): WebGLProgram {
+  return checked(gl, startProgram(gl, vert, frag));
 }
 
 export interface Tex {

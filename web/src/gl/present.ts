@@ -3,7 +3,7 @@
 // resolution with the zoom and pan (bilinear). While dragging between samples a frame may be
 // drawn smaller still (`target(px)` of another ImageTarget) and stretched into the image.
 import fullVert from "../shaders/fullscreen.vert?raw";
-import { program } from "./context";
+import { checked, startProgram } from "./context";
 
 // Screen uv → image uv: the image point at the screen's centre is u_c, u_zoom screen widths
 // per image width; outside the image, nothing.
@@ -33,7 +33,8 @@ export class ImageTarget {
   fb: WebGLFramebuffer | null = null;
   size = 0;
   constructor(private gl: WebGL2RenderingContext) {
-    if (!progs.has(gl)) progs.set(gl, program(gl, fullVert, frag));
+    // Compiled while the page fetches; checked when first presented.
+    if (!progs.has(gl)) progs.set(gl, startProgram(gl, fullVert, frag));
   }
   /** The image at `px` × `px` pixels, bound: what a renderer takes as its target. */
   target(px: number): { width: number; height: number; fb: WebGLFramebuffer } {
@@ -60,7 +61,7 @@ export class ImageTarget {
    * the top) at its centre, magnified `zoom` times; `over`: only where it lies, over what is there. */
   present(dst: WebGLFramebuffer | null, w: number, h: number, c: [number, number] = [0.5, 0.5], zoom = 1, over = false) {
     const gl = this.gl;
-    const p = progs.get(gl)!;
+    const p = checked(gl, progs.get(gl)!);
     gl.bindFramebuffer(gl.FRAMEBUFFER, dst);
     gl.viewport(0, 0, w, h);
     gl.disable(gl.BLEND);

@@ -7,7 +7,7 @@ import main from "../shaders/mm_main.glsl?raw";
 import mipSrc from "../shaders/mip.frag?raw";
 import mopSrc from "../shaders/mop.frag?raw";
 import minipSrc from "../shaders/minip.frag?raw";
-import { program, Tex, upload, updateR16UIRows } from "../gl/context";
+import { checked, startProgram, Tex, upload, updateR16UIRows } from "../gl/context";
 import { ArgMaxGrid, keysOf } from "../tf/range_max";
 import { tfTable, TransferFunction } from "../tf/model";
 import { MM_MODE_NAMES, registryOrder } from "../registry";
@@ -34,14 +34,15 @@ export class MmRenderer {
   /** MM-PRIs uploaded (tests: a frame does not upload one again). */
   uploads = 0;
   constructor(private gl: WebGL2RenderingContext) {}
-  /** Programs compile on first use (compiling every mode up front delays the first image). */
+  /** Programs compile on first use, or from `warm` on (compiling every mode up front delays the
+   * first image). */
   private prog(m: MmMode): WebGLProgram {
-    let p = this.programs.get(m);
-    if (!p) {
-      p = program(this.gl, vert, `#version 300 es\n${rangeMax}\n${SNIPPETS[m]}\n${main}`);
-      this.programs.set(m, p);
-    }
-    return p;
+    this.warm(m);
+    return checked(this.gl, this.programs.get(m)!);
+  }
+  /** Start compiling `m`'s program now, so that its first frame need not wait for it. */
+  warm(m: MmMode): void {
+    if (!this.programs.has(m)) this.programs.set(m, startProgram(this.gl, vert, `#version 300 es\n${rangeMax}\n${SNIPPETS[m]}\n${main}`));
   }
   setMm(data: Float32Array, n: number): void {
     this.uploads++;

@@ -16,7 +16,7 @@ import dsSimpleSrc from "../shaders/dsmip_simple.frag?raw";
 import dsSrc from "../shaders/dsmip.frag?raw";
 import type { TfPoint } from "../tf/model";
 import { depthPoints, isDecreasing, type DepthFunction, DEPTH_PRESETS } from "../tf/depth";
-import { program, upload, type Format, type Tex } from "../gl/context";
+import { checked, program, startProgram, upload, type Format, type Tex } from "../gl/context";
 import { KNOT_TEX_WIDTH, medianSegmentLength, tiledStack, type Splines } from "../api/splines";
 import { LS_MODE_NAMES, RENDER_DEFAULTS, registryOrder } from "../registry";
 
@@ -61,17 +61,18 @@ export class SplineRenderer {
   /** Views uploaded (setView) and TF tables built (a mode's, per draw that needed them): what a
    * frame should not redo (tests). */
   readonly work = { uploads: 0, builds: 0 };
-  /** Programs compile on first use. */
+  /** Programs compile on first use, or from `warm` on. */
   private prog(mode: SplineMode, slab = false): WebGLProgram {
+    this.warm(mode, slab);
+    return checked(this.gl, this.progs.get(slab ? `${mode}:slab` : mode)!);
+  }
+  /** Start compiling `mode`'s program now, so that its first frame need not wait for it. */
+  warm(mode: SplineMode, slab = false): void {
     const key = slab ? `${mode}:slab` : mode;
-    let p = this.progs.get(key);
-    if (!p) {
-      const defs = (this.layout === "tiled" ? "#define TILED\n" : "") + (slab ? "#define SLAB\n" : "");
-      const header = `#version 300 es\n${defs}precision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n`;
-      p = program(this.gl, vert, `${header}${SNIPPETS[mode]}\n${main}`);
-      this.progs.set(key, p);
-    }
-    return p;
+    if (this.progs.has(key)) return;
+    const defs = (this.layout === "tiled" ? "#define TILED\n" : "") + (slab ? "#define SLAB\n" : "");
+    const header = `#version 300 es\n${defs}precision highp float;\nprecision highp int;\n${rangeMax}\n${tables}\n${walk}\n${depth}\n`;
+    this.progs.set(key, startProgram(this.gl, vert, `${header}${SNIPPETS[mode]}\n${main}`));
   }
   private upload(name: string, format: Format, w: number, h: number, data: ArrayBufferView): Tex {
     const t = upload(this.gl, format, w, h, data, this.tabs.get(name));

@@ -1,6 +1,6 @@
 // Fetch and decode view samples off the main thread. Requests are frozen objects that can be
 // logged and replayed: {seq, storeUrl, manifest, viewId}; replies carry the decoded MM-PRI.
-import { readMm, readOrtho3, readSplines, type Manifest } from "../api/store";
+import { readMm, readOrtho3, readSplines, viewFiles, type Manifest } from "../api/store";
 import { localDecoder, poolSize, useZstd, ZstdPool } from "./zstd";
 import type { Splines } from "../api/splines";
 import type { AxisPri } from "../renderers/ortho3";
@@ -39,11 +39,10 @@ self.onmessage = async (e: MessageEvent<FetchRequest | { bridge: MessagePort }>)
   const r = Object.freeze(e.data);
   await decoderReady;
   const t0 = performance.now();
-  let base = 0;
   let lastFile = t0;
   const progress = (b: number) => {
     lastFile = performance.now();
-    (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, progress: base + b } satisfies FetchReply);
+    (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, progress: b } satisfies FetchReply);
   };
   try {
     if (r.ortho3) {
@@ -52,7 +51,9 @@ self.onmessage = async (e: MessageEvent<FetchRequest | { bridge: MessagePort }>)
       (self as unknown as Worker).postMessage(reply, axes.flatMap((a) => [a.knots.buffer as ArrayBuffer, a.index.buffer as ArrayBuffer]));
       return;
     }
-    const { mm, n, bytes } = await readMm(r.storeUrl, r.manifest, r.viewId, progress);
+    // One reader for the view's files: with splines, their metadata comes beside the MM-PRI.
+    const files = viewFiles(r.storeUrl, r.manifest, r.viewId, progress, r.splines);
+    const { mm, n, bytes } = await readMm(r.storeUrl, r.manifest, r.viewId, progress, files);
     const transfer: ArrayBuffer[] = [mm.buffer as ArrayBuffer];
     let splines: Splines | undefined;
     let total = bytes;
@@ -60,14 +61,13 @@ self.onmessage = async (e: MessageEvent<FetchRequest | { bridge: MessagePort }>)
       // The MM-PRI first: the page draws it while the splines arrive.
       const early = mm.slice();
       (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: true, stage: "mm", mm: early, n, bytes } satisfies FetchReply, [early.buffer as ArrayBuffer]);
-      base = bytes;
       const s = await readSplines(r.storeUrl, r.manifest, r.viewId, progress, (b, got) => {
         const m2 = mm.slice();
-        (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: true, stage: "base", mm: m2, n, bytes: bytes + got, splines: b } satisfies FetchReply,
+        (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: true, stage: "base", mm: m2, n, bytes: got, splines: b } satisfies FetchReply,
           [m2.buffer as ArrayBuffer, b.knots.buffer as ArrayBuffer, b.index.buffer as ArrayBuffer]);
-      });
+      }, files);
       splines = s.splines;
-      total += s.bytes;
+      total = s.bytes;
       transfer.push(splines.knots.buffer as ArrayBuffer, splines.index.buffer as ArrayBuffer);
     }
     const reply: FetchReply = { seq: r.seq, viewId: r.viewId, ok: true, mm, n, bytes: total, splines,
