@@ -1537,14 +1537,15 @@ def write_summary(res, kept=None):
     if res.get("web"):
         w = res["web"]
         L += ["## The browser client (headless Chromium 156, SwiftShader; lidc_chest_ct, 512², level 0)", "",
-              "Time from navigation start to the first image on the canvas (best of 3 fresh page loads, HTTP cache off) and the bytes it needs: "
+              "Time from navigation start to the first image on the canvas (best of 3 first visits: each page load in a browser context of its own, so nothing is cached, "
+              "the workers' fetches included) and the bytes it needs: "
               "the store data the client fetched (its own count: manifests, shard indexes, chunks) and the client itself (page, app and worker scripts, "
               "the zstd decoder); through `pixelray serve --throttle 50,40` (one 50 Mbit/s pipe shared by all connections, 40 ms before each response).", "",
               "The store is a default build (ε " + (f"{w['epsilon']:.4g}" if "epsilon" in w else "0.005") + "); `mip` needs the MM-PRI only, `emission_absorption` "
               "the MM- and LS-PRI of the view. The worker hands a view's MM-PRI over as soon as it is decoded, so a spline mode first shows the view's MIP, "
               "then the LS-PRI's base layer (store format 4), then the whole; "
               "`mode's own`: the first image of emission_absorption itself (from the base layer), `whole`: from the view's whole splines, and the store data the "
-              "page had when it drew each (the neighbours' prefetches start at the first image).", "",
+              "page had when it drew each (the neighbours' prefetches start once the view's whole data is in).", "",
               "| link | mode | first image (ms) | runs (ms) | store data | mode's own (ms) | store data by then | whole (ms) | store data by then | client |",
               "|---|---|---|---|---|---|---|---|---|---|"]
         for key, label, mode in (("loopback", "loopback", "mip"), ("throttled", "50 Mbit/s, 40 ms", "mip"),
@@ -1560,7 +1561,7 @@ def write_summary(res, kept=None):
             L.append(f"| {label} | {mode} | {min(r['first_image_ms'] for r in runs):.0f} | {times} | {runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | "
                      f"{own:.0f} | {by_own / 1e3:.0f} kB | {full:.0f} | {by_full / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
         if w.get("wire"):
-            L += ["", "Each mode through the simulated link (50 Mbit/s, 40 ms), a fresh page load each (best of 2 by the time to the whole image), "
+            L += ["", "Each mode through the simulated link (50 Mbit/s, 40 ms), a first visit each (a browser context of its own; best of 2 by the time to the whole image), "
                   "the default build at 512² and at 1024²: the first image (a spline mode's is the MIP from the MM-PRI), the mode's first image "
                   "(a spline mode's from the LS-PRI's base layer), and its image from the view's whole data, each with the store data fetched by then.", "",
                   "`format 3` is the 512² store written as format 3 (one list per pixel, no base layer), the reference in the same run.", "",

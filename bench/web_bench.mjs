@@ -4,9 +4,7 @@
 // time of every mode in SwiftShader, GPU bytes per view for each texture layout, and a new view's decode in
 // the worker for each store of --decode-stores, and each mode's first images on the simulated link for each
 // store of --wire-stores.
-import { readFileSync, writeFileSync, mkdtempSync } from "node:fs";
-import { join } from "node:path";
-import { tmpdir } from "node:os";
+import { readFileSync, writeFileSync } from "node:fs";
 import { createRequire } from "node:module";
 
 const require = createRequire(new URL("../web/package.json", import.meta.url));
@@ -17,12 +15,26 @@ const REGISTRY = JSON.parse(readFileSync(new URL("../web/src/registry.json", imp
 const MODES = REGISTRY.modes.map((m) => m.name);
 const MM_MODES = REGISTRY.modes.filter((m) => m.reads === "mm").map((m) => m.name);
 
-const ctx = await chromium.launchPersistentContext(mkdtempSync(join(tmpdir(), "pixelray-bench-")), {
+const browser = await chromium.launch({
   executablePath: "/usr/bin/chromium",
   headless: true,
   args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync"],
 });
+const ctx = await browser.newContext();
+/** A page load as a first visit: a context of its own, so nothing is cached, not even what the
+ * page's workers fetched (disabling the page's cache leaves theirs). */
+const firstVisit = async (url, wait, read) => {
+  const c = await browser.newContext();
+  try {
+    const p = await c.newPage();
+    await p.goto(url);
+    await p.waitForFunction(wait, null, { timeout: 300000 });
+    return await p.evaluate(read);
+  } finally {
+    await c.close();
+  }
+};
 const out = {};
 try {
   // The first image of MIP (the MM-PRI alone) and of emission_absorption (the MM- and LS-PRI).
@@ -30,28 +42,14 @@ try {
                                   ["loopback_ea", arg("url"), "emission_absorption"], ["throttled_ea", arg("throttled-url"), "emission_absorption"]]) {
     const runs = [];
     for (let i = 0; i < 3; i++) {
-      const page = await ctx.newPage();
-      // A fresh cache each run: no HTTP cache, nothing prefetched.
-      const cdp = await page.context().newCDPSession(page);
-      await cdp.send("Network.setCacheDisabled", { cacheDisabled: true });
-      await page.goto(new URL(`#mode=${mode}&tf=ct_bone&dir=0.3,-0.9,0.3`, url).href);
-      await page.waitForFunction(() => window.__pixelray && window.__pixelray.firstImageMs() >= 0, null, { timeout: 120000 });
-      const ms = await page.evaluate(() => window.__pixelray.firstImageMs());
-      const dataBytes = await page.evaluate(() => window.__pixelray.stats.bytes);
-      // The first image may be a spline mode's MIP from the MM-PRI sent ahead; then the mode's own.
-      await page.waitForFunction(() => window.__pixelray.firstModeImageMs() >= 0, null, { timeout: 120000 });
-      const modeMs = await page.evaluate(() => window.__pixelray.firstModeImageMs());
-      const modeBytes = await page.evaluate(() => window.__pixelray.firstModeImageBytes());
-      // In a spline mode that first image is from the splines' base layer (store format 4); then the whole.
-      await page.waitForFunction(() => window.__pixelray.fullModeImageMs() >= 0, null, { timeout: 120000 });
-      const fullMs = await page.evaluate(() => window.__pixelray.fullModeImageMs());
-      const fullBytes = await page.evaluate(() => window.__pixelray.fullModeImageBytes());
-      const assets = await page.evaluate(() => performance.getEntriesByType("resource").map((e) => e.name));
-      const marks = await page.evaluate(() => window.__pixelray.stats.marks);
-      runs.push({ first_image_ms: ms, first_mode_image_ms: modeMs, data_bytes_at_first_image: dataBytes, data_bytes_at_mode_image: modeBytes,
-                  full_mode_image_ms: fullMs, data_bytes_at_full_mode_image: fullBytes,
-                  resources: assets, marks });
-      await page.close();
+      // The first image may be a spline mode's MIP from the MM-PRI sent ahead; then the mode's own, in a
+      // spline mode from the splines' base layer (store format 4); then the one from the whole data.
+      runs.push(await firstVisit(new URL(`#mode=${mode}&tf=ct_bone&dir=0.3,-0.9,0.3`, url).href,
+        () => window.__pixelray && window.__pixelray.fullModeImageMs() >= 0,
+        () => ({ first_image_ms: window.__pixelray.firstImageMs(), first_mode_image_ms: window.__pixelray.firstModeImageMs(),
+                 data_bytes_at_first_image: window.__pixelray.firstImageBytes(), data_bytes_at_mode_image: window.__pixelray.firstModeImageBytes(),
+                 full_mode_image_ms: window.__pixelray.fullModeImageMs(), data_bytes_at_full_mode_image: window.__pixelray.fullModeImageBytes(),
+                 resources: performance.getEntriesByType("resource").map((e) => e.name), marks: window.__pixelray.stats.marks })));
     }
     out[key] = runs;
   }
@@ -96,15 +94,11 @@ try {
     for (const mode of MODES) {
       const runs = [];
       for (let i = 0; i < 2; i++) {
-        const p = await ctx.newPage();
-        const cdp = await p.context().newCDPSession(p);
-        await cdp.send("Network.setCacheDisabled", { cacheDisabled: true });
-        await p.goto(new URL(`#dataset=${store}&mode=${mode}&tf=ct_bone&dir=0.3,-0.9,0.3`, arg("throttled-url")).href);
-        await p.waitForFunction(() => window.__pixelray && window.__pixelray.fullModeImageMs() >= 0, null, { timeout: 300000 });
-        runs.push(await p.evaluate(() => ({ first_ms: window.__pixelray.firstImageMs(), mode_ms: window.__pixelray.firstModeImageMs(),
-                                            mode_bytes: window.__pixelray.firstModeImageBytes(), full_ms: window.__pixelray.fullModeImageMs(),
-                                            full_bytes: window.__pixelray.fullModeImageBytes(), image_px: window.__pixelray.imagePx() })));
-        await p.close();
+        runs.push(await firstVisit(new URL(`#dataset=${store}&mode=${mode}&tf=ct_bone&dir=0.3,-0.9,0.3`, arg("throttled-url")).href,
+          () => window.__pixelray && window.__pixelray.fullModeImageMs() >= 0,
+          () => ({ first_ms: window.__pixelray.firstImageMs(), mode_ms: window.__pixelray.firstModeImageMs(),
+                   mode_bytes: window.__pixelray.firstModeImageBytes(), full_ms: window.__pixelray.fullModeImageMs(),
+                   full_bytes: window.__pixelray.fullModeImageBytes(), image_px: window.__pixelray.imagePx() })));
       }
       const best = runs.reduce((a, r) => (r.full_ms < a.full_ms ? r : a));
       out.wire.push({ store, mode, ...best, runs });
@@ -124,7 +118,7 @@ try {
     await p.close();
   }
 } finally {
-  await ctx.close();
+  await browser.close();
 }
 writeFileSync(arg("out"), JSON.stringify(out));
 console.log(JSON.stringify(out));

@@ -73,7 +73,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--epsilon", type=float, default=None,
                    help="LS-PRI error threshold in normalised scalar units, for experts: overrides --quality (its old default was 0.005)")
     b.add_argument("--base-epsilon", type=float, default=None,
-                   help="the epsilon of each view's base layer, the coarse splines a client draws first (default max(4 x epsilon, 0.02))")
+                   help="the epsilon of each view's base layer, the coarse splines a client draws first (default max(4 x epsilon, 0.1))")
     b.add_argument("--sampling", choices=SAMPLINGS, default=BUILD["sampling"], help="knots at uniform steps or at cell faces")
     b.add_argument("--step", type=float, default=BUILD["step_vox"], help=f"uniform step in voxels (default {BUILD['step_vox']})")
     b.add_argument("--simplifier", default=BUILD["simplifier"],

@@ -462,7 +462,7 @@ def test_a_view_holds_its_splines_in_a_base_and_a_refinement_layer(blob_npy, tmp
     s4, s3 = pixelray.open_store(p4), pixelray.open_store(p3)
     assert (s4.version, s3.version) == (4, 3)
     eps, be = s4.build_params["epsilon"], s4.build_params["base_epsilon"]
-    assert be == max(4 * eps, 0.02)
+    assert be == max(4 * eps, 0.1)
     tf = pixelray.TransferFunction.load("ct_bone")
     for vid in (0, 5):
         v4, v3 = s4.view(vid), s3.view(vid)

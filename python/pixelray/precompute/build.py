@@ -65,7 +65,7 @@ def base_epsilon_for(epsilon: float) -> float:
 
 #: The default base layer ε over the store's ε, and its least value (`base_epsilon_for`).
 BASE_EPSILON_FACTOR = 4.0
-BASE_EPSILON_MIN = 0.02
+BASE_EPSILON_MIN = 0.1
 
 
 @dataclass(frozen=True)
