@@ -223,6 +223,16 @@ def test_a_spline_mode_shows_the_view_s_mm_pri_then_its_base_layer_then_its_spli
     assert all(r["at"] >= p["full"] for r in others), (p["full"], p["requests"])
 
 
+def test_prefetches_give_way_to_a_view_the_user_turns_to(browser_run):
+    """While slow prefetches are under way, a turn to a view not held cancels them: the view is
+    shown with its whole splines, no error is shown, and the cancelled views are asked for again."""
+    t = browser_run[0]["e2e"]["turn"]
+    assert t["shown"] == t["target"] and t["error"] is None, t
+    assert t["cancelled"] and t["target"] not in t["cancelled"], t
+    asked = [r["view"] for r in t["after"]]
+    assert asked[0] == t["target"] and set(t["cancelled"]) & set(asked[1:]), t
+
+
 def test_spline_modes_on_the_gpu_equal_the_rust_render(browser_run):
     res, out, store = browser_run
     e = res["e2e"]

@@ -33,7 +33,7 @@ function depthOf(s: UrlState): DepthFunction {
   if (s.depth === "exponential") return p ? { kind: "exponential", density: p[0] } : DEPTH_PRESETS.exponential;
   return p ? { kind: "ramp", near: p[0], far: p[1] } : DEPTH_PRESETS.ramp;
 }
-import type { FetchReply, FetchRequest } from "./worker/fetch.worker";
+import type { CancelRequest, FetchReply, FetchRequest } from "./worker/fetch.worker";
 import { spawnFetchWorker } from "./worker/spawn";
 import { initialHash, onStateFromHost, reloadWith, saveHash, wireWorker } from "./host";
 import { uiContext2d } from "./ui/canvas2d";
@@ -868,15 +868,23 @@ async function start() {
     mmSets.delete(id);
   };
   /** A derived antipode (store format 3) whose stored view is held: made here, no download. */
-  const deriveHeld = (id: number, splines: boolean): boolean => {
+  const partnerHeld = (id: number, splines: boolean) => {
     const src = storedView(m, id);
     const held = src.antipode ? cache.get(src.id) : undefined;
-    if (!held || (splines && (!held.splines || held.coarse))) return false;
+    return held && !(splines && (!held.splines || held.coarse)) ? held : undefined;
+  };
+  const deriveHeld = (id: number, splines: boolean): boolean => {
+    const held = partnerHeld(id, splines);
+    if (!held) return false;
     deliver(id, { mm: antipodeMm(held.mm, held.n), n: held.n,
                   splines: held.splines && antipodeSplines({ ...held.splines, knots: held.splines.knots.slice() }, diameter) });
     return true;
   };
   let o3Asked = false;
+  /** Prefetches under way (view → request seq): given up when the user turns to a view not held. */
+  const prefetches = new Map<number, number>();
+  /** Views whose prefetch was given up (tests). */
+  const cancelled: number[] = [];
   const pump = () => {
     // The view wanted goes alone while its data arrives (its splines too, after its MM-PRI, in a
     // spline mode): the prefetches and the orthogonal LS-PRIs wait, so as not to share its link.
@@ -893,6 +901,7 @@ async function start() {
         stats.marks.first_request ??= performance.now();
         const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) });
         stats.requests++;
+        if (id !== cache.visible) prefetches.set(id, req.seq);
         post(req);
       }
     }
@@ -909,6 +918,14 @@ async function start() {
     if (region && r.viewId === region.id) return regionReply(r);
     if ("progress" in r) {
       if (r.viewId === wanted && $("loading").textContent) $("loading").textContent = `loading view ${r.viewId}… ${(r.progress / 1024).toFixed(0)} kB`;
+      return;
+    }
+    if (!r.ok) prefetches.delete(r.viewId);
+    if (!r.ok && r.cancelled) {
+      // A prefetch given up for a view the user turned to: wanted again later.
+      refetching.delete(r.viewId);
+      cache.requeue(r.viewId);
+      pump();
       return;
     }
     if (!r.ok) {
@@ -955,6 +972,7 @@ async function start() {
       return;
     }
     // A view's bytes (those of its MM-PRI counted when it came ahead).
+    prefetches.delete(r.viewId);
     stats.bytes += r.bytes - (earlyBytes.get(r.viewId) ?? 0);
     if (earlyBytes.has(r.viewId)) earlyBytes.set(r.viewId, 0);
     stats.marks.first_reply ??= performance.now();
@@ -973,6 +991,14 @@ async function start() {
       $("loading").textContent = `loading view ${near.id}…`;
       cache.visible = near.id;
       cache.want(near.id);
+      // It needs the link (unless it is made here from its held antipode): the prefetches under
+      // way give way; they are fetched again later.
+      for (const [id, s] of prefetches) {
+        if (id === near.id || partnerHeld(near.id, isSpline(state.mode))) continue;
+        prefetches.delete(id);
+        cancelled.push(id);
+        worker.postMessage({ cancel: s } satisfies CancelRequest);
+      }
       pump();
     }
     updateStats();
@@ -1486,6 +1512,7 @@ async function start() {
     /** The store data fetched when the first image was drawn. */
     firstImageBytes: () => firstImageBytes,
     requestLog: () => requestLog,
+    cancelledViews: () => cancelled,
     /** When the first image of the page's mode was drawn (in a spline mode, with its splines). */
     firstModeImageMs: () => firstModeImageMs,
     earlyViews: () => [...earlyBytes.keys()],

@@ -248,6 +248,33 @@ try {
                                                          shown: window.__pixelray.splinesShown(), requests: window.__pixelray.requestLog() }));
   await prog.close();
 
+  // Turning to a view not held while prefetches are under way (their files answered slowly): the
+  // prefetches give way, the view arrives, and they are fetched again afterwards.
+  {
+    const group = (v) => v.antipode_of ?? v.id;
+    const dotTo = (v) => v.direction.reduce((a, x, i) => a + x * man.views[1].direction[i], 0);
+    const target = man.views.filter((v) => v.antipode_of == null && group(v) !== group(man.views[1]))
+      .reduce((a, v) => (dotTo(v) < dotTo(a) ? v : a));
+    const fast = new Set([group(man.views[1]), target.id].map((g) => `/views/${String(g).padStart(6, "0")}/`));
+    const turn = await browser.newPage();
+    await turn.route("**/stores/blobs/views/**", async (route) => {
+      if (![...fast].some((g) => route.request().url().includes(g))) await new Promise((r) => setTimeout(r, 1500));
+      await route.continue().catch(() => {}); // an aborted request is gone
+    });
+    await turn.goto(new URL(`#mode=emission_absorption&tf=ct_bone&dir=${startDir}`, url).href);
+    await turn.waitForFunction(() => window.__pixelray && window.__pixelray.fullModeImageMs() >= 0
+      && window.__pixelray.requestLog().filter((r) => r.view >= 0 && r.view !== window.__pixelray.shownView()).length >= 2, null, { timeout: 60000 });
+    const before = await turn.evaluate(() => window.__pixelray.requestLog().length);
+    await turn.evaluate((id) => window.__pixelray.goToView(id), target.id);
+    await turn.waitForFunction((id) => window.__pixelray.shownView() === id && window.__pixelray.splinesShown() && !window.__pixelray.coarseShown(), target.id, { timeout: 60000 });
+    const cancelled = await turn.evaluate(() => window.__pixelray.cancelledViews().slice());
+    // A given-up view is asked for again once the target is in.
+    if (cancelled.length) await turn.waitForFunction(([n, c]) => window.__pixelray.requestLog().slice(n).some((r) => c.includes(r.view)), [before, cancelled], { timeout: 60000 });
+    results.e2e.turn = await turn.evaluate(([n, id]) => ({ target: id, shown: window.__pixelray.shownView(), cancelled: window.__pixelray.cancelledViews(),
+                                                          after: window.__pixelray.requestLog().slice(n), error: document.body.dataset.error ?? null }), [before, target.id]);
+    await turn.close();
+  }
+
   // A corrupt store: the page shows a readable message, not a blank canvas.
   const bad = await browser.newPage();
   await bad.goto(new URL("#dataset=corrupt&mode=mip", url).href);

@@ -133,11 +133,11 @@ export interface Quant {
  * manifest (its `zarr.json` attribute `files`, store/manifest.py): a listed file that is
  * missing or of another size, an array's metadata that was changed, or a file the build did
  * not write is an error, never read as fill value. */
-function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () => {}, group?: string) {
+function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () => {}, group?: string, signal?: AbortSignal) {
   const counter = { bytes: 0 };
   const base = new zarr.FetchStore(new URL(storeUrl, baseUrl()).href, { fetch: transportFetch });
   const whole = new Map<string, Promise<Uint8Array | undefined>>();
-  const fetched = (key: zarr.AbsolutePath) => base.get(key).then((v) => {
+  const fetched = (key: zarr.AbsolutePath) => base.get(key, signal ? { signal } : undefined).then((v) => {
     counter.bytes += v?.byteLength ?? 0;
     onProgress(counter.bytes);
     return v;
@@ -208,10 +208,11 @@ type ViewReader = ReturnType<typeof viewReader>;
  * group's manifest, and with `splines` the metadata of the LS-PRI's base layer and its counts
  * too: small files whose round trips would otherwise come one after another. The keys are the
  * ones pixelray writes (one shard per array); a store laid out otherwise reads its files when
- * they are wanted. */
-export function viewFiles(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void, splines = false): ViewReader {
+ * they are wanted. `signal` aborts its fetches. */
+export function viewFiles(storeUrl: string, m: Manifest, id: number, onProgress?: (bytes: number) => void, splines = false,
+                          signal?: AbortSignal): ViewReader {
   const key = viewPath(storedView(m, id).id);
-  const r = viewReader(storeUrl, onProgress, key);
+  const r = viewReader(storeUrl, onProgress, key, signal);
   r.prefetch([`/${key}/mm/zarr.json`, `/${key}/mm/c/0/0/0`]);
   if (splines) r.prefetch([...["counts", "t", "s"].map((a) => `/${key}/ls_${a}/zarr.json`), `/${key}/ls_counts/c/0/0`]);
   return r;

@@ -36,6 +36,14 @@ describe("view cache", () => {
     c.visible = 3;
     expect(c.next([-1, 0, 0])).toEqual([3]);
     expect(c.entries.get(3)!.state).toBe("fetching");
+    // The prefetch of 1 given up for it: queued again, and started once 3 is in.
+    c.requeue(1);
+    expect(c.entries.get(1)!.state).toBe("queued");
+    expect(c.next([-1, 0, 0])).toEqual([]);
+    c.done(3, 3, 100);
+    expect(c.next([-1, 0, 0])).toEqual([1]);
+    c.requeue(3); // held: stays
+    expect(c.entries.get(3)!.state).toBe("decoded");
   });
   it("evicts over budget: prefetched before shown, far before near, never the visible view", () => {
     const c = new ViewCache<number>({ cpuBudgetBytes: 250, maxInFlight: 4 }, dirs);

@@ -70,6 +70,11 @@ export class ViewCache<T> {
     Object.assign(e, { state: "decoded", data, bytes, lastUsed: this.clock++ });
     this.entries.set(id, e);
   }
+  /** A fetch given up (a prefetch the visible view needed the link of): queued again. */
+  requeue(id: number): void {
+    const e = this.entries.get(id);
+    if (e?.state === "fetching") e.state = "queued";
+  }
   failed(id: number, error: string): void {
     const e = this.entries.get(id);
     if (e) Object.assign(e, { state: "failed", error });

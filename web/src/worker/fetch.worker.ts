@@ -16,6 +16,11 @@ export interface FetchRequest {
   /** Fetch the store's three orthogonal LS-PRIs instead of a view (viewId −1). */
   readonly ortho3?: boolean;
 }
+/** Give up request `cancel` (a prefetch whose link a newly wanted view needs): its fetches are
+ * aborted and it replies `cancelled`. */
+export interface CancelRequest {
+  readonly cancel: number;
+}
 export type FetchReply =
   | { seq: number; viewId: number; progress: number }
   /** Progressive delivery: a view's MM-PRI as soon as it is decoded, ahead of its splines, then (store
@@ -25,7 +30,7 @@ export type FetchReply =
   | { seq: number; viewId: number; ok: true; stage: "base"; mm: Float32Array; n: number; bytes: number; splines: Splines }
   /** `ms`: the worker's time from the request to the decoded view; `fetchMs`: to the last file's arrival. */
   | { seq: number; viewId: number; ok: true; mm: Float32Array; n: number; bytes: number; splines?: Splines; ms: number; fetchMs: number }
-  | { seq: number; viewId: number; ok: false; error: string }
+  | { seq: number; viewId: number; ok: false; error: string; cancelled?: boolean }
   | { seq: number; viewId: -1; ok: true; ortho3: AxisPri[]; bytes: number };
 
 // A view's zstd frames decode on a pool of workers, one per core (in this thread where a worker
@@ -33,10 +38,16 @@ export type FetchReply =
 const pool = poolSize() > 0 ? new ZstdPool(poolSize()) : null;
 useZstd(pool);
 const decoderReady = pool ? Promise.resolve() : localDecoder().then(() => undefined, () => undefined);
-self.onmessage = async (e: MessageEvent<FetchRequest | { bridge: MessagePort }>) => {
+/** The requests under way, by seq: what a CancelRequest aborts. */
+const running = new Map<number, AbortController>();
+self.onmessage = async (e: MessageEvent<FetchRequest | CancelRequest | { bridge: MessagePort }>) => {
   // Embedded in a notebook (../host.ts): the port this worker's requests go through, first.
   if ("bridge" in e.data) return useBridge(e.data.bridge);
+  if ("cancel" in e.data) return running.get(e.data.cancel)?.abort();
   const r = Object.freeze(e.data);
+  const ctl = new AbortController();
+  running.set(r.seq, ctl);
+  const signal = ctl.signal;
   await decoderReady;
   const t0 = performance.now();
   let lastFile = t0;
@@ -45,6 +56,7 @@ self.onmessage = async (e: MessageEvent<FetchRequest | { bridge: MessagePort }>)
     (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, progress: b } satisfies FetchReply);
   };
   try {
+    signal.throwIfAborted();
     if (r.ortho3) {
       const { axes, bytes } = await readOrtho3(r.storeUrl, r.manifest, progress);
       const reply: FetchReply = { seq: r.seq, viewId: -1, ok: true, ortho3: axes, bytes };
@@ -52,16 +64,18 @@ self.onmessage = async (e: MessageEvent<FetchRequest | { bridge: MessagePort }>)
       return;
     }
     // One reader for the view's files: with splines, their metadata comes beside the MM-PRI.
-    const files = viewFiles(r.storeUrl, r.manifest, r.viewId, progress, r.splines);
+    const files = viewFiles(r.storeUrl, r.manifest, r.viewId, progress, r.splines, signal);
     const { mm, n, bytes } = await readMm(r.storeUrl, r.manifest, r.viewId, progress, files);
     const transfer: ArrayBuffer[] = [mm.buffer as ArrayBuffer];
     let splines: Splines | undefined;
     let total = bytes;
     if (r.splines) {
       // The MM-PRI first: the page draws it while the splines arrive.
+      signal.throwIfAborted();
       const early = mm.slice();
       (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: true, stage: "mm", mm: early, n, bytes } satisfies FetchReply, [early.buffer as ArrayBuffer]);
       const s = await readSplines(r.storeUrl, r.manifest, r.viewId, progress, (b, got) => {
+        if (signal.aborted) return;
         const m2 = mm.slice();
         (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: true, stage: "base", mm: m2, n, bytes: got, splines: b } satisfies FetchReply,
           [m2.buffer as ArrayBuffer, b.knots.buffer as ArrayBuffer, b.index.buffer as ArrayBuffer]);
@@ -70,14 +84,21 @@ self.onmessage = async (e: MessageEvent<FetchRequest | { bridge: MessagePort }>)
       total = s.bytes;
       transfer.push(splines.knots.buffer as ArrayBuffer, splines.index.buffer as ArrayBuffer);
     }
+    signal.throwIfAborted();
     const reply: FetchReply = { seq: r.seq, viewId: r.viewId, ok: true, mm, n, bytes: total, splines,
       ms: performance.now() - t0, fetchMs: lastFile - t0 };
     (self as unknown as Worker).postMessage(reply, transfer);
   } catch (err) {
+    if (signal.aborted) {
+      (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: false, cancelled: true, error: `view ${r.viewId}: cancelled` } satisfies FetchReply);
+      return;
+    }
     // zarrita wraps codec errors; the cause says what is wrong (e.g. a failed checksum).
     const parts: string[] = [];
     for (let e: unknown = err; e; e = e instanceof Error ? e.cause : undefined) parts.push(e instanceof Error ? e.message : String(e));
     const msg = parts.join(": ");
     (self as unknown as Worker).postMessage({ seq: r.seq, viewId: r.viewId, ok: false, error: `view ${r.viewId}: ${msg}` } satisfies FetchReply);
+  } finally {
+    running.delete(r.seq);
   }
 };
