@@ -112,7 +112,6 @@ async function start() {
   stats.marks.datasets = performance.now();
   const [m, presetJson]: [Manifest, Record<string, unknown>] = await Promise.all([named && ds.name === asked ? named : manifest(ds.name), presetsP]);
   stats.marks.manifest = performance.now();
-  // Views, cache, worker.
   // Views by id: the store's geodesic samples, then its on-demand ones (level −1).
   type View = { id: number; direction: V3; level: number; up: V3 };
   const views = new Map<number, View>();
@@ -993,11 +992,13 @@ async function start() {
       cache.want(near.id);
       // It needs the link (unless it is made here from its held antipode): the prefetches under
       // way give way; they are fetched again later.
-      for (const [id, s] of prefetches) {
-        if (id === near.id || partnerHeld(near.id, isSpline(state.mode))) continue;
-        prefetches.delete(id);
-        cancelled.push(id);
-        worker.postMessage({ cancel: s } satisfies CancelRequest);
+      if (!partnerHeld(near.id, isSpline(state.mode))) {
+        for (const [id, s] of prefetches) {
+          if (id === near.id) continue;
+          prefetches.delete(id);
+          cancelled.push(id);
+          worker.postMessage({ cancel: s } satisfies CancelRequest);
+        }
       }
       pump();
     }
