@@ -131,14 +131,17 @@ async function start() {
   /** A cached view; `coarse`: its splines are the base layer alone (store format 4), the whole come later. */
   const cache = new ViewCache<{ mm: Float32Array; n: number; splines?: Splines; coarse?: boolean }>({ cpuBudgetBytes: 256 << 20, maxInFlight: 2 }, views);
   let seq = 0;
+  /** Ask the worker for view `id` in the page's mode; returns the request's seq. */
+  const request = (id: number): number => {
+    stats.marks.first_request ??= performance.now();
+    stats.requests++;
+    post(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) }) satisfies FetchRequest);
+    return seq;
+  };
   // The first view is asked for now: the worker fetches it while the page builds its controls.
   cache.visible = nearest(state.dir, avail).id;
   cache.want(cache.visible);
-  for (const id of cache.next(state.dir)) {
-    stats.marks.first_request = performance.now();
-    stats.requests++;
-    post(Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) }) satisfies FetchRequest);
-  }
+  for (const id of cache.next(state.dir)) request(id);
   const presets = new Map(Object.entries(presetJson).map(([k, v]) => [k, parseTf(v, `preset ${k}`)]));
 
   // Controls.
@@ -897,11 +900,8 @@ async function start() {
           again = true;
           continue;
         }
-        stats.marks.first_request ??= performance.now();
-        const req: FetchRequest = Object.freeze({ seq: ++seq, storeUrl: ds.url, manifest: m, viewId: id, splines: isSpline(state.mode) });
-        stats.requests++;
-        if (id !== cache.visible) prefetches.set(id, req.seq);
-        post(req);
+        const s = request(id);
+        if (id !== cache.visible) prefetches.set(id, s);
       }
     }
     // The orthogonal LS-PRIs, for views no cached sample is near enough to warp to: once the

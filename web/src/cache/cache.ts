@@ -52,7 +52,7 @@ export class ViewCache<T> {
     const vis = this.entries.get(this.visible);
     const start: number[] = [];
     if (vis?.state === "queued") start.push(vis.id);
-    if (!arriving && vis?.state !== "fetching" && start.length === 0) {
+    else if (this.idleFor(arriving)) {
       const inFlight = [...this.entries.values()].filter((e) => e.state === "fetching").length;
       const queued = [...this.entries.values()].filter((e) => e.state === "queued").map((e) => e.id);
       start.push(...this.rank(dir, queued).slice(0, Math.max(0, this.opts.maxInFlight - inFlight)));
