@@ -361,8 +361,11 @@ def test_a_drag_draws_reduced_frames_then_refines_the_resting_camera(browser_run
     assert d["refined_vs_whole"] == 0
     # A rotation builds no TF tables again: ortho3's are built once for the TF (each frame built
     # them, most of a reduced ortho3 frame's time in SwiftShader), the sample's not at all, and no
-    # view is uploaded again.
+    # view is uploaded again. The pointer rests once mid-drag: the full-resolution refinement steps
+    # at another length, whose emission-absorption table is built once; the reduced frames after
+    # it use their own table again (each change of length built one, on a slow machine every move).
     before, after = d["work"]
+    assert d["rest_refined"] >= 1
     assert any(f["method"] == "ortho3_view" for f in off), d["frames"]
     assert after["ortho3"]["builds"] - before["ortho3"]["builds"] <= 1, d["work"]
     assert after["sample"] == before["sample"] and after["mmUploads"] == before["mmUploads"], d["work"]

@@ -392,9 +392,17 @@ try {
     await dg.mouse.move(box[0] + 5, box[1] + 2);
     await frame();
     const workBefore = await dg.evaluate(() => window.__pixelray.rendererWork());
+    let restRefined = 0;
     for (let i = 2; i <= 40; i++) {
       await dg.mouse.move(box[0] + 5 * i, box[1] + 2 * i);
       await frame();
+      if (i === 20) {
+        // The pointer rests mid-drag, button down: the camera is refined at full resolution (ortho3
+        // steps at another length there, so emission–absorption wants another table), then moves on.
+        const r0 = await dg.evaluate(() => window.__pixelray.refineState().refined);
+        await dg.waitForFunction((b) => window.__pixelray.refineState().refined > b, r0, { timeout: 60000 });
+        restRefined = (await dg.evaluate(() => window.__pixelray.refineState().refined)) - r0;
+      }
     }
     const during = await dg.evaluate(() => window.__pixelray.refineState());
     const workDuring = await dg.evaluate(() => window.__pixelray.rendererWork());
@@ -409,7 +417,7 @@ try {
     const wholePx = await dg.evaluate(() => window.__pixelray.readPixels());
     let differ = 0;
     for (let k = 0; k < wholePx.length; k++) differ = Math.max(differ, Math.abs(wholePx[k] - refinedPx[k]));
-    results.e2e.drag_latency = { frames: await dg.evaluate(() => window.__pixelray.dragLatency()), during, method, refined_vs_whole: differ, work: [workBefore, workDuring],
+    results.e2e.drag_latency = { frames: await dg.evaluate(() => window.__pixelray.dragLatency()), during, method, refined_vs_whole: differ, work: [workBefore, workDuring], rest_refined: restRefined,
                                  final: await dg.evaluate(() => window.__pixelray.refineState()) };
     await dg.close();
   }

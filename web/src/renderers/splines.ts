@@ -98,16 +98,42 @@ export class SplineRenderer {
     this.diameter = diameter;
     const lref = opts.lref ?? medianSegmentLength(s, diameter);
     const at = opts.levels !== undefined && opts.levels <= 256;
-    if (lref !== this.lref || at !== this.atLevels) this.tfKey.delete("emission_absorption");
-    this.lref = lref;
+    if (at !== this.atLevels) {
+      this.tfKey.delete("emission_absorption");
+      if (this.preAlt) this.preAlt.lref = NaN;
+    }
     this.atLevels = at;
     if (at) this.m = opts.levels!;
+    this.setLref(lref);
   }
-  /** The pre-integration reference length (world units), without a view (ortho3 renders). */
+  /** The pre-integration reference length (world units), without a view (ortho3 renders). The
+   * table of the length before is kept beside the current one: a drag's reduced frames and their
+   * full-resolution refinement step through the volume at two lengths, and alternating between
+   * them must not build the table (most of a frame's time on a software GPU) on each change. */
   setLref(lref: number): void {
-    if (lref !== this.lref) this.tfKey.delete("emission_absorption");
+    if (lref === this.lref) return;
+    const cur = this.tabs.get("pre");
+    const full = this.tfKey.get("emission_absorption") === "full";
+    const alt = this.preAlt;
+    if (alt && alt.lref === lref && alt.m === this.m) {
+      // Swap: the kept table is this length's; the current one is kept in its place.
+      this.tabs.set("pre", alt.tex);
+      this.preAlt = cur && { lref: full ? this.lref : NaN, m: this.preM, tex: cur };
+      this.preM = alt.m;
+      this.tfKey.set("emission_absorption", "full");
+    } else {
+      this.tfKey.delete("emission_absorption");
+      if (cur && full) {
+        // The current table is kept; the new length's is built into the other texture (if any).
+        if (alt) this.tabs.set("pre", alt.tex);
+        else this.tabs.delete("pre");
+        this.preAlt = { lref: this.lref, m: this.preM, tex: cur };
+      }
+    }
     this.lref = lref;
   }
+  /** The emission–absorption table of the reference length before (`setLref`), with its levels. */
+  private preAlt?: { lref: number; m: number; tex: Tex };
   diameter = 1;
   depth: DepthFunction = DEPTH_PRESETS.ramp;
   lmipThreshold = RENDER_DEFAULTS.lmip_threshold;
@@ -120,6 +146,7 @@ export class SplineRenderer {
     if (points) this.points = points;
     if (m !== undefined && !this.atLevels) this.m = m;
     this.tfKey.clear();
+    if (this.preAlt) this.preAlt.lref = NaN; // of the TF before: its texture is only reused
   }
   private table?: { table: Float32Array; tie: "smaller" | "larger"; density: number };
   private grid?: ArgMaxGrid;
@@ -180,7 +207,7 @@ export class SplineRenderer {
   gpuBytes(): number {
     let b = 0;
     for (const t of this.tabs.values()) b += t.bytes;
-    return b;
+    return b + (this.preAlt?.tex.bytes ?? 0);
   }
   ready(): boolean {
     return !!this.knots && !!this.table;
