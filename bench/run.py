@@ -69,7 +69,8 @@ sys.path.insert(0, str(ROOT / "python"))
 
 import pixelray  # noqa: E402
 from pixelray import _core, registry  # noqa: E402
-from pixelray.store.format import Quantiser  # noqa: E402
+from pixelray.precompute.build import base_epsilon_for  # noqa: E402
+from pixelray.store.format import Quantiser, join_depths  # noqa: E402
 from pixelray.store.writer import StoreWriter  # noqa: E402
 from pixelray.tf import TransferFunction  # noqa: E402
 from pixelray.volume_io import load_normalised  # noqa: E402
@@ -179,8 +180,10 @@ def bench_build(args, vtk_python):
     return rows
 
 
-def _writer(d, src, n, step, scalar_bits=8):
-    meta = {"volume": {"dims": [1, 1, 1]}, "build": {"tile_px": 64, "image_px": n},
+def _writer(d, src, n, step, scalar_bits=8, epsilon=registry.BUILD["epsilon"], peaks=True):
+    """A store writer of the format pixelray builds, for views cast at `epsilon` (their base layer
+    at the default base ε)."""
+    meta = {"volume": {"dims": [1, 1, 1]}, "build": {"tile_px": 64, "image_px": n, "base_epsilon": base_epsilon_for(epsilon), "peaks": peaks},
             "quantisation": Quantiser(scalar_bits, step * min(src.spacing) / 8, "<u2").to_attrs(), "views": []}
     return StoreWriter(Path(d) / "s.pri", meta=meta)
 
@@ -210,7 +213,7 @@ def bench_rd(args):
                                         pin_extrema=pins)
                     t_cast += time.perf_counter() - t0
                     with tempfile.TemporaryDirectory() as d:
-                        w = _writer(d, src, n, 0.5)
+                        w = _writer(d, src, n, 0.5, epsilon=eps, peaks=pins)
                         sizes = w.write_view(0, r)
                         st_view = _decode(Path(d) / "s.pri" / "views" / "000000", w, n)
                     img = _core.ViewSample(r["mm"], ls_counts=st_view[0], ls_knots=st_view[1], tile_px=64, diameter=2 * cam["radius"]).render(
@@ -219,7 +222,7 @@ def bench_rd(args):
                     k = int(r["ls_counts"].sum())
                     knots += k
                     hit += int(r["rays_hit"])
-                    bytes_ls += sizes["ls_t"] + sizes["ls_s"] + sizes["ls_counts"] + sizes["ls_tile_offsets"]
+                    bytes_ls += sum(b for a, b in sizes.items() if a != "mm")  # both layers
                     bytes_all += sum(sizes.values())
                     if method == METHODS[0] and eps == EPSILONS[0]:
                         mm_rows.append({"dataset": name, "image_px": n, "mm_bytes": sizes["mm"], "mm_bytes_per_pixel": sizes["mm"] / (n * n)})
@@ -234,12 +237,19 @@ def bench_rd(args):
 
 
 def _decode(view_dir, writer, n):
+    """The LS-PRI `writer` stored in `view_dir`: its two layers' codes decoded and merged."""
     import zarr
 
     g = zarr.open_group(str(view_dir), mode="r")
-    counts = g["ls_counts"][...].astype(np.uint32)
     order = _core.tile_order(n, 64)
-    return counts, writer.quant.decode_knots(g["ls_t"][...], g["ls_s"][...], counts.ravel()[order])
+    q = writer.quant
+
+    def layer(p):
+        counts = g[f"{p}_counts"][...].astype(np.uint32)
+        t = join_depths(g[f"{p}_t"][...], g[f"{p}_t_wide"][...], q.t_dtype)
+        return counts, q.decode_knots(t, g[f"{p}_s"][...], counts.ravel()[order])
+    (c, k), (rc, rk) = layer("ls"), layer("ls_refine")
+    return c + rc, _core.merge_layers(k, c.ravel()[order], rk, rc.ravel()[order])
 
 
 def bench_fidelity(args):
@@ -697,7 +707,7 @@ def bench_quality(args):
                         part = "mm" if k == "mm" else "rls" if k.startswith("rls") else "ls" if k.startswith("ls") else "other"
                         sizes[part] = sizes.get(part, 0) + nb / len(st.views)
                         if st.version >= 4 and k.startswith("ls_") and not k.startswith("ls_refine"):
-                            # Format 4: the LS-PRI's base layer (the rest of `ls` is its refinement).
+                            # Format 4 on: the LS-PRI's base layer (the rest of `ls` is its refinement).
                             sizes["base"] = sizes.get("base", 0) + nb / len(st.views)
                     knots += int(v.stats["ls_knots"])
                     hit += int(v.stats["rays_hit"])
@@ -751,8 +761,7 @@ def bench_coding(args):
     import zstandard
     from numcodecs import Zstd  # type: ignore[import-untyped]
 
-    from pixelray.store.format import KNOT_CHUNK
-    from pixelray.store.shards import read_arrays
+    from pixelray.store.format import KNOT_CHUNK, split_depths
 
     def chunks(a):
         b = np.ascontiguousarray(a).tobytes()
@@ -772,8 +781,12 @@ def bench_coding(args):
         with tempfile.TemporaryDirectory() as d:
             st = pixelray.open_store(pixelray.build(src, out=Path(d) / "s.pri", level=0, image_px=n, progress=False))
             views = []
+            order = _core.tile_order(n, st.tile_px)
             for v in [v for v in st.views if v.antipode_of is None][:4]:
-                a = dict(zip(("counts", "t", "s"), read_arrays([st.path / "views" / f"{v.id:06d}" / k for k in ("ls_counts", "ls_t", "ls_s")])))
+                # Each view's spline as one list per pixel, in the store's codes (16-bit depth
+                # deltas, as format 3 held them): the codings below start from these.
+                counts, knots = v.ls()
+                a = {"counts": counts, "t": st.quant.encode_t(knots[:, 0], counts.ravel()[order]), "s": st.quant.encode_s(knots[:, 1])}
                 views.append(a)
             eps = st.build_params["epsilon"]
             tile = st.tile_px
@@ -814,6 +827,8 @@ def bench_coding(args):
         row["zstd3"] = bits(sum(z(t, 3) + z(s, 3) for t, s in zip(t_all, s_all)))
         row["zstd19"] = bits(sum(z(t, 19) + z(s, 19) for t, s in zip(t_all, s_all)))
         row["shuffle_t_zstd1"] = bits(sum(z(shuffled(t)) + z(s) for t, s in zip(t_all, s_all)))
+        # Format 5: a byte per depth code, those of 255 or more stored whole beside.
+        row["byte_t_zstd1"] = bits(sum(sum(map(z, split_depths(t, t.dtype))) + z(s) for t, s in zip(t_all, s_all)))
         # A dictionary trained on views 1..3's chunks, applied to view 0's (what a store-wide dictionary could give).
         samples = [c for t, s in zip(t_all[1:], s_all[1:]) for c in chunks(t) + chunks(s)]
         dic = zstandard.train_dictionary(112640, samples)
@@ -1370,7 +1385,8 @@ def write_summary(res, kept=None):
               f"{q['rows'][0]['views']} views against the float64 oracle (step {q['oracle_step']} voxel), the worst view under each preset; "
               f"MIP p99: the MM-PRI's MIP (grey ramp) against the oracle at step {q.get('mip_step', 0.02)}, worst view. "
               "`45 dB, ct_bone only` calibrates for that TF alone (`--quality-tf ct_bone`): its row's worst-preset PSNR is not its target. "
-              "Format 4 holds each LS-PRI in two layers (docs/store-format.md, \"Layers\"); `one list (format 3)` is the default build "
+              "The default build is format 5: each LS-PRI in two layers (format 4; docs/store-format.md, \"Layers\"), their depth codes a byte "
+              "each (\"Depth codes\"); `one list (format 3)` is the default build "
               "written as format 3 did, one list per pixel. `first stage`: the MM-PRI and the base layer, what a client draws the spline modes "
               "from first (share of the group), and the worst preset's emission–absorption PSNR of that image against the oracle.", "",
               "| dataset | run | ε | store kB/view | kB/group | MM | LS | RLS | LS bits/knot | knots/hit pixel | worst EA PSNR (TF) | ct_bone PSNR | MIP p99 /255 | first stage kB (share) | its worst EA PSNR (TF) | build (s) |",
@@ -1405,14 +1421,16 @@ def write_summary(res, kept=None):
     if res.get("coding"):
         c = res["coding"]
         L += [f"## Knot coding: bits per LS knot of other codings ({c[0]['image_px']}², the default store's first four level-0 views)", "",
-              "`store`: what a view holds today (zstd-1 of per-pixel depth deltas and scalar codes, per 131,072-knot chunk). The dictionary "
+              "Each view's spline as one list per pixel. `one list`: zstd-1 of its 16-bit per-pixel depth deltas and scalar codes, per "
+              "131,072-knot chunk, as format 3 stored it; `byte depths`: the depth deltas a byte each, those of 255 or more stored whole "
+              "beside (format 5's coding, docs/store-format.md). The dictionary "
               "(zstd, 110 kB) is trained on views 1–3 and applied to view 0 (`plain`: view 0 without it). Scalar prediction: a knot's "
               "code minus the left neighbour's spline at its depth (view 0), as order-0 entropy and zstd-1. RLS: bits per LS knot of "
               "format 1's stored RLS-PRI, of a 1-bit mask over the LS segments, and of format 2, which derives it (0).", "",
-              "| dataset | ε | store | zstd-3 | zstd-19 | shuffled depths | dictionary (plain) | scalars zstd | scalars entropy | left-residual entropy | left-residual zstd | RLS stored | RLS mask |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| dataset | ε | one list | byte depths | zstd-3 | zstd-19 | shuffled depths | dictionary (plain) | scalars zstd | scalars entropy | left-residual entropy | left-residual zstd | RLS stored | RLS mask |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in c:
-            L.append(f"| {r['dataset']} | {r['epsilon']:.4g} | {r['store_zstd1']:.2f} | {r['zstd3']:.2f} | {r['zstd19']:.2f} | {r['shuffle_t_zstd1']:.2f} | "
+            L.append(f"| {r['dataset']} | {r['epsilon']:.4g} | {r['store_zstd1']:.2f} | {r.get('byte_t_zstd1', math.nan):.2f} | {r['zstd3']:.2f} | {r['zstd19']:.2f} | {r['shuffle_t_zstd1']:.2f} | "
                      f"{r['dictionary_view0']:.2f} ({r['plain_view0']:.2f}) | {r['s_zstd1']:.2f} | {r['s_entropy']:.2f} | {r['s_left_residual_entropy']:.2f} | "
                      f"{r['s_left_residual_zstd1']:.2f} | {r['rls_stored_per_ls_knot']:.2f} | {r['rls_mask_per_ls_knot']:.2f} |")
         L.append("")
@@ -1543,7 +1561,7 @@ def write_summary(res, kept=None):
               "the zstd decoder); through `pixelray serve --throttle 50,40` (one 50 Mbit/s pipe shared by all connections, 40 ms before each response).", "",
               "The store is a default build (ε " + (f"{w['epsilon']:.4g}" if "epsilon" in w else "0.005") + "); `mip` needs the MM-PRI only, `emission_absorption` "
               "the MM- and LS-PRI of the view. The worker hands a view's MM-PRI over as soon as it is decoded, so a spline mode first shows the view's MIP, "
-              "then the LS-PRI's base layer (store format 4), then the whole; "
+              "then the LS-PRI's base layer (store format 4 on), then the whole; "
               "`mode's own`: the first image of emission_absorption itself (from the base layer), `whole`: from the view's whole splines, and the store data the "
               "page had when it drew each (the neighbours' prefetches start once the view's whole data is in).", "",
               "| link | mode | first image (ms) | runs (ms) | store data | mode's own (ms) | store data by then | whole (ms) | store data by then | client |",
@@ -1567,7 +1585,7 @@ def write_summary(res, kept=None):
                   "`format 3` is the 512² store written as format 3 (one list per pixel, no base layer), the reference in the same run.", "",
                   "| px | store | mode | first image (ms) | mode's first (ms) | store data by then | whole (ms) | store data by then |", "|---|---|---|---|---|---|---|---|"]
             for r in w["wire"]:
-                fmt = "format 3" if r["store"].endswith("_f3") else "format 4"
+                fmt = "format 3" if r["store"].endswith("_f3") else "layered"
                 L.append(f"| {r['image_px']} | {fmt} | {r['mode']} | {r['first_ms']:.0f} | {r['mode_ms']:.0f} | {r['mode_bytes'] / 1e3:.0f} kB | "
                          f"{r['full_ms']:.0f} | {r['full_bytes'] / 1e3:.0f} kB |")
         L += ["", f"Frame time per mode at {w['image_px']}² (best of 3, tables built, until one pixel reads back), next to the CPU reference rendering the same view "

@@ -165,7 +165,7 @@ DAMAGE = {
     "deleted chunk": (lambda v: (v / "ls_s" / "c" / "0").unlink(), "ls_s/c/0 is missing"),
     "emptied chunk": (lambda v: (v / "mm" / "c" / "0" / "0" / "0").write_bytes(b""), "mm/c/0/0/0 holds 0 bytes"),
     "flipped byte": (lambda v: _flip(v / "ls_t" / "c" / "0"), "ls_t/c/0 was changed"),
-    "edited zarr.json": (lambda v: (v / "ls_t" / "zarr.json").write_text((v / "ls_t" / "zarr.json").read_text().replace('"uint16"', '"int16"')),
+    "edited zarr.json": (lambda v: (v / "ls_t" / "zarr.json").write_text((v / "ls_t" / "zarr.json").read_text().replace('"uint8"', '"int8"')),
                          "ls_t/zarr.json"),
     "added chunk": (lambda v: shutil.copy(v / "ls_s" / "c" / "0", v / "ls_s" / "c" / "7"), "ls_s/c/7 was not written by the build"),
     "swapped folders": (lambda v: _swap(v, v.with_name("000001")), "holds the data of view 1"),

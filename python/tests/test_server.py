@@ -33,7 +33,7 @@ def test_api_lists_every_store_and_its_manifest(stores):
     assert [d["name"] for d in ds] == ["a", "b"]
     assert ds[0]["views"] == 12 and ds[0]["status"] == "complete" and ds[0]["image_px"] == 16
     # What chose ε (the default quality target) and the store's format.
-    assert ds[0]["quality_db"] == 45.0 and ds[0]["format_version"] == 4 and 0.0025 <= ds[0]["epsilon"] <= 0.1
+    assert ds[0]["quality_db"] == 45.0 and ds[0]["format_version"] == 5 and 0.0025 <= ds[0]["epsilon"] <= 0.1
     m = c.get("/api/datasets/a").json()
     assert m["build"]["image_px"] == 16 and len(m["views"]) == 12
     assert c.get("/api/datasets/nope").status_code == 404

@@ -24,7 +24,7 @@ def test_store_is_stock_zarr_with_checksums(blob_npy, tmp_path):
     p = small_build(blob_npy, tmp_path / "s.pri")
     g = zarr.open_group(str(p), mode="r")
     meta = g.attrs["pixelray"]
-    assert meta["format_version"] == 4 and meta["status"] == "complete"
+    assert meta["format_version"] == 5 and meta["status"] == "complete"
     assert len(meta["views"]) == 42
     assert [v["id"] for v in meta["views"]] == list(range(42))
     assert [v["level"] for v in meta["views"]][:12] == [0] * 12
@@ -460,14 +460,14 @@ def test_a_view_holds_its_splines_in_a_base_and_a_refinement_layer(blob_npy, tmp
     monkeypatch.setattr(writer, "FORMAT_VERSION", 3)
     p3 = small_build(blob_npy, tmp_path / "s3.pri", level=0, image_px=48, antipodes=False)
     s4, s3 = pixelray.open_store(p4), pixelray.open_store(p3)
-    assert (s4.version, s3.version) == (4, 3)
+    assert (s4.version, s3.version) == (5, 3)
     eps, be = s4.build_params["epsilon"], s4.build_params["base_epsilon"]
     assert be == max(4 * eps, 0.1)
     tf = pixelray.TransferFunction.load("ct_bone")
     for vid in (0, 5):
         v4, v3 = s4.view(vid), s3.view(vid)
-        assert set(v4.stored_bytes()) == {"mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s",
-                                          "ls_refine_counts", "ls_refine_tile_offsets", "ls_refine_t", "ls_refine_s"}
+        assert set(v4.stored_bytes()) == {"mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_t_wide", "ls_s",
+                                          "ls_refine_counts", "ls_refine_tile_offsets", "ls_refine_t", "ls_refine_t_wide", "ls_refine_s"}
         c4, k4 = v4.ls()
         c3, k3 = v3.ls()
         np.testing.assert_array_equal(c4, c3)
@@ -497,7 +497,7 @@ def test_a_view_holds_its_splines_in_a_base_and_a_refinement_layer(blob_npy, tmp
     a, b = coarse.render("emission_absorption", tf.core), s4.view(0).sample().render("emission_absorption", tf.core)
     assert 0 < np.abs(a - b).max() and 10 * np.log10(1 / np.mean((a - b) ** 2)) > 30
     # The base layer's ε can be given; a coarser base holds fewer knots.
-    monkeypatch.setattr(writer, "FORMAT_VERSION", 4)
+    monkeypatch.setattr(writer, "FORMAT_VERSION", 5)
     coarser = pixelray.open_store(small_build(blob_npy, tmp_path / "c.pri", level=0, image_px=48, antipodes=False, base_epsilon=0.2))
     assert coarser.build_params["base_epsilon"] == 0.2 and coarser.view(0).stats["ls_base_knots"] < s4.view(0).stats["ls_base_knots"]
     with pytest.raises(pixelray.PixelrayError, match="base layer epsilon"):
@@ -505,6 +505,54 @@ def test_a_view_holds_its_splines_in_a_base_and_a_refinement_layer(blob_npy, tmp
     # A format-3 store still reads, and builds into it are refused as another format.
     with pytest.raises(pixelray.PixelrayError, match="format 3"):
         small_build(blob_npy, p3, level=0, image_px=48)
+
+
+def test_format_5_stores_depth_codes_a_byte_each_and_reads_as_format_4(blob_npy, tmp_path, monkeypatch):
+    """Format 5: each layer's depth codes are a byte each (`ls_t`, u1), a code of 255 or more
+    is 255 there and stored whole in `ls_t_wide`, in knot order; each tile's first whole code
+    is its offsets' second column. A store of the same build in format 4 holds the same
+    splines, and every read (whole view, one pixel's tile, the core's sample) gives the same."""
+    import pixelray.store.writer as writer
+    from pixelray.store.verify import verify_store
+
+    p5 = small_build(blob_npy, tmp_path / "s5.pri", level=0, image_px=48, antipodes=False)
+    monkeypatch.setattr(writer, "FORMAT_VERSION", 4)
+    p4 = small_build(blob_npy, tmp_path / "s4.pri", level=0, image_px=48, antipodes=False)
+    s5, s4 = pixelray.open_store(p5), pixelray.open_store(p4)
+    assert (s5.version, s4.version) == (5, 4)
+    tf = pixelray.TransferFunction.load("ct_bone")
+    escaped_in_all = 0
+    for vid in (0, 5):
+        g5, g4 = zarr.open_group(str(p5 / "views" / f"{vid:06d}"), mode="r"), zarr.open_group(str(p4 / "views" / f"{vid:06d}"), mode="r")
+        for prefix in ("ls", "ls_refine"):
+            narrow, wide, codes = g5[f"{prefix}_t"][...], g5[f"{prefix}_t_wide"][...], g4[f"{prefix}_t"][...]
+            assert narrow.dtype == np.uint8 and wide.dtype == codes.dtype
+            np.testing.assert_array_equal(narrow, np.minimum(codes, 255))
+            np.testing.assert_array_equal(wide, codes[codes >= 255])
+            escaped_in_all += wide.size
+            off5, off4 = g5[f"{prefix}_tile_offsets"][...], g4[f"{prefix}_tile_offsets"][...]
+            np.testing.assert_array_equal(off5[:, 0], off4)
+            np.testing.assert_array_equal(off5[:, 1], [np.count_nonzero(codes[:k] >= 255) for k in off4])
+        v5, v4 = s5.view(vid), s4.view(vid)
+        for a, b in zip(v5.ls(), v4.ls()):
+            np.testing.assert_array_equal(a, b)
+        for a, b in zip(v5.ls_base(), v4.ls_base()):
+            np.testing.assert_array_equal(a, b)
+        for ix, iy in ((24, 24), (10, 30), (47, 47), (0, 0)):
+            np.testing.assert_array_equal(v5.pixel_knots(ix, iy), v4.pixel_knots(ix, iy))
+        for mode in ("emission_absorption", "dsmip"):
+            np.testing.assert_array_equal(v5.sample().render(mode, tf.core), v4.sample().render(mode, tf.core))
+    # The first knot of a ray is absolute: some codes do not fit a byte.
+    assert escaped_in_all > 0
+    assert verify_store(p5).ok
+    # Arrays that disagree (a code lost) are an error, not other depths.
+    from pixelray.store.format import join_depths, split_depths
+    codes = np.array([3, 300, 255, 254, 70000, 0], np.uint32)
+    narrow, wide = split_depths(codes, np.dtype("<u4"))
+    assert narrow.tolist() == [3, 255, 255, 254, 255, 0] and wide.tolist() == [300, 255, 70000]
+    np.testing.assert_array_equal(join_depths(narrow, wide, np.dtype("<u4")), codes)
+    with pytest.raises(ValueError, match="3 depth codes are escaped but 2"):
+        join_depths(narrow, wide[:2], np.dtype("<u4"))
 
 
 def test_a_store_s_files_all_have_the_mode_a_plain_write_gives(blob_npy, tmp_path):

@@ -9,15 +9,42 @@ from .. import _core
 #: The format this pixelray writes, and those it reads (docs/store-format.md): version 2 holds
 #: no RLS-PRI, which readers derive from the LS-PRI; version 3 holds one view of each
 #: antipodal pair, from which readers derive the other (`antipode_of`); version 4 holds each
-#: LS-PRI in two layers, a coarse base (`ls_*`) and its refinement (`ls_refine_*`).
-FORMAT_VERSION = 4
-READ_VERSIONS = (1, 2, 3, 4)
+#: LS-PRI in two layers, a coarse base (`ls_*`) and its refinement (`ls_refine_*`); version 5
+#: stores each depth code in a byte, the codes that do not fit whole beside (`split_depths`).
+FORMAT_VERSION = 5
+READ_VERSIONS = (1, 2, 3, 4, 5)
 FORMAT_NAME = "pixelray-pri-store"
 #: Knots per chunk of the 1-D knot arrays.
 KNOT_CHUNK = 131072
 #: zstd level of every chunk. Level 1 against 3 on a 512² view of a 16-bit volume (22.8 MB of
 #: codes): 1.2 % more bytes, half the encoding time (0.11 s against 0.22 s on one core).
 ZSTD_LEVEL = 1
+
+
+#: Format 5's byte of a depth code that is stored whole in `{prefix}_t_wide` (docs/store-format.md,
+#: "Depth codes"): most codes are a step's multiple below 255 (at a 0.5-voxel step, 8 codes a
+#: step), and zstd codes a byte stream of them in about 1 bit a knot less than 16-bit codes on CT
+#: and MRI views (bench/RESULTS.md, "Knot coding").
+T_ESCAPE = 255
+
+
+def split_depths(codes: np.ndarray, wide_dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
+    """Format 5's two arrays of depth codes: a byte per knot (`T_ESCAPE` where the code is
+    `T_ESCAPE` or more) and, in knot order, the codes the bytes escape, whole."""
+    codes = np.asarray(codes)
+    wide = codes >= T_ESCAPE
+    return np.minimum(codes, T_ESCAPE).astype(np.uint8), codes[wide].astype(wide_dtype)
+
+
+def join_depths(narrow: np.ndarray, wide: np.ndarray, wide_dtype: np.dtype) -> np.ndarray:
+    """The depth codes `split_depths` split (ValueError if the arrays disagree)."""
+    esc = np.asarray(narrow) == T_ESCAPE
+    n = int(np.count_nonzero(esc))
+    if n != wide.size:
+        raise ValueError(f"{n} depth codes are escaped but {wide.size} are stored whole")
+    out = np.asarray(narrow).astype(np.dtype(wide_dtype).newbyteorder("="))
+    out[esc] = wide
+    return out
 
 
 #: On-demand view ids start here; view `ONDEMAND_BASE + k` is the group `ondemand/{k:06d}`.

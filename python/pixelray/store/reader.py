@@ -13,7 +13,7 @@ import zarr
 from .. import _core
 from ..errors import PixelrayError
 from .manifest import DamagedStoreError, check_files, read_group
-from .format import FORMAT_NAME, READ_VERSIONS, Quantiser, view_path
+from .format import FORMAT_NAME, READ_VERSIONS, Quantiser, join_depths, view_path
 from .shards import ChunkError, read_arrays
 
 
@@ -78,12 +78,28 @@ class View:
         mm = self.store.quant.decode_mm(self._array("mm"))
         return mm if self.antipode_of is None else np.ascontiguousarray(mm[:, ::-1])
 
-    def _spline(self, prefix: str, arrays: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
-        a = arrays or self._arrays(*(f"{prefix}_{x}" for x in ("counts", "t", "s")))
+    def _list_arrays(self, prefix: str) -> tuple[str, ...]:
+        """The stored arrays of one knot list: counts, depth codes (format 5: a byte each, and
+        those that do not fit whole, `_t_wide`) and scalar codes."""
+        return tuple(f"{prefix}_{x}" for x in ("counts", "t", "s", *(("t_wide",) if self.store.version >= 5 else ())))
+
+    def _depths(self, a: dict[str, np.ndarray], prefix: str) -> np.ndarray:
+        """A knot list's depth codes from its stored arrays `a` (`_list_arrays`)."""
+        t = a[f"{prefix}_t"]
+        if self.store.version < 5:
+            return t
+        try:
+            return join_depths(t, a[f"{prefix}_t_wide"], self.store.quant.t_dtype)
+        except ValueError as e:
+            raise DamagedStoreError(f"{self.store.path}: view {self.stored_id} is damaged: {prefix}_t: {e}; "
+                                    f"run `pixelray verify {self.store.path}`.") from e
+
+    def _spline(self, prefix: str) -> tuple[np.ndarray, np.ndarray]:
+        a = self._arrays(*self._list_arrays(prefix))
         counts = a[f"{prefix}_counts"].astype(np.uint32)
         order = _core.tile_order(counts.shape[0], self.store.tile_px)
         in_order = counts.ravel()[order]
-        return counts, self.store.quant.decode_knots(a[f"{prefix}_t"], a[f"{prefix}_s"], in_order)
+        return counts, self.store.quant.decode_knots(self._depths(a, prefix), a[f"{prefix}_s"], in_order)
 
     @property
     def _layered(self) -> bool:
@@ -133,10 +149,10 @@ class View:
             # decoded from their codes in the core. The RLS-PRI is derived from the LS-PRI by the
             # first render that reads it (format 1's stored copy is not read).
             prefixes = ("ls", "ls_refine") if self._layered else ("ls",)
-            a = self._arrays("mm", *(f"{p}_{x}" for p in prefixes for x in ("counts", "t", "s")))
+            a = self._arrays("mm", *(n for p in prefixes for n in self._list_arrays(p)))
 
             def codes(p: str) -> tuple:
-                t = a[f"{p}_t"]
+                t = self._depths(a, p)
                 return a[f"{p}_counts"].astype(np.uint32), t if t.dtype in (np.uint16, np.uint32) else t.astype(np.uint32), a[f"{p}_s"]
             vs = _core.ViewSample.from_codes(q.decode_mm(a["mm"]), ls=codes("ls"), ls_refine=codes("ls_refine") if self._layered else None,
                                              quantum=q.t_quantum, scalar_bits=q.scalar_bits, antipode=self.antipode_of is not None, **kw)
@@ -149,7 +165,7 @@ class View:
         """The LS-PRI knots `(K, 2)` of one pixel (column ix, row iy), read from its tile alone:
         the tile's counts and its knot range `[ls_tile_offsets[i], ls_tile_offsets[i + 1])`."""
         prefixes = ("ls", "ls_refine") if self._layered else ("ls",)
-        self._checked([f"{p}_{x}" for p in prefixes for x in ("counts", "tile_offsets", "t", "s")])
+        self._checked([n for p in prefixes for n in (*self._list_arrays(p), f"{p}_tile_offsets")])
         g = self._group
         n, tp = int(g["ls_counts"].shape[0]), self.store.tile_px
         if not (0 <= ix < n and 0 <= iy < n):
@@ -163,9 +179,14 @@ class View:
         tile = (iy // tp) * -(-n // tp) + ix // tp
 
         def tile_lists(prefix: str) -> tuple[np.ndarray, np.ndarray]:
-            lo, hi = (int(v) for v in g[f"{prefix}_tile_offsets"][tile:tile + 2])
+            off = g[f"{prefix}_tile_offsets"][tile:tile + 2]
+            lo, hi = (int(v) for v in (off[:, 0] if off.ndim == 2 else off))
             c = g[f"{prefix}_counts"][y0:min(y0 + tp, n), x0:min(x0 + tp, n)].astype(np.uint32)
-            return c, self.store.quant.decode_knots(g[f"{prefix}_t"][lo:hi], g[f"{prefix}_s"][lo:hi], c.ravel())
+            a = {f"{prefix}_t": g[f"{prefix}_t"][lo:hi]}
+            if off.ndim == 2:
+                # Format 5: the tile's codes stored whole are its range of `_t_wide`.
+                a[f"{prefix}_t_wide"] = g[f"{prefix}_t_wide"][int(off[0, 1]):int(off[1, 1])]
+            return c, self.store.quant.decode_knots(self._depths(a, prefix), g[f"{prefix}_s"][lo:hi], c.ravel())
         counts, knots = tile_lists("ls")
         if self._layered:
             rc, rk = tile_lists("ls_refine")

@@ -29,7 +29,7 @@ import numpy as np
 
 from .. import _atomic
 from ..errors import PixelrayError
-from .format import view_key
+from .format import T_ESCAPE, view_key
 from .manifest import problems, read_group
 from .reader import open_store
 from .shards import read_arrays
@@ -106,15 +106,26 @@ def _check_view(store, vid: int, rep: Report) -> None:
     tiles = (-(-n // tile)) ** 2
     checks = [_expect("mm", a["mm"].shape, a["mm"].dtype, (n, n, 2), (q.s_dtype,))]
     knots = 0
+    bytes_t = store.version >= 5
     for prefix in [p for p in ("ls", "rls", "ls_refine") if f"{p}_counts" in a]:
         c, off, t, s = (a[f"{prefix}_{x}"] for x in ("counts", "tile_offsets", "t", "s"))
         checks.append(_expect(f"{prefix}_counts", c.shape, c.dtype, (n, n), ("<u2", "<u4")))
-        checks.append(_expect(f"{prefix}_tile_offsets", off.shape, off.dtype, (tiles + 1,), ("<u8",)))
+        # Format 5: each tile's first knot and first code of `_t_wide`.
+        want_off = (tiles + 1, 2) if bytes_t else (tiles + 1,)
+        checks.append(_expect(f"{prefix}_tile_offsets", off.shape, off.dtype, want_off, ("<u8",)))
         total = int(c.sum(dtype=np.uint64))
-        for arr, x, dts in ((t, "t", (q.t_dtype,)), (s, "s", (q.s_dtype,))):
+        for arr, x, dts in ((t, "t", ("|u1",) if bytes_t else (q.t_dtype,)), (s, "s", (q.s_dtype,))):
             checks.append(_expect(f"{prefix}_{x}", arr.shape, arr.dtype, (total,), dts))
-        if off.shape == (tiles + 1,) and (int(off[0]) != 0 or int(off[-1]) != total or np.any(np.diff(off.astype(np.int64)) < 0)):
-            checks.append(f"{prefix}_tile_offsets do not run from 0 to the {total} knots of {prefix}_counts")
+        escaped = np.concatenate(([0], np.cumsum(t == T_ESCAPE, dtype=np.uint64))) if bytes_t and t.shape == (total,) else None
+        if escaped is not None:
+            w = a[f"{prefix}_t_wide"]
+            checks.append(_expect(f"{prefix}_t_wide", w.shape, w.dtype, (int(escaped[-1]),), (q.t_dtype,)))
+        if off.shape == want_off:
+            starts = off[:, 0] if bytes_t else off
+            if int(starts[0]) != 0 or int(starts[-1]) != total or np.any(np.diff(starts.astype(np.int64)) < 0):
+                checks.append(f"{prefix}_tile_offsets do not run from 0 to the {total} knots of {prefix}_counts")
+            elif escaped is not None and not np.array_equal(escaped[starts.astype(np.int64)], off[:, 1]):
+                checks.append(f"{prefix}_tile_offsets do not give each tile's first code of {prefix}_t_wide")
         if prefix != "rls":
             knots += total
         if prefix == "ls" and store.version >= 4 and attrs.get("ls_base_knots") != total:

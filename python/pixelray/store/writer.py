@@ -21,7 +21,8 @@ from .. import _atomic, _core, _lock
 from ..errors import PixelrayError
 from .manifest import file_manifest
 from .shards import AppendArray, write_array
-from .format import FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, READ_VERSIONS, ONDEMAND_BASE, ZSTD_LEVEL, Quantiser, view_key, view_path
+from .format import (FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, READ_VERSIONS, ONDEMAND_BASE, T_ESCAPE, ZSTD_LEVEL, Quantiser, split_depths, view_key,
+                     view_path)
 
 
 def _group_json(attrs: dict) -> dict:
@@ -227,9 +228,17 @@ class StoreWriter:
             for prefix, cnt in layers:
                 arrays.append((f"{prefix}_counts", cnt.astype("<u2") if cnt.max(initial=0) < 65536 else cnt, (tile, tile), (nshard, nshard), ["y", "x"]))
                 offsets = _tile_offsets(cnt, n, tile)
-                arrays.append((f"{prefix}_tile_offsets", offsets, (offsets.size,), None, ["tile"]))
-                for a in ("t", "s"):
-                    arrays.append((f"{prefix}_{a}", pri[f"{prefix}_{a}"], (KNOT_CHUNK,), (_knot_shard(pri[f"{prefix}_{a}"].size),), ["knot"]))
+                t = pri[f"{prefix}_t"]
+                if self.version >= 5:
+                    # Depth codes a byte each, those that do not fit whole beside; each tile's
+                    # first whole code is its offsets' second column (docs/store-format.md).
+                    t, wide = split_depths(t, self.quant.t_dtype)
+                    escaped = np.concatenate(([0], np.cumsum(t == T_ESCAPE, dtype=np.uint64)))
+                    offsets = np.stack([offsets, escaped[offsets.astype(np.int64)]], axis=1).astype(np.uint64)
+                    arrays.append((f"{prefix}_t_wide", wide, (KNOT_CHUNK,), (_knot_shard(wide.size),), ["code"]))
+                arrays.append((f"{prefix}_tile_offsets", offsets, offsets.shape, None, ["tile", "start"][: offsets.ndim]))
+                arrays.append((f"{prefix}_t", t, (KNOT_CHUNK,), (_knot_shard(t.size),), ["knot"]))
+                arrays.append((f"{prefix}_s", pri[f"{prefix}_s"], (KNOT_CHUNK,), (_knot_shard(pri[f"{prefix}_s"].size),), ["knot"]))
             if self.version < 2:
                 arrays.append(("rls_run_start", pri["rls_run_start"], (KNOT_CHUNK,), (_knot_shard(pri["rls_run_start"].size),), ["knot"]))
             # Inside the staging group, which is renamed into place whole: plain writes suffice.
@@ -444,6 +453,8 @@ VIEW_ARRAYS = {1: ("mm", "ls_counts", "ls_tile_offsets", "ls_t", "ls_s", "rls_co
 #: refinement layer (its `ls_*` arrays are the base layer).
 VIEW_ARRAYS[3] = VIEW_ARRAYS[2]
 VIEW_ARRAYS[4] = VIEW_ARRAYS[2] + ("ls_refine_counts", "ls_refine_tile_offsets", "ls_refine_t", "ls_refine_s")
+#: Format 5 stores each layer's depth codes a byte each, with the codes that do not fit beside.
+VIEW_ARRAYS[5] = VIEW_ARRAYS[4] + ("ls_t_wide", "ls_refine_t_wide")
 
 
 def _entries(path: Path) -> bool:

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { antipodeMm, antipodeSplines, decodeKnots, KnotStream, medianSegmentLength, mergeLayers, select, splinesFrom, tileOrder } from "./splines";
+import { antipodeMm, antipodeSplines, decodeKnots, ESCAPE, KnotStream, medianSegmentLength, mergeLayers, select, splinesFrom, tileOrder } from "./splines";
 
 describe("knot decoding (mirror of the core's decode: t delta codes × quantum, s codes × scale in f32)", () => {
   it("gives every knot's f32 depth and scalar, pixels in storage order", () => {
@@ -45,6 +45,34 @@ describe("knot decoding (mirror of the core's decode: t delta codes × quantum, 
       expect(Array.from(ks.knots)).toEqual(Array.from(whole.knots));
       expect(Array.from(ks.index)).toEqual(Array.from(whole.index));
     }
+  });
+
+  it("format 5: a byte per depth code, ESCAPE standing for the next code stored whole, a chunk at a time", () => {
+    const n = 7;
+    const order = tileOrder(n, 4);
+    const counts = new Uint16Array(n * n).map((_, p) => (p % 5 === 0 ? 0 : (p * 13) % 9));
+    const total = counts.reduce((a, c) => a + c, 0);
+    // Codes of 255 itself and above are stored whole (store/format.py split_depths).
+    const t = new Uint32Array(total).map((_, k) => (k % 11 === 0 ? 255 + ((k * 7919) % 70000) : (k * 101) % 255));
+    const s = new Uint8Array(total).map((_, k) => (k * 53) & 0xff);
+    const narrow = Uint8Array.from(t, (c) => Math.min(c, ESCAPE));
+    const wide = t.filter((c) => c >= ESCAPE);
+    expect(wide.length).toBeGreaterThan(5);
+    const whole = decodeKnots(order, counts, t, s, 0.37, 1 / 255);
+    expect(Array.from(decodeKnots(order, counts, narrow, s, 0.37, 1 / 255, wide).knots)).toEqual(Array.from(whole.knots));
+    for (const chunk of [1, 3, 64]) {
+      // The whole codes given at construction, or later (readSplines: they arrive beside the chunks).
+      const ks = new KnotStream(order, counts, total, 0.37, 1 / 255, chunk === 1 ? wide : undefined);
+      if (chunk !== 1) ks.setWide(wide);
+      for (let k0 = 0; k0 < total; k0 += chunk) ks.depths(k0, narrow.subarray(k0, k0 + chunk));
+      for (let k = 0; k < total; k++) expect(ks.knots[2 * k]).toBe(whole.knots[2 * k]);
+    }
+    const late = new KnotStream(order, counts, total, 0.37, 1 / 255);
+    late.depths(0, narrow.subarray(0, 3));
+    expect(() => late.setWide(wide)).toThrow(/after the first depth codes/);
+    // Arrays that disagree are a corrupt store, not other depths.
+    expect(() => decodeKnots(order, counts, narrow, s, 0.37, 1 / 255, wide.subarray(1))).toThrow(/corrupt/);
+    expect(() => decodeKnots(order, counts, narrow, s, 0.37, 1 / 255, Uint32Array.of(...wide, 7))).toThrow(/corrupt/);
   });
 
   it("refuses depth chunks out of order and counts that do not add up to the knots", () => {

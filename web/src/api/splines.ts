@@ -31,8 +31,8 @@ export function decodeSplines(n: number, tile: number, counts: ArrayLike<number>
  * delta-coded (the first absolute) × `tUnit`, scalar codes × `sScale`; the index is per pixel
  * (first knot, count) in pixel order. */
 export function decodeKnots(order: ArrayLike<number>, counts: ArrayLike<number>, tCodes: ArrayLike<number>, sCodes: ArrayLike<number>,
-                            tUnit: number, sScale: number): { knots: Float32Array; index: Uint32Array } {
-  const ks = new KnotStream(order, counts, tCodes.length, tUnit, sScale);
+                            tUnit: number, sScale: number, wide?: ArrayLike<number>): { knots: Float32Array; index: Uint32Array } {
+  const ks = new KnotStream(order, counts, tCodes.length, tUnit, sScale, wide);
   ks.depths(0, tCodes);
   ks.scalars(0, sCodes);
   return { knots: ks.knots, index: ks.index };
@@ -53,7 +53,12 @@ export class KnotStream {
   private pixel = -1;
   private code = 0;
 
-  constructor(order: ArrayLike<number>, counts: ArrayLike<number>, readonly total: number, private readonly tUnit: number, sScale: number) {
+  /** Format 5 (docs/store-format.md, "Depth codes"): the depth codes are a byte each, and a byte
+   * of ESCAPE stands for the next code of `wide`, the codes that do not fit a byte, in knot order
+   * (given here or by `setWide` before the first depths). */
+  private w = 0;
+  constructor(order: ArrayLike<number>, counts: ArrayLike<number>, readonly total: number, private readonly tUnit: number, sScale: number,
+              private wide?: ArrayLike<number>) {
     const np = order.length;
     this.index = new Uint32Array(np * 2);
     this.starts = new Uint32Array(np + 1);
@@ -74,6 +79,18 @@ export class KnotStream {
     this.scale = Math.fround(sScale);
   }
 
+  /** Format 5: the codes that the depth bytes of ESCAPE stand for, before the first `depths`. */
+  setWide(wide: ArrayLike<number>): void {
+    if (this.next > 0) throw new Error("the whole depth codes come after the first depth codes");
+    this.wide = wide;
+  }
+
+  /** The next depth code stored whole. */
+  private whole(): number {
+    if (this.w >= this.wide!.length) throw new Error(`more depth codes are escaped than the ${this.wide!.length} stored whole: the store is corrupt`);
+    return this.wide![this.w++];
+  }
+
   /** Scalar codes of knots k0, k0 + 1, …; codes past the last knot (a chunk's padding) are ignored. */
   scalars(k0: number, codes: ArrayLike<number>): void {
     const end = Math.min(this.total, k0 + codes.length);
@@ -86,7 +103,7 @@ export class KnotStream {
   depths(k0: number, codes: ArrayLike<number>): void {
     if (k0 !== this.next) throw new Error(`depth codes from knot ${k0}, expected ${this.next}`);
     const end = Math.min(this.total, k0 + codes.length);
-    const { knots, starts, tUnit } = this;
+    const { knots, starts, tUnit, wide } = this;
     let { pixel, code } = this;
     let pixelEnd = pixel < 0 ? 0 : starts[pixel + 1];
     let k = k0;
@@ -100,15 +117,21 @@ export class KnotStream {
       }
       const stop = Math.min(pixelEnd, end);
       for (; k < stop; k++) {
-        code += codes[k - k0];
+        const c = codes[k - k0];
+        code += c === ESCAPE && wide ? this.whole() : c;
         knots[2 * k] = code * tUnit;
       }
     }
+    if (wide && end === this.total && this.w !== wide.length)
+      throw new Error(`${this.w} depth codes are escaped but ${wide.length} are stored whole: the store is corrupt`);
     this.next = end;
     this.pixel = pixel;
     this.code = code;
   }
 }
+
+/** Format 5's byte of a depth code stored whole beside (store/format.py `T_ESCAPE`). */
+export const ESCAPE = 255;
 
 /** The splines of the antipodal view (mirror of pri::antipode_ls): the view along −d with the
  * same up sees the same rays reversed, its image mirrored left to right. Pixel (x, y) takes the

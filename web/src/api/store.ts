@@ -214,9 +214,12 @@ export function viewFiles(storeUrl: string, m: Manifest, id: number, onProgress?
   const key = viewPath(storedView(m, id).id);
   const r = viewReader(storeUrl, onProgress, key, signal);
   r.prefetch([`/${key}/mm/zarr.json`, `/${key}/mm/c/0/0/0`]);
-  if (splines) r.prefetch([...["counts", "t", "s"].map((a) => `/${key}/ls_${a}/zarr.json`), `/${key}/ls_counts/c/0/0`]);
+  if (splines) r.prefetch([...layerArrays(m).map((a) => `/${key}/ls_${a}/zarr.json`), `/${key}/ls_counts/c/0/0`]);
   return r;
 }
+
+/** A knot list's arrays (`ls_counts`, …): format 5 holds the depth codes that do not fit a byte in `_t_wide`. */
+const layerArrays = (m: Manifest) => ["counts", "t", "s", ...(m.format_version >= 5 ? ["t_wide"] : [])];
 
 /** A view's LS-PRI decoded into the knot + index layout (`bytes`: what `files` fetched in all). The knot arrays are read an inner
  * chunk at a time, each chunk's knots decoded as soon as it is decompressed (the frames
@@ -235,6 +238,9 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number, onP
   let order: Uint32Array | undefined;
   /** One layer's splines; `fetched` runs once its knot arrays' files are all in (their first chunks decoded). */
   const layer = async (prefix: string, fetched?: () => void) => {
+    // Format 5: the depth codes that do not fit a byte (a small array, read whole beside the knot chunks).
+    const wide = m.format_version >= 5 ? read(`${key}/${prefix}_t_wide`) : undefined;
+    wide?.catch(() => {}); // awaited below
     const [c, t, s] = await Promise.all([read(`${key}/${prefix}_counts`), open(`${key}/${prefix}_t`), open(`${key}/${prefix}_s`)]);
     const n = c.arr.shape[0];
     const total = t.shape[0];
@@ -245,9 +251,9 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number, onP
       k0: j * a.chunks[0], data: a.getChunk([j]).then((ch) => ch.data as ArrayLike<number>) }));
     const [sc, tc] = [chunks(s), chunks(t)];
     // A shard file is fetched whole before its first chunk decodes.
-    if (fetched) void Promise.all([sc[0]?.data, tc[0]?.data]).then(fetched, () => {});
+    if (fetched) void Promise.all([sc[0]?.data, tc[0]?.data, wide]).then(fetched, () => {});
     const scalars = sc.map(({ k0, data }) => data.then((d) => ks.scalars(k0, d)));
-    let depths = Promise.resolve();
+    let depths = wide ? wide.then((w) => ks.setWide(w.chunk.data as ArrayLike<number>)) : Promise.resolve();
     for (const { k0, data } of tc) depths = Promise.all([data, depths]).then(([d]) => ks.depths(k0, d));
     await Promise.all([...scalars, depths]);
     return { n, knots: ks.knots, index: ks.index };
@@ -260,7 +266,7 @@ export async function readSplines(storeUrl: string, m: Manifest, id: number, onP
   // decodes (not before: on a slow link they would share its bandwidth). The keys are the ones
   // pixelray writes (one shard per array); a store laid out otherwise reads them when they are wanted.
   const layered = m.format_version >= 4;
-  const ahead = () => prefetch(["counts", "t", "s"].flatMap((a) => [`/${key}/ls_refine_${a}/zarr.json`, `/${key}/ls_refine_${a}/c/0${a === "counts" ? "/0" : ""}`]));
+  const ahead = () => prefetch(layerArrays(m).flatMap((a) => [`/${key}/ls_refine_${a}/zarr.json`, `/${key}/ls_refine_${a}/c/0${a === "counts" ? "/0" : ""}`]));
   const base = await layer("ls", layered ? ahead : undefined);
   if (!layered) return { splines: seen(base, false), bytes: counter.bytes };
   onBase?.(seen(base, true), counter.bytes);
