@@ -609,6 +609,7 @@ QUALITY_DATA = {
     "lidc_chest_ct": DATASETS["lidc_chest_ct"][:2],
     "embryo": DATASETS["embryo"][:2],
     "viscous_fingers": ("viscous_fingers_density_t60_64x64x64_float32.raw", (1.0, 1.0, 1.0)),
+    "headsq_ct": ("headsq_ct_64x64x93_int16.raw", (3.2, 3.2, 1.5)),
 }
 # (label, build options): the old default ε, the quality target (the default) and the target for one TF.
 QUALITY_RUNS = [("ε 0.005 (old default)", {"epsilon": 0.005}), ("45 dB, every preset (default)", {}),

@@ -134,6 +134,26 @@ def test_an_array_appended_row_by_row_reads_as_written_whole(tmp_path, row_shape
     assert zarr.open_array(str(tmp_path / "empty"), mode="r").shape == (0, *row_shape)
 
 
+def test_knot_scalars_are_rounded_to_a_step_below_an_eighth_of_epsilon():
+    """A knot's scalar code is a multiple of the largest power of two at most ε / 8 of the value
+    range (store/format.py `knot_step_for`); the MM-PRI's codes are not rounded."""
+    from pixelray.store.format import Quantiser, knot_step_for
+
+    assert [knot_step_for(16, e) for e in (0.0025, 0.005, 0.01, 0.0237, 0.1)] == [16, 32, 64, 128, 512]
+    assert [knot_step_for(8, e) for e in (0.0025, 0.01, 0.06, 0.1)] == [1, 1, 1, 2]
+    for e in (0.0025, 0.005, 0.01, 0.0237, 0.1):
+        assert knot_step_for(16, e) <= e * 65535 / 8 < 2 * knot_step_for(16, e)
+    q = Quantiser(16, 0.1, "<u2", 64)
+    s = np.random.default_rng(3).random(100_000).astype(np.float32)
+    c = q.encode_knot_s(s)
+    assert np.all((c % 64 == 0) | (c == 65535)) and np.abs(q.decode_s(c) - s).max() <= 32 / 65535 + 1e-7
+    np.testing.assert_array_equal(q.encode_knot_s(q.decode_s(c)), c)  # a rounded code rounds to itself
+    mm = np.stack([s[:500], s[500:1000]], axis=-1).reshape(-1, 2)
+    np.testing.assert_array_equal(q.encode_mm(mm), Quantiser(16, 0.1, "<u2").encode_mm(mm))
+    with pytest.raises(ValueError, match="power of two"):
+        Quantiser(16, 0.1, "<u2", 48)
+
+
 def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     st = pixelray.open_store(small_build(blob_npy, tmp_path / "s.pri"))
     vol = pixelray.open_volume(blob_npy)
@@ -150,8 +170,14 @@ def test_decoded_views_match_the_core_within_quantisation(blob_npy, tmp_path):
     assert np.abs(mm[~empty] - ref["mm"][~empty]).max() <= q
     counts, knots = v.ls()
     np.testing.assert_array_equal(counts, ref["ls_counts"])
-    # Scalars are quantised on [0, 1]; a free-endpoint knot a hair outside is clipped.
-    assert np.abs(knots[:, 1] - np.clip(ref["ls_knots"][:, 1], 0, 1)).max() <= q
+    # Scalars are quantised on [0, 1]; a free-endpoint knot a hair outside is clipped. A knot's
+    # code is a multiple of the knot step (the largest power of two at most ε / 8 of the range:
+    # 64 codes at ε 0.01), within half a step and the build's own half code of the cast's.
+    k = st.quant.knot_step
+    assert k == 64 and st.meta["quantisation"]["knot_scalar_step"] == 64
+    codes = np.rint(knots[:, 1].astype(np.float64) * 65535).astype(np.int64)
+    assert np.all((codes % k == 0) | (codes == 65535))
+    assert np.abs(knots[:, 1] - np.clip(ref["ls_knots"][:, 1], 0, 1)).max() <= (k / 2 + 0.5) * q + 1e-7
     tq = st.quant.t_quantum
     assert np.abs(knots[:, 0] - ref["ls_knots"][:, 0]).max() <= 0.5 * tq + 1e-4
     # Format 2 holds no RLS-PRI: it is derived from the stored LS-PRI, the cast's one of the
@@ -423,6 +449,8 @@ def test_a_format_1_store_is_still_read(blob_npy, tmp_path):
     p = small_build(blob_npy, tmp_path / "s.pri", level=0, antipodes=False)
     root = json.loads((p / "zarr.json").read_text())
     root["attributes"]["pixelray"]["format_version"] = 1
+    # Format 1 knew no knot step: its knot scalars are codes as the MM-PRI's are.
+    del root["attributes"]["pixelray"]["quantisation"]["knot_scalar_step"]
     (p / "zarr.json").write_text(json.dumps(root))
     # A view written as format 1 wrote it (on-demand views of an old store still are).
     import shutil

@@ -37,7 +37,7 @@ from . import quality
 from .quality import DEFAULT_QUALITY_DB
 from ..errors import PixelrayError
 from ..registry import BUILD, SAMPLINGS, SIMPLIFIERS
-from ..store.format import Quantiser, pair_antipodes
+from ..store.format import Quantiser, knot_step_for, pair_antipodes
 from ..store.verify import damaged_views, set_aside, set_aside_ortho3
 from ..store.writer import StoreWriter, ortho3_codes
 from ..tf import PRESETS, TransferFunction
@@ -702,7 +702,7 @@ def build(
                    **({"source_level": int(src.level), "source_levels": len(levels)} if levels else {})},
         "build": {**asdict(req), "quality_tfs": list(req.quality_tfs), "calibration": calibration,
                   "angular_spacing_deg": [list(s) for s in spacing_deg]},
-        "quantisation": Quantiser(scalar_bits, t_quantum, t_dtype).to_attrs(),
+        "quantisation": Quantiser(scalar_bits, t_quantum, t_dtype, knot_step_for(scalar_bits, req.epsilon)).to_attrs(),
         "views": views,
     }
     writer = StoreWriter(out, meta=meta, overwrite=overwrite)

@@ -23,7 +23,7 @@ import numpy as np
 
 from .. import _core
 from ..registry import DEFAULT_QUALITY_DB
-from ..store.format import Quantiser
+from ..store.format import Quantiser, knot_step_for
 from ..tf import PRESETS, TransferFunction
 
 #: The default target (dB) is `registry.DEFAULT_QUALITY_DB`; the PSNR is of RGB in [0, 1] over the whole image.
@@ -113,12 +113,14 @@ class _Views:
         """The worst view's PSNR under each TF with the build's cast at `epsilon`."""
         out = {name: math.inf for name in self.tfs}
         order = _core.tile_order(self.image_px, int(cast["tile_px"]))
+        # The knot scalars rounded as the store will round them at this ε.
+        kq = quant.with_knot_step(knot_step_for(quant.scalar_bits, epsilon))
         for j, c in enumerate(self.cams):
             r = _core.cast_view(self.vol, list(c["direction"]), list(c["up"]), **{**cast, "image_px": self.image_px, "epsilon": epsilon, "rls": False})
             counts = r["ls_counts"].astype(np.uint32)
             in_order = np.ascontiguousarray(counts.ravel()[order])
             k = r["ls_knots"]
-            knots = quant.decode_knots(quant.encode_t(k[:, 0], in_order), quant.encode_s(k[:, 1]), in_order)
+            knots = quant.decode_knots(quant.encode_t(k[:, 0], in_order), kq.encode_knot_s(k[:, 1]), in_order)
             vs = _core.ViewSample(r["mm"], ls_counts=counts, ls_knots=knots, tile_px=int(cast["tile_px"]), diameter=2 * c["radius"])
             for name, tf in self.tfs.items():
                 out[name] = min(out[name], _psnr(vs.render("emission_absorption", tf.core), self.refs[name][j]))

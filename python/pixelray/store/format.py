@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import _core
@@ -81,11 +83,26 @@ def pair_antipodes(views: list[dict]) -> int:
     return marked
 
 
-class Quantiser:
-    """Scalar codes `round(s * (2^bits - 1))`; depth codes `round(t / t_quantum)`, stored as
-    differences along each pixel's knot list (the first knot absolute)."""
+#: A knot's scalar code is rounded to a multiple of the largest power of two at most
+#: ε / KNOT_STEP_PER_EPSILON of the value range (`knot_step_for`): the spline is within ε of
+#: the ray already, and the rounding adds at most ε / 16. A 16-bit store's codes below that
+#: step are the data's noise, and zstd codes them at about a bit each (docs/store-format.md,
+#: "Knot scalar codes").
+KNOT_STEP_PER_EPSILON = 8
 
-    def __init__(self, scalar_bits: int, t_quantum: float, t_dtype: str):
+
+def knot_step_for(scalar_bits: int, epsilon: float) -> int:
+    """The step (in scalar codes, a power of two, at least 1) of knot scalar codes at `epsilon`."""
+    step = float(epsilon) * ((1 << scalar_bits) - 1) / KNOT_STEP_PER_EPSILON
+    return 1 << int(math.floor(math.log2(step))) if step >= 2 else 1
+
+
+class Quantiser:
+    """Scalar codes `round(s * (2^bits - 1))` (a knot's rounded to a multiple of `knot_step`);
+    depth codes `round(t / t_quantum)`, stored as differences along each pixel's knot list (the
+    first knot absolute)."""
+
+    def __init__(self, scalar_bits: int, t_quantum: float, t_dtype: str, knot_step: int = 1):
         if scalar_bits not in (8, 16):
             raise ValueError("scalar_bits must be 8 or 16")
         self.scalar_bits = scalar_bits
@@ -93,18 +110,32 @@ class Quantiser:
         self.s_dtype = np.dtype("u1" if scalar_bits == 8 else "<u2")
         self.t_quantum = float(t_quantum)
         self.t_dtype = np.dtype(t_dtype)
+        if knot_step < 1 or knot_step & (knot_step - 1) or knot_step > self.s_max:
+            raise ValueError(f"knot_step {knot_step} must be a power of two below 2^{scalar_bits}")
+        self.knot_step = int(knot_step)
 
     def to_attrs(self) -> dict:
         return {"scalar_bits": self.scalar_bits, "scalar_scale": 1.0 / self.s_max, "scalar_offset": 0.0,
-                "t_quantum": self.t_quantum, "t_dtype": self.t_dtype.str, "t_coding": "delta_per_pixel"}
+                "t_quantum": self.t_quantum, "t_dtype": self.t_dtype.str, "t_coding": "delta_per_pixel", "knot_scalar_step": self.knot_step}
 
     @staticmethod
     def from_attrs(a: dict) -> "Quantiser":
-        return Quantiser(int(a["scalar_bits"]), float(a["t_quantum"]), a["t_dtype"])
+        return Quantiser(int(a["scalar_bits"]), float(a["t_quantum"]), a["t_dtype"], int(a.get("knot_scalar_step", 1)))
+
+    def with_knot_step(self, knot_step: int) -> "Quantiser":
+        return Quantiser(self.scalar_bits, self.t_quantum, self.t_dtype.str, knot_step)
 
     # scalars
     def encode_s(self, s: np.ndarray) -> np.ndarray:
         return np.rint(np.clip(s, 0.0, 1.0) * self.s_max).astype(self.s_dtype)
+
+    def encode_knot_s(self, s: np.ndarray) -> np.ndarray:
+        """Knot scalar codes: `encode_s` rounded to a multiple of `knot_step` (at most `s_max`)."""
+        if self.knot_step == 1:
+            return self.encode_s(s)
+        k = self.knot_step
+        c = np.rint(np.clip(np.asarray(s, np.float64), 0.0, 1.0) * (self.s_max / k)) * k
+        return np.minimum(c, self.s_max).astype(self.s_dtype)
 
     def decode_s(self, c: np.ndarray) -> np.ndarray:
         return c.astype(np.float32) * np.float32(1.0 / self.s_max)

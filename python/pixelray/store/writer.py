@@ -168,7 +168,7 @@ class StoreWriter:
             in_order = counts.ravel() if order is None else counts.ravel()[order]
             out[f"{prefix}_counts"] = counts
             out[f"{prefix}_t"] = q.encode_t(knots[:, 0], in_order)
-            out[f"{prefix}_s"] = q.encode_s(knots[:, 1])
+            out[f"{prefix}_s"] = q.encode_knot_s(knots[:, 1])
         if self.version >= 4:
             out.update(self._layers(out, pri["ls_knots"], order))
         out["rls_run_start"] = np.asarray(pri["rls_run_start"] if self.version < 2 else pri["rls_run_start"][:0], np.uint8)
