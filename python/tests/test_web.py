@@ -221,6 +221,10 @@ def test_a_spline_mode_shows_the_view_s_mm_pri_then_its_base_layer_then_its_spli
     others = [r for r in p["requests"] if r["view"] != p["view"]]
     assert p["requests"][0]["view"] == p["view"] and len(others) >= 2, p["requests"]
     assert all(r["at"] >= p["full"] for r in others), (p["full"], p["requests"])
+    # The view is asked for before the page makes its GL context (which holds the page's thread
+    # for a long while on a software GPU), and the first image waits for neither more.
+    marks = p["marks"]
+    assert marks["manifest"] <= marks["first_request"] <= marks["context"] <= p["first"], marks
 
 
 def test_prefetches_give_way_to_a_view_the_user_turns_to(browser_run):

@@ -9,7 +9,7 @@ import { antipodeMm, antipodeSplines, tiledStack, type Splines } from "./api/spl
 import { decodeState, encodeState, type UrlState } from "./state/url";
 import { camera, LsiRenderer, ON_SAMPLE_DEG, WARP, type Camera, type SlabJob, type SlabSet } from "./renderers/lsi";
 import { Ortho3Renderer } from "./renderers/ortho3";
-import { ImageTarget } from "./gl/present";
+import { ImageTarget, warmPresent } from "./gl/present";
 import { parseTf, tfTable, type TfPoint, type TransferFunction } from "./tf/model";
 
 const MODES: string[] = [...MM_MODES, ...SPLINE_MODES];
@@ -79,19 +79,20 @@ interface Stats {
 }
 
 async function start() {
-  const state: UrlState = decodeState(initialHash());
-  const gl = createContext(view);
-  const renderer = new MmRenderer(gl);
-  const ea = new SplineRenderer(gl, state.layout);
-  let eaTfDirty = true;
-  let splinesOf = -1;
   const stats: Stats = { bytes: 0, requests: 0, frameMs: 0, marks: { script: performance.now() } };
-  // The first frame's program compiles in the GPU process while the page fetches (a spline mode
-  // first shows the view's MIP; its own program starts once that is drawn).
-  renderer.warm(isSpline(state.mode) || !MODES.includes(state.mode) ? "mip" : state.mode as MmMode);
-  gl.flush();
-  // Start the worker (and its decoder) while the API answers; the manifest of the dataset the
-  // address names comes beside the list of datasets.
+  const state: UrlState = decodeState(initialHash());
+  // First what waits on the link: the API's answers (the manifest of the dataset the address
+  // names beside the list of datasets) and the worker with its decoders, whose scripts load
+  // meanwhile. The GL context comes once the first view is asked for: making it (and its first
+  // programs) holds this thread for a long while on a software GPU, and the page's fetches and
+  // their answers wait for the thread.
+  const presetsP = fetchPresets();
+  const asked = state.dataset;
+  const named = asked ? manifest(asked) : undefined;
+  named?.catch(() => {}); // not a dataset of this server: the list says so below
+  const allP = datasets();
+  allP.catch(() => {}); // awaited below
+  presetsP.catch(() => {}); // awaited below
   const worker = wireWorker(spawnFetchWorker());
   /** Each request to the worker (view −1: the orthogonal LS-PRIs) and when it was posted (tests). */
   const requestLog: { view: number; splines: boolean; at: number }[] = [];
@@ -99,11 +100,7 @@ async function start() {
     requestLog.push({ view: req.viewId, splines: req.splines, at: performance.now() });
     worker.postMessage(req);
   };
-  const presetsP = fetchPresets();
-  const asked = state.dataset;
-  const named = asked ? manifest(asked) : undefined;
-  named?.catch(() => {}); // not a dataset of this server: the list says so below
-  const all: Dataset[] = await datasets();
+  const all: Dataset[] = await allP;
   if (all.length === 0) throw new Error("The server holds no datasets.");
   const ds = all.find((d) => d.name === state.dataset) ?? all[0];
   if (state.dataset && ds.name !== state.dataset)
@@ -142,6 +139,18 @@ async function start() {
   cache.visible = nearest(state.dir, avail).id;
   cache.want(cache.visible);
   for (const id of cache.next(state.dir)) request(id);
+  const gl = createContext(view);
+  const renderer = new MmRenderer(gl);
+  const ea = new SplineRenderer(gl, state.layout);
+  let eaTfDirty = true;
+  let splinesOf = -1;
+  // The first frames' programs compile in the GPU process while the view is fetched: the mode's
+  // (a spline mode first shows the view's MIP, then its own), and the one that presents each frame.
+  renderer.warm(isSpline(state.mode) || !MODES.includes(state.mode) ? "mip" : state.mode as MmMode);
+  warmPresent(gl);
+  if (isSpline(state.mode)) ea.warm(state.mode as SplineMode);
+  gl.flush();
+  stats.marks.context = performance.now();
   const presets = new Map(Object.entries(presetJson).map(([k, v]) => [k, parseTf(v, `preset ${k}`)]));
 
   // Controls.
@@ -218,8 +227,14 @@ async function start() {
   presetSel.value = state.points ? "custom" : presets.has(state.tf) ? state.tf : base.name;
   density.value = String(tf.density_scale);
     density.removeAttribute("aria-invalid");
+  // The panel's TF plot is drawn after the first image (or after 2 s without one): drawing it
+  // before would hold the thread the first view is drawn on.
+  let firstImageSeen = () => {};
+  const firstImage = new Promise<void>((r) => (firstImageSeen = r));
+  setTimeout(firstImageSeen, 2000);
   const editor = new TfEditor($<HTMLCanvasElement>("tf"), tf.points, m.volume.histogram, [vlo, vhi],
-    { value: $<HTMLInputElement>("pval"), alpha: $<HTMLInputElement>("palpha"), colour: $<HTMLInputElement>("pcolour"), remove: $<HTMLButtonElement>("pdel") });
+    { value: $<HTMLInputElement>("pval"), alpha: $<HTMLInputElement>("palpha"), colour: $<HTMLInputElement>("pcolour"), remove: $<HTMLButtonElement>("pdel") },
+    firstImage);
   /** Where the grey modes take their intensity from a window: the window's grey ramp, else the TF. */
   const effTf = (): TransferFunction =>
     isGrey(state.mode) && state.intensity === "window" && state.win ? windowTf({ lo: state.win[0], hi: state.win[1] }) : tf;
@@ -262,7 +277,8 @@ async function start() {
     }
     overlay.style.width = overlay.style.height = `${css}px`;
     overlay.width = overlay.height = Math.round(css * dpr);
-    paintOverlay();
+    // (It annotates the image: painted with the first one.)
+    if (shown >= 0) paintOverlay();
   };
   // The overlay: orientation axes, scale bar, colour legend (ui/overlay.ts).
   const unit = spacingUnit(m.volume.source, Boolean(m.volume.orientation));
@@ -815,10 +831,7 @@ async function start() {
     if (firstImageMs < 0) {
       firstImageMs = performance.now();
       firstImageBytes = stats.bytes;
-      if (isSpline(state.mode)) {
-        ea.warm(state.mode as SplineMode);
-        gl.flush();
-      }
+      firstImageSeen();
     }
     // Prefetch tier: the nearest other samples, coarse levels first (cache README).
     const near = avail.filter((v) => v.id !== id).sort((a, b) => dot(b.direction, dir) - dot(a.direction, dir)).slice(0, PREFETCH);

@@ -245,7 +245,8 @@ try {
                                                          full_bytes: window.__pixelray.fullModeImageBytes(), coarse_frames: window.__pixelray.coarseFrames(),
                                                          coarse_now: window.__pixelray.coarseShown(),
                                                          early: window.__pixelray.earlyViews(), view: window.__pixelray.shownView(),
-                                                         shown: window.__pixelray.splinesShown(), requests: window.__pixelray.requestLog() }));
+                                                         shown: window.__pixelray.splinesShown(), requests: window.__pixelray.requestLog(),
+                                                         marks: window.__pixelray.stats.marks }));
   await prog.close();
 
   // Turning to a view not held while prefetches are under way (their files answered slowly): the

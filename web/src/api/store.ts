@@ -194,11 +194,9 @@ function viewReader(storeUrl: string, onProgress: (bytes: number) => void = () =
     const arr = await open(path);
     return { arr, chunk: await zarr.get(arr) };
   };
-  /** Fetch files ahead (store keys such as `/views/000000/ls_t/c/0`); a later read takes them from memory. */
-  const prefetch = (keys: string[]) => {
-    // A read of the key gets the error, if any.
-    for (const k of keys) file(k as zarr.AbsolutePath).catch(() => {});
-  };
+  /** Fetch files ahead (store keys such as `/views/000000/ls_t/c/0`); a later read takes them
+   * from memory. Resolves once they are in (never rejects: a read of the key gets the error). */
+  const prefetch = (keys: string[]) => Promise.all(keys.map((k) => file(k as zarr.AbsolutePath).catch(() => {}))).then(() => {});
   return { counter, read, open, prefetch };
 }
 type ViewReader = ReturnType<typeof viewReader>;
@@ -213,8 +211,13 @@ export function viewFiles(storeUrl: string, m: Manifest, id: number, onProgress?
                           signal?: AbortSignal): ViewReader {
   const key = viewPath(storedView(m, id).id);
   const r = viewReader(storeUrl, onProgress, key, signal);
-  r.prefetch([`/${key}/mm/zarr.json`, `/${key}/mm/c/0/0/0`]);
-  if (splines) r.prefetch([...layerArrays(m).map((a) => `/${key}/ls_${a}/zarr.json`), `/${key}/ls_counts/c/0/0`]);
+  const mm = r.prefetch([`/${key}/mm/zarr.json`, `/${key}/mm/c/0/0/0`]);
+  if (splines) {
+    void r.prefetch([...layerArrays(m).map((a) => `/${key}/ls_${a}/zarr.json`), `/${key}/ls_counts/c/0/0`]);
+    // The (base layer's) knots once the MM-PRI is in, not once their metadata is read: a round
+    // trip less before the largest files, which would only share the MM-PRI's bandwidth before.
+    void mm.then(() => r.prefetch(layerArrays(m).filter((a) => a !== "counts").map((a) => `/${key}/ls_${a}/c/0`)));
+  }
   return r;
 }
 

@@ -28,13 +28,18 @@ void main() {
 
 const progs = new WeakMap<WebGL2RenderingContext, WebGLProgram>();
 
+/** Start compiling the presenting program of `gl` (once): every frame ends with it. */
+export function warmPresent(gl: WebGL2RenderingContext): void {
+  if (!progs.has(gl)) progs.set(gl, startProgram(gl, fullVert, frag));
+}
+
 export class ImageTarget {
   private tex: WebGLTexture | null = null;
   fb: WebGLFramebuffer | null = null;
   size = 0;
   constructor(private gl: WebGL2RenderingContext) {
     // Compiled while the page fetches; checked when first presented.
-    if (!progs.has(gl)) progs.set(gl, startProgram(gl, fullVert, frag));
+    warmPresent(gl);
   }
   /** The image at `px` × `px` pixels, bound: what a renderer takes as its target. */
   target(px: number): { width: number; height: number; fb: WebGLFramebuffer } {

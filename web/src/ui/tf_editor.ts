@@ -55,6 +55,8 @@ export class TfEditor {
     /** The data values of normalised scalars 0 and 1 (the store's value range). */
     private valueRange: [number, number],
     private fields?: PointFields,
+    /** Drawn first once this settles (the page's first image: the view comes before the panel). */
+    firstDraw?: Promise<unknown>,
   ) {
     canvas.addEventListener("pointerdown", (e) => this.down(e));
     canvas.addEventListener("pointermove", (e) => this.move(e));
@@ -69,7 +71,8 @@ export class TfEditor {
       fields.colour.addEventListener("input", () => this.fromFields("colour"));
       fields.remove.addEventListener("click", () => this.removeAt(this.selected));
     }
-    this.draw();
+    if (firstDraw) void firstDraw.then(() => this.draw());
+    else this.draw();
   }
 
   // Geometry: canvas pixels of a point, and the CSS-to-canvas scale.

@@ -38,6 +38,8 @@ export type FetchReply =
 const pool = poolSize() > 0 ? new ZstdPool(poolSize()) : null;
 useZstd(pool);
 const decoderReady = pool ? Promise.resolve() : localDecoder().then(() => undefined, () => undefined);
+// The splines' decoder (a chunk of its own) loads now too, not when a view's first splines arrive.
+import("../api/splines").catch(() => {}); // a failure is the first view's error
 /** The requests under way, by seq: what a CancelRequest aborts. */
 const running = new Map<number, AbortController>();
 self.onmessage = async (e: MessageEvent<FetchRequest | CancelRequest | { bridge: MessagePort }>) => {
