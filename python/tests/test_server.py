@@ -40,6 +40,44 @@ def test_api_lists_every_store_and_its_manifest(stores):
     assert "ct_bone" in c.get("/api/presets").json()
 
 
+def _boot(html: str) -> dict | None:
+    """The page's `pixelray-boot` element's JSON, or None where the page has none."""
+    import re
+
+    found = re.search(r'<script type="application/json" id="pixelray-boot">(.*?)</script>', html, re.S)
+    return None if found is None else json.loads(found.group(1))
+
+
+def test_the_page_comes_with_the_list_of_datasets_and_the_first_manifest(stores, tmp_path):
+    from pixelray.server.app import TOKEN_COOKIE, BOOT_MANIFEST_BYTES, boot_script, read_tokens
+
+    dist = tmp_path / "web"
+    dist.mkdir()
+    (dist / "index.html").write_text("<!doctype html><html><head><title>t</title></head><body></body></html>")
+    c = TestClient(create_app(stores, web_dist=dist))
+    r = c.get("/")
+    assert r.status_code == 200 and r.headers["cache-control"] == "no-cache"
+    boot = _boot(r.text)
+    assert r.text.index('id="pixelray-boot"') < r.text.index("</head>")
+    # The same answers as the API's: the page need not ask for them.
+    assert boot["datasets"] == c.get("/api/datasets").json()
+    assert boot["manifests"] == {"a": c.get("/api/datasets/a").json()}
+    # Behind tokens: only what the page's token may read, and nothing without one.
+    f = tmp_path / "tokens.json"
+    f.write_text(json.dumps({"b": ["token-for-b-0123456789"]}))
+    t = TestClient(create_app(stores, web_dist=dist, tokens=read_tokens(f)))
+    r = t.get("/")
+    assert _boot(r.text) is None and r.headers["cache-control"] == "no-store"
+    t.cookies.set(TOKEN_COOKIE, "token-for-b-0123456789")
+    boot = _boot(t.get("/").text)
+    assert [d["name"] for d in boot["datasets"]] == ["b"] and list(boot["manifests"]) == ["b"]
+    # No text of a store closes the element; a manifest too large for the page is left to the API.
+    evil = {"volume": {"source": "</script><script>alert(1)</script>"}}
+    el = boot_script([{"name": "x</script>"}], {"x": evil, "big": {"views": ["v" * BOOT_MANIFEST_BYTES]}})
+    assert el.count("</") == 1 and el.endswith("</script>")
+    assert _boot(el) == {"datasets": [{"name": "x</script>"}], "manifests": {"x": evil}}
+
+
 def test_store_files_are_served_with_range_etag_and_immutable_cache(stores):
     c = TestClient(create_app(stores))
     whole = c.get("/stores/a/zarr.json")

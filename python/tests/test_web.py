@@ -225,6 +225,9 @@ def test_a_spline_mode_shows_the_view_s_mm_pri_then_its_base_layer_then_its_spli
     # for a long while on a software GPU), and the first image waits for neither more.
     marks = p["marks"]
     assert marks["manifest"] <= marks["first_request"] <= marks["context"] <= p["first"], marks
+    # The list of datasets and the first one's manifest came with the page (server/app.py
+    # `boot_script`): the page asked the API for neither.
+    assert p["api"] == ["/api/presets"], p["api"]
 
 
 def test_prefetches_give_way_to_a_view_the_user_turns_to(browser_run):

@@ -82,8 +82,8 @@ async function start() {
   const stats: Stats = { bytes: 0, requests: 0, frameMs: 0, marks: { script: performance.now() } };
   const state: UrlState = decodeState(initialHash());
   // First what waits on the link: the API's answers (the manifest of the dataset the address
-  // names beside the list of datasets) and the worker with its decoders, whose scripts load
-  // meanwhile. The GL context comes once the first view is asked for: making it (and its first
+  // names beside the list of datasets; a page from `pixelray serve` holds the list and the first
+  // dataset's manifest already) and the worker with its decoders, whose scripts load meanwhile. The GL context comes once the first view is asked for: making it (and its first
   // programs) holds this thread for a long while on a software GPU, and the page's fetches and
   // their answers wait for the thread.
   const presetsP = fetchPresets();

@@ -246,7 +246,9 @@ try {
                                                          coarse_now: window.__pixelray.coarseShown(),
                                                          early: window.__pixelray.earlyViews(), view: window.__pixelray.shownView(),
                                                          shown: window.__pixelray.splinesShown(), requests: window.__pixelray.requestLog(),
-                                                         marks: window.__pixelray.stats.marks }));
+                                                         marks: window.__pixelray.stats.marks,
+                                                         api: performance.getEntriesByType("resource").map((e) => new URL(e.name).pathname)
+                                                           .filter((p) => p.startsWith("/api/")) }));
   await prog.close();
 
   // Turning to a view not held while prefetches are under way (their files answered slowly): the

@@ -12,7 +12,8 @@ Routes:
   GET /stores/{name}/{path}    store files as static bytes: HTTP Range, ETag, long-lived cache
                                headers once the store is complete (stores are immutable then);
                                never compressed on the fly (chunks are zstd already)
-  GET /  and  /assets/...      the built web client (pixelray/web, `make web`)
+  GET /  and  /assets/...      the built web client (pixelray/web, `make web`); the page comes
+                               with the list of datasets and the first one's manifest (`boot_script`)
 
 Every file path is resolved and must stay inside its store; hidden entries (the build lock,
 partial views) and anything else are 404, whatever the encoding.
@@ -230,6 +231,23 @@ def _check_token_names(tokens: dict | None, stores: dict, where: str) -> None:
         raise PixelrayError(f"{where} names datasets that are not served: {', '.join(unknown)} (datasets: {', '.join(stores)}).")
 
 
+#: A manifest larger than this (a store of many views) is not put into the page: the page asks for it.
+BOOT_MANIFEST_BYTES = 128 << 10
+
+
+def boot_script(datasets: list[dict], manifests: dict[str, dict]) -> str:
+    """The page's first API answers as a JSON script element `pixelray-boot` (web/src/api/store.ts
+    reads it): `datasets` as `/api/datasets` lists them, and the manifests in `manifests` that
+    are at most `BOOT_MANIFEST_BYTES` long. `<` is escaped, so no text of a store closes the element."""
+    kept = {}
+    for name, meta in manifests.items():
+        text = json.dumps(meta, separators=(",", ":"))
+        if len(text) <= BOOT_MANIFEST_BYTES:
+            kept[name] = meta
+    body = json.dumps({"datasets": datasets, "manifests": kept}, separators=(",", ":")).replace("<", "\\u003c")
+    return f'<script type="application/json" id="pixelray-boot">{body}</script>'
+
+
 def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttle: tuple[float, float] | None = None,
                ondemand: dict[str, OnDemand] | None = None, allowed_hosts: list[str] | None = None, cors_origins: list[str] | None = None,
                tokens: dict[str, list[str]] | None = None):
@@ -262,26 +280,41 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         return JSONResponse({"error": "this dataset needs a token: open the page as /?token=TOKEN, or send Authorization: Bearer TOKEN."},
                             status_code=401, headers={"WWW-Authenticate": "Bearer", "Cache-Control": "no-store"})
 
-    async def datasets(request: Request) -> Response:
+    def listing(request: Request) -> list[dict] | None:
+        """The datasets `request` may read, as `/api/datasets` lists them; None: it may read none
+        of a server behind tokens."""
         shown = [n for n in stores if may_read(request, n)]
         if tokens is not None and not shown:
-            return refused()
-        return JSONResponse([{**_summary(n, stores[n]), "ondemand": n in ondemand} for n in shown],
-                            headers={"Cache-Control": "no-store"} if tokens is not None else None)
+            return None
+        return [{**_summary(n, stores[n]), "ondemand": n in ondemand} for n in shown]
 
-    async def manifest(request: Request) -> Response:
+    def meta_of(name: str) -> dict | None:
+        """The manifest of dataset `name` (a readable one), as `/api/datasets/{name}` gives it;
+        None: its store's metadata is missing or damaged."""
         from ..store.writer import read_ondemand
 
+        found = _store_meta(stores[name])
+        if found is None:
+            return None
+        meta = dict(found)
+        meta["ondemand"] = {"enabled": name in ondemand, "views": read_ondemand(stores[name])}
+        return meta
+
+    async def datasets(request: Request) -> Response:
+        shown = listing(request)
+        if shown is None:
+            return refused()
+        return JSONResponse(shown, headers={"Cache-Control": "no-store"} if tokens is not None else None)
+
+    async def manifest(request: Request) -> Response:
         name = request.path_params["name"]
         if name not in stores:
             raise HTTPException(404, f"no dataset named {name!r}")
         if not may_read(request, name):
             return refused()
-        found = _store_meta(stores[name])
-        if found is None:
+        meta = meta_of(name)
+        if meta is None:
             return _error(404, f"dataset {name!r} has no readable store metadata (its zarr.json is missing or damaged).")
-        meta = dict(found)
-        meta["ondemand"] = {"enabled": name in ondemand, "views": read_ondemand(stores[name])}
         return JSONResponse(meta, headers={"Cache-Control": "no-cache"})
 
     async def request_view(request: Request) -> Response:
@@ -387,7 +420,17 @@ def create_app(root: str | os.PathLike, *, web_dist: Path | None = None, throttl
         if not page.is_file():
             return HTMLResponse("<h1>pixelray</h1><p>The web client is not built: run <code>make web</code>.</p>"
                                 f"<p>Datasets: {', '.join(stores)}</p>", status_code=503)
-        return FileResponse(page, headers={"Cache-Control": "no-cache"})
+        # The page's first API answers come with it (`boot_script`): the list of datasets and
+        # the first one's manifest, which the page would otherwise ask for one after the other.
+        # (Not the TF presets: with them here too, the page's first view came later on a 2-core
+        # machine with a software GPU, its GL context then being made while its worker starts.)
+        html = page.read_text(encoding="utf-8")
+        shown = listing(request)
+        if shown is not None:
+            first = shown[0]["name"] if shown else None
+            meta = meta_of(first) if first is not None else None
+            html = html.replace("</head>", boot_script(shown, {first: meta} if meta is not None else {}) + "</head>", 1)
+        return HTMLResponse(html, headers={"Cache-Control": "no-store" if tokens is not None else "no-cache"})
 
     routes = [
         Route("/", index),

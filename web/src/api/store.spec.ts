@@ -7,7 +7,7 @@ function heldFetch() {
   const answer = new Map<string, (r: Response) => void>();
   vi.stubGlobal("self", { location: { href: "http://pixelray.test/" } });
   vi.stubGlobal("fetch", (input: Request | string) => {
-    const path = new URL(typeof input === "string" ? input : input.url).pathname;
+    const path = new URL(typeof input === "string" ? input : input.url, "http://pixelray.test/").pathname;
     asked.push(path);
     return new Promise<Response>((resolve) => answer.set(path, resolve));
   });
@@ -71,5 +71,34 @@ describe("a view's files (viewFiles)", () => {
     await settle();
     expect(f4.asked.filter((p) => p.endsWith("/c/0")).sort()).toEqual([`${g}/ls_s/c/0`, `${g}/ls_t/c/0`]);
     expect(f4.asked.some((p) => p.includes("wide"))).toBe(false);
+  });
+});
+
+describe("the page's first API answers (the server's pixelray-boot element)", () => {
+  it("are taken from the page once each, and asked of the API after that or where the page has none", async () => {
+    const { asked, give } = heldFetch();
+    const list = [{ name: "a", url: "/stores/a/", status: "complete", views: 12, image_px: 16 }];
+    const a = { format_version: 5, views: [] };
+    vi.stubGlobal("document", { getElementById: (id: string) => (id === "pixelray-boot" ? { textContent: JSON.stringify({ datasets: list, manifests: { a } }) } : null) });
+    vi.resetModules();
+    const store = await import("./store");
+    expect(await store.datasets()).toEqual(list);
+    expect(await store.manifest("a")).toEqual(a);
+    expect(asked).toEqual([]);
+    // Another dataset's manifest, and the answers again, come from the API.
+    void store.manifest("b");
+    void store.datasets();
+    void store.manifest("a");
+    await settle();
+    expect(asked).toEqual(["/api/datasets/b", "/api/datasets", "/api/datasets/a"]);
+    give("/api/datasets/b", "{}");
+    vi.unstubAllGlobals();
+
+    const none = heldFetch();
+    vi.stubGlobal("document", { getElementById: () => null });
+    vi.resetModules();
+    void (await import("./store")).datasets();
+    await settle();
+    expect(none.asked).toEqual(["/api/datasets"]);
   });
 });

@@ -57,8 +57,34 @@ async function getJson<T>(url: string): Promise<T> {
   return (await r.json()) as T;
 }
 
-export const datasets = () => getJson<Dataset[]>("/api/datasets");
-export const manifest = (name: string) => getJson<Manifest>(`/api/datasets/${encodeURIComponent(name)}`);
+/** The API answers the server put into the page (its `pixelray-boot` element: the list of
+ * datasets and the first one's manifest, server/app.py `boot_script`), each taken once; none
+ * in a worker, a notebook's viewer or a page the server did not write. */
+let boot: { datasets?: Dataset[]; manifests?: Record<string, Manifest> } | undefined;
+function booted() {
+  if (boot) return boot;
+  boot = {};
+  const el = typeof document === "undefined" ? null : document.getElementById("pixelray-boot");
+  try {
+    if (el?.textContent) boot = JSON.parse(el.textContent) as typeof boot;
+  } catch {
+    // not JSON: the page asks the API instead
+  }
+  return boot!;
+}
+
+export function datasets(): Promise<Dataset[]> {
+  const b = booted();
+  const list = b.datasets;
+  b.datasets = undefined;
+  return Array.isArray(list) ? Promise.resolve(list) : getJson<Dataset[]>("/api/datasets");
+}
+export function manifest(name: string): Promise<Manifest> {
+  const b = booted();
+  const m = b.manifests && Object.hasOwn(b.manifests, name) ? b.manifests[name] : undefined;
+  if (m) delete b.manifests![name];
+  return m ? Promise.resolve(m) : getJson<Manifest>(`/api/datasets/${encodeURIComponent(name)}`);
+}
 export const presets = () => getJson<Record<string, unknown>>("/api/presets");
 
 export function viewKey(id: number): string {
