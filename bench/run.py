@@ -55,6 +55,7 @@ import math
 import os
 import platform
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -1556,7 +1557,7 @@ def write_summary(res, kept=None):
     if res.get("web"):
         w = res["web"]
         L += ["## The browser client (headless Chromium 156, SwiftShader; lidc_chest_ct, 512², level 0)", "",
-              "Time from navigation start to the first image on the canvas (best of 3 first visits: each page load in a browser context of its own, so nothing is cached, "
+              "Time from navigation start to the first image on the canvas (the best and the median of 5 first visits: each page load in a browser context of its own, so nothing is cached, "
               "the workers' fetches included) and the bytes it needs: "
               "the store data the client fetched (its own count: manifests, shard indexes, chunks) and the client itself (page, app and worker scripts, "
               "the zstd decoder); through `pixelray serve --throttle 50,40` (one 50 Mbit/s pipe shared by all connections, 40 ms before each response).", "",
@@ -1565,7 +1566,7 @@ def write_summary(res, kept=None):
               "then the LS-PRI's base layer (store format 4 on), then the whole; "
               "`mode's own`: the first image of emission_absorption itself (from the base layer), `whole`: from the view's whole splines, and the store data the "
               "page had when it drew each (the neighbours' prefetches start once the view's whole data is in).", "",
-              "| link | mode | first image (ms) | runs (ms) | store data | mode's own (ms) | store data by then | whole (ms) | store data by then | client |",
+              "| link | mode | first image (ms), best / median | runs (ms) | store data | mode's own (ms), best / median | store data by then | whole (ms), best / median | store data by then | client |",
               "|---|---|---|---|---|---|---|---|---|---|"]
         for key, label, mode in (("loopback", "loopback", "mip"), ("throttled", "50 Mbit/s, 40 ms", "mip"),
                                  ("loopback_ea", "loopback", "emission_absorption"), ("throttled_ea", "50 Mbit/s, 40 ms", "emission_absorption")):
@@ -1573,14 +1574,16 @@ def write_summary(res, kept=None):
                 continue
             runs = w[key]
             times = ", ".join(f"{r['first_image_ms']:.0f}" for r in runs)
-            own = min(r.get("first_mode_image_ms", r["first_image_ms"]) for r in runs)
+            first = [r["first_image_ms"] for r in runs]
+            own = [r.get("first_mode_image_ms", r["first_image_ms"]) for r in runs]
             by_own = runs[0].get("data_bytes_at_mode_image", runs[0]["data_bytes_at_first_image"])
-            full = min(r.get("full_mode_image_ms", r.get("first_mode_image_ms", r["first_image_ms"])) for r in runs)
+            full = [r.get("full_mode_image_ms", r.get("first_mode_image_ms", r["first_image_ms"])) for r in runs]
             by_full = runs[0].get("data_bytes_at_full_mode_image", by_own)
-            L.append(f"| {label} | {mode} | {min(r['first_image_ms'] for r in runs):.0f} | {times} | {runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | "
-                     f"{own:.0f} | {by_own / 1e3:.0f} kB | {full:.0f} | {by_full / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
+            spread = lambda xs: f"{min(xs):.0f} / {statistics.median(xs):.0f}"  # noqa: E731
+            L.append(f"| {label} | {mode} | {spread(first)} | {times} | {runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | "
+                     f"{spread(own)} | {by_own / 1e3:.0f} kB | {spread(full)} | {by_full / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
         if w.get("wire"):
-            L += ["", "Each mode through the simulated link (50 Mbit/s, 40 ms), a first visit each (a browser context of its own; best of 2 by the time to the whole image), "
+            L += ["", "Each mode through the simulated link (50 Mbit/s, 40 ms), first visits (a browser context of its own each; each time the median of 3 visits), "
                   "the default build at 512² and at 1024²: the first image (a spline mode's is the MIP from the MM-PRI), the mode's first image "
                   "(a spline mode's from the LS-PRI's base layer), and its image from the view's whole data, each with the store data fetched by then.", "",
                   "`format 3` is the 512² store written as format 3 (one list per pixel, no base layer), the reference in the same run.", "",

@@ -36,12 +36,20 @@ const firstVisit = async (url, wait, read) => {
   }
 };
 const out = {};
+/** The median of `xs` (numbers). */
+const median = (xs) => {
+  const s = [...xs].sort((a, b) => a - b);
+  return s.length % 2 ? s[(s.length - 1) / 2] : (s[s.length / 2 - 1] + s[s.length / 2]) / 2;
+};
+/** First visits per figure: the first image's times vary by hundreds of ms from one visit to the next on a software GPU. */
+const VISITS = 5;
+const WIRE_VISITS = 3;
 try {
   // The first image of MIP (the MM-PRI alone) and of emission_absorption (the MM- and LS-PRI).
   for (const [key, url, mode] of [["loopback", arg("url"), "mip"], ["throttled", arg("throttled-url"), "mip"],
                                   ["loopback_ea", arg("url"), "emission_absorption"], ["throttled_ea", arg("throttled-url"), "emission_absorption"]]) {
     const runs = [];
-    for (let i = 0; i < 3; i++) {
+    for (let i = 0; i < VISITS; i++) {
       // The first image may be a spline mode's MIP from the MM-PRI sent ahead; then the mode's own, in a
       // spline mode from the splines' base layer (store format 4); then the one from the whole data.
       runs.push(await firstVisit(new URL(`#mode=${mode}&tf=ct_bone&dir=0.3,-0.9,0.3`, url).href,
@@ -93,15 +101,16 @@ try {
   for (const store of (arg("wire-stores") ?? "").split(",").filter(Boolean)) {
     for (const mode of MODES) {
       const runs = [];
-      for (let i = 0; i < 2; i++) {
+      for (let i = 0; i < WIRE_VISITS; i++) {
         runs.push(await firstVisit(new URL(`#dataset=${store}&mode=${mode}&tf=ct_bone&dir=0.3,-0.9,0.3`, arg("throttled-url")).href,
           () => window.__pixelray && window.__pixelray.fullModeImageMs() >= 0,
           () => ({ first_ms: window.__pixelray.firstImageMs(), mode_ms: window.__pixelray.firstModeImageMs(),
                    mode_bytes: window.__pixelray.firstModeImageBytes(), full_ms: window.__pixelray.fullModeImageMs(),
                    full_bytes: window.__pixelray.fullModeImageBytes(), image_px: window.__pixelray.imagePx() })));
       }
-      const best = runs.reduce((a, r) => (r.full_ms < a.full_ms ? r : a));
-      out.wire.push({ store, mode, ...best, runs });
+      // Each time the median of the visits; the bytes (the same in each) from the first.
+      out.wire.push({ store, mode, ...runs[0], first_ms: median(runs.map((r) => r.first_ms)), mode_ms: median(runs.map((r) => r.mode_ms)),
+                      full_ms: median(runs.map((r) => r.full_ms)), runs });
     }
   }
   // A new view's decode in the worker, per store: request → decoded view, best of 3 after a warm-up.
