@@ -1287,6 +1287,11 @@ def md_sections(text):
     return out, prov
 
 
+def _best_median(ms):
+    """`best / median` of times in ms, as the summary's tables give them."""
+    return f"{min(ms):.0f} / {statistics.median(ms):.0f}"
+
+
 def write_summary(res, kept=None):
     """Write bench/RESULTS.md from `res`, with the sections in `kept` (markdown, by key) where
     `res` has no result for them."""
@@ -1579,9 +1584,8 @@ def write_summary(res, kept=None):
             by_own = runs[0].get("data_bytes_at_mode_image", runs[0]["data_bytes_at_first_image"])
             full = [r.get("full_mode_image_ms", r.get("first_mode_image_ms", r["first_image_ms"])) for r in runs]
             by_full = runs[0].get("data_bytes_at_full_mode_image", by_own)
-            spread = lambda xs: f"{min(xs):.0f} / {statistics.median(xs):.0f}"  # noqa: E731
-            L.append(f"| {label} | {mode} | {spread(first)} | {times} | {runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | "
-                     f"{spread(own)} | {by_own / 1e3:.0f} kB | {spread(full)} | {by_full / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
+            L.append(f"| {label} | {mode} | {_best_median(first)} | {times} | {runs[0]['data_bytes_at_first_image'] / 1e3:.0f} kB | "
+                     f"{_best_median(own)} | {by_own / 1e3:.0f} kB | {_best_median(full)} | {by_full / 1e3:.0f} kB | {w['static_bytes'] / 1e3:.0f} kB |")
         if w.get("wire"):
             L += ["", "Each mode through the simulated link (50 Mbit/s, 40 ms), first visits (a browser context of its own each; each time the median of 3 visits), "
                   "the default build at 512² and at 1024²: the first image (a spline mode's is the MIP from the MM-PRI), the mode's first image "
