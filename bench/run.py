@@ -732,7 +732,9 @@ def bench_quality(args):
                     img = sample.render("mip", tfs["grey_ramp"].core)
                     mip.append(float(np.percentile(np.abs(img[..., 0].astype(np.float64) - mip_refs[i][..., 0]) * 255, 99)))
             summ = st.meta["summary"]
-            row = {"dataset": name, "run": label, "image_px": n, "epsilon": b["epsilon"], "calibration": b.get("calibration"), "build_s": wall,
+            per_view = (b.get("calibration") or {}).get("view_epsilon") or {}
+            row = {"dataset": name, "run": label, "image_px": n, "epsilon": b["epsilon"], "epsilon_max": max(per_view.values(), default=b["epsilon"]),
+                   "calibration": b.get("calibration"), "build_s": wall,
                    "views": len(cams), "bytes": sizes, "total_bytes": sum(v for k, v in sizes.items() if k != "base"),
                    # The store's bytes over the views it serves: half a view group where each
                    # view's antipode is derived (format 3).
@@ -1391,6 +1393,7 @@ def write_summary(res, kept=None):
               "downloads for a view it does not hold (MM-PRI, LS-PRI, RLS-PRI, which format 2 no longer stores). PSNR: emission–absorption of the first "
               f"{q['rows'][0]['views']} views against the float64 oracle (step {q['oracle_step']} voxel), the worst view under each preset; "
               f"MIP p99: the MM-PRI's MIP (grey ramp) against the oracle at step {q.get('mip_step', 0.02)}, worst view. "
+              "ε: the calibration chooses one for each stored view (precompute/quality.py), the smallest to the largest. "
               "`45 dB, ct_bone only` calibrates for that TF alone (`--quality-tf ct_bone`): its row's worst-preset PSNR is not its target. "
               "The default build is format 5: each LS-PRI in two layers (format 4; docs/store-format.md, \"Layers\"), their depth codes a byte "
               "each (\"Depth codes\"); `one list (format 3)` is the default build "
@@ -1407,7 +1410,8 @@ def write_summary(res, kept=None):
                 bw = min(r["base_psnr_db"], key=r["base_psnr_db"].get)
                 first = f"{fs / 1e3:.0f} ({fs / r['total_bytes']:.0%})"
                 first_psnr = f"{r['base_psnr_db'][bw]:.1f} ({bw})"
-            L.append(f"| {r['dataset']} | {r['run']} | {r['epsilon']:.4g} | {r.get('store_bytes_per_view', r['total_bytes']) / 1e3:.0f} | "
+            eps = f"{r['epsilon']:.4g}" + (f"–{r['epsilon_max']:.4g}" if r.get("epsilon_max", r["epsilon"]) > r["epsilon"] else "")
+            L.append(f"| {r['dataset']} | {r['run']} | {eps} | {r.get('store_bytes_per_view', r['total_bytes']) / 1e3:.0f} | "
                      f"{r['total_bytes'] / 1e3:.0f} | {b.get('mm', 0) / 1e3:.0f} | "
                      f"{b.get('ls', 0) / 1e3:.0f} | {b.get('rls', 0) / 1e3:.0f} | {r['ls_bits_per_knot']:.2f} | {r['knots_per_hit_pixel']:.1f} | "
                      f"{r['psnr_db'][worst]:.1f} ({worst}) | {r['psnr_db']['ct_bone']:.1f} | {r['mip_p99_255']:.2f} | {first} | {first_psnr} | {r['build_s']:.1f} |")

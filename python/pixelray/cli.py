@@ -242,6 +242,7 @@ def _cmd_build(a) -> int:
 def _cmd_info(a) -> int:
     from .store import open_store
     from .store.writer import VIEW_ARRAYS
+    from .precompute.quality import view_epsilons
 
     st = open_store(a.store)
     b, v, q = st.build_params, st.volume, st.quant
@@ -260,7 +261,9 @@ def _cmd_info(a) -> int:
     cal = b.get("calibration")
     if isinstance(cal, dict):
         worst = min(cal["psnr_db"].items(), key=lambda kv: kv[1]) if cal.get("psnr_db") else None
-        print(f"quality      target {cal['quality_db']:g} dB -> epsilon {cal['epsilon']:g}"
+        per_view = sorted(view_epsilons(cal).values())
+        span = f" to {per_view[-1]:g}, per view" if per_view and per_view[-1] > per_view[0] else ""
+        print(f"quality      target {cal['quality_db']:g} dB -> epsilon {cal['epsilon']:g}{span}"
               + (f"  (calibration: worst {worst[1]:.1f} dB under {worst[0]}, {cal['views']} views at {cal['image_px']} px"
                  f"{'' if cal['met'] else '; target not reached at the smallest epsilon'})" if worst else "  (nothing to calibrate)"))
     print(f"quantisation scalars {q.scalar_bits} bit  depth quantum {q.t_quantum:.5g}")

@@ -11,6 +11,9 @@ import pytest
 import pixelray
 from pixelray import _core
 from pixelray.precompute import quality
+from pixelray.precompute.build import base_epsilon_for
+from pixelray.store.format import knot_step_for
+from pixelray.store.writer import StoreWriter
 from pixelray.tf import PRESETS, TransferFunction
 from pixelray.volume_io import load_normalised
 from conftest import real_volume
@@ -62,6 +65,65 @@ def test_a_default_build_meets_its_target_against_the_oracle_under_every_preset(
             assert _psnr(sample.render("emission_absorption", tf.core), ref) >= 45.0, (v.id, name)
 
 
+def test_each_stored_view_has_its_own_epsilon_and_meets_the_target_from_both_sides(sim_store):
+    """The calibration chooses ε view by view: each stored view's, the store's ε the smallest
+    of them, and every view, a derived antipode too, meets the target against the oracle."""
+    src, st = sim_store
+    b = st.build_params
+    own = quality.view_epsilons(b["calibration"])
+    stored = sorted(v.id for v in st.views if v.antipode_of is None)
+    assert sorted(own) == stored and b["calibration"]["views"] == len(stored)
+    assert b["epsilon"] == min(own.values()) and max(own.values()) > 1.1 * min(own.values())
+    data = load_normalised(src)
+    for v in st.views:
+        cam, sample = v.camera, v.sample()
+        for name in ("ct_vessels", "soft_tissue"):
+            tf = TransferFunction.load(name)
+            ref = _core.oracle_render(data, src.spacing, list(cam["direction"]), list(cam["up"]), image_px=96, mode="emission_absorption",
+                                      tf_points=list(tf.points), density_scale=tf.density_scale, tie=tf.tie, step_vox=0.1)
+            assert _psnr(sample.render("emission_absorption", tf.core), ref) >= 45.0, (v.id, name)
+
+
+def _knots(st, vid):
+    v = st.view(vid)
+    return int(v.ls()[0].sum()), int(v.ls_base()[0].sum())
+
+
+def test_a_view_is_cast_simplified_and_layered_at_its_own_epsilon(tmp_path):
+    """A view whose ε is above the store's is built with it: fewer knots, and a coarser base
+    layer where its ε sets that layer's (`base_epsilon_for`), than in a build at the store's
+    one ε; a view at the store's ε is the same in both."""
+    src = real_volume("ct_head")
+    st = pixelray.open_store(pixelray.build(src, out=tmp_path / "q.pri", level=0, image_px=32, quality_db=38.0, progress=False))
+    own = quality.view_epsilons(st.build_params["calibration"])
+    eps = st.build_params["epsilon"]
+    assert min(own.values()) == eps and max(own.values()) > eps and eps > 0.025
+    one = pixelray.open_store(pixelray.build(src, out=tmp_path / "e.pri", level=0, image_px=32, epsilon=eps, progress=False))
+    assert quality.view_epsilons(one.build_params["calibration"]) == {}
+    for vid, e in own.items():
+        (k, base), (k1, base1) = _knots(st, vid), _knots(one, vid)
+        if e == eps:
+            assert (k, base) == (k1, base1), vid
+        else:
+            assert k < k1 and base <= base1, (vid, e)
+            if base_epsilon_for(e) > base_epsilon_for(eps):
+                assert base < base1, (vid, e)
+    assert any(base_epsilon_for(e) > base_epsilon_for(eps) for e in own.values())
+    # Its knot scalar codes are rounded to its own ε's step (16-bit codes here).
+    assert st.quant.scalar_bits == 16
+    for vid, e in own.items():
+        a = st.view(vid)._arrays("ls_s", "ls_refine_s")
+        assert all(int(np.max(c % knot_step_for(16, e), initial=0)) == 0 for c in a.values()), vid
+    w = StoreWriter.reopen(st.path)
+    cam = st.view(0).camera
+    r = _core.cast_view(_core.Volume(load_normalised(src), src.spacing), list(cam["direction"]), list(cam["up"]), image_px=32, epsilon=eps, tile_px=32)
+    order = _core.tile_order(32, 32)
+    wide = knot_step_for(16, 4 * eps)
+    assert wide > knot_step_for(16, eps)
+    assert int(np.max(w.encode(r, order)["ls_s"] % wide)) > 0
+    assert int(np.max(w.encode(r, order, epsilon=4 * eps)["ls_s"] % wide)) == 0
+
+
 def test_a_higher_target_chooses_a_smaller_epsilon_and_an_unreachable_one_says_so(tmp_path):
     src = real_volume("ct_head")
     eps = {}
@@ -84,6 +146,7 @@ def test_the_target_holds_for_the_tfs_named_and_a_resume_does_not_calibrate_agai
     assert one["epsilon"] >= every["epsilon"]
     # A resume (views removed) takes the store's calibration as it is.
     import shutil
+    before = _knots(pixelray.open_store(out), 4)
     shutil.rmtree(out / "views" / "000004")
 
     def refuse(*_a, **_k):
@@ -92,6 +155,9 @@ def test_the_target_holds_for_the_tfs_named_and_a_resume_does_not_calibrate_agai
     monkeypatch.setattr(quality, "calibrate", refuse)
     st = pixelray.open_store(pixelray.build(src, out=out, level=0, image_px=32, quality_tfs=["ct_bone"], progress=False))
     assert st.build_params["epsilon"] == one["epsilon"] and len(st.views) == 12
+    # The view built again has its own ε again (the same knots as before), not the store's.
+    assert st.build_params["calibration"]["view_epsilon"] == one["calibration"]["view_epsilon"]
+    assert _knots(st, 4) == before
 
 
 @pytest.mark.parametrize("args,message", [

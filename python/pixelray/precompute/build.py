@@ -17,7 +17,6 @@ any Dask scheduler name.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
@@ -34,7 +33,7 @@ from numcodecs import Blosc  # type: ignore[import-untyped]
 
 from .. import _core
 from . import quality
-from .quality import DEFAULT_QUALITY_DB
+from .quality import DEFAULT_QUALITY_DB, view_epsilons
 from ..errors import PixelrayError
 from ..registry import BUILD, SAMPLINGS, SIMPLIFIERS
 from ..store.format import Quantiser, knot_step_for, pair_antipodes
@@ -162,6 +161,15 @@ class ViewSpec:
     #: A closer sample of a region (on demand): `(full_px, x0, y0)`, the image is pixels `x0 ..`,
     #: rows `y0 ..` of the view at `full_px` pixels; None for the whole view.
     window: tuple[int, int, int] | None = None
+    #: The view's own ε and base layer ε (the quality target's calibration, per view); None:
+    #: the build's.
+    epsilon: float | None = None
+    base_epsilon: float | None = None
+
+    def cast_kwargs(self, build: BuildRequest) -> dict:
+        """The build's cast options for this view."""
+        kw = build.cast_kwargs()
+        return kw if self.epsilon is None else {**kw, "epsilon": self.epsilon}
 
 
 @dataclass(frozen=True)
@@ -189,6 +197,9 @@ class ViewWrite:
     store: str
     view_id: int
     build: BuildRequest
+    #: The view's own ε and base layer ε (`ViewSpec`); None: the build's.
+    epsilon: float | None = None
+    base_epsilon: float | None = None
 
 
 # Sources opened by this process, by key (a remote worker fills it on first use).
@@ -331,7 +342,7 @@ def _cast_parts(vol: Any, req: BrickRequest, pack: bool = True, seconds: dict | 
     for v in req.views:
         t0 = time.perf_counter()
         c = _core.cast_brick(vol, origin, dims, list(v.direction), list(v.up), presimplify=req.build.presimplify, window=v.window,
-                             **req.build.cast_kwargs())
+                             **v.cast_kwargs(req.build))
         t1 = time.perf_counter()
         t_cast += t1 - t0
         pix = c["pixels"]
@@ -470,15 +481,15 @@ def _part_bytes(brick_out: dict) -> dict[int, int]:
     return out
 
 
-def _merge_tile(parts: list, tile: int, build: BuildRequest) -> dict:
+def _merge_tile(parts: list, tile: int, build: BuildRequest, epsilon: float | None = None) -> dict:
     """One tile of a view from its bricks' parts (packed or as arrays): its rays joined and
-    simplified (a store holds no RLS-PRI since format 2)."""
+    simplified at `epsilon` (default the build's; a store holds no RLS-PRI since format 2)."""
     held = sum(_part_nbytes(p) for p in parts)
     raw = sum(int(p[4]) for p in parts)
     # Parts that crossed a network arrive as unaligned views of the message: aligned copies then.
     live = [tuple(np.require(a, dt, "CA") for a, dt in zip(p[:4], (np.uint32, np.uint32, np.float32, np.float32))) for p in parts if p[0].size]
-    t = _core.merge_tile(live, image_px=build.image_px, tile=tile, tile_px=build.tile_px, simplifier=build.simplifier, epsilon=build.epsilon,
-                         pin_extrema=build.peaks, presimplified=build.presimplify, rls=False)
+    t = _core.merge_tile(live, image_px=build.image_px, tile=tile, tile_px=build.tile_px, simplifier=build.simplifier,
+                         epsilon=build.epsilon if epsilon is None else epsilon, pin_extrema=build.peaks, presimplified=build.presimplify, rls=False)
     t["raw_knots"] = raw
     t["part_bytes"] = held
     return t
@@ -543,9 +554,9 @@ def _write_view(req: ViewWrite, bricks_parts: list, writer: StoreWriter | None =
     t_merge = t_encode = 0.0
     for t in sorted(by_tile):
         t0 = time.perf_counter()
-        m = _merge_tile(by_tile.pop(t), t, req.build)
+        m = _merge_tile(by_tile.pop(t), t, req.build, req.epsilon)
         t1 = time.perf_counter()
-        tiles[t] = w.encode(m)
+        tiles[t] = w.encode(m, epsilon=req.epsilon, base_epsilon=req.base_epsilon)
         t_merge, t_encode = t_merge + t1 - t0, t_encode + time.perf_counter() - t1
     t0 = time.perf_counter()
     pri = assemble_view(tiles, req.build.image_px, req.build.tile_px)
@@ -683,16 +694,21 @@ def build(
         warnings.warn(f"{src.path}: the volume is constant (every value is {lo:g}): every image shows that one value.")
     h = req.step_vox * min(spacing) if req.sampling == "uniform" else min(spacing)
     t_quantum = h / 8 if req.sampling == "uniform" else h / 64
-    calibration = None
-    if quality is not None:
-        calibration = _calibrate(src, out, overwrite, req, tf_objs, (lo, hi), Quantiser(scalar_bits, t_quantum, "<u4"), progress, stats)
-        req = replace(req, epsilon=float(calibration["epsilon"]))
-    if req.base_epsilon is None:
-        req = replace(req, base_epsilon=base_epsilon_for(req.epsilon))
     try:
         views, depth = view_table(dims, spacing, req.base, req.level, req.image_px, req.antipodes)
     except ValueError as e:
         raise PixelrayError(f"{src.path}: {e}.") from e
+    stored = [v for v in views if "antipode_of" not in v]
+    calibration = None
+    if quality is not None:
+        calibration = _calibrate(src, out, overwrite, req, tf_objs, (lo, hi), Quantiser(scalar_bits, t_quantum, "<u4"), views, progress, stats)
+        req = replace(req, epsilon=float(calibration["epsilon"]))
+    # Each view's own ε where the calibration chose it per view (else the build's), and its
+    # base layer's: the one given, else `base_epsilon_for` its ε.
+    own_eps = view_epsilons(calibration)
+    base_given = req.base_epsilon
+    if req.base_epsilon is None:
+        req = replace(req, base_epsilon=base_epsilon_for(req.epsilon))
     spacing_deg = _core.view_sphere(req.base, req.level)[2]
     t_dtype = "<u2" if depth / t_quantum < 65000 else "<u4"
     meta = {
@@ -710,7 +726,6 @@ def build(
     # the server's paths are not for its clients).
     writer.record_source(os.path.abspath(src.path), {k: list(v) if isinstance(v, tuple) else v for k, v in getattr(src, "open_kwargs", {}).items()})
     done = writer.done_views()
-    stored = [v for v in views if "antipode_of" not in v]
     if writer.resumed and done:
         # A resumed store's finished views are checked against their manifests: a damaged
         # one is set aside and built again, not counted as done.
@@ -720,7 +735,14 @@ def build(
                           f"{' ...' if len(bad) > 8 else ''}); they are built again.")
             done -= set(bad)
     _SOURCES[key] = src
-    todo = [ViewSpec(v["id"], tuple(v["direction"]), tuple(v["up"])) for v in stored if v["id"] not in done]
+    todo = []
+    for v in stored:
+        if v["id"] in done:
+            continue
+        e = own_eps.get(int(v["id"]))
+        own = e is not None and e != req.epsilon
+        todo.append(ViewSpec(v["id"], tuple(v["direction"]), tuple(v["up"]), None, e if own else None,
+                             base_epsilon_for(e) if own and base_given is None else None))
     try:
         hist = writer.histogram()
         _compute(todo, writer, req, src, key, open_args, (float(lo), float(hi)), len(stored), len(done), run, progress, stats, need_hist=hist is None,
@@ -791,18 +813,24 @@ def _recorded_calibration(out: str | os.PathLike, overwrite: bool, req: BuildReq
 
 
 def _calibrate(src: VolumeSource, out, overwrite: bool, req: BuildRequest, tfs: dict, value_range: tuple[float, float], quant: Quantiser,
-               progress: bool, stats: dict) -> dict:
-    """ε for `req.quality_db` on the central crop of `src` (precompute/quality.py); the
-    calibration's record for the store. Its seconds are the `calibrate` stage."""
+               views: list[dict], progress: bool, stats: dict) -> dict:
+    """Each stored view's ε for `req.quality_db` on the central crop of `src`
+    (precompute/quality.py); the calibration's record for the store. Its seconds are the
+    `calibrate` stage."""
     was = _recorded_calibration(out, overwrite, req)
     if was is not None:
         return was
-    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     t0 = time.perf_counter()
     shape = tuple(int(v) for v in src.shape)
     (z0, z1), (y0, y1), (x0, x1) = quality.central_crop(shape)
-    with Console(stderr=True).status(f"calibrating epsilon for {req.quality_db:g} dB", spinner="dots") if progress else contextlib.nullcontext():
+    served = {int(v["antipode_of"]) for v in views if "antipode_of" in v}
+    todo = [quality.CalibrationView(int(v["id"]), tuple(v["direction"]), tuple(v["up"]), int(v["id"]) in served)
+            for v in views if "antipode_of" not in v]
+    columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
+    with Progress(*columns, disable=not progress, transient=True) as bar:
+        task = bar.add_task(f"calibrating epsilon for {req.quality_db:g} dB", total=len(todo))
         raw = src.read(Box(z0, z1, y0, y1, x0, x1))
         stats["bytes_read"] += int(raw.nbytes)
         stats["calibration_bytes_read"] = int(raw.nbytes)
@@ -814,7 +842,7 @@ def _calibrate(src: VolumeSource, out, overwrite: bool, req: BuildRequest, tfs: 
         else:
             cast = {k: v for k, v in req.cast_kwargs().items() if k not in ("image_px", "epsilon")}
             cal = quality.calibrate(data, tuple(float(s) for s in src.spacing), quality_db=float(req.quality_db), cast=cast, quant=quant,
-                                    tfs=tfs)
+                                    tfs=tfs, views=todo, on_view=lambda: bar.update(task, advance=1))
     stats["seconds"]["calibrate"] = time.perf_counter() - t0
     return cal.to_attrs()
 
@@ -1087,7 +1115,7 @@ def _graph(bricks: list[BrickRequest], views: list[ViewSpec], writer: StoreWrite
     keys = []
     for v in views:
         vk = ("view", v.view_id)
-        write = ViewWrite(str(writer.path), v.view_id, req)
+        write = ViewWrite(str(writer.path), v.view_id, req, v.epsilon, v.base_epsilon)
         dsk[vk] = (_write_view, write, of_view[v.view_id], writer) if local else (_write_view, write, of_view[v.view_id])
         keys.append(vk)
     # What the bricks read (and, in the first pass, their histograms), summed.

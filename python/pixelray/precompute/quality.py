@@ -1,38 +1,45 @@
-"""A build's quality target: the LS-PRI error threshold ε chosen so that emission–absorption
-images under the reference transfer functions stay at or above a PSNR target against the
-fine-step oracle (docs/cli.md, "Quality target").
+"""A build's quality target: the LS-PRI error threshold ε chosen, view by view, so that
+emission–absorption images under the reference transfer functions stay at or above a PSNR
+target against the fine-step oracle (docs/cli.md, "Quality target").
 
-The calibration renders a few low-resolution views of the volume (a central crop of at most
-`CROP` points per axis) two ways: a stand-in for the fine-step oracle (`reference_images`), and the build's own cast at
-its step, simplified at a candidate ε, quantised as the store quantises it and rendered with
-the default integrator. Each ray keeps its full-resolution profile along its depth, so the
-per-pixel error (and so the PSNR) does not depend on the pixel count in expectation; the crop bounds the
-calibration's cost on a volume of any size. ε is searched by bisection on a log scale; the
-largest ε whose worst view under the worst reference TF still meets the target plus `MARGIN`
-wins. The step's own error does not shrink with ε: where even `LOWEST` misses the target,
-`LOWEST` is used and the calibration says so (`met: false`).
+The calibration renders each stored view at low resolution, of the volume's central crop (at
+most `CROP` points per axis), two ways: a stand-in for the fine-step oracle (`reference_images`),
+and the build's own cast at its step, simplified at a candidate ε, quantised as the store
+quantises it and rendered with the default integrator. A stored view that also serves its
+antipode (store format 3) is rendered from both sides, its spline reversed as a reader reverses
+it. Each ray keeps its full-resolution profile along its depth, so the per-pixel error (and so
+the PSNR) does not depend on the pixel count in expectation; the crop bounds the calibration's
+cost on a volume of any size. A view's ε is the largest whose worst image under the worst
+reference TF still meets the target plus `MARGIN`: the first view's is searched by bisection on
+a log scale over [LOWEST, HIGHEST], each next one from the view before it (`_largest`). The
+step's own error does not shrink with ε: where even `LOWEST` misses the target, `LOWEST` is used
+and the calibration says so (`met: false`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
 from .. import _core
 from ..registry import DEFAULT_QUALITY_DB
-from ..store.format import Quantiser, knot_step_for
+from ..store.format import Quantiser, knot_step_for, pair_antipodes
 from ..tf import PRESETS, TransferFunction
 
 #: The default target (dB) is `registry.DEFAULT_QUALITY_DB`; the PSNR is of RGB in [0, 1] over the whole image.
 #: ε is searched in [LOWEST, HIGHEST] (normalised scalar units).
 LOWEST, HIGHEST = 0.0025, 0.1
-#: Bisection steps: the chosen ε is within a factor (HIGHEST / LOWEST) ** (1 / 2 ** STEPS) ≈ 1.06 of the best.
+#: Bisection steps of the first view: its ε is within a factor (HIGHEST / LOWEST) ** (1 / 2 ** STEPS) ≈ 1.06 of the best.
 STEPS = 6
-#: The calibration's views (the first level-0 views), their size and the crop's edge.
-VIEWS, IMAGE_PX, CROP = 6, 64, 256
+#: A later view's search starts at the ε of the view before it, moves by `WARM` until the target
+#: is bracketed, then bisects `WARM_STEPS` times: within WARM ** (1 / 2 ** WARM_STEPS) ≈ 1.06.
+WARM, WARM_STEPS = 1.25, 2
+#: The calibration's image size and the crop's edge.
+IMAGE_PX, CROP = 64, 256
 #: dB above the target the calibration views must reach: the build's views are other rays (at 48²..192²
 #: the same views scored up to 0.8 dB apart on a 64³ simulation).
 MARGIN = 1.0
@@ -41,21 +48,47 @@ REFERENCE_STEP = 0.1
 
 
 @dataclass(frozen=True)
+class CalibrationView:
+    """A stored view to calibrate: its id, camera direction and up, and whether it also serves
+    its antipode."""
+
+    view_id: int
+    direction: tuple[float, float, float]
+    up: tuple[float, float, float]
+    antipode: bool = False
+
+
+@dataclass(frozen=True)
 class Calibration:
     """What the calibration chose and saw (recorded in the store's `build.calibration`)."""
 
     quality_db: float
+    #: The smallest view's ε: the store's own (its knot step, on-demand views, ortho3).
     epsilon: float
+    #: Every view met the target (plus the margin) at its ε.
     met: bool
-    #: The worst view's PSNR under each reference TF at the chosen ε.
+    #: The worst view's PSNR under each reference TF, each view at its own ε.
     psnr_db: dict[str, float]
     views: int
     image_px: int
     crop: list[int]
     tfs: list[str]
+    #: Each stored view's ε, by view id.
+    view_epsilon: dict[int, float] = field(default_factory=dict)
 
     def to_attrs(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        # JSON object keys are strings.
+        d["view_epsilon"] = {str(k): v for k, v in self.view_epsilon.items()}
+        return d
+
+
+def view_epsilons(record: dict | None) -> dict[int, float]:
+    """A store's per-view ε from its calibration record (empty where the build was given an ε,
+    or its calibration predates per-view ε: every view then has the build's `epsilon`)."""
+    if not isinstance(record, dict) or not isinstance(record.get("view_epsilon"), dict):
+        return {}
+    return {int(k): float(v) for k, v in record["view_epsilon"].items()}
 
 
 def parse_quality(text: str | float) -> float:
@@ -79,15 +112,40 @@ def central_crop(shape: tuple[int, int, int], edge: int = CROP) -> tuple[tuple[i
     return tuple(out)
 
 
-def reference_images(vol: Any, cam: dict[str, Any], tfs: dict[str, TransferFunction], image_px: int) -> dict[str, np.ndarray]:
+def level0_views(base: str = "icosahedron") -> list[CalibrationView]:
+    """The stored level-0 views of `base` (one of each antipodal pair), for a calibration
+    without a store's view table."""
+    dirs = _core.view_sphere(base, 0)[0]
+    table = []
+    for i, v in enumerate(dirs):
+        cam = _core.camera([2, 2, 2], [1.0, 1.0, 1.0], [-float(c) for c in v], None, IMAGE_PX)
+        table.append({"id": i, "direction": list(cam["direction"]), "up": list(cam["up"])})
+    pair_antipodes(table)
+    served = {int(v["antipode_of"]) for v in table if "antipode_of" in v}
+    return [CalibrationView(int(v["id"]), tuple(v["direction"]), tuple(v["up"]), int(v["id"]) in served) for v in table if "antipode_of" not in v]
+
+
+def _sample(mm: np.ndarray, counts: np.ndarray, knots: np.ndarray, tile_px: int, cam: dict[str, Any], antipode: bool) -> Any:
+    """The view sample of a cast, or of its antipode (the image mirrored, each spline reversed)."""
+    depth = 2 * cam["radius"]
+    if antipode:
+        counts, knots = _core.antipode_ls(np.ascontiguousarray(counts, np.uint32), knots, tile_px=tile_px, depth=depth)
+        mm = np.ascontiguousarray(mm[:, ::-1])
+    return _core.ViewSample(mm, ls_counts=counts, ls_knots=knots, tile_px=tile_px, diameter=depth)
+
+
+def reference_images(vol: Any, cam: dict[str, Any], tfs: dict[str, TransferFunction], image_px: int,
+                     antipode: bool = False) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """The calibration's stand-in for the fine-step oracle: the build's cast at `REFERENCE_STEP`
     with every knot kept (ε = 0), pre-integrated. It agrees with the float64 oracle at step 0.1
     to 75 dB or more under every preset (tests/test_quality.py checks 60 dB) and takes half
-    its time, since one cast serves every TF."""
+    its time, since one cast serves every TF. With `antipode`, the images of the view and of
+    its antipode (the same cast, reversed)."""
     r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=image_px, step_vox=REFERENCE_STEP, epsilon=0.0,
                         rls=False, peaks=False, pin_extrema=False, tile_px=64)
-    vs = _core.ViewSample(r["mm"], ls_counts=r["ls_counts"], ls_knots=r["ls_knots"], tile_px=64, diameter=2 * cam["radius"])
-    return {name: vs.render("emission_absorption", tf.core) for name, tf in tfs.items()}
+    sides = [_sample(r["mm"], r["ls_counts"], r["ls_knots"], 64, cam, a) for a in ((False, True) if antipode else (False,))]
+    imgs = tuple({name: vs.render("emission_absorption", tf.core) for name, tf in tfs.items()} for vs in sides)
+    return imgs if antipode else imgs[0]
 
 
 def _psnr(a: np.ndarray, b: np.ndarray) -> float:
@@ -95,64 +153,105 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float:
     return 10.0 * math.log10(1.0 / max(mse, 1e-20))
 
 
-class _Views:
-    """The calibration's cameras and the oracle's images under each reference TF."""
+class _View:
+    """One view's camera on the crop and the oracle's images under each reference TF, of the
+    view and, where it serves its antipode, of that one."""
 
-    def __init__(self, data: np.ndarray, spacing: tuple[float, float, float], tfs: dict[str, TransferFunction], image_px: int, views: int):
-        self.vol = _core.Volume(np.ascontiguousarray(data, np.float32), spacing)
-        dirs = _core.view_sphere("icosahedron", 0)[0][:views]
-        self.cams = [self.vol.camera([-float(c) for c in v], None, image_px) for v in dirs]
-        self.tfs = tfs
-        self.image_px = image_px
-        self.refs: dict[str, list[np.ndarray]] = {name: [] for name in tfs}
-        for c in self.cams:
-            for name, img in reference_images(self.vol, c, tfs, image_px).items():
-                self.refs[name].append(img)
+    def __init__(self, vol: Any, view: CalibrationView, tfs: dict[str, TransferFunction], image_px: int):
+        self.vol, self.view, self.tfs, self.image_px = vol, view, tfs, image_px
+        self.cam = vol.camera(list(view.direction), list(view.up), image_px)
+        refs = reference_images(vol, self.cam, tfs, image_px, antipode=view.antipode)
+        self.refs = list(refs) if view.antipode else [refs]
 
     def worst(self, epsilon: float, cast: dict[str, Any], quant: Quantiser) -> dict[str, float]:
-        """The worst view's PSNR under each TF with the build's cast at `epsilon`."""
-        out = {name: math.inf for name in self.tfs}
-        order = _core.tile_order(self.image_px, int(cast["tile_px"]))
+        """The worst side's PSNR under each TF with the build's cast at `epsilon`."""
+        c, tile_px = self.cam, int(cast["tile_px"])
+        r = _core.cast_view(self.vol, list(c["direction"]), list(c["up"]), **{**cast, "image_px": self.image_px, "epsilon": epsilon, "rls": False})
+        counts = r["ls_counts"].astype(np.uint32)
+        in_order = np.ascontiguousarray(counts.ravel()[_core.tile_order(self.image_px, tile_px)])
+        k = r["ls_knots"]
         # The knot scalars rounded as the store will round them at this ε.
         kq = quant.with_knot_step(knot_step_for(quant.scalar_bits, epsilon))
-        for j, c in enumerate(self.cams):
-            r = _core.cast_view(self.vol, list(c["direction"]), list(c["up"]), **{**cast, "image_px": self.image_px, "epsilon": epsilon, "rls": False})
-            counts = r["ls_counts"].astype(np.uint32)
-            in_order = np.ascontiguousarray(counts.ravel()[order])
-            k = r["ls_knots"]
-            knots = quant.decode_knots(quant.encode_t(k[:, 0], in_order), kq.encode_knot_s(k[:, 1]), in_order)
-            vs = _core.ViewSample(r["mm"], ls_counts=counts, ls_knots=knots, tile_px=int(cast["tile_px"]), diameter=2 * c["radius"])
+        knots = quant.decode_knots(quant.encode_t(k[:, 0], in_order), kq.encode_knot_s(k[:, 1]), in_order)
+        out = {name: math.inf for name in self.tfs}
+        for side, refs in enumerate(self.refs):
+            vs = _sample(r["mm"], counts, knots, tile_px, c, side == 1)
             for name, tf in self.tfs.items():
-                out[name] = min(out[name], _psnr(vs.render("emission_absorption", tf.core), self.refs[name][j]))
+                out[name] = min(out[name], _psnr(vs.render("emission_absorption", tf.core), refs[name]))
         return out
 
 
-def calibrate(data: np.ndarray, spacing: tuple[float, float, float], *, quality_db: float, cast: dict[str, Any], quant: Quantiser,
-              tfs: tuple[str, ...] = PRESETS, image_px: int = IMAGE_PX, views: int = VIEWS) -> Calibration:
-    """Choose ε for the normalised volume `data` (z, y, x; already cropped) so that the build's
-    cast with `cast` options, quantised by `quant`, meets `quality_db` (see the module doc)."""
-    loaded = {name: TransferFunction.load(name) for name in tfs}
-    v = _Views(data, spacing, loaded, image_px, views)
-    need = quality_db + MARGIN
-    lo, hi = math.log(LOWEST), math.log(HIGHEST)
-    seen: dict[float, dict[str, float]] = {}
-
-    def meets(log_eps: float) -> bool:
-        e = round(math.exp(log_eps), 6)
-        if e not in seen:
-            seen[e] = v.worst(e, cast, quant)
-        return min(seen[e].values()) >= need
-
-    if meets(hi):
-        best = hi
-    elif not meets(lo):
-        best = lo
+def _largest(meets: Callable[[float], bool], start: float | None) -> float:
+    """The largest log ε in [log LOWEST, log HIGHEST] that `meets` the target (to the search's
+    precision); log LOWEST where none does. `start`: the log ε of the view before, else None."""
+    lo_end, hi_end = math.log(LOWEST), math.log(HIGHEST)
+    if start is None:
+        if meets(hi_end):
+            return hi_end
+        if not meets(lo_end):
+            return lo_end
+        lo, hi, steps = lo_end, hi_end, STEPS
     else:
-        for _ in range(STEPS):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if meets(mid) else (lo, mid)
-        best = lo
-    eps = round(math.exp(best), 6)
-    met = min(seen[eps].values()) >= need
+        step = math.log(WARM)
+        lo = hi = min(max(start, lo_end), hi_end)
+        if meets(lo):
+            # Up until a miss (or the top, which then meets).
+            while True:
+                if lo >= hi_end:
+                    return hi_end
+                hi = min(lo + step, hi_end)
+                if not meets(hi):
+                    break
+                lo = hi
+        else:
+            # Down until a hit (or the bottom, which is then taken unmet).
+            while True:
+                if hi <= lo_end:
+                    return lo_end
+                lo = max(hi - step, lo_end)
+                if meets(lo):
+                    break
+                hi = lo
+        steps = WARM_STEPS
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if meets(mid) else (lo, mid)
+    return lo
+
+
+def calibrate(data: np.ndarray, spacing: tuple[float, float, float], *, quality_db: float, cast: dict[str, Any], quant: Quantiser,
+              tfs: tuple[str, ...] = PRESETS, image_px: int = IMAGE_PX, views: Sequence[CalibrationView] | None = None,
+              on_view: Callable[[], None] | None = None) -> Calibration:
+    """Choose each of `views`' ε (default `level0_views()`) for the normalised volume `data`
+    (z, y, x; already cropped) so that the build's cast with `cast` options, quantised by
+    `quant`, meets `quality_db` (see the module doc). `on_view` is called after each view."""
+    loaded = {name: TransferFunction.load(name) for name in tfs}
+    vol = _core.Volume(np.ascontiguousarray(data, np.float32), spacing)
+    need = quality_db + MARGIN
+    chosen: dict[int, float] = {}
+    worst: dict[str, float] = {name: math.inf for name in tfs}
+    met = True
+    start = None
+    for view in (level0_views() if views is None else views):
+        v = _View(vol, view, loaded, image_px)
+        seen: dict[float, dict[str, float]] = {}
+
+        def meets(log_eps: float) -> bool:
+            e = round(math.exp(log_eps), 6)
+            if e not in seen:
+                seen[e] = v.worst(e, cast, quant)  # noqa: B023 (called in this iteration only)
+            return min(seen[e].values()) >= need  # noqa: B023
+
+        best = _largest(meets, start)
+        start = best
+        eps = round(math.exp(best), 6)
+        meets(best)
+        met = met and min(seen[eps].values()) >= need
+        for name, p in seen[eps].items():
+            worst[name] = min(worst[name], p)
+        chosen[view.view_id] = eps
+        if on_view is not None:
+            on_view()
     crop = [int(n) for n in data.shape[::-1]]
-    return Calibration(float(quality_db), eps, bool(met), {k: round(float(x), 2) for k, x in seen[eps].items()}, len(v.cams), image_px, crop, list(tfs))
+    return Calibration(float(quality_db), min(chosen.values(), default=LOWEST), bool(met and chosen),
+                       {k: round(float(x), 2) for k, x in worst.items()} if chosen else {}, len(chosen), image_px, crop, list(tfs), chosen)

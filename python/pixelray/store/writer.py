@@ -21,8 +21,8 @@ from .. import _atomic, _core, _lock
 from ..errors import PixelrayError
 from .manifest import file_manifest
 from .shards import AppendArray, write_array
-from .format import (FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, READ_VERSIONS, ONDEMAND_BASE, T_ESCAPE, ZSTD_LEVEL, Quantiser, split_depths, view_key,
-                     view_path)
+from .format import (FORMAT_NAME, FORMAT_VERSION, KNOT_CHUNK, READ_VERSIONS, ONDEMAND_BASE, T_ESCAPE, ZSTD_LEVEL, Quantiser, knot_step_for, split_depths,
+                     view_key, view_path)
 
 
 def _group_json(attrs: dict) -> dict:
@@ -151,13 +151,17 @@ class StoreWriter:
         d = self.path / "views"
         return {int(p.name) for p in d.iterdir() if p.is_dir() and p.name.isdigit() and (p / "zarr.json").exists()} if d.exists() else set()
 
-    def encode(self, pri: dict, order: np.ndarray | None = None) -> dict:
+    def encode(self, pri: dict, order: np.ndarray | None = None, *, epsilon: float | None = None, base_epsilon: float | None = None) -> dict:
         """A view's (or one tile's) arrays as `_core.cast_view` / `merge_tile` return them, in the
         store's codes: scalar codes for the MM-PRI and the knots, depth codes as differences along
         each pixel's knot list. `order`: the pixels (row-major indices) in the order of their
         knots, tile-major for a view; `None`, row-major (one tile). Codes of a view's tiles,
-        concatenated tile by tile, are the codes of the view."""
+        concatenated tile by tile, are the codes of the view. `epsilon`, `base_epsilon`: the
+        view's own (its knot scalar step and base layer; the quality target's per-view ε),
+        default the build's."""
         q = self.quant
+        if epsilon is not None:
+            q = q.with_knot_step(knot_step_for(q.scalar_bits, epsilon))
         out = {"encoded": True, "mm": q.encode_mm(pri["mm"])}
         for prefix in ("ls", "rls"):
             counts = np.asarray(pri[f"{prefix}_counts"], np.uint32)
@@ -170,18 +174,19 @@ class StoreWriter:
             out[f"{prefix}_t"] = q.encode_t(knots[:, 0], in_order)
             out[f"{prefix}_s"] = q.encode_knot_s(knots[:, 1])
         if self.version >= 4:
-            out.update(self._layers(out, pri["ls_knots"], order))
+            out.update(self._layers(out, pri["ls_knots"], order, base_epsilon))
         out["rls_run_start"] = np.asarray(pri["rls_run_start"] if self.version < 2 else pri["rls_run_start"][:0], np.uint8)
         for k in ("raw_knots", "rays_hit", "part_bytes"):
             out[k] = int(pri.get(k, 0))
         return out
 
-    def _layers(self, codes: dict, knots: np.ndarray, order: np.ndarray | None) -> dict:
+    def _layers(self, codes: dict, knots: np.ndarray, order: np.ndarray | None, base_epsilon: float | None = None) -> dict:
         """Format 4: the LS-PRI's codes split into its base layer (`ls_*`: each pixel's spline
-        re-simplified at the build's `base_epsilon`, a subset of its knots) and the refinement
-        layer (`ls_refine_*`: the other knots), each coded as an LS-PRI (docs/store-format.md)."""
+        re-simplified at `base_epsilon`, default the build's, a subset of its knots) and the
+        refinement layer (`ls_refine_*`: the other knots), each coded as an LS-PRI
+        (docs/store-format.md)."""
         b = self.meta["build"]
-        eps = float(b["base_epsilon"])
+        eps = float(b["base_epsilon"] if base_epsilon is None else base_epsilon)
         counts = codes["ls_counts"]
         in_order = counts.ravel() if order is None else counts.ravel()[order]
         base, refine = _core.split_layers(np.ascontiguousarray(knots, np.float32), np.ascontiguousarray(in_order, np.uint32),
