@@ -12,7 +12,7 @@ import pixelray
 from pixelray import _core
 from pixelray.precompute import quality
 from pixelray.precompute.build import base_epsilon_for
-from pixelray.store.format import knot_step_for
+from pixelray.store.format import Quantiser, knot_step_for
 from pixelray.store.writer import StoreWriter
 from pixelray.tf import PRESETS, TransferFunction
 from pixelray.volume_io import load_normalised
@@ -122,6 +122,24 @@ def test_a_view_is_cast_simplified_and_layered_at_its_own_epsilon(tmp_path):
     assert wide > knot_step_for(16, eps)
     assert int(np.max(w.encode(r, order)["ls_s"] % wide)) > 0
     assert int(np.max(w.encode(r, order, epsilon=4 * eps)["ls_s"] % wide)) == 0
+
+
+def test_the_views_epsilons_do_not_depend_on_how_many_cores_search_them(monkeypatch):
+    """The views after the first are searched at once from the first view's ε: on one core or
+    on four, every view gets the same ε and the same PSNR."""
+    src = real_volume("ct_head")
+    data = load_normalised(src)
+    cast = {"tile_px": 32, "step_vox": 0.5, "peaks": True, "pin_extrema": True}
+    quant = Quantiser(16, 0.5 / 8, "<u2")
+    runs = []
+    for cores in (1, 4):
+        monkeypatch.setattr(quality.os, "cpu_count", lambda n=cores: n)
+        seen = []
+        cal = quality.calibrate(data, src.spacing, quality_db=40.0, cast=cast, quant=quant, image_px=32, on_view=lambda: seen.append(1))
+        assert len(seen) == cal.views == 6 and cal.met
+        runs.append(cal)
+    assert runs[0].view_epsilon == runs[1].view_epsilon and runs[0].psnr_db == runs[1].psnr_db
+    assert len(set(runs[0].view_epsilon.values())) > 1
 
 
 def test_a_higher_target_chooses_a_smaller_epsilon_and_an_unreachable_one_says_so(tmp_path):

@@ -5,21 +5,24 @@ target against the fine-step oracle (docs/cli.md, "Quality target").
 The calibration renders each stored view at low resolution, of the volume's central crop (at
 most `CROP` points per axis), two ways: a stand-in for the fine-step oracle (`reference_images`),
 and the build's own cast at its step, simplified at a candidate ε, quantised as the store
-quantises it and rendered with the default integrator. A stored view that also serves its
-antipode (store format 3) is rendered from both sides, its spline reversed as a reader reverses
-it. Each ray keeps its full-resolution profile along its depth, so the per-pixel error (and so
+quantises it and rendered as a store's view sample is (on its codes' levels, with the default
+integrator). A stored view that also serves its antipode (store format 3) is rendered from both
+sides, its spline reversed as a reader reverses it. Each ray keeps its full-resolution profile along its depth, so the per-pixel error (and so
 the PSNR) does not depend on the pixel count in expectation; the crop bounds the calibration's
 cost on a volume of any size. A view's ε is the largest whose worst image under the worst
 reference TF still meets the target plus `MARGIN`: the first view's is searched by bisection on
-a log scale over [LOWEST, HIGHEST], each next one from the view before it (`_largest`). The
-step's own error does not shrink with ε: where even `LOWEST` misses the target, `LOWEST` is used
-and the calibration says so (`met: false`).
+a log scale over [LOWEST, HIGHEST], every other one from the first view's (`_largest`), so the
+other views are searched at once on the machine's cores and the result does not depend on how
+many there are. The step's own error does not shrink with ε: where even `LOWEST` misses the
+target, `LOWEST` is used and the calibration says so (`met: false`).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -35,7 +38,7 @@ from ..tf import PRESETS, TransferFunction
 LOWEST, HIGHEST = 0.0025, 0.1
 #: Bisection steps of the first view: its ε is within a factor (HIGHEST / LOWEST) ** (1 / 2 ** STEPS) ≈ 1.06 of the best.
 STEPS = 6
-#: A later view's search starts at the ε of the view before it, moves by `WARM` until the target
+#: Another view's search starts at the first view's ε, moves by `WARM` until the target
 #: is bracketed, then bisects `WARM_STEPS` times: within WARM ** (1 / 2 ** WARM_STEPS) ≈ 1.06.
 WARM, WARM_STEPS = 1.25, 2
 #: The calibration's image size and the crop's edge.
@@ -43,8 +46,8 @@ IMAGE_PX, CROP = 64, 256
 #: dB above the target the calibration views must reach: the build's views are other rays (at 48²..192²
 #: the same views scored up to 0.8 dB apart on a 64³ simulation).
 MARGIN = 1.0
-#: The reference's step in voxels (see `reference_images`).
-REFERENCE_STEP = 0.1
+#: The reference's step in voxels and the ε its splines are simplified at (see `reference_images`).
+REFERENCE_STEP, REFERENCE_EPSILON = 0.1, 0.0005
 
 
 @dataclass(frozen=True)
@@ -125,23 +128,27 @@ def level0_views(base: str = "icosahedron") -> list[CalibrationView]:
     return [CalibrationView(int(v["id"]), tuple(v["direction"]), tuple(v["up"]), int(v["id"]) in served) for v in table if "antipode_of" not in v]
 
 
-def _sample(mm: np.ndarray, counts: np.ndarray, knots: np.ndarray, tile_px: int, cam: dict[str, Any], antipode: bool) -> Any:
-    """The view sample of a cast, or of its antipode (the image mirrored, each spline reversed)."""
+def _sample(mm: np.ndarray, counts: np.ndarray, knots: np.ndarray, tile_px: int, cam: dict[str, Any], antipode: bool,
+            levels: int | None = None) -> Any:
+    """The view sample of a cast, or of its antipode (the image mirrored, each spline reversed);
+    `levels`: its scalars' code count, as a store's view sample has (its renderers' fast paths)."""
     depth = 2 * cam["radius"]
     if antipode:
         counts, knots = _core.antipode_ls(np.ascontiguousarray(counts, np.uint32), knots, tile_px=tile_px, depth=depth)
         mm = np.ascontiguousarray(mm[:, ::-1])
-    return _core.ViewSample(mm, ls_counts=counts, ls_knots=knots, tile_px=tile_px, diameter=depth)
+    return _core.ViewSample(mm, ls_counts=counts, ls_knots=knots, tile_px=tile_px, diameter=depth, levels=levels)
 
 
 def reference_images(vol: Any, cam: dict[str, Any], tfs: dict[str, TransferFunction], image_px: int,
                      antipode: bool = False) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """The calibration's stand-in for the fine-step oracle: the build's cast at `REFERENCE_STEP`
-    with every knot kept (ε = 0), pre-integrated. It agrees with the float64 oracle at step 0.1
-    to 75 dB or more under every preset (tests/test_quality.py checks 60 dB) and takes half
-    its time, since one cast serves every TF. With `antipode`, the images of the view and of
-    its antipode (the same cast, reversed)."""
-    r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=image_px, step_vox=REFERENCE_STEP, epsilon=0.0,
+    """The calibration's stand-in for the fine-step oracle: the build's cast at `REFERENCE_STEP`,
+    simplified at `REFERENCE_EPSILON` (a twentieth of the smallest ε searched), pre-integrated.
+    It agrees with the float64 oracle at step 0.1 to 60 dB or more under every preset
+    (tests/test_quality.py), and takes a fraction of its time, since one cast serves every TF.
+    Its splines hold 3–15× fewer knots than the cast's with every knot kept (ε = 0), whose images
+    they match to 80 dB or more on CT and simulation views. With `antipode`, the images of the
+    view and of its antipode (the same cast, reversed)."""
+    r = _core.cast_view(vol, list(cam["direction"]), list(cam["up"]), image_px=image_px, step_vox=REFERENCE_STEP, epsilon=REFERENCE_EPSILON,
                         rls=False, peaks=False, pin_extrema=False, tile_px=64)
     sides = [_sample(r["mm"], r["ls_counts"], r["ls_knots"], 64, cam, a) for a in ((False, True) if antipode else (False,))]
     imgs = tuple({name: vs.render("emission_absorption", tf.core) for name, tf in tfs.items()} for vs in sides)
@@ -175,7 +182,7 @@ class _View:
         knots = quant.decode_knots(quant.encode_t(k[:, 0], in_order), kq.encode_knot_s(k[:, 1]), in_order)
         out = {name: math.inf for name in self.tfs}
         for side, refs in enumerate(self.refs):
-            vs = _sample(r["mm"], counts, knots, tile_px, c, side == 1)
+            vs = _sample(r["mm"], counts, knots, tile_px, c, side == 1, 1 << quant.scalar_bits)
             for name, tf in self.tfs.items():
                 out[name] = min(out[name], _psnr(vs.render("emission_absorption", tf.core), refs[name]))
         return out
@@ -228,30 +235,35 @@ def calibrate(data: np.ndarray, spacing: tuple[float, float, float], *, quality_
     loaded = {name: TransferFunction.load(name) for name in tfs}
     vol = _core.Volume(np.ascontiguousarray(data, np.float32), spacing)
     need = quality_db + MARGIN
-    chosen: dict[int, float] = {}
-    worst: dict[str, float] = {name: math.inf for name in tfs}
-    met = True
-    start = None
-    for view in (level0_views() if views is None else views):
+
+    def search(view: CalibrationView, start: float | None) -> tuple[float, float, dict[str, float]]:
+        """The view's largest log ε that meets the target, its ε, and its PSNR per TF there."""
         v = _View(vol, view, loaded, image_px)
         seen: dict[float, dict[str, float]] = {}
 
         def meets(log_eps: float) -> bool:
             e = round(math.exp(log_eps), 6)
             if e not in seen:
-                seen[e] = v.worst(e, cast, quant)  # noqa: B023 (called in this iteration only)
-            return min(seen[e].values()) >= need  # noqa: B023
+                seen[e] = v.worst(e, cast, quant)
+            return min(seen[e].values()) >= need
 
         best = _largest(meets, start)
-        start = best
         eps = round(math.exp(best), 6)
         meets(best)
-        met = met and min(seen[eps].values()) >= need
-        for name, p in seen[eps].items():
-            worst[name] = min(worst[name], p)
-        chosen[view.view_id] = eps
         if on_view is not None:
             on_view()
+        return best, eps, seen[eps]
+
+    todo = list(level0_views() if views is None else views)
+    found: list[tuple[float, float, dict[str, float]]] = []
+    if todo:
+        first = search(todo[0], None)
+        # The others from the first's ε, on the cores (the casts and renders release the GIL).
+        with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, len(todo) - 1))) as pool:
+            found = [first] + list(pool.map(lambda view: search(view, first[0]), todo[1:]))
+    chosen = {view.view_id: eps for view, (_, eps, _) in zip(todo, found)}
+    met = all(min(psnr.values()) >= need for _, _, psnr in found)
+    worst = {name: min((psnr[name] for _, _, psnr in found), default=math.inf) for name in tfs}
     crop = [int(n) for n in data.shape[::-1]]
     return Calibration(float(quality_db), min(chosen.values(), default=LOWEST), bool(met and chosen),
                        {k: round(float(x), 2) for k, x in worst.items()} if chosen else {}, len(chosen), image_px, crop, list(tfs), chosen)
