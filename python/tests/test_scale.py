@@ -14,7 +14,9 @@ import pytest
 
 import pixelray
 from pixelray import _core
-from pixelray.volume_io import Box
+from pixelray.registry import DEFAULT_QUALITY_DB
+from pixelray.tf import TransferFunction
+from pixelray.volume_io import Box, load_normalised
 from pixelray.volume_io.base import ArrayVolume
 
 from conftest import real_volume, tree_digest
@@ -30,7 +32,9 @@ def psnr(a, b):
 @pytest.fixture(scope="module")
 def one_brick(tmp_path_factory):
     """Each real volume (16-bit, float) built as one brick (the whole-volume cast), and with
-    the exact extrema of the trilinear field as its MM-PRI (the ground truth of MIP)."""
+    the exact extrema of the trilinear field as its MM-PRI (the ground truth of MIP); and the
+    float64 oracle's emission–absorption image of each view under ct_bone (step 0.1 voxel)."""
+    tf = TransferFunction.load("ct_bone")
     out = {}
     for kind in ("ct_head", "sim"):
         src = real_volume(kind)
@@ -38,7 +42,10 @@ def one_brick(tmp_path_factory):
         args = dict(level=0, image_px=64, tile_px=16, brick=4096, progress=False)
         whole = pixelray.open_store(pixelray.build(src, out=d / "s.pri", **args))
         exact = pixelray.open_store(pixelray.build(src, out=d / "exact.pri", exact_mm=True, **args))
-        out[kind] = (src, whole, exact)
+        data = load_normalised(src)
+        oracle = [_core.oracle_render(data, src.spacing, list(v.camera["direction"]), list(v.camera["up"]), image_px=64, mode="emission_absorption",
+                                      tf_points=list(tf.points), density_scale=tf.density_scale, tie=tf.tie, step_vox=0.1)[..., :3] for v in whole.views]
+        out[kind] = (src, whole, exact, oracle)
     return out
 
 
@@ -48,12 +55,17 @@ def one_brick(tmp_path_factory):
 def test_brick_builds_render_as_the_whole_volume_cast(one_brick, tmp_path, kind, brick, presimplify):
     """MIP: the bricks' maxima are never more than 1/255 below the whole cast's, nor above the
     field's true maximum (a brick's knots where rays cross its faces are exact samples, so they
-    may find peaks the whole cast's steps pass over). Emission–absorption ≥ 55 dB."""
-    src, whole, exact = one_brick[kind]
+    may find peaks the whole cast's steps pass over). Emission–absorption: each view of the
+    bricks is as faithful to the oracle as the whole cast's view (within 0.25 dB), and meets
+    the quality target. (The two builds' splines are each within ε of the ray, not of each
+    other: at the ε the quality target chooses here, about 0.02, the two images differ by about
+    as much as each differs from the oracle, so their PSNR against each other measures ε, not
+    the bricks.)"""
+    src, whole, exact, oracle = one_brick[kind]
     st = pixelray.open_store(pixelray.build(src, out=tmp_path / "b.pri", level=0, image_px=64, tile_px=16, brick=brick, presimplify=presimplify, progress=False))
     assert len(build_mod.brick_boxes(src.shape, brick)) > 1
-    worst_below, worst_above, worst_ea = 0.0, 0.0, np.inf
-    for a, b, e in zip(whole.views, st.views, exact.views):
+    worst_below, worst_above, worst_loss, worst_ea = 0.0, 0.0, -np.inf, np.inf
+    for a, b, e, o in zip(whole.views, st.views, exact.views, oracle):
         ma, mb, me = a.mm()[..., 1], b.mm()[..., 1], e.mm()[..., 1]
         assert np.array_equal(np.isnan(ma), np.isnan(mb))
         hit = ~np.isnan(ma)
@@ -61,10 +73,12 @@ def test_brick_builds_render_as_the_whole_volume_cast(one_brick, tmp_path, kind,
         worst_above = max(worst_above, float((mb - me)[hit].max()))
         ra = pixelray.render(whole, a, mode="emission_absorption", tf="ct_bone")
         rb = pixelray.render(st, b, mode="emission_absorption", tf="ct_bone")
-        worst_ea = min(worst_ea, psnr(ra, rb))
+        pa, pb = psnr(ra[..., :3], o), psnr(rb[..., :3], o)
+        worst_loss, worst_ea = max(worst_loss, pa - pb), min(worst_ea, pb)
     assert worst_below <= 1 / 255, f"MIP {worst_below * 255:.2f}/255 below the whole volume's"
     assert worst_above <= 1 / 255, f"MIP {worst_above * 255:.2f}/255 above the field's maximum"
-    assert worst_ea >= 55, f"emission-absorption {worst_ea:.1f} dB"
+    assert worst_loss <= 0.25, f"emission-absorption {worst_loss:.2f} dB further from the oracle than the whole cast's"
+    assert worst_ea >= DEFAULT_QUALITY_DB, f"emission-absorption {worst_ea:.1f} dB from the oracle"
     # The histogram the bricks measured is the whole volume's.
     assert st.volume["histogram"] == whole.volume["histogram"]
     assert sum(st.volume["histogram"]) == int(np.prod(src.shape))
