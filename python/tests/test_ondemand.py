@@ -14,6 +14,8 @@ from starlette.testclient import TestClient
 
 import pixelray
 from conftest import real_volume
+from pixelray.precompute import quality
+from pixelray.precompute.build import base_epsilon_for
 from pixelray.server import OnDemand, Served, create_app
 from pixelray.store.format import ONDEMAND_BASE
 
@@ -72,6 +74,47 @@ def test_a_view_between_samples_equals_a_build_of_that_direction(served):
         np.testing.assert_array_equal(pixelray.render(st, vid, mode=mode, tf="ct_bone"), pixelray.render(fine, ref.id, mode=mode, tf="ct_bone"))
     # The sample renders as any other: the MIP is not blank.
     assert np.nanmax(got.mm()[..., 1]) > 0.3
+
+
+def test_a_view_of_a_store_with_an_epsilon_per_view_takes_its_neighbours_smallest(tmp_path):
+    """A default (quality target) store's on-demand view is cast at the smallest ε of the stored
+    views around it, with its base layer derived from that ε: it equals the view a build at that
+    ε casts in that direction, and holds fewer knots than one at the store's smallest ε."""
+    src = real_volume("ct_head")
+    args = {k: v for k, v in BUILD.items() if k != "epsilon"}
+    store = pixelray.build(src, out=tmp_path / "q.pri", level=1, **args)
+    cal = pixelray.open_store(store).build_params["calibration"]
+    own = quality.view_epsilons(cal)
+    od = OnDemand(store, src, threads=2)
+    try:
+        edge = float(od.meta["build"]["angular_spacing_deg"][1][2])
+        dirs = [tuple(float(c) for c in d) for d in pixelray._core.view_sphere("icosahedron", 2)[0][42:]]
+        picks = sorted(((quality.neighbour_epsilon([-c for c in d], od.meta["views"], cal, edge), d) for d in dirs), reverse=True)
+        e, d = picks[0]
+        assert e is not None and e > min(own.values()) and e in own.values()
+        assert od.epsilon_for([-c for c in d])[0] == e
+        done = od.wait(od.submit([-c for c in d], None, client="a")["job"])
+        assert done["status"] == "done", done
+        vid = done["view"]["id"]
+    finally:
+        od.close()
+    got = pixelray.open_store(store).view(vid)
+    cam = list(got.direction), list(got.up)
+    ref_store = pixelray.open_store(pixelray.build(src, out=tmp_path / "e.pri", level=1, **{**args, "epsilon": e, "base_epsilon": base_epsilon_for(e)}))
+    low_store = pixelray.open_store(pixelray.build(src, out=tmp_path / "m.pri", level=1, **{**BUILD, "epsilon": min(own.values())}))
+    for st, same in ((ref_store, True), (low_store, False)):
+        od = OnDemand(st.path, src, threads=2)
+        try:
+            ref = od.wait(od.submit(*cam, client="a")["job"])["view"]["id"]
+        finally:
+            od.close()
+        want = pixelray.open_store(st.path).view(ref)
+        if same:
+            np.testing.assert_array_equal(got.mm(), want.mm())
+            for a, b in zip(got.ls(), want.ls()):
+                np.testing.assert_array_equal(a, b)
+        else:
+            assert int(got.ls()[0].sum()) < int(want.ls()[0].sum())
 
 
 def test_a_closer_sample_of_a_region_is_that_part_of_the_view_cast_at_a_higher_resolution(served, tmp_path):

@@ -94,6 +94,28 @@ def view_epsilons(record: dict | None) -> dict[int, float]:
     return {int(k): float(v) for k, v in record["view_epsilon"].items()}
 
 
+#: A view between the stored ones (on demand) takes the smallest ε of the stored views within
+#: this many times the view sphere's largest edge angle (either way along the axis: a stored
+#: view was calibrated from both sides).
+NEIGHBOURS = 1.5
+
+
+def neighbour_epsilon(direction: Sequence[float], views: Sequence[dict], record: dict | None, edge_deg: float) -> float | None:
+    """The ε of a view in `direction` that is not one of the store's (`views`: its view table,
+    `record`: its calibration): the smallest of the stored views within `NEIGHBOURS` ×
+    `edge_deg` of it, or of the antipodes they serve. None where the store has one ε, or no
+    stored view is that close. At level 2 of lidc_chest_ct (512²), the level-2 views' own ε
+    against this rule applied to the level-1 views alone: never larger, 0.85 of it on average."""
+    own = view_epsilons(record)
+    if not own:
+        return None
+    d = np.asarray(direction, np.float64)
+    d /= np.linalg.norm(d)
+    near = math.cos(math.radians(NEIGHBOURS * edge_deg))
+    close = [own[int(v["id"])] for v in views if int(v["id"]) in own and abs(float(np.dot(v["direction"], d))) >= near]
+    return min(close) if close else None
+
+
 def parse_quality(text: str | float) -> float:
     """`45`, `45dB` or `45 dB` as a float in dB; ValueError otherwise."""
     s = str(text).strip()

@@ -31,7 +31,9 @@ import numpy as np
 from .. import _core
 from .._vector import unit_vector
 from ..errors import PixelrayError
-from ..precompute.build import BrickRequest, BuildRequest, ViewSpec, _brick_volume, _cast_parts, _graph, _SOURCES, brick_boxes, part_quant
+from ..precompute.build import (BrickRequest, BuildRequest, ViewSpec, _brick_volume, _cast_parts, _graph, _SOURCES, base_epsilon_for, brick_boxes,
+                                 part_quant)
+from ..precompute.quality import neighbour_epsilon
 from ..store.format import ONDEMAND_BASE
 from ..store.writer import StoreWriter, read_ondemand, read_source
 from ..volume_io import VolumeSource, open_volume
@@ -350,7 +352,8 @@ class OnDemand:
         try:
             # The camera as listed (rounded as a build rounds its views), so that the view equals
             # a build's of that direction.
-            spec = ViewSpec(vid, tuple(slot.entry["direction"]), tuple(slot.entry["up"]), None if window is None else tuple(window))
+            spec = ViewSpec(vid, tuple(slot.entry["direction"]), tuple(slot.entry["up"]), None if window is None else tuple(window),
+                            *self.epsilon_for(slot.entry["direction"]))
             bricks = [BrickRequest(self.key, self.open_args, b, self.shape, self.spacing, self.value_range, (spec,), self.req, False,
                                    part_quant(self.req, self.meta["quantisation"]))
                       for b in self.boxes]
@@ -362,6 +365,22 @@ class OnDemand:
             slot.release()
             raise
         return slot.commit()
+
+    def epsilon_for(self, direction) -> tuple[float | None, float | None]:
+        """The ε and base layer ε of an on-demand view in `direction` (`ViewSpec`'s; None: the
+        store's). Where the quality target chose ε view by view, the smallest of the stored
+        views' around it (`quality.neighbour_epsilon`), and its base layer's as the build
+        derives it, unless the build was given one."""
+        b = self.meta["build"]
+        spacing = b.get("angular_spacing_deg") or []
+        level = int(b.get("level", 0))
+        if level >= len(spacing):
+            return None, None
+        e = neighbour_epsilon(direction, self.meta["views"], b.get("calibration"), float(spacing[level][2]))
+        if e is None or e == self.req.epsilon:
+            return None, None
+        derived = b.get("base_epsilon") == base_epsilon_for(self.req.epsilon)
+        return e, base_epsilon_for(e) if derived else None
 
     def _cast(self, req: BrickRequest) -> dict:
         # Parts stay in this process for one view: unpacked, as the merge takes them.
