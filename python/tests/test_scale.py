@@ -29,11 +29,16 @@ def psnr(a, b):
     return np.inf if mse == 0 else 10 * np.log10(1.0 / mse)
 
 
+#: The ε at which bricks and the whole cast agree to 55 dB (emission–absorption).
+FINE_EPSILON = 0.005
+
+
 @pytest.fixture(scope="module")
 def one_brick(tmp_path_factory):
     """Each real volume (16-bit, float) built as one brick (the whole-volume cast), and with
-    the exact extrema of the trilinear field as its MM-PRI (the ground truth of MIP); and the
-    float64 oracle's emission–absorption image of each view under ct_bone (step 0.1 voxel)."""
+    the exact extrema of the trilinear field as its MM-PRI (the ground truth of MIP), and at
+    ε = 0.005; and the float64 oracle's emission–absorption image of each view under ct_bone
+    (step 0.1 voxel)."""
     tf = TransferFunction.load("ct_bone")
     out = {}
     for kind in ("ct_head", "sim"):
@@ -42,10 +47,11 @@ def one_brick(tmp_path_factory):
         args = dict(level=0, image_px=64, tile_px=16, brick=4096, progress=False)
         whole = pixelray.open_store(pixelray.build(src, out=d / "s.pri", **args))
         exact = pixelray.open_store(pixelray.build(src, out=d / "exact.pri", exact_mm=True, **args))
+        fine = pixelray.open_store(pixelray.build(src, out=d / "fine.pri", epsilon=FINE_EPSILON, **args))
         data = load_normalised(src)
         oracle = [_core.oracle_render(data, src.spacing, list(v.camera["direction"]), list(v.camera["up"]), image_px=64, mode="emission_absorption",
                                       tf_points=list(tf.points), density_scale=tf.density_scale, tie=tf.tie, step_vox=0.1)[..., :3] for v in whole.views]
-        out[kind] = (src, whole, exact, oracle)
+        out[kind] = (src, whole, exact, fine, oracle)
     return out
 
 
@@ -55,16 +61,17 @@ def one_brick(tmp_path_factory):
 def test_brick_builds_render_as_the_whole_volume_cast(one_brick, tmp_path, kind, brick, presimplify):
     """MIP: the bricks' maxima are never more than 1/255 below the whole cast's, nor above the
     field's true maximum (a brick's knots where rays cross its faces are exact samples, so they
-    may find peaks the whole cast's steps pass over). Emission–absorption: each view of the
+    may find peaks the whole cast's steps pass over). Emission–absorption: at ε = 0.005 the
+    bricks' images are the whole cast's to 55 dB or more; with the defaults each view of the
     bricks is as faithful to the oracle as the whole cast's view (within 0.25 dB), and meets
     the quality target. (The two builds' splines are each within ε of the ray, not of each
     other: at the ε the quality target chooses here, about 0.02, the two images differ by about
-    as much as each differs from the oracle, so their PSNR against each other measures ε, not
-    the bricks.)"""
-    src, whole, exact, oracle = one_brick[kind]
+    as much as each differs from the oracle, so there their PSNR against each other measures
+    ε, not the bricks.)"""
+    src, whole, exact, fine, oracle = one_brick[kind]
     st = pixelray.open_store(pixelray.build(src, out=tmp_path / "b.pri", level=0, image_px=64, tile_px=16, brick=brick, presimplify=presimplify, progress=False))
     assert len(build_mod.brick_boxes(src.shape, brick)) > 1
-    worst_below, worst_above, worst_loss, worst_ea = 0.0, 0.0, -np.inf, np.inf
+    worst_below, worst_above, worst_loss, worst_ea, worst_fine = 0.0, 0.0, -np.inf, np.inf, np.inf
     for a, b, e, o in zip(whole.views, st.views, exact.views, oracle):
         ma, mb, me = a.mm()[..., 1], b.mm()[..., 1], e.mm()[..., 1]
         assert np.array_equal(np.isnan(ma), np.isnan(mb))
@@ -75,6 +82,13 @@ def test_brick_builds_render_as_the_whole_volume_cast(one_brick, tmp_path, kind,
         rb = pixelray.render(st, b, mode="emission_absorption", tf="ct_bone")
         pa, pb = psnr(ra[..., :3], o), psnr(rb[..., :3], o)
         worst_loss, worst_ea = max(worst_loss, pa - pb), min(worst_ea, pb)
+    bricked = pixelray.open_store(pixelray.build(src, out=tmp_path / "f.pri", level=0, image_px=64, tile_px=16, brick=brick, presimplify=presimplify,
+                                                 epsilon=FINE_EPSILON, progress=False))
+    for a, b in zip(fine.views, bricked.views):
+        ra = pixelray.render(fine, a, mode="emission_absorption", tf="ct_bone")
+        rb = pixelray.render(bricked, b, mode="emission_absorption", tf="ct_bone")
+        worst_fine = min(worst_fine, psnr(ra, rb))
+    assert worst_fine >= 55, f"emission-absorption {worst_fine:.1f} dB from the whole cast's at ε {FINE_EPSILON}"
     assert worst_below <= 1 / 255, f"MIP {worst_below * 255:.2f}/255 below the whole volume's"
     assert worst_above <= 1 / 255, f"MIP {worst_above * 255:.2f}/255 above the field's maximum"
     assert worst_loss <= 0.25, f"emission-absorption {worst_loss:.2f} dB further from the oracle than the whole cast's"

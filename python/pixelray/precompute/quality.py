@@ -7,9 +7,9 @@ most `CROP` points per axis), two ways: a stand-in for the fine-step oracle (`re
 and the build's own cast at its step, simplified at a candidate ε, quantised as the store
 quantises it and rendered as a store's view sample is (on its codes' levels, with the default
 integrator). A stored view that also serves its antipode (store format 3) is rendered from both
-sides, its spline reversed as a reader reverses it. Each ray keeps its full-resolution profile along its depth, so the per-pixel error (and so
-the PSNR) does not depend on the pixel count in expectation; the crop bounds the calibration's
-cost on a volume of any size. A view's ε is the largest whose worst image under the worst
+sides, its spline reversed as a reader reverses it. Each ray keeps its full-resolution profile
+along its depth, so the per-pixel error (and so the PSNR) does not depend on the pixel count in
+expectation; the crop bounds the calibration's cost on a volume of any size. A view's ε is the largest whose worst image under the worst
 reference TF still meets the target plus `MARGIN`: the first view's is searched by bisection on
 a log scale over [LOWEST, HIGHEST], every other one from the first view's (`_largest`), so the
 other views are searched at once on the machine's cores and the result does not depend on how
@@ -212,7 +212,8 @@ class _View:
 
 def _largest(meets: Callable[[float], bool], start: float | None) -> float:
     """The largest log ε in [log LOWEST, log HIGHEST] that `meets` the target (to the search's
-    precision); log LOWEST where none does. `start`: the log ε of the view before, else None."""
+    precision); log LOWEST where none does. `start`: the first view's log ε, else None (this is
+    the first view)."""
     lo_end, hi_end = math.log(LOWEST), math.log(HIGHEST)
     if start is None:
         if meets(hi_end):
